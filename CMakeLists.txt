@@ -1,0 +1,49 @@
+cmake_minimum_required(VERSION 3.25)
+project(vlic VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(VLIC_BUILD_TESTS "Build the tests" ON)
+option(VLIC_BUILD_BENCH "Build the benchmarks" ON)
+option(VLIC_WITH_SANITIZERS "Build with address and undefined-behaviour sanitizers" OFF)
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+# Debian's FindOpenVDB.cmake lives here; it defines TBB::tbb itself, so TBB's own
+# config must be found first.
+list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
+find_package(TBB CONFIG REQUIRED)
+find_package(OpenVDB REQUIRED)
+find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
+find_package(glm CONFIG REQUIRED)
+find_package(nlohmann_json CONFIG REQUIRED)
+find_package(meshoptimizer CONFIG REQUIRED)
+find_package(Boost 1.74 REQUIRED)
+find_package(spdlog CONFIG REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(Threads REQUIRED)
+# OpenImageIO's CMake config names a missing /usr/include/opencv4 on Debian 12.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
+
+include(cmake/VlicTargets.cmake)
+
+add_subdirectory(flow)
+add_subdirectory(scene)
+add_subdirectory(renderer)
+add_subdirectory(protocol)
+add_subdirectory(server)
+add_subdirectory(client-cli)
+
+if(VLIC_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(VLIC_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,5 @@
+# Benchmarks: programs that measure and print Markdown; bench/run.sh writes the figures
+# into docs/performance.md. Never timed tests.
+add_executable(vlic-bench-render render_bench.cpp)
+target_link_libraries(vlic-bench-render PRIVATE vlic::renderer vlic::scene vlic::server
+                      CLI11::CLI11 vlic_warnings)

@@ -1,0 +1,20 @@
+# Interface targets carrying warning and sanitizer flags (pbrt-v4's pbrt_warnings).
+add_library(vlic_warnings INTERFACE)
+target_compile_options(vlic_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+                       -Wno-unused-parameter)
+
+add_library(vlic_sanitize INTERFACE)
+if(VLIC_WITH_SANITIZERS)
+  target_compile_options(vlic_sanitize INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  target_link_options(vlic_sanitize INTERFACE -fsanitize=address,undefined)
+endif()
+
+# vlic_module(NAME SOURCES...): a library in folder NAME, namespace vlic::NAME, public
+# headers under NAME/include/vlic/NAME.
+function(vlic_module name)
+  add_library(vlic_${name} ${ARGN})
+  add_library(vlic::${name} ALIAS vlic_${name})
+  target_include_directories(vlic_${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_link_libraries(vlic_${name} PRIVATE vlic_warnings vlic_sanitize)
+  set_target_properties(vlic_${name} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+endfunction()

@@ -1,0 +1,8 @@
+vlic_module(flow
+  src/volume.cpp
+  src/field.cpp
+  src/streamline.cpp
+  src/noise.cpp
+  src/lic.cpp
+  src/quantize.cpp)
+target_link_libraries(vlic_flow PUBLIC glm::glm PRIVATE TBB::tbb)

@@ -1,0 +1,2 @@
+vlic_module(protocol src/codec.cpp)
+target_link_libraries(vlic_protocol PRIVATE nlohmann_json::nlohmann_json)

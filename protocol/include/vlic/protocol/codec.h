@@ -1,0 +1,63 @@
+// JSON codec of Protocol v1: pure functions, no sockets. Decoding validates everything
+// and enforces the limits before building anything large.
+#pragma once
+
+#include "vlic/protocol/messages.h"
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+#include <variant>
+#include <vector>
+
+namespace vlic::protocol {
+
+struct Limits {
+  std::size_t max_message_bytes = 64 * 1024;  // text message size, bytes
+  int max_depth = 8;                          // JSON nesting depth
+  int max_image_size = 4096;                  // width and height, pixels
+  std::size_t max_string_bytes = 4096;        // any string field, bytes
+};
+
+/// Why a message was refused: an error code, and the JSON path and reason in `message`
+/// (`"camera.eye[2]: not a finite number"`). `id` is the request's id when it was read.
+struct DecodeError {
+  std::string code;
+  std::string message;
+  std::optional<std::int64_t> id;
+  friend bool operator==(const DecodeError&, const DecodeError&) = default;
+};
+
+template <class T>
+using Decoded = std::variant<T, DecodeError>;
+
+/// Decodes a client request.
+[[nodiscard]] Decoded<Request> decode_request(std::string_view text, const Limits& limits = {});
+/// Encodes a client request (used by clients and tests).
+[[nodiscard]] std::string encode_request(const Request& r);
+
+/// Decodes a server reply (used by clients).
+[[nodiscard]] Decoded<Reply> decode_reply(std::string_view text, const Limits& limits = {});
+/// Encodes a server reply.
+[[nodiscard]] std::string encode_reply(const Reply& r);
+
+/// A binary frame: 4-byte little-endian header length, UTF-8 JSON header, image bytes.
+[[nodiscard]] std::vector<std::uint8_t> encode_frame(const FrameHeader& h,
+                                                     std::span<const std::uint8_t> image);
+
+struct Frame {
+  FrameHeader header;
+  std::span<const std::uint8_t> image;  // points into the decoded buffer
+};
+
+/// Decodes a binary frame; the image span points into `bytes`.
+[[nodiscard]] Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes,
+                                          const Limits& limits = {});
+
+/// Largest JSON nesting depth in `text`, counting brackets outside strings; linear, no
+/// allocation. Used to refuse deep messages before parsing them.
+[[nodiscard]] int json_depth(std::string_view text);
+
+}  // namespace vlic::protocol

@@ -1,0 +1,108 @@
+// Protocol v1 messages as plain structs (see docs/protocol.md). No sockets, no GL.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <variant>
+
+namespace vlic::protocol {
+
+inline constexpr int kProtocolVersion = 1;
+
+using Vec3 = std::array<double, 3>;
+
+enum class ImageFormat { kPng, kJpeg };
+[[nodiscard]] const char* to_string(ImageFormat f);
+
+// ---- client -> server -------------------------------------------------------------------
+
+struct Hello {
+  std::string token;   // the server's access token, hex
+  std::string client;  // free-form client name, for logs, <= 64 bytes
+  int protocol = kProtocolVersion;
+  friend bool operator==(const Hello&, const Hello&) = default;
+};
+
+struct CameraCmd {
+  Vec3 eye{2.2, 1.6, 2.6};
+  Vec3 target{0.5, 0.5, 0.5};
+  Vec3 up{0.0, 1.0, 0.0};
+  double fov_deg = 30.0;  // (0, 180)
+  friend bool operator==(const CameraCmd&, const CameraCmd&) = default;
+};
+
+struct RenderCmd {
+  int width = 640;   // [1, Limits::max_image_size]
+  int height = 400;  // [1, Limits::max_image_size]
+  ImageFormat format = ImageFormat::kPng;
+  int quality = 90;  // JPEG quality, [1, 100]
+  friend bool operator==(const RenderCmd&, const RenderCmd&) = default;
+};
+
+using RequestBody = std::variant<Hello, CameraCmd, RenderCmd>;
+
+struct Request {
+  std::int64_t id = 0;  // echoed in the reply, >= 0
+  RequestBody body;
+  friend bool operator==(const Request&, const Request&) = default;
+};
+
+// ---- server -> client -------------------------------------------------------------------
+
+struct Welcome {
+  int protocol = kProtocolVersion;
+  std::string server;  // server name and version
+  std::string scene;   // scene the session views
+  friend bool operator==(const Welcome&, const Welcome&) = default;
+};
+
+struct Ok {
+  friend bool operator==(const Ok&, const Ok&) = default;
+};
+
+/// Error codes (docs/protocol.md lists each with its meaning).
+namespace code {
+inline constexpr const char* kBadJson = "bad_json";
+inline constexpr const char* kBadMessage = "bad_message";
+inline constexpr const char* kUnknownType = "unknown_type";
+inline constexpr const char* kTooLarge = "too_large";
+inline constexpr const char* kTooDeep = "too_deep";
+inline constexpr const char* kUnsupportedVersion = "unsupported_version";
+inline constexpr const char* kNotAuthenticated = "not_authenticated";
+inline constexpr const char* kBadToken = "bad_token";
+inline constexpr const char* kRenderFailed = "render_failed";
+inline constexpr const char* kSuperseded = "superseded";
+inline constexpr const char* kBusy = "busy";
+inline constexpr const char* kInternal = "internal";
+}  // namespace code
+
+struct ErrorReply {
+  std::string code;
+  std::string message;
+  friend bool operator==(const ErrorReply&, const ErrorReply&) = default;
+};
+
+using ReplyBody = std::variant<Welcome, Ok, ErrorReply>;
+
+struct Reply {
+  std::optional<std::int64_t> id;  // absent when the request's id could not be read
+  ReplyBody body;
+  friend bool operator==(const Reply&, const Reply&) = default;
+};
+
+// ---- frames -----------------------------------------------------------------------------
+
+struct FrameHeader {
+  std::int64_t id = 0;     // id of the render request
+  std::uint64_t seq = 0;   // per-session frame counter, from 1
+  ImageFormat format = ImageFormat::kPng;
+  int width = 0;
+  int height = 0;
+  double render_ms = 0.0;
+  double encode_ms = 0.0;
+  friend bool operator==(const FrameHeader&, const FrameHeader&) = default;
+};
+
+}  // namespace vlic::protocol

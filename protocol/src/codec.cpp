@@ -1,0 +1,383 @@
+#include "vlic/protocol/codec.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <initializer_list>
+#include <sstream>
+
+namespace vlic::protocol {
+
+using nlohmann::json;
+
+const char* to_string(ImageFormat f) { return f == ImageFormat::kPng ? "png" : "jpeg"; }
+
+int json_depth(std::string_view text) {
+  int depth = 0, max_depth = 0;
+  bool in_string = false, escaped = false;
+  for (const char c : text) {
+    if (in_string) {
+      if (escaped) escaped = false;
+      else if (c == '\\') escaped = true;
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '{' || c == '[') {
+      max_depth = std::max(max_depth, ++depth);
+    } else if (c == '}' || c == ']') {
+      --depth;
+    }
+  }
+  return max_depth;
+}
+
+namespace {
+
+// Thrown inside the decoder only, caught at its boundary and turned into DecodeError.
+struct Refusal {
+  std::string code;
+  std::string message;
+};
+
+[[noreturn]] void refuse(const std::string& path, const std::string& why,
+                         const char* c = code::kBadMessage) {
+  throw Refusal{c, path + ": " + why};
+}
+
+// Reads the fields of one JSON object, tracking which were used so that unknown
+// fields can be refused.
+class ObjectReader {
+ public:
+  ObjectReader(const json& obj, std::string path, const Limits& limits)
+      : obj_(obj), path_(std::move(path)), limits_(limits) {}
+
+  bool has(const char* key) const { return obj_.contains(key); }
+
+  const json& get(const char* key) {
+    used_.emplace_back(key);
+    return obj_.at(key);
+  }
+
+  std::string field_path(const char* key) const { return path_ + "." + key; }
+
+  double number(const char* key, double lo, double hi, bool open) {
+    const std::string p = field_path(key);
+    const json& v = get(key);
+    if (!v.is_number()) refuse(p, "not a number");
+    const double d = v.get<double>();
+    if (!std::isfinite(d)) refuse(p, "not a finite number");
+    if ((open ? d <= lo || d >= hi : d < lo || d > hi)) {
+      std::ostringstream os;
+      os << "out of range: " << d << " not in " << (open ? "(" : "[") << lo << ", " << hi
+         << (open ? ")" : "]");
+      refuse(p, os.str());
+    }
+    return d;
+  }
+
+  std::int64_t integer(const char* key, std::int64_t lo, std::int64_t hi) {
+    const std::string p = field_path(key);
+    const json& v = get(key);
+    if (!v.is_number_integer()) refuse(p, "not an integer");
+    if (v.is_number_unsigned() && v.get<std::uint64_t>() > static_cast<std::uint64_t>(hi)) {
+      refuse(p, "out of range: " + std::to_string(v.get<std::uint64_t>()) + " not in [" +
+                    std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    }
+    const auto i = v.get<std::int64_t>();
+    if (i < lo || i > hi) {
+      refuse(p, "out of range: " + std::to_string(i) + " not in [" + std::to_string(lo) + ", " +
+                    std::to_string(hi) + "]");
+    }
+    return i;
+  }
+
+  std::string string(const char* key) {
+    const std::string p = field_path(key);
+    const json& v = get(key);
+    if (!v.is_string()) refuse(p, "not a string");
+    auto s = v.get<std::string>();
+    if (s.size() > limits_.max_string_bytes) {
+      refuse(p, "longer than " + std::to_string(limits_.max_string_bytes) + " bytes",
+             code::kTooLarge);
+    }
+    return s;
+  }
+
+  Vec3 vec3(const char* key) {
+    const std::string p = field_path(key);
+    const json& v = get(key);
+    if (!v.is_array() || v.size() != 3) refuse(p, "not an array of 3 numbers");
+    Vec3 out{};
+    for (int i = 0; i < 3; ++i) {
+      const std::string pi = p + "[" + std::to_string(i) + "]";
+      if (!v[i].is_number()) refuse(pi, "not a number");
+      out[i] = v[i].get<double>();
+      if (!std::isfinite(out[i])) refuse(pi, "not a finite number");
+    }
+    return out;
+  }
+
+  void no_other_fields() const {
+    for (const auto& [k, v] : obj_.items()) {
+      if (std::find(used_.begin(), used_.end(), k) == used_.end()) {
+        refuse(field_path(k.c_str()), "unknown field");
+      }
+    }
+  }
+
+ private:
+  const json& obj_;
+  std::string path_;
+  const Limits& limits_;
+  std::vector<std::string> used_;
+};
+
+json parse_checked(std::string_view text, const Limits& limits) {
+  if (text.size() > limits.max_message_bytes) {
+    throw Refusal{code::kTooLarge, "message of " + std::to_string(text.size()) +
+                                       " bytes exceeds the limit of " +
+                                       std::to_string(limits.max_message_bytes)};
+  }
+  const int depth = json_depth(text);
+  if (depth > limits.max_depth) {
+    throw Refusal{code::kTooDeep, "nesting depth " + std::to_string(depth) +
+                                      " exceeds the limit of " + std::to_string(limits.max_depth)};
+  }
+  try {
+    json j = json::parse(text);
+    if (!j.is_object()) throw Refusal{code::kBadMessage, "message: not a JSON object"};
+    return j;
+  } catch (const json::exception& e) {
+    throw Refusal{code::kBadJson, std::string("not valid JSON: ") + e.what()};
+  }
+}
+
+// The envelope fields every message has: "v", "id", "type".
+struct Envelope {
+  std::optional<std::int64_t> id;
+  std::string type;
+};
+
+Envelope read_envelope(ObjectReader& r, std::optional<std::int64_t>& id_out) {
+  Envelope e;
+  if (r.has("id")) {
+    e.id = r.integer("id", 0, (std::int64_t{1} << 53));
+    id_out = e.id;
+  }
+  if (!r.has("v")) refuse("message.v", "missing (protocol version, must be 1)");
+  const json& v = r.get("v");
+  if (!v.is_number_integer()) refuse("message.v", "not an integer");
+  if (v.get<std::int64_t>() != kProtocolVersion) {
+    throw Refusal{code::kUnsupportedVersion,
+                  "message.v: protocol version " + v.dump() + " is not supported (this server speaks 1)"};
+  }
+  if (!r.has("type")) refuse("message.type", "missing");
+  e.type = r.string("type");
+  return e;
+}
+
+ImageFormat parse_format(const std::string& s, const std::string& path) {
+  if (s == "png") return ImageFormat::kPng;
+  if (s == "jpeg" || s == "jpg") return ImageFormat::kJpeg;
+  refuse(path, "must be \"png\" or \"jpeg\"");
+}
+
+json vec_json(const Vec3& v) { return json::array({v[0], v[1], v[2]}); }
+
+}  // namespace
+
+Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
+  std::optional<std::int64_t> id;
+  try {
+    const json j = parse_checked(text, limits);
+    ObjectReader r(j, "message", limits);
+    const Envelope env = read_envelope(r, id);
+    if (!env.id) refuse("message.id", "missing");
+    Request req;
+    req.id = *env.id;
+    const std::string& t = env.type;
+    ObjectReader body(j, t, limits);
+    // The envelope's fields are part of every body.
+    body.get("v");
+    body.get("id");
+    body.get("type");
+    if (t == "hello") {
+      Hello h;
+      if (!body.has("token")) refuse("hello.token", "missing");
+      h.token = body.string("token");
+      if (body.has("client")) h.client = body.string("client").substr(0, 64);
+      if (body.has("protocol")) {
+        h.protocol = static_cast<int>(body.integer("protocol", 0, 1 << 20));
+        if (h.protocol != kProtocolVersion) {
+          throw Refusal{code::kUnsupportedVersion,
+                        "hello.protocol: version " + std::to_string(h.protocol) +
+                            " is not supported (this server speaks 1)"};
+        }
+      }
+      req.body = h;
+    } else if (t == "camera") {
+      CameraCmd c;
+      if (body.has("eye")) c.eye = body.vec3("eye");
+      if (body.has("target")) c.target = body.vec3("target");
+      if (body.has("up")) c.up = body.vec3("up");
+      if (body.has("fov_deg")) c.fov_deg = body.number("fov_deg", 0.0, 180.0, true);
+      req.body = c;
+    } else if (t == "render") {
+      RenderCmd c;
+      if (body.has("width")) c.width = static_cast<int>(body.integer("width", 1, limits.max_image_size));
+      if (body.has("height")) c.height = static_cast<int>(body.integer("height", 1, limits.max_image_size));
+      if (body.has("format")) c.format = parse_format(body.string("format"), "render.format");
+      if (body.has("quality")) c.quality = static_cast<int>(body.integer("quality", 1, 100));
+      req.body = c;
+    } else {
+      throw Refusal{code::kUnknownType, "message.type: unknown message type \"" + t.substr(0, 64) + "\""};
+    }
+    body.no_other_fields();
+    return req;
+  } catch (const Refusal& e) {
+    return DecodeError{e.code, e.message, id};
+  } catch (const json::exception& e) {
+    return DecodeError{code::kBadMessage, e.what(), id};
+  }
+}
+
+std::string encode_request(const Request& r) {
+  json j = {{"v", kProtocolVersion}, {"id", r.id}};
+  std::visit(
+      [&](const auto& b) {
+        using T = std::decay_t<decltype(b)>;
+        if constexpr (std::is_same_v<T, Hello>) {
+          j["type"] = "hello";
+          j["token"] = b.token;
+          if (!b.client.empty()) j["client"] = b.client;
+          j["protocol"] = b.protocol;
+        } else if constexpr (std::is_same_v<T, CameraCmd>) {
+          j["type"] = "camera";
+          j["eye"] = vec_json(b.eye);
+          j["target"] = vec_json(b.target);
+          j["up"] = vec_json(b.up);
+          j["fov_deg"] = b.fov_deg;
+        } else {
+          j["type"] = "render";
+          j["width"] = b.width;
+          j["height"] = b.height;
+          j["format"] = to_string(b.format);
+          j["quality"] = b.quality;
+        }
+      },
+      r.body);
+  return j.dump();
+}
+
+std::string encode_reply(const Reply& r) {
+  json j = {{"v", kProtocolVersion}};
+  if (r.id) j["id"] = *r.id;
+  std::visit(
+      [&](const auto& b) {
+        using T = std::decay_t<decltype(b)>;
+        if constexpr (std::is_same_v<T, Welcome>) {
+          j["type"] = "welcome";
+          j["protocol"] = b.protocol;
+          j["server"] = b.server;
+          j["scene"] = b.scene;
+        } else if constexpr (std::is_same_v<T, Ok>) {
+          j["type"] = "ok";
+        } else {
+          j["type"] = "error";
+          j["code"] = b.code;
+          j["message"] = b.message;
+        }
+      },
+      r.body);
+  // Replace invalid UTF-8 (from echoed client input) rather than throw.
+  return j.dump(-1, ' ', false, json::error_handler_t::replace);
+}
+
+Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
+  std::optional<std::int64_t> id;
+  try {
+    const json j = parse_checked(text, limits);
+    ObjectReader r(j, "reply", limits);
+    const Envelope env = read_envelope(r, id);
+    Reply rep;
+    rep.id = env.id;
+    if (env.type == "welcome") {
+      Welcome w;
+      if (r.has("protocol")) w.protocol = static_cast<int>(r.integer("protocol", 0, 1 << 20));
+      if (r.has("server")) w.server = r.string("server");
+      if (r.has("scene")) w.scene = r.string("scene");
+      rep.body = w;
+    } else if (env.type == "ok") {
+      rep.body = Ok{};
+    } else if (env.type == "error") {
+      ErrorReply e;
+      e.code = r.has("code") ? r.string("code") : "";
+      e.message = r.has("message") ? r.string("message") : "";
+      rep.body = e;
+    } else {
+      throw Refusal{code::kUnknownType, "reply.type: unknown reply type \"" + env.type.substr(0, 64) + "\""};
+    }
+    // Replies may grow fields in later servers: a client ignores what it does not know.
+    return rep;
+  } catch (const Refusal& e) {
+    return DecodeError{e.code, e.message, id};
+  } catch (const json::exception& e) {
+    return DecodeError{code::kBadMessage, e.what(), id};
+  }
+}
+
+std::vector<std::uint8_t> encode_frame(const FrameHeader& h, std::span<const std::uint8_t> image) {
+  const json j = {{"id", h.id},          {"seq", h.seq},
+                  {"format", to_string(h.format)},
+                  {"width", h.width},    {"height", h.height},
+                  {"render_ms", h.render_ms}, {"encode_ms", h.encode_ms},
+                  {"bytes", image.size()}};
+  const std::string head = j.dump();
+  std::vector<std::uint8_t> out(4 + head.size() + image.size());
+  const auto n = static_cast<std::uint32_t>(head.size());
+  out[0] = static_cast<std::uint8_t>(n & 0xff);
+  out[1] = static_cast<std::uint8_t>((n >> 8) & 0xff);
+  out[2] = static_cast<std::uint8_t>((n >> 16) & 0xff);
+  out[3] = static_cast<std::uint8_t>((n >> 24) & 0xff);
+  std::copy(head.begin(), head.end(), out.begin() + 4);
+  std::copy(image.begin(), image.end(), out.begin() + 4 + static_cast<std::ptrdiff_t>(head.size()));
+  return out;
+}
+
+Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes, const Limits& limits) {
+  std::optional<std::int64_t> id;
+  try {
+    if (bytes.size() < 4) throw Refusal{code::kBadMessage, "frame: shorter than its 4-byte length"};
+    const std::uint32_t n = bytes[0] | (bytes[1] << 8) | (bytes[2] << 16) |
+                            (static_cast<std::uint32_t>(bytes[3]) << 24);
+    if (n > bytes.size() - 4) throw Refusal{code::kBadMessage, "frame: header length exceeds the frame"};
+    const std::string_view head(reinterpret_cast<const char*>(bytes.data() + 4), n);
+    const json j = parse_checked(head, limits);
+    ObjectReader r(j, "frame", limits);
+    Frame f;
+    f.header.id = r.integer("id", 0, std::int64_t{1} << 53);
+    id = f.header.id;
+    f.header.seq = static_cast<std::uint64_t>(r.integer("seq", 0, std::int64_t{1} << 53));
+    f.header.format = parse_format(r.string("format"), "frame.format");
+    f.header.width = static_cast<int>(r.integer("width", 1, limits.max_image_size));
+    f.header.height = static_cast<int>(r.integer("height", 1, limits.max_image_size));
+    if (r.has("render_ms")) f.header.render_ms = r.number("render_ms", 0, 1e12, false);
+    if (r.has("encode_ms")) f.header.encode_ms = r.number("encode_ms", 0, 1e12, false);
+    f.image = bytes.subspan(4 + n);
+    if (r.has("bytes")) {
+      const auto b = r.integer("bytes", 0, std::int64_t{1} << 40);
+      if (static_cast<std::uint64_t>(b) != f.image.size()) {
+        throw Refusal{code::kBadMessage, "frame.bytes: header says " + std::to_string(b) +
+                                             " image bytes, frame has " + std::to_string(f.image.size())};
+      }
+    }
+    return f;
+  } catch (const Refusal& e) {
+    return DecodeError{e.code, e.message, id};
+  } catch (const json::exception& e) {
+    return DecodeError{code::kBadMessage, e.what(), id};
+  }
+}
+
+}  // namespace vlic::protocol

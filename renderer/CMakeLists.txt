@@ -1,0 +1,7 @@
+vlic_module(renderer
+  src/gl_object.cpp
+  src/egl_context.cpp
+  src/view_state.cpp
+  src/slice_geometry.cpp
+  src/renderer.cpp)
+target_link_libraries(vlic_renderer PUBLIC vlic::flow glm::glm PRIVATE OpenGL::EGL OpenGL::OpenGL)

@@ -1,0 +1,48 @@
+// A headless OpenGL 4.5 core context through EGL: the device platform
+// (EGL_EXT_platform_device) first, Mesa's surfaceless platform as the fallback.
+#pragma once
+
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+namespace vlic::renderer {
+
+class RendererError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct EglOptions {
+  int device = -1;               // EGL device index to use; -1 tries each in turn
+  bool allow_surfaceless = true; // fall back to EGL_PLATFORM_SURFACELESS_MESA
+};
+
+struct GlInfo {
+  std::string platform;  // "device N" or "surfaceless"
+  std::string vendor;
+  std::string renderer;
+  std::string version;
+};
+
+/// The EGL display and context; pinned (neither copyable nor movable), current on the
+/// thread that created it. Destroying it makes EGL_NO_CONTEXT current first.
+class EglContext {
+ public:
+  /// Throws RendererError with what each platform said when no context can be made.
+  explicit EglContext(const EglOptions& opt = {});
+  ~EglContext();
+  EglContext(const EglContext&) = delete;
+  EglContext& operator=(const EglContext&) = delete;
+
+  [[nodiscard]] const GlInfo& info() const { return info_; }
+  /// Makes the context current on the calling thread (no surface).
+  void make_current() const;
+
+ private:
+  void* display_ = nullptr;
+  void* context_ = nullptr;
+  GlInfo info_;
+};
+
+}  // namespace vlic::renderer

@@ -1,0 +1,47 @@
+// The renderer's plain view state: what one frame needs. The server translates protocol
+// messages into these structs; the renderer never sees the protocol.
+#pragma once
+
+#include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace vlic::renderer {
+
+struct Camera {
+  glm::dvec3 eye{2.2, 1.6, 2.6};     // world units
+  glm::dvec3 target{0.5, 0.5, 0.5};  // world units, != eye
+  glm::dvec3 up{0.0, 1.0, 0.0};      // not parallel to target - eye
+  double fov_deg = 30.0;             // vertical field of view, degrees, (0, 180)
+  friend bool operator==(const Camera&, const Camera&) = default;
+};
+
+/// 256-entry RGBA lookup table, straight (not premultiplied) alpha. Alpha is the opacity
+/// of one voxel-length of material; the renderer corrects it for its sample distance.
+using Lut = std::array<glm::u8vec4, 256>;
+
+/// The default table: luminance ramp over the middle of the 8-bit range with a constant,
+/// fairly high opacity (the paper's "opaque" setting, §4 Fig. 3 left), slightly tinted.
+[[nodiscard]] Lut default_lut();
+
+struct ViewState {
+  Camera camera;
+  int width = 640;                               // pixels, [1, max_image_size]
+  int height = 400;                              // pixels, [1, max_image_size]
+  glm::vec3 background{0.08f, 0.08f, 0.10f};     // linear RGB in [0, 1]
+  float slice_spacing_voxels = 1.0f;             // distance between slices, voxels, [0.05, 8]
+  Lut lut = default_lut();
+};
+
+/// A CPU image, RGBA8, rows top to bottom.
+struct Image {
+  int width = 0;
+  int height = 0;
+  std::vector<std::uint8_t> rgba;  // width * height * 4 bytes
+  friend bool operator==(const Image&, const Image&) = default;
+};
+
+}  // namespace vlic::renderer

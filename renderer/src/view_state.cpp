@@ -1,0 +1,25 @@
+#include "vlic/renderer/view_state.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace vlic::renderer {
+
+Lut default_lut() {
+  Lut lut{};
+  for (int i = 0; i < 256; ++i) {
+    // Luminance ramp from 48 to 208 (of 255): the quantisation puts the LIC's mean at
+    // 128 and +-2.5 sigma at the ends, so the ramp covers the main histogram peak.
+    const double t = std::clamp((i - 48) / 160.0, 0.0, 1.0);
+    const auto l = [&](double tint) {
+      return static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(t * tint, 0.0, 1.0)));
+    };
+    // Opacity per voxel length: 0.35 hides all but the first few voxels below the surface
+    // (opaque look), slightly lower at the dark end so that dark gaps let depth through.
+    const auto a = static_cast<std::uint8_t>(std::lround(255.0 * (0.20 + 0.15 * t)));
+    lut[i] = {l(1.0), l(0.97), l(0.90), a};
+  }
+  return lut;
+}
+
+}  // namespace vlic::renderer

@@ -1,0 +1,58 @@
+// Baking a scene into a bundle, and the bundle on disk: the LIC volume as an OpenVDB
+// grid (`lic.vdb`, FloatGrid "lic") plus `manifest.json`.
+#pragma once
+
+#include "vlic/flow/quantize.h"
+#include "vlic/flow/volume.h"
+#include "vlic/scene/scene_desc.h"
+
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace vlic::scene {
+
+struct StageTiming {
+  std::string stage;
+  double seconds = 0.0;
+};
+
+/// A baked scene in memory: everything the renderer needs, nothing it does not.
+struct Bundle {
+  std::string scene_name;
+  std::string hash;                 // bake_hash() of the scene it was baked from
+  flow::Placement placement;
+  flow::ScalarVolume lic;           // float LIC, as baked
+  flow::QuantizeWindow window;      // contrast window of the 8-bit volume
+  flow::ByteVolume lic8;            // quantize(lic, window)
+  std::array<std::uint64_t, 256> histogram{};  // of lic8
+  std::vector<StageTiming> timings;            // of the bake
+};
+
+/// Progress of a bake: the stage's name and the fraction of it done, in [0, 1].
+using BakeProgress = std::function<void(std::string_view stage, double fraction)>;
+
+/// Runs the bake pipeline: sample the field, make the noise, LIC, quantise.
+[[nodiscard]] Bundle bake(const SceneDesc& s, const BakeProgress& progress = {});
+
+/// Writes `b` to directory `dir` atomically (a temporary sibling, then a rename).
+void write_bundle(const Bundle& b, const std::filesystem::path& dir);
+
+/// Reads a bundle directory. Throws SceneError saying what is wrong (missing file,
+/// malformed manifest, absurd size, grid of the wrong type or size).
+[[nodiscard]] Bundle read_bundle(const std::filesystem::path& dir);
+
+/// Where the bundle of `s` lives under a cache root: `<root>/<name>-<bake hash>`.
+[[nodiscard]] std::filesystem::path bundle_dir(const std::filesystem::path& cache_root,
+                                               const SceneDesc& s);
+
+/// Loads the cached bundle of `s`, or bakes and writes it when there is none (or the
+/// cached one cannot be read). `baked`, when given, tells which happened.
+[[nodiscard]] Bundle load_or_bake(const SceneDesc& s, const std::filesystem::path& cache_root,
+                                  const BakeProgress& progress = {}, bool* baked = nullptr);
+
+}  // namespace vlic::scene

@@ -1,0 +1,219 @@
+// The OpenVDB and manifest adapter of the bundle. OpenVDB's exceptions are caught here
+// and turned into SceneError.
+#include "vlic/scene/bundle.h"
+
+#include <nlohmann/json.hpp>
+#include <openvdb/io/File.h>
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/Dense.h>
+
+#include <unistd.h>
+
+#include <fstream>
+#include <sstream>
+
+namespace vlic::scene {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr const char* kManifest = "manifest.json";
+constexpr const char* kLicFile = "lic.vdb";
+constexpr const char* kLicGrid = "lic";
+constexpr int kBundleVersion = 1;
+constexpr std::uintmax_t kMaxManifestBytes = 1 << 20;
+
+json vec_json(const glm::dvec3& v) { return json::array({v.x, v.y, v.z}); }
+
+using DenseXYZ = openvdb::tools::Dense<float, openvdb::tools::LayoutXYZ>;
+
+openvdb::CoordBBox dense_bbox(const flow::Dims& d) {
+  return {openvdb::Coord(0, 0, 0), openvdb::Coord(d.x - 1, d.y - 1, d.z - 1)};
+}
+
+void write_vdb(const Bundle& b, const fs::path& file) {
+  openvdb::initialize();
+  auto grid = openvdb::FloatGrid::create(0.0f);
+  grid->setName(kLicGrid);
+  grid->setGridClass(openvdb::GRID_UNKNOWN);
+  // VDB index (i,j,k) is the voxel centre: world = origin + (ijk + 0.5) * spacing.
+  const glm::dvec3 t = b.placement.origin + 0.5 * b.placement.spacing;
+  auto map = std::make_shared<openvdb::math::ScaleTranslateMap>(
+      openvdb::Vec3d(b.placement.spacing.x, b.placement.spacing.y, b.placement.spacing.z),
+      openvdb::Vec3d(t.x, t.y, t.z));
+  grid->setTransform(std::make_shared<openvdb::math::Transform>(map));
+  // Dense wraps our memory; copyFromDense only reads it.
+  DenseXYZ dense(dense_bbox(b.lic.dims()), const_cast<float*>(b.lic.data()));
+  openvdb::tools::copyFromDense(dense, *grid, 0.0f);
+  openvdb::io::File out(file.string());
+  out.setCompression(openvdb::io::COMPRESS_BLOSC);
+  out.write({grid});
+  out.close();
+}
+
+flow::ScalarVolume read_vdb(const fs::path& file, const flow::Dims& dims) {
+  openvdb::initialize();
+  openvdb::io::File in(file.string());
+  in.open(false);  // no delayed loading: the file may be replaced while we run
+  openvdb::GridBase::Ptr base = in.readGrid(kLicGrid);
+  in.close();
+  auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(base);
+  if (!grid) {
+    throw SceneError(file.string() + ": grid \"lic\" is " + base->valueType() + ", expected float");
+  }
+  const openvdb::CoordBBox active = grid->evalActiveVoxelBoundingBox();
+  if (!active.empty() && !dense_bbox(dims).isInside(active)) {
+    throw SceneError(file.string() + ": grid \"lic\" has voxels outside the manifest's dimensions");
+  }
+  flow::ScalarVolume vol(dims);  // dims were checked by the caller
+  DenseXYZ dense(dense_bbox(dims), vol.data());
+  openvdb::tools::copyToDense(*grid, dense);
+  return vol;
+}
+
+flow::Dims dims_from(const json& j) {
+  if (!j.is_array() || j.size() != 3) throw SceneError("manifest.dims: must be 3 integers");
+  for (const auto& v : j) {
+    if (!v.is_number_integer()) throw SceneError("manifest.dims: must be 3 integers");
+  }
+  const auto x = j[0].get<std::int64_t>(), y = j[1].get<std::int64_t>(), z = j[2].get<std::int64_t>();
+  for (const auto v : {x, y, z}) {
+    if (v < 1 || v > flow::kMaxAxisVoxels) throw SceneError("manifest.dims: out of range");
+  }
+  flow::Dims d{static_cast<int>(x), static_cast<int>(y), static_cast<int>(z)};
+  try {
+    flow::check_dims(d);
+  } catch (const std::invalid_argument& e) {
+    throw SceneError(std::string("manifest.dims: ") + e.what());
+  }
+  return d;
+}
+
+glm::dvec3 vec_from(const json& j, const char* what) {
+  if (!j.is_array() || j.size() != 3) throw SceneError(std::string("manifest.") + what + ": must be 3 numbers");
+  glm::dvec3 v;
+  for (int a = 0; a < 3; ++a) {
+    if (!j[a].is_number()) throw SceneError(std::string("manifest.") + what + ": must be 3 numbers");
+    v[a] = j[a].get<double>();
+    if (!std::isfinite(v[a])) throw SceneError(std::string("manifest.") + what + ": not finite");
+  }
+  return v;
+}
+
+}  // namespace
+
+void write_bundle(const Bundle& b, const fs::path& dir) {
+  const fs::path tmp = dir.parent_path() /
+                       (dir.filename().string() + ".tmp-" + std::to_string(::getpid()));
+  std::error_code ec;
+  fs::remove_all(tmp, ec);
+  fs::create_directories(tmp);
+  try {
+    write_vdb(b, tmp / kLicFile);
+  } catch (const openvdb::Exception& e) {
+    throw SceneError((tmp / kLicFile).string() + ": cannot write: " + e.what());
+  }
+  json timings = json::array();
+  for (const auto& t : b.timings) timings.push_back({{"stage", t.stage}, {"seconds", t.seconds}});
+  const json m = {
+      {"format", "vlic-bundle"},
+      {"version", kBundleVersion},
+      {"scene", b.scene_name},
+      {"bake_hash", b.hash},
+      {"dims", json::array({b.lic.dims().x, b.lic.dims().y, b.lic.dims().z})},
+      {"origin", vec_json(b.placement.origin)},
+      {"spacing", vec_json(b.placement.spacing)},
+      {"grids", {{"lic", {{"file", kLicFile}, {"grid", kLicGrid}, {"type", "float"}}}}},
+      {"quantize", {{"lo", b.window.lo}, {"hi", b.window.hi}}},
+      {"histogram", b.histogram},
+      {"timings", timings},
+  };
+  {
+    std::ofstream out(tmp / kManifest);
+    out << m.dump(2) << '\n';
+    if (!out) throw SceneError((tmp / kManifest).string() + ": cannot write");
+  }
+  fs::remove_all(dir, ec);
+  fs::create_directories(dir.parent_path(), ec);
+  fs::rename(tmp, dir);
+}
+
+Bundle read_bundle(const fs::path& dir) {
+  const fs::path mf = dir / kManifest;
+  std::error_code ec;
+  const auto size = fs::file_size(mf, ec);
+  if (ec) throw SceneError(mf.string() + ": cannot read: " + ec.message());
+  if (size > kMaxManifestBytes) throw SceneError(mf.string() + ": larger than 1 MiB");
+  json m;
+  {
+    std::ifstream in(mf);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    try {
+      m = json::parse(ss.str());
+    } catch (const json::exception& e) {
+      throw SceneError(mf.string() + ": not valid JSON: " + e.what());
+    }
+  }
+  Bundle b;
+  try {
+    if (m.value("format", "") != "vlic-bundle") throw SceneError("manifest.format: not a vlic bundle");
+    if (m.value("version", 0) != kBundleVersion) {
+      throw SceneError("manifest.version: unsupported (expected " + std::to_string(kBundleVersion) + ")");
+    }
+    b.scene_name = m.at("scene").get<std::string>();
+    b.hash = m.at("bake_hash").get<std::string>();
+    const flow::Dims dims = dims_from(m.at("dims"));
+    b.placement.origin = vec_from(m.at("origin"), "origin");
+    b.placement.spacing = vec_from(m.at("spacing"), "spacing");
+    if (!(b.placement.spacing.x > 0 && b.placement.spacing.y > 0 && b.placement.spacing.z > 0)) {
+      throw SceneError("manifest.spacing: must be positive");
+    }
+    b.window.lo = m.at("quantize").at("lo").get<float>();
+    b.window.hi = m.at("quantize").at("hi").get<float>();
+    if (!(std::isfinite(b.window.lo) && std::isfinite(b.window.hi) && b.window.hi > b.window.lo)) {
+      throw SceneError("manifest.quantize: need finite lo < hi");
+    }
+    for (const auto& t : m.value("timings", json::array())) {
+      b.timings.push_back({t.at("stage").get<std::string>(), t.at("seconds").get<double>()});
+    }
+    b.lic = read_vdb(dir / kLicFile, dims);
+  } catch (const SceneError& e) {
+    throw SceneError(dir.string() + ": " + e.what());
+  } catch (const json::exception& e) {
+    throw SceneError(mf.string() + ": malformed manifest: " + e.what());
+  } catch (const openvdb::Exception& e) {
+    throw SceneError((dir / kLicFile).string() + ": cannot read: " + e.what());
+  }
+  b.lic8 = flow::quantize(b.lic, b.window);
+  b.histogram = flow::histogram(b.lic8);
+  return b;
+}
+
+fs::path bundle_dir(const fs::path& cache_root, const SceneDesc& s) {
+  return cache_root / (s.name + "-" + bake_hash(s));
+}
+
+Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakeProgress& progress,
+                    bool* baked) {
+  const fs::path dir = bundle_dir(cache_root, s);
+  if (fs::exists(dir / kManifest)) {
+    try {
+      Bundle b = read_bundle(dir);
+      if (b.hash == bake_hash(s)) {
+        if (baked) *baked = false;
+        return b;
+      }
+    } catch (const SceneError&) {
+      // An unreadable cache entry is rebuilt below, not fatal.
+    }
+  }
+  Bundle b = bake(s, progress);
+  write_bundle(b, dir);
+  if (baked) *baked = true;
+  return b;
+}
+
+}  // namespace vlic::scene

@@ -1,0 +1,12 @@
+vlic_module(server
+  src/image_encode.cpp
+  src/token.cpp
+  src/render_service.cpp
+  src/server.cpp)
+target_link_libraries(vlic_server
+  PUBLIC vlic::protocol vlic::scene vlic::renderer
+  PRIVATE Boost::headers PkgConfig::OIIO spdlog::spdlog Threads::Threads)
+
+add_executable(vlic-server app/main.cpp)
+target_link_libraries(vlic-server PRIVATE vlic::server vlic::scene spdlog::spdlog CLI11::CLI11
+                      vlic_warnings)

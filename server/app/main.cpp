@@ -1,0 +1,199 @@
+// vlic-server: `serve` (render server), `bake` (scene -> bundle). Thin: parse, wire, run.
+#include "vlic/scene/bundle.h"
+#include "vlic/scene/scene_desc.h"
+#include "vlic/server/render_service.h"
+#include "vlic/server/server.h"
+#include "vlic/server/token.h"
+
+#include <CLI/CLI.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+
+namespace fs = std::filesystem;
+using namespace vlic;
+
+namespace {
+
+fs::path default_cache_dir() {
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return fs::path(x) / "vlic";
+  if (const char* h = std::getenv("HOME"); h && *h) return fs::path(h) / ".cache" / "vlic";
+  return fs::path("/tmp") / ("vlic-cache-" + std::to_string(::getuid()));
+}
+
+// A progress bar on a terminal, plain progress lines otherwise.
+scene::BakeProgress progress_printer() {
+  const bool tty = ::isatty(STDERR_FILENO);
+  auto last = std::make_shared<int>(-1);
+  auto stage_seen = std::make_shared<std::string>();
+  return [tty, last, stage_seen](std::string_view stage, double f) {
+    const int pct = static_cast<int>(f * 100.0);
+    if (stage != *stage_seen) {
+      *stage_seen = stage;
+      *last = -1;
+    }
+    if (tty) {
+      const int width = 30, filled = static_cast<int>(f * width);
+      std::fprintf(stderr, "\r  %-9s [%s%s] %3d%%", std::string(stage).c_str(),
+                   std::string(filled, '#').c_str(), std::string(width - filled, '.').c_str(), pct);
+      if (f >= 1.0) std::fputc('\n', stderr);
+    } else if (pct / 10 != *last / 10 || f >= 1.0) {
+      if (pct == *last) return;
+      std::fprintf(stderr, "  bake %s: %d%%\n", std::string(stage).c_str(), pct);
+    }
+    *last = pct;
+    std::fflush(stderr);
+  };
+}
+
+void print_timings(const scene::Bundle& b) {
+  for (const auto& t : b.timings) spdlog::info("bake stage {}: {:.3f} s", t.stage, t.seconds);
+}
+
+scene::SceneDesc find_scene(const fs::path& scenes_dir, const std::string& name) {
+  if (!scene::is_valid_scene_name(name)) {
+    throw scene::SceneError("scene name \"" + name + "\" must match [A-Za-z0-9_-]{1,64}");
+  }
+  const fs::path file = scenes_dir / (name + ".json");
+  if (!fs::exists(file)) {
+    throw scene::SceneError("no scene \"" + name + "\": " + file.string() + " does not exist");
+  }
+  return scene::load_scene_file(file);
+}
+
+int cmd_bake(const std::string& scene_file, const std::string& out_dir, const std::string& cache) {
+  const scene::SceneDesc s = scene::load_scene_file(scene_file);
+  const fs::path dir = out_dir.empty() ? scene::bundle_dir(cache, s) : fs::path(out_dir);
+  if (out_dir.empty()) {
+    bool baked = false;
+    const scene::Bundle b = scene::load_or_bake(s, cache, progress_printer(), &baked);
+    if (baked) print_timings(b);
+    spdlog::info("{} bundle {}", baked ? "baked" : "cached", dir.string());
+  } else {
+    const scene::Bundle b = scene::bake(s, progress_printer());
+    scene::write_bundle(b, dir);
+    print_timings(b);
+    spdlog::info("baked bundle {}", dir.string());
+  }
+  std::cout << dir.string() << std::endl;
+  return 0;
+}
+
+struct ServeArgs {
+  std::string scene = "cavity";
+  std::string scenes = "scenes";
+  std::string listen = "127.0.0.1:8765";
+  std::string token_file;
+  std::string cache;
+  int egl_device = -1;
+  int max_sessions = 64;
+  int idle_timeout_s = 300;
+};
+
+int cmd_serve(const ServeArgs& a) {
+  const auto colon = a.listen.rfind(':');
+  if (colon == std::string::npos) throw std::runtime_error("--listen must be HOST:PORT");
+  server::ServerOptions so;
+  so.host = a.listen.substr(0, colon);
+  const int port = std::stoi(a.listen.substr(colon + 1));
+  if (port < 0 || port > 65535) throw std::runtime_error("--listen: port must be in [0, 65535]");
+  so.port = static_cast<std::uint16_t>(port);
+  so.max_sessions = static_cast<std::size_t>(a.max_sessions);
+  so.idle_timeout = std::chrono::seconds(a.idle_timeout_s);
+  if (so.host != "127.0.0.1" && so.host != "::1" && so.host != "localhost") {
+    spdlog::warn("listening on {}: reachable from other machines; anyone with the token can "
+                 "render", so.host);
+  }
+
+  const scene::SceneDesc desc = find_scene(a.scenes, a.scene);
+  bool baked = false;
+  auto bundle = std::make_shared<const scene::Bundle>(
+      scene::load_or_bake(desc, a.cache, progress_printer(), &baked));
+  if (baked) print_timings(*bundle);
+  spdlog::info("scene {}: {}x{}x{} voxels ({} bundle {})", desc.name, bundle->lic8.dims().x,
+               bundle->lic8.dims().y, bundle->lic8.dims().z, baked ? "baked" : "cached",
+               scene::bundle_dir(a.cache, desc).string());
+  so.scene_name = desc.name;
+  so.initial_camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+
+  server::RenderServiceOptions ro;
+  ro.egl.device = a.egl_device;
+  ro.max_image_size = so.limits.max_image_size;
+  server::RenderService render(bundle, ro);
+  const auto& gl = render.gl_info();
+  spdlog::info("GL: vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {})", gl.vendor,
+               gl.renderer, gl.version, gl.platform);
+
+  const fs::path token_file =
+      !a.token_file.empty() ? fs::path(a.token_file)
+      : so.port != 0        ? server::default_token_file(so.port)
+                            : server::default_token_file(0).replace_filename(
+                                  "token-pid" + std::to_string(::getpid()));
+  bool created = false;
+  so.token = server::load_or_create_token(token_file, &created);
+  // The token is never logged: only where it is.
+  spdlog::info("access token {} {}", created ? "written to" : "read from", token_file.string());
+
+  server::Server srv(so, render);
+  const std::string base = so.host + ":" + std::to_string(srv.port());
+  std::cout << "vlic-server: listening on http://" << base << " (WebSocket ws://" << base
+            << "/ws), token file " << token_file.string() << std::endl;
+  std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base
+            << "/ws --token-file " << token_file.string() << " -o frame.png" << std::endl;
+  srv.run();
+  spdlog::info("stopped after {} frames", render.frames_rendered());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  auto logger = spdlog::stderr_color_mt("vlic-server");
+  spdlog::set_default_logger(logger);
+  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+
+  CLI::App app{"vlic-server: volume LIC render server"};
+  app.require_subcommand(1);
+  std::string cache = default_cache_dir().string();
+  app.add_option("--cache", cache, "bundle cache directory")->capture_default_str();
+
+  ServeArgs sa;
+  auto* serve = app.add_subcommand("serve", "serve a scene over WebSocket");
+  serve->add_option("--scene", sa.scene, "scene name (file SCENES/NAME.json)")->capture_default_str();
+  serve->add_option("--scenes", sa.scenes, "scenes directory")->capture_default_str();
+  serve->add_option("--listen", sa.listen, "HOST:PORT to listen on (port 0: any free port)")
+      ->capture_default_str();
+  serve->add_option("--token-file", sa.token_file,
+                    "read the access token from FILE, or write a new one there");
+  serve->add_option("--egl-device", sa.egl_device, "EGL device index (-1: first that works)")
+      ->capture_default_str();
+  serve->add_option("--max-sessions", sa.max_sessions, "WebSocket sessions at once")
+      ->check(CLI::Range(1, 100000))->capture_default_str();
+  serve->add_option("--idle-timeout", sa.idle_timeout_s, "close a silent session after SECONDS")
+      ->check(CLI::Range(1, 86400))->capture_default_str();
+  // Accept --cache after the subcommand too.
+  serve->add_option("--cache", cache, "bundle cache directory");
+
+  std::string bake_scene, bake_out;
+  auto* bake = app.add_subcommand("bake", "bake a scene into a bundle (cached by its hash)");
+  bake->add_option("scene", bake_scene, "scene file (JSON)")->required();
+  bake->add_option("--out", bake_out, "write the bundle to DIR instead of the cache");
+  bake->add_option("--cache", cache, "bundle cache directory");
+
+  CLI11_PARSE(app, argc, argv);
+  sa.cache = cache;
+  try {
+    if (*serve) return cmd_serve(sa);
+    if (*bake) return cmd_bake(bake_scene, bake_out, cache);
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+    return 1;
+  }
+  return 0;
+}

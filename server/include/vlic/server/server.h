@@ -1,0 +1,48 @@
+// The network front: HTTP and WebSocket on one port (Boost.Beast). GET /healthz, and the
+// Protocol v1 WebSocket on /ws. One I/O thread; rendering happens on RenderService's thread.
+#pragma once
+
+#include "vlic/protocol/codec.h"
+#include "vlic/renderer/view_state.h"
+#include "vlic/server/render_service.h"
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+namespace vlic::server {
+
+struct ServerOptions {
+  std::string host = "127.0.0.1";
+  std::uint16_t port = 8765;         // 0 picks a free port; see Server::port()
+  std::string token;                 // the access token every hello must carry
+  protocol::Limits limits;
+  std::size_t max_sessions = 64;     // WebSocket sessions at once, >= 1
+  std::size_t max_queued_writes = 16;  // outgoing messages per session before it is closed
+  std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
+  std::string scene_name;            // reported in welcome
+  renderer::Camera initial_camera;   // every session starts here
+};
+
+class Server {
+ public:
+  /// Binds and listens; throws std::system_error when the address cannot be bound.
+  Server(const ServerOptions& opt, RenderService& render);
+  ~Server();
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+
+  [[nodiscard]] std::uint16_t port() const;
+  /// Serves until stop() or SIGINT/SIGTERM. Blocks the calling thread.
+  void run();
+  /// Stops accepting, closes every session; safe from any thread.
+  void stop();
+
+  struct Impl;  // opaque; public only so that the sessions in server.cpp can name it
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace vlic::server

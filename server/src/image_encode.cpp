@@ -1,0 +1,62 @@
+// The OpenImageIO adapter: its errors are caught here and turned into EncodeError.
+#include "vlic/server/image_encode.h"
+
+#include <OpenImageIO/filesystem.h>
+#include <OpenImageIO/imageio.h>
+
+#include <algorithm>
+#include <fstream>
+
+namespace vlic::server {
+
+namespace OIIO = OIIO_NAMESPACE;
+
+std::vector<std::uint8_t> encode_image(const renderer::Image& img, protocol::ImageFormat format,
+                                       const EncodeOptions& opt) {
+  if (img.width <= 0 || img.height <= 0 ||
+      img.rgba.size() != static_cast<std::size_t>(img.width) * img.height * 4) {
+    throw EncodeError("encode: image size does not match its pixel buffer");
+  }
+  const bool jpeg = format == protocol::ImageFormat::kJpeg;
+  const int channels = jpeg ? 3 : 4;
+  std::vector<std::uint8_t> rgb;
+  const std::uint8_t* pixels = img.rgba.data();
+  if (jpeg) {
+    rgb.resize(static_cast<std::size_t>(img.width) * img.height * 3);
+    for (std::size_t p = 0, n = rgb.size() / 3; p < n; ++p) {
+      std::copy_n(img.rgba.data() + 4 * p, 3, rgb.data() + 3 * p);
+    }
+    pixels = rgb.data();
+  }
+  std::vector<unsigned char> out;
+  OIIO::Filesystem::IOVecOutput proxy(out);
+  const char* name = jpeg ? "frame.jpg" : "frame.png";
+  auto writer = OIIO::ImageOutput::create(name, &proxy);
+  if (!writer) throw EncodeError(std::string("encode: no writer for ") + name + ": " + OIIO::geterror());
+  OIIO::ImageSpec spec(img.width, img.height, channels, OIIO::TypeDesc::UINT8);
+  if (jpeg) {
+    spec.attribute("CompressionQuality", std::clamp(opt.jpeg_quality, 1, 100));
+  } else {
+    spec.attribute("png:compressionLevel", std::clamp(opt.png_compression, 0, 9));
+  }
+  if (!writer->open(name, spec) ||
+      !writer->write_image(OIIO::TypeDesc::UINT8, pixels) || !writer->close()) {
+    throw EncodeError(std::string("encode: ") + writer->geterror());
+  }
+  return {out.begin(), out.end()};
+}
+
+void write_image_file(const renderer::Image& img, const std::string& path, const EncodeOptions& opt) {
+  std::string ext = path.substr(path.find_last_of('.') + 1);
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  protocol::ImageFormat f;
+  if (ext == "png") f = protocol::ImageFormat::kPng;
+  else if (ext == "jpg" || ext == "jpeg") f = protocol::ImageFormat::kJpeg;
+  else throw EncodeError(path + ": unknown image extension (use .png, .jpg or .jpeg)");
+  const auto bytes = encode_image(img, f, opt);
+  std::ofstream out(path, std::ios::binary);
+  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  if (!out) throw EncodeError(path + ": cannot write");
+}
+
+}  // namespace vlic::server

@@ -1,0 +1,131 @@
+#include "vlic/server/render_service.h"
+
+#include "vlic/renderer/renderer.h"
+#include "vlic/server/image_encode.h"
+
+#include <chrono>
+#include <future>
+
+namespace vlic::server {
+
+namespace {
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+RenderService::RenderService(std::shared_ptr<const scene::Bundle> bundle,
+                             const RenderServiceOptions& opt)
+    : bundle_(std::move(bundle)), opt_(opt) {
+  std::promise<void> started;
+  auto ready = started.get_future();
+  thread_ = std::thread([this, &started] { run(&started); });
+  try {
+    ready.get();  // rethrows a failure to create the context
+  } catch (...) {
+    thread_.join();
+    throw;
+  }
+}
+
+RenderService::~RenderService() {
+  {
+    std::lock_guard lock(mutex_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void RenderService::submit(SessionId session, RenderJob job) {
+  std::optional<RenderJob> old;
+  bool stopping = false;
+  {
+    std::lock_guard lock(mutex_);
+    stopping = stop_;
+    if (stopping) {
+      old = std::move(job);
+    } else {
+      old = queue_.push(session, std::move(job));
+    }
+  }
+  cv_.notify_one();
+  if (old && old->done) {
+    old->done(stopping ? RenderFailure{protocol::code::kBusy, "server is shutting down"}
+                       : RenderFailure{protocol::code::kSuperseded,
+                                       "a newer render request of this session replaced it"});
+  }
+}
+
+void RenderService::drop(SessionId session) {
+  std::lock_guard lock(mutex_);
+  queue_.drop(session);
+}
+
+std::uint64_t RenderService::frames_rendered() const {
+  std::lock_guard lock(mutex_);
+  return frames_;
+}
+
+void RenderService::run(std::promise<void>* started) {
+  std::unique_ptr<renderer::EglContext> ctx;
+  std::unique_ptr<renderer::SliceRenderer> r;
+  renderer::GpuVolume volume{};
+  try {
+    ctx = std::make_unique<renderer::EglContext>(opt_.egl);
+    r = std::make_unique<renderer::SliceRenderer>(*ctx,
+                                                  renderer::RendererOptions{opt_.max_image_size});
+    volume = r->upload(bundle_->lic8, bundle_->placement);
+    gl_info_ = ctx->info();
+    started->set_value();
+  } catch (...) {
+    started->set_exception(std::current_exception());
+    return;
+  }
+
+  for (;;) {
+    std::pair<SessionId, RenderJob> item;
+    {
+      std::unique_lock lock(mutex_);
+      cv_.wait(lock, [&] { return stop_ || !queue_.empty(); });
+      if (stop_) break;
+      item = std::move(*queue_.pop());
+    }
+    RenderJob& job = item.second;
+    RenderResult result;
+    try {
+      const auto t0 = std::chrono::steady_clock::now();
+      const renderer::Image img = r->render(volume, job.view);
+      const double render_ms = ms_since(t0);
+      // TODO(perf): encode on a worker pool so the GPU thread only renders.
+      const auto t1 = std::chrono::steady_clock::now();
+      EncodedFrame f;
+      f.bytes = encode_image(img, job.format, EncodeOptions{job.quality});
+      f.encode_ms = ms_since(t1);
+      f.render_ms = render_ms;
+      f.format = job.format;
+      f.width = img.width;
+      f.height = img.height;
+      result = std::move(f);
+      std::lock_guard lock(mutex_);
+      ++frames_;
+    } catch (const std::exception& e) {
+      result = RenderFailure{protocol::code::kRenderFailed, e.what()};
+    }
+    if (job.done) job.done(std::move(result));
+  }
+
+  // Answer what is left, then release GL objects while the context is current.
+  std::unique_lock lock(mutex_);
+  while (auto left = queue_.pop()) {
+    lock.unlock();
+    if (left->second.done) left->second.done(RenderFailure{protocol::code::kBusy, "server is shutting down"});
+    lock.lock();
+  }
+  lock.unlock();
+  volume = {};
+  r.reset();
+  ctx.reset();
+}
+
+}  // namespace vlic::server

@@ -1,0 +1,416 @@
+#include "vlic/server/server.h"
+
+#include "vlic/renderer/renderer.h"
+#include "vlic/server/token.h"
+
+#include <boost/asio/dispatch.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/asio/signal_set.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <spdlog/spdlog.h>
+
+#include <deque>
+#include <unordered_map>
+
+namespace vlic::server {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+
+namespace {
+class WsSession;
+constexpr const char* kServerName = "vlic-server 0.1";
+// Messages above the protocol's limit are still read (up to this factor more) so that
+// they can be answered with a precise too_large error; beyond it Beast closes the
+// connection with close code 1009 (message too big).
+constexpr std::size_t kHardReadFactor = 16;
+}  // namespace
+
+struct Server::Impl {
+  ServerOptions opt;
+  RenderService& render;
+  // Declared before the I/O objects so that it outlives them: destroying the io_context
+  // destroys pending handlers, whose sessions unregister themselves from this map.
+  std::unordered_map<SessionId, std::weak_ptr<WsSession>> sessions;  // I/O thread only
+  net::io_context ioc{1};
+  tcp::acceptor acceptor{ioc};
+  net::signal_set signals{ioc, SIGINT, SIGTERM};
+  net::steady_timer stop_timer{ioc};
+  SessionId next_session = 1;
+  bool stopping = false;
+
+  Impl(const ServerOptions& o, RenderService& r) : opt(o), render(r) {}
+  void do_accept();
+  void shutdown();
+};
+
+namespace {
+
+class WsSession : public std::enable_shared_from_this<WsSession> {
+ public:
+  WsSession(tcp::socket&& socket, Server::Impl& srv, SessionId id)
+      : ws_(std::move(socket)), srv_(srv), id_(id) {
+    view_.camera = srv.opt.initial_camera;
+  }
+
+  ~WsSession() {
+    srv_.render.drop(id_);
+    srv_.sessions.erase(id_);
+    spdlog::info("session {} closed", id_);
+  }
+
+  void run(http::request<http::string_body> req) {
+    auto t = websocket::stream_base::timeout::suggested(beast::role_type::server);
+    t.idle_timeout = srv_.opt.idle_timeout;
+    ws_.set_option(t);
+    ws_.read_message_max(srv_.opt.limits.max_message_bytes * kHardReadFactor);
+    ws_.set_option(websocket::stream_base::decorator(
+        [](websocket::response_type& res) { res.set(http::field::server, kServerName); }));
+    ws_.async_accept(req, beast::bind_front_handler(&WsSession::on_accept, shared_from_this()));
+  }
+
+  void close(websocket::close_code why) {
+    if (closed_) return;
+    closing_ = true;
+    if (!writing_) do_close(why);
+  }
+
+ private:
+  void on_accept(beast::error_code ec) {
+    if (ec) return;
+    spdlog::info("session {} opened from {}", id_, remote());
+    do_read();
+  }
+
+  std::string remote() {
+    beast::error_code ec;
+    const auto ep = beast::get_lowest_layer(ws_).socket().remote_endpoint(ec);
+    return ec ? "?" : ep.address().to_string() + ":" + std::to_string(ep.port());
+  }
+
+  void do_read() {
+    ws_.async_read(buffer_, beast::bind_front_handler(&WsSession::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t) {
+    if (ec) {
+      if (ec != websocket::error::closed && ec != net::error::operation_aborted) {
+        spdlog::info("session {}: read ended: {}", id_, ec.message());
+      }
+      return;  // the session ends when the last handler releases it
+    }
+    if (!ws_.got_text()) {
+      buffer_.consume(buffer_.size());
+      reply_error(std::nullopt, protocol::code::kBadMessage,
+                  "message: binary messages are not accepted; send JSON text");
+      if (!authed_) close(websocket::close_code::policy_error);
+    } else {
+      const std::string text = beast::buffers_to_string(buffer_.data());
+      buffer_.consume(buffer_.size());
+      handle(text);
+    }
+    if (!closing_) do_read();
+  }
+
+  void handle(const std::string& text) {
+    auto decoded = protocol::decode_request(text, srv_.opt.limits);
+    if (auto* err = std::get_if<protocol::DecodeError>(&decoded)) {
+      reply_error(err->id, err->code, err->message);
+      if (!authed_) close(websocket::close_code::policy_error);
+      return;
+    }
+    const auto& req = std::get<protocol::Request>(decoded);
+    if (!authed_) {
+      const auto* hello = std::get_if<protocol::Hello>(&req.body);
+      if (!hello) {
+        reply_error(req.id, protocol::code::kNotAuthenticated,
+                    "the first message must be hello with the access token");
+        close(websocket::close_code::policy_error);
+        return;
+      }
+      if (!constant_time_equal(hello->token, srv_.opt.token)) {
+        spdlog::warn("session {} from {}: wrong access token", id_, remote());
+        reply_error(req.id, protocol::code::kBadToken, "hello.token: wrong access token");
+        close(websocket::close_code::policy_error);
+        return;
+      }
+      authed_ = true;
+      spdlog::info("session {}: hello from client \"{}\"", id_, hello->client);
+      send_reply({req.id, protocol::Welcome{protocol::kProtocolVersion, kServerName,
+                                            srv_.opt.scene_name}});
+      return;
+    }
+    std::visit([&](const auto& body) { on_command(req.id, body); }, req.body);
+  }
+
+  void on_command(std::int64_t id, const protocol::Hello&) {
+    reply_error(id, protocol::code::kBadMessage, "hello: this session is already authenticated");
+  }
+
+  void on_command(std::int64_t id, const protocol::CameraCmd& c) {
+    renderer::ViewState next = view_;
+    next.camera = {{c.eye[0], c.eye[1], c.eye[2]},
+                   {c.target[0], c.target[1], c.target[2]},
+                   {c.up[0], c.up[1], c.up[2]},
+                   c.fov_deg};
+    try {
+      renderer::check_view(next, {srv_.opt.limits.max_image_size});
+    } catch (const renderer::RendererError& e) {
+      reply_error(id, protocol::code::kBadMessage, e.what());
+      return;
+    }
+    view_ = next;
+    send_reply({id, protocol::Ok{}});
+  }
+
+  void on_command(std::int64_t id, const protocol::RenderCmd& c) {
+    RenderJob job;
+    job.view = view_;
+    job.view.width = c.width;
+    job.view.height = c.height;
+    job.format = c.format;
+    job.quality = c.quality;
+    try {
+      renderer::check_view(job.view, {srv_.opt.limits.max_image_size});
+    } catch (const renderer::RendererError& e) {
+      reply_error(id, protocol::code::kBadMessage, e.what());
+      return;
+    }
+    auto weak = weak_from_this();
+    auto ex = ws_.get_executor();
+    job.done = [weak, ex, id](RenderResult r) {
+      net::post(ex, [weak, id, r = std::move(r)]() mutable {
+        if (auto self = weak.lock()) self->on_rendered(id, std::move(r));
+      });
+    };
+    srv_.render.submit(id_, std::move(job));
+  }
+
+  void on_rendered(std::int64_t id, RenderResult r) {
+    if (auto* fail = std::get_if<RenderFailure>(&r)) {
+      reply_error(id, fail->code, fail->message);
+      return;
+    }
+    auto& f = std::get<EncodedFrame>(r);
+    protocol::FrameHeader h;
+    h.id = id;
+    h.seq = ++seq_;
+    h.format = f.format;
+    h.width = f.width;
+    h.height = f.height;
+    h.render_ms = f.render_ms;
+    h.encode_ms = f.encode_ms;
+    enqueue(Out{true, std::make_shared<std::vector<std::uint8_t>>(protocol::encode_frame(h, f.bytes))});
+  }
+
+  void reply_error(std::optional<std::int64_t> id, const std::string& code, const std::string& msg) {
+    send_reply({id, protocol::ErrorReply{code, msg}});
+  }
+
+  void send_reply(const protocol::Reply& r) {
+    const std::string s = protocol::encode_reply(r);
+    enqueue(Out{false, std::make_shared<std::vector<std::uint8_t>>(s.begin(), s.end())});
+  }
+
+  struct Out {
+    bool binary = false;
+    std::shared_ptr<std::vector<std::uint8_t>> bytes;
+  };
+
+  void enqueue(Out o) {
+    if (closed_) return;
+    if (out_.size() >= srv_.opt.max_queued_writes) {
+      // A client that stops reading must not grow the server's memory.
+      spdlog::warn("session {}: {} messages queued unread; closing", id_, out_.size());
+      out_.clear();
+      closing_ = true;
+      beast::get_lowest_layer(ws_).cancel();
+      return;
+    }
+    out_.push_back(std::move(o));
+    if (!writing_) do_write();
+  }
+
+  void do_write() {
+    writing_ = true;
+    ws_.binary(out_.front().binary);
+    ws_.async_write(net::buffer(*out_.front().bytes),
+                    beast::bind_front_handler(&WsSession::on_write, shared_from_this()));
+  }
+
+  void on_write(beast::error_code ec, std::size_t) {
+    writing_ = false;
+    if (ec) {
+      closed_ = true;
+      out_.clear();
+      return;
+    }
+    out_.pop_front();
+    if (!out_.empty()) {
+      do_write();
+    } else if (closing_) {
+      do_close(websocket::close_code::policy_error);
+    }
+  }
+
+  void do_close(websocket::close_code why) {
+    if (closed_) return;
+    closed_ = true;
+    ws_.async_close(why, [self = shared_from_this()](beast::error_code) {});
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  beast::flat_buffer buffer_;
+  Server::Impl& srv_;
+  SessionId id_;
+  bool authed_ = false;
+  bool closing_ = false;  // no more reads; close once the queue is written
+  bool closed_ = false;   // close sent or connection failed
+  bool writing_ = false;
+  std::uint64_t seq_ = 0;
+  renderer::ViewState view_;
+  std::deque<Out> out_;
+};
+
+class HttpSession : public std::enable_shared_from_this<HttpSession> {
+ public:
+  HttpSession(tcp::socket&& socket, Server::Impl& srv) : stream_(std::move(socket)), srv_(srv) {}
+
+  void run() {
+    net::dispatch(stream_.get_executor(),
+                  beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
+  }
+
+ private:
+  void do_read() {
+    parser_.emplace();
+    parser_->header_limit(8 * 1024);
+    parser_->body_limit(8 * 1024);
+    stream_.expires_after(std::chrono::seconds(30));
+    http::async_read(stream_, buffer_, *parser_,
+                     beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t) {
+    if (ec == http::error::end_of_stream) {
+      stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+      return;
+    }
+    if (ec) return;
+    auto& req = parser_->get();
+    if (websocket::is_upgrade(req)) {
+      if (req.target() != "/ws") return respond(http::status::not_found, "WebSocket lives at /ws\n");
+      if (srv_.stopping) return respond(http::status::service_unavailable, "shutting down\n");
+      if (srv_.sessions.size() >= srv_.opt.max_sessions) {
+        spdlog::warn("refusing a session: {} sessions open (limit)", srv_.sessions.size());
+        return respond(http::status::service_unavailable, "too many sessions\n");
+      }
+      stream_.expires_never();
+      const SessionId id = srv_.next_session++;
+      auto s = std::make_shared<WsSession>(stream_.release_socket(), srv_, id);
+      srv_.sessions[id] = s;
+      s->run(parser_->release());
+      return;
+    }
+    if (req.method() != http::verb::get && req.method() != http::verb::head) {
+      return respond(http::status::method_not_allowed, "only GET\n");
+    }
+    if (req.target() == "/healthz") return respond(http::status::ok, "ok\n");
+    if (req.target() == "/") {
+      return respond(http::status::ok,
+                     "vlic server: Protocol v1 over WebSocket at /ws; GET /healthz\n");
+    }
+    respond(http::status::not_found, "not found\n");
+  }
+
+  void respond(http::status status, std::string body) {
+    auto res = std::make_shared<http::response<http::string_body>>(status, parser_->get().version());
+    res->set(http::field::server, kServerName);
+    res->set(http::field::content_type, "text/plain; charset=utf-8");
+    res->keep_alive(parser_->get().keep_alive() && status != http::status::service_unavailable);
+    res->body() = std::move(body);
+    res->prepare_payload();
+    http::async_write(stream_, *res,
+                      [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+                        if (ec) return;
+                        if (!res->keep_alive()) {
+                          self->stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+                          return;
+                        }
+                        self->do_read();
+                      });
+  }
+
+  beast::tcp_stream stream_;
+  beast::flat_buffer buffer_;
+  std::optional<http::request_parser<http::string_body>> parser_;
+  Server::Impl& srv_;
+};
+
+}  // namespace
+
+void Server::Impl::do_accept() {
+  acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
+    if (ec) {
+      if (ec != net::error::operation_aborted) spdlog::warn("accept: {}", ec.message());
+      if (!acceptor.is_open()) return;
+    } else {
+      std::make_shared<HttpSession>(std::move(socket), *this)->run();
+    }
+    do_accept();
+  });
+}
+
+void Server::Impl::shutdown() {
+  if (stopping) return;
+  stopping = true;
+  spdlog::info("shutting down: closing {} sessions", sessions.size());
+  beast::error_code ec;
+  acceptor.close(ec);
+  signals.cancel(ec);
+  for (auto& [id, weak] : sessions) {
+    if (auto s = weak.lock()) s->close(websocket::close_code::going_away);
+  }
+  // Give the close handshakes a moment, then stop whatever is left.
+  stop_timer.expires_after(std::chrono::milliseconds(500));
+  stop_timer.async_wait([this](beast::error_code) { ioc.stop(); });
+}
+
+Server::Server(const ServerOptions& opt, RenderService& render)
+    : impl_(std::make_unique<Impl>(opt, render)) {
+  const auto addr = net::ip::make_address(opt.host);
+  const tcp::endpoint ep(addr, opt.port);
+  impl_->acceptor.open(ep.protocol());
+  impl_->acceptor.set_option(net::socket_base::reuse_address(true));
+  impl_->acceptor.bind(ep);
+  impl_->acceptor.listen(net::socket_base::max_listen_connections);
+}
+
+Server::~Server() = default;
+
+std::uint16_t Server::port() const { return impl_->acceptor.local_endpoint().port(); }
+
+void Server::run() {
+  impl_->signals.async_wait([this](beast::error_code ec, int sig) {
+    if (!ec) {
+      spdlog::info("signal {} received", sig);
+      impl_->shutdown();
+    }
+  });
+  impl_->do_accept();
+  impl_->ioc.run();
+}
+
+void Server::stop() {
+  net::post(impl_->ioc, [this] { impl_->shutdown(); });
+}
+
+}  // namespace vlic::server

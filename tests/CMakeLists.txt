@@ -1,0 +1,30 @@
+find_package(GTest CONFIG REQUIRED)
+include(GoogleTest)
+
+# vlic_test(NAME LABEL SOURCES... LIBS ...)
+function(vlic_test name label)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest vlic_warnings vlic_sanitize)
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77)
+endfunction()
+
+vlic_test(unit_flow unit SOURCES unit/flow_test.cpp unit/main.cpp LIBS vlic::flow)
+vlic_test(unit_scene unit SOURCES unit/scene_test.cpp unit/main.cpp
+          LIBS vlic::scene nlohmann_json::nlohmann_json)
+vlic_test(unit_protocol unit SOURCES unit/protocol_test.cpp unit/main.cpp LIBS vlic::protocol)
+vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/main.cpp LIBS vlic::renderer)
+vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/main.cpp
+          LIBS vlic::server PkgConfig::OIIO)
+
+vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/main.cpp
+          LIBS vlic::renderer vlic::scene)
+
+vlic_test(integration_server integration SOURCES integration/server_cli_test.cpp unit/main.cpp
+          LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads)
+target_compile_definitions(integration_server PRIVATE
+  VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"
+  VLIC_CLI_BIN="$<TARGET_FILE:vlic>")
+add_dependencies(integration_server vlic-server vlic)
+set_tests_properties(integration_server PROPERTIES TIMEOUT 300)

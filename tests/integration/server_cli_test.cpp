@@ -1,0 +1,268 @@
+// The real server and the real CLI over loopback.
+#include "vlic/protocol/codec.h"
+
+#include <OpenImageIO/imageio.h>
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <gtest/gtest.h>
+
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+extern char** environ;
+
+namespace fs = std::filesystem;
+namespace beast = boost::beast;
+namespace websocket = beast::websocket;
+namespace http = beast::http;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+using namespace vlic;
+
+namespace {
+
+int run_process(const std::vector<std::string>& args, std::string* output = nullptr) {
+  int pipefd[2];
+  if (::pipe(pipefd) != 0) return -1;
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_adddup2(&fa, pipefd[1], STDERR_FILENO);
+  posix_spawn_file_actions_addclose(&fa, pipefd[0]);
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  ::close(pipefd[1]);
+  std::string out;
+  char buf[4096];
+  ssize_t n;
+  while ((n = ::read(pipefd[0], buf, sizeof buf)) > 0) out.append(buf, n);
+  ::close(pipefd[0]);
+  if (rc != 0) return -1;
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  if (output) *output = out;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+class ServerFixture : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = fs::temp_directory_path() / ("vlic-integration-" + std::to_string(::getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_ / "scenes");
+    std::ofstream(dir_ / "scenes" / "tiny.json")
+        << R"({"name":"tiny","resolution":[48,48,48],"lic":{"length_voxels":5,"step_voxels":0.5}})";
+    token_file_ = (dir_ / "token").string();
+
+    int out[2];
+    ASSERT_EQ(::pipe(out), 0);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_adddup2(&fa, out[1], STDOUT_FILENO);
+    posix_spawn_file_actions_addclose(&fa, out[0]);
+    const std::vector<std::string> args = {VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(),
+                                           "serve", "--scene", "tiny", "--scenes",
+                                           (dir_ / "scenes").string(), "--listen", "127.0.0.1:0",
+                                           "--token-file", token_file_};
+    std::vector<char*> argv;
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    ASSERT_EQ(posix_spawn(&server_pid_, argv[0], &fa, nullptr, argv.data(), environ), 0);
+    posix_spawn_file_actions_destroy(&fa);
+    ::close(out[1]);
+    // Wait for "listening on http://127.0.0.1:PORT" (the bake of 48^3 takes a second).
+    FILE* f = ::fdopen(out[0], "r");
+    char line[1024];
+    while (std::fgets(line, sizeof line, f)) {
+      const std::string s(line);
+      const auto at = s.find("listening on http://127.0.0.1:");
+      if (at != std::string::npos) {
+        port_ = std::stoi(s.substr(at + 30));
+        break;
+      }
+    }
+    server_stdout_ = f;  // kept open so the server never writes into a closed pipe
+    ASSERT_GT(port_, 0) << "server did not report its port";
+    std::ifstream(token_file_) >> token_;
+    ASSERT_EQ(token_.size(), 32u);
+  }
+
+  static void TearDownTestSuite() {
+    if (server_pid_ > 0) {
+      ::kill(server_pid_, SIGTERM);
+      int status = 0;
+      ::waitpid(server_pid_, &status, 0);
+      EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "server did not stop cleanly";
+    }
+    if (server_stdout_) std::fclose(server_stdout_);
+    fs::remove_all(dir_);
+  }
+
+  static std::string url() { return "ws://127.0.0.1:" + std::to_string(port_) + "/ws"; }
+
+  static inline fs::path dir_;
+  static inline std::string token_file_;
+  static inline std::string token_;
+  static inline pid_t server_pid_ = 0;
+  static inline int port_ = 0;
+  static inline FILE* server_stdout_ = nullptr;
+};
+
+// A raw WebSocket client for sending what the CLI never would.
+struct RawClient {
+  net::io_context ioc;
+  websocket::stream<tcp::socket> ws{ioc};
+  beast::flat_buffer buf;
+
+  explicit RawClient(int port) {
+    tcp::resolver r(ioc);
+    net::connect(ws.next_layer(), r.resolve("127.0.0.1", std::to_string(port)));
+    ws.handshake("127.0.0.1", "/ws");
+  }
+  void send(const std::string& s) {
+    ws.text(true);
+    ws.write(net::buffer(s));
+  }
+  // Next message: text (returned) or binary (returns "<binary N>").
+  std::string read() {
+    buf.consume(buf.size());
+    ws.read(buf);
+    if (ws.got_binary()) return "<binary " + std::to_string(buf.size()) + ">";
+    return beast::buffers_to_string(buf.data());
+  }
+  protocol::ErrorReply read_error() {
+    const std::string s = read();
+    auto d = protocol::decode_reply(s);
+    EXPECT_TRUE(std::holds_alternative<protocol::Reply>(d)) << s;
+    if (!std::holds_alternative<protocol::Reply>(d)) return {};
+    auto& rep = std::get<protocol::Reply>(d);
+    EXPECT_TRUE(std::holds_alternative<protocol::ErrorReply>(rep.body)) << s;
+    if (!std::holds_alternative<protocol::ErrorReply>(rep.body)) return {};
+    return std::get<protocol::ErrorReply>(rep.body);
+  }
+};
+
+}  // namespace
+
+TEST_F(ServerFixture, CliFetchesAPngOfTheVolume) {
+  const std::string out = (dir_ / "frame.png").string();
+  std::string log;
+  const int rc = run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_,
+                              "--eye", "2.2,1.6,2.6", "--target", "0.5,0.5,0.5", "--up", "0,1,0",
+                              "--size", "640x400", "--format", "png", "-o", out},
+                             &log);
+  ASSERT_EQ(rc, 0) << log;
+  auto in = OIIO::ImageInput::open(out);
+  ASSERT_TRUE(in) << OIIO::geterror();
+  EXPECT_EQ(in->spec().width, 640);
+  EXPECT_EQ(in->spec().height, 400);
+  std::vector<std::uint8_t> px(640 * 400 * 4);
+  ASSERT_TRUE(in->read_image(0, 0, 0, 4, OIIO::TypeDesc::UINT8, px.data()));
+  // Not uniform: the volume covers a good part of the frame and differs from the corner.
+  long differ = 0;
+  for (std::size_t i = 0; i < px.size(); i += 4) differ += px[i] != px[0];
+  EXPECT_GT(differ, 640 * 400 / 10);
+
+  // JPEG too.
+  const std::string jpg = (dir_ / "frame.jpg").string();
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_,
+                         "--size", "320x200", "--format", "jpeg", "-o", jpg}, &log), 0) << log;
+  auto j = OIIO::ImageInput::open(jpg);
+  ASSERT_TRUE(j);
+  EXPECT_EQ(j->spec().width, 320);
+}
+
+TEST_F(ServerFixture, WrongTokenGetsErrorAndNoFrame) {
+  const fs::path bad = dir_ / "bad-token";
+  std::ofstream(bad) << "0123456789abcdef0123456789abcdef\n";
+  const fs::path out = dir_ / "never.png";
+  std::string log;
+  const int rc = run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", bad.string(),
+                              "-o", out.string()},
+                             &log);
+  EXPECT_EQ(rc, 4) << log;  // 4: the server refused
+  EXPECT_NE(log.find("bad_token"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(out));
+
+  RawClient c(port_);
+  c.send(R"({"v":1,"id":1,"type":"hello","token":"nope"})");
+  const auto e = c.read_error();
+  EXPECT_EQ(e.code, "bad_token");
+  // The server closes the session after the refusal.
+  beast::error_code ec;
+  c.buf.consume(c.buf.size());
+  c.ws.read(c.buf, ec);
+  EXPECT_TRUE(ec) << "session stayed open after a wrong token";
+}
+
+TEST_F(ServerFixture, MessagesBeforeHelloAreRefused) {
+  RawClient c(port_);
+  c.send(R"({"v":1,"id":1,"type":"render"})");
+  EXPECT_EQ(c.read_error().code, "not_authenticated");
+}
+
+TEST_F(ServerFixture, BadMessagesGetPreciseErrorsAndTheSessionGoesOn) {
+  RawClient c(port_);
+  c.send(R"({"v":1,"id":1,"type":"hello","token":")" + token_ + R"(","client":"test"})");
+  EXPECT_NE(c.read().find("\"welcome\""), std::string::npos);
+
+  c.send("{this is not json");
+  EXPECT_EQ(c.read_error().code, "bad_json");
+  c.send(R"({"v":1,"id":2,"type":"warp"})");
+  EXPECT_EQ(c.read_error().code, "unknown_type");
+  c.send(R"({"v":1,"id":3,"type":"render","width":100000,"height":10})");
+  auto e = c.read_error();
+  EXPECT_EQ(e.code, "bad_message");
+  EXPECT_NE(e.message.find("render.width"), std::string::npos) << e.message;
+  c.send(R"({"v":1,"id":4,"type":"camera","eye":[0.5,0.5,0.5],"target":[0.5,0.5,0.5]})");
+  e = c.read_error();
+  EXPECT_NE(e.message.find("coincide"), std::string::npos) << e.message;
+  c.send(std::string(70 * 1024, ' '));  // over the 64 KiB message limit
+  EXPECT_EQ(c.read_error().code, "too_large");
+
+  // Still serving this session ...
+  c.send(R"({"v":1,"id":5,"type":"render","width":64,"height":40})");
+  const std::string frame = c.read();
+  ASSERT_EQ(frame.rfind("<binary ", 0), 0u) << frame;
+  auto d = protocol::decode_frame(std::span<const std::uint8_t>(
+      static_cast<const std::uint8_t*>(c.buf.data().data()), c.buf.size()));
+  ASSERT_TRUE(std::holds_alternative<protocol::Frame>(d));
+  EXPECT_EQ(std::get<protocol::Frame>(d).header.id, 5);
+  EXPECT_EQ(std::get<protocol::Frame>(d).header.width, 64);
+
+  // ... and everyone else.
+  std::string log;
+  EXPECT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_,
+                         "--size", "32x32", "-o", (dir_ / "other.png").string()}, &log), 0)
+      << log;
+}
+
+TEST_F(ServerFixture, HealthzAnswers) {
+  net::io_context ioc;
+  tcp::socket s(ioc);
+  tcp::resolver r(ioc);
+  net::connect(s, r.resolve("127.0.0.1", std::to_string(port_)));
+  http::request<http::empty_body> req{http::verb::get, "/healthz", 11};
+  req.set(http::field::host, "127.0.0.1");
+  http::write(s, req);
+  beast::flat_buffer b;
+  http::response<http::string_body> res;
+  http::read(s, b, res);
+  EXPECT_EQ(res.result(), http::status::ok);
+  EXPECT_EQ(res.body(), "ok\n");
+}

@@ -1,0 +1,214 @@
+#include "vlic/flow/field.h"
+#include "vlic/flow/lic.h"
+#include "vlic/flow/noise.h"
+#include "vlic/flow/quantize.h"
+#include "vlic/flow/streamline.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+using namespace vlic::flow;
+
+namespace {
+
+VectorVolume constant_field(Dims d, glm::vec3 v) { return VectorVolume(d, v); }
+
+double mean_abs_neighbour_diff(const ScalarVolume& v, int axis, int margin) {
+  const Dims d = v.dims();
+  double sum = 0;
+  long n = 0;
+  for (int k = margin; k < d.z - margin; ++k)
+    for (int j = margin; j < d.y - margin; ++j)
+      for (int i = margin; i < d.x - margin; ++i) {
+        const int i2 = i + (axis == 0), j2 = j + (axis == 1), k2 = k + (axis == 2);
+        if (i2 >= d.x - margin || j2 >= d.y - margin || k2 >= d.z - margin) continue;
+        sum += std::abs(v.at(i, j, k) - v.at(i2, j2, k2));
+        ++n;
+      }
+  return sum / n;
+}
+
+}  // namespace
+
+TEST(Noise, ReproducibleFromSeed) {
+  const Dims d{17, 9, 5};
+  const ScalarVolume a = white_noise(d, 42), b = white_noise(d, 42), c = white_noise(d, 43);
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, c);
+  // Values are uniform in [0, 1): mean 1/2 and variance 1/12 within sampling error
+  // (765 samples: standard error of the mean 0.0104, so 0.04 is about 4 sigma).
+  double sum = 0, sum2 = 0;
+  for (float v : a.values()) {
+    ASSERT_GE(v, 0.0f);
+    ASSERT_LT(v, 1.0f);
+    sum += v;
+    sum2 += v * v;
+  }
+  const double mean = sum / a.size();
+  EXPECT_NEAR(mean, 0.5, 0.04);
+  EXPECT_NEAR(sum2 / a.size() - mean * mean, 1.0 / 12.0, 0.015);
+  // Neighbouring voxels are uncorrelated (lag-1 correlation about 0, sigma ~ 0.036).
+  double cov = 0;
+  for (std::size_t i = 0; i + 1 < a.size(); ++i) cov += (a.values()[i] - mean) * (a.values()[i + 1] - mean);
+  EXPECT_LT(std::abs(cov / (a.size() - 1) / (1.0 / 12.0)), 0.15);
+}
+
+TEST(Lic, ConstantFieldIsExactMovingAverageAlongTheFlow) {
+  // With the flow along +x and a step of one voxel the streamline samples land on voxel
+  // centres, so the box-kernel LIC is exactly the moving average of the noise along x.
+  const Dims d{40, 6, 5};
+  const VectorVolume f = constant_field(d, {2.0f, 0.0f, 0.0f});
+  const ScalarVolume noise = white_noise(d, 7);
+  LicOptions opt;
+  opt.length_voxels = 4.0f;
+  opt.step_voxels = 1.0f;
+  const ScalarVolume lic = lic_direct(f, noise, opt);
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 4; i < d.x - 4; ++i) {
+        double s = 0;
+        for (int t = -4; t <= 4; ++t) s += noise.at(i + t, j, k);
+        ASSERT_NEAR(lic.at(i, j, k), s / 9.0, 1e-5) << i << "," << j << "," << k;
+      }
+  // Near the boundary the kernel is truncated and normalised by the points reached.
+  double s = 0;
+  for (int t = 0; t <= 4; ++t) s += noise.at(t, 2, 2);
+  EXPECT_NEAR(lic.at(0, 2, 2), s / 5.0, 1e-5);
+}
+
+TEST(Lic, ConstantFieldVariesAcrossTheFlowNotAlongIt) {
+  const Dims d{32, 32, 32};
+  const VectorVolume f = constant_field(d, {0.0f, 0.0f, 1.0f});
+  const ScalarVolume lic = lic_direct(f, white_noise(d, 3), LicOptions{8.0f, 0.5f});
+  const double along = mean_abs_neighbour_diff(lic, 2, 9);
+  const double across_x = mean_abs_neighbour_diff(lic, 0, 9);
+  const double across_y = mean_abs_neighbour_diff(lic, 1, 9);
+  // Along the flow neighbours share 31 of 33 samples: differences ~1/33 of the noise
+  // range; across, they share none: ~ sqrt(2) sigma / sqrt(33)-ish. Expect a factor > 4.
+  EXPECT_LT(along * 4.0, across_x);
+  EXPECT_LT(along * 4.0, across_y);
+  EXPECT_GT(across_x, 0.02);
+}
+
+TEST(Lic, ScaleInvariantFrom1eMinus30To1e30) {
+  const Dims d{16, 16, 16};
+  VectorVolume f(d);
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) f.at(i, j, k) = {-(j - 7.5f), i - 7.5f, 0.3f};
+  const ScalarVolume noise = white_noise(d, 5);
+  const LicOptions opt{5.0f, 0.5f};
+  const ScalarVolume ref = lic_direct(f, noise, opt);
+  for (const float scale : {1e-30f, 1e30f}) {
+    VectorVolume g = f;
+    for (auto& v : g.values()) v *= scale;
+    const ScalarVolume lic = lic_direct(g, noise, opt);
+    for (std::size_t n = 0; n < ref.size(); ++n) {
+      ASSERT_NEAR(lic.values()[n], ref.values()[n], 1e-5) << "scale " << scale << " voxel " << n;
+    }
+  }
+}
+
+TEST(Streamline, StatusesOfKnownCases) {
+  const Dims d{10, 10, 10};
+  const VectorVolume fx = constant_field(d, {1, 0, 0});
+  const DirectionField dx(fx, 1.0f);
+  // A straight line: exact positions, then the boundary.
+  Streamline s = trace_streamline(dx, {2, 5, 5}, +1, {0.5f, 3.0f, 1000});
+  EXPECT_EQ(s.status, StreamlineStatus::kOk);
+  ASSERT_EQ(s.points.size(), 7u);
+  EXPECT_NEAR(s.points.back().x, 5.0f, 1e-6);
+  s = trace_streamline(dx, {7, 5, 5}, +1, {0.5f, 10.0f, 1000});
+  EXPECT_EQ(s.status, StreamlineStatus::kLeftDomain);
+  EXPECT_LE(s.points.back().x, 9.5f);
+  s = trace_streamline(dx, {2, 5, 5}, +1, {0.5f, 10.0f, 3});
+  EXPECT_EQ(s.status, StreamlineStatus::kStepLimit);
+
+  const VectorVolume zero = constant_field(d, {0, 0, 0});
+  s = trace_streamline(DirectionField(zero, 0.0f), {5, 5, 5}, +1, {});
+  EXPECT_EQ(s.status, StreamlineStatus::kCriticalPoint);
+  EXPECT_EQ(s.points.size(), 1u);
+
+  VectorVolume nan = fx;
+  nan.at(5, 5, 5) = {std::numeric_limits<float>::quiet_NaN(), 0, 0};
+  s = trace_streamline(DirectionField(nan, 1.0f), {3, 5, 5}, +1, {0.5f, 5.0f, 100});
+  EXPECT_EQ(s.status, StreamlineStatus::kNonFinite);
+  for (const auto& p : s.points) EXPECT_TRUE(std::isfinite(p.x));
+}
+
+TEST(Lic, NonFiniteAndZeroInputsGiveFiniteOutput) {
+  const Dims d{12, 12, 12};
+  VectorVolume f = constant_field(d, {0, 1, 0});
+  f.at(6, 6, 6) = {INFINITY, 0, 0};
+  f.at(3, 3, 3) = {NAN, NAN, NAN};
+  for (int i = 0; i < 12; ++i) f.at(i, 9, 9) = {0, 0, 0};
+  const ScalarVolume lic = lic_direct(f, white_noise(d, 1), {});
+  for (float v : lic.values()) ASSERT_TRUE(std::isfinite(v));
+}
+
+TEST(Cavity, DivergenceFreeAndNoFlowThroughWalls) {
+  // Central differences of the analytic field: divergence vanishes to O(h^2).
+  const double h = 1e-5;
+  for (double x : {0.1, 0.37, 0.5, 0.81})
+    for (double y : {0.2, 0.5, 0.93})
+      for (double z : {0.05, 0.6}) {
+        const auto dxv = cavity_velocity({x + h, y, z}) - cavity_velocity({x - h, y, z});
+        const auto dyv = cavity_velocity({x, y + h, z}) - cavity_velocity({x, y - h, z});
+        const auto dzv = cavity_velocity({x, y, z + h}) - cavity_velocity({x, y, z - h});
+        EXPECT_NEAR((dxv.x + dyv.y + dzv.z) / (2 * h), 0.0, 1e-6);
+      }
+  for (double a : {0.13, 0.5, 0.77})
+    for (double b : {0.21, 0.64}) {
+      EXPECT_NEAR(cavity_velocity({0, a, b}).x, 0.0, 1e-12);
+      EXPECT_NEAR(cavity_velocity({1, a, b}).x, 0.0, 1e-12);
+      EXPECT_NEAR(cavity_velocity({a, 0, b}).y, 0.0, 1e-12);
+      EXPECT_NEAR(cavity_velocity({a, 1, b}).y, 0.0, 1e-12);
+      EXPECT_NEAR(cavity_velocity({a, b, 0}).z, 0.0, 1e-12);
+      EXPECT_NEAR(cavity_velocity({a, b, 1}).z, 0.0, 1e-12);
+    }
+  // It recirculates: the primary cell turns counter-clockwise about the z axis.
+  EXPECT_GT(cavity_velocity({0.5, 0.1, 0.5}).x, 0.5);
+  EXPECT_LT(cavity_velocity({0.5, 0.9, 0.5}).x, -0.5);
+}
+
+TEST(Field, SampleFieldPlacesVoxelCentres) {
+  const Placement p{{1.0, 2.0, 3.0}, {0.5, 0.25, 2.0}};
+  const VectorVolume v = sample_field([](const glm::dvec3& x) { return x; }, {4, 3, 2}, p);
+  EXPECT_FLOAT_EQ(v.at(0, 0, 0).x, 1.25f);
+  EXPECT_FLOAT_EQ(v.at(3, 2, 1).x, 2.75f);
+  EXPECT_FLOAT_EQ(v.at(3, 2, 1).y, 2.625f);
+  EXPECT_FLOAT_EQ(v.at(3, 2, 1).z, 6.0f);
+  EXPECT_FLOAT_EQ(max_speed(VectorVolume({2, 1, 1}, {3e30f, 4e30f, 0})), 5e30f);
+}
+
+TEST(Quantize, WindowAndRounding) {
+  ScalarVolume v({4, 1, 1});
+  v.values() = {0.0f, 0.5f, 1.0f, NAN};
+  const ByteVolume q = quantize(v, {0.0f, 1.0f});
+  EXPECT_EQ(q.values(), (std::vector<std::uint8_t>{0, 128, 255, 0}));
+  EXPECT_EQ(quantize(v, {0.25f, 0.75f}).values()[0], 0);
+  EXPECT_EQ(quantize(v, {0.25f, 0.75f}).values()[2], 255);
+  // Window of a known distribution: values 0 and 2 alternating: mean 1, sigma 1.
+  ScalarVolume w({10, 1, 1});
+  for (int i = 0; i < 10; ++i) w.values()[i] = (i % 2) ? 2.0f : 0.0f;
+  const QuantizeWindow win = contrast_window(w, 2.5f);
+  EXPECT_NEAR(win.lo, -1.5f, 1e-6);
+  EXPECT_NEAR(win.hi, 3.5f, 1e-6);
+  const ScalarVolume c({3, 3, 3}, 7.0f);
+  EXPECT_EQ(contrast_window(c).lo, 6.5f);
+  const auto h = histogram(q);
+  EXPECT_EQ(h[0], 2u);
+  EXPECT_EQ(h[128], 1u);
+  EXPECT_EQ(std::accumulate(h.begin(), h.end(), std::uint64_t{0}), 4u);
+}
+
+TEST(Volume, RefusesAbsurdSizesBeforeAllocating) {
+  EXPECT_THROW(check_dims({0, 1, 1}), std::invalid_argument);
+  EXPECT_THROW(check_dims({5000, 1, 1}), std::invalid_argument);
+  EXPECT_THROW(check_dims({4096, 4096, 4096}), std::invalid_argument);
+  EXPECT_THROW(ScalarVolume({4096, 4096, 200}), std::invalid_argument);
+  EXPECT_NO_THROW(check_dims({1, 1, 4096}));
+}
