@@ -1,7 +1,7 @@
 # Interface targets carrying warning and sanitizer flags (pbrt-v4's pbrt_warnings).
 add_library(vlic_warnings INTERFACE)
 target_compile_options(vlic_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
-                       -Wno-unused-parameter)
+                       -Wno-unused-parameter -Wno-missing-field-initializers)
 
 add_library(vlic_sanitize INTERFACE)
 if(VLIC_WITH_SANITIZERS)

@@ -4,5 +4,6 @@ vlic_module(flow
   src/streamline.cpp
   src/noise.cpp
   src/lic.cpp
-  src/quantize.cpp)
+  src/quantize.cpp
+  src/voi.cpp)
 target_link_libraries(vlic_flow PUBLIC glm::glm PRIVATE TBB::tbb)

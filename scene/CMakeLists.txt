@@ -1,5 +1,7 @@
 vlic_module(scene
   src/scene_desc.cpp
   src/bake.cpp
-  src/bundle_io.cpp)
-target_link_libraries(vlic_scene PUBLIC vlic::flow PRIVATE OpenVDB::openvdb nlohmann_json::nlohmann_json)
+  src/bundle_io.cpp
+  src/field_vdb.cpp
+  src/vdb_io.cpp)
+target_link_libraries(vlic_scene PUBLIC vlic::flow PRIVATE OpenVDB::openvdb nlohmann_json::nlohmann_json TBB::tbb)

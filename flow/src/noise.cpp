@@ -3,6 +3,10 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
 namespace vlic::flow {
 
 namespace {
@@ -28,6 +32,50 @@ ScalarVolume white_noise(Dims dims, std::uint64_t seed) {
                     [&](const tbb::blocked_range<std::size_t>& r) {
                       for (std::size_t n = r.begin(); n != r.end(); ++n) v[n] = noise_value(seed, n);
                     });
+  return out;
+}
+
+ScalarVolume sparse_noise(Dims dims, std::uint64_t seed, double density, double spot_radius) {
+  if (!(density > 0.0 && density <= 1.0)) throw std::invalid_argument("noise.density must be in (0, 1]");
+  if (!(spot_radius >= 0.5 && spot_radius <= 16.0)) {
+    throw std::invalid_argument("noise.spot_radius must be in [0.5, 16] voxels");
+  }
+  ScalarVolume out(dims);
+  const int r = static_cast<int>(std::ceil(spot_radius));
+  const double r2 = spot_radius * spot_radius;
+  // A voxel is a spot centre when its second hash stream falls below the density.
+  const std::uint64_t centre_seed = seed ^ 0x5bd1e9955bd1e995ull;
+  auto is_centre = [&](int i, int j, int k) {
+    const std::uint64_t idx = (static_cast<std::uint64_t>(k) * dims.y + j) * dims.x + i;
+    return noise_value(centre_seed, idx) < density;
+  };
+  tbb::parallel_for(tbb::blocked_range<int>(0, dims.z), [&](const tbb::blocked_range<int>& rz) {
+    for (int k = rz.begin(); k != rz.end(); ++k)
+      for (int j = 0; j < dims.y; ++j)
+        for (int i = 0; i < dims.x; ++i) {
+          float v = 0.0f;
+          for (int c = std::max(0, k - r); c <= std::min(dims.z - 1, k + r); ++c)
+            for (int b = std::max(0, j - r); b <= std::min(dims.y - 1, j + r); ++b)
+              for (int a = std::max(0, i - r); a <= std::min(dims.x - 1, i + r); ++a) {
+                const double d2 = double(a - i) * (a - i) + double(b - j) * (b - j) + double(c - k) * (c - k);
+                if (d2 > r2 || !is_centre(a, b, c)) continue;
+                const double t = 1.0 - d2 / r2;  // smooth bump (1 - d^2/r^2)^2
+                v = std::max(v, static_cast<float>(t * t));
+              }
+          out.at(i, j, k) = v;
+        }
+  });
+  return out;
+}
+
+ScalarVolume reduce_levels(const ScalarVolume& noise, int levels) {
+  if (levels < 2 || levels > 256) throw std::invalid_argument("noise.levels must be in [2, 256]");
+  ScalarVolume out = noise;
+  const float L = static_cast<float>(levels);
+  for (float& v : out.values()) {
+    const float q = std::floor(std::clamp(v, 0.0f, 1.0f) * L);
+    v = std::min(q, L - 1.0f) / (L - 1.0f);
+  }
   return out;
 }
 

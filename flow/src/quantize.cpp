@@ -15,13 +15,13 @@ struct Moments {
 };
 }  // namespace
 
-QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma) {
+QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma, const ByteVolume* mask) {
   const auto& x = v.values();
   const Moments m = tbb::parallel_reduce(
       tbb::blocked_range<std::size_t>(0, x.size(), 1 << 14), Moments{},
       [&](const tbb::blocked_range<std::size_t>& r, Moments acc) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
-          if (!std::isfinite(x[i])) continue;
+          if (!std::isfinite(x[i]) || (mask && !mask->values()[i])) continue;
           acc.n += 1;
           acc.sum += x[i];
           acc.sum2 += static_cast<double>(x[i]) * x[i];
@@ -44,19 +44,25 @@ QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma) {
   return {static_cast<float>(mean - half), static_cast<float>(mean + half)};
 }
 
-ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w) {
+ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w, const ByteVolume* mask) {
   ByteVolume out(v.dims());
-  const float scale = 255.0f / (w.hi - w.lo);
+  // With a mask the inside maps onto [1, 255], keeping 0 for the outside.
+  const float base = mask ? 1.0f : 0.0f;
+  const float scale = (255.0f - base) / (w.hi - w.lo);
   const float* in = v.data();
   std::uint8_t* o = out.data();
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, v.size(), 1 << 14),
                     [&](const tbb::blocked_range<std::size_t>& r) {
                       for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                        const float t = (in[i] - w.lo) * scale;
+                        if (mask && !mask->values()[i]) {
+                          o[i] = 0;
+                          continue;
+                        }
+                        const float t = base + (in[i] - w.lo) * scale;
                         // NaN fails both comparisons of clamp's ordering; test it first.
-                        o[i] = std::isnan(t) ? 0
+                        o[i] = std::isnan(t) ? static_cast<std::uint8_t>(base)
                                              : static_cast<std::uint8_t>(
-                                                   std::lround(std::clamp(t, 0.0f, 255.0f)));
+                                                   std::lround(std::clamp(t, base, 255.0f)));
                       }
                     });
   return out;

@@ -19,6 +19,8 @@ Lut default_lut() {
     const auto a = static_cast<std::uint8_t>(std::lround(255.0 * (0.20 + 0.15 * t)));
     lut[i] = {l(1.0), l(0.97), l(0.90), a};
   }
+  // Value 0 means "outside the volume of interest" (flow::quantize with a mask).
+  lut[0].a = 0;
   return lut;
 }
 

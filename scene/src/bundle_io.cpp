@@ -7,6 +7,8 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Dense.h>
 
+#include "vlic/scene/internal/vdb_io.h"
+
 #include <unistd.h>
 
 #include <fstream>
@@ -22,7 +24,8 @@ namespace {
 constexpr const char* kManifest = "manifest.json";
 constexpr const char* kLicFile = "lic.vdb";
 constexpr const char* kLicGrid = "lic";
-constexpr int kBundleVersion = 1;
+constexpr const char* kVoiGrid = "voi";
+constexpr int kBundleVersion = 2;
 constexpr std::uintmax_t kMaxManifestBytes = 1 << 20;
 
 json vec_json(const glm::dvec3& v) { return json::array({v.x, v.y, v.z}); }
@@ -33,10 +36,9 @@ openvdb::CoordBBox dense_bbox(const flow::Dims& d) {
   return {openvdb::Coord(0, 0, 0), openvdb::Coord(d.x - 1, d.y - 1, d.z - 1)};
 }
 
-void write_vdb(const Bundle& b, const fs::path& file) {
-  openvdb::initialize();
+openvdb::FloatGrid::Ptr dense_grid(const Bundle& b, const flow::ScalarVolume& v, const char* name) {
   auto grid = openvdb::FloatGrid::create(0.0f);
-  grid->setName(kLicGrid);
+  grid->setName(name);
   grid->setGridClass(openvdb::GRID_UNKNOWN);
   // VDB index (i,j,k) is the voxel centre: world = origin + (ijk + 0.5) * spacing.
   const glm::dvec3 t = b.placement.origin + 0.5 * b.placement.spacing;
@@ -45,32 +47,51 @@ void write_vdb(const Bundle& b, const fs::path& file) {
       openvdb::Vec3d(t.x, t.y, t.z));
   grid->setTransform(std::make_shared<openvdb::math::Transform>(map));
   // Dense wraps our memory; copyFromDense only reads it.
-  DenseXYZ dense(dense_bbox(b.lic.dims()), const_cast<float*>(b.lic.data()));
+  DenseXYZ dense(dense_bbox(v.dims()), const_cast<float*>(v.data()));
   openvdb::tools::copyFromDense(dense, *grid, 0.0f);
+  return grid;
+}
+
+void write_vdb(const Bundle& b, const fs::path& file) {
+  openvdb::initialize();
+  openvdb::GridPtrVec grids{dense_grid(b, b.lic, kLicGrid)};
+  if (b.mask) {
+    flow::ScalarVolume m(b.mask->dims());
+    for (std::size_t i = 0; i < m.size(); ++i) m.values()[i] = b.mask->values()[i] ? 1.0f : 0.0f;
+    grids.push_back(dense_grid(b, m, kVoiGrid));
+  }
   openvdb::io::File out(file.string());
   out.setCompression(openvdb::io::COMPRESS_BLOSC);
-  out.write({grid});
+  out.write(grids);
   out.close();
 }
 
-flow::ScalarVolume read_vdb(const fs::path& file, const flow::Dims& dims) {
-  openvdb::initialize();
-  openvdb::io::File in(file.string());
-  in.open(false);  // no delayed loading: the file may be replaced while we run
-  openvdb::GridBase::Ptr base = in.readGrid(kLicGrid);
-  in.close();
+flow::ScalarVolume read_grid(const openvdb::GridPtrVec& grids, const fs::path& file, const char* name,
+                             const flow::Dims& dims) {
+  openvdb::GridBase::Ptr base = internal::find_grid(grids, name);
+  if (!base) throw SceneError(file.string() + ": no grid \"" + name + "\"");
   auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(base);
   if (!grid) {
-    throw SceneError(file.string() + ": grid \"lic\" is " + base->valueType() + ", expected float");
+    throw SceneError(file.string() + ": grid \"" + name + "\" is " + base->valueType() + ", expected float");
   }
   const openvdb::CoordBBox active = grid->evalActiveVoxelBoundingBox();
   if (!active.empty() && !dense_bbox(dims).isInside(active)) {
-    throw SceneError(file.string() + ": grid \"lic\" has voxels outside the manifest's dimensions");
+    throw SceneError(file.string() + ": grid \"" + name + "\" has voxels outside the manifest's dimensions");
   }
   flow::ScalarVolume vol(dims);  // dims were checked by the caller
   DenseXYZ dense(dense_bbox(dims), vol.data());
   openvdb::tools::copyToDense(*grid, dense);
   return vol;
+}
+
+void read_vdb(const fs::path& file, const flow::Dims& dims, bool has_mask, Bundle& b) {
+  const auto grids = internal::read_vdb_file(file);
+  b.lic = read_grid(*grids, file, kLicGrid, dims);
+  if (has_mask) {
+    const flow::ScalarVolume m = read_grid(*grids, file, kVoiGrid, dims);
+    b.mask = flow::ByteVolume(dims);
+    for (std::size_t i = 0; i < m.size(); ++i) b.mask->values()[i] = m.values()[i] > 0.5f;
+  }
 }
 
 flow::Dims dims_from(const json& j) {
@@ -115,6 +136,10 @@ void write_bundle(const Bundle& b, const fs::path& dir) {
   } catch (const openvdb::Exception& e) {
     throw SceneError((tmp / kLicFile).string() + ": cannot write: " + e.what());
   }
+  const std::string digest = internal::file_digest(tmp / kLicFile);
+  const auto vdb_bytes = fs::file_size(tmp / kLicFile);
+  json grids = {{"lic", {{"file", kLicFile}, {"grid", kLicGrid}, {"type", "float"}}}};
+  if (b.mask) grids["voi"] = {{"file", kLicFile}, {"grid", kVoiGrid}, {"type", "float"}};
   json timings = json::array();
   for (const auto& t : b.timings) timings.push_back({{"stage", t.stage}, {"seconds", t.seconds}});
   const json m = {
@@ -125,7 +150,10 @@ void write_bundle(const Bundle& b, const fs::path& dir) {
       {"dims", json::array({b.lic.dims().x, b.lic.dims().y, b.lic.dims().z})},
       {"origin", vec_json(b.placement.origin)},
       {"spacing", vec_json(b.placement.spacing)},
-      {"grids", {{"lic", {{"file", kLicFile}, {"grid", kLicGrid}, {"type", "float"}}}}},
+      {"grids", grids},
+      {"files", {{kLicFile, {{"bytes", vdb_bytes}, {"fnv1a64", digest}}}}},
+      {"lic_stats", {{"streamlines", b.lic_stats.streamlines}, {"steps", b.lic_stats.steps},
+                     {"min_hits", b.lic_stats.min_hits}, {"mean_hits", b.lic_stats.mean_hits}}},
       {"quantize", {{"lo", b.window.lo}, {"hi", b.window.hi}}},
       {"histogram", b.histogram},
       {"timings", timings},
@@ -179,7 +207,25 @@ Bundle read_bundle(const fs::path& dir) {
     for (const auto& t : m.value("timings", json::array())) {
       b.timings.push_back({t.at("stage").get<std::string>(), t.at("seconds").get<double>()});
     }
-    b.lic = read_vdb(dir / kLicFile, dims);
+    const bool has_mask = m.at("grids").contains("voi");
+    if (m.contains("lic_stats")) {
+      const json& st = m["lic_stats"];
+      b.lic_stats = {st.value("streamlines", 0.0), st.value("steps", 0.0), st.value("min_hits", 0.0),
+                     st.value("mean_hits", 0.0)};
+    }
+    // Size and checksum first: a truncated or altered file never reaches OpenVDB.
+    const json& fm = m.at("files").at(kLicFile);
+    std::error_code fec;
+    const auto actual = fs::file_size(dir / kLicFile, fec);
+    if (fec) throw SceneError((dir / kLicFile).string() + ": cannot read: " + fec.message());
+    if (actual != fm.at("bytes").get<std::uintmax_t>()) {
+      throw SceneError((dir / kLicFile).string() + ": " + std::to_string(actual) + " bytes, manifest says " +
+                       std::to_string(fm.at("bytes").get<std::uintmax_t>()) + " (truncated or replaced)");
+    }
+    if (internal::file_digest(dir / kLicFile) != fm.at("fnv1a64").get<std::string>()) {
+      throw SceneError((dir / kLicFile).string() + ": checksum differs from the manifest's (corrupt)");
+    }
+    read_vdb(dir / kLicFile, dims, has_mask, b);
   } catch (const SceneError& e) {
     throw SceneError(dir.string() + ": " + e.what());
   } catch (const json::exception& e) {
@@ -187,7 +233,7 @@ Bundle read_bundle(const fs::path& dir) {
   } catch (const openvdb::Exception& e) {
     throw SceneError((dir / kLicFile).string() + ": cannot read: " + e.what());
   }
-  b.lic8 = flow::quantize(b.lic, b.window);
+  b.lic8 = flow::quantize(b.lic, b.window, b.mask ? &*b.mask : nullptr);
   b.histogram = flow::histogram(b.lic8);
   return b;
 }

@@ -72,7 +72,8 @@ bool is_valid_scene_name(std::string_view name) {
   });
 }
 
-SceneDesc parse_scene(std::string_view json_text, std::string_view origin) {
+SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
+                      const std::filesystem::path& base_dir) {
   if (json_text.size() > kMaxSceneFileBytes) {
     throw SceneError(std::string(origin) + ": larger than " + std::to_string(kMaxSceneFileBytes) +
                      " bytes");
@@ -84,21 +85,50 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin) {
     throw SceneError(std::string(origin) + ": not valid JSON: " + e.what());
   }
   SceneDesc s;
-  only_keys(j, "", {"name", "field", "resolution", "box", "lic", "noise", "view", "description"});
+  s.base_dir = base_dir;
+  only_keys(j, "", {"name", "field", "resolution", "box", "lic", "noise", "voi", "view", "description"});
   if (!j.contains("name")) fail("name", "missing");
   s.name = string(j["name"], "name");
   if (!is_valid_scene_name(s.name)) fail("name", "must match [A-Za-z0-9_-]{1,64}");
 
   if (j.contains("field")) {
     const json& f = j["field"];
-    only_keys(f, "field", {"kind", "name"});
+    only_keys(f, "field", {"kind", "name", "params", "file", "grid", "voi_grid", "undefined_value"});
     if (f.contains("kind")) s.field.kind = string(f["kind"], "field.kind");
-    if (s.field.kind != "analytic") fail("field.kind", "must be \"analytic\"");
-    if (f.contains("name")) s.field.name = string(f["name"], "field.name");
-    if (!flow::analytic_field(s.field.name)) {
-      std::string names;
-      for (const auto& n : flow::analytic_field_names()) names += (names.empty() ? "" : ", ") + n;
-      fail("field.name", "unknown analytic field \"" + s.field.name + "\" (known: " + names + ")");
+    if (s.field.kind == "analytic") {
+      for (const char* k : {"file", "grid", "voi_grid", "undefined_value"}) {
+        if (f.contains(k)) fail(std::string("field.") + k, "only for kind \"vdb\"");
+      }
+      if (f.contains("name")) s.field.name = string(f["name"], "field.name");
+      if (f.contains("params")) {
+        const json& p = f["params"];
+        if (!p.is_object()) fail("field.params", "must be an object of numbers");
+        for (const auto& [k, v] : p.items()) s.field.params[k] = number(v, "field.params." + k);
+      }
+      std::string why;
+      if (!flow::analytic_field(s.field.name, s.field.params, glm::dvec3(0.0), glm::dvec3(1.0), &why)) {
+        std::string names;
+        for (const auto& n : flow::analytic_field_names()) names += (names.empty() ? "" : ", ") + n;
+        const auto known = flow::analytic_field_names();
+        if (std::find(known.begin(), known.end(), s.field.name) == known.end()) {
+          fail("field.name", "unknown analytic field \"" + s.field.name + "\" (known: " + names + ")");
+        }
+        fail("field.params", why);
+      }
+    } else if (s.field.kind == "vdb") {
+      for (const char* k : {"name", "params"}) {
+        if (f.contains(k)) fail(std::string("field.") + k, "only for kind \"analytic\"");
+      }
+      if (!f.contains("file")) fail("field.file", "missing");
+      if (!f.contains("grid")) fail("field.grid", "missing");
+      s.field.file = base_dir / string(f["file"], "field.file");
+      s.field.grid = string(f["grid"], "field.grid");
+      if (f.contains("voi_grid")) s.field.voi_grid = string(f["voi_grid"], "field.voi_grid");
+      if (f.contains("undefined_value")) {
+        s.field.undefined_value = number(f["undefined_value"], "field.undefined_value");
+      }
+    } else {
+      fail("field.kind", "must be \"analytic\" or \"vdb\"");
     }
   }
   if (j.contains("resolution")) {
@@ -130,32 +160,70 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin) {
     for (int a = 0; a < 3; ++a) {
       if (!(s.box_max[a] > s.box_min[a])) fail("box", "max must exceed min on every axis");
     }
+    s.box_given = true;
   }
   if (j.contains("lic")) {
     const json& l = j["lic"];
-    only_keys(l, "lic", {"length_voxels", "step_voxels", "critical_speed_rel"});
+    only_keys(l, "lic", {"method", "integrator", "length_voxels", "step_voxels", "critical_speed_rel",
+                         "tolerance", "min_hits", "extension"});
+    flow::LicOptions& o = s.lic.options;
+    if (l.contains("method")) {
+      s.lic.method = string(l["method"], "lic.method");
+      if (s.lic.method != "direct" && s.lic.method != "fast") fail("lic.method", "must be \"direct\" or \"fast\"");
+    }
+    if (l.contains("integrator")) {
+      const std::string i = string(l["integrator"], "lic.integrator");
+      if (i == "rk4") o.integrator = flow::Integrator::kRk4;
+      else if (i == "dp54") o.integrator = flow::Integrator::kDp54;
+      else fail("lic.integrator", "must be \"rk4\" or \"dp54\"");
+    }
     if (l.contains("length_voxels")) {
-      s.lic.length_voxels = static_cast<float>(
-          number_in(l["length_voxels"], "lic.length_voxels", 0.0, 512.0, true));
+      o.length_voxels = static_cast<float>(number_in(l["length_voxels"], "lic.length_voxels", 0.0, 512.0, true));
     }
     if (l.contains("step_voxels")) {
-      s.lic.step_voxels =
-          static_cast<float>(number_in(l["step_voxels"], "lic.step_voxels", 0.0, 4.0, true));
+      o.step_voxels = static_cast<float>(number_in(l["step_voxels"], "lic.step_voxels", 0.0, 4.0, true));
     }
     if (l.contains("critical_speed_rel")) {
-      s.lic.critical_speed_rel = static_cast<float>(
+      o.critical_speed_rel = static_cast<float>(
           number_in(l["critical_speed_rel"], "lic.critical_speed_rel", 0.0, 0.999999, false));
+    }
+    if (l.contains("tolerance")) {
+      o.dp54.atol = o.dp54.rtol = number_in(l["tolerance"], "lic.tolerance", 0.0, 1.0, true);
+    }
+    if (l.contains("min_hits")) {
+      o.min_hits = static_cast<int>(number_in(l["min_hits"], "lic.min_hits", 1, 64, false));
+    }
+    if (l.contains("extension")) {
+      o.extension = static_cast<float>(number_in(l["extension"], "lic.extension", 0, 64, false));
     }
   }
   if (j.contains("noise")) {
     const json& n = j["noise"];
-    only_keys(n, "noise", {"kind", "seed"});
+    only_keys(n, "noise", {"kind", "seed", "density", "spot_radius", "levels"});
     if (n.contains("kind")) s.noise.kind = string(n["kind"], "noise.kind");
-    if (s.noise.kind != "white") fail("noise.kind", "must be \"white\"");
+    if (s.noise.kind != "white" && s.noise.kind != "sparse") fail("noise.kind", "must be \"white\" or \"sparse\"");
     if (n.contains("seed")) {
       if (!n["seed"].is_number_unsigned()) fail("noise.seed", "must be a non-negative integer");
       s.noise.seed = n["seed"].get<std::uint64_t>();
     }
+    if (n.contains("density")) s.noise.density = number_in(n["density"], "noise.density", 0.0, 1.0, true);
+    if (n.contains("spot_radius")) {
+      s.noise.spot_radius = number_in(n["spot_radius"], "noise.spot_radius", 0.5, 16.0, false);
+    }
+    if (n.contains("levels")) {
+      if (!n["levels"].is_number_integer()) fail("noise.levels", "must be an integer");
+      s.noise.levels = static_cast<int>(number_in(n["levels"], "noise.levels", 2, 256, false));
+    }
+  }
+  if (j.contains("voi")) {
+    const json& v = j["voi"];
+    only_keys(v, "voi", {"scalar", "min", "max"});
+    if (!v.contains("scalar")) fail("voi.scalar", "missing");
+    s.voi.scalar = string(v["scalar"], "voi.scalar");
+    if (s.voi.scalar != "speed") fail("voi.scalar", "must be \"speed\"");
+    if (v.contains("min")) s.voi.min = number(v["min"], "voi.min");
+    if (v.contains("max")) s.voi.max = number(v["max"], "voi.max");
+    if (!(s.voi.max >= s.voi.min)) fail("voi", "max must not be below min");
   }
   if (j.contains("view")) {
     const json& v = j["view"];
@@ -180,29 +248,88 @@ SceneDesc load_scene_file(const std::filesystem::path& file) {
   if (!in.read(text.data(), static_cast<std::streamsize>(size))) {
     throw SceneError(file.string() + ": cannot read");
   }
-  return parse_scene(text, file.string());
+  const auto dir = file.has_parent_path() ? file.parent_path() : std::filesystem::path(".");
+  try {
+    return parse_scene(text, file.string(), dir);
+  } catch (const SceneError& e) {
+    // Name the file in every error.
+    const std::string msg = e.what();
+    if (msg.rfind(file.string(), 0) == 0) throw;
+    throw SceneError(file.string() + ": " + msg);
+  }
 }
+
+namespace {
+
+struct Fnv {
+  std::uint64_t h = 0xcbf29ce484222325ull;  // FNV-1a 64
+  void add(std::string_view s) {
+    for (const char c : s) {
+      h ^= static_cast<unsigned char>(c);
+      h *= 0x100000001b3ull;
+    }
+    h ^= 0xff;  // separator, so that ("ab","c") != ("a","bc")
+    h *= 0x100000001b3ull;
+  }
+  void add(double v) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+    add(std::string_view(buf));
+  }
+};
+
+}  // namespace
 
 std::string bake_hash(const SceneDesc& s) {
   // Bump kBakeFormat whenever the bake's output changes for the same inputs.
-  constexpr int kBakeFormat = 1;
-  char buf[512];
-  std::snprintf(buf, sizeof buf,
-                "vlic-bake-%d|field=%s:%s|res=%d,%d,%d|box=%.17g,%.17g,%.17g,%.17g,%.17g,%.17g|"
-                "lic=%.9g,%.9g,%.9g|noise=%s:%llu",
-                kBakeFormat, s.field.kind.c_str(), s.field.name.c_str(), s.resolution.x,
-                s.resolution.y, s.resolution.z, s.box_min.x, s.box_min.y, s.box_min.z, s.box_max.x,
-                s.box_max.y, s.box_max.z, static_cast<double>(s.lic.length_voxels),
-                static_cast<double>(s.lic.step_voxels),
-                static_cast<double>(s.lic.critical_speed_rel), s.noise.kind.c_str(),
-                static_cast<unsigned long long>(s.noise.seed));
-  std::uint64_t h = 0xcbf29ce484222325ull;  // FNV-1a 64
-  for (const char* c = buf; *c; ++c) {
-    h ^= static_cast<unsigned char>(*c);
-    h *= 0x100000001b3ull;
+  constexpr double kBakeFormat = 2;
+  Fnv f;
+  f.add(kBakeFormat);
+  f.add(s.field.kind);
+  if (s.field.kind == "analytic") {
+    f.add(s.field.name);
+    for (const auto& [k, v] : s.field.params) {
+      f.add(k);
+      f.add(v);
+    }
+  } else {
+    // The file's bytes, not its name: a re-fetched file with the same content keeps
+    // the cache, a changed one re-bakes.
+    std::ifstream in(s.field.file, std::ios::binary);
+    if (!in) throw SceneError(s.field.file.string() + ": cannot read the field file");
+    std::string buf(1 << 16, '\0');
+    while (in.read(buf.data(), static_cast<std::streamsize>(buf.size())) || in.gcount() > 0) {
+      f.add(std::string_view(buf.data(), static_cast<std::size_t>(in.gcount())));
+    }
+    f.add(s.field.grid);
+    f.add(s.field.voi_grid);
+    f.add(s.field.undefined_value ? *s.field.undefined_value : 0.0);
+    f.add(s.field.undefined_value ? 1.0 : 0.0);
   }
+  for (const int d : {s.resolution.x, s.resolution.y, s.resolution.z}) f.add(double(d));
+  f.add(s.box_given ? 1.0 : 0.0);
+  if (s.box_given) {
+    for (int a = 0; a < 3; ++a) {
+      f.add(s.box_min[a]);
+      f.add(s.box_max[a]);
+    }
+  }
+  const auto& o = s.lic.options;
+  f.add(s.lic.method);
+  for (const double v : {double(o.length_voxels), double(o.step_voxels), double(o.critical_speed_rel),
+                         double(o.integrator), o.dp54.atol, o.dp54.rtol, o.dp54.h_min, o.dp54.h_max,
+                         o.dp54.h_init, double(o.min_hits), double(o.extension), double(o.block_voxels)}) {
+    f.add(v);
+  }
+  f.add(s.noise.kind);
+  f.add(static_cast<double>(s.noise.seed));
+  f.add(std::to_string(s.noise.seed));
+  for (const double v : {s.noise.density, s.noise.spot_radius, double(s.noise.levels)}) f.add(v);
+  f.add(s.voi.scalar);
+  f.add(s.voi.min);
+  f.add(s.voi.max);
   char hex[17];
-  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(f.h));
   return hex;
 }
 

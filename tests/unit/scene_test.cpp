@@ -41,8 +41,8 @@ TEST(SceneDesc, ParsesDefaultsAndValues) {
       "box":{"min":[0,0,0],"max":[2,1,1]},"lic":{"length_voxels":7.5},"noise":{"seed":9}})");
   EXPECT_EQ(s.name, "cavity");
   EXPECT_EQ(s.resolution, (flow::Dims{64, 32, 16}));
-  EXPECT_FLOAT_EQ(s.lic.length_voxels, 7.5f);
-  EXPECT_FLOAT_EQ(s.lic.step_voxels, 0.5f);
+  EXPECT_FLOAT_EQ(s.lic.options.length_voxels, 7.5f);
+  EXPECT_FLOAT_EQ(s.lic.options.step_voxels, 0.5f);
   EXPECT_EQ(s.noise.seed, 9u);
   const auto p = s.placement();
   EXPECT_DOUBLE_EQ(p.spacing.x, 2.0 / 64);
@@ -73,7 +73,7 @@ TEST(SceneDesc, BakeHashCoversBakeInputsOnly) {
   b.noise.seed = 2;
   EXPECT_NE(scene::bake_hash(a), scene::bake_hash(b));
   b = a;
-  b.lic.length_voxels = 3.5f;
+  b.lic.options.length_voxels = 3.5f;
   EXPECT_NE(scene::bake_hash(a), scene::bake_hash(b));
   b = a;
   b.resolution.z = 9;

@@ -6,6 +6,7 @@
 #include <glm/vec3.hpp>
 
 #include <functional>
+#include <map>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -30,11 +31,51 @@ using AnalyticField = std::function<glm::dvec3(const glm::dvec3&)>;
 /// y = 0, 1; w = 0 at z = 0, 1), so streamlines stay inside and recirculate.
 [[nodiscard]] glm::dvec3 cavity_velocity(const glm::dvec3& p);
 
-/// Analytic field by name ("cavity"); std::nullopt for an unknown name.
+/// Named numeric parameters of an analytic field (for example {"k": 1000} for `stiff`).
+using FieldParams = std::map<std::string, double>;
+
+/// Analytic field by name with parameters; every field is documented in docs/fields.md.
+/// Fields are defined in world units on the scene's box [lo, hi] (default the unit cube),
+/// centred at c = (lo + hi) / 2 where they have a centre:
+///
+///  - `cavity`   : see cavity_velocity(); scaled to the box.
+///  - `uniform`  : v = (vx, vy, vz), defaults (1, 0, 0).
+///  - `rotation` : rigid rotation about the axis through c parallel to z,
+///                 v = omega * (-(y - cy), x - cx, 0), omega = 1: exact circles.
+///  - `abc`      : Arnold-Beltrami-Childress flow with X = 2 pi (p - lo) / (hi - lo):
+///                 v = (A sin Z + C cos Y, B sin X + A cos Z, C sin Y + B cos X),
+///                 A = sqrt 3, B = sqrt 2, C = 1.
+///  - `hill`     : Hill's spherical vortex of radius a (default 0.35 of the box's smallest
+///                 side) in a stream U = 1 along z, in the vortex's frame; Stokes stream
+///                 function psi = 3U/(4a^2) r^2 (a^2 - R^2) inside, U/2 r^2 (1 - a^3/R^3)
+///                 outside (r distance from the axis, R from c); streamlines are psi = const.
+///  - `saddle`   : v = (x - cx, y - cy, -2 (z - cz)): divergence-free, critical point at c.
+///  - `tornado`  : Crawfis' synthetic tornado (gen_tornado), on the box mapped to [0,1]^3,
+///                 parameter `time` (default 1000).
+///  - `cylinder` : potential flow U = 1 along x past a cylinder of radius R (default 0.15
+///                 of the box's xy extent) parallel to z through c; zero inside (an
+///                 obstacle the streamlines stop at).
+///  - `stiff`    : v = (1, -k (y - cy), 0), k = 1000 per world unit: streamlines
+///                 y - cy = (y0 - cy) exp(-k (x - x0)) collapse onto y = cy over a length
+///                 1/k, far below a voxel.
+///
+/// Returns std::nullopt and sets `error` for an unknown name or parameter.
+[[nodiscard]] std::optional<AnalyticField> analytic_field(std::string_view name,
+                                                          const FieldParams& params,
+                                                          const glm::dvec3& lo,
+                                                          const glm::dvec3& hi,
+                                                          std::string* error = nullptr);
+
+/// `analytic_field(name, {}, 0, 1)`: the field on the unit cube with default parameters.
 [[nodiscard]] std::optional<AnalyticField> analytic_field(std::string_view name);
 
 /// Names accepted by analytic_field(), for error messages and scene_info.
 [[nodiscard]] std::vector<std::string> analytic_field_names();
+
+/// Hill's vortex's Stokes stream function about centre c with radius a and stream U:
+/// constant along every streamline, the exact answer for integrator error studies.
+[[nodiscard]] double hill_stream_function(const glm::dvec3& p, const glm::dvec3& c, double a,
+                                          double U);
 
 /// Samples `f` at every voxel centre of a volume of `dims` placed by `placement`.
 /// Multithreaded; the result does not depend on the thread count.

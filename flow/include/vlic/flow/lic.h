@@ -1,6 +1,8 @@
-// Line integral convolution of a noise volume along the streamlines of a vector field.
+// Line integral convolution of a noise volume along the streamlines of a vector field:
+// the direct method (the reference) and FastLIC (Stalling & Hege 1995).
 #pragma once
 
+#include "vlic/flow/streamline.h"
 #include "vlic/flow/volume.h"
 
 #include <functional>
@@ -12,6 +14,12 @@ struct LicOptions {
   float length_voxels = 10.0f;       // L: kernel half-length in arc length, voxels, (0, 512]
   float step_voxels = 0.5f;          // h: arc length between samples, voxels, (0, 4]
   float critical_speed_rel = 1e-6f;  // critical-point threshold relative to max speed, [0, 1)
+  Integrator integrator = Integrator::kRk4;
+  Dp54Options dp54;                  // when integrator == kDp54
+  // FastLIC only:
+  int min_hits = 1;                  // every voxel gets at least this many hits, [1, 64]
+  float extension = 3.0f;            // each long streamline runs (1 + extension) L per side, [0, 64]
+  int block_voxels = 32;             // side of the independent blocks, [8, 256]
 };
 
 /// Throws std::invalid_argument naming the parameter when `opt` is out of range.
@@ -21,14 +29,47 @@ void check_lic_options(const LicOptions& opt);
 /// a time (the LIC serialises the calls).
 using ProgressFn = std::function<void(double)>;
 
+/// What a LIC reads. `field` is in world units per unit time; `voxel_scale` (1 / spacing,
+/// from the placement) turns it into voxel space. Voxels where `mask` (when given) is 0
+/// are outside the volume of interest: their vectors count as zero, so no streamline
+/// enters them, and their output is 0.
+struct LicInput {
+  const VectorVolume* field = nullptr;
+  const ScalarVolume* noise = nullptr;  // the input texture T, same dims
+  const ByteVolume* mask = nullptr;     // optional, same dims
+  glm::vec3 voxel_scale{1.0f};
+};
+
+/// Statistics of a LIC run.
+struct LicStats {
+  double streamlines = 0;        // streamlines traced (2 per voxel for the direct method)
+  double steps = 0;              // integrator steps
+  double min_hits = 0;           // FastLIC: the fewest hits of any voxel
+  double mean_hits = 0;          // FastLIC: hits per voxel
+};
+
 /// Direct LIC with the box kernel of the paper's equation 2:
 ///   I(x0) = 1/(2n+1) * sum_{i=-n..n} T(x_i),  n = round(L / h),
-/// where x_i are RK4 points at arc length i*h along the streamline through the voxel
-/// centre x0, and T is the noise sampled trilinearly. Where the streamline ends early
-/// (domain boundary, critical point, non-finite field) the sum runs over the points
-/// reached and is normalised by their count. Every voxel traces its own streamline: the
-/// reference method. Multithreaded; the output does not depend on the thread count.
-/// Cost: about 2n * 4 field samples per voxel.
+/// where x_i are points at arc length i*h along the streamline through the voxel centre
+/// x0 and T is the noise sampled trilinearly. Where the streamline ends early (domain
+/// boundary, critical point, non-finite field) the sum runs over the points reached and
+/// is normalised by their count. Every voxel traces its own streamline: the reference.
+/// Multithreaded; the output does not depend on the thread count.
+/// Cost: about 2n RK4 steps (8n field samples) per voxel.
+[[nodiscard]] ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt,
+                                      const ProgressFn& progress = {}, LicStats* stats = nullptr);
+
+/// FastLIC: the volume is cut into independent blocks (block_voxels^3); in each, voxels
+/// are visited in a fixed order and every voxel with fewer than min_hits hits seeds a long
+/// streamline ((1 + extension) L per side). A running box sum along it gives the LIC value
+/// at every point whose full kernel lies on the line (or is cut by a real end of the
+/// streamline, as in the direct method); each such value is added to the nearest voxel
+/// inside the block, which counts a hit. A voxel's result is the mean of its hits.
+/// Deterministic: the output does not depend on the thread count.
+[[nodiscard]] ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt,
+                                    const ProgressFn& progress = {}, LicStats* stats = nullptr);
+
+/// Convenience: direct LIC with unit voxel scale and no mask.
 [[nodiscard]] ScalarVolume lic_direct(const VectorVolume& field, const ScalarVolume& noise,
                                       const LicOptions& opt, const ProgressFn& progress = {});
 

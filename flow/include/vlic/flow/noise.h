@@ -12,6 +12,19 @@ namespace vlic::flow {
 /// never on the thread count or evaluation order.
 [[nodiscard]] ScalarVolume white_noise(Dims dims, std::uint64_t seed);
 
+/// Sparse noise after Interrante (paper ref. [15]): spots of radius `spot_radius` voxels
+/// (a smooth bump, 1 at the centre falling to 0 at the radius) at random voxel centres, on
+/// a background of 0. `density` is the expected number of spot centres per voxel, in
+/// (0, 1]. Counter-based like white_noise(), so independent of the thread count.
+/// Cost: (2 r + 1)^3 hash evaluations per voxel.
+[[nodiscard]] ScalarVolume sparse_noise(Dims dims, std::uint64_t seed, double density,
+                                        double spot_radius);
+
+/// Reduces `noise` in [0, 1] to `levels` equally spaced gray levels {0, 1/(levels-1), ..., 1}
+/// (levels in [2, 256]): the input the colour-table animation of paper §6 needs, so that
+/// the LIC survives its reduction to 8 - b bits (paper §8).
+[[nodiscard]] ScalarVolume reduce_levels(const ScalarVolume& noise, int levels);
+
 /// The hash behind white_noise(): a value in [0, 1) for (seed, index).
 [[nodiscard]] float noise_value(std::uint64_t seed, std::uint64_t index);
 

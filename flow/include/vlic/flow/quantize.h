@@ -20,11 +20,15 @@ struct QuantizeWindow {
 /// of its finite values (k_sigma = 2.5 keeps about 99% of a Gaussian unclipped while
 /// stretching the narrow distribution that box filtering of white noise leaves). A
 /// constant volume gets a window of width 1 centred on its value. Non-finite values are
-/// ignored.
-[[nodiscard]] QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma = 2.5f);
+/// ignored, and so are voxels outside `mask` when one is given.
+[[nodiscard]] QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma = 2.5f,
+                                             const ByteVolume* mask = nullptr);
 
-/// Quantises `v` through `w`. NaN becomes 0.
-[[nodiscard]] ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w);
+/// Quantises `v` through `w`. NaN becomes 0. With a mask (volume of interest), voxels
+/// outside it become 0 and voxels inside map onto [1, 255]: the 8-bit value 0 is reserved
+/// for "outside the volume of interest", and transfer functions make it transparent.
+[[nodiscard]] ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w,
+                                  const ByteVolume* mask = nullptr);
 
 /// 256-bin histogram of an 8-bit volume.
 [[nodiscard]] std::array<std::uint64_t, 256> histogram(const ByteVolume& v);

@@ -1,12 +1,16 @@
-// Streamline integration parameterised by arc length, in voxel units.
+// Streamline integration parameterised by arc length, in voxel units: direction fields,
+// the fixed-step RK4 and the adaptive Dormand-Prince 5(4) integrators, and tracing with
+// output at equal arc-length spacing.
 #pragma once
 
+#include "vlic/flow/field.h"
 #include "vlic/flow/sampler.h"
 #include "vlic/flow/volume.h"
 
 #include <glm/geometric.hpp>
 #include <glm/vec3.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -24,79 +28,307 @@ enum class StreamlineStatus : std::uint8_t {
 
 [[nodiscard]] const char* to_string(StreamlineStatus s);
 
-/// The unit direction of a sampled field at voxel coordinates, with the checks that
-/// make normalisation safe. Const methods are thread-safe.
+namespace detail {
+// Unit direction of `v` after scaling to voxel units, or why there is none. Scales by the
+// largest component first so that neither |v|^2 overflows nor underflows: the same
+// direction for v, 1e-30 v and 1e30 v.
+template <class Vec, class Real>
+StreamlineStatus unit_direction(const Vec& v, Real threshold, Vec& dir) {
+  if (!(std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z))) {
+    return StreamlineStatus::kNonFinite;  // fmax below would silently drop a NaN
+  }
+  const Real c = std::fmax(std::fabs(v.x), std::fmax(std::fabs(v.y), std::fabs(v.z)));
+  if (c == Real(0)) return StreamlineStatus::kCriticalPoint;
+  const Vec u = v / c;
+  const Real len_u = glm::length(u);  // in [1, sqrt 3]
+  // |v| = c |u|; compare without forming c |u|, which could overflow.
+  if (c < threshold / len_u) return StreamlineStatus::kCriticalPoint;
+  dir = u / len_u;
+  return StreamlineStatus::kOk;
+}
+}  // namespace detail
+
+/// The unit direction, in voxel space, of a sampled field (trilinear). The field's vectors
+/// are in world units; `voxel_scale` = 1 / spacing maps them to voxels per unit time, so
+/// anisotropic spacing bends nothing. Const methods are thread-safe.
 class DirectionField {
  public:
-  /// `critical_speed_rel`: a sample slower than this fraction of the field's largest
-  /// speed counts as a critical point, in [0, 1).
-  DirectionField(const VectorVolume& field, float field_scale, float critical_speed_rel = 1e-6f)
-      : field_(&field), threshold_(field_scale * critical_speed_rel) {}
+  using vec = glm::vec3;
+  using real = float;
+
+  /// `critical_speed_rel`: a sample slower than this fraction of `field_scale` (the
+  /// field's largest speed) counts as a critical point, in [0, 1).
+  DirectionField(const VectorVolume& field, float field_scale, float critical_speed_rel = 1e-6f,
+                 glm::vec3 voxel_scale = glm::vec3(1.0f))
+      : field_(&field), threshold_(field_scale * critical_speed_rel), scale_(voxel_scale) {}
 
   [[nodiscard]] const Dims& dims() const { return field_->dims(); }
 
   /// True when `p` lies in the sampled domain [-0.5, n - 0.5] on every axis.
-  [[nodiscard]] bool inside(glm::vec3 p) const {
+  [[nodiscard]] bool inside(const vec& p) const {
     const Dims& d = field_->dims();
     return p.x >= -0.5f && p.y >= -0.5f && p.z >= -0.5f && p.x <= d.x - 0.5f &&
            p.y <= d.y - 0.5f && p.z <= d.z - 0.5f;
   }
 
   /// Unit direction of the field at `p`; kOk or the reason there is none.
-  /// Scale-invariant: the same result for v, 1e-30 v and 1e30 v.
-  [[nodiscard]] StreamlineStatus direction(glm::vec3 p, glm::vec3& dir) const {
+  [[nodiscard]] StreamlineStatus direction(const vec& p, vec& dir) const {
+    // The threshold applies to the world-space speed; scale after testing finiteness.
     const glm::vec3 v = sample_trilinear(*field_, p);
-    // Test each component: fmax would silently drop a NaN.
-    if (!(std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z))) {
-      return StreamlineStatus::kNonFinite;
-    }
-    const float c = std::fmax(std::fabs(v.x), std::fmax(std::fabs(v.y), std::fabs(v.z)));
-    const glm::vec3 u = c > 0.0f ? v / c : glm::vec3(0.0f);
-    // |v| = c |u| with |u| in [1, sqrt 3]; compare without forming c |u| to avoid overflow.
-    const float len_u = glm::length(u);
-    if (c == 0.0f || c < threshold_ / len_u) return StreamlineStatus::kCriticalPoint;
-    dir = u / len_u;
-    return StreamlineStatus::kOk;
+    glm::vec3 d;
+    const StreamlineStatus s = detail::unit_direction(v, threshold_, d);
+    if (s != StreamlineStatus::kOk) return s;
+    return detail::unit_direction(d * scale_, 0.0f, dir);
   }
 
  private:
   const VectorVolume* field_;  // not owned
   float threshold_;
+  glm::vec3 scale_;
 };
 
-/// One classic fourth-order Runge-Kutta step of arc length `h` (voxels, may be negative
-/// for backward integration) along the unit direction field. On failure `p` is unchanged.
-[[nodiscard]] inline StreamlineStatus rk4_step(const DirectionField& f, glm::vec3& p, float h) {
-  glm::vec3 k1, k2, k3, k4;
+/// The unit direction, in voxel space, of an analytic field evaluated exactly (double
+/// precision) at voxel coordinates of a placed grid: the reference for error studies.
+class AnalyticDirectionField {
+ public:
+  using vec = glm::dvec3;
+  using real = double;
+
+  AnalyticDirectionField(AnalyticField f, Dims dims, Placement placement, double threshold = 0.0)
+      : f_(std::move(f)), dims_(dims), pl_(placement), threshold_(threshold) {}
+
+  [[nodiscard]] bool inside(const vec& p) const {
+    return p.x >= -0.5 && p.y >= -0.5 && p.z >= -0.5 && p.x <= dims_.x - 0.5 &&
+           p.y <= dims_.y - 0.5 && p.z <= dims_.z - 0.5;
+  }
+  [[nodiscard]] vec to_world(const vec& p) const { return pl_.origin + (p + 0.5) * pl_.spacing; }
+  [[nodiscard]] vec to_voxel(const vec& w) const { return (w - pl_.origin) / pl_.spacing - 0.5; }
+
+  [[nodiscard]] StreamlineStatus direction(const vec& p, vec& dir) const {
+    vec d;
+    const StreamlineStatus s = detail::unit_direction(f_(to_world(p)), threshold_, d);
+    if (s != StreamlineStatus::kOk) return s;
+    return detail::unit_direction(d / pl_.spacing, 0.0, dir);
+  }
+
+ private:
+  AnalyticField f_;
+  Dims dims_;
+  Placement pl_;
+  double threshold_;
+};
+
+/// One classic fourth-order Runge-Kutta step of arc length `h` (voxels; negative for
+/// backward integration) along the unit direction field. On failure `p` is unchanged.
+/// `evals`, when given, counts field evaluations.
+template <class F>
+[[nodiscard]] inline StreamlineStatus rk4_step(const F& f, typename F::vec& p,
+                                               typename F::real h, long* evals = nullptr) {
+  using V = typename F::vec;
+  using R = typename F::real;
+  V k1, k2, k3, k4;
   StreamlineStatus s;
+  if (evals) *evals += 4;
   if ((s = f.direction(p, k1)) != StreamlineStatus::kOk) return s;
-  if ((s = f.direction(p + 0.5f * h * k1, k2)) != StreamlineStatus::kOk) return s;
-  // Keep the orientation of the first stage: near a critical point the trilinear field
+  if ((s = f.direction(p + R(0.5) * h * k1, k2)) != StreamlineStatus::kOk) return s;
+  // Keep the orientation of the first stage: near a critical point the interpolated field
   // can flip, and a flipped stage would fold the line back on itself.
-  if (glm::dot(k1, k2) < 0.0f) return StreamlineStatus::kCriticalPoint;
-  if ((s = f.direction(p + 0.5f * h * k2, k3)) != StreamlineStatus::kOk) return s;
+  if (glm::dot(k1, k2) < R(0)) return StreamlineStatus::kCriticalPoint;
+  if ((s = f.direction(p + R(0.5) * h * k2, k3)) != StreamlineStatus::kOk) return s;
   if ((s = f.direction(p + h * k3, k4)) != StreamlineStatus::kOk) return s;
-  const glm::vec3 next = p + (h / 6.0f) * (k1 + 2.0f * k2 + 2.0f * k3 + k4);
+  const V next = p + (h / R(6)) * (k1 + R(2) * k2 + R(2) * k3 + k4);
   if (!f.inside(next)) return StreamlineStatus::kLeftDomain;
   p = next;
   return StreamlineStatus::kOk;
 }
 
+/// Error control of the Dormand-Prince 5(4) integrator. Units are voxels.
+struct Dp54Options {
+  double atol = 1e-6;     // absolute tolerance on position, voxels, > 0
+  double rtol = 1e-6;     // relative tolerance on position (Hairer's scale), >= 0
+  double h_min = 1e-6;    // smallest step, voxels, > 0; a step forced at h_min is accepted
+  double h_max = 4.0;     // largest step, voxels, >= h_min
+  double h_init = 0.5;    // first trial step, voxels
+};
+
+/// Adaptive Dormand-Prince 5(4) integration along the unit direction field with
+/// first-same-as-last stages and cubic Hermite dense output. One instance per streamline.
+template <class F>
+class Dp54Stepper {
+ public:
+  using V = typename F::vec;
+  using R = typename F::real;
+
+  Dp54Stepper(const F& f, const Dp54Options& opt, int direction)
+      : f_(f), opt_(opt), sign_(direction < 0 ? R(-1) : R(1)), h_(R(opt.h_init)) {}
+
+  /// Starts at `p`; returns kOk or why no step can be taken there.
+  StreamlineStatus start(const V& p) {
+    p0_ = p;
+    ++evals_;
+    return f_.direction(p0_, k1_);
+  }
+
+  /// Takes one accepted step from the current point. After kOk, the step spans arc
+  /// length [s0, s0 + h] and `interpolate` gives points inside it.
+  StreamlineStatus step() {
+    for (;;) {
+      const R h = h_;
+      V k[7];
+      k[0] = k1_;
+      static constexpr R a[6][6] = {
+          {R(1) / 5},
+          {R(3) / 40, R(9) / 40},
+          {R(44) / 45, R(-56) / 15, R(32) / 9},
+          {R(19372) / 6561, R(-25360) / 2187, R(64448) / 6561, R(-212) / 729},
+          {R(9017) / 3168, R(-355) / 33, R(46732) / 5247, R(49) / 176, R(-5103) / 18656},
+          {R(35) / 384, R(0), R(500) / 1113, R(125) / 192, R(-2187) / 6784, R(11) / 84}};
+      static constexpr R e[7] = {R(71) / 57600,     R(0),           R(-71) / 16695, R(71) / 1920,
+                                 R(-17253) / 339200, R(22) / 525, R(-1) / 40};
+      StreamlineStatus st = StreamlineStatus::kOk;
+      V p1 = p0_;
+      for (int i = 1; i < 7 && st == StreamlineStatus::kOk; ++i) {
+        V q = p0_;
+        for (int j = 0; j < i; ++j) q += (sign_ * h * a[i - 1][j]) * k[j];
+        if (i == 6) p1 = q;
+        ++evals_;
+        st = f_.direction(q, k[i]);
+        if (st == StreamlineStatus::kOk && glm::dot(k[0], k[i]) < R(0) && h <= R(opt_.h_min)) {
+          st = StreamlineStatus::kCriticalPoint;
+        }
+      }
+      bool reject = st != StreamlineStatus::kOk;
+      R err = R(0);
+      if (!reject) {
+        V ev(R(0));
+        for (int i = 0; i < 7; ++i) ev += (sign_ * h * e[i]) * k[i];
+        for (int c = 0; c < 3; ++c) {
+          const R sc = R(opt_.atol) + R(opt_.rtol) * std::max(std::fabs(p0_[c]), std::fabs(p1[c]));
+          err = std::max(err, std::fabs(ev[c]) / sc);
+        }
+        reject = err > R(1) || !f_.inside(p1);
+      }
+      if (reject && h > R(opt_.h_min)) {
+        // Shrink: by the error estimate where there is one, by half at a boundary,
+        // critical point or non-finite sample (to approach it closely).
+        const R shrink = (st == StreamlineStatus::kOk && f_.inside(p1) && err > R(0))
+                             ? std::clamp(R(0.9) * std::pow(err, R(-0.2)), R(0.2), R(0.9))
+                             : R(0.5);
+        h_ = std::max(R(opt_.h_min), h * shrink);
+        continue;
+      }
+      if (st != StreamlineStatus::kOk) return st;
+      if (!f_.inside(p1)) return StreamlineStatus::kLeftDomain;
+      // Accepted (at h_min the error may exceed the tolerance: accepted anyway, so that
+      // the integration ends).
+      s0_ += h;
+      last_h_ = h;
+      prev_p_ = p0_;
+      prev_k_ = k[0];
+      p0_ = p1;
+      k1_ = k[6];  // FSAL: the last stage is the derivative at the new point
+      const R grow = err > R(0) ? std::clamp(R(0.9) * std::pow(err, R(-0.2)), R(0.2), R(5)) : R(5);
+      h_ = std::clamp(h * grow, R(opt_.h_min), R(opt_.h_max));
+      return StreamlineStatus::kOk;
+    }
+  }
+
+  /// Position at arc length `s` within the last accepted step (s in [s - h, s]).
+  [[nodiscard]] V interpolate(R s) const {
+    const R h = last_h_;
+    const R t = (s - (s0_ - h)) / h;
+    const R t2 = t * t, t3 = t2 * t;
+    const R h00 = 2 * t3 - 3 * t2 + 1, h10 = t3 - 2 * t2 + t, h01 = -2 * t3 + 3 * t2,
+            h11 = t3 - t2;
+    return h00 * prev_p_ + h10 * (sign_ * h) * prev_k_ + h01 * p0_ + h11 * (sign_ * h) * k1_;
+  }
+
+  [[nodiscard]] R arc_length() const { return s0_; }
+  [[nodiscard]] const V& point() const { return p0_; }
+  [[nodiscard]] long evaluations() const { return evals_; }
+
+ private:
+  const F& f_;
+  Dp54Options opt_;
+  R sign_;
+  R h_;
+  R s0_ = R(0);
+  R last_h_ = R(0);
+  V p0_{}, k1_{}, prev_p_{}, prev_k_{};
+  long evals_ = 0;
+};
+
+enum class Integrator : std::uint8_t { kRk4, kDp54 };
+
 /// Options of a traced streamline. Units are voxels.
 struct StreamlineOptions {
-  float step_voxels = 0.5f;     // arc length per RK4 step, voxels, (0, 4]
+  float step_voxels = 0.5f;     // RK4 step and output spacing of arc length, voxels, (0, 4]
   float length_voxels = 10.0f;  // arc length to trace in each direction, voxels, >= 0
-  int max_steps = 100000;       // hard cap on steps per direction, >= 1
+  int max_steps = 100000;       // hard cap on integrator steps per direction, >= 1
+  Integrator integrator = Integrator::kRk4;
+  Dp54Options dp54;             // used when integrator == kDp54
 };
 
-/// A traced streamline: points at equal arc-length spacing from the seed, forward.
-struct Streamline {
-  std::vector<glm::vec3> points;  // points[0] is the seed
+/// A traced streamline: points at equal arc-length spacing from the seed.
+template <class V>
+struct BasicStreamline {
+  std::vector<V> points;  // points[0] is the seed
   StreamlineStatus status = StreamlineStatus::kOk;
+  long evaluations = 0;   // field evaluations spent
 };
+using Streamline = BasicStreamline<glm::vec3>;
 
-/// Traces from `seed` forward (direction +1) or backward (-1) for the given arc length.
-[[nodiscard]] Streamline trace_streamline(const DirectionField& f, glm::vec3 seed, int direction,
-                                          const StreamlineOptions& opt);
+/// Traces from `seed` forward (direction +1) or backward (-1) for opt.length_voxels,
+/// emitting points every opt.step_voxels of arc length. Never loops endlessly (max_steps)
+/// and never emits a non-finite point.
+template <class F>
+[[nodiscard]] BasicStreamline<typename F::vec> trace(const F& f, const typename F::vec& seed,
+                                                     int direction, const StreamlineOptions& opt) {
+  using V = typename F::vec;
+  using R = typename F::real;
+  BasicStreamline<V> line;
+  line.points.push_back(seed);
+  const R spacing = R(opt.step_voxels);
+  const auto wanted = static_cast<long>(std::ceil(opt.length_voxels / opt.step_voxels - 1e-4f));
+  if (opt.integrator == Integrator::kRk4) {
+    const long steps = std::min<long>(wanted, opt.max_steps);
+    V p = seed;
+    const R h = direction < 0 ? -spacing : spacing;
+    for (long n = 0; n < steps; ++n) {
+      const StreamlineStatus s = rk4_step(f, p, h, &line.evaluations);
+      if (s != StreamlineStatus::kOk) {
+        line.status = s;
+        return line;
+      }
+      line.points.push_back(p);
+    }
+    line.status = steps < wanted ? StreamlineStatus::kStepLimit : StreamlineStatus::kOk;
+    return line;
+  }
+  Dp54Stepper<F> st(f, opt.dp54, direction);
+  StreamlineStatus s = st.start(seed);
+  long n_out = 1, steps = 0;
+  while (s == StreamlineStatus::kOk && n_out <= wanted) {
+    if (steps++ >= opt.max_steps) {
+      s = StreamlineStatus::kStepLimit;
+      break;
+    }
+    s = st.step();
+    if (s != StreamlineStatus::kOk) break;
+    while (n_out <= wanted && R(n_out) * spacing <= st.arc_length()) {
+      line.points.push_back(st.interpolate(R(n_out) * spacing));
+      ++n_out;
+    }
+  }
+  line.evaluations = st.evaluations();
+  line.status = n_out > wanted ? StreamlineStatus::kOk : s;
+  return line;
+}
+
+/// Float tracing through a sampled field (kept for callers of the skeleton).
+[[nodiscard]] inline Streamline trace_streamline(const DirectionField& f, glm::vec3 seed,
+                                                 int direction, const StreamlineOptions& opt) {
+  return trace(f, seed, direction, opt);
+}
 
 }  // namespace vlic::flow

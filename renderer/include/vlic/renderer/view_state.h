@@ -24,7 +24,8 @@ struct Camera {
 using Lut = std::array<glm::u8vec4, 256>;
 
 /// The default table: luminance ramp over the middle of the 8-bit range with a constant,
-/// fairly high opacity (the paper's "opaque" setting, §4 Fig. 3 left), slightly tinted.
+/// fairly high opacity (the paper's "opaque" setting, §4 Fig. 3 left), slightly tinted;
+/// entry 0 (outside the volume of interest) is transparent.
 [[nodiscard]] Lut default_lut();
 
 struct ViewState {

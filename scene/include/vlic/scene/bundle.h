@@ -2,6 +2,7 @@
 // grid (`lic.vdb`, FloatGrid "lic") plus `manifest.json`.
 #pragma once
 
+#include "vlic/flow/lic.h"
 #include "vlic/flow/quantize.h"
 #include "vlic/flow/volume.h"
 #include "vlic/scene/scene_desc.h"
@@ -10,6 +11,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -27,10 +29,12 @@ struct Bundle {
   std::string hash;                 // bake_hash() of the scene it was baked from
   flow::Placement placement;
   flow::ScalarVolume lic;           // float LIC, as baked
-  flow::QuantizeWindow window;      // contrast window of the 8-bit volume
-  flow::ByteVolume lic8;            // quantize(lic, window)
+  std::optional<flow::ByteVolume> mask;  // volume of interest (1 inside), when the scene has one
+  flow::QuantizeWindow window;      // contrast window of the 8-bit volume (inside the mask)
+  flow::ByteVolume lic8;            // quantize(lic, window, mask): 0 = outside the VOI
   std::array<std::uint64_t, 256> histogram{};  // of lic8
   std::vector<StageTiming> timings;            // of the bake
+  flow::LicStats lic_stats;                    // of the bake
 };
 
 /// Progress of a bake: the stage's name and the fraction of it done, in [0, 1].

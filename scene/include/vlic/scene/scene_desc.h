@@ -8,6 +8,8 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <map>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -21,15 +23,38 @@ class SceneError : public std::runtime_error {
 };
 
 struct FieldDesc {
-  std::string kind = "analytic";  // "analytic"
-  std::string name = "cavity";    // analytic field name, see flow::analytic_field_names()
+  std::string kind = "analytic";  // "analytic" or "vdb"
+  // analytic:
+  std::string name = "cavity";    // see flow::analytic_field_names()
+  std::map<std::string, double> params;  // field parameters, see docs/fields.md
+  // vdb:
+  std::filesystem::path file;     // resolved against the scene file's directory
+  std::string grid;               // Vec3s or Vec3d grid of velocities (world units)
+  std::string voi_grid;           // optional float grid: > 0.5 is inside the VOI
+  std::optional<double> undefined_value;  // a fill value marking undefined vectors
   friend bool operator==(const FieldDesc&, const FieldDesc&) = default;
 };
 
 struct NoiseDesc {
-  std::string kind = "white";  // "white"
+  std::string kind = "white";  // "white" or "sparse"
   std::uint64_t seed = 1;
+  double density = 0.01;       // sparse: spot centres per voxel, (0, 1]
+  double spot_radius = 1.5;    // sparse: voxels, [0.5, 16]
+  int levels = 0;              // 0: full range; else gray levels in [2, 256] (paper §8)
   friend bool operator==(const NoiseDesc&, const NoiseDesc&) = default;
+};
+
+/// A volume of interest from a scalar range, applied to the field before LIC (paper §5).
+struct VoiDesc {
+  std::string scalar;  // "" (none) or "speed"
+  double min = 0.0;
+  double max = 1e300;
+  friend bool operator==(const VoiDesc&, const VoiDesc&) = default;
+};
+
+struct LicDesc {
+  std::string method = "direct";  // "direct" (reference) or "fast" (FastLIC)
+  flow::LicOptions options;
 };
 
 /// The initial camera of every session that opens the scene (world units).
@@ -47,9 +72,12 @@ struct SceneDesc {
   flow::Dims resolution{128, 128, 128};  // voxels of the LIC volume
   glm::dvec3 box_min{0.0};               // world-space domain of the field
   glm::dvec3 box_max{1.0};
-  flow::LicOptions lic;
+  bool box_given = false;                // else a VDB field's own box
+  LicDesc lic;
   NoiseDesc noise;
+  VoiDesc voi;
   ViewDesc view;
+  std::filesystem::path base_dir = ".";  // directory of the scene file
 
   /// World placement of the LIC volume's voxels.
   [[nodiscard]] flow::Placement placement() const;
@@ -58,9 +86,10 @@ struct SceneDesc {
 /// Limits on scene files, checked before anything is allocated.
 inline constexpr std::size_t kMaxSceneFileBytes = 1 << 20;
 
-/// Parses scene JSON text. Throws SceneError naming the JSON path and what is wrong
+/// Parses scene JSON text; relative paths resolve against `base_dir`. Throws SceneError naming the JSON path and what is wrong
 /// (`"lic.step_voxels: must be in (0, 4]"`). Unknown keys are rejected.
-[[nodiscard]] SceneDesc parse_scene(std::string_view json_text, std::string_view origin = "scene");
+[[nodiscard]] SceneDesc parse_scene(std::string_view json_text, std::string_view origin = "scene",
+                                    const std::filesystem::path& base_dir = ".");
 
 /// Reads and parses a scene file.
 [[nodiscard]] SceneDesc load_scene_file(const std::filesystem::path& file);
@@ -68,9 +97,9 @@ inline constexpr std::size_t kMaxSceneFileBytes = 1 << 20;
 /// True for a name a client may use: [A-Za-z0-9_-]{1,64}; never a path.
 [[nodiscard]] bool is_valid_scene_name(std::string_view name);
 
-/// Hex digest of everything that affects the bake (field, resolution, box, LIC and noise
-/// parameters, bake format version) and nothing else: a scene that changes only its
-/// view keeps its hash.
+/// Hex digest of everything that affects the bake (field and its parameters, the bytes of
+/// a VDB field file, resolution, box, VOI, LIC and noise parameters, bake format version)
+/// and nothing else: a scene that changes only its view keeps its hash.
 [[nodiscard]] std::string bake_hash(const SceneDesc& s);
 
 }  // namespace vlic::scene

@@ -1,0 +1,76 @@
+#include "vlic/flow/voi.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace vlic::flow {
+
+namespace {
+template <class F>
+void for_each_index(std::size_t n, F&& f) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+                      for (std::size_t i = r.begin(); i != r.end(); ++i) f(i);
+                    });
+}
+
+bool is_undefined(float x, double u) {
+  return std::abs(static_cast<double>(x) - u) <= 1e-6 * std::abs(u);
+}
+}  // namespace
+
+ByteVolume speed_mask(const VectorVolume& field, double lo, double hi) {
+  ByteVolume m(field.dims());
+  for_each_index(field.size(), [&](std::size_t i) {
+    const glm::vec3 v = field.values()[i];
+    if (!(std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z))) return;
+    const double c = std::max({std::abs(double(v.x)), std::abs(double(v.y)), std::abs(double(v.z))});
+    const double s = c > 0 ? c * glm::length(glm::dvec3(v) / c) : 0.0;
+    m.values()[i] = s >= lo && s <= hi;
+  });
+  return m;
+}
+
+ByteVolume range_mask(const ScalarVolume& scalar, double lo, double hi) {
+  ByteVolume m(scalar.dims());
+  for_each_index(scalar.size(), [&](std::size_t i) {
+    const double v = scalar.values()[i];
+    m.values()[i] = std::isfinite(v) && v >= lo && v <= hi;
+  });
+  return m;
+}
+
+ByteVolume defined_mask(VectorVolume& field, std::optional<double> undefined_value) {
+  ByteVolume m(field.dims());
+  for_each_index(field.size(), [&](std::size_t i) {
+    glm::vec3& v = field.values()[i];
+    bool ok = std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
+    if (ok && undefined_value) {
+      ok = !is_undefined(v.x, *undefined_value) && !is_undefined(v.y, *undefined_value) &&
+           !is_undefined(v.z, *undefined_value);
+    }
+    m.values()[i] = ok;
+    if (!ok) v = glm::vec3(0.0f);
+  });
+  return m;
+}
+
+ByteVolume mask_and(const ByteVolume& a, const ByteVolume& b) {
+  if (!(a.dims() == b.dims())) throw std::invalid_argument("mask_and: masks differ in size");
+  ByteVolume m(a.dims());
+  for_each_index(a.size(), [&](std::size_t i) { m.values()[i] = a.values()[i] && b.values()[i]; });
+  return m;
+}
+
+std::size_t mask_count(const ByteVolume& m) {
+  return static_cast<std::size_t>(std::count_if(m.values().begin(), m.values().end(),
+                                                [](std::uint8_t v) { return v != 0; }));
+}
+
+}  // namespace vlic::flow

@@ -1,0 +1,27 @@
+// The vector field a bake starts from: an analytic field sampled on the scene's grid, or
+// a grid read from an OpenVDB file and resampled onto it.
+#pragma once
+
+#include "vlic/flow/volume.h"
+#include "vlic/scene/scene_desc.h"
+
+#include <optional>
+
+namespace vlic::scene {
+
+struct FieldSource {
+  flow::VectorVolume field;       // world units per unit time, at the voxel centres
+  flow::Placement placement;
+  std::optional<flow::ByteVolume> mask;  // 1 where the field is defined / inside the VOI grid
+};
+
+/// Builds the scene's field at `s.resolution`. For a VDB field: the grid named
+/// `s.field.grid` (Vec3s or Vec3d) is resampled trilinearly in its own index space; a
+/// dense voxel whose interpolation would touch an undefined (fill-valued or non-finite)
+/// voxel is itself undefined and masked, so fill values never leak into the field; the
+/// box is the grid's active voxel-edge box unless the scene gives one. Throws SceneError
+/// naming the file and the problem (missing file or grid, wrong type, corrupt file,
+/// absurd size) before any large allocation.
+[[nodiscard]] FieldSource load_field(const SceneDesc& s);
+
+}  // namespace vlic::scene
