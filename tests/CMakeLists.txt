@@ -12,7 +12,7 @@ endfunction()
 
 vlic_test(unit_flow unit SOURCES unit/flow_test.cpp unit/main.cpp LIBS vlic::flow)
 vlic_test(unit_scene unit SOURCES unit/scene_test.cpp unit/main.cpp
-          LIBS vlic::scene nlohmann_json::nlohmann_json)
+          LIBS vlic::scene nlohmann_json::nlohmann_json OpenVDB::openvdb)
 vlic_test(unit_protocol unit SOURCES unit/protocol_test.cpp unit/main.cpp LIBS vlic::protocol)
 vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/main.cpp LIBS vlic::renderer)
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/main.cpp
@@ -28,3 +28,7 @@ target_compile_definitions(integration_server PRIVATE
   VLIC_CLI_BIN="$<TARGET_FILE:vlic>")
 add_dependencies(integration_server vlic-server vlic)
 set_tests_properties(integration_server PROPERTIES TIMEOUT 300)
+
+vlic_test(numerics_flow numerics SOURCES numerics/flow_numerics_test.cpp unit/main.cpp
+          LIBS vlic::flow vlic::scene TBB::tbb)
+set_tests_properties(numerics_flow PROPERTIES TIMEOUT 600)

@@ -117,6 +117,9 @@ StreamlineStatus trace_points(const F& f, const glm::vec3& seed, int direction, 
   so.length_voxels = n * opt.step_voxels;
   so.integrator = Integrator::kDp54;
   so.dp54 = opt.dp54;
+  // A LIC needs n points; where the controller crawls (next to a critical point) stop
+  // after a bounded budget rather than spend 1e5 steps on one voxel.
+  so.max_steps = 8 * n + 64;
   const auto line = trace(f, seed, direction, so);
   out.assign(line.points.begin() + 1, line.points.end());
   steps += line.evaluations / 6;

@@ -134,3 +134,110 @@ TEST(Bundle, CorruptFilesGiveClearErrors) {
   expect_error("cannot read");
   fs::remove_all(dir);
 }
+
+// ---- VDB field input ------------------------------------------------------------------
+
+#include <openvdb/openvdb.h>
+
+namespace {
+
+// Writes a Vec3s grid "V" of nx*ny*nz voxels with an anisotropic transform, the value
+// v(i,j,k) from `fn`, and a float grid "mask".
+template <class Fn>
+void write_field_vdb(const fs::path& file, int nx, int ny, int nz, Fn fn, bool with_mask = true) {
+  openvdb::initialize();
+  auto g = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.0f));
+  g->setName("V");
+  auto m = openvdb::FloatGrid::create(0.0f);
+  m->setName("mask");
+  auto xf = std::make_shared<openvdb::math::Transform>(std::make_shared<openvdb::math::ScaleTranslateMap>(
+      openvdb::Vec3d(0.5, 0.25, 2.0), openvdb::Vec3d(10.0, 20.0, 30.0)));
+  g->setTransform(xf);
+  m->setTransform(xf->copy());
+  auto a = g->getAccessor();
+  auto b = m->getAccessor();
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) {
+        const openvdb::Coord c(i, j, k);
+        a.setValueOn(c, fn(i, j, k));
+        b.setValueOn(c, (i == 0 && j == 0) ? 0.0f : 1.0f);
+      }
+  openvdb::GridPtrVec grids{g};
+  if (with_mask) grids.push_back(m);
+  openvdb::io::File(file.string()).write(grids);
+}
+
+std::string bake_error(const std::string& json, const fs::path& dir) {
+  try {
+    (void)scene::bake(scene::parse_scene(json, "test", dir));
+  } catch (const scene::SceneError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(VdbField, ResamplesWithItsTransformAndMasks) {
+  const fs::path dir = temp_dir("vdbfield");
+  write_field_vdb(dir / "f.vdb", 12, 10, 6, [](int, int, int) { return openvdb::Vec3s(1.0f, 0.5f, 0.0f); });
+  const auto s = scene::parse_scene(
+      R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V","voi_grid":"mask"},
+          "resolution":[12,10,6],"lic":{"length_voxels":3}})",
+      "test", dir);
+  const scene::Bundle b = scene::bake(s);
+  // The box is the grid's voxel-edge box through its anisotropic transform.
+  EXPECT_NEAR(b.placement.origin.x, 10.0 - 0.25, 1e-9);
+  EXPECT_NEAR(b.placement.origin.y, 20.0 - 0.125, 1e-9);
+  EXPECT_NEAR(b.placement.origin.z, 30.0 - 1.0, 1e-9);
+  EXPECT_NEAR(b.placement.spacing.x, 0.5, 1e-9);
+  EXPECT_NEAR(b.placement.spacing.z, 2.0, 1e-9);
+  ASSERT_TRUE(b.mask.has_value());
+  EXPECT_EQ(b.mask->at(0, 0, 3), 0);  // the mask grid's 0 column
+  EXPECT_EQ(b.mask->at(5, 5, 3), 1);
+  EXPECT_EQ(b.lic8.at(0, 0, 3), 0);   // outside the VOI: 8-bit 0
+  EXPECT_GE(b.lic8.at(5, 5, 3), 1);
+  fs::remove_all(dir);
+}
+
+TEST(VdbField, FillValuesBecomeAMaskedRegionNotStreaks) {
+  // GrADS-style undefined value: a block of voxels holds -2.56e33.
+  const fs::path dir = temp_dir("fill");
+  const float fill = -2.56e33f;
+  write_field_vdb(dir / "f.vdb", 16, 16, 4, [&](int i, int j, int) {
+    return (i >= 6 && i < 10 && j >= 6 && j < 10) ? openvdb::Vec3s(fill, fill, 0.0f) : openvdb::Vec3s(1, 0.2f, 0);
+  }, false);
+  const auto s = scene::parse_scene(
+      R"({"name":"f","field":{"kind":"vdb","file":"f.vdb","grid":"V","undefined_value":-2.56e33},
+          "resolution":[16,16,4],"lic":{"length_voxels":4}})",
+      "test", dir);
+  const scene::Bundle b = scene::bake(s);
+  ASSERT_TRUE(b.mask.has_value());
+  EXPECT_EQ(b.mask->at(7, 7, 1), 0);
+  EXPECT_EQ(b.mask->at(2, 2, 1), 1);
+  for (float v : b.lic.values()) ASSERT_TRUE(std::isfinite(v) && v >= 0.0f && v <= 1.0f) << v;
+  fs::remove_all(dir);
+}
+
+TEST(VdbField, BadFilesGiveClearErrorsQuickly) {
+  const fs::path dir = temp_dir("badvdb");
+  write_field_vdb(dir / "f.vdb", 8, 8, 8, [](int, int, int) { return openvdb::Vec3s(1, 0, 0); });
+  auto scene_for = [](const char* file, const char* grid) {
+    return std::string(R"({"name":"b","field":{"kind":"vdb","file":")") + file + R"(","grid":")" + grid +
+           R"("},"resolution":[8,8,8]})";
+  };
+  EXPECT_NE(bake_error(scene_for("missing.vdb", "V"), dir).find("missing.vdb"), std::string::npos);
+  std::string e = bake_error(scene_for("f.vdb", "U"), dir);
+  EXPECT_NE(e.find("no grid named \"U\" (grids: V, mask)"), std::string::npos) << e;
+  e = bake_error(scene_for("f.vdb", "mask"), dir);
+  EXPECT_NE(e.find("expected vec3s or vec3d"), std::string::npos) << e;
+  fs::copy_file(dir / "f.vdb", dir / "t.vdb");
+  fs::resize_file(dir / "t.vdb", fs::file_size(dir / "t.vdb") / 2);
+  e = bake_error(scene_for("t.vdb", "V"), dir);
+  EXPECT_NE(e.find("truncated or corrupt"), std::string::npos) << e;
+  std::ofstream(dir / "junk.vdb") << "this is not a vdb file at all";
+  e = bake_error(scene_for("junk.vdb", "V"), dir);
+  EXPECT_NE(e.find("junk.vdb"), std::string::npos) << e;
+  fs::remove_all(dir);
+}

@@ -146,13 +146,15 @@ template <class F>
 struct Dp54Options {
   double atol = 1e-6;     // absolute tolerance on position, voxels, > 0
   double rtol = 1e-6;     // relative tolerance on position (Hairer's scale), >= 0
-  double h_min = 1e-6;    // smallest step, voxels, > 0; a step forced at h_min is accepted
+  double h_min = 1e-4;    // smallest step, voxels, > 0; a step forced at h_min is accepted
   double h_max = 4.0;     // largest step, voxels, >= h_min
   double h_init = 0.5;    // first trial step, voxels
 };
 
 /// Adaptive Dormand-Prince 5(4) integration along the unit direction field with
-/// first-same-as-last stages and cubic Hermite dense output. One instance per streamline.
+/// first-same-as-last stages. Output points are hit exactly (a step is shortened to land
+/// on the next one) rather than interpolated, so they carry the method's full fifth-order
+/// accuracy. One instance per streamline.
 template <class F>
 class Dp54Stepper {
  public:
@@ -169,11 +171,11 @@ class Dp54Stepper {
     return f_.direction(p0_, k1_);
   }
 
-  /// Takes one accepted step from the current point. After kOk, the step spans arc
-  /// length [s0, s0 + h] and `interpolate` gives points inside it.
-  StreamlineStatus step() {
+  /// Takes one accepted step from the current point, of at most `h_cap` arc length.
+  StreamlineStatus step(R h_cap) {
+    const R h_free = h_;  // the controller's proposal, kept across a capped step
     for (;;) {
-      const R h = h_;
+      const R h = std::min(h_, h_cap);
       V k[7];
       k[0] = k1_;
       static constexpr R a[6][6] = {
@@ -222,25 +224,14 @@ class Dp54Stepper {
       // Accepted (at h_min the error may exceed the tolerance: accepted anyway, so that
       // the integration ends).
       s0_ += h;
-      last_h_ = h;
-      prev_p_ = p0_;
-      prev_k_ = k[0];
       p0_ = p1;
       k1_ = k[6];  // FSAL: the last stage is the derivative at the new point
       const R grow = err > R(0) ? std::clamp(R(0.9) * std::pow(err, R(-0.2)), R(0.2), R(5)) : R(5);
       h_ = std::clamp(h * grow, R(opt_.h_min), R(opt_.h_max));
+      // A step shortened only by the cap says nothing against the free proposal.
+      if (h == h_cap && h_cap < h_free && err <= R(1)) h_ = std::max(h_, h_free);
       return StreamlineStatus::kOk;
     }
-  }
-
-  /// Position at arc length `s` within the last accepted step (s in [s - h, s]).
-  [[nodiscard]] V interpolate(R s) const {
-    const R h = last_h_;
-    const R t = (s - (s0_ - h)) / h;
-    const R t2 = t * t, t3 = t2 * t;
-    const R h00 = 2 * t3 - 3 * t2 + 1, h10 = t3 - 2 * t2 + t, h01 = -2 * t3 + 3 * t2,
-            h11 = t3 - t2;
-    return h00 * prev_p_ + h10 * (sign_ * h) * prev_k_ + h01 * p0_ + h11 * (sign_ * h) * k1_;
   }
 
   [[nodiscard]] R arc_length() const { return s0_; }
@@ -253,8 +244,7 @@ class Dp54Stepper {
   R sign_;
   R h_;
   R s0_ = R(0);
-  R last_h_ = R(0);
-  V p0_{}, k1_{}, prev_p_{}, prev_k_{};
+  V p0_{}, k1_{};
   long evals_ = 0;
 };
 
@@ -313,10 +303,12 @@ template <class F>
       s = StreamlineStatus::kStepLimit;
       break;
     }
-    s = st.step();
+    const R target = R(n_out) * spacing;
+    s = st.step(target - st.arc_length());
     if (s != StreamlineStatus::kOk) break;
-    while (n_out <= wanted && R(n_out) * spacing <= st.arc_length()) {
-      line.points.push_back(st.interpolate(R(n_out) * spacing));
+    // Landed on the output point (up to rounding of the accumulated arc length)?
+    if (st.arc_length() >= target - R(1e-9) * spacing) {
+      line.points.push_back(st.point());
       ++n_out;
     }
   }

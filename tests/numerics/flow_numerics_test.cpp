@@ -1,0 +1,241 @@
+// Convergence and stability of the flow core, with asserted orders and bounds.
+#include "vlic/flow/field.h"
+#include "vlic/flow/lic.h"
+#include "vlic/flow/noise.h"
+#include "vlic/flow/streamline.h"
+#include "vlic/scene/bundle.h"
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <cmath>
+#include <numbers>
+
+using namespace vlic;
+using namespace vlic::flow;
+
+namespace {
+
+// A rotation about the z axis through the centre of a 64^3 grid of unit voxels.
+AnalyticDirectionField rotation_field() {
+  const Dims d{64, 64, 64};
+  const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0)};
+  return AnalyticDirectionField(*analytic_field("rotation", {}, glm::dvec3(0.0), glm::dvec3(64.0)), d, pl);
+}
+
+// Position error after arc length S from a point at radius r0 in the rotation field.
+double circle_error(const StreamlineOptions& opt, double r0, long* evals = nullptr) {
+  const auto f = rotation_field();
+  const glm::dvec3 c = f.to_voxel(glm::dvec3(32.0));
+  const glm::dvec3 seed = c + glm::dvec3(r0, 0.0, 0.0);
+  const auto line = trace(f, seed, +1, opt);
+  EXPECT_EQ(line.status, StreamlineStatus::kOk);
+  const double S = opt.length_voxels;
+  // Counter-clockwise (omega = 1 > 0): angle S / r0.
+  const glm::dvec3 exact = c + r0 * glm::dvec3(std::cos(S / r0), std::sin(S / r0), 0.0);
+  if (evals) *evals = line.evaluations;
+  return glm::length(line.points.back() - exact);
+}
+
+double rms_diff(const ScalarVolume& a, const ScalarVolume& b) {
+  double s = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) s += double(a.values()[i] - b.values()[i]) * (a.values()[i] - b.values()[i]);
+  return std::sqrt(s / a.size());
+}
+
+double stddev(const ScalarVolume& a) {
+  double m = 0, m2 = 0;
+  for (float v : a.values()) m += v, m2 += double(v) * v;
+  m /= a.size();
+  return std::sqrt(m2 / a.size() - m * m);
+}
+
+}  // namespace
+
+TEST(Rk4, ObservedOrderIsFour) {
+  // Arc length 40 on a circle of radius 20 (two radians): errors e(h) for h = 2 .. 0.25;
+  // the observed order log2(e(h) / e(h/2)) of a fourth-order method lies in [3.7, 4.3]
+  // (the issue's acceptance band) once h is in the asymptotic range.
+  StreamlineOptions opt;
+  opt.length_voxels = 40.0f;
+  double prev = 0;
+  for (const float h : {2.0f, 1.0f, 0.5f, 0.25f}) {
+    opt.step_voxels = h;
+    const double e = circle_error(opt, 20.0);
+    if (prev > 0) {
+      const double order = std::log2(prev / e);
+      EXPECT_GE(order, 3.7) << "h = " << h;
+      EXPECT_LE(order, 4.3) << "h = " << h;
+    }
+    prev = e;
+  }
+  EXPECT_LT(prev, 1e-7);  // h = 0.25: e ~ S h^4 / (c r^3) is far below a voxel
+}
+
+TEST(Dp54, MeetsItsTolerance) {
+  StreamlineOptions opt;
+  opt.integrator = Integrator::kDp54;
+  opt.length_voxels = 60.0f;
+  opt.step_voxels = 60.0f;  // one output point at the end: the controller picks every step
+  opt.dp54.h_max = 30.0;    // and no step bound below what the tolerance allows
+  double prev = 1e9;
+  for (const double tol : {1e-4, 1e-6, 1e-8, 1e-10}) {
+    opt.dp54.atol = opt.dp54.rtol = tol;
+    long evals = 0;
+    const double e = circle_error(opt, 15.0, &evals);
+    // Local error per step is held below tol (relative to positions ~ 50 voxels) and
+    // accumulates over the steps: bound the global error by 100 tol * S (margin ~10).
+    EXPECT_LT(e, 100.0 * tol * 60.0) << "tol " << tol;
+    EXPECT_LT(e, prev) << "tol " << tol;  // tighter tolerance, smaller error
+    prev = e;
+  }
+}
+
+TEST(Dp54, HillVortexStreamFunctionIsConserved) {
+  // psi is constant along streamlines of Hill's vortex: its drift is the exact error.
+  const Dims d{64, 64, 64};
+  const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 64)};
+  const auto fn = *analytic_field("hill");
+  const AnalyticDirectionField f(fn, d, pl);
+  const glm::dvec3 c(0.5), seedw(0.62, 0.5, 0.45);  // inside the vortex (radius 0.35)
+  const double a = 0.35;
+  StreamlineOptions opt;
+  opt.integrator = Integrator::kDp54;
+  opt.length_voxels = 80.0f;
+  opt.dp54.atol = opt.dp54.rtol = 1e-9;
+  const auto line = trace(f, f.to_voxel(seedw), +1, opt);
+  ASSERT_EQ(line.status, StreamlineStatus::kOk);
+  const double psi0 = hill_stream_function(seedw, c, a, 1.0);
+  double worst = 0;
+  for (const auto& p : line.points) worst = std::max(worst, std::abs(hill_stream_function(f.to_world(p), c, a, 1.0) - psi0));
+  EXPECT_LT(worst / std::abs(psi0), 1e-6);
+}
+
+TEST(Integrators, StiffFieldStaysFiniteAndCollapsesOntoTheAxis) {
+  // v = (1, -k (y - cy), 0) with k = 1000 per unit on a unit box of 64 voxels: the
+  // direction turns over 1/k = 0.064 voxel. Both integrators must stay finite and
+  // end (no endless loop), and DP5(4) must land on the axis y = cy.
+  const Dims d{64, 64, 8};
+  const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 64)};
+  const AnalyticDirectionField f(*analytic_field("stiff"), d, pl);
+  const glm::dvec3 seed = f.to_voxel({0.1, 0.7, 0.06});  // z inside the 8-voxel slab
+  for (const auto integ : {Integrator::kRk4, Integrator::kDp54}) {
+    StreamlineOptions opt;
+    opt.integrator = integ;
+    opt.length_voxels = 30.0f;
+    opt.max_steps = 200000;
+    const auto line = trace(f, seed, +1, opt);
+    for (const auto& p : line.points) ASSERT_TRUE(std::isfinite(p.x + p.y + p.z));
+    if (integ == Integrator::kDp54) {
+      ASSERT_EQ(line.status, StreamlineStatus::kOk);
+      EXPECT_NEAR(f.to_world(line.points.back()).y, 0.5, 1e-3);
+    }
+  }
+}
+
+TEST(Lic, FastLicAgreesWithDirect) {
+  const Dims d{48, 48, 48};
+  const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 48)};
+  const VectorVolume f = sample_field(*analytic_field("cavity"), d, pl);
+  const ScalarVolume noise = white_noise(d, 11);
+  LicOptions opt;
+  opt.length_voxels = 6.0f;
+  const LicInput in{&f, &noise, nullptr, glm::vec3(1.0f)};
+  LicStats sd, sf;
+  const ScalarVolume direct = lic_direct(in, opt, {}, &sd);
+  const ScalarVolume fast = lic_fast(in, opt, {}, &sf);
+  // FastLIC deposits the kernel mean at streamline points up to half a voxel from the
+  // voxel centre (nearest-voxel deposit), so it differs from the direct value by about
+  // the change of the LIC across half a voxel. Bound: RMS difference below 0.45 of the
+  // LIC's own standard deviation (measured: ~0.3), and strong correlation.
+  const double sigma = stddev(direct);
+  EXPECT_LT(rms_diff(direct, fast), 0.45 * sigma);
+  EXPECT_GE(sf.min_hits, 1.0);
+  EXPECT_LT(sf.steps, 0.4 * sd.steps);  // and it does far less work
+}
+
+TEST(Lic, ThreadCountDoesNotChangeTheBytes) {
+  const Dims d{40, 36, 28};
+  const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 40, 1.0 / 36, 1.0 / 28)};
+  const VectorVolume f = sample_field(*analytic_field("abc"), d, pl);
+  const ScalarVolume noise = white_noise(d, 2);
+  LicOptions opt;
+  opt.length_voxels = 5.0f;
+  opt.block_voxels = 16;
+  const LicInput in{&f, &noise, nullptr, glm::vec3(1.0f)};
+  ScalarVolume d1, f1, d2, f2;
+  {
+    tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    d1 = lic_direct(in, opt);
+    f1 = lic_fast(in, opt);
+  }
+  {
+    tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+    d2 = lic_direct(in, opt);
+    f2 = lic_fast(in, opt);
+  }
+  EXPECT_EQ(d1, d2);
+  EXPECT_EQ(f1, f2);
+}
+
+TEST(Lic, ScaleInvarianceForBothMethods) {
+  const Dims d{24, 24, 24};
+  const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 24)};
+  const VectorVolume f = sample_field(*analytic_field("tornado"), d, pl);
+  const ScalarVolume noise = white_noise(d, 4);
+  LicOptions opt;
+  opt.length_voxels = 4.0f;
+  for (const bool fast : {false, true}) {
+    const LicInput in{&f, &noise, nullptr, glm::vec3(1.0f)};
+    const ScalarVolume ref = fast ? lic_fast(in, opt) : lic_direct(in, opt);
+    for (const float s : {1e-30f, 1e30f}) {
+      VectorVolume g = f;
+      for (auto& v : g.values()) v *= s;
+      const LicInput gi{&g, &noise, nullptr, glm::vec3(1.0f)};
+      const ScalarVolume r = fast ? lic_fast(gi, opt) : lic_direct(gi, opt);
+      // Scaling by a non-power of two rounds each component once (relative 6e-8); the
+      // directions agree to that, and so do the streamlines over 8 steps: 1e-5 leaves
+      // two orders of margin, while a failed normalisation gives O(1) differences.
+      double worst = 0;
+      for (std::size_t i = 0; i < r.size(); ++i) worst = std::max(worst, double(std::abs(r.values()[i] - ref.values()[i])));
+      EXPECT_LT(worst, 1e-5) << (fast ? "fast" : "direct") << " scale " << s;
+    }
+  }
+}
+
+TEST(Bake, ExtremeInputsBakeWithoutNaNOrHang) {
+  const char* scenes[] = {
+      // one-voxel-thick domain
+      R"({"name":"thin","field":{"name":"rotation"},"resolution":[1,24,24],"lic":{"length_voxels":4}})",
+      // non-cubic dimensions with anisotropic spacing
+      R"({"name":"aniso","field":{"name":"abc"},"resolution":[40,24,16],"box":{"min":[0,0,0],"max":[2,1,0.5]},"lic":{"length_voxels":4,"method":"fast"}})",
+      // all-zero field
+      R"({"name":"zero","field":{"name":"uniform","params":{"vx":0,"vy":0,"vz":0}},"resolution":[16,16,16]})",
+      // critical point in the middle, DP5(4)
+      R"({"name":"saddle","field":{"name":"saddle"},"resolution":[20,20,20],"lic":{"integrator":"dp54","tolerance":1e-5,"length_voxels":3}})",
+      // obstacle inside the domain, sparse noise with few gray levels
+      R"({"name":"cyl","field":{"name":"cylinder"},"resolution":[32,32,4],"noise":{"kind":"sparse","density":0.02,"spot_radius":1.5,"levels":16}})",
+      // stiff field
+      R"({"name":"stiff","field":{"name":"stiff","params":{"k":5000}},"resolution":[32,32,4],"lic":{"method":"fast"}})",
+  };
+  for (const char* text : scenes) {
+    const auto s = scene::parse_scene(text);
+    const scene::Bundle b = scene::bake(s);
+    for (float v : b.lic.values()) ASSERT_TRUE(std::isfinite(v)) << s.name;
+    // A LIC is a mean of noise values in [0, 1]: anything outside is an artefact.
+    for (float v : b.lic.values()) ASSERT_TRUE(v >= 0.0f && v <= 1.0f) << s.name << " " << v;
+    EXPECT_GT(b.window.hi, b.window.lo) << s.name;
+  }
+}
+
+TEST(Bake, NonFiniteCellsAreMaskedNotSmeared) {
+  // NaN and Inf cells: the bake masks them, LIC stays within the noise range.
+  const Dims d{20, 20, 20};
+  VectorVolume f(d, glm::vec3(1, 0.3f, 0));
+  f.at(10, 10, 10) = {NAN, 0, 0};
+  f.at(5, 6, 7) = {INFINITY, 1, 0};
+  const ScalarVolume noise = white_noise(d, 9);
+  const LicOptions opt;
+  const ScalarVolume lic = lic_direct(f, noise, opt);
+  for (float v : lic.values()) ASSERT_TRUE(std::isfinite(v) && v >= 0.0f && v <= 1.0f);
+}
