@@ -3,3 +3,10 @@
 add_executable(vlic-bench-render render_bench.cpp)
 target_link_libraries(vlic-bench-render PRIVATE vlic::renderer vlic::scene vlic::server
                       CLI11::CLI11 vlic_warnings)
+
+add_executable(vlic-bench-error error_bench.cpp)
+target_link_libraries(vlic-bench-error PRIVATE vlic::flow vlic::server vlic::renderer CLI11::CLI11
+                      vlic_warnings)
+
+add_executable(vlic-bench-lic lic_bench.cpp)
+target_link_libraries(vlic-bench-lic PRIVATE vlic::flow vlic::scene TBB::tbb CLI11::CLI11 vlic_warnings)

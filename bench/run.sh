@@ -1,22 +1,31 @@
 #!/usr/bin/env bash
 # Builds and runs the benchmarks beside the bare reference programs of
-# shared/reference-bench (same run, same machine), and rewrites docs/performance.md.
-# Usage: bench/run.sh  (from anywhere; needs a configured build/ or runs scripts/install-deps.sh)
+# shared/reference-bench (same run, same machine) and rewrites docs/performance.md and
+# docs/error-vs-runtime.md. Takes about 10 minutes on 2 cores.
+# Usage: bench/run.sh [--quick]   (--quick: 128^3 LIC rows only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+quick=()
+[ "${1:-}" = "--quick" ] && quick=(--quick)
+
 scripts/install-deps.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build build -j"$(nproc)" --target vlic-bench-render
+cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error
 
 ref_dir=""
 for d in ../shared/reference-bench shared/reference-bench; do
-  [ -f "$d/volbench.cpp" ] && ref_dir="$d" && break
+  [ -f "$d/volbench.cpp" ] && ref_dir="$(cd "$d" && pwd)" && break
 done
-volbench_arg=()
+mkdir -p build/reference-bench
+render_args=()
+lic_args=()
 if [ -n "$ref_dir" ]; then
-  mkdir -p build/reference-bench
   g++ -O2 -std=c++17 "$ref_dir/volbench.cpp" -o build/reference-bench/volbench -lEGL -lOpenGL
-  volbench_arg=(--volbench "$(pwd)/build/reference-bench/volbench")
+  g++ -O3 -march=native -std=c++20 -pthread "$ref_dir/licbench.cpp" -o build/reference-bench/licbench
+  render_args=(--volbench "$(pwd)/build/reference-bench/volbench")
+  lic_args=(--licbench "$(pwd)/build/reference-bench/licbench")
+else
+  echo "bench/run.sh: shared/reference-bench not found; reference rows are left out" >&2
 fi
 
 export LP_NUM_THREADS="${LP_NUM_THREADS:-$(nproc)}"
@@ -24,13 +33,16 @@ out=docs/performance.md
 {
   echo "# Performance"
   echo
-  echo "Written by \`bench/run.sh\` on $(date -u +%Y-%m-%d). Figures are medians measured in one"
-  echo "run on the machine named below; compare ratios, not absolute times, across machines."
+  echo "Written by \`bench/run.sh\` on $(date -u +%Y-%m-%d) on this machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(nproc) hardware threads, no GPU (Mesa llvmpipe)."
+  echo "Figures are medians (or single runs where stated) measured in one run, beside the bare"
+  echo "reference programs of \`shared/reference-bench\` built and run in the same run; compare ratios,"
+  echo "not absolute times, across machines."
   echo
-  # volbench writes scratch files into its working directory: keep them in build/.
-  mkdir -p build/reference-bench
+  # The reference programs write scratch files into their working directory: keep them in build/.
   (cd build/reference-bench && ../bin/vlic-bench-render --scene ../../scenes/cavity.json \
-      --cache ../bundles "${volbench_arg[@]}")
+      --cache ../bundles "${render_args[@]}")
+  build/bin/vlic-bench-lic "${quick[@]}" "${lic_args[@]}"
 } > "$out.tmp"
 mv "$out.tmp" "$out"
 echo "wrote $out"
+build/bin/vlic-bench-error --out docs

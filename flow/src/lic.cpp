@@ -193,6 +193,7 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
 
   ScalarVolume out(d);
   std::vector<int> hits_all(d.count(), 0);
+  std::vector<float> weight_all(d.count(), 0.0f);
   Progress prog(progress, static_cast<double>(blocks));
   std::atomic<long> total_lines{0}, total_steps{0};
 
@@ -245,7 +246,14 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
               if (!in_block(vi2, vj, vk)) continue;
               const std::size_t o = out.index(vi2, vj, vk);
               if (in.mask && !in.mask->values()[o]) continue;
-              out.values()[o] += static_cast<float>(sum / (hi - lo + 1));
+              // Weight by nearness to the voxel centre (a tent, 1 at the centre, 0 at the
+              // voxel's faces): the value was computed up to half a voxel away, and the
+              // weight keeps that offset's error small. The seed itself has weight 1.
+              const float w = (1.0f - 2.0f * std::abs(p.x - vi2)) * (1.0f - 2.0f * std::abs(p.y - vj)) *
+                              (1.0f - 2.0f * std::abs(p.z - vk));
+              if (!(w > 0.0f)) continue;
+              out.values()[o] += w * static_cast<float>(sum / (hi - lo + 1));
+              weight_all[o] += w;
               ++hits_all[o];
             }
           }
@@ -255,7 +263,7 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
         for (int j = j0; j < j1; ++j)
           for (int i = i0; i < i1; ++i) {
             const std::size_t o = out.index(i, j, k);
-            if (hits_all[o] > 0) out.values()[o] /= static_cast<float>(hits_all[o]);
+            if (weight_all[o] > 0.0f) out.values()[o] /= weight_all[o];
           }
       total_lines += lines;
       total_steps += steps;

@@ -19,7 +19,7 @@ struct LicOptions {
   // FastLIC only:
   int min_hits = 1;                  // every voxel gets at least this many hits, [1, 64]
   float extension = 3.0f;            // each long streamline runs (1 + extension) L per side, [0, 64]
-  int block_voxels = 32;             // side of the independent blocks, [8, 256]
+  int block_voxels = 64;             // side of the independent blocks, [8, 256]
 };
 
 /// Throws std::invalid_argument naming the parameter when `opt` is out of range.
@@ -64,7 +64,9 @@ struct LicStats {
 /// streamline ((1 + extension) L per side). A running box sum along it gives the LIC value
 /// at every point whose full kernel lies on the line (or is cut by a real end of the
 /// streamline, as in the direct method); each such value is added to the nearest voxel
-/// inside the block, which counts a hit. A voxel's result is the mean of its hits.
+/// inside the block, which counts a hit, weighted by a tent (1 at the voxel centre, 0 at
+/// its faces) so that values taken far from the centre count little. A voxel's result is
+/// the weighted mean of its hits.
 /// Deterministic: the output does not depend on the thread count.
 [[nodiscard]] ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt,
                                     const ProgressFn& progress = {}, LicStats* stats = nullptr);

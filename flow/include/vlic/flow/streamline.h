@@ -38,6 +38,14 @@ StreamlineStatus unit_direction(const Vec& v, Real threshold, Vec& dir) {
     return StreamlineStatus::kNonFinite;  // fmax below would silently drop a NaN
   }
   const Real c = std::fmax(std::fabs(v.x), std::fmax(std::fabs(v.y), std::fabs(v.z)));
+  // Fast path: where |v|^2 can neither overflow nor underflow, normalise directly (the
+  // common case; the branch is predictable). 1e-15 .. 1e15 is safe for float.
+  if (c >= Real(1e-15) && c <= Real(1e15)) {
+    const Real len = std::sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
+    if (len < threshold) return StreamlineStatus::kCriticalPoint;
+    dir = v / len;
+    return StreamlineStatus::kOk;
+  }
   if (c == Real(0)) return StreamlineStatus::kCriticalPoint;
   const Vec u = v / c;
   const Real len_u = glm::length(u);  // in [1, sqrt 3]
@@ -60,7 +68,10 @@ class DirectionField {
   /// field's largest speed) counts as a critical point, in [0, 1).
   DirectionField(const VectorVolume& field, float field_scale, float critical_speed_rel = 1e-6f,
                  glm::vec3 voxel_scale = glm::vec3(1.0f))
-      : field_(&field), threshold_(field_scale * critical_speed_rel), scale_(voxel_scale) {}
+      : field_(&field),
+        threshold_(field_scale * critical_speed_rel),
+        scale_(voxel_scale),
+        anisotropic_(voxel_scale != glm::vec3(voxel_scale.x)) {}
 
   [[nodiscard]] const Dims& dims() const { return field_->dims(); }
 
@@ -75,6 +86,7 @@ class DirectionField {
   [[nodiscard]] StreamlineStatus direction(const vec& p, vec& dir) const {
     // The threshold applies to the world-space speed; scale after testing finiteness.
     const glm::vec3 v = sample_trilinear(*field_, p);
+    if (!anisotropic_) return detail::unit_direction(v, threshold_, dir);
     glm::vec3 d;
     const StreamlineStatus s = detail::unit_direction(v, threshold_, d);
     if (s != StreamlineStatus::kOk) return s;
@@ -85,6 +97,7 @@ class DirectionField {
   const VectorVolume* field_;  // not owned
   float threshold_;
   glm::vec3 scale_;
+  bool anisotropic_;  // isotropic spacing needs no second normalisation
 };
 
 /// The unit direction, in voxel space, of an analytic field evaluated exactly (double

@@ -1,0 +1,109 @@
+// Speed of the LIC: Mvoxel/s of direct LIC and FastLIC at 128^3 and 256^3 with 1 and 2
+// threads, and FastLIC's speed-up over the direct method at L = 5, 10, 20, 40 voxels, on
+// the ABC field (RK4, h = 0.5 voxel), beside the bare reference program
+// shared/reference-bench/licbench in the same run. Prints a Markdown section.
+#include "vlic/flow/field.h"
+#include "vlic/flow/lic.h"
+#include "vlic/flow/noise.h"
+#include "vlic/scene/bundle.h"
+
+#include <CLI/CLI.hpp>
+#include <tbb/global_control.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <string>
+
+using namespace vlic;
+using namespace vlic::flow;
+using clk = std::chrono::steady_clock;
+
+namespace {
+
+double run_seconds(const std::function<void()>& f) {
+  const auto t0 = clk::now();
+  f();
+  return std::chrono::duration<double>(clk::now() - t0).count();
+}
+
+// Runs licbench once (-what both) and reads its DIRECT and FAST time_s.
+void reference_seconds(const std::string& bin, int n, int threads, double& direct, double& fast) {
+  direct = fast = NAN;
+  if (bin.empty()) return;
+  const std::string cmd = bin + " -N " + std::to_string(n) + " -what both -T " + std::to_string(threads) + " 2>/dev/null";
+  FILE* p = ::popen(cmd.c_str(), "r");
+  if (!p) return;
+  char buf[4096];
+  while (std::fgets(buf, sizeof buf, p)) {
+    const std::string s(buf);
+    const auto a = s.find("time_s=");
+    if (a == std::string::npos) continue;
+    if (s.rfind("DIRECT ", 0) == 0) direct = std::stod(s.substr(a + 7));
+    if (s.rfind("FAST ", 0) == 0) fast = std::stod(s.substr(a + 7));
+  }
+  ::pclose(p);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"vlic LIC speed benchmark"};
+  std::string licbench;
+  bool quick = false;
+  app.add_option("--licbench", licbench, "path of the built shared/reference-bench/licbench");
+  app.add_flag("--quick", quick, "128^3 only");
+  CLI11_PARSE(app, argc, argv);
+
+  std::printf("## LIC speed (`bench/run.sh`, program `vlic-bench-lic`)\n\n");
+  std::printf("ABC field sampled on N³, white noise, RK4 with h = 0.5 voxel, one run each (the LIC is "
+              "deterministic; a run is seconds long). Mvoxel/s = N³ / wall time.\n\n");
+  std::printf("| N | L | threads | direct (s) | direct Mvox/s | FastLIC (s) | FastLIC Mvox/s | FastLIC hits/voxel | speed-up |\n");
+  std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  struct Case {
+    int n;
+    float L;
+    int threads;
+  };
+  std::vector<Case> cases = {{128, 10, 1}, {128, 10, 2}, {128, 5, 2}, {128, 20, 2}, {128, 40, 2}};
+  if (!quick) {
+    cases.push_back({256, 10, 1});
+    cases.push_back({256, 10, 2});
+  }
+  double bake256 = NAN;
+  for (const Case& c : cases) {
+    tbb::global_control gc(tbb::global_control::max_allowed_parallelism, c.threads);
+    const Dims d{c.n, c.n, c.n};
+    const Placement pl{glm::dvec3(0), glm::dvec3(1.0 / c.n)};
+    const VectorVolume f = sample_field(*analytic_field("abc"), d, pl);
+    const ScalarVolume noise = white_noise(d, 1);
+    LicOptions o;
+    o.length_voxels = c.L;
+    const LicInput in{&f, &noise, nullptr, glm::vec3(1)};
+    LicStats sf;
+    const double td = run_seconds([&] { (void)lic_direct(in, o); });
+    const double tf = run_seconds([&] { (void)lic_fast(in, o, {}, &sf); });
+    const double mv = double(d.count()) / 1e6;
+    std::printf("| %d | %.0f | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f× |\n", c.n, c.L, c.threads, td,
+                mv / td, tf, mv / tf, sf.mean_hits, td / tf);
+    std::fflush(stdout);
+  }
+  if (!quick) {
+    // The whole bake of a 256^3 scene with FastLIC at L = 10 on all threads.
+    const auto s = scene::parse_scene(
+        R"({"name":"b256","field":{"name":"abc"},"resolution":[256,256,256],"lic":{"method":"fast","length_voxels":10}})");
+    bake256 = run_seconds([&] { (void)scene::bake(s); });
+    std::printf("\nWhole bake of a 256³ ABC scene with FastLIC, L = 10, all threads (field, noise, LIC, "
+                "quantisation): **%.2f s**.\n", bake256);
+  }
+  const int rn = 128;
+  double ref_direct, ref_fast;
+  reference_seconds(licbench, rn, 2, ref_direct, ref_fast);
+  if (!std::isnan(ref_direct)) {
+    std::printf("\nReference `licbench -N %d -what both -T 2` in the same run: direct %.2f s, simple "
+                "FastLIC %.2f s (its L = 10, h = 0.5, ABC on a periodic grid).\n", rn, ref_direct, ref_fast);
+  }
+  std::printf("\n");
+  return 0;
+}
