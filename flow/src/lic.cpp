@@ -95,11 +95,17 @@ class Progress {
   std::mutex mutex_;
 };
 
+struct AlwaysGoOn {
+  bool operator()(const glm::vec3&) const { return true; }
+};
+
 // Points along the streamline through `seed` in one direction: up to `n` points at
-// spacing h (not counting the seed), by RK4 or DP5(4). Returns the status at the end.
-template <class F>
+// spacing h (not counting the seed), by RK4 or DP5(4), while `go_on(point)` holds.
+// Returns the status at the end (kOk also when go_on stopped it).
+template <class F, class GoOn = AlwaysGoOn>
 StreamlineStatus trace_points(const F& f, const glm::vec3& seed, int direction, int n,
-                              const LicOptions& opt, std::vector<glm::vec3>& out, long& steps) {
+                              const LicOptions& opt, std::vector<glm::vec3>& out, long& steps,
+                              GoOn&& go_on = {}) {
   out.clear();
   if (opt.integrator == Integrator::kRk4) {
     glm::vec3 p = seed;
@@ -109,6 +115,7 @@ StreamlineStatus trace_points(const F& f, const glm::vec3& seed, int direction, 
       ++steps;
       if (st != StreamlineStatus::kOk) return st;
       out.push_back(p);
+      if (!go_on(p)) return StreamlineStatus::kOk;
     }
     return StreamlineStatus::kOk;
   }
@@ -122,6 +129,12 @@ StreamlineStatus trace_points(const F& f, const glm::vec3& seed, int direction, 
   so.max_steps = 8 * n + 64;
   const auto line = trace(f, seed, direction, so);
   out.assign(line.points.begin() + 1, line.points.end());
+  for (std::size_t q = 0; q < out.size(); ++q) {
+    if (!go_on(out[q])) {
+      out.resize(q + 1);
+      return StreamlineStatus::kOk;
+    }
+  }
   steps += line.evaluations / 6;
   return line.status;
 }
@@ -215,8 +228,18 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
             if (in.mask && !in.mask->values()[vi]) continue;
             if (hits_all[vi] >= opt.min_hits) continue;
             const glm::vec3 seed(i, j, k);
-            const StreamlineStatus sf = trace_points(dir, seed, +1, m, opt, fwd, steps);
-            const StreamlineStatus sb = trace_points(dir, seed, -1, m, opt, bwd, steps);
+            // Once a line has been outside the block for n + 1 points, no kernel centred
+            // inside it can use what follows: stop there (unless it comes back sooner).
+            int outside = 0;
+            auto go_on = [&](const glm::vec3& p) {
+              const bool inside = in_block(static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y)),
+                                       static_cast<int>(std::lround(p.z)));
+              outside = inside ? 0 : outside + 1;
+              return outside <= n;
+            };
+            const StreamlineStatus sf = trace_points(dir, seed, +1, m, opt, fwd, steps, go_on);
+            outside = 0;
+            const StreamlineStatus sb = trace_points(dir, seed, -1, m, opt, bwd, steps, go_on);
             ++lines;
             // The whole line, backward end first; the seed sits at index nb.
             const int nb = static_cast<int>(bwd.size()), nf = static_cast<int>(fwd.size());
