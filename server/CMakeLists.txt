@@ -8,5 +8,5 @@ target_link_libraries(vlic_server
   PRIVATE Boost::headers PkgConfig::OIIO spdlog::spdlog Threads::Threads)
 
 add_executable(vlic-server app/main.cpp)
-target_link_libraries(vlic-server PRIVATE vlic::server vlic::scene spdlog::spdlog CLI11::CLI11
+target_link_libraries(vlic-server PRIVATE vlic::server vlic::scene vlic::renderer vlic::protocol spdlog::spdlog CLI11::CLI11
                       vlic_warnings)

@@ -327,6 +327,35 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
   }
 }
 
+Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
+  try {
+    const json j = parse_checked(text, limits);
+    ViewDoc doc;
+    for (const auto& [key, value] : j.items()) {
+      if (key != "camera" && key != "render") {
+        return DecodeError{code::kBadMessage, "view." + key + ": unknown field (camera, render)", std::nullopt};
+      }
+      if (!value.is_object()) return DecodeError{code::kBadMessage, "view." + key + ": not an object", std::nullopt};
+      // Each entry is decoded as the message it stands for, so the rules are the same.
+      json msg = value;
+      msg["v"] = kProtocolVersion;
+      msg["id"] = 0;
+      msg["type"] = key;
+      auto r = decode_request(msg.dump(), limits);
+      if (auto* e = std::get_if<DecodeError>(&r)) {
+        e->id.reset();
+        return *e;
+      }
+      const RequestBody& b = std::get<Request>(r).body;
+      if (key == "camera") doc.camera = std::get<CameraCmd>(b);
+      else doc.render = std::get<RenderCmd>(b);
+    }
+    return doc;
+  } catch (const Refusal& e) {
+    return DecodeError{e.code, e.message, std::nullopt};
+  }
+}
+
 std::vector<std::uint8_t> encode_frame(const FrameHeader& h, std::span<const std::uint8_t> image) {
   const json j = {{"id", h.id},          {"seq", h.seq},
                   {"format", to_string(h.format)},

@@ -4,6 +4,10 @@
 #include "vlic/server/render_service.h"
 #include "vlic/server/server.h"
 #include "vlic/server/token.h"
+#include "vlic/server/view_translate.h"
+#include "vlic/renderer/renderer.h"
+#include "vlic/server/image_encode.h"
+#include "vlic/protocol/codec.h"
 
 #include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -14,7 +18,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <sstream>
 
 namespace fs = std::filesystem;
 using namespace vlic;
@@ -82,6 +88,39 @@ int cmd_bake(const std::string& scene_file, const std::string& out_dir, const st
     spdlog::info("baked bundle {}", dir.string());
   }
   std::cout << dir.string() << std::endl;
+  return 0;
+}
+
+// One frame with no socket: the scripts' and golden tests' path.
+int cmd_render(const std::string& scene_file, const std::string& view_file, const std::string& out,
+               const std::string& cache, int egl_device) {
+  const scene::SceneDesc desc = scene::load_scene_file(scene_file);
+  protocol::ViewDoc doc;
+  if (!view_file.empty()) {
+    std::ifstream in(view_file);
+    if (!in) throw std::runtime_error(view_file + ": cannot read");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    auto d = protocol::decode_view(ss.str());
+    if (auto* e = std::get_if<protocol::DecodeError>(&d)) {
+      throw std::runtime_error(view_file + ": " + e->code + ": " + e->message);
+    }
+    doc = std::get<protocol::ViewDoc>(d);
+  }
+  bool baked = false;
+  const scene::Bundle bundle = scene::load_or_bake(desc, cache, progress_printer(), &baked);
+  if (baked) print_timings(bundle);
+  renderer::ViewState view;
+  view.camera = doc.camera ? server::to_camera(*doc.camera)
+                           : renderer::Camera{desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+  server::apply_render(view, doc.render);
+  renderer::EglContext ctx(renderer::EglOptions{egl_device});
+  spdlog::info("GL: {} | {} (EGL {})", ctx.info().renderer, ctx.info().version, ctx.info().platform);
+  renderer::SliceRenderer r(ctx);
+  const renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
+  const renderer::Image img = r.render(vol, view);
+  server::write_image_file(img, out, server::EncodeOptions{doc.render.quality});
+  spdlog::info("wrote {} ({}x{})", out, img.width, img.height);
   return 0;
 }
 
@@ -158,7 +197,7 @@ int main(int argc, char** argv) {
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
 
-  CLI::App app{"vlic-server: volume LIC render server"};
+  CLI::App app{"vlic-server: volume LIC render server (serve, bake, render)"};
   app.require_subcommand(1);
   std::string cache = default_cache_dir().string();
   app.add_option("--cache", cache, "bundle cache directory")->capture_default_str();
@@ -186,11 +225,21 @@ int main(int argc, char** argv) {
   bake->add_option("--out", bake_out, "write the bundle to DIR instead of the cache");
   bake->add_option("--cache", cache, "bundle cache directory");
 
+  std::string render_scene, render_view, render_out = "frame.png";
+  int render_device = -1;
+  auto* render = app.add_subcommand("render", "render one frame to a file, no socket");
+  render->add_option("scene", render_scene, "scene file (JSON)")->required();
+  render->add_option("--view", render_view, "view file: {\"camera\": {...}, \"render\": {...}}");
+  render->add_option("-o,--out", render_out, "output image (.png, .jpg)")->capture_default_str();
+  render->add_option("--egl-device", render_device, "EGL device index (-1: first that works)");
+  render->add_option("--cache", cache, "bundle cache directory");
+
   CLI11_PARSE(app, argc, argv);
   sa.cache = cache;
   try {
     if (*serve) return cmd_serve(sa);
     if (*bake) return cmd_bake(bake_scene, bake_out, cache);
+    if (*render) return cmd_render(render_scene, render_view, render_out, cache, render_device);
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());
     return 1;

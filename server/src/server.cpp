@@ -2,6 +2,7 @@
 
 #include "vlic/renderer/renderer.h"
 #include "vlic/server/token.h"
+#include "vlic/server/view_translate.h"
 
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -157,10 +158,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 
   void on_command(std::int64_t id, const protocol::CameraCmd& c) {
     renderer::ViewState next = view_;
-    next.camera = {{c.eye[0], c.eye[1], c.eye[2]},
-                   {c.target[0], c.target[1], c.target[2]},
-                   {c.up[0], c.up[1], c.up[2]},
-                   c.fov_deg};
+    next.camera = to_camera(c);
     try {
       renderer::check_view(next, {srv_.opt.limits.max_image_size});
     } catch (const renderer::RendererError& e) {
@@ -174,8 +172,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   void on_command(std::int64_t id, const protocol::RenderCmd& c) {
     RenderJob job;
     job.view = view_;
-    job.view.width = c.width;
-    job.view.height = c.height;
+    apply_render(job.view, c);
     job.format = c.format;
     job.quality = c.quality;
     try {

@@ -252,6 +252,26 @@ TEST_F(ServerFixture, BadMessagesGetPreciseErrorsAndTheSessionGoesOn) {
       << log;
 }
 
+TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
+  // `vlic-server render` uses the bundle the server baked (same cache), no socket.
+  std::ofstream(dir_ / "view.json") << R"({"camera":{"eye":[0.5,3,0.5],"up":[0,0,1]},"render":{"width":200,"height":120}})";
+  const std::string out = (dir_ / "offline.png").string();
+  std::string log;
+  ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
+                         (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "view.json").string(),
+                         "-o", out}, &log), 0) << log;
+  EXPECT_EQ(log.find("bake stage"), std::string::npos) << "re-baked instead of using the cache";
+  auto in = OIIO::ImageInput::open(out);
+  ASSERT_TRUE(in);
+  EXPECT_EQ(in->spec().width, 200);
+  EXPECT_EQ(in->spec().height, 120);
+  std::ofstream(dir_ / "bad.json") << R"({"camera":{"eye":[0,0,"x"]}})";
+  EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
+                         (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "bad.json").string(),
+                         "-o", (dir_ / "bad.png").string()}, &log), 1);
+  EXPECT_NE(log.find("camera.eye[2]: not a number"), std::string::npos) << log;
+}
+
 TEST_F(ServerFixture, HealthzAnswers) {
   net::io_context ioc;
   tcp::socket s(ioc);

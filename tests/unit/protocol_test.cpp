@@ -133,3 +133,20 @@ TEST(Frame, EncodeDecode) {
   EXPECT_EQ(std::get<DecodeError>(decode_frame(bad)).message.substr(0, 12), "frame.bytes:");
   EXPECT_TRUE(std::holds_alternative<DecodeError>(decode_frame(std::vector<std::uint8_t>{1, 0})));
 }
+
+TEST(ViewFile, DecodesWithTheMessagesRules) {
+  auto d = decode_view(R"({"camera":{"eye":[1,2,3],"up":[0,0,1]},"render":{"width":320,"height":200}})");
+  ASSERT_TRUE(std::holds_alternative<ViewDoc>(d));
+  const ViewDoc& v = std::get<ViewDoc>(d);
+  ASSERT_TRUE(v.camera.has_value());
+  EXPECT_EQ(v.camera->eye, (Vec3{1, 2, 3}));
+  EXPECT_EQ(v.camera->target, CameraCmd{}.target);  // defaults fill the rest
+  EXPECT_EQ(v.render.width, 320);
+  auto e = std::get<DecodeError>(decode_view(R"({"camera":{"eye":[0,0,"x"]}})"));
+  EXPECT_EQ(e.message, "camera.eye[2]: not a number");
+  e = std::get<DecodeError>(decode_view(R"({"render":{"width":0}})"));
+  EXPECT_EQ(e.message, "render.width: out of range: 0 not in [1, 4096]");
+  e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
+  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render)");
+  EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
+}

@@ -56,6 +56,19 @@ struct Frame {
 [[nodiscard]] Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes,
                                           const Limits& limits = {});
 
+/// A view file (`vlic-server render --view VIEW.json`): the view state the protocol
+/// carries, as one object whose keys are message types and whose values are those
+/// messages' fields, e.g. {"camera": {"eye": [...], ...}, "render": {"width": 640, ...}}.
+struct ViewDoc {
+  std::optional<CameraCmd> camera;
+  RenderCmd render;
+  friend bool operator==(const ViewDoc&, const ViewDoc&) = default;
+};
+
+/// Decodes a view file with exactly the validation of the corresponding messages (error
+/// paths like "camera.eye[2]: not a finite number").
+[[nodiscard]] Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits = {});
+
 /// Largest JSON nesting depth in `text`, counting brackets outside strings; linear, no
 /// allocation. Used to refuse deep messages before parsing them.
 [[nodiscard]] int json_depth(std::string_view text);
