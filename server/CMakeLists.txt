@@ -2,7 +2,8 @@ vlic_module(server
   src/image_encode.cpp
   src/token.cpp
   src/render_service.cpp
-  src/server.cpp)
+  src/server.cpp
+  src/metrics.cpp)
 target_link_libraries(vlic_server
   PUBLIC vlic::protocol vlic::scene vlic::renderer
   PRIVATE Boost::headers PkgConfig::OIIO spdlog::spdlog Threads::Threads)

@@ -1,6 +1,7 @@
 #include "vlic/server/server.h"
 
 #include "vlic/renderer/renderer.h"
+#include "vlic/server/metrics.h"
 #include "vlic/server/token.h"
 #include "vlic/server/view_translate.h"
 
@@ -41,6 +42,7 @@ struct Server::Impl {
   // Declared before the I/O objects so that it outlives them: destroying the io_context
   // destroys pending handlers, whose sessions unregister themselves from this map.
   std::unordered_map<SessionId, std::weak_ptr<WsSession>> sessions;  // I/O thread only
+  Metrics metrics;                                                   // I/O thread only
   net::io_context ioc{1};
   tcp::acceptor acceptor{ioc};
   net::signal_set signals{ioc, SIGINT, SIGTERM};
@@ -65,6 +67,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   ~WsSession() {
     srv_.render.drop(id_);
     srv_.sessions.erase(id_);
+    srv_.metrics.sessions_open = srv_.sessions.size();
     spdlog::info("session {} closed", id_);
   }
 
@@ -87,6 +90,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
  private:
   void on_accept(beast::error_code ec) {
     if (ec) return;
+    ++srv_.metrics.sessions_opened;
+    srv_.metrics.sessions_open = srv_.sessions.size();
     spdlog::info("session {} opened from {}", id_, remote());
     do_read();
   }
@@ -205,10 +210,16 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     h.height = f.height;
     h.render_ms = f.render_ms;
     h.encode_ms = f.encode_ms;
-    enqueue(Out{true, std::make_shared<std::vector<std::uint8_t>>(protocol::encode_frame(h, f.bytes))});
+    auto bytes = std::make_shared<std::vector<std::uint8_t>>(protocol::encode_frame(h, f.bytes));
+    ++srv_.metrics.frames_sent;
+    srv_.metrics.frame_bytes_sent += bytes->size();
+    srv_.metrics.render_ms.observe(f.render_ms);
+    srv_.metrics.encode_ms.observe(f.encode_ms);
+    enqueue(Out{true, std::move(bytes)});
   }
 
   void reply_error(std::optional<std::int64_t> id, const std::string& code, const std::string& msg) {
+    ++srv_.metrics.errors_by_code[code];
     send_reply({id, protocol::ErrorReply{code, msg}});
   }
 
@@ -321,17 +332,21 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       return respond(http::status::method_not_allowed, "only GET\n");
     }
     if (req.target() == "/healthz") return respond(http::status::ok, "ok\n");
+    if (req.target() == "/metrics") {
+      return respond(http::status::ok, to_prometheus(srv_.metrics), "text/plain; version=0.0.4");
+    }
     if (req.target() == "/") {
       return respond(http::status::ok,
-                     "vlic server: Protocol v1 over WebSocket at /ws; GET /healthz\n");
+                     "vlic server: Protocol v1 over WebSocket at /ws; GET /healthz, GET /metrics\n");
     }
     respond(http::status::not_found, "not found\n");
   }
 
-  void respond(http::status status, std::string body) {
+  void respond(http::status status, std::string body,
+               const char* content_type = "text/plain; charset=utf-8") {
     auto res = std::make_shared<http::response<http::string_body>>(status, parser_->get().version());
     res->set(http::field::server, kServerName);
-    res->set(http::field::content_type, "text/plain; charset=utf-8");
+    res->set(http::field::content_type, content_type);
     res->keep_alive(parser_->get().keep_alive() && status != http::status::service_unavailable);
     res->body() = std::move(body);
     res->prepare_payload();

@@ -285,4 +285,17 @@ TEST_F(ServerFixture, HealthzAnswers) {
   http::read(s, b, res);
   EXPECT_EQ(res.result(), http::status::ok);
   EXPECT_EQ(res.body(), "ok\n");
+
+  // /metrics on a fresh connection: the frames of the other tests are counted.
+  tcp::socket s2(ioc);
+  net::connect(s2, r.resolve("127.0.0.1", std::to_string(port_)));
+  req.target("/metrics");
+  http::write(s2, req);
+  http::response<http::string_body> m;
+  beast::flat_buffer b2;
+  http::read(s2, b2, m);
+  EXPECT_EQ(m.result(), http::status::ok);
+  EXPECT_NE(m.body().find("vlic_frames_sent_total "), std::string::npos) << m.body();
+  EXPECT_NE(m.body().find("vlic_render_ms_bucket{le=\"+Inf\"}"), std::string::npos);
+  EXPECT_EQ(m.body().find(token_), std::string::npos);  // the token never appears
 }

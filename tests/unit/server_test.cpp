@@ -107,3 +107,28 @@ TEST(Encode, PngRoundTripsPixelsAndJpegIsSmallAndClose) {
   bad.height = 2;
   EXPECT_THROW((void)server::encode_image(bad, protocol::ImageFormat::kPng), server::EncodeError);
 }
+
+#include "vlic/server/metrics.h"
+
+TEST(Metrics, PrometheusTextHasCountersAndCumulativeBuckets) {
+  server::Metrics m;
+  m.frames_sent = 3;
+  m.frame_bytes_sent = 1234;
+  m.sessions_open = 2;
+  m.errors_by_code["bad_json"] = 4;
+  m.render_ms.observe(0.5);   // <= 1
+  m.render_ms.observe(7.0);   // <= 10
+  m.render_ms.observe(9000);  // only +Inf
+  const std::string t = server::to_prometheus(m);
+  EXPECT_NE(t.find("vlic_frames_sent_total 3\n"), std::string::npos);
+  EXPECT_NE(t.find("vlic_frame_bytes_sent_total 1234\n"), std::string::npos);
+  EXPECT_NE(t.find("vlic_sessions_open 2\n"), std::string::npos);
+  EXPECT_NE(t.find("vlic_errors_total{code=\"bad_json\"} 4\n"), std::string::npos);
+  EXPECT_NE(t.find("vlic_render_ms_bucket{le=\"1\"} 1\n"), std::string::npos);
+  EXPECT_NE(t.find("vlic_render_ms_bucket{le=\"5\"} 1\n"), std::string::npos);
+  EXPECT_NE(t.find("vlic_render_ms_bucket{le=\"10\"} 2\n"), std::string::npos);
+  EXPECT_NE(t.find("vlic_render_ms_bucket{le=\"5000\"} 2\n"), std::string::npos);
+  EXPECT_NE(t.find("vlic_render_ms_bucket{le=\"+Inf\"} 3\n"), std::string::npos);
+  EXPECT_NE(t.find("vlic_render_ms_count 3\n"), std::string::npos);
+  EXPECT_NE(t.find("# TYPE vlic_encode_ms histogram\n"), std::string::npos);
+}

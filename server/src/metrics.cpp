@@ -1,0 +1,38 @@
+#include "vlic/server/metrics.h"
+
+#include <cstdio>
+#include <sstream>
+
+namespace vlic::server {
+
+namespace {
+void histogram(std::ostringstream& os, const char* name, const char* help, const Histogram& h) {
+  os << "# HELP " << name << ' ' << help << "\n# TYPE " << name << " histogram\n";
+  char le[32];
+  for (std::size_t i = 0; i < Histogram::kBoundsMs.size(); ++i) {
+    std::snprintf(le, sizeof le, "%g", Histogram::kBoundsMs[i]);
+    os << name << "_bucket{le=\"" << le << "\"} " << h.cumulative(i) << '\n';
+  }
+  os << name << "_bucket{le=\"+Inf\"} " << h.count() << '\n';
+  os << name << "_sum " << h.sum() << '\n' << name << "_count " << h.count() << '\n';
+}
+}  // namespace
+
+std::string to_prometheus(const Metrics& m) {
+  std::ostringstream os;
+  os << "# HELP vlic_frames_sent_total Frames sent to clients.\n# TYPE vlic_frames_sent_total counter\n"
+     << "vlic_frames_sent_total " << m.frames_sent << '\n'
+     << "# HELP vlic_frame_bytes_sent_total Bytes of frames sent.\n# TYPE vlic_frame_bytes_sent_total counter\n"
+     << "vlic_frame_bytes_sent_total " << m.frame_bytes_sent << '\n'
+     << "# HELP vlic_sessions_opened_total WebSocket sessions opened.\n# TYPE vlic_sessions_opened_total counter\n"
+     << "vlic_sessions_opened_total " << m.sessions_opened << '\n'
+     << "# HELP vlic_sessions_open WebSocket sessions open now.\n# TYPE vlic_sessions_open gauge\n"
+     << "vlic_sessions_open " << m.sessions_open << '\n'
+     << "# HELP vlic_errors_total Error replies sent, by code.\n# TYPE vlic_errors_total counter\n";
+  for (const auto& [code, n] : m.errors_by_code) os << "vlic_errors_total{code=\"" << code << "\"} " << n << '\n';
+  histogram(os, "vlic_render_ms", "Render time per frame, milliseconds.", m.render_ms);
+  histogram(os, "vlic_encode_ms", "Encode time per frame, milliseconds.", m.encode_ms);
+  return os.str();
+}
+
+}  // namespace vlic::server
