@@ -42,10 +42,11 @@ struct FrameArgs {
   std::string token_file;
   std::string eye, target, up;
   double fov = 30.0;
+  bool fov_given = false;
   std::string size = "640x400";
   std::string format = "png";
   int quality = 90;
-  std::string out = "frame.png";
+  std::string out;  // default frame.png or frame.jpg by format
   int timeout_s = 60;
 };
 
@@ -55,7 +56,7 @@ int cmd_frame(const FrameArgs& a) {
   if (!a.eye.empty()) cam.eye = parse_vec3(a.eye, "--eye"), camera = true;
   if (!a.target.empty()) cam.target = parse_vec3(a.target, "--target"), camera = true;
   if (!a.up.empty()) cam.up = parse_vec3(a.up, "--up"), camera = true;
-  if (a.fov != 30.0) cam.fov_deg = a.fov, camera = true;
+  if (a.fov_given) cam.fov_deg = a.fov, camera = true;
   protocol::RenderCmd rc;
   char x = 0;
   std::istringstream is(a.size);
@@ -66,6 +67,7 @@ int cmd_frame(const FrameArgs& a) {
   else if (a.format == "jpeg" || a.format == "jpg") rc.format = protocol::ImageFormat::kJpeg;
   else throw std::invalid_argument("--format must be png or jpeg");
   rc.quality = a.quality;
+  const std::string out_path = !a.out.empty() ? a.out : rc.format == protocol::ImageFormat::kPng ? "frame.png" : "frame.jpg";
   const std::string token = read_token(a.token_file);
 
   cli::WsClient c(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
@@ -75,15 +77,15 @@ int cmd_frame(const FrameArgs& a) {
   protocol::FrameHeader h;
   const auto image = c.render({id++, rc}, h);
   c.close();
-  std::ofstream out(a.out, std::ios::binary);
+  std::ofstream out(out_path, std::ios::binary);
   out.write(reinterpret_cast<const char*>(image.data()), static_cast<std::streamsize>(image.size()));
   out.close();
   if (!out) {
-    std::fprintf(stderr, "vlic: cannot write %s\n", a.out.c_str());
+    std::fprintf(stderr, "vlic: cannot write %s\n", out_path.c_str());
     return kExitLocal;
   }
   std::fprintf(stderr, "vlic: wrote %s (%dx%d %s, %zu bytes, render %.1f ms, encode %.1f ms)\n",
-               a.out.c_str(), h.width, h.height, protocol::to_string(h.format), image.size(),
+               out_path.c_str(), h.width, h.height, protocol::to_string(h.format), image.size(),
                h.render_ms, h.encode_ms);
   return 0;
 }
@@ -97,16 +99,17 @@ int main(int argc, char** argv) {
   auto* frame = app.add_subcommand("frame", "fetch one frame");
   frame->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
   frame->add_option("--token-file", fa.token_file, "file holding the access token")->required();
-  frame->add_option("--eye", fa.eye, "camera position X,Y,Z (world units)");
-  frame->add_option("--target", fa.target, "point looked at X,Y,Z");
-  frame->add_option("--up", fa.up, "up vector X,Y,Z");
-  frame->add_option("--fov", fa.fov, "vertical field of view, degrees")->capture_default_str();
+  frame->add_option("--eye", fa.eye, "camera position X,Y,Z, world units (default: the scene's)");
+  frame->add_option("--target", fa.target, "point looked at X,Y,Z (default: the scene's)");
+  frame->add_option("--up", fa.up, "up vector X,Y,Z (default: the scene's)");
+  auto* fov = frame->add_option("--fov", fa.fov, "vertical field of view, degrees (default: the scene's)");
   frame->add_option("--size", fa.size, "WIDTHxHEIGHT")->capture_default_str();
   frame->add_option("--format", fa.format, "png or jpeg")->capture_default_str();
   frame->add_option("--quality", fa.quality, "JPEG quality 1..100")->capture_default_str();
-  frame->add_option("-o,--out", fa.out, "output image file")->capture_default_str();
+  frame->add_option("-o,--out", fa.out, "output image file (default frame.png or frame.jpg)");
   frame->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  fa.fov_given = fov->count() > 0;
   try {
     if (*frame) return cmd_frame(fa);
   } catch (const cli::ConnectError& e) {

@@ -27,6 +27,10 @@ void check_lic_options(const LicOptions& opt) {
   if (!(opt.critical_speed_rel >= 0.0f && opt.critical_speed_rel < 1.0f)) {
     bad("critical_speed_rel must be in [0, 1)");
   }
+  if (opt.length_voxels / opt.step_voxels > 4096.0f) {
+    bad("length_voxels / step_voxels is " + std::to_string(opt.length_voxels / opt.step_voxels) +
+        ", must be at most 4096 samples per side");
+  }
   if (opt.min_hits < 1 || opt.min_hits > 64) bad("min_hits must be in [1, 64]");
   if (!(opt.extension >= 0.0f && opt.extension <= 64.0f)) bad("extension must be in [0, 64]");
   if (opt.block_voxels < 8 || opt.block_voxels > 256) bad("block_voxels must be in [8, 256]");

@@ -254,10 +254,10 @@ std::string encode_request(const Request& r) {
           j["protocol"] = b.protocol;
         } else if constexpr (std::is_same_v<T, CameraCmd>) {
           j["type"] = "camera";
-          j["eye"] = vec_json(b.eye);
-          j["target"] = vec_json(b.target);
-          j["up"] = vec_json(b.up);
-          j["fov_deg"] = b.fov_deg;
+          if (b.eye) j["eye"] = vec_json(*b.eye);
+          if (b.target) j["target"] = vec_json(*b.target);
+          if (b.up) j["up"] = vec_json(*b.up);
+          if (b.fov_deg) j["fov_deg"] = *b.fov_deg;
         } else {
           j["type"] = "render";
           j["width"] = b.width;

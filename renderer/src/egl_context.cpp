@@ -100,7 +100,8 @@ EglContext::EglContext(const EglOptions& opt) {
   } else {
     report += "EGL_EXT_device_enumeration unavailable; ";
   }
-  if (!got.context && opt.allow_surfaceless) {
+  // A device asked for by index is not silently replaced by software rendering.
+  if (!got.context && opt.allow_surfaceless && opt.device < 0) {
     std::string why;
     EGLDisplay dpy =
         eglGetPlatformDisplay(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);

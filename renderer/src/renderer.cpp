@@ -8,6 +8,7 @@
 #include <glm/gtc/type_ptr.hpp>
 
 #include <algorithm>
+#include <cstdio>
 #include <cmath>
 #include <string>
 
@@ -90,7 +91,9 @@ GlProgram link(const char* vs, const char* fs) {
 void check_gl(const char* where) {
   const GLenum e = glGetError();
   if (e != GL_NO_ERROR) {
-    throw RendererError(std::string("GL error 0x") + std::to_string(e) + " in " + where);
+    char hex[16];
+    std::snprintf(hex, sizeof hex, "0x%04x", e);
+    throw RendererError(std::string("GL error ") + hex + " in " + where);
   }
 }
 
@@ -168,6 +171,14 @@ SliceRenderer::SliceRenderer(const EglContext& ctx, const RendererOptions& opt) 
 SliceRenderer::~SliceRenderer() = default;
 
 GpuVolume SliceRenderer::upload(const flow::ByteVolume& vol, const flow::Placement& placement) {
+  GLint max3d = 0;
+  glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &max3d);
+  const flow::Dims d = vol.dims();
+  if (d.x > max3d || d.y > max3d || d.z > max3d) {
+    throw RendererError("volume of " + std::to_string(d.x) + "x" + std::to_string(d.y) + "x" +
+                        std::to_string(d.z) + " voxels exceeds this GL's 3D texture limit of " +
+                        std::to_string(max3d) + " per axis");
+  }
   GpuVolume g;
   g.dims = vol.dims();
   g.placement = placement;
@@ -189,6 +200,10 @@ GpuVolume SliceRenderer::upload(const flow::ByteVolume& vol, const flow::Placeme
 
 void SliceRenderer::ensure_target(int width, int height) {
   if (fbo_ && width == target_w_ && height == target_h_) return;
+  // Forget the old target first, so that a failure below leaves none to reuse.
+  fbo_.reset();
+  color_.reset();
+  target_w_ = target_h_ = 0;
   GLuint id = 0;
   glCreateRenderbuffers(1, &id);
   color_ = GlRenderbuffer::adopt(id);
@@ -197,6 +212,10 @@ void SliceRenderer::ensure_target(int width, int height) {
   fbo_ = GlFramebuffer::adopt(id);
   glNamedFramebufferRenderbuffer(fbo_.id(), GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, color_.id());
   if (glCheckNamedFramebufferStatus(fbo_.id(), GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE) {
+    fbo_.reset();
+    color_.reset();
+    while (glGetError() != GL_NO_ERROR) {
+    }
     throw RendererError("framebuffer incomplete at " + std::to_string(width) + "x" +
                         std::to_string(height));
   }
@@ -206,6 +225,9 @@ void SliceRenderer::ensure_target(int width, int height) {
 
 Image SliceRenderer::render(const GpuVolume& vol, const ViewState& view) {
   check_view(view, opt_);
+  while (glGetError() != GL_NO_ERROR) {
+    // An error left by an earlier failure is not this frame's.
+  }
   ensure_target(view.width, view.height);
 
   const glm::dvec3 lo = vol.placement.origin;

@@ -26,6 +26,11 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress) {
     report(stage, 1.0);
   };
 
+  try {
+    flow::check_lic_options(s.lic.options);  // before any allocation
+  } catch (const std::invalid_argument& e) {
+    throw SceneError(s.name + ": " + e.what());
+  }
   FieldSource src;
   timed("field", [&] { src = load_field(s); });
   b.placement = src.placement;

@@ -134,6 +134,7 @@ void write_bundle(const Bundle& b, const fs::path& dir) {
   try {
     write_vdb(b, tmp / kLicFile);
   } catch (const openvdb::Exception& e) {
+    fs::remove_all(tmp, ec);
     throw SceneError((tmp / kLicFile).string() + ": cannot write: " + e.what());
   }
   const std::string digest = internal::file_digest(tmp / kLicFile);
@@ -165,7 +166,12 @@ void write_bundle(const Bundle& b, const fs::path& dir) {
   }
   fs::remove_all(dir, ec);
   fs::create_directories(dir.parent_path(), ec);
-  fs::rename(tmp, dir);
+  fs::rename(tmp, dir, ec);
+  if (ec) {
+    // Another process may have written the same bundle meanwhile: theirs is as good.
+    fs::remove_all(tmp);
+    if (!fs::exists(dir / kManifest)) throw SceneError(dir.string() + ": cannot write bundle: " + ec.message());
+  }
 }
 
 Bundle read_bundle(const fs::path& dir) {

@@ -111,8 +111,8 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   const scene::Bundle bundle = scene::load_or_bake(desc, cache, progress_printer(), &baked);
   if (baked) print_timings(bundle);
   renderer::ViewState view;
-  view.camera = doc.camera ? server::to_camera(*doc.camera)
-                           : renderer::Camera{desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+  view.camera = renderer::Camera{desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+  if (doc.camera) server::apply_camera(view.camera, *doc.camera);
   server::apply_render(view, doc.render);
   renderer::EglContext ctx(renderer::EglOptions{egl_device});
   spdlog::info("GL: {} | {} (EGL {})", ctx.info().renderer, ctx.info().version, ctx.info().platform);
@@ -140,8 +140,17 @@ int cmd_serve(const ServeArgs& a) {
   if (colon == std::string::npos) throw std::runtime_error("--listen must be HOST:PORT");
   server::ServerOptions so;
   so.host = a.listen.substr(0, colon);
-  const int port = std::stoi(a.listen.substr(colon + 1));
-  if (port < 0 || port > 65535) throw std::runtime_error("--listen: port must be in [0, 65535]");
+  int port = -1;
+  try {
+    std::size_t used = 0;
+    port = std::stoi(a.listen.substr(colon + 1), &used);
+    if (used != a.listen.size() - colon - 1) port = -1;
+  } catch (const std::exception&) {
+    port = -1;
+  }
+  if (port < 0 || port > 65535) {
+    throw std::runtime_error("--listen " + a.listen + ": the port must be a number in [0, 65535]");
+  }
   so.port = static_cast<std::uint16_t>(port);
   so.max_sessions = static_cast<std::size_t>(a.max_sessions);
   so.idle_timeout = std::chrono::seconds(a.idle_timeout_s);
@@ -186,6 +195,9 @@ int cmd_serve(const ServeArgs& a) {
   std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base
             << "/ws --token-file " << token_file.string() << " -o frame.png" << std::endl;
   srv.run();
+  // The render thread's callbacks post into the server's io_context: stop the thread
+  // while that context still exists.
+  render.stop();
   spdlog::info("stopped after {} frames", render.frames_rendered());
   return 0;
 }

@@ -28,7 +28,9 @@ RenderService::RenderService(std::shared_ptr<const scene::Bundle> bundle,
   }
 }
 
-RenderService::~RenderService() {
+RenderService::~RenderService() { stop(); }
+
+void RenderService::stop() {
   {
     std::lock_guard lock(mutex_);
     stop_ = true;

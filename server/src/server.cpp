@@ -47,6 +47,7 @@ struct Server::Impl {
   tcp::acceptor acceptor{ioc};
   net::signal_set signals{ioc, SIGINT, SIGTERM};
   net::steady_timer stop_timer{ioc};
+  net::steady_timer accept_timer{ioc};
   SessionId next_session = 1;
   bool stopping = false;
 
@@ -74,6 +75,9 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   void run(http::request<http::string_body> req) {
     auto t = websocket::stream_base::timeout::suggested(beast::role_type::server);
     t.idle_timeout = srv_.opt.idle_timeout;
+    // No keep-alive pings: a pong would reset the idle timer, and a silent client that
+    // answers pings (every browser does) would never be closed.
+    t.keep_alive_pings = false;
     ws_.set_option(t);
     ws_.read_message_max(srv_.opt.limits.max_message_bytes * kHardReadFactor);
     ws_.set_option(websocket::stream_base::decorator(
@@ -84,6 +88,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   void close(websocket::close_code why) {
     if (closed_) return;
     closing_ = true;
+    close_code_ = why;
     if (!writing_) do_close(why);
   }
 
@@ -93,6 +98,16 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     ++srv_.metrics.sessions_opened;
     srv_.metrics.sessions_open = srv_.sessions.size();
     spdlog::info("session {} opened from {}", id_, remote());
+    // A session must say hello in time: unauthenticated connections must not hold
+    // session slots.
+    hello_timer_.expires_after(srv_.opt.hello_timeout);
+    hello_timer_.async_wait([weak = weak_from_this()](beast::error_code timer_ec) {
+      auto self = weak.lock();
+      if (timer_ec || !self || self->authed_) return;
+      spdlog::warn("session {}: no hello within the deadline; closing", self->id_);
+      self->close(websocket::close_code::policy_error);
+      beast::get_lowest_layer(self->ws_).cancel();
+    });
     do_read();
   }
 
@@ -149,6 +164,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
         return;
       }
       authed_ = true;
+      hello_timer_.cancel();
       spdlog::info("session {}: hello from client \"{}\"", id_, hello->client);
       send_reply({req.id, protocol::Welcome{protocol::kProtocolVersion, kServerName,
                                             srv_.opt.scene_name}});
@@ -163,7 +179,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 
   void on_command(std::int64_t id, const protocol::CameraCmd& c) {
     renderer::ViewState next = view_;
-    next.camera = to_camera(c);
+    apply_camera(next.camera, c);
     try {
       renderer::check_view(next, {srv_.opt.limits.max_image_size});
     } catch (const renderer::RendererError& e) {
@@ -238,7 +254,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     if (out_.size() >= srv_.opt.max_queued_writes) {
       // A client that stops reading must not grow the server's memory.
       spdlog::warn("session {}: {} messages queued unread; closing", id_, out_.size());
-      out_.clear();
+      // Keep the message being written: its buffer is in use until on_write.
+      out_.erase(out_.begin() + (writing_ ? 1 : 0), out_.end());
       closing_ = true;
       beast::get_lowest_layer(ws_).cancel();
       return;
@@ -261,11 +278,11 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
       out_.clear();
       return;
     }
-    out_.pop_front();
-    if (!out_.empty()) {
+    if (!out_.empty()) out_.pop_front();
+    if (!out_.empty() && !closed_) {
       do_write();
     } else if (closing_) {
-      do_close(websocket::close_code::policy_error);
+      do_close(close_code_);
     }
   }
 
@@ -283,6 +300,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   bool closing_ = false;  // no more reads; close once the queue is written
   bool closed_ = false;   // close sent or connection failed
   bool writing_ = false;
+  websocket::close_code close_code_ = websocket::close_code::policy_error;
+  net::steady_timer hello_timer_{ws_.get_executor()};
   std::uint64_t seq_ = 0;
   renderer::ViewState view_;
   std::deque<Out> out_;
@@ -350,6 +369,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     res->keep_alive(parser_->get().keep_alive() && status != http::status::service_unavailable);
     res->body() = std::move(body);
     res->prepare_payload();
+    if (parser_->get().method() == http::verb::head) res->body().clear();  // length stays
     http::async_write(stream_, *res,
                       [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
                         if (ec) return;
@@ -371,12 +391,17 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 
 void Server::Impl::do_accept() {
   acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
+    if (!acceptor.is_open()) return;
     if (ec) {
-      if (ec != net::error::operation_aborted) spdlog::warn("accept: {}", ec.message());
-      if (!acceptor.is_open()) return;
-    } else {
-      std::make_shared<HttpSession>(std::move(socket), *this)->run();
+      // Out of descriptors and the like: retry after a pause rather than spin.
+      spdlog::warn("accept: {}; retrying in 100 ms", ec.message());
+      accept_timer.expires_after(std::chrono::milliseconds(100));
+      accept_timer.async_wait([this](beast::error_code e) {
+        if (!e) do_accept();
+      });
+      return;
     }
+    std::make_shared<HttpSession>(std::move(socket), *this)->run();
     do_accept();
   });
 }
@@ -387,6 +412,7 @@ void Server::Impl::shutdown() {
   spdlog::info("shutting down: closing {} sessions", sessions.size());
   beast::error_code ec;
   acceptor.close(ec);
+  accept_timer.cancel();
   signals.cancel(ec);
   for (auto& [id, weak] : sessions) {
     if (auto s = weak.lock()) s->close(websocket::close_code::going_away);
@@ -398,8 +424,12 @@ void Server::Impl::shutdown() {
 
 Server::Server(const ServerOptions& opt, RenderService& render)
     : impl_(std::make_unique<Impl>(opt, render)) {
-  const auto addr = net::ip::make_address(opt.host);
-  const tcp::endpoint ep(addr, opt.port);
+  // Names such as "localhost" resolve; the first address is used.
+  tcp::resolver resolver(impl_->ioc);
+  const auto results = resolver.resolve(opt.host, std::to_string(opt.port),
+                                        tcp::resolver::passive | tcp::resolver::numeric_service);
+  if (results.empty()) throw std::runtime_error("--listen: cannot resolve " + opt.host);
+  const tcp::endpoint ep = results.begin()->endpoint();
   impl_->acceptor.open(ep.protocol());
   impl_->acceptor.set_option(net::socket_base::reuse_address(true));
   impl_->acceptor.bind(ep);

@@ -18,7 +18,8 @@ DecodeError error_of(std::string_view text, const Limits& lim = {}) {
 TEST(Codec, RequestsRoundTrip) {
   const Request reqs[] = {
       {1, Hello{"00ff", "cli", 1}},
-      {2, CameraCmd{{1, 2, 3}, {0.5, 0.5, 0.5}, {0, 0, 1}, 45}},
+      {2, CameraCmd{Vec3{1, 2, 3}, Vec3{0.5, 0.5, 0.5}, Vec3{0, 0, 1}, 45.0}},
+      {4, CameraCmd{Vec3{1, 2, 3}, std::nullopt, std::nullopt, std::nullopt}},
       {3, RenderCmd{320, 200, ImageFormat::kJpeg, 75}},
   };
   for (const auto& r : reqs) {
@@ -140,7 +141,7 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   const ViewDoc& v = std::get<ViewDoc>(d);
   ASSERT_TRUE(v.camera.has_value());
   EXPECT_EQ(v.camera->eye, (Vec3{1, 2, 3}));
-  EXPECT_EQ(v.camera->target, CameraCmd{}.target);  // defaults fill the rest
+  EXPECT_FALSE(v.camera->target.has_value());  // absent: the scene's view fills it in
   EXPECT_EQ(v.render.width, 320);
   auto e = std::get<DecodeError>(decode_view(R"({"camera":{"eye":[0,0,"x"]}})"));
   EXPECT_EQ(e.message, "camera.eye[2]: not a number");

@@ -128,7 +128,9 @@ TEST(Lut, DefaultRampIsMonotoneAndNotTransparent) {
   const Lut lut = default_lut();
   for (int i = 1; i < 256; ++i) {
     EXPECT_GE(lut[i].r, lut[i - 1].r);
-    if (i > 1) EXPECT_GE(lut[i].a, lut[i - 1].a);
+    if (i > 1) {
+      EXPECT_GE(lut[i].a, lut[i - 1].a);
+    }
   }
   EXPECT_EQ(lut[0].r, 0);
   EXPECT_EQ(lut[255].r, 255);

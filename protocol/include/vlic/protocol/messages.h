@@ -25,11 +25,13 @@ struct Hello {
   friend bool operator==(const Hello&, const Hello&) = default;
 };
 
+/// Camera change: fields that are absent keep the session's current value (the scene's
+/// initial view until changed).
 struct CameraCmd {
-  Vec3 eye{2.2, 1.6, 2.6};
-  Vec3 target{0.5, 0.5, 0.5};
-  Vec3 up{0.0, 1.0, 0.0};
-  double fov_deg = 30.0;  // (0, 180)
+  std::optional<Vec3> eye;
+  std::optional<Vec3> target;
+  std::optional<Vec3> up;
+  std::optional<double> fov_deg;  // (0, 180)
   friend bool operator==(const CameraCmd&, const CameraCmd&) = default;
 };
 

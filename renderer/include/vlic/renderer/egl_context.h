@@ -15,7 +15,7 @@ class RendererError : public std::runtime_error {
 
 struct EglOptions {
   int device = -1;               // EGL device index to use; -1 tries each in turn
-  bool allow_surfaceless = true; // fall back to EGL_PLATFORM_SURFACELESS_MESA
+  bool allow_surfaceless = true; // fall back to EGL_PLATFORM_SURFACELESS_MESA (only when device < 0)
 };
 
 struct GlInfo {

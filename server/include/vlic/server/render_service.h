@@ -57,7 +57,10 @@ class RenderService {
   /// Starts the render thread, creates the context and uploads the scene's volume.
   /// Throws renderer::RendererError when no context can be made.
   RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt);
-  ~RenderService();  // stops and joins; pending jobs are answered "busy"
+  ~RenderService();  // stop()
+  /// Stops the render thread and joins it; pending jobs are answered "busy". Idempotent.
+  /// Call it before destroying whatever the callbacks post to.
+  void stop();
   RenderService(const RenderService&) = delete;
   RenderService& operator=(const RenderService&) = delete;
 

@@ -21,6 +21,7 @@ struct ServerOptions {
   std::size_t max_sessions = 64;     // WebSocket sessions at once, >= 1
   std::size_t max_queued_writes = 16;  // outgoing messages per session before it is closed
   std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
+  std::chrono::seconds hello_timeout{10};  // a session without hello this long is closed
   std::string scene_name;            // reported in welcome
   renderer::Camera initial_camera;   // every session starts here
 };

@@ -6,11 +6,13 @@
 
 namespace vlic::server {
 
-[[nodiscard]] inline renderer::Camera to_camera(const protocol::CameraCmd& c) {
-  return {{c.eye[0], c.eye[1], c.eye[2]},
-          {c.target[0], c.target[1], c.target[2]},
-          {c.up[0], c.up[1], c.up[2]},
-          c.fov_deg};
+/// Merges a camera command into `cam`: present fields replace, absent ones stay.
+inline void apply_camera(renderer::Camera& cam, const protocol::CameraCmd& c) {
+  auto v = [](const protocol::Vec3& a) { return glm::dvec3(a[0], a[1], a[2]); };
+  if (c.eye) cam.eye = v(*c.eye);
+  if (c.target) cam.target = v(*c.target);
+  if (c.up) cam.up = v(*c.up);
+  if (c.fov_deg) cam.fov_deg = *c.fov_deg;
 }
 
 /// Applies a render request's size to a view.

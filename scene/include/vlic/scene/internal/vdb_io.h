@@ -13,7 +13,7 @@ namespace vlic::scene::internal {
 /// file, instead of letting OpenVDB parse garbage lengths (which it does slowly and with
 /// huge allocations). Refuses files larger than `max_bytes` before reading.
 [[nodiscard]] openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file,
-                                                   std::uintmax_t max_bytes = std::uintmax_t{8} << 30);
+                                                   std::uintmax_t max_bytes = std::uintmax_t{2} << 30);
 
 /// The grid named `name`, or nullptr.
 [[nodiscard]] openvdb::GridBase::Ptr find_grid(const openvdb::GridPtrVec& grids, const std::string& name);
