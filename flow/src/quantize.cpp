@@ -46,8 +46,9 @@ QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma, const ByteV
 
 ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w, const ByteVolume* mask) {
   ByteVolume out(v.dims());
-  // With a mask the inside maps onto [1, 255], keeping 0 for the outside.
-  const float base = mask ? 1.0f : 0.0f;
+  // Values map onto [1, 255]; 0 is kept for "outside the volume of interest" (masked
+  // or non-finite), which transfer functions keep transparent.
+  const float base = 1.0f;
   const float scale = (255.0f - base) / (w.hi - w.lo);
   const float* in = v.data();
   std::uint8_t* o = out.data();
@@ -60,7 +61,7 @@ ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w, const ByteVo
                         }
                         const float t = base + (in[i] - w.lo) * scale;
                         // NaN fails both comparisons of clamp's ordering; test it first.
-                        o[i] = std::isnan(t) ? static_cast<std::uint8_t>(base)
+                        o[i] = std::isnan(t) ? 0
                                              : static_cast<std::uint8_t>(
                                                    std::lround(std::clamp(t, base, 255.0f)));
                       }

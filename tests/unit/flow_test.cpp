@@ -188,8 +188,9 @@ TEST(Quantize, WindowAndRounding) {
   ScalarVolume v({4, 1, 1});
   v.values() = {0.0f, 0.5f, 1.0f, NAN};
   const ByteVolume q = quantize(v, {0.0f, 1.0f});
-  EXPECT_EQ(q.values(), (std::vector<std::uint8_t>{0, 128, 255, 0}));
-  EXPECT_EQ(quantize(v, {0.25f, 0.75f}).values()[0], 0);
+  // [lo, hi] onto [1, 255]: 0.5 -> 1 + 127 = 128; NaN -> 0 (outside).
+  EXPECT_EQ(q.values(), (std::vector<std::uint8_t>{1, 128, 255, 0}));
+  EXPECT_EQ(quantize(v, {0.25f, 0.75f}).values()[0], 1);
   EXPECT_EQ(quantize(v, {0.25f, 0.75f}).values()[2], 255);
   // Window of a known distribution: values 0 and 2 alternating: mean 1, sigma 1.
   ScalarVolume w({10, 1, 1});
@@ -200,7 +201,8 @@ TEST(Quantize, WindowAndRounding) {
   const ScalarVolume c({3, 3, 3}, 7.0f);
   EXPECT_EQ(contrast_window(c).lo, 6.5f);
   const auto h = histogram(q);
-  EXPECT_EQ(h[0], 2u);
+  EXPECT_EQ(h[0], 1u);
+  EXPECT_EQ(h[1], 1u);
   EXPECT_EQ(h[128], 1u);
   EXPECT_EQ(std::accumulate(h.begin(), h.end(), std::uint64_t{0}), 4u);
 }

@@ -8,8 +8,9 @@
 
 namespace vlic::flow {
 
-/// The contrast window mapped onto [0, 255]: values <= lo become 0, >= hi become 255,
-/// linear in between (rounded to nearest). hi > lo.
+/// The contrast window mapped onto [1, 255]: values <= lo become 1, >= hi become 255,
+/// linear in between (rounded to nearest). hi > lo. The 8-bit value 0 is reserved for
+/// "outside the volume of interest".
 struct QuantizeWindow {
   float lo = 0.0f;
   float hi = 1.0f;
@@ -24,9 +25,8 @@ struct QuantizeWindow {
 [[nodiscard]] QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma = 2.5f,
                                              const ByteVolume* mask = nullptr);
 
-/// Quantises `v` through `w`. NaN becomes 0. With a mask (volume of interest), voxels
-/// outside it become 0 and voxels inside map onto [1, 255]: the 8-bit value 0 is reserved
-/// for "outside the volume of interest", and transfer functions make it transparent.
+/// Quantises `v` through `w` onto [1, 255]. NaN, and with a mask (volume of interest) every
+/// voxel outside it, become 0: the value transfer functions keep transparent.
 [[nodiscard]] ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w,
                                   const ByteVolume* mask = nullptr);
 
