@@ -33,19 +33,19 @@ namespace detail {
 // largest component first so that neither |v|^2 overflows nor underflows: the same
 // direction for v, 1e-30 v and 1e30 v.
 template <class Vec, class Real>
-StreamlineStatus unit_direction(const Vec& v, Real threshold, Vec& dir) {
+[[gnu::always_inline]] inline StreamlineStatus unit_direction(const Vec& v, Real threshold, Vec& dir) {
+  // Fast path: |v|^2 within [1e-30, 1e30] is finite, cannot have overflowed or
+  // underflowed (for float or double), and NaN fails the comparison. Most samples take it.
+  const Real len2 = v.x * v.x + v.y * v.y + v.z * v.z;
+  if (len2 >= Real(1e-30) && len2 <= Real(1e30)) {
+    if (len2 < threshold * threshold) return StreamlineStatus::kCriticalPoint;
+    dir = v * (Real(1) / std::sqrt(len2));
+    return StreamlineStatus::kOk;
+  }
   if (!(std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z))) {
     return StreamlineStatus::kNonFinite;  // fmax below would silently drop a NaN
   }
   const Real c = std::fmax(std::fabs(v.x), std::fmax(std::fabs(v.y), std::fabs(v.z)));
-  // Fast path: where |v|^2 can neither overflow nor underflow, normalise directly (the
-  // common case; the branch is predictable). 1e-15 .. 1e15 is safe for float.
-  if (c >= Real(1e-15) && c <= Real(1e15)) {
-    const Real len = std::sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
-    if (len < threshold) return StreamlineStatus::kCriticalPoint;
-    dir = v / len;
-    return StreamlineStatus::kOk;
-  }
   if (c == Real(0)) return StreamlineStatus::kCriticalPoint;
   const Vec u = v / c;
   const Real len_u = glm::length(u);  // in [1, sqrt 3]
@@ -83,7 +83,7 @@ class DirectionField {
   }
 
   /// Unit direction of the field at `p`; kOk or the reason there is none.
-  [[nodiscard]] StreamlineStatus direction(const vec& p, vec& dir) const {
+  [[nodiscard]] [[gnu::always_inline]] StreamlineStatus direction(const vec& p, vec& dir) const {
     // The threshold applies to the world-space speed; scale after testing finiteness.
     const glm::vec3 v = sample_trilinear(*field_, p);
     if (!anisotropic_) return detail::unit_direction(v, threshold_, dir);
