@@ -38,8 +38,9 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress) {
   std::optional<flow::ByteVolume> mask;
   if (src.mask) mask = flow::mask_and(*src.mask, defined);
   if (!s.voi.scalar.empty()) {
-    // VOI from a scalar range: speed is the only scalar so far.
-    const flow::ByteVolume r = flow::speed_mask(src.field, s.voi.min, s.voi.max);
+    // VOI from a scalar range: the speed, or a scalar grid beside the field.
+    const flow::ByteVolume r = src.voi_scalar ? flow::range_mask(*src.voi_scalar, s.voi.min, s.voi.max)
+                                              : flow::speed_mask(src.field, s.voi.min, s.voi.max);
     mask = mask ? flow::mask_and(*mask, r) : r;
   }
   if (!mask && flow::mask_count(defined) != defined.size()) mask = std::move(defined);

@@ -59,6 +59,30 @@ void resample_vector(const GridT& grid, const SceneDesc& s, FieldSource& out) {
   });
 }
 
+void resample_scalar(const openvdb::FloatGrid& grid, FieldSource& out) {
+  const flow::Dims d = out.field.dims();
+  out.voi_scalar = flow::ScalarVolume(d);
+  tbb::parallel_for(tbb::blocked_range<int>(0, d.z), [&](const tbb::blocked_range<int>& r) {
+    auto acc = grid.getConstAccessor();
+    for (int k = r.begin(); k != r.end(); ++k)
+      for (int j = 0; j < d.y; ++j)
+        for (int i = 0; i < d.x; ++i) {
+          const glm::dvec3 w = out.placement.origin + (glm::dvec3(i, j, k) + 0.5) * out.placement.spacing;
+          const openvdb::Vec3d ip = grid.transform().worldToIndex(openvdb::Vec3d(w.x, w.y, w.z));
+          const openvdb::Coord c0(static_cast<int>(std::floor(ip.x())), static_cast<int>(std::floor(ip.y())),
+                                  static_cast<int>(std::floor(ip.z())));
+          const double tx = ip.x() - c0.x(), ty = ip.y() - c0.y(), tz = ip.z() - c0.z();
+          double v = 0.0;
+          for (int corner = 0; corner < 8; ++corner) {
+            const int a = corner & 1, b = (corner >> 1) & 1, c = (corner >> 2) & 1;
+            const double wgt = (a ? tx : 1 - tx) * (b ? ty : 1 - ty) * (c ? tz : 1 - tz);
+            if (wgt > 1e-12) v += wgt * acc.getValue(c0.offsetBy(a, b, c));
+          }
+          out.voi_scalar->at(i, j, k) = static_cast<float>(v);  // non-finite stays, range_mask drops it
+        }
+  });
+}
+
 void resample_mask(const openvdb::FloatGrid& grid, FieldSource& out) {
   const flow::Dims d = out.field.dims();
   tbb::parallel_for(tbb::blocked_range<int>(0, d.z), [&](const tbb::blocked_range<int>& r) {
@@ -97,6 +121,13 @@ FieldSource load_vdb(const SceneDesc& s) {
       voi = openvdb::gridPtrCast<openvdb::FloatGrid>(vb);
       if (!voi) fail(s, "voi_grid \"" + s.field.voi_grid + "\" is " + vb->valueType() + ", expected float");
     }
+    openvdb::FloatGrid::Ptr scalar;
+    if (!s.voi.scalar.empty() && s.voi.scalar != "speed") {
+      const auto sb = internal::find_grid(*grids, s.voi.scalar);
+      if (!sb) fail(s, "no grid named \"" + s.voi.scalar + "\" (voi.scalar; grids: " + internal::grid_names(*grids) + ")");
+      scalar = openvdb::gridPtrCast<openvdb::FloatGrid>(sb);
+      if (!scalar) fail(s, "voi.scalar grid \"" + s.voi.scalar + "\" is " + sb->valueType() + ", expected float");
+    }
 
     const openvdb::CoordBBox bb = base->evalActiveVoxelBoundingBox();
     if (bb.empty()) fail(s, "grid \"" + s.field.grid + "\" has no active voxels");
@@ -125,6 +156,7 @@ FieldSource load_vdb(const SceneDesc& s) {
       fail(s, "grid \"" + s.field.grid + "\" is " + base->valueType() + ", expected vec3s or vec3d");
     }
     if (voi) resample_mask(*voi, out);
+    if (scalar) resample_scalar(*scalar, out);
   } catch (const openvdb::Exception& e) {
     fail(s, std::string("cannot read: ") + e.what());
   }

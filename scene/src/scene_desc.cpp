@@ -220,7 +220,10 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
     only_keys(v, "voi", {"scalar", "min", "max"});
     if (!v.contains("scalar")) fail("voi.scalar", "missing");
     s.voi.scalar = string(v["scalar"], "voi.scalar");
-    if (s.voi.scalar != "speed") fail("voi.scalar", "must be \"speed\"");
+    if (s.voi.scalar != "speed" && s.field.kind != "vdb") {
+      fail("voi.scalar", "must be \"speed\" (or, for a VDB field, the name of a float grid in its file)");
+    }
+    if (s.voi.scalar.empty()) fail("voi.scalar", "must not be empty");
     if (v.contains("min")) s.voi.min = number(v["min"], "voi.min");
     if (v.contains("max")) s.voi.max = number(v["max"], "voi.max");
     if (!(s.voi.max >= s.voi.min)) fail("voi", "max must not be below min");

@@ -1,5 +1,6 @@
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/scene_desc.h"
+#include "vlic/flow/voi.h"
 
 #include <gtest/gtest.h>
 
@@ -198,6 +199,26 @@ TEST(VdbField, ResamplesWithItsTransformAndMasks) {
   EXPECT_EQ(b.mask->at(5, 5, 3), 1);
   EXPECT_EQ(b.lic8.at(0, 0, 3), 0);   // outside the VOI: 8-bit 0
   EXPECT_GE(b.lic8.at(5, 5, 3), 1);
+  fs::remove_all(dir);
+}
+
+TEST(VdbField, VoiFromARangeOfAScalarGridBesideTheField) {
+  const fs::path dir = temp_dir("voiscalar");
+  write_field_vdb(dir / "f.vdb", 12, 10, 6, [](int, int, int) { return openvdb::Vec3s(1.0f, 0.5f, 0.0f); });
+  // The file's "mask" grid is 0 on the column i = j = 0 and 1 elsewhere: keep [0.5, 2].
+  const auto s = scene::parse_scene(
+      R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V"},"voi":{"scalar":"mask","min":0.5,"max":2},
+          "resolution":[12,10,6],"lic":{"length_voxels":3}})",
+      "test", dir);
+  const scene::Bundle b = scene::bake(s);
+  ASSERT_TRUE(b.mask.has_value());
+  EXPECT_EQ(b.mask->at(0, 0, 2), 0);
+  EXPECT_EQ(b.mask->at(3, 4, 2), 1);
+  EXPECT_EQ(flow::mask_count(*b.mask), std::size_t(12 * 10 * 6 - 6));
+  const std::string e = bake_error(
+      R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V"},"voi":{"scalar":"pressure"},"resolution":[12,10,6]})",
+      dir);
+  EXPECT_NE(e.find("no grid named \"pressure\" (voi.scalar"), std::string::npos) << e;
   fs::remove_all(dir);
 }
 

@@ -13,6 +13,7 @@ struct FieldSource {
   flow::VectorVolume field;       // world units per unit time, at the voxel centres
   flow::Placement placement;
   std::optional<flow::ByteVolume> mask;  // 1 where the field is defined / inside the VOI grid
+  std::optional<flow::ScalarVolume> voi_scalar;  // the scene's voi.scalar grid, resampled
 };
 
 /// Builds the scene's field at `s.resolution`. For a VDB field: the grid named
@@ -21,7 +22,9 @@ struct FieldSource {
 /// voxel is itself undefined and masked, so fill values never leak into the field; the
 /// box is the grid's active voxel-edge box unless the scene gives one. Throws SceneError
 /// naming the file and the problem (missing file or grid, wrong type, corrupt file,
-/// absurd size) before any large allocation.
+/// absurd size) before any large allocation. When the scene's `voi.scalar` names a grid
+/// (anything but "speed"), that float grid of the same file is resampled trilinearly
+/// into `voi_scalar`.
 [[nodiscard]] FieldSource load_field(const SceneDesc& s);
 
 }  // namespace vlic::scene

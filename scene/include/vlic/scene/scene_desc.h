@@ -46,7 +46,7 @@ struct NoiseDesc {
 
 /// A volume of interest from a scalar range, applied to the field before LIC (paper §5).
 struct VoiDesc {
-  std::string scalar;  // "" (none) or "speed"
+  std::string scalar;  // "" (none), "speed", or a float grid of the VDB field's file
   double min = 0.0;
   double max = 1e300;
   friend bool operator==(const VoiDesc&, const VoiDesc&) = default;
