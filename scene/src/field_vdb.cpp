@@ -23,10 +23,11 @@ bool undefined(double x, const std::optional<double>& u) {
   return u && std::abs(x - *u) <= 1e-6 * std::abs(*u);
 }
 
-// Resamples `grid` onto the dense placement; marks undefined voxels in `mask`.
-template <class GridT>
-void resample_vector(const GridT& grid, const SceneDesc& s, FieldSource& out) {
-  const flow::Dims d = s.resolution;
+// Calls fn(acc, i, j, k, ip) for every voxel of the dense grid, in parallel over z
+// slabs (one accessor per task), with ip the voxel's centre in `grid`'s index space.
+template <class GridT, class Fn>
+void for_each_dense_voxel(const GridT& grid, const FieldSource& out, Fn&& fn) {
+  const flow::Dims d = out.field.dims();
   const auto& xf = grid.transform();
   tbb::parallel_for(tbb::blocked_range<int>(0, d.z), [&](const tbb::blocked_range<int>& r) {
     auto acc = grid.getConstAccessor();
@@ -34,71 +35,70 @@ void resample_vector(const GridT& grid, const SceneDesc& s, FieldSource& out) {
       for (int j = 0; j < d.y; ++j)
         for (int i = 0; i < d.x; ++i) {
           const glm::dvec3 w = out.placement.origin + (glm::dvec3(i, j, k) + 0.5) * out.placement.spacing;
-          const openvdb::Vec3d ip = xf.worldToIndex(openvdb::Vec3d(w.x, w.y, w.z));
-          const openvdb::Coord c0(static_cast<int>(std::floor(ip.x())), static_cast<int>(std::floor(ip.y())),
-                                  static_cast<int>(std::floor(ip.z())));
-          const double tx = ip.x() - c0.x(), ty = ip.y() - c0.y(), tz = ip.z() - c0.z();
-          glm::dvec3 v(0.0);
-          bool ok = true;
-          for (int corner = 0; corner < 8 && ok; ++corner) {
-            const int a = corner & 1, b = (corner >> 1) & 1, c = (corner >> 2) & 1;
-            const double wgt = (a ? tx : 1 - tx) * (b ? ty : 1 - ty) * (c ? tz : 1 - tz);
-            if (wgt <= 1e-12) continue;  // a corner with no weight cannot poison the sample
-            const auto val = acc.getValue(c0.offsetBy(a, b, c));
-            for (int q = 0; q < 3; ++q) ok = ok && !undefined(double(val[q]), s.field.undefined_value);
-            v += wgt * glm::dvec3(val[0], val[1], val[2]);
-          }
-          const std::size_t o = out.field.index(i, j, k);
-          if (!ok) {
-            out.mask->values()[o] = 0;
-            out.field.values()[o] = glm::vec3(0.0f);
-          } else {
-            out.field.values()[o] = glm::vec3(v);
-          }
+          fn(acc, i, j, k, xf.worldToIndex(openvdb::Vec3d(w.x, w.y, w.z)));
         }
+  });
+}
+
+// Calls visit(coord, weight) for the trilinear corners of index-space point `ip` that
+// carry weight: a corner with no weight must not poison the sample with its value.
+template <class Visit>
+void for_each_corner(const openvdb::Vec3d& ip, Visit&& visit) {
+  const openvdb::Coord c0(static_cast<int>(std::floor(ip.x())), static_cast<int>(std::floor(ip.y())),
+                          static_cast<int>(std::floor(ip.z())));
+  const double tx = ip.x() - c0.x(), ty = ip.y() - c0.y(), tz = ip.z() - c0.z();
+  for (int corner = 0; corner < 8; ++corner) {
+    const int a = corner & 1, b = (corner >> 1) & 1, c = (corner >> 2) & 1;
+    const double wgt = (a ? tx : 1 - tx) * (b ? ty : 1 - ty) * (c ? tz : 1 - tz);
+    if (wgt > 1e-12) visit(c0.offsetBy(a, b, c), wgt);
+  }
+}
+
+// Resamples the vector grid; a voxel touching an undefined value is masked and zeroed.
+template <class GridT>
+void resample_vector(const GridT& grid, const SceneDesc& s, FieldSource& out) {
+  for_each_dense_voxel(grid, out, [&](auto& acc, int i, int j, int k, const openvdb::Vec3d& ip) {
+    glm::dvec3 v(0.0);
+    bool ok = true;
+    for_each_corner(ip, [&](const openvdb::Coord& c, double wgt) {
+      const auto val = acc.getValue(c);
+      for (int q = 0; q < 3; ++q) ok = ok && !undefined(double(val[q]), s.field.undefined_value);
+      v += wgt * glm::dvec3(val[0], val[1], val[2]);
+    });
+    const std::size_t o = out.field.index(i, j, k);
+    out.field.values()[o] = ok ? glm::vec3(v) : glm::vec3(0.0f);
+    if (!ok) out.mask->values()[o] = 0;
   });
 }
 
 void resample_scalar(const openvdb::FloatGrid& grid, FieldSource& out) {
-  const flow::Dims d = out.field.dims();
-  out.voi_scalar = flow::ScalarVolume(d);
-  tbb::parallel_for(tbb::blocked_range<int>(0, d.z), [&](const tbb::blocked_range<int>& r) {
-    auto acc = grid.getConstAccessor();
-    for (int k = r.begin(); k != r.end(); ++k)
-      for (int j = 0; j < d.y; ++j)
-        for (int i = 0; i < d.x; ++i) {
-          const glm::dvec3 w = out.placement.origin + (glm::dvec3(i, j, k) + 0.5) * out.placement.spacing;
-          const openvdb::Vec3d ip = grid.transform().worldToIndex(openvdb::Vec3d(w.x, w.y, w.z));
-          const openvdb::Coord c0(static_cast<int>(std::floor(ip.x())), static_cast<int>(std::floor(ip.y())),
-                                  static_cast<int>(std::floor(ip.z())));
-          const double tx = ip.x() - c0.x(), ty = ip.y() - c0.y(), tz = ip.z() - c0.z();
-          double v = 0.0;
-          for (int corner = 0; corner < 8; ++corner) {
-            const int a = corner & 1, b = (corner >> 1) & 1, c = (corner >> 2) & 1;
-            const double wgt = (a ? tx : 1 - tx) * (b ? ty : 1 - ty) * (c ? tz : 1 - tz);
-            if (wgt > 1e-12) v += wgt * acc.getValue(c0.offsetBy(a, b, c));
-          }
-          out.voi_scalar->at(i, j, k) = static_cast<float>(v);  // non-finite stays, range_mask drops it
-        }
+  out.voi_scalar = flow::ScalarVolume(out.field.dims());
+  for_each_dense_voxel(grid, out, [&](auto& acc, int i, int j, int k, const openvdb::Vec3d& ip) {
+    double v = 0.0;
+    for_each_corner(ip, [&](const openvdb::Coord& c, double wgt) { v += wgt * acc.getValue(c); });
+    out.voi_scalar->at(i, j, k) = static_cast<float>(v);  // non-finite stays; range_mask drops it
   });
 }
 
 void resample_mask(const openvdb::FloatGrid& grid, FieldSource& out) {
-  const flow::Dims d = out.field.dims();
-  tbb::parallel_for(tbb::blocked_range<int>(0, d.z), [&](const tbb::blocked_range<int>& r) {
-    auto acc = grid.getConstAccessor();
-    for (int k = r.begin(); k != r.end(); ++k)
-      for (int j = 0; j < d.y; ++j)
-        for (int i = 0; i < d.x; ++i) {
-          const glm::dvec3 w = out.placement.origin + (glm::dvec3(i, j, k) + 0.5) * out.placement.spacing;
-          const openvdb::Vec3d ip = grid.transform().worldToIndex(openvdb::Vec3d(w.x, w.y, w.z));
-          // Nearest voxel: a mask is a label, not a quantity to interpolate.
-          const openvdb::Coord c(static_cast<int>(std::lround(ip.x())), static_cast<int>(std::lround(ip.y())),
-                                 static_cast<int>(std::lround(ip.z())));
-          const float m = acc.getValue(c);
-          if (!(m > 0.5f)) out.mask->at(i, j, k) = 0;
-        }
+  for_each_dense_voxel(grid, out, [&](auto& acc, int i, int j, int k, const openvdb::Vec3d& ip) {
+    // Nearest voxel: a mask is a label, not a quantity to interpolate.
+    const openvdb::Coord c(static_cast<int>(std::lround(ip.x())), static_cast<int>(std::lround(ip.y())),
+                           static_cast<int>(std::lround(ip.z())));
+    if (!(acc.getValue(c) > 0.5f)) out.mask->at(i, j, k) = 0;
   });
+}
+
+// The float grid `name` of the file (nullptr when `name` is empty); `what` names the
+// scene key in errors.
+openvdb::FloatGrid::Ptr float_grid(const SceneDesc& s, const openvdb::GridPtrVec& grids,
+                                   const std::string& name, const char* what) {
+  if (name.empty()) return nullptr;
+  const auto g = internal::find_grid(grids, name);
+  if (!g) fail(s, "no grid named \"" + name + "\" (" + what + "; grids: " + internal::grid_names(grids) + ")");
+  auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
+  if (!f) fail(s, std::string(what) + " grid \"" + name + "\" is " + g->valueType() + ", expected float");
+  return f;
 }
 
 FieldSource load_vdb(const SceneDesc& s) {
@@ -114,20 +114,9 @@ FieldSource load_vdb(const SceneDesc& s) {
       fail(s, "grid \"" + s.field.grid + "\" has " + std::to_string(base->activeVoxelCount()) +
                   " active voxels, over the limit");
     }
-    openvdb::FloatGrid::Ptr voi;
-    if (!s.field.voi_grid.empty()) {
-      const auto vb = internal::find_grid(*grids, s.field.voi_grid);
-      if (!vb) fail(s, "no grid named \"" + s.field.voi_grid + "\" (voi_grid; grids: " + internal::grid_names(*grids) + ")");
-      voi = openvdb::gridPtrCast<openvdb::FloatGrid>(vb);
-      if (!voi) fail(s, "voi_grid \"" + s.field.voi_grid + "\" is " + vb->valueType() + ", expected float");
-    }
-    openvdb::FloatGrid::Ptr scalar;
-    if (!s.voi.scalar.empty() && s.voi.scalar != "speed") {
-      const auto sb = internal::find_grid(*grids, s.voi.scalar);
-      if (!sb) fail(s, "no grid named \"" + s.voi.scalar + "\" (voi.scalar; grids: " + internal::grid_names(*grids) + ")");
-      scalar = openvdb::gridPtrCast<openvdb::FloatGrid>(sb);
-      if (!scalar) fail(s, "voi.scalar grid \"" + s.voi.scalar + "\" is " + sb->valueType() + ", expected float");
-    }
+    const openvdb::FloatGrid::Ptr voi = float_grid(s, *grids, s.field.voi_grid, "voi_grid");
+    const openvdb::FloatGrid::Ptr scalar =
+        float_grid(s, *grids, s.voi.scalar == "speed" ? std::string() : s.voi.scalar, "voi.scalar");
 
     const openvdb::CoordBBox bb = base->evalActiveVoxelBoundingBox();
     if (bb.empty()) fail(s, "grid \"" + s.field.grid + "\" has no active voxels");
