@@ -230,6 +230,8 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       if (body.has("format")) c.format = parse_format(body.string("format"), "render.format");
       if (body.has("quality")) c.quality = static_cast<int>(body.integer("quality", 1, 100));
       req.body = c;
+    } else if (t == "scene_info") {
+      req.body = SceneInfoCmd{};
     } else {
       throw Refusal{code::kUnknownType, "message.type: unknown message type \"" + t.substr(0, 64) + "\""};
     }
@@ -258,6 +260,8 @@ std::string encode_request(const Request& r) {
           if (b.target) j["target"] = vec_json(*b.target);
           if (b.up) j["up"] = vec_json(*b.up);
           if (b.fov_deg) j["fov_deg"] = *b.fov_deg;
+        } else if constexpr (std::is_same_v<T, SceneInfoCmd>) {
+          j["type"] = "scene_info";
         } else {
           j["type"] = "render";
           j["width"] = b.width;
@@ -283,6 +287,15 @@ std::string encode_reply(const Reply& r) {
           j["scene"] = b.scene;
         } else if constexpr (std::is_same_v<T, Ok>) {
           j["type"] = "ok";
+        } else if constexpr (std::is_same_v<T, SceneInfo>) {
+          j["type"] = "scene_info";
+          j["name"] = b.name;
+          j["dims"] = b.dims;
+          j["origin"] = vec_json(b.origin);
+          j["spacing"] = vec_json(b.spacing);
+          j["fields"] = b.fields;
+          j["time_volumes"] = b.time_volumes;
+          j["histogram"] = b.histogram;
         } else {
           j["type"] = "error";
           j["code"] = b.code;
@@ -310,6 +323,39 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
       rep.body = w;
     } else if (env.type == "ok") {
       rep.body = Ok{};
+    } else if (env.type == "scene_info") {
+      SceneInfo si;
+      si.name = r.has("name") ? r.string("name") : "";
+      if (r.has("dims")) {
+        const json& d = r.get("dims");
+        if (!d.is_array() || d.size() != 3) refuse("reply.dims", "not an array of 3 integers");
+        for (int a = 0; a < 3; ++a) {
+          if (!d[a].is_number_integer()) refuse("reply.dims", "not an array of 3 integers");
+          si.dims[a] = d[a].get<int>();
+        }
+      }
+      if (r.has("origin")) si.origin = r.vec3("origin");
+      if (r.has("spacing")) si.spacing = r.vec3("spacing");
+      if (r.has("fields")) {
+        const json& f = r.get("fields");
+        if (!f.is_array() || f.size() > 64) refuse("reply.fields", "not an array of at most 64 strings");
+        for (const auto& x : f) {
+          if (!x.is_string()) refuse("reply.fields", "not an array of strings");
+          si.fields.push_back(x.get<std::string>());
+        }
+      }
+      if (r.has("time_volumes")) si.time_volumes = static_cast<int>(r.integer("time_volumes", 0, 1 << 20));
+      if (r.has("histogram")) {
+        const json& h = r.get("histogram");
+        if (!h.is_array() || h.size() > 256) refuse("reply.histogram", "not an array of at most 256 counts");
+        for (const auto& x : h) {
+          if (!x.is_number_unsigned() && !(x.is_number_integer() && x.get<std::int64_t>() >= 0)) {
+            refuse("reply.histogram", "not an array of non-negative integers");
+          }
+          si.histogram.push_back(x.get<std::uint64_t>());
+        }
+      }
+      rep.body = si;
     } else if (env.type == "error") {
       ErrorReply e;
       e.code = r.has("code") ? r.string("code") : "";

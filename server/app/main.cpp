@@ -168,6 +168,18 @@ int cmd_serve(const ServeArgs& a) {
                bundle->lic8.dims().y, bundle->lic8.dims().z, baked ? "baked" : "cached",
                scene::bundle_dir(a.cache, desc).string());
   so.scene_name = desc.name;
+  {
+    protocol::SceneInfo& si = so.scene_info;
+    const auto d = bundle->lic8.dims();
+    const auto& pl = bundle->placement;
+    si.name = desc.name;
+    si.dims = {d.x, d.y, d.z};
+    si.origin = {pl.origin.x, pl.origin.y, pl.origin.z};
+    si.spacing = {pl.spacing.x, pl.spacing.y, pl.spacing.z};
+    si.fields = {"lic"};
+    if (bundle->mask) si.fields.push_back("voi");
+    si.histogram.assign(bundle->histogram.begin(), bundle->histogram.end());
+  }
   so.initial_camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
 
   server::RenderServiceOptions ro;

@@ -177,6 +177,10 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     reply_error(id, protocol::code::kBadMessage, "hello: this session is already authenticated");
   }
 
+  void on_command(std::int64_t id, const protocol::SceneInfoCmd&) {
+    send_reply({id, srv_.opt.scene_info});
+  }
+
   void on_command(std::int64_t id, const protocol::CameraCmd& c) {
     renderer::ViewState next = view_;
     apply_camera(next.camera, c);

@@ -235,6 +235,23 @@ TEST_F(ServerFixture, BadMessagesGetPreciseErrorsAndTheSessionGoesOn) {
   c.send(std::string(70 * 1024, ' '));  // over the 64 KiB message limit
   EXPECT_EQ(c.read_error().code, "too_large");
 
+  // scene_info: the tiny scene's size and a histogram over every voxel.
+  c.send(R"({"v":1,"id":40,"type":"scene_info"})");
+  {
+    const std::string txt = c.read();
+    auto d = protocol::decode_reply(txt);
+    ASSERT_TRUE(std::holds_alternative<protocol::Reply>(d)) << txt;
+    const auto* si = std::get_if<protocol::SceneInfo>(&std::get<protocol::Reply>(d).body);
+    ASSERT_NE(si, nullptr) << txt;
+    EXPECT_EQ(si->name, "tiny");
+    EXPECT_EQ(si->dims, (std::array<int, 3>{48, 48, 48}));
+    EXPECT_NEAR(si->spacing[0], 1.0 / 48, 1e-12);
+    ASSERT_EQ(si->histogram.size(), 256u);
+    std::uint64_t total = 0;
+    for (auto n : si->histogram) total += n;
+    EXPECT_EQ(total, 48u * 48u * 48u);
+  }
+
   // Still serving this session ...
   c.send(R"({"v":1,"id":5,"type":"render","width":64,"height":40})");
   const std::string frame = c.read();

@@ -21,6 +21,7 @@ TEST(Codec, RequestsRoundTrip) {
       {2, CameraCmd{Vec3{1, 2, 3}, Vec3{0.5, 0.5, 0.5}, Vec3{0, 0, 1}, 45.0}},
       {4, CameraCmd{Vec3{1, 2, 3}, std::nullopt, std::nullopt, std::nullopt}},
       {3, RenderCmd{320, 200, ImageFormat::kJpeg, 75}},
+      {6, SceneInfoCmd{}},
   };
   for (const auto& r : reqs) {
     auto d = decode_request(encode_request(r));
@@ -34,6 +35,7 @@ TEST(Codec, RepliesRoundTrip) {
       {1, Welcome{1, "vlic-server", "cavity"}},
       {2, Ok{}},
       {std::nullopt, ErrorReply{"bad_json", "not valid JSON"}},
+      {5, SceneInfo{"cavity", {128, 64, 32}, {0, 0, 0}, {0.25, 0.5, 1.0}, {"lic", "voi"}, 0, {3, 0, 7}}},
   };
   for (const auto& r : reps) {
     auto d = decode_reply(encode_reply(r));

@@ -6,6 +6,7 @@
 #include <optional>
 #include <string>
 #include <variant>
+#include <vector>
 
 namespace vlic::protocol {
 
@@ -43,7 +44,12 @@ struct RenderCmd {
   friend bool operator==(const RenderCmd&, const RenderCmd&) = default;
 };
 
-using RequestBody = std::variant<Hello, CameraCmd, RenderCmd>;
+/// Asks for the session's scene description (answered with SceneInfo).
+struct SceneInfoCmd {
+  friend bool operator==(const SceneInfoCmd&, const SceneInfoCmd&) = default;
+};
+
+using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0
@@ -62,6 +68,19 @@ struct Welcome {
 
 struct Ok {
   friend bool operator==(const Ok&, const Ok&) = default;
+};
+
+/// The scene a session views: what a client needs to place a camera and to draw the
+/// transfer-function editor's histogram (paper §4, Fig. 3).
+struct SceneInfo {
+  std::string name;
+  std::array<int, 3> dims{};          // voxels
+  Vec3 origin{};                      // world position of the box's low corner
+  Vec3 spacing{};                     // world units per voxel
+  std::vector<std::string> fields;    // volumes available ("lic", "voi")
+  int time_volumes = 0;               // precomputed time volumes (none yet)
+  std::vector<std::uint64_t> histogram;  // 256 bins of the 8-bit LIC (bin 0: outside the VOI)
+  friend bool operator==(const SceneInfo&, const SceneInfo&) = default;
 };
 
 /// Error codes (docs/protocol.md lists each with its meaning).
@@ -86,7 +105,7 @@ struct ErrorReply {
   friend bool operator==(const ErrorReply&, const ErrorReply&) = default;
 };
 
-using ReplyBody = std::variant<Welcome, Ok, ErrorReply>;
+using ReplyBody = std::variant<Welcome, Ok, ErrorReply, SceneInfo>;
 
 struct Reply {
   std::optional<std::int64_t> id;  // absent when the request's id could not be read

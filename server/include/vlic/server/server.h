@@ -23,6 +23,7 @@ struct ServerOptions {
   std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
   std::chrono::seconds hello_timeout{10};  // a session without hello this long is closed
   std::string scene_name;            // reported in welcome
+  protocol::SceneInfo scene_info;    // answered to scene_info
   renderer::Camera initial_camera;   // every session starts here
 };
 
