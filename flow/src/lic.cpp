@@ -143,16 +143,34 @@ StreamlineStatus trace_points(const F& f, const glm::vec3& seed, int direction, 
   return line.status;
 }
 
+const LicInput& checked(const LicInput& in, const LicOptions& opt) {
+  check_input(in, opt);
+  return in;
+}
+
+// What both LIC methods start from: the checked input, the masked field, its direction
+// field and the kernel's points per side. Pinned: `dir` points into `lf`.
+struct LicSetup {
+  LicField lf;
+  DirectionField dir;
+  int n;
+  LicSetup(const LicInput& in, const LicOptions& opt)
+      : lf(checked(in, opt)),
+        dir(*lf.field, max_speed(*in.field), opt.critical_speed_rel, in.voxel_scale),
+        n(kernel_points(opt)) {}
+  LicSetup(const LicSetup&) = delete;
+  LicSetup& operator=(const LicSetup&) = delete;
+};
+
 }  // namespace
 
 ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const ProgressFn& progress,
                         LicStats* stats) {
-  check_input(in, opt);
-  const LicField lf(in);
+  const LicSetup setup(in, opt);
+  const DirectionField& dir = setup.dir;
+  const int n = setup.n;
   const Dims d = in.field->dims();
   const ScalarVolume& noise = *in.noise;
-  const DirectionField dir(*lf.field, max_speed(*in.field), opt.critical_speed_rel, in.voxel_scale);
-  const int n = kernel_points(opt);
 
   ScalarVolume out(d);
   Progress prog(progress, static_cast<double>(d.y) * d.z);
@@ -197,12 +215,11 @@ ScalarVolume lic_direct(const VectorVolume& field, const ScalarVolume& noise, co
 
 ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressFn& progress,
                       LicStats* stats) {
-  check_input(in, opt);
-  const LicField lf(in);
+  const LicSetup setup(in, opt);
+  const DirectionField& dir = setup.dir;
+  const int n = setup.n;
   const Dims d = in.field->dims();
   const ScalarVolume& noise = *in.noise;
-  const DirectionField dir(*lf.field, max_speed(*in.field), opt.critical_speed_rel, in.voxel_scale);
-  const int n = kernel_points(opt);
   const int m = n + static_cast<int>(std::lround(opt.extension * n));  // points per side
   const int B = opt.block_voxels;
   const int bx = (d.x + B - 1) / B, by = (d.y + B - 1) / B, bz = (d.z + B - 1) / B;
