@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
   const scene::SceneDesc desc = scene::load_scene_file(scene_file);
   const scene::Bundle bundle = scene::load_or_bake(desc, cache);
   renderer::EglContext ctx;
-  renderer::SliceRenderer r(ctx);
+  renderer::VolumeRenderer r(ctx);
   const renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
   const auto d = bundle.lic8.dims();
 

@@ -18,7 +18,7 @@ vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/main.cpp LIBS v
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/main.cpp
           LIBS vlic::server PkgConfig::OIIO)
 
-vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/main.cpp
+vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/main.cpp
           LIBS vlic::renderer vlic::scene)
 
 vlic_test(integration_server integration SOURCES integration/server_cli_test.cpp unit/main.cpp

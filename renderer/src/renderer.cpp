@@ -4,35 +4,44 @@
 #include "vlic/renderer/slice_geometry.h"
 
 #include <glm/geometric.hpp>
+#include <glm/gtc/matrix_inverse.hpp>
 #include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/type_ptr.hpp>
 
 #include <algorithm>
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 namespace vlic::renderer {
 
 namespace {
 
-constexpr const char* kVertexShader = R"(#version 450 core
+// ---- slicing ------------------------------------------------------------------------------
+
+constexpr const char* kSliceVertex = R"(
 layout(location = 0) in vec3 a_pos;
 uniform mat4 u_mvp;
 uniform vec3 u_box_min;
 uniform vec3 u_box_size;
 out vec3 v_tex;
+#if VLIC_CLIP
+uniform vec4 u_clip[6];  // (normal, offset); unused planes keep everything
+out float gl_ClipDistance[6];
+#endif
 void main() {
   v_tex = (a_pos - u_box_min) / u_box_size;
+#if VLIC_CLIP
+  for (int i = 0; i < 6; ++i) gl_ClipDistance[i] = dot(u_clip[i].xyz, a_pos) - u_clip[i].w;
+#endif
   gl_Position = u_mvp * vec4(a_pos, 1.0);
 }
 )";
 
-// Post-classification: trilinear sample, then the LUT (entry centres at (i + 0.5) / 256).
-// The LUT arrives opacity-corrected for the slice distance and premultiplied (see
-// classified_lut), so that interpolating between entries blends premultiplied colours
-// and the shader does no per-fragment pow().
-constexpr const char* kFragmentShader = R"(#version 450 core
+// Post-classification: trilinear sample, then the table (entry centres at (i + 0.5) / 256).
+// The table arrives opacity-corrected and premultiplied (classified_lut), so that
+// interpolating between entries blends premultiplied colours and no fragment runs pow().
+constexpr const char* kSliceFragment = R"(
 in vec3 v_tex;
 uniform sampler3D u_volume;
 uniform sampler1D u_lut;
@@ -43,23 +52,102 @@ void main() {
 }
 )";
 
-// The LUT's alpha is per voxel length; alpha' = 1 - (1 - alpha)^(spacing / voxel) is the
-// opacity of one slice distance. Colours are premultiplied by alpha'. Kept in float: at
-// fine slice spacings alpha' is small, and 8 bits would leave a handful of colour levels.
-std::array<glm::vec4, 256> classified_lut(const Lut& lut, double spacing_voxels) {
-  std::array<glm::vec4, 256> out{};
-  for (int i = 0; i < 256; ++i) {
-    const double a = lut[i].a / 255.0;
-    const double ac = std::clamp(1.0 - std::pow(1.0 - a, spacing_voxels), 0.0, 1.0);
-    out[i] = glm::vec4(glm::dvec4(lut[i].r / 255.0 * ac, lut[i].g / 255.0 * ac,
-                                  lut[i].b / 255.0 * ac, ac));
-  }
-  return out;
-}
+// ---- ray casting --------------------------------------------------------------------------
 
-GlShader compile(GLenum type, const char* src) {
+// One triangle covering the viewport; no vertex buffer.
+constexpr const char* kRayVertex = R"(
+void main() {
+  vec2 p = vec2(float((gl_VertexID & 1) << 2) - 1.0, float((gl_VertexID & 2) << 1) - 1.0);
+  gl_Position = vec4(p, 0.0, 1.0);
+}
+)";
+
+// Front to back along the ray from the eye through the pixel centre, samples at
+// eye-anchored distances k * u_step (so that camera motion does not make the sample
+// pattern crawl), early termination at opacity 0.998. With skipping, a sample in a brick
+// the table leaves empty jumps to the first sample past the brick: only samples that
+// contribute exactly nothing are skipped.
+constexpr const char* kRayFragment = R"(
+uniform vec3 u_eye;
+uniform vec3 u_right;   // camera right * tan(fov / 2) * aspect
+uniform vec3 u_up;      // camera up * tan(fov / 2)
+uniform vec3 u_forward;
+uniform float u_near;
+uniform vec2 u_viewport;
+uniform vec3 u_box_min;
+uniform vec3 u_box_size;
+uniform float u_step;
+uniform int u_max_steps;
+uniform vec3 u_background;
+uniform sampler3D u_volume;
+uniform sampler1D u_lut;
+#if VLIC_CLIP
+uniform int u_clip_count;
+uniform vec4 u_clip[6];
+#endif
+#if VLIC_SKIP
+uniform usampler3D u_occupancy;
+uniform vec3 u_brick_world;   // one brick's size, world units
+uniform ivec3 u_bricks;
+#endif
+out vec4 frag;
+
+void main() {
+  vec2 ndc = gl_FragCoord.xy / u_viewport * 2.0 - 1.0;
+  vec3 dir = normalize(u_forward + ndc.x * u_right + ndc.y * u_up);
+  // No zero components: 1/0 would give inf * 0 = NaN on a face through the eye.
+  vec3 d = mix(vec3(-1e-20), vec3(1e-20), greaterThanEqual(dir, vec3(0.0)));
+  dir = mix(dir, d, lessThan(abs(dir), vec3(1e-20)));
+  vec3 inv = 1.0 / dir;
+  vec3 ta = (u_box_min - u_eye) * inv, tb = (u_box_min + u_box_size - u_eye) * inv;
+  vec3 tmin = min(ta, tb), tmax = max(ta, tb);
+  float t0 = max(max(tmin.x, tmin.y), tmin.z);
+  float t1 = min(min(tmax.x, tmax.y), tmax.z);
+  t0 = max(t0, u_near / max(dot(dir, u_forward), 1e-6));
+#if VLIC_CLIP
+  for (int i = 0; i < u_clip_count; ++i) {
+    float s = dot(u_clip[i].xyz, u_eye) - u_clip[i].w;
+    float v = dot(u_clip[i].xyz, dir);
+    if (v == 0.0) {
+      if (s < 0.0) t1 = -1.0;
+    } else if (v > 0.0) {
+      t0 = max(t0, -s / v);
+    } else {
+      t1 = min(t1, -s / v);
+    }
+  }
+#endif
+  vec4 acc = vec4(0.0);
+  float k = ceil(t0 / u_step);
+  for (int n = 0; n < u_max_steps; ++n) {
+    float t = k * u_step;
+    if (!(t < t1)) break;
+    vec3 p = u_eye + t * dir;
+    vec3 tc = (p - u_box_min) / u_box_size;
+#if VLIC_SKIP
+    ivec3 b = clamp(ivec3(floor((p - u_box_min) / u_brick_world)), ivec3(0), u_bricks - 1);
+    if (texelFetch(u_occupancy, b, 0).r == 0u) {
+      vec3 lo = u_box_min + vec3(b) * u_brick_world;
+      vec3 far_face = mix(lo, lo + u_brick_world, greaterThan(dir, vec3(0.0)));
+      vec3 te = (far_face - u_eye) * inv;
+      k = max(k + 1.0, ceil(min(min(te.x, te.y), te.z) / u_step));
+      continue;
+    }
+#endif
+    float s = texture(u_volume, tc).r;
+    vec4 c = texture(u_lut, (s * 255.0 + 0.5) / 256.0);
+    acc += (1.0 - acc.a) * c;
+    if (acc.a > 0.998) break;
+    k += 1.0;
+  }
+  frag = vec4(acc.rgb + (1.0 - acc.a) * u_background, 1.0);
+}
+)";
+
+GlShader compile(GLenum type, const std::string& src) {
   GlShader s = GlShader::adopt(glCreateShader(type));
-  glShaderSource(s.id(), 1, &src, nullptr);
+  const char* p = src.c_str();
+  glShaderSource(s.id(), 1, &p, nullptr);
   glCompileShader(s.id());
   GLint ok = 0;
   glGetShaderiv(s.id(), GL_COMPILE_STATUS, &ok);
@@ -71,7 +159,7 @@ GlShader compile(GLenum type, const char* src) {
   return s;
 }
 
-GlProgram link(const char* vs, const char* fs) {
+GlProgram link(const std::string& vs, const std::string& fs) {
   const GlShader v = compile(GL_VERTEX_SHADER, vs);
   const GlShader f = compile(GL_FRAGMENT_SHADER, fs);
   GlProgram p = GlProgram::adopt(glCreateProgram());
@@ -97,8 +185,24 @@ void check_gl(const char* where) {
   }
 }
 
-bool finite3(const glm::dvec3& v) {
-  return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
+bool finite3(const glm::dvec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
+
+GLint loc(const GlProgram& p, const char* name) { return glGetUniformLocation(p.id(), name); }
+void set3(const GlProgram& p, const char* name, const glm::dvec3& v) {
+  glUniform3f(loc(p, name), static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z));
+}
+
+void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes) {
+  // Unit normals: the distances the shaders compute are then in world units.
+  glm::vec4 u[kMaxClipPlanes];
+  for (int i = 0; i < kMaxClipPlanes; ++i) u[i] = glm::vec4(0.0f, 0.0f, 0.0f, -1.0f);  // keeps all
+  for (std::size_t i = 0; i < planes.size(); ++i) {
+    const double len = glm::length(planes[i].normal);
+    u[i] = glm::vec4(glm::dvec4(planes[i].normal / len, planes[i].offset / len));
+  }
+  glUniform4fv(loc(p, "u_clip"), kMaxClipPlanes, glm::value_ptr(u[0]));
+  const GLint count = loc(p, "u_clip_count");
+  if (count >= 0) glUniform1i(count, static_cast<GLint>(planes.size()));
 }
 
 }  // namespace
@@ -125,10 +229,26 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
   if (!(view.slice_spacing_voxels >= 0.05f && view.slice_spacing_voxels <= 8.0f)) {
     throw RendererError("slice_spacing_voxels must be in [0.05, 8]");
   }
+  if (view.method != RenderMethod::kSlicing && view.method != RenderMethod::kRayCasting) {
+    throw RendererError("unknown render method");
+  }
+  if (view.clip_planes.size() > static_cast<std::size_t>(kMaxClipPlanes)) {
+    throw RendererError("clip_planes: " + std::to_string(view.clip_planes.size()) + " planes, at most " +
+                        std::to_string(kMaxClipPlanes));
+  }
+  for (std::size_t i = 0; i < view.clip_planes.size(); ++i) {
+    const ClipPlane& p = view.clip_planes[i];
+    const std::string at = "clip_planes[" + std::to_string(i) + "]";
+    if (!finite3(p.normal) || !std::isfinite(p.offset)) throw RendererError(at + ": normal and offset must be finite");
+    if (!(glm::length(p.normal) > 1e-12)) throw RendererError(at + ": normal is zero");
+  }
+  const glm::vec3 b = view.background;
+  if (!(b.r >= 0 && b.r <= 1 && b.g >= 0 && b.g <= 1 && b.b >= 0 && b.b <= 1)) {
+    throw RendererError("background must be RGB in [0, 1]");
+  }
 }
 
-FrameMatrices frame_matrices(const Camera& cam, double aspect, const glm::dvec3& lo,
-                             const glm::dvec3& hi) {
+FrameMatrices frame_matrices(const Camera& cam, double aspect, const glm::dvec3& lo, const glm::dvec3& hi) {
   const glm::dvec3 f = glm::normalize(cam.target - cam.eye);
   double dmin = INFINITY, dmax = -INFINITY;
   for (int i = 0; i < 8; ++i) {
@@ -147,12 +267,13 @@ FrameMatrices frame_matrices(const Camera& cam, double aspect, const glm::dvec3&
   return m;
 }
 
-SliceRenderer::SliceRenderer(const EglContext& ctx, const RendererOptions& opt) : opt_(opt) {
+VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt) : opt_(opt) {
   ctx.make_current();
-  program_ = link(kVertexShader, kFragmentShader);
   GLuint id = 0;
   glCreateVertexArrays(1, &id);
   vao_ = GlVertexArray::adopt(id);
+  glCreateVertexArrays(1, &id);
+  empty_vao_ = GlVertexArray::adopt(id);
   glCreateBuffers(1, &id);
   vbo_ = GlBuffer::adopt(id);
   glVertexArrayVertexBuffer(vao_.id(), 0, vbo_.id(), 0, sizeof(glm::vec3));
@@ -165,12 +286,28 @@ SliceRenderer::SliceRenderer(const EglContext& ctx, const RendererOptions& opt) 
   glTextureParameteri(lut_.id(), GL_TEXTURE_MIN_FILTER, GL_LINEAR);
   glTextureParameteri(lut_.id(), GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   glTextureParameteri(lut_.id(), GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-  check_gl("SliceRenderer setup");
+  // The plain variant of each method now, so that a broken driver fails at start-up.
+  (void)program(RenderMethod::kSlicing, false, false);
+  (void)program(RenderMethod::kRayCasting, false, false);
+  check_gl("VolumeRenderer setup");
 }
 
-SliceRenderer::~SliceRenderer() = default;
+VolumeRenderer::~VolumeRenderer() = default;
 
-GpuVolume SliceRenderer::upload(const flow::ByteVolume& vol, const flow::Placement& placement) {
+const GlProgram& VolumeRenderer::program(RenderMethod method, bool clip, bool skip) {
+  const int key = static_cast<int>(method) * 4 + (clip ? 2 : 0) + (skip ? 1 : 0);
+  const auto it = programs_.find(key);
+  if (it != programs_.end()) return it->second;
+  // Each feature is compiled in only where a frame uses it: a frame with every option
+  // off runs the plain shader.
+  const std::string head = std::string("#version 450 core\n#define VLIC_CLIP ") + (clip ? "1" : "0") +
+                           "\n#define VLIC_SKIP " + (skip ? "1" : "0") + "\n";
+  GlProgram p = method == RenderMethod::kSlicing ? link(head + kSliceVertex, head + kSliceFragment)
+                                                 : link(head + kRayVertex, head + kRayFragment);
+  return programs_.emplace(key, std::move(p)).first->second;
+}
+
+GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placement& placement) {
   GLint max3d = 0;
   glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &max3d);
   const flow::Dims d = vol.dims();
@@ -187,18 +324,22 @@ GpuVolume SliceRenderer::upload(const flow::ByteVolume& vol, const flow::Placeme
   g.texture = GlTexture::adopt(id);
   glTextureStorage3D(id, 1, GL_R8, g.dims.x, g.dims.y, g.dims.z);
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  glTextureSubImage3D(id, 0, 0, 0, 0, g.dims.x, g.dims.y, g.dims.z, GL_RED, GL_UNSIGNED_BYTE,
-                      vol.data());
+  glTextureSubImage3D(id, 0, 0, 0, 0, g.dims.x, g.dims.y, g.dims.z, GL_RED, GL_UNSIGNED_BYTE, vol.data());
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) {
-    glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
-  }
+  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
+
+  g.bricks = make_brick_grid(vol);
+  glCreateTextures(GL_TEXTURE_3D, 1, &id);
+  g.occupancy = GlTexture::adopt(id);
+  glTextureStorage3D(id, 1, GL_R8UI, g.bricks.dims.x, g.bricks.dims.y, g.bricks.dims.z);
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
   check_gl("volume upload");
   return g;
 }
 
-void SliceRenderer::ensure_target(int width, int height) {
+void VolumeRenderer::ensure_target(int width, int height) {
   if (fbo_ && width == target_w_ && height == target_h_) return;
   // Forget the old target first, so that a failure below leaves none to reuse.
   fbo_.reset();
@@ -207,7 +348,9 @@ void SliceRenderer::ensure_target(int width, int height) {
   GLuint id = 0;
   glCreateRenderbuffers(1, &id);
   color_ = GlRenderbuffer::adopt(id);
-  glNamedRenderbufferStorage(color_.id(), GL_RGBA8, width, height);
+  // Half floats: slicing blends hundreds of faint slices, and 8 bits per blend would
+  // round each one (the error would grow as the slices get finer).
+  glNamedRenderbufferStorage(color_.id(), GL_RGBA16F, width, height);
   glCreateFramebuffers(1, &id);
   fbo_ = GlFramebuffer::adopt(id);
   glNamedFramebufferRenderbuffer(fbo_.id(), GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, color_.id());
@@ -216,67 +359,138 @@ void SliceRenderer::ensure_target(int width, int height) {
     color_.reset();
     while (glGetError() != GL_NO_ERROR) {
     }
-    throw RendererError("framebuffer incomplete at " + std::to_string(width) + "x" +
-                        std::to_string(height));
+    throw RendererError("framebuffer incomplete at " + std::to_string(width) + "x" + std::to_string(height));
   }
   target_w_ = width;
   target_h_ = height;
 }
 
-Image SliceRenderer::render(const GpuVolume& vol, const ViewState& view) {
+void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m,
+                                 const VoxelBox* box) {
+  const glm::dvec3 lo = vol.placement.origin;
+  const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
+  // Slices fill only the occupied part of the box when skipping applies.
+  const glm::dvec3 slo = box ? lo + glm::dvec3(box->lo) * vol.placement.spacing : lo;
+  const glm::dvec3 shi = box ? lo + glm::dvec3(box->hi) * vol.placement.spacing : lo + size;
+  const double voxel = std::min({vol.placement.spacing.x, vol.placement.spacing.y, vol.placement.spacing.z});
+  const glm::dvec3 forward = glm::normalize(view.camera.target - view.camera.eye);
+  const std::vector<glm::vec3> tris =
+      build_slices(slo, shi, view.camera.eye, forward, voxel * view.slice_spacing_voxels, m.near_dist);
+  stats_.slices = static_cast<int>(tris.size() / 3);  // triangles; a slice has 1 to 4
+  if (tris.empty()) return;
+  const std::size_t bytes = tris.size() * sizeof(glm::vec3);
+  if (bytes > vbo_capacity_) {
+    glNamedBufferData(vbo_.id(), static_cast<GLsizeiptr>(bytes), nullptr, GL_STREAM_DRAW);
+    vbo_capacity_ = bytes;
+  }
+  glNamedBufferSubData(vbo_.id(), 0, static_cast<GLsizeiptr>(bytes), tris.data());
+
+  const bool clip = !view.clip_planes.empty();
+  const GlProgram& p = program(RenderMethod::kSlicing, clip, false);
+  glUseProgram(p.id());
+  const glm::mat4 mvp(m.projection * m.view);
+  glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
+  set3(p, "u_box_min", lo);
+  set3(p, "u_box_size", size);
+  glUniform1i(loc(p, "u_volume"), 0);
+  glUniform1i(loc(p, "u_lut"), 1);
+  if (clip) {
+    set_clip_planes(p, view.clip_planes);
+    for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
+  }
+  glEnable(GL_BLEND);
+  // Back to front over premultiplied colour; destination alpha stays 1 (opaque frame).
+  glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
+  glBindVertexArray(vao_.id());
+  glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(tris.size()));
+  glBindVertexArray(0);
+  glDisable(GL_BLEND);
+  for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
+}
+
+void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip) {
+  const glm::dvec3 lo = vol.placement.origin;
+  const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
+  const double voxel = std::min({vol.placement.spacing.x, vol.placement.spacing.y, vol.placement.spacing.z});
+  const double step = voxel * view.slice_spacing_voxels;
+  const Camera& c = view.camera;
+  const glm::dvec3 forward = glm::normalize(c.target - c.eye);
+  const glm::dvec3 right = glm::normalize(glm::cross(forward, c.up));
+  const glm::dvec3 up = glm::cross(right, forward);
+  const double ty = std::tan(glm::radians(c.fov_deg) * 0.5);
+  const double tx = ty * view.width / view.height;
+
+  const bool clip = !view.clip_planes.empty();
+  const GlProgram& p = program(RenderMethod::kRayCasting, clip, skip);
+  glUseProgram(p.id());
+  set3(p, "u_eye", c.eye);
+  set3(p, "u_forward", forward);
+  set3(p, "u_right", right * tx);
+  set3(p, "u_up", up * ty);
+  glUniform1f(loc(p, "u_near"), static_cast<float>(m.near_dist));
+  glUniform2f(loc(p, "u_viewport"), static_cast<float>(view.width), static_cast<float>(view.height));
+  set3(p, "u_box_min", lo);
+  set3(p, "u_box_size", size);
+  glUniform1f(loc(p, "u_step"), static_cast<float>(step));
+  // The longest ray through the box, plus margin: a bound on the loop, never reached.
+  glUniform1i(loc(p, "u_max_steps"), static_cast<GLint>(std::ceil(glm::length(size) / step)) + 4);
+  set3(p, "u_background", glm::dvec3(view.background));
+  glUniform1i(loc(p, "u_volume"), 0);
+  glUniform1i(loc(p, "u_lut"), 1);
+  if (clip) set_clip_planes(p, view.clip_planes);
+  if (skip) {
+    glUniform1i(loc(p, "u_occupancy"), 2);
+    set3(p, "u_brick_world", vol.placement.spacing * static_cast<double>(vol.bricks.brick));
+    glUniform3i(loc(p, "u_bricks"), vol.bricks.dims.x, vol.bricks.dims.y, vol.bricks.dims.z);
+    glBindTextureUnit(2, vol.occupancy.id());
+  }
+  glBindVertexArray(empty_vao_.id());
+  glDrawArrays(GL_TRIANGLES, 0, 3);
+  glBindVertexArray(0);
+}
+
+Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view) {
   check_view(view, opt_);
   while (glGetError() != GL_NO_ERROR) {
     // An error left by an earlier failure is not this frame's.
   }
   ensure_target(view.width, view.height);
+  stats_ = {};
 
   const glm::dvec3 lo = vol.placement.origin;
-  const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
-  const glm::dvec3 hi = lo + size;
-  const FrameMatrices m =
-      frame_matrices(view.camera, static_cast<double>(view.width) / view.height, lo, hi);
-  const double voxel = std::min({vol.placement.spacing.x, vol.placement.spacing.y,
-                                 vol.placement.spacing.z});
-  const double spacing = voxel * view.slice_spacing_voxels;
-  const glm::dvec3 forward = glm::normalize(view.camera.target - view.camera.eye);
-  const std::vector<glm::vec3> tris =
-      build_slices(lo, hi, view.camera.eye, forward, spacing, m.near_dist);
+  const glm::dvec3 hi = lo + glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
+  const FrameMatrices m = frame_matrices(view.camera, static_cast<double>(view.width) / view.height, lo, hi);
+
+  const ClassifiedLut lut = classified_lut(view.lut, view.lut_shift, view.slice_spacing_voxels);
+  glTextureSubImage1D(lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, lut.data());
+  // Which bricks this table leaves visible (a few microseconds per thousand bricks).
+  const std::vector<std::uint8_t> occ = brick_occupancy(vol.bricks, lut);
+  const std::size_t occupied = static_cast<std::size_t>(std::count(occ.begin(), occ.end(), std::uint8_t{1}));
+  stats_.occupied_fraction = occ.empty() ? 1.0 : static_cast<double>(occupied) / static_cast<double>(occ.size());
+  const bool skip = view.empty_space_skipping && occupied < occ.size();
+  stats_.skipped = skip;
 
   glBindFramebuffer(GL_FRAMEBUFFER, fbo_.id());
   glViewport(0, 0, view.width, view.height);
   glDisable(GL_DEPTH_TEST);
   glClearColor(view.background.r, view.background.g, view.background.b, 1.0f);
   glClear(GL_COLOR_BUFFER_BIT);
+  glBindTextureUnit(0, vol.texture.id());
+  glBindTextureUnit(1, lut_.id());
 
-  if (!tris.empty()) {
-    const std::size_t bytes = tris.size() * sizeof(glm::vec3);
-    if (bytes > vbo_capacity_) {
-      glNamedBufferData(vbo_.id(), static_cast<GLsizeiptr>(bytes), nullptr, GL_STREAM_DRAW);
-      vbo_capacity_ = bytes;
+  if (occupied > 0 || !view.empty_space_skipping) {
+    if (view.method == RenderMethod::kSlicing) {
+      VoxelBox box;
+      if (skip) box = occupied_box(vol.bricks, occ, vol.dims);
+      draw_slices(vol, view, m, skip ? &box : nullptr);
+    } else {
+      if (skip) {
+        glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+        glTextureSubImage3D(vol.occupancy.id(), 0, 0, 0, 0, vol.bricks.dims.x, vol.bricks.dims.y, vol.bricks.dims.z,
+                            GL_RED_INTEGER, GL_UNSIGNED_BYTE, occ.data());
+      }
+      draw_rays(vol, view, m, skip);
     }
-    glNamedBufferSubData(vbo_.id(), 0, static_cast<GLsizeiptr>(bytes), tris.data());
-    const auto lut = classified_lut(view.lut, view.slice_spacing_voxels);
-    glTextureSubImage1D(lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, lut.data());
-
-    glUseProgram(program_.id());
-    const glm::mat4 mvp(m.projection * m.view);
-    glUniformMatrix4fv(glGetUniformLocation(program_.id(), "u_mvp"), 1, GL_FALSE,
-                       glm::value_ptr(mvp));
-    glUniform3f(glGetUniformLocation(program_.id(), "u_box_min"), static_cast<float>(lo.x),
-                static_cast<float>(lo.y), static_cast<float>(lo.z));
-    glUniform3f(glGetUniformLocation(program_.id(), "u_box_size"), static_cast<float>(size.x),
-                static_cast<float>(size.y), static_cast<float>(size.z));
-    glUniform1i(glGetUniformLocation(program_.id(), "u_volume"), 0);
-    glUniform1i(glGetUniformLocation(program_.id(), "u_lut"), 1);
-    glBindTextureUnit(0, vol.texture.id());
-    glBindTextureUnit(1, lut_.id());
-    glEnable(GL_BLEND);
-    // Back to front over premultiplied colour; destination alpha stays 1 (opaque frame).
-    glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
-    glBindVertexArray(vao_.id());
-    glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(tris.size()));
-    glBindVertexArray(0);
-    glDisable(GL_BLEND);
   }
 
   Image img;

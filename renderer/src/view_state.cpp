@@ -24,4 +24,21 @@ Lut default_lut() {
   return lut;
 }
 
+Lut shift_lut(const Lut& lut, int shift) {
+  const int s = ((shift % 255) + 255) % 255;
+  if (s == 0) return lut;
+  Lut out;
+  out[0] = lut[0];
+  for (int i = 1; i < 256; ++i) out[i] = lut[1 + ((i - 1 - s + 255) % 255)];
+  return out;
+}
+
+const char* to_string(RenderMethod m) {
+  switch (m) {
+    case RenderMethod::kSlicing: return "slicing";
+    case RenderMethod::kRayCasting: return "raycast";
+  }
+  return "?";
+}
+
 }  // namespace vlic::renderer

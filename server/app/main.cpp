@@ -116,7 +116,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   server::apply_render(view, doc.render);
   renderer::EglContext ctx(renderer::EglOptions{egl_device});
   spdlog::info("GL: {} | {} (EGL {})", ctx.info().renderer, ctx.info().version, ctx.info().platform);
-  renderer::SliceRenderer r(ctx);
+  renderer::VolumeRenderer r(ctx);
   const renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
   const renderer::Image img = r.render(vol, view);
   server::write_image_file(img, out, server::EncodeOptions{doc.render.quality});

@@ -71,11 +71,11 @@ std::uint64_t RenderService::frames_rendered() const {
 
 void RenderService::run(std::promise<void>* started) {
   std::unique_ptr<renderer::EglContext> ctx;
-  std::unique_ptr<renderer::SliceRenderer> r;
+  std::unique_ptr<renderer::VolumeRenderer> r;
   renderer::GpuVolume volume{};
   try {
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
-    r = std::make_unique<renderer::SliceRenderer>(*ctx,
+    r = std::make_unique<renderer::VolumeRenderer>(*ctx,
                                                   renderer::RendererOptions{opt_.max_image_size});
     volume = r->upload(bundle_->lic8, bundle_->placement);
     gl_info_ = ctx->info();

@@ -55,7 +55,7 @@ class GlRender : public ::testing::Test {
 }  // namespace
 
 TEST_F(GlRender, NonEmptyInsideProjectedBoxBackgroundOutside) {
-  renderer::SliceRenderer r(*test::g_context);
+  renderer::VolumeRenderer r(*test::g_context);
   const renderer::GpuVolume vol = r.upload(bundle_.lic8, bundle_.placement);
   renderer::ViewState v;
   v.width = 160;
@@ -115,7 +115,7 @@ TEST_F(GlRender, NonEmptyInsideProjectedBoxBackgroundOutside) {
 }
 
 TEST_F(GlRender, TransparentLutShowsOnlyBackground) {
-  renderer::SliceRenderer r(*test::g_context);
+  renderer::VolumeRenderer r(*test::g_context);
   const renderer::GpuVolume vol = r.upload(bundle_.lic8, bundle_.placement);
   renderer::ViewState v;
   v.width = 64;
@@ -129,7 +129,7 @@ TEST_F(GlRender, TransparentLutShowsOnlyBackground) {
 }
 
 TEST_F(GlRender, InvalidViewThrowsBeforeRendering) {
-  renderer::SliceRenderer r(*test::g_context);
+  renderer::VolumeRenderer r(*test::g_context);
   const renderer::GpuVolume vol = r.upload(bundle_.lic8, bundle_.placement);
   renderer::ViewState v;
   v.width = 5000;

@@ -2,11 +2,17 @@
 #include "vlic/renderer/gl_object.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/slice_geometry.h"
+#include "vlic/renderer/classify.h"
+#include "vlic/renderer/cpu_reference.h"
+#include "vlic/renderer/transfer_function.h"
 
 #include <gtest/gtest.h>
 
 #include <glm/geometric.hpp>
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
 #include <type_traits>
 
 using namespace vlic::renderer;
@@ -136,4 +142,176 @@ TEST(Lut, DefaultRampIsMonotoneAndNotTransparent) {
   EXPECT_EQ(lut[255].r, 255);
   EXPECT_EQ(lut[0].a, 0);  // outside the volume of interest
   EXPECT_GT(lut[1].a, 40);
+}
+
+TEST(Lut, ShiftRotatesEntriesOneTo255AndKeepsZero) {
+  Lut lut{};
+  for (int i = 0; i < 256; ++i) lut[i] = {static_cast<std::uint8_t>(i), 0, 0, 255};
+  const Lut s = shift_lut(lut, 10);
+  EXPECT_EQ(s[0].r, 0);
+  EXPECT_EQ(s[11].r, 1);    // entry 11 shows what entry 1 held
+  EXPECT_EQ(s[10].r, 255);  // wraps within 1..255
+  EXPECT_EQ(s[255].r, 245);
+  EXPECT_EQ(shift_lut(lut, 255), lut);
+  EXPECT_EQ(shift_lut(lut, -245), s);  // -245 = 10 modulo 255
+  EXPECT_EQ(shift_lut(lut, std::numeric_limits<int>::min())[0].r, 0);
+}
+
+TEST(TransferFunction, PiecewiseLinearWithStepsAndHeldEnds) {
+  TransferFunction tf;
+  tf.color = {{50, {0, 0, 0}}, {150, {1, 0.5, 0}}};
+  tf.alpha = {{100, 0.0}, {100, 0.4}, {200, 0.8}};  // a step at 100
+  const Lut lut = make_lut(tf);
+  EXPECT_EQ(lut[10].r, 0);     // held before the first point
+  EXPECT_EQ(lut[100].r, 128);  // halfway: 127.5 rounds up
+  EXPECT_EQ(lut[100].g, 64);
+  EXPECT_EQ(lut[250].r, 255);  // held after the last
+  EXPECT_EQ(lut[99].a, 0);
+  EXPECT_EQ(lut[100].a, 102);  // the step takes the later point: 0.4 * 255
+  EXPECT_EQ(lut[150].a, 153);  // 0.6
+  EXPECT_EQ(lut[255].a, 204);
+  EXPECT_EQ(lut[0].a, 0);      // outside the volume of interest
+  tf.alpha = {{0, 1.0}};
+  EXPECT_EQ(make_lut(tf)[0].a, 0);
+  tf.show_outside = true;
+  EXPECT_EQ(make_lut(tf)[0].a, 255);
+}
+
+TEST(TransferFunction, InvalidPointsAreNamed) {
+  auto msg = [](TransferFunction tf) {
+    try {
+      (void)make_lut(tf);
+    } catch (const RendererError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  TransferFunction ok;
+  ok.color = {{0, {0, 0, 0}}};
+  ok.alpha = {{0, 0.5}};
+  EXPECT_EQ(msg(ok).find("accepted"), 0u);
+  TransferFunction t = ok;
+  t.alpha.clear();
+  EXPECT_NE(msg(t).find("alpha needs 1 to 256 points"), std::string::npos);
+  t = ok;
+  t.alpha = {{10, 0.1}, {5, 0.2}};
+  EXPECT_NE(msg(t).find("alpha[1].x is below"), std::string::npos);
+  t = ok;
+  t.color[0].rgb.g = NAN;
+  EXPECT_NE(msg(t).find("color[0].rgb"), std::string::npos);
+  t = ok;
+  t.alpha[0].x = 256;
+  EXPECT_NE(msg(t).find("alpha[0].x must be"), std::string::npos);
+  t = ok;
+  t.alpha[0].alpha = 1.5;
+  EXPECT_NE(msg(t).find("alpha[0].alpha"), std::string::npos);
+}
+
+TEST(TransferFunction, PresetsFollowTheHistogramPeak) {
+  // A Gaussian peak at 90 with sigma 12: half width at half maximum 1.1774 sigma = 14.
+  std::vector<std::uint64_t> h(256, 0);
+  h[0] = 1000000;  // outside the volume of interest: ignored
+  for (int i = 1; i < 256; ++i) h[i] = static_cast<std::uint64_t>(1e5 * std::exp(-0.5 * std::pow((i - 90) / 12.0, 2)));
+  const HistogramPeak p = find_peak(h);
+  EXPECT_EQ(p.centre, 90);
+  EXPECT_NEAR(p.left, 14, 1.5);
+  EXPECT_NEAR(p.right, 14, 1.5);
+  const Lut opaque = make_lut(preset_transfer_function(TfPreset::kOpaque, h));
+  const Lut semi = make_lut(preset_transfer_function(TfPreset::kSemiTransparent, h));
+  // Opaque: dense across the peak. Semi-transparent: clear up to the peak, rising after.
+  EXPECT_GE(opaque[90 - 14].a, 64);
+  EXPECT_GE(opaque[90].a, 90);
+  EXPECT_EQ(semi[80].a, 0);
+  EXPECT_EQ(semi[90].a, 0);
+  EXPECT_GT(semi[110].a, 20);
+  EXPECT_GT(semi[130].a, semi[110].a);
+  // The colour ramp spans the peak: dark below, bright above.
+  EXPECT_LT(opaque[62].r, 10);
+  EXPECT_GT(opaque[118].r, 245);
+  EXPECT_NEAR(opaque[90].r, 128, 3);
+  // A shifted peak moves the ramps with it.
+  std::rotate(h.begin() + 1, h.begin() + 41, h.end());  // peak now at 50
+  EXPECT_EQ(find_peak(h).centre, 50);
+  EXPECT_EQ(make_lut(preset_transfer_function(TfPreset::kSemiTransparent, h))[50].a, 0);
+  EXPECT_GT(make_lut(preset_transfer_function(TfPreset::kSemiTransparent, h))[75].a, 20);
+  TfPreset pr;
+  EXPECT_TRUE(parse_preset("semi-transparent", pr));
+  EXPECT_EQ(pr, TfPreset::kSemiTransparent);
+  EXPECT_FALSE(parse_preset("solid", pr));
+}
+
+TEST(Classify, OpacityCorrectionAndPremultiplication) {
+  Lut lut{};
+  lut[7] = {255, 128, 0, 128};
+  const ClassifiedLut one = classified_lut(lut, 0, 1.0);
+  EXPECT_NEAR(one[7].a, 128 / 255.0, 1e-6);
+  EXPECT_NEAR(one[7].r, 128 / 255.0, 1e-6);
+  EXPECT_NEAR(one[7].g, (128 / 255.0) * (128 / 255.0), 1e-6);
+  const ClassifiedLut half = classified_lut(lut, 0, 0.5);
+  // Two half steps make one full step: (1 - a_half)^2 = 1 - a.
+  EXPECT_NEAR((1 - half[7].a) * (1 - half[7].a), 1 - one[7].a, 1e-6);
+  EXPECT_NEAR(classified_lut(lut, 3, 1.0)[10].a, one[7].a, 1e-7);  // the shift applies
+}
+
+TEST(Classify, RayIntervalHonoursBoxNearPlaneAndClipPlanes) {
+  const glm::dvec3 lo(0.0), hi(1.0), eye(0.5, 0.5, 3.0), fwd(0, 0, -1);
+  RayInterval r = ray_interval(eye, fwd, lo, hi, fwd, 0.1, {});
+  EXPECT_DOUBLE_EQ(r.t0, 2.0);
+  EXPECT_DOUBLE_EQ(r.t1, 3.0);
+  r = ray_interval(eye, fwd, lo, hi, fwd, 2.5, {});  // near plane inside the box
+  EXPECT_DOUBLE_EQ(r.t0, 2.5);
+  r = ray_interval(eye, fwd, lo, hi, fwd, 0.1, {{{0, 0, 1}, 0.25}});  // keep z >= 0.25
+  EXPECT_DOUBLE_EQ(r.t1, 2.75);
+  r = ray_interval(eye, fwd, lo, hi, fwd, 0.1, {{{0, 0, -2}, -1.5}});  // keep z <= 0.75
+  EXPECT_DOUBLE_EQ(r.t0, 2.25);
+  EXPECT_TRUE(ray_interval(eye, fwd, lo, hi, fwd, 0.1, {{{0, 0, 1}, 2.0}}).empty());
+  // A ray parallel to a face and outside it misses; parallel to a clip plane on the
+  // dropped side misses.
+  EXPECT_TRUE(ray_interval({1.5, 0.5, 3}, fwd, lo, hi, fwd, 0.1, {}).empty());
+  EXPECT_TRUE(ray_interval(eye, fwd, lo, hi, fwd, 0.1, {{{1, 0, 0}, 0.7}}).empty());
+  EXPECT_FALSE(ray_interval(eye, fwd, lo, hi, fwd, 0.1, {{{1, 0, 0}, 0.3}}).empty());
+}
+
+TEST(Classify, BricksCoverTheirAprons) {
+  vlic::flow::ByteVolume v(vlic::flow::Dims{20, 16, 16});
+  v.at(8, 3, 3) = 200;  // first voxel of brick x = 1; also in the apron of brick x = 0
+  const BrickGrid g = make_brick_grid(v, 8);
+  EXPECT_EQ(g.dims.x, 3);
+  EXPECT_EQ(g.max[0], 200);
+  EXPECT_EQ(g.max[1], 200);
+  EXPECT_EQ(g.max[2], 0);
+  EXPECT_EQ(g.min[0], 0);
+  Lut lut{};
+  lut[200].a = 10;
+  std::vector<std::uint8_t> occ = brick_occupancy(g, classified_lut(lut, 0, 1.0));
+  EXPECT_EQ(std::count(occ.begin(), occ.end(), 1), 2);
+  const VoxelBox box = occupied_box(g, occ, v.dims());
+  EXPECT_EQ(box.lo, glm::ivec3(0));
+  EXPECT_EQ(box.hi, glm::ivec3(17, 9, 9));
+  lut[200].a = 0;
+  occ = brick_occupancy(g, classified_lut(lut, 0, 1.0));
+  EXPECT_TRUE(occupied_box(g, occ, v.dims()).empty());
+}
+
+TEST(CpuReference, UniformSlabHasTheClosedFormColour) {
+  // A box of constant value seen face-on through its depth of 10 voxels with opacity a
+  // per voxel: alpha = 1 - (1 - a)^10, colour premultiplied, over a black background.
+  vlic::flow::ByteVolume v(vlic::flow::Dims{10, 10, 10});
+  for (auto& b : v.values()) b = 100;
+  vlic::flow::Placement pl;
+  pl.spacing = glm::dvec3(0.1);
+  ViewState view;
+  view.width = 9;
+  view.height = 9;
+  view.background = glm::vec3(0.0f);
+  view.camera.eye = {0.5, 0.5, 5.0};
+  view.camera.target = {0.5, 0.5, 0.5};
+  view.camera.fov_deg = 2.0;  // nearly parallel rays: depth 10 voxels for every pixel
+  for (auto& e : view.lut) e = {255, 0, 0, 51};  // a = 0.2
+  const ImageF img = render_reference(v, pl, view, {}, {0.01});
+  const double expect = 1.0 - std::pow(0.8, 10.0);
+  EXPECT_NEAR(img.rgb[4 * 9 + 4].r, expect, 2e-3);
+  EXPECT_NEAR(img.rgb[4 * 9 + 4].g, 0.0, 1e-12);
+  const ImageError e = compare(to_image(img), img);
+  EXPECT_LT(e.max_abs, 0.5 / 255 + 1e-9);
 }

@@ -1,13 +1,19 @@
-// Direct volume rendering of an 8-bit volume by view-aligned 3D-texture slicing, blended
-// back to front through a 256-entry RGBA lookup table (paper §3, §4), into an FBO.
+// Direct volume rendering of an 8-bit volume into an FBO by one of two GL methods behind
+// one interface: view-aligned 3D-texture slicing blended back to front (paper §3) and
+// single-pass ray casting front to back with early ray termination. Both classify
+// through the view's 256-entry table (paper §4), honour up to six clip planes (paper §5)
+// and skip bricks the table makes transparent.
 #pragma once
 
 #include "vlic/flow/volume.h"
+#include "vlic/renderer/classify.h"
 #include "vlic/renderer/egl_context.h"
 #include "vlic/renderer/gl_object.h"
 #include "vlic/renderer/view_state.h"
 
 #include <glm/mat4x4.hpp>
+
+#include <map>
 
 namespace vlic::renderer {
 
@@ -15,11 +21,13 @@ struct RendererOptions {
   int max_image_size = 4096;  // largest width or height, pixels, [1, 16384]
 };
 
-/// A volume uploaded as a 3D texture, with its placement.
+/// A volume uploaded as a 3D texture, with its placement and its min/max bricks.
 struct GpuVolume {
   GlTexture texture{NoCreate};
+  GlTexture occupancy{NoCreate};  // R8UI, one texel per brick; rewritten when the table changes
   flow::Dims dims;
   flow::Placement placement;
+  BrickGrid bricks;
 };
 
 /// The projection and view matrices of a frame; exposed so that tests can project the
@@ -37,30 +45,44 @@ struct FrameMatrices {
 [[nodiscard]] FrameMatrices frame_matrices(const Camera& cam, double aspect, const glm::dvec3& lo,
                                            const glm::dvec3& hi);
 
+/// What the last frame did, for benchmarks and the stats message.
+struct FrameStats {
+  int slices = 0;                 // slicing: slices drawn
+  double occupied_fraction = 1;   // bricks the table leaves visible, of all bricks
+  bool skipped = false;           // empty-space skipping was applied
+};
+
 /// Owns the GL objects of rendering; every method runs on the thread where `ctx` is
 /// current. Pinned: the context outlives it.
-class SliceRenderer {
+class VolumeRenderer {
  public:
-  explicit SliceRenderer(const EglContext& ctx, const RendererOptions& opt = {});
-  ~SliceRenderer();
-  SliceRenderer(const SliceRenderer&) = delete;
-  SliceRenderer& operator=(const SliceRenderer&) = delete;
+  explicit VolumeRenderer(const EglContext& ctx, const RendererOptions& opt = {});
+  ~VolumeRenderer();
+  VolumeRenderer(const VolumeRenderer&) = delete;
+  VolumeRenderer& operator=(const VolumeRenderer&) = delete;
 
-  /// Uploads `vol` as an R8 3D texture with trilinear filtering.
+  /// Uploads `vol` as an R8 3D texture with trilinear filtering, and its bricks. Throws
+  /// RendererError when the volume exceeds GL_MAX_3D_TEXTURE_SIZE.
   [[nodiscard]] GpuVolume upload(const flow::ByteVolume& vol, const flow::Placement& placement);
 
   /// Renders one frame. Throws RendererError for an invalid view (size out of range,
-  /// degenerate camera) before touching GL.
+  /// degenerate camera, bad clip plane) before touching GL.
   [[nodiscard]] Image render(const GpuVolume& vol, const ViewState& view);
 
   [[nodiscard]] const RendererOptions& options() const { return opt_; }
+  [[nodiscard]] const FrameStats& last_stats() const { return stats_; }
 
  private:
   void ensure_target(int width, int height);
+  // The program of one shader variant: method, clip planes on/off, skipping on/off.
+  const GlProgram& program(RenderMethod method, bool clip, bool skip);
+  void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box);
+  void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip);
 
   RendererOptions opt_;
-  GlProgram program_{NoCreate};
+  std::map<int, GlProgram> programs_;
   GlVertexArray vao_{NoCreate};
+  GlVertexArray empty_vao_{NoCreate};
   GlBuffer vbo_{NoCreate};
   GlTexture lut_{NoCreate};
   GlFramebuffer fbo_{NoCreate};
@@ -68,6 +90,7 @@ class SliceRenderer {
   int target_w_ = 0;
   int target_h_ = 0;
   std::size_t vbo_capacity_ = 0;
+  FrameStats stats_;
 };
 
 /// Throws RendererError naming the field when `view` cannot be rendered.

@@ -28,13 +28,42 @@ using Lut = std::array<glm::u8vec4, 256>;
 /// entry 0 (outside the volume of interest) is transparent.
 [[nodiscard]] Lut default_lut();
 
+/// `lut` with entries 1..255 rotated cyclically by `shift` (entry i shows what entry
+/// i - shift held, modulo 255); entry 0, "outside the volume of interest", stays put.
+/// The colour-table animation of paper §6 shifts the table one step per frame.
+[[nodiscard]] Lut shift_lut(const Lut& lut, int shift);
+
+/// How the GL renderer samples the volume.
+enum class RenderMethod : std::uint8_t {
+  kSlicing,     ///< view-aligned 3D-texture slices, back to front (paper §3)
+  kRayCasting,  ///< one ray per pixel, front to back, early ray termination
+};
+[[nodiscard]] const char* to_string(RenderMethod m);
+
+/// A clip plane in world space: points with dot(normal, x) >= offset are kept. Flip both
+/// signs to keep the other side. `normal` need not be unit length but must not be zero.
+struct ClipPlane {
+  glm::dvec3 normal{0.0, 0.0, 1.0};
+  double offset = 0.0;
+  friend bool operator==(const ClipPlane&, const ClipPlane&) = default;
+};
+inline constexpr int kMaxClipPlanes = 6;
+
 struct ViewState {
   Camera camera;
   int width = 640;                               // pixels, [1, max_image_size]
   int height = 400;                              // pixels, [1, max_image_size]
   glm::vec3 background{0.08f, 0.08f, 0.10f};     // linear RGB in [0, 1]
-  float slice_spacing_voxels = 1.0f;             // distance between slices, voxels, [0.05, 8]
+  RenderMethod method = RenderMethod::kSlicing;
+  /// Distance between slices (slicing) or samples along a ray (ray casting), in units of
+  /// the smallest voxel side, [0.05, 8].
+  float slice_spacing_voxels = 1.0f;
   Lut lut = default_lut();
+  int lut_shift = 0;                             // see shift_lut; any integer
+  std::vector<ClipPlane> clip_planes;            // at most kMaxClipPlanes
+  /// Skip regions the transfer function makes fully transparent (min/max bricks). Exact:
+  /// only regions that contribute nothing are skipped.
+  bool empty_space_skipping = true;
 };
 
 /// A CPU image, RGBA8, rows top to bottom.

@@ -1,0 +1,62 @@
+// Classification shared by the GL renderer and the CPU reference: the opacity-corrected,
+// premultiplied table a sample is looked up in, the ray interval of a pixel, and the
+// min/max bricks of empty-space skipping. Pure CPU.
+#pragma once
+
+#include "vlic/flow/volume.h"
+#include "vlic/renderer/view_state.h"
+
+#include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace vlic::renderer {
+
+/// The table a sample is classified with: entries of `lut` after the shift, alpha
+/// corrected from one voxel length to `spacing_voxels` (alpha' = 1 - (1 - alpha)^spacing)
+/// and colour premultiplied by alpha'. Float, because at fine spacings alpha' is small
+/// and 8 bits would leave a handful of levels. A sample of intensity s in [0, 255] takes
+/// the linear interpolation of entries floor(s) and floor(s) + 1 (premultiplied colours
+/// blend correctly).
+using ClassifiedLut = std::array<glm::vec4, 256>;
+[[nodiscard]] ClassifiedLut classified_lut(const Lut& lut, int shift, double spacing_voxels);
+
+/// The part of the ray eye + t * dir (dir unit length) inside the box [lo, hi], in front
+/// of the near plane (depth along `forward` at least `near_dist`) and on the kept side of
+/// every clip plane: [t0, t1]; empty when t1 <= t0.
+struct RayInterval {
+  double t0 = 0.0;
+  double t1 = -1.0;
+  [[nodiscard]] bool empty() const { return !(t1 > t0); }
+};
+[[nodiscard]] RayInterval ray_interval(const glm::dvec3& eye, const glm::dvec3& dir, const glm::dvec3& lo,
+                                       const glm::dvec3& hi, const glm::dvec3& forward, double near_dist,
+                                       const std::vector<ClipPlane>& planes);
+
+/// Min and max of the 8-bit volume over bricks of `brick` voxels, each widened by one
+/// voxel on every side (trilinear samples inside a brick read its neighbours' voxels).
+struct BrickGrid {
+  int brick = 8;
+  flow::Dims dims;                    // bricks per axis
+  std::vector<std::uint8_t> min, max; // per brick, x fastest
+};
+[[nodiscard]] BrickGrid make_brick_grid(const flow::ByteVolume& vol, int brick = 8);
+
+/// 1 for each brick that some value in its [min, max] range makes visible under `lut`
+/// (classified alpha above zero), 0 for bricks that contribute nothing and may be skipped.
+[[nodiscard]] std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const ClassifiedLut& lut);
+
+/// The voxel-index box [lo, hi) (in voxels, clamped to the volume) covering every
+/// occupied brick; lo == hi on every axis when none is occupied.
+struct VoxelBox {
+  glm::ivec3 lo{0};
+  glm::ivec3 hi{0};
+  [[nodiscard]] bool empty() const { return !(hi.x > lo.x && hi.y > lo.y && hi.z > lo.z); }
+};
+[[nodiscard]] VoxelBox occupied_box(const BrickGrid& grid, const std::vector<std::uint8_t>& occupancy,
+                                    const flow::Dims& volume_dims);
+
+}  // namespace vlic::renderer

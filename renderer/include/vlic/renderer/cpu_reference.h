@@ -1,0 +1,48 @@
+// The CPU reference renderer: the same view state as the GL methods, ray cast in double
+// precision with many samples per voxel. The test oracle of the GL renderer and the
+// reference of docs/error-vs-runtime.md. No GL.
+#pragma once
+
+#include "vlic/flow/volume.h"
+#include "vlic/renderer/renderer.h"
+#include "vlic/renderer/view_state.h"
+
+#include <vector>
+
+namespace vlic::renderer {
+
+struct ReferenceOptions {
+  double step_voxels = 0.05;  // sample distance along each ray, smallest voxel sides, > 0
+};
+
+/// A float image, linear RGB in [0, 1], rows top to bottom.
+struct ImageF {
+  int width = 0;
+  int height = 0;
+  std::vector<glm::dvec3> rgb;
+};
+
+/// Renders `vol` (placed by `placement`) for `view` by front-to-back ray casting of every
+/// pixel centre: trilinear sampling (clamped at the faces, like GL_CLAMP_TO_EDGE), then
+/// classification by the view's table (shift, opacity correction to `step_voxels`,
+/// premultiplied interpolation), clip planes and the near plane as in the GL methods,
+/// and the background behind. No early ray termination. The method and slice spacing of
+/// `view` are ignored. Throws RendererError for an invalid view. Multithreaded (TBB).
+[[nodiscard]] ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& placement,
+                                      const ViewState& view, const RendererOptions& opt = {},
+                                      const ReferenceOptions& ref = {});
+
+/// Rounds to 8 bits per channel, alpha 255.
+[[nodiscard]] Image to_image(const ImageF& img);
+
+/// Differences of an 8-bit image against a float one of the same size, over RGB, in
+/// units of full scale (255 = 1).
+struct ImageError {
+  double rmse = 0.0;
+  double max_abs = 0.0;
+  double psnr_db = 0.0;       // 20 log10(1 / rmse); infinity when equal
+  double frac_over = 0.0;     // fraction of pixels whose largest channel error exceeds `threshold`
+};
+[[nodiscard]] ImageError compare(const Image& img, const ImageF& ref, double threshold = 8.0 / 255.0);
+
+}  // namespace vlic::renderer

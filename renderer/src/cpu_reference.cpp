@@ -1,0 +1,127 @@
+#include "vlic/renderer/cpu_reference.h"
+
+#include "vlic/renderer/classify.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <glm/geometric.hpp>
+#include <glm/mat4x4.hpp>
+#include <glm/gtc/matrix_inverse.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace vlic::renderer {
+
+namespace {
+
+// Trilinear sample of the bytes at voxel coordinate v (voxel centres at integers),
+// clamped to the edge voxels.
+double sample(const flow::ByteVolume& vol, const glm::dvec3& v) {
+  const flow::Dims& d = vol.dims();
+  const double fx = std::clamp(v.x, 0.0, d.x - 1.0), fy = std::clamp(v.y, 0.0, d.y - 1.0),
+               fz = std::clamp(v.z, 0.0, d.z - 1.0);
+  const int i0 = std::min(static_cast<int>(fx), d.x - 1), j0 = std::min(static_cast<int>(fy), d.y - 1),
+            k0 = std::min(static_cast<int>(fz), d.z - 1);
+  const int i1 = std::min(i0 + 1, d.x - 1), j1 = std::min(j0 + 1, d.y - 1), k1 = std::min(k0 + 1, d.z - 1);
+  const double tx = fx - i0, ty = fy - j0, tz = fz - k0;
+  auto at = [&](int i, int j, int k) { return static_cast<double>(vol.at(i, j, k)); };
+  auto lerp = [](double a, double b, double t) { return a + (b - a) * t; };
+  const double c00 = lerp(at(i0, j0, k0), at(i1, j0, k0), tx), c10 = lerp(at(i0, j1, k0), at(i1, j1, k0), tx);
+  const double c01 = lerp(at(i0, j0, k1), at(i1, j0, k1), tx), c11 = lerp(at(i0, j1, k1), at(i1, j1, k1), tx);
+  return lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
+}
+
+}  // namespace
+
+ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, const ViewState& view,
+                        const RendererOptions& opt, const ReferenceOptions& ref) {
+  check_view(view, opt);
+  if (!(ref.step_voxels > 0.0 && std::isfinite(ref.step_voxels))) {
+    throw RendererError("reference step_voxels must be finite and positive");
+  }
+  const glm::dvec3 lo = pl.origin;
+  const glm::dvec3 hi = lo + glm::dvec3(vol.dims().vec()) * pl.spacing;
+  const FrameMatrices m = frame_matrices(view.camera, static_cast<double>(view.width) / view.height, lo, hi);
+  const glm::dmat4 inv = glm::inverse(m.projection * m.view);
+  const double voxel = std::min({pl.spacing.x, pl.spacing.y, pl.spacing.z});
+  const double dt = voxel * ref.step_voxels;
+  const ClassifiedLut clut = classified_lut(view.lut, view.lut_shift, ref.step_voxels);
+  // Double copies of the table for the interpolation.
+  std::array<glm::dvec4, 257> lut{};
+  for (int i = 0; i < 256; ++i) lut[i] = glm::dvec4(clut[i]);
+  lut[256] = lut[255];
+  const glm::dvec3 eye = view.camera.eye;
+  const glm::dvec3 forward = glm::normalize(view.camera.target - view.camera.eye);
+  const glm::dvec3 bg(view.background);
+
+  ImageF out;
+  out.width = view.width;
+  out.height = view.height;
+  out.rgb.assign(static_cast<std::size_t>(view.width) * view.height, bg);
+  tbb::parallel_for(tbb::blocked_range<int>(0, view.height), [&](const tbb::blocked_range<int>& rows) {
+    for (int y = rows.begin(); y != rows.end(); ++y) {
+      for (int x = 0; x < view.width; ++x) {
+        // Pixel centre in normalised device coordinates; image rows run top to bottom.
+        const double nx = (x + 0.5) / view.width * 2.0 - 1.0;
+        const double ny = 1.0 - (y + 0.5) / view.height * 2.0;
+        const glm::dvec4 pf = inv * glm::dvec4(nx, ny, 1.0, 1.0);
+        const glm::dvec3 dir = glm::normalize(glm::dvec3(pf) / pf.w - eye);
+        const RayInterval r = ray_interval(eye, dir, lo, hi, forward, m.near_dist, view.clip_planes);
+        if (r.empty()) continue;
+        glm::dvec4 acc(0.0);
+        for (double k = std::ceil(r.t0 / dt); k * dt < r.t1; k += 1.0) {
+          const glm::dvec3 p = eye + (k * dt) * dir;
+          const double s = sample(vol, (p - lo) / pl.spacing - 0.5);
+          const int e = std::clamp(static_cast<int>(s), 0, 255);
+          const glm::dvec4 c = lut[e] + (lut[e + 1] - lut[e]) * (s - e);
+          acc += (1.0 - acc.a) * c;
+        }
+        out.rgb[static_cast<std::size_t>(y) * view.width + x] = glm::dvec3(acc) + (1.0 - acc.a) * bg;
+      }
+    }
+  });
+  return out;
+}
+
+Image to_image(const ImageF& f) {
+  Image img;
+  img.width = f.width;
+  img.height = f.height;
+  img.rgba.resize(f.rgb.size() * 4);
+  for (std::size_t i = 0; i < f.rgb.size(); ++i) {
+    for (int c = 0; c < 3; ++c) {
+      img.rgba[4 * i + c] = static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(f.rgb[i][c], 0.0, 1.0)));
+    }
+    img.rgba[4 * i + 3] = 255;
+  }
+  return img;
+}
+
+ImageError compare(const Image& img, const ImageF& ref, double threshold) {
+  if (img.width != ref.width || img.height != ref.height) {
+    throw RendererError("compare: images differ in size");
+  }
+  ImageError e;
+  double sum2 = 0.0;
+  std::size_t over = 0;
+  for (std::size_t i = 0; i < ref.rgb.size(); ++i) {
+    double worst = 0.0;
+    for (int c = 0; c < 3; ++c) {
+      const double d = std::abs(img.rgba[4 * i + c] / 255.0 - ref.rgb[i][c]);
+      sum2 += d * d;
+      worst = std::max(worst, d);
+    }
+    e.max_abs = std::max(e.max_abs, worst);
+    over += worst > threshold;
+  }
+  const double n = std::max<double>(1.0, 3.0 * ref.rgb.size());
+  e.rmse = std::sqrt(sum2 / n);
+  e.psnr_db = e.rmse > 0.0 ? 20.0 * std::log10(1.0 / e.rmse) : std::numeric_limits<double>::infinity();
+  e.frac_over = static_cast<double>(over) / std::max<std::size_t>(1, ref.rgb.size());
+  return e;
+}
+
+}  // namespace vlic::renderer

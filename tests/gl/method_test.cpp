@@ -1,0 +1,257 @@
+// Both GL methods against the CPU reference renderer, clip planes, empty-space skipping,
+// the table shift and extreme views.
+#include "vlic/flow/volume.h"
+#include "vlic/renderer/cpu_reference.h"
+#include "vlic/renderer/renderer.h"
+#include "vlic/renderer/transfer_function.h"
+#include "vlic/scene/bundle.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace vlic::test {
+extern renderer::EglContext* g_context;
+}
+
+using namespace vlic;
+using renderer::RenderMethod;
+
+namespace {
+
+// One small baked LIC shared by the tests of this file (baking takes a moment).
+const scene::Bundle& bundle() {
+  static const scene::Bundle b = scene::bake(scene::parse_scene(
+      R"({"name":"m","resolution":[40,32,36],"lic":{"length_voxels":4,"step_voxels":0.5}})"));
+  return b;
+}
+
+renderer::ViewState small_view(RenderMethod method) {
+  renderer::ViewState v;
+  v.method = method;
+  v.width = 96;
+  v.height = 64;
+  return v;
+}
+
+class Methods : public ::testing::TestWithParam<RenderMethod> {
+ protected:
+  void SetUp() override {
+    ASSERT_NE(test::g_context, nullptr);
+    r_ = std::make_unique<renderer::VolumeRenderer>(*test::g_context);
+    vol_ = r_->upload(bundle().lic8, bundle().placement);
+  }
+  renderer::ImageF reference(const renderer::ViewState& v, double step = 0.05) {
+    return renderer::render_reference(bundle().lic8, bundle().placement, v, {}, {step});
+  }
+  std::unique_ptr<renderer::VolumeRenderer> r_;
+  renderer::GpuVolume vol_;
+};
+
+std::string name(const ::testing::TestParamInfo<RenderMethod>& p) {
+  return p.param == RenderMethod::kSlicing ? "Slicing" : "RayCasting";
+}
+
+}  // namespace
+
+TEST_P(Methods, AgreesWithCpuReferenceAndConvergesAsSamplesGrow) {
+  renderer::ViewState v = small_view(GetParam());
+  const renderer::ImageF ref = reference(v);
+  double last_rmse = 1.0;
+  for (const float spacing : {2.0f, 1.0f, 0.5f, 0.25f}) {
+    v.slice_spacing_voxels = spacing;
+    const renderer::ImageError e = renderer::compare(r_->render(vol_, v), ref);
+    std::printf("%s spacing %.2f: RMSE %.5f PSNR %.2f dB max %.4f over-8 %.4f\n", renderer::to_string(GetParam()),
+                spacing, e.rmse, e.psnr_db, e.max_abs, e.frac_over);
+    // Bounds with margin over what llvmpipe gives (printed above), in the manner of a
+    // golden-image test: PSNR, the fraction of pixels off by more than 8 levels (the
+    // box's silhouette aliases differently at each spacing) and a hard maximum.
+    if (spacing <= 0.5f) {
+      EXPECT_GT(e.psnr_db, 39.0) << spacing;
+      EXPECT_LT(e.frac_over, 0.03) << spacing;
+      EXPECT_LT(e.max_abs, 0.3) << spacing;
+    } else if (spacing <= 1.0f) {
+      EXPECT_GT(e.psnr_db, 33.0) << spacing;
+      EXPECT_LT(e.frac_over, 0.10) << spacing;
+    }
+    if (spacing >= 0.5f) {
+      EXPECT_LT(e.rmse, last_rmse) << spacing;
+    } else {
+      EXPECT_LT(e.rmse, 1.2 * last_rmse + 0.5 / 255.0) << spacing;  // at the floor: no worse
+    }
+    last_rmse = e.rmse;
+  }
+}
+
+TEST_P(Methods, ClipPlanesKeepTheirSideAndMatchTheReference) {
+  renderer::ViewState v = small_view(GetParam());
+  v.slice_spacing_voxels = 0.5f;
+  const glm::dvec3 lo = bundle().placement.origin;
+  const glm::dvec3 hi = lo + glm::dvec3(bundle().lic8.dims().vec()) * bundle().placement.spacing;
+  const glm::dvec3 c = 0.5 * (lo + hi);
+  // Keep x >= centre, and cut a corner off with an oblique plane.
+  v.clip_planes = {{{1, 0, 0}, c.x}, {{-1, -1, -1}, -(c.x + c.y + c.z) - 0.3}};
+  const renderer::Image img = r_->render(vol_, v);
+  const renderer::ImageError e = renderer::compare(img, reference(v));
+  std::printf("%s clipped: RMSE %.5f PSNR %.2f max %.4f over-8 %.4f\n", renderer::to_string(GetParam()), e.rmse,
+              e.psnr_db, e.max_abs, e.frac_over);
+  EXPECT_GT(e.psnr_db, 33.0);
+  EXPECT_LT(e.frac_over, 0.03);  // plane edges may differ by a pixel
+  // The clip really removed something: the image differs from the unclipped one in many
+  // pixels, and the kept side is drawn.
+  renderer::ViewState u = v;
+  u.clip_planes.clear();
+  const renderer::Image full = r_->render(vol_, u);
+  long differ = 0;
+  for (std::size_t i = 0; i < img.rgba.size(); i += 4) differ += img.rgba[i] != full.rgba[i];
+  EXPECT_GT(differ, 300);
+  // Keeping both sides of one plane leaves nothing.
+  v.clip_planes = {{{0, 1, 0}, c.y}, {{0, -1, 0}, -c.y + 1e-3}};  // y >= c.y and y <= c.y - 1e-3
+  const renderer::Image none = r_->render(vol_, v);
+  for (std::size_t i = 0; i < none.rgba.size(); i += 4) ASSERT_EQ(none.rgba[i], none.rgba[0]);
+}
+
+TEST_P(Methods, EmptySpaceSkippingChangesNoPixelAndSkipsTransparentBricks) {
+  // A volume of interest: only a ball in the middle holds values; the rest is 0, which
+  // every table leaves transparent.
+  flow::ByteVolume ball = bundle().lic8;
+  const flow::Dims d = ball.dims();
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) {
+        const double x = (i - d.x / 2.0) / d.x, y = (j - d.y / 2.0) / d.y, z = (k - d.z / 2.0) / d.z;
+        if (x * x + y * y + z * z > 0.09) ball.at(i, j, k) = 0;
+      }
+  const renderer::GpuVolume gv = r_->upload(ball, bundle().placement);
+  renderer::ViewState v = small_view(GetParam());
+  v.empty_space_skipping = false;
+  const renderer::Image plain = r_->render(gv, v);
+  EXPECT_FALSE(r_->last_stats().skipped);
+  v.empty_space_skipping = true;
+  const renderer::Image skipped = r_->render(gv, v);
+  EXPECT_TRUE(r_->last_stats().skipped);
+  EXPECT_LT(r_->last_stats().occupied_fraction, 0.6);
+  EXPECT_EQ(skipped, plain);
+  // The semi-transparent preset leaves more bricks empty (those whose range stays below
+  // the peak); the picture still matches the reference.
+  v.lut = renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent,
+                                                                bundle().histogram));
+  v.slice_spacing_voxels = 0.5f;
+  const renderer::ImageError e = renderer::compare(
+      r_->render(gv, v), renderer::render_reference(ball, bundle().placement, v, {}, {0.05}));
+  EXPECT_GT(e.psnr_db, 36.0);
+}
+
+TEST_P(Methods, LutShiftRotatesTheTable) {
+  renderer::ViewState v = small_view(GetParam());
+  const renderer::Image base = r_->render(vol_, v);
+  v.lut_shift = 255;  // a whole turn
+  EXPECT_EQ(r_->render(vol_, v), base);
+  v.lut_shift = 40;
+  const renderer::Image shifted = r_->render(vol_, v);
+  EXPECT_NE(shifted, base);
+  const renderer::ImageError e = renderer::compare(shifted, reference(v));
+  EXPECT_GT(e.psnr_db, 28.0);
+  // Same input twice: the same bytes.
+  EXPECT_EQ(r_->render(vol_, v), shifted);
+}
+
+TEST_P(Methods, ExtremeViewsRenderSensibly) {
+  renderer::ViewState v = small_view(GetParam());
+  const glm::dvec3 lo = bundle().placement.origin;
+  const glm::dvec3 hi = lo + glm::dvec3(bundle().lic8.dims().vec()) * bundle().placement.spacing;
+  const glm::dvec3 c = 0.5 * (lo + hi);
+  auto check = [&](const renderer::ViewState& view, double min_psnr, const char* what) {
+    const renderer::Image img = r_->render(*&vol_, view);
+    ASSERT_EQ(img.rgba.size(), std::size_t(view.width) * view.height * 4) << what;
+    const renderer::ImageError e = renderer::compare(img, reference(view, 0.1));
+    std::printf("%s %s: PSNR %.2f max %.4f\n", renderer::to_string(GetParam()), what, e.psnr_db, e.max_abs);
+    EXPECT_GT(e.psnr_db, min_psnr) << what;
+  };
+  // Camera inside the volume: the near plane cuts it.
+  v.camera.eye = c;
+  v.camera.target = c + glm::dvec3(0.1, 0.05, -1.0);
+  check(v, 26.0, "eye inside");
+  // Looking exactly along an axis, up along another: slice planes and faces coincide.
+  v = small_view(GetParam());
+  v.camera.eye = {c.x, c.y, hi.z + 2.0};
+  v.camera.target = c;
+  check(v, 26.0, "along z");
+  // Eye exactly on the plane of a face.
+  v.camera.eye = {lo.x, c.y, hi.z + 2.0};
+  check(v, 26.0, "eye on face plane");
+  // Extreme aspect ratios.
+  v = small_view(GetParam());
+  v.width = 1;
+  v.height = 1024;
+  check(v, 24.0, "1x1024");
+  v.width = 1024;
+  v.height = 1;
+  check(v, 24.0, "1024x1");
+  // Table all zero: background only, to the 8-bit rounding of the clear colour.
+  v = small_view(GetParam());
+  for (auto& e : v.lut) e = {0, 0, 0, 0};
+  check(v, 50.0, "table zero");
+  EXPECT_LT(renderer::compare(r_->render(vol_, v), reference(v, 0.1)).max_abs, 1.0 / 255);
+  // Table all one: an opaque white box; only its silhouette may alias.
+  for (auto& e : v.lut) e = {255, 255, 255, 255};
+  check(v, 20.0, "table one");
+  const renderer::Image white = r_->render(vol_, v);
+  const std::size_t mid = (std::size_t(v.height / 2) * v.width + v.width / 2) * 4;
+  EXPECT_EQ(white.rgba[mid], 255);
+  EXPECT_LT(renderer::compare(white, reference(v, 0.1)).frac_over, 0.06);
+  // A far camera with a narrow field of view, and a very wide one.
+  v = small_view(GetParam());
+  v.camera.eye = c + glm::dvec3(0, 0, 1e4);
+  v.camera.target = c;
+  v.camera.fov_deg = 0.01;
+  check(v, 26.0, "far narrow");
+  v = small_view(GetParam());
+  v.camera.fov_deg = 170.0;
+  check(v, 26.0, "wide");
+}
+
+TEST_P(Methods, OneVoxelThickVolume) {
+  flow::ByteVolume thin(flow::Dims{1, 24, 24});
+  for (int k = 0; k < 24; ++k)
+    for (int j = 0; j < 24; ++j) thin.at(0, j, k) = static_cast<std::uint8_t>(1 + (j * 7 + k * 13) % 255);
+  flow::Placement pl;
+  pl.spacing = glm::dvec3(1.0 / 24);
+  const renderer::GpuVolume gv = r_->upload(thin, pl);
+  renderer::ViewState v = small_view(GetParam());
+  v.camera.eye = {2.0, 0.5, 0.6};
+  v.camera.target = {0.02, 0.5, 0.5};
+  const renderer::Image img = r_->render(gv, v);
+  const renderer::ImageError e = renderer::compare(img, renderer::render_reference(thin, pl, v, {}, {0.05}));
+  EXPECT_GT(e.psnr_db, 26.0);
+  long drawn = 0;
+  for (std::size_t i = 0; i < img.rgba.size(); i += 4) drawn += img.rgba[i] != img.rgba[0];
+  EXPECT_GT(drawn, 100);
+}
+
+INSTANTIATE_TEST_SUITE_P(Gl, Methods, ::testing::Values(RenderMethod::kSlicing, RenderMethod::kRayCasting), name);
+
+TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {
+  renderer::VolumeRenderer r(*test::g_context);
+  const renderer::GpuVolume vol = r.upload(bundle().lic8, bundle().placement);
+  auto refused = [&](auto edit, const char* what) {
+    renderer::ViewState v = small_view(RenderMethod::kRayCasting);
+    edit(v);
+    try {
+      (void)r.render(vol, v);
+      ADD_FAILURE() << what << " was rendered";
+    } catch (const renderer::RendererError& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  refused([](auto& v) { v.camera.eye.x = NAN; }, "finite");
+  refused([](auto& v) { v.camera.up = {0, 0, 0}; }, "up");
+  refused([](auto& v) { v.camera.fov_deg = 0; }, "fov_deg");
+  refused([](auto& v) { v.width = 0; }, "width");
+  refused([](auto& v) { v.height = 4097; }, "height");
+  refused([](auto& v) { v.clip_planes.resize(7); }, "at most 6");
+  refused([](auto& v) { v.clip_planes = {{{0, 0, 0}, 1}}; }, "clip_planes[0]: normal is zero");
+  refused([](auto& v) { v.clip_planes = {{{0, INFINITY, 0}, 1}}; }, "clip_planes[0]");
+}
