@@ -12,6 +12,7 @@ namespace vlic::protocol {
 using nlohmann::json;
 
 const char* to_string(ImageFormat f) { return f == ImageFormat::kPng ? "png" : "jpeg"; }
+const char* to_string(RenderMethod m) { return m == RenderMethod::kSlicing ? "slicing" : "raycast"; }
 
 int json_depth(std::string_view text) {
   int depth = 0, max_depth = 0;
@@ -185,6 +186,52 @@ ImageFormat parse_format(const std::string& s, const std::string& path) {
 
 json vec_json(const Vec3& v) { return json::array({v[0], v[1], v[2]}); }
 
+RenderMethod parse_method(const std::string& s, const std::string& path) {
+  if (s == "slicing") return RenderMethod::kSlicing;
+  if (s == "raycast") return RenderMethod::kRayCasting;
+  refuse(path, "must be \"slicing\" or \"raycast\"");
+}
+
+// A number of a point array, checked against [lo, hi].
+double point_number(const json& v, const std::string& path, double lo, double hi) {
+  if (!v.is_number()) refuse(path, "not a number");
+  const double d = v.get<double>();
+  if (!std::isfinite(d)) refuse(path, "not a finite number");
+  if (d < lo || d > hi) {
+    std::ostringstream os;
+    os << "out of range: " << d << " not in [" << lo << ", " << hi << "]";
+    refuse(path, os.str());
+  }
+  return d;
+}
+
+// A list of control points, each an array [x, v1, ..., v(n-1)]: x in [0, 255] and sorted,
+// the values in [0, 1]. `make` builds a point from the numbers.
+template <class P, class Make>
+std::vector<P> read_points(const json& arr, const std::string& path, std::size_t n, const Limits& limits, Make make) {
+  if (!arr.is_array()) refuse(path, "not an array of points");
+  if (arr.empty() || arr.size() > limits.max_points) {
+    refuse(path, "needs 1 to " + std::to_string(limits.max_points) + " points, has " + std::to_string(arr.size()),
+           arr.empty() ? code::kBadMessage : code::kTooLarge);
+  }
+  std::vector<P> out;
+  out.reserve(arr.size());
+  double last_x = 0.0;
+  for (std::size_t i = 0; i < arr.size(); ++i) {
+    const std::string pi = path + "[" + std::to_string(i) + "]";
+    const json& p = arr[i];
+    if (!p.is_array() || p.size() != n) refuse(pi, "not an array of " + std::to_string(n) + " numbers");
+    double v[4] = {};
+    for (std::size_t c = 0; c < n; ++c) {
+      v[c] = point_number(p[c], pi + "[" + std::to_string(c) + "]", 0.0, c == 0 ? 255.0 : 1.0);
+    }
+    if (i > 0 && v[0] < last_x) refuse(pi + "[0]", "below the x of the point before it (points must be sorted)");
+    last_x = v[0];
+    out.push_back(make(v));
+  }
+  return out;
+}
+
 }  // namespace
 
 Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
@@ -229,9 +276,57 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       if (body.has("height")) c.height = static_cast<int>(body.integer("height", 1, limits.max_image_size));
       if (body.has("format")) c.format = parse_format(body.string("format"), "render.format");
       if (body.has("quality")) c.quality = static_cast<int>(body.integer("quality", 1, 100));
+      if (body.has("method")) c.method = parse_method(body.string("method"), "render.method");
+      if (body.has("spacing")) c.spacing = body.number("spacing", 0.05, 8.0, false);
       req.body = c;
     } else if (t == "scene_info") {
       req.body = SceneInfoCmd{};
+    } else if (t == "transfer_function") {
+      TransferFunctionCmd c;
+      if (body.has("preset")) {
+        c.preset = body.string("preset");
+        if (*c.preset != "opaque" && *c.preset != "semi-transparent") {
+          refuse("transfer_function.preset", "must be \"opaque\" or \"semi-transparent\"");
+        }
+        if (body.has("color") || body.has("alpha")) {
+          refuse("transfer_function", "give either a preset or the color and alpha points, not both");
+        }
+      } else {
+        if (!body.has("color") || !body.has("alpha")) {
+          refuse("transfer_function", "needs a preset, or both color and alpha points");
+        }
+        c.color = read_points<ColorPoint>(body.get("color"), "transfer_function.color", 4, limits,
+                                          [](const double* v) { return ColorPoint{v[0], {v[1], v[2], v[3]}}; });
+        c.alpha = read_points<AlphaPoint>(body.get("alpha"), "transfer_function.alpha", 2, limits,
+                                          [](const double* v) { return AlphaPoint{v[0], v[1]}; });
+      }
+      req.body = c;
+    } else if (t == "lut_shift") {
+      if (!body.has("shift")) refuse("lut_shift.shift", "missing");
+      req.body = LutShiftCmd{static_cast<int>(body.integer("shift", -1000000, 1000000))};
+    } else if (t == "clip_plane") {
+      ClipPlaneCmd c;
+      if (!body.has("planes")) refuse("clip_plane.planes", "missing (an empty array removes every plane)");
+      const json& arr = body.get("planes");
+      if (!arr.is_array()) refuse("clip_plane.planes", "not an array");
+      if (arr.size() > static_cast<std::size_t>(kMaxClipPlanes)) {
+        refuse("clip_plane.planes", std::to_string(arr.size()) + " planes, at most " + std::to_string(kMaxClipPlanes),
+               code::kTooLarge);
+      }
+      for (std::size_t i = 0; i < arr.size(); ++i) {
+        const std::string pi = "clip_plane.planes[" + std::to_string(i) + "]";
+        if (!arr[i].is_object()) refuse(pi, "not an object");
+        ObjectReader pr(arr[i], pi, limits);
+        ClipPlaneDesc d;
+        if (!pr.has("normal")) refuse(pi + ".normal", "missing");
+        d.normal = pr.vec3("normal");
+        if (!(std::hypot(d.normal[0], d.normal[1], d.normal[2]) > 1e-12)) refuse(pi + ".normal", "is zero");
+        if (!pr.has("offset")) refuse(pi + ".offset", "missing");
+        d.offset = pr.number("offset", -1e300, 1e300, false);
+        pr.no_other_fields();
+        c.planes.push_back(d);
+      }
+      req.body = c;
     } else {
       throw Refusal{code::kUnknownType, "message.type: unknown message type \"" + t.substr(0, 64) + "\""};
     }
@@ -262,12 +357,34 @@ std::string encode_request(const Request& r) {
           if (b.fov_deg) j["fov_deg"] = *b.fov_deg;
         } else if constexpr (std::is_same_v<T, SceneInfoCmd>) {
           j["type"] = "scene_info";
+        } else if constexpr (std::is_same_v<T, TransferFunctionCmd>) {
+          j["type"] = "transfer_function";
+          if (b.preset) {
+            j["preset"] = *b.preset;
+          } else {
+            json c = json::array(), a = json::array();
+            for (const auto& p : b.color) c.push_back({p.x, p.rgb[0], p.rgb[1], p.rgb[2]});
+            for (const auto& p : b.alpha) a.push_back({p.x, p.alpha});
+            j["color"] = c;
+            j["alpha"] = a;
+          }
+        } else if constexpr (std::is_same_v<T, LutShiftCmd>) {
+          j["type"] = "lut_shift";
+          j["shift"] = b.shift;
+        } else if constexpr (std::is_same_v<T, ClipPlaneCmd>) {
+          j["type"] = "clip_plane";
+          json planes = json::array();
+          for (const auto& p : b.planes) planes.push_back({{"normal", vec_json(p.normal)}, {"offset", p.offset}});
+          j["planes"] = planes;
         } else {
+          static_assert(std::is_same_v<T, RenderCmd>);
           j["type"] = "render";
           j["width"] = b.width;
           j["height"] = b.height;
           j["format"] = to_string(b.format);
           j["quality"] = b.quality;
+          if (b.method) j["method"] = to_string(*b.method);
+          if (b.spacing) j["spacing"] = *b.spacing;
         }
       },
       r.body);
@@ -378,8 +495,11 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
     const json j = parse_checked(text, limits);
     ViewDoc doc;
     for (const auto& [key, value] : j.items()) {
-      if (key != "camera" && key != "render") {
-        return DecodeError{code::kBadMessage, "view." + key + ": unknown field (camera, render)", std::nullopt};
+      if (key != "camera" && key != "render" && key != "transfer_function" && key != "lut_shift" &&
+          key != "clip_plane") {
+        return DecodeError{code::kBadMessage,
+                           "view." + key + ": unknown field (camera, render, transfer_function, lut_shift, clip_plane)",
+                           std::nullopt};
       }
       if (!value.is_object()) return DecodeError{code::kBadMessage, "view." + key + ": not an object", std::nullopt};
       // Each entry is decoded as the message it stands for, so the rules are the same.
@@ -394,7 +514,10 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
       }
       const RequestBody& b = std::get<Request>(r).body;
       if (key == "camera") doc.camera = std::get<CameraCmd>(b);
-      else doc.render = std::get<RenderCmd>(b);
+      else if (key == "render") doc.render = std::get<RenderCmd>(b);
+      else if (key == "transfer_function") doc.transfer_function = std::get<TransferFunctionCmd>(b);
+      else if (key == "lut_shift") doc.lut_shift = std::get<LutShiftCmd>(b);
+      else doc.clip_plane = std::get<ClipPlaneCmd>(b);
     }
     return doc;
   } catch (const Refusal& e) {

@@ -114,6 +114,11 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   view.camera = renderer::Camera{desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
   if (doc.camera) server::apply_camera(view.camera, *doc.camera);
   server::apply_render(view, doc.render);
+  if (doc.transfer_function) view.lut = server::transfer_function_lut(*doc.transfer_function, bundle.histogram);
+  if (doc.lut_shift) view.lut_shift = doc.lut_shift->shift;
+  if (doc.clip_plane) server::apply_clip_planes(view, *doc.clip_plane);
+  // A bad view fails here, before a GL context is made.
+  renderer::check_view(view, {});
   renderer::EglContext ctx(renderer::EglOptions{egl_device});
   spdlog::info("GL: {} | {} (EGL {})", ctx.info().renderer, ctx.info().version, ctx.info().platform);
   renderer::VolumeRenderer r(ctx);

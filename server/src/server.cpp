@@ -181,31 +181,52 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     send_reply({id, srv_.opt.scene_info});
   }
 
-  void on_command(std::int64_t id, const protocol::CameraCmd& c) {
+  // Applies `edit` to a copy of the view and keeps it only when the result is valid.
+  template <class Edit>
+  void update_view(std::int64_t id, Edit&& edit) {
     renderer::ViewState next = view_;
-    apply_camera(next.camera, c);
     try {
+      edit(next);
       renderer::check_view(next, {srv_.opt.limits.max_image_size});
     } catch (const renderer::RendererError& e) {
-      reply_error(id, protocol::code::kBadMessage, e.what());
+      reply_error(id, protocol::code::kBadView, e.what());
       return;
     }
-    view_ = next;
+    view_ = std::move(next);
     send_reply({id, protocol::Ok{}});
+  }
+
+  void on_command(std::int64_t id, const protocol::CameraCmd& c) {
+    update_view(id, [&](renderer::ViewState& v) { apply_camera(v.camera, c); });
+  }
+
+  void on_command(std::int64_t id, const protocol::TransferFunctionCmd& c) {
+    update_view(id, [&](renderer::ViewState& v) { v.lut = transfer_function_lut(c, srv_.opt.scene_info.histogram); });
+  }
+
+  void on_command(std::int64_t id, const protocol::LutShiftCmd& c) {
+    update_view(id, [&](renderer::ViewState& v) { v.lut_shift = c.shift; });
+  }
+
+  void on_command(std::int64_t id, const protocol::ClipPlaneCmd& c) {
+    update_view(id, [&](renderer::ViewState& v) { apply_clip_planes(v, c); });
   }
 
   void on_command(std::int64_t id, const protocol::RenderCmd& c) {
     RenderJob job;
-    job.view = view_;
+    renderer::ViewState lasting = view_;
+    apply_render_settings(lasting, c);
+    job.view = lasting;
     apply_render(job.view, c);
     job.format = c.format;
     job.quality = c.quality;
     try {
       renderer::check_view(job.view, {srv_.opt.limits.max_image_size});
     } catch (const renderer::RendererError& e) {
-      reply_error(id, protocol::code::kBadMessage, e.what());
+      reply_error(id, protocol::code::kBadView, e.what());
       return;
     }
+    view_ = std::move(lasting);
     auto weak = weak_from_this();
     auto ex = ws_.get_executor();
     job.done = [weak, ex, id](RenderResult r) {

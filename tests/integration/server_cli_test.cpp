@@ -1,6 +1,7 @@
 // The real server and the real CLI over loopback.
 #include "vlic/protocol/codec.h"
 
+#include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -269,6 +270,85 @@ TEST_F(ServerFixture, BadMessagesGetPreciseErrorsAndTheSessionGoesOn) {
       << log;
 }
 
+namespace {
+// The image of the next binary frame of `c`, decoded to RGBA.
+std::vector<std::uint8_t> read_frame_pixels(RawClient& c, int& w, int& h) {
+  const std::string s = c.read();
+  EXPECT_EQ(s.rfind("<binary ", 0), 0u) << s;
+  auto d = protocol::decode_frame(std::span<const std::uint8_t>(
+      static_cast<const std::uint8_t*>(c.buf.data().data()), c.buf.size()));
+  if (!std::holds_alternative<protocol::Frame>(d)) return {};
+  const auto img = std::get<protocol::Frame>(d).image;
+  OIIO::Filesystem::IOMemReader mem(img.data(), img.size());
+  auto in = OIIO::ImageInput::open("frame.png", nullptr, &mem);
+  if (!in) return {};
+  w = in->spec().width;
+  h = in->spec().height;
+  std::vector<std::uint8_t> px(std::size_t(w) * h * in->spec().nchannels);
+  in->read_image(0, 0, 0, -1, OIIO::TypeDesc::UINT8, px.data());
+  return px;
+}
+std::string reply_type(const std::string& s) {
+  auto d = protocol::decode_reply(s);
+  if (!std::holds_alternative<protocol::Reply>(d)) return "undecodable";
+  return std::visit([](const auto& b) -> std::string {
+    using T = std::decay_t<decltype(b)>;
+    if constexpr (std::is_same_v<T, protocol::Ok>) return "ok";
+    else if constexpr (std::is_same_v<T, protocol::ErrorReply>) return "error " + b.code + ": " + b.message;
+    else return "other";
+  }, std::get<protocol::Reply>(d).body);
+}
+}  // namespace
+
+TEST_F(ServerFixture, ViewMessagesChangeTheFrameAndBadViewsAreRefused) {
+  RawClient c(port_);
+  c.send(R"({"v":1,"id":1,"type":"hello","token":")" + token_ + R"("})");
+  EXPECT_NE(c.read().find("\"welcome\""), std::string::npos);
+  int w = 0, h = 0;
+  c.send(R"({"v":1,"id":2,"type":"render","width":64,"height":48})");
+  const auto base = read_frame_pixels(c, w, h);
+  ASSERT_EQ(w, 64);
+  // Each change gives a different frame; going back gives the first frame again.
+  const char* changes[] = {
+      R"({"v":1,"id":3,"type":"transfer_function","preset":"semi-transparent"})",
+      R"({"v":1,"id":4,"type":"lut_shift","shift":60})",
+      R"({"v":1,"id":5,"type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0.5}]})",
+  };
+  std::vector<std::uint8_t> last = base;
+  for (const char* m : changes) {
+    c.send(m);
+    EXPECT_EQ(reply_type(c.read()), "ok") << m;
+    c.send(R"({"v":1,"id":6,"type":"render","width":64,"height":48})");
+    const auto px = read_frame_pixels(c, w, h);
+    EXPECT_NE(px, last) << m;
+    last = px;
+  }
+  // Ray casting of the same view: close to slicing, not equal.
+  c.send(R"({"v":1,"id":7,"type":"render","width":64,"height":48,"method":"raycast"})");
+  const auto ray = read_frame_pixels(c, w, h);
+  ASSERT_EQ(ray.size(), last.size());
+  double diff = 0;
+  for (std::size_t i = 0; i < ray.size(); ++i) diff += std::abs(int(ray[i]) - int(last[i]));
+  EXPECT_LT(diff / ray.size(), 6.0);
+  // Back to the start: the same pixels as the first frame.
+  c.send(R"({"v":1,"id":8,"type":"transfer_function","color":[[48,0,0,0],[208,1,0.97,0.9]],"alpha":[[0,0.2],[48,0.2],[208,0.35]]})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":9,"type":"lut_shift","shift":0})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":10,"type":"clip_plane","planes":[]})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":11,"type":"render","width":64,"height":48,"method":"slicing"})");
+  const auto again = read_frame_pixels(c, w, h);
+  double back = 0;
+  for (std::size_t i = 0; i < again.size(); ++i) back += std::abs(int(again[i]) - int(base[i]));
+  EXPECT_LT(back / again.size(), 1.0);  // the point list re-creates the default table to rounding
+  // A camera that cannot be rendered is refused, and the session keeps its last view.
+  c.send(R"({"v":1,"id":12,"type":"camera","up":[0,0,0]})");
+  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: camera: up", 0), 0u);
+  c.send(R"({"v":1,"id":13,"type":"render","width":64,"height":48})");
+  EXPECT_EQ(read_frame_pixels(c, w, h), again);
+}
+
 TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   // `vlic-server render` uses the bundle the server baked (same cache), no socket.
   std::ofstream(dir_ / "view.json") << R"({"camera":{"eye":[0.5,3,0.5],"up":[0,0,1]},"render":{"width":200,"height":120}})";
@@ -282,6 +362,13 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   ASSERT_TRUE(in);
   EXPECT_EQ(in->spec().width, 200);
   EXPECT_EQ(in->spec().height, 120);
+  // Every view setting of the protocol works offline too.
+  std::ofstream(dir_ / "full.json") << R"({"render":{"width":80,"height":60,"method":"raycast","spacing":0.5},
+      "transfer_function":{"preset":"opaque"},"lut_shift":{"shift":9},
+      "clip_plane":{"planes":[{"normal":[0,1,0],"offset":0.4}]}})";
+  ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
+                         (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "full.json").string(),
+                         "-o", (dir_ / "full.png").string()}, &log), 0) << log;
   std::ofstream(dir_ / "bad.json") << R"({"camera":{"eye":[0,0,"x"]}})";
   EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
                          (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "bad.json").string(),

@@ -22,6 +22,12 @@ TEST(Codec, RequestsRoundTrip) {
       {4, CameraCmd{Vec3{1, 2, 3}, std::nullopt, std::nullopt, std::nullopt}},
       {3, RenderCmd{320, 200, ImageFormat::kJpeg, 75}},
       {6, SceneInfoCmd{}},
+      {7, RenderCmd{64, 48, ImageFormat::kPng, 90, RenderMethod::kRayCasting, 0.5}},
+      {8, TransferFunctionCmd{std::string("semi-transparent"), {}, {}}},
+      {9, TransferFunctionCmd{std::nullopt, {{0, {0, 0, 0}}, {255, {1, 0.5, 0.25}}}, {{10, 0}, {10, 0.5}, {200, 1}}}},
+      {10, LutShiftCmd{-37}},
+      {11, ClipPlaneCmd{{{Vec3{1, 0, 0}, 0.5}, {Vec3{0, -1, 2}, -1e3}}}},
+      {12, ClipPlaneCmd{}},
   };
   for (const auto& r : reqs) {
     auto d = decode_request(encode_request(r));
@@ -95,6 +101,38 @@ TEST(Codec, EveryErrorCodeWithPathAndReason) {
   EXPECT_EQ(e.message, "message.id: out of range: -3 not in [0, 9007199254740992]");
 }
 
+TEST(Codec, ViewMessagesAreValidatedWithPaths) {
+  auto bad = [](std::string_view body, std::string_view path, const char* code = "bad_message") {
+    const std::string text = std::string(R"({"v":1,"id":1,)") + std::string(body) + "}";
+    const DecodeError e = error_of(text);
+    EXPECT_EQ(e.code, code) << text;
+    EXPECT_NE(e.message.find(path), std::string::npos) << e.message;
+  };
+  bad(R"("type":"transfer_function","preset":"glow")", "transfer_function.preset: must be");
+  bad(R"("type":"transfer_function","preset":"opaque","alpha":[[0,1]])", "not both");
+  bad(R"("type":"transfer_function","color":[[0,0,0,0]])", "both color and alpha");
+  bad(R"("type":"transfer_function","color":[[0,0,0,0]],"alpha":[])", "transfer_function.alpha: needs 1 to 256");
+  bad(R"("type":"transfer_function","color":[[0,0,0]],"alpha":[[0,1]])", "transfer_function.color[0]: not an array of 4");
+  bad(R"("type":"transfer_function","color":[[0,0,0,2]],"alpha":[[0,1]])", "transfer_function.color[0][3]: out of range");
+  bad(R"("type":"transfer_function","color":[[300,0,0,0]],"alpha":[[0,1]])", "transfer_function.color[0][0]: out of range");
+  bad(R"("type":"transfer_function","color":[[0,0,0,0]],"alpha":[[50,1],[20,0]])",
+      "transfer_function.alpha[1][0]: below the x");
+  bad(R"("type":"transfer_function","color":[[0,0,0,0]],"alpha":[[0,"a"]])", "transfer_function.alpha[0][1]: not a number");
+  std::string many = R"("type":"transfer_function","color":[[0,0,0,0]],"alpha":[)";
+  for (int i = 0; i < 257; ++i) many += std::string(i ? "," : "") + "[0,0]";
+  bad(many + "]", "needs 1 to 256 points, has 257", "too_large");
+  bad(R"("type":"lut_shift")", "lut_shift.shift: missing");
+  bad(R"("type":"lut_shift","shift":2.5)", "lut_shift.shift: not an integer");
+  bad(R"("type":"lut_shift","shift":10000000)", "lut_shift.shift: out of range");
+  bad(R"("type":"clip_plane")", "clip_plane.planes: missing");
+  bad(R"("type":"clip_plane","planes":[{"normal":[0,0,0],"offset":1}])", "clip_plane.planes[0].normal: is zero");
+  bad(R"("type":"clip_plane","planes":[{"normal":[1,0,0]}])", "clip_plane.planes[0].offset: missing");
+  bad(R"("type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0,"side":1}])", "clip_plane.planes[0].side: unknown field");
+  bad(R"("type":"clip_plane","planes":[{},{},{},{},{},{},{}])", "7 planes, at most 6", "too_large");
+  bad(R"("type":"render","method":"splat")", "render.method: must be");
+  bad(R"("type":"render","spacing":0.01)", "render.spacing: out of range");
+}
+
 TEST(Codec, LimitsBeforeParsing) {
   Limits lim;
   lim.max_message_bytes = 100;
@@ -137,6 +175,22 @@ TEST(Frame, EncodeDecode) {
   EXPECT_TRUE(std::holds_alternative<DecodeError>(decode_frame(std::vector<std::uint8_t>{1, 0})));
 }
 
+TEST(ViewFile, CarriesTransferFunctionShiftAndClipPlanes) {
+  auto d = decode_view(R"({"transfer_function":{"preset":"opaque"},"lut_shift":{"shift":5},
+                           "clip_plane":{"planes":[{"normal":[1,0,0],"offset":0.5}]},
+                           "render":{"method":"raycast","spacing":0.5}})");
+  ASSERT_TRUE(std::holds_alternative<ViewDoc>(d)) << std::get<DecodeError>(d).message;
+  const ViewDoc& v = std::get<ViewDoc>(d);
+  EXPECT_EQ(v.transfer_function->preset, "opaque");
+  EXPECT_EQ(v.lut_shift->shift, 5);
+  ASSERT_EQ(v.clip_plane->planes.size(), 1u);
+  EXPECT_EQ(v.clip_plane->planes[0].offset, 0.5);
+  EXPECT_EQ(v.render.method, RenderMethod::kRayCasting);
+  auto e = decode_view(R"({"clip_plane":{"planes":[{"normal":[0,0,0],"offset":0}]}})");
+  ASSERT_TRUE(std::holds_alternative<DecodeError>(e));
+  EXPECT_NE(std::get<DecodeError>(e).message.find("clip_plane.planes[0].normal"), std::string::npos);
+}
+
 TEST(ViewFile, DecodesWithTheMessagesRules) {
   auto d = decode_view(R"({"camera":{"eye":[1,2,3],"up":[0,0,1]},"render":{"width":320,"height":200}})");
   ASSERT_TRUE(std::holds_alternative<ViewDoc>(d));
@@ -150,6 +204,6 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   e = std::get<DecodeError>(decode_view(R"({"render":{"width":0}})"));
   EXPECT_EQ(e.message, "render.width: out of range: 0 not in [1, 4096]");
   e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
-  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render)");
+  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane)");
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
 }

@@ -19,6 +19,7 @@ struct Limits {
   int max_depth = 8;                          // JSON nesting depth
   int max_image_size = 4096;                  // width and height, pixels
   std::size_t max_string_bytes = 4096;        // any string field, bytes
+  std::size_t max_points = 256;               // control points per transfer-function list
 };
 
 /// Why a message was refused: an error code, and the JSON path and reason in `message`
@@ -62,6 +63,9 @@ struct Frame {
 struct ViewDoc {
   std::optional<CameraCmd> camera;
   RenderCmd render;
+  std::optional<TransferFunctionCmd> transfer_function;
+  std::optional<LutShiftCmd> lut_shift;
+  std::optional<ClipPlaneCmd> clip_plane;
   friend bool operator==(const ViewDoc&, const ViewDoc&) = default;
 };
 

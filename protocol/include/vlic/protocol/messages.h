@@ -36,12 +36,57 @@ struct CameraCmd {
   friend bool operator==(const CameraCmd&, const CameraCmd&) = default;
 };
 
+enum class RenderMethod { kSlicing, kRayCasting };
+[[nodiscard]] const char* to_string(RenderMethod m);
+
+/// Renders the session's current view. `method` and `spacing`, when present, also stay
+/// in the session's view for later frames.
 struct RenderCmd {
   int width = 640;   // [1, Limits::max_image_size]
   int height = 400;  // [1, Limits::max_image_size]
   ImageFormat format = ImageFormat::kPng;
   int quality = 90;  // JPEG quality, [1, 100]
+  std::optional<RenderMethod> method;
+  std::optional<double> spacing;  // slice / sample distance, voxels, [0.05, 8]
   friend bool operator==(const RenderCmd&, const RenderCmd&) = default;
+};
+
+/// Transfer function: a preset placed from the scene's histogram ("opaque",
+/// "semi-transparent"), or piecewise-linear control points over the 8-bit intensity.
+struct ColorPoint {
+  double x = 0;                 // [0, 255], sorted
+  std::array<double, 3> rgb{};  // [0, 1]
+  friend bool operator==(const ColorPoint&, const ColorPoint&) = default;
+};
+struct AlphaPoint {
+  double x = 0;      // [0, 255], sorted
+  double alpha = 0;  // opacity of one voxel length, [0, 1]
+  friend bool operator==(const AlphaPoint&, const AlphaPoint&) = default;
+};
+struct TransferFunctionCmd {
+  std::optional<std::string> preset;  // or both point lists
+  std::vector<ColorPoint> color;      // 1..256 points
+  std::vector<AlphaPoint> alpha;      // 1..256 points
+  friend bool operator==(const TransferFunctionCmd&, const TransferFunctionCmd&) = default;
+};
+
+/// Rotates the table's entries 1..255 by `shift` (paper §6 colour-table animation).
+struct LutShiftCmd {
+  int shift = 0;  // [-1e6, 1e6]
+  friend bool operator==(const LutShiftCmd&, const LutShiftCmd&) = default;
+};
+
+/// Replaces the session's clip planes (an empty list removes them). Each keeps the
+/// points x with dot(normal, x) >= offset, world units.
+struct ClipPlaneDesc {
+  Vec3 normal{0, 0, 1};  // not zero
+  double offset = 0;
+  friend bool operator==(const ClipPlaneDesc&, const ClipPlaneDesc&) = default;
+};
+inline constexpr int kMaxClipPlanes = 6;
+struct ClipPlaneCmd {
+  std::vector<ClipPlaneDesc> planes;  // at most kMaxClipPlanes
+  friend bool operator==(const ClipPlaneCmd&, const ClipPlaneCmd&) = default;
 };
 
 /// Asks for the session's scene description (answered with SceneInfo).
@@ -49,7 +94,8 @@ struct SceneInfoCmd {
   friend bool operator==(const SceneInfoCmd&, const SceneInfoCmd&) = default;
 };
 
-using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd>;
+using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd, TransferFunctionCmd, LutShiftCmd,
+                                 ClipPlaneCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0
@@ -93,6 +139,7 @@ inline constexpr const char* kTooDeep = "too_deep";
 inline constexpr const char* kUnsupportedVersion = "unsupported_version";
 inline constexpr const char* kNotAuthenticated = "not_authenticated";
 inline constexpr const char* kBadToken = "bad_token";
+inline constexpr const char* kBadView = "bad_view";
 inline constexpr const char* kRenderFailed = "render_failed";
 inline constexpr const char* kSuperseded = "superseded";
 inline constexpr const char* kBusy = "busy";

@@ -2,7 +2,11 @@
 #pragma once
 
 #include "vlic/protocol/messages.h"
+#include "vlic/renderer/transfer_function.h"
 #include "vlic/renderer/view_state.h"
+
+#include <cstdint>
+#include <span>
 
 namespace vlic::server {
 
@@ -15,10 +19,43 @@ inline void apply_camera(renderer::Camera& cam, const protocol::CameraCmd& c) {
   if (c.fov_deg) cam.fov_deg = *c.fov_deg;
 }
 
-/// Applies a render request's size to a view.
+/// The settings of a render request that stay in the view: method and spacing.
+inline void apply_render_settings(renderer::ViewState& v, const protocol::RenderCmd& r) {
+  if (r.method) {
+    v.method = *r.method == protocol::RenderMethod::kSlicing ? renderer::RenderMethod::kSlicing
+                                                             : renderer::RenderMethod::kRayCasting;
+  }
+  if (r.spacing) v.slice_spacing_voxels = static_cast<float>(*r.spacing);
+}
+
+/// Applies a render request's size (and its lasting settings) to a view.
 inline void apply_render(renderer::ViewState& v, const protocol::RenderCmd& r) {
+  apply_render_settings(v, r);
   v.width = r.width;
   v.height = r.height;
+}
+
+/// The table of a transfer-function command; a preset is placed from `histogram` (the
+/// scene's 8-bit histogram). Throws renderer::RendererError for invalid points.
+inline renderer::Lut transfer_function_lut(const protocol::TransferFunctionCmd& c,
+                                           std::span<const std::uint64_t> histogram) {
+  renderer::TransferFunction tf;
+  if (c.preset) {
+    renderer::TfPreset p{};
+    if (!renderer::parse_preset(*c.preset, p)) throw renderer::RendererError("unknown preset \"" + *c.preset + "\"");
+    tf = renderer::preset_transfer_function(p, histogram);
+  } else {
+    for (const auto& q : c.color) tf.color.push_back({q.x, {q.rgb[0], q.rgb[1], q.rgb[2]}});
+    for (const auto& q : c.alpha) tf.alpha.push_back({q.x, q.alpha});
+  }
+  return renderer::make_lut(tf);
+}
+
+inline void apply_clip_planes(renderer::ViewState& v, const protocol::ClipPlaneCmd& c) {
+  v.clip_planes.clear();
+  for (const auto& p : c.planes) {
+    v.clip_planes.push_back({glm::dvec3(p.normal[0], p.normal[1], p.normal[2]), p.offset});
+  }
 }
 
 }  // namespace vlic::server
