@@ -1,6 +1,7 @@
 // Error against run time of the flow core: streamline position error of RK4 and
 // DP5(4) on fields with known answers, and LIC error of the direct method and FastLIC
-// against the LIC built from exact streamlines. Writes docs/error-vs-runtime.md and the
+// against the LIC built from exact streamlines; and image error of both GL render
+// methods against the CPU reference renderer. Writes docs/error-vs-runtime.md and the
 // plots in docs/images/. Rerun: build/bin/vlic-bench-error --out docs
 #include "plot.h"
 #include "vlic/flow/field.h"
@@ -8,6 +9,9 @@
 #include "vlic/flow/noise.h"
 #include "vlic/flow/sampler.h"
 #include "vlic/flow/streamline.h"
+#include "vlic/renderer/cpu_reference.h"
+#include "vlic/renderer/renderer.h"
+#include "vlic/scene/bundle.h"
 
 #include <CLI/CLI.hpp>
 
@@ -16,6 +20,7 @@
 #include <cstdio>
 #include <fstream>
 #include <functional>
+#include <memory>
 #include <iostream>
 #include <sstream>
 #include <thread>
@@ -151,6 +156,63 @@ ScalarVolume exact_rotation_lic(const ScalarVolume& noise, double h, int n) {
   return out;
 }
 
+// ---- rendering ---------------------------------------------------------------------------
+
+// Image error of slicing and ray casting against the CPU reference (double precision,
+// 0.02-voxel steps) at several slice / sample spacings, against the GL frame time.
+void render_study(std::ostringstream& md, const std::string& out_dir) {
+  md << "## Rendering: both GL methods against the CPU reference\n\n";
+  std::unique_ptr<renderer::EglContext> ctx;
+  try {
+    ctx = std::make_unique<renderer::EglContext>();
+  } catch (const renderer::RendererError& e) {
+    md << "Skipped: no EGL display (" << e.what() << ").\n\n";
+    return;
+  }
+  const scene::Bundle b = scene::bake(scene::parse_scene(
+      R"({"name":"err","resolution":[96,96,96],"lic":{"method":"fast","length_voxels":8}})"));
+  renderer::VolumeRenderer r(*ctx);
+  const renderer::GpuVolume vol = r.upload(b.lic8, b.placement);
+  renderer::ViewState v;
+  v.width = 320;
+  v.height = 200;
+  const auto t0 = clk::now();
+  const renderer::ImageF ref = renderer::render_reference(b.lic8, b.placement, v, {}, {0.02});
+  const double ref_s = std::chrono::duration<double>(clk::now() - t0).count();
+  md << "The 96³ `cavity` LIC (FastLIC, L = 8), default table and camera, " << v.width << "×" << v.height
+     << "; GL: " << ctx->info().renderer << ". The reference ray casts every pixel centre in double "
+     << "precision with 0.02-voxel steps (" << fmt("%.1f", ref_s) << " s on all threads). Errors over RGB in "
+     << "units of full scale; frame time is the median of 9 frames including the read-back. The 8-bit "
+     << "output alone limits the RMSE to about 0.0011 (PSNR 59 dB).\n\n"
+     << "| method | spacing (voxels) | RMSE | PSNR (dB) | max | pixels off by > 8/255 | frame (ms) |\n"
+     << "|---|---:|---:|---:|---:|---:|---:|\n";
+  std::vector<Row> rows;
+  for (const auto m : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
+    for (const float sp : {4.0f, 2.0f, 1.0f, 0.5f, 0.25f, 0.125f}) {
+      v.method = m;
+      v.slice_spacing_voxels = sp;
+      renderer::Image img = r.render(vol, v);
+      std::vector<double> t;
+      for (int i = 0; i < 9; ++i) {
+        const auto a = clk::now();
+        img = r.render(vol, v);
+        t.push_back(std::chrono::duration<double, std::milli>(clk::now() - a).count());
+      }
+      std::sort(t.begin(), t.end());
+      const renderer::ImageError e = renderer::compare(img, ref);
+      md << "| " << renderer::to_string(m) << " | " << fmt("%g", sp) << " | " << fmt("%.5f", e.rmse) << " | "
+         << fmt("%.1f", e.psnr_db) << " | " << fmt("%.3f", e.max_abs) << " | " << fmt("%.2f%%", 100 * e.frac_over)
+         << " | " << fmt("%.2f", t[4]) << " |\n";
+      rows.push_back({renderer::to_string(m), fmt("%g", sp), e.rmse, 0, t[4] * 1000.0});
+    }
+  }
+  bench::write_loglog_png(out_dir + "/images/error-render.png", series_of(rows, true));
+  md << "\n![Image error against frame time](images/error-render.png)\n\n"
+     << "Log-log: RMSE against frame time (µs); " << legend(rows)
+     << ". Both methods converge to the reference as the spacing shrinks until the 8-bit output "
+     << "and the GL's 8-bit texture filtering weights set the floor.\n\n";
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -281,6 +343,7 @@ int main(int argc, char** argv) {
        << ". FastLIC's error floor is its nearest-voxel deposit (values taken up to half a voxel "
        << "from the voxel centre), independent of h.\n\n";
   }
+  render_study(md, out_dir);
   std::ofstream(out_dir + "/error-vs-runtime.md") << md.str();
   std::cout << "wrote " << out_dir << "/error-vs-runtime.md\n";
   return 0;

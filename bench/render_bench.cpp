@@ -1,8 +1,12 @@
-// Render and encode benchmark of the walking skeleton: frame time of the slicing renderer
-// on the default scene at 640x400, PNG/JPEG encode times, and the bare reference slicer
-// of shared/reference-bench (volbench) measured in the same run for a ratio.
-// Writes a Markdown section to stdout; bench/run.sh puts it into docs/performance.md.
+// Render benchmark: frames per second at 640x400 of both GL methods on 128^3 and 256^3
+// LIC volumes, dense and sparse transfer functions, beside VTK 9's GPU ray-cast mapper
+// (bench/vtk_raycast.py under xvfb-run: same volume, table, sample distance, size and
+// camera path) and the bare reference programs of shared/reference-bench, all in the same
+// run; empty-space skipping on a 90%-transparent volume; the cost of features compiled in
+// but off; PNG/JPEG encode times. Writes a Markdown section to stdout; bench/run.sh puts
+// it into docs/performance.md.
 #include "vlic/renderer/renderer.h"
+#include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/server/image_encode.h"
 
@@ -12,8 +16,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -51,22 +57,30 @@ std::string cpu_model() {
   return "unknown CPU";
 }
 
-// Runs the reference program and returns its fps_med, or NaN.
-double run_volbench(const std::string& bin, int n, double* ms) {
-  const std::string cmd = bin + " -N " + std::to_string(n) + " -m slice -lut dense 2>/dev/null";
+// Runs `cmd` and returns the number after `key=` in its output, or NaN.
+double run_for(const std::string& cmd, const std::string& key) {
   FILE* p = ::popen(cmd.c_str(), "r");
   if (!p) return NAN;
   char buf[4096];
-  double fps = NAN;
+  double v = NAN;
   while (std::fgets(buf, sizeof buf, p)) {
     const std::string s(buf);
-    const auto a = s.find("fps_med=");
-    const auto b = s.find("ms_med=");
-    if (a != std::string::npos) fps = std::stod(s.substr(a + 8));
-    if (b != std::string::npos && ms) *ms = std::stod(s.substr(b + 7));
+    const auto a = s.find(key + "=");
+    if (a != std::string::npos) v = std::stod(s.substr(a + key.size() + 1));
   }
   ::pclose(p);
-  return fps;
+  return v;
+}
+
+struct Row {
+  std::string what;
+  double ms;
+};
+
+std::string fmt(const char* f, double a, double b = 0, double c = 0) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, f, a, b, c);
+  return buf;
 }
 
 }  // namespace
@@ -75,48 +89,179 @@ int main(int argc, char** argv) {
   CLI::App app{"vlic render benchmark"};
   std::string scene_file = "scenes/cavity.json";
   std::string cache = "build/bundles";
-  std::string volbench;
+  std::string volbench, vtk_script, work = "build/bench-render";
   int frames = 30;
+  bool quick = false;
   app.add_option("--scene", scene_file)->capture_default_str();
   app.add_option("--cache", cache)->capture_default_str();
   app.add_option("--frames", frames)->capture_default_str();
   app.add_option("--volbench", volbench, "path of the built shared/reference-bench/volbench");
+  app.add_option("--vtk", vtk_script, "path of bench/vtk_raycast.py (run under xvfb-run)");
+  app.add_option("--work", work, "scratch folder for the files VTK reads")->capture_default_str();
+  app.add_flag("--quick", quick, "128^3 only");
   CLI11_PARSE(app, argc, argv);
+  std::filesystem::create_directories(work);
 
-  const scene::SceneDesc desc = scene::load_scene_file(scene_file);
-  const scene::Bundle bundle = scene::load_or_bake(desc, cache);
   renderer::EglContext ctx;
   renderer::VolumeRenderer r(ctx);
-  const renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
-  const auto d = bundle.lic8.dims();
-
-  renderer::ViewState view;
-  view.camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
-  const glm::dvec3 centre = desc.view.target;
-  const double radius = glm::length(desc.view.eye - desc.view.target);
-  // An orbit, so that every frame has a different slice set.
-  auto orbit = [&](int i) {
-    const double a = 0.7 + 2.0 * 3.14159265358979 * i / std::max(frames, 1);
-    view.camera.eye = centre + radius * glm::dvec3(std::cos(a) * 0.8, 0.35, std::sin(a) * 0.8);
-  };
-
-  struct Row {
-    std::string what;
-    double ms;
-  };
   std::vector<Row> rows;
+  std::vector<std::string> notes;
   renderer::Image last;
-  for (const float spacing : {1.0f, 1.651f}) {
-    view.slice_spacing_voxels = spacing;
-    const auto t = time_ms(3, frames, [&](int i) {
-      orbit(i);
-      last = r.render(vol, view);
-    });
-    char name[128];
-    std::snprintf(name, sizeof name, "vlic slicing, slice spacing %.3g voxel%s", spacing,
-                  spacing == 1.0f ? " (default)" : " (the reference's slice count)");
-    rows.push_back({name, median(t)});
+  const scene::SceneDesc base = scene::load_scene_file(scene_file);
+
+  std::vector<int> sizes = {128};
+  if (!quick) sizes.push_back(256);
+  for (const int n : sizes) {
+    scene::SceneDesc desc = base;
+    desc.resolution = {n, n, n};
+    const scene::Bundle bundle = scene::load_or_bake(desc, cache);
+    const renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
+
+    renderer::ViewState view;
+    view.camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+    const glm::dvec3 centre = desc.view.target;
+    const double radius = glm::length(desc.view.eye - desc.view.target);
+    // An orbit, so that every frame has a different slice set.
+    auto eye_at = [&](int i) {
+      const double a = 0.7 + 2.0 * 3.14159265358979 * i / std::max(frames, 1);
+      return centre + radius * glm::dvec3(std::cos(a) * 0.8, 0.35, std::sin(a) * 0.8);
+    };
+    const renderer::Lut dense = view.lut;
+    const renderer::Lut sparse =
+        renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, bundle.histogram));
+    auto visible = [&](const renderer::Lut& lut) {
+      std::uint64_t v = 0, all = 0;
+      for (int i = 0; i < 256; ++i) {
+        all += bundle.histogram[i];
+        if (lut[i].a > 0) v += bundle.histogram[i];
+      }
+      return 100.0 * static_cast<double>(v) / static_cast<double>(std::max<std::uint64_t>(all, 1));
+    };
+    if (n == sizes.front()) {
+      notes.push_back(fmt("Dense table: the default (%.0f%% of the voxels visible); sparse: the `semi-transparent` "
+                          "preset placed from the histogram (%.0f%% visible).",
+                          visible(dense), visible(sparse)));
+    }
+
+    auto measure = [&](const renderer::ViewState& v0) {
+      renderer::ViewState v = v0;
+      return median(time_ms(3, frames, [&](int i) {
+        v.camera.eye = eye_at(i);
+        last = r.render(vol, v);
+      }));
+    };
+    std::map<std::string, double> ms;
+    for (const auto method : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
+      for (const bool is_sparse : {false, true}) {
+        renderer::ViewState v = view;
+        v.method = method;
+        v.lut = is_sparse ? sparse : dense;
+        const std::string key = std::string(renderer::to_string(method)) + (is_sparse ? " sparse" : " dense");
+        ms[key] = measure(v);
+        rows.push_back({"vlic " + key + ", " + std::to_string(n) + "^3, step 1 voxel", ms[key]});
+      }
+    }
+    // Features compiled in, off; and one clip plane that keeps everything (the clip variant's cost).
+    {
+      renderer::ViewState v = view;
+      v.empty_space_skipping = false;
+      ms["plain"] = measure(v);
+      rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, empty-space skipping off", ms["plain"]});
+      v.clip_planes = {{{0, 0, 1}, -1e6}};
+      ms["clip"] = measure(v);
+      rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, one clip plane keeping everything", ms["clip"]});
+    }
+
+    // VTK with the same volume, table, sample distance, size and camera path.
+    if (!vtk_script.empty()) {
+      const std::string raw = work + "/vol_" + std::to_string(n) + ".raw";
+      std::ofstream(raw, std::ios::binary)
+          .write(reinterpret_cast<const char*>(bundle.lic8.data()), static_cast<std::streamsize>(bundle.lic8.values().size()));
+      {
+        std::ofstream cams(work + "/cameras.txt");
+        for (int i = 0; i < frames; ++i) {
+          const glm::dvec3 e = eye_at(i);
+          cams << e.x << ' ' << e.y << ' ' << e.z << ' ' << centre.x << ' ' << centre.y << ' ' << centre.z << ' '
+               << desc.view.up.x << ' ' << desc.view.up.y << ' ' << desc.view.up.z << ' ' << desc.view.fov_deg << '\n';
+        }
+      }
+      const auto& pl = bundle.placement;
+      for (const bool is_sparse : {false, true}) {
+        const std::string lut_file = work + (is_sparse ? "/lut_sparse.txt" : "/lut_dense.txt");
+        {
+          std::ofstream lf(lut_file);
+          for (const auto& e : is_sparse ? sparse : dense) lf << int(e.r) << ' ' << int(e.g) << ' ' << int(e.b) << ' ' << int(e.a) << '\n';
+        }
+        std::ostringstream cmd;
+        cmd << "xvfb-run -a -s '-screen 0 1280x1024x24' /usr/bin/python3 " << vtk_script << " --raw " << raw
+            << " --dims " << n << ' ' << n << ' ' << n << " --spacing " << pl.spacing.x << ' ' << pl.spacing.y << ' '
+            << pl.spacing.z << " --origin " << pl.origin.x + 0.5 * pl.spacing.x << ' ' << pl.origin.y + 0.5 * pl.spacing.y
+            << ' ' << pl.origin.z + 0.5 * pl.spacing.z << " --lut " << lut_file << " --cameras " << work
+            << "/cameras.txt --step 1 2>/dev/null";
+        const double vtk_ms = run_for(cmd.str(), "ms_med");
+        const std::string key = is_sparse ? "vtk sparse" : "vtk dense";
+        ms[key] = vtk_ms;
+        rows.push_back({"VTK 9.1 vtkGPUVolumeRayCastMapper " + std::string(is_sparse ? "sparse" : "dense") + ", " +
+                            std::to_string(n) + "^3, step 1 voxel",
+                        vtk_ms});
+      }
+      for (const char* t : {"dense", "sparse"}) {
+        const double best = std::min(ms[std::string("slicing ") + t], ms[std::string("raycast ") + t]);
+        notes.push_back(std::to_string(n) + "^3 " + t + ": vlic slicing " +
+                       fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("slicing ") + t]) +
+                       "x, ray casting " + fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("raycast ") + t]) +
+                       "x VTK's frame rate (best " + fmt("%.2f", ms["vtk " + std::string(t)] / best) + "x).");
+      }
+    }
+    if (!volbench.empty()) {
+      for (const char* m : {"slice", "ray"}) {
+        const std::string cmd = volbench + " -N " + std::to_string(n) + " -m " + m + " -lut dense 2>/dev/null";
+        rows.push_back({std::string("bare reference ") + (m[0] == 's' ? "slicer" : "ray caster") + " (volbench -N " +
+                            std::to_string(n) + " -m " + m + " -lut dense)",
+                        run_for(cmd, "ms_med")});
+      }
+    }
+    notes.push_back(std::to_string(n) + "^3: empty-space skipping off costs " +
+                    fmt("%+.1f%%", 100.0 * (ms["plain"] / ms["slicing dense"] - 1.0)) +
+                    " against on (nothing to skip in a dense volume: the same plain shader); a clip plane that "
+                    "removes nothing costs " + fmt("%+.1f%%", 100.0 * (ms["clip"] / ms["plain"] - 1.0)) + ".");
+
+    // Empty-space skipping: only a ball holding 10% of the volume keeps values; the rest is
+    // 0 ("outside the volume of interest"), transparent under every table.
+    if (n == sizes.back()) {
+      flow::ByteVolume ball = bundle.lic8;
+      const flow::Dims d = ball.dims();
+      const double r2 = std::pow(0.1 * 3.0 / (4.0 * 3.14159265358979), 2.0 / 3.0);  // (4/3) pi r^3 = 0.1
+      std::size_t kept = 0;
+      for (int k = 0; k < d.z; ++k)
+        for (int j = 0; j < d.y; ++j)
+          for (int i = 0; i < d.x; ++i) {
+            const double x = (i + 0.5) / d.x - 0.5, y = (j + 0.5) / d.y - 0.5, z = (k + 0.5) / d.z - 0.5;
+            if (x * x + y * y + z * z > r2) ball.at(i, j, k) = 0;
+            else ++kept;
+          }
+      const renderer::GpuVolume gv = r.upload(ball, bundle.placement);
+      for (const auto method : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
+        double t[2];
+        for (const bool on : {false, true}) {
+          renderer::ViewState v = view;
+          v.method = method;
+          v.empty_space_skipping = on;
+          t[on] = median(time_ms(3, frames, [&](int i) {
+            v.camera.eye = eye_at(i);
+            last = r.render(gv, v);
+          }));
+          rows.push_back({std::string("vlic ") + renderer::to_string(method) + ", " + std::to_string(n) +
+                              "^3 with 90% transparent, skipping " + (on ? "on" : "off"),
+                          t[on]});
+        }
+        notes.push_back(std::string("Empty-space skipping, ") + renderer::to_string(method) + ", " +
+                        std::to_string(n) + "^3 with " + fmt("%.1f", 100.0 * kept / d.count()) +
+                        "% of the voxels visible: " + fmt("%.2f", t[0] / t[1]) + "x faster.");
+      }
+    }
   }
+
   using server::encode_image;
   rows.push_back({"PNG encode, zlib level 1 (server default)",
                   median(time_ms(2, 15, [&](int) { (void)encode_image(last, protocol::ImageFormat::kPng, {90, 1}); }))});
@@ -125,31 +270,18 @@ int main(int argc, char** argv) {
   rows.push_back({"JPEG encode, quality 90",
                   median(time_ms(2, 15, [&](int) { (void)encode_image(last, protocol::ImageFormat::kJpeg, {90, 1}); }))});
 
-  double ref_ms = NAN;
-  const double ref_fps = volbench.empty() ? NAN : run_volbench(volbench, d.x, &ref_ms);
-
   std::cout << "## Render and encode (`bench/run.sh`)\n\n";
   std::cout << "Machine: " << cpu_model() << ", " << std::thread::hardware_concurrency()
-            << " hardware threads; GL: " << ctx.info().renderer << " (" << ctx.info().version
-            << ", EGL " << ctx.info().platform << "). Scene `" << desc.name << "`, " << d.x << "x"
-            << d.y << "x" << d.z << " voxels, 640x400, " << frames
-            << " frames of an orbit, medians.\n\n";
+            << " hardware threads; GL: " << ctx.info().renderer << " (" << ctx.info().version << ", EGL "
+            << ctx.info().platform << "). Scene `" << base.name << "` baked at each size, 640x400, " << frames
+            << " frames of an orbit, medians. vlic's times include the read-back of every frame; VTK's stop "
+               "at its glFinish.\n\n";
   std::cout << "| what | median ms | fps |\n|---|---:|---:|\n";
-  char buf[256];
   for (const auto& row : rows) {
-    std::snprintf(buf, sizeof buf, "| %s | %.2f | %.1f |\n", row.what.c_str(), row.ms, 1000.0 / row.ms);
-    std::cout << buf;
+    std::cout << "| " << row.what << " | " << fmt("%.2f", row.ms) << " | " << fmt("%.1f", 1000.0 / row.ms) << " |\n";
   }
-  if (!std::isnan(ref_fps)) {
-    std::snprintf(buf, sizeof buf, "| bare reference slicer (volbench -N %d -m slice -lut dense) | %.2f | %.1f |\n",
-                  d.x, ref_ms, ref_fps);
-    std::cout << buf;
-    std::snprintf(buf, sizeof buf,
-                  "\nRatio at equal slice count: vlic takes %.2fx the reference's frame time "
-                  "(vlic's figure includes the read-back and row flip of every frame).\n",
-                  rows[1].ms / ref_ms);
-    std::cout << buf;
-  }
+  std::cout << "\n";
+  for (const auto& n : notes) std::cout << "- " << n << "\n";
   std::cout << "\n";
   return 0;
 }

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds and runs the benchmarks beside the bare reference programs of
 # shared/reference-bench (same run, same machine) and rewrites docs/performance.md and
-# docs/error-vs-runtime.md. Takes about 10 minutes on 2 cores.
+# docs/error-vs-runtime.md. Takes about 15 minutes on 2 cores.
 # Usage: bench/run.sh [--quick]   (--quick: 128^3 LIC rows only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,6 +9,17 @@ quick=()
 [ "${1:-}" = "--quick" ] && quick=(--quick)
 
 scripts/install-deps.sh
+# The VTK comparison row needs Debian's VTK 9 Python and an X server for its window.
+bench_pkgs=(python3-vtk9 python3-numpy xvfb xauth)
+missing=()
+for p in "${bench_pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  sudo=""; [ "$(id -u)" -ne 0 ] && sudo=sudo
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null ||
+    echo "bench/run.sh: could not install ${missing[*]}; the VTK rows are left out" >&2
+fi
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error
 
@@ -19,10 +30,13 @@ done
 mkdir -p build/reference-bench
 render_args=()
 lic_args=()
+if command -v xvfb-run >/dev/null && /usr/bin/python3 -c "import vtk, numpy" 2>/dev/null; then
+  render_args+=(--vtk "$(pwd)/bench/vtk_raycast.py")
+fi
 if [ -n "$ref_dir" ]; then
   g++ -O2 -std=c++17 "$ref_dir/volbench.cpp" -o build/reference-bench/volbench -lEGL -lOpenGL
   g++ -O3 -march=native -std=c++20 -pthread "$ref_dir/licbench.cpp" -o build/reference-bench/licbench
-  render_args=(--volbench "$(pwd)/build/reference-bench/volbench")
+  render_args+=(--volbench "$(pwd)/build/reference-bench/volbench")
   lic_args=(--licbench "$(pwd)/build/reference-bench/licbench")
 else
   echo "bench/run.sh: shared/reference-bench not found; reference rows are left out" >&2
@@ -40,7 +54,7 @@ out=docs/performance.md
   echo
   # The reference programs write scratch files into their working directory: keep them in build/.
   (cd build/reference-bench && ../bin/vlic-bench-render --scene ../../scenes/cavity.json \
-      --cache ../bundles "${render_args[@]}")
+      --cache ../bundles --work ../bench-render "${quick[@]}" "${render_args[@]}")
   build/bin/vlic-bench-lic "${quick[@]}" "${lic_args[@]}"
 } > "$out.tmp"
 mv "$out.tmp" "$out"
