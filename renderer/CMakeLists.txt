@@ -6,5 +6,6 @@ vlic_module(renderer
   src/classify.cpp
   src/cpu_reference.cpp
   src/slice_geometry.cpp
+  src/arrow_plot.cpp
   src/renderer.cpp)
-target_link_libraries(vlic_renderer PUBLIC vlic::flow glm::glm PRIVATE OpenGL::EGL OpenGL::OpenGL TBB::tbb)
+target_link_libraries(vlic_renderer PUBLIC vlic::flow glm::glm PRIVATE OpenGL::EGL OpenGL::OpenGL TBB::tbb meshoptimizer::meshoptimizer)

@@ -269,6 +269,14 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       if (body.has("target")) c.target = body.vec3("target");
       if (body.has("up")) c.up = body.vec3("up");
       if (body.has("fov_deg")) c.fov_deg = body.number("fov_deg", 0.0, 180.0, true);
+      if (body.has("projection")) {
+        const std::string pr = body.string("projection");
+        if (pr != "perspective" && pr != "orthographic") {
+          refuse("camera.projection", "must be \"perspective\" or \"orthographic\"");
+        }
+        c.orthographic = pr == "orthographic";
+      }
+      if (body.has("ortho_height")) c.ortho_height = body.number("ortho_height", 0.0, 1e12, true);
       req.body = c;
     } else if (t == "render") {
       RenderCmd c;
@@ -355,6 +363,8 @@ std::string encode_request(const Request& r) {
           if (b.target) j["target"] = vec_json(*b.target);
           if (b.up) j["up"] = vec_json(*b.up);
           if (b.fov_deg) j["fov_deg"] = *b.fov_deg;
+          if (b.orthographic) j["projection"] = *b.orthographic ? "orthographic" : "perspective";
+          if (b.ortho_height) j["ortho_height"] = *b.ortho_height;
         } else if constexpr (std::is_same_v<T, SceneInfoCmd>) {
           j["type"] = "scene_info";
         } else if constexpr (std::is_same_v<T, TransferFunctionCmd>) {

@@ -7,7 +7,6 @@
 
 #include <glm/geometric.hpp>
 #include <glm/mat4x4.hpp>
-#include <glm/gtc/matrix_inverse.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -44,8 +43,8 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
   }
   const glm::dvec3 lo = pl.origin;
   const glm::dvec3 hi = lo + glm::dvec3(vol.dims().vec()) * pl.spacing;
-  const FrameMatrices m = frame_matrices(view.camera, static_cast<double>(view.width) / view.height, lo, hi);
-  const glm::dmat4 inv = glm::inverse(m.projection * m.view);
+  const double aspect = static_cast<double>(view.width) / view.height;
+  const FrameMatrices m = frame_matrices(view.camera, aspect, lo, hi);
   const double voxel = std::min({pl.spacing.x, pl.spacing.y, pl.spacing.z});
   const double dt = voxel * ref.step_voxels;
   const ClassifiedLut clut = classified_lut(view.lut, view.lut_shift, ref.step_voxels);
@@ -53,7 +52,6 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
   std::array<glm::dvec4, 257> lut{};
   for (int i = 0; i < 256; ++i) lut[i] = glm::dvec4(clut[i]);
   lut[256] = lut[255];
-  const glm::dvec3 eye = view.camera.eye;
   const glm::dvec3 forward = glm::normalize(view.camera.target - view.camera.eye);
   const glm::dvec3 bg(view.background);
 
@@ -67,13 +65,13 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
         // Pixel centre in normalised device coordinates; image rows run top to bottom.
         const double nx = (x + 0.5) / view.width * 2.0 - 1.0;
         const double ny = 1.0 - (y + 0.5) / view.height * 2.0;
-        const glm::dvec4 pf = inv * glm::dvec4(nx, ny, 1.0, 1.0);
-        const glm::dvec3 dir = glm::normalize(glm::dvec3(pf) / pf.w - eye);
-        const RayInterval r = ray_interval(eye, dir, lo, hi, forward, m.near_dist, view.clip_planes);
+        const CameraRay ray = camera_ray(view.camera, aspect, nx, ny);
+        const glm::dvec3& dir = ray.dir;
+        const RayInterval r = ray_interval(ray.origin, dir, lo, hi, forward, m.near_dist, view.clip_planes);
         if (r.empty()) continue;
         glm::dvec4 acc(0.0);
         for (double k = std::ceil(r.t0 / dt); k * dt < r.t1; k += 1.0) {
-          const glm::dvec3 p = eye + (k * dt) * dir;
+          const glm::dvec3 p = ray.origin + (k * dt) * dir;
           const double s = sample(vol, (p - lo) / pl.spacing - 0.5);
           const int e = std::clamp(static_cast<int>(s), 0, 255);
           const glm::dvec4 c = lut[e] + (lut[e + 1] - lut[e]) * (s - e);

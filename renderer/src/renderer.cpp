@@ -69,8 +69,9 @@ void main() {
 // contribute exactly nothing are skipped.
 constexpr const char* kRayFragment = R"(
 uniform vec3 u_eye;
-uniform vec3 u_right;   // camera right * tan(fov / 2) * aspect
-uniform vec3 u_up;      // camera up * tan(fov / 2)
+uniform vec3 u_right;   // perspective: camera right * tan(fov / 2) * aspect; orthographic: right * half width
+uniform vec3 u_up;      // perspective: camera up * tan(fov / 2); orthographic: up * half height
+uniform int u_ortho;
 uniform vec3 u_forward;
 uniform float u_near;
 uniform vec2 u_viewport;
@@ -94,19 +95,26 @@ out vec4 frag;
 
 void main() {
   vec2 ndc = gl_FragCoord.xy / u_viewport * 2.0 - 1.0;
-  vec3 dir = normalize(u_forward + ndc.x * u_right + ndc.y * u_up);
+  vec3 origin = u_eye;
+  vec3 dir;
+  if (u_ortho != 0) {
+    origin += ndc.x * u_right + ndc.y * u_up;
+    dir = u_forward;
+  } else {
+    dir = normalize(u_forward + ndc.x * u_right + ndc.y * u_up);
+  }
   // No zero components: 1/0 would give inf * 0 = NaN on a face through the eye.
   vec3 d = mix(vec3(-1e-20), vec3(1e-20), greaterThanEqual(dir, vec3(0.0)));
   dir = mix(dir, d, lessThan(abs(dir), vec3(1e-20)));
   vec3 inv = 1.0 / dir;
-  vec3 ta = (u_box_min - u_eye) * inv, tb = (u_box_min + u_box_size - u_eye) * inv;
+  vec3 ta = (u_box_min - origin) * inv, tb = (u_box_min + u_box_size - origin) * inv;
   vec3 tmin = min(ta, tb), tmax = max(ta, tb);
   float t0 = max(max(tmin.x, tmin.y), tmin.z);
   float t1 = min(min(tmax.x, tmax.y), tmax.z);
   t0 = max(t0, u_near / max(dot(dir, u_forward), 1e-6));
 #if VLIC_CLIP
   for (int i = 0; i < u_clip_count; ++i) {
-    float s = dot(u_clip[i].xyz, u_eye) - u_clip[i].w;
+    float s = dot(u_clip[i].xyz, origin) - u_clip[i].w;
     float v = dot(u_clip[i].xyz, dir);
     if (v == 0.0) {
       if (s < 0.0) t1 = -1.0;
@@ -122,14 +130,14 @@ void main() {
   for (int n = 0; n < u_max_steps; ++n) {
     float t = k * u_step;
     if (!(t < t1)) break;
-    vec3 p = u_eye + t * dir;
+    vec3 p = origin + t * dir;
     vec3 tc = (p - u_box_min) / u_box_size;
 #if VLIC_SKIP
     ivec3 b = clamp(ivec3(floor((p - u_box_min) / u_brick_world)), ivec3(0), u_bricks - 1);
     if (texelFetch(u_occupancy, b, 0).r == 0u) {
       vec3 lo = u_box_min + vec3(b) * u_brick_world;
       vec3 far_face = mix(lo, lo + u_brick_world, greaterThan(dir, vec3(0.0)));
-      vec3 te = (far_face - u_eye) * inv;
+      vec3 te = (far_face - origin) * inv;
       k = max(k + 1.0, ceil(min(min(te.x, te.y), te.z) / u_step));
       continue;
     }
@@ -221,6 +229,12 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
     throw RendererError("camera: eye, target and up must be finite");
   }
   if (!(c.fov_deg > 0.0 && c.fov_deg < 180.0)) throw RendererError("camera.fov_deg must be in (0, 180)");
+  if (c.projection != Projection::kPerspective && c.projection != Projection::kOrthographic) {
+    throw RendererError("camera.projection is unknown");
+  }
+  if (!(std::isfinite(c.ortho_height) && c.ortho_height > 0.0)) {
+    throw RendererError("camera.ortho_height must be finite and positive");
+  }
   const glm::dvec3 f = c.target - c.eye;
   if (!(glm::length(f) > 0.0)) throw RendererError("camera: eye and target coincide");
   if (!(glm::length(glm::cross(glm::normalize(f), c.up)) > 1e-9 * glm::length(c.up))) {
@@ -263,7 +277,12 @@ FrameMatrices frame_matrices(const Camera& cam, double aspect, const glm::dvec3&
   // (or beside) it: a ratio of 1e-4 keeps depth precision ample for 24-bit depth.
   m.near_dist = std::max(dmin * 0.99, m.far_dist * 1e-4);
   m.view = glm::lookAt(cam.eye, cam.target, cam.up);
-  m.projection = glm::perspective(glm::radians(cam.fov_deg), aspect, m.near_dist, m.far_dist);
+  if (cam.projection == Projection::kOrthographic) {
+    const double hh = 0.5 * cam.ortho_height, hw = hh * aspect;
+    m.projection = glm::ortho(-hw, hw, -hh, hh, m.near_dist, m.far_dist);
+  } else {
+    m.projection = glm::perspective(glm::radians(cam.fov_deg), aspect, m.near_dist, m.far_dist);
+  }
   return m;
 }
 
@@ -417,7 +436,8 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   const glm::dvec3 forward = glm::normalize(c.target - c.eye);
   const glm::dvec3 right = glm::normalize(glm::cross(forward, c.up));
   const glm::dvec3 up = glm::cross(right, forward);
-  const double ty = std::tan(glm::radians(c.fov_deg) * 0.5);
+  const bool ortho = c.projection == Projection::kOrthographic;
+  const double ty = ortho ? 0.5 * c.ortho_height : std::tan(glm::radians(c.fov_deg) * 0.5);
   const double tx = ty * view.width / view.height;
 
   const bool clip = !view.clip_planes.empty();
@@ -427,6 +447,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   set3(p, "u_forward", forward);
   set3(p, "u_right", right * tx);
   set3(p, "u_up", up * ty);
+  glUniform1i(loc(p, "u_ortho"), ortho ? 1 : 0);
   glUniform1f(loc(p, "u_near"), static_cast<float>(m.near_dist));
   glUniform2f(loc(p, "u_viewport"), static_cast<float>(view.width), static_cast<float>(view.height));
   set3(p, "u_box_min", lo);

@@ -1,5 +1,8 @@
 #include "vlic/renderer/view_state.h"
 
+#include <glm/geometric.hpp>
+#include <glm/trigonometric.hpp>
+
 #include <algorithm>
 #include <cmath>
 
@@ -31,6 +34,18 @@ Lut shift_lut(const Lut& lut, int shift) {
   out[0] = lut[0];
   for (int i = 1; i < 256; ++i) out[i] = lut[1 + ((i - 1 - s + 255) % 255)];
   return out;
+}
+
+CameraRay camera_ray(const Camera& cam, double aspect, double nx, double ny) {
+  const glm::dvec3 f = glm::normalize(cam.target - cam.eye);
+  const glm::dvec3 r = glm::normalize(glm::cross(f, cam.up));
+  const glm::dvec3 u = glm::cross(r, f);
+  if (cam.projection == Projection::kOrthographic) {
+    const double hh = 0.5 * cam.ortho_height, hw = hh * aspect;
+    return {cam.eye + nx * hw * r + ny * hh * u, f};
+  }
+  const double ty = std::tan(glm::radians(cam.fov_deg) * 0.5), tx = ty * aspect;
+  return {cam.eye, glm::normalize(f + nx * tx * r + ny * ty * u)};
 }
 
 const char* to_string(RenderMethod m) {

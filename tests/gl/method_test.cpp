@@ -211,6 +211,16 @@ TEST_P(Methods, ExtremeViewsRenderSensibly) {
   v = small_view(GetParam());
   v.camera.fov_deg = 170.0;
   check(v, 26.0, "wide");
+  // Orthographic, oblique and along an axis; and with the eye plane cutting the volume.
+  v = small_view(GetParam());
+  v.camera.projection = renderer::Projection::kOrthographic;
+  v.camera.ortho_height = 1.6;
+  check(v, 30.0, "orthographic");
+  v.camera.eye = {c.x, c.y, hi.z + 2.0};
+  v.camera.target = c;
+  check(v, 30.0, "orthographic along z");
+  v.camera.eye = {c.x, c.y, c.z + 0.1};
+  check(v, 28.0, "orthographic eye plane inside");
 }
 
 TEST_P(Methods, OneVoxelThickVolume) {

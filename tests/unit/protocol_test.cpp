@@ -20,6 +20,7 @@ TEST(Codec, RequestsRoundTrip) {
       {1, Hello{"00ff", "cli", 1}},
       {2, CameraCmd{Vec3{1, 2, 3}, Vec3{0.5, 0.5, 0.5}, Vec3{0, 0, 1}, 45.0}},
       {4, CameraCmd{Vec3{1, 2, 3}, std::nullopt, std::nullopt, std::nullopt}},
+      {5, CameraCmd{std::nullopt, std::nullopt, std::nullopt, std::nullopt, true, 2.5}},
       {3, RenderCmd{320, 200, ImageFormat::kJpeg, 75}},
       {6, SceneInfoCmd{}},
       {7, RenderCmd{64, 48, ImageFormat::kPng, 90, RenderMethod::kRayCasting, 0.5}},
@@ -130,6 +131,8 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0,"side":1}])", "clip_plane.planes[0].side: unknown field");
   bad(R"("type":"clip_plane","planes":[{},{},{},{},{},{},{}])", "7 planes, at most 6", "too_large");
   bad(R"("type":"render","method":"splat")", "render.method: must be");
+  bad(R"("type":"camera","projection":"fisheye")", "camera.projection: must be");
+  bad(R"("type":"camera","ortho_height":0)", "camera.ortho_height: out of range");
   bad(R"("type":"render","spacing":0.01)", "render.spacing: out of range");
 }
 

@@ -33,6 +33,8 @@ struct CameraCmd {
   std::optional<Vec3> target;
   std::optional<Vec3> up;
   std::optional<double> fov_deg;  // (0, 180)
+  std::optional<bool> orthographic;   // "projection": "orthographic" or "perspective"
+  std::optional<double> ortho_height; // visible height of an orthographic view, world units, > 0
   friend bool operator==(const CameraCmd&, const CameraCmd&) = default;
 };
 

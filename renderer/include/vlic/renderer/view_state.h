@@ -11,13 +11,27 @@
 
 namespace vlic::renderer {
 
+enum class Projection : std::uint8_t { kPerspective, kOrthographic };
+
 struct Camera {
   glm::dvec3 eye{2.2, 1.6, 2.6};     // world units
   glm::dvec3 target{0.5, 0.5, 0.5};  // world units, != eye
   glm::dvec3 up{0.0, 1.0, 0.0};      // not parallel to target - eye
-  double fov_deg = 30.0;             // vertical field of view, degrees, (0, 180)
+  double fov_deg = 30.0;             // perspective: vertical field of view, degrees, (0, 180)
+  Projection projection = Projection::kPerspective;
+  double ortho_height = 1.0;         // orthographic: visible height, world units, > 0
   friend bool operator==(const Camera&, const Camera&) = default;
 };
+
+/// The ray through the point (nx, ny) of normalised device coordinates ([-1, 1], y up):
+/// from the eye for a perspective camera, from the eye plane along the view direction for
+/// an orthographic one. `dir` is unit length; depth along the view direction is measured
+/// from the eye plane in both cases.
+struct CameraRay {
+  glm::dvec3 origin;
+  glm::dvec3 dir;
+};
+[[nodiscard]] CameraRay camera_ray(const Camera& cam, double aspect, double nx, double ny);
 
 /// 256-entry RGBA lookup table, straight (not premultiplied) alpha. Alpha is the opacity
 /// of one voxel-length of material; the renderer corrects it for its sample distance.

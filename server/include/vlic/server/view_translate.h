@@ -17,6 +17,10 @@ inline void apply_camera(renderer::Camera& cam, const protocol::CameraCmd& c) {
   if (c.target) cam.target = v(*c.target);
   if (c.up) cam.up = v(*c.up);
   if (c.fov_deg) cam.fov_deg = *c.fov_deg;
+  if (c.orthographic) {
+    cam.projection = *c.orthographic ? renderer::Projection::kOrthographic : renderer::Projection::kPerspective;
+  }
+  if (c.ortho_height) cam.ortho_height = *c.ortho_height;
 }
 
 /// The settings of a render request that stay in the view: method and spacing.
