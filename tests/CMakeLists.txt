@@ -18,8 +18,11 @@ vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/main.cpp LIBS v
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/main.cpp
           LIBS vlic::server PkgConfig::OIIO)
 
-vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/main.cpp
-          LIBS vlic::renderer vlic::scene)
+vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/main.cpp
+          LIBS vlic::renderer vlic::scene PkgConfig::OIIO)
+target_compile_definitions(gl_render PRIVATE
+  VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"
+  VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")
 
 vlic_test(integration_server integration SOURCES integration/server_cli_test.cpp unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads)

@@ -17,8 +17,10 @@ namespace vlic::renderer {
 namespace {
 
 // Trilinear sample of the bytes at voxel coordinate v (voxel centres at integers),
-// clamped to the edge voxels.
-double sample(const flow::ByteVolume& vol, const glm::dvec3& v) {
+// clamped to the edge voxels. With `masked`, only voxels > 0 (inside the volume of
+// interest) take part: the value is renormalised by their weight, and a sample whose
+// inside weight is below 1/2 is outside (returns -1), as the GL renderer does.
+double sample(const flow::ByteVolume& vol, const glm::dvec3& v, bool masked) {
   const flow::Dims& d = vol.dims();
   const double fx = std::clamp(v.x, 0.0, d.x - 1.0), fy = std::clamp(v.y, 0.0, d.y - 1.0),
                fz = std::clamp(v.z, 0.0, d.z - 1.0);
@@ -26,11 +28,16 @@ double sample(const flow::ByteVolume& vol, const glm::dvec3& v) {
             k0 = std::min(static_cast<int>(fz), d.z - 1);
   const int i1 = std::min(i0 + 1, d.x - 1), j1 = std::min(j0 + 1, d.y - 1), k1 = std::min(k0 + 1, d.z - 1);
   const double tx = fx - i0, ty = fy - j0, tz = fz - k0;
-  auto at = [&](int i, int j, int k) { return static_cast<double>(vol.at(i, j, k)); };
-  auto lerp = [](double a, double b, double t) { return a + (b - a) * t; };
-  const double c00 = lerp(at(i0, j0, k0), at(i1, j0, k0), tx), c10 = lerp(at(i0, j1, k0), at(i1, j1, k0), tx);
-  const double c01 = lerp(at(i0, j0, k1), at(i1, j0, k1), tx), c11 = lerp(at(i0, j1, k1), at(i1, j1, k1), tx);
-  return lerp(lerp(c00, c10, ty), lerp(c01, c11, ty), tz);
+  double sum = 0.0, inside = 0.0;
+  for (int c = 0; c < 8; ++c) {
+    const int i = (c & 1) ? i1 : i0, j = (c & 2) ? j1 : j0, k = (c & 4) ? k1 : k0;
+    const double w = ((c & 1) ? tx : 1 - tx) * ((c & 2) ? ty : 1 - ty) * ((c & 4) ? tz : 1 - tz);
+    const double val = vol.at(i, j, k);
+    sum += w * val;
+    inside += val > 0 ? w : 0.0;
+  }
+  if (!masked) return sum;
+  return inside < 0.5 ? -1.0 : sum / inside;
 }
 
 }  // namespace
@@ -54,6 +61,7 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
   lut[256] = lut[255];
   const glm::dvec3 forward = glm::normalize(view.camera.target - view.camera.eye);
   const glm::dvec3 bg(view.background);
+  const bool masked = std::find(vol.values().begin(), vol.values().end(), std::uint8_t{0}) != vol.values().end();
 
   ImageF out;
   out.width = view.width;
@@ -72,7 +80,8 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
         glm::dvec4 acc(0.0);
         for (double k = std::ceil(r.t0 / dt); k * dt < r.t1; k += 1.0) {
           const glm::dvec3 p = ray.origin + (k * dt) * dir;
-          const double s = sample(vol, (p - lo) / pl.spacing - 0.5);
+          const double s = sample(vol, (p - lo) / pl.spacing - 0.5, masked);
+          if (s < 0.0) continue;  // outside the volume of interest
           const int e = std::clamp(static_cast<int>(s), 0, 255);
           const glm::dvec4 c = lut[e] + (lut[e + 1] - lut[e]) * (s - e);
           acc += (1.0 - acc.a) * c;

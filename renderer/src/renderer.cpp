@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <string>
 
@@ -47,8 +48,51 @@ uniform sampler3D u_volume;
 uniform sampler1D u_lut;
 out vec4 frag;
 void main() {
+#if VLIC_MASKED
+  vec2 m = texture(u_volume, v_tex).rg;
+  if (m.g < 0.5) discard;  // outside the volume of interest
+  float s = m.r / m.g;
+#else
   float s = texture(u_volume, v_tex).r;
+#endif
   frag = texture(u_lut, (s * 255.0 + 0.5) / 256.0);
+}
+)";
+
+// ---- opaque meshes ------------------------------------------------------------------------
+
+constexpr const char* kMeshVertex = R"(#version 450 core
+layout(location = 0) in vec3 a_pos;
+layout(location = 1) in vec3 a_normal;
+layout(location = 2) in vec3 a_color;
+uniform mat4 u_mvp;
+out vec3 v_pos;
+out vec3 v_normal;
+out vec3 v_color;
+void main() {
+  v_pos = a_pos;
+  v_normal = a_normal;
+  v_color = a_color;
+  gl_Position = u_mvp * vec4(a_pos, 1.0);
+}
+)";
+
+// A head-light: ambient 0.3 plus diffuse 0.7 from the eye, both faces lit.
+constexpr const char* kMeshFragment = R"(#version 450 core
+in vec3 v_pos;
+in vec3 v_normal;
+in vec3 v_color;
+uniform vec3 u_eye;
+uniform int u_lit;
+out vec4 frag;
+void main() {
+  float k = 1.0;
+  if (u_lit != 0) {
+    vec3 n = normalize(v_normal);
+    vec3 l = normalize(u_eye - v_pos);
+    k = 0.3 + 0.7 * abs(dot(n, l));
+  }
+  frag = vec4(v_color * k, 1.0);
 }
 )";
 
@@ -79,12 +123,16 @@ uniform vec3 u_box_min;
 uniform vec3 u_box_size;
 uniform float u_step;
 uniform int u_max_steps;
-uniform vec3 u_background;
 uniform sampler3D u_volume;
 uniform sampler1D u_lut;
 #if VLIC_CLIP
 uniform int u_clip_count;
 uniform vec4 u_clip[6];
+#endif
+#if VLIC_DEPTH
+uniform sampler2D u_depth;   // depth of the opaque meshes drawn first
+uniform vec2 u_near_far;
+uniform int u_depth_ortho;
 #endif
 #if VLIC_SKIP
 uniform usampler3D u_occupancy;
@@ -112,6 +160,17 @@ void main() {
   float t0 = max(max(tmin.x, tmin.y), tmin.z);
   float t1 = min(min(tmax.x, tmax.y), tmax.z);
   t0 = max(t0, u_near / max(dot(dir, u_forward), 1e-6));
+#if VLIC_DEPTH
+  {
+    // The ray ends at the first surface: its depth buffer value back to eye depth.
+    float d = texelFetch(u_depth, ivec2(gl_FragCoord.xy), 0).r;
+    if (d < 1.0) {
+      float n = u_near_far.x, f = u_near_far.y;
+      float z = u_depth_ortho != 0 ? n + d * (f - n) : 2.0 * n * f / ((f + n) - (2.0 * d - 1.0) * (f - n));
+      t1 = min(t1, z / dot(dir, u_forward));
+    }
+  }
+#endif
 #if VLIC_CLIP
   for (int i = 0; i < u_clip_count; ++i) {
     float s = dot(u_clip[i].xyz, origin) - u_clip[i].w;
@@ -142,13 +201,23 @@ void main() {
       continue;
     }
 #endif
+#if VLIC_MASKED
+    vec2 m = texture(u_volume, tc).rg;
+    if (m.g < 0.5) {
+      k += 1.0;
+      continue;
+    }
+    float s = m.r / m.g;
+#else
     float s = texture(u_volume, tc).r;
+#endif
     vec4 c = texture(u_lut, (s * 255.0 + 0.5) / 256.0);
     acc += (1.0 - acc.a) * c;
     if (acc.a > 0.998) break;
     k += 1.0;
   }
-  frag = vec4(acc.rgb + (1.0 - acc.a) * u_background, 1.0);
+  // Premultiplied, blended over what is already there (background, meshes).
+  frag = acc;
 }
 )";
 
@@ -306,21 +375,24 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   glTextureParameteri(lut_.id(), GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   glTextureParameteri(lut_.id(), GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
   // The plain variant of each method now, so that a broken driver fails at start-up.
-  (void)program(RenderMethod::kSlicing, false, false);
-  (void)program(RenderMethod::kRayCasting, false, false);
+  (void)program(RenderMethod::kSlicing, false, false, false, false);
+  (void)program(RenderMethod::kRayCasting, false, false, false, false);
+  mesh_program_ = link(kMeshVertex, kMeshFragment);
   check_gl("VolumeRenderer setup");
 }
 
 VolumeRenderer::~VolumeRenderer() = default;
 
-const GlProgram& VolumeRenderer::program(RenderMethod method, bool clip, bool skip) {
-  const int key = static_cast<int>(method) * 4 + (clip ? 2 : 0) + (skip ? 1 : 0);
+const GlProgram& VolumeRenderer::program(RenderMethod method, bool clip, bool skip, bool depth, bool masked) {
+  const int key = static_cast<int>(method) * 16 + (masked ? 8 : 0) + (clip ? 4 : 0) + (skip ? 2 : 0) + (depth ? 1 : 0);
   const auto it = programs_.find(key);
   if (it != programs_.end()) return it->second;
   // Each feature is compiled in only where a frame uses it: a frame with every option
   // off runs the plain shader.
   const std::string head = std::string("#version 450 core\n#define VLIC_CLIP ") + (clip ? "1" : "0") +
-                           "\n#define VLIC_SKIP " + (skip ? "1" : "0") + "\n";
+                           "\n#define VLIC_SKIP " + (skip ? "1" : "0") +
+                           "\n#define VLIC_DEPTH " + (depth ? "1" : "0") +
+                           "\n#define VLIC_MASKED " + (masked ? "1" : "0") + "\n";
   GlProgram p = method == RenderMethod::kSlicing ? link(head + kSliceVertex, head + kSliceFragment)
                                                  : link(head + kRayVertex, head + kRayFragment);
   return programs_.emplace(key, std::move(p)).first->second;
@@ -341,9 +413,20 @@ GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placem
   GLuint id = 0;
   glCreateTextures(GL_TEXTURE_3D, 1, &id);
   g.texture = GlTexture::adopt(id);
-  glTextureStorage3D(id, 1, GL_R8, g.dims.x, g.dims.y, g.dims.z);
+  g.masked = std::find(vol.values().begin(), vol.values().end(), std::uint8_t{0}) != vol.values().end();
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  glTextureSubImage3D(id, 0, 0, 0, 0, g.dims.x, g.dims.y, g.dims.z, GL_RED, GL_UNSIGNED_BYTE, vol.data());
+  if (g.masked) {
+    std::vector<std::uint8_t> rg(vol.values().size() * 2);
+    for (std::size_t i = 0; i < vol.values().size(); ++i) {
+      rg[2 * i] = vol.values()[i];
+      rg[2 * i + 1] = vol.values()[i] ? 255 : 0;
+    }
+    glTextureStorage3D(id, 1, GL_RG8, g.dims.x, g.dims.y, g.dims.z);
+    glTextureSubImage3D(id, 0, 0, 0, 0, g.dims.x, g.dims.y, g.dims.z, GL_RG, GL_UNSIGNED_BYTE, rg.data());
+  } else {
+    glTextureStorage3D(id, 1, GL_R8, g.dims.x, g.dims.y, g.dims.z);
+    glTextureSubImage3D(id, 0, 0, 0, 0, g.dims.x, g.dims.y, g.dims.z, GL_RED, GL_UNSIGNED_BYTE, vol.data());
+  }
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
@@ -373,9 +456,18 @@ void VolumeRenderer::ensure_target(int width, int height) {
   glCreateFramebuffers(1, &id);
   fbo_ = GlFramebuffer::adopt(id);
   glNamedFramebufferRenderbuffer(fbo_.id(), GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, color_.id());
+  // Depth of the opaque meshes: a texture, so that the ray caster can read it.
+  depth_.reset();
+  glCreateTextures(GL_TEXTURE_2D, 1, &id);
+  depth_ = GlTexture::adopt(id);
+  glTextureStorage2D(id, 1, GL_DEPTH_COMPONENT32F, width, height);
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_ATTACHMENT, id, 0);
   if (glCheckNamedFramebufferStatus(fbo_.id(), GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE) {
     fbo_.reset();
     color_.reset();
+    depth_.reset();
     while (glGetError() != GL_NO_ERROR) {
     }
     throw RendererError("framebuffer incomplete at " + std::to_string(width) + "x" + std::to_string(height));
@@ -385,7 +477,7 @@ void VolumeRenderer::ensure_target(int width, int height) {
 }
 
 void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m,
-                                 const VoxelBox* box) {
+                                 const VoxelBox* box, bool depth) {
   const glm::dvec3 lo = vol.placement.origin;
   const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
   // Slices fill only the occupied part of the box when skipping applies.
@@ -405,7 +497,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   glNamedBufferSubData(vbo_.id(), 0, static_cast<GLsizeiptr>(bytes), tris.data());
 
   const bool clip = !view.clip_planes.empty();
-  const GlProgram& p = program(RenderMethod::kSlicing, clip, false);
+  const GlProgram& p = program(RenderMethod::kSlicing, clip, false, false, vol.masked);
   glUseProgram(p.id());
   const glm::mat4 mvp(m.projection * m.view);
   glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
@@ -417,6 +509,12 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
     set_clip_planes(p, view.clip_planes);
     for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
   }
+  if (depth) {
+    // Slices behind an opaque surface are hidden; slices never write depth.
+    glEnable(GL_DEPTH_TEST);
+    glDepthFunc(GL_LESS);
+    glDepthMask(GL_FALSE);
+  }
   glEnable(GL_BLEND);
   // Back to front over premultiplied colour; destination alpha stays 1 (opaque frame).
   glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
@@ -424,10 +522,13 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(tris.size()));
   glBindVertexArray(0);
   glDisable(GL_BLEND);
+  glDisable(GL_DEPTH_TEST);
+  glDepthMask(GL_TRUE);
   for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
 }
 
-void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip) {
+void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip,
+                               bool depth) {
   const glm::dvec3 lo = vol.placement.origin;
   const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
   const double voxel = std::min({vol.placement.spacing.x, vol.placement.spacing.y, vol.placement.spacing.z});
@@ -441,7 +542,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   const double tx = ty * view.width / view.height;
 
   const bool clip = !view.clip_planes.empty();
-  const GlProgram& p = program(RenderMethod::kRayCasting, clip, skip);
+  const GlProgram& p = program(RenderMethod::kRayCasting, clip, skip, depth, vol.masked);
   glUseProgram(p.id());
   set3(p, "u_eye", c.eye);
   set3(p, "u_forward", forward);
@@ -455,7 +556,6 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   glUniform1f(loc(p, "u_step"), static_cast<float>(step));
   // The longest ray through the box, plus margin: a bound on the loop, never reached.
   glUniform1i(loc(p, "u_max_steps"), static_cast<GLint>(std::ceil(glm::length(size) / step)) + 4);
-  set3(p, "u_background", glm::dvec3(view.background));
   glUniform1i(loc(p, "u_volume"), 0);
   glUniform1i(loc(p, "u_lut"), 1);
   if (clip) set_clip_planes(p, view.clip_planes);
@@ -465,12 +565,92 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
     glUniform3i(loc(p, "u_bricks"), vol.bricks.dims.x, vol.bricks.dims.y, vol.bricks.dims.z);
     glBindTextureUnit(2, vol.occupancy.id());
   }
+  if (depth) {
+    // Read the meshes' depth as a texture: detach it from the target for this pass.
+    glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_ATTACHMENT, 0, 0);
+    glUniform1i(loc(p, "u_depth"), 3);
+    glUniform2f(loc(p, "u_near_far"), static_cast<float>(m.near_dist), static_cast<float>(m.far_dist));
+    glUniform1i(loc(p, "u_depth_ortho"), ortho ? 1 : 0);
+    glBindTextureUnit(3, depth_.id());
+  }
+  glEnable(GL_BLEND);
+  glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
   glBindVertexArray(empty_vao_.id());
   glDrawArrays(GL_TRIANGLES, 0, 3);
   glBindVertexArray(0);
+  glDisable(GL_BLEND);
+  if (depth) {
+    glBindTextureUnit(3, 0);
+    glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_ATTACHMENT, depth_.id(), 0);
+  }
 }
 
-Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view) {
+GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
+                                    bool lit) {
+  if (indices.size() % 3 != 0) throw RendererError("mesh: the index count is not a multiple of 3");
+  if (indices.size() > static_cast<std::size_t>(INT32_MAX)) throw RendererError("mesh: too many indices");
+  for (const std::uint32_t i : indices) {
+    if (i >= vertices.size()) {
+      throw RendererError("mesh: index " + std::to_string(i) + " is out of range (" +
+                          std::to_string(vertices.size()) + " vertices)");
+    }
+  }
+  GpuMesh g;
+  g.lo = glm::dvec3(INFINITY);
+  g.hi = glm::dvec3(-INFINITY);
+  for (const MeshVertex& v : vertices) {
+    if (!finite3(glm::dvec3(v.position)) || !finite3(glm::dvec3(v.normal)) || !finite3(glm::dvec3(v.color))) {
+      throw RendererError("mesh: a vertex is not finite");
+    }
+    g.lo = glm::min(g.lo, glm::dvec3(v.position));
+    g.hi = glm::max(g.hi, glm::dvec3(v.position));
+  }
+  if (vertices.empty()) g.lo = g.hi = glm::dvec3(0.0);
+  g.lit = lit;
+  g.index_count = static_cast<std::int32_t>(indices.size());
+  GLuint id = 0;
+  glCreateBuffers(1, &id);
+  g.vertices = GlBuffer::adopt(id);
+  glNamedBufferData(id, static_cast<GLsizeiptr>(std::max<std::size_t>(1, vertices.size_bytes())), vertices.data(),
+                    GL_STATIC_DRAW);
+  glCreateBuffers(1, &id);
+  g.indices = GlBuffer::adopt(id);
+  glNamedBufferData(id, static_cast<GLsizeiptr>(std::max<std::size_t>(1, indices.size_bytes())), indices.data(),
+                    GL_STATIC_DRAW);
+  glCreateVertexArrays(1, &id);
+  g.vao = GlVertexArray::adopt(id);
+  glVertexArrayVertexBuffer(id, 0, g.vertices.id(), 0, sizeof(MeshVertex));
+  glVertexArrayElementBuffer(id, g.indices.id());
+  const GLuint offsets[3] = {offsetof(MeshVertex, position), offsetof(MeshVertex, normal), offsetof(MeshVertex, color)};
+  for (GLuint a = 0; a < 3; ++a) {
+    glEnableVertexArrayAttrib(id, a);
+    glVertexArrayAttribFormat(id, a, 3, GL_FLOAT, GL_FALSE, offsets[a]);
+    glVertexArrayAttribBinding(id, a, 0);
+  }
+  check_gl("mesh upload");
+  return g;
+}
+
+void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view,
+                                 const FrameMatrices& m) {
+  glUseProgram(mesh_program_.id());
+  const glm::mat4 mvp(m.projection * m.view);
+  glUniformMatrix4fv(loc(mesh_program_, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
+  set3(mesh_program_, "u_eye", view.camera.eye);
+  glEnable(GL_DEPTH_TEST);
+  glDepthFunc(GL_LESS);
+  glDepthMask(GL_TRUE);
+  for (const GpuMesh* mesh : meshes) {
+    if (!mesh || mesh->index_count == 0) continue;
+    glUniform1i(loc(mesh_program_, "u_lit"), mesh->lit ? 1 : 0);
+    glBindVertexArray(mesh->vao.id());
+    glDrawElements(GL_TRIANGLES, mesh->index_count, GL_UNSIGNED_INT, nullptr);
+  }
+  glBindVertexArray(0);
+  glDisable(GL_DEPTH_TEST);
+}
+
+Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::span<const GpuMesh* const> meshes) {
   check_view(view, opt_);
   while (glGetError() != GL_NO_ERROR) {
     // An error left by an earlier failure is not this frame's.
@@ -478,8 +658,14 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view) {
   ensure_target(view.width, view.height);
   stats_ = {};
 
-  const glm::dvec3 lo = vol.placement.origin;
-  const glm::dvec3 hi = lo + glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
+  // The depth range covers the volume and every mesh.
+  glm::dvec3 lo = vol.placement.origin;
+  glm::dvec3 hi = lo + glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
+  for (const GpuMesh* g : meshes) {
+    if (!g || g->index_count == 0) continue;
+    lo = glm::min(lo, g->lo);
+    hi = glm::max(hi, g->hi);
+  }
   const FrameMatrices m = frame_matrices(view.camera, static_cast<double>(view.width) / view.height, lo, hi);
 
   const ClassifiedLut lut = classified_lut(view.lut, view.lut_shift, view.slice_spacing_voxels);
@@ -495,7 +681,10 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view) {
   glViewport(0, 0, view.width, view.height);
   glDisable(GL_DEPTH_TEST);
   glClearColor(view.background.r, view.background.g, view.background.b, 1.0f);
-  glClear(GL_COLOR_BUFFER_BIT);
+  glClearDepth(1.0);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  const bool depth = std::any_of(meshes.begin(), meshes.end(), [](const GpuMesh* g) { return g && g->index_count > 0; });
+  if (depth) draw_meshes(meshes, view, m);
   glBindTextureUnit(0, vol.texture.id());
   glBindTextureUnit(1, lut_.id());
 
@@ -503,14 +692,14 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view) {
     if (view.method == RenderMethod::kSlicing) {
       VoxelBox box;
       if (skip) box = occupied_box(vol.bricks, occ, vol.dims);
-      draw_slices(vol, view, m, skip ? &box : nullptr);
+      draw_slices(vol, view, m, skip ? &box : nullptr, depth);
     } else {
       if (skip) {
         glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
         glTextureSubImage3D(vol.occupancy.id(), 0, 0, 0, 0, vol.bricks.dims.x, vol.bricks.dims.y, vol.bricks.dims.z,
                             GL_RED_INTEGER, GL_UNSIGNED_BYTE, occ.data());
       }
-      draw_rays(vol, view, m, skip);
+      draw_rays(vol, view, m, skip, depth);
     }
   }
 

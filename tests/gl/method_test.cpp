@@ -241,6 +241,40 @@ TEST_P(Methods, OneVoxelThickVolume) {
   EXPECT_GT(drawn, 100);
 }
 
+TEST_P(Methods, OpaqueMeshHidesTheVolumeBehindIt) {
+  // A flat green quad through the middle of the volume, larger than the view: in front of
+  // it the volume is composited over green; behind it nothing shows. The reference is the
+  // volume clipped to the front half over a green background.
+  renderer::ViewState v = small_view(GetParam());
+  const glm::dvec3 lo = bundle().placement.origin;
+  const glm::dvec3 hi = lo + glm::dvec3(bundle().lic8.dims().vec()) * bundle().placement.spacing;
+  const glm::dvec3 c = 0.5 * (lo + hi);
+  v.camera.eye = {c.x + 0.3, c.y + 0.2, hi.z + 2.0};
+  v.camera.target = c;
+  v.slice_spacing_voxels = 0.5f;
+  const glm::vec3 green(0.1f, 0.8f, 0.2f);
+  const float z = static_cast<float>(c.z);
+  const std::vector<renderer::MeshVertex> quad = {{{-5, -5, z}, {0, 0, 1}, green}, {{6, -5, z}, {0, 0, 1}, green},
+                                                  {{6, 6, z}, {0, 0, 1}, green}, {{-5, 6, z}, {0, 0, 1}, green}};
+  const std::vector<std::uint32_t> idx = {0, 1, 2, 0, 2, 3};
+  const renderer::GpuMesh mesh = r_->upload_mesh(quad, idx, /*lit=*/false);
+  const renderer::GpuMesh* meshes[] = {&mesh};
+  const renderer::Image img = r_->render(vol_, v, meshes);
+  renderer::ViewState ref_view = v;
+  ref_view.background = green;
+  ref_view.clip_planes = {{{0, 0, 1}, c.z}};
+  const renderer::ImageError e = renderer::compare(img, reference(ref_view));
+  std::printf("%s mesh: PSNR %.2f max %.4f over-8 %.4f\n", renderer::to_string(GetParam()), e.psnr_db, e.max_abs,
+              e.frac_over);
+  EXPECT_GT(e.psnr_db, 36.0);
+  EXPECT_LT(e.frac_over, 0.02);
+  // Without the mesh the picture differs (the back half shows).
+  EXPECT_NE(r_->render(vol_, v), img);
+  // Bad meshes are refused before upload.
+  const std::vector<std::uint32_t> bad = {0, 1, 9};
+  EXPECT_THROW((void)r_->upload_mesh(quad, bad), renderer::RendererError);
+}
+
 INSTANTIATE_TEST_SUITE_P(Gl, Methods, ::testing::Values(RenderMethod::kSlicing, RenderMethod::kRayCasting), name);
 
 TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {

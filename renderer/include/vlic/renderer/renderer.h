@@ -13,7 +13,9 @@
 
 #include <glm/mat4x4.hpp>
 
+#include <cstdint>
 #include <map>
+#include <span>
 
 namespace vlic::renderer {
 
@@ -22,12 +24,35 @@ struct RendererOptions {
 };
 
 /// A volume uploaded as a 3D texture, with its placement and its min/max bricks.
+/// Where the volume holds the value 0 ("outside the volume of interest") it is uploaded
+/// as RG8 with the mask in G, and samples interpolate only the inside voxels: the value is
+/// R / G and a sample with G < 1/2 is outside. Plain trilinear sampling would blend the
+/// inside values with 0 and draw a dark, voxel-stepped rim at the VOI's border.
 struct GpuVolume {
   GlTexture texture{NoCreate};
+  bool masked = false;            // the volume has 0 voxels: RG8 with the mask in G
   GlTexture occupancy{NoCreate};  // R8UI, one texel per brick; rewritten when the table changes
   flow::Dims dims;
   flow::Placement placement;
   BrickGrid bricks;
+};
+
+/// A vertex of opaque triangle geometry drawn with the volume: arrow plots (paper §5,
+/// Fig. 14) and fused surfaces such as an obstacle or a vessel wall (paper §8, Fig. 15).
+struct MeshVertex {
+  glm::vec3 position;  // world units
+  glm::vec3 normal;    // unit; used for a head-light when the mesh is lit
+  glm::vec3 color;     // linear RGB in [0, 1]
+};
+
+/// Triangles uploaded for drawing; opaque, composited with the volume by depth.
+struct GpuMesh {
+  GlVertexArray vao{NoCreate};
+  GlBuffer vertices{NoCreate};
+  GlBuffer indices{NoCreate};
+  std::int32_t index_count = 0;
+  bool lit = true;  // head-light shading; false: flat colour
+  glm::dvec3 lo{0.0}, hi{0.0};  // bounds of the vertices: the frame's depth range covers them
 };
 
 /// The projection and view matrices of a frame; exposed so that tests can project the
@@ -65,19 +90,29 @@ class VolumeRenderer {
   /// RendererError when the volume exceeds GL_MAX_3D_TEXTURE_SIZE.
   [[nodiscard]] GpuVolume upload(const flow::ByteVolume& vol, const flow::Placement& placement);
 
-  /// Renders one frame. Throws RendererError for an invalid view (size out of range,
-  /// degenerate camera, bad clip plane) before touching GL.
-  [[nodiscard]] Image render(const GpuVolume& vol, const ViewState& view);
+  /// Uploads triangles (3 indices each, every index < vertices.size()). Throws
+  /// RendererError for an out-of-range index or a non-finite vertex.
+  [[nodiscard]] GpuMesh upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
+                                    bool lit = true);
+
+  /// Renders one frame: the opaque `meshes` first (depth-tested), then the volume in
+  /// front of them (slices behind a surface fail the depth test; rays end at it). Throws
+  /// RendererError for an invalid view (size out of range, degenerate camera, bad clip
+  /// plane) before touching GL.
+  [[nodiscard]] Image render(const GpuVolume& vol, const ViewState& view,
+                             std::span<const GpuMesh* const> meshes = {});
 
   [[nodiscard]] const RendererOptions& options() const { return opt_; }
   [[nodiscard]] const FrameStats& last_stats() const { return stats_; }
 
  private:
   void ensure_target(int width, int height);
-  // The program of one shader variant: method, clip planes on/off, skipping on/off.
-  const GlProgram& program(RenderMethod method, bool clip, bool skip);
-  void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box);
-  void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip);
+  // The program of one shader variant: method, clip planes, skipping, depth from meshes.
+  const GlProgram& program(RenderMethod method, bool clip, bool skip, bool depth, bool masked);
+  void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
+  void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
+                   bool depth);
+  void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip, bool depth);
 
   RendererOptions opt_;
   std::map<int, GlProgram> programs_;
@@ -87,6 +122,8 @@ class VolumeRenderer {
   GlTexture lut_{NoCreate};
   GlFramebuffer fbo_{NoCreate};
   GlRenderbuffer color_{NoCreate};
+  GlTexture depth_{NoCreate};
+  GlProgram mesh_program_{NoCreate};
   int target_w_ = 0;
   int target_h_ = 0;
   std::size_t vbo_capacity_ = 0;
