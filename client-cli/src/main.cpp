@@ -6,6 +6,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <vector>
 #include <iostream>
 #include <sstream>
 
@@ -48,7 +49,43 @@ struct FrameArgs {
   int quality = 90;
   std::string out;  // default frame.png or frame.jpg by format
   int timeout_s = 60;
+  std::string projection;            // perspective | orthographic
+  double ortho_height = 0;           // > 0 when given
+  std::string method;                // slicing | raycast
+  double spacing = 0;                // > 0 when given
+  std::string preset;                // opaque | semi-transparent
+  std::string tf_file;               // a transfer_function message body (JSON) to send as is
+  int lut_shift = 0;
+  bool lut_shift_given = false;
+  std::vector<std::string> clips;    // NX,NY,NZ,OFFSET each
 };
+
+// "NX,NY,NZ,D": a clip plane keeping dot(n, x) >= d.
+protocol::ClipPlaneDesc parse_clip(const std::string& s) {
+  protocol::ClipPlaneDesc p;
+  char c[3] = {};
+  std::istringstream is(s);
+  if (!(is >> p.normal[0] >> c[0] >> p.normal[1] >> c[1] >> p.normal[2] >> c[2] >> p.offset) || c[0] != ',' ||
+      c[1] != ',' || c[2] != ',' || !is.eof()) {
+    throw std::invalid_argument("--clip must be NX,NY,NZ,OFFSET (got \"" + s + "\")");
+  }
+  return p;
+}
+
+// A transfer_function message body from a file, checked with the protocol's own rules.
+protocol::TransferFunctionCmd read_transfer_function(std::string body, const std::string& file) {
+  const auto first = body.find_first_not_of(" \t\r\n");
+  const auto last = body.find_last_not_of(" \t\r\n");
+  if (first == std::string::npos || body[first] != '{' || body[last] != '}') {
+    throw std::invalid_argument(file + ": not a JSON object");
+  }
+  const std::string inner = body.substr(first + 1, last - first - 1);
+  const bool empty = inner.find_first_not_of(" \t\r\n") == std::string::npos;
+  const std::string msg = std::string(R"({"v":1,"id":0,"type":"transfer_function")") + (empty ? "" : ",") + inner + "}";
+  auto d = protocol::decode_request(msg);
+  if (auto* e = std::get_if<protocol::DecodeError>(&d)) throw std::invalid_argument(file + ": " + e->message);
+  return std::get<protocol::TransferFunctionCmd>(std::get<protocol::Request>(d).body);
+}
 
 int cmd_frame(const FrameArgs& a) {
   protocol::CameraCmd cam;
@@ -57,7 +94,19 @@ int cmd_frame(const FrameArgs& a) {
   if (!a.target.empty()) cam.target = parse_vec3(a.target, "--target"), camera = true;
   if (!a.up.empty()) cam.up = parse_vec3(a.up, "--up"), camera = true;
   if (a.fov_given) cam.fov_deg = a.fov, camera = true;
+  if (!a.projection.empty()) {
+    if (a.projection != "perspective" && a.projection != "orthographic") {
+      throw std::invalid_argument("--projection must be perspective or orthographic");
+    }
+    cam.orthographic = a.projection == "orthographic", camera = true;
+  }
+  if (a.ortho_height > 0) cam.ortho_height = a.ortho_height, camera = true;
   protocol::RenderCmd rc;
+  if (!a.method.empty()) {
+    if (a.method != "slicing" && a.method != "raycast") throw std::invalid_argument("--method must be slicing or raycast");
+    rc.method = a.method == "slicing" ? protocol::RenderMethod::kSlicing : protocol::RenderMethod::kRayCasting;
+  }
+  if (a.spacing > 0) rc.spacing = a.spacing;
   char x = 0;
   std::istringstream is(a.size);
   if (!(is >> rc.width >> x >> rc.height) || x != 'x' || !is.eof()) {
@@ -74,6 +123,21 @@ int cmd_frame(const FrameArgs& a) {
   std::int64_t id = 1;
   c.call({id++, protocol::Hello{token, "vlic-cli"}});
   if (camera) c.call({id++, cam});
+  if (!a.preset.empty()) c.call({id++, protocol::TransferFunctionCmd{a.preset, {}, {}}});
+  if (!a.tf_file.empty()) {
+    // The file holds the message body; the server validates it like any message.
+    std::ifstream in(a.tf_file);
+    if (!in) throw std::invalid_argument("cannot read " + a.tf_file);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    c.call({id++, read_transfer_function(ss.str(), a.tf_file)});
+  }
+  if (a.lut_shift_given) c.call({id++, protocol::LutShiftCmd{a.lut_shift}});
+  if (!a.clips.empty()) {
+    protocol::ClipPlaneCmd cp;
+    for (const auto& s : a.clips) cp.planes.push_back(parse_clip(s));
+    c.call({id++, cp});
+  }
   protocol::FrameHeader h;
   const auto image = c.render({id++, rc}, h);
   c.close();
@@ -108,8 +172,17 @@ int main(int argc, char** argv) {
   frame->add_option("--quality", fa.quality, "JPEG quality 1..100")->capture_default_str();
   frame->add_option("-o,--out", fa.out, "output image file (default frame.png or frame.jpg)");
   frame->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
+  frame->add_option("--projection", fa.projection, "perspective or orthographic");
+  frame->add_option("--ortho-height", fa.ortho_height, "visible height of an orthographic view, world units");
+  frame->add_option("--method", fa.method, "slicing or raycast");
+  frame->add_option("--spacing", fa.spacing, "slice / sample distance, voxels, [0.05, 8]");
+  frame->add_option("--preset", fa.preset, "transfer function preset: opaque or semi-transparent");
+  frame->add_option("--tf", fa.tf_file, "file with a transfer_function message body: {\"color\": [[x,r,g,b],...], \"alpha\": [[x,a],...]}");
+  auto* shift = frame->add_option("--lut-shift", fa.lut_shift, "rotate the table's entries 1..255 by this many");
+  frame->add_option("--clip", fa.clips, "clip plane NX,NY,NZ,OFFSET keeping dot(n, x) >= offset; repeat for more (at most 6)");
   CLI11_PARSE(app, argc, argv);
   fa.fov_given = fov->count() > 0;
+  fa.lut_shift_given = shift->count() > 0;
   try {
     if (*frame) return cmd_frame(fa);
   } catch (const cli::ConnectError& e) {

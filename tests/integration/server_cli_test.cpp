@@ -186,6 +186,23 @@ TEST_F(ServerFixture, CliFetchesAPngOfTheVolume) {
   auto j = OIIO::ImageInput::open(jpg);
   ASSERT_TRUE(j);
   EXPECT_EQ(j->spec().width, 320);
+
+  // Every view option of the protocol.
+  std::ofstream(dir_ / "tf.json") << R"({"color":[[0,0,0,1],[255,1,1,0]],"alpha":[[0,0.1],[255,0.9]]})";
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--size", "96x64",
+                         "--method", "raycast", "--spacing", "0.5", "--preset", "semi-transparent", "--tf",
+                         (dir_ / "tf.json").string(), "--lut-shift", "7", "--clip", "1,0,0,0.4", "--clip",
+                         "0,-1,0,-0.8", "--projection", "orthographic", "--ortho-height", "1.5", "-o",
+                         (dir_ / "opts.png").string()}, &log), 0) << log;
+  // A bad transfer function file fails locally (exit 1) with the protocol's path; a view
+  // the server refuses gives exit 4.
+  std::ofstream(dir_ / "bad-tf.json") << R"({"color":[[0,0,0,2]],"alpha":[[0,1]]})";
+  EXPECT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--tf",
+                         (dir_ / "bad-tf.json").string(), "-o", (dir_ / "x.png").string()}, &log), 1);
+  EXPECT_NE(log.find("transfer_function.color[0][3]"), std::string::npos) << log;
+  EXPECT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--up", "0,0,0",
+                         "-o", (dir_ / "x.png").string()}, &log), 4);
+  EXPECT_NE(log.find("bad_view"), std::string::npos) << log;
 }
 
 TEST_F(ServerFixture, WrongTokenGetsErrorAndNoFrame) {

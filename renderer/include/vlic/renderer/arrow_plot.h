@@ -14,14 +14,16 @@
 
 namespace vlic::renderer {
 
+/// Where the arrows go and how they look. Lengths are in voxels: multiples of the
+/// smallest voxel side. `phase` is what the client animates, linearly, over [0, 1].
 struct ArrowPlane {
   glm::dvec3 point{0.5};             // a world point on the plane, world units, finite
   glm::dvec3 normal{0.0, 0.0, 1.0};  // world, finite, not zero; need not be unit length
-  int stride = 4;                    // an arrow at every stride-th grid position along each in-plane axis, [1, 64]
-  double min_length = 1.0;           // arrow length at phase 0, voxels (the smallest voxel side), (0, 64]
+  int stride = 4;                    // an arrow every stride-th index per in-plane axis, [1, 64]
+  double min_length = 1.0;           // arrow length at phase 0, voxels, (0, 64]
   double max_length = 4.0;           // arrow length at phase 1, voxels, [min_length, 64]
-  double phase = 1.0;                // [0, 1]: length = min + (max - min) * phase (the client animates it linearly)
-  double speed_max = 0.0;            // speed shown as the red end, the field's units, finite, >= 0; 0 = the largest on the plane
+  double phase = 1.0;                // length = min + (max - min) * phase, [0, 1]
+  double speed_max = 0.0;            // speed drawn red, field units, >= 0; 0: the plane's fastest
   friend bool operator==(const ArrowPlane&, const ArrowPlane&) = default;
 };
 
@@ -57,7 +59,7 @@ struct ArrowMesh {
 /// position per (u, v) column at most, each within half a voxel of the plane along `a`;
 /// ordered with v outer and u inner. A plane that misses the volume gives none. Throws
 /// RendererError for an invalid plane (check_arrow_plane), non-positive or non-finite
-/// spacing, a non-finite origin or dims below 1.
+/// spacing, a non-finite origin or dims outside [1, flow::kMaxAxisVoxels].
 [[nodiscard]] std::vector<glm::ivec3> scan_convert_plane(const flow::Dims& dims,
                                                          const flow::Placement& placement,
                                                          const ArrowPlane& plane);
@@ -92,9 +94,11 @@ inline constexpr int kArrowTriangles = 26;
 /// flat ones on the caps. Deduplicated and ordered with meshoptimizer; never holds a NaN.
 /// Counts the arrows first and throws RendererError, before allocating anything, when
 /// more than `max_arrows` would be made (or more vertices than 32-bit indices reach);
-/// also for an invalid plane or placement, or a mask whose dims differ from the field's.
-[[nodiscard]] ArrowMesh build_arrows(const flow::VectorVolume& field, const flow::Placement& placement,
-                                     const ArrowPlane& plane, const flow::ByteVolume* mask = nullptr,
+/// also for an invalid plane or placement (as scan_convert_plane, and a box too large for
+/// floats), an empty field, or a mask whose dims differ from the field's.
+[[nodiscard]] ArrowMesh build_arrows(const flow::VectorVolume& field,
+                                     const flow::Placement& placement, const ArrowPlane& plane,
+                                     const flow::ByteVolume* mask = nullptr,
                                      std::size_t max_arrows = kDefaultMaxArrows);
 
 }  // namespace vlic::renderer
