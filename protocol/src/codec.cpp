@@ -335,6 +335,27 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
         c.planes.push_back(d);
       }
       req.body = c;
+    } else if (t == "vector_plane") {
+      VectorPlaneCmd c;
+      if (body.has("enabled")) {
+        const json& e = body.get("enabled");
+        if (!e.is_boolean()) refuse("vector_plane.enabled", "not true or false");
+        c.enabled = e.get<bool>();
+      }
+      if (body.has("point")) c.point = body.vec3("point");
+      if (body.has("normal")) {
+        c.normal = body.vec3("normal");
+        if (!(std::hypot(c.normal[0], c.normal[1], c.normal[2]) > 1e-12)) refuse("vector_plane.normal", "is zero");
+      }
+      if (body.has("attach")) c.attach = static_cast<int>(body.integer("attach", 0, kMaxClipPlanes - 1));
+      if (body.has("stride")) c.stride = static_cast<int>(body.integer("stride", 1, 64));
+      if (body.has("min_length")) c.min_length = body.number("min_length", 0.0, 64.0, false);
+      if (body.has("max_length")) c.max_length = body.number("max_length", 0.0, 64.0, false);
+      if (!(c.min_length > 0.0)) refuse("vector_plane.min_length", "must be above 0");
+      if (c.max_length < c.min_length) refuse("vector_plane.max_length", "is below min_length");
+      if (body.has("phase")) c.phase = body.number("phase", 0.0, 1.0, false);
+      if (body.has("speed_max")) c.speed_max = body.number("speed_max", 0.0, 1e300, false);
+      req.body = c;
     } else {
       throw Refusal{code::kUnknownType, "message.type: unknown message type \"" + t.substr(0, 64) + "\""};
     }
@@ -386,6 +407,17 @@ std::string encode_request(const Request& r) {
           json planes = json::array();
           for (const auto& p : b.planes) planes.push_back({{"normal", vec_json(p.normal)}, {"offset", p.offset}});
           j["planes"] = planes;
+        } else if constexpr (std::is_same_v<T, VectorPlaneCmd>) {
+          j["type"] = "vector_plane";
+          j["enabled"] = b.enabled;
+          j["point"] = vec_json(b.point);
+          j["normal"] = vec_json(b.normal);
+          if (b.attach) j["attach"] = *b.attach;
+          j["stride"] = b.stride;
+          j["min_length"] = b.min_length;
+          j["max_length"] = b.max_length;
+          j["phase"] = b.phase;
+          j["speed_max"] = b.speed_max;
         } else {
           static_assert(std::is_same_v<T, RenderCmd>);
           j["type"] = "render";
@@ -506,9 +538,10 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
     ViewDoc doc;
     for (const auto& [key, value] : j.items()) {
       if (key != "camera" && key != "render" && key != "transfer_function" && key != "lut_shift" &&
-          key != "clip_plane") {
+          key != "clip_plane" && key != "vector_plane") {
         return DecodeError{code::kBadMessage,
-                           "view." + key + ": unknown field (camera, render, transfer_function, lut_shift, clip_plane)",
+                           "view." + key +
+                               ": unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane)",
                            std::nullopt};
       }
       if (!value.is_object()) return DecodeError{code::kBadMessage, "view." + key + ": not an object", std::nullopt};
@@ -527,7 +560,8 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
       else if (key == "render") doc.render = std::get<RenderCmd>(b);
       else if (key == "transfer_function") doc.transfer_function = std::get<TransferFunctionCmd>(b);
       else if (key == "lut_shift") doc.lut_shift = std::get<LutShiftCmd>(b);
-      else doc.clip_plane = std::get<ClipPlaneCmd>(b);
+      else if (key == "clip_plane") doc.clip_plane = std::get<ClipPlaneCmd>(b);
+      else doc.vector_plane = std::get<VectorPlaneCmd>(b);
     }
     return doc;
   } catch (const Refusal& e) {

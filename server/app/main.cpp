@@ -1,5 +1,6 @@
 // vlic-server: `serve` (render server), `bake` (scene -> bundle). Thin: parse, wire, run.
 #include "vlic/scene/bundle.h"
+#include "vlic/scene/field_source.h"
 #include "vlic/scene/scene_desc.h"
 #include "vlic/server/render_service.h"
 #include "vlic/server/server.h"
@@ -117,13 +118,24 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   if (doc.transfer_function) view.lut = server::transfer_function_lut(*doc.transfer_function, bundle.histogram);
   if (doc.lut_shift) view.lut_shift = doc.lut_shift->shift;
   if (doc.clip_plane) server::apply_clip_planes(view, *doc.clip_plane);
+  std::optional<renderer::ArrowPlane> arrows;
+  if (doc.vector_plane) arrows = server::arrow_plane(*doc.vector_plane, view.clip_planes);
   // A bad view fails here, before a GL context is made.
   renderer::check_view(view, {});
+  std::optional<renderer::ArrowMesh> arrow_mesh;
+  if (arrows) {
+    const scene::FieldSource fs = scene::load_field(desc);
+    arrow_mesh = renderer::build_arrows(fs.field, bundle.placement, *arrows, bundle.mask ? &*bundle.mask : nullptr);
+    spdlog::info("arrow plot: {} arrows", arrow_mesh->arrows);
+  }
   renderer::EglContext ctx(renderer::EglOptions{egl_device});
   spdlog::info("GL: {} | {} (EGL {})", ctx.info().renderer, ctx.info().version, ctx.info().platform);
   renderer::VolumeRenderer r(ctx);
   const renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
-  const renderer::Image img = r.render(vol, view);
+  renderer::GpuMesh mesh;
+  if (arrow_mesh) mesh = r.upload_mesh(arrow_mesh->vertices, arrow_mesh->indices);
+  const renderer::GpuMesh* meshes[] = {&mesh};
+  const renderer::Image img = r.render(vol, view, std::span<const renderer::GpuMesh* const>(meshes, arrow_mesh ? 1 : 0));
   server::write_image_file(img, out, server::EncodeOptions{doc.render.quality});
   spdlog::info("wrote {} ({}x{})", out, img.width, img.height);
   return 0;
@@ -190,7 +202,10 @@ int cmd_serve(const ServeArgs& a) {
   server::RenderServiceOptions ro;
   ro.egl.device = a.egl_device;
   ro.max_image_size = so.limits.max_image_size;
-  server::RenderService render(bundle, ro);
+  // The vector field for arrow plots: the bake's first stage again (the bundle keeps only
+  // the LIC). TODO(perf): keep it in the bundle so that serving a VDB scene needs no resample.
+  auto field = std::make_shared<const flow::VectorVolume>(scene::load_field(desc).field);
+  server::RenderService render(bundle, ro, field);
   const auto& gl = render.gl_info();
   spdlog::info("GL: vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {})", gl.vendor,
                gl.renderer, gl.version, gl.platform);

@@ -14,9 +14,9 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 }
 }  // namespace
 
-RenderService::RenderService(std::shared_ptr<const scene::Bundle> bundle,
-                             const RenderServiceOptions& opt)
-    : bundle_(std::move(bundle)), opt_(opt) {
+RenderService::RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt,
+                             std::shared_ptr<const flow::VectorVolume> field)
+    : bundle_(std::move(bundle)), field_(std::move(field)), opt_(opt) {
   std::promise<void> started;
   auto ready = started.get_future();
   thread_ = std::thread([this, &started] { run(&started); });
@@ -73,6 +73,9 @@ void RenderService::run(std::promise<void>* started) {
   std::unique_ptr<renderer::EglContext> ctx;
   std::unique_ptr<renderer::VolumeRenderer> r;
   renderer::GpuVolume volume{};
+  // The last arrow plot: rebuilt only when its plane changes.
+  std::optional<renderer::ArrowPlane> arrow_plane;
+  renderer::GpuMesh arrow_mesh;
   try {
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
     r = std::make_unique<renderer::VolumeRenderer>(*ctx,
@@ -97,7 +100,20 @@ void RenderService::run(std::promise<void>* started) {
     RenderResult result;
     try {
       const auto t0 = std::chrono::steady_clock::now();
-      const renderer::Image img = r->render(volume, job.view);
+      const renderer::GpuMesh* meshes[1] = {nullptr};
+      if (job.arrows) {
+        if (!field_) throw renderer::RendererError("this scene has no vector field loaded for arrow plots");
+        if (arrow_plane != job.arrows) {
+          arrow_plane.reset();
+          const renderer::ArrowMesh am = renderer::build_arrows(*field_, bundle_->placement, *job.arrows,
+                                                                bundle_->mask ? &*bundle_->mask : nullptr);
+          arrow_mesh = r->upload_mesh(am.vertices, am.indices);
+          arrow_plane = job.arrows;
+        }
+        meshes[0] = &arrow_mesh;
+      }
+      const renderer::Image img =
+          r->render(volume, job.view, std::span<const renderer::GpuMesh* const>(meshes, job.arrows ? 1 : 0));
       const double render_ms = ms_since(t0);
       // TODO(perf): encode on a worker pool so the GPU thread only renders.
       const auto t1 = std::chrono::steady_clock::now();
@@ -126,6 +142,7 @@ void RenderService::run(std::promise<void>* started) {
   }
   lock.unlock();
   volume = {};
+  arrow_mesh = {};
   r.reset();
   ctx.reset();
 }

@@ -209,7 +209,21 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   }
 
   void on_command(std::int64_t id, const protocol::ClipPlaneCmd& c) {
-    update_view(id, [&](renderer::ViewState& v) { apply_clip_planes(v, c); });
+    update_view(id, [&](renderer::ViewState& v) {
+      apply_clip_planes(v, c);
+      if (vector_plane_) (void)arrow_plane(*vector_plane_, v.clip_planes);  // an attached plane must stay valid
+    });
+  }
+
+  void on_command(std::int64_t id, const protocol::VectorPlaneCmd& c) {
+    try {
+      (void)arrow_plane(c, view_.clip_planes);
+    } catch (const renderer::RendererError& e) {
+      reply_error(id, protocol::code::kBadView, e.what());
+      return;
+    }
+    vector_plane_ = c;
+    send_reply({id, protocol::Ok{}});
   }
 
   void on_command(std::int64_t id, const protocol::RenderCmd& c) {
@@ -221,6 +235,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     job.format = c.format;
     job.quality = c.quality;
     try {
+      if (vector_plane_) job.arrows = arrow_plane(*vector_plane_, job.view.clip_planes);
       renderer::check_view(job.view, {srv_.opt.limits.max_image_size});
     } catch (const renderer::RendererError& e) {
       reply_error(id, protocol::code::kBadView, e.what());
@@ -329,6 +344,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   net::steady_timer hello_timer_{ws_.get_executor()};
   std::uint64_t seq_ = 0;
   renderer::ViewState view_;
+  std::optional<protocol::VectorPlaneCmd> vector_plane_;  // the arrow plot, resolved per frame
   std::deque<Out> out_;
 };
 

@@ -330,6 +330,8 @@ TEST_F(ServerFixture, ViewMessagesChangeTheFrameAndBadViewsAreRefused) {
       R"({"v":1,"id":3,"type":"transfer_function","preset":"semi-transparent"})",
       R"({"v":1,"id":4,"type":"lut_shift","shift":60})",
       R"({"v":1,"id":5,"type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0.5}]})",
+      R"({"v":1,"id":5,"type":"vector_plane","attach":0,"stride":3,"phase":0.5})",
+      R"({"v":1,"id":5,"type":"vector_plane","attach":0,"stride":3,"phase":1.0})",
   };
   std::vector<std::uint8_t> last = base;
   for (const char* m : changes) {
@@ -351,6 +353,13 @@ TEST_F(ServerFixture, ViewMessagesChangeTheFrameAndBadViewsAreRefused) {
   c.send(R"({"v":1,"id":8,"type":"transfer_function","color":[[48,0,0,0],[208,1,0.97,0.9]],"alpha":[[0,0.2],[48,0.2],[208,0.35]]})");
   EXPECT_EQ(reply_type(c.read()), "ok");
   c.send(R"({"v":1,"id":9,"type":"lut_shift","shift":0})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  // Removing the clip plane the arrows are attached to is refused while they are.
+  c.send(R"({"v":1,"id":10,"type":"clip_plane","planes":[]})");
+  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: vector_plane.attach: clip plane 0 does not exist", 0), 0u);
+  c.send(R"({"v":1,"id":10,"type":"vector_plane","attach":3})");
+  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: vector_plane.attach", 0), 0u);
+  c.send(R"({"v":1,"id":10,"type":"vector_plane","enabled":false})");
   EXPECT_EQ(reply_type(c.read()), "ok");
   c.send(R"({"v":1,"id":10,"type":"clip_plane","planes":[]})");
   EXPECT_EQ(reply_type(c.read()), "ok");
@@ -382,10 +391,13 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   // Every view setting of the protocol works offline too.
   std::ofstream(dir_ / "full.json") << R"({"render":{"width":80,"height":60,"method":"raycast","spacing":0.5},
       "transfer_function":{"preset":"opaque"},"lut_shift":{"shift":9},
-      "clip_plane":{"planes":[{"normal":[0,1,0],"offset":0.4}]}})";
+      "clip_plane":{"planes":[{"normal":[0,1,0],"offset":0.4}]},
+      "vector_plane":{"attach":0,"stride":4}})";
   ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
                          (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "full.json").string(),
                          "-o", (dir_ / "full.png").string()}, &log), 0) << log;
+  EXPECT_NE(log.find("arrow plot: "), std::string::npos) << log;
+  EXPECT_EQ(log.find("arrow plot: 0 arrows"), std::string::npos) << log;
   std::ofstream(dir_ / "bad.json") << R"({"camera":{"eye":[0,0,"x"]}})";
   EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
                          (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "bad.json").string(),

@@ -29,6 +29,8 @@ TEST(Codec, RequestsRoundTrip) {
       {10, LutShiftCmd{-37}},
       {11, ClipPlaneCmd{{{Vec3{1, 0, 0}, 0.5}, {Vec3{0, -1, 2}, -1e3}}}},
       {12, ClipPlaneCmd{}},
+      {13, VectorPlaneCmd{true, Vec3{0.5, 0.4, 0.3}, Vec3{0, 1, 0}, 2, 3, 0.5, 6.0, 0.25, 2.0}},
+      {14, VectorPlaneCmd{false}},
   };
   for (const auto& r : reqs) {
     auto d = decode_request(encode_request(r));
@@ -132,6 +134,12 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"clip_plane","planes":[{},{},{},{},{},{},{}])", "7 planes, at most 6", "too_large");
   bad(R"("type":"render","method":"splat")", "render.method: must be");
   bad(R"("type":"camera","projection":"fisheye")", "camera.projection: must be");
+  bad(R"("type":"vector_plane","normal":[0,0,0])", "vector_plane.normal: is zero");
+  bad(R"("type":"vector_plane","stride":0)", "vector_plane.stride: out of range");
+  bad(R"("type":"vector_plane","min_length":5,"max_length":2)", "vector_plane.max_length: is below min_length");
+  bad(R"("type":"vector_plane","phase":1.5)", "vector_plane.phase: out of range");
+  bad(R"("type":"vector_plane","attach":6)", "vector_plane.attach: out of range");
+  bad(R"("type":"vector_plane","enabled":"yes")", "vector_plane.enabled: not true or false");
   bad(R"("type":"camera","ortho_height":0)", "camera.ortho_height: out of range");
   bad(R"("type":"render","spacing":0.01)", "render.spacing: out of range");
 }
@@ -207,6 +215,6 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   e = std::get<DecodeError>(decode_view(R"({"render":{"width":0}})"));
   EXPECT_EQ(e.message, "render.width: out of range: 0 not in [1, 4096]");
   e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
-  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane)");
+  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane)");
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
 }

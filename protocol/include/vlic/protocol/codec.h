@@ -66,6 +66,7 @@ struct ViewDoc {
   std::optional<TransferFunctionCmd> transfer_function;
   std::optional<LutShiftCmd> lut_shift;
   std::optional<ClipPlaneCmd> clip_plane;
+  std::optional<VectorPlaneCmd> vector_plane;
   friend bool operator==(const ViewDoc&, const ViewDoc&) = default;
 };
 

@@ -96,8 +96,26 @@ struct SceneInfoCmd {
   friend bool operator==(const SceneInfoCmd&, const SceneInfoCmd&) = default;
 };
 
+/// Arrow plot on a plane (paper §5, Fig. 14): arrows at the grid positions the plane
+/// passes through, along the field's own vectors, coloured by speed; `phase` animates the
+/// length linearly within [min_length, max_length]. `enabled: false` removes it.
+/// `attach`: put the plane on the session's clip plane with this index instead of `point`
+/// and `normal`.
+struct VectorPlaneCmd {
+  bool enabled = true;
+  Vec3 point{0.5, 0.5, 0.5};
+  Vec3 normal{0, 0, 1};          // not zero
+  std::optional<int> attach;     // [0, kMaxClipPlanes)
+  int stride = 4;                // [1, 64]
+  double min_length = 1.0;       // voxels, (0, 64]
+  double max_length = 4.0;       // voxels, [min_length, 64]
+  double phase = 1.0;            // [0, 1]
+  double speed_max = 0.0;        // colour scale; 0: the fastest arrow on the plane
+  friend bool operator==(const VectorPlaneCmd&, const VectorPlaneCmd&) = default;
+};
+
 using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd, TransferFunctionCmd, LutShiftCmd,
-                                 ClipPlaneCmd>;
+                                 ClipPlaneCmd, VectorPlaneCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0

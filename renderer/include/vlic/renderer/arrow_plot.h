@@ -5,6 +5,7 @@
 #pragma once
 
 #include "vlic/flow/volume.h"
+#include "vlic/renderer/mesh.h"
 
 #include <glm/vec3.hpp>
 
@@ -32,12 +33,7 @@ struct ArrowPlane {
 void check_arrow_plane(const ArrowPlane& p);
 
 /// One vertex of the arrow mesh: 36 bytes, no padding (the GL side may upload it as is).
-struct ArrowVertex {
-  glm::vec3 position;  // world units
-  glm::vec3 normal;    // unit length, outward
-  glm::vec3 color;     // linear RGB, [0, 1] each
-  friend bool operator==(const ArrowVertex&, const ArrowVertex&) = default;
-};
+using ArrowVertex = MeshVertex;  // see mesh.h
 
 /// Indexed triangles (three indices each, counter-clockwise seen from outside), vertices
 /// deduplicated and both buffers ordered for the GPU's vertex cache and fetch.

@@ -9,6 +9,7 @@
 #include "vlic/renderer/classify.h"
 #include "vlic/renderer/egl_context.h"
 #include "vlic/renderer/gl_object.h"
+#include "vlic/renderer/mesh.h"
 #include "vlic/renderer/view_state.h"
 
 #include <glm/mat4x4.hpp>
@@ -35,14 +36,6 @@ struct GpuVolume {
   flow::Dims dims;
   flow::Placement placement;
   BrickGrid bricks;
-};
-
-/// A vertex of opaque triangle geometry drawn with the volume: arrow plots (paper §5,
-/// Fig. 14) and fused surfaces such as an obstacle or a vessel wall (paper §8, Fig. 15).
-struct MeshVertex {
-  glm::vec3 position;  // world units
-  glm::vec3 normal;    // unit; used for a head-light when the mesh is lit
-  glm::vec3 color;     // linear RGB in [0, 1]
 };
 
 /// Triangles uploaded for drawing; opaque, composited with the volume by depth.

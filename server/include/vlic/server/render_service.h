@@ -3,6 +3,7 @@
 #pragma once
 
 #include "vlic/protocol/messages.h"
+#include "vlic/renderer/arrow_plot.h"
 #include "vlic/renderer/egl_context.h"
 #include "vlic/renderer/view_state.h"
 #include "vlic/scene/bundle.h"
@@ -14,6 +15,7 @@
 #include <future>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <variant>
@@ -42,6 +44,7 @@ using RenderCallback = std::function<void(RenderResult)>;
 
 struct RenderJob {
   renderer::ViewState view;
+  std::optional<renderer::ArrowPlane> arrows;  // an arrow plot drawn with the volume
   protocol::ImageFormat format = protocol::ImageFormat::kPng;
   int quality = 90;
   RenderCallback done;
@@ -55,8 +58,11 @@ struct RenderServiceOptions {
 class RenderService {
  public:
   /// Starts the render thread, creates the context and uploads the scene's volume.
-  /// Throws renderer::RendererError when no context can be made.
-  RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt);
+  /// `field` (optional) is the scene's vector field for arrow plots; without it a job
+  /// with arrows fails with render_failed. Throws renderer::RendererError when no context
+  /// can be made.
+  RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt,
+                std::shared_ptr<const flow::VectorVolume> field = nullptr);
   ~RenderService();  // stop()
   /// Stops the render thread and joins it; pending jobs are answered "busy". Idempotent.
   /// Call it before destroying whatever the callbacks post to.
@@ -76,6 +82,7 @@ class RenderService {
   void run(std::promise<void>* started);
 
   std::shared_ptr<const scene::Bundle> bundle_;
+  std::shared_ptr<const flow::VectorVolume> field_;
   RenderServiceOptions opt_;
   renderer::GlInfo gl_info_;
   mutable std::mutex mutex_;

@@ -2,11 +2,16 @@
 #pragma once
 
 #include "vlic/protocol/messages.h"
+#include "vlic/renderer/arrow_plot.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/renderer/view_state.h"
 
+#include <glm/geometric.hpp>
+
 #include <cstdint>
+#include <optional>
 #include <span>
+#include <string>
 
 namespace vlic::server {
 
@@ -60,6 +65,33 @@ inline void apply_clip_planes(renderer::ViewState& v, const protocol::ClipPlaneC
   for (const auto& p : c.planes) {
     v.clip_planes.push_back({glm::dvec3(p.normal[0], p.normal[1], p.normal[2]), p.offset});
   }
+}
+
+/// The arrow plane of a vector_plane command against the view's clip planes (`attach`
+/// puts it on one of them), or none when disabled. Throws renderer::RendererError when
+/// `attach` names a clip plane the view does not have, or the plane is invalid.
+inline std::optional<renderer::ArrowPlane> arrow_plane(const protocol::VectorPlaneCmd& c,
+                                                       const std::vector<renderer::ClipPlane>& clips) {
+  if (!c.enabled) return std::nullopt;
+  renderer::ArrowPlane a;
+  a.point = glm::dvec3(c.point[0], c.point[1], c.point[2]);
+  a.normal = glm::dvec3(c.normal[0], c.normal[1], c.normal[2]);
+  if (c.attach) {
+    if (*c.attach >= static_cast<int>(clips.size())) {
+      throw renderer::RendererError("vector_plane.attach: clip plane " + std::to_string(*c.attach) +
+                                    " does not exist (the view has " + std::to_string(clips.size()) + ")");
+    }
+    const renderer::ClipPlane& p = clips[static_cast<std::size_t>(*c.attach)];
+    a.normal = p.normal;
+    a.point = p.normal * (p.offset / glm::dot(p.normal, p.normal));
+  }
+  a.stride = c.stride;
+  a.min_length = c.min_length;
+  a.max_length = c.max_length;
+  a.phase = c.phase;
+  a.speed_max = c.speed_max;
+  renderer::check_arrow_plane(a);
+  return a;
 }
 
 }  // namespace vlic::server
