@@ -3,7 +3,8 @@ vlic_module(server
   src/token.cpp
   src/render_service.cpp
   src/server.cpp
-  src/metrics.cpp)
+  src/metrics.cpp
+  src/aux_volume.cpp)
 target_link_libraries(vlic_server
   PUBLIC vlic::protocol vlic::scene vlic::renderer
   PRIVATE Boost::headers PkgConfig::OIIO spdlog::spdlog Threads::Threads)

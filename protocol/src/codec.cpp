@@ -232,6 +232,46 @@ std::vector<P> read_points(const json& arr, const std::string& path, std::size_t
   return out;
 }
 
+// The fields of a transfer function (preset, or color and alpha points) from `body`.
+TransferFunctionCmd read_transfer_function(ObjectReader& body, const std::string& name, const Limits& limits) {
+  TransferFunctionCmd c;
+  if (body.has("preset")) {
+    c.preset = body.string("preset");
+    if (*c.preset != "opaque" && *c.preset != "semi-transparent") {
+      refuse(name + ".preset", "must be \"opaque\" or \"semi-transparent\"");
+    }
+    if (body.has("color") || body.has("alpha")) {
+      refuse(name, "give either a preset or the color and alpha points, not both");
+    }
+  } else {
+    if (!body.has("color") || !body.has("alpha")) refuse(name, "needs a preset, or both color and alpha points");
+    c.color = read_points<ColorPoint>(body.get("color"), name + ".color", 4, limits,
+                                      [](const double* v) { return ColorPoint{v[0], {v[1], v[2], v[3]}}; });
+    c.alpha = read_points<AlphaPoint>(body.get("alpha"), name + ".alpha", 2, limits,
+                                      [](const double* v) { return AlphaPoint{v[0], v[1]}; });
+  }
+  return c;
+}
+
+void write_transfer_function(json& j, const TransferFunctionCmd& b) {
+  if (b.preset) {
+    j["preset"] = *b.preset;
+    return;
+  }
+  json c = json::array(), a = json::array();
+  for (const auto& p : b.color) c.push_back({p.x, p.rgb[0], p.rgb[1], p.rgb[2]});
+  for (const auto& p : b.alpha) a.push_back({p.x, p.alpha});
+  j["color"] = c;
+  j["alpha"] = a;
+}
+
+bool read_enabled(ObjectReader& body, const std::string& name) {
+  if (!body.has("enabled")) return true;
+  const json& e = body.get("enabled");
+  if (!e.is_boolean()) refuse(name + ".enabled", "not true or false");
+  return e.get<bool>();
+}
+
 }  // namespace
 
 Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
@@ -290,25 +330,7 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
     } else if (t == "scene_info") {
       req.body = SceneInfoCmd{};
     } else if (t == "transfer_function") {
-      TransferFunctionCmd c;
-      if (body.has("preset")) {
-        c.preset = body.string("preset");
-        if (*c.preset != "opaque" && *c.preset != "semi-transparent") {
-          refuse("transfer_function.preset", "must be \"opaque\" or \"semi-transparent\"");
-        }
-        if (body.has("color") || body.has("alpha")) {
-          refuse("transfer_function", "give either a preset or the color and alpha points, not both");
-        }
-      } else {
-        if (!body.has("color") || !body.has("alpha")) {
-          refuse("transfer_function", "needs a preset, or both color and alpha points");
-        }
-        c.color = read_points<ColorPoint>(body.get("color"), "transfer_function.color", 4, limits,
-                                          [](const double* v) { return ColorPoint{v[0], {v[1], v[2], v[3]}}; });
-        c.alpha = read_points<AlphaPoint>(body.get("alpha"), "transfer_function.alpha", 2, limits,
-                                          [](const double* v) { return AlphaPoint{v[0], v[1]}; });
-      }
-      req.body = c;
+      req.body = read_transfer_function(body, "transfer_function", limits);
     } else if (t == "lut_shift") {
       if (!body.has("shift")) refuse("lut_shift.shift", "missing");
       req.body = LutShiftCmd{static_cast<int>(body.integer("shift", -1000000, 1000000))};
@@ -335,13 +357,26 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
         c.planes.push_back(d);
       }
       req.body = c;
+    } else if (t == "voi") {
+      VoiCmd c;
+      c.enabled = read_enabled(body, "voi");
+      if (body.has("field")) c.field = body.string("field");
+      if (c.enabled) {
+        if (!body.has("min") || !body.has("max")) refuse("voi", "needs min and max (or enabled: false)");
+        c.min = body.number("min", -1e300, 1e300, false);
+        c.max = body.number("max", -1e300, 1e300, false);
+        if (c.max < c.min) refuse("voi.max", "is below min");
+      }
+      req.body = c;
+    } else if (t == "fusion") {
+      FusionCmd c;
+      c.enabled = read_enabled(body, "fusion");
+      if (body.has("field")) c.field = body.string("field");
+      if (c.enabled) c.transfer_function = read_transfer_function(body, "fusion", limits);
+      req.body = c;
     } else if (t == "vector_plane") {
       VectorPlaneCmd c;
-      if (body.has("enabled")) {
-        const json& e = body.get("enabled");
-        if (!e.is_boolean()) refuse("vector_plane.enabled", "not true or false");
-        c.enabled = e.get<bool>();
-      }
+      c.enabled = read_enabled(body, "vector_plane");
       if (body.has("point")) c.point = body.vec3("point");
       if (body.has("normal")) {
         c.normal = body.vec3("normal");
@@ -390,15 +425,20 @@ std::string encode_request(const Request& r) {
           j["type"] = "scene_info";
         } else if constexpr (std::is_same_v<T, TransferFunctionCmd>) {
           j["type"] = "transfer_function";
-          if (b.preset) {
-            j["preset"] = *b.preset;
-          } else {
-            json c = json::array(), a = json::array();
-            for (const auto& p : b.color) c.push_back({p.x, p.rgb[0], p.rgb[1], p.rgb[2]});
-            for (const auto& p : b.alpha) a.push_back({p.x, p.alpha});
-            j["color"] = c;
-            j["alpha"] = a;
+          write_transfer_function(j, b);
+        } else if constexpr (std::is_same_v<T, VoiCmd>) {
+          j["type"] = "voi";
+          j["enabled"] = b.enabled;
+          j["field"] = b.field;
+          if (b.enabled) {
+            j["min"] = b.min;
+            j["max"] = b.max;
           }
+        } else if constexpr (std::is_same_v<T, FusionCmd>) {
+          j["type"] = "fusion";
+          j["enabled"] = b.enabled;
+          j["field"] = b.field;
+          if (b.enabled) write_transfer_function(j, b.transfer_function);
         } else if constexpr (std::is_same_v<T, LutShiftCmd>) {
           j["type"] = "lut_shift";
           j["shift"] = b.shift;
@@ -537,11 +577,13 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
     const json j = parse_checked(text, limits);
     ViewDoc doc;
     for (const auto& [key, value] : j.items()) {
-      if (key != "camera" && key != "render" && key != "transfer_function" && key != "lut_shift" &&
-          key != "clip_plane" && key != "vector_plane") {
+      static const char* const kKeys[] = {"camera",     "render",       "transfer_function", "lut_shift",
+                                          "clip_plane", "vector_plane", "voi",               "fusion"};
+      if (std::find(std::begin(kKeys), std::end(kKeys), key) == std::end(kKeys)) {
         return DecodeError{code::kBadMessage,
                            "view." + key +
-                               ": unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane)",
+                               ": unknown field (camera, render, transfer_function, lut_shift, clip_plane, "
+                               "vector_plane, voi, fusion)",
                            std::nullopt};
       }
       if (!value.is_object()) return DecodeError{code::kBadMessage, "view." + key + ": not an object", std::nullopt};
@@ -561,6 +603,8 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
       else if (key == "transfer_function") doc.transfer_function = std::get<TransferFunctionCmd>(b);
       else if (key == "lut_shift") doc.lut_shift = std::get<LutShiftCmd>(b);
       else if (key == "clip_plane") doc.clip_plane = std::get<ClipPlaneCmd>(b);
+      else if (key == "voi") doc.voi = std::get<VoiCmd>(b);
+      else if (key == "fusion") doc.fusion = std::get<FusionCmd>(b);
       else doc.vector_plane = std::get<VectorPlaneCmd>(b);
     }
     return doc;

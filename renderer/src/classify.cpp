@@ -92,6 +92,24 @@ std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const Classifie
   return occ;
 }
 
+std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const ClassifiedLut& lut, const BrickGrid* aux,
+                                          const ClassifiedLut* fusion, const ViewState::AuxRange* range) {
+  std::vector<std::uint8_t> occ = brick_occupancy(grid, lut);
+  if (!aux || (!fusion && !range)) return occ;
+  if (fusion) {
+    const std::vector<std::uint8_t> f = brick_occupancy(*aux, *fusion);
+    for (std::size_t o = 0; o < occ.size(); ++o) occ[o] |= f[o];
+  }
+  if (range) {
+    // 8-bit bounds that contain [lo, hi] (a sample's aux value lies within its brick's range).
+    const double lo = std::floor(range->lo * 255.0), hi = std::ceil(range->hi * 255.0);
+    for (std::size_t o = 0; o < occ.size(); ++o) {
+      if (aux->max[o] < lo || aux->min[o] > hi) occ[o] = 0;
+    }
+  }
+  return occ;
+}
+
 VoxelBox occupied_box(const BrickGrid& grid, const std::vector<std::uint8_t>& occupancy, const flow::Dims& d) {
   glm::ivec3 lo(INT32_MAX), hi(INT32_MIN);
   for (int bz = 0; bz < grid.dims.z; ++bz)

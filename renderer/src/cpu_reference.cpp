@@ -43,8 +43,10 @@ double sample(const flow::ByteVolume& vol, const glm::dvec3& v, bool masked) {
 }  // namespace
 
 ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, const ViewState& view,
-                        const RendererOptions& opt, const ReferenceOptions& ref) {
+                        const RendererOptions& opt, const ReferenceOptions& ref, const flow::ByteVolume* aux) {
   check_view(view, opt);
+  if ((view.aux_range || view.fusion_lut) && !aux) throw RendererError("aux_range and fusion need an aux volume");
+  if (aux && !(aux->dims() == vol.dims())) throw RendererError("aux volume: its size differs from the volume's");
   if (!(ref.step_voxels > 0.0 && std::isfinite(ref.step_voxels))) {
     throw RendererError("reference step_voxels must be finite and positive");
   }
@@ -59,6 +61,16 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
   std::array<glm::dvec4, 257> lut{};
   for (int i = 0; i < 256; ++i) lut[i] = glm::dvec4(clut[i]);
   lut[256] = lut[255];
+  std::array<glm::dvec4, 257> flut{};
+  if (view.fusion_lut) {
+    const ClassifiedLut f = classified_lut(*view.fusion_lut, 0, ref.step_voxels);
+    for (int i = 0; i < 256; ++i) flut[i] = glm::dvec4(f[i]);
+    flut[256] = flut[255];
+  }
+  auto lookup = [](const std::array<glm::dvec4, 257>& t, double s) {
+    const int e = std::clamp(static_cast<int>(s), 0, 255);
+    return t[e] + (t[e + 1] - t[e]) * (s - e);
+  };
   const glm::dvec3 forward = glm::normalize(view.camera.target - view.camera.eye);
   const glm::dvec3 bg(view.background);
   const bool masked = std::find(vol.values().begin(), vol.values().end(), std::uint8_t{0}) != vol.values().end();
@@ -80,10 +92,14 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
         glm::dvec4 acc(0.0);
         for (double k = std::ceil(r.t0 / dt); k * dt < r.t1; k += 1.0) {
           const glm::dvec3 p = ray.origin + (k * dt) * dir;
-          const double s = sample(vol, (p - lo) / pl.spacing - 0.5, masked);
-          if (s < 0.0) continue;  // outside the volume of interest
-          const int e = std::clamp(static_cast<int>(s), 0, 255);
-          const glm::dvec4 c = lut[e] + (lut[e + 1] - lut[e]) * (s - e);
+          const glm::dvec3 v = (p - lo) / pl.spacing - 0.5;
+          double a = 0.0;
+          if (aux) a = sample(*aux, v, false);
+          if (view.aux_range && (a / 255.0 < view.aux_range->lo || a / 255.0 > view.aux_range->hi)) continue;
+          const double s = sample(vol, v, masked);
+          glm::dvec4 c(0.0);
+          if (s >= 0.0) c = lookup(lut, s);  // s < 0: outside the volume of interest
+          if (view.fusion_lut) c += (1.0 - c.a) * lookup(flut, a);
           acc += (1.0 - acc.a) * c;
         }
         out.rgb[static_cast<std::size_t>(y) * view.width + x] = glm::dvec3(acc) + (1.0 - acc.a) * bg;

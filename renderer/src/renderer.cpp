@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdio>
+#include <optional>
 #include <string>
 
 namespace vlic::renderer {
@@ -39,24 +40,50 @@ void main() {
 }
 )";
 
+
+// Classification shared by both methods: the premultiplied, opacity-corrected colour of
+// the sample at texture coordinate tc (zero where nothing is drawn).
+constexpr const char* kClassify = R"(
+uniform sampler3D u_volume;
+uniform sampler1D u_lut;
+#if VLIC_AUX_RANGE || VLIC_FUSION
+uniform sampler3D u_aux;
+#endif
+#if VLIC_AUX_RANGE
+uniform vec2 u_aux_range;
+#endif
+#if VLIC_FUSION
+uniform sampler1D u_fusion_lut;
+#endif
+vec4 classify(vec3 tc) {
+#if VLIC_AUX_RANGE || VLIC_FUSION
+  float a = texture(u_aux, tc).r;
+#endif
+#if VLIC_AUX_RANGE
+  if (a < u_aux_range.x || a > u_aux_range.y) return vec4(0.0);
+#endif
+  vec4 c = vec4(0.0);
+#if VLIC_MASKED
+  // Outside the volume of interest (mask below 1/2) the LIC draws nothing.
+  vec2 m = texture(u_volume, tc).rg;
+  if (m.g >= 0.5) c = texture(u_lut, (m.r / m.g * 255.0 + 0.5) / 256.0);
+#else
+  c = texture(u_lut, (texture(u_volume, tc).r * 255.0 + 0.5) / 256.0);
+#endif
+#if VLIC_FUSION
+  c += (1.0 - c.a) * texture(u_fusion_lut, (a * 255.0 + 0.5) / 256.0);
+#endif
+  return c;
+}
+)";
+
 // Post-classification: trilinear sample, then the table (entry centres at (i + 0.5) / 256).
 // The table arrives opacity-corrected and premultiplied (classified_lut), so that
 // interpolating between entries blends premultiplied colours and no fragment runs pow().
 constexpr const char* kSliceFragment = R"(
 in vec3 v_tex;
-uniform sampler3D u_volume;
-uniform sampler1D u_lut;
 out vec4 frag;
-void main() {
-#if VLIC_MASKED
-  vec2 m = texture(u_volume, v_tex).rg;
-  if (m.g < 0.5) discard;  // outside the volume of interest
-  float s = m.r / m.g;
-#else
-  float s = texture(u_volume, v_tex).r;
-#endif
-  frag = texture(u_lut, (s * 255.0 + 0.5) / 256.0);
-}
+void main() { frag = classify(v_tex); }
 )";
 
 // ---- opaque meshes ------------------------------------------------------------------------
@@ -123,8 +150,6 @@ uniform vec3 u_box_min;
 uniform vec3 u_box_size;
 uniform float u_step;
 uniform int u_max_steps;
-uniform sampler3D u_volume;
-uniform sampler1D u_lut;
 #if VLIC_CLIP
 uniform int u_clip_count;
 uniform vec4 u_clip[6];
@@ -201,18 +226,7 @@ void main() {
       continue;
     }
 #endif
-#if VLIC_MASKED
-    vec2 m = texture(u_volume, tc).rg;
-    if (m.g < 0.5) {
-      k += 1.0;
-      continue;
-    }
-    float s = m.r / m.g;
-#else
-    float s = texture(u_volume, tc).r;
-#endif
-    vec4 c = texture(u_lut, (s * 255.0 + 0.5) / 256.0);
-    acc += (1.0 - acc.a) * c;
+    acc += (1.0 - acc.a) * classify(tc);
     if (acc.a > 0.998) break;
     k += 1.0;
   }
@@ -267,6 +281,14 @@ bool finite3(const glm::dvec3& v) { return std::isfinite(v.x) && std::isfinite(v
 GLint loc(const GlProgram& p, const char* name) { return glGetUniformLocation(p.id(), name); }
 void set3(const GlProgram& p, const char* name, const glm::dvec3& v) {
   glUniform3f(loc(p, name), static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z));
+}
+
+// The uniforms of the aux volume's range and fusion table (texture units 4 and 5).
+void set_aux(const GlProgram& p, const ViewState& view) {
+  if (!view.aux_range && !view.fusion_lut) return;
+  glUniform1i(loc(p, "u_aux"), 4);
+  if (view.aux_range) glUniform2f(loc(p, "u_aux_range"), view.aux_range->lo, view.aux_range->hi);
+  if (view.fusion_lut) glUniform1i(loc(p, "u_fusion_lut"), 5);
 }
 
 void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes) {
@@ -325,6 +347,12 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
     if (!finite3(p.normal) || !std::isfinite(p.offset)) throw RendererError(at + ": normal and offset must be finite");
     if (!(glm::length(p.normal) > 1e-12)) throw RendererError(at + ": normal is zero");
   }
+  if (view.aux_range) {
+    const auto& r = *view.aux_range;
+    if (!(r.lo >= 0.0f && r.hi <= 1.0f && r.lo <= r.hi)) {
+      throw RendererError("aux_range: need 0 <= lo <= hi <= 1");
+    }
+  }
   const glm::vec3 b = view.background;
   if (!(b.r >= 0 && b.r <= 1 && b.g >= 0 && b.g <= 1 && b.b >= 0 && b.b <= 1)) {
     throw RendererError("background must be RGB in [0, 1]");
@@ -374,27 +402,38 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   glTextureParameteri(lut_.id(), GL_TEXTURE_MIN_FILTER, GL_LINEAR);
   glTextureParameteri(lut_.id(), GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   glTextureParameteri(lut_.id(), GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  glCreateTextures(GL_TEXTURE_1D, 1, &id);
+  fusion_lut_ = GlTexture::adopt(id);
+  glTextureStorage1D(id, 1, GL_RGBA32F, 256);
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
   // The plain variant of each method now, so that a broken driver fails at start-up.
-  (void)program(RenderMethod::kSlicing, false, false, false, false);
-  (void)program(RenderMethod::kRayCasting, false, false, false, false);
+  (void)program({RenderMethod::kSlicing, false, false, false, false, false, false});
+  (void)program({RenderMethod::kRayCasting, false, false, false, false, false, false});
   mesh_program_ = link(kMeshVertex, kMeshFragment);
   check_gl("VolumeRenderer setup");
 }
 
 VolumeRenderer::~VolumeRenderer() = default;
 
-const GlProgram& VolumeRenderer::program(RenderMethod method, bool clip, bool skip, bool depth, bool masked) {
-  const int key = static_cast<int>(method) * 16 + (masked ? 8 : 0) + (clip ? 4 : 0) + (skip ? 2 : 0) + (depth ? 1 : 0);
+int VolumeRenderer::Variant::key() const {
+  return static_cast<int>(method) << 6 | fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 | depth;
+}
+
+const GlProgram& VolumeRenderer::program(const Variant& v) {
+  const int key = v.key();
   const auto it = programs_.find(key);
   if (it != programs_.end()) return it->second;
   // Each feature is compiled in only where a frame uses it: a frame with every option
   // off runs the plain shader.
-  const std::string head = std::string("#version 450 core\n#define VLIC_CLIP ") + (clip ? "1" : "0") +
-                           "\n#define VLIC_SKIP " + (skip ? "1" : "0") +
-                           "\n#define VLIC_DEPTH " + (depth ? "1" : "0") +
-                           "\n#define VLIC_MASKED " + (masked ? "1" : "0") + "\n";
-  GlProgram p = method == RenderMethod::kSlicing ? link(head + kSliceVertex, head + kSliceFragment)
-                                                 : link(head + kRayVertex, head + kRayFragment);
+  auto def = [](const char* name, bool on) { return std::string("#define ") + name + (on ? " 1\n" : " 0\n"); };
+  const std::string head = std::string("#version 450 core\n") + def("VLIC_CLIP", v.clip) + def("VLIC_SKIP", v.skip) +
+                           def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) +
+                           def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion);
+  GlProgram p = v.method == RenderMethod::kSlicing
+                    ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
+                    : link(head + kRayVertex, head + kClassify + kRayFragment);
   return programs_.emplace(key, std::move(p)).first->second;
 }
 
@@ -439,6 +478,22 @@ GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placem
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
   check_gl("volume upload");
   return g;
+}
+
+void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux) {
+  if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
+  GLuint id = 0;
+  glCreateTextures(GL_TEXTURE_3D, 1, &id);
+  GlTexture t = GlTexture::adopt(id);
+  glTextureStorage3D(id, 1, GL_R8, vol.dims.x, vol.dims.y, vol.dims.z);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTextureSubImage3D(id, 0, 0, 0, 0, vol.dims.x, vol.dims.y, vol.dims.z, GL_RED, GL_UNSIGNED_BYTE, aux.data());
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
+  check_gl("aux volume upload");
+  vol.aux = std::move(t);
+  vol.aux_bricks = make_brick_grid(aux, vol.bricks.brick);
 }
 
 void VolumeRenderer::ensure_target(int width, int height) {
@@ -497,7 +552,8 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   glNamedBufferSubData(vbo_.id(), 0, static_cast<GLsizeiptr>(bytes), tris.data());
 
   const bool clip = !view.clip_planes.empty();
-  const GlProgram& p = program(RenderMethod::kSlicing, clip, false, false, vol.masked);
+  const GlProgram& p =
+      program({RenderMethod::kSlicing, clip, false, false, vol.masked, view.aux_range.has_value(), view.fusion_lut.has_value()});
   glUseProgram(p.id());
   const glm::mat4 mvp(m.projection * m.view);
   glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
@@ -505,6 +561,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   set3(p, "u_box_size", size);
   glUniform1i(loc(p, "u_volume"), 0);
   glUniform1i(loc(p, "u_lut"), 1);
+  set_aux(p, view);
   if (clip) {
     set_clip_planes(p, view.clip_planes);
     for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
@@ -542,7 +599,8 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   const double tx = ty * view.width / view.height;
 
   const bool clip = !view.clip_planes.empty();
-  const GlProgram& p = program(RenderMethod::kRayCasting, clip, skip, depth, vol.masked);
+  const GlProgram& p = program(
+      {RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(), view.fusion_lut.has_value()});
   glUseProgram(p.id());
   set3(p, "u_eye", c.eye);
   set3(p, "u_forward", forward);
@@ -558,6 +616,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   glUniform1i(loc(p, "u_max_steps"), static_cast<GLint>(std::ceil(glm::length(size) / step)) + 4);
   glUniform1i(loc(p, "u_volume"), 0);
   glUniform1i(loc(p, "u_lut"), 1);
+  set_aux(p, view);
   if (clip) set_clip_planes(p, view.clip_planes);
   if (skip) {
     glUniform1i(loc(p, "u_occupancy"), 2);
@@ -670,8 +729,18 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
 
   const ClassifiedLut lut = classified_lut(view.lut, view.lut_shift, view.slice_spacing_voxels);
   glTextureSubImage1D(lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, lut.data());
-  // Which bricks this table leaves visible (a few microseconds per thousand bricks).
-  const std::vector<std::uint8_t> occ = brick_occupancy(vol.bricks, lut);
+  if ((view.aux_range || view.fusion_lut) && !vol.aux) {
+    throw RendererError("aux_range and fusion need the volume's aux volume, and this volume has none");
+  }
+  std::optional<ClassifiedLut> fusion;
+  if (view.fusion_lut) {
+    fusion = classified_lut(*view.fusion_lut, 0, view.slice_spacing_voxels);
+    glTextureSubImage1D(fusion_lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, fusion->data());
+  }
+  // Which bricks the tables leave visible (a few microseconds per thousand bricks).
+  const std::vector<std::uint8_t> occ =
+      brick_occupancy(vol.bricks, lut, vol.aux ? &vol.aux_bricks : nullptr, fusion ? &*fusion : nullptr,
+                      view.aux_range ? &*view.aux_range : nullptr);
   const std::size_t occupied = static_cast<std::size_t>(std::count(occ.begin(), occ.end(), std::uint8_t{1}));
   stats_.occupied_fraction = occ.empty() ? 1.0 : static_cast<double>(occupied) / static_cast<double>(occ.size());
   const bool skip = view.empty_space_skipping && occupied < occ.size();
@@ -687,6 +756,8 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   if (depth) draw_meshes(meshes, view, m);
   glBindTextureUnit(0, vol.texture.id());
   glBindTextureUnit(1, lut_.id());
+  if (vol.aux) glBindTextureUnit(4, vol.aux.id());
+  glBindTextureUnit(5, fusion_lut_.id());
 
   if (occupied > 0 || !view.empty_space_skipping) {
     if (view.method == RenderMethod::kSlicing) {

@@ -2,6 +2,7 @@
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/scene/scene_desc.h"
+#include "vlic/server/aux_volume.h"
 #include "vlic/server/render_service.h"
 #include "vlic/server/server.h"
 #include "vlic/server/token.h"
@@ -120,18 +121,27 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   if (doc.clip_plane) server::apply_clip_planes(view, *doc.clip_plane);
   std::optional<renderer::ArrowPlane> arrows;
   if (doc.vector_plane) arrows = server::arrow_plane(*doc.vector_plane, view.clip_planes);
+  // The field is needed only for arrows and the speed volume (voi, fusion).
+  std::optional<scene::FieldSource> fs;
+  std::optional<server::AuxVolume> speed;
+  if (arrows || doc.voi || doc.fusion) fs = scene::load_field(desc);
+  if (doc.voi || doc.fusion) {
+    speed = server::speed_volume(fs->field);
+    if (doc.voi) view.aux_range = server::aux_range(*doc.voi, speed->name, speed->scale);
+    if (doc.fusion) view.fusion_lut = server::fusion_lut(*doc.fusion, speed->name, speed->histogram);
+  }
   // A bad view fails here, before a GL context is made.
   renderer::check_view(view, {});
   std::optional<renderer::ArrowMesh> arrow_mesh;
   if (arrows) {
-    const scene::FieldSource fs = scene::load_field(desc);
-    arrow_mesh = renderer::build_arrows(fs.field, bundle.placement, *arrows, bundle.mask ? &*bundle.mask : nullptr);
+    arrow_mesh = renderer::build_arrows(fs->field, bundle.placement, *arrows, bundle.mask ? &*bundle.mask : nullptr);
     spdlog::info("arrow plot: {} arrows", arrow_mesh->arrows);
   }
   renderer::EglContext ctx(renderer::EglOptions{egl_device});
   spdlog::info("GL: {} | {} (EGL {})", ctx.info().renderer, ctx.info().version, ctx.info().platform);
   renderer::VolumeRenderer r(ctx);
-  const renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
+  renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
+  if (speed) r.upload_aux(vol, speed->bytes);
   renderer::GpuMesh mesh;
   if (arrow_mesh) mesh = r.upload_mesh(arrow_mesh->vertices, arrow_mesh->indices);
   const renderer::GpuMesh* meshes[] = {&mesh};
@@ -205,7 +215,13 @@ int cmd_serve(const ServeArgs& a) {
   // The vector field for arrow plots: the bake's first stage again (the bundle keeps only
   // the LIC). TODO(perf): keep it in the bundle so that serving a VDB scene needs no resample.
   auto field = std::make_shared<const flow::VectorVolume>(scene::load_field(desc).field);
-  server::RenderService render(bundle, ro, field);
+  server::AuxVolume speed = server::speed_volume(*field);
+  so.aux_name = speed.name;
+  so.aux_scale = speed.scale;
+  so.aux_histogram.assign(speed.histogram.begin(), speed.histogram.end());
+  so.scene_info.fields.push_back(speed.name);
+  auto aux = std::make_shared<const flow::ByteVolume>(std::move(speed.bytes));
+  server::RenderService render(bundle, ro, field, aux);
   const auto& gl = render.gl_info();
   spdlog::info("GL: vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {})", gl.vendor,
                gl.renderer, gl.version, gl.platform);

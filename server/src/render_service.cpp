@@ -15,8 +15,9 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 }  // namespace
 
 RenderService::RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt,
-                             std::shared_ptr<const flow::VectorVolume> field)
-    : bundle_(std::move(bundle)), field_(std::move(field)), opt_(opt) {
+                             std::shared_ptr<const flow::VectorVolume> field,
+                             std::shared_ptr<const flow::ByteVolume> aux)
+    : bundle_(std::move(bundle)), field_(std::move(field)), aux_(std::move(aux)), opt_(opt) {
   std::promise<void> started;
   auto ready = started.get_future();
   thread_ = std::thread([this, &started] { run(&started); });
@@ -81,6 +82,7 @@ void RenderService::run(std::promise<void>* started) {
     r = std::make_unique<renderer::VolumeRenderer>(*ctx,
                                                   renderer::RendererOptions{opt_.max_image_size});
     volume = r->upload(bundle_->lic8, bundle_->placement);
+    if (aux_) r->upload_aux(volume, *aux_);
     gl_info_ = ctx->info();
     started->set_value();
   } catch (...) {

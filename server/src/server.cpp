@@ -215,6 +215,16 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     });
   }
 
+  void on_command(std::int64_t id, const protocol::VoiCmd& c) {
+    update_view(id, [&](renderer::ViewState& v) { v.aux_range = aux_range(c, srv_.opt.aux_name, srv_.opt.aux_scale); });
+  }
+
+  void on_command(std::int64_t id, const protocol::FusionCmd& c) {
+    update_view(id, [&](renderer::ViewState& v) {
+      v.fusion_lut = fusion_lut(c, srv_.opt.aux_name, srv_.opt.aux_histogram);
+    });
+  }
+
   void on_command(std::int64_t id, const protocol::VectorPlaneCmd& c) {
     try {
       (void)arrow_plane(c, view_.clip_planes);

@@ -275,6 +275,61 @@ TEST_P(Methods, OpaqueMeshHidesTheVolumeBehindIt) {
   EXPECT_THROW((void)r_->upload_mesh(quad, bad), renderer::RendererError);
 }
 
+TEST_P(Methods, AuxRangeAndFusionMatchTheReference) {
+  // The aux volume: height along y, 0 at the bottom to 255 at the top.
+  const flow::Dims d = bundle().lic8.dims();
+  flow::ByteVolume aux(d);
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) aux.at(i, j, k) = static_cast<std::uint8_t>(std::lround(255.0 * j / (d.y - 1)));
+  // The LIC inside a ball only (0 outside), so that fusion shows where the LIC does not.
+  flow::ByteVolume ball = bundle().lic8;
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) {
+        const double x = (i - d.x / 2.0) / d.x, y = (j - d.y / 2.0) / d.y, z = (k - d.z / 2.0) / d.z;
+        if (x * x + y * y + z * z > 0.1) ball.at(i, j, k) = 0;
+      }
+  renderer::GpuVolume gv = r_->upload(ball, bundle().placement);
+  renderer::ViewState v = small_view(GetParam());
+  v.slice_spacing_voxels = 0.5f;
+  v.aux_range = renderer::ViewState::AuxRange{0.3f, 0.7f};
+  EXPECT_THROW((void)r_->render(gv, v), renderer::RendererError);  // no aux volume yet
+  r_->upload_aux(gv, aux);
+  auto check = [&](const char* what, double min_psnr) {
+    const renderer::Image img = r_->render(gv, v);
+    const renderer::ImageError e =
+        renderer::compare(img, renderer::render_reference(ball, bundle().placement, v, {}, {0.05}, &aux));
+    std::printf("%s %s: PSNR %.2f max %.4f over-8 %.4f\n", renderer::to_string(GetParam()), what, e.psnr_db, e.max_abs,
+                e.frac_over);
+    EXPECT_GT(e.psnr_db, min_psnr) << what;
+    EXPECT_LT(e.frac_over, 0.03) << what;
+    // Skipping (now also by the aux range and the fusion table) changes no pixel.
+    renderer::ViewState off = v;
+    off.empty_space_skipping = false;
+    EXPECT_EQ(r_->render(gv, off), img) << what;
+    return img;
+  };
+  const renderer::Image ranged = check("aux range", 36.0);
+  (void)r_->render(gv, v);
+  EXPECT_TRUE(r_->last_stats().skipped);
+  EXPECT_LT(r_->last_stats().occupied_fraction, 0.5);
+  renderer::ViewState all = v;
+  all.aux_range.reset();
+  EXPECT_NE(r_->render(gv, all), ranged);
+  // Fusion: a faint red table on the aux volume; it shows outside the LIC's ball too.
+  renderer::Lut red{};
+  for (int i = 0; i < 256; ++i) red[i] = {255, 40, 40, static_cast<std::uint8_t>(i > 128 ? 30 : 0)};
+  v.fusion_lut = red;
+  v.aux_range.reset();
+  const renderer::Image fused = check("fusion", 36.0);
+  v.aux_range = renderer::ViewState::AuxRange{0.0f, 0.6f};
+  (void)check("fusion with aux range", 36.0);
+  EXPECT_NE(fused, r_->render(gv, all));
+  v.aux_range = renderer::ViewState::AuxRange{0.8f, 0.2f};
+  EXPECT_THROW((void)r_->render(gv, v), renderer::RendererError);
+}
+
 INSTANTIATE_TEST_SUITE_P(Gl, Methods, ::testing::Values(RenderMethod::kSlicing, RenderMethod::kRayCasting), name);
 
 TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {

@@ -15,6 +15,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -268,6 +269,7 @@ TEST_F(ServerFixture, BadMessagesGetPreciseErrorsAndTheSessionGoesOn) {
     std::uint64_t total = 0;
     for (auto n : si->histogram) total += n;
     EXPECT_EQ(total, 48u * 48u * 48u);
+    EXPECT_NE(std::find(si->fields.begin(), si->fields.end(), "speed"), si->fields.end());
   }
 
   // Still serving this session ...
@@ -332,6 +334,8 @@ TEST_F(ServerFixture, ViewMessagesChangeTheFrameAndBadViewsAreRefused) {
       R"({"v":1,"id":5,"type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0.5}]})",
       R"({"v":1,"id":5,"type":"vector_plane","attach":0,"stride":3,"phase":0.5})",
       R"({"v":1,"id":5,"type":"vector_plane","attach":0,"stride":3,"phase":1.0})",
+      R"({"v":1,"id":5,"type":"fusion","preset":"semi-transparent"})",
+      R"({"v":1,"id":5,"type":"voi","field":"speed","min":0.0,"max":0.05})",
   };
   std::vector<std::uint8_t> last = base;
   for (const char* m : changes) {
@@ -360,6 +364,12 @@ TEST_F(ServerFixture, ViewMessagesChangeTheFrameAndBadViewsAreRefused) {
   c.send(R"({"v":1,"id":10,"type":"vector_plane","attach":3})");
   EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: vector_plane.attach", 0), 0u);
   c.send(R"({"v":1,"id":10,"type":"vector_plane","enabled":false})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":10,"type":"voi","field":"pressure","min":0,"max":1})");
+  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: voi.field: this scene offers \"speed\"", 0), 0u);
+  c.send(R"({"v":1,"id":10,"type":"voi","enabled":false})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":10,"type":"fusion","enabled":false})");
   EXPECT_EQ(reply_type(c.read()), "ok");
   c.send(R"({"v":1,"id":10,"type":"clip_plane","planes":[]})");
   EXPECT_EQ(reply_type(c.read()), "ok");
@@ -392,7 +402,8 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   std::ofstream(dir_ / "full.json") << R"({"render":{"width":80,"height":60,"method":"raycast","spacing":0.5},
       "transfer_function":{"preset":"opaque"},"lut_shift":{"shift":9},
       "clip_plane":{"planes":[{"normal":[0,1,0],"offset":0.4}]},
-      "vector_plane":{"attach":0,"stride":4}})";
+      "vector_plane":{"attach":0,"stride":4},
+      "voi":{"min":0.01,"max":1e9},"fusion":{"preset":"opaque"}})";
   ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
                          (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "full.json").string(),
                          "-o", (dir_ / "full.png").string()}, &log), 0) << log;

@@ -31,6 +31,11 @@ TEST(Codec, RequestsRoundTrip) {
       {12, ClipPlaneCmd{}},
       {13, VectorPlaneCmd{true, Vec3{0.5, 0.4, 0.3}, Vec3{0, 1, 0}, 2, 3, 0.5, 6.0, 0.25, 2.0}},
       {14, VectorPlaneCmd{false}},
+      {15, VoiCmd{true, "speed", 0.25, 0.75}},
+      {16, VoiCmd{false, "speed", 0.0, 1e300}},
+      {17, FusionCmd{true, "speed", TransferFunctionCmd{std::string("opaque"), {}, {}}}},
+      {18, FusionCmd{true, "speed", TransferFunctionCmd{std::nullopt, {{0, {1, 0, 0}}}, {{0, 0}, {255, 0.5}}}}},
+      {19, FusionCmd{false, "speed", {}}},
   };
   for (const auto& r : reqs) {
     auto d = decode_request(encode_request(r));
@@ -135,6 +140,11 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"render","method":"splat")", "render.method: must be");
   bad(R"("type":"camera","projection":"fisheye")", "camera.projection: must be");
   bad(R"("type":"vector_plane","normal":[0,0,0])", "vector_plane.normal: is zero");
+  bad(R"("type":"voi","min":1)", "voi: needs min and max");
+  bad(R"("type":"voi","min":2,"max":1)", "voi.max: is below min");
+  bad(R"("type":"voi","min":0,"max":1,"limit":3)", "voi.limit: unknown field");
+  bad(R"("type":"fusion","preset":"glow")", "fusion.preset: must be");
+  bad(R"("type":"fusion","color":[[0,0,0,0]],"alpha":[[0,9]])", "fusion.alpha[0][1]: out of range");
   bad(R"("type":"vector_plane","stride":0)", "vector_plane.stride: out of range");
   bad(R"("type":"vector_plane","min_length":5,"max_length":2)", "vector_plane.max_length: is below min_length");
   bad(R"("type":"vector_plane","phase":1.5)", "vector_plane.phase: out of range");
@@ -215,6 +225,6 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   e = std::get<DecodeError>(decode_view(R"({"render":{"width":0}})"));
   EXPECT_EQ(e.message, "render.width: out of range: 0 not in [1, 4096]");
   e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
-  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane)");
+  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, fusion)");
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
 }

@@ -67,6 +67,8 @@ struct ViewDoc {
   std::optional<LutShiftCmd> lut_shift;
   std::optional<ClipPlaneCmd> clip_plane;
   std::optional<VectorPlaneCmd> vector_plane;
+  std::optional<VoiCmd> voi;
+  std::optional<FusionCmd> fusion;
   friend bool operator==(const ViewDoc&, const ViewDoc&) = default;
 };
 

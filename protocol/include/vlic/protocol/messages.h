@@ -114,8 +114,29 @@ struct VectorPlaneCmd {
   friend bool operator==(const VectorPlaneCmd&, const VectorPlaneCmd&) = default;
 };
 
+/// Volume of interest at render time (paper §5): only where `field` (a scalar the scene
+/// offers, see SceneInfo::fields; "speed" by default) lies in [min, max], in the field's own
+/// units, is anything drawn. `enabled: false` removes it.
+struct VoiCmd {
+  bool enabled = true;
+  std::string field = "speed";
+  double min = 0.0;
+  double max = 1e300;  // >= min
+  friend bool operator==(const VoiCmd&, const VoiCmd&) = default;
+};
+
+/// Fusion (paper §4, §8): the scene's second scalar (`field`, "speed" by default)
+/// classified by its own transfer function and composited with the LIC per sample.
+/// `enabled: false` removes it.
+struct FusionCmd {
+  bool enabled = true;
+  std::string field = "speed";
+  TransferFunctionCmd transfer_function;  // preset or points, as in transfer_function
+  friend bool operator==(const FusionCmd&, const FusionCmd&) = default;
+};
+
 using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd, TransferFunctionCmd, LutShiftCmd,
-                                 ClipPlaneCmd, VectorPlaneCmd>;
+                                 ClipPlaneCmd, VectorPlaneCmd, VoiCmd, FusionCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0

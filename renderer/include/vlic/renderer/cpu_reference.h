@@ -27,10 +27,11 @@ struct ImageF {
 /// classification by the view's table (shift, opacity correction to `step_voxels`,
 /// premultiplied interpolation), clip planes and the near plane as in the GL methods,
 /// and the background behind. No early ray termination. The method and slice spacing of
-/// `view` are ignored. Throws RendererError for an invalid view. Multithreaded (TBB).
+/// `view` are ignored. `aux` is the second volume for the view's aux range and fusion
+/// table. Throws RendererError for an invalid view. Multithreaded (TBB).
 [[nodiscard]] ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& placement,
                                       const ViewState& view, const RendererOptions& opt = {},
-                                      const ReferenceOptions& ref = {});
+                                      const ReferenceOptions& ref = {}, const flow::ByteVolume* aux = nullptr);
 
 /// Rounds to 8 bits per channel, alpha 255.
 [[nodiscard]] Image to_image(const ImageF& img);

@@ -36,6 +36,10 @@ struct GpuVolume {
   flow::Dims dims;
   flow::Placement placement;
   BrickGrid bricks;
+  // The second volume of the same grid (set by VolumeRenderer::upload_aux): the scalar of
+  // the render-time volume of interest and of fusion.
+  GlTexture aux{NoCreate};
+  BrickGrid aux_bricks;
 };
 
 /// Triangles uploaded for drawing; opaque, composited with the volume by depth.
@@ -83,6 +87,10 @@ class VolumeRenderer {
   /// RendererError when the volume exceeds GL_MAX_3D_TEXTURE_SIZE.
   [[nodiscard]] GpuVolume upload(const flow::ByteVolume& vol, const flow::Placement& placement);
 
+  /// Uploads `aux` (same dims as `vol`) as the second volume of `vol`. Throws
+  /// RendererError when the sizes differ.
+  void upload_aux(GpuVolume& vol, const flow::ByteVolume& aux);
+
   /// Uploads triangles (3 indices each, every index < vertices.size()). Throws
   /// RendererError for an out-of-range index or a non-finite vertex.
   [[nodiscard]] GpuMesh upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
@@ -101,7 +109,12 @@ class VolumeRenderer {
  private:
   void ensure_target(int width, int height);
   // The program of one shader variant: method, clip planes, skipping, depth from meshes.
-  const GlProgram& program(RenderMethod method, bool clip, bool skip, bool depth, bool masked);
+  struct Variant {
+    RenderMethod method;
+    bool clip, skip, depth, masked, aux_range, fusion;
+    [[nodiscard]] int key() const;
+  };
+  const GlProgram& program(const Variant& v);
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
   void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
                    bool depth);
@@ -113,6 +126,7 @@ class VolumeRenderer {
   GlVertexArray empty_vao_{NoCreate};
   GlBuffer vbo_{NoCreate};
   GlTexture lut_{NoCreate};
+  GlTexture fusion_lut_{NoCreate};
   GlFramebuffer fbo_{NoCreate};
   GlRenderbuffer color_{NoCreate};
   GlTexture depth_{NoCreate};

@@ -7,6 +7,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 namespace vlic::renderer {
@@ -78,6 +79,19 @@ struct ViewState {
   /// Skip regions the transfer function makes fully transparent (min/max bricks). Exact:
   /// only regions that contribute nothing are skipped.
   bool empty_space_skipping = true;
+  /// Volume of interest at render time (paper §5): only samples whose second ("aux")
+  /// volume value lies in [lo, hi] are drawn, values normalised to [0, 1] (the server's
+  /// aux volume is the speed over [0, the field's largest speed]). Needs an aux volume.
+  struct AuxRange {
+    float lo = 0.0f;
+    float hi = 1.0f;
+    friend bool operator==(const AuxRange&, const AuxRange&) = default;
+  };
+  std::optional<AuxRange> aux_range;
+  /// Fusion (paper §4, §8): the aux volume classified by its own table and composited
+  /// with the LIC per sample (the LIC's colour in front: c = c_lic + (1 - a_lic) c_aux).
+  /// Outside the LIC's volume of interest only the aux volume shows. Needs an aux volume.
+  std::optional<Lut> fusion_lut;
 };
 
 /// A CPU image, RGBA8, rows top to bottom.

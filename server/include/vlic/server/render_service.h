@@ -61,8 +61,10 @@ class RenderService {
   /// `field` (optional) is the scene's vector field for arrow plots; without it a job
   /// with arrows fails with render_failed. Throws renderer::RendererError when no context
   /// can be made.
+  /// `aux` (optional, same grid) is the second volume of voi and fusion.
   RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt,
-                std::shared_ptr<const flow::VectorVolume> field = nullptr);
+                std::shared_ptr<const flow::VectorVolume> field = nullptr,
+                std::shared_ptr<const flow::ByteVolume> aux = nullptr);
   ~RenderService();  // stop()
   /// Stops the render thread and joins it; pending jobs are answered "busy". Idempotent.
   /// Call it before destroying whatever the callbacks post to.
@@ -83,6 +85,7 @@ class RenderService {
 
   std::shared_ptr<const scene::Bundle> bundle_;
   std::shared_ptr<const flow::VectorVolume> field_;
+  std::shared_ptr<const flow::ByteVolume> aux_;
   RenderServiceOptions opt_;
   renderer::GlInfo gl_info_;
   mutable std::mutex mutex_;

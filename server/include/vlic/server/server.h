@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace vlic::server {
 
@@ -25,6 +26,9 @@ struct ServerOptions {
   std::string scene_name;            // reported in welcome
   protocol::SceneInfo scene_info;    // answered to scene_info
   renderer::Camera initial_camera;   // every session starts here
+  std::string aux_name;              // the scalar of voi and fusion ("speed"); empty: none
+  double aux_scale = 0.0;            // its value at 1 (255) of the normalised aux volume
+  std::vector<std::uint64_t> aux_histogram;  // 256 bins, for fusion presets
 };
 
 class Server {

@@ -8,6 +8,7 @@
 
 #include <glm/geometric.hpp>
 
+#include <algorithm>
 #include <cstdint>
 #include <optional>
 #include <span>
@@ -65,6 +66,36 @@ inline void apply_clip_planes(renderer::ViewState& v, const protocol::ClipPlaneC
   for (const auto& p : c.planes) {
     v.clip_planes.push_back({glm::dvec3(p.normal[0], p.normal[1], p.normal[2]), p.offset});
   }
+}
+
+/// The render-time volume of interest of a voi command, for an aux volume named
+/// `aux_name` whose normalised value 1 is `aux_scale`. Throws renderer::RendererError when
+/// the scene has no such field.
+inline std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c, const std::string& aux_name,
+                                                              double aux_scale) {
+  if (!c.enabled) return std::nullopt;
+  if (aux_name.empty() || c.field != aux_name) {
+    throw renderer::RendererError("voi.field: this scene offers " +
+                                  (aux_name.empty() ? std::string("no scalar field") : "\"" + aux_name + "\"") +
+                                  ", not \"" + c.field + "\"");
+  }
+  auto norm = [&](double x) {
+    return static_cast<float>(aux_scale > 0.0 ? std::clamp(x / aux_scale, 0.0, 1.0) : (x > 0.0 ? 1.0 : 0.0));
+  };
+  return renderer::ViewState::AuxRange{norm(c.min), norm(c.max)};
+}
+
+/// The fusion table of a fusion command (a preset is placed from `aux_histogram`).
+inline std::optional<renderer::Lut> fusion_lut(const protocol::FusionCmd& c, const std::string& aux_name,
+                                               std::span<const std::uint64_t> aux_histogram) {
+  if (!c.enabled) return std::nullopt;
+  if (aux_name.empty() || c.field != aux_name) {
+    throw renderer::RendererError("fusion.field: this scene offers " +
+                                  (aux_name.empty() ? std::string("no scalar field") : "\"" + aux_name + "\"") +
+                                  ", not \"" + c.field + "\"");
+  }
+  renderer::Lut lut = transfer_function_lut(c.transfer_function, aux_histogram);
+  return lut;
 }
 
 /// The arrow plane of a vector_plane command against the view's clip planes (`attach`

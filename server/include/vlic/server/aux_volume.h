@@ -1,0 +1,23 @@
+// The second volume a scene offers the renderer (render-time volume of interest and
+// fusion): the flow speed, quantised linearly from 0 to the field's largest speed.
+#pragma once
+
+#include "vlic/flow/volume.h"
+
+#include <array>
+#include <cstdint>
+#include <string>
+
+namespace vlic::server {
+
+struct AuxVolume {
+  std::string name = "speed";
+  flow::ByteVolume bytes;                 // round(255 * speed / scale)
+  double scale = 0.0;                     // the speed that maps to 255 (the largest); 0: all zero
+  std::array<std::uint64_t, 256> histogram{};
+};
+
+/// |v| of every voxel; non-finite vectors count as speed 0 (outside any range above 0).
+[[nodiscard]] AuxVolume speed_volume(const flow::VectorVolume& field);
+
+}  // namespace vlic::server

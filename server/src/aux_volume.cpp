@@ -1,0 +1,27 @@
+#include "vlic/server/aux_volume.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace vlic::server {
+
+AuxVolume speed_volume(const flow::VectorVolume& field) {
+  AuxVolume a;
+  a.bytes = flow::ByteVolume(field.dims());
+  const auto& v = field.values();
+  auto speed = [](const glm::vec3& u) {
+    // In double: a float |v|^2 could overflow for extreme but finite fields.
+    const double s = std::hypot(double(u.x), double(u.y), double(u.z));
+    return std::isfinite(s) ? s : 0.0;
+  };
+  for (const auto& u : v) a.scale = std::max(a.scale, speed(u));
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    const double t = a.scale > 0.0 ? speed(v[i]) / a.scale : 0.0;
+    const auto b = static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(t, 0.0, 1.0)));
+    a.bytes.values()[i] = b;
+    ++a.histogram[b];
+  }
+  return a;
+}
+
+}  // namespace vlic::server
