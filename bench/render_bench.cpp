@@ -164,6 +164,13 @@ int main(int argc, char** argv) {
     // Features compiled in, off; and one clip plane that keeps everything (the clip variant's cost).
     {
       renderer::ViewState v = view;
+      // volbench draws N slices through the box's depth along the view; the default view
+      // sees a depth of about 1.651 N voxels, so this spacing draws as many slices.
+      v.slice_spacing_voxels = 1.651f;
+      ms["equal slices"] = measure(v);
+      rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, the reference's slice count (spacing 1.651)",
+                      ms["equal slices"]});
+      v.slice_spacing_voxels = 1.0f;
       v.empty_space_skipping = false;
       ms["plain"] = measure(v);
       rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, empty-space skipping off", ms["plain"]});
@@ -216,10 +223,15 @@ int main(int argc, char** argv) {
     if (!volbench.empty()) {
       for (const char* m : {"slice", "ray"}) {
         const std::string cmd = volbench + " -N " + std::to_string(n) + " -m " + m + " -lut dense 2>/dev/null";
+        const double t = run_for(cmd, "ms_med");
+        ms[std::string("volbench ") + m] = t;
         rows.push_back({std::string("bare reference ") + (m[0] == 's' ? "slicer" : "ray caster") + " (volbench -N " +
                             std::to_string(n) + " -m " + m + " -lut dense)",
-                        run_for(cmd, "ms_med")});
+                        t});
       }
+      notes.push_back(std::to_string(n) + "^3: at the bare slicer's slice count vlic's slicing, with every tool "
+                      "compiled in and off (including the read-back and row flip), takes " +
+                      fmt("%.2f", ms["equal slices"] / ms["volbench slice"]) + "x its frame time.");
     }
     notes.push_back(std::to_string(n) + "^3: empty-space skipping off costs " +
                     fmt("%+.1f%%", 100.0 * (ms["plain"] / ms["slicing dense"] - 1.0)) +
