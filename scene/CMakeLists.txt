@@ -3,5 +3,6 @@ vlic_module(scene
   src/bake.cpp
   src/bundle_io.cpp
   src/field_vdb.cpp
-  src/vdb_io.cpp)
+  src/vdb_io.cpp
+  src/surface.cpp)
 target_link_libraries(vlic_scene PUBLIC vlic::flow PRIVATE OpenVDB::openvdb nlohmann_json::nlohmann_json TBB::tbb)

@@ -374,6 +374,16 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       if (body.has("field")) c.field = body.string("field");
       if (c.enabled) c.transfer_function = read_transfer_function(body, "fusion", limits);
       req.body = c;
+    } else if (t == "surface") {
+      SurfaceCmd c;
+      c.enabled = read_enabled(body, "surface");
+      if (body.has("color")) {
+        c.color = body.vec3("color");
+        for (int i = 0; i < 3; ++i) {
+          if (c.color[i] < 0.0 || c.color[i] > 1.0) refuse("surface.color[" + std::to_string(i) + "]", "not in [0, 1]");
+        }
+      }
+      req.body = c;
     } else if (t == "vector_plane") {
       VectorPlaneCmd c;
       c.enabled = read_enabled(body, "vector_plane");
@@ -447,6 +457,10 @@ std::string encode_request(const Request& r) {
           json planes = json::array();
           for (const auto& p : b.planes) planes.push_back({{"normal", vec_json(p.normal)}, {"offset", p.offset}});
           j["planes"] = planes;
+        } else if constexpr (std::is_same_v<T, SurfaceCmd>) {
+          j["type"] = "surface";
+          j["enabled"] = b.enabled;
+          j["color"] = vec_json(b.color);
         } else if constexpr (std::is_same_v<T, VectorPlaneCmd>) {
           j["type"] = "vector_plane";
           j["enabled"] = b.enabled;
@@ -578,12 +592,12 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
     ViewDoc doc;
     for (const auto& [key, value] : j.items()) {
       static const char* const kKeys[] = {"camera",     "render",       "transfer_function", "lut_shift",
-                                          "clip_plane", "vector_plane", "voi",               "fusion"};
+                                          "clip_plane", "vector_plane", "voi",               "fusion", "surface"};
       if (std::find(std::begin(kKeys), std::end(kKeys), key) == std::end(kKeys)) {
         return DecodeError{code::kBadMessage,
                            "view." + key +
                                ": unknown field (camera, render, transfer_function, lut_shift, clip_plane, "
-                               "vector_plane, voi, fusion)",
+                               "vector_plane, voi, fusion, surface)",
                            std::nullopt};
       }
       if (!value.is_object()) return DecodeError{code::kBadMessage, "view." + key + ": not an object", std::nullopt};
@@ -605,6 +619,7 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
       else if (key == "clip_plane") doc.clip_plane = std::get<ClipPlaneCmd>(b);
       else if (key == "voi") doc.voi = std::get<VoiCmd>(b);
       else if (key == "fusion") doc.fusion = std::get<FusionCmd>(b);
+      else if (key == "surface") doc.surface = std::get<SurfaceCmd>(b);
       else doc.vector_plane = std::get<VectorPlaneCmd>(b);
     }
     return doc;

@@ -124,7 +124,8 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   // The field is needed only for arrows and the speed volume (voi, fusion).
   std::optional<scene::FieldSource> fs;
   std::optional<server::AuxVolume> speed;
-  if (arrows || doc.voi || doc.fusion) fs = scene::load_field(desc);
+  const bool surface = doc.surface && doc.surface->enabled;
+  if (arrows || doc.voi || doc.fusion || surface) fs = scene::load_field(desc);
   if (doc.voi || doc.fusion) {
     speed = server::speed_volume(fs->field);
     if (doc.voi) view.aux_range = server::aux_range(*doc.voi, speed->name, speed->scale);
@@ -142,10 +143,20 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   renderer::VolumeRenderer r(ctx);
   renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
   if (speed) r.upload_aux(vol, speed->bytes);
-  renderer::GpuMesh mesh;
-  if (arrow_mesh) mesh = r.upload_mesh(arrow_mesh->vertices, arrow_mesh->indices);
-  const renderer::GpuMesh* meshes[] = {&mesh};
-  const renderer::Image img = r.render(vol, view, std::span<const renderer::GpuMesh* const>(meshes, arrow_mesh ? 1 : 0));
+  std::vector<renderer::GpuMesh> gpu_meshes;
+  if (arrow_mesh) gpu_meshes.push_back(r.upload_mesh(arrow_mesh->vertices, arrow_mesh->indices));
+  if (surface) {
+    const scene::TriangleMesh m = server::scene_surface(bundle, fs->field);
+    if (m.indices.empty()) throw std::runtime_error("surface: this scene has no surface");
+    const auto& c = doc.surface->color;
+    std::vector<renderer::MeshVertex> v(m.positions.size());
+    for (std::size_t i = 0; i < v.size(); ++i) v[i] = {m.positions[i], m.normals[i], glm::vec3(glm::dvec3(c[0], c[1], c[2]))};
+    gpu_meshes.push_back(r.upload_mesh(v, m.indices));
+    spdlog::info("surface: {} triangles", m.indices.size() / 3);
+  }
+  std::vector<const renderer::GpuMesh*> meshes;
+  for (const auto& g : gpu_meshes) meshes.push_back(&g);
+  const renderer::Image img = r.render(vol, view, meshes);
   server::write_image_file(img, out, server::EncodeOptions{doc.render.quality});
   spdlog::info("wrote {} ({}x{})", out, img.width, img.height);
   return 0;
@@ -221,7 +232,13 @@ int cmd_serve(const ServeArgs& a) {
   so.aux_histogram.assign(speed.histogram.begin(), speed.histogram.end());
   so.scene_info.fields.push_back(speed.name);
   auto aux = std::make_shared<const flow::ByteVolume>(std::move(speed.bytes));
-  server::RenderService render(bundle, ro, field, aux);
+  auto surface = std::make_shared<const scene::TriangleMesh>(server::scene_surface(*bundle, *field));
+  so.has_surface = !surface->indices.empty();
+  if (so.has_surface) {
+    so.scene_info.fields.push_back("surface");
+    spdlog::info("surface: {} triangles", surface->indices.size() / 3);
+  }
+  server::RenderService render(bundle, ro, field, aux, surface);
   const auto& gl = render.gl_info();
   spdlog::info("GL: vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {})", gl.vendor,
                gl.renderer, gl.version, gl.platform);

@@ -24,4 +24,19 @@ AuxVolume speed_volume(const flow::VectorVolume& field) {
   return a;
 }
 
+scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::VectorVolume& field) {
+  if (bundle.mask) return scene::region_surface(*bundle.mask, bundle.placement);
+  flow::ByteVolume still(field.dims());
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < field.values().size(); ++i) {
+    const glm::vec3& v = field.values()[i];
+    if (v.x == 0.0f && v.y == 0.0f && v.z == 0.0f) {
+      still.values()[i] = 1;
+      ++n;
+    }
+  }
+  if (n < 8) return {};
+  return scene::region_surface(still, bundle.placement);
+}
+
 }  // namespace vlic::server

@@ -16,8 +16,13 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 
 RenderService::RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt,
                              std::shared_ptr<const flow::VectorVolume> field,
-                             std::shared_ptr<const flow::ByteVolume> aux)
-    : bundle_(std::move(bundle)), field_(std::move(field)), aux_(std::move(aux)), opt_(opt) {
+                             std::shared_ptr<const flow::ByteVolume> aux,
+                             std::shared_ptr<const scene::TriangleMesh> surface)
+    : bundle_(std::move(bundle)),
+      field_(std::move(field)),
+      aux_(std::move(aux)),
+      surface_(std::move(surface)),
+      opt_(opt) {
   std::promise<void> started;
   auto ready = started.get_future();
   thread_ = std::thread([this, &started] { run(&started); });
@@ -77,6 +82,9 @@ void RenderService::run(std::promise<void>* started) {
   // The last arrow plot: rebuilt only when its plane changes.
   std::optional<renderer::ArrowPlane> arrow_plane;
   renderer::GpuMesh arrow_mesh;
+  // The scene's surface, uploaded again when its colour changes.
+  std::optional<glm::vec3> surface_color;
+  renderer::GpuMesh surface_mesh;
   try {
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
     r = std::make_unique<renderer::VolumeRenderer>(*ctx,
@@ -102,7 +110,7 @@ void RenderService::run(std::promise<void>* started) {
     RenderResult result;
     try {
       const auto t0 = std::chrono::steady_clock::now();
-      const renderer::GpuMesh* meshes[1] = {nullptr};
+      std::vector<const renderer::GpuMesh*> meshes;
       if (job.arrows) {
         if (!field_) throw renderer::RendererError("this scene has no vector field loaded for arrow plots");
         if (arrow_plane != job.arrows) {
@@ -112,10 +120,20 @@ void RenderService::run(std::promise<void>* started) {
           arrow_mesh = r->upload_mesh(am.vertices, am.indices);
           arrow_plane = job.arrows;
         }
-        meshes[0] = &arrow_mesh;
+        meshes.push_back(&arrow_mesh);
       }
-      const renderer::Image img =
-          r->render(volume, job.view, std::span<const renderer::GpuMesh* const>(meshes, job.arrows ? 1 : 0));
+      if (job.surface_color) {
+        if (!surface_ || surface_->indices.empty()) throw renderer::RendererError("this scene has no surface");
+        if (surface_color != job.surface_color) {
+          surface_color.reset();
+          std::vector<renderer::MeshVertex> v(surface_->positions.size());
+          for (std::size_t i = 0; i < v.size(); ++i) v[i] = {surface_->positions[i], surface_->normals[i], *job.surface_color};
+          surface_mesh = r->upload_mesh(v, surface_->indices);
+          surface_color = job.surface_color;
+        }
+        meshes.push_back(&surface_mesh);
+      }
+      const renderer::Image img = r->render(volume, job.view, meshes);
       const double render_ms = ms_since(t0);
       // TODO(perf): encode on a worker pool so the GPU thread only renders.
       const auto t1 = std::chrono::steady_clock::now();
@@ -145,6 +163,7 @@ void RenderService::run(std::promise<void>* started) {
   lock.unlock();
   volume = {};
   arrow_mesh = {};
+  surface_mesh = {};
   r.reset();
   ctx.reset();
 }

@@ -225,6 +225,15 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     });
   }
 
+  void on_command(std::int64_t id, const protocol::SurfaceCmd& c) {
+    if (c.enabled && !srv_.opt.has_surface) {
+      reply_error(id, protocol::code::kBadView, "surface: this scene has no surface");
+      return;
+    }
+    surface_ = c.enabled ? std::optional<glm::vec3>(glm::dvec3(c.color[0], c.color[1], c.color[2])) : std::nullopt;
+    send_reply({id, protocol::Ok{}});
+  }
+
   void on_command(std::int64_t id, const protocol::VectorPlaneCmd& c) {
     try {
       (void)arrow_plane(c, view_.clip_planes);
@@ -244,6 +253,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     apply_render(job.view, c);
     job.format = c.format;
     job.quality = c.quality;
+    job.surface_color = surface_;
     try {
       if (vector_plane_) job.arrows = arrow_plane(*vector_plane_, job.view.clip_planes);
       renderer::check_view(job.view, {srv_.opt.limits.max_image_size});
@@ -355,6 +365,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   std::uint64_t seq_ = 0;
   renderer::ViewState view_;
   std::optional<protocol::VectorPlaneCmd> vector_plane_;  // the arrow plot, resolved per frame
+  std::optional<glm::vec3> surface_;                       // the scene's surface, in this colour
   std::deque<Out> out_;
 };
 

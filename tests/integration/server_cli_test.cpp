@@ -365,6 +365,9 @@ TEST_F(ServerFixture, ViewMessagesChangeTheFrameAndBadViewsAreRefused) {
   EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: vector_plane.attach", 0), 0u);
   c.send(R"({"v":1,"id":10,"type":"vector_plane","enabled":false})");
   EXPECT_EQ(reply_type(c.read()), "ok");
+  // The cavity has neither a volume of interest nor an obstacle: no surface to show.
+  c.send(R"({"v":1,"id":10,"type":"surface","color":[1,0,0]})");
+  EXPECT_EQ(reply_type(c.read()), "error bad_view: surface: this scene has no surface");
   c.send(R"({"v":1,"id":10,"type":"voi","field":"pressure","min":0,"max":1})");
   EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: voi.field: this scene offers \"speed\"", 0), 0u);
   c.send(R"({"v":1,"id":10,"type":"voi","enabled":false})");
@@ -414,6 +417,31 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
                          (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "bad.json").string(),
                          "-o", (dir_ / "bad.png").string()}, &log), 1);
   EXPECT_NE(log.find("camera.eye[2]: not a number"), std::string::npos) << log;
+}
+
+TEST_F(ServerFixture, OfflineRenderShowsAnObstacleSurface) {
+  // The cylinder field is zero inside its obstacle: the surface is that boundary, and
+  // it hides the volume behind it.
+  std::ofstream(dir_ / "cyl.json") << R"({"name":"cyl","field":{"kind":"analytic","name":"cylinder"},
+      "resolution":[40,40,20],"lic":{"method":"fast","length_voxels":4}})";
+  std::ofstream(dir_ / "cylview.json") << R"({"render":{"width":120,"height":80},"surface":{"color":[1,0,0]}})";
+  std::ofstream(dir_ / "plain.json") << R"({"render":{"width":120,"height":80}})";
+  std::string log;
+  for (const char* v : {"cylview", "plain"}) {
+    ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render", (dir_ / "cyl.json").string(),
+                           "--view", (dir_ / (std::string(v) + ".json")).string(), "-o",
+                           (dir_ / (std::string(v) + ".png")).string()}, &log), 0) << log;
+  }
+  auto load = [&](const char* v) {
+    auto in = OIIO::ImageInput::open((dir_ / (std::string(v) + ".png")).string());
+    std::vector<std::uint8_t> px(120 * 80 * 4);
+    EXPECT_TRUE(in && in->read_image(0, 0, 0, 4, OIIO::TypeDesc::UINT8, px.data()));
+    return px;
+  };
+  const auto with = load("cylview"), without = load("plain");
+  long reddish = 0;
+  for (std::size_t i = 0; i < with.size(); i += 4) reddish += with[i] > with[i + 1] + 60 && with[i] != without[i];
+  EXPECT_GT(reddish, 50);  // the red obstacle shows through the volume's near half
 }
 
 TEST_F(ServerFixture, HealthzAnswers) {

@@ -36,6 +36,7 @@ TEST(Codec, RequestsRoundTrip) {
       {17, FusionCmd{true, "speed", TransferFunctionCmd{std::string("opaque"), {}, {}}}},
       {18, FusionCmd{true, "speed", TransferFunctionCmd{std::nullopt, {{0, {1, 0, 0}}}, {{0, 0}, {255, 0.5}}}}},
       {19, FusionCmd{false, "speed", {}}},
+      {20, SurfaceCmd{true, {0.2, 0.4, 0.6}}},
   };
   for (const auto& r : reqs) {
     auto d = decode_request(encode_request(r));
@@ -141,6 +142,7 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"camera","projection":"fisheye")", "camera.projection: must be");
   bad(R"("type":"vector_plane","normal":[0,0,0])", "vector_plane.normal: is zero");
   bad(R"("type":"voi","min":1)", "voi: needs min and max");
+  bad(R"("type":"surface","color":[0,2,0])", "surface.color[1]: not in [0, 1]");
   bad(R"("type":"voi","min":2,"max":1)", "voi.max: is below min");
   bad(R"("type":"voi","min":0,"max":1,"limit":3)", "voi.limit: unknown field");
   bad(R"("type":"fusion","preset":"glow")", "fusion.preset: must be");
@@ -225,6 +227,6 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   e = std::get<DecodeError>(decode_view(R"({"render":{"width":0}})"));
   EXPECT_EQ(e.message, "render.width: out of range: 0 not in [1, 4096]");
   e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
-  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, fusion)");
+  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, fusion, surface)");
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
 }

@@ -69,6 +69,7 @@ struct ViewDoc {
   std::optional<VectorPlaneCmd> vector_plane;
   std::optional<VoiCmd> voi;
   std::optional<FusionCmd> fusion;
+  std::optional<SurfaceCmd> surface;
   friend bool operator==(const ViewDoc&, const ViewDoc&) = default;
 };
 

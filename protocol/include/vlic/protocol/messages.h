@@ -135,8 +135,17 @@ struct FusionCmd {
   friend bool operator==(const FusionCmd&, const FusionCmd&) = default;
 };
 
+/// The scene's opaque surface (the wall of its volume of interest, or an obstacle where
+/// the flow is zero; SceneInfo::fields lists "surface" when there is one), drawn with the
+/// volume by depth (paper §8, Fig. 15).
+struct SurfaceCmd {
+  bool enabled = true;
+  std::array<double, 3> color{0.8, 0.75, 0.7};  // linear RGB, [0, 1]
+  friend bool operator==(const SurfaceCmd&, const SurfaceCmd&) = default;
+};
+
 using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd, TransferFunctionCmd, LutShiftCmd,
-                                 ClipPlaneCmd, VectorPlaneCmd, VoiCmd, FusionCmd>;
+                                 ClipPlaneCmd, VectorPlaneCmd, VoiCmd, FusionCmd, SurfaceCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0

@@ -3,6 +3,8 @@
 #pragma once
 
 #include "vlic/flow/volume.h"
+#include "vlic/scene/bundle.h"
+#include "vlic/scene/surface.h"
 
 #include <array>
 #include <cstdint>
@@ -19,5 +21,10 @@ struct AuxVolume {
 
 /// |v| of every voxel; non-finite vectors count as speed 0 (outside any range above 0).
 [[nodiscard]] AuxVolume speed_volume(const flow::VectorVolume& field);
+
+/// The surface a scene shows with its volume: the wall of its volume of interest when it
+/// has one, else the boundary of the voxels where the flow is exactly zero (an obstacle,
+/// such as the `cylinder` field's) when there are at least 8 of them; else empty.
+[[nodiscard]] scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::VectorVolume& field);
 
 }  // namespace vlic::server

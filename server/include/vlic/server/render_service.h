@@ -7,6 +7,7 @@
 #include "vlic/renderer/egl_context.h"
 #include "vlic/renderer/view_state.h"
 #include "vlic/scene/bundle.h"
+#include "vlic/scene/surface.h"
 #include "vlic/server/render_queue.h"
 
 #include <condition_variable>
@@ -45,6 +46,7 @@ using RenderCallback = std::function<void(RenderResult)>;
 struct RenderJob {
   renderer::ViewState view;
   std::optional<renderer::ArrowPlane> arrows;  // an arrow plot drawn with the volume
+  std::optional<glm::vec3> surface_color;      // draw the scene's surface in this colour
   protocol::ImageFormat format = protocol::ImageFormat::kPng;
   int quality = 90;
   RenderCallback done;
@@ -64,7 +66,8 @@ class RenderService {
   /// `aux` (optional, same grid) is the second volume of voi and fusion.
   RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt,
                 std::shared_ptr<const flow::VectorVolume> field = nullptr,
-                std::shared_ptr<const flow::ByteVolume> aux = nullptr);
+                std::shared_ptr<const flow::ByteVolume> aux = nullptr,
+                std::shared_ptr<const scene::TriangleMesh> surface = nullptr);
   ~RenderService();  // stop()
   /// Stops the render thread and joins it; pending jobs are answered "busy". Idempotent.
   /// Call it before destroying whatever the callbacks post to.
@@ -86,6 +89,7 @@ class RenderService {
   std::shared_ptr<const scene::Bundle> bundle_;
   std::shared_ptr<const flow::VectorVolume> field_;
   std::shared_ptr<const flow::ByteVolume> aux_;
+  std::shared_ptr<const scene::TriangleMesh> surface_;
   RenderServiceOptions opt_;
   renderer::GlInfo gl_info_;
   mutable std::mutex mutex_;

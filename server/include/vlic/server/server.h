@@ -29,6 +29,7 @@ struct ServerOptions {
   std::string aux_name;              // the scalar of voi and fusion ("speed"); empty: none
   double aux_scale = 0.0;            // its value at 1 (255) of the normalised aux volume
   std::vector<std::uint64_t> aux_histogram;  // 256 bins, for fusion presets
+  bool has_surface = false;          // the scene has a surface to show
 };
 
 class Server {

@@ -1,0 +1,60 @@
+#include "vlic/scene/surface.h"
+
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/VolumeToMesh.h>
+
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+#include <stdexcept>
+
+namespace vlic::scene {
+
+TriangleMesh region_surface(const flow::ByteVolume& region, const flow::Placement& pl, double adaptivity) {
+  if (!(adaptivity >= 0.0 && adaptivity <= 1.0)) throw std::invalid_argument("surface: adaptivity must be in [0, 1]");
+  openvdb::initialize();
+  auto grid = openvdb::FloatGrid::create(0.0f);
+  // Index space is voxel space; the transform puts voxel centres where the placement does.
+  const openvdb::Vec3d spacing(pl.spacing.x, pl.spacing.y, pl.spacing.z);
+  const openvdb::Vec3d shift = openvdb::Vec3d(pl.origin.x, pl.origin.y, pl.origin.z) + 0.5 * spacing;
+  openvdb::math::Mat4d xf = openvdb::math::Mat4d::identity();
+  xf.preScale(spacing);
+  xf.postTranslate(shift);
+  grid->setTransform(openvdb::math::Transform::createLinearTransform(xf));
+  auto acc = grid->getAccessor();
+  const flow::Dims d = region.dims();
+  bool any = false;
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) {
+        if (region.at(i, j, k)) {
+          acc.setValue(openvdb::Coord(i, j, k), 1.0f);
+          any = true;
+        }
+      }
+  TriangleMesh m;
+  if (!any) return m;
+  std::vector<openvdb::Vec3s> points;
+  std::vector<openvdb::Vec3I> tris;
+  std::vector<openvdb::Vec4I> quads;
+  openvdb::tools::volumeToMesh(*grid, points, tris, quads, 0.5, adaptivity);
+  m.positions.reserve(points.size());
+  for (const auto& p : points) m.positions.emplace_back(p.x(), p.y(), p.z());
+  m.indices.reserve(3 * tris.size() + 6 * quads.size());
+  for (const auto& t : tris) m.indices.insert(m.indices.end(), {t[0], t[1], t[2]});
+  for (const auto& q : quads) m.indices.insert(m.indices.end(), {q[0], q[1], q[2], q[0], q[2], q[3]});
+  // Area-weighted vertex normals (the cross product's length is twice the area).
+  m.normals.assign(m.positions.size(), glm::vec3(0.0f));
+  for (std::size_t t = 0; t + 2 < m.indices.size(); t += 3) {
+    const glm::vec3 &a = m.positions[m.indices[t]], &b = m.positions[m.indices[t + 1]], &c = m.positions[m.indices[t + 2]];
+    const glm::vec3 n = glm::cross(b - a, c - a);
+    for (int v = 0; v < 3; ++v) m.normals[m.indices[t + v]] += n;
+  }
+  for (auto& n : m.normals) {
+    const float len = glm::length(n);
+    n = len > 0.0f ? n / len : glm::vec3(0.0f, 0.0f, 1.0f);
+  }
+  return m;
+}
+
+}  // namespace vlic::scene
