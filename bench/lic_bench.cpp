@@ -1,7 +1,8 @@
 // Speed of the LIC: Mvoxel/s of direct LIC and FastLIC at 128^3 and 256^3 with 1 and 2
 // threads, and FastLIC's speed-up over the direct method at L = 5, 10, 20, 40 voxels, on
 // the ABC field (RK4, h = 0.5 voxel), beside the bare reference program
-// shared/reference-bench/licbench in the same run. Prints a Markdown section.
+// shared/reference-bench/licbench in the same run. Times are medians of --repeat runs.
+// Prints a Markdown section.
 #include "vlic/flow/field.h"
 #include "vlic/flow/lic.h"
 #include "vlic/flow/noise.h"
@@ -10,11 +11,13 @@
 #include <CLI/CLI.hpp>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <string>
+#include <vector>
 
 using namespace vlic;
 using namespace vlic::flow;
@@ -26,6 +29,14 @@ double run_seconds(const std::function<void()>& f) {
   const auto t0 = clk::now();
   f();
   return std::chrono::duration<double>(clk::now() - t0).count();
+}
+
+// Median wall time of `repeat` runs of f.
+double median_seconds(int repeat, const std::function<void()>& f) {
+  std::vector<double> t;
+  for (int r = 0; r < repeat; ++r) t.push_back(run_seconds(f));
+  std::sort(t.begin(), t.end());
+  return t.size() % 2 ? t[t.size() / 2] : 0.5 * (t[t.size() / 2 - 1] + t[t.size() / 2]);
 }
 
 // Runs licbench once (-what both) and reads its DIRECT and FAST time_s.
@@ -52,13 +63,15 @@ int main(int argc, char** argv) {
   CLI::App app{"vlic LIC speed benchmark"};
   std::string licbench;
   bool quick = false;
+  int repeat = 3;
   app.add_option("--licbench", licbench, "path of the built shared/reference-bench/licbench");
   app.add_flag("--quick", quick, "128^3 only");
+  app.add_option("--repeat", repeat, "runs per figure; the median is printed")->check(CLI::Range(1, 99));
   CLI11_PARSE(app, argc, argv);
 
   std::printf("## LIC speed (`bench/run.sh`, program `vlic-bench-lic`)\n\n");
-  std::printf("ABC field sampled on N³, white noise, RK4 with h = 0.5 voxel, one run each (the LIC is "
-              "deterministic; a run is seconds long). Mvoxel/s = N³ / wall time.\n\n");
+  std::printf("ABC field sampled on N³, white noise, RK4 with h = 0.5 voxel; times are medians of %d runs "
+              "(the LIC is deterministic; a run is seconds long). Mvoxel/s = N³ / wall time.\n\n", repeat);
   std::printf("| N | L | threads | direct (s) | direct Mvox/s | FastLIC (s) | FastLIC Mvox/s | FastLIC hits/voxel | speed-up |\n");
   std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   struct Case {
@@ -82,8 +95,8 @@ int main(int argc, char** argv) {
     o.length_voxels = c.L;
     const LicInput in{&f, &noise, nullptr, glm::vec3(1)};
     LicStats sf;
-    const double td = run_seconds([&] { (void)lic_direct(in, o); });
-    const double tf = run_seconds([&] { (void)lic_fast(in, o, {}, &sf); });
+    const double td = median_seconds(repeat, [&] { (void)lic_direct(in, o); });
+    const double tf = median_seconds(repeat, [&] { (void)lic_fast(in, o, {}, &sf); });
     const double mv = double(d.count()) / 1e6;
     std::printf("| %d | %.0f | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f× |\n", c.n, c.L, c.threads, td,
                 mv / td, tf, mv / tf, sf.mean_hits, td / tf);
@@ -93,9 +106,9 @@ int main(int argc, char** argv) {
     // The whole bake of a 256^3 scene with FastLIC at L = 10 on all threads.
     const auto s = scene::parse_scene(
         R"({"name":"b256","field":{"name":"abc"},"resolution":[256,256,256],"lic":{"method":"fast","length_voxels":10}})");
-    bake256 = run_seconds([&] { (void)scene::bake(s); });
+    bake256 = median_seconds(repeat, [&] { (void)scene::bake(s); });
     std::printf("\nWhole bake of a 256³ ABC scene with FastLIC, L = 10, all threads (field, noise, LIC, "
-                "quantisation): **%.2f s**.\n", bake256);
+                "quantisation; median of %d): **%.2f s**.\n", repeat, bake256);
   }
   const int rn = 128;
   double ref_direct, ref_fast;

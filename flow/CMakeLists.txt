@@ -2,6 +2,7 @@ vlic_module(flow
   src/volume.cpp
   src/field.cpp
   src/streamline.cpp
+  src/lanes.cpp
   src/noise.cpp
   src/lic.cpp
   src/quantize.cpp

@@ -8,16 +8,47 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 namespace vlic::flow {
 
+namespace {
+
+// sin and cos of the last argument seen, one per axis and thread. sample_field walks x
+// fastest, so along a row the y and z arguments repeat and their sines are looked up, not
+// recomputed: the cavity and ABC fields cost one sincos per voxel instead of three. Exact:
+// the same argument gives the same values.
+struct SinCos {
+  double arg = std::numeric_limits<double>::quiet_NaN();  // never equal: the first call computes
+  double s = 0.0, c = 0.0;
+  void at(double a) {
+    if (a == arg && std::signbit(a) == std::signbit(arg)) return;
+    arg = a;
+    s = std::sin(a);
+    c = std::cos(a);
+  }
+};
+
+struct SinCos3 {
+  SinCos x, y, z;
+};
+
+SinCos3& sincos_memo() {
+  thread_local SinCos3 m;
+  return m;
+}
+
+}  // namespace
+
 glm::dvec3 cavity_velocity(const glm::dvec3& p) {
   constexpr double pi = std::numbers::pi;
   constexpr double e = 0.5;  // strength of the secondary cell relative to the primary
-  const double sx = std::sin(pi * p.x), cx = std::cos(pi * p.x);
-  const double sy = std::sin(pi * p.y), cy = std::cos(pi * p.y);
-  const double sz = std::sin(pi * p.z), cz = std::cos(pi * p.z);
+  SinCos3& m = sincos_memo();
+  m.x.at(pi * p.x);
+  m.y.at(pi * p.y);
+  m.z.at(pi * p.z);
+  const double sx = m.x.s, cx = m.x.c, sy = m.y.s, cy = m.y.c, sz = m.z.s, cz = m.z.c;
   return {sx * cy, -cx * sy + e * sy * cz, -e * cy * sz};
 }
 
@@ -137,8 +168,11 @@ std::optional<AnalyticField> analytic_field(std::string_view name, const FieldPa
     constexpr double tau = 2.0 * std::numbers::pi;
     return AnalyticField{[=](const glm::dvec3& x) {
       const glm::dvec3 q = tau * unit(x);
-      return glm::dvec3(A * std::sin(q.z) + C * std::cos(q.y), B * std::sin(q.x) + A * std::cos(q.z),
-                        C * std::sin(q.y) + B * std::cos(q.x));
+      SinCos3& m = sincos_memo();
+      m.x.at(q.x);
+      m.y.at(q.y);
+      m.z.at(q.z);
+      return glm::dvec3(A * m.z.s + C * m.y.c, B * m.x.s + A * m.z.c, C * m.y.s + B * m.x.c);
     }};
   }
   if (n == "hill") {

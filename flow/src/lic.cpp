@@ -1,15 +1,18 @@
 #include "vlic/flow/lic.h"
 
 #include "vlic/flow/field.h"
+#include "vlic/flow/internal/lanes.h"
 #include "vlic/flow/sampler.h"
 #include "vlic/flow/streamline.h"
 
 #include <tbb/blocked_range.h>
 #include <tbb/blocked_range2d.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <mutex>
 #include <stdexcept>
 #include <string>
@@ -162,6 +165,368 @@ struct LicSetup {
   LicSetup& operator=(const LicSetup&) = delete;
 };
 
+// Direct LIC of the rows (j, k) of `r` by RK4, kRk4Lanes voxels at a time in lock-step:
+// each lane traces its voxel's n points forward, then n backward, and then takes the next
+// voxel of the rows. A lane sums in the order of the one-voxel loop (seed, forward points,
+// backward points) and rk4_lanes_step computes what rk4_step does, so the result has the
+// same bits as tracing one voxel at a time.
+void direct_rows_rk4(const DirectionField& dir, const ScalarVolume& noise, const ByteVolume* mask, int n,
+                     float h, const tbb::blocked_range2d<int>& r, ScalarVolume& out, long& steps) {
+  constexpr int N = kRk4Lanes;
+  const int nx = noise.dims().x;
+  const int rows_j = static_cast<int>(r.cols().size());
+  const long total = static_cast<long>(r.rows().size()) * rows_j * nx;
+  long next = 0;  // the next voxel of the rows, k outer, then j, then i
+  struct Lane {
+    std::size_t voxel;
+    glm::vec3 seed;
+    float sum;
+    int count, sign, taken;
+  };
+  Lane lane[N];
+  glm::vec3 p[N];
+  float hs[N];
+  StreamlineStatus st[N];
+  unsigned active = 0;
+  auto start = [&](int l) {
+    while (next < total) {
+      const long v = next++;
+      const long row = v / nx;
+      const int i = static_cast<int>(v % nx), j = r.cols().begin() + static_cast<int>(row % rows_j),
+                k = r.rows().begin() + static_cast<int>(row / rows_j);
+      const std::size_t o = out.index(i, j, k);
+      if (mask && !mask->values()[o]) {
+        out.values()[o] = 0.0f;
+        continue;
+      }
+      lane[l] = {o, glm::vec3(i, j, k), noise.values()[o], 1, +1, 0};
+      p[l] = lane[l].seed;
+      hs[l] = h;
+      active |= 1u << l;
+      return;
+    }
+    p[l] = glm::vec3(0.0f);  // idle: any finite point, no step
+    hs[l] = 0.0f;
+    active &= ~(1u << l);
+  };
+  for (int l = 0; l < N; ++l) start(l);
+  float t[N];
+  while (active) {
+    rk4_lanes_step(dir, p, hs, st);
+    internal::sample_trilinear_lanes(noise, p, t);
+    for (int l = 0; l < N; ++l) {
+      if (!(active >> l & 1u)) continue;
+      Lane& a = lane[l];
+      ++steps;
+      bool end = st[l] != StreamlineStatus::kOk;
+      if (!end) {
+        a.sum += t[l];
+        ++a.count;
+        end = ++a.taken == n;
+      }
+      if (!end) continue;
+      if (a.sign > 0) {
+        a.sign = -1;
+        a.taken = 0;
+        p[l] = a.seed;
+        hs[l] = -h;
+      } else {
+        out.values()[a.voxel] = a.sum / static_cast<float>(a.count);
+        start(l);
+      }
+    }
+  }
+}
+
+using internal::nearest;
+
+// A box of voxels [i0, i1) x [j0, j1) x [k0, k1).
+struct Box {
+  int i0, j0, k0, i1, j1, k1;
+  [[nodiscard]] bool contains(int i, int j, int k) const {
+    return i >= i0 && i < i1 && j >= j0 && j < j1 && k >= k0 && k < k1;
+  }
+  [[nodiscard]] long count() const { return static_cast<long>(i1 - i0) * (j1 - j0) * (k1 - k0); }
+  [[nodiscard]] internal::LaneBox lanes() const { return {i0, j0, k0, i1, j1, k1}; }
+};
+
+// The seeds of one FastLIC block for kRk4Lanes lanes. The block is cut into octants, each
+// scanned x-fastest by its own cursor, and lane l takes the next wanted voxel of octant l,
+// so that the lanes' seeds lie far apart (neighbouring seeds would trace nearly the same
+// line). A lane whose octant is done shares the cursor of the octant with the most voxels
+// left (the first such). Deterministic: the order depends only on the calls.
+class SeedCursors {
+ public:
+  static_assert(kRk4Lanes == 8, "one octant per lane");
+
+  explicit SeedCursors(const Box& b) {
+    const int im = b.i0 + (b.i1 - b.i0) / 2, jm = b.j0 + (b.j1 - b.j0) / 2, km = b.k0 + (b.k1 - b.k0) / 2;
+    for (int o = 0; o < 8; ++o) {
+      Box& c = oct_[o].box;
+      c.i0 = o & 1 ? im : b.i0, c.i1 = o & 1 ? b.i1 : im;
+      c.j0 = o & 2 ? jm : b.j0, c.j1 = o & 2 ? b.j1 : jm;
+      c.k0 = o & 4 ? km : b.k0, c.k1 = o & 4 ? b.k1 : km;
+      oct_[o].size = c.count();
+      oct_[o].at = {c.i0, c.j0, c.k0};
+    }
+  }
+
+  // The next voxel for `lane` for which wants(i, j, k) holds; false when none is left.
+  template <class Wants>
+  bool next(int lane, Wants&& wants, glm::ivec3& v) {
+    int o = lane;
+    for (;;) {
+      Octant& c = oct_[o];
+      while (c.taken < c.size) {
+        v = c.at;
+        ++c.taken;
+        if (++c.at.x == c.box.i1) {  // x fastest, then y, then z
+          c.at.x = c.box.i0;
+          if (++c.at.y == c.box.j1) c.at.y = c.box.j0, ++c.at.z;
+        }
+        if (wants(v.x, v.y, v.z)) return true;
+      }
+      long most = 0;
+      o = -1;
+      for (int a = 0; a < 8; ++a) {
+        if (oct_[a].size - oct_[a].taken > most) most = oct_[a].size - oct_[a].taken, o = a;
+      }
+      if (o < 0) return false;
+    }
+  }
+
+ private:
+  struct Octant {
+    Box box{};
+    glm::ivec3 at{0};  // the cursor
+    long taken = 0, size = 0;
+  };
+  Octant oct_[8];
+};
+
+// What FastLIC accumulates per voxel of a block.
+struct Deposits {
+  float sum = 0.0f;     // tent-weighted sum of the values deposited
+  float weight = 0.0f;  // sum of the tent weights
+  int hits = 0;         // deposits
+};
+
+// A point of a long streamline, as the deposit needs it.
+struct LinePoint {
+  glm::vec3 p;
+  float t;    // the noise at p
+  int voxel;  // local index of the nearest voxel, kOutside or kMasked
+  float w;    // tent weight at that voxel
+  static constexpr int kOutside = -1;  // nearest voxel outside the block
+  static constexpr int kMasked = -2;   // nearest voxel in the block, outside the VOI
+};
+
+// One FastLIC block: its box, its accumulators (block-local, so that the deposits of a
+// line stay within a few pages) and the deposit of a long streamline.
+struct FastBlock {
+  const ScalarVolume& noise;
+  const ByteVolume* mask;
+  int n;                        // kernel points per side
+  Box box;
+  std::vector<Deposits>& acc;   // box.count() entries, x-fastest over the box
+  const std::uint8_t* voi;      // the mask over the box, like acc; null without a mask
+  std::vector<LinePoint> line;  // scratch of fast_block_serial
+
+  [[nodiscard]] bool contains_nearest(const glm::vec3& p) const {
+    return box.contains(nearest(p.x), nearest(p.y), nearest(p.z));
+  }
+  [[nodiscard]] std::size_t local(int i, int j, int k) const {
+    return (static_cast<std::size_t>(k - box.k0) * (box.j1 - box.j0) + (j - box.j0)) * (box.i1 - box.i0) +
+           (i - box.i0);
+  }
+  [[nodiscard]] bool masked(int i, int j, int k) const {
+    return mask && !mask->values()[noise.index(i, j, k)];
+  }
+
+  // Sets q.voxel from the nearest voxel of a located point (-1 outside the block), and
+  // q.w. The weight is by nearness to the voxel centre (a tent, 1 at the centre, 0 at the
+  // voxel's faces): the value was computed up to half a voxel away, and the weight keeps
+  // that offset's error small. The seed itself has weight 1.
+  void set_voxel(LinePoint& q, int voxel, float w) const {
+    static_assert(LinePoint::kOutside == -1, "internal::locate's 'outside'");
+    q.voxel = voxel >= 0 && voi && !voi[voxel] ? LinePoint::kMasked : voxel;
+    q.w = w;
+  }
+  // Sets q.voxel and q.w from q.p.
+  void locate(LinePoint& q) const {
+    float w = 0.0f;
+    const int v = internal::locate(box.lanes(), q.p, w);
+    set_voxel(q, v, w);
+  }
+
+  // The streamline pts[0..last], backward end first, located (t, voxel and w set). A
+  // running box sum along it gives the LIC at every point whose full kernel lies on the
+  // line, or is cut by a real end of the streamline (back_real_end at pts[0],
+  // front_real_end at pts[last]); each such value is added, tent-weighted, to the
+  // nearest voxel when that lies in the block and the VOI.
+  void deposit(const LinePoint* pts, int last, bool back_real_end, bool front_real_end) {
+    Deposits* a = acc.data();
+    // Running box sum over [q - n, q + n] clipped to [0, last].
+    double sum = 0.0;
+    int lo = 0, hi = -1;
+    for (int q = 0; q <= last; ++q) {
+      const int want_lo = std::max(0, q - n), want_hi = std::min(last, q + n);
+      while (hi < want_hi) sum += pts[++hi].t;
+      while (lo < want_lo) sum -= pts[lo++].t;
+      // A kernel cut short by the traced length (not by a real end of the streamline)
+      // would bias the value: such points deposit nothing.
+      const bool full_back = q - n >= 0 || back_real_end;
+      const bool full_front = q + n <= last || front_real_end;
+      if (!full_back || !full_front) continue;
+      const LinePoint& pt = pts[q];
+      if (pt.voxel < 0 || !(pt.w > 0.0f)) continue;
+      Deposits& d = a[pt.voxel];
+      d.sum += pt.w * static_cast<float>(sum / (hi - lo + 1));
+      d.weight += pt.w;
+      ++d.hits;
+    }
+  }
+
+  // Writes the weighted means into `out`; adds the hits of voxels inside the VOI to
+  // `hits` and lowers `min_hits` to their fewest.
+  void finish(ScalarVolume& out, long& hits, long& min_hits) const {
+    for (int k = box.k0; k < box.k1; ++k)
+      for (int j = box.j0; j < box.j1; ++j)
+        for (int i = box.i0; i < box.i1; ++i) {
+          const Deposits& d = acc[local(i, j, k)];
+          out.at(i, j, k) = d.weight > 0.0f ? d.sum / d.weight : 0.0f;
+          if (masked(i, j, k)) continue;
+          hits += d.hits;
+          min_hits = std::min<long>(min_hits, d.hits);
+        }
+  }
+};
+
+// FastLIC of one block by RK4 in lock-step lanes. Each lane takes a seed from its octant
+// (SeedCursors), traces up to m points forward, then up to m backward, stopping a side once
+// it has been outside the block for n + 1 points (no kernel centred inside can use what
+// follows), and deposits the line as soon as it is complete. Where several lanes complete
+// in one step they deposit in lane order, so the result depends only on the block.
+void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hits, float h, long& lines,
+                    long& steps) {
+  constexpr int N = kRk4Lanes;
+  SeedCursors seeds(blk.box);
+  auto wants = [&](int i, int j, int k) {
+    return !blk.masked(i, j, k) && blk.acc[blk.local(i, j, k)].hits < min_hits;
+  };
+  // A lane's line lives in buf: the seed at index m, forward point s at m + s, backward
+  // point s at m - s; so the line, backward end first, is buf[m - nb .. m + nf].
+  struct Lane {
+    std::vector<LinePoint> buf;
+    int nf = 0, nb = 0;
+    StreamlineStatus sf = StreamlineStatus::kOk;
+    int sign = 0;  // +1 forward, -1 backward
+    int outside = 0;
+  };
+  Lane lane[N];
+  glm::vec3 p[N];
+  float hs[N], t[N], w[N];
+  int voxel[N];
+  StreamlineStatus st[N];
+  unsigned active = 0;
+  const internal::LaneBox lb = blk.box.lanes();
+  auto start = [&](int l) {
+    glm::ivec3 v;
+    if (seeds.next(l, wants, v)) {
+      Lane& a = lane[l];
+      a.buf.resize(static_cast<std::size_t>(2 * m + 1));
+      LinePoint& s0 = a.buf[static_cast<std::size_t>(m)];
+      s0.p = glm::vec3(v);
+      s0.t = sample_trilinear(blk.noise, s0.p);
+      blk.locate(s0);
+      a.nf = a.nb = 0;
+      a.sign = +1;
+      a.outside = 0;
+      p[l] = s0.p;
+      hs[l] = h;
+      active |= 1u << l;
+    } else {
+      p[l] = glm::vec3(0.0f);  // idle: any finite point, no step
+      hs[l] = 0.0f;
+      active &= ~(1u << l);
+    }
+  };
+  for (int l = 0; l < N; ++l) start(l);
+  while (active) {
+    rk4_lanes_step(dir, p, hs, st);
+    internal::sample_trilinear_lanes(blk.noise, p, t);
+    internal::locate_lanes(lb, p, voxel, w);
+    for (int l = 0; l < N; ++l) {
+      if (!(active >> l & 1u)) continue;
+      Lane& a = lane[l];
+      ++steps;
+      const StreamlineStatus end_status = st[l];
+      bool end = end_status != StreamlineStatus::kOk;
+      if (!end) {
+        int& count = a.sign > 0 ? a.nf : a.nb;
+        ++count;
+        LinePoint& q = a.buf[static_cast<std::size_t>(m + a.sign * count)];
+        q.p = p[l];
+        q.t = t[l];
+        blk.set_voxel(q, voxel[l], w[l]);
+        a.outside = q.voxel == LinePoint::kOutside ? a.outside + 1 : 0;
+        end = a.outside > blk.n || count == m;
+      }
+      if (!end) continue;
+      if (a.sign > 0) {
+        a.sf = end_status;
+        a.sign = -1;
+        a.outside = 0;
+        p[l] = a.buf[static_cast<std::size_t>(m)].p;
+        hs[l] = -h;
+      } else {
+        blk.deposit(&a.buf[static_cast<std::size_t>(m - a.nb)], a.nb + a.nf, end_status != StreamlineStatus::kOk,
+                    a.sf != StreamlineStatus::kOk);
+        ++lines;
+        start(l);
+      }
+    }
+  }
+}
+
+// FastLIC of one block with any integrator, one streamline at a time, voxels in
+// x-fastest order (DP5(4) has no lane version).
+void fast_block_serial(const DirectionField& dir, FastBlock& blk, int m, const LicOptions& opt, long& lines,
+                       long& steps) {
+  std::vector<glm::vec3> fwd, bwd;
+  const Box& b = blk.box;
+  for (int k = b.k0; k < b.k1; ++k) {
+    for (int j = b.j0; j < b.j1; ++j) {
+      for (int i = b.i0; i < b.i1; ++i) {
+        if (blk.masked(i, j, k) || blk.acc[blk.local(i, j, k)].hits >= opt.min_hits) continue;
+        const glm::vec3 seed(i, j, k);
+        // Once a line has been outside the block for n + 1 points, no kernel centred
+        // inside it can use what follows: stop there (unless it comes back sooner).
+        int outside = 0;
+        auto go_on = [&](const glm::vec3& p) {
+          outside = blk.contains_nearest(p) ? 0 : outside + 1;
+          return outside <= blk.n;
+        };
+        const StreamlineStatus sf = trace_points(dir, seed, +1, m, opt, fwd, steps, go_on);
+        outside = 0;
+        const StreamlineStatus sb = trace_points(dir, seed, -1, m, opt, bwd, steps, go_on);
+        ++lines;
+        // The line, backward end first, as fast_block_rk4 builds it.
+        blk.line.clear();
+        for (auto q = bwd.rbegin(); q != bwd.rend(); ++q) blk.line.push_back({*q});
+        blk.line.push_back({seed});
+        for (const glm::vec3& q : fwd) blk.line.push_back({q});
+        for (LinePoint& q : blk.line) {
+          q.t = sample_trilinear(blk.noise, q.p);
+          blk.locate(q);
+        }
+        blk.deposit(blk.line.data(), static_cast<int>(blk.line.size()) - 1, sb != StreamlineStatus::kOk,
+                    sf != StreamlineStatus::kOk);
+      }
+    }
+  }
+}
+
 }  // namespace
 
 ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const ProgressFn& progress,
@@ -177,24 +542,28 @@ ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const Progres
   std::atomic<long> total_steps{0};
   tbb::parallel_for(
       tbb::blocked_range2d<int>(0, d.z, 0, d.y), [&](const tbb::blocked_range2d<int>& r) {
-        std::vector<glm::vec3> pts;
         long steps = 0;
-        for (int k = r.rows().begin(); k != r.rows().end(); ++k) {
-          for (int j = r.cols().begin(); j != r.cols().end(); ++j) {
-            for (int i = 0; i < d.x; ++i) {
-              if (in.mask && !in.mask->at(i, j, k)) {
-                out.at(i, j, k) = 0.0f;
-                continue;
+        if (opt.integrator == Integrator::kRk4) {
+          direct_rows_rk4(dir, noise, in.mask, n, opt.step_voxels, r, out, steps);
+        } else {
+          std::vector<glm::vec3> pts;
+          for (int k = r.rows().begin(); k != r.rows().end(); ++k) {
+            for (int j = r.cols().begin(); j != r.cols().end(); ++j) {
+              for (int i = 0; i < d.x; ++i) {
+                if (in.mask && !in.mask->at(i, j, k)) {
+                  out.at(i, j, k) = 0.0f;
+                  continue;
+                }
+                const glm::vec3 seed(i, j, k);
+                float sum = noise.at(i, j, k);
+                int count = 1;
+                for (const int sign : {1, -1}) {
+                  (void)trace_points(dir, seed, sign, n, opt, pts, steps);
+                  for (const auto& p : pts) sum += sample_trilinear(noise, p);
+                  count += static_cast<int>(pts.size());
+                }
+                out.at(i, j, k) = sum / static_cast<float>(count);
               }
-              const glm::vec3 seed(i, j, k);
-              float sum = noise.at(i, j, k);
-              int count = 1;
-              for (const int sign : {1, -1}) {
-                (void)trace_points(dir, seed, sign, n, opt, pts, steps);
-                for (const auto& p : pts) sum += sample_trilinear(noise, p);
-                count += static_cast<int>(pts.size());
-              }
-              out.at(i, j, k) = sum / static_cast<float>(count);
             }
           }
         }
@@ -219,113 +588,58 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
   const DirectionField& dir = setup.dir;
   const int n = setup.n;
   const Dims d = in.field->dims();
-  const ScalarVolume& noise = *in.noise;
   const int m = n + static_cast<int>(std::lround(opt.extension * n));  // points per side
   const int B = opt.block_voxels;
   const int bx = (d.x + B - 1) / B, by = (d.y + B - 1) / B, bz = (d.z + B - 1) / B;
   const long blocks = static_cast<long>(bx) * by * bz;
 
   ScalarVolume out(d);
-  std::vector<int> hits_all(d.count(), 0);
-  std::vector<float> weight_all(d.count(), 0.0f);
   Progress prog(progress, static_cast<double>(blocks));
-  std::atomic<long> total_lines{0}, total_steps{0};
+  std::atomic<long> total_lines{0}, total_steps{0}, total_hits{0}, fewest_hits{std::numeric_limits<long>::max()};
+  // Each thread reuses one set of accumulators (and of VOI flags) for the blocks it takes.
+  struct Scratch {
+    std::vector<Deposits> acc;
+    std::vector<std::uint8_t> voi;
+  };
+  tbb::enumerable_thread_specific<Scratch> scratch;
 
   tbb::parallel_for(tbb::blocked_range<long>(0, blocks, 1), [&](const tbb::blocked_range<long>& r) {
-    std::vector<glm::vec3> fwd, bwd, line;
-    std::vector<float> t;
+    Scratch& sc = scratch.local();
     for (long b = r.begin(); b != r.end(); ++b) {
       const int i0 = static_cast<int>(b % bx) * B, j0 = static_cast<int>((b / bx) % by) * B,
                 k0 = static_cast<int>(b / (static_cast<long>(bx) * by)) * B;
-      const int i1 = std::min(i0 + B, d.x), j1 = std::min(j0 + B, d.y), k1 = std::min(k0 + B, d.z);
-      auto in_block = [&](int i, int j, int k) {
-        return i >= i0 && i < i1 && j >= j0 && j < j1 && k >= k0 && k < k1;
-      };
-      long lines = 0, steps = 0;
-      for (int k = k0; k < k1; ++k) {
-        for (int j = j0; j < j1; ++j) {
-          for (int i = i0; i < i1; ++i) {
-            const std::size_t vi = out.index(i, j, k);
-            if (in.mask && !in.mask->values()[vi]) continue;
-            if (hits_all[vi] >= opt.min_hits) continue;
-            const glm::vec3 seed(i, j, k);
-            // Once a line has been outside the block for n + 1 points, no kernel centred
-            // inside it can use what follows: stop there (unless it comes back sooner).
-            int outside = 0;
-            auto go_on = [&](const glm::vec3& p) {
-              const bool inside = in_block(static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y)),
-                                       static_cast<int>(std::lround(p.z)));
-              outside = inside ? 0 : outside + 1;
-              return outside <= n;
-            };
-            const StreamlineStatus sf = trace_points(dir, seed, +1, m, opt, fwd, steps, go_on);
-            outside = 0;
-            const StreamlineStatus sb = trace_points(dir, seed, -1, m, opt, bwd, steps, go_on);
-            ++lines;
-            // The whole line, backward end first; the seed sits at index nb.
-            const int nb = static_cast<int>(bwd.size()), nf = static_cast<int>(fwd.size());
-            line.assign(bwd.rbegin(), bwd.rend());
-            line.push_back(seed);
-            line.insert(line.end(), fwd.begin(), fwd.end());
-            t.resize(line.size());
-            for (std::size_t q = 0; q < line.size(); ++q) t[q] = sample_trilinear(noise, line[q]);
-            // A kernel cut short by the traced length (not by a real end of the streamline)
-            // would bias the value: such points deposit nothing.
-            const bool back_real_end = sb != StreamlineStatus::kOk;
-            const bool front_real_end = sf != StreamlineStatus::kOk;
-            const int last = nb + nf;
-            // Running box sum over [q - n, q + n] clipped to [0, last].
-            double sum = 0.0;
-            int lo = 0, hi = -1;
-            for (int q = 0; q <= last; ++q) {
-              const int want_lo = std::max(0, q - n), want_hi = std::min(last, q + n);
-              while (hi < want_hi) sum += t[++hi];
-              while (lo < want_lo) sum -= t[lo++];
-              const bool full_back = q - n >= 0 || back_real_end;
-              const bool full_front = q + n <= last || front_real_end;
-              if (!full_back || !full_front) continue;
-              const glm::vec3& p = line[q];
-              const int vi2 = static_cast<int>(std::lround(p.x)), vj = static_cast<int>(std::lround(p.y)),
-                        vk = static_cast<int>(std::lround(p.z));
-              if (!in_block(vi2, vj, vk)) continue;
-              const std::size_t o = out.index(vi2, vj, vk);
-              if (in.mask && !in.mask->values()[o]) continue;
-              // Weight by nearness to the voxel centre (a tent, 1 at the centre, 0 at the
-              // voxel's faces): the value was computed up to half a voxel away, and the
-              // weight keeps that offset's error small. The seed itself has weight 1.
-              const float w = (1.0f - 2.0f * std::abs(p.x - vi2)) * (1.0f - 2.0f * std::abs(p.y - vj)) *
-                              (1.0f - 2.0f * std::abs(p.z - vk));
-              if (!(w > 0.0f)) continue;
-              out.values()[o] += w * static_cast<float>(sum / (hi - lo + 1));
-              weight_all[o] += w;
-              ++hits_all[o];
-            }
-          }
-        }
+      const Box box{i0, j0, k0, std::min(i0 + B, d.x), std::min(j0 + B, d.y), std::min(k0 + B, d.z)};
+      sc.acc.assign(static_cast<std::size_t>(box.count()), Deposits{});
+      if (in.mask) {
+        sc.voi.resize(static_cast<std::size_t>(box.count()));
+        std::size_t q = 0;
+        for (int k = box.k0; k < box.k1; ++k)
+          for (int j = box.j0; j < box.j1; ++j)
+            for (int i = box.i0; i < box.i1; ++i) sc.voi[q++] = in.mask->at(i, j, k) != 0;
       }
-      for (int k = k0; k < k1; ++k)
-        for (int j = j0; j < j1; ++j)
-          for (int i = i0; i < i1; ++i) {
-            const std::size_t o = out.index(i, j, k);
-            if (weight_all[o] > 0.0f) out.values()[o] /= weight_all[o];
-          }
+      FastBlock blk{*in.noise, in.mask, n, box, sc.acc, in.mask ? sc.voi.data() : nullptr, {}};
+      long lines = 0, steps = 0, hits = 0, fewest = std::numeric_limits<long>::max();
+      if (opt.integrator == Integrator::kRk4) {
+        fast_block_rk4(dir, blk, m, opt.min_hits, opt.step_voxels, lines, steps);
+      } else {
+        fast_block_serial(dir, blk, m, opt, lines, steps);
+      }
+      blk.finish(out, hits, fewest);
       total_lines += lines;
       total_steps += steps;
+      total_hits += hits;
+      long cur = fewest_hits.load();
+      while (fewest < cur && !fewest_hits.compare_exchange_weak(cur, fewest)) {
+      }
       prog.add(1.0);
     }
   });
   if (stats) {
     stats->streamlines = static_cast<double>(total_lines.load());
     stats->steps = static_cast<double>(total_steps.load());
-    long mn = 1L << 40;
-    double sum = 0;
-    for (std::size_t o = 0; o < hits_all.size(); ++o) {
-      if (in.mask && !in.mask->values()[o]) continue;
-      mn = std::min<long>(mn, hits_all[o]);
-      sum += hits_all[o];
-    }
-    stats->min_hits = static_cast<double>(mn == (1L << 40) ? 0 : mn);
-    stats->mean_hits = sum / static_cast<double>(std::max<std::size_t>(1, hits_all.size()));
+    const long fewest = fewest_hits.load();
+    stats->min_hits = static_cast<double>(fewest == std::numeric_limits<long>::max() ? 0 : fewest);
+    stats->mean_hits = static_cast<double>(total_hits.load()) / static_cast<double>(std::max<std::size_t>(1, d.count()));
   }
   return out;
 }

@@ -285,7 +285,8 @@ struct Fnv {
 
 std::string bake_hash(const SceneDesc& s) {
   // Bump kBakeFormat whenever the bake's output changes for the same inputs.
-  constexpr double kBakeFormat = 2;
+  // 3: FastLIC seeds eight lock-step lanes from the octants of each block.
+  constexpr double kBakeFormat = 3;
   Fnv f;
   f.add(kBakeFormat);
   f.add(s.field.kind);

@@ -147,11 +147,57 @@ TEST(Lic, FastLicAgreesWithDirect) {
   // FastLIC deposits the kernel mean at streamline points up to half a voxel from the
   // voxel centre (nearest-voxel deposit), so it differs from the direct value by about
   // the change of the LIC across half a voxel. Bound: RMS difference below 0.45 of the
-  // LIC's own standard deviation (measured: ~0.3), and strong correlation.
+  // LIC's own standard deviation (measured: 0.38 with the octant-seeded lanes, 0.37 with
+  // the former one-line-at-a-time seeding), and strong correlation.
   const double sigma = stddev(direct);
   EXPECT_LT(rms_diff(direct, fast), 0.45 * sigma);
   EXPECT_GE(sf.min_hits, 1.0);
   EXPECT_LT(sf.steps, 0.4 * sd.steps);  // and it does far less work
+}
+
+TEST(Lic, FastLicAgreesWithDirectInsideAMask) {
+  // A spherical volume of interest: both methods give exactly 0 outside it, and inside
+  // FastLIC stays close to the direct method.
+  const Dims d{40, 40, 40};
+  const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 40)};
+  const VectorVolume f = sample_field(*analytic_field("cavity"), d, pl);
+  const ScalarVolume noise = white_noise(d, 5);
+  ByteVolume mask(d);
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) {
+        const double r2 = (i - 19.5) * (i - 19.5) + (j - 19.5) * (j - 19.5) + (k - 19.5) * (k - 19.5);
+        mask.at(i, j, k) = r2 < 16.0 * 16.0;
+      }
+  LicOptions opt;
+  opt.length_voxels = 6.0f;
+  const LicInput in{&f, &noise, &mask, glm::vec3(1.0f)};
+  LicStats sf;
+  const ScalarVolume direct = lic_direct(in, opt);
+  const ScalarVolume fast = lic_fast(in, opt, {}, &sf);
+  double s = 0, m = 0, m2 = 0;
+  long count = 0;
+  for (std::size_t o = 0; o < mask.size(); ++o) {
+    if (!mask.values()[o]) {
+      ASSERT_EQ(direct.values()[o], 0.0f);
+      ASSERT_EQ(fast.values()[o], 0.0f);
+      continue;
+    }
+    const double a = direct.values()[o], b = fast.values()[o];
+    s += (a - b) * (a - b);
+    m += a;
+    m2 += a * a;
+    ++count;
+  }
+  m /= count;
+  const double sigma = std::sqrt(m2 / count - m * m);
+  // Streamlines end at the VOI's border, where kernels are cut short and FastLIC's
+  // off-centre deposits differ most from the direct value: RMS difference measured 0.41
+  // to 0.43 of the LIC's standard deviation (noise seeds 5 and 6; the one-line-at-a-time
+  // FastLIC before the lanes: 0.40), against 0.3 to 0.4 without a mask. 0.5 leaves room
+  // for that spread and still fails a mask leak or a misplaced deposit (O(1) sigma).
+  EXPECT_LT(std::sqrt(s / count), 0.5 * sigma);
+  EXPECT_GE(sf.min_hits, 1.0);
 }
 
 TEST(Lic, ThreadCountDoesNotChangeTheBytes) {

@@ -1,4 +1,5 @@
 #include "vlic/flow/field.h"
+#include "vlic/flow/internal/lanes.h"
 #include "vlic/flow/lic.h"
 #include "vlic/flow/noise.h"
 #include "vlic/flow/quantize.h"
@@ -6,9 +7,14 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <map>
 #include <numeric>
+#include <random>
 
 using namespace vlic::flow;
 
@@ -139,6 +145,104 @@ TEST(Streamline, StatusesOfKnownCases) {
   for (const auto& p : s.points) EXPECT_TRUE(std::isfinite(p.x));
 }
 
+namespace {
+
+std::array<std::uint32_t, 3> bits(const glm::vec3& v) {
+  return {std::bit_cast<std::uint32_t>(v.x), std::bit_cast<std::uint32_t>(v.y), std::bit_cast<std::uint32_t>(v.z)};
+}
+
+// A 12 x 9 x 7 field that exercises every path of direction(): smooth rotation, a zero
+// patch (critical points), NaN and infinity (non-finite), and vectors near 1e30 and
+// 1e-30 whose |v|^2 leaves float range (the scale-invariant fallback).
+VectorVolume awkward_field() {
+  const Dims d{12, 9, 7};
+  VectorVolume f(d);
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) f.at(i, j, k) = {-(j - 4.2f), i - 5.1f, 0.4f + 0.1f * k};
+  for (int k = 0; k < 3; ++k) f.at(2, 2, k) = {0, 0, 0};
+  f.at(8, 6, 3) = {std::numeric_limits<float>::quiet_NaN(), 0, 0};
+  f.at(9, 2, 5) = {std::numeric_limits<float>::infinity(), 1, 0};
+  // Non-finite values right after the end of a row and of a plane in memory.
+  f.at(0, 4, 2) = {0, std::numeric_limits<float>::infinity(), 0};
+  for (int i = 4; i < 7; ++i) f.at(i, 0, 4) = {std::numeric_limits<float>::quiet_NaN(), 0, 0};
+  for (int i = 0; i < 4; ++i) f.at(i, 7, 6) = {3e30f, -2e30f, 1e30f};
+  for (int i = 6; i < 10; ++i) f.at(i, 0, 0) = {2e-30f, 1e-30f, -3e-30f};
+  return f;
+}
+
+}  // namespace
+
+TEST(Rk4Lanes, SameBitsAndStatusesAsRk4Step) {
+  // rk4_lanes_step (the AVX2 path where the CPU has it) and its portable template must
+  // reproduce rk4_step lane by lane, bit for bit, whichever lanes fail and how.
+  const VectorVolume f = awkward_field();
+  const Dims d = f.dims();
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> ux(-0.5f, d.x - 0.5f), uy(-0.5f, d.y - 0.5f), uz(-0.5f, d.z - 0.5f);
+  const float steps[] = {0.5f, -0.5f, 1.3f, -2.0f, 0.0f, 4.0f};
+  std::map<StreamlineStatus, int> seen;
+  for (const glm::vec3 scale : {glm::vec3(1.0f), glm::vec3(1.0f, 0.5f, 0.25f)}) {
+    const DirectionField df(f, 5.0f, 0.02f, scale);
+    for (int batch = 0; batch < 4000; ++batch) {
+      glm::vec3 start[kRk4Lanes], p[kRk4Lanes], q[kRk4Lanes];
+      float h[kRk4Lanes];
+      for (int l = 0; l < kRk4Lanes; ++l) {
+        start[l] = {ux(rng), uy(rng), uz(rng)};
+        // Points in the last cell and on the last voxel of an axis, where corners coincide.
+        if (rng() % 5 == 0) start[l].x = static_cast<float>(d.x - 1) + 0.3f * static_cast<float>(rng() % 2);
+        if (rng() % 5 == 0) start[l].y = static_cast<float>(d.y - 1);
+        if (rng() % 5 == 0) start[l].z = static_cast<float>(d.z - 1) + 0.2f;
+        h[l] = steps[rng() % 6];
+        p[l] = q[l] = start[l];
+      }
+      StreamlineStatus st[kRk4Lanes], st_t[kRk4Lanes];
+      rk4_lanes_step(df, p, h, st);
+      rk4_lanes_step<DirectionField>(df, q, h, st_t);
+      for (int l = 0; l < kRk4Lanes; ++l) {
+        glm::vec3 r = start[l];
+        const StreamlineStatus s = rk4_step(df, r, h[l]);
+        ++seen[s];
+        ASSERT_EQ(st[l], s) << "lane " << l << " batch " << batch;
+        ASSERT_EQ(st_t[l], s) << "lane " << l << " batch " << batch;
+        ASSERT_EQ(bits(p[l]), bits(r)) << "lane " << l << " batch " << batch;
+        ASSERT_EQ(bits(q[l]), bits(r)) << "lane " << l << " batch " << batch;
+      }
+    }
+  }
+  EXPECT_GT(seen[StreamlineStatus::kOk], 1000);
+  EXPECT_GT(seen[StreamlineStatus::kLeftDomain], 10);
+  EXPECT_GT(seen[StreamlineStatus::kCriticalPoint], 10);
+  EXPECT_GT(seen[StreamlineStatus::kNonFinite], 10);
+}
+
+TEST(SampleLanes, SameBitsAsSampleTrilinear) {
+  // The noise lookups of the LIC, eight at a time, including the last voxel (whose
+  // neighbour in memory does not exist) and non-finite values: infinity right after the
+  // last voxel of a row, which a sample on that row's x = nx - 1 must not touch.
+  const Dims d{9, 5, 4};
+  ScalarVolume v = white_noise(d, 3);
+  v.at(0, 3, 1) = std::numeric_limits<float>::infinity();
+  v.at(8, 4, 3) = std::numeric_limits<float>::quiet_NaN();  // the last voxel
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> ux(-0.5f, d.x - 0.5f), uy(-0.5f, d.y - 0.5f), uz(-0.5f, d.z - 0.5f);
+  for (int batch = 0; batch < 4000; ++batch) {
+    glm::vec3 p[kRk4Lanes];
+    for (int l = 0; l < kRk4Lanes; ++l) {
+      p[l] = {ux(rng), uy(rng), uz(rng)};
+      if (rng() % 4 == 0) p[l].x = static_cast<float>(d.x - 1);
+      if (rng() % 4 == 0) p[l].y = static_cast<float>(d.y - 1) + 0.25f;
+      if (rng() % 4 == 0) p[l].z = static_cast<float>(d.z - 1);
+    }
+    float t[kRk4Lanes];
+    internal::sample_trilinear_lanes(v, p, t);
+    for (int l = 0; l < kRk4Lanes; ++l) {
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(t[l]), std::bit_cast<std::uint32_t>(sample_trilinear(v, p[l])))
+          << "lane " << l << " batch " << batch;
+    }
+  }
+}
+
 TEST(Lic, NonFiniteAndZeroInputsGiveFiniteOutput) {
   const Dims d{12, 12, 12};
   VectorVolume f = constant_field(d, {0, 1, 0});
@@ -189,7 +293,8 @@ TEST(Quantize, WindowAndRounding) {
   v.values() = {0.0f, 0.5f, 1.0f, NAN};
   const ByteVolume q = quantize(v, {0.0f, 1.0f});
   // [lo, hi] onto [1, 255]: 0.5 -> 1 + 127 = 128; NaN -> 0 (outside).
-  EXPECT_EQ(q.values(), (std::vector<std::uint8_t>{1, 128, 255, 0}));
+  EXPECT_EQ(std::vector<std::uint8_t>(q.values().begin(), q.values().end()),
+            (std::vector<std::uint8_t>{1, 128, 255, 0}));
   EXPECT_EQ(quantize(v, {0.25f, 0.75f}).values()[0], 1);
   EXPECT_EQ(quantize(v, {0.25f, 0.75f}).values()[2], 255);
   // Window of a known distribution: values 0 and 2 alternating: mean 1, sigma 1.

@@ -54,14 +54,19 @@ struct LicStats {
 /// x0 and T is the noise sampled trilinearly. Where the streamline ends early (domain
 /// boundary, critical point, non-finite field) the sum runs over the points reached and
 /// is normalised by their count. Every voxel traces its own streamline: the reference.
-/// Multithreaded; the output does not depend on the thread count.
+/// With RK4, eight voxels are traced in lock-step (rk4_lanes_step), with the bits of
+/// tracing them one by one. Multithreaded; the output does not depend on the thread count.
 /// Cost: about 2n RK4 steps (8n field samples) per voxel.
 [[nodiscard]] ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt,
                                       const ProgressFn& progress = {}, LicStats* stats = nullptr);
 
 /// FastLIC: the volume is cut into independent blocks (block_voxels^3); in each, voxels
 /// are visited in a fixed order and every voxel with fewer than min_hits hits seeds a long
-/// streamline ((1 + extension) L per side). A running box sum along it gives the LIC value
+/// streamline ((1 + extension) L per side). With RK4 eight streamlines are traced in
+/// lock-step: lane l visits octant l of the block in x-fastest order (then helps the octant
+/// with most voxels left), so that the eight seeds lie far apart, and a line is deposited
+/// as soon as it is complete, lanes in a fixed order. DP5(4) traces one streamline at a
+/// time, visiting the block in x-fastest order. A running box sum along it gives the LIC value
 /// at every point whose full kernel lies on the line (or is cut by a real end of the
 /// streamline, as in the direct method); each such value is added to the nearest voxel
 /// inside the block, which counts a hit, weighted by a tent (1 at the voxel centre, 0 at

@@ -56,6 +56,11 @@ template <class Vec, class Real>
 }
 }  // namespace detail
 
+/// Streamlines advanced together by rk4_lanes_step: enough independent work per stage for
+/// the out-of-order core to overlap the field loads of one lane with those of the others,
+/// and one AVX2 register of floats.
+inline constexpr int kRk4Lanes = 8;
+
 /// The unit direction, in voxel space, of a sampled field (trilinear). The field's vectors
 /// are in world units; `voxel_scale` = 1 / spacing maps them to voxels per unit time, so
 /// anisotropic spacing bends nothing. Const methods are thread-safe.
@@ -92,6 +97,11 @@ class DirectionField {
     if (s != StreamlineStatus::kOk) return s;
     return detail::unit_direction(d * scale_, 0.0f, dir);
   }
+
+  [[nodiscard]] const VectorVolume& field() const { return *field_; }
+  [[nodiscard]] float threshold() const { return threshold_; }
+  [[nodiscard]] glm::vec3 voxel_scale() const { return scale_; }
+  [[nodiscard]] bool anisotropic() const { return anisotropic_; }
 
  private:
   const VectorVolume* field_;  // not owned
@@ -154,6 +164,64 @@ template <class F>
   p = next;
   return StreamlineStatus::kOk;
 }
+
+/// One RK4 step in each of kRk4Lanes lanes, stage by stage across the lanes: lane l does
+/// exactly what rk4_step(f, p[l], h[l]) does, with the same arithmetic, so the same bits
+/// and statuses, and writes that status to st[l]. A lane whose step fails keeps its point.
+/// Every p[l] must be finite (an idle lane passes h = 0 and any finite point).
+/// One RK4 step with trilinear sampling is latency-bound; interleaving eight lets the
+/// out-of-order core overlap their loads (docs/performance.md).
+template <class F>
+inline void rk4_lanes_step(const F& f, typename F::vec (&p)[kRk4Lanes],
+                           const typename F::real (&h)[kRk4Lanes], StreamlineStatus (&st)[kRk4Lanes]) {
+  using V = typename F::vec;
+  using R = typename F::real;
+  constexpr int N = kRk4Lanes;
+  constexpr auto ok = StreamlineStatus::kOk;
+  V k1[N], k2[N], k3[N], k4[N];
+  StreamlineStatus s1[N], s2[N], s3[N], s4[N];
+  // A failed stage gives a zero direction, so that later stages sample at finite points;
+  // its status decides the lane's outcome below, as rk4_step's early returns do.
+  for (int l = 0; l < N; ++l) {
+    s1[l] = f.direction(p[l], k1[l]);
+    if (s1[l] != ok) k1[l] = V(R(0));
+  }
+  for (int l = 0; l < N; ++l) {
+    s2[l] = f.direction(p[l] + R(0.5) * h[l] * k1[l], k2[l]);
+    if (s2[l] != ok) k2[l] = V(R(0));
+  }
+  for (int l = 0; l < N; ++l) {
+    s3[l] = f.direction(p[l] + R(0.5) * h[l] * k2[l], k3[l]);
+    if (s3[l] != ok) k3[l] = V(R(0));
+  }
+  for (int l = 0; l < N; ++l) {
+    s4[l] = f.direction(p[l] + h[l] * k3[l], k4[l]);
+    if (s4[l] != ok) k4[l] = V(R(0));
+  }
+  for (int l = 0; l < N; ++l) {
+    StreamlineStatus s = s1[l];
+    if (s == ok) s = s2[l];
+    if (s == ok && glm::dot(k1[l], k2[l]) < R(0)) s = StreamlineStatus::kCriticalPoint;
+    if (s == ok) s = s3[l];
+    if (s == ok) s = s4[l];
+    if (s == ok) {
+      const V next = p[l] + (h[l] / R(6)) * (k1[l] + R(2) * k2[l] + R(2) * k3[l] + k4[l]);
+      if (f.inside(next)) {
+        p[l] = next;
+      } else {
+        s = StreamlineStatus::kLeftDomain;
+      }
+    }
+    st[l] = s;
+  }
+}
+
+/// rk4_lanes_step for the sampled field, with the same results (defined in lanes.cpp).
+/// On x86-64 CPUs with AVX2 (checked at run time) one register holds a coordinate of all
+/// eight lanes; elsewhere, and for volumes of 2^31 / 3 voxels or more, it runs the
+/// template above.
+void rk4_lanes_step(const DirectionField& f, glm::vec3 (&p)[kRk4Lanes], const float (&h)[kRk4Lanes],
+                    StreamlineStatus (&st)[kRk4Lanes]);
 
 /// Error control of the Dormand-Prince 5(4) integrator. Units are voxels.
 struct Dp54Options {

@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <new>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -41,6 +42,34 @@ struct Placement {
   friend bool operator==(const Placement&, const Placement&) = default;
 };
 
+namespace detail {
+/// Memory of `bytes` for a volume. On Linux, blocks of 2 MiB and more are mapped from the
+/// kernel, 2 MiB-aligned, with transparent huge pages requested (madvise): first touching
+/// 4 KiB pages cost about 2 us each in the VM the bake was tuned on, 0.4 s for a 256^3
+/// vector field, against 0.02 s in huge pages. Smaller blocks come from operator new.
+/// Throws std::bad_alloc.
+[[nodiscard]] void* allocate_volume_bytes(std::size_t bytes);
+void free_volume_bytes(void* p, std::size_t bytes) noexcept;
+
+/// The allocator of Volume storage (stateless; every instance is interchangeable).
+template <class T>
+struct VolumeAllocator {
+  using value_type = T;
+  VolumeAllocator() = default;
+  template <class U>
+  VolumeAllocator(const VolumeAllocator<U>&) noexcept {}  // NOLINT: rebinding is implicit
+  [[nodiscard]] T* allocate(std::size_t n) {
+    if (n > static_cast<std::size_t>(-1) / sizeof(T)) throw std::bad_alloc();
+    return static_cast<T*>(allocate_volume_bytes(n * sizeof(T)));
+  }
+  void deallocate(T* p, std::size_t n) noexcept { free_volume_bytes(p, n * sizeof(T)); }
+  template <class U>
+  friend bool operator==(const VolumeAllocator&, const VolumeAllocator<U>&) noexcept {
+    return true;
+  }
+};
+}  // namespace detail
+
 /// A dense, x-fastest volume of T. A value: copyable, movable, comparable.
 template <class T>
 class Volume {
@@ -60,14 +89,14 @@ class Volume {
   [[nodiscard]] const T& at(int i, int j, int k) const { return data_[index(i, j, k)]; }
   [[nodiscard]] T* data() { return data_.data(); }
   [[nodiscard]] const T* data() const { return data_.data(); }
-  [[nodiscard]] std::vector<T>& values() { return data_; }
-  [[nodiscard]] const std::vector<T>& values() const { return data_; }
+  [[nodiscard]] std::vector<T, detail::VolumeAllocator<T>>& values() { return data_; }
+  [[nodiscard]] const std::vector<T, detail::VolumeAllocator<T>>& values() const { return data_; }
 
   friend bool operator==(const Volume&, const Volume&) = default;
 
  private:
   Dims dims_{};
-  std::vector<T> data_;
+  std::vector<T, detail::VolumeAllocator<T>> data_;
 };
 
 using ScalarVolume = Volume<float>;

@@ -1,0 +1,48 @@
+// Private to flow: what FastLIC computes at each new point of its kRk4Lanes lanes, at
+// once: the trilinear noise and the nearest voxel of the block with its tent weight
+// (defined in lanes.cpp).
+#pragma once
+
+#include "vlic/flow/streamline.h"
+#include "vlic/flow/volume.h"
+
+#include <glm/vec3.hpp>
+
+#include <cmath>
+
+namespace vlic::flow::internal {
+
+/// A block of voxels [i0, i1) x [j0, j1) x [k0, k1), at most 2^31 voxels.
+struct LaneBox {
+  int i0, j0, k0, i1, j1, k1;
+};
+
+/// std::lround of a coordinate inside the domain (|x| < 2^23), without the libm call:
+/// halves round away from zero. x - trunc(x) is exact in float.
+[[nodiscard]] inline int nearest(float x) {
+  const int t = static_cast<int>(x);
+  const float f = x - static_cast<float>(t);
+  return t + static_cast<int>(f >= 0.5f) - static_cast<int>(f <= -0.5f);
+}
+
+/// The index, x-fastest within `b`, of the voxel nearest to p (nearest() on each axis),
+/// or -1 when that voxel lies outside b; w gets the tent weight at it,
+/// (1 - 2|x - i|)(1 - 2|y - j|)(1 - 2|z - k|): 1 at the centre, 0 on the faces.
+[[nodiscard]] inline int locate(const LaneBox& b, const glm::vec3& p, float& w) {
+  const int i = nearest(p.x), j = nearest(p.y), k = nearest(p.z);
+  if (i < b.i0 || i >= b.i1 || j < b.j0 || j >= b.j1 || k < b.k0 || k >= b.k1) return -1;
+  w = (1.0f - 2.0f * std::abs(p.x - static_cast<float>(i))) * (1.0f - 2.0f * std::abs(p.y - static_cast<float>(j))) *
+      (1.0f - 2.0f * std::abs(p.z - static_cast<float>(k)));
+  return ((k - b.k0) * (b.j1 - b.j0) + (j - b.j0)) * (b.i1 - b.i0) + (i - b.i0);
+}
+
+/// locate() for every lane, with the same results (w is set for every lane, meaningful
+/// where voxel[l] >= 0). AVX2 where available.
+void locate_lanes(const LaneBox& b, const glm::vec3 (&p)[kRk4Lanes], int (&voxel)[kRk4Lanes], float (&w)[kRk4Lanes]);
+
+/// out[l] = sample_trilinear(vol, p[l]) for every lane, with the same bits. On x86-64 CPUs
+/// with AVX2 (checked at run time) the lanes share registers; elsewhere, and for volumes
+/// of 2^31 voxels or more, one after the other. Every p[l] must be finite.
+void sample_trilinear_lanes(const ScalarVolume& vol, const glm::vec3 (&p)[kRk4Lanes], float (&out)[kRk4Lanes]);
+
+}  // namespace vlic::flow::internal
