@@ -67,6 +67,11 @@ int main(int argc, char** argv) {
   app.add_option("--licbench", licbench, "path of the built shared/reference-bench/licbench");
   app.add_flag("--quick", quick, "128^3 only");
   app.add_option("--repeat", repeat, "runs per figure; the median is printed")->check(CLI::Range(1, 99));
+  LicOptions base;
+  std::vector<std::string> only;
+  app.add_option("--extension", base.extension, "FastLIC: streamline extension, in units of L")->capture_default_str();
+  app.add_option("--block", base.block_voxels, "FastLIC: block side, voxels")->capture_default_str();
+  app.add_option("--case", only, "run only these cases, N,L,THREADS (repeatable); no bake, no reference");
   CLI11_PARSE(app, argc, argv);
 
   std::printf("## LIC speed (`bench/run.sh`, program `vlic-bench-lic`)\n\n");
@@ -84,6 +89,18 @@ int main(int argc, char** argv) {
     cases.push_back({256, 10, 1});
     cases.push_back({256, 10, 2});
   }
+  if (!only.empty()) {
+    cases.clear();
+    for (const auto& c : only) {
+      Case k{};
+      if (std::sscanf(c.c_str(), "%d,%f,%d", &k.n, &k.L, &k.threads) != 3) {
+        std::fprintf(stderr, "--case must be N,L,THREADS\n");
+        return 1;
+      }
+      cases.push_back(k);
+    }
+    quick = true;
+  }
   double bake256 = NAN;
   for (const Case& c : cases) {
     tbb::global_control gc(tbb::global_control::max_allowed_parallelism, c.threads);
@@ -91,7 +108,7 @@ int main(int argc, char** argv) {
     const Placement pl{glm::dvec3(0), glm::dvec3(1.0 / c.n)};
     const VectorVolume f = sample_field(*analytic_field("abc"), d, pl);
     const ScalarVolume noise = white_noise(d, 1);
-    LicOptions o;
+    LicOptions o = base;
     o.length_voxels = c.L;
     const LicInput in{&f, &noise, nullptr, glm::vec3(1)};
     LicStats sf;
@@ -110,6 +127,7 @@ int main(int argc, char** argv) {
     std::printf("\nWhole bake of a 256³ ABC scene with FastLIC, L = 10, all threads (field, noise, LIC, "
                 "quantisation; median of %d): **%.2f s**.\n", repeat, bake256);
   }
+  if (!only.empty()) return 0;
   const int rn = 128;
   double ref_direct, ref_fast;
   reference_seconds(licbench, rn, 2, ref_direct, ref_fast);

@@ -118,6 +118,7 @@ int main(int argc, char** argv) {
     const renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
 
     renderer::ViewState view;
+    view.method = renderer::RenderMethod::kSlicing;  // rows that do not say otherwise
     view.camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
     const glm::dvec3 centre = desc.view.target;
     const double radius = glm::length(desc.view.eye - desc.view.target);
@@ -150,6 +151,24 @@ int main(int argc, char** argv) {
         last = r.render(vol, v);
       }));
     };
+    // Two settings alternated frame by frame, so that both see the same machine state: the
+    // ratio of their medians is robust where separate runs drift by 10-20% on this VM.
+    auto measure_pair = [&](const renderer::GpuVolume& gv, const renderer::ViewState& a0, const renderer::ViewState& b0) {
+      renderer::ViewState a = a0, b = b0;
+      std::vector<double> ta, tb;
+      for (int i = -3; i < frames; ++i) {
+        a.camera.eye = b.camera.eye = eye_at(std::max(i, 0));
+        const auto t0 = clock_type::now();
+        last = r.render(gv, a);
+        const auto t1 = clock_type::now();
+        last = r.render(gv, b);
+        const auto t2 = clock_type::now();
+        if (i < 0) continue;
+        ta.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+        tb.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
+      }
+      return std::pair<double, double>(median(ta), median(tb));
+    };
     std::map<std::string, double> ms;
     for (const auto method : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
       for (const bool is_sparse : {false, true}) {
@@ -171,14 +190,14 @@ int main(int argc, char** argv) {
       rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, the reference's slice count (spacing 1.651)",
                       ms["equal slices"]});
       v.slice_spacing_voxels = 1.0f;
-      v.empty_space_skipping = false;
-      ms["plain"] = measure(v);
-      rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, empty-space skipping off", ms["plain"]});
-      v.clip_planes = {{{0, 0, 1}, -1e6}};
-      ms["clip"] = measure(v);
-      rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, one clip plane keeping everything", ms["clip"]});
+      renderer::ViewState clipped = v;
+      clipped.clip_planes = {{{0, 0, 1}, -1e6}};
+      const auto [plain, clip] = measure_pair(vol, v, clipped);
+      ms["plain"] = plain;
+      ms["clip"] = clip;
+      rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, no clip plane (interleaved with the next row)", plain});
+      rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, one clip plane keeping everything", clip});
     }
-
     // VTK with the same volume, table, sample distance, size and camera path.
     if (!vtk_script.empty()) {
       const std::string raw = work + "/vol_" + std::to_string(n) + ".raw";
@@ -233,10 +252,10 @@ int main(int argc, char** argv) {
                       "compiled in and off (including the read-back and row flip), takes " +
                       fmt("%.2f", ms["equal slices"] / ms["volbench slice"]) + "x its frame time.");
     }
-    notes.push_back(std::to_string(n) + "^3: empty-space skipping off costs " +
-                    fmt("%+.1f%%", 100.0 * (ms["plain"] / ms["slicing dense"] - 1.0)) +
-                    " against on (nothing to skip in a dense volume: the same plain shader); a clip plane that "
-                    "removes nothing costs " + fmt("%+.1f%%", 100.0 * (ms["clip"] / ms["plain"] - 1.0)) + ".");
+    notes.push_back(std::to_string(n) + "^3: a clip plane that removes nothing (the clip shader variant) costs " +
+                    fmt("%+.1f%%", 100.0 * (ms["clip"] / ms["plain"] - 1.0)) +
+                    " against none (frames interleaved). With every tool off a frame runs the plain shader: the "
+                    "variants compile unused features out.");
 
     // Empty-space skipping: only a ball holding 10% of the volume keeps values; the rest is
     // 0 ("outside the volume of interest"), transparent under every table.
@@ -254,22 +273,18 @@ int main(int argc, char** argv) {
           }
       const renderer::GpuVolume gv = r.upload(ball, bundle.placement);
       for (const auto method : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
-        double t[2];
-        for (const bool on : {false, true}) {
-          renderer::ViewState v = view;
-          v.method = method;
-          v.empty_space_skipping = on;
-          t[on] = median(time_ms(3, frames, [&](int i) {
-            v.camera.eye = eye_at(i);
-            last = r.render(gv, v);
-          }));
+        renderer::ViewState off = view, on = view;
+        off.method = on.method = method;
+        off.empty_space_skipping = false;
+        const auto [t_off, t_on] = measure_pair(gv, off, on);
+        for (const bool is_on : {false, true}) {
           rows.push_back({std::string("vlic ") + renderer::to_string(method) + ", " + std::to_string(n) +
-                              "^3 with 90% transparent, skipping " + (on ? "on" : "off"),
-                          t[on]});
+                              "^3 with 90% transparent, skipping " + (is_on ? "on" : "off") + " (interleaved)",
+                          is_on ? t_on : t_off});
         }
         notes.push_back(std::string("Empty-space skipping, ") + renderer::to_string(method) + ", " +
                         std::to_string(n) + "^3 with " + fmt("%.1f", 100.0 * kept / d.count()) +
-                        "% of the voxels visible: " + fmt("%.2f", t[0] / t[1]) + "x faster.");
+                        "% of the voxels visible: " + fmt("%.2f", t_off / t_on) + "x faster (same image).");
       }
     }
   }

@@ -133,7 +133,10 @@ class Golden : public ::testing::Test {
 
 }  // namespace
 
-TEST_F(Golden, SlicingDefaultTable) { expect_golden("slicing-default", r_->render(vol_, view_)); }
+TEST_F(Golden, SlicingDefaultTable) {
+  view_.method = renderer::RenderMethod::kSlicing;
+  expect_golden("slicing-default", r_->render(vol_, view_));
+}
 
 TEST_F(Golden, RayCastingSemiTransparentPreset) {
   view_.method = renderer::RenderMethod::kRayCasting;
@@ -142,6 +145,7 @@ TEST_F(Golden, RayCastingSemiTransparentPreset) {
 }
 
 TEST_F(Golden, SlicingOpaquePresetWithClipPlanes) {
+  view_.method = renderer::RenderMethod::kSlicing;
   view_.lut = renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kOpaque, histogram()));
   view_.clip_planes = {{{-1, 0, 0}, -0.55}, {{0, 1, 1}, 0.7}};
   view_.slice_spacing_voxels = 0.5f;

@@ -185,11 +185,11 @@ TEST_P(Methods, ExtremeViewsRenderSensibly) {
   // Extreme aspect ratios.
   v = small_view(GetParam());
   v.width = 1;
-  v.height = 1024;
-  check(v, 24.0, "1x1024");
-  v.width = 1024;
+  v.height = 4096;
+  check(v, 24.0, "1x4096");
+  v.width = 4096;
   v.height = 1;
-  check(v, 24.0, "1024x1");
+  check(v, 24.0, "4096x1");
   // Table all zero: background only, to the 8-bit rounding of the clear colour.
   v = small_view(GetParam());
   for (auto& e : v.lut) e = {0, 0, 0, 0};

@@ -324,7 +324,7 @@ TEST_F(ServerFixture, ViewMessagesChangeTheFrameAndBadViewsAreRefused) {
   c.send(R"({"v":1,"id":1,"type":"hello","token":")" + token_ + R"("})");
   EXPECT_NE(c.read().find("\"welcome\""), std::string::npos);
   int w = 0, h = 0;
-  c.send(R"({"v":1,"id":2,"type":"render","width":64,"height":48})");
+  c.send(R"({"v":1,"id":2,"type":"render","width":64,"height":48,"method":"slicing"})");
   const auto base = read_frame_pixels(c, w, h);
   ASSERT_EQ(w, 64);
   // Each change gives a different frame; going back gives the first frame again.

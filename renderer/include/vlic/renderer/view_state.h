@@ -69,7 +69,9 @@ struct ViewState {
   int width = 640;                               // pixels, [1, max_image_size]
   int height = 400;                              // pixels, [1, max_image_size]
   glm::vec3 background{0.08f, 0.08f, 0.10f};     // linear RGB in [0, 1]
-  RenderMethod method = RenderMethod::kSlicing;
+  /// Ray casting by default: with early termination it is 2-4x faster than slicing on
+  /// llvmpipe for the same picture (docs/performance.md).
+  RenderMethod method = RenderMethod::kRayCasting;
   /// Distance between slices (slicing) or samples along a ray (ray casting), in units of
   /// the smallest voxel side, [0.05, 8].
   float slice_spacing_voxels = 1.0f;
