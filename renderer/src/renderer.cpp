@@ -496,8 +496,8 @@ void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux) {
   vol.aux_bricks = make_brick_grid(aux, vol.bricks.brick);
 }
 
-void VolumeRenderer::ensure_target(int width, int height) {
-  if (fbo_ && width == target_w_ && height == target_h_) return;
+void VolumeRenderer::ensure_target(int width, int height, bool half_float) {
+  if (fbo_ && width == target_w_ && height == target_h_ && half_float == target_half_) return;
   // Forget the old target first, so that a failure below leaves none to reuse.
   fbo_.reset();
   color_.reset();
@@ -505,9 +505,10 @@ void VolumeRenderer::ensure_target(int width, int height) {
   GLuint id = 0;
   glCreateRenderbuffers(1, &id);
   color_ = GlRenderbuffer::adopt(id);
-  // Half floats: slicing blends hundreds of faint slices, and 8 bits per blend would
-  // round each one (the error would grow as the slices get finer).
-  glNamedRenderbufferStorage(color_.id(), GL_RGBA16F, width, height);
+  // Half floats for slicing: it blends hundreds of faint slices, and 8 bits per blend
+  // would round each one (the error would grow as the slices get finer). The ray caster
+  // composites in the shader and writes once: 8 bits lose nothing and read back faster.
+  glNamedRenderbufferStorage(color_.id(), half_float ? GL_RGBA16F : GL_RGBA8, width, height);
   glCreateFramebuffers(1, &id);
   fbo_ = GlFramebuffer::adopt(id);
   glNamedFramebufferRenderbuffer(fbo_.id(), GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, color_.id());
@@ -529,6 +530,7 @@ void VolumeRenderer::ensure_target(int width, int height) {
   }
   target_w_ = width;
   target_h_ = height;
+  target_half_ = half_float;
 }
 
 void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m,
@@ -714,7 +716,7 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   while (glGetError() != GL_NO_ERROR) {
     // An error left by an earlier failure is not this frame's.
   }
-  ensure_target(view.width, view.height);
+  ensure_target(view.width, view.height, view.method == RenderMethod::kSlicing);
   stats_ = {};
 
   // The depth range covers the volume and every mesh.

@@ -286,7 +286,7 @@ struct Fnv {
 std::string bake_hash(const SceneDesc& s) {
   // Bump kBakeFormat whenever the bake's output changes for the same inputs.
   // 3: FastLIC seeds eight lock-step lanes from the octants of each block.
-  constexpr double kBakeFormat = 3;
+  constexpr double kBakeFormat = 4;
   Fnv f;
   f.add(kBakeFormat);
   f.add(s.field.kind);

@@ -6,6 +6,8 @@
 #include "vlic/scene/bundle.h"
 
 #include <gtest/gtest.h>
+
+#include <cstdio>
 #include <tbb/global_control.h>
 
 #include <cmath>
@@ -147,9 +149,11 @@ TEST(Lic, FastLicAgreesWithDirect) {
   // FastLIC deposits the kernel mean at streamline points up to half a voxel from the
   // voxel centre (nearest-voxel deposit), so it differs from the direct value by about
   // the change of the LIC across half a voxel. Bound: RMS difference below 0.45 of the
-  // LIC's own standard deviation (measured: 0.38 with the octant-seeded lanes, 0.37 with
+  // LIC's own standard deviation (measured: 0.39 with 32³ blocks, 0.38 with 64³, 0.37 with
   // the former one-line-at-a-time seeding), and strong correlation.
   const double sigma = stddev(direct);
+  std::printf("FastLIC vs direct: RMS %.4f = %.3f sigma, %.2f hits per voxel\n", rms_diff(direct, fast),
+              rms_diff(direct, fast) / sigma, sf.mean_hits);
   EXPECT_LT(rms_diff(direct, fast), 0.45 * sigma);
   EXPECT_GE(sf.min_hits, 1.0);
   EXPECT_LT(sf.steps, 0.4 * sd.steps);  // and it does far less work

@@ -19,7 +19,7 @@ struct LicOptions {
   // FastLIC only:
   int min_hits = 1;                  // every voxel gets at least this many hits, [1, 64]
   float extension = 3.0f;            // each long streamline runs (1 + extension) L per side, [0, 64]
-  int block_voxels = 64;             // side of the independent blocks, [8, 256]
+  int block_voxels = 32;             // side of the independent blocks, [8, 256]
 };
 
 /// Throws std::invalid_argument naming the parameter when `opt` is out of range.

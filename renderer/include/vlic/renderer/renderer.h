@@ -107,7 +107,7 @@ class VolumeRenderer {
   [[nodiscard]] const FrameStats& last_stats() const { return stats_; }
 
  private:
-  void ensure_target(int width, int height);
+  void ensure_target(int width, int height, bool half_float);
   // The program of one shader variant: method, clip planes, skipping, depth from meshes.
   struct Variant {
     RenderMethod method;
@@ -133,6 +133,7 @@ class VolumeRenderer {
   GlProgram mesh_program_{NoCreate};
   int target_w_ = 0;
   int target_h_ = 0;
+  bool target_half_ = false;
   std::size_t vbo_capacity_ = 0;
   FrameStats stats_;
 };
