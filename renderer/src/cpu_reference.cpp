@@ -45,6 +45,7 @@ double sample(const flow::ByteVolume& vol, const glm::dvec3& v, bool masked) {
 ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, const ViewState& view,
                         const RendererOptions& opt, const ReferenceOptions& ref, const flow::ByteVolume* aux) {
   check_view(view, opt);
+  check_sample_range(view, pl, vol.dims());
   if ((view.aux_range || view.fusion_lut) && !aux) throw RendererError("aux_range and fusion need an aux volume");
   if (aux && !(aux->dims() == vol.dims())) throw RendererError("aux volume: its size differs from the volume's");
   if (!(ref.step_voxels > 0.0 && std::isfinite(ref.step_voxels))) {

@@ -93,13 +93,16 @@ layout(location = 0) in vec3 a_pos;
 layout(location = 1) in vec3 a_normal;
 layout(location = 2) in vec3 a_color;
 uniform mat4 u_mvp;
+uniform vec4 u_clip[6];  // (normal, offset); unused planes keep everything
 out vec3 v_pos;
 out vec3 v_normal;
 out vec3 v_color;
+out float gl_ClipDistance[6];
 void main() {
   v_pos = a_pos;
   v_normal = a_normal;
   v_color = a_color;
+  for (int i = 0; i < 6; ++i) gl_ClipDistance[i] = dot(u_clip[i].xyz, a_pos) - u_clip[i].w;
   gl_Position = u_mvp * vec4(a_pos, 1.0);
 }
 )";
@@ -306,6 +309,18 @@ void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes) {
 
 }  // namespace
 
+void check_sample_range(const ViewState& view, const flow::Placement& pl, const flow::Dims& dims) {
+  // Samples sit at k * step from the eye with k counted in float on the GPU: beyond 2^24
+  // steps k + 1 == k. Refuse a camera that far (in steps) from the volume.
+  const double voxel = std::min({pl.spacing.x, pl.spacing.y, pl.spacing.z});
+  const glm::dvec3 centre = pl.origin + 0.5 * glm::dvec3(dims.vec()) * pl.spacing;
+  const double steps = glm::length(view.camera.eye - centre) / (voxel * view.slice_spacing_voxels);
+  if (!(steps < 1e7)) {
+    throw RendererError("camera: the eye is " + std::to_string(steps) +
+                        " sample steps from the volume, more than 1e7; move it closer or raise the spacing");
+  }
+}
+
 void check_view(const ViewState& view, const RendererOptions& opt) {
   auto size = [&](int v, const char* name) {
     if (v < 1 || v > opt.max_image_size) {
@@ -346,6 +361,11 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
     const std::string at = "clip_planes[" + std::to_string(i) + "]";
     if (!finite3(p.normal) || !std::isfinite(p.offset)) throw RendererError(at + ": normal and offset must be finite");
     if (!(glm::length(p.normal) > 1e-12)) throw RendererError(at + ": normal is zero");
+    // |normal| must stay finite (components beyond about 1e154 overflow it), or the
+    // normalised plane would keep everything on the GPU.
+    if (!std::isfinite(glm::length(p.normal)) || !std::isfinite(glm::dot(p.normal, p.normal))) {
+      throw RendererError(at + ": normal is too large (its length overflows)");
+    }
   }
   if (view.aux_range) {
     const auto& r = *view.aux_range;
@@ -647,7 +667,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
 }
 
 GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
-                                    bool lit) {
+                                    bool lit, bool clipped) {
   if (indices.size() % 3 != 0) throw RendererError("mesh: the index count is not a multiple of 3");
   if (indices.size() > static_cast<std::size_t>(INT32_MAX)) throw RendererError("mesh: too many indices");
   for (const std::uint32_t i : indices) {
@@ -657,6 +677,7 @@ GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::s
     }
   }
   GpuMesh g;
+  g.clipped = clipped;
   g.lo = glm::dvec3(INFINITY);
   g.hi = glm::dvec3(-INFINITY);
   for (const MeshVertex& v : vertices) {
@@ -701,12 +722,20 @@ void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const V
   glEnable(GL_DEPTH_TEST);
   glDepthFunc(GL_LESS);
   glDepthMask(GL_TRUE);
+  set_clip_planes(mesh_program_, view.clip_planes);
   for (const GpuMesh* mesh : meshes) {
     if (!mesh || mesh->index_count == 0) continue;
     glUniform1i(loc(mesh_program_, "u_lit"), mesh->lit ? 1 : 0);
+    // Surfaces are cut by the clip planes like the volume, so that a plane opens a wall;
+    // arrow plots are not (they often lie on a clip plane).
+    for (std::size_t i = 0; i < view.clip_planes.size(); ++i) {
+      if (mesh->clipped) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
+      else glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
+    }
     glBindVertexArray(mesh->vao.id());
     glDrawElements(GL_TRIANGLES, mesh->index_count, GL_UNSIGNED_INT, nullptr);
   }
+  for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
   glBindVertexArray(0);
   glDisable(GL_DEPTH_TEST);
 }
@@ -729,6 +758,7 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   }
   const FrameMatrices m = frame_matrices(view.camera, static_cast<double>(view.width) / view.height, lo, hi);
 
+  check_sample_range(view, vol.placement, vol.dims);
   const ClassifiedLut lut = classified_lut(view.lut, view.lut_shift, view.slice_spacing_voxels);
   glTextureSubImage1D(lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, lut.data());
   if ((view.aux_range || view.fusion_lut) && !vol.aux) {

@@ -151,7 +151,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
     const auto& c = doc.surface->color;
     std::vector<renderer::MeshVertex> v(m.positions.size());
     for (std::size_t i = 0; i < v.size(); ++i) v[i] = {m.positions[i], m.normals[i], glm::vec3(glm::dvec3(c[0], c[1], c[2]))};
-    gpu_meshes.push_back(r.upload_mesh(v, m.indices));
+    gpu_meshes.push_back(r.upload_mesh(v, m.indices, /*lit=*/true, /*clipped=*/true));
     spdlog::info("surface: {} triangles", m.indices.size() / 3);
   }
   std::vector<const renderer::GpuMesh*> meshes;

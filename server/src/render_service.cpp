@@ -128,7 +128,7 @@ void RenderService::run(std::promise<void>* started) {
           surface_color.reset();
           std::vector<renderer::MeshVertex> v(surface_->positions.size());
           for (std::size_t i = 0; i < v.size(); ++i) v[i] = {surface_->positions[i], surface_->normals[i], *job.surface_color};
-          surface_mesh = r->upload_mesh(v, surface_->indices);
+          surface_mesh = r->upload_mesh(v, surface_->indices, /*lit=*/true, /*clipped=*/true);
           surface_color = job.surface_color;
         }
         meshes.push_back(&surface_mesh);

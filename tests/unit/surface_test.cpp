@@ -53,3 +53,17 @@ TEST(Surface, EmptyRegionGivesNoTriangles) {
   EXPECT_TRUE(scene::region_surface(v, {}).indices.empty());
   EXPECT_THROW((void)scene::region_surface(v, {}, 2.0), std::invalid_argument);
 }
+
+TEST(Surface, ARegionReachingTheBoxFacesHasNoCapsOnThem) {
+  // The bottom five layers of a 12^3 box: the only surface is their top, at z = 5 voxels
+  // (voxel centres 4 and 5 straddle it); the box's faces carry no caps.
+  flow::ByteVolume v(flow::Dims{12, 12, 12});
+  for (int k = 0; k < 5; ++k)
+    for (int j = 0; j < 12; ++j)
+      for (int i = 0; i < 12; ++i) v.at(i, j, k) = 1;
+  flow::Placement pl;
+  pl.spacing = glm::dvec3(0.25);
+  const scene::TriangleMesh m = scene::region_surface(v, pl);
+  ASSERT_FALSE(m.indices.empty());
+  for (const std::uint32_t i : m.indices) EXPECT_NEAR(m.positions[i].z, 5 * 0.25, 1e-4);
+}

@@ -49,6 +49,7 @@ struct GpuMesh {
   GlBuffer indices{NoCreate};
   std::int32_t index_count = 0;
   bool lit = true;  // head-light shading; false: flat colour
+  bool clipped = false;  // cut by the view's clip planes (surfaces), or not (arrow plots)
   glm::dvec3 lo{0.0}, hi{0.0};  // bounds of the vertices: the frame's depth range covers them
 };
 
@@ -94,7 +95,7 @@ class VolumeRenderer {
   /// Uploads triangles (3 indices each, every index < vertices.size()). Throws
   /// RendererError for an out-of-range index or a non-finite vertex.
   [[nodiscard]] GpuMesh upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
-                                    bool lit = true);
+                                    bool lit = true, bool clipped = false);
 
   /// Renders one frame: the opaque `meshes` first (depth-tested), then the volume in
   /// front of them (slices behind a surface fail the depth test; rays end at it). Throws
@@ -140,5 +141,9 @@ class VolumeRenderer {
 
 /// Throws RendererError naming the field when `view` cannot be rendered.
 void check_view(const ViewState& view, const RendererOptions& opt);
+
+/// Throws RendererError when the eye is more than 1e7 sample steps from the volume (the
+/// GPU counts steps in float).
+void check_sample_range(const ViewState& view, const flow::Placement& placement, const flow::Dims& dims);
 
 }  // namespace vlic::renderer

@@ -19,8 +19,9 @@ struct TriangleMesh {
 };
 
 /// The iso-surface at 1/2 of `region` (non-zero voxels inside), placed by `placement`
-/// (voxel centres at origin + (i + 0.5) * spacing). Closed: the region is treated as
-/// surrounded by outside voxels. `adaptivity` in [0, 1] merges coplanar faces (OpenVDB's
+/// (voxel centres at origin + (i + 0.5) * spacing). Closed where the region lies inside
+/// the box; where it reaches a face of the box it stays open there (no caps on the faces,
+/// which would hide the inside). `adaptivity` in [0, 1] merges coplanar faces (OpenVDB's
 /// adaptive meshing; 0 keeps every face). Empty for an empty region.
 [[nodiscard]] TriangleMesh region_surface(const flow::ByteVolume& region, const flow::Placement& placement,
                                           double adaptivity = 0.0);

@@ -46,9 +46,11 @@ inline void apply_render(renderer::ViewState& v, const protocol::RenderCmd& r) {
 }
 
 /// The table of a transfer-function command; a preset is placed from `histogram` (the
-/// scene's 8-bit histogram). Throws renderer::RendererError for invalid points.
+/// scene's 8-bit histogram). Entry 0 is transparent ("outside the volume of interest")
+/// unless `show_zero` (fusion: 0 is a value like any other). Throws
+/// renderer::RendererError for invalid points.
 inline renderer::Lut transfer_function_lut(const protocol::TransferFunctionCmd& c,
-                                           std::span<const std::uint64_t> histogram) {
+                                           std::span<const std::uint64_t> histogram, bool show_zero = false) {
   renderer::TransferFunction tf;
   if (c.preset) {
     renderer::TfPreset p{};
@@ -58,6 +60,7 @@ inline renderer::Lut transfer_function_lut(const protocol::TransferFunctionCmd& 
     for (const auto& q : c.color) tf.color.push_back({q.x, {q.rgb[0], q.rgb[1], q.rgb[2]}});
     for (const auto& q : c.alpha) tf.alpha.push_back({q.x, q.alpha});
   }
+  tf.show_outside = show_zero;
   return renderer::make_lut(tf);
 }
 
@@ -94,7 +97,7 @@ inline std::optional<renderer::Lut> fusion_lut(const protocol::FusionCmd& c, con
                                   (aux_name.empty() ? std::string("no scalar field") : "\"" + aux_name + "\"") +
                                   ", not \"" + c.field + "\"");
   }
-  renderer::Lut lut = transfer_function_lut(c.transfer_function, aux_histogram);
+  renderer::Lut lut = transfer_function_lut(c.transfer_function, aux_histogram, /*show_zero=*/true);
   return lut;
 }
 
