@@ -722,16 +722,13 @@ void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const V
   glEnable(GL_DEPTH_TEST);
   glDepthFunc(GL_LESS);
   glDepthMask(GL_TRUE);
-  set_clip_planes(mesh_program_, view.clip_planes);
   for (const GpuMesh* mesh : meshes) {
     if (!mesh || mesh->index_count == 0) continue;
     glUniform1i(loc(mesh_program_, "u_lit"), mesh->lit ? 1 : 0);
     // Surfaces are cut by the clip planes like the volume, so that a plane opens a wall;
-    // arrow plots are not (they often lie on a clip plane).
-    for (std::size_t i = 0; i < view.clip_planes.size(); ++i) {
-      if (mesh->clipped) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
-      else glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
-    }
+    // arrow plots are not (they often lie on a clip plane): their planes keep everything.
+    set_clip_planes(mesh_program_, mesh->clipped ? view.clip_planes : std::vector<ClipPlane>{});
+    for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
     glBindVertexArray(mesh->vao.id());
     glDrawElements(GL_TRIANGLES, mesh->index_count, GL_UNSIGNED_INT, nullptr);
   }

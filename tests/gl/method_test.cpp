@@ -270,6 +270,20 @@ TEST_P(Methods, OpaqueMeshHidesTheVolumeBehindIt) {
   EXPECT_LT(e.frac_over, 0.02);
   // Without the mesh the picture differs (the back half shows).
   EXPECT_NE(r_->render(vol_, v), img);
+  // A clipped mesh is cut by the clip planes like the volume; an unclipped one is not. A
+  // plane keeping z > c + 0.01 removes the quad entirely when the quad is clipped.
+  const renderer::GpuMesh cut = r_->upload_mesh(quad, idx, /*lit=*/false, /*clipped=*/true);
+  const renderer::GpuMesh* cut_meshes[] = {&cut};
+  renderer::ViewState front = v;
+  front.clip_planes = {{{0, 0, 1}, c.z + 0.01}};
+  EXPECT_EQ(r_->render(vol_, front, cut_meshes), r_->render(vol_, front));
+  {
+    const renderer::Image a = r_->render(vol_, front, meshes), b = r_->render(vol_, front);
+    long differ = 0;
+    for (std::size_t i = 0; i < a.rgba.size(); i += 4) differ += a.rgba[i + 1] != b.rgba[i + 1];
+    std::printf("unclipped quad behind a clip plane: %ld pixels differ; corner %d,%d,%d\n", differ, a.rgba[0], a.rgba[1], a.rgba[2]);
+    EXPECT_GT(differ, 100);
+  }
   // Bad meshes are refused before upload.
   const std::vector<std::uint32_t> bad = {0, 1, 9};
   EXPECT_THROW((void)r_->upload_mesh(quad, bad), renderer::RendererError);
@@ -353,4 +367,6 @@ TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {
   refused([](auto& v) { v.clip_planes.resize(7); }, "at most 6");
   refused([](auto& v) { v.clip_planes = {{{0, 0, 0}, 1}}; }, "clip_planes[0]: normal is zero");
   refused([](auto& v) { v.clip_planes = {{{0, INFINITY, 0}, 1}}; }, "clip_planes[0]");
+  refused([](auto& v) { v.clip_planes = {{{1e200, 1e200, 0}, 1}}; }, "clip_planes[0]: normal is too large");
+  refused([](auto& v) { v.camera.eye = {1e9, 0, 0}; }, "sample steps from the volume");
 }
