@@ -84,7 +84,9 @@ protocol::TransferFunctionCmd read_transfer_function(std::string body, const std
   const std::string msg = std::string(R"({"v":1,"id":0,"type":"transfer_function")") + (empty ? "" : ",") + inner + "}";
   auto d = protocol::decode_request(msg);
   if (auto* e = std::get_if<protocol::DecodeError>(&d)) throw std::invalid_argument(file + ": " + e->message);
-  return std::get<protocol::TransferFunctionCmd>(std::get<protocol::Request>(d).body);
+  const auto* tf = std::get_if<protocol::TransferFunctionCmd>(&std::get<protocol::Request>(d).body);
+  if (!tf) throw std::invalid_argument(file + ": must hold only transfer-function fields (preset, or color and alpha)");
+  return *tf;
 }
 
 int cmd_frame(const FrameArgs& a) {
