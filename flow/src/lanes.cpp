@@ -89,6 +89,27 @@ void axis(__m256 v, int n, __m256i& i0, __m256i& i1, __m256& t) {
   t = _mm256_sub_ps(f, _mm256_cvtepi32_ps(i0));
 }
 
+// The trilinear cell of eight points in a grid of nx * ny * nz voxels: corner indices and
+// weights per axis, and the offset (k * ny + j) * nx of a row.
+struct Cell8 {
+  __m256i i0, i1, j0, j1, k0, k1;
+  __m256 tx, ty, tz;
+  __m256i nx, ny;
+  [[nodiscard]] __m256i row(__m256i j, __m256i k) const {
+    return _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(k, ny), j), nx);
+  }
+};
+
+Cell8 cell8(const V8& p, int nx, int ny, int nz) {
+  Cell8 c;
+  axis(p.x, nx, c.i0, c.i1, c.tx);
+  axis(p.y, ny, c.j0, c.j1, c.ty);
+  axis(p.z, nz, c.k0, c.k1, c.tz);
+  c.nx = _mm256_set1_epi32(nx);
+  c.ny = _mm256_set1_epi32(ny);
+  return c;
+}
+
 // The sampled field and the constants of its direction().
 struct Field8 {
   const float* base;  // the volume's floats, 3 per voxel
@@ -200,17 +221,10 @@ struct Stage {
 
 // DirectionField::direction at the eight points `p`.
 [[gnu::always_inline]] inline void direction8(const DirectionField& df, const Field8& f, const V8& p, Stage& st) {
-  __m256i i0, i1, j0, j1, k0, k1;
-  __m256 tx, ty, tz;
-  axis(p.x, f.nx, i0, i1, tx);
-  axis(p.y, f.ny, j0, j1, ty);
-  axis(p.z, f.nz, k0, k1, tz);
   // Volume::index, (k * ny + j) * nx + i; 3 * index fits an int by the caller's check.
-  const __m256i nx = _mm256_set1_epi32(f.nx), ny = _mm256_set1_epi32(f.ny);
-  const auto row = [&](__m256i j, __m256i k) {
-    return _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(k, ny), j), nx);
-  };
-  const __m256i r00 = row(j0, k0), r11 = row(j1, k1);
+  const Cell8 c = cell8(p, f.nx, f.ny, f.nz);
+  const auto& [i0, i1, j0, j1, k0, k1, tx, ty, tz, nx_, ny_] = c;
+  const __m256i r00 = c.row(j0, k0), r11 = c.row(j1, k1);
   // (i1, j1, k1) is the largest index a lane reads.
   const __m256i reads_last = _mm256_cmpeq_epi32(_mm256_add_epi32(r11, i1), _mm256_set1_epi32(f.last));
   const __m256i edge = _mm256_or_si256(_mm256_or_si256(_mm256_cmpeq_epi32(i0, i1), _mm256_cmpeq_epi32(j0, j1)),
@@ -219,7 +233,7 @@ struct Stage {
   if (_mm256_testz_si256(edge, edge)) [[likely]] {
     v = trilinear_interior(f, _mm256_add_epi32(r00, i0), tx, ty, tz);
   } else {
-    const __m256i rows[4] = {r00, row(j1, k0), row(j0, k1), r11};
+    const __m256i rows[4] = {r00, c.row(j1, k0), c.row(j0, k1), r11};
     v = _mm256_testz_si256(reads_last, reads_last) ? trilinear<false>(f, rows, i0, i1, tx, ty, tz)
                                                    : trilinear<true>(f, rows, i0, i1, tx, ty, tz);
   }
@@ -327,17 +341,9 @@ template <bool kSafe>
 
 void sample_lanes_avx2(const ScalarVolume& vol, const glm::vec3 (&p)[N], float (&out)[N]) {
   const Dims& d = vol.dims();
-  const V8 P = load_soa(p);
-  __m256i i0, i1, j0, j1, k0, k1;
-  __m256 tx, ty, tz;
-  axis(P.x, d.x, i0, i1, tx);
-  axis(P.y, d.y, j0, j1, ty);
-  axis(P.z, d.z, k0, k1, tz);
-  const __m256i nx = _mm256_set1_epi32(d.x), ny = _mm256_set1_epi32(d.y);
-  const auto row = [&](__m256i j, __m256i k) {
-    return _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(k, ny), j), nx);
-  };
-  const __m256i rows[4] = {row(j0, k0), row(j1, k0), row(j0, k1), row(j1, k1)};
+  const Cell8 c = cell8(load_soa(p), d.x, d.y, d.z);
+  const auto& [i0, i1, j0, j1, k0, k1, tx, ty, tz, nx_, ny_] = c;
+  const __m256i rows[4] = {c.row(j0, k0), c.row(j1, k0), c.row(j0, k1), c.row(j1, k1)};
   const int last = static_cast<int>(vol.size() - 1);
   const bool reads_last = _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_add_epi32(rows[3], i1),
                                                                   _mm256_set1_epi32(last))) != 0;

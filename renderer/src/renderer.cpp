@@ -722,13 +722,13 @@ void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const V
   glEnable(GL_DEPTH_TEST);
   glDepthFunc(GL_LESS);
   glDepthMask(GL_TRUE);
+  for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
   for (const GpuMesh* mesh : meshes) {
     if (!mesh || mesh->index_count == 0) continue;
     glUniform1i(loc(mesh_program_, "u_lit"), mesh->lit ? 1 : 0);
     // Surfaces are cut by the clip planes like the volume, so that a plane opens a wall;
     // arrow plots are not (they often lie on a clip plane): their planes keep everything.
     set_clip_planes(mesh_program_, mesh->clipped ? view.clip_planes : std::vector<ClipPlane>{});
-    for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
     glBindVertexArray(mesh->vao.id());
     glDrawElements(GL_TRIANGLES, mesh->index_count, GL_UNSIGNED_INT, nullptr);
   }
@@ -766,7 +766,7 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
     fusion = classified_lut(*view.fusion_lut, 0, view.slice_spacing_voxels);
     glTextureSubImage1D(fusion_lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, fusion->data());
   }
-  // Which bricks the tables leave visible (a few microseconds per thousand bricks).
+  // Which bricks the tables leave visible (one pass over the bricks, 32768 at 256^3).
   const std::vector<std::uint8_t> occ =
       brick_occupancy(vol.bricks, lut, vol.aux ? &vol.aux_bricks : nullptr, fusion ? &*fusion : nullptr,
                       view.aux_range ? &*view.aux_range : nullptr);

@@ -1,5 +1,7 @@
 #include "vlic/server/aux_volume.h"
 
+#include "vlic/flow/field.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -14,7 +16,7 @@ AuxVolume speed_volume(const flow::VectorVolume& field) {
     const double s = std::hypot(double(u.x), double(u.y), double(u.z));
     return std::isfinite(s) ? s : 0.0;
   };
-  for (const auto& u : v) a.scale = std::max(a.scale, speed(u));
+  a.scale = flow::max_speed(field);
   for (std::size_t i = 0; i < v.size(); ++i) {
     const double t = a.scale > 0.0 ? speed(v[i]) / a.scale : 0.0;
     const auto b = static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(t, 0.0, 1.0)));

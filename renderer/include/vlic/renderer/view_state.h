@@ -69,8 +69,9 @@ struct ViewState {
   int width = 640;                               // pixels, [1, max_image_size]
   int height = 400;                              // pixels, [1, max_image_size]
   glm::vec3 background{0.08f, 0.08f, 0.10f};     // linear RGB in [0, 1]
-  /// Ray casting by default: with early termination it is 2-4x faster than slicing on
-  /// llvmpipe for the same picture (docs/performance.md).
+  /// Ray casting by default: with early termination it was faster than slicing on every
+  /// row of docs/performance.md on llvmpipe (1.1x sparse to 9x dense), for the same
+  /// picture within the errors of docs/error-vs-runtime.md.
   RenderMethod method = RenderMethod::kRayCasting;
   /// Distance between slices (slicing) or samples along a ray (ray casting), in units of
   /// the smallest voxel side, [0.05, 8].

@@ -71,17 +71,21 @@ inline void apply_clip_planes(renderer::ViewState& v, const protocol::ClipPlaneC
   }
 }
 
+/// Throws renderer::RendererError naming `what` when the scene's aux volume is not `field`.
+inline void check_aux_field(const char* what, const std::string& field, const std::string& aux_name) {
+  if (!aux_name.empty() && field == aux_name) return;
+  throw renderer::RendererError(std::string(what) + ".field: this scene offers " +
+                                (aux_name.empty() ? std::string("no scalar field") : "\"" + aux_name + "\"") +
+                                ", not \"" + field + "\"");
+}
+
 /// The render-time volume of interest of a voi command, for an aux volume named
 /// `aux_name` whose normalised value 1 is `aux_scale`. Throws renderer::RendererError when
 /// the scene has no such field.
 inline std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c, const std::string& aux_name,
                                                               double aux_scale) {
   if (!c.enabled) return std::nullopt;
-  if (aux_name.empty() || c.field != aux_name) {
-    throw renderer::RendererError("voi.field: this scene offers " +
-                                  (aux_name.empty() ? std::string("no scalar field") : "\"" + aux_name + "\"") +
-                                  ", not \"" + c.field + "\"");
-  }
+  check_aux_field("voi", c.field, aux_name);
   auto norm = [&](double x) {
     return static_cast<float>(aux_scale > 0.0 ? std::clamp(x / aux_scale, 0.0, 1.0) : (x > 0.0 ? 1.0 : 0.0));
   };
@@ -92,13 +96,8 @@ inline std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::Vo
 inline std::optional<renderer::Lut> fusion_lut(const protocol::FusionCmd& c, const std::string& aux_name,
                                                std::span<const std::uint64_t> aux_histogram) {
   if (!c.enabled) return std::nullopt;
-  if (aux_name.empty() || c.field != aux_name) {
-    throw renderer::RendererError("fusion.field: this scene offers " +
-                                  (aux_name.empty() ? std::string("no scalar field") : "\"" + aux_name + "\"") +
-                                  ", not \"" + c.field + "\"");
-  }
-  renderer::Lut lut = transfer_function_lut(c.transfer_function, aux_histogram, /*show_zero=*/true);
-  return lut;
+  check_aux_field("fusion", c.field, aux_name);
+  return transfer_function_lut(c.transfer_function, aux_histogram, /*show_zero=*/true);
 }
 
 /// The arrow plane of a vector_plane command against the view's clip planes (`attach`
