@@ -6,5 +6,7 @@ vlic_module(flow
   src/noise.cpp
   src/lic.cpp
   src/quantize.cpp
-  src/voi.cpp)
+  src/voi.cpp
+  src/time_surface.cpp
+  src/subset.cpp)
 target_link_libraries(vlic_flow PUBLIC glm::glm PRIVATE TBB::tbb)

@@ -1,0 +1,469 @@
+#include "vlic/flow/subset.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace vlic::flow {
+
+namespace {
+
+template <class F>
+void for_each_index(std::size_t n, F&& f) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+                      for (std::size_t i = r.begin(); i != r.end(); ++i) f(i);
+                    });
+}
+
+bool finite(const glm::dvec3& p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z); }
+
+void check_placement(const Placement& placement, const char* who) {
+  const glm::dvec3& s = placement.spacing;
+  if (!finite(placement.origin) || !finite(s) || !(s.x > 0.0 && s.y > 0.0 && s.z > 0.0))
+    throw std::invalid_argument(std::string(who) + ": placement needs a finite origin and spacing > 0");
+}
+
+// ---------------------------------------------------------------------------------------
+// Voxelization by +x rays, one per (j, k) column of voxel centres.
+//
+// Vertices are mapped once to grid coordinates, in which the centre of voxel (i, j, k) is
+// the integer point (i, j, k); a column is then the line (y, z) = (j, k), exactly. Whether
+// a column passes through a triangle's yz-projection is decided by the three edge
+// functions. Each edge function is computed from the edge's endpoints in a canonical
+// order (lexicographic in (y, z)) and negated as needed, so the two triangles that share
+// an edge get exactly opposite values: a column is on the same side of the edge for both.
+// A column exactly on an edge (value 0) belongs to the triangle for which the edge,
+// traversed counter-clockwise, points "down-left" (d.z < 0, or d.z == 0 and d.y > 0):
+// of the two triangles on either side of a shared edge exactly one takes it, and at a
+// vertex shared by a fan exactly one triangle does (the top-left rule of rasterizers). A
+// triangle seen edge-on (every edge function zero) takes no column. Along x the crossing
+// counts for the centres before it: centre i is inside when an odd number of crossings
+// lie at x > i.
+
+// Vertices in grid coordinates. Checked in parallel; on failure the first bad vertex or
+// triangle is named (the same one whatever the thread count).
+std::vector<glm::dvec3> to_grid(const TriMesh& mesh, const Placement& placement, const char* who) {
+  const std::size_t nv = mesh.positions.size();
+  std::vector<glm::dvec3> g(nv);
+  std::atomic<bool> bad{false};
+  for_each_index(nv, [&](std::size_t n) {
+    g[n] = (mesh.positions[n] - placement.origin) / placement.spacing - 0.5;
+    if (!finite(mesh.positions[n]) || !finite(g[n])) bad.store(true, std::memory_order_relaxed);
+  });
+  if (bad)
+    for (std::size_t n = 0; n < nv; ++n)
+      if (!finite(mesh.positions[n]) || !finite(g[n]))
+        throw std::invalid_argument(std::string(who) + ": vertex " + std::to_string(n) + " is not finite" +
+                                    (finite(mesh.positions[n]) ? " in grid units" : ""));
+  for_each_index(mesh.triangles.size(), [&](std::size_t t) {
+    for (std::uint32_t idx : mesh.triangles[t])
+      if (idx >= nv) bad.store(true, std::memory_order_relaxed);
+  });
+  if (bad)
+    for (std::size_t t = 0; t < mesh.triangles.size(); ++t)
+      for (std::uint32_t idx : mesh.triangles[t])
+        if (idx >= nv)
+          throw std::invalid_argument(std::string(who) + ": triangle " + std::to_string(t) + " uses vertex " +
+                                      std::to_string(idx) + " of " + std::to_string(nv));
+  return g;
+}
+
+bool yz_less(const glm::dvec3& a, const glm::dvec3& b) { return a.y < b.y || (a.y == b.y && a.z < b.z); }
+
+// Twice the signed area of (a, b, p) in the yz plane, with (a, b) in canonical order so
+// that the value for (b, a) is exactly its negation. Also reports whether a column on the
+// edge belongs to the side where the value is positive (the edge traversed a -> b with
+// the triangle on its left).
+struct EdgeValue {
+  double e;
+  bool takes_tie_if_left;  // the rule for the direction a -> b
+};
+
+EdgeValue edge_value(const glm::dvec3& a, const glm::dvec3& b, double py, double pz) {
+  const bool swap = yz_less(b, a);
+  const glm::dvec3& lo = swap ? b : a;
+  const glm::dvec3& hi = swap ? a : b;
+  const double dy = hi.y - lo.y;
+  const double dz = hi.z - lo.z;
+  const double e = dy * (pz - lo.z) - dz * (py - lo.y);
+  // Down-left rule for the direction lo -> hi; the direction hi -> lo gets the opposite.
+  const bool rule = dz < 0.0 || (dz == 0.0 && dy > 0.0);
+  return {swap ? -e : e, swap ? !rule : rule};
+}
+
+// The x at which column (py, pz) crosses triangle (a, b, c), if it does.
+bool column_crossing(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c, double py, double pz,
+                     double& x) {
+  const EdgeValue ea = edge_value(b, c, py, pz);  // opposite a: a's weight
+  const EdgeValue eb = edge_value(c, a, py, pz);
+  const EdgeValue ec = edge_value(a, b, py, pz);
+  // Orientation: the sign the non-zero values share; mixed signs mean outside.
+  int sign = 0;
+  for (double e : {ea.e, eb.e, ec.e}) {
+    if (e == 0.0) continue;
+    const int s = e > 0.0 ? 1 : -1;
+    if (sign == 0) sign = s;
+    else if (s != sign) return false;
+  }
+  if (sign == 0) return false;  // edge-on, or degenerate
+  // Ties: for a counter-clockwise (sign > 0) triangle the edge runs a -> b as stored; for
+  // a clockwise one, counter-clockwise traversal runs it b -> a, the opposite rule.
+  for (const EdgeValue& ev : {ea, eb, ec})
+    if (ev.e == 0.0 && (sign > 0 ? !ev.takes_tie_if_left : ev.takes_tie_if_left)) return false;
+  const double wa = sign * ea.e, wb = sign * eb.e, wc = sign * ec.e;
+  const double w = wa + wb + wc;
+  // Relative to a, and clamped to the triangle's x range: exact for a face of constant x
+  // (a face on a centre plane keeps the half-open rule along x).
+  x = a.x + (wb * (b.x - a.x) + wc * (c.x - a.x)) / w;
+  x = std::clamp(x, std::min({a.x, b.x, c.x}), std::max({a.x, b.x, c.x}));
+  return std::isfinite(x);
+}
+
+int clamp_floor(double v, int lo, int hi) {
+  if (!(v >= lo)) return lo - 1;
+  if (v >= hi) return hi;
+  return static_cast<int>(std::floor(v));
+}
+int clamp_ceil(double v, int lo, int hi) {
+  if (v <= lo) return lo;
+  if (!(v <= hi)) return hi + 1;
+  return static_cast<int>(std::ceil(v));
+}
+
+// Calls set(index) for every voxel centre inside `mesh`; each voxel at most once, every
+// z slice by one task (so `set` may write the voxel without synchronisation).
+template <class Set>
+void for_each_inside(const TriMesh& mesh, Dims dims, const Placement& placement, const char* who, Set&& set) {
+  check_dims(dims);
+  check_placement(placement, who);
+  const std::vector<glm::dvec3> g = to_grid(mesh, placement, who);
+
+  // Triangles per z slice (CSR), each with its column range.
+  struct Span {
+    int j0, j1, k0, k1;
+  };
+  const std::size_t nt = mesh.triangles.size();
+  std::vector<Span> span(nt);
+  for_each_index(nt, [&](std::size_t t) {
+    const auto& tri = mesh.triangles[t];
+    const glm::dvec3& a = g[tri[0]];
+    const glm::dvec3& b = g[tri[1]];
+    const glm::dvec3& c = g[tri[2]];
+    Span s;
+    s.j0 = clamp_ceil(std::min({a.y, b.y, c.y}), 0, dims.y - 1);
+    s.j1 = clamp_floor(std::max({a.y, b.y, c.y}), 0, dims.y - 1);
+    s.k0 = clamp_ceil(std::min({a.z, b.z, c.z}), 0, dims.z - 1);
+    s.k1 = clamp_floor(std::max({a.z, b.z, c.z}), 0, dims.z - 1);
+    if (s.j0 > s.j1 || s.k0 > s.k1) s.k1 = s.k0 - 1;  // touches no column
+    span[t] = s;
+  });
+  std::vector<std::size_t> start(static_cast<std::size_t>(dims.z) + 1, 0);
+  for (std::size_t t = 0; t < nt; ++t)
+    for (int k = span[t].k0; k <= span[t].k1; ++k) ++start[static_cast<std::size_t>(k) + 1];
+  for (std::size_t k = 0; k < static_cast<std::size_t>(dims.z); ++k) start[k + 1] += start[k];
+  std::vector<std::uint32_t> list(start.back());
+  {
+    std::vector<std::size_t> fill(start.begin(), start.end() - 1);
+    for (std::size_t t = 0; t < nt; ++t)
+      for (int k = span[t].k0; k <= span[t].k1; ++k) list[fill[static_cast<std::size_t>(k)]++] = static_cast<std::uint32_t>(t);
+  }
+
+  tbb::parallel_for(tbb::blocked_range<int>(0, dims.z, 1), [&](const tbb::blocked_range<int>& r) {
+    std::vector<std::vector<double>> cross(static_cast<std::size_t>(dims.y));
+    for (int k = r.begin(); k != r.end(); ++k) {
+      for (auto& c : cross) c.clear();
+      for (std::size_t n = start[static_cast<std::size_t>(k)]; n < start[static_cast<std::size_t>(k) + 1]; ++n) {
+        const std::uint32_t t = list[n];
+        const auto& tri = mesh.triangles[t];
+        for (int j = span[t].j0; j <= span[t].j1; ++j) {
+          double x;
+          if (column_crossing(g[tri[0]], g[tri[1]], g[tri[2]], j, k, x))
+            cross[static_cast<std::size_t>(j)].push_back(x);
+        }
+      }
+      for (int j = 0; j < dims.y; ++j) {
+        std::vector<double>& xs = cross[static_cast<std::size_t>(j)];
+        if (xs.empty()) continue;
+        std::sort(xs.begin(), xs.end());
+        // Centre i is inside when the number of crossings at x > i is odd.
+        std::size_t below = 0;  // crossings at x <= i
+        const std::size_t row = (static_cast<std::size_t>(k) * dims.y + j) * dims.x;
+        for (int i = 0; i < dims.x; ++i) {
+          while (below < xs.size() && xs[below] <= i) ++below;
+          if (below == xs.size()) break;
+          if ((xs.size() - below) % 2 == 1) set(row + static_cast<std::size_t>(i));
+        }
+      }
+    }
+  });
+}
+
+// ---------------------------------------------------------------------------------------
+// Arrival time.
+
+glm::dvec3 rk4(const VelocityField& v, const glm::dvec3& p, const glm::dvec3& k1, double h) {
+  const glm::dvec3 k2 = v(p + 0.5 * h * k1);
+  const glm::dvec3 k3 = v(p + 0.5 * h * k2);
+  const glm::dvec3 k4 = v(p + h * k3);
+  return p + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+}
+
+bool inside_box(const glm::dvec3& p, const Box& box) {
+  return p.x >= box.lo.x && p.x <= box.hi.x && p.y >= box.lo.y && p.y <= box.hi.y && p.z >= box.lo.z &&
+         p.z <= box.hi.z;
+}
+
+// The seed as a test on one step of a path: the fraction of the step at which it is
+// first crossed (into the sphere, or through the rectangle within its extents).
+struct SeedTest {
+  SeedShape::Kind kind;
+  glm::dvec3 c, n, u, w;
+  double half_u = 0, half_w = 0, r = 0;
+
+  // Distance-like value at the start: <= 0 on the seed.
+  [[nodiscard]] bool on_seed(const glm::dvec3& p) const {
+    if (kind == SeedShape::Kind::kSphere) return glm::dot(p - c, p - c) <= r * r;
+    const glm::dvec3 d = p - c;
+    return glm::dot(d, n) == 0.0 && within(d);
+  }
+  [[nodiscard]] bool within(const glm::dvec3& d) const {
+    return std::abs(glm::dot(d, u)) <= half_u && std::abs(glm::dot(d, w)) <= half_w;
+  }
+  // Fraction f in (0, 1] of the step p -> q at which the path meets the seed, or < 0.
+  [[nodiscard]] double crossing(const glm::dvec3& p, const glm::dvec3& q) const {
+    if (kind == SeedShape::Kind::kRectangle) {
+      const double d0 = glm::dot(p - c, n);
+      const double d1 = glm::dot(q - c, n);
+      if (d0 == 0.0) return -1.0;                              // left the plane: taken before
+      if (d1 != 0.0 && (d0 > 0.0) == (d1 > 0.0)) return -1.0;  // same side
+      const double f = d0 / (d0 - d1);
+      return within(p + f * (q - p) - c) ? f : -1.0;
+    }
+    // Chord p -> q against the sphere: smallest f in [0, 1] with |p + f (q - p) - c| = r.
+    const glm::dvec3 d = q - p;
+    const glm::dvec3 m = p - c;
+    const double a = glm::dot(d, d);
+    const double b = glm::dot(m, d);
+    const double cc = glm::dot(m, m) - r * r;  // > 0: p is outside
+    if (a == 0.0) return -1.0;
+    const double disc = b * b - a * cc;
+    if (disc < 0.0) return -1.0;
+    // Entry root, written to avoid cancellation: f = cc / (-b + sqrt(disc)).
+    const double den = -b + std::sqrt(disc);
+    if (!(den > 0.0)) return -1.0;
+    const double f = cc / den;
+    return f <= 1.0 ? f : -1.0;
+  }
+};
+
+SeedTest make_seed_test(const SeedShape& seed) {
+  SeedTest s;
+  s.kind = seed.kind;
+  s.c = seed.centre;
+  if (!finite(seed.centre)) throw std::invalid_argument("arrival_time: seed centre is not finite");
+  if (seed.kind == SeedShape::Kind::kSphere) {
+    if (!(seed.radius > 0.0) || !std::isfinite(seed.radius))
+      throw std::invalid_argument("arrival_time: sphere radius must be finite and > 0");
+    s.r = seed.radius;
+    return s;
+  }
+  if (seed.kind != SeedShape::Kind::kRectangle) throw std::invalid_argument("arrival_time: unknown seed kind");
+  const double nl = glm::length(seed.normal);
+  if (!finite(seed.normal) || !(nl > 0.0) || !std::isfinite(nl))
+    throw std::invalid_argument("arrival_time: rectangle normal must be finite and non-zero");
+  s.n = seed.normal / nl;
+  const glm::dvec3 u = seed.u_axis - glm::dot(seed.u_axis, s.n) * s.n;
+  const double ul = glm::length(u);
+  if (!finite(seed.u_axis) || !(ul > 1e-12 * glm::length(seed.u_axis)))
+    throw std::invalid_argument("arrival_time: rectangle u_axis must be finite and not parallel to the normal");
+  s.u = u / ul;
+  s.w = glm::cross(s.n, s.u);
+  if (!(seed.extent.x > 0.0 && seed.extent.y > 0.0) || !std::isfinite(seed.extent.x) ||
+      !std::isfinite(seed.extent.y))
+    throw std::invalid_argument("arrival_time: rectangle extents must be finite and > 0");
+  s.half_u = 0.5 * seed.extent.x;
+  s.half_w = 0.5 * seed.extent.y;
+  return s;
+}
+
+}  // namespace
+
+ByteVolume voxelize_closed(const TriMesh& closed, Dims dims, const Placement& placement) {
+  check_dims(dims);
+  ByteVolume out(dims);
+  std::uint8_t* data = out.data();
+  for_each_inside(closed, dims, placement, "voxelize_closed", [data](std::size_t n) { data[n] = 1; });
+  return out;
+}
+
+ByteVolume lagrangian_subsets(const TimeSurfaces& ts, Dims dims, const Placement& placement) {
+  const int steps = ts.steps();
+  if (steps > 254)
+    throw std::invalid_argument("lagrangian_subsets: " + std::to_string(steps) + " time volumes, at most 254");
+  check_dims(dims);
+  ByteVolume out(dims);
+  std::uint8_t* data = out.data();
+  for (int k = 0; k < steps; ++k) {
+    const TriMesh vol = closed_time_volume(ts, k, k + 1);
+    const auto value = static_cast<std::uint8_t>(k + 1);
+    // Lowest k wins: only voxels no earlier volume took.
+    for_each_inside(vol, dims, placement, "lagrangian_subsets", [data, value](std::size_t n) {
+      if (data[n] == kNoSubset) data[n] = value;
+    });
+  }
+  return out;
+}
+
+ScalarVolume arrival_time(const VelocityField& v, const SeedShape& seed, const Box& box, Dims dims,
+                          const Placement& placement, const ArrivalOptions& opt) {
+  check_dims(dims);
+  check_placement(placement, "arrival_time");
+  if (!v) throw std::invalid_argument("arrival_time: no velocity field");
+  if (!(opt.dt > 0.0) || !std::isfinite(opt.dt)) throw std::invalid_argument("arrival_time: dt must be finite and > 0");
+  if (opt.substeps < 1 || opt.substeps > 1024) throw std::invalid_argument("arrival_time: substeps outside [1, 1024]");
+  if (!(opt.t_max >= 0.0) || !std::isfinite(opt.t_max))
+    throw std::invalid_argument("arrival_time: t_max must be finite and >= 0");
+  if (!finite(box.lo) || !finite(box.hi) || !(box.lo.x <= box.hi.x && box.lo.y <= box.hi.y && box.lo.z <= box.hi.z))
+    throw std::invalid_argument("arrival_time: box must be finite with lo <= hi");
+  if (opt.t_max / (opt.dt / opt.substeps) > 1e8)
+    throw std::invalid_argument("arrival_time: t_max / (dt / substeps) exceeds 1e8 steps");
+  const SeedTest st = make_seed_test(seed);
+
+  const double h = opt.dt / opt.substeps;  // backwards: the path uses -h
+  // A path stalls where the speed is below 1e-12 box diagonals per unit time: it would
+  // take 1e12 time units to cross the box, far beyond any t_max surfaces are built for.
+  const double stall = 1e-12 * glm::length(box.hi - box.lo);
+
+  ScalarVolume tau(dims, kNotReached);
+  const std::size_t nx = static_cast<std::size_t>(dims.x), ny = static_cast<std::size_t>(dims.y);
+  for_each_index(dims.count(), [&](std::size_t n) {
+    const std::size_t i = n % nx, j = (n / nx) % ny, k = n / (nx * ny);
+    glm::dvec3 p = placement.origin + (glm::dvec3(double(i), double(j), double(k)) + 0.5) * placement.spacing;
+    if (st.on_seed(p)) {
+      tau.values()[n] = 0.0f;
+      return;
+    }
+    if (!inside_box(p, box)) return;
+    double t = 0.0;
+    while (t < opt.t_max) {
+      const double step = std::min(h, opt.t_max - t);
+      const glm::dvec3 k1 = v(p);
+      if (!finite(k1)) return;
+      if (glm::length(k1) < stall) return;
+      const glm::dvec3 q = rk4(v, p, k1, -step);
+      if (!finite(q)) return;
+      const double f = st.crossing(p, q);
+      if (f >= 0.0) {
+        tau.values()[n] = static_cast<float>(t + f * step);
+        return;
+      }
+      if (!inside_box(q, box)) return;
+      p = q;
+      t += step;
+    }
+  });
+  return tau;
+}
+
+ByteVolume eulerian_subsets(const ScalarVolume& tau, double dt, int steps) {
+  if (steps < 1 || steps > 254)
+    throw std::invalid_argument("eulerian_subsets: steps " + std::to_string(steps) + " outside [1, 254]");
+  if (!(dt > 0.0) || !std::isfinite(dt)) throw std::invalid_argument("eulerian_subsets: dt must be finite and > 0");
+  ByteVolume out(tau.dims());
+  const double t_end = steps * dt;
+  for_each_index(tau.size(), [&](std::size_t n) {
+    const double t = tau.values()[n];
+    if (!(t >= 0.0 && t < t_end)) return;  // also NaN and kNotReached
+    const int s = std::min(static_cast<int>(std::floor(t / dt)), steps - 1);
+    out.values()[n] = static_cast<std::uint8_t>(s + 1);
+  });
+  return out;
+}
+
+SubsetAgreement compare_subsets(const ByteVolume& lagrangian, const ByteVolume& eulerian, const ScalarVolume& tau,
+                                const VelocityField& v, double dt, const Placement& placement) {
+  if (!(lagrangian.dims() == eulerian.dims()) || !(lagrangian.dims() == tau.dims()))
+    throw std::invalid_argument("compare_subsets: volumes differ in size");
+  if (!(dt > 0.0) || !std::isfinite(dt)) throw std::invalid_argument("compare_subsets: dt must be finite and > 0");
+  check_placement(placement, "compare_subsets");
+  if (!v) throw std::invalid_argument("compare_subsets: no velocity field");
+  const Dims d = lagrangian.dims();
+  const double reach = std::max({placement.spacing.x, placement.spacing.y, placement.spacing.z});
+  const std::uint8_t* L = lagrangian.data();
+  const std::uint8_t* E = eulerian.data();
+  // A neighbour outside the volume counts as one without subset: the domain's border is
+  // the region's border too.
+  auto no_subset = [&](int i, int j, int k) {
+    if (i < 0 || j < 0 || k < 0 || i >= d.x || j >= d.y || k >= d.z) return true;
+    const std::size_t n = lagrangian.index(i, j, k);
+    return L[n] == kNoSubset || E[n] == kNoSubset;
+  };
+
+  return tbb::parallel_reduce(
+      tbb::blocked_range<int>(0, d.z, 1), SubsetAgreement{},
+      [&](const tbb::blocked_range<int>& r, SubsetAgreement a) {
+        for (int k = r.begin(); k != r.end(); ++k)
+          for (int j = 0; j < d.y; ++j)
+            for (int i = 0; i < d.x; ++i) {
+              const std::size_t n = lagrangian.index(i, j, k);
+              const std::uint8_t l = L[n], e = E[n];
+              if (l == kNoSubset && e == kNoSubset) continue;
+              ++a.voxels;
+              if (l == e) continue;
+              ++a.disagree;
+              if (l == kNoSubset) ++a.only_eulerian;
+              if (e == kNoSubset) ++a.only_lagrangian;
+              bool near = no_subset(i - 1, j, k) || no_subset(i + 1, j, k) || no_subset(i, j - 1, k) ||
+                          no_subset(i, j + 1, k) || no_subset(i, j, k - 1) || no_subset(i, j, k + 1);
+              const double t = tau.values()[n];
+              if (!near && std::isfinite(t)) {
+                const glm::dvec3 p =
+                    placement.origin + (glm::dvec3(double(i), double(j), double(k)) + 0.5) * placement.spacing;
+                const glm::dvec3 vel = v(p);
+                const double off = std::abs(t - std::round(t / dt) * dt);
+                near = finite(vel) && off * glm::length(vel) < reach;
+              }
+              if (near) ++a.near_surface;
+            }
+        return a;
+      },
+      [](SubsetAgreement a, const SubsetAgreement& b) {
+        a.voxels += b.voxels;
+        a.disagree += b.disagree;
+        a.near_surface += b.near_surface;
+        a.only_lagrangian += b.only_lagrangian;
+        a.only_eulerian += b.only_eulerian;
+        return a;
+      });
+}
+
+ByteVolume merge_subsets(const ByteVolume& lic, const ByteVolume& subsets, int bits, std::size_t* no_subset) {
+  if (bits < 1 || bits > 7)
+    throw std::invalid_argument("merge_subsets: bits " + std::to_string(bits) + " outside [1, 7]");
+  if (!(lic.dims() == subsets.dims())) throw std::invalid_argument("merge_subsets: volumes differ in size");
+  ByteVolume out(lic.dims());
+  const unsigned mask = (1u << bits) - 1u;
+  const std::uint8_t* l = lic.data();
+  const std::uint8_t* s = subsets.data();
+  std::uint8_t* o = out.data();
+  for_each_index(out.size(), [&](std::size_t n) {
+    const unsigned colour = unsigned(l[n]) >> bits;
+    const unsigned sub = s[n];
+    o[n] = static_cast<std::uint8_t>(sub == kNoSubset ? colour : (((sub - 1u) & mask) << (8 - bits)) | colour);
+  });
+  if (no_subset)
+    *no_subset = static_cast<std::size_t>(std::count(subsets.values().begin(), subsets.values().end(), kNoSubset));
+  return out;
+}
+
+}  // namespace vlic::flow
