@@ -19,7 +19,7 @@ vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/arrow_plot_test
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/main.cpp
           LIBS vlic::server PkgConfig::OIIO)
 
-vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/main.cpp
+vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp gl/main.cpp
           LIBS vlic::renderer vlic::scene PkgConfig::OIIO)
 target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"

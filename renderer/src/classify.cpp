@@ -18,6 +18,21 @@ ClassifiedLut classified_lut(const Lut& lut_in, int shift, double spacing_voxels
   return out;
 }
 
+ClassifiedLut animation_occupancy_lut(const ClassifiedLut& base, const ClassifiedLut& anim, int bits) {
+  const int segments = 1 << bits, width = 256 >> bits;
+  ClassifiedLut out = base;
+  for (int v = 0; v < 256; ++v) {
+    // Samples of value in [v, v + 1] / 255 read entries i0 .. i1 of each segment.
+    const int i0 = std::min(width - 1, v * (width - 1) / 255);
+    const int i1 = std::min(width - 1, std::min(255, v + 1) * (width - 1) / 255 + 1);
+    float a = out[v].a;
+    for (int j = 0; j < segments; ++j)
+      for (int i = i0; i <= i1; ++i) a = std::max(a, anim[j * width + i].a);
+    out[v].a = a;
+  }
+  return out;
+}
+
 RayInterval ray_interval(const glm::dvec3& eye, const glm::dvec3& dir, const glm::dvec3& lo, const glm::dvec3& hi,
                          const glm::dvec3& forward, double near_dist, const std::vector<ClipPlane>& planes) {
   RayInterval r{-INFINITY, INFINITY};

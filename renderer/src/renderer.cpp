@@ -55,7 +55,40 @@ uniform vec2 u_aux_range;
 #if VLIC_FUSION
 uniform sampler1D u_fusion_lut;
 #endif
+#if VLIC_ANIM
+uniform usampler3D u_subsets;   // subset index of the nearest voxel, 0 for none
+uniform sampler1D u_anim_lut;   // 2^bits segments, read entry by entry
+uniform int u_anim_bits;
+uniform ivec3 u_dims;
+#endif
+#if VLIC_TAU
+uniform sampler3D u_tau;        // (mask * tau / tau_max, mask)
+uniform vec2 u_tau_window;      // kept tau / tau_max
+uniform int u_keep_inside;
+#endif
+// The table entry of LIC value v in [0, 1] at texture coordinate tc.
+vec4 lookup(float v, vec3 tc) {
+#if VLIC_ANIM
+  uint s = texelFetch(u_subsets, clamp(ivec3(tc * vec3(u_dims)), ivec3(0), u_dims - 1), 0).r;
+  if (s != 0u) {
+    // Lookup before interpolation across subsets: the segment is the nearest voxel's, and
+    // the LIC value interpolates only between two entries of that segment.
+    int w = 256 >> u_anim_bits;
+    int base = int((s - 1u) & uint((1 << u_anim_bits) - 1)) * w;
+    float x = clamp(v, 0.0, 1.0) * float(w - 1);
+    int i0 = min(int(x), w - 1);
+    int i1 = min(i0 + 1, w - 1);
+    return mix(texelFetch(u_anim_lut, base + i0, 0), texelFetch(u_anim_lut, base + i1, 0), x - float(i0));
+  }
+#endif
+  return texture(u_lut, (v * 255.0 + 0.5) / 256.0);
+}
 vec4 classify(vec3 tc) {
+#if VLIC_TAU
+  vec2 t = texture(u_tau, tc).rg;
+  bool inside = t.g >= 0.5 && t.r >= u_tau_window.x * t.g && t.r <= u_tau_window.y * t.g;
+  if (inside != (u_keep_inside != 0)) return vec4(0.0);
+#endif
 #if VLIC_AUX_RANGE || VLIC_FUSION
   float a = texture(u_aux, tc).r;
 #endif
@@ -66,9 +99,9 @@ vec4 classify(vec3 tc) {
 #if VLIC_MASKED
   // Outside the volume of interest (mask below 1/2) the LIC draws nothing.
   vec2 m = texture(u_volume, tc).rg;
-  if (m.g >= 0.5) c = texture(u_lut, (m.r / m.g * 255.0 + 0.5) / 256.0);
+  if (m.g >= 0.5) c = lookup(m.r / m.g, tc);
 #else
-  c = texture(u_lut, (texture(u_volume, tc).r * 255.0 + 0.5) / 256.0);
+  c = lookup(texture(u_volume, tc).r, tc);
 #endif
 #if VLIC_FUSION
   c += (1.0 - c.a) * texture(u_fusion_lut, (a * 255.0 + 0.5) / 256.0);
@@ -124,6 +157,24 @@ void main() {
   }
   frag = vec4(v_color * k, 1.0);
 }
+)";
+
+// ---- stencil clipping (paper §7) ---------------------------------------------------------
+
+// The closed clip mesh beyond the current slice (dot(n, x) >= d), counted by parity into
+// the stencil buffer: odd where the slice's point lies inside the mesh.
+constexpr const char* kStencilVertex = R"(#version 450 core
+layout(location = 0) in vec3 a_pos;
+uniform mat4 u_mvp;
+uniform vec4 u_slice;
+out float gl_ClipDistance[1];
+void main() {
+  gl_ClipDistance[0] = dot(u_slice.xyz, a_pos) - u_slice.w;
+  gl_Position = u_mvp * vec4(a_pos, 1.0);
+}
+)";
+constexpr const char* kStencilFragment = R"(#version 450 core
+void main() {}
 )";
 
 // ---- ray casting --------------------------------------------------------------------------
@@ -373,6 +424,19 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
       throw RendererError("aux_range: need 0 <= lo <= hi <= 1");
     }
   }
+  if (view.subset_animation) {
+    const int bits = view.subset_animation->bits;
+    if (bits < 1 || bits > 7) throw RendererError("animation: bits is " + std::to_string(bits) + ", must be in [1, 7]");
+  }
+  if (view.geometry_clip) {
+    const auto& g = *view.geometry_clip;
+    if (g.method != ViewState::GeometryClipMethod::kStencil && g.method != ViewState::GeometryClipMethod::kTexture) {
+      throw RendererError("clip_geometry: unknown method");
+    }
+    if (!std::isfinite(g.tau_lo) || !std::isfinite(g.tau_hi) || g.tau_lo > g.tau_hi) {
+      throw RendererError("clip_geometry: the time window needs finite tau_lo <= tau_hi");
+    }
+  }
   const glm::vec3 b = view.background;
   if (!(b.r >= 0 && b.r <= 1 && b.g >= 0 && b.g <= 1 && b.b >= 0 && b.b <= 1)) {
     throw RendererError("background must be RGB in [0, 1]");
@@ -432,13 +496,20 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   (void)program({RenderMethod::kSlicing, false, false, false, false, false, false});
   (void)program({RenderMethod::kRayCasting, false, false, false, false, false, false});
   mesh_program_ = link(kMeshVertex, kMeshFragment);
+  stencil_program_ = link(kStencilVertex, kStencilFragment);
+  glCreateTextures(GL_TEXTURE_1D, 1, &id);
+  anim_lut_ = GlTexture::adopt(id);
+  glTextureStorage1D(id, 1, GL_RGBA32F, 256);
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
   check_gl("VolumeRenderer setup");
 }
 
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return static_cast<int>(method) << 6 | fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 | depth;
+  return static_cast<int>(method) << 8 | tau << 7 | anim << 6 | fusion << 5 | aux_range << 4 | masked << 3 |
+         clip << 2 | skip << 1 | depth;
 }
 
 const GlProgram& VolumeRenderer::program(const Variant& v) {
@@ -450,7 +521,8 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
   auto def = [](const char* name, bool on) { return std::string("#define ") + name + (on ? " 1\n" : " 0\n"); };
   const std::string head = std::string("#version 450 core\n") + def("VLIC_CLIP", v.clip) + def("VLIC_SKIP", v.skip) +
                            def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) +
-                           def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion);
+                           def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) +
+                           def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau);
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
                     : link(head + kRayVertex, head + kClassify + kRayFragment);
@@ -500,20 +572,65 @@ GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placem
   return g;
 }
 
-void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux) {
-  if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
+namespace {
+// A 3D texture of `dims` from tightly packed texels, clamped at the faces.
+GlTexture volume_texture(const flow::Dims& d, GLenum internal, GLenum format, GLenum type, const void* data,
+                         bool linear, const char* what) {
   GLuint id = 0;
   glCreateTextures(GL_TEXTURE_3D, 1, &id);
   GlTexture t = GlTexture::adopt(id);
-  glTextureStorage3D(id, 1, GL_R8, vol.dims.x, vol.dims.y, vol.dims.z);
+  glTextureStorage3D(id, 1, internal, d.x, d.y, d.z);
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  glTextureSubImage3D(id, 0, 0, 0, 0, vol.dims.x, vol.dims.y, vol.dims.z, GL_RED, GL_UNSIGNED_BYTE, aux.data());
-  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glTextureSubImage3D(id, 0, 0, 0, 0, d.x, d.y, d.z, format, type, data);
+  const GLint filter = linear ? GL_LINEAR : GL_NEAREST;
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, filter);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, filter);
   for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
-  check_gl("aux volume upload");
-  vol.aux = std::move(t);
+  check_gl(what);
+  return t;
+}
+}  // namespace
+
+void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux) {
+  if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
+  vol.aux = volume_texture(vol.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, aux.data(), true, "aux volume upload");
   vol.aux_bricks = make_brick_grid(aux, vol.bricks.brick);
+}
+
+void VolumeRenderer::upload_subsets(GpuVolume& vol, const flow::ByteVolume& subsets) {
+  if (!(subsets.dims() == vol.dims)) throw RendererError("subset volume: its size differs from the volume's");
+  vol.subsets = volume_texture(vol.dims, GL_R8UI, GL_RED_INTEGER, GL_UNSIGNED_BYTE, subsets.data(), false,
+                               "subset volume upload");
+}
+
+void VolumeRenderer::upload_arrival(GpuVolume& vol, const flow::ScalarVolume& tau, double tau_max) {
+  if (!(tau.dims() == vol.dims)) throw RendererError("arrival-time volume: its size differs from the volume's");
+  if (!(std::isfinite(tau_max) && tau_max > 0.0)) throw RendererError("arrival-time volume: tau_max must be positive");
+  std::vector<std::uint16_t> rg(tau.values().size() * 2, 0);
+  for (std::size_t i = 0; i < tau.values().size(); ++i) {
+    const double t = tau.values()[i];
+    if (!(t >= 0.0 && t <= tau_max)) continue;  // not reached, NaN: outside, mask 0
+    rg[2 * i] = static_cast<std::uint16_t>(std::lround(t / tau_max * 65535.0));
+    rg[2 * i + 1] = 65535;
+  }
+  vol.arrival = volume_texture(vol.dims, GL_RG16, GL_RG, GL_UNSIGNED_SHORT, rg.data(), true, "arrival-time volume upload");
+  vol.tau_max = tau_max;
+}
+
+void VolumeRenderer::set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view) {
+  if (view.subset_animation) {
+    glUniform1i(loc(p, "u_subsets"), 6);
+    glUniform1i(loc(p, "u_anim_lut"), 8);
+    glUniform1i(loc(p, "u_anim_bits"), view.subset_animation->bits);
+    glUniform3i(loc(p, "u_dims"), vol.dims.x, vol.dims.y, vol.dims.z);
+  }
+  if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture) {
+    const auto& g = *view.geometry_clip;
+    glUniform1i(loc(p, "u_tau"), 7);
+    glUniform2f(loc(p, "u_tau_window"), static_cast<float>(g.tau_lo / vol.tau_max),
+                static_cast<float>(g.tau_hi / vol.tau_max));
+    glUniform1i(loc(p, "u_keep_inside"), g.keep_inside ? 1 : 0);
+  }
 }
 
 void VolumeRenderer::ensure_target(int width, int height, bool half_float) {
@@ -532,14 +649,16 @@ void VolumeRenderer::ensure_target(int width, int height, bool half_float) {
   glCreateFramebuffers(1, &id);
   fbo_ = GlFramebuffer::adopt(id);
   glNamedFramebufferRenderbuffer(fbo_.id(), GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, color_.id());
-  // Depth of the opaque meshes: a texture, so that the ray caster can read it.
+  // Depth of the opaque meshes: a texture, so that the ray caster can read it; with the
+  // stencil of geometry clipping beside it.
   depth_.reset();
   glCreateTextures(GL_TEXTURE_2D, 1, &id);
   depth_ = GlTexture::adopt(id);
-  glTextureStorage2D(id, 1, GL_DEPTH_COMPONENT32F, width, height);
+  glTextureStorage2D(id, 1, GL_DEPTH32F_STENCIL8, width, height);
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-  glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_ATTACHMENT, id, 0);
+  glTextureParameteri(id, GL_DEPTH_STENCIL_TEXTURE_MODE, GL_DEPTH_COMPONENT);
+  glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_STENCIL_ATTACHMENT, id, 0);
   if (glCheckNamedFramebufferStatus(fbo_.id(), GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE) {
     fbo_.reset();
     color_.reset();
@@ -553,18 +672,48 @@ void VolumeRenderer::ensure_target(int width, int height, bool half_float) {
   target_half_ = half_float;
 }
 
+namespace {
+// The pixel rectangle [x0, x1) x [y0, y1) covering the box [lo, hi] on screen, or the whole
+// viewport where a corner is not in front of the eye.
+glm::ivec4 screen_rect(const FrameMatrices& m, const glm::dvec3& lo, const glm::dvec3& hi, int w, int h) {
+  glm::dvec2 a(INFINITY), b(-INFINITY);
+  for (int i = 0; i < 8; ++i) {
+    const glm::dvec4 c = m.projection * m.view *
+                         glm::dvec4((i & 1) ? hi.x : lo.x, (i & 2) ? hi.y : lo.y, (i & 4) ? hi.z : lo.z, 1.0);
+    if (!(c.w > 1e-9)) return {0, 0, w, h};
+    const glm::dvec2 ndc(c.x / c.w, c.y / c.w);
+    a = glm::min(a, ndc);
+    b = glm::max(b, ndc);
+  }
+  const int x0 = std::clamp(static_cast<int>(std::floor((a.x * 0.5 + 0.5) * w)) - 1, 0, w);
+  const int y0 = std::clamp(static_cast<int>(std::floor((a.y * 0.5 + 0.5) * h)) - 1, 0, h);
+  const int x1 = std::clamp(static_cast<int>(std::ceil((b.x * 0.5 + 0.5) * w)) + 1, 0, w);
+  const int y1 = std::clamp(static_cast<int>(std::ceil((b.y * 0.5 + 0.5) * h)) + 1, 0, h);
+  return {x0, y0, x1, y1};
+}
+}  // namespace
+
 void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m,
-                                 const VoxelBox* box, bool depth) {
+                                 const VoxelBox* box, bool depth, const GpuMesh* clip_mesh) {
   const glm::dvec3 lo = vol.placement.origin;
   const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
   // Slices fill only the occupied part of the box when skipping applies.
-  const glm::dvec3 slo = box ? lo + glm::dvec3(box->lo) * vol.placement.spacing : lo;
-  const glm::dvec3 shi = box ? lo + glm::dvec3(box->hi) * vol.placement.spacing : lo + size;
+  glm::dvec3 slo = box ? lo + glm::dvec3(box->lo) * vol.placement.spacing : lo;
+  glm::dvec3 shi = box ? lo + glm::dvec3(box->hi) * vol.placement.spacing : lo + size;
+  const bool stencil = clip_mesh != nullptr;
+  const bool keep_inside = stencil && view.geometry_clip->keep_inside;
+  if (keep_inside) {
+    // Nothing outside the clip mesh's bounds is kept: slice only their part of the box.
+    slo = glm::max(slo, clip_mesh->lo);
+    shi = glm::min(shi, clip_mesh->hi);
+    if (!(slo.x < shi.x && slo.y < shi.y && slo.z < shi.z)) return;
+  }
   const double voxel = std::min({vol.placement.spacing.x, vol.placement.spacing.y, vol.placement.spacing.z});
   const glm::dvec3 forward = glm::normalize(view.camera.target - view.camera.eye);
-  const std::vector<glm::vec3> tris =
-      build_slices(slo, shi, view.camera.eye, forward, voxel * view.slice_spacing_voxels, m.near_dist);
-  stats_.slices = static_cast<int>(tris.size() / 3);  // triangles; a slice has 1 to 4
+  std::vector<SliceSpan> spans;
+  const std::vector<glm::vec3> tris = build_slices(slo, shi, view.camera.eye, forward,
+                                                   voxel * view.slice_spacing_voxels, m.near_dist, &spans);
+  stats_.slices = static_cast<int>(spans.size());
   if (tris.empty()) return;
   const std::size_t bytes = tris.size() * sizeof(glm::vec3);
   if (bytes > vbo_capacity_) {
@@ -574,31 +723,118 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   glNamedBufferSubData(vbo_.id(), 0, static_cast<GLsizeiptr>(bytes), tris.data());
 
   const bool clip = !view.clip_planes.empty();
-  const GlProgram& p =
-      program({RenderMethod::kSlicing, clip, false, false, vol.masked, view.aux_range.has_value(), view.fusion_lut.has_value()});
-  glUseProgram(p.id());
+  const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
+  const GlProgram& p = program({RenderMethod::kSlicing, clip, false, false, vol.masked, view.aux_range.has_value(),
+                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau});
   const glm::mat4 mvp(m.projection * m.view);
+  auto use_slice_program = [&] {
+    glUseProgram(p.id());
+    for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
+  };
+  use_slice_program();
   glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
   set3(p, "u_box_min", lo);
   set3(p, "u_box_size", size);
   glUniform1i(loc(p, "u_volume"), 0);
   glUniform1i(loc(p, "u_lut"), 1);
   set_aux(p, view);
-  if (clip) {
-    set_clip_planes(p, view.clip_planes);
-    for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
-  }
-  if (depth) {
-    // Slices behind an opaque surface are hidden; slices never write depth.
-    glEnable(GL_DEPTH_TEST);
-    glDepthFunc(GL_LESS);
+  set_animation(p, vol, view);
+  if (clip) set_clip_planes(p, view.clip_planes);
+  auto slice_depth_state = [&] {
+    if (depth) {
+      // Slices behind an opaque surface are hidden; slices never write depth.
+      glEnable(GL_DEPTH_TEST);
+      glDepthFunc(GL_LESS);
+    } else {
+      glDisable(GL_DEPTH_TEST);
+    }
     glDepthMask(GL_FALSE);
-  }
+  };
+  slice_depth_state();
   glEnable(GL_BLEND);
   // Back to front over premultiplied colour; destination alpha stays 1 (opaque frame).
   glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
   glBindVertexArray(vao_.id());
-  glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(tris.size()));
+  if (!stencil) {
+    glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(tris.size()));
+  } else {
+    // Westermann's frame-buffer locking, per slice: clear the stencil under the mesh's
+    // screen rectangle, draw the part of the closed mesh beyond the slice with INVERT (the
+    // parity of the surfaces behind a pixel's slice point: odd inside), then draw the
+    // slice where the parity says. Slices outside the mesh's depth range need no pass.
+    const glm::ivec4 r = screen_rect(m, clip_mesh->lo, clip_mesh->hi, view.width, view.height);
+    double dmin = INFINITY, dmax = -INFINITY;
+    for (int i = 0; i < 8; ++i) {
+      const glm::dvec3 c((i & 1) ? clip_mesh->hi.x : clip_mesh->lo.x, (i & 2) ? clip_mesh->hi.y : clip_mesh->lo.y,
+                         (i & 4) ? clip_mesh->hi.z : clip_mesh->lo.z);
+      const double t = glm::dot(forward, c - view.camera.eye);
+      dmin = std::min(dmin, t);
+      dmax = std::max(dmax, t);
+    }
+    const double base = glm::dot(forward, view.camera.eye);
+    glUseProgram(stencil_program_.id());
+    glUniformMatrix4fv(loc(stencil_program_, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
+    const GLint slice_loc = loc(stencil_program_, "u_slice");
+    glEnable(GL_STENCIL_TEST);
+    glClearStencil(0);
+    glScissor(r.x, r.y, r.z - r.x, r.w - r.y);
+    stats_.stencil_triangles = clip_mesh->index_count / 3;
+    std::size_t i = 0;
+    while (i < spans.size()) {
+      const SliceSpan& sp = spans[i];
+      if (sp.depth < dmin || sp.depth > dmax) {
+        // Entirely outside the mesh: all of it kept (exterior) or none (interior). Draw the
+        // run of such slices in one call.
+        std::size_t j = i;
+        while (j < spans.size() && (spans[j].depth < dmin || spans[j].depth > dmax)) ++j;
+        if (!keep_inside) {
+          glDisable(GL_STENCIL_TEST);
+          use_slice_program();
+          slice_depth_state();
+          glEnable(GL_BLEND);
+          glBindVertexArray(vao_.id());
+          const int last = spans[j - 1].first + spans[j - 1].count;
+          glDrawArrays(GL_TRIANGLES, sp.first, last - sp.first);
+          glEnable(GL_STENCIL_TEST);
+        }
+        i = j;
+        continue;
+      }
+      ++stats_.stencil_slices;
+      // 1. parity of the mesh beyond this slice, into the stencil only.
+      glEnable(GL_SCISSOR_TEST);
+      glStencilMask(0xFF);
+      glClear(GL_STENCIL_BUFFER_BIT);
+      glUseProgram(stencil_program_.id());
+      for (int c = 0; c < kMaxClipPlanes; ++c) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(c));
+      glEnable(GL_CLIP_DISTANCE0);
+      glUniform4f(slice_loc, static_cast<float>(forward.x), static_cast<float>(forward.y),
+                  static_cast<float>(forward.z), static_cast<float>(base + sp.depth));
+      glDisable(GL_DEPTH_TEST);
+      glDisable(GL_BLEND);
+      glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+      glStencilFunc(GL_ALWAYS, 0, 1);
+      glStencilOp(GL_KEEP, GL_KEEP, GL_INVERT);
+      glStencilMask(1);
+      glBindVertexArray(clip_mesh->vao.id());
+      glDrawElements(GL_TRIANGLES, clip_mesh->index_count, GL_UNSIGNED_INT, nullptr);
+      glDisable(GL_CLIP_DISTANCE0);
+      // 2. the slice where the stencil says (outside the rectangle the stencil is 0).
+      glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+      glStencilMask(0);
+      glStencilFunc(GL_EQUAL, keep_inside ? 1 : 0, 1);
+      if (!keep_inside) glDisable(GL_SCISSOR_TEST);
+      use_slice_program();
+      slice_depth_state();
+      glEnable(GL_BLEND);
+      glBindVertexArray(vao_.id());
+      glDrawArrays(GL_TRIANGLES, sp.first, sp.count);
+      ++i;
+    }
+    glDisable(GL_STENCIL_TEST);
+    glDisable(GL_SCISSOR_TEST);
+    glStencilMask(0xFF);
+  }
   glBindVertexArray(0);
   glDisable(GL_BLEND);
   glDisable(GL_DEPTH_TEST);
@@ -621,8 +857,9 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   const double tx = ty * view.width / view.height;
 
   const bool clip = !view.clip_planes.empty();
-  const GlProgram& p = program(
-      {RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(), view.fusion_lut.has_value()});
+  const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
+  const GlProgram& p = program({RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(),
+                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau});
   glUseProgram(p.id());
   set3(p, "u_eye", c.eye);
   set3(p, "u_forward", forward);
@@ -639,6 +876,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   glUniform1i(loc(p, "u_volume"), 0);
   glUniform1i(loc(p, "u_lut"), 1);
   set_aux(p, view);
+  set_animation(p, vol, view);
   if (clip) set_clip_planes(p, view.clip_planes);
   if (skip) {
     glUniform1i(loc(p, "u_occupancy"), 2);
@@ -648,7 +886,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   }
   if (depth) {
     // Read the meshes' depth as a texture: detach it from the target for this pass.
-    glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_ATTACHMENT, 0, 0);
+    glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_STENCIL_ATTACHMENT, 0, 0);
     glUniform1i(loc(p, "u_depth"), 3);
     glUniform2f(loc(p, "u_near_far"), static_cast<float>(m.near_dist), static_cast<float>(m.far_dist));
     glUniform1i(loc(p, "u_depth_ortho"), ortho ? 1 : 0);
@@ -662,7 +900,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   glDisable(GL_BLEND);
   if (depth) {
     glBindTextureUnit(3, 0);
-    glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_ATTACHMENT, depth_.id(), 0);
+    glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_STENCIL_ATTACHMENT, depth_.id(), 0);
   }
 }
 
@@ -737,8 +975,27 @@ void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const V
   glDisable(GL_DEPTH_TEST);
 }
 
-Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::span<const GpuMesh* const> meshes) {
+Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::span<const GpuMesh* const> meshes,
+                             const GpuMesh* clip_mesh) {
   check_view(view, opt_);
+  if (view.subset_animation && !vol.subsets) {
+    throw RendererError("animation: the colour-table animation needs the volume's subsets, and this volume has none");
+  }
+  if (view.geometry_clip) {
+    if (view.geometry_clip->method == ViewState::GeometryClipMethod::kStencil) {
+      if (view.method != RenderMethod::kSlicing) {
+        throw RendererError("clip_geometry: stencil clipping works per slice and needs the slicing method; use the "
+                            "texture method with ray casting");
+      }
+      if (!clip_mesh || clip_mesh->index_count == 0) {
+        throw RendererError("clip_geometry: stencil clipping needs a closed mesh, and none was given");
+      }
+    } else if (!vol.arrival) {
+      throw RendererError("clip_geometry: texture clipping needs the volume's arrival times, and this volume has none");
+    }
+  }
+  const GpuMesh* stencil_mesh =
+      view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kStencil ? clip_mesh : nullptr;
   while (glGetError() != GL_NO_ERROR) {
     // An error left by an earlier failure is not this frame's.
   }
@@ -766,10 +1023,16 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
     fusion = classified_lut(*view.fusion_lut, 0, view.slice_spacing_voxels);
     glTextureSubImage1D(fusion_lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, fusion->data());
   }
+  std::optional<ClassifiedLut> occupancy_lut;
+  if (view.subset_animation) {
+    const ClassifiedLut anim = classified_lut(view.subset_animation->table, 0, view.slice_spacing_voxels);
+    glTextureSubImage1D(anim_lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, anim.data());
+    occupancy_lut = animation_occupancy_lut(lut, anim, view.subset_animation->bits);
+  }
   // Which bricks the tables leave visible (one pass over the bricks, 32768 at 256^3).
   const std::vector<std::uint8_t> occ =
-      brick_occupancy(vol.bricks, lut, vol.aux ? &vol.aux_bricks : nullptr, fusion ? &*fusion : nullptr,
-                      view.aux_range ? &*view.aux_range : nullptr);
+      brick_occupancy(vol.bricks, occupancy_lut ? *occupancy_lut : lut, vol.aux ? &vol.aux_bricks : nullptr,
+                      fusion ? &*fusion : nullptr, view.aux_range ? &*view.aux_range : nullptr);
   const std::size_t occupied = static_cast<std::size_t>(std::count(occ.begin(), occ.end(), std::uint8_t{1}));
   stats_.occupied_fraction = occ.empty() ? 1.0 : static_cast<double>(occupied) / static_cast<double>(occ.size());
   const bool skip = view.empty_space_skipping && occupied < occ.size();
@@ -780,19 +1043,24 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   glDisable(GL_DEPTH_TEST);
   glClearColor(view.background.r, view.background.g, view.background.b, 1.0f);
   glClearDepth(1.0);
-  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  glClearStencil(0);
+  glStencilMask(0xFF);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
   const bool depth = std::any_of(meshes.begin(), meshes.end(), [](const GpuMesh* g) { return g && g->index_count > 0; });
   if (depth) draw_meshes(meshes, view, m);
   glBindTextureUnit(0, vol.texture.id());
   glBindTextureUnit(1, lut_.id());
   if (vol.aux) glBindTextureUnit(4, vol.aux.id());
   glBindTextureUnit(5, fusion_lut_.id());
+  if (vol.subsets) glBindTextureUnit(6, vol.subsets.id());
+  if (vol.arrival) glBindTextureUnit(7, vol.arrival.id());
+  glBindTextureUnit(8, anim_lut_.id());
 
   if (occupied > 0 || !view.empty_space_skipping) {
     if (view.method == RenderMethod::kSlicing) {
       VoxelBox box;
       if (skip) box = occupied_box(vol.bricks, occ, vol.dims);
-      draw_slices(vol, view, m, skip ? &box : nullptr, depth);
+      draw_slices(vol, view, m, skip ? &box : nullptr, depth, stencil_mesh);
     } else {
       if (skip) {
         glPixelStorei(GL_UNPACK_ALIGNMENT, 1);

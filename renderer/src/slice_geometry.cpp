@@ -50,8 +50,9 @@ std::vector<glm::dvec3> clip_plane_to_box(const glm::dvec3& lo, const glm::dvec3
 
 std::vector<glm::vec3> build_slices(const glm::dvec3& lo, const glm::dvec3& hi,
                                     const glm::dvec3& eye, const glm::dvec3& forward,
-                                    double spacing, double near_dist) {
+                                    double spacing, double near_dist, std::vector<SliceSpan>* spans) {
   std::vector<glm::vec3> tris;
+  if (spans) spans->clear();
   if (!(spacing > 0.0)) return tris;
   // Range of the box's depth along the view direction.
   double dmin = INFINITY, dmax = -INFINITY;
@@ -69,6 +70,9 @@ std::vector<glm::vec3> build_slices(const glm::dvec3& lo, const glm::dvec3& hi,
   const double base = glm::dot(forward, eye);
   for (double t = first; t > dmin; t -= spacing) {
     const auto poly = clip_plane_to_box(lo, hi, forward, base + t);
+    if (spans && poly.size() >= 3) {
+      spans->push_back({static_cast<int>(tris.size()), static_cast<int>(3 * (poly.size() - 2)), t});
+    }
     for (std::size_t k = 1; k + 1 < poly.size(); ++k) {
       tris.emplace_back(poly[0]);
       tris.emplace_back(poly[k]);

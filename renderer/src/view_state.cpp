@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace vlic::renderer {
 
@@ -54,6 +55,58 @@ const char* to_string(RenderMethod m) {
     case RenderMethod::kRayCasting: return "raycast";
   }
   return "?";
+}
+
+}  // namespace vlic::renderer
+
+namespace vlic::renderer {
+
+namespace {
+void check_bits(int bits) {
+  if (bits < 1 || bits > 7) throw std::invalid_argument("animation bits must be in [1, 7]");
+}
+}  // namespace
+
+Lut animation_table(const Lut& table, int bits, int frame) {
+  check_bits(bits);
+  const int segments = 1 << bits, width = 256 >> bits;
+  const int k = ((frame % segments) + segments) % segments;
+  Lut out{};
+  for (int j = 0; j < segments; ++j) {
+    const int from = ((j - k) % segments + segments) % segments;
+    for (int i = 0; i < width; ++i) out[j * width + i] = table[from * width + i];
+  }
+  return out;
+}
+
+Lut make_animation_table(const Lut& base, int bits, AnimationStyle style) {
+  check_bits(bits);
+  const int segments = 1 << bits, width = 256 >> bits;
+  Lut out{};
+  for (int j = 0; j < segments; ++j) {
+    // Hue j / segments at full saturation, as HSV with value 1.
+    const double h = 6.0 * j / segments;
+    const double f = h - std::floor(h);
+    const double rgb[6][3] = {{1, f, 0}, {1 - f, 1, 0}, {0, 1, f}, {0, 1 - f, 1}, {f, 0, 1}, {1, 0, 1 - f}};
+    const double* hue = rgb[static_cast<int>(std::floor(h)) % 6];
+    for (int i = 0; i < width; ++i) {
+      // The LIC value this entry stands for, and what the base table gives it.
+      const int v = width > 1 ? static_cast<int>(std::lround(i * 255.0 / (width - 1))) : 255;
+      const glm::u8vec4 b = base[static_cast<std::size_t>(std::max(v, 1))];
+      glm::u8vec4& o = out[static_cast<std::size_t>(j * width + i)];
+      if (style == AnimationStyle::kColour) {
+        const double l = (b.r + b.g + b.b) / (3.0 * 255.0);
+        for (int c = 0; c < 3; ++c) {
+          o[c] = static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(l * (0.35 + 0.65 * hue[c]), 0.0, 1.0)));
+        }
+        o.a = b.a;
+      } else {
+        o = b;
+        o.a = static_cast<std::uint8_t>(j == 0 ? b.a : j == 1 ? std::lround(0.35 * b.a) : 0);
+      }
+    }
+  }
+  return out;
 }
 
 }  // namespace vlic::renderer

@@ -24,6 +24,12 @@ namespace vlic::renderer {
 using ClassifiedLut = std::array<glm::vec4, 256>;
 [[nodiscard]] ClassifiedLut classified_lut(const Lut& lut, int shift, double spacing_voxels);
 
+/// For empty-space skipping under a colour-table animation (ViewState::SubsetAnimation):
+/// entry v is visible when the base table or any segment of the animation table can give
+/// a sample of LIC value v (or between v and v + 1) some opacity. Conservative, so that
+/// skipping stays exact.
+[[nodiscard]] ClassifiedLut animation_occupancy_lut(const ClassifiedLut& base, const ClassifiedLut& anim, int bits);
+
 /// The part of the ray eye + t * dir (dir unit length) inside the box [lo, hi], in front
 /// of the near plane (depth along `forward` at least `near_dist`) and on the kept side of
 /// every clip plane: [t0, t1]; empty when t1 <= t0.

@@ -40,6 +40,13 @@ struct GpuVolume {
   // the render-time volume of interest and of fusion.
   GlTexture aux{NoCreate};
   BrickGrid aux_bricks;
+  // Animation data of the same grid, only where the scene has time surfaces: the subset
+  // index per voxel (R8UI, read at the nearest voxel; upload_subsets) and the arrival time
+  // (RG16: mask * tau / tau_max and the mask, interpolated like the masked LIC, so that the
+  // region's border is smooth; upload_arrival).
+  GlTexture subsets{NoCreate};
+  GlTexture arrival{NoCreate};
+  double tau_max = 0.0;
 };
 
 /// Triangles uploaded for drawing; opaque, composited with the volume by depth.
@@ -73,6 +80,8 @@ struct FrameStats {
   int slices = 0;                 // slicing: slices drawn
   double occupied_fraction = 1;   // bricks the table leaves visible, of all bricks
   bool skipped = false;           // empty-space skipping was applied
+  int stencil_slices = 0;         // stencil clipping: slices that ran the stencil pass
+  int stencil_triangles = 0;      // stencil clipping: the clip mesh's triangles per pass
 };
 
 /// Owns the GL objects of rendering; every method runs on the thread where `ctx` is
@@ -92,6 +101,15 @@ class VolumeRenderer {
   /// RendererError when the sizes differ.
   void upload_aux(GpuVolume& vol, const flow::ByteVolume& aux);
 
+  /// Uploads the subset index of every voxel (0: none) for colour-table animation.
+  /// Throws RendererError when the sizes differ.
+  void upload_subsets(GpuVolume& vol, const flow::ByteVolume& subsets);
+
+  /// Uploads the arrival time tau of every voxel for clipping by time volumes; values
+  /// outside [0, tau_max] (not reached, infinite, NaN) count as outside every window.
+  /// Throws RendererError when the sizes differ or tau_max is not positive and finite.
+  void upload_arrival(GpuVolume& vol, const flow::ScalarVolume& tau, double tau_max);
+
   /// Uploads triangles (3 indices each, every index < vertices.size()). Throws
   /// RendererError for an out-of-range index or a non-finite vertex.
   [[nodiscard]] GpuMesh upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
@@ -100,9 +118,10 @@ class VolumeRenderer {
   /// Renders one frame: the opaque `meshes` first (depth-tested), then the volume in
   /// front of them (slices behind a surface fail the depth test; rays end at it). Throws
   /// RendererError for an invalid view (size out of range, degenerate camera, bad clip
-  /// plane) before touching GL.
+  /// plane) before touching GL. `clip_mesh` is the closed mesh of stencil clipping
+  /// (view.geometry_clip with kStencil); it is drawn into the stencil buffer only.
   [[nodiscard]] Image render(const GpuVolume& vol, const ViewState& view,
-                             std::span<const GpuMesh* const> meshes = {});
+                             std::span<const GpuMesh* const> meshes = {}, const GpuMesh* clip_mesh = nullptr);
 
   [[nodiscard]] const RendererOptions& options() const { return opt_; }
   [[nodiscard]] const FrameStats& last_stats() const { return stats_; }
@@ -113,12 +132,14 @@ class VolumeRenderer {
   struct Variant {
     RenderMethod method;
     bool clip, skip, depth, masked, aux_range, fusion;
+    bool anim = false, tau = false;
     [[nodiscard]] int key() const;
   };
   const GlProgram& program(const Variant& v);
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
   void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
-                   bool depth);
+                   bool depth, const GpuMesh* clip_mesh);
+  void set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view);
   void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip, bool depth);
 
   RendererOptions opt_;
@@ -132,6 +153,8 @@ class VolumeRenderer {
   GlRenderbuffer color_{NoCreate};
   GlTexture depth_{NoCreate};
   GlProgram mesh_program_{NoCreate};
+  GlProgram stencil_program_{NoCreate};
+  GlTexture anim_lut_{NoCreate};
   int target_w_ = 0;
   int target_h_ = 0;
   bool target_half_ = false;

@@ -17,8 +17,16 @@ namespace vlic::renderer {
 /// Triangles (3 vertices each, world positions) of the slices perpendicular to the
 /// unit view direction `forward`, spaced `spacing` apart, ordered back to front, keeping
 /// only slices farther than `near_dist` from `eye` along `forward`.
+/// Where `spans` is given, it receives each slice's vertices [first, first + count) and its
+/// depth along `forward` from the eye, in the same back-to-front order.
+struct SliceSpan {
+  int first = 0;
+  int count = 0;
+  double depth = 0.0;
+};
 [[nodiscard]] std::vector<glm::vec3> build_slices(const glm::dvec3& lo, const glm::dvec3& hi,
                                                   const glm::dvec3& eye, const glm::dvec3& forward,
-                                                  double spacing, double near_dist);
+                                                  double spacing, double near_dist,
+                                                  std::vector<SliceSpan>* spans = nullptr);
 
 }  // namespace vlic::renderer

@@ -95,7 +95,45 @@ struct ViewState {
   /// with the LIC per sample (the LIC's colour in front: c = c_lic + (1 - a_lic) c_aux).
   /// Outside the LIC's volume of interest only the aux volume shows. Needs an aux volume.
   std::optional<Lut> fusion_lut;
+  /// Colour-table animation (paper §6, Fig. 7): voxels with a subset (the volume's subset
+  /// texture, see VolumeRenderer::upload_subsets) are classified through `table`, split into
+  /// 2^bits segments of 2^(8 - bits) entries; subset s uses segment (s - 1) mod 2^bits, the
+  /// LIC value picks the entry within it, interpolated only inside the segment, and the
+  /// subset is the nearest voxel's, so that no colour bleeds into a neighbouring subset.
+  /// Frame k is the table rotated by k segments (animation_table). Voxels without a subset
+  /// use `lut`.
+  struct SubsetAnimation {
+    Lut table{};
+    int bits = 3;  // [1, 7]
+    friend bool operator==(const SubsetAnimation&, const SubsetAnimation&) = default;
+  };
+  std::optional<SubsetAnimation> subset_animation;
+  /// Clipping by a closed time volume (paper §7). kStencil: the closed mesh given to
+  /// render() is drawn into the stencil buffer for every slice (Westermann's frame-buffer
+  /// locking; slicing only). kTexture: the arrival-time texture (upload_arrival) is tested
+  /// per sample against the window [tau_lo, tau_hi] (both methods; cost independent of any
+  /// mesh). `keep_inside` false keeps the exterior instead.
+  enum class GeometryClipMethod : std::uint8_t { kStencil, kTexture };
+  struct GeometryClip {
+    GeometryClipMethod method = GeometryClipMethod::kTexture;
+    bool keep_inside = true;
+    double tau_lo = 0.0;  // texture: the kept arrival times, in the arrival volume's time unit
+    double tau_hi = 0.0;
+    friend bool operator==(const GeometryClip&, const GeometryClip&) = default;
+  };
+  std::optional<GeometryClip> geometry_clip;
 };
+
+/// Frame `frame` of a colour-table animation: `table` (2^bits segments) rotated cyclically
+/// by `frame` whole segments, so that what segment j showed at frame 0 is shown by segment
+/// j + frame (the colours move downstream, one subset per frame).
+[[nodiscard]] Lut animation_table(const Lut& table, int bits, int frame);
+
+/// The paper's two tables (Fig. 7): kColour gives every segment its own hue over a
+/// luminance ramp with `base`'s opacity; kOpacity keeps `base`'s colours and makes only the
+/// first segment visible, so that subsets appear and disappear in turn.
+enum class AnimationStyle : std::uint8_t { kColour, kOpacity };
+[[nodiscard]] Lut make_animation_table(const Lut& base, int bits, AnimationStyle style);
 
 /// A CPU image, RGBA8, rows top to bottom.
 struct Image {
