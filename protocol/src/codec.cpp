@@ -13,6 +13,10 @@ using nlohmann::json;
 
 const char* to_string(ImageFormat f) { return f == ImageFormat::kPng ? "png" : "jpeg"; }
 const char* to_string(RenderMethod m) { return m == RenderMethod::kSlicing ? "slicing" : "raycast"; }
+const char* to_string(ClipMethod m) { return m == ClipMethod::kStencil ? "stencil" : "texture"; }
+const char* to_string(AnimationMode m) {
+  return m == AnimationMode::kOff ? "off" : m == AnimationMode::kLut ? "lut" : "clip";
+}
 
 int json_depth(std::string_view text) {
   int depth = 0, max_depth = 0;
@@ -384,6 +388,40 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
         }
       }
       req.body = c;
+    } else if (t == "clip_geometry") {
+      ClipGeometryCmd c;
+      c.enabled = read_enabled(body, "clip_geometry");
+      if (body.has("method")) {
+        const std::string m = body.string("method");
+        if (m == "stencil") c.method = ClipMethod::kStencil;
+        else if (m == "texture") c.method = ClipMethod::kTexture;
+        else refuse("clip_geometry.method", "must be \"stencil\" or \"texture\"");
+      }
+      if (body.has("keep")) {
+        const std::string k = body.string("keep");
+        if (k == "inside") c.keep_inside = true;
+        else if (k == "outside") c.keep_inside = false;
+        else refuse("clip_geometry.keep", "must be \"inside\" or \"outside\"");
+      }
+      if (body.has("volume")) c.volume = static_cast<int>(body.integer("volume", 0, 1024));
+      if (body.has("width")) c.width = static_cast<int>(body.integer("width", 1, 1024));
+      req.body = c;
+    } else if (t == "animation") {
+      AnimationCmd c;
+      if (!body.has("mode")) refuse("animation.mode", "missing");
+      const std::string m = body.string("mode");
+      if (m == "off") c.mode = AnimationMode::kOff;
+      else if (m == "lut") c.mode = AnimationMode::kLut;
+      else if (m == "clip") c.mode = AnimationMode::kClip;
+      else refuse("animation.mode", "must be \"lut\", \"clip\" or \"off\"");
+      if (body.has("frame")) c.frame = static_cast<int>(body.integer("frame", 0, 1000000));
+      if (body.has("style")) {
+        const std::string st = body.string("style");
+        if (st == "colour" || st == "color") c.opacity_style = false;
+        else if (st == "opacity") c.opacity_style = true;
+        else refuse("animation.style", "must be \"colour\" or \"opacity\"");
+      }
+      req.body = c;
     } else if (t == "vector_plane") {
       VectorPlaneCmd c;
       c.enabled = read_enabled(body, "vector_plane");
@@ -461,6 +499,18 @@ std::string encode_request(const Request& r) {
           j["type"] = "surface";
           j["enabled"] = b.enabled;
           j["color"] = vec_json(b.color);
+        } else if constexpr (std::is_same_v<T, ClipGeometryCmd>) {
+          j["type"] = "clip_geometry";
+          j["enabled"] = b.enabled;
+          j["method"] = to_string(b.method);
+          j["keep"] = b.keep_inside ? "inside" : "outside";
+          j["volume"] = b.volume;
+          j["width"] = b.width;
+        } else if constexpr (std::is_same_v<T, AnimationCmd>) {
+          j["type"] = "animation";
+          j["mode"] = to_string(b.mode);
+          j["frame"] = b.frame;
+          j["style"] = b.opacity_style ? "opacity" : "colour";
         } else if constexpr (std::is_same_v<T, VectorPlaneCmd>) {
           j["type"] = "vector_plane";
           j["enabled"] = b.enabled;
@@ -591,13 +641,13 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
     const json j = parse_checked(text, limits);
     ViewDoc doc;
     for (const auto& [key, value] : j.items()) {
-      static const char* const kKeys[] = {"camera",     "render",       "transfer_function", "lut_shift",
-                                          "clip_plane", "vector_plane", "voi",               "fusion", "surface"};
+      static const char* const kKeys[] = {"camera", "render",  "transfer_function", "lut_shift",     "clip_plane",
+                                          "vector_plane", "voi", "fusion", "surface", "clip_geometry", "animation"};
       if (std::find(std::begin(kKeys), std::end(kKeys), key) == std::end(kKeys)) {
         return DecodeError{code::kBadMessage,
                            "view." + key +
                                ": unknown field (camera, render, transfer_function, lut_shift, clip_plane, "
-                               "vector_plane, voi, fusion, surface)",
+                               "vector_plane, voi, fusion, surface, clip_geometry, animation)",
                            std::nullopt};
       }
       if (!value.is_object()) return DecodeError{code::kBadMessage, "view." + key + ": not an object", std::nullopt};
@@ -620,6 +670,8 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
       else if (key == "voi") doc.voi = std::get<VoiCmd>(b);
       else if (key == "fusion") doc.fusion = std::get<FusionCmd>(b);
       else if (key == "surface") doc.surface = std::get<SurfaceCmd>(b);
+      else if (key == "clip_geometry") doc.clip_geometry = std::get<ClipGeometryCmd>(b);
+      else if (key == "animation") doc.animation = std::get<AnimationCmd>(b);
       else doc.vector_plane = std::get<VectorPlaneCmd>(b);
     }
     return doc;

@@ -37,6 +37,11 @@ TEST(Codec, RequestsRoundTrip) {
       {18, FusionCmd{true, "speed", TransferFunctionCmd{std::nullopt, {{0, {1, 0, 0}}}, {{0, 0}, {255, 0.5}}}}},
       {19, FusionCmd{false, "speed", {}}},
       {20, SurfaceCmd{true, {0.2, 0.4, 0.6}}},
+      {21, ClipGeometryCmd{true, ClipMethod::kStencil, false, 3, 2}},
+      {22, ClipGeometryCmd{false}},
+      {23, AnimationCmd{AnimationMode::kClip, 7, false}},
+      {24, AnimationCmd{AnimationMode::kLut, 0, true}},
+      {25, AnimationCmd{AnimationMode::kOff, 0, false}},
   };
   for (const auto& r : reqs) {
     auto d = decode_request(encode_request(r));
@@ -143,6 +148,15 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"vector_plane","normal":[0,0,0])", "vector_plane.normal: is zero");
   bad(R"("type":"voi","min":1)", "voi: needs min and max");
   bad(R"("type":"surface","color":[0,2,0])", "surface.color[1]: not in [0, 1]");
+  bad(R"("type":"clip_geometry","method":"scissor")", "clip_geometry.method: must be");
+  bad(R"("type":"clip_geometry","keep":"both")", "clip_geometry.keep: must be");
+  bad(R"("type":"clip_geometry","width":0)", "clip_geometry.width: out of range");
+  bad(R"("type":"clip_geometry","volume":-1)", "clip_geometry.volume: out of range");
+  bad(R"("type":"animation","frame":1)", "animation.mode: missing");
+  bad(R"("type":"animation","mode":"loop")", "animation.mode: must be");
+  bad(R"("type":"animation","mode":"lut","frame":1.5)", "animation.frame: not an integer");
+  bad(R"("type":"animation","mode":"lut","style":"hue")", "animation.style: must be");
+  bad(R"("type":"animation","mode":"lut","speed":2)", "animation.speed: unknown field");
   bad(R"("type":"voi","min":2,"max":1)", "voi.max: is below min");
   bad(R"("type":"voi","min":0,"max":1,"limit":3)", "voi.limit: unknown field");
   bad(R"("type":"fusion","preset":"glow")", "fusion.preset: must be");
@@ -227,6 +241,6 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   e = std::get<DecodeError>(decode_view(R"({"render":{"width":0}})"));
   EXPECT_EQ(e.message, "render.width: out of range: 0 not in [1, 4096]");
   e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
-  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, fusion, surface)");
+  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, fusion, surface, clip_geometry, animation)");
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
 }

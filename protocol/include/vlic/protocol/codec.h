@@ -70,6 +70,8 @@ struct ViewDoc {
   std::optional<VoiCmd> voi;
   std::optional<FusionCmd> fusion;
   std::optional<SurfaceCmd> surface;
+  std::optional<ClipGeometryCmd> clip_geometry;
+  std::optional<AnimationCmd> animation;
   friend bool operator==(const ViewDoc&, const ViewDoc&) = default;
 };
 

@@ -144,8 +144,39 @@ struct SurfaceCmd {
   friend bool operator==(const SurfaceCmd&, const SurfaceCmd&) = default;
 };
 
+/// Clipping by a closed time volume (paper §7) of a scene with time surfaces
+/// (SceneInfo::time_volumes > 0): the region the time surfaces sweep between surface
+/// `volume` and surface `volume + width`. "stencil" draws the closed mesh into the stencil
+/// buffer per slice (slicing only), "texture" tests the arrival time per sample (both
+/// methods). `enabled: false` removes it.
+enum class ClipMethod { kStencil, kTexture };
+[[nodiscard]] const char* to_string(ClipMethod m);
+struct ClipGeometryCmd {
+  bool enabled = true;
+  ClipMethod method = ClipMethod::kTexture;
+  bool keep_inside = true;  // "keep": "inside" or "outside"
+  int volume = 0;           // first surface, [0, time_volumes)
+  int width = 1;            // surfaces spanned, [1, time_volumes]
+  friend bool operator==(const ClipGeometryCmd&, const ClipGeometryCmd&) = default;
+};
+
+/// Animation frame (paper §6, §7) of a scene with time surfaces. "lut": the subsets'
+/// colour table shifted by `frame` subsets ("style" "colour": every subset its own hue;
+/// "opacity": one subset visible at a time). "clip": clip_geometry's volume becomes
+/// `frame` (modulo the volumes there are), with the session's clip method and side.
+/// "off" ends the animation.
+enum class AnimationMode { kOff, kLut, kClip };
+[[nodiscard]] const char* to_string(AnimationMode m);
+struct AnimationCmd {
+  AnimationMode mode = AnimationMode::kLut;
+  int frame = 0;                 // [0, 1e6]
+  bool opacity_style = false;    // "style": "colour" (default) or "opacity"
+  friend bool operator==(const AnimationCmd&, const AnimationCmd&) = default;
+};
+
 using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd, TransferFunctionCmd, LutShiftCmd,
-                                 ClipPlaneCmd, VectorPlaneCmd, VoiCmd, FusionCmd, SurfaceCmd>;
+                                 ClipPlaneCmd, VectorPlaneCmd, VoiCmd, FusionCmd, SurfaceCmd, ClipGeometryCmd,
+                                 AnimationCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0
@@ -174,7 +205,7 @@ struct SceneInfo {
   Vec3 origin{};                      // world position of the box's low corner
   Vec3 spacing{};                     // world units per voxel
   std::vector<std::string> fields;    // volumes available ("lic", "voi")
-  int time_volumes = 0;               // precomputed time volumes (none yet)
+  int time_volumes = 0;               // time surfaces after the seed (0: the scene has none)
   std::vector<std::uint64_t> histogram;  // 256 bins of the 8-bit LIC (bin 0: outside the VOI)
   friend bool operator==(const SceneInfo&, const SceneInfo&) = default;
 };
