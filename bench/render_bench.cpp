@@ -9,6 +9,7 @@
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/server/image_encode.h"
+#include "timing.h"
 
 #include <CLI/CLI.hpp>
 
@@ -30,11 +31,8 @@ using clock_type = std::chrono::steady_clock;
 
 namespace {
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using bench::cpu_model;
+using bench::median;
 
 template <class F>
 std::vector<double> time_ms(int warmup, int runs, F&& f) {
@@ -46,15 +44,6 @@ std::vector<double> time_ms(int warmup, int runs, F&& f) {
     t.push_back(std::chrono::duration<double, std::milli>(clock_type::now() - t0).count());
   }
   return t;
-}
-
-std::string cpu_model() {
-  std::ifstream in("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  }
-  return "unknown CPU";
 }
 
 // Runs `cmd` and returns the number after `key=` in its output, or NaN.

@@ -4,5 +4,8 @@ vlic_module(scene
   src/bundle_io.cpp
   src/field_vdb.cpp
   src/vdb_io.cpp
-  src/surface.cpp)
-target_link_libraries(vlic_scene PUBLIC vlic::flow PRIVATE OpenVDB::openvdb nlohmann_json::nlohmann_json TBB::tbb)
+  src/surface.cpp
+  src/time_data.cpp
+  src/time_volume.cpp)
+target_link_libraries(vlic_scene PUBLIC vlic::flow PRIVATE OpenVDB::openvdb nlohmann_json::nlohmann_json TBB::tbb
+                      meshoptimizer::meshoptimizer)

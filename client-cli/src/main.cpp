@@ -4,8 +4,14 @@
 
 #include <CLI/CLI.hpp>
 
+#include <unistd.h>
+
+#include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
+#include <memory>
+#include <optional>
 #include <vector>
 #include <iostream>
 #include <sstream>
@@ -58,7 +64,74 @@ struct FrameArgs {
   int lut_shift = 0;
   bool lut_shift_given = false;
   std::vector<std::string> clips;    // NX,NY,NZ,OFFSET each
+  std::string clip_geometry;         // METHOD[,KEEP[,VOLUME[,WIDTH]]]
+  std::string animation;             // MODE[,FRAME[,STYLE]]
 };
+
+struct AnimateArgs {
+  std::string mode = "lut";          // lut | clip | shift
+  int frames = 8;
+  std::string out_dir = "frames";
+  std::string style = "colour";      // lut: colour | opacity
+  int shift_step = 32;               // shift: table entries per frame
+};
+
+std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> parts;
+  std::string part;
+  std::istringstream is(s);
+  while (std::getline(is, part, ',')) parts.push_back(part);
+  return parts;
+}
+
+int parse_int(const std::string& s, const char* what) {
+  std::size_t used = 0;
+  int v = 0;
+  try {
+    v = std::stoi(s, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != s.size() || s.empty()) throw std::invalid_argument(std::string(what) + " must be an integer (got \"" + s + "\")");
+  return v;
+}
+
+// "METHOD[,KEEP[,VOLUME[,WIDTH]]]": stencil|texture, inside|outside, first surface, surfaces spanned.
+protocol::ClipGeometryCmd parse_clip_geometry(const std::string& s) {
+  protocol::ClipGeometryCmd c;
+  const auto p = split(s);
+  if (p.empty() || p.size() > 4) throw std::invalid_argument("--clip-geometry must be METHOD[,KEEP[,VOLUME[,WIDTH]]]");
+  if (p[0] == "off") {
+    c.enabled = false;
+    return c;
+  }
+  if (p[0] != "stencil" && p[0] != "texture") throw std::invalid_argument("--clip-geometry: METHOD is stencil, texture or off");
+  c.method = p[0] == "stencil" ? protocol::ClipMethod::kStencil : protocol::ClipMethod::kTexture;
+  if (p.size() > 1) {
+    if (p[1] != "inside" && p[1] != "outside") throw std::invalid_argument("--clip-geometry: KEEP is inside or outside");
+    c.keep_inside = p[1] == "inside";
+  }
+  if (p.size() > 2) c.volume = parse_int(p[2], "--clip-geometry VOLUME");
+  if (p.size() > 3) c.width = parse_int(p[3], "--clip-geometry WIDTH");
+  return c;
+}
+
+// "MODE[,FRAME[,STYLE]]": lut|clip|off, frame number, colour|opacity.
+protocol::AnimationCmd parse_animation(const std::string& s) {
+  protocol::AnimationCmd a;
+  const auto p = split(s);
+  if (p.empty() || p.size() > 3) throw std::invalid_argument("--animation must be MODE[,FRAME[,STYLE]]");
+  if (p[0] == "lut") a.mode = protocol::AnimationMode::kLut;
+  else if (p[0] == "clip") a.mode = protocol::AnimationMode::kClip;
+  else if (p[0] == "off") a.mode = protocol::AnimationMode::kOff;
+  else throw std::invalid_argument("--animation: MODE is lut, clip or off");
+  if (p.size() > 1) a.frame = parse_int(p[1], "--animation FRAME");
+  if (p.size() > 2) {
+    if (p[2] != "colour" && p[2] != "color" && p[2] != "opacity") throw std::invalid_argument("--animation: STYLE is colour or opacity");
+    a.opacity_style = p[2] == "opacity";
+  }
+  return a;
+}
 
 // "NX,NY,NZ,D": a clip plane keeping dot(n, x) >= d.
 protocol::ClipPlaneDesc parse_clip(const std::string& s) {
@@ -89,7 +162,14 @@ protocol::TransferFunctionCmd read_transfer_function(std::string body, const std
   return *tf;
 }
 
-int cmd_frame(const FrameArgs& a) {
+// A connected session with the view of `a` applied; `rc` receives the render request.
+struct Session {
+  std::unique_ptr<cli::WsClient> client;
+  std::int64_t next_id = 1;
+  protocol::RenderCmd rc;
+};
+
+Session open_session(const FrameArgs& a) {
   protocol::CameraCmd cam;
   bool camera = false;
   if (!a.eye.empty()) cam.eye = parse_vec3(a.eye, "--eye"), camera = true;
@@ -118,11 +198,16 @@ int cmd_frame(const FrameArgs& a) {
   else if (a.format == "jpeg" || a.format == "jpg") rc.format = protocol::ImageFormat::kJpeg;
   else throw std::invalid_argument("--format must be png or jpeg");
   rc.quality = a.quality;
-  const std::string out_path = !a.out.empty() ? a.out : rc.format == protocol::ImageFormat::kPng ? "frame.png" : "frame.jpg";
   const std::string token = read_token(a.token_file);
+  const std::optional<protocol::ClipGeometryCmd> clip_geometry =
+      a.clip_geometry.empty() ? std::nullopt : std::optional(parse_clip_geometry(a.clip_geometry));
+  const std::optional<protocol::AnimationCmd> animation =
+      a.animation.empty() ? std::nullopt : std::optional(parse_animation(a.animation));
 
-  cli::WsClient c(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
-  std::int64_t id = 1;
+  Session session;
+  session.client = std::make_unique<cli::WsClient>(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
+  cli::WsClient& c = *session.client;
+  std::int64_t& id = session.next_id;
   c.call({id++, protocol::Hello{token, "vlic-cli"}});
   if (camera) c.call({id++, cam});
   if (!a.preset.empty()) c.call({id++, protocol::TransferFunctionCmd{a.preset, {}, {}}});
@@ -140,19 +225,111 @@ int cmd_frame(const FrameArgs& a) {
     for (const auto& s : a.clips) cp.planes.push_back(parse_clip(s));
     c.call({id++, cp});
   }
-  protocol::FrameHeader h;
-  const auto image = c.render({id++, rc}, h);
-  c.close();
-  std::ofstream out(out_path, std::ios::binary);
-  out.write(reinterpret_cast<const char*>(image.data()), static_cast<std::streamsize>(image.size()));
+  if (clip_geometry) c.call({id++, *clip_geometry});
+  if (animation) c.call({id++, *animation});
+  session.rc = rc;
+  return session;
+}
+
+bool write_file(const std::string& path, const std::vector<std::uint8_t>& bytes) {
+  std::ofstream out(path, std::ios::binary);
+  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
   out.close();
-  if (!out) {
-    std::fprintf(stderr, "vlic: cannot write %s\n", out_path.c_str());
-    return kExitLocal;
-  }
+  if (!out) std::fprintf(stderr, "vlic: cannot write %s\n", path.c_str());
+  return static_cast<bool>(out);
+}
+
+int cmd_frame(const FrameArgs& a) {
+  Session s = open_session(a);
+  const std::string out_path = !a.out.empty() ? a.out : s.rc.format == protocol::ImageFormat::kPng ? "frame.png" : "frame.jpg";
+  protocol::FrameHeader h;
+  const auto image = s.client->render({s.next_id++, s.rc}, h);
+  s.client->close();
+  if (!write_file(out_path, image)) return kExitLocal;
   std::fprintf(stderr, "vlic: wrote %s (%dx%d %s, %zu bytes, render %.1f ms, encode %.1f ms)\n",
                out_path.c_str(), h.width, h.height, protocol::to_string(h.format), image.size(),
                h.render_ms, h.encode_ms);
+  return 0;
+}
+
+// The scene and the server's figures; `--json` prints one JSON object for scripts.
+int cmd_info(const FrameArgs& a, bool as_json) {
+  const std::string token = read_token(a.token_file);
+  cli::WsClient c(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
+  const protocol::Reply w = c.call({1, protocol::Hello{token, "vlic-cli"}});
+  const protocol::Reply si = c.call({2, protocol::SceneInfoCmd{}});
+  const protocol::Reply st = c.call({3, protocol::StatsCmd{}});
+  const protocol::Reply bye = c.call({4, protocol::ByeCmd{}});
+  (void)bye;
+  const auto* info = std::get_if<protocol::SceneInfo>(&si.body);
+  const auto* stats = std::get_if<protocol::Stats>(&st.body);
+  const auto* welcome = std::get_if<protocol::Welcome>(&w.body);
+  if (!info || !stats || !welcome) throw cli::ProtocolViolation("unexpected reply to hello, scene_info or stats");
+  if (as_json) {
+    // The server's own replies, one object: {"welcome": ..., "scene_info": ..., "stats": ...}.
+    std::printf("{\"welcome\":%s,\"scene_info\":%s,\"stats\":%s}\n", protocol::encode_reply(w).c_str(),
+                protocol::encode_reply(si).c_str(), protocol::encode_reply(st).c_str());
+    return 0;
+  }
+  std::uint64_t voxels = 0;
+  for (const auto n : info->histogram) voxels += n;
+  std::printf("server   %s, protocol %d\n", welcome->server.c_str(), welcome->protocol);
+  std::printf("scene    %s: %d x %d x %d voxels, origin (%g, %g, %g), spacing (%g, %g, %g)\n", info->name.c_str(),
+              info->dims[0], info->dims[1], info->dims[2], info->origin[0], info->origin[1], info->origin[2],
+              info->spacing[0], info->spacing[1], info->spacing[2]);
+  std::string fields;
+  for (const auto& f : info->fields) fields += (fields.empty() ? "" : ", ") + f;
+  std::printf("fields   %s\n", fields.c_str());
+  std::printf("time     %d time volumes%s\n", info->time_volumes,
+              info->time_volumes ? " (animation: vlic animate --mode lut|clip)" : "");
+  std::printf("voxels   %llu in the histogram, %llu outside the volume of interest\n",
+              static_cast<unsigned long long>(voxels),
+              static_cast<unsigned long long>(info->histogram.empty() ? 0 : info->histogram[0]));
+  std::printf("server   %llu frames sent, %llu sessions open, mean render %.1f ms\n",
+              static_cast<unsigned long long>(stats->server_frames), static_cast<unsigned long long>(stats->sessions_open),
+              stats->server_render_ms_mean);
+  return 0;
+}
+
+// Frames 0..N-1 of an animation into DIR/frame_0000.png ...: "lut" and "clip" send the
+// animation message per frame (scenes with time surfaces); "shift" rotates the table by
+// `shift_step` entries per frame (any scene).
+int cmd_animate(const FrameArgs& a, const AnimateArgs& an) {
+  if (an.mode != "lut" && an.mode != "clip" && an.mode != "shift") {
+    throw std::invalid_argument("--mode must be lut, clip or shift");
+  }
+  if (an.frames < 1 || an.frames > 100000) throw std::invalid_argument("--frames must be in [1, 100000]");
+  if (an.style != "colour" && an.style != "color" && an.style != "opacity") {
+    throw std::invalid_argument("--style must be colour or opacity");
+  }
+  std::filesystem::create_directories(an.out_dir);
+  Session s = open_session(a);
+  const char* ext = s.rc.format == protocol::ImageFormat::kPng ? "png" : "jpg";
+  const bool tty = isatty(fileno(stderr)) != 0;
+  double render_ms = 0.0;
+  std::size_t bytes = 0;
+  for (int k = 0; k < an.frames; ++k) {
+    if (an.mode == "shift") {
+      s.client->call({s.next_id++, protocol::LutShiftCmd{k * an.shift_step}});
+    } else {
+      protocol::AnimationCmd cmd;
+      cmd.mode = an.mode == "lut" ? protocol::AnimationMode::kLut : protocol::AnimationMode::kClip;
+      cmd.frame = k;
+      cmd.opacity_style = an.style == "opacity";
+      s.client->call({s.next_id++, cmd});
+    }
+    protocol::FrameHeader h;
+    const auto image = s.client->render({s.next_id++, s.rc}, h);
+    char name[32];
+    std::snprintf(name, sizeof name, "frame_%04d.%s", k, ext);
+    if (!write_file((std::filesystem::path(an.out_dir) / name).string(), image)) return kExitLocal;
+    render_ms += h.render_ms;
+    bytes += image.size();
+    if (tty) std::fprintf(stderr, "\rvlic: frame %d/%d", k + 1, an.frames);
+  }
+  s.client->close();
+  std::fprintf(stderr, "%svlic: wrote %d frames to %s (mean render %.1f ms, %zu bytes)\n", tty ? "\n" : "",
+               an.frames, an.out_dir.c_str(), render_ms / an.frames, bytes);
   return 0;
 }
 
@@ -162,31 +339,56 @@ int main(int argc, char** argv) {
   CLI::App app{"vlic: thin client of the vlic render server"};
   app.require_subcommand(1);
   FrameArgs fa;
+  AnimateArgs aa;
   auto* frame = app.add_subcommand("frame", "fetch one frame");
-  frame->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
-  frame->add_option("--token-file", fa.token_file, "file holding the access token")->required();
-  frame->add_option("--eye", fa.eye, "camera position X,Y,Z, world units (default: the scene's)");
-  frame->add_option("--target", fa.target, "point looked at X,Y,Z (default: the scene's)");
-  frame->add_option("--up", fa.up, "up vector X,Y,Z (default: the scene's)");
-  auto* fov = frame->add_option("--fov", fa.fov, "vertical field of view, degrees (default: the scene's)");
-  frame->add_option("--size", fa.size, "WIDTHxHEIGHT")->capture_default_str();
-  frame->add_option("--format", fa.format, "png or jpeg")->capture_default_str();
-  frame->add_option("--quality", fa.quality, "JPEG quality 1..100")->capture_default_str();
+  auto* animate = app.add_subcommand("animate", "fetch the frames of an animation into a directory");
+  auto* info = app.add_subcommand("info", "print the scene and the server's figures");
+  bool info_json = false;
+  info->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
+  info->add_option("--token-file", fa.token_file, "file holding the access token")->required();
+  info->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
+  info->add_flag("--json", info_json, "one JSON object: the server's welcome, scene_info and stats replies");
+  // The view options, shared by frame and animate.
+  std::vector<CLI::Option*> fovs, shifts;
+  for (CLI::App* sub : {frame, animate}) {
+    sub->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
+    sub->add_option("--token-file", fa.token_file, "file holding the access token")->required();
+    sub->add_option("--eye", fa.eye, "camera position X,Y,Z, world units (default: the scene's)");
+    sub->add_option("--target", fa.target, "point looked at X,Y,Z (default: the scene's)");
+    sub->add_option("--up", fa.up, "up vector X,Y,Z (default: the scene's)");
+    fovs.push_back(sub->add_option("--fov", fa.fov, "vertical field of view, degrees (default: the scene's)"));
+    sub->add_option("--size", fa.size, "WIDTHxHEIGHT")->capture_default_str();
+    sub->add_option("--format", fa.format, "png or jpeg")->capture_default_str();
+    sub->add_option("--quality", fa.quality, "JPEG quality 1..100")->capture_default_str();
+    sub->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
+    sub->add_option("--projection", fa.projection, "perspective or orthographic");
+    sub->add_option("--ortho-height", fa.ortho_height, "visible height of an orthographic view, world units");
+    sub->add_option("--method", fa.method, "slicing or raycast");
+    sub->add_option("--spacing", fa.spacing, "slice / sample distance, voxels, [0.05, 8]");
+    sub->add_option("--preset", fa.preset, "transfer function preset: opaque or semi-transparent");
+    sub->add_option("--tf", fa.tf_file,
+                    "file with a transfer_function message body: {\"color\": [[x,r,g,b],...], \"alpha\": [[x,a],...]}");
+    shifts.push_back(sub->add_option("--lut-shift", fa.lut_shift, "rotate the table's entries 1..255 by this many"));
+    sub->add_option("--clip", fa.clips,
+                    "clip plane NX,NY,NZ,OFFSET keeping dot(n, x) >= offset; repeat for more (at most 6)");
+    sub->add_option("--clip-geometry", fa.clip_geometry,
+                    "clip by a time volume: stencil|texture[,inside|outside[,FIRST[,WIDTH]]], or off");
+  }
   frame->add_option("-o,--out", fa.out, "output image file (default frame.png or frame.jpg)");
-  frame->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
-  frame->add_option("--projection", fa.projection, "perspective or orthographic");
-  frame->add_option("--ortho-height", fa.ortho_height, "visible height of an orthographic view, world units");
-  frame->add_option("--method", fa.method, "slicing or raycast");
-  frame->add_option("--spacing", fa.spacing, "slice / sample distance, voxels, [0.05, 8]");
-  frame->add_option("--preset", fa.preset, "transfer function preset: opaque or semi-transparent");
-  frame->add_option("--tf", fa.tf_file, "file with a transfer_function message body: {\"color\": [[x,r,g,b],...], \"alpha\": [[x,a],...]}");
-  auto* shift = frame->add_option("--lut-shift", fa.lut_shift, "rotate the table's entries 1..255 by this many");
-  frame->add_option("--clip", fa.clips, "clip plane NX,NY,NZ,OFFSET keeping dot(n, x) >= offset; repeat for more (at most 6)");
+  frame->add_option("--animation", fa.animation, "animation state: lut|clip|off[,FRAME[,colour|opacity]]");
+  animate->add_option("--mode", aa.mode, "lut (colour table through the subsets), clip (time volume k at frame k) or "
+                                         "shift (table shift, for scenes without time surfaces)")->capture_default_str();
+  animate->add_option("--frames", aa.frames, "number of frames")->capture_default_str();
+  animate->add_option("--out", aa.out_dir, "directory for frame_0000.png ...")->capture_default_str();
+  animate->add_option("--style", aa.style, "lut: colour or opacity")->capture_default_str();
+  animate->add_option("--shift-step", aa.shift_step, "shift: table entries per frame")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
-  fa.fov_given = fov->count() > 0;
-  fa.lut_shift_given = shift->count() > 0;
+  fa.fov_given = std::any_of(fovs.begin(), fovs.end(), [](CLI::Option* o) { return o->count() > 0; });
+  fa.lut_shift_given = std::any_of(shifts.begin(), shifts.end(), [](CLI::Option* o) { return o->count() > 0; });
   try {
     if (*frame) return cmd_frame(fa);
+    if (*animate) return cmd_animate(fa, aa);
+    if (*info) return cmd_info(fa, info_json);
   } catch (const cli::ConnectError& e) {
     std::fprintf(stderr, "vlic: connection failed: %s\n", e.what());
     return kExitConnect;

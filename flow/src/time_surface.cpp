@@ -175,11 +175,49 @@ struct Stepper {
     return clamp(out);  // within tol of the box: onto it
   }
 
-  // `substeps` RK4 steps covering dt (negative: backwards); held once state != kMoving.
+  // On the box: the flow without its components out through the faces `q` lies on, so
+  // that a particle at a wall the flow runs along slides along it (a cavity's walls), and
+  // one where the flow leaves is held there (an outflow face).
+  [[nodiscard]] glm::dvec3 wall_velocity(const glm::dvec3& q) const {
+    glm::dvec3 u = (*v)(q);
+    for (int a = 0; a < 3; ++a) {
+      if (q[a] <= box.lo[a] + tol && u[a] < 0.0) u[a] = 0.0;
+      if (q[a] >= box.hi[a] - tol && u[a] > 0.0) u[a] = 0.0;
+    }
+    return u;
+  }
+
+  // One RK4 step of a particle on the box, every stage clamped onto it. Held (state
+  // kNonFinite) at a non-finite sample; a zero wall velocity simply holds it.
+  [[nodiscard]] glm::dvec3 rk4_wall(const glm::dvec3& p, double h, VertexState& state) const {
+    if (!inside(p)) return p;  // a seed vertex outside the box from the start stays put
+    const glm::dvec3 k1 = wall_velocity(p);
+    const glm::dvec3 k2 = wall_velocity(clamp(p + 0.5 * h * k1));
+    const glm::dvec3 k3 = wall_velocity(clamp(p + 0.5 * h * k2));
+    const glm::dvec3 k4 = wall_velocity(clamp(p + h * k3));
+    const glm::dvec3 out = clamp(p + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4));
+    if (!finite(k1) || !finite(k2) || !finite(k3) || !finite(k4) || !finite(out)) {
+      state = VertexState::kNonFinite;
+      return p;
+    }
+    return out;
+  }
+
+  // `substeps` RK4 steps covering dt (negative: backwards). A particle that reaches the
+  // box goes on along it (kLeftDomain); one at a critical point or a non-finite sample is
+  // held from then on.
   [[nodiscard]] glm::dvec3 advance(glm::dvec3 p, double dt, int substeps,
                                    VertexState& state) const {
     const double h = dt / substeps;
-    for (int s = 0; s < substeps && state == VertexState::kMoving; ++s) p = rk4(p, h, state);
+    for (int s = 0; s < substeps; ++s) {
+      if (state == VertexState::kMoving) {
+        p = rk4(p, h, state);
+      } else if (state == VertexState::kLeftDomain) {
+        p = rk4_wall(p, h, state);
+      } else {
+        break;
+      }
+    }
     return p;
   }
 };

@@ -388,6 +388,10 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
         }
       }
       req.body = c;
+    } else if (t == "stats") {
+      req.body = StatsCmd{};
+    } else if (t == "bye") {
+      req.body = ByeCmd{};
     } else if (t == "clip_geometry") {
       ClipGeometryCmd c;
       c.enabled = read_enabled(body, "clip_geometry");
@@ -499,6 +503,10 @@ std::string encode_request(const Request& r) {
           j["type"] = "surface";
           j["enabled"] = b.enabled;
           j["color"] = vec_json(b.color);
+        } else if constexpr (std::is_same_v<T, StatsCmd>) {
+          j["type"] = "stats";
+        } else if constexpr (std::is_same_v<T, ByeCmd>) {
+          j["type"] = "bye";
         } else if constexpr (std::is_same_v<T, ClipGeometryCmd>) {
           j["type"] = "clip_geometry";
           j["enabled"] = b.enabled;
@@ -559,6 +567,18 @@ std::string encode_reply(const Reply& r) {
           j["fields"] = b.fields;
           j["time_volumes"] = b.time_volumes;
           j["histogram"] = b.histogram;
+        } else if constexpr (std::is_same_v<T, Stats>) {
+          j["type"] = "stats";
+          j["session"] = {{"frames", b.session_frames}, {"bytes", b.session_bytes}};
+          j["last_frame"] = {{"render_ms", b.last_render_ms},           {"encode_ms", b.last_encode_ms},
+                             {"slices", b.last_slices},                 {"occupied_fraction", b.last_occupied_fraction},
+                             {"stencil_slices", b.last_stencil_slices}, {"clip_triangles", b.last_clip_triangles}};
+          j["server"] = {{"frames", b.server_frames},
+                         {"sessions", b.sessions_open},
+                         {"render_ms_mean", b.server_render_ms_mean}};
+        } else if constexpr (std::is_same_v<T, Bye>) {
+          j["type"] = "bye";
+          j["reason"] = b.reason;
         } else {
           j["type"] = "error";
           j["code"] = b.code;
@@ -586,6 +606,30 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
       rep.body = w;
     } else if (env.type == "ok") {
       rep.body = Ok{};
+    } else if (env.type == "bye") {
+      rep.body = Bye{r.has("reason") ? r.string("reason") : ""};
+    } else if (env.type == "stats") {
+      Stats st;
+      // Nested objects of numbers; a missing one reads as zero.
+      auto num = [&](const char* obj, const char* key) {
+        if (!r.has(obj)) return 0.0;
+        const json& o = r.get(obj);
+        if (!o.is_object() || !o.contains(key)) return 0.0;
+        if (!o[key].is_number()) refuse(std::string("reply.") + obj + "." + key, "not a number");
+        return o[key].get<double>();
+      };
+      st.session_frames = static_cast<std::uint64_t>(num("session", "frames"));
+      st.session_bytes = static_cast<std::uint64_t>(num("session", "bytes"));
+      st.last_render_ms = num("last_frame", "render_ms");
+      st.last_encode_ms = num("last_frame", "encode_ms");
+      st.last_slices = static_cast<int>(num("last_frame", "slices"));
+      st.last_occupied_fraction = num("last_frame", "occupied_fraction");
+      st.last_stencil_slices = static_cast<int>(num("last_frame", "stencil_slices"));
+      st.last_clip_triangles = static_cast<int>(num("last_frame", "clip_triangles"));
+      st.server_frames = static_cast<std::uint64_t>(num("server", "frames"));
+      st.sessions_open = static_cast<std::uint64_t>(num("server", "sessions"));
+      st.server_render_ms_mean = num("server", "render_ms_mean");
+      rep.body = st;
     } else if (env.type == "scene_info") {
       SceneInfo si;
       si.name = r.has("name") ? r.string("name") : "";

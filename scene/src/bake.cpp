@@ -1,14 +1,72 @@
 #include "vlic/flow/field.h"
 #include "vlic/flow/lic.h"
 #include "vlic/flow/noise.h"
+#include "vlic/flow/subset.h"
+#include "vlic/flow/time_surface.h"
 #include "vlic/flow/voi.h"
-#include "vlic/scene/field_source.h"
 #include "vlic/scene/bundle.h"
+#include "vlic/scene/field_source.h"
 
 #include <algorithm>
 #include <chrono>
+#include <stdexcept>
 
 namespace vlic::scene {
+
+namespace {
+
+// Time surfaces, arrival time and subsets of the sampled field (paper §6). Both subset
+// forms are made so that the bundle can say how far they agree; the scene picks one.
+TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const std::string& name,
+                        const std::function<void(std::string_view, double)>& report,
+                        std::vector<StageTiming>& parts) {
+  using clock = std::chrono::steady_clock;
+  auto part = [&](const char* what, double done, auto&& fn) {
+    const auto t0 = clock::now();
+    fn();
+    parts.push_back({std::string("time_surfaces.") + what,
+                     std::chrono::duration<double>(clock::now() - t0).count()});
+    report("time_surfaces", done);
+  };
+  const flow::Dims dims = src.field.dims();
+  const flow::Placement& placement = src.placement;
+  TimeData t;
+  t.bits = d.bits;
+  t.simplify = d.simplify;
+  try {
+    const flow::VelocityField v = flow::sampled_velocity(src.field, placement);
+    const flow::Box box = flow::domain_box(dims, placement);
+    flow::TimeSurfaceOptions opt = d.options;
+    if (opt.max_edge <= 0.0) {
+      // The scene left it out: four voxels of the smallest spacing.
+      opt.max_edge =
+          4.0 * std::min({placement.spacing.x, placement.spacing.y, placement.spacing.z});
+    }
+    const flow::SeedShape seed =
+        d.seed_auto ? flow::seed_through(v, d.seed_point, box, d.seed_resolution) : d.seed;
+    const bool closed = seed.kind == flow::SeedShape::Kind::kSphere;
+    part("advect", 0.3, [&] {
+      t.surfaces = flow::advect_time_surfaces(flow::seed_mesh(seed), v, box, opt, closed);
+    });
+    part("arrival_time", 0.6, [&] {
+      t.tau = flow::arrival_time(v, seed, box, dims, placement,
+                                 {opt.dt, opt.substeps, opt.steps * opt.dt});
+    });
+    flow::ByteVolume eulerian = flow::eulerian_subsets(t.tau, opt.dt, opt.steps);
+    flow::ByteVolume lagrangian;
+    part("lagrangian_subsets", 0.9,
+         [&] { lagrangian = flow::lagrangian_subsets(t.surfaces, dims, placement); });
+    part("compare_subsets", 1.0, [&] {
+      t.agreement = flow::compare_subsets(lagrangian, eulerian, t.tau, v, opt.dt, placement);
+    });
+    t.subsets = d.lagrangian_subsets ? std::move(lagrangian) : std::move(eulerian);
+  } catch (const std::invalid_argument& e) {
+    throw SceneError(name + ": time_surfaces: " + e.what());
+  }
+  return t;
+}
+
+}  // namespace
 
 Bundle bake(const SceneDesc& s, const BakeProgress& progress) {
   using clock = std::chrono::steady_clock;
@@ -70,6 +128,14 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress) {
     b.lic8 = flow::quantize(b.lic, b.window, m);
     b.histogram = flow::histogram(b.lic8);
   });
+  if (s.time_surfaces) {
+    // The outer stage's time includes its parts, which are listed after it as
+    // "time_surfaces.<part>".
+    std::vector<StageTiming> parts;
+    timed("time_surfaces",
+          [&] { b.time = bake_time_data(*s.time_surfaces, src, s.name, report, parts); });
+    b.timings.insert(b.timings.end(), parts.begin(), parts.end());
+  }
   return b;
 }
 

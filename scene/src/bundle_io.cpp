@@ -7,6 +7,7 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Dense.h>
 
+#include "vlic/scene/internal/time_data.h"
 #include "vlic/scene/internal/vdb_io.h"
 
 #include <unistd.h>
@@ -139,11 +140,21 @@ void write_bundle(const Bundle& b, const fs::path& dir) {
   }
   const std::string digest = internal::file_digest(tmp / kLicFile);
   const auto vdb_bytes = fs::file_size(tmp / kLicFile);
+  json files = {{kLicFile, {{"bytes", vdb_bytes}, {"fnv1a64", digest}}}};
+  json time;
+  if (b.time) {
+    try {
+      time = internal::write_time_data(*b.time, b.placement, tmp, files);
+    } catch (const SceneError&) {
+      fs::remove_all(tmp, ec);
+      throw;
+    }
+  }
   json grids = {{"lic", {{"file", kLicFile}, {"grid", kLicGrid}, {"type", "float"}}}};
   if (b.mask) grids["voi"] = {{"file", kLicFile}, {"grid", kVoiGrid}, {"type", "float"}};
   json timings = json::array();
   for (const auto& t : b.timings) timings.push_back({{"stage", t.stage}, {"seconds", t.seconds}});
-  const json m = {
+  json m = {
       {"format", "vlic-bundle"},
       {"version", kBundleVersion},
       {"scene", b.scene_name},
@@ -152,13 +163,17 @@ void write_bundle(const Bundle& b, const fs::path& dir) {
       {"origin", vec_json(b.placement.origin)},
       {"spacing", vec_json(b.placement.spacing)},
       {"grids", grids},
-      {"files", {{kLicFile, {{"bytes", vdb_bytes}, {"fnv1a64", digest}}}}},
-      {"lic_stats", {{"streamlines", b.lic_stats.streamlines}, {"steps", b.lic_stats.steps},
-                     {"min_hits", b.lic_stats.min_hits}, {"mean_hits", b.lic_stats.mean_hits}}},
+      {"files", files},
+      {"lic_stats",
+       {{"streamlines", b.lic_stats.streamlines},
+        {"steps", b.lic_stats.steps},
+        {"min_hits", b.lic_stats.min_hits},
+        {"mean_hits", b.lic_stats.mean_hits}}},
       {"quantize", {{"lo", b.window.lo}, {"hi", b.window.hi}}},
       {"histogram", b.histogram},
       {"timings", timings},
   };
+  if (b.time) m["time"] = time;  // absent: a bundle without time surfaces, as before
   {
     std::ofstream out(tmp / kManifest);
     out << m.dump(2) << '\n';
@@ -232,6 +247,7 @@ Bundle read_bundle(const fs::path& dir) {
       throw SceneError((dir / kLicFile).string() + ": checksum differs from the manifest's (corrupt)");
     }
     read_vdb(dir / kLicFile, dims, has_mask, b);
+    if (m.contains("time")) b.time = internal::read_time_data(m["time"], m.at("files"), dir, dims);
   } catch (const SceneError& e) {
     throw SceneError(dir.string() + ": " + e.what());
   } catch (const json::exception& e) {

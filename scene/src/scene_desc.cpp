@@ -58,6 +58,105 @@ std::string string(const json& v, const std::string& path) {
   return v.get<std::string>();
 }
 
+int integer_in(const json& v, const std::string& path, int lo, int hi) {
+  if (!v.is_number_integer()) fail(path, "must be an integer");
+  const auto i = v.get<std::int64_t>();
+  if (i < lo || i > hi) {
+    fail(path, "is " + std::to_string(i) + ", must be in [" + std::to_string(lo) + ", " +
+                   std::to_string(hi) + "]");
+  }
+  return static_cast<int>(i);
+}
+
+double positive(const json& v, const std::string& path) {
+  const double d = number(v, path);
+  if (!(d > 0.0)) {
+    std::ostringstream os;
+    os << "is " << d << ", must be > 0";
+    fail(path, os.str());
+  }
+  return d;
+}
+
+glm::dvec3 nonzero_vec3(const json& v, const std::string& path) {
+  const glm::dvec3 d = vec3(v, path);
+  const double len = std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+  if (!(len > 0.0) || !std::isfinite(len)) fail(path, "must not be the zero vector");
+  return d / len;
+}
+
+// "time_surfaces" (see TimeSurfacesDesc). Defaults are those of TimeSurfacesDesc and
+// flow::SeedShape, except max_edge: absent, it is 0 here, meaning "4 voxels of the
+// bake grid's smallest spacing", resolved at bake (the grid of a VDB field without a
+// "box" is known only then).
+TimeSurfacesDesc parse_time_surfaces(const json& t) {
+  const std::string p = "time_surfaces";
+  only_keys(t, p, {"seed", "dt", "steps", "substeps", "max_edge", "bits", "subsets", "simplify"});
+  TimeSurfacesDesc d;
+  d.options.max_edge = 0.0;  // auto, see above
+  if (!t.contains("seed")) fail(p + ".seed", "missing");
+  const json& sd = t["seed"];
+  const std::string sp = p + ".seed";
+  if (!sd.is_object()) fail(sp, "must be an object");
+  if (!sd.contains("shape")) fail(sp + ".shape", "missing");
+  const std::string shape = string(sd["shape"], sp + ".shape");
+  flow::SeedShape& seed = d.seed;
+  if (shape == "rectangle") {
+    only_keys(sd, sp, {"shape", "centre", "normal", "u_axis", "extent", "resolution"});
+    seed.kind = flow::SeedShape::Kind::kRectangle;
+    if (sd.contains("centre")) seed.centre = vec3(sd["centre"], sp + ".centre");
+    if (sd.contains("normal")) seed.normal = nonzero_vec3(sd["normal"], sp + ".normal");
+    if (sd.contains("u_axis")) seed.u_axis = nonzero_vec3(sd["u_axis"], sp + ".u_axis");
+    const glm::dvec3& n = seed.normal;
+    const glm::dvec3& u = seed.u_axis;
+    const glm::dvec3 c{n.y * u.z - n.z * u.y, n.z * u.x - n.x * u.z, n.x * u.y - n.y * u.x};
+    if (std::sqrt(c.x * c.x + c.y * c.y + c.z * c.z) < 1e-6)
+      fail(sp + ".u_axis", "must not be parallel to normal");
+    if (sd.contains("extent")) {
+      const json& e = sd["extent"];
+      if (!e.is_array() || e.size() != 2) fail(sp + ".extent", "must be an array of 2 numbers");
+      seed.extent = {positive(e[0], sp + ".extent[0]"), positive(e[1], sp + ".extent[1]")};
+    }
+    if (sd.contains("resolution")) {
+      const json& r = sd["resolution"];
+      if (!r.is_array() || r.size() != 2)
+        fail(sp + ".resolution", "must be an array of 2 integers");
+      seed.resolution = {integer_in(r[0], sp + ".resolution[0]", 1, 1024),
+                         integer_in(r[1], sp + ".resolution[1]", 1, 1024)};
+    }
+  } else if (shape == "sphere") {
+    only_keys(sd, sp, {"shape", "centre", "radius", "subdivisions"});
+    seed.kind = flow::SeedShape::Kind::kSphere;
+    if (sd.contains("centre")) seed.centre = vec3(sd["centre"], sp + ".centre");
+    if (sd.contains("radius")) seed.radius = positive(sd["radius"], sp + ".radius");
+    if (sd.contains("subdivisions"))
+      seed.subdivisions = integer_in(sd["subdivisions"], sp + ".subdivisions", 0, 6);
+  } else if (shape == "auto") {
+    only_keys(sd, sp, {"shape", "point", "resolution"});
+    d.seed_auto = true;
+    if (sd.contains("point")) d.seed_point = vec3(sd["point"], sp + ".point");
+    if (sd.contains("resolution"))
+      d.seed_resolution = integer_in(sd["resolution"], sp + ".resolution", 1, 1024);
+  } else {
+    fail(sp + ".shape", "must be \"rectangle\", \"sphere\" or \"auto\"");
+  }
+  flow::TimeSurfaceOptions& o = d.options;
+  if (t.contains("dt")) o.dt = positive(t["dt"], p + ".dt");
+  if (t.contains("steps")) o.steps = integer_in(t["steps"], p + ".steps", 1, 254);
+  if (t.contains("substeps")) o.substeps = integer_in(t["substeps"], p + ".substeps", 1, 1024);
+  if (t.contains("max_edge")) o.max_edge = positive(t["max_edge"], p + ".max_edge");
+  if (t.contains("bits")) d.bits = integer_in(t["bits"], p + ".bits", 1, 7);
+  if (t.contains("subsets")) {
+    const std::string k = string(t["subsets"], p + ".subsets");
+    if (k != "eulerian" && k != "lagrangian")
+      fail(p + ".subsets", "must be \"eulerian\" or \"lagrangian\"");
+    d.lagrangian_subsets = k == "lagrangian";
+  }
+  if (t.contains("simplify"))
+    d.simplify = number_in(t["simplify"], p + ".simplify", 0.0, 0.1, false);
+  return d;
+}
+
 }  // namespace
 
 flow::Placement SceneDesc::placement() const {
@@ -81,12 +180,15 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
   json j;
   try {
     j = json::parse(json_text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
+    // parse_error, and out_of_range for numbers beyond double (1e999).
     throw SceneError(std::string(origin) + ": not valid JSON: " + e.what());
   }
   SceneDesc s;
   s.base_dir = base_dir;
-  only_keys(j, "", {"name", "field", "resolution", "box", "lic", "noise", "voi", "view", "description"});
+  only_keys(j, "",
+            {"name", "field", "resolution", "box", "lic", "noise", "voi", "view", "time_surfaces",
+             "description"});
   if (!j.contains("name")) fail("name", "missing");
   s.name = string(j["name"], "name");
   if (!is_valid_scene_name(s.name)) fail("name", "must match [A-Za-z0-9_-]{1,64}");
@@ -236,6 +338,7 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
     if (v.contains("up")) s.view.up = vec3(v["up"], "view.up");
     if (v.contains("fov_deg")) s.view.fov_deg = number_in(v["fov_deg"], "view.fov_deg", 0, 179, true);
   }
+  if (j.contains("time_surfaces")) s.time_surfaces = parse_time_surfaces(j["time_surfaces"]);
   return s;
 }
 
@@ -332,6 +435,36 @@ std::string bake_hash(const SceneDesc& s) {
   f.add(s.voi.scalar);
   f.add(s.voi.min);
   f.add(s.voi.max);
+  if (s.time_surfaces) {
+    // Only when present: scenes without time surfaces keep the hash they always had.
+    const TimeSurfacesDesc& t = *s.time_surfaces;
+    const flow::SeedShape& sd = t.seed;
+    f.add(std::string_view("time_surfaces"));
+    f.add(t.seed_auto                                 ? std::string_view("auto")
+          : sd.kind == flow::SeedShape::Kind::kSphere ? std::string_view("sphere")
+                                                      : std::string_view("rectangle"));
+    if (t.seed_auto) {
+      for (const double v :
+           {t.seed_point.x, t.seed_point.y, t.seed_point.z, double(t.seed_resolution)})
+        f.add(v);
+    } else if (sd.kind == flow::SeedShape::Kind::kSphere) {
+      for (const double v :
+           {sd.centre.x, sd.centre.y, sd.centre.z, sd.radius, double(sd.subdivisions)})
+        f.add(v);
+    } else {
+      for (const double v : {sd.centre.x, sd.centre.y, sd.centre.z, sd.normal.x, sd.normal.y,
+                             sd.normal.z, sd.u_axis.x, sd.u_axis.y, sd.u_axis.z, sd.extent.x,
+                             sd.extent.y, double(sd.resolution.x), double(sd.resolution.y)}) {
+        f.add(v);
+      }
+    }
+    const flow::TimeSurfaceOptions& to = t.options;
+    for (const double v :
+         {to.dt, double(to.steps), double(to.substeps), to.max_edge, to.stall_fraction,
+          double(to.max_vertices), double(t.bits), t.lagrangian_subsets ? 1.0 : 0.0, t.simplify}) {
+      f.add(v);
+    }
+  }
   char hex[17];
   std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(f.h));
   return hex;

@@ -2,6 +2,7 @@
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/scene/scene_desc.h"
+#include "vlic/scene/time_volume.h"
 #include "vlic/server/aux_volume.h"
 #include "vlic/server/render_service.h"
 #include "vlic/server/server.h"
@@ -16,6 +17,8 @@
 #include <spdlog/spdlog.h>
 
 #include <unistd.h>
+
+#include <glm/geometric.hpp>
 
 #include <cstdio>
 #include <cstdlib>
@@ -131,6 +134,8 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
     if (doc.voi) view.aux_range = server::aux_range(*doc.voi, speed->name, speed->scale);
     if (doc.fusion) view.fusion_lut = server::fusion_lut(*doc.fusion, speed->name, speed->histogram);
   }
+  const server::TimeInfo time_info = server::time_info(bundle);
+  const std::optional<server::ClipVolumeKey> clip_key = server::apply_time(view, doc.animation, doc.clip_geometry, time_info);
   // A bad view fails here, before a GL context is made.
   renderer::check_view(view, {});
   std::optional<renderer::ArrowMesh> arrow_mesh;
@@ -143,6 +148,22 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   renderer::VolumeRenderer r(ctx);
   renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
   if (speed) r.upload_aux(vol, speed->bytes);
+  if (bundle.time && (view.subset_animation || view.geometry_clip)) {
+    r.upload_subsets(vol, bundle.time->subsets);
+    r.upload_arrival(vol, bundle.time->tau, time_info.volumes * time_info.dt);
+  }
+  std::optional<renderer::GpuMesh> clip_mesh;
+  if (clip_key) {
+    const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
+    const scene::ClipVolume cv = scene::clip_volume(*bundle.time, clip_key->first, clip_key->width, glm::length(size));
+    std::vector<renderer::MeshVertex> v(cv.mesh.positions.size());
+    for (std::size_t i = 0; i < v.size(); ++i) v[i] = {glm::vec3(cv.mesh.positions[i]), {0, 0, 1}, {1, 1, 1}};
+    std::vector<std::uint32_t> idx;
+    for (const auto& t : cv.mesh.triangles) idx.insert(idx.end(), t.begin(), t.end());
+    clip_mesh = r.upload_mesh(v, idx, false, false);
+    spdlog::info("clip volume: surfaces {}..{}, {} triangles ({} before simplification; {})", clip_key->first,
+                 clip_key->first + clip_key->width, cv.triangles_after, cv.triangles_before, cv.watertight.describe());
+  }
   std::vector<renderer::GpuMesh> gpu_meshes;
   if (arrow_mesh) gpu_meshes.push_back(r.upload_mesh(arrow_mesh->vertices, arrow_mesh->indices));
   if (surface) {
@@ -156,7 +177,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   }
   std::vector<const renderer::GpuMesh*> meshes;
   for (const auto& g : gpu_meshes) meshes.push_back(&g);
-  const renderer::Image img = r.render(vol, view, meshes);
+  const renderer::Image img = r.render(vol, view, meshes, clip_mesh ? &*clip_mesh : nullptr);
   server::write_image_file(img, out, server::EncodeOptions{doc.render.quality});
   spdlog::info("wrote {} ({}x{})", out, img.width, img.height);
   return 0;
@@ -217,6 +238,17 @@ int cmd_serve(const ServeArgs& a) {
     si.fields = {"lic"};
     if (bundle->mask) si.fields.push_back("voi");
     si.histogram.assign(bundle->histogram.begin(), bundle->histogram.end());
+    so.time = server::time_info(*bundle);
+    si.time_volumes = so.time.volumes;
+    if (bundle->time) {
+      si.fields.push_back("subsets");
+      si.fields.push_back("arrival_time");
+      const auto& r = bundle->time->surfaces.report;
+      spdlog::info("time surfaces: {} steps of dt {}, {} triangles at the last ({} splits, {} swaps, {} left the box, "
+                   "{} stalled); subsets disagree {:.2f}% between Lagrangian and Eulerian",
+                   so.time.volumes, so.time.dt, r.triangles, r.splits, r.swaps, r.left_domain, r.stalled,
+                   100.0 * bundle->time->agreement.disagree_fraction());
+    }
   }
   so.initial_camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
 

@@ -1,7 +1,11 @@
 #include "vlic/server/render_service.h"
 
 #include "vlic/renderer/renderer.h"
+#include "vlic/scene/time_volume.h"
 #include "vlic/server/image_encode.h"
+
+#include <glm/geometric.hpp>
+#include <map>
 
 #include <chrono>
 #include <future>
@@ -70,6 +74,11 @@ void RenderService::drop(SessionId session) {
   queue_.drop(session);
 }
 
+long RenderService::clip_triangles() const {
+  std::lock_guard lock(mutex_);
+  return clip_triangles_;
+}
+
 std::uint64_t RenderService::frames_rendered() const {
   std::lock_guard lock(mutex_);
   return frames_;
@@ -85,12 +94,18 @@ void RenderService::run(std::promise<void>* started) {
   // The scene's surface, uploaded again when its colour changes.
   std::optional<glm::vec3> surface_color;
   renderer::GpuMesh surface_mesh;
+  // Closed time volumes built for stencil clipping, by surfaces spanned.
+  std::map<ClipVolumeKey, renderer::GpuMesh> clip_meshes;
   try {
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
     r = std::make_unique<renderer::VolumeRenderer>(*ctx,
                                                   renderer::RendererOptions{opt_.max_image_size});
     volume = r->upload(bundle_->lic8, bundle_->placement);
     if (aux_) r->upload_aux(volume, *aux_);
+    if (const auto& t = bundle_->time) {
+      r->upload_subsets(volume, t->subsets);
+      r->upload_arrival(volume, t->tau, std::max(1, t->surfaces.steps()) * t->surfaces.dt);
+    }
     gl_info_ = ctx->info();
     started->set_value();
   } catch (...) {
@@ -133,7 +148,27 @@ void RenderService::run(std::promise<void>* started) {
         }
         meshes.push_back(&surface_mesh);
       }
-      const renderer::Image img = r->render(volume, job.view, meshes);
+      const renderer::GpuMesh* clip_mesh = nullptr;
+      if (job.clip_volume) {
+        if (!bundle_->time) throw renderer::RendererError("clip_geometry: this scene has no time surfaces");
+        auto it = clip_meshes.find(*job.clip_volume);
+        if (it == clip_meshes.end()) {
+          if (clip_meshes.size() >= 64) clip_meshes.clear();  // bounded: at most 64 meshes kept
+          const glm::dvec3 size = glm::dvec3(bundle_->lic8.dims().vec()) * bundle_->placement.spacing;
+          const scene::ClipVolume cv =
+              scene::clip_volume(*bundle_->time, job.clip_volume->first, job.clip_volume->width, glm::length(size));
+          std::vector<renderer::MeshVertex> v(cv.mesh.positions.size());
+          for (std::size_t i = 0; i < v.size(); ++i) v[i] = {glm::vec3(cv.mesh.positions[i]), {0, 0, 1}, {1, 1, 1}};
+          std::vector<std::uint32_t> idx;
+          idx.reserve(cv.mesh.triangles.size() * 3);
+          for (const auto& t : cv.mesh.triangles) idx.insert(idx.end(), t.begin(), t.end());
+          it = clip_meshes.emplace(*job.clip_volume, r->upload_mesh(v, idx, false, false)).first;
+        }
+        clip_mesh = &it->second;
+        std::lock_guard lock(mutex_);
+        clip_triangles_ = clip_mesh->index_count / 3;
+      }
+      const renderer::Image img = r->render(volume, job.view, meshes, clip_mesh);
       const double render_ms = ms_since(t0);
       // TODO(perf): encode on a worker pool so the GPU thread only renders.
       const auto t1 = std::chrono::steady_clock::now();
@@ -141,6 +176,7 @@ void RenderService::run(std::promise<void>* started) {
       f.bytes = encode_image(img, job.format, EncodeOptions{job.quality});
       f.encode_ms = ms_since(t1);
       f.render_ms = render_ms;
+      f.stats = r->last_stats();
       f.format = job.format;
       f.width = img.width;
       f.height = img.height;
@@ -164,6 +200,7 @@ void RenderService::run(std::promise<void>* started) {
   volume = {};
   arrow_mesh = {};
   surface_mesh = {};
+  clip_meshes.clear();
   r.reset();
   ctx.reset();
 }

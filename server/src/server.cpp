@@ -85,6 +85,12 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     ws_.async_accept(req, beast::bind_front_handler(&WsSession::on_accept, shared_from_this()));
   }
 
+  /// Server shutdown: an authenticated session is told bye first.
+  void shut_down() {
+    if (authed_ && !closed_ && !closing_) send_reply({std::nullopt, protocol::Bye{"shutdown"}});
+    close(websocket::close_code::going_away);
+  }
+
   void close(websocket::close_code why) {
     if (closed_) return;
     closing_ = true;
@@ -245,6 +251,47 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     send_reply({id, protocol::Ok{}});
   }
 
+  void on_command(std::int64_t id, const protocol::StatsCmd&) {
+    protocol::Stats st;
+    st.session_frames = seq_;
+    st.session_bytes = bytes_sent_;
+    st.last_render_ms = last_.render_ms;
+    st.last_encode_ms = last_.encode_ms;
+    st.last_slices = last_.stats.slices;
+    st.last_occupied_fraction = last_.stats.occupied_fraction;
+    st.last_stencil_slices = last_.stats.stencil_slices;
+    st.last_clip_triangles = last_.stats.stencil_triangles;
+    st.server_frames = srv_.metrics.frames_sent;
+    st.sessions_open = srv_.metrics.sessions_open;
+    const auto n = srv_.metrics.render_ms.count();
+    st.server_render_ms_mean = n ? srv_.metrics.render_ms.sum() / static_cast<double>(n) : 0.0;
+    send_reply({id, st});
+  }
+
+  void on_command(std::int64_t id, const protocol::ByeCmd&) {
+    spdlog::info("session {}: bye", id_);
+    send_reply({id, protocol::Bye{"client"}});
+    close(websocket::close_code::normal);
+  }
+
+  // Keeps a new animation and clip_geometry state only when the scene and view can use it.
+  void update_time(std::int64_t id, const std::optional<protocol::AnimationCmd>& anim,
+                   const std::optional<protocol::ClipGeometryCmd>& clip) {
+    try {
+      renderer::ViewState probe = view_;
+      (void)apply_time(probe, anim, clip, srv_.opt.time);
+    } catch (const renderer::RendererError& e) {
+      reply_error(id, protocol::code::kBadView, e.what());
+      return;
+    }
+    animation_ = anim;
+    clip_geometry_ = clip;
+    send_reply({id, protocol::Ok{}});
+  }
+
+  void on_command(std::int64_t id, const protocol::ClipGeometryCmd& c) { update_time(id, animation_, c); }
+  void on_command(std::int64_t id, const protocol::AnimationCmd& c) { update_time(id, c, clip_geometry_); }
+
   void on_command(std::int64_t id, const protocol::RenderCmd& c) {
     RenderJob job;
     renderer::ViewState lasting = view_;
@@ -256,6 +303,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     job.surface_color = surface_;
     try {
       if (vector_plane_) job.arrows = arrow_plane(*vector_plane_, job.view.clip_planes);
+      job.clip_volume = apply_time(job.view, animation_, clip_geometry_, srv_.opt.time);
       renderer::check_view(job.view, {srv_.opt.limits.max_image_size});
     } catch (const renderer::RendererError& e) {
       reply_error(id, protocol::code::kBadView, e.what());
@@ -287,6 +335,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     h.render_ms = f.render_ms;
     h.encode_ms = f.encode_ms;
     auto bytes = std::make_shared<std::vector<std::uint8_t>>(protocol::encode_frame(h, f.bytes));
+    bytes_sent_ += bytes->size();
+    last_ = {{}, f.format, f.width, f.height, f.render_ms, f.encode_ms, f.stats};
     ++srv_.metrics.frames_sent;
     srv_.metrics.frame_bytes_sent += bytes->size();
     srv_.metrics.render_ms.observe(f.render_ms);
@@ -363,9 +413,13 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   websocket::close_code close_code_ = websocket::close_code::policy_error;
   net::steady_timer hello_timer_{ws_.get_executor()};
   std::uint64_t seq_ = 0;
+  std::uint64_t bytes_sent_ = 0;
+  EncodedFrame last_;  // the last frame's figures (no image bytes)
   renderer::ViewState view_;
   std::optional<protocol::VectorPlaneCmd> vector_plane_;  // the arrow plot, resolved per frame
   std::optional<glm::vec3> surface_;                       // the scene's surface, in this colour
+  std::optional<protocol::AnimationCmd> animation_;        // resolved per frame against the view's table
+  std::optional<protocol::ClipGeometryCmd> clip_geometry_;
   std::deque<Out> out_;
 };
 
@@ -477,7 +531,7 @@ void Server::Impl::shutdown() {
   accept_timer.cancel();
   signals.cancel(ec);
   for (auto& [id, weak] : sessions) {
-    if (auto s = weak.lock()) s->close(websocket::close_code::going_away);
+    if (auto s = weak.lock()) s->shut_down();
   }
   // Give the close handshakes a moment, then stop whatever is left.
   stop_timer.expires_after(std::chrono::milliseconds(500));

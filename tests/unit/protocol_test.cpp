@@ -42,6 +42,8 @@ TEST(Codec, RequestsRoundTrip) {
       {23, AnimationCmd{AnimationMode::kClip, 7, false}},
       {24, AnimationCmd{AnimationMode::kLut, 0, true}},
       {25, AnimationCmd{AnimationMode::kOff, 0, false}},
+      {26, StatsCmd{}},
+      {27, ByeCmd{}},
   };
   for (const auto& r : reqs) {
     auto d = decode_request(encode_request(r));
@@ -56,6 +58,8 @@ TEST(Codec, RepliesRoundTrip) {
       {2, Ok{}},
       {std::nullopt, ErrorReply{"bad_json", "not valid JSON"}},
       {5, SceneInfo{"cavity", {128, 64, 32}, {0, 0, 0}, {0.25, 0.5, 1.0}, {"lic", "voi"}, 0, {3, 0, 7}}},
+      {6, Stats{12, 34567, 18.5, 1.25, 220, 0.75, 40, 269, 99, 3, 21.5}},
+      {7, Bye{"client"}},
   };
   for (const auto& r : reps) {
     auto d = decode_reply(encode_reply(r));

@@ -399,7 +399,8 @@ TEST(TimeSurfaceAdvect, VerticesLeavingTheBoxAreHeldOnIt) {
 }
 
 TEST(TimeSurfaceAdvect, ExitPointFollowsTheFlowToTheFace) {
-  // A diagonal flow reaches x = 1 first; the vertex stops where its path meets the face.
+  // A diagonal flow reaches x = 1 first; the vertex stops where its path meets the face
+  // (the rest of that step is lost), then slides along the face with the flow's y part.
   const VelocityField v = [](const glm::dvec3&) { return glm::dvec3(1, 0.5, 0); };
   TriMesh seed;
   seed.positions = {{0.96, 0.2, 0.5}, {0.96, 0.3, 0.5}, {0.96, 0.2, 0.6}};
@@ -412,8 +413,40 @@ TEST(TimeSurfaceAdvect, ExitPointFollowsTheFlowToTheFace) {
   const TimeSurfaces ts = advect_time_surfaces(seed, v, Box{}, opt);
   for (int i = 0; i < 3; ++i) {
     EXPECT_EQ(ts.state[i], VertexState::kLeftDomain);
+    EXPECT_NEAR(ts.positions[1][i].x, 1.0, 1e-15);
+    EXPECT_NEAR(ts.positions[1][i].y, seed.positions[i].y + 0.5 * 0.04, 1e-12);
     EXPECT_NEAR(ts.positions[3][i].x, 1.0, 1e-15);
-    EXPECT_NEAR(ts.positions[3][i].y, seed.positions[i].y + 0.5 * 0.04, 1e-12);
+    EXPECT_NEAR(ts.positions[3][i].y, seed.positions[i].y + 0.5 * 0.04 + 2 * 0.5 * 0.1, 1e-12);
+  }
+}
+
+TEST(TimeSurfaceAdvect, VerticesSlideAlongAWallTheFlowRunsAlong) {
+  // A rigid rotation about the z axis plus w = 1 into the wall z = 0.6 of the box
+  // [0, 1] x [0, 1] x [0.4, 0.6]: the vertices reach the wall and go on rotating along it
+  // (the rotation is tangential to the wall) instead of being held where they hit it.
+  const VelocityField v = [](const glm::dvec3& p) { return glm::dvec3(-(p.y - 0.5), p.x - 0.5, 1.0); };
+  TriMesh seed;
+  seed.positions = {{0.7, 0.5, 0.55}, {0.5, 0.7, 0.55}, {0.6, 0.6, 0.58}};
+  seed.triangles = {{{0, 1, 2}}};
+  TimeSurfaceOptions opt;
+  opt.dt = 0.1;
+  opt.steps = 10;
+  opt.substeps = 4;
+  opt.max_edge = 10.0;
+  const Box box{{0.0, 0.0, 0.4}, {1.0, 1.0, 0.6}};
+  const TimeSurfaces ts = advect_time_surfaces(seed, v, box, opt);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(ts.state[i], VertexState::kLeftDomain);
+    const glm::dvec3 p = ts.positions[10][i];
+    EXPECT_DOUBLE_EQ(p.z, 0.6);
+    // Still on its circle about the axis: the wall keeps the rotation, only w stops (up
+    // to the chord the step that reaches the wall takes, h^2 / 8 of the curvature).
+    const double r0 = glm::length(glm::dvec2(seed.positions[i]) - glm::dvec2(0.5));
+    EXPECT_NEAR(glm::length(glm::dvec2(p) - glm::dvec2(0.5)), r0, 1e-4);
+    // And it went round: one unit of time at angular speed 1 minus the time to the wall.
+    const double a0 = std::atan2(seed.positions[i].y - 0.5, seed.positions[i].x - 0.5);
+    const double a1 = std::atan2(p.y - 0.5, p.x - 0.5);
+    EXPECT_GT(std::remainder(a1 - a0, 2 * M_PI), 0.8);
   }
 }
 

@@ -75,7 +75,8 @@ struct SeedShape {
 /// What happened to a vertex.
 enum class VertexState : std::uint8_t {
   kMoving,      // advected every step
-  kLeftDomain,  // reached the box: projected onto it there and held from then on
+  kLeftDomain,  // reached the box: from then on moves along it with the flow's tangential part
+                // (held where the flow leaves through the face; a seed vertex outside the box stays put)
   kStalled,     // at a critical point (speed at or below the threshold): held where it stopped
   kNonFinite,   // the field gave a NaN/Inf: held at its last finite position
 };

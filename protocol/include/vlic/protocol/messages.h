@@ -174,9 +174,19 @@ struct AnimationCmd {
   friend bool operator==(const AnimationCmd&, const AnimationCmd&) = default;
 };
 
+/// Asks for the session's and the server's figures (answered with Stats).
+struct StatsCmd {
+  friend bool operator==(const StatsCmd&, const StatsCmd&) = default;
+};
+
+/// Ends the session: answered with Bye, then the server closes the connection normally.
+struct ByeCmd {
+  friend bool operator==(const ByeCmd&, const ByeCmd&) = default;
+};
+
 using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd, TransferFunctionCmd, LutShiftCmd,
                                  ClipPlaneCmd, VectorPlaneCmd, VoiCmd, FusionCmd, SurfaceCmd, ClipGeometryCmd,
-                                 AnimationCmd>;
+                                 AnimationCmd, StatsCmd, ByeCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0
@@ -210,6 +220,29 @@ struct SceneInfo {
   friend bool operator==(const SceneInfo&, const SceneInfo&) = default;
 };
 
+/// Figures of the session, of its last frame and of the server.
+struct Stats {
+  std::uint64_t session_frames = 0;     // frames sent to this session
+  std::uint64_t session_bytes = 0;      // their bytes, headers included
+  double last_render_ms = 0.0;          // the session's last frame
+  double last_encode_ms = 0.0;
+  int last_slices = 0;                  // slicing: slices drawn
+  double last_occupied_fraction = 1.0;  // bricks the table left visible
+  int last_stencil_slices = 0;          // stencil clipping: slices with a stencil pass
+  int last_clip_triangles = 0;          // stencil clipping: the closed mesh's triangles
+  std::uint64_t server_frames = 0;      // frames sent to every session
+  std::uint64_t sessions_open = 0;
+  double server_render_ms_mean = 0.0;
+  friend bool operator==(const Stats&, const Stats&) = default;
+};
+
+/// The answer to bye; the server closes the session after it (and sends it unasked to
+/// every session when it shuts down).
+struct Bye {
+  std::string reason;  // "client" (the client asked) or "shutdown"
+  friend bool operator==(const Bye&, const Bye&) = default;
+};
+
 /// Error codes (docs/protocol.md lists each with its meaning).
 namespace code {
 inline constexpr const char* kBadJson = "bad_json";
@@ -233,7 +266,7 @@ struct ErrorReply {
   friend bool operator==(const ErrorReply&, const ErrorReply&) = default;
 };
 
-using ReplyBody = std::variant<Welcome, Ok, ErrorReply, SceneInfo>;
+using ReplyBody = std::variant<Welcome, Ok, ErrorReply, SceneInfo, Stats, Bye>;
 
 struct Reply {
   std::optional<std::int64_t> id;  // absent when the request's id could not be read

@@ -4,6 +4,8 @@
 
 #include "vlic/flow/lic.h"
 #include "vlic/flow/quantize.h"
+#include "vlic/flow/subset.h"
+#include "vlic/flow/time_surface.h"
 #include "vlic/flow/volume.h"
 #include "vlic/scene/scene_desc.h"
 
@@ -23,6 +25,16 @@ struct StageTiming {
   double seconds = 0.0;
 };
 
+/// The animation data of a scene with time surfaces (SceneDesc::time_surfaces).
+struct TimeData {
+  flow::TimeSurfaces surfaces;      // surfaces 0..K, every vertex at every step
+  flow::ScalarVolume tau;           // arrival time per voxel (flow::kNotReached where none)
+  flow::ByteVolume subsets;         // the scene's subsets (Eulerian or Lagrangian), 0 = none
+  int bits = 3;                     // subset index bits of the colour-table animation
+  double simplify = 0.002;          // closed meshes' simplification error, fraction of the box diagonal
+  flow::SubsetAgreement agreement;  // Lagrangian against Eulerian subsets, at bake
+};
+
 /// A baked scene in memory: everything the renderer needs, nothing it does not.
 struct Bundle {
   std::string scene_name;
@@ -35,6 +47,7 @@ struct Bundle {
   std::array<std::uint64_t, 256> histogram{};  // of lic8
   std::vector<StageTiming> timings;            // of the bake
   flow::LicStats lic_stats;                    // of the bake
+  std::optional<TimeData> time;                // only scenes with time surfaces
 };
 
 /// Progress of a bake: the stage's name and the fraction of it done, in [0, 1].

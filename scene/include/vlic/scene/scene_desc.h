@@ -2,6 +2,7 @@
 #pragma once
 
 #include "vlic/flow/lic.h"
+#include "vlic/flow/time_surface.h"
 #include "vlic/flow/volume.h"
 
 #include <glm/vec3.hpp>
@@ -57,6 +58,30 @@ struct LicDesc {
   flow::LicOptions options;
 };
 
+/// Time surfaces for animation (paper §6, §7): present only in scenes that animate; a
+/// scene without this section bakes, loads and renders none of it. JSON section
+/// "time_surfaces":
+///   {"seed": {"shape": "rectangle", "centre": [x,y,z], "normal": [x,y,z], "u_axis": [x,y,z],
+///             "extent": [w,h], "resolution": [ru,rv]}
+///          | {"shape": "sphere", "centre": [x,y,z], "radius": r, "subdivisions": n}
+///          | {"shape": "auto", "point": [x,y,z], "resolution": n},
+///    "dt": 0.05, "steps": 16, "substeps": 4, "max_edge": 0.05, "bits": 3,
+///    "subsets": "eulerian" | "lagrangian", "simplify": 0.002}
+/// "seed" and its "shape" are required; every other key defaults to the value below (the
+/// seed's to flow::SeedShape's). "max_edge" absent parses as 0: four voxels of the bake
+/// grid's smallest spacing, resolved at bake.
+struct TimeSurfacesDesc {
+  flow::SeedShape seed;              // for "auto": filled in at bake through seed_through()
+  bool seed_auto = false;
+  glm::dvec3 seed_point{0.5};        // "auto": the point the seed passes through
+  int seed_resolution = 16;          // "auto": quads per side, [1, 1024]
+  flow::TimeSurfaceOptions options;  // dt, steps (<= 254), substeps, max_edge (world units; 0: auto)
+  int bits = 3;                      // subset index bits of the colour-table animation, [1, 7]
+  bool lagrangian_subsets = false;   // subsets from the closed volumes instead of tau
+  double simplify = 0.002;           // closed meshes: simplification error, fraction of the box diagonal, [0, 0.1]
+  friend bool operator==(const TimeSurfacesDesc&, const TimeSurfacesDesc&) = default;
+};
+
 /// The initial camera of every session that opens the scene (world units).
 struct ViewDesc {
   glm::dvec3 eye{2.2, 1.6, 2.6};
@@ -77,6 +102,7 @@ struct SceneDesc {
   NoiseDesc noise;
   VoiDesc voi;
   ViewDesc view;
+  std::optional<TimeSurfacesDesc> time_surfaces;  // only scenes that animate
   std::filesystem::path base_dir = ".";  // directory of the scene file
 
   /// World placement of the LIC volume's voxels.

@@ -5,6 +5,7 @@
 #include "vlic/flow/volume.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/surface.h"
+#include "vlic/server/view_translate.h"
 
 #include <array>
 #include <cstdint>
@@ -26,5 +27,12 @@ struct AuxVolume {
 /// has one, else the boundary of the voxels where the flow is exactly zero (an obstacle,
 /// such as the `cylinder` field's) when there are at least 8 of them; else empty.
 [[nodiscard]] scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::VectorVolume& field);
+
+/// What the bundle offers for animation: its time surfaces' count, step and subset bits
+/// (volumes 0 when it has none).
+[[nodiscard]] inline TimeInfo time_info(const scene::Bundle& b) {
+  if (!b.time) return {};
+  return {b.time->surfaces.steps(), b.time->surfaces.dt, b.time->bits};
+}
 
 }  // namespace vlic::server

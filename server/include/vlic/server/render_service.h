@@ -5,10 +5,12 @@
 #include "vlic/protocol/messages.h"
 #include "vlic/renderer/arrow_plot.h"
 #include "vlic/renderer/egl_context.h"
+#include "vlic/renderer/renderer.h"
 #include "vlic/renderer/view_state.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/surface.h"
 #include "vlic/server/render_queue.h"
+#include "vlic/server/view_translate.h"
 
 #include <condition_variable>
 #include <cstdint>
@@ -31,6 +33,7 @@ struct EncodedFrame {
   int height = 0;
   double render_ms = 0.0;
   double encode_ms = 0.0;
+  renderer::FrameStats stats;  // what the renderer did for it
 };
 
 struct RenderFailure {
@@ -47,6 +50,7 @@ struct RenderJob {
   renderer::ViewState view;
   std::optional<renderer::ArrowPlane> arrows;  // an arrow plot drawn with the volume
   std::optional<glm::vec3> surface_color;      // draw the scene's surface in this colour
+  std::optional<ClipVolumeKey> clip_volume;    // stencil clipping by this closed time volume
   protocol::ImageFormat format = protocol::ImageFormat::kPng;
   int quality = 90;
   RenderCallback done;
@@ -82,6 +86,8 @@ class RenderService {
 
   [[nodiscard]] const renderer::GlInfo& gl_info() const { return gl_info_; }
   [[nodiscard]] std::uint64_t frames_rendered() const;
+  /// Triangles of the last closed time volume drawn for stencil clipping (0: none yet).
+  [[nodiscard]] long clip_triangles() const;
 
  private:
   void run(std::promise<void>* started);
@@ -97,6 +103,7 @@ class RenderService {
   RenderQueue<RenderJob> queue_;
   bool stop_ = false;
   std::uint64_t frames_ = 0;
+  long clip_triangles_ = 0;
   std::thread thread_;
 };
 

@@ -30,6 +30,7 @@ struct ServerOptions {
   double aux_scale = 0.0;            // its value at 1 (255) of the normalised aux volume
   std::vector<std::uint64_t> aux_histogram;  // 256 bins, for fusion presets
   bool has_surface = false;          // the scene has a surface to show
+  TimeInfo time;                     // the scene's time surfaces (volumes 0: none)
 };
 
 class Server {

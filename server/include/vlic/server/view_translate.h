@@ -3,6 +3,7 @@
 
 #include "vlic/protocol/messages.h"
 #include "vlic/renderer/arrow_plot.h"
+#include "vlic/renderer/egl_context.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/renderer/view_state.h"
 
@@ -125,6 +126,71 @@ inline std::optional<renderer::ArrowPlane> arrow_plane(const protocol::VectorPla
   a.speed_max = c.speed_max;
   renderer::check_arrow_plane(a);
   return a;
+}
+
+/// What a scene offers for animation (its baked time surfaces).
+struct TimeInfo {
+  int volumes = 0;   // time surfaces after the seed; 0: the scene has none
+  double dt = 0.0;   // time between two surfaces
+  int bits = 3;      // subset index bits of the colour-table animation
+};
+
+/// The time volume stencil clipping draws: surfaces [first, first + width].
+struct ClipVolumeKey {
+  int first = 0;
+  int width = 1;
+  friend bool operator==(const ClipVolumeKey&, const ClipVolumeKey&) = default;
+  friend auto operator<=>(const ClipVolumeKey&, const ClipVolumeKey&) = default;
+};
+
+/// Applies a session's animation and clip_geometry state to `v` (whose `lut` is the base
+/// of the colour-table animation). Returns the closed volume stencil clipping needs, if
+/// any. Throws renderer::RendererError naming the field when the scene has no time
+/// surfaces or a volume is out of range.
+inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optional<protocol::AnimationCmd>& anim,
+                                               const std::optional<protocol::ClipGeometryCmd>& clip,
+                                               const TimeInfo& t) {
+  v.subset_animation.reset();
+  v.geometry_clip.reset();
+  const bool animating = anim && anim->mode != protocol::AnimationMode::kOff;
+  const bool clipping = (clip && clip->enabled) || (animating && anim->mode == protocol::AnimationMode::kClip);
+  if (!animating && !clipping) return std::nullopt;
+  if (t.volumes <= 0) {
+    throw renderer::RendererError(std::string(animating ? "animation" : "clip_geometry") +
+                                  ": this scene has no time surfaces (its scene file has no time_surfaces section)");
+  }
+  if (animating && anim->mode == protocol::AnimationMode::kLut) {
+    const renderer::Lut table = renderer::make_animation_table(
+        v.lut, t.bits, anim->opacity_style ? renderer::AnimationStyle::kOpacity : renderer::AnimationStyle::kColour);
+    v.subset_animation = renderer::ViewState::SubsetAnimation{renderer::animation_table(table, t.bits, anim->frame), t.bits};
+  }
+  if (!clipping) return std::nullopt;
+  const protocol::ClipGeometryCmd c = clip && clip->enabled ? *clip : protocol::ClipGeometryCmd{};
+  if (c.width > t.volumes) {
+    throw renderer::RendererError("clip_geometry.width: " + std::to_string(c.width) + " surfaces, the scene has " +
+                                  std::to_string(t.volumes));
+  }
+  int first = c.volume;
+  if (animating && anim->mode == protocol::AnimationMode::kClip) {
+    first = anim->frame % (t.volumes - c.width + 1);  // frame k: the k-th volume, cyclically
+  } else if (first + c.width > t.volumes) {
+    throw renderer::RendererError("clip_geometry.volume: " + std::to_string(first) + " + width " +
+                                  std::to_string(c.width) + " passes the last surface (" + std::to_string(t.volumes) +
+                                  ")");
+  }
+  renderer::ViewState::GeometryClip g;
+  g.method = c.method == protocol::ClipMethod::kStencil ? renderer::ViewState::GeometryClipMethod::kStencil
+                                                        : renderer::ViewState::GeometryClipMethod::kTexture;
+  g.keep_inside = c.keep_inside;
+  g.tau_lo = first * t.dt;
+  g.tau_hi = (first + c.width) * t.dt;
+  v.geometry_clip = g;
+  if (g.method != renderer::ViewState::GeometryClipMethod::kStencil) return std::nullopt;
+  if (v.method != renderer::RenderMethod::kSlicing) {
+    throw renderer::RendererError("clip_geometry.method: stencil clipping works per slice; render with method "
+                                  "\"slicing\", or use \"texture\"");
+  }
+  return ClipVolumeKey{first, c.width};
 }
 
 }  // namespace vlic::server

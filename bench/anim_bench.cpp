@@ -1,0 +1,213 @@
+// The paper's Table 1 at 640x400: colour-table animation of the cavity at 128^3, and
+// clipping by a closed time volume on three data sets (cavity 128^3, a closed seed in the
+// tornado at 128x128x256, cavity 256^3), by the stencil method (keeping the inside and
+// the outside) and by the arrival-time texture, each beside the unclipped slicer measured
+// interleaved in the same run. Writes a Markdown section to stdout (bench/run.sh puts it
+// into docs/performance.md).
+#include "vlic/renderer/renderer.h"
+#include "vlic/renderer/transfer_function.h"
+#include "vlic/scene/bundle.h"
+#include "vlic/scene/time_volume.h"
+#include "timing.h"
+
+#include <CLI/CLI.hpp>
+#include <glm/geometric.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <string>
+#include <vector>
+
+using namespace vlic;
+using clock_type = std::chrono::steady_clock;
+
+namespace {
+
+struct DataSet {
+  const char* label;
+  const char* scene_json;
+  double paper_fps;     // SGI Octane MXE, paper Table 1 (midpoint of the range)
+  const char* paper;
+  int paper_triangles;
+};
+
+// A variant of a frame: the view edits and the clip mesh it needs.
+struct Variant {
+  std::string name;
+  std::function<void(renderer::ViewState&)> edit;
+  bool stencil_mesh = false;
+};
+
+double time_frame(renderer::VolumeRenderer& r, const renderer::GpuVolume& vol, const renderer::ViewState& v,
+                  const renderer::GpuMesh* mesh) {
+  const auto t0 = clock_type::now();
+  const renderer::Image img = r.render(vol, v, {}, mesh);
+  (void)img;
+  return std::chrono::duration<double, std::milli>(clock_type::now() - t0).count();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"vlic animation benchmark (the paper's Table 1)"};
+  std::string cache = "build/bundles";
+  int frames = 15;
+  bool quick = false;
+  app.add_option("--cache", cache)->capture_default_str();
+  app.add_option("--frames", frames, "frames per variant (interleaved)")->capture_default_str();
+  app.add_flag("--quick", quick, "the 128^3 rows only");
+  CLI11_PARSE(app, argc, argv);
+
+  // Seeds spanning the cavity's cross-section near x = 0.12 (the paper's "initially
+  // parallel time surfaces"), and a flat box-like closed seed in the tornado (Fig. 10).
+  const std::vector<DataSet> sets = {
+      {"cavity 128³", R"({"name":"bench-anim-cavity128","resolution":[128,128,128],
+        "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.12,0.5,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
+          "extent":[0.96,0.96],"resolution":[6,6]},"dt":0.05,"steps":16,"bits":3,"simplify":0.004}})",
+       3.5, "3–4", 269},
+      {"tornado 128×128×256", R"({"name":"bench-anim-tornado","field":{"name":"tornado"},"resolution":[128,128,256],
+        "box":{"min":[0,0,0],"max":[1,1,2]},
+        "time_surfaces":{"seed":{"shape":"sphere","centre":[0.5,0.5,0.6],"radius":0.12,"subdivisions":2},
+          "dt":0.02,"steps":16,"bits":3,"simplify":0.004}})",
+       2.5, "2–3", 653},
+      {"cavity 256³", R"({"name":"bench-anim-cavity256","resolution":[256,256,256],
+        "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.12,0.5,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
+          "extent":[0.96,0.96],"resolution":[24,24]},"dt":0.05,"steps":16,"bits":3,"simplify":0.001}})",
+       0.8, "< 1", 4367},
+  };
+
+  renderer::EglContext ctx;
+  renderer::VolumeRenderer r(ctx);
+  std::printf("## Animation (the paper's Table 1)\n\n");
+  std::printf("640×400, slicing at one slice per voxel (the paper's method) unless a row says ray casting; "
+              "frames per second from the median of %d frames per variant, the variants interleaved frame by frame "
+              "with the unclipped slicer on the same volume and camera path (a slow orbit), in one run on this machine "
+              "(%s, Mesa llvmpipe). The paper's figures are from an SGI Octane MXE. The clip volume is the region the "
+              "time surfaces sweep between surfaces 6 and 8 (kept: the fraction of voxels inside it).\n\n",
+              frames, bench::cpu_model().c_str());
+  std::printf("| data set | variant | triangles | kept | fps | × unclipped slicer | paper fps |\n");
+  std::printf("|---|---|---:|---:|---:|---:|---|\n");
+  std::vector<std::string> notes;
+  for (std::size_t si = 0; si < sets.size(); ++si) {
+    if (quick && si > 0) break;
+    const DataSet& ds = sets[si];
+    const scene::SceneDesc desc = scene::parse_scene(ds.scene_json, ds.label);
+    const auto tb = clock_type::now();
+    bool baked = false;
+    const scene::Bundle b = scene::load_or_bake(desc, cache, {}, &baked);
+    const double bake_s = std::chrono::duration<double>(clock_type::now() - tb).count();
+    if (!b.time) {
+      std::fprintf(stderr, "%s: the bundle has no time data\n", ds.label);
+      return 1;
+    }
+    const scene::TimeData& t = *b.time;
+    renderer::GpuVolume vol = r.upload(b.lic8, b.placement);
+    r.upload_subsets(vol, t.subsets);
+    const double tau_max = t.surfaces.steps() * t.surfaces.dt;
+    r.upload_arrival(vol, t.tau, tau_max);
+    const int first = 6, width = 2;
+    const glm::dvec3 size = glm::dvec3(b.lic8.dims().vec()) * b.placement.spacing;
+    const scene::ClipVolume cv = scene::clip_volume(t, first, width, glm::length(size));
+    std::vector<renderer::MeshVertex> mv(cv.mesh.positions.size());
+    for (std::size_t i = 0; i < mv.size(); ++i) mv[i] = {glm::vec3(cv.mesh.positions[i]), {0, 0, 1}, {1, 1, 1}};
+    std::vector<std::uint32_t> idx;
+    for (const auto& tri : cv.mesh.triangles) idx.insert(idx.end(), tri.begin(), tri.end());
+    const renderer::GpuMesh mesh = r.upload_mesh(mv, idx, false, false);
+    std::size_t kept = 0;
+    const double lo = first * t.surfaces.dt, hi = (first + width) * t.surfaces.dt;
+    for (const float x : t.tau.values()) kept += x >= lo && x <= hi;
+    const double kept_frac = static_cast<double>(kept) / static_cast<double>(t.tau.size());
+
+    renderer::ViewState base;
+    base.width = 640;
+    base.height = 400;
+    base.method = renderer::RenderMethod::kSlicing;
+    base.slice_spacing_voxels = 1.0f;
+    const glm::dvec3 centre = b.placement.origin + 0.5 * size;
+    base.camera.target = centre;
+    const double dist = 2.4 * glm::length(size);
+    base.lut = renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, b.histogram));
+
+    auto clip = [&](renderer::ViewState::GeometryClipMethod m, bool inside) {
+      return [=](renderer::ViewState& v) {
+        renderer::ViewState::GeometryClip g;
+        g.method = m;
+        g.keep_inside = inside;
+        g.tau_lo = lo;
+        g.tau_hi = hi;
+        v.geometry_clip = g;
+      };
+    };
+    using M = renderer::ViewState::GeometryClipMethod;
+    std::vector<Variant> variants = {{"unclipped slicer", [](renderer::ViewState&) {}}};
+    if (si == 0) {
+      const renderer::Lut table = renderer::make_animation_table(base.lut, t.bits, renderer::AnimationStyle::kColour);
+      variants.push_back({"colour-table animation", [=](renderer::ViewState& v) {
+                            v.subset_animation = renderer::ViewState::SubsetAnimation{table, t.bits};
+                          }});
+    }
+    variants.push_back({"stencil, inside", clip(M::kStencil, true), true});
+    variants.push_back({"stencil, outside", clip(M::kStencil, false), true});
+    variants.push_back({"texture, inside", clip(M::kTexture, true)});
+    variants.push_back({"texture, outside", clip(M::kTexture, false)});
+    variants.push_back({"unclipped, ray casting", [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }});
+    variants.push_back({"texture, inside, ray casting", [=](renderer::ViewState& v) {
+                          v.method = renderer::RenderMethod::kRayCasting;
+                          clip(M::kTexture, true)(v);
+                        }});
+
+    std::vector<std::vector<double>> ms(variants.size());
+    for (int f = -2; f < frames; ++f) {
+      renderer::ViewState v = base;
+      const double a = 0.6 + 0.05 * f;  // slow orbit
+      v.camera.eye = centre + dist * glm::dvec3(std::cos(a) * 0.8, 0.45, std::sin(a) * 0.8);
+      for (std::size_t k = 0; k < variants.size(); ++k) {
+        renderer::ViewState vk = v;
+        variants[k].edit(vk);
+        const double tms = time_frame(r, vol, vk, variants[k].stencil_mesh ? &mesh : nullptr);
+        if (f >= 0) ms[k].push_back(tms);
+      }
+    }
+    const double base_fps = 1000.0 / bench::median(ms[0]);
+    const double base_rc_fps = [&] {
+      for (std::size_t k = 0; k < variants.size(); ++k)
+        if (variants[k].name == "unclipped, ray casting") return 1000.0 / bench::median(ms[k]);
+      return base_fps;
+    }();
+    for (std::size_t k = 0; k < variants.size(); ++k) {
+      const double fps = 1000.0 / bench::median(ms[k]);
+      const bool clipped = variants[k].name.find("inside") != std::string::npos ||
+                           variants[k].name.find("outside") != std::string::npos;
+      const bool stencil = variants[k].stencil_mesh;
+      const bool rc = variants[k].name.find("ray casting") != std::string::npos;
+      std::string paper = "";
+      if (si == 0 && variants[k].name == "colour-table animation") paper = "16–20";
+      if (stencil && variants[k].name == "stencil, inside") paper = std::string(ds.paper) + " (" + std::to_string(ds.paper_triangles) + " triangles)";
+      char tri[32] = "";
+      if (stencil) std::snprintf(tri, sizeof tri, "%ld", cv.triangles_after);
+      char keep[32] = "";
+      if (clipped) std::snprintf(keep, sizeof keep, "%.0f%%", 100.0 * (variants[k].name.find("outside") != std::string::npos ? 1.0 - kept_frac : kept_frac));
+      std::printf("| %s | %s | %s | %s | %.1f | %.2f%s | %s |\n", k == 0 ? ds.label : "", variants[k].name.c_str(), tri,
+                  keep, fps, fps / (rc ? base_rc_fps : base_fps), rc ? " (of ray casting)" : "", paper.c_str());
+    }
+    char note[512];
+    std::snprintf(note, sizeof note,
+                  "%s: bake %s in %.1f s; time surfaces: %ld triangles at the last step (%ld splits, %ld swaps, %ld "
+                  "vertices left the box, %ld stalled); clip volume %ld triangles before simplification, %ld after "
+                  "(error %.2g world units, %s); subsets Lagrangian vs Eulerian disagree on %.2f%% of %ld voxels.",
+                  ds.label, baked ? "baked" : "loaded from the cache", bake_s, t.surfaces.report.triangles,
+                  t.surfaces.report.splits, t.surfaces.report.swaps, t.surfaces.report.left_domain,
+                  t.surfaces.report.stalled, cv.triangles_before, cv.triangles_after, cv.error,
+                  cv.watertight.describe().c_str(), 100.0 * t.agreement.disagree_fraction(), t.agreement.voxels);
+    notes.push_back(note);
+  }
+  std::printf("\n");
+  for (const auto& n : notes) {
+    if (!n.empty()) std::printf("- %s\n", n.c_str());
+  }
+  std::printf("\nAims (issue 6): colour-animated 128³ ≥ 0.9× the unclipped slicer; stencil keeping the inside ≥ 1× "
+              "on every row, the outside ≥ 0.6×; texture clipping ≥ 0.75×.\n");
+  return 0;
+}

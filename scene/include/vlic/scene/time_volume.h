@@ -1,0 +1,31 @@
+// Closed time volumes ready for clipping (paper §7): closed_time_volume() of the baked
+// time surfaces, reduced with meshoptimizer's simplifier to a stated geometric error
+// while staying watertight (paper: "it is vital to decrease the number of triangles").
+#pragma once
+
+#include "vlic/flow/time_surface.h"
+#include "vlic/scene/bundle.h"
+
+namespace vlic::scene {
+
+struct ClipVolume {
+  flow::TriMesh mesh;                  // closed, outward, world units
+  long triangles_before = 0;           // of closed_time_volume()
+  long triangles_after = 0;            // after simplification
+  double error = 0.0;                  // the simplifier's own error bound, world units
+  bool simplified = false;             // false: error bound 0, or no watertight result (see simplify_closed): the full mesh
+  flow::WatertightReport watertight;   // of `mesh`
+};
+
+/// The closed volume between surfaces `first` and `first + width` of `t` (clamped to the
+/// last surface), simplified to `t.simplify` times `diagonal` (the scene box's diagonal,
+/// world units). Throws SceneError for first or width out of range.
+[[nodiscard]] ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal);
+
+/// Simplifies a closed mesh to at most `error` world units of deviation (meshoptimizer),
+/// dropping unused vertices. Where the result is not watertight it retries with the bound
+/// halved, up to four times; returns the input unchanged when none is watertight or for
+/// error <= 0. `achieved`: the simplifier's own error of the result, world units (0 then).
+[[nodiscard]] flow::TriMesh simplify_closed(const flow::TriMesh& mesh, double error, double* achieved = nullptr);
+
+}  // namespace vlic::scene
