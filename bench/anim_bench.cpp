@@ -60,21 +60,22 @@ int main(int argc, char** argv) {
   app.add_flag("--quick", quick, "the 128^3 rows only");
   CLI11_PARSE(app, argc, argv);
 
-  // Seeds spanning the cavity's cross-section near x = 0.12 (the paper's "initially
-  // parallel time surfaces"), and a flat box-like closed seed in the tornado (Fig. 10).
+  // The cavity: a rectangle seed on a spoke of the primary vortex, where the flow crosses it
+  // at right angles (scenes/cavity-animated.json); the tornado: a small closed seed
+  // (Fig. 10 places a flat box into a turbulent flow).
   const std::vector<DataSet> sets = {
       {"cavity 128³", R"({"name":"bench-anim-cavity128","resolution":[128,128,128],
-        "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.12,0.5,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
-          "extent":[0.96,0.96],"resolution":[6,6]},"dt":0.05,"steps":16,"bits":3,"simplify":0.004}})",
+        "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.5,0.275,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
+          "extent":[0.45,0.9],"resolution":[16,32]},"dt":0.08,"steps":16,"substeps":1,"bits":3,"simplify":0.002}})",
        3.5, "3–4", 269},
       {"tornado 128×128×256", R"({"name":"bench-anim-tornado","field":{"name":"tornado"},"resolution":[128,128,256],
         "box":{"min":[0,0,0],"max":[1,1,2]},
         "time_surfaces":{"seed":{"shape":"sphere","centre":[0.5,0.5,0.6],"radius":0.12,"subdivisions":2},
-          "dt":0.02,"steps":16,"bits":3,"simplify":0.004}})",
+          "dt":0.02,"steps":16,"substeps":1,"bits":3,"simplify":0.002}})",
        2.5, "2–3", 653},
       {"cavity 256³", R"({"name":"bench-anim-cavity256","resolution":[256,256,256],
-        "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.12,0.5,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
-          "extent":[0.96,0.96],"resolution":[24,24]},"dt":0.05,"steps":16,"bits":3,"simplify":0.001}})",
+        "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.5,0.275,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
+          "extent":[0.45,0.9],"resolution":[32,64]},"dt":0.08,"steps":16,"substeps":1,"bits":3,"simplify":0.0005}})",
        0.8, "< 1", 4367},
   };
 

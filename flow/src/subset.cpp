@@ -7,8 +7,11 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
+#include <cstddef>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -211,13 +214,6 @@ void for_each_inside(const TriMesh& mesh, Dims dims, const Placement& placement,
 // ---------------------------------------------------------------------------------------
 // Arrival time.
 
-glm::dvec3 rk4(const VelocityField& v, const glm::dvec3& p, const glm::dvec3& k1, double h) {
-  const glm::dvec3 k2 = v(p + 0.5 * h * k1);
-  const glm::dvec3 k3 = v(p + 0.5 * h * k2);
-  const glm::dvec3 k4 = v(p + h * k3);
-  return p + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-}
-
 bool inside_box(const glm::dvec3& p, const Box& box) {
   return p.x >= box.lo.x && p.x <= box.hi.x && p.y >= box.lo.y && p.y <= box.hi.y && p.z >= box.lo.z &&
          p.z <= box.hi.z;
@@ -324,11 +320,14 @@ ByteVolume lagrangian_subsets(const TimeSurfaces& ts, Dims dims, const Placement
   return out;
 }
 
-ScalarVolume arrival_time(const VelocityField& v, const SeedShape& seed, const Box& box, Dims dims,
-                          const Placement& placement, const ArrivalOptions& opt) {
+namespace {
+
+// Checks the arguments (in the order arrival_time always has), and makes the seed's test.
+SeedTest check_arrival(bool has_field, const SeedShape& seed, const Box& box, Dims dims, const Placement& placement,
+                       const ArrivalOptions& opt) {
   check_dims(dims);
   check_placement(placement, "arrival_time");
-  if (!v) throw std::invalid_argument("arrival_time: no velocity field");
+  if (!has_field) throw std::invalid_argument("arrival_time: no velocity field");
   if (!(opt.dt > 0.0) || !std::isfinite(opt.dt)) throw std::invalid_argument("arrival_time: dt must be finite and > 0");
   if (opt.substeps < 1 || opt.substeps > 1024) throw std::invalid_argument("arrival_time: substeps outside [1, 1024]");
   if (!(opt.t_max >= 0.0) || !std::isfinite(opt.t_max))
@@ -337,42 +336,291 @@ ScalarVolume arrival_time(const VelocityField& v, const SeedShape& seed, const B
     throw std::invalid_argument("arrival_time: box must be finite with lo <= hi");
   if (opt.t_max / (opt.dt / opt.substeps) > 1e8)
     throw std::invalid_argument("arrival_time: t_max / (dt / substeps) exceeds 1e8 steps");
-  const SeedTest st = make_seed_test(seed);
+  return make_seed_test(seed);
+}
 
+// The field behind a VelocityField: no bound on its speed is known.
+struct FunctionSampler {
+  static constexpr int kLanes = 1;  // v is called exactly as often as one path needs
+  const VelocityField& v;
+  glm::dvec3 operator()(const glm::dvec3& p) const { return v(p); }
+};
+
+// sampled_velocity() without the std::function: voxel (i, j, k) centred at
+// origin + (i + 0.5) spacing, clamped to the edge voxels, trilinear in float as
+// sample_trilinear does it (the same operations: the same velocities), inlined.
+struct VolumeSampler {
+  static constexpr int kLanes = 8;
+  const glm::vec3* data;
+  glm::dvec3 origin, inv, top;  // top: the last voxel's coordinates
+  glm::ivec3 last;
+  std::ptrdiff_t sy, sz;        // strides of j and k
+  VolumeSampler(const VectorVolume& f, const Placement& placement)
+      : data(f.data()), origin(placement.origin), inv(1.0 / placement.spacing),
+        top(glm::dvec3(f.dims().vec()) - 1.0), last(f.dims().vec() - 1),
+        sy(f.dims().x), sz(std::ptrdiff_t(f.dims().x) * f.dims().y) {}
+  glm::dvec3 operator()(const glm::dvec3& p) const {
+    if (!finite(p)) return glm::dvec3(std::numeric_limits<double>::quiet_NaN());
+    // Voxel coordinates, centres at integers. Clamping before the narrowing gives the
+    // float that sampled_velocity's two clamps give (rounding is monotonic, the ends are
+    // whole numbers).
+    const glm::vec3 f(glm::clamp((p - origin) * inv - 0.5, glm::dvec3(0.0), top));
+    const glm::ivec3 i0(f);  // f >= 0: truncation is floor
+    const glm::vec3 w = f - glm::vec3(i0);
+    const std::ptrdiff_t dx = i0.x < last.x ? 1 : 0, dy = i0.y < last.y ? sy : 0, dz = i0.z < last.z ? sz : 0;
+    const glm::vec3* c = data + (i0.z * sz + i0.y * sy + i0.x);
+    auto lerp = [](const glm::vec3& a, const glm::vec3& b, float t) { return a + (b - a) * t; };
+    const glm::vec3 c00 = lerp(c[0], c[dx], w.x);
+    const glm::vec3 c10 = lerp(c[dy], c[dy + dx], w.x);
+    const glm::vec3 c01 = lerp(c[dz], c[dz + dx], w.x);
+    const glm::vec3 c11 = lerp(c[dz + dy], c[dz + dy + dx], w.x);
+    return glm::dvec3(lerp(lerp(c00, c10, w.y), lerp(c01, c11, w.y), w.z));
+  }
+};
+
+// A lower bound on the time a path from p needs to reach the seed, for the early exit in
+// trace_arrival: a path that cannot reach it in the time left ends kNotReached anyway, so
+// stopping it changes nothing. Known for a sampled field, whose trilinear samples
+// (clamped at the border) are convex combinations of voxel values: no sample is larger
+// than the voxels it combines, up to the float rounding of the interpolation (a few ulps
+// of the largest component), which `slack` covers many times over.
+//
+// Sphere: a path moves at most (time) * (largest voxel speed).
+// Rectangle: the path must cross the plane, and its signed distance s = (p - c) . n
+// changes per step by at most the step times the largest |k . n| of the step's four
+// samples, all within 2 h B of any point of the step's segment in s (B the largest
+// |v . n| of all voxels). So with Bhat(s) the largest |v . n| of the voxels whose
+// samples reach distances within 2 h B of s, a path needs at least the integral of
+// ds / Bhat(s) from 0 to its distance: tabulated per bin of s, counting only the bins
+// strictly between (the others partly crossed).
+struct Reach {
+  bool known = false;
+  bool sphere = false;
+  glm::dvec3 c{0.0}, n{0.0};
+  double r = 0.0, speed = 0.0;  // sphere: radius and largest voxel speed
+  double s0 = 0.0, inv_w = 0.0;  // rectangle: bin b covers s in [s0 + b w, s0 + (b + 1) w)
+  std::vector<double> time;      // lower bound of the time from bin b to the plane
+  double slack = 0.0;            // world units: rounding of positions and distances
+
+  [[nodiscard]] double time_to_seed(const glm::dvec3& p) const {
+    if (!known) return 0.0;
+    // A zero field (speed 0): +inf, an exit, or NaN on the sphere, none.
+    if (sphere) return std::max(0.0, glm::length(p - c) - r - slack) / speed;
+    const double sd = glm::dot(p - c, n);
+    // Nearer the plane by `slack`, which only lowers the bound.
+    const double sn = sd > 0.0 ? std::max(0.0, sd - slack) : std::min(0.0, sd + slack);
+    const double b = std::floor((sn - s0) * inv_w);
+    const double top = double(time.size() - 1);
+    return time[static_cast<std::size_t>(b >= 0.0 ? (b <= top ? b : top) : 0.0)];
+  }
+};
+
+Reach make_reach(const VectorVolume& field, const Placement& fp, const SeedTest& st, const Box& box, double h) {
+  struct Max {
+    double dn = 0.0, sp = 0.0, comp = 0.0;
+    bool bad = false;
+  };
+  const glm::vec3* d = field.data();
+  const Max m = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, field.size(), 1 << 16), Max{},
+      [&](const tbb::blocked_range<std::size_t>& rg, Max a) {
+        for (std::size_t i = rg.begin(); i != rg.end(); ++i) {
+          const glm::dvec3 v(d[i]);
+          if (!finite(v)) a.bad = true;
+          else {
+            a.dn = std::max(a.dn, std::abs(glm::dot(v, st.n)));
+            a.sp = std::max(a.sp, glm::length(v));
+            a.comp = std::max({a.comp, std::abs(v.x), std::abs(v.y), std::abs(v.z)});
+          }
+        }
+        return a;
+      },
+      [](Max a, const Max& b) {
+        a.dn = std::max(a.dn, b.dn), a.sp = std::max(a.sp, b.sp), a.comp = std::max(a.comp, b.comp);
+        a.bad = a.bad || b.bad;
+        return a;
+      });
+  Reach R;
+  if (m.bad) return R;  // a NaN or infinite voxel: no bound
+  const double vslack = 1e-5 * m.comp;
+  auto inflate = [vslack](double x) { return (x + vslack) * (1.0 + 1e-3); };
+  const glm::dvec3 far = glm::max(glm::abs(box.lo), glm::abs(box.hi));
+  R.known = true;
+  R.c = st.c;
+  R.n = st.n;
+  R.r = st.r;
+  // Rounding of a position: under an ulp of its largest coordinate per step, for at most
+  // 1e8 steps; of the distance: a few ulps of |p| + |c|.
+  R.slack = 1e-6 * (glm::length(far) + glm::length(st.c) + st.r);
+  if (st.kind == SeedShape::Kind::kSphere) {
+    R.sphere = true;
+    R.speed = inflate(m.sp);
+    return R;
+  }
+
+  // Bins over the box's range of s (widened by the window) and the plane.
+  const Dims dims = field.dims();
+  const glm::dvec3& sp = fp.spacing;
+  const double window = 2.0 * h * inflate(m.dn) + R.slack;
+  const double half = std::abs(st.n.x) * sp.x + std::abs(st.n.y) * sp.y + std::abs(st.n.z) * sp.z;
+  double lo = 0.0, hi = 0.0;
+  for (int corner = 0; corner < 8; ++corner) {
+    const glm::dvec3 q((corner & 1) ? box.hi.x : box.lo.x, (corner & 2) ? box.hi.y : box.lo.y,
+                       (corner & 4) ? box.hi.z : box.lo.z);
+    const double s = glm::dot(q - st.c, st.n);
+    lo = std::min(lo, s - window), hi = std::max(hi, s + window);
+  }
+  const double w = std::max(std::min({sp.x, sp.y, sp.z}), (hi - lo) / 65536.0);
+  const int nb = std::max(1, static_cast<int>(std::ceil((hi - lo) / w)));
+  R.s0 = lo;
+  R.inv_w = 1.0 / w;
+  auto bin = [&](double s) {  // as time_to_seed() computes it
+    const double b = std::floor((s - R.s0) * R.inv_w);
+    return b <= 0.0 ? 0 : b >= nb - 1 ? nb - 1 : static_cast<int>(b);
+  };
+  // Per voxel, the range of s its samples reach (beyond the grid, clamping carries the
+  // edge voxels on to infinity), widened by the window: its |v . n| goes to the bins of
+  // that range. Voxels of one bin of centres share the finite part of the range (widened
+  // by a bin); the infinite parts accumulate as running maxima.
+  std::vector<double> at(static_cast<std::size_t>(nb), 0.0), down(at), up(at);  // down: to -inf, up: to +inf
+  const int reach_bins = static_cast<int>(std::ceil((half + window) / w)) + 1;
+  auto raise = [](double& x, double y) { x = std::max(x, y); };
+  for (int k = 0; k < dims.z; ++k)
+    for (int j = 0; j < dims.y; ++j)
+      for (int i = 0; i < dims.x; ++i) {
+        const glm::ivec3 ijk(i, j, k);
+        const glm::dvec3 centre = fp.origin + (glm::dvec3(ijk) + 0.5) * sp;
+        const double vn = std::abs(glm::dot(glm::dvec3(d[field.index(i, j, k)]), st.n));
+        const int b = bin(glm::dot(centre - st.c, st.n));
+        raise(at[b], vn);
+        bool to_lo = false, to_hi = false;
+        for (int a = 0; a < 3; ++a) {
+          if (st.n[a] == 0.0) continue;
+          if (ijk[a] == 0) (st.n[a] > 0.0 ? to_lo : to_hi) = true;
+          if (ijk[a] == dims.vec()[a] - 1) (st.n[a] > 0.0 ? to_hi : to_lo) = true;
+        }
+        if (to_lo) raise(down[std::min(nb - 1, b + reach_bins)], vn);
+        if (to_hi) raise(up[std::max(0, b - reach_bins)], vn);
+      }
+  for (int b = nb - 2; b >= 0; --b) down[b] = std::max(down[b], down[b + 1]);
+  for (int b = 1; b < nb; ++b) up[b] = std::max(up[b], up[b - 1]);
+  std::vector<double> bound(static_cast<std::size_t>(nb));
+  for (int b = 0; b < nb; ++b) {
+    double x = std::max(down[b], up[b]);
+    for (int o = std::max(0, b - reach_bins); o <= std::min(nb - 1, b + reach_bins); ++o) x = std::max(x, at[o]);
+    bound[b] = inflate(x);
+  }
+  // Time from bin b to the plane's bin z, over the bins strictly between.
+  const int z = bin(0.0);
+  R.time.assign(static_cast<std::size_t>(nb), 0.0);
+  for (int b = z + 2; b < nb; ++b) R.time[b] = R.time[b - 1] + w / bound[b - 1];
+  for (int b = z - 2; b >= 0; --b) R.time[b] = R.time[b + 1] + w / bound[b + 1];
+  return R;
+}
+
+// The per-voxel trace, for any sampler.
+template <class Sampler>
+ScalarVolume trace_arrival(const Sampler& v, const SeedTest& st, const Box& box, Dims dims,
+                           const Placement& placement, const ArrivalOptions& opt, const Reach& reach) {
   const double h = opt.dt / opt.substeps;  // backwards: the path uses -h
   // A path stalls where the speed is below 1e-12 box diagonals per unit time: it would
   // take 1e12 time units to cross the box, far beyond any t_max surfaces are built for.
   const double stall = 1e-12 * glm::length(box.hi - box.lo);
+  auto out_of_reach = [&](const glm::dvec3& p, double t) {
+    return reach.time_to_seed(p) > (opt.t_max - t) * (1.0 + 1e-9);  // false for NaN
+  };
 
   ScalarVolume tau(dims, kNotReached);
+  float* out = tau.data();
   const std::size_t nx = static_cast<std::size_t>(dims.x), ny = static_cast<std::size_t>(dims.y);
-  for_each_index(dims.count(), [&](std::size_t n) {
-    const std::size_t i = n % nx, j = (n / nx) % ny, k = n / (nx * ny);
-    glm::dvec3 p = placement.origin + (glm::dvec3(double(i), double(j), double(k)) + 0.5) * placement.spacing;
-    if (st.on_seed(p)) {
-      tau.values()[n] = 0.0f;
-      return;
-    }
-    if (!inside_box(p, box)) return;
-    double t = 0.0;
-    while (t < opt.t_max) {
-      const double step = std::min(h, opt.t_max - t);
-      const glm::dvec3 k1 = v(p);
-      if (!finite(k1)) return;
-      if (glm::length(k1) < stall) return;
-      const glm::dvec3 q = rk4(v, p, k1, -step);
-      if (!finite(q)) return;
-      const double f = st.crossing(p, q);
-      if (f >= 0.0) {
-        tau.values()[n] = static_cast<float>(t + f * step);
-        return;
+
+  // Sampler::kLanes paths are traced side by side, one RK4 stage of all of them after the
+  // other: the samples of different paths are independent, so the processor overlaps
+  // them (one path is a chain of dependent samples). Each path is the same sequence of
+  // operations as alone; a lane that finishes takes the next voxel of the block.
+  constexpr int W = Sampler::kLanes;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, dims.count(), 1 << 12),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+    std::size_t next = r.begin();
+    std::array<std::size_t, W> idx{};
+    std::array<glm::dvec3, W> p{}, k1{}, k2{}, k3{}, k4{};
+    std::array<double, W> t{}, hs{};
+    std::array<bool, W> alive{};
+    // The next voxel that needs a path, in lane l; false when the block has none left.
+    auto start = [&](int l) {
+      while (next != r.end()) {
+        const std::size_t n = next++;
+        const std::size_t i = n % nx, j = (n / nx) % ny, k = n / (nx * ny);
+        const glm::dvec3 c =
+            placement.origin + (glm::dvec3(double(i), double(j), double(k)) + 0.5) * placement.spacing;
+        if (st.on_seed(c)) {
+          out[n] = 0.0f;
+          continue;
+        }
+        if (!inside_box(c, box)) continue;
+        idx[l] = n, p[l] = c, t[l] = 0.0;
+        return true;
       }
-      if (!inside_box(q, box)) return;
-      p = q;
-      t += step;
+      return false;
+    };
+    // Lane l at the start of a step of a live path, or false when the block is done.
+    auto ready = [&](int l) {
+      for (;;) {
+        if (!alive[l] && !(alive[l] = start(l))) return false;
+        if (t[l] < opt.t_max && !out_of_reach(p[l], t[l])) return true;
+        alive[l] = false;
+      }
+    };
+    for (;;) {
+      bool any = false;
+      for (int l = 0; l < W; ++l) any = ready(l) || any;
+      if (!any) break;
+      for (int l = 0; l < W; ++l) {
+        if (!alive[l]) continue;
+        hs[l] = -std::min(h, opt.t_max - t[l]);  // backwards
+        k1[l] = v(p[l]);
+        alive[l] = finite(k1[l]) && glm::length(k1[l]) >= stall;
+      }
+      for (int l = 0; l < W; ++l)
+        if (alive[l]) k2[l] = v(p[l] + 0.5 * hs[l] * k1[l]);
+      for (int l = 0; l < W; ++l)
+        if (alive[l]) k3[l] = v(p[l] + 0.5 * hs[l] * k2[l]);
+      for (int l = 0; l < W; ++l)
+        if (alive[l]) k4[l] = v(p[l] + hs[l] * k3[l]);
+      for (int l = 0; l < W; ++l) {
+        if (!alive[l]) continue;
+        const glm::dvec3 q = p[l] + (hs[l] / 6.0) * (k1[l] + 2.0 * k2[l] + 2.0 * k3[l] + k4[l]);
+        alive[l] = false;
+        if (!finite(q)) continue;
+        const double f = st.crossing(p[l], q);
+        if (f >= 0.0) {
+          out[idx[l]] = static_cast<float>(t[l] + f * -hs[l]);
+          continue;
+        }
+        if (!inside_box(q, box)) continue;
+        alive[l] = true;
+        p[l] = q;
+        t[l] -= hs[l];
+      }
     }
   });
   return tau;
+}
+
+}  // namespace
+
+ScalarVolume arrival_time(const VelocityField& v, const SeedShape& seed, const Box& box, Dims dims,
+                          const Placement& placement, const ArrivalOptions& opt) {
+  const SeedTest st = check_arrival(static_cast<bool>(v), seed, box, dims, placement, opt);
+  return trace_arrival(FunctionSampler{v}, st, box, dims, placement, opt, Reach{});
+}
+
+ScalarVolume arrival_time(const VectorVolume& field, const Placement& field_placement, const SeedShape& seed,
+                          const Box& box, Dims dims, const Placement& placement, const ArrivalOptions& opt) {
+  const SeedTest st = check_arrival(true, seed, box, dims, placement, opt);
+  check_placement(field_placement, "arrival_time");
+  return trace_arrival(VolumeSampler(field, field_placement), st, box, dims, placement, opt,
+                       make_reach(field, field_placement, st, box, opt.dt / opt.substeps));
 }
 
 ByteVolume eulerian_subsets(const ScalarVolume& tau, double dt, int steps) {

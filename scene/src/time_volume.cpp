@@ -3,6 +3,8 @@
 #include <meshoptimizer.h>
 
 #include <algorithm>
+#include <array>
+#include <map>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -18,46 +20,87 @@ struct Simplified {
   bool ok = false;     // simplification ran and kept the mesh watertight
 };
 
-// Halvings of the bound tried after a result fails the watertight check. Where two time
+// Halvings of a piece's bound tried after a result fails the watertight check. Where two time
 // surfaces touch (a vertex stalled at a critical point, or held at the box), the volume
 // pinches to zero thickness and a coarse collapse there folds it into a non-manifold
 // edge; a finer bound keeps the pinch intact. 4 retries: down to 1/16 of the bound.
 constexpr int kRetries = 4;
 
-// One meshopt_simplify() run at `error` world units; `scale` is meshoptimizer's extent.
-Simplified simplify_once(const flow::TriMesh& in, double error, const std::vector<float>& xyz,
-                         const std::vector<unsigned int>& indices, double scale) {
-  Simplified out{in, 0.0, false};
-  const std::size_t nv = in.positions.size();
+// meshoptimizer's run on one piece (triangles `indices`, a range of the mesh's) at `error`
+// world units; `scale` is meshoptimizer's extent. Several pieces are each simplified with
+// their border locked, so that they still meet along the same vertices: a closed time
+// volume splits into its top, bottom and sides, whose shared rings stay put.
+std::vector<unsigned int> simplify_piece(const unsigned int* indices, std::size_t count, const std::vector<float>& xyz,
+                                         double error, double scale, bool lock_border, double& achieved) {
+  std::vector<unsigned int> out(count);
+  float rel_error = 0.0f;
   // Target 0 triangles: the error bound alone decides how far it goes. Collapses move no
   // vertex, so the result indexes the input's (double) positions.
-  std::vector<unsigned int> dst(indices.size());
-  float rel_error = 0.0f;
   const std::size_t n =
-      meshopt_simplify(dst.data(), indices.data(), indices.size(), xyz.data(), nv,
-                       3 * sizeof(float), 0, static_cast<float>(error / scale), 0, &rel_error);
-  flow::TriMesh m;
-  // Compact: keep the used vertices in order of first use.
-  std::vector<std::uint32_t> remap(nv, std::numeric_limits<std::uint32_t>::max());
-  m.triangles.resize(n / 3);
-  for (std::size_t i = 0; i < n; ++i) {
-    std::uint32_t& r = remap[dst[i]];
-    if (r == std::numeric_limits<std::uint32_t>::max()) {
-      r = static_cast<std::uint32_t>(m.positions.size());
-      m.positions.push_back(in.positions[dst[i]]);
-    }
-    m.triangles[i / 3][i % 3] = r;
-  }
-  if (!flow::check_watertight(m).watertight) return out;
-  out.mesh = std::move(m);
-  out.error = double(rel_error) * scale;
-  out.ok = true;
+      meshopt_simplify(out.data(), indices, count, xyz.data(), xyz.size() / 3, 3 * sizeof(float), 0,
+                       static_cast<float>(error / scale),
+                       lock_border ? static_cast<unsigned>(meshopt_SimplifyLockBorder) : 0u, &rel_error);
+  out.resize(n);
+  achieved = double(rel_error) * scale;
   return out;
 }
 
-Simplified simplify(const flow::TriMesh& in, double error) {
+// The pieces' triangles as one compact mesh (the used vertices in order of first use).
+flow::TriMesh assemble(const flow::TriMesh& in, const std::vector<std::vector<unsigned int>>& pieces) {
+  flow::TriMesh m;
+  std::vector<std::uint32_t> remap(in.positions.size(), std::numeric_limits<std::uint32_t>::max());
+  for (const auto& piece : pieces) {
+    for (std::size_t i = 0; i + 2 < piece.size(); i += 3) {
+      std::array<std::uint32_t, 3> t{};
+      for (int c = 0; c < 3; ++c) {
+        std::uint32_t& r = remap[piece[i + c]];
+        if (r == std::numeric_limits<std::uint32_t>::max()) {
+          r = static_cast<std::uint32_t>(m.positions.size());
+          m.positions.push_back(in.positions[piece[i + c]]);
+        }
+        t[c] = r;
+      }
+      m.triangles.push_back(t);
+    }
+  }
+  return m;
+}
+
+// Edges (as vertex pairs of the input) used by more than two triangles of all pieces.
+std::vector<bool> pieces_with_crowded_edges(const std::vector<std::vector<unsigned int>>& pieces) {
+  std::map<std::uint64_t, std::vector<std::size_t>> uses;  // edge -> pieces of its triangles
+  for (std::size_t p = 0; p < pieces.size(); ++p) {
+    const auto& piece = pieces[p];
+    for (std::size_t i = 0; i + 2 < piece.size(); i += 3) {
+      for (int c = 0; c < 3; ++c) {
+        const std::uint64_t a = piece[i + c], b = piece[i + (c + 1) % 3];
+        uses[std::min(a, b) << 32 | std::max(a, b)].push_back(p);
+      }
+    }
+  }
+  std::vector<bool> bad(pieces.size(), false);
+  for (const auto& [edge, ps] : uses) {
+    if (ps.size() > 2) {
+      for (const std::size_t p : ps) bad[p] = true;
+    }
+  }
+  return bad;
+}
+
+// Simplifies `in` to `error` world units, kept watertight: first as one piece (the
+// coarsest result; twice, the second time with half the bound); where that folds the
+// volume through itself, piece by piece (triangles [ends[i-1], ends[i])) with the borders
+// between pieces locked, redoing with half its bound only a piece whose triangles crowd an
+// edge, up to kRetries times.
+Simplified simplify(const flow::TriMesh& in, double error, std::vector<std::size_t> ends = {},
+                    int retries = kRetries) {
   Simplified out{in, 0.0, false};
   if (!(error > 0.0) || !std::isfinite(error) || in.triangles.empty()) return out;
+  if (ends.empty() || ends.back() != in.triangles.size()) ends.push_back(in.triangles.size());
+  if (ends.size() > 1) {
+    Simplified whole = simplify(in, error, {}, 1);
+    if (whole.ok) return whole;
+  }
   const std::size_t nv = in.positions.size();
   std::vector<float> xyz(3 * nv);
   for (std::size_t v = 0; v < nv; ++v) {
@@ -74,9 +117,30 @@ Simplified simplify(const flow::TriMesh& in, double error) {
   // meshoptimizer's error is relative to the mesh's extent; its scale converts.
   const double scale = meshopt_simplifyScale(xyz.data(), nv, 3 * sizeof(float));
   if (!(scale > 0.0)) return out;
-  for (int attempt = 0; attempt <= kRetries; ++attempt) {
-    Simplified r = simplify_once(in, std::ldexp(error, -attempt), xyz, indices, scale);
-    if (r.ok) return r;
+  const std::size_t n = ends.size();
+  std::vector<std::vector<unsigned int>> pieces(n);
+  std::vector<double> bound(n, error), achieved(n, 0.0);
+  std::vector<bool> redo(n, true);
+  for (int attempt = 0; attempt <= retries; ++attempt) {
+    for (std::size_t p = 0; p < n; ++p) {
+      if (!redo[p]) continue;
+      const std::size_t begin = p ? ends[p - 1] : 0;
+      pieces[p] = simplify_piece(indices.data() + 3 * begin, 3 * (ends[p] - begin), xyz, bound[p], scale, n > 1,
+                                 achieved[p]);
+    }
+    flow::TriMesh m = assemble(in, pieces);
+    if (flow::check_watertight(m).watertight) {
+      out.mesh = std::move(m);
+      out.error = *std::max_element(achieved.begin(), achieved.end());
+      out.ok = true;
+      return out;
+    }
+    // Only the pieces whose triangles crowd an edge are redone, with half their bound.
+    redo = pieces_with_crowded_edges(pieces);
+    if (std::none_of(redo.begin(), redo.end(), [](bool b) { return b; })) redo.assign(n, true);
+    for (std::size_t p = 0; p < n; ++p) {
+      if (redo[p]) bound[p] *= 0.5;
+    }
   }
   return out;
 }
@@ -103,7 +167,9 @@ ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal)
   ClipVolume c;
   const flow::TriMesh full = flow::closed_time_volume(t.surfaces, first, last);
   c.triangles_before = static_cast<long>(full.triangles.size());
-  Simplified s = simplify(full, t.simplify * diagonal);
+  // closed_time_volume() lists the top's triangles, then the bottom's, then the sides'.
+  const std::size_t n_top = t.surfaces.triangles[static_cast<std::size_t>(last)].size();
+  Simplified s = simplify(full, t.simplify * diagonal, {n_top, 2 * n_top, full.triangles.size()});
   c.mesh = std::move(s.mesh);
   c.error = s.error;
   c.simplified = s.ok;

@@ -1,5 +1,7 @@
 #include "vlic/flow/subset.h"
 
+#include "vlic/flow/field.h"
+
 #include <gtest/gtest.h>
 
 #include <glm/geometric.hpp>
@@ -8,6 +10,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <stdexcept>
@@ -501,6 +504,83 @@ TEST(SubsetArrival, SphereInRadialFlow) {
   EXPECT_GT(inside, 100);  // 4/3 pi (3.2 voxels)^3 = 137
   EXPECT_GT(reached, 10000);
   EXPECT_GT(unreached, 1000);
+}
+
+namespace {
+// Both overloads of arrival_time on one sampled field: the same reached voxels (but for
+// paths that cross the seed within 1e-6 of t_max, where rounding may tip the balance)
+// and the same times to float rounding. Returns how many voxels were reached.
+long expect_overloads_agree(const VectorVolume& field, const Placement& fpl, const SeedShape& seed, const Box& box,
+                            Dims dims, const Placement& pl, const ArrivalOptions& opt) {
+  const ScalarVolume slow = arrival_time(sampled_velocity(field, fpl), seed, box, dims, pl, opt);
+  const ScalarVolume fast = arrival_time(field, fpl, seed, box, dims, pl, opt);
+  EXPECT_EQ(slow.dims(), fast.dims());
+  long reached = 0, differ = 0;
+  double worst = 0.0;
+  for (std::size_t n = 0; n < slow.size(); ++n) {
+    const float a = slow.values()[n], b = fast.values()[n];
+    if (std::isfinite(a) != std::isfinite(b)) {
+      const float t = std::isfinite(a) ? a : b;
+      if (!(t > opt.t_max - 1e-6)) ++differ;
+      continue;
+    }
+    if (!std::isfinite(a)) continue;
+    ++reached;
+    worst = std::max(worst, std::abs(double(a) - double(b)) / std::max(1.0, std::abs(double(a))));
+  }
+  EXPECT_EQ(differ, 0);
+  EXPECT_LT(worst, 1e-5);
+  return reached;
+}
+}  // namespace
+
+TEST(SubsetArrival, SampledFieldOverloadAgreesWithFunction) {
+  // The cavity flow on a coarse grid, traced backwards to seeds that most paths never
+  // reach: the early exit of the sampled overload must not lose any that do.
+  const int n = 24;
+  const Dims d{n, n, n};
+  const Placement pl = unit_placement(n);
+  const VectorVolume field = sample_field(cavity_velocity, d, pl);
+  ArrivalOptions opt;
+  opt.dt = 0.05;
+  opt.substeps = 4;
+  opt.t_max = 16 * opt.dt;
+  const SeedShape plane = rectangle({0.12, 0.5, 0.5}, {1, 0, 0}, {0, 1, 0}, {0.96, 0.96});
+  const long r1 = expect_overloads_agree(field, pl, plane, kUnitBox, d, pl, opt);
+  EXPECT_GT(r1, 1000);
+  EXPECT_LT(r1, long(d.count()) / 2);
+
+  // A tilted, smaller rectangle facing -x, other steps; a result grid other than the
+  // field's, in a box larger than the field (sampled beyond it, clamped to its border).
+  const SeedShape tilted = rectangle({0.6, 0.45, 0.5}, {-1.0, 0.4, 0.3}, {0, 0, 1}, {0.5, 0.7});
+  ArrivalOptions o2 = opt;
+  o2.substeps = 2;
+  o2.t_max = 0.63;
+  const Box big{glm::dvec3(-0.1), glm::dvec3(1.1)};
+  const Dims d2{17, 19, 23};
+  const Placement pl2{big.lo, (big.hi - big.lo) / glm::dvec3(d2.vec())};
+  EXPECT_GT(expect_overloads_agree(field, pl, tilted, big, d2, pl2, o2), 200);
+  EXPECT_GT(expect_overloads_agree(field, pl, tilted, kUnitBox, d, pl, opt), 500);
+
+  // A sphere.
+  SeedShape sphere;
+  sphere.kind = SeedShape::Kind::kSphere;
+  sphere.centre = {0.3, 0.6, 0.4};
+  sphere.radius = 0.12;
+  EXPECT_GT(expect_overloads_agree(field, pl, sphere, kUnitBox, d, pl, opt), 200);
+  EXPECT_GT(expect_overloads_agree(field, pl, sphere, big, d2, pl2, o2), 50);
+
+  // A non-finite voxel: no bound on the field, paths through it stop in both.
+  VectorVolume holed = field;
+  holed.at(12, 12, 12) = glm::vec3(std::numeric_limits<float>::quiet_NaN());
+  EXPECT_GT(expect_overloads_agree(holed, pl, plane, kUnitBox, d, pl, opt), 1000);
+
+  // Argument checks as the other overload, and the field's placement.
+  ArrivalOptions bad = opt;
+  bad.substeps = 0;
+  EXPECT_THROW((void)arrival_time(field, pl, plane, kUnitBox, d, pl, bad), std::invalid_argument);
+  EXPECT_THROW((void)arrival_time(field, Placement{glm::dvec3(0.0), glm::dvec3(0.0)}, plane, kUnitBox, d, pl, opt),
+               std::invalid_argument);
 }
 
 TEST(SubsetEulerian, UniformFlowSlabsOfFourLayers) {

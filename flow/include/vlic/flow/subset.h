@@ -54,6 +54,18 @@ inline constexpr float kNotReached = std::numeric_limits<float>::infinity();
 [[nodiscard]] ScalarVolume arrival_time(const VelocityField& v, const SeedShape& seed, const Box& box, Dims dims,
                                         const Placement& placement, const ArrivalOptions& opt);
 
+/// The same for the sampled field `field` placed by `field_placement`, sampled as
+/// sampled_velocity(field, field_placement) does (trilinear between voxel centres, clamped
+/// at the border, world units) inline, without the std::function: the result equals
+/// arrival_time(sampled_velocity(field, field_placement), ...), about 4-5 times faster
+/// (several paths are traced side by side, and a path stops as soon as the seed is out
+/// of its reach in the time left, the interpolated velocity being bounded by the
+/// voxels': that changes no value). Throws as the other overload, and for a field
+/// placement whose spacing is not finite and > 0.
+[[nodiscard]] ScalarVolume arrival_time(const VectorVolume& field, const Placement& field_placement,
+                                        const SeedShape& seed, const Box& box, Dims dims,
+                                        const Placement& placement, const ArrivalOptions& opt);
+
 /// Eulerian subsets from tau: floor(tau / dt) + 1 for 0 <= tau < steps * dt, kNoSubset
 /// elsewhere (NaN, kNotReached). Throws std::invalid_argument when steps is outside
 /// [1, 254] or dt is not finite and > 0.
