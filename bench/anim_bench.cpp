@@ -66,7 +66,7 @@ int main(int argc, char** argv) {
   const std::vector<DataSet> sets = {
       {"cavity 128³", R"({"name":"bench-anim-cavity128","resolution":[128,128,128],
         "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.5,0.275,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
-          "extent":[0.45,0.9],"resolution":[16,32]},"dt":0.08,"steps":16,"substeps":1,"bits":3,"simplify":0.002}})",
+          "extent":[0.45,0.9],"resolution":[16,32]},"dt":0.08,"steps":16,"substeps":1,"bits":3,"simplify":0.01}})",
        3.5, "3–4", 269},
       {"tornado 128×128×256", R"({"name":"bench-anim-tornado","field":{"name":"tornado"},"resolution":[128,128,256],
         "box":{"min":[0,0,0],"max":[1,1,2]},

@@ -125,6 +125,36 @@ std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const Classifie
   return occ;
 }
 
+flow::ByteVolume arrival_bytes(const flow::ScalarVolume& tau, double tau_max) {
+  flow::ByteVolume b(tau.dims(), 255);
+  for (std::size_t i = 0; i < tau.values().size(); ++i) {
+    const double t = tau.values()[i];
+    if (t >= 0.0 && t <= tau_max) {
+      b.values()[i] = static_cast<std::uint8_t>(std::min(254.0, std::floor(254.0 * t / tau_max)));
+    }
+  }
+  return b;
+}
+
+std::vector<std::uint8_t> arrival_occupancy(const BrickGrid& g, double lo, double hi, bool keep_inside) {
+  // A voxel of byte q has tau in [q, q + 1) * tau_max / 254 (q = 254: tau_max itself);
+  // samples interpolate between the voxels of a brick and its apron, within [min, max].
+  const double qlo = 254.0 * lo, qhi = 254.0 * hi;
+  std::vector<std::uint8_t> occ(g.min.size(), 1);
+  for (std::size_t o = 0; o < occ.size(); ++o) {
+    const int mn = g.min[o], mx = g.max[o];
+    if (keep_inside) {
+      // Nothing reached, or every reached value below the window or above it.
+      const int top = mx == 255 ? 254 : mx;  // the largest reached byte (when mn <= 254)
+      if (mn == 255 || top + 1 < qlo || mn > qhi) occ[o] = 0;
+    } else {
+      // Everything reached and well inside the window: all of it is clipped away.
+      if (mx != 255 && mn >= qlo && mx + 1 <= qhi) occ[o] = 0;
+    }
+  }
+  return occ;
+}
+
 VoxelBox occupied_box(const BrickGrid& grid, const std::vector<std::uint8_t>& occupancy, const flow::Dims& d) {
   glm::ivec3 lo(INT32_MAX), hi(INT32_MIN);
   for (int bz = 0; bz < grid.dims.z; ++bz)

@@ -56,8 +56,8 @@ uniform vec2 u_aux_range;
 uniform sampler1D u_fusion_lut;
 #endif
 #if VLIC_ANIM
-uniform usampler3D u_subsets;   // subset index of the nearest voxel, 0 for none
-uniform sampler1D u_anim_lut;   // 2^bits segments, read entry by entry
+uniform sampler3D u_subsets;    // subset index / 255 of the nearest voxel (GL_NEAREST), 0 for none
+uniform sampler2D u_anim_lut;   // row j < 2^bits: segment j over the LIC value; row 2^bits: u_lut
 uniform int u_anim_bits;
 uniform ivec3 u_dims;
 #endif
@@ -66,20 +66,19 @@ uniform sampler3D u_tau;        // (mask * tau / tau_max, mask)
 uniform vec2 u_tau_window;      // kept tau / tau_max
 uniform int u_keep_inside;
 #endif
+const int kAnimRows = 129;  // 2^7 segments and the base table
+uniform vec2 u_visible;  // LIC values <= x or >= y are transparent under every table
 // The table entry of LIC value v in [0, 1] at texture coordinate tc.
 vec4 lookup(float v, vec3 tc) {
+  if (v <= u_visible.x || v >= u_visible.y) return vec4(0.0);  // no table fetch for them
 #if VLIC_ANIM
-  uint s = texelFetch(u_subsets, clamp(ivec3(tc * vec3(u_dims)), ivec3(0), u_dims - 1), 0).r;
-  if (s != 0u) {
-    // Lookup before interpolation across subsets: the segment is the nearest voxel's, and
-    // the LIC value interpolates only between two entries of that segment.
-    int w = 256 >> u_anim_bits;
-    int base = int((s - 1u) & uint((1 << u_anim_bits) - 1)) * w;
-    float x = clamp(v, 0.0, 1.0) * float(w - 1);
-    int i0 = min(int(x), w - 1);
-    int i1 = min(i0 + 1, w - 1);
-    return mix(texelFetch(u_anim_lut, base + i0, 0), texelFetch(u_anim_lut, base + i1, 0), x - float(i0));
-  }
+  // Lookup before interpolation across subsets: the row is the nearest voxel's subset's
+  // (sampled at its texel centre, so rows never mix), and the LIC value interpolates only
+  // along that row. Voxels without a subset read the base table's row.
+  uint s = uint(texture(u_subsets, tc).r * 255.0 + 0.5);
+  int segments = 1 << u_anim_bits;
+  int row = s == 0u ? segments : int((s - 1u) & uint(segments - 1));
+  return texture(u_anim_lut, vec2((v * 255.0 + 0.5) / 256.0, (float(row) + 0.5) / float(kAnimRows)));
 #endif
   return texture(u_lut, (v * 255.0 + 0.5) / 256.0);
 }
@@ -161,15 +160,20 @@ void main() {
 
 // ---- stencil clipping (paper §7) ---------------------------------------------------------
 
-// The closed clip mesh beyond the current slice (dot(n, x) >= d), counted by parity into
-// the stencil buffer: odd where the slice's point lies inside the mesh.
+// The part of the closed clip mesh between the current slice and the previous one
+// (u_slice.w <= dot(n, x) < u_prev), counted by parity into the stencil buffer. Slices run
+// back to front, so the stencil then holds the parity of every surface beyond the current
+// slice: odd where the slice's point lies inside the mesh.
 constexpr const char* kStencilVertex = R"(#version 450 core
 layout(location = 0) in vec3 a_pos;
 uniform mat4 u_mvp;
 uniform vec4 u_slice;
-out float gl_ClipDistance[1];
+uniform float u_prev;
+out float gl_ClipDistance[2];
 void main() {
-  gl_ClipDistance[0] = dot(u_slice.xyz, a_pos) - u_slice.w;
+  float d = dot(u_slice.xyz, a_pos);
+  gl_ClipDistance[0] = d - u_slice.w;
+  gl_ClipDistance[1] = u_prev - d;
   gl_Position = u_mvp * vec4(a_pos, 1.0);
 }
 )";
@@ -330,6 +334,26 @@ void check_gl(const char* where) {
   }
 }
 
+constexpr int kAnimRows = 129;  // rows of the animation table texture: 2^7 segments and the base table
+
+// The rows of the animation table texture: segment j of `anim` (2^bits segments of
+// 2^(8-bits) entries) resampled at the 256 LIC values, interpolated inside the segment as
+// the paper's table lookup does; then `base`.
+std::vector<glm::vec4> animation_rows(const ClassifiedLut& anim, const ClassifiedLut& base, int bits) {
+  const int segments = 1 << bits, w = 256 >> bits;
+  std::vector<glm::vec4> rows(static_cast<std::size_t>(segments + 1) * 256);
+  for (int j = 0; j < segments; ++j) {
+    for (int i = 0; i < 256; ++i) {
+      const double x = i / 255.0 * (w - 1);
+      const int i0 = std::min(static_cast<int>(x), w - 1), i1 = std::min(i0 + 1, w - 1);
+      const float f = static_cast<float>(x - i0);
+      rows[static_cast<std::size_t>(j) * 256 + i] = glm::mix(anim[j * w + i0], anim[j * w + i1], f);
+    }
+  }
+  std::copy(base.begin(), base.end(), rows.begin() + static_cast<std::ptrdiff_t>(segments) * 256);
+  return rows;
+}
+
 bool finite3(const glm::dvec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
 
 GLint loc(const GlProgram& p, const char* name) { return glGetUniformLocation(p.id(), name); }
@@ -343,6 +367,20 @@ void set_aux(const GlProgram& p, const ViewState& view) {
   glUniform1i(loc(p, "u_aux"), 4);
   if (view.aux_range) glUniform2f(loc(p, "u_aux_range"), view.aux_range->lo, view.aux_range->hi);
   if (view.fusion_lut) glUniform1i(loc(p, "u_fusion_lut"), 5);
+}
+
+// (x, y): LIC values v <= x or >= y get zero opacity from `lut` (entries are at i / 255
+// and interpolate linearly in between).
+glm::vec2 visible_range(const ClassifiedLut& lut) {
+  int first = 256, last = -1;
+  for (int i = 0; i < 256; ++i) {
+    if (lut[i].a > 0.0f) {
+      first = std::min(first, i);
+      last = i;
+    }
+  }
+  if (last < 0) return {2.0f, -1.0f};  // nothing visible
+  return {(first - 1) / 255.0f, (last + 1) / 255.0f};
 }
 
 void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes) {
@@ -497,11 +535,13 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   (void)program({RenderMethod::kRayCasting, false, false, false, false, false, false});
   mesh_program_ = link(kMeshVertex, kMeshFragment);
   stencil_program_ = link(kStencilVertex, kStencilFragment);
-  glCreateTextures(GL_TEXTURE_1D, 1, &id);
+  glCreateTextures(GL_TEXTURE_2D, 1, &id);
   anim_lut_ = GlTexture::adopt(id);
-  glTextureStorage1D(id, 1, GL_RGBA32F, 256);
-  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  glTextureStorage2D(id, 1, GL_RGBA32F, 256, kAnimRows);
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  glTextureParameteri(id, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
   check_gl("VolumeRenderer setup");
 }
 
@@ -599,8 +639,9 @@ void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux) {
 
 void VolumeRenderer::upload_subsets(GpuVolume& vol, const flow::ByteVolume& subsets) {
   if (!(subsets.dims() == vol.dims)) throw RendererError("subset volume: its size differs from the volume's");
-  vol.subsets = volume_texture(vol.dims, GL_R8UI, GL_RED_INTEGER, GL_UNSIGNED_BYTE, subsets.data(), false,
-                               "subset volume upload");
+  // R8 read with GL_NEAREST (the nearest voxel's index exactly): llvmpipe samples it on its
+  // fast 8-bit path, faster than an integer texture's texelFetch.
+  vol.subsets = volume_texture(vol.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, subsets.data(), false, "subset volume upload");
 }
 
 void VolumeRenderer::upload_arrival(GpuVolume& vol, const flow::ScalarVolume& tau, double tau_max) {
@@ -615,6 +656,7 @@ void VolumeRenderer::upload_arrival(GpuVolume& vol, const flow::ScalarVolume& ta
   }
   vol.arrival = volume_texture(vol.dims, GL_RG16, GL_RG, GL_UNSIGNED_SHORT, rg.data(), true, "arrival-time volume upload");
   vol.tau_max = tau_max;
+  vol.arrival_bricks = make_brick_grid(arrival_bytes(tau, tau_max), vol.bricks.brick);
 }
 
 void VolumeRenderer::set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view) {
@@ -737,6 +779,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   set3(p, "u_box_size", size);
   glUniform1i(loc(p, "u_volume"), 0);
   glUniform1i(loc(p, "u_lut"), 1);
+  glUniform2f(loc(p, "u_visible"), visible_.x, visible_.y);
   set_aux(p, view);
   set_animation(p, vol, view);
   if (clip) set_clip_planes(p, view.clip_planes);
@@ -758,10 +801,13 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   if (!stencil) {
     glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(tris.size()));
   } else {
-    // Westermann's frame-buffer locking, per slice: clear the stencil under the mesh's
-    // screen rectangle, draw the part of the closed mesh beyond the slice with INVERT (the
-    // parity of the surfaces behind a pixel's slice point: odd inside), then draw the
-    // slice where the parity says. Slices outside the mesh's depth range need no pass.
+    // Westermann's frame-buffer locking, per slice: the parity of the closed mesh's
+    // surfaces beyond the slice (odd inside) is in the stencil, and the slice is drawn where
+    // it says. The parity is kept up incrementally: back to front, each slice adds (INVERT)
+    // only the mesh between it and the previous slice, so the mesh is rasterised once per
+    // frame in all, not once per slice, and the stencil is never cleared in between (the
+    // two clip distances of neighbouring slabs are exact negatives: no surface is counted
+    // twice or missed). Slices outside the mesh's depth range need no pass.
     const glm::ivec4 r = screen_rect(m, clip_mesh->lo, clip_mesh->hi, view.width, view.height);
     double dmin = INFINITY, dmax = -INFINITY;
     for (int i = 0; i < 8; ++i) {
@@ -775,8 +821,9 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
     glUseProgram(stencil_program_.id());
     glUniformMatrix4fv(loc(stencil_program_, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
     const GLint slice_loc = loc(stencil_program_, "u_slice");
+    const GLint prev_loc = loc(stencil_program_, "u_prev");
+    float prev = 3.0e38f;  // the first slab reaches to infinity
     glEnable(GL_STENCIL_TEST);
-    glClearStencil(0);
     glScissor(r.x, r.y, r.z - r.x, r.w - r.y);
     stats_.stencil_triangles = clip_mesh->index_count / 3;
     std::size_t i = 0;
@@ -789,6 +836,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
         while (j < spans.size() && (spans[j].depth < dmin || spans[j].depth > dmax)) ++j;
         if (!keep_inside) {
           glDisable(GL_STENCIL_TEST);
+          glDisable(GL_SCISSOR_TEST);
           use_slice_program();
           slice_depth_state();
           glEnable(GL_BLEND);
@@ -801,15 +849,17 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
         continue;
       }
       ++stats_.stencil_slices;
-      // 1. parity of the mesh beyond this slice, into the stencil only.
-      glEnable(GL_SCISSOR_TEST);
-      glStencilMask(0xFF);
-      glClear(GL_STENCIL_BUFFER_BIT);
+      // 1. the mesh between this slice and the previous one, into the stencil only.
+      const auto plane = static_cast<float>(base + sp.depth);
       glUseProgram(stencil_program_.id());
       for (int c = 0; c < kMaxClipPlanes; ++c) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(c));
       glEnable(GL_CLIP_DISTANCE0);
+      glEnable(GL_CLIP_DISTANCE1);
       glUniform4f(slice_loc, static_cast<float>(forward.x), static_cast<float>(forward.y),
-                  static_cast<float>(forward.z), static_cast<float>(base + sp.depth));
+                  static_cast<float>(forward.z), plane);
+      glUniform1f(prev_loc, prev);
+      prev = plane;
+      glDisable(GL_SCISSOR_TEST);
       glDisable(GL_DEPTH_TEST);
       glDisable(GL_BLEND);
       glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
@@ -819,11 +869,12 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
       glBindVertexArray(clip_mesh->vao.id());
       glDrawElements(GL_TRIANGLES, clip_mesh->index_count, GL_UNSIGNED_INT, nullptr);
       glDisable(GL_CLIP_DISTANCE0);
-      // 2. the slice where the stencil says (outside the rectangle the stencil is 0).
+      glDisable(GL_CLIP_DISTANCE1);
+      // 2. the slice where the stencil says (outside the mesh's rectangle it is 0).
       glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
       glStencilMask(0);
       glStencilFunc(GL_EQUAL, keep_inside ? 1 : 0, 1);
-      if (!keep_inside) glDisable(GL_SCISSOR_TEST);
+      if (keep_inside) glEnable(GL_SCISSOR_TEST);
       use_slice_program();
       slice_depth_state();
       glEnable(GL_BLEND);
@@ -875,6 +926,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   glUniform1i(loc(p, "u_max_steps"), static_cast<GLint>(std::ceil(glm::length(size) / step)) + 4);
   glUniform1i(loc(p, "u_volume"), 0);
   glUniform1i(loc(p, "u_lut"), 1);
+  glUniform2f(loc(p, "u_visible"), visible_.x, visible_.y);
   set_aux(p, view);
   set_animation(p, vol, view);
   if (clip) set_clip_planes(p, view.clip_planes);
@@ -1026,13 +1078,23 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   std::optional<ClassifiedLut> occupancy_lut;
   if (view.subset_animation) {
     const ClassifiedLut anim = classified_lut(view.subset_animation->table, 0, view.slice_spacing_voxels);
-    glTextureSubImage1D(anim_lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, anim.data());
+    const std::vector<glm::vec4> rows = animation_rows(anim, lut, view.subset_animation->bits);
+    glTextureSubImage2D(anim_lut_.id(), 0, 0, 0, 256, static_cast<GLsizei>(rows.size() / 256), GL_RGBA, GL_FLOAT,
+                        rows.data());
     occupancy_lut = animation_occupancy_lut(lut, anim, view.subset_animation->bits);
   }
   // Which bricks the tables leave visible (one pass over the bricks, 32768 at 256^3).
-  const std::vector<std::uint8_t> occ =
+  visible_ = visible_range(occupancy_lut ? *occupancy_lut : lut);
+  std::vector<std::uint8_t> occ =
       brick_occupancy(vol.bricks, occupancy_lut ? *occupancy_lut : lut, vol.aux ? &vol.aux_bricks : nullptr,
                       fusion ? &*fusion : nullptr, view.aux_range ? &*view.aux_range : nullptr);
+  if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture) {
+    // What the time window clips away is empty space too.
+    const auto& g = *view.geometry_clip;
+    const std::vector<std::uint8_t> t =
+        arrival_occupancy(vol.arrival_bricks, g.tau_lo / vol.tau_max, g.tau_hi / vol.tau_max, g.keep_inside);
+    for (std::size_t o = 0; o < occ.size(); ++o) occ[o] &= t[o];
+  }
   const std::size_t occupied = static_cast<std::size_t>(std::count(occ.begin(), occ.end(), std::uint8_t{1}));
   stats_.occupied_fraction = occ.empty() ? 1.0 : static_cast<double>(occupied) / static_cast<double>(occ.size());
   const bool skip = view.empty_space_skipping && occupied < occ.size();

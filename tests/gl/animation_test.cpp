@@ -149,16 +149,23 @@ TEST_F(Animation, OpacityFramesShowOneSubsetAndDifferOnlyWhereTheSubsetMoved) {
     for (int j = 0; j < 8; ++j) {
       const glm::u8vec3 p = pixel(frames[k], j * 32 + 16, 8);
       const int sum = p.r + p.g + p.b;
-      if (j == k) EXPECT_GT(sum, 300) << "frame " << k << " slab " << j;
-      else if (j == k + 1) EXPECT_GT(sum, 30) << "frame " << k << " slab " << j;  // 0.35 of the opacity, 8 voxels deep
-      else EXPECT_EQ(sum, 0) << "frame " << k << " slab " << j;
+      if (j == k) {
+        EXPECT_GT(sum, 300) << "frame " << k << " slab " << j;
+      } else if (j == k + 1) {
+        EXPECT_GT(sum, 30) << "frame " << k << " slab " << j;  // 0.35 of the opacity, 8 voxels deep
+      } else {
+        EXPECT_EQ(sum, 0) << "frame " << k << " slab " << j;
+      }
     }
   }
   // Frames 0 and 1 differ in slabs 0, 1 and 2 only.
   for (int x = 0; x < 256; ++x) {
     const bool differs = pixel(frames[0], x, 8) != pixel(frames[1], x, 8);
-    if (x / 32 > 2) EXPECT_FALSE(differs) << x;
-    if (x % 32 > 2 && x % 32 < 29 && x / 32 <= 2) EXPECT_TRUE(differs) << x;
+    if (x / 32 > 2) {
+      EXPECT_FALSE(differs) << x;
+    } else if (x % 32 > 2 && x % 32 < 29) {
+      EXPECT_TRUE(differs) << x;
+    }
   }
 }
 
@@ -305,6 +312,18 @@ TEST_F(Animation, StencilAndTextureClippingByATimeVolumeAgree) {
     const renderer::Image texture_slices = r_->render(vol, v);
     v.method = RenderMethod::kRayCasting;
     const renderer::Image texture_rays = r_->render(vol, v);
+    // What the window clips away is skipped like empty space, exactly.
+    if (inside) {
+      EXPECT_TRUE(r_->last_stats().skipped);
+      EXPECT_LT(r_->last_stats().occupied_fraction, 0.35);
+    }
+    for (const RenderMethod m : {RenderMethod::kSlicing, RenderMethod::kRayCasting}) {
+      ViewState w = v;
+      w.method = m;
+      const renderer::Image skipped = r_->render(vol, w);
+      w.empty_space_skipping = false;
+      EXPECT_EQ(skipped, r_->render(vol, w)) << renderer::to_string(m);
+    }
     const Diff st = diff(stencil, texture_slices), sr = diff(stencil, texture_rays), cu = diff(stencil, unclipped);
     EXPECT_LT(st.rmse, 0.02);
     EXPECT_LT(st.frac_over, 0.03);

@@ -51,6 +51,17 @@ struct BrickGrid {
 };
 [[nodiscard]] BrickGrid make_brick_grid(const flow::ByteVolume& vol, int brick = 8);
 
+/// Arrival times quantised for bricks: 254 * tau / tau_max rounded down for tau in
+/// [0, tau_max], 255 where tau is outside it (not reached, NaN).
+[[nodiscard]] flow::ByteVolume arrival_bytes(const flow::ScalarVolume& tau, double tau_max);
+
+/// Bricks that clipping by the arrival-time window [lo, hi] (fractions of tau_max) leaves
+/// something in: for keep_inside, a brick whose arrival times can fall in the window; for
+/// keep outside, every brick but those whose voxels all lie well inside it. Conservative
+/// (the one-voxel apron and the quantisation widen every range), so skipping stays exact.
+[[nodiscard]] std::vector<std::uint8_t> arrival_occupancy(const BrickGrid& arrival, double lo, double hi,
+                                                          bool keep_inside);
+
 /// 1 for each brick that some value in its [min, max] range makes visible under `lut`
 /// (classified alpha above zero), 0 for bricks that contribute nothing and may be skipped.
 [[nodiscard]] std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const ClassifiedLut& lut);

@@ -47,6 +47,7 @@ struct GpuVolume {
   GlTexture subsets{NoCreate};
   GlTexture arrival{NoCreate};
   double tau_max = 0.0;
+  BrickGrid arrival_bricks;  // of arrival_bytes(): skipping what the time window clips away
 };
 
 /// Triangles uploaded for drawing; opaque, composited with the volume by depth.
@@ -160,6 +161,7 @@ class VolumeRenderer {
   bool target_half_ = false;
   std::size_t vbo_capacity_ = 0;
   FrameStats stats_;
+  glm::vec2 visible_{-1.0f, 2.0f};  // this frame's LIC values with some opacity (exclusive bounds)
 };
 
 /// Throws RendererError naming the field when `view` cannot be rendered.
