@@ -38,6 +38,7 @@ struct Variant {
   std::string name;
   std::function<void(renderer::ViewState&)> edit;
   bool stencil_mesh = false;
+  bool plain = false;  // renders the plain LIC volume, not the packed one
 };
 
 double time_frame(renderer::VolumeRenderer& r, const renderer::GpuVolume& vol, const renderer::ViewState& v,
@@ -83,7 +84,7 @@ int main(int argc, char** argv) {
   renderer::VolumeRenderer r(ctx);
   std::printf("## Animation (the paper's Table 1)\n\n");
   std::printf("640×400, slicing at one slice per voxel (the paper's method) unless a row says ray casting; "
-              "frames per second from the median of %d frames per variant, the variants interleaved frame by frame "
+              "the unclipped rows read the plain 8-bit LIC, the others the LIC packed with its arrival times (RGBA8, what the server uploads for a scene with Eulerian subsets); frames per second from the median of %d frames per variant, the variants interleaved frame by frame "
               "with the unclipped slicer on the same volume and camera path (a slow orbit), in one run on this machine "
               "(%s, Mesa llvmpipe). The paper's figures are from an SGI Octane MXE. The clip volume is the region the "
               "time surfaces sweep between surfaces 6 and 8 (kept: the fraction of voxels inside it).\n\n",
@@ -104,10 +105,12 @@ int main(int argc, char** argv) {
       return 1;
     }
     const scene::TimeData& t = *b.time;
-    renderer::GpuVolume vol = r.upload(b.lic8, b.placement);
-    r.upload_subsets(vol, t.subsets);
+    // The unclipped slicer reads the plain 8-bit LIC, as a scene without time surfaces
+    // does; animation and clipping read the LIC packed with its arrival times (what the
+    // server uploads for a scene with Eulerian subsets).
     const double tau_max = t.surfaces.steps() * t.surfaces.dt;
-    r.upload_arrival(vol, t.tau, tau_max);
+    const renderer::GpuVolume plain = r.upload(b.lic8, b.placement);
+    const renderer::GpuVolume vol = r.upload_packed(b.lic8, b.placement, t.tau, tau_max, t.surfaces.dt);
     const int first = 6, width = 2;
     const glm::dvec3 size = glm::dvec3(b.lic8.dims().vec()) * b.placement.spacing;
     const scene::ClipVolume cv = scene::clip_volume(t, first, width, glm::length(size));
@@ -142,7 +145,8 @@ int main(int argc, char** argv) {
       };
     };
     using M = renderer::ViewState::GeometryClipMethod;
-    std::vector<Variant> variants = {{"unclipped slicer", [](renderer::ViewState&) {}}};
+    std::vector<Variant> variants = {{"unclipped slicer", [](renderer::ViewState&) {}, false, true},
+                                     {"unclipped slicer, packed volume", [](renderer::ViewState&) {}}};
     if (si == 0) {
       const renderer::Lut table = renderer::make_animation_table(base.lut, t.bits, renderer::AnimationStyle::kColour);
       variants.push_back({"colour-table animation", [=](renderer::ViewState& v) {
@@ -153,7 +157,8 @@ int main(int argc, char** argv) {
     variants.push_back({"stencil, outside", clip(M::kStencil, false), true});
     variants.push_back({"texture, inside", clip(M::kTexture, true)});
     variants.push_back({"texture, outside", clip(M::kTexture, false)});
-    variants.push_back({"unclipped, ray casting", [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }});
+    variants.push_back({"unclipped, ray casting",
+                        [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }, false, true});
     variants.push_back({"texture, inside, ray casting", [=](renderer::ViewState& v) {
                           v.method = renderer::RenderMethod::kRayCasting;
                           clip(M::kTexture, true)(v);
@@ -167,7 +172,8 @@ int main(int argc, char** argv) {
       for (std::size_t k = 0; k < variants.size(); ++k) {
         renderer::ViewState vk = v;
         variants[k].edit(vk);
-        const double tms = time_frame(r, vol, vk, variants[k].stencil_mesh ? &mesh : nullptr);
+        const double tms =
+            time_frame(r, variants[k].plain ? plain : vol, vk, variants[k].stencil_mesh ? &mesh : nullptr);
         if (f >= 0) ms[k].push_back(tms);
       }
     }

@@ -56,36 +56,52 @@ uniform vec2 u_aux_range;
 uniform sampler1D u_fusion_lut;
 #endif
 #if VLIC_ANIM
+#if !VLIC_PACKED
 uniform sampler3D u_subsets;    // subset index / 255 of the nearest voxel (GL_NEAREST), 0 for none
+#endif
 uniform sampler2D u_anim_lut;   // row j < 2^bits: segment j over the LIC value; row 2^bits: u_lut
 uniform int u_anim_bits;
-uniform ivec3 u_dims;
+#endif
+#if VLIC_PACKED
+uniform float u_steps;          // tau_max / dt: the subset of tau / tau_max = t is floor(t * u_steps) + 1
 #endif
 #if VLIC_TAU
+#if !VLIC_PACKED
 uniform sampler3D u_tau;        // (mask * tau / tau_max, mask)
+#endif
 uniform vec2 u_tau_window;      // kept tau / tau_max
 uniform int u_keep_inside;
 #endif
 const int kAnimRows = 129;  // 2^7 segments and the base table
 uniform vec2 u_visible;  // LIC values <= x or >= y are transparent under every table
-// The table entry of LIC value v in [0, 1] at texture coordinate tc.
-vec4 lookup(float v, vec3 tc) {
+// The table entry of LIC value v in [0, 1] for subset s (0: none).
+vec4 lookup(float v, uint s) {
   if (v <= u_visible.x || v >= u_visible.y) return vec4(0.0);  // no table fetch for them
 #if VLIC_ANIM
-  // Lookup before interpolation across subsets: the row is the nearest voxel's subset's
-  // (sampled at its texel centre, so rows never mix), and the LIC value interpolates only
-  // along that row. Voxels without a subset read the base table's row.
-  uint s = uint(texture(u_subsets, tc).r * 255.0 + 0.5);
+  // Lookup before interpolation across subsets: the row is the sample's subset's (sampled
+  // at its texel centre, so rows never mix), and the LIC value interpolates only along
+  // that row. Voxels without a subset read the base table's row.
   int segments = 1 << u_anim_bits;
   int row = s == 0u ? segments : int((s - 1u) & uint(segments - 1));
   return texture(u_anim_lut, vec2((v * 255.0 + 0.5) / 256.0, (float(row) + 0.5) / float(kAnimRows)));
-#endif
+#else
   return texture(u_lut, (v * 255.0 + 0.5) / 256.0);
+#endif
 }
 vec4 classify(vec3 tc) {
+#if VLIC_PACKED
+  // One fetch: (LIC * mask, mask, tau / tau_max * tmask, tmask), each pair interpolated
+  // over its own voxels only, like the masked LIC.
+  vec4 t4 = texture(u_volume, tc);
+  bool reached = t4.a >= 0.5;
+  float tn = reached ? t4.b / t4.a : 2.0;
+#elif VLIC_TAU
+  vec2 t2 = texture(u_tau, tc).rg;
+  bool reached = t2.g >= 0.5;
+  float tn = reached ? t2.r / t2.g : 2.0;
+#endif
 #if VLIC_TAU
-  vec2 t = texture(u_tau, tc).rg;
-  bool inside = t.g >= 0.5 && t.r >= u_tau_window.x * t.g && t.r <= u_tau_window.y * t.g;
+  bool inside = reached && tn >= u_tau_window.x && tn <= u_tau_window.y;
   if (inside != (u_keep_inside != 0)) return vec4(0.0);
 #endif
 #if VLIC_AUX_RANGE || VLIC_FUSION
@@ -94,13 +110,23 @@ vec4 classify(vec3 tc) {
 #if VLIC_AUX_RANGE
   if (a < u_aux_range.x || a > u_aux_range.y) return vec4(0.0);
 #endif
+  uint s = 0u;
+#if VLIC_ANIM && VLIC_PACKED
+  // The Eulerian subset of the interpolated arrival time: its borders are the time
+  // surfaces themselves, iso-surfaces of tau.
+  if (reached && tn < 1.0) s = uint(tn * u_steps) + 1u;
+#elif VLIC_ANIM
+  s = uint(texture(u_subsets, tc).r * 255.0 + 0.5);
+#endif
   vec4 c = vec4(0.0);
-#if VLIC_MASKED
+#if VLIC_PACKED
+  if (t4.g >= 0.5) c = lookup(t4.r / t4.g, s);
+#elif VLIC_MASKED
   // Outside the volume of interest (mask below 1/2) the LIC draws nothing.
   vec2 m = texture(u_volume, tc).rg;
-  if (m.g >= 0.5) c = lookup(m.r / m.g, tc);
+  if (m.g >= 0.5) c = lookup(m.r / m.g, s);
 #else
-  c = lookup(texture(u_volume, tc).r, tc);
+  c = lookup(texture(u_volume, tc).r, s);
 #endif
 #if VLIC_FUSION
   c += (1.0 - c.a) * texture(u_fusion_lut, (a * 255.0 + 0.5) / 256.0);
@@ -548,8 +574,8 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return static_cast<int>(method) << 8 | tau << 7 | anim << 6 | fusion << 5 | aux_range << 4 | masked << 3 |
-         clip << 2 | skip << 1 | depth;
+  return static_cast<int>(method) << 9 | packed << 8 | tau << 7 | anim << 6 | fusion << 5 | aux_range << 4 |
+         masked << 3 | clip << 2 | skip << 1 | depth;
 }
 
 const GlProgram& VolumeRenderer::program(const Variant& v) {
@@ -562,7 +588,8 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
   const std::string head = std::string("#version 450 core\n") + def("VLIC_CLIP", v.clip) + def("VLIC_SKIP", v.skip) +
                            def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) +
                            def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) +
-                           def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau);
+                           def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau) +
+                           def("VLIC_PACKED", v.packed);
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
                     : link(head + kRayVertex, head + kClassify + kRayFragment);
@@ -659,16 +686,42 @@ void VolumeRenderer::upload_arrival(GpuVolume& vol, const flow::ScalarVolume& ta
   vol.arrival_bricks = make_brick_grid(arrival_bytes(tau, tau_max), vol.bricks.brick);
 }
 
+GpuVolume VolumeRenderer::upload_packed(const flow::ByteVolume& lic, const flow::Placement& placement,
+                                        const flow::ScalarVolume& tau, double tau_max, double dt) {
+  if (!(tau.dims() == lic.dims())) throw RendererError("arrival-time volume: its size differs from the volume's");
+  if (!(std::isfinite(tau_max) && tau_max > 0.0)) throw RendererError("arrival-time volume: tau_max must be positive");
+  if (!(std::isfinite(dt) && dt > 0.0 && dt <= tau_max)) throw RendererError("time surfaces: dt must be in (0, tau_max]");
+  // The plain upload first (size checks, bricks, occupancy texture); then its texture is
+  // replaced by the packed one.
+  GpuVolume g = upload(lic, placement);
+  std::vector<std::uint8_t> texels(lic.values().size() * 4);
+  for (std::size_t i = 0; i < lic.values().size(); ++i) {
+    const std::uint8_t v = lic.values()[i];
+    const double t = tau.values()[i];
+    const bool reached = t >= 0.0 && t <= tau_max;
+    texels[4 * i] = v;
+    texels[4 * i + 1] = g.masked ? (v ? 255 : 0) : 255;
+    texels[4 * i + 2] = reached ? static_cast<std::uint8_t>(std::lround(t / tau_max * 255.0)) : 0;
+    texels[4 * i + 3] = reached ? 255 : 0;
+  }
+  g.texture = volume_texture(g.dims, GL_RGBA8, GL_RGBA, GL_UNSIGNED_BYTE, texels.data(), true, "packed volume upload");
+  g.packed = true;
+  g.tau_max = tau_max;
+  g.time_dt = dt;
+  g.arrival_bricks = make_brick_grid(arrival_bytes(tau, tau_max), g.bricks.brick);
+  return g;
+}
+
 void VolumeRenderer::set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view) {
   if (view.subset_animation) {
-    glUniform1i(loc(p, "u_subsets"), 6);
+    if (!vol.packed) glUniform1i(loc(p, "u_subsets"), 6);
     glUniform1i(loc(p, "u_anim_lut"), 8);
     glUniform1i(loc(p, "u_anim_bits"), view.subset_animation->bits);
-    glUniform3i(loc(p, "u_dims"), vol.dims.x, vol.dims.y, vol.dims.z);
   }
+  if (vol.packed) glUniform1f(loc(p, "u_steps"), static_cast<float>(vol.tau_max / vol.time_dt));
   if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture) {
     const auto& g = *view.geometry_clip;
-    glUniform1i(loc(p, "u_tau"), 7);
+    if (!vol.packed) glUniform1i(loc(p, "u_tau"), 7);
     glUniform2f(loc(p, "u_tau_window"), static_cast<float>(g.tau_lo / vol.tau_max),
                 static_cast<float>(g.tau_hi / vol.tau_max));
     glUniform1i(loc(p, "u_keep_inside"), g.keep_inside ? 1 : 0);
@@ -767,7 +820,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   const bool clip = !view.clip_planes.empty();
   const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
   const GlProgram& p = program({RenderMethod::kSlicing, clip, false, false, vol.masked, view.aux_range.has_value(),
-                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau});
+                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, vol.packed});
   const glm::mat4 mvp(m.projection * m.view);
   auto use_slice_program = [&] {
     glUseProgram(p.id());
@@ -910,7 +963,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   const bool clip = !view.clip_planes.empty();
   const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
   const GlProgram& p = program({RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(),
-                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau});
+                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, vol.packed});
   glUseProgram(p.id());
   set3(p, "u_eye", c.eye);
   set3(p, "u_forward", forward);
@@ -1030,7 +1083,7 @@ void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const V
 Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::span<const GpuMesh* const> meshes,
                              const GpuMesh* clip_mesh) {
   check_view(view, opt_);
-  if (view.subset_animation && !vol.subsets) {
+  if (view.subset_animation && !vol.subsets && !vol.packed) {
     throw RendererError("animation: the colour-table animation needs the volume's subsets, and this volume has none");
   }
   if (view.geometry_clip) {
@@ -1042,7 +1095,7 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
       if (!clip_mesh || clip_mesh->index_count == 0) {
         throw RendererError("clip_geometry: stencil clipping needs a closed mesh, and none was given");
       }
-    } else if (!vol.arrival) {
+    } else if (!vol.arrival && !vol.packed) {
       throw RendererError("clip_geometry: texture clipping needs the volume's arrival times, and this volume has none");
     }
   }

@@ -61,6 +61,7 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
       t.agreement = flow::compare_subsets(lagrangian, eulerian, t.tau, v, opt.dt, placement);
     });
     t.subsets = d.lagrangian_subsets ? std::move(lagrangian) : std::move(eulerian);
+    t.lagrangian = d.lagrangian_subsets;
   } catch (const std::invalid_argument& e) {
     throw SceneError(name + ": time_surfaces: " + e.what());
   }

@@ -338,6 +338,7 @@ json write_time_data(const TimeData& t, const flow::Placement& placement, const 
       {"dt", t.surfaces.dt},
       {"closed_seed", t.surfaces.closed_seed},
       {"bits", t.bits},
+      {"subsets_form", t.lagrangian ? "lagrangian" : "eulerian"},
       {"simplify", t.simplify},
       {"vertices", t.surfaces.born.size()},
       {"triangles_last", t.surfaces.triangles.empty() ? 0 : t.surfaces.triangles.back().size()},
@@ -367,6 +368,11 @@ TimeData read_time_data(const json& section, const json& files, const fs::path& 
     throw SceneError("manifest.time.bits: must be an integer in [1, 7]");
   }
   t.bits = bits.get<int>();
+  const std::string form = section.value("subsets_form", std::string("eulerian"));
+  if (form != "eulerian" && form != "lagrangian") {
+    throw SceneError("manifest.time.subsets_form: must be \"eulerian\" or \"lagrangian\"");
+  }
+  t.lagrangian = form == "lagrangian";
   t.simplify = section.at("simplify").get<double>();
   if (!(t.simplify >= 0.0 && t.simplify <= 0.1))
     throw SceneError("manifest.time.simplify: must be in [0, 0.1]");

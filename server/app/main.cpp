@@ -146,12 +146,10 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   renderer::EglContext ctx(renderer::EglOptions{egl_device});
   spdlog::info("GL: {} | {} (EGL {})", ctx.info().renderer, ctx.info().version, ctx.info().platform);
   renderer::VolumeRenderer r(ctx);
-  renderer::GpuVolume vol = r.upload(bundle.lic8, bundle.placement);
+  // The time data only where this frame animates or clips by it.
+  renderer::GpuVolume vol = (view.subset_animation || view.geometry_clip) ? server::upload_scene_volume(r, bundle)
+                                                                          : r.upload(bundle.lic8, bundle.placement);
   if (speed) r.upload_aux(vol, speed->bytes);
-  if (bundle.time && (view.subset_animation || view.geometry_clip)) {
-    r.upload_subsets(vol, bundle.time->subsets);
-    r.upload_arrival(vol, bundle.time->tau, time_info.volumes * time_info.dt);
-  }
   std::optional<renderer::GpuMesh> clip_mesh;
   if (clip_key) {
     const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;

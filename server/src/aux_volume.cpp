@@ -41,4 +41,15 @@ scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::Vecto
   return scene::region_surface(still, bundle.placement);
 }
 
+renderer::GpuVolume upload_scene_volume(renderer::VolumeRenderer& r, const scene::Bundle& b) {
+  if (!b.time) return r.upload(b.lic8, b.placement);
+  const scene::TimeData& t = *b.time;
+  const double tau_max = std::max(1, t.surfaces.steps()) * t.surfaces.dt;
+  if (!t.lagrangian) return r.upload_packed(b.lic8, b.placement, t.tau, tau_max, t.surfaces.dt);
+  renderer::GpuVolume v = r.upload(b.lic8, b.placement);
+  r.upload_subsets(v, t.subsets);
+  r.upload_arrival(v, t.tau, tau_max);
+  return v;
+}
+
 }  // namespace vlic::server

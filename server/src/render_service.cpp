@@ -2,6 +2,7 @@
 
 #include "vlic/renderer/renderer.h"
 #include "vlic/scene/time_volume.h"
+#include "vlic/server/aux_volume.h"
 #include "vlic/server/image_encode.h"
 
 #include <glm/geometric.hpp>
@@ -100,12 +101,8 @@ void RenderService::run(std::promise<void>* started) {
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
     r = std::make_unique<renderer::VolumeRenderer>(*ctx,
                                                   renderer::RendererOptions{opt_.max_image_size});
-    volume = r->upload(bundle_->lic8, bundle_->placement);
+    volume = upload_scene_volume(*r, *bundle_);
     if (aux_) r->upload_aux(volume, *aux_);
-    if (const auto& t = bundle_->time) {
-      r->upload_subsets(volume, t->subsets);
-      r->upload_arrival(volume, t->tau, std::max(1, t->surfaces.steps()) * t->surfaces.dt);
-    }
     gl_info_ = ctx->info();
     started->set_value();
   } catch (...) {

@@ -345,3 +345,44 @@ TEST_F(Animation, StencilAndTextureClippingByATimeVolumeAgree) {
   v.geometry_clip->tau_lo = NAN;
   EXPECT_THROW((void)r_->render(vol, v, {}, &mesh), renderer::RendererError);
 }
+
+TEST_F(Animation, PackedArrivalTimesMatchTheSeparateTextures) {
+  // The RGBA8 packing of LIC and tau against the separate subset and arrival textures:
+  // the same clip, and the same colour animation up to the subsets' borders (the packed
+  // ones follow the interpolated tau, the separate ones the nearest voxel).
+  const TimeVolumeScene s;
+  const double dt = 0.05, tau_max = 0.8;
+  renderer::GpuVolume sep = r_->upload(s.lic, s.placement);
+  r_->upload_arrival(sep, s.tau, tau_max);
+  flow::ByteVolume subsets(s.dims);
+  for (std::size_t i = 0; i < subsets.values().size(); ++i) {
+    const float t = s.tau.values()[i];
+    subsets.values()[i] = t >= 0 && t < tau_max ? static_cast<std::uint8_t>(t / dt) + 1 : 0;
+  }
+  r_->upload_subsets(sep, subsets);
+  const renderer::GpuVolume packed = r_->upload_packed(s.lic, s.placement, s.tau, tau_max, dt);
+  EXPECT_TRUE(packed.packed);
+  ViewState v;
+  v.width = 160;
+  v.height = 120;
+  v.camera.eye = {2.0, 1.4, 2.3};
+  v.background = {0.0f, 0.0f, 0.0f};
+  for (int i = 1; i < 256; ++i) v.lut[i].a = 40;
+  for (const RenderMethod m : {RenderMethod::kSlicing, RenderMethod::kRayCasting}) {
+    SCOPED_TRACE(renderer::to_string(m));
+    v.method = m;
+    v.subset_animation.reset();
+    v.geometry_clip = ViewState::GeometryClip{ViewState::GeometryClipMethod::kTexture, true, 0.1, 0.3};
+    const Diff clip = diff(r_->render(sep, v), r_->render(packed, v));
+    EXPECT_LT(clip.rmse, 0.01);       // measured 0.004 (tau in 8 bits packed, 16 bits apart)
+    EXPECT_LT(clip.frac_over, 0.01);  // measured 0.003
+    v.geometry_clip.reset();
+    v.subset_animation = ViewState::SubsetAnimation{
+        renderer::make_animation_table(v.lut, 3, renderer::AnimationStyle::kColour), 3};
+    const renderer::Image a = r_->render(sep, v), b = r_->render(packed, v);
+    const Diff anim = diff(a, b);
+    EXPECT_LT(anim.rmse, 0.01);  // measured 0.002
+    EXPECT_LT(anim.frac_over, 0.01);  // measured 0.0002
+    EXPECT_NE(a, r_->render(sep, [&] { ViewState w = v; w.subset_animation.reset(); return w; }()));
+  }
+}

@@ -48,6 +48,10 @@ struct GpuVolume {
   GlTexture arrival{NoCreate};
   double tau_max = 0.0;
   BrickGrid arrival_bricks;  // of arrival_bytes(): skipping what the time window clips away
+  // upload_packed(): the texture is RGBA8 (LIC * mask, mask, tau / tau_max * reached,
+  // reached): one fetch gives a sample its LIC, its arrival time and its Eulerian subset.
+  bool packed = false;
+  double time_dt = 0.0;  // the time surfaces' step: subsets are floor(tau / dt) + 1
 };
 
 /// Triangles uploaded for drawing; opaque, composited with the volume by depth.
@@ -111,6 +115,13 @@ class VolumeRenderer {
   /// Throws RendererError when the sizes differ or tau_max is not positive and finite.
   void upload_arrival(GpuVolume& vol, const flow::ScalarVolume& tau, double tau_max);
 
+  /// Uploads `lic` with the arrival times packed beside it (RGBA8), for scenes that animate
+  /// with their Eulerian subsets (floor(tau / dt) + 1, from the interpolated tau): colour
+  /// tables and time windows then cost no texture fetch of their own. Throws
+  /// RendererError as upload() and upload_arrival() do, or for dt outside (0, tau_max].
+  [[nodiscard]] GpuVolume upload_packed(const flow::ByteVolume& lic, const flow::Placement& placement,
+                                        const flow::ScalarVolume& tau, double tau_max, double dt);
+
   /// Uploads triangles (3 indices each, every index < vertices.size()). Throws
   /// RendererError for an out-of-range index or a non-finite vertex.
   [[nodiscard]] GpuMesh upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
@@ -133,7 +144,7 @@ class VolumeRenderer {
   struct Variant {
     RenderMethod method;
     bool clip, skip, depth, masked, aux_range, fusion;
-    bool anim = false, tau = false;
+    bool anim = false, tau = false, packed = false;
     [[nodiscard]] int key() const;
   };
   const GlProgram& program(const Variant& v);

@@ -30,6 +30,7 @@ struct TimeData {
   flow::TimeSurfaces surfaces;      // surfaces 0..K, every vertex at every step
   flow::ScalarVolume tau;           // arrival time per voxel (flow::kNotReached where none)
   flow::ByteVolume subsets;         // the scene's subsets (Eulerian or Lagrangian), 0 = none
+  bool lagrangian = false;          // `subsets` are the Lagrangian ones (else floor(tau / dt) + 1)
   int bits = 3;                     // subset index bits of the colour-table animation
   double simplify = 0.002;          // closed meshes' simplification error, fraction of the box diagonal
   flow::SubsetAgreement agreement;  // Lagrangian against Eulerian subsets, at bake

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "vlic/flow/volume.h"
+#include "vlic/renderer/renderer.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/surface.h"
 #include "vlic/server/view_translate.h"
@@ -27,6 +28,12 @@ struct AuxVolume {
 /// has one, else the boundary of the voxels where the flow is exactly zero (an obstacle,
 /// such as the `cylinder` field's) when there are at least 8 of them; else empty.
 [[nodiscard]] scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::VectorVolume& field);
+
+/// The scene's volume on the GPU: with Eulerian subsets, packed with its arrival times
+/// (VolumeRenderer::upload_packed: animation and time windows cost no fetch of their own);
+/// with Lagrangian subsets, the LIC plus the subset and arrival-time textures; else the LIC.
+/// Call on the thread where the renderer's context is current.
+[[nodiscard]] renderer::GpuVolume upload_scene_volume(renderer::VolumeRenderer& r, const scene::Bundle& b);
 
 /// What the bundle offers for animation: its time surfaces' count, step and subset bits
 /// (volumes 0 when it has none).
