@@ -279,7 +279,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
                    const std::optional<protocol::ClipGeometryCmd>& clip) {
     try {
       renderer::ViewState probe = view_;
-      (void)apply_time(probe, anim, clip, srv_.opt.time);
+      (void)apply_time(probe, anim, clip, srv_.opt.time, /*for_frame=*/false);
     } catch (const renderer::RendererError& e) {
       reply_error(id, protocol::code::kBadView, e.what());
       return;

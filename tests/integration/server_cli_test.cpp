@@ -41,6 +41,7 @@ int run_process(const std::vector<std::string>& args, std::string* output = null
   posix_spawn_file_actions_t fa;
   posix_spawn_file_actions_init(&fa);
   posix_spawn_file_actions_adddup2(&fa, pipefd[1], STDERR_FILENO);
+  posix_spawn_file_actions_adddup2(&fa, pipefd[1], STDOUT_FILENO);  // vlic info prints to stdout
   posix_spawn_file_actions_addclose(&fa, pipefd[0]);
   std::vector<char*> argv;
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
@@ -68,7 +69,9 @@ class ServerFixture : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_ / "scenes");
     std::ofstream(dir_ / "scenes" / "tiny.json")
-        << R"({"name":"tiny","resolution":[48,48,48],"lic":{"length_voxels":5,"step_voxels":0.5}})";
+        << R"({"name":"tiny","resolution":[48,48,48],"lic":{"length_voxels":5,"step_voxels":0.5},
+               "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.5,0.275,0.5],"normal":[1,0,0],
+                 "u_axis":[0,1,0],"extent":[0.45,0.9],"resolution":[4,8]},"dt":0.08,"steps":8,"substeps":1}})";
     token_file_ = (dir_ / "token").string();
 
     int out[2];
@@ -388,6 +391,100 @@ TEST_F(ServerFixture, ViewMessagesChangeTheFrameAndBadViewsAreRefused) {
   EXPECT_EQ(read_frame_pixels(c, w, h), again);
 }
 
+TEST_F(ServerFixture, AnimationAndTimeVolumeClippingChangeTheFrame) {
+  RawClient c(port_);
+  c.send(R"({"v":1,"id":1,"type":"hello","token":")" + token_ + R"("})");
+  EXPECT_NE(c.read().find("\"welcome\""), std::string::npos);
+  c.send(R"({"v":1,"id":2,"type":"scene_info"})");
+  EXPECT_NE(c.read().find("\"time_volumes\":8"), std::string::npos);
+  int w = 0, h = 0;
+  // Semi-transparent and cut open at z = 0.5, so that the swept region shows.
+  c.send(R"({"v":1,"id":3,"type":"transfer_function","preset":"semi-transparent"})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":3,"type":"clip_plane","planes":[{"normal":[0,0,-1],"offset":-0.5}]})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":4,"type":"render","width":64,"height":48,"method":"slicing"})");
+  const auto base = read_frame_pixels(c, w, h);
+  ASSERT_EQ(w, 64);
+  std::vector<std::vector<std::uint8_t>> frames;
+  for (int k = 0; k < 3; ++k) {
+    c.send(R"({"v":1,"id":5,"type":"animation","mode":"lut","frame":)" + std::to_string(k) + "}");
+    EXPECT_EQ(reply_type(c.read()), "ok");
+    c.send(R"({"v":1,"id":6,"type":"render","width":64,"height":48})");
+    frames.push_back(read_frame_pixels(c, w, h));
+    EXPECT_NE(frames.back(), base) << k;
+  }
+  EXPECT_NE(frames[0], frames[1]);
+  EXPECT_NE(frames[1], frames[2]);
+  // Frame 8 is frame 0 again (8 subsets of 3 bits).
+  c.send(R"({"v":1,"id":7,"type":"animation","mode":"lut","frame":8})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":8,"type":"render","width":64,"height":48})");
+  EXPECT_EQ(read_frame_pixels(c, w, h), frames[0]);
+  // Stencil and texture clipping by the volume between surfaces 2 and 5.
+  c.send(R"({"v":1,"id":9,"type":"animation","mode":"off"})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":10,"type":"clip_geometry","method":"stencil","keep":"inside","volume":2,"width":3})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":11,"type":"render","width":64,"height":48})");
+  const auto stencil = read_frame_pixels(c, w, h);
+  EXPECT_NE(stencil, base);
+  c.send(R"({"v":1,"id":12,"type":"stats"})");
+  const std::string st = c.read();
+  EXPECT_NE(st.find("\"type\":\"stats\""), std::string::npos) << st;
+  EXPECT_EQ(st.find("\"stencil_slices\":0"), std::string::npos) << st;
+  EXPECT_EQ(st.find("\"clip_triangles\":0"), std::string::npos) << st;
+  c.send(R"({"v":1,"id":13,"type":"clip_geometry","method":"texture","keep":"inside","volume":2,"width":3})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":14,"type":"render","width":64,"height":48})");
+  const auto texture = read_frame_pixels(c, w, h);
+  ASSERT_EQ(texture.size(), stencil.size());
+  double d = 0;
+  for (std::size_t i = 0; i < texture.size(); ++i) d += std::abs(int(texture[i]) - int(stencil[i]));
+  EXPECT_LT(d / texture.size(), 3.0);  // the two methods agree
+  // Refused: stencil with ray casting, a volume past the last surface.
+  c.send(R"({"v":1,"id":15,"type":"clip_geometry","method":"stencil","volume":0,"width":1})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":16,"type":"render","width":64,"height":48,"method":"raycast"})");
+  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.method: stencil clipping works per slice", 0), 0u);
+  c.send(R"({"v":1,"id":17,"type":"clip_geometry","volume":7,"width":2})");
+  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.volume: 7 + width 2 passes the last surface", 0), 0u);
+  // Everything off: the first frame again.
+  c.send(R"({"v":1,"id":18,"type":"clip_geometry","enabled":false})");
+  EXPECT_EQ(reply_type(c.read()), "ok");
+  c.send(R"({"v":1,"id":19,"type":"render","width":64,"height":48,"method":"slicing"})");
+  EXPECT_EQ(read_frame_pixels(c, w, h), base);
+  c.send(R"({"v":1,"id":20,"type":"bye"})");
+  EXPECT_NE(c.read().find("\"type\":\"bye\""), std::string::npos);
+}
+
+TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
+  const fs::path out = dir_ / "anim";
+  std::string log;
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "lut",
+                         "--frames", "3", "--size", "64x48", "--preset", "semi-transparent", "--clip", "0,0,-1,-0.5",
+                         "--out", out.string()}, &log), 0) << log;
+  std::vector<std::string> bytes;
+  for (int k = 0; k < 3; ++k) {
+    std::ifstream in(out / ("frame_000" + std::to_string(k) + ".png"), std::ios::binary);
+    ASSERT_TRUE(in) << k;
+    bytes.emplace_back(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  EXPECT_NE(bytes[0], bytes[1]);
+  EXPECT_NE(bytes[1], bytes[2]);
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "clip",
+                         "--clip-geometry", "stencil,inside,0,2", "--method", "slicing", "--frames", "2", "--size",
+                         "64x48", "--out", (dir_ / "clip").string()}, &log), 0) << log;
+  EXPECT_TRUE(fs::exists(dir_ / "clip" / "frame_0001.png"));
+  // Stencil clipping with ray casting is refused by the server: exit 4.
+  EXPECT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "clip",
+                         "--clip-geometry", "stencil", "--method", "raycast", "--frames", "1", "--out",
+                         (dir_ / "bad").string()}, &log), 4);
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "info", "--url", url(), "--token-file", token_file_, "--json"}, &log), 0) << log;
+  EXPECT_NE(log.find("\"time_volumes\":8"), std::string::npos) << log;
+  EXPECT_NE(log.find("\"type\":\"stats\""), std::string::npos) << log;
+}
+
 TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   // `vlic-server render` uses the bundle the server baked (same cache), no socket.
   std::ofstream(dir_ / "view.json") << R"({"camera":{"eye":[0.5,3,0.5],"up":[0,0,1]},"render":{"width":200,"height":120}})";
@@ -438,6 +535,11 @@ TEST_F(ServerFixture, OfflineRenderShowsAnObstacleSurface) {
     EXPECT_TRUE(in && in->read_image(0, 0, 0, 4, OIIO::TypeDesc::UINT8, px.data()));
     return px;
   };
+  // The cylinder scene has no time surfaces: animating it is refused before any GL.
+  std::ofstream(dir_ / "cylanim.json") << R"({"animation":{"mode":"lut","frame":1}})";
+  EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render", (dir_ / "cyl.json").string(),
+                         "--view", (dir_ / "cylanim.json").string(), "-o", (dir_ / "cylanim.png").string()}, &log), 1);
+  EXPECT_NE(log.find("animation: this scene has no time surfaces"), std::string::npos) << log;
   const auto with = load("cylview"), without = load("plain");
   long reddish = 0;
   for (std::size_t i = 0; i < with.size(); i += 4) reddish += with[i] > with[i + 1] + 60 && with[i] != without[i];

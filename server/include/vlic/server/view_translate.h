@@ -146,10 +146,11 @@ struct ClipVolumeKey {
 /// Applies a session's animation and clip_geometry state to `v` (whose `lut` is the base
 /// of the colour-table animation). Returns the closed volume stencil clipping needs, if
 /// any. Throws renderer::RendererError naming the field when the scene has no time
-/// surfaces or a volume is out of range.
+/// surfaces or a volume is out of range, and (`for_frame`) when stencil clipping meets a
+/// method other than slicing: the method may still change before the frame.
 inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optional<protocol::AnimationCmd>& anim,
                                                const std::optional<protocol::ClipGeometryCmd>& clip,
-                                               const TimeInfo& t) {
+                                               const TimeInfo& t, bool for_frame = true) {
   v.subset_animation.reset();
   v.geometry_clip.reset();
   const bool animating = anim && anim->mode != protocol::AnimationMode::kOff;
@@ -186,7 +187,7 @@ inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std
   g.tau_hi = (first + c.width) * t.dt;
   v.geometry_clip = g;
   if (g.method != renderer::ViewState::GeometryClipMethod::kStencil) return std::nullopt;
-  if (v.method != renderer::RenderMethod::kSlicing) {
+  if (for_frame && v.method != renderer::RenderMethod::kSlicing) {
     throw renderer::RendererError("clip_geometry.method: stencil clipping works per slice; render with method "
                                   "\"slicing\", or use \"texture\"");
   }
