@@ -12,4 +12,4 @@ add_executable(vlic-bench-lic lic_bench.cpp)
 target_link_libraries(vlic-bench-lic PRIVATE vlic::flow vlic::scene TBB::tbb CLI11::CLI11 vlic_warnings)
 
 add_executable(vlic-bench-anim anim_bench.cpp)
-target_link_libraries(vlic-bench-anim PRIVATE vlic::renderer vlic::scene CLI11::CLI11 vlic_warnings)
+target_link_libraries(vlic-bench-anim PRIVATE vlic::renderer vlic::scene vlic::server CLI11::CLI11 vlic_warnings)

@@ -8,6 +8,7 @@
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/time_volume.h"
+#include "vlic/server/aux_volume.h"
 #include "timing.h"
 
 #include <CLI/CLI.hpp>
@@ -62,17 +63,17 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   // The cavity: a rectangle seed on a spoke of the primary vortex, where the flow crosses it
-  // at right angles (scenes/cavity-animated.json); the tornado: a small closed seed
-  // (Fig. 10 places a flat box into a turbulent flow).
+  // at right angles (scenes/cavity-animated.json); the tornado: a flat seed placed
+  // perpendicular to the flow (Fig. 10 places a flat box into a turbulent flow).
   const std::vector<DataSet> sets = {
       {"cavity 128³", R"({"name":"bench-anim-cavity128","resolution":[128,128,128],
         "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.5,0.275,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
-          "extent":[0.45,0.9],"resolution":[16,32]},"dt":0.08,"steps":16,"substeps":1,"bits":3,"simplify":0.01}})",
+          "extent":[0.45,0.9],"resolution":[16,32]},"dt":0.08,"steps":16,"substeps":1,"bits":3,"simplify":0.006}})",
        3.5, "3–4", 269},
       {"tornado 128×128×256", R"({"name":"bench-anim-tornado","field":{"name":"tornado"},"resolution":[128,128,256],
         "box":{"min":[0,0,0],"max":[1,1,2]},
-        "time_surfaces":{"seed":{"shape":"sphere","centre":[0.5,0.5,0.6],"radius":0.12,"subdivisions":2},
-          "dt":0.02,"steps":16,"substeps":1,"bits":3,"simplify":0.002}})",
+        "time_surfaces":{"seed":{"shape":"auto","point":[0.3,0.5,0.8],"resolution":16},
+          "dt":0.1,"steps":16,"substeps":1,"bits":3,"simplify":0.002}})",
        2.5, "2–3", 653},
       {"cavity 256³", R"({"name":"bench-anim-cavity256","resolution":[256,256,256],
         "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.5,0.275,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
@@ -114,11 +115,7 @@ int main(int argc, char** argv) {
     const int first = 6, width = 2;
     const glm::dvec3 size = glm::dvec3(b.lic8.dims().vec()) * b.placement.spacing;
     const scene::ClipVolume cv = scene::clip_volume(t, first, width, glm::length(size));
-    std::vector<renderer::MeshVertex> mv(cv.mesh.positions.size());
-    for (std::size_t i = 0; i < mv.size(); ++i) mv[i] = {glm::vec3(cv.mesh.positions[i]), {0, 0, 1}, {1, 1, 1}};
-    std::vector<std::uint32_t> idx;
-    for (const auto& tri : cv.mesh.triangles) idx.insert(idx.end(), tri.begin(), tri.end());
-    const renderer::GpuMesh mesh = r.upload_mesh(mv, idx, false, false);
+    const renderer::GpuMesh mesh = server::upload_clip_volume(r, cv.mesh);
     std::size_t kept = 0;
     const double lo = first * t.surfaces.dt, hi = (first + width) * t.surfaces.dt;
     for (const float x : t.tau.values()) kept += x >= lo && x <= hi;

@@ -21,7 +21,7 @@ if [ ${#missing[@]} -gt 0 ]; then
     echo "bench/run.sh: could not install ${missing[*]}; the VTK rows are left out" >&2
 fi
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error
+cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error vlic-bench-anim
 
 ref_dir=""
 for d in ../shared/reference-bench shared/reference-bench; do
@@ -56,6 +56,8 @@ out=docs/performance.md
   (cd build/reference-bench && ../bin/vlic-bench-render --scene ../../scenes/cavity.json \
       --cache ../bundles --work ../bench-render "${quick[@]}" "${render_args[@]}")
   build/bin/vlic-bench-lic "${quick[@]}" "${lic_args[@]}"
+  echo
+  build/bin/vlic-bench-anim --cache build/bundles "${quick[@]}"
 } > "$out.tmp"
 mv "$out.tmp" "$out"
 echo "wrote $out"

@@ -11,7 +11,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <cstdio>
+#include <functional>
 #include <optional>
 #include <string>
 
@@ -876,6 +878,68 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
     const GLint slice_loc = loc(stencil_program_, "u_slice");
     const GLint prev_loc = loc(stencil_program_, "u_prev");
     float prev = 3.0e38f;  // the first slab reaches to infinity
+    // The triangles of each slab between the planes of consecutive slices in the mesh's
+    // depth range (planes descend, back to front): one index range per slice, so a slice
+    // processes only the triangles that reach into its slab (the clip distances cut them
+    // exactly). Meshes without a CPU copy draw whole per slice.
+    std::vector<float> planes;
+    for (const SliceSpan& sp : spans) {
+      if (sp.depth >= dmin && sp.depth <= dmax) planes.push_back(static_cast<float>(base + sp.depth));
+    }
+    std::vector<std::uint32_t> slab_first(planes.size() + 1, 0);
+    const bool binned = !clip_mesh->cpu_indices.empty() && !planes.empty();
+    if (binned) {
+      const auto& pos = clip_mesh->cpu_positions;
+      const auto& idx = clip_mesh->cpu_indices;
+      const glm::vec3 f(forward);
+      const std::size_t n_tri = idx.size() / 3;
+      std::vector<std::pair<std::uint32_t, std::uint32_t>> range(n_tri);  // slabs [a, b) per triangle
+      // Slab k is [planes[k], planes[k-1]) (planes[-1] = infinity): the first slab whose
+      // plane lies at or below the triangle's top, to the first whose upper plane is at or
+      // below its bottom.
+      const auto slab_of = [&](float d) {  // the slab that holds depth d
+        return static_cast<std::uint32_t>(std::lower_bound(planes.begin(), planes.end(), d, std::greater<float>()) -
+                                          planes.begin());
+      };
+      for (std::size_t t = 0; t < n_tri; ++t) {
+        float near_d = INFINITY, far_d = -INFINITY;
+        for (int c = 0; c < 3; ++c) {
+          const float d = glm::dot(f, pos[idx[3 * t + c]]);
+          near_d = std::min(near_d, d);
+          far_d = std::max(far_d, d);
+        }
+        // Widened by a little: a triangle drawn in a slab it misses costs only time.
+        const float pad = 1e-5f * (std::abs(far_d) + std::abs(near_d) + 1.0f);
+        const std::uint32_t a = slab_of(far_d + pad),
+                            b = std::min<std::uint32_t>(slab_of(near_d - pad) + 1, planes.size());
+        range[t] = {a, std::max(a, b)};
+        for (std::uint32_t k = range[t].first; k < range[t].second; ++k) ++slab_first[k + 1];
+      }
+      for (std::size_t k = 0; k < planes.size(); ++k) slab_first[k + 1] += slab_first[k];
+      std::vector<std::uint32_t> slabs(static_cast<std::size_t>(slab_first.back()) * 3);
+      std::vector<std::uint32_t> fill(slab_first.begin(), slab_first.end() - 1);
+      for (std::size_t t = 0; t < n_tri; ++t) {
+        for (std::uint32_t k = range[t].first; k < range[t].second; ++k) {
+          std::copy_n(idx.begin() + static_cast<std::ptrdiff_t>(3 * t), 3, slabs.begin() + 3 * fill[k]++);
+        }
+      }
+      const std::size_t slab_bytes = std::max<std::size_t>(4, slabs.size() * sizeof(std::uint32_t));
+      if (!slab_indices_) {
+        GLuint id = 0;
+        glCreateBuffers(1, &id);
+        slab_indices_ = GlBuffer::adopt(id);
+      }
+      if (slab_bytes > slab_capacity_) {
+        glNamedBufferData(slab_indices_.id(), static_cast<GLsizeiptr>(slab_bytes), nullptr, GL_STREAM_DRAW);
+        slab_capacity_ = slab_bytes;
+      }
+      if (!slabs.empty()) {
+        glNamedBufferSubData(slab_indices_.id(), 0, static_cast<GLsizeiptr>(slabs.size() * sizeof(std::uint32_t)),
+                             slabs.data());
+      }
+      glVertexArrayElementBuffer(clip_mesh->vao.id(), slab_indices_.id());
+    }
+    std::size_t slab = 0;
     glEnable(GL_STENCIL_TEST);
     glScissor(r.x, r.y, r.z - r.x, r.w - r.y);
     stats_.stencil_triangles = clip_mesh->index_count / 3;
@@ -920,7 +984,16 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
       glStencilOp(GL_KEEP, GL_KEEP, GL_INVERT);
       glStencilMask(1);
       glBindVertexArray(clip_mesh->vao.id());
-      glDrawElements(GL_TRIANGLES, clip_mesh->index_count, GL_UNSIGNED_INT, nullptr);
+      if (binned) {
+        const GLsizei count = static_cast<GLsizei>(3 * (slab_first[slab + 1] - slab_first[slab]));
+        if (count > 0) {
+          glDrawElements(GL_TRIANGLES, count, GL_UNSIGNED_INT,
+                         reinterpret_cast<const void*>(static_cast<std::uintptr_t>(3 * slab_first[slab]) * 4));
+        }
+      } else {
+        glDrawElements(GL_TRIANGLES, clip_mesh->index_count, GL_UNSIGNED_INT, nullptr);
+      }
+      ++slab;
       glDisable(GL_CLIP_DISTANCE0);
       glDisable(GL_CLIP_DISTANCE1);
       // 2. the slice where the stencil says (outside the mesh's rectangle it is 0).
@@ -938,6 +1011,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
     glDisable(GL_STENCIL_TEST);
     glDisable(GL_SCISSOR_TEST);
     glStencilMask(0xFF);
+    if (binned) glVertexArrayElementBuffer(clip_mesh->vao.id(), clip_mesh->indices.id());
   }
   glBindVertexArray(0);
   glDisable(GL_BLEND);
@@ -1053,6 +1127,15 @@ GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::s
     glVertexArrayAttribBinding(id, a, 0);
   }
   check_gl("mesh upload");
+  return g;
+}
+
+GpuMesh VolumeRenderer::upload_clip_mesh(std::span<const glm::vec3> positions, std::span<const std::uint32_t> indices) {
+  std::vector<MeshVertex> v(positions.size());
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = {positions[i], {0.0f, 0.0f, 1.0f}, {1.0f, 1.0f, 1.0f}};
+  GpuMesh g = upload_mesh(v, indices, false, false);
+  g.cpu_positions.assign(positions.begin(), positions.end());
+  g.cpu_indices.assign(indices.begin(), indices.end());
   return g;
 }
 

@@ -88,10 +88,10 @@ std::vector<bool> pieces_with_crowded_edges(const std::vector<std::vector<unsign
 }
 
 // Simplifies `in` to `error` world units, kept watertight: first as one piece (the
-// coarsest result; twice, the second time with half the bound); where that folds the
-// volume through itself, piece by piece (triangles [ends[i-1], ends[i])) with the borders
-// between pieces locked, redoing with half its bound only a piece whose triangles crowd an
-// edge, up to kRetries times.
+// coarsest result); where that folds the volume through itself, piece by piece
+// (triangles [ends[i-1], ends[i])) with the borders between pieces locked, redoing with
+// half its bound only a piece whose triangles crowd an edge, up to kRetries times; last,
+// as one piece at bounds halved up to kRetries times.
 Simplified simplify(const flow::TriMesh& in, double error, std::vector<std::size_t> ends = {},
                     int retries = kRetries) {
   Simplified out{in, 0.0, false};
@@ -140,6 +140,13 @@ Simplified simplify(const flow::TriMesh& in, double error, std::vector<std::size
     if (std::none_of(redo.begin(), redo.end(), [](bool b) { return b; })) redo.assign(n, true);
     for (std::size_t p = 0; p < n; ++p) {
       if (redo[p]) bound[p] *= 0.5;
+    }
+  }
+  // Last: the whole mesh again at finer bounds, before giving up on simplifying.
+  if (n > 1) {
+    for (int k = 1; k <= retries; ++k) {
+      Simplified whole = simplify(in, std::ldexp(error, -k), {}, 0);
+      if (whole.ok) return whole;
     }
   }
   return out;

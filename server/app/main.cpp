@@ -154,11 +154,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   if (clip_key) {
     const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
     const scene::ClipVolume cv = scene::clip_volume(*bundle.time, clip_key->first, clip_key->width, glm::length(size));
-    std::vector<renderer::MeshVertex> v(cv.mesh.positions.size());
-    for (std::size_t i = 0; i < v.size(); ++i) v[i] = {glm::vec3(cv.mesh.positions[i]), {0, 0, 1}, {1, 1, 1}};
-    std::vector<std::uint32_t> idx;
-    for (const auto& t : cv.mesh.triangles) idx.insert(idx.end(), t.begin(), t.end());
-    clip_mesh = r.upload_mesh(v, idx, false, false);
+    clip_mesh = server::upload_clip_volume(r, cv.mesh);
     spdlog::info("clip volume: surfaces {}..{}, {} triangles ({} before simplification; {})", clip_key->first,
                  clip_key->first + clip_key->width, cv.triangles_after, cv.triangles_before, cv.watertight.describe());
   }

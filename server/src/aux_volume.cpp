@@ -41,6 +41,14 @@ scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::Vecto
   return scene::region_surface(still, bundle.placement);
 }
 
+renderer::GpuMesh upload_clip_volume(renderer::VolumeRenderer& r, const flow::TriMesh& mesh) {
+  std::vector<glm::vec3> positions(mesh.positions.begin(), mesh.positions.end());
+  std::vector<std::uint32_t> indices;
+  indices.reserve(mesh.triangles.size() * 3);
+  for (const auto& t : mesh.triangles) indices.insert(indices.end(), t.begin(), t.end());
+  return r.upload_clip_mesh(positions, indices);
+}
+
 renderer::GpuVolume upload_scene_volume(renderer::VolumeRenderer& r, const scene::Bundle& b) {
   if (!b.time) return r.upload(b.lic8, b.placement);
   const scene::TimeData& t = *b.time;

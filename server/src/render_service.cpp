@@ -154,12 +154,7 @@ void RenderService::run(std::promise<void>* started) {
           const glm::dvec3 size = glm::dvec3(bundle_->lic8.dims().vec()) * bundle_->placement.spacing;
           const scene::ClipVolume cv =
               scene::clip_volume(*bundle_->time, job.clip_volume->first, job.clip_volume->width, glm::length(size));
-          std::vector<renderer::MeshVertex> v(cv.mesh.positions.size());
-          for (std::size_t i = 0; i < v.size(); ++i) v[i] = {glm::vec3(cv.mesh.positions[i]), {0, 0, 1}, {1, 1, 1}};
-          std::vector<std::uint32_t> idx;
-          idx.reserve(cv.mesh.triangles.size() * 3);
-          for (const auto& t : cv.mesh.triangles) idx.insert(idx.end(), t.begin(), t.end());
-          it = clip_meshes.emplace(*job.clip_volume, r->upload_mesh(v, idx, false, false)).first;
+          it = clip_meshes.emplace(*job.clip_volume, upload_clip_volume(*r, cv.mesh)).first;
         }
         clip_mesh = &it->second;
         std::lock_guard lock(mutex_);

@@ -241,15 +241,17 @@ struct TimeVolumeScene {
   }
 };
 
+// The 12 outward triangles of a box whose corner i is (i & 1 ? hi.x : lo.x, i & 2 ..., i & 4 ...).
+const std::vector<std::uint32_t> kBoxIndices = {0, 2, 1, 1, 2, 3, 4, 5, 6, 5, 7, 6, 0, 1, 4, 1, 5, 4,
+                                                2, 6, 3, 3, 6, 7, 0, 4, 2, 2, 4, 6, 1, 3, 5, 3, 7, 5};
+
 // The closed box [lo, hi], outward.
 renderer::GpuMesh box_mesh(renderer::VolumeRenderer& r, glm::vec3 lo, glm::vec3 hi) {
   std::vector<renderer::MeshVertex> v;
   for (int i = 0; i < 8; ++i) {
     v.push_back({{(i & 1) ? hi.x : lo.x, (i & 2) ? hi.y : lo.y, (i & 4) ? hi.z : lo.z}, {0, 0, 1}, {1, 1, 1}});
   }
-  const std::vector<std::uint32_t> idx = {0, 2, 1, 1, 2, 3, 4, 5, 6, 5, 7, 6, 0, 1, 4, 1, 5, 4,
-                                          2, 6, 3, 3, 6, 7, 0, 4, 2, 2, 4, 6, 1, 3, 5, 3, 7, 5};
-  return r.upload_mesh(v, idx, false, false);
+  return r.upload_mesh(v, kBoxIndices, false, false);
 }
 
 struct Diff {
@@ -283,6 +285,12 @@ TEST_F(Animation, StencilAndTextureClippingByATimeVolumeAgree) {
   r_->upload_arrival(vol, s.tau, 1.0);
   // The time volume between tau = 0.1 and 0.3: the box x in [0.35, 0.55], y, z in [0.25, 0.75].
   const renderer::GpuMesh mesh = box_mesh(*r_, {0.35f, 0.25f, 0.25f}, {0.55f, 0.75f, 0.75f});
+  // The same box with a CPU copy (upload_clip_mesh): its triangles are sorted into slabs.
+  std::vector<glm::vec3> corners;
+  for (int i = 0; i < 8; ++i) {
+    corners.push_back({(i & 1) ? 0.55f : 0.35f, (i & 2) ? 0.75f : 0.25f, (i & 4) ? 0.75f : 0.25f});
+  }
+  const renderer::GpuMesh binned = r_->upload_clip_mesh(corners, kBoxIndices);
   ViewState v;
   v.width = 160;
   v.height = 120;
@@ -307,6 +315,8 @@ TEST_F(Animation, StencilAndTextureClippingByATimeVolumeAgree) {
     const renderer::Image stencil = r_->render(vol, v, {}, &mesh);
     EXPECT_GT(r_->last_stats().stencil_slices, 10);
     EXPECT_EQ(r_->last_stats().stencil_triangles, 12);
+    // Sorting the triangles into the slabs between slices changes nothing.
+    EXPECT_EQ(r_->render(vol, v, {}, &binned), stencil);
     g.method = ViewState::GeometryClipMethod::kTexture;
     v.geometry_clip = g;
     const renderer::Image texture_slices = r_->render(vol, v);

@@ -62,6 +62,10 @@ struct GpuMesh {
   std::int32_t index_count = 0;
   bool lit = true;  // head-light shading; false: flat colour
   bool clipped = false;  // cut by the view's clip planes (surfaces), or not (arrow plots)
+  // Clip meshes (upload_clip_mesh) keep their triangles on the CPU too: stencil clipping
+  // sorts them into the slabs between slices every frame.
+  std::vector<glm::vec3> cpu_positions;
+  std::vector<std::uint32_t> cpu_indices;
   glm::dvec3 lo{0.0}, hi{0.0};  // bounds of the vertices: the frame's depth range covers them
 };
 
@@ -127,6 +131,10 @@ class VolumeRenderer {
   [[nodiscard]] GpuMesh upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
                                     bool lit = true, bool clipped = false);
 
+  /// Uploads a closed mesh for stencil clipping (render()'s `clip_mesh`), keeping a CPU copy
+  /// of its triangles. Throws RendererError as upload_mesh() does.
+  [[nodiscard]] GpuMesh upload_clip_mesh(std::span<const glm::vec3> positions, std::span<const std::uint32_t> indices);
+
   /// Renders one frame: the opaque `meshes` first (depth-tested), then the volume in
   /// front of them (slices behind a surface fail the depth test; rays end at it). Throws
   /// RendererError for an invalid view (size out of range, degenerate camera, bad clip
@@ -166,6 +174,8 @@ class VolumeRenderer {
   GlTexture depth_{NoCreate};
   GlProgram mesh_program_{NoCreate};
   GlProgram stencil_program_{NoCreate};
+  GlBuffer slab_indices_{NoCreate};  // the clip mesh's triangles sorted into slabs, per frame
+  std::size_t slab_capacity_ = 0;
   GlTexture anim_lut_{NoCreate};
   int target_w_ = 0;
   int target_h_ = 0;

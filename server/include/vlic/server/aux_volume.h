@@ -2,6 +2,7 @@
 // fusion): the flow speed, quantised linearly from 0 to the field's largest speed.
 #pragma once
 
+#include "vlic/flow/time_surface.h"
 #include "vlic/flow/volume.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/scene/bundle.h"
@@ -34,6 +35,9 @@ struct AuxVolume {
 /// with Lagrangian subsets, the LIC plus the subset and arrival-time textures; else the LIC.
 /// Call on the thread where the renderer's context is current.
 [[nodiscard]] renderer::GpuVolume upload_scene_volume(renderer::VolumeRenderer& r, const scene::Bundle& b);
+
+/// A closed time volume uploaded for stencil clipping (with its CPU copy, for slab sorting).
+[[nodiscard]] renderer::GpuMesh upload_clip_volume(renderer::VolumeRenderer& r, const flow::TriMesh& mesh);
 
 /// What the bundle offers for animation: its time surfaces' count, step and subset bits
 /// (volumes 0 when it has none).
