@@ -310,7 +310,9 @@ int cmd_animate(const FrameArgs& a, const AnimateArgs& an) {
   std::size_t bytes = 0;
   for (int k = 0; k < an.frames; ++k) {
     if (an.mode == "shift") {
-      s.client->call({s.next_id++, protocol::LutShiftCmd{k * an.shift_step}});
+      // The table's entries 1..255 rotate with period 255: the shift stays small for any run.
+      const auto shift = static_cast<int>((static_cast<std::int64_t>(k) * an.shift_step) % 255);
+      s.client->call({s.next_id++, protocol::LutShiftCmd{shift}});
     } else {
       protocol::AnimationCmd cmd;
       cmd.mode = an.mode == "lut" ? protocol::AnimationMode::kLut : protocol::AnimationMode::kClip;

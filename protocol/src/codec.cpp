@@ -616,7 +616,11 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
         const json& o = r.get(obj);
         if (!o.is_object() || !o.contains(key)) return 0.0;
         if (!o[key].is_number()) refuse(std::string("reply.") + obj + "." + key, "not a number");
-        return o[key].get<double>();
+        const double v = o[key].get<double>();
+        // Counts and times are non-negative and far below 2^53; anything else is refused
+        // before it is converted to an integer.
+        if (!(v >= 0.0 && v <= 9007199254740992.0)) refuse(std::string("reply.") + obj + "." + key, "out of range");
+        return v;
       };
       st.session_frames = static_cast<std::uint64_t>(num("session", "frames"));
       st.session_bytes = static_cast<std::uint64_t>(num("session", "bytes"));

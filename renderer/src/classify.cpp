@@ -139,6 +139,8 @@ flow::ByteVolume arrival_bytes(const flow::ScalarVolume& tau, double tau_max) {
 std::vector<std::uint8_t> arrival_occupancy(const BrickGrid& g, double lo, double hi, bool keep_inside) {
   // A voxel of byte q has tau in [q, q + 1) * tau_max / 254 (q = 254: tau_max itself);
   // samples interpolate between the voxels of a brick and its apron, within [min, max].
+  // The GPU holds tau to 1/255 (packed) or 1/65535 of tau_max and the window in float:
+  // every test keeps one more byte of margin on each side, more than those errors.
   const double qlo = 254.0 * lo, qhi = 254.0 * hi;
   std::vector<std::uint8_t> occ(g.min.size(), 1);
   for (std::size_t o = 0; o < occ.size(); ++o) {
@@ -146,10 +148,10 @@ std::vector<std::uint8_t> arrival_occupancy(const BrickGrid& g, double lo, doubl
     if (keep_inside) {
       // Nothing reached, or every reached value below the window or above it.
       const int top = mx == 255 ? 254 : mx;  // the largest reached byte (when mn <= 254)
-      if (mn == 255 || top + 1 < qlo || mn > qhi) occ[o] = 0;
+      if (mn == 255 || top + 2 < qlo || mn - 1 > qhi) occ[o] = 0;
     } else {
       // Everything reached and well inside the window: all of it is clipped away.
-      if (mx != 255 && mn >= qlo && mx + 1 <= qhi) occ[o] = 0;
+      if (mx != 255 && mn - 1 >= qlo && mx + 2 <= qhi) occ[o] = 0;
     }
   }
   return occ;

@@ -191,22 +191,28 @@ void main() {
 // The part of the closed clip mesh between the current slice and the previous one
 // (u_slice.w <= dot(n, x) < u_prev), counted by parity into the stencil buffer. Slices run
 // back to front, so the stencil then holds the parity of every surface beyond the current
-// slice: odd where the slice's point lies inside the mesh.
+// slice: odd where the slice's point lies inside the mesh. The slab is cut per fragment,
+// not by clipping: every slab rasterises the same, unclipped triangles, so a pixel's d is
+// the same number in each and lands in exactly one half-open slab (clipped pieces would
+// meet along edges interpolated from different ends, and a crack or an overlap there
+// would stay in the parity for every nearer slice).
 constexpr const char* kStencilVertex = R"(#version 450 core
 layout(location = 0) in vec3 a_pos;
 uniform mat4 u_mvp;
-uniform vec4 u_slice;
-uniform float u_prev;
-out float gl_ClipDistance[2];
+uniform vec3 u_forward;
+precise out float v_d;
 void main() {
-  float d = dot(u_slice.xyz, a_pos);
-  gl_ClipDistance[0] = d - u_slice.w;
-  gl_ClipDistance[1] = u_prev - d;
+  v_d = dot(u_forward, a_pos);
   gl_Position = u_mvp * vec4(a_pos, 1.0);
 }
 )";
 constexpr const char* kStencilFragment = R"(#version 450 core
-void main() {}
+precise in float v_d;
+uniform float u_plane;  // this slice
+uniform float u_prev;   // the previous one
+void main() {
+  if (!(v_d >= u_plane && v_d < u_prev)) discard;
+}
 )";
 
 // ---- ray casting --------------------------------------------------------------------------
@@ -875,7 +881,8 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
     const double base = glm::dot(forward, view.camera.eye);
     glUseProgram(stencil_program_.id());
     glUniformMatrix4fv(loc(stencil_program_, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
-    const GLint slice_loc = loc(stencil_program_, "u_slice");
+    set3(stencil_program_, "u_forward", forward);
+    const GLint slice_loc = loc(stencil_program_, "u_plane");
     const GLint prev_loc = loc(stencil_program_, "u_prev");
     float prev = 3.0e38f;  // the first slab reaches to infinity
     // The triangles of each slab between the planes of consecutive slices in the mesh's
@@ -908,8 +915,11 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
           near_d = std::min(near_d, d);
           far_d = std::max(far_d, d);
         }
-        // Widened by a little: a triangle drawn in a slab it misses costs only time.
-        const float pad = 1e-5f * (std::abs(far_d) + std::abs(near_d) + 1.0f);
+        // Widened by a thousandth of the slice spacing, far beyond the float error of the
+        // dot products: a triangle drawn in a slab it misses costs only time, one missing
+        // from a slab it reaches would break the parity.
+        const float pad = static_cast<float>(1e-3 * voxel * view.slice_spacing_voxels) +
+                          1e-6f * (std::abs(far_d) + std::abs(near_d));
         const std::uint32_t a = slab_of(far_d + pad),
                             b = std::min<std::uint32_t>(slab_of(near_d - pad) + 1, planes.size());
         range[t] = {a, std::max(a, b)};
@@ -970,10 +980,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
       const auto plane = static_cast<float>(base + sp.depth);
       glUseProgram(stencil_program_.id());
       for (int c = 0; c < kMaxClipPlanes; ++c) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(c));
-      glEnable(GL_CLIP_DISTANCE0);
-      glEnable(GL_CLIP_DISTANCE1);
-      glUniform4f(slice_loc, static_cast<float>(forward.x), static_cast<float>(forward.y),
-                  static_cast<float>(forward.z), plane);
+      glUniform1f(slice_loc, plane);
       glUniform1f(prev_loc, prev);
       prev = plane;
       glDisable(GL_SCISSOR_TEST);
@@ -994,8 +1001,6 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
         glDrawElements(GL_TRIANGLES, clip_mesh->index_count, GL_UNSIGNED_INT, nullptr);
       }
       ++slab;
-      glDisable(GL_CLIP_DISTANCE0);
-      glDisable(GL_CLIP_DISTANCE1);
       // 2. the slice where the stencil says (outside the mesh's rectangle it is 0).
       glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
       glStencilMask(0);
@@ -1197,6 +1202,11 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
     if (!g || g->index_count == 0) continue;
     lo = glm::min(lo, g->lo);
     hi = glm::max(hi, g->hi);
+  }
+  if (stencil_mesh && stencil_mesh->index_count > 0) {
+    // The stencil counts every surface beyond a slice: none may be cut by the far plane.
+    lo = glm::min(lo, stencil_mesh->lo);
+    hi = glm::max(hi, stencil_mesh->hi);
   }
   const FrameMatrices m = frame_matrices(view.camera, static_cast<double>(view.width) / view.height, lo, hi);
 

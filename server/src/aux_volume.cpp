@@ -53,9 +53,13 @@ renderer::GpuVolume upload_scene_volume(renderer::VolumeRenderer& r, const scene
   if (!b.time) return r.upload(b.lic8, b.placement);
   const scene::TimeData& t = *b.time;
   const double tau_max = std::max(1, t.surfaces.steps()) * t.surfaces.dt;
-  if (!t.lagrangian) return r.upload_packed(b.lic8, b.placement, t.tau, tau_max, t.surfaces.dt);
+  // Packed, tau has 8 bits: subset borders within 1/255 of tau_max, a sixteenth of a step
+  // at 16 steps; beyond 32 steps the separate 16-bit texture keeps them in place.
+  if (!t.lagrangian && t.surfaces.steps() <= 32) {
+    return r.upload_packed(b.lic8, b.placement, t.tau, tau_max, t.surfaces.dt);
+  }
   renderer::GpuVolume v = r.upload(b.lic8, b.placement);
-  r.upload_subsets(v, t.subsets);
+  r.upload_subsets(v, t.subsets);  // the scene's own (Lagrangian or Eulerian) subsets
   r.upload_arrival(v, t.tau, tau_max);
   return v;
 }

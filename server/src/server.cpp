@@ -321,6 +321,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   }
 
   void on_rendered(std::int64_t id, RenderResult r) {
+    if (closing_) return;  // after bye (or a shutdown) no frame follows
     if (auto* fail = std::get_if<RenderFailure>(&r)) {
       reply_error(id, fail->code, fail->message);
       return;

@@ -41,7 +41,7 @@ struct GpuVolume {
   GlTexture aux{NoCreate};
   BrickGrid aux_bricks;
   // Animation data of the same grid, only where the scene has time surfaces: the subset
-  // index per voxel (R8UI, read at the nearest voxel; upload_subsets) and the arrival time
+  // index per voxel (R8 read with GL_NEAREST: the nearest voxel's; upload_subsets) and the arrival time
   // (RG16: mask * tau / tau_max and the mask, interpolated like the masked LIC, so that the
   // region's border is smooth; upload_arrival).
   GlTexture subsets{NoCreate};
@@ -90,7 +90,7 @@ struct FrameStats {
   double occupied_fraction = 1;   // bricks the table leaves visible, of all bricks
   bool skipped = false;           // empty-space skipping was applied
   int stencil_slices = 0;         // stencil clipping: slices that ran the stencil pass
-  int stencil_triangles = 0;      // stencil clipping: the clip mesh's triangles per pass
+  int stencil_triangles = 0;      // stencil clipping: the clip mesh's triangles (each pass draws those of its slab)
 };
 
 /// Owns the GL objects of rendering; every method runs on the thread where `ctx` is

@@ -30,9 +30,10 @@ struct AuxVolume {
 /// such as the `cylinder` field's) when there are at least 8 of them; else empty.
 [[nodiscard]] scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::VectorVolume& field);
 
-/// The scene's volume on the GPU: with Eulerian subsets, packed with its arrival times
-/// (VolumeRenderer::upload_packed: animation and time windows cost no fetch of their own);
-/// with Lagrangian subsets, the LIC plus the subset and arrival-time textures; else the LIC.
+/// The scene's volume on the GPU: with Eulerian subsets and at most 32 steps, packed with
+/// its arrival times (VolumeRenderer::upload_packed: animation and time windows cost no
+/// fetch of their own); otherwise with time surfaces, the LIC plus the subset and
+/// arrival-time textures; else the LIC alone.
 /// Call on the thread where the renderer's context is current.
 [[nodiscard]] renderer::GpuVolume upload_scene_volume(renderer::VolumeRenderer& r, const scene::Bundle& b);
 
