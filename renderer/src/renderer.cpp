@@ -61,7 +61,7 @@ uniform sampler1D u_fusion_lut;
 #if !VLIC_PACKED
 uniform sampler3D u_subsets;    // subset index / 255 of the nearest voxel (GL_NEAREST), 0 for none
 #endif
-uniform sampler2D u_anim_lut;   // row j < 2^bits: segment j over the LIC value; row 2^bits: u_lut
+uniform sampler1D u_anim_lut;   // 256 entries a row: row j < 2^bits segment j over the LIC value, row 2^bits u_lut
 uniform int u_anim_bits;
 #endif
 #if VLIC_PACKED
@@ -74,7 +74,7 @@ uniform sampler3D u_tau;        // (mask * tau / tau_max, mask)
 uniform vec2 u_tau_window;      // kept tau / tau_max
 uniform int u_keep_inside;
 #endif
-const int kAnimRows = 129;  // 2^7 segments and the base table
+const int kAnimRows = 33;  // 2^5 segments and the base table
 uniform vec2 u_visible;  // LIC values <= x or >= y are transparent under every table
 // The table entry of LIC value v in [0, 1] for subset s (0: none).
 vec4 lookup(float v, uint s) {
@@ -85,7 +85,9 @@ vec4 lookup(float v, uint s) {
   // that row. Voxels without a subset read the base table's row.
   int segments = 1 << u_anim_bits;
   int row = s == 0u ? segments : int((s - 1u) & uint(segments - 1));
-  return texture(u_anim_lut, vec2((v * 255.0 + 0.5) / 256.0, (float(row) + 0.5) / float(kAnimRows)));
+  // Entry centres at row * 256 + i + 0.5: v in [0, 1] stays between the row's first and
+  // last centres, so the linear filter never reaches into the next row.
+  return texture(u_anim_lut, (float(row * 256) + v * 255.0 + 0.5) / float(256 * kAnimRows));
 #else
   return texture(u_lut, (v * 255.0 + 0.5) / 256.0);
 #endif
@@ -368,7 +370,7 @@ void check_gl(const char* where) {
   }
 }
 
-constexpr int kAnimRows = 129;  // rows of the animation table texture: 2^7 segments and the base table
+constexpr int kAnimRows = 33;  // rows of the animation table texture: 2^5 segments and the base table
 
 // The rows of the animation table texture: segment j of `anim` (2^bits segments of
 // 2^(8-bits) entries) resampled at the 256 LIC values, interpolated inside the segment as
@@ -498,7 +500,7 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
   }
   if (view.subset_animation) {
     const int bits = view.subset_animation->bits;
-    if (bits < 1 || bits > 7) throw RendererError("animation: bits is " + std::to_string(bits) + ", must be in [1, 7]");
+    if (bits < 1 || bits > 5) throw RendererError("animation: bits is " + std::to_string(bits) + ", must be in [1, 5]");
   }
   if (view.geometry_clip) {
     const auto& g = *view.geometry_clip;
@@ -569,9 +571,9 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   (void)program({RenderMethod::kRayCasting, false, false, false, false, false, false});
   mesh_program_ = link(kMeshVertex, kMeshFragment);
   stencil_program_ = link(kStencilVertex, kStencilFragment);
-  glCreateTextures(GL_TEXTURE_2D, 1, &id);
+  glCreateTextures(GL_TEXTURE_1D, 1, &id);
   anim_lut_ = GlTexture::adopt(id);
-  glTextureStorage2D(id, 1, GL_RGBA32F, 256, kAnimRows);
+  glTextureStorage1D(id, 1, GL_RGBA32F, 256 * kAnimRows);
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
@@ -1225,7 +1227,7 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   if (view.subset_animation) {
     const ClassifiedLut anim = classified_lut(view.subset_animation->table, 0, view.slice_spacing_voxels);
     const std::vector<glm::vec4> rows = animation_rows(anim, lut, view.subset_animation->bits);
-    glTextureSubImage2D(anim_lut_.id(), 0, 0, 0, 256, static_cast<GLsizei>(rows.size() / 256), GL_RGBA, GL_FLOAT,
+    glTextureSubImage1D(anim_lut_.id(), 0, 0, static_cast<GLsizei>(rows.size()), GL_RGBA, GL_FLOAT,
                         rows.data());
     occupancy_lut = animation_occupancy_lut(lut, anim, view.subset_animation->bits);
   }

@@ -145,7 +145,7 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
   if (t.contains("steps")) o.steps = integer_in(t["steps"], p + ".steps", 1, 254);
   if (t.contains("substeps")) o.substeps = integer_in(t["substeps"], p + ".substeps", 1, 1024);
   if (t.contains("max_edge")) o.max_edge = positive(t["max_edge"], p + ".max_edge");
-  if (t.contains("bits")) d.bits = integer_in(t["bits"], p + ".bits", 1, 7);
+  if (t.contains("bits")) d.bits = integer_in(t["bits"], p + ".bits", 1, 5);
   if (t.contains("subsets")) {
     const std::string k = string(t["subsets"], p + ".subsets");
     if (k != "eulerian" && k != "lagrangian")

@@ -364,8 +364,8 @@ TimeData read_time_data(const json& section, const json& files, const fs::path& 
   if (!section.is_object()) throw SceneError("manifest.time: must be an object");
   TimeData t;
   const json& bits = section.at("bits");
-  if (!bits.is_number_integer() || bits.get<std::int64_t>() < 1 || bits.get<std::int64_t>() > 7) {
-    throw SceneError("manifest.time.bits: must be an integer in [1, 7]");
+  if (!bits.is_number_integer() || bits.get<std::int64_t>() < 1 || bits.get<std::int64_t>() > 5) {
+    throw SceneError("manifest.time.bits: must be an integer in [1, 5]");
   }
   t.bits = bits.get<int>();
   const std::string form = section.value("subsets_form", std::string("eulerian"));

@@ -136,7 +136,7 @@ TEST(TimeSceneDesc, Defaults) {
 TEST(TimeSceneDesc, ParsesEveryShapeAndOption) {
   const auto r = scene::parse_scene(with_ts(R"("seed":{"shape":"rectangle","centre":[0.1,0.2,0.3],
       "normal":[0,0,2],"u_axis":[3,0,0],"extent":[0.5,0.25],"resolution":[4,5]},
-      "dt":0.1,"steps":254,"substeps":1024,"max_edge":0.02,"bits":7,"subsets":"lagrangian","simplify":0.1)"));
+      "dt":0.1,"steps":254,"substeps":1024,"max_edge":0.02,"bits":5,"subsets":"lagrangian","simplify":0.1)"));
   const scene::TimeSurfacesDesc& t = *r.time_surfaces;
   EXPECT_FALSE(t.seed_auto);
   EXPECT_EQ(t.seed.kind, flow::SeedShape::Kind::kRectangle);
@@ -149,7 +149,7 @@ TEST(TimeSceneDesc, ParsesEveryShapeAndOption) {
   EXPECT_EQ(t.options.steps, 254);
   EXPECT_EQ(t.options.substeps, 1024);
   EXPECT_EQ(t.options.max_edge, 0.02);
-  EXPECT_EQ(t.bits, 7);
+  EXPECT_EQ(t.bits, 5);
   EXPECT_TRUE(t.lagrangian_subsets);
   EXPECT_EQ(t.simplify, 0.1);
 
@@ -234,8 +234,8 @@ TEST(TimeSceneDesc, ErrorsNameThePathAndReason) {
       {with_ts(a + R"("substeps":1025)"), "time_surfaces.substeps: is 1025, must be in [1, 1024]"},
       {with_ts(a + R"("max_edge":0)"), "time_surfaces.max_edge: is 0, must be > 0"},
       {with_ts(a + R"("max_edge":-1)"), "time_surfaces.max_edge: is -1, must be > 0"},
-      {with_ts(a + R"("bits":0)"), "time_surfaces.bits: is 0, must be in [1, 7]"},
-      {with_ts(a + R"("bits":8)"), "time_surfaces.bits: is 8, must be in [1, 7]"},
+      {with_ts(a + R"("bits":0)"), "time_surfaces.bits: is 0, must be in [1, 5]"},
+      {with_ts(a + R"("bits":6)"), "time_surfaces.bits: is 6, must be in [1, 5]"},
       {with_ts(a + R"("subsets":"both")"),
        R"(time_surfaces.subsets: must be "eulerian" or "lagrangian")"},
       {with_ts(a + R"("subsets":1)"), "time_surfaces.subsets: must be a string"},
@@ -504,7 +504,7 @@ TEST(TimeBundle, DamagedTimeFilesAreRejected) {
   const std::string bits = error_after("bits", [&](const fs::path& d) {
     edit_manifest(d, [](nlohmann::json& m) { m["time"]["bits"] = 9; });
   });
-  EXPECT_NE(bits.find("manifest.time.bits: must be an integer in [1, 7]"), std::string::npos)
+  EXPECT_NE(bits.find("manifest.time.bits: must be an integer in [1, 5]"), std::string::npos)
       << bits;
   const std::string steps = error_after("steps", [&](const fs::path& d) {
     edit_manifest(d, [](nlohmann::json& m) { m["time"]["steps"] = 7; });

@@ -104,7 +104,7 @@ struct ViewState {
   /// use `lut`.
   struct SubsetAnimation {
     Lut table{};
-    int bits = 3;  // [1, 7]
+    int bits = 3;  // [1, 5]: the table texture has 2^5 segment rows and the base table
     friend bool operator==(const SubsetAnimation&, const SubsetAnimation&) = default;
   };
   std::optional<SubsetAnimation> subset_animation;

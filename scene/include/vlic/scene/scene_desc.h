@@ -76,7 +76,7 @@ struct TimeSurfacesDesc {
   glm::dvec3 seed_point{0.5};        // "auto": the point the seed passes through
   int seed_resolution = 16;          // "auto": quads per side, [1, 1024]
   flow::TimeSurfaceOptions options;  // dt, steps (<= 254), substeps, max_edge (world units; 0: auto)
-  int bits = 3;                      // subset index bits of the colour-table animation, [1, 7]
+  int bits = 3;                      // subset index bits of the colour-table animation, [1, 5] (paper: 3 or 4)
   bool lagrangian_subsets = false;   // subsets from the closed volumes instead of tau
   double simplify = 0.002;           // closed meshes: simplification error, fraction of the box diagonal, [0, 0.1]
   friend bool operator==(const TimeSurfacesDesc&, const TimeSurfacesDesc&) = default;
