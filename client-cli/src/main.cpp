@@ -252,6 +252,56 @@ int cmd_frame(const FrameArgs& a) {
   return 0;
 }
 
+// Sends the protocol messages of a JSON Lines file in order (each line one message
+// without "v" and "id", which are added; blank lines and lines starting with # are
+// skipped) and saves every frame as DIR/frame_0001.png, ... Every line is checked with
+// the protocol's own rules before anything is sent; a refused message stops the run.
+int cmd_script(const FrameArgs& a, const std::string& file, const std::string& out_dir) {
+  std::ifstream in(file);
+  if (!in) throw std::invalid_argument("cannot read " + file);
+  std::vector<protocol::Request> reqs;
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    const auto last = line.find_last_not_of(" \t\r");
+    if (line[first] != '{' || line[last] != '}') {
+      throw std::invalid_argument(file + ":" + std::to_string(n) + ": not a JSON object");
+    }
+    const std::string inner = line.substr(first + 1, last - first - 1);
+    const std::string msg = R"({"v":1,"id":)" + std::to_string(reqs.size() + 2) + "," + inner + "}";
+    auto d = protocol::decode_request(msg);
+    if (auto* e = std::get_if<protocol::DecodeError>(&d)) {
+      throw std::invalid_argument(file + ":" + std::to_string(n) + ": " + e->code + ": " + e->message);
+    }
+    auto& r = std::get<protocol::Request>(d);
+    if (std::holds_alternative<protocol::Hello>(r.body) || std::holds_alternative<protocol::ByeCmd>(r.body)) {
+      throw std::invalid_argument(file + ":" + std::to_string(n) + ": hello and bye are the client's own");
+    }
+    reqs.push_back(std::move(r));
+  }
+  std::filesystem::create_directories(out_dir);
+  const std::string token = read_token(a.token_file);
+  cli::WsClient c(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
+  c.call({1, protocol::Hello{token, "vlic-cli script"}});
+  int frames = 0;
+  for (const auto& r : reqs) {
+    if (const auto* rc = std::get_if<protocol::RenderCmd>(&r.body)) {
+      protocol::FrameHeader h;
+      const auto image = c.render(r, h);
+      char name[32];
+      std::snprintf(name, sizeof name, "frame_%04d.%s", ++frames, rc->format == protocol::ImageFormat::kPng ? "png" : "jpg");
+      if (!write_file((std::filesystem::path(out_dir) / name).string(), image)) return kExitLocal;
+      std::fprintf(stderr, "vlic: %s (%dx%d, render %.1f ms)\n", name, h.width, h.height, h.render_ms);
+    } else {
+      c.call(r);
+    }
+  }
+  c.call({static_cast<std::int64_t>(reqs.size() + 2), protocol::ByeCmd{}});
+  std::fprintf(stderr, "vlic: %zu messages, %d frames in %s\n", reqs.size(), frames, out_dir.c_str());
+  return 0;
+}
+
 // The scene and the server's figures; `--json` prints one JSON object for scripts.
 int cmd_info(const FrameArgs& a, bool as_json) {
   const std::string token = read_token(a.token_file);
@@ -345,6 +395,13 @@ int main(int argc, char** argv) {
   auto* frame = app.add_subcommand("frame", "fetch one frame");
   auto* animate = app.add_subcommand("animate", "fetch the frames of an animation into a directory");
   auto* info = app.add_subcommand("info", "print the scene and the server's figures");
+  auto* script = app.add_subcommand("script", "send the messages of a JSON Lines file, save every frame");
+  std::string script_file, script_out = "frames";
+  script->add_option("file", script_file, "FILE.jsonl: one protocol message a line, without v and id")->required();
+  script->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
+  script->add_option("--token-file", fa.token_file, "file holding the access token")->required();
+  script->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
+  script->add_option("--out", script_out, "directory for frame_0001.png ...")->capture_default_str();
   bool info_json = false;
   info->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
   info->add_option("--token-file", fa.token_file, "file holding the access token")->required();
@@ -391,6 +448,7 @@ int main(int argc, char** argv) {
     if (*frame) return cmd_frame(fa);
     if (*animate) return cmd_animate(fa, aa);
     if (*info) return cmd_info(fa, info_json);
+    if (*script) return cmd_script(fa, script_file, script_out);
   } catch (const cli::ConnectError& e) {
     std::fprintf(stderr, "vlic: connection failed: %s\n", e.what());
     return kExitConnect;

@@ -480,6 +480,22 @@ TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
   EXPECT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "clip",
                          "--clip-geometry", "stencil", "--method", "raycast", "--frames", "1", "--out",
                          (dir_ / "bad").string()}, &log), 4);
+  // A script: messages in order, every frame saved; a bad line is refused before sending.
+  std::ofstream(dir_ / "run.jsonl") << "# orbit and animate\n"
+                                       R"({"type":"camera","eye":[2,1.5,2.5]})" "\n"
+                                       R"({"type":"render","width":48,"height":32})" "\n\n"
+                                       R"({"type":"animation","mode":"lut","frame":2})" "\n"
+                                       R"({"type":"render","width":48,"height":32,"format":"jpeg"})" "\n";
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "script", (dir_ / "run.jsonl").string(), "--url", url(), "--token-file",
+                         token_file_, "--out", (dir_ / "script").string()}, &log), 0) << log;
+  EXPECT_TRUE(fs::exists(dir_ / "script" / "frame_0001.png"));
+  EXPECT_TRUE(fs::exists(dir_ / "script" / "frame_0002.jpg"));
+  std::ofstream(dir_ / "bad.jsonl") << R"({"type":"render","width":48,"height":32})" "\n"
+                                       R"({"type":"camera","eye":[0,0,"x"]})" "\n";
+  EXPECT_EQ(run_process({VLIC_CLI_BIN, "script", (dir_ / "bad.jsonl").string(), "--url", url(), "--token-file",
+                         token_file_, "--out", (dir_ / "bad-script").string()}, &log), 1);
+  EXPECT_NE(log.find("bad.jsonl:2: bad_message: camera.eye[2]: not a number"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir_ / "bad-script" / "frame_0001.png"));  // nothing was sent
   ASSERT_EQ(run_process({VLIC_CLI_BIN, "info", "--url", url(), "--token-file", token_file_, "--json"}, &log), 0) << log;
   EXPECT_NE(log.find("\"time_volumes\":8"), std::string::npos) << log;
   EXPECT_NE(log.find("\"type\":\"stats\""), std::string::npos) << log;
