@@ -66,6 +66,7 @@ struct FrameArgs {
   std::vector<std::string> clips;    // NX,NY,NZ,OFFSET each
   std::string clip_geometry;         // METHOD[,KEEP[,VOLUME[,WIDTH]]]
   std::string animation;             // MODE[,FRAME[,STYLE]]
+  int reduction = 1;                 // interactive frames at 1 / reduction of the size
 };
 
 struct AnimateArgs {
@@ -198,6 +199,8 @@ Session open_session(const FrameArgs& a) {
   else if (a.format == "jpeg" || a.format == "jpg") rc.format = protocol::ImageFormat::kJpeg;
   else throw std::invalid_argument("--format must be png or jpeg");
   rc.quality = a.quality;
+  if (a.reduction < 1 || a.reduction > 8) throw std::invalid_argument("--reduction must be in [1, 8]");
+  rc.reduction = a.reduction;
   const std::string token = read_token(a.token_file);
   const std::optional<protocol::ClipGeometryCmd> clip_geometry =
       a.clip_geometry.empty() ? std::nullopt : std::optional(parse_clip_geometry(a.clip_geometry));
@@ -419,6 +422,9 @@ int main(int argc, char** argv) {
     sub->add_option("--size", fa.size, "WIDTHxHEIGHT")->capture_default_str();
     sub->add_option("--format", fa.format, "png or jpeg")->capture_default_str();
     sub->add_option("--quality", fa.quality, "JPEG quality 1..100")->capture_default_str();
+    sub->add_option("--reduction", fa.reduction, "interactive frames at 1/N of the size (the server sends "
+                                                 "the full-size still frame after a pause), [1, 8]")
+        ->capture_default_str();
     sub->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
     sub->add_option("--projection", fa.projection, "perspective or orthographic");
     sub->add_option("--ortho-height", fa.ortho_height, "visible height of an orthographic view, world units");

@@ -328,6 +328,7 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       if (body.has("height")) c.height = static_cast<int>(body.integer("height", 1, limits.max_image_size));
       if (body.has("format")) c.format = parse_format(body.string("format"), "render.format");
       if (body.has("quality")) c.quality = static_cast<int>(body.integer("quality", 1, 100));
+      if (body.has("reduction")) c.reduction = static_cast<int>(body.integer("reduction", 1, 8));
       if (body.has("method")) c.method = parse_method(body.string("method"), "render.method");
       if (body.has("spacing")) c.spacing = body.number("spacing", 0.05, 8.0, false);
       req.body = c;
@@ -537,6 +538,7 @@ std::string encode_request(const Request& r) {
           j["height"] = b.height;
           j["format"] = to_string(b.format);
           j["quality"] = b.quality;
+          if (b.reduction != 1) j["reduction"] = b.reduction;
           if (b.method) j["method"] = to_string(*b.method);
           if (b.spacing) j["spacing"] = *b.spacing;
         }
@@ -733,7 +735,7 @@ std::vector<std::uint8_t> encode_frame(const FrameHeader& h, std::span<const std
                   {"format", to_string(h.format)},
                   {"width", h.width},    {"height", h.height},
                   {"render_ms", h.render_ms}, {"encode_ms", h.encode_ms},
-                  {"bytes", image.size()}};
+                  {"still", h.still},    {"bytes", image.size()}};
   const std::string head = j.dump();
   std::vector<std::uint8_t> out(4 + head.size() + image.size());
   const auto n = static_cast<std::uint32_t>(head.size());
@@ -765,6 +767,11 @@ Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes, const Limits& l
     f.header.height = static_cast<int>(r.integer("height", 1, limits.max_image_size));
     if (r.has("render_ms")) f.header.render_ms = r.number("render_ms", 0, 1e12, false);
     if (r.has("encode_ms")) f.header.encode_ms = r.number("encode_ms", 0, 1e12, false);
+    if (r.has("still")) {
+      const json& st = r.get("still");
+      if (!st.is_boolean()) refuse("frame.still", "not a boolean");
+      f.header.still = st.get<bool>();
+    }
     f.image = bytes.subspan(4 + n);
     if (r.has("bytes")) {
       const auto b = r.integer("bytes", 0, std::int64_t{1} << 40);

@@ -186,6 +186,7 @@ struct ServeArgs {
   int egl_device = -1;
   int max_sessions = 64;
   int idle_timeout_s = 300;
+  int still_delay_ms = 300;
 };
 
 int cmd_serve(const ServeArgs& a) {
@@ -207,6 +208,7 @@ int cmd_serve(const ServeArgs& a) {
   so.port = static_cast<std::uint16_t>(port);
   so.max_sessions = static_cast<std::size_t>(a.max_sessions);
   so.idle_timeout = std::chrono::seconds(a.idle_timeout_s);
+  so.still_delay = std::chrono::milliseconds(a.still_delay_ms);
   if (so.host != "127.0.0.1" && so.host != "::1" && so.host != "localhost") {
     spdlog::warn("listening on {}: reachable from other machines; anyone with the token can "
                  "render", so.host);
@@ -317,6 +319,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   serve->add_option("--max-sessions", sa.max_sessions, "WebSocket sessions at once")
       ->check(CLI::Range(1, 100000))->capture_default_str();
+  serve->add_option("--still-delay-ms", sa.still_delay_ms,
+                    "after interactive (reduced) frames, send the full-size still frame after this pause")
+      ->capture_default_str()
+      ->check(CLI::Range(10, 60000));
   serve->add_option("--idle-timeout", sa.idle_timeout_s, "close a silent session after SECONDS")
       ->check(CLI::Range(1, 86400))->capture_default_str();
   // Accept --cache after the subcommand too.

@@ -169,6 +169,7 @@ void RenderService::run(std::promise<void>* started) {
       f.encode_ms = ms_since(t1);
       f.render_ms = render_ms;
       f.stats = r->last_stats();
+      f.still = job.still;
       f.format = job.format;
       f.width = img.width;
       f.height = img.height;

@@ -93,6 +93,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 
   void close(websocket::close_code why) {
     if (closed_) return;
+    still_timer_.cancel();
     closing_ = true;
     close_code_ = why;
     if (!writing_) do_close(why);
@@ -293,13 +294,37 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   void on_command(std::int64_t id, const protocol::AnimationCmd& c) { update_time(id, c, clip_geometry_); }
 
   void on_command(std::int64_t id, const protocol::RenderCmd& c) {
+    still_timer_.cancel();  // a newer request: the still frame waits for the next pause
+    if (!submit_render(id, c, false)) return;
+    if (c.reduction > 1) {
+      // Interactive: the still frame of the latest view follows after a pause.
+      still_timer_.expires_after(srv_.opt.still_delay);
+      still_timer_.async_wait([weak = weak_from_this(), id, c](beast::error_code ec) {
+        auto self = weak.lock();
+        if (ec || !self || self->closing_ || self->closed_) return;
+        protocol::RenderCmd full = c;
+        full.reduction = 1;
+        full.method.reset();  // the session's lasting settings, as they are now
+        full.spacing.reset();
+        if (full.format == protocol::ImageFormat::kJpeg) full.quality = std::max(full.quality, 95);
+        (void)self->submit_render(id, full, true);
+      });
+    }
+  }
+
+  // Queues the frame of `c` for the session's view; false when the view is refused (the
+  // error is answered).
+  bool submit_render(std::int64_t id, const protocol::RenderCmd& c, bool still) {
     RenderJob job;
     renderer::ViewState lasting = view_;
     apply_render_settings(lasting, c);
     job.view = lasting;
     apply_render(job.view, c);
+    job.view.width = std::max(1, c.width / c.reduction);
+    job.view.height = std::max(1, c.height / c.reduction);
     job.format = c.format;
     job.quality = c.quality;
+    job.still = still;
     job.surface_color = surface_;
     try {
       if (vector_plane_) job.arrows = arrow_plane(*vector_plane_, job.view.clip_planes);
@@ -307,7 +332,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
       renderer::check_view(job.view, {srv_.opt.limits.max_image_size});
     } catch (const renderer::RendererError& e) {
       reply_error(id, protocol::code::kBadView, e.what());
-      return;
+      return false;
     }
     view_ = std::move(lasting);
     auto weak = weak_from_this();
@@ -318,6 +343,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
       });
     };
     srv_.render.submit(id_, std::move(job));
+    return true;
   }
 
   void on_rendered(std::int64_t id, RenderResult r) {
@@ -335,6 +361,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     h.height = f.height;
     h.render_ms = f.render_ms;
     h.encode_ms = f.encode_ms;
+    h.still = f.still;
     auto bytes = std::make_shared<std::vector<std::uint8_t>>(protocol::encode_frame(h, f.bytes));
     bytes_sent_ += bytes->size();
     last_ = {{}, f.format, f.width, f.height, f.render_ms, f.encode_ms, f.stats};
@@ -413,6 +440,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   bool writing_ = false;
   websocket::close_code close_code_ = websocket::close_code::policy_error;
   net::steady_timer hello_timer_{ws_.get_executor()};
+  net::steady_timer still_timer_{ws_.get_executor()};  // the still frame after interactive ones
   std::uint64_t seq_ = 0;
   std::uint64_t bytes_sent_ = 0;
   EncodedFrame last_;  // the last frame's figures (no image bytes)

@@ -20,6 +20,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 #include <string>
 #include <vector>
 
@@ -456,6 +457,55 @@ TEST_F(ServerFixture, AnimationAndTimeVolumeClippingChangeTheFrame) {
   EXPECT_EQ(read_frame_pixels(c, w, h), base);
   c.send(R"({"v":1,"id":20,"type":"bye"})");
   EXPECT_NE(c.read().find("\"type\":\"bye\""), std::string::npos);
+}
+
+TEST_F(ServerFixture, InteractiveFramesAreFollowedByTheStillFrame) {
+  RawClient c(port_);
+  c.send(R"({"v":1,"id":1,"type":"hello","token":")" + token_ + R"("})");
+  EXPECT_NE(c.read().find("\"welcome\""), std::string::npos);
+  auto header = [&] {
+    auto d = protocol::decode_frame(std::span<const std::uint8_t>(
+        static_cast<const std::uint8_t*>(c.buf.data().data()), c.buf.size()));
+    EXPECT_TRUE(std::holds_alternative<protocol::Frame>(d));
+    return std::holds_alternative<protocol::Frame>(d) ? std::get<protocol::Frame>(d).header : protocol::FrameHeader{};
+  };
+  int w = 0, h = 0;
+  // Two interactive frames in a row: only the second is followed by a still frame.
+  c.send(R"({"v":1,"id":2,"type":"render","width":64,"height":48,"format":"jpeg","quality":50,"reduction":4})");
+  c.send(R"({"v":1,"id":3,"type":"render","width":64,"height":48,"format":"jpeg","quality":50,"reduction":4})");
+  std::vector<std::int64_t> ids;
+  for (;;) {
+    const std::string m = c.read();
+    if (m.rfind("<binary ", 0) != 0) {
+      // The first request may be superseded by the second before it is rendered.
+      EXPECT_NE(m.find("\"superseded\""), std::string::npos) << m;
+      continue;
+    }
+    const protocol::FrameHeader fh = header();
+    if (fh.still) {
+      EXPECT_EQ(fh.id, 3);
+      EXPECT_EQ(fh.width, 64);
+      EXPECT_EQ(fh.height, 48);
+      break;
+    }
+    EXPECT_EQ(fh.width, 16);
+    EXPECT_EQ(fh.height, 12);
+    ids.push_back(fh.id);
+    ASSERT_LT(ids.size(), 3u);
+  }
+  // The first may have been superseded by the second, and on a loaded machine even the
+  // second by the still frame; what arrived interactive arrived reduced and in order.
+  if (!ids.empty()) {
+    EXPECT_EQ(ids.back(), 3);
+  }
+  // A full-size request sends no still frame after it: the next message is the reply to
+  // the next request.
+  c.send(R"({"v":1,"id":4,"type":"render","width":32,"height":24})");
+  (void)read_frame_pixels(c, w, h);
+  EXPECT_EQ(w, 32);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  c.send(R"({"v":1,"id":5,"type":"stats"})");
+  EXPECT_NE(c.read().find("\"type\":\"stats\""), std::string::npos);
 }
 
 TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {

@@ -24,6 +24,7 @@ TEST(Codec, RequestsRoundTrip) {
       {3, RenderCmd{320, 200, ImageFormat::kJpeg, 75}},
       {6, SceneInfoCmd{}},
       {7, RenderCmd{64, 48, ImageFormat::kPng, 90, RenderMethod::kRayCasting, 0.5}},
+      {28, RenderCmd{640, 400, ImageFormat::kJpeg, 60, std::nullopt, std::nullopt, 4}},
       {8, TransferFunctionCmd{std::string("semi-transparent"), {}, {}}},
       {9, TransferFunctionCmd{std::nullopt, {{0, {0, 0, 0}}, {255, {1, 0.5, 0.25}}}, {{10, 0}, {10, 0.5}, {200, 1}}}},
       {10, LutShiftCmd{-37}},
@@ -148,6 +149,7 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0,"side":1}])", "clip_plane.planes[0].side: unknown field");
   bad(R"("type":"clip_plane","planes":[{},{},{},{},{},{},{}])", "7 planes, at most 6", "too_large");
   bad(R"("type":"render","method":"splat")", "render.method: must be");
+  bad(R"("type":"render","reduction":9)", "render.reduction: out of range");
   bad(R"("type":"camera","projection":"fisheye")", "camera.projection: must be");
   bad(R"("type":"vector_plane","normal":[0,0,0])", "vector_plane.normal: is zero");
   bad(R"("type":"voi","min":1)", "voi: needs min and max");
@@ -205,6 +207,11 @@ TEST(Frame, EncodeDecode) {
   const Frame& f = std::get<Frame>(d);
   EXPECT_EQ(f.header, h);
   EXPECT_EQ(std::vector<std::uint8_t>(f.image.begin(), f.image.end()), img);
+  FrameHeader still = h;
+  still.still = true;
+  auto ds = decode_frame(encode_frame(still, img));
+  ASSERT_TRUE(std::holds_alternative<Frame>(ds));
+  EXPECT_TRUE(std::get<Frame>(ds).header.still);
 
   auto bad = bytes;
   bad[0] = 0xff;

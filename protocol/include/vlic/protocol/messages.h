@@ -50,6 +50,11 @@ struct RenderCmd {
   int quality = 90;  // JPEG quality, [1, 100]
   std::optional<RenderMethod> method;
   std::optional<double> spacing;  // slice / sample distance, voxels, [0.05, 8]
+  // Interactive frames: rendered at width / reduction x height / reduction (at least 1).
+  // After the server's still delay without a newer render request from the session, it
+  // sends the still frame by itself: the session's latest view at full size (PNG, or JPEG
+  // of quality 95), its header marked "still" and carrying this request's id.
+  int reduction = 1;  // [1, 8]
   friend bool operator==(const RenderCmd&, const RenderCmd&) = default;
 };
 
@@ -284,6 +289,7 @@ struct FrameHeader {
   int height = 0;
   double render_ms = 0.0;
   double encode_ms = 0.0;
+  bool still = false;      // the still frame that follows interactive (reduced) frames
   friend bool operator==(const FrameHeader&, const FrameHeader&) = default;
 };
 

@@ -34,6 +34,7 @@ struct EncodedFrame {
   double render_ms = 0.0;
   double encode_ms = 0.0;
   renderer::FrameStats stats;  // what the renderer did for it
+  bool still = false;          // the still frame after interactive ones
 };
 
 struct RenderFailure {
@@ -53,6 +54,7 @@ struct RenderJob {
   std::optional<ClipVolumeKey> clip_volume;    // stencil clipping by this closed time volume
   protocol::ImageFormat format = protocol::ImageFormat::kPng;
   int quality = 90;
+  bool still = false;  // passed on to the frame
   RenderCallback done;
 };
 

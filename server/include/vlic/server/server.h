@@ -23,6 +23,9 @@ struct ServerOptions {
   std::size_t max_queued_writes = 16;  // outgoing messages per session before it is closed
   std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
   std::chrono::seconds hello_timeout{10};  // a session without hello this long is closed
+  // After an interactive (reduced) frame, a session that asks for no newer frame this long
+  // gets the full-size still frame of its latest view by itself.
+  std::chrono::milliseconds still_delay{300};
   std::string scene_name;            // reported in welcome
   protocol::SceneInfo scene_info;    // answered to scene_info
   renderer::Camera initial_camera;   // every session starts here
