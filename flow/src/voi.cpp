@@ -1,7 +1,6 @@
 #include "vlic/flow/voi.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
+#include "vlic/flow/internal/parallel.h"
 
 #include <glm/geometric.hpp>
 
@@ -12,13 +11,7 @@
 namespace vlic::flow {
 
 namespace {
-template <class F>
-void for_each_index(std::size_t n, F&& f) {
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14),
-                    [&](const tbb::blocked_range<std::size_t>& r) {
-                      for (std::size_t i = r.begin(); i != r.end(); ++i) f(i);
-                    });
-}
+using internal::for_each_index;
 
 bool is_undefined(float x, double u) {
   return std::abs(static_cast<double>(x) - u) <= 1e-6 * std::abs(u);

@@ -606,49 +606,6 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
   return programs_.emplace(key, std::move(p)).first->second;
 }
 
-GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placement& placement) {
-  GLint max3d = 0;
-  glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &max3d);
-  const flow::Dims d = vol.dims();
-  if (d.x > max3d || d.y > max3d || d.z > max3d) {
-    throw RendererError("volume of " + std::to_string(d.x) + "x" + std::to_string(d.y) + "x" +
-                        std::to_string(d.z) + " voxels exceeds this GL's 3D texture limit of " +
-                        std::to_string(max3d) + " per axis");
-  }
-  GpuVolume g;
-  g.dims = vol.dims();
-  g.placement = placement;
-  GLuint id = 0;
-  glCreateTextures(GL_TEXTURE_3D, 1, &id);
-  g.texture = GlTexture::adopt(id);
-  g.masked = std::find(vol.values().begin(), vol.values().end(), std::uint8_t{0}) != vol.values().end();
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  if (g.masked) {
-    std::vector<std::uint8_t> rg(vol.values().size() * 2);
-    for (std::size_t i = 0; i < vol.values().size(); ++i) {
-      rg[2 * i] = vol.values()[i];
-      rg[2 * i + 1] = vol.values()[i] ? 255 : 0;
-    }
-    glTextureStorage3D(id, 1, GL_RG8, g.dims.x, g.dims.y, g.dims.z);
-    glTextureSubImage3D(id, 0, 0, 0, 0, g.dims.x, g.dims.y, g.dims.z, GL_RG, GL_UNSIGNED_BYTE, rg.data());
-  } else {
-    glTextureStorage3D(id, 1, GL_R8, g.dims.x, g.dims.y, g.dims.z);
-    glTextureSubImage3D(id, 0, 0, 0, 0, g.dims.x, g.dims.y, g.dims.z, GL_RED, GL_UNSIGNED_BYTE, vol.data());
-  }
-  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
-
-  g.bricks = make_brick_grid(vol);
-  glCreateTextures(GL_TEXTURE_3D, 1, &id);
-  g.occupancy = GlTexture::adopt(id);
-  glTextureStorage3D(id, 1, GL_R8UI, g.bricks.dims.x, g.bricks.dims.y, g.bricks.dims.z);
-  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-  check_gl("volume upload");
-  return g;
-}
-
 namespace {
 // A 3D texture of `dims` from tightly packed texels, clamped at the faces.
 GlTexture volume_texture(const flow::Dims& d, GLenum internal, GLenum format, GLenum type, const void* data,
@@ -667,6 +624,46 @@ GlTexture volume_texture(const flow::Dims& d, GLenum internal, GLenum format, GL
   return t;
 }
 }  // namespace
+
+GpuVolume VolumeRenderer::prepare_volume(const flow::ByteVolume& vol, const flow::Placement& placement) {
+  GLint max3d = 0;
+  glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &max3d);
+  const flow::Dims d = vol.dims();
+  if (d.x > max3d || d.y > max3d || d.z > max3d) {
+    throw RendererError("volume of " + std::to_string(d.x) + "x" + std::to_string(d.y) + "x" +
+                        std::to_string(d.z) + " voxels exceeds this GL's 3D texture limit of " +
+                        std::to_string(max3d) + " per axis");
+  }
+  GpuVolume g;
+  g.dims = vol.dims();
+  g.placement = placement;
+  g.masked = std::find(vol.values().begin(), vol.values().end(), std::uint8_t{0}) != vol.values().end();
+  g.bricks = make_brick_grid(vol);
+  GLuint id = 0;
+  glCreateTextures(GL_TEXTURE_3D, 1, &id);
+  g.occupancy = GlTexture::adopt(id);
+  glTextureStorage3D(id, 1, GL_R8UI, g.bricks.dims.x, g.bricks.dims.y, g.bricks.dims.z);
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  check_gl("volume upload");
+  return g;
+}
+
+GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placement& placement) {
+  GpuVolume g = prepare_volume(vol, placement);
+  if (g.masked) {
+    std::vector<std::uint8_t> rg(vol.values().size() * 2);
+    for (std::size_t i = 0; i < vol.values().size(); ++i) {
+      rg[2 * i] = vol.values()[i];
+      rg[2 * i + 1] = vol.values()[i] ? 255 : 0;
+    }
+    g.texture = volume_texture(g.dims, GL_RG8, GL_RG, GL_UNSIGNED_BYTE, rg.data(), true, "volume upload");
+  } else {
+    g.texture = volume_texture(g.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, vol.data(), true, "volume upload");
+  }
+  return g;
+}
+
 
 void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux) {
   if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
@@ -701,9 +698,7 @@ GpuVolume VolumeRenderer::upload_packed(const flow::ByteVolume& lic, const flow:
   if (!(tau.dims() == lic.dims())) throw RendererError("arrival-time volume: its size differs from the volume's");
   if (!(std::isfinite(tau_max) && tau_max > 0.0)) throw RendererError("arrival-time volume: tau_max must be positive");
   if (!(std::isfinite(dt) && dt > 0.0 && dt <= tau_max)) throw RendererError("time surfaces: dt must be in (0, tau_max]");
-  // The plain upload first (size checks, bricks, occupancy texture); then its texture is
-  // replaced by the packed one.
-  GpuVolume g = upload(lic, placement);
+  GpuVolume g = prepare_volume(lic, placement);
   std::vector<std::uint8_t> texels(lic.values().size() * 4);
   for (std::size_t i = 0; i < lic.values().size(); ++i) {
     const std::uint8_t v = lic.values()[i];

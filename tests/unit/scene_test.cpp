@@ -1,3 +1,4 @@
+#include "scene_error.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/scene_desc.h"
 #include "vlic/flow/voi.h"
@@ -12,14 +13,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string error_of(const std::string& json) {
-  try {
-    (void)scene::parse_scene(json);
-  } catch (const scene::SceneError& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::scene_error_of;
 
 fs::path temp_dir(const std::string& name) {
   const fs::path p = fs::temp_directory_path() / ("vlic-scene-test-" + name + "-" +
@@ -51,17 +45,17 @@ TEST(SceneDesc, ParsesDefaultsAndValues) {
 }
 
 TEST(SceneDesc, ErrorsNameThePathAndReason) {
-  EXPECT_EQ(error_of(R"({"name":"a","lic":{"step_voxels":0}})"),
+  EXPECT_EQ(scene_error_of(R"({"name":"a","lic":{"step_voxels":0}})"),
             "lic.step_voxels: is 0, must be in (0, 4]");
-  EXPECT_EQ(error_of(R"({"name":"a","resolution":[8,8,0]})"),
+  EXPECT_EQ(scene_error_of(R"({"name":"a","resolution":[8,8,0]})"),
             "resolution[2]: is 0, must be in [1, 4096]");
-  EXPECT_EQ(error_of(R"({"name":"a","resolution":[4096,4096,4096]})").substr(0, 11), "resolution:");
-  EXPECT_EQ(error_of(R"({"name":"a","colour":1})"), "colour: unknown key");
-  EXPECT_EQ(error_of(R"({"name":"../etc"})"), "name: must match [A-Za-z0-9_-]{1,64}");
-  EXPECT_EQ(error_of(R"({"name":"a","field":{"name":"nope"}})").substr(0, 35),
+  EXPECT_EQ(scene_error_of(R"({"name":"a","resolution":[4096,4096,4096]})").substr(0, 11), "resolution:");
+  EXPECT_EQ(scene_error_of(R"({"name":"a","colour":1})"), "colour: unknown key");
+  EXPECT_EQ(scene_error_of(R"({"name":"../etc"})"), "name: must match [A-Za-z0-9_-]{1,64}");
+  EXPECT_EQ(scene_error_of(R"({"name":"a","field":{"name":"nope"}})").substr(0, 35),
             "field.name: unknown analytic field ");
-  EXPECT_EQ(error_of(R"({"name":"a","view":{"eye":[1,2]}})"), "view.eye: must be an array of 3 numbers");
-  EXPECT_NE(error_of("{not json").find("not valid JSON"), std::string::npos);
+  EXPECT_EQ(scene_error_of(R"({"name":"a","view":{"eye":[1,2]}})"), "view.eye: must be an array of 3 numbers");
+  EXPECT_NE(scene_error_of("{not json").find("not valid JSON"), std::string::npos);
 }
 
 TEST(SceneDesc, BakeHashCoversBakeInputsOnly) {

@@ -1,5 +1,6 @@
 // Time surfaces in scenes and bundles: the "time_surfaces" section of a scene file, the
 // bake stage, the bundle's time files, and the simplified clip volumes (paper §6, §7).
+#include "scene_error.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/internal/time_data.h"
 #include "vlic/scene/scene_desc.h"
@@ -30,14 +31,7 @@ fs::path scenes_dir() {
   return fs::path(__FILE__).parent_path().parent_path().parent_path() / "scenes";
 }
 
-std::string error_of(const std::string& json) {
-  try {
-    (void)scene::parse_scene(json);
-  } catch (const scene::SceneError& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::scene_error_of;
 
 // A scene with a time_surfaces section whose inside is `ts` (JSON object members).
 std::string with_ts(const std::string& ts) {
@@ -243,9 +237,9 @@ TEST(TimeSceneDesc, ErrorsNameThePathAndReason) {
        "time_surfaces.simplify: is -0.001, must be in [0, 0.1]"},
       {with_ts(a + R"("simplify":0.2)"), "time_surfaces.simplify: is 0.2, must be in [0, 0.1]"},
   };
-  for (const auto& [json, message] : cases) EXPECT_EQ(error_of(json), message) << json;
+  for (const auto& [json, message] : cases) EXPECT_EQ(scene_error_of(json), message) << json;
   // Numbers JSON cannot hold are a SceneError too, from the JSON reader.
-  EXPECT_EQ(error_of(with_ts(a + R"("dt":1e999)")).rfind("scene: not valid JSON: ", 0), 0u);
+  EXPECT_EQ(scene_error_of(with_ts(a + R"("dt":1e999)")).rfind("scene: not valid JSON: ", 0), 0u);
 }
 
 TEST(TimeSceneDesc, HashUnchangedWithoutTheSectionAndChangedByEveryField) {

@@ -148,6 +148,8 @@ class VolumeRenderer {
 
  private:
   void ensure_target(int width, int height, bool half_float);
+  // Everything of upload() but the volume's texture: the size check, bricks, occupancy.
+  GpuVolume prepare_volume(const flow::ByteVolume& vol, const flow::Placement& placement);
   // The program of one shader variant: method, clip planes, skipping, depth from meshes.
   struct Variant {
     RenderMethod method;
