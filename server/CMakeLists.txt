@@ -4,7 +4,9 @@ vlic_module(server
   src/render_service.cpp
   src/server.cpp
   src/metrics.cpp
-  src/aux_volume.cpp)
+  src/aux_volume.cpp
+  src/scene_registry.cpp
+  src/session.cpp)
 target_link_libraries(vlic_server
   PUBLIC vlic::protocol vlic::scene vlic::renderer
   PRIVATE Boost::headers PkgConfig::OIIO spdlog::spdlog Threads::Threads)

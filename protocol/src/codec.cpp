@@ -393,6 +393,18 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       req.body = StatsCmd{};
     } else if (t == "bye") {
       req.body = ByeCmd{};
+    } else if (t == "scene_list") {
+      req.body = SceneListCmd{};
+    } else if (t == "load_scene") {
+      if (!body.has("name")) refuse("load_scene.name", "missing");
+      LoadSceneCmd c{body.string("name")};
+      const bool ok = !c.name.empty() && c.name.size() <= 64 &&
+                      std::all_of(c.name.begin(), c.name.end(), [](char ch) {
+                        return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') ||
+                               ch == '_' || ch == '-';
+                      });
+      if (!ok) refuse("load_scene.name", "must match [A-Za-z0-9_-]{1,64} (a scene name, never a path)");
+      req.body = c;
     } else if (t == "clip_geometry") {
       ClipGeometryCmd c;
       c.enabled = read_enabled(body, "clip_geometry");
@@ -456,18 +468,42 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
   }
 }
 
+const char* request_type(const RequestBody& b) {
+  return std::visit(
+      [](const auto& m) -> const char* {
+        using T = std::decay_t<decltype(m)>;
+        if constexpr (std::is_same_v<T, Hello>) return "hello";
+        else if constexpr (std::is_same_v<T, CameraCmd>) return "camera";
+        else if constexpr (std::is_same_v<T, SceneInfoCmd>) return "scene_info";
+        else if constexpr (std::is_same_v<T, TransferFunctionCmd>) return "transfer_function";
+        else if constexpr (std::is_same_v<T, VoiCmd>) return "voi";
+        else if constexpr (std::is_same_v<T, FusionCmd>) return "fusion";
+        else if constexpr (std::is_same_v<T, LutShiftCmd>) return "lut_shift";
+        else if constexpr (std::is_same_v<T, ClipPlaneCmd>) return "clip_plane";
+        else if constexpr (std::is_same_v<T, SurfaceCmd>) return "surface";
+        else if constexpr (std::is_same_v<T, StatsCmd>) return "stats";
+        else if constexpr (std::is_same_v<T, ByeCmd>) return "bye";
+        else if constexpr (std::is_same_v<T, SceneListCmd>) return "scene_list";
+        else if constexpr (std::is_same_v<T, LoadSceneCmd>) return "load_scene";
+        else if constexpr (std::is_same_v<T, ClipGeometryCmd>) return "clip_geometry";
+        else if constexpr (std::is_same_v<T, AnimationCmd>) return "animation";
+        else if constexpr (std::is_same_v<T, VectorPlaneCmd>) return "vector_plane";
+        else if constexpr (std::is_same_v<T, RenderCmd>) return "render";
+        else static_assert(sizeof(T) == 0, "a request without a type name");
+      },
+      b);
+}
+
 std::string encode_request(const Request& r) {
-  json j = {{"v", kProtocolVersion}, {"id", r.id}};
+  json j = {{"v", kProtocolVersion}, {"id", r.id}, {"type", request_type(r.body)}};
   std::visit(
       [&](const auto& b) {
         using T = std::decay_t<decltype(b)>;
         if constexpr (std::is_same_v<T, Hello>) {
-          j["type"] = "hello";
           j["token"] = b.token;
           if (!b.client.empty()) j["client"] = b.client;
           j["protocol"] = b.protocol;
         } else if constexpr (std::is_same_v<T, CameraCmd>) {
-          j["type"] = "camera";
           if (b.eye) j["eye"] = vec_json(*b.eye);
           if (b.target) j["target"] = vec_json(*b.target);
           if (b.up) j["up"] = vec_json(*b.up);
@@ -475,12 +511,9 @@ std::string encode_request(const Request& r) {
           if (b.orthographic) j["projection"] = *b.orthographic ? "orthographic" : "perspective";
           if (b.ortho_height) j["ortho_height"] = *b.ortho_height;
         } else if constexpr (std::is_same_v<T, SceneInfoCmd>) {
-          j["type"] = "scene_info";
         } else if constexpr (std::is_same_v<T, TransferFunctionCmd>) {
-          j["type"] = "transfer_function";
           write_transfer_function(j, b);
         } else if constexpr (std::is_same_v<T, VoiCmd>) {
-          j["type"] = "voi";
           j["enabled"] = b.enabled;
           j["field"] = b.field;
           if (b.enabled) {
@@ -488,40 +521,34 @@ std::string encode_request(const Request& r) {
             j["max"] = b.max;
           }
         } else if constexpr (std::is_same_v<T, FusionCmd>) {
-          j["type"] = "fusion";
           j["enabled"] = b.enabled;
           j["field"] = b.field;
           if (b.enabled) write_transfer_function(j, b.transfer_function);
         } else if constexpr (std::is_same_v<T, LutShiftCmd>) {
-          j["type"] = "lut_shift";
           j["shift"] = b.shift;
         } else if constexpr (std::is_same_v<T, ClipPlaneCmd>) {
-          j["type"] = "clip_plane";
           json planes = json::array();
           for (const auto& p : b.planes) planes.push_back({{"normal", vec_json(p.normal)}, {"offset", p.offset}});
           j["planes"] = planes;
         } else if constexpr (std::is_same_v<T, SurfaceCmd>) {
-          j["type"] = "surface";
           j["enabled"] = b.enabled;
           j["color"] = vec_json(b.color);
         } else if constexpr (std::is_same_v<T, StatsCmd>) {
-          j["type"] = "stats";
         } else if constexpr (std::is_same_v<T, ByeCmd>) {
-          j["type"] = "bye";
+        } else if constexpr (std::is_same_v<T, SceneListCmd>) {
+        } else if constexpr (std::is_same_v<T, LoadSceneCmd>) {
+          j["name"] = b.name;
         } else if constexpr (std::is_same_v<T, ClipGeometryCmd>) {
-          j["type"] = "clip_geometry";
           j["enabled"] = b.enabled;
           j["method"] = to_string(b.method);
           j["keep"] = b.keep_inside ? "inside" : "outside";
           j["volume"] = b.volume;
           j["width"] = b.width;
         } else if constexpr (std::is_same_v<T, AnimationCmd>) {
-          j["type"] = "animation";
           j["mode"] = to_string(b.mode);
           j["frame"] = b.frame;
           j["style"] = b.opacity_style ? "opacity" : "colour";
         } else if constexpr (std::is_same_v<T, VectorPlaneCmd>) {
-          j["type"] = "vector_plane";
           j["enabled"] = b.enabled;
           j["point"] = vec_json(b.point);
           j["normal"] = vec_json(b.normal);
@@ -533,7 +560,6 @@ std::string encode_request(const Request& r) {
           j["speed_max"] = b.speed_max;
         } else {
           static_assert(std::is_same_v<T, RenderCmd>);
-          j["type"] = "render";
           j["width"] = b.width;
           j["height"] = b.height;
           j["format"] = to_string(b.format);
@@ -581,6 +607,16 @@ std::string encode_reply(const Reply& r) {
         } else if constexpr (std::is_same_v<T, Bye>) {
           j["type"] = "bye";
           j["reason"] = b.reason;
+        } else if constexpr (std::is_same_v<T, SceneList>) {
+          j["type"] = "scene_list";
+          j["current"] = b.current;
+          json list = json::array();
+          for (const auto& e : b.scenes) list.push_back({{"name", e.name}, {"baked", e.baked}, {"loaded", e.loaded}});
+          j["scenes"] = std::move(list);
+        } else if constexpr (std::is_same_v<T, Progress>) {
+          j["type"] = "progress";
+          j["stage"] = b.stage;
+          j["fraction"] = b.fraction;
         } else {
           j["type"] = "error";
           j["code"] = b.code;
@@ -610,6 +646,35 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
       rep.body = Ok{};
     } else if (env.type == "bye") {
       rep.body = Bye{r.has("reason") ? r.string("reason") : ""};
+    } else if (env.type == "progress") {
+      Progress p;
+      p.stage = r.has("stage") ? r.string("stage") : "";
+      if (r.has("fraction")) p.fraction = r.number("fraction", 0.0, 1.0, false);
+      rep.body = p;
+    } else if (env.type == "scene_list") {
+      SceneList sl;
+      if (r.has("current")) sl.current = r.string("current");
+      if (r.has("scenes")) {
+        const json& a = r.get("scenes");
+        if (!a.is_array() || a.size() > 4096) refuse("reply.scenes", "not an array of at most 4096 scenes");
+        for (std::size_t i = 0; i < a.size(); ++i) {
+          const std::string pi = "reply.scenes[" + std::to_string(i) + "]";
+          if (!a[i].is_object()) refuse(pi, "not an object");
+          ObjectReader er(a[i], pi, limits);
+          SceneEntry e;
+          if (er.has("name")) e.name = er.string("name");
+          auto flag = [&](const char* k) {
+            if (!er.has(k)) return false;
+            const json& v = er.get(k);
+            if (!v.is_boolean()) refuse(er.field_path(k), "not true or false");
+            return v.get<bool>();
+          };
+          e.baked = flag("baked");
+          e.loaded = flag("loaded");
+          sl.scenes.push_back(std::move(e));
+        }
+      }
+      rep.body = std::move(sl);
     } else if (env.type == "stats") {
       Stats st;
       // Nested objects of numbers; a missing one reads as zero.

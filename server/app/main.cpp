@@ -67,17 +67,6 @@ void print_timings(const scene::Bundle& b) {
   for (const auto& t : b.timings) spdlog::info("bake stage {}: {:.3f} s", t.stage, t.seconds);
 }
 
-scene::SceneDesc find_scene(const fs::path& scenes_dir, const std::string& name) {
-  if (!scene::is_valid_scene_name(name)) {
-    throw scene::SceneError("scene name \"" + name + "\" must match [A-Za-z0-9_-]{1,64}");
-  }
-  const fs::path file = scenes_dir / (name + ".json");
-  if (!fs::exists(file)) {
-    throw scene::SceneError("no scene \"" + name + "\": " + file.string() + " does not exist");
-  }
-  return scene::load_scene_file(file);
-}
-
 int cmd_bake(const std::string& scene_file, const std::string& out_dir, const std::string& cache) {
   const scene::SceneDesc s = scene::load_scene_file(scene_file);
   const fs::path dir = out_dir.empty() ? scene::bundle_dir(cache, s) : fs::path(out_dir);
@@ -187,6 +176,9 @@ struct ServeArgs {
   int max_sessions = 64;
   int idle_timeout_s = 300;
   int still_delay_ms = 300;
+  double max_requests_per_second = 500;
+  int keep_scenes = 4;
+  std::vector<std::string> allow_origins;
 };
 
 int cmd_serve(const ServeArgs& a) {
@@ -208,68 +200,26 @@ int cmd_serve(const ServeArgs& a) {
   so.port = static_cast<std::uint16_t>(port);
   so.max_sessions = static_cast<std::size_t>(a.max_sessions);
   so.idle_timeout = std::chrono::seconds(a.idle_timeout_s);
-  so.still_delay = std::chrono::milliseconds(a.still_delay_ms);
+  so.session.still_delay = std::chrono::milliseconds(a.still_delay_ms);
+  so.session.max_requests_per_second = a.max_requests_per_second;
+  so.allowed_origins = a.allow_origins;
   if (so.host != "127.0.0.1" && so.host != "::1" && so.host != "localhost") {
     spdlog::warn("listening on {}: reachable from other machines; anyone with the token can "
                  "render", so.host);
   }
 
-  const scene::SceneDesc desc = find_scene(a.scenes, a.scene);
-  bool baked = false;
-  auto bundle = std::make_shared<const scene::Bundle>(
-      scene::load_or_bake(desc, a.cache, progress_printer(), &baked));
-  if (baked) print_timings(*bundle);
-  spdlog::info("scene {}: {}x{}x{} voxels ({} bundle {})", desc.name, bundle->lic8.dims().x,
-               bundle->lic8.dims().y, bundle->lic8.dims().z, baked ? "baked" : "cached",
-               scene::bundle_dir(a.cache, desc).string());
-  so.scene_name = desc.name;
-  {
-    protocol::SceneInfo& si = so.scene_info;
-    const auto d = bundle->lic8.dims();
-    const auto& pl = bundle->placement;
-    si.name = desc.name;
-    si.dims = {d.x, d.y, d.z};
-    si.origin = {pl.origin.x, pl.origin.y, pl.origin.z};
-    si.spacing = {pl.spacing.x, pl.spacing.y, pl.spacing.z};
-    si.fields = {"lic"};
-    if (bundle->mask) si.fields.push_back("voi");
-    si.histogram.assign(bundle->histogram.begin(), bundle->histogram.end());
-    so.time = server::time_info(*bundle);
-    si.time_volumes = so.time.volumes;
-    if (bundle->time) {
-      si.fields.push_back("subsets");
-      si.fields.push_back("arrival_time");
-      const auto& r = bundle->time->surfaces.report;
-      spdlog::info("time surfaces: {} steps of dt {}, {} triangles at the last ({} splits, {} swaps, {} left the box, "
-                   "{} stalled); subsets disagree {:.2f}% between Lagrangian and Eulerian",
-                   so.time.volumes, so.time.dt, r.triangles, r.splits, r.swaps, r.left_domain, r.stalled,
-                   100.0 * bundle->time->agreement.disagree_fraction());
-    }
-  }
-  so.initial_camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+  server::SceneRegistry scenes(a.scenes, a.cache, static_cast<std::size_t>(a.keep_scenes));
+  so.scene = scenes.load_now(a.scene, progress_printer());
+  so.scenes = &scenes;
 
   server::RenderServiceOptions ro;
   ro.egl.device = a.egl_device;
-  ro.max_image_size = so.limits.max_image_size;
-  // The vector field for arrow plots: the bake's first stage again (the bundle keeps only
-  // the LIC). TODO(perf): keep it in the bundle so that serving a VDB scene needs no resample.
-  auto field = std::make_shared<const flow::VectorVolume>(scene::load_field(desc).field);
-  server::AuxVolume speed = server::speed_volume(*field);
-  so.aux_name = speed.name;
-  so.aux_scale = speed.scale;
-  so.aux_histogram.assign(speed.histogram.begin(), speed.histogram.end());
-  so.scene_info.fields.push_back(speed.name);
-  auto aux = std::make_shared<const flow::ByteVolume>(std::move(speed.bytes));
-  auto surface = std::make_shared<const scene::TriangleMesh>(server::scene_surface(*bundle, *field));
-  so.has_surface = !surface->indices.empty();
-  if (so.has_surface) {
-    so.scene_info.fields.push_back("surface");
-    spdlog::info("surface: {} triangles", surface->indices.size() / 3);
-  }
-  server::RenderService render(bundle, ro, field, aux, surface);
+  ro.max_image_size = so.session.limits.max_image_size;
+  server::RenderService render(ro);
   const auto& gl = render.gl_info();
   spdlog::info("GL: vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {})", gl.vendor,
                gl.renderer, gl.version, gl.platform);
+  render.preload(so.scene);
 
   const fs::path token_file =
       !a.token_file.empty() ? fs::path(a.token_file)
@@ -277,7 +227,7 @@ int cmd_serve(const ServeArgs& a) {
                             : server::default_token_file(0).replace_filename(
                                   "token-pid" + std::to_string(::getpid()));
   bool created = false;
-  so.token = server::load_or_create_token(token_file, &created);
+  so.session.token = server::load_or_create_token(token_file, &created);
   // The token is never logged: only where it is.
   spdlog::info("access token {} {}", created ? "written to" : "read from", token_file.string());
 
@@ -288,8 +238,9 @@ int cmd_serve(const ServeArgs& a) {
   std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base
             << "/ws --token-file " << token_file.string() << " -o frame.png" << std::endl;
   srv.run();
-  // The render thread's callbacks post into the server's io_context: stop the thread
-  // while that context still exists.
+  // The scene loads' and the render thread's callbacks post into the server's io_context:
+  // stop both while that context still exists.
+  scenes.stop();
   render.stop();
   spdlog::info("stopped after {} frames", render.frames_rendered());
   return 0;
@@ -323,6 +274,14 @@ int main(int argc, char** argv) {
                     "after interactive (reduced) frames, send the full-size still frame after this pause")
       ->capture_default_str()
       ->check(CLI::Range(10, 60000));
+  serve->add_option("--max-requests-per-second", sa.max_requests_per_second,
+                    "requests a session may send per second (bursts of one second's worth); more are refused")
+      ->check(CLI::Range(1.0, 1e6))->capture_default_str();
+  serve->add_option("--keep-scenes", sa.keep_scenes, "scenes kept in memory when no session views them")
+      ->check(CLI::Range(1, 1000))->capture_default_str();
+  serve->add_option("--allow-origin", sa.allow_origins,
+                    "a browser Origin allowed to open a WebSocket, e.g. https://viewer.example.org (repeatable; "
+                    "default: this server's own http://127.0.0.1:PORT and http://localhost:PORT)");
   serve->add_option("--idle-timeout", sa.idle_timeout_s, "close a silent session after SECONDS")
       ->check(CLI::Range(1, 86400))->capture_default_str();
   // Accept --cache after the subcommand too.

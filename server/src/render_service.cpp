@@ -19,15 +19,7 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 }
 }  // namespace
 
-RenderService::RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt,
-                             std::shared_ptr<const flow::VectorVolume> field,
-                             std::shared_ptr<const flow::ByteVolume> aux,
-                             std::shared_ptr<const scene::TriangleMesh> surface)
-    : bundle_(std::move(bundle)),
-      field_(std::move(field)),
-      aux_(std::move(aux)),
-      surface_(std::move(surface)),
-      opt_(opt) {
+RenderService::RenderService(const RenderServiceOptions& opt) : opt_(opt) {
   std::promise<void> started;
   auto ready = started.get_future();
   thread_ = std::thread([this, &started] { run(&started); });
@@ -37,6 +29,18 @@ RenderService::RenderService(std::shared_ptr<const scene::Bundle> bundle, const 
     thread_.join();
     throw;
   }
+}
+
+void RenderService::preload(std::shared_ptr<const LoadedScene> scene) {
+  RenderJob job;
+  job.scene = std::move(scene);
+  job.upload_only = true;
+  auto done = std::make_shared<std::promise<RenderResult>>();
+  auto result = done->get_future();
+  job.done = [done](RenderResult r) { done->set_value(std::move(r)); };
+  submit(kPreloadSession, std::move(job));
+  const RenderResult r = result.get();
+  if (const auto* f = std::get_if<RenderFailure>(&r)) throw renderer::RendererError(f->code + ": " + f->message);
 }
 
 RenderService::~RenderService() { stop(); }
@@ -85,9 +89,11 @@ std::uint64_t RenderService::frames_rendered() const {
   return frames_;
 }
 
-void RenderService::run(std::promise<void>* started) {
-  std::unique_ptr<renderer::EglContext> ctx;
-  std::unique_ptr<renderer::VolumeRenderer> r;
+namespace {
+
+// One scene's GPU objects, kept while a job or a session holds the scene.
+struct GpuScene {
+  std::weak_ptr<const LoadedScene> owner;
   renderer::GpuVolume volume{};
   // The last arrow plot: rebuilt only when its plane changes.
   std::optional<renderer::ArrowPlane> arrow_plane;
@@ -97,12 +103,17 @@ void RenderService::run(std::promise<void>* started) {
   renderer::GpuMesh surface_mesh;
   // Closed time volumes built for stencil clipping, by surfaces spanned.
   std::map<ClipVolumeKey, renderer::GpuMesh> clip_meshes;
+};
+
+}  // namespace
+
+void RenderService::run(std::promise<void>* started) {
+  std::unique_ptr<renderer::EglContext> ctx;
+  std::unique_ptr<renderer::VolumeRenderer> r;
+  std::map<const LoadedScene*, GpuScene> scenes;
   try {
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
-    r = std::make_unique<renderer::VolumeRenderer>(*ctx,
-                                                  renderer::RendererOptions{opt_.max_image_size});
-    volume = upload_scene_volume(*r, *bundle_);
-    if (aux_) r->upload_aux(volume, *aux_);
+    r = std::make_unique<renderer::VolumeRenderer>(*ctx, renderer::RendererOptions{opt_.max_image_size});
     gl_info_ = ctx->info();
     started->set_value();
   } catch (...) {
@@ -122,45 +133,68 @@ void RenderService::run(std::promise<void>* started) {
     RenderResult result;
     try {
       const auto t0 = std::chrono::steady_clock::now();
+      if (!job.scene) throw renderer::RendererError("a render job without a scene");
+      const LoadedScene& sc = *job.scene;
+      const scene::Bundle& bundle = *sc.bundle;
+      // Scenes nobody holds any more leave the GPU before another is uploaded.
+      for (auto it = scenes.begin(); it != scenes.end();) it = it->second.owner.expired() ? scenes.erase(it) : std::next(it);
+      auto [at, fresh] = scenes.try_emplace(&sc);
+      GpuScene& g = at->second;
+      if (fresh) {
+        try {
+          g.owner = job.scene;
+          g.volume = upload_scene_volume(*r, bundle);
+          if (sc.aux) r->upload_aux(g.volume, *sc.aux);
+        } catch (...) {
+          scenes.erase(at);
+          throw;
+        }
+      }
+      if (job.upload_only) {
+        result = EncodedFrame{};
+        if (job.done) job.done(std::move(result));
+        continue;
+      }
       std::vector<const renderer::GpuMesh*> meshes;
       if (job.arrows) {
-        if (!field_) throw renderer::RendererError("this scene has no vector field loaded for arrow plots");
-        if (arrow_plane != job.arrows) {
-          arrow_plane.reset();
-          const renderer::ArrowMesh am = renderer::build_arrows(*field_, bundle_->placement, *job.arrows,
-                                                                bundle_->mask ? &*bundle_->mask : nullptr);
-          arrow_mesh = r->upload_mesh(am.vertices, am.indices);
-          arrow_plane = job.arrows;
+        if (!sc.field) throw renderer::RendererError("this scene has no vector field loaded for arrow plots");
+        if (g.arrow_plane != job.arrows) {
+          g.arrow_plane.reset();
+          const renderer::ArrowMesh am = renderer::build_arrows(*sc.field, bundle.placement, *job.arrows,
+                                                                bundle.mask ? &*bundle.mask : nullptr);
+          g.arrow_mesh = r->upload_mesh(am.vertices, am.indices);
+          g.arrow_plane = job.arrows;
         }
-        meshes.push_back(&arrow_mesh);
+        meshes.push_back(&g.arrow_mesh);
       }
       if (job.surface_color) {
-        if (!surface_ || surface_->indices.empty()) throw renderer::RendererError("this scene has no surface");
-        if (surface_color != job.surface_color) {
-          surface_color.reset();
-          std::vector<renderer::MeshVertex> v(surface_->positions.size());
-          for (std::size_t i = 0; i < v.size(); ++i) v[i] = {surface_->positions[i], surface_->normals[i], *job.surface_color};
-          surface_mesh = r->upload_mesh(v, surface_->indices, /*lit=*/true, /*clipped=*/true);
-          surface_color = job.surface_color;
+        if (!sc.has_surface()) throw renderer::RendererError("this scene has no surface");
+        if (g.surface_color != job.surface_color) {
+          g.surface_color.reset();
+          const scene::TriangleMesh& m = *sc.surface;
+          std::vector<renderer::MeshVertex> v(m.positions.size());
+          for (std::size_t i = 0; i < v.size(); ++i) v[i] = {m.positions[i], m.normals[i], *job.surface_color};
+          g.surface_mesh = r->upload_mesh(v, m.indices, /*lit=*/true, /*clipped=*/true);
+          g.surface_color = job.surface_color;
         }
-        meshes.push_back(&surface_mesh);
+        meshes.push_back(&g.surface_mesh);
       }
       const renderer::GpuMesh* clip_mesh = nullptr;
       if (job.clip_volume) {
-        if (!bundle_->time) throw renderer::RendererError("clip_geometry: this scene has no time surfaces");
-        auto it = clip_meshes.find(*job.clip_volume);
-        if (it == clip_meshes.end()) {
-          if (clip_meshes.size() >= 64) clip_meshes.clear();  // bounded: at most 64 meshes kept
-          const glm::dvec3 size = glm::dvec3(bundle_->lic8.dims().vec()) * bundle_->placement.spacing;
+        if (!bundle.time) throw renderer::RendererError("clip_geometry: this scene has no time surfaces");
+        auto it = g.clip_meshes.find(*job.clip_volume);
+        if (it == g.clip_meshes.end()) {
+          if (g.clip_meshes.size() >= 64) g.clip_meshes.clear();  // bounded: at most 64 meshes kept
+          const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
           const scene::ClipVolume cv =
-              scene::clip_volume(*bundle_->time, job.clip_volume->first, job.clip_volume->width, glm::length(size));
-          it = clip_meshes.emplace(*job.clip_volume, upload_clip_volume(*r, cv.mesh)).first;
+              scene::clip_volume(*bundle.time, job.clip_volume->first, job.clip_volume->width, glm::length(size));
+          it = g.clip_meshes.emplace(*job.clip_volume, upload_clip_volume(*r, cv.mesh)).first;
         }
         clip_mesh = &it->second;
         std::lock_guard lock(mutex_);
         clip_triangles_ = clip_mesh->index_count / 3;
       }
-      const renderer::Image img = r->render(volume, job.view, meshes, clip_mesh);
+      const renderer::Image img = r->render(g.volume, job.view, meshes, clip_mesh);
       const double render_ms = ms_since(t0);
       // TODO(perf): encode on a worker pool so the GPU thread only renders.
       const auto t1 = std::chrono::steady_clock::now();
@@ -179,6 +213,8 @@ void RenderService::run(std::promise<void>* started) {
     } catch (const std::exception& e) {
       result = RenderFailure{protocol::code::kRenderFailed, e.what()};
     }
+    // The job's hold on its scene ends before the next job looks for unheld scenes.
+    job.scene.reset();
     if (job.done) job.done(std::move(result));
   }
 
@@ -190,10 +226,7 @@ void RenderService::run(std::promise<void>* started) {
     lock.lock();
   }
   lock.unlock();
-  volume = {};
-  arrow_mesh = {};
-  surface_mesh = {};
-  clip_meshes.clear();
+  scenes.clear();
   r.reset();
   ctx.reset();
 }

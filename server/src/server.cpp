@@ -16,6 +16,8 @@
 #include <boost/beast/websocket.hpp>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
+#include <cctype>
 #include <deque>
 #include <unordered_map>
 
@@ -38,11 +40,12 @@ constexpr std::size_t kHardReadFactor = 16;
 
 struct Server::Impl {
   ServerOptions opt;
-  RenderService& render;
   // Declared before the I/O objects so that it outlives them: destroying the io_context
   // destroys pending handlers, whose sessions unregister themselves from this map.
   std::unordered_map<SessionId, std::weak_ptr<WsSession>> sessions;  // I/O thread only
   Metrics metrics;                                                   // I/O thread only
+  SteadyClock clock;
+  SessionContext ctx;                                                // I/O thread only
   net::io_context ioc{1};
   tcp::acceptor acceptor{ioc};
   net::signal_set signals{ioc, SIGINT, SIGTERM};
@@ -51,22 +54,29 @@ struct Server::Impl {
   SessionId next_session = 1;
   bool stopping = false;
 
-  Impl(const ServerOptions& o, RenderService& r) : opt(o), render(r) {}
+  Impl(const ServerOptions& o, RenderBackend& r) : opt(o) {
+    ctx.options = o.session;
+    ctx.options.server_name = kServerName;
+    ctx.render = &r;
+    ctx.scenes = o.scenes;
+    ctx.first_scene = o.scene;
+    ctx.clock = &clock;
+    ctx.metrics = &metrics;
+    ctx.sessions_open = [this] { return static_cast<std::uint64_t>(sessions.size()); };
+  }
   void do_accept();
   void shutdown();
 };
 
 namespace {
 
-class WsSession : public std::enable_shared_from_this<WsSession> {
+// The WebSocket transport of one Session: reads, the bounded write queue, timers, close.
+class WsSession : public std::enable_shared_from_this<WsSession>, public SessionPort {
  public:
   WsSession(tcp::socket&& socket, Server::Impl& srv, SessionId id)
-      : ws_(std::move(socket)), srv_(srv), id_(id) {
-    view_.camera = srv.opt.initial_camera;
-  }
+      : ws_(std::move(socket)), srv_(srv), id_(id), logic_(id, srv.ctx, *this) {}
 
-  ~WsSession() {
-    srv_.render.drop(id_);
+  ~WsSession() override {
     srv_.sessions.erase(id_);
     srv_.metrics.sessions_open = srv_.sessions.size();
     spdlog::info("session {} closed", id_);
@@ -79,24 +89,47 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     // answers pings (every browser does) would never be closed.
     t.keep_alive_pings = false;
     ws_.set_option(t);
-    ws_.read_message_max(srv_.opt.limits.max_message_bytes * kHardReadFactor);
+    ws_.read_message_max(srv_.opt.session.limits.max_message_bytes * kHardReadFactor);
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, kServerName); }));
     ws_.async_accept(req, beast::bind_front_handler(&WsSession::on_accept, shared_from_this()));
   }
 
   /// Server shutdown: an authenticated session is told bye first.
-  void shut_down() {
-    if (authed_ && !closed_ && !closing_) send_reply({std::nullopt, protocol::Bye{"shutdown"}});
-    close(websocket::close_code::going_away);
-  }
+  void shut_down() { logic_.shut_down(); }
 
-  void close(websocket::close_code why) {
+  // ---- SessionPort ----
+  void send_text(std::string text) override {
+    enqueue(Out{false, std::make_shared<std::vector<std::uint8_t>>(text.begin(), text.end())});
+  }
+  void send_binary(std::shared_ptr<std::vector<std::uint8_t>> bytes) override { enqueue(Out{true, std::move(bytes)}); }
+
+  void close(CloseReason why) override {
     if (closed_) return;
     still_timer_.cancel();
     closing_ = true;
-    close_code_ = why;
-    if (!writing_) do_close(why);
+    close_code_ = why == CloseReason::kNormal      ? websocket::close_code::normal
+                  : why == CloseReason::kGoingAway ? websocket::close_code::going_away
+                                                   : websocket::close_code::policy_error;
+    if (!writing_) do_close(close_code_);
+  }
+
+  void arm_still_timer(std::chrono::milliseconds delay) override {
+    still_timer_.expires_after(delay);
+    still_timer_.async_wait([weak = weak_from_this()](beast::error_code ec) {
+      auto self = weak.lock();
+      if (ec || !self || self->closing_ || self->closed_) return;
+      self->logic_.on_still_timer();
+    });
+  }
+  void cancel_still_timer() override { still_timer_.cancel(); }
+
+  Poster poster() override {
+    return [weak = weak_from_this(), ex = ws_.get_executor()](std::function<void(Session&)> fn) {
+      net::post(ex, [weak, fn = std::move(fn)] {
+        if (auto self = weak.lock()) fn(self->logic_);
+      });
+    };
   }
 
  private:
@@ -110,9 +143,10 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     hello_timer_.expires_after(srv_.opt.hello_timeout);
     hello_timer_.async_wait([weak = weak_from_this()](beast::error_code timer_ec) {
       auto self = weak.lock();
-      if (timer_ec || !self || self->authed_) return;
+      if (timer_ec || !self || self->logic_.authenticated()) return;
       spdlog::warn("session {}: no hello within the deadline; closing", self->id_);
-      self->close(websocket::close_code::policy_error);
+      self->logic_.closed();
+      self->close(CloseReason::kPolicy);
       beast::get_lowest_layer(self->ws_).cancel();
     });
     do_read();
@@ -135,251 +169,17 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
       }
       return;  // the session ends when the last handler releases it
     }
+    const bool was_authed = logic_.authenticated();
     if (!ws_.got_text()) {
       buffer_.consume(buffer_.size());
-      reply_error(std::nullopt, protocol::code::kBadMessage,
-                  "message: binary messages are not accepted; send JSON text");
-      if (!authed_) close(websocket::close_code::policy_error);
+      logic_.on_binary();
     } else {
       const std::string text = beast::buffers_to_string(buffer_.data());
       buffer_.consume(buffer_.size());
-      handle(text);
+      logic_.on_text(text);
     }
+    if (!was_authed && logic_.authenticated()) hello_timer_.cancel();
     if (!closing_) do_read();
-  }
-
-  void handle(const std::string& text) {
-    auto decoded = protocol::decode_request(text, srv_.opt.limits);
-    if (auto* err = std::get_if<protocol::DecodeError>(&decoded)) {
-      reply_error(err->id, err->code, err->message);
-      if (!authed_) close(websocket::close_code::policy_error);
-      return;
-    }
-    const auto& req = std::get<protocol::Request>(decoded);
-    if (!authed_) {
-      const auto* hello = std::get_if<protocol::Hello>(&req.body);
-      if (!hello) {
-        reply_error(req.id, protocol::code::kNotAuthenticated,
-                    "the first message must be hello with the access token");
-        close(websocket::close_code::policy_error);
-        return;
-      }
-      if (!constant_time_equal(hello->token, srv_.opt.token)) {
-        spdlog::warn("session {} from {}: wrong access token", id_, remote());
-        reply_error(req.id, protocol::code::kBadToken, "hello.token: wrong access token");
-        close(websocket::close_code::policy_error);
-        return;
-      }
-      authed_ = true;
-      hello_timer_.cancel();
-      spdlog::info("session {}: hello from client \"{}\"", id_, hello->client);
-      send_reply({req.id, protocol::Welcome{protocol::kProtocolVersion, kServerName,
-                                            srv_.opt.scene_name}});
-      return;
-    }
-    std::visit([&](const auto& body) { on_command(req.id, body); }, req.body);
-  }
-
-  void on_command(std::int64_t id, const protocol::Hello&) {
-    reply_error(id, protocol::code::kBadMessage, "hello: this session is already authenticated");
-  }
-
-  void on_command(std::int64_t id, const protocol::SceneInfoCmd&) {
-    send_reply({id, srv_.opt.scene_info});
-  }
-
-  // Applies `edit` to a copy of the view and keeps it only when the result is valid.
-  template <class Edit>
-  void update_view(std::int64_t id, Edit&& edit) {
-    renderer::ViewState next = view_;
-    try {
-      edit(next);
-      renderer::check_view(next, {srv_.opt.limits.max_image_size});
-    } catch (const renderer::RendererError& e) {
-      reply_error(id, protocol::code::kBadView, e.what());
-      return;
-    }
-    view_ = std::move(next);
-    send_reply({id, protocol::Ok{}});
-  }
-
-  void on_command(std::int64_t id, const protocol::CameraCmd& c) {
-    update_view(id, [&](renderer::ViewState& v) { apply_camera(v.camera, c); });
-  }
-
-  void on_command(std::int64_t id, const protocol::TransferFunctionCmd& c) {
-    update_view(id, [&](renderer::ViewState& v) { v.lut = transfer_function_lut(c, srv_.opt.scene_info.histogram); });
-  }
-
-  void on_command(std::int64_t id, const protocol::LutShiftCmd& c) {
-    update_view(id, [&](renderer::ViewState& v) { v.lut_shift = c.shift; });
-  }
-
-  void on_command(std::int64_t id, const protocol::ClipPlaneCmd& c) {
-    update_view(id, [&](renderer::ViewState& v) {
-      apply_clip_planes(v, c);
-      if (vector_plane_) (void)arrow_plane(*vector_plane_, v.clip_planes);  // an attached plane must stay valid
-    });
-  }
-
-  void on_command(std::int64_t id, const protocol::VoiCmd& c) {
-    update_view(id, [&](renderer::ViewState& v) { v.aux_range = aux_range(c, srv_.opt.aux_name, srv_.opt.aux_scale); });
-  }
-
-  void on_command(std::int64_t id, const protocol::FusionCmd& c) {
-    update_view(id, [&](renderer::ViewState& v) {
-      v.fusion_lut = fusion_lut(c, srv_.opt.aux_name, srv_.opt.aux_histogram);
-    });
-  }
-
-  void on_command(std::int64_t id, const protocol::SurfaceCmd& c) {
-    if (c.enabled && !srv_.opt.has_surface) {
-      reply_error(id, protocol::code::kBadView, "surface: this scene has no surface");
-      return;
-    }
-    surface_ = c.enabled ? std::optional<glm::vec3>(glm::dvec3(c.color[0], c.color[1], c.color[2])) : std::nullopt;
-    send_reply({id, protocol::Ok{}});
-  }
-
-  void on_command(std::int64_t id, const protocol::VectorPlaneCmd& c) {
-    try {
-      (void)arrow_plane(c, view_.clip_planes);
-    } catch (const renderer::RendererError& e) {
-      reply_error(id, protocol::code::kBadView, e.what());
-      return;
-    }
-    vector_plane_ = c;
-    send_reply({id, protocol::Ok{}});
-  }
-
-  void on_command(std::int64_t id, const protocol::StatsCmd&) {
-    protocol::Stats st;
-    st.session_frames = seq_;
-    st.session_bytes = bytes_sent_;
-    st.last_render_ms = last_.render_ms;
-    st.last_encode_ms = last_.encode_ms;
-    st.last_slices = last_.stats.slices;
-    st.last_occupied_fraction = last_.stats.occupied_fraction;
-    st.last_stencil_slices = last_.stats.stencil_slices;
-    st.last_clip_triangles = last_.stats.stencil_triangles;
-    st.server_frames = srv_.metrics.frames_sent;
-    st.sessions_open = srv_.metrics.sessions_open;
-    const auto n = srv_.metrics.render_ms.count();
-    st.server_render_ms_mean = n ? srv_.metrics.render_ms.sum() / static_cast<double>(n) : 0.0;
-    send_reply({id, st});
-  }
-
-  void on_command(std::int64_t id, const protocol::ByeCmd&) {
-    spdlog::info("session {}: bye", id_);
-    send_reply({id, protocol::Bye{"client"}});
-    close(websocket::close_code::normal);
-  }
-
-  // Keeps a new animation and clip_geometry state only when the scene and view can use it.
-  void update_time(std::int64_t id, const std::optional<protocol::AnimationCmd>& anim,
-                   const std::optional<protocol::ClipGeometryCmd>& clip) {
-    try {
-      renderer::ViewState probe = view_;
-      (void)apply_time(probe, anim, clip, srv_.opt.time, /*for_frame=*/false);
-    } catch (const renderer::RendererError& e) {
-      reply_error(id, protocol::code::kBadView, e.what());
-      return;
-    }
-    animation_ = anim;
-    clip_geometry_ = clip;
-    send_reply({id, protocol::Ok{}});
-  }
-
-  void on_command(std::int64_t id, const protocol::ClipGeometryCmd& c) { update_time(id, animation_, c); }
-  void on_command(std::int64_t id, const protocol::AnimationCmd& c) { update_time(id, c, clip_geometry_); }
-
-  void on_command(std::int64_t id, const protocol::RenderCmd& c) {
-    still_timer_.cancel();  // a newer request: the still frame waits for the next pause
-    if (!submit_render(id, c, false)) return;
-    if (c.reduction > 1) {
-      // Interactive: the still frame of the latest view follows after a pause.
-      still_timer_.expires_after(srv_.opt.still_delay);
-      still_timer_.async_wait([weak = weak_from_this(), id, c](beast::error_code ec) {
-        auto self = weak.lock();
-        if (ec || !self || self->closing_ || self->closed_) return;
-        protocol::RenderCmd full = c;
-        full.reduction = 1;
-        full.method.reset();  // the session's lasting settings, as they are now
-        full.spacing.reset();
-        if (full.format == protocol::ImageFormat::kJpeg) full.quality = std::max(full.quality, 95);
-        (void)self->submit_render(id, full, true);
-      });
-    }
-  }
-
-  // Queues the frame of `c` for the session's view; false when the view is refused (the
-  // error is answered).
-  bool submit_render(std::int64_t id, const protocol::RenderCmd& c, bool still) {
-    RenderJob job;
-    renderer::ViewState lasting = view_;
-    apply_render_settings(lasting, c);
-    job.view = lasting;
-    apply_render(job.view, c);
-    job.view.width = std::max(1, c.width / c.reduction);
-    job.view.height = std::max(1, c.height / c.reduction);
-    job.format = c.format;
-    job.quality = c.quality;
-    job.still = still;
-    job.surface_color = surface_;
-    try {
-      if (vector_plane_) job.arrows = arrow_plane(*vector_plane_, job.view.clip_planes);
-      job.clip_volume = apply_time(job.view, animation_, clip_geometry_, srv_.opt.time);
-      renderer::check_view(job.view, {srv_.opt.limits.max_image_size});
-    } catch (const renderer::RendererError& e) {
-      reply_error(id, protocol::code::kBadView, e.what());
-      return false;
-    }
-    view_ = std::move(lasting);
-    auto weak = weak_from_this();
-    auto ex = ws_.get_executor();
-    job.done = [weak, ex, id](RenderResult r) {
-      net::post(ex, [weak, id, r = std::move(r)]() mutable {
-        if (auto self = weak.lock()) self->on_rendered(id, std::move(r));
-      });
-    };
-    srv_.render.submit(id_, std::move(job));
-    return true;
-  }
-
-  void on_rendered(std::int64_t id, RenderResult r) {
-    if (closing_) return;  // after bye (or a shutdown) no frame follows
-    if (auto* fail = std::get_if<RenderFailure>(&r)) {
-      reply_error(id, fail->code, fail->message);
-      return;
-    }
-    auto& f = std::get<EncodedFrame>(r);
-    protocol::FrameHeader h;
-    h.id = id;
-    h.seq = ++seq_;
-    h.format = f.format;
-    h.width = f.width;
-    h.height = f.height;
-    h.render_ms = f.render_ms;
-    h.encode_ms = f.encode_ms;
-    h.still = f.still;
-    auto bytes = std::make_shared<std::vector<std::uint8_t>>(protocol::encode_frame(h, f.bytes));
-    bytes_sent_ += bytes->size();
-    last_ = {{}, f.format, f.width, f.height, f.render_ms, f.encode_ms, f.stats};
-    ++srv_.metrics.frames_sent;
-    srv_.metrics.frame_bytes_sent += bytes->size();
-    srv_.metrics.render_ms.observe(f.render_ms);
-    srv_.metrics.encode_ms.observe(f.encode_ms);
-    enqueue(Out{true, std::move(bytes)});
-  }
-
-  void reply_error(std::optional<std::int64_t> id, const std::string& code, const std::string& msg) {
-    ++srv_.metrics.errors_by_code[code];
-    send_reply({id, protocol::ErrorReply{code, msg}});
-  }
-
-  void send_reply(const protocol::Reply& r) {
-    const std::string s = protocol::encode_reply(r);
-    enqueue(Out{false, std::make_shared<std::vector<std::uint8_t>>(s.begin(), s.end())});
   }
 
   struct Out {
@@ -395,6 +195,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
       // Keep the message being written: its buffer is in use until on_write.
       out_.erase(out_.begin() + (writing_ ? 1 : 0), out_.end());
       closing_ = true;
+      logic_.closed();
       beast::get_lowest_layer(ws_).cancel();
       return;
     }
@@ -414,6 +215,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     if (ec) {
       closed_ = true;
       out_.clear();
+      logic_.closed();
       return;
     }
     if (!out_.empty()) out_.pop_front();
@@ -434,22 +236,14 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   beast::flat_buffer buffer_;
   Server::Impl& srv_;
   SessionId id_;
-  bool authed_ = false;
   bool closing_ = false;  // no more reads; close once the queue is written
   bool closed_ = false;   // close sent or connection failed
   bool writing_ = false;
   websocket::close_code close_code_ = websocket::close_code::policy_error;
   net::steady_timer hello_timer_{ws_.get_executor()};
   net::steady_timer still_timer_{ws_.get_executor()};  // the still frame after interactive ones
-  std::uint64_t seq_ = 0;
-  std::uint64_t bytes_sent_ = 0;
-  EncodedFrame last_;  // the last frame's figures (no image bytes)
-  renderer::ViewState view_;
-  std::optional<protocol::VectorPlaneCmd> vector_plane_;  // the arrow plot, resolved per frame
-  std::optional<glm::vec3> surface_;                       // the scene's surface, in this colour
-  std::optional<protocol::AnimationCmd> animation_;        // resolved per frame against the view's table
-  std::optional<protocol::ClipGeometryCmd> clip_geometry_;
   std::deque<Out> out_;
+  Session logic_;  // last: destroyed first, while the transport it names still exists
 };
 
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
@@ -481,6 +275,15 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     if (websocket::is_upgrade(req)) {
       if (req.target() != "/ws") return respond(http::status::not_found, "WebSocket lives at /ws\n");
       if (srv_.stopping) return respond(http::status::service_unavailable, "shutting down\n");
+      if (const auto origin = req.find(http::field::origin); origin != req.end()) {
+        const std::string_view o(origin->value().data(), origin->value().size());
+        if (!origin_allowed(o, srv_.opt.allowed_origins)) {
+          spdlog::warn("refusing a WebSocket from origin \"{}\": not in the allowed origins (--allow-origin)",
+                       o.substr(0, 200));
+          ++srv_.metrics.errors_by_code["forbidden_origin"];
+          return respond(http::status::forbidden, "origin not allowed\n");
+        }
+      }
       if (srv_.sessions.size() >= srv_.opt.max_sessions) {
         spdlog::warn("refusing a session: {} sessions open (limit)", srv_.sessions.size());
         return respond(http::status::service_unavailable, "too many sessions\n");
@@ -567,7 +370,7 @@ void Server::Impl::shutdown() {
   stop_timer.async_wait([this](beast::error_code) { ioc.stop(); });
 }
 
-Server::Server(const ServerOptions& opt, RenderService& render)
+Server::Server(const ServerOptions& opt, RenderBackend& render)
     : impl_(std::make_unique<Impl>(opt, render)) {
   // Names such as "localhost" resolve; the first address is used.
   tcp::resolver resolver(impl_->ioc);
@@ -579,9 +382,25 @@ Server::Server(const ServerOptions& opt, RenderService& render)
   impl_->acceptor.set_option(net::socket_base::reuse_address(true));
   impl_->acceptor.bind(ep);
   impl_->acceptor.listen(net::socket_base::max_listen_connections);
+  if (impl_->opt.allowed_origins.empty()) {
+    const std::string p = std::to_string(port());
+    impl_->opt.allowed_origins = {"http://127.0.0.1:" + p, "http://localhost:" + p, "http://[::1]:" + p};
+  }
 }
 
 Server::~Server() = default;
+
+bool origin_allowed(std::string_view origin, const std::vector<std::string>& allowed) {
+  auto norm = [](std::string_view s) {
+    while (!s.empty() && s.back() == '/') s.remove_suffix(1);
+    std::string out(s);
+    // Scheme and host are case-insensitive; an origin has no path.
+    std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    return out;
+  };
+  const std::string o = norm(origin);
+  return std::any_of(allowed.begin(), allowed.end(), [&](const std::string& a) { return norm(a) == o; });
+}
 
 std::uint16_t Server::port() const { return impl_->acceptor.local_endpoint().port(); }
 

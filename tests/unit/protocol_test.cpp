@@ -45,6 +45,8 @@ TEST(Codec, RequestsRoundTrip) {
       {25, AnimationCmd{AnimationMode::kOff, 0, false}},
       {26, StatsCmd{}},
       {27, ByeCmd{}},
+      {29, SceneListCmd{}},
+      {30, LoadSceneCmd{"disk_2-B"}},
   };
   for (const auto& r : reqs) {
     auto d = decode_request(encode_request(r));
@@ -61,12 +63,31 @@ TEST(Codec, RepliesRoundTrip) {
       {5, SceneInfo{"cavity", {128, 64, 32}, {0, 0, 0}, {0.25, 0.5, 1.0}, {"lic", "voi"}, 0, {3, 0, 7}}},
       {6, Stats{12, 34567, 18.5, 1.25, 220, 0.75, 40, 269, 99, 3, 21.5}},
       {7, Bye{"client"}},
+      {8, SceneList{{{"cavity", true, true}, {"disk", false, false}}, "cavity"}},
+      {8, SceneList{}},
+      {9, Progress{"lic", 0.25}},
   };
   for (const auto& r : reps) {
     auto d = decode_reply(encode_reply(r));
     ASSERT_TRUE(std::holds_alternative<Reply>(d));
     EXPECT_EQ(std::get<Reply>(d), r);
   }
+}
+
+TEST(Codec, SceneNamesAreNeverPaths) {
+  for (const char* bad : {"../etc/passwd", "a/b", "", "with space", "x.json"}) {
+    const DecodeError e = error_of(std::string(R"({"v":1,"id":3,"type":"load_scene","name":")") + bad + "\"}");
+    EXPECT_EQ(e.code, code::kBadMessage) << bad;
+    EXPECT_EQ(e.message, "load_scene.name: must match [A-Za-z0-9_-]{1,64} (a scene name, never a path)") << bad;
+  }
+  EXPECT_EQ(error_of(R"({"v":1,"id":3,"type":"load_scene"})").message, "load_scene.name: missing");
+  EXPECT_EQ(error_of(std::string(R"({"v":1,"id":3,"type":"load_scene","name":")") + std::string(65, 'a') + "\"}").code,
+            code::kBadMessage);
+  EXPECT_EQ(error_of(R"({"v":1,"id":3,"type":"scene_list","name":"x"})").message, "scene_list.name: unknown field");
+  // A progress fraction outside [0, 1] is a broken server.
+  auto d = decode_reply(R"({"v":1,"id":3,"type":"progress","stage":"lic","fraction":1.5})");
+  ASSERT_TRUE(std::holds_alternative<DecodeError>(d));
+  EXPECT_EQ(std::get<DecodeError>(d).message, "reply.fraction: out of range: 1.5 not in [0, 1]");
 }
 
 TEST(Codec, DefaultsFillMissingFields) {

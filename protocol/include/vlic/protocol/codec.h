@@ -36,6 +36,9 @@ using Decoded = std::variant<T, DecodeError>;
 
 /// Decodes a client request.
 [[nodiscard]] Decoded<Request> decode_request(std::string_view text, const Limits& limits = {});
+/// The wire name of a request ("camera", "render", ...).
+[[nodiscard]] const char* request_type(const RequestBody& b);
+
 /// Encodes a client request (used by clients and tests).
 [[nodiscard]] std::string encode_request(const Request& r);
 

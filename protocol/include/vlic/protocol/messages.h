@@ -189,9 +189,23 @@ struct ByeCmd {
   friend bool operator==(const ByeCmd&, const ByeCmd&) = default;
 };
 
+/// Asks for the scenes of the server's scenes directory (answered with SceneList).
+struct SceneListCmd {
+  friend bool operator==(const SceneListCmd&, const SceneListCmd&) = default;
+};
+
+/// Switches the session to the scene `name` (one of SceneList's names; never a path).
+/// A scene that is not baked yet is baked first, and the session gets Progress messages
+/// with this request's id meanwhile. Answered with the new scene's SceneInfo; the session's
+/// view starts again from the scene's own (camera, table and every option reset).
+struct LoadSceneCmd {
+  std::string name;  // [A-Za-z0-9_-]{1,64}
+  friend bool operator==(const LoadSceneCmd&, const LoadSceneCmd&) = default;
+};
+
 using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd, TransferFunctionCmd, LutShiftCmd,
                                  ClipPlaneCmd, VectorPlaneCmd, VoiCmd, FusionCmd, SurfaceCmd, ClipGeometryCmd,
-                                 AnimationCmd, StatsCmd, ByeCmd>;
+                                 AnimationCmd, StatsCmd, ByeCmd, SceneListCmd, LoadSceneCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0
@@ -248,6 +262,26 @@ struct Bye {
   friend bool operator==(const Bye&, const Bye&) = default;
 };
 
+/// The scenes a server offers.
+struct SceneEntry {
+  std::string name;
+  bool baked = false;   // its bundle is in the cache: loading needs no bake
+  bool loaded = false;  // in the server's memory: loading is instant
+  friend bool operator==(const SceneEntry&, const SceneEntry&) = default;
+};
+struct SceneList {
+  std::vector<SceneEntry> scenes;  // sorted by name
+  std::string current;             // the scene this session views
+  friend bool operator==(const SceneList&, const SceneList&) = default;
+};
+
+/// Progress of a load_scene's bake: any number before its reply, same id.
+struct Progress {
+  std::string stage;      // the bake stage ("field", "noise", "lic", ...)
+  double fraction = 0.0;  // of that stage, [0, 1]
+  friend bool operator==(const Progress&, const Progress&) = default;
+};
+
 /// Error codes (docs/protocol.md lists each with its meaning).
 namespace code {
 inline constexpr const char* kBadJson = "bad_json";
@@ -262,6 +296,9 @@ inline constexpr const char* kBadView = "bad_view";
 inline constexpr const char* kRenderFailed = "render_failed";
 inline constexpr const char* kSuperseded = "superseded";
 inline constexpr const char* kBusy = "busy";
+inline constexpr const char* kRateLimited = "rate_limited";
+inline constexpr const char* kUnknownScene = "unknown_scene";
+inline constexpr const char* kBakeFailed = "bake_failed";
 inline constexpr const char* kInternal = "internal";
 }  // namespace code
 
@@ -271,7 +308,7 @@ struct ErrorReply {
   friend bool operator==(const ErrorReply&, const ErrorReply&) = default;
 };
 
-using ReplyBody = std::variant<Welcome, Ok, ErrorReply, SceneInfo, Stats, Bye>;
+using ReplyBody = std::variant<Welcome, Ok, ErrorReply, SceneInfo, Stats, Bye, SceneList, Progress>;
 
 struct Reply {
   std::optional<std::int64_t> id;  // absent when the request's id could not be read

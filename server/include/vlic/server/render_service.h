@@ -10,6 +10,7 @@
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/surface.h"
 #include "vlic/server/render_queue.h"
+#include "vlic/server/scene_registry.h"
 #include "vlic/server/view_translate.h"
 
 #include <condition_variable>
@@ -48,6 +49,7 @@ using RenderResult = std::variant<EncodedFrame, RenderFailure>;
 using RenderCallback = std::function<void(RenderResult)>;
 
 struct RenderJob {
+  std::shared_ptr<const LoadedScene> scene;  // what to draw (kept on the GPU while jobs name it)
   renderer::ViewState view;
   std::optional<renderer::ArrowPlane> arrows;  // an arrow plot drawn with the volume
   std::optional<glm::vec3> surface_color;      // draw the scene's surface in this colour
@@ -55,6 +57,7 @@ struct RenderJob {
   protocol::ImageFormat format = protocol::ImageFormat::kPng;
   int quality = 90;
   bool still = false;  // passed on to the frame
+  bool upload_only = false;  // only make sure the scene is on the GPU (answered with an empty frame)
   RenderCallback done;
 };
 
@@ -63,28 +66,34 @@ struct RenderServiceOptions {
   int max_image_size = 4096;  // pixels per side
 };
 
-class RenderService {
+/// Where render jobs go: RenderService, or a fake in tests.
+class RenderBackend {
  public:
-  /// Starts the render thread, creates the context and uploads the scene's volume.
-  /// `field` (optional) is the scene's vector field for arrow plots; without it a job
-  /// with arrows fails with render_failed. Throws renderer::RendererError when no context
-  /// can be made.
-  /// `aux` (optional, same grid) is the second volume of voi and fusion.
-  RenderService(std::shared_ptr<const scene::Bundle> bundle, const RenderServiceOptions& opt,
-                std::shared_ptr<const flow::VectorVolume> field = nullptr,
-                std::shared_ptr<const flow::ByteVolume> aux = nullptr,
-                std::shared_ptr<const scene::TriangleMesh> surface = nullptr);
-  ~RenderService();  // stop()
+  virtual ~RenderBackend() = default;
+  /// Queues a job; a pending job of the same session is answered "superseded".
+  virtual void submit(SessionId session, RenderJob job) = 0;
+  /// Forgets a session's pending job (its callback is not called).
+  virtual void drop(SessionId session) = 0;
+};
+
+class RenderService final : public RenderBackend {
+ public:
+  /// Starts the render thread and creates the context. A scene is uploaded when a job
+  /// first names it (or by preload), and its GPU objects are released once no job or
+  /// session holds it any more. Throws renderer::RendererError when no context can be made.
+  explicit RenderService(const RenderServiceOptions& opt);
+  ~RenderService() override;  // stop()
   /// Stops the render thread and joins it; pending jobs are answered "busy". Idempotent.
   /// Call it before destroying whatever the callbacks post to.
   void stop();
   RenderService(const RenderService&) = delete;
   RenderService& operator=(const RenderService&) = delete;
 
-  /// Queues a job; a pending job of the same session is answered "superseded".
-  void submit(SessionId session, RenderJob job);
-  /// Forgets a session's pending job (its callback is not called).
-  void drop(SessionId session);
+  void submit(SessionId session, RenderJob job) override;
+  void drop(SessionId session) override;
+  /// Uploads `scene` now (on the render thread) so that its first frame does not wait for
+  /// it; returns once done. Throws what the upload threw.
+  void preload(std::shared_ptr<const LoadedScene> scene);
 
   [[nodiscard]] const renderer::GlInfo& gl_info() const { return gl_info_; }
   [[nodiscard]] std::uint64_t frames_rendered() const;
@@ -92,12 +101,9 @@ class RenderService {
   [[nodiscard]] long clip_triangles() const;
 
  private:
+  static constexpr SessionId kPreloadSession = 0;  // sessions count from 1
   void run(std::promise<void>* started);
 
-  std::shared_ptr<const scene::Bundle> bundle_;
-  std::shared_ptr<const flow::VectorVolume> field_;
-  std::shared_ptr<const flow::ByteVolume> aux_;
-  std::shared_ptr<const scene::TriangleMesh> surface_;
   RenderServiceOptions opt_;
   renderer::GlInfo gl_info_;
   mutable std::mutex mutex_;

@@ -5,11 +5,14 @@
 #include "vlic/protocol/codec.h"
 #include "vlic/renderer/view_state.h"
 #include "vlic/server/render_service.h"
+#include "vlic/server/scene_registry.h"
+#include "vlic/server/session.h"
 
 #include <chrono>
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace vlic::server {
@@ -17,29 +20,28 @@ namespace vlic::server {
 struct ServerOptions {
   std::string host = "127.0.0.1";
   std::uint16_t port = 8765;         // 0 picks a free port; see Server::port()
-  std::string token;                 // the access token every hello must carry
-  protocol::Limits limits;
+  SessionOptions session;            // token, limits, still delay, request rate
   std::size_t max_sessions = 64;     // WebSocket sessions at once, >= 1
   std::size_t max_queued_writes = 16;  // outgoing messages per session before it is closed
   std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
   std::chrono::seconds hello_timeout{10};  // a session without hello this long is closed
-  // After an interactive (reduced) frame, a session that asks for no newer frame this long
-  // gets the full-size still frame of its latest view by itself.
-  std::chrono::milliseconds still_delay{300};
-  std::string scene_name;            // reported in welcome
-  protocol::SceneInfo scene_info;    // answered to scene_info
-  renderer::Camera initial_camera;   // every session starts here
-  std::string aux_name;              // the scalar of voi and fusion ("speed"); empty: none
-  double aux_scale = 0.0;            // its value at 1 (255) of the normalised aux volume
-  std::vector<std::uint64_t> aux_histogram;  // 256 bins, for fusion presets
-  bool has_surface = false;          // the scene has a surface to show
-  TimeInfo time;                     // the scene's time surfaces (volumes 0: none)
+  // Browsers send Origin with a WebSocket upgrade: one not in this list is refused (403).
+  // Empty: this server's own pages only (http://127.0.0.1:PORT, http://localhost:PORT,
+  // http://[::1]:PORT). Clients that send no Origin (the CLI, scripts) are not affected.
+  std::vector<std::string> allowed_origins;
+  std::shared_ptr<const LoadedScene> scene;  // every session starts with it
+  SceneRegistry* scenes = nullptr;           // load_scene and scene_list; null: only `scene`
 };
+
+/// Whether a WebSocket upgrade with this Origin header may go on: no Origin (not a
+/// browser), or one equal to an allowed origin (scheme and host case-insensitive, a
+/// trailing slash ignored).
+[[nodiscard]] bool origin_allowed(std::string_view origin, const std::vector<std::string>& allowed);
 
 class Server {
  public:
   /// Binds and listens; throws std::system_error when the address cannot be bound.
-  Server(const ServerOptions& opt, RenderService& render);
+  Server(const ServerOptions& opt, RenderBackend& render);
   ~Server();
   Server(const Server&) = delete;
   Server& operator=(const Server&) = delete;

@@ -1,0 +1,238 @@
+#include "vlic/server/scene_registry.h"
+
+#include "vlic/scene/field_source.h"
+#include "vlic/server/aux_volume.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace vlic::server {
+
+namespace fs = std::filesystem;
+
+std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, const fs::path& cache,
+                                                 const scene::BakeProgress& progress, bool* baked_out) {
+  bool baked = false;
+  auto out = std::make_shared<LoadedScene>();
+  out->name = desc.name;
+  out->bundle = std::make_shared<const scene::Bundle>(scene::load_or_bake(desc, cache, progress, &baked));
+  if (baked_out) *baked_out = baked;
+  const scene::Bundle& b = *out->bundle;
+  if (baked) {
+    for (const auto& t : b.timings) spdlog::info("scene {}: bake stage {}: {:.3f} s", desc.name, t.stage, t.seconds);
+  }
+  const auto d = b.lic8.dims();
+  spdlog::info("scene {}: {}x{}x{} voxels ({} bundle {})", desc.name, d.x, d.y, d.z, baked ? "baked" : "cached",
+               scene::bundle_dir(cache, desc).string());
+
+  protocol::SceneInfo& si = out->info;
+  si.name = desc.name;
+  si.dims = {d.x, d.y, d.z};
+  si.origin = {b.placement.origin.x, b.placement.origin.y, b.placement.origin.z};
+  si.spacing = {b.placement.spacing.x, b.placement.spacing.y, b.placement.spacing.z};
+  si.fields = {"lic"};
+  if (b.mask) si.fields.push_back("voi");
+  si.histogram.assign(b.histogram.begin(), b.histogram.end());
+  out->time = time_info(b);
+  si.time_volumes = out->time.volumes;
+  if (b.time) {
+    si.fields.push_back("subsets");
+    si.fields.push_back("arrival_time");
+    const auto& r = b.time->surfaces.report;
+    spdlog::info("scene {}: time surfaces: {} steps of dt {}, {} triangles at the last ({} splits, {} swaps, {} left "
+                 "the box, {} stalled); subsets disagree {:.2f}% between Lagrangian and Eulerian",
+                 desc.name, out->time.volumes, out->time.dt, r.triangles, r.splits, r.swaps, r.left_domain, r.stalled,
+                 100.0 * b.time->agreement.disagree_fraction());
+  }
+  out->initial_camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+
+  // The vector field for arrow plots: the bake's first stage again (the bundle keeps only
+  // the LIC). TODO(perf): keep it in the bundle so that serving a VDB scene needs no resample.
+  out->field = std::make_shared<const flow::VectorVolume>(scene::load_field(desc).field);
+  AuxVolume speed = speed_volume(*out->field);
+  out->aux_name = speed.name;
+  out->aux_scale = speed.scale;
+  out->aux_histogram.assign(speed.histogram.begin(), speed.histogram.end());
+  si.fields.push_back(speed.name);
+  out->aux = std::make_shared<const flow::ByteVolume>(std::move(speed.bytes));
+  out->surface = std::make_shared<const scene::TriangleMesh>(scene_surface(b, *out->field));
+  if (out->has_surface()) {
+    si.fields.push_back("surface");
+    spdlog::info("scene {}: surface of {} triangles", desc.name, out->surface->indices.size() / 3);
+  }
+  return out;
+}
+
+SceneRegistry::SceneRegistry(fs::path scenes_dir, fs::path cache, std::size_t keep_loaded)
+    : scenes_dir_(std::move(scenes_dir)), cache_(std::move(cache)), keep_loaded_(std::max<std::size_t>(1, keep_loaded)) {
+  worker_ = std::thread([this] { work(); });
+}
+
+SceneRegistry::~SceneRegistry() { stop(); }
+
+void SceneRegistry::stop() {
+  {
+    std::lock_guard lock(mutex_);
+    stop_ = true;
+    waiting_.clear();
+    todo_.clear();
+  }
+  cv_.notify_all();
+  if (worker_.joinable()) worker_.join();
+}
+
+scene::SceneDesc SceneRegistry::find(const std::string& name) const {
+  if (!scene::is_valid_scene_name(name)) {
+    throw scene::SceneError("scene name \"" + name + "\" must match [A-Za-z0-9_-]{1,64}");
+  }
+  const fs::path file = scenes_dir_ / (name + ".json");
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec)) {
+    std::string names;
+    for (const auto& e : list()) names += (names.empty() ? "" : ", ") + e.name;
+    throw scene::SceneError("no scene \"" + name + "\" in " + scenes_dir_.string() +
+                            (names.empty() ? " (it has none)" : " (it has " + names + ")"));
+  }
+  scene::SceneDesc d = scene::load_scene_file(file);
+  // The file's name is the scene's name for clients, whatever its "name" field says.
+  d.name = name;
+  return d;
+}
+
+std::vector<protocol::SceneEntry> SceneRegistry::list() const {
+  std::vector<protocol::SceneEntry> out;
+  std::error_code ec;
+  for (fs::directory_iterator it(scenes_dir_, ec), end; !ec && it != end; it.increment(ec)) {
+    const fs::path& p = it->path();
+    if (p.extension() != ".json" || !scene::is_valid_scene_name(p.stem().string())) continue;
+    protocol::SceneEntry e;
+    e.name = p.stem().string();
+    try {
+      scene::SceneDesc d = scene::load_scene_file(p);
+      d.name = e.name;
+      e.baked = fs::exists(scene::bundle_dir(cache_, d) / "manifest.json");
+    } catch (const std::exception& ex) {
+      spdlog::warn("scenes: {} left out of the list: {}", p.string(), ex.what());
+      continue;
+    }
+    {
+      std::lock_guard lock(mutex_);
+      const auto l = loaded_.find(e.name);
+      e.loaded = l != loaded_.end() && !l->second.expired();
+    }
+    out.push_back(std::move(e));
+  }
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.name < b.name; });
+  return out;
+}
+
+std::shared_ptr<const LoadedScene> SceneRegistry::cached(const std::string& name) {
+  std::lock_guard lock(mutex_);
+  const auto it = loaded_.find(name);
+  return it == loaded_.end() ? nullptr : it->second.lock();
+}
+
+void SceneRegistry::remember(const std::shared_ptr<const LoadedScene>& s) {
+  std::lock_guard lock(mutex_);
+  loaded_[s->name] = s;
+  recent_.erase(std::remove(recent_.begin(), recent_.end(), s), recent_.end());
+  recent_.push_front(s);
+  while (recent_.size() > keep_loaded_) recent_.pop_back();
+  for (auto it = loaded_.begin(); it != loaded_.end();) it = it->second.expired() ? loaded_.erase(it) : std::next(it);
+}
+
+std::shared_ptr<const LoadedScene> SceneRegistry::load_now(const std::string& name,
+                                                           const scene::BakeProgress& progress) {
+  if (auto s = cached(name)) return s;
+  auto s = prepare_scene(find(name), cache_, progress);
+  remember(s);
+  return s;
+}
+
+void SceneRegistry::load(const std::string& name, ProgressFn progress, DoneFn done) {
+  if (auto s = cached(name)) {
+    remember(s);
+    done(s, "", "");
+    return;
+  }
+  {
+    std::lock_guard lock(mutex_);
+    if (stop_) {
+      done(nullptr, protocol::code::kBusy, "load_scene: the server is shutting down");
+      return;
+    }
+  }
+  scene::SceneDesc desc;
+  try {
+    desc = find(name);
+  } catch (const std::exception& e) {
+    done(nullptr, protocol::code::kUnknownScene, std::string("load_scene.name: ") + e.what());
+    return;
+  }
+  {
+    std::lock_guard lock(mutex_);
+    auto& w = waiting_[name];
+    w.push_back({std::move(progress), std::move(done)});
+    if (w.size() > 1) return;  // already queued: this one rides along
+    todo_.emplace_back(name, std::move(desc));
+  }
+  cv_.notify_one();
+}
+
+void SceneRegistry::work() {
+  for (;;) {
+    std::pair<std::string, scene::SceneDesc> job;
+    {
+      std::unique_lock lock(mutex_);
+      cv_.wait(lock, [&] { return stop_ || !todo_.empty(); });
+      if (stop_) return;
+      job = std::move(todo_.front());
+      todo_.pop_front();
+    }
+    const std::string& name = job.first;
+    // Tells every waiter, at most every 1% of a stage (and at each stage's start and end).
+    std::string last_stage;
+    double last_fraction = -1.0;
+    auto progress = [&](std::string_view stage, double f) {
+      {
+        std::lock_guard lock(mutex_);
+        if (stop_) throw std::runtime_error("cancelled: the server is shutting down");
+      }
+      if (!std::isfinite(f)) return;
+      f = std::clamp(f, 0.0, 1.0);
+      if (stage == last_stage && f < 1.0 && f - last_fraction < 0.01) return;
+      last_stage = stage;
+      last_fraction = f;
+      std::vector<ProgressFn> to;
+      {
+        std::lock_guard lock(mutex_);
+        for (const auto& w : waiting_[name]) to.push_back(w.progress);
+      }
+      for (const auto& p : to) {
+        if (p) p(last_stage, f);
+      }
+    };
+    std::shared_ptr<const LoadedScene> scene;
+    std::string code, message;
+    try {
+      scene = prepare_scene(job.second, cache_, progress);
+      remember(scene);
+    } catch (const std::exception& e) {
+      code = protocol::code::kBakeFailed;
+      message = "load_scene: scene \"" + name + "\": " + e.what();
+      spdlog::error("{}", message);
+    }
+    std::vector<Waiter> done;
+    {
+      std::lock_guard lock(mutex_);
+      done = std::move(waiting_[name]);
+      waiting_.erase(name);
+    }
+    for (const auto& w : done) w.done(scene, code, message);
+  }
+}
+
+}  // namespace vlic::server

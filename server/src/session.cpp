@@ -1,0 +1,371 @@
+#include "vlic/server/session.h"
+
+#include "vlic/renderer/renderer.h"
+#include "vlic/server/token.h"
+#include "vlic/server/view_translate.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <sstream>
+
+namespace vlic::server {
+
+namespace pr = protocol;
+
+Session::Session(SessionId id, SessionContext& ctx, SessionPort& port)
+    : id_(id),
+      ctx_(ctx),
+      port_(port),
+      limiter_(ctx.options.max_requests_per_second, std::max(1.0, ctx.options.max_requests_per_second),
+               ctx.clock->now()),
+      scene_(ctx.first_scene) {
+  reset_view();
+}
+
+Session::~Session() { ctx_.render->drop(id_); }
+
+void Session::reset_view() {
+  view_ = renderer::ViewState{};
+  view_.camera = scene_->initial_camera;
+  vector_plane_.reset();
+  surface_.reset();
+  animation_.reset();
+  clip_geometry_.reset();
+  still_.reset();
+  port_.cancel_still_timer();
+}
+
+void Session::close(CloseReason why) {
+  closing_ = true;
+  still_.reset();
+  port_.cancel_still_timer();
+  port_.close(why);
+}
+
+void Session::shut_down() {
+  if (authed_ && !closing_) send_reply({std::nullopt, pr::Bye{"shutdown"}});
+  close(CloseReason::kGoingAway);
+}
+
+void Session::reply_error(std::optional<std::int64_t> id, const std::string& code, const std::string& msg) {
+  ++ctx_.metrics->errors_by_code[code];
+  send_reply({id, pr::ErrorReply{code, msg}});
+}
+
+void Session::send_reply(const pr::Reply& r) { port_.send_text(pr::encode_reply(r)); }
+
+void Session::on_binary() {
+  if (closing_) return;
+  reply_error(std::nullopt, pr::code::kBadMessage, "message: binary messages are not accepted; send JSON text");
+  if (!authed_) close(CloseReason::kPolicy);
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::Hello&) {
+  reply_error(id, pr::code::kBadMessage, "hello: this session is already authenticated");
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::SceneInfoCmd&) {
+  send_reply({id, scene_->info});
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::SceneListCmd&) {
+  pr::SceneList l;
+  l.current = scene_->name;
+  if (ctx_.scenes) l.scenes = ctx_.scenes->list();
+  if (std::none_of(l.scenes.begin(), l.scenes.end(), [&](const auto& e) { return e.name == scene_->name; })) {
+    l.scenes.insert(l.scenes.begin(), pr::SceneEntry{scene_->name, true, true});
+  }
+  send_reply({id, l});
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::LoadSceneCmd& c) {
+  if (loading_) {
+    reply_error(id, pr::code::kBusy, "load_scene: request " + std::to_string(*loading_) + " of this session is still loading a scene");
+    return;
+  }
+  if (!ctx_.scenes) {
+    if (c.name == scene_->name) {
+      on_scene_loaded(id, scene_, "", "");
+    } else {
+      reply_error(id, pr::code::kUnknownScene, "load_scene.name: this server serves only \"" + scene_->name + "\"");
+    }
+    return;
+  }
+  loading_ = id;
+  spdlog::info("session {}: load_scene \"{}\"", id_, c.name);
+  const SessionPort::Poster post = port_.poster();
+  ctx_.scenes->load(
+      c.name,
+      [post, id](const std::string& stage, double f) {
+        post([id, stage, f](Session& s) {
+          if (!s.closing_) s.send_reply({id, pr::Progress{stage, f}});
+        });
+      },
+      [post, id](std::shared_ptr<const LoadedScene> scene, const std::string& code, const std::string& message) {
+        post([id, scene = std::move(scene), code, message](Session& s) { s.on_scene_loaded(id, scene, code, message); });
+      });
+}
+
+void Session::on_scene_loaded(std::int64_t id, std::shared_ptr<const LoadedScene> s, const std::string& code,
+                              const std::string& message) {
+  loading_.reset();
+  if (closing_) return;
+  if (!s) {
+    reply_error(id, code, message);
+    return;
+  }
+  scene_ = std::move(s);
+  reset_view();
+  spdlog::info("session {}: views scene \"{}\"", id_, scene_->name);
+  send_reply({id, scene_->info});
+}
+
+// Applies `edit` to a copy of the view and keeps it only when the result is valid.
+template <class Edit>
+void Session::update_view(std::int64_t id, Edit&& edit) {
+  renderer::ViewState next = view_;
+  try {
+    edit(next);
+    renderer::check_view(next, {ctx_.options.limits.max_image_size});
+  } catch (const renderer::RendererError& e) {
+    reply_error(id, pr::code::kBadView, e.what());
+    return;
+  }
+  view_ = std::move(next);
+  send_reply({id, pr::Ok{}});
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::CameraCmd& c) {
+  update_view(id, [&](renderer::ViewState& v) { apply_camera(v.camera, c); });
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::TransferFunctionCmd& c) {
+  update_view(id, [&](renderer::ViewState& v) { v.lut = transfer_function_lut(c, scene_->info.histogram); });
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::LutShiftCmd& c) {
+  update_view(id, [&](renderer::ViewState& v) { v.lut_shift = c.shift; });
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::ClipPlaneCmd& c) {
+  update_view(id, [&](renderer::ViewState& v) {
+    apply_clip_planes(v, c);
+    if (vector_plane_) (void)arrow_plane(*vector_plane_, v.clip_planes);  // an attached plane must stay valid
+  });
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::VoiCmd& c) {
+  update_view(id, [&](renderer::ViewState& v) { v.aux_range = aux_range(c, scene_->aux_name, scene_->aux_scale); });
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::FusionCmd& c) {
+  update_view(id, [&](renderer::ViewState& v) { v.fusion_lut = fusion_lut(c, scene_->aux_name, scene_->aux_histogram); });
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::SurfaceCmd& c) {
+  if (c.enabled && !scene_->has_surface()) {
+    reply_error(id, pr::code::kBadView, "surface: this scene has no surface");
+    return;
+  }
+  surface_ = c.enabled ? std::optional<glm::vec3>(glm::dvec3(c.color[0], c.color[1], c.color[2])) : std::nullopt;
+  send_reply({id, pr::Ok{}});
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::VectorPlaneCmd& c) {
+  try {
+    (void)arrow_plane(c, view_.clip_planes);
+  } catch (const renderer::RendererError& e) {
+    reply_error(id, pr::code::kBadView, e.what());
+    return;
+  }
+  vector_plane_ = c;
+  send_reply({id, pr::Ok{}});
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::StatsCmd&) {
+  const Metrics& m = *ctx_.metrics;
+  pr::Stats st;
+  st.session_frames = seq_;
+  st.session_bytes = bytes_sent_;
+  st.last_render_ms = last_.render_ms;
+  st.last_encode_ms = last_.encode_ms;
+  st.last_slices = last_.stats.slices;
+  st.last_occupied_fraction = last_.stats.occupied_fraction;
+  st.last_stencil_slices = last_.stats.stencil_slices;
+  st.last_clip_triangles = last_.stats.stencil_triangles;
+  st.server_frames = m.frames_sent;
+  st.sessions_open = ctx_.sessions_open ? ctx_.sessions_open() : m.sessions_open;
+  const auto n = m.render_ms.count();
+  st.server_render_ms_mean = n ? m.render_ms.sum() / static_cast<double>(n) : 0.0;
+  send_reply({id, st});
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::ByeCmd&) {
+  spdlog::info("session {}: bye", id_);
+  send_reply({id, pr::Bye{"client"}});
+  close(CloseReason::kNormal);
+}
+
+// Keeps a new animation and clip_geometry state only when the scene and view can use it.
+void Session::update_time(std::int64_t id, const std::optional<pr::AnimationCmd>& anim,
+                          const std::optional<pr::ClipGeometryCmd>& clip) {
+  try {
+    renderer::ViewState probe = view_;
+    (void)apply_time(probe, anim, clip, scene_->time, /*for_frame=*/false);
+  } catch (const renderer::RendererError& e) {
+    reply_error(id, pr::code::kBadView, e.what());
+    return;
+  }
+  animation_ = anim;
+  clip_geometry_ = clip;
+  send_reply({id, pr::Ok{}});
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::ClipGeometryCmd& c) {
+  update_time(id, animation_, c);
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::AnimationCmd& c) {
+  update_time(id, c, clip_geometry_);
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::RenderCmd& c) {
+  still_.reset();  // a newer request: the still frame waits for the next pause
+  port_.cancel_still_timer();
+  if (!submit_render(id, c, false)) return;
+  if (c.reduction > 1) {
+    // Interactive: the still frame of the latest view follows after a pause.
+    pr::RenderCmd full = c;
+    full.reduction = 1;
+    full.method.reset();  // the session's lasting settings, as they are then
+    full.spacing.reset();
+    if (full.format == pr::ImageFormat::kJpeg) full.quality = std::max(full.quality, 95);
+    still_.emplace(id, full);
+    port_.arm_still_timer(ctx_.options.still_delay);
+  }
+}
+
+void Session::on_still_timer() {
+  if (closing_ || !still_) return;
+  const auto [id, c] = *still_;
+  still_.reset();
+  (void)submit_render(id, c, true);
+}
+
+// Queues the frame of `c` for the session's view; false when the view is refused (the
+// error is answered).
+bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still) {
+  RenderJob job;
+  renderer::ViewState lasting = view_;
+  apply_render_settings(lasting, c);
+  job.view = lasting;
+  apply_render(job.view, c);
+  job.view.width = std::max(1, c.width / c.reduction);
+  job.view.height = std::max(1, c.height / c.reduction);
+  job.scene = scene_;
+  job.format = c.format;
+  job.quality = c.quality;
+  job.still = still;
+  job.surface_color = surface_;
+  try {
+    if (vector_plane_) job.arrows = arrow_plane(*vector_plane_, job.view.clip_planes);
+    job.clip_volume = apply_time(job.view, animation_, clip_geometry_, scene_->time);
+    renderer::check_view(job.view, {ctx_.options.limits.max_image_size});
+  } catch (const renderer::RendererError& e) {
+    reply_error(id, pr::code::kBadView, e.what());
+    return false;
+  }
+  view_ = std::move(lasting);
+  const SessionPort::Poster post = port_.poster();
+  job.done = [post, id](RenderResult r) {
+    auto shared = std::make_shared<RenderResult>(std::move(r));
+    post([id, shared](Session& s) { s.on_rendered(id, std::move(*shared)); });
+  };
+  ctx_.render->submit(id_, std::move(job));
+  return true;
+}
+
+void Session::on_rendered(std::int64_t id, RenderResult r) {
+  if (closing_) return;  // after bye (or a shutdown) no frame follows
+  if (auto* fail = std::get_if<RenderFailure>(&r)) {
+    reply_error(id, fail->code, fail->message);
+    return;
+  }
+  auto& f = std::get<EncodedFrame>(r);
+  pr::FrameHeader h;
+  h.id = id;
+  h.seq = ++seq_;
+  h.format = f.format;
+  h.width = f.width;
+  h.height = f.height;
+  h.render_ms = f.render_ms;
+  h.encode_ms = f.encode_ms;
+  h.still = f.still;
+  auto bytes = std::make_shared<std::vector<std::uint8_t>>(pr::encode_frame(h, f.bytes));
+  bytes_sent_ += bytes->size();
+  last_ = {{}, f.format, f.width, f.height, f.render_ms, f.encode_ms, f.stats};
+  Metrics& m = *ctx_.metrics;
+  ++m.frames_sent;
+  m.frame_bytes_sent += bytes->size();
+  m.render_ms.observe(f.render_ms);
+  m.encode_ms.observe(f.encode_ms);
+  port_.send_binary(std::move(bytes));
+}
+
+// Defined after every on_command specialisation, which std::visit instantiates here.
+void Session::on_text(std::string_view text) {
+  if (closing_) return;
+  auto decoded = pr::decode_request(text, ctx_.options.limits);
+  if (auto* err = std::get_if<pr::DecodeError>(&decoded)) {
+    reply_error(err->id, err->code, err->message);
+    if (!authed_) close(CloseReason::kPolicy);
+    return;
+  }
+  const auto& req = std::get<pr::Request>(decoded);
+  if (!authed_) {
+    const auto* hello = std::get_if<pr::Hello>(&req.body);
+    if (!hello) {
+      reply_error(req.id, pr::code::kNotAuthenticated, "the first message must be hello with the access token");
+      close(CloseReason::kPolicy);
+      return;
+    }
+    if (!constant_time_equal(hello->token, ctx_.options.token)) {
+      spdlog::warn("session {}: wrong access token", id_);
+      reply_error(req.id, pr::code::kBadToken, "hello.token: wrong access token");
+      close(CloseReason::kPolicy);
+      return;
+    }
+    authed_ = true;
+    spdlog::info("session {}: hello from client \"{}\"", id_, hello->client);
+    send_reply({req.id, pr::Welcome{pr::kProtocolVersion, ctx_.options.server_name, scene_->name}});
+    return;
+  }
+  if (!limiter_.take(ctx_.clock->now())) {
+    std::ostringstream why;
+    why << pr::request_type(req.body) << ": refused: this session sent more than "
+        << ctx_.options.max_requests_per_second << " requests per second; slow down";
+    reply_error(req.id, pr::code::kRateLimited, why.str());
+    return;
+  }
+  std::visit([&](const auto& body) { on_command(req.id, body); }, req.body);
+}
+
+}  // namespace vlic::server
