@@ -16,7 +16,7 @@ vlic_test(unit_scene unit SOURCES unit/scene_test.cpp unit/surface_test.cpp unit
           LIBS vlic::scene nlohmann_json::nlohmann_json OpenVDB::openvdb)
 vlic_test(unit_protocol unit SOURCES unit/protocol_test.cpp unit/main.cpp LIBS vlic::protocol)
 vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/arrow_plot_test.cpp unit/main.cpp LIBS vlic::renderer)
-vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/main.cpp
+vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/session_test.cpp unit/main.cpp
           LIBS vlic::server PkgConfig::OIIO)
 
 vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp gl/main.cpp

@@ -67,6 +67,7 @@ struct FrameArgs {
   std::string clip_geometry;         // METHOD[,KEEP[,VOLUME[,WIDTH]]]
   std::string animation;             // MODE[,FRAME[,STYLE]]
   int reduction = 1;                 // interactive frames at 1 / reduction of the size
+  std::string scene;                 // load this scene first (baking it when needed)
 };
 
 struct AnimateArgs {
@@ -164,6 +165,55 @@ protocol::TransferFunctionCmd read_transfer_function(std::string body, const std
 }
 
 // A connected session with the view of `a` applied; `rc` receives the render request.
+// Switches the session to `name` (load_scene), with a progress bar on a terminal while
+// the server bakes it (plain lines otherwise). Returns the scene's scene_info.
+protocol::SceneInfo load_scene(cli::WsClient& c, std::int64_t id, const std::string& name) {
+  const bool tty = isatty(fileno(stderr)) != 0;
+  std::string stage;
+  int last = -100;
+  bool drawn = false;
+  const protocol::Reply r = c.call({id, protocol::LoadSceneCmd{name}}, [&](const protocol::Progress& p) {
+    const int pct = static_cast<int>(p.fraction * 100.0);
+    if (p.stage != stage) {
+      stage = p.stage;
+      last = -100;
+    }
+    if (tty) {
+      const int filled = static_cast<int>(p.fraction * 30);
+      std::fprintf(stderr, "\rvlic: baking %s: %-10s [%s%s] %3d%%", name.c_str(), stage.c_str(),
+                   std::string(filled, '#').c_str(), std::string(30 - filled, '.').c_str(), pct);
+      drawn = true;
+    } else if (pct / 25 != last / 25) {
+      std::fprintf(stderr, "vlic: baking %s: %s %d%%\n", name.c_str(), stage.c_str(), pct);
+    }
+    last = pct;
+  });
+  if (drawn) std::fputc('\n', stderr);
+  const auto* si = std::get_if<protocol::SceneInfo>(&r.body);
+  if (!si) throw cli::ProtocolViolation("load_scene: expected scene_info");
+  return *si;
+}
+
+// The server's scenes; `--json` prints the scene_list reply.
+int cmd_scenes(const FrameArgs& a, bool as_json) {
+  const std::string token = read_token(a.token_file);
+  cli::WsClient c(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
+  c.call({1, protocol::Hello{token, "vlic-cli"}});
+  const protocol::Reply r = c.call({2, protocol::SceneListCmd{}});
+  c.call({3, protocol::ByeCmd{}});
+  const auto* l = std::get_if<protocol::SceneList>(&r.body);
+  if (!l) throw cli::ProtocolViolation("scene_list: expected scene_list");
+  if (as_json) {
+    std::printf("%s\n", protocol::encode_reply(r).c_str());
+    return 0;
+  }
+  for (const auto& e : l->scenes) {
+    std::printf("%-24s %s%s\n", e.name.c_str(), e.loaded ? "loaded" : e.baked ? "baked" : "not baked",
+                e.name == l->current ? "  (this session)" : "");
+  }
+  return 0;
+}
+
 struct Session {
   std::unique_ptr<cli::WsClient> client;
   std::int64_t next_id = 1;
@@ -212,6 +262,7 @@ Session open_session(const FrameArgs& a) {
   cli::WsClient& c = *session.client;
   std::int64_t& id = session.next_id;
   c.call({id++, protocol::Hello{token, "vlic-cli"}});
+  if (!a.scene.empty()) load_scene(c, id++, a.scene);
   if (camera) c.call({id++, cam});
   if (!a.preset.empty()) c.call({id++, protocol::TransferFunctionCmd{a.preset, {}, {}}});
   if (!a.tf_file.empty()) {
@@ -310,6 +361,7 @@ int cmd_info(const FrameArgs& a, bool as_json) {
   const std::string token = read_token(a.token_file);
   cli::WsClient c(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
   const protocol::Reply w = c.call({1, protocol::Hello{token, "vlic-cli"}});
+  if (!a.scene.empty()) (void)load_scene(c, 5, a.scene);
   const protocol::Reply si = c.call({2, protocol::SceneInfoCmd{}});
   const protocol::Reply st = c.call({3, protocol::StatsCmd{}});
   const protocol::Reply bye = c.call({4, protocol::ByeCmd{}});
@@ -399,6 +451,12 @@ int main(int argc, char** argv) {
   auto* animate = app.add_subcommand("animate", "fetch the frames of an animation into a directory");
   auto* info = app.add_subcommand("info", "print the scene and the server's figures");
   auto* script = app.add_subcommand("script", "send the messages of a JSON Lines file, save every frame");
+  auto* scenes = app.add_subcommand("scenes", "list the server's scenes (load one with --scene NAME)");
+  bool scenes_json = false;
+  scenes->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
+  scenes->add_option("--token-file", fa.token_file, "file holding the access token")->required();
+  scenes->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
+  scenes->add_flag("--json", scenes_json, "print the server's scene_list reply");
   std::string script_file, script_out = "frames";
   script->add_option("file", script_file, "FILE.jsonl: one protocol message a line, without v and id")->required();
   script->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
@@ -409,12 +467,14 @@ int main(int argc, char** argv) {
   info->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
   info->add_option("--token-file", fa.token_file, "file holding the access token")->required();
   info->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
+  info->add_option("--scene", fa.scene, "load this scene first (the server bakes it when needed)");
   info->add_flag("--json", info_json, "one JSON object: the server's welcome, scene_info and stats replies");
   // The view options, shared by frame and animate.
   std::vector<CLI::Option*> fovs, shifts;
   for (CLI::App* sub : {frame, animate}) {
     sub->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
     sub->add_option("--token-file", fa.token_file, "file holding the access token")->required();
+    sub->add_option("--scene", fa.scene, "load this scene first (the server bakes it when needed; see vlic scenes)");
     sub->add_option("--eye", fa.eye, "camera position X,Y,Z, world units (default: the scene's)");
     sub->add_option("--target", fa.target, "point looked at X,Y,Z (default: the scene's)");
     sub->add_option("--up", fa.up, "up vector X,Y,Z (default: the scene's)");
@@ -455,6 +515,7 @@ int main(int argc, char** argv) {
     if (*animate) return cmd_animate(fa, aa);
     if (*info) return cmd_info(fa, info_json);
     if (*script) return cmd_script(fa, script_file, script_out);
+    if (*scenes) return cmd_scenes(fa, scenes_json);
   } catch (const cli::ConnectError& e) {
     std::fprintf(stderr, "vlic: connection failed: %s\n", e.what());
     return kExitConnect;

@@ -76,7 +76,8 @@ WsClient::WsClient(const Url& url, std::chrono::milliseconds timeout)
 
 WsClient::~WsClient() = default;
 
-protocol::Reply WsClient::call(const protocol::Request& req) {
+protocol::Reply WsClient::call(const protocol::Request& req,
+                               const std::function<void(const protocol::Progress&)>& on_progress) {
   impl_->write_text(protocol::encode_request(req));
   for (;;) {
     if (impl_->read()) continue;  // a frame of an earlier request: not ours
@@ -88,6 +89,10 @@ protocol::Reply WsClient::call(const protocol::Request& req) {
     auto& rep = std::get<protocol::Reply>(r);
     if (rep.id && *rep.id != req.id) continue;
     if (auto* err = std::get_if<protocol::ErrorReply>(&rep.body)) throw ServerError(err->code, err->message);
+    if (const auto* p = std::get_if<protocol::Progress>(&rep.body)) {
+      if (on_progress) on_progress(*p);
+      continue;  // the reply follows
+    }
     return rep;
   }
 }

@@ -4,6 +4,7 @@
 #include "vlic/protocol/codec.h"
 
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -51,7 +52,9 @@ class WsClient {
   WsClient& operator=(const WsClient&) = delete;
 
   /// Sends a request and waits for its text reply; throws ServerError for an error reply.
-  protocol::Reply call(const protocol::Request& req);
+  /// Progress messages of the request (load_scene's bake) go to `on_progress`.
+  protocol::Reply call(const protocol::Request& req,
+                       const std::function<void(const protocol::Progress&)>& on_progress = {});
   /// Sends a render request and waits for its frame (the image bytes) or error reply.
   std::vector<std::uint8_t> render(const protocol::Request& req, protocol::FrameHeader& header);
   /// Closes the WebSocket politely.

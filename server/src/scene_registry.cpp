@@ -165,11 +165,20 @@ void SceneRegistry::load(const std::string& name, ProgressFn progress, DoneFn do
       return;
     }
   }
+  std::error_code ec;
+  if (!scene::is_valid_scene_name(name) || !fs::is_regular_file(scenes_dir_ / (name + ".json"), ec)) {
+    try {
+      (void)find(name);  // throws the message that names the scenes there are
+    } catch (const std::exception& e) {
+      done(nullptr, protocol::code::kUnknownScene, std::string("load_scene.name: ") + e.what());
+    }
+    return;
+  }
   scene::SceneDesc desc;
   try {
     desc = find(name);
-  } catch (const std::exception& e) {
-    done(nullptr, protocol::code::kUnknownScene, std::string("load_scene.name: ") + e.what());
+  } catch (const std::exception& e) {  // a scene file that does not parse
+    done(nullptr, protocol::code::kBakeFailed, "load_scene: scene \"" + name + "\": " + e.what());
     return;
   }
   {

@@ -1,0 +1,573 @@
+// The session logic against a fake transport, a fake render backend and an injected
+// clock: no socket, no GPU, no sleep.
+#include "vlic/protocol/codec.h"
+#include "vlic/server/render_queue.h"
+#include "vlic/server/scene_registry.h"
+#include "vlic/server/server.h"
+#include "vlic/server/session.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <mutex>
+
+using namespace vlic;
+using namespace vlic::server;
+namespace pr = vlic::protocol;
+namespace fs = std::filesystem;
+
+namespace {
+
+class FakeClock final : public Clock {
+ public:
+  [[nodiscard]] time_point now() const override { return t_; }
+  void advance(std::chrono::microseconds d) { t_ += d; }
+
+ private:
+  time_point t_{std::chrono::seconds(1000)};
+};
+
+// Keeps jobs as RenderService's queue does (one per session, newer supersedes older)
+// and renders them only when the test says so.
+class FakeBackend final : public RenderBackend {
+ public:
+  void submit(SessionId s, RenderJob job) override {
+    if (auto old = queue.push(s, std::move(job))) {
+      old->done(RenderFailure{pr::code::kSuperseded, "a newer render request of this session replaced it"});
+    }
+  }
+  void drop(SessionId s) override {
+    queue.drop(s);
+    ++drops;
+  }
+  // Renders the next job as a frame of its view's size whose bytes say its width.
+  bool render_next() {
+    auto j = queue.pop();
+    if (!j) return false;
+    last_job = j->second;
+    EncodedFrame f;
+    f.width = j->second.view.width;
+    f.height = j->second.view.height;
+    f.format = j->second.format;
+    f.bytes = {1, 2, 3};
+    f.render_ms = 4.0;
+    f.encode_ms = 0.5;
+    f.still = j->second.still;
+    j->second.done(f);
+    return true;
+  }
+  bool fail_next(const std::string& why) {
+    auto j = queue.pop();
+    if (!j) return false;
+    j->second.done(RenderFailure{pr::code::kRenderFailed, why});
+    return true;
+  }
+  RenderQueue<RenderJob> queue;
+  RenderJob last_job;
+  int drops = 0;
+};
+
+// The transport: records what the session sends; posted callbacks run when pumped.
+class FakePort final : public SessionPort {
+ public:
+  struct Sent {
+    std::optional<pr::Reply> reply;
+    std::optional<pr::FrameHeader> frame;
+  };
+  void send_text(std::string text) override {
+    auto d = pr::decode_reply(text);
+    ASSERT_TRUE(std::holds_alternative<pr::Reply>(d)) << text;
+    sent.push_back({std::get<pr::Reply>(d), std::nullopt});
+  }
+  void send_binary(std::shared_ptr<std::vector<std::uint8_t>> bytes) override {
+    auto d = pr::decode_frame(*bytes);
+    ASSERT_TRUE(std::holds_alternative<pr::Frame>(d));
+    sent.push_back({std::nullopt, std::get<pr::Frame>(d).header});
+  }
+  void close(CloseReason why) override { closed = why; }
+  void arm_still_timer(std::chrono::milliseconds d) override { still_armed = d; }
+  void cancel_still_timer() override { still_armed.reset(); }
+  Poster poster() override {
+    return [this](std::function<void(Session&)> fn) {
+      std::lock_guard lock(mutex);
+      posted.push_back(std::move(fn));
+      cv.notify_all();
+    };
+  }
+  // Runs posted callbacks until `done` holds (or fails after 60 s: a bake that hangs).
+  void pump_until(Session& s, const std::function<bool()>& done) {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (!done()) {
+      std::function<void(Session&)> fn;
+      {
+        std::unique_lock lock(mutex);
+        if (!cv.wait_until(lock, deadline, [&] { return !posted.empty(); })) {
+          FAIL() << "nothing was posted within 60 s";
+        }
+        fn = std::move(posted.front());
+        posted.pop_front();
+      }
+      fn(s);
+    }
+  }
+  void pump(Session& s) {
+    for (;;) {
+      std::function<void(Session&)> fn;
+      {
+        std::lock_guard lock(mutex);
+        if (posted.empty()) return;
+        fn = std::move(posted.front());
+        posted.pop_front();
+      }
+      fn(s);
+    }
+  }
+  template <class T>
+  const T* reply_body(std::size_t i) const {
+    if (i >= sent.size() || !sent[i].reply) return nullptr;
+    return std::get_if<T>(&sent[i].reply->body);
+  }
+  std::string error_code(std::size_t i) const {
+    const auto* e = reply_body<pr::ErrorReply>(i);
+    return e ? e->code : "";
+  }
+
+  std::vector<Sent> sent;
+  std::optional<CloseReason> closed;
+  std::optional<std::chrono::milliseconds> still_armed;
+  std::mutex mutex;
+  std::condition_variable cv;
+  std::deque<std::function<void(Session&)>> posted;
+};
+
+std::shared_ptr<const LoadedScene> fake_scene(const std::string& name, int time_volumes = 0) {
+  auto s = std::make_shared<LoadedScene>();
+  s->name = name;
+  s->info.name = name;
+  s->info.dims = {8, 8, 8};
+  s->info.histogram.assign(256, 1);
+  s->initial_camera = {{2, 2, 2}, {0.5, 0.5, 0.5}, {0, 1, 0}, 30};
+  s->aux_name = "speed";
+  s->aux_scale = 2.0;
+  s->aux_histogram.assign(256, 1);
+  s->time = {time_volumes, 0.1, 3};
+  s->info.time_volumes = time_volumes;
+  return s;
+}
+
+std::string msg(const pr::RequestBody& b, std::int64_t id) { return pr::encode_request({id, b}); }
+
+struct Harness {
+  FakeClock clock;
+  FakeBackend backend;
+  Metrics metrics;
+  SessionContext ctx;
+  FakePort port;
+  std::unique_ptr<Session> session;
+
+  explicit Harness(double rate = 1000.0, SceneRegistry* scenes = nullptr) {
+    ctx.options.token = "secret-token-0123";
+    ctx.options.max_requests_per_second = rate;
+    ctx.options.still_delay = std::chrono::milliseconds(250);
+    ctx.render = &backend;
+    ctx.scenes = scenes;
+    ctx.first_scene = fake_scene("first", 4);
+    ctx.clock = &clock;
+    ctx.metrics = &metrics;
+    session = std::make_unique<Session>(7, ctx, port);
+  }
+  void hello() {
+    session->on_text(msg(pr::Hello{ctx.options.token, "test"}, 1));
+    ASSERT_NE(port.reply_body<pr::Welcome>(port.sent.size() - 1), nullptr);
+  }
+};
+
+}  // namespace
+
+TEST(Session, HelloFirstWithTheRightTokenElseClosed) {
+  {
+    Harness h;
+    h.session->on_text(msg(pr::CameraCmd{}, 3));
+    EXPECT_EQ(h.port.error_code(0), pr::code::kNotAuthenticated);
+    EXPECT_EQ(h.port.closed, CloseReason::kPolicy);
+    h.session->on_text(msg(pr::Hello{h.ctx.options.token, "late"}, 4));  // after the refusal: nothing
+    EXPECT_EQ(h.port.sent.size(), 1u);
+  }
+  {
+    Harness h;
+    h.session->on_text(msg(pr::Hello{"secret-token-0124", "x"}, 1));
+    EXPECT_EQ(h.port.error_code(0), pr::code::kBadToken);
+    EXPECT_EQ(h.port.closed, CloseReason::kPolicy);
+    EXPECT_FALSE(h.session->authenticated());
+  }
+  {
+    Harness h;
+    h.hello();
+    const auto* w = h.port.reply_body<pr::Welcome>(0);
+    EXPECT_EQ(w->scene, "first");
+    EXPECT_EQ(h.port.sent[0].reply->id, 1);
+    h.session->on_text(msg(pr::Hello{h.ctx.options.token, "again"}, 2));
+    EXPECT_EQ(h.port.error_code(1), pr::code::kBadMessage);
+    EXPECT_FALSE(h.port.closed.has_value());
+  }
+}
+
+TEST(Session, NewerRenderSupersedesTheQueuedOneAndFramesCountUp) {
+  Harness h;
+  h.hello();
+  h.session->on_text(msg(pr::RenderCmd{64, 32, pr::ImageFormat::kPng, 90}, 10));
+  h.session->on_text(msg(pr::RenderCmd{80, 40, pr::ImageFormat::kPng, 90}, 11));
+  h.session->on_text(msg(pr::RenderCmd{96, 48, pr::ImageFormat::kJpeg, 70}, 12));
+  h.port.pump(*h.session);
+  ASSERT_EQ(h.port.sent.size(), 3u);
+  EXPECT_EQ(h.port.error_code(1), pr::code::kSuperseded);
+  EXPECT_EQ(h.port.sent[1].reply->id, 10);
+  EXPECT_EQ(h.port.error_code(2), pr::code::kSuperseded);
+  EXPECT_EQ(h.port.sent[2].reply->id, 11);
+  ASSERT_TRUE(h.backend.render_next());
+  EXPECT_FALSE(h.backend.render_next());  // one job left: the newest
+  h.port.pump(*h.session);
+  ASSERT_EQ(h.port.sent.size(), 4u);
+  ASSERT_TRUE(h.port.sent[3].frame);
+  EXPECT_EQ(h.port.sent[3].frame->id, 12);
+  EXPECT_EQ(h.port.sent[3].frame->seq, 1u);
+  EXPECT_EQ(h.port.sent[3].frame->width, 96);
+  EXPECT_EQ(h.port.sent[3].frame->format, pr::ImageFormat::kJpeg);
+  h.session->on_text(msg(pr::RenderCmd{20, 10, pr::ImageFormat::kPng, 90}, 13));
+  h.backend.render_next();
+  h.port.pump(*h.session);
+  EXPECT_EQ(h.port.sent.back().frame->seq, 2u);
+  EXPECT_EQ(h.metrics.frames_sent, 2u);
+  EXPECT_EQ(h.metrics.errors_by_code[pr::code::kSuperseded], 2u);
+  // A failed render is answered as an error with the request's id.
+  h.session->on_text(msg(pr::RenderCmd{}, 14));
+  h.backend.fail_next("out of GPU memory");
+  h.port.pump(*h.session);
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kRenderFailed);
+  EXPECT_EQ(h.port.sent.back().reply->id, 14);
+}
+
+TEST(Session, ViewCommandsChangeTheJobAndBadOnesKeepTheLastView) {
+  Harness h;
+  h.hello();
+  pr::CameraCmd cam;
+  cam.eye = pr::Vec3{3, 0.5, 0.5};
+  h.session->on_text(msg(cam, 2));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(1), nullptr);
+  pr::CameraCmd bad;
+  bad.eye = pr::Vec3{0.5, 0.5, 0.5};  // == target
+  h.session->on_text(msg(bad, 3));
+  EXPECT_EQ(h.port.error_code(2), pr::code::kBadView);
+  EXPECT_EQ(h.session->view().camera.eye, glm::dvec3(3, 0.5, 0.5));
+  h.session->on_text(msg(pr::LutShiftCmd{17}, 4));
+  h.session->on_text(msg(pr::AnimationCmd{pr::AnimationMode::kLut, 2, false}, 5));
+  h.session->on_text(msg(pr::RenderCmd{64, 32, pr::ImageFormat::kPng, 90}, 6));
+  h.backend.render_next();
+  const RenderJob& j = h.backend.last_job;
+  EXPECT_EQ(j.scene->name, "first");
+  EXPECT_EQ(j.view.camera.eye, glm::dvec3(3, 0.5, 0.5));
+  EXPECT_EQ(j.view.lut_shift, 17);
+  ASSERT_TRUE(j.view.subset_animation.has_value());
+  // Animation frames beyond what the scene has are refused before any job.
+  pr::ClipGeometryCmd clip;
+  clip.volume = 9;  // the scene has 4
+  h.session->on_text(msg(clip, 7));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  // A surface the scene lacks.
+  h.session->on_text(msg(pr::SurfaceCmd{}, 8));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+}
+
+TEST(Session, StillFrameFollowsInteractiveFramesOnlyAfterThePause) {
+  Harness h;
+  h.hello();
+  pr::RenderCmd inter{640, 400, pr::ImageFormat::kJpeg, 60};
+  inter.reduction = 4;
+  h.session->on_text(msg(inter, 20));
+  EXPECT_EQ(h.port.still_armed, std::chrono::milliseconds(250));
+  h.backend.render_next();
+  EXPECT_EQ(h.backend.last_job.view.width, 160);
+  EXPECT_EQ(h.backend.last_job.view.height, 100);
+  EXPECT_FALSE(h.backend.last_job.still);
+  // A newer request before the pause ends re-arms the timer for its own still frame.
+  h.port.still_armed.reset();
+  h.session->on_text(msg(inter, 21));
+  EXPECT_TRUE(h.port.still_armed.has_value());
+  h.backend.render_next();
+  // A full-size request cancels it.
+  h.session->on_text(msg(pr::RenderCmd{640, 400, pr::ImageFormat::kPng, 90}, 22));
+  EXPECT_FALSE(h.port.still_armed.has_value());
+  h.session->on_still_timer();  // a timer that fired anyway sends nothing
+  h.backend.render_next();
+  EXPECT_FALSE(h.backend.render_next());
+  // Interactive again, then the pause: the still frame at full size, quality >= 95.
+  h.session->on_text(msg(inter, 23));
+  h.backend.render_next();
+  h.session->on_still_timer();
+  ASSERT_TRUE(h.backend.render_next());
+  EXPECT_TRUE(h.backend.last_job.still);
+  EXPECT_EQ(h.backend.last_job.view.width, 640);
+  EXPECT_EQ(h.backend.last_job.quality, 95);
+  h.port.pump(*h.session);
+  const auto& last = h.port.sent.back();
+  ASSERT_TRUE(last.frame);
+  EXPECT_TRUE(last.frame->still);
+  EXPECT_EQ(last.frame->id, 23);
+  EXPECT_EQ(last.frame->width, 640);
+  h.session->on_still_timer();  // only once
+  EXPECT_FALSE(h.backend.render_next());
+}
+
+TEST(Session, RequestRateIsLimitedPerSessionByTheClock) {
+  Harness h(/*rate=*/5.0);
+  h.hello();  // hello is not counted
+  for (int i = 0; i < 5; ++i) h.session->on_text(msg(pr::LutShiftCmd{i}, 100 + i));
+  for (int i = 1; i <= 5; ++i) EXPECT_NE(h.port.reply_body<pr::Ok>(i), nullptr) << i;
+  h.session->on_text(msg(pr::LutShiftCmd{9}, 200));
+  EXPECT_EQ(h.port.error_code(6), pr::code::kRateLimited);
+  EXPECT_EQ(h.port.sent[6].reply->id, 200);
+  EXPECT_EQ(h.port.reply_body<pr::ErrorReply>(6)->message,
+            "lut_shift: refused: this session sent more than 5 requests per second; slow down");
+  EXPECT_EQ(h.session->view().lut_shift, 4);  // the refused one changed nothing
+  h.clock.advance(std::chrono::milliseconds(199));
+  h.session->on_text(msg(pr::LutShiftCmd{10}, 201));
+  EXPECT_EQ(h.port.error_code(7), pr::code::kRateLimited);
+  h.clock.advance(std::chrono::milliseconds(2));  // 201 ms: one token back
+  h.session->on_text(msg(pr::LutShiftCmd{11}, 202));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(8), nullptr);
+  EXPECT_FALSE(h.port.closed.has_value());  // refused, never closed
+  // A long pause refills only up to the burst.
+  h.clock.advance(std::chrono::seconds(100));
+  int ok = 0;
+  for (int i = 0; i < 8; ++i) {
+    h.session->on_text(msg(pr::LutShiftCmd{i}, 300 + i));
+    ok += h.port.reply_body<pr::Ok>(h.port.sent.size() - 1) != nullptr;
+  }
+  EXPECT_EQ(ok, 5);
+}
+
+TEST(Session, ByeEndsTheSessionAndNoFrameFollows) {
+  Harness h;
+  h.hello();
+  h.session->on_text(msg(pr::RenderCmd{}, 5));
+  h.session->on_text(msg(pr::ByeCmd{}, 6));
+  EXPECT_NE(h.port.reply_body<pr::Bye>(1), nullptr);
+  EXPECT_EQ(h.port.closed, CloseReason::kNormal);
+  h.backend.render_next();
+  h.port.pump(*h.session);
+  EXPECT_EQ(h.port.sent.size(), 2u);  // the frame of request 5 is not sent
+  h.session.reset();
+  EXPECT_EQ(h.backend.drops, 1);  // a session that goes drops its pending job
+}
+
+TEST(Session, ShutdownSaysByeOnlyToAuthenticatedSessions) {
+  Harness a;
+  a.hello();
+  a.session->shut_down();
+  EXPECT_EQ(a.port.reply_body<pr::Bye>(1)->reason, "shutdown");
+  EXPECT_EQ(a.port.closed, CloseReason::kGoingAway);
+  Harness b;
+  b.session->shut_down();
+  EXPECT_TRUE(b.port.sent.empty());
+  EXPECT_EQ(b.port.closed, CloseReason::kGoingAway);
+}
+
+TEST(Session, WithoutARegistryOnlyTheFirstSceneIsListedAndLoaded) {
+  Harness h;
+  h.hello();
+  h.session->on_text(msg(pr::SceneListCmd{}, 2));
+  const auto* l = h.port.reply_body<pr::SceneList>(1);
+  ASSERT_NE(l, nullptr);
+  ASSERT_EQ(l->scenes.size(), 1u);
+  EXPECT_EQ(l->scenes[0], (pr::SceneEntry{"first", true, true}));
+  EXPECT_EQ(l->current, "first");
+  h.session->on_text(msg(pr::LoadSceneCmd{"other"}, 3));
+  EXPECT_EQ(h.port.error_code(2), pr::code::kUnknownScene);
+}
+
+// ---- scenes by name, with real (tiny) bakes -------------------------------------------
+
+namespace {
+
+struct ScenesDir {
+  fs::path dir = fs::temp_directory_path() / ("vlic-registry-" + std::to_string(::getpid()));
+  ScenesDir() {
+    fs::remove_all(dir);
+    fs::create_directories(dir / "scenes");
+    std::ofstream(dir / "scenes" / "small.json")
+        << R"({"name":"small","resolution":[12,12,12],"lic":{"length_voxels":2,"step_voxels":0.5}})";
+    std::ofstream(dir / "scenes" / "other.json")
+        << R"({"name":"other","field":{"name":"rotation"},"resolution":[10,12,14],"lic":{"length_voxels":2}})";
+    std::ofstream(dir / "scenes" / "broken.json") << R"({"name":"broken","resolution":[0,12,12]})";
+    std::ofstream(dir / "scenes" / "not a name.json") << "{}";
+    std::ofstream(dir / "scenes" / "notes.txt") << "not a scene";
+  }
+  ~ScenesDir() { fs::remove_all(dir); }
+};
+
+}  // namespace
+
+TEST(SceneRegistry, ListsScenesByNameAndBakesOnceForTwoLoads) {
+  ScenesDir d;
+  SceneRegistry reg(d.dir / "scenes", d.dir / "cache", 1);
+  auto names = reg.list();
+  ASSERT_EQ(names.size(), 2u);  // broken does not parse; "not a name" and notes.txt are no scene names
+  EXPECT_EQ(names[0], (pr::SceneEntry{"other", false, false}));
+  EXPECT_EQ(names[1], (pr::SceneEntry{"small", false, false}));
+
+  std::mutex m;
+  std::condition_variable cv;
+  std::vector<std::shared_ptr<const LoadedScene>> got;
+  std::vector<std::string> stages;
+  auto progress = [&](const std::string& stage, double f) {
+    std::lock_guard lock(m);
+    EXPECT_GE(f, 0.0);
+    EXPECT_LE(f, 1.0);
+    if (stages.empty() || stages.back() != stage) stages.push_back(stage);
+  };
+  auto done = [&](std::shared_ptr<const LoadedScene> s, const std::string& code, const std::string& message) {
+    std::lock_guard lock(m);
+    EXPECT_TRUE(s) << code << ": " << message;
+    got.push_back(std::move(s));
+    cv.notify_all();
+  };
+  reg.load("small", progress, done);
+  reg.load("small", nullptr, done);
+  {
+    std::unique_lock lock(m);
+    ASSERT_TRUE(cv.wait_for(lock, std::chrono::seconds(60), [&] { return got.size() == 2; }));
+  }
+  ASSERT_TRUE(got[0] && got[1]);
+  EXPECT_EQ(got[0], got[1]);  // one bake, one scene for both
+  EXPECT_EQ(got[0]->info.dims, (std::array<int, 3>{12, 12, 12}));
+  EXPECT_EQ(got[0]->name, "small");
+  EXPECT_NE(std::find(stages.begin(), stages.end(), "lic"), stages.end());
+  names = reg.list();
+  EXPECT_EQ(names[1], (pr::SceneEntry{"small", true, true}));
+  // Loaded: answered at once, on the calling thread.
+  bool now = false;
+  reg.load("small", nullptr, [&](std::shared_ptr<const LoadedScene> s, const std::string&, const std::string&) {
+    now = s == got[0];
+  });
+  EXPECT_TRUE(now);
+
+  // A scene nobody holds stays only while it is among the `keep_loaded` most recent.
+  std::weak_ptr<const LoadedScene> weak = got[0];
+  got.clear();
+  auto other = reg.load_now("other");
+  EXPECT_EQ(other->info.dims, (std::array<int, 3>{10, 12, 14}));
+  EXPECT_TRUE(weak.expired());
+  EXPECT_EQ(reg.list()[1], (pr::SceneEntry{"small", true, false}));
+}
+
+TEST(SceneRegistry, UnknownAndBrokenScenesAreAnsweredWithCodes) {
+  ScenesDir d;
+  SceneRegistry reg(d.dir / "scenes", d.dir / "cache");
+  std::string code, message;
+  auto done = [&](std::shared_ptr<const LoadedScene> s, const std::string& c, const std::string& m) {
+    EXPECT_FALSE(s);
+    code = c;
+    message = m;
+  };
+  reg.load("missing", nullptr, done);  // answered at once
+  EXPECT_EQ(code, pr::code::kUnknownScene);
+  EXPECT_NE(message.find("it has other, small"), std::string::npos) << message;
+  reg.load("../scenes/small", nullptr, done);
+  EXPECT_EQ(code, pr::code::kUnknownScene);
+  reg.load("broken", nullptr, done);
+  EXPECT_EQ(code, pr::code::kBakeFailed);
+  EXPECT_NE(message.find("resolution"), std::string::npos) << message;
+}
+
+TEST(Session, LoadSceneStreamsProgressThenSwitchesTheSessionsScene) {
+  ScenesDir d;
+  SceneRegistry reg(d.dir / "scenes", d.dir / "cache");
+  Harness h(1000.0, &reg);
+  h.hello();
+  h.session->on_text(msg(pr::LutShiftCmd{5}, 2));
+  h.session->on_text(msg(pr::LoadSceneCmd{"small"}, 3));
+  h.session->on_text(msg(pr::LoadSceneCmd{"other"}, 4));  // one load at a time per session
+  EXPECT_EQ(h.port.error_code(2), pr::code::kBusy);
+  h.port.pump_until(*h.session, [&] { return h.port.reply_body<pr::SceneInfo>(h.port.sent.size() - 1) != nullptr; });
+  const auto* si = h.port.reply_body<pr::SceneInfo>(h.port.sent.size() - 1);
+  EXPECT_EQ(si->name, "small");
+  EXPECT_EQ(h.port.sent.back().reply->id, 3);
+  int progress = 0;
+  for (std::size_t i = 3; i + 1 < h.port.sent.size(); ++i) {
+    const auto* p = h.port.reply_body<pr::Progress>(i);
+    ASSERT_NE(p, nullptr) << i;
+    EXPECT_EQ(h.port.sent[i].reply->id, 3);
+    ++progress;
+  }
+  EXPECT_GE(progress, 3);  // at least the start and end of a stage and more
+  EXPECT_EQ(h.session->scene_name(), "small");
+  EXPECT_EQ(h.session->view().lut_shift, 0);  // the view starts again from the scene's
+  h.session->on_text(msg(pr::RenderCmd{32, 16, pr::ImageFormat::kPng, 90}, 5));
+  h.backend.render_next();
+  EXPECT_EQ(h.backend.last_job.scene->name, "small");
+  EXPECT_EQ(h.backend.last_job.scene->bundle->lic8.dims().x, 12);
+  h.session->on_text(msg(pr::SceneListCmd{}, 6));
+  const auto* l = h.port.reply_body<pr::SceneList>(h.port.sent.size() - 1);
+  EXPECT_EQ(l->current, "small");
+  h.session->on_text(msg(pr::LoadSceneCmd{"nope"}, 7));
+  h.port.pump(*h.session);  // the answer comes through the poster, as every load's does
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kUnknownScene);
+  EXPECT_EQ(h.session->scene_name(), "small");
+}
+
+TEST(SceneRegistry, StopCancelsABakeAndNoCallbackFollows) {
+  ScenesDir d;
+  std::ofstream(d.dir / "scenes" / "big.json")
+      << R"({"name":"big","resolution":[96,96,96],"lic":{"length_voxels":20,"method":"direct"}})";
+  std::atomic<int> calls_after{0};
+  std::atomic<bool> stopped{false};
+  std::mutex m;
+  std::condition_variable cv;
+  bool started = false;
+  {
+    SceneRegistry reg(d.dir / "scenes", d.dir / "cache");
+    reg.load(
+        "big",
+        [&](const std::string& stage, double) {
+          if (stopped) ++calls_after;
+          if (stage == "lic") {
+            std::lock_guard lock(m);
+            started = true;
+            cv.notify_all();
+          }
+        },
+        [&](std::shared_ptr<const LoadedScene>, const std::string&, const std::string&) {
+          if (stopped) ++calls_after;
+        });
+    std::unique_lock lock(m);
+    ASSERT_TRUE(cv.wait_for(lock, std::chrono::seconds(60), [&] { return started; }));
+    lock.unlock();
+    reg.stop();
+    stopped = true;
+  }
+  EXPECT_EQ(calls_after, 0);
+  // The bake ended before its bundle was written (a bake that ran on would write it).
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(d.dir / "cache", ec)) {
+    EXPECT_FALSE(fs::exists(e.path() / "manifest.json")) << e.path();
+  }
+}
+
+TEST(Origin, OnlyListedOriginsMayOpenAWebSocket) {
+  const std::vector<std::string> allowed = {"http://127.0.0.1:8765", "https://Viewer.Example.org/"};
+  EXPECT_TRUE(origin_allowed("http://127.0.0.1:8765", allowed));
+  EXPECT_TRUE(origin_allowed("HTTP://127.0.0.1:8765/", allowed));
+  EXPECT_TRUE(origin_allowed("https://viewer.example.org", allowed));
+  EXPECT_FALSE(origin_allowed("http://127.0.0.1:8766", allowed));        // another port: another origin
+  EXPECT_FALSE(origin_allowed("http://viewer.example.org", allowed));    // another scheme
+  EXPECT_FALSE(origin_allowed("https://viewer.example.org.evil.io", allowed));
+  EXPECT_FALSE(origin_allowed("null", allowed));                         // sandboxed pages, files
+  EXPECT_FALSE(origin_allowed("", allowed));
+  EXPECT_FALSE(origin_allowed("http://127.0.0.1:8765", {}));
+}
