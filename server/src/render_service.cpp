@@ -20,6 +20,7 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 }  // namespace
 
 RenderService::RenderService(const RenderServiceOptions& opt) : opt_(opt) {
+  encoder_ = std::thread([this] { encode_loop(); });
   std::promise<void> started;
   auto ready = started.get_future();
   thread_ = std::thread([this, &started] { run(&started); });
@@ -27,6 +28,12 @@ RenderService::RenderService(const RenderServiceOptions& opt) : opt_(opt) {
     ready.get();  // rethrows a failure to create the context
   } catch (...) {
     thread_.join();
+    {
+      std::lock_guard lock(mutex_);
+      encode_stop_ = true;
+    }
+    encode_cv_.notify_all();
+    encoder_.join();
     throw;
   }
 }
@@ -52,6 +59,41 @@ void RenderService::stop() {
   }
   cv_.notify_all();
   if (thread_.joinable()) thread_.join();
+  // The render thread has handed over its last frame: the encoder finishes them and ends.
+  {
+    std::lock_guard lock(mutex_);
+    encode_stop_ = true;
+  }
+  encode_cv_.notify_all();
+  if (encoder_.joinable()) encoder_.join();
+}
+
+// Encoding runs beside the next frame's rendering: on a GPU the render thread then only
+// renders; on llvmpipe the two share the cores.
+void RenderService::encode_loop() {
+  for (;;) {
+    ToEncode item;
+    {
+      std::unique_lock lock(mutex_);
+      encode_cv_.wait(lock, [&] { return encode_stop_ || !to_encode_.empty(); });
+      if (to_encode_.empty()) return;  // encode_stop_, and every frame handed over is sent
+      item = std::move(to_encode_.front());
+      to_encode_.pop_front();
+    }
+    encode_cv_.notify_all();  // room for the render thread
+    RenderResult result;
+    try {
+      const auto t0 = std::chrono::steady_clock::now();
+      item.frame.bytes = encode_image(item.image, item.frame.format, EncodeOptions{item.quality});
+      item.frame.encode_ms = ms_since(t0);
+      result = std::move(item.frame);
+      std::lock_guard lock(mutex_);
+      ++frames_;
+    } catch (const std::exception& e) {
+      result = RenderFailure{protocol::code::kRenderFailed, e.what()};
+    }
+    if (item.done) item.done(std::move(result));
+  }
 }
 
 void RenderService::submit(SessionId session, RenderJob job) {
@@ -194,22 +236,22 @@ void RenderService::run(std::promise<void>* started) {
         std::lock_guard lock(mutex_);
         clip_triangles_ = clip_mesh->index_count / 3;
       }
-      const renderer::Image img = r->render(g.volume, job.view, meshes, clip_mesh);
-      const double render_ms = ms_since(t0);
-      // TODO(perf): encode on a worker pool so the GPU thread only renders.
-      const auto t1 = std::chrono::steady_clock::now();
-      EncodedFrame f;
-      f.bytes = encode_image(img, job.format, EncodeOptions{job.quality});
-      f.encode_ms = ms_since(t1);
-      f.render_ms = render_ms;
-      f.stats = r->last_stats();
-      f.still = job.still;
-      f.format = job.format;
-      f.width = img.width;
-      f.height = img.height;
-      result = std::move(f);
-      std::lock_guard lock(mutex_);
-      ++frames_;
+      ToEncode enc;
+      enc.image = r->render(g.volume, job.view, meshes, clip_mesh);
+      enc.frame.render_ms = ms_since(t0);
+      enc.frame.stats = r->last_stats();
+      enc.frame.still = job.still;
+      enc.frame.format = job.format;
+      enc.frame.width = enc.image.width;
+      enc.frame.height = enc.image.height;
+      enc.quality = job.quality;
+      enc.done = std::move(job.done);
+      std::unique_lock lock(mutex_);
+      encode_cv_.wait(lock, [&] { return to_encode_.size() < kMaxToEncode; });
+      to_encode_.push_back(std::move(enc));
+      lock.unlock();
+      encode_cv_.notify_all();
+      continue;  // the encoder answers the job
     } catch (const std::exception& e) {
       result = RenderFailure{protocol::code::kRenderFailed, e.what()};
     }

@@ -14,6 +14,7 @@
 #include "vlic/server/view_translate.h"
 
 #include <condition_variable>
+#include <deque>
 #include <cstdint>
 #include <functional>
 #include <future>
@@ -44,8 +45,8 @@ struct RenderFailure {
 };
 
 using RenderResult = std::variant<EncodedFrame, RenderFailure>;
-/// Called exactly once per submitted job, on the render thread (or on the submitting
-/// thread for a superseded job): keep it short and thread-safe.
+/// Called exactly once per submitted job, on the render or the encoder thread (or on the
+/// submitting thread for a superseded job): keep it short and thread-safe.
 using RenderCallback = std::function<void(RenderResult)>;
 
 struct RenderJob {
@@ -102,7 +103,16 @@ class RenderService final : public RenderBackend {
 
  private:
   static constexpr SessionId kPreloadSession = 0;  // sessions count from 1
+  // Frames rendered and waiting for the encoder thread, in order.
+  struct ToEncode {
+    renderer::Image image;
+    EncodedFrame frame;  // everything but the bytes and the encode time
+    int quality = 90;
+    RenderCallback done;
+  };
+  static constexpr std::size_t kMaxToEncode = 2;  // the render thread waits beyond this
   void run(std::promise<void>* started);
+  void encode_loop();
 
   RenderServiceOptions opt_;
   renderer::GlInfo gl_info_;
@@ -112,7 +122,11 @@ class RenderService final : public RenderBackend {
   bool stop_ = false;
   std::uint64_t frames_ = 0;
   long clip_triangles_ = 0;
+  std::deque<ToEncode> to_encode_;  // under mutex_
+  std::condition_variable encode_cv_;
+  bool encode_stop_ = false;
   std::thread thread_;
+  std::thread encoder_;  // one thread, so that a session's frames leave in the order rendered
 };
 
 }  // namespace vlic::server
