@@ -220,11 +220,18 @@ bool inside_box(const glm::dvec3& p, const Box& box) {
 struct SeedTest {
   SeedShape::Kind kind;
   glm::dvec3 c, n, u, w;
-  double half_u = 0, half_w = 0, r = 0;
+  double half_u = 0, half_w = 0, r = 0;  // box: r is half its diagonal
+  glm::dvec3 half{0.0};                   // box: half sides along u, w, n
 
-  // Distance-like value at the start: <= 0 on the seed.
+  [[nodiscard]] glm::dvec3 local(const glm::dvec3& d) const { return {glm::dot(d, u), glm::dot(d, w), glm::dot(d, n)}; }
+
+  // On the seed: on the rectangle, or inside the sphere or the box.
   [[nodiscard]] bool on_seed(const glm::dvec3& p) const {
     if (kind == SeedShape::Kind::kSphere) return glm::dot(p - c, p - c) <= r * r;
+    if (kind == SeedShape::Kind::kBox) {
+      const glm::dvec3 l = local(p - c);
+      return std::abs(l.x) <= half.x && std::abs(l.y) <= half.y && std::abs(l.z) <= half.z;
+    }
     const glm::dvec3 d = p - c;
     return glm::dot(d, n) == 0.0 && within(d);
   }
@@ -240,6 +247,23 @@ struct SeedTest {
       if (d1 != 0.0 && (d0 > 0.0) == (d1 > 0.0)) return -1.0;  // same side
       const double f = d0 / (d0 - d1);
       return within(p + f * (q - p) - c) ? f : -1.0;
+    }
+    if (kind == SeedShape::Kind::kBox) {
+      // Slabs: the entry is the latest of the three entries, if before every exit.
+      const glm::dvec3 a = local(p - c), d = local(q - p);
+      double t0 = 0.0, t1 = 1.0;
+      for (int k = 0; k < 3; ++k) {
+        if (d[k] == 0.0) {
+          if (std::abs(a[k]) > half[k]) return -1.0;
+          continue;
+        }
+        double e0 = (-half[k] - a[k]) / d[k], e1 = (half[k] - a[k]) / d[k];
+        if (e0 > e1) std::swap(e0, e1);
+        t0 = std::max(t0, e0);
+        t1 = std::min(t1, e1);
+        if (t0 > t1) return -1.0;
+      }
+      return t0 > 0.0 ? t0 : -1.0;  // p is outside (on_seed was false), so t0 > 0 on a hit
     }
     // Chord p -> q against the sphere: smallest f in [0, 1] with |p + f (q - p) - c| = r.
     const glm::dvec3 d = q - p;
@@ -269,7 +293,8 @@ SeedTest make_seed_test(const SeedShape& seed) {
     s.r = seed.radius;
     return s;
   }
-  if (seed.kind != SeedShape::Kind::kRectangle) throw std::invalid_argument("arrival_time: unknown seed kind");
+  if (seed.kind != SeedShape::Kind::kRectangle && seed.kind != SeedShape::Kind::kBox)
+    throw std::invalid_argument("arrival_time: unknown seed kind");
   const double nl = glm::length(seed.normal);
   if (!finite(seed.normal) || !(nl > 0.0) || !std::isfinite(nl))
     throw std::invalid_argument("arrival_time: rectangle normal must be finite and non-zero");
@@ -283,6 +308,13 @@ SeedTest make_seed_test(const SeedShape& seed) {
   if (!(seed.extent.x > 0.0 && seed.extent.y > 0.0) || !std::isfinite(seed.extent.x) ||
       !std::isfinite(seed.extent.y))
     throw std::invalid_argument("arrival_time: rectangle extents must be finite and > 0");
+  if (seed.kind == SeedShape::Kind::kBox) {
+    if (!(seed.size.x > 0.0 && seed.size.y > 0.0 && seed.size.z > 0.0) || !finite(seed.size))
+      throw std::invalid_argument("arrival_time: box size must be finite and > 0");
+    s.half = 0.5 * seed.size;
+    s.r = glm::length(s.half);
+    return s;
+  }
   s.half_u = 0.5 * seed.extent.x;
   s.half_w = 0.5 * seed.extent.y;
   return s;
@@ -448,7 +480,8 @@ Reach make_reach(const VectorVolume& field, const Placement& fp, const SeedTest&
   // Rounding of a position: under an ulp of its largest coordinate per step, for at most
   // 1e8 steps; of the distance: a few ulps of |p| + |c|.
   R.slack = 1e-6 * (glm::length(far) + glm::length(st.c) + st.r);
-  if (st.kind == SeedShape::Kind::kSphere) {
+  if (st.kind != SeedShape::Kind::kRectangle) {
+    // A box lies inside its circumscribed sphere: the sphere's bound holds for it.
     R.sphere = true;
     R.speed = inflate(m.sp);
     return R;

@@ -66,6 +66,50 @@ TriMesh rectangle_mesh(const SeedShape& s) {
   return m;
 }
 
+// The box's surface lattice points (i, j, k) in [0, r]^3 with one coordinate 0 or r, each
+// once; quads of each face split in two, wound outwards.
+TriMesh box_mesh(const SeedShape& s) {
+  const glm::dvec3 n = glm::normalize(s.normal);
+  const glm::dvec3 u = glm::normalize(s.u_axis - glm::dot(s.u_axis, n) * n);
+  const glm::dvec3 w = glm::cross(n, u);
+  const int r = s.resolution.x;
+  TriMesh m;
+  std::map<std::array<int, 3>, std::uint32_t> index;
+  const auto vertex = [&](std::array<int, 3> ijk) {
+    const auto [it, fresh] = index.try_emplace(ijk, static_cast<std::uint32_t>(m.positions.size()));
+    if (fresh) {
+      const glm::dvec3 f = glm::dvec3(ijk[0], ijk[1], ijk[2]) / static_cast<double>(r) - 0.5;
+      m.positions.push_back(s.centre + f.x * s.size.x * u + f.y * s.size.y * w + f.z * s.size.z * n);
+    }
+    return it->second;
+  };
+  for (int axis = 0; axis < 3; ++axis) {
+    const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
+    for (const int side : {0, r}) {
+      for (int i = 0; i < r; ++i) {
+        for (int j = 0; j < r; ++j) {
+          std::array<int, 3> q[4];
+          for (int c = 0; c < 4; ++c) {
+            q[c][axis] = side;
+            q[c][a1] = i + ((c == 1 || c == 2) ? 1 : 0);
+            q[c][a2] = j + ((c >= 2) ? 1 : 0);
+          }
+          const std::uint32_t v0 = vertex(q[0]), v1 = vertex(q[1]), v2 = vertex(q[2]), v3 = vertex(q[3]);
+          // (a1, a2, axis) is a cyclic, right-handed order: CCW seen from +axis.
+          if (side == r) {
+            m.triangles.push_back({v0, v1, v2});
+            m.triangles.push_back({v0, v2, v3});
+          } else {
+            m.triangles.push_back({v0, v2, v1});
+            m.triangles.push_back({v0, v3, v2});
+          }
+        }
+      }
+    }
+  }
+  return m;
+}
+
 TriMesh icosphere_mesh(const SeedShape& s) {
   const double t = (1.0 + std::sqrt(5.0)) / 2.0;
   std::vector<glm::dvec3> unit = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0},
@@ -510,6 +554,17 @@ TriMesh seed_mesh(const SeedShape& seed) {
     if (!(finite(seed.radius) && seed.radius > 0)) bad("seed: radius must be finite and > 0");
     if (seed.subdivisions < 0 || seed.subdivisions > 6) bad("seed: subdivisions must be in [0, 6]");
     return icosphere_mesh(seed);
+  }
+  if (seed.kind == SeedShape::Kind::kBox) {
+    if (!(finite(seed.normal) && glm::length(seed.normal) > 0)) bad("seed: normal must be finite and non-zero");
+    const glm::dvec3 n = glm::normalize(seed.normal);
+    const glm::dvec3 u = seed.u_axis - glm::dot(seed.u_axis, n) * n;
+    if (!finite(seed.u_axis) || !(glm::length(u) > 1e-9 * glm::length(seed.u_axis)))
+      bad("seed: u_axis is zero or parallel to the normal");
+    if (!(finite(seed.size) && seed.size.x > 0 && seed.size.y > 0 && seed.size.z > 0))
+      bad("seed: box size must be finite and > 0");
+    if (seed.resolution.x < 1 || seed.resolution.x > 256) bad("seed: box resolution must be in [1, 256]");
+    return box_mesh(seed);
   }
   bad("seed: unknown kind");
 }

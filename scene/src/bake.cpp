@@ -44,7 +44,7 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
     }
     const flow::SeedShape seed =
         d.seed_auto ? flow::seed_through(v, d.seed_point, box, d.seed_resolution) : d.seed;
-    const bool closed = seed.kind == flow::SeedShape::Kind::kSphere;
+    const bool closed = seed.closed();
     part("advect", 0.3, [&] {
       t.surfaces = flow::advect_time_surfaces(flow::seed_mesh(seed), v, box, opt, closed);
     });

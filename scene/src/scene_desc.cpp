@@ -85,6 +85,17 @@ glm::dvec3 nonzero_vec3(const json& v, const std::string& path) {
   return d / len;
 }
 
+// A seed's "centre", "normal" and "u_axis" (unit vectors, not parallel).
+void read_seed_frame(const json& sd, const std::string& sp, flow::SeedShape& seed) {
+  if (sd.contains("centre")) seed.centre = vec3(sd["centre"], sp + ".centre");
+  if (sd.contains("normal")) seed.normal = nonzero_vec3(sd["normal"], sp + ".normal");
+  if (sd.contains("u_axis")) seed.u_axis = nonzero_vec3(sd["u_axis"], sp + ".u_axis");
+  const glm::dvec3& n = seed.normal;
+  const glm::dvec3& u = seed.u_axis;
+  const glm::dvec3 c{n.y * u.z - n.z * u.y, n.z * u.x - n.x * u.z, n.x * u.y - n.y * u.x};
+  if (std::sqrt(c.x * c.x + c.y * c.y + c.z * c.z) < 1e-6) fail(sp + ".u_axis", "must not be parallel to normal");
+}
+
 // "time_surfaces" (see TimeSurfacesDesc). Defaults are those of TimeSurfacesDesc and
 // flow::SeedShape, except max_edge: absent, it is 0 here, meaning "4 voxels of the
 // bake grid's smallest spacing", resolved at bake (the grid of a VDB field without a
@@ -104,14 +115,7 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
   if (shape == "rectangle") {
     only_keys(sd, sp, {"shape", "centre", "normal", "u_axis", "extent", "resolution"});
     seed.kind = flow::SeedShape::Kind::kRectangle;
-    if (sd.contains("centre")) seed.centre = vec3(sd["centre"], sp + ".centre");
-    if (sd.contains("normal")) seed.normal = nonzero_vec3(sd["normal"], sp + ".normal");
-    if (sd.contains("u_axis")) seed.u_axis = nonzero_vec3(sd["u_axis"], sp + ".u_axis");
-    const glm::dvec3& n = seed.normal;
-    const glm::dvec3& u = seed.u_axis;
-    const glm::dvec3 c{n.y * u.z - n.z * u.y, n.z * u.x - n.x * u.z, n.x * u.y - n.y * u.x};
-    if (std::sqrt(c.x * c.x + c.y * c.y + c.z * c.z) < 1e-6)
-      fail(sp + ".u_axis", "must not be parallel to normal");
+    read_seed_frame(sd, sp, seed);
     if (sd.contains("extent")) {
       const json& e = sd["extent"];
       if (!e.is_array() || e.size() != 2) fail(sp + ".extent", "must be an array of 2 numbers");
@@ -131,6 +135,22 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
     if (sd.contains("radius")) seed.radius = positive(sd["radius"], sp + ".radius");
     if (sd.contains("subdivisions"))
       seed.subdivisions = integer_in(sd["subdivisions"], sp + ".subdivisions", 0, 6);
+  } else if (shape == "box") {
+    only_keys(sd, sp, {"shape", "centre", "size", "normal", "u_axis", "resolution"});
+    seed.kind = flow::SeedShape::Kind::kBox;
+    seed.normal = {0.0, 0.0, 1.0};
+    seed.u_axis = {1.0, 0.0, 0.0};
+    seed.resolution = {8, 8};
+    read_seed_frame(sd, sp, seed);
+    if (sd.contains("size")) {
+      const json& e = sd["size"];
+      if (!e.is_array() || e.size() != 3) fail(sp + ".size", "must be an array of 3 numbers");
+      seed.size = {positive(e[0], sp + ".size[0]"), positive(e[1], sp + ".size[1]"), positive(e[2], sp + ".size[2]")};
+    }
+    if (sd.contains("resolution")) {
+      const int r = integer_in(sd["resolution"], sp + ".resolution", 1, 256);
+      seed.resolution = {r, r};
+    }
   } else if (shape == "auto") {
     only_keys(sd, sp, {"shape", "point", "resolution"});
     d.seed_auto = true;
@@ -138,7 +158,7 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
     if (sd.contains("resolution"))
       d.seed_resolution = integer_in(sd["resolution"], sp + ".resolution", 1, 1024);
   } else {
-    fail(sp + ".shape", "must be \"rectangle\", \"sphere\" or \"auto\"");
+    fail(sp + ".shape", "must be \"rectangle\", \"sphere\", \"box\" or \"auto\"");
   }
   flow::TimeSurfaceOptions& o = d.options;
   if (t.contains("dt")) o.dt = positive(t["dt"], p + ".dt");
@@ -442,6 +462,7 @@ std::string bake_hash(const SceneDesc& s) {
     f.add(std::string_view("time_surfaces"));
     f.add(t.seed_auto                                 ? std::string_view("auto")
           : sd.kind == flow::SeedShape::Kind::kSphere ? std::string_view("sphere")
+          : sd.kind == flow::SeedShape::Kind::kBox    ? std::string_view("box")
                                                       : std::string_view("rectangle"));
     if (t.seed_auto) {
       for (const double v :
@@ -450,6 +471,10 @@ std::string bake_hash(const SceneDesc& s) {
     } else if (sd.kind == flow::SeedShape::Kind::kSphere) {
       for (const double v :
            {sd.centre.x, sd.centre.y, sd.centre.z, sd.radius, double(sd.subdivisions)})
+        f.add(v);
+    } else if (sd.kind == flow::SeedShape::Kind::kBox) {
+      for (const double v : {sd.centre.x, sd.centre.y, sd.centre.z, sd.size.x, sd.size.y, sd.size.z, sd.normal.x,
+                             sd.normal.y, sd.normal.z, sd.u_axis.x, sd.u_axis.y, sd.u_axis.z, double(sd.resolution.x)})
         f.add(v);
     } else {
       for (const double v : {sd.centre.x, sd.centre.y, sd.centre.z, sd.normal.x, sd.normal.y,

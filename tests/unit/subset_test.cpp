@@ -534,6 +534,59 @@ long expect_overloads_agree(const VectorVolume& field, const Placement& fpl, con
 }
 }  // namespace
 
+TEST(SubsetArrival, BoxInUniformFlow) {
+  // v = (1, 0, 0): backwards a path runs along -x, so a voxel with |y - cy|, |z - cz| within
+  // the box's half sides and x beyond its +x face meets that face at tau = x - (cx + hx);
+  // inside, 0; elsewhere never.
+  const int n = 32;
+  const Dims d{n, n, n};
+  const Placement pl = unit_placement(n);
+  SeedShape box;
+  box.kind = SeedShape::Kind::kBox;
+  box.centre = {0.3, 0.45, 0.55};
+  box.size = {0.2, 0.3, 0.4};
+  box.normal = {0, 0, 1};
+  box.u_axis = {1, 0, 0};
+  ArrivalOptions opt;
+  opt.dt = 0.05;
+  opt.substeps = 2;
+  opt.t_max = 2.0;
+  const ScalarVolume tau = arrival_time(kUniformX, box, kUnitBox, d, pl, opt);
+  long inside = 0, reached = 0, never = 0;
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const glm::dvec3 p = centre_of(pl, i, j, k);
+        const bool in_yz = std::abs(p.y - 0.45) <= 0.15 && std::abs(p.z - 0.55) <= 0.2;
+        const float t = tau.at(i, j, k);
+        if (in_yz && std::abs(p.x - 0.3) <= 0.1) {
+          ASSERT_EQ(t, 0.0f) << i << " " << j << " " << k;
+          ++inside;
+        } else if (in_yz && p.x > 0.4) {
+          ASSERT_NEAR(t, p.x - 0.4, 1e-6) << i << " " << j << " " << k;
+          ++reached;
+        } else {
+          ASSERT_EQ(t, kNotReached) << i << " " << j << " " << k;
+          ++never;
+        }
+      }
+  // Voxel centres (i + 0.5) / 32: i in 6..12 inside in x and 13..31 beyond, j in 10..18,
+  // k in 11..23.
+  EXPECT_EQ(inside, 7L * 9 * 13);
+  EXPECT_EQ(reached, 19L * 9 * 13);
+  EXPECT_EQ(never, 32L * 32 * 32 - 26 * 9 * 13);
+  // A turned box, through the sampled-field overload too.
+  const VectorVolume field = sample_field(cavity_velocity, d, pl);
+  SeedShape turned = box;
+  turned.centre = {0.5, 0.5, 0.5};
+  turned.normal = {1, 1, 0};
+  turned.u_axis = {0, 0, 1};
+  turned.size = {0.3, 0.2, 0.1};
+  ArrivalOptions o2 = opt;
+  o2.t_max = 0.6;
+  EXPECT_GT(expect_overloads_agree(field, pl, turned, kUnitBox, d, pl, o2), 300);
+}
+
 TEST(SubsetArrival, SampledFieldOverloadAgreesWithFunction) {
   // The cavity flow on a coarse grid, traced backwards to seeds that most paths never
   // reach: the early exit of the sampled overload must not lose any that do.

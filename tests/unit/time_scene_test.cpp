@@ -154,6 +154,18 @@ TEST(TimeSceneDesc, ParsesEveryShapeAndOption) {
   EXPECT_EQ(s.time_surfaces->seed.radius, 0.2);
   EXPECT_EQ(s.time_surfaces->seed.subdivisions, 6);
 
+  const auto bx = scene::parse_scene(
+      with_seed(R"("shape":"box","centre":[0.4,0.5,0.6],"size":[0.1,0.2,0.3],"normal":[0,1,0],"u_axis":[0,0,1],"resolution":3)"));
+  const flow::SeedShape& bs = bx.time_surfaces->seed;
+  EXPECT_EQ(bs.kind, flow::SeedShape::Kind::kBox);
+  EXPECT_TRUE(bs.closed());
+  EXPECT_EQ(bs.size, glm::dvec3(0.1, 0.2, 0.3));
+  EXPECT_EQ(bs.normal, glm::dvec3(0, 1, 0));
+  EXPECT_EQ(bs.resolution.x, 3);
+  const auto bd = scene::parse_scene(with_seed(R"("shape":"box")"));
+  EXPECT_EQ(bd.time_surfaces->seed.normal, glm::dvec3(0, 0, 1));  // axis-aligned by default
+  EXPECT_EQ(bd.time_surfaces->seed.resolution.x, 8);
+
   const auto a =
       scene::parse_scene(with_seed(R"("shape":"auto","point":[0.3,0.4,0.5],"resolution":1024)"));
   EXPECT_EQ(a.time_surfaces->seed_point, glm::dvec3(0.3, 0.4, 0.5));
@@ -172,7 +184,13 @@ TEST(TimeSceneDesc, ErrorsNameThePathAndReason) {
       {with_seed(R"("centre":[0,0,0])"), "time_surfaces.seed.shape: missing"},
       {with_seed(R"("shape":1)"), "time_surfaces.seed.shape: must be a string"},
       {with_seed(R"("shape":"cube")"),
-       R"(time_surfaces.seed.shape: must be "rectangle", "sphere" or "auto")"},
+       R"(time_surfaces.seed.shape: must be "rectangle", "sphere", "box" or "auto")"},
+      {with_seed(R"("shape":"box","radius":0.2)"), "time_surfaces.seed.radius: unknown key"},
+      {with_seed(R"("shape":"box","size":[0.1,0,0.1])"), "time_surfaces.seed.size[1]: is 0, must be > 0"},
+      {with_seed(R"("shape":"box","size":[0.1,0.1])"), "time_surfaces.seed.size: must be an array of 3 numbers"},
+      {with_seed(R"("shape":"box","resolution":257)"), "time_surfaces.seed.resolution: is 257, must be in [1, 256]"},
+      {with_seed(R"("shape":"box","normal":[0,0,2],"u_axis":[0,0,1])"),
+       "time_surfaces.seed.u_axis: must not be parallel to normal"},
       // Keys of another shape.
       {with_seed(R"("shape":"rectangle","radius":1)"), "time_surfaces.seed.radius: unknown key"},
       {with_seed(R"("shape":"sphere","normal":[1,0,0])"), "time_surfaces.seed.normal: unknown key"},
@@ -266,6 +284,9 @@ TEST(TimeSceneDesc, HashUnchangedWithoutTheSectionAndChangedByEveryField) {
       R"("seed":{"shape":"rectangle","centre":[0.2,0.5,0.5],"normal":[1,0,0],"u_axis":[0,1,0],"extent":[0.8,0.8],"resolution":[8,9]},"dt":0.05,"steps":8)",
       R"("seed":{"shape":"sphere"},"dt":0.05,"steps":8)",
       R"("seed":{"shape":"sphere","radius":0.2},"dt":0.05,"steps":8)",
+      R"("seed":{"shape":"box"},"dt":0.05,"steps":8)",
+      R"("seed":{"shape":"box","size":[0.2,0.2,0.3]},"dt":0.05,"steps":8)",
+      R"("seed":{"shape":"box","resolution":4},"dt":0.05,"steps":8)",
       R"("seed":{"shape":"auto"},"dt":0.05,"steps":8)",
       R"("seed":{"shape":"auto","point":[0.5,0.5,0.4]},"dt":0.05,"steps":8)",
       base + R"(,"dt":0.06)",
@@ -390,6 +411,31 @@ TEST(TimeBake, AutoSeedFollowsTheFlow) {
   // Lagrangian subsets were asked for: the voxel at y = 0.40625 (between surfaces 2
   // and 3, x = z = 0.46875 on the seed) is in subset 3.
   EXPECT_EQ(b.time->subsets.at(7, 6, 7), 3);
+}
+
+TEST(TimeBake, BoxSeedGivesClosedSurfacesAndBothSubsetForms) {
+  // A box moving along +x at speed 1: the subsets behind its +x face are slabs of dt.
+  auto s = scene::parse_scene(R"({"name":"box-ts","resolution":[24,16,16],"box":{"min":[0,0,0],"max":[1.5,1,1]},
+      "field":{"kind":"analytic","name":"uniform","params":{"vx":1,"vy":0,"vz":0}},
+      "lic":{"length_voxels":2},
+      "time_surfaces":{"seed":{"shape":"box","centre":[0.3,0.5,0.5],"size":[0.2,0.5,0.5],"resolution":2},
+                       "dt":0.1,"steps":6,"subsets":"eulerian"}})");
+  const scene::Bundle b = scene::bake(s);
+  ASSERT_TRUE(b.time);
+  EXPECT_TRUE(b.time->surfaces.closed_seed);
+  for (int k = 0; k <= 6; ++k) {
+    EXPECT_TRUE(flow::check_watertight(b.time->surfaces.surface(k)).watertight) << k;
+  }
+  // Voxel (i, 8, 8): x = (i + 0.5) / 16; the box's +x face at 0.4: tau = x - 0.4, subset
+  // floor(tau / 0.1) + 1; inside the box 0 (subset 1).
+  EXPECT_EQ(b.time->subsets.at(5, 8, 8), 1);   // x = 0.344, inside
+  EXPECT_EQ(b.time->subsets.at(7, 8, 8), 1);   // x = 0.469, tau 0.069
+  EXPECT_EQ(b.time->subsets.at(9, 8, 8), 2);   // x = 0.594, tau 0.194
+  EXPECT_EQ(b.time->subsets.at(12, 8, 8), 4);  // x = 0.781, tau 0.381
+  EXPECT_EQ(b.time->subsets.at(2, 8, 8), 0);   // x = 0.156, upstream: never reached
+  // The Lagrangian form (voxelised closed volumes) differs only at the surfaces, which on
+  // this coarse grid touch many voxels.
+  EXPECT_LT(b.time->agreement.disagree_fraction(), 0.1);
 }
 
 TEST(TimeBake, BadSeedIsASceneError) {

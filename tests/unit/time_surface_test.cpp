@@ -616,6 +616,70 @@ TEST(TimeSurfaceVolume, StretchingFlowVolumeMatchesItsCrossSection) {
   }
 }
 
+TEST(TimeSurfaceSeed, BoxIsClosedOutwardWithItsVolume) {
+  for (int r : {1, 3}) {
+    for (const glm::dvec3 normal : {glm::dvec3(0, 0, 1), glm::dvec3(1, 1, 0.5)}) {
+      SeedShape s;
+      s.kind = SeedShape::Kind::kBox;
+      s.centre = {0.4, 0.5, 0.6};
+      s.size = {0.2, 0.3, 0.1};
+      s.normal = normal;
+      s.u_axis = {1, -1, 0.3};
+      s.resolution = {r, r};
+      ASSERT_TRUE(s.closed());
+      const TriMesh m = seed_mesh(s);
+      ASSERT_EQ(m.triangles.size(), std::size_t(12 * r * r));
+      ASSERT_EQ(m.positions.size(), std::size_t(6 * r * r + 2));  // Euler: V = E - F + 2
+      const WatertightReport w = check_watertight(m);
+      EXPECT_TRUE(w.watertight) << w.describe();
+      EXPECT_NEAR(w.signed_volume, 0.2 * 0.3 * 0.1, 1e-15);  // outward, and a box whatever its turn
+      // Every vertex on the box's surface: one local coordinate at +-half.
+      const glm::dvec3 n = glm::normalize(normal);
+      const glm::dvec3 u = glm::normalize(s.u_axis - glm::dot(s.u_axis, n) * n), v = glm::cross(n, u);
+      for (const auto& p : m.positions) {
+        const glm::dvec3 l(glm::dot(p - s.centre, u) / 0.1, glm::dot(p - s.centre, v) / 0.15,
+                           glm::dot(p - s.centre, n) / 0.05);
+        const double top = std::max({std::abs(l.x), std::abs(l.y), std::abs(l.z)});
+        ASSERT_NEAR(top, 1.0, 1e-12);
+      }
+    }
+  }
+  SeedShape bad;
+  bad.kind = SeedShape::Kind::kBox;
+  bad.size = {0.1, 0.0, 0.1};
+  EXPECT_THROW((void)seed_mesh(bad), std::invalid_argument);
+  bad.size = glm::dvec3(0.1);
+  bad.resolution = {257, 257};
+  EXPECT_THROW((void)seed_mesh(bad), std::invalid_argument);
+}
+
+TEST(TimeSurfaceAdvect, BoxInUniformFlowIsTranslatedAndStaysClosed) {
+  SeedShape s;
+  s.kind = SeedShape::Kind::kBox;
+  s.centre = {0.25, 0.5, 0.5};
+  s.size = {0.1, 0.2, 0.3};
+  s.resolution = {2, 2};
+  const VelocityField v = [](const glm::dvec3&) { return glm::dvec3(0.8, 0.1, 0.0); };
+  TimeSurfaceOptions opt;
+  opt.dt = 0.1;
+  opt.steps = 6;
+  opt.max_edge = 1.0;
+  const TriMesh seed = seed_mesh(s);
+  const TimeSurfaces ts = advect_time_surfaces(seed, v, Box{}, opt, s.closed());
+  for (int k = 0; k <= opt.steps; ++k) {
+    const TriMesh m = ts.surface(k);
+    ASSERT_EQ(m.positions.size(), seed.positions.size());
+    for (std::size_t i = 0; i < m.positions.size(); ++i) {
+      const glm::dvec3 want = seed.positions[i] + opt.dt * k * glm::dvec3(0.8, 0.1, 0.0);
+      ASSERT_NEAR(glm::length(m.positions[i] - want), 0.0, 1e-12) << "step " << k;
+    }
+    EXPECT_TRUE(check_watertight(m).watertight);
+  }
+  // The volume swept between two surfaces: the box, moved, closed at both ends.
+  const WatertightReport w = check_watertight(closed_time_volume(ts, 0, 6));
+  EXPECT_TRUE(w.watertight) << w.describe();
+}
+
 TEST(TimeSurfaceVolume, ExpandingSphereGivesAShell) {
   SeedShape s;
   s.kind = SeedShape::Kind::kSphere;

@@ -45,10 +45,11 @@ inline constexpr float kNotReached = std::numeric_limits<float>::infinity();
 /// Arrival time tau at every voxel centre: the time it takes the seed surface, moving with
 /// the flow, to reach the voxel; found by tracing backwards in time (RK4) until the path
 /// crosses the seed (the rectangle's plane within its extents, linearly interpolated
-/// between the two steps that straddle it; the sphere's surface, from outside to inside).
+/// between the two steps that straddle it; the sphere's or the box's surface, from outside
+/// to inside, where the step's chord meets it).
 /// kNotReached where it does not within t_max or the path leaves the box, stalls (speed
 /// below 1e-12 box diagonals per unit time) or meets a non-finite velocity. Voxels on the
-/// seed (on the rectangle, or inside the sphere) get 0. Multithreaded; the result does not
+/// seed (on the rectangle, or inside the sphere or the box) get 0. Multithreaded; the result does not
 /// depend on the thread count. Throws std::invalid_argument for bad options, a degenerate
 /// seed (zero normal, u_axis parallel to it, extent or radius <= 0) or box.
 [[nodiscard]] ScalarVolume arrival_time(const VelocityField& v, const SeedShape& seed, const Box& box, Dims dims,

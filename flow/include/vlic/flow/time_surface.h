@@ -41,9 +41,9 @@ struct Box {
 /// The box covered by a volume's voxels: [origin, origin + dims * spacing].
 [[nodiscard]] Box domain_box(Dims dims, const Placement& placement);
 
-/// The seed of a set of time surfaces: a rectangle (open) or a sphere (closed).
+/// The seed of a set of time surfaces: a rectangle (open), or a sphere or a box (closed).
 struct SeedShape {
-  enum class Kind : std::uint8_t { kRectangle, kSphere };
+  enum class Kind : std::uint8_t { kRectangle, kSphere, kBox };
   Kind kind = Kind::kRectangle;
   glm::dvec3 centre{0.5};
   // Rectangle: unit normal, and the direction of its first side (made orthogonal to the
@@ -55,12 +55,19 @@ struct SeedShape {
   // Sphere: radius and the number of subdivisions of an icosahedron (0..6).
   double radius = 0.1;
   int subdivisions = 2;
+  // Box: side lengths along u_axis, normal x u_axis and normal (the box turns with them),
+  // and resolution.x quads along every edge.
+  glm::dvec3 size{0.2};
+
+  [[nodiscard]] bool closed() const { return kind != Kind::kRectangle; }
 };
 
 /// The seed's triangles: a rectangle of (ru+1)(rv+1) vertices and 2 ru rv triangles facing
-/// `normal`, or an icosphere facing outwards. Throws std::invalid_argument for a
-/// non-finite or degenerate shape (zero normal, extent <= 0, resolution outside
-/// [1, 1024], radius <= 0, subdivisions outside [0, 6]).
+/// `normal`, an icosphere facing outwards, or a box of 6 r^2 quads (r = resolution.x; its
+/// vertices shared along the edges, so the mesh is closed) facing outwards. Throws
+/// std::invalid_argument for a non-finite or degenerate shape (zero normal, u_axis parallel
+/// to it, extent or size <= 0, resolution outside [1, 1024] (box: [1, 256]), radius <= 0,
+/// subdivisions outside [0, 6]).
 [[nodiscard]] TriMesh seed_mesh(const SeedShape& seed);
 
 /// A rectangle seed through `point`, perpendicular to the local flow there (so that

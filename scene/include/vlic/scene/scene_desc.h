@@ -64,6 +64,8 @@ struct LicDesc {
 ///   {"seed": {"shape": "rectangle", "centre": [x,y,z], "normal": [x,y,z], "u_axis": [x,y,z],
 ///             "extent": [w,h], "resolution": [ru,rv]}
 ///          | {"shape": "sphere", "centre": [x,y,z], "radius": r, "subdivisions": n}
+///          | {"shape": "box", "centre": [x,y,z], "size": [su,sw,sn], "normal": [..],
+///             "u_axis": [..], "resolution": r}   (closed; default axis-aligned, r = 8)
 ///          | {"shape": "auto", "point": [x,y,z], "resolution": n},
 ///    "dt": 0.05, "steps": 16, "substeps": 4, "max_edge": 0.05, "bits": 3,
 ///    "subsets": "eulerian" | "lagrangian", "simplify": 0.002}
