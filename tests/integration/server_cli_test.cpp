@@ -430,27 +430,12 @@ TEST_F(ServerFixture, OfflineRenderShowsAnObstacleSurface) {
 }
 
 TEST_F(ServerFixture, HealthzAnswers) {
-  net::io_context ioc;
-  tcp::socket s(ioc);
-  tcp::resolver r(ioc);
-  net::connect(s, r.resolve("127.0.0.1", std::to_string(port_)));
-  http::request<http::empty_body> req{http::verb::get, "/healthz", 11};
-  req.set(http::field::host, "127.0.0.1");
-  http::write(s, req);
-  beast::flat_buffer b;
-  http::response<http::string_body> res;
-  http::read(s, b, res);
+  const auto res = http_get(port_, "/healthz");
   EXPECT_EQ(res.result(), http::status::ok);
   EXPECT_EQ(res.body(), "ok\n");
 
   // /metrics on a fresh connection: the frames of the other tests are counted.
-  tcp::socket s2(ioc);
-  net::connect(s2, r.resolve("127.0.0.1", std::to_string(port_)));
-  req.target("/metrics");
-  http::write(s2, req);
-  http::response<http::string_body> m;
-  beast::flat_buffer b2;
-  http::read(s2, b2, m);
+  const auto m = http_get(port_, "/metrics");
   EXPECT_EQ(m.result(), http::status::ok);
   EXPECT_NE(m.body().find("vlic_frames_sent_total "), std::string::npos) << m.body();
   EXPECT_NE(m.body().find("vlic_render_ms_bucket{le=\"+Inf\"}"), std::string::npos);

@@ -23,6 +23,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <optional>
 #include <span>
 #include <string>
 #include <variant>
@@ -68,7 +70,8 @@ inline int run_process(const std::vector<std::string>& args, std::string* output
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-/// One `vlic-server serve` for the test suite, on the 48^3 scene "tiny" and a free port.
+/// One `vlic-server serve` per test suite, on the 48^3 scene "tiny" and a free port. A
+/// suite that wants a server of its own derives from this class.
 class ServerFixture : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -123,6 +126,11 @@ class ServerFixture : public ::testing::Test {
     }
     if (server_stdout_) std::fclose(server_stdout_);
     fs::remove_all(dir_);
+    // The next suite starts its own server from nothing.
+    server_pid_ = 0;
+    server_stdout_ = nullptr;
+    port_ = 0;
+    token_.clear();
   }
 
   static std::string url() { return "ws://127.0.0.1:" + std::to_string(port_) + "/ws"; }
@@ -141,21 +149,96 @@ struct RawClient {
   websocket::stream<tcp::socket> ws{ioc};
   beast::flat_buffer buf;
 
-  explicit RawClient(int port) {
+  /// `receive_buffer_bytes` > 0 sets the socket's receive buffer (SO_RCVBUF) before it
+  /// connects: a small one makes the server's writes stall as soon as the client stops
+  /// reading, whatever the host's TCP tuning.
+  explicit RawClient(int port, int receive_buffer_bytes = 0) {
     tcp::resolver r(ioc);
-    net::connect(ws.next_layer(), r.resolve("127.0.0.1", std::to_string(port)));
+    const auto endpoints = r.resolve("127.0.0.1", std::to_string(port));
+    if (receive_buffer_bytes > 0) {
+      ws.next_layer().open(endpoints.begin()->endpoint().protocol());
+      ws.next_layer().set_option(net::socket_base::receive_buffer_size(receive_buffer_bytes));
+      ws.next_layer().connect(*endpoints.begin());
+    } else {
+      net::connect(ws.next_layer(), endpoints);
+    }
     ws.handshake("127.0.0.1", "/ws");
+    // Beast's 16 MB default would refuse a large PNG; the server allows 4096 x 4096.
+    ws.read_message_max(std::size_t{4096} * 4096 * 4 + 4096);
   }
   void send(const std::string& s) {
     ws.text(true);
     ws.write(net::buffer(s));
   }
+  /// send() for a peer that may have gone: a failure is returned, not thrown.
+  beast::error_code try_send(const std::string& s) {
+    beast::error_code ec;
+    ws.text(true);
+    ws.write(net::buffer(s), ec);
+    return ec;
+  }
+  /// hello with `token`, expecting welcome.
+  void hello(const std::string& token) {
+    send(R"({"v":1,"id":0,"type":"hello","token":")" + token + R"("})");
+    const std::string s = read();
+    EXPECT_NE(s.find("\"welcome\""), std::string::npos) << s;
+  }
   // Next message: text (returned) or binary (returns "<binary N>").
   std::string read() {
     buf.consume(buf.size());
     ws.read(buf);
-    if (ws.got_binary()) return "<binary " + std::to_string(buf.size()) + ">";
-    return beast::buffers_to_string(buf.data());
+    return message();
+  }
+  /// read(), waiting at most `timeout`: `ec` is set when the read failed, and is
+  /// net::error::timed_out when no whole message came in time (the stream is then
+  /// unusable).
+  std::string read_for(std::chrono::milliseconds timeout, beast::error_code& ec) {
+    buf.consume(buf.size());
+    ec = {};
+    bool done = false;
+    ws.async_read(buf, [&](beast::error_code e, std::size_t) {
+      ec = e;
+      done = true;
+    });
+    if (!run_for(timeout, done)) ec = net::error::timed_out;
+    return ec ? std::string() : message();
+  }
+  /// Waits at most `timeout` for the first bytes of the next WebSocket frame to arrive
+  /// and leaves the rest unread; false when nothing came.
+  bool await_bytes(std::chrono::milliseconds timeout) {
+    std::uint8_t b[256];
+    beast::error_code ec;
+    bool done = false;
+    ws.next_layer().async_read_some(net::buffer(b), [&](beast::error_code e, std::size_t) {
+      ec = e;
+      done = true;
+    });
+    return run_for(timeout, done) && !ec;
+  }
+  /// Reads and discards raw bytes, past any WebSocket framing, until the connection ends
+  /// (`ec` says how) or `timeout` passes (`ec` is net::error::timed_out); returns the
+  /// number of bytes read.
+  std::size_t drain_for(std::chrono::milliseconds timeout, beast::error_code& ec) {
+    std::vector<std::uint8_t> scratch(std::size_t{1} << 16);
+    std::size_t total = 0;
+    bool done = false;
+    std::function<void()> next;
+    auto on_read = [&](beast::error_code e, std::size_t n) {
+      total += n;
+      if (!e) return next();
+      ec = e;
+      done = true;
+    };
+    next = [&] { ws.next_layer().async_read_some(net::buffer(scratch), on_read); };
+    next();
+    if (!run_for(timeout, done)) ec = net::error::timed_out;
+    return total;
+  }
+  /// Drops the connection with a TCP reset: no close handshake, no FIN.
+  void abort() {
+    beast::error_code ec;
+    ws.next_layer().set_option(net::socket_base::linger(true, 0), ec);
+    ws.next_layer().close(ec);
   }
   protocol::ErrorReply read_error() {
     const std::string s = read();
@@ -167,17 +250,36 @@ struct RawClient {
     if (!std::holds_alternative<protocol::ErrorReply>(rep.body)) return {};
     return std::get<protocol::ErrorReply>(rep.body);
   }
+  /// The binary frame read last, decoded (its image points into `buf`).
+  std::optional<protocol::Frame> frame() const {
+    if (!ws.got_binary()) return std::nullopt;
+    auto d = protocol::decode_frame(std::span<const std::uint8_t>(
+        static_cast<const std::uint8_t*>(buf.data().data()), buf.size()));
+    if (!std::holds_alternative<protocol::Frame>(d)) return std::nullopt;
+    return std::get<protocol::Frame>(d);
+  }
+
+ private:
+  std::string message() const {
+    if (ws.got_binary()) return "<binary " + std::to_string(buf.size()) + ">";
+    return beast::buffers_to_string(buf.data());
+  }
+  // Runs the pending operation until `done` or `timeout`; a late one is cancelled.
+  bool run_for(std::chrono::milliseconds timeout, const bool& done) {
+    ioc.restart();
+    ioc.run_for(timeout);
+    if (done) return true;
+    beast::error_code ignored;
+    ws.next_layer().cancel(ignored);  // completes the operation with operation_aborted
+    ioc.restart();
+    ioc.run();
+    return false;
+  }
 };
 
-/// The image of the next binary frame of `c`, decoded to RGBA.
-inline std::vector<std::uint8_t> read_frame_pixels(RawClient& c, int& w, int& h) {
-  const std::string s = c.read();
-  EXPECT_EQ(s.rfind("<binary ", 0), 0u) << s;
-  auto d = protocol::decode_frame(std::span<const std::uint8_t>(
-      static_cast<const std::uint8_t*>(c.buf.data().data()), c.buf.size()));
-  if (!std::holds_alternative<protocol::Frame>(d)) return {};
-  const auto img = std::get<protocol::Frame>(d).image;
-  OIIO::Filesystem::IOMemReader mem(img.data(), img.size());
+/// A PNG decoded to 8 bits per channel (all its channels); empty when undecodable.
+inline std::vector<std::uint8_t> decode_image(std::span<const std::uint8_t> bytes, int& w, int& h) {
+  OIIO::Filesystem::IOMemReader mem(bytes.data(), bytes.size());
   auto in = OIIO::ImageInput::open("frame.png", nullptr, &mem);
   if (!in) return {};
   w = in->spec().width;
@@ -185,6 +287,15 @@ inline std::vector<std::uint8_t> read_frame_pixels(RawClient& c, int& w, int& h)
   std::vector<std::uint8_t> px(std::size_t(w) * h * in->spec().nchannels);
   in->read_image(0, 0, 0, -1, OIIO::TypeDesc::UINT8, px.data());
   return px;
+}
+
+/// The image of the next binary frame of `c`, decoded to RGBA.
+inline std::vector<std::uint8_t> read_frame_pixels(RawClient& c, int& w, int& h) {
+  const std::string s = c.read();
+  EXPECT_EQ(s.rfind("<binary ", 0), 0u) << s;
+  const auto f = c.frame();
+  if (!f) return {};
+  return decode_image(f->image, w, h);
 }
 
 /// "ok", "error CODE: MESSAGE", "other" or "undecodable" for a text reply.
@@ -202,6 +313,21 @@ inline std::string reply_type(const std::string& s) {
           return "other";
       },
       std::get<protocol::Reply>(d).body);
+}
+
+/// GET `target` from the server on a fresh connection.
+inline http::response<http::string_body> http_get(int port, const std::string& target) {
+  net::io_context ioc;
+  tcp::socket s(ioc);
+  tcp::resolver r(ioc);
+  net::connect(s, r.resolve("127.0.0.1", std::to_string(port)));
+  http::request<http::empty_body> req{http::verb::get, target, 11};
+  req.set(http::field::host, "127.0.0.1");
+  http::write(s, req);
+  beast::flat_buffer b;
+  http::response<http::string_body> res;
+  http::read(s, b, res);
+  return res;
 }
 
 }  // namespace vlic::itest
