@@ -26,7 +26,7 @@ target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")
 
 vlic_test(integration_server integration
-          SOURCES integration/server_cli_test.cpp integration/sessions_test.cpp unit/main.cpp
+          SOURCES integration/server_cli_test.cpp integration/sessions_test.cpp integration/scenes_test.cpp unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads)
 target_compile_definitions(integration_server PRIVATE
   VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"

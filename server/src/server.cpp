@@ -99,8 +99,14 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   void shut_down() { logic_.shut_down(); }
 
   // ---- SessionPort ----
-  void send_text(std::string text) override {
-    enqueue(Out{false, std::make_shared<std::vector<std::uint8_t>>(text.begin(), text.end())});
+  void send_text(std::string text, bool replaceable) override {
+    auto bytes = std::make_shared<std::vector<std::uint8_t>>(text.begin(), text.end());
+    // The last message waiting (not the one being written) gives way to a newer one.
+    if (replaceable && out_.size() > (writing_ ? 1u : 0u) && out_.back().replaceable) {
+      out_.back().bytes = std::move(bytes);
+      return;
+    }
+    enqueue(Out{false, std::move(bytes), replaceable});
   }
   void send_binary(std::shared_ptr<std::vector<std::uint8_t>> bytes) override { enqueue(Out{true, std::move(bytes)}); }
 
@@ -185,6 +191,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   struct Out {
     bool binary = false;
     std::shared_ptr<std::vector<std::uint8_t>> bytes;
+    bool replaceable = false;
   };
 
   void enqueue(Out o) {
@@ -195,6 +202,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
       // Keep the message being written: its buffer is in use until on_write.
       out_.erase(out_.begin() + (writing_ ? 1 : 0), out_.end());
       closing_ = true;
+      aborting_ = true;  // no close handshake: it would wait on a client that does not read
       logic_.closed();
       beast::get_lowest_layer(ws_).cancel();
       return;
@@ -212,7 +220,8 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
 
   void on_write(beast::error_code ec, std::size_t) {
     writing_ = false;
-    if (ec) {
+    if (ec || aborting_) {
+      if (aborting_) beast::get_lowest_layer(ws_).close();
       closed_ = true;
       out_.clear();
       logic_.closed();
@@ -239,6 +248,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   bool closing_ = false;  // no more reads; close once the queue is written
   bool closed_ = false;   // close sent or connection failed
   bool writing_ = false;
+  bool aborting_ = false;  // the client stopped reading: the connection is dropped
   websocket::close_code close_code_ = websocket::close_code::policy_error;
   net::steady_timer hello_timer_{ws_.get_executor()};
   net::steady_timer still_timer_{ws_.get_executor()};  // the still frame after interactive ones

@@ -103,7 +103,7 @@ void Session::on_command(std::int64_t id, const pr::LoadSceneCmd& c) {
       c.name,
       [post, id](const std::string& stage, double f) {
         post([id, stage, f](Session& s) {
-          if (!s.closing_) s.send_reply({id, pr::Progress{stage, f}});
+          if (!s.closing_) s.port_.send_text(pr::encode_reply({id, pr::Progress{stage, f}}), /*replaceable=*/true);
         });
       },
       [post, id](std::shared_ptr<const LoadedScene> scene, const std::string& code, const std::string& message) {

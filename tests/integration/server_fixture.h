@@ -90,10 +90,11 @@ class ServerFixture : public ::testing::Test {
     posix_spawn_file_actions_init(&fa);
     posix_spawn_file_actions_adddup2(&fa, out[1], STDOUT_FILENO);
     posix_spawn_file_actions_addclose(&fa, out[0]);
-    const std::vector<std::string> args = {
+    std::vector<std::string> args = {
         VLIC_SERVER_BIN, "--cache",  (dir_ / "cache").string(),  "serve",    "--scene",
         "tiny",          "--scenes", (dir_ / "scenes").string(), "--listen", "127.0.0.1:0",
         "--token-file",  token_file_};
+    args.insert(args.end(), extra_args_.begin(), extra_args_.end());
     std::vector<char*> argv;
     for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
     argv.push_back(nullptr);
@@ -131,6 +132,7 @@ class ServerFixture : public ::testing::Test {
     server_stdout_ = nullptr;
     port_ = 0;
     token_.clear();
+    extra_args_.clear();
   }
 
   static std::string url() { return "ws://127.0.0.1:" + std::to_string(port_) + "/ws"; }
@@ -141,6 +143,7 @@ class ServerFixture : public ::testing::Test {
   static inline pid_t server_pid_ = 0;
   static inline int port_ = 0;
   static inline FILE* server_stdout_ = nullptr;
+  static inline std::vector<std::string> extra_args_;  // more `serve` flags, set before SetUpTestSuite
 };
 
 /// A raw WebSocket client for sending what the CLI never would.

@@ -80,7 +80,7 @@ class FakePort final : public SessionPort {
     std::optional<pr::Reply> reply;
     std::optional<pr::FrameHeader> frame;
   };
-  void send_text(std::string text) override {
+  void send_text(std::string text, bool /*replaceable*/) override {
     auto d = pr::decode_reply(text);
     ASSERT_TRUE(std::holds_alternative<pr::Reply>(d)) << text;
     sent.push_back({std::get<pr::Reply>(d), std::nullopt});

@@ -83,7 +83,9 @@ class Session;
 class SessionPort {
  public:
   virtual ~SessionPort() = default;
-  virtual void send_text(std::string text) = 0;
+  /// `replaceable` (progress): while it waits to be written, a newer replaceable message
+  /// takes its place, so that a burst of progress never fills the outgoing queue.
+  virtual void send_text(std::string text, bool replaceable = false) = 0;
   virtual void send_binary(std::shared_ptr<std::vector<std::uint8_t>> bytes) = 0;
   /// Ends the session once what is queued is written; reads stop at once.
   virtual void close(CloseReason why) = 0;
