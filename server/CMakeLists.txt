@@ -6,7 +6,8 @@ vlic_module(server
   src/metrics.cpp
   src/aux_volume.cpp
   src/scene_registry.cpp
-  src/session.cpp)
+  src/session.cpp
+  src/render_pool.cpp)
 target_link_libraries(vlic_server
   PUBLIC vlic::protocol vlic::scene vlic::renderer
   PRIVATE Boost::headers PkgConfig::OIIO spdlog::spdlog Threads::Threads)

@@ -131,4 +131,12 @@ void EglContext::make_current() const {
   }
 }
 
+int egl_device_count() {
+  auto query_devices = reinterpret_cast<PFNEGLQUERYDEVICESEXTPROC>(eglGetProcAddress("eglQueryDevicesEXT"));
+  if (!query_devices) return 0;
+  EGLint count = 0;
+  if (!query_devices(0, nullptr, &count)) return 0;
+  return static_cast<int>(count);
+}
+
 }  // namespace vlic::renderer

@@ -4,6 +4,7 @@
 #include "vlic/scene/scene_desc.h"
 #include "vlic/scene/time_volume.h"
 #include "vlic/server/aux_volume.h"
+#include "vlic/server/render_pool.h"
 #include "vlic/server/render_service.h"
 #include "vlic/server/server.h"
 #include "vlic/server/token.h"
@@ -20,6 +21,7 @@
 
 #include <glm/geometric.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -173,6 +175,7 @@ struct ServeArgs {
   std::string token_file;
   std::string cache;
   int egl_device = -1;
+  std::string egl_devices;  // "all" or "0,2": one render thread each
   int max_sessions = 64;
   int idle_timeout_s = 300;
   int still_delay_ms = 300;
@@ -213,13 +216,58 @@ int cmd_serve(const ServeArgs& a) {
   so.scenes = &scenes;
 
   server::RenderServiceOptions ro;
-  ro.egl.device = a.egl_device;
   ro.max_image_size = so.session.limits.max_image_size;
-  server::RenderService render(ro);
-  const auto& gl = render.gl_info();
-  spdlog::info("GL: vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {})", gl.vendor,
-               gl.renderer, gl.version, gl.platform);
-  render.preload(so.scene);
+  // One render thread per EGL device: --egl-devices all (or a list), else the one device.
+  std::vector<std::unique_ptr<server::RenderService>> services;
+  if (!a.egl_devices.empty()) {
+    std::vector<int> ids;
+    if (a.egl_devices == "all") {
+      for (int i = 0; i < renderer::egl_device_count(); ++i) ids.push_back(i);
+    } else {
+      std::stringstream ss(a.egl_devices);
+      for (std::string part; std::getline(ss, part, ',');) {
+        std::size_t used = 0;
+        int id = -1;
+        try {
+          id = std::stoi(part, &used);
+        } catch (const std::exception&) {
+        }
+        if (id < 0 || used != part.size()) throw std::runtime_error("--egl-devices: \"" + part + "\" is not a device index");
+        ids.push_back(id);
+      }
+    }
+    for (const int id : ids) {
+      ro.egl.device = id;
+      ro.egl.allow_surfaceless = false;
+      try {
+        services.push_back(std::make_unique<server::RenderService>(ro));
+      } catch (const std::exception& e) {
+        spdlog::warn("EGL device {}: left out: {}", id, e.what());
+      }
+    }
+    // Software rasterisers only where there is no GPU: a session on llvmpipe beside a GPU
+    // would be served many times slower than the others.
+    const auto software = [](const server::RenderService& r) {
+      const std::string& n = r.gl_info().renderer;
+      return n.find("llvmpipe") != std::string::npos || n.find("softpipe") != std::string::npos;
+    };
+    if (std::any_of(services.begin(), services.end(), [&](const auto& r) { return !software(*r); })) {
+      std::erase_if(services, [&](const auto& r) { return software(*r); });
+    }
+    if (services.empty()) throw std::runtime_error("--egl-devices " + a.egl_devices + ": no device made a context");
+  } else {
+    ro.egl.device = a.egl_device;
+    services.push_back(std::make_unique<server::RenderService>(ro));
+  }
+  std::vector<server::RenderBackend*> backends;
+  for (const auto& r : services) {
+    const auto& gl = r->gl_info();
+    spdlog::info("render thread {}: GL vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {})", backends.size(),
+                 gl.vendor, gl.renderer, gl.version, gl.platform);
+    r->preload(so.scene);
+    backends.push_back(r.get());
+  }
+  server::RenderPool render(backends);
 
   const fs::path token_file =
       !a.token_file.empty() ? fs::path(a.token_file)
@@ -241,8 +289,12 @@ int cmd_serve(const ServeArgs& a) {
   // The scene loads' and the render thread's callbacks post into the server's io_context:
   // stop both while that context still exists.
   scenes.stop();
-  render.stop();
-  spdlog::info("stopped after {} frames", render.frames_rendered());
+  std::uint64_t frames = 0;
+  for (const auto& r : services) {
+    r->stop();
+    frames += r->frames_rendered();
+  }
+  spdlog::info("stopped after {} frames", frames);
   return 0;
 }
 
@@ -268,6 +320,9 @@ int main(int argc, char** argv) {
                     "read the access token from FILE, or write a new one there");
   serve->add_option("--egl-device", sa.egl_device, "EGL device index (-1: first that works)")
       ->capture_default_str();
+  serve->add_option("--egl-devices", sa.egl_devices,
+                    "render on several EGL devices, one thread each: \"all\" (GPUs only, when there are any) or "
+                    "a list such as 0,1; each session stays on one");
   serve->add_option("--max-sessions", sa.max_sessions, "WebSocket sessions at once")
       ->check(CLI::Range(1, 100000))->capture_default_str();
   serve->add_option("--still-delay-ms", sa.still_delay_ms,

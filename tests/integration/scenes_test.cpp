@@ -15,7 +15,8 @@ namespace {
 class ScenesTest : public ServerFixture {
  protected:
   static void SetUpTestSuite() {
-    extra_args_ = {"--max-requests-per-second", "20"};
+    // Two render threads on one device: sessions are spread over them (RenderPool).
+    extra_args_ = {"--max-requests-per-second", "20", "--egl-devices", "0,0"};
     ServerFixture::SetUpTestSuite();
     // Scenes the server was not started with: the scenes directory is read per request.
     std::ofstream(dir_ / "scenes" / "small.json")

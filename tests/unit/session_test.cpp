@@ -1,6 +1,7 @@
 // The session logic against a fake transport, a fake render backend and an injected
 // clock: no socket, no GPU, no sleep.
 #include "vlic/protocol/codec.h"
+#include "vlic/server/render_pool.h"
 #include "vlic/server/render_queue.h"
 #include "vlic/server/scene_registry.h"
 #include "vlic/server/server.h"
@@ -570,4 +571,30 @@ TEST(Origin, OnlyListedOriginsMayOpenAWebSocket) {
   EXPECT_FALSE(origin_allowed("null", allowed));                         // sandboxed pages, files
   EXPECT_FALSE(origin_allowed("", allowed));
   EXPECT_FALSE(origin_allowed("http://127.0.0.1:8765", {}));
+}
+
+TEST(RenderPool, SessionsGoToTheLeastLoadedBackendAndStayThere) {
+  FakeBackend b0, b1, b2;
+  RenderPool pool({&b0, &b1, &b2});
+  auto job = [] {
+    RenderJob j;
+    j.done = [](RenderResult) {};
+    return j;
+  };
+  for (SessionId s = 1; s <= 4; ++s) pool.submit(s, job());
+  EXPECT_EQ(pool.backend_of(1), 0);
+  EXPECT_EQ(pool.backend_of(2), 1);
+  EXPECT_EQ(pool.backend_of(3), 2);
+  EXPECT_EQ(pool.backend_of(4), 0);
+  EXPECT_EQ(pool.load(), (std::vector<std::size_t>{2, 1, 1}));
+  pool.submit(2, job());  // a session's next job goes where its first went
+  EXPECT_EQ(b1.queue.size(), 1u);
+  pool.drop(2);
+  EXPECT_EQ(b1.drops, 1);
+  EXPECT_EQ(pool.backend_of(2), -1);
+  pool.submit(5, job());  // backend 1 is the least loaded again
+  EXPECT_EQ(pool.backend_of(5), 1);
+  pool.drop(99);  // never rendered: nothing to drop
+  EXPECT_EQ(b0.drops + b1.drops + b2.drops, 1);
+  EXPECT_THROW(RenderPool({}), std::invalid_argument);
 }

@@ -18,6 +18,10 @@ struct EglOptions {
   bool allow_surfaceless = true; // fall back to EGL_PLATFORM_SURFACELESS_MESA (only when device < 0)
 };
 
+/// EGL devices the device platform lists (0 without EGL_EXT_device_enumeration). Not every
+/// one need make a context: on a machine without a GPU, Mesa lists its software device.
+[[nodiscard]] int egl_device_count();
+
 struct GlInfo {
   std::string platform;  // "device N" or "surfaceless"
   std::string vendor;
