@@ -69,6 +69,10 @@ WsClient::WsClient(const Url& url, std::chrono::milliseconds timeout)
   if (ec) throw ConnectError("resolve " + url.host + ":" + url.port + ": " + ec.message());
   impl_->run([&](auto h) { beast::get_lowest_layer(impl_->ws).async_connect(results, h); },
              ("connect to " + url.host + ":" + url.port).c_str());
+  // Requests are small messages: send each at once rather than let Nagle's algorithm
+  // wait for an ACK of the one before (the server sets the same on its side).
+  beast::error_code nodelay_ec;  // a failure only costs latency
+  beast::get_lowest_layer(impl_->ws).socket().set_option(tcp::no_delay(true), nodelay_ec);
   impl_->ws.read_message_max(256ull << 20);  // frames up to 256 MiB
   impl_->run([&](auto h) { impl_->ws.async_handshake(url.host + ":" + url.port, url.path, h); },
              "WebSocket handshake");
