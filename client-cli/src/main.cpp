@@ -1,5 +1,6 @@
 // vlic: the thin command-line client. Exit codes: 0 ok, 1 usage or local error,
 // 3 connection failed, 4 the server refused the request, 5 protocol violation.
+#include "bench.h"
 #include "ws_client.h"
 
 #include <CLI/CLI.hpp>
@@ -164,11 +165,7 @@ protocol::TransferFunctionCmd read_transfer_function(std::string body, const std
 }
 
 // A connected session with the view of `a` applied; `rc` receives the render request.
-struct Session {
-  std::unique_ptr<cli::WsClient> client;
-  std::int64_t next_id = 1;
-  protocol::RenderCmd rc;
-};
+using cli::Session;
 
 Session open_session(const FrameArgs& a) {
   protocol::CameraCmd cam;
@@ -399,6 +396,9 @@ int main(int argc, char** argv) {
   auto* animate = app.add_subcommand("animate", "fetch the frames of an animation into a directory");
   auto* info = app.add_subcommand("info", "print the scene and the server's figures");
   auto* script = app.add_subcommand("script", "send the messages of a JSON Lines file, save every frame");
+  auto* bench = app.add_subcommand("bench", "measure frame latency and rate over one or more connections");
+  cli::BenchOptions bo;
+  cli::add_bench_options(*bench, bo);
   std::string script_file, script_out = "frames";
   script->add_option("file", script_file, "FILE.jsonl: one protocol message a line, without v and id")->required();
   script->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
@@ -410,9 +410,9 @@ int main(int argc, char** argv) {
   info->add_option("--token-file", fa.token_file, "file holding the access token")->required();
   info->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
   info->add_flag("--json", info_json, "one JSON object: the server's welcome, scene_info and stats replies");
-  // The view options, shared by frame and animate.
+  // The view options, shared by frame, animate and bench.
   std::vector<CLI::Option*> fovs, shifts;
-  for (CLI::App* sub : {frame, animate}) {
+  for (CLI::App* sub : {frame, animate, bench}) {
     sub->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
     sub->add_option("--token-file", fa.token_file, "file holding the access token")->required();
     sub->add_option("--eye", fa.eye, "camera position X,Y,Z, world units (default: the scene's)");
@@ -455,6 +455,7 @@ int main(int argc, char** argv) {
     if (*animate) return cmd_animate(fa, aa);
     if (*info) return cmd_info(fa, info_json);
     if (*script) return cmd_script(fa, script_file, script_out);
+    if (*bench) return cli::run_bench(bo, [&] { return open_session(fa); });
   } catch (const cli::ConnectError& e) {
     std::fprintf(stderr, "vlic: connection failed: %s\n", e.what());
     return kExitConnect;

@@ -32,6 +32,7 @@ struct WsClient::Impl {
   websocket::stream<beast::tcp_stream> ws{ioc};
   std::chrono::milliseconds timeout;
   beast::flat_buffer buffer;
+  std::size_t last_frame_bytes = 0;
 
   // Runs the I/O context until `done` or the deadline; the stream's timer enforces it.
   template <class Op>
@@ -111,6 +112,7 @@ std::vector<std::uint8_t> WsClient::render(const protocol::Request& req, protoco
       auto& frame = std::get<protocol::Frame>(f);
       if (frame.header.id != req.id) continue;
       header = frame.header;
+      impl_->last_frame_bytes = bytes.size();
       return {frame.image.begin(), frame.image.end()};
     }
     const std::string text = beast::buffers_to_string(impl_->buffer.data());
@@ -124,6 +126,8 @@ std::vector<std::uint8_t> WsClient::render(const protocol::Request& req, protoco
     throw ProtocolViolation("expected a frame, got a text reply");
   }
 }
+
+std::size_t WsClient::last_frame_bytes() const { return impl_->last_frame_bytes; }
 
 void WsClient::close() {
   try {

@@ -54,12 +54,23 @@ class WsClient {
   protocol::Reply call(const protocol::Request& req);
   /// Sends a render request and waits for its frame (the image bytes) or error reply.
   std::vector<std::uint8_t> render(const protocol::Request& req, protocol::FrameHeader& header);
+  /// Bytes of the binary message of the frame render() last returned (length prefix,
+  /// header and image); 0 before the first frame.
+  [[nodiscard]] std::size_t last_frame_bytes() const;
   /// Closes the WebSocket politely.
   void close();
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
+};
+
+/// A connected, greeted session with a view applied: the client, the id its next request
+/// takes, and the render request that view asks for.
+struct Session {
+  std::unique_ptr<WsClient> client;
+  std::int64_t next_id = 1;
+  protocol::RenderCmd rc;
 };
 
 }  // namespace vlic::cli
