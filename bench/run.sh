@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds and runs the benchmarks beside the bare reference programs of
 # shared/reference-bench (same run, same machine) and rewrites docs/performance.md and
-# docs/error-vs-runtime.md. Takes about 15 minutes on 2 cores.
+# docs/error-vs-runtime.md. Takes about 15 minutes on 2 cores (the end-to-end latency
+# section, bench/latency_bench.sh, about one of them).
 # Usage: bench/run.sh [--quick]   (--quick: 128^3 LIC rows only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,7 +22,8 @@ if [ ${#missing[@]} -gt 0 ]; then
     echo "bench/run.sh: could not install ${missing[*]}; the VTK rows are left out" >&2
 fi
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error vlic-bench-anim
+cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error vlic-bench-anim \
+  vlic vlic-server
 
 ref_dir=""
 for d in ../shared/reference-bench shared/reference-bench; do
@@ -58,6 +60,9 @@ out=docs/performance.md
   build/bin/vlic-bench-lic "${quick[@]}" "${lic_args[@]}"
   echo
   build/bin/vlic-bench-anim --cache build/bundles "${quick[@]}"
+  echo
+  # vlic-server and vlic bench over loopback (a few minutes; the same scene bundle).
+  bench/latency_bench.sh build
 } > "$out.tmp"
 mv "$out.tmp" "$out"
 echo "wrote $out"
