@@ -14,6 +14,7 @@
 #include <exception>
 #include <numbers>
 #include <optional>
+#include <stdexcept>
 #include <thread>
 
 namespace vlic::cli {
@@ -192,25 +193,31 @@ void print_summary(const BenchOptions& o, const protocol::RenderCmd& rc, const B
 }  // namespace
 
 void add_bench_options(CLI::App& bench, BenchOptions& o) {
+  // Ranges are checked by run_bench, so that a bad value exits with the CLI's usage code.
   bench
       .add_option("--sequence", o.sequence,
                   "orbit (the camera circles the box, one camera + render a frame) "
                   "or still (the session's view, rendered again and again)")
-      ->check(CLI::IsMember({"orbit", "still"}))
       ->capture_default_str();
-  bench.add_option("--frames", o.frames, "measured frames per client")
-      ->check(CLI::Range(1, 100000))
+  bench.add_option("--frames", o.frames, "measured frames per client, [1, 100000]")
       ->capture_default_str();
-  bench.add_option("--warmup", o.warmup, "frames per client first sent and not counted")
-      ->check(CLI::Range(0, 10000))
+  bench
+      .add_option("--warmup", o.warmup, "frames per client first sent and not counted, [0, 10000]")
       ->capture_default_str();
-  bench.add_option("--clients", o.clients, "connections at once, one thread each")
-      ->check(CLI::Range(1, 64))
+  bench.add_option("--clients", o.clients, "connections at once, one thread each, [1, 64]")
       ->capture_default_str();
   bench.add_flag("--json", o.json, "print one JSON object with the figures instead of the summary");
 }
 
 int run_bench(const BenchOptions& o, const SessionFactory& open) {
+  if (o.sequence != "orbit" && o.sequence != "still") {
+    throw std::invalid_argument("--sequence must be orbit or still");
+  }
+  if (o.frames < 1 || o.frames > 100000)
+    throw std::invalid_argument("--frames must be in [1, 100000]");
+  if (o.warmup < 0 || o.warmup > 10000)
+    throw std::invalid_argument("--warmup must be in [0, 10000]");
+  if (o.clients < 1 || o.clients > 64) throw std::invalid_argument("--clients must be in [1, 64]");
   std::vector<Client> clients(static_cast<std::size_t>(o.clients));
   for (Client& c : clients) {
     c.session = open();
