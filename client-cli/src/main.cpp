@@ -1,5 +1,6 @@
 // vlic: the thin command-line client. Exit codes: 0 ok, 1 usage or local error,
 // 3 connection failed, 4 the server refused the request, 5 protocol violation.
+#include "bench.h"
 #include "ws_client.h"
 
 #include <CLI/CLI.hpp>
@@ -164,7 +165,6 @@ protocol::TransferFunctionCmd read_transfer_function(std::string body, const std
   return *tf;
 }
 
-// A connected session with the view of `a` applied; `rc` receives the render request.
 // Switches the session to `name` (load_scene), with a progress bar on a terminal while
 // the server bakes it (plain lines otherwise). Returns the scene's scene_info.
 protocol::SceneInfo load_scene(cli::WsClient& c, std::int64_t id, const std::string& name) {
@@ -214,12 +214,9 @@ int cmd_scenes(const FrameArgs& a, bool as_json) {
   return 0;
 }
 
-struct Session {
-  std::unique_ptr<cli::WsClient> client;
-  std::int64_t next_id = 1;
-  protocol::RenderCmd rc;
-};
+using cli::Session;
 
+// A connected session with the view of `a` applied; `rc` receives the render request.
 Session open_session(const FrameArgs& a) {
   protocol::CameraCmd cam;
   bool camera = false;
@@ -457,6 +454,9 @@ int main(int argc, char** argv) {
   scenes->add_option("--token-file", fa.token_file, "file holding the access token")->required();
   scenes->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
   scenes->add_flag("--json", scenes_json, "print the server's scene_list reply");
+  auto* bench = app.add_subcommand("bench", "measure frame latency and rate over one or more connections");
+  cli::BenchOptions bo;
+  cli::add_bench_options(*bench, bo);
   std::string script_file, script_out = "frames";
   script->add_option("file", script_file, "FILE.jsonl: one protocol message a line, without v and id")->required();
   script->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
@@ -469,9 +469,9 @@ int main(int argc, char** argv) {
   info->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
   info->add_option("--scene", fa.scene, "load this scene first (the server bakes it when needed)");
   info->add_flag("--json", info_json, "one JSON object: the server's welcome, scene_info and stats replies");
-  // The view options, shared by frame and animate.
+  // The view options, shared by frame, animate and bench.
   std::vector<CLI::Option*> fovs, shifts;
-  for (CLI::App* sub : {frame, animate}) {
+  for (CLI::App* sub : {frame, animate, bench}) {
     sub->add_option("--url", fa.url, "server WebSocket URL")->capture_default_str();
     sub->add_option("--token-file", fa.token_file, "file holding the access token")->required();
     sub->add_option("--scene", fa.scene, "load this scene first (the server bakes it when needed; see vlic scenes)");
@@ -516,6 +516,7 @@ int main(int argc, char** argv) {
     if (*info) return cmd_info(fa, info_json);
     if (*script) return cmd_script(fa, script_file, script_out);
     if (*scenes) return cmd_scenes(fa, scenes_json);
+    if (*bench) return cli::run_bench(bo, [&] { return open_session(fa); });
   } catch (const cli::ConnectError& e) {
     std::fprintf(stderr, "vlic: connection failed: %s\n", e.what());
     return kExitConnect;

@@ -32,6 +32,7 @@ struct WsClient::Impl {
   websocket::stream<beast::tcp_stream> ws{ioc};
   std::chrono::milliseconds timeout;
   beast::flat_buffer buffer;
+  std::size_t last_frame_bytes = 0;
 
   // Runs the I/O context until `done` or the deadline; the stream's timer enforces it.
   template <class Op>
@@ -69,6 +70,10 @@ WsClient::WsClient(const Url& url, std::chrono::milliseconds timeout)
   if (ec) throw ConnectError("resolve " + url.host + ":" + url.port + ": " + ec.message());
   impl_->run([&](auto h) { beast::get_lowest_layer(impl_->ws).async_connect(results, h); },
              ("connect to " + url.host + ":" + url.port).c_str());
+  // Requests are small messages: send each at once rather than let Nagle's algorithm
+  // wait for an ACK of the one before (the server sets the same on its side).
+  beast::error_code nodelay_ec;  // a failure only costs latency
+  beast::get_lowest_layer(impl_->ws).socket().set_option(tcp::no_delay(true), nodelay_ec);
   impl_->ws.read_message_max(256ull << 20);  // frames up to 256 MiB
   impl_->run([&](auto h) { impl_->ws.async_handshake(url.host + ":" + url.port, url.path, h); },
              "WebSocket handshake");
@@ -112,6 +117,7 @@ std::vector<std::uint8_t> WsClient::render(const protocol::Request& req, protoco
       auto& frame = std::get<protocol::Frame>(f);
       if (frame.header.id != req.id) continue;
       header = frame.header;
+      impl_->last_frame_bytes = bytes.size();
       return {frame.image.begin(), frame.image.end()};
     }
     const std::string text = beast::buffers_to_string(impl_->buffer.data());
@@ -125,6 +131,8 @@ std::vector<std::uint8_t> WsClient::render(const protocol::Request& req, protoco
     throw ProtocolViolation("expected a frame, got a text reply");
   }
 }
+
+std::size_t WsClient::last_frame_bytes() const { return impl_->last_frame_bytes; }
 
 void WsClient::close() {
   try {
