@@ -90,7 +90,7 @@ if [ "$server_rc" -ne 0 ]; then
   exit 1
 fi
 
-gl="$(sed -n 's/.*GL: vendor "[^"]*", renderer "\([^"]*\)".*/\1/p' "$tmp/server.log" | head -n 1)"
+gl="$(sed -n 's/.*GL vendor "[^"]*", renderer "\([^"]*\)".*/\1/p' "$tmp/server.log" | head -n 1)"
 scene_res="$(sed -n 's/.*"resolution": *\[\([0-9]*\), *\([0-9]*\), *\([0-9]*\)\].*/\1×\2×\3/p' scenes/cavity.json)"
 
 # The aims, decided from the numbers above.
@@ -133,7 +133,7 @@ scaling() {
 cat <<EOF
 ## End-to-end latency (\`bench/latency_bench.sh\`, \`vlic bench\`)
 
-\`vlic-server serve --scene cavity\` (${scene_res} LIC, \`scenes/cavity.json\`) and \`vlic bench\` on this machine ($(nproc) hardware threads; GL: ${gl:-unknown}), over loopback, one run (1-minute load average ${load_start} as it began). ${size}, ray casting (the server's default method), the default transfer function, JPEG quality 90, PNG at the server's default zlib level; per client ${warmup} warm-up frames, then ${frames} measured frames. *orbit*: one \`camera\` and one \`render\` a frame, the camera circling the box centre; *still*: the scene's own view rendered again and again. Latency: from sending \`render\` to the frame message received and decoded (header parsed, image bytes in hand; the thin client does not decode pixels), on the client's steady clock; render and encode from the frame headers; overhead = latency − render − encode per frame (waiting behind other clients' frames, WebSocket transfer, the client's own work). Percentiles are nearest-rank over all frames of all clients; fps (all) counts every client's frames over the measured window. The server has one render thread that also encodes: with 8 clients each waits for the others' frames (overhead), and the rate over all clients is bounded by that thread.
+\`vlic-server serve --scene cavity\` (${scene_res} LIC, \`scenes/cavity.json\`) and \`vlic bench\` on this machine ($(nproc) hardware threads; GL: ${gl:-unknown}), over loopback, one run (1-minute load average ${load_start} as it began). ${size}, ray casting (the server's default method), the default transfer function, JPEG quality 90, PNG at the server's default zlib level (1) with the "up" filter, RGB for opaque frames; per client ${warmup} warm-up frames, then ${frames} measured frames. *orbit*: one \`camera\` and one \`render\` a frame, the camera circling the box centre; *still*: the scene's own view rendered again and again. Latency: from sending \`render\` to the frame message received and decoded (header parsed, image bytes in hand; the thin client does not decode pixels), on the client's steady clock; render and encode from the frame headers; overhead = latency − render − encode per frame (waiting behind other clients' frames, WebSocket transfer, the client's own work). Percentiles are nearest-rank over all frames of all clients; fps (all) counts every client's frames over the measured window. The server has one render thread (one per EGL device with \`--egl-devices\`) and one encoder thread beside it (PNG: zlib in 4 strips at once): with 8 clients each waits for the others' frames (overhead), and the rate over all clients is bounded by the two cores the render and the encoding share.
 
 | sequence | format | clients | fps (all) | fps per client (mean) | latency p50 ms | p95 ms | p99 ms | render p50 ms | encode p50 ms | overhead p50 ms | bytes/frame |
 |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|

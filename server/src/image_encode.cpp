@@ -1,5 +1,8 @@
-// The OpenImageIO adapter: its errors are caught here and turned into EncodeError.
+// Frames into PNG (png_write.h: zlib in parallel strips) and JPEG (OpenImageIO, whose
+// errors are caught here and turned into EncodeError).
 #include "vlic/server/image_encode.h"
+
+#include "vlic/server/png_write.h"
 
 #include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
@@ -11,6 +14,12 @@ namespace vlic::server {
 
 namespace OIIO = OIIO_NAMESPACE;
 
+namespace {
+// PNG strips compressed at once: a few per core of a small server; a 640x400 frame is 4
+// strips of 100 rows.
+constexpr int kPngStrips = 4;
+}  // namespace
+
 std::vector<std::uint8_t> encode_image(const renderer::Image& img, protocol::ImageFormat format,
                                        const EncodeOptions& opt) {
   if (img.width <= 0 || img.height <= 0 ||
@@ -18,27 +27,35 @@ std::vector<std::uint8_t> encode_image(const renderer::Image& img, protocol::Ima
     throw EncodeError("encode: image size does not match its pixel buffer");
   }
   const bool jpeg = format == protocol::ImageFormat::kJpeg;
-  const int channels = jpeg ? 3 : 4;
+  // An opaque frame (every alpha 255, as frames on an opaque background are) loses nothing
+  // as RGB, and PNG encodes a quarter less data.
+  const std::size_t n = static_cast<std::size_t>(img.width) * img.height;
+  bool opaque = true;  // JPEG has no alpha: no need to look
+  for (std::size_t p = 0; p < n && opaque && !jpeg; ++p) opaque = img.rgba[4 * p + 3] == 255;
+  const int channels = jpeg || opaque ? 3 : 4;
   std::vector<std::uint8_t> rgb;
   const std::uint8_t* pixels = img.rgba.data();
-  if (jpeg) {
-    rgb.resize(static_cast<std::size_t>(img.width) * img.height * 3);
-    for (std::size_t p = 0, n = rgb.size() / 3; p < n; ++p) {
+  if (channels == 3) {
+    rgb.resize(n * 3);
+    for (std::size_t p = 0; p < n; ++p) {
       std::copy_n(img.rgba.data() + 4 * p, 3, rgb.data() + 3 * p);
     }
     pixels = rgb.data();
   }
+  if (!jpeg) {
+    try {
+      return write_png(pixels, img.width, img.height, channels, opt.png_compression, kPngStrips);
+    } catch (const std::exception& e) {
+      throw EncodeError(std::string("encode: ") + e.what());
+    }
+  }
   std::vector<unsigned char> out;
   OIIO::Filesystem::IOVecOutput proxy(out);
-  const char* name = jpeg ? "frame.jpg" : "frame.png";
+  const char* name = "frame.jpg";
   auto writer = OIIO::ImageOutput::create(name, &proxy);
   if (!writer) throw EncodeError(std::string("encode: no writer for ") + name + ": " + OIIO::geterror());
   OIIO::ImageSpec spec(img.width, img.height, channels, OIIO::TypeDesc::UINT8);
-  if (jpeg) {
-    spec.attribute("CompressionQuality", std::clamp(opt.jpeg_quality, 1, 100));
-  } else {
-    spec.attribute("png:compressionLevel", std::clamp(opt.png_compression, 0, 9));
-  }
+  spec.attribute("CompressionQuality", std::clamp(opt.jpeg_quality, 1, 100));
   if (!writer->open(name, spec) ||
       !writer->write_image(OIIO::TypeDesc::UINT8, pixels) || !writer->close()) {
     throw EncodeError(std::string("encode: ") + writer->geterror());

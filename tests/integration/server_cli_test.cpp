@@ -24,8 +24,8 @@ TEST_F(ServerFixture, CliFetchesAPngOfTheVolume) {
   ASSERT_TRUE(in) << OIIO::geterror();
   EXPECT_EQ(in->spec().width, 640);
   EXPECT_EQ(in->spec().height, 400);
-  std::vector<std::uint8_t> px(640 * 400 * 4);
-  ASSERT_TRUE(in->read_image(0, 0, 0, 4, OIIO::TypeDesc::UINT8, px.data()));
+  std::vector<std::uint8_t> px(640 * 400 * 4, 255);  // RGBA; an opaque frame is an RGB PNG
+  ASSERT_TRUE(in->read_image(0, 0, 0, std::min(4, in->spec().nchannels), OIIO::TypeDesc::UINT8, px.data(), 4));
   // Not uniform: the volume covers a good part of the frame and differs from the corner.
   long differ = 0;
   for (std::size_t i = 0; i < px.size(); i += 4) differ += px[i] != px[0];
@@ -414,8 +414,9 @@ TEST_F(ServerFixture, OfflineRenderShowsAnObstacleSurface) {
   }
   auto load = [&](const char* v) {
     auto in = OIIO::ImageInput::open((dir_ / (std::string(v) + ".png")).string());
-    std::vector<std::uint8_t> px(120 * 80 * 4);
-    EXPECT_TRUE(in && in->read_image(0, 0, 0, 4, OIIO::TypeDesc::UINT8, px.data()));
+    std::vector<std::uint8_t> px(120 * 80 * 4, 255);  // RGBA; an opaque frame is an RGB PNG
+    EXPECT_TRUE(in && in->read_image(0, 0, 0, std::min(4, in->spec().nchannels), OIIO::TypeDesc::UINT8,
+                                     px.data(), 4));
     return px;
   };
   // The cylinder scene has no time surfaces: animating it is refused before any GL.

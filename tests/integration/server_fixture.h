@@ -287,8 +287,10 @@ inline std::vector<std::uint8_t> decode_image(std::span<const std::uint8_t> byte
   if (!in) return {};
   w = in->spec().width;
   h = in->spec().height;
-  std::vector<std::uint8_t> px(std::size_t(w) * h * in->spec().nchannels);
-  in->read_image(0, 0, 0, -1, OIIO::TypeDesc::UINT8, px.data());
+  // RGBA whatever the file holds (opaque frames come as RGB PNG): alpha 255 where absent.
+  std::vector<std::uint8_t> px(std::size_t(w) * h * 4, 255);
+  const int nc = std::min(in->spec().nchannels, 4);
+  in->read_image(0, 0, 0, nc, OIIO::TypeDesc::UINT8, px.data(), 4);
   return px;
 }
 

@@ -1,15 +1,18 @@
 #include "vlic/server/image_encode.h"
+#include "vlic/server/png_write.h"
 #include "vlic/server/render_queue.h"
 #include "vlic/server/token.h"
 
 #include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 #include <sys/stat.h>
 
 #include <filesystem>
 #include <fstream>
+#include <tuple>
 
 using namespace vlic;
 namespace fs = std::filesystem;
@@ -102,6 +105,27 @@ TEST(Encode, PngRoundTripsPixelsAndJpegIsSmallAndClose) {
       }
     }
   }
+  // Opaque: RGB; one pixel not opaque: RGBA, alpha kept exactly.
+  auto channels_of = [](const std::vector<std::uint8_t>& bytes, std::vector<std::uint8_t>* alpha) {
+    std::vector<unsigned char> buf(bytes.begin(), bytes.end());
+    OIIO::Filesystem::IOMemReader mem(buf.data(), buf.size());
+    auto in = OIIO::ImageInput::open("x.png", nullptr, &mem);
+    const int nc = in ? in->spec().nchannels : 0;
+    if (alpha && nc == 4) {
+      std::vector<std::uint8_t> px(std::size_t(in->spec().width) * in->spec().height * 4);
+      in->read_image(0, 0, 0, 4, OIIO::TypeDesc::UINT8, px.data());
+      for (std::size_t i = 3; i < px.size(); i += 4) alpha->push_back(px[i]);
+    }
+    return nc;
+  };
+  EXPECT_EQ(channels_of(server::encode_image(img, protocol::ImageFormat::kPng), nullptr), 3);
+  img.rgba[4 * 100 + 3] = 17;
+  std::vector<std::uint8_t> alpha;
+  EXPECT_EQ(channels_of(server::encode_image(img, protocol::ImageFormat::kPng), &alpha), 4);
+  ASSERT_EQ(alpha.size(), 37u * 11);
+  EXPECT_EQ(alpha[100], 17);
+  EXPECT_EQ(std::count(alpha.begin(), alpha.end(), 255), 37 * 11 - 1);
+
   renderer::Image bad;
   bad.width = 2;
   bad.height = 2;
@@ -131,4 +155,55 @@ TEST(Metrics, PrometheusTextHasCountersAndCumulativeBuckets) {
   EXPECT_NE(t.find("vlic_render_ms_bucket{le=\"+Inf\"} 3\n"), std::string::npos);
   EXPECT_NE(t.find("vlic_render_ms_count 3\n"), std::string::npos);
   EXPECT_NE(t.find("# TYPE vlic_encode_ms histogram\n"), std::string::npos);
+}
+
+namespace {
+// The IDAT data of a PNG (one chunk, as write_png makes it), or empty.
+std::vector<std::uint8_t> idat_of(const std::vector<std::uint8_t>& png) {
+  std::size_t at = 8;
+  while (at + 12 <= png.size()) {
+    const std::uint32_t len = (std::uint32_t(png[at]) << 24) | (png[at + 1] << 16) | (png[at + 2] << 8) | png[at + 3];
+    if (std::string(png.begin() + at + 4, png.begin() + at + 8) == "IDAT") {
+      return {png.begin() + at + 8, png.begin() + at + 8 + len};
+    }
+    at += 12 + len;
+  }
+  return {};
+}
+}  // namespace
+
+TEST(Encode, ParallelPngStripsJoinIntoOneValidStream) {
+  std::uint32_t seed = 12345;
+  auto next = [&] { return seed = seed * 1664525u + 1013904223u; };
+  for (const auto& [w, h, ch, strips] : {std::tuple{1, 1, 3, 4}, std::tuple{37, 11, 4, 4}, std::tuple{640, 400, 3, 4},
+                                        std::tuple{640, 400, 4, 7}, std::tuple{1, 4096, 3, 64}, std::tuple{300, 77, 3, 1}}) {
+    std::vector<std::uint8_t> px(std::size_t(w) * h * ch);
+    // Smooth plus noise, as a LIC frame is: the "up" filter and the strips both matter.
+    for (std::size_t i = 0; i < px.size(); ++i) px[i] = static_cast<std::uint8_t>((i / (w * ch)) + (next() >> 29));
+    for (const int level : {0, 1, 6}) {
+      const auto png = server::write_png(px.data(), w, h, ch, level, strips);
+      // zlib itself checks the joined stream's Adler-32 (libpng may not).
+      const auto idat = idat_of(png);
+      std::vector<std::uint8_t> raw(std::size_t(h) * (std::size_t(w) * ch + 1));
+      uLongf raw_len = raw.size();
+      ASSERT_EQ(uncompress(raw.data(), &raw_len, idat.data(), idat.size()), Z_OK) << w << "x" << h << " level " << level;
+      ASSERT_EQ(raw_len, raw.size());
+      // And the decoder gives back every byte.
+      std::vector<unsigned char> buf(png.begin(), png.end());
+      OIIO::Filesystem::IOMemReader mem(buf.data(), buf.size());
+      OIIO::ImageSpec config;
+      config.attribute("oiio:UnassociatedAlpha", 1);  // the bytes as stored, not premultiplied
+      void* proxy = &mem;  // with a config, the proxy goes in it
+      config.attribute("oiio:ioproxy", OIIO::TypeDesc::PTR, &proxy);
+      auto in = OIIO::ImageInput::open("x.png", &config);
+      ASSERT_TRUE(in) << OIIO::geterror();
+      ASSERT_EQ(in->spec().nchannels, ch);
+      std::vector<std::uint8_t> back(px.size());
+      ASSERT_TRUE(in->read_image(0, 0, 0, ch, OIIO::TypeDesc::UINT8, back.data()));
+      ASSERT_EQ(back, px) << w << "x" << h << " ch " << ch << " strips " << strips << " level " << level;
+    }
+  }
+  const std::uint8_t one[3] = {1, 2, 3};
+  EXPECT_THROW((void)server::write_png(one, 1, 1, 2), std::invalid_argument);
+  EXPECT_THROW((void)server::write_png(one, 0, 1, 3), std::invalid_argument);
 }

@@ -20,8 +20,9 @@ struct EncodeOptions {
   int png_compression = 1;  // zlib level [0, 9]; 1 is ~3x faster than the default 6 here
 };
 
-/// Encodes an RGBA8 image (rows top to bottom). PNG keeps alpha; JPEG drops it (frames
-/// are opaque). Throws EncodeError with OpenImageIO's message on failure.
+/// Encodes an RGBA8 image (rows top to bottom). PNG keeps alpha unless every pixel is
+/// opaque (then it is RGB, which decodes to the same picture); JPEG drops it (frames are
+/// opaque). Throws EncodeError with OpenImageIO's message on failure.
 [[nodiscard]] std::vector<std::uint8_t> encode_image(const renderer::Image& img,
                                                      protocol::ImageFormat format,
                                                      const EncodeOptions& opt = {});

@@ -1,0 +1,16 @@
+// A PNG encoder for frames: 8-bit RGB or RGBA, every row filtered "up", compressed by zlib
+// in `strips` horizontal strips at once (TBB), which join into one valid zlib stream.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace vlic::server {
+
+/// PNG bytes of `pixels` (rows top to bottom, `channels` 3 or 4 interleaved). `level`:
+/// zlib level [0, 9]; `strips`: how many parts to compress in parallel (each at least 16
+/// rows). Throws std::invalid_argument for an empty image or other channel counts.
+[[nodiscard]] std::vector<std::uint8_t> write_png(const std::uint8_t* pixels, int width, int height, int channels,
+                                                  int level = 1, int strips = 4);
+
+}  // namespace vlic::server
