@@ -507,7 +507,11 @@ int main(int argc, char** argv) {
   animate->add_option("--out", aa.out_dir, "directory for frame_0000.png ...")->capture_default_str();
   animate->add_option("--style", aa.style, "lut: colour or opacity")->capture_default_str();
   animate->add_option("--shift-step", aa.shift_step, "shift: table entries per frame")->capture_default_str();
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : kExitLocal;  // usage errors are local errors (exit 1)
+  }
   fa.fov_given = std::any_of(fovs.begin(), fovs.end(), [](CLI::Option* o) { return o->count() > 0; });
   fa.lut_shift_given = std::any_of(shifts.begin(), shifts.end(), [](CLI::Option* o) { return o->count() > 0; });
   try {

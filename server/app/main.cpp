@@ -14,6 +14,7 @@
 #include "vlic/protocol/codec.h"
 
 #include <CLI/CLI.hpp>
+#include <spdlog/pattern_formatter.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
@@ -63,6 +64,35 @@ scene::BakeProgress progress_printer() {
     *last = pct;
     std::fflush(stderr);
   };
+}
+
+// "%*" of a log pattern: the message as the inside of a JSON string.
+class JsonEscapedMessage final : public spdlog::custom_flag_formatter {
+ public:
+  void format(const spdlog::details::log_msg& msg, const std::tm&, spdlog::memory_buf_t& dest) override {
+    static constexpr char kHex[] = "0123456789abcdef";
+    for (const char ch : std::string_view(msg.payload.data(), msg.payload.size())) {
+      const auto c = static_cast<unsigned char>(ch);
+      if (c == '"' || c == '\\') {
+        dest.push_back('\\');
+        dest.push_back(ch);
+      } else if (c < 0x20) {
+        for (const char e : {'\\', 'u', '0', '0', kHex[c >> 4], kHex[c & 15]}) dest.push_back(e);
+      } else {
+        dest.push_back(ch);
+      }
+    }
+  }
+  [[nodiscard]] std::unique_ptr<custom_flag_formatter> clone() const override {
+    return std::make_unique<JsonEscapedMessage>();
+  }
+};
+
+// Structured logs: one JSON object a line, {"time": ..., "level": ..., "msg": ...}.
+void use_json_log() {
+  auto f = std::make_unique<spdlog::pattern_formatter>();
+  f->add_flag<JsonEscapedMessage>('*').set_pattern(R"({"time":"%Y-%m-%dT%H:%M:%S.%e","level":"%l","msg":"%*"})");
+  spdlog::set_formatter(std::move(f));
 }
 
 void print_timings(const scene::Bundle& b) {
@@ -180,6 +210,9 @@ struct ServeArgs {
   int idle_timeout_s = 300;
   int still_delay_ms = 300;
   double max_requests_per_second = 500;
+  std::size_t max_message_bytes = 64 * 1024;
+  int max_image_size = 4096;
+  int write_timeout_s = 30;
   int keep_scenes = 4;
   std::vector<std::string> allow_origins;
 };
@@ -205,6 +238,9 @@ int cmd_serve(const ServeArgs& a) {
   so.idle_timeout = std::chrono::seconds(a.idle_timeout_s);
   so.session.still_delay = std::chrono::milliseconds(a.still_delay_ms);
   so.session.max_requests_per_second = a.max_requests_per_second;
+  so.session.limits.max_message_bytes = a.max_message_bytes;
+  so.session.limits.max_image_size = a.max_image_size;
+  so.write_timeout = std::chrono::seconds(a.write_timeout_s);
   so.allowed_origins = a.allow_origins;
   if (so.host != "127.0.0.1" && so.host != "::1" && so.host != "localhost") {
     spdlog::warn("listening on {}: reachable from other machines; anyone with the token can "
@@ -309,6 +345,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   std::string cache = default_cache_dir().string();
   app.add_option("--cache", cache, "bundle cache directory")->capture_default_str();
+  bool log_json = false;
+  app.add_flag("--log-json", log_json, "log lines as JSON objects {\"time\", \"level\", \"msg\"}");
 
   ServeArgs sa;
   auto* serve = app.add_subcommand("serve", "serve a scene over WebSocket");
@@ -332,6 +370,14 @@ int main(int argc, char** argv) {
   serve->add_option("--max-requests-per-second", sa.max_requests_per_second,
                     "requests a session may send per second (bursts of one second's worth); more are refused")
       ->check(CLI::Range(1.0, 1e6))->capture_default_str();
+  serve->add_option("--max-message-bytes", sa.max_message_bytes,
+                    "largest text message a client may send (larger: too_large; 16x larger: the connection closes)")
+      ->check(CLI::Range(std::size_t{1024}, std::size_t{16} << 20))->capture_default_str();
+  serve->add_option("--max-image-size", sa.max_image_size, "largest frame width and height, pixels")
+      ->check(CLI::Range(16, 16384))->capture_default_str();
+  serve->add_option("--write-timeout", sa.write_timeout_s,
+                    "close a session whose one outgoing message has not been written after SECONDS")
+      ->check(CLI::Range(1, 3600))->capture_default_str();
   serve->add_option("--keep-scenes", sa.keep_scenes, "scenes kept in memory when no session views them")
       ->check(CLI::Range(1, 1000))->capture_default_str();
   serve->add_option("--allow-origin", sa.allow_origins,
@@ -357,7 +403,12 @@ int main(int argc, char** argv) {
   render->add_option("--egl-device", render_device, "EGL device index (-1: first that works)");
   render->add_option("--cache", cache, "bundle cache directory");
 
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 1;  // usage errors exit 1, as every other local error
+  }
+  if (log_json) use_json_log();
   sa.cache = cache;
   try {
     if (*serve) return cmd_serve(sa);

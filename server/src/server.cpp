@@ -213,6 +213,17 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
 
   void do_write() {
     writing_ = true;
+    // A client that reads too slowly to take one message in time is dropped.
+    write_timer_.expires_after(srv_.opt.write_timeout);
+    write_timer_.async_wait([weak = weak_from_this()](beast::error_code ec) {
+      auto self = weak.lock();
+      if (ec || !self || !self->writing_) return;
+      spdlog::warn("session {}: a message unwritten after {} s; closing", self->id_, self->srv_.opt.write_timeout.count());
+      self->closing_ = true;
+      self->aborting_ = true;
+      self->logic_.closed();
+      beast::get_lowest_layer(self->ws_).cancel();
+    });
     ws_.binary(out_.front().binary);
     ws_.async_write(net::buffer(*out_.front().bytes),
                     beast::bind_front_handler(&WsSession::on_write, shared_from_this()));
@@ -220,6 +231,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
 
   void on_write(beast::error_code ec, std::size_t) {
     writing_ = false;
+    write_timer_.cancel();
     if (ec || aborting_) {
       if (aborting_) beast::get_lowest_layer(ws_).close();
       closed_ = true;
@@ -252,6 +264,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   websocket::close_code close_code_ = websocket::close_code::policy_error;
   net::steady_timer hello_timer_{ws_.get_executor()};
   net::steady_timer still_timer_{ws_.get_executor()};  // the still frame after interactive ones
+  net::steady_timer write_timer_{ws_.get_executor()};  // the message being written must go in time
   std::deque<Out> out_;
   Session logic_;  // last: destroyed first, while the transport it names still exists
 };

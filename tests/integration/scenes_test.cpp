@@ -16,7 +16,7 @@ class ScenesTest : public ServerFixture {
  protected:
   static void SetUpTestSuite() {
     // Two render threads on one device: sessions are spread over them (RenderPool).
-    extra_args_ = {"--max-requests-per-second", "20", "--egl-devices", "0,0"};
+    extra_args_ = {"--max-requests-per-second", "20", "--egl-devices", "0,0", "--write-timeout", "2"};
     ServerFixture::SetUpTestSuite();
     // Scenes the server was not started with: the scenes directory is read per request.
     std::ofstream(dir_ / "scenes" / "small.json")
@@ -181,4 +181,21 @@ TEST_F(ScenesTest, RequestsBeyondTheSessionsRateAreRefusedAndTheSessionGoesOn) {
   d.hello(token_);
   d.send(R"({"v":1,"id":1,"type":"lut_shift","shift":1})");
   EXPECT_EQ(reply_type(d.read()), "ok");
+}
+
+TEST_F(ScenesTest, AClientTooSlowToTakeOneFrameIsDroppedAfterTheWriteTimeout) {
+  ASSERT_TRUE(wait_for_sessions_open(port_, 0, std::chrono::seconds(10)));
+  // A receive buffer of a few KB and no reads: one 4096^2 PNG (tens of MB, beyond any
+  // socket buffers) never goes.
+  RawClient slow(port_, 4096);
+  slow.hello(token_);
+  slow.send(R"({"v":1,"id":2,"type":"render","width":4096,"height":4096})");
+  // The server drops it once that write has waited 2 s (--write-timeout 2), though the
+  // session sent nothing wrong and its queue holds one message.
+  EXPECT_TRUE(wait_for_sessions_open(port_, 0, std::chrono::seconds(20)));
+  RawClient ok(port_);
+  ok.hello(token_);
+  ok.send(R"({"v":1,"id":3,"type":"render","width":32,"height":24})");
+  int w = 0, h = 0;
+  EXPECT_FALSE(read_frame_pixels(ok, w, h).empty());
 }

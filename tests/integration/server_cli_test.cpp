@@ -430,6 +430,26 @@ TEST_F(ServerFixture, OfflineRenderShowsAnObstacleSurface) {
   EXPECT_GT(reddish, 50);  // the red obstacle shows through the volume's near half
 }
 
+TEST_F(ServerFixture, JsonLogLinesAreJsonObjects) {
+  std::string log;
+  // The error names the file in quotes: they must come out escaped.
+  EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--log-json", "render", (dir_ / "no \"such\".json").string(), "-o",
+                         (dir_ / "x.png").string()},
+                        &log),
+            1);
+  std::istringstream lines(log);
+  int seen = 0;
+  for (std::string line; std::getline(lines, line);) {
+    ASSERT_EQ(line.rfind(R"({"time":")", 0), 0u) << line;
+    ASSERT_EQ(line.back(), '}') << line;
+    if (line.find(R"("level":"error")") != std::string::npos) {
+      EXPECT_NE(line.find(R"(no \"such\".json)"), std::string::npos) << line;
+      ++seen;
+    }
+  }
+  EXPECT_EQ(seen, 1) << log;
+}
+
 TEST_F(ServerFixture, HealthzAnswers) {
   const auto res = http_get(port_, "/healthz");
   EXPECT_EQ(res.result(), http::status::ok);

@@ -26,7 +26,9 @@
 #include <functional>
 #include <optional>
 #include <span>
+#include <sstream>
 #include <string>
+#include <thread>
 #include <variant>
 #include <vector>
 
@@ -333,6 +335,24 @@ inline http::response<http::string_body> http_get(int port, const std::string& t
   http::response<http::string_body> res;
   http::read(s, b, res);
   return res;
+}
+
+// The value of the unlabelled metric `name` in Prometheus text, or -1.
+inline long metric(const std::string& text, const std::string& name) {
+  const auto at = text.find("\n" + name + " ");
+  if (at == std::string::npos) return -1;
+  return std::stol(text.substr(at + name.size() + 2));
+}
+
+// Waits until the server counts `n` open sessions: it closes them asynchronously, after
+// the connection has gone.
+inline bool wait_for_sessions_open(int port, long n, std::chrono::seconds timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  for (;;) {
+    if (metric(http_get(port, "/metrics").body(), "vlic_sessions_open") == n) return true;
+    if (std::chrono::steady_clock::now() > deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));  // polling interval, not synchronisation
+  }
 }
 
 }  // namespace vlic::itest

@@ -64,24 +64,6 @@ long vm_rss_kib(pid_t pid) {
   return -1;
 }
 
-// The value of the unlabelled metric `name` in Prometheus text, or -1.
-long metric(const std::string& text, const std::string& name) {
-  const auto at = text.find("\n" + name + " ");
-  if (at == std::string::npos) return -1;
-  return std::stol(text.substr(at + name.size() + 2));
-}
-
-// Waits until the server counts `n` open sessions: it closes them asynchronously, after
-// the connection has gone.
-bool wait_for_sessions_open(int port, long n, std::chrono::seconds timeout) {
-  const auto deadline = Clock::now() + timeout;
-  for (;;) {
-    if (metric(http_get(port, "/metrics").body(), "vlic_sessions_open") == n) return true;
-    if (Clock::now() > deadline) return false;
-    std::this_thread::sleep_for(20ms);  // polling interval, not synchronisation
-  }
-}
-
 // The frame of `c`'s last message; fails the test when it is none.
 protocol::FrameHeader frame_header(const RawClient& c, const std::string& message) {
   const auto f = c.frame();

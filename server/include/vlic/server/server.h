@@ -25,6 +25,7 @@ struct ServerOptions {
   std::size_t max_queued_writes = 16;  // outgoing messages per session before it is closed
   std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
   std::chrono::seconds hello_timeout{10};  // a session without hello this long is closed
+  std::chrono::seconds write_timeout{30};  // one outgoing message unwritten this long: the session is dropped
   // Browsers send Origin with a WebSocket upgrade: one not in this list is refused (403).
   // Empty: this server's own pages only (http://127.0.0.1:PORT, http://localhost:PORT,
   // http://[::1]:PORT). Clients that send no Origin (the CLI, scripts) are not affected.
