@@ -422,6 +422,12 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       }
       if (body.has("volume")) c.volume = static_cast<int>(body.integer("volume", 0, 1024));
       if (body.has("width")) c.width = static_cast<int>(body.integer("width", 1, 1024));
+      if (body.has("join")) {
+        const std::string jn = body.string("join");
+        if (jn == "box") c.join_box = true;
+        else if (jn != "surfaces") refuse("clip_geometry.join", "must be \"surfaces\" or \"box\"");
+      }
+      if (c.join_box && c.width != 1) refuse("clip_geometry.width", "must be 1 with join \"box\" (one surface joined with the box)");
       req.body = c;
     } else if (t == "animation") {
       AnimationCmd c;
@@ -544,6 +550,7 @@ std::string encode_request(const Request& r) {
           j["keep"] = b.keep_inside ? "inside" : "outside";
           j["volume"] = b.volume;
           j["width"] = b.width;
+          if (b.join_box) j["join"] = "box";
         } else if constexpr (std::is_same_v<T, AnimationCmd>) {
           j["mode"] = to_string(b.mode);
           j["frame"] = b.frame;

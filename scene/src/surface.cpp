@@ -1,5 +1,7 @@
 #include "vlic/scene/surface.h"
 
+#include "vlic/scene/internal/vdb_transform.h"
+
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/VolumeToMesh.h>
 
@@ -15,12 +17,7 @@ TriangleMesh region_surface(const flow::ByteVolume& region, const flow::Placemen
   openvdb::initialize();
   auto grid = openvdb::FloatGrid::create(0.0f);
   // Index space is voxel space; the transform puts voxel centres where the placement does.
-  const openvdb::Vec3d spacing(pl.spacing.x, pl.spacing.y, pl.spacing.z);
-  const openvdb::Vec3d shift = openvdb::Vec3d(pl.origin.x, pl.origin.y, pl.origin.z) + 0.5 * spacing;
-  openvdb::math::Mat4d xf = openvdb::math::Mat4d::identity();
-  xf.preScale(spacing);
-  xf.postTranslate(shift);
-  grid->setTransform(openvdb::math::Transform::createLinearTransform(xf));
+  grid->setTransform(internal::voxel_centre_transform(pl));
   auto acc = grid->getAccessor();
   const flow::Dims d = region.dims();
   bool any = false;

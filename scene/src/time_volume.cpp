@@ -1,6 +1,12 @@
 #include "vlic/scene/time_volume.h"
 
 #include <meshoptimizer.h>
+#include "vlic/scene/internal/vdb_transform.h"
+
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/VolumeToMesh.h>
+
+#include <glm/geometric.hpp>
 
 #include <algorithm>
 #include <array>
@@ -183,6 +189,84 @@ ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal)
   c.triangles_after = static_cast<long>(c.mesh.triangles.size());
   c.watertight = flow::check_watertight(c.mesh);
   return c;
+}
+
+ClipVolume box_clip_volume(const TimeData& t, int surface, const flow::Placement& placement, double diagonal) {
+  const int k = t.surfaces.steps();
+  if (k < 1) throw SceneError("box_clip_volume: the time data has no surfaces");
+  if (surface < 0 || surface > k) {
+    throw SceneError("box_clip_volume: surface " + std::to_string(surface) + " outside [0, " + std::to_string(k) + "]");
+  }
+  if (!(diagonal > 0.0) || !std::isfinite(diagonal))
+    throw SceneError("box_clip_volume: the diagonal must be finite and > 0");
+  const flow::Dims d = t.tau.dims();
+  const double tk = surface * t.surfaces.dt, dt = t.surfaces.dt;
+  // The seed's plane (a rectangle seed): its centroid and area-weighted normal.
+  const bool plane = !t.surfaces.closed_seed && !t.surfaces.positions.empty() && !t.surfaces.triangles.empty();
+  glm::dvec3 c(0.0), n(0.0);
+  if (plane) {
+    const auto& p0 = t.surfaces.positions[0];
+    for (const auto& p : p0) c += p;
+    c /= static_cast<double>(std::max<std::size_t>(1, p0.size()));
+    for (const auto& tri : t.surfaces.triangles[0]) n += glm::cross(p0[tri[1]] - p0[tri[0]], p0[tri[2]] - p0[tri[0]]);
+  }
+  // A signed field, negative inside (OpenVDB's level-set convention): the arrival time's
+  // distance from tk in steps, clamped to [-1, 1], so that the iso-surface at 0 lies where
+  // tau = tk, interpolated; voxels never reached are -1 behind the seed, +1 elsewhere, and
+  // the background beyond the box +1, which closes the region half a voxel beyond the last
+  // voxel centres: on the box's faces.
+  openvdb::initialize();
+  auto grid = openvdb::FloatGrid::create(1.0f);
+  grid->setTransform(internal::voxel_centre_transform(placement));
+  auto acc = grid->getAccessor();
+  bool any = false;
+  for (int z = 0; z < d.z; ++z)
+    for (int y = 0; y < d.y; ++y)
+      for (int x = 0; x < d.x; ++x) {
+        const float tau = t.tau.at(x, y, z);
+        double g = 1.0;
+        if (std::isfinite(tau)) {
+          g = std::clamp((double(tau) - tk) / dt, -1.0, 1.0);
+        } else if (plane) {
+          const glm::dvec3 p = placement.origin + (glm::dvec3(x, y, z) + 0.5) * placement.spacing;
+          g = glm::dot(p - c, n) < 0.0 ? -1.0 : 1.0;
+        }
+        // Exactly 0 would put the surface on the voxel centre, where two cells could meet
+        // in a point: nudge it inside.
+        if (g == 0.0) g = -1e-3;
+        if (g < 0.0) any = true;
+        if (g != 1.0) acc.setValue(openvdb::Coord(x, y, z), static_cast<float>(g));
+      }
+  ClipVolume cv;
+  if (!any) {
+    cv.watertight = flow::check_watertight(cv.mesh);
+    return cv;
+  }
+  std::vector<openvdb::Vec3s> points;
+  std::vector<openvdb::Vec3I> tris;
+  std::vector<openvdb::Vec4I> quads;
+  openvdb::tools::volumeToMesh(*grid, points, tris, quads, 0.0, 0.0);
+  flow::TriMesh full;
+  full.positions.reserve(points.size());
+  for (const auto& p : points) full.positions.emplace_back(p.x(), p.y(), p.z());
+  full.triangles.reserve(tris.size() + 2 * quads.size());
+  for (const auto& q : tris) full.triangles.push_back({q[0], q[1], q[2]});
+  for (const auto& q : quads) {
+    full.triangles.push_back({q[0], q[1], q[2]});
+    full.triangles.push_back({q[0], q[2], q[3]});
+  }
+  // Outward, whatever OpenVDB's winding: a positive signed volume.
+  if (flow::check_watertight(full).signed_volume < 0.0) {
+    for (auto& tri : full.triangles) std::swap(tri[1], tri[2]);
+  }
+  cv.triangles_before = static_cast<long>(full.triangles.size());
+  double achieved = 0.0;
+  cv.mesh = simplify_closed(full, t.simplify * diagonal, &achieved);
+  cv.error = achieved;
+  cv.simplified = achieved > 0.0;
+  cv.triangles_after = static_cast<long>(cv.mesh.triangles.size());
+  cv.watertight = flow::check_watertight(cv.mesh);
+  return cv;
 }
 
 }  // namespace vlic::scene

@@ -174,10 +174,15 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   std::optional<renderer::GpuMesh> clip_mesh;
   if (clip_key) {
     const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
-    const scene::ClipVolume cv = scene::clip_volume(*bundle.time, clip_key->first, clip_key->width, glm::length(size));
+    const scene::ClipVolume cv =
+        clip_key->box ? scene::box_clip_volume(*bundle.time, clip_key->first, bundle.placement, glm::length(size))
+                      : scene::clip_volume(*bundle.time, clip_key->first, clip_key->width, glm::length(size));
     clip_mesh = server::upload_clip_volume(r, cv.mesh);
-    spdlog::info("clip volume: surfaces {}..{}, {} triangles ({} before simplification; {})", clip_key->first,
-                 clip_key->first + clip_key->width, cv.triangles_after, cv.triangles_before, cv.watertight.describe());
+    const std::string what = clip_key->box ? "the box behind surface " + std::to_string(clip_key->first)
+                                           : "surfaces " + std::to_string(clip_key->first) + ".." +
+                                                 std::to_string(clip_key->first + clip_key->width);
+    spdlog::info("clip volume: {}, {} triangles ({} before simplification; {})", what, cv.triangles_after,
+                 cv.triangles_before, cv.watertight.describe());
   }
   std::vector<renderer::GpuMesh> gpu_meshes;
   if (arrow_mesh) gpu_meshes.push_back(r.upload_mesh(arrow_mesh->vertices, arrow_mesh->indices));
@@ -315,19 +320,29 @@ int cmd_serve(const ServeArgs& a) {
   // The token is never logged: only where it is.
   spdlog::info("access token {} {}", created ? "written to" : "read from", token_file.string());
 
+  // Whatever ends serving (a signal, or an exception), the scene loads' and the render and
+  // encoder threads' callbacks post into the server's io_context: those threads stop
+  // before it is destroyed.
+  struct StopFirst {
+    server::SceneRegistry& scenes;
+    std::vector<std::unique_ptr<server::RenderService>>& services;
+    ~StopFirst() {
+      scenes.stop();
+      for (const auto& r : services) r->stop();
+    }
+  };
   server::Server srv(so, render);
+  const StopFirst stop_first{scenes, services};
   const std::string base = so.host + ":" + std::to_string(srv.port());
   std::cout << "vlic-server: listening on http://" << base << " (WebSocket ws://" << base
             << "/ws), token file " << token_file.string() << std::endl;
   std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base
             << "/ws --token-file " << token_file.string() << " -o frame.png" << std::endl;
   srv.run();
-  // The scene loads' and the render thread's callbacks post into the server's io_context:
-  // stop both while that context still exists.
   scenes.stop();
   std::uint64_t frames = 0;
   for (const auto& r : services) {
-    r->stop();
+    r->stop();  // idempotent: StopFirst's stop() then does nothing
     frames += r->frames_rendered();
   }
   spdlog::info("stopped after {} frames", frames);

@@ -8,6 +8,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <atomic>
 #include <array>
 #include <stdexcept>
 
@@ -48,7 +49,7 @@ std::vector<std::uint8_t> write_png(const std::uint8_t* pixels, int width, int h
   // Strips of whole rows, at least 16 rows each: small frames are one strip.
   const int n = std::clamp(std::min(strips, height / 16), 1, height);
   std::vector<Strip> parts(static_cast<std::size_t>(n));
-  bool failed = false;
+  std::atomic<bool> failed{false};
   tbb::parallel_for(0, n, [&](int s) {
     const int y0 = static_cast<int>(static_cast<long long>(height) * s / n);
     const int y1 = static_cast<int>(static_cast<long long>(height) * (s + 1) / n);
@@ -81,7 +82,9 @@ std::vector<std::uint8_t> write_png(const std::uint8_t* pixels, int width, int h
     // The last strip ends the stream; the others end on a byte boundary with an empty
     // stored block, so that the next strip's blocks follow them.
     const int r = deflate(&z, s == n - 1 ? Z_FINISH : Z_SYNC_FLUSH);
-    if (r != (s == n - 1 ? Z_STREAM_END : Z_OK) || z.avail_in != 0) failed = true;
+    // avail_out > 0: the flush is complete (zlib returns Z_OK with output pending when
+    // the buffer fills, which deflateBound rules out).
+    if (r != (s == n - 1 ? Z_STREAM_END : Z_OK) || z.avail_in != 0 || z.avail_out == 0) failed = true;
     st.deflated.resize(st.deflated.size() - z.avail_out);
     deflateEnd(&z);
   });

@@ -229,7 +229,9 @@ void RenderService::run(std::promise<void>* started) {
           if (g.clip_meshes.size() >= 64) g.clip_meshes.clear();  // bounded: at most 64 meshes kept
           const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
           const scene::ClipVolume cv =
-              scene::clip_volume(*bundle.time, job.clip_volume->first, job.clip_volume->width, glm::length(size));
+              job.clip_volume->box
+                  ? scene::box_clip_volume(*bundle.time, job.clip_volume->first, bundle.placement, glm::length(size))
+                  : scene::clip_volume(*bundle.time, job.clip_volume->first, job.clip_volume->width, glm::length(size));
           it = g.clip_meshes.emplace(*job.clip_volume, upload_clip_volume(*r, cv.mesh)).first;
         }
         clip_mesh = &it->second;

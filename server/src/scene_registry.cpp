@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 
 namespace vlic::server {
@@ -110,14 +111,32 @@ std::vector<protocol::SceneEntry> SceneRegistry::list() const {
     if (p.extension() != ".json" || !scene::is_valid_scene_name(p.stem().string())) continue;
     protocol::SceneEntry e;
     e.name = p.stem().string();
-    try {
-      scene::SceneDesc d = scene::load_scene_file(p);
-      d.name = e.name;
-      e.baked = fs::exists(scene::bundle_dir(cache_, d) / "manifest.json");
-    } catch (const std::exception& ex) {
-      spdlog::warn("scenes: {} left out of the list: {}", p.string(), ex.what());
-      continue;
+    // Whether it is baked needs the bake hash, which reads a VDB field's whole file: known
+    // once per version of the scene file (its time and size), and set by every load.
+    std::error_code sec;
+    const auto when = fs::last_write_time(p, sec);
+    const auto size = fs::file_size(p, sec);
+    std::optional<ListEntry> known;
+    {
+      std::lock_guard lock(mutex_);
+      const auto c = listed_.find(e.name);
+      if (c != listed_.end() && c->second.when == when && c->second.size == size) known = c->second;
     }
+    if (!known) {
+      ListEntry le{when, size, false, true};
+      try {
+        scene::SceneDesc d = scene::load_scene_file(p);
+        d.name = e.name;
+        le.baked = fs::exists(scene::bundle_dir(cache_, d) / "manifest.json");
+      } catch (const std::exception& ex) {
+        spdlog::warn("scenes: {} left out of the list: {}", p.string(), ex.what());
+        le.parses = false;
+      }
+      std::lock_guard lock(mutex_);
+      known = listed_[e.name] = le;
+    }
+    if (!known->parses) continue;
+    e.baked = known->baked;
     {
       std::lock_guard lock(mutex_);
       const auto l = loaded_.find(e.name);
@@ -138,6 +157,7 @@ std::shared_ptr<const LoadedScene> SceneRegistry::cached(const std::string& name
 void SceneRegistry::remember(const std::shared_ptr<const LoadedScene>& s) {
   std::lock_guard lock(mutex_);
   loaded_[s->name] = s;
+  if (auto l = listed_.find(s->name); l != listed_.end()) l->second.baked = true;
   recent_.erase(std::remove(recent_.begin(), recent_.end(), s), recent_.end());
   recent_.push_front(s);
   while (recent_.size() > keep_loaded_) recent_.pop_back();
@@ -182,7 +202,16 @@ void SceneRegistry::load(const std::string& name, ProgressFn progress, DoneFn do
     return;
   }
   {
-    std::lock_guard lock(mutex_);
+    std::unique_lock lock(mutex_);
+    // Loaded since the check above (the worker remembers a scene before it lets its
+    // waiters go): answer with it rather than load it twice.
+    if (const auto l = loaded_.find(name); l != loaded_.end()) {
+      if (auto sc = l->second.lock()) {
+        lock.unlock();
+        done(sc, "", "");
+        return;
+      }
+    }
     auto& w = waiting_[name];
     w.push_back({std::move(progress), std::move(done)});
     if (w.size() > 1) return;  // already queued: this one rides along

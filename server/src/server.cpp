@@ -89,7 +89,9 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
     // answers pings (every browser does) would never be closed.
     t.keep_alive_pings = false;
     ws_.set_option(t);
-    ws_.read_message_max(srv_.opt.session.limits.max_message_bytes * kHardReadFactor);
+    // Before hello, nothing larger than a message may be: an unauthenticated connection
+    // holds no more than that.
+    ws_.read_message_max(srv_.opt.session.limits.max_message_bytes);
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, kServerName); }));
     ws_.async_accept(req, beast::bind_front_handler(&WsSession::on_accept, shared_from_this()));
@@ -176,15 +178,30 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
       return;  // the session ends when the last handler releases it
     }
     const bool was_authed = logic_.authenticated();
-    if (!ws_.got_text()) {
-      buffer_.consume(buffer_.size());
-      logic_.on_binary();
-    } else {
-      const std::string text = beast::buffers_to_string(buffer_.data());
-      buffer_.consume(buffer_.size());
-      logic_.on_text(text);
+    try {
+      if (!ws_.got_text()) {
+        buffer_.consume(buffer_.size());
+        logic_.on_binary();
+      } else {
+        const std::string text = beast::buffers_to_string(buffer_.data());
+        buffer_.consume(buffer_.size());
+        logic_.on_text(text);
+      }
+    } catch (const std::exception& e) {
+      // One session's failure (out of memory, a bug) closes that session, not the server.
+      spdlog::error("session {}: {}; closing it", id_, e.what());
+      logic_.closed();
+      close(CloseReason::kPolicy);
+      return;
     }
-    if (!was_authed && logic_.authenticated()) hello_timer_.cancel();
+    // A large message's buffer is not kept for the session's life.
+    if (buffer_.capacity() > 2 * srv_.opt.session.limits.max_message_bytes) buffer_.shrink_to_fit();
+    if (!was_authed && logic_.authenticated()) {
+      hello_timer_.cancel();
+      // Messages above the protocol's limit are read (up to kHardReadFactor times more)
+      // to be answered with a precise too_large error.
+      ws_.read_message_max(srv_.opt.session.limits.max_message_bytes * kHardReadFactor);
+    }
     if (!closing_) do_read();
   }
 

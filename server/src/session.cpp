@@ -55,8 +55,19 @@ void Session::reply_error(std::optional<std::int64_t> id, const std::string& cod
 
 void Session::send_reply(const pr::Reply& r) { port_.send_text(pr::encode_reply(r)); }
 
+void Session::refuse_rate(std::optional<std::int64_t> id, const char* what) {
+  std::ostringstream why;
+  why << what << ": refused: this session sent more than " << ctx_.options.max_requests_per_second
+      << " requests per second; slow down";
+  reply_error(id, pr::code::kRateLimited, why.str());
+}
+
 void Session::on_binary() {
   if (closing_) return;
+  if (authed_ && !limiter_.take(ctx_.clock->now())) {
+    refuse_rate(std::nullopt, "message");
+    return;
+  }
   reply_error(std::nullopt, pr::code::kBadMessage, "message: binary messages are not accepted; send JSON text");
   if (!authed_) close(CloseReason::kPolicy);
 }
@@ -258,8 +269,9 @@ void Session::on_command(std::int64_t id, const pr::RenderCmd& c) {
     full.method.reset();  // the session's lasting settings, as they are then
     full.spacing.reset();
     if (full.format == pr::ImageFormat::kJpeg) full.quality = std::max(full.quality, 95);
+    // The pause is counted from when this frame has gone out (on_rendered), so that a
+    // slow frame is not replaced by its own still frame.
     still_.emplace(id, full);
-    port_.arm_still_timer(ctx_.options.still_delay);
   }
 }
 
@@ -271,7 +283,8 @@ void Session::on_still_timer() {
 }
 
 // Queues the frame of `c` for the session's view; false when the view is refused (the
-// error is answered).
+// error is answered, except for a still frame: its request has had its reply, the
+// interactive frame, and nothing else may follow it).
 bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still) {
   RenderJob job;
   renderer::ViewState lasting = view_;
@@ -290,23 +303,33 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
     job.clip_volume = apply_time(job.view, animation_, clip_geometry_, scene_->time);
     renderer::check_view(job.view, {ctx_.options.limits.max_image_size});
   } catch (const renderer::RendererError& e) {
-    reply_error(id, pr::code::kBadView, e.what());
+    if (still) {
+      spdlog::info("session {}: no still frame for request {}: {}", id_, id, e.what());
+    } else {
+      reply_error(id, pr::code::kBadView, e.what());
+    }
     return false;
   }
   view_ = std::move(lasting);
   const SessionPort::Poster post = port_.poster();
-  job.done = [post, id](RenderResult r) {
+  job.done = [post, id, still](RenderResult r) {
     auto shared = std::make_shared<RenderResult>(std::move(r));
-    post([id, shared](Session& s) { s.on_rendered(id, std::move(*shared)); });
+    post([id, still, shared](Session& s) { s.on_rendered(id, still, std::move(*shared)); });
   };
   ctx_.render->submit(id_, std::move(job));
   return true;
 }
 
-void Session::on_rendered(std::int64_t id, RenderResult r) {
+void Session::on_rendered(std::int64_t id, bool still, RenderResult r) {
   if (closing_) return;  // after bye (or a shutdown) no frame follows
   if (auto* fail = std::get_if<RenderFailure>(&r)) {
-    reply_error(id, fail->code, fail->message);
+    // A still frame that did not come (superseded by a newer request, or failed) is no
+    // reply of its own: its request had the interactive frame.
+    if (still) {
+      spdlog::info("session {}: no still frame for request {}: {}", id_, id, fail->message);
+    } else {
+      reply_error(id, fail->code, fail->message);
+    }
     return;
   }
   auto& f = std::get<EncodedFrame>(r);
@@ -328,12 +351,21 @@ void Session::on_rendered(std::int64_t id, RenderResult r) {
   m.render_ms.observe(f.render_ms);
   m.encode_ms.observe(f.encode_ms);
   port_.send_binary(std::move(bytes));
+  // The interactive frame is out: the still frame follows unless a request comes first.
+  if (!still && still_ && still_->first == id) port_.arm_still_timer(ctx_.options.still_delay);
 }
 
 // Defined after every on_command specialisation, which std::visit instantiates here.
 void Session::on_text(std::string_view text) {
   if (closing_) return;
   auto decoded = pr::decode_request(text, ctx_.options.limits);
+  // Once authenticated every message counts against the rate, malformed ones too.
+  if (authed_ && !limiter_.take(ctx_.clock->now())) {
+    const auto* req = std::get_if<pr::Request>(&decoded);
+    refuse_rate(req ? std::optional(req->id) : std::get<pr::DecodeError>(decoded).id,
+                req ? pr::request_type(req->body) : "message");
+    return;
+  }
   if (auto* err = std::get_if<pr::DecodeError>(&decoded)) {
     reply_error(err->id, err->code, err->message);
     if (!authed_) close(CloseReason::kPolicy);
@@ -356,13 +388,6 @@ void Session::on_text(std::string_view text) {
     authed_ = true;
     spdlog::info("session {}: hello from client \"{}\"", id_, hello->client);
     send_reply({req.id, pr::Welcome{pr::kProtocolVersion, ctx_.options.server_name, scene_->name}});
-    return;
-  }
-  if (!limiter_.take(ctx_.clock->now())) {
-    std::ostringstream why;
-    why << pr::request_type(req.body) << ": refused: this session sent more than "
-        << ctx_.options.max_requests_per_second << " requests per second; slow down";
-    reply_error(req.id, pr::code::kRateLimited, why.str());
     return;
   }
   std::visit([&](const auto& body) { on_command(req.id, body); }, req.body);

@@ -267,6 +267,24 @@ TEST_F(ServerFixture, AnimationAndTimeVolumeClippingChangeTheFrame) {
   EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.method: stencil clipping works per slice", 0), 0u);
   c.send(R"({"v":1,"id":17,"type":"clip_geometry","volume":7,"width":2})");
   EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.volume: 7 + width 2 passes the last surface", 0), 0u);
+  // One surface joined with the box (paper Fig. 8): more of the box behind a later
+  // surface, so more of the frame differs from the empty background; the seed's own box
+  // (surface 0) is the smallest.
+  std::vector<long> drawn;
+  for (const int k : {0, 4, 8}) {
+    c.send(R"({"v":1,"id":21,"type":"clip_geometry","method":"stencil","join":"box","volume":)" + std::to_string(k) + "}");
+    EXPECT_EQ(reply_type(c.read()), "ok");
+    c.send(R"({"v":1,"id":22,"type":"render","width":64,"height":48,"method":"slicing"})");
+    const auto px = read_frame_pixels(c, w, h);
+    long n = 0;
+    for (std::size_t i = 0; i < px.size(); i += 4) n += px[i] != px[0] || px[i + 1] != px[1] || px[i + 2] != px[2];
+    drawn.push_back(n);
+  }
+  EXPECT_LT(drawn[0], drawn[1]);
+  EXPECT_LT(drawn[1], drawn[2]);
+  c.send(R"({"v":1,"id":23,"type":"clip_geometry","method":"texture","join":"box","volume":2})");
+  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.join: \"box\" is a mesh for the stencil method", 0),
+            0u);
   // Everything off: the first frame again.
   c.send(R"({"v":1,"id":18,"type":"clip_geometry","enabled":false})");
   EXPECT_EQ(reply_type(c.read()), "ok");

@@ -40,6 +40,7 @@ TEST(Codec, RequestsRoundTrip) {
       {20, SurfaceCmd{true, {0.2, 0.4, 0.6}}},
       {21, ClipGeometryCmd{true, ClipMethod::kStencil, false, 3, 2}},
       {22, ClipGeometryCmd{false}},
+      {31, ClipGeometryCmd{true, ClipMethod::kStencil, true, 5, 1, true}},
       {23, AnimationCmd{AnimationMode::kClip, 7, false}},
       {24, AnimationCmd{AnimationMode::kLut, 0, true}},
       {25, AnimationCmd{AnimationMode::kOff, 0, false}},
@@ -72,6 +73,13 @@ TEST(Codec, RepliesRoundTrip) {
     ASSERT_TRUE(std::holds_alternative<Reply>(d));
     EXPECT_EQ(std::get<Reply>(d), r);
   }
+}
+
+TEST(Codec, ClipGeometryJoin) {
+  EXPECT_EQ(error_of(R"({"v":1,"id":3,"type":"clip_geometry","join":"sphere"})").message,
+            R"(clip_geometry.join: must be "surfaces" or "box")");
+  EXPECT_EQ(error_of(R"({"v":1,"id":3,"type":"clip_geometry","join":"box","width":2})").message,
+            R"(clip_geometry.width: must be 1 with join "box" (one surface joined with the box))");
 }
 
 TEST(Codec, SceneNamesAreNeverPaths) {

@@ -285,22 +285,59 @@ TEST(Session, ViewCommandsChangeTheJobAndBadOnesKeepTheLastView) {
   EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
 }
 
+TEST(Session, ClipByOneSurfaceJoinedWithTheBox) {
+  Harness h;  // the fake scene has 4 time volumes
+  h.hello();
+  pr::ClipGeometryCmd c;
+  c.method = pr::ClipMethod::kStencil;
+  c.join_box = true;
+  c.volume = 4;  // the last surface: allowed with join box
+  h.session->on_text(msg(c, 2));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(1), nullptr);
+  pr::RenderCmd r{64, 32, pr::ImageFormat::kPng, 90};
+  r.method = pr::RenderMethod::kSlicing;
+  h.session->on_text(msg(r, 3));
+  ASSERT_TRUE(h.backend.render_next());
+  ASSERT_TRUE(h.backend.last_job.clip_volume);
+  EXPECT_TRUE(h.backend.last_job.clip_volume->box);
+  EXPECT_EQ(h.backend.last_job.clip_volume->first, 4);
+  // Animation steps the surface through 0..4.
+  h.session->on_text(msg(pr::AnimationCmd{pr::AnimationMode::kClip, 7, false}, 4));
+  h.session->on_text(msg(r, 5));
+  ASSERT_TRUE(h.backend.render_next());
+  EXPECT_EQ(h.backend.last_job.clip_volume->first, 7 % 5);
+  c.volume = 5;
+  h.session->on_text(msg(pr::AnimationCmd{pr::AnimationMode::kOff, 0, false}, 6));
+  h.session->on_text(msg(c, 7));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  c.volume = 1;
+  c.method = pr::ClipMethod::kTexture;
+  h.session->on_text(msg(c, 8));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  EXPECT_NE(h.port.reply_body<pr::ErrorReply>(h.port.sent.size() - 1)->message.find("stencil"), std::string::npos);
+}
+
 TEST(Session, StillFrameFollowsInteractiveFramesOnlyAfterThePause) {
   Harness h;
   h.hello();
   pr::RenderCmd inter{640, 400, pr::ImageFormat::kJpeg, 60};
   inter.reduction = 4;
   h.session->on_text(msg(inter, 20));
-  EXPECT_EQ(h.port.still_armed, std::chrono::milliseconds(250));
+  // The pause counts from the interactive frame's delivery, not from the request: a slow
+  // frame must not be replaced by its own still frame.
+  EXPECT_FALSE(h.port.still_armed.has_value());
   h.backend.render_next();
   EXPECT_EQ(h.backend.last_job.view.width, 160);
   EXPECT_EQ(h.backend.last_job.view.height, 100);
   EXPECT_FALSE(h.backend.last_job.still);
-  // A newer request before the pause ends re-arms the timer for its own still frame.
-  h.port.still_armed.reset();
+  h.port.pump(*h.session);
+  EXPECT_EQ(h.port.still_armed, std::chrono::milliseconds(250));
+  // A newer request before the pause ends cancels it; its own frame arms it again.
   h.session->on_text(msg(inter, 21));
-  EXPECT_TRUE(h.port.still_armed.has_value());
+  EXPECT_FALSE(h.port.still_armed.has_value());
   h.backend.render_next();
+  h.port.pump(*h.session);
+  EXPECT_TRUE(h.port.still_armed.has_value());
   // A full-size request cancels it.
   h.session->on_text(msg(pr::RenderCmd{640, 400, pr::ImageFormat::kPng, 90}, 22));
   EXPECT_FALSE(h.port.still_armed.has_value());
@@ -310,6 +347,7 @@ TEST(Session, StillFrameFollowsInteractiveFramesOnlyAfterThePause) {
   // Interactive again, then the pause: the still frame at full size, quality >= 95.
   h.session->on_text(msg(inter, 23));
   h.backend.render_next();
+  h.port.pump(*h.session);
   h.session->on_still_timer();
   ASSERT_TRUE(h.backend.render_next());
   EXPECT_TRUE(h.backend.last_job.still);
@@ -323,6 +361,20 @@ TEST(Session, StillFrameFollowsInteractiveFramesOnlyAfterThePause) {
   EXPECT_EQ(last.frame->width, 640);
   h.session->on_still_timer();  // only once
   EXPECT_FALSE(h.backend.render_next());
+
+  // A still frame that does not come (a newer request supersedes it in the queue) is no
+  // second reply to its request.
+  h.session->on_text(msg(inter, 30));
+  h.backend.render_next();
+  h.port.pump(*h.session);
+  h.session->on_still_timer();  // the still job of 30 is queued ...
+  const std::size_t before = h.port.sent.size();
+  h.session->on_text(msg(pr::RenderCmd{64, 32, pr::ImageFormat::kPng, 90}, 31));  // ... and replaced
+  h.backend.render_next();
+  h.port.pump(*h.session);
+  ASSERT_EQ(h.port.sent.size(), before + 1);
+  ASSERT_TRUE(h.port.sent.back().frame);
+  EXPECT_EQ(h.port.sent.back().frame->id, 31);
 }
 
 TEST(Session, RequestRateIsLimitedPerSessionByTheClock) {
@@ -343,6 +395,13 @@ TEST(Session, RequestRateIsLimitedPerSessionByTheClock) {
   h.session->on_text(msg(pr::LutShiftCmd{11}, 202));
   EXPECT_NE(h.port.reply_body<pr::Ok>(8), nullptr);
   EXPECT_FALSE(h.port.closed.has_value());  // refused, never closed
+  // Malformed messages and binary ones count too.
+  h.clock.advance(std::chrono::seconds(100));
+  for (int i = 0; i < 5; ++i) h.session->on_text("{not json");
+  h.session->on_binary();
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kRateLimited);
+  h.session->on_text(msg(pr::LutShiftCmd{1}, 203));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kRateLimited);
   // A long pause refills only up to the burst.
   h.clock.advance(std::chrono::seconds(100));
   int ok = 0;

@@ -795,3 +795,35 @@ TEST(TimeBake, DISABLED_CavityAnimated128) {
   EXPECT_TRUE(back.time->subsets == t.subsets);
   fs::remove_all(dir.parent_path());
 }
+
+TEST(TimeVolume, BoxJoinedVolumeIsTheBoxBehindTheSurface) {
+  // Uniform flow along +x through a seed across the whole box at x = 0.3: surface k lies
+  // at x = 0.3 + 0.1 k, and the box behind it is [0, 0.3 + 0.1 k] x [0, 1]^2.
+  auto s = scene::parse_scene(R"({"name":"boxjoin","resolution":[24,16,16],"box":{"min":[0,0,0],"max":[1.5,1,1]},
+      "field":{"kind":"analytic","name":"uniform","params":{"vx":1,"vy":0,"vz":0}},
+      "lic":{"length_voxels":2},
+      "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.3,0.5,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
+                               "extent":[1,1],"resolution":[2,2]},"dt":0.1,"steps":6}})");
+  const scene::Bundle b = scene::bake(s);
+  ASSERT_TRUE(b.time);
+  const double diagonal = std::sqrt(1.5 * 1.5 + 2.0);
+  const double voxel = 1.5 / 24;
+  for (const int k : {0, 2, 4, 6}) {
+    const scene::ClipVolume cv = scene::box_clip_volume(*b.time, k, b.placement, diagonal);
+    EXPECT_TRUE(cv.watertight.watertight) << k << ": " << cv.watertight.describe();
+    EXPECT_EQ(cv.watertight.misoriented_edges, 0);
+    EXPECT_GT(cv.triangles_before, 10 * cv.triangles_after);  // flat faces simplify well
+    double lo = 1e9, hi = -1e9;
+    for (const auto& p : cv.mesh.positions) lo = std::min(lo, p.x), hi = std::max(hi, p.x);
+    EXPECT_NEAR(lo, 0.0, 1e-6);  // closed by the box's face upstream
+    // tau is linear in x, so between two reached voxels the iso-surface is the plane
+    // itself; next to the seed (tau unknown behind it) and at the last surface (tau is
+    // traced only that far) it lies within a voxel.
+    const bool exact = k != 0 && k != 6;
+    EXPECT_NEAR(hi, 0.3 + 0.1 * k, exact ? 1e-3 : voxel) << k;
+    // Less the corners volume-to-mesh rounds off along the box's edges.
+    EXPECT_NEAR(cv.watertight.signed_volume, 0.3 + 0.1 * k, exact ? 0.03 * (0.3 + 0.1 * k) : voxel) << k;
+  }
+  EXPECT_THROW((void)scene::box_clip_volume(*b.time, 7, b.placement, diagonal), scene::SceneError);
+  EXPECT_THROW((void)scene::box_clip_volume(*b.time, -1, b.placement, diagonal), scene::SceneError);
+}

@@ -162,6 +162,10 @@ struct ClipGeometryCmd {
   bool keep_inside = true;  // "keep": "inside" or "outside"
   int volume = 0;           // first surface, [0, time_volumes)
   int width = 1;            // surfaces spanned, [1, time_volumes]
+  // "join": "surfaces" (default: the volume between two surfaces) or "box": the part of the
+  // box behind surface `volume` ([0, time_volumes]), closed by the box's faces (paper
+  // Fig. 8; stencil only, width 1).
+  bool join_box = false;
   friend bool operator==(const ClipGeometryCmd&, const ClipGeometryCmd&) = default;
 };
 

@@ -22,6 +22,20 @@ struct ClipVolume {
 /// world units). Throws SceneError for first or width out of range.
 [[nodiscard]] ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal);
 
+/// The part of the box behind time surface `surface` of `t` (0: the seed, up to the last),
+/// closed by the box's faces (paper §7, Fig. 8: time surfaces joined with the bounding
+/// box): every voxel the seed surface has swept by then (arrival time <= surface * dt),
+/// and, for a rectangle seed, every voxel it never reaches on the seed's back side (the
+/// side its normal points away from: upstream). Meshed from the arrival time itself with
+/// OpenVDB (its iso-surface tau = surface * dt is the time surface, Eulerian), the box's
+/// faces where the region meets them, then simplified as clip_volume() does. `placement`
+/// places `t.tau`'s voxels. Where tau is known on both sides the surface is where the
+/// trilinear tau crosses surface * dt; next to the seed (no tau behind it) and at the
+/// last surface (tau is traced no further) it lies within a voxel of it. Throws SceneError
+/// for a surface out of range. The mesh is empty when the region is.
+[[nodiscard]] ClipVolume box_clip_volume(const TimeData& t, int surface, const flow::Placement& placement,
+                                         double diagonal);
+
 /// Simplifies a closed mesh to at most `error` world units of deviation (meshoptimizer),
 /// dropping unused vertices. Where the result is not watertight it retries with the bound
 /// halved, up to four times; returns the input unchanged when none is watertight or for

@@ -102,6 +102,13 @@ class SceneRegistry {
   mutable std::mutex mutex_;
   std::condition_variable cv_;
   std::map<std::string, std::weak_ptr<const LoadedScene>> loaded_;
+  struct ListEntry {
+    std::filesystem::file_time_type when{};
+    std::uintmax_t size = 0;
+    bool baked = false;
+    bool parses = true;
+  };
+  mutable std::map<std::string, ListEntry> listed_;  // list()'s findings per scene file version
   std::deque<std::shared_ptr<const LoadedScene>> recent_;   // kept alive, most recent first
   std::map<std::string, std::vector<Waiter>> waiting_;       // loads asked for, by scene
   std::deque<std::pair<std::string, scene::SceneDesc>> todo_;  // the worker's queue

@@ -128,10 +128,11 @@ class Session {
   void update_time(std::int64_t id, const std::optional<protocol::AnimationCmd>& anim,
                    const std::optional<protocol::ClipGeometryCmd>& clip);
   bool submit_render(std::int64_t id, const protocol::RenderCmd& c, bool still);
-  void on_rendered(std::int64_t id, RenderResult r);
+  void on_rendered(std::int64_t id, bool still, RenderResult r);
   void on_scene_loaded(std::int64_t id, std::shared_ptr<const LoadedScene> s, const std::string& code,
                        const std::string& message);
   void reply_error(std::optional<std::int64_t> id, const std::string& code, const std::string& msg);
+  void refuse_rate(std::optional<std::int64_t> id, const char* what);
   void send_reply(const protocol::Reply& r);
   void close(CloseReason why);
   void reset_view();
@@ -152,7 +153,9 @@ class Session {
   std::optional<glm::vec3> surface_;                       // the scene's surface, in this colour
   std::optional<protocol::AnimationCmd> animation_;        // resolved per frame against the view's table
   std::optional<protocol::ClipGeometryCmd> clip_geometry_;
-  std::optional<std::pair<std::int64_t, protocol::RenderCmd>> still_;  // the still frame the timer sends
+  // The still frame due after the interactive frame of this request id (the timer is armed
+  // once that frame has been sent).
+  std::optional<std::pair<std::int64_t, protocol::RenderCmd>> still_;
 };
 
 }  // namespace vlic::server

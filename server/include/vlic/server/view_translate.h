@@ -135,10 +135,12 @@ struct TimeInfo {
   int bits = 3;      // subset index bits of the colour-table animation
 };
 
-/// The time volume stencil clipping draws: surfaces [first, first + width].
+/// The time volume stencil clipping draws: surfaces [first, first + width], or (box) the
+/// part of the box behind surface `first`.
 struct ClipVolumeKey {
   int first = 0;
   int width = 1;
+  bool box = false;
   friend bool operator==(const ClipVolumeKey&, const ClipVolumeKey&) = default;
   friend auto operator<=>(const ClipVolumeKey&, const ClipVolumeKey&) = default;
 };
@@ -172,7 +174,19 @@ inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std
                                   std::to_string(t.volumes));
   }
   int first = c.volume;
-  if (animating && anim->mode == protocol::AnimationMode::kClip) {
+  if (c.join_box) {
+    // One surface joined with the box: surfaces 0 (the seed) to the last.
+    if (c.method != protocol::ClipMethod::kStencil) {
+      throw renderer::RendererError("clip_geometry.join: \"box\" is a mesh for the stencil method; the texture "
+                                    "method tests the arrival time between two surfaces (join \"surfaces\")");
+    }
+    if (animating && anim->mode == protocol::AnimationMode::kClip) {
+      first = anim->frame % (t.volumes + 1);
+    } else if (first > t.volumes) {
+      throw renderer::RendererError("clip_geometry.volume: surface " + std::to_string(first) + " passes the last (" +
+                                    std::to_string(t.volumes) + ")");
+    }
+  } else if (animating && anim->mode == protocol::AnimationMode::kClip) {
     first = anim->frame % (t.volumes - c.width + 1);  // frame k: the k-th volume, cyclically
   } else if (first + c.width > t.volumes) {
     throw renderer::RendererError("clip_geometry.volume: " + std::to_string(first) + " + width " +
@@ -191,7 +205,7 @@ inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std
     throw renderer::RendererError("clip_geometry.method: stencil clipping works per slice; render with method "
                                   "\"slicing\", or use \"texture\"");
   }
-  return ClipVolumeKey{first, c.width};
+  return ClipVolumeKey{first, c.width, c.join_box};
 }
 
 }  // namespace vlic::server
