@@ -326,10 +326,11 @@ int cmd_serve(const ServeArgs& a) {
   struct StopFirst {
     server::SceneRegistry& scenes;
     std::vector<std::unique_ptr<server::RenderService>>& services;
-    ~StopFirst() {
+    void operator()() const {  // idempotent: every stop() is
       scenes.stop();
       for (const auto& r : services) r->stop();
     }
+    ~StopFirst() { (*this)(); }
   };
   server::Server srv(so, render);
   const StopFirst stop_first{scenes, services};
@@ -339,12 +340,9 @@ int cmd_serve(const ServeArgs& a) {
   std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base
             << "/ws --token-file " << token_file.string() << " -o frame.png" << std::endl;
   srv.run();
-  scenes.stop();
+  stop_first();
   std::uint64_t frames = 0;
-  for (const auto& r : services) {
-    r->stop();  // idempotent: StopFirst's stop() then does nothing
-    frames += r->frames_rendered();
-  }
+  for (const auto& r : services) frames += r->frames_rendered();
   spdlog::info("stopped after {} frames", frames);
   return 0;
 }

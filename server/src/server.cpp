@@ -391,7 +391,8 @@ void Server::Impl::do_accept() {
     }
     // Frames and replies are written whole, one message at a time: without TCP_NODELAY,
     // Nagle's algorithm held a frame's last segment until the client's delayed ACK, about
-    // 40 ms a JPEG frame over loopback (measured with `vlic bench`, docs/performance.md).
+    // 40 ms a JPEG frame over loopback (development runs of bench/latency_bench.sh; see
+    // docs/design.md, "Serving").
     beast::error_code nodelay_ec;
     socket.set_option(tcp::no_delay(true), nodelay_ec);  // a failure only costs latency
     std::make_shared<HttpSession>(std::move(socket), *this)->run();

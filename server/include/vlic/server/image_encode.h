@@ -17,7 +17,7 @@ class EncodeError : public std::runtime_error {
 
 struct EncodeOptions {
   int jpeg_quality = 90;    // [1, 100]
-  int png_compression = 1;  // zlib level [0, 9]; 1 is ~3x faster than the default 6 here
+  int png_compression = 1;  // zlib level [0, 9]; 1 took 0.6x the time of 6 (docs/performance.md, render table)
 };
 
 /// Encodes an RGBA8 image (rows top to bottom). PNG keeps alpha unless every pixel is
