@@ -31,12 +31,16 @@ double run_seconds(const std::function<void()>& f) {
   return std::chrono::duration<double>(clk::now() - t0).count();
 }
 
+double median(std::vector<double> t) {
+  std::sort(t.begin(), t.end());
+  return t.size() % 2 ? t[t.size() / 2] : 0.5 * (t[t.size() / 2 - 1] + t[t.size() / 2]);
+}
+
 // Median wall time of `repeat` runs of f.
 double median_seconds(int repeat, const std::function<void()>& f) {
   std::vector<double> t;
   for (int r = 0; r < repeat; ++r) t.push_back(run_seconds(f));
-  std::sort(t.begin(), t.end());
-  return t.size() % 2 ? t[t.size() / 2] : 0.5 * (t[t.size() / 2 - 1] + t[t.size() / 2]);
+  return median(t);
 }
 
 // Runs licbench once (-what both) and reads its DIRECT and FAST time_s.
@@ -76,9 +80,11 @@ int main(int argc, char** argv) {
 
   std::printf("## LIC speed (`bench/run.sh`, program `vlic-bench-lic`)\n\n");
   std::printf("ABC field sampled on N³, white noise, RK4 with h = 0.5 voxel; times are medians of %d runs "
-              "(the LIC is deterministic; a run is seconds long). Mvoxel/s = N³ / wall time.\n\n", repeat);
-  std::printf("| N | L | threads | direct (s) | direct Mvox/s | FastLIC (s) | FastLIC Mvox/s | FastLIC hits/voxel | speed-up |\n");
-  std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+              "(the LIC is deterministic; a run is seconds long), direct and FastLIC runs alternating; "
+              "Mvoxel/s = N³ / wall time; steps: RK4 steps per voxel (4 field samples each), counted, so "
+              "the same on every machine; speed-up: the median of the per-pair time ratios.\n\n", repeat);
+  std::printf("| N | L | threads | direct (s) | direct Mvox/s | FastLIC (s) | FastLIC Mvox/s | FastLIC hits/voxel | direct steps/voxel | FastLIC steps/voxel | step ratio | speed-up |\n");
+  std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   struct Case {
     int n;
     float L;
@@ -111,12 +117,20 @@ int main(int argc, char** argv) {
     LicOptions o = base;
     o.length_voxels = c.L;
     const LicInput in{&f, &noise, nullptr, glm::vec3(1)};
-    LicStats sf;
-    const double td = median_seconds(repeat, [&] { (void)lic_direct(in, o); });
-    const double tf = median_seconds(repeat, [&] { (void)lic_fast(in, o, {}, &sf); });
-    const double mv = double(d.count()) / 1e6;
-    std::printf("| %d | %.0f | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f× |\n", c.n, c.L, c.threads, td,
-                mv / td, tf, mv / tf, sf.mean_hits, td / tf);
+    LicStats sd, sf;
+    // Direct and FastLIC runs alternate, so that a slow spell of a shared machine
+    // falls on both; the speed-up is the median of the per-pair ratios.
+    std::vector<double> tds, tfs, ratios;
+    for (int r = 0; r < repeat; ++r) {
+      tds.push_back(run_seconds([&] { (void)lic_direct(in, o, {}, &sd); }));
+      tfs.push_back(run_seconds([&] { (void)lic_fast(in, o, {}, &sf); }));
+      ratios.push_back(tds.back() / tfs.back());
+    }
+    const double td = median(tds), tf = median(tfs), speedup = median(ratios);
+    const double mv = double(d.count()) / 1e6, voxels = double(d.count());
+    std::printf("| %d | %.0f | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f | %.1f | %.1f× | %.1f× |\n", c.n, c.L,
+                c.threads, td, mv / td, tf, mv / tf, sf.mean_hits, sd.steps / voxels, sf.steps / voxels,
+                sd.steps / sf.steps, speedup);
     std::fflush(stdout);
   }
   if (!quick) {
