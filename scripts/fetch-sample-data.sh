@@ -4,7 +4,7 @@
 #
 #   data/disk.vdb   ParaView's rotating-disk reactor CFD solution (disk_out_ref.ex2,
 #                   shipped in the mayavi2 package), resampled with VTK:
-#                   Vec3SGrid "V" + FloatGrid "mask".
+#                   Vec3SGrid "V" + FloatGrid "mask" + FloatGrid "Temp".
 #   data/grads.vdb  GrADS's example model output (model.ctl/model.dat, grads package),
 #                   first time step: Vec3SGrid "wind" = raw (U, V, 0), undefined
 #                   value -2.56e33 kept, + FloatGrid "mask".

@@ -382,6 +382,10 @@ int cmd_info(const FrameArgs& a, bool as_json) {
   std::string fields;
   for (const auto& f : info->fields) fields += (fields.empty() ? "" : ", ") + f;
   std::printf("fields   %s\n", fields.c_str());
+  if (info->scalar) {
+    std::printf("scalar   %s over [%g, %g] (the field of voi and fusion)\n", info->scalar->name.c_str(),
+                info->scalar->min, info->scalar->max);
+  }
   std::printf("time     %d time volumes%s\n", info->time_volumes,
               info->time_volumes ? " (animation: vlic animate --mode lut|clip)" : "");
   std::printf("voxels   %llu in the histogram, %llu outside the volume of interest\n",

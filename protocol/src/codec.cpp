@@ -331,6 +331,13 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       if (body.has("reduction")) c.reduction = static_cast<int>(body.integer("reduction", 1, 8));
       if (body.has("method")) c.method = parse_method(body.string("method"), "render.method");
       if (body.has("spacing")) c.spacing = body.number("spacing", 0.05, 8.0, false);
+      if (body.has("background")) {
+        const json& b = body.get("background");
+        if (!b.is_array() || b.size() != 3) refuse("render.background", "not an array of 3 numbers");
+        Vec3 rgb{};
+        for (int i = 0; i < 3; ++i) rgb[i] = point_number(b[i], "render.background[" + std::to_string(i) + "]", 0.0, 1.0);
+        c.background = rgb;
+      }
       req.body = c;
     } else if (t == "scene_info") {
       req.body = SceneInfoCmd{};
@@ -574,6 +581,7 @@ std::string encode_request(const Request& r) {
           if (b.reduction != 1) j["reduction"] = b.reduction;
           if (b.method) j["method"] = to_string(*b.method);
           if (b.spacing) j["spacing"] = *b.spacing;
+          if (b.background) j["background"] = vec_json(*b.background);
         }
       },
       r.body);
@@ -602,6 +610,7 @@ std::string encode_reply(const Reply& r) {
           j["fields"] = b.fields;
           j["time_volumes"] = b.time_volumes;
           j["histogram"] = b.histogram;
+          if (b.scalar) j["scalar"] = {{"name", b.scalar->name}, {"min", b.scalar->min}, {"max", b.scalar->max}};
         } else if constexpr (std::is_same_v<T, Stats>) {
           j["type"] = "stats";
           j["session"] = {{"frames", b.session_frames}, {"bytes", b.session_bytes}};
@@ -739,6 +748,13 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
           }
           si.histogram.push_back(x.get<std::uint64_t>());
         }
+      }
+      if (r.has("scalar")) {
+        const json& s = r.get("scalar");
+        const bool ok = s.is_object() && s.contains("name") && s["name"].is_string() && s.contains("min") &&
+                        s["min"].is_number() && s.contains("max") && s["max"].is_number();
+        if (!ok) refuse("reply.scalar", "not an object of a name and numbers min and max");
+        si.scalar = ScalarInfo{s["name"].get<std::string>(), s["min"].get<double>(), s["max"].get<double>()};
       }
       rep.body = si;
     } else if (env.type == "error") {

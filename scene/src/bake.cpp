@@ -92,7 +92,7 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress) {
     throw SceneError(s.name + ": " + e.what());
   }
   FieldSource src;
-  timed("field", [&] { src = load_field(s); });
+  timed("field", [&] { src = load_field(s, /*with_scalar=*/false); });
   b.placement = src.placement;
   flow::ByteVolume defined = flow::defined_mask(src.field, std::nullopt);
   std::optional<flow::ByteVolume> mask;

@@ -71,13 +71,16 @@ void resample_vector(const GridT& grid, const SceneDesc& s, FieldSource& out) {
   });
 }
 
-void resample_scalar(const openvdb::FloatGrid& grid, FieldSource& out) {
-  out.voi_scalar = flow::ScalarVolume(out.field.dims());
+// `grid` resampled trilinearly onto the dense grid of `out`; non-finite values stay (the
+// VOI's range_mask drops them, the aux volume maps them to 0).
+flow::ScalarVolume resample_scalar(const openvdb::FloatGrid& grid, const FieldSource& out) {
+  flow::ScalarVolume r(out.field.dims());
   for_each_dense_voxel(grid, out, [&](auto& acc, int i, int j, int k, const openvdb::Vec3d& ip) {
     double v = 0.0;
     for_each_corner(ip, [&](const openvdb::Coord& c, double wgt) { v += wgt * acc.getValue(c); });
-    out.voi_scalar->at(i, j, k) = static_cast<float>(v);  // non-finite stays; range_mask drops it
+    r.at(i, j, k) = static_cast<float>(v);
   });
+  return r;
 }
 
 void resample_mask(const openvdb::FloatGrid& grid, FieldSource& out) {
@@ -101,7 +104,7 @@ openvdb::FloatGrid::Ptr float_grid(const SceneDesc& s, const openvdb::GridPtrVec
   return f;
 }
 
-FieldSource load_vdb(const SceneDesc& s) {
+FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
   openvdb::initialize();
   std::error_code ec;
   if (!std::filesystem::exists(s.field.file, ec)) fail(s, "no such file");
@@ -117,6 +120,8 @@ FieldSource load_vdb(const SceneDesc& s) {
     const openvdb::FloatGrid::Ptr voi = float_grid(s, *grids, s.field.voi_grid, "voi_grid");
     const openvdb::FloatGrid::Ptr scalar =
         float_grid(s, *grids, s.voi.scalar == "speed" ? std::string() : s.voi.scalar, "voi.scalar");
+    const openvdb::FloatGrid::Ptr shown =
+        with_scalar ? float_grid(s, *grids, s.field.scalar_grid, "scalar_grid") : nullptr;
 
     const openvdb::CoordBBox bb = base->evalActiveVoxelBoundingBox();
     if (bb.empty()) fail(s, "grid \"" + s.field.grid + "\" has no active voxels");
@@ -145,7 +150,8 @@ FieldSource load_vdb(const SceneDesc& s) {
       fail(s, "grid \"" + s.field.grid + "\" is " + base->valueType() + ", expected vec3s or vec3d");
     }
     if (voi) resample_mask(*voi, out);
-    if (scalar) resample_scalar(*scalar, out);
+    if (scalar) out.voi_scalar = resample_scalar(*scalar, out);
+    if (shown) out.scalar = resample_scalar(*shown, out);
   } catch (const openvdb::Exception& e) {
     fail(s, std::string("cannot read: ") + e.what());
   }
@@ -154,8 +160,8 @@ FieldSource load_vdb(const SceneDesc& s) {
 
 }  // namespace
 
-FieldSource load_field(const SceneDesc& s) {
-  if (s.field.kind == "vdb") return load_vdb(s);
+FieldSource load_field(const SceneDesc& s, bool with_scalar) {
+  if (s.field.kind == "vdb") return load_vdb(s, with_scalar);
   std::string why;
   const auto f = flow::analytic_field(s.field.name, s.field.params, s.box_min, s.box_max, &why);
   if (!f) throw SceneError("field: " + why);

@@ -215,10 +215,10 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
 
   if (j.contains("field")) {
     const json& f = j["field"];
-    only_keys(f, "field", {"kind", "name", "params", "file", "grid", "voi_grid", "undefined_value"});
+    only_keys(f, "field", {"kind", "name", "params", "file", "grid", "voi_grid", "scalar_grid", "undefined_value"});
     if (f.contains("kind")) s.field.kind = string(f["kind"], "field.kind");
     if (s.field.kind == "analytic") {
-      for (const char* k : {"file", "grid", "voi_grid", "undefined_value"}) {
+      for (const char* k : {"file", "grid", "voi_grid", "scalar_grid", "undefined_value"}) {
         if (f.contains(k)) fail(std::string("field.") + k, "only for kind \"vdb\"");
       }
       if (f.contains("name")) s.field.name = string(f["name"], "field.name");
@@ -246,6 +246,17 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
       s.field.file = base_dir / string(f["file"], "field.file");
       s.field.grid = string(f["grid"], "field.grid");
       if (f.contains("voi_grid")) s.field.voi_grid = string(f["voi_grid"], "field.voi_grid");
+      if (f.contains("scalar_grid")) {
+        s.field.scalar_grid = string(f["scalar_grid"], "field.scalar_grid");
+        // The name goes to clients as the field the voi and fusion messages name.
+        const std::string& g = s.field.scalar_grid;
+        const bool taken = g == "lic" || g == "voi" || g == "speed" || g == "subsets" || g == "arrival_time" ||
+                           g == "surface";
+        if (!is_valid_scene_name(g) || taken) {
+          fail("field.scalar_grid", "must be a grid name of [A-Za-z0-9_-]{1,64} other than the volume names lic, "
+                                    "voi, speed, subsets, arrival_time and surface");
+        }
+      }
       if (f.contains("undefined_value")) {
         s.field.undefined_value = number(f["undefined_value"], "field.undefined_value");
       }

@@ -1,7 +1,8 @@
 #!/usr/bin/python3
 """Resamples ParaView's rotating-disk reactor CFD solution (disk_out_ref.ex2, an
 Exodus II unstructured hexahedral mesh) onto a regular grid with VTK and writes it as
-OpenVDB: a Vec3SGrid "V" (velocity) and a FloatGrid "mask" (1 inside the mesh,
+OpenVDB: a Vec3SGrid "V" (velocity), a FloatGrid "Temp" (temperature, NaN outside
+the mesh) and a FloatGrid "mask" (1 inside the mesh,
 0 outside), with one shared linear transform.
 
 usage: /usr/bin/python3 convert_disk.py IN.ex2 OUT.vdb [--dims NX NY NZ]
@@ -72,8 +73,9 @@ def main():
     ug, leaves = read_exodus(args.input)
     pd = ug.GetPointData()
     names = [pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())]
-    if "V" not in names:
-        raise SystemExit(f"convert_disk: {args.input}: no point array V (has {names})")
+    for need in ("V", "Temp"):
+        if need not in names:
+            raise SystemExit(f"convert_disk: {args.input}: no point array {need} (has {names})")
     mesh_speed = np.linalg.norm(ns.vtk_to_numpy(pd.GetArray("V")), axis=1)
     print(f"disk: mesh {ug.GetNumberOfPoints()} points, {ug.GetNumberOfCells()} cells "
           f"in {leaves} block(s), point arrays {names}")
@@ -88,6 +90,10 @@ def main():
     vel = ns.vtk_to_numpy(ipd.GetArray("V")).reshape(nz, ny, nx, 3).transpose(2, 1, 0, 3)
     valid = ns.vtk_to_numpy(ipd.GetArray("vtkValidPointMask")).reshape(nz, ny, nx).transpose(2, 1, 0) != 0
     vel = np.where(valid[..., None], vel, 0.0).astype(np.float32)
+    # Temperature, undefined (NaN) outside the mesh: vlic maps non-finite scalars to
+    # "undefined", outside any VOI range and below the fusion table's lowest entry.
+    temp = ns.vtk_to_numpy(ipd.GetArray("Temp")).reshape(nz, ny, nx).transpose(2, 1, 0)
+    temp = np.ascontiguousarray(np.where(valid, temp, np.nan).astype(np.float32))
     mask = valid.astype(np.float32)
     vel = np.ascontiguousarray(vel)
     mask = np.ascontiguousarray(mask)
@@ -99,8 +105,14 @@ def main():
     xform = vc.linear_transform(spacing, origin)
     gv = vc.make_grid(vdb.Vec3SGrid, "V", vel, xform, meta)
     gm = vc.make_grid(vdb.FloatGrid, "mask", mask, xform.deepCopy(), meta)
+    # copyFromArray drops NaN voxels to the background: write 0 there, then NaN voxel by
+    # voxel (all stay active).
+    gt = vc.make_grid(vdb.FloatGrid, "Temp", np.nan_to_num(temp, nan=0.0), xform.deepCopy(), meta)
+    acc = gt.getAccessor()
+    for ijk in np.argwhere(~valid):
+        acc.setValueOn(tuple(int(c) for c in ijk), float("nan"))
     tmp = args.output + ".tmp"
-    vdb.write(tmp, [gv, gm], metadata={"dataset": "disk", "dims": f"{nx} {ny} {nz}"})
+    vdb.write(tmp, [gv, gm, gt], metadata={"dataset": "disk", "dims": f"{nx} {ny} {nz}"})
 
     # Read back: the boxes, the transform and values at corners, centre, random
     # voxels and the fastest voxel must equal the numpy arrays exactly.
@@ -108,13 +120,14 @@ def main():
     fastest = np.unravel_index(int(np.argmax(speed)), speed.shape)
     first_invalid = np.argwhere(~valid)[:1]
     probes = vc.probe_indices((nx, ny, nz), extra=[fastest, *first_invalid])
-    vc.check_file(tmp, {"V": vel, "mask": mask}, probes, spacing, origin)
+    vc.check_file(tmp, {"V": vel, "mask": mask, "Temp": temp}, probes, spacing, origin)
     os.replace(tmp, args.output)
 
     t = vc.describe_transform(args.output, "V")
     centres, edges = vc.world_boxes(spacing, origin, (nx, ny, nz))
     vs = speed[valid]
-    print(f"disk: wrote {args.output}: grids V (Vec3SGrid), mask (FloatGrid)")
+    print(f"disk: wrote {args.output}: grids V (Vec3SGrid), mask and Temp (FloatGrid)")
+    print(f"disk: Temp over valid voxels {np.nanmin(temp):.6g} .. {np.nanmax(temp):.6g}")
     print(f"disk: dims {nx} x {ny} x {nz} ({nx*ny*nz} voxels), spacing {vc.fmt3(spacing)}")
     print(f"disk: voxel-centre bbox {vc.fmt3(centres[0])} .. {vc.fmt3(centres[1])}")
     print(f"disk: voxel-edge bbox   {vc.fmt3(edges[0])} .. {vc.fmt3(edges[1])}")

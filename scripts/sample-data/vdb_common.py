@@ -83,7 +83,7 @@ def check_file(path, expected, probes, spacing, origin):
         for ijk in probes:
             got = np.asarray(acc.getValue(tuple(int(c) for c in ijk)), dtype=np.float32)
             want = np.asarray(array[tuple(ijk)], dtype=np.float32)
-            assert np.array_equal(got, want), f"{name}{tuple(ijk)}: read {got}, numpy {want}"
+            assert np.array_equal(got, want, equal_nan=True), f"{name}{tuple(ijk)}: read {got}, numpy {want}"
     return by_name, dims
 
 

@@ -145,15 +145,15 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   if (doc.clip_plane) server::apply_clip_planes(view, *doc.clip_plane);
   std::optional<renderer::ArrowPlane> arrows;
   if (doc.vector_plane) arrows = server::arrow_plane(*doc.vector_plane, view.clip_planes);
-  // The field is needed only for arrows and the speed volume (voi, fusion).
+  // The field is needed only for arrows and the aux volume (voi, fusion).
   std::optional<scene::FieldSource> fs;
-  std::optional<server::AuxVolume> speed;
+  std::optional<server::AuxVolume> aux;
   const bool surface = doc.surface && doc.surface->enabled;
   if (arrows || doc.voi || doc.fusion || surface) fs = scene::load_field(desc);
   if (doc.voi || doc.fusion) {
-    speed = server::speed_volume(fs->field);
-    if (doc.voi) view.aux_range = server::aux_range(*doc.voi, speed->name, speed->scale);
-    if (doc.fusion) view.fusion_lut = server::fusion_lut(*doc.fusion, speed->name, speed->histogram);
+    aux = server::scene_aux_volume(desc, *fs);
+    if (doc.voi) view.aux_range = server::aux_range(*doc.voi, aux->name, aux->lo, aux->hi);
+    if (doc.fusion) view.fusion_lut = server::fusion_lut(*doc.fusion, aux->name, aux->histogram);
   }
   const server::TimeInfo time_info = server::time_info(bundle);
   const std::optional<server::ClipVolumeKey> clip_key = server::apply_time(view, doc.animation, doc.clip_geometry, time_info);
@@ -170,7 +170,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   // The time data only where this frame animates or clips by it.
   renderer::GpuVolume vol = (view.subset_animation || view.geometry_clip) ? server::upload_scene_volume(r, bundle)
                                                                           : r.upload(bundle.lic8, bundle.placement);
-  if (speed) r.upload_aux(vol, speed->bytes);
+  if (aux) r.upload_aux(vol, aux->bytes);
   std::optional<renderer::GpuMesh> clip_mesh;
   if (clip_key) {
     const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;

@@ -4,26 +4,62 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace vlic::server {
+
+namespace {
+
+// The byte of `x` on [lo, hi] (0 for a non-finite x or an empty range).
+std::uint8_t quantise(double x, double lo, double hi) {
+  if (!(std::isfinite(x) && hi > lo)) return 0;
+  return static_cast<std::uint8_t>(std::lround(255.0 * std::clamp((x - lo) / (hi - lo), 0.0, 1.0)));
+}
+
+}  // namespace
 
 AuxVolume speed_volume(const flow::VectorVolume& field) {
   AuxVolume a;
   a.bytes = flow::ByteVolume(field.dims());
   const auto& v = field.values();
-  auto speed = [](const glm::vec3& u) {
-    // In double: a float |v|^2 could overflow for extreme but finite fields.
-    const double s = std::hypot(double(u.x), double(u.y), double(u.z));
-    return std::isfinite(s) ? s : 0.0;
-  };
-  a.scale = flow::max_speed(field);
+  a.hi = flow::max_speed(field);
   for (std::size_t i = 0; i < v.size(); ++i) {
-    const double t = a.scale > 0.0 ? speed(v[i]) / a.scale : 0.0;
-    const auto b = static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(t, 0.0, 1.0)));
+    // In double: a float |v|^2 could overflow for extreme but finite fields.
+    const double s = std::hypot(double(v[i].x), double(v[i].y), double(v[i].z));
+    if (!std::isfinite(s)) ++a.undefined;
+    const std::uint8_t b = quantise(s, a.lo, a.hi);
     a.bytes.values()[i] = b;
     ++a.histogram[b];
   }
   return a;
+}
+
+AuxVolume scalar_volume(std::string name, const flow::ScalarVolume& scalar) {
+  AuxVolume a;
+  a.name = std::move(name);
+  a.bytes = flow::ByteVolume(scalar.dims());
+  const auto& v = scalar.values();
+  auto counted = [&](std::size_t i) { return std::isfinite(v[i]); };
+  a.lo = std::numeric_limits<double>::infinity();
+  a.hi = -a.lo;
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (!counted(i)) continue;
+    a.lo = std::min(a.lo, double(v[i]));
+    a.hi = std::max(a.hi, double(v[i]));
+  }
+  if (a.lo > a.hi) a.lo = a.hi = 0.0;  // nothing counted
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) ++a.undefined;
+    const std::uint8_t b = counted(i) ? quantise(v[i], a.lo, a.hi) : 0;
+    a.bytes.values()[i] = b;
+    ++a.histogram[b];
+  }
+  return a;
+}
+
+AuxVolume scene_aux_volume(const scene::SceneDesc& desc, const scene::FieldSource& source) {
+  if (source.scalar) return scalar_volume(desc.field.scalar_grid, *source.scalar);
+  return speed_volume(source.field);
 }
 
 scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::VectorVolume& field) {

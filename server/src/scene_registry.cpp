@@ -52,13 +52,20 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
 
   // The vector field for arrow plots: the bake's first stage again (the bundle keeps only
   // the LIC). TODO(perf): keep it in the bundle so that serving a VDB scene needs no resample.
-  out->field = std::make_shared<const flow::VectorVolume>(scene::load_field(desc).field);
-  AuxVolume speed = speed_volume(*out->field);
-  out->aux_name = speed.name;
-  out->aux_scale = speed.scale;
-  out->aux_histogram.assign(speed.histogram.begin(), speed.histogram.end());
-  si.fields.push_back(speed.name);
-  out->aux = std::make_shared<const flow::ByteVolume>(std::move(speed.bytes));
+  scene::FieldSource source = scene::load_field(desc);
+  AuxVolume aux = scene_aux_volume(desc, source);
+  out->field = std::make_shared<const flow::VectorVolume>(std::move(source.field));
+  out->aux_name = aux.name;
+  out->aux_lo = aux.lo;
+  out->aux_hi = aux.hi;
+  out->aux_histogram.assign(aux.histogram.begin(), aux.histogram.end());
+  si.fields.push_back(aux.name);
+  si.scalar = protocol::ScalarInfo{aux.name, aux.lo, aux.hi};
+  if (aux.name != "speed") {
+    spdlog::info("scene {}: scalar {} over [{}, {}] ({} undefined voxels) for voi and fusion", desc.name, aux.name,
+                 aux.lo, aux.hi, aux.undefined);
+  }
+  out->aux = std::make_shared<const flow::ByteVolume>(std::move(aux.bytes));
   out->surface = std::make_shared<const scene::TriangleMesh>(scene_surface(b, *out->field));
   if (out->has_surface()) {
     si.fields.push_back("surface");

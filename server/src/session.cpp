@@ -176,7 +176,7 @@ void Session::on_command(std::int64_t id, const pr::ClipPlaneCmd& c) {
 
 template <>
 void Session::on_command(std::int64_t id, const pr::VoiCmd& c) {
-  update_view(id, [&](renderer::ViewState& v) { v.aux_range = aux_range(c, scene_->aux_name, scene_->aux_scale); });
+  update_view(id, [&](renderer::ViewState& v) { v.aux_range = aux_range(c, scene_->aux_name, scene_->aux_lo, scene_->aux_hi); });
 }
 
 template <>

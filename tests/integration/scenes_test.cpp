@@ -79,16 +79,25 @@ TEST_F(ScenesTest, LoadSceneBakesWithProgressAndSwitchesOnlyThatSession) {
   int progress = 0;
   double last = -1.0;
   std::string stage, s;
+  // The bake's stages in order. A progress message still waiting in the session's queue
+  // is replaced by the next one, so a client that reads late (a busy machine) may see
+  // fewer messages, but never a stage out of order or a fraction going back.
+  const std::vector<std::string> order = {"field", "noise", "lic", "quantize"};
+  std::size_t at = 0;
   for (;;) {
     s = a.read();
     if (!holds<protocol::Progress>(s)) break;
     const auto p = reply_as<protocol::Progress>(s);
-    if (p.stage != stage) last = -1.0, stage = p.stage;
+    if (p.stage != stage) {
+      last = -1.0, stage = p.stage;
+      while (at < order.size() && order[at] != stage) ++at;
+      EXPECT_LT(at, order.size()) << "stage \"" << stage << "\" unknown or out of order";
+    }
     EXPECT_GE(p.fraction, last) << s;  // each stage counts up
     last = p.fraction;
     ++progress;
   }
-  EXPECT_GE(progress, 4) << "a bake has at least four stages";
+  EXPECT_GE(progress, 1) << "a bake reports its progress";
   const auto info = reply_as<protocol::SceneInfo>(s);
   EXPECT_EQ(info.name, "small");
   EXPECT_EQ(info.dims, (std::array<int, 3>{20, 16, 12}));

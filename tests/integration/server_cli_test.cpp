@@ -1,6 +1,8 @@
 // The real server and the real CLI over loopback.
 #include "server_fixture.h"
 
+#include <openvdb/openvdb.h>
+
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
@@ -446,6 +448,94 @@ TEST_F(ServerFixture, OfflineRenderShowsAnObstacleSurface) {
   long reddish = 0;
   for (std::size_t i = 0; i < with.size(); i += 4) reddish += with[i] > with[i + 1] + 60 && with[i] != without[i];
   EXPECT_GT(reddish, 50);  // the red obstacle shows through the volume's near half
+}
+
+TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
+  // A VDB scene whose file holds a temperature-like float grid T = 300 + 10 i beside the
+  // flow: the render-time VOI and fusion read T, in T's own units.
+  openvdb::initialize();
+  const int n = 24;
+  auto v = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.0f));
+  v->setName("V");
+  auto t = openvdb::FloatGrid::create(0.0f);
+  t->setName("T");
+  const auto xf = openvdb::math::Transform::createLinearTransform(1.0 / n);
+  v->setTransform(xf);
+  t->setTransform(xf->copy());
+  auto va = v->getAccessor();
+  auto ta = t->getAccessor();
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        va.setValueOn(openvdb::Coord(i, j, k), openvdb::Vec3s(1.0f, 0.3f, 0.1f));
+        ta.setValueOn(openvdb::Coord(i, j, k), 300.0f + 10.0f * float(i));
+      }
+  openvdb::io::File((dir_ / "t.vdb").string()).write({v, t});
+  std::ofstream(dir_ / "t.json") << R"({"name":"t","field":{"kind":"vdb","file":"t.vdb","grid":"V","scalar_grid":"T"},
+      "resolution":[24,24,24],"lic":{"method":"fast","length_voxels":3},
+      "view":{"eye":[0.48,0.48,3.2],"target":[0.48,0.48,0.48],"up":[0,1,0]}})";
+  const std::string frame = R"("render":{"width":96,"height":96,"background":[0,0,0]},"transfer_function":{"preset":"opaque"})";
+  std::ofstream(dir_ / "all.json") << "{" << frame << R"(,"voi":{"field":"T","min":300,"max":1000}})";
+  std::ofstream(dir_ / "cold.json") << "{" << frame << R"(,"voi":{"field":"T","min":300,"max":355}})";
+  std::ofstream(dir_ / "speed.json") << "{" << frame << R"(,"voi":{"field":"speed","min":0,"max":9}})";
+  // Fusion alone (the LIC's table transparent): cold red, hot blue.
+  std::ofstream(dir_ / "fused.json")
+      << R"({"render":{"width":96,"height":96,"background":[0,0,0]},
+             "transfer_function":{"color":[[0,1,1,1],[255,1,1,1]],"alpha":[[0,0],[255,0]]},
+             "fusion":{"field":"T","color":[[0,1,0,0],[255,0,0,1]],"alpha":[[0,1],[255,1]]}})";
+  std::string log;
+  auto render = [&](const char* view) {
+    const int rc = run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
+                                (dir_ / "t.json").string(), "--view", (dir_ / (std::string(view) + ".json")).string(),
+                                "-o", (dir_ / (std::string(view) + ".png")).string()}, &log);
+    std::vector<std::uint8_t> px(96 * 96 * 3, 0);
+    if (rc == 0) {
+      auto in = OIIO::ImageInput::open((dir_ / (std::string(view) + ".png")).string());
+      EXPECT_TRUE(in && in->read_image(0, 0, 0, 3, OIIO::TypeDesc::UINT8, px.data())) << view;
+    }
+    return std::make_pair(rc, px);
+  };
+  const auto [rc_all, all] = render("all");
+  ASSERT_EQ(rc_all, 0) << log;
+  const auto [rc_cold, cold] = render("cold");
+  ASSERT_EQ(rc_cold, 0) << log;
+  // Lit pixels (not the black background) per image column band: T <= 355 keeps the
+  // voxels i <= 5 of 24, the left quarter of the box.
+  auto lit = [](const std::vector<std::uint8_t>& px, int x0, int x1) {
+    long c = 0;
+    for (int y = 0; y < 96; ++y)
+      for (int x = x0; x < x1; ++x) {
+        const std::size_t o = (std::size_t(y) * 96 + x) * 3;
+        c += px[o] + px[o + 1] + px[o + 2] > 30;
+      }
+    return c;
+  };
+  const long all_lit = lit(all, 0, 96), cold_lit = lit(cold, 0, 96);
+  ASSERT_GT(all_lit, 96 * 96 / 3) << "the whole box should show";
+  EXPECT_GT(cold_lit, all_lit / 10);
+  EXPECT_LT(cold_lit, all_lit * 2 / 5);
+  EXPECT_GT(lit(cold, 0, 48), 20 * lit(cold, 48, 96) + 1) << "what is kept lies on the cold (low i) side";
+  // The scene offers T, not the speed: said before any GL work.
+  EXPECT_EQ(render("speed").first, 1);
+  EXPECT_NE(log.find("voi.field: this scene offers \"T\", not \"speed\""), std::string::npos) << log;
+  // Fusion by T (the speed is the same everywhere here): red on the cold left, blue on
+  // the hot right.
+  const auto [rc_fused, fused] = render("fused");
+  ASSERT_EQ(rc_fused, 0) << log;
+  auto redder = [&](int x0, int x1) {
+    long r = 0, b = 0;
+    for (int y = 0; y < 96; ++y)
+      for (int x = x0; x < x1; ++x) {
+        const std::size_t o = (std::size_t(y) * 96 + x) * 3;
+        r += fused[o] > fused[o + 2] + 40;
+        b += fused[o + 2] > fused[o] + 40;
+      }
+    return std::make_pair(r, b);
+  };
+  const auto [left_red, left_blue] = redder(0, 32);
+  const auto [right_red, right_blue] = redder(64, 96);
+  EXPECT_GT(left_red, 20 * left_blue + 50);
+  EXPECT_GT(right_blue, 20 * right_red + 50);
 }
 
 TEST_F(ServerFixture, JsonLogLinesAreJsonObjects) {

@@ -25,6 +25,7 @@ TEST(Codec, RequestsRoundTrip) {
       {6, SceneInfoCmd{}},
       {7, RenderCmd{64, 48, ImageFormat::kPng, 90, RenderMethod::kRayCasting, 0.5}},
       {28, RenderCmd{640, 400, ImageFormat::kJpeg, 60, std::nullopt, std::nullopt, 4}},
+      {29, RenderCmd{64, 48, ImageFormat::kPng, 90, std::nullopt, std::nullopt, 1, Vec3{1.0, 0.5, 0.0}}},
       {8, TransferFunctionCmd{std::string("semi-transparent"), {}, {}}},
       {9, TransferFunctionCmd{std::nullopt, {{0, {0, 0, 0}}, {255, {1, 0.5, 0.25}}}, {{10, 0}, {10, 0.5}, {200, 1}}}},
       {10, LutShiftCmd{-37}},
@@ -62,6 +63,7 @@ TEST(Codec, RepliesRoundTrip) {
       {2, Ok{}},
       {std::nullopt, ErrorReply{"bad_json", "not valid JSON"}},
       {5, SceneInfo{"cavity", {128, 64, 32}, {0, 0, 0}, {0.25, 0.5, 1.0}, {"lic", "voi"}, 0, {3, 0, 7}}},
+      {5, SceneInfo{"disk", {4, 4, 4}, {0, 0, 0}, {1, 1, 1}, {"lic", "Temp"}, 0, {}, ScalarInfo{"Temp", 293.5, 912.25}}},
       {6, Stats{12, 34567, 18.5, 1.25, 220, 0.75, 40, 269, 99, 3, 21.5}},
       {7, Bye{"client"}},
       {8, SceneList{{{"cavity", true, true}, {"disk", false, false}}, "cavity"}},
@@ -92,6 +94,9 @@ TEST(Codec, SceneNamesAreNeverPaths) {
   EXPECT_EQ(error_of(std::string(R"({"v":1,"id":3,"type":"load_scene","name":")") + std::string(65, 'a') + "\"}").code,
             code::kBadMessage);
   EXPECT_EQ(error_of(R"({"v":1,"id":3,"type":"scene_list","name":"x"})").message, "scene_list.name: unknown field");
+  auto s = decode_reply(R"({"v":1,"id":3,"type":"scene_info","scalar":{"name":"T","min":"low","max":2}})");
+  ASSERT_TRUE(std::holds_alternative<DecodeError>(s));
+  EXPECT_EQ(std::get<DecodeError>(s).message, "reply.scalar: not an object of a name and numbers min and max");
   // A progress fraction outside [0, 1] is a broken server.
   auto d = decode_reply(R"({"v":1,"id":3,"type":"progress","stage":"lic","fraction":1.5})");
   ASSERT_TRUE(std::holds_alternative<DecodeError>(d));
@@ -203,6 +208,8 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"vector_plane","enabled":"yes")", "vector_plane.enabled: not true or false");
   bad(R"("type":"camera","ortho_height":0)", "camera.ortho_height: out of range");
   bad(R"("type":"render","spacing":0.01)", "render.spacing: out of range");
+  bad(R"("type":"render","background":[0,0,1.5])", "render.background[2]: out of range: 1.5 not in [0, 1]");
+  bad(R"("type":"render","background":[0,0])", "render.background: not an array of 3 numbers");
 }
 
 TEST(Codec, LimitsBeforeParsing) {

@@ -1,5 +1,6 @@
 #include "scene_error.h"
 #include "vlic/scene/bundle.h"
+#include "vlic/scene/field_source.h"
 #include "vlic/scene/scene_desc.h"
 #include "vlic/flow/voi.h"
 
@@ -56,6 +57,10 @@ TEST(SceneDesc, ErrorsNameThePathAndReason) {
             "field.name: unknown analytic field ");
   EXPECT_EQ(scene_error_of(R"({"name":"a","view":{"eye":[1,2]}})"), "view.eye: must be an array of 3 numbers");
   EXPECT_NE(scene_error_of("{not json").find("not valid JSON"), std::string::npos);
+  EXPECT_EQ(scene_error_of(R"({"name":"a","field":{"scalar_grid":"T"}})"), "field.scalar_grid: only for kind \"vdb\"");
+  EXPECT_EQ(scene_error_of(R"({"name":"a","field":{"kind":"vdb","file":"f","grid":"V","scalar_grid":"speed"}})"),
+            "field.scalar_grid: must be a grid name of [A-Za-z0-9_-]{1,64} other than the volume names lic, voi, "
+            "speed, subsets, arrival_time and surface");
 }
 
 TEST(SceneDesc, BakeHashCoversBakeInputsOnly) {
@@ -213,6 +218,45 @@ TEST(VdbField, VoiFromARangeOfAScalarGridBesideTheField) {
       R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V"},"voi":{"scalar":"pressure"},"resolution":[12,10,6]})",
       dir);
   EXPECT_NE(e.find("no grid named \"pressure\" (voi.scalar"), std::string::npos) << e;
+  fs::remove_all(dir);
+}
+
+TEST(VdbField, ScalarGridIsResampledBesideTheFieldAndNotBaked) {
+  const fs::path dir = temp_dir("scalargrid");
+  write_field_vdb(dir / "f.vdb", 12, 10, 6, [](int, int, int) { return openvdb::Vec3s(1.0f, 0.5f, 0.0f); });
+  const std::string with = R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V","scalar_grid":"mask"},
+                               "resolution":[12,10,6]})";
+  const auto s = scene::parse_scene(with, "test", dir);
+  EXPECT_EQ(s.field.scalar_grid, "mask");
+  const scene::FieldSource src = scene::load_field(s);
+  ASSERT_TRUE(src.scalar.has_value());
+  EXPECT_FALSE(src.voi_scalar.has_value());
+  EXPECT_FALSE(src.mask.has_value() && flow::mask_count(*src.mask) != src.mask->size());  // no VOI from it
+  // The dense grid matches the file's voxels one to one here: the values come through.
+  EXPECT_FLOAT_EQ(src.scalar->at(0, 0, 3), 0.0f);
+  EXPECT_FLOAT_EQ(src.scalar->at(5, 5, 3), 1.0f);
+  // Shown beside the LIC, not baked into it: the same bake hash as without it.
+  const auto without = scene::parse_scene(
+      R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V"},"resolution":[12,10,6]})", "test", dir);
+  EXPECT_EQ(scene::bake_hash(s), scene::bake_hash(without));
+  // A grid that is not there, or not float, says so.
+  const auto missing = scene::parse_scene(
+      R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V","scalar_grid":"Temp"},"resolution":[12,10,6]})",
+      "test", dir);
+  auto load_error = [](const scene::SceneDesc& d) {
+    try {
+      (void)scene::load_field(d);
+    } catch (const scene::SceneError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(load_error(missing).find("no grid named \"Temp\" (scalar_grid"), std::string::npos) << load_error(missing);
+  const auto vector = scene::parse_scene(
+      R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V","scalar_grid":"V"},"resolution":[12,10,6]})",
+      "test", dir);
+  EXPECT_NE(load_error(vector).find("scalar_grid grid \"V\" is vec3s, expected float"), std::string::npos)
+      << load_error(vector);
   fs::remove_all(dir);
 }
 

@@ -1,7 +1,9 @@
+#include "vlic/server/aux_volume.h"
 #include "vlic/server/image_encode.h"
 #include "vlic/server/png_write.h"
 #include "vlic/server/render_queue.h"
 #include "vlic/server/token.h"
+#include "vlic/server/view_translate.h"
 
 #include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
@@ -16,6 +18,48 @@
 
 using namespace vlic;
 namespace fs = std::filesystem;
+
+TEST(AuxVolume, AScalarSpansItsFiniteRangeAndUndefinedIsZero) {
+  flow::ScalarVolume t(flow::Dims{4, 1, 1});
+  t.values() = {300.0f, 500.0f, 400.0f, std::numeric_limits<float>::quiet_NaN()};
+  const server::AuxVolume a = server::scalar_volume("Temp", t);
+  EXPECT_EQ(a.name, "Temp");
+  EXPECT_DOUBLE_EQ(a.lo, 300.0);
+  EXPECT_DOUBLE_EQ(a.hi, 500.0);
+  EXPECT_EQ(std::vector<std::uint8_t>(a.bytes.values().begin(), a.bytes.values().end()),
+            (std::vector<std::uint8_t>{0, 255, 128, 0}));
+  EXPECT_EQ(a.undefined, 1u);
+  EXPECT_EQ(a.histogram[0], 2u);
+  EXPECT_EQ(a.histogram[128], 1u);
+  // The voi message's range is in the scalar's own units: [350, 450] is 0.25..0.75.
+  protocol::VoiCmd c;
+  c.field = "Temp";
+  c.min = 350.0;
+  c.max = 450.0;
+  const auto r = server::aux_range(c, a.name, a.lo, a.hi);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_FLOAT_EQ(r->lo, 0.25f);
+  EXPECT_FLOAT_EQ(r->hi, 0.75f);
+  c.field = "speed";  // this scene offers Temp, not the speed
+  EXPECT_THROW((void)server::aux_range(c, a.name, a.lo, a.hi), renderer::RendererError);
+  // A constant or all-undefined scalar: an empty range, every byte 0.
+  t.values() = {2.0f, 2.0f, 2.0f, 2.0f};
+  const server::AuxVolume k = server::scalar_volume("k", t);
+  EXPECT_DOUBLE_EQ(k.lo, 2.0);
+  EXPECT_DOUBLE_EQ(k.hi, 2.0);
+  EXPECT_EQ(k.histogram[0], 4u);
+}
+
+TEST(AuxVolume, SpeedSpansZeroToTheLargest) {
+  flow::VectorVolume v(flow::Dims{3, 1, 1});
+  v.values() = {glm::vec3(0.0f), glm::vec3(3.0f, 4.0f, 0.0f), glm::vec3(0.0f, 0.0f, 2.5f)};
+  const server::AuxVolume a = server::speed_volume(v);
+  EXPECT_EQ(a.name, "speed");
+  EXPECT_DOUBLE_EQ(a.lo, 0.0);
+  EXPECT_DOUBLE_EQ(a.hi, 5.0);
+  EXPECT_EQ(std::vector<std::uint8_t>(a.bytes.values().begin(), a.bytes.values().end()),
+            (std::vector<std::uint8_t>{0, 255, 128}));
+}
 
 TEST(RenderQueue, NewerJobSupersedesOlderAndKeepsItsPlace) {
   server::RenderQueue<int> q;

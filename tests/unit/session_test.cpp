@@ -155,7 +155,7 @@ std::shared_ptr<const LoadedScene> fake_scene(const std::string& name, int time_
   s->info.histogram.assign(256, 1);
   s->initial_camera = {{2, 2, 2}, {0.5, 0.5, 0.5}, {0, 1, 0}, 30};
   s->aux_name = "speed";
-  s->aux_scale = 2.0;
+  s->aux_hi = 2.0;
   s->aux_histogram.assign(256, 1);
   s->time = {time_volumes, 0.1, 3};
   s->info.time_volumes = time_volumes;

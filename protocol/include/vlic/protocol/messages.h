@@ -55,6 +55,7 @@ struct RenderCmd {
   // sends the still frame by itself: the session's latest view at full size (PNG, or JPEG
   // of quality 95), its header marked "still" and carrying this request's id.
   int reduction = 1;  // [1, 8]
+  std::optional<Vec3> background;  // linear RGB, each in [0, 1]; lasts like method and spacing
   friend bool operator==(const RenderCmd&, const RenderCmd&) = default;
 };
 
@@ -232,6 +233,16 @@ struct Ok {
 
 /// The scene a session views: what a client needs to place a camera and to draw the
 /// transfer-function editor's histogram (paper §4, Fig. 3).
+/// The scalar a scene offers to the voi and fusion messages: its name (a field of
+/// SceneInfo::fields) and the range of its values, in its own units, that the 8-bit aux
+/// volume spans.
+struct ScalarInfo {
+  std::string name;
+  double min = 0.0;
+  double max = 0.0;
+  friend bool operator==(const ScalarInfo&, const ScalarInfo&) = default;
+};
+
 struct SceneInfo {
   std::string name;
   std::array<int, 3> dims{};          // voxels
@@ -240,6 +251,7 @@ struct SceneInfo {
   std::vector<std::string> fields;    // volumes available ("lic", "voi")
   int time_volumes = 0;               // time surfaces after the seed (0: the scene has none)
   std::vector<std::uint64_t> histogram;  // 256 bins of the 8-bit LIC (bin 0: outside the VOI)
+  std::optional<ScalarInfo> scalar;      // "speed", or the scene's own scalar grid
   friend bool operator==(const SceneInfo&, const SceneInfo&) = default;
 };
 

@@ -14,6 +14,7 @@ struct FieldSource {
   flow::Placement placement;
   std::optional<flow::ByteVolume> mask;  // 1 where the field is defined / inside the VOI grid
   std::optional<flow::ScalarVolume> voi_scalar;  // the scene's voi.scalar grid, resampled
+  std::optional<flow::ScalarVolume> scalar;      // the scene's field.scalar_grid, resampled
 };
 
 /// Builds the scene's field at `s.resolution`. For a VDB field: the grid named
@@ -24,7 +25,8 @@ struct FieldSource {
 /// naming the file and the problem (missing file or grid, wrong type, corrupt file,
 /// absurd size) before any large allocation. When the scene's `voi.scalar` names a grid
 /// (anything but "speed"), that float grid of the same file is resampled trilinearly
-/// into `voi_scalar`.
-[[nodiscard]] FieldSource load_field(const SceneDesc& s);
+/// into `voi_scalar`; `field.scalar_grid` likewise into `scalar` (non-finite values stay)
+/// unless `with_scalar` is false (the bake does not need it).
+[[nodiscard]] FieldSource load_field(const SceneDesc& s, bool with_scalar = true);
 
 }  // namespace vlic::scene

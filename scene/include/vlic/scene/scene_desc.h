@@ -32,6 +32,8 @@ struct FieldDesc {
   std::filesystem::path file;     // resolved against the scene file's directory
   std::string grid;               // Vec3s or Vec3d grid of velocities (world units)
   std::string voi_grid;           // optional float grid: > 0.5 is inside the VOI
+  std::string scalar_grid;        // optional float grid shown beside the LIC: the render-time
+                                  // VOI and fusion read it instead of the speed (not baked)
   std::optional<double> undefined_value;  // a fill value marking undefined vectors
   friend bool operator==(const FieldDesc&, const FieldDesc&) = default;
 };

@@ -1,11 +1,13 @@
 // The second volume a scene offers the renderer (render-time volume of interest and
-// fusion): the flow speed, quantised linearly from 0 to the field's largest speed.
+// fusion): the scene's own scalar grid (`field.scalar_grid`, an anatomy or a temperature)
+// when it has one, else the flow speed; quantised linearly to 8 bits.
 #pragma once
 
 #include "vlic/flow/time_surface.h"
 #include "vlic/flow/volume.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/scene/bundle.h"
+#include "vlic/scene/field_source.h"
 #include "vlic/scene/surface.h"
 #include "vlic/server/view_translate.h"
 
@@ -17,13 +19,24 @@ namespace vlic::server {
 
 struct AuxVolume {
   std::string name = "speed";
-  flow::ByteVolume bytes;                 // round(255 * speed / scale)
-  double scale = 0.0;                     // the speed that maps to 255 (the largest); 0: all zero
+  flow::ByteVolume bytes;                 // round(255 * (value - lo) / (hi - lo))
+  double lo = 0.0;                        // the value that maps to 0
+  double hi = 0.0;                        // the value that maps to 255; hi == lo: all 0
   std::array<std::uint64_t, 256> histogram{};
+  std::size_t undefined = 0;              // non-finite voxels (mapped to 0)
 };
 
-/// |v| of every voxel; non-finite vectors count as speed 0 (outside any range above 0).
+/// |v| of every voxel over [0, the largest speed]; non-finite vectors count as speed 0
+/// (outside any range above 0).
 [[nodiscard]] AuxVolume speed_volume(const flow::VectorVolume& field);
+
+/// A scalar volume named `name` over [its smallest, its largest finite value];
+/// non-finite values (undefined, such as a grid's NaN background) map to 0.
+[[nodiscard]] AuxVolume scalar_volume(std::string name, const flow::ScalarVolume& scalar);
+
+/// The aux volume of a scene: its `field.scalar_grid` (resampled into `source.scalar`)
+/// when it has one, else the speed of `source.field`.
+[[nodiscard]] AuxVolume scene_aux_volume(const scene::SceneDesc& desc, const scene::FieldSource& source);
 
 /// The surface a scene shows with its volume: the wall of its volume of interest when it
 /// has one, else the boundary of the voxels where the flow is exactly zero (an obstacle,

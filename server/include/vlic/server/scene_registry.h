@@ -32,19 +32,19 @@ struct LoadedScene {
   std::string name;
   std::shared_ptr<const scene::Bundle> bundle;
   std::shared_ptr<const flow::VectorVolume> field;      // for arrow plots
-  std::shared_ptr<const flow::ByteVolume> aux;          // the second volume (speed) of voi and fusion
+  std::shared_ptr<const flow::ByteVolume> aux;          // the second volume of voi and fusion
   std::shared_ptr<const scene::TriangleMesh> surface;   // may be empty
   protocol::SceneInfo info;                             // answered to scene_info
   renderer::Camera initial_camera;                      // every session starts here
-  std::string aux_name;                                 // "speed"
-  double aux_scale = 0.0;                               // its value at 255 of the aux volume
+  std::string aux_name;                                 // "speed", or the scene's scalar grid
+  double aux_lo = 0.0, aux_hi = 0.0;                    // its values at 0 and 255 of the aux volume
   std::vector<std::uint64_t> aux_histogram;             // 256 bins, for fusion presets
   TimeInfo time;                                        // time surfaces (volumes 0: none)
   [[nodiscard]] bool has_surface() const { return surface && !surface->indices.empty(); }
 };
 
 /// Loads the bundle of `desc` from `cache` (baking it when there is none; `baked` tells
-/// which) and derives what serving needs: the field, the speed volume, the surface, the
+/// which) and derives what serving needs: the field, the aux volume, the surface, the
 /// scene_info. Logs what it found. Throws scene::SceneError and the bake's errors.
 [[nodiscard]] std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc,
                                                                const std::filesystem::path& cache,

@@ -37,6 +37,7 @@ inline void apply_render_settings(renderer::ViewState& v, const protocol::Render
                                                              : renderer::RenderMethod::kRayCasting;
   }
   if (r.spacing) v.slice_spacing_voxels = static_cast<float>(*r.spacing);
+  if (r.background) v.background = glm::vec3(glm::dvec3((*r.background)[0], (*r.background)[1], (*r.background)[2]));
 }
 
 /// Applies a render request's size (and its lasting settings) to a view.
@@ -81,14 +82,15 @@ inline void check_aux_field(const char* what, const std::string& field, const st
 }
 
 /// The render-time volume of interest of a voi command, for an aux volume named
-/// `aux_name` whose normalised value 1 is `aux_scale`. Throws renderer::RendererError when
-/// the scene has no such field.
+/// `aux_name` whose normalised values 0 and 1 are `aux_lo` and `aux_hi`. Throws
+/// renderer::RendererError when the scene has no such field.
 inline std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c, const std::string& aux_name,
-                                                              double aux_scale) {
+                                                              double aux_lo, double aux_hi) {
   if (!c.enabled) return std::nullopt;
   check_aux_field("voi", c.field, aux_name);
   auto norm = [&](double x) {
-    return static_cast<float>(aux_scale > 0.0 ? std::clamp(x / aux_scale, 0.0, 1.0) : (x > 0.0 ? 1.0 : 0.0));
+    return static_cast<float>(aux_hi > aux_lo ? std::clamp((x - aux_lo) / (aux_hi - aux_lo), 0.0, 1.0)
+                                              : (x > aux_lo ? 1.0 : 0.0));
   };
   return renderer::ViewState::AuxRange{norm(c.min), norm(c.max)};
 }
