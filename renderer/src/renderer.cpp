@@ -87,20 +87,20 @@ vec4 lookup(float v, uint s) {
   int row = s == 0u ? segments : int((s - 1u) & uint(segments - 1));
   // Entry centres at row * 256 + i + 0.5: v in [0, 1] stays between the row's first and
   // last centres, so the linear filter never reaches into the next row.
-  return texture(u_anim_lut, (float(row * 256) + v * 255.0 + 0.5) / float(256 * kAnimRows));
+  return textureLod(u_anim_lut, (float(row * 256) + v * 255.0 + 0.5) / float(256 * kAnimRows), 0.0);
 #else
-  return texture(u_lut, (v * 255.0 + 0.5) / 256.0);
+  return textureLod(u_lut, (v * 255.0 + 0.5) / 256.0, 0.0);
 #endif
 }
 vec4 classify(vec3 tc) {
 #if VLIC_PACKED
   // One fetch: (LIC * mask, mask, tau / tau_max * tmask, tmask), each pair interpolated
   // over its own voxels only, like the masked LIC.
-  vec4 t4 = texture(u_volume, tc);
+  vec4 t4 = textureLod(u_volume, tc, 0.0);
   bool reached = t4.a >= 0.5;
   float tn = reached ? t4.b / t4.a : 2.0;
 #elif VLIC_TAU
-  vec2 t2 = texture(u_tau, tc).rg;
+  vec2 t2 = textureLod(u_tau, tc, 0.0).rg;
   bool reached = t2.g >= 0.5;
   float tn = reached ? t2.r / t2.g : 2.0;
 #endif
@@ -109,7 +109,7 @@ vec4 classify(vec3 tc) {
   if (inside != (u_keep_inside != 0)) return vec4(0.0);
 #endif
 #if VLIC_AUX_RANGE || VLIC_FUSION
-  float a = texture(u_aux, tc).r;
+  float a = textureLod(u_aux, tc, 0.0).r;
 #endif
 #if VLIC_AUX_RANGE
   if (a < u_aux_range.x || a > u_aux_range.y) return vec4(0.0);
@@ -120,20 +120,20 @@ vec4 classify(vec3 tc) {
   // surfaces themselves, iso-surfaces of tau.
   if (reached && tn < 1.0) s = uint(tn * u_steps) + 1u;
 #elif VLIC_ANIM
-  s = uint(texture(u_subsets, tc).r * 255.0 + 0.5);
+  s = uint(textureLod(u_subsets, tc, 0.0).r * 255.0 + 0.5);
 #endif
   vec4 c = vec4(0.0);
 #if VLIC_PACKED
   if (t4.g >= 0.5) c = lookup(t4.r / t4.g, s);
 #elif VLIC_MASKED
   // Outside the volume of interest (mask below 1/2) the LIC draws nothing.
-  vec2 m = texture(u_volume, tc).rg;
+  vec2 m = textureLod(u_volume, tc, 0.0).rg;
   if (m.g >= 0.5) c = lookup(m.r / m.g, s);
 #else
-  c = lookup(texture(u_volume, tc).r, s);
+  c = lookup(textureLod(u_volume, tc, 0.0).r, s);
 #endif
 #if VLIC_FUSION
-  c += (1.0 - c.a) * texture(u_fusion_lut, (a * 255.0 + 0.5) / 256.0);
+  c += (1.0 - c.a) * textureLod(u_fusion_lut, (a * 255.0 + 0.5) / 256.0, 0.0);
 #endif
   return c;
 }
