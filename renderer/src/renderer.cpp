@@ -141,11 +141,42 @@ vec4 classify(vec3 tc) {
 
 // Post-classification: trilinear sample, then the table (entry centres at (i + 0.5) / 256).
 // The table arrives opacity-corrected and premultiplied (classified_lut), so that
-// interpolating between entries blends premultiplied colours and no fragment runs pow().
+// interpolating between entries blends premultiplied colours and no fragment runs pow()
+// (but those of VLIC_OFFAXIS).
+//
+// VLIC_OFFAXIS (perspective views only): the table is corrected to the slice spacing, but
+// the ray through a pixel at angle theta from the view axis crosses consecutive planar
+// slices spacing / cos(theta) apart. The final sample (fusion composited in, whatever the
+// table path) gets the opacity a' = 1 - (1 - a)^k, k = 1 / cos(theta), and its
+// premultiplied colour the same ratio a' / a. k = sqrt(1 + |q|^2) with q = ndc * (tan of
+// the half fields of view): from the pixel centre alone, as the rays of the reference.
+// (A noperspective varying of q was cheaper on llvmpipe but wrong on slices that the
+// clipper cut, near an eye inside the volume.)
 constexpr const char* kSliceFragment = R"(
 in vec3 v_tex;
 out vec4 frag;
-void main() { frag = classify(v_tex); }
+#if VLIC_OFFAXIS
+// q = gl_FragCoord.xy * u_px_tan.xy + u_px_tan.zw, u_px_tan = (2 tan_x / width,
+// 2 tan_y / height, -tan_x, -tan_y) with tan_x, tan_y those of the half fields of view.
+uniform vec4 u_px_tan;
+vec4 off_axis(vec4 c) {
+  vec2 q = gl_FragCoord.xy * u_px_tan.xy + u_px_tan.zw;
+  float k = sqrt(1.0 + dot(q, q));
+  float a = c.a;
+  // r = a' / a. Below a = 1e-3 the series k (1 - (k - 1) a / 2), relative error under
+  // (k - 1)(k - 2) a^2 / 6: there 1 - a in float would round the faintest samples away, and
+  // a = 0 needs no division. At a = 1, pow(0, k) = 0 and r = 1; never NaN.
+  float r = a < 1e-3 ? k * (1.0 - 0.5 * (k - 1.0) * a) : (1.0 - pow(max(1.0 - a, 0.0), k)) / a;
+  return c * r;
+}
+#endif
+void main() {
+#if VLIC_OFFAXIS
+  frag = off_axis(classify(v_tex));
+#else
+  frag = classify(v_tex);
+#endif
+}
 )";
 
 // ---- opaque meshes ------------------------------------------------------------------------
@@ -584,8 +615,8 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return static_cast<int>(method) << 9 | packed << 8 | tau << 7 | anim << 6 | fusion << 5 | aux_range << 4 |
-         masked << 3 | clip << 2 | skip << 1 | depth;
+  return static_cast<int>(method) << 10 | offaxis << 9 | packed << 8 | tau << 7 | anim << 6 |
+         fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 | depth;
 }
 
 const GlProgram& VolumeRenderer::program(const Variant& v) {
@@ -595,11 +626,11 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
   // Each feature is compiled in only where a frame uses it: a frame with every option
   // off runs the plain shader.
   auto def = [](const char* name, bool on) { return std::string("#define ") + name + (on ? " 1\n" : " 0\n"); };
-  const std::string head = std::string("#version 450 core\n") + def("VLIC_CLIP", v.clip) + def("VLIC_SKIP", v.skip) +
-                           def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) +
-                           def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) +
-                           def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau) +
-                           def("VLIC_PACKED", v.packed);
+  const std::string head =
+      std::string("#version 450 core\n") + def("VLIC_CLIP", v.clip) + def("VLIC_SKIP", v.skip) +
+      def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) +
+      def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) +
+      def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) + def("VLIC_OFFAXIS", v.offaxis);
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
                     : link(head + kRayVertex, head + kClassify + kRayFragment);
@@ -824,8 +855,17 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
 
   const bool clip = !view.clip_planes.empty();
   const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
-  const GlProgram& p = program({RenderMethod::kSlicing, clip, false, false, vol.masked, view.aux_range.has_value(),
-                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, vol.packed});
+  // Off-axis opacity correction for perspective views whose widest ray, in the image's
+  // corner, has k = 1 / cos(theta) above 1 + 1e-3: scaling a ray's optical depth by k moves
+  // its composited colour by at most 2 / e (k - 1) of full scale, so below that the
+  // correction changes no pixel by half a level and the frame runs the plain shader.
+  const double tan_y = std::tan(glm::radians(view.camera.fov_deg) * 0.5);
+  const double tan_x = tan_y * view.width / view.height;
+  const bool offaxis = view.camera.projection == Projection::kPerspective &&
+                       std::sqrt(1.0 + tan_x * tan_x + tan_y * tan_y) > 1.0 + 1e-3;
+  const GlProgram& p = program({RenderMethod::kSlicing, clip, false, false, vol.masked,
+                                view.aux_range.has_value(), view.fusion_lut.has_value(),
+                                view.subset_animation.has_value(), tau, vol.packed, offaxis});
   const glm::mat4 mvp(m.projection * m.view);
   auto use_slice_program = [&] {
     glUseProgram(p.id());
@@ -841,6 +881,11 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   set_aux(p, view);
   set_animation(p, vol, view);
   if (clip) set_clip_planes(p, view.clip_planes);
+  if (offaxis) {
+    glUniform4f(loc(p, "u_px_tan"), static_cast<float>(2.0 * tan_x / view.width),
+                static_cast<float>(2.0 * tan_y / view.height), static_cast<float>(-tan_x),
+                static_cast<float>(-tan_y));
+  }
   auto slice_depth_state = [&] {
     if (depth) {
       // Slices behind an opaque surface are hidden; slices never write depth.

@@ -150,11 +150,13 @@ class VolumeRenderer {
   void ensure_target(int width, int height, bool half_float);
   // Everything of upload() but the volume's texture: the size check, bricks, occupancy.
   GpuVolume prepare_volume(const flow::ByteVolume& vol, const flow::Placement& placement);
-  // The program of one shader variant: method, clip planes, skipping, depth from meshes.
+  // The program of one shader variant: method, clip planes, skipping, depth from meshes,
+  // ...; offaxis: slicing with a perspective camera, opacity corrected per pixel for the
+  // longer distance between slices along an off-axis ray.
   struct Variant {
     RenderMethod method;
     bool clip, skip, depth, masked, aux_range, fusion;
-    bool anim = false, tau = false, packed = false;
+    bool anim = false, tau = false, packed = false, offaxis = false;
     [[nodiscard]] int key() const;
   };
   const GlProgram& program(const Variant& v);
