@@ -370,3 +370,85 @@ TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {
   refused([](auto& v) { v.clip_planes = {{{1e200, 1e200, 0}, 1}}; }, "clip_planes[0]: normal is too large");
   refused([](auto& v) { v.camera.eye = {1e9, 0, 0}; }, "sample steps from the volume");
 }
+
+namespace {
+
+// Mean absolute error over RGB, in 8-bit levels, of the w x h patch at (x0, y0).
+double patch_error(const renderer::Image& img, const renderer::ImageF& ref, int x0, int y0, int w,
+                   int h) {
+  double sum = 0.0;
+  for (int y = y0; y < y0 + h; ++y)
+    for (int x = x0; x < x0 + w; ++x)
+      for (int c = 0; c < 3; ++c) {
+        const std::size_t i = static_cast<std::size_t>(y) * img.width + x;
+        sum += std::abs(img.rgba[4 * i + c] - 255.0 * ref.rgb[i][c]);
+      }
+  return sum / (3.0 * w * h);
+}
+
+}  // namespace
+
+TEST(GlOffAxis, PerspectiveSlicingCorrectsOpacityForTheLongerPathBetweenSlices) {
+  // Semi-transparent material of constant opacity (the value, a gentle ramp along x, only
+  // tints it) filling the whole frame of a 90-degree perspective view: the eye is 0.3 in
+  // front of a 2 x 1.5 x 2 box. In the corners (3:2 frame) the rays run at up to 61 degrees
+  // to the view axis and cross the planar slices up to 2.06 spacings apart; without the
+  // correction they come out too transparent (darker here).
+  const flow::Dims d{32, 24, 32};
+  flow::ByteVolume vol(d);
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) vol.at(i, j, k) = static_cast<std::uint8_t>(80 + 4 * i);
+  const flow::Placement pl{{0.0, 0.0, 0.0}, glm::dvec3(1.0 / 16)};
+  renderer::VolumeRenderer r(*test::g_context);
+  const renderer::GpuVolume gv = r.upload(vol, pl);
+  renderer::ViewState v = small_view(RenderMethod::kSlicing);
+  v.camera.eye = {1.0, 0.75, 2.3};
+  v.camera.target = {1.0, 0.75, 1.0};
+  v.camera.fov_deg = 90.0;
+  v.slice_spacing_voxels = 0.5f;
+  for (int i = 0; i < 256; ++i) {
+    const auto l = static_cast<std::uint8_t>(i);
+    v.lut[i] = {l, l, 255, 10};  // opacity 10/255 per voxel length
+  }
+  const int pw = 12, ph = 8;  // corner and centre patches
+  auto errors = [&](const renderer::ViewState& view) {
+    const renderer::Image img = r.render(gv, view);
+    const renderer::ImageF ref = renderer::render_reference(vol, pl, view, {}, {0.05});
+    const int w = view.width, h = view.height;
+    const double corners =
+        0.25 *
+        (patch_error(img, ref, 0, 0, pw, ph) + patch_error(img, ref, w - pw, 0, pw, ph) +
+         patch_error(img, ref, 0, h - ph, pw, ph) + patch_error(img, ref, w - pw, h - ph, pw, ph));
+    const double centre = patch_error(img, ref, (w - pw) / 2, (h - ph) / 2, pw, ph);
+    return std::pair<double, double>(corners, centre);
+  };
+  auto report = [](const char* what, std::pair<double, double> e) {
+    std::printf("off-axis %s: mean error corners %.2f, centre %.2f levels\n", what, e.first,
+                e.second);
+  };
+  // Measured on llvmpipe (LLVM 15), mean errors in levels, corners / centre: perspective
+  // slicing 0.95 / 1.22 with the correction and 25.9 / 1.83 without it; ray casting 0.74 /
+  // 0.49; orthographic slicing 1.50 / 1.42. The bound of 5 levels lies between the two
+  // with a factor of 5 either way.
+  constexpr double kCornerBound = 5.0;
+  const auto persp = errors(v);
+  report("perspective slicing", persp);
+  EXPECT_LT(persp.first, kCornerBound);
+  EXPECT_LT(persp.second, 3.0);  // on axis the correction is 1: 1.22 as without it (1.83)
+  // The ray caster samples at equal distances along each ray, as the reference does.
+  renderer::ViewState rays = v;
+  rays.method = RenderMethod::kRayCasting;
+  const auto ray = errors(rays);
+  report("perspective ray casting", ray);
+  EXPECT_LT(ray.first, kCornerBound);
+  EXPECT_LT(ray.second, 3.0);
+  // Orthographic rays all run along the view axis: no correction, no off-axis error.
+  renderer::ViewState ortho = v;
+  ortho.camera.projection = renderer::Projection::kOrthographic;
+  ortho.camera.ortho_height = 1.2;
+  const auto orth = errors(ortho);
+  report("orthographic slicing", orth);
+  EXPECT_LT(orth.first, kCornerBound);
+  EXPECT_LT(orth.second, 3.0);
+}
