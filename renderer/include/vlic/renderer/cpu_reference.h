@@ -26,9 +26,14 @@ struct ImageF {
 /// pixel centre: trilinear sampling (clamped at the faces, like GL_CLAMP_TO_EDGE), then
 /// classification by the view's table (shift, opacity correction to `step_voxels`,
 /// premultiplied interpolation), clip planes and the near plane as in the GL methods,
-/// and the background behind. No early ray termination. The method and slice spacing of
-/// `view` are ignored. `aux` is the second volume for the view's aux range and fusion
-/// table. Throws RendererError for an invalid view. Multithreaded (TBB).
+/// and the background behind. Samples lie `step_voxels` smallest-voxel sides apart along
+/// each ray's unit direction (at k * step from its origin), on and off the view axis, so
+/// the table's opacity correction holds for every ray: the oracle for perspective slicing,
+/// whose planar slices lie spacing / cos(theta) apart along a ray at angle theta from the
+/// view axis (the GL slicer corrects for that per pixel). No early ray termination. The
+/// method and slice spacing of `view` are ignored. `aux` is the second volume for the
+/// view's aux range and fusion table. Throws RendererError for an invalid view.
+/// Multithreaded (TBB).
 [[nodiscard]] ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& placement,
                                       const ViewState& view, const RendererOptions& opt = {},
                                       const ReferenceOptions& ref = {}, const flow::ByteVolume* aux = nullptr);
