@@ -33,8 +33,15 @@ out vec3 v_tex;
 uniform vec4 u_clip[6];  // (normal, offset); unused planes keep everything
 out float gl_ClipDistance[6];
 #endif
+#if VLIC_OFFAXIS
+uniform vec3 u_eye_pos;
+out vec3 v_ray;  // from the eye to the vertex: interpolated perspective-correctly, exact on a slice
+#endif
 void main() {
   v_tex = (a_pos - u_box_min) / u_box_size;
+#if VLIC_OFFAXIS
+  v_ray = a_pos - u_eye_pos;
+#endif
 #if VLIC_CLIP
   for (int i = 0; i < 6; ++i) gl_ClipDistance[i] = dot(u_clip[i].xyz, a_pos) - u_clip[i].w;
 #endif
@@ -148,20 +155,19 @@ vec4 classify(vec3 tc) {
 // the ray through a pixel at angle theta from the view axis crosses consecutive planar
 // slices spacing / cos(theta) apart. The final sample (fusion composited in, whatever the
 // table path) gets the opacity a' = 1 - (1 - a)^k, k = 1 / cos(theta), and its
-// premultiplied colour the same ratio a' / a. k = sqrt(1 + |q|^2) with q = ndc * (tan of
-// the half fields of view): from the pixel centre alone, as the rays of the reference.
-// (A noperspective varying of q was cheaper on llvmpipe but wrong on slices that the
-// clipper cut, near an eye inside the volume.)
+// premultiplied colour the same ratio a' / a. k = |r| / (r . view direction) with r the
+// vector from the eye to the fragment's point on its slice, a perspective-correct varying:
+// linear in the slice's plane, so exact at every fragment and on slices the clipper cut
+// (a noperspective varying of the screen position was wrong there, near an eye inside the
+// volume; k from gl_FragCoord was right but some 5% slower on llvmpipe).
 constexpr const char* kSliceFragment = R"(
 in vec3 v_tex;
 out vec4 frag;
 #if VLIC_OFFAXIS
-// q = gl_FragCoord.xy * u_px_tan.xy + u_px_tan.zw, u_px_tan = (2 tan_x / width,
-// 2 tan_y / height, -tan_x, -tan_y) with tan_x, tan_y those of the half fields of view.
-uniform vec4 u_px_tan;
+in vec3 v_ray;
+uniform vec3 u_view_dir;  // unit
 vec4 off_axis(vec4 c) {
-  vec2 q = gl_FragCoord.xy * u_px_tan.xy + u_px_tan.zw;
-  float k = sqrt(1.0 + dot(q, q));
+  float k = length(v_ray) / dot(v_ray, u_view_dir);
   float a = c.a;
   // r = a' / a. Below a = 1e-3 the series k (1 - (k - 1) a / 2), relative error under
   // (k - 1)(k - 2) a^2 / 6: there 1 - a in float would round the faintest samples away, and
@@ -882,9 +888,8 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   set_animation(p, vol, view);
   if (clip) set_clip_planes(p, view.clip_planes);
   if (offaxis) {
-    glUniform4f(loc(p, "u_px_tan"), static_cast<float>(2.0 * tan_x / view.width),
-                static_cast<float>(2.0 * tan_y / view.height), static_cast<float>(-tan_x),
-                static_cast<float>(-tan_y));
+    set3(p, "u_eye_pos", view.camera.eye);
+    set3(p, "u_view_dir", glm::normalize(view.camera.target - view.camera.eye));
   }
   auto slice_depth_state = [&] {
     if (depth) {

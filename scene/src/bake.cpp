@@ -70,7 +70,7 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
 
 }  // namespace
 
-Bundle bake(const SceneDesc& s, const BakeProgress& progress) {
+Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume* field_out) {
   using clock = std::chrono::steady_clock;
   Bundle b;
   b.scene_name = s.name;
@@ -138,6 +138,7 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress) {
           [&] { b.time = bake_time_data(*s.time_surfaces, src, s.name, report, parts); });
     b.timings.insert(b.timings.end(), parts.begin(), parts.end());
   }
+  if (field_out) *field_out = std::move(src.field);
   return b;
 }
 

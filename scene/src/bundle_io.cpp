@@ -265,7 +265,7 @@ fs::path bundle_dir(const fs::path& cache_root, const SceneDesc& s) {
 }
 
 Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakeProgress& progress,
-                    bool* baked) {
+                    bool* baked, flow::VectorVolume* field_out) {
   const fs::path dir = bundle_dir(cache_root, s);
   if (fs::exists(dir / kManifest)) {
     try {
@@ -278,7 +278,7 @@ Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakePr
       // An unreadable cache entry is rebuilt below, not fatal.
     }
   }
-  Bundle b = bake(s, progress);
+  Bundle b = bake(s, progress, field_out);
   write_bundle(b, dir);
   if (baked) *baked = true;
   return b;

@@ -19,7 +19,9 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
   bool baked = false;
   auto out = std::make_shared<LoadedScene>();
   out->name = desc.name;
-  out->bundle = std::make_shared<const scene::Bundle>(scene::load_or_bake(desc, cache, progress, &baked));
+  flow::VectorVolume baked_field;  // the bake's own sampled field, when it baked
+  out->bundle =
+      std::make_shared<const scene::Bundle>(scene::load_or_bake(desc, cache, progress, &baked, &baked_field));
   if (baked_out) *baked_out = baked;
   const scene::Bundle& b = *out->bundle;
   if (baked) {
@@ -50,9 +52,16 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
   }
   out->initial_camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
 
-  // The vector field for arrow plots: the bake's first stage again (the bundle keeps only
-  // the LIC). TODO(perf): keep it in the bundle so that serving a VDB scene needs no resample.
-  scene::FieldSource source = scene::load_field(desc);
+  // The vector field for arrow plots, the speed and the surface: the bake's own when it
+  // just baked (and the scene needs no scalar grid beside it), else the bake's first
+  // stage again (the bundle keeps only the LIC). TODO(perf): keep it in the bundle, so
+  // that serving a cached VDB scene needs no resample either.
+  scene::FieldSource source;
+  if (baked && desc.field.scalar_grid.empty()) {
+    source.field = std::move(baked_field);
+  } else {
+    source = scene::load_field(desc);
+  }
   AuxVolume aux = scene_aux_volume(desc, source);
   out->field = std::make_shared<const flow::VectorVolume>(std::move(source.field));
   out->aux_name = aux.name;

@@ -54,8 +54,11 @@ struct Bundle {
 /// Progress of a bake: the stage's name and the fraction of it done, in [0, 1].
 using BakeProgress = std::function<void(std::string_view stage, double fraction)>;
 
-/// Runs the bake pipeline: sample the field, make the noise, LIC, quantise.
-[[nodiscard]] Bundle bake(const SceneDesc& s, const BakeProgress& progress = {});
+/// Runs the bake pipeline: sample the field, make the noise, LIC, quantise. `field_out`,
+/// when given, receives the sampled field (load_field's, without the scalar grid), so
+/// that a caller who needs it too does not sample or resample it again.
+[[nodiscard]] Bundle bake(const SceneDesc& s, const BakeProgress& progress = {},
+                          flow::VectorVolume* field_out = nullptr);
 
 /// Writes `b` to directory `dir` atomically (a temporary sibling, then a rename).
 void write_bundle(const Bundle& b, const std::filesystem::path& dir);
@@ -69,8 +72,10 @@ void write_bundle(const Bundle& b, const std::filesystem::path& dir);
                                                const SceneDesc& s);
 
 /// Loads the cached bundle of `s`, or bakes and writes it when there is none (or the
-/// cached one cannot be read). `baked`, when given, tells which happened.
+/// cached one cannot be read). `baked`, when given, tells which happened; `field_out`
+/// receives the sampled field when it baked (see bake) and is left alone otherwise.
 [[nodiscard]] Bundle load_or_bake(const SceneDesc& s, const std::filesystem::path& cache_root,
-                                  const BakeProgress& progress = {}, bool* baked = nullptr);
+                                  const BakeProgress& progress = {}, bool* baked = nullptr,
+                                  flow::VectorVolume* field_out = nullptr);
 
 }  // namespace vlic::scene
