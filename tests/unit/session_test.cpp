@@ -6,6 +6,7 @@
 #include "vlic/server/scene_registry.h"
 #include "vlic/server/server.h"
 #include "vlic/server/session.h"
+#include "vlic/scene/field_source.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -472,6 +473,24 @@ struct ScenesDir {
 };
 
 }  // namespace
+
+TEST(SceneRegistry, AFreshBakeHandsItsFieldOverAndACachedLoadSamplesTheSame) {
+  ScenesDir d;
+  const scene::SceneDesc desc = scene::load_scene_file(d.dir / "scenes" / "other.json");
+  bool baked = false;
+  const auto fresh = prepare_scene(desc, d.dir / "cache", {}, &baked);
+  ASSERT_TRUE(baked);
+  const auto cached = prepare_scene(desc, d.dir / "cache", {}, &baked);
+  ASSERT_FALSE(baked);
+  const flow::VectorVolume field = scene::load_field(desc).field;
+  EXPECT_TRUE(*fresh->field == field);  // the bake's own field, not an empty hand-over
+  EXPECT_TRUE(*cached->field == field);
+  EXPECT_EQ(fresh->aux_hi, cached->aux_hi);
+  EXPECT_GT(fresh->aux_hi, 0.0);
+  ASSERT_TRUE(fresh->info.scalar.has_value());
+  EXPECT_EQ(fresh->info.scalar->name, "speed");
+  EXPECT_DOUBLE_EQ(fresh->info.scalar->max, fresh->aux_hi);
+}
 
 TEST(SceneRegistry, ListsScenesByNameAndBakesOnceForTwoLoads) {
   ScenesDir d;
