@@ -45,11 +45,16 @@ else
 fi
 
 export LP_NUM_THREADS="${LP_NUM_THREADS:-$(nproc)}"
+# Every program of the run (vlic's, VTK, the bare references) with glibc's malloc asking
+# for transparent huge pages: llvmpipe's buffers in 4 KiB pages made frame times switch
+# between two speeds from run to run here (docs/design.md). vlic-server sets it itself.
+export GLIBC_TUNABLES="${GLIBC_TUNABLES:-glibc.malloc.hugetlb=1}"
 out=docs/performance.md
 {
   echo "# Performance"
   echo
   echo "Written by \`bench/run.sh\` on $(date -u +%Y-%m-%d) on this machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(nproc) hardware threads, no GPU (Mesa llvmpipe)."
+  echo "Every program ran with \`GLIBC_TUNABLES=$GLIBC_TUNABLES\` (malloc in transparent huge pages; see docs/design.md)."
   echo "Figures are medians (or single runs where stated) measured in one run, beside the bare"
   echo "reference programs of \`shared/reference-bench\` built and run in the same run; compare ratios,"
   echo "not absolute times, across machines."
