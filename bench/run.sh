@@ -48,7 +48,11 @@ export LP_NUM_THREADS="${LP_NUM_THREADS:-$(nproc)}"
 # Every program of the run (vlic's, VTK, the bare references) with glibc's malloc asking
 # for transparent huge pages: llvmpipe's buffers in 4 KiB pages made frame times switch
 # between two speeds from run to run here (docs/design.md). vlic-server sets it itself.
-export GLIBC_TUNABLES="${GLIBC_TUNABLES:-glibc.malloc.hugetlb=1}"
+case "${GLIBC_TUNABLES:-}" in
+  *glibc.malloc.hugetlb=*) ;;
+  "") export GLIBC_TUNABLES=glibc.malloc.hugetlb=1 ;;
+  *) export GLIBC_TUNABLES="$GLIBC_TUNABLES:glibc.malloc.hugetlb=1" ;;
+esac
 out=docs/performance.md
 {
   echo "# Performance"

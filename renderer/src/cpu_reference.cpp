@@ -43,7 +43,8 @@ double sample(const flow::ByteVolume& vol, const glm::dvec3& v, bool masked) {
 }  // namespace
 
 ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, const ViewState& view,
-                        const RendererOptions& opt, const ReferenceOptions& ref, const flow::ByteVolume* aux) {
+                        const RendererOptions& opt, const ReferenceOptions& ref, const flow::ByteVolume* aux,
+                        bool aux_zero_undefined) {
   check_view(view, opt);
   check_sample_range(view, pl, vol.dims());
   if ((view.aux_range || view.fusion_lut) && !aux) throw RendererError("aux_range and fusion need an aux volume");
@@ -95,12 +96,15 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
           const glm::dvec3 p = ray.origin + (k * dt) * dir;
           const glm::dvec3 v = (p - lo) / pl.spacing - 0.5;
           double a = 0.0;
-          if (aux) a = sample(*aux, v, false);
-          if (view.aux_range && (a / 255.0 < view.aux_range->lo || a / 255.0 > view.aux_range->hi)) continue;
+          if (aux) a = sample(*aux, v, aux_zero_undefined);  // < 0: undefined
+          const bool aux_defined = a >= 0.0;
+          if (view.aux_range && (!aux_defined || a / 255.0 < view.aux_range->lo || a / 255.0 > view.aux_range->hi)) {
+            continue;
+          }
           const double s = sample(vol, v, masked);
           glm::dvec4 c(0.0);
           if (s >= 0.0) c = lookup(lut, s);  // s < 0: outside the volume of interest
-          if (view.fusion_lut) c += (1.0 - c.a) * lookup(flut, a);
+          if (view.fusion_lut && aux_defined) c += (1.0 - c.a) * lookup(flut, a);
           acc += (1.0 - acc.a) * c;
         }
         out.rgb[static_cast<std::size_t>(y) * view.width + x] = glm::dvec3(acc) + (1.0 - acc.a) * bg;

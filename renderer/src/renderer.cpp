@@ -115,11 +115,17 @@ vec4 classify(vec3 tc) {
   bool inside = reached && tn >= u_tau_window.x && tn <= u_tau_window.y;
   if (inside != (u_keep_inside != 0)) return vec4(0.0);
 #endif
-#if VLIC_AUX_RANGE || VLIC_FUSION
+#if VLIC_AUX_MASKED
+  // Byte 0 is undefined: the mean of the defined voxels only, undefined below half.
+  vec2 am = textureLod(u_aux, tc, 0.0).rg;
+  bool aux_defined = am.g >= 0.5;
+  float a = aux_defined ? am.r / am.g : 0.0;
+#elif VLIC_AUX_RANGE || VLIC_FUSION
   float a = textureLod(u_aux, tc, 0.0).r;
+  const bool aux_defined = true;
 #endif
 #if VLIC_AUX_RANGE
-  if (a < u_aux_range.x || a > u_aux_range.y) return vec4(0.0);
+  if (!aux_defined || a < u_aux_range.x || a > u_aux_range.y) return vec4(0.0);
 #endif
   uint s = 0u;
 #if VLIC_ANIM && VLIC_PACKED
@@ -140,7 +146,7 @@ vec4 classify(vec3 tc) {
   c = lookup(textureLod(u_volume, tc, 0.0).r, s);
 #endif
 #if VLIC_FUSION
-  c += (1.0 - c.a) * textureLod(u_fusion_lut, (a * 255.0 + 0.5) / 256.0, 0.0);
+  if (aux_defined) c += (1.0 - c.a) * textureLod(u_fusion_lut, (a * 255.0 + 0.5) / 256.0, 0.0);
 #endif
   return c;
 }
@@ -531,8 +537,8 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
   }
   if (view.aux_range) {
     const auto& r = *view.aux_range;
-    if (!(r.lo >= 0.0f && r.hi <= 1.0f && r.lo <= r.hi)) {
-      throw RendererError("aux_range: need 0 <= lo <= hi <= 1");
+    if (!(r.lo >= 0.0f && r.lo <= 1.0f && r.hi >= 0.0f && r.hi <= 1.0f)) {
+      throw RendererError("aux_range: need lo and hi in [0, 1]");
     }
   }
   if (view.subset_animation) {
@@ -621,7 +627,7 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return static_cast<int>(method) << 10 | offaxis << 9 | packed << 8 | tau << 7 | anim << 6 |
+  return static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 | packed << 8 | tau << 7 | anim << 6 |
          fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 | depth;
 }
 
@@ -636,7 +642,8 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
       std::string("#version 450 core\n") + def("VLIC_CLIP", v.clip) + def("VLIC_SKIP", v.skip) +
       def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) +
       def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) +
-      def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) + def("VLIC_OFFAXIS", v.offaxis);
+      def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) + def("VLIC_OFFAXIS", v.offaxis) +
+      def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion));
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
                     : link(head + kRayVertex, head + kClassify + kRayFragment);
@@ -702,9 +709,19 @@ GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placem
 }
 
 
-void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux) {
+void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, bool zero_undefined) {
   if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
-  vol.aux = volume_texture(vol.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, aux.data(), true, "aux volume upload");
+  vol.aux_masked = zero_undefined;
+  if (zero_undefined) {
+    std::vector<std::uint8_t> rg(aux.values().size() * 2);
+    for (std::size_t i = 0; i < aux.values().size(); ++i) {
+      rg[2 * i] = aux.values()[i];
+      rg[2 * i + 1] = aux.values()[i] ? 255 : 0;
+    }
+    vol.aux = volume_texture(vol.dims, GL_RG8, GL_RG, GL_UNSIGNED_BYTE, rg.data(), true, "aux volume upload");
+  } else {
+    vol.aux = volume_texture(vol.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, aux.data(), true, "aux volume upload");
+  }
   vol.aux_bricks = make_brick_grid(aux, vol.bricks.brick);
 }
 
@@ -871,7 +888,8 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
                        std::sqrt(1.0 + tan_x * tan_x + tan_y * tan_y) > 1.0 + 1e-3;
   const GlProgram& p = program({RenderMethod::kSlicing, clip, false, false, vol.masked,
                                 view.aux_range.has_value(), view.fusion_lut.has_value(),
-                                view.subset_animation.has_value(), tau, vol.packed, offaxis});
+                                view.subset_animation.has_value(), tau, vol.packed, offaxis,
+                                vol.aux_masked && (view.aux_range || view.fusion_lut)});
   const glm::mat4 mvp(m.projection * m.view);
   auto use_slice_program = [&] {
     glUseProgram(p.id());
@@ -1089,7 +1107,8 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   const bool clip = !view.clip_planes.empty();
   const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
   const GlProgram& p = program({RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(),
-                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, vol.packed});
+                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, vol.packed,
+                                false, vol.aux_masked && (view.aux_range || view.fusion_lut)});
   glUseProgram(p.id());
   set3(p, "u_eye", c.eye);
   set3(p, "u_forward", forward);

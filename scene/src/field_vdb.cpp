@@ -120,8 +120,8 @@ FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
     const openvdb::FloatGrid::Ptr voi = float_grid(s, *grids, s.field.voi_grid, "voi_grid");
     const openvdb::FloatGrid::Ptr scalar =
         float_grid(s, *grids, s.voi.scalar == "speed" ? std::string() : s.voi.scalar, "voi.scalar");
-    const openvdb::FloatGrid::Ptr shown =
-        with_scalar ? float_grid(s, *grids, s.field.scalar_grid, "scalar_grid") : nullptr;
+    // Checked even where it is not resampled: a bake fails on a wrong name, not a later load.
+    const openvdb::FloatGrid::Ptr shown = float_grid(s, *grids, s.field.scalar_grid, "scalar_grid");
 
     const openvdb::CoordBBox bb = base->evalActiveVoxelBoundingBox();
     if (bb.empty()) fail(s, "grid \"" + s.field.grid + "\" has no active voxels");
@@ -151,7 +151,7 @@ FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
     }
     if (voi) resample_mask(*voi, out);
     if (scalar) out.voi_scalar = resample_scalar(*scalar, out);
-    if (shown) out.scalar = resample_scalar(*shown, out);
+    if (shown && with_scalar) out.scalar = resample_scalar(*shown, out);
   } catch (const openvdb::Exception& e) {
     fail(s, std::string("cannot read: ") + e.what());
   }

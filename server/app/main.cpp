@@ -40,19 +40,26 @@ namespace {
 // clipping of a 128^3 volume 1x or 3.5x the unclipped slicer); with glibc's malloc
 // asking for transparent huge pages (the tunable below, glibc >= 2.35; the kernel's THP
 // mode "madvise" is enough) it stays in the fast one. A tunable is read at start-up only,
-// so the process starts itself again once with it set. VLIC_MALLOC_AS_IS=1 turns this off.
+// so the process starts itself again once with it set. VLIC_MALLOC_AS_IS set to anything
+// non-empty turns this off (also needed under valgrind, whose children are not traced by
+// default).
 void restart_with_huge_page_malloc(char** argv) {
   constexpr const char* kTunable = "glibc.malloc.hugetlb=1";
   if (const char* off = std::getenv("VLIC_MALLOC_AS_IS"); off && *off) return;
   const char* cur = std::getenv("GLIBC_TUNABLES");
-  const std::string now = cur ? cur : "";
+  const bool had = cur != nullptr;
+  const std::string now = had ? cur : "";  // a copy: setenv may invalidate cur
   if (now.find("glibc.malloc.hugetlb=") != std::string::npos) return;  // set (or chosen) already
   const std::string next = now.empty() ? kTunable : now + ":" + kTunable;
   if (::setenv("GLIBC_TUNABLES", next.c_str(), 1) != 0) return;
   ::setenv("VLIC_MALLOC_AS_IS", "1", 1);  // never a second restart, whatever glibc makes of it
   ::execv("/proc/self/exe", argv);
   // execv returned: carry on as we are, with the environment as it was.
-  if (cur) ::setenv("GLIBC_TUNABLES", cur, 1); else ::unsetenv("GLIBC_TUNABLES");
+  if (had) {
+    ::setenv("GLIBC_TUNABLES", now.c_str(), 1);
+  } else {
+    ::unsetenv("GLIBC_TUNABLES");
+  }
   ::unsetenv("VLIC_MALLOC_AS_IS");
 }
 
@@ -173,8 +180,10 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   if (arrows || doc.voi || doc.fusion || surface) fs = scene::load_field(desc);
   if (doc.voi || doc.fusion) {
     aux = server::scene_aux_volume(desc, *fs);
-    if (doc.voi) view.aux_range = server::aux_range(*doc.voi, aux->name, aux->lo, aux->hi);
-    if (doc.fusion) view.fusion_lut = server::fusion_lut(*doc.fusion, aux->name, aux->histogram);
+    if (doc.voi) view.aux_range = server::aux_range(*doc.voi, aux->name, aux->scale);
+    if (doc.fusion) {
+      view.fusion_lut = server::fusion_lut(*doc.fusion, aux->name, aux->histogram, aux->scale.undefined_zero);
+    }
   }
   const server::TimeInfo time_info = server::time_info(bundle);
   const std::optional<server::ClipVolumeKey> clip_key = server::apply_time(view, doc.animation, doc.clip_geometry, time_info);
@@ -191,7 +200,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   // The time data only where this frame animates or clips by it.
   renderer::GpuVolume vol = (view.subset_animation || view.geometry_clip) ? server::upload_scene_volume(r, bundle)
                                                                           : r.upload(bundle.lic8, bundle.placement);
-  if (aux) r.upload_aux(vol, aux->bytes);
+  if (aux) r.upload_aux(vol, aux->bytes, aux->scale.undefined_zero);
   std::optional<renderer::GpuMesh> clip_mesh;
   if (clip_key) {
     const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;

@@ -10,10 +10,11 @@ namespace vlic::server {
 
 namespace {
 
-// The byte of `x` on [lo, hi] (0 for a non-finite x or an empty range).
-std::uint8_t quantise(double x, double lo, double hi) {
-  if (!(std::isfinite(x) && hi > lo)) return 0;
-  return static_cast<std::uint8_t>(std::lround(255.0 * std::clamp((x - lo) / (hi - lo), 0.0, 1.0)));
+// The byte of `x` on `s` (0 for a non-finite x).
+std::uint8_t quantise(double x, const AuxScale& s) {
+  if (!std::isfinite(x)) return 0;
+  const double t = s.hi > s.lo ? std::clamp((x - s.lo) / (s.hi - s.lo), 0.0, 1.0) : 0.0;
+  return static_cast<std::uint8_t>(s.undefined_zero ? 1 + std::lround(254.0 * t) : std::lround(255.0 * t));
 }
 
 }  // namespace
@@ -22,12 +23,12 @@ AuxVolume speed_volume(const flow::VectorVolume& field) {
   AuxVolume a;
   a.bytes = flow::ByteVolume(field.dims());
   const auto& v = field.values();
-  a.hi = flow::max_speed(field);
+  a.scale.hi = flow::max_speed(field);
   for (std::size_t i = 0; i < v.size(); ++i) {
     // In double: a float |v|^2 could overflow for extreme but finite fields.
     const double s = std::hypot(double(v[i].x), double(v[i].y), double(v[i].z));
-    if (!std::isfinite(s)) ++a.undefined;
-    const std::uint8_t b = quantise(s, a.lo, a.hi);
+    if (!std::isfinite(s)) ++a.undefined;  // speed 0: outside any range above 0
+    const std::uint8_t b = quantise(s, a.scale);
     a.bytes.values()[i] = b;
     ++a.histogram[b];
   }
@@ -39,18 +40,19 @@ AuxVolume scalar_volume(std::string name, const flow::ScalarVolume& scalar) {
   a.name = std::move(name);
   a.bytes = flow::ByteVolume(scalar.dims());
   const auto& v = scalar.values();
-  auto counted = [&](std::size_t i) { return std::isfinite(v[i]); };
-  a.lo = std::numeric_limits<double>::infinity();
-  a.hi = -a.lo;
-  for (std::size_t i = 0; i < v.size(); ++i) {
-    if (!counted(i)) continue;
-    a.lo = std::min(a.lo, double(v[i]));
-    a.hi = std::max(a.hi, double(v[i]));
+  a.scale.undefined_zero = true;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const float x : v) {
+    if (!std::isfinite(x)) continue;
+    lo = std::min(lo, double(x));
+    hi = std::max(hi, double(x));
   }
-  if (a.lo > a.hi) a.lo = a.hi = 0.0;  // nothing counted
+  if (lo > hi) lo = hi = 0.0;  // nothing defined
+  a.scale.lo = lo;
+  a.scale.hi = hi;
   for (std::size_t i = 0; i < v.size(); ++i) {
     if (!std::isfinite(v[i])) ++a.undefined;
-    const std::uint8_t b = counted(i) ? quantise(v[i], a.lo, a.hi) : 0;
+    const std::uint8_t b = quantise(v[i], a.scale);
     a.bytes.values()[i] = b;
     ++a.histogram[b];
   }

@@ -186,7 +186,7 @@ void RenderService::run(std::promise<void>* started) {
         try {
           g.owner = job.scene;
           g.volume = upload_scene_volume(*r, bundle);
-          if (sc.aux) r->upload_aux(g.volume, *sc.aux);
+          if (sc.aux) r->upload_aux(g.volume, *sc.aux, sc.aux_scale.undefined_zero);
         } catch (...) {
           scenes.erase(at);
           throw;

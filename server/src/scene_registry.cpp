@@ -65,14 +65,13 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
   AuxVolume aux = scene_aux_volume(desc, source);
   out->field = std::make_shared<const flow::VectorVolume>(std::move(source.field));
   out->aux_name = aux.name;
-  out->aux_lo = aux.lo;
-  out->aux_hi = aux.hi;
+  out->aux_scale = aux.scale;
   out->aux_histogram.assign(aux.histogram.begin(), aux.histogram.end());
   si.fields.push_back(aux.name);
-  si.scalar = protocol::ScalarInfo{aux.name, aux.lo, aux.hi};
+  si.scalar = protocol::ScalarInfo{aux.name, aux.scale.lo, aux.scale.hi};
   if (aux.name != "speed") {
     spdlog::info("scene {}: scalar {} over [{}, {}] ({} undefined voxels) for voi and fusion", desc.name, aux.name,
-                 aux.lo, aux.hi, aux.undefined);
+                 aux.scale.lo, aux.scale.hi, aux.undefined);
   }
   out->aux = std::make_shared<const flow::ByteVolume>(std::move(aux.bytes));
   out->surface = std::make_shared<const scene::TriangleMesh>(scene_surface(b, *out->field));

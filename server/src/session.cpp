@@ -176,12 +176,12 @@ void Session::on_command(std::int64_t id, const pr::ClipPlaneCmd& c) {
 
 template <>
 void Session::on_command(std::int64_t id, const pr::VoiCmd& c) {
-  update_view(id, [&](renderer::ViewState& v) { v.aux_range = aux_range(c, scene_->aux_name, scene_->aux_lo, scene_->aux_hi); });
+  update_view(id, [&](renderer::ViewState& v) { v.aux_range = aux_range(c, scene_->aux_name, scene_->aux_scale); });
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::FusionCmd& c) {
-  update_view(id, [&](renderer::ViewState& v) { v.fusion_lut = fusion_lut(c, scene_->aux_name, scene_->aux_histogram); });
+  update_view(id, [&](renderer::ViewState& v) { v.fusion_lut = fusion_lut(c, scene_->aux_name, scene_->aux_histogram, scene_->aux_scale.undefined_zero); });
 }
 
 template <>

@@ -340,8 +340,42 @@ TEST_P(Methods, AuxRangeAndFusionMatchTheReference) {
   v.aux_range = renderer::ViewState::AuxRange{0.0f, 0.6f};
   (void)check("fusion with aux range", 36.0);
   EXPECT_NE(fused, r_->render(gv, all));
+  // lo > hi keeps nothing: only the background is left.
   v.aux_range = renderer::ViewState::AuxRange{0.8f, 0.2f};
+  v.fusion_lut.reset();
+  renderer::ViewState none = v;
+  none.aux_range.reset();
+  const renderer::Image empty = r_->render(gv, v);
+  for (std::size_t i = 0; i + 3 < empty.rgba.size(); i += 4) {
+    ASSERT_EQ(empty.rgba[i], empty.rgba[0]);  // one colour, the background's
+  }
+  EXPECT_NE(empty, r_->render(gv, none));
+  v.aux_range = renderer::ViewState::AuxRange{1.5f, 0.2f};
   EXPECT_THROW((void)r_->render(gv, v), renderer::RendererError);
+
+  // An aux volume whose byte 0 means undefined (a scalar grid's NaN voxels): undefined on
+  // the slab i < x / 3, so a range starting at the lowest byte and fusion's entry 0 show
+  // nothing there, and the border interpolates over defined voxels only; as the reference.
+  flow::ByteVolume holes = aux;
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) holes.at(i, j, k) = i < d.x / 3 ? 0 : std::max<std::uint8_t>(1, aux.at(i, j, k));
+  renderer::GpuVolume gh = r_->upload(ball, bundle().placement);
+  r_->upload_aux(gh, holes, /*zero_undefined=*/true);
+  for (int i = 0; i < 256; ++i) red[i] = {255, 40, 40, 60};  // every entry visible, 0 included
+  v.fusion_lut = red;
+  v.aux_range = renderer::ViewState::AuxRange{0.0f, 1.0f};
+  const renderer::Image img = r_->render(gh, v);
+  const renderer::ImageError e = renderer::compare(
+      img, renderer::render_reference(ball, bundle().placement, v, {}, {0.05}, &holes, /*aux_zero_undefined=*/true));
+  std::printf("%s undefined aux: PSNR %.2f max %.4f over-8 %.4f\n", renderer::to_string(GetParam()), e.psnr_db,
+              e.max_abs, e.frac_over);
+  EXPECT_GT(e.psnr_db, 36.0);
+  EXPECT_LT(e.frac_over, 0.03);
+  // Read as a plain aux volume instead, the undefined slab would show (byte 0 is in range).
+  renderer::GpuVolume gp = r_->upload(ball, bundle().placement);
+  r_->upload_aux(gp, holes);
+  EXPECT_NE(r_->render(gp, v), img);
 }
 
 INSTANTIATE_TEST_SUITE_P(Gl, Methods, ::testing::Values(RenderMethod::kSlicing, RenderMethod::kRayCasting), name);

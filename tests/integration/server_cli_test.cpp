@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -452,7 +453,8 @@ TEST_F(ServerFixture, OfflineRenderShowsAnObstacleSurface) {
 
 TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
   // A VDB scene whose file holds a temperature-like float grid T = 300 + 10 i beside the
-  // flow: the render-time VOI and fusion read T, in T's own units.
+  // flow, undefined (NaN) on the slab i >= 20: the render-time VOI and fusion read T, in
+  // T's own units, and never show the undefined slab.
   openvdb::initialize();
   const int n = 24;
   auto v = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.0f));
@@ -468,7 +470,7 @@ TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
     for (int j = 0; j < n; ++j)
       for (int i = 0; i < n; ++i) {
         va.setValueOn(openvdb::Coord(i, j, k), openvdb::Vec3s(1.0f, 0.3f, 0.1f));
-        ta.setValueOn(openvdb::Coord(i, j, k), 300.0f + 10.0f * float(i));
+        ta.setValueOn(openvdb::Coord(i, j, k), i < 20 ? 300.0f + 10.0f * float(i) : std::nanf(""));
       }
   openvdb::io::File((dir_ / "t.vdb").string()).write({v, t});
   std::ofstream(dir_ / "t.json") << R"({"name":"t","field":{"kind":"vdb","file":"t.vdb","grid":"V","scalar_grid":"T"},
@@ -478,6 +480,7 @@ TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
   std::ofstream(dir_ / "all.json") << "{" << frame << R"(,"voi":{"field":"T","min":300,"max":1000}})";
   std::ofstream(dir_ / "cold.json") << "{" << frame << R"(,"voi":{"field":"T","min":300,"max":355}})";
   std::ofstream(dir_ / "speed.json") << "{" << frame << R"(,"voi":{"field":"speed","min":0,"max":9}})";
+  std::ofstream(dir_ / "above.json") << "{" << frame << R"(,"voi":{"field":"T","min":2000,"max":3000}})";
   // Fusion alone (the LIC's table transparent): cold red, hot blue.
   std::ofstream(dir_ / "fused.json")
       << R"({"render":{"width":96,"height":96,"background":[0,0,0]},
@@ -499,8 +502,10 @@ TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
   ASSERT_EQ(rc_all, 0) << log;
   const auto [rc_cold, cold] = render("cold");
   ASSERT_EQ(rc_cold, 0) << log;
-  // Lit pixels (not the black background) per image column band: T <= 355 keeps the
-  // voxels i <= 5 of 24, the left quarter of the box.
+  // Lit pixels (not the black background; 30 of 765 is well above the JPEG-free PNG's
+  // exact black and well below the dimmest LIC) per image column band: T <= 355 keeps the
+  // voxels i <= 5 of 24, the left quarter of the box; the undefined slab i >= 20 (the
+  // right sixth, columns past about 80 of 96) shows under no range.
   auto lit = [](const std::vector<std::uint8_t>& px, int x0, int x1) {
     long c = 0;
     for (int y = 0; y < 96; ++y)
@@ -511,10 +516,15 @@ TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
     return c;
   };
   const long all_lit = lit(all, 0, 96), cold_lit = lit(cold, 0, 96);
-  ASSERT_GT(all_lit, 96 * 96 / 3) << "the whole box should show";
+  ASSERT_GT(all_lit, 96 * 96 / 3) << "the defined part of the box should show";
+  // The box spans columns of about 8..88; a quarter of it is 6 of 24 voxels, 20 of them defined.
   EXPECT_GT(cold_lit, all_lit / 10);
   EXPECT_LT(cold_lit, all_lit * 2 / 5);
   EXPECT_GT(lit(cold, 0, 48), 20 * lit(cold, 48, 96) + 1) << "what is kept lies on the cold (low i) side";
+  EXPECT_GT(lit(all, 40, 60), 20 * lit(all, 86, 96) + 1) << "the undefined slab must not show";
+  const auto [rc_above, above] = render("above");
+  ASSERT_EQ(rc_above, 0) << log;
+  EXPECT_EQ(lit(above, 0, 96), 0) << "a range above every value keeps nothing";
   // The scene offers T, not the speed: said before any GL work.
   EXPECT_EQ(render("speed").first, 1);
   EXPECT_NE(log.find("voi.field: this scene offers \"T\", not \"speed\""), std::string::npos) << log;
@@ -533,9 +543,11 @@ TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
     return std::make_pair(r, b);
   };
   const auto [left_red, left_blue] = redder(0, 32);
-  const auto [right_red, right_blue] = redder(64, 96);
   EXPECT_GT(left_red, 20 * left_blue + 50);
-  EXPECT_GT(right_blue, 20 * right_red + 50);
+  const auto [mid_red, mid_blue] = redder(56, 76);  // hot but defined (i of about 13..19)
+  EXPECT_GT(mid_blue, 20 * mid_red + 50);
+  const auto [nan_red, nan_blue] = redder(86, 96);  // undefined: the fusion table shows nothing
+  EXPECT_EQ(nan_red + nan_blue, 0);
 }
 
 TEST_F(ServerFixture, JsonLogLinesAreJsonObjects) {

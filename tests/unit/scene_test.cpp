@@ -252,6 +252,11 @@ TEST(VdbField, ScalarGridIsResampledBesideTheFieldAndNotBaked) {
     return std::string("no error");
   };
   EXPECT_NE(load_error(missing).find("no grid named \"Temp\" (scalar_grid"), std::string::npos) << load_error(missing);
+  // The bake, which does not resample it, still refuses a wrong name (before caching a bundle).
+  const std::string e = bake_error(
+      R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V","scalar_grid":"Temp"},"resolution":[12,10,6]})",
+      dir);
+  EXPECT_NE(e.find("no grid named \"Temp\" (scalar_grid"), std::string::npos) << e;
   const auto vector = scene::parse_scene(
       R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V","scalar_grid":"V"},"resolution":[12,10,6]})",
       "test", dir);

@@ -24,30 +24,49 @@ TEST(AuxVolume, AScalarSpansItsFiniteRangeAndUndefinedIsZero) {
   t.values() = {300.0f, 500.0f, 400.0f, std::numeric_limits<float>::quiet_NaN()};
   const server::AuxVolume a = server::scalar_volume("Temp", t);
   EXPECT_EQ(a.name, "Temp");
-  EXPECT_DOUBLE_EQ(a.lo, 300.0);
-  EXPECT_DOUBLE_EQ(a.hi, 500.0);
+  EXPECT_EQ(a.scale, (server::AuxScale{300.0, 500.0, true}));
+  // Defined values on 1..255, byte 0 for the undefined voxel only.
   EXPECT_EQ(std::vector<std::uint8_t>(a.bytes.values().begin(), a.bytes.values().end()),
-            (std::vector<std::uint8_t>{0, 255, 128, 0}));
+            (std::vector<std::uint8_t>{1, 255, 128, 0}));
   EXPECT_EQ(a.undefined, 1u);
-  EXPECT_EQ(a.histogram[0], 2u);
-  EXPECT_EQ(a.histogram[128], 1u);
-  // The voi message's range is in the scalar's own units: [350, 450] is 0.25..0.75.
+  EXPECT_EQ(a.histogram[0], 1u);
+  EXPECT_EQ(a.histogram[1], 1u);
+  // The voi message's range is in the scalar's own units: [350, 450] is bytes 64.5..191.5.
   protocol::VoiCmd c;
   c.field = "Temp";
   c.min = 350.0;
   c.max = 450.0;
-  const auto r = server::aux_range(c, a.name, a.lo, a.hi);
+  const auto r = server::aux_range(c, a.name, a.scale);
   ASSERT_TRUE(r.has_value());
-  EXPECT_FLOAT_EQ(r->lo, 0.25f);
-  EXPECT_FLOAT_EQ(r->hi, 0.75f);
+  EXPECT_FLOAT_EQ(r->lo, 64.5f / 255.0f);
+  EXPECT_FLOAT_EQ(r->hi, 191.5f / 255.0f);
+  // From the smallest value on: byte 1 is in, the undefined byte 0 is not.
+  c.min = 0.0;
+  EXPECT_FLOAT_EQ(server::aux_range(c, a.name, a.scale)->lo, 1.0f / 255.0f);
+  // A range that misses every value keeps nothing (lo > hi), above or below.
+  c.min = 600.0;
+  c.max = 700.0;
+  const auto none = server::aux_range(c, a.name, a.scale);
+  ASSERT_TRUE(none.has_value());
+  EXPECT_GT(none->lo, none->hi);
+  c.min = 0.0;
+  c.max = 299.0;
+  EXPECT_GT(server::aux_range(c, a.name, a.scale)->lo, server::aux_range(c, a.name, a.scale)->hi);
   c.field = "speed";  // this scene offers Temp, not the speed
-  EXPECT_THROW((void)server::aux_range(c, a.name, a.lo, a.hi), renderer::RendererError);
-  // A constant or all-undefined scalar: an empty range, every byte 0.
+  EXPECT_THROW((void)server::aux_range(c, a.name, a.scale), renderer::RendererError);
+  // Fusion shows byte 0 of a scalar grid never (undefined), of the speed like any value.
+  protocol::FusionCmd f;
+  f.field = "Temp";
+  f.transfer_function.color = {{0, {1, 0, 0}}, {255, {1, 0, 0}}};
+  f.transfer_function.alpha = {{0, 1}, {255, 1}};
+  EXPECT_EQ((*server::fusion_lut(f, "Temp", a.histogram, true))[0].a, 0);
+  EXPECT_GT((*server::fusion_lut(f, "Temp", a.histogram, false))[0].a, 0);
+  EXPECT_GT((*server::fusion_lut(f, "Temp", a.histogram, true))[1].a, 0);
+  // A constant scalar: an empty span, every defined byte 1.
   t.values() = {2.0f, 2.0f, 2.0f, 2.0f};
   const server::AuxVolume k = server::scalar_volume("k", t);
-  EXPECT_DOUBLE_EQ(k.lo, 2.0);
-  EXPECT_DOUBLE_EQ(k.hi, 2.0);
-  EXPECT_EQ(k.histogram[0], 4u);
+  EXPECT_EQ(k.scale, (server::AuxScale{2.0, 2.0, true}));
+  EXPECT_EQ(k.histogram[1], 4u);
 }
 
 TEST(AuxVolume, SpeedSpansZeroToTheLargest) {
@@ -55,8 +74,7 @@ TEST(AuxVolume, SpeedSpansZeroToTheLargest) {
   v.values() = {glm::vec3(0.0f), glm::vec3(3.0f, 4.0f, 0.0f), glm::vec3(0.0f, 0.0f, 2.5f)};
   const server::AuxVolume a = server::speed_volume(v);
   EXPECT_EQ(a.name, "speed");
-  EXPECT_DOUBLE_EQ(a.lo, 0.0);
-  EXPECT_DOUBLE_EQ(a.hi, 5.0);
+  EXPECT_EQ(a.scale, (server::AuxScale{0.0, 5.0, false}));
   EXPECT_EQ(std::vector<std::uint8_t>(a.bytes.values().begin(), a.bytes.values().end()),
             (std::vector<std::uint8_t>{0, 255, 128}));
 }

@@ -156,7 +156,7 @@ std::shared_ptr<const LoadedScene> fake_scene(const std::string& name, int time_
   s->info.histogram.assign(256, 1);
   s->initial_camera = {{2, 2, 2}, {0.5, 0.5, 0.5}, {0, 1, 0}, 30};
   s->aux_name = "speed";
-  s->aux_hi = 2.0;
+  s->aux_scale.hi = 2.0;
   s->aux_histogram.assign(256, 1);
   s->time = {time_volumes, 0.1, 3};
   s->info.time_volumes = time_volumes;
@@ -485,11 +485,11 @@ TEST(SceneRegistry, AFreshBakeHandsItsFieldOverAndACachedLoadSamplesTheSame) {
   const flow::VectorVolume field = scene::load_field(desc).field;
   EXPECT_TRUE(*fresh->field == field);  // the bake's own field, not an empty hand-over
   EXPECT_TRUE(*cached->field == field);
-  EXPECT_EQ(fresh->aux_hi, cached->aux_hi);
-  EXPECT_GT(fresh->aux_hi, 0.0);
+  EXPECT_EQ(fresh->aux_scale, cached->aux_scale);
+  EXPECT_GT(fresh->aux_scale.hi, 0.0);
   ASSERT_TRUE(fresh->info.scalar.has_value());
   EXPECT_EQ(fresh->info.scalar->name, "speed");
-  EXPECT_DOUBLE_EQ(fresh->info.scalar->max, fresh->aux_hi);
+  EXPECT_DOUBLE_EQ(fresh->info.scalar->max, fresh->aux_scale.hi);
 }
 
 TEST(SceneRegistry, ListsScenesByNameAndBakesOnceForTwoLoads) {

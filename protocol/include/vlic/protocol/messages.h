@@ -231,8 +231,6 @@ struct Ok {
   friend bool operator==(const Ok&, const Ok&) = default;
 };
 
-/// The scene a session views: what a client needs to place a camera and to draw the
-/// transfer-function editor's histogram (paper §4, Fig. 3).
 /// The scalar a scene offers to the voi and fusion messages: its name (a field of
 /// SceneInfo::fields) and the range of its values, in its own units, that the 8-bit aux
 /// volume spans.
@@ -243,6 +241,8 @@ struct ScalarInfo {
   friend bool operator==(const ScalarInfo&, const ScalarInfo&) = default;
 };
 
+/// The scene a session views: what a client needs to place a camera and to draw the
+/// transfer-function editor's histogram (paper §4, Fig. 3).
 struct SceneInfo {
   std::string name;
   std::array<int, 3> dims{};          // voxels

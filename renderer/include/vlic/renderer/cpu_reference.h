@@ -32,11 +32,13 @@ struct ImageF {
 /// whose planar slices lie spacing / cos(theta) apart along a ray at angle theta from the
 /// view axis (the GL slicer corrects for that per pixel). No early ray termination. The
 /// method and slice spacing of `view` are ignored. `aux` is the second volume for the
-/// view's aux range and fusion table. Throws RendererError for an invalid view.
+/// view's aux range and fusion table; with `aux_zero_undefined` its byte 0 is undefined,
+/// interpolated like a masked volume (VolumeRenderer::upload_aux). Throws RendererError for an invalid view.
 /// Multithreaded (TBB).
 [[nodiscard]] ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& placement,
                                       const ViewState& view, const RendererOptions& opt = {},
-                                      const ReferenceOptions& ref = {}, const flow::ByteVolume* aux = nullptr);
+                                      const ReferenceOptions& ref = {}, const flow::ByteVolume* aux = nullptr,
+                                      bool aux_zero_undefined = false);
 
 /// Rounds to 8 bits per channel, alpha 255.
 [[nodiscard]] Image to_image(const ImageF& img);

@@ -40,6 +40,7 @@ struct GpuVolume {
   // the render-time volume of interest and of fusion.
   GlTexture aux{NoCreate};
   BrickGrid aux_bricks;
+  bool aux_masked = false;  // byte 0 of the aux volume means undefined: RG8 with the mask in G
   // Animation data of the same grid, only where the scene has time surfaces: the subset
   // index per voxel (R8 read with GL_NEAREST: the nearest voxel's; upload_subsets) and the arrival time
   // (RG16: mask * tau / tau_max and the mask, interpolated like the masked LIC, so that the
@@ -106,9 +107,12 @@ class VolumeRenderer {
   /// RendererError when the volume exceeds GL_MAX_3D_TEXTURE_SIZE.
   [[nodiscard]] GpuVolume upload(const flow::ByteVolume& vol, const flow::Placement& placement);
 
-  /// Uploads `aux` (same dims as `vol`) as the second volume of `vol`. Throws
-  /// RendererError when the sizes differ.
-  void upload_aux(GpuVolume& vol, const flow::ByteVolume& aux);
+  /// Uploads `aux` (same dims as `vol`) as the second volume of `vol`. With
+  /// `zero_undefined`, byte 0 means undefined: the volume goes up as RG8 with that mask in
+  /// G and interpolates over defined voxels only (like the masked LIC), and an undefined
+  /// sample is outside every aux range and shows no fusion colour. Throws RendererError
+  /// when the sizes differ.
+  void upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, bool zero_undefined = false);
 
   /// Uploads the subset index of every voxel (0: none) for colour-table animation.
   /// Throws RendererError when the sizes differ.
@@ -156,7 +160,7 @@ class VolumeRenderer {
   struct Variant {
     RenderMethod method;
     bool clip, skip, depth, masked, aux_range, fusion;
-    bool anim = false, tau = false, packed = false, offaxis = false;
+    bool anim = false, tau = false, packed = false, offaxis = false, aux_masked = false;
     [[nodiscard]] int key() const;
   };
   const GlProgram& program(const Variant& v);

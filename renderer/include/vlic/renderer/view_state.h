@@ -84,7 +84,8 @@ struct ViewState {
   bool empty_space_skipping = true;
   /// Volume of interest at render time (paper §5): only samples whose second ("aux")
   /// volume value lies in [lo, hi] are drawn, values normalised to [0, 1] (the server's
-  /// aux volume is the speed over [0, the field's largest speed]). Needs an aux volume.
+  /// aux volume is the speed over [0, the field's largest speed], or a scene's scalar
+  /// grid); lo > hi draws nothing. Needs an aux volume.
   struct AuxRange {
     float lo = 0.0f;
     float hi = 1.0f;

@@ -26,7 +26,7 @@ struct FieldSource {
 /// absurd size) before any large allocation. When the scene's `voi.scalar` names a grid
 /// (anything but "speed"), that float grid of the same file is resampled trilinearly
 /// into `voi_scalar`; `field.scalar_grid` likewise into `scalar` (non-finite values stay)
-/// unless `with_scalar` is false (the bake does not need it).
+/// unless `with_scalar` is false (the bake does not need it; the grid is checked anyway).
 [[nodiscard]] FieldSource load_field(const SceneDesc& s, bool with_scalar = true);
 
 }  // namespace vlic::scene

@@ -19,19 +19,21 @@ namespace vlic::server {
 
 struct AuxVolume {
   std::string name = "speed";
-  flow::ByteVolume bytes;                 // round(255 * (value - lo) / (hi - lo))
-  double lo = 0.0;                        // the value that maps to 0
-  double hi = 0.0;                        // the value that maps to 255; hi == lo: all 0
+  // The speed: round(255 t), t = (value - lo) / (hi - lo); a scalar grid: 1 + round(254 t)
+  // and 0 for undefined (non-finite) voxels only (AuxScale::undefined_zero).
+  flow::ByteVolume bytes;
+  AuxScale scale;
   std::array<std::uint64_t, 256> histogram{};
-  std::size_t undefined = 0;              // non-finite voxels (mapped to 0)
+  std::size_t undefined = 0;              // non-finite voxels
 };
 
 /// |v| of every voxel over [0, the largest speed]; non-finite vectors count as speed 0
 /// (outside any range above 0).
 [[nodiscard]] AuxVolume speed_volume(const flow::VectorVolume& field);
 
-/// A scalar volume named `name` over [its smallest, its largest finite value];
-/// non-finite values (undefined, such as a grid's NaN background) map to 0.
+/// A scalar volume named `name` over [its smallest, its largest finite value] on bytes
+/// 1..255; non-finite values (undefined, such as a grid's NaN voxels) and only they map
+/// to 0, which no voi range and no fusion table shows.
 [[nodiscard]] AuxVolume scalar_volume(std::string name, const flow::ScalarVolume& scalar);
 
 /// The aux volume of a scene: its `field.scalar_grid` (resampled into `source.scalar`)

@@ -37,7 +37,7 @@ struct LoadedScene {
   protocol::SceneInfo info;                             // answered to scene_info
   renderer::Camera initial_camera;                      // every session starts here
   std::string aux_name;                                 // "speed", or the scene's scalar grid
-  double aux_lo = 0.0, aux_hi = 0.0;                    // its values at 0 and 255 of the aux volume
+  AuxScale aux_scale;                                   // how the aux volume's bytes map to its values
   std::vector<std::uint64_t> aux_histogram;             // 256 bins, for fusion presets
   TimeInfo time;                                        // time surfaces (volumes 0: none)
   [[nodiscard]] bool has_surface() const { return surface && !surface->indices.empty(); }

@@ -81,26 +81,38 @@ inline void check_aux_field(const char* what, const std::string& field, const st
                                 ", not \"" + field + "\"");
 }
 
+/// How the bytes of an aux volume map to its values: [lo, hi] linearly onto 0..255 (the
+/// speed), or with `undefined_zero` onto 1..255, byte 0 meaning undefined (a scalar grid).
+struct AuxScale {
+  double lo = 0.0;
+  double hi = 0.0;
+  bool undefined_zero = false;
+  friend bool operator==(const AuxScale&, const AuxScale&) = default;
+};
+
 /// The render-time volume of interest of a voi command, for an aux volume named
-/// `aux_name` whose normalised values 0 and 1 are `aux_lo` and `aux_hi`. Throws
-/// renderer::RendererError when the scene has no such field.
+/// `aux_name` with scale `s`; a range that misses [s.lo, s.hi] keeps nothing, and
+/// undefined voxels are outside every range. Throws renderer::RendererError when the
+/// scene has no such field.
 inline std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c, const std::string& aux_name,
-                                                              double aux_lo, double aux_hi) {
+                                                              const AuxScale& s) {
   if (!c.enabled) return std::nullopt;
   check_aux_field("voi", c.field, aux_name);
+  if (c.max < s.lo || c.min > s.hi) return renderer::ViewState::AuxRange{1.0f, 0.0f};  // lo > hi: nothing
   auto norm = [&](double x) {
-    return static_cast<float>(aux_hi > aux_lo ? std::clamp((x - aux_lo) / (aux_hi - aux_lo), 0.0, 1.0)
-                                              : (x > aux_lo ? 1.0 : 0.0));
+    const double t = s.hi > s.lo ? std::clamp((x - s.lo) / (s.hi - s.lo), 0.0, 1.0) : (x > s.lo ? 1.0 : 0.0);
+    return static_cast<float>(s.undefined_zero ? (1.0 + 254.0 * t) / 255.0 : t);
   };
   return renderer::ViewState::AuxRange{norm(c.min), norm(c.max)};
 }
 
-/// The fusion table of a fusion command (a preset is placed from `aux_histogram`).
+/// The fusion table of a fusion command (a preset is placed from `aux_histogram`). Byte
+/// 0 shows like any other value, unless it means undefined (`undefined_zero`).
 inline std::optional<renderer::Lut> fusion_lut(const protocol::FusionCmd& c, const std::string& aux_name,
-                                               std::span<const std::uint64_t> aux_histogram) {
+                                               std::span<const std::uint64_t> aux_histogram, bool undefined_zero) {
   if (!c.enabled) return std::nullopt;
   check_aux_field("fusion", c.field, aux_name);
-  return transfer_function_lut(c.transfer_function, aux_histogram, /*show_zero=*/true);
+  return transfer_function_lut(c.transfer_function, aux_histogram, /*show_zero=*/!undefined_zero);
 }
 
 /// The arrow plane of a vector_plane command against the view's clip planes (`attach`
