@@ -136,8 +136,10 @@ vec4 classify(vec3 tc) {
   s = uint(textureLod(u_subsets, tc, 0.0).r * 255.0 + 0.5);
 #endif
   vec4 c = vec4(0.0);
-#if VLIC_PACKED
+#if VLIC_PACKED && VLIC_MASKED
   if (t4.g >= 0.5) c = lookup(t4.r / t4.g, s);
+#elif VLIC_PACKED
+  c = lookup(t4.r, s);  // no volume of interest: the mask channel is 1 everywhere
 #elif VLIC_MASKED
   // Outside the volume of interest (mask below 1/2) the LIC draws nothing.
   vec2 m = textureLod(u_volume, tc, 0.0).rg;
