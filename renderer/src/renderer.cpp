@@ -167,7 +167,7 @@ vec4 classify(vec3 tc) {
 // vector from the eye to the fragment's point on its slice, a perspective-correct varying:
 // linear in the slice's plane, so exact at every fragment and on slices the clipper cut
 // (a noperspective varying of the screen position was wrong there, near an eye inside the
-// volume; k from gl_FragCoord was right but some 5% slower on llvmpipe).
+// volume; k from gl_FragCoord was right too, and not faster in development A/B runs).
 constexpr const char* kSliceFragment = R"(
 in vec3 v_tex;
 out vec4 frag;
@@ -695,18 +695,25 @@ GpuVolume VolumeRenderer::prepare_volume(const flow::ByteVolume& vol, const flow
   return g;
 }
 
+namespace {
+
+// A byte volume as a trilinear 3D texture: R8, or with `masked` (byte 0 outside) RG8 with
+// the mask in G, so that a sample's R / G is the mean of the inside voxels only.
+GlTexture byte_volume_texture(const flow::ByteVolume& vol, bool masked, const char* what) {
+  if (!masked) return volume_texture(vol.dims(), GL_R8, GL_RED, GL_UNSIGNED_BYTE, vol.data(), true, what);
+  std::vector<std::uint8_t> rg(vol.values().size() * 2);
+  for (std::size_t i = 0; i < vol.values().size(); ++i) {
+    rg[2 * i] = vol.values()[i];
+    rg[2 * i + 1] = vol.values()[i] ? 255 : 0;
+  }
+  return volume_texture(vol.dims(), GL_RG8, GL_RG, GL_UNSIGNED_BYTE, rg.data(), true, what);
+}
+
+}  // namespace
+
 GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placement& placement) {
   GpuVolume g = prepare_volume(vol, placement);
-  if (g.masked) {
-    std::vector<std::uint8_t> rg(vol.values().size() * 2);
-    for (std::size_t i = 0; i < vol.values().size(); ++i) {
-      rg[2 * i] = vol.values()[i];
-      rg[2 * i + 1] = vol.values()[i] ? 255 : 0;
-    }
-    g.texture = volume_texture(g.dims, GL_RG8, GL_RG, GL_UNSIGNED_BYTE, rg.data(), true, "volume upload");
-  } else {
-    g.texture = volume_texture(g.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, vol.data(), true, "volume upload");
-  }
+  g.texture = byte_volume_texture(vol, g.masked, "volume upload");
   return g;
 }
 
@@ -714,16 +721,7 @@ GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placem
 void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, bool zero_undefined) {
   if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
   vol.aux_masked = zero_undefined;
-  if (zero_undefined) {
-    std::vector<std::uint8_t> rg(aux.values().size() * 2);
-    for (std::size_t i = 0; i < aux.values().size(); ++i) {
-      rg[2 * i] = aux.values()[i];
-      rg[2 * i + 1] = aux.values()[i] ? 255 : 0;
-    }
-    vol.aux = volume_texture(vol.dims, GL_RG8, GL_RG, GL_UNSIGNED_BYTE, rg.data(), true, "aux volume upload");
-  } else {
-    vol.aux = volume_texture(vol.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, aux.data(), true, "aux volume upload");
-  }
+  vol.aux = byte_volume_texture(aux, zero_undefined, "aux volume upload");
   vol.aux_bricks = make_brick_grid(aux, vol.bricks.brick);
 }
 
