@@ -330,6 +330,7 @@ struct FastBlock {
   Box box;
   std::vector<Deposits>& acc;   // box.count() entries, x-fastest over the box
   const std::uint8_t* voi;      // the mask over the box, like acc; null without a mask
+  std::uint8_t* claimed;        // like acc: a traced line will deposit there (fast_block_rk4)
   std::vector<LinePoint> line;  // scratch of fast_block_serial
 
   [[nodiscard]] bool contains_nearest(const glm::vec3& p) const {
@@ -369,6 +370,8 @@ struct FastBlock {
     // Running box sum over [q - n, q + n] clipped to [0, last].
     double sum = 0.0;
     int lo = 0, hi = -1;
+    const int full = 2 * n + 1;
+    const double inv_full = 1.0 / full;  // most kernels are whole: no division for them
     for (int q = 0; q <= last; ++q) {
       const int want_lo = std::max(0, q - n), want_hi = std::min(last, q + n);
       while (hi < want_hi) sum += pts[++hi].t;
@@ -381,7 +384,8 @@ struct FastBlock {
       const LinePoint& pt = pts[q];
       if (pt.voxel < 0 || !(pt.w > 0.0f)) continue;
       Deposits& d = a[pt.voxel];
-      d.sum += pt.w * static_cast<float>(sum / (hi - lo + 1));
+      const int count = hi - lo + 1;
+      d.sum += pt.w * static_cast<float>(count == full ? sum * inv_full : sum / count);
       d.weight += pt.w;
       ++d.hits;
     }
@@ -407,12 +411,23 @@ struct FastBlock {
 // it has been outside the block for n + 1 points (no kernel centred inside can use what
 // follows), and deposits the line as soon as it is complete. Where several lanes complete
 // in one step they deposit in lane order, so the result depends only on the block.
+//
+// A line deposits only when it is complete, so the seeds would not see the voxels that the
+// lines still in flight are about to cover and would start lines beside them. Each traced
+// point therefore claims its voxel when it is sure to deposit there: it lies in the block
+// and at most m - n points from the seed, so that n points of kernel follow it on its side
+// (the side ends later, or at a real end, or n + 1 points outside the block) and n precede
+// it (the seed's other side is traced next and ends the same ways). The first pass seeds
+// only unclaimed voxels; a second pass, once every lane is idle, seeds whatever still has
+// fewer than min_hits hits (points of weight 0, min_hits above 1).
 void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hits, float h, long& lines,
                     long& steps) {
   constexpr int N = kRk4Lanes;
-  SeedCursors seeds(blk.box);
+  const int claim_until = m - blk.n;
+  int pass = 0;
   auto wants = [&](int i, int j, int k) {
-    return !blk.masked(i, j, k) && blk.acc[blk.local(i, j, k)].hits < min_hits;
+    const std::size_t v = blk.local(i, j, k);
+    return !blk.masked(i, j, k) && blk.acc[v].hits < min_hits && (pass > 0 || !blk.claimed[v]);
   };
   // A lane's line lives in buf: the seed at index m, forward point s at m + s, backward
   // point s at m - s; so the line, backward end first, is buf[m - nb .. m + nf].
@@ -430,60 +445,68 @@ void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hi
   StreamlineStatus st[N];
   unsigned active = 0;
   const internal::LaneBox lb = blk.box.lanes();
-  auto start = [&](int l) {
-    glm::ivec3 v;
-    if (seeds.next(l, wants, v)) {
-      Lane& a = lane[l];
-      a.buf.resize(static_cast<std::size_t>(2 * m + 1));
-      LinePoint& s0 = a.buf[static_cast<std::size_t>(m)];
-      s0.p = glm::vec3(v);
-      s0.t = sample_trilinear(blk.noise, s0.p);
-      blk.locate(s0);
-      a.nf = a.nb = 0;
-      a.sign = +1;
-      a.outside = 0;
-      p[l] = s0.p;
-      hs[l] = h;
-      active |= 1u << l;
-    } else {
-      p[l] = glm::vec3(0.0f);  // idle: any finite point, no step
-      hs[l] = 0.0f;
-      active &= ~(1u << l);
-    }
+  auto claim = [&](const LinePoint& q) {
+    if (q.voxel >= 0) blk.claimed[q.voxel] = 1;
   };
-  for (int l = 0; l < N; ++l) start(l);
-  while (active) {
-    rk4_lanes_step(dir, p, hs, st);
-    internal::sample_trilinear_lanes(blk.noise, p, t);
-    internal::locate_lanes(lb, p, voxel, w);
-    for (int l = 0; l < N; ++l) {
-      if (!(active >> l & 1u)) continue;
-      Lane& a = lane[l];
-      ++steps;
-      const StreamlineStatus end_status = st[l];
-      bool end = end_status != StreamlineStatus::kOk;
-      if (!end) {
-        int& count = a.sign > 0 ? a.nf : a.nb;
-        ++count;
-        LinePoint& q = a.buf[static_cast<std::size_t>(m + a.sign * count)];
-        q.p = p[l];
-        q.t = t[l];
-        blk.set_voxel(q, voxel[l], w[l]);
-        a.outside = q.voxel == LinePoint::kOutside ? a.outside + 1 : 0;
-        end = a.outside > blk.n || count == m;
-      }
-      if (!end) continue;
-      if (a.sign > 0) {
-        a.sf = end_status;
-        a.sign = -1;
+  for (; pass < 2; ++pass) {
+    SeedCursors seeds(blk.box);
+    auto start = [&](int l) {
+      glm::ivec3 v;
+      if (seeds.next(l, wants, v)) {
+        Lane& a = lane[l];
+        a.buf.resize(static_cast<std::size_t>(2 * m + 1));
+        LinePoint& s0 = a.buf[static_cast<std::size_t>(m)];
+        s0.p = glm::vec3(v);
+        s0.t = sample_trilinear(blk.noise, s0.p);
+        blk.locate(s0);
+        claim(s0);
+        a.nf = a.nb = 0;
+        a.sign = +1;
         a.outside = 0;
-        p[l] = a.buf[static_cast<std::size_t>(m)].p;
-        hs[l] = -h;
+        p[l] = s0.p;
+        hs[l] = h;
+        active |= 1u << l;
       } else {
-        blk.deposit(&a.buf[static_cast<std::size_t>(m - a.nb)], a.nb + a.nf, end_status != StreamlineStatus::kOk,
-                    a.sf != StreamlineStatus::kOk);
-        ++lines;
-        start(l);
+        p[l] = glm::vec3(0.0f);  // idle: any finite point, no step
+        hs[l] = 0.0f;
+        active &= ~(1u << l);
+      }
+    };
+    for (int l = 0; l < N; ++l) start(l);
+    while (active) {
+      rk4_lanes_step(dir, p, hs, st);
+      internal::sample_trilinear_lanes(blk.noise, p, t);
+      internal::locate_lanes(lb, p, voxel, w);
+      for (int l = 0; l < N; ++l) {
+        if (!(active >> l & 1u)) continue;
+        Lane& a = lane[l];
+        ++steps;
+        const StreamlineStatus end_status = st[l];
+        bool end = end_status != StreamlineStatus::kOk;
+        if (!end) {
+          int& count = a.sign > 0 ? a.nf : a.nb;
+          ++count;
+          LinePoint& q = a.buf[static_cast<std::size_t>(m + a.sign * count)];
+          q.p = p[l];
+          q.t = t[l];
+          blk.set_voxel(q, voxel[l], w[l]);
+          if (count <= claim_until) claim(q);
+          a.outside = q.voxel == LinePoint::kOutside ? a.outside + 1 : 0;
+          end = a.outside > blk.n || count == m;
+        }
+        if (!end) continue;
+        if (a.sign > 0) {
+          a.sf = end_status;
+          a.sign = -1;
+          a.outside = 0;
+          p[l] = a.buf[static_cast<std::size_t>(m)].p;
+          hs[l] = -h;
+        } else {
+          blk.deposit(&a.buf[static_cast<std::size_t>(m - a.nb)], a.nb + a.nf, end_status != StreamlineStatus::kOk,
+                      a.sf != StreamlineStatus::kOk);
+          ++lines;
+          start(l);
+        }
       }
     }
   }
@@ -600,6 +623,7 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
   struct Scratch {
     std::vector<Deposits> acc;
     std::vector<std::uint8_t> voi;
+    std::vector<std::uint8_t> claimed;
   };
   tbb::enumerable_thread_specific<Scratch> scratch;
 
@@ -610,6 +634,7 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
                 k0 = static_cast<int>(b / (static_cast<long>(bx) * by)) * B;
       const Box box{i0, j0, k0, std::min(i0 + B, d.x), std::min(j0 + B, d.y), std::min(k0 + B, d.z)};
       sc.acc.assign(static_cast<std::size_t>(box.count()), Deposits{});
+      sc.claimed.assign(static_cast<std::size_t>(box.count()), 0);
       if (in.mask) {
         sc.voi.resize(static_cast<std::size_t>(box.count()));
         std::size_t q = 0;
@@ -617,7 +642,7 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
           for (int j = box.j0; j < box.j1; ++j)
             for (int i = box.i0; i < box.i1; ++i) sc.voi[q++] = in.mask->at(i, j, k) != 0;
       }
-      FastBlock blk{*in.noise, in.mask, n, box, sc.acc, in.mask ? sc.voi.data() : nullptr, {}};
+      FastBlock blk{*in.noise, in.mask, n, box, sc.acc, in.mask ? sc.voi.data() : nullptr, sc.claimed.data(), {}};
       long lines = 0, steps = 0, hits = 0, fewest = std::numeric_limits<long>::max();
       if (opt.integrator == Integrator::kRk4) {
         fast_block_rk4(dir, blk, m, opt.min_hits, opt.step_voxels, lines, steps);
