@@ -39,7 +39,9 @@ struct Variant {
   std::string name;
   std::function<void(renderer::ViewState&)> edit;
   bool stencil_mesh = false;
-  bool plain = false;  // renders the plain LIC volume, not the packed one
+  // The volume it renders: the LIC packed with its arrival times, the plain LIC, or the
+  // plain LIC with the subset texture (what the server uploads for Lagrangian subsets).
+  enum class Volume { kPacked, kPlain, kSubsets } volume = Volume::kPacked;
 };
 
 double time_frame(renderer::VolumeRenderer& r, const renderer::GpuVolume& vol, const renderer::ViewState& v,
@@ -85,7 +87,7 @@ int main(int argc, char** argv) {
   renderer::VolumeRenderer r(ctx);
   std::printf("## Animation (the paper's Table 1)\n\n");
   std::printf("640×400, slicing at one slice per voxel (the paper's method) unless a row says ray casting; "
-              "the unclipped rows read the plain 8-bit LIC, the others the LIC packed with its arrival times (RGBA8, what the server uploads for a scene with Eulerian subsets); frames per second from the median of %d frames per variant, the variants interleaved frame by frame "
+              "the unclipped rows read the plain 8-bit LIC, the subset-texture row the plain LIC and an 8-bit subset per voxel (read nearest; what the server uploads for Lagrangian subsets or more than 32 steps), the others the LIC packed with its arrival times (RGBA8, what the server uploads for a scene with Eulerian subsets); frames per second from the median of %d frames per variant, the variants interleaved frame by frame "
               "with the unclipped slicer on the same volume and camera path (a slow orbit), in one run on this machine "
               "(%s, Mesa llvmpipe). The paper's figures are from an SGI Octane MXE. The clip volume is the region the "
               "time surfaces sweep between surfaces 6 and 8 (kept: the fraction of voxels inside it).\n\n",
@@ -111,6 +113,8 @@ int main(int argc, char** argv) {
     // server uploads for a scene with Eulerian subsets).
     const double tau_max = t.surfaces.steps() * t.surfaces.dt;
     const renderer::GpuVolume plain = r.upload(b.lic8, b.placement);
+    renderer::GpuVolume with_subsets = r.upload(b.lic8, b.placement);
+    r.upload_subsets(with_subsets, t.subsets);
     const renderer::GpuVolume vol = r.upload_packed(b.lic8, b.placement, t.tau, tau_max, t.surfaces.dt);
     const int first = 6, width = 2;
     const glm::dvec3 size = glm::dvec3(b.lic8.dims().vec()) * b.placement.spacing;
@@ -142,20 +146,23 @@ int main(int argc, char** argv) {
       };
     };
     using M = renderer::ViewState::GeometryClipMethod;
-    std::vector<Variant> variants = {{"unclipped slicer", [](renderer::ViewState&) {}, false, true},
+    std::vector<Variant> variants = {{"unclipped slicer", [](renderer::ViewState&) {}, false, Variant::Volume::kPlain},
                                      {"unclipped slicer, packed volume", [](renderer::ViewState&) {}}};
     if (si == 0) {
       const renderer::Lut table = renderer::make_animation_table(base.lut, t.bits, renderer::AnimationStyle::kColour);
       variants.push_back({"colour-table animation", [=](renderer::ViewState& v) {
                             v.subset_animation = renderer::ViewState::SubsetAnimation{table, t.bits};
                           }});
+      variants.push_back({"colour-table animation, subset texture", [=](renderer::ViewState& v) {
+                            v.subset_animation = renderer::ViewState::SubsetAnimation{table, t.bits};
+                          }, false, Variant::Volume::kSubsets});
     }
     variants.push_back({"stencil, inside", clip(M::kStencil, true), true});
     variants.push_back({"stencil, outside", clip(M::kStencil, false), true});
     variants.push_back({"texture, inside", clip(M::kTexture, true)});
     variants.push_back({"texture, outside", clip(M::kTexture, false)});
     variants.push_back({"unclipped, ray casting",
-                        [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }, false, true});
+                        [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }, false, Variant::Volume::kPlain});
     variants.push_back({"texture, inside, ray casting", [=](renderer::ViewState& v) {
                           v.method = renderer::RenderMethod::kRayCasting;
                           clip(M::kTexture, true)(v);
@@ -169,8 +176,11 @@ int main(int argc, char** argv) {
       for (std::size_t k = 0; k < variants.size(); ++k) {
         renderer::ViewState vk = v;
         variants[k].edit(vk);
-        const double tms =
-            time_frame(r, variants[k].plain ? plain : vol, vk, variants[k].stencil_mesh ? &mesh : nullptr);
+        const Variant::Volume which = variants[k].volume;
+        const double tms = time_frame(r, which == Variant::Volume::kPlain     ? plain
+                                         : which == Variant::Volume::kSubsets ? with_subsets
+                                                                              : vol,
+                                      vk, variants[k].stencil_mesh ? &mesh : nullptr);
         if (f >= 0) ms[k].push_back(tms);
       }
     }

@@ -81,22 +81,16 @@ uniform sampler3D u_tau;        // (mask * tau / tau_max, mask)
 uniform vec2 u_tau_window;      // kept tau / tau_max
 uniform int u_keep_inside;
 #endif
-const int kAnimRows = 33;  // 2^5 segments and the base table
-uniform vec2 u_visible;  // LIC values <= x or >= y are transparent under every table
-// The table entry of LIC value v in [0, 1] for subset s (0: none).
-vec4 lookup(float v, uint s) {
-  if (v <= u_visible.x || v >= u_visible.y) return vec4(0.0);  // no table fetch for them
+// The table entry of LIC value v in [0, 1]. Animation: entry seg.x + v * seg.y of the
+// animation texture, whose entries 0..255 are the animation table (2^bits segments of
+// 2^(8 - bits) entries) and 256..511 the base table. Entry centres lie at i + 0.5, so the
+// linear filter interpolates only inside the segment, between its own entries, as the
+// paper's table lookup does.
+vec4 lookup(float v, vec2 seg) {
 #if VLIC_ANIM
-  // Lookup before interpolation across subsets: the row is the sample's subset's (sampled
-  // at its texel centre, so rows never mix), and the LIC value interpolates only along
-  // that row. Voxels without a subset read the base table's row.
-  int segments = 1 << u_anim_bits;
-  int row = s == 0u ? segments : int((s - 1u) & uint(segments - 1));
-  // Entry centres at row * 256 + i + 0.5: v in [0, 1] stays between the row's first and
-  // last centres, so the linear filter never reaches into the next row.
-  return textureLod(u_anim_lut, (float(row * 256) + v * 255.0 + 0.5) / float(256 * kAnimRows), 0.0);
+  return textureLod(u_anim_lut, (seg.x + v * seg.y + 0.5) * (1.0 / 512.0), 0.0);
 #else
-  return textureLod(u_lut, (v * 255.0 + 0.5) / 256.0, 0.0);
+  return textureLod(u_lut, (v * 255.0 + 0.5) * (1.0 / 256.0), 0.0);
 #endif
 }
 vec4 classify(vec3 tc) {
@@ -127,25 +121,36 @@ vec4 classify(vec3 tc) {
 #if VLIC_AUX_RANGE
   if (!aux_defined || a < u_aux_range.x || a > u_aux_range.y) return vec4(0.0);
 #endif
-  uint s = 0u;
+  // The animation texture's segment (offset, last entry): subset s >= 1 reads segment
+  // (s - 1) mod 2^bits of the animation table, voxels without a subset (s = 0) the base table.
+  vec2 seg = vec2(0.0, 255.0);
+#if VLIC_ANIM
+  float segments = float(1 << u_anim_bits), width = float(256 >> u_anim_bits);
+  seg = vec2(256.0, 255.0);
+#endif
 #if VLIC_ANIM && VLIC_PACKED
-  // The Eulerian subset of the interpolated arrival time: its borders are the time
-  // surfaces themselves, iso-surfaces of tau.
-  if (reached && tn < 1.0) s = uint(tn * u_steps) + 1u;
+  // The Eulerian subset of the interpolated arrival time, s = floor(tn * u_steps) + 1: its
+  // borders are the time surfaces themselves, iso-surfaces of tau. Whole numbers and a
+  // power of two: the modulo is exact in float.
+  if (reached && tn < 1.0) {
+    float x = floor(tn * u_steps);
+    seg = vec2((x - segments * floor(x * (1.0 / segments))) * width, width - 1.0);
+  }
 #elif VLIC_ANIM
-  s = uint(textureLod(u_subsets, tc, 0.0).r * 255.0 + 0.5);
+  uint s = uint(textureLod(u_subsets, tc, 0.0).r * 255.0 + 0.5);
+  if (s != 0u) seg = vec2(float((s - 1u) & uint((1 << u_anim_bits) - 1)) * width, width - 1.0);
 #endif
   vec4 c = vec4(0.0);
 #if VLIC_PACKED && VLIC_MASKED
-  if (t4.g >= 0.5) c = lookup(t4.r / t4.g, s);
+  if (t4.g >= 0.5) c = lookup(t4.r / t4.g, seg);
 #elif VLIC_PACKED
-  c = lookup(t4.r, s);  // no volume of interest: the mask channel is 1 everywhere
+  c = lookup(t4.r, seg);  // no volume of interest: the mask channel is 1 everywhere
 #elif VLIC_MASKED
   // Outside the volume of interest (mask below 1/2) the LIC draws nothing.
   vec2 m = textureLod(u_volume, tc, 0.0).rg;
-  if (m.g >= 0.5) c = lookup(m.r / m.g, s);
+  if (m.g >= 0.5) c = lookup(m.r / m.g, seg);
 #else
-  c = lookup(textureLod(u_volume, tc, 0.0).r, s);
+  c = lookup(textureLod(u_volume, tc, 0.0).r, seg);
 #endif
 #if VLIC_FUSION
   if (aux_defined) c += (1.0 - c.a) * textureLod(u_fusion_lut, (a * 255.0 + 0.5) / 256.0, 0.0);
@@ -350,12 +355,16 @@ void main() {
 #endif
   vec4 acc = vec4(0.0);
   float k = ceil(t0 / u_step);
+  // Texture coordinates of sample k: tc0 + k * dtc, one multiply-add per axis (p itself is
+  // needed only to find a brick).
+  vec3 inv_size = 1.0 / u_box_size;
+  vec3 tc0 = (origin - u_box_min) * inv_size, dtc = (u_step * inv_size) * dir;
   for (int n = 0; n < u_max_steps; ++n) {
     float t = k * u_step;
     if (!(t < t1)) break;
-    vec3 p = origin + t * dir;
-    vec3 tc = (p - u_box_min) / u_box_size;
+    vec3 tc = tc0 + k * dtc;
 #if VLIC_SKIP
+    vec3 p = origin + t * dir;
     ivec3 b = clamp(ivec3(floor((p - u_box_min) / u_brick_world)), ivec3(0), u_bricks - 1);
     if (texelFetch(u_occupancy, b, 0).r == 0u) {
       vec3 lo = u_box_min + vec3(b) * u_brick_world;
@@ -415,24 +424,12 @@ void check_gl(const char* where) {
   }
 }
 
-constexpr int kAnimRows = 33;  // rows of the animation table texture: 2^5 segments and the base table
-
-// The rows of the animation table texture: segment j of `anim` (2^bits segments of
-// 2^(8-bits) entries) resampled at the 256 LIC values, interpolated inside the segment as
-// the paper's table lookup does; then `base`.
-std::vector<glm::vec4> animation_rows(const ClassifiedLut& anim, const ClassifiedLut& base, int bits) {
-  const int segments = 1 << bits, w = 256 >> bits;
-  std::vector<glm::vec4> rows(static_cast<std::size_t>(segments + 1) * 256);
-  for (int j = 0; j < segments; ++j) {
-    for (int i = 0; i < 256; ++i) {
-      const double x = i / 255.0 * (w - 1);
-      const int i0 = std::min(static_cast<int>(x), w - 1), i1 = std::min(i0 + 1, w - 1);
-      const float f = static_cast<float>(x - i0);
-      rows[static_cast<std::size_t>(j) * 256 + i] = glm::mix(anim[j * w + i0], anim[j * w + i1], f);
-    }
-  }
-  std::copy(base.begin(), base.end(), rows.begin() + static_cast<std::ptrdiff_t>(segments) * 256);
-  return rows;
+// The animation texture: the animation table's 256 entries (its segments side by side),
+// then the base table's.
+std::vector<glm::vec4> animation_texture(const ClassifiedLut& anim, const ClassifiedLut& base) {
+  std::vector<glm::vec4> t(anim.begin(), anim.end());
+  t.insert(t.end(), base.begin(), base.end());
+  return t;
 }
 
 bool finite3(const glm::dvec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
@@ -448,20 +445,6 @@ void set_aux(const GlProgram& p, const ViewState& view) {
   glUniform1i(loc(p, "u_aux"), 4);
   if (view.aux_range) glUniform2f(loc(p, "u_aux_range"), view.aux_range->lo, view.aux_range->hi);
   if (view.fusion_lut) glUniform1i(loc(p, "u_fusion_lut"), 5);
-}
-
-// (x, y): LIC values v <= x or >= y get zero opacity from `lut` (entries are at i / 255
-// and interpolate linearly in between).
-glm::vec2 visible_range(const ClassifiedLut& lut) {
-  int first = 256, last = -1;
-  for (int i = 0; i < 256; ++i) {
-    if (lut[i].a > 0.0f) {
-      first = std::min(first, i);
-      last = i;
-    }
-  }
-  if (last < 0) return {2.0f, -1.0f};  // nothing visible
-  return {(first - 1) / 255.0f, (last + 1) / 255.0f};
 }
 
 void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes) {
@@ -618,7 +601,7 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   stencil_program_ = link(kStencilVertex, kStencilFragment);
   glCreateTextures(GL_TEXTURE_1D, 1, &id);
   anim_lut_ = GlTexture::adopt(id);
-  glTextureStorage1D(id, 1, GL_RGBA32F, 256 * kAnimRows);
+  glTextureStorage1D(id, 1, GL_RGBA32F, 512);
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
@@ -901,7 +884,6 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   set3(p, "u_box_size", size);
   glUniform1i(loc(p, "u_volume"), 0);
   glUniform1i(loc(p, "u_lut"), 1);
-  glUniform2f(loc(p, "u_visible"), visible_.x, visible_.y);
   set_aux(p, view);
   set_animation(p, vol, view);
   if (clip) set_clip_planes(p, view.clip_planes);
@@ -1124,7 +1106,6 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   glUniform1i(loc(p, "u_max_steps"), static_cast<GLint>(std::ceil(glm::length(size) / step)) + 4);
   glUniform1i(loc(p, "u_volume"), 0);
   glUniform1i(loc(p, "u_lut"), 1);
-  glUniform2f(loc(p, "u_visible"), visible_.x, visible_.y);
   set_aux(p, view);
   set_animation(p, vol, view);
   if (clip) set_clip_planes(p, view.clip_planes);
@@ -1290,13 +1271,11 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   std::optional<ClassifiedLut> occupancy_lut;
   if (view.subset_animation) {
     const ClassifiedLut anim = classified_lut(view.subset_animation->table, 0, view.slice_spacing_voxels);
-    const std::vector<glm::vec4> rows = animation_rows(anim, lut, view.subset_animation->bits);
-    glTextureSubImage1D(anim_lut_.id(), 0, 0, static_cast<GLsizei>(rows.size()), GL_RGBA, GL_FLOAT,
-                        rows.data());
+    const std::vector<glm::vec4> t = animation_texture(anim, lut);
+    glTextureSubImage1D(anim_lut_.id(), 0, 0, static_cast<GLsizei>(t.size()), GL_RGBA, GL_FLOAT, t.data());
     occupancy_lut = animation_occupancy_lut(lut, anim, view.subset_animation->bits);
   }
   // Which bricks the tables leave visible (one pass over the bricks, 32768 at 256^3).
-  visible_ = visible_range(occupancy_lut ? *occupancy_lut : lut);
   std::vector<std::uint8_t> occ =
       brick_occupancy(vol.bricks, occupancy_lut ? *occupancy_lut : lut, vol.aux ? &vol.aux_bricks : nullptr,
                       fusion ? &*fusion : nullptr, view.aux_range ? &*view.aux_range : nullptr);

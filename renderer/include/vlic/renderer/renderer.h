@@ -190,7 +190,6 @@ class VolumeRenderer {
   bool target_half_ = false;
   std::size_t vbo_capacity_ = 0;
   FrameStats stats_;
-  glm::vec2 visible_{-1.0f, 2.0f};  // this frame's LIC values with some opacity (exclusive bounds)
 };
 
 /// Throws RendererError naming the field when `view` cannot be rendered.
