@@ -66,7 +66,8 @@ out=docs/performance.md
   # The reference programs write scratch files into their working directory: keep them in build/.
   (cd build/reference-bench && ../bin/vlic-bench-render --scene ../../scenes/cavity.json \
       --cache ../bundles --work ../bench-render "${quick[@]}" "${render_args[@]}")
-  build/bin/vlic-bench-lic "${quick[@]}" "${lic_args[@]}"
+  # Five pairs a figure: single 256^3 runs on one thread here vary by 10% from run to run.
+  build/bin/vlic-bench-lic --repeat 5 "${quick[@]}" "${lic_args[@]}"
   echo
   build/bin/vlic-bench-anim --cache build/bundles "${quick[@]}"
   echo

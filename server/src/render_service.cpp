@@ -8,14 +8,38 @@
 #include <glm/geometric.hpp>
 #include <map>
 
+#include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <future>
+
+#ifdef __linux__
+#include <sys/resource.h>
+#include <unistd.h>
+#endif
 
 namespace vlic::server {
 
 namespace {
 double ms_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// The render thread runs two nice levels below the rest of the server, and so do the
+// threads it starts (llvmpipe's rasterizer threads start with its GL context and inherit
+// the level; on Linux the nice value is per thread). On a CPU the encoder otherwise shares
+// the cores with a rasterizer that always has the next frame to draw, and a finished
+// frame waited behind it: with 8 clients the PNG encode took 2-3x its own CPU time. Now
+// the encoder, and the network threads, take the cores when they have work, and rendering
+// has them the rest of the time. Raising a nice value needs no privilege; a failure only
+// leaves the old scheduling.
+void lower_render_priority() {
+#ifdef __linux__
+  const pid_t tid = gettid();
+  errno = 0;
+  const int now = getpriority(PRIO_PROCESS, static_cast<id_t>(tid));
+  if (errno == 0) (void)setpriority(PRIO_PROCESS, static_cast<id_t>(tid), std::min(now + 2, 19));
+#endif
 }
 }  // namespace
 
@@ -153,6 +177,7 @@ void RenderService::run(std::promise<void>* started) {
   std::unique_ptr<renderer::EglContext> ctx;
   std::unique_ptr<renderer::VolumeRenderer> r;
   std::map<const LoadedScene*, GpuScene> scenes;
+  lower_render_priority();  // before the context, whose threads inherit it
   try {
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
     r = std::make_unique<renderer::VolumeRenderer>(*ctx, renderer::RendererOptions{opt_.max_image_size});
