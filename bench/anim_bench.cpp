@@ -118,7 +118,9 @@ int main(int argc, char** argv) {
     const renderer::GpuVolume vol = r.upload_packed(b.lic8, b.placement, t.tau, tau_max, t.surfaces.dt);
     const int first = 6, width = 2;
     const glm::dvec3 size = glm::dvec3(b.lic8.dims().vec()) * b.placement.spacing;
+    const auto tc = clock_type::now();
     const scene::ClipVolume cv = scene::clip_volume(t, first, width, glm::length(size));
+    const double clip_ms = std::chrono::duration<double, std::milli>(clock_type::now() - tc).count();
     const renderer::GpuMesh mesh = server::upload_clip_volume(r, cv.mesh);
     std::size_t kept = 0;
     const double lo = first * t.surfaces.dt, hi = (first + width) * t.surfaces.dt;
@@ -209,11 +211,11 @@ int main(int argc, char** argv) {
     char note[512];
     std::snprintf(note, sizeof note,
                   "%s: bake %s in %.1f s; time surfaces: %ld triangles at the last step (%ld splits, %ld swaps, %ld "
-                  "vertices left the box, %ld stalled); clip volume %ld triangles before simplification, %ld after "
+                  "vertices left the box, %ld stalled); clip volume built in %.0f ms, %ld triangles before simplification, %ld after "
                   "(error %.2g world units, %s); subsets Lagrangian vs Eulerian disagree on %.2f%% of %ld voxels.",
                   ds.label, baked ? "baked" : "loaded from the cache", bake_s, t.surfaces.report.triangles,
                   t.surfaces.report.splits, t.surfaces.report.swaps, t.surfaces.report.left_domain,
-                  t.surfaces.report.stalled, cv.triangles_before, cv.triangles_after, cv.error,
+                  t.surfaces.report.stalled, clip_ms, cv.triangles_before, cv.triangles_after, cv.error,
                   cv.watertight.describe().c_str(), 100.0 * t.agreement.disagree_fraction(), t.agreement.voxels);
     notes.push_back(note);
   }

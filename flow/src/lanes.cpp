@@ -293,20 +293,19 @@ void rk4_lanes_avx2(const DirectionField& df, glm::vec3 (&p)[N], const float (&h
   const __m256 m = lane_mask(moved);
   store_soa({_mm256_blendv_ps(P.x, next.x, m), _mm256_blendv_ps(P.y, next.y, m), _mm256_blendv_ps(P.z, next.z, m)}, p);
   // The cell one more step ahead (next + h k4), prefetched: the next call's later stages
-  // sample there, and lanes far apart (FastLIC's) would otherwise wait for it. Only a hint:
-  // the results are the same without it.
+  // sample there, and lanes far apart (FastLIC's) would otherwise wait for it. Its four
+  // rows as direction8 reads them (clamped, so every address lies in the volume). Only a
+  // hint: the results are the same without it.
   {
     const Cell8 c = cell8(madd(next, H, k4), f.nx, f.ny, f.nz);
-    alignas(32) int o[N];
-    _mm256_store_si256(reinterpret_cast<__m256i*>(o),
-                       _mm256_mullo_epi32(_mm256_add_epi32(c.row(c.j0, c.k0), c.i0), _mm256_set1_epi32(3)));
-    const std::ptrdiff_t R = 3 * static_cast<std::ptrdiff_t>(f.nx), PL = R * f.ny;  // floats per row, plane
+    const __m256i three = _mm256_set1_epi32(3);
+    alignas(32) int o[4][N];
+    const __m256i rows[4] = {c.row(c.j0, c.k0), c.row(c.j1, c.k0), c.row(c.j0, c.k1), c.row(c.j1, c.k1)};
+    for (int r = 0; r < 4; ++r) {
+      _mm256_store_si256(reinterpret_cast<__m256i*>(o[r]), _mm256_mullo_epi32(_mm256_add_epi32(rows[r], c.i0), three));
+    }
     for (int l = 0; l < N; ++l) {
-      const float* b = f.base + o[l];
-      __builtin_prefetch(b);
-      __builtin_prefetch(b + R);
-      __builtin_prefetch(b + PL);
-      __builtin_prefetch(b + R + PL);
+      for (int r = 0; r < 4; ++r) __builtin_prefetch(f.base + o[r][l]);
     }
   }
   for (int l = 0; l < N; ++l) {

@@ -68,7 +68,7 @@ uniform sampler1D u_fusion_lut;
 #if !VLIC_PACKED
 uniform sampler3D u_subsets;    // subset index / 255 of the nearest voxel (GL_NEAREST), 0 for none
 #endif
-uniform sampler1D u_anim_lut;   // 256 entries a row: row j < 2^bits segment j over the LIC value, row 2^bits u_lut
+uniform sampler1D u_anim_lut;   // 512 entries: the animation table (2^bits segments of 256 >> bits), then u_lut's
 uniform int u_anim_bits;
 #endif
 #if VLIC_PACKED

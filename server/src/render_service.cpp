@@ -12,6 +12,10 @@
 #include <cerrno>
 #include <chrono>
 #include <future>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <vector>
 
 #ifdef __linux__
 #include <sys/resource.h>
@@ -25,20 +29,44 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// The render thread runs two nice levels below the rest of the server, and so do the
-// threads it starts (llvmpipe's rasterizer threads start with its GL context and inherit
-// the level; on Linux the nice value is per thread). On a CPU the encoder otherwise shares
-// the cores with a rasterizer that always has the next frame to draw, and a finished
-// frame waited behind it: with 8 clients the PNG encode took 2-3x its own CPU time. Now
-// the encoder, and the network threads, take the cores when they have work, and rendering
-// has them the rest of the time. Raising a nice value needs no privilege; a failure only
-// leaves the old scheduling.
-void lower_render_priority() {
+// The threads an llvmpipe GL context starts (its rasterizers) run two nice levels below the
+// rest of the server. On a CPU the encoder otherwise shares the cores with rasterizers that
+// always have the next frame to draw, and a finished frame waited behind them: with 8
+// clients the PNG encode took twice its own time. With them lowered, the encoder, the
+// network threads and the render thread itself take the cores when they have work, and the
+// rasterizers have the rest. The threads are found as those of /proc/self/task that the
+// context's creation added (on Linux a nice value is per thread); raising a nice value
+// needs no privilege, and threads already lower (Mesa's disk-cache thread runs at 19) are
+// left alone. Elsewhere, or on any failure, the scheduling stays as it was.
+std::vector<long> thread_ids() {
+  std::vector<long> ids;
 #ifdef __linux__
-  const pid_t tid = gettid();
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator("/proc/self/task", ec)) {
+    char* end = nullptr;
+    const std::string name = e.path().filename().string();
+    const long id = std::strtol(name.c_str(), &end, 10);
+    if (end != name.c_str() && *end == '\0') ids.push_back(id);
+  }
+  std::sort(ids.begin(), ids.end());
+#endif
+  return ids;
+}
+
+void lower_threads_started_since(const std::vector<long>& before) {
+#ifdef __linux__
   errno = 0;
-  const int now = getpriority(PRIO_PROCESS, static_cast<id_t>(tid));
-  if (errno == 0) (void)setpriority(PRIO_PROCESS, static_cast<id_t>(tid), std::min(now + 2, 19));
+  const int base = getpriority(PRIO_PROCESS, static_cast<id_t>(gettid()));
+  if (errno != 0) return;
+  const int target = std::min(base + 2, 19);
+  for (const long id : thread_ids()) {
+    if (std::binary_search(before.begin(), before.end(), id)) continue;
+    errno = 0;
+    const int now = getpriority(PRIO_PROCESS, static_cast<id_t>(id));
+    if (errno == 0 && now < target) (void)setpriority(PRIO_PROCESS, static_cast<id_t>(id), target);
+  }
+#else
+  (void)before;
 #endif
 }
 }  // namespace
@@ -177,9 +205,12 @@ void RenderService::run(std::promise<void>* started) {
   std::unique_ptr<renderer::EglContext> ctx;
   std::unique_ptr<renderer::VolumeRenderer> r;
   std::map<const LoadedScene*, GpuScene> scenes;
-  lower_render_priority();  // before the context, whose threads inherit it
   try {
+    const std::vector<long> before = thread_ids();
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
+    // Only a CPU rasterizer shares the cores with the encoder (a GPU driver's threads
+    // submit work and are best left as they are).
+    if (ctx->info().renderer.find("llvmpipe") != std::string::npos) lower_threads_started_since(before);
     r = std::make_unique<renderer::VolumeRenderer>(*ctx, renderer::RendererOptions{opt_.max_image_size});
     gl_info_ = ctx->info();
     started->set_value();
