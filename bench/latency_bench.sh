@@ -114,9 +114,14 @@ else
 fi
 png_over=0
 png_frames=0
+png_each=""
 for k in orbit_png_1 orbit_png_8; do
-  png_over=$((png_over + $(jget "${result[$k]}" frames_encode_over_render)))
+  over_k="$(jget "${result[$k]}" frames_encode_over_render)"
+  png_over=$((png_over + over_k))
   png_frames=$((png_frames + $(jget "${result[$k]}" frames)))
+  png_each+="$(awk -v c="$(jget "${result[$k]}" clients)" -v o="$over_k" -v n="$(jget "${result[$k]}" frames)" \
+    -v e="$(jget "${result[$k]}" worst_encode_ms)" -v r="$(jget "${result[$k]}" worst_encode_render_ms)" \
+    'BEGIN { printf "%s%d client%s: %d of %d, the worst frame encoded in %.1f ms and rendered in %.1f ms", (c == 1 ? "" : "; "), c, (c == 1 ? "" : "s"), o, n, e, r }')"
 done
 png1="${result[orbit_png_1]}"
 png_share="$(awk -v e="$(jget "$png1" encode_p50_ms)" -v l="$(jget "$png1" latency_p50_ms)" \
@@ -145,5 +150,5 @@ Reference (issue): ParaView 5.11 \`pvserver\`, one still remote frame on this ma
 Aims, decided by \`bench/latency_bench.sh\` from the rows above:
 - JPEG p50 latency within 3 ms of the render time alone (orbit, 1 client): latency − render per frame, p50 ${jpeg_beyond_1} ms — ${jpeg_verdict}.
 - Still frames end to end at ≥ 3× ParaView's rate (still PNG, 1 client): p50 ${still_p50} ms, ${still_fast}× the rate of ParaView's ${pv_fast_ms} ms frames and ${still_slow}× that of its ${pv_slow_ms} ms frames — ${still_verdict}.
-- PNG encoding never dominating an interactive frame (encode longer than render): ${png_over} of ${png_frames} PNG orbit frames (1 and 8 clients); with 1 client encoding is ${png_share}% of the p50 latency — ${png_verdict}.
+- PNG encoding never dominating an interactive frame (encode longer than render): ${png_over} of ${png_frames} PNG orbit frames (${png_each}); with 1 client encoding is ${png_share}% of the p50 latency — ${png_verdict}.
 EOF

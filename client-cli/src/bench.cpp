@@ -157,6 +157,8 @@ void print_json(const BenchOptions& o, const protocol::RenderCmd& rc, const Benc
   j["beyond_render_p50_ms"] = rounded(f.beyond_render_p50_ms, 3);
   j["bytes_mean"] = rounded(f.bytes_mean, 0);
   j["frames_encode_over_render"] = f.encode_over_render;
+  j["worst_encode_ms"] = f.worst_encode_ms;
+  j["worst_encode_render_ms"] = f.worst_encode_render_ms;
   j["superseded"] = f.superseded;
   std::printf("%s\n", j.dump().c_str());
 }
@@ -182,8 +184,8 @@ void print_summary(const BenchOptions& o, const protocol::RenderCmd& rc, const B
       f.overhead_p50_ms);
   std::printf("  bytes/frame  %.0f mean\n", f.bytes_mean);
   if (f.encode_over_render > 0) {
-    std::printf("  %zu of %zu frames took longer to encode than to render\n", f.encode_over_render,
-                f.frames);
+    std::printf("  %zu of %zu frames took longer to encode than to render (the worst: encode %.1f ms, render %.1f ms)\n",
+                f.encode_over_render, f.frames, f.worst_encode_ms, f.worst_encode_render_ms);
   }
   if (f.superseded > 0)
     std::printf("  %d render requests superseded by the server's still frames\n", f.superseded);

@@ -58,6 +58,8 @@ struct BenchFigures {
   double beyond_render_p50_ms = 0.0;  // p50 of latency - render per frame
   double bytes_mean = 0.0;
   std::size_t encode_over_render = 0;  // frames whose encode_ms exceeds their render_ms
+  // The frame with the largest encode_ms / render_ms: its two times.
+  double worst_encode_ms = 0.0, worst_encode_render_ms = 0.0;
   int superseded = 0;
 };
 
@@ -84,6 +86,10 @@ struct BenchFigures {
       beyond.push_back(s.latency_ms - s.render_ms);
       bytes += static_cast<double>(s.bytes);
       if (s.encode_ms > s.render_ms) ++f.encode_over_render;
+      if (s.encode_ms * f.worst_encode_render_ms >= f.worst_encode_ms * s.render_ms) {
+        f.worst_encode_ms = s.encode_ms;  // ratio at least the worst so far (cross-multiplied: render 0 is fine)
+        f.worst_encode_render_ms = s.render_ms;
+      }
     }
   }
   if (latency.empty()) throw std::invalid_argument("no measured frames");
