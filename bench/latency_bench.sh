@@ -102,6 +102,8 @@ if holds "$jpeg_beyond" 3 '<='; then jpeg_verdict="**met**"; else jpeg_verdict="
 still="${result[still_png_1]}"
 still_ms="$(jget "$still" latency_p50_ms)"
 still_p50="$(awk -v s="$still_ms" 'BEGIN { printf "%.1f", s }')"
+still_worst="$(awk -v l="$(jget "$still" worst_latency_ms)" -v r="$(jget "$still" worst_latency_render_ms)" \
+  -v e="$(jget "$still" worst_latency_encode_ms)" 'BEGIN { printf "%.1f ms: render %.1f ms, encode %.1f ms", l, r, e }')"
 ratio() { awk -v s="$still_ms" -v p="$1" "BEGIN { printf \"$2\", p / s }"; }
 still_fast="$(ratio "$pv_fast_ms" %.2f)"
 still_slow="$(ratio "$pv_slow_ms" %.2f)"
@@ -149,6 +151,6 @@ Reference (issue): ParaView 5.11 \`pvserver\`, one still remote frame on this ma
 
 Aims, decided by \`bench/latency_bench.sh\` from the rows above:
 - JPEG p50 latency within 3 ms of the render time alone (orbit, 1 client): latency − render per frame, p50 ${jpeg_beyond_1} ms — ${jpeg_verdict}.
-- Still frames end to end at ≥ 3× ParaView's rate (still PNG, 1 client): p50 ${still_p50} ms, ${still_fast}× the rate of ParaView's ${pv_fast_ms} ms frames and ${still_slow}× that of its ${pv_slow_ms} ms frames — ${still_verdict}.
+- Still frames end to end at ≥ 3× ParaView's rate (still PNG, 1 client): p50 ${still_p50} ms (the slowest frame ${still_worst}); ${still_fast}× the rate of ParaView's ${pv_fast_ms} ms frames and ${still_slow}× that of its ${pv_slow_ms} ms frames — ${still_verdict}.
 - PNG encoding never dominating an interactive frame (encode longer than render): ${png_over} of ${png_frames} PNG orbit frames (${png_each}); with 1 client encoding is ${png_share}% of the p50 latency — ${png_verdict}.
 EOF

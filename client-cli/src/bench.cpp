@@ -159,6 +159,9 @@ void print_json(const BenchOptions& o, const protocol::RenderCmd& rc, const Benc
   j["frames_encode_over_render"] = f.encode_over_render;
   j["worst_encode_ms"] = f.worst_encode_ms;
   j["worst_encode_render_ms"] = f.worst_encode_render_ms;
+  j["worst_latency_ms"] = f.worst_latency_ms;
+  j["worst_latency_render_ms"] = f.worst_latency_render_ms;
+  j["worst_latency_encode_ms"] = f.worst_latency_encode_ms;
   j["superseded"] = f.superseded;
   std::printf("%s\n", j.dump().c_str());
 }

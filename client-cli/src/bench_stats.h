@@ -60,6 +60,8 @@ struct BenchFigures {
   std::size_t encode_over_render = 0;  // frames whose encode_ms exceeds their render_ms
   // The frame with the largest encode_ms / render_ms: its two times.
   double worst_encode_ms = 0.0, worst_encode_render_ms = 0.0;
+  // The slowest frame end to end: its latency, render and encode times.
+  double worst_latency_ms = 0.0, worst_latency_render_ms = 0.0, worst_latency_encode_ms = 0.0;
   int superseded = 0;
 };
 
@@ -86,6 +88,11 @@ struct BenchFigures {
       beyond.push_back(s.latency_ms - s.render_ms);
       bytes += static_cast<double>(s.bytes);
       if (s.encode_ms > s.render_ms) ++f.encode_over_render;
+      if (s.latency_ms >= f.worst_latency_ms) {
+        f.worst_latency_ms = s.latency_ms;
+        f.worst_latency_render_ms = s.render_ms;
+        f.worst_latency_encode_ms = s.encode_ms;
+      }
       if (s.encode_ms * f.worst_encode_render_ms >= f.worst_encode_ms * s.render_ms) {
         f.worst_encode_ms = s.encode_ms;  // ratio at least the worst so far (cross-multiplied: render 0 is fine)
         f.worst_encode_render_ms = s.render_ms;
