@@ -125,7 +125,7 @@ vec4 classify(vec3 tc) {
   // (s - 1) mod 2^bits of the animation table, voxels without a subset (s = 0) the base table.
   vec2 seg = vec2(0.0, 255.0);
 #if VLIC_ANIM
-  float segments = float(1 << u_anim_bits), width = float(256 >> u_anim_bits);
+  float width = float(256 >> u_anim_bits);
   seg = vec2(256.0, 255.0);
 #endif
 #if VLIC_ANIM && VLIC_PACKED
@@ -133,6 +133,7 @@ vec4 classify(vec3 tc) {
   // borders are the time surfaces themselves, iso-surfaces of tau. Whole numbers and a
   // power of two: the modulo is exact in float.
   if (reached && tn < 1.0) {
+    float segments = float(1 << u_anim_bits);
     float x = floor(tn * u_steps);
     seg = vec2((x - segments * floor(x * (1.0 / segments))) * width, width - 1.0);
   }
