@@ -284,7 +284,13 @@ void SceneRegistry::work() {
       done = std::move(waiting_[name]);
       waiting_.erase(name);
     }
-    for (const auto& w : done) w.done(scene, code, message);
+    // The last waiter gets the worker's own reference: once it returns, the worker holds
+    // none, so that a scene its clients have dropped expires at once (not when the worker
+    // next wakes).
+    for (std::size_t i = 0; i < done.size(); ++i) {
+      if (i + 1 < done.size()) done[i].done(scene, code, message);
+      else done[i].done(std::move(scene), code, message);
+    }
   }
 }
 
