@@ -142,21 +142,27 @@ int main(int argc, char** argv) {
     };
     // Two settings alternated frame by frame, so that both see the same machine state: the
     // ratio of their medians is robust where separate runs drift by 10-20% on this VM.
-    auto measure_pair = [&](const renderer::GpuVolume& gv, const renderer::ViewState& a0, const renderer::ViewState& b0) {
+    // (The two may come from two renderers on the one context.)
+    auto measure_renderers = [&](renderer::VolumeRenderer& ra, const renderer::GpuVolume& va,
+                                 const renderer::ViewState& a0, renderer::VolumeRenderer& rb,
+                                 const renderer::GpuVolume& vb, const renderer::ViewState& b0) {
       renderer::ViewState a = a0, b = b0;
       std::vector<double> ta, tb;
       for (int i = -3; i < frames; ++i) {
         a.camera.eye = b.camera.eye = eye_at(std::max(i, 0));
         const auto t0 = clock_type::now();
-        last = r.render(gv, a);
+        last = ra.render(va, a);
         const auto t1 = clock_type::now();
-        last = r.render(gv, b);
+        last = rb.render(vb, b);
         const auto t2 = clock_type::now();
         if (i < 0) continue;
         ta.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
         tb.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
       }
       return std::pair<double, double>(median(ta), median(tb));
+    };
+    auto measure_pair = [&](const renderer::GpuVolume& gv, const renderer::ViewState& a0, const renderer::ViewState& b0) {
+      return measure_renderers(r, gv, a0, r, gv, b0);
     };
     std::map<std::string, double> ms;
     for (const auto method : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
@@ -186,6 +192,27 @@ int main(int argc, char** argv) {
       ms["clip"] = clip;
       rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, no clip plane (interleaved with the next row)", plain});
       rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, one clip plane keeping everything", clip});
+    }
+    // The tables read by texelFetch (where this GL's filtered R8 fetch is on the 8-bit
+    // grid) against the filtered reads, frames interleaved on one context: the ratio is
+    // the texel path's gain.
+    if (r.texel_table_fetch()) {
+      renderer::RendererOptions fo;
+      fo.table_fetch = renderer::TableFetch::kFiltered;
+      renderer::VolumeRenderer rf(ctx, fo);
+      const renderer::GpuVolume fvol = rf.upload(bundle.lic8, bundle.placement);
+      for (const auto method : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
+        renderer::ViewState v = view;
+        v.method = method;
+        v.lut = sparse;
+        const auto [tf, tt] = measure_renderers(rf, fvol, v, r, vol, v);
+        const std::string what = std::string("vlic ") + renderer::to_string(method) + " sparse, " + std::to_string(n) + "^3, ";
+        rows.push_back({what + "tables filtered (interleaved with the next row)", tf});
+        rows.push_back({what + "tables by texelFetch (the default here)", tt});
+        notes.push_back(std::to_string(n) + "^3 " + renderer::to_string(method) + " sparse: reading the tables by "
+                        "texelFetch takes " + fmt("%.2f", tt / tf) + "x the filtered reads' frame time "
+                        "(the same image to one level: the filtered R8 sample is on the 8-bit grid on this GL).");
+      }
     }
     // VTK with the same volume, table, sample distance, size and camera path.
     if (!vtk_script.empty()) {

@@ -9,6 +9,7 @@
 #include <glm/gtc/type_ptr.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -20,6 +21,8 @@
 namespace vlic::renderer {
 
 namespace {
+
+constexpr int kMaxAnimationSegments = 32;  // 2^bits, bits <= 5 (check_view)
 
 // ---- slicing ------------------------------------------------------------------------------
 
@@ -68,7 +71,11 @@ uniform sampler1D u_fusion_lut;
 #if !VLIC_PACKED
 uniform sampler3D u_subsets;    // subset index / 255 of the nearest voxel (GL_NEAREST), 0 for none
 #endif
+#if VLIC_TEXEL_LUT
+uniform sampler1D u_anim_lut;   // (2^bits + 1) rows of 256: u_lut's, then each segment at 256 entries
+#else
 uniform sampler1D u_anim_lut;   // 512 entries: the animation table (2^bits segments of 256 >> bits), then u_lut's
+#endif
 uniform int u_anim_bits;
 #endif
 #if VLIC_PACKED
@@ -86,6 +93,22 @@ uniform int u_keep_inside;
 // 2^(8 - bits) entries) and 256..511 the base table. Entry centres lie at i + 0.5, so the
 // linear filter interpolates only inside the segment, between its own entries, as the
 // paper's table lookup does.
+//
+// VLIC_TEXEL_LUT: v is a filtered R8 value that this GL returns on the 8-bit grid (k / 255),
+// where the filtered lookup lands on entry k's centre: one texelFetch of entry k is the same
+// colour without the filter. Animation: row `row` of the animation texture (0: the base
+// table; r >= 1: segment r - 1 resampled to 256 entries on the CPU, entry k its
+// interpolation at v = k / 255, which is what the filter computes).
+#if VLIC_TEXEL_LUT
+vec4 lookup(float v, int row) {
+  int k = int(v * 255.0 + 0.5);
+#if VLIC_ANIM
+  return texelFetch(u_anim_lut, row * 256 + k, 0);
+#else
+  return texelFetch(u_lut, k, 0);
+#endif
+}
+#else
 vec4 lookup(float v, vec2 seg) {
 #if VLIC_ANIM
   return textureLod(u_anim_lut, (seg.x + v * seg.y + 0.5) * (1.0 / 512.0), 0.0);
@@ -93,13 +116,16 @@ vec4 lookup(float v, vec2 seg) {
   return textureLod(u_lut, (v * 255.0 + 0.5) * (1.0 / 256.0), 0.0);
 #endif
 }
+#endif
 vec4 classify(vec3 tc) {
 #if VLIC_PACKED
-  // One fetch: (LIC * mask, mask, tau / tau_max * tmask, tmask), each pair interpolated
-  // over its own voxels only, like the masked LIC.
+  // One fetch: (LIC * mask, mask, tau / tau_max, tmask). The LIC pair is interpolated over
+  // its own voxels only, like the masked LIC; tau is extended one voxel beyond the reached
+  // region (upload_packed), so that where the sampled tmask is at least 1/2 the sampled
+  // tau is a blend of reached values and their copies: no division.
   vec4 t4 = textureLod(u_volume, tc, 0.0);
   bool reached = t4.a >= 0.5;
-  float tn = reached ? t4.b / t4.a : 2.0;
+  float tn = reached ? t4.b : 2.0;
 #elif VLIC_TAU
   vec2 t2 = textureLod(u_tau, tc, 0.0).rg;
   bool reached = t2.g >= 0.5;
@@ -123,8 +149,12 @@ vec4 classify(vec3 tc) {
 #endif
   // The animation texture's segment (offset, last entry): subset s >= 1 reads segment
   // (s - 1) mod 2^bits of the animation table, voxels without a subset (s = 0) the base table.
+#if VLIC_TEXEL_LUT
+  int seg = 0;  // the row: 0 the base table, r >= 1 segment r - 1
+#else
   vec2 seg = vec2(0.0, 255.0);
-#if VLIC_ANIM
+#endif
+#if VLIC_ANIM && !VLIC_TEXEL_LUT
   float width = float(256 >> u_anim_bits);
   seg = vec2(256.0, 255.0);
 #endif
@@ -133,13 +163,21 @@ vec4 classify(vec3 tc) {
   // borders are the time surfaces themselves, iso-surfaces of tau. Whole numbers and a
   // power of two: the modulo is exact in float.
   if (reached && tn < 1.0) {
+#if VLIC_TEXEL_LUT
+    seg = (int(tn * u_steps) & ((1 << u_anim_bits) - 1)) + 1;  // tn >= 0: int() is floor()
+#else
     float segments = float(1 << u_anim_bits);
     float x = floor(tn * u_steps);
     seg = vec2((x - segments * floor(x * (1.0 / segments))) * width, width - 1.0);
+#endif
   }
 #elif VLIC_ANIM
   uint s = uint(textureLod(u_subsets, tc, 0.0).r * 255.0 + 0.5);
+#if VLIC_TEXEL_LUT
+  if (s != 0u) seg = int((s - 1u) & uint((1 << u_anim_bits) - 1)) + 1;
+#else
   if (s != 0u) seg = vec2(float((s - 1u) & uint((1 << u_anim_bits) - 1)) * width, width - 1.0);
+#endif
 #endif
   vec4 c = vec4(0.0);
 #if VLIC_PACKED && VLIC_MASKED
@@ -375,9 +413,25 @@ void main() {
       continue;
     }
 #endif
+#if VLIC_SKIP
     acc += (1.0 - acc.a) * classify(tc);
     if (acc.a > 0.998) break;
     k += 1.0;
+#else
+    // Two samples an iteration, k and k + 1: their fetches are independent, and
+    // llvmpipe's loop and lane-mask upkeep runs half as often. Sample k + 1 counts only
+    // where the loop above would have reached it (before the exit, not terminated): the
+    // same positions and sums, so the same image as one sample an iteration. Not with
+    // skipping: there lanes that jump wait for lanes that classify, and two samples made
+    // them wait twice as long (1.5x instead of 2x from skipping).
+    vec4 c0 = classify(tc);
+    vec4 c1 = classify(tc0 + (k + 1.0) * dtc);
+    acc += (1.0 - acc.a) * c0;
+    if (acc.a > 0.998 || !((k + 1.0) * u_step < t1)) c1 = vec4(0.0);
+    acc += (1.0 - acc.a) * c1;
+    if (acc.a > 0.998) break;
+    k += 2.0;
+#endif
   }
   // Premultiplied, blended over what is already there (background, meshes).
   frag = acc;
@@ -432,6 +486,38 @@ std::vector<glm::vec4> animation_texture(const ClassifiedLut& anim, const Classi
   t.insert(t.end(), base.begin(), base.end());
   return t;
 }
+
+// The animation texture of TableFetch::kTexel: rows of 256 entries, row 0 the base table,
+// row r >= 1 segment r - 1 (of 2^bits, 2^(8 - bits) entries each) where entry k is the
+// segment's linear interpolation at k / 255 of its span: what the filtered path's fetch at
+// j * w + v * (w - 1) + 0.5 returns for v = k / 255.
+std::vector<glm::vec4> animation_texel_texture(const ClassifiedLut& anim, const ClassifiedLut& base, int bits) {
+  const int segments = 1 << bits, width = 256 >> bits;
+  std::vector<glm::vec4> t(base.begin(), base.end());
+  t.reserve(static_cast<std::size_t>(segments + 1) * 256);
+  for (int j = 0; j < segments; ++j) {
+    for (int k = 0; k < 256; ++k) {
+      const double x = k * (width - 1) / 255.0;
+      const int e = std::min(static_cast<int>(x), width - 2);  // width >= 8 (bits <= 5)
+      const float f = static_cast<float>(x - e);
+      const glm::vec4 a = anim[static_cast<std::size_t>(j * width + e)];
+      const glm::vec4 b = anim[static_cast<std::size_t>(j * width + std::min(e + 1, width - 1))];
+      t.push_back(a + f * (b - a));
+    }
+  }
+  return t;
+}
+
+// The four test points of filtered_r8_is_quantised: weights whose exact interpolation
+// between 0 and 255 is no whole number.
+constexpr const char* kQuantProbeFragment = R"(#version 450 core
+uniform sampler3D u_tex;
+out vec4 frag;
+void main() {
+  const float w[4] = float[](0.3, 0.1, 0.77, 0.55);
+  frag = vec4(textureLod(u_tex, vec3((0.5 + w[int(gl_FragCoord.x)]) * 0.5, 0.5, 0.5), 0.0).r);
+}
+)";
 
 bool finite3(const glm::dvec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
 
@@ -570,8 +656,53 @@ FrameMatrices frame_matrices(const Camera& cam, double aspect, const glm::dvec3&
   return m;
 }
 
+bool filtered_r8_is_quantised() {
+  GLuint id = 0;
+  glCreateTextures(GL_TEXTURE_3D, 1, &id);
+  const GlTexture tex = GlTexture::adopt(id);
+  const std::uint8_t texels[2] = {0, 255};
+  glTextureStorage3D(id, 1, GL_R8, 2, 1, 1);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTextureSubImage3D(id, 0, 0, 0, 0, 2, 1, 1, GL_RED, GL_UNSIGNED_BYTE, texels);
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
+  glCreateRenderbuffers(1, &id);
+  const GlRenderbuffer rb = GlRenderbuffer::adopt(id);
+  glNamedRenderbufferStorage(id, GL_RGBA32F, 4, 1);
+  glCreateFramebuffers(1, &id);
+  const GlFramebuffer fb = GlFramebuffer::adopt(id);
+  glNamedFramebufferRenderbuffer(id, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, rb.id());
+  glCreateVertexArrays(1, &id);
+  const GlVertexArray vao = GlVertexArray::adopt(id);
+  const GlProgram p = link(std::string("#version 450 core\n") + kRayVertex, kQuantProbeFragment);
+  glBindFramebuffer(GL_FRAMEBUFFER, fb.id());
+  glViewport(0, 0, 4, 1);
+  glDisable(GL_BLEND);
+  glDisable(GL_DEPTH_TEST);
+  glUseProgram(p.id());
+  glBindTextureUnit(0, tex.id());
+  glUniform1i(glGetUniformLocation(p.id(), "u_tex"), 0);
+  glBindVertexArray(vao.id());
+  glDrawArrays(GL_TRIANGLES, 0, 3);
+  float px[16] = {};
+  glReadPixels(0, 0, 4, 1, GL_RGBA, GL_FLOAT, px);
+  glBindVertexArray(0);
+  glUseProgram(0);
+  glBindTextureUnit(0, 0);
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  check_gl("filter probe");
+  for (int i = 0; i < 4; ++i) {
+    const float v = px[4 * i] * 255.0f;
+    if (!(std::abs(v - std::round(v)) < 1e-3f)) return false;
+  }
+  return true;
+}
+
 VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt) : opt_(opt) {
   ctx.make_current();
+  texel_tables_ = opt.table_fetch == TableFetch::kTexel ||
+                  (opt.table_fetch == TableFetch::kAuto && filtered_r8_is_quantised());
   GLuint id = 0;
   glCreateVertexArrays(1, &id);
   vao_ = GlVertexArray::adopt(id);
@@ -606,6 +737,12 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  glCreateTextures(GL_TEXTURE_1D, 1, &id);
+  anim_texel_lut_ = GlTexture::adopt(id);
+  glTextureStorage1D(id, 1, GL_RGBA32F, (kMaxAnimationSegments + 1) * 256);
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
   glTextureParameteri(id, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
   check_gl("VolumeRenderer setup");
 }
@@ -629,7 +766,8 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
       def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) +
       def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) +
       def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) + def("VLIC_OFFAXIS", v.offaxis) +
-      def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion));
+      def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) +
+      def("VLIC_TEXEL_LUT", texel_tables(v.masked));
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
                     : link(head + kRayVertex, head + kClassify + kRayFragment);
@@ -731,6 +869,61 @@ void VolumeRenderer::upload_arrival(GpuVolume& vol, const flow::ScalarVolume& ta
   vol.arrival_bricks = make_brick_grid(arrival_bytes(tau, tau_max), vol.bricks.brick);
 }
 
+namespace {
+
+// Interleaved texels (4 bytes each) whose byte `value` is defined only where byte `mask` is
+// set (tau where the seed's trace arrives): each unset voxel beside a set one (26
+// neighbours) takes the mean of those set neighbours' values. A trilinear sample then reads
+// set values and copies of them in every cell that has a set corner (each corner of such a
+// cell neighbours that corner), so the shader uses the value as sampled where the sampled
+// mask is at least 1/2, without dividing by the mask; a copy differs from the exact value
+// there by at most the value's change over one voxel.
+void extend_into_unset(std::vector<std::uint8_t>& texels, const flow::Dims& d, int value, int mask) {
+  const std::size_t n = static_cast<std::size_t>(d.x) * d.y * d.z;
+  std::vector<std::uint16_t> sum(n, 0);  // at most 27 * 255
+  std::vector<std::uint8_t> count(n, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (texels[4 * i + mask]) {
+      sum[i] = texels[4 * i + value];
+      count[i] = 1;
+    }
+  }
+  // A box of 3 voxels along each axis in turn: 27 neighbours in all.
+  const std::size_t stride[3] = {1, static_cast<std::size_t>(d.x), static_cast<std::size_t>(d.x) * d.y};
+  const int len[3] = {d.x, d.y, d.z};
+  std::vector<std::uint16_t> ls;
+  std::vector<std::uint8_t> lc;
+  for (int a = 0; a < 3; ++a) {
+    ls.resize(static_cast<std::size_t>(len[a]));
+    lc.resize(static_cast<std::size_t>(len[a]));
+    const std::size_t lines = n / static_cast<std::size_t>(len[a]);
+    for (std::size_t l = 0; l < lines; ++l) {
+      // Line l's first voxel: every voxel whose coordinate along axis a is 0.
+      const std::size_t inner = l % stride[a], outer = l / stride[a];
+      const std::size_t first = outer * stride[a] * static_cast<std::size_t>(len[a]) + inner;
+      for (int j = 0; j < len[a]; ++j) {
+        ls[static_cast<std::size_t>(j)] = sum[first + j * stride[a]];
+        lc[static_cast<std::size_t>(j)] = count[first + j * stride[a]];
+      }
+      for (int j = 0; j < len[a]; ++j) {
+        std::uint16_t s = ls[static_cast<std::size_t>(j)];
+        std::uint8_t c = lc[static_cast<std::size_t>(j)];
+        if (j > 0) s = static_cast<std::uint16_t>(s + ls[j - 1u]), c = static_cast<std::uint8_t>(c + lc[j - 1u]);
+        if (j + 1 < len[a]) s = static_cast<std::uint16_t>(s + ls[j + 1u]), c = static_cast<std::uint8_t>(c + lc[j + 1u]);
+        sum[first + j * stride[a]] = s;
+        count[first + j * stride[a]] = c;
+      }
+    }
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!texels[4 * i + mask] && count[i]) {
+      texels[4 * i + value] = static_cast<std::uint8_t>((sum[i] + count[i] / 2) / count[i]);
+    }
+  }
+}
+
+}  // namespace
+
 GpuVolume VolumeRenderer::upload_packed(const flow::ByteVolume& lic, const flow::Placement& placement,
                                         const flow::ScalarVolume& tau, double tau_max, double dt) {
   if (!(tau.dims() == lic.dims())) throw RendererError("arrival-time volume: its size differs from the volume's");
@@ -747,6 +940,7 @@ GpuVolume VolumeRenderer::upload_packed(const flow::ByteVolume& lic, const flow:
     texels[4 * i + 2] = reached ? static_cast<std::uint8_t>(std::lround(t / tau_max * 255.0)) : 0;
     texels[4 * i + 3] = reached ? 255 : 0;
   }
+  extend_into_unset(texels, g.dims, 2, 3);
   g.texture = volume_texture(g.dims, GL_RGBA8, GL_RGBA, GL_UNSIGNED_BYTE, texels.data(), true, "packed volume upload");
   g.packed = true;
   g.tau_max = tau_max;
@@ -1073,6 +1267,32 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
 }
 
+namespace {
+// The pixel rectangle (x, y, width, height; GL's lower-left origin) that holds the
+// projection of the box [lo, hi], one pixel of margin on each side, clamped to the image.
+// False where a corner lies at or behind the eye plane (the projection is unbounded).
+bool box_screen_rect(const FrameMatrices& m, const glm::dvec3& lo, const glm::dvec3& hi, int width, int height,
+                     std::array<GLint, 4>& rect) {
+  const glm::dmat4 pv = m.projection * m.view;
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  for (int c = 0; c < 8; ++c) {
+    const glm::dvec4 p = pv * glm::dvec4(c & 1 ? hi.x : lo.x, c & 2 ? hi.y : lo.y, c & 4 ? hi.z : lo.z, 1.0);
+    if (!(p.w > 1e-9)) return false;
+    x0 = std::min(x0, p.x / p.w);
+    x1 = std::max(x1, p.x / p.w);
+    y0 = std::min(y0, p.y / p.w);
+    y1 = std::max(y1, p.y / p.w);
+  }
+  const auto px = [](double ndc, int n) { return (ndc * 0.5 + 0.5) * n; };
+  const int a = std::clamp(static_cast<int>(std::floor(px(x0, width))) - 1, 0, width);
+  const int b = std::clamp(static_cast<int>(std::ceil(px(x1, width))) + 1, 0, width);
+  const int c = std::clamp(static_cast<int>(std::floor(px(y0, height))) - 1, 0, height);
+  const int d = std::clamp(static_cast<int>(std::ceil(px(y1, height))) + 1, 0, height);
+  rect = {a, c, b - a, d - c};
+  return true;
+}
+}  // namespace
+
 void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip,
                                bool depth) {
   const glm::dvec3 lo = vol.placement.origin;
@@ -1124,12 +1344,22 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
     glUniform1i(loc(p, "u_depth_ortho"), ortho ? 1 : 0);
     glBindTextureUnit(3, depth_.id());
   }
+  // Rays start only on the pixels the box covers: the screen rectangle of its corners
+  // (all in front of the eye; otherwise every pixel). A pixel outside it would find no
+  // intersection after its ray setup.
+  std::array<GLint, 4> rect{};
+  const bool scissor = box_screen_rect(m, lo, lo + size, view.width, view.height, rect);
+  if (scissor) {
+    glEnable(GL_SCISSOR_TEST);
+    glScissor(rect[0], rect[1], rect[2], rect[3]);
+  }
   glEnable(GL_BLEND);
   glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
   glBindVertexArray(empty_vao_.id());
   glDrawArrays(GL_TRIANGLES, 0, 3);
   glBindVertexArray(0);
   glDisable(GL_BLEND);
+  if (scissor) glDisable(GL_SCISSOR_TEST);
   if (depth) {
     glBindTextureUnit(3, 0);
     glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_STENCIL_ATTACHMENT, depth_.id(), 0);
@@ -1274,6 +1504,10 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
     const ClassifiedLut anim = classified_lut(view.subset_animation->table, 0, view.slice_spacing_voxels);
     const std::vector<glm::vec4> t = animation_texture(anim, lut);
     glTextureSubImage1D(anim_lut_.id(), 0, 0, static_cast<GLsizei>(t.size()), GL_RGBA, GL_FLOAT, t.data());
+    if (texel_tables_) {
+      const std::vector<glm::vec4> rows = animation_texel_texture(anim, lut, view.subset_animation->bits);
+      glTextureSubImage1D(anim_texel_lut_.id(), 0, 0, static_cast<GLsizei>(rows.size()), GL_RGBA, GL_FLOAT, rows.data());
+    }
     occupancy_lut = animation_occupancy_lut(lut, anim, view.subset_animation->bits);
   }
   // Which bricks the tables leave visible (one pass over the bricks, 32768 at 256^3).
@@ -1308,7 +1542,7 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   glBindTextureUnit(5, fusion_lut_.id());
   if (vol.subsets) glBindTextureUnit(6, vol.subsets.id());
   if (vol.arrival) glBindTextureUnit(7, vol.arrival.id());
-  glBindTextureUnit(8, anim_lut_.id());
+  glBindTextureUnit(8, texel_tables(vol.masked) ? anim_texel_lut_.id() : anim_lut_.id());
 
   if (occupied > 0 || !view.empty_space_skipping) {
     if (view.method == RenderMethod::kSlicing) {

@@ -378,6 +378,77 @@ TEST_P(Methods, AuxRangeAndFusionMatchTheReference) {
   EXPECT_NE(r_->render(gp, v), img);
 }
 
+TEST_P(Methods, TexelFetchedTablesMatchFilteredTables) {
+  // TableFetch::kTexel reads entry round(255 v) without the filter: the same colour where
+  // the filtered LIC sample is on the 8-bit grid (llvmpipe), within a rounding elsewhere.
+  const bool quantised = renderer::filtered_r8_is_quantised();
+  if (test::g_context->info().renderer.find("llvmpipe") != std::string::npos) {
+    EXPECT_TRUE(quantised);
+  }
+  EXPECT_EQ(r_->texel_table_fetch(), quantised);  // kAuto follows the probe
+  renderer::RendererOptions fo, to;
+  fo.table_fetch = renderer::TableFetch::kFiltered;
+  to.table_fetch = renderer::TableFetch::kTexel;
+  renderer::VolumeRenderer filtered(*test::g_context, fo), texel(*test::g_context, to);
+  EXPECT_FALSE(filtered.texel_table_fetch());
+  EXPECT_TRUE(texel.texel_table_fetch());
+
+  const flow::ByteVolume& lic = bundle().lic8;
+  const flow::Dims d = lic.dims();
+  // Subsets: slabs 4 voxels thick along x, none in the first 6 (the base table there);
+  // arrival times the same slabs' continuous form, not reached in the last 5 voxels.
+  flow::ByteVolume subsets(d);
+  flow::ScalarVolume tau(d);
+  const double dt = 0.1, tau_max = 1.0;
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) {
+        subsets.at(i, j, k) = static_cast<std::uint8_t>(i < 6 ? 0 : (i - 6) / 4 + 1);
+        tau.at(i, j, k) = i >= d.x - 5 ? -1.0f : static_cast<float>(i * 0.025 + 0.002 * j);
+      }
+  renderer::GpuVolume fs = filtered.upload(lic, bundle().placement), ts = texel.upload(lic, bundle().placement);
+  filtered.upload_subsets(fs, subsets);
+  texel.upload_subsets(ts, subsets);
+  const renderer::GpuVolume fp = filtered.upload_packed(lic, bundle().placement, tau, tau_max, dt);
+  const renderer::GpuVolume tp = texel.upload_packed(lic, bundle().placement, tau, tau_max, dt);
+
+  renderer::ViewState v = small_view(GetParam());
+  const renderer::Lut semi =
+      renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, bundle().histogram));
+  int worst = 0;
+  double worst_rms = 0.0;
+  auto compare = [&](const renderer::GpuVolume& a, const renderer::GpuVolume& b, const char* what) {
+    const renderer::Image ia = filtered.render(a, v), ib = texel.render(b, v);
+    ASSERT_EQ(ia.rgba.size(), ib.rgba.size());
+    int m = 0;
+    double sq = 0.0;
+    for (std::size_t i = 0; i < ia.rgba.size(); ++i) {
+      const int e = std::abs(int(ia.rgba[i]) - int(ib.rgba[i]));
+      m = std::max(m, e);
+      sq += double(e) * e;
+    }
+    const double rms = std::sqrt(sq / static_cast<double>(ia.rgba.size())) / 255.0;
+    std::printf("%s %s: max %d levels, RMS %.5f\n", renderer::to_string(GetParam()), what, m, rms);
+    worst = std::max(worst, m);
+    worst_rms = std::max(worst_rms, rms);
+    EXPECT_NE(ia, renderer::Image{}) << what;
+  };
+  compare(fs, ts, "default table");
+  v.lut = semi;
+  compare(fs, ts, "semi-transparent");
+  v.subset_animation = renderer::ViewState::SubsetAnimation{
+      renderer::make_animation_table(semi, 3, renderer::AnimationStyle::kColour), 3};
+  compare(fs, ts, "colour animation, subset texture");
+  compare(fp, tp, "colour animation, packed");
+  v.subset_animation->table = renderer::animation_table(v.subset_animation->table, 3, 5);
+  compare(fp, tp, "colour animation, packed, frame 5");
+  if (quantised) {
+    EXPECT_LE(worst, 2);  // measured 1 on llvmpipe: float rounding of the filter's weights
+  } else {
+    EXPECT_LT(worst_rms, 0.01);
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Gl, Methods, ::testing::Values(RenderMethod::kSlicing, RenderMethod::kRayCasting), name);
 
 TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {

@@ -20,9 +20,22 @@
 
 namespace vlic::renderer {
 
+/// How classification reads its tables.
+enum class TableFetch {
+  kAuto,      // kTexel where this GL's filtered R8 fetch returns values on the 8-bit grid, else kFiltered
+  kFiltered,  // linear filter between entries (exact for any LIC value)
+  kTexel,     // one texelFetch of entry round(255 v): the filtered lookup exactly wherever v is k / 255
+};
+
 struct RendererOptions {
   int max_image_size = 4096;  // largest width or height, pixels, [1, 16384]
+  TableFetch table_fetch = TableFetch::kAuto;
 };
+
+/// Whether the current context's linear filter returns an R8 3D texture's values on the
+/// 8-bit grid (k / 255; llvmpipe's 8-bit sampling path does) rather than interpolated
+/// in finer steps (GPUs). Renders 4 pixels; needs a current context.
+[[nodiscard]] bool filtered_r8_is_quantised();
 
 /// A volume uploaded as a 3D texture, with its placement and its min/max bricks.
 /// Where the volume holds the value 0 ("outside the volume of interest") it is uploaded
@@ -149,6 +162,8 @@ class VolumeRenderer {
 
   [[nodiscard]] const RendererOptions& options() const { return opt_; }
   [[nodiscard]] const FrameStats& last_stats() const { return stats_; }
+  /// Whether tables are read by texelFetch (RendererOptions::table_fetch, resolved).
+  [[nodiscard]] bool texel_table_fetch() const { return texel_tables_; }
 
  private:
   void ensure_target(int width, int height, bool half_float);
@@ -164,6 +179,9 @@ class VolumeRenderer {
     [[nodiscard]] int key() const;
   };
   const GlProgram& program(const Variant& v);
+  // Whether a volume's tables are read by texelFetch: where the renderer reads tables
+  // that way and the LIC sample is a filtered R8 value itself (not a masked ratio R / G).
+  [[nodiscard]] bool texel_tables(bool masked) const { return texel_tables_ && !masked; }
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
   void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
                    bool depth, const GpuMesh* clip_mesh);
@@ -185,6 +203,10 @@ class VolumeRenderer {
   GlBuffer slab_indices_{NoCreate};  // the clip mesh's triangles sorted into slabs, per frame
   std::size_t slab_capacity_ = 0;
   GlTexture anim_lut_{NoCreate};
+  // TableFetch::kTexel: row 0 the base table, row r >= 1 segment r - 1 of the animation
+  // table at 256 entries (entry i: the segment's interpolation at LIC value i / 255).
+  GlTexture anim_texel_lut_{NoCreate};
+  bool texel_tables_ = false;
   int target_w_ = 0;
   int target_h_ = 0;
   bool target_half_ = false;
