@@ -121,7 +121,7 @@ void RenderService::stop() {
 }
 
 // Encoding runs beside the next frame's rendering: on a GPU the render thread then only
-// renders; on llvmpipe the two share the cores.
+// renders. On a CPU rasterizer a PNG frame is encoded alone (run()).
 void RenderService::encode_loop() {
   for (;;) {
     ToEncode item;
@@ -144,6 +144,11 @@ void RenderService::encode_loop() {
     } catch (const std::exception& e) {
       result = RenderFailure{protocol::code::kRenderFailed, e.what()};
     }
+    if (item.frame.format == protocol::ImageFormat::kPng) {
+      std::lock_guard lock(mutex_);
+      --png_to_encode_;
+    }
+    encode_cv_.notify_all();  // the encoder is done with it
     if (item.done) item.done(std::move(result));
   }
 }
@@ -210,7 +215,8 @@ void RenderService::run(std::promise<void>* started) {
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
     // Only a CPU rasterizer shares the cores with the encoder (a GPU driver's threads
     // submit work and are best left as they are).
-    if (ctx->info().renderer.find("llvmpipe") != std::string::npos) lower_threads_started_since(before);
+    cpu_rasterizer_ = ctx->info().renderer.find("llvmpipe") != std::string::npos;
+    if (cpu_rasterizer_) lower_threads_started_since(before);
     r = std::make_unique<renderer::VolumeRenderer>(*ctx, renderer::RendererOptions{opt_.max_image_size});
     gl_info_ = ctx->info();
     started->set_value();
@@ -229,6 +235,15 @@ void RenderService::run(std::promise<void>* started) {
     }
     RenderJob& job = item.second;
     RenderResult result;
+    if (cpu_rasterizer_) {
+      // On a CPU the rasterizers and the encoder share the cores: a frame rendered while a
+      // PNG frame is encoded slowed the encode to twice its own time (with 8 clients,
+      // longer than the render in 3-5% of the frames). So no frame is rendered while a PNG
+      // frame waits or is being encoded: each then has every core. JPEG frames (about 1 ms)
+      // keep encoding beside the next render (docs/design.md).
+      std::unique_lock lock(mutex_);
+      encode_cv_.wait(lock, [&] { return png_to_encode_ == 0; });
+    }
     try {
       const auto t0 = std::chrono::steady_clock::now();
       if (!job.scene) throw renderer::RendererError("a render job without a scene");
@@ -306,6 +321,7 @@ void RenderService::run(std::promise<void>* started) {
       enc.done = std::move(job.done);
       std::unique_lock lock(mutex_);
       encode_cv_.wait(lock, [&] { return to_encode_.size() < kMaxToEncode; });
+      if (enc.frame.format == protocol::ImageFormat::kPng) ++png_to_encode_;
       to_encode_.push_back(std::move(enc));
       lock.unlock();
       encode_cv_.notify_all();

@@ -125,6 +125,8 @@ class RenderService final : public RenderBackend {
   std::deque<ToEncode> to_encode_;  // under mutex_
   std::condition_variable encode_cv_;
   bool encode_stop_ = false;
+  int png_to_encode_ = 0;         // under mutex_: PNG frames handed to the encoder, not yet encoded
+  bool cpu_rasterizer_ = false;   // the render thread's: GL is llvmpipe (run())
   std::thread thread_;
   std::thread encoder_;  // one thread, so that a session's frames leave in the order rendered
 };
