@@ -62,8 +62,9 @@ struct GpuVolume {
   GlTexture arrival{NoCreate};
   double tau_max = 0.0;
   BrickGrid arrival_bricks;  // of arrival_bytes(): skipping what the time window clips away
-  // upload_packed(): the texture is RGBA8 (LIC * mask, mask, tau / tau_max * reached,
-  // reached): one fetch gives a sample its LIC, its arrival time and its Eulerian subset.
+  // upload_packed(): the texture is RGBA8 (LIC * mask, mask, tau / tau_max, reached), tau
+  // extended one voxel past the reached region: one fetch gives a sample its LIC, its
+  // arrival time and its Eulerian subset.
   bool packed = false;
   double time_dt = 0.0;  // the time surfaces' step: subsets are floor(tau / dt) + 1
 };
