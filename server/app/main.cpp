@@ -28,6 +28,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <sstream>
 
 namespace fs = std::filesystem;
@@ -146,8 +147,17 @@ int cmd_bake(const std::string& scene_file, const std::string& out_dir, const st
 }
 
 // One frame with no socket: the scripts' and golden tests' path.
+// --table-fetch: how the renderer reads its tables (renderer::TableFetch).
+const std::map<std::string, renderer::TableFetch> kTableFetch = {
+    {"auto", renderer::TableFetch::kAuto},
+    {"filtered", renderer::TableFetch::kFiltered},
+    {"texel", renderer::TableFetch::kTexel}};
+constexpr const char* kTableFetchHelp =
+    "how classification reads its tables: auto (texel where this GL's filtered 8-bit samples are on the 8-bit "
+    "grid, as llvmpipe's are; else filtered), filtered, texel";
+
 int cmd_render(const std::string& scene_file, const std::string& view_file, const std::string& out,
-               const std::string& cache, int egl_device) {
+               const std::string& cache, int egl_device, renderer::TableFetch table_fetch) {
   const scene::SceneDesc desc = scene::load_scene_file(scene_file);
   protocol::ViewDoc doc;
   if (!view_file.empty()) {
@@ -196,7 +206,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   }
   renderer::EglContext ctx(renderer::EglOptions{egl_device});
   spdlog::info("GL: {} | {} (EGL {})", ctx.info().renderer, ctx.info().version, ctx.info().platform);
-  renderer::VolumeRenderer r(ctx);
+  renderer::VolumeRenderer r(ctx, renderer::RendererOptions{4096, table_fetch});
   // The time data only where this frame animates or clips by it.
   renderer::GpuVolume vol = (view.subset_animation || view.geometry_clip) ? server::upload_scene_volume(r, bundle)
                                                                           : r.upload(bundle.lic8, bundle.placement);
@@ -247,6 +257,7 @@ struct ServeArgs {
   double max_requests_per_second = 500;
   std::size_t max_message_bytes = 64 * 1024;
   int max_image_size = 4096;
+  renderer::TableFetch table_fetch = renderer::TableFetch::kAuto;
   int write_timeout_s = 30;
   int keep_scenes = 4;
   std::vector<std::string> allow_origins;
@@ -288,6 +299,7 @@ int cmd_serve(const ServeArgs& a) {
 
   server::RenderServiceOptions ro;
   ro.max_image_size = so.session.limits.max_image_size;
+  ro.table_fetch = a.table_fetch;
   // One render thread per EGL device: --egl-devices all (or a list), else the one device.
   std::vector<std::unique_ptr<server::RenderService>> services;
   if (!a.egl_devices.empty()) {
@@ -333,8 +345,9 @@ int cmd_serve(const ServeArgs& a) {
   std::vector<server::RenderBackend*> backends;
   for (const auto& r : services) {
     const auto& gl = r->gl_info();
-    spdlog::info("render thread {}: GL vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {})", backends.size(),
-                 gl.vendor, gl.renderer, gl.version, gl.platform);
+    spdlog::info("render thread {}: GL vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {}); tables {}",
+                 backends.size(), gl.vendor, gl.renderer, gl.version, gl.platform,
+                 r->texel_table_fetch() ? "by texelFetch" : "filtered");
     r->preload(so.scene);
     backends.push_back(r.get());
   }
@@ -417,6 +430,8 @@ int main(int argc, char** argv) {
   serve->add_option("--max-message-bytes", sa.max_message_bytes,
                     "largest text message a client may send (larger: too_large; 16x larger: the connection closes)")
       ->check(CLI::Range(std::size_t{1024}, std::size_t{16} << 20))->capture_default_str();
+  serve->add_option("--table-fetch", sa.table_fetch, kTableFetchHelp)
+      ->transform(CLI::CheckedTransformer(kTableFetch, CLI::ignore_case));
   serve->add_option("--max-image-size", sa.max_image_size, "largest frame width and height, pixels")
       ->check(CLI::Range(16, 16384))->capture_default_str();
   serve->add_option("--write-timeout", sa.write_timeout_s,
@@ -445,6 +460,9 @@ int main(int argc, char** argv) {
   render->add_option("--view", render_view, "view file: {\"camera\": {...}, \"render\": {...}}");
   render->add_option("-o,--out", render_out, "output image (.png, .jpg)")->capture_default_str();
   render->add_option("--egl-device", render_device, "EGL device index (-1: first that works)");
+  renderer::TableFetch render_table_fetch = renderer::TableFetch::kAuto;
+  render->add_option("--table-fetch", render_table_fetch, kTableFetchHelp)
+      ->transform(CLI::CheckedTransformer(kTableFetch, CLI::ignore_case));
   render->add_option("--cache", cache, "bundle cache directory");
 
   try {
@@ -457,7 +475,7 @@ int main(int argc, char** argv) {
   try {
     if (*serve) return cmd_serve(sa);
     if (*bake) return cmd_bake(bake_scene, bake_out, cache);
-    if (*render) return cmd_render(render_scene, render_view, render_out, cache, render_device);
+    if (*render) return cmd_render(render_scene, render_view, render_out, cache, render_device, render_table_fetch);
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());
     return 1;

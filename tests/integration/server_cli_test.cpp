@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -402,6 +404,27 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   ASSERT_TRUE(in);
   EXPECT_EQ(in->spec().width, 200);
   EXPECT_EQ(in->spec().height, 120);
+  in->close();
+  // Both ways of reading the tables give the same frame to a level; a third is refused.
+  std::vector<std::vector<std::uint8_t>> by_fetch;
+  for (const char* fetch : {"filtered", "texel"}) {
+    const std::string f = (dir_ / (std::string("fetch_") + fetch + ".png")).string();
+    ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
+                           (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "view.json").string(),
+                           "--table-fetch", fetch, "-o", f}, &log), 0) << log;
+    auto img = OIIO::ImageInput::open(f);
+    ASSERT_TRUE(img);
+    std::vector<std::uint8_t> px(static_cast<std::size_t>(img->spec().image_bytes()));
+    ASSERT_TRUE(img->read_image(0, 0, 0, -1, OIIO::TypeDesc::UINT8, px.data()));
+    by_fetch.push_back(std::move(px));
+  }
+  ASSERT_EQ(by_fetch[0].size(), by_fetch[1].size());
+  int worst = 0;
+  for (std::size_t i = 0; i < by_fetch[0].size(); ++i) worst = std::max(worst, std::abs(by_fetch[0][i] - by_fetch[1][i]));
+  EXPECT_LE(worst, 2);
+  EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
+                         (dir_ / "scenes" / "tiny.json").string(), "--table-fetch", "nearest", "-o", out}, &log), 1);
+  EXPECT_NE(log.find("--table-fetch"), std::string::npos) << log;
   // Every view setting of the protocol works offline too.
   std::ofstream(dir_ / "full.json") << R"({"render":{"width":80,"height":60,"method":"raycast","spacing":0.5},
       "transfer_function":{"preset":"opaque"},"lut_shift":{"shift":9},

@@ -65,6 +65,7 @@ struct RenderJob {
 struct RenderServiceOptions {
   renderer::EglOptions egl;
   int max_image_size = 4096;  // pixels per side
+  renderer::TableFetch table_fetch = renderer::TableFetch::kAuto;
 };
 
 /// Where render jobs go: RenderService, or a fake in tests.
@@ -97,6 +98,8 @@ class RenderService final : public RenderBackend {
   void preload(std::shared_ptr<const LoadedScene> scene);
 
   [[nodiscard]] const renderer::GlInfo& gl_info() const { return gl_info_; }
+  /// Whether this thread's renderer reads its tables by texelFetch (RendererOptions::table_fetch, resolved).
+  [[nodiscard]] bool texel_table_fetch() const { return texel_tables_; }
   [[nodiscard]] std::uint64_t frames_rendered() const;
   /// Triangles of the last closed time volume drawn for stencil clipping (0: none yet).
   [[nodiscard]] long clip_triangles() const;
@@ -116,6 +119,7 @@ class RenderService final : public RenderBackend {
 
   RenderServiceOptions opt_;
   renderer::GlInfo gl_info_;
+  bool texel_tables_ = false;  // set before the constructor returns
   mutable std::mutex mutex_;
   std::condition_variable cv_;
   RenderQueue<RenderJob> queue_;
