@@ -146,7 +146,6 @@ int cmd_bake(const std::string& scene_file, const std::string& out_dir, const st
   return 0;
 }
 
-// One frame with no socket: the scripts' and golden tests' path.
 // --table-fetch: how the renderer reads its tables (renderer::TableFetch).
 const std::map<std::string, renderer::TableFetch> kTableFetch = {
     {"auto", renderer::TableFetch::kAuto},
@@ -156,6 +155,7 @@ constexpr const char* kTableFetchHelp =
     "how classification reads its tables: auto (texel where this GL's filtered 8-bit samples are on the 8-bit "
     "grid, as llvmpipe's are; else filtered), filtered, texel";
 
+// One frame with no socket: the scripts' and golden tests' path.
 int cmd_render(const std::string& scene_file, const std::string& view_file, const std::string& out,
                const std::string& cache, int egl_device, renderer::TableFetch table_fetch) {
   const scene::SceneDesc desc = scene::load_scene_file(scene_file);
