@@ -9,7 +9,6 @@
 #include <glm/gtc/type_ptr.hpp>
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -1268,32 +1267,6 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
 }
 
-namespace {
-// The pixel rectangle (x, y, width, height; GL's lower-left origin) that holds the
-// projection of the box [lo, hi], one pixel of margin on each side, clamped to the image.
-// False where a corner lies at or behind the eye plane (the projection is unbounded).
-bool box_screen_rect(const FrameMatrices& m, const glm::dvec3& lo, const glm::dvec3& hi, int width, int height,
-                     std::array<GLint, 4>& rect) {
-  const glm::dmat4 pv = m.projection * m.view;
-  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-  for (int c = 0; c < 8; ++c) {
-    const glm::dvec4 p = pv * glm::dvec4(c & 1 ? hi.x : lo.x, c & 2 ? hi.y : lo.y, c & 4 ? hi.z : lo.z, 1.0);
-    if (!(p.w > 1e-9)) return false;
-    x0 = std::min(x0, p.x / p.w);
-    x1 = std::max(x1, p.x / p.w);
-    y0 = std::min(y0, p.y / p.w);
-    y1 = std::max(y1, p.y / p.w);
-  }
-  const auto px = [](double ndc, int n) { return (ndc * 0.5 + 0.5) * n; };
-  const int a = std::clamp(static_cast<int>(std::floor(px(x0, width))) - 1, 0, width);
-  const int b = std::clamp(static_cast<int>(std::ceil(px(x1, width))) + 1, 0, width);
-  const int c = std::clamp(static_cast<int>(std::floor(px(y0, height))) - 1, 0, height);
-  const int d = std::clamp(static_cast<int>(std::ceil(px(y1, height))) + 1, 0, height);
-  rect = {a, c, b - a, d - c};
-  return true;
-}
-}  // namespace
-
 void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip,
                                bool depth) {
   const glm::dvec3 lo = vol.placement.origin;
@@ -1348,19 +1321,16 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   // Rays start only on the pixels the box covers: the screen rectangle of its corners
   // (all in front of the eye; otherwise every pixel). A pixel outside it would find no
   // intersection after its ray setup.
-  std::array<GLint, 4> rect{};
-  const bool scissor = box_screen_rect(m, lo, lo + size, view.width, view.height, rect);
-  if (scissor) {
-    glEnable(GL_SCISSOR_TEST);
-    glScissor(rect[0], rect[1], rect[2], rect[3]);
-  }
+  const glm::ivec4 rect = screen_rect(m, lo, lo + size, view.width, view.height);
+  glEnable(GL_SCISSOR_TEST);
+  glScissor(rect.x, rect.y, rect.z - rect.x, rect.w - rect.y);
   glEnable(GL_BLEND);
   glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
   glBindVertexArray(empty_vao_.id());
   glDrawArrays(GL_TRIANGLES, 0, 3);
   glBindVertexArray(0);
   glDisable(GL_BLEND);
-  if (scissor) glDisable(GL_SCISSOR_TEST);
+  glDisable(GL_SCISSOR_TEST);
   if (depth) {
     glBindTextureUnit(3, 0);
     glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_STENCIL_ATTACHMENT, depth_.id(), 0);
@@ -1503,12 +1473,12 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   std::optional<ClassifiedLut> occupancy_lut;
   if (view.subset_animation) {
     const ClassifiedLut anim = classified_lut(view.subset_animation->table, 0, view.slice_spacing_voxels);
-    const std::vector<glm::vec4> t = animation_texture(anim, lut);
-    glTextureSubImage1D(anim_lut_.id(), 0, 0, static_cast<GLsizei>(t.size()), GL_RGBA, GL_FLOAT, t.data());
-    if (texel_tables_) {
-      const std::vector<glm::vec4> rows = animation_texel_texture(anim, lut, view.subset_animation->bits);
-      glTextureSubImage1D(anim_texel_lut_.id(), 0, 0, static_cast<GLsizei>(rows.size()), GL_RGBA, GL_FLOAT, rows.data());
-    }
+    // The one of the two animation textures this volume's shader reads.
+    const bool texel = texel_tables(vol.masked);
+    const std::vector<glm::vec4> t = texel ? animation_texel_texture(anim, lut, view.subset_animation->bits)
+                                           : animation_texture(anim, lut);
+    glTextureSubImage1D(texel ? anim_texel_lut_.id() : anim_lut_.id(), 0, 0, static_cast<GLsizei>(t.size()), GL_RGBA,
+                        GL_FLOAT, t.data());
     occupancy_lut = animation_occupancy_lut(lut, anim, view.subset_animation->bits);
   }
   // Which bricks the tables leave visible (one pass over the bricks, 32768 at 256^3).
