@@ -18,6 +18,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <memory>
@@ -210,7 +211,8 @@ void render_study(std::ostringstream& md, const std::string& out_dir) {
   md << "\n![Image error against frame time](images/error-render.png)\n\n"
      << "Log-log: RMSE against frame time (µs); " << legend(rows)
      << ". Both methods converge to the reference as the spacing shrinks until the 8-bit output "
-     << "and the GL's 8-bit texture filtering weights set the floor.\n\n";
+     << "and the 8-bit LIC value set the floor (on llvmpipe slicing filters the volume on the 8-bit "
+     << "sampler, the ray caster on the float sampler and rounds the value to the table's entry).\n\n";
 }
 
 }  // namespace
@@ -220,6 +222,7 @@ int main(int argc, char** argv) {
   std::string out_dir = "docs";
   app.add_option("--out", out_dir, "docs folder to write into")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  std::filesystem::create_directories(out_dir + "/images");  // the plots go there
 
   std::ostringstream md;
   md << "# Error against run time\n\n"

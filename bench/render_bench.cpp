@@ -210,8 +210,34 @@ int main(int argc, char** argv) {
         rows.push_back({what + "tables filtered (interleaved with the next row)", tf});
         rows.push_back({what + "tables by texelFetch (the default here)", tt});
         notes.push_back(std::to_string(n) + "^3 " + renderer::to_string(method) + " sparse: reading the tables by "
-                        "texelFetch takes " + fmt("%.2f", tt / tf) + "x the filtered reads' frame time "
-                        "(the same image to one level: the filtered R8 sample is on the 8-bit grid on this GL).");
+                        "texelFetch takes " + fmt("%.2f", tt / tf) + "x the filtered reads' frame time " +
+                        (method == renderer::RenderMethod::kSlicing
+                             ? "(the same image to one level: slicing's filtered R8 sample is on the 8-bit grid on "
+                               "this GL)."
+                             : "(the nearest entry of the float-filtered sample: within 2 levels, gl test)."));
+      }
+    }
+    // The ray caster's volume sampler: mirror-clamp-to-edge (the default; llvmpipe filters
+    // in float) against clamp-to-edge (llvmpipe's 8-bit fixed-point sampler), frames
+    // interleaved on one context.
+    {
+      renderer::RendererOptions co;
+      co.ray_volume_wrap = renderer::VolumeWrap::kClampToEdge;
+      renderer::VolumeRenderer rc(ctx, co);
+      const renderer::GpuVolume cvol = rc.upload(bundle.lic8, bundle.placement);
+      for (const bool is_sparse : {false, true}) {
+        renderer::ViewState v = view;
+        v.method = renderer::RenderMethod::kRayCasting;
+        v.lut = is_sparse ? sparse : dense;
+        const auto [tc, tm] = measure_renderers(rc, cvol, v, r, vol, v);
+        const std::string what = std::string("vlic raycast ") + (is_sparse ? "sparse" : "dense") + ", " +
+                                 std::to_string(n) + "^3, volume sampled ";
+        rows.push_back({what + "clamp-to-edge (interleaved with the next row)", tc});
+        rows.push_back({what + "mirror-clamp-to-edge (the default)", tm});
+        notes.push_back(std::to_string(n) + "^3 raycast " + (is_sparse ? "sparse" : "dense") +
+                        ": the mirror-clamp sampler takes " + fmt("%.2f", tm / tc) +
+                        "x the clamp-to-edge sampler's frame time (the same texels; on llvmpipe float filtering "
+                        "instead of 8-bit fixed point).");
       }
     }
     // VTK with the same volume, table, sample distance, size and camera path.
@@ -234,25 +260,34 @@ int main(int argc, char** argv) {
           std::ofstream lf(lut_file);
           for (const auto& e : is_sparse ? sparse : dense) lf << int(e.r) << ' ' << int(e.g) << ' ' << int(e.b) << ' ' << int(e.a) << '\n';
         }
-        std::ostringstream cmd;
-        cmd << "xvfb-run -a -s '-screen 0 1280x1024x24' /usr/bin/python3 " << vtk_script << " --raw " << raw
-            << " --dims " << n << ' ' << n << ' ' << n << " --spacing " << pl.spacing.x << ' ' << pl.spacing.y << ' '
-            << pl.spacing.z << " --origin " << pl.origin.x + 0.5 * pl.spacing.x << ' ' << pl.origin.y + 0.5 * pl.spacing.y
-            << ' ' << pl.origin.z + 0.5 * pl.spacing.z << " --lut " << lut_file << " --cameras " << work
-            << "/cameras.txt --step 1 2>/dev/null";
-        const double vtk_ms = run_for(cmd.str(), "ms_med");
-        const std::string key = is_sparse ? "vtk sparse" : "vtk dense";
-        ms[key] = vtk_ms;
-        rows.push_back({"VTK 9.1 vtkGPUVolumeRayCastMapper " + std::string(is_sparse ? "sparse" : "dense") + ", " +
-                            std::to_string(n) + "^3, step 1 voxel",
-                        vtk_ms});
+        // Twice: as llvmpipe runs it, and with llvmpipe's float sampler forced for every
+        // texture (GALLIVM_PERF=no_aos_sampling), the sampler vlic's ray caster picks by its
+        // wrap mode; the ratios below are against the faster of the two.
+        double vtk_best = INFINITY;
+        for (const bool float_sampler : {false, true}) {
+          std::ostringstream cmd;
+          cmd << (float_sampler ? "GALLIVM_PERF=no_aos_sampling " : "")
+              << "xvfb-run -a -s '-screen 0 1280x1024x24' /usr/bin/python3 " << vtk_script << " --raw " << raw
+              << " --dims " << n << ' ' << n << ' ' << n << " --spacing " << pl.spacing.x << ' ' << pl.spacing.y << ' '
+              << pl.spacing.z << " --origin " << pl.origin.x + 0.5 * pl.spacing.x << ' '
+              << pl.origin.y + 0.5 * pl.spacing.y << ' ' << pl.origin.z + 0.5 * pl.spacing.z << " --lut " << lut_file
+              << " --cameras " << work << "/cameras.txt --step 1 2>/dev/null";
+          const double vtk_ms = run_for(cmd.str(), "ms_med");
+          if (vtk_ms < vtk_best) vtk_best = vtk_ms;
+          rows.push_back({"VTK 9.1 vtkGPUVolumeRayCastMapper " + std::string(is_sparse ? "sparse" : "dense") + ", " +
+                              std::to_string(n) + "^3, step 1 voxel" +
+                              (float_sampler ? ", GALLIVM_PERF=no_aos_sampling" : ""),
+                          vtk_ms});
+        }
+        ms[is_sparse ? "vtk sparse" : "vtk dense"] = vtk_best;
       }
       for (const char* t : {"dense", "sparse"}) {
         const double best = std::min(ms[std::string("slicing ") + t], ms[std::string("raycast ") + t]);
         notes.push_back(std::to_string(n) + "^3 " + t + ": vlic slicing " +
                        fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("slicing ") + t]) +
                        "x, ray casting " + fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("raycast ") + t]) +
-                       "x VTK's frame rate (best " + fmt("%.2f", ms["vtk " + std::string(t)] / best) + "x).");
+                       "x VTK's frame rate (best " + fmt("%.2f", ms["vtk " + std::string(t)] / best) +
+                       "x; VTK's faster run of the two).");
       }
     }
     if (!volbench.empty()) {

@@ -10,4 +10,5 @@ void framebuffer(unsigned id) { glDeleteFramebuffers(1, &id); }
 void renderbuffer(unsigned id) { glDeleteRenderbuffers(1, &id); }
 void program(unsigned id) { glDeleteProgram(id); }
 void shader(unsigned id) { glDeleteShader(id); }
+void sampler(unsigned id) { glDeleteSamplers(1, &id); }
 }  // namespace vlic::renderer::gl_delete

@@ -93,9 +93,12 @@ uniform int u_keep_inside;
 // linear filter interpolates only inside the segment, between its own entries, as the
 // paper's table lookup does.
 //
-// VLIC_TEXEL_LUT: v is a filtered R8 value that this GL returns on the 8-bit grid (k / 255),
-// where the filtered lookup lands on entry k's centre: one texelFetch of entry k is the same
-// colour without the filter. Animation: row `row` of the animation texture (0: the base
+// VLIC_TEXEL_LUT: entry k = round(255 v). Where v is a filtered R8 value that this GL
+// returns on the 8-bit grid (k / 255: llvmpipe's 8-bit sampler, which slicing uses), the
+// filtered lookup lands on entry k's centre, so one texelFetch of entry k is the same
+// colour without the filter; where v comes from the float sampler (the ray caster's
+// mirror-clamp sampler on llvmpipe) it is the nearest entry, v rounded to the 8-bit grid
+// as the 8-bit sampler rounds it. Animation: row `row` of the animation texture (0: the base
 // table; r >= 1: segment r - 1 resampled to 256 entries on the CPU, entry k its
 // interpolation at v = k / 255, which is what the filter computes).
 #if VLIC_TEXEL_LUT
@@ -744,6 +747,12 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
   glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
   glTextureParameteri(id, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  glCreateSamplers(1, &id);
+  ray_sampler_ = GlSampler::adopt(id);
+  glSamplerParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glSamplerParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  const GLint wrap = opt.ray_volume_wrap == VolumeWrap::kClampToEdge ? GL_CLAMP_TO_EDGE : GL_MIRROR_CLAMP_TO_EDGE;
+  for (GLenum axis : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) glSamplerParameteri(id, axis, wrap);
   check_gl("VolumeRenderer setup");
 }
 
@@ -1326,9 +1335,16 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   glScissor(rect.x, rect.y, rect.z - rect.x, rect.w - rect.y);
   glEnable(GL_BLEND);
   glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
+  // The trilinear volumes (LIC or packed, aux, arrival times) through ray_sampler_: with
+  // mirror-clamp-to-edge, llvmpipe filters them in float rather than in 8-bit fixed point,
+  // about 10% off a sparse frame (RendererOptions::ray_volume_wrap, docs/design.md). The
+  // subset texture (unit 6) keeps its nearest filter.
+  constexpr GLuint kLinearUnits[] = {0, 4, 7};
+  for (const GLuint u : kLinearUnits) glBindSampler(u, ray_sampler_.id());
   glBindVertexArray(empty_vao_.id());
   glDrawArrays(GL_TRIANGLES, 0, 3);
   glBindVertexArray(0);
+  for (const GLuint u : kLinearUnits) glBindSampler(u, 0);
   glDisable(GL_BLEND);
   glDisable(GL_SCISSOR_TEST);
   if (depth) {

@@ -54,6 +54,24 @@ std::string name(const ::testing::TestParamInfo<RenderMethod>& p) {
   return p.param == RenderMethod::kSlicing ? "Slicing" : "RayCasting";
 }
 
+// Two 8-bit images of one size: the largest channel difference in levels and the RMS
+// difference in units of full scale.
+struct LevelDiff {
+  int max = 0;
+  double rms = 0.0;
+};
+LevelDiff level_diff(const renderer::Image& a, const renderer::Image& b) {
+  LevelDiff d;
+  double sq = 0.0;
+  for (std::size_t i = 0; i < a.rgba.size(); ++i) {
+    const int e = std::abs(int(a.rgba[i]) - int(b.rgba[i]));
+    d.max = std::max(d.max, e);
+    sq += double(e) * e;
+  }
+  d.rms = std::sqrt(sq / static_cast<double>(std::max<std::size_t>(a.rgba.size(), 1))) / 255.0;
+  return d;
+}
+
 }  // namespace
 
 TEST_P(Methods, AgreesWithCpuReferenceAndConvergesAsSamplesGrow) {
@@ -380,7 +398,8 @@ TEST_P(Methods, AuxRangeAndFusionMatchTheReference) {
 
 TEST_P(Methods, TexelFetchedTablesMatchFilteredTables) {
   // TableFetch::kTexel reads entry round(255 v) without the filter: the same colour where
-  // the filtered LIC sample is on the 8-bit grid (llvmpipe), within a rounding elsewhere.
+  // the filtered LIC sample is on the 8-bit grid (llvmpipe's 8-bit sampler: slicing), the
+  // nearest entry where it is not (its float sampler: the ray caster; GPUs).
   const bool quantised = renderer::filtered_r8_is_quantised();
   if (test::g_context->info().renderer.find("llvmpipe") != std::string::npos) {
     EXPECT_TRUE(quantised);
@@ -420,14 +439,7 @@ TEST_P(Methods, TexelFetchedTablesMatchFilteredTables) {
   auto compare = [&](const renderer::GpuVolume& a, const renderer::GpuVolume& b, const char* what) {
     const renderer::Image ia = filtered.render(a, v), ib = texel.render(b, v);
     ASSERT_EQ(ia.rgba.size(), ib.rgba.size());
-    int m = 0;
-    double sq = 0.0;
-    for (std::size_t i = 0; i < ia.rgba.size(); ++i) {
-      const int e = std::abs(int(ia.rgba[i]) - int(ib.rgba[i]));
-      m = std::max(m, e);
-      sq += double(e) * e;
-    }
-    const double rms = std::sqrt(sq / static_cast<double>(ia.rgba.size())) / 255.0;
+    const auto [m, rms] = level_diff(ia, ib);
     std::printf("%s %s: max %d levels, RMS %.5f\n", renderer::to_string(GetParam()), what, m, rms);
     worst = std::max(worst, m);
     worst_rms = std::max(worst_rms, rms);
@@ -442,10 +454,42 @@ TEST_P(Methods, TexelFetchedTablesMatchFilteredTables) {
   compare(fp, tp, "colour animation, packed");
   v.subset_animation->table = renderer::animation_table(v.subset_animation->table, 3, 5);
   compare(fp, tp, "colour animation, packed, frame 5");
-  if (quantised) {
+  if (quantised && GetParam() == RenderMethod::kSlicing) {
     EXPECT_LE(worst, 2);  // measured 1 on llvmpipe: float rounding of the filter's weights
   } else {
     EXPECT_LT(worst_rms, 0.01);
+    if (quantised) {
+      EXPECT_LE(worst, 4);  // llvmpipe's float sampler (ray casting): measured 2, RMS 0.001
+    }
+  }
+}
+
+TEST(GlRayVolumeWrap, MirrorClampSamplesTheTexelsOfClampToEdge) {
+  // The ray caster's sampler wraps by mirror-clamp-to-edge (llvmpipe then filters in float)
+  // or clamp-to-edge (its 8-bit sampler): for coordinates in [0, 1] the same texels, so the
+  // same image up to the 8-bit sampler's rounding, also at the faces where the rays enter.
+  // Tables filtered in both, so that only the volume's sampler differs.
+  renderer::RendererOptions mo, co;
+  mo.table_fetch = co.table_fetch = renderer::TableFetch::kFiltered;
+  co.ray_volume_wrap = renderer::VolumeWrap::kClampToEdge;
+  renderer::VolumeRenderer mirror(*test::g_context, mo), clamp(*test::g_context, co);
+  const flow::ByteVolume& lic = bundle().lic8;
+  const renderer::GpuVolume mv = mirror.upload(lic, bundle().placement), cv = clamp.upload(lic, bundle().placement);
+  renderer::ViewState v = small_view(RenderMethod::kRayCasting);
+  v.lut = renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, bundle().histogram));
+  for (const bool ortho : {false, true}) {
+    SCOPED_TRACE(ortho ? "orthographic" : "perspective");
+    v.camera.projection = ortho ? renderer::Projection::kOrthographic : renderer::Projection::kPerspective;
+    v.camera.ortho_height = 1.6;
+    const renderer::Image a = mirror.render(mv, v), b = clamp.render(cv, v);
+    ASSERT_EQ(a.rgba.size(), b.rgba.size());
+    const auto [m, rms] = level_diff(a, b);
+    std::printf("mirror-clamp against clamp-to-edge (%s): max %d levels, RMS %.5f\n", ortho ? "ortho" : "persp", m, rms);
+    EXPECT_LE(m, 4);
+    EXPECT_LT(rms, 0.003);
+    std::uint64_t lit = 0;
+    for (std::size_t i = 0; i < a.rgba.size(); i += 4) lit += a.rgba[i] + a.rgba[i + 1] + a.rgba[i + 2] > 30;
+    EXPECT_GT(lit, a.rgba.size() / 4 / 10);  // the volume fills a good part of the frame
   }
 }
 

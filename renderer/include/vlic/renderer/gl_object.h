@@ -58,6 +58,7 @@ void framebuffer(unsigned id);
 void renderbuffer(unsigned id);
 void program(unsigned id);
 void shader(unsigned id);
+void sampler(unsigned id);
 }  // namespace gl_delete
 
 using GlTexture = GlObject<gl_delete::texture>;
@@ -67,5 +68,6 @@ using GlFramebuffer = GlObject<gl_delete::framebuffer>;
 using GlRenderbuffer = GlObject<gl_delete::renderbuffer>;
 using GlProgram = GlObject<gl_delete::program>;
 using GlShader = GlObject<gl_delete::shader>;
+using GlSampler = GlObject<gl_delete::sampler>;
 
 }  // namespace vlic::renderer

@@ -22,19 +22,33 @@ namespace vlic::renderer {
 
 /// How classification reads its tables.
 enum class TableFetch {
-  kAuto,      // kTexel where this GL's filtered R8 fetch returns values on the 8-bit grid, else kFiltered
+  kAuto,      // kTexel where this GL's clamp-to-edge R8 filter returns values on the 8-bit grid
+              // (a software sampler: llvmpipe's), else kFiltered
   kFiltered,  // linear filter between entries (exact for any LIC value)
-  kTexel,     // one texelFetch of entry round(255 v): the filtered lookup exactly wherever v is k / 255
+  kTexel,     // one texelFetch of entry round(255 v): the filtered lookup exactly wherever v is
+              // k / 255, else the nearest entry (v rounded to the 8-bit grid)
+};
+
+/// The wrap mode the ray caster samples the trilinear volumes with (a sampler object; the
+/// textures themselves, and so slicing, clamp to the edge). Both give the same texels for
+/// the coordinates in [0, 1] that rendering samples; they differ in which of llvmpipe's
+/// two samplers filters: its 8-bit fixed-point sampler takes 8-bit textures whose wrap
+/// modes are all clamp-to-edge or repeat, its float sampler every other texture, and the
+/// float one is the cheaper for these volumes (docs/design.md). GPUs filter both alike.
+enum class VolumeWrap {
+  kMirrorClampToEdge,  // GL_MIRROR_CLAMP_TO_EDGE: llvmpipe's float sampler
+  kClampToEdge,        // GL_CLAMP_TO_EDGE: llvmpipe's 8-bit sampler
 };
 
 struct RendererOptions {
   int max_image_size = 4096;  // largest width or height, pixels, [1, 16384]
   TableFetch table_fetch = TableFetch::kAuto;
+  VolumeWrap ray_volume_wrap = VolumeWrap::kMirrorClampToEdge;
 };
 
-/// Whether the current context's linear filter returns an R8 3D texture's values on the
-/// 8-bit grid (k / 255; llvmpipe's 8-bit sampling path does) rather than interpolated
-/// in finer steps (GPUs). Renders 4 pixels; needs a current context.
+/// Whether the current context's linear filter returns a clamp-to-edge R8 3D texture's
+/// values on the 8-bit grid (k / 255; llvmpipe's 8-bit sampler does) rather than
+/// interpolated in finer steps (GPUs). Renders 4 pixels; needs a current context.
 [[nodiscard]] bool filtered_r8_is_quantised();
 
 /// A volume uploaded as a 3D texture, with its placement and its min/max bricks.
@@ -207,6 +221,7 @@ class VolumeRenderer {
   // TableFetch::kTexel: row 0 the base table, row r >= 1 segment r - 1 of the animation
   // table at 256 entries (entry i: the segment's interpolation at LIC value i / 255).
   GlTexture anim_texel_lut_{NoCreate};
+  GlSampler ray_sampler_{NoCreate};  // trilinear, RendererOptions::ray_volume_wrap
   bool texel_tables_ = false;
   int target_w_ = 0;
   int target_h_ = 0;
