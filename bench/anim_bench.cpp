@@ -165,6 +165,13 @@ int main(int argc, char** argv) {
     variants.push_back({"texture, outside", clip(M::kTexture, false)});
     variants.push_back({"unclipped, ray casting",
                         [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }, false, Variant::Volume::kPlain});
+    if (si == 0) {
+      const renderer::Lut table = renderer::make_animation_table(base.lut, t.bits, renderer::AnimationStyle::kColour);
+      variants.push_back({"colour-table animation, ray casting", [=](renderer::ViewState& v) {
+                            v.method = renderer::RenderMethod::kRayCasting;
+                            v.subset_animation = renderer::ViewState::SubsetAnimation{table, t.bits};
+                          }});
+    }
     variants.push_back({"texture, inside, ray casting", [=](renderer::ViewState& v) {
                           v.method = renderer::RenderMethod::kRayCasting;
                           clip(M::kTexture, true)(v);
@@ -205,8 +212,10 @@ int main(int argc, char** argv) {
       if (stencil) std::snprintf(tri, sizeof tri, "%ld", cv.triangles_after);
       char keep[32] = "";
       if (clipped) std::snprintf(keep, sizeof keep, "%.0f%%", 100.0 * (variants[k].name.find("outside") != std::string::npos ? 1.0 - kept_frac : kept_frac));
+      char of_rc[64] = "";
+      if (rc) std::snprintf(of_rc, sizeof of_rc, " (of ray casting; %.2f of the slicer)", fps / base_fps);
       std::printf("| %s | %s | %s | %s | %.1f | %.2f%s | %s |\n", k == 0 ? ds.label : "", variants[k].name.c_str(), tri,
-                  keep, fps, fps / (rc ? base_rc_fps : base_fps), rc ? " (of ray casting)" : "", paper.c_str());
+                  keep, fps, fps / (rc ? base_rc_fps : base_fps), of_rc, paper.c_str());
     }
     char note[512];
     std::snprintf(note, sizeof note,
