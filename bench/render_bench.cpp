@@ -263,6 +263,13 @@ int main(int argc, char** argv) {
         // Twice: as llvmpipe runs it, and with llvmpipe's float sampler forced for every
         // texture (GALLIVM_PERF=no_aos_sampling), the sampler vlic's ray caster picks by its
         // wrap mode; the ratios below are against the faster of the two.
+        // vlic's ray caster is measured again just before and just after VTK's two runs: this
+        // VM's speed drifts by 10-20% over minutes, and the mean of the two medians compares
+        // frames measured within seconds of VTK's.
+        renderer::ViewState rv = view;
+        rv.method = renderer::RenderMethod::kRayCasting;
+        rv.lut = is_sparse ? sparse : dense;
+        const double rc_before = measure(rv);
         double vtk_best = INFINITY;
         for (const bool float_sampler : {false, true}) {
           std::ostringstream cmd;
@@ -280,6 +287,11 @@ int main(int argc, char** argv) {
                           vtk_ms});
         }
         ms[is_sparse ? "vtk sparse" : "vtk dense"] = vtk_best;
+        const double around = 0.5 * (rc_before + measure(rv));
+        ms[std::string("raycast around ") + (is_sparse ? "sparse" : "dense")] = around;
+        rows.push_back({"vlic raycast " + std::string(is_sparse ? "sparse" : "dense") + ", " + std::to_string(n) +
+                            "^3, step 1 voxel, around VTK's runs (mean of the medians just before and after)",
+                        around});
       }
       for (const char* t : {"dense", "sparse"}) {
         const double best = std::min(ms[std::string("slicing ") + t], ms[std::string("raycast ") + t]);
@@ -287,7 +299,8 @@ int main(int argc, char** argv) {
                        fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("slicing ") + t]) +
                        "x, ray casting " + fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("raycast ") + t]) +
                        "x VTK's frame rate (best " + fmt("%.2f", ms["vtk " + std::string(t)] / best) +
-                       "x; VTK's faster run of the two).");
+                       "x; VTK's faster run of the two); ray casting measured around VTK's runs " +
+                       fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("raycast around ") + t]) + "x.");
       }
     }
     if (!volbench.empty()) {
