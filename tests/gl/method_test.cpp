@@ -487,6 +487,11 @@ TEST(GlRayVolumeWrap, MirrorClampSamplesTheTexelsOfClampToEdge) {
     std::printf("mirror-clamp against clamp-to-edge (%s): max %d levels, RMS %.5f\n", ortho ? "ortho" : "persp", m, rms);
     EXPECT_LE(m, 4);
     EXPECT_LT(rms, 0.003);
+    if (renderer::filtered_r8_is_quantised()) {
+      // llvmpipe: the two samplers round differently, so the bytes differ somewhere; equal
+      // bytes would mean the ray pass never bound its sampler.
+      EXPECT_GT(m, 0);
+    }
     std::uint64_t lit = 0;
     for (std::size_t i = 0; i < a.rgba.size(); i += 4) lit += a.rgba[i] + a.rgba[i + 1] + a.rgba[i + 2] > 30;
     EXPECT_GT(lit, a.rgba.size() / 4 / 10);  // the volume fills a good part of the frame
