@@ -216,6 +216,23 @@ int main(int argc, char** argv) {
                                "this GL)."
                              : "(the nearest entry of the float-filtered sample: within 2 levels, gl test)."));
       }
+      // A masked volume (byte 0 outside: here the first fifth along x cut out), whose
+      // sample is the ratio R / G of an RG8 texture: by texelFetch too, the nearest entry.
+      flow::ByteVolume holes = bundle.lic8;
+      for (int k = 0; k < n; ++k)
+        for (int j = 0; j < n; ++j)
+          for (int i = 0; i < n / 5; ++i) holes.at(i, j, k) = 0;
+      const renderer::GpuVolume fmask = rf.upload(holes, bundle.placement), tmask = r.upload(holes, bundle.placement);
+      renderer::ViewState v = view;
+      v.method = renderer::RenderMethod::kRayCasting;
+      v.lut = sparse;
+      const auto [tf, tt] = measure_renderers(rf, fmask, v, r, tmask, v);
+      const std::string what = "vlic raycast sparse, " + std::to_string(n) + "^3, masked volume (a fifth cut out), ";
+      rows.push_back({what + "tables filtered (interleaved with the next row)", tf});
+      rows.push_back({what + "tables by texelFetch (the default here)", tt});
+      notes.push_back(std::to_string(n) + "^3 raycast sparse, masked volume: reading the tables by texelFetch takes " +
+                      fmt("%.2f", tt / tf) + "x the filtered reads' frame time (the nearest entry of R / G: within "
+                      "2 levels, gl test).");
     }
     // The ray caster's volume sampler: mirror-clamp-to-edge (the default; llvmpipe filters
     // in float) against clamp-to-edge (llvmpipe's 8-bit fixed-point sampler), frames

@@ -97,12 +97,17 @@ uniform int u_keep_inside;
 // returns on the 8-bit grid (k / 255: llvmpipe's 8-bit sampler, which slicing uses), the
 // filtered lookup lands on entry k's centre, so one texelFetch of entry k is the same
 // colour without the filter; where v comes from the float sampler (the ray caster's
-// mirror-clamp sampler on llvmpipe) it is the nearest entry, v rounded to the 8-bit grid
-// as the 8-bit sampler rounds it. Animation: row `row` of the animation texture (0: the base
+// mirror-clamp sampler on llvmpipe) or is a masked volume's ratio R / G, it is the nearest
+// entry, v rounded to the 8-bit grid as the 8-bit sampler rounds it. Animation: row `row` of the animation texture (0: the base
 // table; r >= 1: segment r - 1 resampled to 256 entries on the CPU, entry k its
 // interpolation at v = k / 255, which is what the filter computes).
 #if VLIC_TEXEL_LUT
 vec4 lookup(float v, int row) {
+#if VLIC_MASKED
+  // A masked sample is the ratio R / G of two filtered values: above 1 by a rounding at
+  // most, and the row has no entry 256.
+  v = min(v, 1.0);
+#endif
   int k = int(v * 255.0 + 0.5);
 #if VLIC_ANIM
   return texelFetch(u_anim_lut, row * 256 + k, 0);
@@ -776,7 +781,7 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
       def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) +
       def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) + def("VLIC_OFFAXIS", v.offaxis) +
       def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) +
-      def("VLIC_TEXEL_LUT", texel_tables(v.masked));
+      def("VLIC_TEXEL_LUT", texel_tables_);
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
                     : link(head + kRayVertex, head + kClassify + kRayFragment);
@@ -1490,7 +1495,7 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   if (view.subset_animation) {
     const ClassifiedLut anim = classified_lut(view.subset_animation->table, 0, view.slice_spacing_voxels);
     // The one of the two animation textures this volume's shader reads.
-    const bool texel = texel_tables(vol.masked);
+    const bool texel = texel_tables_;
     const std::vector<glm::vec4> t = texel ? animation_texel_texture(anim, lut, view.subset_animation->bits)
                                            : animation_texture(anim, lut);
     glTextureSubImage1D(texel ? anim_texel_lut_.id() : anim_lut_.id(), 0, 0, static_cast<GLsizei>(t.size()), GL_RGBA,
@@ -1529,7 +1534,7 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   glBindTextureUnit(5, fusion_lut_.id());
   if (vol.subsets) glBindTextureUnit(6, vol.subsets.id());
   if (vol.arrival) glBindTextureUnit(7, vol.arrival.id());
-  glBindTextureUnit(8, texel_tables(vol.masked) ? anim_texel_lut_.id() : anim_lut_.id());
+  glBindTextureUnit(8, texel_tables_ ? anim_texel_lut_.id() : anim_lut_.id());
 
   if (occupied > 0 || !view.empty_space_skipping) {
     if (view.method == RenderMethod::kSlicing) {

@@ -445,15 +445,22 @@ TEST_P(Methods, TexelFetchedTablesMatchFilteredTables) {
     worst_rms = std::max(worst_rms, rms);
     EXPECT_NE(ia, renderer::Image{}) << what;
   };
-  compare(fs, ts, "default table");
-  v.lut = semi;
-  compare(fs, ts, "semi-transparent");
-  v.subset_animation = renderer::ViewState::SubsetAnimation{
-      renderer::make_animation_table(semi, 3, renderer::AnimationStyle::kColour), 3};
-  compare(fs, ts, "colour animation, subset texture");
-  compare(fp, tp, "colour animation, packed");
-  v.subset_animation->table = renderer::animation_table(v.subset_animation->table, 3, 5);
-  compare(fp, tp, "colour animation, packed, frame 5");
+  // Plain volumes (with subsets) and packed ones: two tables, two animation frames.
+  const renderer::ViewState v0 = v;
+  auto compare_all = [&](const renderer::GpuVolume& fa, const renderer::GpuVolume& ta, const renderer::GpuVolume& fpk,
+                         const renderer::GpuVolume& tpk, const std::string& prefix) {
+    v = v0;
+    compare(fa, ta, (prefix + "default table").c_str());
+    v.lut = semi;
+    compare(fa, ta, (prefix + "semi-transparent").c_str());
+    v.subset_animation = renderer::ViewState::SubsetAnimation{
+        renderer::make_animation_table(semi, 3, renderer::AnimationStyle::kColour), 3};
+    compare(fa, ta, (prefix + "colour animation, subset texture").c_str());
+    compare(fpk, tpk, (prefix + "colour animation, packed").c_str());
+    v.subset_animation->table = renderer::animation_table(v.subset_animation->table, 3, 5);
+    compare(fpk, tpk, (prefix + "colour animation, packed, frame 5").c_str());
+  };
+  compare_all(fs, ts, fp, tp, "");
   if (quantised && GetParam() == RenderMethod::kSlicing) {
     EXPECT_LE(worst, 2);  // measured 1 on llvmpipe: float rounding of the filter's weights
   } else {
@@ -461,6 +468,30 @@ TEST_P(Methods, TexelFetchedTablesMatchFilteredTables) {
     if (quantised) {
       EXPECT_LE(worst, 4);  // llvmpipe's float sampler (ray casting): measured 2, RMS 0.001
     }
+  }
+
+  // A masked volume (byte 0 outside; a slab and a ball cut out): its sample is the ratio
+  // R / G, on no grid, so the texel path reads the nearest entry with either sampler.
+  flow::ByteVolume holes = lic;
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) {
+        const double x = i - 0.6 * d.x, y = j - 0.5 * d.y, z = k - 0.5 * d.z;
+        if (i < d.x / 5 || x * x + y * y + z * z < 0.04 * d.x * d.x) holes.at(i, j, k) = 0;
+      }
+  renderer::GpuVolume fm = filtered.upload(holes, bundle().placement), tm = texel.upload(holes, bundle().placement);
+  ASSERT_TRUE(fm.masked);
+  filtered.upload_subsets(fm, subsets);
+  texel.upload_subsets(tm, subsets);
+  const renderer::GpuVolume fpm = filtered.upload_packed(holes, bundle().placement, tau, tau_max, dt);
+  const renderer::GpuVolume tpm = texel.upload_packed(holes, bundle().placement, tau, tau_max, dt);
+  worst = 0;
+  worst_rms = 0.0;
+  compare_all(fm, tm, fpm, tpm, "masked, ");
+  EXPECT_LT(worst_rms, 0.01);
+  if (quantised) {
+    EXPECT_LE(worst, 4);
+    EXPECT_LT(worst_rms, 0.003);
   }
 }
 

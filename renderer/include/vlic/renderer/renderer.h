@@ -194,9 +194,6 @@ class VolumeRenderer {
     [[nodiscard]] int key() const;
   };
   const GlProgram& program(const Variant& v);
-  // Whether a volume's tables are read by texelFetch: where the renderer reads tables
-  // that way and the LIC sample is a filtered R8 value itself (not a masked ratio R / G).
-  [[nodiscard]] bool texel_tables(bool masked) const { return texel_tables_ && !masked; }
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
   void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
                    bool depth, const GpuMesh* clip_mesh);
