@@ -338,6 +338,8 @@ uniform float u_near;
 uniform vec2 u_viewport;
 uniform vec3 u_box_min;
 uniform vec3 u_box_size;
+uniform vec3 u_ray_lo;  // where rays run: the box, or with skipping the occupied bricks' box
+uniform vec3 u_ray_hi;
 uniform float u_step;
 uniform int u_max_steps;
 #if VLIC_CLIP
@@ -370,7 +372,7 @@ void main() {
   vec3 d = mix(vec3(-1e-20), vec3(1e-20), greaterThanEqual(dir, vec3(0.0)));
   dir = mix(dir, d, lessThan(abs(dir), vec3(1e-20)));
   vec3 inv = 1.0 / dir;
-  vec3 ta = (u_box_min - origin) * inv, tb = (u_box_min + u_box_size - origin) * inv;
+  vec3 ta = (u_ray_lo - origin) * inv, tb = (u_ray_hi - origin) * inv;
   vec3 tmin = min(ta, tb), tmax = max(ta, tb);
   float t0 = max(max(tmin.x, tmin.y), tmin.z);
   float t1 = min(min(tmax.x, tmax.y), tmax.z);
@@ -1281,8 +1283,9 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
 }
 
-void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip,
-                               bool depth) {
+void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m,
+                               const VoxelBox* box, bool depth) {
+  const bool skip = box != nullptr;
   const glm::dvec3 lo = vol.placement.origin;
   const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
   const double voxel = std::min({vol.placement.spacing.x, vol.placement.spacing.y, vol.placement.spacing.z});
@@ -1310,6 +1313,13 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   glUniform2f(loc(p, "u_viewport"), static_cast<float>(view.width), static_cast<float>(view.height));
   set3(p, "u_box_min", lo);
   set3(p, "u_box_size", size);
+  // With skipping, rays run only through the occupied bricks' box (with its one-voxel
+  // margin): every sample outside it lies in an empty brick and adds exactly nothing, so
+  // the image is the same, and pixels whose rays miss it are not shaded at all.
+  const glm::dvec3 ray_lo = box ? lo + glm::dvec3(box->lo) * vol.placement.spacing : lo;
+  const glm::dvec3 ray_hi = box ? lo + glm::dvec3(box->hi) * vol.placement.spacing : lo + size;
+  set3(p, "u_ray_lo", ray_lo);
+  set3(p, "u_ray_hi", ray_hi);
   glUniform1f(loc(p, "u_step"), static_cast<float>(step));
   // The longest ray through the box, plus margin: a bound on the loop, never reached.
   glUniform1i(loc(p, "u_max_steps"), static_cast<GLint>(std::ceil(glm::length(size) / step)) + 4);
@@ -1335,7 +1345,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   // Rays start only on the pixels the box covers: the screen rectangle of its corners
   // (all in front of the eye; otherwise every pixel). A pixel outside it would find no
   // intersection after its ray setup.
-  const glm::ivec4 rect = screen_rect(m, lo, lo + size, view.width, view.height);
+  const glm::ivec4 rect = screen_rect(m, ray_lo, ray_hi, view.width, view.height);
   glEnable(GL_SCISSOR_TEST);
   glScissor(rect.x, rect.y, rect.z - rect.x, rect.w - rect.y);
   glEnable(GL_BLEND);
@@ -1547,7 +1557,9 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
         glTextureSubImage3D(vol.occupancy.id(), 0, 0, 0, 0, vol.bricks.dims.x, vol.bricks.dims.y, vol.bricks.dims.z,
                             GL_RED_INTEGER, GL_UNSIGNED_BYTE, occ.data());
       }
-      draw_rays(vol, view, m, skip, depth);
+      VoxelBox box;
+      if (skip) box = occupied_box(vol.bricks, occ, vol.dims);
+      draw_rays(vol, view, m, skip ? &box : nullptr, depth);
     }
   }
 

@@ -152,6 +152,41 @@ TEST_P(Methods, EmptySpaceSkippingChangesNoPixelAndSkipsTransparentBricks) {
   EXPECT_TRUE(r_->last_stats().skipped);
   EXPECT_LT(r_->last_stats().occupied_fraction, 0.6);
   EXPECT_EQ(skipped, plain);
+  // A small ball off to a corner: rays run only through its bricks' box (ray casting) or
+  // slices fill only that box (slicing); seen from outside, orthographically, and with the
+  // eye inside the volume beside the ball, no pixel changes.
+  flow::ByteVolume corner = bundle().lic8;
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) {
+        const double x = (i + 0.5) / d.x - 0.72, y = (j + 0.5) / d.y - 0.7, z = (k + 0.5) / d.z - 0.3;
+        if (x * x + y * y + z * z > 0.15 * 0.15) corner.at(i, j, k) = 0;
+      }
+  const renderer::GpuVolume gc = r_->upload(corner, bundle().placement);
+  const glm::dvec3 lo = bundle().placement.origin, size = glm::dvec3(d.vec()) * bundle().placement.spacing;
+  for (int view_case = 0; view_case < 3; ++view_case) {
+    SCOPED_TRACE(view_case);
+    renderer::ViewState w = small_view(GetParam());
+    if (view_case == 1) {
+      w.camera.projection = renderer::Projection::kOrthographic;
+      w.camera.ortho_height = 1.4 * size.y;
+    }
+    if (view_case == 2) {
+      w.camera.eye = lo + size * glm::dvec3(0.3, 0.45, 0.6);
+      w.camera.target = lo + size * glm::dvec3(0.72, 0.7, 0.3);
+      w.camera.fov_deg = 70.0;
+    }
+    w.empty_space_skipping = false;
+    const renderer::Image a = r_->render(gc, w);
+    w.empty_space_skipping = true;
+    const renderer::Image b = r_->render(gc, w);
+    EXPECT_TRUE(r_->last_stats().skipped);
+    EXPECT_LT(r_->last_stats().occupied_fraction, 0.25);  // 0.15: bricks of 8 voxels around a ball of 1.4%
+    EXPECT_EQ(a, b);
+    std::uint64_t lit = 0;
+    for (std::size_t i = 0; i < a.rgba.size(); i += 4) lit += a.rgba[i] + a.rgba[i + 1] + a.rgba[i + 2] > 30;
+    EXPECT_GT(lit, 20u);  // the ball is in the picture
+  }
   // The semi-transparent preset leaves more bricks empty (those whose range stays below
   // the peak); the picture still matches the reference.
   v.lut = renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent,

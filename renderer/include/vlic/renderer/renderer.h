@@ -198,7 +198,9 @@ class VolumeRenderer {
   void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
                    bool depth, const GpuMesh* clip_mesh);
   void set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view);
-  void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, bool skip, bool depth);
+  // box: with skipping, the occupied bricks' voxel box (rays run only through it); null without.
+  void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
+                 bool depth);
 
   RendererOptions opt_;
   std::map<int, GlProgram> programs_;
