@@ -98,9 +98,10 @@ uniform int u_keep_inside;
 // filtered lookup lands on entry k's centre, so one texelFetch of entry k is the same
 // colour without the filter; where v comes from the float sampler (the ray caster's
 // mirror-clamp sampler on llvmpipe) or is a masked volume's ratio R / G, it is the nearest
-// entry, v rounded to the 8-bit grid as the 8-bit sampler rounds it. Animation: row `row` of the animation texture (0: the base
-// table; r >= 1: segment r - 1 resampled to 256 entries on the CPU, entry k its
-// interpolation at v = k / 255, which is what the filter computes).
+// entry, v rounded to the 8-bit grid as the 8-bit sampler rounds it. Animation: row `row`
+// of the animation texture (0: the base table; r >= 1: segment r - 1 resampled to 256
+// entries on the CPU, entry k its interpolation at v = k / 255, which is what the filter
+// computes).
 #if VLIC_TEXEL_LUT
 vec4 lookup(float v, int row) {
 #if VLIC_MASKED
@@ -1504,11 +1505,11 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   std::optional<ClassifiedLut> occupancy_lut;
   if (view.subset_animation) {
     const ClassifiedLut anim = classified_lut(view.subset_animation->table, 0, view.slice_spacing_voxels);
-    // The one of the two animation textures this volume's shader reads.
-    const bool texel = texel_tables_;
-    const std::vector<glm::vec4> t = texel ? animation_texel_texture(anim, lut, view.subset_animation->bits)
-                                           : animation_texture(anim, lut);
-    glTextureSubImage1D(texel ? anim_texel_lut_.id() : anim_lut_.id(), 0, 0, static_cast<GLsizei>(t.size()), GL_RGBA,
+    // The one of the two animation textures the shaders read.
+    const std::vector<glm::vec4> t = texel_tables_
+                                         ? animation_texel_texture(anim, lut, view.subset_animation->bits)
+                                         : animation_texture(anim, lut);
+    glTextureSubImage1D(texel_tables_ ? anim_texel_lut_.id() : anim_lut_.id(), 0, 0, static_cast<GLsizei>(t.size()), GL_RGBA,
                         GL_FLOAT, t.data());
     occupancy_lut = animation_occupancy_lut(lut, anim, view.subset_animation->bits);
   }
