@@ -150,8 +150,9 @@ int main(int argc, char** argv) {
     using M = renderer::ViewState::GeometryClipMethod;
     std::vector<Variant> variants = {{"unclipped slicer", [](renderer::ViewState&) {}, false, Variant::Volume::kPlain},
                                      {"unclipped slicer, packed volume", [](renderer::ViewState&) {}}};
+    // The colour-table animation rows (cavity 128³ only), by slicing and by ray casting.
+    const renderer::Lut table = renderer::make_animation_table(base.lut, t.bits, renderer::AnimationStyle::kColour);
     if (si == 0) {
-      const renderer::Lut table = renderer::make_animation_table(base.lut, t.bits, renderer::AnimationStyle::kColour);
       variants.push_back({"colour-table animation", [=](renderer::ViewState& v) {
                             v.subset_animation = renderer::ViewState::SubsetAnimation{table, t.bits};
                           }});
@@ -166,7 +167,6 @@ int main(int argc, char** argv) {
     variants.push_back({"unclipped, ray casting",
                         [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }, false, Variant::Volume::kPlain});
     if (si == 0) {
-      const renderer::Lut table = renderer::make_animation_table(base.lut, t.bits, renderer::AnimationStyle::kColour);
       variants.push_back({"colour-table animation, ray casting", [=](renderer::ViewState& v) {
                             v.method = renderer::RenderMethod::kRayCasting;
                             v.subset_animation = renderer::ViewState::SubsetAnimation{table, t.bits};

@@ -277,9 +277,6 @@ int main(int argc, char** argv) {
           std::ofstream lf(lut_file);
           for (const auto& e : is_sparse ? sparse : dense) lf << int(e.r) << ' ' << int(e.g) << ' ' << int(e.b) << ' ' << int(e.a) << '\n';
         }
-        // Twice: as llvmpipe runs it, and with llvmpipe's float sampler forced for every
-        // texture (GALLIVM_PERF=no_aos_sampling), the sampler vlic's ray caster picks by its
-        // wrap mode; the ratios below are against the faster of the two.
         // vlic's ray caster is measured again just before and just after VTK's two runs: this
         // VM's speed drifts by 10-20% over minutes, and the mean of the two medians compares
         // frames measured within seconds of VTK's.
@@ -287,6 +284,9 @@ int main(int argc, char** argv) {
         rv.method = renderer::RenderMethod::kRayCasting;
         rv.lut = is_sparse ? sparse : dense;
         const double rc_before = measure(rv);
+        // VTK twice: as llvmpipe runs it, and with llvmpipe's float sampler forced for every
+        // texture (GALLIVM_PERF=no_aos_sampling), the sampler vlic's ray caster picks by its
+        // wrap mode; the ratios below are against the faster of the two.
         double vtk_best = INFINITY;
         for (const bool float_sampler : {false, true}) {
           std::ostringstream cmd;

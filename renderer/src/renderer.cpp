@@ -1343,7 +1343,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
     glUniform1i(loc(p, "u_depth_ortho"), ortho ? 1 : 0);
     glBindTextureUnit(3, depth_.id());
   }
-  // Rays start only on the pixels the box covers: the screen rectangle of its corners
+  // Rays start only on the pixels the ray box covers: the screen rectangle of its corners
   // (all in front of the eye; otherwise every pixel). A pixel outside it would find no
   // intersection after its ray setup.
   const glm::ivec4 rect = screen_rect(m, ray_lo, ray_hi, view.width, view.height);
@@ -1548,19 +1548,19 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   glBindTextureUnit(8, texel_tables_ ? anim_texel_lut_.id() : anim_lut_.id());
 
   if (occupied > 0 || !view.empty_space_skipping) {
+    // With skipping, both methods draw only through the occupied bricks' box.
+    VoxelBox box;
+    if (skip) box = occupied_box(vol.bricks, occ, vol.dims);
+    const VoxelBox* within = skip ? &box : nullptr;
     if (view.method == RenderMethod::kSlicing) {
-      VoxelBox box;
-      if (skip) box = occupied_box(vol.bricks, occ, vol.dims);
-      draw_slices(vol, view, m, skip ? &box : nullptr, depth, stencil_mesh);
+      draw_slices(vol, view, m, within, depth, stencil_mesh);
     } else {
       if (skip) {
         glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
         glTextureSubImage3D(vol.occupancy.id(), 0, 0, 0, 0, vol.bricks.dims.x, vol.bricks.dims.y, vol.bricks.dims.z,
                             GL_RED_INTEGER, GL_UNSIGNED_BYTE, occ.data());
       }
-      VoxelBox box;
-      if (skip) box = occupied_box(vol.bricks, occ, vol.dims);
-      draw_rays(vol, view, m, skip ? &box : nullptr, depth);
+      draw_rays(vol, view, m, within, depth);
     }
   }
 
