@@ -257,6 +257,27 @@ int main(int argc, char** argv) {
                         "instead of 8-bit fixed point).");
       }
     }
+    // The ray caster's volume layout: z-pairs (the default; 4 texel reads a sample) against
+    // the 3D texture (8), frames interleaved on one context.
+    {
+      renderer::RendererOptions lo;
+      lo.ray_volume_layout = renderer::RayVolumeLayout::k3D;
+      renderer::VolumeRenderer r3(ctx, lo);
+      const renderer::GpuVolume v3 = r3.upload(bundle.lic8, bundle.placement);
+      for (const bool is_sparse : {false, true}) {
+        renderer::ViewState v = view;
+        v.method = renderer::RenderMethod::kRayCasting;
+        v.lut = is_sparse ? sparse : dense;
+        const auto [t3, tp] = measure_renderers(r3, v3, v, r, vol, v);
+        const std::string label = is_sparse ? "sparse" : "dense";
+        const std::string what = "vlic raycast " + label + ", " + std::to_string(n) + "^3, volume read ";
+        rows.push_back({what + "as a 3D texture (interleaved with the next row)", t3});
+        rows.push_back({what + "as z-pairs (the default)", tp});
+        notes.push_back(std::to_string(n) + "^3 raycast " + label + ": reading the volume as z-pairs takes " +
+                        fmt("%.2f", tp / t3) + "x the 3D texture's frame time (the same trilinear sample from 4 "
+                        "texel reads instead of 8; the same image on llvmpipe, gl test).");
+      }
+    }
     // VTK with the same volume, table, sample distance, size and camera path.
     if (!vtk_script.empty()) {
       const std::string raw = work + "/vol_" + std::to_string(n) + ".raw";

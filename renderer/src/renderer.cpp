@@ -55,7 +55,23 @@ void main() {
 // Classification shared by both methods: the premultiplied, opacity-corrected colour of
 // the sample at texture coordinate tc (zero where nothing is drawn).
 constexpr const char* kClassify = R"(
+#if VLIC_PAIRS
+// The volume as z-pairs (RayVolumeLayout::kZPairs; never masked): layer z holds voxel z,
+// then voxel z + 1. The bilinear fetch at layer floor(z) gives both layers' bilinear values
+// (x and y filtered by the sampler), and their mix at z's fraction is the trilinear sample:
+// 4 texel reads instead of 8. z is clamped to the voxel centres, as clamp-to-edge does.
+uniform sampler2DArray u_volume;
+uniform float u_layers;  // the volume's depth in voxels
+float volume_r(vec3 tc) {
+  float z = clamp(tc.z * u_layers - 0.5, 0.0, u_layers - 1.0);
+  float z0 = floor(z);
+  vec2 q = textureLod(u_volume, vec3(tc.xy, z0), 0.0).rg;
+  return mix(q.r, q.g, z - z0);
+}
+#else
 uniform sampler3D u_volume;
+float volume_r(vec3 tc) { return textureLod(u_volume, tc, 0.0).r; }
+#endif
 uniform sampler1D u_lut;
 #if VLIC_AUX_RANGE || VLIC_FUSION
 uniform sampler3D u_aux;
@@ -197,7 +213,7 @@ vec4 classify(vec3 tc) {
   vec2 m = textureLod(u_volume, tc, 0.0).rg;
   if (m.g >= 0.5) c = lookup(m.r / m.g, seg);
 #else
-  c = lookup(textureLod(u_volume, tc, 0.0).r, seg);
+  c = lookup(volume_r(tc), seg);
 #endif
 #if VLIC_FUSION
   if (aux_defined) c += (1.0 - c.a) * textureLod(u_fusion_lut, (a * 255.0 + 0.5) / 256.0, 0.0);
@@ -767,7 +783,7 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 | packed << 8 | tau << 7 | anim << 6 |
+  return pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 | packed << 8 | tau << 7 | anim << 6 |
          fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 | depth;
 }
 
@@ -783,7 +799,7 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
       def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) +
       def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) +
       def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) + def("VLIC_OFFAXIS", v.offaxis) +
-      def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) +
+      def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) + def("VLIC_PAIRS", v.pairs) +
       def("VLIC_TEXEL_LUT", texel_tables_);
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
@@ -848,11 +864,43 @@ GlTexture byte_volume_texture(const flow::ByteVolume& vol, bool masked, const ch
   return volume_texture(vol.dims(), GL_RG8, GL_RG, GL_UNSIGNED_BYTE, rg.data(), true, what);
 }
 
+// The z-pairs of a byte volume (RayVolumeLayout::kZPairs) as an RG8 2D array texture:
+// texel (x, y, z) holds voxel (x, y, z), then (x, y, z + 1), the last layer its own twice.
+// Null where the volume exceeds this GL's 2D array limits.
+GlTexture z_pair_texture(const flow::ByteVolume& vol) {
+  const flow::Dims d = vol.dims();
+  GLint max2d = 0, layers = 0;
+  glGetIntegerv(GL_MAX_TEXTURE_SIZE, &max2d);
+  glGetIntegerv(GL_MAX_ARRAY_TEXTURE_LAYERS, &layers);
+  if (d.x > max2d || d.y > max2d || d.z > layers) return GlTexture{NoCreate};
+  const std::size_t layer = static_cast<std::size_t>(d.x) * d.y;
+  const std::span<const std::uint8_t> v = vol.values();
+  std::vector<std::uint8_t> texels(v.size() * 2);
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    texels[2 * i] = v[i];
+    texels[2 * i + 1] = i + layer < v.size() ? v[i + layer] : v[i];
+  }
+  GLuint id = 0;
+  glCreateTextures(GL_TEXTURE_2D_ARRAY, 1, &id);
+  GlTexture t = GlTexture::adopt(id);
+  glTextureStorage3D(id, 1, GL_RG8, d.x, d.y, d.z);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTextureSubImage3D(id, 0, 0, 0, 0, d.x, d.y, d.z, GL_RG, GL_UNSIGNED_BYTE, texels.data());
+  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T}) glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
+  check_gl("volume upload (z-pairs)");
+  return t;
+}
+
 }  // namespace
 
 GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placement& placement) {
   GpuVolume g = prepare_volume(vol, placement);
   g.texture = byte_volume_texture(vol, g.masked, "volume upload");
+  // Masked volumes stay 3D: their pairs (RGBA8) measured 4% slower than the 3D RG8
+  // texture, four channels filtered instead of two (docs/design.md).
+  if (opt_.ray_volume_layout == RayVolumeLayout::kZPairs && !g.masked) g.ray_pairs = z_pair_texture(vol);
   return g;
 }
 
@@ -1301,10 +1349,15 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
 
   const bool clip = !view.clip_planes.empty();
   const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
+  const bool pairs = !vol.packed && vol.ray_pairs;
   const GlProgram& p = program({RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(),
                                 view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, vol.packed,
-                                false, vol.aux_masked && (view.aux_range || view.fusion_lut)});
+                                false, vol.aux_masked && (view.aux_range || view.fusion_lut), pairs});
   glUseProgram(p.id());
+  if (pairs) {
+    glBindTextureUnit(0, vol.ray_pairs.id());
+    glUniform1f(loc(p, "u_layers"), static_cast<float>(vol.dims.z));
+  }
   set3(p, "u_eye", c.eye);
   set3(p, "u_forward", forward);
   set3(p, "u_right", right * tx);

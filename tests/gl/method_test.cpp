@@ -564,6 +564,77 @@ TEST(GlRayVolumeWrap, MirrorClampSamplesTheTexelsOfClampToEdge) {
   }
 }
 
+TEST(GlRayVolumeLayout, ZPairsSampleAsThe3DTexture) {
+  // The ray caster reads plain volumes as z-pairs (a 2D array, one bilinear fetch and a
+  // mix in z) instead of the 3D texture: the same trilinear sample, so the same image up
+  // to the filter's rounding. Volumes: the LIC; white noise (every voxel independent, so
+  // that a layer read one off in z or a pair in the wrong order shows); one and two voxels
+  // deep. A masked volume keeps the 3D texture.
+  renderer::RendererOptions po, to;
+  to.ray_volume_layout = renderer::RayVolumeLayout::k3D;
+  renderer::VolumeRenderer pr(*test::g_context, po), tr(*test::g_context, to);
+  flow::ByteVolume noise(flow::Dims{17, 13, 11});
+  std::uint32_t h = 12345u;
+  for (std::uint8_t& b : noise.values()) {
+    h = h * 1664525u + 1013904223u;
+    b = static_cast<std::uint8_t>(1 + (h >> 24) % 255);
+  }
+  flow::ByteVolume holes = noise;
+  holes.at(3, 4, 5) = 0;
+  const flow::Placement unit{{0.0, 0.0, 0.0}, glm::dvec3(1.0 / 17)};
+  EXPECT_FALSE(pr.upload(holes, unit).ray_pairs);
+  flow::ByteVolume one(flow::Dims{9, 8, 1}), two(flow::Dims{9, 8, 2});
+  for (std::size_t i = 0; i < one.values().size(); ++i) one.values()[i] = noise.values()[i];
+  for (std::size_t i = 0; i < two.values().size(); ++i) two.values()[i] = noise.values()[i];
+  struct Case {
+    const char* what;
+    const flow::ByteVolume* vol;
+    flow::Placement pl;
+  };
+  const Case cases[] = {{"LIC", &bundle().lic8, bundle().placement},
+                        {"noise", &noise, unit},
+                        {"one voxel deep", &one, unit},
+                        {"two voxels deep", &two, unit}};
+  const renderer::Lut semi =
+      renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, bundle().histogram));
+  for (const Case& c : cases) {
+    const renderer::GpuVolume pv = pr.upload(*c.vol, c.pl), tv = tr.upload(*c.vol, c.pl);
+    EXPECT_TRUE(pv.ray_pairs) << c.what;
+    EXPECT_FALSE(tv.ray_pairs) << c.what;
+    const glm::dvec3 size = glm::dvec3(c.vol->dims().vec()) * c.pl.spacing, mid = c.pl.origin + 0.5 * size;
+    renderer::ViewState v = small_view(RenderMethod::kRayCasting);
+    v.lut = semi;
+    v.camera.target = mid;
+    // Oblique; straight down z both ways (rays along the pairs); from inside; orthographic.
+    const glm::dvec3 eyes[] = {mid + glm::dvec3(1.3, 0.8, 1.1) * glm::length(size),
+                               mid + glm::dvec3(0.0, 0.0, 2.0) * glm::length(size),
+                               mid - glm::dvec3(0.0, 0.0, 2.0) * glm::length(size), mid + 0.1 * size};
+    int view_index = 0;
+    for (const glm::dvec3& eye : eyes) {
+      for (const bool ortho : {false, true}) {
+        SCOPED_TRACE(std::string(c.what) + ", view " + std::to_string(view_index) + (ortho ? " ortho" : ""));
+        v.camera.eye = eye;
+        v.camera.up = std::abs(eye.z - mid.z) > 0.9 * glm::length(eye - mid) ? glm::dvec3(0, 1, 0) : glm::dvec3(0, 0, 1);
+        if (eye == mid + 0.1 * size) v.camera.target = mid + size;  // from inside, looking out
+        else v.camera.target = mid;
+        v.camera.projection = ortho ? renderer::Projection::kOrthographic : renderer::Projection::kPerspective;
+        v.camera.ortho_height = 1.2 * glm::length(size);
+        const renderer::Image a = pr.render(pv, v), b = tr.render(tv, v);
+        ASSERT_EQ(a.rgba.size(), b.rgba.size());
+        const auto [m, rms] = level_diff(a, b);
+        // llvmpipe filters both in float, in the same order: measured 0. A GPU filters z
+        // with its fixed-point weights in the 3D texture and in float in the mix.
+        EXPECT_LE(m, renderer::filtered_r8_is_quantised() ? 1 : 3);
+        EXPECT_LT(rms, 0.002);
+        std::uint64_t lit = 0;
+        for (std::size_t i = 0; i < a.rgba.size(); i += 4) lit += a.rgba[i] + a.rgba[i + 1] + a.rgba[i + 2] > 30;
+        EXPECT_GT(lit, 50u);  // something drawn to compare
+      }
+      ++view_index;
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Gl, Methods, ::testing::Values(RenderMethod::kSlicing, RenderMethod::kRayCasting), name);
 
 TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {

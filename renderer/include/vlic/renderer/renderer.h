@@ -40,10 +40,22 @@ enum class VolumeWrap {
   kClampToEdge,        // GL_CLAMP_TO_EDGE: llvmpipe's 8-bit sampler
 };
 
+/// How the ray caster reads a plain LIC volume (VolumeRenderer::upload). Masked and
+/// packed volumes, the aux volume and the arrival times stay 3D textures.
+enum class RayVolumeLayout {
+  // A second copy as an RG8 2D array texture whose layer z holds voxels z and z + 1 of
+  // every (x, y) (the last layer its own voxels twice): one bilinear fetch at layer
+  // floor(z) and a mix at z's fraction is the trilinear sample, from 4 texel reads instead
+  // of 8. Twice the volume's bytes on the GPU beside the 3D texture.
+  kZPairs,
+  k3D,  // the 3D texture that slicing reads: 8 texel reads a sample, no second copy
+};
+
 struct RendererOptions {
   int max_image_size = 4096;  // largest width or height, pixels, [1, 16384]
   TableFetch table_fetch = TableFetch::kAuto;
   VolumeWrap ray_volume_wrap = VolumeWrap::kMirrorClampToEdge;
+  RayVolumeLayout ray_volume_layout = RayVolumeLayout::kZPairs;
 };
 
 /// Whether the current context's linear filter returns a clamp-to-edge R8 3D texture's
@@ -59,6 +71,10 @@ struct RendererOptions {
 struct GpuVolume {
   GlTexture texture{NoCreate};
   bool masked = false;            // the volume has 0 voxels: RG8 with the mask in G
+  // RayVolumeLayout::kZPairs: the ray caster's copy, an RG8 2D array of z-pairs (voxel z,
+  // then z + 1). Unset where the option is k3D, the volume is masked or it exceeds this
+  // GL's 2D array limits; then rays read `texture`.
+  GlTexture ray_pairs{NoCreate};
   GlTexture occupancy{NoCreate};  // R8UI, one texel per brick; rewritten when the table changes
   flow::Dims dims;
   flow::Placement placement;
@@ -190,7 +206,7 @@ class VolumeRenderer {
   struct Variant {
     RenderMethod method;
     bool clip, skip, depth, masked, aux_range, fusion;
-    bool anim = false, tau = false, packed = false, offaxis = false, aux_masked = false;
+    bool anim = false, tau = false, packed = false, offaxis = false, aux_masked = false, pairs = false;
     [[nodiscard]] int key() const;
   };
   const GlProgram& program(const Variant& v);
