@@ -151,6 +151,12 @@ const std::map<std::string, renderer::TableFetch> kTableFetch = {
     {"auto", renderer::TableFetch::kAuto},
     {"filtered", renderer::TableFetch::kFiltered},
     {"texel", renderer::TableFetch::kTexel}};
+// --ray-volume-layout: how the ray caster reads a plain LIC (renderer::RayVolumeLayout).
+const std::map<std::string, renderer::RayVolumeLayout> kRayVolumeLayout = {
+    {"pairs", renderer::RayVolumeLayout::kZPairs}, {"3d", renderer::RayVolumeLayout::k3D}};
+constexpr const char* kRayVolumeLayoutHelp =
+    "how ray casting reads a scene's LIC: pairs (a second copy as z-pairs, twice the LIC's bytes on the GPU: "
+    "4 texel reads a sample instead of 8, the same image) or 3d (the 3D texture slicing reads, no second copy)";
 constexpr const char* kTableFetchHelp =
     "how classification reads its tables: auto (texel where this GL's filtered 8-bit samples are on the 8-bit "
     "grid, as llvmpipe's are; else filtered), filtered, texel";
@@ -258,6 +264,7 @@ struct ServeArgs {
   std::size_t max_message_bytes = 64 * 1024;
   int max_image_size = 4096;
   renderer::TableFetch table_fetch = renderer::TableFetch::kAuto;
+  renderer::RayVolumeLayout ray_volume_layout = renderer::RayVolumeLayout::kZPairs;
   int write_timeout_s = 30;
   int keep_scenes = 4;
   std::vector<std::string> allow_origins;
@@ -300,6 +307,7 @@ int cmd_serve(const ServeArgs& a) {
   server::RenderServiceOptions ro;
   ro.max_image_size = so.session.limits.max_image_size;
   ro.table_fetch = a.table_fetch;
+  ro.ray_volume_layout = a.ray_volume_layout;
   // One render thread per EGL device: --egl-devices all (or a list), else the one device.
   std::vector<std::unique_ptr<server::RenderService>> services;
   if (!a.egl_devices.empty()) {
@@ -432,6 +440,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(std::size_t{1024}, std::size_t{16} << 20))->capture_default_str();
   serve->add_option("--table-fetch", sa.table_fetch, kTableFetchHelp)
       ->transform(CLI::CheckedTransformer(kTableFetch, CLI::ignore_case));
+  serve->add_option("--ray-volume-layout", sa.ray_volume_layout, kRayVolumeLayoutHelp)
+      ->transform(CLI::CheckedTransformer(kRayVolumeLayout, CLI::ignore_case));
   serve->add_option("--max-image-size", sa.max_image_size, "largest frame width and height, pixels")
       ->check(CLI::Range(16, 16384))->capture_default_str();
   serve->add_option("--write-timeout", sa.write_timeout_s,

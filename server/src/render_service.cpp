@@ -217,8 +217,11 @@ void RenderService::run(std::promise<void>* started) {
     // submit work and are best left as they are).
     cpu_rasterizer_ = ctx->info().renderer.find("llvmpipe") != std::string::npos;
     if (cpu_rasterizer_) lower_threads_started_since(before);
-    r = std::make_unique<renderer::VolumeRenderer>(*ctx,
-                                                   renderer::RendererOptions{opt_.max_image_size, opt_.table_fetch});
+    renderer::RendererOptions ropt;
+    ropt.max_image_size = opt_.max_image_size;
+    ropt.table_fetch = opt_.table_fetch;
+    ropt.ray_volume_layout = opt_.ray_volume_layout;
+    r = std::make_unique<renderer::VolumeRenderer>(*ctx, ropt);
     gl_info_ = ctx->info();
     texel_tables_ = r->texel_table_fetch();
     started->set_value();

@@ -425,6 +425,10 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
                          (dir_ / "scenes" / "tiny.json").string(), "--table-fetch", "nearest", "-o", out}, &log), 1);
   EXPECT_NE(log.find("--table-fetch"), std::string::npos) << log;
+  // serve's --ray-volume-layout takes pairs or 3d; anything else is refused before a scene loads.
+  EXPECT_EQ(run_process({VLIC_SERVER_BIN, "serve", "--ray-volume-layout", "2d", "--listen", "127.0.0.1:0"}, &log), 1);
+  EXPECT_NE(log.find("--ray-volume-layout"), std::string::npos) << log;
+  EXPECT_NE(log.find("pairs"), std::string::npos) << log;  // names the values it takes
   // Every view setting of the protocol works offline too.
   std::ofstream(dir_ / "full.json") << R"({"render":{"width":80,"height":60,"method":"raycast","spacing":0.5},
       "transfer_function":{"preset":"opaque"},"lut_shift":{"shift":9},

@@ -66,6 +66,7 @@ struct RenderServiceOptions {
   renderer::EglOptions egl;
   int max_image_size = 4096;  // pixels per side
   renderer::TableFetch table_fetch = renderer::TableFetch::kAuto;
+  renderer::RayVolumeLayout ray_volume_layout = renderer::RayVolumeLayout::kZPairs;
 };
 
 /// Where render jobs go: RenderService, or a fake in tests.
