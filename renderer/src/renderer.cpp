@@ -866,7 +866,8 @@ GlTexture byte_volume_texture(const flow::ByteVolume& vol, bool masked, const ch
 
 // The z-pairs of a byte volume (RayVolumeLayout::kZPairs) as an RG8 2D array texture:
 // texel (x, y, z) holds voxel (x, y, z), then (x, y, z + 1), the last layer its own twice.
-// Null where the volume exceeds this GL's 2D array limits.
+// Null where the volume exceeds this GL's 2D array limits or the GL has no memory for
+// the copy: the ray caster then reads the 3D texture.
 GlTexture z_pair_texture(const flow::ByteVolume& vol) {
   const flow::Dims d = vol.dims();
   GLint max2d = 0, layers = 0;
@@ -883,7 +884,8 @@ GlTexture z_pair_texture(const flow::ByteVolume& vol) {
   GLuint id = 0;
   glCreateTextures(GL_TEXTURE_2D_ARRAY, 1, &id);
   GlTexture t = GlTexture::adopt(id);
-  glTextureStorage3D(id, 1, GL_RG8, d.x, d.y, d.z);
+  glTextureStorage3D(id, 1, GL_RG8, d.x, d.y, d.z);  // the 3D upload before it left no error
+  if (glGetError() == GL_OUT_OF_MEMORY) return GlTexture{NoCreate};
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
   glTextureSubImage3D(id, 0, 0, 0, 0, d.x, d.y, d.z, GL_RG, GL_UNSIGNED_BYTE, texels.data());
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
