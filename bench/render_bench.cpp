@@ -234,49 +234,43 @@ int main(int argc, char** argv) {
                       fmt("%.2f", tt / tf) + "x the filtered reads' frame time (the nearest entry of R / G: within "
                       "2 levels, gl test).");
     }
-    // The ray caster's volume sampler: mirror-clamp-to-edge (the default; llvmpipe filters
-    // in float) against clamp-to-edge (llvmpipe's 8-bit fixed-point sampler), frames
-    // interleaved on one context.
+    // A ray-caster option against its default, dense and sparse, frames interleaved on one
+    // context: `other` renders with the option changed, `r` with the default. The note reads
+    // "<size> raycast <table>: <subject> takes <ratio><rest>".
+    auto against_default = [&](const renderer::RendererOptions& other, const char* other_label,
+                               const char* default_label, const char* subject, const char* rest) {
+      renderer::VolumeRenderer ro(ctx, other);
+      const renderer::GpuVolume ovol = ro.upload(bundle.lic8, bundle.placement);
+      for (const bool is_sparse : {false, true}) {
+        renderer::ViewState v = view;
+        v.method = renderer::RenderMethod::kRayCasting;
+        v.lut = is_sparse ? sparse : dense;
+        const auto [to, td] = measure_renderers(ro, ovol, v, r, vol, v);
+        const std::string table = is_sparse ? "sparse" : "dense";
+        const std::string what = "vlic raycast " + table + ", " + std::to_string(n) + "^3, ";
+        rows.push_back({what + other_label + " (interleaved with the next row)", to});
+        rows.push_back({what + default_label + " (the default)", td});
+        notes.push_back(std::to_string(n) + "^3 raycast " + table + ": " + subject + " takes " + fmt("%.2f", td / to) +
+                        rest);
+      }
+    };
+    // The volume sampler: mirror-clamp-to-edge (llvmpipe filters in float) against
+    // clamp-to-edge (llvmpipe's 8-bit fixed-point sampler).
     {
       renderer::RendererOptions co;
       co.ray_volume_wrap = renderer::VolumeWrap::kClampToEdge;
-      renderer::VolumeRenderer rc(ctx, co);
-      const renderer::GpuVolume cvol = rc.upload(bundle.lic8, bundle.placement);
-      for (const bool is_sparse : {false, true}) {
-        renderer::ViewState v = view;
-        v.method = renderer::RenderMethod::kRayCasting;
-        v.lut = is_sparse ? sparse : dense;
-        const auto [tc, tm] = measure_renderers(rc, cvol, v, r, vol, v);
-        const std::string what = std::string("vlic raycast ") + (is_sparse ? "sparse" : "dense") + ", " +
-                                 std::to_string(n) + "^3, volume sampled ";
-        rows.push_back({what + "clamp-to-edge (interleaved with the next row)", tc});
-        rows.push_back({what + "mirror-clamp-to-edge (the default)", tm});
-        notes.push_back(std::to_string(n) + "^3 raycast " + (is_sparse ? "sparse" : "dense") +
-                        ": the mirror-clamp sampler takes " + fmt("%.2f", tm / tc) +
-                        "x the clamp-to-edge sampler's frame time (the same texels; on llvmpipe float filtering "
-                        "instead of 8-bit fixed point).");
-      }
+      against_default(co, "volume sampled clamp-to-edge", "volume sampled mirror-clamp-to-edge",
+                      "the mirror-clamp sampler",
+                      "x the clamp-to-edge sampler's frame time (the same texels; on llvmpipe float filtering "
+                      "instead of 8-bit fixed point).");
     }
-    // The ray caster's volume layout: z-pairs (the default; 4 texel reads a sample) against
-    // the 3D texture (8), frames interleaved on one context.
+    // The volume layout: z-pairs (4 texel reads a sample) against the 3D texture (8).
     {
       renderer::RendererOptions lo;
       lo.ray_volume_layout = renderer::RayVolumeLayout::k3D;
-      renderer::VolumeRenderer r3(ctx, lo);
-      const renderer::GpuVolume v3 = r3.upload(bundle.lic8, bundle.placement);
-      for (const bool is_sparse : {false, true}) {
-        renderer::ViewState v = view;
-        v.method = renderer::RenderMethod::kRayCasting;
-        v.lut = is_sparse ? sparse : dense;
-        const auto [t3, tp] = measure_renderers(r3, v3, v, r, vol, v);
-        const std::string label = is_sparse ? "sparse" : "dense";
-        const std::string what = "vlic raycast " + label + ", " + std::to_string(n) + "^3, volume read ";
-        rows.push_back({what + "as a 3D texture (interleaved with the next row)", t3});
-        rows.push_back({what + "as z-pairs (the default)", tp});
-        notes.push_back(std::to_string(n) + "^3 raycast " + label + ": reading the volume as z-pairs takes " +
-                        fmt("%.2f", tp / t3) + "x the 3D texture's frame time (the same trilinear sample from 4 "
-                        "texel reads instead of 8; the same image on llvmpipe, gl test).");
-      }
+      against_default(lo, "volume read as a 3D texture", "volume read as z-pairs", "reading the volume as z-pairs",
+                      "x the 3D texture's frame time (the same trilinear sample from 4 texel reads instead of 8; "
+                      "the same image on llvmpipe, gl test).");
     }
     // VTK with the same volume, table, sample distance, size and camera path.
     if (!vtk_script.empty()) {
