@@ -87,7 +87,7 @@ int main(int argc, char** argv) {
   renderer::VolumeRenderer r(ctx);
   std::printf("## Animation (the paper's Table 1)\n\n");
   std::printf("640×400, slicing at one slice per voxel (the paper's method) unless a row says ray casting; "
-              "the unclipped rows read the plain 8-bit LIC, the subset-texture row the plain LIC and an 8-bit subset per voxel (read nearest; what the server uploads for Lagrangian subsets or more than 32 steps), the others the LIC packed with its arrival times (RGBA8, what the server uploads for a scene with Eulerian subsets); frames per second from the median of %d frames per variant, the variants interleaved frame by frame "
+              "the unclipped rows read the plain 8-bit LIC, the subset-texture row the plain LIC and an 8-bit subset per voxel (read nearest; what the server uploads for Lagrangian subsets or more than 32 steps), the others the LIC packed with its arrival times (RGBA8, what the server uploads for a scene with Eulerian subsets; its frames without colour animation or time window, the rows marked \"animated scene's volume\" and the stencil rows, read the copy of the LIC alone that it keeps beside it); frames per second from the median of %d frames per variant, the variants interleaved frame by frame "
               "with the unclipped slicer on the same volume and camera path (a slow orbit), in one run on this machine "
               "(%s, Mesa llvmpipe). The paper's figures are from an SGI Octane MXE. The clip volume is the region the "
               "time surfaces sweep between surfaces 6 and 8 (kept: the fraction of voxels inside it).\n\n",
@@ -149,7 +149,7 @@ int main(int argc, char** argv) {
     };
     using M = renderer::ViewState::GeometryClipMethod;
     std::vector<Variant> variants = {{"unclipped slicer", [](renderer::ViewState&) {}, false, Variant::Volume::kPlain},
-                                     {"unclipped slicer, packed volume", [](renderer::ViewState&) {}}};
+                                     {"unclipped slicer, animated scene's volume", [](renderer::ViewState&) {}}};
     // The colour-table animation rows (cavity 128³ only), by slicing and by ray casting.
     const renderer::Lut table = renderer::make_animation_table(base.lut, t.bits, renderer::AnimationStyle::kColour);
     if (si == 0) {
@@ -166,6 +166,8 @@ int main(int argc, char** argv) {
     variants.push_back({"texture, outside", clip(M::kTexture, false)});
     variants.push_back({"unclipped, ray casting",
                         [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }, false, Variant::Volume::kPlain});
+    variants.push_back({"unclipped, ray casting, animated scene's volume",
+                        [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }});
     if (si == 0) {
       variants.push_back({"colour-table animation, ray casting", [=](renderer::ViewState& v) {
                             v.method = renderer::RenderMethod::kRayCasting;

@@ -1010,11 +1010,24 @@ GpuVolume VolumeRenderer::upload_packed(const flow::ByteVolume& lic, const flow:
   extend_into_unset(texels, g.dims, 2, 3);
   g.texture = volume_texture(g.dims, GL_RGBA8, GL_RGBA, GL_UNSIGNED_BYTE, texels.data(), true, "packed volume upload");
   g.packed = true;
+  // Frames without animation or time window read the LIC alone, as from upload(): the
+  // RGBA8 fetch cost the slicer 8-13% and kept the ray caster off its z-pairs.
+  g.unpacked = byte_volume_texture(lic, g.masked, "volume upload");
+  if (opt_.ray_volume_layout == RayVolumeLayout::kZPairs && !g.masked) g.ray_pairs = z_pair_texture(lic);
   g.tau_max = tau_max;
   g.time_dt = dt;
   g.arrival_bricks = make_brick_grid(arrival_bytes(tau, tau_max), g.bricks.brick);
   return g;
 }
+
+namespace {
+// Whether a frame reads the packed volume: only the colour-table animation and texture
+// clipping need its arrival times; every other frame of a packed volume reads `unpacked`.
+bool reads_packed(const GpuVolume& vol, const ViewState& view) {
+  const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
+  return vol.packed && (view.subset_animation || tau || !vol.unpacked);
+}
+}  // namespace
 
 void VolumeRenderer::set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view) {
   if (view.subset_animation) {
@@ -1022,7 +1035,7 @@ void VolumeRenderer::set_animation(const GlProgram& p, const GpuVolume& vol, con
     glUniform1i(loc(p, "u_anim_lut"), 8);
     glUniform1i(loc(p, "u_anim_bits"), view.subset_animation->bits);
   }
-  if (vol.packed) glUniform1f(loc(p, "u_steps"), static_cast<float>(vol.tau_max / vol.time_dt));
+  if (reads_packed(vol, view)) glUniform1f(loc(p, "u_steps"), static_cast<float>(vol.tau_max / vol.time_dt));
   if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture) {
     const auto& g = *view.geometry_clip;
     if (!vol.packed) glUniform1i(loc(p, "u_tau"), 7);
@@ -1133,7 +1146,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
                        std::sqrt(1.0 + tan_x * tan_x + tan_y * tan_y) > 1.0 + 1e-3;
   const GlProgram& p = program({RenderMethod::kSlicing, clip, false, false, vol.masked,
                                 view.aux_range.has_value(), view.fusion_lut.has_value(),
-                                view.subset_animation.has_value(), tau, vol.packed, offaxis,
+                                view.subset_animation.has_value(), tau, reads_packed(vol, view), offaxis,
                                 vol.aux_masked && (view.aux_range || view.fusion_lut)});
   const glm::mat4 mvp(m.projection * m.view);
   auto use_slice_program = [&] {
@@ -1351,9 +1364,10 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
 
   const bool clip = !view.clip_planes.empty();
   const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
-  const bool pairs = !vol.packed && vol.ray_pairs;
+  const bool packed = reads_packed(vol, view);
+  const bool pairs = !packed && vol.ray_pairs;
   const GlProgram& p = program({RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(),
-                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, vol.packed,
+                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, packed,
                                 false, vol.aux_masked && (view.aux_range || view.fusion_lut), pairs});
   glUseProgram(p.id());
   if (pairs) {
@@ -1594,7 +1608,8 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
   const bool depth = std::any_of(meshes.begin(), meshes.end(), [](const GpuMesh* g) { return g && g->index_count > 0; });
   if (depth) draw_meshes(meshes, view, m);
-  glBindTextureUnit(0, vol.texture.id());
+  stats_.read_packed = reads_packed(vol, view);
+  glBindTextureUnit(0, vol.packed && !stats_.read_packed ? vol.unpacked.id() : vol.texture.id());
   glBindTextureUnit(1, lut_.id());
   if (vol.aux) glBindTextureUnit(4, vol.aux.id());
   glBindTextureUnit(5, fusion_lut_.id());

@@ -356,6 +356,17 @@ TEST_F(Animation, StencilAndTextureClippingByATimeVolumeAgree) {
   EXPECT_THROW((void)r_->render(vol, v, {}, &mesh), renderer::RendererError);
 }
 
+// A small view of TimeVolumeScene: faint everywhere but at LIC value 0.
+ViewState time_volume_view() {
+  ViewState v;
+  v.width = 160;
+  v.height = 120;
+  v.camera.eye = {2.0, 1.4, 2.3};
+  v.background = {0.0f, 0.0f, 0.0f};
+  for (int i = 1; i < 256; ++i) v.lut[i].a = 40;
+  return v;
+}
+
 TEST_F(Animation, PackedArrivalTimesMatchTheSeparateTextures) {
   // The RGBA8 packing of LIC and tau against the separate subset and arrival textures:
   // the same clip, and the same colour animation up to the subsets' borders (the packed
@@ -372,12 +383,7 @@ TEST_F(Animation, PackedArrivalTimesMatchTheSeparateTextures) {
   r_->upload_subsets(sep, subsets);
   const renderer::GpuVolume packed = r_->upload_packed(s.lic, s.placement, s.tau, tau_max, dt);
   EXPECT_TRUE(packed.packed);
-  ViewState v;
-  v.width = 160;
-  v.height = 120;
-  v.camera.eye = {2.0, 1.4, 2.3};
-  v.background = {0.0f, 0.0f, 0.0f};
-  for (int i = 1; i < 256; ++i) v.lut[i].a = 40;
+  ViewState v = time_volume_view();
   for (const RenderMethod m : {RenderMethod::kSlicing, RenderMethod::kRayCasting}) {
     SCOPED_TRACE(renderer::to_string(m));
     v.method = m;
@@ -394,5 +400,50 @@ TEST_F(Animation, PackedArrivalTimesMatchTheSeparateTextures) {
     EXPECT_LT(anim.rmse, 0.01);  // measured 0.002
     EXPECT_LT(anim.frac_over, 0.01);  // measured 0.0002
     EXPECT_NE(a, r_->render(sep, [&] { ViewState w = v; w.subset_animation.reset(); return w; }()));
+  }
+}
+
+TEST_F(Animation, PackedVolumeReadsTheLicAloneWhereNoFrameNeedsTime) {
+  // A scene with Eulerian subsets goes up packed; its frames without colour animation or
+  // time window read the copy of the LIC alone, and draw what the plain volume draws.
+  const TimeVolumeScene s;
+  const double dt = 0.05, tau_max = 0.8;
+  flow::ByteVolume holes = s.lic;  // a volume of interest: the masked (RG8) copy
+  for (int k = 0; k < 48; ++k)
+    for (int j = 0; j < 10; ++j)
+      for (int i = 0; i < 48; ++i) holes.at(i, j, k) = 0;
+  for (const flow::ByteVolume* lic : {&s.lic, static_cast<const flow::ByteVolume*>(&holes)}) {
+    SCOPED_TRACE(lic == &holes ? "masked" : "plain");
+    const renderer::GpuVolume plain = r_->upload(*lic, s.placement);
+    const renderer::GpuVolume packed = r_->upload_packed(*lic, s.placement, s.tau, tau_max, dt);
+    EXPECT_EQ(packed.masked, lic == &holes);
+    ViewState v = time_volume_view();
+    const renderer::GpuMesh mesh = box_mesh(*r_, {0.3f, 0.3f, 0.3f}, {0.7f, 0.7f, 0.7f});
+    for (const RenderMethod m : {RenderMethod::kSlicing, RenderMethod::kRayCasting}) {
+      SCOPED_TRACE(renderer::to_string(m));
+      v.method = m;
+      v.subset_animation.reset();
+      v.geometry_clip.reset();
+      const renderer::Image a = r_->render(packed, v);
+      EXPECT_FALSE(r_->last_stats().read_packed);
+      EXPECT_EQ(a, r_->render(plain, v));
+      EXPECT_FALSE(r_->last_stats().read_packed);
+      if (m == RenderMethod::kSlicing) {
+        // Stencil clipping needs no arrival times either.
+        v.geometry_clip = ViewState::GeometryClip{ViewState::GeometryClipMethod::kStencil, true, 0.1, 0.3};
+        EXPECT_EQ(r_->render(packed, v, {}, &mesh), r_->render(plain, v, {}, &mesh));
+        EXPECT_FALSE(r_->last_stats().read_packed);
+      }
+      v.geometry_clip = ViewState::GeometryClip{ViewState::GeometryClipMethod::kTexture, true, 0.1, 0.3};
+      const renderer::Image clipped = r_->render(packed, v);
+      EXPECT_TRUE(r_->last_stats().read_packed);
+      EXPECT_NE(clipped, a);
+      v.geometry_clip.reset();
+      v.subset_animation = ViewState::SubsetAnimation{
+          renderer::make_animation_table(v.lut, 3, renderer::AnimationStyle::kColour), 3};
+      const renderer::Image animated = r_->render(packed, v);
+      EXPECT_TRUE(r_->last_stats().read_packed);
+      EXPECT_NE(animated, a);
+    }
   }
 }

@@ -71,9 +71,9 @@ struct RendererOptions {
 struct GpuVolume {
   GlTexture texture{NoCreate};
   bool masked = false;            // the volume has 0 voxels: RG8 with the mask in G
-  // RayVolumeLayout::kZPairs: the ray caster's copy, an RG8 2D array of z-pairs (voxel z,
-  // then z + 1). Unset where the option is k3D, the volume is masked or it exceeds this
-  // GL's 2D array limits; then rays read `texture`.
+  // RayVolumeLayout::kZPairs: the ray caster's copy of the LIC, an RG8 2D array of z-pairs
+  // (voxel z, then z + 1). Unset where the option is k3D, the volume is masked or it
+  // exceeds this GL's 2D array limits; then rays read `texture` (or `unpacked`).
   GlTexture ray_pairs{NoCreate};
   GlTexture occupancy{NoCreate};  // R8UI, one texel per brick; rewritten when the table changes
   flow::Dims dims;
@@ -94,8 +94,11 @@ struct GpuVolume {
   BrickGrid arrival_bricks;  // of arrival_bytes(): skipping what the time window clips away
   // upload_packed(): the texture is RGBA8 (LIC * mask, mask, tau / tau_max, reached), tau
   // extended one voxel past the reached region: one fetch gives a sample its LIC, its
-  // arrival time and its Eulerian subset.
+  // arrival time and its Eulerian subset. `unpacked` keeps the LIC alone as upload() makes
+  // it (R8, or RG8 when masked; with `ray_pairs` beside it), and frames that need neither
+  // the subsets nor the time window read that: the RGBA8 fetch costs them nothing.
   bool packed = false;
+  GlTexture unpacked{NoCreate};
   double time_dt = 0.0;  // the time surfaces' step: subsets are floor(tau / dt) + 1
 };
 
@@ -136,6 +139,7 @@ struct FrameStats {
   bool skipped = false;           // empty-space skipping was applied
   int stencil_slices = 0;         // stencil clipping: slices that ran the stencil pass
   int stencil_triangles = 0;      // stencil clipping: the clip mesh's triangles (each pass draws those of its slab)
+  bool read_packed = false;       // the frame read the packed volume (animation, time window), not the LIC alone
 };
 
 /// Owns the GL objects of rendering; every method runs on the thread where `ctx` is
