@@ -272,6 +272,35 @@ int main(int argc, char** argv) {
                       "x the 3D texture's frame time (the same trilinear sample from 4 texel reads instead of 8; "
                       "the same image on llvmpipe, gl test).");
     }
+    // Fusion with an aux volume (a smooth ramp along the box's diagonal, red where it is
+    // high) and a volume of interest on it: the aux volume read as z-pairs too, against both
+    // read as 3D textures.
+    {
+      flow::ByteVolume ramp(bundle.lic8.dims());
+      for (int k = 0; k < n; ++k)
+        for (int j = 0; j < n; ++j)
+          for (int i = 0; i < n; ++i) ramp.at(i, j, k) = static_cast<std::uint8_t>(1 + (i + j + k) * 254 / (3 * (n - 1)));
+      renderer::RendererOptions lo;
+      lo.ray_volume_layout = renderer::RayVolumeLayout::k3D;
+      renderer::VolumeRenderer r3(ctx, lo);
+      renderer::GpuVolume v3 = r3.upload(bundle.lic8, bundle.placement), vp = r.upload(bundle.lic8, bundle.placement);
+      r3.upload_aux(v3, ramp);
+      r.upload_aux(vp, ramp);
+      renderer::Lut red{};
+      for (int i = 0; i < 256; ++i) red[i] = {255, 60, 40, static_cast<std::uint8_t>(i > 160 ? 12 : 0)};
+      renderer::ViewState v = view;
+      v.method = renderer::RenderMethod::kRayCasting;
+      v.lut = sparse;
+      v.fusion_lut = red;
+      v.aux_range = renderer::ViewState::AuxRange{0.2f, 1.0f};
+      const auto [t3, tp] = measure_renderers(r3, v3, v, r, vp, v);
+      const std::string what = "vlic raycast sparse, " + std::to_string(n) + "^3, fusion and an aux range, ";
+      rows.push_back({what + "LIC and aux volume read as 3D textures (interleaved with the next row)", t3});
+      rows.push_back({what + "both read as z-pairs (the default)", tp});
+      notes.push_back(std::to_string(n) + "^3 raycast sparse with fusion and an aux range: reading the LIC and the aux "
+                      "volume as z-pairs takes " + fmt("%.2f", tp / t3) + "x the 3D textures' frame time (the same "
+                      "image on llvmpipe, gl test).");
+    }
     // VTK with the same volume, table, sample distance, size and camera path.
     if (!vtk_script.empty()) {
       const std::string raw = work + "/vol_" + std::to_string(n) + ".raw";

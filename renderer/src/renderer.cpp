@@ -55,25 +55,30 @@ void main() {
 // Classification shared by both methods: the premultiplied, opacity-corrected colour of
 // the sample at texture coordinate tc (zero where nothing is drawn).
 constexpr const char* kClassify = R"(
-#if VLIC_PAIRS
-// The volume as z-pairs (RayVolumeLayout::kZPairs; never masked): layer z holds voxel z,
+#if VLIC_PAIRS || VLIC_AUX_PAIRS
+// A volume as z-pairs (RayVolumeLayout::kZPairs; never masked): layer z holds voxel z,
 // then voxel z + 1. The bilinear fetch at layer floor(z) gives both layers' bilinear values
 // (x and y filtered by the sampler), and their mix at z's fraction is the trilinear sample:
 // 4 texel reads instead of 8. z is clamped to the voxel centres, as clamp-to-edge does.
-uniform sampler2DArray u_volume;
 uniform float u_layers;  // the volume's depth in voxels
-float volume_r(vec3 tc) {
+float pair_r(sampler2DArray s, vec3 tc) {
   float z = clamp(tc.z * u_layers - 0.5, 0.0, u_layers - 1.0);
   float z0 = floor(z);
-  vec2 q = textureLod(u_volume, vec3(tc.xy, z0), 0.0).rg;
+  vec2 q = textureLod(s, vec3(tc.xy, z0), 0.0).rg;
   return mix(q.r, q.g, z - z0);
 }
+#endif
+#if VLIC_PAIRS
+uniform sampler2DArray u_volume;
+float volume_r(vec3 tc) { return pair_r(u_volume, tc); }
 #else
 uniform sampler3D u_volume;
 float volume_r(vec3 tc) { return textureLod(u_volume, tc, 0.0).r; }
 #endif
 uniform sampler1D u_lut;
-#if VLIC_AUX_RANGE || VLIC_FUSION
+#if VLIC_AUX_PAIRS
+uniform sampler2DArray u_aux;  // the aux volume's z-pairs (its plain form only)
+#elif VLIC_AUX_RANGE || VLIC_FUSION
 uniform sampler3D u_aux;
 #endif
 #if VLIC_AUX_RANGE
@@ -164,6 +169,9 @@ vec4 classify(vec3 tc) {
   vec2 am = textureLod(u_aux, tc, 0.0).rg;
   bool aux_defined = am.g >= 0.5;
   float a = aux_defined ? am.r / am.g : 0.0;
+#elif VLIC_AUX_PAIRS
+  float a = pair_r(u_aux, tc);
+  const bool aux_defined = true;
 #elif VLIC_AUX_RANGE || VLIC_FUSION
   float a = textureLod(u_aux, tc, 0.0).r;
   const bool aux_defined = true;
@@ -783,7 +791,7 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 | packed << 8 | tau << 7 | anim << 6 |
+  return aux_pairs << 13 | pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 | packed << 8 | tau << 7 | anim << 6 |
          fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 | depth;
 }
 
@@ -800,6 +808,7 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
       def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) +
       def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) + def("VLIC_OFFAXIS", v.offaxis) +
       def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) + def("VLIC_PAIRS", v.pairs) +
+      def("VLIC_AUX_PAIRS", v.aux_pairs) +
       def("VLIC_TEXEL_LUT", texel_tables_);
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
@@ -911,6 +920,8 @@ void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, boo
   if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
   vol.aux_masked = zero_undefined;
   vol.aux = byte_volume_texture(aux, zero_undefined, "aux volume upload");
+  vol.aux_pairs.reset();
+  if (opt_.ray_volume_layout == RayVolumeLayout::kZPairs && !zero_undefined) vol.aux_pairs = z_pair_texture(aux);
   vol.aux_bricks = make_brick_grid(aux, vol.bricks.brick);
 }
 
@@ -1366,14 +1377,15 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
   const bool packed = reads_packed(vol, view);
   const bool pairs = !packed && vol.ray_pairs;
+  const bool aux = view.aux_range || view.fusion_lut;
+  const bool aux_pairs = aux && !vol.aux_masked && vol.aux_pairs;
   const GlProgram& p = program({RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(),
                                 view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, packed,
-                                false, vol.aux_masked && (view.aux_range || view.fusion_lut), pairs});
+                                false, vol.aux_masked && aux, pairs, aux_pairs});
   glUseProgram(p.id());
-  if (pairs) {
-    glBindTextureUnit(0, vol.ray_pairs.id());
-    glUniform1f(loc(p, "u_layers"), static_cast<float>(vol.dims.z));
-  }
+  if (pairs) glBindTextureUnit(0, vol.ray_pairs.id());
+  if (aux_pairs) glBindTextureUnit(4, vol.aux_pairs.id());
+  if (pairs || aux_pairs) glUniform1f(loc(p, "u_layers"), static_cast<float>(vol.dims.z));
   set3(p, "u_eye", c.eye);
   set3(p, "u_forward", forward);
   set3(p, "u_right", right * tx);

@@ -635,6 +635,70 @@ TEST(GlRayVolumeLayout, ZPairsSampleAsThe3DTexture) {
   }
 }
 
+TEST(GlRayVolumeLayout, AuxZPairsSampleAsThe3DTexture) {
+  // The aux volume of the volume of interest and of fusion is read as z-pairs too: white
+  // noise (a layer read one off in z shows) against the 3D texture, through an aux range
+  // and a fusion table, from an oblique view and straight down z both ways. A masked aux
+  // volume (byte 0 undefined) keeps the 3D texture.
+  renderer::RendererOptions po, to;
+  to.ray_volume_layout = renderer::RayVolumeLayout::k3D;
+  renderer::VolumeRenderer pr(*test::g_context, po), tr(*test::g_context, to);
+  const flow::ByteVolume& lic = bundle().lic8;
+  flow::ByteVolume noise(lic.dims());
+  std::uint32_t h = 777u;
+  for (std::uint8_t& b : noise.values()) {
+    h = h * 1664525u + 1013904223u;
+    b = static_cast<std::uint8_t>(1 + (h >> 24) % 255);
+  }
+  // The LIC plain (read as z-pairs as well) and masked (a VOI of its own: a 3D RG8 texture
+  // beside the aux volume's pairs).
+  flow::ByteVolume holes = lic;
+  for (int k = 0; k < lic.dims().z; ++k)
+    for (int j = 0; j < lic.dims().y / 4; ++j)
+      for (int i = 0; i < lic.dims().x; ++i) holes.at(i, j, k) = 0;
+  renderer::GpuVolume pv = pr.upload(lic, bundle().placement), tv = tr.upload(lic, bundle().placement);
+  renderer::GpuVolume pm = pr.upload(holes, bundle().placement), tm = tr.upload(holes, bundle().placement);
+  for (renderer::GpuVolume* g : {&pv, &pm}) pr.upload_aux(*g, noise);
+  for (renderer::GpuVolume* g : {&tv, &tm}) tr.upload_aux(*g, noise);
+  EXPECT_TRUE(pv.aux_pairs);
+  EXPECT_TRUE(pm.aux_pairs);
+  EXPECT_TRUE(pm.masked);
+  EXPECT_FALSE(tv.aux_pairs);
+  renderer::GpuVolume masked = pr.upload(lic, bundle().placement);
+  pr.upload_aux(masked, noise, /*zero_undefined=*/true);
+  EXPECT_FALSE(masked.aux_pairs);
+  renderer::Lut red{};
+  for (int i = 0; i < 256; ++i) red[i] = {255, 40, 40, static_cast<std::uint8_t>(i > 128 ? 60 : 0)};
+  const glm::dvec3 size = glm::dvec3(lic.dims().vec()) * bundle().placement.spacing;
+  const glm::dvec3 mid = bundle().placement.origin + 0.5 * size;
+  renderer::ViewState v = small_view(RenderMethod::kRayCasting);
+  v.camera.target = mid;
+  const glm::dvec3 eyes[] = {mid + glm::dvec3(1.3, 0.8, 1.1) * glm::length(size),
+                             mid + glm::dvec3(0.0, 0.0, 2.0) * glm::length(size),
+                             mid - glm::dvec3(0.0, 0.0, 2.0) * glm::length(size)};
+  for (int mode = 0; mode < 3; ++mode) {
+    v.aux_range.reset();
+    v.fusion_lut.reset();
+    if (mode != 1) v.aux_range = renderer::ViewState::AuxRange{0.35f, 0.65f};
+    if (mode != 0) v.fusion_lut = red;
+    for (const glm::dvec3& eye : eyes) {
+      SCOPED_TRACE("mode " + std::to_string(mode) + ", eye z " + std::to_string(eye.z));
+      v.camera.eye = eye;
+      v.camera.up = std::abs(eye.z - mid.z) > 0.9 * glm::length(eye - mid) ? glm::dvec3(0, 1, 0) : glm::dvec3(0, 0, 1);
+      for (const bool lic_masked : {false, true}) {
+        SCOPED_TRACE(lic_masked ? "masked LIC" : "plain LIC");
+        const renderer::Image a = pr.render(lic_masked ? pm : pv, v), b = tr.render(lic_masked ? tm : tv, v);
+        const auto [m, rms] = level_diff(a, b);
+        EXPECT_LE(m, renderer::filtered_r8_is_quantised() ? 1 : 3);  // llvmpipe: measured 0
+        EXPECT_LT(rms, 0.002);
+        std::uint64_t lit = 0;
+        for (std::size_t i = 0; i < a.rgba.size(); i += 4) lit += a.rgba[i] + a.rgba[i + 1] + a.rgba[i + 2] > 30;
+        EXPECT_GT(lit, 200u);  // something drawn to compare
+      }
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Gl, Methods, ::testing::Values(RenderMethod::kSlicing, RenderMethod::kRayCasting), name);
 
 TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {

@@ -84,6 +84,9 @@ struct GpuVolume {
   GlTexture aux{NoCreate};
   BrickGrid aux_bricks;
   bool aux_masked = false;  // byte 0 of the aux volume means undefined: RG8 with the mask in G
+  // The ray caster's z-pairs of the aux volume, as `ray_pairs` are of the LIC (unset where
+  // those would be, and where the aux volume is masked).
+  GlTexture aux_pairs{NoCreate};
   // Animation data of the same grid, only where the scene has time surfaces: the subset
   // index per voxel (R8 read with GL_NEAREST: the nearest voxel's; upload_subsets) and the arrival time
   // (RG16: mask * tau / tau_max and the mask, interpolated like the masked LIC, so that the
@@ -211,6 +214,7 @@ class VolumeRenderer {
     RenderMethod method;
     bool clip, skip, depth, masked, aux_range, fusion;
     bool anim = false, tau = false, packed = false, offaxis = false, aux_masked = false, pairs = false;
+    bool aux_pairs = false;
     [[nodiscard]] int key() const;
   };
   const GlProgram& program(const Variant& v);
