@@ -76,6 +76,9 @@ uniform sampler3D u_volume;
 float volume_r(vec3 tc) { return textureLod(u_volume, tc, 0.0).r; }
 #endif
 uniform sampler1D u_lut;
+#if VLIC_AUX_PAIRS && VLIC_AUX_MASKED
+#error "a masked aux volume has no z-pairs"
+#endif
 #if VLIC_AUX_PAIRS
 uniform sampler2DArray u_aux;  // the aux volume's z-pairs (its plain form only)
 #elif VLIC_AUX_RANGE || VLIC_FUSION
@@ -224,7 +227,13 @@ vec4 classify(vec3 tc) {
   c = lookup(volume_r(tc), seg);
 #endif
 #if VLIC_FUSION
+#if VLIC_TEXEL_LUT
+  // The nearest entry, as lookup() reads the LIC's table (a masked aux sample, a ratio,
+  // may exceed 1 by a rounding).
+  if (aux_defined) c += (1.0 - c.a) * texelFetch(u_fusion_lut, int(min(a, 1.0) * 255.0 + 0.5), 0);
+#else
   if (aux_defined) c += (1.0 - c.a) * textureLod(u_fusion_lut, (a * 255.0 + 0.5) / 256.0, 0.0);
+#endif
 #endif
   return c;
 }
@@ -817,13 +826,15 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
 }
 
 namespace {
-// A 3D texture of `dims` from tightly packed texels, clamped at the faces.
+// A 3D texture of `dims` from tightly packed texels, clamped at the faces. With
+// `may_fail`, a GL without memory for it gives a null texture instead of an error.
 GlTexture volume_texture(const flow::Dims& d, GLenum internal, GLenum format, GLenum type, const void* data,
-                         bool linear, const char* what) {
+                         bool linear, const char* what, bool may_fail = false) {
   GLuint id = 0;
   glCreateTextures(GL_TEXTURE_3D, 1, &id);
   GlTexture t = GlTexture::adopt(id);
   glTextureStorage3D(id, 1, internal, d.x, d.y, d.z);
+  if (may_fail && glGetError() == GL_OUT_OF_MEMORY) return GlTexture{NoCreate};
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
   glTextureSubImage3D(id, 0, 0, 0, 0, d.x, d.y, d.z, format, type, data);
   const GLint filter = linear ? GL_LINEAR : GL_NEAREST;
@@ -863,14 +874,14 @@ namespace {
 
 // A byte volume as a trilinear 3D texture: R8, or with `masked` (byte 0 outside) RG8 with
 // the mask in G, so that a sample's R / G is the mean of the inside voxels only.
-GlTexture byte_volume_texture(const flow::ByteVolume& vol, bool masked, const char* what) {
-  if (!masked) return volume_texture(vol.dims(), GL_R8, GL_RED, GL_UNSIGNED_BYTE, vol.data(), true, what);
+GlTexture byte_volume_texture(const flow::ByteVolume& vol, bool masked, const char* what, bool may_fail = false) {
+  if (!masked) return volume_texture(vol.dims(), GL_R8, GL_RED, GL_UNSIGNED_BYTE, vol.data(), true, what, may_fail);
   std::vector<std::uint8_t> rg(vol.values().size() * 2);
   for (std::size_t i = 0; i < vol.values().size(); ++i) {
     rg[2 * i] = vol.values()[i];
     rg[2 * i + 1] = vol.values()[i] ? 255 : 0;
   }
-  return volume_texture(vol.dims(), GL_RG8, GL_RG, GL_UNSIGNED_BYTE, rg.data(), true, what);
+  return volume_texture(vol.dims(), GL_RG8, GL_RG, GL_UNSIGNED_BYTE, rg.data(), true, what, may_fail);
 }
 
 // The z-pairs of a byte volume (RayVolumeLayout::kZPairs) as an RG8 2D array texture:
@@ -918,11 +929,15 @@ GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placem
 
 void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, bool zero_undefined) {
   if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
+  // Everything is made before any of it replaces the old aux volume: a failure leaves that whole.
+  GlTexture tex = byte_volume_texture(aux, zero_undefined, "aux volume upload");
+  GlTexture pairs{NoCreate};
+  if (opt_.ray_volume_layout == RayVolumeLayout::kZPairs && !zero_undefined) pairs = z_pair_texture(aux);
+  BrickGrid bricks = make_brick_grid(aux, vol.bricks.brick);
   vol.aux_masked = zero_undefined;
-  vol.aux = byte_volume_texture(aux, zero_undefined, "aux volume upload");
-  vol.aux_pairs.reset();
-  if (opt_.ray_volume_layout == RayVolumeLayout::kZPairs && !zero_undefined) vol.aux_pairs = z_pair_texture(aux);
-  vol.aux_bricks = make_brick_grid(aux, vol.bricks.brick);
+  vol.aux = std::move(tex);
+  vol.aux_pairs = std::move(pairs);
+  vol.aux_bricks = std::move(bricks);
 }
 
 void VolumeRenderer::upload_subsets(GpuVolume& vol, const flow::ByteVolume& subsets) {
@@ -1022,9 +1037,10 @@ GpuVolume VolumeRenderer::upload_packed(const flow::ByteVolume& lic, const flow:
   g.texture = volume_texture(g.dims, GL_RGBA8, GL_RGBA, GL_UNSIGNED_BYTE, texels.data(), true, "packed volume upload");
   g.packed = true;
   // Frames without animation or time window read the LIC alone, as from upload(): the
-  // RGBA8 fetch cost the slicer 8-13% and kept the ray caster off its z-pairs.
-  g.unpacked = byte_volume_texture(lic, g.masked, "volume upload");
-  if (opt_.ray_volume_layout == RayVolumeLayout::kZPairs && !g.masked) g.ray_pairs = z_pair_texture(lic);
+  // RGBA8 fetch cost the slicer 8-13% and kept the ray caster off its z-pairs. Without GL
+  // memory for the copy, every frame reads the packed texture.
+  g.unpacked = byte_volume_texture(lic, g.masked, "volume upload", /*may_fail=*/true);
+  if (g.unpacked && opt_.ray_volume_layout == RayVolumeLayout::kZPairs && !g.masked) g.ray_pairs = z_pair_texture(lic);
   g.tau_max = tau_max;
   g.time_dt = dt;
   g.arrival_bricks = make_brick_grid(arrival_bytes(tau, tau_max), g.bricks.brick);
@@ -1383,6 +1399,8 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
                                 view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, packed,
                                 false, vol.aux_masked && aux, pairs, aux_pairs});
   glUseProgram(p.id());
+  stats_.read_pairs = pairs;
+  stats_.read_aux_pairs = aux_pairs;
   if (pairs) glBindTextureUnit(0, vol.ray_pairs.id());
   if (aux_pairs) glBindTextureUnit(4, vol.aux_pairs.id());
   if (pairs || aux_pairs) glUniform1f(loc(p, "u_layers"), static_cast<float>(vol.dims.z));

@@ -414,9 +414,11 @@ TEST_F(Animation, PackedVolumeReadsTheLicAloneWhereNoFrameNeedsTime) {
       for (int i = 0; i < 48; ++i) holes.at(i, j, k) = 0;
   for (const flow::ByteVolume* lic : {&s.lic, static_cast<const flow::ByteVolume*>(&holes)}) {
     SCOPED_TRACE(lic == &holes ? "masked" : "plain");
-    const renderer::GpuVolume plain = r_->upload(*lic, s.placement);
-    const renderer::GpuVolume packed = r_->upload_packed(*lic, s.placement, s.tau, tau_max, dt);
+    renderer::GpuVolume plain = r_->upload(*lic, s.placement);
+    renderer::GpuVolume packed = r_->upload_packed(*lic, s.placement, s.tau, tau_max, dt);
     EXPECT_EQ(packed.masked, lic == &holes);
+    EXPECT_TRUE(packed.unpacked);
+    EXPECT_EQ(static_cast<bool>(packed.ray_pairs), lic != &holes);  // as upload() makes them
     ViewState v = time_volume_view();
     const renderer::GpuMesh mesh = box_mesh(*r_, {0.3f, 0.3f, 0.3f}, {0.7f, 0.7f, 0.7f});
     for (const RenderMethod m : {RenderMethod::kSlicing, RenderMethod::kRayCasting}) {
@@ -444,6 +446,42 @@ TEST_F(Animation, PackedVolumeReadsTheLicAloneWhereNoFrameNeedsTime) {
       const renderer::Image animated = r_->render(packed, v);
       EXPECT_TRUE(r_->last_stats().read_packed);
       EXPECT_NE(animated, a);
+      v.subset_animation.reset();
     }
+    // With an aux volume (VOI and fusion, as the server uploads one beside a packed
+    // volume): the unanimated frame is still the plain volume's; the animated one fuses too.
+    flow::ByteVolume ramp(s.dims);
+    for (int k = 0; k < 48; ++k)
+      for (int j = 0; j < 48; ++j)
+        for (int i = 0; i < 48; ++i) ramp.at(i, j, k) = static_cast<std::uint8_t>(1 + (i + 2 * j + 3 * k) * 254 / 282);
+    r_->upload_aux(plain, ramp);
+    r_->upload_aux(packed, ramp);
+    renderer::Lut red{};
+    for (int i = 0; i < 256; ++i) red[i] = {255, 40, 40, static_cast<std::uint8_t>(i > 128 ? 40 : 0)};
+    for (const RenderMethod m : {RenderMethod::kSlicing, RenderMethod::kRayCasting}) {
+      SCOPED_TRACE(std::string(renderer::to_string(m)) + ", aux volume");
+      v.method = m;
+      v.subset_animation.reset();
+      v.fusion_lut = red;
+      v.aux_range = renderer::ViewState::AuxRange{0.1f, 0.9f};
+      const renderer::Image fused = r_->render(packed, v);
+      EXPECT_FALSE(r_->last_stats().read_packed);
+      EXPECT_EQ(fused, r_->render(plain, v));
+      v.subset_animation = ViewState::SubsetAnimation{
+          renderer::make_animation_table(v.lut, 3, renderer::AnimationStyle::kColour), 3};
+      const renderer::Image animated = r_->render(packed, v);
+      EXPECT_TRUE(r_->last_stats().read_packed);
+      EXPECT_NE(animated, fused);
+      v.fusion_lut.reset();
+      EXPECT_NE(animated, r_->render(packed, v));  // the fusion shows in the animated frame
+      v.aux_range.reset();
+      v.subset_animation.reset();
+    }
+    // The packed texture gone, a frame without animation still draws from the copy alone.
+    packed.texture.reset();
+    v.method = RenderMethod::kRayCasting;
+    EXPECT_EQ(r_->render(packed, v), r_->render(plain, v));
+    v.method = RenderMethod::kSlicing;
+    EXPECT_EQ(r_->render(packed, v), r_->render(plain, v));
   }
 }

@@ -496,6 +496,25 @@ TEST_P(Methods, TexelFetchedTablesMatchFilteredTables) {
     compare(fpk, tpk, (prefix + "colour animation, packed, frame 5").c_str());
   };
   compare_all(fs, ts, fp, tp, "");
+  // Fusion's table is read like the LIC's: an aux ramp along x, red where it is high.
+  {
+    flow::ByteVolume ramp(d);
+    for (int k = 0; k < d.z; ++k)
+      for (int j = 0; j < d.y; ++j)
+        for (int i = 0; i < d.x; ++i) ramp.at(i, j, k) = static_cast<std::uint8_t>(1 + (i * 7 + j * 3) % 255);
+    renderer::GpuVolume fa = filtered.upload(lic, bundle().placement), ta = texel.upload(lic, bundle().placement);
+    filtered.upload_aux(fa, ramp);
+    texel.upload_aux(ta, ramp);
+    v = v0;
+    v.lut = semi;
+    v.fusion_lut.emplace();
+    // A ramp, as the presets are (at a step in the table the nearest entry and the filtered
+    // one differ by the step where a sample falls between its two entries).
+    for (int i = 0; i < 256; ++i) (*v.fusion_lut)[i] = {255, 40, 40, static_cast<std::uint8_t>(std::max(0, i - 100) / 3)};
+    compare(fa, ta, "fusion");
+    v.aux_range = renderer::ViewState::AuxRange{0.2f, 0.8f};
+    compare(fa, ta, "fusion, aux range");
+  }
   if (quantised && GetParam() == RenderMethod::kSlicing) {
     EXPECT_LE(worst, 2);  // measured 1 on llvmpipe: float rounding of the filter's weights
   } else {
@@ -664,8 +683,10 @@ TEST(GlRayVolumeLayout, AuxZPairsSampleAsThe3DTexture) {
   EXPECT_TRUE(pm.aux_pairs);
   EXPECT_TRUE(pm.masked);
   EXPECT_FALSE(tv.aux_pairs);
-  renderer::GpuVolume masked = pr.upload(lic, bundle().placement);
+  // A masked aux volume keeps its 3D texture, beside the LIC's pairs.
+  renderer::GpuVolume masked = pr.upload(lic, bundle().placement), masked3 = tr.upload(lic, bundle().placement);
   pr.upload_aux(masked, noise, /*zero_undefined=*/true);
+  tr.upload_aux(masked3, noise, /*zero_undefined=*/true);
   EXPECT_FALSE(masked.aux_pairs);
   renderer::Lut red{};
   for (int i = 0; i < 256; ++i) red[i] = {255, 40, 40, static_cast<std::uint8_t>(i > 128 ? 60 : 0)};
@@ -687,7 +708,11 @@ TEST(GlRayVolumeLayout, AuxZPairsSampleAsThe3DTexture) {
       v.camera.up = std::abs(eye.z - mid.z) > 0.9 * glm::length(eye - mid) ? glm::dvec3(0, 1, 0) : glm::dvec3(0, 0, 1);
       for (const bool lic_masked : {false, true}) {
         SCOPED_TRACE(lic_masked ? "masked LIC" : "plain LIC");
-        const renderer::Image a = pr.render(lic_masked ? pm : pv, v), b = tr.render(lic_masked ? tm : tv, v);
+        const renderer::Image a = pr.render(lic_masked ? pm : pv, v);
+        EXPECT_TRUE(pr.last_stats().read_aux_pairs);
+        EXPECT_EQ(pr.last_stats().read_pairs, !lic_masked);
+        const renderer::Image b = tr.render(lic_masked ? tm : tv, v);
+        EXPECT_FALSE(tr.last_stats().read_aux_pairs);
         const auto [m, rms] = level_diff(a, b);
         EXPECT_LE(m, renderer::filtered_r8_is_quantised() ? 1 : 3);  // llvmpipe: measured 0
         EXPECT_LT(rms, 0.002);
@@ -695,6 +720,12 @@ TEST(GlRayVolumeLayout, AuxZPairsSampleAsThe3DTexture) {
         for (std::size_t i = 0; i < a.rgba.size(); i += 4) lit += a.rgba[i] + a.rgba[i + 1] + a.rgba[i + 2] > 30;
         EXPECT_GT(lit, 200u);  // something drawn to compare
       }
+      const renderer::Image a = pr.render(masked, v);
+      EXPECT_FALSE(pr.last_stats().read_aux_pairs);
+      EXPECT_TRUE(pr.last_stats().read_pairs);
+      const auto [m, rms] = level_diff(a, tr.render(masked3, v));
+      EXPECT_LE(m, renderer::filtered_r8_is_quantised() ? 1 : 3);
+      EXPECT_LT(rms, 0.002);
     }
   }
 }

@@ -85,7 +85,7 @@ struct GpuVolume {
   BrickGrid aux_bricks;
   bool aux_masked = false;  // byte 0 of the aux volume means undefined: RG8 with the mask in G
   // The ray caster's z-pairs of the aux volume, as `ray_pairs` are of the LIC (unset where
-  // those would be, and where the aux volume is masked).
+  // the layout is k3D, the aux volume is masked or it exceeds the 2D array limits).
   GlTexture aux_pairs{NoCreate};
   // Animation data of the same grid, only where the scene has time surfaces: the subset
   // index per voxel (R8 read with GL_NEAREST: the nearest voxel's; upload_subsets) and the arrival time
@@ -99,7 +99,8 @@ struct GpuVolume {
   // extended one voxel past the reached region: one fetch gives a sample its LIC, its
   // arrival time and its Eulerian subset. `unpacked` keeps the LIC alone as upload() makes
   // it (R8, or RG8 when masked; with `ray_pairs` beside it), and frames that need neither
-  // the subsets nor the time window read that: the RGBA8 fetch costs them nothing.
+  // the subsets nor the time window read that: the RGBA8 fetch costs them nothing. Unset
+  // where the GL had no memory for the copy; then every frame reads `texture`.
   bool packed = false;
   GlTexture unpacked{NoCreate};
   double time_dt = 0.0;  // the time surfaces' step: subsets are floor(tau / dt) + 1
@@ -143,6 +144,8 @@ struct FrameStats {
   int stencil_slices = 0;         // stencil clipping: slices that ran the stencil pass
   int stencil_triangles = 0;      // stencil clipping: the clip mesh's triangles (each pass draws those of its slab)
   bool read_packed = false;       // the frame read the packed volume (animation, time window), not the LIC alone
+  bool read_pairs = false;        // ray casting read the LIC's z-pairs
+  bool read_aux_pairs = false;    // ray casting read the aux volume's z-pairs
 };
 
 /// Owns the GL objects of rendering; every method runs on the thread where `ctx` is
