@@ -22,8 +22,9 @@ target_include_directories(unit_cli PRIVATE ${PROJECT_SOURCE_DIR}/client-cli/src
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/session_test.cpp unit/main.cpp
           LIBS vlic::server PkgConfig::OIIO ZLIB::ZLIB)
 
-vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp gl/main.cpp
-          LIBS vlic::renderer vlic::scene PkgConfig::OIIO)
+vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp
+          gl/service_test.cpp gl/main.cpp
+          LIBS vlic::renderer vlic::scene vlic::server PkgConfig::OIIO)
 target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"
   VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")

@@ -53,6 +53,15 @@ std::vector<long> thread_ids() {
   return ids;
 }
 
+// The closed time volume `key` of `bundle` (scene::clip_volume: joined, checked, simplified).
+std::shared_ptr<const flow::TriMesh> build_clip_mesh(const scene::Bundle& bundle, const ClipVolumeKey& key) {
+  if (!bundle.time) throw renderer::RendererError("clip_geometry: this scene has no time surfaces");
+  const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
+  scene::ClipVolume cv = key.box ? scene::box_clip_volume(*bundle.time, key.first, bundle.placement, glm::length(size))
+                                 : scene::clip_volume(*bundle.time, key.first, key.width, glm::length(size));
+  return std::make_shared<const flow::TriMesh>(std::move(cv.mesh));
+}
+
 void lower_threads_started_since(const std::vector<long>& before) {
 #ifdef __linux__
   errno = 0;
@@ -73,6 +82,7 @@ void lower_threads_started_since(const std::vector<long>& before) {
 
 RenderService::RenderService(const RenderServiceOptions& opt) : opt_(opt) {
   encoder_ = std::thread([this] { encode_loop(); });
+  builder_ = std::thread([this] { build_loop(); });
   std::promise<void> started;
   auto ready = started.get_future();
   thread_ = std::thread([this, &started] { run(&started); });
@@ -82,8 +92,11 @@ RenderService::RenderService(const RenderServiceOptions& opt) : opt_(opt) {
     thread_.join();
     {
       std::lock_guard lock(mutex_);
+      stop_ = true;
       encode_stop_ = true;
     }
+    build_cv_.notify_all();
+    builder_.join();
     encode_cv_.notify_all();
     encoder_.join();
     throw;
@@ -109,6 +122,9 @@ void RenderService::stop() {
     std::lock_guard lock(mutex_);
     stop_ = true;
   }
+  // The builder answers the jobs still waiting for a clip volume and queues no more.
+  build_cv_.notify_all();
+  if (builder_.joinable()) builder_.join();
   cv_.notify_all();
   if (thread_.joinable()) thread_.join();
   // The render thread has handed over its last frame: the encoder finishes them and ends.
@@ -153,29 +169,117 @@ void RenderService::encode_loop() {
   }
 }
 
+namespace {
+RenderFailure superseded() {
+  return RenderFailure{protocol::code::kSuperseded, "a newer render request of this session replaced it"};
+}
+RenderFailure shutting_down() { return RenderFailure{protocol::code::kBusy, "server is shutting down"}; }
+}  // namespace
+
+std::optional<RenderJob> RenderService::enqueue(SessionId session, RenderJob job) {
+  return queue_.push(session, std::move(job));
+}
+
 void RenderService::submit(SessionId session, RenderJob job) {
   std::optional<RenderJob> old;
-  bool stopping = false;
+  bool stopping = false, build = false;
   {
     std::lock_guard lock(mutex_);
     stopping = stop_;
     if (stopping) {
       old = std::move(job);
     } else {
-      old = queue_.push(session, std::move(job));
+      // The newest job of a session wins: one still waiting for its clip volume is stale now.
+      const std::uint64_t seq = ++seq_;
+      newest_[session] = seq;
+      if (job.clip_volume && job.scene && !job.clip_mesh) {
+        const auto it = clip_cache_.find({job.scene.get(), *job.clip_volume});
+        if (it != clip_cache_.end() && it->second.owner.lock() == job.scene) job.clip_mesh = it->second.mesh;
+      }
+      if (job.clip_volume && job.scene && !job.clip_mesh) {
+        // Its clip volume is built first, off the render thread; a job of the session still
+        // in the queue is older, and superseded now.
+        old = queue_.drop(session);
+        builds_.push_back({session, seq, std::move(job)});
+        build = true;
+      } else {
+        old = enqueue(session, std::move(job));
+      }
     }
   }
+  if (build) build_cv_.notify_one();
   cv_.notify_one();
-  if (old && old->done) {
-    old->done(stopping ? RenderFailure{protocol::code::kBusy, "server is shutting down"}
-                       : RenderFailure{protocol::code::kSuperseded,
-                                       "a newer render request of this session replaced it"});
+  if (old && old->done) old->done(stopping ? shutting_down() : superseded());
+}
+
+void RenderService::build_loop() {
+  for (;;) {
+    ClipBuild b;
+    bool stale = false, stopping = false;
+    {
+      std::unique_lock lock(mutex_);
+      build_cv_.wait(lock, [&] { return stop_ || !builds_.empty(); });
+      if (builds_.empty()) return;  // stop_
+      b = std::move(builds_.front());
+      builds_.pop_front();
+      stopping = stop_;
+      if (!stopping) {
+        const auto it = clip_cache_.find({b.job.scene.get(), *b.job.clip_volume});
+        if (it != clip_cache_.end() && it->second.owner.lock() == b.job.scene) b.job.clip_mesh = it->second.mesh;
+        const auto n = newest_.find(b.session);
+        stale = n == newest_.end() || n->second != b.seq;
+        if (n == newest_.end()) b.job.done = nullptr;  // the session went away (drop): no answer
+      }
+    }
+    std::optional<RenderResult> answer;  // the job's, when it is not queued
+    if (stale) {
+      answer = superseded();
+    } else if (!b.job.clip_mesh && !stopping) {
+      try {
+        auto mesh = build_clip_mesh(*b.job.scene->bundle, *b.job.clip_volume);
+        std::lock_guard lock(mutex_);
+        ++clip_builds_;
+        // Bounded: entries of scenes gone first, then everything.
+        if (clip_cache_.size() >= 256) {
+          std::erase_if(clip_cache_, [](const auto& e) { return e.second.owner.expired(); });
+          if (clip_cache_.size() >= 256) clip_cache_.clear();
+        }
+        clip_cache_[{b.job.scene.get(), *b.job.clip_volume}] = {b.job.scene, mesh};
+        b.job.clip_mesh = std::move(mesh);
+      } catch (const std::exception& e) {
+        answer = RenderFailure{protocol::code::kRenderFailed, e.what()};
+      }
+    }
+    std::optional<RenderJob> old;
+    if (!answer) {
+      std::lock_guard lock(mutex_);
+      const auto n = newest_.find(b.session);
+      if (stop_) {
+        answer = shutting_down();
+      } else if (n == newest_.end()) {
+        b.job.done = nullptr;  // dropped while its volume was built
+        answer = superseded();
+      } else if (n->second != b.seq) {
+        answer = superseded();  // a newer job came while its volume was built
+      } else {
+        old = enqueue(b.session, std::move(b.job));
+      }
+    }
+    cv_.notify_one();
+    if (old && old->done) old->done(superseded());
+    if (answer && b.job.done) b.job.done(std::move(*answer));
   }
 }
 
 void RenderService::drop(SessionId session) {
   std::lock_guard lock(mutex_);
   queue_.drop(session);
+  newest_.erase(session);  // a job waiting for its clip volume is forgotten too
+}
+
+std::uint64_t RenderService::clip_volumes_built() const {
+  std::lock_guard lock(mutex_);
+  return clip_builds_;
 }
 
 long RenderService::clip_triangles() const {
@@ -303,12 +407,10 @@ void RenderService::run(std::promise<void>* started) {
         auto it = g.clip_meshes.find(*job.clip_volume);
         if (it == g.clip_meshes.end()) {
           if (g.clip_meshes.size() >= 64) g.clip_meshes.clear();  // bounded: at most 64 meshes kept
-          const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
-          const scene::ClipVolume cv =
-              job.clip_volume->box
-                  ? scene::box_clip_volume(*bundle.time, job.clip_volume->first, bundle.placement, glm::length(size))
-                  : scene::clip_volume(*bundle.time, job.clip_volume->first, job.clip_volume->width, glm::length(size));
-          it = g.clip_meshes.emplace(*job.clip_volume, upload_clip_volume(*r, cv.mesh)).first;
+          // submit() has the builder make the mesh; a job that bypassed it is built here.
+          const std::shared_ptr<const flow::TriMesh> mesh =
+              job.clip_mesh ? job.clip_mesh : build_clip_mesh(bundle, *job.clip_volume);
+          it = g.clip_meshes.emplace(*job.clip_volume, upload_clip_volume(*r, *mesh)).first;
         }
         clip_mesh = &it->second;
         std::lock_guard lock(mutex_);

@@ -2,6 +2,7 @@
 // jobs and get encoded frames back through callbacks.
 #pragma once
 
+#include "vlic/flow/time_surface.h"
 #include "vlic/protocol/messages.h"
 #include "vlic/renderer/arrow_plot.h"
 #include "vlic/renderer/egl_context.h"
@@ -18,11 +19,14 @@
 #include <cstdint>
 #include <functional>
 #include <future>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
+#include <unordered_map>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -55,6 +59,9 @@ struct RenderJob {
   std::optional<renderer::ArrowPlane> arrows;  // an arrow plot drawn with the volume
   std::optional<glm::vec3> surface_color;      // draw the scene's surface in this colour
   std::optional<ClipVolumeKey> clip_volume;    // stencil clipping by this closed time volume
+  // That volume's mesh: RenderService::submit fills it in, from its cache or after
+  // building it on its builder thread (never the render thread).
+  std::shared_ptr<const flow::TriMesh> clip_mesh;
   protocol::ImageFormat format = protocol::ImageFormat::kPng;
   int quality = 90;
   bool still = false;  // passed on to the frame
@@ -104,6 +111,8 @@ class RenderService final : public RenderBackend {
   [[nodiscard]] std::uint64_t frames_rendered() const;
   /// Triangles of the last closed time volume drawn for stencil clipping (0: none yet).
   [[nodiscard]] long clip_triangles() const;
+  /// Closed time volumes built so far (each once per scene while it stays cached).
+  [[nodiscard]] std::uint64_t clip_volumes_built() const;
 
  private:
   static constexpr SessionId kPreloadSession = 0;  // sessions count from 1
@@ -117,6 +126,12 @@ class RenderService final : public RenderBackend {
   static constexpr std::size_t kMaxToEncode = 2;  // the render thread waits beyond this
   void run(std::promise<void>* started);
   void encode_loop();
+  // Builds the closed time volumes jobs wait for (scene::clip_volume: tens of ms), so that
+  // the render thread goes on with other sessions' frames meanwhile.
+  void build_loop();
+  // Queues a job whose mesh is ready; answers what it superseded. Call with mutex_ held;
+  // returns the superseded job to answer after unlocking.
+  std::optional<RenderJob> enqueue(SessionId session, RenderJob job);
 
   RenderServiceOptions opt_;
   renderer::GlInfo gl_info_;
@@ -132,8 +147,27 @@ class RenderService final : public RenderBackend {
   bool encode_stop_ = false;
   int png_to_encode_ = 0;         // under mutex_: PNG frames handed to the encoder, not yet encoded
   bool cpu_rasterizer_ = false;   // the render thread's: GL is llvmpipe (run())
+  // Jobs waiting for their clip volume, in order, each with its session's job number.
+  struct ClipBuild {
+    SessionId session = 0;
+    std::uint64_t seq = 0;
+    RenderJob job;
+  };
+  std::deque<ClipBuild> builds_;                       // under mutex_
+  std::condition_variable build_cv_;
+  std::unordered_map<SessionId, std::uint64_t> newest_;  // under mutex_: each session's newest job
+  std::uint64_t seq_ = 0;                              // under mutex_
+  // Built clip volumes by scene and key; `owner` tells a live scene from a new one at the
+  // same address.
+  struct CachedClip {
+    std::weak_ptr<const LoadedScene> owner;
+    std::shared_ptr<const flow::TriMesh> mesh;
+  };
+  std::map<std::pair<const LoadedScene*, ClipVolumeKey>, CachedClip> clip_cache_;  // under mutex_
+  std::uint64_t clip_builds_ = 0;                                                 // under mutex_
   std::thread thread_;
   std::thread encoder_;  // one thread, so that a session's frames leave in the order rendered
+  std::thread builder_;
 };
 
 }  // namespace vlic::server
