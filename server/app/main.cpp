@@ -182,6 +182,12 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   if (baked) print_timings(bundle);
   renderer::ViewState view;
   view.camera = renderer::Camera{desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+  if (!desc.view.preset.empty()) {
+    // The scene's own first table, as a session starts with it (unknown names refused).
+    protocol::TransferFunctionCmd tf;
+    tf.preset = desc.view.preset;
+    view.lut = server::transfer_function_lut(tf, bundle.histogram);
+  }
   if (doc.camera) server::apply_camera(view.camera, *doc.camera);
   server::apply_render(view, doc.render);
   if (doc.transfer_function) view.lut = server::transfer_function_lut(*doc.transfer_function, bundle.histogram);

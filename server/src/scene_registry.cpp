@@ -1,5 +1,6 @@
 #include "vlic/server/scene_registry.h"
 
+#include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/server/aux_volume.h"
 
@@ -16,6 +17,16 @@ namespace fs = std::filesystem;
 
 std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, const fs::path& cache,
                                                  const scene::BakeProgress& progress, bool* baked_out) {
+  // The view's preset is checked before anything is baked.
+  std::optional<renderer::TfPreset> preset;
+  if (!desc.view.preset.empty()) {
+    renderer::TfPreset p{};
+    if (!renderer::parse_preset(desc.view.preset, p)) {
+      throw scene::SceneError("scene " + desc.name + ": view.preset: unknown preset \"" + desc.view.preset +
+                              "\" (opaque or semi-transparent)");
+    }
+    preset = p;
+  }
   bool baked = false;
   auto out = std::make_shared<LoadedScene>();
   out->name = desc.name;
@@ -51,6 +62,7 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
                  100.0 * b.time->agreement.disagree_fraction());
   }
   out->initial_camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+  if (preset) out->initial_lut = renderer::make_lut(renderer::preset_transfer_function(*preset, b.histogram));
 
   // The vector field for arrow plots, the speed and the surface: the bake's own when it
   // just baked (and the scene needs no scalar grid beside it), else the bake's first

@@ -28,6 +28,7 @@ Session::~Session() { ctx_.render->drop(id_); }
 void Session::reset_view() {
   view_ = renderer::ViewState{};
   view_.camera = scene_->initial_camera;
+  view_.lut = scene_->initial_lut;
   vector_plane_.reset();
   surface_.reset();
   animation_.reset();

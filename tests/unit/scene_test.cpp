@@ -56,6 +56,9 @@ TEST(SceneDesc, ErrorsNameThePathAndReason) {
   EXPECT_EQ(scene_error_of(R"({"name":"a","field":{"name":"nope"}})").substr(0, 35),
             "field.name: unknown analytic field ");
   EXPECT_EQ(scene_error_of(R"({"name":"a","view":{"eye":[1,2]}})"), "view.eye: must be an array of 3 numbers");
+  EXPECT_EQ(scene_error_of(R"({"name":"a","view":{"preset":3}})"), "view.preset: must be a string");
+  EXPECT_EQ(scene::parse_scene(R"({"name":"a","view":{"preset":"opaque"}})").view.preset, "opaque");
+  EXPECT_EQ(scene::parse_scene(R"({"name":"a"})").view.preset, "");
   EXPECT_NE(scene_error_of("{not json").find("not valid JSON"), std::string::npos);
   EXPECT_EQ(scene_error_of(R"({"name":"a","field":{"scalar_grid":"T"}})"), "field.scalar_grid: only for kind \"vdb\"");
   EXPECT_EQ(scene_error_of(R"({"name":"a","field":{"kind":"vdb","file":"f","grid":"V","scalar_grid":"speed"}})"),
@@ -68,6 +71,7 @@ TEST(SceneDesc, BakeHashCoversBakeInputsOnly) {
   auto b = a;
   b.view.eye = {9, 9, 9};
   b.view.fov_deg = 50;
+  b.view.preset = "semi-transparent";
   EXPECT_EQ(scene::bake_hash(a), scene::bake_hash(b));
   b = a;
   b.noise.seed = 2;

@@ -492,6 +492,37 @@ TEST(SceneRegistry, AFreshBakeHandsItsFieldOverAndACachedLoadSamplesTheSame) {
   EXPECT_DOUBLE_EQ(fresh->info.scalar->max, fresh->aux_scale.hi);
 }
 
+TEST(SceneRegistry, TheScenesViewPresetIsTheFirstTableAndAnUnknownOneIsRefusedBeforeTheBake) {
+  ScenesDir d;
+  scene::SceneDesc desc = scene::load_scene_file(d.dir / "scenes" / "small.json");
+  const auto plain = prepare_scene(desc, d.dir / "cache");
+  EXPECT_EQ(plain->initial_lut, renderer::ViewState{}.lut);
+  desc.view.preset = "semi-transparent";
+  const auto semi = prepare_scene(desc, d.dir / "cache");
+  EXPECT_EQ(semi->initial_lut, renderer::make_lut(renderer::preset_transfer_function(
+                                   renderer::TfPreset::kSemiTransparent, semi->bundle->histogram)));
+  EXPECT_NE(semi->initial_lut, plain->initial_lut);
+  desc.view.preset = "glowing";
+  desc.name = "never-baked";
+  try {
+    (void)prepare_scene(desc, d.dir / "cache");
+    ADD_FAILURE() << "an unknown preset was taken";
+  } catch (const scene::SceneError& e) {
+    EXPECT_STREQ(e.what(), "scene never-baked: view.preset: unknown preset \"glowing\" (opaque or semi-transparent)");
+  }
+  EXPECT_FALSE(fs::exists(scene::bundle_dir(d.dir / "cache", desc)));  // nothing baked for it
+  // A session starts with the scene's table.
+  Harness h;
+  auto with_table = std::make_shared<LoadedScene>(*fake_scene("table", 4));
+  with_table->initial_lut = semi->initial_lut;
+  h.ctx.first_scene = with_table;
+  Session s(8, h.ctx, h.port);
+  s.on_text(msg(pr::Hello{h.ctx.options.token, "test"}, 1));
+  s.on_text(msg(pr::RenderCmd{64, 32, pr::ImageFormat::kPng, 90}, 2));
+  ASSERT_TRUE(h.backend.render_next());
+  EXPECT_EQ(h.backend.last_job.view.lut, semi->initial_lut);
+}
+
 TEST(SceneRegistry, ListsScenesByNameAndBakesOnceForTwoLoads) {
   ScenesDir d;
   SceneRegistry reg(d.dir / "scenes", d.dir / "cache", 1);

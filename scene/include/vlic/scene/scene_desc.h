@@ -92,6 +92,10 @@ struct ViewDesc {
   glm::dvec3 target{0.5, 0.5, 0.5};
   glm::dvec3 up{0.0, 1.0, 0.0};
   double fov_deg = 30.0;  // vertical field of view, degrees, (0, 180)
+  // The first transfer function of a session: a preset's name ("opaque",
+  // "semi-transparent"; the server checks it when it loads the scene), placed from the
+  // scene's histogram; empty: the renderer's default table.
+  std::string preset;
   friend bool operator==(const ViewDesc&, const ViewDesc&) = default;
 };
 

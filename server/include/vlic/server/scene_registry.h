@@ -36,6 +36,7 @@ struct LoadedScene {
   std::shared_ptr<const scene::TriangleMesh> surface;   // may be empty
   protocol::SceneInfo info;                             // answered to scene_info
   renderer::Camera initial_camera;                      // every session starts here
+  renderer::Lut initial_lut = renderer::ViewState{}.lut;  // and with this table (the scene's view.preset)
   std::string aux_name;                                 // "speed", or the scene's scalar grid
   AuxScale aux_scale;                                   // how the aux volume's bytes map to its values
   std::vector<std::uint64_t> aux_histogram;             // 256 bins, for fusion presets
