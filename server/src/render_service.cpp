@@ -180,6 +180,14 @@ std::optional<RenderJob> RenderService::enqueue(SessionId session, RenderJob job
   return queue_.push(session, std::move(job));
 }
 
+std::shared_ptr<const flow::TriMesh> RenderService::cached_clip(const RenderJob& job) {
+  const auto it = clip_cache_.find({job.scene.get(), *job.clip_volume});
+  // A new scene at a dead one's address is not that scene.
+  if (it == clip_cache_.end() || it->second.owner.lock() != job.scene) return nullptr;
+  it->second.used = ++clip_clock_;
+  return it->second.mesh;
+}
+
 void RenderService::submit(SessionId session, RenderJob job) {
   std::optional<RenderJob> old;
   bool stopping = false, build = false;
@@ -191,20 +199,20 @@ void RenderService::submit(SessionId session, RenderJob job) {
     } else {
       // The newest job of a session wins: one still waiting for its clip volume is stale now.
       const std::uint64_t seq = ++seq_;
-      newest_[session] = seq;
-      if (job.clip_volume && job.scene && !job.clip_mesh) {
-        const auto it = clip_cache_.find({job.scene.get(), *job.clip_volume});
-        if (it != clip_cache_.end() && it->second.owner.lock() == job.scene) job.clip_mesh = it->second.mesh;
-      }
-      if (job.clip_volume && job.scene && !job.clip_mesh) {
+      if (job.clip_volume && job.scene && !job.clip_mesh) job.clip_mesh = cached_clip(job);
+      build = job.clip_volume && job.scene && !job.clip_mesh;
+      Newest& n = newest_[session];
+      if (build) {
         // Its clip volume is built first, off the render thread; a job of the session still
-        // in the queue is older, and superseded now.
-        old = queue_.drop(session);
+        // in the queue is older, and superseded now (taken only once this one is in line).
         builds_.push_back({session, seq, std::move(job)});
-        build = true;
+        old = queue_.drop(session);
       } else {
         old = enqueue(session, std::move(job));
+        n.queued = seq;
       }
+      n.seq = seq;
+      n.building = build;
     }
   }
   if (build) build_cv_.notify_one();
@@ -223,28 +231,31 @@ void RenderService::build_loop() {
       b = std::move(builds_.front());
       builds_.pop_front();
       stopping = stop_;
-      if (!stopping) {
-        const auto it = clip_cache_.find({b.job.scene.get(), *b.job.clip_volume});
-        if (it != clip_cache_.end() && it->second.owner.lock() == b.job.scene) b.job.clip_mesh = it->second.mesh;
-        const auto n = newest_.find(b.session);
-        stale = n == newest_.end() || n->second != b.seq;
-        if (n == newest_.end()) b.job.done = nullptr;  // the session went away (drop): no answer
-      }
+      const auto n = newest_.find(b.session);
+      if (n == newest_.end()) b.job.done = nullptr;  // the session went away (drop): no answer
+      // A job that a newer one replaced before its build began is not built.
+      stale = n == newest_.end() || n->second.seq != b.seq;
+      if (!stale && !stopping) b.job.clip_mesh = cached_clip(b.job);
     }
     std::optional<RenderResult> answer;  // the job's, when it is not queued
-    if (stale) {
+    if (stopping) {
+      answer = shutting_down();
+    } else if (stale) {
       answer = superseded();
-    } else if (!b.job.clip_mesh && !stopping) {
+    } else if (!b.job.clip_mesh) {
       try {
+        if (opt_.before_clip_build) opt_.before_clip_build();
         auto mesh = build_clip_mesh(*b.job.scene->bundle, *b.job.clip_volume);
         std::lock_guard lock(mutex_);
         ++clip_builds_;
-        // Bounded: entries of scenes gone first, then everything.
+        // Bounded: the entries of scenes gone, then the least recently used.
+        std::erase_if(clip_cache_, [](const auto& e) { return e.second.owner.expired(); });
         if (clip_cache_.size() >= 256) {
-          std::erase_if(clip_cache_, [](const auto& e) { return e.second.owner.expired(); });
-          if (clip_cache_.size() >= 256) clip_cache_.clear();
+          clip_cache_.erase(std::min_element(clip_cache_.begin(), clip_cache_.end(), [](const auto& x, const auto& y) {
+            return x.second.used < y.second.used;
+          }));
         }
-        clip_cache_[{b.job.scene.get(), *b.job.clip_volume}] = {b.job.scene, mesh};
+        clip_cache_[{b.job.scene.get(), *b.job.clip_volume}] = {b.job.scene, mesh, ++clip_clock_};
         b.job.clip_mesh = std::move(mesh);
       } catch (const std::exception& e) {
         answer = RenderFailure{protocol::code::kRenderFailed, e.what()};
@@ -254,15 +265,24 @@ void RenderService::build_loop() {
     if (!answer) {
       std::lock_guard lock(mutex_);
       const auto n = newest_.find(b.session);
-      if (stop_) {
-        answer = shutting_down();
-      } else if (n == newest_.end()) {
-        b.job.done = nullptr;  // dropped while its volume was built
+      if (n == newest_.end()) {
+        b.job.done = nullptr;  // dropped while its volume was built: no answer
         answer = superseded();
-      } else if (n->second != b.seq) {
-        answer = superseded();  // a newer job came while its volume was built
-      } else {
+      } else if (stop_) {
+        answer = shutting_down();
+      } else if (n->second.seq == b.seq) {
+        n->second.building = false;
+        n->second.queued = b.seq;
         old = enqueue(b.session, std::move(b.job));
+      } else if (n->second.building && n->second.queued < b.seq) {
+        // A newer job came and waits for its own volume, and none newer than this one went
+        // to the queue: this frame is drawn meanwhile (a clip animation streamed faster than
+        // its volumes build still shows frames), and the newer one supersedes it if it is
+        // still queued when that one is ready.
+        n->second.queued = b.seq;
+        old = enqueue(b.session, std::move(b.job));
+      } else {
+        answer = superseded();  // a newer job is queued or drawn already
       }
     }
     cv_.notify_one();

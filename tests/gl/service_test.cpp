@@ -8,6 +8,9 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
 #include <future>
 #include <memory>
 
@@ -30,8 +33,9 @@ std::shared_ptr<const server::LoadedScene> time_scene() {
   return s;
 }
 
-// A stencil-clipped frame keeping the volume between surfaces `first` and first + 2.
-server::RenderJob clip_job(int first, std::shared_ptr<std::promise<server::RenderResult>> out) {
+// A stencil-clipped frame keeping the volume between surfaces `first` and first + width
+// (the scene has 8 surfaces after the seed).
+server::RenderJob clip_job(int first, std::shared_ptr<std::promise<server::RenderResult>> out, int width = 2) {
   server::RenderJob job;
   job.scene = time_scene();
   job.view.width = 64;
@@ -43,9 +47,9 @@ server::RenderJob clip_job(int first, std::shared_ptr<std::promise<server::Rende
   g.method = renderer::ViewState::GeometryClipMethod::kStencil;
   g.keep_inside = true;
   g.tau_lo = first * 0.05;
-  g.tau_hi = (first + 2) * 0.05;
+  g.tau_hi = (first + width) * 0.05;
   job.view.geometry_clip = g;
-  job.clip_volume = server::ClipVolumeKey{first, 2, false};
+  job.clip_volume = server::ClipVolumeKey{first, width, false};
   job.done = [out](server::RenderResult r) { out->set_value(std::move(r)); };
   return job;
 }
@@ -81,36 +85,121 @@ TEST(GlRenderService, BuildsEachClipVolumeOncePerScene) {
   EXPECT_EQ(svc.clip_volumes_built(), 2u);
 }
 
+// The builder waits here before each build until the test lets one through.
+struct Gate {
+  std::mutex m;
+  std::condition_variable cv;
+  int passes = 0, waiting = 0;
+  void pass() {
+    std::unique_lock l(m);
+    ++waiting;
+    cv.notify_all();
+    cv.wait(l, [&] { return passes > 0; });
+    --passes;
+    --waiting;
+  }
+  void await_builder() {
+    std::unique_lock l(m);
+    cv.wait(l, [&] { return waiting > 0; });
+  }
+  void let_one_through() {
+    std::lock_guard l(m);
+    ++passes;
+    cv.notify_all();
+  }
+};
+
+server::RenderResult result_of(std::future<server::RenderResult>& f) { return f.get(); }
+std::string code_of(const server::RenderResult& r) {
+  const auto* e = std::get_if<server::RenderFailure>(&r);
+  return e ? e->code : "frame";
+}
+
 TEST(GlRenderService, TheNewestJobOfASessionWinsOverOneWaitingForItsClipVolume) {
-  server::RenderService svc({});
-  // Session 1 asks for a frame that needs a new volume, then at once for a plain one: the
-  // first is superseded (whether or not its volume was built yet), the second drawn.
-  auto waiting = promise(), plain = promise();
-  svc.submit(1, clip_job(2, waiting));
-  server::RenderJob p = clip_job(2, plain);
-  p.view.geometry_clip.reset();
-  p.clip_volume.reset();
-  svc.submit(1, std::move(p));
-  const server::RenderResult w = waiting->get_future().get();
-  ASSERT_TRUE(std::holds_alternative<server::RenderFailure>(w));
-  EXPECT_EQ(std::get<server::RenderFailure>(w).code, protocol::code::kSuperseded);
-  EXPECT_FALSE(frame_of(plain->get_future()).bytes.empty());
-  // A session that goes away while its volume is built gets no answer; the next session's
-  // volume, queued after it, still comes.
-  auto gone = promise(), next = promise();
-  auto gone_result = gone->get_future();
-  svc.submit(3, clip_job(3, gone));
-  svc.drop(3);
-  svc.submit(4, clip_job(5, next));
-  EXPECT_FALSE(frame_of(next->get_future()).bytes.empty());
-  EXPECT_EQ(gone_result.wait_for(std::chrono::milliseconds(200)), std::future_status::timeout);
-  // Stopping answers a job still waiting for its volume.
-  auto last = promise();
-  auto last_result = last->get_future();
-  svc.submit(5, clip_job(0, last));
-  svc.stop();
-  const server::RenderResult l = last_result.get();
-  if (const auto* f = std::get_if<server::RenderFailure>(&l)) {
-    EXPECT_EQ(f->code, protocol::code::kBusy);  // else its volume came first and it was drawn
+  Gate gate;
+  server::RenderServiceOptions opt;
+  opt.before_clip_build = [&] { gate.pass(); };
+  server::RenderService svc(opt);
+  auto plain_job = [](std::shared_ptr<std::promise<server::RenderResult>> out) {
+    server::RenderJob p = clip_job(0, std::move(out));
+    p.view.geometry_clip.reset();
+    p.clip_volume.reset();
+    return p;
+  };
+  {
+    // A plain job while the older one's volume is built: the older is superseded.
+    auto waiting = promise(), plain = promise();
+    auto w = waiting->get_future(), p = plain->get_future();
+    svc.submit(1, clip_job(2, waiting));
+    gate.await_builder();
+    svc.submit(1, plain_job(plain));
+    gate.let_one_through();
+    EXPECT_EQ(code_of(w.get()), protocol::code::kSuperseded);
+    EXPECT_EQ(code_of(p.get()), "frame");
+  }
+  {
+    // A clip animation streamed faster than its volumes build: the frame whose volume is
+    // done is drawn while the next one's is built, and that one follows.
+    auto first = promise(), second = promise();
+    auto f1 = first->get_future(), f2 = second->get_future();
+    svc.submit(2, clip_job(3, first));
+    gate.await_builder();
+    svc.submit(2, clip_job(4, second));
+    gate.let_one_through();
+    EXPECT_EQ(code_of(f1.get()), "frame");
+    gate.await_builder();
+    gate.let_one_through();
+    EXPECT_EQ(code_of(f2.get()), "frame");
+  }
+  {
+    // But never after a newer frame: here a plain job is drawn while the first volume is
+    // built, so the first job, older, is superseded when its volume is done.
+    auto first = promise(), plain = promise(), last = promise();
+    auto f1 = first->get_future(), fp = plain->get_future(), fl = last->get_future();
+    svc.submit(3, clip_job(5, first));
+    gate.await_builder();
+    svc.submit(3, plain_job(plain));
+    EXPECT_EQ(code_of(fp.get()), "frame");
+    svc.submit(3, clip_job(6, last));
+    gate.let_one_through();
+    EXPECT_EQ(code_of(f1.get()), protocol::code::kSuperseded);
+    gate.await_builder();
+    gate.let_one_through();
+    EXPECT_EQ(code_of(fl.get()), "frame");
+  }
+  {
+    // A job replaced before its build began is not built; a session that goes away while
+    // its volume is built gets no answer.
+    const std::uint64_t built = svc.clip_volumes_built();
+    auto busy = promise(), replaced = promise(), newer = promise(), gone = promise();
+    auto fb = busy->get_future(), fr = replaced->get_future(), fn = newer->get_future(), fg = gone->get_future();
+    svc.submit(4, clip_job(2, busy));  // volume 2 is cached (built for the first block): no build
+    EXPECT_EQ(code_of(fb.get()), "frame");
+    svc.submit(5, clip_job(0, gone));
+    gate.await_builder();
+    svc.drop(5);
+    svc.submit(6, clip_job(3, replaced, 1));  // waits behind session 5's build
+    svc.submit(6, plain_job(newer));
+    EXPECT_EQ(code_of(fn.get()), "frame");
+    gate.let_one_through();
+    EXPECT_EQ(code_of(fr.get()), protocol::code::kSuperseded);
+    EXPECT_EQ(svc.clip_volumes_built(), built + 1);  // session 5's; not session 6's replaced one
+    EXPECT_EQ(fg.wait_for(std::chrono::milliseconds(100)), std::future_status::timeout);
+  }
+  // Stopping answers every job, those still waiting for their volumes too (drawn if the
+  // build won the race, else busy).
+  auto a = promise(), b = promise(), c = promise();
+  auto fa = a->get_future(), fb = b->get_future(), fc = c->get_future();
+  svc.submit(7, clip_job(2, a));  // cached
+  svc.submit(8, clip_job(1, b));  // built at the gate
+  gate.await_builder();
+  svc.submit(9, clip_job(0, c, 1));  // waits behind it
+  std::thread stopper([&] { svc.stop(); });
+  gate.let_one_through();
+  gate.let_one_through();
+  stopper.join();
+  for (auto* f : {&fa, &fb, &fc}) {
+    const std::string code = code_of(f->get());
+    EXPECT_TRUE(code == "frame" || code == protocol::code::kBusy) << code;
   }
 }

@@ -49,8 +49,9 @@ struct RenderFailure {
 };
 
 using RenderResult = std::variant<EncodedFrame, RenderFailure>;
-/// Called exactly once per submitted job, on the render or the encoder thread (or on the
-/// submitting thread for a superseded job): keep it short and thread-safe.
+/// Called exactly once per submitted job (never for a dropped session's), on the render,
+/// the encoder or the clip-volume builder thread (or on the submitting thread for a
+/// superseded job): keep it short and thread-safe.
 using RenderCallback = std::function<void(RenderResult)>;
 
 struct RenderJob {
@@ -74,6 +75,9 @@ struct RenderServiceOptions {
   int max_image_size = 4096;  // pixels per side
   renderer::TableFetch table_fetch = renderer::TableFetch::kAuto;
   renderer::RayVolumeLayout ray_volume_layout = renderer::RayVolumeLayout::kZPairs;
+  // Called on the builder thread just before each clip volume is built: tests hold it to
+  // order events; empty in the server.
+  std::function<void()> before_clip_build;
 };
 
 /// Where render jobs go: RenderService, or a fake in tests.
@@ -155,16 +159,27 @@ class RenderService final : public RenderBackend {
   };
   std::deque<ClipBuild> builds_;                       // under mutex_
   std::condition_variable build_cv_;
-  std::unordered_map<SessionId, std::uint64_t> newest_;  // under mutex_: each session's newest job
-  std::uint64_t seq_ = 0;                              // under mutex_
+  // Under mutex_: each session's newest job, whether it waits for its clip volume, and the
+  // newest of its jobs that went into the render queue (none older may follow it there).
+  struct Newest {
+    std::uint64_t seq = 0;
+    bool building = false;
+    std::uint64_t queued = 0;
+  };
+  std::unordered_map<SessionId, Newest> newest_;
+  std::uint64_t seq_ = 0;  // under mutex_
   // Built clip volumes by scene and key; `owner` tells a live scene from a new one at the
   // same address.
   struct CachedClip {
     std::weak_ptr<const LoadedScene> owner;
     std::shared_ptr<const flow::TriMesh> mesh;
+    std::uint64_t used = 0;  // clip_clock_ at its last use: the least recent goes first
   };
   std::map<std::pair<const LoadedScene*, ClipVolumeKey>, CachedClip> clip_cache_;  // under mutex_
+  std::uint64_t clip_clock_ = 0;                                                  // under mutex_
   std::uint64_t clip_builds_ = 0;                                                 // under mutex_
+  // The cached mesh of `job`'s clip volume (null: none), marked used. Call with mutex_ held.
+  std::shared_ptr<const flow::TriMesh> cached_clip(const RenderJob& job);
   std::thread thread_;
   std::thread encoder_;  // one thread, so that a session's frames leave in the order rendered
   std::thread builder_;
