@@ -324,8 +324,14 @@ struct GpuScene {
   // The scene's surface, uploaded again when its colour changes.
   std::optional<glm::vec3> surface_color;
   renderer::GpuMesh surface_mesh;
-  // Closed time volumes built for stencil clipping, by surfaces spanned.
-  std::map<ClipVolumeKey, renderer::GpuMesh> clip_meshes;
+  // Closed time volumes uploaded for stencil clipping, by surfaces spanned, with the frame
+  // count at their last use: at most 64, the least recently used replaced first.
+  struct ClipMesh {
+    renderer::GpuMesh mesh;
+    std::uint64_t used = 0;
+  };
+  std::map<ClipVolumeKey, ClipMesh> clip_meshes;
+  std::uint64_t clip_clock = 0;
 };
 
 }  // namespace
@@ -426,13 +432,17 @@ void RenderService::run(std::promise<void>* started) {
         if (!bundle.time) throw renderer::RendererError("clip_geometry: this scene has no time surfaces");
         auto it = g.clip_meshes.find(*job.clip_volume);
         if (it == g.clip_meshes.end()) {
-          if (g.clip_meshes.size() >= 64) g.clip_meshes.clear();  // bounded: at most 64 meshes kept
+          if (g.clip_meshes.size() >= 64) {
+            g.clip_meshes.erase(std::min_element(g.clip_meshes.begin(), g.clip_meshes.end(),
+                                                 [](const auto& x, const auto& y) { return x.second.used < y.second.used; }));
+          }
           // submit() has the builder make the mesh; a job that bypassed it is built here.
           const std::shared_ptr<const flow::TriMesh> mesh =
               job.clip_mesh ? job.clip_mesh : build_clip_mesh(bundle, *job.clip_volume);
-          it = g.clip_meshes.emplace(*job.clip_volume, upload_clip_volume(*r, *mesh)).first;
+          it = g.clip_meshes.emplace(*job.clip_volume, GpuScene::ClipMesh{upload_clip_volume(*r, *mesh)}).first;
         }
-        clip_mesh = &it->second;
+        it->second.used = ++g.clip_clock;
+        clip_mesh = &it->second.mesh;
         std::lock_guard lock(mutex_);
         clip_triangles_ = clip_mesh->index_count / 3;
       }
