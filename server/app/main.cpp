@@ -177,19 +177,14 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
     }
     doc = std::get<protocol::ViewDoc>(d);
   }
-  // The scene's own first table, as a session starts with it: an unknown name is refused
-  // before anything is baked.
-  renderer::TfPreset preset{};
-  if (!desc.view.preset.empty() && !renderer::parse_preset(desc.view.preset, preset)) {
-    throw std::runtime_error(scene_file + ": view.preset: unknown preset \"" + desc.view.preset +
-                             "\" (opaque or semi-transparent)");
-  }
+  // The scene's own first table, as a session starts with it (checked before any bake).
+  const std::optional<renderer::TfPreset> preset = server::view_preset(desc);
   bool baked = false;
   const scene::Bundle bundle = scene::load_or_bake(desc, cache, progress_printer(), &baked);
   if (baked) print_timings(bundle);
   renderer::ViewState view;
   view.camera = renderer::Camera{desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
-  if (!desc.view.preset.empty()) view.lut = renderer::make_lut(renderer::preset_transfer_function(preset, bundle.histogram));
+  if (preset) view.lut = renderer::make_lut(renderer::preset_transfer_function(*preset, bundle.histogram));
   if (doc.camera) server::apply_camera(view.camera, *doc.camera);
   server::apply_render(view, doc.render);
   if (doc.transfer_function) view.lut = server::transfer_function_lut(*doc.transfer_function, bundle.histogram);

@@ -176,10 +176,6 @@ RenderFailure superseded() {
 RenderFailure shutting_down() { return RenderFailure{protocol::code::kBusy, "server is shutting down"}; }
 }  // namespace
 
-std::optional<RenderJob> RenderService::enqueue(SessionId session, RenderJob job) {
-  return queue_.push(session, std::move(job));
-}
-
 std::shared_ptr<const flow::TriMesh> RenderService::cached_clip(const RenderJob& job) {
   const auto it = clip_cache_.find({job.scene.get(), *job.clip_volume});
   // A new scene at a dead one's address is not that scene.
@@ -208,7 +204,7 @@ void RenderService::submit(SessionId session, RenderJob job) {
         builds_.push_back({session, seq, std::move(job)});
         old = queue_.drop(session);
       } else {
-        old = enqueue(session, std::move(job));
+        old = queue_.push(session, std::move(job));
         n.queued = seq;
       }
       n.seq = seq;
@@ -273,14 +269,14 @@ void RenderService::build_loop() {
       } else if (n->second.seq == b.seq) {
         n->second.building = false;
         n->second.queued = b.seq;
-        old = enqueue(b.session, std::move(b.job));
+        old = queue_.push(b.session, std::move(b.job));
       } else if (n->second.building && n->second.queued < b.seq) {
         // A newer job came and waits for its own volume, and none newer than this one went
         // to the queue: this frame is drawn meanwhile (a clip animation streamed faster than
         // its volumes build still shows frames), and the newer one supersedes it if it is
         // still queued when that one is ready.
         n->second.queued = b.seq;
-        old = enqueue(b.session, std::move(b.job));
+        old = queue_.push(b.session, std::move(b.job));
       } else {
         answer = superseded();  // a newer job is queued or drawn already
       }

@@ -15,18 +15,19 @@ namespace vlic::server {
 
 namespace fs = std::filesystem;
 
+std::optional<renderer::TfPreset> view_preset(const scene::SceneDesc& desc) {
+  if (desc.view.preset.empty()) return std::nullopt;
+  renderer::TfPreset p{};
+  if (!renderer::parse_preset(desc.view.preset, p)) {
+    throw scene::SceneError("scene " + desc.name + ": view.preset: unknown preset \"" + desc.view.preset +
+                            "\" (opaque or semi-transparent)");
+  }
+  return p;
+}
+
 std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, const fs::path& cache,
                                                  const scene::BakeProgress& progress, bool* baked_out) {
-  // The view's preset is checked before anything is baked.
-  std::optional<renderer::TfPreset> preset;
-  if (!desc.view.preset.empty()) {
-    renderer::TfPreset p{};
-    if (!renderer::parse_preset(desc.view.preset, p)) {
-      throw scene::SceneError("scene " + desc.name + ": view.preset: unknown preset \"" + desc.view.preset +
-                              "\" (opaque or semi-transparent)");
-    }
-    preset = p;
-  }
+  const std::optional<renderer::TfPreset> preset = view_preset(desc);  // checked before anything is baked
   bool baked = false;
   auto out = std::make_shared<LoadedScene>();
   out->name = desc.name;

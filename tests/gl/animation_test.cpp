@@ -356,6 +356,11 @@ TEST_F(Animation, StencilAndTextureClippingByATimeVolumeAgree) {
   EXPECT_THROW((void)r_->render(vol, v, {}, &mesh), renderer::RendererError);
 }
 
+// The colour-table animation of `lut` with 3 subset bits, frame 0.
+ViewState::SubsetAnimation colour_animation(const renderer::Lut& lut) {
+  return {renderer::make_animation_table(lut, 3, renderer::AnimationStyle::kColour), 3};
+}
+
 // A small view of TimeVolumeScene: faint everywhere but at LIC value 0.
 ViewState time_volume_view() {
   ViewState v;
@@ -393,8 +398,7 @@ TEST_F(Animation, PackedArrivalTimesMatchTheSeparateTextures) {
     EXPECT_LT(clip.rmse, 0.01);       // measured 0.004 (tau in 8 bits packed, 16 bits apart)
     EXPECT_LT(clip.frac_over, 0.01);  // measured 0.003
     v.geometry_clip.reset();
-    v.subset_animation = ViewState::SubsetAnimation{
-        renderer::make_animation_table(v.lut, 3, renderer::AnimationStyle::kColour), 3};
+    v.subset_animation = colour_animation(v.lut);
     const renderer::Image a = r_->render(sep, v), b = r_->render(packed, v);
     const Diff anim = diff(a, b);
     EXPECT_LT(anim.rmse, 0.01);  // measured 0.002
@@ -441,8 +445,7 @@ TEST_F(Animation, PackedVolumeReadsTheLicAloneWhereNoFrameNeedsTime) {
       EXPECT_TRUE(r_->last_stats().read_packed);
       EXPECT_NE(clipped, a);
       v.geometry_clip.reset();
-      v.subset_animation = ViewState::SubsetAnimation{
-          renderer::make_animation_table(v.lut, 3, renderer::AnimationStyle::kColour), 3};
+      v.subset_animation = colour_animation(v.lut);
       const renderer::Image animated = r_->render(packed, v);
       EXPECT_TRUE(r_->last_stats().read_packed);
       EXPECT_NE(animated, a);
@@ -467,8 +470,7 @@ TEST_F(Animation, PackedVolumeReadsTheLicAloneWhereNoFrameNeedsTime) {
       const renderer::Image fused = r_->render(packed, v);
       EXPECT_FALSE(r_->last_stats().read_packed);
       EXPECT_EQ(fused, r_->render(plain, v));
-      v.subset_animation = ViewState::SubsetAnimation{
-          renderer::make_animation_table(v.lut, 3, renderer::AnimationStyle::kColour), 3};
+      v.subset_animation = colour_animation(v.lut);
       const renderer::Image animated = r_->render(packed, v);
       EXPECT_TRUE(r_->last_stats().read_packed);
       EXPECT_NE(animated, fused);

@@ -133,9 +133,6 @@ class RenderService final : public RenderBackend {
   // Builds the closed time volumes jobs wait for (scene::clip_volume: tens of ms), so that
   // the render thread goes on with other sessions' frames meanwhile.
   void build_loop();
-  // Queues a job whose mesh is ready; answers what it superseded. Call with mutex_ held;
-  // returns the superseded job to answer after unlocking.
-  std::optional<RenderJob> enqueue(SessionId session, RenderJob job);
 
   RenderServiceOptions opt_;
   renderer::GlInfo gl_info_;

@@ -5,6 +5,7 @@
 
 #include "vlic/flow/volume.h"
 #include "vlic/protocol/messages.h"
+#include "vlic/renderer/transfer_function.h"
 #include "vlic/renderer/view_state.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/scene_desc.h"
@@ -19,6 +20,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <thread>
@@ -43,6 +45,10 @@ struct LoadedScene {
   TimeInfo time;                                        // time surfaces (volumes 0: none)
   [[nodiscard]] bool has_surface() const { return surface && !surface->indices.empty(); }
 };
+
+/// The preset a scene's `view.preset` names (none when empty). Throws scene::SceneError
+/// for an unknown name, so that it is refused before anything is baked.
+[[nodiscard]] std::optional<renderer::TfPreset> view_preset(const scene::SceneDesc& desc);
 
 /// Loads the bundle of `desc` from `cache` (baking it when there is none; `baked` tells
 /// which) and derives what serving needs: the field, the aux volume, the surface, the
