@@ -300,6 +300,20 @@ int main(int argc, char** argv) {
       notes.push_back(std::to_string(n) + "^3 raycast sparse with fusion and an aux range: reading the LIC and the aux "
                       "volume as z-pairs takes " + fmt("%.2f", tp / t3) + "x the 3D textures' frame time (the same "
                       "image on llvmpipe, gl test).");
+      // Fusion's table by texelFetch, as the LIC's is here, against the filtered reads.
+      if (r.texel_table_fetch()) {
+        renderer::RendererOptions fo;
+        fo.table_fetch = renderer::TableFetch::kFiltered;
+        renderer::VolumeRenderer rf(ctx, fo);
+        renderer::GpuVolume vf = rf.upload(bundle.lic8, bundle.placement);
+        rf.upload_aux(vf, ramp);
+        const auto [tf, tt] = measure_renderers(rf, vf, v, r, vp, v);
+        rows.push_back({what + "tables filtered (interleaved with the next row)", tf});
+        rows.push_back({what + "tables by texelFetch (the default here)", tt});
+        notes.push_back(std::to_string(n) + "^3 raycast sparse with fusion and an aux range: reading the LIC's and "
+                        "fusion's tables by texelFetch takes " + fmt("%.2f", tt / tf) + "x the filtered reads' frame "
+                        "time (the nearest entries: within 2 levels on a ramp table, gl test).");
+      }
     }
     // VTK with the same volume, table, sample distance, size and camera path.
     if (!vtk_script.empty()) {
