@@ -269,6 +269,28 @@ void write_transfer_function(json& j, const TransferFunctionCmd& b) {
   j["alpha"] = a;
 }
 
+json camera_json(const CameraState& c) {
+  return {{"eye", vec_json(c.eye)},
+          {"target", vec_json(c.target)},
+          {"up", vec_json(c.up)},
+          {"fov_deg", c.fov_deg},
+          {"projection", c.orthographic ? "orthographic" : "perspective"},
+          {"ortho_height", c.ortho_height}};
+}
+
+CameraState read_camera(const json& j, const std::string& path, const Limits& limits) {
+  if (!j.is_object()) refuse(path, "not an object");
+  ObjectReader r(j, path, limits);
+  CameraState c;
+  c.eye = r.vec3("eye");
+  c.target = r.vec3("target");
+  c.up = r.vec3("up");
+  if (r.has("fov_deg")) c.fov_deg = r.number("fov_deg", 0.0, 180.0, true);
+  if (r.has("projection")) c.orthographic = r.string("projection") == "orthographic";
+  if (r.has("ortho_height")) c.ortho_height = r.number("ortho_height", 0.0, 1e12, true);
+  return c;
+}
+
 bool read_enabled(ObjectReader& body, const std::string& name) {
   if (!body.has("enabled")) return true;
   const json& e = body.get("enabled");
@@ -321,6 +343,11 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
         c.orthographic = pr == "orthographic";
       }
       if (body.has("ortho_height")) c.ortho_height = body.number("ortho_height", 0.0, 1e12, true);
+      if (body.has("fit")) {
+        const std::string f = body.string("fit");
+        if (f != "box" && f != "scene") refuse("camera.fit", "must be \"box\" or \"scene\"");
+        c.fit = f == "box" ? CameraFit::kBox : CameraFit::kScene;
+      }
       req.body = c;
     } else if (t == "render") {
       RenderCmd c;
@@ -523,6 +550,7 @@ std::string encode_request(const Request& r) {
           if (b.fov_deg) j["fov_deg"] = *b.fov_deg;
           if (b.orthographic) j["projection"] = *b.orthographic ? "orthographic" : "perspective";
           if (b.ortho_height) j["ortho_height"] = *b.ortho_height;
+          if (b.fit != CameraFit::kNone) j["fit"] = b.fit == CameraFit::kBox ? "box" : "scene";
         } else if constexpr (std::is_same_v<T, SceneInfoCmd>) {
         } else if constexpr (std::is_same_v<T, TransferFunctionCmd>) {
           write_transfer_function(j, b);
@@ -601,6 +629,7 @@ std::string encode_reply(const Reply& r) {
           j["scene"] = b.scene;
         } else if constexpr (std::is_same_v<T, Ok>) {
           j["type"] = "ok";
+          if (b.camera) j["camera"] = camera_json(*b.camera);
         } else if constexpr (std::is_same_v<T, SceneInfo>) {
           j["type"] = "scene_info";
           j["name"] = b.name;
@@ -611,6 +640,21 @@ std::string encode_reply(const Reply& r) {
           j["time_volumes"] = b.time_volumes;
           j["histogram"] = b.histogram;
           if (b.scalar) j["scalar"] = {{"name", b.scalar->name}, {"min", b.scalar->min}, {"max", b.scalar->max}};
+          if (b.camera) j["camera"] = camera_json(*b.camera);
+          if (b.transfer_function) {
+            json t = json::object();
+            write_transfer_function(t, *b.transfer_function);
+            j["transfer_function"] = std::move(t);
+          }
+          if (!b.presets.empty()) {
+            json p = json::object();
+            for (const auto& n : b.presets) {
+              json t = json::object();
+              write_transfer_function(t, n.points);
+              p[n.name] = std::move(t);
+            }
+            j["presets"] = std::move(p);
+          }
         } else if constexpr (std::is_same_v<T, Stats>) {
           j["type"] = "stats";
           j["session"] = {{"frames", b.session_frames}, {"bytes", b.session_bytes}};
@@ -659,7 +703,9 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
       if (r.has("scene")) w.scene = r.string("scene");
       rep.body = w;
     } else if (env.type == "ok") {
-      rep.body = Ok{};
+      Ok ok;
+      if (r.has("camera")) ok.camera = read_camera(r.get("camera"), "reply.camera", limits);
+      rep.body = ok;
     } else if (env.type == "bye") {
       rep.body = Bye{r.has("reason") ? r.string("reason") : ""};
     } else if (env.type == "progress") {
@@ -755,6 +801,23 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
                         s["min"].is_number() && s.contains("max") && s["max"].is_number();
         if (!ok) refuse("reply.scalar", "not an object of a name and numbers min and max");
         si.scalar = ScalarInfo{s["name"].get<std::string>(), s["min"].get<double>(), s["max"].get<double>()};
+      }
+      if (r.has("camera")) si.camera = read_camera(r.get("camera"), "reply.camera", limits);
+      if (r.has("transfer_function")) {
+        const json& t = r.get("transfer_function");
+        if (!t.is_object()) refuse("reply.transfer_function", "not an object");
+        ObjectReader tr(t, "reply.transfer_function", limits);
+        si.transfer_function = read_transfer_function(tr, "reply.transfer_function", limits);
+      }
+      if (r.has("presets")) {
+        const json& p = r.get("presets");
+        if (!p.is_object() || p.size() > 16) refuse("reply.presets", "not an object of at most 16 presets");
+        for (const auto& [name, t] : p.items()) {
+          const std::string path = "reply.presets." + name.substr(0, 64);
+          if (!t.is_object()) refuse(path, "not an object");
+          ObjectReader tr(t, path, limits);
+          si.presets.push_back({name, read_transfer_function(tr, path, limits)});
+        }
       }
       rep.body = si;
     } else if (env.type == "error") {

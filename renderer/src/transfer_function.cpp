@@ -75,6 +75,14 @@ Lut make_lut(const TransferFunction& tf) {
   return lut;
 }
 
+TransferFunction default_transfer_function() {
+  // default_lut's ramps: luminance 0 -> (1, 0.97, 0.9) and opacity 0.2 -> 0.35 over 48..208.
+  TransferFunction tf;
+  tf.color = {{48.0, glm::dvec3(0.0)}, {208.0, glm::dvec3(1.0, 0.97, 0.90)}};
+  tf.alpha = {{48.0, 0.20}, {208.0, 0.35}};
+  return tf;
+}
+
 bool parse_preset(const std::string& name, TfPreset& out) {
   if (name == "opaque") {
     out = TfPreset::kOpaque;

@@ -37,6 +37,37 @@ Lut shift_lut(const Lut& lut, int shift) {
   return out;
 }
 
+Camera frame_box(const glm::dvec3& lo, const glm::dvec3& hi, const Camera& like) {
+  Camera c = like;
+  const glm::dvec3 centre = 0.5 * (lo + hi);
+  const double radius = std::max(0.5 * glm::length(hi - lo), 1e-9);
+  glm::dvec3 dir = like.eye - like.target;
+  const double len = glm::length(dir);
+  if (!(len > 0.0) || !std::isfinite(len)) {
+    const Camera standard;
+    dir = standard.eye - standard.target;
+  }
+  dir = glm::normalize(dir);
+  // The distance at which a sphere of this radius is tangent to the view cone: the whole
+  // box is in view at any rotation, and the eye is outside it.
+  double distance = 3.0 * radius;
+  if (c.projection == Projection::kOrthographic) {
+    c.ortho_height = 2.0 * radius;
+  } else {
+    const double half = 0.5 * glm::radians(std::clamp(c.fov_deg, 1e-3, 179.0));
+    distance = radius / std::sin(half);
+  }
+  c.target = centre;
+  c.eye = centre + distance * dir;
+  // An up parallel to the view direction makes no camera: take the axis least along it.
+  const double up_len = glm::length(c.up);
+  if (!(up_len > 0.0) || !std::isfinite(up_len) || std::abs(glm::dot(c.up / up_len, dir)) > 0.999) {
+    const glm::dvec3 a = glm::abs(dir);
+    c.up = a.y <= a.x && a.y <= a.z ? glm::dvec3(0, 1, 0) : a.z <= a.x ? glm::dvec3(0, 0, 1) : glm::dvec3(1, 0, 0);
+  }
+  return c;
+}
+
 CameraRay camera_ray(const Camera& cam, double aspect, double nx, double ny) {
   const glm::dvec3 f = glm::normalize(cam.target - cam.eye);
   const glm::dvec3 r = glm::normalize(glm::cross(f, cam.up));

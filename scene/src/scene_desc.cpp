@@ -364,8 +364,10 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
   if (j.contains("view")) {
     const json& v = j["view"];
     only_keys(v, "view", {"eye", "target", "up", "fov_deg", "preset"});
-    if (v.contains("eye")) s.view.eye = vec3(v["eye"], "view.eye");
-    if (v.contains("target")) s.view.target = vec3(v["target"], "view.target");
+    s.view.eye_given = v.contains("eye");
+    s.view.target_given = v.contains("target");
+    if (s.view.eye_given) s.view.eye = vec3(v["eye"], "view.eye");
+    if (s.view.target_given) s.view.target = vec3(v["target"], "view.target");
     if (v.contains("up")) s.view.up = vec3(v["up"], "view.up");
     if (v.contains("fov_deg")) s.view.fov_deg = number_in(v["fov_deg"], "view.fov_deg", 0, 179, true);
     if (v.contains("preset")) s.view.preset = string(v["preset"], "view.preset");

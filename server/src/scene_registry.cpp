@@ -15,6 +15,21 @@ namespace vlic::server {
 
 namespace fs = std::filesystem;
 
+renderer::Camera initial_camera(const scene::ViewDesc& v, const std::pair<glm::dvec3, glm::dvec3>& box) {
+  renderer::Camera c{v.eye, v.target, v.up, v.fov_deg};
+  if (!v.eye_given) {
+    // Frame the box along the default direction; a given target stays the centre.
+    c = renderer::frame_box(box.first, box.second, renderer::Camera{v.eye, v.target, v.up, v.fov_deg});
+    if (v.target_given) {
+      c.eye += v.target - c.target;
+      c.target = v.target;
+    }
+  } else if (!v.target_given) {
+    c.target = 0.5 * (box.first + box.second);
+  }
+  return c;
+}
+
 std::optional<renderer::TfPreset> view_preset(const scene::SceneDesc& desc) {
   if (desc.view.preset.empty()) return std::nullopt;
   renderer::TfPreset p{};
@@ -62,8 +77,18 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
                  desc.name, out->time.volumes, out->time.dt, r.triangles, r.splits, r.swaps, r.left_domain, r.stalled,
                  100.0 * b.time->agreement.disagree_fraction());
   }
-  out->initial_camera = {desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
-  if (preset) out->initial_lut = renderer::make_lut(renderer::preset_transfer_function(*preset, b.histogram));
+  out->initial_camera = initial_camera(desc.view, scene_box(si));
+  si.camera = camera_state(out->initial_camera);
+  for (const auto p : {renderer::TfPreset::kOpaque, renderer::TfPreset::kSemiTransparent}) {
+    si.presets.push_back({p == renderer::TfPreset::kOpaque ? "opaque" : "semi-transparent",
+                          transfer_function_points(renderer::preset_transfer_function(p, b.histogram))});
+  }
+  renderer::TransferFunction first = renderer::default_transfer_function();
+  if (preset) {
+    first = renderer::preset_transfer_function(*preset, b.histogram);
+    out->initial_lut = renderer::make_lut(first);
+  }
+  si.transfer_function = transfer_function_points(first);
 
   // The vector field for arrow plots, the speed and the surface: the bake's own when it
   // just baked (and the scene needs no scalar grid beside it), else the bake's first

@@ -154,7 +154,23 @@ void Session::update_view(std::int64_t id, Edit&& edit) {
 
 template <>
 void Session::on_command(std::int64_t id, const pr::CameraCmd& c) {
-  update_view(id, [&](renderer::ViewState& v) { apply_camera(v.camera, c); });
+  renderer::ViewState next = view_;
+  if (c.fit == pr::CameraFit::kScene) next.camera = scene_->initial_camera;
+  apply_camera(next.camera, c);
+  if (c.fit == pr::CameraFit::kBox) {
+    const auto [lo, hi] = scene_box(scene_->info);
+    next.camera = renderer::frame_box(lo, hi, next.camera);
+  }
+  try {
+    renderer::check_view(next, {ctx_.options.limits.max_image_size});
+  } catch (const renderer::RendererError& e) {
+    reply_error(id, pr::code::kBadView, e.what());
+    return;
+  }
+  view_ = std::move(next);
+  // The camera the session now has: a client that asked for a fit, or sent only some
+  // fields, learns where it stands.
+  send_reply({id, pr::Ok{camera_state(view_.camera)}});
 }
 
 template <>

@@ -49,6 +49,10 @@ TEST(Codec, RequestsRoundTrip) {
       {27, ByeCmd{}},
       {29, SceneListCmd{}},
       {30, LoadSceneCmd{"disk_2-B"}},
+      {32, CameraCmd{std::nullopt, std::nullopt, Vec3{0, 0, 1}, std::nullopt, std::nullopt, std::nullopt,
+                     CameraFit::kBox}},
+      {33, CameraCmd{std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt,
+                     CameraFit::kScene}},
   };
   for (const auto& r : reqs) {
     auto d = decode_request(encode_request(r));
@@ -69,6 +73,7 @@ TEST(Codec, RepliesRoundTrip) {
       {8, SceneList{{{"cavity", true, true}, {"disk", false, false}}, "cavity"}},
       {8, SceneList{}},
       {9, Progress{"lic", 0.25}},
+      {10, Ok{CameraState{{1, 2, 3}, {0.5, 0.5, 0.5}, {0, 0, 1}, 45, true, 2.5}}},
   };
   for (const auto& r : reps) {
     auto d = decode_reply(encode_reply(r));
@@ -290,4 +295,27 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
   EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, fusion, surface, clip_geometry, animation)");
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
+}
+
+// What a viewer needs of a scene: its first camera, its first table and the presets as
+// points, so that an editor can start from them.
+TEST(Codec, SceneInfoCarriesCameraAndTables) {
+  SceneInfo si{"disk", {64, 64, 112}, {-10, -10, -5}, {0.3125, 0.3125, 0.125}, {"lic"}, 0, {1, 2, 3}};
+  si.camera = CameraState{{34.3, -41.1, 15.5}, {0, 0, 0.08}, {0, 0, 1}, 30, false, 1};
+  si.transfer_function = TransferFunctionCmd{std::nullopt, {{48, {0, 0, 0}}, {208, {1, 0.97, 0.9}}}, {{48, 0.2}, {208, 0.35}}};
+  si.presets = {{"opaque", TransferFunctionCmd{std::nullopt, {{10, {0, 0, 0}}}, {{10, 0.25}, {90, 0.6}}}},
+                {"semi-transparent", TransferFunctionCmd{std::nullopt, {{0, {1, 1, 1}}}, {{50, 0}, {255, 0.35}}}}};
+  const std::string text = encode_reply({5, si});
+  EXPECT_NE(text.find(R"("camera":{"eye":[34.3,-41.1,15.5])"), std::string::npos) << text;
+  EXPECT_NE(text.find(R"("presets":{"opaque":{"alpha":[[10.0,0.25],[90.0,0.6]])"), std::string::npos) << text;
+  auto d = decode_reply(text);
+  ASSERT_TRUE(std::holds_alternative<Reply>(d)) << std::get<DecodeError>(d).message;
+  EXPECT_EQ(std::get<SceneInfo>(std::get<Reply>(d).body), si);
+}
+
+TEST(Codec, CameraFitIsBoxOrScene) {
+  const auto e = error_of(R"({"v":1,"id":3,"type":"camera","fit":"sphere"})");
+  EXPECT_EQ(e.code, code::kBadMessage);
+  EXPECT_EQ(e.message, R"(camera.fit: must be "box" or "scene")");
+  EXPECT_EQ(error_of(R"({"v":1,"id":3,"type":"camera","fit":1})").code, code::kBadMessage);
 }

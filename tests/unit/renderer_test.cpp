@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <glm/geometric.hpp>
+#include <glm/trigonometric.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -128,6 +129,71 @@ TEST(View, FrameMatricesBracketTheBox) {
   const auto n = frame_matrices(c, 1.0, glm::dvec3(0.0), glm::dvec3(1.0));
   EXPECT_GT(n.near_dist, 0.0);
   EXPECT_LT(n.near_dist, 1e-3);
+}
+
+namespace {
+// The box's corners in normalised device coordinates of the renderer's own matrices.
+std::vector<glm::dvec3> projected_corners(const Camera& c, double aspect, const glm::dvec3& lo, const glm::dvec3& hi) {
+  const auto m = frame_matrices(c, aspect, lo, hi);
+  std::vector<glm::dvec3> out;
+  for (int i = 0; i < 8; ++i) {
+    const glm::dvec3 p((i & 1) ? hi.x : lo.x, (i & 2) ? hi.y : lo.y, (i & 4) ? hi.z : lo.z);
+    const glm::dvec4 q = m.projection * m.view * glm::dvec4(p, 1.0);
+    out.emplace_back(glm::dvec3(q) / q.w);
+  }
+  return out;
+}
+}  // namespace
+
+// A data set in world units (origin far from 0, spacing 1.6, as a user's VDB file is): the
+// framed camera sees every corner, and the box fills a good part of the view.
+TEST(View, FrameBoxSeesTheWholeBoxInWorldUnits) {
+  const glm::dvec3 lo(1000.0, -250.0, 40.0), hi(1000.0 + 64 * 1.6, -250.0 + 48 * 1.6, 40.0 + 112 * 1.6);
+  for (const double fov : {10.0, 30.0, 90.0}) {
+    Camera like;  // the default camera aims at the unit cube, far outside this box
+    like.fov_deg = fov;
+    const Camera c = frame_box(lo, hi, like);
+    EXPECT_EQ(c.target, 0.5 * (lo + hi));
+    // The default camera's direction is kept.
+    EXPECT_NEAR(glm::dot(glm::normalize(c.eye - c.target), glm::normalize(like.eye - like.target)), 1.0, 1e-12);
+    const double r = 0.5 * glm::length(hi - lo);
+    EXPECT_NEAR(glm::length(c.eye - c.target), r / std::sin(glm::radians(fov / 2)), 1e-9 * r);
+    double extent = 0.0;
+    for (const auto& q : projected_corners(c, 1.0, lo, hi)) {
+      EXPECT_LE(std::abs(q.x), 1.0) << fov;
+      EXPECT_LE(std::abs(q.y), 1.0) << fov;
+      EXPECT_GT(q.z, -1.0);
+      EXPECT_LT(q.z, 1.0);
+      extent = std::max({extent, std::abs(q.x), std::abs(q.y)});
+    }
+    // Not lost in the middle: the sphere's fit leaves the box at least half the view.
+    EXPECT_GT(extent, 0.5) << fov;
+  }
+  // Orthographic: the visible height is the bounding sphere's diameter.
+  Camera ortho;
+  ortho.projection = Projection::kOrthographic;
+  const Camera o = frame_box(lo, hi, ortho);
+  EXPECT_DOUBLE_EQ(o.ortho_height, glm::length(hi - lo));
+  for (const auto& q : projected_corners(o, 1.0, lo, hi)) {
+    EXPECT_LE(std::abs(q.x), 1.0);
+    EXPECT_LE(std::abs(q.y), 1.0);
+  }
+}
+
+TEST(View, FrameBoxMendsADegenerateDirectionAndUp) {
+  Camera like;
+  like.eye = like.target;  // no direction: the default camera's
+  Camera c = frame_box(glm::dvec3(0.0), glm::dvec3(1.0), like);
+  EXPECT_NO_THROW((void)frame_matrices(c, 1.6, glm::dvec3(0.0), glm::dvec3(1.0)));
+  like = Camera{};
+  like.eye = {0.5, 5.0, 0.5};  // looking straight down +y with up +y
+  c = frame_box(glm::dvec3(0.0), glm::dvec3(1.0), like);
+  EXPECT_LT(std::abs(glm::dot(glm::normalize(c.up), glm::normalize(c.eye - c.target))), 0.999);
+  EXPECT_NO_THROW((void)frame_matrices(c, 1.6, glm::dvec3(0.0), glm::dvec3(1.0)));
+}
+
+TEST(Lut, DefaultTableIsItsPoints) {
+  EXPECT_EQ(make_lut(default_transfer_function()), default_lut());
 }
 
 TEST(Lut, DefaultRampIsMonotoneAndNotTransparent) {

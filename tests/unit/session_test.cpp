@@ -8,6 +8,8 @@
 #include "vlic/server/session.h"
 #include "vlic/scene/field_source.h"
 
+#include <glm/geometric.hpp>
+#include <glm/trigonometric.hpp>
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -284,6 +286,68 @@ TEST(Session, ViewCommandsChangeTheJobAndBadOnesKeepTheLastView) {
   // A surface the scene lacks.
   h.session->on_text(msg(pr::SurfaceCmd{}, 8));
   EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+}
+
+// camera's reply states the camera; "fit" places it: "box" frames the scene's box along
+// the view direction, "scene" returns to the scene's first camera.
+TEST(Session, CameraRepliesWithTheCameraAndFitsTheBoxOrTheScene) {
+  Harness h;
+  auto scene = std::const_pointer_cast<LoadedScene>(h.ctx.first_scene);
+  scene->info.origin = {100, 200, -50};
+  scene->info.spacing = {2, 2, 2};  // the box [100, 116] x [200, 216] x [-50, -34]
+  h.session = std::make_unique<Session>(8, h.ctx, h.port);
+  h.hello();
+  pr::CameraCmd fit;
+  fit.eye = pr::Vec3{0.5, 0.5, 10};  // looking along -z at the unit cube
+  fit.target = pr::Vec3{0.5, 0.5, 0.5};
+  fit.fit = pr::CameraFit::kBox;
+  h.session->on_text(msg(fit, 2));
+  const auto* ok = h.port.reply_body<pr::Ok>(1);
+  ASSERT_NE(ok, nullptr);
+  ASSERT_TRUE(ok->camera.has_value());
+  EXPECT_EQ(ok->camera->target, (pr::Vec3{108, 208, -42}));
+  const double d = std::sqrt(3.0 * 16 * 16) / 2 / std::sin(glm::radians(15.0));  // fov 30
+  EXPECT_NEAR(ok->camera->eye[2], -42 + d, 1e-9);
+  EXPECT_NEAR(ok->camera->eye[0], 108, 1e-9);
+  EXPECT_EQ(h.session->view().camera.target, glm::dvec3(108, 208, -42));
+  // A plain camera message is answered with the merged camera too.
+  pr::CameraCmd zoom;
+  zoom.fov_deg = 20;
+  h.session->on_text(msg(zoom, 3));
+  ok = h.port.reply_body<pr::Ok>(2);
+  ASSERT_NE(ok, nullptr);
+  EXPECT_EQ(ok->camera->fov_deg, 20);
+  EXPECT_EQ(ok->camera->target, (pr::Vec3{108, 208, -42}));
+  // Back to the scene's own camera; other fields of the message apply on top.
+  pr::CameraCmd reset;
+  reset.fit = pr::CameraFit::kScene;
+  reset.fov_deg = 40;
+  h.session->on_text(msg(reset, 4));
+  ok = h.port.reply_body<pr::Ok>(3);
+  ASSERT_NE(ok, nullptr);
+  EXPECT_EQ(ok->camera->eye, (pr::Vec3{2, 2, 2}));
+  EXPECT_EQ(ok->camera->fov_deg, 40);
+}
+
+// A scene file without a view frames its box (world units, far from the unit cube).
+TEST(SceneRegistry, InitialCameraFramesTheBoxWithoutAView) {
+  const std::pair<glm::dvec3, glm::dvec3> box{{-10, -10, -5}, {10, 10, 9}};
+  vlic::scene::ViewDesc v;  // nothing given
+  const auto c = initial_camera(v, box);
+  EXPECT_EQ(c.target, glm::dvec3(0, 0, 2));
+  EXPECT_NEAR(glm::length(c.eye - c.target), 0.5 * glm::length(box.second - box.first) / std::sin(glm::radians(15.0)),
+              1e-9);
+  v.target = {1, 2, 3};
+  v.target_given = true;
+  EXPECT_EQ(initial_camera(v, box).target, glm::dvec3(1, 2, 3));
+  v = {};
+  v.eye = {0, 0, 50};
+  v.eye_given = true;
+  const auto e = initial_camera(v, box);
+  EXPECT_EQ(e.eye, glm::dvec3(0, 0, 50));
+  EXPECT_EQ(e.target, glm::dvec3(0, 0, 2));  // the box's centre
+  v.target_given = true;                      // both given: the file's view as it is
+  EXPECT_EQ(initial_camera(v, box).target, glm::dvec3(0.5, 0.5, 0.5));
 }
 
 TEST(Session, ClipByOneSurfaceJoinedWithTheBox) {

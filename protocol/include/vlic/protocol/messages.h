@@ -26,6 +26,12 @@ struct Hello {
   friend bool operator==(const Hello&, const Hello&) = default;
 };
 
+/// "fit": the server places the camera itself. kBox: after the message's other fields,
+/// target at the box's centre and the eye along the view direction at the distance where
+/// the box fills the view. kScene: first back to the scene's initial camera, then the
+/// message's other fields.
+enum class CameraFit { kNone, kBox, kScene };
+
 /// Camera change: fields that are absent keep the session's current value (the scene's
 /// initial view until changed).
 struct CameraCmd {
@@ -35,6 +41,7 @@ struct CameraCmd {
   std::optional<double> fov_deg;  // (0, 180)
   std::optional<bool> orthographic;   // "projection": "orthographic" or "perspective"
   std::optional<double> ortho_height; // visible height of an orthographic view, world units, > 0
+  CameraFit fit = CameraFit::kNone;   // "fit": "box" or "scene"
   friend bool operator==(const CameraCmd&, const CameraCmd&) = default;
 };
 
@@ -227,8 +234,27 @@ struct Welcome {
   friend bool operator==(const Welcome&, const Welcome&) = default;
 };
 
+/// A whole camera, as the server states it (scene_info, and the reply to camera).
+struct CameraState {
+  Vec3 eye{};
+  Vec3 target{};
+  Vec3 up{};
+  double fov_deg = 30.0;
+  bool orthographic = false;   // "projection"
+  double ortho_height = 1.0;
+  friend bool operator==(const CameraState&, const CameraState&) = default;
+};
+
 struct Ok {
+  std::optional<CameraState> camera;  // the reply to camera: the session's camera after it
   friend bool operator==(const Ok&, const Ok&) = default;
+};
+
+/// A preset's points as placed for one scene.
+struct NamedTransferFunction {
+  std::string name;
+  TransferFunctionCmd points;  // color and alpha
+  friend bool operator==(const NamedTransferFunction&, const NamedTransferFunction&) = default;
 };
 
 /// The scalar a scene offers to the voi and fusion messages: its name (a field of
@@ -252,6 +278,12 @@ struct SceneInfo {
   int time_volumes = 0;               // time surfaces after the seed (0: the scene has none)
   std::vector<std::uint64_t> histogram;  // 256 bins of the 8-bit LIC (bin 0: outside the VOI)
   std::optional<ScalarInfo> scalar;      // "speed", or the scene's own scalar grid
+  // The camera a session starts with: the scene file's view, or one framing the box.
+  std::optional<CameraState> camera;
+  // The table a session starts with, as points (a client's editor starts from them), and
+  // the presets' points placed from this scene's histogram.
+  std::optional<TransferFunctionCmd> transfer_function;
+  std::vector<NamedTransferFunction> presets;
   friend bool operator==(const SceneInfo&, const SceneInfo&) = default;
 };
 

@@ -41,6 +41,10 @@ void check_transfer_function(const TransferFunction& tf);
 /// The table of `tf` (checked first): entry i holds the functions' values at x = i.
 [[nodiscard]] Lut make_lut(const TransferFunction& tf);
 
+/// The control points of default_lut(): make_lut of them is that table, entry for entry.
+/// A client's transfer-function editor starts from them.
+[[nodiscard]] TransferFunction default_transfer_function();
+
 enum class TfPreset : std::uint8_t {
   kOpaque,           ///< Fig. 3 left: high opacity over the whole peak: a solid block with LIC on its faces
   kSemiTransparent,  ///< Fig. 3 right: only the bright side of the peak is visible: streaks in depth

@@ -86,10 +86,14 @@ struct TimeSurfacesDesc {
   friend bool operator==(const TimeSurfacesDesc&, const TimeSurfacesDesc&) = default;
 };
 
-/// The initial camera of every session that opens the scene (world units).
+/// The initial camera of every session that opens the scene (world units). Without an
+/// `eye` the server frames the scene's box (renderer::frame_box, along eye - target of
+/// these defaults); without a `target` it aims at the box's centre.
 struct ViewDesc {
   glm::dvec3 eye{2.2, 1.6, 2.6};
   glm::dvec3 target{0.5, 0.5, 0.5};
+  bool eye_given = false;     // the scene file names "eye"
+  bool target_given = false;  // ... and "target"
   glm::dvec3 up{0.0, 1.0, 0.0};
   double fov_deg = 30.0;  // vertical field of view, degrees, (0, 180)
   // The first transfer function of a session: a preset's name ("opaque",

@@ -46,6 +46,12 @@ struct LoadedScene {
   [[nodiscard]] bool has_surface() const { return surface && !surface->indices.empty(); }
 };
 
+/// The camera every session of a scene starts with: the scene file's view, framing the
+/// box `box` (world units) where the view names no eye (renderer::frame_box), aimed at
+/// the box's centre where it names no target.
+[[nodiscard]] renderer::Camera initial_camera(const scene::ViewDesc& view,
+                                              const std::pair<glm::dvec3, glm::dvec3>& box);
+
 /// The preset a scene's `view.preset` names (none when empty). Throws scene::SceneError
 /// for an unknown name, so that it is refused before anything is baked.
 [[nodiscard]] std::optional<renderer::TfPreset> view_preset(const scene::SceneDesc& desc);

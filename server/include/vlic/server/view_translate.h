@@ -30,6 +30,28 @@ inline void apply_camera(renderer::Camera& cam, const protocol::CameraCmd& c) {
   if (c.ortho_height) cam.ortho_height = *c.ortho_height;
 }
 
+/// A renderer camera as the protocol states it.
+inline protocol::CameraState camera_state(const renderer::Camera& c) {
+  auto a = [](const glm::dvec3& v) { return protocol::Vec3{v.x, v.y, v.z}; };
+  return {a(c.eye), a(c.target), a(c.up), c.fov_deg, c.projection == renderer::Projection::kOrthographic,
+          c.ortho_height};
+}
+
+/// The box a scene's info names: [origin, origin + dims * spacing], world units.
+inline std::pair<glm::dvec3, glm::dvec3> scene_box(const protocol::SceneInfo& si) {
+  const glm::dvec3 lo(si.origin[0], si.origin[1], si.origin[2]);
+  const glm::dvec3 extent(si.dims[0] * si.spacing[0], si.dims[1] * si.spacing[1], si.dims[2] * si.spacing[2]);
+  return {lo, lo + extent};
+}
+
+/// A transfer function's points as the protocol carries them.
+inline protocol::TransferFunctionCmd transfer_function_points(const renderer::TransferFunction& tf) {
+  protocol::TransferFunctionCmd c;
+  for (const auto& p : tf.color) c.color.push_back({p.x, {p.rgb.r, p.rgb.g, p.rgb.b}});
+  for (const auto& p : tf.alpha) c.alpha.push_back({p.x, p.alpha});
+  return c;
+}
+
 /// The settings of a render request that stay in the view: method and spacing.
 inline void apply_render_settings(renderer::ViewState& v, const protocol::RenderCmd& r) {
   if (r.method) {
