@@ -39,6 +39,7 @@ add_subdirectory(renderer)
 add_subdirectory(protocol)
 add_subdirectory(server)
 add_subdirectory(client-cli)
+add_subdirectory(client-web)
 
 if(VLIC_BUILD_TESTS)
   enable_testing()

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs every Debian package that vlic's build, tests and demo need.
+# Installs every Debian package that vlic's build, tests and demo need
+# (scripts/web-deps.sh then installs the browser tests' one npm package).
 # Idempotent: does nothing when all are present; runs `apt-get update` only when
 # something is missing. Needs root (or sudo) only in that case.
 set -euo pipefail
@@ -15,7 +16,13 @@ packages=(
   libmeshoptimizer-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libspdlog-dev libfmt-dev libcli11-dev
+  # The browser tests (label web): Debian's Chromium, driven by npm's playwright-core.
+  chromium
 )
+# Node.js and npm: a machine may have them from elsewhere (NodeSource's nodejs carries npm);
+# Debian's packages otherwise.
+command -v node >/dev/null || packages+=(nodejs)
+command -v npm >/dev/null || packages+=(npm)
 
 missing=()
 for p in "${packages[@]}"; do

@@ -13,7 +13,7 @@ vlic_module(server
   src/png_write.cpp)
 target_link_libraries(vlic_server
   PUBLIC vlic::protocol vlic::scene vlic::renderer
-  PRIVATE Boost::headers PkgConfig::OIIO spdlog::spdlog Threads::Threads ZLIB::ZLIB TBB::tbb)
+  PRIVATE vlic::client_web Boost::headers PkgConfig::OIIO spdlog::spdlog Threads::Threads ZLIB::ZLIB TBB::tbb)
 
 add_executable(vlic-server app/main.cpp)
 target_link_libraries(vlic-server PRIVATE vlic::server vlic::scene vlic::renderer vlic::protocol spdlog::spdlog CLI11::CLI11

@@ -41,3 +41,14 @@ set_tests_properties(integration_server PROPERTIES TIMEOUT 300)
 vlic_test(numerics_flow numerics SOURCES numerics/flow_numerics_test.cpp unit/main.cpp
           LIBS vlic::flow vlic::scene TBB::tbb)
 set_tests_properties(numerics_flow PROPERTIES TIMEOUT 600)
+
+# The web viewer in Debian's Chromium against a real server (tests/web; npm packages from
+# scripts/web-deps.sh). Node's own test runner; the tests share one server and browser.
+find_program(VLIC_NODE node)
+if(NOT VLIC_NODE)
+  set(VLIC_NODE node)  # the test then fails saying so: scripts/install-deps.sh installs it
+endif()
+add_test(NAME web_viewer
+         COMMAND ${VLIC_NODE} --test --test-concurrency=1 ${CMAKE_CURRENT_SOURCE_DIR}/web/viewer.test.mjs)
+set_tests_properties(web_viewer PROPERTIES LABELS web TIMEOUT 600 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+  ENVIRONMENT "VLIC_SERVER_BIN=$<TARGET_FILE:vlic-server>;VLIC_WEB_OUT=${CMAKE_BINARY_DIR}/web-test-out")

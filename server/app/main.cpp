@@ -273,6 +273,13 @@ struct ServeArgs {
   std::vector<std::string> allow_origins;
 };
 
+// The address a browser opens: a wildcard listen address is reached through loopback.
+std::string viewer_url(const std::string& host, std::uint16_t port, const std::string& token) {
+  std::string h = host == "0.0.0.0" ? "127.0.0.1" : host == "::" ? "::1" : host;
+  if (h.find(':') != std::string::npos) h = "[" + h + "]";
+  return "http://" + h + ":" + std::to_string(port) + "/#token=" + token;
+}
+
 int cmd_serve(const ServeArgs& a) {
   const auto colon = a.listen.rfind(':');
   if (colon == std::string::npos) throw std::runtime_error("--listen must be HOST:PORT");
@@ -393,6 +400,10 @@ int cmd_serve(const ServeArgs& a) {
             << "/ws), token file " << token_file.string() << std::endl;
   std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base
             << "/ws --token-file " << token_file.string() << " -o frame.png" << std::endl;
+  // The viewer's address carries the token in its fragment, which a browser never sends
+  // in a request: it reaches no log, and the page drops it from the address bar at once.
+  // Printed, never logged (the log may be collected; this line is for the user).
+  std::cout << "vlic-server: open " << viewer_url(so.host, srv.port(), so.session.token) << std::endl;
   srv.run();
   stop_first();
   std::uint64_t frames = 0;

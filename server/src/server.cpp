@@ -1,5 +1,6 @@
 #include "vlic/server/server.h"
 
+#include "vlic/client_web/assets.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/server/metrics.h"
 #include "vlic/server/token.h"
@@ -32,6 +33,18 @@ using tcp = net::ip::tcp;
 namespace {
 class WsSession;
 constexpr const char* kServerName = "vlic-server 0.1";
+
+// The request's Host header when it is a plain host[:port] (the only ones a browser
+// sends), else empty: it goes into the answer's Content-Security-Policy.
+std::string http_host(const http::request<http::string_body>& req) {
+  const auto h = req.find(http::field::host);
+  if (h == req.end()) return {};
+  const std::string_view v(h->value().data(), h->value().size());
+  const bool plain = !v.empty() && v.size() <= 255 && std::all_of(v.begin(), v.end(), [](unsigned char c) {
+    return std::isalnum(c) || c == '.' || c == '-' || c == ':' || c == '[' || c == ']';
+  });
+  return plain ? std::string(v) : std::string();
+}
 // Messages above the protocol's limit are still read (up to this factor more) so that
 // they can be answered with a precise too_large error; beyond it Beast closes the
 // connection with close code 1009 (message too big).
@@ -286,6 +299,16 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   Session logic_;  // last: destroyed first, while the transport it names still exists
 };
 
+// Every HTTP answer carries these: the page may load only its own files and open only
+// its own WebSocket, never be framed, never have its type sniffed, never leak its URL.
+void set_security_headers(http::response<http::string_body>& res, const http::request<http::string_body>& req) {
+  res.set("Content-Security-Policy", content_security_policy(http_host(req)));
+  res.set("X-Content-Type-Options", "nosniff");
+  res.set("Referrer-Policy", "no-referrer");
+  res.set("X-Frame-Options", "DENY");
+  res.set("Cross-Origin-Opener-Policy", "same-origin");
+}
+
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
   HttpSession(tcp::socket&& socket, Server::Impl& srv) : stream_(std::move(socket)), srv_(srv) {}
@@ -342,21 +365,44 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     if (req.target() == "/metrics") {
       return respond(http::status::ok, to_prometheus(srv_.metrics), "text/plain; version=0.0.4");
     }
-    if (req.target() == "/") {
-      return respond(http::status::ok,
-                     "vlic server: Protocol v1 over WebSocket at /ws; GET /healthz, GET /metrics\n");
-    }
+    const std::string_view target(req.target().data(), req.target().size());
+    if (const client_web::Asset* a = client_web::find_asset(target)) return serve_asset(*a);
     respond(http::status::not_found, "not found\n");
   }
 
-  void respond(http::status status, std::string body,
-               const char* content_type = "text/plain; charset=utf-8") {
+  // A file of the web viewer. Its ETag is a digest of its bytes: a browser revalidates on
+  // every load (no-cache) and gets 304 without a body while the server binary is the same.
+  void serve_asset(const client_web::Asset& a) {
+    const auto& req = parser_->get();
+    if (const auto inm = req.find(http::field::if_none_match); inm != req.end()) {
+      const std::string_view v(inm->value().data(), inm->value().size());
+      if (v.find(a.etag) != std::string_view::npos || v == "*") {
+        return respond(http::status::not_modified, "", nullptr, &a);
+      }
+    }
+    respond(http::status::ok, std::string(reinterpret_cast<const char*>(a.bytes.data()), a.bytes.size()),
+            std::string(a.content_type).c_str(), &a);
+  }
+
+  void respond(http::status status, std::string body, const char* content_type = "text/plain; charset=utf-8",
+               const client_web::Asset* asset = nullptr) {
     auto res = std::make_shared<http::response<http::string_body>>(status, parser_->get().version());
     res->set(http::field::server, kServerName);
-    res->set(http::field::content_type, content_type);
+    if (content_type) res->set(http::field::content_type, content_type);
+    set_security_headers(*res, parser_->get());
+    if (asset) {
+      res->set(http::field::etag, std::string(asset->etag));
+      res->set(http::field::cache_control, "no-cache");
+    } else {
+      res->set(http::field::cache_control, "no-store");
+    }
     res->keep_alive(parser_->get().keep_alive() && status != http::status::service_unavailable);
     res->body() = std::move(body);
-    res->prepare_payload();
+    if (status == http::status::not_modified) {
+      res->content_length(boost::none);  // a 304 has no body and names no length
+    } else {
+      res->prepare_payload();
+    }
     if (parser_->get().method() == http::verb::head) res->body().clear();  // length stays
     http::async_write(stream_, *res,
                       [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
@@ -435,6 +481,15 @@ Server::Server(const ServerOptions& opt, RenderBackend& render)
 }
 
 Server::~Server() = default;
+
+std::string content_security_policy(std::string_view host) {
+  // CSP Level 3 browsers let 'self' cover ws: and wss: of the page's own host; the
+  // explicit ws:// source is for the others.
+  std::string connect = "'self'";
+  if (!host.empty()) connect += " ws://" + std::string(host);
+  return "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; connect-src " +
+         connect + "; base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
+}
 
 bool origin_allowed(std::string_view origin, const std::vector<std::string>& allowed) {
   auto norm = [](std::string_view s) {

@@ -609,3 +609,64 @@ TEST_F(ServerFixture, HealthzAnswers) {
   EXPECT_NE(m.body().find("vlic_render_ms_bucket{le=\"+Inf\"}"), std::string::npos);
   EXPECT_EQ(m.body().find(token_), std::string::npos);  // the token never appears
 }
+
+// The web viewer's files: GET / is the page, each file with its type, a digest ETag that
+// answers a revalidation with 304, and the security headers on every answer.
+TEST_F(ServerFixture, ServesTheWebViewerWithSecurityHeaders) {
+  const auto page = http_get(port_, "/");
+  ASSERT_EQ(page.result(), http::status::ok);
+  EXPECT_EQ(page[http::field::content_type], "text/html; charset=utf-8");
+  EXPECT_NE(page.body().find("<script type=\"module\" src=\"app.js\">"), std::string::npos) << page.body();
+  EXPECT_EQ(page.body().find(token_), std::string::npos);
+  const std::string csp(page["Content-Security-Policy"]);
+  EXPECT_NE(csp.find("default-src 'none'"), std::string::npos) << csp;
+  EXPECT_NE(csp.find("script-src 'self';"), std::string::npos) << csp;
+  EXPECT_NE(csp.find("connect-src 'self' ws://127.0.0.1;"), std::string::npos) << csp;
+  EXPECT_NE(csp.find("frame-ancestors 'none'"), std::string::npos) << csp;
+  EXPECT_EQ(page["X-Content-Type-Options"], "nosniff");
+  EXPECT_EQ(page["Referrer-Policy"], "no-referrer");
+  EXPECT_EQ(page[http::field::cache_control], "no-cache");
+  const std::string etag(page[http::field::etag]);
+  ASSERT_EQ(etag.size(), 18u) << etag;  // "16 hex digits"
+  EXPECT_EQ(http_get(port_, "/index.html").body(), page.body());
+
+  const auto js = http_get(port_, "/app.js?v=2");  // a query string names the same file
+  ASSERT_EQ(js.result(), http::status::ok);
+  EXPECT_EQ(js[http::field::content_type], "text/javascript; charset=utf-8");
+  EXPECT_EQ(js["X-Content-Type-Options"], "nosniff");
+  EXPECT_NE(std::string(js[http::field::etag]), etag);
+
+  // Revalidation: the same ETag is not modified and sends no body; another one is.
+  auto get_if = [&](const std::string& target, const std::string& inm) {
+    net::io_context ioc;
+    tcp::socket s(ioc);
+    tcp::resolver r(ioc);
+    net::connect(s, r.resolve("127.0.0.1", std::to_string(port_)));
+    http::request<http::empty_body> req{http::verb::get, target, 11};
+    req.set(http::field::host, "127.0.0.1:" + std::to_string(port_));
+    req.set(http::field::if_none_match, inm);
+    http::write(s, req);
+    beast::flat_buffer b;
+    http::response_parser<http::string_body> p;
+    p.skip(false);
+    http::read(s, b, p);
+    return p.release();
+  };
+  const auto same = get_if("/", etag);
+  EXPECT_EQ(same.result(), http::status::not_modified);
+  EXPECT_TRUE(same.body().empty());
+  EXPECT_EQ(std::string(same[http::field::etag]), etag);
+  EXPECT_NE(std::string(same["Content-Security-Policy"]).find("ws://127.0.0.1:" + std::to_string(port_)),
+            std::string::npos);
+  EXPECT_EQ(get_if("/", "\"0000000000000000\"").result(), http::status::ok);
+
+  const auto missing = http_get(port_, "/../CMakeLists.txt");
+  EXPECT_EQ(missing.result(), http::status::not_found);
+  EXPECT_EQ(missing["X-Content-Type-Options"], "nosniff");
+  EXPECT_EQ(http_get(port_, "/nothing.js").result(), http::status::not_found);
+}
+
+// The address the server prints for the browser carries the token in the fragment only.
+TEST_F(ServerFixture, PrintsTheViewerUrlWithTheTokenInTheFragment) {
+  EXPECT_EQ(viewer_line_, "vlic-server: open http://127.0.0.1:" + std::to_string(port_) + "/#token=" + token_);
+}

@@ -114,6 +114,12 @@ class ServerFixture : public ::testing::Test {
         break;
       }
     }
+    // Then the CLI's and the browser's lines (printed at once after it).
+    for (int i = 0; i < 2 && std::fgets(line, sizeof line, f); ++i) {
+      std::string s(line);
+      if (!s.empty() && s.back() == '\n') s.pop_back();
+      if (s.rfind("vlic-server: open ", 0) == 0) viewer_line_ = s;
+    }
     server_stdout_ = f;  // kept open so the server never writes into a closed pipe
     ASSERT_GT(port_, 0) << "server did not report its port";
     std::ifstream(token_file_) >> token_;
@@ -145,6 +151,7 @@ class ServerFixture : public ::testing::Test {
   static inline pid_t server_pid_ = 0;
   static inline int port_ = 0;
   static inline FILE* server_stdout_ = nullptr;
+  static inline std::string viewer_line_;  // "vlic-server: open http://...#token=..."
   static inline std::vector<std::string> extra_args_;  // more `serve` flags, set before SetUpTestSuite
 };
 

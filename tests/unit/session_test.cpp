@@ -771,3 +771,12 @@ TEST(RenderPool, SessionsGoToTheLeastLoadedBackendAndStayThere) {
   EXPECT_EQ(b0.drops + b1.drops + b2.drops, 1);
   EXPECT_THROW(RenderPool({}), std::invalid_argument);
 }
+
+TEST(Origin, ThePagePolicyAllowsOnlyItsOwnOriginAndWebSocket) {
+  const std::string p = content_security_policy("127.0.0.1:8765");
+  EXPECT_EQ(p,
+            "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; "
+            "connect-src 'self' ws://127.0.0.1:8765; base-uri 'none'; form-action 'none'; frame-ancestors 'none'");
+  // Without a usable Host only 'self'.
+  EXPECT_NE(content_security_policy("").find("connect-src 'self';"), std::string::npos);
+}

@@ -1,5 +1,6 @@
-// The network front: HTTP and WebSocket on one port (Boost.Beast). GET /healthz, and the
-// Protocol v1 WebSocket on /ws. One I/O thread; rendering happens on RenderService's thread.
+// The network front: HTTP and WebSocket on one port (Boost.Beast). GET /healthz,
+// GET /metrics, the web viewer's files (GET /, GET /NAME), and the Protocol v1 WebSocket
+// on /ws. One I/O thread; rendering happens on RenderService's thread.
 #pragma once
 
 #include "vlic/protocol/codec.h"
@@ -38,6 +39,11 @@ struct ServerOptions {
 /// browser), or one equal to an allowed origin (scheme and host case-insensitive, a
 /// trailing slash ignored).
 [[nodiscard]] bool origin_allowed(std::string_view origin, const std::vector<std::string>& allowed);
+
+/// The Content-Security-Policy of every HTTP answer: scripts, styles and images of the
+/// server's own origin only, and WebSockets to it (`host`: the request's Host header, or
+/// empty); no frames, forms, plugins or other origins.
+[[nodiscard]] std::string content_security_policy(std::string_view host);
 
 class Server {
  public:

@@ -1,0 +1,453 @@
+// The side panel's controls: each edits the client's view state and tells the app which
+// messages that changes (app.change(types, kind)); the app sends them, then a render.
+// "interactive" while a slider or handle moves (reduced JPEG frames), "full" when it is let
+// go, "anim" for animation steps.
+
+import { TfEditor, toHex, fromHex } from './tf_editor.js';
+import { dot, offsetRange, length, sub } from './camera.js';
+
+const $ = (id) => document.getElementById(id);
+const AXES = { x: [1, 0, 0], y: [0, 1, 0], z: [0, 0, 1] };
+export const MAX_CLIP_PLANES = 6;
+export const SHIFT_STEP = Math.round(255 / 16);
+
+const fmt = (v) => (Math.abs(v) >= 100 ? v.toFixed(1) : Math.abs(v) >= 1 ? v.toFixed(3) : v.toPrecision(3));
+
+function el(tag, props = {}, children = []) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(props)) {
+    if (k === 'class') e.className = v;
+    else if (k === 'text') e.textContent = v;
+    else e[k] = v;
+  }
+  for (const c of children) e.append(c);
+  return e;
+}
+
+/** Slider-like control: 'input' while it moves, 'change' when let go. */
+function onSlide(input, fn) {
+  input.addEventListener('input', () => fn(true));
+  input.addEventListener('change', () => fn(false));
+}
+
+export class Panels {
+  constructor(app) {
+    this.app = app;
+    this.tf = new TfEditor($('tf-editor'), {
+      onChange: (interactive) => {
+        const s = app.state;
+        s.tf = { color: this.tf.color, alpha: this.tf.alpha, preset: null };
+        app.change(['transfer_function'], interactive ? 'interactive' : 'full');
+      },
+      onSelect: (rgb) => { $('tf-color').value = toHex(rgb); },
+    });
+    this.bindView();
+    this.bindTf();
+    this.bindClip();
+    this.bindArrows();
+    this.bindVoi();
+    this.bindAnimation();
+  }
+
+  get s() { return this.app.state; }
+
+  // ---- View ----
+  bindView() {
+    $('size').addEventListener('change', (e) => {
+      this.s.sizeChoice = e.target.value;
+      this.app.layoutCanvas();
+      this.app.change([], 'full');
+    });
+    $('method').addEventListener('change', (e) => {
+      this.s.method = e.target.value;
+      this.app.change([], 'full');
+    });
+    onSlide($('spacing'), (interactive) => {
+      this.s.spacing = Number($('spacing').value);
+      $('spacing-out').textContent = String(this.s.spacing);
+      this.app.change([], interactive ? 'interactive' : 'full');
+    });
+    $('projection').addEventListener('change', (e) => {
+      const c = this.s.camera;
+      if (e.target.value === 'orthographic' && c.projection !== 'orthographic') {
+        // Same scale at the target as the perspective view had.
+        c.ortho_height = 2 * length(sub(c.eye, c.target)) * Math.tan((c.fov_deg * Math.PI) / 360);
+      }
+      c.projection = e.target.value;
+      this.syncCamera();
+      this.app.change(['camera'], 'full');
+    });
+    onSlide($('fov'), (interactive) => {
+      this.s.camera.fov_deg = Number($('fov').value);
+      $('fov-out').textContent = `${this.s.camera.fov_deg}°`;
+      this.app.change(['camera'], interactive ? 'interactive' : 'full');
+    });
+  }
+
+  syncCamera() {
+    const c = this.s.camera;
+    $('projection').value = c.projection;
+    $('fov').value = String(Math.round(c.fov_deg));
+    $('fov-out').textContent = `${Math.round(c.fov_deg)}°`;
+    $('fov').disabled = c.projection === 'orthographic';
+  }
+
+  // ---- Transfer function ----
+  bindTf() {
+    $('tf-log').addEventListener('change', (e) => this.tf.setLog(e.target.checked));
+    $('tf-color').addEventListener('input', (e) => this.tf.setSelectedColor(fromHex(e.target.value), true));
+    $('tf-color').addEventListener('change', (e) => this.tf.setSelectedColor(fromHex(e.target.value), false));
+    $('tf-opaque').addEventListener('click', () => this.app.loadPreset('opaque'));
+    $('tf-semi').addEventListener('click', () => this.app.loadPreset('semi-transparent'));
+    onSlide($('lut-shift'), (interactive) => {
+      this.s.lutShift = Number($('lut-shift').value);
+      $('lut-shift-out').textContent = String(this.s.lutShift);
+      this.app.change(['lut_shift'], interactive ? 'interactive' : 'full');
+    });
+  }
+
+  syncTf() {
+    const s = this.s;
+    this.tf.setLog($('tf-log').checked);
+    this.tf.setHistogram(this.app.sceneInfo?.histogram);
+    this.tf.setPoints(s.tf.color, s.tf.alpha);
+    // The editor owns the arrays from here on; state refers to them.
+    s.tf.color = this.tf.color;
+    s.tf.alpha = this.tf.alpha;
+    this.syncLutShift();
+  }
+
+  syncLutShift() {
+    const v = Math.max(-255, Math.min(255, this.s.lutShift));
+    $('lut-shift').value = String(v);
+    $('lut-shift-out').textContent = String(this.s.lutShift);
+  }
+
+  // ---- Clip planes ----
+  bindClip() {
+    $('clip-add').addEventListener('click', () => {
+      const s = this.s;
+      if (s.clipPlanes.length >= MAX_CLIP_PLANES) {
+        $('clip-msg').textContent = `at most ${MAX_CLIP_PLANES} clip planes`;
+        return;
+      }
+      const n = [1, 0, 0];
+      s.clipPlanes.push({ normal: n, offset: dot(n, this.app.box.centre) });
+      this.renderClipList();
+      this.app.change(['clip_plane'], 'full');
+    });
+  }
+
+  renderClipList() {
+    const s = this.s, box = this.app.box;
+    const list = $('clip-list');
+    list.replaceChildren();
+    $('clip-msg').textContent = s.clipPlanes.length >= MAX_CLIP_PLANES ? `${MAX_CLIP_PLANES} planes: the most there can be` : '';
+    s.clipPlanes.forEach((p, i) => {
+      const [mn, mx] = offsetRange(p.normal, box.lo, box.hi);
+      const setAxis = (a) => () => {
+        p.normal = [...AXES[a]];
+        p.offset = dot(p.normal, box.centre);
+        this.renderClipList();
+        this.app.change(['clip_plane'], 'full');
+      };
+      const axisButton = (a) => {
+        const b = el('button', { type: 'button', class: `clip-${a}`, text: a.toUpperCase(), title: `normal along ${a}` });
+        if (p.normal.every((v, k) => v === AXES[a][k])) b.classList.add('on');
+        b.addEventListener('click', setAxis(a));
+        return b;
+      };
+      const flip = el('button', { type: 'button', class: 'clip-flip', text: 'Flip', title: 'keep the other side' });
+      flip.addEventListener('click', () => {
+        p.normal = p.normal.map((v) => (v === 0 ? 0 : -v));
+        p.offset = -p.offset;
+        this.renderClipList();
+        this.app.change(['clip_plane'], 'full');
+      });
+      const remove = el('button', { type: 'button', class: 'clip-remove', text: 'Remove' });
+      remove.addEventListener('click', () => this.removePlane(i));
+      const normalInputs = [0, 1, 2].map((k) => {
+        const inp = el('input', { type: 'number', step: '0.1', class: `clip-n${'xyz'[k]}`, value: String(+p.normal[k].toFixed(4)),
+          title: `normal ${'xyz'[k]}` });
+        inp.addEventListener('change', () => {
+          const n = normalInputs.map((q) => Number(q.value));
+          if (!n.every(Number.isFinite) || Math.hypot(...n) < 1e-9) {
+            $('clip-msg').textContent = 'a clip plane needs a normal that is not zero';
+            return;
+          }
+          p.normal = n;
+          const [a, b] = offsetRange(n, box.lo, box.hi);
+          p.offset = Math.min(b, Math.max(a, p.offset));
+          this.renderClipList();
+          this.app.change(['clip_plane'], 'full');
+        });
+        return inp;
+      });
+      const step = (mx - mn) / 1000 || 0.001;
+      const offset = el('input', { type: 'range', class: 'clip-offset', min: String(mn), max: String(mx), step: String(step),
+        value: String(p.offset), title: 'keeps the points x with dot(normal, x) >= offset' });
+      const out = el('output', { class: 'clip-offset-out', text: fmt(p.offset) });
+      onSlide(offset, (interactive) => {
+        p.offset = +Number(offset.value).toPrecision(6);
+        out.textContent = fmt(p.offset);
+        this.app.change(['clip_plane'], interactive ? 'interactive' : 'full');
+      });
+      list.append(el('div', { class: 'clip-row' }, [
+        el('div', { class: 'row' }, [el('span', { class: 'title', text: `Plane ${i}` }), axisButton('x'), axisButton('y'),
+          axisButton('z'), flip, remove]),
+        el('div', { class: 'row' }, [el('span', { class: 'small', text: 'normal' }), ...normalInputs]),
+        el('div', { class: 'row' }, [el('span', { class: 'small', text: 'offset' }), offset, out]),
+      ]));
+    });
+    this.syncArrowPlaces();
+  }
+
+  removePlane(i) {
+    const s = this.s, a = s.arrows;
+    const types = ['clip_plane'];
+    // The server refuses to remove the plane the arrows are attached to: move the arrows
+    // first (onto the centre plane, or the same plane's new index), and send that first.
+    if (a.attach !== null && a.attach >= i) {
+      a.attach = a.attach === i ? null : a.attach - 1;
+      if (a.enabled) {
+        types.unshift('vector_plane');
+        this.app.vectorFirst = true;
+      }
+    }
+    s.clipPlanes.splice(i, 1);
+    this.renderClipList();
+    this.app.change(types, 'full');
+  }
+
+  // ---- Arrows ----
+  bindArrows() {
+    const send = (kind = 'full') => this.app.change(['vector_plane'], kind);
+    $('arrows-on').addEventListener('change', (e) => {
+      this.s.arrows.enabled = e.target.checked;
+      this.app.tickAnimations();
+      send();
+    });
+    $('arrows-where').addEventListener('change', (e) => {
+      const v = e.target.value;
+      this.s.arrows.attach = v === 'plane' ? null : Number(v.slice(4));
+      this.syncArrows();
+      if (this.s.arrows.enabled) send();
+    });
+    $('arrows-axis').addEventListener('change', (e) => {
+      this.s.arrows.normal = [...AXES[e.target.value]];
+      this.s.arrows.point = [...this.app.box.centre];
+      if (this.s.arrows.enabled) send();
+    });
+    const intInput = (id, key) => $(id).addEventListener('change', (e) => {
+      const v = Math.round(Number(e.target.value));
+      const c = Number.isFinite(v) ? Math.min(64, Math.max(1, v)) : this.s.arrows[key];
+      e.target.value = String(c);
+      this.s.arrows[key] = c;
+      if (this.s.arrows.enabled) send();
+    });
+    intInput('arrows-stride', 'stride');
+    intInput('arrows-length', 'max_length');
+    $('arrows-animate').addEventListener('change', (e) => {
+      this.s.arrows.animate = e.target.checked;
+      if (!e.target.checked) this.s.arrows.phase = 1;
+      this.app.tickAnimations();
+      if (this.s.arrows.enabled) send();
+    });
+  }
+
+  syncArrowPlaces() {
+    const sel = $('arrows-where'), s = this.s;
+    sel.replaceChildren(el('option', { value: 'plane', text: 'plane through the centre' }),
+      ...s.clipPlanes.map((_, i) => el('option', { value: `clip${i}`, text: `on clip plane ${i}` })));
+    if (s.arrows.attach !== null && s.arrows.attach >= s.clipPlanes.length) s.arrows.attach = null;
+    sel.value = s.arrows.attach === null ? 'plane' : `clip${s.arrows.attach}`;
+    $('arrows-axis').disabled = s.arrows.attach !== null;
+  }
+
+  syncArrows() {
+    const a = this.s.arrows;
+    $('arrows-on').checked = a.enabled;
+    this.syncArrowPlaces();
+    const axis = Object.keys(AXES).find((k) => AXES[k].every((v, i) => Math.abs(v - a.normal[i]) < 1e-9));
+    if (axis) $('arrows-axis').value = axis;
+    $('arrows-stride').value = String(a.stride);
+    $('arrows-length').value = String(a.max_length);
+    $('arrows-animate').checked = a.animate;
+  }
+
+  // ---- VOI, fusion, surface ----
+  bindVoi() {
+    $('voi-on').addEventListener('change', (e) => {
+      this.s.voi.enabled = e.target.checked;
+      this.app.change(['voi'], 'full');
+    });
+    const slide = (which) => (interactive) => {
+      const v = this.s.voi;
+      const mn = $('voi-min'), mx = $('voi-max');
+      // Two thumbs: pushing one past the other moves both.
+      if (which === 'min' && Number(mn.value) > Number(mx.value)) mx.value = mn.value;
+      if (which === 'max' && Number(mx.value) < Number(mn.value)) mn.value = mx.value;
+      // Six digits: the slider's steps leave binary fractions like 0.99973999999.
+      v.min = +Number(mn.value).toPrecision(6);
+      v.max = +Number(mx.value).toPrecision(6);
+      this.syncVoiOut();
+      if (v.enabled) this.app.change(['voi'], interactive ? 'interactive' : 'full');
+    };
+    onSlide($('voi-min'), slide('min'));
+    onSlide($('voi-max'), slide('max'));
+    $('fusion-on').addEventListener('change', (e) => {
+      this.s.fusion.enabled = e.target.checked;
+      this.app.change(['fusion'], 'full');
+    });
+    $('fusion-preset').addEventListener('change', (e) => {
+      this.s.fusion.preset = e.target.value;
+      if (this.s.fusion.enabled) this.app.change(['fusion'], 'full');
+    });
+    $('surface-on').addEventListener('change', (e) => {
+      this.s.surface.enabled = e.target.checked;
+      this.app.change(['surface'], 'full');
+    });
+  }
+
+  syncVoiOut() {
+    $('voi-min-out').textContent = fmt(this.s.voi.min);
+    $('voi-max-out').textContent = fmt(this.s.voi.max);
+  }
+
+  syncVoi() {
+    const s = this.s, info = this.app.sceneInfo || {};
+    const sc = info.scalar;
+    for (const id of ['voi-on', 'voi-min', 'voi-max', 'fusion-on', 'fusion-preset']) $(id).disabled = !sc;
+    if (sc) {
+      const step = (sc.max - sc.min) / 1000 || 0.001;
+      for (const id of ['voi-min', 'voi-max']) {
+        Object.assign($(id), { min: String(sc.min), max: String(sc.max), step: String(step) });
+      }
+      $('voi-min').value = String(s.voi.min);
+      $('voi-max').value = String(s.voi.max);
+      $('voi-field').textContent = `${sc.name} in [${fmt(sc.min)}, ${fmt(sc.max)}]`;
+    } else {
+      $('voi-field').textContent = 'this scene offers no scalar';
+    }
+    $('voi-on').checked = s.voi.enabled;
+    this.syncVoiOut();
+    $('fusion-on').checked = s.fusion.enabled;
+    $('fusion-preset').value = s.fusion.preset;
+    const hasSurface = (info.fields || []).includes('surface');
+    $('surface-on').disabled = !hasSurface;
+    $('surface-on').checked = s.surface.enabled && hasSurface;
+    $('surface-note').textContent = hasSurface ? '' : 'this scene has none';
+  }
+
+  // ---- Animation and clip geometry ----
+  bindAnimation() {
+    $('anim-mode').addEventListener('change', (e) => this.app.setAnimationMode(e.target.value));
+    $('anim-style').addEventListener('change', (e) => {
+      this.s.animation.style = e.target.value;
+      if (this.s.animation.mode === 'lut' || this.s.animation.mode === 'clip') this.app.change(['animation'], 'full');
+    });
+    $('anim-fps').addEventListener('change', (e) => {
+      const v = Number(e.target.value);
+      this.s.animation.fps = Number.isFinite(v) && v > 0 ? Math.min(60, v) : 8;
+      e.target.value = String(this.s.animation.fps);
+    });
+    onSlide($('anim-frame'), (interactive) => {
+      this.app.setAnimationFrame(Number($('anim-frame').value), interactive ? 'anim' : 'full');
+    });
+    $('anim-play').addEventListener('click', () => this.app.togglePlay());
+
+    const cg = () => this.s.clipGeometry;
+    const send = () => this.app.change(['clip_geometry'], 'full');
+    $('cg-on').addEventListener('change', (e) => { cg().enabled = e.target.checked; send(); });
+    $('cg-method').addEventListener('change', (e) => { cg().method = e.target.value; if (cg().enabled) send(); });
+    $('cg-keep').addEventListener('change', (e) => { cg().keep = e.target.value; if (cg().enabled) send(); });
+    $('cg-join').addEventListener('change', (e) => {
+      cg().join = e.target.value;
+      this.syncClipGeometry();
+      if (cg().enabled) send();
+    });
+    const slide = (id, key) => onSlide($(id), (interactive) => {
+      cg()[key] = Number($(id).value);
+      this.syncClipGeometry();
+      if (!interactive && cg().enabled) send();
+    });
+    slide('cg-volume', 'volume');
+    slide('cg-width', 'width');
+  }
+
+  syncAnimation() {
+    const s = this.s, tv = this.app.sceneInfo?.time_volumes || 0;
+    const a = s.animation;
+    // lut and clip need time surfaces; the LUT shift works on every scene.
+    for (const o of $('anim-mode').options) o.hidden = o.disabled = (o.value === 'lut' || o.value === 'clip') && tv === 0;
+    $('anim-mode').value = a.mode;
+    $('anim-style').value = a.style;
+    $('anim-style').disabled = a.mode !== 'lut';
+    $('anim-fps').value = String(a.fps);
+    const n = this.app.frameCount();
+    $('anim-frame').max = String(Math.max(0, n - 1));
+    $('anim-frame').value = String(a.frame);
+    $('anim-frame').disabled = a.mode === 'off';
+    $('anim-frame-out').textContent = String(a.frame);
+    $('anim-play').textContent = a.playing ? 'Pause' : 'Play';
+    $('anim-play').classList.toggle('on', a.playing);
+    $('cg-block').hidden = tv === 0;
+    this.syncClipGeometry();
+  }
+
+  syncClipGeometry() {
+    const g = this.s.clipGeometry, tv = this.app.sceneInfo?.time_volumes || 0;
+    const box = g.join === 'box';
+    // Surfaces 0 .. tv: between two (volume + width <= tv), or one joined with the box.
+    g.volume = Math.max(0, Math.min(g.volume, box ? tv : Math.max(0, tv - 1)));
+    g.width = box ? 1 : Math.max(1, Math.min(g.width, tv - g.volume));
+    $('cg-on').checked = g.enabled;
+    $('cg-method').value = g.method;
+    $('cg-keep').value = g.keep;
+    $('cg-join').value = g.join;
+    Object.assign($('cg-volume'), { max: String(box ? tv : Math.max(0, tv - 1)) });
+    $('cg-volume').value = String(g.volume);
+    $('cg-volume-out').textContent = String(g.volume);
+    Object.assign($('cg-width'), { max: String(Math.max(1, tv - g.volume)) });
+    $('cg-width').value = String(g.width);
+    $('cg-width').disabled = box;
+    $('cg-width-out').textContent = String(g.width);
+  }
+
+  // ---- Scene ----
+  setSceneList(list) {
+    const sel = $('scene');
+    sel.replaceChildren(...list.scenes.map((e) => el('option', {
+      value: e.name, text: e.baked ? e.name : `${e.name} (bake)`,
+      title: e.baked ? (e.loaded ? 'loaded: instant' : 'baked: loads from the cache') : 'not baked yet: loading bakes it first',
+    })));
+    sel.value = this.s.scene;
+  }
+
+  /** Every control from the state (after a scene change or an applied view). */
+  syncAll() {
+    const s = this.s, info = this.app.sceneInfo;
+    const size = $('size');
+    if (![...size.options].some((o) => o.value === s.sizeChoice)) {
+      size.append(el('option', { value: s.sizeChoice, text: s.sizeChoice.replace('x', ' × ') }));
+    }
+    size.value = s.sizeChoice;
+    $('method').value = s.method;
+    $('spacing').value = String(s.spacing);
+    $('spacing-out').textContent = String(s.spacing);
+    this.syncCamera();
+    this.syncTf();
+    this.renderClipList();
+    this.syncArrows();
+    this.syncVoi();
+    this.syncAnimation();
+    if (info) {
+      $('scene-info').textContent = `${info.name}: ${info.dims.join(' × ')} voxels; fields ${(info.fields || []).join(', ')}` +
+        (info.time_volumes ? `; ${info.time_volumes} time volumes` : '');
+      if (![...$('scene').options].some((o) => o.value === info.name)) {
+        $('scene').append(el('option', { value: info.name, text: info.name }));
+      }
+      $('scene').value = info.name;
+    }
+  }
+}

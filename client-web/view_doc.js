@@ -1,0 +1,191 @@
+// The client's view state as protocol messages, and as the view file that
+// `vlic-server render SCENE --view VIEW.json` reads (protocol::decode_view: one key per
+// message type, each decoded as that message, unknown keys refused). One set of builders
+// serves both, so what is copied is what the session was sent.
+
+const r4 = (v) => Math.round(v * 1e4) / 1e4;
+const clamp = (v, lo, hi) => Math.min(hi, Math.max(lo, v));
+
+export const VIEW_KEYS = ['camera', 'render', 'transfer_function', 'lut_shift', 'clip_plane', 'vector_plane',
+  'voi', 'fusion', 'surface', 'clip_geometry', 'animation'];
+
+/** Transfer-function points as the server accepts them: rounded, clamped, sorted. */
+export function tfPoints(tf) {
+  const color = tf.color.map((p) => [r4(clamp(p[0], 0, 255)), r4(clamp(p[1], 0, 1)), r4(clamp(p[2], 0, 1)),
+    r4(clamp(p[3], 0, 1))]).sort((a, b) => a[0] - b[0]);
+  const alpha = tf.alpha.map((p) => [r4(clamp(p[0], 0, 255)), r4(clamp(p[1], 0, 1))]).sort((a, b) => a[0] - b[0]);
+  return { color, alpha };
+}
+
+/** Message bodies (without v, id, type) of each aspect of the state, by message type. */
+export const build = {
+  camera(s) {
+    const c = s.camera;
+    const m = { eye: c.eye.map(Number), target: c.target.map(Number), up: c.up.map(Number), fov_deg: c.fov_deg,
+      projection: c.projection };
+    if (c.projection === 'orthographic') m.ortho_height = c.ortho_height;
+    return m;
+  },
+  transfer_function(s) {
+    return s.tf.preset ? { preset: s.tf.preset } : tfPoints(s.tf);
+  },
+  lut_shift(s) {
+    return { shift: Math.round(s.lutShift) };
+  },
+  clip_plane(s) {
+    return { planes: s.clipPlanes.map((p) => ({ normal: p.normal.map(Number), offset: Number(p.offset) })) };
+  },
+  vector_plane(s) {
+    const a = s.arrows;
+    if (!a.enabled) return { enabled: false };
+    const m = {};
+    if (a.attach !== null && a.attach < s.clipPlanes.length) m.attach = a.attach;
+    else { m.point = a.point; m.normal = a.normal; }
+    m.stride = Math.round(clamp(a.stride, 1, 64));
+    m.min_length = Math.min(a.min_length, a.max_length);
+    m.max_length = clamp(a.max_length, 1, 64);
+    m.phase = r4(clamp(a.phase, 0, 1));
+    return m;
+  },
+  voi(s) {
+    const v = s.voi;
+    return v.enabled ? { field: v.field, min: Math.min(v.min, v.max), max: Math.max(v.min, v.max) } : { enabled: false };
+  },
+  fusion(s) {
+    const f = s.fusion;
+    return f.enabled ? { field: f.field, preset: f.preset } : { enabled: false };
+  },
+  surface(s) {
+    return s.surface.enabled ? {} : { enabled: false };
+  },
+  clip_geometry(s) {
+    const g = s.clipGeometry;
+    if (!g.enabled) return { enabled: false };
+    const m = { method: g.method, keep: g.keep, volume: g.volume, width: g.join === 'box' ? 1 : g.width };
+    if (g.join === 'box') m.join = 'box';
+    return m;
+  },
+  animation(s) {
+    const a = s.animation;
+    if (a.mode !== 'lut' && a.mode !== 'clip') return { mode: 'off' };
+    return { mode: a.mode, frame: a.frame, style: a.style };
+  },
+};
+
+/** The view file of the state: optional parts only when they are on. */
+export function viewDoc(s) {
+  const doc = {
+    camera: build.camera(s),
+    render: { width: s.renderSize[0], height: s.renderSize[1], method: s.method, spacing: s.spacing, format: 'png' },
+    transfer_function: build.transfer_function(s),
+    lut_shift: build.lut_shift(s),
+    clip_plane: build.clip_plane(s),
+  };
+  if (s.arrows.enabled) doc.vector_plane = build.vector_plane(s);
+  if (s.voi.enabled) doc.voi = build.voi(s);
+  if (s.fusion.enabled) doc.fusion = build.fusion(s);
+  if (s.surface.enabled) doc.surface = build.surface(s);
+  if (s.clipGeometry.enabled) doc.clip_geometry = build.clip_geometry(s);
+  if (s.animation.mode === 'lut' || s.animation.mode === 'clip') doc.animation = build.animation(s);
+  return doc;
+}
+
+const isVec3 = (v) => Array.isArray(v) && v.length === 3 && v.every((x) => Number.isFinite(x));
+
+/**
+ * Applies a view file (from #view=) to the state. Returns the list of problems (shown to
+ * the user); the parts that are readable are applied. `presets` maps preset names to
+ * points (scene_info.presets) so that a preset stays editable.
+ */
+export function applyViewDoc(s, doc, presets) {
+  const problems = [];
+  if (!doc || typeof doc !== 'object' || Array.isArray(doc)) return ['view: not a JSON object'];
+  for (const key of Object.keys(doc)) {
+    if (!VIEW_KEYS.includes(key)) problems.push(`view.${key}: unknown field`);
+  }
+  const c = doc.camera;
+  if (c) {
+    for (const k of ['eye', 'target', 'up']) {
+      if (c[k] !== undefined) {
+        if (isVec3(c[k])) s.camera[k] = [...c[k]]; else problems.push(`view.camera.${k}: not 3 numbers`);
+      }
+    }
+    if (Number.isFinite(c.fov_deg)) s.camera.fov_deg = c.fov_deg;
+    if (c.projection === 'orthographic' || c.projection === 'perspective') s.camera.projection = c.projection;
+    if (Number.isFinite(c.ortho_height) && c.ortho_height > 0) s.camera.ortho_height = c.ortho_height;
+  }
+  const r = doc.render;
+  if (r) {
+    if (Number.isInteger(r.width) && Number.isInteger(r.height)) s.sizeChoice = `${r.width}x${r.height}`;
+    if (r.method === 'raycast' || r.method === 'slicing') s.method = r.method;
+    if (Number.isFinite(r.spacing)) s.spacing = r.spacing;
+  }
+  const tf = doc.transfer_function;
+  if (tf) {
+    if (typeof tf.preset === 'string') {
+      const p = presets?.[tf.preset];
+      s.tf = p ? { color: p.color.map((q) => [...q]), alpha: p.alpha.map((q) => [...q]), preset: null }
+        : { ...s.tf, preset: tf.preset };
+    } else if (Array.isArray(tf.color) && Array.isArray(tf.alpha) && tf.color.length && tf.alpha.length) {
+      s.tf = { color: tf.color.map((q) => [...q]), alpha: tf.alpha.map((q) => [...q]), preset: null };
+    } else {
+      problems.push('view.transfer_function: needs a preset or color and alpha points');
+    }
+  }
+  if (doc.lut_shift && Number.isFinite(doc.lut_shift.shift)) s.lutShift = Math.round(doc.lut_shift.shift);
+  if (doc.clip_plane && Array.isArray(doc.clip_plane.planes)) {
+    s.clipPlanes = doc.clip_plane.planes.filter((p) => p && isVec3(p.normal) && Number.isFinite(p.offset))
+      .slice(0, 6).map((p) => ({ normal: [...p.normal], offset: p.offset }));
+  }
+  const v = doc.vector_plane;
+  if (v && v.enabled !== false) {
+    const a = s.arrows;
+    a.enabled = true;
+    a.attach = Number.isInteger(v.attach) ? v.attach : null;
+    if (isVec3(v.point)) a.point = [...v.point];
+    if (isVec3(v.normal)) a.normal = [...v.normal];
+    for (const k of ['stride', 'min_length', 'max_length', 'phase']) if (Number.isFinite(v[k])) a[k] = v[k];
+  }
+  if (doc.voi && doc.voi.enabled !== false && Number.isFinite(doc.voi.min) && Number.isFinite(doc.voi.max)) {
+    Object.assign(s.voi, { enabled: true, min: doc.voi.min, max: doc.voi.max });
+  }
+  if (doc.fusion && doc.fusion.enabled !== false) {
+    s.fusion.enabled = true;
+    if (typeof doc.fusion.preset === 'string') s.fusion.preset = doc.fusion.preset;
+    else problems.push('view.fusion: only a preset is supported by this viewer');
+  }
+  if (doc.surface && doc.surface.enabled !== false) s.surface.enabled = true;
+  const g = doc.clip_geometry;
+  if (g && g.enabled !== false) {
+    Object.assign(s.clipGeometry, { enabled: true });
+    if (g.method === 'stencil' || g.method === 'texture') s.clipGeometry.method = g.method;
+    if (g.keep === 'inside' || g.keep === 'outside') s.clipGeometry.keep = g.keep;
+    if (Number.isInteger(g.volume)) s.clipGeometry.volume = g.volume;
+    if (Number.isInteger(g.width)) s.clipGeometry.width = g.width;
+    if (g.join === 'box' || g.join === 'surfaces') s.clipGeometry.join = g.join;
+  }
+  const an = doc.animation;
+  if (an && (an.mode === 'lut' || an.mode === 'clip')) {
+    s.animation.mode = an.mode;
+    if (Number.isInteger(an.frame)) s.animation.frame = an.frame;
+    if (an.style === 'colour' || an.style === 'color' || an.style === 'opacity') {
+      s.animation.style = an.style === 'opacity' ? 'opacity' : 'colour';
+    }
+  }
+  return problems;
+}
+
+// base64url of UTF-8 text (RFC 4648 §5, no padding): the #view= link.
+export function toBase64Url(text) {
+  const bytes = new TextEncoder().encode(text);
+  let bin = '';
+  for (const b of bytes) bin += String.fromCharCode(b);
+  return btoa(bin).replace(/\+/g, '-').replace(/\//g, '_').replace(/=+$/, '');
+}
+
+export function fromBase64Url(s) {
+  const b64 = s.replace(/-/g, '+').replace(/_/g, '/') + '==='.slice((s.length + 3) % 4);
+  const bin = atob(b64);
+  const bytes = Uint8Array.from(bin, (ch) => ch.charCodeAt(0));
+  return new TextDecoder().decode(bytes);
+}
