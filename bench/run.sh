@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Builds and runs the benchmarks beside the bare reference programs of
 # shared/reference-bench (same run, same machine) and rewrites docs/performance.md and
-# docs/error-vs-runtime.md. Takes about 15 minutes on 2 cores (the end-to-end latency
-# section, bench/latency_bench.sh, about one of them).
+# docs/error-vs-runtime.md. Takes about 18 minutes on 2 cores (the end-to-end latency
+# section, bench/latency_bench.sh, about one of them; the browser viewer's,
+# bench/web_bench.mjs, about three).
 # Usage: bench/run.sh [--quick]   (--quick: 128^3 LIC rows only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,6 +11,7 @@ quick=()
 [ "${1:-}" = "--quick" ] && quick=(--quick)
 
 scripts/install-deps.sh
+scripts/web-deps.sh  # the browser viewer's section drives Chromium with playwright-core
 # The VTK comparison row needs Debian's VTK 9 Python and an X server for its window.
 bench_pkgs=(python3-vtk9 python3-numpy xvfb xauth)
 missing=()
@@ -73,6 +75,9 @@ out=docs/performance.md
   echo
   # vlic-server and vlic bench over loopback (a few minutes; the same scene bundle).
   bench/latency_bench.sh build
+  echo
+  # The web viewer in Chromium against the same scene bundle (about three minutes).
+  node bench/web_bench.mjs --build build
 } > "$out.tmp"
 mv "$out.tmp" "$out"
 echo "wrote $out"

@@ -1,0 +1,170 @@
+// The web viewer's latency in a real browser: from an input event to the frame painted on
+// the canvas, for a scripted orbit drag at 640x400 and 1280x720, interactive (reduction 2,
+// JPEG) and still (full size, PNG), beside `vlic bench`'s figures for the same frames
+// against the same server in the same run. Prints the "Browser viewer" section of
+// docs/performance.md (Markdown) on stdout; `--update FILE` replaces that section in FILE.
+//
+//   node bench/web_bench.mjs [--build DIR] [--moves N] [--update docs/performance.md]
+//
+// Needs build/bin/vlic-server and build/bin/vlic, Debian's chromium and tests/web's npm
+// packages (scripts/web-deps.sh). Uses scenes/cavity.json with its bundle in DIR/bundles.
+import { execFileSync } from 'node:child_process';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { launchBrowser, openPage, scratch, settle, startServer, waitFrames } from '../tests/web/harness.mjs';
+
+const args = process.argv.slice(2);
+const opt = (name, dflt) => {
+  const i = args.indexOf(name);
+  return i >= 0 ? args[i + 1] : dflt;
+};
+const build = path.resolve(opt('--build', 'build'));
+const moves = Number(opt('--moves', '240'));   // mouse moves per drag, one every 1/60 s
+const update = opt('--update', null);
+const vlicBin = path.join(build, 'bin', 'vlic');
+process.env.VLIC_SERVER_BIN ??= path.join(build, 'bin', 'vlic-server');
+
+const log = (...m) => console.error('web_bench:', ...m);
+const pct = (xs, p) => {
+  if (!xs.length) return NaN;
+  const s = [...xs].sort((a, b) => a - b);
+  return s[Math.min(s.length - 1, Math.max(0, Math.ceil((p / 100) * s.length) - 1))];  // nearest rank
+};
+const f1 = (x) => (Number.isFinite(x) ? x.toFixed(1) : '–');
+
+const load = fs.readFileSync('/proc/loadavg', 'utf8').split(' ')[0];
+const dir = scratch('vlic-web-bench-');
+// Server, Chromium and `vlic bench` share the cores. (Pinning the server to one core and
+// Chromium to the other, as if they were two machines, was tried: Chromium's processes on
+// one core decoded and drew slower still, 10-17 ms page overhead per interactive frame.)
+const rows = [];
+let glName = 'unknown';
+try {
+  const server = await startServer(dir, { scene: 'cavity', scenes: path.resolve('scenes'),
+                                          cache: path.join(build, 'bundles') });
+  log(`vlic-server on port ${server.port}`);
+  const browser = await launchBrowser();
+  try {
+    for (const [w, h] of [[640, 400], [1280, 720]]) {
+      for (const mode of ['interactive', 'still']) rows.push(await measure(server, browser, w, h, mode));
+    }
+  } finally {
+    glName = (server.log.match(/renderer "([^"]+)"/) || [])[1] ?? glName;
+    await browser.close();
+    await server.stop();
+  }
+} finally {
+  fs.rmSync(dir, { recursive: true, force: true });
+}
+
+async function measure(server, browser, w, h, mode) {
+  const { page, context, rec } = await openPage(browser, server.url, { width: w + 420, height: h + 120 });
+  await waitFrames(page, 0, 30000);
+  await page.selectOption('#size', `${w}x${h}`);
+  // A drag asks for what this row measures: reduced JPEG frames, or full-size PNG ones.
+  await page.evaluate((m) => { window.vlic.settings.dragFrames = m; }, mode === 'still' ? 'full' : 'interactive');
+  await settle(page);
+  const box = await page.locator('#view').boundingBox();
+  const n0 = await page.evaluate(() => window.vlic.frames.length);
+  const cx = box.x + box.width / 2, cy = box.y + box.height / 2;
+  await page.mouse.move(cx - 150, cy);
+  await page.mouse.down();
+  const t0 = Date.now();
+  for (let i = 1; i <= moves; ++i) {
+    // A slow circle: every move changes the view.
+    const a = (2 * Math.PI * i) / moves;
+    await page.mouse.move(cx - 150 * Math.cos(a), cy + 60 * Math.sin(a));
+    const wait = t0 + (i * 1000) / 60 - Date.now();
+    if (wait > 0) await page.waitForTimeout(wait);
+  }
+  const t1 = Date.now();
+  await page.mouse.up();
+  await settle(page);
+  const frames = (await page.evaluate((k) => window.vlic.frames.slice(k), n0)).filter((f) => f.drag && !f.still);
+  const errors = rec.console.filter((m) => m.type === 'error').length + rec.pageErrors.length;
+  await context.close();
+  // vlic bench on the same frames: what the page asks of the same size and format, from
+  // where the page ran.
+  const cli = ['bench', '--url', `ws://127.0.0.1:${server.port}/ws`, '--token-file', server.tokenFile, '--json',
+               '--sequence', 'orbit', '--frames', '120', '--warmup', '5', '--size', `${w}x${h}`,
+               ...(mode === 'still' ? ['--format', 'png'] : ['--format', 'jpeg', '--quality', '70', '--reduction', '2'])];
+  const b = JSON.parse(execFileSync(vlicBin, cli, { encoding: 'utf8' }).trim().split('\n').pop());
+  const p50 = (key) => pct(frames.map(key), 50);
+  const r = {
+    w, h, mode, n: frames.length, fps: frames.length / ((t1 - t0) / 1000),
+    p50: p50((f) => f.latency_ms), p95: pct(frames.map((f) => f.latency_ms), 95), send: p50((f) => f.send_to_paint_ms),
+    render: p50((f) => f.render_ms), encode: p50((f) => f.encode_ms),
+    // Beyond the server's render and encode until the message is in the page's hands.
+    receive: p50((f) => f.receive_ms - f.render_ms - f.encode_ms), decode: p50((f) => f.decode_ms),
+    // The browser's own cost per frame: send to paint less the server's render and encode.
+    own: p50((f) => f.send_to_paint_ms - f.render_ms - f.encode_ms), bytes: p50((f) => f.bytes),
+    cliP50: b.latency_p50_ms, cliRender: b.render_p50_ms, cliOwn: b.overhead_p50_ms, errors,
+  };
+  log(`${w}x${h} ${mode}: ${r.n} frames, ${f1(r.fps)} fps, input->paint p50 ${f1(r.p50)} ms, ` +
+      `page overhead ${f1(r.own)} ms (decode ${f1(r.decode)}); vlic bench p50 ${f1(b.latency_p50_ms)} ms`);
+  return r;
+}
+
+const cpu = (fs.readFileSync('/proc/cpuinfo', 'utf8').match(/model name\s*:\s*(.*)/) || [])[1] ?? 'unknown CPU';
+const chromiumVersion = execFileSync('/usr/bin/chromium', ['--version'], { encoding: 'utf8' }).trim().split(' built')[0];
+const out = [];
+out.push('## Browser viewer (`bench/web_bench.mjs`)');
+out.push('');
+out.push(`Written by \`node bench/web_bench.mjs\` on ${new Date().toISOString().slice(0, 10)} on this machine: ${cpu}, ` +
+         `${os.cpus().length} hardware threads, no GPU (GL ${glName}), ${chromiumVersion} headless with software ` +
+         `compositing, one run (1-minute load average ${load} as it began). \`vlic-server serve --scene cavity\` ` +
+         '(128³, ray casting) and the page of `client-web/`, driven by playwright-core.');
+out.push('');
+out.push(`- **A row** is one scripted orbit drag: ${moves} mouse moves, 60 a second, along a slow circle on the canvas. ` +
+         '*interactive* asks for what a drag asks for (`reduction` 2, JPEG quality 70, scaled up on the canvas); ' +
+         '*still* makes the same drag ask for full-size PNG frames (the server\'s own still frames are left out of both).');
+out.push('- **One machine.** Server, Chromium and `vlic bench` share the 2 cores: the server renders the next ' +
+         'frame while the page decodes and draws the last, and each slows the other (compare the render columns ' +
+         'with `vlic bench`\'s). Pinning the server to one core and Chromium to the other, as two machines would be, ' +
+         'was tried: Chromium on one core was slower still.');
+out.push('- **Input→paint**: from the first input event not yet in a sent request to the frame drawn on the canvas ' +
+         '(`performance.now()` after `drawImage` of the decoded `ImageBitmap`). It includes the wait for the frame ' +
+         'in flight (one render request at a time). **Send→paint**: from the frame\'s own `render` sent to its paint. ' +
+         'p50/p95 nearest-rank over the drag\'s frames; fps over the drag.');
+out.push('- **Page overhead** = send→paint − render − encode, per frame: transfer, the page\'s receive, decode and ' +
+         'draw. **Receive** = message in the page\'s hands − sent − render − encode; **decode** = `createImageBitmap`.');
+out.push('- **`vlic bench`** ran right after each row against the same server, from the same place: `--sequence ' +
+         'orbit`, the same size, format and reduction, 120 frames, one request in flight; latency is `render` sent to ' +
+         'the frame received (the C++ client does not decode pixels); its overhead = latency − render − encode, the ' +
+         'same quantity as the page\'s.');
+out.push('');
+out.push('| size | frames asked | frames | fps | input→paint p50 ms | p95 ms | send→paint p50 ms | render p50 ms | encode p50 ms | receive p50 ms | decode p50 ms | page overhead p50 ms | bytes/frame | `vlic bench` p50 ms | its render p50 ms | its overhead p50 ms | console errors |');
+out.push('|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|');
+for (const r of rows) {
+  out.push(`| ${r.w}×${r.h} | ${r.mode} | ${r.n} | ${f1(r.fps)} | ${f1(r.p50)} | ${f1(r.p95)} | ` +
+           `${f1(r.send)} | ${f1(r.render)} | ${f1(r.encode)} | ${f1(r.receive)} | ${f1(r.decode)} | ${f1(r.own)} | ` +
+           `${Math.round(r.bytes)} | ${f1(r.cliP50)} | ${f1(r.cliRender)} | ${f1(r.cliOwn)} | ${r.errors} |`);
+}
+out.push('');
+const met = (ok) => (ok ? '**met**' : '**not met**');
+const added = (r) => r.own - r.cliOwn;
+out.push('Aims (issue 18), decided from the rows above:');
+{
+  const big = rows.find((r) => r.w === 1280 && r.mode === 'interactive');
+  out.push(`- Interactive orbit at 1280×720 at ≥ 30 frames/s with input→paint p50 ≤ 40 ms: ` +
+           `${f1(big.fps)} frames/s, ${f1(big.p50)} ms — ${met(big.fps >= 30 && big.p50 <= 40)}.`);
+}
+for (const mode of ['interactive', 'still']) {
+  const rs = rows.filter((r) => r.mode === mode);
+  out.push(`- The browser adds ≤ 5 ms p50 over \`vlic bench\` for the same frames (page overhead − its overhead), ` +
+           `${mode} frames: ${rs.map((r) => `${f1(added(r))} ms (${r.w}×${r.h})`).join(', ')} — ` +
+           `${met(rs.every((r) => added(r) <= 5))}.`);
+}
+const section = out.join('\n') + '\n';
+process.stdout.write(section);
+
+if (update) {
+  const doc = fs.readFileSync(update, 'utf8');
+  const start = doc.indexOf('## Browser viewer (');
+  let next = start >= 0 ? doc.indexOf('\n## ', start + 3) : -1;
+  const text = start < 0 ? `${doc.trimEnd()}\n\n${section}`
+    : `${doc.slice(0, start)}${section}${next >= 0 ? doc.slice(next) : ''}`;
+  fs.writeFileSync(update, text);
+  log(`updated ${update}`);
+}
