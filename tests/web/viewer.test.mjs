@@ -116,11 +116,15 @@ test('pan, zoom, recentre and reset move the camera', async () => {
   await settle(page);
   const cam3 = await page.evaluate(() => structuredClone(window.vlic.state.camera));
   assert.notDeepEqual(cam3.target, cam2.target, 'double-click recentres');
+  // On the clicked point of the volume: a point of the scene's box (the unit cube here).
+  for (const c of cam3.target) assert.ok(c >= -1e-9 && c <= 1 + 1e-9, `recentred outside the box: ${cam3.target}`);
+  await screenshot(page, 'recentred');
   await page.click('#reset-view');
   await settle(page);
   const cam4 = await page.evaluate(() => structuredClone(window.vlic.state.camera));
   const info = await page.evaluate(() => window.vlic.sceneInfo.camera);
   for (let i = 0; i < 3; ++i) assert.ok(Math.abs(cam4.eye[i] - info.eye[i]) < 1e-9, 'reset returns to the scene camera');
+  await screenshot(page, 'reset-view');
 });
 
 test('editing a transfer-function point and the LUT shift change the image', async () => {
@@ -170,6 +174,24 @@ test('a clip plane cuts the volume', async () => {
   const doc = await page.evaluate(() => window.vlic.viewDoc());
   assert.equal(doc.clip_plane.planes.length, 1);
   fs.writeFileSync(`${dir}/view.json`, JSON.stringify(doc));
+});
+
+test('a link with the view in its fragment opens that view', async () => {
+  const doc = JSON.parse(fs.readFileSync(`${dir}/view.json`, 'utf8'));
+  const b64 = Buffer.from(JSON.stringify(doc)).toString('base64url');
+  const { page, rec, context } = await open(`${server.url}&view=${b64}`);
+  await waitFrames(page, 0, 10000);
+  await settle(page);
+  const got = await page.evaluate(() => window.vlic.viewDoc());
+  assert.deepEqual(got.clip_plane, doc.clip_plane);
+  assert.deepEqual(got.camera.eye, doc.camera.eye);
+  // The view went out before the first frame: no frame of the scene's own view was asked for.
+  const sent = await page.evaluate(() => window.vlic.sent.map((m) => m.type));
+  assert.ok(sent.indexOf('clip_plane') >= 0 && sent.indexOf('clip_plane') < sent.indexOf('render'), sent.join(' '));
+  assert.equal(new URL(page.url()).hash, '');
+  await screenshot(page, 'view-link');
+  assert.deepEqual(consoleErrors(rec), []);
+  await context.close();
 });
 
 test('the scene picker loads another scene and shows the bake progress', async () => {
@@ -230,6 +252,7 @@ test('a server restart is survived by a reconnect that restores the view', async
   const restored = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'load_scene').pop());
   assert.equal(restored.name, 'tiny-animated');
   viewer.downUntil = downUntil;
+  await screenshot(page, 'reconnected');
 });
 
 test('a page of another origin cannot open a session', async () => {
@@ -248,6 +271,7 @@ test('a page of another origin cannot open a session', async () => {
     ws.onerror = () => resolve('refused');
   }), `ws://127.0.0.1:${server.port}/ws`);
   assert.equal(outcome, 'refused');
+  await screenshot(page, 'other-origin');
   const metrics = await (await fetch(`${server.origin}/metrics`)).text();
   assert.match(metrics, /vlic_errors_total\{code="forbidden_origin"\} [1-9]/);
   await ctx.close();
