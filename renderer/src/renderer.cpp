@@ -4,11 +4,13 @@
 #include "vlic/renderer/slice_geometry.h"
 
 #include <glm/geometric.hpp>
+#include <glm/matrix.hpp>
 #include <glm/gtc/matrix_inverse.hpp>
 #include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/type_ptr.hpp>
 
 #include <algorithm>
+#include <sstream>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -593,6 +595,20 @@ void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes) {
 
 }  // namespace
 
+namespace {
+// |v| without overflow for components up to the largest double.
+double safe_length(const glm::dvec3& v) {
+  const double m = std::max({std::abs(v.x), std::abs(v.y), std::abs(v.z)});
+  return m > 0.0 ? m * glm::length(v / m) : 0.0;
+}
+
+// v / |v|, or zero for a zero v, without overflow.
+glm::dvec3 scaled_unit(const glm::dvec3& v) {
+  const double m = std::max({std::abs(v.x), std::abs(v.y), std::abs(v.z)});
+  return m > 0.0 ? glm::normalize(v / m) : glm::dvec3(0.0);
+}
+}  // namespace
+
 void check_sample_range(const ViewState& view, const flow::Placement& pl, const flow::Dims& dims) {
   // Samples sit at k * step from the eye with k counted in float on the GPU: beyond 2^24
   // steps k + 1 == k. Refuse a camera that far (in steps) from the volume.
@@ -603,6 +619,38 @@ void check_sample_range(const ViewState& view, const flow::Placement& pl, const 
     throw RendererError("camera: the eye is " + std::to_string(steps) +
                         " sample steps from the volume, more than 1e7; move it closer or raise the spacing");
   }
+}
+
+void check_camera_for_volume(const ViewState& view, const flow::Placement& pl, const flow::Dims& dims) {
+  const Camera& c = view.camera;
+  const glm::dvec3 lo = pl.origin, hi = pl.origin + glm::dvec3(dims.vec()) * pl.spacing;
+  const double diagonal = glm::length(hi - lo);
+  auto fmt = [](double v) {
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  };
+  // Ratios to the box, so that the limits hold in any world units. 1e6 keeps every
+  // projected coordinate and depth well inside float's 24 bits of the GPU.
+  const double distance = safe_length(c.eye - c.target);
+  if (!(distance <= 1e6 * diagonal)) {
+    throw RendererError("camera.eye: " + fmt(distance) + " from the target, more than 1e6 box diagonals (" +
+                        fmt(1e6 * diagonal) + ")");
+  }
+  if (c.projection == Projection::kPerspective && !(c.fov_deg >= 1e-3)) {
+    throw RendererError("camera.fov_deg: " + fmt(c.fov_deg) + " is below 0.001 degrees");
+  }
+  if (c.projection == Projection::kOrthographic && !(c.ortho_height >= 1e-6 * diagonal && c.ortho_height <= 1e6 * diagonal)) {
+    throw RendererError("camera.ortho_height: " + fmt(c.ortho_height) + " is outside [1e-6, 1e6] box diagonals [" +
+                        fmt(1e-6 * diagonal) + ", " + fmt(1e6 * diagonal) + "]");
+  }
+  check_sample_range(view, pl, dims);
+  const FrameMatrices m = frame_matrices(c, static_cast<double>(view.width) / view.height, lo, hi);
+  const glm::dmat4 mvp = m.projection * m.view;
+  const double det = glm::determinant(mvp);
+  bool finite = std::isfinite(det) && det != 0.0;
+  for (int i = 0; i < 4; ++i) finite = finite && std::isfinite(glm::length(mvp[i]));
+  if (!finite) throw RendererError("camera: its projection of the volume is not finite and invertible");
 }
 
 void check_view(const ViewState& view, const RendererOptions& opt) {
@@ -625,9 +673,11 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
   if (!(std::isfinite(c.ortho_height) && c.ortho_height > 0.0)) {
     throw RendererError("camera.ortho_height must be finite and positive");
   }
-  const glm::dvec3 f = c.target - c.eye;
+  // Scaled by the largest component first: far cameras (1e300) must not overflow the
+  // length into infinity and pass for "up parallel".
+  const glm::dvec3 f = scaled_unit(c.target - c.eye);
   if (!(glm::length(f) > 0.0)) throw RendererError("camera: eye and target coincide");
-  if (!(glm::length(glm::cross(glm::normalize(f), c.up)) > 1e-9 * glm::length(c.up))) {
+  if (!(glm::length(glm::cross(f, scaled_unit(c.up))) > 1e-9)) {
     throw RendererError("camera: up is parallel to the view direction or zero");
   }
   if (!(view.slice_spacing_voxels >= 0.05f && view.slice_spacing_voxels <= 8.0f)) {
@@ -1124,10 +1174,11 @@ glm::ivec4 screen_rect(const FrameMatrices& m, const glm::dvec3& lo, const glm::
     a = glm::min(a, ndc);
     b = glm::max(b, ndc);
   }
-  const int x0 = std::clamp(static_cast<int>(std::floor((a.x * 0.5 + 0.5) * w)) - 1, 0, w);
-  const int y0 = std::clamp(static_cast<int>(std::floor((a.y * 0.5 + 0.5) * h)) - 1, 0, h);
-  const int x1 = std::clamp(static_cast<int>(std::ceil((b.x * 0.5 + 0.5) * w)) + 1, 0, w);
-  const int y1 = std::clamp(static_cast<int>(std::ceil((b.y * 0.5 + 0.5) * h)) + 1, 0, h);
+  // Clamped in double before the conversion: a corner far off screen must not overflow int.
+  auto px = [](double pixel, int n) { return static_cast<int>(std::clamp(pixel, 0.0, static_cast<double>(n))); };
+  const int x0 = px(std::floor((a.x * 0.5 + 0.5) * w) - 1, w), y0 = px(std::floor((a.y * 0.5 + 0.5) * h) - 1, h);
+  const int x1 = std::max(x0, px(std::ceil((b.x * 0.5 + 0.5) * w) + 1, w));
+  const int y1 = std::max(y0, px(std::ceil((b.y * 0.5 + 0.5) * h) + 1, h));
   return {x0, y0, x1, y1};
 }
 }  // namespace

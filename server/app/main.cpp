@@ -208,6 +208,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   const std::optional<server::ClipVolumeKey> clip_key = server::apply_time(view, doc.animation, doc.clip_geometry, time_info);
   // A bad view fails here, before a GL context is made.
   renderer::check_view(view, {});
+  renderer::check_camera_for_volume(view, bundle.placement, bundle.lic8.dims());
   std::optional<renderer::ArrowMesh> arrow_mesh;
   if (arrows) {
     arrow_mesh = renderer::build_arrows(fs->field, bundle.placement, *arrows, bundle.mask ? &*bundle.mask : nullptr);

@@ -137,13 +137,24 @@ void Session::on_scene_loaded(std::int64_t id, std::shared_ptr<const LoadedScene
   send_reply({id, scene_->info});
 }
 
+// Throws RendererError when `v` cannot be rendered, or its camera cannot resolve the
+// session's scene (so that a view that would fail every frame is refused when it is set).
+void Session::check_renderable(const renderer::ViewState& v) const {
+  renderer::check_view(v, {ctx_.options.limits.max_image_size});
+  const auto& si = scene_->info;
+  flow::Placement pl;
+  pl.origin = {si.origin[0], si.origin[1], si.origin[2]};
+  pl.spacing = {si.spacing[0], si.spacing[1], si.spacing[2]};
+  renderer::check_camera_for_volume(v, pl, flow::Dims{si.dims[0], si.dims[1], si.dims[2]});
+}
+
 // Applies `edit` to a copy of the view and keeps it only when the result is valid.
 template <class Edit>
 void Session::update_view(std::int64_t id, Edit&& edit) {
   renderer::ViewState next = view_;
   try {
     edit(next);
-    renderer::check_view(next, {ctx_.options.limits.max_image_size});
+    check_renderable(next);
   } catch (const renderer::RendererError& e) {
     reply_error(id, pr::code::kBadView, e.what());
     return;
@@ -162,7 +173,7 @@ void Session::on_command(std::int64_t id, const pr::CameraCmd& c) {
     next.camera = renderer::frame_box(lo, hi, next.camera);
   }
   try {
-    renderer::check_view(next, {ctx_.options.limits.max_image_size});
+    check_renderable(next);
   } catch (const renderer::RendererError& e) {
     reply_error(id, pr::code::kBadView, e.what());
     return;
@@ -318,7 +329,7 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
   try {
     if (vector_plane_) job.arrows = arrow_plane(*vector_plane_, job.view.clip_planes);
     job.clip_volume = apply_time(job.view, animation_, clip_geometry_, scene_->time);
-    renderer::check_view(job.view, {ctx_.options.limits.max_image_size});
+    check_renderable(job.view);
   } catch (const renderer::RendererError& e) {
     if (still) {
       spdlog::info("session {}: no still frame for request {}: {}", id_, id, e.what());

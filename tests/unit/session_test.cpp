@@ -155,6 +155,7 @@ std::shared_ptr<const LoadedScene> fake_scene(const std::string& name, int time_
   s->name = name;
   s->info.name = name;
   s->info.dims = {8, 8, 8};
+  s->info.spacing = {0.125, 0.125, 0.125};  // the unit cube
   s->info.histogram.assign(256, 1);
   s->initial_camera = {{2, 2, 2}, {0.5, 0.5, 0.5}, {0, 1, 0}, 30};
   s->aux_name = "speed";
@@ -327,6 +328,48 @@ TEST(Session, CameraRepliesWithTheCameraAndFitsTheBoxOrTheScene) {
   ASSERT_NE(ok, nullptr);
   EXPECT_EQ(ok->camera->eye, (pr::Vec3{2, 2, 2}));
   EXPECT_EQ(ok->camera->fov_deg, 40);
+}
+
+// Cameras the codec accepts but whose frames could never render (issue 20, defect 5) are
+// refused when they are set, naming the field; the session keeps its last good view and
+// its next frame renders.
+TEST(Session, CamerasThatCannotResolveTheVolumeAreRefusedWhenSet) {
+  Harness h;
+  h.hello();
+  const glm::dvec3 good = h.session->view().camera.eye;
+  struct Case {
+    pr::CameraCmd cmd;
+    const char* field;
+  };
+  std::vector<Case> cases(4);
+  cases[0].cmd.fov_deg = 1e-10;
+  cases[0].field = "camera.fov_deg";
+  cases[1].cmd.orthographic = true;
+  cases[1].cmd.ortho_height = 1e-9;
+  cases[1].field = "camera.ortho_height";
+  cases[2].cmd.eye = pr::Vec3{1e300, 0, 0};
+  cases[2].field = "camera.eye";
+  cases[3].cmd.orthographic = true;
+  cases[3].cmd.ortho_height = 1e9;
+  cases[3].field = "camera.ortho_height";
+  std::int64_t id = 2;
+  for (const auto& c : cases) {
+    h.session->on_text(msg(c.cmd, id));
+    ASSERT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView) << c.field;
+    const auto* e = h.port.reply_body<pr::ErrorReply>(h.port.sent.size() - 1);
+    EXPECT_EQ(e->message.rfind(c.field, 0), 0u) << e->message;
+    EXPECT_EQ(h.session->view().camera.eye, good);
+    EXPECT_EQ(h.session->view().camera.projection, vlic::renderer::Projection::kPerspective);
+    ++id;
+  }
+  // The smallest field of view allowed still frames a finite, invertible projection.
+  pr::CameraCmd narrow;
+  narrow.fov_deg = 1e-3;
+  h.session->on_text(msg(narrow, id++));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(h.port.sent.size() - 1), nullptr);
+  h.session->on_text(msg(pr::RenderCmd{64, 32, pr::ImageFormat::kPng, 90}, id++));
+  h.backend.render_next();
+  EXPECT_EQ(h.backend.last_job.view.camera.fov_deg, 1e-3);
 }
 
 // A scene file without a view frames its box (world units, far from the unit cube).

@@ -263,4 +263,12 @@ void check_view(const ViewState& view, const RendererOptions& opt);
 /// GPU counts steps in float).
 void check_sample_range(const ViewState& view, const flow::Placement& placement, const flow::Dims& dims);
 
+/// Throws RendererError naming the camera field when `view`'s camera cannot resolve the
+/// volume `dims` at `placement` in single precision: check_sample_range; the eye farther
+/// than 1e6 box diagonals from the target; a perspective field of view below 1e-3 degrees;
+/// an orthographic height outside [1e-6, 1e6] box diagonals; or frame matrices that are not
+/// finite and invertible. A server checks a view with it when the view is set, so that a
+/// session keeps its last good view instead of failing every frame after.
+void check_camera_for_volume(const ViewState& view, const flow::Placement& placement, const flow::Dims& dims);
+
 }  // namespace vlic::renderer

@@ -136,6 +136,7 @@ class Session {
   void send_reply(const protocol::Reply& r);
   void close(CloseReason why);
   void reset_view();
+  void check_renderable(const renderer::ViewState& v) const;
 
   SessionId id_;
   SessionContext& ctx_;
