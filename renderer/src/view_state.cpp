@@ -37,7 +37,8 @@ Lut shift_lut(const Lut& lut, int shift) {
   return out;
 }
 
-Camera frame_box(const glm::dvec3& lo, const glm::dvec3& hi, const Camera& like) {
+Camera frame_box(const glm::dvec3& lo, const glm::dvec3& hi, const Camera& like, double aspect) {
+  if (!(aspect > 0.0) || !std::isfinite(aspect)) aspect = 1.0;
   Camera c = like;
   const glm::dvec3 centre = 0.5 * (lo + hi);
   const double radius = std::max(0.5 * glm::length(hi - lo), 1e-9);
@@ -52,10 +53,11 @@ Camera frame_box(const glm::dvec3& lo, const glm::dvec3& hi, const Camera& like)
   // box is in view at any rotation, and the eye is outside it.
   double distance = 3.0 * radius;
   if (c.projection == Projection::kOrthographic) {
-    c.ortho_height = 2.0 * radius;
+    c.ortho_height = 2.0 * radius / std::min(1.0, aspect);  // a portrait view: the width must hold it
   } else {
-    const double half = 0.5 * glm::radians(std::clamp(c.fov_deg, 1e-3, 179.0));
-    distance = radius / std::sin(half);
+    const double half_y = 0.5 * glm::radians(std::clamp(c.fov_deg, 1e-3, 179.0));
+    const double half_x = std::atan(std::tan(half_y) * aspect);
+    distance = radius / std::sin(std::min(half_y, half_x));
   }
   c.target = centre;
   c.eye = centre + distance * dir;

@@ -23,6 +23,7 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -183,10 +184,17 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   const scene::Bundle bundle = scene::load_or_bake(desc, cache, progress_printer(), &baked);
   if (baked) print_timings(bundle);
   renderer::ViewState view;
-  view.camera = renderer::Camera{desc.view.eye, desc.view.target, desc.view.up, desc.view.fov_deg};
+  // The camera a session of `serve` starts with (a scene without a view frames its box).
+  const glm::dvec3 box_lo = bundle.placement.origin;
+  const std::pair<glm::dvec3, glm::dvec3> box{
+      box_lo, box_lo + glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing};
+  const renderer::Camera initial = server::initial_camera(desc.view, box);
+  view.camera = initial;
   if (preset) view.lut = renderer::make_lut(renderer::preset_transfer_function(*preset, bundle.histogram));
-  if (doc.camera) server::apply_camera(view.camera, *doc.camera);
   server::apply_render(view, doc.render);
+  if (doc.camera) {
+    server::apply_camera_fit(view.camera, *doc.camera, initial, box, static_cast<double>(view.width) / view.height);
+  }
   if (doc.transfer_function) view.lut = server::transfer_function_lut(*doc.transfer_function, bundle.histogram);
   if (doc.lut_shift) view.lut_shift = doc.lut_shift->shift;
   if (doc.clip_plane) server::apply_clip_planes(view, *doc.clip_plane);
@@ -278,7 +286,19 @@ struct ServeArgs {
 std::string viewer_url(const std::string& host, std::uint16_t port, const std::string& token) {
   std::string h = host == "0.0.0.0" ? "127.0.0.1" : host == "::" ? "::1" : host;
   if (h.find(':') != std::string::npos) h = "[" + h + "]";
-  return "http://" + h + ":" + std::to_string(port) + "/#token=" + token;
+  // Percent-encoded: a token file may hold characters that a fragment's & or % would split.
+  std::string t;
+  for (const unsigned char ch : token) {
+    if (std::isalnum(ch) || ch == '-' || ch == '_' || ch == '.' || ch == '~') {
+      t += static_cast<char>(ch);
+    } else {
+      static const char* const kHex = "0123456789ABCDEF";
+      t += '%';
+      t += kHex[ch >> 4];
+      t += kHex[ch & 15];
+    }
+  }
+  return "http://" + h + ":" + std::to_string(port) + "/#token=" + t;
 }
 
 int cmd_serve(const ServeArgs& a) {
@@ -465,8 +485,9 @@ int main(int argc, char** argv) {
   serve->add_option("--keep-scenes", sa.keep_scenes, "scenes kept in memory when no session views them")
       ->check(CLI::Range(1, 1000))->capture_default_str();
   serve->add_option("--allow-origin", sa.allow_origins,
-                    "a browser Origin allowed to open a WebSocket, e.g. https://viewer.example.org (repeatable; "
-                    "default: this server's own http://127.0.0.1:PORT and http://localhost:PORT)");
+                    "a browser Origin also allowed to open a WebSocket, e.g. https://viewer.example.org (repeatable; "
+                    "the server's own pages, http://127.0.0.1:PORT, http://localhost:PORT and http://HOST:PORT of "
+                    "--listen, always are)");
   serve->add_option("--idle-timeout", sa.idle_timeout_s, "close a silent session after SECONDS")
       ->check(CLI::Range(1, 86400))->capture_default_str();
   // Accept --cache after the subcommand too.

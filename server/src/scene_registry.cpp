@@ -18,8 +18,10 @@ namespace fs = std::filesystem;
 renderer::Camera initial_camera(const scene::ViewDesc& v, const std::pair<glm::dvec3, glm::dvec3>& box) {
   renderer::Camera c{v.eye, v.target, v.up, v.fov_deg};
   if (!v.eye_given) {
-    // Frame the box along the default direction; a given target stays the centre.
-    c = renderer::frame_box(box.first, box.second, renderer::Camera{v.eye, v.target, v.up, v.fov_deg});
+    // Frame the box along the default view's direction (not from the default eye to a
+    // given target); a given target stays the centre.
+    const scene::ViewDesc standard;
+    c = renderer::frame_box(box.first, box.second, renderer::Camera{standard.eye, standard.target, v.up, v.fov_deg});
     if (v.target_given) {
       c.eye += v.target - c.target;
       c.target = v.target;

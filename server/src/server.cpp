@@ -474,9 +474,14 @@ Server::Server(const ServerOptions& opt, RenderBackend& render)
   impl_->acceptor.set_option(net::socket_base::reuse_address(true));
   impl_->acceptor.bind(ep);
   impl_->acceptor.listen(net::socket_base::max_listen_connections);
-  if (impl_->opt.allowed_origins.empty()) {
-    const std::string p = std::to_string(port());
-    impl_->opt.allowed_origins = {"http://127.0.0.1:" + p, "http://localhost:" + p, "http://[::1]:" + p};
+  // The server's own pages are always let in: over loopback, and at the address it
+  // listens on (the one it prints for the viewer); --allow-origin adds to them.
+  const std::string p = std::to_string(port());
+  auto& allowed = impl_->opt.allowed_origins;
+  for (std::string h : {std::string("127.0.0.1"), std::string("localhost"), std::string("[::1]"), opt.host}) {
+    if (h == "0.0.0.0" || h == "::" || h.empty()) continue;
+    if (h.find(':') != std::string::npos && h.front() != '[') h = "[" + h + "]";
+    allowed.push_back("http://" + h + ":" + p);
   }
 }
 

@@ -148,9 +148,10 @@ void Session::check_renderable(const renderer::ViewState& v) const {
   renderer::check_camera_for_volume(v, pl, flow::Dims{si.dims[0], si.dims[1], si.dims[2]});
 }
 
-// Applies `edit` to a copy of the view and keeps it only when the result is valid.
-template <class Edit>
-void Session::update_view(std::int64_t id, Edit&& edit) {
+// Applies `edit` to a copy of the view and keeps it only when the result is valid; the
+// reply is `ok`, with what `reply` adds to it.
+template <class Edit, class Reply>
+void Session::update_view(std::int64_t id, Edit&& edit, Reply&& reply) {
   renderer::ViewState next = view_;
   try {
     edit(next);
@@ -160,28 +161,27 @@ void Session::update_view(std::int64_t id, Edit&& edit) {
     return;
   }
   view_ = std::move(next);
-  send_reply({id, pr::Ok{}});
+  pr::Ok ok;
+  reply(ok);
+  send_reply({id, ok});
+}
+
+template <class Edit>
+void Session::update_view(std::int64_t id, Edit&& edit) {
+  update_view(id, std::forward<Edit>(edit), [](pr::Ok&) {});
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::CameraCmd& c) {
-  renderer::ViewState next = view_;
-  if (c.fit == pr::CameraFit::kScene) next.camera = scene_->initial_camera;
-  apply_camera(next.camera, c);
-  if (c.fit == pr::CameraFit::kBox) {
-    const auto [lo, hi] = scene_box(scene_->info);
-    next.camera = renderer::frame_box(lo, hi, next.camera);
-  }
-  try {
-    check_renderable(next);
-  } catch (const renderer::RendererError& e) {
-    reply_error(id, pr::code::kBadView, e.what());
-    return;
-  }
-  view_ = std::move(next);
-  // The camera the session now has: a client that asked for a fit, or sent only some
-  // fields, learns where it stands.
-  send_reply({id, pr::Ok{camera_state(view_.camera)}});
+  update_view(
+      id,
+      [&](renderer::ViewState& v) {
+        apply_camera_fit(v.camera, c, scene_->initial_camera, scene_box(scene_->info),
+                         static_cast<double>(v.width) / v.height);  // the last frame's aspect
+      },
+      // The camera the session now has: a client that asked for a fit, or sent only some
+      // fields, learns where it stands.
+      [&](pr::Ok& ok) { ok.camera = camera_state(view_.camera); });
 }
 
 template <>
@@ -317,6 +317,8 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
   RenderJob job;
   renderer::ViewState lasting = view_;
   apply_render_settings(lasting, c);
+  lasting.width = c.width;  // the view's shape, for a later camera fit
+  lasting.height = c.height;
   job.view = lasting;
   apply_render(job.view, c);
   job.view.width = std::max(1, c.width / c.reduction);

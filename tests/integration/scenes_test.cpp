@@ -16,7 +16,8 @@ class ScenesTest : public ServerFixture {
  protected:
   static void SetUpTestSuite() {
     // Two render threads on one device: sessions are spread over them (RenderPool).
-    extra_args_ = {"--max-requests-per-second", "20", "--egl-devices", "0,0", "--write-timeout", "2"};
+    extra_args_ = {"--max-requests-per-second", "20", "--egl-devices", "0,0", "--write-timeout", "2",
+                   "--allow-origin", "https://viewer.example.org"};
     ServerFixture::SetUpTestSuite();
     // Scenes the server was not started with: the scenes directory is read per request.
     std::ofstream(dir_ / "scenes" / "small.json")
@@ -161,8 +162,11 @@ TEST_F(ScenesTest, BrowsersOnlyFromAllowedOrigins) {
   EXPECT_EQ(upgrade_status(port_, "null"), 403);
   EXPECT_EQ(upgrade_status(port_, "http://127.0.0.1:" + std::to_string(port_)), 101);
   EXPECT_EQ(upgrade_status(port_, "http://localhost:" + std::to_string(port_)), 101);
+  // --allow-origin adds to the server's own pages: its printed viewer keeps working.
+  EXPECT_EQ(upgrade_status(port_, "https://viewer.example.org"), 101);
+  EXPECT_EQ(upgrade_status(port_, "http://viewer.example.org"), 403);
   const auto m = http_get(port_, "/metrics");
-  EXPECT_NE(m.body().find(R"(vlic_errors_total{code="forbidden_origin"} 3)"), std::string::npos) << m.body();
+  EXPECT_NE(m.body().find(R"(vlic_errors_total{code="forbidden_origin"} 4)"), std::string::npos) << m.body();
 }
 
 TEST_F(ScenesTest, RequestsBeyondTheSessionsRateAreRefusedAndTheSessionGoesOn) {

@@ -660,6 +660,27 @@ TEST_F(ServerFixture, ServesTheWebViewerWithSecurityHeaders) {
             std::string::npos);
   EXPECT_EQ(get_if("/", "\"0000000000000000\"").result(), http::status::ok);
 
+  // A Host that is not a plain host[:port] never reaches the policy: 'self' only.
+  {
+    net::io_context ioc;
+    tcp::socket s(ioc);
+    tcp::resolver r(ioc);
+    net::connect(s, r.resolve("127.0.0.1", std::to_string(port_)));
+    http::request<http::empty_body> req{http::verb::head, "/", 11};
+    req.set(http::field::host, "x; script-src *");
+    http::write(s, req);
+    beast::flat_buffer b;
+    http::response_parser<http::empty_body> p;
+    p.skip(true);  // HEAD: a length but no body
+    http::read(s, b, p);
+    const auto res = p.release();
+    EXPECT_EQ(res.result(), http::status::ok);
+    EXPECT_EQ(std::string(res[http::field::content_length]), std::to_string(page.body().size()));
+    const std::string hostile(res["Content-Security-Policy"]);
+    EXPECT_NE(hostile.find("connect-src 'self';"), std::string::npos) << hostile;
+    EXPECT_EQ(hostile.find("script-src *"), std::string::npos) << hostile;
+  }
+
   const auto missing = http_get(port_, "/../CMakeLists.txt");
   EXPECT_EQ(missing.result(), http::status::not_found);
   EXPECT_EQ(missing["X-Content-Type-Options"], "nosniff");

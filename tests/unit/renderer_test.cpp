@@ -180,6 +180,22 @@ TEST(View, FrameBoxSeesTheWholeBoxInWorldUnits) {
   }
 }
 
+// A portrait view (aspect 0.4): the narrower horizontal field of view decides.
+TEST(View, FrameBoxFitsTheNarrowerSide) {
+  const glm::dvec3 lo(0.0), hi(2.0, 1.0, 3.0);
+  for (const auto projection : {Projection::kPerspective, Projection::kOrthographic}) {
+    Camera like;
+    like.projection = projection;
+    for (const double aspect : {0.4, 1.0, 2.5}) {
+      const Camera c = frame_box(lo, hi, like, aspect);
+      for (const auto& q : projected_corners(c, aspect, lo, hi)) {
+        EXPECT_LE(std::abs(q.x), 1.0) << aspect;
+        EXPECT_LE(std::abs(q.y), 1.0) << aspect;
+      }
+    }
+  }
+}
+
 TEST(View, FrameBoxMendsADegenerateDirectionAndUp) {
   Camera like;
   like.eye = like.target;  // no direction: the default camera's

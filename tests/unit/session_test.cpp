@@ -382,7 +382,11 @@ TEST(SceneRegistry, InitialCameraFramesTheBoxWithoutAView) {
               1e-9);
   v.target = {1, 2, 3};
   v.target_given = true;
-  EXPECT_EQ(initial_camera(v, box).target, glm::dvec3(1, 2, 3));
+  const auto t = initial_camera(v, box);
+  EXPECT_EQ(t.target, glm::dvec3(1, 2, 3));
+  // Along the default view's direction, whatever the target.
+  const vlic::scene::ViewDesc standard;
+  EXPECT_NEAR(glm::dot(glm::normalize(t.eye - t.target), glm::normalize(standard.eye - standard.target)), 1.0, 1e-12);
   v = {};
   v.eye = {0, 0, 50};
   v.eye_given = true;

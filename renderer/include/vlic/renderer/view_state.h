@@ -34,14 +34,15 @@ struct CameraRay {
 };
 [[nodiscard]] CameraRay camera_ray(const Camera& cam, double aspect, double nx, double ny);
 
-/// A camera that frames the box [lo, hi]: `like`'s view direction (eye - target; the
-/// default camera's where that is zero or not finite), up, projection and field of view,
-/// aimed at the box's centre from the distance at which the box's bounding sphere just
-/// fits the vertical field of view (orthographic: `ortho_height` is the sphere's
-/// diameter, the eye that far from the centre). `up` is replaced by the nearest axis not
-/// parallel to the view direction where it is. Throws nothing; a degenerate box is
-/// treated as one of side 1e-9.
-[[nodiscard]] Camera frame_box(const glm::dvec3& lo, const glm::dvec3& hi, const Camera& like);
+/// A camera that frames the box [lo, hi] in a view of `aspect` (width / height): `like`'s
+/// view direction (eye - target; the default camera's where that is zero or not finite),
+/// up, projection and field of view, aimed at the box's centre from the distance at which
+/// the box's bounding sphere just fits the narrower of the vertical and horizontal fields
+/// of view (orthographic: the sphere's diameter fits the narrower side, the eye 3 radii
+/// from the centre). So the whole box is in view from any direction. `up` is replaced by
+/// the axis least along the view direction where it is parallel to it. Throws nothing; a
+/// degenerate box is treated as one of side 1e-9.
+[[nodiscard]] Camera frame_box(const glm::dvec3& lo, const glm::dvec3& hi, const Camera& like, double aspect = 1.0);
 
 /// 256-entry RGBA lookup table, straight (not premultiplied) alpha. Alpha is the opacity
 /// of one voxel-length of material; the renderer corrects it for its sample distance.

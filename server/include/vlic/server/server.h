@@ -27,9 +27,10 @@ struct ServerOptions {
   std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
   std::chrono::seconds hello_timeout{10};  // a session without hello this long is closed
   std::chrono::seconds write_timeout{30};  // one outgoing message unwritten this long: the session is dropped
-  // Browsers send Origin with a WebSocket upgrade: one not in this list is refused (403).
-  // Empty: this server's own pages only (http://127.0.0.1:PORT, http://localhost:PORT,
-  // http://[::1]:PORT). Clients that send no Origin (the CLI, scripts) are not affected.
+  // Browsers send Origin with a WebSocket upgrade: one that is not this server's own page
+  // (http://127.0.0.1:PORT, http://localhost:PORT, http://[::1]:PORT and http://HOST:PORT
+  // of the listen address) nor in this list is refused (403). Clients that send no Origin
+  // (the CLI, scripts) are not affected.
   std::vector<std::string> allowed_origins;
   std::shared_ptr<const LoadedScene> scene;  // every session starts with it
   SceneRegistry* scenes = nullptr;           // load_scene and scene_list; null: only `scene`

@@ -125,6 +125,8 @@ class Session {
   void on_command(std::int64_t id, const Body& body);
   template <class Edit>
   void update_view(std::int64_t id, Edit&& edit);
+  template <class Edit, class Reply>
+  void update_view(std::int64_t id, Edit&& edit, Reply&& reply);
   void update_time(std::int64_t id, const std::optional<protocol::AnimationCmd>& anim,
                    const std::optional<protocol::ClipGeometryCmd>& clip);
   bool submit_render(std::int64_t id, const protocol::RenderCmd& c, bool still);

@@ -30,6 +30,15 @@ inline void apply_camera(renderer::Camera& cam, const protocol::CameraCmd& c) {
   if (c.ortho_height) cam.ortho_height = *c.ortho_height;
 }
 
+/// A camera command with its "fit": kScene starts from `initial`, the other fields apply,
+/// then kBox frames `box` (world units) for a view of `aspect` (renderer::frame_box).
+inline void apply_camera_fit(renderer::Camera& cam, const protocol::CameraCmd& c, const renderer::Camera& initial,
+                             const std::pair<glm::dvec3, glm::dvec3>& box, double aspect) {
+  if (c.fit == protocol::CameraFit::kScene) cam = initial;
+  apply_camera(cam, c);
+  if (c.fit == protocol::CameraFit::kBox) cam = renderer::frame_box(box.first, box.second, cam, aspect);
+}
+
 /// A renderer camera as the protocol states it.
 inline protocol::CameraState camera_state(const renderer::Camera& c) {
   auto a = [](const glm::dvec3& v) { return protocol::Vec3{v.x, v.y, v.z}; };
