@@ -17,10 +17,12 @@ const ORDER = ['camera', 'transfer_function', 'lut_shift', 'clip_plane', 'vector
 // ---- token and fragment ------------------------------------------------------------------
 // The token arrives in the fragment (never sent to the server by the browser); it is moved
 // to this tab's sessionStorage at once and the fragment is dropped from the address bar,
-// so it does not linger in history, bookmarks or screenshots.
+// so that it is not bookmarked, shared or shown on screen. (The browser's history keeps the
+// address it was opened with.)
 function readFragment() {
   const params = new URLSearchParams(location.hash.replace(/^#/, ''));
-  const out = { view: params.get('view') };
+  const scene = params.get('scene');
+  const out = { view: params.get('view'), scene: scene && /^[A-Za-z0-9_-]{1,64}$/.test(scene) ? scene : null };
   const token = params.get('token');
   if (token) sessionStorage.setItem('vlic.token', token.trim());
   if (location.hash) history.replaceState(null, '', location.pathname + location.search);
@@ -61,7 +63,8 @@ const hook = {
   get state() { return state; },
   connection: 'connecting',
   frames: [],
-  sent: [],
+  arrivals: [],  // every frame message as it came: {id, still, t}, painted or not
+  sent: [],      // every message sent, with the time it went: t (the token masked)
   errors: [],
   sceneInfo: null,
   progress: [],
@@ -192,8 +195,11 @@ function flush() {
   if (pendingFit) {
     const fit = pendingFit;
     pendingFit = null;
-    dirty.delete('camera');  // the fit replaces whatever the local camera was
-    const id = conn.send({ type: 'camera', fit }, {
+    // "box" frames along the local camera's direction, moves not yet sent included (the
+    // server applies the other fields first); "scene" replaces the camera anyway.
+    const msg = fit === 'box' ? { type: 'camera', ...build.camera(state), fit } : { type: 'camera', fit };
+    dirty.delete('camera');
+    const id = conn.send(msg, {
       resolve: (m) => onCameraReply(id, m, true),
       reject: showError,
     });
@@ -234,13 +240,16 @@ function sendRender(kind) {
   req.id = id;
   inflight = req;
   sentThisDisplayFrame = true;
+  schedule();  // the next animation frame clears the flag
   requests.set(id, req);
   if (requests.size > 64) requests.delete(requests.keys().next().value);
 }
 
 function afterFrame() {
-  flush();  // the wish remembered while the frame was in flight goes out now
-  if (animating()) schedule();
+  // The wish remembered while the frame was in flight goes out now, unless a render went
+  // out in this display frame already: then at the next one.
+  if (!sentThisDisplayFrame) flush();
+  schedule();
 }
 
 function onCameraReply(id, m, isFit) {
@@ -321,6 +330,8 @@ function fnv1a(bytes) {
 
 function onFrame(header, bytes) {
   const received = performance.now();
+  hook.arrivals.push({ id: header.id, still: !!header.still, t: received });
+  if (hook.arrivals.length > MAX_FRAMES) hook.arrivals.splice(0, hook.arrivals.length - MAX_FRAMES);
   const req = requests.get(header.id);
   const type = header.format === 'jpeg' ? 'image/jpeg' : 'image/png';
   const blob = new Blob([bytes], { type });
@@ -372,7 +383,8 @@ function onFrame(header, bytes) {
 const CONN_TEXT = {
   'connecting': 'connecting…',
   'connected': 'connected',
-  'reconnecting': 'reconnecting… (the server is not reachable; retrying)',
+  'reconnecting': 'reconnecting… (the server is not reachable, or refused this page\'s origin; retrying)',
+  'idle': 'disconnected while idle: click, scroll or press a key to connect again',
   'refused': 'refused: the server did not accept the access token (bad token); open the URL vlic-server printed',
   'no-token': 'no access token: open the URL printed by vlic-server (it ends with #token=…)',
 };
@@ -394,6 +406,10 @@ function updateStatus() {
 setInterval(updateStatus, 500);
 
 // ---- camera input ------------------------------------------------------------------------
+// A connection the server closed while the page was idle opens again on the user's return.
+for (const ev of ['pointerdown', 'keydown', 'wheel', 'focus']) window.addEventListener(ev, () => conn.wake(), true);
+document.addEventListener('visibilitychange', () => { if (!document.hidden) conn.wake(); });
+
 canvas.addEventListener('contextmenu', (e) => e.preventDefault());
 canvas.addEventListener('pointerdown', (e) => {
   if (!app.sceneInfo) return;
@@ -519,7 +535,8 @@ function flashStatus(text) {
 $('copy-view').addEventListener('click', () => copyText(JSON.stringify(viewDoc(state), null, 1), 'view'));
 $('copy-link').addEventListener('click', () => {
   // Without the token: whoever opens it adds their own (&token=... in the fragment).
-  copyText(`${location.origin}${location.pathname}#view=${toBase64Url(JSON.stringify(viewDoc(state)))}`, 'link');
+  const view = toBase64Url(JSON.stringify(viewDoc(state)));
+  copyText(`${location.origin}${location.pathname}#scene=${encodeURIComponent(state.scene)}&view=${view}`, 'link');
 });
 
 // ---- transfer function presets -------------------------------------------------------------
@@ -679,7 +696,11 @@ async function onOpen(welcome) {
   try {
     let info;
     if (!app.sceneInfo) {
-      info = await conn.call({ type: 'scene_info' });
+      // A link names its scene: load it first (with the bake's progress), then its view.
+      info = fragment.scene && fragment.scene !== welcome.scene
+        ? await conn.call({ type: 'load_scene', name: fragment.scene }, showProgress).finally(hideProgress)
+        : await conn.call({ type: 'scene_info' });
+      fragment.scene = null;
       setScene(info, true);
       applyFragmentView();
     } else if (welcome.scene && welcome.scene !== state.scene) {
@@ -742,7 +763,7 @@ const conn = new Connection(wsUrl, fragment.token, {
     }
   },
   onSent: (m) => {
-    hook.sent.push(m);
+    hook.sent.push({ ...m, t: performance.now() });
     if (hook.sent.length > MAX_SENT) hook.sent.splice(0, hook.sent.length - MAX_SENT);
   },
 });

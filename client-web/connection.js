@@ -5,7 +5,11 @@
 
 const BACKOFF_MIN_MS = 250;
 const BACKOFF_MAX_MS = 4000;
-const KEEPALIVE_MS = 120000;  // the server closes sessions silent for its idle timeout (300 s)
+// A connection that ends after this long without a message from the page ended because
+// the page was idle (the server closes silent sessions: its idle timeout, 300 s by
+// default). It opens again on the user's return (wake()), not at once: a forgotten tab
+// must not hold a session slot for ever.
+const IDLE_MS = 60000;
 
 /** An error reply (or a local reason such as "disconnected") as a value, not a throw. */
 export class ServerError {
@@ -36,10 +40,7 @@ export class Connection {
     this.refused = false;
     this.backoff = BACKOFF_MIN_MS;
     this.retryTimer = 0;
-    this.lastSend = 0;
-    this.keepalive = setInterval(() => {
-      if (this.authed && performance.now() - this.lastSend > KEEPALIVE_MS) this.send({ type: 'stats' });
-    }, 10000);
+    this.lastSend = performance.now();
   }
 
   setState(s) {
@@ -102,10 +103,23 @@ export class Connection {
       this.setState('refused');
       return;
     }
+    if (performance.now() - this.lastSend > IDLE_MS) {
+      this.setState('idle');
+      return;
+    }
     this.setState('reconnecting');
     const delay = this.backoff;
     this.backoff = Math.min(BACKOFF_MAX_MS, this.backoff * 2);
     this.retryTimer = setTimeout(() => this.open(), delay);
+  }
+
+  /** After an idle close: the user is back, connect again. */
+  wake() {
+    if (this.state !== 'idle') return;
+    this.lastSend = performance.now();
+    this.backoff = BACKOFF_MIN_MS;
+    this.setState('connecting');
+    this.open();
   }
 
   /**

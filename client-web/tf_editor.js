@@ -2,6 +2,7 @@
 // points as a polyline with handles above, the colour points as markers on a colour strip
 // below. Intensity x runs 0..255 left to right; opacity (per voxel length) 0..1 upwards.
 
+const MAX_POINTS = 256;  // per list, the protocol's limit
 const PAD = 8;          // CSS px around the plot, so that end handles stay grabbable
 const STRIP_H = 18;     // colour strip height
 const GAP = 10;         // between the opacity area and the strip
@@ -150,6 +151,12 @@ export class TfEditor {
   }
 
   insert(points, p) {
+    // The protocol takes at most 256 points a list: beyond, the nearest point moves instead.
+    if (points.length >= MAX_POINTS) {
+      let near = 0;
+      points.forEach((q, k) => { if (Math.abs(q[0] - p[0]) < Math.abs(points[near][0] - p[0])) near = k; });
+      return near;
+    }
     let i = points.findIndex((q) => q[0] > p[0]);
     if (i < 0) i = points.length;
     points.splice(i, 0, p);

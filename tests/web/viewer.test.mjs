@@ -4,15 +4,15 @@
 import assert from 'node:assert/strict';
 import fs from 'node:fs';
 import http from 'node:http';
+import { execFileSync } from 'node:child_process';
 import { after, before, test } from 'node:test';
 import {
-  OUT_DIR, canvasStats, captureCanvas, changedFraction, drag, launchBrowser, openPage, scratch, screenshot, settle,
+  OUT_DIR, SERVER_BIN, canvasStats, captureCanvas, changedFraction, drag, launchBrowser, openPage, scratch, screenshot, settle,
   startServer, waitFrames,
 } from './harness.mjs';
 
 let dir, server, browser, viewer;
 const serverLogs = [];        // every server's stderr, for the token check
-const allRequests = [];       // every URL any viewer page requested
 const viewerRecords = [];     // console and page errors of every viewer page
 
 before(async () => {
@@ -22,7 +22,6 @@ before(async () => {
 });
 
 after(async () => {
-  for (const r of viewerRecords) allRequests.push(...r.requests);
   if (browser) await browser.close();
   if (server) {
     await server.stop();
@@ -92,9 +91,19 @@ test('a drag sends reduced frames, ends with a full-size one, and the image chan
   assert.equal(last.height, canvas.h);
   const after = await captureCanvas(page);
   { const f = await changedFraction(before, after); assert.ok(f > 0.05, `the orbit changed the image: ${f}`); }
-  // At most one render in flight: every render sent before the last was answered first.
-  const sent = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'render').length);
-  assert.ok(sent <= frames.length + 2, `${sent} renders for ${frames.length} frames`);
+  // At most one render in flight: each render went out only after the frame of the one
+  // before it had come (over the page's whole life so far).
+  const { renders, arrivals } = await page.evaluate(() => ({
+    renders: window.vlic.sent.filter((m) => m.type === 'render'),
+    arrivals: window.vlic.arrivals.filter((a) => !a.still),
+  }));
+  assert.ok(renders.length >= 5, `${renders.length} renders`);
+  const came = new Map(arrivals.map((a) => [a.id, a.t]));
+  for (let i = 1; i < renders.length; ++i) {
+    const prev = renders[i - 1];
+    assert.ok(came.has(prev.id), `render ${prev.id} got no frame`);
+    assert.ok(came.get(prev.id) <= renders[i].t, `render ${renders[i].id} sent while ${prev.id} was in flight`);
+  }
   await screenshot(page, 'after-orbit');
 });
 
@@ -119,6 +128,15 @@ test('pan, zoom, recentre and reset move the camera', async () => {
   // On the clicked point of the volume: a point of the scene's box (the unit cube here).
   for (const c of cam3.target) assert.ok(c >= -1e-9 && c <= 1 + 1e-9, `recentred outside the box: ${cam3.target}`);
   await screenshot(page, 'recentred');
+  // "Frame" (key f) frames the box along the current direction: the target at its centre.
+  await page.locator('#view').focus();
+  await page.keyboard.press('f');
+  await settle(page);
+  const framed = await page.evaluate(() => structuredClone(window.vlic.state.camera));
+  for (const c of framed.target) assert.ok(Math.abs(c - 0.5) < 1e-9, `framed target ${framed.target}`);
+  const dir = (c) => { const d = c.eye.map((e, i) => e - c.target[i]); const n = Math.hypot(...d); return d.map((x) => x / n); };
+  const [d3, df] = [dir(cam3), dir(framed)];
+  assert.ok(d3[0] * df[0] + d3[1] * df[1] + d3[2] * df[2] > 0.999999, 'the fit keeps the view direction');
   await page.click('#reset-view');
   await settle(page);
   const cam4 = await page.evaluate(() => structuredClone(window.vlic.state.camera));
@@ -176,12 +194,13 @@ test('a clip plane cuts the volume', async () => {
   fs.writeFileSync(`${dir}/view.json`, JSON.stringify(doc));
 });
 
-test('a link with the view in its fragment opens that view', async () => {
+test('a link with the scene and view in its fragment opens that view', async () => {
   const doc = JSON.parse(fs.readFileSync(`${dir}/view.json`, 'utf8'));
   const b64 = Buffer.from(JSON.stringify(doc)).toString('base64url');
-  const { page, rec, context } = await open(`${server.url}&view=${b64}`);
-  await waitFrames(page, 0, 10000);
+  const { page, rec, context } = await open(`${server.url}&scene=tiny-animated&view=${b64}`);
+  await waitFrames(page, 0, 60000);
   await settle(page);
+  assert.equal(await page.evaluate(() => window.vlic.sceneInfo.name), 'tiny-animated');
   const got = await page.evaluate(() => window.vlic.viewDoc());
   assert.deepEqual(got.clip_plane, doc.clip_plane);
   assert.deepEqual(got.camera.eye, doc.camera.eye);
@@ -279,8 +298,6 @@ test('a page of another origin cannot open a session', async () => {
 });
 
 test('the saved view renders offline with vlic-server render', async () => {
-  const { execFileSync } = await import('node:child_process');
-  const { SERVER_BIN } = await import('./harness.mjs');
   const out = `${OUT_DIR}/view-offline.png`;
   execFileSync(SERVER_BIN, ['--cache', `${dir}/cache`, 'render', `${dir}/scenes/tiny.json`, '--view', `${dir}/view.json`,
                             '-o', out], { stdio: 'pipe' });
