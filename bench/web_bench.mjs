@@ -69,16 +69,22 @@ async function measure(server, browser, w, h, mode) {
   const n0 = await page.evaluate(() => window.vlic.frames.length);
   const cx = box.x + box.width / 2, cy = box.y + box.height / 2;
   await page.mouse.move(cx - 150, cy);
-  await page.mouse.down();
-  const t0 = Date.now();
-  for (let i = 1; i <= moves; ++i) {
-    // A slow circle: every move changes the view.
-    const a = (2 * Math.PI * i) / moves;
-    await page.mouse.move(cx - 150 * Math.cos(a), cy + 60 * Math.sin(a));
-    const wait = t0 + (i * 1000) / 60 - Date.now();
-    if (wait > 0) await page.waitForTimeout(wait);
-  }
-  const t1 = Date.now();
+  await page.mouse.down();  // a real press: the canvas captures the mouse pointer
+  // The moves are made in the page, one per display frame: Playwright's own moves, one
+  // DevTools round trip each, came at about 36 a second here.
+  const { seconds, sent } = await page.evaluate(([n, x0, y0]) => new Promise((resolve) => {
+    const c = document.getElementById('view');
+    let i = 0, t0 = 0;
+    const step = (now) => {
+      if (i === 0) t0 = now;
+      if (i++ === n) return resolve({ seconds: (now - t0) / 1000, sent: n });
+      const a = (2 * Math.PI * i) / n;  // a slow circle: every move changes the view
+      c.dispatchEvent(new PointerEvent('pointermove', { pointerId: 1, pointerType: 'mouse', bubbles: true, buttons: 1,
+                                                       clientX: x0 - 150 * Math.cos(a), clientY: y0 + 60 * Math.sin(a) }));
+      requestAnimationFrame(step);
+    };
+    requestAnimationFrame(step);
+  }), [moves, cx, cy]);
   await page.mouse.up();
   await settle(page);
   const frames = (await page.evaluate((k) => window.vlic.frames.slice(k), n0)).filter((f) => f.drag && !f.still);
@@ -92,7 +98,7 @@ async function measure(server, browser, w, h, mode) {
   const b = JSON.parse(execFileSync(vlicBin, cli, { encoding: 'utf8' }).trim().split('\n').pop());
   const p50 = (key) => pct(frames.map(key), 50);
   const r = {
-    w, h, mode, n: frames.length, fps: frames.length / ((t1 - t0) / 1000),
+    w, h, mode, n: frames.length, fps: frames.length / seconds, inputRate: sent / seconds,
     p50: p50((f) => f.latency_ms), p95: pct(frames.map((f) => f.latency_ms), 95), send: p50((f) => f.send_to_paint_ms),
     render: p50((f) => f.render_ms), encode: p50((f) => f.encode_ms),
     // Beyond the server's render and encode until the message is in the page's hands.
@@ -116,7 +122,9 @@ out.push(`Written by \`node bench/web_bench.mjs\` on ${new Date().toISOString().
          `compositing, one run (1-minute load average ${load} as it began). \`vlic-server serve --scene cavity\` ` +
          '(128³, ray casting) and the page of `client-web/`, driven by playwright-core.');
 out.push('');
-out.push(`- **A row** is one scripted orbit drag: ${moves} mouse moves, 60 a second, along a slow circle on the canvas. ` +
+out.push(`- **A row** is one scripted orbit drag: ${moves} pointer moves along a slow circle on the canvas, one ` +
+         'per display frame, made in the page (Playwright\'s own moves, a DevTools round trip each, came at about 36 a ' +
+         'second); the table gives their rate. ' +
          '*interactive* asks for what a drag asks for (`reduction` 2, JPEG quality 70, scaled up on the canvas); ' +
          '*still* makes the same drag ask for full-size PNG frames (the server\'s own still frames are left out of both).');
 out.push('- **One machine.** Server, Chromium and `vlic bench` share the 2 cores: the server renders the next ' +
@@ -134,10 +142,10 @@ out.push('- **`vlic bench`** ran right after each row against the same server, f
          'the frame received (the C++ client does not decode pixels); its overhead = latency − render − encode, the ' +
          'same quantity as the page\'s.');
 out.push('');
-out.push('| size | frames asked | frames | fps | input→paint p50 ms | p95 ms | send→paint p50 ms | render p50 ms | encode p50 ms | receive p50 ms | decode p50 ms | page overhead p50 ms | bytes/frame | `vlic bench` p50 ms | its render p50 ms | its overhead p50 ms | console errors |');
-out.push('|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|');
+out.push('| size | frames asked | moves/s | frames | fps | input→paint p50 ms | p95 ms | send→paint p50 ms | render p50 ms | encode p50 ms | receive p50 ms | decode p50 ms | page overhead p50 ms | bytes/frame | `vlic bench` p50 ms | its render p50 ms | its overhead p50 ms | console errors |');
+out.push('|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|');
 for (const r of rows) {
-  out.push(`| ${r.w}×${r.h} | ${r.mode} | ${r.n} | ${f1(r.fps)} | ${f1(r.p50)} | ${f1(r.p95)} | ` +
+  out.push(`| ${r.w}×${r.h} | ${r.mode} | ${f1(r.inputRate)} | ${r.n} | ${f1(r.fps)} | ${f1(r.p50)} | ${f1(r.p95)} | ` +
            `${f1(r.send)} | ${f1(r.render)} | ${f1(r.encode)} | ${f1(r.receive)} | ${f1(r.decode)} | ${f1(r.own)} | ` +
            `${Math.round(r.bytes)} | ${f1(r.cliP50)} | ${f1(r.cliRender)} | ${f1(r.cliOwn)} | ${r.errors} |`);
 }
