@@ -30,7 +30,8 @@ target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")
 
 vlic_test(integration_server integration
-          SOURCES integration/server_cli_test.cpp integration/sessions_test.cpp integration/scenes_test.cpp unit/main.cpp
+          SOURCES integration/server_cli_test.cpp integration/sessions_test.cpp integration/scenes_test.cpp
+                  integration/flood_test.cpp unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
 target_compile_definitions(integration_server PRIVATE
   VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"

@@ -270,6 +270,7 @@ struct ServeArgs {
   int egl_device = -1;
   std::string egl_devices;  // "all" or "0,2": one render thread each
   int max_sessions = 64;
+  int max_connections = 0;  // 0: from RLIMIT_NOFILE
   int idle_timeout_s = 300;
   int still_delay_ms = 300;
   double max_requests_per_second = 500;
@@ -319,6 +320,7 @@ int cmd_serve(const ServeArgs& a) {
   }
   so.port = static_cast<std::uint16_t>(port);
   so.max_sessions = static_cast<std::size_t>(a.max_sessions);
+  so.max_connections = static_cast<std::size_t>(a.max_connections);
   so.idle_timeout = std::chrono::seconds(a.idle_timeout_s);
   so.session.still_delay = std::chrono::milliseconds(a.still_delay_ms);
   so.session.max_requests_per_second = a.max_requests_per_second;
@@ -461,8 +463,12 @@ int main(int argc, char** argv) {
   serve->add_option("--egl-devices", sa.egl_devices,
                     "render on several EGL devices, one thread each: \"all\" (GPUs only, when there are any) or "
                     "a list such as 0,1; each session stays on one");
-  serve->add_option("--max-sessions", sa.max_sessions, "WebSocket sessions at once")
+  serve->add_option("--max-sessions", sa.max_sessions, "authenticated WebSocket sessions at once")
       ->check(CLI::Range(1, 100000))->capture_default_str();
+  serve->add_option("--max-connections", sa.max_connections,
+                    "TCP connections at once (0: the file-descriptor limit, raised to its hard limit, less a "
+                    "reserve); at the cap the oldest idle or unauthenticated connection gives way")
+      ->check(CLI::Range(0, 1 << 24))->capture_default_str();
   serve->add_option("--still-delay-ms", sa.still_delay_ms,
                     "after interactive (reduced) frames, send the full-size still frame after this pause")
       ->capture_default_str()

@@ -28,6 +28,14 @@ std::string to_prometheus(const Metrics& m) {
      << "vlic_sessions_opened_total " << m.sessions_opened << '\n'
      << "# HELP vlic_sessions_open WebSocket sessions open now.\n# TYPE vlic_sessions_open gauge\n"
      << "vlic_sessions_open " << m.sessions_open << '\n'
+     << "# HELP vlic_connections_open TCP connections held now.\n# TYPE vlic_connections_open gauge\n"
+     << "vlic_connections_open " << m.connections_open << '\n'
+     << "# HELP vlic_connections_evicted_total Idle or unauthenticated connections closed to make room.\n"
+     << "# TYPE vlic_connections_evicted_total counter\n"
+     << "vlic_connections_evicted_total " << m.connections_evicted << '\n'
+     << "# HELP vlic_connections_refused_total Connections closed at accept: at the cap, nothing could give way.\n"
+     << "# TYPE vlic_connections_refused_total counter\n"
+     << "vlic_connections_refused_total " << m.connections_refused << '\n'
      << "# HELP vlic_errors_total Error replies sent, by code.\n# TYPE vlic_errors_total counter\n";
   for (const auto& [code, n] : m.errors_by_code) os << "vlic_errors_total{code=\"" << code << "\"} " << n << '\n';
   histogram(os, "vlic_render_ms", "Render time per frame, milliseconds.", m.render_ms);

@@ -17,9 +17,16 @@
 #include <boost/beast/websocket.hpp>
 #include <spdlog/spdlog.h>
 
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <deque>
+#include <list>
 #include <unordered_map>
 
 namespace vlic::server {
@@ -32,6 +39,7 @@ using tcp = net::ip::tcp;
 
 namespace {
 class WsSession;
+class HttpSession;
 constexpr const char* kServerName = "vlic-server 0.1";
 
 // The request's Host header when it is a plain host[:port] (the only ones a browser
@@ -59,6 +67,16 @@ struct Server::Impl {
   Metrics metrics;                                                   // I/O thread only
   SteadyClock clock;
   SessionContext ctx;                                                // I/O thread only
+  // Connections (I/O thread only), before the I/O objects too: the sessions that hold
+  // them go when the io_context does. How many are held, the cap, and those waiting for a
+  // request, oldest first, with their count per address.
+  std::size_t connections = 0;
+  std::size_t connection_cap = 0;
+  std::list<std::weak_ptr<HttpSession>> waiting;
+  std::unordered_map<std::string, std::size_t> waiting_by_address;
+  int reserve_fd = -1;  // given up for a moment when accept finds no descriptor left
+  std::chrono::steady_clock::time_point last_refusal_log{};
+  std::uint64_t refusals_unlogged = 0;
   net::io_context ioc{1};
   tcp::acceptor acceptor{ioc};
   net::signal_set signals{ioc, SIGINT, SIGTERM};
@@ -76,18 +94,62 @@ struct Server::Impl {
     ctx.clock = &clock;
     ctx.metrics = &metrics;
     ctx.sessions_open = [this] { return static_cast<std::uint64_t>(sessions.size()); };
+    ctx.admit = [this] { return authenticated_sessions() < opt.max_sessions; };
+  }
+  ~Impl() {
+    if (reserve_fd >= 0) ::close(reserve_fd);
   }
   void do_accept();
+  void on_accept(tcp::socket socket);
+  void accept_without_descriptors();
   void shutdown();
+  [[nodiscard]] std::size_t authenticated_sessions() const;
+  // Closes the oldest connection waiting for a request (of `address` only, when given);
+  // false when there is none.
+  bool evict_waiting(const std::string* address);
+  // Closes the oldest WebSocket that has not said hello (of `address` only, when given).
+  bool evict_preauth(const std::string* address);
+  void log_refusal(const std::string& why);
 };
 
 namespace {
 
+// One held TCP connection, counted while it lives; the HTTP session hands it to the
+// WebSocket session it upgrades to.
+struct ConnectionSlot {
+  explicit ConnectionSlot(Server::Impl& s) : srv(s) { srv.metrics.connections_open = ++srv.connections; }
+  ~ConnectionSlot() { srv.metrics.connections_open = --srv.connections; }
+  ConnectionSlot(const ConnectionSlot&) = delete;
+  ConnectionSlot& operator=(const ConnectionSlot&) = delete;
+  Server::Impl& srv;
+};
+
+std::string address_of(const tcp::socket& s) {
+  beast::error_code ec;
+  const auto ep = s.remote_endpoint(ec);
+  return ec ? std::string("?") : ep.address().to_string();
+}
+
 // The WebSocket transport of one Session: reads, the bounded write queue, timers, close.
 class WsSession : public std::enable_shared_from_this<WsSession>, public SessionPort {
  public:
-  WsSession(tcp::socket&& socket, Server::Impl& srv, SessionId id)
-      : ws_(std::move(socket)), srv_(srv), id_(id), logic_(id, srv.ctx, *this) {}
+  WsSession(tcp::socket&& socket, Server::Impl& srv, SessionId id, std::shared_ptr<ConnectionSlot> slot,
+            std::string address)
+      : ws_(std::move(socket)), srv_(srv), id_(id), slot_(std::move(slot)), address_(std::move(address)),
+        logic_(id, srv.ctx, *this) {}
+
+  [[nodiscard]] bool authenticated() const { return logic_.authenticated(); }
+  [[nodiscard]] const std::string& address() const { return address_; }
+  [[nodiscard]] SessionId id() const { return id_; }
+
+  /// Closes a session that has not said hello, to make room for a newer connection.
+  void evict() {
+    spdlog::info("session {}: closed before hello to make room for a newer connection", id_);
+    ++srv_.metrics.connections_evicted;
+    logic_.closed();
+    close(CloseReason::kPolicy);
+    beast::get_lowest_layer(ws_).cancel();
+  }
 
   ~WsSession() override {
     srv_.sessions.erase(id_);
@@ -287,6 +349,8 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   beast::flat_buffer buffer_;
   Server::Impl& srv_;
   SessionId id_;
+  std::shared_ptr<ConnectionSlot> slot_;
+  std::string address_;
   bool closing_ = false;  // no more reads; close once the queue is written
   bool closed_ = false;   // close sent or connection failed
   bool writing_ = false;
@@ -311,11 +375,24 @@ void set_security_headers(http::response<http::string_body>& res, const http::re
 
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(tcp::socket&& socket, Server::Impl& srv) : stream_(std::move(socket)), srv_(srv) {}
+  HttpSession(tcp::socket&& socket, Server::Impl& srv, std::string address)
+      : stream_(std::move(socket)), srv_(srv), slot_(std::make_shared<ConnectionSlot>(srv)),
+        address_(std::move(address)) {}
+  ~HttpSession() { stop_waiting(); }
 
   void run() {
     net::dispatch(stream_.get_executor(),
                   beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
+  }
+
+  [[nodiscard]] const std::string& address() const { return address_; }
+
+  /// Closes a connection waiting for a request, to make room for a newer one.
+  void evict() {
+    stop_waiting();
+    ++srv_.metrics.connections_evicted;
+    beast::error_code ec;
+    stream_.socket().close(ec);  // the pending read ends with operation_aborted
   }
 
  private:
@@ -323,12 +400,27 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     parser_.emplace();
     parser_->header_limit(8 * 1024);
     parser_->body_limit(8 * 1024);
-    stream_.expires_after(std::chrono::seconds(30));
+    // A new connection must send its request soon; a kept-alive one may wait longer. Both
+    // may give way to newer connections while they wait.
+    stream_.expires_after(first_ ? std::chrono::seconds(srv_.opt.first_request_timeout) : std::chrono::seconds(30));
+    first_ = false;
+    srv_.waiting.push_back(weak_from_this());
+    waiting_ = std::prev(srv_.waiting.end());
+    ++srv_.waiting_by_address[address_];
     http::async_read(stream_, buffer_, *parser_,
                      beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
   }
 
+  void stop_waiting() {
+    if (!waiting_) return;
+    srv_.waiting.erase(*waiting_);
+    waiting_.reset();
+    const auto it = srv_.waiting_by_address.find(address_);
+    if (it != srv_.waiting_by_address.end() && --it->second == 0) srv_.waiting_by_address.erase(it);
+  }
+
   void on_read(beast::error_code ec, std::size_t) {
+    stop_waiting();
     if (ec == http::error::end_of_stream) {
       stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
       return;
@@ -347,13 +439,27 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
           return respond(http::status::forbidden, "origin not allowed\n");
         }
       }
-      if (srv_.sessions.size() >= srv_.opt.max_sessions) {
-        spdlog::warn("refusing a session: {} sessions open (limit)", srv_.sessions.size());
+      if (srv_.authenticated_sessions() >= srv_.opt.max_sessions) {
+        spdlog::warn("refusing a session: {} authenticated sessions open (limit)", srv_.authenticated_sessions());
         return respond(http::status::service_unavailable, "too many sessions\n");
+      }
+      // Sessions that have not said hello hold no session slot; they have a small pool of
+      // their own, of which one address takes a few, the oldest giving way to the newest.
+      std::size_t preauth = 0, preauth_here = 0;
+      for (const auto& [sid, weak] : srv_.sessions) {
+        const auto ws = weak.lock();
+        if (!ws || ws->authenticated()) continue;
+        ++preauth;
+        preauth_here += ws->address() == address_;
+      }
+      if (preauth_here >= srv_.opt.max_preauth_per_address) {
+        srv_.evict_preauth(&address_);
+      } else if (preauth >= srv_.opt.max_preauth) {
+        srv_.evict_preauth(nullptr);
       }
       stream_.expires_never();
       const SessionId id = srv_.next_session++;
-      auto s = std::make_shared<WsSession>(stream_.release_socket(), srv_, id);
+      auto s = std::make_shared<WsSession>(stream_.release_socket(), srv_, id, slot_, address_);
       srv_.sessions[id] = s;
       s->run(parser_->release());
       return;
@@ -419,6 +525,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   Server::Impl& srv_;
+  std::shared_ptr<ConnectionSlot> slot_;
+  std::string address_;
+  bool first_ = true;
+  std::optional<std::list<std::weak_ptr<HttpSession>>::iterator> waiting_;  // in srv_.waiting
 };
 
 }  // namespace
@@ -426,8 +536,13 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 void Server::Impl::do_accept() {
   acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
     if (!acceptor.is_open()) return;
+    if (ec == net::error::no_descriptors || ec.value() == ENFILE) {
+      accept_without_descriptors();
+      do_accept();
+      return;
+    }
     if (ec) {
-      // Out of descriptors and the like: retry after a pause rather than spin.
+      // Anything else: retry after a pause rather than spin.
       spdlog::warn("accept: {}; retrying in 100 ms", ec.message());
       accept_timer.expires_after(std::chrono::milliseconds(100));
       accept_timer.async_wait([this](beast::error_code e) {
@@ -435,15 +550,92 @@ void Server::Impl::do_accept() {
       });
       return;
     }
-    // Frames and replies are written whole, one message at a time: without TCP_NODELAY,
-    // Nagle's algorithm held a frame's last segment until the client's delayed ACK, about
-    // 40 ms a JPEG frame over loopback (development runs of bench/latency_bench.sh; see
-    // docs/design.md, "Serving").
-    beast::error_code nodelay_ec;
-    socket.set_option(tcp::no_delay(true), nodelay_ec);  // a failure only costs latency
-    std::make_shared<HttpSession>(std::move(socket), *this)->run();
+    on_accept(std::move(socket));
     do_accept();
   });
+}
+
+void Server::Impl::on_accept(tcp::socket socket) {
+  std::string address = address_of(socket);
+  // At the cap, the oldest connection that waits (for a request, or for hello) gives way:
+  // idle sockets cannot keep the port from those that talk.
+  if (connections >= connection_cap && !evict_waiting(nullptr) && !evict_preauth(nullptr)) {
+    ++metrics.connections_refused;
+    log_refusal(std::to_string(connections) + " connections open, the cap, and none waiting");
+    return;  // the socket closes here
+  }
+  if (const auto it = waiting_by_address.find(address);
+      it != waiting_by_address.end() && it->second >= opt.max_waiting_per_address) {
+    evict_waiting(&address);
+  }
+  // Frames and replies are written whole, one message at a time: without TCP_NODELAY,
+  // Nagle's algorithm held a frame's last segment until the client's delayed ACK, about
+  // 40 ms a JPEG frame over loopback (development runs of bench/latency_bench.sh; see
+  // docs/design.md, "Serving").
+  beast::error_code nodelay_ec;
+  socket.set_option(tcp::no_delay(true), nodelay_ec);  // a failure only costs latency
+  std::make_shared<HttpSession>(std::move(socket), *this, std::move(address))->run();
+}
+
+// No descriptor left for the connection the kernel holds: free the reserve, take the
+// connection and close it at once (else accept fails again at once, and the port answers
+// nobody), then hold the reserve again.
+void Server::Impl::accept_without_descriptors() {
+  ++metrics.connections_refused;
+  if (reserve_fd >= 0) {
+    ::close(reserve_fd);
+    const int fd = ::accept4(acceptor.native_handle(), nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
+    if (fd >= 0) ::close(fd);
+    reserve_fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
+  }
+  log_refusal("no file descriptor left (RLIMIT_NOFILE)");
+}
+
+void Server::Impl::log_refusal(const std::string& why) {
+  // One line a second at most, with the count since the last: a flood must not flood the log.
+  const auto now = std::chrono::steady_clock::now();
+  ++refusals_unlogged;
+  if (now - last_refusal_log < std::chrono::seconds(1)) return;
+  spdlog::warn("refused {} connection(s): {}", refusals_unlogged, why);
+  refusals_unlogged = 0;
+  last_refusal_log = now;
+}
+
+std::size_t Server::Impl::authenticated_sessions() const {
+  std::size_t n = 0;
+  for (const auto& [id, weak] : sessions) {
+    const auto s = weak.lock();
+    n += s && s->authenticated();
+  }
+  return n;
+}
+
+bool Server::Impl::evict_waiting(const std::string* address) {
+  for (auto it = waiting.begin(); it != waiting.end();) {
+    const auto s = it->lock();
+    if (!s) {
+      it = waiting.erase(it);
+      continue;
+    }
+    if (!address || s->address() == *address) {
+      s->evict();
+      return true;
+    }
+    ++it;
+  }
+  return false;
+}
+
+bool Server::Impl::evict_preauth(const std::string* address) {
+  std::shared_ptr<WsSession> oldest;
+  for (const auto& [id, weak] : sessions) {
+    const auto s = weak.lock();
+    if (!s || s->authenticated() || (address && s->address() != *address)) continue;
+    if (!oldest || s->id() < oldest->id()) oldest = s;
+  }
+  if (!oldest) return false;
+  oldest->evict();
+  return true;
 }
 
 void Server::Impl::shutdown() {
@@ -474,6 +666,23 @@ Server::Server(const ServerOptions& opt, RenderBackend& render)
   impl_->acceptor.set_option(net::socket_base::reuse_address(true));
   impl_->acceptor.bind(ep);
   impl_->acceptor.listen(net::socket_base::max_listen_connections);
+  // Descriptors: raise the soft limit to the hard one, keep a reserve for the server's own
+  // files (scenes, bundles, EGL, logs) and one spare, and cap the connections below it.
+  rlimit rl{};
+  std::size_t soft = 1024;
+  if (::getrlimit(RLIMIT_NOFILE, &rl) == 0) {
+    if (rl.rlim_cur < rl.rlim_max) {
+      rlimit raised = rl;
+      raised.rlim_cur = std::min<rlim_t>(rl.rlim_max, rlim_t{1} << 20);
+      if (::setrlimit(RLIMIT_NOFILE, &raised) == 0) rl = raised;
+    }
+    soft = rl.rlim_cur == RLIM_INFINITY ? std::size_t{1} << 20 : static_cast<std::size_t>(rl.rlim_cur);
+  }
+  const std::size_t reserve = std::max<std::size_t>(64, soft / 8);
+  impl_->connection_cap = soft > reserve + 16 ? soft - reserve : 16;
+  if (opt.max_connections > 0) impl_->connection_cap = std::min(impl_->connection_cap, opt.max_connections);
+  impl_->reserve_fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
+  spdlog::info("connections: at most {} at once (file descriptors: {})", impl_->connection_cap, soft);
   // The server's own pages are always let in: over loopback, and at the address it
   // listens on (the one it prints for the viewer); --allow-origin adds to them.
   const std::string p = std::to_string(port());

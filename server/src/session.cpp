@@ -415,6 +415,12 @@ void Session::on_text(std::string_view text) {
       close(CloseReason::kPolicy);
       return;
     }
+    if (ctx_.admit && !ctx_.admit()) {
+      spdlog::warn("session {}: refused: the server has its limit of sessions open", id_);
+      reply_error(req.id, pr::code::kTooManySessions, "hello: the server has its limit of sessions open; try again later");
+      close(CloseReason::kGoingAway);
+      return;
+    }
     authed_ = true;
     spdlog::info("session {}: hello from client \"{}\"", id_, hello->client);
     send_reply({req.id, pr::Welcome{pr::kProtocolVersion, ctx_.options.server_name, scene_->name}});

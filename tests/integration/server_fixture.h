@@ -97,6 +97,7 @@ class ServerFixture : public ::testing::Test {
         "tiny",          "--scenes", (dir_ / "scenes").string(), "--listen", "127.0.0.1:0",
         "--token-file",  token_file_};
     args.insert(args.end(), extra_args_.begin(), extra_args_.end());
+    args.insert(args.begin(), prefix_args_.begin(), prefix_args_.end());
     std::vector<char*> argv;
     for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
     argv.push_back(nullptr);
@@ -141,6 +142,7 @@ class ServerFixture : public ::testing::Test {
     port_ = 0;
     token_.clear();
     extra_args_.clear();
+    prefix_args_.clear();
   }
 
   static std::string url() { return "ws://127.0.0.1:" + std::to_string(port_) + "/ws"; }
@@ -153,6 +155,8 @@ class ServerFixture : public ::testing::Test {
   static inline FILE* server_stdout_ = nullptr;
   static inline std::string viewer_line_;  // "vlic-server: open http://...#token=..."
   static inline std::vector<std::string> extra_args_;  // more `serve` flags, set before SetUpTestSuite
+  // A command the server runs under (its path first), e.g. prlimit: set before SetUpTestSuite.
+  static inline std::vector<std::string> prefix_args_;
 };
 
 /// A raw WebSocket client for sending what the CLI never would.

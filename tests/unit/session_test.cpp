@@ -258,6 +258,16 @@ TEST(Session, NewerRenderSupersedesTheQueuedOneAndFramesCountUp) {
   EXPECT_EQ(h.port.sent.back().reply->id, 14);
 }
 
+// The session limit counts authenticated sessions: it is checked at a right hello.
+TEST(Session, HelloBeyondTheSessionLimitIsRefusedAndClosed) {
+  Harness h;
+  h.ctx.admit = [] { return false; };
+  h.session->on_text(msg(pr::Hello{h.ctx.options.token, "test"}, 1));
+  EXPECT_EQ(h.port.error_code(0), pr::code::kTooManySessions);
+  EXPECT_FALSE(h.session->authenticated());
+  EXPECT_EQ(h.port.closed, CloseReason::kGoingAway);
+}
+
 TEST(Session, ViewCommandsChangeTheJobAndBadOnesKeepTheLastView) {
   Harness h;
   h.hello();

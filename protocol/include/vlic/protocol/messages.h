@@ -347,6 +347,7 @@ inline constexpr const char* kBusy = "busy";
 inline constexpr const char* kRateLimited = "rate_limited";
 inline constexpr const char* kUnknownScene = "unknown_scene";
 inline constexpr const char* kBakeFailed = "bake_failed";
+inline constexpr const char* kTooManySessions = "too_many_sessions";
 inline constexpr const char* kInternal = "internal";
 }  // namespace code
 

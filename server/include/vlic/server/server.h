@@ -22,10 +22,23 @@ struct ServerOptions {
   std::string host = "127.0.0.1";
   std::uint16_t port = 8765;         // 0 picks a free port; see Server::port()
   SessionOptions session;            // token, limits, still delay, request rate
-  std::size_t max_sessions = 64;     // WebSocket sessions at once, >= 1
+  std::size_t max_sessions = 64;     // authenticated WebSocket sessions at once, >= 1
+  // WebSockets that have not said hello yet hold no session slot: at most this many at
+  // once, of one client address at most `max_preauth_per_address`; beyond, the oldest of
+  // them (of that address first) is closed to make room.
+  std::size_t max_preauth = 32;
+  std::size_t max_preauth_per_address = 8;
+  // TCP connections at once (HTTP and WebSocket): 0 takes RLIMIT_NOFILE (raised to its hard
+  // limit where allowed) less a reserve for the server's own files, so that accept never
+  // runs out of descriptors. At the cap, the oldest connection waiting for a request (or
+  // for hello) is closed to make room; one address holds at most
+  // `max_waiting_per_address` connections waiting for a request.
+  std::size_t max_connections = 0;
+  std::size_t max_waiting_per_address = 32;
+  std::chrono::seconds first_request_timeout{5};  // a new connection must send its request by then
   std::size_t max_queued_writes = 16;  // outgoing messages per session before it is closed
   std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
-  std::chrono::seconds hello_timeout{10};  // a session without hello this long is closed
+  std::chrono::seconds hello_timeout{5};   // a session without hello this long is closed
   std::chrono::seconds write_timeout{30};  // one outgoing message unwritten this long: the session is dropped
   // Browsers send Origin with a WebSocket upgrade: one that is not this server's own page
   // (http://127.0.0.1:PORT, http://localhost:PORT, http://[::1]:PORT and http://HOST:PORT

@@ -73,6 +73,9 @@ struct SessionContext {
   const Clock* clock = nullptr;
   Metrics* metrics = nullptr;
   std::function<std::uint64_t()> sessions_open;     // for stats
+  // At a right hello: whether one more authenticated session may open (the server's
+  // --max-sessions); null: always.
+  std::function<bool()> admit;
 };
 
 enum class CloseReason { kNormal, kPolicy, kGoingAway };

@@ -1,0 +1,93 @@
+// Connections that never authenticate, or never send a byte, must not lock anyone else
+// out (issue 20, defects 1 and 2): the real server under a descriptor limit of 256.
+#include "server_fixture.h"
+
+#include <sys/resource.h>
+
+#include <memory>
+
+namespace vlic::itest {
+namespace {
+
+// The test itself holds hundreds of sockets.
+void raise_own_descriptor_limit() {
+  rlimit rl{};
+  ASSERT_EQ(::getrlimit(RLIMIT_NOFILE, &rl), 0);
+  rl.rlim_cur = rl.rlim_max;
+  ASSERT_EQ(::setrlimit(RLIMIT_NOFILE, &rl), 0);
+  ASSERT_GE(rl.rlim_cur, 2048u) << "the test needs 2048 descriptors";
+}
+
+// GET /healthz on a fresh connection, giving up after `deadline`: the status, or 0.
+int healthz_within(int port, std::chrono::seconds deadline) {
+  net::io_context ioc;
+  beast::tcp_stream s(ioc);
+  s.expires_after(deadline);
+  http::request<http::empty_body> req{http::verb::get, "/healthz", 11};
+  req.set(http::field::host, "127.0.0.1");
+  beast::flat_buffer b;
+  http::response<http::string_body> res;
+  int status = 0;
+  s.async_connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)),
+                  [&](beast::error_code ec) {
+                    if (ec) return;
+                    http::async_write(s, req, [&](beast::error_code wec, std::size_t) {
+                      if (wec) return;
+                      http::async_read(s, b, res, [&](beast::error_code rec, std::size_t) {
+                        if (!rec) status = static_cast<int>(res.result_int());
+                      });
+                    });
+                  });
+  ioc.run();
+  return status;
+}
+
+}  // namespace
+
+class FloodTest : public ServerFixture {
+ protected:
+  static void SetUpTestSuite() {
+    // 256 descriptors: before the connection cap, 300 silent sockets made accept fail
+    // ("Too many open files") until they timed out.
+    prefix_args_ = {"/usr/bin/prlimit", "--nofile=256:256", "--"};
+    ServerFixture::SetUpTestSuite();
+  }
+};
+
+// WebSockets that never say hello counted toward --max-sessions (64): 100 of them locked
+// every client out. Now they have a pool of their own whose oldest give way.
+TEST_F(FloodTest, UnauthenticatedWebSocketsHoldNoSessionSlots) {
+  raise_own_descriptor_limit();
+  std::vector<std::unique_ptr<RawClient>> silent;
+  for (int i = 0; i < 100; ++i) silent.push_back(std::make_unique<RawClient>(port_));
+  RawClient c(port_);
+  c.hello(token_);
+  c.send(R"({"v":1,"id":2,"type":"render","width":32,"height":24})");
+  EXPECT_EQ(c.read().rfind("<binary ", 0), 0u);
+  const auto m = http_get(port_, "/metrics").body();
+  EXPECT_GE(metric(m, "vlic_connections_evicted_total"), 100 - 8) << m;  // 8 of one address may wait
+}
+
+// Silent TCP connections beyond the descriptor limit: the oldest give way, so /healthz and
+// a WebSocket client are served at once, and accept never fails for long.
+TEST_F(FloodTest, SilentSocketsBeyondTheDescriptorLimitLockNobodyOut) {
+  raise_own_descriptor_limit();
+  net::io_context ioc;
+  std::vector<tcp::socket> silent;
+  const tcp::endpoint server(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port_));
+  for (int i = 0; i < 600; ++i) {
+    silent.emplace_back(ioc);
+    silent.back().connect(server);
+  }
+  EXPECT_EQ(healthz_within(port_, std::chrono::seconds(10)), 200);
+  RawClient c(port_);
+  c.hello(token_);
+  c.send(R"({"v":1,"id":2,"type":"render","width":32,"height":24})");
+  EXPECT_EQ(c.read().rfind("<binary ", 0), 0u);
+  const auto m = http_get(port_, "/metrics").body();
+  // Under the cap: 256 descriptors less the reserve.
+  EXPECT_LE(metric(m, "vlic_connections_open"), 256 - 64) << m;
+  EXPECT_GT(metric(m, "vlic_connections_evicted_total"), 0) << m;
+}
+
+}  // namespace vlic::itest
