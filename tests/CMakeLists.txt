@@ -20,7 +20,7 @@ vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/arrow_plot_test
 vlic_test(unit_cli unit SOURCES unit/bench_stats_test.cpp unit/main.cpp)
 target_include_directories(unit_cli PRIVATE ${PROJECT_SOURCE_DIR}/client-cli/src)
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/session_test.cpp unit/main.cpp
-          LIBS vlic::server PkgConfig::OIIO ZLIB::ZLIB)
+          LIBS vlic::server PkgConfig::OIIO ZLIB::ZLIB spdlog::spdlog)
 
 vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp
           gl/service_test.cpp gl/main.cpp

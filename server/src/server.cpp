@@ -2,6 +2,7 @@
 
 #include "vlic/client_web/assets.h"
 #include "vlic/renderer/renderer.h"
+#include "vlic/server/log_text.h"
 #include "vlic/server/metrics.h"
 #include "vlic/server/token.h"
 #include "vlic/server/view_translate.h"
@@ -434,7 +435,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
         const std::string_view o(origin->value().data(), origin->value().size());
         if (!origin_allowed(o, srv_.opt.allowed_origins)) {
           spdlog::warn("refusing a WebSocket from origin \"{}\": not in the allowed origins (--allow-origin)",
-                       o.substr(0, 200));
+                       printable(o));
           ++srv_.metrics.errors_by_code["forbidden_origin"];
           return respond(http::status::forbidden, "origin not allowed\n");
         }

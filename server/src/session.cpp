@@ -1,6 +1,7 @@
 #include "vlic/server/session.h"
 
 #include "vlic/renderer/renderer.h"
+#include "vlic/server/log_text.h"
 #include "vlic/server/token.h"
 #include "vlic/server/view_translate.h"
 
@@ -422,7 +423,7 @@ void Session::on_text(std::string_view text) {
       return;
     }
     authed_ = true;
-    spdlog::info("session {}: hello from client \"{}\"", id_, hello->client);
+    spdlog::info("session {}: hello from client \"{}\"", id_, printable(hello->client));
     send_reply({req.id, pr::Welcome{pr::kProtocolVersion, ctx_.options.server_name, scene_->name}});
     return;
   }

@@ -6,11 +6,14 @@
 #include "vlic/server/scene_registry.h"
 #include "vlic/server/server.h"
 #include "vlic/server/session.h"
+#include "vlic/server/log_text.h"
 #include "vlic/scene/field_source.h"
 
 #include <glm/geometric.hpp>
 #include <glm/trigonometric.hpp>
 #include <gtest/gtest.h>
+#include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -266,6 +269,25 @@ TEST(Session, HelloBeyondTheSessionLimitIsRefusedAndClosed) {
   EXPECT_EQ(h.port.error_code(0), pr::code::kTooManySessions);
   EXPECT_FALSE(h.session->authenticated());
   EXPECT_EQ(h.port.closed, CloseReason::kGoingAway);
+}
+
+// Issue 20, defect 8: a client name with a newline and a terminal escape forged a log line.
+TEST(Session, ClientStringsCannotForgeLogLines) {
+  std::ostringstream log;
+  auto logger = std::make_shared<spdlog::logger>("capture", std::make_shared<spdlog::sinks::ostream_sink_st>(log));
+  logger->set_pattern("%v");
+  const auto previous = spdlog::default_logger();
+  spdlog::set_default_logger(logger);
+  Harness h;
+  h.session->on_text(msg(pr::Hello{h.ctx.options.token, "cli\n2026-01-01 info session 1: \x1b[31mforged\"\\"}, 1));
+  spdlog::set_default_logger(previous);
+  const std::string text = log.str();
+  EXPECT_NE(text.find(R"(hello from client "cli\x0a2026-01-01 info session 1: \x1b[31mforged\x22\x5c")"),
+            std::string::npos)
+      << text;
+  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1) << text;  // one line, its own
+  EXPECT_EQ(text.find('\x1b'), std::string::npos);
+  EXPECT_EQ(printable(std::string(300, 'a'), 200), std::string(200, 'a') + "...");
 }
 
 TEST(Session, ViewCommandsChangeTheJobAndBadOnesKeepTheLastView) {
