@@ -435,7 +435,19 @@ std::string bake_hash(const SceneDesc& s) {
     }
   } else {
     // The file's bytes, not its name: a re-fetched file with the same content keeps
-    // the cache, a changed one re-bakes.
+    // the cache, a changed one re-bakes. Only a regular file of sane size is read: a
+    // FIFO would block the open, /dev/zero would never end.
+    std::error_code ec;
+    const auto st = std::filesystem::status(s.field.file, ec);
+    if (ec || !std::filesystem::is_regular_file(st)) {
+      throw SceneError("field.file: " + s.field.file.string() + " is not a regular file" +
+                       (ec ? " (" + ec.message() + ")" : ""));
+    }
+    const auto bytes = std::filesystem::file_size(s.field.file, ec);
+    if (ec || bytes > kMaxFieldFileBytes) {
+      throw SceneError("field.file: " + s.field.file.string() + " is larger than " +
+                       std::to_string(kMaxFieldFileBytes >> 30) + " GiB");
+    }
     std::ifstream in(s.field.file, std::ios::binary);
     if (!in) throw SceneError(s.field.file.string() + ": cannot read the field file");
     std::string buf(1 << 16, '\0');

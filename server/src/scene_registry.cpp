@@ -125,6 +125,7 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
 SceneRegistry::SceneRegistry(fs::path scenes_dir, fs::path cache, std::size_t keep_loaded)
     : scenes_dir_(std::move(scenes_dir)), cache_(std::move(cache)), keep_loaded_(std::max<std::size_t>(1, keep_loaded)) {
   worker_ = std::thread([this] { work(); });
+  lister_ = std::thread([this] { list_work(); });
 }
 
 SceneRegistry::~SceneRegistry() { stop(); }
@@ -135,9 +136,39 @@ void SceneRegistry::stop() {
     stop_ = true;
     waiting_.clear();
     todo_.clear();
+    list_todo_.clear();
   }
   cv_.notify_all();
+  list_cv_.notify_all();
   if (worker_.joinable()) worker_.join();
+  if (lister_.joinable()) lister_.join();
+}
+
+void SceneRegistry::list_async(std::function<void(std::vector<protocol::SceneEntry>)> done) {
+  {
+    std::lock_guard lock(mutex_);
+    if (stop_) return;
+    list_todo_.push_back([this, done = std::move(done)] { done(list()); });
+  }
+  list_cv_.notify_one();
+}
+
+void SceneRegistry::list_work() {
+  for (;;) {
+    std::function<void()> task;
+    {
+      std::unique_lock lock(mutex_);
+      list_cv_.wait(lock, [&] { return stop_ || !list_todo_.empty(); });
+      if (stop_) return;
+      task = std::move(list_todo_.front());
+      list_todo_.pop_front();
+    }
+    try {
+      task();
+    } catch (const std::exception& e) {  // a task answers its own errors; this is a bug's last stop
+      spdlog::error("scenes: {}", e.what());
+    }
+  }
 }
 
 scene::SceneDesc SceneRegistry::find(const std::string& name) const {
@@ -147,8 +178,15 @@ scene::SceneDesc SceneRegistry::find(const std::string& name) const {
   const fs::path file = scenes_dir_ / (name + ".json");
   std::error_code ec;
   if (!fs::is_regular_file(file, ec)) {
+    // The names only (no scene file is read): the error must not cost a scan.
+    std::vector<std::string> all;
+    for (fs::directory_iterator it(scenes_dir_, ec), end; !ec && it != end; it.increment(ec)) {
+      const fs::path& p = it->path();
+      if (p.extension() == ".json" && scene::is_valid_scene_name(p.stem().string())) all.push_back(p.stem().string());
+    }
+    std::sort(all.begin(), all.end());
     std::string names;
-    for (const auto& e : list()) names += (names.empty() ? "" : ", ") + e.name;
+    for (const auto& n : all) names += (names.empty() ? "" : ", ") + n;
     throw scene::SceneError("no scene \"" + name + "\" in " + scenes_dir_.string() +
                             (names.empty() ? " (it has none)" : " (it has " + names + ")"));
   }
@@ -235,11 +273,18 @@ void SceneRegistry::load(const std::string& name, ProgressFn progress, DoneFn do
   }
   {
     std::lock_guard lock(mutex_);
-    if (stop_) {
-      done(nullptr, protocol::code::kBusy, "load_scene: the server is shutting down");
+    if (!stop_) {
+      list_todo_.push_back([this, name, progress = std::move(progress), done = std::move(done)]() mutable {
+        queue_load(name, std::move(progress), std::move(done));
+      });
+      list_cv_.notify_one();
       return;
     }
   }
+  done(nullptr, protocol::code::kBusy, "load_scene: the server is shutting down");
+}
+
+void SceneRegistry::queue_load(const std::string& name, ProgressFn progress, DoneFn done) {
   std::error_code ec;
   if (!scene::is_valid_scene_name(name) || !fs::is_regular_file(scenes_dir_ / (name + ".json"), ec)) {
     try {

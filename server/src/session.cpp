@@ -86,9 +86,23 @@ void Session::on_command(std::int64_t id, const pr::SceneInfoCmd&) {
 
 template <>
 void Session::on_command(std::int64_t id, const pr::SceneListCmd&) {
+  if (!ctx_.scenes) {
+    send_scene_list(id, {});
+    return;
+  }
+  // Listed on the registry's lister thread: a scene's bake hash reads its whole VDB field
+  // file, which must not stall the network thread that serves every session.
+  const SessionPort::Poster post = port_.poster();
+  ctx_.scenes->list_async([post, id](std::vector<pr::SceneEntry> scenes) {
+    post([id, scenes = std::move(scenes)](Session& s) mutable { s.send_scene_list(id, std::move(scenes)); });
+  });
+}
+
+void Session::send_scene_list(std::int64_t id, std::vector<pr::SceneEntry> scenes) {
+  if (closing_) return;
   pr::SceneList l;
   l.current = scene_->name;
-  if (ctx_.scenes) l.scenes = ctx_.scenes->list();
+  l.scenes = std::move(scenes);
   if (std::none_of(l.scenes.begin(), l.scenes.end(), [&](const auto& e) { return e.name == scene_->name; })) {
     l.scenes.insert(l.scenes.begin(), pr::SceneEntry{scene_->name, true, true});
   }

@@ -3,6 +3,7 @@
 #include "server_fixture.h"
 
 #include <sys/resource.h>
+#include <sys/stat.h>
 
 #include <memory>
 
@@ -88,6 +89,52 @@ TEST_F(FloodTest, SilentSocketsBeyondTheDescriptorLimitLockNobodyOut) {
   // Under the cap: 256 descriptors less the reserve.
   EXPECT_LE(metric(m, "vlic_connections_open"), 256 - 64) << m;
   EXPECT_GT(metric(m, "vlic_connections_evicted_total"), 0) << m;
+}
+
+}  // namespace vlic::itest
+
+namespace vlic::itest {
+
+// Issue 20, defect 3: scene_list hashed every scene's VDB field file on the network thread.
+// A 2 GiB file froze every session for 5.9 s, and a scene naming /dev/zero hung the server
+// for good (SIGTERM ignored). Now lists are made on the registry's lister thread, and only
+// regular files of a sane size are read.
+TEST_F(FloodTest, ScenesThatNameDevicesOrHugeFilesStallNobody) {
+  const fs::path scenes = dir_ / "scenes";
+  auto vdb_scene = [&](const std::string& name, const fs::path& file) {
+    std::ofstream(scenes / (name + ".json")) << R"({"name":")" << name << R"(","field":{"kind":"vdb","file":")"
+                                             << file.string() << R"(","grid":"v"},"resolution":[8,8,8]})";
+  };
+  vdb_scene("zero", "/dev/zero");
+  const fs::path fifo = dir_ / "field.fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  vdb_scene("fifo", fifo);
+  const fs::path big = dir_ / "big.vdb";  // 1 GiB, sparse: no disk is used
+  { std::ofstream(big).put('\0'); }
+  fs::resize_file(big, std::uintmax_t{1} << 30);
+  vdb_scene("big", big);
+
+  RawClient lister(port_);
+  lister.hello(token_);
+  lister.send(R"({"v":1,"id":5,"type":"scene_list"})");
+  // Meanwhile another session is served: its hello and frame do not wait for the list.
+  RawClient other(port_);
+  other.hello(token_);
+  other.send(R"({"v":1,"id":2,"type":"render","width":32,"height":24})");
+  EXPECT_EQ(other.read().rfind("<binary ", 0), 0u);
+  const auto frame_at = std::chrono::steady_clock::now();
+  const std::string list = lister.read();
+  const auto list_at = std::chrono::steady_clock::now();
+  EXPECT_LT(frame_at, list_at) << "the frame waited for the list";
+  EXPECT_NE(list.find(R"("name":"big")"), std::string::npos) << list;  // hashed, in its turn
+  EXPECT_EQ(list.find(R"("name":"zero")"), std::string::npos) << list;
+  EXPECT_EQ(list.find(R"("name":"fifo")"), std::string::npos) << list;
+  // Loading one is refused with the reason, at once.
+  lister.send(R"({"v":1,"id":6,"type":"load_scene","name":"zero"})");
+  const std::string refused = lister.read();
+  EXPECT_NE(refused.find("bake_failed"), std::string::npos) << refused;
+  EXPECT_NE(refused.find("/dev/zero is not a regular file"), std::string::npos) << refused;
+  // (TearDownTestSuite then checks that SIGTERM stops the server cleanly.)
 }
 
 }  // namespace vlic::itest

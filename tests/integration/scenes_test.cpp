@@ -126,7 +126,8 @@ TEST_F(ScenesTest, LoadSceneBakesWithProgressAndSwitchesOnlyThatSession) {
   a.send(R"({"v":1,"id":9,"type":"load_scene","name":"nope"})");
   auto e = a.read_error();
   EXPECT_EQ(e.code, "unknown_scene");
-  EXPECT_NE(e.message.find("(it has small, tiny)"), std::string::npos) << e.message;
+  // The names of the scene files there are (none is read to answer: a broken one too).
+  EXPECT_NE(e.message.find("(it has broken, small, tiny)"), std::string::npos) << e.message;
   a.send(R"({"v":1,"id":10,"type":"load_scene","name":"broken"})");
   e = a.read_error();
   EXPECT_EQ(e.code, "bake_failed");

@@ -22,6 +22,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <future>
 #include <mutex>
 
 using namespace vlic;
@@ -722,18 +723,22 @@ TEST(SceneRegistry, ListsScenesByNameAndBakesOnceForTwoLoads) {
 TEST(SceneRegistry, UnknownAndBrokenScenesAreAnsweredWithCodes) {
   ScenesDir d;
   SceneRegistry reg(d.dir / "scenes", d.dir / "cache");
-  std::string code, message;
-  auto done = [&](std::shared_ptr<const LoadedScene> s, const std::string& c, const std::string& m) {
-    EXPECT_FALSE(s);
-    code = c;
-    message = m;
+  // Answered from the lister thread: the caller's thread reads no scene file.
+  auto answer = [&](const std::string& name) {
+    auto p = std::make_shared<std::promise<std::pair<std::string, std::string>>>();
+    auto f = p->get_future();
+    reg.load(name, nullptr, [p](std::shared_ptr<const LoadedScene> s, const std::string& c, const std::string& m) {
+      EXPECT_FALSE(s);
+      p->set_value({c, m});
+    });
+    EXPECT_EQ(f.wait_for(std::chrono::seconds(30)), std::future_status::ready);
+    return f.get();
   };
-  reg.load("missing", nullptr, done);  // answered at once
+  auto [code, message] = answer("missing");
   EXPECT_EQ(code, pr::code::kUnknownScene);
-  EXPECT_NE(message.find("it has other, small"), std::string::npos) << message;
-  reg.load("../scenes/small", nullptr, done);
-  EXPECT_EQ(code, pr::code::kUnknownScene);
-  reg.load("broken", nullptr, done);
+  EXPECT_NE(message.find("it has broken, other, small"), std::string::npos) << message;
+  EXPECT_EQ(answer("../scenes/small").first, pr::code::kUnknownScene);
+  std::tie(code, message) = answer("broken");
   EXPECT_EQ(code, pr::code::kBakeFailed);
   EXPECT_NE(message.find("resolution"), std::string::npos) << message;
 }
@@ -765,11 +770,15 @@ TEST(Session, LoadSceneStreamsProgressThenSwitchesTheSessionsScene) {
   h.backend.render_next();
   EXPECT_EQ(h.backend.last_job.scene->name, "small");
   EXPECT_EQ(h.backend.last_job.scene->bundle->lic8.dims().x, 12);
+  // Lists and unknown names are answered from the registry's lister thread, through the
+  // poster, as every load is.
   h.session->on_text(msg(pr::SceneListCmd{}, 6));
+  h.port.pump_until(*h.session, [&] { return h.port.reply_body<pr::SceneList>(h.port.sent.size() - 1) != nullptr; });
   const auto* l = h.port.reply_body<pr::SceneList>(h.port.sent.size() - 1);
   EXPECT_EQ(l->current, "small");
+  EXPECT_EQ(h.port.sent.back().reply->id, 6);
   h.session->on_text(msg(pr::LoadSceneCmd{"nope"}, 7));
-  h.port.pump(*h.session);  // the answer comes through the poster, as every load's does
+  h.port.pump_until(*h.session, [&] { return !h.port.error_code(h.port.sent.size() - 1).empty(); });
   EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kUnknownScene);
   EXPECT_EQ(h.session->scene_name(), "small");
 }

@@ -123,6 +123,8 @@ struct SceneDesc {
 
 /// Limits on scene files, checked before anything is allocated.
 inline constexpr std::size_t kMaxSceneFileBytes = 1 << 20;
+/// A VDB field file larger than this is refused (bake_hash reads every byte of it).
+inline constexpr std::uintmax_t kMaxFieldFileBytes = std::uintmax_t{64} << 30;
 
 /// Parses scene JSON text; relative paths resolve against `base_dir`. Throws SceneError naming the JSON path and what is wrong
 /// (`"lic.step_voxels: must be in (0, 4]"`). Unknown keys are rejected.

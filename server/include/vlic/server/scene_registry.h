@@ -70,8 +70,8 @@ class SceneRegistry {
   /// calls per stage. Called on the registry's worker thread.
   using ProgressFn = std::function<void(const std::string& stage, double fraction)>;
   /// The end of a load: the scene, or a null one with an error code (protocol::code::*) and
-  /// message. Called on the worker thread, or on the calling thread when the scene was
-  /// already in memory or its name is unknown.
+  /// message. Called on the worker or the lister thread, or on the calling thread when the
+  /// scene was already in memory.
   using DoneFn = std::function<void(std::shared_ptr<const LoadedScene>, const std::string& code,
                                     const std::string& message)>;
 
@@ -86,12 +86,17 @@ class SceneRegistry {
   /// logged).
   [[nodiscard]] std::vector<protocol::SceneEntry> list() const;
 
+  /// list() on the registry's lister thread, `done` called there: the network thread reads
+  /// no file (a scene's bake hash reads its VDB field file, gigabytes maybe).
+  void list_async(std::function<void(std::vector<protocol::SceneEntry>)> done);
+
   /// Loads on the calling thread (the server's start).
   [[nodiscard]] std::shared_ptr<const LoadedScene> load_now(const std::string& name,
                                                             const scene::BakeProgress& progress = {});
 
-  /// Loads on the worker thread. Two loads of one scene bake it once; both get its
-  /// progress and result.
+  /// Loads: the scene file is read and checked on the lister thread, the bake runs on the
+  /// worker thread; the calling thread reads nothing. Two loads of one scene bake it once;
+  /// both get its progress and result.
   void load(const std::string& name, ProgressFn progress, DoneFn done);
 
   /// Cancels the bake in flight (at its next progress step) and joins the worker; no
@@ -105,6 +110,8 @@ class SceneRegistry {
     DoneFn done;
   };
   [[nodiscard]] scene::SceneDesc find(const std::string& name) const;
+  void queue_load(const std::string& name, ProgressFn progress, DoneFn done);  // on the lister thread
+  void list_work();
   [[nodiscard]] std::shared_ptr<const LoadedScene> cached(const std::string& name);
   void remember(const std::shared_ptr<const LoadedScene>& s);
   void work();
@@ -126,7 +133,10 @@ class SceneRegistry {
   std::map<std::string, std::vector<Waiter>> waiting_;       // loads asked for, by scene
   std::deque<std::pair<std::string, scene::SceneDesc>> todo_;  // the worker's queue
   bool stop_ = false;
+  std::deque<std::function<void()>> list_todo_;  // the lister's queue: lists, scene-file reads
+  std::condition_variable list_cv_;
   std::thread worker_;
+  std::thread lister_;
 };
 
 }  // namespace vlic::server

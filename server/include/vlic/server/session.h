@@ -142,6 +142,7 @@ class Session {
   void close(CloseReason why);
   void reset_view();
   void check_renderable(const renderer::ViewState& v) const;
+  void send_scene_list(std::int64_t id, std::vector<protocol::SceneEntry> scenes);
 
   SessionId id_;
   SessionContext& ctx_;
