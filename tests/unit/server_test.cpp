@@ -134,7 +134,44 @@ TEST(Token, FileIsCreatedPrivateThenRead) {
   EXPECT_EQ(server::load_or_create_token(dir / "tok", &created), t);
   EXPECT_FALSE(created);
   std::ofstream(dir / "short") << "abc\n";
+  fs::permissions(dir / "short", fs::perms::owner_read | fs::perms::owner_write);
   EXPECT_THROW((void)server::load_or_create_token(dir / "short"), std::runtime_error);
+  fs::remove_all(dir);
+}
+
+// Issue 20, defect 6: a token file others could read or have chosen is refused, and the
+// server never changes the mode of a directory it did not make.
+TEST(Token, RefusesTokenFilesOthersCouldKnowAndLeavesForeignDirectoriesAlone) {
+  const fs::path dir = fs::temp_directory_path() / ("vlic-token-perm-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "shared");
+  fs::permissions(dir / "shared", fs::perms::all | fs::perms::sticky_bit);  // 1777, like /tmp
+  // Created in a sticky shared directory: the directory keeps its mode.
+  (void)server::load_or_create_token(dir / "shared" / "tok");
+  struct stat st {};
+  ASSERT_EQ(::stat((dir / "shared").c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 07777, 01777u);
+  // A readable token file (mode 0644, as another user's chosen token would be) is refused.
+  std::ofstream(dir / "readable") << "0123456789abcdef0123\n";
+  fs::permissions(dir / "readable", fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read |
+                                        fs::perms::others_read);
+  try {
+    (void)server::load_or_create_token(dir / "readable");
+    ADD_FAILURE() << "a 0644 token file was used";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("open to other users (mode 644)"), std::string::npos) << e.what();
+  }
+  // A symbolic link is refused, whatever it points at.
+  fs::create_symlink(dir / "shared" / "tok", dir / "link");
+  EXPECT_THROW((void)server::load_or_create_token(dir / "link"), std::runtime_error);
+  // A directory others may write without the sticky bit is refused.
+  fs::create_directories(dir / "open");
+  fs::permissions(dir / "open", fs::perms::all);  // 0777
+  EXPECT_THROW((void)server::load_or_create_token(dir / "open" / "tok"), std::runtime_error);
+  // New directories are made 0700.
+  (void)server::load_or_create_token(dir / "new" / "sub" / "tok");
+  ASSERT_EQ(::stat((dir / "new" / "sub").c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0700u);
   fs::remove_all(dir);
 }
 
