@@ -36,6 +36,9 @@ std::string to_prometheus(const Metrics& m) {
      << "# HELP vlic_connections_refused_total Connections closed at accept: at the cap, nothing could give way.\n"
      << "# TYPE vlic_connections_refused_total counter\n"
      << "vlic_connections_refused_total " << m.connections_refused << '\n'
+     << "# HELP vlic_wrong_token_pauses_total Upgrades refused (429): their address sent too many wrong tokens.\n"
+     << "# TYPE vlic_wrong_token_pauses_total counter\n"
+     << "vlic_wrong_token_pauses_total " << m.wrong_token_pauses << '\n'
      << "# HELP vlic_errors_total Error replies sent, by code.\n# TYPE vlic_errors_total counter\n";
   for (const auto& [code, n] : m.errors_by_code) os << "vlic_errors_total{code=\"" << code << "\"} " << n << '\n';
   histogram(os, "vlic_render_ms", "Render time per frame, milliseconds.", m.render_ms);

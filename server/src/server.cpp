@@ -78,6 +78,14 @@ struct Server::Impl {
   int reserve_fd = -1;  // given up for a moment when accept finds no descriptor left
   std::chrono::steady_clock::time_point last_refusal_log{};
   std::uint64_t refusals_unlogged = 0;
+  // Wrong tokens by client address: how many in a row, and until when its upgrades wait.
+  struct WrongTokens {
+    int count = 0;
+    std::chrono::steady_clock::time_point until{};
+  };
+  std::unordered_map<std::string, WrongTokens> wrong_tokens;
+  std::chrono::steady_clock::time_point last_wrong_token_log{};
+  std::uint64_t wrong_tokens_unlogged = 0;
   net::io_context ioc{1};
   tcp::acceptor acceptor{ioc};
   net::signal_set signals{ioc, SIGINT, SIGTERM};
@@ -111,6 +119,9 @@ struct Server::Impl {
   // Closes the oldest WebSocket that has not said hello (of `address` only, when given).
   bool evict_preauth(const std::string* address);
   void log_refusal(const std::string& why);
+  void note_wrong_token(const std::string& address);
+  // Seconds an upgrade from `address` must still wait (0: none).
+  [[nodiscard]] long wrong_token_wait(const std::string& address);
 };
 
 namespace {
@@ -207,6 +218,8 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
     });
   }
   void cancel_still_timer() override { still_timer_.cancel(); }
+  void wrong_token() override { srv_.note_wrong_token(address_); }
+  void right_token() override { srv_.wrong_tokens.erase(address_); }
 
   Poster poster() override {
     return [weak = weak_from_this(), ex = ws_.get_executor()](std::function<void(Session&)> fn) {
@@ -440,6 +453,11 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
           return respond(http::status::forbidden, "origin not allowed\n");
         }
       }
+      if (const long wait = srv_.wrong_token_wait(address_); wait > 0) {
+        ++srv_.metrics.wrong_token_pauses;
+        return respond(http::status::too_many_requests,
+                       "too many wrong tokens from this address; try again in " + std::to_string(wait) + " s\n");
+      }
       if (srv_.authenticated_sessions() >= srv_.opt.max_sessions) {
         spdlog::warn("refusing a session: {} authenticated sessions open (limit)", srv_.authenticated_sessions());
         return respond(http::status::service_unavailable, "too many sessions\n");
@@ -600,6 +618,34 @@ void Server::Impl::log_refusal(const std::string& why) {
   spdlog::warn("refused {} connection(s): {}", refusals_unlogged, why);
   refusals_unlogged = 0;
   last_refusal_log = now;
+}
+
+void Server::Impl::note_wrong_token(const std::string& address) {
+  const auto now = std::chrono::steady_clock::now();
+  if (wrong_tokens.size() > 100000) wrong_tokens.clear();  // a bound on memory, whatever the addresses
+  WrongTokens& w = wrong_tokens[address];
+  ++w.count;
+  if (w.count > opt.free_wrong_tokens) {
+    const int doublings = std::min(w.count - opt.free_wrong_tokens - 1, 30);
+    const auto pause = std::min<std::chrono::seconds>(std::chrono::seconds(std::int64_t{1} << doublings), opt.max_wrong_token_pause);
+    w.until = now + pause;
+  }
+  // One line a second at most: a guessing client must not flood the log either.
+  ++wrong_tokens_unlogged;
+  if (now - last_wrong_token_log >= std::chrono::seconds(1)) {
+    spdlog::warn("{} hello(s) with a wrong access token; the last from {} ({} in a row)", wrong_tokens_unlogged,
+                 address, w.count);
+    wrong_tokens_unlogged = 0;
+    last_wrong_token_log = now;
+  }
+}
+
+long Server::Impl::wrong_token_wait(const std::string& address) {
+  const auto it = wrong_tokens.find(address);
+  if (it == wrong_tokens.end()) return 0;
+  const auto left = it->second.until - std::chrono::steady_clock::now();
+  if (left <= std::chrono::steady_clock::duration::zero()) return 0;
+  return std::max<long>(1, static_cast<long>(std::chrono::ceil<std::chrono::seconds>(left).count()));
 }
 
 std::size_t Server::Impl::authenticated_sessions() const {

@@ -425,7 +425,7 @@ void Session::on_text(std::string_view text) {
       return;
     }
     if (!constant_time_equal(hello->token, ctx_.options.token)) {
-      spdlog::warn("session {}: wrong access token", id_);
+      port_.wrong_token();  // logs (at most once a second) and slows the address down
       reply_error(req.id, pr::code::kBadToken, "hello.token: wrong access token");
       close(CloseReason::kPolicy);
       return;
@@ -437,6 +437,7 @@ void Session::on_text(std::string_view text) {
       return;
     }
     authed_ = true;
+    port_.right_token();
     spdlog::info("session {}: hello from client \"{}\"", id_, printable(hello->client));
     send_reply({req.id, pr::Welcome{pr::kProtocolVersion, ctx_.options.server_name, scene_->name}});
     return;

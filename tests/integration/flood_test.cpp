@@ -138,3 +138,40 @@ TEST_F(FloodTest, ScenesThatNameDevicesOrHugeFilesStallNobody) {
 }
 
 }  // namespace vlic::itest
+
+namespace vlic::itest {
+
+// Issue 20, defect 9: one client made 898 wrong-token attempts a second (2700 log lines a
+// second). After 5 wrong tokens an address waits: 1 s, then twice as long each time.
+TEST_F(FloodTest, WrongTokensFromOneAddressAreSlowedDown) {
+  int wrong = 0, paused = 0;
+  for (int i = 0; i < 20; ++i) {
+    try {
+      RawClient c(port_);
+      c.send(R"({"v":1,"id":1,"type":"hello","token":"00000000000000000000000000000000"})");
+      wrong += c.read().find("bad_token") != std::string::npos;
+    } catch (const beast::system_error&) {
+      ++paused;  // the upgrade was answered 429
+    }
+  }
+  EXPECT_EQ(wrong, 6);  // 5 free, and the sixth that starts the pause
+  EXPECT_EQ(paused, 14);
+  EXPECT_GE(metric(http_get(port_, "/metrics").body(), "vlic_wrong_token_pauses_total"), 14);
+  // Once the pause is over, the right token gets in, and the address starts afresh.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  std::unique_ptr<RawClient> ok;
+  while (!ok && std::chrono::steady_clock::now() < deadline) {
+    try {
+      ok = std::make_unique<RawClient>(port_);
+    } catch (const beast::system_error&) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));  // polling, not synchronisation
+    }
+  }
+  ASSERT_TRUE(ok) << "still refused after 10 s";
+  ok->hello(token_);
+  RawClient again(port_);
+  again.send(R"({"v":1,"id":1,"type":"hello","token":"00000000000000000000000000000000"})");
+  EXPECT_NE(again.read().find("bad_token"), std::string::npos);
+}
+
+}  // namespace vlic::itest

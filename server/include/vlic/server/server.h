@@ -36,6 +36,11 @@ struct ServerOptions {
   std::size_t max_connections = 0;
   std::size_t max_waiting_per_address = 32;
   std::chrono::seconds first_request_timeout{5};  // a new connection must send its request by then
+  // Wrong tokens: after `free_wrong_tokens` of one address, its WebSocket upgrades are
+  // answered 429 for a pause that doubles with each further one (1 s, 2 s, ... up to
+  // `max_wrong_token_pause`). A right hello from the address forgets them.
+  int free_wrong_tokens = 5;
+  std::chrono::seconds max_wrong_token_pause{60};
   std::size_t max_queued_writes = 16;  // outgoing messages per session before it is closed
   std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
   std::chrono::seconds hello_timeout{5};   // a session without hello this long is closed

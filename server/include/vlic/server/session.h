@@ -92,6 +92,10 @@ class SessionPort {
   virtual void send_binary(std::shared_ptr<std::vector<std::uint8_t>> bytes) = 0;
   /// Ends the session once what is queued is written; reads stop at once.
   virtual void close(CloseReason why) = 0;
+  /// A hello with a wrong token was refused (the transport knows the client's address).
+  virtual void wrong_token() {}
+  /// A hello with the right token was accepted.
+  virtual void right_token() {}
   /// After `delay`, calls Session::on_still_timer (unless cancelled or re-armed).
   virtual void arm_still_timer(std::chrono::milliseconds delay) = 0;
   virtual void cancel_still_timer() = 0;
