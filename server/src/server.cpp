@@ -302,9 +302,26 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
 
   void enqueue(Out o) {
     if (closed_) return;
-    if (out_.size() >= srv_.opt.max_queued_writes) {
-      // A client that stops reading must not grow the server's memory.
-      spdlog::warn("session {}: {} messages queued unread; closing", id_, out_.size());
+    // A client that stops reading must not grow the server's memory. Bounded by bytes,
+    // not by messages (counting replies as messages closed a session that sent a burst of
+    // 34 small requests and read every answer): at most max_queued_text_bytes of replies
+    // and max_queued_writes frames wait, and frames of max_queued_bytes in all, unless
+    // the frame is the only one waiting (a 4096 x 4096 PNG alone is a reader's right).
+    std::size_t frames = 0, text = 0, frame_bytes = 0;
+    for (std::size_t i = writing_ ? 1 : 0; i < out_.size(); ++i) {
+      if (out_[i].binary) {
+        ++frames;
+        frame_bytes += out_[i].bytes->size();
+      } else {
+        text += out_[i].bytes->size();
+      }
+    }
+    const bool over =
+        o.binary ? frames >= srv_.opt.max_queued_writes ||
+                       (frames > 0 && frame_bytes + o.bytes->size() > srv_.opt.max_queued_bytes)
+                 : text + o.bytes->size() > srv_.opt.max_queued_text_bytes;
+    if (over) {
+      spdlog::warn("session {}: {} frames and {} bytes of replies queued unread; closing", id_, frames, text);
       // Keep the message being written: its buffer is in use until on_write.
       out_.erase(out_.begin() + (writing_ ? 1 : 0), out_.end());
       closing_ = true;

@@ -175,3 +175,22 @@ TEST_F(FloodTest, WrongTokensFromOneAddressAreSlowedDown) {
 }
 
 }  // namespace vlic::itest
+
+namespace vlic::itest {
+
+// Issue 20, defect 4: 34 small requests in one burst closed the session ("16 messages
+// queued unread") although the client was reading; the rate limit allows bursts of 500.
+TEST_F(FloodTest, ABurstOfSmallRequestsIsAnsweredWhole) {
+  RawClient c(port_);
+  c.hello(token_);
+  std::string burst;
+  constexpr int kRequests = 200;
+  for (int i = 0; i < kRequests; ++i) c.send(R"({"v":1,"id":)" + std::to_string(100 + i) + R"(,"type":"stats"})");
+  int answered = 0;
+  for (int i = 0; i < kRequests; ++i) answered += c.read().find(R"("type":"stats")") != std::string::npos;
+  EXPECT_EQ(answered, kRequests);
+  c.send(R"({"v":1,"id":9,"type":"render","width":32,"height":24})");
+  EXPECT_EQ(c.read().rfind("<binary ", 0), 0u);  // and the session goes on
+}
+
+}  // namespace vlic::itest

@@ -21,7 +21,15 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 // A server of its own: these tests count the server's sessions and watch its memory.
-class SessionsTest : public ServerFixture {};
+class SessionsTest : public ServerFixture {
+ protected:
+  static void SetUpTestSuite() {
+    // A client that stops reading is dropped when a message to it stays unwritten this
+    // long (the queue behind it is bounded in bytes, so its memory is bounded meanwhile).
+    extra_args_ = {"--write-timeout", "3"};
+    ServerFixture::SetUpTestSuite();
+  }
+};
 
 // SO_RCVBUF for a client that stops reading: the kernel doubles it and keeps at least
 // its minimum, a few KB in all, so that a frame of about a MB cannot fit.
@@ -245,7 +253,7 @@ TEST_F(SessionsTest, AClientThatNeverReadsDoesNotHoldUpAnother) {
   RawClient a(port_, kSmallReceiveBuffer);
   a.hello(token_);  // A reads its welcome, then nothing more
   // The renderer's buffers for both sizes exist before the baseline is taken.
-  constexpr int kBig = 1024;
+  constexpr int kBig = 2048;  // several MB a frame: more than the kernel's socket buffers hold
   b.send(render_msg(1, kBig, kBig));
   (void)b.read();
   b.send(render_msg(2, 64, 48));
@@ -254,8 +262,8 @@ TEST_F(SessionsTest, AClientThatNeverReadsDoesNotHoldUpAnother) {
   ASSERT_GT(rss_before, 0);
 
   // Each round A asks for nine small frames and a large one (which wins), and B for one
-  // small frame it waits for. A's first large frame (about a MB) fills the socket
-  // buffers, and then its unread replies pile up in the server.
+  // small frame it waits for. A's first large frames (over a MB each) fill the socket
+  // buffers, and then its unread frames pile up in the server up to its bounds.
   constexpr int kRounds = 20, kPerRound = 10;
   std::int64_t a_id = 100;
   int a_sent = 0, b_frames = 0;
@@ -279,7 +287,7 @@ TEST_F(SessionsTest, AClientThatNeverReadsDoesNotHoldUpAnother) {
   EXPECT_EQ(b_frames, kRounds);
 
   // 200 MiB: a generous bound (allocator noise included) on what the server may hold
-  // for A, whose queue has at most 16 messages of about a MB. That the queue is bounded
+  // for A, whose queue has at most 16 frames, 8 MiB beyond the first, and 1 MiB of replies. That the queue is bounded
   // at all shows below, where the server has closed A.
   const long rss_after = vm_rss_kib(server_pid_);
   EXPECT_LT(rss_after - rss_before, 200L * 1024)

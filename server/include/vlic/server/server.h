@@ -41,7 +41,9 @@ struct ServerOptions {
   // `max_wrong_token_pause`). A right hello from the address forgets them.
   int free_wrong_tokens = 5;
   std::chrono::seconds max_wrong_token_pause{60};
-  std::size_t max_queued_writes = 16;  // outgoing messages per session before it is closed
+  std::size_t max_queued_writes = 16;  // outgoing frames waiting per session before it is closed
+  std::size_t max_queued_text_bytes = std::size_t{1} << 20;  // and bytes of text replies waiting
+  std::size_t max_queued_bytes = std::size_t{8} << 20;       // and bytes of frames, beyond the first
   std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
   std::chrono::seconds hello_timeout{5};   // a session without hello this long is closed
   std::chrono::seconds write_timeout{30};  // one outgoing message unwritten this long: the session is dropped
