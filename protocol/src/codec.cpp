@@ -149,13 +149,36 @@ json parse_checked(std::string_view text, const Limits& limits) {
     throw Refusal{code::kTooDeep, "nesting depth " + std::to_string(depth) +
                                       " exceeds the limit of " + std::to_string(limits.max_depth)};
   }
+  // A key twice in one object is refused: JSON leaves its meaning open (nlohmann keeps
+  // the last), and a filter in front of the server may read the first.
+  std::vector<std::vector<std::string>> keys;  // per open object, at most max_depth deep
+  std::optional<std::string> duplicate;
+  const json::parser_callback_t check = [&](int, json::parse_event_t event, json& parsed) {
+    if (event == json::parse_event_t::object_start) {
+      keys.emplace_back();
+    } else if (event == json::parse_event_t::object_end) {
+      if (!keys.empty()) keys.pop_back();
+    } else if (event == json::parse_event_t::key && !keys.empty() && !duplicate) {
+      auto k = parsed.get<std::string>();
+      if (std::find(keys.back().begin(), keys.back().end(), k) != keys.back().end()) {
+        duplicate = std::move(k);
+      } else {
+        keys.back().push_back(std::move(k));
+      }
+    }
+    return true;
+  };
+  json j;
   try {
-    json j = json::parse(text);
-    if (!j.is_object()) throw Refusal{code::kBadMessage, "message: not a JSON object"};
-    return j;
+    j = json::parse(text, check);
   } catch (const json::exception& e) {
     throw Refusal{code::kBadJson, std::string("not valid JSON: ") + e.what()};
   }
+  if (duplicate) {
+    throw Refusal{code::kBadMessage, "message: the key \"" + duplicate->substr(0, 64) + "\" appears twice in one object"};
+  }
+  if (!j.is_object()) throw Refusal{code::kBadMessage, "message: not a JSON object"};
+  return j;
 }
 
 // The envelope fields every message has: "v", "id", "type".

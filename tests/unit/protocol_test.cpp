@@ -319,3 +319,15 @@ TEST(Codec, CameraFitIsBoxOrScene) {
   EXPECT_EQ(e.message, R"(camera.fit: must be "box" or "scene")");
   EXPECT_EQ(error_of(R"({"v":1,"id":3,"type":"camera","fit":1})").code, code::kBadMessage);
 }
+
+// Issue 20: duplicate keys were accepted, the last one winning.
+TEST(Codec, DuplicateKeysAreRefused) {
+  const auto e = error_of(R"({"v":1,"id":3,"type":"camera","fov_deg":20,"fov_deg":40})");
+  EXPECT_EQ(e.code, code::kBadMessage);
+  EXPECT_EQ(e.message, R"(message: the key "fov_deg" appears twice in one object)");
+  // In a nested object too; the same key in two objects is fine.
+  EXPECT_EQ(error_of(R"({"v":1,"id":4,"type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0,"offset":1}]})").code,
+            code::kBadMessage);
+  auto ok = decode_request(R"({"v":1,"id":5,"type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0},{"normal":[0,1,0],"offset":1}]})");
+  EXPECT_TRUE(std::holds_alternative<Request>(ok));
+}
