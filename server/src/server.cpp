@@ -456,6 +456,18 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
       return;
     }
+    // A request that does not parse is told so (then the connection closes); a timeout
+    // or a closed socket has no one to tell.
+    if (ec && ec.category() == beast::error_code(http::error::header_limit).category()) {  // a parse error
+      const bool headers = ec == http::error::header_limit;
+      const bool body = ec == http::error::body_limit;
+      return respond_malformed(headers ? http::status::request_header_fields_too_large
+                               : body  ? http::status::payload_too_large
+                                       : http::status::bad_request,
+                               headers ? "request headers over 8 KiB\n"
+                               : body  ? "request body over 8 KiB\n"
+                                       : "malformed HTTP request: " + ec.message() + "\n");
+    }
     if (ec) return;
     auto& req = parser_->get();
     if (websocket::is_upgrade(req)) {
@@ -524,6 +536,21 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     }
     respond(http::status::ok, std::string(reinterpret_cast<const char*>(a.bytes.data()), a.bytes.size()),
             std::string(a.content_type).c_str(), &a);
+  }
+
+  void respond_malformed(http::status status, std::string body) {
+    auto res = std::make_shared<http::response<http::string_body>>(status, 11);
+    res->set(http::field::server, kServerName);
+    res->set(http::field::content_type, "text/plain; charset=utf-8");
+    res->set(http::field::cache_control, "no-store");
+    res->set("X-Content-Type-Options", "nosniff");
+    res->keep_alive(false);
+    res->body() = std::move(body);
+    res->prepare_payload();
+    stream_.expires_after(std::chrono::seconds(5));
+    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+      self->stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    });
   }
 
   void respond(http::status status, std::string body, const char* content_type = "text/plain; charset=utf-8",
