@@ -261,16 +261,18 @@ TEST_F(SessionsTest, AClientThatNeverReadsDoesNotHoldUpAnother) {
   const long rss_before = vm_rss_kib(server_pid_);
   ASSERT_GT(rss_before, 0);
 
-  // Each round A asks for nine small frames and a large one (which wins), and B for one
-  // small frame it waits for. A's first large frames (over a MB each) fill the socket
-  // buffers, and then its unread frames pile up in the server up to its bounds.
+  // Each round A asks for ten large frames (one is rendered, the others are superseded),
+  // and B for one small frame it waits for. A's first large frames (over a MB each) fill
+  // the socket buffers, and then its unread frames pile up in the server up to its bounds.
+  // (With small frames among them, the kernel's buffers alone held all A got in some runs:
+  // the server then held nothing for A and rightly did not close it.)
   constexpr int kRounds = 20, kPerRound = 10;
   std::int64_t a_id = 100;
   int a_sent = 0, b_frames = 0;
   bool a_open = true;
   for (int i = 0; i < kRounds; ++i) {
     for (int k = 0; k < kPerRound && a_open; ++k) {
-      const int size = k == kPerRound - 1 ? kBig : 64;
+      const int size = kBig;
       a_open = !a.try_send(render_msg(a_id++, size, size));
       a_sent += a_open;
     }
