@@ -10,7 +10,10 @@
 #include "vlic/scene/internal/time_data.h"
 #include "vlic/scene/internal/vdb_io.h"
 
+#include <signal.h>
 #include <unistd.h>
+
+#include <cerrno>
 
 #include <fstream>
 #include <sstream>
@@ -264,9 +267,30 @@ fs::path bundle_dir(const fs::path& cache_root, const SceneDesc& s) {
   return cache_root / (s.name + "-" + bake_hash(s));
 }
 
+std::vector<fs::path> remove_orphaned_partials(const fs::path& cache_root) {
+  std::vector<fs::path> removed;
+  std::error_code ec;
+  for (fs::directory_iterator it(cache_root, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    const auto at = name.rfind(".tmp-");
+    if (at == std::string::npos || at + 5 >= name.size()) continue;
+    const std::string digits = name.substr(at + 5);
+    if (digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) continue;
+    const pid_t pid = static_cast<pid_t>(std::stol(digits));
+    // A process that still runs may be writing it (kill(pid, 0) fails with ESRCH only
+    // when there is no such process).
+    if (pid <= 0 || pid == ::getpid() || ::kill(pid, 0) == 0 || errno != ESRCH) continue;
+    std::error_code rec;
+    fs::remove_all(it->path(), rec);
+    if (!rec) removed.push_back(it->path());
+  }
+  return removed;
+}
+
 Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakeProgress& progress,
-                    bool* baked, flow::VectorVolume* field_out) {
+                    bool* baked, flow::VectorVolume* field_out, std::string* rebaked_why) {
   const fs::path dir = bundle_dir(cache_root, s);
+  if (rebaked_why) rebaked_why->clear();
   if (fs::exists(dir / kManifest)) {
     try {
       Bundle b = read_bundle(dir);
@@ -274,10 +298,13 @@ Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakePr
         if (baked) *baked = false;
         return b;
       }
-    } catch (const SceneError&) {
-      // An unreadable cache entry is rebuilt below, not fatal.
+      if (rebaked_why) *rebaked_why = "its hash differs from the scene's";
+    } catch (const SceneError& e) {
+      // An unreadable cache entry is rebuilt below, not fatal; the caller says why.
+      if (rebaked_why) *rebaked_why = e.what();
     }
   }
+  (void)remove_orphaned_partials(cache_root);
   Bundle b = bake(s, progress, field_out);
   write_bundle(b, dir);
   if (baked) *baked = true;

@@ -49,8 +49,12 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
   auto out = std::make_shared<LoadedScene>();
   out->name = desc.name;
   flow::VectorVolume baked_field;  // the bake's own sampled field, when it baked
-  out->bundle =
-      std::make_shared<const scene::Bundle>(scene::load_or_bake(desc, cache, progress, &baked, &baked_field));
+  std::string rebaked_why;
+  out->bundle = std::make_shared<const scene::Bundle>(
+      scene::load_or_bake(desc, cache, progress, &baked, &baked_field, &rebaked_why));
+  if (!rebaked_why.empty()) {
+    spdlog::warn("scene {}: its cached bundle could not be used ({}); baked it again", desc.name, rebaked_why);
+  }
   if (baked_out) *baked_out = baked;
   const scene::Bundle& b = *out->bundle;
   if (baked) {
@@ -124,6 +128,9 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
 
 SceneRegistry::SceneRegistry(fs::path scenes_dir, fs::path cache, std::size_t keep_loaded)
     : scenes_dir_(std::move(scenes_dir)), cache_(std::move(cache)), keep_loaded_(std::max<std::size_t>(1, keep_loaded)) {
+  for (const auto& p : scene::remove_orphaned_partials(cache_)) {
+    spdlog::info("scenes: removed {}, the partial bundle of a process that is gone", p.string());
+  }
   worker_ = std::thread([this] { work(); });
   lister_ = std::thread([this] { list_work(); });
 }

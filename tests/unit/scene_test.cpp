@@ -6,6 +6,9 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <filesystem>
 #include <fstream>
 
@@ -103,6 +106,41 @@ TEST(Bundle, RoundTripsThroughOpenVdbAndManifest) {
   const scene::Bundle again = scene::load_or_bake(s, dir / "cache", {}, &baked);
   EXPECT_FALSE(baked);
   EXPECT_EQ(again.lic8, b.lic8);
+  fs::remove_all(dir);
+}
+
+// Issue 20, defect 7: a kill -9 between writing a bundle and renaming it into place left a
+// .tmp-PID folder that nothing removed, and a corrupt cached bundle was baked again with
+// no word of why.
+TEST(Bundle, OrphanedPartialsGoAndARebakeSaysWhy) {
+  const fs::path dir = temp_dir("orphans");
+  const fs::path cache = dir / "cache";
+  // A process that has ended: its pid is free (and not reused this soon).
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ASSERT_GT(child, 0);
+  ::waitpid(child, nullptr, 0);
+  const fs::path dead = cache / ("tiny-0123.tmp-" + std::to_string(child));
+  const fs::path mine = cache / ("tiny-0123.tmp-" + std::to_string(::getpid()));
+  const fs::path init = cache / "tiny-0123.tmp-1";  // pid 1 always runs
+  for (const auto& p : {dead, mine, init}) fs::create_directories(p / "inner");
+  const auto removed = scene::remove_orphaned_partials(cache);
+  ASSERT_EQ(removed.size(), 1u);
+  EXPECT_EQ(removed[0], dead);
+  EXPECT_FALSE(fs::exists(dead));
+  EXPECT_TRUE(fs::exists(mine));
+  EXPECT_TRUE(fs::exists(init));
+
+  const auto s = tiny_scene();
+  bool baked = false;
+  std::string why;
+  (void)scene::load_or_bake(s, cache, {}, &baked, nullptr, &why);
+  EXPECT_TRUE(baked);
+  EXPECT_EQ(why, "");  // nothing was there
+  std::ofstream(scene::bundle_dir(cache, s) / "manifest.json") << "{ not json";
+  (void)scene::load_or_bake(s, cache, {}, &baked, nullptr, &why);
+  EXPECT_TRUE(baked);
+  EXPECT_NE(why.find("manifest"), std::string::npos) << why;
   fs::remove_all(dir);
 }
 

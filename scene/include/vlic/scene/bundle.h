@@ -73,9 +73,17 @@ void write_bundle(const Bundle& b, const std::filesystem::path& dir);
 
 /// Loads the cached bundle of `s`, or bakes and writes it when there is none (or the
 /// cached one cannot be read). `baked`, when given, tells which happened; `field_out`
-/// receives the sampled field when it baked (see bake) and is left alone otherwise.
+/// receives the sampled field when it baked (see bake) and is left alone otherwise;
+/// `rebaked_why` receives why a cached bundle that exists could not be used (empty when
+/// none existed or it was used). Before a bake, the partial bundles of dead processes
+/// under `cache_root` are removed (remove_orphaned_partials).
 [[nodiscard]] Bundle load_or_bake(const SceneDesc& s, const std::filesystem::path& cache_root,
                                   const BakeProgress& progress = {}, bool* baked = nullptr,
-                                  flow::VectorVolume* field_out = nullptr);
+                                  flow::VectorVolume* field_out = nullptr, std::string* rebaked_why = nullptr);
+
+/// Removes the partial bundles (`NAME-HASH.tmp-PID`, written before the rename that
+/// commits a bundle) under `cache_root` whose process no longer runs: a kill -9 between
+/// the write and the rename left them for ever. Returns the folders removed.
+std::vector<std::filesystem::path> remove_orphaned_partials(const std::filesystem::path& cache_root);
 
 }  // namespace vlic::scene
