@@ -120,6 +120,9 @@ struct Server::Impl {
   bool evict_preauth(const std::string* address);
   void log_refusal(const std::string& why);
   void note_wrong_token(const std::string& address);
+  // Whether an HTTP request's Host names this server: loopback, the listen address, or a
+  // host of --allow-origin (any, when it listens on a wildcard address).
+  [[nodiscard]] bool host_allowed(std::string_view host) const;
   // Seconds an upgrade from `address` must still wait (0: none).
   [[nodiscard]] long wrong_token_wait(const std::string& address);
 };
@@ -516,6 +519,12 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       return respond(http::status::method_not_allowed, "only GET\n");
     }
     if (req.target() == "/healthz") return respond(http::status::ok, "ok\n");
+    // A page of another site whose name was made to resolve to this address (DNS
+    // rebinding) sends its own Host: it gets neither the counters nor the viewer.
+    if (const auto host = req.find(http::field::host); host != req.end() && !srv_.host_allowed(std::string_view(
+                                                                                   host->value().data(), host->value().size()))) {
+      return respond(http::status::misdirected_request, "this server does not answer to that Host\n");
+    }
     if (req.target() == "/metrics") {
       return respond(http::status::ok, to_prometheus(srv_.metrics), "text/plain; version=0.0.4");
     }
@@ -662,6 +671,32 @@ void Server::Impl::log_refusal(const std::string& why) {
   spdlog::warn("refused {} connection(s): {}", refusals_unlogged, why);
   refusals_unlogged = 0;
   last_refusal_log = now;
+}
+
+bool Server::Impl::host_allowed(std::string_view host) const {
+  if (opt.host == "0.0.0.0" || opt.host == "::" || opt.host.empty()) return true;
+  std::string h(host);
+  std::transform(h.begin(), h.end(), h.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  // Without its port: the port a client reached is this one whatever it says.
+  if (!h.empty() && h.front() == '[') {
+    const auto close = h.find(']');
+    h = close == std::string::npos ? h : h.substr(0, close + 1);
+  } else if (const auto colon = h.rfind(':'); colon != std::string::npos) {
+    h = h.substr(0, colon);
+  }
+  if (h == "127.0.0.1" || h == "localhost" || h == "[::1]") return true;
+  std::string listen = opt.host;
+  if (listen.find(':') != std::string::npos && listen.front() != '[') listen = "[" + listen + "]";
+  if (h == listen) return true;
+  return std::any_of(opt.allowed_origins.begin(), opt.allowed_origins.end(), [&](const std::string& origin) {
+    std::string o = origin;
+    std::transform(o.begin(), o.end(), o.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    const auto scheme = o.find("://");
+    o = scheme == std::string::npos ? o : o.substr(scheme + 3);
+    o = o.substr(0, o.find('/'));
+    if (!o.empty() && o.front() == '[') return o.substr(0, o.find(']') + 1) == h;
+    return o.substr(0, o.rfind(':') == std::string::npos ? o.size() : o.rfind(':')) == h;
+  });
 }
 
 void Server::Impl::note_wrong_token(const std::string& address) {

@@ -667,18 +667,49 @@ TEST_F(ServerFixture, ServesTheWebViewerWithSecurityHeaders) {
     tcp::resolver r(ioc);
     net::connect(s, r.resolve("127.0.0.1", std::to_string(port_)));
     http::request<http::empty_body> req{http::verb::head, "/", 11};
-    req.set(http::field::host, "x; script-src *");
+    req.set(http::field::host, "x; script-src *");  // not a host of this server either: 421
     http::write(s, req);
     beast::flat_buffer b;
     http::response_parser<http::empty_body> p;
     p.skip(true);  // HEAD: a length but no body
     http::read(s, b, p);
     const auto res = p.release();
-    EXPECT_EQ(res.result(), http::status::ok);
-    EXPECT_EQ(std::string(res[http::field::content_length]), std::to_string(page.body().size()));
+    EXPECT_EQ(res.result(), http::status::misdirected_request);
     const std::string hostile(res["Content-Security-Policy"]);
     EXPECT_NE(hostile.find("connect-src 'self';"), std::string::npos) << hostile;
     EXPECT_EQ(hostile.find("script-src *"), std::string::npos) << hostile;
+  }
+
+  // HEAD: the length of the page, no body.
+  {
+    net::io_context ioc;
+    tcp::socket s(ioc);
+    net::connect(s, tcp::resolver(ioc).resolve("127.0.0.1", std::to_string(port_)));
+    http::request<http::empty_body> req{http::verb::head, "/", 11};
+    req.set(http::field::host, "localhost:" + std::to_string(port_));
+    http::write(s, req);
+    beast::flat_buffer b;
+    http::response_parser<http::empty_body> p;
+    p.skip(true);
+    http::read(s, b, p);
+    EXPECT_EQ(p.get().result(), http::status::ok);
+    EXPECT_EQ(std::string(p.get()[http::field::content_length]), std::to_string(page.body().size()));
+  }
+  // DNS rebinding: another site's name for this address gets neither counters nor pages;
+  // /healthz answers any Host (probes).
+  for (const char* target : {"/metrics", "/", "/healthz"}) {
+    net::io_context ioc;
+    tcp::socket s(ioc);
+    net::connect(s, tcp::resolver(ioc).resolve("127.0.0.1", std::to_string(port_)));
+    http::request<http::empty_body> req{http::verb::get, target, 11};
+    req.set(http::field::host, "rebound.example.com:" + std::to_string(port_));
+    http::write(s, req);
+    beast::flat_buffer b;
+    http::response<http::string_body> res;
+    http::read(s, b, res);
+    EXPECT_EQ(res.result(), std::string(target) == "/healthz" ? http::status::ok : http::status::misdirected_request)
+        << target;
+    EXPECT_EQ(res.body().find("vlic_"), std::string::npos) << target;
   }
 
   const auto missing = http_get(port_, "/../CMakeLists.txt");
