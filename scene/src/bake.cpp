@@ -9,6 +9,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <fstream>
 #include <stdexcept>
 
 namespace vlic::scene {
@@ -70,6 +72,38 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
 
 }  // namespace
 
+std::uint64_t bake_memory_bytes(const SceneDesc& s) {
+  std::uint64_t per_voxel = 12 + 4 + 4 + 1 + 2;
+  if (s.field.kind == "vdb") per_voxel += 12;
+  if (!s.field.scalar_grid.empty()) per_voxel += 8;
+  if (s.time_surfaces) per_voxel += 8;
+  return static_cast<std::uint64_t>(s.resolution.count()) * per_voxel;
+}
+
+void check_bake_memory(const SceneDesc& s, std::uint64_t available) {
+  const std::uint64_t need = bake_memory_bytes(s);
+  if (need <= available) return;
+  auto gib = [](std::uint64_t b) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.1f GiB", static_cast<double>(b) / (1u << 30));
+    return std::string(buf);
+  };
+  throw SceneError(s.name + ": the bake of " + std::to_string(s.resolution.x) + "x" + std::to_string(s.resolution.y) +
+                   "x" + std::to_string(s.resolution.z) + " voxels needs about " + gib(need) + ", more than the " +
+                   gib(available) + " of memory this machine has available; lower \"resolution\"");
+}
+
+std::uint64_t available_memory_bytes() {
+  std::ifstream in("/proc/meminfo");
+  std::string key;
+  std::uint64_t kib = 0;
+  std::string unit;
+  while (in >> key >> kib >> unit) {
+    if (key == "MemAvailable:") return kib * 1024;
+  }
+  return 0;
+}
+
 Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume* field_out) {
   using clock = std::chrono::steady_clock;
   Bundle b;
@@ -91,6 +125,7 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume
   } catch (const std::invalid_argument& e) {
     throw SceneError(s.name + ": " + e.what());
   }
+  if (const std::uint64_t available = available_memory_bytes(); available > 0) check_bake_memory(s, available);
   FieldSource src;
   timed("field", [&] { src = load_field(s, /*with_scalar=*/false); });
   b.placement = src.placement;

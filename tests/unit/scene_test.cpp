@@ -144,6 +144,31 @@ TEST(Bundle, OrphanedPartialsGoAndARebakeSaysWhy) {
   fs::remove_all(dir);
 }
 
+// Issue 20: the parser accepts up to 2^31 voxels (24 GiB for the field alone); a bake that
+// cannot fit is refused with its figure before anything is allocated.
+TEST(Bake, MemoryIsEstimatedAndCheckedBeforeAnything) {
+  auto s = tiny_scene();
+  s.resolution = {1024, 1024, 1024};
+  EXPECT_EQ(scene::bake_memory_bytes(s), (std::uint64_t{1} << 30) * 23);  // analytic field
+  s.time_surfaces = scene::TimeSurfacesDesc{};
+  EXPECT_EQ(scene::bake_memory_bytes(s), (std::uint64_t{1} << 30) * 31);
+  try {
+    scene::check_bake_memory(s, std::uint64_t{24} << 30);
+    ADD_FAILURE() << "a 31 GiB bake passed in 24 GiB";
+  } catch (const scene::SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("1024x1024x1024 voxels needs about 31.0 GiB, more than the 24.0 GiB"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_NO_THROW(scene::check_bake_memory(s, std::uint64_t{32} << 30));
+  EXPECT_GT(scene::available_memory_bytes(), 0u);  // Linux: /proc/meminfo
+  // bake() itself refuses, at once, what this machine cannot hold (2^31 voxels: 46 GiB).
+  auto huge = tiny_scene();
+  huge.resolution = {2048, 2048, 512};
+  if (scene::available_memory_bytes() >= scene::bake_memory_bytes(huge)) GTEST_SKIP() << "a machine that could bake it";
+  EXPECT_THROW((void)scene::bake(huge), scene::SceneError);
+}
+
 TEST(Bundle, CorruptFilesGiveClearErrors) {
   const fs::path dir = temp_dir("corrupt");
   scene::write_bundle(scene::bake(tiny_scene()), dir / "b");

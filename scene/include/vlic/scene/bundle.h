@@ -54,6 +54,21 @@ struct Bundle {
 /// Progress of a bake: the stage's name and the fraction of it done, in [0, 1].
 using BakeProgress = std::function<void(std::string_view stage, double fraction)>;
 
+/// An estimate, from the volumes it allocates, of the host memory a bake of `s` holds at
+/// its peak, bytes (checked once: `vlic-server bake` of the cavity at 256^3 peaked 353 MB,
+/// 21 bytes a voxel, above its 135 MB without a bake; this says 23): per
+/// voxel of the output grid, the sampled field (3 floats), the noise and the float LIC (a
+/// float each), the 8-bit LIC and two masks; a VDB field's dense read beside its resampled copy (3 floats more); a scalar
+/// grid (2 floats); time surfaces' arrival time, subsets and packed volume (8 bytes).
+[[nodiscard]] std::uint64_t bake_memory_bytes(const SceneDesc& s);
+
+/// Throws SceneError with both figures when bake_memory_bytes(s) exceeds `available`
+/// bytes. bake() calls it with the machine's MemAvailable before it allocates anything.
+void check_bake_memory(const SceneDesc& s, std::uint64_t available);
+
+/// The machine's available memory (MemAvailable of /proc/meminfo), bytes; 0 when unknown.
+[[nodiscard]] std::uint64_t available_memory_bytes();
+
 /// Runs the bake pipeline: sample the field, make the noise, LIC, quantise. `field_out`,
 /// when given, receives the sampled field (load_field's, without the scalar grid), so
 /// that a caller who needs it too does not sample or resample it again.
