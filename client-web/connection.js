@@ -198,6 +198,9 @@ export class Connection {
       return;
     }
     const image = bytes.subarray(4 + n);
+    // The frame first, then its request's answer: the answer may send the next render at
+    // once, which must come after this frame's arrival.
+    this.h.onFrame?.(header, image);
     // A still frame carries the id of a request already answered by its interactive frame.
     if (!header.still) {
       const p = this.pending.get(header.id);
@@ -206,6 +209,5 @@ export class Connection {
         p.resolve?.(header);
       }
     }
-    this.h.onFrame?.(header, image);
   }
 }

@@ -222,7 +222,9 @@ test('the scene picker loads another scene and shows the bake progress', async (
   await page.waitForFunction(() => window.vlic.sceneInfo && window.vlic.sceneInfo.name === 'offset', null,
                              { timeout: 120000 });
   const progress = await page.evaluate((k) => window.vlic.progress.slice(k), n0);
-  assert.ok(progress.length >= 2, `${progress.length} progress messages`);
+  // A small bake: its progress messages replace one another while they wait to be written,
+  // so as few as one may come.
+  assert.ok(progress.length >= 1, `${progress.length} progress messages`);
   await settle(page);
   // A scene in world units far from the unit cube, without a view: framed, not empty.
   const stats = await canvasStats(page);
