@@ -38,6 +38,7 @@ export class Connection {
     this.state = 'connecting';
     this.authed = false;
     this.refused = false;
+    this.idleBye = false;  // the server said bye "idle": its close is an idle one
     this.backoff = BACKOFF_MIN_MS;
     this.retryTimer = 0;
     this.lastSend = performance.now();
@@ -103,7 +104,8 @@ export class Connection {
       this.setState('refused');
       return;
     }
-    if (performance.now() - this.lastSend > IDLE_MS) {
+    if (this.idleBye || performance.now() - this.lastSend > IDLE_MS) {
+      this.idleBye = false;
       this.setState('idle');
       return;
     }
@@ -160,7 +162,9 @@ export class Connection {
       return;
     }
     if (m.type === 'bye') {
-      // "shutdown": the server closes next; onClose reconnects. Our own bye is never sent.
+      // The server closes next. "shutdown": onClose reconnects; "idle": the page was left
+      // alone, and it connects again on the user's return. Our own bye is never sent.
+      if (m.reason === 'idle') this.idleBye = true;
       this.h.onBye?.(m.reason);
     }
     const p = m.id !== undefined ? this.pending.get(m.id) : undefined;

@@ -174,10 +174,15 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
 
   void run(http::request<http::string_body> req) {
     auto t = websocket::stream_base::timeout::suggested(beast::role_type::server);
-    t.idle_timeout = srv_.opt.idle_timeout;
-    // No keep-alive pings: a pong would reset the idle timer, and a silent client that
+    // The idle timeout is the session's own (idle_timer_): Beast's drops the TCP connection
+    // with no close frame, and the client cannot tell an idle close from a network fault.
+    // No keep-alive pings either: a pong would reset the timer, and a silent client that
     // answers pings (every browser does) would never be closed.
+    t.idle_timeout = websocket::stream_base::none();
     t.keep_alive_pings = false;
+    // The opening handshake is one write (the request is read), and a closing one waits
+    // on the client's answer: 5 s for either, not Beast's 30.
+    t.handshake_timeout = std::chrono::seconds(5);
     ws_.set_option(t);
     // Before hello, nothing larger than a message may be: an unauthenticated connection
     // holds no more than that.
@@ -188,7 +193,10 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   }
 
   /// Server shutdown: an authenticated session is told bye first.
-  void shut_down() { logic_.shut_down(); }
+  void shut_down() {
+    close_reason_ = "server shutting down";
+    logic_.shut_down();
+  }
 
   // ---- SessionPort ----
   void send_text(std::string text, bool replaceable) override {
@@ -245,11 +253,31 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
       auto self = weak.lock();
       if (timer_ec || !self || self->logic_.authenticated()) return;
       spdlog::warn("session {}: no hello within the deadline; closing", self->id_);
+      // A close frame that says why; the closing handshake is bounded (handshake_timeout).
+      self->close_reason_ = "no hello within " + std::to_string(self->srv_.opt.hello_timeout.count()) + " s";
       self->logic_.closed();
       self->close(CloseReason::kPolicy);
-      beast::get_lowest_layer(self->ws_).cancel();
     });
+    heard_ = std::chrono::steady_clock::now();
+    arm_idle_timer();
     do_read();
+  }
+
+  // Closes the session, with a close frame saying why, once the client has sent nothing
+  // for the idle timeout. Frames the server sends do not count: a client must talk.
+  void arm_idle_timer() {
+    idle_timer_.expires_at(heard_ + srv_.opt.idle_timeout);
+    idle_timer_.async_wait([weak = weak_from_this()](beast::error_code ec) {
+      auto self = weak.lock();
+      if (ec || !self || self->closing_ || self->closed_) return;
+      if (std::chrono::steady_clock::now() < self->heard_ + self->srv_.opt.idle_timeout) {
+        self->arm_idle_timer();  // heard from since the timer was set
+        return;
+      }
+      spdlog::info("session {}: silent for {} s; closing", self->id_, self->srv_.opt.idle_timeout.count());
+      self->close_reason_ = "idle for " + std::to_string(self->srv_.opt.idle_timeout.count()) + " s";
+      self->logic_.shut_down("idle");  // bye, then the close frame
+    });
   }
 
   std::string remote() {
@@ -269,6 +297,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
       }
       return;  // the session ends when the last handler releases it
     }
+    heard_ = std::chrono::steady_clock::now();
     const bool was_authed = logic_.authenticated();
     try {
       if (!ws_.got_text()) {
@@ -376,7 +405,8 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   void do_close(websocket::close_code why) {
     if (closed_) return;
     closed_ = true;
-    ws_.async_close(why, [self = shared_from_this()](beast::error_code) {});
+    idle_timer_.cancel();
+    ws_.async_close(websocket::close_reason(why, close_reason_), [self = shared_from_this()](beast::error_code) {});
   }
 
   websocket::stream<beast::tcp_stream> ws_;
@@ -390,9 +420,12 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   bool writing_ = false;
   bool aborting_ = false;  // the client stopped reading: the connection is dropped
   websocket::close_code close_code_ = websocket::close_code::policy_error;
+  std::string close_reason_;  // the close frame's reason text, when it has one
+  std::chrono::steady_clock::time_point heard_;  // the client's last message
   net::steady_timer hello_timer_{ws_.get_executor()};
   net::steady_timer still_timer_{ws_.get_executor()};  // the still frame after interactive ones
   net::steady_timer write_timer_{ws_.get_executor()};  // the message being written must go in time
+  net::steady_timer idle_timer_{ws_.get_executor()};   // closes a session the client left silent
   std::deque<Out> out_;
   Session logic_;  // last: destroyed first, while the transport it names still exists
 };

@@ -45,8 +45,8 @@ void Session::close(CloseReason why) {
   port_.close(why);
 }
 
-void Session::shut_down() {
-  if (authed_ && !closing_) send_reply({std::nullopt, pr::Bye{"shutdown"}});
+void Session::shut_down(const char* why) {
+  if (authed_ && !closing_) send_reply({std::nullopt, pr::Bye{why}});
   close(CloseReason::kGoingAway);
 }
 

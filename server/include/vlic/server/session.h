@@ -116,8 +116,9 @@ class Session {
   void on_binary();
   /// The still timer fired.
   void on_still_timer();
-  /// The server shuts down: an authenticated session is told bye, then closed.
-  void shut_down();
+  /// The server shuts down (`why` "shutdown") or the client stayed silent for the idle
+  /// timeout ("idle"): an authenticated session is told bye with that reason, then closed.
+  void shut_down(const char* why = "shutdown");
   /// The transport closed the session by itself (a client that stopped reading): no frame
   /// or reply follows.
   void closed() { closing_ = true; }
