@@ -3,6 +3,7 @@
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/server/aux_volume.h"
+#include "vlic/server/log_text.h"
 
 #include <spdlog/spdlog.h>
 
@@ -178,6 +179,23 @@ void SceneRegistry::list_work() {
   }
 }
 
+void SceneRegistry::check_inside(const fs::path& file) const {
+  // A client picks a scene by name; the name must reach only what the operator put in the
+  // scenes directory. A link inside it to another scene file there is an alias and
+  // allowed; a link to a file elsewhere (a writable directory's file, another user's) is
+  // refused. The field files a scene names may be anywhere: the operator wrote the scene.
+  std::error_code ec, dir_ec;
+  const fs::path real = fs::canonical(file, ec);
+  const fs::path dir = fs::canonical(scenes_dir_, dir_ec);
+  if (ec || dir_ec) throw scene::SceneError(file.filename().string() + ": cannot resolve: " + (ec ? ec : dir_ec).message());
+  if (real.parent_path() != dir) {
+    spdlog::warn("scenes: {} is a link to {}, outside {}; refused", printable(file.string()),
+                 printable(real.string()), printable(scenes_dir_.string()));
+    throw scene::SceneError(file.filename().string() + " is a link to a file outside the scenes directory " +
+                            "(a scene file there may only link to another file there)");
+  }
+}
+
 scene::SceneDesc SceneRegistry::find(const std::string& name) const {
   if (!scene::is_valid_scene_name(name)) {
     throw scene::SceneError("scene name \"" + name + "\" must match [A-Za-z0-9_-]{1,64}");
@@ -197,6 +215,7 @@ scene::SceneDesc SceneRegistry::find(const std::string& name) const {
     throw scene::SceneError("no scene \"" + name + "\" in " + scenes_dir_.string() +
                             (names.empty() ? " (it has none)" : " (it has " + names + ")"));
   }
+  check_inside(file);
   scene::SceneDesc d = scene::load_scene_file(file);
   // The file's name is the scene's name for clients, whatever its "name" field says.
   d.name = name;
@@ -225,6 +244,7 @@ std::vector<protocol::SceneEntry> SceneRegistry::list() const {
     if (!known) {
       ListEntry le{when, size, false, true};
       try {
+        check_inside(p);
         scene::SceneDesc d = scene::load_scene_file(p);
         d.name = e.name;
         le.baked = fs::exists(scene::bundle_dir(cache_, d) / "manifest.json");
@@ -299,6 +319,12 @@ void SceneRegistry::queue_load(const std::string& name, ProgressFn progress, Don
     } catch (const std::exception& e) {
       done(nullptr, protocol::code::kUnknownScene, std::string("load_scene.name: ") + e.what());
     }
+    return;
+  }
+  try {
+    check_inside(scenes_dir_ / (name + ".json"));
+  } catch (const std::exception& e) {
+    done(nullptr, protocol::code::kUnknownScene, std::string("load_scene.name: ") + e.what());
     return;
   }
   scene::SceneDesc desc;
