@@ -2,13 +2,20 @@
 
 #include "vlic/flow/field.h"
 
+#include <fcntl.h>
 #include <nlohmann/json.hpp>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <initializer_list>
+#include <map>
+#include <mutex>
 #include <sstream>
 
 namespace vlic::scene {
@@ -418,7 +425,69 @@ struct Fnv {
   }
 };
 
+// The field file's digest cache: (file version, hash state before) -> hash state after.
+struct FileVersion {
+  std::uint64_t dev = 0, ino = 0, size = 0;
+  std::int64_t mtime_ns = 0;
+  std::uint64_t before = 0;  // the hash state the file's bytes were added to
+  auto operator<=>(const FileVersion&) const = default;
+};
+std::mutex g_digest_mutex;
+std::map<FileVersion, std::uint64_t> g_digests;
+FieldDigestStats g_digest_stats;
+constexpr std::size_t kMaxCachedDigests = 1024;
+
+// Adds the file's bytes to `f` in 64 KiB pieces (as bake_hash always did, so that cached
+// bundles keep their names), or takes the result from the cache; returns the new state.
+std::uint64_t digest_field_file(const std::filesystem::path& file, Fnv f) {
+  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) throw SceneError(file.string() + ": cannot read the field file: " + std::strerror(errno));
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    throw SceneError("field.file: " + file.string() + " is not a regular file");
+  }
+  const FileVersion key{static_cast<std::uint64_t>(st.st_dev), static_cast<std::uint64_t>(st.st_ino),
+                        static_cast<std::uint64_t>(st.st_size),
+                        std::int64_t{st.st_mtim.tv_sec} * 1000000000 + st.st_mtim.tv_nsec, f.h};
+  {
+    std::lock_guard lock(g_digest_mutex);
+    if (const auto it = g_digests.find(key); it != g_digests.end()) {
+      ++g_digest_stats.hits;
+      return it->second;
+    }
+    ++g_digest_stats.reads;
+  }
+  std::string buf(1 << 16, '\0');
+  for (;;) {
+    // Whole 64 KiB pieces but the last, as the stream reads did.
+    std::size_t got = 0;
+    while (got < buf.size()) {
+      const ssize_t n = ::read(fd, buf.data() + got, buf.size() - got);
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) throw SceneError(file.string() + ": cannot read the field file: " + std::strerror(errno));
+      if (n == 0) break;
+      got += static_cast<std::size_t>(n);
+    }
+    if (got == 0) break;
+    f.add(std::string_view(buf.data(), got));
+    if (got < buf.size()) break;
+  }
+  std::lock_guard lock(g_digest_mutex);
+  if (g_digests.size() >= kMaxCachedDigests) g_digests.erase(g_digests.begin());
+  g_digests[key] = f.h;
+  return f.h;
+}
+
 }  // namespace
+
+FieldDigestStats field_digest_stats() {
+  std::lock_guard lock(g_digest_mutex);
+  return g_digest_stats;
+}
 
 std::string bake_hash(const SceneDesc& s) {
   // Bump kBakeFormat whenever the bake's output changes for the same inputs.
@@ -448,12 +517,7 @@ std::string bake_hash(const SceneDesc& s) {
       throw SceneError("field.file: " + s.field.file.string() + " is larger than " +
                        std::to_string(kMaxFieldFileBytes >> 30) + " GiB");
     }
-    std::ifstream in(s.field.file, std::ios::binary);
-    if (!in) throw SceneError(s.field.file.string() + ": cannot read the field file");
-    std::string buf(1 << 16, '\0');
-    while (in.read(buf.data(), static_cast<std::streamsize>(buf.size())) || in.gcount() > 0) {
-      f.add(std::string_view(buf.data(), static_cast<std::size_t>(in.gcount())));
-    }
+    f.h = digest_field_file(s.field.file, f);
     f.add(s.field.grid);
     f.add(s.field.voi_grid);
     f.add(s.field.undefined_value ? *s.field.undefined_value : 0.0);

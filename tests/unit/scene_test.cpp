@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -245,6 +247,37 @@ std::string bake_error(const std::string& json, const fs::path& dir) {
 }
 
 }  // namespace
+
+// Issue 20, defect 3: listing scenes or loading one read a 2 GiB field file whole at every
+// request. The digest is kept per version of the file (device, inode, size, mtime).
+TEST(VdbField, BakeHashReadsAFieldFileOncePerVersion) {
+  const fs::path dir = temp_dir("vdbdigest");
+  write_field_vdb(dir / "f.vdb", 12, 10, 6, [](int, int, int) { return openvdb::Vec3s(1.0f, 0.5f, 0.0f); });
+  const auto s = scene::parse_scene(
+      R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V"},"resolution":[12,10,6]})", "test", dir);
+  const scene::FieldDigestStats before = scene::field_digest_stats();
+  const std::string h1 = scene::bake_hash(s);
+  const std::string h2 = scene::bake_hash(s);
+  const std::string h3 = scene::bake_hash(s);
+  scene::FieldDigestStats now = scene::field_digest_stats();
+  EXPECT_EQ(h1, h2);
+  EXPECT_EQ(h1, h3);
+  EXPECT_EQ(now.reads - before.reads, 1u);
+  EXPECT_EQ(now.hits - before.hits, 2u);
+  // Another field in the file (a new version: size or time differ) is read and hashed anew.
+  write_field_vdb(dir / "f.vdb", 12, 10, 6, [](int, int, int) { return openvdb::Vec3s(0.0f, 1.0f, 0.0f); });
+  struct timespec times[2] = {{0, UTIME_OMIT}, {2000000000, 123456789}};  // a distinct mtime
+  ASSERT_EQ(::utimensat(AT_FDCWD, (dir / "f.vdb").c_str(), times, 0), 0);
+  const std::string h4 = scene::bake_hash(s);
+  now = scene::field_digest_stats();
+  EXPECT_NE(h4, h1);
+  EXPECT_EQ(now.reads - before.reads, 2u);
+  // The same scene through another parse (the server parses per request) hits the cache.
+  const auto again = scene::parse_scene(
+      R"({"name":"w","field":{"kind":"vdb","file":"f.vdb","grid":"V"},"resolution":[12,10,6]})", "test", dir);
+  EXPECT_EQ(scene::bake_hash(again), h4);
+  EXPECT_EQ(scene::field_digest_stats().reads - before.reads, 2u);
+}
 
 TEST(VdbField, ResamplesWithItsTransformAndMasks) {
   const fs::path dir = temp_dir("vdbfield");

@@ -140,6 +140,18 @@ inline constexpr std::uintmax_t kMaxFieldFileBytes = std::uintmax_t{64} << 30;
 /// Hex digest of everything that affects the bake (field and its parameters, the bytes of
 /// a VDB field file, resolution, box, VOI, LIC and noise parameters, bake format version)
 /// and nothing else: a scene that changes only its view keeps its hash.
+///
+/// A VDB field file's bytes are read once per version of the file: the process keeps the
+/// digest of each file by its device, inode, size and modification time (nanoseconds), so
+/// listing or loading a scene of a 2 GiB field reads it once, not at every request. A
+/// rewrite that keeps all four (a tool that restores the time) is not seen.
 [[nodiscard]] std::string bake_hash(const SceneDesc& s);
+
+/// How often bake_hash read a field file's bytes, and how often its cache answered.
+struct FieldDigestStats {
+  std::uint64_t reads = 0;
+  std::uint64_t hits = 0;
+};
+[[nodiscard]] FieldDigestStats field_digest_stats();
 
 }  // namespace vlic::scene
