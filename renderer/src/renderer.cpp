@@ -1152,9 +1152,13 @@ void VolumeRenderer::ensure_target(int width, int height, bool half_float) {
     fbo_.reset();
     color_.reset();
     depth_.reset();
-    while (glGetError() != GL_NO_ERROR) {
-    }
-    throw RendererError("framebuffer incomplete at " + std::to_string(width) + "x" + std::to_string(height));
+    // Out of memory (a cgroup's or ulimit -v's limit) fails this request alone: say so.
+    bool out_of_memory = false;
+    for (GLenum e = glGetError(); e != GL_NO_ERROR; e = glGetError()) out_of_memory |= e == GL_OUT_OF_MEMORY;
+    const double mib = double(width) * height * ((half_float ? 8 : 4) + 8) / (1 << 20);
+    char why[96] = "";
+    if (out_of_memory) std::snprintf(why, sizeof why, ": out of memory for its %.0f MiB", mib);
+    throw RendererError("framebuffer incomplete at " + std::to_string(width) + "x" + std::to_string(height) + why);
   }
   target_w_ = width;
   target_h_ = height;
