@@ -31,13 +31,25 @@ target_compile_definitions(gl_render PRIVATE
 
 vlic_test(integration_server integration
           SOURCES integration/server_cli_test.cpp integration/sessions_test.cpp integration/scenes_test.cpp
-                  integration/flood_test.cpp unit/main.cpp
+                  unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
 target_compile_definitions(integration_server PRIVATE
   VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"
   VLIC_CLI_BIN="$<TARGET_FILE:vlic>")
 add_dependencies(integration_server vlic-server vlic)
 set_tests_properties(integration_server PROPERTIES TIMEOUT 300)
+
+# The threat matrix of docs/reliability.md: floods, hostile input, faults, against the real
+# server (the load rows' figures come from bench/reliability_bench, not from tests).
+vlic_test(reliability_server reliability
+          SOURCES reliability/flood_test.cpp reliability/threat_test.cpp unit/main.cpp
+          LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
+target_include_directories(reliability_server PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/integration)
+target_compile_definitions(reliability_server PRIVATE
+  VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"
+  VLIC_CLI_BIN="$<TARGET_FILE:vlic>")
+add_dependencies(reliability_server vlic-server vlic)
+set_tests_properties(reliability_server PROPERTIES TIMEOUT 300)
 
 vlic_test(numerics_flow numerics SOURCES numerics/flow_numerics_test.cpp unit/main.cpp
           LIBS vlic::flow vlic::scene TBB::tbb)

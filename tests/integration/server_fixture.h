@@ -13,6 +13,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
+#include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -92,6 +93,10 @@ class ServerFixture : public ::testing::Test {
     posix_spawn_file_actions_init(&fa);
     posix_spawn_file_actions_adddup2(&fa, out[1], STDOUT_FILENO);
     posix_spawn_file_actions_addclose(&fa, out[0]);
+    if (capture_log_) {
+      posix_spawn_file_actions_addopen(&fa, STDERR_FILENO, (dir_ / "server.log").c_str(),
+                                       O_WRONLY | O_CREAT | O_TRUNC, 0600);
+    }
     std::vector<std::string> args = {
         VLIC_SERVER_BIN, "--cache",  (dir_ / "cache").string(),  "serve",    "--scene",
         "tiny",          "--scenes", (dir_ / "scenes").string(), "--listen", "127.0.0.1:0",
@@ -143,6 +148,15 @@ class ServerFixture : public ::testing::Test {
     token_.clear();
     extra_args_.clear();
     prefix_args_.clear();
+    capture_log_ = false;
+  }
+
+  /// The server's log so far (its stderr), when capture_log_ was set.
+  static std::string server_log() {
+    std::ifstream in(dir_ / "server.log");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
   }
 
   static std::string url() { return "ws://127.0.0.1:" + std::to_string(port_) + "/ws"; }
@@ -157,6 +171,8 @@ class ServerFixture : public ::testing::Test {
   static inline std::vector<std::string> extra_args_;  // more `serve` flags, set before SetUpTestSuite
   // A command the server runs under (its path first), e.g. prlimit: set before SetUpTestSuite.
   static inline std::vector<std::string> prefix_args_;
+  // The server's stderr goes to dir_/server.log (server_log()): set before SetUpTestSuite.
+  static inline bool capture_log_ = false;
 };
 
 /// A raw WebSocket client for sending what the CLI never would.
