@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <initializer_list>
+#include <limits>
 #include <sstream>
 
 namespace vlic::protocol {
@@ -314,6 +315,15 @@ CameraState read_camera(const json& j, const std::string& path, const Limits& li
   return c;
 }
 
+// At most the first `n` bytes of UTF-8 text `s`, cut at a character boundary: a cut inside
+// a character leaves text that is not UTF-8, which encoding it again throws on (the
+// fuzz_request round trip) and a log would show as garbage.
+std::string utf8_prefix(const std::string& s, std::size_t n) {
+  if (s.size() <= n) return s;
+  while (n > 0 && (static_cast<unsigned char>(s[n]) & 0xC0) == 0x80) --n;  // s[n]: a continuation byte
+  return s.substr(0, n);
+}
+
 bool read_enabled(ObjectReader& body, const std::string& name) {
   if (!body.has("enabled")) return true;
   const json& e = body.get("enabled");
@@ -342,7 +352,7 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       Hello h;
       if (!body.has("token")) refuse("hello.token", "missing");
       h.token = body.string("token");
-      if (body.has("client")) h.client = body.string("client").substr(0, 64);
+      if (body.has("client")) h.client = utf8_prefix(body.string("client"), 64);
       if (body.has("protocol")) {
         h.protocol = static_cast<int>(body.integer("protocol", 0, 1 << 20));
         if (h.protocol != kProtocolVersion) {
@@ -774,14 +784,21 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
         if (!(v >= 0.0 && v <= 9007199254740992.0)) refuse(std::string("reply.") + obj + "." + key, "out of range");
         return v;
       };
+      // The per-frame counts are ints: a double above INT_MAX converted to int is undefined
+      // behaviour.
+      auto count = [&](const char* obj, const char* key) {
+        const double v = num(obj, key);
+        if (v > std::numeric_limits<int>::max()) refuse(std::string("reply.") + obj + "." + key, "out of range");
+        return static_cast<int>(v);
+      };
       st.session_frames = static_cast<std::uint64_t>(num("session", "frames"));
       st.session_bytes = static_cast<std::uint64_t>(num("session", "bytes"));
       st.last_render_ms = num("last_frame", "render_ms");
       st.last_encode_ms = num("last_frame", "encode_ms");
-      st.last_slices = static_cast<int>(num("last_frame", "slices"));
+      st.last_slices = count("last_frame", "slices");
       st.last_occupied_fraction = num("last_frame", "occupied_fraction");
-      st.last_stencil_slices = static_cast<int>(num("last_frame", "stencil_slices"));
-      st.last_clip_triangles = static_cast<int>(num("last_frame", "clip_triangles"));
+      st.last_stencil_slices = count("last_frame", "stencil_slices");
+      st.last_clip_triangles = count("last_frame", "clip_triangles");
       st.server_frames = static_cast<std::uint64_t>(num("server", "frames"));
       st.sessions_open = static_cast<std::uint64_t>(num("server", "sessions"));
       st.server_render_ms_mean = num("server", "render_ms_mean");

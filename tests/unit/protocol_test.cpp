@@ -82,6 +82,29 @@ TEST(Codec, RepliesRoundTrip) {
   }
 }
 
+// A tests/fuzz/fuzz_request finding: the 64-byte cut of the client name could split a
+// character, and encode_request then threw on the invalid UTF-8.
+TEST(Codec, ClientNameIsCutAtACharacterBoundary) {
+  const std::string name = std::string(63, 'a') + "\u00e9\u00e9";  // é is 2 bytes, at 63 and 65
+  auto d = decode_request(R"({"v":1,"id":1,"type":"hello","token":"ab","client":")" + name + "\"}");
+  ASSERT_TRUE(std::holds_alternative<Request>(d));
+  const auto& req = std::get<Request>(d);
+  EXPECT_EQ(std::get<Hello>(req.body).client, std::string(63, 'a'));
+  auto again = decode_request(encode_request(req));
+  ASSERT_TRUE(std::holds_alternative<Request>(again));
+  EXPECT_EQ(std::get<Request>(again), req);
+}
+
+// A tests/fuzz/fuzz_reply finding: a count above INT_MAX was converted to int (undefined).
+TEST(Codec, StatsCountsBeyondIntAreRefused) {
+  auto d = decode_reply(R"({"v":1,"id":1,"type":"stats","last_frame":{"slices":1e10}})");
+  ASSERT_TRUE(std::holds_alternative<DecodeError>(d));
+  EXPECT_EQ(std::get<DecodeError>(d).message, "reply.last_frame.slices: out of range");
+  auto ok = decode_reply(R"({"v":1,"id":1,"type":"stats","last_frame":{"clip_triangles":2147483647}})");
+  ASSERT_TRUE(std::holds_alternative<Reply>(ok));
+  EXPECT_EQ(std::get<Stats>(std::get<Reply>(ok).body).last_clip_triangles, 2147483647);
+}
+
 TEST(Codec, ClipGeometryJoin) {
   EXPECT_EQ(error_of(R"({"v":1,"id":3,"type":"clip_geometry","join":"sphere"})").message,
             R"(clip_geometry.join: must be "surfaces" or "box")");
