@@ -11,6 +11,11 @@ endif()
 option(VLIC_BUILD_TESTS "Build the tests" ON)
 option(VLIC_BUILD_BENCH "Build the benchmarks" ON)
 option(VLIC_WITH_SANITIZERS "Build with address and undefined-behaviour sanitizers" OFF)
+option(VLIC_BUILD_FUZZ "Build only the libFuzzer targets (tests/fuzz) and the libraries they use, instrumented" OFF)
+if(VLIC_BUILD_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "VLIC_BUILD_FUZZ needs clang for libFuzzer, not ${CMAKE_CXX_COMPILER_ID}: configure a fresh "
+                      "build folder with CC=clang CXX=clang++ (scripts/fuzz.sh does)")
+endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
@@ -32,6 +37,16 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
 
 include(cmake/VlicTargets.cmake)
+
+# The fuzz tree holds the parsers' libraries and their fuzz targets, nothing else: no
+# renderer, server, clients, tests or benchmarks to build with the fuzzer's instrumentation.
+if(VLIC_BUILD_FUZZ)
+  add_subdirectory(flow)
+  add_subdirectory(scene)
+  add_subdirectory(protocol)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
 
 add_subdirectory(flow)
 add_subdirectory(scene)

@@ -4,7 +4,13 @@ target_compile_options(vlic_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
                        -Wno-unused-parameter -Wno-missing-field-initializers)
 
 add_library(vlic_sanitize INTERFACE)
-if(VLIC_WITH_SANITIZERS)
+if(VLIC_BUILD_FUZZ)
+  # libFuzzer's coverage instrumentation without its main() (the fuzz targets link that,
+  # tests/fuzz), plus ASan and UBSan; a UBSan report stops the run like a crash.
+  target_compile_options(vlic_sanitize INTERFACE -fsanitize=fuzzer-no-link,address,undefined
+                         -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  target_link_options(vlic_sanitize INTERFACE -fsanitize=address,undefined)
+elseif(VLIC_WITH_SANITIZERS)
   target_compile_options(vlic_sanitize INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
   target_link_options(vlic_sanitize INTERFACE -fsanitize=address,undefined)
 endif()

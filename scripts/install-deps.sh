@@ -16,6 +16,8 @@ packages=(
   libmeshoptimizer-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libspdlog-dev libfmt-dev libcli11-dev
+  # The fuzz targets (label fuzz, scripts/fuzz.sh): clang and its libFuzzer/sanitizer runtimes.
+  clang libclang-rt-14-dev
   # The browser tests (label web): Debian's Chromium, driven by npm's playwright-core.
   chromium
 )

@@ -12,7 +12,8 @@ endfunction()
 
 vlic_test(unit_flow unit SOURCES unit/flow_test.cpp unit/time_surface_test.cpp unit/subset_test.cpp unit/main.cpp
           LIBS vlic::flow)
-vlic_test(unit_scene unit SOURCES unit/scene_test.cpp unit/surface_test.cpp unit/time_scene_test.cpp unit/main.cpp
+vlic_test(unit_scene unit SOURCES unit/scene_test.cpp unit/surface_test.cpp unit/time_scene_test.cpp unit/manifest_test.cpp
+          unit/main.cpp
           LIBS vlic::scene nlohmann_json::nlohmann_json OpenVDB::openvdb)
 vlic_test(unit_protocol unit SOURCES unit/protocol_test.cpp unit/main.cpp LIBS vlic::protocol)
 vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/arrow_plot_test.cpp unit/main.cpp LIBS vlic::renderer)
@@ -65,3 +66,10 @@ add_test(NAME web_viewer
          COMMAND ${VLIC_NODE} --test --test-concurrency=1 ${CMAKE_CURRENT_SOURCE_DIR}/web/viewer.test.mjs)
 set_tests_properties(web_viewer PROPERTIES LABELS web TIMEOUT 600 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
   ENVIRONMENT "VLIC_SERVER_BIN=$<TARGET_FILE:vlic-server>;VLIC_WEB_OUT=${CMAKE_BINARY_DIR}/web-test-out")
+
+# The libFuzzer targets (tests/fuzz), 45 s each, built by scripts/fuzz.sh with clang in a
+# tree of their own under this one; skipped (77) where clang or libFuzzer's runtime is missing.
+add_test(NAME fuzz_smoke
+         COMMAND ${PROJECT_SOURCE_DIR}/scripts/fuzz.sh --seconds 45 --build-dir ${CMAKE_BINARY_DIR}/fuzz
+                 --summary ${CMAKE_BINARY_DIR}/fuzz/summary.json)
+set_tests_properties(fuzz_smoke PROPERTIES LABELS fuzz TIMEOUT 2400 SKIP_RETURN_CODE 77)

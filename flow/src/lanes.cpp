@@ -15,7 +15,9 @@
 #include <algorithm>
 #include <cstddef>
 
-#if defined(__x86_64__) && defined(__GNUC__)
+// GCC only: clang ignores `#pragma GCC target` (its build, scripts/fuzz.sh's, takes the
+// portable loops, which give the same bytes).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
 #include <immintrin.h>
 #define VLIC_LANES_AVX2 1
 #endif

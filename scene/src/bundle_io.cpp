@@ -7,6 +7,7 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Dense.h>
 
+#include "vlic/scene/internal/manifest.h"
 #include "vlic/scene/internal/time_data.h"
 #include "vlic/scene/internal/vdb_io.h"
 
@@ -30,7 +31,6 @@ constexpr const char* kLicFile = "lic.vdb";
 constexpr const char* kLicGrid = "lic";
 constexpr const char* kVoiGrid = "voi";
 constexpr int kBundleVersion = 2;
-constexpr std::uintmax_t kMaxManifestBytes = 1 << 20;
 
 json vec_json(const glm::dvec3& v) { return json::array({v.x, v.y, v.z}); }
 
@@ -192,65 +192,92 @@ void write_bundle(const Bundle& b, const fs::path& dir) {
   }
 }
 
-Bundle read_bundle(const fs::path& dir) {
+namespace internal {
+
+Manifest parse_manifest(std::string_view text, const fs::path& dir) {
   const fs::path mf = dir / kManifest;
-  std::error_code ec;
-  const auto size = fs::file_size(mf, ec);
-  if (ec) throw SceneError(mf.string() + ": cannot read: " + ec.message());
-  if (size > kMaxManifestBytes) throw SceneError(mf.string() + ": larger than 1 MiB");
   json m;
-  {
-    std::ifstream in(mf);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    try {
-      m = json::parse(ss.str());
-    } catch (const json::exception& e) {
-      throw SceneError(mf.string() + ": not valid JSON: " + e.what());
-    }
+  try {
+    m = json::parse(text);
+  } catch (const json::exception& e) {
+    throw SceneError(mf.string() + ": not valid JSON: " + e.what());
   }
-  Bundle b;
+  Manifest r;
   try {
     if (m.value("format", "") != "vlic-bundle") throw SceneError("manifest.format: not a vlic bundle");
     if (m.value("version", 0) != kBundleVersion) {
       throw SceneError("manifest.version: unsupported (expected " + std::to_string(kBundleVersion) + ")");
     }
-    b.scene_name = m.at("scene").get<std::string>();
-    b.hash = m.at("bake_hash").get<std::string>();
-    const flow::Dims dims = dims_from(m.at("dims"));
-    b.placement.origin = vec_from(m.at("origin"), "origin");
-    b.placement.spacing = vec_from(m.at("spacing"), "spacing");
-    if (!(b.placement.spacing.x > 0 && b.placement.spacing.y > 0 && b.placement.spacing.z > 0)) {
+    r.scene_name = m.at("scene").get<std::string>();
+    r.hash = m.at("bake_hash").get<std::string>();
+    r.dims = dims_from(m.at("dims"));
+    r.placement.origin = vec_from(m.at("origin"), "origin");
+    r.placement.spacing = vec_from(m.at("spacing"), "spacing");
+    if (!(r.placement.spacing.x > 0 && r.placement.spacing.y > 0 && r.placement.spacing.z > 0)) {
       throw SceneError("manifest.spacing: must be positive");
     }
-    b.window.lo = m.at("quantize").at("lo").get<float>();
-    b.window.hi = m.at("quantize").at("hi").get<float>();
-    if (!(std::isfinite(b.window.lo) && std::isfinite(b.window.hi) && b.window.hi > b.window.lo)) {
+    r.window.lo = m.at("quantize").at("lo").get<float>();
+    r.window.hi = m.at("quantize").at("hi").get<float>();
+    if (!(std::isfinite(r.window.lo) && std::isfinite(r.window.hi) && r.window.hi > r.window.lo)) {
       throw SceneError("manifest.quantize: need finite lo < hi");
     }
     for (const auto& t : m.value("timings", json::array())) {
-      b.timings.push_back({t.at("stage").get<std::string>(), t.at("seconds").get<double>()});
+      r.timings.push_back({t.at("stage").get<std::string>(), t.at("seconds").get<double>()});
     }
-    const bool has_mask = m.at("grids").contains("voi");
+    r.has_mask = m.at("grids").contains("voi");
     if (m.contains("lic_stats")) {
       const json& st = m["lic_stats"];
-      b.lic_stats = {st.value("streamlines", 0.0), st.value("steps", 0.0), st.value("min_hits", 0.0),
+      r.lic_stats = {st.value("streamlines", 0.0), st.value("steps", 0.0), st.value("min_hits", 0.0),
                      st.value("mean_hits", 0.0)};
     }
-    // Size and checksum first: a truncated or altered file never reaches OpenVDB.
     const json& fm = m.at("files").at(kLicFile);
+    r.lic_bytes = fm.at("bytes").get<std::uintmax_t>();
+    r.lic_digest = fm.at("fnv1a64").get<std::string>();
+    r.files = m.at("files");
+    if (m.contains("time")) r.time = m["time"];
+  } catch (const SceneError& e) {
+    throw SceneError(dir.string() + ": " + e.what());
+  } catch (const json::exception& e) {
+    throw SceneError(mf.string() + ": malformed manifest: " + e.what());
+  }
+  return r;
+}
+
+}  // namespace internal
+
+Bundle read_bundle(const fs::path& dir) {
+  const fs::path mf = dir / kManifest;
+  std::error_code ec;
+  const auto size = fs::file_size(mf, ec);
+  if (ec) throw SceneError(mf.string() + ": cannot read: " + ec.message());
+  if (size > internal::kMaxManifestBytes) throw SceneError(mf.string() + ": larger than 1 MiB");
+  std::stringstream ss;
+  {
+    std::ifstream in(mf);
+    ss << in.rdbuf();
+  }
+  const internal::Manifest m = internal::parse_manifest(ss.str(), dir);
+  Bundle b;
+  b.scene_name = m.scene_name;
+  b.hash = m.hash;
+  b.placement = m.placement;
+  b.window = m.window;
+  b.timings = m.timings;
+  b.lic_stats = m.lic_stats;
+  try {
+    // Size and checksum first: a truncated or altered file never reaches OpenVDB.
     std::error_code fec;
     const auto actual = fs::file_size(dir / kLicFile, fec);
     if (fec) throw SceneError((dir / kLicFile).string() + ": cannot read: " + fec.message());
-    if (actual != fm.at("bytes").get<std::uintmax_t>()) {
+    if (actual != m.lic_bytes) {
       throw SceneError((dir / kLicFile).string() + ": " + std::to_string(actual) + " bytes, manifest says " +
-                       std::to_string(fm.at("bytes").get<std::uintmax_t>()) + " (truncated or replaced)");
+                       std::to_string(m.lic_bytes) + " (truncated or replaced)");
     }
-    if (internal::file_digest(dir / kLicFile) != fm.at("fnv1a64").get<std::string>()) {
+    if (internal::file_digest(dir / kLicFile) != m.lic_digest) {
       throw SceneError((dir / kLicFile).string() + ": checksum differs from the manifest's (corrupt)");
     }
-    read_vdb(dir / kLicFile, dims, has_mask, b);
-    if (m.contains("time")) b.time = internal::read_time_data(m["time"], m.at("files"), dir, dims);
+    read_vdb(dir / kLicFile, m.dims, m.has_mask, b);
+    if (m.time) b.time = internal::read_time_data(*m.time, m.files, dir, m.dims);
   } catch (const SceneError& e) {
     throw SceneError(dir.string() + ": " + e.what());
   } catch (const json::exception& e) {

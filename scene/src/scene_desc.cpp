@@ -30,7 +30,9 @@ namespace {
 
 void only_keys(const json& obj, const std::string& path, std::initializer_list<const char*> keys) {
   if (!obj.is_object()) fail(path, "must be an object");
-  for (const auto& [k, v] : obj.items()) {
+  for (const auto& item : obj.items()) {
+    // Not a structured binding: clang 14 (the fuzz build's) cannot capture one in a lambda.
+    const std::string& k = item.key();
     if (std::none_of(keys.begin(), keys.end(), [&](const char* a) { return k == a; })) {
       fail(path.empty() ? k : path + "." + k, "unknown key");
     }

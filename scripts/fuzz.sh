@@ -1,0 +1,139 @@
+#!/usr/bin/env bash
+# Builds the libFuzzer targets (tests/fuzz) with clang under ASan and UBSan, in a build
+# folder of their own, and runs each for a bounded time on a copy of its committed seeds
+# (tests/fuzz/corpus/NAME/ is only read). Prints one line per target: executions, seconds,
+# crashes. A crash's input is left in BUILD/fuzz-out/NAME/ (crash-*, leak-*, timeout-*, oom-*).
+#
+# Usage: scripts/fuzz.sh [--seconds N] [--target NAME]... [--summary FILE]
+#                        [--build-dir DIR] [--jobs N]
+#   --seconds N     time per target (default 60)
+#   --target NAME   run only NAME (repeatable; default every tests/fuzz/fuzz_*.cpp)
+#   --summary FILE  also write the figures as JSON (docs/reliability.md is written from it)
+#   --build-dir DIR the fuzz build folder (default build-fuzz)
+#   --jobs N        build jobs (default nproc)
+# Exit status: 0 no crash; 1 a crash or a failed build or run; 2 bad usage; 77 (ctest's
+# skip) when clang or libFuzzer's runtime is missing. A crash is never 77, although that
+# is libFuzzer's own exit status for one.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+seconds=60
+summary=""
+build=build-fuzz
+jobs="$(nproc)"
+targets=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --seconds) seconds="$2"; shift 2 ;;
+    --target) targets+=("$2"); shift 2 ;;
+    --summary) summary="$2"; shift 2 ;;
+    --build-dir) build="$2"; shift 2 ;;
+    --jobs) jobs="$2"; shift 2 ;;
+    -h | --help) sed -n '2,17p' "$0"; exit 0 ;;
+    *) echo "fuzz: unknown argument: $1 (see --help)" >&2; exit 2 ;;
+  esac
+done
+case "$seconds" in '' | *[!0-9]*) echo "fuzz: --seconds needs a whole number" >&2; exit 2 ;; esac
+
+if ! command -v clang >/dev/null || ! command -v clang++ >/dev/null; then
+  echo "fuzz: SKIP: no clang/clang++ on PATH (scripts/install-deps.sh installs Debian's clang)"
+  exit 77
+fi
+runtime="$(clang++ -print-resource-dir)/lib/linux/libclang_rt.fuzzer-$(uname -m).a"
+if [ ! -f "$runtime" ]; then
+  echo "fuzz: SKIP: no libFuzzer runtime at $runtime (scripts/install-deps.sh installs libclang-rt-14-dev)"
+  exit 77
+fi
+
+# -O1 with line tables: fast enough to fuzz, stack traces with lines, and assert() kept
+# (no NDEBUG).
+build_start=$(date +%s)
+mkdir -p "$build"
+CC=clang CXX=clang++ cmake -S . -B "$build" -DVLIC_BUILD_FUZZ=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -gline-tables-only" >"$build/fuzz-configure.log" 2>&1 || {
+  tail -n 40 "$build/fuzz-configure.log" >&2
+  echo "fuzz: configure failed (all of it in $build/fuzz-configure.log)" >&2
+  exit 1
+}
+cmake --build "$build" -j"$jobs" >"$build/fuzz-build.log" 2>&1 || {
+  tail -n 40 "$build/fuzz-build.log" >&2
+  echo "fuzz: build failed (all of it in $build/fuzz-build.log)" >&2
+  exit 1
+}
+echo "fuzz: configured and built in $(($(date +%s) - build_start)) s ($build, -j$jobs)"
+
+if [ ${#targets[@]} -eq 0 ]; then
+  for f in tests/fuzz/fuzz_*.cpp; do targets+=("$(basename "$f" .cpp)"); done
+fi
+
+# Inputs above these are not tried: the message limit is 64 KiB, but every limit that a
+# fuzzer can reach (a 4096-byte string, 256 points) lies below 8 KiB, and big inputs only
+# slow it down. A baked manifest with its histogram is about 6 KiB.
+max_len_of() {
+  case "$1" in
+    fuzz_scene | fuzz_manifest) echo 16384 ;;
+    *) echo 8192 ;;
+  esac
+}
+
+export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1}"
+failed=0
+json_rows=()
+for t in "${targets[@]}"; do
+  bin="$build/bin/$t"
+  out="$build/fuzz-out/$t"
+  if [ ! -x "$bin" ]; then
+    echo "fuzz: $t: no such target ($bin)" >&2
+    failed=1
+    continue
+  fi
+  rm -rf "$out"
+  mkdir -p "$out/corpus"
+  if [ -d "tests/fuzz/corpus/$t" ]; then cp -R "tests/fuzz/corpus/$t/." "$out/corpus/"; fi
+  args=(-max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len="$(max_len_of "$t")"
+        -print_final_stats=1 -artifact_prefix="$out/")
+  if [ -f "tests/fuzz/$t.dict" ]; then args+=(-dict="tests/fuzz/$t.dict"); fi
+  asan_options="${ASAN_OPTIONS:-}"
+  start=$(date +%s.%N)
+  rc=0
+  ASAN_OPTIONS="$asan_options" "$bin" "${args[@]}" "$out/corpus" >"$out/log" 2>&1 || rc=$?
+  elapsed=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
+  execs=$(awk '/^stat::number_of_executed_units:/ { n = $2 } END { print n + 0 }' "$out/log")
+  rss=$(awk '/^stat::peak_rss_mb:/ { n = $2 } END { print n + 0 }' "$out/log")
+  units=$(find "$out/corpus" -type f | wc -l)
+  artifacts=$(find "$out" -maxdepth 1 -type f \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' \
+              -o -name 'oom-*' \) -printf '%f\n' | sort)
+  crashes=$(printf '%s' "$artifacts" | grep -c . || true)
+  rate=$(awk -v n="$execs" -v s="$elapsed" 'BEGIN { printf "%d", (s > 0 ? n / s : 0) }')
+  printf 'fuzz: %-14s %10d executions in %6s s (%d/s), %d crashes, %d corpus units, %d MB peak\n' \
+    "$t" "$execs" "$elapsed" "$rate" "$crashes" "$units" "$rss"
+  if [ "$rc" -ne 0 ]; then
+    failed=1
+    echo "fuzz: $t: FAILED (exit status $rc): $out/log, input: ${artifacts:-none saved}" >&2
+    grep -m 1 -E 'ERROR: |runtime error|fuzz property failed|deadly signal' "$out/log" >&2 || true
+  fi
+  names=$(printf '%s' "$artifacts" | awk 'NF { printf "%s\"%s\"", (n++ ? ", " : ""), $0 }')
+  json_rows+=("    {\"target\": \"$t\", \"executions\": $execs, \"seconds\": $elapsed, \"exec_per_s\": $rate, \
+\"crashes\": $crashes, \"exit_status\": $rc, \"corpus_units\": $units, \"peak_rss_mb\": $rss, \"artifacts\": [$names]}")
+done
+
+if [ -n "$summary" ]; then
+  {
+    echo "{"
+    echo "  \"date\": \"$(date -u +%Y-%m-%dT%H:%M:%SZ)\","
+    echo "  \"commit\": \"$(git rev-parse --short HEAD 2>/dev/null || echo unknown)\","
+    echo "  \"clang\": \"$(clang++ --version | head -n 1)\","
+    echo "  \"cores\": $(nproc),"
+    echo "  \"seconds_per_target\": $seconds,"
+    echo "  \"targets\": ["
+    for i in "${!json_rows[@]}"; do
+      sep=","
+      [ "$i" -eq $((${#json_rows[@]} - 1)) ] && sep=""
+      echo "${json_rows[$i]}$sep"
+    done
+    echo "  ]"
+    echo "}"
+  } >"$summary"
+  echo "fuzz: summary in $summary"
+fi
+exit "$failed"
