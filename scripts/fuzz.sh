@@ -72,6 +72,7 @@ fi
 max_len_of() {
   case "$1" in
     fuzz_scene | fuzz_manifest) echo 16384 ;;
+    fuzz_vdb) echo 32768 ;;  # the seeds, 6^3 grids, are 10-20 KiB (an internal node's tables)
     *) echo 8192 ;;
   esac
 }
@@ -94,6 +95,15 @@ for t in "${targets[@]}"; do
         -print_final_stats=1 -artifact_prefix="$out/")
   if [ -f "tests/fuzz/$t.dict" ]; then args+=(-dict="tests/fuzz/$t.dict"); fi
   asan_options="${ASAN_OPTIONS:-}"
+  if [ "$t" = fuzz_vdb ]; then
+    # OpenVDB's errors happen in read_vdb_file's child, where they are contained: libFuzzer
+    # must not take the child's huge malloc for this process's (its malloc limit is the
+    # RSS limit otherwise), and each contained report is not worth a symbolizer run.
+    args+=(-malloc_limit_mb=1000000)
+    # ASan maps terabytes of shadow, so the child's address-space limit cannot bind here:
+    # max_allocation_size_mb stands in for it.
+    asan_options="${ASAN_OPTIONS:-symbolize=0:max_allocation_size_mb=512}"
+  fi
   start=$(date +%s.%N)
   rc=0
   ASAN_OPTIONS="$asan_options" "$bin" "${args[@]}" "$out/corpus" >"$out/log" 2>&1 || rc=$?

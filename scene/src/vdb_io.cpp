@@ -2,24 +2,50 @@
 
 #include "vlic/scene/scene_desc.h"
 
+#include <fcntl.h>
 #include <openvdb/io/Stream.h>
+#include <openvdb/tools/Count.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/mman.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
+#include <mutex>
+#include <sstream>
+#include <streambuf>
 
 namespace vlic::scene::internal {
 
-openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file, std::uintmax_t max_bytes) {
-  openvdb::initialize();
-  std::error_code ec;
-  const auto size = std::filesystem::file_size(file, ec);
-  if (ec) throw SceneError(file.string() + ": cannot read: " + ec.message());
-  if (size > max_bytes) {
-    throw SceneError(file.string() + ": " + std::to_string(size) + " bytes, over the limit of " +
-                     std::to_string(max_bytes));
+namespace {
+
+// A read-only stream over bytes in memory: the file is read once, and the child that
+// checks it and this process parse the same bytes (a file rewritten meanwhile cannot
+// pass the check with one content and be parsed with another).
+struct MemoryBuf : std::streambuf {
+  explicit MemoryBuf(const std::string& bytes) {
+    char* p = const_cast<char*>(bytes.data());
+    setg(p, p, p + bytes.size());
   }
-  std::ifstream in(file, std::ios::binary);
-  if (!in) throw SceneError(file.string() + ": cannot open");
+};
+
+// OpenVDB's readers share registries and locks: one read at a time in this process, so
+// that no other thread holds them when a checking child is forked.
+std::mutex g_read_mutex;
+std::atomic<bool> g_contained{true};
+
+openvdb::GridPtrVecPtr parse(const std::string& bytes, const std::filesystem::path& file) {
+  MemoryBuf buf(bytes);
+  std::istream in(&buf);
   in.exceptions(std::ios::failbit | std::ios::badbit | std::ios::eofbit);
   try {
     openvdb::io::Stream stream(in, /*delayLoad=*/false);
@@ -33,6 +59,184 @@ openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file, std::uin
   } catch (const std::length_error&) {
     throw SceneError(file.string() + ": corrupt VDB file (absurd sizes inside)");
   }
+}
+
+// Every node of every grid, visited on this thread alone (the child has no TBB workers):
+// what the loader does next (counting voxels, bounding boxes) touches them all.
+void walk(const openvdb::GridPtrVec& grids) {
+  for (const auto& g : grids) {
+    if (!g) continue;
+    g->apply<openvdb::GridTypes>([](const auto& grid) {
+      (void)openvdb::tools::countActiveVoxels(grid.tree(), /*threaded=*/false);
+      openvdb::CoordBBox bb;
+      (void)grid.tree().evalActiveVoxelBoundingBox(bb);
+    });
+  }
+}
+
+std::string read_all(const std::filesystem::path& file, std::uintmax_t max_bytes) {
+  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) throw SceneError(file.string() + ": cannot read: " + std::strerror(errno));
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) throw SceneError(file.string() + ": not a regular file");
+  const auto size = static_cast<std::uintmax_t>(st.st_size);
+  if (size > max_bytes) {
+    throw SceneError(file.string() + ": " + std::to_string(size) + " bytes, over the limit of " +
+                     std::to_string(max_bytes));
+  }
+  std::string bytes(static_cast<std::size_t>(size), '\0');
+  std::size_t got = 0;
+  while (got < bytes.size()) {
+    const ssize_t n = ::read(fd, bytes.data() + got, bytes.size() - got);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) throw SceneError(file.string() + ": cannot read: " + std::strerror(errno));
+    if (n == 0) break;
+    got += static_cast<std::size_t>(n);
+  }
+  bytes.resize(got);  // shrunk meanwhile: parsed as it is now
+  return bytes;
+}
+
+// Current virtual size of this process, bytes (0 when unknown).
+std::uintmax_t address_space_bytes() {
+  std::FILE* f = std::fopen("/proc/self/statm", "r");
+  if (!f) return 0;
+  unsigned long long pages = 0;
+  const int n = std::fscanf(f, "%llu", &pages);
+  std::fclose(f);
+  return n == 1 ? pages * static_cast<std::uintmax_t>(::sysconf(_SC_PAGESIZE)) : 0;
+}
+
+// Parses `bytes` in a forked child, under an address-space limit and a deadline, and
+// throws the child's error, or says how it died. Returns the grids as the child parsed
+// them, written again by OpenVDB (the bytes the caller then parses).
+std::string parse_in_child(const std::string& bytes, const std::filesystem::path& file) {
+  int pipefd[2];
+  if (::pipe2(pipefd, O_CLOEXEC) != 0) throw SceneError(file.string() + ": cannot check: pipe failed");
+  const int out_fd = ::memfd_create("vlic-vdb", MFD_CLOEXEC);
+  if (out_fd < 0) {
+    ::close(pipefd[0]);
+    ::close(pipefd[1]);
+    throw SceneError(file.string() + ": cannot check: memfd_create failed: " + std::strerror(errno));
+  }
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } out_closer{out_fd};
+  // The child may grow by 16 times the file and 1 GiB beyond what this process maps: a
+  // corrupt length inside fails its allocation there, not the machine's memory.
+  const std::uintmax_t budget = address_space_bytes() + 16 * std::uintmax_t(bytes.size()) + (std::uintmax_t{1} << 30);
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(pipefd[0]);
+    ::close(pipefd[1]);
+    throw SceneError(file.string() + ": cannot check: fork failed: " + std::strerror(errno));
+  }
+  if (pid == 0) {
+    // The child: parse, walk, report one line, and leave without running any destructor
+    // or atexit handler of the parent's state.
+    ::close(pipefd[0]);
+    // The parent's handlers (the server's SIGTERM, say) are not the child's.
+    for (const int sig : {SIGTERM, SIGINT, SIGHUP, SIGPIPE}) ::signal(sig, SIG_DFL);
+    const rlimit as{budget, budget};
+    ::setrlimit(RLIMIT_AS, &as);
+    const rlimit core{0, 0};
+    ::setrlimit(RLIMIT_CORE, &core);
+    std::string msg;
+    int code = 0;
+    try {
+      const openvdb::GridPtrVecPtr grids = parse(bytes, file);
+      walk(*grids);
+      // Written again by OpenVDB's writer from the grids as parsed: what the parent parses
+      // is the writer's well-formed output, never the file's bytes, so an error that did
+      // not crash the child (a silent overflow) cannot reach the parent's parser.
+      std::ostringstream again;
+      openvdb::io::Stream(again).write(*grids);
+      const std::string out = again.str();
+      for (std::size_t put = 0; put < out.size();) {
+        const ssize_t n = ::write(out_fd, out.data() + put, out.size() - put);
+        if (n < 0 && errno == EINTR) continue;
+        if (n <= 0) throw SceneError(file.string() + ": cannot check: writing the parsed grids failed");
+        put += static_cast<std::size_t>(n);
+      }
+    } catch (const std::exception& e) {
+      msg = e.what();
+      code = 1;
+    } catch (...) {
+      msg = file.string() + ": not a readable VDB file";
+      code = 1;
+    }
+    if (!msg.empty()) (void)!::write(pipefd[1], msg.data(), std::min<std::size_t>(msg.size(), 4000));
+    ::_exit(code);
+  }
+  ::close(pipefd[1]);
+  // The deadline: a minute, and a second per 20 MB (OpenVDB parses hundreds of MB/s).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60) +
+                        std::chrono::milliseconds(bytes.size() / 20000);
+  std::string msg;
+  bool timed_out = false;
+  for (;;) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) {
+      timed_out = true;
+      break;
+    }
+    pollfd p{pipefd[0], POLLIN, 0};
+    const int r = ::poll(&p, 1, static_cast<int>(std::min<long long>(left.count(), 1000)));
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) continue;
+    char buf[1024];
+    const ssize_t n = ::read(pipefd[0], buf, sizeof buf);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;  // the child closed its end: it is done
+    msg.append(buf, static_cast<std::size_t>(n));
+  }
+  ::close(pipefd[0]);
+  if (timed_out) ::kill(pid, SIGKILL);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (timed_out) throw SceneError(file.string() + ": the VDB reader did not finish in time (corrupt file?)");
+  if (WIFSIGNALED(status)) {
+    throw SceneError(file.string() + ": corrupt VDB file: the VDB reader crashed on it (signal " +
+                     std::to_string(WTERMSIG(status)) + ", in a child process; nothing was loaded)");
+  }
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    // An error the child reported, or its end without one (a sanitizer's report, say).
+    throw SceneError(!msg.empty() ? msg
+                                  : file.string() + ": corrupt VDB file: the VDB reader failed on it (exit status " +
+                                        std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
+                                        ", in a child process; nothing was loaded)");
+  }
+  struct stat st {};
+  if (::fstat(out_fd, &st) != 0) throw SceneError(file.string() + ": cannot check: fstat failed");
+  std::string out(static_cast<std::size_t>(st.st_size), '\0');
+  for (std::size_t got = 0; got < out.size();) {
+    const ssize_t n = ::pread(out_fd, out.data() + got, out.size() - got, static_cast<off_t>(got));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throw SceneError(file.string() + ": cannot check: reading the parsed grids failed");
+    got += static_cast<std::size_t>(n);
+  }
+  return out;
+}
+
+}  // namespace
+
+void set_vdb_containment(bool on) { g_contained = on; }
+
+openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file, std::uintmax_t max_bytes) {
+  openvdb::initialize();
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) throw SceneError(file.string() + ": cannot read: " +
+                                                           (ec ? ec.message() : std::string("no such file")));
+  const std::string bytes = read_all(file, max_bytes);
+  std::lock_guard lock(g_read_mutex);
+  if (!g_contained) return parse(bytes, file);
+  return parse(parse_in_child(bytes, file), file);
 }
 
 openvdb::GridBase::Ptr find_grid(const openvdb::GridPtrVec& grids, const std::string& name) {

@@ -19,3 +19,5 @@ vlic_fuzz(fuzz_scene vlic::scene)
 # The manifest's header is private to scene/ (scene/include/vlic/scene/internal).
 vlic_fuzz(fuzz_manifest vlic::scene nlohmann_json::nlohmann_json)
 
+# An OpenVDB file, read through the child-process check (the internal header too).
+vlic_fuzz(fuzz_vdb vlic::scene OpenVDB::openvdb)

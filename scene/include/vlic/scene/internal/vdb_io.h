@@ -11,9 +11,23 @@ namespace vlic::scene::internal {
 /// Reads every grid of a VDB file through a stream that throws at the first read past
 /// the end: a truncated or corrupt file fails at once with a clear SceneError naming the
 /// file, instead of letting OpenVDB parse garbage lengths (which it does slowly and with
-/// huge allocations). Refuses files larger than `max_bytes` before reading.
+/// huge allocations). Refuses files larger than `max_bytes`, and anything but a regular
+/// file, before reading.
+///
+/// Contained (the default): Debian's OpenVDB 10 predates upstream fixes for crashes on
+/// invalid files, so the file's bytes, read once into memory, are first parsed, and every
+/// node of every grid visited, in a forked child under an address-space limit (16 times
+/// the file and 1 GiB beyond the process) and a deadline (a minute and a second per
+/// 20 MB). A child that crashes, runs out of memory or of time becomes a SceneError
+/// saying so, and this process then parses the same bytes. Reads are serialised, so no
+/// other thread holds OpenVDB's locks when the child is forked. Bundles' own files, whose
+/// checksum is checked first, go through it too: the cost is one more parse.
 [[nodiscard]] openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file,
                                                    std::uintmax_t max_bytes = std::uintmax_t{2} << 30);
+
+/// Turns the child-process check of read_vdb_file off (benchmarks of its cost; a caller
+/// already sandboxed) or on again. Process-wide.
+void set_vdb_containment(bool on);
 
 /// The grid named `name`, or nullptr.
 [[nodiscard]] openvdb::GridBase::Ptr find_grid(const openvdb::GridPtrVec& grids, const std::string& name);

@@ -1,0 +1,94 @@
+// Reading a VDB file through the child-process check (scene/src/vdb_io.cpp): what this
+// process parses is OpenVDB's own output of the grids the child read, and a file that
+// breaks Debian's OpenVDB 10 ends as a SceneError, not a crash of the reader.
+#include "vlic/scene/internal/vdb_io.h"
+#include "vlic/scene/scene_desc.h"
+
+#include <gtest/gtest.h>
+#include <openvdb/tools/Count.h>
+
+#include <filesystem>
+#include <fstream>
+
+using namespace vlic;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path data_file(const char* name) { return fs::path(VLIC_TEST_DATA_DIR) / name; }
+
+std::string read_error_of(const fs::path& file) {
+  try {
+    (void)scene::internal::read_vdb_file(file);
+  } catch (const scene::SceneError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+fs::path write_grid_file(const fs::path& dir) {
+  fs::create_directories(dir);
+  openvdb::initialize();
+  auto g = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.0f));
+  g->setName("v");
+  auto a = g->getAccessor();
+  for (int k = 0; k < 9; ++k)
+    for (int j = 0; j < 7; ++j)
+      for (int i = 0; i < 5; ++i) a.setValueOn(openvdb::Coord(i, j, k), openvdb::Vec3s(float(i), float(j), float(-k)));
+  auto f = openvdb::FloatGrid::create(-1.0f);
+  f->setName("speed");
+  f->tree().setValueOn(openvdb::Coord(100, -3, 7), 2.5f);
+  const fs::path file = dir / "two.vdb";
+  openvdb::io::File(file.string()).write({g, f});
+  return file;
+}
+
+}  // namespace
+
+// The grids parsed from the child's output are the file's: names, types, voxels, values.
+TEST(VdbContainment, GridsComeThroughTheChildUnchanged) {
+  const fs::path file = write_grid_file(fs::temp_directory_path() / ("vlic-vdbchild-" + std::to_string(::getpid())));
+  scene::internal::set_vdb_containment(true);
+  const auto grids = scene::internal::read_vdb_file(file);
+  ASSERT_EQ(grids->size(), 2u);
+  const auto v = openvdb::gridPtrCast<openvdb::Vec3SGrid>(scene::internal::find_grid(*grids, "v"));
+  const auto s = openvdb::gridPtrCast<openvdb::FloatGrid>(scene::internal::find_grid(*grids, "speed"));
+  ASSERT_TRUE(v && s);
+  EXPECT_EQ(openvdb::tools::countActiveVoxels(v->tree()), 5u * 7u * 9u);
+  EXPECT_EQ(v->tree().getValue(openvdb::Coord(4, 6, 8)), openvdb::Vec3s(4.0f, 6.0f, -8.0f));
+  EXPECT_EQ(s->tree().getValue(openvdb::Coord(100, -3, 7)), 2.5f);
+  EXPECT_EQ(s->background(), -1.0f);
+  fs::remove_all(file.parent_path());
+}
+
+// Found by tests/fuzz/fuzz_vdb with the check off: OpenVDB 10's reader overflows a heap
+// buffer on this file (AddressSanitizer: heap-buffer-overflow), which a plain build may
+// not notice, corrupting the server's heap. Through the check it is a SceneError, or
+// grids parsed from OpenVDB's own output; the test process lives on either way.
+TEST(VdbContainment, AFileThatOverflowsOpenVdbsReaderNeverReachesThisProcesssParser) {
+  scene::internal::set_vdb_containment(true);
+  try {
+    (void)scene::internal::read_vdb_file(data_file("openvdb10-heap-overflow.vdb"));
+  } catch (const scene::SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("openvdb10-heap-overflow.vdb"), std::string::npos) << e.what();
+  }
+  // Still reading: the lock is released and the next file is served.
+  const fs::path file = write_grid_file(fs::temp_directory_path() / ("vlic-vdbnext-" + std::to_string(::getpid())));
+  EXPECT_EQ(scene::internal::read_vdb_file(file)->size(), 2u);
+  fs::remove_all(file.parent_path());
+}
+
+// Truncations and garbage are refused with the file's name, by the child.
+TEST(VdbContainment, TruncatedAndGarbageFilesAreSceneErrors) {
+  const fs::path dir = fs::temp_directory_path() / ("vlic-vdbbad-" + std::to_string(::getpid()));
+  const fs::path good = write_grid_file(dir);
+  std::ifstream in(good, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  for (const std::size_t keep : {std::size_t{0}, std::size_t{7}, bytes.size() / 3, bytes.size() - 1}) {
+    const fs::path cut = dir / ("cut-" + std::to_string(keep) + ".vdb");
+    std::ofstream(cut, std::ios::binary).write(bytes.data(), static_cast<std::streamsize>(keep));
+    const std::string err = read_error_of(cut);
+    EXPECT_NE(err.find(cut.filename().string()), std::string::npos) << keep << ": " << err;
+  }
+  fs::remove_all(dir);
+}
