@@ -209,6 +209,9 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
     enqueue(Out{false, std::move(bytes), replaceable});
   }
   void send_binary(std::shared_ptr<std::vector<std::uint8_t>> bytes) override { enqueue(Out{true, std::move(bytes)}); }
+  [[nodiscard]] bool frames_unwritten() const override {
+    return std::any_of(out_.begin(), out_.end(), [](const Out& o) { return o.binary; });
+  }
 
   void close(CloseReason why) override {
     if (closed_) return;
@@ -394,7 +397,9 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
       logic_.closed();
       return;
     }
+    const bool wrote_frame = !out_.empty() && out_.front().binary;
     if (!out_.empty()) out_.pop_front();
+    if (wrote_frame && !closing_ && !frames_unwritten()) logic_.on_frames_written();
     if (!out_.empty() && !closed_) {
       do_write();
     } else if (closing_) {

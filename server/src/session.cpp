@@ -361,8 +361,24 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
     auto shared = std::make_shared<RenderResult>(std::move(r));
     post([id, still, shared](Session& s) { s.on_rendered(id, still, std::move(*shared)); });
   };
+  if (port_.frames_unwritten()) {
+    // The client has not taken the last frame yet: this one waits for it, and replaces
+    // any that waited before (answered superseded, as the render queue would).
+    std::optional<RenderJob> old = std::exchange(held_, std::move(job));
+    if (old && old->done) {
+      old->done(RenderFailure{pr::code::kSuperseded, "a newer render request of this session replaced it"});
+    }
+    return true;
+  }
   ctx_.render->submit(id_, std::move(job));
   return true;
+}
+
+void Session::on_frames_written() {
+  if (closing_ || !held_) return;
+  RenderJob job = std::move(*held_);
+  held_.reset();
+  ctx_.render->submit(id_, std::move(job));
 }
 
 void Session::on_rendered(std::int64_t id, bool still, RenderResult r) {

@@ -260,10 +260,11 @@ TEST_F(SessionsTest, AClientThatNeverReadsDoesNotHoldUpAnother) {
   (void)b.read();
   const long rss_before = vm_rss_kib(server_pid_);
   ASSERT_GT(rss_before, 0);
+  const long frames_before = metric(http_get(port_, "/metrics").body(), "vlic_frames_sent_total");
 
-  // Each round A asks for ten large frames (one is rendered, the others are superseded),
+  // Each round A asks for ten large frames (the newest waits, the others are superseded),
   // and B for one small frame it waits for. A's first large frames (over a MB each) fill
-  // the socket buffers, and then its unread frames pile up in the server up to its bounds.
+  // the socket buffers; after them nothing more is rendered for A.
   // (With small frames among them, the kernel's buffers alone held all A got in some runs:
   // the server then held nothing for A and rightly did not close it.)
   constexpr int kRounds = 20, kPerRound = 10;
@@ -289,21 +290,29 @@ TEST_F(SessionsTest, AClientThatNeverReadsDoesNotHoldUpAnother) {
   EXPECT_EQ(b_frames, kRounds);
 
   // 200 MiB: a generous bound (allocator noise included) on what the server may hold
-  // for A, whose queue has at most 16 frames, 8 MiB beyond the first, and 1 MiB of replies. That the queue is bounded
-  // at all shows below, where the server has closed A.
+  // for A, whose queue has at most 16 frames, 8 MiB beyond the first, and 1 MiB of replies.
   const long rss_after = vm_rss_kib(server_pid_);
   EXPECT_LT(rss_after - rss_before, 200L * 1024)
       << "KiB before " << rss_before << ", after " << rss_after;
 
-  // The server closed A: what reaches A ends with the connection, it does not wait.
+  // The server drops A once a frame has stayed unwritten for the write timeout (3 s here),
+  // without A reading anything meanwhile (a client that reads again in time is only slow).
+  // It rendered only the frames that A's socket took, and the one stuck behind them: no
+  // render starts for a session while one of its frames is unwritten (it rendered one per
+  // round, up to its queue's bounds, before).
+  EXPECT_TRUE(wait_for_sessions_open(port_, 1, 15s)) << http_get(port_, "/metrics").body();
+  const long a_frames = metric(http_get(port_, "/metrics").body(), "vlic_frames_sent_total") - frames_before - b_frames;
+  EXPECT_LE(a_frames, 4) << "frames rendered for a client that reads nothing";
+  EXPECT_GE(a_frames, 1);
+
+  // What reaches A ends with the connection, it does not wait.
   beast::error_code ec;
   const std::size_t a_bytes = a.drain_for(30s, ec);
   EXPECT_TRUE(ec == net::error::eof || ec == net::error::connection_reset)
       << "A's connection "
       << (ec == net::error::timed_out ? "stayed open" : "ended with " + ec.message()) << " after "
       << a_bytes << " bytes; A sent " << a_sent << " requests";
-  // A is gone from the server; B goes on.
-  EXPECT_TRUE(wait_for_sessions_open(port_, 1, 10s)) << http_get(port_, "/metrics").body();
+  // B goes on.
   b.send(render_msg(2000, 64, 48));
   EXPECT_EQ(frame_header(b, b.read()).id, 2000);
 }

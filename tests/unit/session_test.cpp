@@ -99,6 +99,7 @@ class FakePort final : public SessionPort {
     sent.push_back({std::nullopt, std::get<pr::Frame>(d).header});
   }
   void close(CloseReason why) override { closed = why; }
+  [[nodiscard]] bool frames_unwritten() const override { return unwritten; }
   void arm_still_timer(std::chrono::milliseconds d) override { still_armed = d; }
   void cancel_still_timer() override { still_armed.reset(); }
   Poster poster() override {
@@ -147,6 +148,7 @@ class FakePort final : public SessionPort {
   }
 
   std::vector<Sent> sent;
+  bool unwritten = false;  // a frame "sent" that the client has not taken yet
   std::optional<CloseReason> closed;
   std::optional<std::chrono::milliseconds> still_armed;
   std::mutex mutex;
@@ -260,6 +262,37 @@ TEST(Session, NewerRenderSupersedesTheQueuedOneAndFramesCountUp) {
   h.port.pump(*h.session);
   EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kRenderFailed);
   EXPECT_EQ(h.port.sent.back().reply->id, 14);
+}
+
+// Issue 20, defect 4's aim: a client asking for 1024^2 frames every 50 ms and reading
+// none had 13 frames rendered for it before it was dropped, while another client's p99 went
+// from 6 to 130 ms. Now no render starts while a frame of the session is unwritten; the
+// newest request waits (an older waiting one is superseded) and starts once it is written.
+TEST(Session, NoRenderStartsWhileAFrameOfTheSessionIsUnwritten) {
+  Harness h;
+  h.hello();
+  h.session->on_text(msg(pr::RenderCmd{64, 32, pr::ImageFormat::kPng, 90}, 10));
+  ASSERT_TRUE(h.backend.render_next());
+  h.port.pump(*h.session);
+  ASSERT_TRUE(h.port.sent.back().frame);
+  h.port.unwritten = true;  // the client does not read it
+  h.session->on_text(msg(pr::RenderCmd{80, 40, pr::ImageFormat::kPng, 90}, 11));
+  h.session->on_text(msg(pr::RenderCmd{96, 48, pr::ImageFormat::kPng, 90}, 12));
+  EXPECT_FALSE(h.backend.render_next()) << "a render started for a client that reads nothing";
+  h.port.pump(*h.session);
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kSuperseded);
+  EXPECT_EQ(h.port.sent.back().reply->id, 11);
+  // The frame is taken: the newest request is drawn, and only it.
+  h.port.unwritten = false;
+  h.session->on_frames_written();
+  ASSERT_TRUE(h.backend.render_next());
+  EXPECT_FALSE(h.backend.render_next());
+  h.port.pump(*h.session);
+  ASSERT_TRUE(h.port.sent.back().frame);
+  EXPECT_EQ(h.port.sent.back().frame->id, 12);
+  EXPECT_EQ(h.port.sent.back().frame->width, 96);
+  h.session->on_frames_written();  // nothing held: nothing starts
+  EXPECT_FALSE(h.backend.render_next());
 }
 
 // The session limit counts authenticated sessions: it is checked at a right hello.

@@ -90,6 +90,11 @@ class SessionPort {
   /// takes its place, so that a burst of progress never fills the outgoing queue.
   virtual void send_text(std::string text, bool replaceable = false) = 0;
   virtual void send_binary(std::shared_ptr<std::vector<std::uint8_t>> bytes) = 0;
+  /// Whether a frame sent is not yet written to the socket (being written or waiting). A
+  /// session starts no render while one is: a client that stops reading gets at most the
+  /// frames already asked of the renderer, not one per request. The transport calls
+  /// Session::on_frames_written once none is left.
+  [[nodiscard]] virtual bool frames_unwritten() const { return false; }
   /// Ends the session once what is queued is written; reads stop at once.
   virtual void close(CloseReason why) = 0;
   /// A hello with a wrong token was refused (the transport knows the client's address).
@@ -116,6 +121,8 @@ class Session {
   void on_binary();
   /// The still timer fired.
   void on_still_timer();
+  /// Every frame sent has been written: a render held back meanwhile starts now.
+  void on_frames_written();
   /// The server shuts down (`why` "shutdown") or the client stayed silent for the idle
   /// timeout ("idle"): an authenticated session is told bye with that reason, then closed.
   void shut_down(const char* why = "shutdown");
@@ -168,6 +175,9 @@ class Session {
   // The still frame due after the interactive frame of this request id (the timer is armed
   // once that frame has been sent).
   std::optional<std::pair<std::int64_t, protocol::RenderCmd>> still_;
+  // The newest render, held back while a frame of this session is unwritten (a newer one
+  // supersedes it, as in the render queue).
+  std::optional<RenderJob> held_;
 };
 
 }  // namespace vlic::server
