@@ -11,6 +11,8 @@
 #   --summary FILE  also write the figures as JSON (docs/reliability.md is written from it)
 #   --build-dir DIR the fuzz build folder (default build-fuzz)
 #   --jobs N        build jobs (default nproc)
+#   --workers N     fuzzing processes per target at once, sharing its corpus (default 1);
+#                   executions are summed over them
 # Exit status: 0 no crash; 1 a crash or a failed build or run; 2 bad usage; 77 (ctest's
 # skip) when clang or libFuzzer's runtime is missing. A crash is never 77, although that
 # is libFuzzer's own exit status for one.
@@ -21,6 +23,7 @@ seconds=60
 summary=""
 build=build-fuzz
 jobs="$(nproc)"
+workers=1
 targets=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -29,11 +32,13 @@ while [ $# -gt 0 ]; do
     --summary) summary="$2"; shift 2 ;;
     --build-dir) build="$2"; shift 2 ;;
     --jobs) jobs="$2"; shift 2 ;;
-    -h | --help) sed -n '2,17p' "$0"; exit 0 ;;
+    --workers) workers="$2"; shift 2 ;;
+    -h | --help) sed -n '2,19p' "$0"; exit 0 ;;
     *) echo "fuzz: unknown argument: $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 case "$seconds" in '' | *[!0-9]*) echo "fuzz: --seconds needs a whole number" >&2; exit 2 ;; esac
+case "$workers" in '' | 0 | *[!0-9]*) echo "fuzz: --workers needs a whole number above 0" >&2; exit 2 ;; esac
 
 if ! command -v clang >/dev/null || ! command -v clang++ >/dev/null; then
   echo "fuzz: SKIP: no clang/clang++ on PATH (scripts/install-deps.sh installs Debian's clang)"
@@ -106,10 +111,23 @@ for t in "${targets[@]}"; do
   fi
   start=$(date +%s.%N)
   rc=0
-  ASAN_OPTIONS="$asan_options" "$bin" "${args[@]}" "$out/corpus" >"$out/log" 2>&1 || rc=$?
+  pids=()
+  for w in $(seq 1 "$workers"); do
+    log="$out/log"
+    [ "$workers" -gt 1 ] && log="$out/log.$w"
+    ASAN_OPTIONS="$asan_options" "$bin" "${args[@]}" "$out/corpus" >"$log" 2>&1 &
+    pids+=($!)
+  done
+  for p in "${pids[@]}"; do
+    wrc=0
+    wait "$p" || wrc=$?
+    [ "$wrc" -ne 0 ] && rc=$wrc
+  done
+  [ "$workers" -gt 1 ] && cat "$out"/log.* >"$out/log"
   elapsed=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
-  execs=$(awk '/^stat::number_of_executed_units:/ { n = $2 } END { print n + 0 }' "$out/log")
-  rss=$(awk '/^stat::peak_rss_mb:/ { n = $2 } END { print n + 0 }' "$out/log")
+  # Summed over the workers (each prints its own final stats).
+  execs=$(awk '/^stat::number_of_executed_units:/ { n += $2 } END { print n + 0 }' "$out/log")
+  rss=$(awk '/^stat::peak_rss_mb:/ { if ($2 > n) n = $2 } END { print n + 0 }' "$out/log")
   units=$(find "$out/corpus" -type f | wc -l)
   artifacts=$(find "$out" -maxdepth 1 -type f \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' \
               -o -name 'oom-*' \) -printf '%f\n' | sort)
@@ -135,6 +153,7 @@ if [ -n "$summary" ]; then
     echo "  \"clang\": \"$(clang++ --version | head -n 1)\","
     echo "  \"cores\": $(nproc),"
     echo "  \"seconds_per_target\": $seconds,"
+    echo "  \"workers_per_target\": $workers,"
     echo "  \"targets\": ["
     for i in "${!json_rows[@]}"; do
       sep=","
