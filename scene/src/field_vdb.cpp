@@ -9,6 +9,7 @@
 #include <tbb/parallel_for.h>
 
 #include <cmath>
+#include <limits>
 
 namespace vlic::scene {
 
@@ -71,14 +72,22 @@ void resample_vector(const GridT& grid, const SceneDesc& s, FieldSource& out) {
   });
 }
 
-// `grid` resampled trilinearly onto the dense grid of `out`; non-finite values stay (the
-// VOI's range_mask drops them, the aux volume maps them to 0).
-flow::ScalarVolume resample_scalar(const openvdb::FloatGrid& grid, const FieldSource& out) {
+// `grid` resampled trilinearly onto the dense grid of `out`. A voxel whose interpolation
+// touches an undefined value (non-finite, or the scene's `undefined_value`) is NaN, as the
+// vector field's are masked: blended in, a fill value such as -2.56e33 would reach its
+// neighbours and stretch the aux volume's range over it (the VOI's range_mask drops NaN,
+// the aux volume maps it to 0 and leaves it out of its range).
+flow::ScalarVolume resample_scalar(const openvdb::FloatGrid& grid, const SceneDesc& s, const FieldSource& out) {
   flow::ScalarVolume r(out.field.dims());
   for_each_dense_voxel(grid, out, [&](auto& acc, int i, int j, int k, const openvdb::Vec3d& ip) {
     double v = 0.0;
-    for_each_corner(ip, [&](const openvdb::Coord& c, double wgt) { v += wgt * acc.getValue(c); });
-    r.at(i, j, k) = static_cast<float>(v);
+    bool ok = true;
+    for_each_corner(ip, [&](const openvdb::Coord& c, double wgt) {
+      const double val = acc.getValue(c);
+      ok = ok && !undefined(val, s.field.undefined_value);
+      v += wgt * val;
+    });
+    r.at(i, j, k) = ok ? static_cast<float>(v) : std::numeric_limits<float>::quiet_NaN();
   });
   return r;
 }
@@ -150,8 +159,8 @@ FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
       fail(s, "grid \"" + s.field.grid + "\" is " + base->valueType() + ", expected vec3s or vec3d");
     }
     if (voi) resample_mask(*voi, out);
-    if (scalar) out.voi_scalar = resample_scalar(*scalar, out);
-    if (shown && with_scalar) out.scalar = resample_scalar(*shown, out);
+    if (scalar) out.voi_scalar = resample_scalar(*scalar, s, out);
+    if (shown && with_scalar) out.scalar = resample_scalar(*shown, s, out);
   } catch (const openvdb::Exception& e) {
     fail(s, std::string("cannot read: ") + e.what());
   }

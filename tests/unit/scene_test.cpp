@@ -384,6 +384,62 @@ TEST(VdbField, FillValuesBecomeAMaskedRegionNotStreaks) {
   fs::remove_all(dir);
 }
 
+// Issue 19, defect 3: resample_scalar blended a fill value such as -2.56e33 into the
+// neighbouring voxels, so the aux volume's range spanned it and squeezed every real value
+// into one byte. A scalar grid's undefined values are now NaN, as the vector field's are
+// masked; the VOI drops them and the range is that of the real values.
+TEST(VdbField, ScalarGridsTreatFillValuesAsUndefined) {
+  const fs::path dir = temp_dir("scalarfill");
+  const float fill = -2.56e33f;
+  write_field_vdb(dir / "f.vdb", 16, 16, 4, [](int, int, int) { return openvdb::Vec3s(1, 0.2f, 0); }, false);
+  {
+    // The file again, with a float grid T = 10 + i holding the fill in a block.
+    openvdb::io::File in((dir / "f.vdb").string());
+    in.open();
+    openvdb::GridPtrVec grids = *in.getGrids();
+    in.close();
+    auto t = openvdb::FloatGrid::create(0.0f);
+    t->setName("T");
+    t->setTransform(grids[0]->transform().copy());
+    auto a = t->getAccessor();
+    for (int k = 0; k < 4; ++k)
+      for (int j = 0; j < 16; ++j)
+        for (int i = 0; i < 16; ++i) {
+          a.setValueOn(openvdb::Coord(i, j, k), (i >= 6 && i < 10 && j >= 6 && j < 10) ? fill : 10.0f + float(i));
+        }
+    grids.push_back(t);
+    openvdb::io::File((dir / "f.vdb").string()).write(grids);
+  }
+  const auto s = scene::parse_scene(
+      R"({"name":"f","field":{"kind":"vdb","file":"f.vdb","grid":"V","scalar_grid":"T","undefined_value":-2.56e33},
+          "voi":{"scalar":"T","min":0,"max":100},"resolution":[16,16,4]})",
+      "test", dir);
+  const scene::FieldSource src = scene::load_field(s);
+  ASSERT_TRUE(src.scalar.has_value());
+  ASSERT_TRUE(src.voi_scalar.has_value());
+  for (const auto* v : {&*src.scalar, &*src.voi_scalar}) {
+    EXPECT_TRUE(std::isnan(v->at(7, 7, 1)));
+    EXPECT_FLOAT_EQ(v->at(2, 2, 1), 12.0f);
+    EXPECT_FLOAT_EQ(v->at(13, 12, 2), 23.0f);
+    float lo = 1e30f, hi = -1e30f;
+    int undefined = 0;
+    for (const float x : v->values()) {
+      if (std::isnan(x)) {
+        ++undefined;
+        continue;
+      }
+      lo = std::min(lo, x);
+      hi = std::max(hi, x);
+    }
+    EXPECT_GE(lo, 10.0f);  // the fill reached no real value
+    EXPECT_LE(hi, 25.0f);
+    // The block, and at most a ring around it (a neighbour whose interpolation touches it).
+    EXPECT_GE(undefined, 4 * 4 * 4);
+    EXPECT_LE(undefined, 6 * 6 * 4);
+  }
+  fs::remove_all(dir);
+}
+
 TEST(VdbField, BadFilesGiveClearErrorsQuickly) {
   const fs::path dir = temp_dir("badvdb");
   write_field_vdb(dir / "f.vdb", 8, 8, 8, [](int, int, int) { return openvdb::Vec3s(1, 0, 0); });

@@ -25,8 +25,9 @@ struct FieldSource {
 /// naming the file and the problem (missing file or grid, wrong type, corrupt file,
 /// absurd size) before any large allocation. When the scene's `voi.scalar` names a grid
 /// (anything but "speed"), that float grid of the same file is resampled trilinearly
-/// into `voi_scalar`; `field.scalar_grid` likewise into `scalar` (non-finite values stay)
-/// unless `with_scalar` is false (the bake does not need it; the grid is checked anyway).
+/// into `voi_scalar`; `field.scalar_grid` likewise into `scalar` unless `with_scalar` is
+/// false (the bake does not need it; the grid is checked anyway). In both, a voxel whose
+/// interpolation touches an undefined value (non-finite, or `field.undefined_value`) is NaN.
 [[nodiscard]] FieldSource load_field(const SceneDesc& s, bool with_scalar = true);
 
 }  // namespace vlic::scene
