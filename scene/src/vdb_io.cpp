@@ -8,6 +8,7 @@
 #include <poll.h>
 #include <signal.h>
 #include <sys/mman.h>
+#include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -38,8 +39,9 @@ struct MemoryBuf : std::streambuf {
   }
 };
 
-// OpenVDB's readers share registries and locks: one read at a time in this process, so
-// that no other thread holds them when a checking child is forked.
+// OpenVDB's readers share a type registry and its lock: one read at a time in this
+// process, so that no other read holds it when a checking child is forked. (The child
+// uses no TBB, whose locks other threads may hold at the fork; glibc's malloc is safe.)
 std::mutex g_read_mutex;
 std::atomic<bool> g_contained{true};
 
@@ -61,8 +63,8 @@ openvdb::GridPtrVecPtr parse(const std::string& bytes, const std::filesystem::pa
   }
 }
 
-// Every node of every grid, visited on this thread alone (the child has no TBB workers):
-// what the loader does next (counting voxels, bounding boxes) touches them all.
+// Every node of every grid, visited on this thread alone (a forked child must not start
+// TBB): what the loader does next (counting voxels, bounding boxes) touches them all.
 void walk(const openvdb::GridPtrVec& grids) {
   for (const auto& g : grids) {
     if (!g) continue;
@@ -128,8 +130,13 @@ std::string parse_in_child(const std::string& bytes, const std::filesystem::path
     ~Closer() { ::close(fd); }
   } out_closer{out_fd};
   // The child may grow by 16 times the file and 1 GiB beyond what this process maps: a
-  // corrupt length inside fails its allocation there, not the machine's memory.
-  const std::uintmax_t budget = address_space_bytes() + 16 * std::uintmax_t(bytes.size()) + (std::uintmax_t{1} << 30);
+  // corrupt length inside fails its allocation there, not the machine's memory. (A valid
+  // file that expands further, a huge tile of a compressed grid say, is refused too.)
+  // Without /proc the process's size is unknown and the child is left unlimited.
+  const std::uintmax_t mapped = address_space_bytes();
+  const std::uintmax_t budget = mapped + 16 * std::uintmax_t(bytes.size()) + (std::uintmax_t{1} << 30);
+  const auto deadline_s = std::chrono::seconds(60) + std::chrono::milliseconds(bytes.size() / 20000);
+  const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) {
     ::close(pipefd[0]);
@@ -137,13 +144,24 @@ std::string parse_in_child(const std::string& bytes, const std::filesystem::path
     throw SceneError(file.string() + ": cannot check: fork failed: " + std::strerror(errno));
   }
   if (pid == 0) {
-    // The child: parse, walk, report one line, and leave without running any destructor
-    // or atexit handler of the parent's state.
-    ::close(pipefd[0]);
+    // The child: parse, walk, write the grids again, report, and leave without running any
+    // destructor or atexit handler of the parent's state. It holds none of the parent's
+    // descriptors (a client socket, the listening one) and dies with the parent.
+    const int report = ::fcntl(pipefd[1], F_DUPFD, 10), grids_out = ::fcntl(out_fd, F_DUPFD, 10);
+    if (report < 0 || grids_out < 0 || ::dup2(report, 3) < 0 || ::dup2(grids_out, 4) < 0) ::_exit(2);
+    ::close_range(5, ~0U, 0);
+    const int report_fd = 3, grids_fd = 4;
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) ::_exit(2);
     // The parent's handlers (the server's SIGTERM, say) are not the child's.
     for (const int sig : {SIGTERM, SIGINT, SIGHUP, SIGPIPE}) ::signal(sig, SIG_DFL);
-    const rlimit as{budget, budget};
-    ::setrlimit(RLIMIT_AS, &as);
+    if (mapped > 0) {
+      const rlimit as{budget, budget};
+      ::setrlimit(RLIMIT_AS, &as);
+    }
+    const auto cpu = static_cast<rlim_t>(std::chrono::duration_cast<std::chrono::seconds>(deadline_s).count() + 1);
+    const rlimit cpu_limit{cpu, cpu};  // a second guard beside the parent's deadline
+    ::setrlimit(RLIMIT_CPU, &cpu_limit);
     const rlimit core{0, 0};
     ::setrlimit(RLIMIT_CORE, &core);
     std::string msg;
@@ -153,16 +171,25 @@ std::string parse_in_child(const std::string& bytes, const std::filesystem::path
       walk(*grids);
       // Written again by OpenVDB's writer from the grids as parsed: what the parent parses
       // is the writer's well-formed output, never the file's bytes, so an error that did
-      // not crash the child (a silent overflow) cannot reach the parent's parser.
+      // not crash the child (a silent overflow) cannot reach the parent's parser. Without
+      // the grid statistics (they count voxels with TBB, which a forked child must not
+      // start) and without compression (pure cost here), inactive values left out.
       std::ostringstream again;
-      openvdb::io::Stream(again).write(*grids);
+      openvdb::io::Stream writer(again);
+      writer.setGridStatsMetadataEnabled(false);
+      writer.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
+      writer.write(*grids);
       const std::string out = again.str();
       for (std::size_t put = 0; put < out.size();) {
-        const ssize_t n = ::write(out_fd, out.data() + put, out.size() - put);
+        const ssize_t n = ::write(grids_fd, out.data() + put, out.size() - put);
         if (n < 0 && errno == EINTR) continue;
         if (n <= 0) throw SceneError(file.string() + ": cannot check: writing the parsed grids failed");
         put += static_cast<std::size_t>(n);
       }
+    } catch (const std::bad_alloc&) {
+      msg = file.string() + ": corrupt VDB file: the VDB reader ran out of memory (its limit is " +
+            std::to_string(budget >> 20) + " MiB of address space)";
+      code = 1;
     } catch (const std::exception& e) {
       msg = e.what();
       code = 1;
@@ -170,13 +197,12 @@ std::string parse_in_child(const std::string& bytes, const std::filesystem::path
       msg = file.string() + ": not a readable VDB file";
       code = 1;
     }
-    if (!msg.empty()) (void)!::write(pipefd[1], msg.data(), std::min<std::size_t>(msg.size(), 4000));
+    if (!msg.empty()) (void)!::write(report_fd, msg.data(), std::min<std::size_t>(msg.size(), 4000));
     ::_exit(code);
   }
   ::close(pipefd[1]);
   // The deadline: a minute, and a second per 20 MB (OpenVDB parses hundreds of MB/s).
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60) +
-                        std::chrono::milliseconds(bytes.size() / 20000);
+  const auto deadline = std::chrono::steady_clock::now() + deadline_s;
   std::string msg;
   bool timed_out = false;
   for (;;) {
@@ -188,7 +214,14 @@ std::string parse_in_child(const std::string& bytes, const std::filesystem::path
     pollfd p{pipefd[0], POLLIN, 0};
     const int r = ::poll(&p, 1, static_cast<int>(std::min<long long>(left.count(), 1000)));
     if (r < 0 && errno == EINTR) continue;
-    if (r <= 0) continue;
+    if (r < 0) {
+      const int err = errno;
+      ::kill(pid, SIGKILL);
+      timed_out = true;  // reaped below; reported as this error
+      msg = std::string("poll failed: ") + std::strerror(err);
+      break;
+    }
+    if (r == 0) continue;
     char buf[1024];
     const ssize_t n = ::read(pipefd[0], buf, sizeof buf);
     if (n < 0 && errno == EINTR) continue;
@@ -198,9 +231,14 @@ std::string parse_in_child(const std::string& bytes, const std::filesystem::path
   ::close(pipefd[0]);
   if (timed_out) ::kill(pid, SIGKILL);
   int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  pid_t waited = -1;
+  while ((waited = ::waitpid(pid, &status, 0)) < 0 && errno == EINTR) {
   }
-  if (timed_out) throw SceneError(file.string() + ": the VDB reader did not finish in time (corrupt file?)");
+  if (waited != pid) throw SceneError(file.string() + ": cannot check: waitpid failed: " + std::strerror(errno));
+  if (timed_out) {
+    throw SceneError(file.string() + (msg.empty() ? ": the VDB reader did not finish in time (corrupt file?)"
+                                                  : ": cannot check: " + msg));
+  }
   if (WIFSIGNALED(status)) {
     throw SceneError(file.string() + ": corrupt VDB file: the VDB reader crashed on it (signal " +
                      std::to_string(WTERMSIG(status)) + ", in a child process; nothing was loaded)");
@@ -233,10 +271,12 @@ openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file, std::uin
   std::error_code ec;
   if (!std::filesystem::exists(file, ec)) throw SceneError(file.string() + ": cannot read: " +
                                                            (ec ? ec.message() : std::string("no such file")));
-  const std::string bytes = read_all(file, max_bytes);
+  std::string bytes = read_all(file, max_bytes);
   std::lock_guard lock(g_read_mutex);
   if (!g_contained) return parse(bytes, file);
-  return parse(parse_in_child(bytes, file), file);
+  const std::string again = parse_in_child(bytes, file);
+  std::string().swap(bytes);  // the file's bytes are not needed beside the grids
+  return parse(again, file);
 }
 
 openvdb::GridBase::Ptr find_grid(const openvdb::GridPtrVec& grids, const std::string& name) {
