@@ -194,7 +194,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
 
   /// Server shutdown: an authenticated session is told bye first.
   void shut_down() {
-    close_reason_ = "server shutting down";
+    if (!closing_ && !closed_) close_reason_ = "server shutting down";  // not over an idle close's
     logic_.shut_down();
   }
 
@@ -254,7 +254,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
     hello_timer_.expires_after(srv_.opt.hello_timeout);
     hello_timer_.async_wait([weak = weak_from_this()](beast::error_code timer_ec) {
       auto self = weak.lock();
-      if (timer_ec || !self || self->logic_.authenticated()) return;
+      if (timer_ec || !self || self->logic_.authenticated() || self->closing_ || self->closed_) return;
       spdlog::warn("session {}: no hello within the deadline; closing", self->id_);
       // A close frame that says why; the closing handshake is bounded (handshake_timeout).
       self->close_reason_ = "no hello within " + std::to_string(self->srv_.opt.hello_timeout.count()) + " s";
@@ -399,6 +399,8 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
     }
     const bool wrote_frame = !out_.empty() && out_.front().binary;
     if (!out_.empty()) out_.pop_front();
+    // A render held back may start now. The render service never calls back at once (its
+    // answers are posted), so nothing is sent from inside this call while writing_ is false.
     if (wrote_frame && !closing_ && !frames_unwritten()) logic_.on_frames_written();
     if (!out_.empty() && !closed_) {
       do_write();
