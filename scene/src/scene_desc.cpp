@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <deque>
 #include <fstream>
 #include <initializer_list>
 #include <map>
@@ -430,12 +431,13 @@ struct Fnv {
 // The field file's digest cache: (file version, hash state before) -> hash state after.
 struct FileVersion {
   std::uint64_t dev = 0, ino = 0, size = 0;
-  std::int64_t mtime_ns = 0;
+  std::int64_t mtime_ns = 0, ctime_ns = 0;  // ctime: no tool can set it back
   std::uint64_t before = 0;  // the hash state the file's bytes were added to
   auto operator<=>(const FileVersion&) const = default;
 };
 std::mutex g_digest_mutex;
 std::map<FileVersion, std::uint64_t> g_digests;
+std::deque<FileVersion> g_digest_order;  // oldest first: the first to go past the bound
 FieldDigestStats g_digest_stats;
 constexpr std::size_t kMaxCachedDigests = 1024;
 
@@ -454,7 +456,8 @@ std::uint64_t digest_field_file(const std::filesystem::path& file, Fnv f) {
   }
   const FileVersion key{static_cast<std::uint64_t>(st.st_dev), static_cast<std::uint64_t>(st.st_ino),
                         static_cast<std::uint64_t>(st.st_size),
-                        std::int64_t{st.st_mtim.tv_sec} * 1000000000 + st.st_mtim.tv_nsec, f.h};
+                        std::int64_t{st.st_mtim.tv_sec} * 1000000000 + st.st_mtim.tv_nsec,
+                        std::int64_t{st.st_ctim.tv_sec} * 1000000000 + st.st_ctim.tv_nsec, f.h};
   {
     std::lock_guard lock(g_digest_mutex);
     if (const auto it = g_digests.find(key); it != g_digests.end()) {
@@ -479,8 +482,13 @@ std::uint64_t digest_field_file(const std::filesystem::path& file, Fnv f) {
     if (got < buf.size()) break;
   }
   std::lock_guard lock(g_digest_mutex);
-  if (g_digests.size() >= kMaxCachedDigests) g_digests.erase(g_digests.begin());
-  g_digests[key] = f.h;
+  if (g_digests.emplace(key, f.h).second) {
+    g_digest_order.push_back(key);
+    if (g_digest_order.size() > kMaxCachedDigests) {
+      g_digests.erase(g_digest_order.front());
+      g_digest_order.pop_front();
+    }
+  }
   return f.h;
 }
 

@@ -142,9 +142,10 @@ inline constexpr std::uintmax_t kMaxFieldFileBytes = std::uintmax_t{64} << 30;
 /// and nothing else: a scene that changes only its view keeps its hash.
 ///
 /// A VDB field file's bytes are read once per version of the file: the process keeps the
-/// digest of each file by its device, inode, size and modification time (nanoseconds), so
-/// listing or loading a scene of a 2 GiB field reads it once, not at every request. A
-/// rewrite that keeps all four (a tool that restores the time) is not seen.
+/// digest of each file (the last 1024) by its device, inode, size, modification and
+/// status-change times (nanoseconds), so listing or loading a scene of a 2 GiB field
+/// reads it once, not at every request. Any write or rename changes the status-change
+/// time, which no tool can set back.
 [[nodiscard]] std::string bake_hash(const SceneDesc& s);
 
 /// How often bake_hash read a field file's bytes, and how often its cache answered.
