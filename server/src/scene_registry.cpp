@@ -179,7 +179,7 @@ void SceneRegistry::list_work() {
   }
 }
 
-void SceneRegistry::check_inside(const fs::path& file) const {
+fs::path SceneRegistry::check_inside(const fs::path& file) const {
   // A client picks a scene by name; the name must reach only what the operator put in the
   // scenes directory. A link inside it to another scene file there is an alias and
   // allowed; a link to a file elsewhere (a writable directory's file, another user's) is
@@ -194,6 +194,7 @@ void SceneRegistry::check_inside(const fs::path& file) const {
     throw scene::SceneError(file.filename().string() + " is a link to a file outside the scenes directory " +
                             "(a scene file there may only link to another file there)");
   }
+  return real;
 }
 
 scene::SceneDesc SceneRegistry::find(const std::string& name) const {
@@ -215,8 +216,8 @@ scene::SceneDesc SceneRegistry::find(const std::string& name) const {
     throw scene::SceneError("no scene \"" + name + "\" in " + scenes_dir_.string() +
                             (names.empty() ? " (it has none)" : " (it has " + names + ")"));
   }
-  check_inside(file);
-  scene::SceneDesc d = scene::load_scene_file(file);
+  // The resolved file is read, not the name again: a link swapped meanwhile is not followed.
+  scene::SceneDesc d = scene::load_scene_file(check_inside(file));
   // The file's name is the scene's name for clients, whatever its "name" field says.
   d.name = name;
   return d;
@@ -244,8 +245,7 @@ std::vector<protocol::SceneEntry> SceneRegistry::list() const {
     if (!known) {
       ListEntry le{when, size, false, true};
       try {
-        check_inside(p);
-        scene::SceneDesc d = scene::load_scene_file(p);
+        scene::SceneDesc d = scene::load_scene_file(check_inside(p));
         d.name = e.name;
         le.baked = fs::exists(scene::bundle_dir(cache_, d) / "manifest.json");
       } catch (const std::exception& ex) {
@@ -322,7 +322,7 @@ void SceneRegistry::queue_load(const std::string& name, ProgressFn progress, Don
     return;
   }
   try {
-    check_inside(scenes_dir_ / (name + ".json"));
+    (void)check_inside(scenes_dir_ / (name + ".json"));
   } catch (const std::exception& e) {
     done(nullptr, protocol::code::kUnknownScene, std::string("load_scene.name: ") + e.what());
     return;

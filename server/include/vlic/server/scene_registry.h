@@ -110,9 +110,9 @@ class SceneRegistry {
     DoneFn done;
   };
   [[nodiscard]] scene::SceneDesc find(const std::string& name) const;
-  // Throws unless `file` (a scene file in the scenes directory) is, links resolved, a file
-  // directly in that directory.
-  void check_inside(const std::filesystem::path& file) const;
+  // The file `file` (a scene file in the scenes directory) is, links resolved; throws
+  // unless that lies directly in the directory.
+  [[nodiscard]] std::filesystem::path check_inside(const std::filesystem::path& file) const;
   void queue_load(const std::string& name, ProgressFn progress, DoneFn done);  // on the lister thread
   void list_work();
   [[nodiscard]] std::shared_ptr<const LoadedScene> cached(const std::string& name);
