@@ -279,9 +279,15 @@ void rk4_lanes_avx2(const DirectionField& df, glm::vec3 (&p)[N], const float (&h
   direction8(df, f, madd(P, H, s3.dir), s4);
   const V8 &k1 = s1.dir, &k2 = s2.dir, &k3 = s3.dir, &k4 = s4.dir;
   const __m256 two = _mm256_set1_ps(2.0f);
-  const __m256 dot = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(k1.x, k2.x), _mm256_mul_ps(k1.y, k2.y)),
-                                   _mm256_mul_ps(k1.z, k2.z));
-  const unsigned flipped = static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(dot, _mm256_setzero_ps(), _CMP_LT_OQ)));
+  // glm::dot's order: (x x + y y) + z z. A stage turned more than 45 degrees from the first:
+  // rk4_single's fold, checked in its order below.
+  const auto turned = [&](const V8& k) {
+    const __m256 dot = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(k1.x, k.x), _mm256_mul_ps(k1.y, k.y)),
+                                     _mm256_mul_ps(k1.z, k.z));
+    return static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(dot, _mm256_set1_ps(kRk4FoldCos), _CMP_LT_OQ)));
+  };
+  const unsigned turned2 = turned(k2), turned3 = turned(k3), turned4 = turned(k4);
+  const unsigned flipped = turned2 | turned3 | turned4;
   // p + (h / 6) * (k1 + 2 k2 + 2 k3 + k4), summed left to right as in rk4_step.
   const auto sum = [&](__m256 a, __m256 b, __m256 c, __m256 e) {
     return _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(a, _mm256_mul_ps(two, b)), _mm256_mul_ps(two, c)), e);
@@ -318,7 +324,14 @@ void rk4_lanes_avx2(const DirectionField& df, glm::vec3 (&p)[N], const float (&h
     // rk4_step's order: the first failing stage, the flip after stage 2, the domain.
     StreamlineStatus s = s1.status(l);
     if (s == StreamlineStatus::kOk) s = s2.status(l);
-    if (s == StreamlineStatus::kOk && (flipped >> l & 1u)) s = StreamlineStatus::kCriticalPoint;
+    // A stage's failure, then its fold, stage by stage, as rk4_single checks them.
+    const auto bit = [l](unsigned mask) { return (mask >> l & 1u) != 0; };
+    const bool ok3 = s3.status(l) == StreamlineStatus::kOk, ok4 = s4.status(l) == StreamlineStatus::kOk;
+    if (s == StreamlineStatus::kOk && (bit(turned2) || (ok3 && (bit(turned3) || (ok4 && bit(turned4)))))) {
+      // Folded: what rk4_step does after its single step (substeps), for this lane alone.
+      st[l] = detail::rk4_refined(df, p[l], h[l]);
+      continue;
+    }
     if (s == StreamlineStatus::kOk) s = s3.status(l);
     if (s == StreamlineStatus::kOk) s = s4.status(l);
     st[l] = s == StreamlineStatus::kOk ? StreamlineStatus::kLeftDomain : s;

@@ -502,7 +502,8 @@ FieldDigestStats field_digest_stats() {
 std::string bake_hash(const SceneDesc& s) {
   // Bump kBakeFormat whenever the bake's output changes for the same inputs.
   // 3: FastLIC seeds eight lock-step lanes from the octants of each block.
-  constexpr double kBakeFormat = 4;
+  // 5: an RK4 step that folds is cut into substeps instead of ending the line.
+  constexpr double kBakeFormat = 5;
   Fnv f;
   f.add(kBakeFormat);
   f.add(s.field.kind);

@@ -135,6 +135,44 @@ TEST(Integrators, StiffFieldStaysFiniteAndCollapsesOntoTheAxis) {
   }
 }
 
+// Issue 19, defect 1: at the default step of 0.5 voxel RK4 folded across the attracting
+// line of the stiff field (h lambda beyond its stability bound) and ended the line as a
+// "critical point" after 28 of its 61 points, at full speed. A folding step is now cut into
+// substeps: the line runs its whole length, on the DP5(4) line within a small distance;
+// and a real critical point (a sink) still ends a line.
+TEST(Integrators, Rk4ReachesFullLengthOnAStiffFieldAndStopsOnlyAtRealCriticalPoints) {
+  const Dims d{64, 64, 8};
+  const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 64)};
+  for (const double k : {1000.0, 5000.0}) {
+    const AnalyticDirectionField f(*analytic_field("stiff", {{"k", k}}, glm::dvec3(0.0), glm::dvec3(1.0)), d, pl);
+    const glm::dvec3 seed = f.to_voxel({0.1, 0.7, 0.06});
+    StreamlineOptions opt;
+    opt.length_voxels = 30.0f;
+    const auto rk4 = trace(f, seed, +1, opt);
+    EXPECT_EQ(rk4.status, StreamlineStatus::kOk) << "k " << k << ": " << to_string(rk4.status) << " after "
+                                                 << rk4.points.size() << " points";
+    ASSERT_EQ(rk4.points.size(), 61u) << "k " << k;
+    StreamlineOptions ref = opt;
+    ref.integrator = Integrator::kDp54;
+    ref.dp54.atol = ref.dp54.rtol = 1e-10;
+    ref.max_steps = 1000000;
+    const auto dp = trace(f, seed, +1, ref);
+    ASSERT_EQ(dp.points.size(), 61u) << "k " << k;
+    double worst = 0;
+    for (std::size_t i = 0; i < rk4.points.size(); ++i) worst = std::max(worst, glm::length(rk4.points[i] - dp.points[i]));
+    EXPECT_LT(worst, 0.05) << "k " << k << ": RK4's line is off the DP5(4) line by " << worst << " voxels";
+  }
+  // A sink (v = -(p - c)): lines that reach the centre end there, as critical points.
+  const AnalyticField sink = [](const glm::dvec3& w) { return -(w - glm::dvec3(0.5, 0.5, 0.06)); };
+  const AnalyticDirectionField g(sink, d, pl, 1e-6);
+  StreamlineOptions opt;
+  opt.length_voxels = 40.0f;
+  const auto line = trace(g, g.to_voxel({0.5 + 10.0 / 64, 0.5, 0.06}), +1, opt);
+  EXPECT_EQ(line.status, StreamlineStatus::kCriticalPoint);
+  EXPECT_LT(glm::length(g.to_world(line.points.back()) - glm::dvec3(0.5, 0.5, 0.06)) * 64, 1.0)
+      << "the line ended a voxel or more from the sink";
+}
+
 TEST(Lic, FastLicAgreesWithDirect) {
   const Dims d{48, 48, 48};
   const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 48)};

@@ -182,6 +182,7 @@ TEST(Rk4Lanes, SameBitsAndStatusesAsRk4Step) {
   std::uniform_real_distribution<float> ux(-0.5f, d.x - 0.5f), uy(-0.5f, d.y - 0.5f), uz(-0.5f, d.z - 0.5f);
   const float steps[] = {0.5f, -0.5f, 1.3f, -2.0f, 0.0f, 4.0f};
   std::map<StreamlineStatus, int> seen;
+  int refined_ok = 0, refined_failed = 0;
   for (const glm::vec3 scale : {glm::vec3(1.0f), glm::vec3(1.0f, 0.5f, 0.25f)}) {
     const DirectionField df(f, 5.0f, 0.02f, scale);
     for (int batch = 0; batch < 4000; ++batch) {
@@ -203,6 +204,12 @@ TEST(Rk4Lanes, SameBitsAndStatusesAsRk4Step) {
         glm::vec3 r = start[l];
         const StreamlineStatus s = rk4_step(df, r, h[l]);
         ++seen[s];
+        // Steps whose single RK4 step folds, and which the substeps then complete or end.
+        glm::vec3 once = start[l];
+        bool folded = false;
+        (void)detail::rk4_single(df, once, h[l], nullptr, folded);
+        refined_ok += folded && s == StreamlineStatus::kOk;
+        refined_failed += folded && s != StreamlineStatus::kOk;
         ASSERT_EQ(st[l], s) << "lane " << l << " batch " << batch;
         ASSERT_EQ(st_t[l], s) << "lane " << l << " batch " << batch;
         ASSERT_EQ(bits(p[l]), bits(r)) << "lane " << l << " batch " << batch;
@@ -214,6 +221,9 @@ TEST(Rk4Lanes, SameBitsAndStatusesAsRk4Step) {
   EXPECT_GT(seen[StreamlineStatus::kLeftDomain], 10);
   EXPECT_GT(seen[StreamlineStatus::kCriticalPoint], 10);
   EXPECT_GT(seen[StreamlineStatus::kNonFinite], 10);
+  // Both ends of the substep path are exercised, so the lanes' refinement is compared too.
+  EXPECT_GT(refined_ok, 10);
+  EXPECT_GT(refined_failed, 10);
 }
 
 TEST(SampleLanes, SameBitsAsSampleTrilinear) {

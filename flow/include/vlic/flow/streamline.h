@@ -141,28 +141,90 @@ class AnalyticDirectionField {
   double threshold_;
 };
 
-/// One classic fourth-order Runge-Kutta step of arc length `h` (voxels; negative for
-/// backward integration) along the unit direction field. On failure `p` is unchanged.
-/// `evals`, when given, counts field evaluations.
+/// The most RK4 substeps one step of rk4_step is cut into where a single step folds.
+inline constexpr int kRk4MaxSubsteps = 64;
+/// A step "folds" when its second stage turns from the first by more than 45 degrees (the
+/// cosine of the angle between their unit directions is below this): the step does not
+/// resolve the field there (a stiff field, a critical point).
+inline constexpr float kRk4FoldCos = 0.70710678f;
+
+namespace detail {
+
+/// One classic RK4 step of arc length `h`; `folded` is set when the second stage turns
+/// against the first (the status is then kCriticalPoint). On failure `p` is unchanged.
 template <class F>
-[[nodiscard]] inline StreamlineStatus rk4_step(const F& f, typename F::vec& p,
-                                               typename F::real h, long* evals = nullptr) {
+[[nodiscard]] inline StreamlineStatus rk4_single(const F& f, typename F::vec& p, typename F::real h, long* evals,
+                                                 bool& folded) {
   using V = typename F::vec;
   using R = typename F::real;
   V k1, k2, k3, k4;
   StreamlineStatus s;
+  folded = false;
   if (evals) *evals += 4;
   if ((s = f.direction(p, k1)) != StreamlineStatus::kOk) return s;
   if ((s = f.direction(p + R(0.5) * h * k1, k2)) != StreamlineStatus::kOk) return s;
-  // Keep the orientation of the first stage: near a critical point the interpolated field
-  // can flip, and a flipped stage would fold the line back on itself.
-  if (glm::dot(k1, k2) < R(0)) return StreamlineStatus::kCriticalPoint;
+  // Keep the orientation of the first stage: a flipped stage would fold the line back on
+  // itself.
+  if (glm::dot(k1, k2) < R(kRk4FoldCos)) {
+    folded = true;
+    return StreamlineStatus::kCriticalPoint;
+  }
   if ((s = f.direction(p + R(0.5) * h * k2, k3)) != StreamlineStatus::kOk) return s;
+  if (glm::dot(k1, k3) < R(kRk4FoldCos)) {
+    folded = true;
+    return StreamlineStatus::kCriticalPoint;
+  }
   if ((s = f.direction(p + h * k3, k4)) != StreamlineStatus::kOk) return s;
+  if (glm::dot(k1, k4) < R(kRk4FoldCos)) {
+    folded = true;
+    return StreamlineStatus::kCriticalPoint;
+  }
   const V next = p + (h / R(6)) * (k1 + R(2) * k2 + R(2) * k3 + k4);
   if (!f.inside(next)) return StreamlineStatus::kLeftDomain;
   p = next;
   return StreamlineStatus::kOk;
+}
+
+/// The step of arc length `h` once a single step folded: n = 2, 4, ..., kRk4MaxSubsteps
+/// equal substeps, the first n at which none folds. A fold at every n is a critical point:
+/// the direction reverses within h / kRk4MaxSubsteps.
+template <class F>
+[[nodiscard]] inline StreamlineStatus rk4_refined(const F& f, typename F::vec& p, typename F::real h,
+                                                  long* evals = nullptr) {
+  using R = typename F::real;
+  for (int n = 2; n <= kRk4MaxSubsteps; n *= 2) {
+    typename F::vec q = p;
+    StreamlineStatus s = StreamlineStatus::kOk;
+    bool folded = false;
+    for (int i = 0; i < n && s == StreamlineStatus::kOk; ++i) s = rk4_single(f, q, h / R(n), evals, folded);
+    if (s == StreamlineStatus::kOk) {
+      p = q;
+      return s;
+    }
+    if (!folded) return s;  // a substep's own end: the domain, a slow or non-finite field
+  }
+  return StreamlineStatus::kCriticalPoint;
+}
+
+}  // namespace detail
+
+/// One classic fourth-order Runge-Kutta step of arc length `h` (voxels; negative for
+/// backward integration) along the unit direction field. On failure `p` is unchanged.
+/// `evals`, when given, counts field evaluations.
+///
+/// Where the second stage turns against the first, the single step would fold the line
+/// back on itself. That happens near a critical point, and also where the fixed step is
+/// beyond RK4's stability bound (a stiff field: on v = (1, -k y) with k = 1000 on 64 voxels
+/// the direction turns over 0.06 voxel, and a step of 0.5 folded across the attracting
+/// line, ending lines as "critical points" at full speed). The step is then cut into 2, 4,
+/// ..., 64 substeps of the same total arc length, so that the points of a line keep their
+/// spacing; only a fold at every cut ends the line, as a critical point.
+template <class F>
+[[nodiscard]] inline StreamlineStatus rk4_step(const F& f, typename F::vec& p, typename F::real h,
+                                               long* evals = nullptr) {
+  bool folded = false;
+  const StreamlineStatus s = detail::rk4_single(f, p, h, evals, folded);
+  return folded ? detail::rk4_refined(f, p, h, evals) : s;
 }
 
 /// One RK4 step in each of kRk4Lanes lanes, stage by stage across the lanes: lane l does
@@ -201,7 +263,15 @@ inline void rk4_lanes_step(const F& f, typename F::vec (&p)[kRk4Lanes],
   for (int l = 0; l < N; ++l) {
     StreamlineStatus s = s1[l];
     if (s == ok) s = s2[l];
-    if (s == ok && glm::dot(k1[l], k2[l]) < R(0)) s = StreamlineStatus::kCriticalPoint;
+    // rk4_single's order: a stage's failure, then its fold, stage by stage. Folded: what
+    // rk4_step does after its single step, for this lane alone.
+    const bool folded = s == ok && (glm::dot(k1[l], k2[l]) < R(kRk4FoldCos) ||
+                                    (s3[l] == ok && (glm::dot(k1[l], k3[l]) < R(kRk4FoldCos) ||
+                                                     (s4[l] == ok && glm::dot(k1[l], k4[l]) < R(kRk4FoldCos)))));
+    if (folded) {
+      st[l] = detail::rk4_refined(f, p[l], h[l]);
+      continue;
+    }
     if (s == ok) s = s3[l];
     if (s == ok) s = s4[l];
     if (s == ok) {
