@@ -316,14 +316,37 @@ TEST(Bake, ExtremeInputsBakeWithoutNaNOrHang) {
   }
 }
 
-TEST(Bake, NonFiniteCellsAreMaskedNotSmeared) {
-  // NaN and Inf cells: the bake masks them, LIC stays within the noise range.
+// Issue 19, defect 5: this test was named for a bake's mask but called lic_direct alone
+// and checked only the value range. What it shows now: NaN and Inf cells in the field
+// (no mask) end the streamlines that reach them, every value stays finite and in the noise
+// range, and voxels whose kernels cannot reach them keep exactly the clean field's value.
+TEST(Lic, NonFiniteCellsEndStreamlinesAndChangeNothingOutOfTheirReach) {
   const Dims d{20, 20, 20};
-  VectorVolume f(d, glm::vec3(1, 0.3f, 0));
-  f.at(10, 10, 10) = {NAN, 0, 0};
-  f.at(5, 6, 7) = {INFINITY, 1, 0};
+  const VectorVolume clean(d, glm::vec3(1, 0.3f, 0));
+  VectorVolume f = clean;
+  const glm::ivec3 bad[] = {{10, 10, 10}, {5, 6, 7}};
+  f.at(bad[0].x, bad[0].y, bad[0].z) = {NAN, 0, 0};
+  f.at(bad[1].x, bad[1].y, bad[1].z) = {INFINITY, 1, 0};
   const ScalarVolume noise = white_noise(d, 9);
-  const LicOptions opt;
+  LicOptions opt;
+  opt.length_voxels = 4.0f;  // short kernels: most of the box lies out of the bad cells' reach
   const ScalarVolume lic = lic_direct(f, noise, opt);
-  for (float v : lic.values()) ASSERT_TRUE(std::isfinite(v) && v >= 0.0f && v <= 1.0f);
+  const ScalarVolume ref = lic_direct(clean, noise, opt);
+  int far = 0, changed_near = 0;
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) {
+        const float v = lic.at(i, j, k);
+        ASSERT_TRUE(std::isfinite(v) && v >= 0.0f && v <= 1.0f) << i << " " << j << " " << k << ": " << v;
+        double reach = 1e9;  // voxels to the nearest bad cell
+        for (const auto& b : bad) reach = std::min(reach, glm::length(glm::dvec3(glm::ivec3(i, j, k) - b)));
+        if (reach > opt.length_voxels + 2.0) {
+          ++far;
+          EXPECT_EQ(v, ref.at(i, j, k)) << i << " " << j << " " << k;
+        } else {
+          changed_near += v != ref.at(i, j, k);
+        }
+      }
+  EXPECT_GT(far, 1000);
+  EXPECT_GT(changed_near, 0) << "the bad cells changed nothing: were they read at all?";
 }
