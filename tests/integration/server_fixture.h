@@ -364,6 +364,20 @@ inline http::response<http::string_body> http_get(int port, const std::string& t
   return res;
 }
 
+/// Writes `request` as it is on a fresh connection and reads until the server closes it:
+/// the status line of the answer ("" when none came).
+inline std::string http_status_line(int port, const std::string& request) {
+  net::io_context ioc;
+  tcp::socket s(ioc);
+  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+  net::write(s, net::buffer(request));
+  std::string reply;
+  beast::error_code ec;
+  char buf[4096];
+  for (std::size_t n; (n = s.read_some(net::buffer(buf), ec)) > 0 || !ec;) reply.append(buf, n);
+  return reply.substr(0, reply.find("\r\n"));
+}
+
 // The value of the unlabelled metric `name` in Prometheus text, or -1.
 inline long metric(const std::string& text, const std::string& name) {
   const auto at = text.find("\n" + name + " ");

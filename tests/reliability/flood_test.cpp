@@ -199,17 +199,7 @@ namespace vlic::itest {
 
 // Issue 20, smaller points: malformed HTTP got no status at all, the connection just closed.
 TEST_F(FloodTest, MalformedHttpIsAnsweredWithItsStatus) {
-  auto raw = [&](const std::string& request) {
-    net::io_context ioc;
-    tcp::socket s(ioc);
-    s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port_)));
-    net::write(s, net::buffer(request));
-    std::string reply;
-    beast::error_code ec;
-    char buf[4096];
-    for (std::size_t n; (n = s.read_some(net::buffer(buf), ec)) > 0 || !ec;) reply.append(buf, n);
-    return reply.substr(0, reply.find("\r\n"));
-  };
+  auto raw = [&](const std::string& request) { return http_status_line(port_, request); };
   EXPECT_EQ(raw("GET / HTTP/1.1\r\nHost: x\r\nX-Big: " + std::string(9000, 'a') + "\r\n\r\n"),
             "HTTP/1.1 431 Request Header Fields Too Large");
   EXPECT_EQ(raw("GET / HTTP/9.9\r\n\r\n"), "HTTP/1.1 400 Bad Request");

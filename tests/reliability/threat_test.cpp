@@ -14,19 +14,6 @@
 namespace vlic::itest {
 namespace {
 
-// A raw HTTP exchange: the status line of the answer to `request`.
-std::string http_status_line(int port, const std::string& request) {
-  net::io_context ioc;
-  tcp::socket s(ioc);
-  s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
-  net::write(s, net::buffer(request));
-  std::string reply;
-  beast::error_code ec;
-  char buf[4096];
-  for (std::size_t n; (n = s.read_some(net::buffer(buf), ec)) > 0 || !ec;) reply.append(buf, n);
-  return reply.substr(0, reply.find("\r\n"));
-}
-
 // The next message after a close frame is expected: the read fails with `closed` and the
 // close frame's code and reason are kept.
 websocket::close_reason read_close(RawClient& c, std::chrono::milliseconds within) {
@@ -287,13 +274,13 @@ TEST_F(InputTest, ASlowLorisRequestIsCutOffAtItsDeadline) {
 class IdleTest : public ServerFixture {
  protected:
   static void SetUpTestSuite() {
-    extra_args_ = {"--idle-timeout", "1"};
+    extra_args_ = {"--idle-timeout", "2"};
     ServerFixture::SetUpTestSuite();
   }
 };
 
 // Row "load: the idle timeout": a silent session is told bye "idle" and gets a close frame
-// (1001, "idle for 1 s"); it used to be dropped with no close frame at all.
+// (1001, "idle for 2 s"); it used to be dropped with no close frame at all.
 TEST_F(IdleTest, ASilentSessionIsToldWhyItIsClosed) {
   RawClient c(port_);
   c.hello(token_);
@@ -304,7 +291,7 @@ TEST_F(IdleTest, ASilentSessionIsToldWhyItIsClosed) {
   EXPECT_NE(bye.find(R"("reason":"idle")"), std::string::npos) << bye;
   const auto why = read_close(c, std::chrono::seconds(10));
   EXPECT_EQ(why.code, websocket::close_code::going_away);
-  EXPECT_EQ(std::string(why.reason.c_str()), "idle for 1 s");
+  EXPECT_EQ(std::string(why.reason.c_str()), "idle for 2 s");
 }
 
 // A session that keeps talking is never idle, though each message is far apart from the
@@ -313,7 +300,7 @@ TEST_F(IdleTest, ATalkingSessionStaysOpen) {
   RawClient c(port_);
   c.hello(token_);
   for (int i = 0; i < 8; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(400));  // 3.2 s in all, each gap < 1 s
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));  // 4 s in all, each gap a quarter of the timeout
     c.send(R"({"v":1,"id":)" + std::to_string(10 + i) + R"(,"type":"stats"})");
     EXPECT_NE(c.read().find(R"("type":"stats")"), std::string::npos) << "closed after " << i << " messages";
   }
