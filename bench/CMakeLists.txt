@@ -13,3 +13,8 @@ target_link_libraries(vlic-bench-lic PRIVATE vlic::flow vlic::scene TBB::tbb CLI
 
 add_executable(vlic-bench-anim anim_bench.cpp)
 target_link_libraries(vlic-bench-anim PRIVATE vlic::renderer vlic::scene vlic::server CLI11::CLI11 vlic_warnings)
+
+# Writes docs/reliability.md whole: it starts vlic-server processes of its own (--server).
+add_executable(vlic-bench-reliability reliability_bench.cpp)
+target_link_libraries(vlic-bench-reliability PRIVATE vlic::protocol vlic::scene Boost::headers Threads::Threads
+                      OpenVDB::openvdb nlohmann_json::nlohmann_json CLI11::CLI11 vlic_warnings)

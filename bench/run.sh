@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Builds and runs the benchmarks beside the bare reference programs of
-# shared/reference-bench (same run, same machine) and rewrites docs/performance.md and
-# docs/error-vs-runtime.md. Takes about 18 minutes on 2 cores (the end-to-end latency
-# section, bench/latency_bench.sh, about one of them; the browser viewer's,
-# bench/web_bench.mjs, about three).
+# shared/reference-bench (same run, same machine) and rewrites docs/performance.md,
+# docs/error-vs-runtime.md and docs/reliability.md. Takes about 21 minutes on 2 cores (the
+# end-to-end latency section, bench/latency_bench.sh, about one of them; the browser
+# viewer's, bench/web_bench.mjs, about three; the reliability bench under two).
 # Usage: bench/run.sh [--quick]   (--quick: 128^3 LIC rows only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,7 +25,7 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error vlic-bench-anim \
-  vlic vlic-server
+  vlic-bench-reliability vlic vlic-server
 
 ref_dir=""
 for d in ../shared/reference-bench shared/reference-bench; do
@@ -82,3 +82,9 @@ out=docs/performance.md
 mv "$out.tmp" "$out"
 echo "wrote $out"
 build/bin/vlic-bench-error --out docs
+# The threat matrix's load and fault figures against servers of its own (under two
+# minutes), written whole into docs/reliability.md; with the fuzz figures when
+# scripts/fuzz.sh --summary build-fuzz/summary.json has been run.
+fuzz_summary=()
+[ -f build-fuzz/summary.json ] && fuzz_summary=(--fuzz-summary build-fuzz/summary.json)
+build/bin/vlic-bench-reliability "${quick[@]}" "${fuzz_summary[@]}" --out docs/reliability.md
