@@ -104,7 +104,9 @@ for t in "${targets[@]}"; do
     # OpenVDB's errors happen in read_vdb_file's child, where they are contained: libFuzzer
     # must not take the child's huge malloc for this process's (its malloc limit is the
     # RSS limit otherwise), and each contained report is not worth a symbolizer run.
-    args+=(-malloc_limit_mb=1000000)
+    # A hung child is the reader's own deadline's to end (60 s and 1 s per 20 MB): only a
+    # run past that is this process's timeout.
+    args+=(-malloc_limit_mb=1000000 -timeout=75)
     # ASan maps terabytes of shadow, so the child's address-space limit cannot bind here:
     # max_allocation_size_mb stands in for it.
     asan_options="${ASAN_OPTIONS:-symbolize=0:max_allocation_size_mb=512}"
