@@ -6,6 +6,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <vector>
 
 namespace vlic::flow {
 
@@ -13,6 +16,18 @@ namespace {
 struct Moments {
   double n = 0, sum = 0, sum2 = 0;
 };
+
+struct Range {
+  float lo = std::numeric_limits<float>::infinity();
+  float hi = -std::numeric_limits<float>::infinity();
+};
+
+constexpr int kTailBins = 4096;
+
+// Whether voxel i counts: finite and inside the mask.
+bool counted(const float* x, const ByteVolume* mask, std::size_t i) {
+  return std::isfinite(x[i]) && !(mask && !mask->values()[i]);
+}
 }  // namespace
 
 QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma, const ByteVolume* mask) {
@@ -42,6 +57,55 @@ QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma, const ByteV
     return {static_cast<float>(mean - 0.5), static_cast<float>(mean + 0.5)};
   }
   return {static_cast<float>(mean - half), static_cast<float>(mean + half)};
+}
+
+QuantizeWindow tail_window(const ScalarVolume& v, double quantile, const ByteVolume* mask) {
+  if (!(quantile > 0.0 && quantile <= 1.0)) throw std::invalid_argument("tail_window: quantile must be in (0, 1]");
+  const float* x = v.data();
+  const std::size_t n = v.size();
+  const Range range = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, 1 << 14), Range{},
+      [&](const tbb::blocked_range<std::size_t>& r, Range acc) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+          if (!counted(x, mask, i)) continue;
+          acc.lo = std::min(acc.lo, x[i]);
+          acc.hi = std::max(acc.hi, x[i]);
+        }
+        return acc;
+      },
+      [](Range a, const Range& b) { return Range{std::min(a.lo, b.lo), std::max(a.hi, b.hi)}; });
+  if (!(range.lo <= range.hi)) return {0.0f, 1.0f};  // no finite value counted
+  if (!(range.hi > range.lo)) return {range.lo - 0.5f, range.lo + 0.5f};
+  // Counts of the values above the background (the smallest value) in kTailBins equal
+  // bins over [lo, hi]; the quantile is the upper edge of the bin where the running count
+  // reaches it (never below the true quantile).
+  const double width = (static_cast<double>(range.hi) - range.lo) / kTailBins;
+  using Counts = std::vector<std::uint64_t>;
+  const Counts counts = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, 1 << 16), Counts(kTailBins, 0),
+      [&](const tbb::blocked_range<std::size_t>& r, Counts acc) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+          if (!counted(x, mask, i) || x[i] == range.lo) continue;
+          const auto b = static_cast<int>((static_cast<double>(x[i]) - range.lo) / width);
+          ++acc[static_cast<std::size_t>(std::min(b, kTailBins - 1))];
+        }
+        return acc;
+      },
+      [](Counts a, const Counts& b) {
+        for (std::size_t i = 0; i < a.size(); ++i) a[i] += b[i];
+        return a;
+      });
+  std::uint64_t total = 0;
+  for (const std::uint64_t c : counts) total += c;
+  const auto want = static_cast<std::uint64_t>(std::ceil(quantile * static_cast<double>(total)));
+  std::uint64_t seen = 0;
+  int bin = 0;
+  for (; bin < kTailBins - 1; ++bin) {
+    seen += counts[static_cast<std::size_t>(bin)];
+    if (seen >= want) break;
+  }
+  const float hi = bin == kTailBins - 1 ? range.hi : static_cast<float>(range.lo + (bin + 1) * width);
+  return {range.lo, std::clamp(hi, std::nextafter(range.lo, range.hi), range.hi)};
 }
 
 ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w, const ByteVolume* mask) {

@@ -119,10 +119,53 @@ HistogramPeak find_peak(std::span<const std::uint64_t> histogram) {
   return peak;
 }
 
+namespace {
+
+// The smallest bin b in [from, 255] whose running count over [from, b] reaches q of the
+// count over [from, 255]; 255 when that count is 0.
+int histogram_quantile(std::span<const std::uint64_t> histogram, int from, double q) {
+  double total = 0;
+  for (int i = from; i < 256; ++i) total += static_cast<double>(histogram[i]);
+  double seen = 0;
+  for (int i = from; i < 256; ++i) {
+    seen += static_cast<double>(histogram[i]);
+    if (total > 0 && seen >= q * total) return i;
+  }
+  return 255;
+}
+
+}  // namespace
+
+bool is_background_peak(std::span<const std::uint64_t> histogram, const HistogramPeak& peak) {
+  if (histogram.size() < 256) return false;
+  int first = 1;
+  while (first < 255 && histogram[first] == 0) ++first;
+  return peak.centre - peak.left <= first;
+}
+
 TransferFunction preset_transfer_function(TfPreset preset, std::span<const std::uint64_t> histogram) {
   const HistogramPeak p = find_peak(histogram);
   auto at = [](double x) { return std::clamp(x, 1.0, 255.0); };
   TransferFunction tf;
+  if (is_background_peak(histogram, p)) {
+    // A background and a tail (sparse noise): the peak is empty space, the streaks are
+    // the voxels above it. The ramps are placed by the quantiles of those voxels, as the
+    // peak rule below places them on a Gaussian peak: the luminance from the background
+    // to the 90% point of the streaks, and (semi-transparent) opacity rising from the
+    // streaks' median to their 99% point, so that faint halos stay clear.
+    const int tail = static_cast<int>(std::min(255.0, p.centre + p.right + 1));
+    const double t50 = histogram_quantile(histogram, tail, 0.5);
+    const double t90 = std::max(t50 + 1, static_cast<double>(histogram_quantile(histogram, tail, 0.9)));
+    const double t99 = std::max(t90 + 1, static_cast<double>(histogram_quantile(histogram, tail, 0.99)));
+    const double c0 = at(p.centre), c1 = at(std::max(c0 + 1, t90));
+    tf.color = {{c0, glm::dvec3(0.0)}, {c1, glm::dvec3(1.0, 0.97, 0.90)}};
+    if (preset == TfPreset::kOpaque) {
+      tf.alpha = {{c0, 0.25}, {c1, 0.60}};
+    } else {
+      tf.alpha = {{at(t50), 0.0}, {at(t99), 0.35}};
+    }
+    return tf;
+  }
   // Gray ramp over the peak, +-2 half widths (about +-1.7 sigma of a Gaussian peak): the
   // LIC's streaks keep their contrast, the tails saturate.
   const double c0 = at(p.centre - 2.0 * p.left), c1 = at(p.centre + 2.0 * p.right);

@@ -161,7 +161,8 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume
   b.mask = std::move(mask);
   timed("quantize", [&] {
     const flow::ByteVolume* m = b.mask ? &*b.mask : nullptr;
-    b.window = flow::contrast_window(b.lic, 2.5f, m);
+    // White noise gives a LIC close to a Gaussian; sparse noise a background and streaks.
+    b.window = s.noise.kind == "sparse" ? flow::tail_window(b.lic, 0.999, m) : flow::contrast_window(b.lic, 2.5f, m);
     b.lic8 = flow::quantize(b.lic, b.window, m);
     b.histogram = flow::histogram(b.lic8);
   });

@@ -503,7 +503,8 @@ std::string bake_hash(const SceneDesc& s) {
   // Bump kBakeFormat whenever the bake's output changes for the same inputs.
   // 3: FastLIC seeds eight lock-step lanes from the octants of each block.
   // 5: an RK4 step that folds is cut into substeps instead of ending the line.
-  constexpr double kBakeFormat = 5;
+  // 6: a LIC of sparse noise is quantised through tail_window, not mean +- 2.5 sigma.
+  constexpr double kBakeFormat = 6;
   Fnv f;
   f.add(kBakeFormat);
   f.add(s.field.kind);

@@ -322,6 +322,47 @@ TEST(TransferFunction, PresetsFollowTheHistogramPeak) {
   EXPECT_FALSE(parse_preset("solid", pr));
 }
 
+TEST(TransferFunction, PresetsOfABackgroundHistogramOpenOnlyTheStreaks) {
+  // A LIC of sparse noise as tail_window quantises it: 40% empty space at 1, then streaks
+  // falling off as exp(-(i - 1) / 40) up to 255.
+  std::vector<std::uint64_t> h(256, 0);
+  h[1] = 400000;
+  double tail = 0;
+  for (int i = 2; i < 256; ++i) {
+    h[i] = static_cast<std::uint64_t>(15000 * std::exp(-(i - 1) / 40.0));
+    tail += static_cast<double>(h[i]);
+  }
+  const HistogramPeak p = find_peak(h);
+  EXPECT_TRUE(is_background_peak(h, p));
+  const Lut semi = make_lut(preset_transfer_function(TfPreset::kSemiTransparent, h));
+  const Lut opaque = make_lut(preset_transfer_function(TfPreset::kOpaque, h));
+  // Semi-transparent: the background and the fainter half of the streaks are clear, the
+  // brightest percent at full 0.35 (the peak rule opened every streak voxel: a white block).
+  double open = 0;
+  for (int i = 2; i < 256; ++i) open += semi[i].a > 0 ? static_cast<double>(h[i]) : 0.0;
+  EXPECT_EQ(semi[1].a, 0);
+  EXPECT_LE(open / tail, 0.52);
+  EXPECT_GE(open / tail, 0.40);
+  int t99 = 2;
+  for (double seen = h[2]; seen < 0.99 * tail; seen += static_cast<double>(h[++t99])) {
+  }
+  EXPECT_NEAR(semi[t99].a, std::lround(0.35 * 255), 1);
+  // Both: dark background, the streaks brightening to white at their 90% point.
+  EXPECT_LT(opaque[1].r, 5);
+  int t90 = 2;
+  for (double seen = h[2]; seen < 0.9 * tail; seen += static_cast<double>(h[++t90])) {
+  }
+  EXPECT_GE(opaque[t90].r, 245);
+  EXPECT_LT(opaque[t90 / 2].r, 160);
+  EXPECT_EQ(semi[t90].r, opaque[t90].r);
+  // Opaque keeps every voxel dense, background included.
+  EXPECT_GE(opaque[1].a, 63);
+  // A central (Gaussian) peak is not a background.
+  std::vector<std::uint64_t> g(256, 0);
+  for (int i = 1; i < 256; ++i) g[i] = static_cast<std::uint64_t>(1e5 * std::exp(-0.5 * std::pow((i - 128) / 30.0, 2)));
+  EXPECT_FALSE(is_background_peak(g, find_peak(g)));
+}
+
 TEST(Classify, OpacityCorrectionAndPremultiplication) {
   Lut lut{};
   lut[7] = {255, 128, 0, 128};

@@ -11,6 +11,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -87,6 +88,30 @@ TEST(SceneDesc, BakeHashCoversBakeInputsOnly) {
   b = a;
   b.resolution.z = 9;
   EXPECT_NE(scene::bake_hash(a), scene::bake_hash(b));
+}
+
+TEST(Bake, SparseNoiseKeepsItsBackgroundAtTheBottomAndItsStreaksUnclipped) {
+  // The shipped sparse scene at 48^3: its empty space is the window's floor (level 1) and
+  // about one streak voxel in a thousand saturates. mean +- 2.5 sigma put the floor below
+  // every value (no voxel at level 1) and flattened the brightest 2 to 5% at 255.
+  // The repository's scenes/ folder, found from this file (CMake passes absolute paths).
+  auto s = scene::load_scene_file(fs::path(__FILE__).parent_path().parent_path().parent_path() / "scenes" / "sparse.json");
+  ASSERT_EQ(s.noise.kind, "sparse");
+  s.resolution = {48, 48, 48};
+  const scene::Bundle b = scene::bake(s);
+  const auto& v = b.lic.values();
+  const float lo = *std::min_element(v.begin(), v.end());
+  EXPECT_EQ(b.window.lo, lo);
+  std::uint64_t background = 0, above = 0;
+  for (const float x : v) (x == lo ? background : above) += 1;
+  EXPECT_GT(background, v.size() / 5);  // density 0.003: much of the volume is empty
+  EXPECT_GE(b.histogram[1], background);
+  EXPECT_LE(b.histogram[255], above / 500);
+  EXPECT_GT(b.histogram[255], 0u);
+  // The 254 levels are used: the streaks reach past level 200 in more than a few voxels.
+  std::uint64_t bright = 0;
+  for (int i = 200; i < 256; ++i) bright += b.histogram[static_cast<std::size_t>(i)];
+  EXPECT_GT(bright, above / 1000);
 }
 
 TEST(Bundle, RoundTripsThroughOpenVdbAndManifest) {

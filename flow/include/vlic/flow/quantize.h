@@ -25,6 +25,17 @@ struct QuantizeWindow {
 [[nodiscard]] QuantizeWindow contrast_window(const ScalarVolume& v, float k_sigma = 2.5f,
                                              const ByteVolume* mask = nullptr);
 
+/// The window of a LIC of sparse noise: a background at the smallest value (the LIC of
+/// the empty space between spots) and a long bright tail (the streaks), which mean +- k
+/// sigma serves badly: its lower end falls below every value, wasting a third of the 254
+/// levels, and its upper end cuts the brightest streaks flat. This window runs from the
+/// smallest finite value to the `quantile` of the values above it (0.999: one streak
+/// voxel in a thousand saturates, however much of the volume is background), found within
+/// 1/4096 of the value range above. A constant volume gets a window of width 1 centred on
+/// its value. Non-finite values, and voxels outside `mask`, are ignored. quantile in (0, 1].
+[[nodiscard]] QuantizeWindow tail_window(const ScalarVolume& v, double quantile = 0.999,
+                                         const ByteVolume* mask = nullptr);
+
 /// Quantises `v` through `w` onto [1, 255]. NaN, and with a mask (volume of interest) every
 /// voxel outside it, become 0: the value transfer functions keep transparent.
 [[nodiscard]] ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w,
