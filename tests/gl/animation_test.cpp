@@ -129,13 +129,22 @@ TEST_F(Animation, NoColourBleedsAcrossASubsetBoundaryAndFramesShiftBySubsets) {
   }
 }
 
-TEST_F(Animation, OpacityFramesShowOneSubsetAndDifferOnlyWhereTheSubsetMoved) {
+TEST_F(Animation, OpacityFramesMoveAPulseWithAFadingTrailAndDifferOnlyWhereItMoved) {
   const Slabs s;
   renderer::GpuVolume vol = r_->upload(s.lic, s.placement);
   r_->upload_subsets(vol, s.subsets);
+  // A faint base opacity (8/255 per unit length), so that the slab, 64 lengths of the
+  // smallest spacing deep, is not opaque at 1/2 or 1/4 of it: the trail must show dimmer.
   renderer::Lut base = renderer::default_lut();
-  for (auto& e : base) e.a = 255;
+  for (auto& e : base) e.a = 8;
   const renderer::Lut table = renderer::make_animation_table(base, 3, renderer::AnimationStyle::kOpacity);
+  // The table itself: segment 0 at the base opacity, 7 and 6 at 1/2 and 1/4, 1..5 hidden.
+  for (int i = 0; i < 32; ++i) {
+    EXPECT_EQ(table[i].a, 8);
+    EXPECT_EQ(table[7 * 32 + i].a, 4);
+    EXPECT_EQ(table[6 * 32 + i].a, 2);
+    for (int j = 1; j <= 5; ++j) EXPECT_EQ(table[j * 32 + i].a, 0);
+  }
   ViewState v = top_view(256, 16);
   v.method = RenderMethod::kRayCasting;
   std::vector<renderer::Image> frames;
@@ -143,25 +152,31 @@ TEST_F(Animation, OpacityFramesShowOneSubsetAndDifferOnlyWhereTheSubsetMoved) {
     v.subset_animation = ViewState::SubsetAnimation{renderer::animation_table(table, 3, k), 3};
     frames.push_back(r_->render(vol, v));
   }
-  // Slab j (subset j + 1, 32 pixels wide) at frame k: opaque for j == k, shown with 0.35
-  // of the opacity for j == k + 1, background elsewhere.
+  // Slab j (subset j + 1, 32 pixels wide) at frame k: the front for j == k; the trail, the
+  // slabs it has just left (k - 1 and k - 2, cyclically), dimmer and dimmer; nothing
+  // elsewhere (the pulse's old place ahead of it included: the old 0.35 lead-in is gone).
   for (int k = 0; k < 3; ++k) {
+    int sums[8];
     for (int j = 0; j < 8; ++j) {
       const glm::u8vec3 p = pixel(frames[k], j * 32 + 16, 8);
-      const int sum = p.r + p.g + p.b;
-      if (j == k) {
-        EXPECT_GT(sum, 300) << "frame " << k << " slab " << j;
-      } else if (j == k + 1) {
-        EXPECT_GT(sum, 30) << "frame " << k << " slab " << j;  // 0.35 of the opacity, 8 voxels deep
-      } else {
-        EXPECT_EQ(sum, 0) << "frame " << k << " slab " << j;
+      sums[j] = p.r + p.g + p.b;
+    }
+    const int front = sums[k], one = sums[(k + 7) % 8], two = sums[(k + 6) % 8];
+    EXPECT_GT(front, 300) << "frame " << k;
+    EXPECT_LT(one, front - 60) << "frame " << k;
+    EXPECT_LT(two, one - 60) << "frame " << k;
+    EXPECT_GT(two, 30) << "frame " << k;
+    for (int j = 0; j < 8; ++j) {
+      if (j != k && j != (k + 7) % 8 && j != (k + 6) % 8) {
+        EXPECT_EQ(sums[j], 0) << "frame " << k << " slab " << j;
       }
     }
   }
-  // Frames 0 and 1 differ in slabs 0, 1 and 2 only.
+  // Frames 0 and 1 differ in slabs 6, 7, 0 and 1 only (the pulse moved by one subset).
   for (int x = 0; x < 256; ++x) {
     const bool differs = pixel(frames[0], x, 8) != pixel(frames[1], x, 8);
-    if (x / 32 > 2) {
+    const int slab = x / 32;
+    if (slab >= 2 && slab <= 5) {
       EXPECT_FALSE(differs) << x;
     } else if (x % 32 > 2 && x % 32 < 29) {
       EXPECT_TRUE(differs) << x;

@@ -141,8 +141,11 @@ struct ViewState {
 [[nodiscard]] Lut animation_table(const Lut& table, int bits, int frame);
 
 /// The paper's two tables (Fig. 7): kColour gives every segment its own hue over a
-/// luminance ramp with `base`'s opacity; kOpacity keeps `base`'s colours and makes only the
-/// first segment visible, so that subsets appear and disappear in turn.
+/// luminance ramp with `base`'s opacity; kOpacity (the LA table) keeps `base`'s colours and
+/// shifts an opacity pulse through the subsets: the first segment at `base`'s opacity, the
+/// last two (the subsets just behind it, upstream) at 1/2 and 1/4 of it, the rest hidden,
+/// so that subsets appear in turn and fade out behind the front (one trail segment when
+/// there are only two).
 enum class AnimationStyle : std::uint8_t { kColour, kOpacity };
 [[nodiscard]] Lut make_animation_table(const Lut& base, int bits, AnimationStyle style);
 
