@@ -169,10 +169,11 @@ void RenderService::encode_loop() {
   }
 }
 
-namespace {
-RenderFailure superseded() {
+RenderFailure superseded_failure() {
   return RenderFailure{protocol::code::kSuperseded, "a newer render request of this session replaced it"};
 }
+
+namespace {
 RenderFailure shutting_down() { return RenderFailure{protocol::code::kBusy, "server is shutting down"}; }
 }  // namespace
 
@@ -213,7 +214,7 @@ void RenderService::submit(SessionId session, RenderJob job) {
   }
   if (build) build_cv_.notify_one();
   cv_.notify_one();
-  if (old && old->done) old->done(stopping ? shutting_down() : superseded());
+  if (old && old->done) old->done(stopping ? shutting_down() : superseded_failure());
 }
 
 void RenderService::build_loop() {
@@ -237,7 +238,7 @@ void RenderService::build_loop() {
     if (stopping) {
       answer = shutting_down();
     } else if (stale) {
-      answer = superseded();
+      answer = superseded_failure();
     } else if (!b.job.clip_mesh) {
       try {
         if (opt_.before_clip_build) opt_.before_clip_build();
@@ -263,7 +264,7 @@ void RenderService::build_loop() {
       const auto n = newest_.find(b.session);
       if (n == newest_.end()) {
         b.job.done = nullptr;  // dropped while its volume was built: no answer
-        answer = superseded();
+        answer = superseded_failure();
       } else if (stop_) {
         answer = shutting_down();
       } else if (n->second.seq == b.seq) {
@@ -278,11 +279,11 @@ void RenderService::build_loop() {
         n->second.queued = b.seq;
         old = queue_.push(b.session, std::move(b.job));
       } else {
-        answer = superseded();  // a newer job is queued or drawn already
+        answer = superseded_failure();  // a newer job is queued or drawn already
       }
     }
     cv_.notify_one();
-    if (old && old->done) old->done(superseded());
+    if (old && old->done) old->done(superseded_failure());
     if (answer && b.job.done) b.job.done(std::move(*answer));
   }
 }

@@ -366,7 +366,7 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
     // any that waited before (answered superseded, as the render queue would).
     std::optional<RenderJob> old = std::exchange(held_, std::move(job));
     if (old && old->done) {
-      old->done(RenderFailure{pr::code::kSuperseded, "a newer render request of this session replaced it"});
+      old->done(superseded_failure());
     }
     return true;
   }

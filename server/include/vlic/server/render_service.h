@@ -48,6 +48,9 @@ struct RenderFailure {
   std::string message;
 };
 
+/// The answer to a job that a newer one of the same session replaced before it was drawn.
+[[nodiscard]] RenderFailure superseded_failure();
+
 using RenderResult = std::variant<EncodedFrame, RenderFailure>;
 /// Called exactly once per submitted job (never for a dropped session's), on the render,
 /// the encoder or the clip-volume builder thread (or on the submitting thread for a
