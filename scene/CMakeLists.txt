@@ -4,6 +4,7 @@ vlic_module(scene
   src/bundle_io.cpp
   src/field_vdb.cpp
   src/vdb_io.cpp
+  src/file_read.cpp
   src/surface.cpp
   src/time_data.cpp
   src/time_volume.cpp)

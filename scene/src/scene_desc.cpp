@@ -1,17 +1,14 @@
 #include "vlic/scene/scene_desc.h"
 
+#include "vlic/scene/internal/file_read.h"
+
 #include "vlic/flow/field.h"
 
-#include <fcntl.h>
 #include <nlohmann/json.hpp>
-#include <sys/stat.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <deque>
 #include <fstream>
 #include <initializer_list>
@@ -443,16 +440,14 @@ constexpr std::size_t kMaxCachedDigests = 1024;
 
 // Adds the file's bytes to `f` in 64 KiB pieces (as bake_hash always did, so that cached
 // bundles keep their names), or takes the result from the cache; returns the new state.
-std::uint64_t digest_field_file(const std::filesystem::path& file, Fnv f) {
-  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-  if (fd < 0) throw SceneError(file.string() + ": cannot read the field file: " + std::strerror(errno));
-  struct Closer {
-    int fd;
-    ~Closer() { ::close(fd); }
-  } closer{fd};
-  struct stat st {};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    throw SceneError("field.file: " + file.string() + " is not a regular file");
+// Refuses anything but a regular file (a FIFO would block the open, /dev/zero would never
+// end) and one over `max_bytes`, from the one fstat that also keys the cache.
+std::uint64_t digest_field_file(const std::filesystem::path& file, Fnv f, std::uintmax_t max_bytes) {
+  internal::RegularFile in(file, "field.file: " + file.string() + " is not a regular file: ",
+                 "field.file: " + file.string() + " is not a regular file");
+  const struct stat& st = in.status();
+  if (static_cast<std::uintmax_t>(st.st_size) > max_bytes) {
+    throw SceneError("field.file: " + file.string() + " is larger than " + std::to_string(max_bytes >> 30) + " GiB");
   }
   const FileVersion key{static_cast<std::uint64_t>(st.st_dev), static_cast<std::uint64_t>(st.st_ino),
                         static_cast<std::uint64_t>(st.st_size),
@@ -466,17 +461,11 @@ std::uint64_t digest_field_file(const std::filesystem::path& file, Fnv f) {
     }
     ++g_digest_stats.reads;
   }
+  const std::string cannot = file.string() + ": cannot read the field file: ";
   std::string buf(1 << 16, '\0');
   for (;;) {
     // Whole 64 KiB pieces but the last, as the stream reads did.
-    std::size_t got = 0;
-    while (got < buf.size()) {
-      const ssize_t n = ::read(fd, buf.data() + got, buf.size() - got);
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0) throw SceneError(file.string() + ": cannot read the field file: " + std::strerror(errno));
-      if (n == 0) break;
-      got += static_cast<std::size_t>(n);
-    }
+    const std::size_t got = in.read(buf.data(), buf.size(), cannot);
     if (got == 0) break;
     f.add(std::string_view(buf.data(), got));
     if (got < buf.size()) break;
@@ -516,20 +505,8 @@ std::string bake_hash(const SceneDesc& s) {
     }
   } else {
     // The file's bytes, not its name: a re-fetched file with the same content keeps
-    // the cache, a changed one re-bakes. Only a regular file of sane size is read: a
-    // FIFO would block the open, /dev/zero would never end.
-    std::error_code ec;
-    const auto st = std::filesystem::status(s.field.file, ec);
-    if (ec || !std::filesystem::is_regular_file(st)) {
-      throw SceneError("field.file: " + s.field.file.string() + " is not a regular file" +
-                       (ec ? " (" + ec.message() + ")" : ""));
-    }
-    const auto bytes = std::filesystem::file_size(s.field.file, ec);
-    if (ec || bytes > kMaxFieldFileBytes) {
-      throw SceneError("field.file: " + s.field.file.string() + " is larger than " +
-                       std::to_string(kMaxFieldFileBytes >> 30) + " GiB");
-    }
-    f.h = digest_field_file(s.field.file, f);
+    // the cache, a changed one re-bakes (only a regular file of sane size is read).
+    f.h = digest_field_file(s.field.file, f, kMaxFieldFileBytes);
     f.add(s.field.grid);
     f.add(s.field.voi_grid);
     f.add(s.field.undefined_value ? *s.field.undefined_value : 0.0);

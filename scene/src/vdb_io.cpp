@@ -1,5 +1,6 @@
 #include "vlic/scene/internal/vdb_io.h"
 
+#include "vlic/scene/internal/file_read.h"
 #include "vlic/scene/scene_desc.h"
 
 #include <fcntl.h>
@@ -77,29 +78,15 @@ void walk(const openvdb::GridPtrVec& grids) {
 }
 
 std::string read_all(const std::filesystem::path& file, std::uintmax_t max_bytes) {
-  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-  if (fd < 0) throw SceneError(file.string() + ": cannot read: " + std::strerror(errno));
-  struct Closer {
-    int fd;
-    ~Closer() { ::close(fd); }
-  } closer{fd};
-  struct stat st {};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) throw SceneError(file.string() + ": not a regular file");
-  const auto size = static_cast<std::uintmax_t>(st.st_size);
+  const std::string cannot = file.string() + ": cannot read: ";
+  RegularFile in(file, cannot, file.string() + ": not a regular file");
+  const auto size = static_cast<std::uintmax_t>(in.status().st_size);
   if (size > max_bytes) {
     throw SceneError(file.string() + ": " + std::to_string(size) + " bytes, over the limit of " +
                      std::to_string(max_bytes));
   }
   std::string bytes(static_cast<std::size_t>(size), '\0');
-  std::size_t got = 0;
-  while (got < bytes.size()) {
-    const ssize_t n = ::read(fd, bytes.data() + got, bytes.size() - got);
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) throw SceneError(file.string() + ": cannot read: " + std::strerror(errno));
-    if (n == 0) break;
-    got += static_cast<std::size_t>(n);
-  }
-  bytes.resize(got);  // shrunk meanwhile: parsed as it is now
+  bytes.resize(in.read(bytes.data(), bytes.size(), cannot));  // shrunk meanwhile: parsed as it is now
   return bytes;
 }
 
