@@ -287,7 +287,18 @@ void rk4_lanes_avx2(const DirectionField& df, glm::vec3 (&p)[N], const float (&h
     return static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(dot, _mm256_set1_ps(kRk4FoldCos), _CMP_LT_OQ)));
   };
   const unsigned turned2 = turned(k2), turned3 = turned(k3), turned4 = turned(k4);
-  const unsigned flipped = turned2 | turned3 | turned4;
+  // detail::rk4_unstable: 4 |k3 - k2|^2 > 2.5^2 max(|k2 - k1|^2, kRk4StiffMinTurn2), in its order.
+  const V8 d21{_mm256_sub_ps(k2.x, k1.x), _mm256_sub_ps(k2.y, k1.y), _mm256_sub_ps(k2.z, k1.z)};
+  const V8 d32{_mm256_sub_ps(k3.x, k2.x), _mm256_sub_ps(k3.y, k2.y), _mm256_sub_ps(k3.z, k2.z)};
+  const __m256 n32 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(d32.x, d32.x), _mm256_mul_ps(d32.y, d32.y)),
+                                   _mm256_mul_ps(d32.z, d32.z));
+  const __m256 n21 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(d21.x, d21.x), _mm256_mul_ps(d21.y, d21.y)),
+                                   _mm256_mul_ps(d21.z, d21.z));
+  const __m256 lhs = _mm256_mul_ps(_mm256_set1_ps(4.0f), n32);
+  const __m256 rhs = _mm256_mul_ps(_mm256_set1_ps(kRk4StableHRho * kRk4StableHRho),
+                                   _mm256_max_ps(n21, _mm256_set1_ps(kRk4StiffMinTurn2)));
+  const unsigned unstable = static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(lhs, rhs, _CMP_GT_OQ)));
+  const unsigned flipped = turned2 | turned3 | unstable | turned4;
   // p + (h / 6) * (k1 + 2 k2 + 2 k3 + k4), summed left to right as in rk4_step.
   const auto sum = [&](__m256 a, __m256 b, __m256 c, __m256 e) {
     return _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(a, _mm256_mul_ps(two, b)), _mm256_mul_ps(two, c)), e);
@@ -327,7 +338,8 @@ void rk4_lanes_avx2(const DirectionField& df, glm::vec3 (&p)[N], const float (&h
     // A stage's failure, then its fold, stage by stage, as rk4_single checks them.
     const auto bit = [l](unsigned mask) { return (mask >> l & 1u) != 0; };
     const bool ok3 = s3.status(l) == StreamlineStatus::kOk, ok4 = s4.status(l) == StreamlineStatus::kOk;
-    if (s == StreamlineStatus::kOk && (bit(turned2) || (ok3 && (bit(turned3) || (ok4 && bit(turned4)))))) {
+    if (s == StreamlineStatus::kOk &&
+        (bit(turned2) || (ok3 && (bit(turned3) || bit(unstable) || (ok4 && bit(turned4)))))) {
       // Folded: what rk4_step does after its single step (substeps), for this lane alone.
       st[l] = detail::rk4_refined(df, p[l], h[l]);
       continue;

@@ -493,7 +493,8 @@ std::string bake_hash(const SceneDesc& s) {
   // 3: FastLIC seeds eight lock-step lanes from the octants of each block.
   // 5: an RK4 step that folds is cut into substeps instead of ending the line.
   // 6: a LIC of sparse noise is quantised through tail_window, not mean +- 2.5 sigma.
-  constexpr double kBakeFormat = 6;
+  // 7: an RK4 step beyond its stability bound (the stages' estimate of h rho) is cut too.
+  constexpr double kBakeFormat = 7;
   Fnv f;
   f.add(kBakeFormat);
   f.add(s.field.kind);

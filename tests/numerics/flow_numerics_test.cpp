@@ -173,6 +173,57 @@ TEST(Integrators, Rk4ReachesFullLengthOnAStiffFieldAndStopsOnlyAtRealCriticalPoi
       << "the line ended a voxel or more from the sink";
 }
 
+// Between RK4's stability bound (h lambda = 2.785) and the first fold, a step does not fold
+// at once: the line drifted off the attracting line, growing until a stage turned by 45
+// degrees (0.06 voxel at k = 1000 on 64 voxels), and stayed there. The stages' estimate of
+// h rho (rk4_unstable) now cuts such steps into substeps, where a stable step is left
+// alone: the line stays on the DP5(4) line.
+TEST(Integrators, Rk4JustBeyondItsStabilityBoundStaysOnTheAttractingLine) {
+  const Dims d{64, 64, 8};
+  const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 64)};
+  struct Case {
+    double k;
+    float h;  // h lambda = h k / 64
+  };
+  for (const Case c : {Case{1000.0, 0.25f}, Case{500.0, 0.5f}, Case{300.0, 1.0f}}) {
+    SCOPED_TRACE("k " + std::to_string(c.k) + ", h " + std::to_string(c.h));
+    const AnalyticDirectionField f(*analytic_field("stiff", {{"k", c.k}}, glm::dvec3(0.0), glm::dvec3(1.0)), d, pl);
+    StreamlineOptions opt;
+    opt.step_voxels = c.h;
+    opt.length_voxels = 40.0f;
+    StreamlineOptions ref = opt;
+    ref.integrator = Integrator::kDp54;
+    ref.dp54.atol = ref.dp54.rtol = 1e-10;
+    ref.max_steps = 1000000;
+    // The approach to the line (its first half) carries RK4's large local error at h lambda
+    // near 2.5, and shifts the later points along the line; across it (in y), the second
+    // half shows whether the steps drift off.
+    double worst = 0, settled = 0;
+    for (const double y0 : {0.3, 0.52, 0.7}) {
+      const glm::dvec3 seed = f.to_voxel({0.1, y0, 0.06});
+      const auto rk4 = trace(f, seed, +1, opt);
+      const auto dp = trace(f, seed, +1, ref);
+      ASSERT_EQ(rk4.status, StreamlineStatus::kOk);
+      ASSERT_EQ(rk4.points.size(), dp.points.size());
+      for (std::size_t i = 0; i < rk4.points.size(); ++i) {
+        const double e = glm::length(rk4.points[i] - dp.points[i]);
+        worst = std::max(worst, e);
+        if (2 * i >= rk4.points.size()) settled = std::max(settled, std::abs(rk4.points[i].y - dp.points[i].y));
+      }
+    }
+    std::printf("k %.0f, h %.2f (h lambda %.2f): RK4 off the DP5(4) line by at most %.2e voxels, %.2e across it "
+                "on its second half\n", c.k, c.h, c.h * c.k / 64, worst, settled);
+    EXPECT_LT(settled, 1e-3);
+    EXPECT_LT(worst, 0.05);
+  }
+  // A stable step (h lambda = 1.56) is not cut: 4 evaluations a step, as before.
+  const AnalyticDirectionField f(*analytic_field("stiff", {{"k", 200.0}}, glm::dvec3(0.0), glm::dvec3(1.0)), d, pl);
+  StreamlineOptions opt;
+  opt.length_voxels = 20.0f;
+  const auto line = trace(f, f.to_voxel({0.1, 0.52, 0.06}), +1, opt);
+  EXPECT_EQ(line.evaluations, 4 * long(line.points.size() - 1));
+}
+
 TEST(Lic, FastLicAgreesWithDirect) {
   const Dims d{48, 48, 48};
   const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 48)};

@@ -265,9 +265,9 @@ TEST(TimeSceneDesc, HashUnchangedWithoutTheSectionAndChangedByEveryField) {
   // a scene without the section keeps its cache. Bumping kBakeFormat changes them.
   const auto tiny = scene::parse_scene(
       R"({"name":"tiny","resolution":[12,10,8],"lic":{"length_voxels":3,"step_voxels":0.5}})");
-  EXPECT_EQ(scene::bake_hash(tiny), "bd49222ed2e85e0e");
+  EXPECT_EQ(scene::bake_hash(tiny), "91eeaa0c874f516f");
   EXPECT_EQ(scene::bake_hash(scene::load_scene_file(scenes_dir() / "cavity.json")),
-            "00897ca9bbaa1f3b");
+            "ff8cf374737f4aa0");
 
   const std::string base = R"("seed":{"shape":"rectangle","centre":[0.2,0.5,0.5],"normal":[1,0,0],
       "u_axis":[0,1,0],"extent":[0.8,0.8],"resolution":[8,8]},"dt":0.05,"steps":8)";

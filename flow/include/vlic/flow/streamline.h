@@ -147,14 +147,36 @@ inline constexpr int kRk4MaxSubsteps = 64;
 /// cosine of the angle between their unit directions is below this): the step does not
 /// resolve the field there (a stiff field, a critical point).
 inline constexpr float kRk4FoldCos = 0.70710678f;
+/// A step is beyond RK4's stability bound where h rho exceeds this, rho being the field's
+/// local rate of change estimated from the stages (Hairer's stiffness detection): the
+/// stages sit at y2 = p + h/2 k1 and y3 = p + h/2 k2, so h rho = h |k3 - k2| / |y3 - y2| =
+/// 2 |k3 - k2| / |k2 - k1|, exactly h lambda on a linear decay y' = -lambda y. RK4's real
+/// stability interval ends at 2.785; 2.5 keeps a margin.
+inline constexpr float kRk4StableHRho = 2.5f;
+/// |k2 - k1|^2 below this (a turn of under 1e-3 radians in half a step) is too small to
+/// tell a rate from rounding: no stiffness is read from it.
+inline constexpr float kRk4StiffMinTurn2 = 1e-6f;
 
 namespace detail {
 
-/// One classic RK4 step of arc length `h`; `folded` is set when the second stage turns
-/// against the first (the status is then kCriticalPoint). On failure `p` is unchanged.
+/// Whether stages k1, k2, k3 put the step beyond RK4's stability bound (kRk4StableHRho),
+/// as 4 |k3 - k2|^2 > (2.5)^2 max(|k2 - k1|^2, kRk4StiffMinTurn2), dot products in glm's
+/// order (the lanes compute the same bits).
+template <class V>
+[[nodiscard]] inline bool rk4_unstable(const V& k1, const V& k2, const V& k3) {
+  using R = typename V::value_type;
+  const V d21 = k2 - k1, d32 = k3 - k2;
+  const R a = glm::dot(d32, d32), b = glm::dot(d21, d21);
+  return R(4) * a > R(kRk4StableHRho * kRk4StableHRho) * std::max(b, R(kRk4StiffMinTurn2));
+}
+
+/// One classic RK4 step of arc length `h`; `folded` is set when the step does not
+/// resolve the field: a stage turns against the first by more than 45 degrees, or (with
+/// `check_stable`) the step is beyond RK4's stability bound. The status is then
+/// kCriticalPoint. On failure `p` is unchanged.
 template <class F>
 [[nodiscard]] inline StreamlineStatus rk4_single(const F& f, typename F::vec& p, typename F::real h, long* evals,
-                                                 bool& folded) {
+                                                 bool& folded, bool check_stable = true) {
   using V = typename F::vec;
   using R = typename F::real;
   V k1, k2, k3, k4;
@@ -170,7 +192,7 @@ template <class F>
     return StreamlineStatus::kCriticalPoint;
   }
   if ((s = f.direction(p + R(0.5) * h * k2, k3)) != StreamlineStatus::kOk) return s;
-  if (glm::dot(k1, k3) < R(kRk4FoldCos)) {
+  if (glm::dot(k1, k3) < R(kRk4FoldCos) || (check_stable && rk4_unstable(k1, k2, k3))) {
     folded = true;
     return StreamlineStatus::kCriticalPoint;
   }
@@ -185,9 +207,10 @@ template <class F>
   return StreamlineStatus::kOk;
 }
 
-/// The step of arc length `h` once a single step folded: n = 2, 4, ..., kRk4MaxSubsteps
-/// equal substeps, the first n at which none folds. A fold at every n is a critical point:
-/// the direction reverses within h / kRk4MaxSubsteps.
+/// The step of arc length `h` once a single step folded or was unstable: n = 2, 4, ...,
+/// kRk4MaxSubsteps equal substeps, the first n at which none folds or is unstable (at the
+/// last n only folds count: the finest cut is taken as it is). A fold at every n is a
+/// critical point: the direction reverses within h / kRk4MaxSubsteps.
 template <class F>
 [[nodiscard]] inline StreamlineStatus rk4_refined(const F& f, typename F::vec& p, typename F::real h,
                                                   long* evals = nullptr) {
@@ -196,7 +219,10 @@ template <class F>
     typename F::vec q = p;
     StreamlineStatus s = StreamlineStatus::kOk;
     bool folded = false;
-    for (int i = 0; i < n && s == StreamlineStatus::kOk; ++i) s = rk4_single(f, q, h / R(n), evals, folded);
+    const bool check_stable = n < kRk4MaxSubsteps;
+    for (int i = 0; i < n && s == StreamlineStatus::kOk; ++i) {
+      s = rk4_single(f, q, h / R(n), evals, folded, check_stable);
+    }
     if (s == StreamlineStatus::kOk) {
       p = q;
       return s;
@@ -216,9 +242,12 @@ template <class F>
 /// back on itself. That happens near a critical point, and also where the fixed step is
 /// beyond RK4's stability bound (a stiff field: on v = (1, -k y) with k = 1000 on 64 voxels
 /// the direction turns over 0.06 voxel, and a step of 0.5 folded across the attracting
-/// line, ending lines as "critical points" at full speed). The step is then cut into 2, 4,
-/// ..., 64 substeps of the same total arc length, so that the points of a line keep their
-/// spacing; only a fold at every cut ends the line, as a critical point.
+/// line, ending lines as "critical points" at full speed). A step beyond the bound that
+/// does not fold at once (h lambda a little above 2.785) would let the line drift off the
+/// attracting line until it did: the stages' estimate of h rho (rk4_unstable) catches it
+/// first. The step is then cut into 2, 4, ..., 64 substeps of the same total arc length,
+/// so that the points of a line keep their spacing; only a fold at every cut ends the
+/// line, as a critical point.
 template <class F>
 [[nodiscard]] inline StreamlineStatus rk4_step(const F& f, typename F::vec& p, typename F::real h,
                                                long* evals = nullptr) {
@@ -267,6 +296,7 @@ inline void rk4_lanes_step(const F& f, typename F::vec (&p)[kRk4Lanes],
     // rk4_step does after its single step, for this lane alone.
     const bool folded = s == ok && (glm::dot(k1[l], k2[l]) < R(kRk4FoldCos) ||
                                     (s3[l] == ok && (glm::dot(k1[l], k3[l]) < R(kRk4FoldCos) ||
+                                                     detail::rk4_unstable(k1[l], k2[l], k3[l]) ||
                                                      (s4[l] == ok && glm::dot(k1[l], k4[l]) < R(kRk4FoldCos)))));
     if (folded) {
       st[l] = detail::rk4_refined(f, p[l], h[l]);
