@@ -5,7 +5,7 @@ target_link_libraries(vlic-bench-render PRIVATE vlic::renderer vlic::scene vlic:
                       CLI11::CLI11 vlic_warnings)
 
 add_executable(vlic-bench-error error_bench.cpp)
-target_link_libraries(vlic-bench-error PRIVATE vlic::flow vlic::scene vlic::server vlic::renderer CLI11::CLI11
+target_link_libraries(vlic-bench-error PRIVATE vlic::flow vlic::scene vlic::server vlic::renderer OpenVDB::openvdb TBB::tbb CLI11::CLI11
                       vlic_warnings)
 
 add_executable(vlic-bench-lic lic_bench.cpp)
