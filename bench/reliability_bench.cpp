@@ -1229,11 +1229,11 @@ int main(int argc, char** argv) {
   md << "## How to rerun\n\n";
   md << "- `build/bin/vlic-bench-reliability" << fuzz_args << "` rewrites this file (this run measured for "
      << fmt("%.0f s", run_s) << "; `--quick` for a smoke run, `--out FILE` to write elsewhere); `bench/run.sh` runs "
-        "it too, with `build-fuzz/summary.json` when there is one.\n";
+        "it too, with every `build-fuzz/summary*.json` there is.\n";
   md << "- The fuzz figures: `scripts/fuzz.sh --seconds 60 --summary build-fuzz/summary-json.json --target fuzz_request "
-        "...` for the six fast targets, `scripts/fuzz.sh --seconds 1680 --workers 2 --target fuzz_vdb --summary "
+        "...` for the six fast targets, `scripts/fuzz.sh --seconds 4800 --workers 2 --target fuzz_vdb --summary "
         "build-fuzz/summary-vdb.json` for the VDB reader (a forked child per input, so far slower than the "
-        "others: its exec/s is in the table above).\n";
+        "others: its exec/s is in the table above; 80 minutes of both cores here for the aim of 10^5).\n";
   md << "- `ctest -L reliability` runs the threat matrix's tests (`reliability_server`); `ctest -L integration` and "
         "`ctest -L unit` the rows named from `integration_server` and `unit_scene`.\n";
 

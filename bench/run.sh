@@ -83,8 +83,10 @@ mv "$out.tmp" "$out"
 echo "wrote $out"
 build/bin/vlic-bench-error --out docs
 # The threat matrix's load and fault figures against servers of its own (under two
-# minutes), written whole into docs/reliability.md; with the fuzz figures when
-# scripts/fuzz.sh --summary build-fuzz/summary.json has been run.
+# minutes), written whole into docs/reliability.md; with the fuzz figures of every
+# build-fuzz/summary*.json that scripts/fuzz.sh --summary has written (one a run).
 fuzz_summary=()
-[ -f build-fuzz/summary.json ] && fuzz_summary=(--fuzz-summary build-fuzz/summary.json)
+for f in build-fuzz/summary*.json; do
+  [ -f "$f" ] && fuzz_summary+=(--fuzz-summary "$f")
+done
 build/bin/vlic-bench-reliability "${quick[@]}" "${fuzz_summary[@]}" --out docs/reliability.md
