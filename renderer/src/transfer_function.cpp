@@ -139,7 +139,8 @@ int histogram_quantile(std::span<const std::uint64_t> histogram, int from, doubl
 bool is_background_peak(std::span<const std::uint64_t> histogram, const HistogramPeak& peak) {
   if (histogram.size() < 256) return false;
   int first = 1;
-  while (first < 255 && histogram[first] == 0) ++first;
+  while (first < 256 && histogram[first] == 0) ++first;
+  if (first == 256) return false;  // nothing in 1..255: the design peak, 128 +- 32, stands
   return peak.centre - peak.left <= first;
 }
 
@@ -149,7 +150,7 @@ TransferFunction preset_transfer_function(TfPreset preset, std::span<const std::
   TransferFunction tf;
   if (is_background_peak(histogram, p)) {
     // A background and a tail (sparse noise): the peak is empty space, the streaks are
-    // the voxels above it. The ramps are placed by the quantiles of those voxels, as the
+    // the voxels beyond its half width. The ramps are placed by the quantiles of those, as the
     // peak rule below places them on a Gaussian peak: the luminance from the background
     // to the 90% point of the streaks, and (semi-transparent) opacity rising from the
     // streaks' median to their 99% point, so that faint halos stay clear.

@@ -137,7 +137,7 @@ Lut make_animation_table(const Lut& base, int bits, AnimationStyle style) {
         // The LA table: the first segment at the base opacity, the two before it (the
         // last segments, cyclically: the subsets the pulse has just left) at 1/2 and 1/4.
         const int behind = (segments - j) % segments;  // 0 for the first segment
-        const double w = behind == 0 ? 1.0 : behind == 1 ? 0.5 : behind == 2 && segments > 2 ? 0.25 : 0.0;
+        const double w = behind == 0 ? 1.0 : behind == 1 ? 0.5 : behind == 2 ? 0.25 : 0.0;
         o = b;
         o.a = static_cast<std::uint8_t>(std::lround(w * b.a));
       }

@@ -343,24 +343,39 @@ TEST(TransferFunction, PresetsOfABackgroundHistogramOpenOnlyTheStreaks) {
   EXPECT_EQ(semi[1].a, 0);
   EXPECT_LE(open / tail, 0.52);
   EXPECT_GE(open / tail, 0.40);
-  int t99 = 2;
-  for (double seen = h[2]; seen < 0.99 * tail; seen += static_cast<double>(h[++t99])) {
-  }
-  EXPECT_NEAR(semi[t99].a, std::lround(0.35 * 255), 1);
+  // The streaks' quantiles as the presets take them: over the bins beyond the peak's half
+  // width.
+  const int from = static_cast<int>(p.centre + p.right + 1);
+  double streaks = 0;
+  for (int i = from; i < 256; ++i) streaks += static_cast<double>(h[i]);
+  const auto quantile = [&](double q) {
+    int b = from;
+    for (double seen = static_cast<double>(h[from]); seen < q * streaks; seen += static_cast<double>(h[++b])) {
+    }
+    return b;
+  };
+  EXPECT_EQ(semi[quantile(0.99)].a, std::lround(0.35 * 255));
+  EXPECT_EQ(semi[quantile(0.5)].a, 0);
+  EXPECT_GT(semi[quantile(0.5) + 5].a, 0);
   // Both: dark background, the streaks brightening to white at their 90% point.
   EXPECT_LT(opaque[1].r, 5);
-  int t90 = 2;
-  for (double seen = h[2]; seen < 0.9 * tail; seen += static_cast<double>(h[++t90])) {
-  }
-  EXPECT_GE(opaque[t90].r, 245);
+  const int t90 = quantile(0.9);
+  EXPECT_GE(opaque[t90].r, 254);
   EXPECT_LT(opaque[t90 / 2].r, 160);
   EXPECT_EQ(semi[t90].r, opaque[t90].r);
   // Opaque keeps every voxel dense, background included.
   EXPECT_GE(opaque[1].a, 63);
-  // A central (Gaussian) peak is not a background.
+  // A central (Gaussian) peak is not a background; nor is a histogram with nothing in
+  // 1..255 (every voxel outside the VOI), whose presets keep the design peak 128 +- 32.
   std::vector<std::uint64_t> g(256, 0);
   for (int i = 1; i < 256; ++i) g[i] = static_cast<std::uint64_t>(1e5 * std::exp(-0.5 * std::pow((i - 128) / 30.0, 2)));
   EXPECT_FALSE(is_background_peak(g, find_peak(g)));
+  std::vector<std::uint64_t> empty(256, 0);
+  empty[0] = 1000;
+  EXPECT_FALSE(is_background_peak(empty, find_peak(empty)));
+  const TransferFunction e = preset_transfer_function(TfPreset::kSemiTransparent, empty);
+  EXPECT_EQ(e.alpha.front().x, 128.0);
+  EXPECT_EQ(e.alpha.back().x, 128.0 + 2.5 * 32);
 }
 
 TEST(Classify, OpacityCorrectionAndPremultiplication) {

@@ -64,14 +64,16 @@ struct HistogramPeak {
 
 /// Whether `peak` (find_peak's) is a background rather than a central peak: its left half
 /// width reaches the lowest occupied bin of 1..255, as the empty space of a LIC of sparse
-/// noise does. A LIC of white noise has its peak in the middle.
+/// noise does. A LIC of white noise has its peak in the middle; a histogram with nothing in
+/// 1..255 has none.
 [[nodiscard]] bool is_background_peak(std::span<const std::uint64_t> histogram, const HistogramPeak& peak);
 
 /// A preset with its ramps placed from the histogram's main peak (an empty or all-zero
 /// histogram gives the peak of the quantisation's design: 128 +- 32). When the peak is a
-/// background (is_background_peak), the ramps are placed on the voxels above it instead:
-/// luminance from the background to their 90% point, and the semi-transparent opacity
-/// from their median to their 99% point (the opaque one as over a central peak).
+/// background (is_background_peak), the ramps are placed on the voxels beyond its half
+/// width (bins above centre + right) instead: luminance from the background to their 90%
+/// point, and the semi-transparent opacity from their median to their 99% point (the
+/// opaque one as over a central peak).
 [[nodiscard]] TransferFunction preset_transfer_function(TfPreset preset,
                                                         std::span<const std::uint64_t> histogram);
 
