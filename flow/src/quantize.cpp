@@ -75,7 +75,11 @@ QuantizeWindow tail_window(const ScalarVolume& v, double quantile, const ByteVol
       },
       [](Range a, const Range& b) { return Range{std::min(a.lo, b.lo), std::max(a.hi, b.hi)}; });
   if (!(range.lo <= range.hi)) return {0.0f, 1.0f};  // no finite value counted
-  if (!(range.hi > range.lo)) return {range.lo - 0.5f, range.lo + 0.5f};
+  if (!(range.hi > range.lo)) {
+    // Width 1, or wider where the value is so large that +- 0.5 would round back to it.
+    const float half = std::max(0.5f, std::abs(range.lo) * 0x1p-20f);
+    return {range.lo - half, range.lo + half};
+  }
   // Counts of the values above the background (the smallest value) in kTailBins equal
   // bins over [lo, hi]; the quantile is the upper edge of the bin where the running count
   // reaches it (never below the true quantile).

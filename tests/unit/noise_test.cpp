@@ -110,8 +110,12 @@ TEST(ReduceLevels, EquallySpacedLevelsEquallyFilledAndOrderKept) {
   const ScalarVolume sparse = sparse_noise({32, 32, 32}, 5, 0.01, 2.0);
   const ScalarVolume two = reduce_levels(sparse, 2);
   for (std::size_t q = 0; q < sparse.size(); ++q) {
-    if (sparse.values()[q] == 0.0f) EXPECT_EQ(two.values()[q], 0.0f);
-    if (sparse.values()[q] == 1.0f) EXPECT_EQ(two.values()[q], 1.0f);
+    if (sparse.values()[q] == 0.0f) {
+      EXPECT_EQ(two.values()[q], 0.0f);
+    }
+    if (sparse.values()[q] == 1.0f) {
+      EXPECT_EQ(two.values()[q], 1.0f);
+    }
   }
   EXPECT_THROW((void)reduce_levels(white, 1), std::invalid_argument);
   EXPECT_THROW((void)reduce_levels(white, 257), std::invalid_argument);
@@ -143,7 +147,13 @@ TEST(Quantize, TailWindowKeepsTheBackgroundAtTheBottomAndTheStreaksUnclipped) {
   const QuantizeWindow g = contrast_window(v, 2.5f, &mask);
   EXPECT_LT(g.lo, w.lo);
   EXPECT_GT(histogram(quantize(v, g, &mask))[255], 100u);
-  // Without the mask the 100 is part of the tail; a constant volume gets width 1.
+  // Without the mask the 100 is part of the tail (the range above grows to 99.5, so the
+  // bins to 0.024); a constant volume gets width 1, or wider where 0.5 would round away.
+  EXPECT_NEAR(tail_window(v).hi, 0.5f + 3.996f, 0.03f);
   EXPECT_EQ(tail_window(ScalarVolume({4, 4, 4}, 3.0f)), (QuantizeWindow{2.5f, 3.5f}));
+  const QuantizeWindow big = tail_window(ScalarVolume({4, 4, 4}, 3e30f));
+  EXPECT_LT(big.lo, 3e30f);
+  EXPECT_GT(big.hi, 3e30f);
+  EXPECT_EQ(tail_window(ScalarVolume({2, 2, 2}, NAN)), (QuantizeWindow{0.0f, 1.0f}));
   EXPECT_THROW((void)tail_window(v, 0.0), std::invalid_argument);
 }

@@ -31,8 +31,10 @@ struct QuantizeWindow {
 /// levels, and its upper end cuts the brightest streaks flat. This window runs from the
 /// smallest finite value to the `quantile` of the values above it (0.999: one streak
 /// voxel in a thousand saturates, however much of the volume is background), found within
-/// 1/4096 of the value range above. A constant volume gets a window of width 1 centred on
-/// its value. Non-finite values, and voxels outside `mask`, are ignored. quantile in (0, 1].
+/// 1/4096 of the value range above. A constant volume gets a window centred on its value,
+/// of width 1 (or 2^-19 of the value where that is wider, so that the ends differ from it);
+/// a volume with no finite voxel inside `mask` gets [0, 1]. Non-finite values, and voxels
+/// outside `mask`, are ignored. quantile in (0, 1].
 [[nodiscard]] QuantizeWindow tail_window(const ScalarVolume& v, double quantile = 0.999,
                                          const ByteVolume* mask = nullptr);
 
