@@ -12,9 +12,14 @@ namespace vlic::scene::internal {
 
 RegularFile::RegularFile(const std::filesystem::path& file, const std::string& open_error,
                          const std::string& not_regular) {
-  fd_ = ::open(file.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  fd_ = ::open(file.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
   if (fd_ < 0) throw SceneError(open_error + std::strerror(errno));
-  if (::fstat(fd_, &st_) != 0 || !S_ISREG(st_.st_mode)) {
+  if (::fstat(fd_, &st_) != 0) {
+    const int err = errno;
+    ::close(fd_);
+    throw SceneError(open_error + std::strerror(err));
+  }
+  if (!S_ISREG(st_.st_mode)) {
     ::close(fd_);
     throw SceneError(not_regular);
   }

@@ -443,8 +443,8 @@ constexpr std::size_t kMaxCachedDigests = 1024;
 // Refuses anything but a regular file (a FIFO would block the open, /dev/zero would never
 // end) and one over `max_bytes`, from the one fstat that also keys the cache.
 std::uint64_t digest_field_file(const std::filesystem::path& file, Fnv f, std::uintmax_t max_bytes) {
-  internal::RegularFile in(file, "field.file: " + file.string() + " is not a regular file: ",
-                 "field.file: " + file.string() + " is not a regular file");
+  internal::RegularFile in(file, "field.file: " + file.string() + ": cannot read the field file: ",
+                           "field.file: " + file.string() + " is not a regular file");
   const struct stat& st = in.status();
   if (static_cast<std::uintmax_t>(st.st_size) > max_bytes) {
     throw SceneError("field.file: " + file.string() + " is larger than " + std::to_string(max_bytes >> 30) + " GiB");

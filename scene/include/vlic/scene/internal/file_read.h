@@ -15,8 +15,8 @@ namespace vlic::scene::internal {
 class RegularFile {
  public:
   /// Opens `file` read-only and non-blocking and checks it is a regular file. Throws
-  /// SceneError: `open_error` followed by the system's reason when the open fails,
-  /// `not_regular` when it is something else.
+  /// SceneError: `open_error` followed by the system's reason when the open (or its fstat)
+  /// fails, `not_regular` when it is something else.
   RegularFile(const std::filesystem::path& file, const std::string& open_error, const std::string& not_regular);
   RegularFile(const RegularFile&) = delete;
   RegularFile& operator=(const RegularFile&) = delete;
