@@ -174,8 +174,8 @@ TEST(Integrators, Rk4ReachesFullLengthOnAStiffFieldAndStopsOnlyAtRealCriticalPoi
 }
 
 // Between RK4's stability bound (h lambda = 2.785) and the first fold, a step does not fold
-// at once: the line drifted off the attracting line, growing until a stage turned by 45
-// degrees (0.06 voxel at k = 1000 on 64 voxels), and stayed there. The stages' estimate of
+// at once: the line drifted off the attracting line until a stage turned by 45 degrees, and
+// stayed 0.38-0.52 voxel off it in the three cases below (measured before the fix). The stages' estimate of
 // h rho (rk4_unstable) now cuts such steps into substeps, where a stable step is left
 // alone: the line stays on the DP5(4) line.
 TEST(Integrators, Rk4JustBeyondItsStabilityBoundStaysOnTheAttractingLine) {

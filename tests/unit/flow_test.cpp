@@ -173,18 +173,26 @@ VectorVolume awkward_field() {
 
 }  // namespace
 
-TEST(Rk4Lanes, SameBitsAndStatusesAsRk4Step) {
-  // rk4_lanes_step (the AVX2 path where the CPU has it) and its portable template must
-  // reproduce rk4_step lane by lane, bit for bit, whichever lanes fail and how.
-  const VectorVolume f = awkward_field();
-  const Dims d = f.dims();
-  std::mt19937 rng(7);
-  std::uniform_real_distribution<float> ux(-0.5f, d.x - 0.5f), uy(-0.5f, d.y - 0.5f), uz(-0.5f, d.z - 0.5f);
-  const float steps[] = {0.5f, -0.5f, 1.3f, -2.0f, 0.0f, 4.0f};
+namespace {
+
+struct LaneCounts {
   std::map<StreamlineStatus, int> seen;
   int refined_ok = 0, refined_failed = 0;
+  int unstable_only = 0;  // steps cut by the stability test alone (no stage folded)
+};
+
+// rk4_lanes_step (the AVX2 path where the CPU has it) and its portable template against
+// rk4_step, lane by lane, bit for bit, on random points and steps of `f` (y within
+// `y_band` of the middle when that is given, else anywhere).
+void compare_lanes(const VectorVolume& f, float field_scale, float critical_rel, LaneCounts& n, float y_band = 0) {
+  const Dims d = f.dims();
+  std::mt19937 rng(7);
+  const float mid = 0.5f * static_cast<float>(d.y - 1);
+  std::uniform_real_distribution<float> ux(-0.5f, d.x - 0.5f), uz(-0.5f, d.z - 0.5f);
+  std::uniform_real_distribution<float> uy(y_band > 0 ? mid - y_band : -0.5f, y_band > 0 ? mid + y_band : d.y - 0.5f);
+  const float steps[] = {0.5f, -0.5f, 1.3f, -2.0f, 0.0f, 4.0f};
   for (const glm::vec3 scale : {glm::vec3(1.0f), glm::vec3(1.0f, 0.5f, 0.25f)}) {
-    const DirectionField df(f, 5.0f, 0.02f, scale);
+    const DirectionField df(f, field_scale, critical_rel, scale);
     for (int batch = 0; batch < 4000; ++batch) {
       glm::vec3 start[kRk4Lanes], p[kRk4Lanes], q[kRk4Lanes];
       float h[kRk4Lanes];
@@ -203,13 +211,16 @@ TEST(Rk4Lanes, SameBitsAndStatusesAsRk4Step) {
       for (int l = 0; l < kRk4Lanes; ++l) {
         glm::vec3 r = start[l];
         const StreamlineStatus s = rk4_step(df, r, h[l]);
-        ++seen[s];
-        // Steps whose single RK4 step folds, and which the substeps then complete or end.
-        glm::vec3 once = start[l];
-        bool folded = false;
+        ++n.seen[s];
+        // Steps whose single RK4 step folds or is unstable, and which the substeps then
+        // complete or end; and those that only the stability test cut.
+        glm::vec3 once = start[l], again = start[l];
+        bool folded = false, fold_alone = false;
         (void)detail::rk4_single(df, once, h[l], nullptr, folded);
-        refined_ok += folded && s == StreamlineStatus::kOk;
-        refined_failed += folded && s != StreamlineStatus::kOk;
+        (void)detail::rk4_single(df, again, h[l], nullptr, fold_alone, /*check_stable=*/false);
+        n.refined_ok += folded && s == StreamlineStatus::kOk;
+        n.refined_failed += folded && s != StreamlineStatus::kOk;
+        n.unstable_only += folded && !fold_alone;
         ASSERT_EQ(st[l], s) << "lane " << l << " batch " << batch;
         ASSERT_EQ(st_t[l], s) << "lane " << l << " batch " << batch;
         ASSERT_EQ(bits(p[l]), bits(r)) << "lane " << l << " batch " << batch;
@@ -217,13 +228,37 @@ TEST(Rk4Lanes, SameBitsAndStatusesAsRk4Step) {
       }
     }
   }
-  EXPECT_GT(seen[StreamlineStatus::kOk], 1000);
-  EXPECT_GT(seen[StreamlineStatus::kLeftDomain], 10);
-  EXPECT_GT(seen[StreamlineStatus::kCriticalPoint], 10);
-  EXPECT_GT(seen[StreamlineStatus::kNonFinite], 10);
+}
+
+}  // namespace
+
+TEST(Rk4Lanes, SameBitsAndStatusesAsRk4Step) {
+  // Whichever lanes fail and how.
+  LaneCounts n;
+  compare_lanes(awkward_field(), 5.0f, 0.02f, n);
+  EXPECT_GT(n.seen[StreamlineStatus::kOk], 1000);
+  EXPECT_GT(n.seen[StreamlineStatus::kLeftDomain], 10);
+  EXPECT_GT(n.seen[StreamlineStatus::kCriticalPoint], 10);
+  EXPECT_GT(n.seen[StreamlineStatus::kNonFinite], 10);
   // Both ends of the substep path are exercised, so the lanes' refinement is compared too.
-  EXPECT_GT(refined_ok, 10);
-  EXPECT_GT(refined_failed, 10);
+  EXPECT_GT(n.refined_ok, 10);
+  EXPECT_GT(n.refined_failed, 10);
+}
+
+TEST(Rk4Lanes, SameBitsWhereTheStabilityTestCutsSteps) {
+  // The stiff field, k = 60 on 24 voxels of the unit box (lambda = 2.5 per voxel: h lambda
+  // 1.25 at h = 0.5, 3.25 to 10 at the longer steps): steps beyond RK4's stability bound
+  // that start near the attracting line (within 0.3 voxel, where the points are drawn) do
+  // not fold, and are cut by rk4_unstable alone.
+  const Dims d{24, 24, 6};
+  const VectorVolume f = sample_field(*analytic_field("stiff", {{"k", 60.0}}, glm::dvec3(0.0), glm::dvec3(1.0)), d,
+                                      {glm::dvec3(0.0), glm::dvec3(1.0 / 24)});
+  LaneCounts n;
+  compare_lanes(f, max_speed(f), 1e-6f, n, /*y_band=*/0.3f);
+  std::printf("stiff field: %d steps cut by the stability test alone, %d cut steps completed\n", n.unstable_only,
+              n.refined_ok);
+  EXPECT_GT(n.unstable_only, 100);
+  EXPECT_GT(n.refined_ok, 1000);
 }
 
 TEST(SampleLanes, SameBitsAsSampleTrilinear) {
