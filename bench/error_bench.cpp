@@ -9,6 +9,8 @@
 #include "vlic/flow/noise.h"
 #include "vlic/flow/sampler.h"
 #include "vlic/flow/streamline.h"
+#include "vlic/flow/subset.h"
+#include "vlic/flow/time_surface.h"
 #include "vlic/renderer/cpu_reference.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/scene/bundle.h"
@@ -32,6 +34,7 @@
 #include <iostream>
 #include <limits>
 #include <map>
+#include <numbers>
 #include <optional>
 #include <sstream>
 #include <thread>
@@ -72,7 +75,14 @@ std::string fmt(const char* f, double v) {
 // falling with the step).
 struct OrderRange {
   double floor = 0, ceiling = 0;
-  [[nodiscard]] bool holds(double e) const { return e >= 10 * floor && e <= ceiling; }
+  std::map<std::string, double> floors;  // a method's own floor, where above `floor`
+  [[nodiscard]] double floor_of(const std::string& method) const {
+    const auto it = floors.find(method);
+    return it == floors.end() ? floor : std::max(floor, it->second);
+  }
+  [[nodiscard]] bool holds(const std::string& method, double e) const {
+    return e >= 10 * floor_of(method) && e <= ceiling;
+  }
 };
 
 // Table of rows: the observed order between consecutive fixed-step rows of a method,
@@ -87,8 +97,8 @@ std::string table(const std::vector<Row>& rows, const char* err_name, const char
   for (std::size_t i = 0; i < rows.size(); ++i) {
     const Row& r = rows[i];
     std::string order;
-    if (i > 0 && r.fixed_step && rows[i - 1].method == r.method && range.holds(r.error) &&
-        range.holds(rows[i - 1].error) && r.evals != rows[i - 1].evals) {
+    if (i > 0 && r.fixed_step && rows[i - 1].method == r.method && range.holds(r.method, r.error) &&
+        range.holds(r.method, rows[i - 1].error) && r.evals != rows[i - 1].evals) {
       order = fmt("%.2f", -std::log(r.error / rows[i - 1].error) / std::log(r.evals / rows[i - 1].evals));
     }
     const std::string ratio = r.tol > 0 ? fmt("%.3g", r.error / r.tol) : "";
@@ -105,8 +115,8 @@ std::string order_span(const std::vector<Row>& rows, const std::string& method, 
   double lo = 1e300, hi = -1e300;
   for (std::size_t i = 1; i < rows.size(); ++i) {
     const Row &a = rows[i - 1], &b = rows[i];
-    if (b.method != method || a.method != method || !b.fixed_step || !range.holds(a.error) ||
-        !range.holds(b.error) || a.evals == b.evals) {
+    if (b.method != method || a.method != method || !b.fixed_step || !range.holds(method, a.error) ||
+        !range.holds(method, b.error) || a.evals == b.evals) {
       continue;
     }
     const double p = -std::log(b.error / a.error) / std::log(b.evals / a.evals);
@@ -116,26 +126,27 @@ std::string order_span(const std::vector<Row>& rows, const std::string& method, 
   return lo > hi ? std::string("none") : fmt("%.2f", lo) + "–" + fmt("%.2f", hi);
 }
 
-// The study's order range: `ceiling`, and as floor the larger of `round_off` and the
-// smallest error of a fixed-step pair below the ceiling whose error fell by less than an
-// order of 2 (halving the step stopped paying: a floor, not convergence).
+// The study's order range: `ceiling`, and per method as floor the larger of `round_off`
+// and the smallest error of a fixed-step pair below the ceiling whose error fell by less
+// than an order of 2 (halving the step stopped paying: a floor, not convergence).
 OrderRange order_range(const std::vector<Row>& rows, double round_off, double ceiling) {
-  OrderRange r{round_off, ceiling};
+  OrderRange r{round_off, ceiling, {}};
   for (std::size_t i = 1; i < rows.size(); ++i) {
     const Row &a = rows[i - 1], &b = rows[i];
     if (b.method != a.method || !b.fixed_step || a.error > ceiling || b.error > ceiling || a.evals == b.evals) {
       continue;
     }
     const double p = -std::log(std::max(b.error, 1e-300) / std::max(a.error, 1e-300)) / std::log(b.evals / a.evals);
-    if (p < 2.0) r.floor = std::max(r.floor, std::min(a.error, b.error));
+    if (p < 2.0) r.floors[b.method] = std::max(r.floors[b.method], std::min(a.error, b.error));
   }
   return r;
 }
 
-// The sentence that says which orders a table prints, and what RK4's were.
+// The sentence that says which orders a table prints for `rk4`, and what they were.
 std::string order_note(const std::vector<Row>& rows, const std::string& rk4, OrderRange range) {
-  return "Orders are printed for errors from " + fmt("%.1e", 10 * range.floor) + " (10 times the floor) to " +
-         fmt("%.1e", range.ceiling) + "; " + rk4 + "'s orders there: " + order_span(rows, rk4, range) + ".";
+  return "Orders of " + rk4 + " are printed for errors from " + fmt("%.1e", 10 * range.floor_of(rk4)) +
+         " (10 times its floor) to " + fmt("%.1e", range.ceiling) + "; its orders there: " +
+         order_span(rows, rk4, range) + ".";
 }
 
 std::vector<bench::Series> series_of(const std::vector<Row>& rows, bool x_is_time) {
@@ -166,9 +177,11 @@ std::string legend(const std::vector<Row>& rows) {
 
 // ---- streamline studies ---------------------------------------------------------------
 
+// `distance_error`: the error is a distance, comparable with DP5(4)'s position tolerance
+// (its rows then give error / tolerance).
 template <class Exact>
 std::vector<Row> streamline_study(const AnalyticDirectionField& f, const glm::dvec3& seed, double S,
-                                  Exact&& error_of) {
+                                  Exact&& error_of, bool distance_error = true) {
   std::vector<Row> rows;
   for (const double h : {4.0, 2.0, 1.0, 0.5, 0.25, 0.125}) {
     StreamlineOptions o;
@@ -188,7 +201,8 @@ std::vector<Row> streamline_study(const AnalyticDirectionField& f, const glm::dv
     o.dp54.h_init = 1.0;
     BasicStreamline<glm::dvec3> line;
     const double t = seconds([&] { line = trace(f, seed, +1, o); }, 5);
-    rows.push_back({"DP5(4)", "tol = " + fmt("%g", tol), error_of(line), double(line.evaluations), t * 1e6, false, tol});
+    rows.push_back({"DP5(4)", "tol = " + fmt("%g", tol), error_of(line), double(line.evaluations), t * 1e6, false,
+                    distance_error ? tol : 0.0});
   }
   return rows;
 }
@@ -499,13 +513,19 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
      << "the field's largest speed.\n\n"
      << "Stiff rows: v = (1, −k (y − c), 0) on 64×64×8 voxels of the unit box. Across the attracting "
      << "line the direction decays at λ = k/64 per voxel of arc length; RK4 at step h is stable on it "
-     << "only for hλ ≤ 2.785. Where hλ is beyond, the fold guard cuts the step into up to "
-     << kRk4MaxSubsteps << " substeps (marked ‡).\n\n"
+     << "only for hλ ≤ 2.785 (‡ marks the rows beyond). A step is cut into up to " << kRk4MaxSubsteps
+     << " substeps where a stage folds (turns over 45°) or the stages' estimate of hρ exceeds "
+     << kRk4StableHRho << ".\n\n"
      << "| case | method | length reached (median / p5) | ok / left / critical / non-finite / limit | RMS vs "
         "reference | NaN/Inf voxels | wall time (ms) |\n"
      << "|---|---|---:|---:|---:|---:|---:|\n";
   const std::vector<LicVariant> vars = lic_variants();
-  for (const ExtremeCase& c : extreme_cases(grads)) {
+  const std::vector<ExtremeCase> cases = extreme_cases(grads);
+  std::size_t mixed_index = 0;
+  for (std::size_t i = 0; i < cases.size(); ++i) {
+    if (cases[i].name.find("1e-8 to 1e8") != std::string::npos) mixed_index = i;
+  }
+  for (const ExtremeCase& c : cases) {
     const ScalarVolume noise = white_noise(c.field.dims(), 3);
     const std::vector<glm::ivec3> seeds = seeds_of(c.field.dims(), c.mask ? &*c.mask : nullptr);
     std::map<float, std::vector<double>> refs;  // by output spacing
@@ -525,10 +545,17 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
          << " | " << r.non_finite << " | " << fmt("%.1f", r.ms) << " |\n";
     }
   }
-  md << "\nIn the case of speeds from 1e-8 to 1e8, critical_speed_rel is relative to the largest speed, "
-        "so the slower 5/8 of the volume (x < 0.625, speeds below 1e-6 of 1e8) count as critical points: "
-        "lines there end at once, and their LIC is the noise itself. A scene with such a range sets `lic.critical_speed_rel` lower (0 "
-        "leaves only exact zeros critical).\n\n";
+  {
+    const ExtremeCase& mixed = cases[mixed_index];
+    const double limit = 1e-6 * double(max_speed(mixed.field));
+    long slow = 0;
+    for (const glm::vec3& v : mixed.field.values()) slow += glm::length(glm::dvec3(v)) < limit ? 1 : 0;
+    md << "\nIn the case of speeds from 1e-8 to 1e8, critical_speed_rel is relative to the largest speed, so "
+       << fmt("%.1f", 100.0 * double(slow) / double(mixed.field.size()))
+       << "% of its voxels (the slow end) count as critical points: lines there end at once, and their LIC "
+          "is the noise itself. A scene with such a range sets `lic.critical_speed_rel` lower (0 leaves only "
+          "exact zeros critical).\n\n";
+  }
   {
     // The scalar grid of the GrADS-style file: the fill value must become NaN, not a value.
     const ScalarVolume& t = *grads.scalar;
@@ -553,7 +580,7 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
 
   // Error against run time on the stiff field, k = 1000: RK4 at several steps, DP5(4) at
   // several tolerances (output spacing 0.5), each against the reference of its spacing.
-  const ExtremeCase stiff = std::move(extreme_cases(grads)[3]);
+  const ExtremeCase& stiff = cases[3];  // k = 1000
   const ScalarVolume noise = white_noise(stiff.field.dims(), 3);
   const std::vector<glm::ivec3> seeds = seeds_of(stiff.field.dims());
   std::vector<Row> rows;
@@ -601,10 +628,160 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
             });
           }
           return "RK4 reaches the error of " + std::to_string(beaten) + " of the " + std::to_string(dp) +
-                 " DP5(4) rows in less time; DP5(4)'s time hardly changes with its tolerance (" +
-                 fmt("%.0f", dp_lo / 1e3) + " to " + fmt("%.0f", dp_hi / 1e3) +
-                 " ms): the mark of steps sized by their stability, not their accuracy.";
+                 " DP5(4) rows in less time; DP5(4) takes " + fmt("%.0f", dp_lo / 1e3) + " to " +
+                 fmt("%.0f", dp_hi / 1e3) + " ms over its tolerances (it steps to every output point, 0.5 voxel "
+                 "apart, whatever the tolerance; compare its rows of the smooth k = 10 field above).";
         }() << "\n\n";
+}
+
+// ---- time surfaces, arrival times, subsets -----------------------------------------------
+
+void time_study(std::ostringstream& md) {
+  md << "## Time surfaces, arrival times and subsets\n\n"
+     << "Against exact answers. Rigid rotation v = (−(y − 0.5), x − 0.5, 0) turns every point of the unit "
+     << "box about the axis x = y = 0.5 by the angle t; uniform flow v = (1, 0, 0) moves it by t along x.\n\n";
+  const glm::dvec3 c(0.5, 0.5, 0.5);
+  const VelocityField rotation = [c](const glm::dvec3& p) { return glm::dvec3(-(p.y - c.y), p.x - c.x, 0.0); };
+  const VelocityField uniform = [](const glm::dvec3&) { return glm::dvec3(1.0, 0.0, 0.0); };
+  const Box box{glm::dvec3(0.0), glm::dvec3(1.0)};
+  // The seed: the half-plane y = 0.5, x from 0.55 to 0.95 (normal +y, downstream of the
+  // rotation there), 0.1 to 0.9 in z.
+  SeedShape seed;
+  seed.centre = {0.75, 0.5, 0.5};
+  seed.normal = {0.0, 1.0, 0.0};
+  seed.u_axis = {1.0, 0.0, 0.0};
+  seed.extent = {0.4, 0.8};
+  seed.resolution = {8, 8};
+  {
+    md << "### Time-surface vertices (rotation, 16 surfaces 0.05 apart, no refinement)\n\n"
+       << "Error: the largest distance of any vertex of any surface from its exact place, world units "
+       << "(the box is 1 wide). Observed orders as in the streamline tables.\n\n";
+    std::vector<Row> rows;
+    for (const int sub : {1, 2, 4, 8, 16}) {
+      TimeSurfaceOptions o;
+      o.substeps = sub;
+      o.max_edge = std::numeric_limits<double>::infinity();
+      TimeSurfaces ts;
+      const double t = seconds([&] { ts = advect_time_surfaces(seed_mesh(seed), rotation, box, o); }, 5);
+      double worst = 0;
+      for (int k = 0; k <= ts.steps(); ++k) {
+        const double a = k * o.dt, ca = std::cos(a), sa = std::sin(a);
+        for (std::size_t v = 0; v < ts.positions[k].size(); ++v) {
+          const glm::dvec3 q = ts.positions[0][v] - c;
+          const glm::dvec3 exact = c + glm::dvec3(ca * q.x - sa * q.y, sa * q.x + ca * q.y, q.z);
+          worst = std::max(worst, glm::length(ts.positions[k][v] - exact));
+        }
+      }
+      rows.push_back({"RK4", "substeps = " + std::to_string(sub), worst,
+                      double(ts.positions[0].size()) * o.steps * sub * 4, t * 1e6, true, 0});
+    }
+    const OrderRange range = order_range(rows, 1e-15, 1e-2);
+    md << order_note(rows, "RK4", range) << "\n\n"
+       << table(rows, "largest vertex error", "field evaluations", range) << "\n";
+  }
+  {
+    md << "### Arrival time τ (16 surfaces 0.05 apart, 32³ voxels)\n\n"
+       << "Exact τ: uniform flow from the seed plane x = 0.2, τ = x − 0.2; rotation from the half-plane "
+       << "above, τ = the angle from it (counter-clockwise), for voxels that the seed reaches within 0.8. "
+       << "Error: RMS and largest |τ − exact| over those voxels; misses: voxels reached in the exact flow "
+       << "but not found (or found but not reached), of all reached.\n\n"
+       << "| flow | substeps | RMS τ error | largest | misses | wall time (ms) |\n|---|---:|---:|---:|---:|---:|\n";
+    const Dims d{32, 32, 32};
+    const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / 32)};
+    SeedShape plane;
+    plane.centre = {0.2, 0.5, 0.5};
+    plane.normal = {1.0, 0.0, 0.0};
+    plane.u_axis = {0.0, 1.0, 0.0};
+    plane.extent = {2.0, 2.0};  // wider than the box: every voxel downstream is reached
+    for (const bool rot : {false, true}) {
+      for (const int sub : {1, 4, 16}) {
+        ArrivalOptions o;
+        o.substeps = sub;
+        ScalarVolume tau;
+        const double t = seconds([&] { tau = arrival_time(rot ? rotation : uniform, rot ? seed : plane, box, d, pl, o); }, 3);
+        double s2 = 0, worst = 0;
+        long n = 0, misses = 0;
+        for (int k = 0; k < d.z; ++k)
+          for (int j = 0; j < d.y; ++j)
+            for (int i = 0; i < d.x; ++i) {
+              const glm::dvec3 p = pl.origin + (glm::dvec3(i, j, k) + 0.5) * pl.spacing;
+              double exact = -1;
+              if (!rot) {
+                exact = p.x - 0.2;
+              } else {
+                const glm::dvec3 q = p - c;
+                const double r = std::hypot(q.x, q.y);
+                double a = std::atan2(q.y, q.x);
+                if (a < 0) a += 2 * std::numbers::pi;
+                // Reached when the radius lies on the seed's x extent and z inside it.
+                if (r >= 0.05 && r <= 0.45 && p.z >= 0.1 && p.z <= 0.9) exact = a;
+              }
+              const bool reach = exact >= 0 && exact <= o.t_max;
+              const float got = tau.at(i, j, k);
+              const bool found = std::isfinite(got);
+              if (reach != found) {
+                ++misses;
+                continue;
+              }
+              if (!reach) continue;
+              const double e = got - exact;
+              s2 += e * e;
+              worst = std::max(worst, std::abs(e));
+              ++n;
+            }
+        md << "| " << (rot ? "rotation" : "uniform") << " | " << sub << " | " << fmt("%.3e", std::sqrt(s2 / std::max(1L, n)))
+           << " | " << fmt("%.3e", worst) << " | " << misses << " of " << n + misses << " | " << fmt("%.1f", t * 1e3)
+           << " |\n";
+      }
+    }
+    md << "\nVoxels within rounding of the seed's edges or of t_max can fall either way; such misses are "
+       << "counted, not hidden.\n\n";
+  }
+  {
+    md << "### Subsets against voxel resolution (rotation, 16 surfaces 0.05 apart)\n\n"
+       << "The exact subset of a voxel is floor(τ / 0.05) + 1 from the exact τ above. Lagrangian subsets "
+       << "voxelize the closed time volumes of the advected surfaces (refined at max_edge 0.05), Eulerian "
+       << "ones come from the computed τ. Misclassified: voxels whose subset differs from the exact one, of "
+       << "the voxels with a subset in either.\n\n"
+       << "| N³ | Lagrangian misclassified | Eulerian misclassified | wall time (ms, both) |\n|---:|---:|---:|---:|\n";
+    for (const int n : {16, 32, 64}) {
+      const Dims d{n, n, n};
+      const Placement pl{glm::dvec3(0.0), glm::dvec3(1.0 / n)};
+      TimeSurfaceOptions to;
+      ArrivalOptions ao;
+      ByteVolume lag, eul;
+      const double t = seconds([&] {
+        const TimeSurfaces ts = advect_time_surfaces(seed_mesh(seed), rotation, box, to);
+        lag = lagrangian_subsets(ts, d, pl);
+        eul = eulerian_subsets(arrival_time(rotation, seed, box, d, pl, ao), ao.dt, to.steps);
+      }, 1);
+      long any = 0, bad_l = 0, bad_e = 0;
+      for (int k = 0; k < n; ++k)
+        for (int j = 0; j < n; ++j)
+          for (int i = 0; i < n; ++i) {
+            const glm::dvec3 p = pl.origin + (glm::dvec3(i, j, k) + 0.5) * pl.spacing;
+            const glm::dvec3 q = p - c;
+            const double r = std::hypot(q.x, q.y);
+            double a = std::atan2(q.y, q.x);
+            if (a < 0) a += 2 * std::numbers::pi;
+            int exact = kNoSubset;
+            if (r >= 0.05 && r <= 0.45 && p.z >= 0.1 && p.z <= 0.9 && a < to.steps * to.dt) {
+              exact = int(std::floor(a / to.dt)) + 1;
+            }
+            const int l = lag.at(i, j, k), e = eul.at(i, j, k);
+            if (exact == kNoSubset && l == kNoSubset && e == kNoSubset) continue;
+            ++any;
+            bad_l += l != exact;
+            bad_e += e != exact;
+          }
+      md << "| " << n << " | " << fmt("%.2f%%", 100.0 * bad_l / std::max(1L, any)) << " | "
+         << fmt("%.2f%%", 100.0 * bad_e / std::max(1L, any)) << " | " << fmt("%.0f", t * 1e3) << " |\n";
+    }
+    md << "\nThe time surfaces of a rotation are planes, which the triangles hold exactly; the side walls "
+       << "that the seed's border sweeps are chords of circles, at most r (1 − cos(dt / 2)) = 1.4e-4 from "
+       << "them at r = 0.45. A voxel is misclassified only where its centre lies that close to a wall or "
+       << "within rounding of a surface.\n\n";
+  }
 }
 
 // ---- rendering ---------------------------------------------------------------------------
@@ -685,9 +862,10 @@ int main(int argc, char** argv) {
      << "consecutive fixed steps, printed only where both errors lie in the study's asymptotic range: below "
      << "its ceiling (a larger error has not settled; a chaotic line goes elsewhere) and at least 10 times "
      << "above its floor (the larger of round-off and the error at which halving the step stopped paying, "
-     << "an order below 2). RK4's global error is O(h^4), so its orders should lie near 4 (an invariant's "
-     << "drift, Hill's ψ, can fall faster). DP5(4) chooses its own steps, so it has no order: its rows give "
-     << "the error achieved over the tolerance asked for (atol = rtol).\n\n";
+     << "an order below 2), the floor taken per method. RK4's global error is O(h^4), so its orders should "
+     << "lie near 4 (an invariant's drift, Hill's ψ, can fall faster). The LIC table counts integrator steps "
+     << "instead of evaluations. DP5(4) chooses its own steps, so it has no order: where its error is a "
+     << "distance, its rows give the error achieved over the position tolerance asked for (atol = rtol).\n\n";
 
   // Rotation: exact circles.
   {
@@ -717,9 +895,12 @@ int main(int argc, char** argv) {
     const AnalyticDirectionField f(*analytic_field("hill"), d, pl);
     const glm::dvec3 seedw(0.62, 0.5, 0.45), c(0.5);
     const double a = 0.35, psi0 = hill_stream_function(seedw, c, a, 1.0);
-    const auto rows = streamline_study(f, f.to_voxel(seedw), 80, [&](const BasicStreamline<glm::dvec3>& l) {
-      return std::abs(hill_stream_function(f.to_world(l.points.back()), c, a, 1.0) - psi0) / std::abs(psi0);
-    });
+    const auto rows = streamline_study(
+        f, f.to_voxel(seedw), 80,
+        [&](const BasicStreamline<glm::dvec3>& l) {
+          return std::abs(hill_stream_function(f.to_world(l.points.back()), c, a, 1.0) - psi0) / std::abs(psi0);
+        },
+        /*distance_error=*/false);
     const OrderRange range = order_range(rows, 1e-14, 1e-2);
     md << "## Streamlines: Hill's spherical vortex (stream function invariant)\n\n"
        << "Seed inside the vortex, arc length 80 voxels of a 64³ grid; error = relative drift of the "
@@ -806,8 +987,8 @@ int main(int argc, char** argv) {
        << "64×64×16 voxels, L = 10 voxels, white noise; RMS difference (noise units, the noise is "
        << "uniform in [0, 1]) from the LIC whose sample points lie exactly on the circles at the "
        << "same arc-length spacing h, over voxels 3 to 28 voxels from the axis. The steps column counts "
-       << "integrator steps (an RK4 step evaluates the field 4 times, more where a folding step is cut into "
-       << "substeps; a DP5(4) attempt 6, rejected ones included); wall time is the "
+       << "integrator steps (an RK4 step evaluates the field 4 times, more where a step that folds or is "
+       << "unstable is cut into substeps; a DP5(4) attempt 6, rejected ones included); wall time is the "
        << "whole LIC on all threads. The LIC sums in float, and FastLIC deposits at the nearest voxel: "
        << "each has a floor that h does not lower. " << order_note(rows, "direct RK4", range) << "\n\n"
        << table(rows, "RMS LIC error", "integrator steps", range) << "\n";
@@ -818,6 +999,7 @@ int main(int argc, char** argv) {
        << "from the voxel centre), independent of h.\n\n";
   }
   extreme_study(md, out_dir);
+  time_study(md);
   render_study(md, out_dir);
   std::ofstream(out_dir + "/error-vs-runtime.md") << md.str();
   std::cout << "wrote " << out_dir << "/error-vs-runtime.md\n";
