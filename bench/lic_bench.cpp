@@ -142,6 +142,57 @@ int main(int argc, char** argv) {
                 "quantisation; median of %d): **%.2f s**.\n", repeat, bake256);
   }
   if (!only.empty()) return 0;
+  {
+    // FastLIC's accuracy floor and what its knobs buy: RMS difference from the direct LIC in
+    // units of the direct LIC's standard deviation, against the speed-up, at 128^3, L = 10,
+    // all threads. More hits per voxel average more deposits (each up to half a voxel from
+    // the centre, tent-weighted); a shorter extension traces shorter lines.
+    const int n = 128;
+    const Dims d{n, n, n};
+    const VectorVolume f = sample_field(*analytic_field("abc"), d, {glm::dvec3(0), glm::dvec3(1.0 / n)});
+    const ScalarVolume noise = white_noise(d, 1);
+    const LicInput in{&f, &noise, nullptr, glm::vec3(1)};
+    LicOptions o = base;
+    o.length_voxels = 10.0f;
+    ScalarVolume direct;
+    const double td = median_seconds(repeat, [&] { direct = lic_direct(in, o); });
+    double mean = 0, var = 0;
+    for (const float x : direct.values()) mean += x;
+    mean /= double(direct.size());
+    for (const float x : direct.values()) var += (x - mean) * (x - mean);
+    const double sigma = std::sqrt(var / double(direct.size()));
+    std::printf("\n### FastLIC: error against speed-up\n\nABC on 128³, L = 10, h = 0.5, all threads; error: "
+                "RMS difference from the direct LIC over all voxels, in units of the direct LIC's standard "
+                "deviation (%.4f); speed-up: the direct method's median time (%.2f s) over FastLIC's "
+                "median of %d. The aim of 0.15 σ at no less than 4× is ",
+                sigma, td, repeat);
+    struct Knob {
+      int min_hits;
+      float extension;
+    };
+    std::string rows;
+    bool met = false;
+    for (const Knob k : {Knob{1, 3.0f}, Knob{2, 3.0f}, Knob{4, 3.0f}, Knob{8, 3.0f}, Knob{16, 3.0f}, Knob{1, 1.0f},
+                         Knob{4, 1.0f}, Knob{1, 8.0f}}) {
+      LicOptions fo = o;
+      fo.min_hits = k.min_hits;
+      fo.extension = k.extension;
+      ScalarVolume fast;
+      LicStats st;
+      const double tf = median_seconds(repeat, [&] { fast = lic_fast(in, fo, {}, &st); });
+      double s2 = 0;
+      for (std::size_t i = 0; i < fast.size(); ++i) s2 += double(fast.values()[i] - direct.values()[i]) * (fast.values()[i] - direct.values()[i]);
+      const double err = std::sqrt(s2 / double(fast.size())) / sigma;
+      met = met || (err <= 0.15 && td / tf >= 4.0);
+      char b[256];
+      std::snprintf(b, sizeof b, "| %d | %g | %.2f | %.3f | %.2f | %.1f× |\n", k.min_hits, double(k.extension),
+                    st.mean_hits, err, tf, td / tf);
+      rows += b;
+    }
+    std::printf("%s by any row.\n\n| min_hits | extension (L) | hits/voxel | error (σ) | FastLIC (s) | speed-up |\n"
+                "|---:|---:|---:|---:|---:|---:|\n%s",
+                met ? "met" : "not met", rows.c_str());
+  }
   const int rn = 128;
   double ref_direct, ref_fast;
   reference_seconds(licbench, rn, 2, ref_direct, ref_fast);
