@@ -13,6 +13,7 @@
 #include "vlic/flow/time_surface.h"
 #include "vlic/renderer/cpu_reference.h"
 #include "vlic/renderer/renderer.h"
+#include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/scene/scene_desc.h"
@@ -788,6 +789,27 @@ void time_study(std::ostringstream& md) {
 
 // Image error of slicing and ray casting against the CPU reference (double precision,
 // 0.02-voxel steps) at several slice / sample spacings, against the GL frame time.
+// A frame of `v` and the median of 9 timed renders of it, read-back included; its row of
+// the rendering tables against `ref`, and its error.
+renderer::ImageError render_row(renderer::VolumeRenderer& r, const renderer::GpuVolume& vol,
+                                const renderer::ViewState& v, const renderer::ImageF& ref, std::ostringstream& md,
+                                double& ms) {
+  renderer::Image img = r.render(vol, v);
+  std::vector<double> t;
+  for (int i = 0; i < 9; ++i) {
+    const auto a = clk::now();
+    img = r.render(vol, v);
+    t.push_back(std::chrono::duration<double, std::milli>(clk::now() - a).count());
+  }
+  std::sort(t.begin(), t.end());
+  ms = t[4];
+  const renderer::ImageError e = renderer::compare(img, ref);
+  md << "| " << renderer::to_string(v.method) << " | " << fmt("%g", v.slice_spacing_voxels) << " | "
+     << fmt("%.5f", e.rmse) << " | " << fmt("%.1f", e.psnr_db) << " | " << fmt("%.3f", e.max_abs) << " | "
+     << fmt("%.2f%%", 100 * e.frac_over) << " | " << fmt("%.2f", ms) << " |\n";
+  return e;
+}
+
 void render_study(std::ostringstream& md, const std::string& out_dir) {
   md << "## Rendering: both GL methods against the CPU reference\n\n";
   std::unique_ptr<renderer::EglContext> ctx;
@@ -819,19 +841,9 @@ void render_study(std::ostringstream& md, const std::string& out_dir) {
     for (const float sp : {4.0f, 2.0f, 1.0f, 0.5f, 0.25f, 0.125f}) {
       v.method = m;
       v.slice_spacing_voxels = sp;
-      renderer::Image img = r.render(vol, v);
-      std::vector<double> t;
-      for (int i = 0; i < 9; ++i) {
-        const auto a = clk::now();
-        img = r.render(vol, v);
-        t.push_back(std::chrono::duration<double, std::milli>(clk::now() - a).count());
-      }
-      std::sort(t.begin(), t.end());
-      const renderer::ImageError e = renderer::compare(img, ref);
-      md << "| " << renderer::to_string(m) << " | " << fmt("%g", sp) << " | " << fmt("%.5f", e.rmse) << " | "
-         << fmt("%.1f", e.psnr_db) << " | " << fmt("%.3f", e.max_abs) << " | " << fmt("%.2f%%", 100 * e.frac_over)
-         << " | " << fmt("%.2f", t[4]) << " |\n";
-      rows.push_back({renderer::to_string(m), fmt("%g", sp), e.rmse, 0, t[4] * 1000.0});
+      double ms = 0;
+      const renderer::ImageError e = render_row(r, vol, v, ref, md, ms);
+      rows.push_back({renderer::to_string(m), fmt("%g", sp), e.rmse, 0, ms * 1000.0});
     }
   }
   bench::write_loglog_png(out_dir + "/images/error-render.png", series_of(rows, true));
@@ -840,6 +852,26 @@ void render_study(std::ostringstream& md, const std::string& out_dir) {
      << ". Both methods converge to the reference as the spacing shrinks until the 8-bit output "
      << "and the 8-bit LIC value set the floor (on llvmpipe slicing filters the volume on the 8-bit "
      << "sampler, the ray caster on the float sampler and rounds the value to the table's entry).\n\n";
+
+  // The semi-transparent preset of the same volume: most of it clear, streaks in depth.
+  v.lut = renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, b.histogram));
+  const renderer::ImageF ref_semi = renderer::render_reference(b.lic8, b.placement, v, {}, {0.02});
+  md << "### The semi-transparent preset\n\n"
+     << "The same volume, camera and reference renderer, through the `semi-transparent` preset placed from its "
+        "histogram.\n\n"
+     << "| method | spacing (voxels) | RMSE | PSNR (dB) | max | pixels off by > 8/255 | frame (ms) |\n"
+     << "|---|---:|---:|---:|---:|---:|---:|\n";
+  for (const auto m : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
+    for (const float sp : {1.0f, 0.5f, 0.25f}) {
+      v.method = m;
+      v.slice_spacing_voxels = sp;
+      double ms = 0;
+      (void)render_row(r, vol, v, ref_semi, md, ms);
+    }
+  }
+  md << "\nThe colour-table animation and clipping by time volumes have no CPU reference yet (the "
+        "reference renderer classifies by one table and clips by planes only), so their image error is not "
+        "measured here; their GL tests check them against constructed expectations.\n\n";
 }
 
 }  // namespace
