@@ -312,6 +312,7 @@ struct VariantResult {
   double rms = 0;                     // against the reference, over the seeds
   long non_finite = 0;                // NaN or Inf voxels of the whole LIC
   double ms = 0;                      // the whole LIC, median of 3 runs on all threads
+  double evals_per_step = 0;          // field evaluations over steps taken, over the half-lines
 };
 
 // The reference LIC value at each seed: both half-lines by DP5(4) at tolerance 1e-10 in
@@ -368,16 +369,20 @@ VariantResult run_variant(const ExtremeCase& c, const ScalarVolume& noise, const
   so.dp54 = v.opt.dp54;
   if (so.integrator == Integrator::kDp54) so.max_steps = 8 * n + 64;
   std::vector<double> reached;
+  double evals = 0, steps = 0;
   for (const glm::ivec3& sd : seeds) {
     for (const int sign : {1, -1}) {
       const auto line = trace(dir, glm::vec3(sd), sign, so);
       reached.push_back(double(line.points.size() - 1) / n);
       ++r.status[static_cast<std::size_t>(line.status)];
+      evals += double(line.evaluations);
+      steps += double(line.points.size() - 1);
     }
   }
   std::sort(reached.begin(), reached.end());
   r.len_median = reached[reached.size() / 2];
   r.len_p5 = reached[reached.size() / 20];
+  r.evals_per_step = steps > 0 ? evals / steps : -1;  // -1: no step taken
   return r;
 }
 
@@ -526,6 +531,7 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
   for (std::size_t i = 0; i < cases.size(); ++i) {
     if (cases[i].name.find("1e-8 to 1e8") != std::string::npos) mixed_index = i;
   }
+  std::string cost;  // the default RK4's field evaluations per step, case by case
   for (const ExtremeCase& c : cases) {
     const ScalarVolume noise = white_noise(c.field.dims(), 3);
     const std::vector<glm::ivec3> seeds = seeds_of(c.field.dims(), c.mask ? &*c.mask : nullptr);
@@ -533,6 +539,10 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
     for (const LicVariant& v : vars) {
       if (!refs.count(v.opt.step_voxels)) refs[v.opt.step_voxels] = reference_lic(c, noise, v.opt, seeds);
       const VariantResult r = run_variant(c, noise, v, seeds, refs[v.opt.step_voxels]);
+      if (&v == &vars.front()) {
+        cost += (cost.empty() ? "" : "; ") + c.name + " " +
+                (r.evals_per_step < 0 ? std::string("(no step)") : fmt("%.3f", r.evals_per_step));
+      }
       std::string method = v.name;
       if (c.lambda > 0 && v.opt.integrator == Integrator::kRk4 && v.opt.step_voxels * c.lambda > 2.785) {
         method += " ‡ (hλ = " + fmt("%.3g", v.opt.step_voxels * c.lambda) + ")";
@@ -546,6 +556,9 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
          << " | " << r.non_finite << " | " << fmt("%.1f", r.ms) << " |\n";
     }
   }
+  md << "\nWhat the cut steps cost: field evaluations per step of the default RK4 (h 0.5) over the seeds' "
+        "half-lines, 4 where no step is cut (a line's last step, the one that fails, counts too): "
+     << cost << ".\n";
   {
     const ExtremeCase& mixed = cases[mixed_index];
     const double limit = 1e-6 * double(max_speed(mixed.field));
