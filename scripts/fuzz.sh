@@ -4,9 +4,11 @@
 # (tests/fuzz/corpus/NAME/ is only read). Prints one line per target: executions, seconds,
 # crashes. A crash's input is left in BUILD/fuzz-out/NAME/ (crash-*, leak-*, timeout-*, oom-*).
 #
-# Usage: scripts/fuzz.sh [--seconds N] [--target NAME]... [--summary FILE]
-#                        [--build-dir DIR] [--jobs N]
+# Usage: scripts/fuzz.sh [--seconds N] [--runs N] [--target NAME]... [--summary FILE]
+#                        [--build-dir DIR] [--jobs N] [--workers N]
 #   --seconds N     time per target (default 60)
+#   --runs N        also stop a target after N executions, split evenly over its workers
+#                   (whichever of the two comes first; default no count)
 #   --target NAME   run only NAME (repeatable; default every tests/fuzz/fuzz_*.cpp)
 #   --summary FILE  also write the figures as JSON (docs/reliability.md is written from it)
 #   --build-dir DIR the fuzz build folder (default build-fuzz)
@@ -24,6 +26,7 @@ summary=""
 build=build-fuzz
 jobs="$(nproc)"
 workers=1
+runs=""
 targets=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -33,12 +36,14 @@ while [ $# -gt 0 ]; do
     --build-dir) build="$2"; shift 2 ;;
     --jobs) jobs="$2"; shift 2 ;;
     --workers) workers="$2"; shift 2 ;;
-    -h | --help) sed -n '2,19p' "$0"; exit 0 ;;
+    --runs) runs="$2"; shift 2 ;;
+    -h | --help) sed -n '2,21p' "$0"; exit 0 ;;
     *) echo "fuzz: unknown argument: $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 case "$seconds" in '' | *[!0-9]*) echo "fuzz: --seconds needs a whole number" >&2; exit 2 ;; esac
 case "$workers" in '' | 0 | *[!0-9]*) echo "fuzz: --workers needs a whole number above 0" >&2; exit 2 ;; esac
+case "$runs" in '' ) ;; 0 | *[!0-9]*) echo "fuzz: --runs needs a whole number above 0" >&2; exit 2 ;; esac
 
 if ! command -v clang >/dev/null || ! command -v clang++ >/dev/null; then
   echo "fuzz: SKIP: no clang/clang++ on PATH (scripts/install-deps.sh installs Debian's clang)"
@@ -99,6 +104,7 @@ for t in "${targets[@]}"; do
   args=(-max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len="$(max_len_of "$t")"
         -print_final_stats=1 -artifact_prefix="$out/")
   if [ -f "tests/fuzz/$t.dict" ]; then args+=(-dict="tests/fuzz/$t.dict"); fi
+  if [ -n "$runs" ]; then args+=(-runs=$(((runs + workers - 1) / workers))); fi
   asan_options="${ASAN_OPTIONS:-}"
   if [ "$t" = fuzz_vdb ]; then
     # OpenVDB's errors happen in read_vdb_file's child, where they are contained: libFuzzer
