@@ -59,7 +59,8 @@ using FieldParams = std::map<std::string, double>;
 ///                 y - cy = (y0 - cy) exp(-k (x - x0)) collapse onto y = cy over a length
 ///                 1/k, far below a voxel.
 ///
-/// Returns std::nullopt and sets `error` for an unknown name or parameter.
+/// Returns std::nullopt and sets `error` for an unknown name or parameter, or a parameter
+/// value that is not finite.
 [[nodiscard]] std::optional<AnalyticField> analytic_field(std::string_view name,
                                                           const FieldParams& params,
                                                           const glm::dvec3& lo,

@@ -17,8 +17,12 @@ struct LicOptions {
   Integrator integrator = Integrator::kRk4;
   Dp54Options dp54;                  // when integrator == kDp54
   // FastLIC only:
-  int min_hits = 1;                  // every voxel gets at least this many hits, [1, 64]
-  float extension = 3.0f;            // each long streamline runs (1 + extension) L per side, [0, 64]
+  // A voxel with fewer hits seeds a long streamline when a scan reaches it, [1, 64]: RK4
+  // scans each block twice (the first skipping voxels a line in flight will reach), DP5(4)
+  // once, and a line that ends at once (a critical point) adds one hit, so such voxels may
+  // end with fewer (LicStats::min_hits).
+  int min_hits = 1;
+  float extension = 3.0f;            // long streamlines: up to (1 + extension) L per side, [0, 64]
   int block_voxels = 32;             // side of the independent blocks, [8, 256]
 };
 
@@ -42,10 +46,10 @@ struct LicInput {
 
 /// Statistics of a LIC run.
 struct LicStats {
-  double streamlines = 0;        // streamlines traced (2 per voxel for the direct method)
+  double streamlines = 0;        // streamlines traced (direct: 2 per voxel, masked voxels too)
   double steps = 0;              // integrator steps
-  double min_hits = 0;           // FastLIC: the fewest hits of any voxel
-  double mean_hits = 0;          // FastLIC: hits per voxel
+  double min_hits = 0;           // FastLIC: the fewest hits of a voxel in the mask (0 if none)
+  double mean_hits = 0;          // FastLIC: hits of the voxels in the mask / all voxels
 };
 
 /// Direct LIC with the box kernel of the paper's equation 2:

@@ -15,8 +15,9 @@ namespace vlic::flow {
 /// Sparse noise after Interrante (paper ref. [15]): spots of radius `spot_radius` voxels
 /// (a smooth bump, 1 at the centre falling to 0 at the radius) at random voxel centres, on
 /// a background of 0. `density` is the expected number of spot centres per voxel, in
-/// (0, 1]. Counter-based like white_noise(), so independent of the thread count.
-/// Cost: (2 r + 1)^3 hash evaluations per voxel.
+/// (0, 1]; `spot_radius` in [0.5, 16] (std::invalid_argument outside either range).
+/// Counter-based like white_noise(), so independent of the thread count. Cost: (2 r + 1)^3
+/// neighbours visited per voxel (r = ceil(spot_radius)), a hash for each within the radius.
 [[nodiscard]] ScalarVolume sparse_noise(Dims dims, std::uint64_t seed, double density,
                                         double spot_radius);
 

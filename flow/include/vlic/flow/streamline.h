@@ -21,7 +21,8 @@ namespace vlic::flow {
 enum class StreamlineStatus : std::uint8_t {
   kOk,              ///< reached the requested arc length
   kLeftDomain,      ///< the next step would leave the volume
-  kCriticalPoint,   ///< speed below the threshold relative to the field's scale
+  kCriticalPoint,   ///< speed below the threshold relative to the field's scale, or the direction
+                    ///< reverses within a step (RK4: a fold at every cut; DP5(4): at h_min)
   kNonFinite,       ///< the field gave NaN or infinity
   kStepLimit,       ///< hit the maximum number of steps
 };
@@ -451,7 +452,7 @@ using Streamline = BasicStreamline<glm::vec3>;
 
 /// Traces from `seed` forward (direction +1) or backward (-1) for opt.length_voxels,
 /// emitting points every opt.step_voxels of arc length. Never loops endlessly (max_steps)
-/// and never emits a non-finite point.
+/// and, from a finite seed, never emits a non-finite point (points[0] is the seed as given).
 template <class F>
 [[nodiscard]] BasicStreamline<typename F::vec> trace(const F& f, const typename F::vec& seed,
                                                      int direction, const StreamlineOptions& opt) {

@@ -18,10 +18,11 @@ namespace vlic::flow {
 /// a ray along +x from the centre (a self-intersecting mesh counts by parity too). Exact
 /// for the voxel centres; a ray through an edge or vertex is counted by one of the
 /// triangles sharing it (a top-left rule on the yz projection), and a crossing at a
-/// centre's own x counts for that centre, so centres on the surface go to one side
+/// centre's own x counts only for the centres before it (centre i is inside when an odd
+/// number of crossings lie at x > i), so centres on the surface go to one side
 /// consistently (a box with corners on centres holds exactly its extent in voxels).
 /// Throws std::invalid_argument for an index out of range, a non-finite vertex, bad dims
-/// or a placement whose spacing is not finite and > 0.
+/// or a placement whose origin is not finite or whose spacing is not finite and > 0.
 [[nodiscard]] ByteVolume voxelize_closed(const TriMesh& closed, Dims dims, const Placement& placement);
 
 /// Subset value meaning "no time surface passes here".
@@ -51,7 +52,8 @@ inline constexpr float kNotReached = std::numeric_limits<float>::infinity();
 /// below 1e-12 box diagonals per unit time) or meets a non-finite velocity. Voxels on the
 /// seed (on the rectangle, or inside the sphere or the box) get 0. Multithreaded; the result does not
 /// depend on the thread count. Throws std::invalid_argument for bad options, a degenerate
-/// seed (zero normal, u_axis parallel to it, extent or radius <= 0) or box.
+/// seed (zero normal, u_axis parallel to it, extent, radius or box size <= 0; the extent is
+/// checked for a box seed too) or box.
 [[nodiscard]] ScalarVolume arrival_time(const VelocityField& v, const SeedShape& seed, const Box& box, Dims dims,
                                         const Placement& placement, const ArrivalOptions& opt);
 

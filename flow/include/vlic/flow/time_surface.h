@@ -95,7 +95,8 @@ struct TimeSurfaceOptions {
   int substeps = 4;        // RK4 steps per dt, [1, 1024]
   double max_edge = 0.05;  // world units: longer edges are swapped or split after each step, > 0
                            // (+inf: no refinement)
-  // A vertex stalls where |v| < stall_fraction * (largest |v| seen at the seed).
+  // A vertex stalls where |v| <= stall_fraction * (largest |v| seen at the seed vertices
+  // inside the box), [0, 1).
   double stall_fraction = 1e-6;
   // Refinement stops growing the mesh beyond this many vertices (and says so).
   int max_vertices = 1 << 20;
@@ -122,7 +123,7 @@ struct TimeSurfaces {
   std::vector<std::vector<std::array<std::uint32_t, 3>>> triangles;  // [step]: that step's topology
   std::vector<int> born;                                             // [vertex]
   std::vector<VertexState> state;                                    // [vertex], at the end
-  bool closed_seed = false;  // the seed was closed (a sphere): every surface is closed
+  bool closed_seed = false;  // the seed was closed (a sphere or a box): every surface is closed
   double dt = 0.0;
   TimeSurfaceReport report;
 
@@ -159,7 +160,7 @@ struct TimeSurfaces {
 /// The border is the edges of step b's triangles that no other triangle shares; each
 /// border edge i -> j gives, for s = a .. b-1, the quad i_s j_s j_{s+1} i_{s+1} (two
 /// triangles, split along its shorter diagonal), with new vertices for the border at the
-/// steps strictly between a and b. A closed surface (a sphere seed) has no border: the
+/// steps strictly between a and b. A closed surface (a sphere or box seed) has no border: the
 /// result is the shell between surface a and surface b, also for a = 0. Vertices: those
 /// step b uses at step b, then the same at step a, then the border rings.
 [[nodiscard]] TriMesh closed_time_volume(const TimeSurfaces& ts, int a, int b);

@@ -18,7 +18,9 @@ struct Limits {
   std::size_t max_message_bytes = 64 * 1024;  // text message size, bytes
   int max_depth = 8;                          // JSON nesting depth
   int max_image_size = 4096;                  // width and height, pixels
-  std::size_t max_string_bytes = 4096;        // any string field, bytes
+  // A string field, bytes (in replies, the entries of `fields` and the scalar's and
+  // presets' names are not checked).
+  std::size_t max_string_bytes = 4096;
   std::size_t max_points = 256;               // control points per transfer-function list
 };
 
@@ -42,7 +44,7 @@ using Decoded = std::variant<T, DecodeError>;
 /// Encodes a client request (used by clients and tests).
 [[nodiscard]] std::string encode_request(const Request& r);
 
-/// Decodes a server reply (used by clients).
+/// Decodes a server reply (used by clients). Fields it does not know are ignored, not refused.
 [[nodiscard]] Decoded<Reply> decode_reply(std::string_view text, const Limits& limits = {});
 /// Encodes a server reply.
 [[nodiscard]] std::string encode_reply(const Reply& r);

@@ -20,7 +20,7 @@ enum class ImageFormat { kPng, kJpeg };
 // ---- client -> server -------------------------------------------------------------------
 
 struct Hello {
-  std::string token;   // the server's access token, hex
+  std::string token;   // the server's access token (32 hex digits unless a token file sets it)
   std::string client;  // free-form client name, for logs, <= 64 bytes
   int protocol = kProtocolVersion;
   friend bool operator==(const Hello&, const Hello&) = default;
@@ -60,7 +60,7 @@ struct RenderCmd {
   // Interactive frames: rendered at width / reduction x height / reduction (at least 1).
   // After the server's still delay without a newer render request from the session, it
   // sends the still frame by itself: the session's latest view at full size (PNG, or JPEG
-  // of quality 95), its header marked "still" and carrying this request's id.
+  // of quality at least 95), its header marked "still" and carrying this request's id.
   int reduction = 1;  // [1, 8]
   std::optional<Vec3> background;  // linear RGB, each in [0, 1]; lasts like method and spacing
   friend bool operator==(const RenderCmd&, const RenderCmd&) = default;
@@ -179,9 +179,11 @@ struct ClipGeometryCmd {
 
 /// Animation frame (paper §6, §7) of a scene with time surfaces. "lut": the subsets'
 /// colour table shifted by `frame` subsets ("style" "colour": every subset its own hue;
-/// "opacity": one subset visible at a time). "clip": clip_geometry's volume becomes
-/// `frame` (modulo the volumes there are), with the session's clip method and side.
-/// "off" ends the animation.
+/// "opacity": one subset at full opacity, the two behind it at 1/2 and 1/4, the rest
+/// hidden). "clip": clip_geometry's volume becomes `frame` modulo the places it can take
+/// (time_volumes - width + 1; time_volumes + 1 with join "box"), with the method, side
+/// and width of the session's clip_geometry when one is enabled (else texture, inside,
+/// width 1). "off" ends the animation.
 enum class AnimationMode { kOff, kLut, kClip };
 [[nodiscard]] const char* to_string(AnimationMode m);
 struct AnimationCmd {
@@ -274,7 +276,9 @@ struct SceneInfo {
   std::array<int, 3> dims{};          // voxels
   Vec3 origin{};                      // world position of the box's low corner
   Vec3 spacing{};                     // world units per voxel
-  std::vector<std::string> fields;    // volumes available ("lic", "voi")
+  // Volumes available: "lic"; "voi" with a volume of interest; "subsets" and
+  // "arrival_time" with time surfaces; the scalar's name; "surface" when there is one.
+  std::vector<std::string> fields;
   int time_volumes = 0;               // time surfaces after the seed (0: the scene has none)
   std::vector<std::uint64_t> histogram;  // 256 bins of the 8-bit LIC (bin 0: outside the VOI)
   std::optional<ScalarInfo> scalar;      // "speed", or the scene's own scalar grid
@@ -294,7 +298,7 @@ struct Stats {
   double last_render_ms = 0.0;          // the session's last frame
   double last_encode_ms = 0.0;
   int last_slices = 0;                  // slicing: slices drawn
-  double last_occupied_fraction = 1.0;  // bricks the table left visible
+  double last_occupied_fraction = 1.0;  // bricks the tables, aux range and time window left visible
   int last_stencil_slices = 0;          // stencil clipping: slices with a stencil pass
   int last_clip_triangles = 0;          // stencil clipping: the closed mesh's triangles
   std::uint64_t server_frames = 0;      // frames sent to every session
@@ -304,9 +308,9 @@ struct Stats {
 };
 
 /// The answer to bye; the server closes the session after it (and sends it unasked to
-/// every session when it shuts down).
+/// every authenticated session when it shuts down, and to one silent for its idle timeout).
 struct Bye {
-  std::string reason;  // "client" (the client asked) or "shutdown"
+  std::string reason;  // "client" (the client asked), "shutdown" or "idle"
   friend bool operator==(const Bye&, const Bye&) = default;
 };
 
@@ -318,7 +322,9 @@ struct SceneEntry {
   friend bool operator==(const SceneEntry&, const SceneEntry&) = default;
 };
 struct SceneList {
-  std::vector<SceneEntry> scenes;  // sorted by name
+  // Sorted by name; the session's own scene comes first when the directory lists none of
+  // its name.
+  std::vector<SceneEntry> scenes;
   std::string current;             // the scene this session views
   friend bool operator==(const SceneList&, const SceneList&) = default;
 };

@@ -20,7 +20,7 @@ namespace vlic::renderer {
 /// and colour premultiplied by alpha'. Float, because at fine spacings alpha' is small
 /// and 8 bits would leave a handful of levels. A sample of intensity s in [0, 255] takes
 /// the linear interpolation of entries floor(s) and floor(s) + 1 (premultiplied colours
-/// blend correctly).
+/// blend correctly); with TableFetch::kTexel the GL renderer takes entry round(s) instead.
 using ClassifiedLut = std::array<glm::vec4, 256>;
 [[nodiscard]] ClassifiedLut classified_lut(const Lut& lut, int shift, double spacing_voxels);
 

@@ -31,7 +31,8 @@ struct ImageF {
 /// the table's opacity correction holds for every ray: the oracle for perspective slicing,
 /// whose planar slices lie spacing / cos(theta) apart along a ray at angle theta from the
 /// view axis (the GL slicer corrects for that per pixel). No early ray termination. The
-/// method and slice spacing of `view` are ignored. `aux` is the second volume for the
+/// method, slice spacing, colour-table animation and geometry clipping of `view` are
+/// ignored (only checked, by check_view). `aux` is the second volume for the
 /// view's aux range and fusion table; with `aux_zero_undefined` its byte 0 is undefined,
 /// interpolated like a masked volume (VolumeRenderer::upload_aux). Throws RendererError for an invalid view.
 /// Multithreaded (TBB).

@@ -14,7 +14,7 @@ class RendererError : public std::runtime_error {
 };
 
 struct EglOptions {
-  int device = -1;               // EGL device index to use; -1 tries each in turn
+  int device = -1;               // EGL device index to use (of the first 16); -1 tries each in turn
   bool allow_surfaceless = true; // fall back to EGL_PLATFORM_SURFACELESS_MESA (only when device < 0)
 };
 

@@ -41,16 +41,17 @@ struct CameraRay {
 /// of view (orthographic: the sphere's diameter fits the narrower side, the eye 3 radii
 /// from the centre). So the whole box is in view from any direction. `up` is replaced by
 /// the axis least along the view direction where it is parallel to it. Throws nothing; a
-/// degenerate box is treated as one of side 1e-9.
+/// degenerate box gets a bounding sphere of radius 1e-9.
 [[nodiscard]] Camera frame_box(const glm::dvec3& lo, const glm::dvec3& hi, const Camera& like, double aspect = 1.0);
 
 /// 256-entry RGBA lookup table, straight (not premultiplied) alpha. Alpha is the opacity
 /// of one voxel-length of material; the renderer corrects it for its sample distance.
 using Lut = std::array<glm::u8vec4, 256>;
 
-/// The default table: luminance ramp over the middle of the 8-bit range with a constant,
-/// fairly high opacity (the paper's "opaque" setting, §4 Fig. 3 left), slightly tinted;
-/// entry 0 (outside the volume of interest) is transparent.
+/// The default table: luminance ramp over the middle of the 8-bit range (48..208) with a
+/// fairly high opacity rising along it from 0.20 to 0.35 per voxel length (the paper's
+/// "opaque" setting, §4 Fig. 3 left), slightly tinted; entry 0 (outside the volume of
+/// interest) is transparent.
 [[nodiscard]] Lut default_lut();
 
 /// `lut` with entries 1..255 rotated cyclically by `shift` (entry i shows what entry
@@ -120,8 +121,9 @@ struct ViewState {
   };
   std::optional<SubsetAnimation> subset_animation;
   /// Clipping by a closed time volume (paper §7). kStencil: the closed mesh given to
-  /// render() is drawn into the stencil buffer for every slice (Westermann's frame-buffer
-  /// locking; slicing only). kTexture: the arrival-time texture (upload_arrival) is tested
+  /// render() goes into the stencil buffer slab by slab, the part between each slice in
+  /// its depth range and the previous one (Westermann's frame-buffer locking; slicing
+  /// only). kTexture: the arrival-time texture (upload_arrival) is tested
   /// per sample against the window [tau_lo, tau_hi] (both methods; cost independent of any
   /// mesh). `keep_inside` false keeps the exterior instead.
   enum class GeometryClipMethod : std::uint8_t { kStencil, kTexture };

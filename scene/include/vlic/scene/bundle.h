@@ -42,7 +42,8 @@ struct Bundle {
   std::string hash;                 // bake_hash() of the scene it was baked from
   flow::Placement placement;
   flow::ScalarVolume lic;           // float LIC, as baked
-  std::optional<flow::ByteVolume> mask;  // volume of interest (1 inside), when the scene has one
+  std::optional<flow::ByteVolume> mask;  // volume of interest (1 inside), when the scene has one or
+                                         // the field has undefined (non-finite) vectors
   flow::QuantizeWindow window;      // contrast window of the 8-bit volume (inside the mask)
   flow::ByteVolume lic8;            // quantize(lic, window, mask): 0 = outside the VOI
   std::array<std::uint64_t, 256> histogram{};  // of lic8
@@ -63,19 +64,23 @@ using BakeProgress = std::function<void(std::string_view stage, double fraction)
 [[nodiscard]] std::uint64_t bake_memory_bytes(const SceneDesc& s);
 
 /// Throws SceneError with both figures when bake_memory_bytes(s) exceeds `available`
-/// bytes. bake() calls it with the machine's MemAvailable before it allocates anything.
+/// bytes. bake() calls it with the machine's MemAvailable, when that is known (non-zero),
+/// before it allocates any volume.
 void check_bake_memory(const SceneDesc& s, std::uint64_t available);
 
 /// The machine's available memory (MemAvailable of /proc/meminfo), bytes; 0 when unknown.
 [[nodiscard]] std::uint64_t available_memory_bytes();
 
-/// Runs the bake pipeline: sample the field, make the noise, LIC, quantise. `field_out`,
-/// when given, receives the sampled field (load_field's, without the scalar grid), so
-/// that a caller who needs it too does not sample or resample it again.
+/// Runs the bake pipeline: sample the field, make the noise, LIC, quantise, and the time
+/// data for a scene with time surfaces. `field_out`, when given, receives the sampled
+/// field (load_field's, without the scalar grid), so that a caller who needs it too does
+/// not sample or resample it again.
 [[nodiscard]] Bundle bake(const SceneDesc& s, const BakeProgress& progress = {},
                           flow::VectorVolume* field_out = nullptr);
 
-/// Writes `b` to directory `dir` atomically (a temporary sibling, then a rename).
+/// Writes `b` to directory `dir` through a temporary sibling and a rename, so that `dir`
+/// never holds a partial bundle; an existing `dir` is removed just before the rename, so
+/// for that moment there is none.
 void write_bundle(const Bundle& b, const std::filesystem::path& dir);
 
 /// Reads a bundle directory. Throws SceneError saying what is wrong (missing file,

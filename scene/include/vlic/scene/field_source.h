@@ -23,11 +23,13 @@ struct FieldSource {
 /// voxel is itself undefined and masked, so fill values never leak into the field; the
 /// box is the grid's active voxel-edge box unless the scene gives one. Throws SceneError
 /// naming the file and the problem (missing file or grid, wrong type, corrupt file,
-/// absurd size) before any large allocation. When the scene's `voi.scalar` names a grid
-/// (anything but "speed"), that float grid of the same file is resampled trilinearly
-/// into `voi_scalar`; `field.scalar_grid` likewise into `scalar` unless `with_scalar` is
-/// false (the bake does not need it; the grid is checked anyway). In both, a voxel whose
-/// interpolation touches an undefined value (non-finite, or `field.undefined_value`) is NaN.
+/// absurd size); all but the vector grid's type are checked before the dense volumes are
+/// allocated (the file itself, at most 2 GiB, is read first). When the scene's
+/// `voi.scalar` names a grid (anything but "speed"), that float grid of the same file is
+/// resampled trilinearly into `voi_scalar`; `field.scalar_grid` likewise into `scalar`
+/// unless `with_scalar` is false (the bake does not need it; the grid is checked anyway).
+/// In both, a voxel whose interpolation touches an undefined value (non-finite, or
+/// `field.undefined_value`) is NaN.
 [[nodiscard]] FieldSource load_field(const SceneDesc& s, bool with_scalar = true);
 
 }  // namespace vlic::scene

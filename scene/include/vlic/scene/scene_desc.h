@@ -95,7 +95,7 @@ struct ViewDesc {
   bool eye_given = false;     // the scene file names "eye"
   bool target_given = false;  // ... and "target"
   glm::dvec3 up{0.0, 1.0, 0.0};
-  double fov_deg = 30.0;  // vertical field of view, degrees, (0, 180)
+  double fov_deg = 30.0;  // vertical field of view, degrees, (0, 179]
   // The first transfer function of a session: a preset's name ("opaque",
   // "semi-transparent"; the server checks it when it loads the scene), placed from the
   // scene's histogram; empty: the renderer's default table.
@@ -123,7 +123,8 @@ struct SceneDesc {
 
 /// Limits on scene files, checked before anything is allocated.
 inline constexpr std::size_t kMaxSceneFileBytes = 1 << 20;
-/// A VDB field file larger than this is refused (bake_hash reads every byte of it).
+/// A VDB field file larger than this is refused by bake_hash (which reads every byte of
+/// it); load_field (read_vdb_file's default) already refuses one over 2 GiB.
 inline constexpr std::uintmax_t kMaxFieldFileBytes = std::uintmax_t{64} << 30;
 
 /// Parses scene JSON text; relative paths resolve against `base_dir`. Throws SceneError naming the JSON path and what is wrong
@@ -138,8 +139,8 @@ inline constexpr std::uintmax_t kMaxFieldFileBytes = std::uintmax_t{64} << 30;
 [[nodiscard]] bool is_valid_scene_name(std::string_view name);
 
 /// Hex digest of everything that affects the bake (field and its parameters, the bytes of
-/// a VDB field file, resolution, box, VOI, LIC and noise parameters, bake format version)
-/// and nothing else: a scene that changes only its view keeps its hash.
+/// a VDB field file, resolution, box, VOI, LIC and noise parameters, time surfaces, bake
+/// format version) and nothing else: a scene that changes only its view keeps its hash.
 ///
 /// A VDB field file's bytes are read once per version of the file: the process keeps the
 /// digest of each file (the last 1024) by its device, inode, size, modification and

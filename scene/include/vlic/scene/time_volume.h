@@ -9,7 +9,9 @@
 namespace vlic::scene {
 
 struct ClipVolume {
-  flow::TriMesh mesh;                  // closed, outward, world units
+  // Closed, world units; outward (clip_volume: where the seed's normal points downstream,
+  // else inside out, as closed_time_volume() makes it).
+  flow::TriMesh mesh;
   long triangles_before = 0;           // of closed_time_volume()
   long triangles_after = 0;            // after simplification
   double error = 0.0;                  // the simplifier's own error bound, world units

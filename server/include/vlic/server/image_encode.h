@@ -1,4 +1,4 @@
-// PNG and JPEG encoding into memory with OpenImageIO.
+// PNG (png_write.h: zlib, in parallel strips) and JPEG (OpenImageIO) encoding into memory.
 #pragma once
 
 #include "vlic/protocol/messages.h"
@@ -22,7 +22,8 @@ struct EncodeOptions {
 
 /// Encodes an RGBA8 image (rows top to bottom). PNG keeps alpha unless every pixel is
 /// opaque (then it is RGB, which decodes to the same picture); JPEG drops it (frames are
-/// opaque). Throws EncodeError with OpenImageIO's message on failure.
+/// opaque). Throws EncodeError when the pixel buffer does not match the size, or with the
+/// encoder's (zlib's or OpenImageIO's) message on failure.
 [[nodiscard]] std::vector<std::uint8_t> encode_image(const renderer::Image& img,
                                                      protocol::ImageFormat format,
                                                      const EncodeOptions& opt = {});

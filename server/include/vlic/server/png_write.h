@@ -8,8 +8,9 @@
 namespace vlic::server {
 
 /// PNG bytes of `pixels` (rows top to bottom, `channels` 3 or 4 interleaved). `level`:
-/// zlib level [0, 9]; `strips`: how many parts to compress in parallel (each at least 16
-/// rows). Throws std::invalid_argument for an empty image or other channel counts.
+/// zlib level [0, 9] (clamped); `strips`: how many parts to compress in parallel (each at
+/// least 16 rows; one strip for an image of fewer). Throws std::invalid_argument for an
+/// empty image, null pixels or other channel counts, std::runtime_error when zlib fails.
 [[nodiscard]] std::vector<std::uint8_t> write_png(const std::uint8_t* pixels, int width, int height, int channels,
                                                   int level = 1, int strips = 4);
 

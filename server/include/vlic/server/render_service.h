@@ -52,9 +52,11 @@ struct RenderFailure {
 [[nodiscard]] RenderFailure superseded_failure();
 
 using RenderResult = std::variant<EncodedFrame, RenderFailure>;
-/// Called exactly once per submitted job (never for a dropped session's), on the render,
-/// the encoder or the clip-volume builder thread (or on the submitting thread for a
-/// superseded job): keep it short and thread-safe.
+/// Called exactly once per submitted job, except for one still pending (queued, or waiting
+/// for its clip volume) when its session is dropped: a job already taken for drawing or
+/// encoding is answered anyway. Called on the render, the encoder or the clip-volume
+/// builder thread, or on the submitting thread for a job superseded there or submitted
+/// after stop(): keep it short and thread-safe.
 using RenderCallback = std::function<void(RenderResult)>;
 
 struct RenderJob {
@@ -96,8 +98,10 @@ class RenderBackend {
 class RenderService final : public RenderBackend {
  public:
   /// Starts the render thread and creates the context. A scene is uploaded when a job
-  /// first names it (or by preload), and its GPU objects are released once no job or
-  /// session holds it any more. Throws renderer::RendererError when no context can be made.
+  /// first names it (or by preload), and its GPU objects are released at the render
+  /// thread's next job after its last holder (a job, a session, the registry's recent
+  /// scenes) has let it go (or at stop()).
+  /// Throws renderer::RendererError when no context (or renderer) can be made.
   explicit RenderService(const RenderServiceOptions& opt);
   ~RenderService() override;  // stop()
   /// Stops the render thread and joins it; pending jobs are answered "busy". Idempotent.
@@ -109,7 +113,8 @@ class RenderService final : public RenderBackend {
   void submit(SessionId session, RenderJob job) override;
   void drop(SessionId session) override;
   /// Uploads `scene` now (on the render thread) so that its first frame does not wait for
-  /// it; returns once done. Throws what the upload threw.
+  /// it; returns once done. Throws renderer::RendererError with the failure's code and
+  /// message when the upload fails (or the service has stopped).
   void preload(std::shared_ptr<const LoadedScene> scene);
 
   [[nodiscard]] const renderer::GlInfo& gl_info() const { return gl_info_; }

@@ -71,7 +71,7 @@ class SceneRegistry {
   using ProgressFn = std::function<void(const std::string& stage, double fraction)>;
   /// The end of a load: the scene, or a null one with an error code (protocol::code::*) and
   /// message. Called on the worker or the lister thread, or on the calling thread when the
-  /// scene was already in memory.
+  /// scene was already in memory or the registry has stopped.
   using DoneFn = std::function<void(std::shared_ptr<const LoadedScene>, const std::string& code,
                                     const std::string& message)>;
 
@@ -82,8 +82,9 @@ class SceneRegistry {
   SceneRegistry& operator=(const SceneRegistry&) = delete;
 
   /// The scene files of the directory with a valid name, sorted; whether each is baked
-  /// (its bundle is in the cache) and loaded. Files that do not parse are left out (and
-  /// logged).
+  /// (its bundle is in the cache: looked up once per version, time and size, of the scene
+  /// file, and set by a load, so a bundle removed or a field file changed since is not
+  /// seen) and loaded. Files that do not parse are left out (and logged).
   [[nodiscard]] std::vector<protocol::SceneEntry> list() const;
 
   /// list() on the registry's lister thread, `done` called there: the network thread reads
@@ -99,9 +100,10 @@ class SceneRegistry {
   /// both get its progress and result.
   void load(const std::string& name, ProgressFn progress, DoneFn done);
 
-  /// Cancels the bake in flight (at its next progress step) and joins the worker; no
-  /// callback of a load is called after it returns. Call it before destroying what the
-  /// callbacks post to. Idempotent.
+  /// Cancels the bake in flight (at its next progress step) and joins the worker and the
+  /// lister; no callback of a load already asked for is called after it returns (a load
+  /// asked for later is answered on the calling thread at once). Call it before destroying
+  /// what the callbacks post to. Idempotent.
   void stop();
 
  private:

@@ -25,14 +25,14 @@ struct ServerOptions {
   std::size_t max_sessions = 64;     // authenticated WebSocket sessions at once, >= 1
   // WebSockets that have not said hello yet hold no session slot: at most this many at
   // once, of one client address at most `max_preauth_per_address`; beyond, the oldest of
-  // them (of that address first) is closed to make room.
+  // that address (when it is at its limit), else the oldest of all, is closed to make room.
   std::size_t max_preauth = 32;
   std::size_t max_preauth_per_address = 8;
   // TCP connections at once (HTTP and WebSocket): 0 takes RLIMIT_NOFILE (raised to its hard
-  // limit where allowed) less a reserve for the server's own files, so that accept never
-  // runs out of descriptors. At the cap, the oldest connection waiting for a request (or
-  // for hello) is closed to make room; one address holds at most
-  // `max_waiting_per_address` connections waiting for a request.
+  // limit, at most 2^20, where allowed) less a reserve for the server's own files, so that
+  // accept never runs out of descriptors; a larger value is lowered to that. At the cap,
+  // the oldest connection waiting for a request (or for hello) is closed to make room; one
+  // address holds at most `max_waiting_per_address` connections waiting for a request.
   std::size_t max_connections = 0;
   std::size_t max_waiting_per_address = 32;
   std::chrono::seconds first_request_timeout{5};  // a new connection must send its request by then
@@ -48,21 +48,22 @@ struct ServerOptions {
   std::chrono::seconds hello_timeout{5};   // a session without hello this long is closed
   std::chrono::seconds write_timeout{30};  // one outgoing message unwritten this long: the session is dropped
   // Browsers send Origin with a WebSocket upgrade: one that is not this server's own page
-  // (http://127.0.0.1:PORT, http://localhost:PORT, http://[::1]:PORT and http://HOST:PORT
-  // of the listen address) nor in this list is refused (403). Clients that send no Origin
-  // (the CLI, scripts) are not affected.
+  // (http://127.0.0.1:PORT, http://localhost:PORT, http://[::1]:PORT and, unless it is a
+  // wildcard, http://HOST:PORT of the listen address) nor in this list is refused (403).
+  // Clients that send no Origin (the CLI, scripts) are not affected.
   std::vector<std::string> allowed_origins;
   std::shared_ptr<const LoadedScene> scene;  // every session starts with it
   SceneRegistry* scenes = nullptr;           // load_scene and scene_list; null: only `scene`
 };
 
-/// Whether a WebSocket upgrade with this Origin header may go on: no Origin (not a
-/// browser), or one equal to an allowed origin (scheme and host case-insensitive, a
-/// trailing slash ignored).
+/// Whether a WebSocket upgrade with this Origin header value may go on: one equal to an
+/// allowed origin (compared case-insensitively, trailing slashes ignored). An upgrade
+/// with no Origin header (not a browser) goes on without this check.
 [[nodiscard]] bool origin_allowed(std::string_view origin, const std::vector<std::string>& allowed);
 
-/// The Content-Security-Policy of every HTTP answer: scripts, styles and images of the
-/// server's own origin only, and WebSockets to it (`host`: the request's Host header, or
+/// The Content-Security-Policy of every HTTP answer to a request that parses: scripts and
+/// styles of the server's own origin only, images of it and of blob: and data: URLs, and
+/// WebSockets to it (`host`: the request's Host header when it is a plain host[:port], or
 /// empty); no frames, forms, plugins or other origins.
 [[nodiscard]] std::string content_security_policy(std::string_view host);
 

@@ -2,8 +2,8 @@
 // state, render requests and their frames, the still frame, scene loading and the request
 // rate limit. The transport (server.cpp: a Beast WebSocket) feeds it messages and gives it
 // a SessionPort; tests feed it directly, with a fake render backend and an injected clock.
-// Everything runs on the session's thread, except RenderJob::done and the scene loads'
-// callbacks, which come back through SessionPort::poster().
+// Everything runs on the session's thread, except RenderJob::done and the callbacks of
+// scene loads and scene listing, which come back through SessionPort::poster().
 #pragma once
 
 #include "vlic/protocol/codec.h"
@@ -61,7 +61,9 @@ struct SessionOptions {
   // After an interactive (reduced) frame, a session that asks for no newer frame this long
   // gets the full-size still frame of its latest view by itself.
   std::chrono::milliseconds still_delay{300};
-  double max_requests_per_second = 500.0;  // every message counts; a burst of one second's worth
+  // Every message of an authenticated session counts (hello does not); bursts of one
+  // second's worth (at least 1).
+  double max_requests_per_second = 500.0;
 };
 
 /// What a session shares with the others (owned by the server; session thread only).

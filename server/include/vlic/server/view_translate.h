@@ -61,7 +61,7 @@ inline protocol::TransferFunctionCmd transfer_function_points(const renderer::Tr
   return c;
 }
 
-/// The settings of a render request that stay in the view: method and spacing.
+/// The settings of a render request that stay in the view: method, spacing and background.
 inline void apply_render_settings(renderer::ViewState& v, const protocol::RenderCmd& r) {
   if (r.method) {
     v.method = *r.method == protocol::RenderMethod::kSlicing ? renderer::RenderMethod::kSlicing
@@ -122,9 +122,10 @@ struct AuxScale {
 };
 
 /// The render-time volume of interest of a voi command, for an aux volume named
-/// `aux_name` with scale `s`; a range that misses [s.lo, s.hi] keeps nothing, and
-/// undefined voxels are outside every range. Throws renderer::RendererError when the
-/// scene has no such field.
+/// `aux_name` with scale `s`; a range that misses [s.lo, s.hi] keeps nothing. With
+/// s.undefined_zero, undefined voxels (byte 0) are outside every range; on the speed's
+/// scale byte 0 is speed 0 (where non-finite vectors went), inside a range from s.lo.
+/// Throws renderer::RendererError when the scene has no such field.
 inline std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c, const std::string& aux_name,
                                                               const AuxScale& s) {
   if (!c.enabled) return std::nullopt;
@@ -193,8 +194,9 @@ struct ClipVolumeKey {
 /// Applies a session's animation and clip_geometry state to `v` (whose `lut` is the base
 /// of the colour-table animation). Returns the closed volume stencil clipping needs, if
 /// any. Throws renderer::RendererError naming the field when the scene has no time
-/// surfaces or a volume is out of range, and (`for_frame`) when stencil clipping meets a
-/// method other than slicing: the method may still change before the frame.
+/// surfaces, a volume is out of range or join "box" comes without the stencil method, and
+/// (`for_frame`) when stencil clipping meets a method other than slicing: the method may
+/// still change before the frame.
 inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optional<protocol::AnimationCmd>& anim,
                                                const std::optional<protocol::ClipGeometryCmd>& clip,
                                                const TimeInfo& t, bool for_frame = true) {

@@ -36,13 +36,14 @@ struct LaneBox {
   return ((k - b.k0) * (b.j1 - b.j0) + (j - b.j0)) * (b.i1 - b.i0) + (i - b.i0);
 }
 
-/// locate() for every lane, with the same results (w is set for every lane, meaningful
-/// where voxel[l] >= 0). AVX2 where available.
+/// locate() for every lane, with the same results (w is meaningful only where
+/// voxel[l] >= 0; the AVX2 path sets it for every lane, the scalar one only there). AVX2
+/// where available.
 void locate_lanes(const LaneBox& b, const glm::vec3 (&p)[kRk4Lanes], int (&voxel)[kRk4Lanes], float (&w)[kRk4Lanes]);
 
 /// out[l] = sample_trilinear(vol, p[l]) for every lane, with the same bits. On x86-64 CPUs
 /// with AVX2 (checked at run time) the lanes share registers; elsewhere, and for volumes
-/// of 2^31 voxels or more, one after the other. Every p[l] must be finite.
+/// of more than 2^31 voxels, one after the other. Every p[l] must be finite.
 void sample_trilinear_lanes(const ScalarVolume& vol, const glm::vec3 (&p)[kRk4Lanes], float (&out)[kRk4Lanes]);
 
 }  // namespace vlic::flow::internal
