@@ -1622,6 +1622,10 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
       throw RendererError("clip_geometry: texture clipping needs the volume's arrival times, and this volume has none");
     }
   }
+  if ((view.aux_range || view.fusion_lut) && !vol.aux) {
+    throw RendererError("aux_range and fusion need the volume's aux volume, and this volume has none");
+  }
+  check_sample_range(view, vol.placement, vol.dims);
   const GpuMesh* stencil_mesh =
       view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kStencil ? clip_mesh : nullptr;
   while (glGetError() != GL_NO_ERROR) {
@@ -1645,12 +1649,8 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   }
   const FrameMatrices m = frame_matrices(view.camera, static_cast<double>(view.width) / view.height, lo, hi);
 
-  check_sample_range(view, vol.placement, vol.dims);
   const ClassifiedLut lut = classified_lut(view.lut, view.lut_shift, view.slice_spacing_voxels);
   glTextureSubImage1D(lut_.id(), 0, 0, 256, GL_RGBA, GL_FLOAT, lut.data());
-  if ((view.aux_range || view.fusion_lut) && !vol.aux) {
-    throw RendererError("aux_range and fusion need the volume's aux volume, and this volume has none");
-  }
   std::optional<ClassifiedLut> fusion;
   if (view.fusion_lut) {
     fusion = classified_lut(*view.fusion_lut, 0, view.slice_spacing_voxels);

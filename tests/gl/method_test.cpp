@@ -735,6 +735,13 @@ INSTANTIATE_TEST_SUITE_P(Gl, Methods, ::testing::Values(RenderMethod::kSlicing, 
 TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {
   renderer::VolumeRenderer r(*test::g_context);
   const renderer::GpuVolume vol = r.upload(bundle().lic8, bundle().placement);
+  // A frame of another size first: a refused view must leave its target as it was (no
+  // target of the refused view's size is allocated).
+  renderer::ViewState first = small_view(RenderMethod::kRayCasting);
+  first.width = 24;
+  first.height = 16;
+  (void)r.render(vol, first);
+  ASSERT_EQ(r.target_size(), glm::ivec2(24, 16));
   auto refused = [&](auto edit, const char* what) {
     renderer::ViewState v = small_view(RenderMethod::kRayCasting);
     edit(v);
@@ -744,6 +751,7 @@ TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {
     } catch (const renderer::RendererError& e) {
       EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
     }
+    EXPECT_EQ(r.target_size(), glm::ivec2(24, 16)) << what;
   };
   refused([](auto& v) { v.camera.eye.x = NAN; }, "finite");
   refused([](auto& v) { v.camera.up = {0, 0, 0}; }, "up");
@@ -755,6 +763,7 @@ TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {
   refused([](auto& v) { v.clip_planes = {{{0, INFINITY, 0}, 1}}; }, "clip_planes[0]");
   refused([](auto& v) { v.clip_planes = {{{1e200, 1e200, 0}, 1}}; }, "clip_planes[0]: normal is too large");
   refused([](auto& v) { v.camera.eye = {1e9, 0, 0}; }, "sample steps from the volume");
+  refused([](auto& v) { v.aux_range = renderer::ViewState::AuxRange{0.2f, 0.8f}; }, "aux volume");
 }
 
 namespace {

@@ -40,8 +40,10 @@ enum class VolumeWrap {
   kClampToEdge,        // GL_CLAMP_TO_EDGE: llvmpipe's 8-bit sampler
 };
 
-/// How the ray caster reads a plain LIC volume (VolumeRenderer::upload). Masked and
-/// packed volumes, the aux volume and the arrival times stay 3D textures.
+/// How the ray caster reads a plain (unmasked) LIC volume and a plain aux volume
+/// (VolumeRenderer::upload, upload_packed's `unpacked` copy, upload_aux without
+/// zero_undefined). Masked volumes, an aux volume with zero_undefined, the packed RGBA8
+/// texture and the arrival times stay 3D textures.
 enum class RayVolumeLayout {
   // A second copy as an RG8 2D array texture whose layer z holds voxels z and z + 1 of
   // every (x, y) (the last layer its own voxels twice): one bilinear fetch at layer
@@ -52,7 +54,8 @@ enum class RayVolumeLayout {
 };
 
 struct RendererOptions {
-  int max_image_size = 4096;  // largest width or height, pixels, [1, 16384]
+  int max_image_size = 4096;  // largest width or height, pixels (not range-checked here;
+                              // the server's --max-image-size takes [16, 16384])
   TableFetch table_fetch = TableFetch::kAuto;
   VolumeWrap ray_volume_wrap = VolumeWrap::kMirrorClampToEdge;
   RayVolumeLayout ray_volume_layout = RayVolumeLayout::kZPairs;
@@ -72,10 +75,12 @@ struct GpuVolume {
   GlTexture texture{NoCreate};
   bool masked = false;            // the volume has 0 voxels: RG8 with the mask in G
   // RayVolumeLayout::kZPairs: the ray caster's copy of the LIC, an RG8 2D array of z-pairs
-  // (voxel z, then z + 1). Unset where the option is k3D, the volume is masked or it
-  // exceeds this GL's 2D array limits; then rays read `texture` (or `unpacked`).
+  // (voxel z, then z + 1). Unset where the option is k3D, the volume is masked, it
+  // exceeds this GL's 2D array limits or the GL had no memory for it (upload_packed: also
+  // where `unpacked` is unset); then rays read `texture` (or `unpacked`).
   GlTexture ray_pairs{NoCreate};
-  GlTexture occupancy{NoCreate};  // R8UI, one texel per brick; rewritten when the table changes
+  // R8UI, one texel per brick: written anew by every ray-cast frame with skipping.
+  GlTexture occupancy{NoCreate};
   flow::Dims dims;
   flow::Placement placement;
   BrickGrid bricks;
@@ -85,7 +90,8 @@ struct GpuVolume {
   BrickGrid aux_bricks;
   bool aux_masked = false;  // byte 0 of the aux volume means undefined: RG8 with the mask in G
   // The ray caster's z-pairs of the aux volume, as `ray_pairs` are of the LIC (unset where
-  // the layout is k3D, the aux volume is masked or it exceeds the 2D array limits).
+  // the layout is k3D, the aux volume is masked, it exceeds the 2D array limits or the GL
+  // had no memory for it).
   GlTexture aux_pairs{NoCreate};
   // Animation data of the same grid, only where the scene has time surfaces: the subset
   // index per voxel (R8 read with GL_NEAREST: the nearest voxel's; upload_subsets) and the arrival time
@@ -132,14 +138,15 @@ struct FrameMatrices {
 
 /// Matrices for `cam` looking at the box [lo, hi] with the given aspect ratio: near and
 /// far planes bracket the box (near clamped to a small fraction of far when the eye is
-/// inside it). Throws RendererError for a degenerate camera.
+/// inside it). Checks nothing and throws nothing: a degenerate camera (check_view refuses
+/// it) gives non-finite matrices.
 [[nodiscard]] FrameMatrices frame_matrices(const Camera& cam, double aspect, const glm::dvec3& lo,
                                            const glm::dvec3& hi);
 
 /// What the last frame did, for benchmarks and the stats message.
 struct FrameStats {
   int slices = 0;                 // slicing: slices drawn
-  double occupied_fraction = 1;   // bricks the table leaves visible, of all bricks
+  double occupied_fraction = 1;   // bricks the tables, aux range and time window leave visible
   bool skipped = false;           // empty-space skipping was applied
   int stencil_slices = 0;         // stencil clipping: slices that ran the stencil pass
   int stencil_triangles = 0;      // stencil clipping: the clip mesh's triangles (each pass draws those of its slab)
@@ -157,8 +164,10 @@ class VolumeRenderer {
   VolumeRenderer(const VolumeRenderer&) = delete;
   VolumeRenderer& operator=(const VolumeRenderer&) = delete;
 
-  /// Uploads `vol` as an R8 3D texture with trilinear filtering, and its bricks. Throws
-  /// RendererError when the volume exceeds GL_MAX_3D_TEXTURE_SIZE.
+  /// Uploads `vol` as a trilinear 3D texture (R8, or RG8 with the mask in G where it holds
+  /// 0: GpuVolume::masked), its bricks and, with RayVolumeLayout::kZPairs, the ray
+  /// caster's z-pair copy where it can (GpuVolume::ray_pairs). Throws RendererError when
+  /// the volume exceeds GL_MAX_3D_TEXTURE_SIZE (or on a GL error).
   [[nodiscard]] GpuVolume upload(const flow::ByteVolume& vol, const flow::Placement& placement);
 
   /// Uploads `aux` (same dims as `vol`) as the second volume of `vol`. With
@@ -195,9 +204,15 @@ class VolumeRenderer {
 
   /// Renders one frame: the opaque `meshes` first (depth-tested), then the volume in
   /// front of them (slices behind a surface fail the depth test; rays end at it). Throws
-  /// RendererError for an invalid view (size out of range, degenerate camera, bad clip
-  /// plane) before touching GL. `clip_mesh` is the closed mesh of stencil clipping
-  /// (view.geometry_clip with kStencil); it is drawn into the stencil buffer only.
+  /// RendererError before any GL call, and so before the render target is (re)allocated,
+  /// for what check_view() refuses (size out of range, degenerate camera, bad clip plane,
+  /// ...), for an eye check_sample_range() refuses, and for a volume or mesh the view needs
+  /// and lacks (subsets for the animation, arrival times for texture clipping, the aux
+  /// volume for aux_range or fusion; stencil clipping without slicing or without
+  /// `clip_mesh`). Throws RendererError too when the target cannot be allocated, and for a
+  /// GL error, after the read-back. check_camera_for_volume() is not applied. `clip_mesh`
+  /// is the closed mesh of stencil clipping (view.geometry_clip with kStencil); it is drawn
+  /// into the stencil buffer only.
   [[nodiscard]] Image render(const GpuVolume& vol, const ViewState& view,
                              std::span<const GpuMesh* const> meshes = {}, const GpuMesh* clip_mesh = nullptr);
 
@@ -205,6 +220,8 @@ class VolumeRenderer {
   [[nodiscard]] const FrameStats& last_stats() const { return stats_; }
   /// Whether tables are read by texelFetch (RendererOptions::table_fetch, resolved).
   [[nodiscard]] bool texel_table_fetch() const { return texel_tables_; }
+  /// The size of the render target allocated now, pixels ({0, 0} before the first frame).
+  [[nodiscard]] glm::ivec2 target_size() const { return {target_w_, target_h_}; }
 
  private:
   void ensure_target(int width, int height, bool half_float);
@@ -256,11 +273,14 @@ class VolumeRenderer {
   FrameStats stats_;
 };
 
-/// Throws RendererError naming the field when `view` cannot be rendered.
+/// Throws RendererError (naming the field, for most) when `view` is invalid on its own:
+/// size against opt.max_image_size, camera, spacing, method, clip planes, aux range,
+/// animation bits, time window, background. What depends on the volume is checked by
+/// render(), check_sample_range() and check_camera_for_volume().
 void check_view(const ViewState& view, const RendererOptions& opt);
 
-/// Throws RendererError when the eye is more than 1e7 sample steps from the volume (the
-/// GPU counts steps in float).
+/// Throws RendererError when the eye is 1e7 or more sample steps (slice_spacing_voxels
+/// times the smallest voxel side) from the volume's centre (the GPU counts steps in float).
 void check_sample_range(const ViewState& view, const flow::Placement& placement, const flow::Dims& dims);
 
 /// Throws RendererError naming the camera field when `view`'s camera cannot resolve the
