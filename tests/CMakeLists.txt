@@ -1,13 +1,47 @@
 find_package(GTest CONFIG REQUIRED)
 include(GoogleTest)
 
-# vlic_test(NAME LABEL SOURCES... LIBS ...)
+# vlic_test(NAME LABEL [TIMEOUT S] SOURCES... LIBS ...): one ctest test per gtest case
+# (`ctest -N` lists them; a failure names its case), each in a process of its own, labelled
+# LABEL; a case that exits 77 (no EGL display for the gl cases) is reported as skipped. The
+# cases are listed when ctest runs (PRE_TEST), so that building never runs a test program.
 function(vlic_test name label)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  if(NOT T_TIMEOUT)
+    set(T_TIMEOUT 120)
+  endif()
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest vlic_warnings vlic_sanitize)
-  add_test(NAME ${name} COMMAND ${name})
-  set_tests_properties(${name} PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77)
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+                       PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
+endfunction()
+
+# vlic_suite_tests(NAME LABEL TIMEOUT S SOURCES...): like vlic_test, but one ctest test per
+# gtest suite (`Suite.*`), for suites whose fixture starts a real server once for all its
+# cases: one process per case would start it again for each (about 10 s a case, a
+# fivefold cost measured on 2 cores). The suites are read from the TEST/TEST_F lines of
+# the sources, again whenever a source changes; the output still names each case.
+function(vlic_suite_tests name label)
+  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest vlic_warnings vlic_sanitize)
+  set(suites "")
+  foreach(src IN LISTS T_SOURCES)
+    set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${src})
+    file(STRINGS ${src} lines REGEX "^TEST(_F)?\\([A-Za-z0-9_]+,")
+    foreach(line IN LISTS lines)
+      string(REGEX REPLACE "^TEST(_F)?\\(([A-Za-z0-9_]+),.*" "\\2" suite "${line}")
+      list(APPEND suites ${suite})
+    endforeach()
+  endforeach()
+  list(REMOVE_DUPLICATES suites)
+  if(NOT suites)
+    message(FATAL_ERROR "vlic_suite_tests(${name}): no TEST or TEST_F suite found in ${T_SOURCES}")
+  endif()
+  foreach(suite IN LISTS suites)
+    add_test(NAME ${suite}.* COMMAND ${name} --gtest_filter=${suite}.*)
+    set_tests_properties(${suite}.* PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
+  endforeach()
 endfunction()
 
 vlic_test(unit_flow unit SOURCES unit/flow_test.cpp unit/noise_test.cpp unit/time_surface_test.cpp unit/subset_test.cpp unit/main.cpp
@@ -24,14 +58,14 @@ target_include_directories(unit_cli PRIVATE ${PROJECT_SOURCE_DIR}/client-cli/src
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/session_test.cpp unit/main.cpp
           LIBS vlic::server PkgConfig::OIIO ZLIB::ZLIB spdlog::spdlog)
 
-vlic_test(gl_render gl SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp
+vlic_test(gl_render gl TIMEOUT 600 SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp
           gl/service_test.cpp gl/main.cpp
           LIBS vlic::renderer vlic::scene vlic::server PkgConfig::OIIO)
 target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"
   VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")
 
-vlic_test(integration_server integration
+vlic_suite_tests(integration_server integration TIMEOUT 300
           SOURCES integration/server_cli_test.cpp integration/sessions_test.cpp integration/scenes_test.cpp
                   unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
@@ -39,11 +73,10 @@ target_compile_definitions(integration_server PRIVATE
   VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"
   VLIC_CLI_BIN="$<TARGET_FILE:vlic>")
 add_dependencies(integration_server vlic-server vlic)
-set_tests_properties(integration_server PROPERTIES TIMEOUT 300)
 
 # The threat matrix of docs/reliability.md: floods, hostile input, faults, against the real
 # server (the load rows' figures come from bench/reliability_bench, not from tests).
-vlic_test(reliability_server reliability
+vlic_suite_tests(reliability_server reliability TIMEOUT 300
           SOURCES reliability/flood_test.cpp reliability/threat_test.cpp unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
 target_include_directories(reliability_server PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/integration)
@@ -51,11 +84,9 @@ target_compile_definitions(reliability_server PRIVATE
   VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"
   VLIC_CLI_BIN="$<TARGET_FILE:vlic>")
 add_dependencies(reliability_server vlic-server vlic)
-set_tests_properties(reliability_server PROPERTIES TIMEOUT 300)
 
-vlic_test(numerics_flow numerics SOURCES numerics/flow_numerics_test.cpp unit/main.cpp
+vlic_test(numerics_flow numerics TIMEOUT 600 SOURCES numerics/flow_numerics_test.cpp unit/main.cpp
           LIBS vlic::flow vlic::scene TBB::tbb)
-set_tests_properties(numerics_flow PROPERTIES TIMEOUT 600)
 
 # The web viewer in Debian's Chromium against a real server (tests/web; npm packages from
 # scripts/web-deps.sh). Node's own test runner; the tests share one server and browser.

@@ -12,6 +12,8 @@ renderer::EglContext* g_context = nullptr;  // made by main(), used by the tests
 
 int main(int argc, char** argv) {
   ::testing::InitGoogleTest(&argc, argv);
+  // Listing the cases (ctest's discovery) needs no display.
+  if (GTEST_FLAG_GET(list_tests)) return RUN_ALL_TESTS();
   std::unique_ptr<vlic::renderer::EglContext> ctx;
   try {
     ctx = std::make_unique<vlic::renderer::EglContext>();
