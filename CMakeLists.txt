@@ -11,6 +11,7 @@ endif()
 option(VLIC_BUILD_TESTS "Build the tests" ON)
 option(VLIC_BUILD_BENCH "Build the benchmarks" ON)
 option(VLIC_WITH_SANITIZERS "Build with address and undefined-behaviour sanitizers" OFF)
+option(VLIC_WERROR "Treat compiler warnings as errors (CI turns it on)" OFF)
 option(VLIC_BUILD_FUZZ "Build only the libFuzzer targets (tests/fuzz) and the libraries they use, instrumented" OFF)
 if(VLIC_BUILD_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "VLIC_BUILD_FUZZ needs clang for libFuzzer, not ${CMAKE_CXX_COMPILER_ID}: configure a fresh "

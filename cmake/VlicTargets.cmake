@@ -2,6 +2,9 @@
 add_library(vlic_warnings INTERFACE)
 target_compile_options(vlic_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
                        -Wno-unused-parameter -Wno-missing-field-initializers)
+if(VLIC_WERROR)
+  target_compile_options(vlic_warnings INTERFACE -Werror)
+endif()
 
 add_library(vlic_sanitize INTERFACE)
 if(VLIC_BUILD_FUZZ)
