@@ -4,12 +4,12 @@
 // the outside) and by the arrival-time texture, each beside the unclipped slicer measured
 // interleaved in the same run. Writes a Markdown section to stdout (bench/run.sh puts it
 // into docs/performance.md).
+#include "timing.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/time_volume.h"
 #include "vlic/server/aux_volume.h"
-#include "timing.h"
 
 #include <CLI/CLI.hpp>
 #include <glm/geometric.hpp>
@@ -29,7 +29,7 @@ namespace {
 struct DataSet {
   const char* label;
   const char* scene_json;
-  double paper_fps;     // SGI Octane MXE, paper Table 1 (midpoint of the range)
+  double paper_fps;  // SGI Octane MXE, paper Table 1 (midpoint of the range)
   const char* paper;
   int paper_triangles;
 };
@@ -86,12 +86,18 @@ int main(int argc, char** argv) {
   renderer::EglContext ctx;
   renderer::VolumeRenderer r(ctx);
   std::printf("## Animation (the paper's Table 1)\n\n");
-  std::printf("640×400, slicing at one slice per voxel (the paper's method) unless a row says ray casting; "
-              "the unclipped rows read the plain 8-bit LIC, the subset-texture row the plain LIC and an 8-bit subset per voxel (read nearest; what the server uploads for Lagrangian subsets or more than 32 steps), the others the LIC packed with its arrival times (RGBA8, what the server uploads for a scene with Eulerian subsets; its frames without colour animation or time window, the rows marked \"animated scene's volume\" and the stencil rows, read the copy of the LIC alone that it keeps beside it); frames per second from the median of %d frames per variant, the variants interleaved frame by frame "
-              "with the unclipped slicer on the same volume and camera path (a slow orbit), in one run on this machine "
-              "(%s, Mesa llvmpipe). The paper's figures are from an SGI Octane MXE. The clip volume is the region the "
-              "time surfaces sweep between surfaces 6 and 8 (kept: the fraction of voxels inside it).\n\n",
-              frames, bench::cpu_model().c_str());
+  std::printf(
+      "640×400, slicing at one slice per voxel (the paper's method) unless a row says ray casting; "
+      "the unclipped rows read the plain 8-bit LIC, the subset-texture row the plain LIC and an 8-bit subset per voxel "
+      "(read nearest; what the server uploads for Lagrangian subsets or more than 32 steps), the others the LIC packed "
+      "with its arrival times (RGBA8, what the server uploads for a scene with Eulerian subsets; its frames without "
+      "colour animation or time window, the rows marked \"animated scene's volume\" and the stencil rows, read the "
+      "copy of the LIC alone that it keeps beside it); frames per second from the median of %d frames per variant, the "
+      "variants interleaved frame by frame "
+      "with the unclipped slicer on the same volume and camera path (a slow orbit), in one run on this machine "
+      "(%s, Mesa llvmpipe). The paper's figures are from an SGI Octane MXE. The clip volume is the region the "
+      "time surfaces sweep between surfaces 6 and 8 (kept: the fraction of voxels inside it).\n\n",
+      frames, bench::cpu_model().c_str());
   std::printf("| data set | variant | triangles | kept | fps | × unclipped slicer | paper fps |\n");
   std::printf("|---|---|---:|---:|---:|---:|---|\n");
   std::vector<std::string> notes;
@@ -135,7 +141,8 @@ int main(int argc, char** argv) {
     const glm::dvec3 centre = b.placement.origin + 0.5 * size;
     base.camera.target = centre;
     const double dist = 2.4 * glm::length(size);
-    base.lut = renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, b.histogram));
+    base.lut =
+        renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, b.histogram));
 
     auto clip = [&](renderer::ViewState::GeometryClipMethod m, bool inside) {
       return [=](renderer::ViewState& v) {
@@ -156,16 +163,19 @@ int main(int argc, char** argv) {
       variants.push_back({"colour-table animation", [=](renderer::ViewState& v) {
                             v.subset_animation = renderer::ViewState::SubsetAnimation{table, t.bits};
                           }});
-      variants.push_back({"colour-table animation, subset texture", [=](renderer::ViewState& v) {
+      variants.push_back({"colour-table animation, subset texture",
+                          [=](renderer::ViewState& v) {
                             v.subset_animation = renderer::ViewState::SubsetAnimation{table, t.bits};
-                          }, false, Variant::Volume::kSubsets});
+                          },
+                          false, Variant::Volume::kSubsets});
     }
     variants.push_back({"stencil, inside", clip(M::kStencil, true), true});
     variants.push_back({"stencil, outside", clip(M::kStencil, false), true});
     variants.push_back({"texture, inside", clip(M::kTexture, true)});
     variants.push_back({"texture, outside", clip(M::kTexture, false)});
     variants.push_back({"unclipped, ray casting",
-                        [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }, false, Variant::Volume::kPlain});
+                        [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }, false,
+                        Variant::Volume::kPlain});
     variants.push_back({"unclipped, ray casting, animated scene's volume",
                         [](renderer::ViewState& v) { v.method = renderer::RenderMethod::kRayCasting; }});
     if (si == 0) {
@@ -188,9 +198,10 @@ int main(int argc, char** argv) {
         renderer::ViewState vk = v;
         variants[k].edit(vk);
         const Variant::Volume which = variants[k].volume;
-        const double tms = time_frame(r, which == Variant::Volume::kPlain     ? plain
-                                         : which == Variant::Volume::kSubsets ? with_subsets
-                                                                              : vol,
+        const double tms = time_frame(r,
+                                      which == Variant::Volume::kPlain     ? plain
+                                      : which == Variant::Volume::kSubsets ? with_subsets
+                                                                           : vol,
                                       vk, variants[k].stencil_mesh ? &mesh : nullptr);
         if (f >= 0) ms[k].push_back(tms);
       }
@@ -203,17 +214,20 @@ int main(int argc, char** argv) {
     }();
     for (std::size_t k = 0; k < variants.size(); ++k) {
       const double fps = 1000.0 / bench::median(ms[k]);
-      const bool clipped = variants[k].name.find("inside") != std::string::npos ||
-                           variants[k].name.find("outside") != std::string::npos;
+      const bool clipped =
+          variants[k].name.find("inside") != std::string::npos || variants[k].name.find("outside") != std::string::npos;
       const bool stencil = variants[k].stencil_mesh;
       const bool rc = variants[k].name.find("ray casting") != std::string::npos;
       std::string paper = "";
       if (si == 0 && variants[k].name == "colour-table animation") paper = "16–20";
-      if (stencil && variants[k].name == "stencil, inside") paper = std::string(ds.paper) + " (" + std::to_string(ds.paper_triangles) + " triangles)";
+      if (stencil && variants[k].name == "stencil, inside")
+        paper = std::string(ds.paper) + " (" + std::to_string(ds.paper_triangles) + " triangles)";
       char tri[32] = "";
       if (stencil) std::snprintf(tri, sizeof tri, "%ld", cv.triangles_after);
       char keep[32] = "";
-      if (clipped) std::snprintf(keep, sizeof keep, "%.0f%%", 100.0 * (variants[k].name.find("outside") != std::string::npos ? 1.0 - kept_frac : kept_frac));
+      if (clipped)
+        std::snprintf(keep, sizeof keep, "%.0f%%",
+                      100.0 * (variants[k].name.find("outside") != std::string::npos ? 1.0 - kept_frac : kept_frac));
       char of_rc[64] = "";
       if (rc) std::snprintf(of_rc, sizeof of_rc, " (of ray casting; %.2f of the slicer)", fps / base_fps);
       std::printf("| %s | %s | %s | %s | %.1f | %.2f%s | %s |\n", k == 0 ? ds.label : "", variants[k].name.c_str(), tri,
@@ -222,7 +236,8 @@ int main(int argc, char** argv) {
     char note[512];
     std::snprintf(note, sizeof note,
                   "%s: bake %s in %.1f s; time surfaces: %ld triangles at the last step (%ld splits, %ld swaps, %ld "
-                  "vertices left the box, %ld stalled); clip volume built in %.0f ms, %ld triangles before simplification, %ld after "
+                  "vertices left the box, %ld stalled); clip volume built in %.0f ms, %ld triangles before "
+                  "simplification, %ld after "
                   "(error %.2g world units, %s); subsets Lagrangian vs Eulerian disagree on %.2f%% of %ld voxels.",
                   ds.label, baked ? "baked" : "loaded from the cache", bake_s, t.surfaces.report.triangles,
                   t.surfaces.report.splits, t.surfaces.report.swaps, t.surfaces.report.left_domain,
@@ -234,7 +249,8 @@ int main(int argc, char** argv) {
   for (const auto& n : notes) {
     if (!n.empty()) std::printf("- %s\n", n.c_str());
   }
-  std::printf("\nAims (issue 6): colour-animated 128³ ≥ 0.9× the unclipped slicer; stencil keeping the inside ≥ 1× "
-              "on every row, the outside ≥ 0.6×; texture clipping ≥ 0.75×.\n");
+  std::printf(
+      "\nAims (issue 6): colour-animated 128³ ≥ 0.9× the unclipped slicer; stencil keeping the inside ≥ 1× "
+      "on every row, the outside ≥ 0.6×; texture clipping ≥ 0.75×.\n");
   return 0;
 }

@@ -18,10 +18,10 @@
 #include "vlic/scene/field_source.h"
 #include "vlic/scene/scene_desc.h"
 
-#include <CLI/CLI.hpp>
 #include <openvdb/openvdb.h>
 #include <tbb/parallel_for.h>
 #include <unistd.h>
+#include <CLI/CLI.hpp>
 
 #include <algorithm>
 #include <array>
@@ -31,10 +31,10 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
-#include <memory>
 #include <iostream>
 #include <limits>
 #include <map>
+#include <memory>
 #include <numbers>
 #include <optional>
 #include <sstream>
@@ -103,9 +103,8 @@ std::string table(const std::vector<Row>& rows, const char* err_name, const char
       order = fmt("%.2f", -std::log(r.error / rows[i - 1].error) / std::log(r.evals / rows[i - 1].evals));
     }
     const std::string ratio = r.tol > 0 ? fmt("%.3g", r.error / r.tol) : "";
-    os << "| " << r.method << " | " << r.param << " | " << fmt("%.3e", r.error) << " | "
-       << fmt("%.0f", r.evals) << " | " << fmt("%.1f", r.micros) << " | " << order << " |"
-       << (ratios ? " " + ratio + " |" : "") << "\n";
+    os << "| " << r.method << " | " << r.param << " | " << fmt("%.3e", r.error) << " | " << fmt("%.0f", r.evals)
+       << " | " << fmt("%.1f", r.micros) << " | " << order << " |" << (ratios ? " " + ratio + " |" : "") << "\n";
   }
   return os.str();
 }
@@ -146,8 +145,8 @@ OrderRange order_range(const std::vector<Row>& rows, double round_off, double ce
 // The sentence that says which orders a table prints for `rk4`, and what they were.
 std::string order_note(const std::vector<Row>& rows, const std::string& rk4, OrderRange range) {
   return "Orders of " + rk4 + " are printed for errors from " + fmt("%.1e", 10 * range.floor_of(rk4)) +
-         " (10 times its floor) to " + fmt("%.1e", range.ceiling) + "; its orders there: " +
-         order_span(rows, rk4, range) + ".";
+         " (10 times its floor) to " + fmt("%.1e", range.ceiling) +
+         "; its orders there: " + order_span(rows, rk4, range) + ".";
 }
 
 std::vector<bench::Series> series_of(const std::vector<Row>& rows, bool x_is_time) {
@@ -181,8 +180,8 @@ std::string legend(const std::vector<Row>& rows) {
 // `distance_error`: the error is a distance, comparable with DP5(4)'s position tolerance
 // (its rows then give error / tolerance).
 template <class Exact>
-std::vector<Row> streamline_study(const AnalyticDirectionField& f, const glm::dvec3& seed, double S,
-                                  Exact&& error_of, bool distance_error = true) {
+std::vector<Row> streamline_study(const AnalyticDirectionField& f, const glm::dvec3& seed, double S, Exact&& error_of,
+                                  bool distance_error = true) {
   std::vector<Row> rows;
   for (const double h : {4.0, 2.0, 1.0, 0.5, 0.25, 0.125}) {
     StreamlineOptions o;
@@ -262,8 +261,9 @@ class DoubleSampledField {
     const double tx = fx - i0, ty = fy - j0, tz = fz - k0;
     auto at = [&](int i, int j, int k) { return glm::dvec3(f_->at(i, j, k)); };
     auto lerp = [](const glm::dvec3& a, const glm::dvec3& b, double t) { return a + (b - a) * t; };
-    const glm::dvec3 v = lerp(lerp(lerp(at(i0, j0, k0), at(i1, j0, k0), tx), lerp(at(i0, j1, k0), at(i1, j1, k0), tx), ty),
-                              lerp(lerp(at(i0, j0, k1), at(i1, j0, k1), tx), lerp(at(i0, j1, k1), at(i1, j1, k1), tx), ty), tz);
+    const glm::dvec3 v =
+        lerp(lerp(lerp(at(i0, j0, k0), at(i1, j0, k0), tx), lerp(at(i0, j1, k0), at(i1, j1, k0), tx), ty),
+             lerp(lerp(at(i0, j0, k1), at(i1, j0, k1), tx), lerp(at(i0, j1, k1), at(i1, j1, k1), tx), ty), tz);
     if (!anisotropic_) return detail::unit_direction(v, threshold_, dir);
     glm::dvec3 u;
     const StreamlineStatus s = detail::unit_direction(v, threshold_, u);
@@ -282,7 +282,7 @@ struct ExtremeCase {
   std::string name;
   VectorVolume field;  // zero where `mask` is 0, as the LIC takes a masked field
   glm::vec3 voxel_scale{1.0f};
-  double lambda = 0;  // stiff: the decay rate across the attracting line, per voxel of arc length
+  double lambda = 0;               // stiff: the decay rate across the attracting line, per voxel of arc length
   std::optional<ByteVolume> mask;  // the defined voxels, where a scene's loader gives one
 };
 
@@ -468,7 +468,8 @@ std::vector<ExtremeCase> extreme_cases(const scene::FieldSource& grads) {
   }
   cs.push_back({"zero field", VectorVolume(d, glm::vec3(0.0f))});
   const glm::dvec3 c(0.5);
-  cs.push_back({"centre (rotation)", sampled([c](const glm::dvec3& p) { return glm::dvec3(-(p.y - c.y), p.x - c.x, 0.0); })});
+  cs.push_back(
+      {"centre (rotation)", sampled([c](const glm::dvec3& p) { return glm::dvec3(-(p.y - c.y), p.x - c.x, 0.0); })});
   cs.push_back({"saddle", sampled(*analytic_field("saddle"))});
   cs.push_back({"source", sampled([c](const glm::dvec3& p) { return p - c; })});
   cs.push_back({"sink", sampled([c](const glm::dvec3& p) { return c - p; })});
@@ -480,9 +481,8 @@ std::vector<ExtremeCase> extreme_cases(const scene::FieldSource& grads) {
     cs.push_back({"cavity scaled by " + fmt("%g", scale),
                   sampled([cavity, scale](const glm::dvec3& p) { return scale * cavity(p); })});
   }
-  cs.push_back({"cavity, speed 1e-8 to 1e8 along x", sampled([cavity](const glm::dvec3& p) {
-                  return std::pow(10.0, -8.0 + 16.0 * p.x) * cavity(p);
-                })});
+  cs.push_back({"cavity, speed 1e-8 to 1e8 along x",
+                sampled([cavity](const glm::dvec3& p) { return std::pow(10.0, -8.0 + 16.0 * p.x) * cavity(p); })});
   {
     // One voxel thick: the cavity's slice at z = 0.5, 32 x 32 x 1.
     const Placement thin{glm::dvec3(0, 0, 0.5 - 0.5 / 32), glm::dvec3(1.0 / 32)};
@@ -494,13 +494,14 @@ std::vector<ExtremeCase> extreme_cases(const scene::FieldSource& grads) {
     const AnalyticField f = *analytic_field("cavity", {}, glm::dvec3(0), glm::dvec3(1, 1, 0.1));
     cs.push_back({"1:10 anisotropic spacing", sample_field(f, d, an), glm::vec3(0.1f, 0.1f, 1.0f)});
   }
-  cs.push_back({"GrADS-style -2.56e33 over a quarter (VDB, undefined_value)", grads.field, glm::vec3(1.0f), 0,
-                grads.mask});
+  cs.push_back(
+      {"GrADS-style -2.56e33 over a quarter (VDB, undefined_value)", grads.field, glm::vec3(1.0f), 0, grads.mask});
   return cs;
 }
 
 void extreme_study(std::ostringstream& md, const std::string& out_dir) {
-  const std::filesystem::path tmp = std::filesystem::temp_directory_path() / ("vlic-bench-error-" + std::to_string(::getpid()));
+  const std::filesystem::path tmp =
+      std::filesystem::temp_directory_path() / ("vlic-bench-error-" + std::to_string(::getpid()));
   std::filesystem::create_directories(tmp);
   const scene::FieldSource grads = grads_style_field(tmp);
   std::filesystem::remove_all(tmp);
@@ -512,7 +513,8 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
      << "half-lines of the seed voxels (all voxels, or a lattice of about 4096), traced as the direct "
      << "method traces them; how many of those half-lines ended with each status (ok, left the domain, "
      << "critical point, non-finite field, step limit); the RMS difference from the reference over the "
-     << "seeds (a non-finite value would count as 1; noise units: the noise is uniform in [0, 1], a LIC of it has a standard deviation near "
+     << "seeds (a non-finite value would count as 1; noise units: the noise is uniform in [0, 1], a LIC of it has a "
+        "standard deviation near "
      << "0.06); NaN or Inf voxels in the whole LIC; the LIC's wall time (median of 3, all threads). "
      << "FastLIC's kernels are pieces of long lines, so it has no half-line per voxel: its length and "
      << "status cells are empty. A critical point is a sample slower than critical_speed_rel (1e-6) of "
@@ -520,8 +522,8 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
      << "Stiff rows: v = (1, −k (y − c), 0) on 64×64×8 voxels of the unit box. Across the attracting "
      << "line the direction decays at λ = k/64 per voxel of arc length; RK4 at step h is stable on it "
      << "only for hλ ≤ 2.785 (‡ marks the rows beyond). A step is cut into up to " << kRk4MaxSubsteps
-     << " substeps where a stage folds (turns over 45°) or the stages' estimate of hρ exceeds "
-     << kRk4StableHRho << ".\n\n"
+     << " substeps where a stage folds (turns over 45°) or the stages' estimate of hρ exceeds " << kRk4StableHRho
+     << ".\n\n"
      << "| case | method | length reached (median / p5) | ok / left / critical / non-finite / limit | RMS vs "
         "reference | NaN/Inf voxels | wall time (ms) |\n"
      << "|---|---|---:|---:|---:|---:|---:|\n";
@@ -552,8 +554,8 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
       if (!v.fast) {
         for (std::size_t i = 0; i < r.status.size(); ++i) st += (i ? " / " : "") + std::to_string(r.status[i]);
       }
-      md << "| " << c.name << " | " << method << " | " << len << " | " << st << " | " << fmt("%.3e", r.rms)
-         << " | " << r.non_finite << " | " << fmt("%.1f", r.ms) << " |\n";
+      md << "| " << c.name << " | " << method << " | " << len << " | " << st << " | " << fmt("%.3e", r.rms) << " | "
+         << r.non_finite << " | " << fmt("%.1f", r.ms) << " |\n";
     }
   }
   md << "\nWhat the cut steps cost: field evaluations per step of the default RK4 (h 0.5) over the seeds' "
@@ -586,8 +588,8 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
     long masked = 0;
     for (const std::uint8_t m : grads.mask->values()) masked += m ? 0 : 1;
     md << "GrADS-style file: the loader masked " << masked << " of " << grads.mask->size()
-       << " voxels of the vector grid (their vectors zeroed, so lines stop at the land); its scalar grid has "
-       << nan << " NaN voxels and the rest span [" << fmt("%.2f", lo) << ", " << fmt("%.2f", hi)
+       << " voxels of the vector grid (their vectors zeroed, so lines stop at the land); its scalar grid has " << nan
+       << " NaN voxels and the rest span [" << fmt("%.2f", lo) << ", " << fmt("%.2f", hi)
        << "] (the file's defined values run from 280.31 to 299.69; a fill value blended into a "
        << "neighbour would reach -2.56e33).\n\n";
   }
@@ -620,32 +622,43 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
      << "LIC's wall time.\n\n"
      << "| method | parameter | RMS vs reference | wall time (ms) |\n|---|---|---:|---:|\n";
   for (const Row& r : rows) {
-    md << "| " << r.method << " | " << r.param << " | " << fmt("%.3e", r.error) << " | "
-       << fmt("%.1f", r.micros / 1e3) << " |\n";
+    md << "| " << r.method << " | " << r.param << " | " << fmt("%.3e", r.error) << " | " << fmt("%.1f", r.micros / 1e3)
+       << " |\n";
   }
   bench::write_loglog_png(out_dir + "/images/error-stiff.png", series_of(rows, true));
   md << "\n![Stiff field: LIC error against wall time](images/error-stiff.png)\n\n"
-     << "Log-log: RMS error (" << bench::decades([&] { std::vector<double> v; for (auto& r : rows) v.push_back(r.error); return v; }())
-     << ") against wall time (µs, " << bench::decades([&] { std::vector<double> v; for (auto& r : rows) v.push_back(r.micros); return v; }())
-     << "); " << legend(rows) << ". " << [&] {
-          // Which method is the better buy: a DP5(4) row is beaten where an RK4 row is both
-          // at least as accurate and faster.
-          int dp = 0, beaten = 0;
-          double dp_lo = 1e300, dp_hi = 0;
-          for (const Row& d : rows) {
-            if (d.fixed_step) continue;
-            ++dp;
-            dp_lo = std::min(dp_lo, d.micros);
-            dp_hi = std::max(dp_hi, d.micros);
-            beaten += std::any_of(rows.begin(), rows.end(), [&](const Row& r) {
-              return r.fixed_step && r.error <= d.error && r.micros < d.micros;
-            });
-          }
-          return "RK4 reaches the error of " + std::to_string(beaten) + " of the " + std::to_string(dp) +
-                 " DP5(4) rows in less time; DP5(4) takes " + fmt("%.0f", dp_lo / 1e3) + " to " +
-                 fmt("%.0f", dp_hi / 1e3) + " ms over its tolerances (it steps to every output point, 0.5 voxel "
-                 "apart, whatever the tolerance; compare its rows of the smooth k = 10 field above).";
-        }() << "\n\n";
+     << "Log-log: RMS error (" << bench::decades([&] {
+          std::vector<double> v;
+          for (auto& r : rows) v.push_back(r.error);
+          return v;
+        }())
+     << ") against wall time (µs, " << bench::decades([&] {
+          std::vector<double> v;
+          for (auto& r : rows) v.push_back(r.micros);
+          return v;
+        }())
+     << "); " << legend(rows) << ". " <<
+      [&] {
+        // Which method is the better buy: a DP5(4) row is beaten where an RK4 row is both
+        // at least as accurate and faster.
+        int dp = 0, beaten = 0;
+        double dp_lo = 1e300, dp_hi = 0;
+        for (const Row& d : rows) {
+          if (d.fixed_step) continue;
+          ++dp;
+          dp_lo = std::min(dp_lo, d.micros);
+          dp_hi = std::max(dp_hi, d.micros);
+          beaten += std::any_of(rows.begin(), rows.end(), [&](const Row& r) {
+            return r.fixed_step && r.error <= d.error && r.micros < d.micros;
+          });
+        }
+        return "RK4 reaches the error of " + std::to_string(beaten) + " of the " + std::to_string(dp) +
+               " DP5(4) rows in less time; DP5(4) takes " + fmt("%.0f", dp_lo / 1e3) + " to " +
+               fmt("%.0f", dp_hi / 1e3) +
+               " ms over its tolerances (it steps to every output point, 0.5 voxel "
+               "apart, whatever the tolerance; compare its rows of the smooth k = 10 field above).";
+      }()
+     << "\n\n";
 }
 
 // ---- time surfaces, arrival times, subsets -----------------------------------------------
@@ -712,7 +725,8 @@ void time_study(std::ostringstream& md) {
         ArrivalOptions o;
         o.substeps = sub;
         ScalarVolume tau;
-        const double t = seconds([&] { tau = arrival_time(rot ? rotation : uniform, rot ? seed : plane, box, d, pl, o); }, 3);
+        const double t =
+            seconds([&] { tau = arrival_time(rot ? rotation : uniform, rot ? seed : plane, box, d, pl, o); }, 3);
         double s2 = 0, worst = 0;
         long n = 0, misses = 0;
         for (int k = 0; k < d.z; ++k)
@@ -743,9 +757,9 @@ void time_study(std::ostringstream& md) {
               worst = std::max(worst, std::abs(e));
               ++n;
             }
-        md << "| " << (rot ? "rotation" : "uniform") << " | " << sub << " | " << fmt("%.3e", std::sqrt(s2 / std::max(1L, n)))
-           << " | " << fmt("%.3e", worst) << " | " << misses << " of " << n + misses << " | " << fmt("%.1f", t * 1e3)
-           << " |\n";
+        md << "| " << (rot ? "rotation" : "uniform") << " | " << sub << " | "
+           << fmt("%.3e", std::sqrt(s2 / std::max(1L, n))) << " | " << fmt("%.3e", worst) << " | " << misses << " of "
+           << n + misses << " | " << fmt("%.1f", t * 1e3) << " |\n";
       }
     }
     md << "\nVoxels within rounding of the seed's edges or of t_max can fall either way; such misses are "
@@ -764,11 +778,13 @@ void time_study(std::ostringstream& md) {
       TimeSurfaceOptions to;
       ArrivalOptions ao;
       ByteVolume lag, eul;
-      const double t = seconds([&] {
-        const TimeSurfaces ts = advect_time_surfaces(seed_mesh(seed), rotation, box, to);
-        lag = lagrangian_subsets(ts, d, pl);
-        eul = eulerian_subsets(arrival_time(rotation, seed, box, d, pl, ao), ao.dt, to.steps);
-      }, 1);
+      const double t = seconds(
+          [&] {
+            const TimeSurfaces ts = advect_time_surfaces(seed_mesh(seed), rotation, box, to);
+            lag = lagrangian_subsets(ts, d, pl);
+            eul = eulerian_subsets(arrival_time(rotation, seed, box, d, pl, ao), ao.dt, to.steps);
+          },
+          1);
       long any = 0, bad_l = 0, bad_e = 0;
       for (int k = 0; k < n; ++k)
         for (int j = 0; j < n; ++j)
@@ -832,8 +848,8 @@ void render_study(std::ostringstream& md, const std::string& out_dir) {
     md << "Skipped: no EGL display (" << e.what() << ").\n\n";
     return;
   }
-  const scene::Bundle b = scene::bake(scene::parse_scene(
-      R"({"name":"err","resolution":[96,96,96],"lic":{"method":"fast","length_voxels":8}})"));
+  const scene::Bundle b = scene::bake(
+      scene::parse_scene(R"({"name":"err","resolution":[96,96,96],"lic":{"method":"fast","length_voxels":8}})"));
   renderer::VolumeRenderer r(*ctx);
   const renderer::GpuVolume vol = r.upload(b.lic8, b.placement);
   renderer::ViewState v;
@@ -930,7 +946,11 @@ int main(int argc, char** argv) {
        << table(rows, "position error (voxels)", "field evaluations", range) << "\n";
     bench::write_loglog_png(out_dir + "/images/error-rotation.png", series_of(rows, false));
     md << "![error against field evaluations, rotation](images/error-rotation.png)\n\n"
-       << "Log-log: error (" << bench::decades([&] { std::vector<double> v; for (auto& r : rows) v.push_back(std::max(r.error, 1e-16)); return v; }())
+       << "Log-log: error (" << bench::decades([&] {
+            std::vector<double> v;
+            for (auto& r : rows) v.push_back(std::max(r.error, 1e-16));
+            return v;
+          }())
        << ") against field evaluations; " << legend(rows) << ".\n\n";
   }
   // Hill's vortex: the stream function is conserved.
@@ -949,8 +969,8 @@ int main(int argc, char** argv) {
     const OrderRange range = order_range(rows, 1e-14, 1e-2);
     md << "## Streamlines: Hill's spherical vortex (stream function invariant)\n\n"
        << "Seed inside the vortex, arc length 80 voxels of a 64³ grid; error = relative drift of the "
-       << "Stokes stream function ψ, which is exactly constant along streamlines. "
-       << order_note(rows, "RK4", range) << "\n\n"
+       << "Stokes stream function ψ, which is exactly constant along streamlines. " << order_note(rows, "RK4", range)
+       << "\n\n"
        << table(rows, "relative ψ drift", "field evaluations", range) << "\n";
     bench::write_loglog_png(out_dir + "/images/error-hill.png", series_of(rows, false));
     md << "![error against field evaluations, Hill](images/error-hill.png)\n\n" << legend(rows) << ".\n\n";
@@ -969,9 +989,8 @@ int main(int argc, char** argv) {
     ro.dp54.h_max = 0.05;
     ro.max_steps = 10000000;
     const glm::dvec3 ref = trace(f, seed, +1, ro).points.back();
-    const auto rows = streamline_study(f, seed, S, [&](const BasicStreamline<glm::dvec3>& l) {
-      return glm::length(l.points.back() - ref);
-    });
+    const auto rows = streamline_study(
+        f, seed, S, [&](const BasicStreamline<glm::dvec3>& l) { return glm::length(l.points.back() - ref); });
     const OrderRange range = order_range(rows, 1e-11, 0.1);
     md << "## Streamlines: ABC flow (reference: DP5(4), tolerance 1e-13, steps ≤ 0.05 voxel)\n\n"
        << "Arc length 25 voxels from near the centre of a 64³ grid over one period; the flow is chaotic, "
@@ -986,8 +1005,8 @@ int main(int argc, char** argv) {
     const Placement pl{glm::dvec3(0), glm::dvec3(1)};
     // Sampled rotation about the grid's centre line: trilinear interpolation of a linear
     // field is exact, so all error is integration (and FastLIC's deposit) error.
-    const VectorVolume field = sample_field(
-        *analytic_field("rotation", {}, glm::dvec3(0), glm::dvec3(64, 64, 16)), d, pl);
+    const VectorVolume field =
+        sample_field(*analytic_field("rotation", {}, glm::dvec3(0), glm::dvec3(64, 64, 16)), d, pl);
     const ScalarVolume noise = white_noise(d, 5);
     std::vector<Row> rows;
     const float L = 10.0f;

@@ -8,8 +8,8 @@
 #include "vlic/flow/noise.h"
 #include "vlic/scene/bundle.h"
 
-#include <CLI/CLI.hpp>
 #include <tbb/global_control.h>
+#include <CLI/CLI.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -47,7 +47,8 @@ double median_seconds(int repeat, const std::function<void()>& f) {
 void reference_seconds(const std::string& bin, int n, int threads, double& direct, double& fast) {
   direct = fast = NAN;
   if (bin.empty()) return;
-  const std::string cmd = bin + " -N " + std::to_string(n) + " -what both -T " + std::to_string(threads) + " 2>/dev/null";
+  const std::string cmd =
+      bin + " -N " + std::to_string(n) + " -what both -T " + std::to_string(threads) + " 2>/dev/null";
   FILE* p = ::popen(cmd.c_str(), "r");
   if (!p) return;
   char buf[4096];
@@ -79,11 +80,15 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   std::printf("## LIC speed (`bench/run.sh`, program `vlic-bench-lic`)\n\n");
-  std::printf("ABC field sampled on N³, white noise, RK4 with h = 0.5 voxel; times are medians of %d runs "
-              "(the LIC is deterministic; a run is seconds long), direct and FastLIC runs alternating; "
-              "Mvoxel/s = N³ / wall time; steps: RK4 steps per voxel (4 field samples each), counted, so "
-              "the same on every machine; speed-up: the median of the per-pair time ratios.\n\n", repeat);
-  std::printf("| N | L | threads | direct (s) | direct Mvox/s | FastLIC (s) | FastLIC Mvox/s | FastLIC hits/voxel | direct steps/voxel | FastLIC steps/voxel | step ratio | speed-up |\n");
+  std::printf(
+      "ABC field sampled on N³, white noise, RK4 with h = 0.5 voxel; times are medians of %d runs "
+      "(the LIC is deterministic; a run is seconds long), direct and FastLIC runs alternating; "
+      "Mvoxel/s = N³ / wall time; steps: RK4 steps per voxel (4 field samples each), counted, so "
+      "the same on every machine; speed-up: the median of the per-pair time ratios.\n\n",
+      repeat);
+  std::printf(
+      "| N | L | threads | direct (s) | direct Mvox/s | FastLIC (s) | FastLIC Mvox/s | FastLIC hits/voxel | direct "
+      "steps/voxel | FastLIC steps/voxel | step ratio | speed-up |\n");
   std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   struct Case {
     int n;
@@ -138,8 +143,10 @@ int main(int argc, char** argv) {
     const auto s = scene::parse_scene(
         R"({"name":"b256","field":{"name":"abc"},"resolution":[256,256,256],"lic":{"method":"fast","length_voxels":10}})");
     bake256 = median_seconds(repeat, [&] { (void)scene::bake(s); });
-    std::printf("\nWhole bake of a 256³ ABC scene with FastLIC, L = 10, all threads (field, noise, LIC, "
-                "quantisation; median of %d): **%.2f s**.\n", repeat, bake256);
+    std::printf(
+        "\nWhole bake of a 256³ ABC scene with FastLIC, L = 10, all threads (field, noise, LIC, "
+        "quantisation; median of %d): **%.2f s**.\n",
+        repeat, bake256);
   }
   if (!only.empty()) return 0;
   {
@@ -161,11 +168,12 @@ int main(int argc, char** argv) {
     mean /= double(direct.size());
     for (const float x : direct.values()) var += (x - mean) * (x - mean);
     const double sigma = std::sqrt(var / double(direct.size()));
-    std::printf("\n### FastLIC: error against speed-up\n\nABC on 128³, L = 10, h = 0.5, all threads; error: "
-                "RMS difference from the direct LIC over all voxels, in units of the direct LIC's standard "
-                "deviation (%.4f); speed-up: the direct method's median time (%.2f s) over FastLIC's "
-                "median of %d. The aim of 0.15 σ at no less than 4× is ",
-                sigma, td, repeat);
+    std::printf(
+        "\n### FastLIC: error against speed-up\n\nABC on 128³, L = 10, h = 0.5, all threads; error: "
+        "RMS difference from the direct LIC over all voxels, in units of the direct LIC's standard "
+        "deviation (%.4f); speed-up: the direct method's median time (%.2f s) over FastLIC's "
+        "median of %d. The aim of 0.15 σ at no less than 4× is ",
+        sigma, td, repeat);
     struct Knob {
       int min_hits;
       float extension;
@@ -181,7 +189,8 @@ int main(int argc, char** argv) {
       LicStats st;
       const double tf = median_seconds(repeat, [&] { fast = lic_fast(in, fo, {}, &st); });
       double s2 = 0;
-      for (std::size_t i = 0; i < fast.size(); ++i) s2 += double(fast.values()[i] - direct.values()[i]) * (fast.values()[i] - direct.values()[i]);
+      for (std::size_t i = 0; i < fast.size(); ++i)
+        s2 += double(fast.values()[i] - direct.values()[i]) * (fast.values()[i] - direct.values()[i]);
       const double err = std::sqrt(s2 / double(fast.size())) / sigma;
       met = met || (err <= 0.15 && td / tf >= 4.0);
       char b[256];
@@ -189,16 +198,19 @@ int main(int argc, char** argv) {
                     st.mean_hits, err, tf, td / tf);
       rows += b;
     }
-    std::printf("%s by any row.\n\n| min_hits | extension (L) | hits/voxel | error (σ) | FastLIC (s) | speed-up |\n"
-                "|---:|---:|---:|---:|---:|---:|\n%s",
-                met ? "met" : "not met", rows.c_str());
+    std::printf(
+        "%s by any row.\n\n| min_hits | extension (L) | hits/voxel | error (σ) | FastLIC (s) | speed-up |\n"
+        "|---:|---:|---:|---:|---:|---:|\n%s",
+        met ? "met" : "not met", rows.c_str());
   }
   const int rn = 128;
   double ref_direct, ref_fast;
   reference_seconds(licbench, rn, 2, ref_direct, ref_fast);
   if (!std::isnan(ref_direct)) {
-    std::printf("\nReference `licbench -N %d -what both -T 2` in the same run: direct %.2f s, simple "
-                "FastLIC %.2f s (its L = 10, h = 0.5, ABC on a periodic grid).\n", rn, ref_direct, ref_fast);
+    std::printf(
+        "\nReference `licbench -N %d -what both -T 2` in the same run: direct %.2f s, simple "
+        "FastLIC %.2f s (its L = 10, h = 0.5, ABC on a periodic grid).\n",
+        rn, ref_direct, ref_fast);
   }
   std::printf("\n");
   return 0;

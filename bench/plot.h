@@ -27,8 +27,7 @@ inline const char* palette_name(std::size_t i) {
 }
 
 /// Writes a log-log plot of `series` to `path` (PNG, w x h).
-inline void write_loglog_png(const std::string& path, const std::vector<Series>& series, int w = 640,
-                             int h = 420) {
+inline void write_loglog_png(const std::string& path, const std::vector<Series>& series, int w = 640, int h = 420) {
   renderer::Image img;
   img.width = w;
   img.height = h;

@@ -5,10 +5,11 @@
 // of scripts/fuzz.sh --summary. Writes docs/reliability.md whole, the threat matrix
 // first; the tests of each row are under ctest label `reliability` (no test is timed).
 // Rerun: build/bin/vlic-bench-reliability --fuzz-summary build-fuzz/summary.json
+#include "timing.h"
 #include "vlic/protocol/codec.h"
 #include "vlic/scene/internal/vdb_io.h"
-#include "timing.h"
 
+#include <openvdb/openvdb.h>
 #include <CLI/CLI.hpp>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -16,7 +17,6 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 #include <nlohmann/json.hpp>
-#include <openvdb/openvdb.h>
 
 #include <fcntl.h>
 #include <signal.h>
@@ -76,7 +76,9 @@ std::string fmt(const char* f, double x) {
   return b;
 }
 
-std::string holds(bool ok) { return ok ? "**holds**" : "**does not hold**"; }
+std::string holds(bool ok) {
+  return ok ? "**holds**" : "**does not hold**";
+}
 
 // The first line of what `cmd` prints, or "unknown".
 std::string first_line_of(const std::string& cmd) {
@@ -93,8 +95,8 @@ std::string first_line_of(const std::string& cmd) {
 int open_fds(pid_t pid) {
   int n = 0;
   std::error_code ec;
-  for (auto it = fs::directory_iterator("/proc/" + std::to_string(pid) + "/fd", ec); !ec && it != fs::directory_iterator();
-       it.increment(ec)) {
+  for (auto it = fs::directory_iterator("/proc/" + std::to_string(pid) + "/fd", ec);
+       !ec && it != fs::directory_iterator(); it.increment(ec)) {
     ++n;
   }
   return n;
@@ -191,9 +193,18 @@ class Server {
     posix_spawn_file_actions_adddup2(&fa, out[1], STDOUT_FILENO);
     posix_spawn_file_actions_addclose(&fa, out[0]);
     posix_spawn_file_actions_addopen(&fa, STDERR_FILENO, log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
-    std::vector<std::string> args = {bin,      "--cache",  (dir / "cache").string(), "serve",       "--scene",
-                                     "tiny",   "--scenes", (dir / "scenes").string(), "--listen",   "127.0.0.1:0",
-                                     "--token-file", token_file_.string()};
+    std::vector<std::string> args = {bin,
+                                     "--cache",
+                                     (dir / "cache").string(),
+                                     "serve",
+                                     "--scene",
+                                     "tiny",
+                                     "--scenes",
+                                     (dir / "scenes").string(),
+                                     "--listen",
+                                     "127.0.0.1:0",
+                                     "--token-file",
+                                     token_file_.string()};
     args.insert(args.end(), flags.begin(), flags.end());
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
@@ -236,8 +247,8 @@ class Server {
 // ---- a client -----------------------------------------------------------------------
 
 std::string render_msg(std::int64_t id, int w, int h) {
-  return R"({"v":1,"id":)" + std::to_string(id) + R"(,"type":"render","width":)" + std::to_string(w) +
-         R"(,"height":)" + std::to_string(h) + R"(,"format":"png"})";
+  return R"({"v":1,"id":)" + std::to_string(id) + R"(,"type":"render","width":)" + std::to_string(w) + R"(,"height":)" +
+         std::to_string(h) + R"(,"format":"png"})";
 }
 
 // A WebSocket client with a deadline on every read: a server that stops answering fails
@@ -253,7 +264,8 @@ struct Client {
   explicit Client(int port, int receive_buffer_bytes = 0) {
     const tcp::endpoint server(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port));
     ws.next_layer().open(server.protocol());
-    if (receive_buffer_bytes > 0) ws.next_layer().set_option(net::socket_base::receive_buffer_size(receive_buffer_bytes));
+    if (receive_buffer_bytes > 0)
+      ws.next_layer().set_option(net::socket_base::receive_buffer_size(receive_buffer_bytes));
     ws.next_layer().connect(server);
     ws.handshake("127.0.0.1", "/ws");
     ws.read_message_max(std::size_t{4096} * 4096 * 4 + 4096);
@@ -511,7 +523,8 @@ class DropWatch {
         std::lock_guard lock(m_);
         if (line_.empty()) {
           at_ = clock_type::now();
-          line_ = text.substr(b == std::string::npos ? 0 : b + 1, e == std::string::npos ? std::string::npos : e - b - 1);
+          line_ =
+              text.substr(b == std::string::npos ? 0 : b + 1, e == std::string::npos ? std::string::npos : e - b - 1);
         }
       }
       std::this_thread::sleep_for(5ms);  // polling interval of the log, not synchronisation
@@ -709,7 +722,8 @@ IdleResult idle_timeout(const std::string& bin, const fs::path& dir, int runs) {
     c.hello(server.token());
     beast::error_code ec;
     const std::string bye = c.read_for(10s, ec);
-    if (!ec && bye.find(R"("type":"bye")") != std::string::npos && bye.find(R"("reason":"idle")") != std::string::npos) {
+    if (!ec && bye.find(R"("type":"bye")") != std::string::npos &&
+        bye.find(R"("reason":"idle")") != std::string::npos) {
       ++r.byes;
       bye_s.push_back(ms_between(t0, clock_type::now()) / 1000.0);
     }
@@ -721,7 +735,8 @@ IdleResult idle_timeout(const std::string& bin, const fs::path& dir, int runs) {
                  : "no close frame (" + ec.message() + ")";
     if (ec == websocket::error::closed) {
       close_s.push_back(s);
-      r.closes_as_expected += why.code == websocket::close_code::going_away && std::string(why.reason.c_str()) == "idle for 2 s";
+      r.closes_as_expected +=
+          why.code == websocket::close_code::going_away && std::string(why.reason.c_str()) == "idle for 2 s";
     }
   }
   r.median_bye_s = median(bye_s);
@@ -751,8 +766,8 @@ fs::path write_dense_vdb(const fs::path& dir, int n) {
   for (int x = 0; x < n; ++x) {
     for (int y = 0; y < n; ++y) {
       for (int z = 0; z < n; ++z) {
-        acc.setValue(openvdb::Coord(x, y, z),
-                     openvdb::Vec3s(std::sin(0.11f * x) + 0.001f * z, std::cos(0.07f * y) - 0.002f * x, 0.01f * (z % 17)));
+        acc.setValue(openvdb::Coord(x, y, z), openvdb::Vec3s(std::sin(0.11f * x) + 0.001f * z,
+                                                             std::cos(0.07f * y) - 0.002f * x, 0.01f * (z % 17)));
       }
     }
   }
@@ -774,9 +789,9 @@ VdbRow vdb_containment(const fs::path& dir, int n, int repeats) {
     const double ms = ms_between(t0, clock_type::now());
     const auto g = openvdb::gridPtrCast<openvdb::Vec3SGrid>(scene::internal::find_grid(*grids, "v"));
     same = g && g->activeVoxelCount() == openvdb::Index64(n) * n * n &&
-           g->tree().getValue(probe) ==
-               openvdb::Vec3s(std::sin(0.11f * probe.x()) + 0.001f * probe.z(),
-                              std::cos(0.07f * probe.y()) - 0.002f * probe.x(), 0.01f * (probe.z() % 17));
+           g->tree().getValue(probe) == openvdb::Vec3s(std::sin(0.11f * probe.x()) + 0.001f * probe.z(),
+                                                       std::cos(0.07f * probe.y()) - 0.002f * probe.x(),
+                                                       0.01f * (probe.z() % 17));
     return ms;
   };
   bool same = true, s = false;
@@ -817,7 +832,8 @@ std::string fuzz_section(const std::vector<std::string>& summary_files) {
         "target for 45 s (`fuzz_smoke`, label `fuzz`).\n\n";
   if (summary_files.empty()) {
     md << "The fuzz figures were not measured in this run. To produce them: `scripts/fuzz.sh --seconds 600 "
-          "--summary build-fuzz/summary.json`, then rerun this bench with `--fuzz-summary build-fuzz/summary.json`.\n\n";
+          "--summary build-fuzz/summary.json`, then rerun this bench with `--fuzz-summary "
+          "build-fuzz/summary.json`.\n\n";
     return md.str();
   }
   md << "| target | executions | seconds | processes | exec/s | crashes | peak RSS (MB) |\n"
@@ -845,8 +861,8 @@ std::string fuzz_section(const std::vector<std::string>& summary_files) {
       if (name == "fuzz_request") request_execs = std::max(request_execs, execs);
       if (name == "fuzz_vdb") vdb_execs = std::max(vdb_execs, execs);
       md << "| `" << name << "` | " << execs << " | " << fmt("%.0f", t.value("seconds", 0.0)) << " | " << workers
-         << " | " << t.value("exec_per_s", 0L) << " | " << t.value("crashes", 0L) << " | "
-         << t.value("peak_rss_mb", 0L) << " |\n";
+         << " | " << t.value("exec_per_s", 0L) << " | " << t.value("crashes", 0L) << " | " << t.value("peak_rss_mb", 0L)
+         << " |\n";
     }
   }
   md << "\nFrom:\n" << from.str() << "\n";
@@ -941,36 +957,40 @@ int main(int argc, char** argv) {
   for (const auto& f : fuzz_summaries) fuzz_args += " --fuzz-summary " + f;
   std::ostringstream md;
   md << "# Reliability\n\n";
-  md << "Written by `build/bin/vlic-bench-reliability" << (quick ? " --quick" : "")
-     << fuzz_args << "` (source `bench/reliability_bench.cpp`) on "
-     << utc_date() << " at commit `" << commit << "`, on this machine: " << bench::cpu_model() << ", "
-     << std::thread::hardware_concurrency() << " hardware threads, the servers rendering with GL renderer \""
+  md << "Written by `build/bin/vlic-bench-reliability" << (quick ? " --quick" : "") << fuzz_args
+     << "` (source `bench/reliability_bench.cpp`) on " << utc_date() << " at commit `" << commit
+     << "`, on this machine: " << bench::cpu_model() << ", " << std::thread::hardware_concurrency()
+     << " hardware threads, the servers rendering with GL renderer \""
      << (Server::gl_renderer.empty() ? std::string("unknown") : Server::gl_renderer) << "\"" << quick_note
      << ". Every figure below was measured in this one run (" << fmt("%.0f", run_s)
      << " s of measuring) except where a line says otherwise (earlier figures quoted as such; the fuzzing "
         "figures, read from scripts/fuzz.sh's summaries; section 6 reads VDB files in the bench's own process). "
-        "The load and fault rows ran against `vlic-server` processes it started on loopback, each serving the 48³ scene "
+        "The load and fault rows ran against `vlic-server` processes it started on loopback, each serving the 48³ "
+        "scene "
         "`tiny` (`{\"name\":\"tiny\",\"resolution\":[48,48,48],\"lic\":{\"length_voxels\":5,\"step_voxels\":0.5}}`); "
         "the bench's clients ran on the same cores as the server. "
-     << Server::clean_stops << " of the " << Server::stops << " servers exited 0 on SIGTERM at the end of their "
+     << Server::clean_stops << " of the " << Server::stops
+     << " servers exited 0 on SIGTERM at the end of their "
         "row. Latencies are from the request's write to the "
         "whole frame's arrival at the client; percentiles are nearest-rank over the frames measured.\n\n";
 
   // The threat matrix.
-  const std::string conc_fig = fmt("%.1f frames/s", conc.frames_per_s) + ", p99 " + fmt("%.0f ms", conc.p99_ms) + " (§1)";
+  const std::string conc_fig =
+      fmt("%.1f frames/s", conc.frames_per_s) + ", p99 " + fmt("%.0f ms", conc.p99_ms) + " (§1)";
   const std::string burst_fig = std::to_string(bur.answered) + "/" + std::to_string(bur.requests) + " answered in " +
                                 fmt("%.0f ms", bur.all_answered_ms) + " (§2)";
-  const std::string slow_fig = "B's p99 " + fmt("%.1f", slow.base_p99) + " ms alone, " + fmt("%.1f ms", slow.with_p99) +
-                               " beside A" +
-                               (slow.a_dropped_s ? ", A dropped after " + fmt("%.1f s", *slow.a_dropped_s) : ", A not dropped") +
-                               " (§3)";
-  const std::string cyc_fig = "fds " + std::to_string(cyc.fds_base) + " → " + std::to_string(cyc.fds_settled) + ", RSS " +
-                              fmt("%+.1f%%", 100.0 * (cyc.rss_settled - cyc.rss_base) / std::max(1L, cyc.rss_base)) + " (§4)";
+  const std::string slow_fig =
+      "B's p99 " + fmt("%.1f", slow.base_p99) + " ms alone, " + fmt("%.1f ms", slow.with_p99) + " beside A" +
+      (slow.a_dropped_s ? ", A dropped after " + fmt("%.1f s", *slow.a_dropped_s) : ", A not dropped") + " (§3)";
+  const std::string cyc_fig =
+      "fds " + std::to_string(cyc.fds_base) + " → " + std::to_string(cyc.fds_settled) + ", RSS " +
+      fmt("%+.1f%%", 100.0 * (cyc.rss_settled - cyc.rss_base) / std::max(1L, cyc.rss_base)) + " (§4)";
   const std::string idle_fig = "closed after " + fmt("%.2f s", idle.median_close_s) + ": " + idle.seen + " (§5)";
   std::string vdb_fig = "—";
   if (!vdb.empty()) {
     const VdbRow& v = vdb.back();
-    vdb_fig = std::to_string(v.n) + "³: " + fmt("%.2f×", v.contained_ms / v.in_process_ms) + " the in-process read (§6)";
+    vdb_fig =
+        std::to_string(v.n) + "³: " + fmt("%.2f×", v.contained_ms / v.in_process_ms) + " the in-process read (§6)";
   }
   const std::string fuzz_fig = fuzz_summaries.empty() ? "not measured in this run (§7)" : "§7";
 
@@ -1013,7 +1033,8 @@ int main(int argc, char** argv) {
       {"framing", "binary frames", "a binary WebSocket message", "answered `bad_message`; the session goes on",
        "`InputTest.BinaryMessagesAreRefusedAndTheSessionGoesOn`" + rel, "—"},
       {"framing", "invalid UTF-8", "a text frame that is not UTF-8",
-       "closed with 1007 (RFC 6455); other sessions go on", "`InputTest.InvalidUtf8TextIsClosedWithItsCode`" + rel, "—"},
+       "closed with 1007 (RFC 6455); other sessions go on", "`InputTest.InvalidUtf8TextIsClosedWithItsCode`" + rel,
+       "—"},
       {"framing", "huge messages", "a 512 KiB message, then one over 1 MiB",
        "`too_large` and the session renders; over 1 MiB closed with 1009 without reading the rest",
        "`InputTest.MessagesBeyondOneMebibyteAreClosedWith1009`" + rel, "—"},
@@ -1036,7 +1057,8 @@ int main(int argc, char** argv) {
        "`InputTest.ASlowLorisRequestIsCutOffAtItsDeadline`" + rel, "—"},
       {"HTTP", "malformed requests", "9000 bytes of header, `HTTP/9.9`, a control byte in the method",
        "431, 400, 400; the server goes on serving", "`FloodTest.MalformedHttpIsAnsweredWithItsStatus`" + rel, "—"},
-      {"load", "silent sockets beyond the descriptor limit", "600 silent TCP connections to a server limited to 256 descriptors",
+      {"load", "silent sockets beyond the descriptor limit",
+       "600 silent TCP connections to a server limited to 256 descriptors",
        "`/healthz` and a WebSocket client served at once; connections held under the cap",
        "`FloodTest.SilentSocketsBeyondTheDescriptorLimitLockNobodyOut`" + rel, "—"},
       {"load", "64 concurrent sessions", "64 clients rendering 320×200 PNG in a closed loop",
@@ -1053,9 +1075,10 @@ int main(int argc, char** argv) {
       {"load", "the idle timeout", "a session that says hello and then nothing",
        "bye \"idle\", then close 1001 \"idle for N s\"; a session that talks stays open",
        "`IdleTest.ASilentSessionIsToldWhyItIsClosed`, `IdleTest.ATalkingSessionStaysOpen`" + rel, idle_fig},
-      {"faults", "kill -9 mid-bake and mid-commit", "the server killed at 20% of a bake; a half-written bundle directory",
-       "the next run bakes from the start: one bundle, no partial one", "`FaultTest.AKilledBakeLeavesNoPartialBundle`" + rel,
-       "—"},
+      {"faults", "kill -9 mid-bake and mid-commit",
+       "the server killed at 20% of a bake; a half-written bundle directory",
+       "the next run bakes from the start: one bundle, no partial one",
+       "`FaultTest.AKilledBakeLeavesNoPartialBundle`" + rel, "—"},
       {"faults", "a scene naming a huge file, a FIFO or /dev/zero", "`scene_list` and `load_scene` of such scenes",
        "another session's frame does not wait for the list; the FIFO and /dev/zero are left out and refused "
        "(`bake_failed`: not a regular file); SIGTERM still stops the server",
@@ -1069,12 +1092,13 @@ int main(int argc, char** argv) {
       {"faults", "out of memory", "a 4096×4096 frame under an address-space limit 160 MiB above the server's size",
        "that frame fails alone (`render_failed`, \"out of memory\"); the session and others render",
        "`MemoryTest.AFrameTooLargeForTheMemoryLimitFailsAlone`" + rel, "—"},
-      {"faults", "hostile input at large", "libFuzzer on the request, reply, frame, view, manifest, scene and VDB readers",
+      {"faults", "hostile input at large",
+       "libFuzzer on the request, reply, frame, view, manifest, scene and VDB readers",
        "no crash, leak, timeout or out-of-memory input", "`fuzz_smoke` (label `fuzz`)", fuzz_fig},
   };
   for (const Row& row : rows) {
-    md << "| " << row.group << ": " << row.threat << " | " << row.tried << " | " << row.hold << " | " << row.test << " | "
-       << row.figure << " |\n";
+    md << "| " << row.group << ": " << row.threat << " | " << row.tried << " | " << row.hold << " | " << row.test
+       << " | " << row.figure << " |\n";
   }
   md << "\n";
 
@@ -1085,12 +1109,14 @@ int main(int argc, char** argv) {
      << "all starting together, " << conc.frames_each << " measured frames each. Must hold: every frame arrives, and "
      << "fairness, measured as frames per client up to the moment the first client finished its " << conc.frames_each
      << ": the fewest at least 90% of the most.\n\n";
-  md << "| clients | frames in all | frames/s in all | p50 | p99 | slowest | first / last client done | frames per client "
+  md << "| clients | frames in all | frames/s in all | p50 | p99 | slowest | first / last client done | frames per "
+        "client "
         "when the first was done (min–max) | failed |\n|---:|---:|---:|---:|---:|---:|---|---|---:|\n";
-  md << "| " << conc.clients << " | " << conc.clients * conc.frames_each - conc.failed << " | " << fmt("%.1f", conc.frames_per_s)
-     << " | " << fmt("%.0f ms", conc.p50_ms) << " | " << fmt("%.0f ms", conc.p99_ms) << " | " << fmt("%.0f ms", conc.max_ms)
-     << " | " << fmt("%.2f s", conc.first_done_s) << " / " << fmt("%.2f s", conc.last_done_s) << " | " << conc.window_min
-     << "–" << conc.window_max << " | " << conc.failed << " |\n\n";
+  md << "| " << conc.clients << " | " << conc.clients * conc.frames_each - conc.failed << " | "
+     << fmt("%.1f", conc.frames_per_s) << " | " << fmt("%.0f ms", conc.p50_ms) << " | " << fmt("%.0f ms", conc.p99_ms)
+     << " | " << fmt("%.0f ms", conc.max_ms) << " | " << fmt("%.2f s", conc.first_done_s) << " / "
+     << fmt("%.2f s", conc.last_done_s) << " | " << conc.window_min << "–" << conc.window_max << " | " << conc.failed
+     << " |\n\n";
   md << "Result: " << holds(conc.ok()) << ".\n\n";
   md << "Earlier figures (measured before this work on the same machine kind, not in this run, so not a comparison): "
         "\"at 640x400 PNG: 76.8 frames/s in all, p50 814 ms, p99 917 ms, 115–116 frames per client at 320x200\".\n\n";
@@ -1115,7 +1141,8 @@ int main(int argc, char** argv) {
         "buffers exist). Then client A, with a 4096-byte receive buffer (SO_RCVBUF before connecting), says hello and "
         "asks for a 1024×1024 frame every 50 ms without ever reading, while B renders in its loop for as long as A is "
         "connected (its p99 is over every frame A could delay), then "
-     << slow.frames << " frames more. Must hold (issue 20): B's p99 with A within 10% of its baseline p99; the server drops "
+     << slow.frames
+     << " frames more. Must hold (issue 20): B's p99 with A within 10% of its baseline p99; the server drops "
         "A (at its queue bounds, or when one message stays unwritten for the write timeout).\n\n";
   md << "| B beside | B's frames | p50 | p99 | p99 ÷ baseline p99 |\n|---|---:|---:|---:|---:|\n";
   md << "| nobody (baseline) | " << slow.frames << " | " << fmt("%.1f ms", slow.base_p50) << " | "
@@ -1124,8 +1151,8 @@ int main(int argc, char** argv) {
      << fmt("%.1f ms", slow.with_p99) << " | " << fmt("%.2f", slow.with_p99 / std::max(1e-9, slow.base_p99)) << " |\n";
   if (slow.after_frames > 0) {
     md << "| nobody, after A was dropped | " << slow.after_frames << " | " << fmt("%.1f ms", slow.after_p50) << " | "
-       << fmt("%.1f ms", slow.after_p99) << " | "
-       << fmt("%.2f", slow.after_p99 / std::max(1e-9, slow.base_p99)) << " |\n";
+       << fmt("%.1f ms", slow.after_p99) << " | " << fmt("%.2f", slow.after_p99 / std::max(1e-9, slow.base_p99))
+       << " |\n";
   }
   md << "| C, reading its 1024×1024 frames in a closed loop (control) | " << slow.control_frames << " | "
      << fmt("%.1f ms", slow.control_p50) << " | " << fmt("%.1f ms", slow.control_p99) << " | "
@@ -1140,7 +1167,8 @@ int main(int argc, char** argv) {
       md << "The slowest of B's frames after the drop arrived " << fmt("%.0f ms", 1000.0 * slow.after_slowest_at_s)
          << " after the log line. ";
     }
-    if (slow.a_send_failed_s) md << "A's own first failing write came " << fmt("%.2f s", *slow.a_send_failed_s) << " after its first request. ";
+    if (slow.a_send_failed_s)
+      md << "A's own first failing write came " << fmt("%.2f s", *slow.a_send_failed_s) << " after its first request. ";
   } else {
     md << "A was not dropped within 15 s after B's loop (" << slow.a_requests << " requests written). ";
   }
@@ -1154,15 +1182,16 @@ int main(int argc, char** argv) {
           "ask for (sharing the renderer fairly between sessions is another matter than dropping a client).\n\n";
   } else if (slow.control_p99 >= 0.75 * slow.with_p99) {
     md << "B's p99 beside C is " << fmt("%.0f%%", 100.0 * slow.control_p99 / std::max(1e-9, slow.with_p99))
-       << " of its p99 beside A: what B loses beside A is mostly the renderer's time on 1024×1024 frames, which a client "
+       << " of its p99 beside A: what B loses beside A is mostly the renderer's time on 1024×1024 frames, which a "
+          "client "
           "that reads costs too, not a stall of B's own writes.\n\n";
   } else {
     md << "B's p99 beside C is only " << fmt("%.0f%%", 100.0 * slow.control_p99 / std::max(1e-9, slow.with_p99))
        << " of its p99 beside A: the client that does not read cost B more than one that reads the same frames.\n\n";
   }
   md << "Result: " << holds(slow.ok()) << " (B's p99 while A was connected " << fmt("%.1f ms", slow.with_p99)
-     << ", against the aim of at most " << fmt("%.1f ms", 1.10 * slow.base_p99) << "; A dropped: "
-     << (slow.a_dropped_s ? "yes" : "no") << ").\n\n";
+     << ", against the aim of at most " << fmt("%.1f ms", 1.10 * slow.base_p99)
+     << "; A dropped: " << (slow.a_dropped_s ? "yes" : "no") << ").\n\n";
 
   // 4.
   md << "## 4. Clients that vanish\n\n";
@@ -1171,7 +1200,8 @@ int main(int argc, char** argv) {
      << "warm-up and 2 s, from the server's /proc/PID/fd and VmRSS. Must hold: every cycle gets its frame; after 2 s "
         "the descriptors are back to the baseline count, VmRSS is within +10% of the baseline, and `/metrics` counts "
         "no session open.\n\n";
-  md << "| cycles | cycles/s | failed | open fds: baseline / after / after 2 s | VmRSS KiB: baseline / after / after 2 s "
+  md << "| cycles | cycles/s | failed | open fds: baseline / after / after 2 s | VmRSS KiB: baseline / after / after 2 "
+        "s "
         "| sessions open after 2 s |\n|---:|---:|---:|---|---|---:|\n";
   md << "| " << cyc.cycles << " | " << fmt("%.0f", cyc.cycles_per_s) << " | " << cyc.failed << " | " << cyc.fds_base
      << " / " << cyc.fds_after << " / " << cyc.fds_settled << " | " << cyc.rss_base << " / " << cyc.rss_after << " / "
@@ -1194,7 +1224,8 @@ int main(int argc, char** argv) {
 
   // 6.
   md << "## 6. The cost of containing the VDB reader\n\n";
-  md << "Containment: `read_vdb_file` reads the file's bytes once, has a forked child parse them (and visit every node) "
+  md << "Containment: `read_vdb_file` reads the file's bytes once, has a forked child parse them (and visit every "
+        "node) "
         "under an address-space limit (16 times the file and 1 GiB beyond the process) and a deadline (a minute and a "
         "second per 20 MB), the child writes the grids again with OpenVDB's writer, and this process parses only that "
         "output, so that a file that crashes or overflows Debian's OpenVDB 10 reader never reaches the server's own "
@@ -1208,9 +1239,9 @@ int main(int argc, char** argv) {
   bool vdb_ok = true;
   for (const VdbRow& v : vdb) {
     vdb_ok = vdb_ok && v.same;
-    md << "| " << v.n << "³ | " << fmt("%.1f MB", v.file_bytes / 1e6) << " | " << fmt("%.0f ms", v.contained_ms) << " | "
-       << fmt("%.0f ms", v.in_process_ms) << " | " << fmt("%.2f", v.contained_ms / std::max(1e-9, v.in_process_ms)) << " | "
-       << (v.same ? "yes" : "no") << " |\n";
+    md << "| " << v.n << "³ | " << fmt("%.1f MB", v.file_bytes / 1e6) << " | " << fmt("%.0f ms", v.contained_ms)
+       << " | " << fmt("%.0f ms", v.in_process_ms) << " | "
+       << fmt("%.2f", v.contained_ms / std::max(1e-9, v.in_process_ms)) << " | " << (v.same ? "yes" : "no") << " |\n";
   }
   md << "\nResult: " << holds(vdb_ok) << ".\n\n";
   md << "Why a child and not a check of the headers: the overflow `fuzz_vdb` found (section 7) is in "
@@ -1228,9 +1259,11 @@ int main(int argc, char** argv) {
 
   md << "## How to rerun\n\n";
   md << "- `build/bin/vlic-bench-reliability" << fuzz_args << "` rewrites this file (this run measured for "
-     << fmt("%.0f s", run_s) << "; `--quick` for a smoke run, `--out FILE` to write elsewhere); `bench/run.sh` runs "
+     << fmt("%.0f s", run_s)
+     << "; `--quick` for a smoke run, `--out FILE` to write elsewhere); `bench/run.sh` runs "
         "it too, with every `build-fuzz/summary*.json` there is.\n";
-  md << "- The fuzz figures: `scripts/fuzz.sh --seconds 60 --summary build-fuzz/summary-json.json --target fuzz_request "
+  md << "- The fuzz figures: `scripts/fuzz.sh --seconds 60 --summary build-fuzz/summary-json.json --target "
+        "fuzz_request "
         "...` for the six fast targets, `scripts/fuzz.sh --seconds 4800 --workers 2 --target fuzz_vdb --summary "
         "build-fuzz/summary-vdb.json` for the VDB reader (a forked child per input, so far slower than the "
         "others: its exec/s is in the table above; 80 minutes of both cores here for the aim of 10^5).\n";

@@ -5,11 +5,11 @@
 // run; empty-space skipping on a 90%-transparent volume; the cost of features compiled in
 // but off; PNG/JPEG encode times. Writes a Markdown section to stdout; bench/run.sh puts
 // it into docs/performance.md.
+#include "timing.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/server/image_encode.h"
-#include "timing.h"
 
 #include <CLI/CLI.hpp>
 
@@ -128,9 +128,10 @@ int main(int argc, char** argv) {
       return 100.0 * static_cast<double>(v) / static_cast<double>(std::max<std::uint64_t>(all, 1));
     };
     if (n == sizes.front()) {
-      notes.push_back(fmt("Dense table: the default (%.0f%% of the voxels visible); sparse: the `semi-transparent` "
-                          "preset placed from the histogram (%.0f%% visible).",
-                          visible(dense), visible(sparse)));
+      notes.push_back(
+          fmt("Dense table: the default (%.0f%% of the voxels visible); sparse: the `semi-transparent` "
+              "preset placed from the histogram (%.0f%% visible).",
+              visible(dense), visible(sparse)));
     }
 
     auto measure = [&](const renderer::ViewState& v0) {
@@ -161,9 +162,8 @@ int main(int argc, char** argv) {
       }
       return std::pair<double, double>(median(ta), median(tb));
     };
-    auto measure_pair = [&](const renderer::GpuVolume& gv, const renderer::ViewState& a0, const renderer::ViewState& b0) {
-      return measure_renderers(r, gv, a0, r, gv, b0);
-    };
+    auto measure_pair = [&](const renderer::GpuVolume& gv, const renderer::ViewState& a0,
+                            const renderer::ViewState& b0) { return measure_renderers(r, gv, a0, r, gv, b0); };
     std::map<std::string, double> ms;
     for (const auto method : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
       for (const bool is_sparse : {false, true}) {
@@ -190,7 +190,8 @@ int main(int argc, char** argv) {
       const auto [plain, clip] = measure_pair(vol, v, clipped);
       ms["plain"] = plain;
       ms["clip"] = clip;
-      rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, no clip plane (interleaved with the next row)", plain});
+      rows.push_back(
+          {"vlic slicing dense, " + std::to_string(n) + "^3, no clip plane (interleaved with the next row)", plain});
       rows.push_back({"vlic slicing dense, " + std::to_string(n) + "^3, one clip plane keeping everything", clip});
     }
     // The tables read by texelFetch (where this GL's filtered R8 fetch is on the 8-bit
@@ -206,11 +207,14 @@ int main(int argc, char** argv) {
         v.method = method;
         v.lut = sparse;
         const auto [tf, tt] = measure_renderers(rf, fvol, v, r, vol, v);
-        const std::string what = std::string("vlic ") + renderer::to_string(method) + " sparse, " + std::to_string(n) + "^3, ";
+        const std::string what =
+            std::string("vlic ") + renderer::to_string(method) + " sparse, " + std::to_string(n) + "^3, ";
         rows.push_back({what + "tables filtered (interleaved with the next row)", tf});
         rows.push_back({what + "tables by texelFetch (the default here)", tt});
-        notes.push_back(std::to_string(n) + "^3 " + renderer::to_string(method) + " sparse: reading the tables by "
-                        "texelFetch takes " + fmt("%.2f", tt / tf) + "x the filtered reads' frame time " +
+        notes.push_back(std::to_string(n) + "^3 " + renderer::to_string(method) +
+                        " sparse: reading the tables by "
+                        "texelFetch takes " +
+                        fmt("%.2f", tt / tf) + "x the filtered reads' frame time " +
                         (method == renderer::RenderMethod::kSlicing
                              ? "(the same image to one level: slicing's filtered R8 sample is on the 8-bit grid on "
                                "this GL)."
@@ -231,7 +235,8 @@ int main(int argc, char** argv) {
       rows.push_back({what + "tables filtered (interleaved with the next row)", tf});
       rows.push_back({what + "tables by texelFetch (the default here)", tt});
       notes.push_back(std::to_string(n) + "^3 raycast sparse, masked volume: reading the tables by texelFetch takes " +
-                      fmt("%.2f", tt / tf) + "x the filtered reads' frame time (the nearest entry of R / G: within "
+                      fmt("%.2f", tt / tf) +
+                      "x the filtered reads' frame time (the nearest entry of R / G: within "
                       "2 levels, gl test).");
     }
     // A ray-caster option against its default, dense and sparse, frames interleaved on one
@@ -279,7 +284,8 @@ int main(int argc, char** argv) {
       flow::ByteVolume ramp(bundle.lic8.dims());
       for (int k = 0; k < n; ++k)
         for (int j = 0; j < n; ++j)
-          for (int i = 0; i < n; ++i) ramp.at(i, j, k) = static_cast<std::uint8_t>(1 + (i + j + k) * 254 / (3 * (n - 1)));
+          for (int i = 0; i < n; ++i)
+            ramp.at(i, j, k) = static_cast<std::uint8_t>(1 + (i + j + k) * 254 / (3 * (n - 1)));
       renderer::RendererOptions lo;
       lo.ray_volume_layout = renderer::RayVolumeLayout::k3D;
       renderer::VolumeRenderer r3(ctx, lo);
@@ -297,8 +303,11 @@ int main(int argc, char** argv) {
       const std::string what = "vlic raycast sparse, " + std::to_string(n) + "^3, fusion and an aux range, ";
       rows.push_back({what + "LIC and aux volume read as 3D textures (interleaved with the next row)", t3});
       rows.push_back({what + "both read as z-pairs (the default)", tp});
-      notes.push_back(std::to_string(n) + "^3 raycast sparse with fusion and an aux range: reading the LIC and the aux "
-                      "volume as z-pairs takes " + fmt("%.2f", tp / t3) + "x the 3D textures' frame time (the same "
+      notes.push_back(std::to_string(n) +
+                      "^3 raycast sparse with fusion and an aux range: reading the LIC and the aux "
+                      "volume as z-pairs takes " +
+                      fmt("%.2f", tp / t3) +
+                      "x the 3D textures' frame time (the same "
                       "image on llvmpipe, gl test).");
       // Fusion's table by texelFetch, as the LIC's is here, against the filtered reads.
       if (r.texel_table_fetch()) {
@@ -310,8 +319,11 @@ int main(int argc, char** argv) {
         const auto [tf, tt] = measure_renderers(rf, vf, v, r, vp, v);
         rows.push_back({what + "tables filtered (interleaved with the next row)", tf});
         rows.push_back({what + "tables by texelFetch (the default here)", tt});
-        notes.push_back(std::to_string(n) + "^3 raycast sparse with fusion and an aux range: reading the LIC's and "
-                        "fusion's tables by texelFetch takes " + fmt("%.2f", tt / tf) + "x the filtered reads' frame "
+        notes.push_back(std::to_string(n) +
+                        "^3 raycast sparse with fusion and an aux range: reading the LIC's and "
+                        "fusion's tables by texelFetch takes " +
+                        fmt("%.2f", tt / tf) +
+                        "x the filtered reads' frame "
                         "time (the nearest entries: within 2 levels on a ramp table, gl test).");
       }
     }
@@ -319,7 +331,8 @@ int main(int argc, char** argv) {
     if (!vtk_script.empty()) {
       const std::string raw = work + "/vol_" + std::to_string(n) + ".raw";
       std::ofstream(raw, std::ios::binary)
-          .write(reinterpret_cast<const char*>(bundle.lic8.data()), static_cast<std::streamsize>(bundle.lic8.values().size()));
+          .write(reinterpret_cast<const char*>(bundle.lic8.data()),
+                 static_cast<std::streamsize>(bundle.lic8.values().size()));
       {
         std::ofstream cams(work + "/cameras.txt");
         for (int i = 0; i < frames; ++i) {
@@ -333,7 +346,8 @@ int main(int argc, char** argv) {
         const std::string lut_file = work + (is_sparse ? "/lut_sparse.txt" : "/lut_dense.txt");
         {
           std::ofstream lf(lut_file);
-          for (const auto& e : is_sparse ? sparse : dense) lf << int(e.r) << ' ' << int(e.g) << ' ' << int(e.b) << ' ' << int(e.a) << '\n';
+          for (const auto& e : is_sparse ? sparse : dense)
+            lf << int(e.r) << ' ' << int(e.g) << ' ' << int(e.b) << ' ' << int(e.a) << '\n';
         }
         // vlic's ray caster is measured again just before and just after VTK's two runs: this
         // VM's speed drifts by 10-20% over minutes, and the mean of the two medians compares
@@ -371,11 +385,11 @@ int main(int argc, char** argv) {
       for (const char* t : {"dense", "sparse"}) {
         const double best = std::min(ms[std::string("slicing ") + t], ms[std::string("raycast ") + t]);
         notes.push_back(std::to_string(n) + "^3 " + t + ": vlic slicing " +
-                       fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("slicing ") + t]) +
-                       "x, ray casting " + fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("raycast ") + t]) +
-                       "x VTK's frame rate (best " + fmt("%.2f", ms["vtk " + std::string(t)] / best) +
-                       "x; VTK's faster run of the two); ray casting measured around VTK's runs " +
-                       fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("raycast around ") + t]) + "x.");
+                        fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("slicing ") + t]) + "x, ray casting " +
+                        fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("raycast ") + t]) +
+                        "x VTK's frame rate (best " + fmt("%.2f", ms["vtk " + std::string(t)] / best) +
+                        "x; VTK's faster run of the two); ray casting measured around VTK's runs " +
+                        fmt("%.2f", ms["vtk " + std::string(t)] / ms[std::string("raycast around ") + t]) + "x.");
       }
     }
     if (!volbench.empty()) {
@@ -387,7 +401,8 @@ int main(int argc, char** argv) {
                             std::to_string(n) + " -m " + m + " -lut dense)",
                         t});
       }
-      notes.push_back(std::to_string(n) + "^3: at the bare slicer's slice count vlic's slicing, with every tool "
+      notes.push_back(std::to_string(n) +
+                      "^3: at the bare slicer's slice count vlic's slicing, with every tool "
                       "compiled in and off (including the read-back and row flip), takes " +
                       fmt("%.2f", ms["equal slices"] / ms["volbench slice"]) + "x its frame time.");
     }
@@ -407,8 +422,10 @@ int main(int argc, char** argv) {
         for (int j = 0; j < d.y; ++j)
           for (int i = 0; i < d.x; ++i) {
             const double x = (i + 0.5) / d.x - 0.5, y = (j + 0.5) / d.y - 0.5, z = (k + 0.5) / d.z - 0.5;
-            if (x * x + y * y + z * z > r2) ball.at(i, j, k) = 0;
-            else ++kept;
+            if (x * x + y * y + z * z > r2)
+              ball.at(i, j, k) = 0;
+            else
+              ++kept;
           }
       const renderer::GpuVolume gv = r.upload(ball, bundle.placement);
       for (const auto method : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
@@ -421,20 +438,23 @@ int main(int argc, char** argv) {
                               "^3 with 90% transparent, skipping " + (is_on ? "on" : "off") + " (interleaved)",
                           is_on ? t_on : t_off});
         }
-        notes.push_back(std::string("Empty-space skipping, ") + renderer::to_string(method) + ", " +
-                        std::to_string(n) + "^3 with " + fmt("%.1f", 100.0 * kept / d.count()) +
+        notes.push_back(std::string("Empty-space skipping, ") + renderer::to_string(method) + ", " + std::to_string(n) +
+                        "^3 with " + fmt("%.1f", 100.0 * kept / d.count()) +
                         "% of the voxels visible: " + fmt("%.2f", t_off / t_on) + "x faster (same image).");
       }
     }
   }
 
   using server::encode_image;
-  rows.push_back({"PNG encode, zlib level 1 (server default)",
-                  median(time_ms(2, 15, [&](int) { (void)encode_image(last, protocol::ImageFormat::kPng, {90, 1}); }))});
-  rows.push_back({"PNG encode, zlib level 6",
-                  median(time_ms(2, 15, [&](int) { (void)encode_image(last, protocol::ImageFormat::kPng, {90, 6}); }))});
-  rows.push_back({"JPEG encode, quality 90",
-                  median(time_ms(2, 15, [&](int) { (void)encode_image(last, protocol::ImageFormat::kJpeg, {90, 1}); }))});
+  rows.push_back({"PNG encode, zlib level 1 (server default)", median(time_ms(2, 15, [&](int) {
+                    (void)encode_image(last, protocol::ImageFormat::kPng, {90, 1});
+                  }))});
+  rows.push_back({"PNG encode, zlib level 6", median(time_ms(2, 15, [&](int) {
+                    (void)encode_image(last, protocol::ImageFormat::kPng, {90, 6});
+                  }))});
+  rows.push_back({"JPEG encode, quality 90", median(time_ms(2, 15, [&](int) {
+                    (void)encode_image(last, protocol::ImageFormat::kJpeg, {90, 1});
+                  }))});
 
   std::cout << "## Render and encode (`bench/run.sh`)\n\n";
   std::cout << "Machine: " << cpu_model() << ", " << std::thread::hardware_concurrency()

@@ -52,9 +52,9 @@ Orbit orbit_of(const protocol::SceneInfo& si) {
 protocol::CameraCmd orbit_camera(const Orbit& o, double angle_rad) {
   const double el = kOrbitElevationDeg * std::numbers::pi / 180.0;
   protocol::CameraCmd c;
-  c.eye = protocol::Vec3{o.centre[0] + o.radius * std::cos(el) * std::sin(angle_rad),
-                         o.centre[1] + o.radius * std::sin(el),
-                         o.centre[2] + o.radius * std::cos(el) * std::cos(angle_rad)};
+  c.eye =
+      protocol::Vec3{o.centre[0] + o.radius * std::cos(el) * std::sin(angle_rad), o.centre[1] + o.radius * std::sin(el),
+                     o.centre[2] + o.radius * std::cos(el) * std::cos(angle_rad)};
   c.target = o.centre;
   c.up = protocol::Vec3{0.0, 1.0, 0.0};
   c.fov_deg = kOrbitFovDeg;
@@ -77,8 +77,7 @@ double ms_between(Clock::time_point a, Clock::time_point b) {
 // Warm-up frames, then (once every client has warmed up) the measured frames. Frame k of
 // the orbit sits at angle 2 pi (k - warmup) / frames: the warm-up frames lead into the
 // measured circle.
-void run_client(Client& c, const BenchOptions& o, std::barrier<>& warmed_up,
-                std::atomic<int>& progress) {
+void run_client(Client& c, const BenchOptions& o, std::barrier<>& warmed_up, std::atomic<int>& progress) {
   bool arrived = false;
   try {
     Session& s = c.session;
@@ -108,8 +107,7 @@ void run_client(Client& c, const BenchOptions& o, std::barrier<>& warmed_up,
       }
       const auto t1 = Clock::now();
       if (measured) {
-        c.run.frames.push_back(
-            {ms_between(t0, t1), h.render_ms, h.encode_ms, s.client->last_frame_bytes()});
+        c.run.frames.push_back({ms_between(t0, t1), h.render_ms, h.encode_ms, s.client->last_frame_bytes()});
       }
       ++progress;
     }
@@ -138,8 +136,7 @@ void print_json(const BenchOptions& o, const protocol::RenderCmd& rc, const Benc
   j["width"] = rc.width;
   j["height"] = rc.height;
   j["reduction"] = rc.reduction;
-  j["method"] = rc.method ? nlohmann::ordered_json(protocol::to_string(*rc.method))
-                          : nlohmann::ordered_json();
+  j["method"] = rc.method ? nlohmann::ordered_json(protocol::to_string(*rc.method)) : nlohmann::ordered_json();
   j["clients"] = f.clients;
   j["warmup"] = o.warmup;
   j["frames"] = f.frames;
@@ -167,31 +164,28 @@ void print_json(const BenchOptions& o, const protocol::RenderCmd& rc, const Benc
 }
 
 void print_summary(const BenchOptions& o, const protocol::RenderCmd& rc, const BenchFigures& f) {
-  std::printf("vlic bench: %s, %dx%d %s", o.sequence.c_str(), rc.width, rc.height,
-              protocol::to_string(rc.format));
+  std::printf("vlic bench: %s, %dx%d %s", o.sequence.c_str(), rc.width, rc.height, protocol::to_string(rc.format));
   if (rc.format == protocol::ImageFormat::kJpeg) std::printf(" quality %d", rc.quality);
   if (rc.reduction > 1) std::printf(", reduction %d", rc.reduction);
   if (rc.method) std::printf(", %s", protocol::to_string(*rc.method));
-  std::printf(", %d client%s x %d frames (+%d warm-up) in %.2f s\n", f.clients,
-              f.clients == 1 ? "" : "s", o.frames, o.warmup, f.seconds);
-  std::printf("  frames/s     %.1f all clients; per client %.1f mean, %.1f slowest\n", f.fps,
-              f.fps_per_client_mean, f.fps_per_client_min);
-  std::printf(
-      "  latency      p50 %.1f ms, p95 %.1f ms, p99 %.1f ms (render sent -> frame decoded)\n",
-      f.latency_p50_ms, f.latency_p95_ms, f.latency_p99_ms);
-  std::printf("  server       render p50 %.1f ms, encode p50 %.1f ms\n", f.render_p50_ms,
-              f.encode_p50_ms);
+  std::printf(", %d client%s x %d frames (+%d warm-up) in %.2f s\n", f.clients, f.clients == 1 ? "" : "s", o.frames,
+              o.warmup, f.seconds);
+  std::printf("  frames/s     %.1f all clients; per client %.1f mean, %.1f slowest\n", f.fps, f.fps_per_client_mean,
+              f.fps_per_client_min);
+  std::printf("  latency      p50 %.1f ms, p95 %.1f ms, p99 %.1f ms (render sent -> frame decoded)\n", f.latency_p50_ms,
+              f.latency_p95_ms, f.latency_p99_ms);
+  std::printf("  server       render p50 %.1f ms, encode p50 %.1f ms\n", f.render_p50_ms, f.encode_p50_ms);
   std::printf(
       "  overhead     p50 %.1f ms (latency - render - encode, per frame: queueing, transfer, "
       "decoding)\n",
       f.overhead_p50_ms);
   std::printf("  bytes/frame  %.0f mean\n", f.bytes_mean);
   if (f.encode_over_render > 0) {
-    std::printf("  %zu of %zu frames took longer to encode than to render (the worst: encode %.1f ms, render %.1f ms)\n",
-                f.encode_over_render, f.frames, f.worst_encode_ms, f.worst_encode_render_ms);
+    std::printf(
+        "  %zu of %zu frames took longer to encode than to render (the worst: encode %.1f ms, render %.1f ms)\n",
+        f.encode_over_render, f.frames, f.worst_encode_ms, f.worst_encode_render_ms);
   }
-  if (f.superseded > 0)
-    std::printf("  %d render requests superseded by the server's still frames\n", f.superseded);
+  if (f.superseded > 0) std::printf("  %d render requests superseded by the server's still frames\n", f.superseded);
   std::printf("  percentiles: nearest rank over all frames of all clients\n");
 }
 
@@ -204,13 +198,10 @@ void add_bench_options(CLI::App& bench, BenchOptions& o) {
                   "orbit (the camera circles the box, one camera + render a frame) "
                   "or still (the session's view, rendered again and again)")
       ->capture_default_str();
-  bench.add_option("--frames", o.frames, "measured frames per client, [1, 100000]")
+  bench.add_option("--frames", o.frames, "measured frames per client, [1, 100000]")->capture_default_str();
+  bench.add_option("--warmup", o.warmup, "frames per client first sent and not counted, [0, 10000]")
       ->capture_default_str();
-  bench
-      .add_option("--warmup", o.warmup, "frames per client first sent and not counted, [0, 10000]")
-      ->capture_default_str();
-  bench.add_option("--clients", o.clients, "connections at once, one thread each, [1, 64]")
-      ->capture_default_str();
+  bench.add_option("--clients", o.clients, "connections at once, one thread each, [1, 64]")->capture_default_str();
   bench.add_flag("--json", o.json, "print one JSON object with the figures instead of the summary");
 }
 
@@ -218,10 +209,8 @@ int run_bench(const BenchOptions& o, const SessionFactory& open) {
   if (o.sequence != "orbit" && o.sequence != "still") {
     throw std::invalid_argument("--sequence must be orbit or still");
   }
-  if (o.frames < 1 || o.frames > 100000)
-    throw std::invalid_argument("--frames must be in [1, 100000]");
-  if (o.warmup < 0 || o.warmup > 10000)
-    throw std::invalid_argument("--warmup must be in [0, 10000]");
+  if (o.frames < 1 || o.frames > 100000) throw std::invalid_argument("--frames must be in [1, 100000]");
+  if (o.warmup < 0 || o.warmup > 10000) throw std::invalid_argument("--warmup must be in [0, 10000]");
   if (o.clients < 1 || o.clients > 64) throw std::invalid_argument("--clients must be in [1, 64]");
   std::vector<Client> clients(static_cast<std::size_t>(o.clients));
   for (Client& c : clients) {

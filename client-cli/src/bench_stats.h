@@ -67,8 +67,7 @@ struct BenchFigures {
 
 /// The figures of `runs`, measured in a window of `wall_seconds`; throws
 /// std::invalid_argument when no client has a measured frame.
-[[nodiscard]] inline BenchFigures summarize(const std::vector<ClientRun>& runs,
-                                            double wall_seconds) {
+[[nodiscard]] inline BenchFigures summarize(const std::vector<ClientRun>& runs, double wall_seconds) {
   BenchFigures f;
   f.clients = static_cast<int>(runs.size());
   f.seconds = wall_seconds;

@@ -11,11 +11,11 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <memory>
 #include <optional>
-#include <vector>
-#include <iostream>
 #include <sstream>
+#include <vector>
 
 using namespace vlic;
 
@@ -56,27 +56,27 @@ struct FrameArgs {
   int quality = 90;
   std::string out;  // default frame.png or frame.jpg by format
   int timeout_s = 60;
-  std::string projection;            // perspective | orthographic
-  double ortho_height = 0;           // > 0 when given
-  std::string method;                // slicing | raycast
-  double spacing = 0;                // > 0 when given
-  std::string preset;                // opaque | semi-transparent
-  std::string tf_file;               // a transfer_function message body (JSON) to send as is
+  std::string projection;   // perspective | orthographic
+  double ortho_height = 0;  // > 0 when given
+  std::string method;       // slicing | raycast
+  double spacing = 0;       // > 0 when given
+  std::string preset;       // opaque | semi-transparent
+  std::string tf_file;      // a transfer_function message body (JSON) to send as is
   int lut_shift = 0;
   bool lut_shift_given = false;
-  std::vector<std::string> clips;    // NX,NY,NZ,OFFSET each
-  std::string clip_geometry;         // METHOD[,KEEP[,VOLUME[,WIDTH]]]
-  std::string animation;             // MODE[,FRAME[,STYLE]]
-  int reduction = 1;                 // interactive frames at 1 / reduction of the size
-  std::string scene;                 // load this scene first (baking it when needed)
+  std::vector<std::string> clips;  // NX,NY,NZ,OFFSET each
+  std::string clip_geometry;       // METHOD[,KEEP[,VOLUME[,WIDTH]]]
+  std::string animation;           // MODE[,FRAME[,STYLE]]
+  int reduction = 1;               // interactive frames at 1 / reduction of the size
+  std::string scene;               // load this scene first (baking it when needed)
 };
 
 struct AnimateArgs {
-  std::string mode = "lut";          // lut | clip | shift
+  std::string mode = "lut";  // lut | clip | shift
   int frames = 8;
   std::string out_dir = "frames";
-  std::string style = "colour";      // lut: colour | opacity
-  int shift_step = 32;               // shift: table entries per frame
+  std::string style = "colour";  // lut: colour | opacity
+  int shift_step = 32;           // shift: table entries per frame
 };
 
 std::vector<std::string> split(const std::string& s) {
@@ -95,7 +95,8 @@ int parse_int(const std::string& s, const char* what) {
   } catch (const std::exception&) {
     used = 0;
   }
-  if (used != s.size() || s.empty()) throw std::invalid_argument(std::string(what) + " must be an integer (got \"" + s + "\")");
+  if (used != s.size() || s.empty())
+    throw std::invalid_argument(std::string(what) + " must be an integer (got \"" + s + "\")");
   return v;
 }
 
@@ -108,10 +109,12 @@ protocol::ClipGeometryCmd parse_clip_geometry(const std::string& s) {
     c.enabled = false;
     return c;
   }
-  if (p[0] != "stencil" && p[0] != "texture") throw std::invalid_argument("--clip-geometry: METHOD is stencil, texture or off");
+  if (p[0] != "stencil" && p[0] != "texture")
+    throw std::invalid_argument("--clip-geometry: METHOD is stencil, texture or off");
   c.method = p[0] == "stencil" ? protocol::ClipMethod::kStencil : protocol::ClipMethod::kTexture;
   if (p.size() > 1) {
-    if (p[1] != "inside" && p[1] != "outside") throw std::invalid_argument("--clip-geometry: KEEP is inside or outside");
+    if (p[1] != "inside" && p[1] != "outside")
+      throw std::invalid_argument("--clip-geometry: KEEP is inside or outside");
     c.keep_inside = p[1] == "inside";
   }
   if (p.size() > 2) c.volume = parse_int(p[2], "--clip-geometry VOLUME");
@@ -124,13 +127,18 @@ protocol::AnimationCmd parse_animation(const std::string& s) {
   protocol::AnimationCmd a;
   const auto p = split(s);
   if (p.empty() || p.size() > 3) throw std::invalid_argument("--animation must be MODE[,FRAME[,STYLE]]");
-  if (p[0] == "lut") a.mode = protocol::AnimationMode::kLut;
-  else if (p[0] == "clip") a.mode = protocol::AnimationMode::kClip;
-  else if (p[0] == "off") a.mode = protocol::AnimationMode::kOff;
-  else throw std::invalid_argument("--animation: MODE is lut, clip or off");
+  if (p[0] == "lut")
+    a.mode = protocol::AnimationMode::kLut;
+  else if (p[0] == "clip")
+    a.mode = protocol::AnimationMode::kClip;
+  else if (p[0] == "off")
+    a.mode = protocol::AnimationMode::kOff;
+  else
+    throw std::invalid_argument("--animation: MODE is lut, clip or off");
   if (p.size() > 1) a.frame = parse_int(p[1], "--animation FRAME");
   if (p.size() > 2) {
-    if (p[2] != "colour" && p[2] != "color" && p[2] != "opacity") throw std::invalid_argument("--animation: STYLE is colour or opacity");
+    if (p[2] != "colour" && p[2] != "color" && p[2] != "opacity")
+      throw std::invalid_argument("--animation: STYLE is colour or opacity");
     a.opacity_style = p[2] == "opacity";
   }
   return a;
@@ -208,7 +216,10 @@ int cmd_scenes(const FrameArgs& a, bool as_json) {
     return 0;
   }
   for (const auto& e : l->scenes) {
-    std::printf("%-24s %s%s\n", e.name.c_str(), e.loaded ? "loaded" : e.baked ? "baked" : "not baked",
+    std::printf("%-24s %s%s\n", e.name.c_str(),
+                e.loaded  ? "loaded"
+                : e.baked ? "baked"
+                          : "not baked",
                 e.name == l->current ? "  (this session)" : "");
   }
   return 0;
@@ -233,7 +244,8 @@ Session open_session(const FrameArgs& a) {
   if (a.ortho_height > 0) cam.ortho_height = a.ortho_height, camera = true;
   protocol::RenderCmd rc;
   if (!a.method.empty()) {
-    if (a.method != "slicing" && a.method != "raycast") throw std::invalid_argument("--method must be slicing or raycast");
+    if (a.method != "slicing" && a.method != "raycast")
+      throw std::invalid_argument("--method must be slicing or raycast");
     rc.method = a.method == "slicing" ? protocol::RenderMethod::kSlicing : protocol::RenderMethod::kRayCasting;
   }
   if (a.spacing > 0) rc.spacing = a.spacing;
@@ -242,9 +254,12 @@ Session open_session(const FrameArgs& a) {
   if (!(is >> rc.width >> x >> rc.height) || x != 'x' || !is.eof()) {
     throw std::invalid_argument("--size must be WIDTHxHEIGHT (got \"" + a.size + "\")");
   }
-  if (a.format == "png") rc.format = protocol::ImageFormat::kPng;
-  else if (a.format == "jpeg" || a.format == "jpg") rc.format = protocol::ImageFormat::kJpeg;
-  else throw std::invalid_argument("--format must be png or jpeg");
+  if (a.format == "png")
+    rc.format = protocol::ImageFormat::kPng;
+  else if (a.format == "jpeg" || a.format == "jpg")
+    rc.format = protocol::ImageFormat::kJpeg;
+  else
+    throw std::invalid_argument("--format must be png or jpeg");
   rc.quality = a.quality;
   if (a.reduction < 1 || a.reduction > 8) throw std::invalid_argument("--reduction must be in [1, 8]");
   rc.reduction = a.reduction;
@@ -292,14 +307,15 @@ bool write_file(const std::string& path, const std::vector<std::uint8_t>& bytes)
 
 int cmd_frame(const FrameArgs& a) {
   Session s = open_session(a);
-  const std::string out_path = !a.out.empty() ? a.out : s.rc.format == protocol::ImageFormat::kPng ? "frame.png" : "frame.jpg";
+  const std::string out_path = !a.out.empty()                               ? a.out
+                               : s.rc.format == protocol::ImageFormat::kPng ? "frame.png"
+                                                                            : "frame.jpg";
   protocol::FrameHeader h;
   const auto image = s.client->render({s.next_id++, s.rc}, h);
   s.client->close();
   if (!write_file(out_path, image)) return kExitLocal;
-  std::fprintf(stderr, "vlic: wrote %s (%dx%d %s, %zu bytes, render %.1f ms, encode %.1f ms)\n",
-               out_path.c_str(), h.width, h.height, protocol::to_string(h.format), image.size(),
-               h.render_ms, h.encode_ms);
+  std::fprintf(stderr, "vlic: wrote %s (%dx%d %s, %zu bytes, render %.1f ms, encode %.1f ms)\n", out_path.c_str(),
+               h.width, h.height, protocol::to_string(h.format), image.size(), h.render_ms, h.encode_ms);
   return 0;
 }
 
@@ -341,7 +357,8 @@ int cmd_script(const FrameArgs& a, const std::string& file, const std::string& o
       protocol::FrameHeader h;
       const auto image = c.render(r, h);
       char name[32];
-      std::snprintf(name, sizeof name, "frame_%04d.%s", ++frames, rc->format == protocol::ImageFormat::kPng ? "png" : "jpg");
+      std::snprintf(name, sizeof name, "frame_%04d.%s", ++frames,
+                    rc->format == protocol::ImageFormat::kPng ? "png" : "jpg");
       if (!write_file((std::filesystem::path(out_dir) / name).string(), image)) return kExitLocal;
       std::fprintf(stderr, "vlic: %s (%dx%d, render %.1f ms)\n", name, h.width, h.height, h.render_ms);
     } else {
@@ -392,8 +409,8 @@ int cmd_info(const FrameArgs& a, bool as_json) {
               static_cast<unsigned long long>(voxels),
               static_cast<unsigned long long>(info->histogram.empty() ? 0 : info->histogram[0]));
   std::printf("server   %llu frames sent, %llu sessions open, mean render %.1f ms\n",
-              static_cast<unsigned long long>(stats->server_frames), static_cast<unsigned long long>(stats->sessions_open),
-              stats->server_render_ms_mean);
+              static_cast<unsigned long long>(stats->server_frames),
+              static_cast<unsigned long long>(stats->sessions_open), stats->server_render_ms_mean);
   return 0;
 }
 
@@ -436,8 +453,8 @@ int cmd_animate(const FrameArgs& a, const AnimateArgs& an) {
     if (tty) std::fprintf(stderr, "\rvlic: frame %d/%d", k + 1, an.frames);
   }
   s.client->close();
-  std::fprintf(stderr, "%svlic: wrote %d frames to %s (mean render %.1f ms, %zu bytes)\n", tty ? "\n" : "",
-               an.frames, an.out_dir.c_str(), render_ms / an.frames, bytes);
+  std::fprintf(stderr, "%svlic: wrote %d frames to %s (mean render %.1f ms, %zu bytes)\n", tty ? "\n" : "", an.frames,
+               an.out_dir.c_str(), render_ms / an.frames, bytes);
   return 0;
 }
 
@@ -486,8 +503,9 @@ int main(int argc, char** argv) {
     sub->add_option("--size", fa.size, "WIDTHxHEIGHT")->capture_default_str();
     sub->add_option("--format", fa.format, "png or jpeg")->capture_default_str();
     sub->add_option("--quality", fa.quality, "JPEG quality 1..100")->capture_default_str();
-    sub->add_option("--reduction", fa.reduction, "interactive frames at 1/N of the size (the server sends "
-                                                 "the full-size still frame after a pause), [1, 8]")
+    sub->add_option("--reduction", fa.reduction,
+                    "interactive frames at 1/N of the size (the server sends "
+                    "the full-size still frame after a pause), [1, 8]")
         ->capture_default_str();
     sub->add_option("--timeout", fa.timeout_s, "seconds to wait for each step")->capture_default_str();
     sub->add_option("--projection", fa.projection, "perspective or orthographic");
@@ -505,8 +523,11 @@ int main(int argc, char** argv) {
   }
   frame->add_option("-o,--out", fa.out, "output image file (default frame.png or frame.jpg)");
   frame->add_option("--animation", fa.animation, "animation state: lut|clip|off[,FRAME[,colour|opacity]]");
-  animate->add_option("--mode", aa.mode, "lut (colour table through the subsets), clip (time volume k at frame k) or "
-                                         "shift (table shift, for scenes without time surfaces)")->capture_default_str();
+  animate
+      ->add_option("--mode", aa.mode,
+                   "lut (colour table through the subsets), clip (time volume k at frame k) or "
+                   "shift (table shift, for scenes without time surfaces)")
+      ->capture_default_str();
   animate->add_option("--frames", aa.frames, "number of frames")->capture_default_str();
   animate->add_option("--out", aa.out_dir, "directory for frame_0000.png ...")->capture_default_str();
   animate->add_option("--style", aa.style, "lut: colour or opacity")->capture_default_str();

@@ -61,8 +61,7 @@ struct WsClient::Impl {
   }
 };
 
-WsClient::WsClient(const Url& url, std::chrono::milliseconds timeout)
-    : impl_(std::make_unique<Impl>()) {
+WsClient::WsClient(const Url& url, std::chrono::milliseconds timeout) : impl_(std::make_unique<Impl>()) {
   impl_->timeout = timeout;
   tcp::resolver resolver(impl_->ioc);
   beast::error_code ec;
@@ -75,8 +74,7 @@ WsClient::WsClient(const Url& url, std::chrono::milliseconds timeout)
   beast::error_code nodelay_ec;  // a failure only costs latency
   beast::get_lowest_layer(impl_->ws).socket().set_option(tcp::no_delay(true), nodelay_ec);
   impl_->ws.read_message_max(256ull << 20);  // frames up to 256 MiB
-  impl_->run([&](auto h) { impl_->ws.async_handshake(url.host + ":" + url.port, url.path, h); },
-             "WebSocket handshake");
+  impl_->run([&](auto h) { impl_->ws.async_handshake(url.host + ":" + url.port, url.path, h); }, "WebSocket handshake");
 }
 
 WsClient::~WsClient() = default;
@@ -107,8 +105,7 @@ std::vector<std::uint8_t> WsClient::render(const protocol::Request& req, protoco
   for (;;) {
     if (impl_->read()) {
       const auto data = impl_->buffer.data();
-      const std::span<const std::uint8_t> bytes(static_cast<const std::uint8_t*>(data.data()),
-                                                data.size());
+      const std::span<const std::uint8_t> bytes(static_cast<const std::uint8_t*>(data.data()), data.size());
       protocol::Limits lim;
       auto f = protocol::decode_frame(bytes, lim);
       if (auto* e = std::get_if<protocol::DecodeError>(&f)) {
@@ -132,7 +129,9 @@ std::vector<std::uint8_t> WsClient::render(const protocol::Request& req, protoco
   }
 }
 
-std::size_t WsClient::last_frame_bytes() const { return impl_->last_frame_bytes; }
+std::size_t WsClient::last_frame_bytes() const {
+  return impl_->last_frame_bytes;
+}
 
 void WsClient::close() {
   try {

@@ -131,9 +131,8 @@ std::optional<AnalyticField> analytic_field(std::string_view name) {
   return analytic_field(name, {}, glm::dvec3(0.0), glm::dvec3(1.0));
 }
 
-std::optional<AnalyticField> analytic_field(std::string_view name, const FieldParams& params,
-                                            const glm::dvec3& lo, const glm::dvec3& hi,
-                                            std::string* error) {
+std::optional<AnalyticField> analytic_field(std::string_view name, const FieldParams& params, const glm::dvec3& lo,
+                                            const glm::dvec3& hi, std::string* error) {
   const Spec* spec = nullptr;
   for (const auto& s : specs()) {
     if (name == s.name) spec = &s;

@@ -77,7 +77,9 @@ __m256 lerp(__m256 a, __m256 b, __m256 t) {  // sample_trilinear's a + (b - a) *
   return _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t));
 }
 
-V8 lerp(const V8& a, const V8& b, __m256 t) { return {lerp(a.x, b.x, t), lerp(a.y, b.y, t), lerp(a.z, b.z, t)}; }
+V8 lerp(const V8& a, const V8& b, __m256 t) {
+  return {lerp(a.x, b.x, t), lerp(a.y, b.y, t), lerp(a.z, b.z, t)};
+}
 
 // One axis of sample_trilinear: the clamped coordinate's cell [i0, i1] and fraction t.
 void axis(__m256 v, int n, __m256i& i0, __m256i& i1, __m256& t) {
@@ -116,7 +118,7 @@ Cell8 cell8(const V8& p, int nx, int ny, int nz) {
 struct Field8 {
   const float* base;  // the volume's floats, 3 per voxel
   int nx, ny, nz;
-  int last;           // index of the last voxel
+  int last;  // index of the last voxel
   float threshold;
   glm::vec3 scale;
   bool anisotropic;
@@ -156,8 +158,8 @@ template <bool kSafe>
 
 // sample_trilinear at every lane, any cell.
 template <bool kSafe>
-[[gnu::always_inline]] inline V8 trilinear(const Field8& f, const __m256i (&row)[4], __m256i i0, __m256i i1,
-                                           __m256 tx, __m256 ty, __m256 tz) {
+[[gnu::always_inline]] inline V8 trilinear(const Field8& f, const __m256i (&row)[4], __m256i i0, __m256i i1, __m256 tx,
+                                           __m256 ty, __m256 tz) {
   const auto at = [&](int r, __m256i i) { return load_voxels<kSafe>(f, _mm256_add_epi32(row[r], i)); };
   const V8 c00 = lerp(at(0, i0), at(0, i1), tx);  // rows: (j0,k0) (j1,k0) (j0,k1) (j1,k1)
   const V8 c10 = lerp(at(1, i0), at(1, i1), tx);
@@ -198,10 +200,10 @@ V8 unit_fast(const V8& v, __m256 thr2, __m256& fast, __m256& critical) {
 
 // One stage of the eight lanes: DirectionField::direction at their points.
 struct Stage {
-  V8 dir;                  // zero where a lane fails
-  unsigned ok = 0;         // lanes with status kOk
-  unsigned slow = 0;       // lanes redone by direction(); their statuses in s
-  StreamlineStatus s[N];   // for slow lanes; a failed lane that is not slow is critical
+  V8 dir;                 // zero where a lane fails
+  unsigned ok = 0;        // lanes with status kOk
+  unsigned slow = 0;      // lanes redone by direction(); their statuses in s
+  StreamlineStatus s[N];  // for slow lanes; a failed lane that is not slow is critical
   [[nodiscard]] StreamlineStatus status(int l) const {
     if (ok >> l & 1u) return StreamlineStatus::kOk;
     return slow >> l & 1u ? s[l] : StreamlineStatus::kCriticalPoint;
@@ -255,7 +257,8 @@ struct Stage {
   }
   st.slow = ~fast_bits & 0xffu;
   st.ok = fast_bits & ~crit_bits;
-  if (st.slow) [[unlikely]] redo_slow_lanes(df, p, st);
+  if (st.slow) [[unlikely]]
+    redo_slow_lanes(df, p, st);
   if (st.ok != 0xffu) st.dir = masked(st.dir, lane_mask(st.ok));
 }
 
@@ -267,8 +270,14 @@ __m256 in_axis(__m256 v, int n) {  // v in [-0.5, n - 0.5]
 void rk4_lanes_avx2(const DirectionField& df, glm::vec3 (&p)[N], const float (&h)[N], StreamlineStatus (&st)[N]) {
   const VectorVolume& vol = df.field();
   const Dims& d = vol.dims();
-  const Field8 f{reinterpret_cast<const float*>(vol.data()), d.x, d.y, d.z, static_cast<int>(vol.size() - 1),
-                 df.threshold(), df.voxel_scale(), df.anisotropic()};
+  const Field8 f{reinterpret_cast<const float*>(vol.data()),
+                 d.x,
+                 d.y,
+                 d.z,
+                 static_cast<int>(vol.size() - 1),
+                 df.threshold(),
+                 df.voxel_scale(),
+                 df.anisotropic()};
   const V8 P = load_soa(p);
   const __m256 H = _mm256_loadu_ps(h);
   const __m256 half_h = _mm256_mul_ps(_mm256_set1_ps(0.5f), H);
@@ -282,8 +291,8 @@ void rk4_lanes_avx2(const DirectionField& df, glm::vec3 (&p)[N], const float (&h
   // glm::dot's order: (x x + y y) + z z. A stage turned more than 45 degrees from the first:
   // rk4_single's fold, checked in its order below.
   const auto turned = [&](const V8& k) {
-    const __m256 dot = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(k1.x, k.x), _mm256_mul_ps(k1.y, k.y)),
-                                     _mm256_mul_ps(k1.z, k.z));
+    const __m256 dot =
+        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(k1.x, k.x), _mm256_mul_ps(k1.y, k.y)), _mm256_mul_ps(k1.z, k.z));
     return static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(dot, _mm256_set1_ps(kRk4FoldCos), _CMP_LT_OQ)));
   };
   const unsigned turned2 = turned(k2), turned3 = turned(k3), turned4 = turned(k4);
@@ -388,8 +397,8 @@ void sample_lanes_avx2(const ScalarVolume& vol, const glm::vec3 (&p)[N], float (
   const auto& [i0, i1, j0, j1, k0, k1, tx, ty, tz, nx_, ny_] = c;
   const __m256i rows[4] = {c.row(j0, k0), c.row(j1, k0), c.row(j0, k1), c.row(j1, k1)};
   const int last = static_cast<int>(vol.size() - 1);
-  const bool reads_last = _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_add_epi32(rows[3], i1),
-                                                                  _mm256_set1_epi32(last))) != 0;
+  const bool reads_last =
+      _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_add_epi32(rows[3], i1), _mm256_set1_epi32(last))) != 0;
   const __m256 x_edge = _mm256_castsi256_ps(_mm256_cmpeq_epi32(i0, i1));
   const __m256 v = reads_last ? trilinear_scalar<true>(vol.data(), last, rows, i0, x_edge, tx, ty, tz)
                               : trilinear_scalar<false>(vol.data(), last, rows, i0, x_edge, tx, ty, tz);
@@ -415,7 +424,8 @@ __m256 tent8(__m256 x, __m256i i) {
 
 // i in [lo, hi)
 __m256i in_range8(__m256i i, int lo, int hi) {
-  return _mm256_andnot_si256(_mm256_cmpgt_epi32(_mm256_set1_epi32(lo), i), _mm256_cmpgt_epi32(_mm256_set1_epi32(hi), i));
+  return _mm256_andnot_si256(_mm256_cmpgt_epi32(_mm256_set1_epi32(lo), i),
+                             _mm256_cmpgt_epi32(_mm256_set1_epi32(hi), i));
 }
 
 void locate_lanes_avx2(const internal::LaneBox& b, const glm::vec3 (&p)[N], int (&voxel)[N], float (&w)[N]) {
@@ -430,8 +440,9 @@ void locate_lanes_avx2(const internal::LaneBox& b, const glm::vec3 (&p)[N], int 
                                           _mm256_sub_epi32(vj, _mm256_set1_epi32(b.j0))),
                          _mm256_set1_epi32(b.i1 - b.i0)),
       _mm256_sub_epi32(vi, _mm256_set1_epi32(b.i0)));
-  _mm256_storeu_si256(reinterpret_cast<__m256i*>(voxel), _mm256_or_si256(_mm256_and_si256(inside, local),
-                                                                          _mm256_andnot_si256(inside, _mm256_set1_epi32(-1))));
+  _mm256_storeu_si256(
+      reinterpret_cast<__m256i*>(voxel),
+      _mm256_or_si256(_mm256_and_si256(inside, local), _mm256_andnot_si256(inside, _mm256_set1_epi32(-1))));
   _mm256_storeu_ps(w, _mm256_mul_ps(_mm256_mul_ps(tent8(P.x, vi), tent8(P.y, vj)), tent8(P.z, vk)));
 }
 
@@ -465,8 +476,7 @@ void sample_trilinear_lanes(const ScalarVolume& vol, const glm::vec3 (&p)[kRk4La
   for (int l = 0; l < kRk4Lanes; ++l) out[l] = sample_trilinear(vol, p[l]);
 }
 
-void locate_lanes(const LaneBox& box, const glm::vec3 (&p)[kRk4Lanes], int (&voxel)[kRk4Lanes],
-                  float (&w)[kRk4Lanes]) {
+void locate_lanes(const LaneBox& box, const glm::vec3 (&p)[kRk4Lanes], int (&voxel)[kRk4Lanes], float (&w)[kRk4Lanes]) {
 #ifdef VLIC_LANES_AVX2
   if (cpu_has_avx2()) {
     locate_lanes_avx2(box, p, voxel, w);

@@ -49,7 +49,7 @@ namespace {
 // masked voxel's vector counts as zero, so trilinear samples fade to the critical-point
 // threshold at the VOI's border and streamlines stop there).
 struct LicField {
-  VectorVolume masked;                   // only when a mask is given
+  VectorVolume masked;  // only when a mask is given
   const VectorVolume* field = nullptr;
 
   explicit LicField(const LicInput& in) {
@@ -110,9 +110,8 @@ struct AlwaysGoOn {
 // spacing h (not counting the seed), by RK4 or DP5(4), while `go_on(point)` holds.
 // Returns the status at the end (kOk also when go_on stopped it).
 template <class F, class GoOn = AlwaysGoOn>
-StreamlineStatus trace_points(const F& f, const glm::vec3& seed, int direction, int n,
-                              const LicOptions& opt, std::vector<glm::vec3>& out, long& steps,
-                              GoOn&& go_on = {}) {
+StreamlineStatus trace_points(const F& f, const glm::vec3& seed, int direction, int n, const LicOptions& opt,
+                              std::vector<glm::vec3>& out, long& steps, GoOn&& go_on = {}) {
   out.clear();
   if (opt.integrator == Integrator::kRk4) {
     glm::vec3 p = seed;
@@ -170,8 +169,8 @@ struct LicSetup {
 // voxel of the rows. A lane sums in the order of the one-voxel loop (seed, forward points,
 // backward points) and rk4_lanes_step computes what rk4_step does, so the result has the
 // same bits as tracing one voxel at a time.
-void direct_rows_rk4(const DirectionField& dir, const ScalarVolume& noise, const ByteVolume* mask, int n,
-                     float h, const tbb::blocked_range2d<int>& r, ScalarVolume& out, long& steps) {
+void direct_rows_rk4(const DirectionField& dir, const ScalarVolume& noise, const ByteVolume* mask, int n, float h,
+                     const tbb::blocked_range2d<int>& r, ScalarVolume& out, long& steps) {
   constexpr int N = kRk4Lanes;
   const int nx = noise.dims().x;
   const int rows_j = static_cast<int>(r.cols().size());
@@ -314,9 +313,9 @@ struct Deposits {
 // A point of a long streamline, as the deposit needs it.
 struct LinePoint {
   glm::vec3 p;
-  float t;    // the noise at p
-  int voxel;  // local index of the nearest voxel, kOutside or kMasked
-  float w;    // tent weight at that voxel
+  float t;                             // the noise at p
+  int voxel;                           // local index of the nearest voxel, kOutside or kMasked
+  float w;                             // tent weight at that voxel
   static constexpr int kOutside = -1;  // nearest voxel outside the block
   static constexpr int kMasked = -2;   // nearest voxel in the block, outside the VOI
 };
@@ -326,7 +325,7 @@ struct LinePoint {
 struct FastBlock {
   const ScalarVolume& noise;
   const ByteVolume* mask;
-  int n;                        // kernel points per side
+  int n;  // kernel points per side
   Box box;
   std::vector<Deposits>& acc;   // box.count() entries, x-fastest over the box
   const std::uint8_t* voi;      // the mask over the box, like acc; null without a mask
@@ -337,12 +336,9 @@ struct FastBlock {
     return box.contains(nearest(p.x), nearest(p.y), nearest(p.z));
   }
   [[nodiscard]] std::size_t local(int i, int j, int k) const {
-    return (static_cast<std::size_t>(k - box.k0) * (box.j1 - box.j0) + (j - box.j0)) * (box.i1 - box.i0) +
-           (i - box.i0);
+    return (static_cast<std::size_t>(k - box.k0) * (box.j1 - box.j0) + (j - box.j0)) * (box.i1 - box.i0) + (i - box.i0);
   }
-  [[nodiscard]] bool masked(int i, int j, int k) const {
-    return mask && !mask->values()[noise.index(i, j, k)];
-  }
+  [[nodiscard]] bool masked(int i, int j, int k) const { return mask && !mask->values()[noise.index(i, j, k)]; }
 
   // Sets q.voxel from the nearest voxel of a located point (-1 outside the block), and
   // q.w. The weight is by nearness to the voxel centre (a tent, 1 at the centre, 0 at the
@@ -420,8 +416,7 @@ struct FastBlock {
 // it (the seed's other side is traced next and ends the same ways). The first pass seeds
 // only unclaimed voxels; a second pass, once every lane is idle, seeds whatever still has
 // fewer than min_hits hits (points of weight 0, min_hits above 1).
-void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hits, float h, long& lines,
-                    long& steps) {
+void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hits, float h, long& lines, long& steps) {
   constexpr int N = kRk4Lanes;
   const int claim_until = m - blk.n;
   int pass = 0;
@@ -552,8 +547,7 @@ void fast_block_serial(const DirectionField& dir, FastBlock& blk, int m, const L
 
 }  // namespace
 
-ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const ProgressFn& progress,
-                        LicStats* stats) {
+ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const ProgressFn& progress, LicStats* stats) {
   const LicSetup setup(in, opt);
   const DirectionField& dir = setup.dir;
   const int n = setup.n;
@@ -563,36 +557,35 @@ ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const Progres
   ScalarVolume out(d);
   Progress prog(progress, static_cast<double>(d.y) * d.z);
   std::atomic<long> total_steps{0};
-  tbb::parallel_for(
-      tbb::blocked_range2d<int>(0, d.z, 0, d.y), [&](const tbb::blocked_range2d<int>& r) {
-        long steps = 0;
-        if (opt.integrator == Integrator::kRk4) {
-          direct_rows_rk4(dir, noise, in.mask, n, opt.step_voxels, r, out, steps);
-        } else {
-          std::vector<glm::vec3> pts;
-          for (int k = r.rows().begin(); k != r.rows().end(); ++k) {
-            for (int j = r.cols().begin(); j != r.cols().end(); ++j) {
-              for (int i = 0; i < d.x; ++i) {
-                if (in.mask && !in.mask->at(i, j, k)) {
-                  out.at(i, j, k) = 0.0f;
-                  continue;
-                }
-                const glm::vec3 seed(i, j, k);
-                float sum = noise.at(i, j, k);
-                int count = 1;
-                for (const int sign : {1, -1}) {
-                  (void)trace_points(dir, seed, sign, n, opt, pts, steps);
-                  for (const auto& p : pts) sum += sample_trilinear(noise, p);
-                  count += static_cast<int>(pts.size());
-                }
-                out.at(i, j, k) = sum / static_cast<float>(count);
-              }
+  tbb::parallel_for(tbb::blocked_range2d<int>(0, d.z, 0, d.y), [&](const tbb::blocked_range2d<int>& r) {
+    long steps = 0;
+    if (opt.integrator == Integrator::kRk4) {
+      direct_rows_rk4(dir, noise, in.mask, n, opt.step_voxels, r, out, steps);
+    } else {
+      std::vector<glm::vec3> pts;
+      for (int k = r.rows().begin(); k != r.rows().end(); ++k) {
+        for (int j = r.cols().begin(); j != r.cols().end(); ++j) {
+          for (int i = 0; i < d.x; ++i) {
+            if (in.mask && !in.mask->at(i, j, k)) {
+              out.at(i, j, k) = 0.0f;
+              continue;
             }
+            const glm::vec3 seed(i, j, k);
+            float sum = noise.at(i, j, k);
+            int count = 1;
+            for (const int sign : {1, -1}) {
+              (void)trace_points(dir, seed, sign, n, opt, pts, steps);
+              for (const auto& p : pts) sum += sample_trilinear(noise, p);
+              count += static_cast<int>(pts.size());
+            }
+            out.at(i, j, k) = sum / static_cast<float>(count);
           }
         }
-        total_steps += steps;
-        prog.add(static_cast<double>(r.rows().size()) * r.cols().size());
-      });
+      }
+    }
+    total_steps += steps;
+    prog.add(static_cast<double>(r.rows().size()) * r.cols().size());
+  });
   if (stats) {
     stats->streamlines = 2.0 * static_cast<double>(d.count());
     stats->steps = static_cast<double>(total_steps.load());
@@ -605,8 +598,7 @@ ScalarVolume lic_direct(const VectorVolume& field, const ScalarVolume& noise, co
   return lic_direct(LicInput{&field, &noise, nullptr, glm::vec3(1.0f)}, opt, progress);
 }
 
-ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressFn& progress,
-                      LicStats* stats) {
+ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressFn& progress, LicStats* stats) {
   const LicSetup setup(in, opt);
   const DirectionField& dir = setup.dir;
   const int n = setup.n;
@@ -664,7 +656,8 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
     stats->steps = static_cast<double>(total_steps.load());
     const long fewest = fewest_hits.load();
     stats->min_hits = static_cast<double>(fewest == std::numeric_limits<long>::max() ? 0 : fewest);
-    stats->mean_hits = static_cast<double>(total_hits.load()) / static_cast<double>(std::max<std::size_t>(1, d.count()));
+    stats->mean_hits =
+        static_cast<double>(total_hits.load()) / static_cast<double>(std::max<std::size_t>(1, d.count()));
   }
   return out;
 }

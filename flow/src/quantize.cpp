@@ -73,7 +73,9 @@ QuantizeWindow tail_window(const ScalarVolume& v, double quantile, const ByteVol
         }
         return acc;
       },
-      [](Range a, const Range& b) { return Range{std::min(a.lo, b.lo), std::max(a.hi, b.hi)}; });
+      [](Range a, const Range& b) {
+        return Range{std::min(a.lo, b.lo), std::max(a.hi, b.hi)};
+      });
   if (!(range.lo <= range.hi)) return {0.0f, 1.0f};  // no finite value counted
   if (!(range.hi > range.lo)) {
     // Width 1, or wider where the value is so large that +- 0.5 would round back to it.
@@ -129,9 +131,7 @@ ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w, const ByteVo
                         }
                         const float t = base + (in[i] - w.lo) * scale;
                         // NaN fails both comparisons of clamp's ordering; test it first.
-                        o[i] = std::isnan(t) ? 0
-                                             : static_cast<std::uint8_t>(
-                                                   std::lround(std::clamp(t, base, 255.0f)));
+                        o[i] = std::isnan(t) ? 0 : static_cast<std::uint8_t>(std::lround(std::clamp(t, base, 255.0f)));
                       }
                     });
   return out;

@@ -24,7 +24,9 @@ namespace {
 
 using internal::for_each_index;
 
-bool finite(const glm::dvec3& p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z); }
+bool finite(const glm::dvec3& p) {
+  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
+}
 
 void check_placement(const Placement& placement, const char* who) {
   const glm::dvec3& s = placement.spacing;
@@ -77,7 +79,9 @@ std::vector<glm::dvec3> to_grid(const TriMesh& mesh, const Placement& placement,
   return g;
 }
 
-bool yz_less(const glm::dvec3& a, const glm::dvec3& b) { return a.y < b.y || (a.y == b.y && a.z < b.z); }
+bool yz_less(const glm::dvec3& a, const glm::dvec3& b) {
+  return a.y < b.y || (a.y == b.y && a.z < b.z);
+}
 
 // Twice the signed area of (a, b, p) in the yz plane, with (a, b) in canonical order so
 // that the value for (b, a) is exactly its negation. Also reports whether a column on the
@@ -101,8 +105,7 @@ EdgeValue edge_value(const glm::dvec3& a, const glm::dvec3& b, double py, double
 }
 
 // The x at which column (py, pz) crosses triangle (a, b, c), if it does.
-bool column_crossing(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c, double py, double pz,
-                     double& x) {
+bool column_crossing(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c, double py, double pz, double& x) {
   const EdgeValue ea = edge_value(b, c, py, pz);  // opposite a: a's weight
   const EdgeValue eb = edge_value(c, a, py, pz);
   const EdgeValue ec = edge_value(a, b, py, pz);
@@ -111,8 +114,10 @@ bool column_crossing(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3&
   for (double e : {ea.e, eb.e, ec.e}) {
     if (e == 0.0) continue;
     const int s = e > 0.0 ? 1 : -1;
-    if (sign == 0) sign = s;
-    else if (s != sign) return false;
+    if (sign == 0)
+      sign = s;
+    else if (s != sign)
+      return false;
   }
   if (sign == 0) return false;  // edge-on, or degenerate
   // Ties: for a counter-clockwise (sign > 0) triangle the edge runs a -> b as stored; for
@@ -174,7 +179,8 @@ void for_each_inside(const TriMesh& mesh, Dims dims, const Placement& placement,
   {
     std::vector<std::size_t> fill(start.begin(), start.end() - 1);
     for (std::size_t t = 0; t < nt; ++t)
-      for (int k = span[t].k0; k <= span[t].k1; ++k) list[fill[static_cast<std::size_t>(k)]++] = static_cast<std::uint32_t>(t);
+      for (int k = span[t].k0; k <= span[t].k1; ++k)
+        list[fill[static_cast<std::size_t>(k)]++] = static_cast<std::uint32_t>(t);
   }
 
   tbb::parallel_for(tbb::blocked_range<int>(0, dims.z, 1), [&](const tbb::blocked_range<int>& r) {
@@ -211,8 +217,7 @@ void for_each_inside(const TriMesh& mesh, Dims dims, const Placement& placement,
 // Arrival time.
 
 bool inside_box(const glm::dvec3& p, const Box& box) {
-  return p.x >= box.lo.x && p.x <= box.hi.x && p.y >= box.lo.y && p.y <= box.hi.y && p.z >= box.lo.z &&
-         p.z <= box.hi.z;
+  return p.x >= box.lo.x && p.x <= box.hi.x && p.y >= box.lo.y && p.y <= box.hi.y && p.z >= box.lo.z && p.z <= box.hi.z;
 }
 
 // The seed as a test on one step of a path: the fraction of the step at which it is
@@ -221,7 +226,7 @@ struct SeedTest {
   SeedShape::Kind kind;
   glm::dvec3 c, n, u, w;
   double half_u = 0, half_w = 0, r = 0;  // box: r is half its diagonal
-  glm::dvec3 half{0.0};                   // box: half sides along u, w, n
+  glm::dvec3 half{0.0};                  // box: half sides along u, w, n
 
   [[nodiscard]] glm::dvec3 local(const glm::dvec3& d) const { return {glm::dot(d, u), glm::dot(d, w), glm::dot(d, n)}; }
 
@@ -305,8 +310,7 @@ SeedTest make_seed_test(const SeedShape& seed) {
     throw std::invalid_argument("arrival_time: rectangle u_axis must be finite and not parallel to the normal");
   s.u = u / ul;
   s.w = glm::cross(s.n, s.u);
-  if (!(seed.extent.x > 0.0 && seed.extent.y > 0.0) || !std::isfinite(seed.extent.x) ||
-      !std::isfinite(seed.extent.y))
+  if (!(seed.extent.x > 0.0 && seed.extent.y > 0.0) || !std::isfinite(seed.extent.x) || !std::isfinite(seed.extent.y))
     throw std::invalid_argument("arrival_time: rectangle extents must be finite and > 0");
   if (seed.kind == SeedShape::Kind::kBox) {
     if (!(seed.size.x > 0.0 && seed.size.y > 0.0 && seed.size.z > 0.0) || !finite(seed.size))
@@ -382,11 +386,15 @@ struct VolumeSampler {
   const glm::vec3* data;
   glm::dvec3 origin, inv, top;  // top: the last voxel's coordinates
   glm::ivec3 last;
-  std::ptrdiff_t sy, sz;        // strides of j and k
+  std::ptrdiff_t sy, sz;  // strides of j and k
   VolumeSampler(const VectorVolume& f, const Placement& placement)
-      : data(f.data()), origin(placement.origin), inv(1.0 / placement.spacing),
-        top(glm::dvec3(f.dims().vec()) - 1.0), last(f.dims().vec() - 1),
-        sy(f.dims().x), sz(std::ptrdiff_t(f.dims().x) * f.dims().y) {}
+      : data(f.data()),
+        origin(placement.origin),
+        inv(1.0 / placement.spacing),
+        top(glm::dvec3(f.dims().vec()) - 1.0),
+        last(f.dims().vec() - 1),
+        sy(f.dims().x),
+        sz(std::ptrdiff_t(f.dims().x) * f.dims().y) {}
   glm::dvec3 operator()(const glm::dvec3& p) const {
     if (!finite(p)) return glm::dvec3(std::numeric_limits<double>::quiet_NaN());
     // Voxel coordinates, centres at integers. Clamping before the narrowing gives the
@@ -425,7 +433,7 @@ struct Reach {
   bool known = false;
   bool sphere = false;
   glm::dvec3 c{0.0}, n{0.0};
-  double r = 0.0, speed = 0.0;  // sphere: radius and largest voxel speed
+  double r = 0.0, speed = 0.0;   // sphere: radius and largest voxel speed
   double s0 = 0.0, inv_w = 0.0;  // rectangle: bin b covers s in [s0 + b w, s0 + (b + 1) w)
   std::vector<double> time;      // lower bound of the time from bin b to the plane
   double slack = 0.0;            // world units: rounding of positions and distances
@@ -454,7 +462,8 @@ Reach make_reach(const VectorVolume& field, const Placement& fp, const SeedTest&
       [&](const tbb::blocked_range<std::size_t>& rg, Max a) {
         for (std::size_t i = rg.begin(); i != rg.end(); ++i) {
           const glm::dvec3 v(d[i]);
-          if (!finite(v)) a.bad = true;
+          if (!finite(v))
+            a.bad = true;
           else {
             a.dn = std::max(a.dn, std::abs(glm::dot(v, st.n)));
             a.sp = std::max(a.sp, glm::length(v));
@@ -549,8 +558,8 @@ Reach make_reach(const VectorVolume& field, const Placement& fp, const SeedTest&
 
 // The per-voxel trace, for any sampler.
 template <class Sampler>
-ScalarVolume trace_arrival(const Sampler& v, const SeedTest& st, const Box& box, Dims dims,
-                           const Placement& placement, const ArrivalOptions& opt, const Reach& reach) {
+ScalarVolume trace_arrival(const Sampler& v, const SeedTest& st, const Box& box, Dims dims, const Placement& placement,
+                           const ArrivalOptions& opt, const Reach& reach) {
   const double h = opt.dt / opt.substeps;  // backwards: the path uses -h
   // A path stalls where the speed is below 1e-12 box diagonals per unit time: it would
   // take 1e12 time units to cross the box, far beyond any t_max surfaces are built for.
@@ -568,71 +577,71 @@ ScalarVolume trace_arrival(const Sampler& v, const SeedTest& st, const Box& box,
   // them (one path is a chain of dependent samples). Each path is the same sequence of
   // operations as alone; a lane that finishes takes the next voxel of the block.
   constexpr int W = Sampler::kLanes;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, dims.count(), 1 << 12),
-                    [&](const tbb::blocked_range<std::size_t>& r) {
-    std::size_t next = r.begin();
-    std::array<std::size_t, W> idx{};
-    std::array<glm::dvec3, W> p{}, k1{}, k2{}, k3{}, k4{};
-    std::array<double, W> t{}, hs{};
-    std::array<bool, W> alive{};
-    // The next voxel that needs a path, in lane l; false when the block has none left.
-    auto start = [&](int l) {
-      while (next != r.end()) {
-        const std::size_t n = next++;
-        const std::size_t i = n % nx, j = (n / nx) % ny, k = n / (nx * ny);
-        const glm::dvec3 c =
-            placement.origin + (glm::dvec3(double(i), double(j), double(k)) + 0.5) * placement.spacing;
-        if (st.on_seed(c)) {
-          out[n] = 0.0f;
-          continue;
+  tbb::parallel_for(
+      tbb::blocked_range<std::size_t>(0, dims.count(), 1 << 12), [&](const tbb::blocked_range<std::size_t>& r) {
+        std::size_t next = r.begin();
+        std::array<std::size_t, W> idx{};
+        std::array<glm::dvec3, W> p{}, k1{}, k2{}, k3{}, k4{};
+        std::array<double, W> t{}, hs{};
+        std::array<bool, W> alive{};
+        // The next voxel that needs a path, in lane l; false when the block has none left.
+        auto start = [&](int l) {
+          while (next != r.end()) {
+            const std::size_t n = next++;
+            const std::size_t i = n % nx, j = (n / nx) % ny, k = n / (nx * ny);
+            const glm::dvec3 c =
+                placement.origin + (glm::dvec3(double(i), double(j), double(k)) + 0.5) * placement.spacing;
+            if (st.on_seed(c)) {
+              out[n] = 0.0f;
+              continue;
+            }
+            if (!inside_box(c, box)) continue;
+            idx[l] = n, p[l] = c, t[l] = 0.0;
+            return true;
+          }
+          return false;
+        };
+        // Lane l at the start of a step of a live path, or false when the block is done.
+        auto ready = [&](int l) {
+          for (;;) {
+            if (!alive[l] && !(alive[l] = start(l))) return false;
+            if (t[l] < opt.t_max && !out_of_reach(p[l], t[l])) return true;
+            alive[l] = false;
+          }
+        };
+        for (;;) {
+          bool any = false;
+          for (int l = 0; l < W; ++l) any = ready(l) || any;
+          if (!any) break;
+          for (int l = 0; l < W; ++l) {
+            if (!alive[l]) continue;
+            hs[l] = -std::min(h, opt.t_max - t[l]);  // backwards
+            k1[l] = v(p[l]);
+            alive[l] = finite(k1[l]) && glm::length(k1[l]) >= stall;
+          }
+          for (int l = 0; l < W; ++l)
+            if (alive[l]) k2[l] = v(p[l] + 0.5 * hs[l] * k1[l]);
+          for (int l = 0; l < W; ++l)
+            if (alive[l]) k3[l] = v(p[l] + 0.5 * hs[l] * k2[l]);
+          for (int l = 0; l < W; ++l)
+            if (alive[l]) k4[l] = v(p[l] + hs[l] * k3[l]);
+          for (int l = 0; l < W; ++l) {
+            if (!alive[l]) continue;
+            const glm::dvec3 q = p[l] + (hs[l] / 6.0) * (k1[l] + 2.0 * k2[l] + 2.0 * k3[l] + k4[l]);
+            alive[l] = false;
+            if (!finite(q)) continue;
+            const double f = st.crossing(p[l], q);
+            if (f >= 0.0) {
+              out[idx[l]] = static_cast<float>(t[l] + f * -hs[l]);
+              continue;
+            }
+            if (!inside_box(q, box)) continue;
+            alive[l] = true;
+            p[l] = q;
+            t[l] -= hs[l];
+          }
         }
-        if (!inside_box(c, box)) continue;
-        idx[l] = n, p[l] = c, t[l] = 0.0;
-        return true;
-      }
-      return false;
-    };
-    // Lane l at the start of a step of a live path, or false when the block is done.
-    auto ready = [&](int l) {
-      for (;;) {
-        if (!alive[l] && !(alive[l] = start(l))) return false;
-        if (t[l] < opt.t_max && !out_of_reach(p[l], t[l])) return true;
-        alive[l] = false;
-      }
-    };
-    for (;;) {
-      bool any = false;
-      for (int l = 0; l < W; ++l) any = ready(l) || any;
-      if (!any) break;
-      for (int l = 0; l < W; ++l) {
-        if (!alive[l]) continue;
-        hs[l] = -std::min(h, opt.t_max - t[l]);  // backwards
-        k1[l] = v(p[l]);
-        alive[l] = finite(k1[l]) && glm::length(k1[l]) >= stall;
-      }
-      for (int l = 0; l < W; ++l)
-        if (alive[l]) k2[l] = v(p[l] + 0.5 * hs[l] * k1[l]);
-      for (int l = 0; l < W; ++l)
-        if (alive[l]) k3[l] = v(p[l] + 0.5 * hs[l] * k2[l]);
-      for (int l = 0; l < W; ++l)
-        if (alive[l]) k4[l] = v(p[l] + hs[l] * k3[l]);
-      for (int l = 0; l < W; ++l) {
-        if (!alive[l]) continue;
-        const glm::dvec3 q = p[l] + (hs[l] / 6.0) * (k1[l] + 2.0 * k2[l] + 2.0 * k3[l] + k4[l]);
-        alive[l] = false;
-        if (!finite(q)) continue;
-        const double f = st.crossing(p[l], q);
-        if (f >= 0.0) {
-          out[idx[l]] = static_cast<float>(t[l] + f * -hs[l]);
-          continue;
-        }
-        if (!inside_box(q, box)) continue;
-        alive[l] = true;
-        p[l] = q;
-        t[l] -= hs[l];
-      }
-    }
-  });
+      });
   return tau;
 }
 

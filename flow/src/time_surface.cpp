@@ -112,27 +112,23 @@ TriMesh box_mesh(const SeedShape& s) {
 
 TriMesh icosphere_mesh(const SeedShape& s) {
   const double t = (1.0 + std::sqrt(5.0)) / 2.0;
-  std::vector<glm::dvec3> unit = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0},
-                                  {0, -1, t}, {0, 1, t}, {0, -1, -t}, {0, 1, -t},
-                                  {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  std::vector<glm::dvec3> unit = {{-1, t, 0},  {1, t, 0},  {-1, -t, 0}, {1, -t, 0}, {0, -1, t},  {0, 1, t},
+                                  {0, -1, -t}, {0, 1, -t}, {t, 0, -1},  {t, 0, 1},  {-t, 0, -1}, {-t, 0, 1}};
   for (auto& p : unit) p = glm::normalize(p);
-  std::vector<Tri> tris = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
-                           {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
-                           {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
-                           {4, 9, 5},  {2, 4, 11}, {6, 2, 10},  {8, 6, 7},  {9, 8, 1}};
+  std::vector<Tri> tris = {{0, 11, 5},  {0, 5, 1},  {0, 1, 7},  {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+                           {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
+                           {3, 8, 9},   {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
   for (int level = 0; level < s.subdivisions; ++level) {
     std::map<std::uint64_t, std::uint32_t> mid;
     const auto midpoint = [&](std::uint32_t a, std::uint32_t b) {
-      const auto [it, fresh] =
-          mid.try_emplace(edge_key(a, b), static_cast<std::uint32_t>(unit.size()));
+      const auto [it, fresh] = mid.try_emplace(edge_key(a, b), static_cast<std::uint32_t>(unit.size()));
       if (fresh) unit.push_back(glm::normalize(unit[a] + unit[b]));
       return it->second;
     };
     std::vector<Tri> next;
     next.reserve(tris.size() * 4);
     for (const Tri& f : tris) {
-      const std::uint32_t ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]),
-                          ca = midpoint(f[2], f[0]);
+      const std::uint32_t ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]), ca = midpoint(f[2], f[0]);
       next.push_back({f[0], ab, ca});
       next.push_back({f[1], bc, ab});
       next.push_back({f[2], ca, bc});
@@ -169,9 +165,7 @@ struct Stepper {
     }
     return true;
   }
-  [[nodiscard]] glm::dvec3 clamp(const glm::dvec3& q) const {
-    return glm::clamp(q, box.lo, box.hi);
-  }
+  [[nodiscard]] glm::dvec3 clamp(const glm::dvec3& q) const { return glm::clamp(q, box.lo, box.hi); }
 
   // The last point of the segment p -> target inside the box: where the particle reaches
   // it, exactly on the face it crosses.
@@ -250,8 +244,7 @@ struct Stepper {
   // `substeps` RK4 steps covering dt (negative: backwards). A particle that reaches the
   // box goes on along it (kLeftDomain); one at a critical point or a non-finite sample is
   // held from then on.
-  [[nodiscard]] glm::dvec3 advance(glm::dvec3 p, double dt, int substeps,
-                                   VertexState& state) const {
+  [[nodiscard]] glm::dvec3 advance(glm::dvec3 p, double dt, int substeps, VertexState& state) const {
     const double h = dt / substeps;
     for (int s = 0; s < substeps; ++s) {
       if (state == VertexState::kMoving) {
@@ -285,8 +278,7 @@ std::vector<EdgeUse> edge_uses(const std::vector<Tri>& tris) {
   uses.reserve(tris.size() * 3);
   for (std::size_t t = 0; t < tris.size(); ++t) {
     for (std::uint32_t e = 0; e < 3; ++e) {
-      uses.push_back(
-          {edge_key(tris[t][e], tris[t][(e + 1) % 3]), static_cast<std::uint32_t>(t), e});
+      uses.push_back({edge_key(tris[t][e], tris[t][(e + 1) % 3]), static_cast<std::uint32_t>(t), e});
     }
   }
   std::sort(uses.begin(), uses.end(), [](const EdgeUse& x, const EdgeUse& y) {
@@ -301,8 +293,7 @@ constexpr int kMaxRefinePasses = 64;
 
 class Advector {
  public:
-  Advector(const TriMesh& seed, const VelocityField& v, const Box& box,
-           const TimeSurfaceOptions& opt, bool closed_seed)
+  Advector(const TriMesh& seed, const VelocityField& v, const Box& box, const TimeSurfaceOptions& opt, bool closed_seed)
       : opt_(opt) {
     const double size = std::max({box.hi.x - box.lo.x, box.hi.y - box.lo.y, box.hi.z - box.lo.z});
     stepper_ = Stepper{&v, box, 1e-9 * size, 0.0};
@@ -367,8 +358,7 @@ class Advector {
     ts_.positions[k].push_back(stepper_.advance(p, opt_.dt, opt_.substeps, state));
     VertexState back = VertexState::kMoving;
     for (int s = k - 2; s >= 0; --s) {
-      ts_.positions[s].push_back(
-          stepper_.advance(ts_.positions[s + 1][m], -opt_.dt, opt_.substeps, back));
+      ts_.positions[s].push_back(stepper_.advance(ts_.positions[s + 1][m], -opt_.dt, opt_.substeps, back));
     }
     ts_.born.push_back(k);
     ts_.state.push_back(state);
@@ -401,8 +391,7 @@ class Advector {
       std::vector<char> touched(tris_.size(), 0);
       for (const LongEdge& e : longs) {
         bool skip = false;
-        for (std::size_t u = e.first; u < e.first + e.count; ++u)
-          skip = skip || touched[uses[u].tri];
+        for (std::size_t u = e.first; u < e.first + e.count; ++u) skip = skip || touched[uses[u].tri];
         if (skip) continue;  // changed earlier in this pass: looked at again in the next
         if (e.count == 2 && try_swap(uses[e.first], uses[e.first + 1], live, touched)) continue;
         if (static_cast<long>(ts_.born.size()) >= opt_.max_vertices) {
@@ -432,8 +421,7 @@ class Advector {
     const double lab = glm::length(pa - pb);
     const double min_area2 = 1e-9 * lab * lab;  // twice the area of a degenerate triangle
     if (!(glm::length(n3) > min_area2 && glm::length(n4) > min_area2)) return false;
-    if (!(glm::dot(n3, n1) > 0 && glm::dot(n3, n2) > 0 && glm::dot(n4, n1) > 0 &&
-          glm::dot(n4, n2) > 0)) {
+    if (!(glm::dot(n3, n1) > 0 && glm::dot(n3, n2) > 0 && glm::dot(n4, n1) > 0 && glm::dot(n4, n2) > 0)) {
       return false;  // the quad is not convex: the swap would fold it
     }
     tris_[u1.tri] = {c, a, d};
@@ -445,8 +433,8 @@ class Advector {
     return true;
   }
 
-  void split(int k, const std::vector<EdgeUse>& uses, const LongEdge& e,
-             std::unordered_set<std::uint64_t>& live, std::vector<char>& touched) {
+  void split(int k, const std::vector<EdgeUse>& uses, const LongEdge& e, std::unordered_set<std::uint64_t>& live,
+             std::vector<char>& touched) {
     const Tri& first = tris_[uses[e.first].tri];
     const std::uint32_t a = first[uses[e.first].local], b = first[(uses[e.first].local + 1) % 3];
     const std::uint32_t m = new_particle(k, a, b);
@@ -455,8 +443,7 @@ class Advector {
     live.insert(edge_key(m, b));
     for (std::size_t u = e.first; u < e.first + e.count; ++u) {
       const Tri t = tris_[uses[u].tri];
-      const std::uint32_t x = t[uses[u].local], y = t[(uses[u].local + 1) % 3],
-                          z = t[(uses[u].local + 2) % 3];
+      const std::uint32_t x = t[uses[u].local], y = t[(uses[u].local + 1) % 3], z = t[(uses[u].local + 2) % 3];
       tris_[uses[u].tri] = {x, m, z};
       tris_.push_back({m, y, z});
       touched[uses[u].tri] = 1;
@@ -495,8 +482,7 @@ std::vector<std::uint32_t> used_vertices(const std::vector<Tri>& tris, std::size
   std::vector<std::uint32_t> used;
   for (std::size_t i = 0; i < n; ++i) {
     if (remap[i] != kNone)
-      remap[i] = static_cast<std::uint32_t>(used.size()),
-      used.push_back(static_cast<std::uint32_t>(i));
+      remap[i] = static_cast<std::uint32_t>(used.size()), used.push_back(static_cast<std::uint32_t>(i));
   }
   return used;
 }
@@ -533,19 +519,15 @@ Box domain_box(Dims dims, const Placement& placement) {
 TriMesh seed_mesh(const SeedShape& seed) {
   if (!finite(seed.centre)) bad("seed: centre is not finite");
   if (seed.kind == SeedShape::Kind::kRectangle) {
-    if (!finite(seed.normal) || glm::length(seed.normal) == 0.0)
-      bad("seed: normal is zero or not finite");
+    if (!finite(seed.normal) || glm::length(seed.normal) == 0.0) bad("seed: normal is zero or not finite");
     if (!finite(seed.u_axis)) bad("seed: u_axis is not finite");
     const glm::dvec3 n = glm::normalize(seed.normal);
     const glm::dvec3 u = seed.u_axis - glm::dot(seed.u_axis, n) * n;
-    if (!(glm::length(u) > 1e-9 * glm::length(seed.u_axis)))
-      bad("seed: u_axis is zero or parallel to the normal");
-    if (!(finite(seed.extent.x) && finite(seed.extent.y) && seed.extent.x > 0 &&
-          seed.extent.y > 0)) {
+    if (!(glm::length(u) > 1e-9 * glm::length(seed.u_axis))) bad("seed: u_axis is zero or parallel to the normal");
+    if (!(finite(seed.extent.x) && finite(seed.extent.y) && seed.extent.x > 0 && seed.extent.y > 0)) {
       bad("seed: extent must be finite and > 0");
     }
-    if (seed.resolution.x < 1 || seed.resolution.x > 1024 || seed.resolution.y < 1 ||
-        seed.resolution.y > 1024) {
+    if (seed.resolution.x < 1 || seed.resolution.x > 1024 || seed.resolution.y < 1 || seed.resolution.y > 1024) {
       bad("seed: resolution must be in [1, 1024]");
     }
     return rectangle_mesh(seed);
@@ -569,17 +551,14 @@ TriMesh seed_mesh(const SeedShape& seed) {
   bad("seed: unknown kind");
 }
 
-SeedShape seed_through(const VelocityField& v, const glm::dvec3& point, const Box& box,
-                       int resolution) {
+SeedShape seed_through(const VelocityField& v, const glm::dvec3& point, const Box& box, int resolution) {
   if (resolution < 1 || resolution > 1024) bad("seed_through: resolution must be in [1, 1024]");
   if (!finite(point)) bad("seed_through: point is not finite");
   for (int a = 0; a < 3; ++a) {
-    if (!(point[a] >= box.lo[a] && point[a] <= box.hi[a]))
-      bad("seed_through: point is outside the box");
+    if (!(point[a] >= box.lo[a] && point[a] <= box.hi[a])) bad("seed_through: point is outside the box");
   }
   const glm::dvec3 vel = v(point);
-  if (!finite(vel) || glm::length(vel) == 0.0)
-    bad("seed_through: the flow at point is zero or not finite");
+  if (!finite(vel) || glm::length(vel) == 0.0) bad("seed_through: the flow at point is zero or not finite");
   const glm::dvec3 n = glm::normalize(vel);
   // A first in-plane axis from the coordinate axis least aligned with n.
   int least = 0;
@@ -594,8 +573,7 @@ SeedShape seed_through(const VelocityField& v, const glm::dvec3& point, const Bo
     double h = std::numeric_limits<double>::infinity();
     for (int a = 0; a < 3; ++a) {
       const double reach = std::abs(u[a]) + std::abs(w[a]);
-      if (reach > 1e-12)
-        h = std::min(h, std::min(box.hi[a] - point[a], point[a] - box.lo[a]) / reach);
+      if (reach > 1e-12) h = std::min(h, std::min(box.hi[a] - point[a], point[a] - box.lo[a]) / reach);
     }
     return h;
   };
@@ -606,8 +584,7 @@ SeedShape seed_through(const VelocityField& v, const glm::dvec3& point, const Bo
     const double h = half_side(theta);
     if (h > best) best = h, best_theta = theta;
   }
-  if (!(best > 0) || !finite(best))
-    bad("seed_through: point lies on the box boundary: no room for a seed");
+  if (!(best > 0) || !finite(best)) bad("seed_through: point lies on the box boundary: no room for a seed");
   SeedShape s;
   s.kind = SeedShape::Kind::kRectangle;
   s.centre = point;
@@ -641,13 +618,11 @@ TimeSurfaces advect_time_surfaces(const TriMesh& seed, const VelocityField& v, c
                                   const TimeSurfaceOptions& opt, bool closed_seed) {
   check_options(opt);
   if (!v) bad("time surfaces: no velocity field");
-  if (!finite(box.lo) || !finite(box.hi) ||
-      !(box.lo.x < box.hi.x && box.lo.y < box.hi.y && box.lo.z < box.hi.z)) {
+  if (!finite(box.lo) || !finite(box.hi) || !(box.lo.x < box.hi.x && box.lo.y < box.hi.y && box.lo.z < box.hi.z)) {
     bad("time surfaces: box must be finite with lo < hi");
   }
   if (seed.triangles.empty()) bad("time surfaces: seed has no triangles");
-  if (static_cast<long>(seed.positions.size()) >
-      static_cast<long>(std::numeric_limits<std::uint32_t>::max() / 2)) {
+  if (static_cast<long>(seed.positions.size()) > static_cast<long>(std::numeric_limits<std::uint32_t>::max() / 2)) {
     bad("time surfaces: seed has too many vertices");
   }
   for (const auto& p : seed.positions) {
@@ -662,8 +637,7 @@ TimeSurfaces advect_time_surfaces(const TriMesh& seed, const VelocityField& v, c
 }
 
 TriMesh closed_time_volume(const TimeSurfaces& ts, int a, int b) {
-  if (a < 0 || b > ts.steps() || a >= b)
-    throw std::out_of_range("closed_time_volume: need 0 <= a < b <= K");
+  if (a < 0 || b > ts.steps() || a >= b) throw std::out_of_range("closed_time_volume: need 0 <= a < b <= K");
   const auto& tris = ts.triangles[static_cast<std::size_t>(b)];
   const std::size_t nv = ts.positions[static_cast<std::size_t>(b)].size();
   TriMesh m;
@@ -674,8 +648,7 @@ TriMesh closed_time_volume(const TimeSurfaces& ts, int a, int b) {
   for (std::uint32_t i : used) m.positions.push_back(ts.positions[static_cast<std::size_t>(b)][i]);
   for (std::uint32_t i : used) m.positions.push_back(ts.positions[static_cast<std::size_t>(a)][i]);
   for (const Tri& t : tris) m.triangles.push_back({top[t[0]], top[t[1]], top[t[2]]});
-  for (const Tri& t : tris)
-    m.triangles.push_back({n_used + top[t[0]], n_used + top[t[2]], n_used + top[t[1]]});
+  for (const Tri& t : tris) m.triangles.push_back({n_used + top[t[0]], n_used + top[t[2]], n_used + top[t[1]]});
 
   // Border: directed edges i -> j of step b's triangles whose edge no other triangle uses.
   const std::vector<EdgeUse> uses = edge_uses(tris);
@@ -696,15 +669,13 @@ TriMesh closed_time_volume(const TimeSurfaces& ts, int a, int b) {
   std::vector<std::uint32_t> ring_vertices;
   for (const auto& [i, j] : border) {
     for (std::uint32_t x : {i, j}) {
-      if (ring[x] == kNone)
-        ring[x] = static_cast<std::uint32_t>(ring_vertices.size()), ring_vertices.push_back(x);
+      if (ring[x] == kNone) ring[x] = static_cast<std::uint32_t>(ring_vertices.size()), ring_vertices.push_back(x);
     }
   }
   const auto n_ring = static_cast<std::uint32_t>(ring_vertices.size());
   const std::uint32_t ring_base = 2 * n_used;
   for (int s = a + 1; s < b; ++s) {
-    for (std::uint32_t x : ring_vertices)
-      m.positions.push_back(ts.positions[static_cast<std::size_t>(s)][x]);
+    for (std::uint32_t x : ring_vertices) m.positions.push_back(ts.positions[static_cast<std::size_t>(s)][x]);
   }
   const auto at = [&](std::uint32_t x, int s) -> std::uint32_t {
     if (s == b) return top[x];
@@ -733,9 +704,9 @@ TriMesh closed_time_volume(const TimeSurfaces& ts, int a, int b) {
 
 std::string WatertightReport::describe() const {
   std::ostringstream os;
-  os << (watertight ? "watertight" : "not watertight") << ": " << boundary_edges << " boundary, "
-     << non_manifold_edges << " non-manifold, " << misoriented_edges << " misoriented edges, "
-     << degenerate_triangles << " degenerate triangles; signed volume " << signed_volume;
+  os << (watertight ? "watertight" : "not watertight") << ": " << boundary_edges << " boundary, " << non_manifold_edges
+     << " non-manifold, " << misoriented_edges << " misoriented edges, " << degenerate_triangles
+     << " degenerate triangles; signed volume " << signed_volume;
   return os.str();
 }
 
@@ -754,8 +725,7 @@ WatertightReport check_watertight(const TriMesh& mesh) {
       ++r.degenerate_triangles;
       continue;
     }
-    if (t[0] >= mesh.positions.size() || t[1] >= mesh.positions.size() ||
-        t[2] >= mesh.positions.size()) {
+    if (t[0] >= mesh.positions.size() || t[1] >= mesh.positions.size() || t[2] >= mesh.positions.size()) {
       throw std::invalid_argument("check_watertight: triangle index out of range");
     }
     for (int e = 0; e < 3; ++e) {
@@ -763,8 +733,7 @@ WatertightReport check_watertight(const TriMesh& mesh) {
       auto& c = edges[edge_key(x, y)];
       (x < y ? c.first : c.second) += 1;
     }
-    const glm::dvec3 p0 = mesh.positions[t[0]] - ref, p1 = mesh.positions[t[1]] - ref,
-                     p2 = mesh.positions[t[2]] - ref;
+    const glm::dvec3 p0 = mesh.positions[t[0]] - ref, p1 = mesh.positions[t[1]] - ref, p2 = mesh.positions[t[2]] - ref;
     vol6 += glm::dot(p0, glm::cross(p1, p2));
   }
   for (const auto& [key, c] : edges) {

@@ -62,8 +62,8 @@ ByteVolume mask_and(const ByteVolume& a, const ByteVolume& b) {
 }
 
 std::size_t mask_count(const ByteVolume& m) {
-  return static_cast<std::size_t>(std::count_if(m.values().begin(), m.values().end(),
-                                                [](std::uint8_t v) { return v != 0; }));
+  return static_cast<std::size_t>(
+      std::count_if(m.values().begin(), m.values().end(), [](std::uint8_t v) { return v != 0; }));
 }
 
 }  // namespace vlic::flow

@@ -15,7 +15,9 @@ namespace {
 constexpr std::size_t kMapBytes = std::size_t{1} << 21;  // smallest block mapped directly: 2 MiB
 constexpr std::size_t kHuge = std::size_t{1} << 21;      // transparent huge page size on x86-64
 
-std::size_t mapped_bytes(std::size_t bytes) { return (bytes + kHuge - 1) / kHuge * kHuge; }
+std::size_t mapped_bytes(std::size_t bytes) {
+  return (bytes + kHuge - 1) / kHuge * kHuge;
+}
 }  // namespace
 
 void* allocate_volume_bytes(std::size_t bytes) {
@@ -54,17 +56,16 @@ void free_volume_bytes(void* p, std::size_t bytes) noexcept {
 void check_dims(const Dims& d) {
   auto axis = [](int n, const char* name) {
     if (n < 1 || n > kMaxAxisVoxels) {
-      throw std::invalid_argument(std::string("volume size along ") + name + " is " +
-                                  std::to_string(n) + ", must be in [1, " +
-                                  std::to_string(kMaxAxisVoxels) + "]");
+      throw std::invalid_argument(std::string("volume size along ") + name + " is " + std::to_string(n) +
+                                  ", must be in [1, " + std::to_string(kMaxAxisVoxels) + "]");
     }
   };
   axis(d.x, "x");
   axis(d.y, "y");
   axis(d.z, "z");
   if (d.count() > kMaxTotalVoxels) {
-    throw std::invalid_argument("volume of " + std::to_string(d.count()) +
-                                " voxels exceeds the limit of " + std::to_string(kMaxTotalVoxels));
+    throw std::invalid_argument("volume of " + std::to_string(d.count()) + " voxels exceeds the limit of " +
+                                std::to_string(kMaxTotalVoxels));
   }
 }
 

@@ -12,9 +12,15 @@ namespace vlic::protocol {
 
 using nlohmann::json;
 
-const char* to_string(ImageFormat f) { return f == ImageFormat::kPng ? "png" : "jpeg"; }
-const char* to_string(RenderMethod m) { return m == RenderMethod::kSlicing ? "slicing" : "raycast"; }
-const char* to_string(ClipMethod m) { return m == ClipMethod::kStencil ? "stencil" : "texture"; }
+const char* to_string(ImageFormat f) {
+  return f == ImageFormat::kPng ? "png" : "jpeg";
+}
+const char* to_string(RenderMethod m) {
+  return m == RenderMethod::kSlicing ? "slicing" : "raycast";
+}
+const char* to_string(ClipMethod m) {
+  return m == ClipMethod::kStencil ? "stencil" : "texture";
+}
 const char* to_string(AnimationMode m) {
   return m == AnimationMode::kOff ? "off" : m == AnimationMode::kLut ? "lut" : "clip";
 }
@@ -24,9 +30,12 @@ int json_depth(std::string_view text) {
   bool in_string = false, escaped = false;
   for (const char c : text) {
     if (in_string) {
-      if (escaped) escaped = false;
-      else if (c == '\\') escaped = true;
-      else if (c == '"') in_string = false;
+      if (escaped)
+        escaped = false;
+      else if (c == '\\')
+        escaped = true;
+      else if (c == '"')
+        in_string = false;
     } else if (c == '"') {
       in_string = true;
     } else if (c == '{' || c == '[') {
@@ -46,8 +55,7 @@ struct Refusal {
   std::string message;
 };
 
-[[noreturn]] void refuse(const std::string& path, const std::string& why,
-                         const char* c = code::kBadMessage) {
+[[noreturn]] void refuse(const std::string& path, const std::string& why, const char* c = code::kBadMessage) {
   throw Refusal{c, path + ": " + why};
 }
 
@@ -75,8 +83,7 @@ class ObjectReader {
     if (!std::isfinite(d)) refuse(p, "not a finite number");
     if ((open ? d <= lo || d >= hi : d < lo || d > hi)) {
       std::ostringstream os;
-      os << "out of range: " << d << " not in " << (open ? "(" : "[") << lo << ", " << hi
-         << (open ? ")" : "]");
+      os << "out of range: " << d << " not in " << (open ? "(" : "[") << lo << ", " << hi << (open ? ")" : "]");
       refuse(p, os.str());
     }
     return d;
@@ -87,13 +94,13 @@ class ObjectReader {
     const json& v = get(key);
     if (!v.is_number_integer()) refuse(p, "not an integer");
     if (v.is_number_unsigned() && v.get<std::uint64_t>() > static_cast<std::uint64_t>(hi)) {
-      refuse(p, "out of range: " + std::to_string(v.get<std::uint64_t>()) + " not in [" +
-                    std::to_string(lo) + ", " + std::to_string(hi) + "]");
+      refuse(p, "out of range: " + std::to_string(v.get<std::uint64_t>()) + " not in [" + std::to_string(lo) + ", " +
+                    std::to_string(hi) + "]");
     }
     const auto i = v.get<std::int64_t>();
     if (i < lo || i > hi) {
-      refuse(p, "out of range: " + std::to_string(i) + " not in [" + std::to_string(lo) + ", " +
-                    std::to_string(hi) + "]");
+      refuse(p,
+             "out of range: " + std::to_string(i) + " not in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
     }
     return i;
   }
@@ -104,8 +111,7 @@ class ObjectReader {
     if (!v.is_string()) refuse(p, "not a string");
     auto s = v.get<std::string>();
     if (s.size() > limits_.max_string_bytes) {
-      refuse(p, "longer than " + std::to_string(limits_.max_string_bytes) + " bytes",
-             code::kTooLarge);
+      refuse(p, "longer than " + std::to_string(limits_.max_string_bytes) + " bytes", code::kTooLarge);
     }
     return s;
   }
@@ -141,14 +147,13 @@ class ObjectReader {
 
 json parse_checked(std::string_view text, const Limits& limits) {
   if (text.size() > limits.max_message_bytes) {
-    throw Refusal{code::kTooLarge, "message of " + std::to_string(text.size()) +
-                                       " bytes exceeds the limit of " +
+    throw Refusal{code::kTooLarge, "message of " + std::to_string(text.size()) + " bytes exceeds the limit of " +
                                        std::to_string(limits.max_message_bytes)};
   }
   const int depth = json_depth(text);
   if (depth > limits.max_depth) {
-    throw Refusal{code::kTooDeep, "nesting depth " + std::to_string(depth) +
-                                      " exceeds the limit of " + std::to_string(limits.max_depth)};
+    throw Refusal{code::kTooDeep, "nesting depth " + std::to_string(depth) + " exceeds the limit of " +
+                                      std::to_string(limits.max_depth)};
   }
   // A key twice in one object is refused: JSON leaves its meaning open (nlohmann keeps
   // the last), and a filter in front of the server may read the first.
@@ -176,7 +181,8 @@ json parse_checked(std::string_view text, const Limits& limits) {
     throw Refusal{code::kBadJson, std::string("not valid JSON: ") + e.what()};
   }
   if (duplicate) {
-    throw Refusal{code::kBadMessage, "message: the key \"" + duplicate->substr(0, 64) + "\" appears twice in one object"};
+    throw Refusal{code::kBadMessage,
+                  "message: the key \"" + duplicate->substr(0, 64) + "\" appears twice in one object"};
   }
   if (!j.is_object()) throw Refusal{code::kBadMessage, "message: not a JSON object"};
   return j;
@@ -212,7 +218,9 @@ ImageFormat parse_format(const std::string& s, const std::string& path) {
   refuse(path, "must be \"png\" or \"jpeg\"");
 }
 
-json vec_json(const Vec3& v) { return json::array({v[0], v[1], v[2]}); }
+json vec_json(const Vec3& v) {
+  return json::array({v[0], v[1], v[2]});
+}
 
 RenderMethod parse_method(const std::string& s, const std::string& path) {
   if (s == "slicing") return RenderMethod::kSlicing;
@@ -273,10 +281,12 @@ TransferFunctionCmd read_transfer_function(ObjectReader& body, const std::string
     }
   } else {
     if (!body.has("color") || !body.has("alpha")) refuse(name, "needs a preset, or both color and alpha points");
-    c.color = read_points<ColorPoint>(body.get("color"), name + ".color", 4, limits,
-                                      [](const double* v) { return ColorPoint{v[0], {v[1], v[2], v[3]}}; });
-    c.alpha = read_points<AlphaPoint>(body.get("alpha"), name + ".alpha", 2, limits,
-                                      [](const double* v) { return AlphaPoint{v[0], v[1]}; });
+    c.color = read_points<ColorPoint>(body.get("color"), name + ".color", 4, limits, [](const double* v) {
+      return ColorPoint{v[0], {v[1], v[2], v[3]}};
+    });
+    c.alpha = read_points<AlphaPoint>(body.get("alpha"), name + ".alpha", 2, limits, [](const double* v) {
+      return AlphaPoint{v[0], v[1]};
+    });
   }
   return c;
 }
@@ -356,9 +366,8 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       if (body.has("protocol")) {
         h.protocol = static_cast<int>(body.integer("protocol", 0, 1 << 20));
         if (h.protocol != kProtocolVersion) {
-          throw Refusal{code::kUnsupportedVersion,
-                        "hello.protocol: version " + std::to_string(h.protocol) +
-                            " is not supported (this server speaks 1)"};
+          throw Refusal{code::kUnsupportedVersion, "hello.protocol: version " + std::to_string(h.protocol) +
+                                                       " is not supported (this server speaks 1)"};
         }
       }
       req.body = h;
@@ -395,7 +404,8 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
         const json& b = body.get("background");
         if (!b.is_array() || b.size() != 3) refuse("render.background", "not an array of 3 numbers");
         Vec3 rgb{};
-        for (int i = 0; i < 3; ++i) rgb[i] = point_number(b[i], "render.background[" + std::to_string(i) + "]", 0.0, 1.0);
+        for (int i = 0; i < 3; ++i)
+          rgb[i] = point_number(b[i], "render.background[" + std::to_string(i) + "]", 0.0, 1.0);
         c.background = rgb;
       }
       req.body = c;
@@ -465,11 +475,10 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
     } else if (t == "load_scene") {
       if (!body.has("name")) refuse("load_scene.name", "missing");
       LoadSceneCmd c{body.string("name")};
-      const bool ok = !c.name.empty() && c.name.size() <= 64 &&
-                      std::all_of(c.name.begin(), c.name.end(), [](char ch) {
-                        return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') ||
-                               ch == '_' || ch == '-';
-                      });
+      const bool ok = !c.name.empty() && c.name.size() <= 64 && std::all_of(c.name.begin(), c.name.end(), [](char ch) {
+        return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '_' ||
+               ch == '-';
+      });
       if (!ok) refuse("load_scene.name", "must match [A-Za-z0-9_-]{1,64} (a scene name, never a path)");
       req.body = c;
     } else if (t == "clip_geometry") {
@@ -477,39 +486,55 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
       c.enabled = read_enabled(body, "clip_geometry");
       if (body.has("method")) {
         const std::string m = body.string("method");
-        if (m == "stencil") c.method = ClipMethod::kStencil;
-        else if (m == "texture") c.method = ClipMethod::kTexture;
-        else refuse("clip_geometry.method", "must be \"stencil\" or \"texture\"");
+        if (m == "stencil")
+          c.method = ClipMethod::kStencil;
+        else if (m == "texture")
+          c.method = ClipMethod::kTexture;
+        else
+          refuse("clip_geometry.method", "must be \"stencil\" or \"texture\"");
       }
       if (body.has("keep")) {
         const std::string k = body.string("keep");
-        if (k == "inside") c.keep_inside = true;
-        else if (k == "outside") c.keep_inside = false;
-        else refuse("clip_geometry.keep", "must be \"inside\" or \"outside\"");
+        if (k == "inside")
+          c.keep_inside = true;
+        else if (k == "outside")
+          c.keep_inside = false;
+        else
+          refuse("clip_geometry.keep", "must be \"inside\" or \"outside\"");
       }
       if (body.has("volume")) c.volume = static_cast<int>(body.integer("volume", 0, 1024));
       if (body.has("width")) c.width = static_cast<int>(body.integer("width", 1, 1024));
       if (body.has("join")) {
         const std::string jn = body.string("join");
-        if (jn == "box") c.join_box = true;
-        else if (jn != "surfaces") refuse("clip_geometry.join", "must be \"surfaces\" or \"box\"");
+        if (jn == "box")
+          c.join_box = true;
+        else if (jn != "surfaces")
+          refuse("clip_geometry.join", "must be \"surfaces\" or \"box\"");
       }
-      if (c.join_box && c.width != 1) refuse("clip_geometry.width", "must be 1 with join \"box\" (one surface joined with the box)");
+      if (c.join_box && c.width != 1)
+        refuse("clip_geometry.width", "must be 1 with join \"box\" (one surface joined with the box)");
       req.body = c;
     } else if (t == "animation") {
       AnimationCmd c;
       if (!body.has("mode")) refuse("animation.mode", "missing");
       const std::string m = body.string("mode");
-      if (m == "off") c.mode = AnimationMode::kOff;
-      else if (m == "lut") c.mode = AnimationMode::kLut;
-      else if (m == "clip") c.mode = AnimationMode::kClip;
-      else refuse("animation.mode", "must be \"lut\", \"clip\" or \"off\"");
+      if (m == "off")
+        c.mode = AnimationMode::kOff;
+      else if (m == "lut")
+        c.mode = AnimationMode::kLut;
+      else if (m == "clip")
+        c.mode = AnimationMode::kClip;
+      else
+        refuse("animation.mode", "must be \"lut\", \"clip\" or \"off\"");
       if (body.has("frame")) c.frame = static_cast<int>(body.integer("frame", 0, 1000000));
       if (body.has("style")) {
         const std::string st = body.string("style");
-        if (st == "colour" || st == "color") c.opacity_style = false;
-        else if (st == "opacity") c.opacity_style = true;
-        else refuse("animation.style", "must be \"colour\" or \"opacity\"");
+        if (st == "colour" || st == "color")
+          c.opacity_style = false;
+        else if (st == "opacity")
+          c.opacity_style = true;
+        else
+          refuse("animation.style", "must be \"colour\" or \"opacity\"");
       }
       req.body = c;
     } else if (t == "vector_plane") {
@@ -545,24 +570,42 @@ const char* request_type(const RequestBody& b) {
   return std::visit(
       [](const auto& m) -> const char* {
         using T = std::decay_t<decltype(m)>;
-        if constexpr (std::is_same_v<T, Hello>) return "hello";
-        else if constexpr (std::is_same_v<T, CameraCmd>) return "camera";
-        else if constexpr (std::is_same_v<T, SceneInfoCmd>) return "scene_info";
-        else if constexpr (std::is_same_v<T, TransferFunctionCmd>) return "transfer_function";
-        else if constexpr (std::is_same_v<T, VoiCmd>) return "voi";
-        else if constexpr (std::is_same_v<T, FusionCmd>) return "fusion";
-        else if constexpr (std::is_same_v<T, LutShiftCmd>) return "lut_shift";
-        else if constexpr (std::is_same_v<T, ClipPlaneCmd>) return "clip_plane";
-        else if constexpr (std::is_same_v<T, SurfaceCmd>) return "surface";
-        else if constexpr (std::is_same_v<T, StatsCmd>) return "stats";
-        else if constexpr (std::is_same_v<T, ByeCmd>) return "bye";
-        else if constexpr (std::is_same_v<T, SceneListCmd>) return "scene_list";
-        else if constexpr (std::is_same_v<T, LoadSceneCmd>) return "load_scene";
-        else if constexpr (std::is_same_v<T, ClipGeometryCmd>) return "clip_geometry";
-        else if constexpr (std::is_same_v<T, AnimationCmd>) return "animation";
-        else if constexpr (std::is_same_v<T, VectorPlaneCmd>) return "vector_plane";
-        else if constexpr (std::is_same_v<T, RenderCmd>) return "render";
-        else static_assert(sizeof(T) == 0, "a request without a type name");
+        if constexpr (std::is_same_v<T, Hello>)
+          return "hello";
+        else if constexpr (std::is_same_v<T, CameraCmd>)
+          return "camera";
+        else if constexpr (std::is_same_v<T, SceneInfoCmd>)
+          return "scene_info";
+        else if constexpr (std::is_same_v<T, TransferFunctionCmd>)
+          return "transfer_function";
+        else if constexpr (std::is_same_v<T, VoiCmd>)
+          return "voi";
+        else if constexpr (std::is_same_v<T, FusionCmd>)
+          return "fusion";
+        else if constexpr (std::is_same_v<T, LutShiftCmd>)
+          return "lut_shift";
+        else if constexpr (std::is_same_v<T, ClipPlaneCmd>)
+          return "clip_plane";
+        else if constexpr (std::is_same_v<T, SurfaceCmd>)
+          return "surface";
+        else if constexpr (std::is_same_v<T, StatsCmd>)
+          return "stats";
+        else if constexpr (std::is_same_v<T, ByeCmd>)
+          return "bye";
+        else if constexpr (std::is_same_v<T, SceneListCmd>)
+          return "scene_list";
+        else if constexpr (std::is_same_v<T, LoadSceneCmd>)
+          return "load_scene";
+        else if constexpr (std::is_same_v<T, ClipGeometryCmd>)
+          return "clip_geometry";
+        else if constexpr (std::is_same_v<T, AnimationCmd>)
+          return "animation";
+        else if constexpr (std::is_same_v<T, VectorPlaneCmd>)
+          return "vector_plane";
+        else if constexpr (std::is_same_v<T, RenderCmd>)
+          return "render";
+        else
+          static_assert(sizeof(T) == 0, "a request without a type name");
       },
       b);
 }
@@ -691,12 +734,14 @@ std::string encode_reply(const Reply& r) {
         } else if constexpr (std::is_same_v<T, Stats>) {
           j["type"] = "stats";
           j["session"] = {{"frames", b.session_frames}, {"bytes", b.session_bytes}};
-          j["last_frame"] = {{"render_ms", b.last_render_ms},           {"encode_ms", b.last_encode_ms},
-                             {"slices", b.last_slices},                 {"occupied_fraction", b.last_occupied_fraction},
-                             {"stencil_slices", b.last_stencil_slices}, {"clip_triangles", b.last_clip_triangles}};
-          j["server"] = {{"frames", b.server_frames},
-                         {"sessions", b.sessions_open},
-                         {"render_ms_mean", b.server_render_ms_mean}};
+          j["last_frame"] = {{"render_ms", b.last_render_ms},
+                             {"encode_ms", b.last_encode_ms},
+                             {"slices", b.last_slices},
+                             {"occupied_fraction", b.last_occupied_fraction},
+                             {"stencil_slices", b.last_stencil_slices},
+                             {"clip_triangles", b.last_clip_triangles}};
+          j["server"] = {
+              {"frames", b.server_frames}, {"sessions", b.sessions_open}, {"render_ms_mean", b.server_render_ms_mean}};
         } else if constexpr (std::is_same_v<T, Bye>) {
           j["type"] = "bye";
           j["reason"] = b.reason;
@@ -882,8 +927,9 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
     const json j = parse_checked(text, limits);
     ViewDoc doc;
     for (const auto& [key, value] : j.items()) {
-      static const char* const kKeys[] = {"camera", "render",  "transfer_function", "lut_shift",     "clip_plane",
-                                          "vector_plane", "voi", "fusion", "surface", "clip_geometry", "animation"};
+      static const char* const kKeys[] = {
+          "camera", "render", "transfer_function", "lut_shift",     "clip_plane", "vector_plane",
+          "voi",    "fusion", "surface",           "clip_geometry", "animation"};
       if (std::find(std::begin(kKeys), std::end(kKeys), key) == std::end(kKeys)) {
         return DecodeError{code::kBadMessage,
                            "view." + key +
@@ -903,17 +949,28 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
         return *e;
       }
       const RequestBody& b = std::get<Request>(r).body;
-      if (key == "camera") doc.camera = std::get<CameraCmd>(b);
-      else if (key == "render") doc.render = std::get<RenderCmd>(b);
-      else if (key == "transfer_function") doc.transfer_function = std::get<TransferFunctionCmd>(b);
-      else if (key == "lut_shift") doc.lut_shift = std::get<LutShiftCmd>(b);
-      else if (key == "clip_plane") doc.clip_plane = std::get<ClipPlaneCmd>(b);
-      else if (key == "voi") doc.voi = std::get<VoiCmd>(b);
-      else if (key == "fusion") doc.fusion = std::get<FusionCmd>(b);
-      else if (key == "surface") doc.surface = std::get<SurfaceCmd>(b);
-      else if (key == "clip_geometry") doc.clip_geometry = std::get<ClipGeometryCmd>(b);
-      else if (key == "animation") doc.animation = std::get<AnimationCmd>(b);
-      else doc.vector_plane = std::get<VectorPlaneCmd>(b);
+      if (key == "camera")
+        doc.camera = std::get<CameraCmd>(b);
+      else if (key == "render")
+        doc.render = std::get<RenderCmd>(b);
+      else if (key == "transfer_function")
+        doc.transfer_function = std::get<TransferFunctionCmd>(b);
+      else if (key == "lut_shift")
+        doc.lut_shift = std::get<LutShiftCmd>(b);
+      else if (key == "clip_plane")
+        doc.clip_plane = std::get<ClipPlaneCmd>(b);
+      else if (key == "voi")
+        doc.voi = std::get<VoiCmd>(b);
+      else if (key == "fusion")
+        doc.fusion = std::get<FusionCmd>(b);
+      else if (key == "surface")
+        doc.surface = std::get<SurfaceCmd>(b);
+      else if (key == "clip_geometry")
+        doc.clip_geometry = std::get<ClipGeometryCmd>(b);
+      else if (key == "animation")
+        doc.animation = std::get<AnimationCmd>(b);
+      else
+        doc.vector_plane = std::get<VectorPlaneCmd>(b);
     }
     return doc;
   } catch (const Refusal& e) {
@@ -922,11 +979,15 @@ Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
 }
 
 std::vector<std::uint8_t> encode_frame(const FrameHeader& h, std::span<const std::uint8_t> image) {
-  const json j = {{"id", h.id},          {"seq", h.seq},
+  const json j = {{"id", h.id},
+                  {"seq", h.seq},
                   {"format", to_string(h.format)},
-                  {"width", h.width},    {"height", h.height},
-                  {"render_ms", h.render_ms}, {"encode_ms", h.encode_ms},
-                  {"still", h.still},    {"bytes", image.size()}};
+                  {"width", h.width},
+                  {"height", h.height},
+                  {"render_ms", h.render_ms},
+                  {"encode_ms", h.encode_ms},
+                  {"still", h.still},
+                  {"bytes", image.size()}};
   const std::string head = j.dump();
   std::vector<std::uint8_t> out(4 + head.size() + image.size());
   const auto n = static_cast<std::uint32_t>(head.size());
@@ -943,8 +1004,8 @@ Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes, const Limits& l
   std::optional<std::int64_t> id;
   try {
     if (bytes.size() < 4) throw Refusal{code::kBadMessage, "frame: shorter than its 4-byte length"};
-    const std::uint32_t n = bytes[0] | (bytes[1] << 8) | (bytes[2] << 16) |
-                            (static_cast<std::uint32_t>(bytes[3]) << 24);
+    const std::uint32_t n =
+        bytes[0] | (bytes[1] << 8) | (bytes[2] << 16) | (static_cast<std::uint32_t>(bytes[3]) << 24);
     if (n > bytes.size() - 4) throw Refusal{code::kBadMessage, "frame: header length exceeds the frame"};
     const std::string_view head(reinterpret_cast<const char*>(bytes.data() + 4), n);
     const json j = parse_checked(head, limits);
@@ -967,8 +1028,8 @@ Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes, const Limits& l
     if (r.has("bytes")) {
       const auto b = r.integer("bytes", 0, std::int64_t{1} << 40);
       if (static_cast<std::uint64_t>(b) != f.image.size()) {
-        throw Refusal{code::kBadMessage, "frame.bytes: header says " + std::to_string(b) +
-                                             " image bytes, frame has " + std::to_string(f.image.size())};
+        throw Refusal{code::kBadMessage, "frame.bytes: header says " + std::to_string(b) + " image bytes, frame has " +
+                                             std::to_string(f.image.size())};
       }
     }
     return f;

@@ -44,9 +44,8 @@ void check_grid(const flow::Dims& d) {
   for (int m = 0; m < 3; ++m) {
     const int n = d.vec()[m];
     if (n < 1 || n > flow::kMaxAxisVoxels) {
-      throw RendererError("arrow plot: dims must be in [1, " +
-                          std::to_string(flow::kMaxAxisVoxels) + "] per axis, axis " +
-                          std::to_string(m) + " is " + std::to_string(n));
+      throw RendererError("arrow plot: dims must be in [1, " + std::to_string(flow::kMaxAxisVoxels) +
+                          "] per axis, axis " + std::to_string(m) + " is " + std::to_string(n));
     }
   }
 }
@@ -69,8 +68,7 @@ Scan make_scan(const flow::Dims& dims, const flow::Placement& pl, const ArrowPla
   s.dims = dims.vec();
   s.stride = plane.stride;
   // Scale by the largest component before normalising so that no square overflows.
-  const double big =
-      std::max({std::abs(plane.normal.x), std::abs(plane.normal.y), std::abs(plane.normal.z)});
+  const double big = std::max({std::abs(plane.normal.x), std::abs(plane.normal.y), std::abs(plane.normal.z)});
   const glm::dvec3 n = glm::normalize(plane.normal / big);
   // world p = origin + (c + 0.5) * spacing, so dot(n, p - point) = 0 becomes
   // dot(n * spacing, c) = dot(n, point - origin - 0.5 * spacing).
@@ -108,8 +106,8 @@ constexpr int kSoupPerArrow = 3 * kArrowTriangles;  // vertices before deduplica
 constexpr std::size_t kBatchArrows = 128;           // arrows deduplicated and optimised together
 
 // Appends the 26 triangles of one arrow, unindexed, to `soup`.
-void append_arrow(std::vector<ArrowVertex>& soup, const glm::dvec3& start, const glm::dvec3& dir,
-                  double length, const glm::vec3& color) {
+void append_arrow(std::vector<ArrowVertex>& soup, const glm::dvec3& start, const glm::dvec3& dir, double length,
+                  const glm::vec3& color) {
   // An orthonormal basis (e1, e2, dir), right-handed: e1 x e2 = dir.
   int helper = 0;
   for (int m = 1; m < 3; ++m) {
@@ -184,8 +182,8 @@ void flush_batch(Scratch& s, ArrowMesh& mesh) {
   if (s.soup.empty()) return;
   const std::size_t n = s.soup.size();
   s.remap.resize(n);
-  const std::size_t unique = meshopt_generateVertexRemap(s.remap.data(), nullptr, n, s.soup.data(),
-                                                         n, sizeof(ArrowVertex));
+  const std::size_t unique =
+      meshopt_generateVertexRemap(s.remap.data(), nullptr, n, s.soup.data(), n, sizeof(ArrowVertex));
   s.indices.resize(n);
   meshopt_remapIndexBuffer(s.indices.data(), nullptr, n, s.remap.data());
   s.unique.resize(unique);
@@ -198,8 +196,8 @@ void flush_batch(Scratch& s, ArrowMesh& mesh) {
   std::uint32_t* out = mesh.indices.data() + base_index;
   meshopt_optimizeVertexCache(out, s.indices.data(), n, unique);
   mesh.vertices.resize(base_vertex + unique);
-  const std::size_t used = meshopt_optimizeVertexFetch(
-      mesh.vertices.data() + base_vertex, out, n, s.unique.data(), unique, sizeof(ArrowVertex));
+  const std::size_t used = meshopt_optimizeVertexFetch(mesh.vertices.data() + base_vertex, out, n, s.unique.data(),
+                                                       unique, sizeof(ArrowVertex));
   mesh.vertices.resize(base_vertex + used);  // every vertex is used: used == unique
   const auto base = static_cast<std::uint32_t>(base_vertex);
   for (std::size_t i = 0; i < n; ++i) out[i] += base;
@@ -216,19 +214,16 @@ void check_arrow_plane(const ArrowPlane& p) {
     throw RendererError("arrow plane: stride must be in [1, 64], is " + std::to_string(p.stride));
   }
   if (!(std::isfinite(p.min_length) && p.min_length > 0.0 && p.min_length <= 64.0)) {
-    throw RendererError("arrow plane: min_length must be a number in (0, 64] voxels, is " +
-                        num(p.min_length));
+    throw RendererError("arrow plane: min_length must be a number in (0, 64] voxels, is " + num(p.min_length));
   }
   if (!(std::isfinite(p.max_length) && p.max_length >= p.min_length && p.max_length <= 64.0)) {
-    throw RendererError("arrow plane: max_length must be a number in [min_length, 64] voxels, is " +
-                        num(p.max_length));
+    throw RendererError("arrow plane: max_length must be a number in [min_length, 64] voxels, is " + num(p.max_length));
   }
   if (!(std::isfinite(p.phase) && p.phase >= 0.0 && p.phase <= 1.0)) {
     throw RendererError("arrow plane: phase must be a number in [0, 1], is " + num(p.phase));
   }
   if (!(std::isfinite(p.speed_max) && p.speed_max >= 0.0)) {
-    throw RendererError("arrow plane: speed_max must be a finite number >= 0, is " +
-                        num(p.speed_max));
+    throw RendererError("arrow plane: speed_max must be a finite number >= 0, is " + num(p.speed_max));
   }
 }
 
@@ -251,9 +246,8 @@ glm::vec3 arrow_color(double t) {
   return {1.0f, w, w};
 }
 
-ArrowMesh build_arrows(const flow::VectorVolume& field, const flow::Placement& placement,
-                       const ArrowPlane& plane, const flow::ByteVolume* mask,
-                       std::size_t max_arrows) {
+ArrowMesh build_arrows(const flow::VectorVolume& field, const flow::Placement& placement, const ArrowPlane& plane,
+                       const flow::ByteVolume* mask, std::size_t max_arrows) {
   const flow::Dims& dims = field.dims();
   if (field.size() != dims.count()) throw RendererError("arrow plot: the field holds no voxels");
   if (mask != nullptr && (!(mask->dims() == dims) || mask->size() != dims.count())) {
@@ -263,10 +257,8 @@ ArrowMesh build_arrows(const flow::VectorVolume& field, const flow::Placement& p
   // Every position written lies within the box grown by the longest arrow: refuse a
   // placement whose floats would overflow there (an infinity in the mesh).
   for (int m = 0; m < 3; ++m) {
-    const double reach =
-        std::abs(placement.origin[m]) + (dims.vec()[m] + 2.0 * 64.0) * placement.spacing[m];
-    if (!(reach < 1e37))
-      throw RendererError("arrow plot: placement does not fit in single precision");
+    const double reach = std::abs(placement.origin[m]) + (dims.vec()[m] + 2.0 * 64.0) * placement.spacing[m];
+    if (!(reach < 1e37)) throw RendererError("arrow plot: placement does not fit in single precision");
   }
 
   // The field's own vector at a position, and whether it gets an arrow.
@@ -290,15 +282,14 @@ ArrowMesh build_arrows(const flow::VectorVolume& field, const flow::Placement& p
     }
   });
   if (count > max_arrows) {
-    throw RendererError("arrow plot: " + std::to_string(count) +
-                        " arrows would be made, more than the cap of " +
+    throw RendererError("arrow plot: " + std::to_string(count) + " arrows would be made, more than the cap of " +
                         std::to_string(max_arrows));
   }
   constexpr std::size_t kMaxIndexable = std::numeric_limits<std::uint32_t>::max() / kArrowVertices;
   if (count > kMaxIndexable) {
     throw RendererError("arrow plot: " + std::to_string(count) +
-                        " arrows would be made, more than 32-bit indices reach (" +
-                        std::to_string(kMaxIndexable) + ")");
+                        " arrows would be made, more than 32-bit indices reach (" + std::to_string(kMaxIndexable) +
+                        ")");
   }
 
   ArrowMesh mesh;
@@ -306,8 +297,7 @@ ArrowMesh build_arrows(const flow::VectorVolume& field, const flow::Placement& p
   mesh.vertices.reserve(count * kArrowVertices);
   mesh.indices.reserve(count * kSoupPerArrow);
   const double side = std::min({placement.spacing.x, placement.spacing.y, placement.spacing.z});
-  const double length =
-      (plane.min_length + (plane.max_length - plane.min_length) * plane.phase) * side;
+  const double length = (plane.min_length + (plane.max_length - plane.min_length) * plane.phase) * side;
   const double speed_max = plane.speed_max > 0.0 ? plane.speed_max : fastest;
 
   Scratch scratch;

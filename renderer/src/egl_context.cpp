@@ -40,17 +40,24 @@ bool try_display(EGLDisplay dpy, Attempt& out, std::string& why) {
     eglTerminate(dpy);
     return false;
   }
-  const EGLint config_attribs[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RENDERABLE_TYPE,
-                                   EGL_OPENGL_BIT,   EGL_RED_SIZE,     8,
-                                   EGL_GREEN_SIZE,   8,                EGL_BLUE_SIZE,
-                                   8,                EGL_NONE};
+  const EGLint config_attribs[] = {EGL_SURFACE_TYPE,
+                                   EGL_PBUFFER_BIT,
+                                   EGL_RENDERABLE_TYPE,
+                                   EGL_OPENGL_BIT,
+                                   EGL_RED_SIZE,
+                                   8,
+                                   EGL_GREEN_SIZE,
+                                   8,
+                                   EGL_BLUE_SIZE,
+                                   8,
+                                   EGL_NONE};
   EGLConfig config = nullptr;
   EGLint n = 0;
   if (!eglChooseConfig(dpy, config_attribs, &config, 1, &n) || n == 0) config = nullptr;
   // Without a config, EGL_KHR_no_config_context lets us go on: we render to FBOs only.
-  const EGLint ctx_attribs[] = {EGL_CONTEXT_MAJOR_VERSION, 4, EGL_CONTEXT_MINOR_VERSION, 5,
-                                EGL_CONTEXT_OPENGL_PROFILE_MASK,
-                                EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT, EGL_NONE};
+  const EGLint ctx_attribs[] = {
+      EGL_CONTEXT_MAJOR_VERSION,           4,       EGL_CONTEXT_MINOR_VERSION, 5, EGL_CONTEXT_OPENGL_PROFILE_MASK,
+      EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT, EGL_NONE};
   EGLContext ctx = eglCreateContext(dpy, config, EGL_NO_CONTEXT, ctx_attribs);
   if (ctx == EGL_NO_CONTEXT) {
     why = "eglCreateContext(OpenGL 4.5 core): " + egl_error_string(eglGetError());
@@ -77,8 +84,7 @@ const char* gl_string(GLenum e) {
 EglContext::EglContext(const EglOptions& opt) {
   std::string report;
   Attempt got;
-  auto query_devices =
-      reinterpret_cast<PFNEGLQUERYDEVICESEXTPROC>(eglGetProcAddress("eglQueryDevicesEXT"));
+  auto query_devices = reinterpret_cast<PFNEGLQUERYDEVICESEXTPROC>(eglGetProcAddress("eglQueryDevicesEXT"));
   if (query_devices) {
     EGLDeviceEXT devices[16];
     EGLint count = 0;
@@ -103,8 +109,7 @@ EglContext::EglContext(const EglOptions& opt) {
   // A device asked for by index is not silently replaced by software rendering.
   if (!got.context && opt.allow_surfaceless && opt.device < 0) {
     std::string why;
-    EGLDisplay dpy =
-        eglGetPlatformDisplay(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
+    EGLDisplay dpy = eglGetPlatformDisplay(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
     if (try_display(dpy, got, why)) {
       info_.platform = "surfaceless";
     } else {

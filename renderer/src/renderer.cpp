@@ -4,19 +4,19 @@
 #include "vlic/renderer/slice_geometry.h"
 
 #include <glm/geometric.hpp>
-#include <glm/matrix.hpp>
 #include <glm/gtc/matrix_inverse.hpp>
 #include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/type_ptr.hpp>
+#include <glm/matrix.hpp>
 
 #include <algorithm>
-#include <sstream>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
 #include <functional>
 #include <optional>
+#include <sstream>
 #include <string>
 
 namespace vlic::renderer {
@@ -52,7 +52,6 @@ void main() {
   gl_Position = u_mvp * vec4(a_pos, 1.0);
 }
 )";
-
 
 // Classification shared by both methods: the premultiplied, opacity-corrected colour of
 // the sample at texture coordinate tc (zero where nothing is drawn).
@@ -565,9 +564,13 @@ void main() {
 }
 )";
 
-bool finite3(const glm::dvec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
+bool finite3(const glm::dvec3& v) {
+  return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
+}
 
-GLint loc(const GlProgram& p, const char* name) { return glGetUniformLocation(p.id(), name); }
+GLint loc(const GlProgram& p, const char* name) {
+  return glGetUniformLocation(p.id(), name);
+}
 void set3(const GlProgram& p, const char* name, const glm::dvec3& v) {
   glUniform3f(loc(p, name), static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z));
 }
@@ -640,7 +643,8 @@ void check_camera_for_volume(const ViewState& view, const flow::Placement& pl, c
   if (c.projection == Projection::kPerspective && !(c.fov_deg >= 1e-3)) {
     throw RendererError("camera.fov_deg: " + fmt(c.fov_deg) + " is below 0.001 degrees");
   }
-  if (c.projection == Projection::kOrthographic && !(c.ortho_height >= 1e-6 * diagonal && c.ortho_height <= 1e6 * diagonal)) {
+  if (c.projection == Projection::kOrthographic &&
+      !(c.ortho_height >= 1e-6 * diagonal && c.ortho_height <= 1e6 * diagonal)) {
     throw RendererError("camera.ortho_height: " + fmt(c.ortho_height) + " is outside [1e-6, 1e6] box diagonals [" +
                         fmt(1e-6 * diagonal) + ", " + fmt(1e6 * diagonal) + "]");
   }
@@ -760,7 +764,8 @@ bool filtered_r8_is_quantised() {
   glTextureSubImage3D(id, 0, 0, 0, 0, 2, 1, 1, GL_RED, GL_UNSIGNED_BYTE, texels);
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
+  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
+    glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
   glCreateRenderbuffers(1, &id);
   const GlRenderbuffer rb = GlRenderbuffer::adopt(id);
   glNamedRenderbufferStorage(id, GL_RGBA32F, 4, 1);
@@ -795,8 +800,8 @@ bool filtered_r8_is_quantised() {
 
 VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt) : opt_(opt) {
   ctx.make_current();
-  texel_tables_ = opt.table_fetch == TableFetch::kTexel ||
-                  (opt.table_fetch == TableFetch::kAuto && filtered_r8_is_quantised());
+  texel_tables_ =
+      opt.table_fetch == TableFetch::kTexel || (opt.table_fetch == TableFetch::kAuto && filtered_r8_is_quantised());
   GLuint id = 0;
   glCreateVertexArrays(1, &id);
   vao_ = GlVertexArray::adopt(id);
@@ -850,8 +855,9 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return aux_pairs << 13 | pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 | packed << 8 | tau << 7 | anim << 6 |
-         fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 | depth;
+  return aux_pairs << 13 | pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 |
+         packed << 8 | tau << 7 | anim << 6 | fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 |
+         depth;
 }
 
 const GlProgram& VolumeRenderer::program(const Variant& v) {
@@ -863,15 +869,12 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
   auto def = [](const char* name, bool on) { return std::string("#define ") + name + (on ? " 1\n" : " 0\n"); };
   const std::string head =
       std::string("#version 450 core\n") + def("VLIC_CLIP", v.clip) + def("VLIC_SKIP", v.skip) +
-      def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) +
-      def("VLIC_AUX_RANGE", v.aux_range) + def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) +
-      def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) + def("VLIC_OFFAXIS", v.offaxis) +
-      def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) + def("VLIC_PAIRS", v.pairs) +
-      def("VLIC_AUX_PAIRS", v.aux_pairs) +
-      def("VLIC_TEXEL_LUT", texel_tables_);
-  GlProgram p = v.method == RenderMethod::kSlicing
-                    ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
-                    : link(head + kRayVertex, head + kClassify + kRayFragment);
+      def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) + def("VLIC_AUX_RANGE", v.aux_range) +
+      def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) +
+      def("VLIC_OFFAXIS", v.offaxis) + def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) +
+      def("VLIC_PAIRS", v.pairs) + def("VLIC_AUX_PAIRS", v.aux_pairs) + def("VLIC_TEXEL_LUT", texel_tables_);
+  GlProgram p = v.method == RenderMethod::kSlicing ? link(head + kSliceVertex, head + kClassify + kSliceFragment)
+                                                   : link(head + kRayVertex, head + kClassify + kRayFragment);
   return programs_.emplace(key, std::move(p)).first->second;
 }
 
@@ -890,7 +893,8 @@ GlTexture volume_texture(const flow::Dims& d, GLenum internal, GLenum format, GL
   const GLint filter = linear ? GL_LINEAR : GL_NEAREST;
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, filter);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, filter);
-  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R}) glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
+  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
+    glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
   check_gl(what);
   return t;
 }
@@ -901,9 +905,8 @@ GpuVolume VolumeRenderer::prepare_volume(const flow::ByteVolume& vol, const flow
   glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &max3d);
   const flow::Dims d = vol.dims();
   if (d.x > max3d || d.y > max3d || d.z > max3d) {
-    throw RendererError("volume of " + std::to_string(d.x) + "x" + std::to_string(d.y) + "x" +
-                        std::to_string(d.z) + " voxels exceeds this GL's 3D texture limit of " +
-                        std::to_string(max3d) + " per axis");
+    throw RendererError("volume of " + std::to_string(d.x) + "x" + std::to_string(d.y) + "x" + std::to_string(d.z) +
+                        " voxels exceeds this GL's 3D texture limit of " + std::to_string(max3d) + " per axis");
   }
   GpuVolume g;
   g.dims = vol.dims();
@@ -976,7 +979,6 @@ GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placem
   return g;
 }
 
-
 void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, bool zero_undefined) {
   if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
   // Everything is made before any of it replaces the old aux volume: a failure leaves that whole.
@@ -994,7 +996,8 @@ void VolumeRenderer::upload_subsets(GpuVolume& vol, const flow::ByteVolume& subs
   if (!(subsets.dims() == vol.dims)) throw RendererError("subset volume: its size differs from the volume's");
   // R8 read with GL_NEAREST (the nearest voxel's index exactly): llvmpipe samples it on its
   // fast 8-bit path, faster than an integer texture's texelFetch.
-  vol.subsets = volume_texture(vol.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, subsets.data(), false, "subset volume upload");
+  vol.subsets =
+      volume_texture(vol.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, subsets.data(), false, "subset volume upload");
 }
 
 void VolumeRenderer::upload_arrival(GpuVolume& vol, const flow::ScalarVolume& tau, double tau_max) {
@@ -1007,7 +1010,8 @@ void VolumeRenderer::upload_arrival(GpuVolume& vol, const flow::ScalarVolume& ta
     rg[2 * i] = static_cast<std::uint16_t>(std::lround(t / tau_max * 65535.0));
     rg[2 * i + 1] = 65535;
   }
-  vol.arrival = volume_texture(vol.dims, GL_RG16, GL_RG, GL_UNSIGNED_SHORT, rg.data(), true, "arrival-time volume upload");
+  vol.arrival =
+      volume_texture(vol.dims, GL_RG16, GL_RG, GL_UNSIGNED_SHORT, rg.data(), true, "arrival-time volume upload");
   vol.tau_max = tau_max;
   vol.arrival_bricks = make_brick_grid(arrival_bytes(tau, tau_max), vol.bricks.brick);
 }
@@ -1052,7 +1056,8 @@ void extend_into_unset(std::vector<std::uint8_t>& texels, const flow::Dims& d, i
         std::uint16_t s = ls[static_cast<std::size_t>(j)];
         std::uint8_t c = lc[static_cast<std::size_t>(j)];
         if (j > 0) s = static_cast<std::uint16_t>(s + ls[j - 1u]), c = static_cast<std::uint8_t>(c + lc[j - 1u]);
-        if (j + 1 < len[a]) s = static_cast<std::uint16_t>(s + ls[j + 1u]), c = static_cast<std::uint8_t>(c + lc[j + 1u]);
+        if (j + 1 < len[a])
+          s = static_cast<std::uint16_t>(s + ls[j + 1u]), c = static_cast<std::uint8_t>(c + lc[j + 1u]);
         sum[first + j * stride[a]] = s;
         count[first + j * stride[a]] = c;
       }
@@ -1071,7 +1076,8 @@ GpuVolume VolumeRenderer::upload_packed(const flow::ByteVolume& lic, const flow:
                                         const flow::ScalarVolume& tau, double tau_max, double dt) {
   if (!(tau.dims() == lic.dims())) throw RendererError("arrival-time volume: its size differs from the volume's");
   if (!(std::isfinite(tau_max) && tau_max > 0.0)) throw RendererError("arrival-time volume: tau_max must be positive");
-  if (!(std::isfinite(dt) && dt > 0.0 && dt <= tau_max)) throw RendererError("time surfaces: dt must be in (0, tau_max]");
+  if (!(std::isfinite(dt) && dt > 0.0 && dt <= tau_max))
+    throw RendererError("time surfaces: dt must be in (0, tau_max]");
   GpuVolume g = prepare_volume(lic, placement);
   std::vector<std::uint8_t> texels(lic.values().size() * 4);
   for (std::size_t i = 0; i < lic.values().size(); ++i) {
@@ -1171,8 +1177,8 @@ namespace {
 glm::ivec4 screen_rect(const FrameMatrices& m, const glm::dvec3& lo, const glm::dvec3& hi, int w, int h) {
   glm::dvec2 a(INFINITY), b(-INFINITY);
   for (int i = 0; i < 8; ++i) {
-    const glm::dvec4 c = m.projection * m.view *
-                         glm::dvec4((i & 1) ? hi.x : lo.x, (i & 2) ? hi.y : lo.y, (i & 4) ? hi.z : lo.z, 1.0);
+    const glm::dvec4 c =
+        m.projection * m.view * glm::dvec4((i & 1) ? hi.x : lo.x, (i & 2) ? hi.y : lo.y, (i & 4) ? hi.z : lo.z, 1.0);
     if (!(c.w > 1e-9)) return {0, 0, w, h};
     const glm::dvec2 ndc(c.x / c.w, c.y / c.w);
     a = glm::min(a, ndc);
@@ -1205,8 +1211,8 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   const double voxel = std::min({vol.placement.spacing.x, vol.placement.spacing.y, vol.placement.spacing.z});
   const glm::dvec3 forward = glm::normalize(view.camera.target - view.camera.eye);
   std::vector<SliceSpan> spans;
-  const std::vector<glm::vec3> tris = build_slices(slo, shi, view.camera.eye, forward,
-                                                   voxel * view.slice_spacing_voxels, m.near_dist, &spans);
+  const std::vector<glm::vec3> tris =
+      build_slices(slo, shi, view.camera.eye, forward, voxel * view.slice_spacing_voxels, m.near_dist, &spans);
   stats_.slices = static_cast<int>(spans.size());
   if (tris.empty()) return;
   const std::size_t bytes = tris.size() * sizeof(glm::vec3);
@@ -1224,12 +1230,12 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   // correction changes no pixel by half a level and the frame runs the plain shader.
   const double tan_y = std::tan(glm::radians(view.camera.fov_deg) * 0.5);
   const double tan_x = tan_y * view.width / view.height;
-  const bool offaxis = view.camera.projection == Projection::kPerspective &&
-                       std::sqrt(1.0 + tan_x * tan_x + tan_y * tan_y) > 1.0 + 1e-3;
-  const GlProgram& p = program({RenderMethod::kSlicing, clip, false, false, vol.masked,
-                                view.aux_range.has_value(), view.fusion_lut.has_value(),
-                                view.subset_animation.has_value(), tau, reads_packed(vol, view), offaxis,
-                                vol.aux_masked && (view.aux_range || view.fusion_lut)});
+  const bool offaxis =
+      view.camera.projection == Projection::kPerspective && std::sqrt(1.0 + tan_x * tan_x + tan_y * tan_y) > 1.0 + 1e-3;
+  const GlProgram& p =
+      program({RenderMethod::kSlicing, clip, false, false, vol.masked, view.aux_range.has_value(),
+               view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, reads_packed(vol, view), offaxis,
+               vol.aux_masked && (view.aux_range || view.fusion_lut)});
   const glm::mat4 mvp(m.projection * m.view);
   auto use_slice_program = [&] {
     glUseProgram(p.id());
@@ -1322,8 +1328,8 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
         // Widened by a thousandth of the slice spacing, far beyond the float error of the
         // dot products: a triangle drawn in a slab it misses costs only time, one missing
         // from a slab it reaches would break the parity.
-        const float pad = static_cast<float>(1e-3 * voxel * view.slice_spacing_voxels) +
-                          1e-6f * (std::abs(far_d) + std::abs(near_d));
+        const float pad =
+            static_cast<float>(1e-3 * voxel * view.slice_spacing_voxels) + 1e-6f * (std::abs(far_d) + std::abs(near_d));
         const std::uint32_t a = slab_of(far_d + pad),
                             b = std::min<std::uint32_t>(slab_of(near_d - pad) + 1, planes.size());
         range[t] = {a, std::max(a, b)};
@@ -1429,8 +1435,8 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
 }
 
-void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m,
-                               const VoxelBox* box, bool depth) {
+void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
+                               bool depth) {
   const bool skip = box != nullptr;
   const glm::dvec3 lo = vol.placement.origin;
   const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
@@ -1451,8 +1457,8 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   const bool aux = view.aux_range || view.fusion_lut;
   const bool aux_pairs = aux && !vol.aux_masked && vol.aux_pairs;
   const GlProgram& p = program({RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(),
-                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, packed,
-                                false, vol.aux_masked && aux, pairs, aux_pairs});
+                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, packed, false,
+                                vol.aux_masked && aux, pairs, aux_pairs});
   glUseProgram(p.id());
   stats_.read_pairs = pairs;
   stats_.read_aux_pairs = aux_pairs;
@@ -1529,8 +1535,8 @@ GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::s
   if (indices.size() > static_cast<std::size_t>(INT32_MAX)) throw RendererError("mesh: too many indices");
   for (const std::uint32_t i : indices) {
     if (i >= vertices.size()) {
-      throw RendererError("mesh: index " + std::to_string(i) + " is out of range (" +
-                          std::to_string(vertices.size()) + " vertices)");
+      throw RendererError("mesh: index " + std::to_string(i) + " is out of range (" + std::to_string(vertices.size()) +
+                          " vertices)");
     }
   }
   GpuMesh g;
@@ -1612,8 +1618,9 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   if (view.geometry_clip) {
     if (view.geometry_clip->method == ViewState::GeometryClipMethod::kStencil) {
       if (view.method != RenderMethod::kSlicing) {
-        throw RendererError("clip_geometry: stencil clipping works per slice and needs the slicing method; use the "
-                            "texture method with ray casting");
+        throw RendererError(
+            "clip_geometry: stencil clipping works per slice and needs the slicing method; use the "
+            "texture method with ray casting");
       }
       if (!clip_mesh || clip_mesh->index_count == 0) {
         throw RendererError("clip_geometry: stencil clipping needs a closed mesh, and none was given");
@@ -1660,11 +1667,10 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   if (view.subset_animation) {
     const ClassifiedLut anim = classified_lut(view.subset_animation->table, 0, view.slice_spacing_voxels);
     // The one of the two animation textures the shaders read.
-    const std::vector<glm::vec4> t = texel_tables_
-                                         ? animation_texel_texture(anim, lut, view.subset_animation->bits)
-                                         : animation_texture(anim, lut);
-    glTextureSubImage1D(texel_tables_ ? anim_texel_lut_.id() : anim_lut_.id(), 0, 0, static_cast<GLsizei>(t.size()), GL_RGBA,
-                        GL_FLOAT, t.data());
+    const std::vector<glm::vec4> t =
+        texel_tables_ ? animation_texel_texture(anim, lut, view.subset_animation->bits) : animation_texture(anim, lut);
+    glTextureSubImage1D(texel_tables_ ? anim_texel_lut_.id() : anim_lut_.id(), 0, 0, static_cast<GLsizei>(t.size()),
+                        GL_RGBA, GL_FLOAT, t.data());
     occupancy_lut = animation_occupancy_lut(lut, anim, view.subset_animation->bits);
   }
   // Which bricks the tables leave visible (one pass over the bricks, 32768 at 256^3).
@@ -1691,7 +1697,8 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   glClearStencil(0);
   glStencilMask(0xFF);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
-  const bool depth = std::any_of(meshes.begin(), meshes.end(), [](const GpuMesh* g) { return g && g->index_count > 0; });
+  const bool depth =
+      std::any_of(meshes.begin(), meshes.end(), [](const GpuMesh* g) { return g && g->index_count > 0; });
   if (depth) draw_meshes(meshes, view, m);
   stats_.read_packed = reads_packed(vol, view);
   glBindTextureUnit(0, vol.packed && !stats_.read_packed ? vol.unpacked.id() : vol.texture.id());

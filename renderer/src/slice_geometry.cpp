@@ -7,11 +7,9 @@
 
 namespace vlic::renderer {
 
-std::vector<glm::dvec3> clip_plane_to_box(const glm::dvec3& lo, const glm::dvec3& hi,
-                                          const glm::dvec3& n, double d) {
-  const glm::dvec3 c[8] = {{lo.x, lo.y, lo.z}, {hi.x, lo.y, lo.z}, {lo.x, hi.y, lo.z},
-                           {hi.x, hi.y, lo.z}, {lo.x, lo.y, hi.z}, {hi.x, lo.y, hi.z},
-                           {lo.x, hi.y, hi.z}, {hi.x, hi.y, hi.z}};
+std::vector<glm::dvec3> clip_plane_to_box(const glm::dvec3& lo, const glm::dvec3& hi, const glm::dvec3& n, double d) {
+  const glm::dvec3 c[8] = {{lo.x, lo.y, lo.z}, {hi.x, lo.y, lo.z}, {lo.x, hi.y, lo.z}, {hi.x, hi.y, lo.z},
+                           {lo.x, lo.y, hi.z}, {hi.x, lo.y, hi.z}, {lo.x, hi.y, hi.z}, {hi.x, hi.y, hi.z}};
   static constexpr int kEdges[12][2] = {{0, 1}, {2, 3}, {4, 5}, {6, 7}, {0, 2}, {1, 3},
                                         {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
   std::vector<glm::dvec3> pts;
@@ -48,9 +46,9 @@ std::vector<glm::dvec3> clip_plane_to_box(const glm::dvec3& lo, const glm::dvec3
   return pts;
 }
 
-std::vector<glm::vec3> build_slices(const glm::dvec3& lo, const glm::dvec3& hi,
-                                    const glm::dvec3& eye, const glm::dvec3& forward,
-                                    double spacing, double near_dist, std::vector<SliceSpan>* spans) {
+std::vector<glm::vec3> build_slices(const glm::dvec3& lo, const glm::dvec3& hi, const glm::dvec3& eye,
+                                    const glm::dvec3& forward, double spacing, double near_dist,
+                                    std::vector<SliceSpan>* spans) {
   std::vector<glm::vec3> tris;
   if (spans) spans->clear();
   if (!(spacing > 0.0)) return tris;

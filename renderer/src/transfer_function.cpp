@@ -13,8 +13,7 @@ template <class P>
 void check_points(const std::vector<P>& pts, const char* list) {
   const std::string name(list);
   if (pts.empty() || pts.size() > 256) {
-    throw RendererError("transfer function: " + name + " needs 1 to 256 points, has " +
-                        std::to_string(pts.size()));
+    throw RendererError("transfer function: " + name + " needs 1 to 256 points, has " + std::to_string(pts.size()));
   }
   for (std::size_t i = 0; i < pts.size(); ++i) {
     const std::string at = name + "[" + std::to_string(i) + "]";
@@ -28,7 +27,9 @@ void check_points(const std::vector<P>& pts, const char* list) {
   }
 }
 
-bool unit(double v) { return std::isfinite(v) && v >= 0.0 && v <= 1.0; }
+bool unit(double v) {
+  return std::isfinite(v) && v >= 0.0 && v <= 1.0;
+}
 
 // Piecewise-linear value of `pts` at x; `get` reads the value of a point.
 template <class P, class Get>
@@ -43,7 +44,9 @@ auto eval(const std::vector<P>& pts, double x, Get get) {
   return get(*lo) + (get(*hi) - get(*lo)) * w;
 }
 
-std::uint8_t to_u8(double v) { return static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(v, 0.0, 1.0))); }
+std::uint8_t to_u8(double v) {
+  return static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(v, 0.0, 1.0)));
+}
 
 }  // namespace
 

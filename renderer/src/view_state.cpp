@@ -84,8 +84,10 @@ CameraRay camera_ray(const Camera& cam, double aspect, double nx, double ny) {
 
 const char* to_string(RenderMethod m) {
   switch (m) {
-    case RenderMethod::kSlicing: return "slicing";
-    case RenderMethod::kRayCasting: return "raycast";
+    case RenderMethod::kSlicing:
+      return "slicing";
+    case RenderMethod::kRayCasting:
+      return "raycast";
   }
   return "?";
 }

@@ -20,14 +20,12 @@ namespace {
 // Time surfaces, arrival time and subsets of the sampled field (paper §6). Both subset
 // forms are made so that the bundle can say how far they agree; the scene picks one.
 TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const std::string& name,
-                        const std::function<void(std::string_view, double)>& report,
-                        std::vector<StageTiming>& parts) {
+                        const std::function<void(std::string_view, double)>& report, std::vector<StageTiming>& parts) {
   using clock = std::chrono::steady_clock;
   auto part = [&](const char* what, double done, auto&& fn) {
     const auto t0 = clock::now();
     fn();
-    parts.push_back({std::string("time_surfaces.") + what,
-                     std::chrono::duration<double>(clock::now() - t0).count()});
+    parts.push_back({std::string("time_surfaces.") + what, std::chrono::duration<double>(clock::now() - t0).count()});
     report("time_surfaces", done);
   };
   const flow::Dims dims = src.field.dims();
@@ -41,15 +39,11 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
     flow::TimeSurfaceOptions opt = d.options;
     if (opt.max_edge <= 0.0) {
       // The scene left it out: four voxels of the smallest spacing.
-      opt.max_edge =
-          4.0 * std::min({placement.spacing.x, placement.spacing.y, placement.spacing.z});
+      opt.max_edge = 4.0 * std::min({placement.spacing.x, placement.spacing.y, placement.spacing.z});
     }
-    const flow::SeedShape seed =
-        d.seed_auto ? flow::seed_through(v, d.seed_point, box, d.seed_resolution) : d.seed;
+    const flow::SeedShape seed = d.seed_auto ? flow::seed_through(v, d.seed_point, box, d.seed_resolution) : d.seed;
     const bool closed = seed.closed();
-    part("advect", 0.3, [&] {
-      t.surfaces = flow::advect_time_surfaces(flow::seed_mesh(seed), v, box, opt, closed);
-    });
+    part("advect", 0.3, [&] { t.surfaces = flow::advect_time_surfaces(flow::seed_mesh(seed), v, box, opt, closed); });
     part("arrival_time", 0.6, [&] {
       // The sampled field's own overload: the same result as through `v`, 4-5 times faster.
       t.tau = flow::arrival_time(src.field, placement, seed, box, dims, placement,
@@ -57,11 +51,9 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
     });
     flow::ByteVolume eulerian = flow::eulerian_subsets(t.tau, opt.dt, opt.steps);
     flow::ByteVolume lagrangian;
-    part("lagrangian_subsets", 0.9,
-         [&] { lagrangian = flow::lagrangian_subsets(t.surfaces, dims, placement); });
-    part("compare_subsets", 1.0, [&] {
-      t.agreement = flow::compare_subsets(lagrangian, eulerian, t.tau, v, opt.dt, placement);
-    });
+    part("lagrangian_subsets", 0.9, [&] { lagrangian = flow::lagrangian_subsets(t.surfaces, dims, placement); });
+    part("compare_subsets", 1.0,
+         [&] { t.agreement = flow::compare_subsets(lagrangian, eulerian, t.tau, v, opt.dt, placement); });
     t.subsets = d.lagrangian_subsets ? std::move(lagrangian) : std::move(eulerian);
     t.lagrangian = d.lagrangian_subsets;
   } catch (const std::invalid_argument& e) {
@@ -170,8 +162,7 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume
     // The outer stage's time includes its parts, which are listed after it as
     // "time_surfaces.<part>".
     std::vector<StageTiming> parts;
-    timed("time_surfaces",
-          [&] { b.time = bake_time_data(*s.time_surfaces, src, s.name, report, parts); });
+    timed("time_surfaces", [&] { b.time = bake_time_data(*s.time_surfaces, src, s.name, report, parts); });
     b.timings.insert(b.timings.end(), parts.begin(), parts.end());
   }
   if (field_out) *field_out = std::move(src.field);

@@ -2,10 +2,10 @@
 // and turned into SceneError.
 #include "vlic/scene/bundle.h"
 
-#include <nlohmann/json.hpp>
 #include <openvdb/io/File.h>
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Dense.h>
+#include <nlohmann/json.hpp>
 
 #include "vlic/scene/internal/manifest.h"
 #include "vlic/scene/internal/time_data.h"
@@ -32,7 +32,9 @@ constexpr const char* kLicGrid = "lic";
 constexpr const char* kVoiGrid = "voi";
 constexpr int kBundleVersion = 2;
 
-json vec_json(const glm::dvec3& v) { return json::array({v.x, v.y, v.z}); }
+json vec_json(const glm::dvec3& v) {
+  return json::array({v.x, v.y, v.z});
+}
 
 using DenseXYZ = openvdb::tools::Dense<float, openvdb::tools::LayoutXYZ>;
 
@@ -130,8 +132,7 @@ glm::dvec3 vec_from(const json& j, const char* what) {
 }  // namespace
 
 void write_bundle(const Bundle& b, const fs::path& dir) {
-  const fs::path tmp = dir.parent_path() /
-                       (dir.filename().string() + ".tmp-" + std::to_string(::getpid()));
+  const fs::path tmp = dir.parent_path() / (dir.filename().string() + ".tmp-" + std::to_string(::getpid()));
   std::error_code ec;
   fs::remove_all(tmp, ec);
   fs::create_directories(tmp);
@@ -314,8 +315,8 @@ std::vector<fs::path> remove_orphaned_partials(const fs::path& cache_root) {
   return removed;
 }
 
-Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakeProgress& progress,
-                    bool* baked, flow::VectorVolume* field_out, std::string* rebaked_why) {
+Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakeProgress& progress, bool* baked,
+                    flow::VectorVolume* field_out, std::string* rebaked_why) {
   const fs::path dir = bundle_dir(cache_root, s);
   if (rebaked_why) rebaked_why->clear();
   if (fs::exists(dir / kManifest)) {

@@ -103,8 +103,8 @@ void resample_mask(const openvdb::FloatGrid& grid, FieldSource& out) {
 
 // The float grid `name` of the file (nullptr when `name` is empty); `what` names the
 // scene key in errors.
-openvdb::FloatGrid::Ptr float_grid(const SceneDesc& s, const openvdb::GridPtrVec& grids,
-                                   const std::string& name, const char* what) {
+openvdb::FloatGrid::Ptr float_grid(const SceneDesc& s, const openvdb::GridPtrVec& grids, const std::string& name,
+                                   const char* what) {
   if (name.empty()) return nullptr;
   const auto g = internal::find_grid(grids, name);
   if (!g) fail(s, "no grid named \"" + name + "\" (" + what + "; grids: " + internal::grid_names(grids) + ")");

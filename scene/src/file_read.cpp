@@ -25,7 +25,9 @@ RegularFile::RegularFile(const std::filesystem::path& file, const std::string& o
   }
 }
 
-RegularFile::~RegularFile() { ::close(fd_); }
+RegularFile::~RegularFile() {
+  ::close(fd_);
+}
 
 std::size_t RegularFile::read(char* dst, std::size_t n, const std::string& read_error) {
   std::size_t got = 0;

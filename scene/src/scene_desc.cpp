@@ -37,7 +37,6 @@ void only_keys(const json& obj, const std::string& path, std::initializer_list<c
   }
 }
 
-
 double number(const json& v, const std::string& path) {
   if (!v.is_number()) fail(path, "must be a number");
   const double d = v.get<double>();
@@ -69,8 +68,7 @@ int integer_in(const json& v, const std::string& path, int lo, int hi) {
   if (!v.is_number_integer()) fail(path, "must be an integer");
   const auto i = v.get<std::int64_t>();
   if (i < lo || i > hi) {
-    fail(path, "is " + std::to_string(i) + ", must be in [" + std::to_string(lo) + ", " +
-                   std::to_string(hi) + "]");
+    fail(path, "is " + std::to_string(i) + ", must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
   }
   return static_cast<int>(i);
 }
@@ -130,8 +128,7 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
     }
     if (sd.contains("resolution")) {
       const json& r = sd["resolution"];
-      if (!r.is_array() || r.size() != 2)
-        fail(sp + ".resolution", "must be an array of 2 integers");
+      if (!r.is_array() || r.size() != 2) fail(sp + ".resolution", "must be an array of 2 integers");
       seed.resolution = {integer_in(r[0], sp + ".resolution[0]", 1, 1024),
                          integer_in(r[1], sp + ".resolution[1]", 1, 1024)};
     }
@@ -140,8 +137,7 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
     seed.kind = flow::SeedShape::Kind::kSphere;
     if (sd.contains("centre")) seed.centre = vec3(sd["centre"], sp + ".centre");
     if (sd.contains("radius")) seed.radius = positive(sd["radius"], sp + ".radius");
-    if (sd.contains("subdivisions"))
-      seed.subdivisions = integer_in(sd["subdivisions"], sp + ".subdivisions", 0, 6);
+    if (sd.contains("subdivisions")) seed.subdivisions = integer_in(sd["subdivisions"], sp + ".subdivisions", 0, 6);
   } else if (shape == "box") {
     only_keys(sd, sp, {"shape", "centre", "size", "normal", "u_axis", "resolution"});
     seed.kind = flow::SeedShape::Kind::kBox;
@@ -162,8 +158,7 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
     only_keys(sd, sp, {"shape", "point", "resolution"});
     d.seed_auto = true;
     if (sd.contains("point")) d.seed_point = vec3(sd["point"], sp + ".point");
-    if (sd.contains("resolution"))
-      d.seed_resolution = integer_in(sd["resolution"], sp + ".resolution", 1, 1024);
+    if (sd.contains("resolution")) d.seed_resolution = integer_in(sd["resolution"], sp + ".resolution", 1, 1024);
   } else {
     fail(sp + ".shape", "must be \"rectangle\", \"sphere\", \"box\" or \"auto\"");
   }
@@ -175,12 +170,10 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
   if (t.contains("bits")) d.bits = integer_in(t["bits"], p + ".bits", 1, 5);
   if (t.contains("subsets")) {
     const std::string k = string(t["subsets"], p + ".subsets");
-    if (k != "eulerian" && k != "lagrangian")
-      fail(p + ".subsets", "must be \"eulerian\" or \"lagrangian\"");
+    if (k != "eulerian" && k != "lagrangian") fail(p + ".subsets", "must be \"eulerian\" or \"lagrangian\"");
     d.lagrangian_subsets = k == "lagrangian";
   }
-  if (t.contains("simplify"))
-    d.simplify = number_in(t["simplify"], p + ".simplify", 0.0, 0.1, false);
+  if (t.contains("simplify")) d.simplify = number_in(t["simplify"], p + ".simplify", 0.0, 0.1, false);
   return d;
 }
 
@@ -193,16 +186,13 @@ flow::Placement SceneDesc::placement() const {
 bool is_valid_scene_name(std::string_view name) {
   if (name.empty() || name.size() > 64) return false;
   return std::all_of(name.begin(), name.end(), [](char c) {
-    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-           c == '_' || c == '-';
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '-';
   });
 }
 
-SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
-                      const std::filesystem::path& base_dir) {
+SceneDesc parse_scene(std::string_view json_text, std::string_view origin, const std::filesystem::path& base_dir) {
   if (json_text.size() > kMaxSceneFileBytes) {
-    throw SceneError(std::string(origin) + ": larger than " + std::to_string(kMaxSceneFileBytes) +
-                     " bytes");
+    throw SceneError(std::string(origin) + ": larger than " + std::to_string(kMaxSceneFileBytes) + " bytes");
   }
   json j;
   try {
@@ -214,8 +204,7 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
   SceneDesc s;
   s.base_dir = base_dir;
   only_keys(j, "",
-            {"name", "field", "resolution", "box", "lic", "noise", "voi", "view", "time_surfaces",
-             "description"});
+            {"name", "field", "resolution", "box", "lic", "noise", "voi", "view", "time_surfaces", "description"});
   if (!j.contains("name")) fail("name", "missing");
   s.name = string(j["name"], "name");
   if (!is_valid_scene_name(s.name)) fail("name", "must match [A-Za-z0-9_-]{1,64}");
@@ -257,11 +246,12 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
         s.field.scalar_grid = string(f["scalar_grid"], "field.scalar_grid");
         // The name goes to clients as the field the voi and fusion messages name.
         const std::string& g = s.field.scalar_grid;
-        const bool taken = g == "lic" || g == "voi" || g == "speed" || g == "subsets" || g == "arrival_time" ||
-                           g == "surface";
+        const bool taken =
+            g == "lic" || g == "voi" || g == "speed" || g == "subsets" || g == "arrival_time" || g == "surface";
         if (!is_valid_scene_name(g) || taken) {
-          fail("field.scalar_grid", "must be a grid name of [A-Za-z0-9_-]{1,64} other than the volume names lic, "
-                                    "voi, speed, subsets, arrival_time and surface");
+          fail("field.scalar_grid",
+               "must be a grid name of [A-Za-z0-9_-]{1,64} other than the volume names lic, "
+               "voi, speed, subsets, arrival_time and surface");
         }
       }
       if (f.contains("undefined_value")) {
@@ -280,8 +270,7 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
       if (!r[a].is_number_integer()) fail(p, "must be an integer");
       const auto v = r[a].get<std::int64_t>();
       if (v < 1 || v > flow::kMaxAxisVoxels) {
-        fail(p, "is " + std::to_string(v) + ", must be in [1, " +
-                    std::to_string(flow::kMaxAxisVoxels) + "]");
+        fail(p, "is " + std::to_string(v) + ", must be in [1, " + std::to_string(flow::kMaxAxisVoxels) + "]");
       }
       d[a] = static_cast<int>(v);
     }
@@ -304,8 +293,9 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
   }
   if (j.contains("lic")) {
     const json& l = j["lic"];
-    only_keys(l, "lic", {"method", "integrator", "length_voxels", "step_voxels", "critical_speed_rel",
-                         "tolerance", "min_hits", "extension"});
+    only_keys(l, "lic",
+              {"method", "integrator", "length_voxels", "step_voxels", "critical_speed_rel", "tolerance", "min_hits",
+               "extension"});
     flow::LicOptions& o = s.lic.options;
     if (l.contains("method")) {
       s.lic.method = string(l["method"], "lic.method");
@@ -313,9 +303,12 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
     }
     if (l.contains("integrator")) {
       const std::string i = string(l["integrator"], "lic.integrator");
-      if (i == "rk4") o.integrator = flow::Integrator::kRk4;
-      else if (i == "dp54") o.integrator = flow::Integrator::kDp54;
-      else fail("lic.integrator", "must be \"rk4\" or \"dp54\"");
+      if (i == "rk4")
+        o.integrator = flow::Integrator::kRk4;
+      else if (i == "dp54")
+        o.integrator = flow::Integrator::kDp54;
+      else
+        fail("lic.integrator", "must be \"rk4\" or \"dp54\"");
     }
     if (l.contains("length_voxels")) {
       o.length_voxels = static_cast<float>(number_in(l["length_voxels"], "lic.length_voxels", 0.0, 512.0, true));
@@ -324,8 +317,8 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin,
       o.step_voxels = static_cast<float>(number_in(l["step_voxels"], "lic.step_voxels", 0.0, 4.0, true));
     }
     if (l.contains("critical_speed_rel")) {
-      o.critical_speed_rel = static_cast<float>(
-          number_in(l["critical_speed_rel"], "lic.critical_speed_rel", 0.0, 0.999999, false));
+      o.critical_speed_rel =
+          static_cast<float>(number_in(l["critical_speed_rel"], "lic.critical_speed_rel", 0.0, 0.999999, false));
     }
     if (l.contains("tolerance")) {
       o.dp54.atol = o.dp54.rtol = number_in(l["tolerance"], "lic.tolerance", 0.0, 1.0, true);
@@ -429,7 +422,7 @@ struct Fnv {
 struct FileVersion {
   std::uint64_t dev = 0, ino = 0, size = 0;
   std::int64_t mtime_ns = 0, ctime_ns = 0;  // ctime: no tool can set it back
-  std::uint64_t before = 0;  // the hash state the file's bytes were added to
+  std::uint64_t before = 0;                 // the hash state the file's bytes were added to
   auto operator<=>(const FileVersion&) const = default;
 };
 std::mutex g_digest_mutex;
@@ -449,10 +442,12 @@ std::uint64_t digest_field_file(const std::filesystem::path& file, Fnv f, std::u
   if (static_cast<std::uintmax_t>(st.st_size) > max_bytes) {
     throw SceneError("field.file: " + file.string() + " is larger than " + std::to_string(max_bytes >> 30) + " GiB");
   }
-  const FileVersion key{static_cast<std::uint64_t>(st.st_dev), static_cast<std::uint64_t>(st.st_ino),
+  const FileVersion key{static_cast<std::uint64_t>(st.st_dev),
+                        static_cast<std::uint64_t>(st.st_ino),
                         static_cast<std::uint64_t>(st.st_size),
                         std::int64_t{st.st_mtim.tv_sec} * 1000000000 + st.st_mtim.tv_nsec,
-                        std::int64_t{st.st_ctim.tv_sec} * 1000000000 + st.st_ctim.tv_nsec, f.h};
+                        std::int64_t{st.st_ctim.tv_sec} * 1000000000 + st.st_ctim.tv_nsec,
+                        f.h};
   {
     std::lock_guard lock(g_digest_mutex);
     if (const auto it = g_digests.find(key); it != g_digests.end()) {
@@ -524,8 +519,8 @@ std::string bake_hash(const SceneDesc& s) {
   const auto& o = s.lic.options;
   f.add(s.lic.method);
   for (const double v : {double(o.length_voxels), double(o.step_voxels), double(o.critical_speed_rel),
-                         double(o.integrator), o.dp54.atol, o.dp54.rtol, o.dp54.h_min, o.dp54.h_max,
-                         o.dp54.h_init, double(o.min_hits), double(o.extension), double(o.block_voxels)}) {
+                         double(o.integrator), o.dp54.atol, o.dp54.rtol, o.dp54.h_min, o.dp54.h_max, o.dp54.h_init,
+                         double(o.min_hits), double(o.extension), double(o.block_voxels)}) {
     f.add(v);
   }
   f.add(s.noise.kind);
@@ -545,28 +540,23 @@ std::string bake_hash(const SceneDesc& s) {
           : sd.kind == flow::SeedShape::Kind::kBox    ? std::string_view("box")
                                                       : std::string_view("rectangle"));
     if (t.seed_auto) {
-      for (const double v :
-           {t.seed_point.x, t.seed_point.y, t.seed_point.z, double(t.seed_resolution)})
-        f.add(v);
+      for (const double v : {t.seed_point.x, t.seed_point.y, t.seed_point.z, double(t.seed_resolution)}) f.add(v);
     } else if (sd.kind == flow::SeedShape::Kind::kSphere) {
-      for (const double v :
-           {sd.centre.x, sd.centre.y, sd.centre.z, sd.radius, double(sd.subdivisions)})
-        f.add(v);
+      for (const double v : {sd.centre.x, sd.centre.y, sd.centre.z, sd.radius, double(sd.subdivisions)}) f.add(v);
     } else if (sd.kind == flow::SeedShape::Kind::kBox) {
       for (const double v : {sd.centre.x, sd.centre.y, sd.centre.z, sd.size.x, sd.size.y, sd.size.z, sd.normal.x,
                              sd.normal.y, sd.normal.z, sd.u_axis.x, sd.u_axis.y, sd.u_axis.z, double(sd.resolution.x)})
         f.add(v);
     } else {
-      for (const double v : {sd.centre.x, sd.centre.y, sd.centre.z, sd.normal.x, sd.normal.y,
-                             sd.normal.z, sd.u_axis.x, sd.u_axis.y, sd.u_axis.z, sd.extent.x,
-                             sd.extent.y, double(sd.resolution.x), double(sd.resolution.y)}) {
+      for (const double v :
+           {sd.centre.x, sd.centre.y, sd.centre.z, sd.normal.x, sd.normal.y, sd.normal.z, sd.u_axis.x, sd.u_axis.y,
+            sd.u_axis.z, sd.extent.x, sd.extent.y, double(sd.resolution.x), double(sd.resolution.y)}) {
         f.add(v);
       }
     }
     const flow::TimeSurfaceOptions& to = t.options;
-    for (const double v :
-         {to.dt, double(to.steps), double(to.substeps), to.max_edge, to.stall_fraction,
-          double(to.max_vertices), double(t.bits), t.lagrangian_subsets ? 1.0 : 0.0, t.simplify}) {
+    for (const double v : {to.dt, double(to.steps), double(to.substeps), to.max_edge, to.stall_fraction,
+                           double(to.max_vertices), double(t.bits), t.lagrangian_subsets ? 1.0 : 0.0, t.simplify}) {
       f.add(v);
     }
   }

@@ -69,7 +69,8 @@ TriangleMesh region_surface(const flow::ByteVolume& region, const flow::Placemen
   // Area-weighted vertex normals (the cross product's length is twice the area).
   m.normals.assign(m.positions.size(), glm::vec3(0.0f));
   for (std::size_t t = 0; t + 2 < m.indices.size(); t += 3) {
-    const glm::vec3 &a = m.positions[m.indices[t]], &b = m.positions[m.indices[t + 1]], &c = m.positions[m.indices[t + 2]];
+    const glm::vec3 &a = m.positions[m.indices[t]], &b = m.positions[m.indices[t + 1]],
+                    &c = m.positions[m.indices[t + 2]];
     const glm::vec3 n = glm::cross(b - a, c - a);
     for (int v = 0; v < 3; ++v) m.normals[m.indices[t + v]] += n;
   }

@@ -23,8 +23,7 @@ using nlohmann::json;
 namespace fs = std::filesystem;
 
 // The format is little-endian and written by copying memory.
-static_assert(std::endian::native == std::endian::little,
-              "time.bin I/O assumes a little-endian host");
+static_assert(std::endian::native == std::endian::little, "time.bin I/O assumes a little-endian host");
 
 namespace {
 
@@ -53,19 +52,16 @@ T get(const char* p) {
 
 /// Reads exactly `n` bytes or fails naming the file.
 void read_exact(std::ifstream& in, const fs::path& file, char* dst, std::size_t n) {
-  if (n && !in.read(dst, static_cast<std::streamsize>(n)))
-    fail(file, "truncated (read past its end)");
+  if (n && !in.read(dst, static_cast<std::streamsize>(n))) fail(file, "truncated (read past its end)");
 }
 
 }  // namespace
 
 void write_time_surfaces(const flow::TimeSurfaces& ts, const fs::path& file) {
   const std::size_t steps1 = ts.positions.size();
-  if (steps1 < 2 || steps1 - 1 > kMaxTimeSteps)
-    fail(file, "cannot write " + std::to_string(steps1) + " surfaces");
+  if (steps1 < 2 || steps1 - 1 > kMaxTimeSteps) fail(file, "cannot write " + std::to_string(steps1) + " surfaces");
   const std::size_t nv = ts.born.size();
-  if (nv < 1 || nv > kMaxTimeVertices || ts.state.size() != nv)
-    fail(file, "cannot write: inconsistent vertex counts");
+  if (nv < 1 || nv > kMaxTimeVertices || ts.state.size() != nv) fail(file, "cannot write: inconsistent vertex counts");
   if (ts.triangles.size() != steps1) fail(file, "cannot write: a topology per step is needed");
   for (const auto& p : ts.positions) {
     if (p.size() != nv) fail(file, "cannot write: a step with a different vertex count");
@@ -78,8 +74,8 @@ void write_time_surfaces(const flow::TimeSurfaces& ts, const fs::path& file) {
   put<std::uint32_t>(out, static_cast<std::uint32_t>(steps1 - 1));
   put<std::uint32_t>(out, static_cast<std::uint32_t>(nv));
   const flow::TimeSurfaceReport& r = ts.report;
-  for (const long v : {r.splits, r.swaps, r.left_domain, r.stalled, r.non_finite,
-                       long(r.vertex_limit_reached), r.vertices, r.triangles}) {
+  for (const long v : {r.splits, r.swaps, r.left_domain, r.stalled, r.non_finite, long(r.vertex_limit_reached),
+                       r.vertices, r.triangles}) {
     put<std::int64_t>(out, v);
   }
   for (const auto& t : ts.triangles) {
@@ -111,20 +107,17 @@ flow::TimeSurfaces read_time_surfaces(const fs::path& file) {
   const std::uintmax_t size = fs::file_size(file, ec);
   if (ec) fail(file, "cannot read: " + ec.message());
   if (size > kMaxTimeFileBytes)
-    fail(file,
-         std::to_string(size) + " bytes, over the limit of " + std::to_string(kMaxTimeFileBytes));
-  if (size < kHeaderBytes)
-    fail(file, "truncated (" + std::to_string(size) + " bytes, shorter than the header)");
+    fail(file, std::to_string(size) + " bytes, over the limit of " + std::to_string(kMaxTimeFileBytes));
+  if (size < kHeaderBytes) fail(file, "truncated (" + std::to_string(size) + " bytes, shorter than the header)");
   std::ifstream in(file, std::ios::binary);
   if (!in) fail(file, "cannot open");
   char h[kHeaderBytes];
   read_exact(in, file, h, kHeaderBytes);
-  if (std::memcmp(h, kMagic, sizeof kMagic) != 0)
-    fail(file, "not a vlic time-surface file (bad magic)");
+  if (std::memcmp(h, kMagic, sizeof kMagic) != 0) fail(file, "not a vlic time-surface file (bad magic)");
   const auto version = get<std::uint32_t>(h + 8);
   if (version != kTimeFileVersion) {
-    fail(file, "unsupported version " + std::to_string(version) + " (expected " +
-                   std::to_string(kTimeFileVersion) + ")");
+    fail(file,
+         "unsupported version " + std::to_string(version) + " (expected " + std::to_string(kTimeFileVersion) + ")");
   }
   const auto flags = get<std::uint32_t>(h + 12);
   if (flags & ~1u) fail(file, "unknown flags " + std::to_string(flags));
@@ -132,13 +125,11 @@ flow::TimeSurfaces read_time_surfaces(const fs::path& file) {
   if (!(std::isfinite(dt) && dt > 0.0)) fail(file, "dt must be finite and > 0");
   const auto steps = get<std::uint32_t>(h + 24);
   if (steps < 1 || steps > kMaxTimeSteps) {
-    fail(file, "steps " + std::to_string(steps) + " out of range [1, " +
-                   std::to_string(kMaxTimeSteps) + "]");
+    fail(file, "steps " + std::to_string(steps) + " out of range [1, " + std::to_string(kMaxTimeSteps) + "]");
   }
   const auto nv = get<std::uint32_t>(h + 28);
   if (nv < 1 || nv > kMaxTimeVertices) {
-    fail(file, "vertex count " + std::to_string(nv) + " out of range [1, " +
-                   std::to_string(kMaxTimeVertices) + "]");
+    fail(file, "vertex count " + std::to_string(nv) + " out of range [1, " + std::to_string(kMaxTimeVertices) + "]");
   }
   std::int64_t rep[8];
   for (int i = 0; i < 8; ++i) {
@@ -151,23 +142,22 @@ flow::TimeSurfaces read_time_surfaces(const fs::path& file) {
   // Everything below is bounded by the limits above (at most ~4e11 bytes: no overflow).
   std::uintmax_t expected = kHeaderBytes + 4 * std::uintmax_t{n_steps};
   if (size < expected)
-    fail(file, "truncated (" + std::to_string(size) + " bytes, the header needs at least " +
-                   std::to_string(expected) + ")");
+    fail(file,
+         "truncated (" + std::to_string(size) + " bytes, the header needs at least " + std::to_string(expected) + ")");
   std::vector<std::uint32_t> tri_counts(n_steps);
   read_exact(in, file, reinterpret_cast<char*>(tri_counts.data()), 4 * n_steps);
   std::uintmax_t total_tris = 0;
   for (std::size_t k = 0; k < n_steps; ++k) {
     if (tri_counts[k] > kMaxTimeTriangles) {
-      fail(file, "step " + std::to_string(k) + ": " + std::to_string(tri_counts[k]) +
-                     " triangles, over the limit of " + std::to_string(kMaxTimeTriangles));
+      fail(file, "step " + std::to_string(k) + ": " + std::to_string(tri_counts[k]) + " triangles, over the limit of " +
+                     std::to_string(kMaxTimeTriangles));
     }
     total_tris += tri_counts[k];
   }
   expected += 5 * std::uintmax_t{nv} + 24 * std::uintmax_t{nv} * n_steps + 12 * total_tris;
   if (size != expected) {
-    fail(file, std::string(size < expected ? "truncated" : "corrupt") + " (" +
-                   std::to_string(size) + " bytes, the header says " + std::to_string(expected) +
-                   ")");
+    fail(file, std::string(size < expected ? "truncated" : "corrupt") + " (" + std::to_string(size) +
+                   " bytes, the header says " + std::to_string(expected) + ")");
   }
 
   flow::TimeSurfaces ts;
@@ -179,8 +169,8 @@ flow::TimeSurfaces read_time_surfaces(const fs::path& file) {
   ts.born.resize(nv);
   for (std::size_t v = 0; v < nv; ++v) {
     if (born[v] < 0 || born[v] > static_cast<std::int32_t>(steps)) {
-      fail(file, "vertex " + std::to_string(v) + " born at step " + std::to_string(born[v]) +
-                     ", outside [0, " + std::to_string(steps) + "]");
+      fail(file, "vertex " + std::to_string(v) + " born at step " + std::to_string(born[v]) + ", outside [0, " +
+                     std::to_string(steps) + "]");
     }
     ts.born[v] = born[v];
   }
@@ -202,8 +192,7 @@ flow::TimeSurfaces read_time_surfaces(const fs::path& file) {
     for (std::size_t v = 0; v < nv; ++v) {
       step[v] = {xyz[3 * v], xyz[3 * v + 1], xyz[3 * v + 2]};
       if (!(std::isfinite(step[v].x) && std::isfinite(step[v].y) && std::isfinite(step[v].z))) {
-        fail(file,
-             "step " + std::to_string(k) + ": vertex " + std::to_string(v) + " is not finite");
+        fail(file, "step " + std::to_string(k) + ": vertex " + std::to_string(v) + " is not finite");
       }
     }
   }
@@ -215,8 +204,8 @@ flow::TimeSurfaces read_time_surfaces(const fs::path& file) {
     for (std::size_t t = 0; t < tris.size(); ++t) {
       for (const std::uint32_t i : tris[t]) {
         if (i >= nv) {
-          fail(file, "step " + std::to_string(k) + ": triangle " + std::to_string(t) +
-                         " uses vertex " + std::to_string(i) + " of " + std::to_string(nv));
+          fail(file, "step " + std::to_string(k) + ": triangle " + std::to_string(t) + " uses vertex " +
+                         std::to_string(i) + " of " + std::to_string(nv));
         }
       }
     }
@@ -234,14 +223,14 @@ openvdb::CoordBBox dense_bbox(const flow::Dims& d) {
 // Same transform as lic.vdb: VDB index (i,j,k) is the voxel centre.
 openvdb::math::Transform::Ptr voxel_transform(const flow::Placement& p) {
   const glm::dvec3 t = p.origin + 0.5 * p.spacing;
-  auto map = std::make_shared<openvdb::math::ScaleTranslateMap>(
-      openvdb::Vec3d(p.spacing.x, p.spacing.y, p.spacing.z), openvdb::Vec3d(t.x, t.y, t.z));
+  auto map = std::make_shared<openvdb::math::ScaleTranslateMap>(openvdb::Vec3d(p.spacing.x, p.spacing.y, p.spacing.z),
+                                                                openvdb::Vec3d(t.x, t.y, t.z));
   return std::make_shared<openvdb::math::Transform>(map);
 }
 
 template <class GridT>
-typename GridT::Ptr dense_grid(const flow::Dims& dims, const typename GridT::ValueType* data,
-                               const char* name, const flow::Placement& p) {
+typename GridT::Ptr dense_grid(const flow::Dims& dims, const typename GridT::ValueType* data, const char* name,
+                               const flow::Placement& p) {
   using V = typename GridT::ValueType;
   auto grid = GridT::create(V(0));
   grid->setName(name);
@@ -254,15 +243,13 @@ typename GridT::Ptr dense_grid(const flow::Dims& dims, const typename GridT::Val
 }
 
 template <class GridT>
-std::vector<typename GridT::ValueType> read_dense(const openvdb::GridPtrVec& grids,
-                                                  const fs::path& file, const char* name,
-                                                  const char* type, const flow::Dims& dims) {
+std::vector<typename GridT::ValueType> read_dense(const openvdb::GridPtrVec& grids, const fs::path& file,
+                                                  const char* name, const char* type, const flow::Dims& dims) {
   using V = typename GridT::ValueType;
   openvdb::GridBase::Ptr base = find_grid(grids, name);
   if (!base) fail(file, std::string("no grid \"") + name + "\" (has: " + grid_names(grids) + ")");
   auto grid = openvdb::gridPtrCast<GridT>(base);
-  if (!grid)
-    fail(file, std::string("grid \"") + name + "\" is " + base->valueType() + ", expected " + type);
+  if (!grid) fail(file, std::string("grid \"") + name + "\" is " + base->valueType() + ", expected " + type);
   const openvdb::CoordBBox active = grid->evalActiveVoxelBoundingBox();
   if (!active.empty() && !dense_bbox(dims).isInside(active)) {
     fail(file, std::string("grid \"") + name + "\" has voxels outside the manifest's dimensions");
@@ -287,8 +274,7 @@ void check_file(const fs::path& dir, const char* name, const json& files) {
   if (ec) fail(file, "cannot read: " + ec.message());
   const auto said = fm.at("bytes").get<std::uintmax_t>();
   if (actual != said) {
-    fail(file, std::to_string(actual) + " bytes, manifest says " + std::to_string(said) +
-                   " (truncated or replaced)");
+    fail(file, std::to_string(actual) + " bytes, manifest says " + std::to_string(said) + " (truncated or replaced)");
   }
   if (file_digest(file) != fm.at("fnv1a64").get<std::string>())
     fail(file, "checksum differs from the manifest's (corrupt)");
@@ -297,16 +283,14 @@ void check_file(const fs::path& dir, const char* name, const json& files) {
 long count_from(const json& j, const char* key) {
   const json& v = j.at(key);
   if (!v.is_number_integer() || v.get<std::int64_t>() < 0) {
-    throw SceneError(std::string("manifest.time.agreement.") + key +
-                     ": must be a non-negative integer");
+    throw SceneError(std::string("manifest.time.agreement.") + key + ": must be a non-negative integer");
   }
   return static_cast<long>(v.get<std::int64_t>());
 }
 
 }  // namespace
 
-json write_time_data(const TimeData& t, const flow::Placement& placement, const fs::path& dir,
-                     json& files) {
+json write_time_data(const TimeData& t, const flow::Placement& placement, const fs::path& dir, json& files) {
   const fs::path bin = dir / kTimeSurfacesFile;
   const fs::path vdb = dir / kTimeVolumesFile;
   write_time_surfaces(t.surfaces, bin);
@@ -332,8 +316,7 @@ json write_time_data(const TimeData& t, const flow::Placement& placement, const 
       {"surfaces", kTimeSurfacesFile},
       {"volumes", kTimeVolumesFile},
       {"grids",
-       {{"tau", {{"grid", kTauGrid}, {"type", "float"}}},
-        {"subsets", {{"grid", kSubsetsGrid}, {"type", "int32"}}}}},
+       {{"tau", {{"grid", kTauGrid}, {"type", "float"}}}, {"subsets", {{"grid", kSubsetsGrid}, {"type", "int32"}}}}},
       {"steps", t.surfaces.steps()},
       {"dt", t.surfaces.dt},
       {"closed_seed", t.surfaces.closed_seed},
@@ -359,8 +342,7 @@ json write_time_data(const TimeData& t, const flow::Placement& placement, const 
   };
 }
 
-TimeData read_time_data(const json& section, const json& files, const fs::path& dir,
-                        const flow::Dims& dims) {
+TimeData read_time_data(const json& section, const json& files, const fs::path& dir, const flow::Dims& dims) {
   if (!section.is_object()) throw SceneError("manifest.time: must be an object");
   TimeData t;
   const json& bits = section.at("bits");
@@ -374,11 +356,9 @@ TimeData read_time_data(const json& section, const json& files, const fs::path& 
   }
   t.lagrangian = form == "lagrangian";
   t.simplify = section.at("simplify").get<double>();
-  if (!(t.simplify >= 0.0 && t.simplify <= 0.1))
-    throw SceneError("manifest.time.simplify: must be in [0, 0.1]");
+  if (!(t.simplify >= 0.0 && t.simplify <= 0.1)) throw SceneError("manifest.time.simplify: must be in [0, 0.1]");
   const json& steps_j = section.at("steps");
-  if (!steps_j.is_number_integer() || steps_j.get<std::int64_t>() < 1 ||
-      steps_j.get<std::int64_t>() > 254) {
+  if (!steps_j.is_number_integer() || steps_j.get<std::int64_t>() < 1 || steps_j.get<std::int64_t>() > 254) {
     throw SceneError("manifest.time.steps: must be an integer in [1, 254]");
   }
   const int steps = steps_j.get<int>();
@@ -392,8 +372,7 @@ TimeData read_time_data(const json& section, const json& files, const fs::path& 
     fail(dir / kTimeSurfacesFile,
          std::to_string(t.surfaces.steps()) + " steps, manifest says " + std::to_string(steps));
   }
-  if (t.surfaces.dt != section.at("dt").get<double>())
-    fail(dir / kTimeSurfacesFile, "dt differs from the manifest's");
+  if (t.surfaces.dt != section.at("dt").get<double>()) fail(dir / kTimeSurfacesFile, "dt differs from the manifest's");
 
   const fs::path vdb = dir / kTimeVolumesFile;
   check_file(dir, kTimeVolumesFile, files);
@@ -410,12 +389,11 @@ TimeData read_time_data(const json& section, const json& files, const fs::path& 
   t.subsets = flow::ByteVolume(dims);
   for (std::size_t i = 0; i < tau.size(); ++i) {
     // Arrival times are >= 0, +inf where the seed is not reached.
-    if (!(tau[i] >= 0.0f))
-      fail(vdb, "grid \"tau\": voxel " + std::to_string(i) + " is negative or NaN");
+    if (!(tau[i] >= 0.0f)) fail(vdb, "grid \"tau\": voxel " + std::to_string(i) + " is negative or NaN");
     t.tau.values()[i] = tau[i];
     if (subsets[i] < 0 || subsets[i] > steps) {
-      fail(vdb, "grid \"subsets\": voxel " + std::to_string(i) + " is " +
-                    std::to_string(subsets[i]) + ", outside [0, " + std::to_string(steps) + "]");
+      fail(vdb, "grid \"subsets\": voxel " + std::to_string(i) + " is " + std::to_string(subsets[i]) +
+                    ", outside [0, " + std::to_string(steps) + "]");
     }
     t.subsets.values()[i] = static_cast<std::uint8_t>(subsets[i]);
   }

@@ -10,9 +10,9 @@
 
 #include <algorithm>
 #include <array>
-#include <map>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -42,10 +42,9 @@ std::vector<unsigned int> simplify_piece(const unsigned int* indices, std::size_
   float rel_error = 0.0f;
   // Target 0 triangles: the error bound alone decides how far it goes. Collapses move no
   // vertex, so the result indexes the input's (double) positions.
-  const std::size_t n =
-      meshopt_simplify(out.data(), indices, count, xyz.data(), xyz.size() / 3, 3 * sizeof(float), 0,
-                       static_cast<float>(error / scale),
-                       lock_border ? static_cast<unsigned>(meshopt_SimplifyLockBorder) : 0u, &rel_error);
+  const std::size_t n = meshopt_simplify(
+      out.data(), indices, count, xyz.data(), xyz.size() / 3, 3 * sizeof(float), 0, static_cast<float>(error / scale),
+      lock_border ? static_cast<unsigned>(meshopt_SimplifyLockBorder) : 0u, &rel_error);
   out.resize(n);
   achieved = double(rel_error) * scale;
   return out;
@@ -98,8 +97,7 @@ std::vector<bool> pieces_with_crowded_edges(const std::vector<std::vector<unsign
 // (triangles [ends[i-1], ends[i])) with the borders between pieces locked, redoing with
 // half its bound only a piece whose triangles crowd an edge, up to kRetries times; last,
 // as one piece at bounds halved up to kRetries times.
-Simplified simplify(const flow::TriMesh& in, double error, std::vector<std::size_t> ends = {},
-                    int retries = kRetries) {
+Simplified simplify(const flow::TriMesh& in, double error, std::vector<std::size_t> ends = {}, int retries = kRetries) {
   Simplified out{in, 0.0, false};
   if (!(error > 0.0) || !std::isfinite(error) || in.triangles.empty()) return out;
   if (ends.empty() || ends.back() != in.triangles.size()) ends.push_back(in.triangles.size());
@@ -131,8 +129,8 @@ Simplified simplify(const flow::TriMesh& in, double error, std::vector<std::size
     for (std::size_t p = 0; p < n; ++p) {
       if (!redo[p]) continue;
       const std::size_t begin = p ? ends[p - 1] : 0;
-      pieces[p] = simplify_piece(indices.data() + 3 * begin, 3 * (ends[p] - begin), xyz, bound[p], scale, n > 1,
-                                 achieved[p]);
+      pieces[p] =
+          simplify_piece(indices.data() + 3 * begin, 3 * (ends[p] - begin), xyz, bound[p], scale, n > 1, achieved[p]);
     }
     flow::TriMesh m = assemble(in, pieces);
     if (flow::check_watertight(m).watertight) {
@@ -170,8 +168,8 @@ ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal)
   const int k = t.surfaces.steps();
   if (k < 1) throw SceneError("clip_volume: the time data has no surfaces");
   if (first < 0 || first >= k) {
-    throw SceneError("clip_volume: first surface " + std::to_string(first) + " outside [0, " +
-                     std::to_string(k - 1) + "]");
+    throw SceneError("clip_volume: first surface " + std::to_string(first) + " outside [0, " + std::to_string(k - 1) +
+                     "]");
   }
   if (width < 1) throw SceneError("clip_volume: width " + std::to_string(width) + " must be >= 1");
   if (!(diagonal > 0.0) || !std::isfinite(diagonal))

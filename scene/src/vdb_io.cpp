@@ -193,7 +193,8 @@ std::string parse_in_child(const std::string& bytes, const std::filesystem::path
   std::string msg;
   bool timed_out = false;
   for (;;) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) {
       timed_out = true;
       break;
@@ -251,13 +252,15 @@ std::string parse_in_child(const std::string& bytes, const std::filesystem::path
 
 }  // namespace
 
-void set_vdb_containment(bool on) { g_contained = on; }
+void set_vdb_containment(bool on) {
+  g_contained = on;
+}
 
 openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file, std::uintmax_t max_bytes) {
   openvdb::initialize();
   std::error_code ec;
-  if (!std::filesystem::exists(file, ec)) throw SceneError(file.string() + ": cannot read: " +
-                                                           (ec ? ec.message() : std::string("no such file")));
+  if (!std::filesystem::exists(file, ec))
+    throw SceneError(file.string() + ": cannot read: " + (ec ? ec.message() : std::string("no such file")));
   std::string bytes = read_all(file, max_bytes);
   std::lock_guard lock(g_read_mutex);
   if (!g_contained) return parse(bytes, file);

@@ -1,22 +1,22 @@
 // vlic-server: `serve` (render server), `bake` (scene -> bundle). Thin: parse, wire, run.
+#include "vlic/protocol/codec.h"
+#include "vlic/renderer/renderer.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/scene/scene_desc.h"
 #include "vlic/scene/time_volume.h"
 #include "vlic/server/aux_volume.h"
+#include "vlic/server/image_encode.h"
 #include "vlic/server/render_pool.h"
 #include "vlic/server/render_service.h"
 #include "vlic/server/server.h"
 #include "vlic/server/token.h"
 #include "vlic/server/view_translate.h"
-#include "vlic/renderer/renderer.h"
-#include "vlic/server/image_encode.h"
-#include "vlic/protocol/codec.h"
 
-#include <CLI/CLI.hpp>
 #include <spdlog/pattern_formatter.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <CLI/CLI.hpp>
 
 #include <unistd.h>
 
@@ -50,7 +50,7 @@ void restart_with_huge_page_malloc(char** argv) {
   if (const char* off = std::getenv("VLIC_MALLOC_AS_IS"); off && *off) return;
   const char* cur = std::getenv("GLIBC_TUNABLES");
   const bool had = cur != nullptr;
-  const std::string now = had ? cur : "";  // a copy: setenv may invalidate cur
+  const std::string now = had ? cur : "";                              // a copy: setenv may invalidate cur
   if (now.find("glibc.malloc.hugetlb=") != std::string::npos) return;  // set (or chosen) already
   const std::string next = now.empty() ? kTunable : now + ":" + kTunable;
   if (::setenv("GLIBC_TUNABLES", next.c_str(), 1) != 0) return;
@@ -84,8 +84,8 @@ scene::BakeProgress progress_printer() {
     }
     if (tty) {
       const int width = 30, filled = static_cast<int>(f * width);
-      std::fprintf(stderr, "\r  %-9s [%s%s] %3d%%", std::string(stage).c_str(),
-                   std::string(filled, '#').c_str(), std::string(width - filled, '.').c_str(), pct);
+      std::fprintf(stderr, "\r  %-9s [%s%s] %3d%%", std::string(stage).c_str(), std::string(filled, '#').c_str(),
+                   std::string(width - filled, '.').c_str(), pct);
       if (f >= 1.0) std::fputc('\n', stderr);
     } else if (pct / 10 != *last / 10 || f >= 1.0) {
       if (pct == *last) return;
@@ -148,10 +148,9 @@ int cmd_bake(const std::string& scene_file, const std::string& out_dir, const st
 }
 
 // --table-fetch: how the renderer reads its tables (renderer::TableFetch).
-const std::map<std::string, renderer::TableFetch> kTableFetch = {
-    {"auto", renderer::TableFetch::kAuto},
-    {"filtered", renderer::TableFetch::kFiltered},
-    {"texel", renderer::TableFetch::kTexel}};
+const std::map<std::string, renderer::TableFetch> kTableFetch = {{"auto", renderer::TableFetch::kAuto},
+                                                                 {"filtered", renderer::TableFetch::kFiltered},
+                                                                 {"texel", renderer::TableFetch::kTexel}};
 // --ray-volume-layout: how the ray caster reads a plain LIC (renderer::RayVolumeLayout).
 const std::map<std::string, renderer::RayVolumeLayout> kRayVolumeLayout = {
     {"pairs", renderer::RayVolumeLayout::kZPairs}, {"3d", renderer::RayVolumeLayout::k3D}};
@@ -186,8 +185,8 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   renderer::ViewState view;
   // The camera a session of `serve` starts with (a scene without a view frames its box).
   const glm::dvec3 box_lo = bundle.placement.origin;
-  const std::pair<glm::dvec3, glm::dvec3> box{
-      box_lo, box_lo + glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing};
+  const std::pair<glm::dvec3, glm::dvec3> box{box_lo,
+                                              box_lo + glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing};
   const renderer::Camera initial = server::initial_camera(desc.view, box);
   view.camera = initial;
   if (preset) view.lut = renderer::make_lut(renderer::preset_transfer_function(*preset, bundle.histogram));
@@ -213,7 +212,8 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
     }
   }
   const server::TimeInfo time_info = server::time_info(bundle);
-  const std::optional<server::ClipVolumeKey> clip_key = server::apply_time(view, doc.animation, doc.clip_geometry, time_info);
+  const std::optional<server::ClipVolumeKey> clip_key =
+      server::apply_time(view, doc.animation, doc.clip_geometry, time_info);
   // A bad view fails here, before a GL context is made.
   renderer::check_view(view, {});
   renderer::check_camera_for_volume(view, bundle.placement, bundle.lic8.dims());
@@ -249,7 +249,8 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
     if (m.indices.empty()) throw std::runtime_error("surface: this scene has no surface");
     const auto& c = doc.surface->color;
     std::vector<renderer::MeshVertex> v(m.positions.size());
-    for (std::size_t i = 0; i < v.size(); ++i) v[i] = {m.positions[i], m.normals[i], glm::vec3(glm::dvec3(c[0], c[1], c[2]))};
+    for (std::size_t i = 0; i < v.size(); ++i)
+      v[i] = {m.positions[i], m.normals[i], glm::vec3(glm::dvec3(c[0], c[1], c[2]))};
     gpu_meshes.push_back(r.upload_mesh(v, m.indices, /*lit=*/true, /*clipped=*/true));
     spdlog::info("surface: {} triangles", m.indices.size() / 3);
   }
@@ -329,8 +330,10 @@ int cmd_serve(const ServeArgs& a) {
   so.write_timeout = std::chrono::seconds(a.write_timeout_s);
   so.allowed_origins = a.allow_origins;
   if (so.host != "127.0.0.1" && so.host != "::1" && so.host != "localhost") {
-    spdlog::warn("listening on {}: reachable from other machines; anyone with the token can "
-                 "render", so.host);
+    spdlog::warn(
+        "listening on {}: reachable from other machines; anyone with the token can "
+        "render",
+        so.host);
   }
 
   server::SceneRegistry scenes(a.scenes, a.cache, static_cast<std::size_t>(a.keep_scenes));
@@ -356,7 +359,8 @@ int cmd_serve(const ServeArgs& a) {
           id = std::stoi(part, &used);
         } catch (const std::exception&) {
         }
-        if (id < 0 || used != part.size()) throw std::runtime_error("--egl-devices: \"" + part + "\" is not a device index");
+        if (id < 0 || used != part.size())
+          throw std::runtime_error("--egl-devices: \"" + part + "\" is not a device index");
         ids.push_back(id);
       }
     }
@@ -397,8 +401,7 @@ int cmd_serve(const ServeArgs& a) {
   const fs::path token_file =
       !a.token_file.empty() ? fs::path(a.token_file)
       : so.port != 0        ? server::default_token_file(so.port)
-                            : server::default_token_file(0).replace_filename(
-                                  "token-pid" + std::to_string(::getpid()));
+                            : server::default_token_file(0).replace_filename("token-pid" + std::to_string(::getpid()));
   bool created = false;
   so.session.token = server::load_or_create_token(token_file, &created);
   // The token is never logged: only where it is.
@@ -419,10 +422,10 @@ int cmd_serve(const ServeArgs& a) {
   server::Server srv(so, render);
   const StopFirst stop_first{scenes, services};
   const std::string base = so.host + ":" + std::to_string(srv.port());
-  std::cout << "vlic-server: listening on http://" << base << " (WebSocket ws://" << base
-            << "/ws), token file " << token_file.string() << std::endl;
-  std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base
-            << "/ws --token-file " << token_file.string() << " -o frame.png" << std::endl;
+  std::cout << "vlic-server: listening on http://" << base << " (WebSocket ws://" << base << "/ws), token file "
+            << token_file.string() << std::endl;
+  std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base << "/ws --token-file "
+            << token_file.string() << " -o frame.png" << std::endl;
   // The viewer's address carries the token in its fragment, which a browser never sends
   // in a request: it reaches no log, and the page drops it from the address bar at once.
   // Printed, never logged (the log may be collected; this line is for the user).
@@ -454,48 +457,58 @@ int main(int argc, char** argv) {
   auto* serve = app.add_subcommand("serve", "serve a scene over WebSocket");
   serve->add_option("--scene", sa.scene, "scene name (file SCENES/NAME.json)")->capture_default_str();
   serve->add_option("--scenes", sa.scenes, "scenes directory")->capture_default_str();
-  serve->add_option("--listen", sa.listen, "HOST:PORT to listen on (port 0: any free port)")
-      ->capture_default_str();
-  serve->add_option("--token-file", sa.token_file,
-                    "read the access token from FILE, or write a new one there");
-  serve->add_option("--egl-device", sa.egl_device, "EGL device index (-1: first that works)")
-      ->capture_default_str();
+  serve->add_option("--listen", sa.listen, "HOST:PORT to listen on (port 0: any free port)")->capture_default_str();
+  serve->add_option("--token-file", sa.token_file, "read the access token from FILE, or write a new one there");
+  serve->add_option("--egl-device", sa.egl_device, "EGL device index (-1: first that works)")->capture_default_str();
   serve->add_option("--egl-devices", sa.egl_devices,
                     "render on several EGL devices, one thread each: \"all\" (GPUs only, when there are any) or "
                     "a list such as 0,1; each session stays on one");
   serve->add_option("--max-sessions", sa.max_sessions, "authenticated WebSocket sessions at once")
-      ->check(CLI::Range(1, 100000))->capture_default_str();
-  serve->add_option("--max-connections", sa.max_connections,
-                    "TCP connections at once (0: the file-descriptor limit, raised to its hard limit, less a "
-                    "reserve); at the cap the oldest idle or unauthenticated connection gives way")
-      ->check(CLI::Range(0, 1 << 24))->capture_default_str();
-  serve->add_option("--still-delay-ms", sa.still_delay_ms,
-                    "after interactive (reduced) frames, send the full-size still frame after this pause")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  serve
+      ->add_option("--max-connections", sa.max_connections,
+                   "TCP connections at once (0: the file-descriptor limit, raised to its hard limit, less a "
+                   "reserve); at the cap the oldest idle or unauthenticated connection gives way")
+      ->check(CLI::Range(0, 1 << 24))
+      ->capture_default_str();
+  serve
+      ->add_option("--still-delay-ms", sa.still_delay_ms,
+                   "after interactive (reduced) frames, send the full-size still frame after this pause")
       ->capture_default_str()
       ->check(CLI::Range(10, 60000));
-  serve->add_option("--max-requests-per-second", sa.max_requests_per_second,
-                    "requests a session may send per second (bursts of one second's worth); more are refused")
-      ->check(CLI::Range(1.0, 1e6))->capture_default_str();
-  serve->add_option("--max-message-bytes", sa.max_message_bytes,
-                    "largest text message a client may send (larger: too_large; 16x larger: the connection closes)")
-      ->check(CLI::Range(std::size_t{1024}, std::size_t{16} << 20))->capture_default_str();
+  serve
+      ->add_option("--max-requests-per-second", sa.max_requests_per_second,
+                   "requests a session may send per second (bursts of one second's worth); more are refused")
+      ->check(CLI::Range(1.0, 1e6))
+      ->capture_default_str();
+  serve
+      ->add_option("--max-message-bytes", sa.max_message_bytes,
+                   "largest text message a client may send (larger: too_large; 16x larger: the connection closes)")
+      ->check(CLI::Range(std::size_t{1024}, std::size_t{16} << 20))
+      ->capture_default_str();
   serve->add_option("--table-fetch", sa.table_fetch, kTableFetchHelp)
       ->transform(CLI::CheckedTransformer(kTableFetch, CLI::ignore_case));
   serve->add_option("--ray-volume-layout", sa.ray_volume_layout, kRayVolumeLayoutHelp)
       ->transform(CLI::CheckedTransformer(kRayVolumeLayout, CLI::ignore_case));
   serve->add_option("--max-image-size", sa.max_image_size, "largest frame width and height, pixels")
-      ->check(CLI::Range(16, 16384))->capture_default_str();
-  serve->add_option("--write-timeout", sa.write_timeout_s,
-                    "close a session whose one outgoing message has not been written after SECONDS")
-      ->check(CLI::Range(1, 3600))->capture_default_str();
+      ->check(CLI::Range(16, 16384))
+      ->capture_default_str();
+  serve
+      ->add_option("--write-timeout", sa.write_timeout_s,
+                   "close a session whose one outgoing message has not been written after SECONDS")
+      ->check(CLI::Range(1, 3600))
+      ->capture_default_str();
   serve->add_option("--keep-scenes", sa.keep_scenes, "scenes kept in memory when no session views them")
-      ->check(CLI::Range(1, 1000))->capture_default_str();
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
   serve->add_option("--allow-origin", sa.allow_origins,
                     "a browser Origin also allowed to open a WebSocket, e.g. https://viewer.example.org (repeatable; "
                     "the server's own pages, http://127.0.0.1:PORT, http://localhost:PORT and http://HOST:PORT of "
                     "--listen, always are)");
   serve->add_option("--idle-timeout", sa.idle_timeout_s, "close a silent session after SECONDS")
-      ->check(CLI::Range(1, 86400))->capture_default_str();
+      ->check(CLI::Range(1, 86400))
+      ->capture_default_str();
   // Accept --cache after the subcommand too.
   serve->add_option("--cache", cache, "bundle cache directory");
 

@@ -22,8 +22,7 @@ constexpr int kPngStrips = 4;
 
 std::vector<std::uint8_t> encode_image(const renderer::Image& img, protocol::ImageFormat format,
                                        const EncodeOptions& opt) {
-  if (img.width <= 0 || img.height <= 0 ||
-      img.rgba.size() != static_cast<std::size_t>(img.width) * img.height * 4) {
+  if (img.width <= 0 || img.height <= 0 || img.rgba.size() != static_cast<std::size_t>(img.width) * img.height * 4) {
     throw EncodeError("encode: image size does not match its pixel buffer");
   }
   const bool jpeg = format == protocol::ImageFormat::kJpeg;
@@ -56,8 +55,7 @@ std::vector<std::uint8_t> encode_image(const renderer::Image& img, protocol::Ima
   if (!writer) throw EncodeError(std::string("encode: no writer for ") + name + ": " + OIIO::geterror());
   OIIO::ImageSpec spec(img.width, img.height, channels, OIIO::TypeDesc::UINT8);
   spec.attribute("CompressionQuality", std::clamp(opt.jpeg_quality, 1, 100));
-  if (!writer->open(name, spec) ||
-      !writer->write_image(OIIO::TypeDesc::UINT8, pixels) || !writer->close()) {
+  if (!writer->open(name, spec) || !writer->write_image(OIIO::TypeDesc::UINT8, pixels) || !writer->close()) {
     throw EncodeError(std::string("encode: ") + writer->geterror());
   }
   return {out.begin(), out.end()};
@@ -67,9 +65,12 @@ void write_image_file(const renderer::Image& img, const std::string& path, const
   std::string ext = path.substr(path.find_last_of('.') + 1);
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
   protocol::ImageFormat f;
-  if (ext == "png") f = protocol::ImageFormat::kPng;
-  else if (ext == "jpg" || ext == "jpeg") f = protocol::ImageFormat::kJpeg;
-  else throw EncodeError(path + ": unknown image extension (use .png, .jpg or .jpeg)");
+  if (ext == "png")
+    f = protocol::ImageFormat::kPng;
+  else if (ext == "jpg" || ext == "jpeg")
+    f = protocol::ImageFormat::kJpeg;
+  else
+    throw EncodeError(path + ": unknown image extension (use .png, .jpg or .jpeg)");
   const auto bytes = encode_image(img, f, opt);
   std::ofstream out(path, std::ios::binary);
   out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));

@@ -8,8 +8,8 @@
 #include <zlib.h>
 
 #include <algorithm>
-#include <atomic>
 #include <array>
+#include <atomic>
 #include <stdexcept>
 
 namespace vlic::server {
@@ -115,8 +115,8 @@ std::vector<std::uint8_t> write_png(const std::uint8_t* pixels, int width, int h
   put32(ihdr, static_cast<std::uint32_t>(height));
   // 8 bits per sample; colour type 2 (RGB) or 6 (RGBA); deflate; adaptive filtering; no
   // interlace.
-  for (const std::uint8_t b : {std::uint8_t{8}, std::uint8_t(channels == 3 ? 2 : 6), std::uint8_t{0},
-                               std::uint8_t{0}, std::uint8_t{0}}) {
+  for (const std::uint8_t b :
+       {std::uint8_t{8}, std::uint8_t(channels == 3 ? 2 : 6), std::uint8_t{0}, std::uint8_t{0}, std::uint8_t{0}}) {
     ihdr.push_back(b);
   }
   put_chunk(out, "IHDR", ihdr.data(), ihdr.size());

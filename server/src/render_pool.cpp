@@ -19,7 +19,8 @@ void RenderPool::submit(SessionId session, RenderJob job) {
     auto it = assigned_.find(session);
     if (it == assigned_.end()) {
       // The first of the least loaded: ties go to the lower device index.
-      const auto least = static_cast<std::size_t>(std::min_element(sessions_.begin(), sessions_.end()) - sessions_.begin());
+      const auto least =
+          static_cast<std::size_t>(std::min_element(sessions_.begin(), sessions_.end()) - sessions_.begin());
       it = assigned_.emplace(session, least).first;
       ++sessions_[least];
     }

@@ -115,7 +115,9 @@ void RenderService::preload(std::shared_ptr<const LoadedScene> scene) {
   if (const auto* f = std::get_if<RenderFailure>(&r)) throw renderer::RendererError(f->code + ": " + f->message);
 }
 
-RenderService::~RenderService() { stop(); }
+RenderService::~RenderService() {
+  stop();
+}
 
 void RenderService::stop() {
   {
@@ -174,7 +176,9 @@ RenderFailure superseded_failure() {
 }
 
 namespace {
-RenderFailure shutting_down() { return RenderFailure{protocol::code::kBusy, "server is shutting down"}; }
+RenderFailure shutting_down() {
+  return RenderFailure{protocol::code::kBusy, "server is shutting down"};
+}
 }  // namespace
 
 std::shared_ptr<const flow::TriMesh> RenderService::cached_clip(const RenderJob& job) {
@@ -382,7 +386,8 @@ void RenderService::run(std::promise<void>* started) {
       const LoadedScene& sc = *job.scene;
       const scene::Bundle& bundle = *sc.bundle;
       // Scenes nobody holds any more leave the GPU before another is uploaded.
-      for (auto it = scenes.begin(); it != scenes.end();) it = it->second.owner.expired() ? scenes.erase(it) : std::next(it);
+      for (auto it = scenes.begin(); it != scenes.end();)
+        it = it->second.owner.expired() ? scenes.erase(it) : std::next(it);
       auto [at, fresh] = scenes.try_emplace(&sc);
       GpuScene& g = at->second;
       if (fresh) {
@@ -405,8 +410,8 @@ void RenderService::run(std::promise<void>* started) {
         if (!sc.field) throw renderer::RendererError("this scene has no vector field loaded for arrow plots");
         if (g.arrow_plane != job.arrows) {
           g.arrow_plane.reset();
-          const renderer::ArrowMesh am = renderer::build_arrows(*sc.field, bundle.placement, *job.arrows,
-                                                                bundle.mask ? &*bundle.mask : nullptr);
+          const renderer::ArrowMesh am =
+              renderer::build_arrows(*sc.field, bundle.placement, *job.arrows, bundle.mask ? &*bundle.mask : nullptr);
           g.arrow_mesh = r->upload_mesh(am.vertices, am.indices);
           g.arrow_plane = job.arrows;
         }
@@ -430,8 +435,9 @@ void RenderService::run(std::promise<void>* started) {
         auto it = g.clip_meshes.find(*job.clip_volume);
         if (it == g.clip_meshes.end()) {
           if (g.clip_meshes.size() >= 64) {
-            g.clip_meshes.erase(std::min_element(g.clip_meshes.begin(), g.clip_meshes.end(),
-                                                 [](const auto& x, const auto& y) { return x.second.used < y.second.used; }));
+            g.clip_meshes.erase(
+                std::min_element(g.clip_meshes.begin(), g.clip_meshes.end(),
+                                 [](const auto& x, const auto& y) { return x.second.used < y.second.used; }));
           }
           // submit() has the builder make the mesh; a job that bypassed it is built here.
           const std::shared_ptr<const flow::TriMesh> mesh =

@@ -79,10 +79,11 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
     si.fields.push_back("subsets");
     si.fields.push_back("arrival_time");
     const auto& r = b.time->surfaces.report;
-    spdlog::info("scene {}: time surfaces: {} steps of dt {}, {} triangles at the last ({} splits, {} swaps, {} left "
-                 "the box, {} stalled); subsets disagree {:.2f}% between Lagrangian and Eulerian",
-                 desc.name, out->time.volumes, out->time.dt, r.triangles, r.splits, r.swaps, r.left_domain, r.stalled,
-                 100.0 * b.time->agreement.disagree_fraction());
+    spdlog::info(
+        "scene {}: time surfaces: {} steps of dt {}, {} triangles at the last ({} splits, {} swaps, {} left "
+        "the box, {} stalled); subsets disagree {:.2f}% between Lagrangian and Eulerian",
+        desc.name, out->time.volumes, out->time.dt, r.triangles, r.splits, r.swaps, r.left_domain, r.stalled,
+        100.0 * b.time->agreement.disagree_fraction());
   }
   out->initial_camera = initial_camera(desc.view, scene_box(si));
   si.camera = camera_state(out->initial_camera);
@@ -128,7 +129,9 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
 }
 
 SceneRegistry::SceneRegistry(fs::path scenes_dir, fs::path cache, std::size_t keep_loaded)
-    : scenes_dir_(std::move(scenes_dir)), cache_(std::move(cache)), keep_loaded_(std::max<std::size_t>(1, keep_loaded)) {
+    : scenes_dir_(std::move(scenes_dir)),
+      cache_(std::move(cache)),
+      keep_loaded_(std::max<std::size_t>(1, keep_loaded)) {
   for (const auto& p : scene::remove_orphaned_partials(cache_)) {
     spdlog::info("scenes: removed {}, the partial bundle of a process that is gone", p.string());
   }
@@ -136,7 +139,9 @@ SceneRegistry::SceneRegistry(fs::path scenes_dir, fs::path cache, std::size_t ke
   lister_ = std::thread([this] { list_work(); });
 }
 
-SceneRegistry::~SceneRegistry() { stop(); }
+SceneRegistry::~SceneRegistry() {
+  stop();
+}
 
 void SceneRegistry::stop() {
   {
@@ -187,10 +192,11 @@ fs::path SceneRegistry::check_inside(const fs::path& file) const {
   std::error_code ec, dir_ec;
   const fs::path real = fs::canonical(file, ec);
   const fs::path dir = fs::canonical(scenes_dir_, dir_ec);
-  if (ec || dir_ec) throw scene::SceneError(file.filename().string() + ": cannot resolve: " + (ec ? ec : dir_ec).message());
+  if (ec || dir_ec)
+    throw scene::SceneError(file.filename().string() + ": cannot resolve: " + (ec ? ec : dir_ec).message());
   if (real.parent_path() != dir) {
-    spdlog::warn("scenes: {} is a link to {}, outside {}; refused", printable(file.string()),
-                 printable(real.string()), printable(scenes_dir_.string()));
+    spdlog::warn("scenes: {} is a link to {}, outside {}; refused", printable(file.string()), printable(real.string()),
+                 printable(scenes_dir_.string()));
     throw scene::SceneError(file.filename().string() + " is a link to a file outside the scenes directory " +
                             "(a scene file there may only link to another file there)");
   }
@@ -406,8 +412,10 @@ void SceneRegistry::work() {
     // none, so that a scene its clients have dropped expires at once (not when the worker
     // next wakes).
     for (std::size_t i = 0; i < done.size(); ++i) {
-      if (i + 1 < done.size()) done[i].done(scene, code, message);
-      else done[i].done(std::move(scene), code, message);
+      if (i + 1 < done.size())
+        done[i].done(scene, code, message);
+      else
+        done[i].done(std::move(scene), code, message);
     }
   }
 }

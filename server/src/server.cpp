@@ -7,6 +7,7 @@
 #include "vlic/server/token.h"
 #include "vlic/server/view_translate.h"
 
+#include <spdlog/spdlog.h>
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
@@ -16,7 +17,6 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
-#include <spdlog/spdlog.h>
 
 #include <fcntl.h>
 #include <sys/resource.h>
@@ -67,7 +67,7 @@ struct Server::Impl {
   std::unordered_map<SessionId, std::weak_ptr<WsSession>> sessions;  // I/O thread only
   Metrics metrics;                                                   // I/O thread only
   SteadyClock clock;
-  SessionContext ctx;                                                // I/O thread only
+  SessionContext ctx;  // I/O thread only
   // Connections (I/O thread only), before the I/O objects too: the sessions that hold
   // them go when the io_context does. How many are held, the cap, and those waiting for a
   // request, oldest first, with their count per address.
@@ -150,7 +150,11 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
  public:
   WsSession(tcp::socket&& socket, Server::Impl& srv, SessionId id, std::shared_ptr<ConnectionSlot> slot,
             std::string address)
-      : ws_(std::move(socket)), srv_(srv), id_(id), slot_(std::move(slot)), address_(std::move(address)),
+      : ws_(std::move(socket)),
+        srv_(srv),
+        id_(id),
+        slot_(std::move(slot)),
+        address_(std::move(address)),
         logic_(id, srv.ctx, *this) {}
 
   [[nodiscard]] bool authenticated() const { return logic_.authenticated(); }
@@ -289,9 +293,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
     return ec ? "?" : ep.address().to_string() + ":" + std::to_string(ep.port());
   }
 
-  void do_read() {
-    ws_.async_read(buffer_, beast::bind_front_handler(&WsSession::on_read, shared_from_this()));
-  }
+  void do_read() { ws_.async_read(buffer_, beast::bind_front_handler(&WsSession::on_read, shared_from_this())); }
 
   void on_read(beast::error_code ec, std::size_t) {
     if (ec) {
@@ -351,10 +353,9 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
         text += out_[i].bytes->size();
       }
     }
-    const bool over =
-        o.binary ? frames >= srv_.opt.max_queued_writes ||
-                       (frames > 0 && frame_bytes + o.bytes->size() > srv_.opt.max_queued_bytes)
-                 : text + o.bytes->size() > srv_.opt.max_queued_text_bytes;
+    const bool over = o.binary ? frames >= srv_.opt.max_queued_writes ||
+                                     (frames > 0 && frame_bytes + o.bytes->size() > srv_.opt.max_queued_bytes)
+                               : text + o.bytes->size() > srv_.opt.max_queued_text_bytes;
     if (over) {
       spdlog::warn("session {}: {} frames and {} bytes of replies queued unread; closing", id_, frames, text);
       // Keep the message being written: its buffer is in use until on_write.
@@ -376,7 +377,8 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
     write_timer_.async_wait([weak = weak_from_this()](beast::error_code ec) {
       auto self = weak.lock();
       if (ec || !self || !self->writing_) return;
-      spdlog::warn("session {}: a message unwritten after {} s; closing", self->id_, self->srv_.opt.write_timeout.count());
+      spdlog::warn("session {}: a message unwritten after {} s; closing", self->id_,
+                   self->srv_.opt.write_timeout.count());
       self->closing_ = true;
       self->aborting_ = true;
       self->logic_.closed();
@@ -427,7 +429,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   bool writing_ = false;
   bool aborting_ = false;  // the client stopped reading: the connection is dropped
   websocket::close_code close_code_ = websocket::close_code::policy_error;
-  std::string close_reason_;  // the close frame's reason text, when it has one
+  std::string close_reason_;                     // the close frame's reason text, when it has one
   std::chrono::steady_clock::time_point heard_;  // the client's last message
   net::steady_timer hello_timer_{ws_.get_executor()};
   net::steady_timer still_timer_{ws_.get_executor()};  // the still frame after interactive ones
@@ -450,13 +452,14 @@ void set_security_headers(http::response<http::string_body>& res, const http::re
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
   HttpSession(tcp::socket&& socket, Server::Impl& srv, std::string address)
-      : stream_(std::move(socket)), srv_(srv), slot_(std::make_shared<ConnectionSlot>(srv)),
+      : stream_(std::move(socket)),
+        srv_(srv),
+        slot_(std::make_shared<ConnectionSlot>(srv)),
         address_(std::move(address)) {}
   ~HttpSession() { stop_waiting(); }
 
   void run() {
-    net::dispatch(stream_.get_executor(),
-                  beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
+    net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
   }
 
   [[nodiscard]] const std::string& address() const { return address_; }
@@ -481,8 +484,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     srv_.waiting.push_back(weak_from_this());
     waiting_ = std::prev(srv_.waiting.end());
     ++srv_.waiting_by_address[address_];
-    http::async_read(stream_, buffer_, *parser_,
-                     beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
+    http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
   }
 
   void stop_waiting() {
@@ -561,8 +563,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     if (req.target() == "/healthz") return respond(http::status::ok, "ok\n");
     // A page of another site whose name was made to resolve to this address (DNS
     // rebinding) sends its own Host: it gets neither the counters nor the viewer.
-    if (const auto host = req.find(http::field::host); host != req.end() && !srv_.host_allowed(std::string_view(
-                                                                                   host->value().data(), host->value().size()))) {
+    if (const auto host = req.find(http::field::host);
+        host != req.end() && !srv_.host_allowed(std::string_view(host->value().data(), host->value().size()))) {
       return respond(http::status::misdirected_request, "this server does not answer to that Host\n");
     }
     if (req.target() == "/metrics") {
@@ -622,15 +624,14 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       res->prepare_payload();
     }
     if (parser_->get().method() == http::verb::head) res->body().clear();  // length stays
-    http::async_write(stream_, *res,
-                      [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
-                        if (ec) return;
-                        if (!res->keep_alive()) {
-                          self->stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
-                          return;
-                        }
-                        self->do_read();
-                      });
+    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+      if (ec) return;
+      if (!res->keep_alive()) {
+        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+        return;
+      }
+      self->do_read();
+    });
   }
 
   beast::tcp_stream stream_;
@@ -746,7 +747,8 @@ void Server::Impl::note_wrong_token(const std::string& address) {
   ++w.count;
   if (w.count > opt.free_wrong_tokens) {
     const int doublings = std::min(w.count - opt.free_wrong_tokens - 1, 30);
-    const auto pause = std::min<std::chrono::seconds>(std::chrono::seconds(std::int64_t{1} << doublings), opt.max_wrong_token_pause);
+    const auto pause =
+        std::min<std::chrono::seconds>(std::chrono::seconds(std::int64_t{1} << doublings), opt.max_wrong_token_pause);
     w.until = now + pause;
   }
   // One line a second at most: a guessing client must not flood the log either.
@@ -820,12 +822,11 @@ void Server::Impl::shutdown() {
   stop_timer.async_wait([this](beast::error_code) { ioc.stop(); });
 }
 
-Server::Server(const ServerOptions& opt, RenderBackend& render)
-    : impl_(std::make_unique<Impl>(opt, render)) {
+Server::Server(const ServerOptions& opt, RenderBackend& render) : impl_(std::make_unique<Impl>(opt, render)) {
   // Names such as "localhost" resolve; the first address is used.
   tcp::resolver resolver(impl_->ioc);
-  const auto results = resolver.resolve(opt.host, std::to_string(opt.port),
-                                        tcp::resolver::passive | tcp::resolver::numeric_service);
+  const auto results =
+      resolver.resolve(opt.host, std::to_string(opt.port), tcp::resolver::passive | tcp::resolver::numeric_service);
   if (results.empty()) throw std::runtime_error("--listen: cannot resolve " + opt.host);
   const tcp::endpoint ep = results.begin()->endpoint();
   impl_->acceptor.open(ep.protocol());
@@ -867,8 +868,8 @@ std::string content_security_policy(std::string_view host) {
   // explicit ws:// source is for the others.
   std::string connect = "'self'";
   if (!host.empty()) connect += " ws://" + std::string(host);
-  return "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; connect-src " +
-         connect + "; base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
+  return "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; connect-src " + connect +
+         "; base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
 }
 
 bool origin_allowed(std::string_view origin, const std::vector<std::string>& allowed) {
@@ -876,14 +877,17 @@ bool origin_allowed(std::string_view origin, const std::vector<std::string>& all
     while (!s.empty() && s.back() == '/') s.remove_suffix(1);
     std::string out(s);
     // Scheme and host are case-insensitive; an origin has no path.
-    std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    std::transform(out.begin(), out.end(), out.begin(),
+                   [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
     return out;
   };
   const std::string o = norm(origin);
   return std::any_of(allowed.begin(), allowed.end(), [&](const std::string& a) { return norm(a) == o; });
 }
 
-std::uint16_t Server::port() const { return impl_->acceptor.local_endpoint().port(); }
+std::uint16_t Server::port() const {
+  return impl_->acceptor.local_endpoint().port();
+}
 
 void Server::run() {
   impl_->signals.async_wait([this](beast::error_code ec, int sig) {

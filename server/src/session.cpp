@@ -24,7 +24,9 @@ Session::Session(SessionId id, SessionContext& ctx, SessionPort& port)
   reset_view();
 }
 
-Session::~Session() { ctx_.render->drop(id_); }
+Session::~Session() {
+  ctx_.render->drop(id_);
+}
 
 void Session::reset_view() {
   view_ = renderer::ViewState{};
@@ -55,7 +57,9 @@ void Session::reply_error(std::optional<std::int64_t> id, const std::string& cod
   send_reply({id, pr::ErrorReply{code, msg}});
 }
 
-void Session::send_reply(const pr::Reply& r) { port_.send_text(pr::encode_reply(r)); }
+void Session::send_reply(const pr::Reply& r) {
+  port_.send_text(pr::encode_reply(r));
+}
 
 void Session::refuse_rate(std::optional<std::int64_t> id, const char* what) {
   std::ostringstream why;
@@ -112,7 +116,8 @@ void Session::send_scene_list(std::int64_t id, std::vector<pr::SceneEntry> scene
 template <>
 void Session::on_command(std::int64_t id, const pr::LoadSceneCmd& c) {
   if (loading_) {
-    reply_error(id, pr::code::kBusy, "load_scene: request " + std::to_string(*loading_) + " of this session is still loading a scene");
+    reply_error(id, pr::code::kBusy,
+                "load_scene: request " + std::to_string(*loading_) + " of this session is still loading a scene");
     return;
   }
   if (!ctx_.scenes) {
@@ -134,7 +139,8 @@ void Session::on_command(std::int64_t id, const pr::LoadSceneCmd& c) {
         });
       },
       [post, id](std::shared_ptr<const LoadedScene> scene, const std::string& code, const std::string& message) {
-        post([id, scene = std::move(scene), code, message](Session& s) { s.on_scene_loaded(id, scene, code, message); });
+        post(
+            [id, scene = std::move(scene), code, message](Session& s) { s.on_scene_loaded(id, scene, code, message); });
       });
 }
 
@@ -224,7 +230,9 @@ void Session::on_command(std::int64_t id, const pr::VoiCmd& c) {
 
 template <>
 void Session::on_command(std::int64_t id, const pr::FusionCmd& c) {
-  update_view(id, [&](renderer::ViewState& v) { v.fusion_lut = fusion_lut(c, scene_->aux_name, scene_->aux_histogram, scene_->aux_scale.undefined_zero); });
+  update_view(id, [&](renderer::ViewState& v) {
+    v.fusion_lut = fusion_lut(c, scene_->aux_name, scene_->aux_histogram, scene_->aux_scale.undefined_zero);
+  });
 }
 
 template <>
@@ -448,7 +456,8 @@ void Session::on_text(std::string_view text) {
     }
     if (ctx_.admit && !ctx_.admit()) {
       spdlog::warn("session {}: refused: the server has its limit of sessions open", id_);
-      reply_error(req.id, pr::code::kTooManySessions, "hello: the server has its limit of sessions open; try again later");
+      reply_error(req.id, pr::code::kTooManySessions,
+                  "hello: the server has its limit of sessions open; try again later");
       close(CloseReason::kGoingAway);
       return;
     }

@@ -18,8 +18,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const auto decoded = decode_frame(bytes);
   const auto* f = std::get_if<Frame>(&decoded);
   if (!f) return 0;
-  check(f->image.data() >= data && f->image.data() + f->image.size() == data + size,
-        "the image is the input's tail");
+  check(f->image.data() >= data && f->image.data() + f->image.size() == data + size, "the image is the input's tail");
   const auto again = encode_frame(f->header, f->image);
   const auto redecoded = decode_frame(again);
   const auto* f2 = std::get_if<Frame>(&redecoded);

@@ -41,8 +41,8 @@ glm::u8vec3 pixel(const renderer::Image& img, int x, int y) {
 }
 
 int channel_diff(glm::u8vec3 a, glm::vec3 b) {
-  return static_cast<int>(std::lround(std::max({std::abs(a.r - b.r * 255.0f), std::abs(a.g - b.g * 255.0f),
-                                                std::abs(a.b - b.b * 255.0f)})));
+  return static_cast<int>(std::lround(
+      std::max({std::abs(a.r - b.r * 255.0f), std::abs(a.g - b.g * 255.0f), std::abs(a.b - b.b * 255.0f)})));
 }
 
 class Animation : public ::testing::Test {
@@ -416,9 +416,13 @@ TEST_F(Animation, PackedArrivalTimesMatchTheSeparateTextures) {
     v.subset_animation = colour_animation(v.lut);
     const renderer::Image a = r_->render(sep, v), b = r_->render(packed, v);
     const Diff anim = diff(a, b);
-    EXPECT_LT(anim.rmse, 0.01);  // measured 0.002
+    EXPECT_LT(anim.rmse, 0.01);       // measured 0.002
     EXPECT_LT(anim.frac_over, 0.01);  // measured 0.0002
-    EXPECT_NE(a, r_->render(sep, [&] { ViewState w = v; w.subset_animation.reset(); return w; }()));
+    EXPECT_NE(a, r_->render(sep, [&] {
+      ViewState w = v;
+      w.subset_animation.reset();
+      return w;
+    }()));
   }
 }
 

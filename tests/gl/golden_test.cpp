@@ -40,9 +40,9 @@ flow::ByteVolume synthetic() {
 }
 
 struct Tolerance {
-  int pixel = 6;            // a pixel fails when a channel differs by more than this (of 255)
-  double fraction = 0.01;   // allowed fraction of failing pixels
-  int hard_max = 64;        // no channel may differ by more than this
+  int pixel = 6;           // a pixel fails when a channel differs by more than this (of 255)
+  double fraction = 0.01;  // allowed fraction of failing pixels
+  int hard_max = 64;       // no channel may differ by more than this
 };
 
 bool read_png(const fs::path& p, renderer::Image& img) {

@@ -22,8 +22,8 @@ int main(int argc, char** argv) {
     return 77;
   }
   const auto& info = ctx->info();
-  std::fprintf(stderr, "GL: %s | %s | %s (EGL %s)\n", info.vendor.c_str(), info.renderer.c_str(),
-               info.version.c_str(), info.platform.c_str());
+  std::fprintf(stderr, "GL: %s | %s | %s (EGL %s)\n", info.vendor.c_str(), info.renderer.c_str(), info.version.c_str(),
+               info.platform.c_str());
   vlic::test::g_context = ctx.get();
   const int rc = RUN_ALL_TESTS();
   vlic::test::g_context = nullptr;

@@ -23,8 +23,8 @@ namespace {
 
 // One small baked LIC shared by the tests of this file (baking takes a moment).
 const scene::Bundle& bundle() {
-  static const scene::Bundle b = scene::bake(scene::parse_scene(
-      R"({"name":"m","resolution":[40,32,36],"lic":{"length_voxels":4,"step_voxels":0.5}})"));
+  static const scene::Bundle b = scene::bake(
+      scene::parse_scene(R"({"name":"m","resolution":[40,32,36],"lic":{"length_voxels":4,"step_voxels":0.5}})"));
   return b;
 }
 
@@ -189,11 +189,11 @@ TEST_P(Methods, EmptySpaceSkippingChangesNoPixelAndSkipsTransparentBricks) {
   }
   // The semi-transparent preset leaves more bricks empty (those whose range stays below
   // the peak); the picture still matches the reference.
-  v.lut = renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent,
-                                                                bundle().histogram));
+  v.lut =
+      renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, bundle().histogram));
   v.slice_spacing_voxels = 0.5f;
-  const renderer::ImageError e = renderer::compare(
-      r_->render(gv, v), renderer::render_reference(ball, bundle().placement, v, {}, {0.05}));
+  const renderer::ImageError e =
+      renderer::compare(r_->render(gv, v), renderer::render_reference(ball, bundle().placement, v, {}, {0.05}));
   EXPECT_GT(e.psnr_db, 36.0);
 }
 
@@ -307,8 +307,10 @@ TEST_P(Methods, OpaqueMeshHidesTheVolumeBehindIt) {
   v.slice_spacing_voxels = 0.5f;
   const glm::vec3 green(0.1f, 0.8f, 0.2f);
   const float z = static_cast<float>(c.z);
-  const std::vector<renderer::MeshVertex> quad = {{{-5, -5, z}, {0, 0, 1}, green}, {{6, -5, z}, {0, 0, 1}, green},
-                                                  {{6, 6, z}, {0, 0, 1}, green}, {{-5, 6, z}, {0, 0, 1}, green}};
+  const std::vector<renderer::MeshVertex> quad = {{{-5, -5, z}, {0, 0, 1}, green},
+                                                  {{6, -5, z}, {0, 0, 1}, green},
+                                                  {{6, 6, z}, {0, 0, 1}, green},
+                                                  {{-5, 6, z}, {0, 0, 1}, green}};
   const std::vector<std::uint32_t> idx = {0, 1, 2, 0, 2, 3};
   const renderer::GpuMesh mesh = r_->upload_mesh(quad, idx, /*lit=*/false);
   const renderer::GpuMesh* meshes[] = {&mesh};
@@ -334,7 +336,8 @@ TEST_P(Methods, OpaqueMeshHidesTheVolumeBehindIt) {
     const renderer::Image a = r_->render(vol_, front, meshes), b = r_->render(vol_, front);
     long differ = 0;
     for (std::size_t i = 0; i < a.rgba.size(); i += 4) differ += a.rgba[i + 1] != b.rgba[i + 1];
-    std::printf("unclipped quad behind a clip plane: %ld pixels differ; corner %d,%d,%d\n", differ, a.rgba[0], a.rgba[1], a.rgba[2]);
+    std::printf("unclipped quad behind a clip plane: %ld pixels differ; corner %d,%d,%d\n", differ, a.rgba[0],
+                a.rgba[1], a.rgba[2]);
     EXPECT_GT(differ, 100);
   }
   // Bad meshes are refused before upload.
@@ -510,7 +513,8 @@ TEST_P(Methods, TexelFetchedTablesMatchFilteredTables) {
     v.fusion_lut.emplace();
     // A ramp, as the presets are (at a step in the table the nearest entry and the filtered
     // one differ by the step where a sample falls between its two entries).
-    for (int i = 0; i < 256; ++i) (*v.fusion_lut)[i] = {255, 40, 40, static_cast<std::uint8_t>(std::max(0, i - 100) / 3)};
+    for (int i = 0; i < 256; ++i)
+      (*v.fusion_lut)[i] = {255, 40, 40, static_cast<std::uint8_t>(std::max(0, i - 100) / 3)};
     compare(fa, ta, "fusion");
     v.aux_range = renderer::ViewState::AuxRange{0.2f, 0.8f};
     compare(fa, ta, "fusion, aux range");
@@ -561,7 +565,8 @@ TEST(GlRayVolumeWrap, MirrorClampSamplesTheTexelsOfClampToEdge) {
   const flow::ByteVolume& lic = bundle().lic8;
   const renderer::GpuVolume mv = mirror.upload(lic, bundle().placement), cv = clamp.upload(lic, bundle().placement);
   renderer::ViewState v = small_view(RenderMethod::kRayCasting);
-  v.lut = renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, bundle().histogram));
+  v.lut =
+      renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, bundle().histogram));
   for (const bool ortho : {false, true}) {
     SCOPED_TRACE(ortho ? "orthographic" : "perspective");
     v.camera.projection = ortho ? renderer::Projection::kOrthographic : renderer::Projection::kPerspective;
@@ -569,7 +574,8 @@ TEST(GlRayVolumeWrap, MirrorClampSamplesTheTexelsOfClampToEdge) {
     const renderer::Image a = mirror.render(mv, v), b = clamp.render(cv, v);
     ASSERT_EQ(a.rgba.size(), b.rgba.size());
     const auto [m, rms] = level_diff(a, b);
-    std::printf("mirror-clamp against clamp-to-edge (%s): max %d levels, RMS %.5f\n", ortho ? "ortho" : "persp", m, rms);
+    std::printf("mirror-clamp against clamp-to-edge (%s): max %d levels, RMS %.5f\n", ortho ? "ortho" : "persp", m,
+                rms);
     EXPECT_LE(m, 4);
     EXPECT_LT(rms, 0.003);
     if (renderer::filtered_r8_is_quantised()) {
@@ -633,9 +639,12 @@ TEST(GlRayVolumeLayout, ZPairsSampleAsThe3DTexture) {
       for (const bool ortho : {false, true}) {
         SCOPED_TRACE(std::string(c.what) + ", view " + std::to_string(view_index) + (ortho ? " ortho" : ""));
         v.camera.eye = eye;
-        v.camera.up = std::abs(eye.z - mid.z) > 0.9 * glm::length(eye - mid) ? glm::dvec3(0, 1, 0) : glm::dvec3(0, 0, 1);
-        if (eye == mid + 0.1 * size) v.camera.target = mid + size;  // from inside, looking out
-        else v.camera.target = mid;
+        v.camera.up =
+            std::abs(eye.z - mid.z) > 0.9 * glm::length(eye - mid) ? glm::dvec3(0, 1, 0) : glm::dvec3(0, 0, 1);
+        if (eye == mid + 0.1 * size)
+          v.camera.target = mid + size;  // from inside, looking out
+        else
+          v.camera.target = mid;
         v.camera.projection = ortho ? renderer::Projection::kOrthographic : renderer::Projection::kPerspective;
         v.camera.ortho_height = 1.2 * glm::length(size);
         const renderer::Image a = pr.render(pv, v), b = tr.render(tv, v);
@@ -769,8 +778,7 @@ TEST(GlViews, InvalidViewsAreRefusedBeforeGlWork) {
 namespace {
 
 // Mean absolute error over RGB, in 8-bit levels, of the w x h patch at (x0, y0).
-double patch_error(const renderer::Image& img, const renderer::ImageF& ref, int x0, int y0, int w,
-                   int h) {
+double patch_error(const renderer::Image& img, const renderer::ImageF& ref, int x0, int y0, int w, int h) {
   double sum = 0.0;
   for (int y = y0; y < y0 + h; ++y)
     for (int x = x0; x < x0 + w; ++x)
@@ -812,15 +820,13 @@ TEST(GlOffAxis, PerspectiveSlicingCorrectsOpacityForTheLongerPathBetweenSlices) 
     const renderer::ImageF ref = renderer::render_reference(vol, pl, view, {}, {0.05});
     const int w = view.width, h = view.height;
     const double corners =
-        0.25 *
-        (patch_error(img, ref, 0, 0, pw, ph) + patch_error(img, ref, w - pw, 0, pw, ph) +
-         patch_error(img, ref, 0, h - ph, pw, ph) + patch_error(img, ref, w - pw, h - ph, pw, ph));
+        0.25 * (patch_error(img, ref, 0, 0, pw, ph) + patch_error(img, ref, w - pw, 0, pw, ph) +
+                patch_error(img, ref, 0, h - ph, pw, ph) + patch_error(img, ref, w - pw, h - ph, pw, ph));
     const double centre = patch_error(img, ref, (w - pw) / 2, (h - ph) / 2, pw, ph);
     return std::pair<double, double>(corners, centre);
   };
   auto report = [](const char* what, std::pair<double, double> e) {
-    std::printf("off-axis %s: mean error corners %.2f, centre %.2f levels\n", what, e.first,
-                e.second);
+    std::printf("off-axis %s: mean error corners %.2f, centre %.2f levels\n", what, e.first, e.second);
   };
   // Measured on llvmpipe (LLVM 15), mean errors in levels, corners / centre: perspective
   // slicing 0.95 / 1.22 with the correction and 25.9 / 1.83 without it; ray casting 0.74 /

@@ -18,7 +18,7 @@ namespace {
 
 struct Projected {
   double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;  // pixel AABB, y down
-  double cx = 0, cy = 0;                                 // the box centre
+  double cx = 0, cy = 0;                                // the box centre
 };
 
 Projected project_box(const renderer::ViewState& v, const glm::dvec3& lo, const glm::dvec3& hi) {
@@ -45,8 +45,8 @@ class GlRender : public ::testing::Test {
  protected:
   void SetUp() override {
     ASSERT_NE(test::g_context, nullptr);
-    const scene::SceneDesc s = scene::parse_scene(
-        R"({"name":"t","resolution":[32,32,32],"lic":{"length_voxels":4,"step_voxels":0.5}})");
+    const scene::SceneDesc s =
+        scene::parse_scene(R"({"name":"t","resolution":[32,32,32],"lic":{"length_voxels":4,"step_voxels":0.5}})");
     bundle_ = scene::bake(s);
   }
   scene::Bundle bundle_;
@@ -89,12 +89,10 @@ TEST_F(GlRender, NonEmptyInsideProjectedBoxBackgroundOutside) {
       const glm::ivec4 c = px(x, y);
       EXPECT_EQ(c.a, 255);  // frames are opaque
       // One pixel of margin: rasterisation covers pixel centres inside the polygon.
-      const bool out = x + 0.5 < p.x0 - 1 || x + 0.5 > p.x1 + 1 || y + 0.5 < p.y0 - 1 ||
-                       y + 0.5 > p.y1 + 1;
+      const bool out = x + 0.5 < p.x0 - 1 || x + 0.5 > p.x1 + 1 || y + 0.5 < p.y0 - 1 || y + 0.5 > p.y1 + 1;
       if (out) {
         outside_wrong += (c != bg);
-      } else if (std::abs(x + 0.5 - p.cx) < 0.25 * (p.x1 - p.x0) &&
-                 std::abs(y + 0.5 - p.cy) < 0.25 * (p.y1 - p.y0)) {
+      } else if (std::abs(x + 0.5 - p.cx) < 0.25 * (p.x1 - p.x0) && std::abs(y + 0.5 - p.cy) < 0.25 * (p.y1 - p.y0)) {
         // The middle half of the box's footprint is covered by the volume in this view.
         ++inside;
         inside_drawn += (c != bg);

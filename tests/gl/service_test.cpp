@@ -9,10 +9,10 @@
 
 #include <chrono>
 #include <condition_variable>
-#include <mutex>
-#include <thread>
 #include <future>
 #include <memory>
+#include <mutex>
+#include <thread>
 
 using namespace vlic;
 
@@ -54,7 +54,9 @@ server::RenderJob clip_job(int first, std::shared_ptr<std::promise<server::Rende
   return job;
 }
 
-auto promise() { return std::make_shared<std::promise<server::RenderResult>>(); }
+auto promise() {
+  return std::make_shared<std::promise<server::RenderResult>>();
+}
 
 server::EncodedFrame frame_of(std::future<server::RenderResult> f) {
   const server::RenderResult r = f.get();
@@ -109,7 +111,9 @@ struct Gate {
   }
 };
 
-server::RenderResult result_of(std::future<server::RenderResult>& f) { return f.get(); }
+server::RenderResult result_of(std::future<server::RenderResult>& f) {
+  return f.get();
+}
 std::string code_of(const server::RenderResult& r) {
   const auto* e = std::get_if<server::RenderFailure>(&r);
   return e ? e->code : "frame";

@@ -16,8 +16,8 @@ class ScenesTest : public ServerFixture {
  protected:
   static void SetUpTestSuite() {
     // Two render threads on one device: sessions are spread over them (RenderPool).
-    extra_args_ = {"--max-requests-per-second", "20", "--egl-devices", "0,0", "--write-timeout", "2",
-                   "--allow-origin", "https://viewer.example.org"};
+    extra_args_ = {"--max-requests-per-second", "20", "--egl-devices",  "0,0",
+                   "--write-timeout",           "2",  "--allow-origin", "https://viewer.example.org"};
     ServerFixture::SetUpTestSuite();
     // Scenes the server was not started with: the scenes directory is read per request.
     std::ofstream(dir_ / "scenes" / "small.json")
@@ -149,10 +149,10 @@ TEST_F(ScenesTest, CliListsScenesAndRendersOneByName) {
             0)
       << out;
   EXPECT_TRUE(fs::exists(png));
-  EXPECT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--scene", "nope", "-o",
-                         png},
-                        &out),
-            4)
+  EXPECT_EQ(
+      run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--scene", "nope", "-o", png},
+                  &out),
+      4)
       << out;
   EXPECT_NE(out.find("unknown_scene"), std::string::npos) << out;
 }
@@ -182,9 +182,12 @@ TEST_F(ScenesTest, RequestsBeyondTheSessionsRateAreRefusedAndTheSessionGoesOn) {
     }
     for (int i = 0; i < 10; ++i) {
       const std::string s = c.read();
-      if (reply_type(s) == "ok") ++ok;
-      else if (s.find(R"("code":"rate_limited")") != std::string::npos) ++limited;
-      else ADD_FAILURE() << s;
+      if (reply_type(s) == "ok")
+        ++ok;
+      else if (s.find(R"("code":"rate_limited")") != std::string::npos)
+        ++limited;
+      else
+        ADD_FAILURE() << s;
     }
   }
   EXPECT_EQ(ok + limited, 40);

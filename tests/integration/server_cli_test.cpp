@@ -20,10 +20,10 @@ using namespace vlic::itest;
 TEST_F(ServerFixture, CliFetchesAPngOfTheVolume) {
   const std::string out = (dir_ / "frame.png").string();
   std::string log;
-  const int rc = run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_,
-                              "--eye", "2.2,1.6,2.6", "--target", "0.5,0.5,0.5", "--up", "0,1,0",
-                              "--size", "640x400", "--format", "png", "-o", out},
-                             &log);
+  const int rc =
+      run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--eye", "2.2,1.6,2.6",
+                   "--target", "0.5,0.5,0.5", "--up", "0,1,0", "--size", "640x400", "--format", "png", "-o", out},
+                  &log);
   ASSERT_EQ(rc, 0) << log;
   auto in = OIIO::ImageInput::open(out);
   ASSERT_TRUE(in) << OIIO::geterror();
@@ -38,27 +38,60 @@ TEST_F(ServerFixture, CliFetchesAPngOfTheVolume) {
 
   // JPEG too.
   const std::string jpg = (dir_ / "frame.jpg").string();
-  ASSERT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_,
-                         "--size", "320x200", "--format", "jpeg", "-o", jpg}, &log), 0) << log;
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--size", "320x200",
+                         "--format", "jpeg", "-o", jpg},
+                        &log),
+            0)
+      << log;
   auto j = OIIO::ImageInput::open(jpg);
   ASSERT_TRUE(j);
   EXPECT_EQ(j->spec().width, 320);
 
   // Every view option of the protocol.
   std::ofstream(dir_ / "tf.json") << R"({"color":[[0,0,0,1],[255,1,1,0]],"alpha":[[0,0.1],[255,0.9]]})";
-  ASSERT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--size", "96x64",
-                         "--method", "raycast", "--spacing", "0.5", "--preset", "semi-transparent", "--tf",
-                         (dir_ / "tf.json").string(), "--lut-shift", "7", "--clip", "1,0,0,0.4", "--clip",
-                         "0,-1,0,-0.8", "--projection", "orthographic", "--ortho-height", "1.5", "-o",
-                         (dir_ / "opts.png").string()}, &log), 0) << log;
+  ASSERT_EQ(run_process({VLIC_CLI_BIN,
+                         "frame",
+                         "--url",
+                         url(),
+                         "--token-file",
+                         token_file_,
+                         "--size",
+                         "96x64",
+                         "--method",
+                         "raycast",
+                         "--spacing",
+                         "0.5",
+                         "--preset",
+                         "semi-transparent",
+                         "--tf",
+                         (dir_ / "tf.json").string(),
+                         "--lut-shift",
+                         "7",
+                         "--clip",
+                         "1,0,0,0.4",
+                         "--clip",
+                         "0,-1,0,-0.8",
+                         "--projection",
+                         "orthographic",
+                         "--ortho-height",
+                         "1.5",
+                         "-o",
+                         (dir_ / "opts.png").string()},
+                        &log),
+            0)
+      << log;
   // A bad transfer function file fails locally (exit 1) with the protocol's path; a view
   // the server refuses gives exit 4.
   std::ofstream(dir_ / "bad-tf.json") << R"({"color":[[0,0,0,2]],"alpha":[[0,1]]})";
   EXPECT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--tf",
-                         (dir_ / "bad-tf.json").string(), "-o", (dir_ / "x.png").string()}, &log), 1);
+                         (dir_ / "bad-tf.json").string(), "-o", (dir_ / "x.png").string()},
+                        &log),
+            1);
   EXPECT_NE(log.find("transfer_function.color[0][3]"), std::string::npos) << log;
-  EXPECT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--up", "0,0,0",
-                         "-o", (dir_ / "x.png").string()}, &log), 4);
+  EXPECT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--up", "0,0,0", "-o",
+                         (dir_ / "x.png").string()},
+                        &log),
+            4);
   EXPECT_NE(log.find("bad_view"), std::string::npos) << log;
 }
 
@@ -67,9 +100,8 @@ TEST_F(ServerFixture, WrongTokenGetsErrorAndNoFrame) {
   std::ofstream(bad) << "0123456789abcdef0123456789abcdef\n";
   const fs::path out = dir_ / "never.png";
   std::string log;
-  const int rc = run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", bad.string(),
-                              "-o", out.string()},
-                             &log);
+  const int rc =
+      run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", bad.string(), "-o", out.string()}, &log);
   EXPECT_EQ(rc, 4) << log;  // 4: the server refused
   EXPECT_NE(log.find("bad_token"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(out));
@@ -132,16 +164,18 @@ TEST_F(ServerFixture, BadMessagesGetPreciseErrorsAndTheSessionGoesOn) {
   c.send(R"({"v":1,"id":5,"type":"render","width":64,"height":40})");
   const std::string frame = c.read();
   ASSERT_EQ(frame.rfind("<binary ", 0), 0u) << frame;
-  auto d = protocol::decode_frame(std::span<const std::uint8_t>(
-      static_cast<const std::uint8_t*>(c.buf.data().data()), c.buf.size()));
+  auto d = protocol::decode_frame(
+      std::span<const std::uint8_t>(static_cast<const std::uint8_t*>(c.buf.data().data()), c.buf.size()));
   ASSERT_TRUE(std::holds_alternative<protocol::Frame>(d));
   EXPECT_EQ(std::get<protocol::Frame>(d).header.id, 5);
   EXPECT_EQ(std::get<protocol::Frame>(d).header.width, 64);
 
   // ... and everyone else.
   std::string log;
-  EXPECT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_,
-                         "--size", "32x32", "-o", (dir_ / "other.png").string()}, &log), 0)
+  EXPECT_EQ(run_process({VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--size", "32x32", "-o",
+                         (dir_ / "other.png").string()},
+                        &log),
+            0)
       << log;
 }
 
@@ -180,7 +214,8 @@ TEST_F(ServerFixture, ViewMessagesChangeTheFrameAndBadViewsAreRefused) {
   for (std::size_t i = 0; i < ray.size(); ++i) diff += std::abs(int(ray[i]) - int(last[i]));
   EXPECT_LT(diff / ray.size(), 6.0);
   // Back to the start: the same pixels as the first frame.
-  c.send(R"({"v":1,"id":8,"type":"transfer_function","color":[[48,0,0,0],[208,1,0.97,0.9]],"alpha":[[0,0.2],[48,0.2],[208,0.35]]})");
+  c.send(
+      R"({"v":1,"id":8,"type":"transfer_function","color":[[48,0,0,0],[208,1,0.97,0.9]],"alpha":[[0,0.2],[48,0.2],[208,0.35]]})");
   EXPECT_EQ(reply_type(c.read()), "ok");
   c.send(R"({"v":1,"id":9,"type":"lut_shift","shift":0})");
   EXPECT_EQ(reply_type(c.read()), "ok");
@@ -269,15 +304,18 @@ TEST_F(ServerFixture, AnimationAndTimeVolumeClippingChangeTheFrame) {
   c.send(R"({"v":1,"id":15,"type":"clip_geometry","method":"stencil","volume":0,"width":1})");
   EXPECT_EQ(reply_type(c.read()), "ok");
   c.send(R"({"v":1,"id":16,"type":"render","width":64,"height":48,"method":"raycast"})");
-  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.method: stencil clipping works per slice", 0), 0u);
+  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.method: stencil clipping works per slice", 0),
+            0u);
   c.send(R"({"v":1,"id":17,"type":"clip_geometry","volume":7,"width":2})");
-  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.volume: 7 + width 2 passes the last surface", 0), 0u);
+  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.volume: 7 + width 2 passes the last surface", 0),
+            0u);
   // One surface joined with the box (paper Fig. 8): more of the box behind a later
   // surface, so more of the frame differs from the empty background; the seed's own box
   // (surface 0) is the smallest.
   std::vector<long> drawn;
   for (const int k : {0, 4, 8}) {
-    c.send(R"({"v":1,"id":21,"type":"clip_geometry","method":"stencil","join":"box","volume":)" + std::to_string(k) + "}");
+    c.send(R"({"v":1,"id":21,"type":"clip_geometry","method":"stencil","join":"box","volume":)" + std::to_string(k) +
+           "}");
     EXPECT_EQ(reply_type(c.read()), "ok");
     c.send(R"({"v":1,"id":22,"type":"render","width":64,"height":48,"method":"slicing"})");
     const auto px = read_frame_pixels(c, w, h);
@@ -288,8 +326,9 @@ TEST_F(ServerFixture, AnimationAndTimeVolumeClippingChangeTheFrame) {
   EXPECT_LT(drawn[0], drawn[1]);
   EXPECT_LT(drawn[1], drawn[2]);
   c.send(R"({"v":1,"id":23,"type":"clip_geometry","method":"texture","join":"box","volume":2})");
-  EXPECT_EQ(reply_type(c.read()).rfind("error bad_view: clip_geometry.join: \"box\" is a mesh for the stencil method", 0),
-            0u);
+  EXPECT_EQ(
+      reply_type(c.read()).rfind("error bad_view: clip_geometry.join: \"box\" is a mesh for the stencil method", 0),
+      0u);
   // Everything off: the first frame again.
   c.send(R"({"v":1,"id":18,"type":"clip_geometry","enabled":false})");
   EXPECT_EQ(reply_type(c.read()), "ok");
@@ -304,8 +343,8 @@ TEST_F(ServerFixture, InteractiveFramesAreFollowedByTheStillFrame) {
   c.send(R"({"v":1,"id":1,"type":"hello","token":")" + token_ + R"("})");
   EXPECT_NE(c.read().find("\"welcome\""), std::string::npos);
   auto header = [&] {
-    auto d = protocol::decode_frame(std::span<const std::uint8_t>(
-        static_cast<const std::uint8_t*>(c.buf.data().data()), c.buf.size()));
+    auto d = protocol::decode_frame(
+        std::span<const std::uint8_t>(static_cast<const std::uint8_t*>(c.buf.data().data()), c.buf.size()));
     EXPECT_TRUE(std::holds_alternative<protocol::Frame>(d));
     return std::holds_alternative<protocol::Frame>(d) ? std::get<protocol::Frame>(d).header : protocol::FrameHeader{};
   };
@@ -351,9 +390,12 @@ TEST_F(ServerFixture, InteractiveFramesAreFollowedByTheStillFrame) {
 TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
   const fs::path out = dir_ / "anim";
   std::string log;
-  ASSERT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "lut",
-                         "--frames", "3", "--size", "64x48", "--preset", "semi-transparent", "--clip", "0,0,-1,-0.5",
-                         "--out", out.string()}, &log), 0) << log;
+  ASSERT_EQ(run_process(
+                {VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "lut", "--frames", "3",
+                 "--size", "64x48", "--preset", "semi-transparent", "--clip", "0,0,-1,-0.5", "--out", out.string()},
+                &log),
+            0)
+      << log;
   std::vector<std::string> bytes;
   for (int k = 0; k < 3; ++k) {
     std::ifstream in(out / ("frame_000" + std::to_string(k) + ".png"), std::ios::binary);
@@ -364,26 +406,42 @@ TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
   EXPECT_NE(bytes[1], bytes[2]);
   ASSERT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "clip",
                          "--clip-geometry", "stencil,inside,0,2", "--method", "slicing", "--frames", "2", "--size",
-                         "64x48", "--out", (dir_ / "clip").string()}, &log), 0) << log;
+                         "64x48", "--out", (dir_ / "clip").string()},
+                        &log),
+            0)
+      << log;
   EXPECT_TRUE(fs::exists(dir_ / "clip" / "frame_0001.png"));
   // Stencil clipping with ray casting is refused by the server: exit 4.
   EXPECT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "clip",
                          "--clip-geometry", "stencil", "--method", "raycast", "--frames", "1", "--out",
-                         (dir_ / "bad").string()}, &log), 4);
+                         (dir_ / "bad").string()},
+                        &log),
+            4);
   // A script: messages in order, every frame saved; a bad line is refused before sending.
   std::ofstream(dir_ / "run.jsonl") << "# orbit and animate\n"
-                                       R"({"type":"camera","eye":[2,1.5,2.5]})" "\n"
-                                       R"({"type":"render","width":48,"height":32})" "\n\n"
-                                       R"({"type":"animation","mode":"lut","frame":2})" "\n"
-                                       R"({"type":"render","width":48,"height":32,"format":"jpeg"})" "\n";
+                                       R"({"type":"camera","eye":[2,1.5,2.5]})"
+                                       "\n"
+                                       R"({"type":"render","width":48,"height":32})"
+                                       "\n\n"
+                                       R"({"type":"animation","mode":"lut","frame":2})"
+                                       "\n"
+                                       R"({"type":"render","width":48,"height":32,"format":"jpeg"})"
+                                       "\n";
   ASSERT_EQ(run_process({VLIC_CLI_BIN, "script", (dir_ / "run.jsonl").string(), "--url", url(), "--token-file",
-                         token_file_, "--out", (dir_ / "script").string()}, &log), 0) << log;
+                         token_file_, "--out", (dir_ / "script").string()},
+                        &log),
+            0)
+      << log;
   EXPECT_TRUE(fs::exists(dir_ / "script" / "frame_0001.png"));
   EXPECT_TRUE(fs::exists(dir_ / "script" / "frame_0002.jpg"));
-  std::ofstream(dir_ / "bad.jsonl") << R"({"type":"render","width":48,"height":32})" "\n"
-                                       R"({"type":"camera","eye":[0,0,"x"]})" "\n";
+  std::ofstream(dir_ / "bad.jsonl") << R"({"type":"render","width":48,"height":32})"
+                                       "\n"
+                                       R"({"type":"camera","eye":[0,0,"x"]})"
+                                       "\n";
   EXPECT_EQ(run_process({VLIC_CLI_BIN, "script", (dir_ / "bad.jsonl").string(), "--url", url(), "--token-file",
-                         token_file_, "--out", (dir_ / "bad-script").string()}, &log), 1);
+                         token_file_, "--out", (dir_ / "bad-script").string()},
+                        &log),
+            1);
   EXPECT_NE(log.find("bad.jsonl:2: bad_message: camera.eye[2]: not a number"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(dir_ / "bad-script" / "frame_0001.png"));  // nothing was sent
   ASSERT_EQ(run_process({VLIC_CLI_BIN, "info", "--url", url(), "--token-file", token_file_, "--json"}, &log), 0) << log;
@@ -393,12 +451,15 @@ TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
 
 TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   // `vlic-server render` uses the bundle the server baked (same cache), no socket.
-  std::ofstream(dir_ / "view.json") << R"({"camera":{"eye":[0.5,3,0.5],"up":[0,0,1]},"render":{"width":200,"height":120}})";
+  std::ofstream(dir_ / "view.json")
+      << R"({"camera":{"eye":[0.5,3,0.5],"up":[0,0,1]},"render":{"width":200,"height":120}})";
   const std::string out = (dir_ / "offline.png").string();
   std::string log;
   ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
-                         (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "view.json").string(),
-                         "-o", out}, &log), 0) << log;
+                         (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "view.json").string(), "-o", out},
+                        &log),
+            0)
+      << log;
   EXPECT_EQ(log.find("bake stage"), std::string::npos) << "re-baked instead of using the cache";
   auto in = OIIO::ImageInput::open(out);
   ASSERT_TRUE(in);
@@ -411,7 +472,10 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
     const std::string f = (dir_ / (std::string("fetch_") + fetch + ".png")).string();
     ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
                            (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "view.json").string(),
-                           "--table-fetch", fetch, "-o", f}, &log), 0) << log;
+                           "--table-fetch", fetch, "-o", f},
+                          &log),
+              0)
+        << log;
     auto img = OIIO::ImageInput::open(f);
     ASSERT_TRUE(img);
     std::vector<std::uint8_t> px(static_cast<std::size_t>(img->spec().image_bytes()));
@@ -420,10 +484,13 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   }
   ASSERT_EQ(by_fetch[0].size(), by_fetch[1].size());
   int worst = 0;
-  for (std::size_t i = 0; i < by_fetch[0].size(); ++i) worst = std::max(worst, std::abs(by_fetch[0][i] - by_fetch[1][i]));
+  for (std::size_t i = 0; i < by_fetch[0].size(); ++i)
+    worst = std::max(worst, std::abs(by_fetch[0][i] - by_fetch[1][i]));
   EXPECT_LE(worst, 2);
   EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
-                         (dir_ / "scenes" / "tiny.json").string(), "--table-fetch", "nearest", "-o", out}, &log), 1);
+                         (dir_ / "scenes" / "tiny.json").string(), "--table-fetch", "nearest", "-o", out},
+                        &log),
+            1);
   EXPECT_NE(log.find("--table-fetch"), std::string::npos) << log;
   // serve's --ray-volume-layout takes pairs or 3d; anything else is refused before a scene loads.
   EXPECT_EQ(run_process({VLIC_SERVER_BIN, "serve", "--ray-volume-layout", "2d", "--listen", "127.0.0.1:0"}, &log), 1);
@@ -436,14 +503,19 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
       "vector_plane":{"attach":0,"stride":4},
       "voi":{"min":0.01,"max":1e9},"fusion":{"preset":"opaque"}})";
   ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
-                         (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "full.json").string(),
-                         "-o", (dir_ / "full.png").string()}, &log), 0) << log;
+                         (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "full.json").string(), "-o",
+                         (dir_ / "full.png").string()},
+                        &log),
+            0)
+      << log;
   EXPECT_NE(log.find("arrow plot: "), std::string::npos) << log;
   EXPECT_EQ(log.find("arrow plot: 0 arrows"), std::string::npos) << log;
   std::ofstream(dir_ / "bad.json") << R"({"camera":{"eye":[0,0,"x"]}})";
   EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
-                         (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "bad.json").string(),
-                         "-o", (dir_ / "bad.png").string()}, &log), 1);
+                         (dir_ / "scenes" / "tiny.json").string(), "--view", (dir_ / "bad.json").string(), "-o",
+                         (dir_ / "bad.png").string()},
+                        &log),
+            1);
   EXPECT_NE(log.find("camera.eye[2]: not a number"), std::string::npos) << log;
 }
 
@@ -456,21 +528,25 @@ TEST_F(ServerFixture, OfflineRenderShowsAnObstacleSurface) {
   std::ofstream(dir_ / "plain.json") << R"({"render":{"width":120,"height":80}})";
   std::string log;
   for (const char* v : {"cylview", "plain"}) {
-    ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render", (dir_ / "cyl.json").string(),
-                           "--view", (dir_ / (std::string(v) + ".json")).string(), "-o",
-                           (dir_ / (std::string(v) + ".png")).string()}, &log), 0) << log;
+    ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
+                           (dir_ / "cyl.json").string(), "--view", (dir_ / (std::string(v) + ".json")).string(), "-o",
+                           (dir_ / (std::string(v) + ".png")).string()},
+                          &log),
+              0)
+        << log;
   }
   auto load = [&](const char* v) {
     auto in = OIIO::ImageInput::open((dir_ / (std::string(v) + ".png")).string());
     std::vector<std::uint8_t> px(120 * 80 * 4, 255);  // RGBA; an opaque frame is an RGB PNG
-    EXPECT_TRUE(in && in->read_image(0, 0, 0, std::min(4, in->spec().nchannels), OIIO::TypeDesc::UINT8,
-                                     px.data(), 4));
+    EXPECT_TRUE(in && in->read_image(0, 0, 0, std::min(4, in->spec().nchannels), OIIO::TypeDesc::UINT8, px.data(), 4));
     return px;
   };
   // The cylinder scene has no time surfaces: animating it is refused before any GL.
   std::ofstream(dir_ / "cylanim.json") << R"({"animation":{"mode":"lut","frame":1}})";
   EXPECT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render", (dir_ / "cyl.json").string(),
-                         "--view", (dir_ / "cylanim.json").string(), "-o", (dir_ / "cylanim.png").string()}, &log), 1);
+                         "--view", (dir_ / "cylanim.json").string(), "-o", (dir_ / "cylanim.png").string()},
+                        &log),
+            1);
   EXPECT_NE(log.find("animation: this scene has no time surfaces"), std::string::npos) << log;
   const auto with = load("cylview"), without = load("plain");
   long reddish = 0;
@@ -503,21 +579,22 @@ TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
   std::ofstream(dir_ / "t.json") << R"({"name":"t","field":{"kind":"vdb","file":"t.vdb","grid":"V","scalar_grid":"T"},
       "resolution":[24,24,24],"lic":{"method":"fast","length_voxels":3},
       "view":{"eye":[0.48,0.48,3.2],"target":[0.48,0.48,0.48],"up":[0,1,0]}})";
-  const std::string frame = R"("render":{"width":96,"height":96,"background":[0,0,0]},"transfer_function":{"preset":"opaque"})";
+  const std::string frame =
+      R"("render":{"width":96,"height":96,"background":[0,0,0]},"transfer_function":{"preset":"opaque"})";
   std::ofstream(dir_ / "all.json") << "{" << frame << R"(,"voi":{"field":"T","min":300,"max":1000}})";
   std::ofstream(dir_ / "cold.json") << "{" << frame << R"(,"voi":{"field":"T","min":300,"max":355}})";
   std::ofstream(dir_ / "speed.json") << "{" << frame << R"(,"voi":{"field":"speed","min":0,"max":9}})";
   std::ofstream(dir_ / "above.json") << "{" << frame << R"(,"voi":{"field":"T","min":2000,"max":3000}})";
   // Fusion alone (the LIC's table transparent): cold red, hot blue.
-  std::ofstream(dir_ / "fused.json")
-      << R"({"render":{"width":96,"height":96,"background":[0,0,0]},
+  std::ofstream(dir_ / "fused.json") << R"({"render":{"width":96,"height":96,"background":[0,0,0]},
              "transfer_function":{"color":[[0,1,1,1],[255,1,1,1]],"alpha":[[0,0],[255,0]]},
              "fusion":{"field":"T","color":[[0,1,0,0],[255,0,0,1]],"alpha":[[0,1],[255,1]]}})";
   std::string log;
   auto render = [&](const char* view) {
-    const int rc = run_process({VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render",
-                                (dir_ / "t.json").string(), "--view", (dir_ / (std::string(view) + ".json")).string(),
-                                "-o", (dir_ / (std::string(view) + ".png")).string()}, &log);
+    const int rc = run_process(
+        {VLIC_SERVER_BIN, "--cache", (dir_ / "cache").string(), "render", (dir_ / "t.json").string(), "--view",
+         (dir_ / (std::string(view) + ".json")).string(), "-o", (dir_ / (std::string(view) + ".png")).string()},
+        &log);
     std::vector<std::uint8_t> px(96 * 96 * 3, 0);
     if (rc == 0) {
       auto in = OIIO::ImageInput::open((dir_ / (std::string(view) + ".png")).string());

@@ -94,13 +94,12 @@ class ServerFixture : public ::testing::Test {
     posix_spawn_file_actions_adddup2(&fa, out[1], STDOUT_FILENO);
     posix_spawn_file_actions_addclose(&fa, out[0]);
     if (capture_log_) {
-      posix_spawn_file_actions_addopen(&fa, STDERR_FILENO, (dir_ / "server.log").c_str(),
-                                       O_WRONLY | O_CREAT | O_TRUNC, 0600);
+      posix_spawn_file_actions_addopen(&fa, STDERR_FILENO, (dir_ / "server.log").c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+                                       0600);
     }
-    std::vector<std::string> args = {
-        VLIC_SERVER_BIN, "--cache",  (dir_ / "cache").string(),  "serve",    "--scene",
-        "tiny",          "--scenes", (dir_ / "scenes").string(), "--listen", "127.0.0.1:0",
-        "--token-file",  token_file_};
+    std::vector<std::string> args = {VLIC_SERVER_BIN, "--cache",  (dir_ / "cache").string(),  "serve",    "--scene",
+                                     "tiny",          "--scenes", (dir_ / "scenes").string(), "--listen", "127.0.0.1:0",
+                                     "--token-file",  token_file_};
     args.insert(args.end(), extra_args_.begin(), extra_args_.end());
     args.insert(args.begin(), prefix_args_.begin(), prefix_args_.end());
     std::vector<char*> argv;
@@ -167,7 +166,7 @@ class ServerFixture : public ::testing::Test {
   static inline pid_t server_pid_ = 0;
   static inline int port_ = 0;
   static inline FILE* server_stdout_ = nullptr;
-  static inline std::string viewer_line_;  // "vlic-server: open http://...#token=..."
+  static inline std::string viewer_line_;              // "vlic-server: open http://...#token=..."
   static inline std::vector<std::string> extra_args_;  // more `serve` flags, set before SetUpTestSuite
   // A command the server runs under (its path first), e.g. prlimit: set before SetUpTestSuite.
   static inline std::vector<std::string> prefix_args_;
@@ -285,8 +284,8 @@ struct RawClient {
   /// The binary frame read last, decoded (its image points into `buf`).
   std::optional<protocol::Frame> frame() const {
     if (!ws.got_binary()) return std::nullopt;
-    auto d = protocol::decode_frame(std::span<const std::uint8_t>(
-        static_cast<const std::uint8_t*>(buf.data().data()), buf.size()));
+    auto d = protocol::decode_frame(
+        std::span<const std::uint8_t>(static_cast<const std::uint8_t*>(buf.data().data()), buf.size()));
     if (!std::holds_alternative<protocol::Frame>(d)) return std::nullopt;
     return std::get<protocol::Frame>(d);
   }

@@ -36,13 +36,12 @@ class SessionsTest : public ServerFixture {
 constexpr int kSmallReceiveBuffer = 4096;
 
 std::string render_msg(std::int64_t id, int width, int height) {
-  return R"({"v":1,"id":)" + std::to_string(id) + R"(,"type":"render","width":)" +
-         std::to_string(width) + R"(,"height":)" + std::to_string(height) + "}";
+  return R"({"v":1,"id":)" + std::to_string(id) + R"(,"type":"render","width":)" + std::to_string(width) +
+         R"(,"height":)" + std::to_string(height) + "}";
 }
 
 // The fraction of pixels in which some channel differs by more than `tolerance`.
-double differing_fraction(const std::vector<std::uint8_t>& a, const std::vector<std::uint8_t>& b,
-                          int tolerance) {
+double differing_fraction(const std::vector<std::uint8_t>& a, const std::vector<std::uint8_t>& b, int tolerance) {
   if (a.size() != b.size() || a.empty()) return 1.0;
   constexpr std::size_t kChannels = 4;  // frames are RGBA
   std::size_t differ = 0;
@@ -129,8 +128,8 @@ TEST_F(SessionsTest, ConcurrentClientsGetTheFramesOfTheirOwnViews) {
     ASSERT_EQ(alone[i].size(), std::size_t(kWidth) * kHeight * 4) << "client " << i;
     for (int r = 0; r < kRounds; ++r) {
       EXPECT_TRUE(together[i][r] == alone[i])
-          << "client " << i << ", round " << r << ": "
-          << differing_fraction(together[i][r], alone[i], 0) << " of the pixels differ";
+          << "client " << i << ", round " << r << ": " << differing_fraction(together[i][r], alone[i], 0)
+          << " of the pixels differ";
     }
   }
 
@@ -292,8 +291,7 @@ TEST_F(SessionsTest, AClientThatNeverReadsDoesNotHoldUpAnother) {
   // 200 MiB: a generous bound (allocator noise included) on what the server may hold
   // for A, whose queue has at most 16 frames, 8 MiB beyond the first, and 1 MiB of replies.
   const long rss_after = vm_rss_kib(server_pid_);
-  EXPECT_LT(rss_after - rss_before, 200L * 1024)
-      << "KiB before " << rss_before << ", after " << rss_after;
+  EXPECT_LT(rss_after - rss_before, 200L * 1024) << "KiB before " << rss_before << ", after " << rss_after;
 
   // The server drops A once a frame has stayed unwritten for the write timeout (3 s here),
   // without A reading anything meanwhile (a client that reads again in time is only slow).
@@ -309,8 +307,7 @@ TEST_F(SessionsTest, AClientThatNeverReadsDoesNotHoldUpAnother) {
   beast::error_code ec;
   const std::size_t a_bytes = a.drain_for(30s, ec);
   EXPECT_TRUE(ec == net::error::eof || ec == net::error::connection_reset)
-      << "A's connection "
-      << (ec == net::error::timed_out ? "stayed open" : "ended with " + ec.message()) << " after "
+      << "A's connection " << (ec == net::error::timed_out ? "stayed open" : "ended with " + ec.message()) << " after "
       << a_bytes << " bytes; A sent " << a_sent << " requests";
   // B goes on.
   b.send(render_msg(2000, 64, 48));

@@ -7,8 +7,8 @@
 
 #include <gtest/gtest.h>
 
-#include <cstdio>
 #include <tbb/global_control.h>
+#include <cstdio>
 
 #include <cmath>
 #include <numbers>
@@ -41,7 +41,8 @@ double circle_error(const StreamlineOptions& opt, double r0, long* evals = nullp
 
 double rms_diff(const ScalarVolume& a, const ScalarVolume& b) {
   double s = 0;
-  for (std::size_t i = 0; i < a.size(); ++i) s += double(a.values()[i] - b.values()[i]) * (a.values()[i] - b.values()[i]);
+  for (std::size_t i = 0; i < a.size(); ++i)
+    s += double(a.values()[i] - b.values()[i]) * (a.values()[i] - b.values()[i]);
   return std::sqrt(s / a.size());
 }
 
@@ -109,7 +110,8 @@ TEST(Dp54, HillVortexStreamFunctionIsConserved) {
   ASSERT_EQ(line.status, StreamlineStatus::kOk);
   const double psi0 = hill_stream_function(seedw, c, a, 1.0);
   double worst = 0;
-  for (const auto& p : line.points) worst = std::max(worst, std::abs(hill_stream_function(f.to_world(p), c, a, 1.0) - psi0));
+  for (const auto& p : line.points)
+    worst = std::max(worst, std::abs(hill_stream_function(f.to_world(p), c, a, 1.0) - psi0));
   EXPECT_LT(worst / std::abs(psi0), 1e-6);
 }
 
@@ -149,8 +151,8 @@ TEST(Integrators, Rk4ReachesFullLengthOnAStiffFieldAndStopsOnlyAtRealCriticalPoi
     StreamlineOptions opt;
     opt.length_voxels = 30.0f;
     const auto rk4 = trace(f, seed, +1, opt);
-    EXPECT_EQ(rk4.status, StreamlineStatus::kOk) << "k " << k << ": " << to_string(rk4.status) << " after "
-                                                 << rk4.points.size() << " points";
+    EXPECT_EQ(rk4.status, StreamlineStatus::kOk)
+        << "k " << k << ": " << to_string(rk4.status) << " after " << rk4.points.size() << " points";
     ASSERT_EQ(rk4.points.size(), 61u) << "k " << k;
     StreamlineOptions ref = opt;
     ref.integrator = Integrator::kDp54;
@@ -159,7 +161,8 @@ TEST(Integrators, Rk4ReachesFullLengthOnAStiffFieldAndStopsOnlyAtRealCriticalPoi
     const auto dp = trace(f, seed, +1, ref);
     ASSERT_EQ(dp.points.size(), 61u) << "k " << k;
     double worst = 0;
-    for (std::size_t i = 0; i < rk4.points.size(); ++i) worst = std::max(worst, glm::length(rk4.points[i] - dp.points[i]));
+    for (std::size_t i = 0; i < rk4.points.size(); ++i)
+      worst = std::max(worst, glm::length(rk4.points[i] - dp.points[i]));
     EXPECT_LT(worst, 0.05) << "k " << k << ": RK4's line is off the DP5(4) line by " << worst << " voxels";
   }
   // A sink (v = -(p - c)): lines that reach the centre end there, as critical points.
@@ -211,8 +214,10 @@ TEST(Integrators, Rk4JustBeyondItsStabilityBoundStaysOnTheAttractingLine) {
         if (2 * i >= rk4.points.size()) settled = std::max(settled, std::abs(rk4.points[i].y - dp.points[i].y));
       }
     }
-    std::printf("k %.0f, h %.2f (h lambda %.2f): RK4 off the DP5(4) line by at most %.2e voxels, %.2e across it "
-                "on its second half\n", c.k, c.h, c.h * c.k / 64, worst, settled);
+    std::printf(
+        "k %.0f, h %.2f (h lambda %.2f): RK4 off the DP5(4) line by at most %.2e voxels, %.2e across it "
+        "on its second half\n",
+        c.k, c.h, c.h * c.k / 64, worst, settled);
     EXPECT_LT(settled, 1e-3);
     EXPECT_LT(worst, 0.05);
   }
@@ -336,7 +341,8 @@ TEST(Lic, ScaleInvarianceForBothMethods) {
       // directions agree to that, and so do the streamlines over 8 steps: 1e-5 leaves
       // two orders of margin, while a failed normalisation gives O(1) differences.
       double worst = 0;
-      for (std::size_t i = 0; i < r.size(); ++i) worst = std::max(worst, double(std::abs(r.values()[i] - ref.values()[i])));
+      for (std::size_t i = 0; i < r.size(); ++i)
+        worst = std::max(worst, double(std::abs(r.values()[i] - ref.values()[i])));
       EXPECT_LT(worst, 1e-5) << (fast ? "fast" : "direct") << " scale " << s;
     }
   }

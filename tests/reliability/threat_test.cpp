@@ -50,9 +50,10 @@ TEST_F(AuthTest, TheSessionLimitRefusesAtTheUpgradeAndFreesOnClose) {
   b.hello(token_);
   // Refused at the upgrade, before any WebSocket exists (a race of hellos past it is
   // answered too_many_sessions, as the unit tests of Session check).
-  EXPECT_EQ(http_status_line(port_, "GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n"
-                                    "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-                                    "Sec-WebSocket-Version: 13\r\n\r\n"),
+  EXPECT_EQ(http_status_line(port_,
+                             "GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n"
+                             "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                             "Sec-WebSocket-Version: 13\r\n\r\n"),
             "HTTP/1.1 503 Service Unavailable");
   a->send(R"({"v":1,"id":9,"type":"bye"})");
   EXPECT_NE(a->read().find("\"bye\""), std::string::npos);
@@ -233,11 +234,13 @@ TEST_F(InputTest, SceneLinksMayNotLeaveTheScenesDirectory) {
 // Row "HTTP: 404s": unknown paths, traversal and absolute-form targets.
 TEST_F(InputTest, UnknownPathsAre404AndTraversalFindsNothing) {
   for (const char* target : {"/nope", "/../../etc/passwd", "/%2e%2e/%2e%2e/etc/passwd", "/app.js/x", "//etc/passwd"}) {
-    EXPECT_EQ(http_status_line(port_, std::string("GET ") + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"),
+    EXPECT_EQ(http_status_line(
+                  port_, std::string("GET ") + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"),
               "HTTP/1.1 404 Not Found")
         << target;
   }
-  EXPECT_EQ(http_status_line(port_, "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"), "HTTP/1.1 200 OK");
+  EXPECT_EQ(http_status_line(port_, "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"),
+            "HTTP/1.1 200 OK");
 }
 
 // Row "HTTP: slow-loris": a client that dribbles its request line and headers a byte at a
@@ -254,7 +257,8 @@ TEST_F(InputTest, ASlowLorisRequestIsCutOffAtItsDeadline) {
     net::write(s, net::buffer(&request[i], 1), ec);
     cut = static_cast<bool>(ec);
     if (i == 20) {
-      EXPECT_EQ(http_status_line(port_, "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"), "HTTP/1.1 200 OK");
+      EXPECT_EQ(http_status_line(port_, "GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"),
+                "HTTP/1.1 200 OK");
     }
     // Is the connection closed yet? (a closed socket reads EOF at once)
     s.non_blocking(true);
@@ -316,10 +320,10 @@ TEST(FaultTest, NoEglIsAClearErrorAndExitOne) {
   std::ofstream(dir / "scenes" / "t.json") << R"({"name":"t","resolution":[16,16,16],"lic":{"length_voxels":3}})";
   std::string log;
   ::setenv("__EGL_VENDOR_LIBRARY_FILENAMES", (dir / "none.json").c_str(), 1);
-  const int rc = run_process({VLIC_SERVER_BIN, "--cache", (dir / "cache").string(), "serve", "--scene", "t",
-                              "--scenes", (dir / "scenes").string(), "--listen", "127.0.0.1:0", "--token-file",
-                              (dir / "token").string()},
-                             &log);
+  const int rc =
+      run_process({VLIC_SERVER_BIN, "--cache", (dir / "cache").string(), "serve", "--scene", "t", "--scenes",
+                   (dir / "scenes").string(), "--listen", "127.0.0.1:0", "--token-file", (dir / "token").string()},
+                  &log);
   ::unsetenv("__EGL_VENDOR_LIBRARY_FILENAMES");
   EXPECT_EQ(rc, 1) << log;
   EXPECT_NE(log.find("EGL"), std::string::npos) << log;
@@ -339,8 +343,17 @@ TEST(FaultTest, AKilledBakeLeavesNoPartialBundle) {
   fs::create_directories(dir / "cache" / "k-0000000000000000.tmp-999999999");
   std::ofstream(dir / "cache" / "k-0000000000000000.tmp-999999999" / "lic.vdb") << "half a file";
   // Mid-bake: killed once it reports progress.
-  std::vector<std::string> args = {VLIC_SERVER_BIN, "--cache", (dir / "cache").string(), "serve", "--scene", "k",
-                                   "--scenes", (dir / "scenes").string(), "--listen", "127.0.0.1:0", "--token-file",
+  std::vector<std::string> args = {VLIC_SERVER_BIN,
+                                   "--cache",
+                                   (dir / "cache").string(),
+                                   "serve",
+                                   "--scene",
+                                   "k",
+                                   "--scenes",
+                                   (dir / "scenes").string(),
+                                   "--listen",
+                                   "127.0.0.1:0",
+                                   "--token-file",
                                    (dir / "token").string()};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
@@ -367,10 +380,10 @@ TEST(FaultTest, AKilledBakeLeavesNoPartialBundle) {
   ASSERT_NE(seen.find("bake lic: 20%"), std::string::npos) << seen;
   // The next run bakes from the start and tidies up: one bundle, no partial one.
   std::string log;
-  ASSERT_EQ(run_process({VLIC_SERVER_BIN, "--cache", (dir / "cache").string(), "bake",
-                         (dir / "scenes" / "k.json").string()},
-                        &log),
-            0)
+  ASSERT_EQ(
+      run_process({VLIC_SERVER_BIN, "--cache", (dir / "cache").string(), "bake", (dir / "scenes" / "k.json").string()},
+                  &log),
+      0)
       << log;
   int bundles = 0, partial = 0;
   for (const auto& e : fs::directory_iterator(dir / "cache")) {

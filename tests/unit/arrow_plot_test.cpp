@@ -81,9 +81,7 @@ double plane_coord(const flow::Placement& pl, const ArrowPlane& plane, int a, gl
     if (m == a) continue;
     rest += plane.normal[m] * (pl.origin[m] + (p[m] + 0.5) * pl.spacing[m] - plane.point[m]);
   }
-  return (-rest - plane.normal[a] * (pl.origin[a] - plane.point[a])) /
-             (plane.normal[a] * pl.spacing[a]) -
-         0.5;
+  return (-rest - plane.normal[a] * (pl.origin[a] - plane.point[a])) / (plane.normal[a] * pl.spacing[a]) - 0.5;
 }
 
 void expect_finite_mesh(const ArrowMesh& mesh) {
@@ -189,8 +187,7 @@ TEST(ArrowPlot, ObliquePlaneGivesOnePositionPerColumnWithinHalfAVoxel) {
     ArrowPlane plane;
     plane.stride = 1;
     plane.normal = c.normal;
-    plane.point =
-        c.pl.origin + 0.5 * glm::dvec3(c.dims.vec()) * c.pl.spacing + glm::dvec3(0.13, -0.07, 0.21);
+    plane.point = c.pl.origin + 0.5 * glm::dvec3(c.dims.vec()) * c.pl.spacing + glm::dvec3(0.13, -0.07, 0.21);
     const auto got = scan_convert_plane(c.dims, c.pl, plane);
     const int u = c.axis == 0 ? 1 : 0, v = c.axis == 2 ? 1 : 2;
     // Independently: every column whose nearest index lies inside gets exactly one position.
@@ -407,9 +404,9 @@ TEST(ArrowPlot, FastestArrowIsRedSlowestBlue) {
       }
       EXPECT_EQ(n, static_cast<std::size_t>(kArrowVertices));
       EXPECT_EQ(seen.size(), 1u);  // one colour per arrow
-      out.push_back(seen.empty() ? glm::vec3(-1.0f)
-                                 : glm::vec3(std::get<0>(*seen.begin()), std::get<1>(*seen.begin()),
-                                             std::get<2>(*seen.begin())));
+      out.push_back(
+          seen.empty() ? glm::vec3(-1.0f)
+                       : glm::vec3(std::get<0>(*seen.begin()), std::get<1>(*seen.begin()), std::get<2>(*seen.begin())));
     }
     return out;
   };
@@ -558,17 +555,11 @@ TEST(ArrowPlot, CheckArrowPlaneNamesTheBadField) {
                        }),
                        "placement.origin"));
   // Grids, fields and boxes the mesh cannot hold.
-  EXPECT_TRUE(contains(message_of([&] {
-                         (void)scan_convert_plane({0, 2, 2}, {}, ArrowPlane{});
-                       }),
-                       "dims"));
-  EXPECT_TRUE(
-      contains(message_of([&] { (void)build_arrows(flow::VectorVolume{}, {}, ArrowPlane{}); }),
-               "no voxels"));
+  EXPECT_TRUE(contains(message_of([&] { (void)scan_convert_plane({0, 2, 2}, {}, ArrowPlane{}); }), "dims"));
+  EXPECT_TRUE(contains(message_of([&] { (void)build_arrows(flow::VectorVolume{}, {}, ArrowPlane{}); }), "no voxels"));
   const flow::Placement huge{{1e38, 0.0, 0.0}, {1.0, 1.0, 1.0}};
   const flow::VectorVolume one({2, 2, 2}, glm::vec3(1.0f));
-  EXPECT_TRUE(contains(message_of([&] { (void)build_arrows(one, huge, ArrowPlane{}); }),
-                       "single precision"));
+  EXPECT_TRUE(contains(message_of([&] { (void)build_arrows(one, huge, ArrowPlane{}); }), "single precision"));
 }
 
 TEST(ArrowPlot, MeshIsFiniteIndexedDeduplicatedAndFacesOutwards) {
@@ -608,8 +599,7 @@ TEST(ArrowPlot, MeshIsFiniteIndexedDeduplicatedAndFacesOutwards) {
     const auto& a = mesh.vertices[mesh.indices[3 * t]];
     const auto& b = mesh.vertices[mesh.indices[3 * t + 1]];
     const auto& c = mesh.vertices[mesh.indices[3 * t + 2]];
-    const glm::dvec3 face =
-        glm::cross(glm::dvec3(b.position - a.position), glm::dvec3(c.position - a.position));
+    const glm::dvec3 face = glm::cross(glm::dvec3(b.position - a.position), glm::dvec3(c.position - a.position));
     ASSERT_GT(glm::length(face), 0.0) << "degenerate triangle " << t;
     EXPECT_GT(glm::dot(face, glm::dvec3(a.normal + b.normal + c.normal)), 0.0) << "triangle " << t;
   }
@@ -617,8 +607,7 @@ TEST(ArrowPlot, MeshIsFiniteIndexedDeduplicatedAndFacesOutwards) {
   int want = 0;
   for (const auto& p : scan_convert_plane(dims, pl, plane)) {
     const glm::vec3 v = field.at(p.x, p.y, p.z);
-    if (std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z) && glm::length(v) > 0.0f)
-      ++want;
+    if (std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z) && glm::length(v) > 0.0f) ++want;
   }
   EXPECT_EQ(mesh.arrows, want);
   // Deterministic: a value, equal when built again.

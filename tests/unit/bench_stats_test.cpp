@@ -64,7 +64,7 @@ TEST(BenchStats, SummaryOverClients) {
   EXPECT_EQ(f.beyond_render_p50_ms, 6);  // per frame: 4, 6, 13, 22
   EXPECT_DOUBLE_EQ(f.bytes_mean, 1750.0);
   EXPECT_EQ(f.encode_over_render, 1u);  // the 30 ms frame: encode 9 > render 8
-  EXPECT_EQ(f.worst_encode_ms, 9);         // and the largest encode / render (9 / 8, then b's 2 / 7)
+  EXPECT_EQ(f.worst_encode_ms, 9);      // and the largest encode / render (9 / 8, then b's 2 / 7)
   EXPECT_EQ(f.worst_encode_render_ms, 8);
   EXPECT_EQ(f.worst_latency_ms, 30);  // the slowest frame, with its render and encode
   EXPECT_EQ(f.worst_latency_render_ms, 8);

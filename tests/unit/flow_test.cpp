@@ -20,7 +20,9 @@ using namespace vlic::flow;
 
 namespace {
 
-VectorVolume constant_field(Dims d, glm::vec3 v) { return VectorVolume(d, v); }
+VectorVolume constant_field(Dims d, glm::vec3 v) {
+  return VectorVolume(d, v);
+}
 
 double mean_abs_neighbour_diff(const ScalarVolume& v, int axis, int margin) {
   const Dims d = v.dims();

@@ -53,9 +53,10 @@ TEST(Manifest, ErrorsAreThoseOfReadBundle) {
   EXPECT_EQ(manifest_error_of(with(kManifest, "[4,3,2]", "[100000,2,2]")), "/b: manifest.dims: out of range");
   EXPECT_EQ(manifest_error_of(with(kManifest, "\"hi\":0.75", "\"hi\":0.25")),
             "/b: manifest.quantize: need finite lo < hi");
-  EXPECT_EQ(manifest_error_of(with(kManifest, "\"bytes\":123", "\"bytes\":\"123\"")).rfind(
-                "/b/manifest.json: malformed manifest: ", 0),
+  EXPECT_EQ(manifest_error_of(with(kManifest, "\"bytes\":123", "\"bytes\":\"123\""))
+                .rfind("/b/manifest.json: malformed manifest: ", 0),
             0u);
-  EXPECT_EQ(manifest_error_of("[]"), "/b/manifest.json: malformed manifest: "
-                                     "[json.exception.type_error.306] cannot use value() with array");
+  EXPECT_EQ(manifest_error_of("[]"),
+            "/b/manifest.json: malformed manifest: "
+            "[json.exception.type_error.306] cannot use value() with array");
 }

@@ -103,7 +103,8 @@ TEST(ReduceLevels, EquallySpacedLevelsEquallyFilledAndOrderKept) {
     // Order is kept: a larger input never gets a smaller level.
     std::vector<std::size_t> order(r.size());
     for (std::size_t q = 0; q < order.size(); ++q) order[q] = q;
-    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return white.values()[a] < white.values()[b]; });
+    std::sort(order.begin(), order.end(),
+              [&](std::size_t a, std::size_t b) { return white.values()[a] < white.values()[b]; });
     for (std::size_t q = 1; q < order.size(); ++q) ASSERT_LE(r.values()[order[q - 1]], r.values()[order[q]]);
   }
   // Sparse noise keeps its background at 0 and its centres at 1.
@@ -142,7 +143,7 @@ TEST(Quantize, TailWindowKeepsTheBackgroundAtTheBottomAndTheStreaksUnclipped) {
   EXPECT_NEAR(double(h[1]), 12009.0, 1.0);
   // Level 255: the 4 tail values above the 99.9% point and the 8 within half a level of it.
   EXPECT_LE(h[255], 13u);
-  EXPECT_EQ(h[0], 2u);      // the NaN and the masked voxel
+  EXPECT_EQ(h[0], 2u);  // the NaN and the masked voxel
   // mean +- 2.5 sigma wastes the levels below the background and clips the tail.
   const QuantizeWindow g = contrast_window(v, 2.5f, &mask);
   EXPECT_LT(g.lo, w.lo);

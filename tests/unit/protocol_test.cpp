@@ -49,8 +49,8 @@ TEST(Codec, RequestsRoundTrip) {
       {27, ByeCmd{}},
       {29, SceneListCmd{}},
       {30, LoadSceneCmd{"disk_2-B"}},
-      {32, CameraCmd{std::nullopt, std::nullopt, Vec3{0, 0, 1}, std::nullopt, std::nullopt, std::nullopt,
-                     CameraFit::kBox}},
+      {32,
+       CameraCmd{std::nullopt, std::nullopt, Vec3{0, 0, 1}, std::nullopt, std::nullopt, std::nullopt, CameraFit::kBox}},
       {33, CameraCmd{std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt,
                      CameraFit::kScene}},
   };
@@ -67,7 +67,8 @@ TEST(Codec, RepliesRoundTrip) {
       {2, Ok{}},
       {std::nullopt, ErrorReply{"bad_json", "not valid JSON"}},
       {5, SceneInfo{"cavity", {128, 64, 32}, {0, 0, 0}, {0.25, 0.5, 1.0}, {"lic", "voi"}, 0, {3, 0, 7}}},
-      {5, SceneInfo{"disk", {4, 4, 4}, {0, 0, 0}, {1, 1, 1}, {"lic", "Temp"}, 0, {}, ScalarInfo{"Temp", 293.5, 912.25}}},
+      {5,
+       SceneInfo{"disk", {4, 4, 4}, {0, 0, 0}, {1, 1, 1}, {"lic", "Temp"}, 0, {}, ScalarInfo{"Temp", 293.5, 912.25}}},
       {6, Stats{12, 34567, 18.5, 1.25, 220, 0.75, 40, 269, 99, 3, 21.5}},
       {7, Bye{"client"}},
       {8, SceneList{{{"cavity", true, true}, {"disk", false, false}}, "cavity"}},
@@ -193,12 +194,16 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"transfer_function","preset":"opaque","alpha":[[0,1]])", "not both");
   bad(R"("type":"transfer_function","color":[[0,0,0,0]])", "both color and alpha");
   bad(R"("type":"transfer_function","color":[[0,0,0,0]],"alpha":[])", "transfer_function.alpha: needs 1 to 256");
-  bad(R"("type":"transfer_function","color":[[0,0,0]],"alpha":[[0,1]])", "transfer_function.color[0]: not an array of 4");
-  bad(R"("type":"transfer_function","color":[[0,0,0,2]],"alpha":[[0,1]])", "transfer_function.color[0][3]: out of range");
-  bad(R"("type":"transfer_function","color":[[300,0,0,0]],"alpha":[[0,1]])", "transfer_function.color[0][0]: out of range");
+  bad(R"("type":"transfer_function","color":[[0,0,0]],"alpha":[[0,1]])",
+      "transfer_function.color[0]: not an array of 4");
+  bad(R"("type":"transfer_function","color":[[0,0,0,2]],"alpha":[[0,1]])",
+      "transfer_function.color[0][3]: out of range");
+  bad(R"("type":"transfer_function","color":[[300,0,0,0]],"alpha":[[0,1]])",
+      "transfer_function.color[0][0]: out of range");
   bad(R"("type":"transfer_function","color":[[0,0,0,0]],"alpha":[[50,1],[20,0]])",
       "transfer_function.alpha[1][0]: below the x");
-  bad(R"("type":"transfer_function","color":[[0,0,0,0]],"alpha":[[0,"a"]])", "transfer_function.alpha[0][1]: not a number");
+  bad(R"("type":"transfer_function","color":[[0,0,0,0]],"alpha":[[0,"a"]])",
+      "transfer_function.alpha[0][1]: not a number");
   std::string many = R"("type":"transfer_function","color":[[0,0,0,0]],"alpha":[)";
   for (int i = 0; i < 257; ++i) many += std::string(i ? "," : "") + "[0,0]";
   bad(many + "]", "needs 1 to 256 points, has 257", "too_large");
@@ -208,7 +213,8 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"clip_plane")", "clip_plane.planes: missing");
   bad(R"("type":"clip_plane","planes":[{"normal":[0,0,0],"offset":1}])", "clip_plane.planes[0].normal: is zero");
   bad(R"("type":"clip_plane","planes":[{"normal":[1,0,0]}])", "clip_plane.planes[0].offset: missing");
-  bad(R"("type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0,"side":1}])", "clip_plane.planes[0].side: unknown field");
+  bad(R"("type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0,"side":1}])",
+      "clip_plane.planes[0].side: unknown field");
   bad(R"("type":"clip_plane","planes":[{},{},{},{},{},{},{}])", "7 planes, at most 6", "too_large");
   bad(R"("type":"render","method":"splat")", "render.method: must be");
   bad(R"("type":"render","reduction":9)", "render.reduction: out of range");
@@ -316,7 +322,9 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   e = std::get<DecodeError>(decode_view(R"({"render":{"width":0}})"));
   EXPECT_EQ(e.message, "render.width: out of range: 0 not in [1, 4096]");
   e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
-  EXPECT_EQ(e.message, "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, fusion, surface, clip_geometry, animation)");
+  EXPECT_EQ(e.message,
+            "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, "
+            "fusion, surface, clip_geometry, animation)");
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
 }
 
@@ -325,7 +333,8 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
 TEST(Codec, SceneInfoCarriesCameraAndTables) {
   SceneInfo si{"disk", {64, 64, 112}, {-10, -10, -5}, {0.3125, 0.3125, 0.125}, {"lic"}, 0, {1, 2, 3}};
   si.camera = CameraState{{34.3, -41.1, 15.5}, {0, 0, 0.08}, {0, 0, 1}, 30, false, 1};
-  si.transfer_function = TransferFunctionCmd{std::nullopt, {{48, {0, 0, 0}}, {208, {1, 0.97, 0.9}}}, {{48, 0.2}, {208, 0.35}}};
+  si.transfer_function =
+      TransferFunctionCmd{std::nullopt, {{48, {0, 0, 0}}, {208, {1, 0.97, 0.9}}}, {{48, 0.2}, {208, 0.35}}};
   si.presets = {{"opaque", TransferFunctionCmd{std::nullopt, {{10, {0, 0, 0}}}, {{10, 0.25}, {90, 0.6}}}},
                 {"semi-transparent", TransferFunctionCmd{std::nullopt, {{0, {1, 1, 1}}}, {{50, 0}, {255, 0.35}}}}};
   const std::string text = encode_reply({5, si});
@@ -351,6 +360,7 @@ TEST(Codec, DuplicateKeysAreRefused) {
   // In a nested object too; the same key in two objects is fine.
   EXPECT_EQ(error_of(R"({"v":1,"id":4,"type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0,"offset":1}]})").code,
             code::kBadMessage);
-  auto ok = decode_request(R"({"v":1,"id":5,"type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0},{"normal":[0,1,0],"offset":1}]})");
+  auto ok = decode_request(
+      R"({"v":1,"id":5,"type":"clip_plane","planes":[{"normal":[1,0,0],"offset":0},{"normal":[0,1,0],"offset":1}]})");
   EXPECT_TRUE(std::holds_alternative<Request>(ok));
 }

@@ -1,9 +1,9 @@
 // Renderer parts that need no GL context.
-#include "vlic/renderer/gl_object.h"
 #include "vlic/renderer/renderer.h"
-#include "vlic/renderer/slice_geometry.h"
 #include "vlic/renderer/classify.h"
 #include "vlic/renderer/cpu_reference.h"
+#include "vlic/renderer/gl_object.h"
+#include "vlic/renderer/slice_geometry.h"
 #include "vlic/renderer/transfer_function.h"
 
 #include <gtest/gtest.h>
@@ -22,12 +22,14 @@ static_assert(!std::is_copy_constructible_v<GlTexture>);
 static_assert(!std::is_copy_assignable_v<GlTexture>);
 static_assert(std::is_nothrow_move_constructible_v<GlTexture>);
 static_assert(std::is_nothrow_move_assignable_v<GlBuffer>);
-static_assert(!std::is_default_constructible_v<GlProgram>);  // explicit NoCreate needed
+static_assert(!std::is_default_constructible_v<GlProgram>);    // explicit NoCreate needed
 static_assert(!std::is_constructible_v<GlTexture, unsigned>);  // adopt() only
 
 namespace {
 int deleted = 0;
-void count_delete(unsigned) { ++deleted; }
+void count_delete(unsigned) {
+  ++deleted;
+}
 using Counted = GlObject<count_delete>;
 
 double polygon_area(const std::vector<glm::dvec3>& p) {
@@ -252,7 +254,7 @@ TEST(TransferFunction, PiecewiseLinearWithStepsAndHeldEnds) {
   EXPECT_EQ(lut[100].a, 102);  // the step takes the later point: 0.4 * 255
   EXPECT_EQ(lut[150].a, 153);  // 0.6
   EXPECT_EQ(lut[255].a, 204);
-  EXPECT_EQ(lut[0].a, 0);      // outside the volume of interest
+  EXPECT_EQ(lut[0].a, 0);  // outside the volume of interest
   tf.alpha = {{0, 1.0}};
   EXPECT_EQ(make_lut(tf)[0].a, 0);
   tf.show_outside = true;
@@ -444,7 +446,7 @@ TEST(CpuReference, UniformSlabHasTheClosedFormColour) {
   view.background = glm::vec3(0.0f);
   view.camera.eye = {0.5, 0.5, 5.0};
   view.camera.target = {0.5, 0.5, 0.5};
-  view.camera.fov_deg = 2.0;  // nearly parallel rays: depth 10 voxels for every pixel
+  view.camera.fov_deg = 2.0;                     // nearly parallel rays: depth 10 voxels for every pixel
   for (auto& e : view.lut) e = {255, 0, 0, 51};  // a = 0.2
   const ImageF img = render_reference(v, pl, view, {}, {0.01});
   const double expect = 1.0 - std::pow(0.8, 10.0);

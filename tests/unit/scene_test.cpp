@@ -1,8 +1,8 @@
 #include "scene_error.h"
+#include "vlic/flow/voi.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/scene/scene_desc.h"
-#include "vlic/flow/voi.h"
 
 #include <gtest/gtest.h>
 
@@ -23,8 +23,7 @@ namespace {
 using test::scene_error_of;
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("vlic-scene-test-" + name + "-" +
-                                                  std::to_string(::getpid()));
+  const fs::path p = fs::temp_directory_path() / ("vlic-scene-test-" + name + "-" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
@@ -52,10 +51,8 @@ TEST(SceneDesc, ParsesDefaultsAndValues) {
 }
 
 TEST(SceneDesc, ErrorsNameThePathAndReason) {
-  EXPECT_EQ(scene_error_of(R"({"name":"a","lic":{"step_voxels":0}})"),
-            "lic.step_voxels: is 0, must be in (0, 4]");
-  EXPECT_EQ(scene_error_of(R"({"name":"a","resolution":[8,8,0]})"),
-            "resolution[2]: is 0, must be in [1, 4096]");
+  EXPECT_EQ(scene_error_of(R"({"name":"a","lic":{"step_voxels":0}})"), "lic.step_voxels: is 0, must be in (0, 4]");
+  EXPECT_EQ(scene_error_of(R"({"name":"a","resolution":[8,8,0]})"), "resolution[2]: is 0, must be in [1, 4096]");
   EXPECT_EQ(scene_error_of(R"({"name":"a","resolution":[4096,4096,4096]})").substr(0, 11), "resolution:");
   EXPECT_EQ(scene_error_of(R"({"name":"a","colour":1})"), "colour: unknown key");
   EXPECT_EQ(scene_error_of(R"({"name":"../etc"})"), "name: must match [A-Za-z0-9_-]{1,64}");
@@ -95,7 +92,8 @@ TEST(Bake, SparseNoiseKeepsItsBackgroundAtTheBottomAndItsStreaksUnclipped) {
   // about one streak voxel in a thousand saturates. mean +- 2.5 sigma put the floor below
   // every value (no voxel at level 1) and flattened the brightest 2 to 5% at 255.
   // The repository's scenes/ folder, found from this file (CMake passes absolute paths).
-  auto s = scene::load_scene_file(fs::path(__FILE__).parent_path().parent_path().parent_path() / "scenes" / "sparse.json");
+  auto s =
+      scene::load_scene_file(fs::path(__FILE__).parent_path().parent_path().parent_path() / "scenes" / "sparse.json");
   ASSERT_EQ(s.noise.kind, "sparse");
   s.resolution = {48, 48, 48};
   const scene::Bundle b = scene::bake(s);
@@ -123,7 +121,7 @@ TEST(Bundle, RoundTripsThroughOpenVdbAndManifest) {
   EXPECT_EQ(r.hash, b.hash);
   EXPECT_EQ(r.placement, b.placement);
   EXPECT_EQ(r.window, b.window);
-  EXPECT_EQ(r.lic, b.lic);    // float values bit for bit
+  EXPECT_EQ(r.lic, b.lic);  // float values bit for bit
   EXPECT_EQ(r.lic8, b.lic8);
   EXPECT_EQ(r.histogram, b.histogram);
   // load_or_bake finds it in the cache the second time.
@@ -321,7 +319,7 @@ TEST(VdbField, ResamplesWithItsTransformAndMasks) {
   ASSERT_TRUE(b.mask.has_value());
   EXPECT_EQ(b.mask->at(0, 0, 3), 0);  // the mask grid's 0 column
   EXPECT_EQ(b.mask->at(5, 5, 3), 1);
-  EXPECT_EQ(b.lic8.at(0, 0, 3), 0);   // outside the VOI: 8-bit 0
+  EXPECT_EQ(b.lic8.at(0, 0, 3), 0);  // outside the VOI: 8-bit 0
   EXPECT_GE(b.lic8.at(5, 5, 3), 1);
   fs::remove_all(dir);
 }
@@ -394,9 +392,12 @@ TEST(VdbField, FillValuesBecomeAMaskedRegionNotStreaks) {
   // GrADS-style undefined value: a block of voxels holds -2.56e33.
   const fs::path dir = temp_dir("fill");
   const float fill = -2.56e33f;
-  write_field_vdb(dir / "f.vdb", 16, 16, 4, [&](int i, int j, int) {
-    return (i >= 6 && i < 10 && j >= 6 && j < 10) ? openvdb::Vec3s(fill, fill, 0.0f) : openvdb::Vec3s(1, 0.2f, 0);
-  }, false);
+  write_field_vdb(
+      dir / "f.vdb", 16, 16, 4,
+      [&](int i, int j, int) {
+        return (i >= 6 && i < 10 && j >= 6 && j < 10) ? openvdb::Vec3s(fill, fill, 0.0f) : openvdb::Vec3s(1, 0.2f, 0);
+      },
+      false);
   const auto s = scene::parse_scene(
       R"({"name":"f","field":{"kind":"vdb","file":"f.vdb","grid":"V","undefined_value":-2.56e33},
           "resolution":[16,16,4],"lic":{"length_voxels":4}})",
@@ -416,7 +417,8 @@ TEST(VdbField, FillValuesBecomeAMaskedRegionNotStreaks) {
 TEST(VdbField, ScalarGridsTreatFillValuesAsUndefined) {
   const fs::path dir = temp_dir("scalarfill");
   const float fill = -2.56e33f;
-  write_field_vdb(dir / "f.vdb", 16, 16, 4, [](int, int, int) { return openvdb::Vec3s(1, 0.2f, 0); }, false);
+  write_field_vdb(
+      dir / "f.vdb", 16, 16, 4, [](int, int, int) { return openvdb::Vec3s(1, 0.2f, 0); }, false);
   {
     // The file again, with a float grid T = 10 + i holding the fill in a block.
     openvdb::io::File in((dir / "f.vdb").string());

@@ -153,8 +153,8 @@ TEST(Token, RefusesTokenFilesOthersCouldKnowAndLeavesForeignDirectoriesAlone) {
   EXPECT_EQ(st.st_mode & 07777, 01777u);
   // A readable token file (mode 0644, as another user's chosen token would be) is refused.
   std::ofstream(dir / "readable") << "0123456789abcdef0123\n";
-  fs::permissions(dir / "readable", fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read |
-                                        fs::perms::others_read);
+  fs::permissions(dir / "readable",
+                  fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read | fs::perms::others_read);
   try {
     (void)server::load_or_create_token(dir / "readable");
     ADD_FAILURE() << "a 0644 token file was used";
@@ -274,8 +274,9 @@ std::vector<std::uint8_t> idat_of(const std::vector<std::uint8_t>& png) {
 TEST(Encode, ParallelPngStripsJoinIntoOneValidStream) {
   std::uint32_t seed = 12345;
   auto next = [&] { return seed = seed * 1664525u + 1013904223u; };
-  for (const auto& [w, h, ch, strips] : {std::tuple{1, 1, 3, 4}, std::tuple{37, 11, 4, 4}, std::tuple{640, 400, 3, 4},
-                                        std::tuple{640, 400, 4, 7}, std::tuple{1, 4096, 3, 64}, std::tuple{300, 77, 3, 1}}) {
+  for (const auto& [w, h, ch, strips] :
+       {std::tuple{1, 1, 3, 4}, std::tuple{37, 11, 4, 4}, std::tuple{640, 400, 3, 4}, std::tuple{640, 400, 4, 7},
+        std::tuple{1, 4096, 3, 64}, std::tuple{300, 77, 3, 1}}) {
     std::vector<std::uint8_t> px(std::size_t(w) * h * ch);
     // Smooth plus noise, as a LIC frame is: the "up" filter and the strips both matter.
     for (std::size_t i = 0; i < px.size(); ++i) px[i] = static_cast<std::uint8_t>((i / (w * ch)) + (next() >> 29));
@@ -285,14 +286,15 @@ TEST(Encode, ParallelPngStripsJoinIntoOneValidStream) {
       const auto idat = idat_of(png);
       std::vector<std::uint8_t> raw(std::size_t(h) * (std::size_t(w) * ch + 1));
       uLongf raw_len = raw.size();
-      ASSERT_EQ(uncompress(raw.data(), &raw_len, idat.data(), idat.size()), Z_OK) << w << "x" << h << " level " << level;
+      ASSERT_EQ(uncompress(raw.data(), &raw_len, idat.data(), idat.size()), Z_OK)
+          << w << "x" << h << " level " << level;
       ASSERT_EQ(raw_len, raw.size());
       // And the decoder gives back every byte.
       std::vector<unsigned char> buf(png.begin(), png.end());
       OIIO::Filesystem::IOMemReader mem(buf.data(), buf.size());
       OIIO::ImageSpec config;
       config.attribute("oiio:UnassociatedAlpha", 1);  // the bytes as stored, not premultiplied
-      void* proxy = &mem;  // with a config, the proxy goes in it
+      void* proxy = &mem;                             // with a config, the proxy goes in it
       config.attribute("oiio:ioproxy", OIIO::TypeDesc::PTR, &proxy);
       auto in = OIIO::ImageInput::open("x.png", &config);
       ASSERT_TRUE(in) << OIIO::geterror();

@@ -1,20 +1,20 @@
 // The session logic against a fake transport, a fake render backend and an injected
 // clock: no socket, no GPU, no sleep.
+#include "vlic/server/session.h"
 #include "vlic/protocol/codec.h"
+#include "vlic/scene/field_source.h"
+#include "vlic/server/log_text.h"
 #include "vlic/server/render_pool.h"
 #include "vlic/server/render_queue.h"
 #include "vlic/server/scene_registry.h"
 #include "vlic/server/server.h"
-#include "vlic/server/session.h"
-#include "vlic/server/log_text.h"
-#include "vlic/scene/field_source.h"
 
-#include <glm/geometric.hpp>
-#include <glm/trigonometric.hpp>
 #include <gtest/gtest.h>
 #include <spdlog/sinks/ostream_sink.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
+#include <glm/geometric.hpp>
+#include <glm/trigonometric.hpp>
 
 #include <atomic>
 #include <condition_variable>
@@ -172,7 +172,9 @@ std::shared_ptr<const LoadedScene> fake_scene(const std::string& name, int time_
   return s;
 }
 
-std::string msg(const pr::RequestBody& b, std::int64_t id) { return pr::encode_request({id, b}); }
+std::string msg(const pr::RequestBody& b, std::int64_t id) {
+  return pr::encode_request({id, b});
+}
 
 struct Harness {
   FakeClock clock;
@@ -459,7 +461,7 @@ TEST(SceneRegistry, InitialCameraFramesTheBoxWithoutAView) {
   const auto e = initial_camera(v, box);
   EXPECT_EQ(e.eye, glm::dvec3(0, 0, 50));
   EXPECT_EQ(e.target, glm::dvec3(0, 0, 2));  // the box's centre
-  v.target_given = true;                      // both given: the file's view as it is
+  v.target_given = true;                     // both given: the file's view as it is
   EXPECT_EQ(initial_camera(v, box).target, glm::dvec3(0.5, 0.5, 0.5));
 }
 
@@ -739,9 +741,8 @@ TEST(SceneRegistry, ListsScenesByNameAndBakesOnceForTwoLoads) {
   EXPECT_EQ(names[1], (pr::SceneEntry{"small", true, true}));
   // Loaded: answered at once, on the calling thread.
   bool now = false;
-  reg.load("small", nullptr, [&](std::shared_ptr<const LoadedScene> s, const std::string&, const std::string&) {
-    now = s == got[0];
-  });
+  reg.load("small", nullptr,
+           [&](std::shared_ptr<const LoadedScene> s, const std::string&, const std::string&) { now = s == got[0]; });
   EXPECT_TRUE(now);
 
   // A scene nobody holds stays only while it is among the `keep_loaded` most recent.
@@ -859,10 +860,10 @@ TEST(Origin, OnlyListedOriginsMayOpenAWebSocket) {
   EXPECT_TRUE(origin_allowed("http://127.0.0.1:8765", allowed));
   EXPECT_TRUE(origin_allowed("HTTP://127.0.0.1:8765/", allowed));
   EXPECT_TRUE(origin_allowed("https://viewer.example.org", allowed));
-  EXPECT_FALSE(origin_allowed("http://127.0.0.1:8766", allowed));        // another port: another origin
-  EXPECT_FALSE(origin_allowed("http://viewer.example.org", allowed));    // another scheme
+  EXPECT_FALSE(origin_allowed("http://127.0.0.1:8766", allowed));      // another port: another origin
+  EXPECT_FALSE(origin_allowed("http://viewer.example.org", allowed));  // another scheme
   EXPECT_FALSE(origin_allowed("https://viewer.example.org.evil.io", allowed));
-  EXPECT_FALSE(origin_allowed("null", allowed));                         // sandboxed pages, files
+  EXPECT_FALSE(origin_allowed("null", allowed));  // sandboxed pages, files
   EXPECT_FALSE(origin_allowed("", allowed));
   EXPECT_FALSE(origin_allowed("http://127.0.0.1:8765", {}));
 }

@@ -38,8 +38,10 @@ struct MeshBuilder {
   }
   void tri(const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c) {
     const glm::dvec3 n = glm::cross(b - a, c - a);
-    if (glm::dot(n, (a + b + c) / 3.0 - inside) >= 0) mesh.triangles.push_back({vertex(a), vertex(b), vertex(c)});
-    else mesh.triangles.push_back({vertex(a), vertex(c), vertex(b)});
+    if (glm::dot(n, (a + b + c) / 3.0 - inside) >= 0)
+      mesh.triangles.push_back({vertex(a), vertex(b), vertex(c)});
+    else
+      mesh.triangles.push_back({vertex(a), vertex(c), vertex(b)});
   }
   // The quad spanned by `at(s, t)` for s, t in [0, m], in m x m quads of two triangles
   // each, the diagonals alternating.
@@ -86,8 +88,8 @@ TriMesh append(TriMesh a, const TriMesh& b) {
 // An icosahedron subdivided `levels` times, vertices on the sphere (convex).
 TriMesh icosphere(const glm::dvec3& c, double r, int levels) {
   const double g = (1.0 + std::sqrt(5.0)) / 2.0;
-  std::vector<glm::dvec3> v = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0}, {0, -1, g}, {0, 1, g},
-                               {0, -1, -g}, {0, 1, -g}, {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
+  std::vector<glm::dvec3> v = {{-1, g, 0},  {1, g, 0},  {-1, -g, 0}, {1, -g, 0}, {0, -1, g},  {0, 1, g},
+                               {0, -1, -g}, {0, 1, -g}, {g, 0, -1},  {g, 0, 1},  {-g, 0, -1}, {-g, 0, 1}};
   std::vector<std::array<int, 3>> f = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11},
                                        {1, 5, 9},  {5, 11, 4}, {11, 10, 2}, {10, 7, 6}, {7, 1, 8},
                                        {3, 9, 4},  {3, 4, 2},  {3, 2, 6},   {3, 6, 8},  {3, 8, 9},
@@ -129,9 +131,12 @@ ConvexCount convex_count(const TriMesh& m, Dims d, const Placement& pl, double m
           const glm::dvec3 n = glm::normalize(glm::cross(m.positions[t[1]] - a, m.positions[t[2]] - a));
           worst = std::max(worst, glm::dot(n, p - a));
         }
-        if (worst < -margin) ++c.inside;
-        else if (worst > margin) ++c.outside;
-        else ++c.ambiguous;
+        if (worst < -margin)
+          ++c.inside;
+        else if (worst > margin)
+          ++c.outside;
+        else
+          ++c.ambiguous;
       }
   return c;
 }
@@ -330,7 +335,9 @@ TEST(SubsetVoxelize, EmptyMeshAndBadInput) {
 
 namespace {
 const Box kUnitBox{glm::dvec3(0.0), glm::dvec3(1.0)};
-Placement unit_placement(int n) { return {glm::dvec3(0.0), glm::dvec3(1.0 / n)}; }
+Placement unit_placement(int n) {
+  return {glm::dvec3(0.0), glm::dvec3(1.0 / n)};
+}
 glm::dvec3 centre_of(const Placement& pl, int i, int j, int k) {
   return pl.origin + (glm::dvec3(i, j, k) + 0.5) * pl.spacing;
 }
@@ -363,8 +370,10 @@ TEST(SubsetArrival, UniformFlowRectangleCoveringTheSection) {
     for (int j = 0; j < n; ++j)
       for (int i = 0; i < n; ++i) {
         const double x = centre_of(pl, i, j, k).x;
-        if (x >= 0.2) ASSERT_NEAR(tau.at(i, j, k), x - 0.2, kFloatTol) << i;
-        else ASSERT_EQ(tau.at(i, j, k), kNotReached) << i;  // upstream: leaves the box
+        if (x >= 0.2)
+          ASSERT_NEAR(tau.at(i, j, k), x - 0.2, kFloatTol) << i;
+        else
+          ASSERT_EQ(tau.at(i, j, k), kNotReached) << i;  // upstream: leaves the box
       }
   // Shorter t_max: only x - 0.2 <= 0.3 is reached.
   opt.t_max = 0.3;
@@ -394,8 +403,10 @@ TEST(SubsetArrival, SmallAndTiltedRectangles) {
       for (int i = 0; i < n; ++i) {
         const glm::dvec3 p = centre_of(pl, i, j, k);
         const bool in = p.x >= 0.2 && std::abs(p.y - 0.5) <= 0.125 && std::abs(p.z - 0.5) <= 0.25;
-        if (in) ASSERT_NEAR(tau.at(i, j, k), p.x - 0.2, kFloatTol);
-        else ASSERT_EQ(tau.at(i, j, k), kNotReached) << i << " " << j << " " << k;
+        if (in)
+          ASSERT_NEAR(tau.at(i, j, k), p.x - 0.2, kFloatTol);
+        else
+          ASSERT_EQ(tau.at(i, j, k), kNotReached) << i << " " << j << " " << k;
         reached += in;
       }
   EXPECT_EQ(reached, 26L * 8 * 16);  // i = 7..31, j = 12..19, k = 8..23
@@ -409,8 +420,10 @@ TEST(SubsetArrival, SmallAndTiltedRectangles) {
       for (int i = 0; i < n; ++i) {
         const glm::dvec3 p = centre_of(pl, i, j, k);
         const double expect = p.x - (0.5 - (p.y - 0.5) * 0.5);
-        if (expect >= 0) ASSERT_NEAR(tt.at(i, j, k), expect, kFloatTol) << i << " " << j;
-        else ASSERT_EQ(tt.at(i, j, k), kNotReached);
+        if (expect >= 0)
+          ASSERT_NEAR(tt.at(i, j, k), expect, kFloatTol) << i << " " << j;
+        else
+          ASSERT_EQ(tt.at(i, j, k), kNotReached);
       }
 }
 
@@ -685,8 +698,8 @@ TEST(SubsetCompare, CountsDisagreementsAndWhereTheyAre) {
   ScalarVolume tau(d, 5.0f);  // 5 from the nearest multiple of dt: 5 voxels of travel
   EXPECT_EQ(compare_subsets(L, E, tau, kUniformX, dt, pl).voxels, 125);
   EXPECT_EQ(compare_subsets(L, E, tau, kUniformX, dt, pl).disagree, 0);
-  E.at(2, 2, 2) = 2;  // interior, far from a time surface
-  E.at(0, 1, 2) = 2;  // on the volume's border
+  E.at(2, 2, 2) = 2;          // interior, far from a time surface
+  E.at(0, 1, 2) = 2;          // on the volume's border
   L.at(4, 4, 4) = kNoSubset;  // only Eulerian, at a corner
   E.at(4, 0, 4) = kNoSubset;  // only Lagrangian, at a corner
   SubsetAgreement a = compare_subsets(L, E, tau, kUniformX, dt, pl);

@@ -44,8 +44,7 @@ std::string with_seed(const std::string& seed) {
 }
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() /
-                     ("vlic-time-scene-test-" + name + "-" + std::to_string(::getpid()));
+  const fs::path p = fs::temp_directory_path() / ("vlic-time-scene-test-" + name + "-" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
@@ -69,8 +68,8 @@ void poke(std::string& s, std::size_t offset, T v) {
 // Uniform flow +x at unit speed on 32^3 of the unit cube, a rectangle seed across it at
 // x = 0.2: the surfaces are the planes x = 0.2 + k dt, exactly (RK4 on a constant field).
 scene::SceneDesc uniform_scene(int n = 32) {
-  return scene::parse_scene(R"({"name":"uniform-ts","resolution":[)" + std::to_string(n) + "," +
-                            std::to_string(n) + "," + std::to_string(n) + R"(],
+  return scene::parse_scene(R"({"name":"uniform-ts","resolution":[)" + std::to_string(n) + "," + std::to_string(n) +
+                            "," + std::to_string(n) + R"(],
       "field":{"kind":"analytic","name":"uniform"},
       "lic":{"length_voxels":2,"step_voxels":0.5},
       "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.2,0.5,0.5],"normal":[1,0,0],
@@ -147,15 +146,15 @@ TEST(TimeSceneDesc, ParsesEveryShapeAndOption) {
   EXPECT_TRUE(t.lagrangian_subsets);
   EXPECT_EQ(t.simplify, 0.1);
 
-  const auto s = scene::parse_scene(
-      with_seed(R"("shape":"sphere","centre":[0.4,0.5,0.6],"radius":0.2,"subdivisions":6)"));
+  const auto s =
+      scene::parse_scene(with_seed(R"("shape":"sphere","centre":[0.4,0.5,0.6],"radius":0.2,"subdivisions":6)"));
   EXPECT_EQ(s.time_surfaces->seed.kind, flow::SeedShape::Kind::kSphere);
   EXPECT_EQ(s.time_surfaces->seed.centre, glm::dvec3(0.4, 0.5, 0.6));
   EXPECT_EQ(s.time_surfaces->seed.radius, 0.2);
   EXPECT_EQ(s.time_surfaces->seed.subdivisions, 6);
 
-  const auto bx = scene::parse_scene(
-      with_seed(R"("shape":"box","centre":[0.4,0.5,0.6],"size":[0.1,0.2,0.3],"normal":[0,1,0],"u_axis":[0,0,1],"resolution":3)"));
+  const auto bx = scene::parse_scene(with_seed(
+      R"("shape":"box","centre":[0.4,0.5,0.6],"size":[0.1,0.2,0.3],"normal":[0,1,0],"u_axis":[0,0,1],"resolution":3)"));
   const flow::SeedShape& bs = bx.time_surfaces->seed;
   EXPECT_EQ(bs.kind, flow::SeedShape::Kind::kBox);
   EXPECT_TRUE(bs.closed());
@@ -166,12 +165,11 @@ TEST(TimeSceneDesc, ParsesEveryShapeAndOption) {
   EXPECT_EQ(bd.time_surfaces->seed.normal, glm::dvec3(0, 0, 1));  // axis-aligned by default
   EXPECT_EQ(bd.time_surfaces->seed.resolution.x, 8);
 
-  const auto a =
-      scene::parse_scene(with_seed(R"("shape":"auto","point":[0.3,0.4,0.5],"resolution":1024)"));
+  const auto a = scene::parse_scene(with_seed(R"("shape":"auto","point":[0.3,0.4,0.5],"resolution":1024)"));
   EXPECT_EQ(a.time_surfaces->seed_point, glm::dvec3(0.3, 0.4, 0.5));
   EXPECT_EQ(a.time_surfaces->seed_resolution, 1024);
-  EXPECT_FALSE(scene::parse_scene(with_ts(R"("seed":{"shape":"auto"},"subsets":"eulerian")"))
-                   .time_surfaces->lagrangian_subsets);
+  EXPECT_FALSE(
+      scene::parse_scene(with_ts(R"("seed":{"shape":"auto"},"subsets":"eulerian")")).time_surfaces->lagrangian_subsets);
 }
 
 TEST(TimeSceneDesc, ErrorsNameThePathAndReason) {
@@ -183,8 +181,7 @@ TEST(TimeSceneDesc, ErrorsNameThePathAndReason) {
       {with_ts(R"("seed":[1])"), "time_surfaces.seed: must be an object"},
       {with_seed(R"("centre":[0,0,0])"), "time_surfaces.seed.shape: missing"},
       {with_seed(R"("shape":1)"), "time_surfaces.seed.shape: must be a string"},
-      {with_seed(R"("shape":"cube")"),
-       R"(time_surfaces.seed.shape: must be "rectangle", "sphere", "box" or "auto")"},
+      {with_seed(R"("shape":"cube")"), R"(time_surfaces.seed.shape: must be "rectangle", "sphere", "box" or "auto")"},
       {with_seed(R"("shape":"box","radius":0.2)"), "time_surfaces.seed.radius: unknown key"},
       {with_seed(R"("shape":"box","size":[0.1,0,0.1])"), "time_surfaces.seed.size[1]: is 0, must be > 0"},
       {with_seed(R"("shape":"box","size":[0.1,0.1])"), "time_surfaces.seed.size: must be an array of 3 numbers"},
@@ -196,22 +193,15 @@ TEST(TimeSceneDesc, ErrorsNameThePathAndReason) {
       {with_seed(R"("shape":"sphere","normal":[1,0,0])"), "time_surfaces.seed.normal: unknown key"},
       {with_seed(R"("shape":"auto","extent":[1,1])"), "time_surfaces.seed.extent: unknown key"},
       // Rectangle.
-      {with_seed(R"("shape":"rectangle","centre":[0,0])"),
-       "time_surfaces.seed.centre: must be an array of 3 numbers"},
-      {with_seed(R"("shape":"rectangle","centre":[0,"x",0])"),
-       "time_surfaces.seed.centre[1]: must be a number"},
-      {with_seed(R"("shape":"rectangle","normal":[0,0,0])"),
-       "time_surfaces.seed.normal: must not be the zero vector"},
-      {with_seed(R"("shape":"rectangle","u_axis":[0,0,0])"),
-       "time_surfaces.seed.u_axis: must not be the zero vector"},
+      {with_seed(R"("shape":"rectangle","centre":[0,0])"), "time_surfaces.seed.centre: must be an array of 3 numbers"},
+      {with_seed(R"("shape":"rectangle","centre":[0,"x",0])"), "time_surfaces.seed.centre[1]: must be a number"},
+      {with_seed(R"("shape":"rectangle","normal":[0,0,0])"), "time_surfaces.seed.normal: must not be the zero vector"},
+      {with_seed(R"("shape":"rectangle","u_axis":[0,0,0])"), "time_surfaces.seed.u_axis: must not be the zero vector"},
       {with_seed(R"("shape":"rectangle","normal":[0,1,0])"),
        "time_surfaces.seed.u_axis: must not be parallel to normal"},
-      {with_seed(R"("shape":"rectangle","extent":[1])"),
-       "time_surfaces.seed.extent: must be an array of 2 numbers"},
-      {with_seed(R"("shape":"rectangle","extent":[1,0])"),
-       "time_surfaces.seed.extent[1]: is 0, must be > 0"},
-      {with_seed(R"("shape":"rectangle","extent":[-1,1])"),
-       "time_surfaces.seed.extent[0]: is -1, must be > 0"},
+      {with_seed(R"("shape":"rectangle","extent":[1])"), "time_surfaces.seed.extent: must be an array of 2 numbers"},
+      {with_seed(R"("shape":"rectangle","extent":[1,0])"), "time_surfaces.seed.extent[1]: is 0, must be > 0"},
+      {with_seed(R"("shape":"rectangle","extent":[-1,1])"), "time_surfaces.seed.extent[0]: is -1, must be > 0"},
       {with_seed(R"("shape":"rectangle","resolution":4)"),
        "time_surfaces.seed.resolution: must be an array of 2 integers"},
       {with_seed(R"("shape":"rectangle","resolution":[0,4])"),
@@ -222,19 +212,13 @@ TEST(TimeSceneDesc, ErrorsNameThePathAndReason) {
        "time_surfaces.seed.resolution[1]: must be an integer"},
       // Sphere.
       {with_seed(R"("shape":"sphere","radius":0)"), "time_surfaces.seed.radius: is 0, must be > 0"},
-      {with_seed(R"("shape":"sphere","radius":"big")"),
-       "time_surfaces.seed.radius: must be a number"},
-      {with_seed(R"("shape":"sphere","subdivisions":7)"),
-       "time_surfaces.seed.subdivisions: is 7, must be in [0, 6]"},
-      {with_seed(R"("shape":"sphere","subdivisions":-1)"),
-       "time_surfaces.seed.subdivisions: is -1, must be in [0, 6]"},
+      {with_seed(R"("shape":"sphere","radius":"big")"), "time_surfaces.seed.radius: must be a number"},
+      {with_seed(R"("shape":"sphere","subdivisions":7)"), "time_surfaces.seed.subdivisions: is 7, must be in [0, 6]"},
+      {with_seed(R"("shape":"sphere","subdivisions":-1)"), "time_surfaces.seed.subdivisions: is -1, must be in [0, 6]"},
       // Auto.
-      {with_seed(R"("shape":"auto","point":1)"),
-       "time_surfaces.seed.point: must be an array of 3 numbers"},
-      {with_seed(R"("shape":"auto","resolution":0)"),
-       "time_surfaces.seed.resolution: is 0, must be in [1, 1024]"},
-      {with_seed(R"("shape":"auto","resolution":[4,4])"),
-       "time_surfaces.seed.resolution: must be an integer"},
+      {with_seed(R"("shape":"auto","point":1)"), "time_surfaces.seed.point: must be an array of 3 numbers"},
+      {with_seed(R"("shape":"auto","resolution":0)"), "time_surfaces.seed.resolution: is 0, must be in [1, 1024]"},
+      {with_seed(R"("shape":"auto","resolution":[4,4])"), "time_surfaces.seed.resolution: must be an integer"},
       // Options.
       {with_ts(a + R"("dt":0)"), "time_surfaces.dt: is 0, must be > 0"},
       {with_ts(a + R"("dt":-0.5)"), "time_surfaces.dt: is -0.5, must be > 0"},
@@ -248,11 +232,9 @@ TEST(TimeSceneDesc, ErrorsNameThePathAndReason) {
       {with_ts(a + R"("max_edge":-1)"), "time_surfaces.max_edge: is -1, must be > 0"},
       {with_ts(a + R"("bits":0)"), "time_surfaces.bits: is 0, must be in [1, 5]"},
       {with_ts(a + R"("bits":6)"), "time_surfaces.bits: is 6, must be in [1, 5]"},
-      {with_ts(a + R"("subsets":"both")"),
-       R"(time_surfaces.subsets: must be "eulerian" or "lagrangian")"},
+      {with_ts(a + R"("subsets":"both")"), R"(time_surfaces.subsets: must be "eulerian" or "lagrangian")"},
       {with_ts(a + R"("subsets":1)"), "time_surfaces.subsets: must be a string"},
-      {with_ts(a + R"("simplify":-0.001)"),
-       "time_surfaces.simplify: is -0.001, must be in [0, 0.1]"},
+      {with_ts(a + R"("simplify":-0.001)"), "time_surfaces.simplify: is -0.001, must be in [0, 0.1]"},
       {with_ts(a + R"("simplify":0.2)"), "time_surfaces.simplify: is 0.2, must be in [0, 0.1]"},
   };
   for (const auto& [json, message] : cases) EXPECT_EQ(scene_error_of(json), message) << json;
@@ -263,11 +245,10 @@ TEST(TimeSceneDesc, ErrorsNameThePathAndReason) {
 TEST(TimeSceneDesc, HashUnchangedWithoutTheSectionAndChangedByEveryField) {
   // Literals from bake_hash() as it was before time surfaces existed (same kBakeFormat):
   // a scene without the section keeps its cache. Bumping kBakeFormat changes them.
-  const auto tiny = scene::parse_scene(
-      R"({"name":"tiny","resolution":[12,10,8],"lic":{"length_voxels":3,"step_voxels":0.5}})");
+  const auto tiny =
+      scene::parse_scene(R"({"name":"tiny","resolution":[12,10,8],"lic":{"length_voxels":3,"step_voxels":0.5}})");
   EXPECT_EQ(scene::bake_hash(tiny), "91eeaa0c874f516f");
-  EXPECT_EQ(scene::bake_hash(scene::load_scene_file(scenes_dir() / "cavity.json")),
-            "ff8cf374737f4aa0");
+  EXPECT_EQ(scene::bake_hash(scene::load_scene_file(scenes_dir() / "cavity.json")), "ff8cf374737f4aa0");
 
   const std::string base = R"("seed":{"shape":"rectangle","centre":[0.2,0.5,0.5],"normal":[1,0,0],
       "u_axis":[0,1,0],"extent":[0.8,0.8],"resolution":[8,8]},"dt":0.05,"steps":8)";
@@ -275,8 +256,8 @@ TEST(TimeSceneDesc, HashUnchangedWithoutTheSectionAndChangedByEveryField) {
   EXPECT_NE(h0, scene::bake_hash(scene::parse_scene(R"({"name":"a"})")));
   EXPECT_EQ(h0, scene::bake_hash(scene::parse_scene(with_ts(base))));
   // A view change keeps it.
-  EXPECT_EQ(h0, scene::bake_hash(scene::parse_scene(
-                    R"({"name":"a","view":{"fov_deg":40},"time_surfaces":{)" + base + "}}")));
+  EXPECT_EQ(
+      h0, scene::bake_hash(scene::parse_scene(R"({"name":"a","view":{"fov_deg":40},"time_surfaces":{)" + base + "}}")));
   const std::vector<std::string> variants = {
       R"("seed":{"shape":"rectangle","centre":[0.3,0.5,0.5],"normal":[1,0,0],"u_axis":[0,1,0],"extent":[0.8,0.8],"resolution":[8,8]},"dt":0.05,"steps":8)",
       R"("seed":{"shape":"rectangle","centre":[0.2,0.5,0.5],"normal":[1,1,0],"u_axis":[0,0,1],"extent":[0.8,0.8],"resolution":[8,8]},"dt":0.05,"steps":8)",
@@ -309,19 +290,16 @@ TEST(TimeSceneDesc, AnimatedCavitySceneParses) {
   EXPECT_EQ(s.resolution, (flow::Dims{128, 128, 128}));
   EXPECT_EQ(s.time_surfaces->options.steps, 16);
   EXPECT_EQ(s.time_surfaces->bits, 3);
-  EXPECT_NE(scene::bake_hash(s),
-            scene::bake_hash(scene::load_scene_file(scenes_dir() / "cavity.json")));
+  EXPECT_NE(scene::bake_hash(s), scene::bake_hash(scene::load_scene_file(scenes_dir() / "cavity.json")));
 }
 
 // ---- Bake ----------------------------------------------------------------------------
 
 TEST(TimeBake, NoTimeDataWithoutTheSection) {
-  const auto s =
-      scene::parse_scene(R"({"name":"tiny","resolution":[12,10,8],"lic":{"length_voxels":3}})");
+  const auto s = scene::parse_scene(R"({"name":"tiny","resolution":[12,10,8],"lic":{"length_voxels":3}})");
   const scene::Bundle b = scene::bake(s);
   EXPECT_FALSE(b.time);
-  for (const auto& t : b.timings)
-    EXPECT_EQ(t.stage.rfind("time_surfaces", 0), std::string::npos) << t.stage;
+  for (const auto& t : b.timings) EXPECT_EQ(t.stage.rfind("time_surfaces", 0), std::string::npos) << t.stage;
 }
 
 TEST(TimeBake, UniformFlowGivesPlanesArrivalTimeAndSubsets) {
@@ -343,13 +321,10 @@ TEST(TimeBake, UniformFlowGivesPlanesArrivalTimeAndSubsets) {
   // The stage and its parts are timed, after "lic".
   std::vector<std::string> stages;
   for (const auto& s : b.timings) stages.push_back(s.stage);
-  const auto at = [&](const std::string& n) {
-    return std::find(stages.begin(), stages.end(), n) - stages.begin();
-  };
+  const auto at = [&](const std::string& n) { return std::find(stages.begin(), stages.end(), n) - stages.begin(); };
   EXPECT_LT(at("lic"), at("time_surfaces"));
   EXPECT_LT(at("time_surfaces"), static_cast<long>(stages.size()));
-  for (const char* p :
-       {"time_surfaces.advect", "time_surfaces.arrival_time", "time_surfaces.lagrangian_subsets"}) {
+  for (const char* p : {"time_surfaces.advect", "time_surfaces.arrival_time", "time_surfaces.lagrangian_subsets"}) {
     EXPECT_LT(at(p), static_cast<long>(stages.size())) << p;
   }
 
@@ -366,14 +341,13 @@ TEST(TimeBake, UniformFlowGivesPlanesArrivalTimeAndSubsets) {
         const int sub = t.subsets.at(i, j, k);
         // Well inside the swept slab x in [0.2, 0.6], y, z in [0.1, 0.9]: tau = x - 0.2
         // (1e-4: float storage and the crossing's linear interpolation on a straight line).
-        const bool inside = c.x > 0.2 + 1e-3 && c.x < 0.6 - 1e-3 &&
-                            std::abs(c.y - 0.5) < 0.4 - 1e-3 && std::abs(c.z - 0.5) < 0.4 - 1e-3;
+        const bool inside = c.x > 0.2 + 1e-3 && c.x < 0.6 - 1e-3 && std::abs(c.y - 0.5) < 0.4 - 1e-3 &&
+                            std::abs(c.z - 0.5) < 0.4 - 1e-3;
         if (inside) {
           ++reached;
           ASSERT_TRUE(std::isfinite(tau)) << i << " " << j << " " << k;
           EXPECT_NEAR(tau, c.x - 0.2, 1e-4);
-          EXPECT_EQ(sub, static_cast<int>(std::floor((c.x - 0.2) / 0.05)) + 1)
-              << i << " " << j << " " << k;
+          EXPECT_EQ(sub, static_cast<int>(std::floor((c.x - 0.2) / 0.05)) + 1) << i << " " << j << " " << k;
         }
         if (c.x < 0.2 - 1e-3 || std::abs(c.y - 0.5) > 0.4 + 1e-3) {
           // Upstream of the seed or beside it: never reached.
@@ -390,8 +364,7 @@ TEST(TimeBake, UniformFlowGivesPlanesArrivalTimeAndSubsets) {
   // Both subset forms agree but for voxels a rounding apart (the seed's border, a surface
   // through a centre): none are that close here, 1 % is ample.
   EXPECT_GT(t.agreement.voxels, 0);
-  EXPECT_LT(t.agreement.disagree_fraction(), 0.01)
-      << t.agreement.disagree << " of " << t.agreement.voxels;
+  EXPECT_LT(t.agreement.disagree_fraction(), 0.01) << t.agreement.disagree << " of " << t.agreement.voxels;
 }
 
 TEST(TimeBake, AutoSeedFollowsTheFlow) {
@@ -494,8 +467,7 @@ TEST(TimeBundle, RoundTripIsExact) {
 }
 
 TEST(TimeBundle, BundleWithoutTimeHasNoTimeFiles) {
-  const auto s =
-      scene::parse_scene(R"({"name":"tiny","resolution":[12,10,8],"lic":{"length_voxels":3}})");
+  const auto s = scene::parse_scene(R"({"name":"tiny","resolution":[12,10,8],"lic":{"length_voxels":3}})");
   const fs::path dir = temp_dir("notime") / "bundle";
   scene::write_bundle(scene::bake(s), dir);
   EXPECT_FALSE(fs::exists(dir / "time.bin"));
@@ -520,9 +492,8 @@ TEST(TimeBundle, DamagedTimeFilesAreRejected) {
     }
     return std::string();
   };
-  const std::string truncated = error_after("truncated", [](const fs::path& d) {
-    fs::resize_file(d / "time.bin", fs::file_size(d / "time.bin") - 1);
-  });
+  const std::string truncated = error_after(
+      "truncated", [](const fs::path& d) { fs::resize_file(d / "time.bin", fs::file_size(d / "time.bin") - 1); });
   EXPECT_NE(truncated.find("time.bin: "), std::string::npos) << truncated;
   EXPECT_NE(truncated.find("(truncated or replaced)"), std::string::npos) << truncated;
   const std::string flipped = error_after("flipped", [](const fs::path& d) {
@@ -530,29 +501,22 @@ TEST(TimeBundle, DamagedTimeFilesAreRejected) {
     s[s.size() / 2] = static_cast<char>(s[s.size() / 2] ^ 0x40);
     write_all(d / "time.vdb", s);
   });
-  EXPECT_NE(flipped.find("time.vdb: checksum differs from the manifest's (corrupt)"),
-            std::string::npos)
-      << flipped;
-  const std::string missing =
-      error_after("missing", [](const fs::path& d) { fs::remove(d / "time.bin"); });
+  EXPECT_NE(flipped.find("time.vdb: checksum differs from the manifest's (corrupt)"), std::string::npos) << flipped;
+  const std::string missing = error_after("missing", [](const fs::path& d) { fs::remove(d / "time.bin"); });
   EXPECT_NE(missing.find("time.bin: cannot read"), std::string::npos) << missing;
   auto edit_manifest = [](const fs::path& d, auto&& edit) {
     auto m = nlohmann::json::parse(read_all(d / "manifest.json"));
     edit(m);
     write_all(d / "manifest.json", m.dump());
   };
-  const std::string bits = error_after("bits", [&](const fs::path& d) {
-    edit_manifest(d, [](nlohmann::json& m) { m["time"]["bits"] = 9; });
-  });
-  EXPECT_NE(bits.find("manifest.time.bits: must be an integer in [1, 5]"), std::string::npos)
-      << bits;
-  const std::string steps = error_after("steps", [&](const fs::path& d) {
-    edit_manifest(d, [](nlohmann::json& m) { m["time"]["steps"] = 7; });
-  });
+  const std::string bits = error_after(
+      "bits", [&](const fs::path& d) { edit_manifest(d, [](nlohmann::json& m) { m["time"]["bits"] = 9; }); });
+  EXPECT_NE(bits.find("manifest.time.bits: must be an integer in [1, 5]"), std::string::npos) << bits;
+  const std::string steps = error_after(
+      "steps", [&](const fs::path& d) { edit_manifest(d, [](nlohmann::json& m) { m["time"]["steps"] = 7; }); });
   EXPECT_NE(steps.find("time.bin: 8 steps, manifest says 7"), std::string::npos) << steps;
-  const std::string entry = error_after("entry", [&](const fs::path& d) {
-    edit_manifest(d, [](nlohmann::json& m) { m["files"].erase("time.vdb"); });
-  });
+  const std::string entry = error_after(
+      "entry", [&](const fs::path& d) { edit_manifest(d, [](nlohmann::json& m) { m["files"].erase("time.vdb"); }); });
   EXPECT_NE(entry.find("manifest.files: no entry for time.vdb"), std::string::npos) << entry;
   // A consistent manifest over a bad file (both re-digested): the file's own checks.
   const std::string subsets = error_after("subsets", [&](const fs::path& d) {
@@ -565,8 +529,7 @@ TEST(TimeBundle, DamagedTimeFilesAreRejected) {
       m["time"] = section;
     });
   });
-  EXPECT_NE(subsets.find("grid \"subsets\": voxel 5 is 200, outside [0, 8]"), std::string::npos)
-      << subsets;
+  EXPECT_NE(subsets.find("grid \"subsets\": voxel 5 is 200, outside [0, 8]"), std::string::npos) << subsets;
   fs::remove_all(root);
 }
 
@@ -581,8 +544,7 @@ TEST(TimeBundle, TimeSurfaceFileChecksEveryField) {
   const std::size_t born_at = 96 + 4 * steps1, state_at = born_at + 4 * nv, pos_at = state_at + nv,
                     tri_at = pos_at + 24 * nv * steps1;
   ASSERT_GT(ts.triangles[3].size(), 0u);
-  const std::size_t tri3_at =
-      tri_at + 12 * (ts.triangles[0].size() + ts.triangles[1].size() + ts.triangles[2].size());
+  const std::size_t tri3_at = tri_at + 12 * (ts.triangles[0].size() + ts.triangles[1].size() + ts.triangles[2].size());
   auto error_of_file = [&](auto&& damage) {
     std::string s = good;
     damage(s);
@@ -591,32 +553,22 @@ TEST(TimeBundle, TimeSurfaceFileChecksEveryField) {
       (void)scene::internal::read_time_surfaces(file);
     } catch (const scene::SceneError& e) {
       const std::string m = e.what();
-      return m.rfind(file.string() + ": ", 0) == 0 ? m.substr(file.string().size() + 2)
-                                                   : "not naming the file: " + m;
+      return m.rfind(file.string() + ": ", 0) == 0 ? m.substr(file.string().size() + 2) : "not naming the file: " + m;
     }
     return std::string("no error");
   };
   const std::string full = std::to_string(good.size());
-  EXPECT_EQ(error_of_file([](std::string& s) { s.resize(40); }),
-            "truncated (40 bytes, shorter than the header)");
-  EXPECT_EQ(
-      error_of_file([](std::string& s) { s.pop_back(); }),
-      "truncated (" + std::to_string(good.size() - 1) + " bytes, the header says " + full + ")");
-  EXPECT_EQ(
-      error_of_file([](std::string& s) { s += 'x'; }),
-      "corrupt (" + std::to_string(good.size() + 1) + " bytes, the header says " + full + ")");
-  EXPECT_EQ(error_of_file([](std::string& s) { s[0] = 'X'; }),
-            "not a vlic time-surface file (bad magic)");
-  EXPECT_EQ(error_of_file([](std::string& s) { poke<std::uint32_t>(s, 8, 2); }),
-            "unsupported version 2 (expected 1)");
-  EXPECT_EQ(error_of_file([](std::string& s) { poke<std::uint32_t>(s, 12, 6); }),
-            "unknown flags 6");
-  EXPECT_EQ(error_of_file([](std::string& s) { poke<double>(s, 16, -1.0); }),
-            "dt must be finite and > 0");
-  EXPECT_EQ(error_of_file([](std::string& s) { poke<double>(s, 16, std::nan("")); }),
-            "dt must be finite and > 0");
-  EXPECT_EQ(error_of_file([](std::string& s) { poke<std::uint32_t>(s, 24, 0); }),
-            "steps 0 out of range [1, 1024]");
+  EXPECT_EQ(error_of_file([](std::string& s) { s.resize(40); }), "truncated (40 bytes, shorter than the header)");
+  EXPECT_EQ(error_of_file([](std::string& s) { s.pop_back(); }),
+            "truncated (" + std::to_string(good.size() - 1) + " bytes, the header says " + full + ")");
+  EXPECT_EQ(error_of_file([](std::string& s) { s += 'x'; }),
+            "corrupt (" + std::to_string(good.size() + 1) + " bytes, the header says " + full + ")");
+  EXPECT_EQ(error_of_file([](std::string& s) { s[0] = 'X'; }), "not a vlic time-surface file (bad magic)");
+  EXPECT_EQ(error_of_file([](std::string& s) { poke<std::uint32_t>(s, 8, 2); }), "unsupported version 2 (expected 1)");
+  EXPECT_EQ(error_of_file([](std::string& s) { poke<std::uint32_t>(s, 12, 6); }), "unknown flags 6");
+  EXPECT_EQ(error_of_file([](std::string& s) { poke<double>(s, 16, -1.0); }), "dt must be finite and > 0");
+  EXPECT_EQ(error_of_file([](std::string& s) { poke<double>(s, 16, std::nan("")); }), "dt must be finite and > 0");
+  EXPECT_EQ(error_of_file([](std::string& s) { poke<std::uint32_t>(s, 24, 0); }), "steps 0 out of range [1, 1024]");
   // Absurd counts are refused before anything is allocated.
   EXPECT_EQ(error_of_file([](std::string& s) { poke<std::uint32_t>(s, 24, 0xffffffffu); }),
             "steps 4294967295 out of range [1, 1024]");
@@ -628,13 +580,10 @@ TEST(TimeBundle, TimeSurfaceFileChecksEveryField) {
             "truncated (100 bytes, the header needs at least " + std::to_string(96 + 4 * 9) + ")");
   EXPECT_EQ(error_of_file([](std::string& s) { poke<std::uint32_t>(s, 96 + 4, 0xffffffffu); }),
             "step 1: 4294967295 triangles, over the limit of 33554432");
-  EXPECT_EQ(
-      error_of_file([](std::string& s) { poke<std::uint32_t>(s, 96 + 4, 1u << 20); }),
-      "truncated (" + full + " bytes, the header says " +
-          std::to_string(good.size() + 12 * ((std::size_t{1} << 20) - ts.triangles[1].size())) +
-          ")");
-  EXPECT_EQ(error_of_file([](std::string& s) { poke<std::int64_t>(s, 32, -1); }),
-            "negative count in the report");
+  EXPECT_EQ(error_of_file([](std::string& s) { poke<std::uint32_t>(s, 96 + 4, 1u << 20); }),
+            "truncated (" + full + " bytes, the header says " +
+                std::to_string(good.size() + 12 * ((std::size_t{1} << 20) - ts.triangles[1].size())) + ")");
+  EXPECT_EQ(error_of_file([](std::string& s) { poke<std::int64_t>(s, 32, -1); }), "negative count in the report");
   EXPECT_EQ(error_of_file([](std::string& s) { poke<std::int64_t>(s, 32 + 40, 2); }),
             "report's vertex_limit_reached must be 0 or 1");
   EXPECT_EQ(error_of_file([&](std::string& s) { poke<std::int32_t>(s, born_at + 4 * 3, 9); }),
@@ -643,14 +592,11 @@ TEST(TimeBundle, TimeSurfaceFileChecksEveryField) {
             "vertex 0 born at step -1, outside [0, 8]");
   EXPECT_EQ(error_of_file([&](std::string& s) { poke<std::uint8_t>(s, state_at + 2, 7); }),
             "vertex 2 has unknown state 7");
-  EXPECT_EQ(error_of_file(
-                [&](std::string& s) { poke<double>(s, pos_at + 24 * (2 * nv + 5) + 8, INFINITY); }),
+  EXPECT_EQ(error_of_file([&](std::string& s) { poke<double>(s, pos_at + 24 * (2 * nv + 5) + 8, INFINITY); }),
             "step 2: vertex 5 is not finite");
   EXPECT_EQ(error_of_file([&](std::string& s) { poke<double>(s, pos_at, std::nan("")); }),
             "step 0: vertex 0 is not finite");
-  EXPECT_EQ(error_of_file([&](std::string& s) {
-              poke<std::uint32_t>(s, tri3_at + 12 + 4, std::uint32_t(nv));
-            }),
+  EXPECT_EQ(error_of_file([&](std::string& s) { poke<std::uint32_t>(s, tri3_at + 12 + 4, std::uint32_t(nv)); }),
             "step 3: triangle 1 uses vertex " + std::to_string(nv) + " of " + std::to_string(nv));
   fs::remove(file);
   try {
@@ -748,8 +694,8 @@ TEST(TimeBake, DISABLED_CavityAnimated128) {
   std::printf(
       "surfaces: %d steps, %zu vertices, %ld triangles at the end, %ld splits, %ld swaps, "
       "%ld left, %ld stalled, %ld non-finite%s\n",
-      t.surfaces.steps(), t.surfaces.born.size(), r.triangles, r.splits, r.swaps, r.left_domain,
-      r.stalled, r.non_finite, r.vertex_limit_reached ? " (vertex limit)" : "");
+      t.surfaces.steps(), t.surfaces.born.size(), r.triangles, r.splits, r.swaps, r.left_domain, r.stalled,
+      r.non_finite, r.vertex_limit_reached ? " (vertex limit)" : "");
   long reached = 0, with_subset = 0;
   for (std::size_t i = 0; i < t.tau.size(); ++i) {
     reached += std::isfinite(t.tau.values()[i]);
@@ -758,14 +704,13 @@ TEST(TimeBake, DISABLED_CavityAnimated128) {
   std::printf(
       "voxels reached %.3f, with subset %.3f; disagree %ld of %ld (%.4f), near surface %ld, "
       "only lagrangian %ld, only eulerian %ld\n",
-      double(reached) / double(t.tau.size()), double(with_subset) / double(t.tau.size()),
-      t.agreement.disagree, t.agreement.voxels, t.agreement.disagree_fraction(),
-      t.agreement.near_surface, t.agreement.only_lagrangian, t.agreement.only_eulerian);
+      double(reached) / double(t.tau.size()), double(with_subset) / double(t.tau.size()), t.agreement.disagree,
+      t.agreement.voxels, t.agreement.disagree_fraction(), t.agreement.near_surface, t.agreement.only_lagrangian,
+      t.agreement.only_eulerian);
   const double diagonal = std::sqrt(3.0);
   std::vector<std::pair<int, int>> clips;
   for (int k = 0; k < t.surfaces.steps(); ++k) clips.emplace_back(k, 1);
-  for (const auto& w : std::vector<std::pair<int, int>>{{0, 4}, {4, 4}, {8, 8}, {0, 16}})
-    clips.push_back(w);
+  for (const auto& w : std::vector<std::pair<int, int>>{{0, 4}, {4, 4}, {8, 8}, {0, 16}}) clips.push_back(w);
   for (const auto& [first, width] : clips) {
     const auto t0 = std::chrono::steady_clock::now();
     const scene::ClipVolume c = scene::clip_volume(t, first, width, diagonal);
@@ -773,15 +718,14 @@ TEST(TimeBake, DISABLED_CavityAnimated128) {
     EXPECT_LE(c.error, t.simplify * diagonal + 1e-6);
     const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const double v0 =
-        flow::check_watertight(flow::closed_time_volume(
-                                   t.surfaces, first, std::min(first + width, t.surfaces.steps())))
+        flow::check_watertight(flow::closed_time_volume(t.surfaces, first, std::min(first + width, t.surfaces.steps())))
             .signed_volume;
     std::printf(
         "clip %2d+%-2d: %6ld -> %5ld triangles, error %.5f (bound %.5f), simplified %d, watertight "
         "%d, "
         "volume %.5f -> %.5f, %.3f s\n",
-        first, width, c.triangles_before, c.triangles_after, c.error, t.simplify * diagonal,
-        c.simplified, c.watertight.watertight, v0, c.watertight.signed_volume, sec);
+        first, width, c.triangles_before, c.triangles_after, c.error, t.simplify * diagonal, c.simplified,
+        c.watertight.watertight, v0, c.watertight.signed_volume, sec);
   }
   const fs::path dir = temp_dir("cavity128") / "bundle";
   scene::write_bundle(b, dir);
@@ -790,8 +734,7 @@ TEST(TimeBake, DISABLED_CavityAnimated128) {
   }
   const auto t0 = std::chrono::steady_clock::now();
   const scene::Bundle back = scene::read_bundle(dir);
-  std::printf("read_bundle: %.3f s\n",
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  std::printf("read_bundle: %.3f s\n", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   EXPECT_TRUE(back.time->subsets == t.subsets);
   fs::remove_all(dir.parent_path());
 }

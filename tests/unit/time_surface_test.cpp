@@ -49,8 +49,7 @@ std::string invalid_argument_message(const std::function<void()>& f) {
 int triangles_facing(const TriMesh& m, const glm::dvec3& n) {
   int count = 0;
   for (const auto& t : m.triangles) {
-    const glm::dvec3 c =
-        glm::cross(m.positions[t[1]] - m.positions[t[0]], m.positions[t[2]] - m.positions[t[0]]);
+    const glm::dvec3 c = glm::cross(m.positions[t[1]] - m.positions[t[0]], m.positions[t[2]] - m.positions[t[0]]);
     count += glm::dot(c, n) > 0;
   }
   return count;
@@ -192,8 +191,7 @@ TEST(TimeSurfaceAdvect, UniformFlowTranslatesTheSeed) {
     ASSERT_EQ(m.positions.size(), seed.positions.size());
     ASSERT_EQ(m.triangles, seed.triangles);
     for (std::size_t i = 0; i < seed.positions.size(); ++i) {
-      ASSERT_NEAR(glm::length(m.positions[i] - (seed.positions[i] + glm::dvec3(k * 0.05, 0, 0))),
-                  0.0, 1e-9);
+      ASSERT_NEAR(glm::length(m.positions[i] - (seed.positions[i] + glm::dvec3(k * 0.05, 0, 0))), 0.0, 1e-9);
     }
   }
   for (VertexState s : ts.state) EXPECT_EQ(s, VertexState::kMoving);
@@ -201,9 +199,7 @@ TEST(TimeSurfaceAdvect, UniformFlowTranslatesTheSeed) {
 
 TEST(TimeSurfaceAdvect, RigidRotationTurnsTheSeed) {
   // Rotation about the z axis through (0.5, 0.5), unit angular speed.
-  const VelocityField v = [](const glm::dvec3& p) {
-    return glm::dvec3(-(p.y - 0.5), p.x - 0.5, 0);
-  };
+  const VelocityField v = [](const glm::dvec3& p) { return glm::dvec3(-(p.y - 0.5), p.x - 0.5, 0); };
   SeedShape s;
   s.centre = {0.75, 0.5, 0.5};  // in the half plane y = 0.5, x > 0.5: radii 0.1 .. 0.4
   s.normal = {0, 1, 0};         // the flow's direction there
@@ -308,8 +304,7 @@ TEST(TimeSurfaceAdvect, SplitVerticesAreParticlesSeededAtTheEdgeMidpointAStepBef
   // are traced back there). RK4 global error here up to ~1e-8.
   for (long i = 0; i < n; ++i) {
     for (int k = 0; k <= 10; ++k) {
-      ASSERT_NEAR(glm::length(ts.positions[k][i] - uneven_path(ts.positions[0][i], k * 0.05)), 0.0,
-                  1e-7)
+      ASSERT_NEAR(glm::length(ts.positions[k][i] - uneven_path(ts.positions[0][i], k * 0.05)), 0.0, 1e-7)
           << "vertex " << i << " born " << ts.born[i] << " step " << k;
     }
   }
@@ -340,9 +335,7 @@ TEST(TimeSurfaceAdvect, SplitVerticesAreParticlesSeededAtTheEdgeMidpointAStepBef
 // (i,j)-(i+1,j+1) diagonals lengthen and the other diagonals shorten: swaps, not splits.
 TEST(TimeSurfaceAdvect, ShearIsHandledBySwappingDiagonals) {
   const double shear = 2.5;
-  const VelocityField v = [shear](const glm::dvec3& p) {
-    return glm::dvec3(shear * (p.y - 0.5), 0, 1);
-  };
+  const VelocityField v = [shear](const glm::dvec3& p) { return glm::dvec3(shear * (p.y - 0.5), 0, 1); };
   SeedShape s;
   s.centre = {0.5, 0.5, 0.2};
   s.normal = {0, 0, 1};
@@ -452,9 +445,7 @@ TEST(TimeSurfaceAdvect, VerticesSlideAlongAWallTheFlowRunsAlong) {
 
 TEST(TimeSurfaceAdvect, CriticalPointStalls) {
   // Saddle in the plane z = 0.5, critical point at the centre: a seed vertex sits on it.
-  const VelocityField v = [](const glm::dvec3& p) {
-    return glm::dvec3(p.x - 0.5, -(p.y - 0.5), 0);
-  };
+  const VelocityField v = [](const glm::dvec3& p) { return glm::dvec3(p.x - 0.5, -(p.y - 0.5), 0); };
   SeedShape s;
   s.centre = {0.5, 0.5, 0.5};
   s.normal = {0, 0, 1};
@@ -478,9 +469,7 @@ TEST(TimeSurfaceAdvect, CriticalPointStalls) {
 }
 
 TEST(TimeSurfaceAdvect, NonFiniteFieldHoldsVerticesAtTheirLastFinitePosition) {
-  const VelocityField v = [](const glm::dvec3& p) {
-    return p.x < 0.49 ? glm::dvec3(1, 0, 0) : glm::dvec3(kNaN, 0, 0);
-  };
+  const VelocityField v = [](const glm::dvec3& p) { return p.x < 0.49 ? glm::dvec3(1, 0, 0) : glm::dvec3(kNaN, 0, 0); };
   const TriMesh seed = seed_mesh(x_rectangle(0.2, {0.2, 0.2}, 4));
   TimeSurfaceOptions opt;
   opt.dt = 0.05;
@@ -556,9 +545,7 @@ TEST(TimeSurfaceVolume, UpstreamNormalTurnsTheVolumeInsideOut) {
 }
 
 TEST(TimeSurfaceVolume, RotationSweepsAPolyhedralWedge) {
-  const VelocityField v = [](const glm::dvec3& p) {
-    return glm::dvec3(-(p.y - 0.5), p.x - 0.5, 0);
-  };
+  const VelocityField v = [](const glm::dvec3& p) { return glm::dvec3(-(p.y - 0.5), p.x - 0.5, 0); };
   SeedShape s;
   s.centre = {0.75, 0.5, 0.5};
   s.normal = {0, 1, 0};
@@ -727,8 +714,7 @@ TEST(TimeSurfaceVolume, ExpandingSphereGivesAShell) {
     EXPECT_NEAR(w.signed_volume / want, 1.0, 1e-8);
     // And the round shell, 4/3 pi (r_b^3 - r_a^3): the 162-vertex seed polyhedron is 3.4%
     // short, and swaps, which fold a convex polyhedron inwards, take up to 0.8% more.
-    const double round =
-        4.0 / 3.0 * std::numbers::pi * 1e-3 * (std::exp(0.15 * b) - std::exp(0.15 * a));
+    const double round = 4.0 / 3.0 * std::numbers::pi * 1e-3 * (std::exp(0.15 * b) - std::exp(0.15 * a));
     EXPECT_NEAR(w.signed_volume / round, 1.0 - 0.034 - 0.004, 0.006);
   }
 }
@@ -754,27 +740,19 @@ TEST(TimeSurfaceErrors, BadShapesAreRefusedByName) {
     edit(s);
     return invalid_argument_message([&] { (void)seed_mesh(s); });
   };
-  EXPECT_NE(shape_error([](SeedShape& s) { s.normal = glm::dvec3(0); }).find("normal"),
-            std::string::npos);
+  EXPECT_NE(shape_error([](SeedShape& s) { s.normal = glm::dvec3(0); }).find("normal"), std::string::npos);
   EXPECT_NE(shape_error([](SeedShape& s) { s.normal.y = kNaN; }).find("normal"), std::string::npos);
   EXPECT_NE(shape_error([](SeedShape& s) { s.centre.z = kNaN; }).find("centre"), std::string::npos);
-  EXPECT_NE(shape_error([](SeedShape& s) { s.u_axis = s.normal * 3.0; }).find("u_axis"),
-            std::string::npos);
+  EXPECT_NE(shape_error([](SeedShape& s) { s.u_axis = s.normal * 3.0; }).find("u_axis"), std::string::npos);
   EXPECT_NE(shape_error([](SeedShape& s) { s.extent.x = 0; }).find("extent"), std::string::npos);
   EXPECT_NE(shape_error([](SeedShape& s) { s.extent.y = -1; }).find("extent"), std::string::npos);
-  EXPECT_NE(shape_error([](SeedShape& s) { s.resolution.x = 0; }).find("resolution"),
-            std::string::npos);
-  EXPECT_NE(shape_error([](SeedShape& s) { s.resolution.y = 1025; }).find("resolution"),
-            std::string::npos);
+  EXPECT_NE(shape_error([](SeedShape& s) { s.resolution.x = 0; }).find("resolution"), std::string::npos);
+  EXPECT_NE(shape_error([](SeedShape& s) { s.resolution.y = 1025; }).find("resolution"), std::string::npos);
   const auto sphere = [](SeedShape& s) { s.kind = SeedShape::Kind::kSphere; };
-  EXPECT_NE(shape_error([&](SeedShape& s) { sphere(s), s.radius = 0; }).find("radius"),
-            std::string::npos);
-  EXPECT_NE(shape_error([&](SeedShape& s) { sphere(s), s.radius = kNaN; }).find("radius"),
-            std::string::npos);
-  EXPECT_NE(shape_error([&](SeedShape& s) { sphere(s), s.subdivisions = 7; }).find("subdivisions"),
-            std::string::npos);
-  EXPECT_NE(shape_error([&](SeedShape& s) { sphere(s), s.subdivisions = -1; }).find("subdivisions"),
-            std::string::npos);
+  EXPECT_NE(shape_error([&](SeedShape& s) { sphere(s), s.radius = 0; }).find("radius"), std::string::npos);
+  EXPECT_NE(shape_error([&](SeedShape& s) { sphere(s), s.radius = kNaN; }).find("radius"), std::string::npos);
+  EXPECT_NE(shape_error([&](SeedShape& s) { sphere(s), s.subdivisions = 7; }).find("subdivisions"), std::string::npos);
+  EXPECT_NE(shape_error([&](SeedShape& s) { sphere(s), s.subdivisions = -1; }).find("subdivisions"), std::string::npos);
   EXPECT_EQ(shape_error([](SeedShape&) {}), "");  // the defaults are valid
 
   const Box box{};
@@ -793,9 +771,7 @@ TEST(TimeSurfaceErrors, BadOptionsAreRefusedByName) {
     edit(o);
     return invalid_argument_message([&] { (void)advect_time_surfaces(seed, v, Box{}, o); });
   };
-  const auto names = [](const std::string& msg, const char* field) {
-    return msg.find(field) != std::string::npos;
-  };
+  const auto names = [](const std::string& msg, const char* field) { return msg.find(field) != std::string::npos; };
   EXPECT_TRUE(names(option_error([](auto& o) { o.dt = 0; }), "dt"));
   EXPECT_TRUE(names(option_error([](auto& o) { o.dt = kNaN; }), "dt"));
   EXPECT_TRUE(names(option_error([](auto& o) { o.steps = 0; }), "steps"));
@@ -816,8 +792,7 @@ TEST(TimeSurfaceErrors, BadOptionsAreRefusedByName) {
   nan_seed.positions[0].x = kNaN;
   EXPECT_THROW((void)advect_time_surfaces(nan_seed, v, Box{}, o), std::invalid_argument);
   EXPECT_THROW((void)advect_time_surfaces(TriMesh{}, v, Box{}, o), std::invalid_argument);
-  EXPECT_THROW((void)advect_time_surfaces(seed, v, Box{{0, 0, 0}, {1, 0, 1}}, o),
-               std::invalid_argument);
+  EXPECT_THROW((void)advect_time_surfaces(seed, v, Box{{0, 0, 0}, {1, 0, 1}}, o), std::invalid_argument);
   EXPECT_THROW((void)advect_time_surfaces(seed, VelocityField{}, Box{}, o), std::invalid_argument);
 }
 

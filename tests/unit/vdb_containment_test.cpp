@@ -15,7 +15,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path data_file(const char* name) { return fs::path(VLIC_TEST_DATA_DIR) / name; }
+fs::path data_file(const char* name) {
+  return fs::path(VLIC_TEST_DATA_DIR) / name;
+}
 
 std::string read_error_of(const fs::path& file) {
   try {

@@ -61,10 +61,8 @@ using FieldParams = std::map<std::string, double>;
 ///
 /// Returns std::nullopt and sets `error` for an unknown name or parameter, or a parameter
 /// value that is not finite.
-[[nodiscard]] std::optional<AnalyticField> analytic_field(std::string_view name,
-                                                          const FieldParams& params,
-                                                          const glm::dvec3& lo,
-                                                          const glm::dvec3& hi,
+[[nodiscard]] std::optional<AnalyticField> analytic_field(std::string_view name, const FieldParams& params,
+                                                          const glm::dvec3& lo, const glm::dvec3& hi,
                                                           std::string* error = nullptr);
 
 /// `analytic_field(name, {}, 0, 1)`: the field on the unit cube with default parameters.
@@ -75,13 +73,11 @@ using FieldParams = std::map<std::string, double>;
 
 /// Hill's vortex's Stokes stream function about centre c with radius a and stream U:
 /// constant along every streamline, the exact answer for integrator error studies.
-[[nodiscard]] double hill_stream_function(const glm::dvec3& p, const glm::dvec3& c, double a,
-                                          double U);
+[[nodiscard]] double hill_stream_function(const glm::dvec3& p, const glm::dvec3& c, double a, double U);
 
 /// Samples `f` at every voxel centre of a volume of `dims` placed by `placement`.
 /// Multithreaded; the result does not depend on the thread count.
-[[nodiscard]] VectorVolume sample_field(const AnalyticField& f, Dims dims,
-                                        const Placement& placement);
+[[nodiscard]] VectorVolume sample_field(const AnalyticField& f, Dims dims, const Placement& placement);
 
 /// Largest finite speed |v| in the volume (0 when none is finite): the field's scale, to
 /// which the critical-point threshold of the integrator is relative.

@@ -15,15 +15,15 @@ struct LicOptions {
   float step_voxels = 0.5f;          // h: arc length between samples, voxels, (0, 4]
   float critical_speed_rel = 1e-6f;  // critical-point threshold relative to max speed, [0, 1)
   Integrator integrator = Integrator::kRk4;
-  Dp54Options dp54;                  // when integrator == kDp54
+  Dp54Options dp54;  // when integrator == kDp54
   // FastLIC only:
   // A voxel with fewer hits seeds a long streamline when a scan reaches it, [1, 64]: RK4
   // scans each block twice (the first skipping voxels a line in flight will reach), DP5(4)
   // once, and a line that ends at once (a critical point) adds one hit, so such voxels may
   // end with fewer (LicStats::min_hits).
   int min_hits = 1;
-  float extension = 3.0f;            // long streamlines: up to (1 + extension) L per side, [0, 64]
-  int block_voxels = 32;             // side of the independent blocks, [8, 256]
+  float extension = 3.0f;  // long streamlines: up to (1 + extension) L per side, [0, 64]
+  int block_voxels = 32;   // side of the independent blocks, [8, 256]
 };
 
 /// Throws std::invalid_argument naming the parameter when `opt` is out of range.
@@ -46,10 +46,10 @@ struct LicInput {
 
 /// Statistics of a LIC run.
 struct LicStats {
-  double streamlines = 0;        // streamlines traced (direct: 2 per voxel, masked voxels too)
-  double steps = 0;              // integrator steps
-  double min_hits = 0;           // FastLIC: the fewest hits of a voxel in the mask (0 if none)
-  double mean_hits = 0;          // FastLIC: hits of the voxels in the mask / all voxels
+  double streamlines = 0;  // streamlines traced (direct: 2 per voxel, masked voxels too)
+  double steps = 0;        // integrator steps
+  double min_hits = 0;     // FastLIC: the fewest hits of a voxel in the mask (0 if none)
+  double mean_hits = 0;    // FastLIC: hits of the voxels in the mask / all voxels
 };
 
 /// Direct LIC with the box kernel of the paper's equation 2:
@@ -61,8 +61,8 @@ struct LicStats {
 /// With RK4, eight voxels are traced in lock-step (rk4_lanes_step), with the bits of
 /// tracing them one by one. Multithreaded; the output does not depend on the thread count.
 /// Cost: about 2n RK4 steps (8n field samples) per voxel.
-[[nodiscard]] ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt,
-                                      const ProgressFn& progress = {}, LicStats* stats = nullptr);
+[[nodiscard]] ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const ProgressFn& progress = {},
+                                      LicStats* stats = nullptr);
 
 /// FastLIC: the volume is cut into independent blocks (block_voxels^3); in each, voxels
 /// are visited in a fixed order and every voxel with fewer than min_hits hits seeds a long
@@ -77,11 +77,11 @@ struct LicStats {
 /// its faces) so that values taken far from the centre count little. A voxel's result is
 /// the weighted mean of its hits.
 /// Deterministic: the output does not depend on the thread count.
-[[nodiscard]] ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt,
-                                    const ProgressFn& progress = {}, LicStats* stats = nullptr);
+[[nodiscard]] ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressFn& progress = {},
+                                    LicStats* stats = nullptr);
 
 /// Convenience: direct LIC with unit voxel scale and no mask.
-[[nodiscard]] ScalarVolume lic_direct(const VectorVolume& field, const ScalarVolume& noise,
-                                      const LicOptions& opt, const ProgressFn& progress = {});
+[[nodiscard]] ScalarVolume lic_direct(const VectorVolume& field, const ScalarVolume& noise, const LicOptions& opt,
+                                      const ProgressFn& progress = {});
 
 }  // namespace vlic::flow

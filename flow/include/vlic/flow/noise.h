@@ -18,8 +18,7 @@ namespace vlic::flow {
 /// (0, 1]; `spot_radius` in [0.5, 16] (std::invalid_argument outside either range).
 /// Counter-based like white_noise(), so independent of the thread count. Cost: (2 r + 1)^3
 /// neighbours visited per voxel (r = ceil(spot_radius)), a hash for each within the radius.
-[[nodiscard]] ScalarVolume sparse_noise(Dims dims, std::uint64_t seed, double density,
-                                        double spot_radius);
+[[nodiscard]] ScalarVolume sparse_noise(Dims dims, std::uint64_t seed, double density, double spot_radius);
 
 /// Reduces `noise` in [0, 1] to `levels` equally spaced gray levels {0, 1/(levels-1), ..., 1}
 /// (levels in [2, 256]): the input the colour-table animation of paper §6 needs, so that

@@ -40,8 +40,7 @@ struct QuantizeWindow {
 
 /// Quantises `v` through `w` onto [1, 255]. NaN, and with a mask (volume of interest) every
 /// voxel outside it, become 0: the value transfer functions keep transparent.
-[[nodiscard]] ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w,
-                                  const ByteVolume* mask = nullptr);
+[[nodiscard]] ByteVolume quantize(const ScalarVolume& v, const QuantizeWindow& w, const ByteVolume* mask = nullptr);
 
 /// 256-bin histogram of an 8-bit volume.
 [[nodiscard]] std::array<std::uint64_t, 256> histogram(const ByteVolume& v);

@@ -19,12 +19,12 @@ namespace vlic::flow {
 
 /// Why a streamline ended. Integration outcomes are data: hot paths never throw.
 enum class StreamlineStatus : std::uint8_t {
-  kOk,              ///< reached the requested arc length
-  kLeftDomain,      ///< the next step would leave the volume
-  kCriticalPoint,   ///< speed below the threshold relative to the field's scale, or the direction
-                    ///< reverses within a step (RK4: a fold at every cut; DP5(4): at h_min)
-  kNonFinite,       ///< the field gave NaN or infinity
-  kStepLimit,       ///< hit the maximum number of steps
+  kOk,             ///< reached the requested arc length
+  kLeftDomain,     ///< the next step would leave the volume
+  kCriticalPoint,  ///< speed below the threshold relative to the field's scale, or the direction
+                   ///< reverses within a step (RK4: a fold at every cut; DP5(4): at h_min)
+  kNonFinite,      ///< the field gave NaN or infinity
+  kStepLimit,      ///< hit the maximum number of steps
 };
 
 [[nodiscard]] const char* to_string(StreamlineStatus s);
@@ -84,8 +84,7 @@ class DirectionField {
   /// True when `p` lies in the sampled domain [-0.5, n - 0.5] on every axis.
   [[nodiscard]] bool inside(const vec& p) const {
     const Dims& d = field_->dims();
-    return p.x >= -0.5f && p.y >= -0.5f && p.z >= -0.5f && p.x <= d.x - 0.5f &&
-           p.y <= d.y - 0.5f && p.z <= d.z - 0.5f;
+    return p.x >= -0.5f && p.y >= -0.5f && p.z >= -0.5f && p.x <= d.x - 0.5f && p.y <= d.y - 0.5f && p.z <= d.z - 0.5f;
   }
 
   /// Unit direction of the field at `p`; kOk or the reason there is none.
@@ -122,8 +121,8 @@ class AnalyticDirectionField {
       : f_(std::move(f)), dims_(dims), pl_(placement), threshold_(threshold) {}
 
   [[nodiscard]] bool inside(const vec& p) const {
-    return p.x >= -0.5 && p.y >= -0.5 && p.z >= -0.5 && p.x <= dims_.x - 0.5 &&
-           p.y <= dims_.y - 0.5 && p.z <= dims_.z - 0.5;
+    return p.x >= -0.5 && p.y >= -0.5 && p.z >= -0.5 && p.x <= dims_.x - 0.5 && p.y <= dims_.y - 0.5 &&
+           p.z <= dims_.z - 0.5;
   }
   [[nodiscard]] vec to_world(const vec& p) const { return pl_.origin + (p + 0.5) * pl_.spacing; }
   [[nodiscard]] vec to_voxel(const vec& w) const { return (w - pl_.origin) / pl_.spacing - 0.5; }
@@ -264,8 +263,8 @@ template <class F>
 /// One RK4 step with trilinear sampling is latency-bound; interleaving eight lets the
 /// out-of-order core overlap their loads (docs/performance.md).
 template <class F>
-inline void rk4_lanes_step(const F& f, typename F::vec (&p)[kRk4Lanes],
-                           const typename F::real (&h)[kRk4Lanes], StreamlineStatus (&st)[kRk4Lanes]) {
+inline void rk4_lanes_step(const F& f, typename F::vec (&p)[kRk4Lanes], const typename F::real (&h)[kRk4Lanes],
+                           StreamlineStatus (&st)[kRk4Lanes]) {
   using V = typename F::vec;
   using R = typename F::real;
   constexpr int N = kRk4Lanes;
@@ -295,10 +294,11 @@ inline void rk4_lanes_step(const F& f, typename F::vec (&p)[kRk4Lanes],
     if (s == ok) s = s2[l];
     // rk4_single's order: a stage's failure, then its fold, stage by stage. Folded: what
     // rk4_step does after its single step, for this lane alone.
-    const bool folded = s == ok && (glm::dot(k1[l], k2[l]) < R(kRk4FoldCos) ||
-                                    (s3[l] == ok && (glm::dot(k1[l], k3[l]) < R(kRk4FoldCos) ||
-                                                     detail::rk4_unstable(k1[l], k2[l], k3[l]) ||
-                                                     (s4[l] == ok && glm::dot(k1[l], k4[l]) < R(kRk4FoldCos)))));
+    const bool folded =
+        s == ok &&
+        (glm::dot(k1[l], k2[l]) < R(kRk4FoldCos) ||
+         (s3[l] == ok && (glm::dot(k1[l], k3[l]) < R(kRk4FoldCos) || detail::rk4_unstable(k1[l], k2[l], k3[l]) ||
+                          (s4[l] == ok && glm::dot(k1[l], k4[l]) < R(kRk4FoldCos)))));
     if (folded) {
       st[l] = detail::rk4_refined(f, p[l], h[l]);
       continue;
@@ -326,11 +326,11 @@ void rk4_lanes_step(const DirectionField& f, glm::vec3 (&p)[kRk4Lanes], const fl
 
 /// Error control of the Dormand-Prince 5(4) integrator. Units are voxels.
 struct Dp54Options {
-  double atol = 1e-6;     // absolute tolerance on position, voxels, > 0
-  double rtol = 1e-6;     // relative tolerance on position (Hairer's scale), >= 0
-  double h_min = 1e-4;    // smallest step, voxels, > 0; a step forced at h_min is accepted
-  double h_max = 4.0;     // largest step, voxels, >= h_min
-  double h_init = 0.5;    // first trial step, voxels
+  double atol = 1e-6;   // absolute tolerance on position, voxels, > 0
+  double rtol = 1e-6;   // relative tolerance on position (Hairer's scale), >= 0
+  double h_min = 1e-4;  // smallest step, voxels, > 0; a step forced at h_min is accepted
+  double h_max = 4.0;   // largest step, voxels, >= h_min
+  double h_init = 0.5;  // first trial step, voxels
 };
 
 /// Adaptive Dormand-Prince 5(4) integration along the unit direction field with
@@ -360,14 +360,13 @@ class Dp54Stepper {
       const R h = std::min(h_, h_cap);
       V k[7];
       k[0] = k1_;
-      static constexpr R a[6][6] = {
-          {R(1) / 5},
-          {R(3) / 40, R(9) / 40},
-          {R(44) / 45, R(-56) / 15, R(32) / 9},
-          {R(19372) / 6561, R(-25360) / 2187, R(64448) / 6561, R(-212) / 729},
-          {R(9017) / 3168, R(-355) / 33, R(46732) / 5247, R(49) / 176, R(-5103) / 18656},
-          {R(35) / 384, R(0), R(500) / 1113, R(125) / 192, R(-2187) / 6784, R(11) / 84}};
-      static constexpr R e[7] = {R(71) / 57600,     R(0),           R(-71) / 16695, R(71) / 1920,
+      static constexpr R a[6][6] = {{R(1) / 5},
+                                    {R(3) / 40, R(9) / 40},
+                                    {R(44) / 45, R(-56) / 15, R(32) / 9},
+                                    {R(19372) / 6561, R(-25360) / 2187, R(64448) / 6561, R(-212) / 729},
+                                    {R(9017) / 3168, R(-355) / 33, R(46732) / 5247, R(49) / 176, R(-5103) / 18656},
+                                    {R(35) / 384, R(0), R(500) / 1113, R(125) / 192, R(-2187) / 6784, R(11) / 84}};
+      static constexpr R e[7] = {R(71) / 57600,      R(0),        R(-71) / 16695, R(71) / 1920,
                                  R(-17253) / 339200, R(22) / 525, R(-1) / 40};
       StreamlineStatus st = StreamlineStatus::kOk;
       V p1 = p0_;
@@ -438,7 +437,7 @@ struct StreamlineOptions {
   float length_voxels = 10.0f;  // arc length to trace in each direction, voxels, >= 0
   int max_steps = 100000;       // hard cap on integrator steps per direction, >= 1
   Integrator integrator = Integrator::kRk4;
-  Dp54Options dp54;             // used when integrator == kDp54
+  Dp54Options dp54;  // used when integrator == kDp54
 };
 
 /// A traced streamline: points at equal arc-length spacing from the seed.
@@ -446,7 +445,7 @@ template <class V>
 struct BasicStreamline {
   std::vector<V> points;  // points[0] is the seed
   StreamlineStatus status = StreamlineStatus::kOk;
-  long evaluations = 0;   // field evaluations spent
+  long evaluations = 0;  // field evaluations spent
 };
 using Streamline = BasicStreamline<glm::vec3>;
 
@@ -454,8 +453,8 @@ using Streamline = BasicStreamline<glm::vec3>;
 /// emitting points every opt.step_voxels of arc length. Never loops endlessly (max_steps)
 /// and, from a finite seed, never emits a non-finite point (points[0] is the seed as given).
 template <class F>
-[[nodiscard]] BasicStreamline<typename F::vec> trace(const F& f, const typename F::vec& seed,
-                                                     int direction, const StreamlineOptions& opt) {
+[[nodiscard]] BasicStreamline<typename F::vec> trace(const F& f, const typename F::vec& seed, int direction,
+                                                     const StreamlineOptions& opt) {
   using V = typename F::vec;
   using R = typename F::real;
   BasicStreamline<V> line;
@@ -500,8 +499,8 @@ template <class F>
 }
 
 /// Float tracing through a sampled field (kept for callers of the skeleton).
-[[nodiscard]] inline Streamline trace_streamline(const DirectionField& f, glm::vec3 seed,
-                                                 int direction, const StreamlineOptions& opt) {
+[[nodiscard]] inline Streamline trace_streamline(const DirectionField& f, glm::vec3 seed, int direction,
+                                                 const StreamlineOptions& opt) {
   return trace(f, seed, direction, opt);
 }
 

@@ -35,9 +35,9 @@ inline constexpr std::uint8_t kNoSubset = 0;
 [[nodiscard]] ByteVolume lagrangian_subsets(const TimeSurfaces& ts, Dims dims, const Placement& placement);
 
 struct ArrivalOptions {
-  double dt = 0.05;         // the time surfaces' step, > 0; integration uses dt / substeps
-  int substeps = 4;         // [1, 1024]
-  double t_max = 0.8;       // tracing stops here (K dt for K surfaces), >= 0, at most 1e8 steps
+  double dt = 0.05;    // the time surfaces' step, > 0; integration uses dt / substeps
+  int substeps = 4;    // [1, 1024]
+  double t_max = 0.8;  // tracing stops here (K dt for K surfaces), >= 0, at most 1e8 steps
 };
 
 /// Value of tau where the seed is not reached within t_max backwards.
@@ -66,8 +66,8 @@ inline constexpr float kNotReached = std::numeric_limits<float>::infinity();
 /// voxels': that changes no value). Throws as the other overload, and for a field
 /// placement whose spacing is not finite and > 0.
 [[nodiscard]] ScalarVolume arrival_time(const VectorVolume& field, const Placement& field_placement,
-                                        const SeedShape& seed, const Box& box, Dims dims,
-                                        const Placement& placement, const ArrivalOptions& opt);
+                                        const SeedShape& seed, const Box& box, Dims dims, const Placement& placement,
+                                        const ArrivalOptions& opt);
 
 /// Eulerian subsets from tau: floor(tau / dt) + 1 for 0 <= tau < steps * dt, kNoSubset
 /// elsewhere (NaN, kNotReached). Throws std::invalid_argument when steps is outside
@@ -76,13 +76,13 @@ inline constexpr float kNotReached = std::numeric_limits<float>::infinity();
 
 /// How often the two forms disagree, and where.
 struct SubsetAgreement {
-  long voxels = 0;          // voxels with a subset in either form
-  long disagree = 0;        // of those, with different subsets
-  long near_surface = 0;    // of the disagreeing ones, within one voxel's travel of a time
-                            // surface (|tau - m dt| |v| < the largest spacing, m whole) or of
-                            // the region's border (a 6-neighbour without subset in one form
-                            // or both, or outside the volume)
-  long only_lagrangian = 0; // subset in one form and not the other
+  long voxels = 0;           // voxels with a subset in either form
+  long disagree = 0;         // of those, with different subsets
+  long near_surface = 0;     // of the disagreeing ones, within one voxel's travel of a time
+                             // surface (|tau - m dt| |v| < the largest spacing, m whole) or of
+                             // the region's border (a 6-neighbour without subset in one form
+                             // or both, or outside the volume)
+  long only_lagrangian = 0;  // subset in one form and not the other
   long only_eulerian = 0;
   [[nodiscard]] double disagree_fraction() const { return voxels ? double(disagree) / double(voxels) : 0.0; }
 };

@@ -76,8 +76,7 @@ struct SeedShape {
 /// side (the square's rotation in the plane is searched at 1/4 degree steps). Throws
 /// std::invalid_argument when the flow at `point` is zero or not finite, `point` is
 /// outside `box` or on its boundary (no room), or `resolution` is outside [1, 1024].
-[[nodiscard]] SeedShape seed_through(const VelocityField& v, const glm::dvec3& point,
-                                     const Box& box, int resolution);
+[[nodiscard]] SeedShape seed_through(const VelocityField& v, const glm::dvec3& point, const Box& box, int resolution);
 
 /// What happened to a vertex.
 enum class VertexState : std::uint8_t {
@@ -146,9 +145,8 @@ struct TimeSurfaces {
 /// traced backwards to step 0. Passes repeat (at most 64 per step) until no edge is too
 /// long or max_vertices is reached. Advection runs in parallel; the result does not
 /// depend on the number of threads.
-[[nodiscard]] TimeSurfaces advect_time_surfaces(const TriMesh& seed, const VelocityField& v,
-                                                const Box& box, const TimeSurfaceOptions& opt,
-                                                bool closed_seed = false);
+[[nodiscard]] TimeSurfaces advect_time_surfaces(const TriMesh& seed, const VelocityField& v, const Box& box,
+                                                const TimeSurfaceOptions& opt, bool closed_seed = false);
 
 /// The closed time volume between surfaces a and b (0 <= a < b <= K), with the topology
 /// of step b: surface b as it faces, surface a reversed, and (for an open seed) the strip
@@ -167,10 +165,10 @@ struct TimeSurfaces {
 
 /// Result of check_watertight().
 struct WatertightReport {
-  bool watertight = false;      // every edge used by exactly two triangles, in opposite directions
-  long boundary_edges = 0;      // edges used once
-  long non_manifold_edges = 0;  // edges used three times or more
-  long misoriented_edges = 0;   // edges used twice in the same direction
+  bool watertight = false;        // every edge used by exactly two triangles, in opposite directions
+  long boundary_edges = 0;        // edges used once
+  long non_manifold_edges = 0;    // edges used three times or more
+  long misoriented_edges = 0;     // edges used twice in the same direction
   long degenerate_triangles = 0;  // repeated vertex index
   double signed_volume = 0.0;     // divergence theorem; > 0 for outward normals
   [[nodiscard]] std::string describe() const;

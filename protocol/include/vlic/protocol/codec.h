@@ -21,7 +21,7 @@ struct Limits {
   // A string field, bytes (in replies, the entries of `fields` and the scalar's and
   // presets' names are not checked).
   std::size_t max_string_bytes = 4096;
-  std::size_t max_points = 256;               // control points per transfer-function list
+  std::size_t max_points = 256;  // control points per transfer-function list
 };
 
 /// Why a message was refused: an error code, and the JSON path and reason in `message`
@@ -50,8 +50,7 @@ using Decoded = std::variant<T, DecodeError>;
 [[nodiscard]] std::string encode_reply(const Reply& r);
 
 /// A binary frame: 4-byte little-endian header length, UTF-8 JSON header, image bytes.
-[[nodiscard]] std::vector<std::uint8_t> encode_frame(const FrameHeader& h,
-                                                     std::span<const std::uint8_t> image);
+[[nodiscard]] std::vector<std::uint8_t> encode_frame(const FrameHeader& h, std::span<const std::uint8_t> image);
 
 struct Frame {
   FrameHeader header;
@@ -59,8 +58,7 @@ struct Frame {
 };
 
 /// Decodes a binary frame; the image span points into `bytes`.
-[[nodiscard]] Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes,
-                                          const Limits& limits = {});
+[[nodiscard]] Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes, const Limits& limits = {});
 
 /// A view file (`vlic-server render --view VIEW.json`): the view state the protocol
 /// carries, as one object whose keys are message types and whose values are those

@@ -38,10 +38,10 @@ struct CameraCmd {
   std::optional<Vec3> eye;
   std::optional<Vec3> target;
   std::optional<Vec3> up;
-  std::optional<double> fov_deg;  // (0, 180)
-  std::optional<bool> orthographic;   // "projection": "orthographic" or "perspective"
-  std::optional<double> ortho_height; // visible height of an orthographic view, world units, > 0
-  CameraFit fit = CameraFit::kNone;   // "fit": "box" or "scene"
+  std::optional<double> fov_deg;       // (0, 180)
+  std::optional<bool> orthographic;    // "projection": "orthographic" or "perspective"
+  std::optional<double> ortho_height;  // visible height of an orthographic view, world units, > 0
+  CameraFit fit = CameraFit::kNone;    // "fit": "box" or "scene"
   friend bool operator==(const CameraCmd&, const CameraCmd&) = default;
 };
 
@@ -61,7 +61,7 @@ struct RenderCmd {
   // After the server's still delay without a newer render request from the session, it
   // sends the still frame by itself: the session's latest view at full size (PNG, or JPEG
   // of quality at least 95), its header marked "still" and carrying this request's id.
-  int reduction = 1;  // [1, 8]
+  int reduction = 1;               // [1, 8]
   std::optional<Vec3> background;  // linear RGB, each in [0, 1]; lasts like method and spacing
   friend bool operator==(const RenderCmd&, const RenderCmd&) = default;
 };
@@ -117,13 +117,13 @@ struct SceneInfoCmd {
 struct VectorPlaneCmd {
   bool enabled = true;
   Vec3 point{0.5, 0.5, 0.5};
-  Vec3 normal{0, 0, 1};          // not zero
-  std::optional<int> attach;     // [0, kMaxClipPlanes)
-  int stride = 4;                // [1, 64]
-  double min_length = 1.0;       // voxels, (0, 64]
-  double max_length = 4.0;       // voxels, [min_length, 64]
-  double phase = 1.0;            // [0, 1]
-  double speed_max = 0.0;        // colour scale; 0: the fastest arrow on the plane
+  Vec3 normal{0, 0, 1};       // not zero
+  std::optional<int> attach;  // [0, kMaxClipPlanes)
+  int stride = 4;             // [1, 64]
+  double min_length = 1.0;    // voxels, (0, 64]
+  double max_length = 4.0;    // voxels, [min_length, 64]
+  double phase = 1.0;         // [0, 1]
+  double speed_max = 0.0;     // colour scale; 0: the fastest arrow on the plane
   friend bool operator==(const VectorPlaneCmd&, const VectorPlaneCmd&) = default;
 };
 
@@ -188,8 +188,8 @@ enum class AnimationMode { kOff, kLut, kClip };
 [[nodiscard]] const char* to_string(AnimationMode m);
 struct AnimationCmd {
   AnimationMode mode = AnimationMode::kLut;
-  int frame = 0;                 // [0, 1e6]
-  bool opacity_style = false;    // "style": "colour" (default) or "opacity"
+  int frame = 0;               // [0, 1e6]
+  bool opacity_style = false;  // "style": "colour" (default) or "opacity"
   friend bool operator==(const AnimationCmd&, const AnimationCmd&) = default;
 };
 
@@ -242,7 +242,7 @@ struct CameraState {
   Vec3 target{};
   Vec3 up{};
   double fov_deg = 30.0;
-  bool orthographic = false;   // "projection"
+  bool orthographic = false;  // "projection"
   double ortho_height = 1.0;
   friend bool operator==(const CameraState&, const CameraState&) = default;
 };
@@ -273,13 +273,13 @@ struct ScalarInfo {
 /// transfer-function editor's histogram (paper §4, Fig. 3).
 struct SceneInfo {
   std::string name;
-  std::array<int, 3> dims{};          // voxels
-  Vec3 origin{};                      // world position of the box's low corner
-  Vec3 spacing{};                     // world units per voxel
+  std::array<int, 3> dims{};  // voxels
+  Vec3 origin{};              // world position of the box's low corner
+  Vec3 spacing{};             // world units per voxel
   // Volumes available: "lic"; "voi" with a volume of interest; "subsets" and
   // "arrival_time" with time surfaces; the scalar's name; "surface" when there is one.
   std::vector<std::string> fields;
-  int time_volumes = 0;               // time surfaces after the seed (0: the scene has none)
+  int time_volumes = 0;                  // time surfaces after the seed (0: the scene has none)
   std::vector<std::uint64_t> histogram;  // 256 bins of the 8-bit LIC (bin 0: outside the VOI)
   std::optional<ScalarInfo> scalar;      // "speed", or the scene's own scalar grid
   // The camera a session starts with: the scene file's view, or one framing the box.
@@ -293,9 +293,9 @@ struct SceneInfo {
 
 /// Figures of the session, of its last frame and of the server.
 struct Stats {
-  std::uint64_t session_frames = 0;     // frames sent to this session
-  std::uint64_t session_bytes = 0;      // their bytes, headers included
-  double last_render_ms = 0.0;          // the session's last frame
+  std::uint64_t session_frames = 0;  // frames sent to this session
+  std::uint64_t session_bytes = 0;   // their bytes, headers included
+  double last_render_ms = 0.0;       // the session's last frame
   double last_encode_ms = 0.0;
   int last_slices = 0;                  // slicing: slices drawn
   double last_occupied_fraction = 1.0;  // bricks the tables, aux range and time window left visible
@@ -325,7 +325,7 @@ struct SceneList {
   // Sorted by name; the session's own scene comes first when the directory lists none of
   // its name.
   std::vector<SceneEntry> scenes;
-  std::string current;             // the scene this session views
+  std::string current;  // the scene this session views
   friend bool operator==(const SceneList&, const SceneList&) = default;
 };
 
@@ -374,14 +374,14 @@ struct Reply {
 // ---- frames -----------------------------------------------------------------------------
 
 struct FrameHeader {
-  std::int64_t id = 0;     // id of the render request
-  std::uint64_t seq = 0;   // per-session frame counter, from 1
+  std::int64_t id = 0;    // id of the render request
+  std::uint64_t seq = 0;  // per-session frame counter, from 1
   ImageFormat format = ImageFormat::kPng;
   int width = 0;
   int height = 0;
   double render_ms = 0.0;
   double encode_ms = 0.0;
-  bool still = false;      // the still frame that follows interactive (reduced) frames
+  bool still = false;  // the still frame that follows interactive (reduced) frames
   friend bool operator==(const FrameHeader&, const FrameHeader&) = default;
 };
 

@@ -56,8 +56,7 @@ struct ArrowMesh {
 /// ordered with v outer and u inner. A plane that misses the volume gives none. Throws
 /// RendererError for an invalid plane (check_arrow_plane), non-positive or non-finite
 /// spacing, a non-finite origin or dims outside [1, flow::kMaxAxisVoxels].
-[[nodiscard]] std::vector<glm::ivec3> scan_convert_plane(const flow::Dims& dims,
-                                                         const flow::Placement& placement,
+[[nodiscard]] std::vector<glm::ivec3> scan_convert_plane(const flow::Dims& dims, const flow::Placement& placement,
                                                          const ArrowPlane& plane);
 
 /// Default for build_arrows' `max_arrows`.
@@ -92,9 +91,8 @@ inline constexpr int kArrowTriangles = 26;
 /// more than `max_arrows` would be made (or more vertices than 32-bit indices reach);
 /// also for an invalid plane or placement (as scan_convert_plane, and a box too large for
 /// floats), an empty field, or a mask whose dims differ from the field's.
-[[nodiscard]] ArrowMesh build_arrows(const flow::VectorVolume& field,
-                                     const flow::Placement& placement, const ArrowPlane& plane,
-                                     const flow::ByteVolume* mask = nullptr,
+[[nodiscard]] ArrowMesh build_arrows(const flow::VectorVolume& field, const flow::Placement& placement,
+                                     const ArrowPlane& plane, const flow::ByteVolume* mask = nullptr,
                                      std::size_t max_arrows = kDefaultMaxArrows);
 
 }  // namespace vlic::renderer

@@ -46,8 +46,8 @@ struct RayInterval {
 /// voxel on every side (trilinear samples inside a brick read its neighbours' voxels).
 struct BrickGrid {
   int brick = 8;
-  flow::Dims dims;                    // bricks per axis
-  std::vector<std::uint8_t> min, max; // per brick, x fastest
+  flow::Dims dims;                     // bricks per axis
+  std::vector<std::uint8_t> min, max;  // per brick, x fastest
 };
 [[nodiscard]] BrickGrid make_brick_grid(const flow::ByteVolume& vol, int brick = 8);
 

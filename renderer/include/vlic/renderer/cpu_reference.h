@@ -49,8 +49,8 @@ struct ImageF {
 struct ImageError {
   double rmse = 0.0;
   double max_abs = 0.0;
-  double psnr_db = 0.0;       // 20 log10(1 / rmse); infinity when equal
-  double frac_over = 0.0;     // fraction of pixels whose largest channel error exceeds `threshold`
+  double psnr_db = 0.0;    // 20 log10(1 / rmse); infinity when equal
+  double frac_over = 0.0;  // fraction of pixels whose largest channel error exceeds `threshold`
 };
 [[nodiscard]] ImageError compare(const Image& img, const ImageF& ref, double threshold = 8.0 / 255.0);
 

@@ -14,8 +14,8 @@ class RendererError : public std::runtime_error {
 };
 
 struct EglOptions {
-  int device = -1;               // EGL device index to use (of the first 16); -1 tries each in turn
-  bool allow_surfaceless = true; // fall back to EGL_PLATFORM_SURFACELESS_MESA (only when device < 0)
+  int device = -1;                // EGL device index to use (of the first 16); -1 tries each in turn
+  bool allow_surfaceless = true;  // fall back to EGL_PLATFORM_SURFACELESS_MESA (only when device < 0)
 };
 
 /// EGL devices the device platform lists (0 without EGL_EXT_device_enumeration). Not every

@@ -73,7 +73,7 @@ struct RendererOptions {
 /// inside values with 0 and draw a dark, voxel-stepped rim at the VOI's border.
 struct GpuVolume {
   GlTexture texture{NoCreate};
-  bool masked = false;            // the volume has 0 voxels: RG8 with the mask in G
+  bool masked = false;  // the volume has 0 voxels: RG8 with the mask in G
   // RayVolumeLayout::kZPairs: the ray caster's copy of the LIC, an RG8 2D array of z-pairs
   // (voxel z, then z + 1). Unset where the option is k3D, the volume is masked, it
   // exceeds this GL's 2D array limits or the GL had no memory for it (upload_packed: also
@@ -118,7 +118,7 @@ struct GpuMesh {
   GlBuffer vertices{NoCreate};
   GlBuffer indices{NoCreate};
   std::int32_t index_count = 0;
-  bool lit = true;  // head-light shading; false: flat colour
+  bool lit = true;       // head-light shading; false: flat colour
   bool clipped = false;  // cut by the view's clip planes (surfaces), or not (arrow plots)
   // Clip meshes (upload_clip_mesh) keep their triangles on the CPU too: stencil clipping
   // sorts them into the slabs between slices every frame.
@@ -145,14 +145,14 @@ struct FrameMatrices {
 
 /// What the last frame did, for benchmarks and the stats message.
 struct FrameStats {
-  int slices = 0;                 // slicing: slices drawn
-  double occupied_fraction = 1;   // bricks the tables, aux range and time window leave visible
-  bool skipped = false;           // empty-space skipping was applied
-  int stencil_slices = 0;         // stencil clipping: slices that ran the stencil pass
-  int stencil_triangles = 0;      // stencil clipping: the clip mesh's triangles (each pass draws those of its slab)
-  bool read_packed = false;       // the frame read the packed volume (animation, time window), not the LIC alone
-  bool read_pairs = false;        // ray casting read the LIC's z-pairs
-  bool read_aux_pairs = false;    // ray casting read the aux volume's z-pairs
+  int slices = 0;                // slicing: slices drawn
+  double occupied_fraction = 1;  // bricks the tables, aux range and time window leave visible
+  bool skipped = false;          // empty-space skipping was applied
+  int stencil_slices = 0;        // stencil clipping: slices that ran the stencil pass
+  int stencil_triangles = 0;     // stencil clipping: the clip mesh's triangles (each pass draws those of its slab)
+  bool read_packed = false;      // the frame read the packed volume (animation, time window), not the LIC alone
+  bool read_pairs = false;       // ray casting read the LIC's z-pairs
+  bool read_aux_pairs = false;   // ray casting read the aux volume's z-pairs
 };
 
 /// Owns the GL objects of rendering; every method runs on the thread where `ctx` is
@@ -213,8 +213,8 @@ class VolumeRenderer {
   /// GL error, after the read-back. check_camera_for_volume() is not applied. `clip_mesh`
   /// is the closed mesh of stencil clipping (view.geometry_clip with kStencil); it is drawn
   /// into the stencil buffer only.
-  [[nodiscard]] Image render(const GpuVolume& vol, const ViewState& view,
-                             std::span<const GpuMesh* const> meshes = {}, const GpuMesh* clip_mesh = nullptr);
+  [[nodiscard]] Image render(const GpuVolume& vol, const ViewState& view, std::span<const GpuMesh* const> meshes = {},
+                             const GpuMesh* clip_mesh = nullptr);
 
   [[nodiscard]] const RendererOptions& options() const { return opt_; }
   [[nodiscard]] const FrameStats& last_stats() const { return stats_; }
@@ -239,12 +239,11 @@ class VolumeRenderer {
   };
   const GlProgram& program(const Variant& v);
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
-  void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
-                   bool depth, const GpuMesh* clip_mesh);
+  void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth,
+                   const GpuMesh* clip_mesh);
   void set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view);
   // box: with skipping, the occupied bricks' voxel box (rays run only through it); null without.
-  void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
-                 bool depth);
+  void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth);
 
   RendererOptions opt_;
   std::map<int, GlProgram> programs_;

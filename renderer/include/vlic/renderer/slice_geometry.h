@@ -11,8 +11,8 @@ namespace vlic::renderer {
 /// The polygon where the plane {x : dot(n, x) = d} cuts the box [lo, hi], vertices in
 /// order around the polygon (3 to 6 of them), or empty when the plane misses the box.
 /// `n` must be a unit vector.
-[[nodiscard]] std::vector<glm::dvec3> clip_plane_to_box(const glm::dvec3& lo, const glm::dvec3& hi,
-                                                        const glm::dvec3& n, double d);
+[[nodiscard]] std::vector<glm::dvec3> clip_plane_to_box(const glm::dvec3& lo, const glm::dvec3& hi, const glm::dvec3& n,
+                                                        double d);
 
 /// Triangles (3 vertices each, world positions) of the slices perpendicular to the
 /// unit view direction `forward`, spaced `spacing` apart, ordered back to front, keeping
@@ -24,9 +24,8 @@ struct SliceSpan {
   int count = 0;
   double depth = 0.0;
 };
-[[nodiscard]] std::vector<glm::vec3> build_slices(const glm::dvec3& lo, const glm::dvec3& hi,
-                                                  const glm::dvec3& eye, const glm::dvec3& forward,
-                                                  double spacing, double near_dist,
+[[nodiscard]] std::vector<glm::vec3> build_slices(const glm::dvec3& lo, const glm::dvec3& hi, const glm::dvec3& eye,
+                                                  const glm::dvec3& forward, double spacing, double near_dist,
                                                   std::vector<SliceSpan>* spans = nullptr);
 
 }  // namespace vlic::renderer

@@ -13,13 +13,13 @@
 namespace vlic::renderer {
 
 struct ColorPoint {
-  double x = 0.0;               // intensity, [0, 255]
-  glm::dvec3 rgb{0.0};          // [0, 1] each
+  double x = 0.0;       // intensity, [0, 255]
+  glm::dvec3 rgb{0.0};  // [0, 1] each
   friend bool operator==(const ColorPoint&, const ColorPoint&) = default;
 };
 struct AlphaPoint {
-  double x = 0.0;               // intensity, [0, 255]
-  double alpha = 0.0;           // opacity of one voxel length, [0, 1]
+  double x = 0.0;      // intensity, [0, 255]
+  double alpha = 0.0;  // opacity of one voxel length, [0, 1]
   friend bool operator==(const AlphaPoint&, const AlphaPoint&) = default;
 };
 
@@ -57,8 +57,8 @@ enum class TfPreset : std::uint8_t {
 /// counts stay above half of it on either side (at least one bin each).
 struct HistogramPeak {
   double centre = 128.0;
-  double left = 32.0;    // half width at half maximum, below the centre
-  double right = 32.0;   // and above it
+  double left = 32.0;   // half width at half maximum, below the centre
+  double right = 32.0;  // and above it
 };
 [[nodiscard]] HistogramPeak find_peak(std::span<const std::uint64_t> histogram);
 
@@ -74,7 +74,6 @@ struct HistogramPeak {
 /// width (bins above centre + right) instead: luminance from the background to their 90%
 /// point, and the semi-transparent opacity from their median to their 99% point (the
 /// opaque one as over a central peak).
-[[nodiscard]] TransferFunction preset_transfer_function(TfPreset preset,
-                                                        std::span<const std::uint64_t> histogram);
+[[nodiscard]] TransferFunction preset_transfer_function(TfPreset preset, std::span<const std::uint64_t> histogram);
 
 }  // namespace vlic::renderer

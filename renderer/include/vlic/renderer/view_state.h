@@ -20,7 +20,7 @@ struct Camera {
   glm::dvec3 up{0.0, 1.0, 0.0};      // not parallel to target - eye
   double fov_deg = 30.0;             // perspective: vertical field of view, degrees, (0, 180)
   Projection projection = Projection::kPerspective;
-  double ortho_height = 1.0;         // orthographic: visible height, world units, > 0
+  double ortho_height = 1.0;  // orthographic: visible height, world units, > 0
   friend bool operator==(const Camera&, const Camera&) = default;
 };
 
@@ -77,9 +77,9 @@ inline constexpr int kMaxClipPlanes = 6;
 
 struct ViewState {
   Camera camera;
-  int width = 640;                               // pixels, [1, max_image_size]
-  int height = 400;                              // pixels, [1, max_image_size]
-  glm::vec3 background{0.08f, 0.08f, 0.10f};     // linear RGB in [0, 1]
+  int width = 640;                            // pixels, [1, max_image_size]
+  int height = 400;                           // pixels, [1, max_image_size]
+  glm::vec3 background{0.08f, 0.08f, 0.10f};  // linear RGB in [0, 1]
   /// Ray casting by default: with early termination it was faster than slicing on every
   /// row of docs/performance.md on llvmpipe (1.1x sparse to 9x dense), for the same
   /// picture within the errors of docs/error-vs-runtime.md.
@@ -88,8 +88,8 @@ struct ViewState {
   /// the smallest voxel side, [0.05, 8].
   float slice_spacing_voxels = 1.0f;
   Lut lut = default_lut();
-  int lut_shift = 0;                             // see shift_lut; any integer
-  std::vector<ClipPlane> clip_planes;            // at most kMaxClipPlanes
+  int lut_shift = 0;                   // see shift_lut; any integer
+  std::vector<ClipPlane> clip_planes;  // at most kMaxClipPlanes
   /// Skip regions the transfer function makes fully transparent (min/max bricks). Exact:
   /// only regions that contribute nothing are skipped.
   bool empty_space_skipping = true;

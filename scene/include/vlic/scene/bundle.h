@@ -39,13 +39,13 @@ struct TimeData {
 /// A baked scene in memory: everything the renderer needs, nothing it does not.
 struct Bundle {
   std::string scene_name;
-  std::string hash;                 // bake_hash() of the scene it was baked from
+  std::string hash;  // bake_hash() of the scene it was baked from
   flow::Placement placement;
-  flow::ScalarVolume lic;           // float LIC, as baked
-  std::optional<flow::ByteVolume> mask;  // volume of interest (1 inside), when the scene has one or
-                                         // the field has undefined (non-finite) vectors
-  flow::QuantizeWindow window;      // contrast window of the 8-bit volume (inside the mask)
-  flow::ByteVolume lic8;            // quantize(lic, window, mask): 0 = outside the VOI
+  flow::ScalarVolume lic;                      // float LIC, as baked
+  std::optional<flow::ByteVolume> mask;        // volume of interest (1 inside), when the scene has one or
+                                               // the field has undefined (non-finite) vectors
+  flow::QuantizeWindow window;                 // contrast window of the 8-bit volume (inside the mask)
+  flow::ByteVolume lic8;                       // quantize(lic, window, mask): 0 = outside the VOI
   std::array<std::uint64_t, 256> histogram{};  // of lic8
   std::vector<StageTiming> timings;            // of the bake
   flow::LicStats lic_stats;                    // of the bake
@@ -59,8 +59,8 @@ using BakeProgress = std::function<void(std::string_view stage, double fraction)
 /// its peak, bytes (checked once: `vlic-server bake` of the cavity at 256^3 peaked 353 MB,
 /// 21 bytes a voxel, above its 135 MB without a bake; this says 23): per
 /// voxel of the output grid, the sampled field (3 floats), the noise and the float LIC (a
-/// float each), the 8-bit LIC and two masks; a VDB field's dense read beside its resampled copy (3 floats more); a scalar
-/// grid (2 floats); time surfaces' arrival time, subsets and packed volume (8 bytes).
+/// float each), the 8-bit LIC and two masks; a VDB field's dense read beside its resampled copy (3 floats more); a
+/// scalar grid (2 floats); time surfaces' arrival time, subsets and packed volume (8 bytes).
 [[nodiscard]] std::uint64_t bake_memory_bytes(const SceneDesc& s);
 
 /// Throws SceneError with both figures when bake_memory_bytes(s) exceeds `available`
@@ -88,8 +88,7 @@ void write_bundle(const Bundle& b, const std::filesystem::path& dir);
 [[nodiscard]] Bundle read_bundle(const std::filesystem::path& dir);
 
 /// Where the bundle of `s` lives under a cache root: `<root>/<name>-<bake hash>`.
-[[nodiscard]] std::filesystem::path bundle_dir(const std::filesystem::path& cache_root,
-                                               const SceneDesc& s);
+[[nodiscard]] std::filesystem::path bundle_dir(const std::filesystem::path& cache_root, const SceneDesc& s);
 
 /// Loads the cached bundle of `s`, or bakes and writes it when there is none (or the
 /// cached one cannot be read). `baked`, when given, tells which happened; `field_out`

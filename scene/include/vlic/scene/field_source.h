@@ -10,9 +10,9 @@
 namespace vlic::scene {
 
 struct FieldSource {
-  flow::VectorVolume field;       // world units per unit time, at the voxel centres
+  flow::VectorVolume field;  // world units per unit time, at the voxel centres
   flow::Placement placement;
-  std::optional<flow::ByteVolume> mask;  // 1 where the field is defined / inside the VOI grid
+  std::optional<flow::ByteVolume> mask;          // 1 where the field is defined / inside the VOI grid
   std::optional<flow::ScalarVolume> voi_scalar;  // the scene's voi.scalar grid, resampled
   std::optional<flow::ScalarVolume> scalar;      // the scene's field.scalar_grid, resampled
 };

@@ -26,14 +26,14 @@ class SceneError : public std::runtime_error {
 struct FieldDesc {
   std::string kind = "analytic";  // "analytic" or "vdb"
   // analytic:
-  std::string name = "cavity";    // see flow::analytic_field_names()
+  std::string name = "cavity";           // see flow::analytic_field_names()
   std::map<std::string, double> params;  // field parameters, see docs/fields.md
   // vdb:
-  std::filesystem::path file;     // resolved against the scene file's directory
-  std::string grid;               // Vec3s or Vec3d grid of velocities (world units)
-  std::string voi_grid;           // optional float grid: > 0.5 is inside the VOI
-  std::string scalar_grid;        // optional float grid shown beside the LIC: the render-time
-                                  // VOI and fusion read it instead of the speed (not baked)
+  std::filesystem::path file;             // resolved against the scene file's directory
+  std::string grid;                       // Vec3s or Vec3d grid of velocities (world units)
+  std::string voi_grid;                   // optional float grid: > 0.5 is inside the VOI
+  std::string scalar_grid;                // optional float grid shown beside the LIC: the render-time
+                                          // VOI and fusion read it instead of the speed (not baked)
   std::optional<double> undefined_value;  // a fill value marking undefined vectors
   friend bool operator==(const FieldDesc&, const FieldDesc&) = default;
 };
@@ -41,9 +41,9 @@ struct FieldDesc {
 struct NoiseDesc {
   std::string kind = "white";  // "white" or "sparse"
   std::uint64_t seed = 1;
-  double density = 0.01;       // sparse: spot centres per voxel, (0, 1]
-  double spot_radius = 1.5;    // sparse: voxels, [0.5, 16]
-  int levels = 0;              // 0: full range; else gray levels in [2, 256] (paper §8)
+  double density = 0.01;     // sparse: spot centres per voxel, (0, 1]
+  double spot_radius = 1.5;  // sparse: voxels, [0.5, 16]
+  int levels = 0;            // 0: full range; else gray levels in [2, 256] (paper §8)
   friend bool operator==(const NoiseDesc&, const NoiseDesc&) = default;
 };
 
@@ -75,7 +75,7 @@ struct LicDesc {
 /// seed's to flow::SeedShape's). "max_edge" absent parses as 0: four voxels of the bake
 /// grid's smallest spacing, resolved at bake.
 struct TimeSurfacesDesc {
-  flow::SeedShape seed;              // for "auto": filled in at bake through seed_through()
+  flow::SeedShape seed;  // for "auto": filled in at bake through seed_through()
   bool seed_auto = false;
   glm::dvec3 seed_point{0.5};        // "auto": the point the seed passes through
   int seed_resolution = 16;          // "auto": quads per side, [1, 1024]
@@ -104,18 +104,18 @@ struct ViewDesc {
 };
 
 struct SceneDesc {
-  std::string name;                      // [A-Za-z0-9_-]{1,64}
+  std::string name;  // [A-Za-z0-9_-]{1,64}
   FieldDesc field;
   flow::Dims resolution{128, 128, 128};  // voxels of the LIC volume
   glm::dvec3 box_min{0.0};               // world-space domain of the field
   glm::dvec3 box_max{1.0};
-  bool box_given = false;                // else a VDB field's own box
+  bool box_given = false;  // else a VDB field's own box
   LicDesc lic;
   NoiseDesc noise;
   VoiDesc voi;
   ViewDesc view;
   std::optional<TimeSurfacesDesc> time_surfaces;  // only scenes that animate
-  std::filesystem::path base_dir = ".";  // directory of the scene file
+  std::filesystem::path base_dir = ".";           // directory of the scene file
 
   /// World placement of the LIC volume's voxels.
   [[nodiscard]] flow::Placement placement() const;
@@ -127,7 +127,8 @@ inline constexpr std::size_t kMaxSceneFileBytes = 1 << 20;
 /// it); load_field (read_vdb_file's default) already refuses one over 2 GiB.
 inline constexpr std::uintmax_t kMaxFieldFileBytes = std::uintmax_t{64} << 30;
 
-/// Parses scene JSON text; relative paths resolve against `base_dir`. Throws SceneError naming the JSON path and what is wrong
+/// Parses scene JSON text; relative paths resolve against `base_dir`. Throws SceneError naming the JSON path and what
+/// is wrong
 /// (`"lic.step_voxels: must be in (0, 4]"`). Unknown keys are rejected.
 [[nodiscard]] SceneDesc parse_scene(std::string_view json_text, std::string_view origin = "scene",
                                     const std::filesystem::path& base_dir = ".");

@@ -13,8 +13,8 @@
 namespace vlic::scene {
 
 struct TriangleMesh {
-  std::vector<glm::vec3> positions;  // world units
-  std::vector<glm::vec3> normals;    // unit, per vertex (area-weighted face normals)
+  std::vector<glm::vec3> positions;    // world units
+  std::vector<glm::vec3> normals;      // unit, per vertex (area-weighted face normals)
   std::vector<std::uint32_t> indices;  // three per triangle
 };
 

@@ -12,11 +12,11 @@ struct ClipVolume {
   // Closed, world units; outward (clip_volume: where the seed's normal points downstream,
   // else inside out, as closed_time_volume() makes it).
   flow::TriMesh mesh;
-  long triangles_before = 0;           // of closed_time_volume()
-  long triangles_after = 0;            // after simplification
-  double error = 0.0;                  // the simplifier's own error bound, world units
-  bool simplified = false;             // false: error bound 0, or no watertight result (see simplify_closed): the full mesh
-  flow::WatertightReport watertight;   // of `mesh`
+  long triangles_before = 0;  // of closed_time_volume()
+  long triangles_after = 0;   // after simplification
+  double error = 0.0;         // the simplifier's own error bound, world units
+  bool simplified = false;    // false: error bound 0, or no watertight result (see simplify_closed): the full mesh
+  flow::WatertightReport watertight;  // of `mesh`
 };
 
 /// The closed volume between surfaces `first` and `first + width` of `t` (clamped to the

@@ -24,7 +24,7 @@ struct AuxVolume {
   flow::ByteVolume bytes;
   AuxScale scale;
   std::array<std::uint64_t, 256> histogram{};
-  std::size_t undefined = 0;              // non-finite voxels
+  std::size_t undefined = 0;  // non-finite voxels
 };
 
 /// |v| of every voxel over [0, the largest speed]; non-finite vectors count as speed 0

@@ -24,13 +24,11 @@ struct EncodeOptions {
 /// opaque (then it is RGB, which decodes to the same picture); JPEG drops it (frames are
 /// opaque). Throws EncodeError when the pixel buffer does not match the size, or with the
 /// encoder's (zlib's or OpenImageIO's) message on failure.
-[[nodiscard]] std::vector<std::uint8_t> encode_image(const renderer::Image& img,
-                                                     protocol::ImageFormat format,
+[[nodiscard]] std::vector<std::uint8_t> encode_image(const renderer::Image& img, protocol::ImageFormat format,
                                                      const EncodeOptions& opt = {});
 
 /// Writes an encoded image to a file, choosing the format from the extension
 /// (.png, .jpg, .jpeg). Throws EncodeError.
-void write_image_file(const renderer::Image& img, const std::string& path,
-                      const EncodeOptions& opt = {});
+void write_image_file(const renderer::Image& img, const std::string& path, const EncodeOptions& opt = {});
 
 }  // namespace vlic::server

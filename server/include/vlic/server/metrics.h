@@ -37,10 +37,10 @@ struct Metrics {
   std::uint64_t frame_bytes_sent = 0;
   std::uint64_t sessions_opened = 0;
   std::uint64_t sessions_open = 0;
-  std::uint64_t connections_open = 0;      // TCP connections held now (HTTP and WebSocket)
-  std::uint64_t connections_evicted = 0;   // idle or unauthenticated ones closed to make room
-  std::uint64_t connections_refused = 0;   // closed at accept: the cap was reached and nothing could give way
-  std::uint64_t wrong_token_pauses = 0;    // upgrades answered 429: their address sent too many wrong tokens
+  std::uint64_t connections_open = 0;     // TCP connections held now (HTTP and WebSocket)
+  std::uint64_t connections_evicted = 0;  // idle or unauthenticated ones closed to make room
+  std::uint64_t connections_refused = 0;  // closed at accept: the cap was reached and nothing could give way
+  std::uint64_t wrong_token_pauses = 0;   // upgrades answered 429: their address sent too many wrong tokens
   std::map<std::string, std::uint64_t> errors_by_code;
   Histogram render_ms;
   Histogram encode_ms;

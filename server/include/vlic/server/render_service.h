@@ -15,8 +15,8 @@
 #include "vlic/server/view_translate.h"
 
 #include <condition_variable>
-#include <deque>
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <future>
 #include <map>
@@ -70,7 +70,7 @@ struct RenderJob {
   std::shared_ptr<const flow::TriMesh> clip_mesh;
   protocol::ImageFormat format = protocol::ImageFormat::kPng;
   int quality = 90;
-  bool still = false;  // passed on to the frame
+  bool still = false;        // passed on to the frame
   bool upload_only = false;  // only make sure the scene is on the GPU (answered with an empty frame)
   RenderCallback done;
 };
@@ -154,15 +154,15 @@ class RenderService final : public RenderBackend {
   std::deque<ToEncode> to_encode_;  // under mutex_
   std::condition_variable encode_cv_;
   bool encode_stop_ = false;
-  int png_to_encode_ = 0;         // under mutex_: PNG frames handed to the encoder, not yet encoded
-  bool cpu_rasterizer_ = false;   // the render thread's: GL is llvmpipe (run())
+  int png_to_encode_ = 0;        // under mutex_: PNG frames handed to the encoder, not yet encoded
+  bool cpu_rasterizer_ = false;  // the render thread's: GL is llvmpipe (run())
   // Jobs waiting for their clip volume, in order, each with its session's job number.
   struct ClipBuild {
     SessionId session = 0;
     std::uint64_t seq = 0;
     RenderJob job;
   };
-  std::deque<ClipBuild> builds_;                       // under mutex_
+  std::deque<ClipBuild> builds_;  // under mutex_
   std::condition_variable build_cv_;
   // Under mutex_: each session's newest job, whether it waits for its clip volume, and the
   // newest of its jobs that went into the render queue (none older may follow it there).
@@ -181,8 +181,8 @@ class RenderService final : public RenderBackend {
     std::uint64_t used = 0;  // clip_clock_ at its last use: the least recent goes first
   };
   std::map<std::pair<const LoadedScene*, ClipVolumeKey>, CachedClip> clip_cache_;  // under mutex_
-  std::uint64_t clip_clock_ = 0;                                                  // under mutex_
-  std::uint64_t clip_builds_ = 0;                                                 // under mutex_
+  std::uint64_t clip_clock_ = 0;                                                   // under mutex_
+  std::uint64_t clip_builds_ = 0;                                                  // under mutex_
   // The cached mesh of `job`'s clip volume (null: none), marked used. Call with mutex_ held.
   std::shared_ptr<const flow::TriMesh> cached_clip(const RenderJob& job);
   std::thread thread_;

@@ -33,16 +33,16 @@ namespace vlic::server {
 struct LoadedScene {
   std::string name;
   std::shared_ptr<const scene::Bundle> bundle;
-  std::shared_ptr<const flow::VectorVolume> field;      // for arrow plots
-  std::shared_ptr<const flow::ByteVolume> aux;          // the second volume of voi and fusion
-  std::shared_ptr<const scene::TriangleMesh> surface;   // may be empty
-  protocol::SceneInfo info;                             // answered to scene_info
-  renderer::Camera initial_camera;                      // every session starts here
+  std::shared_ptr<const flow::VectorVolume> field;        // for arrow plots
+  std::shared_ptr<const flow::ByteVolume> aux;            // the second volume of voi and fusion
+  std::shared_ptr<const scene::TriangleMesh> surface;     // may be empty
+  protocol::SceneInfo info;                               // answered to scene_info
+  renderer::Camera initial_camera;                        // every session starts here
   renderer::Lut initial_lut = renderer::ViewState{}.lut;  // and with this table (the scene's view.preset)
-  std::string aux_name;                                 // "speed", or the scene's scalar grid
-  AuxScale aux_scale;                                   // how the aux volume's bytes map to its values
-  std::vector<std::uint64_t> aux_histogram;             // 256 bins, for fusion presets
-  TimeInfo time;                                        // time surfaces (volumes 0: none)
+  std::string aux_name;                                   // "speed", or the scene's scalar grid
+  AuxScale aux_scale;                                     // how the aux volume's bytes map to its values
+  std::vector<std::uint64_t> aux_histogram;               // 256 bins, for fusion presets
+  TimeInfo time;                                          // time surfaces (volumes 0: none)
   [[nodiscard]] bool has_surface() const { return surface && !surface->indices.empty(); }
 };
 
@@ -72,8 +72,8 @@ class SceneRegistry {
   /// The end of a load: the scene, or a null one with an error code (protocol::code::*) and
   /// message. Called on the worker or the lister thread, or on the calling thread when the
   /// scene was already in memory or the registry has stopped.
-  using DoneFn = std::function<void(std::shared_ptr<const LoadedScene>, const std::string& code,
-                                    const std::string& message)>;
+  using DoneFn =
+      std::function<void(std::shared_ptr<const LoadedScene>, const std::string& code, const std::string& message)>;
 
   /// `keep_loaded`: scenes kept in memory when no session views them (most recent first).
   SceneRegistry(std::filesystem::path scenes_dir, std::filesystem::path cache, std::size_t keep_loaded = 4);
@@ -133,9 +133,9 @@ class SceneRegistry {
     bool baked = false;
     bool parses = true;
   };
-  mutable std::map<std::string, ListEntry> listed_;  // list()'s findings per scene file version
-  std::deque<std::shared_ptr<const LoadedScene>> recent_;   // kept alive, most recent first
-  std::map<std::string, std::vector<Waiter>> waiting_;       // loads asked for, by scene
+  mutable std::map<std::string, ListEntry> listed_;            // list()'s findings per scene file version
+  std::deque<std::shared_ptr<const LoadedScene>> recent_;      // kept alive, most recent first
+  std::map<std::string, std::vector<Waiter>> waiting_;         // loads asked for, by scene
   std::deque<std::pair<std::string, scene::SceneDesc>> todo_;  // the worker's queue
   bool stop_ = false;
   std::deque<std::function<void()>> list_todo_;  // the lister's queue: lists, scene-file reads

@@ -20,9 +20,9 @@ namespace vlic::server {
 
 struct ServerOptions {
   std::string host = "127.0.0.1";
-  std::uint16_t port = 8765;         // 0 picks a free port; see Server::port()
-  SessionOptions session;            // token, limits, still delay, request rate
-  std::size_t max_sessions = 64;     // authenticated WebSocket sessions at once, >= 1
+  std::uint16_t port = 8765;      // 0 picks a free port; see Server::port()
+  SessionOptions session;         // token, limits, still delay, request rate
+  std::size_t max_sessions = 64;  // authenticated WebSocket sessions at once, >= 1
   // WebSockets that have not said hello yet hold no session slot: at most this many at
   // once, of one client address at most `max_preauth_per_address`; beyond, the oldest of
   // that address (when it is at its limit), else the oldest of all, is closed to make room.
@@ -41,11 +41,11 @@ struct ServerOptions {
   // `max_wrong_token_pause`). A right hello from the address forgets them.
   int free_wrong_tokens = 5;
   std::chrono::seconds max_wrong_token_pause{60};
-  std::size_t max_queued_writes = 16;  // outgoing frames waiting per session before it is closed
+  std::size_t max_queued_writes = 16;                        // outgoing frames waiting per session before it is closed
   std::size_t max_queued_text_bytes = std::size_t{1} << 20;  // and bytes of text replies waiting
   std::size_t max_queued_bytes = std::size_t{8} << 20;       // and bytes of frames, beyond the first
-  std::chrono::seconds idle_timeout{300};  // a session silent this long is closed
-  std::chrono::seconds hello_timeout{5};   // a session without hello this long is closed
+  std::chrono::seconds idle_timeout{300};                    // a session silent this long is closed
+  std::chrono::seconds hello_timeout{5};                     // a session without hello this long is closed
   std::chrono::seconds write_timeout{30};  // one outgoing message unwritten this long: the session is dropped
   // Browsers send Origin with a WebSocket upgrade: one that is not this server's own page
   // (http://127.0.0.1:PORT, http://localhost:PORT, http://[::1]:PORT and, unless it is a

@@ -70,11 +70,11 @@ struct SessionOptions {
 struct SessionContext {
   SessionOptions options;
   RenderBackend* render = nullptr;
-  SceneRegistry* scenes = nullptr;                  // null: scene_list names only the scene, load_scene refuses others
-  std::shared_ptr<const LoadedScene> first_scene;   // every session starts here
+  SceneRegistry* scenes = nullptr;                 // null: scene_list names only the scene, load_scene refuses others
+  std::shared_ptr<const LoadedScene> first_scene;  // every session starts here
   const Clock* clock = nullptr;
   Metrics* metrics = nullptr;
-  std::function<std::uint64_t()> sessions_open;     // for stats
+  std::function<std::uint64_t()> sessions_open;  // for stats
   // At a right hello: whether one more authenticated session may open (the server's
   // --max-sessions); null: always.
   std::function<bool()> admit;
@@ -171,8 +171,8 @@ class Session {
   EncodedFrame last_;  // the last frame's figures (no image bytes)
   renderer::ViewState view_;
   std::optional<protocol::VectorPlaneCmd> vector_plane_;  // the arrow plot, resolved per frame
-  std::optional<glm::vec3> surface_;                       // the scene's surface, in this colour
-  std::optional<protocol::AnimationCmd> animation_;        // resolved per frame against the view's table
+  std::optional<glm::vec3> surface_;                      // the scene's surface, in this colour
+  std::optional<protocol::AnimationCmd> animation_;       // resolved per frame against the view's table
   std::optional<protocol::ClipGeometryCmd> clip_geometry_;
   // The still frame due after the interactive frame of this request id (the timer is armed
   // once that frame has been sent).

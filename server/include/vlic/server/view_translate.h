@@ -42,7 +42,7 @@ inline void apply_camera_fit(renderer::Camera& cam, const protocol::CameraCmd& c
 /// A renderer camera as the protocol states it.
 inline protocol::CameraState camera_state(const renderer::Camera& c) {
   auto a = [](const glm::dvec3& v) { return protocol::Vec3{v.x, v.y, v.z}; };
-  return {a(c.eye), a(c.target), a(c.up), c.fov_deg, c.projection == renderer::Projection::kOrthographic,
+  return {a(c.eye),      a(c.target), a(c.up), c.fov_deg, c.projection == renderer::Projection::kOrthographic,
           c.ortho_height};
 }
 
@@ -176,9 +176,9 @@ inline std::optional<renderer::ArrowPlane> arrow_plane(const protocol::VectorPla
 
 /// What a scene offers for animation (its baked time surfaces).
 struct TimeInfo {
-  int volumes = 0;   // time surfaces after the seed; 0: the scene has none
-  double dt = 0.0;   // time between two surfaces
-  int bits = 3;      // subset index bits of the colour-table animation
+  int volumes = 0;  // time surfaces after the seed; 0: the scene has none
+  double dt = 0.0;  // time between two surfaces
+  int bits = 3;     // subset index bits of the colour-table animation
 };
 
 /// The time volume stencil clipping draws: surfaces [first, first + width], or (box) the
@@ -197,9 +197,10 @@ struct ClipVolumeKey {
 /// surfaces, a volume is out of range or join "box" comes without the stencil method, and
 /// (`for_frame`) when stencil clipping meets a method other than slicing: the method may
 /// still change before the frame.
-inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optional<protocol::AnimationCmd>& anim,
-                                               const std::optional<protocol::ClipGeometryCmd>& clip,
-                                               const TimeInfo& t, bool for_frame = true) {
+inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v,
+                                               const std::optional<protocol::AnimationCmd>& anim,
+                                               const std::optional<protocol::ClipGeometryCmd>& clip, const TimeInfo& t,
+                                               bool for_frame = true) {
   v.subset_animation.reset();
   v.geometry_clip.reset();
   const bool animating = anim && anim->mode != protocol::AnimationMode::kOff;
@@ -212,7 +213,8 @@ inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std
   if (animating && anim->mode == protocol::AnimationMode::kLut) {
     const renderer::Lut table = renderer::make_animation_table(
         v.lut, t.bits, anim->opacity_style ? renderer::AnimationStyle::kOpacity : renderer::AnimationStyle::kColour);
-    v.subset_animation = renderer::ViewState::SubsetAnimation{renderer::animation_table(table, t.bits, anim->frame), t.bits};
+    v.subset_animation =
+        renderer::ViewState::SubsetAnimation{renderer::animation_table(table, t.bits, anim->frame), t.bits};
   }
   if (!clipping) return std::nullopt;
   const protocol::ClipGeometryCmd c = clip && clip->enabled ? *clip : protocol::ClipGeometryCmd{};
@@ -224,8 +226,9 @@ inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std
   if (c.join_box) {
     // One surface joined with the box: surfaces 0 (the seed) to the last.
     if (c.method != protocol::ClipMethod::kStencil) {
-      throw renderer::RendererError("clip_geometry.join: \"box\" is a mesh for the stencil method; the texture "
-                                    "method tests the arrival time between two surfaces (join \"surfaces\")");
+      throw renderer::RendererError(
+          "clip_geometry.join: \"box\" is a mesh for the stencil method; the texture "
+          "method tests the arrival time between two surfaces (join \"surfaces\")");
     }
     if (animating && anim->mode == protocol::AnimationMode::kClip) {
       first = anim->frame % (t.volumes + 1);
@@ -249,8 +252,9 @@ inline std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std
   v.geometry_clip = g;
   if (g.method != renderer::ViewState::GeometryClipMethod::kStencil) return std::nullopt;
   if (for_frame && v.method != renderer::RenderMethod::kSlicing) {
-    throw renderer::RendererError("clip_geometry.method: stencil clipping works per slice; render with method "
-                                  "\"slicing\", or use \"texture\"");
+    throw renderer::RendererError(
+        "clip_geometry.method: stencil clipping works per slice; render with method "
+        "\"slicing\", or use \"texture\"");
   }
   return ClipVolumeKey{first, c.width, c.join_box};
 }

@@ -53,8 +53,7 @@ void write_time_surfaces(const flow::TimeSurfaces& ts, const std::filesystem::pa
 /// Writes time.bin and time.vdb of `t` into `dir`, adds their sizes and digests to
 /// `files` (the manifest's "files" object) and returns the manifest's "time" section.
 [[nodiscard]] nlohmann::json write_time_data(const TimeData& t, const flow::Placement& placement,
-                                             const std::filesystem::path& dir,
-                                             nlohmann::json& files);
+                                             const std::filesystem::path& dir, nlohmann::json& files);
 
 /// Reads the time data a manifest's "time" section describes, after checking each file's
 /// size and digest against `files`. `dims` are the bundle's (already checked).
