@@ -18,6 +18,8 @@ packages=(
   libspdlog-dev libfmt-dev libcli11-dev
   # The fuzz targets (label fuzz, scripts/fuzz.sh): clang and its libFuzzer/sanitizer runtimes.
   clang libclang-rt-14-dev
+  # CI's format check (scripts/check-format.sh).
+  clang-format
   # The browser tests (label web): Debian's Chromium, driven by npm's playwright-core.
   chromium
 )
