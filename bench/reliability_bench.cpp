@@ -850,7 +850,9 @@ std::string fuzz_section(const std::vector<std::string>& summary_files) {
       continue;
     }
     const int workers = j.value("workers_per_target", 1);
+    const long runs = j.value("runs_per_target", 0L);
     from << "- `" << file << "`: `scripts/fuzz.sh --seconds " << j.value("seconds_per_target", 0)
+         << (runs > 0 ? " --runs " + std::to_string(runs) : std::string())
          << (workers > 1 ? " --workers " + std::to_string(workers) : std::string()) << "`, "
          << j.value("date", std::string("?")) << ", commit `" << j.value("commit", std::string("?")) << "`, "
          << j.value("clang", std::string("?")) << ", " << j.value("cores", 0) << " cores.\n";
@@ -1264,9 +1266,9 @@ int main(int argc, char** argv) {
         "it too, with every `build-fuzz/summary*.json` there is.\n";
   md << "- The fuzz figures: `scripts/fuzz.sh --seconds 60 --summary build-fuzz/summary-json.json --target "
         "fuzz_request "
-        "...` for the six fast targets, `scripts/fuzz.sh --seconds 4800 --workers 2 --target fuzz_vdb --summary "
-        "build-fuzz/summary-vdb.json` for the VDB reader (a forked child per input, so far slower than the "
-        "others: its exec/s is in the table above; 80 minutes of both cores here for the aim of 10^5).\n";
+        "...` for the six fast targets, `scripts/fuzz.sh --seconds 7800 --runs 100000 --workers 2 --target fuzz_vdb "
+        "--summary build-fuzz/summary-vdb.json` for the VDB reader, which stops at the aim of 10^5 executions (a "
+        "forked child per input, so far slower than the others: its exec/s and seconds are in the table above).\n";
   md << "- `ctest -L reliability` runs the threat matrix's tests (`reliability_server`); `ctest -L integration` and "
         "`ctest -L unit` the rows named from `integration_server` and `unit_scene`.\n";
 

@@ -37,13 +37,21 @@ while [ $# -gt 0 ]; do
     --jobs) jobs="$2"; shift 2 ;;
     --workers) workers="$2"; shift 2 ;;
     --runs) runs="$2"; shift 2 ;;
-    -h | --help) sed -n '2,21p' "$0"; exit 0 ;;
+    -h | --help) sed -n '2,/^set /{/^#/p}' "$0"; exit 0 ;;
     *) echo "fuzz: unknown argument: $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 case "$seconds" in '' | *[!0-9]*) echo "fuzz: --seconds needs a whole number" >&2; exit 2 ;; esac
 case "$workers" in '' | 0 | *[!0-9]*) echo "fuzz: --workers needs a whole number above 0" >&2; exit 2 ;; esac
-case "$runs" in '' ) ;; 0 | *[!0-9]*) echo "fuzz: --runs needs a whole number above 0" >&2; exit 2 ;; esac
+case "$runs" in '' ) ;; *[!0-9]*) echo "fuzz: --runs needs a whole number above 0" >&2; exit 2 ;; esac
+# Decimal, whatever leading zeros (bash would read 010 as octal, and JSON refuses it).
+seconds=$((10#$seconds))
+workers=$((10#$workers))
+[ "$workers" -gt 0 ] || { echo "fuzz: --workers needs a whole number above 0" >&2; exit 2; }
+if [ -n "$runs" ]; then
+  runs=$((10#$runs))
+  [ "$runs" -gt 0 ] || { echo "fuzz: --runs needs a whole number above 0" >&2; exit 2; }
+fi
 
 if ! command -v clang >/dev/null || ! command -v clang++ >/dev/null; then
   echo "fuzz: SKIP: no clang/clang++ on PATH (scripts/install-deps.sh installs Debian's clang)"
@@ -164,6 +172,7 @@ if [ -n "$summary" ]; then
     echo "  \"cores\": $(nproc),"
     echo "  \"seconds_per_target\": $seconds,"
     echo "  \"workers_per_target\": $workers,"
+    echo "  \"runs_per_target\": ${runs:-0},"
     echo "  \"targets\": ["
     for i in "${!json_rows[@]}"; do
       sep=","
