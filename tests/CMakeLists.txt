@@ -16,13 +16,18 @@ function(vlic_test name label)
                        PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
 endfunction()
 
-# vlic_suite_tests(NAME LABEL TIMEOUT S SOURCES...): like vlic_test, but one ctest test per
-# gtest suite (`Suite.*`), for suites whose fixture starts a real server once for all its
-# cases: one process per case would start it again for each (about 10 s a case, a
-# fivefold cost measured on 2 cores). The suites are read from the TEST/TEST_F lines of
-# the sources, again whenever a source changes; the output still names each case.
+# vlic_suite_tests(NAME LABEL [TIMEOUT S] SOURCES... LIBS ...): like vlic_test, but one
+# ctest test per gtest suite (`Suite.*`), for suites whose fixture starts a real server once
+# for all its cases: one process per case would start it again for each (about 10 s a
+# case, a fivefold cost measured on 2 cores). The suites are read from the TEST(…) and
+# TEST_F(…) lines of the sources, again whenever a source changes, and the output still
+# names each case. One more test, NAME.others, runs every case of a suite not read here
+# (a TEST_P, say), so that none is left out unseen; with none it runs nothing and passes.
 function(vlic_suite_tests name label)
   cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  if(NOT T_TIMEOUT)
+    set(T_TIMEOUT 120)
+  endif()
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest vlic_warnings vlic_sanitize)
   set(suites "")
@@ -30,18 +35,24 @@ function(vlic_suite_tests name label)
     set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${src})
     file(STRINGS ${src} lines REGEX "^TEST(_F)?\\([A-Za-z0-9_]+,")
     foreach(line IN LISTS lines)
-      string(REGEX REPLACE "^TEST(_F)?\\(([A-Za-z0-9_]+),.*" "\\2" suite "${line}")
-      list(APPEND suites ${suite})
+      if(line MATCHES "^TEST(_F)?\\(([A-Za-z0-9_]+),")
+        list(APPEND suites ${CMAKE_MATCH_2})
+      endif()
     endforeach()
   endforeach()
   list(REMOVE_DUPLICATES suites)
   if(NOT suites)
     message(FATAL_ERROR "vlic_suite_tests(${name}): no TEST or TEST_F suite found in ${T_SOURCES}")
   endif()
+  set(listed "")
   foreach(suite IN LISTS suites)
     add_test(NAME ${suite}.* COMMAND ${name} --gtest_filter=${suite}.*)
     set_tests_properties(${suite}.* PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
+    string(APPEND listed ":${suite}.*")
   endforeach()
+  string(SUBSTRING "${listed}" 1 -1 listed)
+  add_test(NAME ${name}.others COMMAND ${name} --gtest_filter=-${listed})
+  set_tests_properties(${name}.others PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
 endfunction()
 
 vlic_test(unit_flow unit SOURCES unit/flow_test.cpp unit/noise_test.cpp unit/time_surface_test.cpp unit/subset_test.cpp unit/main.cpp

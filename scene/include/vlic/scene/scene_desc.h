@@ -127,9 +127,8 @@ inline constexpr std::size_t kMaxSceneFileBytes = 1 << 20;
 /// it); load_field (read_vdb_file's default) already refuses one over 2 GiB.
 inline constexpr std::uintmax_t kMaxFieldFileBytes = std::uintmax_t{64} << 30;
 
-/// Parses scene JSON text; relative paths resolve against `base_dir`. Throws SceneError naming the JSON path and what
-/// is wrong
-/// (`"lic.step_voxels: must be in (0, 4]"`). Unknown keys are rejected.
+/// Parses scene JSON text; relative paths resolve against `base_dir`. Throws SceneError naming the
+/// JSON path and what is wrong (`"lic.step_voxels: must be in (0, 4]"`). Unknown keys are rejected.
 [[nodiscard]] SceneDesc parse_scene(std::string_view json_text, std::string_view origin = "scene",
                                     const std::filesystem::path& base_dir = ".");
 
