@@ -369,7 +369,9 @@ template <bool kSafe>
     if constexpr (kSafe) {
       return _mm_setr_ps(v[o[l0]], v[std::min(o[l0] + 1, last)], v[o[l1]], v[std::min(o[l1] + 1, last)]);
     } else {
-      const __m128 x = _mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(v + o[l0])));
+      // _mm_loadl_epi64 reads through an unaligned type: a float pair at an odd index is no
+      // aligned double (_mm_load_sd's read of one is undefined, found by UBSan). Same bits.
+      const __m128 x = _mm_castsi128_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(v + o[l0])));
       return _mm_loadh_pi(x, reinterpret_cast<const __m64*>(v + o[l1]));
     }
   };
