@@ -14,7 +14,9 @@ if(VLIC_BUILD_FUZZ)
                          -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   target_link_options(vlic_sanitize INTERFACE -fsanitize=address,undefined)
 elseif(VLIC_WITH_SANITIZERS)
-  target_compile_options(vlic_sanitize INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  # A UBSan report stops the program (as an ASan one does), so that it fails its test.
+  target_compile_options(vlic_sanitize INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+                         -fno-sanitize-recover=undefined)
   target_link_options(vlic_sanitize INTERFACE -fsanitize=address,undefined)
 endif()
 

@@ -17,4 +17,4 @@ target_link_libraries(vlic_server
 
 add_executable(vlic-server app/main.cpp)
 target_link_libraries(vlic-server PRIVATE vlic::server vlic::scene vlic::renderer vlic::protocol spdlog::spdlog CLI11::CLI11
-                      vlic_warnings)
+                      vlic_warnings vlic_sanitize)
