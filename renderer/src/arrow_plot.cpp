@@ -1,6 +1,6 @@
 #include "vlic/renderer/arrow_plot.h"
 
-#include "vlic/renderer/egl_context.h"  // RendererError
+#include "vlic/renderer/error.h"
 
 #include <glm/geometric.hpp>
 

@@ -1,6 +1,6 @@
 #include "vlic/renderer/transfer_function.h"
 
-#include "vlic/renderer/egl_context.h"  // RendererError
+#include "vlic/renderer/error.h"
 
 #include <algorithm>
 #include <cmath>

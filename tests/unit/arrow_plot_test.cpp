@@ -1,6 +1,6 @@
 // The arrow plot's CPU half: scan conversion of the plane and the arrow mesh (paper §5, Fig. 14).
 #include "vlic/renderer/arrow_plot.h"
-#include "vlic/renderer/egl_context.h"  // RendererError
+#include "vlic/renderer/error.h"
 
 #include <gtest/gtest.h>
 

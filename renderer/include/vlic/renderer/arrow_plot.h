@@ -5,6 +5,7 @@
 #pragma once
 
 #include "vlic/flow/volume.h"
+#include "vlic/renderer/error.h"
 #include "vlic/renderer/mesh.h"
 
 #include <glm/vec3.hpp>

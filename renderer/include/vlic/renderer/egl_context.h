@@ -2,16 +2,12 @@
 // (EGL_EXT_platform_device) first, Mesa's surfaceless platform as the fallback.
 #pragma once
 
+#include "vlic/renderer/error.h"
+
 #include <memory>
-#include <stdexcept>
 #include <string>
 
 namespace vlic::renderer {
-
-class RendererError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
 
 struct EglOptions {
   int device = -1;                // EGL device index to use (of the first 16); -1 tries each in turn

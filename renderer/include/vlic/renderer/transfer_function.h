@@ -3,6 +3,7 @@
 // the paper describes, placed from the volume's histogram. Pure CPU.
 #pragma once
 
+#include "vlic/renderer/error.h"
 #include "vlic/renderer/view_state.h"
 
 #include <cstdint>

@@ -3,7 +3,7 @@
 
 #include "vlic/protocol/messages.h"
 #include "vlic/renderer/arrow_plot.h"
-#include "vlic/renderer/egl_context.h"
+#include "vlic/renderer/error.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/renderer/view_state.h"
 
