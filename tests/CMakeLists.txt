@@ -1,35 +1,31 @@
 find_package(GTest CONFIG REQUIRED)
 include(GoogleTest)
 
-# vlic_test(NAME LABEL [TIMEOUT S] SOURCES... LIBS ...): one ctest test per gtest case
-# (`ctest -N` lists them; a failure names its case), each in a process of its own, labelled
-# LABEL; a case that exits 77 (no EGL display for the gl cases) is reported as skipped. The
-# cases are listed when ctest runs (PRE_TEST), so that building never runs a test program.
+# vlic_test(NAME LABEL [PER_SUITE] [TIMEOUT S] SOURCES... LIBS ...): a test program and
+# one ctest test per gtest case (`ctest -N` lists them; a failure names its case), each in
+# a process of its own, labelled LABEL; a case that exits 77 (no EGL display for the gl
+# cases) is reported as skipped. The cases are listed when ctest runs (PRE_TEST), so that
+# building never runs a test program.
+#
+# PER_SUITE: one ctest test per gtest suite (`Suite.*`) instead, for suites whose fixture
+# starts a real server once for all its cases: one process per case would start it again
+# for each (about 10 s a case, a fivefold cost measured on 2 cores). The suites are read
+# from the TEST(…) and TEST_F(…) lines of the sources, again whenever a source changes,
+# and the output still names each case. One more test, NAME.others, runs every case of a
+# suite not read here (a TEST_P, say), so that none is left out unseen; with none it runs
+# nothing and passes.
 function(vlic_test name label)
-  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "PER_SUITE" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 120)
   endif()
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest vlic_warnings vlic_sanitize)
-  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                       PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
-endfunction()
-
-# vlic_suite_tests(NAME LABEL [TIMEOUT S] SOURCES... LIBS ...): like vlic_test, but one
-# ctest test per gtest suite (`Suite.*`), for suites whose fixture starts a real server once
-# for all its cases: one process per case would start it again for each (about 10 s a
-# case, a fivefold cost measured on 2 cores). The suites are read from the TEST(…) and
-# TEST_F(…) lines of the sources, again whenever a source changes, and the output still
-# names each case. One more test, NAME.others, runs every case of a suite not read here
-# (a TEST_P, say), so that none is left out unseen; with none it runs nothing and passes.
-function(vlic_suite_tests name label)
-  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
-  if(NOT T_TIMEOUT)
-    set(T_TIMEOUT 120)
+  if(NOT T_PER_SUITE)
+    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+                         PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
+    return()
   endif()
-  add_executable(${name} ${T_SOURCES})
-  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest vlic_warnings vlic_sanitize)
   set(suites "")
   foreach(src IN LISTS T_SOURCES)
     set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${src})
@@ -42,7 +38,7 @@ function(vlic_suite_tests name label)
   endforeach()
   list(REMOVE_DUPLICATES suites)
   if(NOT suites)
-    message(FATAL_ERROR "vlic_suite_tests(${name}): no TEST or TEST_F suite found in ${T_SOURCES}")
+    message(FATAL_ERROR "vlic_test(${name} PER_SUITE): no TEST or TEST_F suite found in ${T_SOURCES}")
   endif()
   set(listed "")
   foreach(suite IN LISTS suites)
@@ -76,7 +72,7 @@ target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"
   VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")
 
-vlic_suite_tests(integration_server integration TIMEOUT 300
+vlic_test(integration_server integration PER_SUITE TIMEOUT 300
           SOURCES integration/server_cli_test.cpp integration/sessions_test.cpp integration/scenes_test.cpp
                   unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
@@ -87,7 +83,7 @@ add_dependencies(integration_server vlic-server vlic)
 
 # The threat matrix of docs/reliability.md: floods, hostile input, faults, against the real
 # server (the load rows' figures come from bench/reliability_bench, not from tests).
-vlic_suite_tests(reliability_server reliability TIMEOUT 300
+vlic_test(reliability_server reliability PER_SUITE TIMEOUT 300
           SOURCES reliability/flood_test.cpp reliability/threat_test.cpp unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
 target_include_directories(reliability_server PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/integration)
