@@ -1,18 +1,18 @@
 # Benchmarks: programs that measure and print Markdown; bench/run.sh writes the figures
 # into docs/performance.md. Never timed tests.
 add_executable(vlic-bench-render render_bench.cpp)
-target_link_libraries(vlic-bench-render PRIVATE vlic::renderer vlic::scene vlic::server
+target_link_libraries(vlic-bench-render PRIVATE vlic::renderer vlic::scene vlic::frame
                       CLI11::CLI11 vlic_warnings)
 
 add_executable(vlic-bench-error error_bench.cpp)
-target_link_libraries(vlic-bench-error PRIVATE vlic::flow vlic::scene vlic::server vlic::renderer OpenVDB::openvdb TBB::tbb CLI11::CLI11
+target_link_libraries(vlic-bench-error PRIVATE vlic::flow vlic::scene vlic::frame vlic::renderer OpenVDB::openvdb TBB::tbb CLI11::CLI11
                       vlic_warnings)
 
 add_executable(vlic-bench-lic lic_bench.cpp)
 target_link_libraries(vlic-bench-lic PRIVATE vlic::flow vlic::scene TBB::tbb CLI11::CLI11 vlic_warnings)
 
 add_executable(vlic-bench-anim anim_bench.cpp)
-target_link_libraries(vlic-bench-anim PRIVATE vlic::renderer vlic::scene vlic::server CLI11::CLI11 vlic_warnings)
+target_link_libraries(vlic-bench-anim PRIVATE vlic::renderer vlic::scene vlic::frame CLI11::CLI11 vlic_warnings)
 
 # Writes docs/reliability.md whole: it starts vlic-server processes of its own (--server).
 add_executable(vlic-bench-reliability reliability_bench.cpp)

@@ -5,11 +5,11 @@
 // interleaved in the same run. Writes a Markdown section to stdout (bench/run.sh puts it
 // into docs/performance.md).
 #include "timing.h"
+#include "vlic/frame/aux_volume.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/time_volume.h"
-#include "vlic/server/aux_volume.h"
 
 #include <CLI/CLI.hpp>
 #include <glm/geometric.hpp>
@@ -127,7 +127,7 @@ int main(int argc, char** argv) {
     const auto tc = clock_type::now();
     const scene::ClipVolume cv = scene::clip_volume(t, first, width, glm::length(size));
     const double clip_ms = std::chrono::duration<double, std::milli>(clock_type::now() - tc).count();
-    const renderer::GpuMesh mesh = server::upload_clip_volume(r, cv.mesh);
+    const renderer::GpuMesh mesh = frame::upload_clip_volume(r, cv.mesh);
     std::size_t kept = 0;
     const double lo = first * t.surfaces.dt, hi = (first + width) * t.surfaces.dt;
     for (const float x : t.tau.values()) kept += x >= lo && x <= hi;

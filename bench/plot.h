@@ -2,8 +2,8 @@
 // series with markers; the caption in the Markdown names the colours).
 #pragma once
 
+#include "vlic/frame/image_encode.h"
 #include "vlic/renderer/view_state.h"
-#include "vlic/server/image_encode.h"
 
 #include <algorithm>
 #include <array>
@@ -73,7 +73,7 @@ inline void write_loglog_png(const std::string& path, const std::vector<Series>&
       }
     }
   }
-  server::write_image_file(img, path);
+  frame::write_image_file(img, path);
 }
 
 /// The plot's axis ranges in decades, for the caption.

@@ -6,10 +6,10 @@
 // but off; PNG/JPEG encode times. Writes a Markdown section to stdout; bench/run.sh puts
 // it into docs/performance.md.
 #include "timing.h"
+#include "vlic/frame/image_encode.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
-#include "vlic/server/image_encode.h"
 
 #include <CLI/CLI.hpp>
 
@@ -445,7 +445,7 @@ int main(int argc, char** argv) {
     }
   }
 
-  using server::encode_image;
+  using frame::encode_image;
   rows.push_back({"PNG encode, zlib level 1 (server default)", median(time_ms(2, 15, [&](int) {
                     (void)encode_image(last, protocol::ImageFormat::kPng, {90, 1});
                   }))});

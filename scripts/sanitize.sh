@@ -16,7 +16,7 @@ build=build-asan
 start=$(date +%s)
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -g1" \
   -DVLIC_WITH_SANITIZERS=ON -DVLIC_BUILD_BENCH=OFF "-DVLIC_WERROR=${VLIC_WERROR:-OFF}" >/dev/null
-cmake --build "$build" -j"$(nproc)" --target unit_flow unit_scene unit_protocol unit_renderer unit_cli unit_server \
+cmake --build "$build" -j"$(nproc)" --target unit_flow unit_scene unit_protocol unit_renderer unit_cli unit_frame unit_server \
   numerics_flow integration_server vlic-server vlic
 echo "sanitize: built in $(($(date +%s) - start)) s ($build)"
 # Every ASan report, and every UBSan one (built with -fno-sanitize-recover), ends its

@@ -63,11 +63,13 @@ vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/arrow_plot_test
 vlic_test(unit_cli unit SOURCES unit/bench_stats_test.cpp unit/main.cpp)
 target_include_directories(unit_cli PRIVATE ${PROJECT_SOURCE_DIR}/client-cli/src)
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/session_test.cpp unit/main.cpp
-          LIBS vlic::server PkgConfig::OIIO ZLIB::ZLIB spdlog::spdlog)
+          LIBS vlic::server vlic::frame PkgConfig::OIIO ZLIB::ZLIB spdlog::spdlog)
+
+vlic_test(unit_frame unit SOURCES unit/view_doc_test.cpp unit/main.cpp LIBS vlic::frame)
 
 vlic_test(gl_render gl TIMEOUT 600 SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp
           gl/service_test.cpp gl/main.cpp
-          LIBS vlic::renderer vlic::scene vlic::server PkgConfig::OIIO)
+          LIBS vlic::renderer vlic::scene vlic::frame PkgConfig::OIIO)
 target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"
   VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")

@@ -1,17 +1,16 @@
-// vlic-server: `serve` (render server), `bake` (scene -> bundle). Thin: parse, wire, run.
+// vlic-server: `serve` (the render server), `bake` (a scene into its bundle) and `render`
+// (one frame to a file, through the same frame path as `serve`). Parses, wires and runs.
+#include "vlic/frame/image_encode.h"
+#include "vlic/frame/loaded_scene.h"
+#include "vlic/frame/render_pool.h"
+#include "vlic/frame/render_service.h"
+#include "vlic/frame/view_doc.h"
 #include "vlic/protocol/codec.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/scene/bundle.h"
-#include "vlic/scene/field_source.h"
 #include "vlic/scene/scene_desc.h"
-#include "vlic/scene/time_volume.h"
-#include "vlic/server/aux_volume.h"
-#include "vlic/server/image_encode.h"
-#include "vlic/server/render_pool.h"
-#include "vlic/server/render_service.h"
 #include "vlic/server/server.h"
 #include "vlic/server/token.h"
-#include "vlic/server/view_translate.h"
 
 #include <spdlog/pattern_formatter.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -161,7 +160,9 @@ constexpr const char* kTableFetchHelp =
     "how classification reads its tables: auto (texel where this GL's filtered 8-bit samples are on the 8-bit "
     "grid, as llvmpipe's are; else filtered), filtered, texel";
 
-// One frame with no socket: the scripts' and golden tests' path.
+// One frame with no socket (the scripts' and golden tests' path): the scene loaded as
+// `serve` loads it, the view document translated as a session translates its messages,
+// and the frame drawn and encoded by the render service that serves sessions.
 int cmd_render(const std::string& scene_file, const std::string& view_file, const std::string& out,
                const std::string& cache, int egl_device, renderer::TableFetch table_fetch) {
   const scene::SceneDesc desc = scene::load_scene_file(scene_file);
@@ -177,88 +178,29 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
     }
     doc = std::get<protocol::ViewDoc>(d);
   }
-  // The scene's own first table, as a session starts with it (checked before any bake).
-  const std::optional<renderer::TfPreset> preset = server::view_preset(desc);
-  bool baked = false;
-  const scene::Bundle bundle = scene::load_or_bake(desc, cache, progress_printer(), &baked);
-  if (baked) print_timings(bundle);
-  renderer::ViewState view;
-  // The camera a session of `serve` starts with (a scene without a view frames its box).
-  const glm::dvec3 box_lo = bundle.placement.origin;
-  const std::pair<glm::dvec3, glm::dvec3> box{box_lo,
-                                              box_lo + glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing};
-  const renderer::Camera initial = server::initial_camera(desc.view, box);
-  view.camera = initial;
-  if (preset) view.lut = renderer::make_lut(renderer::preset_transfer_function(*preset, bundle.histogram));
-  server::apply_render(view, doc.render);
-  if (doc.camera) {
-    server::apply_camera_fit(view.camera, *doc.camera, initial, box, static_cast<double>(view.width) / view.height);
-  }
-  if (doc.transfer_function) view.lut = server::transfer_function_lut(*doc.transfer_function, bundle.histogram);
-  if (doc.lut_shift) view.lut_shift = doc.lut_shift->shift;
-  if (doc.clip_plane) server::apply_clip_planes(view, *doc.clip_plane);
-  std::optional<renderer::ArrowPlane> arrows;
-  if (doc.vector_plane) arrows = server::arrow_plane(*doc.vector_plane, view.clip_planes);
-  // The field is needed only for arrows and the aux volume (voi, fusion).
-  std::optional<scene::FieldSource> fs;
-  std::optional<server::AuxVolume> aux;
-  const bool surface = doc.surface && doc.surface->enabled;
-  if (arrows || doc.voi || doc.fusion || surface) fs = scene::load_field(desc);
-  if (doc.voi || doc.fusion) {
-    aux = server::scene_aux_volume(desc, *fs);
-    if (doc.voi) view.aux_range = server::aux_range(*doc.voi, aux->name, aux->scale);
-    if (doc.fusion) {
-      view.fusion_lut = server::fusion_lut(*doc.fusion, aux->name, aux->histogram, aux->scale.undefined_zero);
-    }
-  }
-  const server::TimeInfo time_info = server::time_info(bundle);
-  const std::optional<server::ClipVolumeKey> clip_key =
-      server::apply_time(view, doc.animation, doc.clip_geometry, time_info);
+  const protocol::ImageFormat format = frame::image_format_of(out);  // before any bake
+  frame::PrepareOptions prep;
+  prep.field = frame::view_doc_needs_field(doc);  // only arrows, voi, fusion and the surface need it
+  const auto scene = frame::prepare_scene(desc, cache, progress_printer(), nullptr, prep);
+  frame::RenderServiceOptions so;
+  so.egl = renderer::EglOptions{egl_device};
+  so.table_fetch = table_fetch;
   // A bad view fails here, before a GL context is made.
-  renderer::check_view(view, {});
-  renderer::check_camera_for_volume(view, bundle.placement, bundle.lic8.dims());
-  std::optional<renderer::ArrowMesh> arrow_mesh;
-  if (arrows) {
-    arrow_mesh = renderer::build_arrows(fs->field, bundle.placement, *arrows, bundle.mask ? &*bundle.mask : nullptr);
-    spdlog::info("arrow plot: {} arrows", arrow_mesh->arrows);
+  frame::RenderJob job = frame::view_doc_job(scene, doc, so.max_image_size);
+  job.format = format;
+  frame::RenderService service(so);
+  spdlog::info("GL: {} | {} (EGL {})", service.gl_info().renderer, service.gl_info().version,
+               service.gl_info().platform);
+  const bool surface = job.surface_color.has_value();
+  const frame::EncodedFrame f = service.render_now(std::move(job));
+  if (f.arrows > 0 || doc.vector_plane) spdlog::info("arrow plot: {} arrows", f.arrows);
+  if (surface) spdlog::info("surface: {} triangles", scene->surface->indices.size() / 3);
+  if (f.stats.stencil_triangles > 0) {
+    spdlog::info("clip volume: {} triangles, {} stencil slices", f.stats.stencil_triangles, f.stats.stencil_slices);
   }
-  renderer::EglContext ctx(renderer::EglOptions{egl_device});
-  spdlog::info("GL: {} | {} (EGL {})", ctx.info().renderer, ctx.info().version, ctx.info().platform);
-  renderer::VolumeRenderer r(ctx, renderer::RendererOptions{4096, table_fetch});
-  // The time data only where this frame animates or clips by it.
-  renderer::GpuVolume vol = (view.subset_animation || view.geometry_clip) ? server::upload_scene_volume(r, bundle)
-                                                                          : r.upload(bundle.lic8, bundle.placement);
-  if (aux) r.upload_aux(vol, aux->bytes, aux->scale.undefined_zero);
-  std::optional<renderer::GpuMesh> clip_mesh;
-  if (clip_key) {
-    const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
-    const scene::ClipVolume cv =
-        clip_key->box ? scene::box_clip_volume(*bundle.time, clip_key->first, bundle.placement, glm::length(size))
-                      : scene::clip_volume(*bundle.time, clip_key->first, clip_key->width, glm::length(size));
-    clip_mesh = server::upload_clip_volume(r, cv.mesh);
-    const std::string what = clip_key->box ? "the box behind surface " + std::to_string(clip_key->first)
-                                           : "surfaces " + std::to_string(clip_key->first) + ".." +
-                                                 std::to_string(clip_key->first + clip_key->width);
-    spdlog::info("clip volume: {}, {} triangles ({} before simplification; {})", what, cv.triangles_after,
-                 cv.triangles_before, cv.watertight.describe());
-  }
-  std::vector<renderer::GpuMesh> gpu_meshes;
-  if (arrow_mesh) gpu_meshes.push_back(r.upload_mesh(arrow_mesh->vertices, arrow_mesh->indices));
-  if (surface) {
-    const scene::TriangleMesh m = server::scene_surface(bundle, fs->field);
-    if (m.indices.empty()) throw std::runtime_error("surface: this scene has no surface");
-    const auto& c = doc.surface->color;
-    std::vector<renderer::MeshVertex> v(m.positions.size());
-    for (std::size_t i = 0; i < v.size(); ++i)
-      v[i] = {m.positions[i], m.normals[i], glm::vec3(glm::dvec3(c[0], c[1], c[2]))};
-    gpu_meshes.push_back(r.upload_mesh(v, m.indices, /*lit=*/true, /*clipped=*/true));
-    spdlog::info("surface: {} triangles", m.indices.size() / 3);
-  }
-  std::vector<const renderer::GpuMesh*> meshes;
-  for (const auto& g : gpu_meshes) meshes.push_back(&g);
-  const renderer::Image img = r.render(vol, view, meshes, clip_mesh ? &*clip_mesh : nullptr);
-  server::write_image_file(img, out, server::EncodeOptions{doc.render.quality});
-  spdlog::info("wrote {} ({}x{})", out, img.width, img.height);
+  frame::write_encoded_file(f.bytes, out);
+  spdlog::info("wrote {} ({}x{}; render {:.1f} ms, encode {:.1f} ms)", out, f.width, f.height, f.render_ms,
+               f.encode_ms);
   return 0;
 }
 
@@ -340,12 +282,12 @@ int cmd_serve(const ServeArgs& a) {
   so.scene = scenes.load_now(a.scene, progress_printer());
   so.scenes = &scenes;
 
-  server::RenderServiceOptions ro;
+  frame::RenderServiceOptions ro;
   ro.max_image_size = so.session.limits.max_image_size;
   ro.table_fetch = a.table_fetch;
   ro.ray_volume_layout = a.ray_volume_layout;
   // One render thread per EGL device: --egl-devices all (or a list), else the one device.
-  std::vector<std::unique_ptr<server::RenderService>> services;
+  std::vector<std::unique_ptr<frame::RenderService>> services;
   if (!a.egl_devices.empty()) {
     std::vector<int> ids;
     if (a.egl_devices == "all") {
@@ -368,14 +310,14 @@ int cmd_serve(const ServeArgs& a) {
       ro.egl.device = id;
       ro.egl.allow_surfaceless = false;
       try {
-        services.push_back(std::make_unique<server::RenderService>(ro));
+        services.push_back(std::make_unique<frame::RenderService>(ro));
       } catch (const std::exception& e) {
         spdlog::warn("EGL device {}: left out: {}", id, e.what());
       }
     }
     // Software rasterisers only where there is no GPU: a session on llvmpipe beside a GPU
     // would be served many times slower than the others.
-    const auto software = [](const server::RenderService& r) {
+    const auto software = [](const frame::RenderService& r) {
       const std::string& n = r.gl_info().renderer;
       return n.find("llvmpipe") != std::string::npos || n.find("softpipe") != std::string::npos;
     };
@@ -385,9 +327,9 @@ int cmd_serve(const ServeArgs& a) {
     if (services.empty()) throw std::runtime_error("--egl-devices " + a.egl_devices + ": no device made a context");
   } else {
     ro.egl.device = a.egl_device;
-    services.push_back(std::make_unique<server::RenderService>(ro));
+    services.push_back(std::make_unique<frame::RenderService>(ro));
   }
-  std::vector<server::RenderBackend*> backends;
+  std::vector<frame::RenderBackend*> backends;
   for (const auto& r : services) {
     const auto& gl = r->gl_info();
     spdlog::info("render thread {}: GL vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {}); tables {}",
@@ -396,7 +338,7 @@ int cmd_serve(const ServeArgs& a) {
     r->preload(so.scene);
     backends.push_back(r.get());
   }
-  server::RenderPool render(backends);
+  frame::RenderPool render(backends);
 
   const fs::path token_file =
       !a.token_file.empty() ? fs::path(a.token_file)
@@ -412,7 +354,7 @@ int cmd_serve(const ServeArgs& a) {
   // before it is destroyed.
   struct StopFirst {
     server::SceneRegistry& scenes;
-    std::vector<std::unique_ptr<server::RenderService>>& services;
+    std::vector<std::unique_ptr<frame::RenderService>>& services;
     void operator()() const {  // idempotent: every stop() is
       scenes.stop();
       for (const auto& r : services) r->stop();

@@ -1,11 +1,11 @@
 #include "vlic/server/server.h"
 
 #include "vlic/client_web/assets.h"
+#include "vlic/frame/view_translate.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/server/log_text.h"
 #include "vlic/server/metrics.h"
 #include "vlic/server/token.h"
-#include "vlic/server/view_translate.h"
 
 #include <spdlog/spdlog.h>
 #include <boost/asio/dispatch.hpp>
@@ -64,8 +64,8 @@ struct Server::Impl {
   ServerOptions opt;
   // Declared before the I/O objects so that it outlives them: destroying the io_context
   // destroys pending handlers, whose sessions unregister themselves from this map.
-  std::unordered_map<SessionId, std::weak_ptr<WsSession>> sessions;  // I/O thread only
-  Metrics metrics;                                                   // I/O thread only
+  std::unordered_map<frame::SessionId, std::weak_ptr<WsSession>> sessions;  // I/O thread only
+  Metrics metrics;                                                          // I/O thread only
   SteadyClock clock;
   SessionContext ctx;  // I/O thread only
   // Connections (I/O thread only), before the I/O objects too: the sessions that hold
@@ -91,10 +91,10 @@ struct Server::Impl {
   net::signal_set signals{ioc, SIGINT, SIGTERM};
   net::steady_timer stop_timer{ioc};
   net::steady_timer accept_timer{ioc};
-  SessionId next_session = 1;
+  frame::SessionId next_session = 1;
   bool stopping = false;
 
-  Impl(const ServerOptions& o, RenderBackend& r) : opt(o) {
+  Impl(const ServerOptions& o, frame::RenderBackend& r) : opt(o) {
     ctx.options = o.session;
     ctx.options.server_name = kServerName;
     ctx.render = &r;
@@ -148,7 +148,7 @@ std::string address_of(const tcp::socket& s) {
 // The WebSocket transport of one Session: reads, the bounded write queue, timers, close.
 class WsSession : public std::enable_shared_from_this<WsSession>, public SessionPort {
  public:
-  WsSession(tcp::socket&& socket, Server::Impl& srv, SessionId id, std::shared_ptr<ConnectionSlot> slot,
+  WsSession(tcp::socket&& socket, Server::Impl& srv, frame::SessionId id, std::shared_ptr<ConnectionSlot> slot,
             std::string address)
       : ws_(std::move(socket)),
         srv_(srv),
@@ -159,7 +159,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
 
   [[nodiscard]] bool authenticated() const { return logic_.authenticated(); }
   [[nodiscard]] const std::string& address() const { return address_; }
-  [[nodiscard]] SessionId id() const { return id_; }
+  [[nodiscard]] frame::SessionId id() const { return id_; }
 
   /// Closes a session that has not said hello, to make room for a newer connection.
   void evict() {
@@ -421,7 +421,7 @@ class WsSession : public std::enable_shared_from_this<WsSession>, public Session
   websocket::stream<beast::tcp_stream> ws_;
   beast::flat_buffer buffer_;
   Server::Impl& srv_;
-  SessionId id_;
+  frame::SessionId id_;
   std::shared_ptr<ConnectionSlot> slot_;
   std::string address_;
   bool closing_ = false;  // no more reads; close once the queue is written
@@ -551,7 +551,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
         srv_.evict_preauth(nullptr);
       }
       stream_.expires_never();
-      const SessionId id = srv_.next_session++;
+      const frame::SessionId id = srv_.next_session++;
       auto s = std::make_shared<WsSession>(stream_.release_socket(), srv_, id, slot_, address_);
       srv_.sessions[id] = s;
       s->run(parser_->release());
@@ -822,7 +822,7 @@ void Server::Impl::shutdown() {
   stop_timer.async_wait([this](beast::error_code) { ioc.stop(); });
 }
 
-Server::Server(const ServerOptions& opt, RenderBackend& render) : impl_(std::make_unique<Impl>(opt, render)) {
+Server::Server(const ServerOptions& opt, frame::RenderBackend& render) : impl_(std::make_unique<Impl>(opt, render)) {
   // Names such as "localhost" resolve; the first address is used.
   tcp::resolver resolver(impl_->ioc);
   const auto results =

@@ -1,9 +1,9 @@
 #include "vlic/server/session.h"
 
+#include "vlic/frame/view_translate.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/server/log_text.h"
 #include "vlic/server/token.h"
-#include "vlic/server/view_translate.h"
 
 #include <spdlog/spdlog.h>
 
@@ -14,7 +14,7 @@ namespace vlic::server {
 
 namespace pr = protocol;
 
-Session::Session(SessionId id, SessionContext& ctx, SessionPort& port)
+Session::Session(frame::SessionId id, SessionContext& ctx, SessionPort& port)
     : id_(id),
       ctx_(ctx),
       port_(port),
@@ -138,13 +138,13 @@ void Session::on_command(std::int64_t id, const pr::LoadSceneCmd& c) {
           if (!s.closing_) s.port_.send_text(pr::encode_reply({id, pr::Progress{stage, f}}), /*replaceable=*/true);
         });
       },
-      [post, id](std::shared_ptr<const LoadedScene> scene, const std::string& code, const std::string& message) {
+      [post, id](std::shared_ptr<const frame::LoadedScene> scene, const std::string& code, const std::string& message) {
         post(
             [id, scene = std::move(scene), code, message](Session& s) { s.on_scene_loaded(id, scene, code, message); });
       });
 }
 
-void Session::on_scene_loaded(std::int64_t id, std::shared_ptr<const LoadedScene> s, const std::string& code,
+void Session::on_scene_loaded(std::int64_t id, std::shared_ptr<const frame::LoadedScene> s, const std::string& code,
                               const std::string& message) {
   loading_.reset();
   if (closing_) return;
@@ -158,15 +158,26 @@ void Session::on_scene_loaded(std::int64_t id, std::shared_ptr<const LoadedScene
   send_reply({id, scene_->info});
 }
 
-// Throws RendererError when `v` cannot be rendered, or its camera cannot resolve the
+namespace {
+// Runs `f`; the message of a view that the scene (frame::ViewError) or the renderer's own
+// checks (renderer::RendererError) refuse, or none when it passes.
+template <class F>
+std::optional<std::string> view_refusal(F&& f) {
+  try {
+    f();
+  } catch (const frame::ViewError& e) {
+    return e.what();
+  } catch (const renderer::RendererError& e) {
+    return e.what();
+  }
+  return std::nullopt;
+}
+}  // namespace
+
+// Throws renderer::RendererError when `v` cannot be rendered, or its camera cannot resolve the
 // session's scene (so that a view that would fail every frame is refused when it is set).
 void Session::check_renderable(const renderer::ViewState& v) const {
-  renderer::check_view(v, {ctx_.options.limits.max_image_size});
-  const auto& si = scene_->info;
-  flow::Placement pl;
-  pl.origin = {si.origin[0], si.origin[1], si.origin[2]};
-  pl.spacing = {si.spacing[0], si.spacing[1], si.spacing[2]};
-  renderer::check_camera_for_volume(v, pl, flow::Dims{si.dims[0], si.dims[1], si.dims[2]});
+  frame::check_renderable(v, scene_->info, ctx_.options.limits.max_image_size);
 }
 
 // Applies `edit` to a copy of the view and keeps it only when the result is valid; the
@@ -174,11 +185,11 @@ void Session::check_renderable(const renderer::ViewState& v) const {
 template <class Edit, class Reply>
 void Session::update_view(std::int64_t id, Edit&& edit, Reply&& reply) {
   renderer::ViewState next = view_;
-  try {
-    edit(next);
-    check_renderable(next);
-  } catch (const renderer::RendererError& e) {
-    reply_error(id, pr::code::kBadView, e.what());
+  if (const auto why = view_refusal([&] {
+        edit(next);
+        check_renderable(next);
+      })) {
+    reply_error(id, pr::code::kBadView, *why);
     return;
   }
   view_ = std::move(next);
@@ -197,17 +208,17 @@ void Session::on_command(std::int64_t id, const pr::CameraCmd& c) {
   update_view(
       id,
       [&](renderer::ViewState& v) {
-        apply_camera_fit(v.camera, c, scene_->initial_camera, scene_box(scene_->info),
-                         static_cast<double>(v.width) / v.height);  // the last frame's aspect
+        frame::apply_camera_fit(v.camera, c, scene_->initial_camera, frame::scene_box(scene_->info),
+                                static_cast<double>(v.width) / v.height);  // the last frame's aspect
       },
       // The camera the session now has: a client that asked for a fit, or sent only some
       // fields, learns where it stands.
-      [&](pr::Ok& ok) { ok.camera = camera_state(view_.camera); });
+      [&](pr::Ok& ok) { ok.camera = frame::camera_state(view_.camera); });
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::TransferFunctionCmd& c) {
-  update_view(id, [&](renderer::ViewState& v) { v.lut = transfer_function_lut(c, scene_->info.histogram); });
+  update_view(id, [&](renderer::ViewState& v) { v.lut = frame::transfer_function_lut(c, scene_->info.histogram); });
 }
 
 template <>
@@ -218,20 +229,21 @@ void Session::on_command(std::int64_t id, const pr::LutShiftCmd& c) {
 template <>
 void Session::on_command(std::int64_t id, const pr::ClipPlaneCmd& c) {
   update_view(id, [&](renderer::ViewState& v) {
-    apply_clip_planes(v, c);
-    if (vector_plane_) (void)arrow_plane(*vector_plane_, v.clip_planes);  // an attached plane must stay valid
+    frame::apply_clip_planes(v, c);
+    if (vector_plane_) (void)frame::arrow_plane(*vector_plane_, v.clip_planes);  // an attached plane must stay valid
   });
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::VoiCmd& c) {
-  update_view(id, [&](renderer::ViewState& v) { v.aux_range = aux_range(c, scene_->aux_name, scene_->aux_scale); });
+  update_view(id,
+              [&](renderer::ViewState& v) { v.aux_range = frame::aux_range(c, scene_->aux_name, scene_->aux_scale); });
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::FusionCmd& c) {
   update_view(id, [&](renderer::ViewState& v) {
-    v.fusion_lut = fusion_lut(c, scene_->aux_name, scene_->aux_histogram, scene_->aux_scale.undefined_zero);
+    v.fusion_lut = frame::fusion_lut(c, scene_->aux_name, scene_->aux_histogram, scene_->aux_scale.undefined_zero);
   });
 }
 
@@ -247,10 +259,8 @@ void Session::on_command(std::int64_t id, const pr::SurfaceCmd& c) {
 
 template <>
 void Session::on_command(std::int64_t id, const pr::VectorPlaneCmd& c) {
-  try {
-    (void)arrow_plane(c, view_.clip_planes);
-  } catch (const renderer::RendererError& e) {
-    reply_error(id, pr::code::kBadView, e.what());
+  if (const auto why = view_refusal([&] { (void)frame::arrow_plane(c, view_.clip_planes); })) {
+    reply_error(id, pr::code::kBadView, *why);
     return;
   }
   vector_plane_ = c;
@@ -286,11 +296,11 @@ void Session::on_command(std::int64_t id, const pr::ByeCmd&) {
 // Keeps a new animation and clip_geometry state only when the scene and view can use it.
 void Session::update_time(std::int64_t id, const std::optional<pr::AnimationCmd>& anim,
                           const std::optional<pr::ClipGeometryCmd>& clip) {
-  try {
-    renderer::ViewState probe = view_;
-    (void)apply_time(probe, anim, clip, scene_->time, /*for_frame=*/false);
-  } catch (const renderer::RendererError& e) {
-    reply_error(id, pr::code::kBadView, e.what());
+  if (const auto why = view_refusal([&] {
+        renderer::ViewState probe = view_;
+        (void)frame::apply_time(probe, anim, clip, scene_->time, /*for_frame=*/false);
+      })) {
+    reply_error(id, pr::code::kBadView, *why);
     return;
   }
   animation_ = anim;
@@ -337,13 +347,13 @@ void Session::on_still_timer() {
 // error is answered, except for a still frame: its request has had its reply, the
 // interactive frame, and nothing else may follow it).
 bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still) {
-  RenderJob job;
+  frame::RenderJob job;
   renderer::ViewState lasting = view_;
-  apply_render_settings(lasting, c);
+  frame::apply_render_settings(lasting, c);
   lasting.width = c.width;  // the view's shape, for a later camera fit
   lasting.height = c.height;
   job.view = lasting;
-  apply_render(job.view, c);
+  frame::apply_render(job.view, c);
   job.view.width = std::max(1, c.width / c.reduction);
   job.view.height = std::max(1, c.height / c.reduction);
   job.scene = scene_;
@@ -351,30 +361,30 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
   job.quality = c.quality;
   job.still = still;
   job.surface_color = surface_;
-  try {
-    if (vector_plane_) job.arrows = arrow_plane(*vector_plane_, job.view.clip_planes);
-    job.clip_volume = apply_time(job.view, animation_, clip_geometry_, scene_->time);
-    check_renderable(job.view);
-  } catch (const renderer::RendererError& e) {
+  if (const auto why = view_refusal([&] {
+        if (vector_plane_) job.arrows = frame::arrow_plane(*vector_plane_, job.view.clip_planes);
+        job.clip_volume = frame::apply_time(job.view, animation_, clip_geometry_, scene_->time);
+        check_renderable(job.view);
+      })) {
     if (still) {
-      spdlog::info("session {}: no still frame for request {}: {}", id_, id, e.what());
+      spdlog::info("session {}: no still frame for request {}: {}", id_, id, *why);
     } else {
-      reply_error(id, pr::code::kBadView, e.what());
+      reply_error(id, pr::code::kBadView, *why);
     }
     return false;
   }
   view_ = std::move(lasting);
   const SessionPort::Poster post = port_.poster();
-  job.done = [post, id, still](RenderResult r) {
-    auto shared = std::make_shared<RenderResult>(std::move(r));
+  job.done = [post, id, still](frame::RenderResult r) {
+    auto shared = std::make_shared<frame::RenderResult>(std::move(r));
     post([id, still, shared](Session& s) { s.on_rendered(id, still, std::move(*shared)); });
   };
   if (port_.frames_unwritten()) {
     // The client has not taken the last frame yet: this one waits for it, and replaces
     // any that waited before (answered superseded, as the render queue would).
-    std::optional<RenderJob> old = std::exchange(held_, std::move(job));
+    std::optional<frame::RenderJob> old = std::exchange(held_, std::move(job));
     if (old && old->done) {
-      old->done(superseded_failure());
+      old->done(frame::superseded_failure());
     }
     return true;
   }
@@ -384,14 +394,14 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
 
 void Session::on_frames_written() {
   if (closing_ || !held_) return;
-  RenderJob job = std::move(*held_);
+  frame::RenderJob job = std::move(*held_);
   held_.reset();
   ctx_.render->submit(id_, std::move(job));
 }
 
-void Session::on_rendered(std::int64_t id, bool still, RenderResult r) {
+void Session::on_rendered(std::int64_t id, bool still, frame::RenderResult r) {
   if (closing_) return;  // after bye (or a shutdown) no frame follows
-  if (auto* fail = std::get_if<RenderFailure>(&r)) {
+  if (auto* fail = std::get_if<frame::RenderFailure>(&r)) {
     // A still frame that did not come (superseded by a newer request, or failed) is no
     // reply of its own: its request had the interactive frame.
     if (still) {
@@ -401,7 +411,7 @@ void Session::on_rendered(std::int64_t id, bool still, RenderResult r) {
     }
     return;
   }
-  auto& f = std::get<EncodedFrame>(r);
+  auto& f = std::get<frame::EncodedFrame>(r);
   pr::FrameHeader h;
   h.id = id;
   h.seq = ++seq_;

@@ -1,9 +1,9 @@
 // The render service's clip volumes: built on its builder thread, once per scene and key,
 // and a session's newest job wins over one still waiting for its volume.
+#include "vlic/frame/aux_volume.h"
+#include "vlic/frame/render_service.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/scene_desc.h"
-#include "vlic/server/aux_volume.h"
-#include "vlic/server/render_service.h"
 
 #include <gtest/gtest.h>
 
@@ -19,24 +19,24 @@ using namespace vlic;
 namespace {
 
 // Uniform flow +x on 32^3, a rectangle seed at x = 0.2: time surfaces 0.05 apart in x.
-std::shared_ptr<const server::LoadedScene> time_scene() {
-  static const std::shared_ptr<const server::LoadedScene> s = [] {
-    auto ls = std::make_shared<server::LoadedScene>();
+std::shared_ptr<const frame::LoadedScene> time_scene() {
+  static const std::shared_ptr<const frame::LoadedScene> s = [] {
+    auto ls = std::make_shared<frame::LoadedScene>();
     ls->name = "uniform-ts";
     ls->bundle = std::make_shared<const scene::Bundle>(scene::bake(scene::parse_scene(R"({"name":"uniform-ts",
         "resolution":[32,32,32],"field":{"kind":"analytic","name":"uniform"},"lic":{"length_voxels":2,"step_voxels":0.5},
         "time_surfaces":{"seed":{"shape":"rectangle","centre":[0.2,0.5,0.5],"normal":[1,0,0],"u_axis":[0,1,0],
                                  "extent":[0.8,0.8],"resolution":[8,8]},"dt":0.05,"steps":8,"substeps":2,"bits":3}})")));
-    ls->time = server::time_info(*ls->bundle);
-    return std::shared_ptr<const server::LoadedScene>(std::move(ls));
+    ls->time = frame::time_info(*ls->bundle);
+    return std::shared_ptr<const frame::LoadedScene>(std::move(ls));
   }();
   return s;
 }
 
 // A stencil-clipped frame keeping the volume between surfaces `first` and first + width
 // (the scene has 8 surfaces after the seed).
-server::RenderJob clip_job(int first, std::shared_ptr<std::promise<server::RenderResult>> out, int width = 2) {
-  server::RenderJob job;
+frame::RenderJob clip_job(int first, std::shared_ptr<std::promise<frame::RenderResult>> out, int width = 2) {
+  frame::RenderJob job;
   job.scene = time_scene();
   job.view.width = 64;
   job.view.height = 48;
@@ -49,35 +49,35 @@ server::RenderJob clip_job(int first, std::shared_ptr<std::promise<server::Rende
   g.tau_lo = first * 0.05;
   g.tau_hi = (first + width) * 0.05;
   job.view.geometry_clip = g;
-  job.clip_volume = server::ClipVolumeKey{first, width, false};
-  job.done = [out](server::RenderResult r) { out->set_value(std::move(r)); };
+  job.clip_volume = frame::ClipVolumeKey{first, width, false};
+  job.done = [out](frame::RenderResult r) { out->set_value(std::move(r)); };
   return job;
 }
 
 auto promise() {
-  return std::make_shared<std::promise<server::RenderResult>>();
+  return std::make_shared<std::promise<frame::RenderResult>>();
 }
 
-server::EncodedFrame frame_of(std::future<server::RenderResult> f) {
-  const server::RenderResult r = f.get();
-  if (const auto* e = std::get_if<server::RenderFailure>(&r)) ADD_FAILURE() << e->code << ": " << e->message;
-  return std::holds_alternative<server::EncodedFrame>(r) ? std::get<server::EncodedFrame>(r) : server::EncodedFrame{};
+frame::EncodedFrame frame_of(std::future<frame::RenderResult> f) {
+  const frame::RenderResult r = f.get();
+  if (const auto* e = std::get_if<frame::RenderFailure>(&r)) ADD_FAILURE() << e->code << ": " << e->message;
+  return std::holds_alternative<frame::EncodedFrame>(r) ? std::get<frame::EncodedFrame>(r) : frame::EncodedFrame{};
 }
 
 }  // namespace
 
 TEST(GlRenderService, BuildsEachClipVolumeOncePerScene) {
-  server::RenderService svc({});
+  frame::RenderService svc({});
   auto p1 = promise();
   svc.submit(1, clip_job(1, p1));
-  const server::EncodedFrame a = frame_of(p1->get_future());
+  const frame::EncodedFrame a = frame_of(p1->get_future());
   EXPECT_EQ(svc.clip_volumes_built(), 1u);
   EXPECT_GT(a.stats.stencil_slices, 0);
   EXPECT_GT(svc.clip_triangles(), 0);
   // The same volume again, from another session: from the cache, the same frame.
   auto p2 = promise();
   svc.submit(2, clip_job(1, p2));
-  const server::EncodedFrame b = frame_of(p2->get_future());
+  const frame::EncodedFrame b = frame_of(p2->get_future());
   EXPECT_EQ(svc.clip_volumes_built(), 1u);
   EXPECT_EQ(a.bytes, b.bytes);
   // Another volume: built, and a different frame.
@@ -111,21 +111,21 @@ struct Gate {
   }
 };
 
-server::RenderResult result_of(std::future<server::RenderResult>& f) {
+frame::RenderResult result_of(std::future<frame::RenderResult>& f) {
   return f.get();
 }
-std::string code_of(const server::RenderResult& r) {
-  const auto* e = std::get_if<server::RenderFailure>(&r);
+std::string code_of(const frame::RenderResult& r) {
+  const auto* e = std::get_if<frame::RenderFailure>(&r);
   return e ? e->code : "frame";
 }
 
 TEST(GlRenderService, TheNewestJobOfASessionWinsOverOneWaitingForItsClipVolume) {
   Gate gate;
-  server::RenderServiceOptions opt;
+  frame::RenderServiceOptions opt;
   opt.before_clip_build = [&] { gate.pass(); };
-  server::RenderService svc(opt);
-  auto plain_job = [](std::shared_ptr<std::promise<server::RenderResult>> out) {
-    server::RenderJob p = clip_job(0, std::move(out));
+  frame::RenderService svc(opt);
+  auto plain_job = [](std::shared_ptr<std::promise<frame::RenderResult>> out) {
+    frame::RenderJob p = clip_job(0, std::move(out));
     p.view.geometry_clip.reset();
     p.clip_volume.reset();
     return p;

@@ -466,6 +466,28 @@ TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
   EXPECT_EQ(in->spec().width, 200);
   EXPECT_EQ(in->spec().height, 120);
   in->close();
+  // The same view asked of the server comes out the same, pixel for pixel: `render` and
+  // `serve` share one path from a scene and a view to an encoded frame.
+  std::ofstream(dir_ / "same.jsonl") << R"({"type":"camera","eye":[0.5,3,0.5],"up":[0,0,1]})"
+                                        "\n"
+                                        R"({"type":"render","width":200,"height":120})"
+                                        "\n";
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "script", (dir_ / "same.jsonl").string(), "--url", url(), "--token-file",
+                         token_file_, "--out", (dir_ / "same").string()},
+                        &log),
+            0)
+      << log;
+  auto pixels = [](const std::string& file) {
+    std::vector<std::uint8_t> px;
+    auto img = OIIO::ImageInput::open(file);
+    if (!img) return px;
+    px.resize(static_cast<std::size_t>(img->spec().image_bytes()));
+    if (!img->read_image(0, 0, 0, -1, OIIO::TypeDesc::UINT8, px.data())) px.clear();
+    return px;
+  };
+  const auto offline = pixels(out), served = pixels((dir_ / "same" / "frame_0001.png").string());
+  ASSERT_EQ(offline.size(), 200u * 120u * 3u);  // an opaque frame is an RGB PNG
+  EXPECT_TRUE(offline == served) << "the offline frame differs from the served one";
   // Both ways of reading the tables give the same frame to a level; a third is refused.
   std::vector<std::vector<std::uint8_t>> by_fetch;
   for (const char* fetch : {"filtered", "texel"}) {

@@ -1,9 +1,9 @@
-#include "vlic/server/aux_volume.h"
-#include "vlic/server/image_encode.h"
-#include "vlic/server/png_write.h"
-#include "vlic/server/render_queue.h"
+#include "vlic/frame/aux_volume.h"
+#include "vlic/frame/image_encode.h"
+#include "vlic/frame/png_write.h"
+#include "vlic/frame/render_queue.h"
+#include "vlic/frame/view_translate.h"
 #include "vlic/server/token.h"
-#include "vlic/server/view_translate.h"
 
 #include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
@@ -22,9 +22,9 @@ namespace fs = std::filesystem;
 TEST(AuxVolume, AScalarSpansItsFiniteRangeAndUndefinedIsZero) {
   flow::ScalarVolume t(flow::Dims{4, 1, 1});
   t.values() = {300.0f, 500.0f, 400.0f, std::numeric_limits<float>::quiet_NaN()};
-  const server::AuxVolume a = server::scalar_volume("Temp", t);
+  const frame::AuxVolume a = frame::scalar_volume("Temp", t);
   EXPECT_EQ(a.name, "Temp");
-  EXPECT_EQ(a.scale, (server::AuxScale{300.0, 500.0, true}));
+  EXPECT_EQ(a.scale, (frame::AuxScale{300.0, 500.0, true}));
   // Defined values on 1..255, byte 0 for the undefined voxel only.
   EXPECT_EQ(std::vector<std::uint8_t>(a.bytes.values().begin(), a.bytes.values().end()),
             (std::vector<std::uint8_t>{1, 255, 128, 0}));
@@ -36,51 +36,51 @@ TEST(AuxVolume, AScalarSpansItsFiniteRangeAndUndefinedIsZero) {
   c.field = "Temp";
   c.min = 350.0;
   c.max = 450.0;
-  const auto r = server::aux_range(c, a.name, a.scale);
+  const auto r = frame::aux_range(c, a.name, a.scale);
   ASSERT_TRUE(r.has_value());
   EXPECT_FLOAT_EQ(r->lo, 64.5f / 255.0f);
   EXPECT_FLOAT_EQ(r->hi, 191.5f / 255.0f);
   // From the smallest value on: byte 1 is in, the undefined byte 0 is not.
   c.min = 0.0;
-  EXPECT_FLOAT_EQ(server::aux_range(c, a.name, a.scale)->lo, 1.0f / 255.0f);
+  EXPECT_FLOAT_EQ(frame::aux_range(c, a.name, a.scale)->lo, 1.0f / 255.0f);
   // A range that misses every value keeps nothing (lo > hi), above or below.
   c.min = 600.0;
   c.max = 700.0;
-  const auto none = server::aux_range(c, a.name, a.scale);
+  const auto none = frame::aux_range(c, a.name, a.scale);
   ASSERT_TRUE(none.has_value());
   EXPECT_GT(none->lo, none->hi);
   c.min = 0.0;
   c.max = 299.0;
-  EXPECT_GT(server::aux_range(c, a.name, a.scale)->lo, server::aux_range(c, a.name, a.scale)->hi);
+  EXPECT_GT(frame::aux_range(c, a.name, a.scale)->lo, frame::aux_range(c, a.name, a.scale)->hi);
   c.field = "speed";  // this scene offers Temp, not the speed
-  EXPECT_THROW((void)server::aux_range(c, a.name, a.scale), renderer::RendererError);
+  EXPECT_THROW((void)frame::aux_range(c, a.name, a.scale), frame::ViewError);
   // Fusion shows byte 0 of a scalar grid never (undefined), of the speed like any value.
   protocol::FusionCmd f;
   f.field = "Temp";
   f.transfer_function.color = {{0, {1, 0, 0}}, {255, {1, 0, 0}}};
   f.transfer_function.alpha = {{0, 1}, {255, 1}};
-  EXPECT_EQ((*server::fusion_lut(f, "Temp", a.histogram, true))[0].a, 0);
-  EXPECT_GT((*server::fusion_lut(f, "Temp", a.histogram, false))[0].a, 0);
-  EXPECT_GT((*server::fusion_lut(f, "Temp", a.histogram, true))[1].a, 0);
+  EXPECT_EQ((*frame::fusion_lut(f, "Temp", a.histogram, true))[0].a, 0);
+  EXPECT_GT((*frame::fusion_lut(f, "Temp", a.histogram, false))[0].a, 0);
+  EXPECT_GT((*frame::fusion_lut(f, "Temp", a.histogram, true))[1].a, 0);
   // A constant scalar: an empty span, every defined byte 1.
   t.values() = {2.0f, 2.0f, 2.0f, 2.0f};
-  const server::AuxVolume k = server::scalar_volume("k", t);
-  EXPECT_EQ(k.scale, (server::AuxScale{2.0, 2.0, true}));
+  const frame::AuxVolume k = frame::scalar_volume("k", t);
+  EXPECT_EQ(k.scale, (frame::AuxScale{2.0, 2.0, true}));
   EXPECT_EQ(k.histogram[1], 4u);
 }
 
 TEST(AuxVolume, SpeedSpansZeroToTheLargest) {
   flow::VectorVolume v(flow::Dims{3, 1, 1});
   v.values() = {glm::vec3(0.0f), glm::vec3(3.0f, 4.0f, 0.0f), glm::vec3(0.0f, 0.0f, 2.5f)};
-  const server::AuxVolume a = server::speed_volume(v);
+  const frame::AuxVolume a = frame::speed_volume(v);
   EXPECT_EQ(a.name, "speed");
-  EXPECT_EQ(a.scale, (server::AuxScale{0.0, 5.0, false}));
+  EXPECT_EQ(a.scale, (frame::AuxScale{0.0, 5.0, false}));
   EXPECT_EQ(std::vector<std::uint8_t>(a.bytes.values().begin(), a.bytes.values().end()),
             (std::vector<std::uint8_t>{0, 255, 128}));
 }
 
 TEST(RenderQueue, NewerJobSupersedesOlderAndKeepsItsPlace) {
-  server::RenderQueue<int> q;
+  frame::RenderQueue<int> q;
   EXPECT_FALSE(q.push(1, 10).has_value());
   EXPECT_FALSE(q.push(2, 20).has_value());
   const auto old = q.push(1, 11);  // session 1 again: 10 is superseded
@@ -97,7 +97,7 @@ TEST(RenderQueue, NewerJobSupersedesOlderAndKeepsItsPlace) {
 }
 
 TEST(RenderQueue, FairBetweenSessions) {
-  server::RenderQueue<int> q;
+  frame::RenderQueue<int> q;
   q.push(1, 1);
   q.push(2, 2);
   q.push(3, 3);
@@ -184,7 +184,7 @@ TEST(Encode, PngRoundTripsPixelsAndJpegIsSmallAndClose) {
     img.rgba[i] = (i % 4 == 3) ? 255 : static_cast<std::uint8_t>((i * 7) / 13 % 256);
   }
   for (const auto fmt : {protocol::ImageFormat::kPng, protocol::ImageFormat::kJpeg}) {
-    auto bytes = server::encode_image(img, fmt, {95, 1});
+    auto bytes = frame::encode_image(img, fmt, {95, 1});
     ASSERT_GT(bytes.size(), 16u);
     std::vector<unsigned char> buf(bytes.begin(), bytes.end());
     OIIO::Filesystem::IOMemReader mem(buf.data(), buf.size());
@@ -217,10 +217,10 @@ TEST(Encode, PngRoundTripsPixelsAndJpegIsSmallAndClose) {
     }
     return nc;
   };
-  EXPECT_EQ(channels_of(server::encode_image(img, protocol::ImageFormat::kPng), nullptr), 3);
+  EXPECT_EQ(channels_of(frame::encode_image(img, protocol::ImageFormat::kPng), nullptr), 3);
   img.rgba[4 * 100 + 3] = 17;
   std::vector<std::uint8_t> alpha;
-  EXPECT_EQ(channels_of(server::encode_image(img, protocol::ImageFormat::kPng), &alpha), 4);
+  EXPECT_EQ(channels_of(frame::encode_image(img, protocol::ImageFormat::kPng), &alpha), 4);
   ASSERT_EQ(alpha.size(), 37u * 11);
   EXPECT_EQ(alpha[100], 17);
   EXPECT_EQ(std::count(alpha.begin(), alpha.end(), 255), 37 * 11 - 1);
@@ -228,7 +228,7 @@ TEST(Encode, PngRoundTripsPixelsAndJpegIsSmallAndClose) {
   renderer::Image bad;
   bad.width = 2;
   bad.height = 2;
-  EXPECT_THROW((void)server::encode_image(bad, protocol::ImageFormat::kPng), server::EncodeError);
+  EXPECT_THROW((void)frame::encode_image(bad, protocol::ImageFormat::kPng), frame::EncodeError);
 }
 
 #include "vlic/server/metrics.h"
@@ -281,7 +281,7 @@ TEST(Encode, ParallelPngStripsJoinIntoOneValidStream) {
     // Smooth plus noise, as a LIC frame is: the "up" filter and the strips both matter.
     for (std::size_t i = 0; i < px.size(); ++i) px[i] = static_cast<std::uint8_t>((i / (w * ch)) + (next() >> 29));
     for (const int level : {0, 1, 6}) {
-      const auto png = server::write_png(px.data(), w, h, ch, level, strips);
+      const auto png = frame::write_png(px.data(), w, h, ch, level, strips);
       // zlib itself checks the joined stream's Adler-32 (libpng may not).
       const auto idat = idat_of(png);
       std::vector<std::uint8_t> raw(std::size_t(h) * (std::size_t(w) * ch + 1));
@@ -305,6 +305,6 @@ TEST(Encode, ParallelPngStripsJoinIntoOneValidStream) {
     }
   }
   const std::uint8_t one[3] = {1, 2, 3};
-  EXPECT_THROW((void)server::write_png(one, 1, 1, 2), std::invalid_argument);
-  EXPECT_THROW((void)server::write_png(one, 0, 1, 3), std::invalid_argument);
+  EXPECT_THROW((void)frame::write_png(one, 1, 1, 2), std::invalid_argument);
+  EXPECT_THROW((void)frame::write_png(one, 0, 1, 3), std::invalid_argument);
 }

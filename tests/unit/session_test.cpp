@@ -1,11 +1,11 @@
 // The session logic against a fake transport, a fake render backend and an injected
 // clock: no socket, no GPU, no sleep.
 #include "vlic/server/session.h"
+#include "vlic/frame/render_pool.h"
+#include "vlic/frame/render_queue.h"
 #include "vlic/protocol/codec.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/server/log_text.h"
-#include "vlic/server/render_pool.h"
-#include "vlic/server/render_queue.h"
 #include "vlic/server/scene_registry.h"
 #include "vlic/server/server.h"
 
@@ -27,6 +27,7 @@
 
 using namespace vlic;
 using namespace vlic::server;
+using namespace vlic::frame;
 namespace pr = vlic::protocol;
 namespace fs = std::filesystem;
 

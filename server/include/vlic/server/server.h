@@ -1,11 +1,11 @@
 // The network front: HTTP and WebSocket on one port (Boost.Beast). GET /healthz,
 // GET /metrics, the web viewer's files (GET /, GET /NAME), and the Protocol v1 WebSocket
-// on /ws. One I/O thread; rendering happens on RenderService's thread.
+// on /ws. One I/O thread; rendering happens on frame::RenderService's thread.
 #pragma once
 
+#include "vlic/frame/render_service.h"
 #include "vlic/protocol/codec.h"
 #include "vlic/renderer/view_state.h"
-#include "vlic/server/render_service.h"
 #include "vlic/server/scene_registry.h"
 #include "vlic/server/session.h"
 
@@ -52,8 +52,8 @@ struct ServerOptions {
   // wildcard, http://HOST:PORT of the listen address) nor in this list is refused (403).
   // Clients that send no Origin (the CLI, scripts) are not affected.
   std::vector<std::string> allowed_origins;
-  std::shared_ptr<const LoadedScene> scene;  // every session starts with it
-  SceneRegistry* scenes = nullptr;           // load_scene and scene_list; null: only `scene`
+  std::shared_ptr<const frame::LoadedScene> scene;  // every session starts with it
+  SceneRegistry* scenes = nullptr;                  // load_scene and scene_list; null: only `scene`
 };
 
 /// Whether a WebSocket upgrade with this Origin header value may go on: one equal to an
@@ -70,7 +70,7 @@ struct ServerOptions {
 class Server {
  public:
   /// Binds and listens; throws std::system_error when the address cannot be bound.
-  Server(const ServerOptions& opt, RenderBackend& render);
+  Server(const ServerOptions& opt, frame::RenderBackend& render);
   ~Server();
   Server(const Server&) = delete;
   Server& operator=(const Server&) = delete;

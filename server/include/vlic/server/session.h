@@ -2,14 +2,14 @@
 // state, render requests and their frames, the still frame, scene loading and the request
 // rate limit. The transport (server.cpp: a Beast WebSocket) feeds it messages and gives it
 // a SessionPort; tests feed it directly, with a fake render backend and an injected clock.
-// Everything runs on the session's thread, except RenderJob::done and the callbacks of
+// Everything runs on the session's thread, except frame::RenderJob::done and the callbacks of
 // scene loads and scene listing, which come back through SessionPort::poster().
 #pragma once
 
+#include "vlic/frame/render_service.h"
 #include "vlic/protocol/codec.h"
 #include "vlic/renderer/view_state.h"
 #include "vlic/server/metrics.h"
-#include "vlic/server/render_service.h"
 #include "vlic/server/scene_registry.h"
 
 #include <chrono>
@@ -69,9 +69,9 @@ struct SessionOptions {
 /// What a session shares with the others (owned by the server; session thread only).
 struct SessionContext {
   SessionOptions options;
-  RenderBackend* render = nullptr;
-  SceneRegistry* scenes = nullptr;                 // null: scene_list names only the scene, load_scene refuses others
-  std::shared_ptr<const LoadedScene> first_scene;  // every session starts here
+  frame::RenderBackend* render = nullptr;
+  SceneRegistry* scenes = nullptr;  // null: scene_list names only the scene, load_scene refuses others
+  std::shared_ptr<const frame::LoadedScene> first_scene;  // every session starts here
   const Clock* clock = nullptr;
   Metrics* metrics = nullptr;
   std::function<std::uint64_t()> sessions_open;  // for stats
@@ -114,7 +114,7 @@ class SessionPort {
 
 class Session {
  public:
-  Session(SessionId id, SessionContext& ctx, SessionPort& port);
+  Session(frame::SessionId id, SessionContext& ctx, SessionPort& port);
   ~Session();  // drops the session's pending render job
 
   /// A text message from the client.
@@ -135,7 +135,7 @@ class Session {
   [[nodiscard]] bool authenticated() const { return authed_; }
   [[nodiscard]] const renderer::ViewState& view() const { return view_; }
   [[nodiscard]] const std::string& scene_name() const { return scene_->name; }
-  [[nodiscard]] SessionId id() const { return id_; }
+  [[nodiscard]] frame::SessionId id() const { return id_; }
 
  private:
   template <class Body>
@@ -147,8 +147,8 @@ class Session {
   void update_time(std::int64_t id, const std::optional<protocol::AnimationCmd>& anim,
                    const std::optional<protocol::ClipGeometryCmd>& clip);
   bool submit_render(std::int64_t id, const protocol::RenderCmd& c, bool still);
-  void on_rendered(std::int64_t id, bool still, RenderResult r);
-  void on_scene_loaded(std::int64_t id, std::shared_ptr<const LoadedScene> s, const std::string& code,
+  void on_rendered(std::int64_t id, bool still, frame::RenderResult r);
+  void on_scene_loaded(std::int64_t id, std::shared_ptr<const frame::LoadedScene> s, const std::string& code,
                        const std::string& message);
   void reply_error(std::optional<std::int64_t> id, const std::string& code, const std::string& msg);
   void refuse_rate(std::optional<std::int64_t> id, const char* what);
@@ -158,17 +158,17 @@ class Session {
   void check_renderable(const renderer::ViewState& v) const;
   void send_scene_list(std::int64_t id, std::vector<protocol::SceneEntry> scenes);
 
-  SessionId id_;
+  frame::SessionId id_;
   SessionContext& ctx_;
   SessionPort& port_;
   RateLimiter limiter_;
   bool authed_ = false;
   bool closing_ = false;  // after bye, a refusal or a shutdown: no frame follows
-  std::shared_ptr<const LoadedScene> scene_;
+  std::shared_ptr<const frame::LoadedScene> scene_;
   std::optional<std::int64_t> loading_;  // id of the load_scene in flight
   std::uint64_t seq_ = 0;
   std::uint64_t bytes_sent_ = 0;
-  EncodedFrame last_;  // the last frame's figures (no image bytes)
+  frame::EncodedFrame last_;  // the last frame's figures (no image bytes)
   renderer::ViewState view_;
   std::optional<protocol::VectorPlaneCmd> vector_plane_;  // the arrow plot, resolved per frame
   std::optional<glm::vec3> surface_;                      // the scene's surface, in this colour
@@ -179,7 +179,7 @@ class Session {
   std::optional<std::pair<std::int64_t, protocol::RenderCmd>> still_;
   // The newest render, held back while a frame of this session is unwritten (a newer one
   // supersedes it, as in the render queue).
-  std::optional<RenderJob> held_;
+  std::optional<frame::RenderJob> held_;
 };
 
 }  // namespace vlic::server

@@ -2,7 +2,7 @@
 // writer runs on one thread; see docs/design.md, "Frame encoding"). Each strip is its own
 // raw deflate stream ended by a sync flush, so that the strips join into one zlib stream
 // (the way pigz does it); the Adler-32 of the whole is combined from the strips'.
-#include "vlic/server/png_write.h"
+#include "vlic/frame/png_write.h"
 
 #include <tbb/parallel_for.h>
 #include <zlib.h>
@@ -12,7 +12,7 @@
 #include <atomic>
 #include <stdexcept>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 namespace {
 
@@ -125,4 +125,4 @@ std::vector<std::uint8_t> write_png(const std::uint8_t* pixels, int width, int h
   return out;
 }
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

@@ -1,9 +1,11 @@
-#include "vlic/server/render_service.h"
+#include "vlic/frame/render_service.h"
 
+#include "gpu_scenes.h"
+
+#include "vlic/frame/aux_volume.h"
+#include "vlic/frame/image_encode.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/scene/time_volume.h"
-#include "vlic/server/aux_volume.h"
-#include "vlic/server/image_encode.h"
 
 #include <glm/geometric.hpp>
 #include <map>
@@ -22,7 +24,7 @@
 #include <unistd.h>
 #endif
 
-namespace vlic::server {
+namespace vlic::frame {
 
 namespace {
 double ms_since(std::chrono::steady_clock::time_point t0) {
@@ -51,15 +53,6 @@ std::vector<long> thread_ids() {
   std::sort(ids.begin(), ids.end());
 #endif
   return ids;
-}
-
-// The closed time volume `key` of `bundle` (scene::clip_volume: joined, checked, simplified).
-std::shared_ptr<const flow::TriMesh> build_clip_mesh(const scene::Bundle& bundle, const ClipVolumeKey& key) {
-  if (!bundle.time) throw renderer::RendererError("clip_geometry: this scene has no time surfaces");
-  const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
-  scene::ClipVolume cv = key.box ? scene::box_clip_volume(*bundle.time, key.first, bundle.placement, glm::length(size))
-                                 : scene::clip_volume(*bundle.time, key.first, key.width, glm::length(size));
-  return std::make_shared<const flow::TriMesh>(std::move(cv.mesh));
 }
 
 void lower_threads_started_since(const std::vector<long>& before) {
@@ -107,12 +100,17 @@ void RenderService::preload(std::shared_ptr<const LoadedScene> scene) {
   RenderJob job;
   job.scene = std::move(scene);
   job.upload_only = true;
+  (void)render_now(std::move(job));
+}
+
+EncodedFrame RenderService::render_now(RenderJob job) {
   auto done = std::make_shared<std::promise<RenderResult>>();
   auto result = done->get_future();
   job.done = [done](RenderResult r) { done->set_value(std::move(r)); };
   submit(kPreloadSession, std::move(job));
-  const RenderResult r = result.get();
-  if (const auto* f = std::get_if<RenderFailure>(&r)) throw renderer::RendererError(f->code + ": " + f->message);
+  RenderResult r = result.get();
+  if (auto* f = std::get_if<RenderFailure>(&r)) throw RenderFailed(std::move(*f));
+  return std::get<EncodedFrame>(std::move(r));
 }
 
 RenderService::~RenderService() {
@@ -316,31 +314,12 @@ std::uint64_t RenderService::frames_rendered() const {
 namespace {
 
 // One scene's GPU objects, kept while a job or a session holds the scene.
-struct GpuScene {
-  std::weak_ptr<const LoadedScene> owner;
-  renderer::GpuVolume volume{};
-  // The last arrow plot: rebuilt only when its plane changes.
-  std::optional<renderer::ArrowPlane> arrow_plane;
-  renderer::GpuMesh arrow_mesh;
-  // The scene's surface, uploaded again when its colour changes.
-  std::optional<glm::vec3> surface_color;
-  renderer::GpuMesh surface_mesh;
-  // Closed time volumes uploaded for stencil clipping, by surfaces spanned, with the frame
-  // count at their last use: at most 64, the least recently used replaced first.
-  struct ClipMesh {
-    renderer::GpuMesh mesh;
-    std::uint64_t used = 0;
-  };
-  std::map<ClipVolumeKey, ClipMesh> clip_meshes;
-  std::uint64_t clip_clock = 0;
-};
-
 }  // namespace
 
 void RenderService::run(std::promise<void>* started) {
   std::unique_ptr<renderer::EglContext> ctx;
   std::unique_ptr<renderer::VolumeRenderer> r;
-  std::map<const LoadedScene*, GpuScene> scenes;
+  std::unique_ptr<GpuScenes> scenes;
   try {
     const std::vector<long> before = thread_ids();
     ctx = std::make_unique<renderer::EglContext>(opt_.egl);
@@ -355,6 +334,7 @@ void RenderService::run(std::promise<void>* started) {
     r = std::make_unique<renderer::VolumeRenderer>(*ctx, ropt);
     gl_info_ = ctx->info();
     texel_tables_ = r->texel_table_fetch();
+    scenes = std::make_unique<GpuScenes>(*r);
     started->set_value();
   } catch (...) {
     started->set_exception(std::current_exception());
@@ -382,70 +362,20 @@ void RenderService::run(std::promise<void>* started) {
     }
     try {
       const auto t0 = std::chrono::steady_clock::now();
-      if (!job.scene) throw renderer::RendererError("a render job without a scene");
+      if (!job.scene) throw std::logic_error("a render job without a scene");
       const LoadedScene& sc = *job.scene;
-      const scene::Bundle& bundle = *sc.bundle;
-      // Scenes nobody holds any more leave the GPU before another is uploaded.
-      for (auto it = scenes.begin(); it != scenes.end();)
-        it = it->second.owner.expired() ? scenes.erase(it) : std::next(it);
-      auto [at, fresh] = scenes.try_emplace(&sc);
-      GpuScene& g = at->second;
-      if (fresh) {
-        try {
-          g.owner = job.scene;
-          g.volume = upload_scene_volume(*r, bundle);
-          if (sc.aux) r->upload_aux(g.volume, *sc.aux, sc.aux_scale.undefined_zero);
-        } catch (...) {
-          scenes.erase(at);
-          throw;
-        }
-      }
+      GpuScenes::Scene& g = scenes->acquire(job.scene);
       if (job.upload_only) {
         result = EncodedFrame{};
         if (job.done) job.done(std::move(result));
         continue;
       }
       std::vector<const renderer::GpuMesh*> meshes;
-      if (job.arrows) {
-        if (!sc.field) throw renderer::RendererError("this scene has no vector field loaded for arrow plots");
-        if (g.arrow_plane != job.arrows) {
-          g.arrow_plane.reset();
-          const renderer::ArrowMesh am =
-              renderer::build_arrows(*sc.field, bundle.placement, *job.arrows, bundle.mask ? &*bundle.mask : nullptr);
-          g.arrow_mesh = r->upload_mesh(am.vertices, am.indices);
-          g.arrow_plane = job.arrows;
-        }
-        meshes.push_back(&g.arrow_mesh);
-      }
-      if (job.surface_color) {
-        if (!sc.has_surface()) throw renderer::RendererError("this scene has no surface");
-        if (g.surface_color != job.surface_color) {
-          g.surface_color.reset();
-          const scene::TriangleMesh& m = *sc.surface;
-          std::vector<renderer::MeshVertex> v(m.positions.size());
-          for (std::size_t i = 0; i < v.size(); ++i) v[i] = {m.positions[i], m.normals[i], *job.surface_color};
-          g.surface_mesh = r->upload_mesh(v, m.indices, /*lit=*/true, /*clipped=*/true);
-          g.surface_color = job.surface_color;
-        }
-        meshes.push_back(&g.surface_mesh);
-      }
+      if (job.arrows) meshes.push_back(&scenes->arrows(g, sc, *job.arrows));
+      if (job.surface_color) meshes.push_back(&scenes->surface(g, sc, *job.surface_color));
       const renderer::GpuMesh* clip_mesh = nullptr;
       if (job.clip_volume) {
-        if (!bundle.time) throw renderer::RendererError("clip_geometry: this scene has no time surfaces");
-        auto it = g.clip_meshes.find(*job.clip_volume);
-        if (it == g.clip_meshes.end()) {
-          if (g.clip_meshes.size() >= 64) {
-            g.clip_meshes.erase(
-                std::min_element(g.clip_meshes.begin(), g.clip_meshes.end(),
-                                 [](const auto& x, const auto& y) { return x.second.used < y.second.used; }));
-          }
-          // submit() has the builder make the mesh; a job that bypassed it is built here.
-          const std::shared_ptr<const flow::TriMesh> mesh =
-              job.clip_mesh ? job.clip_mesh : build_clip_mesh(bundle, *job.clip_volume);
-          it = g.clip_meshes.emplace(*job.clip_volume, GpuScene::ClipMesh{upload_clip_volume(*r, *mesh)}).first;
-        }
-        it->second.used = ++g.clip_clock;
-        clip_mesh = &it->second.mesh;
+        clip_mesh = &scenes->clip_volume(g, sc, *job.clip_volume, job.clip_mesh);
         std::lock_guard lock(mutex_);
         clip_triangles_ = clip_mesh->index_count / 3;
       }
@@ -453,6 +383,7 @@ void RenderService::run(std::promise<void>* started) {
       enc.image = r->render(g.volume, job.view, meshes, clip_mesh);
       enc.frame.render_ms = ms_since(t0);
       enc.frame.stats = r->last_stats();
+      enc.frame.arrows = job.arrows ? g.arrows : 0;
       enc.frame.still = job.still;
       enc.frame.format = job.format;
       enc.frame.width = enc.image.width;
@@ -482,9 +413,9 @@ void RenderService::run(std::promise<void>* started) {
     lock.lock();
   }
   lock.unlock();
-  scenes.clear();
+  scenes.reset();
   r.reset();
   ctx.reset();
 }
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

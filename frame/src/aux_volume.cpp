@@ -1,4 +1,4 @@
-#include "vlic/server/aux_volume.h"
+#include "vlic/frame/aux_volume.h"
 
 #include "vlic/flow/field.h"
 
@@ -6,7 +6,7 @@
 #include <cmath>
 #include <limits>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 namespace {
 
@@ -102,4 +102,4 @@ renderer::GpuVolume upload_scene_volume(renderer::VolumeRenderer& r, const scene
   return v;
 }
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

@@ -5,10 +5,12 @@
 #include "vlic/renderer/view_state.h"
 
 #include <cstdint>
+#include <span>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 class EncodeError : public std::runtime_error {
  public:
@@ -27,8 +29,15 @@ struct EncodeOptions {
 [[nodiscard]] std::vector<std::uint8_t> encode_image(const renderer::Image& img, protocol::ImageFormat format,
                                                      const EncodeOptions& opt = {});
 
-/// Writes an encoded image to a file, choosing the format from the extension
-/// (.png, .jpg, .jpeg). Throws EncodeError.
+/// The format a file name's extension names: .png, .jpg or .jpeg, in any case. Throws
+/// EncodeError for any other.
+[[nodiscard]] protocol::ImageFormat image_format_of(const std::string& path);
+
+/// Writes encoded bytes to the file `path`. Throws EncodeError.
+void write_encoded_file(std::span<const std::uint8_t> bytes, const std::string& path);
+
+/// Encodes an image in the format its file's extension names (image_format_of) and writes
+/// it there. Throws EncodeError.
 void write_image_file(const renderer::Image& img, const std::string& path, const EncodeOptions& opt = {});
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

@@ -1,8 +1,8 @@
 // Frames into PNG (png_write.h: zlib in parallel strips) and JPEG (OpenImageIO, whose
 // errors are caught here and turned into EncodeError).
-#include "vlic/server/image_encode.h"
+#include "vlic/frame/image_encode.h"
 
-#include "vlic/server/png_write.h"
+#include "vlic/frame/png_write.h"
 
 #include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
@@ -10,7 +10,7 @@
 #include <algorithm>
 #include <fstream>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 namespace OIIO = OIIO_NAMESPACE;
 
@@ -61,20 +61,25 @@ std::vector<std::uint8_t> encode_image(const renderer::Image& img, protocol::Ima
   return {out.begin(), out.end()};
 }
 
-void write_image_file(const renderer::Image& img, const std::string& path, const EncodeOptions& opt) {
-  std::string ext = path.substr(path.find_last_of('.') + 1);
+protocol::ImageFormat image_format_of(const std::string& path) {
+  const std::size_t dot = path.find_last_of('.');
+  const std::size_t slash = path.find_last_of('/');
+  // No dot in the file's own name: no extension (a file named "png" is not a PNG file).
+  std::string ext = dot == std::string::npos || (slash != std::string::npos && dot < slash) ? "" : path.substr(dot + 1);
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  protocol::ImageFormat f;
-  if (ext == "png")
-    f = protocol::ImageFormat::kPng;
-  else if (ext == "jpg" || ext == "jpeg")
-    f = protocol::ImageFormat::kJpeg;
-  else
-    throw EncodeError(path + ": unknown image extension (use .png, .jpg or .jpeg)");
-  const auto bytes = encode_image(img, f, opt);
+  if (ext == "png") return protocol::ImageFormat::kPng;
+  if (ext == "jpg" || ext == "jpeg") return protocol::ImageFormat::kJpeg;
+  throw EncodeError(path + ": unknown image extension (use .png, .jpg or .jpeg)");
+}
+
+void write_encoded_file(std::span<const std::uint8_t> bytes, const std::string& path) {
   std::ofstream out(path, std::ios::binary);
   out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
   if (!out) throw EncodeError(path + ": cannot write");
 }
 
-}  // namespace vlic::server
+void write_image_file(const renderer::Image& img, const std::string& path, const EncodeOptions& opt) {
+  write_encoded_file(encode_image(img, image_format_of(path), opt), path);
+}
+
+}  // namespace vlic::frame

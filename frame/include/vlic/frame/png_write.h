@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <vector>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 /// PNG bytes of `pixels` (rows top to bottom, `channels` 3 or 4 interleaved). `level`:
 /// zlib level [0, 9] (clamped); `strips`: how many parts to compress in parallel (each at
@@ -14,4 +14,4 @@ namespace vlic::server {
 [[nodiscard]] std::vector<std::uint8_t> write_png(const std::uint8_t* pixels, int width, int height, int channels,
                                                   int level = 1, int strips = 4);
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

@@ -5,17 +5,17 @@
 
 #include "vlic/flow/time_surface.h"
 #include "vlic/flow/volume.h"
+#include "vlic/frame/view_translate.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/scene/surface.h"
-#include "vlic/server/view_translate.h"
 
 #include <array>
 #include <cstdint>
 #include <string>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 struct AuxVolume {
   std::string name = "speed";
@@ -62,4 +62,4 @@ struct AuxVolume {
   return {b.time->surfaces.steps(), b.time->surfaces.dt, b.time->bits};
 }
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

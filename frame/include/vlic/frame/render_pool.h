@@ -3,14 +3,14 @@
 // with the fewest sessions when it first renders.
 #pragma once
 
-#include "vlic/server/render_service.h"
+#include "vlic/frame/render_service.h"
 
 #include <cstddef>
 #include <mutex>
 #include <unordered_map>
 #include <vector>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 class RenderPool final : public RenderBackend {
  public:
@@ -32,4 +32,4 @@ class RenderPool final : public RenderBackend {
   std::vector<std::size_t> sessions_;  // per backend
 };
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

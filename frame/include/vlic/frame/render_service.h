@@ -3,6 +3,9 @@
 #pragma once
 
 #include "vlic/flow/time_surface.h"
+#include "vlic/frame/loaded_scene.h"
+#include "vlic/frame/render_queue.h"
+#include "vlic/frame/view_translate.h"
 #include "vlic/protocol/messages.h"
 #include "vlic/renderer/arrow_plot.h"
 #include "vlic/renderer/egl_context.h"
@@ -10,9 +13,6 @@
 #include "vlic/renderer/view_state.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/surface.h"
-#include "vlic/server/render_queue.h"
-#include "vlic/server/scene_registry.h"
-#include "vlic/server/view_translate.h"
 
 #include <condition_variable>
 #include <cstdint>
@@ -23,6 +23,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -30,7 +31,7 @@
 #include <variant>
 #include <vector>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 struct EncodedFrame {
   std::vector<std::uint8_t> bytes;  // the encoded image
@@ -40,6 +41,7 @@ struct EncodedFrame {
   double render_ms = 0.0;
   double encode_ms = 0.0;
   renderer::FrameStats stats;  // what the renderer did for it
+  int arrows = 0;              // arrows of its arrow plot (0: none drawn)
   bool still = false;          // the still frame after interactive ones
 };
 
@@ -50,6 +52,13 @@ struct RenderFailure {
 
 /// The answer to a job that a newer one of the same session replaced before it was drawn.
 [[nodiscard]] RenderFailure superseded_failure();
+
+/// A job's failure as an exception: RenderService::render_now and preload throw it.
+class RenderFailed : public std::runtime_error {
+ public:
+  explicit RenderFailed(RenderFailure f) : std::runtime_error(f.code + ": " + f.message), failure(std::move(f)) {}
+  RenderFailure failure;
+};
 
 using RenderResult = std::variant<EncodedFrame, RenderFailure>;
 /// Called exactly once per submitted job, except for one still pending (queued, or waiting
@@ -113,9 +122,14 @@ class RenderService final : public RenderBackend {
   void submit(SessionId session, RenderJob job) override;
   void drop(SessionId session) override;
   /// Uploads `scene` now (on the render thread) so that its first frame does not wait for
-  /// it; returns once done. Throws renderer::RendererError with the failure's code and
-  /// message when the upload fails (or the service has stopped).
+  /// it; returns once done. Throws RenderFailed when the upload fails (or the service has
+  /// stopped).
   void preload(std::shared_ptr<const LoadedScene> scene);
+  /// Renders and encodes `job` (its `done` is replaced) and waits for it: the one-frame
+  /// path of `vlic-server render`. Throws RenderFailed with the failure's code and message.
+  /// One caller at a time: with preload, it shares one session, whose newer job replaces
+  /// a pending one ("superseded").
+  [[nodiscard]] EncodedFrame render_now(RenderJob job);
 
   [[nodiscard]] const renderer::GlInfo& gl_info() const { return gl_info_; }
   /// Whether this thread's renderer reads its tables by texelFetch (RendererOptions::table_fetch, resolved).
@@ -127,7 +141,7 @@ class RenderService final : public RenderBackend {
   [[nodiscard]] std::uint64_t clip_volumes_built() const;
 
  private:
-  static constexpr SessionId kPreloadSession = 0;  // sessions count from 1
+  static constexpr SessionId kPreloadSession = 0;  // preload's and render_now's jobs (sessions count from 1)
   // Frames rendered and waiting for the encoder thread, in order.
   struct ToEncode {
     renderer::Image image;
@@ -190,4 +204,4 @@ class RenderService final : public RenderBackend {
   std::thread builder_;
 };
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

@@ -1,9 +1,9 @@
-#include "vlic/server/render_pool.h"
+#include "vlic/frame/render_pool.h"
 
 #include <algorithm>
 #include <stdexcept>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 RenderPool::RenderPool(std::vector<RenderBackend*> backends) : backends_(std::move(backends)) {
   if (backends_.empty() || std::find(backends_.begin(), backends_.end(), nullptr) != backends_.end()) {
@@ -53,4 +53,4 @@ std::vector<std::size_t> RenderPool::load() const {
   return sessions_;
 }
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

@@ -9,7 +9,7 @@
 #include <unordered_map>
 #include <utility>
 
-namespace vlic::server {
+namespace vlic::frame {
 
 using SessionId = std::uint64_t;
 
@@ -58,4 +58,4 @@ class RenderQueue {
   std::deque<SessionId> order_;
 };
 
-}  // namespace vlic::server
+}  // namespace vlic::frame

@@ -1,0 +1,127 @@
+// Protocol messages into the renderer's plain view state: the one place that translates.
+#pragma once
+
+#include "vlic/protocol/messages.h"
+#include "vlic/renderer/arrow_plot.h"
+#include "vlic/renderer/transfer_function.h"
+#include "vlic/renderer/view_state.h"
+
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace vlic::frame {
+
+/// A view that the scene or the protocol's rules refuse: a field, clip plane, preset or
+/// time volume that is not there. The server answers it as bad_view; the renderer's own
+/// checks (renderer::check_view, make_lut) throw renderer::RendererError instead.
+class ViewError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Throws renderer::RendererError when `v` cannot be rendered (renderer::check_view, sizes
+/// up to `max_image_size` a side) or its camera cannot resolve the volume of the scene
+/// `si` (renderer::check_camera_for_volume): a view that would fail every frame.
+void check_renderable(const renderer::ViewState& v, const protocol::SceneInfo& si, int max_image_size);
+
+/// Merges a camera command into `cam`: present fields replace, absent ones stay.
+void apply_camera(renderer::Camera& cam, const protocol::CameraCmd& c);
+
+/// A camera command with its "fit": kScene starts from `initial`, the other fields apply,
+/// then kBox frames `box` (world units) for a view of `aspect` (renderer::frame_box).
+void apply_camera_fit(renderer::Camera& cam, const protocol::CameraCmd& c, const renderer::Camera& initial,
+                      const std::pair<glm::dvec3, glm::dvec3>& box, double aspect);
+
+/// A renderer camera as the protocol states it.
+[[nodiscard]] protocol::CameraState camera_state(const renderer::Camera& c);
+
+/// The box a scene's info names: [origin, origin + dims * spacing], world units.
+[[nodiscard]] std::pair<glm::dvec3, glm::dvec3> scene_box(const protocol::SceneInfo& si);
+
+/// A transfer function's points as the protocol carries them.
+[[nodiscard]] protocol::TransferFunctionCmd transfer_function_points(const renderer::TransferFunction& tf);
+
+/// The settings of a render request that stay in the view: method, spacing and background.
+void apply_render_settings(renderer::ViewState& v, const protocol::RenderCmd& r);
+
+/// Applies a render request's size (and its lasting settings) to a view.
+void apply_render(renderer::ViewState& v, const protocol::RenderCmd& r);
+
+/// The table of a transfer-function command; a preset is placed from `histogram` (the
+/// scene's 8-bit histogram). Entry 0 is transparent ("outside the volume of interest")
+/// unless `show_zero` (fusion: 0 is a value like any other). Throws
+/// ViewError for an unknown preset and renderer::RendererError for invalid points.
+[[nodiscard]] renderer::Lut transfer_function_lut(const protocol::TransferFunctionCmd& c,
+                                                  std::span<const std::uint64_t> histogram, bool show_zero = false);
+
+void apply_clip_planes(renderer::ViewState& v, const protocol::ClipPlaneCmd& c);
+
+/// Throws ViewError naming `what` when the scene's aux volume is not `field`.
+void check_aux_field(const char* what, const std::string& field, const std::string& aux_name);
+
+/// How the bytes of an aux volume map to its values: [lo, hi] linearly onto 0..255 (the
+/// speed), or with `undefined_zero` onto 1..255, byte 0 meaning undefined (a scalar grid).
+struct AuxScale {
+  double lo = 0.0;
+  double hi = 0.0;
+  bool undefined_zero = false;
+  friend bool operator==(const AuxScale&, const AuxScale&) = default;
+};
+
+/// The render-time volume of interest of a voi command, for an aux volume named
+/// `aux_name` with scale `s`; a range that misses [s.lo, s.hi] keeps nothing. With
+/// s.undefined_zero, undefined voxels (byte 0) are outside every range; on the speed's
+/// scale byte 0 is speed 0 (where non-finite vectors went), inside a range from s.lo.
+/// Throws ViewError when the scene has no such field.
+[[nodiscard]] std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c,
+                                                                     const std::string& aux_name, const AuxScale& s);
+
+/// The fusion table of a fusion command (a preset is placed from `aux_histogram`). Byte
+/// 0 shows like any other value, unless it means undefined (`undefined_zero`).
+[[nodiscard]] std::optional<renderer::Lut> fusion_lut(const protocol::FusionCmd& c, const std::string& aux_name,
+                                                      std::span<const std::uint64_t> aux_histogram,
+                                                      bool undefined_zero);
+
+/// The arrow plane of a vector_plane command against the view's clip planes (`attach`
+/// puts it on one of them), or none when disabled. Throws ViewError when `attach` names a
+/// clip plane the view does not have, renderer::RendererError when the plane is invalid.
+[[nodiscard]] std::optional<renderer::ArrowPlane> arrow_plane(const protocol::VectorPlaneCmd& c,
+                                                              const std::vector<renderer::ClipPlane>& clips);
+
+/// What a scene offers for animation (its baked time surfaces).
+struct TimeInfo {
+  int volumes = 0;  // time surfaces after the seed; 0: the scene has none
+  double dt = 0.0;  // time between two surfaces
+  int bits = 3;     // subset index bits of the colour-table animation
+};
+
+/// The time volume stencil clipping draws: surfaces [first, first + width], or (box) the
+/// part of the box behind surface `first`.
+struct ClipVolumeKey {
+  int first = 0;
+  int width = 1;
+  bool box = false;
+  friend bool operator==(const ClipVolumeKey&, const ClipVolumeKey&) = default;
+  friend auto operator<=>(const ClipVolumeKey&, const ClipVolumeKey&) = default;
+};
+
+/// Applies a session's animation and clip_geometry state to `v` (whose `lut` is the base
+/// of the colour-table animation). Returns the closed volume stencil clipping needs, if
+/// any. Throws ViewError naming the field when the scene has no time
+/// surfaces, a volume is out of range or join "box" comes without the stencil method, and
+/// (`for_frame`) when stencil clipping meets a method other than slicing: the method may
+/// still change before the frame.
+[[nodiscard]] std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v,
+                                                      const std::optional<protocol::AnimationCmd>& anim,
+                                                      const std::optional<protocol::ClipGeometryCmd>& clip,
+                                                      const TimeInfo& t, bool for_frame = true);
+
+}  // namespace vlic::frame

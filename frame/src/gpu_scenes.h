@@ -1,0 +1,77 @@
+// The render thread's GPU residency: each scene's volume, its last arrow plot and surface
+// mesh, and its closed time volumes for stencil clipping, uploaded on first use and
+// released once nobody holds the scene. Private to frame/; used only on the render thread,
+// with the renderer's context current.
+#pragma once
+
+#include "vlic/frame/loaded_scene.h"
+#include "vlic/frame/view_translate.h"
+#include "vlic/renderer/arrow_plot.h"
+#include "vlic/renderer/renderer.h"
+
+#include <glm/vec3.hpp>
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+
+namespace vlic::frame {
+
+class GpuScenes {
+ public:
+  /// How many closed time volumes a scene keeps on the GPU; the least recently used goes.
+  static constexpr std::size_t kMaxClipMeshes = 64;
+
+  /// One scene on the GPU.
+  struct Scene {
+    std::weak_ptr<const LoadedScene> owner;  // tells a live scene from a new one at the same address
+    renderer::GpuVolume volume{};
+    // The last arrow plot: rebuilt only when its plane changes.
+    std::optional<renderer::ArrowPlane> arrow_plane;
+    renderer::GpuMesh arrow_mesh;
+    int arrows = 0;
+    // The scene's surface, uploaded again when its colour changes.
+    std::optional<glm::vec3> surface_color;
+    renderer::GpuMesh surface_mesh;
+    struct ClipMesh {
+      renderer::GpuMesh mesh;
+      std::uint64_t used = 0;  // `clip_clock` at its last use
+    };
+    std::map<ClipVolumeKey, ClipMesh> clip_meshes;
+    std::uint64_t clip_clock = 0;
+  };
+
+  explicit GpuScenes(renderer::VolumeRenderer& r) : r_(r) {}
+
+  /// `scene` on the GPU: uploaded (volume and aux volume) when it is not yet. Scenes that
+  /// nobody holds any more are released first, so that they leave before another comes.
+  Scene& acquire(const std::shared_ptr<const LoadedScene>& scene);
+
+  /// The arrow plot of `plane` (built and uploaded when the plane changed). Throws
+  /// ViewError when the scene has no field loaded.
+  const renderer::GpuMesh& arrows(Scene& g, const LoadedScene& s, const renderer::ArrowPlane& plane);
+
+  /// The surface in `color` (uploaded again when the colour changed). Throws ViewError
+  /// when the scene has none.
+  const renderer::GpuMesh& surface(Scene& g, const LoadedScene& s, const glm::vec3& color);
+
+  /// The closed time volume `key`: `mesh` uploaded when it is not on the GPU yet, or, when
+  /// `mesh` is null, built here first. Throws ViewError when the scene has no time surfaces.
+  const renderer::GpuMesh& clip_volume(Scene& g, const LoadedScene& s, const ClipVolumeKey& key,
+                                       const std::shared_ptr<const flow::TriMesh>& mesh);
+
+  /// Releases every GPU object (with the context still current).
+  void clear() { scenes_.clear(); }
+
+ private:
+  renderer::VolumeRenderer& r_;
+  std::map<const LoadedScene*, Scene> scenes_;
+};
+
+/// The closed time volume `key` of `bundle` (scene::clip_volume: joined, checked,
+/// simplified). Throws ViewError when the bundle has no time surfaces.
+[[nodiscard]] std::shared_ptr<const flow::TriMesh> build_clip_mesh(const scene::Bundle& bundle,
+                                                                   const ClipVolumeKey& key);
+
+}  // namespace vlic::frame

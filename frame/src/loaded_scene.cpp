@@ -1,0 +1,127 @@
+#include "vlic/frame/loaded_scene.h"
+
+#include "vlic/frame/aux_volume.h"
+#include "vlic/renderer/transfer_function.h"
+#include "vlic/scene/field_source.h"
+
+#include <spdlog/spdlog.h>
+
+namespace vlic::frame {
+
+namespace fs = std::filesystem;
+
+renderer::Camera initial_camera(const scene::ViewDesc& v, const std::pair<glm::dvec3, glm::dvec3>& box) {
+  renderer::Camera c{v.eye, v.target, v.up, v.fov_deg};
+  if (!v.eye_given) {
+    // Frame the box along the default view's direction (not from the default eye to a
+    // given target); a given target stays the centre.
+    const scene::ViewDesc standard;
+    c = renderer::frame_box(box.first, box.second, renderer::Camera{standard.eye, standard.target, v.up, v.fov_deg});
+    if (v.target_given) {
+      c.eye += v.target - c.target;
+      c.target = v.target;
+    }
+  } else if (!v.target_given) {
+    c.target = 0.5 * (box.first + box.second);
+  }
+  return c;
+}
+
+std::optional<renderer::TfPreset> view_preset(const scene::SceneDesc& desc) {
+  if (desc.view.preset.empty()) return std::nullopt;
+  renderer::TfPreset p{};
+  if (!renderer::parse_preset(desc.view.preset, p)) {
+    throw scene::SceneError("scene " + desc.name + ": view.preset: unknown preset \"" + desc.view.preset +
+                            "\" (opaque or semi-transparent)");
+  }
+  return p;
+}
+
+std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, const fs::path& cache,
+                                                 const scene::BakeProgress& progress, bool* baked_out,
+                                                 const PrepareOptions& opt) {
+  const std::optional<renderer::TfPreset> preset = view_preset(desc);  // checked before anything is baked
+  bool baked = false;
+  auto out = std::make_shared<LoadedScene>();
+  out->name = desc.name;
+  flow::VectorVolume baked_field;  // the bake's own sampled field, when it baked
+  std::string rebaked_why;
+  out->bundle = std::make_shared<const scene::Bundle>(
+      scene::load_or_bake(desc, cache, progress, &baked, &baked_field, &rebaked_why));
+  if (!rebaked_why.empty()) {
+    spdlog::warn("scene {}: its cached bundle could not be used ({}); baked it again", desc.name, rebaked_why);
+  }
+  if (baked_out) *baked_out = baked;
+  const scene::Bundle& b = *out->bundle;
+  if (baked) {
+    for (const auto& t : b.timings) spdlog::info("scene {}: bake stage {}: {:.3f} s", desc.name, t.stage, t.seconds);
+  }
+  const auto d = b.lic8.dims();
+  spdlog::info("scene {}: {}x{}x{} voxels ({} bundle {})", desc.name, d.x, d.y, d.z, baked ? "baked" : "cached",
+               scene::bundle_dir(cache, desc).string());
+
+  protocol::SceneInfo& si = out->info;
+  si.name = desc.name;
+  si.dims = {d.x, d.y, d.z};
+  si.origin = {b.placement.origin.x, b.placement.origin.y, b.placement.origin.z};
+  si.spacing = {b.placement.spacing.x, b.placement.spacing.y, b.placement.spacing.z};
+  si.fields = {"lic"};
+  if (b.mask) si.fields.push_back("voi");
+  si.histogram.assign(b.histogram.begin(), b.histogram.end());
+  out->time = time_info(b);
+  si.time_volumes = out->time.volumes;
+  if (b.time) {
+    si.fields.push_back("subsets");
+    si.fields.push_back("arrival_time");
+    const auto& r = b.time->surfaces.report;
+    spdlog::info(
+        "scene {}: time surfaces: {} steps of dt {}, {} triangles at the last ({} splits, {} swaps, {} left "
+        "the box, {} stalled); subsets disagree {:.2f}% between Lagrangian and Eulerian",
+        desc.name, out->time.volumes, out->time.dt, r.triangles, r.splits, r.swaps, r.left_domain, r.stalled,
+        100.0 * b.time->agreement.disagree_fraction());
+  }
+  out->initial_camera = initial_camera(desc.view, scene_box(si));
+  si.camera = camera_state(out->initial_camera);
+  for (const auto p : {renderer::TfPreset::kOpaque, renderer::TfPreset::kSemiTransparent}) {
+    si.presets.push_back({p == renderer::TfPreset::kOpaque ? "opaque" : "semi-transparent",
+                          transfer_function_points(renderer::preset_transfer_function(p, b.histogram))});
+  }
+  renderer::TransferFunction first = renderer::default_transfer_function();
+  if (preset) {
+    first = renderer::preset_transfer_function(*preset, b.histogram);
+    out->initial_lut = renderer::make_lut(first);
+  }
+  si.transfer_function = transfer_function_points(first);
+  if (!opt.field) return out;
+
+  // The vector field for arrow plots, the speed and the surface: the bake's own when it
+  // just baked (and the scene needs no scalar grid beside it), else the bake's first
+  // stage again (the bundle keeps only the LIC). TODO(perf): keep it in the bundle, so
+  // that serving a cached VDB scene needs no resample either.
+  scene::FieldSource source;
+  if (baked && desc.field.scalar_grid.empty()) {
+    source.field = std::move(baked_field);
+  } else {
+    source = scene::load_field(desc);
+  }
+  AuxVolume aux = scene_aux_volume(desc, source);
+  out->field = std::make_shared<const flow::VectorVolume>(std::move(source.field));
+  out->aux_name = aux.name;
+  out->aux_scale = aux.scale;
+  out->aux_histogram.assign(aux.histogram.begin(), aux.histogram.end());
+  si.fields.push_back(aux.name);
+  si.scalar = protocol::ScalarInfo{aux.name, aux.scale.lo, aux.scale.hi};
+  if (aux.name != "speed") {
+    spdlog::info("scene {}: scalar {} over [{}, {}] ({} undefined voxels) for voi and fusion", desc.name, aux.name,
+                 aux.scale.lo, aux.scale.hi, aux.undefined);
+  }
+  out->aux = std::make_shared<const flow::ByteVolume>(std::move(aux.bytes));
+  out->surface = std::make_shared<const scene::TriangleMesh>(scene_surface(b, *out->field));
+  if (out->has_surface()) {
+    si.fields.push_back("surface");
+    spdlog::info("scene {}: surface of {} triangles", desc.name, out->surface->indices.size() / 3);
+  }
+  return out;
+}
+
+}  // namespace vlic::frame

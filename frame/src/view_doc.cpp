@@ -1,0 +1,44 @@
+#include "vlic/frame/view_doc.h"
+
+#include "vlic/frame/view_translate.h"
+
+namespace vlic::frame {
+
+bool view_doc_needs_field(const protocol::ViewDoc& doc) {
+  const bool surface = doc.surface && doc.surface->enabled;
+  return doc.vector_plane || doc.voi || doc.fusion || surface;
+}
+
+RenderJob view_doc_job(std::shared_ptr<const LoadedScene> shared, const protocol::ViewDoc& doc, int max_image_size) {
+  const LoadedScene& scene = *shared;
+  RenderJob job;
+  renderer::ViewState& view = job.view;
+  view.camera = scene.initial_camera;
+  view.lut = scene.initial_lut;
+  apply_render(view, doc.render);
+  if (doc.camera) {
+    apply_camera_fit(view.camera, *doc.camera, scene.initial_camera, scene_box(scene.info),
+                     static_cast<double>(view.width) / view.height);
+  }
+  if (doc.transfer_function) view.lut = transfer_function_lut(*doc.transfer_function, scene.info.histogram);
+  if (doc.lut_shift) view.lut_shift = doc.lut_shift->shift;
+  if (doc.clip_plane) apply_clip_planes(view, *doc.clip_plane);
+  if (doc.vector_plane) job.arrows = arrow_plane(*doc.vector_plane, view.clip_planes);
+  if (doc.voi) view.aux_range = aux_range(*doc.voi, scene.aux_name, scene.aux_scale);
+  if (doc.fusion) {
+    view.fusion_lut = fusion_lut(*doc.fusion, scene.aux_name, scene.aux_histogram, scene.aux_scale.undefined_zero);
+  }
+  if (doc.surface && doc.surface->enabled) {
+    if (!scene.has_surface()) throw ViewError("surface: this scene has no surface");
+    const auto& c = doc.surface->color;
+    job.surface_color = glm::vec3(glm::dvec3(c[0], c[1], c[2]));
+  }
+  job.clip_volume = apply_time(view, doc.animation, doc.clip_geometry, scene.time);
+  check_renderable(view, scene.info, max_image_size);
+  job.scene = std::move(shared);
+  job.format = doc.render.format;
+  job.quality = doc.render.quality;
+  return job;
+}
+
+}  // namespace vlic::frame

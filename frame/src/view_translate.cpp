@@ -1,0 +1,204 @@
+#include "vlic/frame/view_translate.h"
+
+#include "vlic/renderer/renderer.h"
+
+#include <glm/geometric.hpp>
+
+#include <algorithm>
+
+namespace vlic::frame {
+
+void check_renderable(const renderer::ViewState& v, const protocol::SceneInfo& si, int max_image_size) {
+  renderer::check_view(v, {max_image_size});
+  flow::Placement pl;
+  pl.origin = {si.origin[0], si.origin[1], si.origin[2]};
+  pl.spacing = {si.spacing[0], si.spacing[1], si.spacing[2]};
+  renderer::check_camera_for_volume(v, pl, flow::Dims{si.dims[0], si.dims[1], si.dims[2]});
+}
+
+void apply_camera(renderer::Camera& cam, const protocol::CameraCmd& c) {
+  auto v = [](const protocol::Vec3& a) { return glm::dvec3(a[0], a[1], a[2]); };
+  if (c.eye) cam.eye = v(*c.eye);
+  if (c.target) cam.target = v(*c.target);
+  if (c.up) cam.up = v(*c.up);
+  if (c.fov_deg) cam.fov_deg = *c.fov_deg;
+  if (c.orthographic) {
+    cam.projection = *c.orthographic ? renderer::Projection::kOrthographic : renderer::Projection::kPerspective;
+  }
+  if (c.ortho_height) cam.ortho_height = *c.ortho_height;
+}
+
+void apply_camera_fit(renderer::Camera& cam, const protocol::CameraCmd& c, const renderer::Camera& initial,
+                      const std::pair<glm::dvec3, glm::dvec3>& box, double aspect) {
+  if (c.fit == protocol::CameraFit::kScene) cam = initial;
+  apply_camera(cam, c);
+  if (c.fit == protocol::CameraFit::kBox) cam = renderer::frame_box(box.first, box.second, cam, aspect);
+}
+
+protocol::CameraState camera_state(const renderer::Camera& c) {
+  auto a = [](const glm::dvec3& v) { return protocol::Vec3{v.x, v.y, v.z}; };
+  return {a(c.eye),      a(c.target), a(c.up), c.fov_deg, c.projection == renderer::Projection::kOrthographic,
+          c.ortho_height};
+}
+
+std::pair<glm::dvec3, glm::dvec3> scene_box(const protocol::SceneInfo& si) {
+  const glm::dvec3 lo(si.origin[0], si.origin[1], si.origin[2]);
+  const glm::dvec3 extent(si.dims[0] * si.spacing[0], si.dims[1] * si.spacing[1], si.dims[2] * si.spacing[2]);
+  return {lo, lo + extent};
+}
+
+protocol::TransferFunctionCmd transfer_function_points(const renderer::TransferFunction& tf) {
+  protocol::TransferFunctionCmd c;
+  for (const auto& p : tf.color) c.color.push_back({p.x, {p.rgb.r, p.rgb.g, p.rgb.b}});
+  for (const auto& p : tf.alpha) c.alpha.push_back({p.x, p.alpha});
+  return c;
+}
+
+void apply_render_settings(renderer::ViewState& v, const protocol::RenderCmd& r) {
+  if (r.method) {
+    v.method = *r.method == protocol::RenderMethod::kSlicing ? renderer::RenderMethod::kSlicing
+                                                             : renderer::RenderMethod::kRayCasting;
+  }
+  if (r.spacing) v.slice_spacing_voxels = static_cast<float>(*r.spacing);
+  if (r.background) v.background = glm::vec3(glm::dvec3((*r.background)[0], (*r.background)[1], (*r.background)[2]));
+}
+
+void apply_render(renderer::ViewState& v, const protocol::RenderCmd& r) {
+  apply_render_settings(v, r);
+  v.width = r.width;
+  v.height = r.height;
+}
+
+renderer::Lut transfer_function_lut(const protocol::TransferFunctionCmd& c, std::span<const std::uint64_t> histogram,
+                                    bool show_zero) {
+  renderer::TransferFunction tf;
+  if (c.preset) {
+    renderer::TfPreset p{};
+    if (!renderer::parse_preset(*c.preset, p)) throw ViewError("unknown preset \"" + *c.preset + "\"");
+    tf = renderer::preset_transfer_function(p, histogram);
+  } else {
+    for (const auto& q : c.color) tf.color.push_back({q.x, {q.rgb[0], q.rgb[1], q.rgb[2]}});
+    for (const auto& q : c.alpha) tf.alpha.push_back({q.x, q.alpha});
+  }
+  tf.show_outside = show_zero;
+  return renderer::make_lut(tf);
+}
+
+void apply_clip_planes(renderer::ViewState& v, const protocol::ClipPlaneCmd& c) {
+  v.clip_planes.clear();
+  for (const auto& p : c.planes) {
+    v.clip_planes.push_back({glm::dvec3(p.normal[0], p.normal[1], p.normal[2]), p.offset});
+  }
+}
+
+void check_aux_field(const char* what, const std::string& field, const std::string& aux_name) {
+  if (!aux_name.empty() && field == aux_name) return;
+  throw ViewError(std::string(what) + ".field: this scene offers " +
+                  (aux_name.empty() ? std::string("no scalar field") : "\"" + aux_name + "\"") + ", not \"" + field +
+                  "\"");
+}
+
+std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c, const std::string& aux_name,
+                                                       const AuxScale& s) {
+  if (!c.enabled) return std::nullopt;
+  check_aux_field("voi", c.field, aux_name);
+  if (c.max < s.lo || c.min > s.hi) return renderer::ViewState::AuxRange{1.0f, 0.0f};  // lo > hi: nothing
+  auto norm = [&](double x) {
+    const double t = s.hi > s.lo ? std::clamp((x - s.lo) / (s.hi - s.lo), 0.0, 1.0) : (x > s.lo ? 1.0 : 0.0);
+    return static_cast<float>(s.undefined_zero ? (1.0 + 254.0 * t) / 255.0 : t);
+  };
+  return renderer::ViewState::AuxRange{norm(c.min), norm(c.max)};
+}
+
+std::optional<renderer::Lut> fusion_lut(const protocol::FusionCmd& c, const std::string& aux_name,
+                                        std::span<const std::uint64_t> aux_histogram, bool undefined_zero) {
+  if (!c.enabled) return std::nullopt;
+  check_aux_field("fusion", c.field, aux_name);
+  return transfer_function_lut(c.transfer_function, aux_histogram, /*show_zero=*/!undefined_zero);
+}
+
+std::optional<renderer::ArrowPlane> arrow_plane(const protocol::VectorPlaneCmd& c,
+                                                const std::vector<renderer::ClipPlane>& clips) {
+  if (!c.enabled) return std::nullopt;
+  renderer::ArrowPlane a;
+  a.point = glm::dvec3(c.point[0], c.point[1], c.point[2]);
+  a.normal = glm::dvec3(c.normal[0], c.normal[1], c.normal[2]);
+  if (c.attach) {
+    if (*c.attach >= static_cast<int>(clips.size())) {
+      throw ViewError("vector_plane.attach: clip plane " + std::to_string(*c.attach) +
+                      " does not exist (the view has " + std::to_string(clips.size()) + ")");
+    }
+    const renderer::ClipPlane& p = clips[static_cast<std::size_t>(*c.attach)];
+    a.normal = p.normal;
+    a.point = p.normal * (p.offset / glm::dot(p.normal, p.normal));
+  }
+  a.stride = c.stride;
+  a.min_length = c.min_length;
+  a.max_length = c.max_length;
+  a.phase = c.phase;
+  a.speed_max = c.speed_max;
+  renderer::check_arrow_plane(a);
+  return a;
+}
+
+std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optional<protocol::AnimationCmd>& anim,
+                                        const std::optional<protocol::ClipGeometryCmd>& clip, const TimeInfo& t,
+                                        bool for_frame) {
+  v.subset_animation.reset();
+  v.geometry_clip.reset();
+  const bool animating = anim && anim->mode != protocol::AnimationMode::kOff;
+  const bool clipping = (clip && clip->enabled) || (animating && anim->mode == protocol::AnimationMode::kClip);
+  if (!animating && !clipping) return std::nullopt;
+  if (t.volumes <= 0) {
+    throw ViewError(std::string(animating ? "animation" : "clip_geometry") +
+                    ": this scene has no time surfaces (its scene file has no time_surfaces section)");
+  }
+  if (animating && anim->mode == protocol::AnimationMode::kLut) {
+    const renderer::Lut table = renderer::make_animation_table(
+        v.lut, t.bits, anim->opacity_style ? renderer::AnimationStyle::kOpacity : renderer::AnimationStyle::kColour);
+    v.subset_animation =
+        renderer::ViewState::SubsetAnimation{renderer::animation_table(table, t.bits, anim->frame), t.bits};
+  }
+  if (!clipping) return std::nullopt;
+  const protocol::ClipGeometryCmd c = clip && clip->enabled ? *clip : protocol::ClipGeometryCmd{};
+  if (c.width > t.volumes) {
+    throw ViewError("clip_geometry.width: " + std::to_string(c.width) + " surfaces, the scene has " +
+                    std::to_string(t.volumes));
+  }
+  int first = c.volume;
+  if (c.join_box) {
+    // One surface joined with the box: surfaces 0 (the seed) to the last.
+    if (c.method != protocol::ClipMethod::kStencil) {
+      throw ViewError(
+          "clip_geometry.join: \"box\" is a mesh for the stencil method; the texture "
+          "method tests the arrival time between two surfaces (join \"surfaces\")");
+    }
+    if (animating && anim->mode == protocol::AnimationMode::kClip) {
+      first = anim->frame % (t.volumes + 1);
+    } else if (first > t.volumes) {
+      throw ViewError("clip_geometry.volume: surface " + std::to_string(first) + " passes the last (" +
+                      std::to_string(t.volumes) + ")");
+    }
+  } else if (animating && anim->mode == protocol::AnimationMode::kClip) {
+    first = anim->frame % (t.volumes - c.width + 1);  // frame k: the k-th volume, cyclically
+  } else if (first + c.width > t.volumes) {
+    throw ViewError("clip_geometry.volume: " + std::to_string(first) + " + width " + std::to_string(c.width) +
+                    " passes the last surface (" + std::to_string(t.volumes) + ")");
+  }
+  renderer::ViewState::GeometryClip g;
+  g.method = c.method == protocol::ClipMethod::kStencil ? renderer::ViewState::GeometryClipMethod::kStencil
+                                                        : renderer::ViewState::GeometryClipMethod::kTexture;
+  g.keep_inside = c.keep_inside;
+  g.tau_lo = first * t.dt;
+  g.tau_hi = (first + c.width) * t.dt;
+  v.geometry_clip = g;
+  if (g.method != renderer::ViewState::GeometryClipMethod::kStencil) return std::nullopt;
+  if (for_frame && v.method != renderer::RenderMethod::kSlicing) {
+    throw ViewError(
+        "clip_geometry.method: stencil clipping works per slice; render with method "
+        "\"slicing\", or use \"texture\"");
+  }
+  return ClipVolumeKey{first, c.width, c.join_box};
+}
+
+}  // namespace vlic::frame
