@@ -8,11 +8,7 @@ if(NOT web_files MATCHES "index\\.html")
   message(FATAL_ERROR "client-web/index.html is missing")
 endif()
 set(generated ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp)
-add_custom_command(
-  OUTPUT ${generated}
-  COMMAND ${CMAKE_COMMAND} "-DFILES=${web_files}" -DOUT=${generated} -P ${PROJECT_SOURCE_DIR}/cmake/EmbedAssets.cmake
-  DEPENDS ${web_files} ${PROJECT_SOURCE_DIR}/cmake/EmbedAssets.cmake
-  COMMENT "Embedding the web viewer (${CMAKE_CURRENT_SOURCE_DIR})"
-  VERBATIM)
+vlic_embed(${generated} ${PROJECT_SOURCE_DIR}/cmake/EmbedAssets.cmake
+           "Embedding the web viewer (${CMAKE_CURRENT_SOURCE_DIR})" ${web_files})
 
 vlic_module(client_web src/assets.cpp ${generated})

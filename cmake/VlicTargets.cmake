@@ -29,3 +29,15 @@ function(vlic_module name)
   target_link_libraries(vlic_${name} PRIVATE vlic_warnings vlic_sanitize)
   set_target_properties(vlic_${name} PROPERTIES POSITION_INDEPENDENT_CODE ON)
 endfunction()
+
+# vlic_embed(OUT SCRIPT COMMENT FILES...): writes the source OUT at build time by
+# `cmake -P SCRIPT` with -DFILES (the list) and -DOUT, again whenever one of FILES or
+# SCRIPT changes, so that an edit to an embedded file rebuilds what embeds it.
+function(vlic_embed out script comment)
+  add_custom_command(
+    OUTPUT ${out}
+    COMMAND ${CMAKE_COMMAND} "-DFILES=${ARGN}" -DOUT=${out} -P ${script}
+    DEPENDS ${ARGN} ${script}
+    COMMENT "${comment}"
+    VERBATIM)
+endfunction()
