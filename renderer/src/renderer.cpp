@@ -358,8 +358,8 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
   // The plain variant of each method now, so that a broken driver fails at start-up.
-  (void)program({RenderMethod::kSlicing, false, false, false, false, false, false});
-  (void)program({RenderMethod::kRayCasting, false, false, false, false, false, false});
+  (void)program({.method = RenderMethod::kSlicing});
+  (void)program({.method = RenderMethod::kRayCasting});
   mesh_program_ = link(shader::kMeshVertex, shader::kMeshFragment);
   stencil_program_ = link(shader::kStencilVertex, shader::kStencilFragment);
   glCreateTextures(GL_TEXTURE_1D, 1, &id);
@@ -645,6 +645,19 @@ bool reads_packed(const GpuVolume& vol, const ViewState& view) {
 }
 }  // namespace
 
+VolumeRenderer::Variant VolumeRenderer::frame_variant(RenderMethod method, const GpuVolume& vol,
+                                                      const ViewState& view) {
+  return {.method = method,
+          .clip = !view.clip_planes.empty(),
+          .masked = vol.masked,
+          .aux_range = view.aux_range.has_value(),
+          .fusion = view.fusion_lut.has_value(),
+          .anim = view.subset_animation.has_value(),
+          .tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture,
+          .packed = reads_packed(vol, view),
+          .aux_masked = vol.aux_masked && (view.aux_range || view.fusion_lut)};
+}
+
 void VolumeRenderer::set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view) {
   if (view.subset_animation) {
     if (!vol.packed) glUniform1i(loc(p, "u_subsets"), 6);
@@ -756,7 +769,6 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   glNamedBufferSubData(vbo_.id(), 0, static_cast<GLsizeiptr>(bytes), tris.data());
 
   const bool clip = !view.clip_planes.empty();
-  const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
   // Off-axis opacity correction for perspective views whose widest ray, in the image's
   // corner, has k = 1 / cos(theta) above 1 + 1e-3: scaling a ray's optical depth by k moves
   // its composited colour by at most 2 / e (k - 1) of full scale, so below that the
@@ -765,10 +777,9 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   const double tan_x = tan_y * view.width / view.height;
   const bool offaxis =
       view.camera.projection == Projection::kPerspective && std::sqrt(1.0 + tan_x * tan_x + tan_y * tan_y) > 1.0 + 1e-3;
-  const GlProgram& p =
-      program({RenderMethod::kSlicing, clip, false, false, vol.masked, view.aux_range.has_value(),
-               view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, reads_packed(vol, view), offaxis,
-               vol.aux_masked && (view.aux_range || view.fusion_lut)});
+  Variant variant = frame_variant(RenderMethod::kSlicing, vol, view);
+  variant.offaxis = offaxis;
+  const GlProgram& p = program(variant);
   const glm::mat4 mvp(m.projection * m.view);
   auto use_slice_program = [&] {
     glUseProgram(p.id());
@@ -983,15 +994,15 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   const double ty = ortho ? 0.5 * c.ortho_height : std::tan(glm::radians(c.fov_deg) * 0.5);
   const double tx = ty * view.width / view.height;
 
-  const bool clip = !view.clip_planes.empty();
-  const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
-  const bool packed = reads_packed(vol, view);
-  const bool pairs = !packed && vol.ray_pairs;
-  const bool aux = view.aux_range || view.fusion_lut;
-  const bool aux_pairs = aux && !vol.aux_masked && vol.aux_pairs;
-  const GlProgram& p = program({RenderMethod::kRayCasting, clip, skip, depth, vol.masked, view.aux_range.has_value(),
-                                view.fusion_lut.has_value(), view.subset_animation.has_value(), tau, packed, false,
-                                vol.aux_masked && aux, pairs, aux_pairs});
+  Variant variant = frame_variant(RenderMethod::kRayCasting, vol, view);
+  const bool clip = variant.clip;
+  const bool pairs = !variant.packed && vol.ray_pairs;
+  const bool aux_pairs = (view.aux_range || view.fusion_lut) && !vol.aux_masked && vol.aux_pairs;
+  variant.skip = skip;
+  variant.depth = depth;
+  variant.pairs = pairs;
+  variant.aux_pairs = aux_pairs;
+  const GlProgram& p = program(variant);
   glUseProgram(p.id());
   stats_.read_pairs = pairs;
   stats_.read_aux_pairs = aux_pairs;

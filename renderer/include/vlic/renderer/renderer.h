@@ -227,16 +227,30 @@ class VolumeRenderer {
   void ensure_target(int width, int height, bool half_float);
   // Everything of upload() but the volume's texture: the size check, bricks, occupancy.
   GpuVolume prepare_volume(const flow::ByteVolume& vol, const flow::Placement& placement);
-  // The program of one shader variant: method, clip planes, skipping, depth from meshes,
-  // ...; offaxis: slicing with a perspective camera, opacity corrected per pixel for the
-  // longer distance between slices along an off-axis ray.
+  // The program of one shader variant: its method and the features it compiles in (the
+  // shaders' VLIC_* defines), named at a call: program({.method = ..., .clip = true}).
   struct Variant {
-    RenderMethod method;
-    bool clip, skip, depth, masked, aux_range, fusion;
-    bool anim = false, tau = false, packed = false, offaxis = false, aux_masked = false, pairs = false;
-    bool aux_pairs = false;
+    RenderMethod method = RenderMethod::kSlicing;
+    bool clip = false;       // clip planes
+    bool skip = false;       // empty-space skipping (ray casting)
+    bool depth = false;      // rays end at the opaque meshes' depth (ray casting)
+    bool masked = false;     // the LIC has 0 voxels (GpuVolume::masked)
+    bool aux_range = false;  // ViewState::aux_range
+    bool fusion = false;     // ViewState::fusion_lut
+    bool anim = false;       // the colour-table animation
+    bool tau = false;        // texture clipping by arrival time
+    bool packed = false;     // reads the packed RGBA8 volume
+    // Slicing with a perspective camera: opacity corrected per pixel for the longer
+    // distance between slices along an off-axis ray.
+    bool offaxis = false;
+    bool aux_masked = false;  // the aux volume has undefined voxels (with aux_range or fusion)
+    bool pairs = false;       // rays read the LIC's z-pairs
+    bool aux_pairs = false;   // rays read the aux volume's z-pairs
     [[nodiscard]] int key() const;
   };
+  // The variant of `method` for what `view` asks of `vol` (clip planes, the volume's form,
+  // the aux volume, animation, time window); each method adds the fields only it decides.
+  static Variant frame_variant(RenderMethod method, const GpuVolume& vol, const ViewState& view);
   const GlProgram& program(const Variant& v);
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
   void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth,
