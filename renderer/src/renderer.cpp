@@ -27,7 +27,7 @@ namespace {
 constexpr int kMaxAnimationSegments = 32;  // 2^bits, bits <= 5 (check_view)
 
 GlShader compile(GLenum type, const std::string& src) {
-  GlShader s = GlShader::adopt(glCreateShader(type));
+  GlShader s = GlShader::create(type);
   const char* p = src.c_str();
   glShaderSource(s.id(), 1, &p, nullptr);
   glCompileShader(s.id());
@@ -44,7 +44,7 @@ GlShader compile(GLenum type, const std::string& src) {
 GlProgram link(const std::string& vs, const std::string& fs) {
   const GlShader v = compile(GL_VERTEX_SHADER, vs);
   const GlShader f = compile(GL_FRAGMENT_SHADER, fs);
-  GlProgram p = GlProgram::adopt(glCreateProgram());
+  GlProgram p = GlProgram::create();
   glAttachShader(p.id(), v.id());
   glAttachShader(p.id(), f.id());
   glLinkProgram(p.id());
@@ -286,10 +286,21 @@ FrameMatrices frame_matrices(const Camera& cam, double aspect, const glm::dvec3&
   return m;
 }
 
+namespace {
+// A 1D RGBA32F table of `entries`, clamped at its ends.
+GlTexture table_texture(int entries, GLint filter) {
+  GlTexture t = GlTexture::create(GL_TEXTURE_1D);
+  glTextureStorage1D(t.id(), 1, GL_RGBA32F, entries);
+  glTextureParameteri(t.id(), GL_TEXTURE_MIN_FILTER, filter);
+  glTextureParameteri(t.id(), GL_TEXTURE_MAG_FILTER, filter);
+  glTextureParameteri(t.id(), GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  return t;
+}
+}  // namespace
+
 bool filtered_r8_is_quantised() {
-  GLuint id = 0;
-  glCreateTextures(GL_TEXTURE_3D, 1, &id);
-  const GlTexture tex = GlTexture::adopt(id);
+  const GlTexture tex = GlTexture::create(GL_TEXTURE_3D);
+  const GLuint id = tex.id();
   const std::uint8_t texels[2] = {0, 255};
   glTextureStorage3D(id, 1, GL_R8, 2, 1, 1);
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
@@ -298,14 +309,11 @@ bool filtered_r8_is_quantised() {
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
     glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
-  glCreateRenderbuffers(1, &id);
-  const GlRenderbuffer rb = GlRenderbuffer::adopt(id);
-  glNamedRenderbufferStorage(id, GL_RGBA32F, 4, 1);
-  glCreateFramebuffers(1, &id);
-  const GlFramebuffer fb = GlFramebuffer::adopt(id);
-  glNamedFramebufferRenderbuffer(id, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, rb.id());
-  glCreateVertexArrays(1, &id);
-  const GlVertexArray vao = GlVertexArray::adopt(id);
+  const GlRenderbuffer rb = GlRenderbuffer::create();
+  glNamedRenderbufferStorage(rb.id(), GL_RGBA32F, 4, 1);
+  const GlFramebuffer fb = GlFramebuffer::create();
+  glNamedFramebufferRenderbuffer(fb.id(), GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, rb.id());
+  const GlVertexArray vao = GlVertexArray::create();
   const GlProgram p = link(std::string("#version 450 core\n") + shader::kRayVertex, shader::kQuantProbeFragment);
   glBindFramebuffer(GL_FRAMEBUFFER, fb.id());
   glViewport(0, 0, 4, 1);
@@ -334,49 +342,25 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   ctx.make_current();
   texel_tables_ =
       opt.table_fetch == TableFetch::kTexel || (opt.table_fetch == TableFetch::kAuto && filtered_r8_is_quantised());
-  GLuint id = 0;
-  glCreateVertexArrays(1, &id);
-  vao_ = GlVertexArray::adopt(id);
-  glCreateVertexArrays(1, &id);
-  empty_vao_ = GlVertexArray::adopt(id);
-  glCreateBuffers(1, &id);
-  vbo_ = GlBuffer::adopt(id);
+  vao_ = GlVertexArray::create();
+  empty_vao_ = GlVertexArray::create();
+  vbo_ = GlBuffer::create();
   glVertexArrayVertexBuffer(vao_.id(), 0, vbo_.id(), 0, sizeof(glm::vec3));
   glEnableVertexArrayAttrib(vao_.id(), 0);
   glVertexArrayAttribFormat(vao_.id(), 0, 3, GL_FLOAT, GL_FALSE, 0);
   glVertexArrayAttribBinding(vao_.id(), 0, 0);
-  glCreateTextures(GL_TEXTURE_1D, 1, &id);
-  lut_ = GlTexture::adopt(id);
-  glTextureStorage1D(lut_.id(), 1, GL_RGBA32F, 256);
-  glTextureParameteri(lut_.id(), GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-  glTextureParameteri(lut_.id(), GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  glTextureParameteri(lut_.id(), GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-  glCreateTextures(GL_TEXTURE_1D, 1, &id);
-  fusion_lut_ = GlTexture::adopt(id);
-  glTextureStorage1D(id, 1, GL_RGBA32F, 256);
-  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  lut_ = table_texture(256, GL_LINEAR);
+  fusion_lut_ = table_texture(256, GL_LINEAR);
   // The plain variant of each method now, so that a broken driver fails at start-up.
   (void)program({.method = RenderMethod::kSlicing});
   (void)program({.method = RenderMethod::kRayCasting});
   mesh_program_ = link(shader::kMeshVertex, shader::kMeshFragment);
   stencil_program_ = link(shader::kStencilVertex, shader::kStencilFragment);
-  glCreateTextures(GL_TEXTURE_1D, 1, &id);
-  anim_lut_ = GlTexture::adopt(id);
-  glTextureStorage1D(id, 1, GL_RGBA32F, 512);
-  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-  glCreateTextures(GL_TEXTURE_1D, 1, &id);
-  anim_texel_lut_ = GlTexture::adopt(id);
-  glTextureStorage1D(id, 1, GL_RGBA32F, (kMaxAnimationSegments + 1) * 256);
-  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-  glTextureParameteri(id, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-  glTextureParameteri(id, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
-  glCreateSamplers(1, &id);
-  ray_sampler_ = GlSampler::adopt(id);
+  anim_lut_ = table_texture(512, GL_LINEAR);
+  anim_texel_lut_ = table_texture((kMaxAnimationSegments + 1) * 256, GL_NEAREST);
+  glTextureParameteri(anim_texel_lut_.id(), GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  ray_sampler_ = GlSampler::create();
+  const GLuint id = ray_sampler_.id();
   glSamplerParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
   glSamplerParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   const GLint wrap = opt.ray_volume_wrap == VolumeWrap::kClampToEdge ? GL_CLAMP_TO_EDGE : GL_MIRROR_CLAMP_TO_EDGE;
@@ -416,9 +400,8 @@ namespace {
 // `may_fail`, a GL without memory for it gives a null texture instead of an error.
 GlTexture volume_texture(const flow::Dims& d, GLenum internal, GLenum format, GLenum type, const void* data,
                          bool linear, const char* what, bool may_fail = false) {
-  GLuint id = 0;
-  glCreateTextures(GL_TEXTURE_3D, 1, &id);
-  GlTexture t = GlTexture::adopt(id);
+  GlTexture t = GlTexture::create(GL_TEXTURE_3D);
+  const GLuint id = t.id();
   glTextureStorage3D(id, 1, internal, d.x, d.y, d.z);
   if (may_fail && glGetError() == GL_OUT_OF_MEMORY) return GlTexture{NoCreate};
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
@@ -446,9 +429,8 @@ GpuVolume VolumeRenderer::prepare_volume(const flow::ByteVolume& vol, const flow
   g.placement = placement;
   g.masked = std::find(vol.values().begin(), vol.values().end(), std::uint8_t{0}) != vol.values().end();
   g.bricks = make_brick_grid(vol);
-  GLuint id = 0;
-  glCreateTextures(GL_TEXTURE_3D, 1, &id);
-  g.occupancy = GlTexture::adopt(id);
+  g.occupancy = GlTexture::create(GL_TEXTURE_3D);
+  const GLuint id = g.occupancy.id();
   glTextureStorage3D(id, 1, GL_R8UI, g.bricks.dims.x, g.bricks.dims.y, g.bricks.dims.z);
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
@@ -487,9 +469,8 @@ GlTexture z_pair_texture(const flow::ByteVolume& vol) {
     texels[2 * i] = v[i];
     texels[2 * i + 1] = i + layer < v.size() ? v[i + layer] : v[i];
   }
-  GLuint id = 0;
-  glCreateTextures(GL_TEXTURE_2D_ARRAY, 1, &id);
-  GlTexture t = GlTexture::adopt(id);
+  GlTexture t = GlTexture::create(GL_TEXTURE_2D_ARRAY);
+  const GLuint id = t.id();
   glTextureStorage3D(id, 1, GL_RG8, d.x, d.y, d.z);  // the 3D upload before it left no error
   if (glGetError() == GL_OUT_OF_MEMORY) return GlTexture{NoCreate};
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
@@ -680,21 +661,18 @@ void VolumeRenderer::ensure_target(int width, int height, bool half_float) {
   fbo_.reset();
   color_.reset();
   target_w_ = target_h_ = 0;
-  GLuint id = 0;
-  glCreateRenderbuffers(1, &id);
-  color_ = GlRenderbuffer::adopt(id);
+  color_ = GlRenderbuffer::create();
   // Half floats for slicing: it blends hundreds of faint slices, and 8 bits per blend
   // would round each one (the error would grow as the slices get finer). The ray caster
   // composites in the shader and writes once: 8 bits lose nothing and read back faster.
   glNamedRenderbufferStorage(color_.id(), half_float ? GL_RGBA16F : GL_RGBA8, width, height);
-  glCreateFramebuffers(1, &id);
-  fbo_ = GlFramebuffer::adopt(id);
+  fbo_ = GlFramebuffer::create();
   glNamedFramebufferRenderbuffer(fbo_.id(), GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, color_.id());
   // Depth of the opaque meshes: a texture, so that the ray caster can read it; with the
   // stencil of geometry clipping beside it.
   depth_.reset();
-  glCreateTextures(GL_TEXTURE_2D, 1, &id);
-  depth_ = GlTexture::adopt(id);
+  depth_ = GlTexture::create(GL_TEXTURE_2D);
+  const GLuint id = depth_.id();
   glTextureStorage2D(id, 1, GL_DEPTH32F_STENCIL8, width, height);
   glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
   glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
@@ -888,11 +866,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
         }
       }
       const std::size_t slab_bytes = std::max<std::size_t>(4, slabs.size() * sizeof(std::uint32_t));
-      if (!slab_indices_) {
-        GLuint id = 0;
-        glCreateBuffers(1, &id);
-        slab_indices_ = GlBuffer::adopt(id);
-      }
+      if (!slab_indices_) slab_indices_ = GlBuffer::create();
       if (slab_bytes > slab_capacity_) {
         glNamedBufferData(slab_indices_.id(), static_cast<GLsizeiptr>(slab_bytes), nullptr, GL_STREAM_DRAW);
         slab_capacity_ = slab_bytes;
@@ -1097,17 +1071,14 @@ GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::s
   if (vertices.empty()) g.lo = g.hi = glm::dvec3(0.0);
   g.lit = lit;
   g.index_count = static_cast<std::int32_t>(indices.size());
-  GLuint id = 0;
-  glCreateBuffers(1, &id);
-  g.vertices = GlBuffer::adopt(id);
-  glNamedBufferData(id, static_cast<GLsizeiptr>(std::max<std::size_t>(1, vertices.size_bytes())), vertices.data(),
-                    GL_STATIC_DRAW);
-  glCreateBuffers(1, &id);
-  g.indices = GlBuffer::adopt(id);
-  glNamedBufferData(id, static_cast<GLsizeiptr>(std::max<std::size_t>(1, indices.size_bytes())), indices.data(),
-                    GL_STATIC_DRAW);
-  glCreateVertexArrays(1, &id);
-  g.vao = GlVertexArray::adopt(id);
+  g.vertices = GlBuffer::create();
+  glNamedBufferData(g.vertices.id(), static_cast<GLsizeiptr>(std::max<std::size_t>(1, vertices.size_bytes())),
+                    vertices.data(), GL_STATIC_DRAW);
+  g.indices = GlBuffer::create();
+  glNamedBufferData(g.indices.id(), static_cast<GLsizeiptr>(std::max<std::size_t>(1, indices.size_bytes())),
+                    indices.data(), GL_STATIC_DRAW);
+  g.vao = GlVertexArray::create();
+  const GLuint id = g.vao.id();
   glVertexArrayVertexBuffer(id, 0, g.vertices.id(), 0, sizeof(MeshVertex));
   glVertexArrayElementBuffer(id, g.indices.id());
   const GLuint offsets[3] = {offsetof(MeshVertex, position), offsetof(MeshVertex, normal), offsetof(MeshVertex, color)};

@@ -23,14 +23,22 @@ static_assert(!std::is_copy_assignable_v<GlTexture>);
 static_assert(std::is_nothrow_move_constructible_v<GlTexture>);
 static_assert(std::is_nothrow_move_assignable_v<GlBuffer>);
 static_assert(!std::is_default_constructible_v<GlProgram>);    // explicit NoCreate needed
-static_assert(!std::is_constructible_v<GlTexture, unsigned>);  // adopt() only
+static_assert(!std::is_constructible_v<GlTexture, unsigned>);  // adopt() or create() only
 
 namespace {
 int deleted = 0;
-void count_delete(unsigned) {
+unsigned last_deleted = 0;
+void count_delete(unsigned id) {
   ++deleted;
+  last_deleted = id;
 }
-using Counted = GlObject<count_delete>;
+unsigned next_id = 1;
+unsigned created_kind = ~0u;
+unsigned count_create(unsigned kind) {
+  created_kind = kind;
+  return next_id++;
+}
+using Counted = GlObject<count_create, count_delete>;
 
 double polygon_area(const std::vector<glm::dvec3>& p) {
   glm::dvec3 s(0.0);
@@ -58,6 +66,22 @@ TEST(GlObject, NoCreateHoldsNothingAndMovesTransferOwnership) {
     EXPECT_EQ(c.id(), 5u);
   }
   EXPECT_EQ(deleted, 2);
+}
+
+TEST(GlObject, CreateOwnsTheNewNameOfItsKind) {
+  deleted = 0;
+  next_id = 7;
+  {
+    const Counted texture = Counted::create(0x806F);  // GL_TEXTURE_3D
+    EXPECT_EQ(created_kind, 0x806Fu);
+    EXPECT_EQ(texture.id(), 7u);
+    const Counted buffer = Counted::create();
+    EXPECT_EQ(created_kind, 0u);
+    EXPECT_EQ(buffer.id(), 8u);
+    EXPECT_EQ(deleted, 0);
+  }
+  EXPECT_EQ(deleted, 2);
+  EXPECT_EQ(last_deleted, 7u);  // destroyed in reverse order: the first one last
 }
 
 TEST(SliceGeometry, PlaneThroughCubeGivesKnownPolygons) {

@@ -1,5 +1,6 @@
-// Move-only RAII wrappers of GL object names (Magnum's GL/Buffer.h pattern). This header
-// includes no GL header, so the type properties can be tested without a context.
+// Move-only RAII wrappers of GL object names (Magnum's GL/Buffer.h pattern), each type
+// tied to the glCreate* and glDelete* of its kind. This header includes no GL header, so
+// the type properties can be tested without a context.
 #pragma once
 
 #include <utility>
@@ -12,14 +13,21 @@ struct NoCreateT {
 };
 inline constexpr NoCreateT NoCreate{};
 
+/// Makes one name: `kind` is the texture's target or the shader's type, unused by the others.
+using GlCreator = unsigned (*)(unsigned kind);
 using GlDeleter = void (*)(unsigned id);
 
 /// Owns one GL object name. The destructor deletes it (the owning context must be
 /// current on this thread) and does nothing for id 0.
-template <GlDeleter Delete>
+template <GlCreator Create, GlDeleter Delete>
 class GlObject {
  public:
   explicit GlObject(NoCreateT) noexcept {}
+  /// A new object of this type's kind, owned from the start (a context must be current):
+  /// `kind` is the texture's target (GL_TEXTURE_3D, ...) or the shader's type, unused by
+  /// the others. Unlike a glCreate* call beside adopt(), the name cannot be made by one
+  /// kind's call and deleted by another's.
+  [[nodiscard]] static GlObject create(unsigned kind = 0) { return adopt(Create(kind)); }
   /// Takes ownership of an existing name.
   static GlObject adopt(unsigned id) noexcept {
     GlObject o{NoCreate};
@@ -50,6 +58,17 @@ class GlObject {
   unsigned id_ = 0;
 };
 
+namespace gl_create {
+unsigned texture(unsigned target);
+unsigned buffer(unsigned);
+unsigned vertex_array(unsigned);
+unsigned framebuffer(unsigned);
+unsigned renderbuffer(unsigned);
+unsigned program(unsigned);
+unsigned shader(unsigned type);
+unsigned sampler(unsigned);
+}  // namespace gl_create
+
 namespace gl_delete {
 void texture(unsigned id);
 void buffer(unsigned id);
@@ -61,13 +80,13 @@ void shader(unsigned id);
 void sampler(unsigned id);
 }  // namespace gl_delete
 
-using GlTexture = GlObject<gl_delete::texture>;
-using GlBuffer = GlObject<gl_delete::buffer>;
-using GlVertexArray = GlObject<gl_delete::vertex_array>;
-using GlFramebuffer = GlObject<gl_delete::framebuffer>;
-using GlRenderbuffer = GlObject<gl_delete::renderbuffer>;
-using GlProgram = GlObject<gl_delete::program>;
-using GlShader = GlObject<gl_delete::shader>;
-using GlSampler = GlObject<gl_delete::sampler>;
+using GlTexture = GlObject<gl_create::texture, gl_delete::texture>;
+using GlBuffer = GlObject<gl_create::buffer, gl_delete::buffer>;
+using GlVertexArray = GlObject<gl_create::vertex_array, gl_delete::vertex_array>;
+using GlFramebuffer = GlObject<gl_create::framebuffer, gl_delete::framebuffer>;
+using GlRenderbuffer = GlObject<gl_create::renderbuffer, gl_delete::renderbuffer>;
+using GlProgram = GlObject<gl_create::program, gl_delete::program>;
+using GlShader = GlObject<gl_create::shader, gl_delete::shader>;
+using GlSampler = GlObject<gl_create::sampler, gl_delete::sampler>;
 
 }  // namespace vlic::renderer
