@@ -14,6 +14,7 @@ vlic_module(renderer
   src/classify.cpp
   src/cpu_reference.cpp
   src/slice_geometry.cpp
+  src/slab_bins.cpp
   src/arrow_plot.cpp
   src/renderer.cpp
   ${shader_source})

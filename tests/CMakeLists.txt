@@ -58,7 +58,8 @@ vlic_test(unit_scene unit SOURCES unit/scene_test.cpp unit/surface_test.cpp unit
           LIBS vlic::scene nlohmann_json::nlohmann_json OpenVDB::openvdb)
 target_compile_definitions(unit_scene PRIVATE VLIC_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/unit/data")
 vlic_test(unit_protocol unit SOURCES unit/protocol_test.cpp unit/main.cpp LIBS vlic::protocol)
-vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/arrow_plot_test.cpp unit/main.cpp LIBS vlic::renderer)
+vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/arrow_plot_test.cpp unit/slab_bins_test.cpp unit/main.cpp
+          LIBS vlic::renderer)
 # vlic bench's figures: a header of the thin client, no library of its own.
 vlic_test(unit_cli unit SOURCES unit/bench_stats_test.cpp unit/main.cpp)
 target_include_directories(unit_cli PRIVATE ${PROJECT_SOURCE_DIR}/client-cli/src)

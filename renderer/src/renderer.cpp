@@ -2,6 +2,7 @@
 
 #include "shaders.h"
 #include "vlic/renderer/internal/gl.h"
+#include "vlic/renderer/internal/slab_bins.h"
 #include "vlic/renderer/slice_geometry.h"
 
 #include <glm/geometric.hpp>
@@ -15,7 +16,6 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
-#include <functional>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -825,46 +825,13 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
     for (const SliceSpan& sp : spans) {
       if (sp.depth >= dmin && sp.depth <= dmax) planes.push_back(static_cast<float>(base + sp.depth));
     }
-    std::vector<std::uint32_t> slab_first(planes.size() + 1, 0);
     const bool binned = !clip_mesh->cpu_indices.empty() && !planes.empty();
+    SlabBins bins;
     if (binned) {
-      const auto& pos = clip_mesh->cpu_positions;
-      const auto& idx = clip_mesh->cpu_indices;
-      const glm::vec3 f(forward);
-      const std::size_t n_tri = idx.size() / 3;
-      std::vector<std::pair<std::uint32_t, std::uint32_t>> range(n_tri);  // slabs [a, b) per triangle
-      // Slab k is [planes[k], planes[k-1]) (planes[-1] = infinity): the first slab whose
-      // plane lies at or below the triangle's top, to the first whose upper plane is at or
-      // below its bottom.
-      const auto slab_of = [&](float d) {  // the slab that holds depth d
-        return static_cast<std::uint32_t>(std::lower_bound(planes.begin(), planes.end(), d, std::greater<float>()) -
-                                          planes.begin());
-      };
-      for (std::size_t t = 0; t < n_tri; ++t) {
-        float near_d = INFINITY, far_d = -INFINITY;
-        for (int c = 0; c < 3; ++c) {
-          const float d = glm::dot(f, pos[idx[3 * t + c]]);
-          near_d = std::min(near_d, d);
-          far_d = std::max(far_d, d);
-        }
-        // Widened by a thousandth of the slice spacing, far beyond the float error of the
-        // dot products: a triangle drawn in a slab it misses costs only time, one missing
-        // from a slab it reaches would break the parity.
-        const float pad =
-            static_cast<float>(1e-3 * voxel * view.slice_spacing_voxels) + 1e-6f * (std::abs(far_d) + std::abs(near_d));
-        const std::uint32_t a = slab_of(far_d + pad),
-                            b = std::min<std::uint32_t>(slab_of(near_d - pad) + 1, planes.size());
-        range[t] = {a, std::max(a, b)};
-        for (std::uint32_t k = range[t].first; k < range[t].second; ++k) ++slab_first[k + 1];
-      }
-      for (std::size_t k = 0; k < planes.size(); ++k) slab_first[k + 1] += slab_first[k];
-      std::vector<std::uint32_t> slabs(static_cast<std::size_t>(slab_first.back()) * 3);
-      std::vector<std::uint32_t> fill(slab_first.begin(), slab_first.end() - 1);
-      for (std::size_t t = 0; t < n_tri; ++t) {
-        for (std::uint32_t k = range[t].first; k < range[t].second; ++k) {
-          std::copy_n(idx.begin() + static_cast<std::ptrdiff_t>(3 * t), 3, slabs.begin() + 3 * fill[k]++);
-        }
-      }
+      // Triangles widened by a thousandth of the slice spacing (bin_into_slabs says why).
+      bins = bin_into_slabs(clip_mesh->cpu_positions, clip_mesh->cpu_indices, glm::vec3(forward), planes,
+                            static_cast<float>(1e-3 * voxel * view.slice_spacing_voxels));
+      const std::vector<std::uint32_t>& slabs = bins.indices;
       const std::size_t slab_bytes = std::max<std::size_t>(4, slabs.size() * sizeof(std::uint32_t));
       if (!slab_indices_) slab_indices_ = GlBuffer::create();
       if (slab_bytes > slab_capacity_) {
@@ -920,10 +887,10 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
       glStencilMask(1);
       glBindVertexArray(clip_mesh->vao.id());
       if (binned) {
-        const GLsizei count = static_cast<GLsizei>(3 * (slab_first[slab + 1] - slab_first[slab]));
+        const GLsizei count = static_cast<GLsizei>(3 * (bins.first[slab + 1] - bins.first[slab]));
         if (count > 0) {
           glDrawElements(GL_TRIANGLES, count, GL_UNSIGNED_INT,
-                         reinterpret_cast<const void*>(static_cast<std::uintptr_t>(3 * slab_first[slab]) * 4));
+                         reinterpret_cast<const void*>(static_cast<std::uintptr_t>(3 * bins.first[slab]) * 4));
         }
       } else {
         glDrawElements(GL_TRIANGLES, clip_mesh->index_count, GL_UNSIGNED_INT, nullptr);
