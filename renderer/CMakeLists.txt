@@ -16,6 +16,7 @@ vlic_module(renderer
   src/slice_geometry.cpp
   src/slab_bins.cpp
   src/arrow_plot.cpp
+  src/frame.cpp
   src/renderer.cpp
   ${shader_source})
 # src/: the private headers, for the generated shader source too.

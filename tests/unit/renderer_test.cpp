@@ -3,6 +3,7 @@
 #include "vlic/renderer/classify.h"
 #include "vlic/renderer/cpu_reference.h"
 #include "vlic/renderer/gl_object.h"
+#include "vlic/renderer/internal/frame.h"
 #include "vlic/renderer/slice_geometry.h"
 #include "vlic/renderer/transfer_function.h"
 
@@ -173,6 +174,31 @@ std::vector<glm::dvec3> projected_corners(const Camera& c, double aspect, const 
 
 // A data set in world units (origin far from 0, spacing 1.6, as a user's VDB file is): the
 // framed camera sees every corner, and the box fills a good part of the view.
+TEST(View, ScreenRectCoversTheBoxWithAPixelOfMargin) {
+  Camera cam;
+  cam.projection = Projection::kOrthographic;
+  cam.eye = {0.5, 0.5, 5.0};
+  cam.target = {0.5, 0.5, 0.5};
+  cam.up = {0.0, 1.0, 0.0};
+  cam.ortho_height = 2.0;  // 2 x 4 world units on a 200 x 100 screen: 50 pixels a unit
+  const glm::dvec3 lo(0.0), hi(1.0);
+  const FrameMatrices m = frame_matrices(cam, 2.0, lo, hi);
+  // x: pixels [75, 125) for the box, y: [25, 75); one more on each side.
+  EXPECT_EQ(screen_rect(m, lo, hi, 200, 100), glm::ivec4(74, 24, 126, 76));
+  // A box wider than the screen is clamped to it.
+  EXPECT_EQ(screen_rect(m, glm::dvec3(-10.0, 0.0, 0.0), glm::dvec3(10.0, 1.0, 1.0), 200, 100),
+            glm::ivec4(0, 24, 200, 76));
+}
+
+TEST(View, ScreenRectIsTheViewportWhereACornerIsBehindTheEye) {
+  Camera cam;
+  cam.eye = {0.5, 0.5, 0.6};  // inside the box
+  cam.target = {0.5, 0.5, 0.0};
+  const glm::dvec3 lo(0.0), hi(1.0);
+  const FrameMatrices m = frame_matrices(cam, 1.0, lo, hi);
+  EXPECT_EQ(screen_rect(m, lo, hi, 64, 48), glm::ivec4(0, 0, 64, 48));
+}
+
 TEST(View, FrameBoxSeesTheWholeBoxInWorldUnits) {
   const glm::dvec3 lo(1000.0, -250.0, 40.0), hi(1000.0 + 64 * 1.6, -250.0 + 48 * 1.6, 40.0 + 112 * 1.6);
   for (const double fov : {10.0, 30.0, 90.0}) {
