@@ -17,6 +17,8 @@ vlic_module(renderer
   src/slab_bins.cpp
   src/arrow_plot.cpp
   src/frame.cpp
+  src/gl_util.cpp
+  src/filter_probe.cpp
   src/renderer.cpp
   ${shader_source})
 # src/: the private headers, for the generated shader source too.

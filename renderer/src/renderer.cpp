@@ -1,5 +1,6 @@
 #include "vlic/renderer/renderer.h"
 
+#include "gl_util.h"
 #include "shaders.h"
 #include "vlic/renderer/internal/frame.h"
 #include "vlic/renderer/internal/gl.h"
@@ -25,47 +26,6 @@ namespace vlic::renderer {
 namespace {
 
 constexpr int kMaxAnimationSegments = 32;  // 2^bits, bits <= 5 (check_view)
-
-GlShader compile(GLenum type, const std::string& src) {
-  GlShader s = GlShader::create(type);
-  const char* p = src.c_str();
-  glShaderSource(s.id(), 1, &p, nullptr);
-  glCompileShader(s.id());
-  GLint ok = 0;
-  glGetShaderiv(s.id(), GL_COMPILE_STATUS, &ok);
-  if (!ok) {
-    char log[2048];
-    glGetShaderInfoLog(s.id(), sizeof log, nullptr, log);
-    throw RendererError(std::string("shader compilation failed: ") + log);
-  }
-  return s;
-}
-
-GlProgram link(const std::string& vs, const std::string& fs) {
-  const GlShader v = compile(GL_VERTEX_SHADER, vs);
-  const GlShader f = compile(GL_FRAGMENT_SHADER, fs);
-  GlProgram p = GlProgram::create();
-  glAttachShader(p.id(), v.id());
-  glAttachShader(p.id(), f.id());
-  glLinkProgram(p.id());
-  GLint ok = 0;
-  glGetProgramiv(p.id(), GL_LINK_STATUS, &ok);
-  if (!ok) {
-    char log[2048];
-    glGetProgramInfoLog(p.id(), sizeof log, nullptr, log);
-    throw RendererError(std::string("program link failed: ") + log);
-  }
-  return p;
-}
-
-void check_gl(const char* where) {
-  const GLenum e = glGetError();
-  if (e != GL_NO_ERROR) {
-    char hex[16];
-    std::snprintf(hex, sizeof hex, "0x%04x", e);
-    throw RendererError(std::string("GL error ") + hex + " in " + where);
-  }
-}
 
 // The animation texture: the animation table's 256 entries (its segments side by side),
 // then the base table's.
@@ -96,37 +56,6 @@ std::vector<glm::vec4> animation_texel_texture(const ClassifiedLut& anim, const 
   return t;
 }
 
-GLint loc(const GlProgram& p, const char* name) {
-  return glGetUniformLocation(p.id(), name);
-}
-void set3(const GlProgram& p, const char* name, const glm::dvec3& v) {
-  glUniform3f(loc(p, name), static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z));
-}
-
-// The uniforms of the aux volume's range and fusion table (texture units 4 and 5).
-void set_aux(const GlProgram& p, const ViewState& view) {
-  if (!view.aux_range && !view.fusion_lut) return;
-  glUniform1i(loc(p, "u_aux"), 4);
-  if (view.aux_range) glUniform2f(loc(p, "u_aux_range"), view.aux_range->lo, view.aux_range->hi);
-  if (view.fusion_lut) glUniform1i(loc(p, "u_fusion_lut"), 5);
-}
-
-void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes) {
-  // Unit normals: the distances the shaders compute are then in world units.
-  glm::vec4 u[kMaxClipPlanes];
-  for (int i = 0; i < kMaxClipPlanes; ++i) u[i] = glm::vec4(0.0f, 0.0f, 0.0f, -1.0f);  // keeps all
-  for (std::size_t i = 0; i < planes.size(); ++i) {
-    const double len = glm::length(planes[i].normal);
-    u[i] = glm::vec4(glm::dvec4(planes[i].normal / len, planes[i].offset / len));
-  }
-  glUniform4fv(loc(p, "u_clip"), kMaxClipPlanes, glm::value_ptr(u[0]));
-  const GLint count = loc(p, "u_clip_count");
-  if (count >= 0) glUniform1i(count, static_cast<GLint>(planes.size()));
-}
-
-}  // namespace
-
-namespace {
 // A 1D RGBA32F table of `entries`, clamped at its ends.
 GlTexture table_texture(int entries, GLint filter) {
   GlTexture t = GlTexture::create(GL_TEXTURE_1D);
@@ -137,46 +66,6 @@ GlTexture table_texture(int entries, GLint filter) {
   return t;
 }
 }  // namespace
-
-bool filtered_r8_is_quantised() {
-  const GlTexture tex = GlTexture::create(GL_TEXTURE_3D);
-  const GLuint id = tex.id();
-  const std::uint8_t texels[2] = {0, 255};
-  glTextureStorage3D(id, 1, GL_R8, 2, 1, 1);
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  glTextureSubImage3D(id, 0, 0, 0, 0, 2, 1, 1, GL_RED, GL_UNSIGNED_BYTE, texels);
-  glTextureParameteri(id, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-  glTextureParameteri(id, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  for (GLenum w : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
-    glTextureParameteri(id, w, GL_CLAMP_TO_EDGE);
-  const GlRenderbuffer rb = GlRenderbuffer::create();
-  glNamedRenderbufferStorage(rb.id(), GL_RGBA32F, 4, 1);
-  const GlFramebuffer fb = GlFramebuffer::create();
-  glNamedFramebufferRenderbuffer(fb.id(), GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, rb.id());
-  const GlVertexArray vao = GlVertexArray::create();
-  const GlProgram p = link(std::string("#version 450 core\n") + shader::kRayVertex, shader::kQuantProbeFragment);
-  glBindFramebuffer(GL_FRAMEBUFFER, fb.id());
-  glViewport(0, 0, 4, 1);
-  glDisable(GL_BLEND);
-  glDisable(GL_DEPTH_TEST);
-  glUseProgram(p.id());
-  glBindTextureUnit(0, tex.id());
-  glUniform1i(glGetUniformLocation(p.id(), "u_tex"), 0);
-  glBindVertexArray(vao.id());
-  glDrawArrays(GL_TRIANGLES, 0, 3);
-  float px[16] = {};
-  glReadPixels(0, 0, 4, 1, GL_RGBA, GL_FLOAT, px);
-  glBindVertexArray(0);
-  glUseProgram(0);
-  glBindTextureUnit(0, 0);
-  glBindFramebuffer(GL_FRAMEBUFFER, 0);
-  check_gl("filter probe");
-  for (int i = 0; i < 4; ++i) {
-    const float v = px[4 * i] * 255.0f;
-    if (!(std::abs(v - std::round(v)) < 1e-3f)) return false;
-  }
-  return true;
-}
 
 VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt) : opt_(opt) {
   ctx.make_current();

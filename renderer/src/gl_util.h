@@ -1,0 +1,32 @@
+// The GL helpers that slicing, ray casting, the meshes and the uploads share: programs
+// from source, the error check, uniforms by name.
+#pragma once
+
+#include "vlic/renderer/gl_object.h"
+#include "vlic/renderer/internal/gl.h"
+#include "vlic/renderer/view_state.h"
+
+#include <glm/vec3.hpp>
+
+#include <string>
+#include <vector>
+
+namespace vlic::renderer {
+
+/// The shader of `type` compiled from `src`; throws RendererError with the compiler's log.
+[[nodiscard]] GlShader compile(GLenum type, const std::string& src);
+/// The program of vertex shader `vs` and fragment shader `fs`; throws RendererError with
+/// the compiler's or the linker's log.
+[[nodiscard]] GlProgram link(const std::string& vs, const std::string& fs);
+/// Throws RendererError naming `where` and the error where glGetError() has one.
+void check_gl(const char* where);
+
+[[nodiscard]] GLint loc(const GlProgram& p, const char* name);
+void set3(const GlProgram& p, const char* name, const glm::dvec3& v);
+/// The uniforms of the aux volume's range and fusion table (texture units 4 and 5).
+void set_aux(const GlProgram& p, const ViewState& view);
+/// u_clip: `planes` with unit normals, the unused ones keeping everything; u_clip_count
+/// where the program has it.
+void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes);
+
+}  // namespace vlic::renderer
