@@ -19,6 +19,7 @@ vlic_module(renderer
   src/frame.cpp
   src/gl_util.cpp
   src/filter_probe.cpp
+  src/upload.cpp
   src/renderer.cpp
   ${shader_source})
 # src/: the private headers, for the generated shader source too.
