@@ -20,6 +20,8 @@ vlic_module(renderer
   src/gl_util.cpp
   src/filter_probe.cpp
   src/upload.cpp
+  src/slicing.cpp
+  src/ray_casting.cpp
   src/renderer.cpp
   ${shader_source})
 # src/: the private headers, for the generated shader source too.

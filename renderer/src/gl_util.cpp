@@ -61,7 +61,9 @@ void set3(const GlProgram& p, const char* name, const glm::dvec3& v) {
   glUniform3f(loc(p, name), static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z));
 }
 
-void set_aux(const GlProgram& p, const ViewState& view) {
+void set_classify_uniforms(const GlProgram& p, const ViewState& view) {
+  glUniform1i(loc(p, "u_volume"), 0);
+  glUniform1i(loc(p, "u_lut"), 1);
   if (!view.aux_range && !view.fusion_lut) return;
   glUniform1i(loc(p, "u_aux"), 4);
   if (view.aux_range) glUniform2f(loc(p, "u_aux_range"), view.aux_range->lo, view.aux_range->hi);

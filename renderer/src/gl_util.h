@@ -23,8 +23,10 @@ void check_gl(const char* where);
 
 [[nodiscard]] GLint loc(const GlProgram& p, const char* name);
 void set3(const GlProgram& p, const char* name, const glm::dvec3& v);
-/// The uniforms of the aux volume's range and fusion table (texture units 4 and 5).
-void set_aux(const GlProgram& p, const ViewState& view);
+/// What classify.glsl reads alike in both methods: the units of the volume (0), its table
+/// (1), the aux volume (4) and the fusion table (5), and the aux range. The animation and
+/// the time window are VolumeRenderer::set_animation's.
+void set_classify_uniforms(const GlProgram& p, const ViewState& view);
 /// u_clip: `planes` with unit normals, the unused ones keeping everything; u_clip_count
 /// where the program has it.
 void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes);
