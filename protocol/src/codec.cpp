@@ -1,16 +1,15 @@
 #include "vlic/protocol/codec.h"
 
-#include <nlohmann/json.hpp>
+#include "json_reader.h"
 
 #include <algorithm>
 #include <cmath>
 #include <initializer_list>
 #include <limits>
-#include <sstream>
 
 namespace vlic::protocol {
 
-using nlohmann::json;
+using namespace internal;
 
 const char* to_string(ImageFormat f) {
   return f == ImageFormat::kPng ? "png" : "jpeg";
@@ -25,192 +24,7 @@ const char* to_string(AnimationMode m) {
   return m == AnimationMode::kOff ? "off" : m == AnimationMode::kLut ? "lut" : "clip";
 }
 
-int json_depth(std::string_view text) {
-  int depth = 0, max_depth = 0;
-  bool in_string = false, escaped = false;
-  for (const char c : text) {
-    if (in_string) {
-      if (escaped)
-        escaped = false;
-      else if (c == '\\')
-        escaped = true;
-      else if (c == '"')
-        in_string = false;
-    } else if (c == '"') {
-      in_string = true;
-    } else if (c == '{' || c == '[') {
-      max_depth = std::max(max_depth, ++depth);
-    } else if (c == '}' || c == ']') {
-      --depth;
-    }
-  }
-  return max_depth;
-}
-
 namespace {
-
-// Thrown inside the decoder only, caught at its boundary and turned into DecodeError.
-struct Refusal {
-  std::string code;
-  std::string message;
-};
-
-[[noreturn]] void refuse(const std::string& path, const std::string& why, const char* c = code::kBadMessage) {
-  throw Refusal{c, path + ": " + why};
-}
-
-// Reads the fields of one JSON object, tracking which were used so that unknown
-// fields can be refused.
-class ObjectReader {
- public:
-  ObjectReader(const json& obj, std::string path, const Limits& limits)
-      : obj_(obj), path_(std::move(path)), limits_(limits) {}
-
-  bool has(const char* key) const { return obj_.contains(key); }
-
-  const json& get(const char* key) {
-    used_.emplace_back(key);
-    return obj_.at(key);
-  }
-
-  std::string field_path(const char* key) const { return path_ + "." + key; }
-
-  double number(const char* key, double lo, double hi, bool open) {
-    const std::string p = field_path(key);
-    const json& v = get(key);
-    if (!v.is_number()) refuse(p, "not a number");
-    const double d = v.get<double>();
-    if (!std::isfinite(d)) refuse(p, "not a finite number");
-    if ((open ? d <= lo || d >= hi : d < lo || d > hi)) {
-      std::ostringstream os;
-      os << "out of range: " << d << " not in " << (open ? "(" : "[") << lo << ", " << hi << (open ? ")" : "]");
-      refuse(p, os.str());
-    }
-    return d;
-  }
-
-  std::int64_t integer(const char* key, std::int64_t lo, std::int64_t hi) {
-    const std::string p = field_path(key);
-    const json& v = get(key);
-    if (!v.is_number_integer()) refuse(p, "not an integer");
-    if (v.is_number_unsigned() && v.get<std::uint64_t>() > static_cast<std::uint64_t>(hi)) {
-      refuse(p, "out of range: " + std::to_string(v.get<std::uint64_t>()) + " not in [" + std::to_string(lo) + ", " +
-                    std::to_string(hi) + "]");
-    }
-    const auto i = v.get<std::int64_t>();
-    if (i < lo || i > hi) {
-      refuse(p,
-             "out of range: " + std::to_string(i) + " not in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
-    }
-    return i;
-  }
-
-  std::string string(const char* key) {
-    const std::string p = field_path(key);
-    const json& v = get(key);
-    if (!v.is_string()) refuse(p, "not a string");
-    auto s = v.get<std::string>();
-    if (s.size() > limits_.max_string_bytes) {
-      refuse(p, "longer than " + std::to_string(limits_.max_string_bytes) + " bytes", code::kTooLarge);
-    }
-    return s;
-  }
-
-  Vec3 vec3(const char* key) {
-    const std::string p = field_path(key);
-    const json& v = get(key);
-    if (!v.is_array() || v.size() != 3) refuse(p, "not an array of 3 numbers");
-    Vec3 out{};
-    for (int i = 0; i < 3; ++i) {
-      const std::string pi = p + "[" + std::to_string(i) + "]";
-      if (!v[i].is_number()) refuse(pi, "not a number");
-      out[i] = v[i].get<double>();
-      if (!std::isfinite(out[i])) refuse(pi, "not a finite number");
-    }
-    return out;
-  }
-
-  void no_other_fields() const {
-    for (const auto& [k, v] : obj_.items()) {
-      if (std::find(used_.begin(), used_.end(), k) == used_.end()) {
-        refuse(field_path(k.c_str()), "unknown field");
-      }
-    }
-  }
-
- private:
-  const json& obj_;
-  std::string path_;
-  const Limits& limits_;
-  std::vector<std::string> used_;
-};
-
-json parse_checked(std::string_view text, const Limits& limits) {
-  if (text.size() > limits.max_message_bytes) {
-    throw Refusal{code::kTooLarge, "message of " + std::to_string(text.size()) + " bytes exceeds the limit of " +
-                                       std::to_string(limits.max_message_bytes)};
-  }
-  const int depth = json_depth(text);
-  if (depth > limits.max_depth) {
-    throw Refusal{code::kTooDeep, "nesting depth " + std::to_string(depth) + " exceeds the limit of " +
-                                      std::to_string(limits.max_depth)};
-  }
-  // A key twice in one object is refused: JSON leaves its meaning open (nlohmann keeps
-  // the last), and a filter in front of the server may read the first.
-  std::vector<std::vector<std::string>> keys;  // per open object, at most max_depth deep
-  std::optional<std::string> duplicate;
-  const json::parser_callback_t check = [&](int, json::parse_event_t event, json& parsed) {
-    if (event == json::parse_event_t::object_start) {
-      keys.emplace_back();
-    } else if (event == json::parse_event_t::object_end) {
-      if (!keys.empty()) keys.pop_back();
-    } else if (event == json::parse_event_t::key && !keys.empty() && !duplicate) {
-      auto k = parsed.get<std::string>();
-      if (std::find(keys.back().begin(), keys.back().end(), k) != keys.back().end()) {
-        duplicate = std::move(k);
-      } else {
-        keys.back().push_back(std::move(k));
-      }
-    }
-    return true;
-  };
-  json j;
-  try {
-    j = json::parse(text, check);
-  } catch (const json::exception& e) {
-    throw Refusal{code::kBadJson, std::string("not valid JSON: ") + e.what()};
-  }
-  if (duplicate) {
-    throw Refusal{code::kBadMessage,
-                  "message: the key \"" + duplicate->substr(0, 64) + "\" appears twice in one object"};
-  }
-  if (!j.is_object()) throw Refusal{code::kBadMessage, "message: not a JSON object"};
-  return j;
-}
-
-// The envelope fields every message has: "v", "id", "type".
-struct Envelope {
-  std::optional<std::int64_t> id;
-  std::string type;
-};
-
-Envelope read_envelope(ObjectReader& r, std::optional<std::int64_t>& id_out) {
-  Envelope e;
-  if (r.has("id")) {
-    e.id = r.integer("id", 0, (std::int64_t{1} << 53));
-    id_out = e.id;
-  }
-  if (!r.has("v")) refuse("message.v", "missing (protocol version, must be 1)");
-  const json& v = r.get("v");
-  if (!v.is_number_integer()) refuse("message.v", "not an integer");
-  if (v.get<std::int64_t>() != kProtocolVersion) {
-    throw Refusal{code::kUnsupportedVersion,
-                  "message.v: protocol version " + v.dump() + " is not supported (this server speaks 1)"};
-  }
-  if (!r.has("type")) refuse("message.type", "missing");
-  e.type = r.string("type");
-  return e;
-}
 
 ImageFormat parse_format(const std::string& s, const std::string& path) {
   if (s == "png") return ImageFormat::kPng;
@@ -226,46 +40,6 @@ RenderMethod parse_method(const std::string& s, const std::string& path) {
   if (s == "slicing") return RenderMethod::kSlicing;
   if (s == "raycast") return RenderMethod::kRayCasting;
   refuse(path, "must be \"slicing\" or \"raycast\"");
-}
-
-// A number of a point array, checked against [lo, hi].
-double point_number(const json& v, const std::string& path, double lo, double hi) {
-  if (!v.is_number()) refuse(path, "not a number");
-  const double d = v.get<double>();
-  if (!std::isfinite(d)) refuse(path, "not a finite number");
-  if (d < lo || d > hi) {
-    std::ostringstream os;
-    os << "out of range: " << d << " not in [" << lo << ", " << hi << "]";
-    refuse(path, os.str());
-  }
-  return d;
-}
-
-// A list of control points, each an array [x, v1, ..., v(n-1)]: x in [0, 255] and sorted,
-// the values in [0, 1]. `make` builds a point from the numbers.
-template <class P, class Make>
-std::vector<P> read_points(const json& arr, const std::string& path, std::size_t n, const Limits& limits, Make make) {
-  if (!arr.is_array()) refuse(path, "not an array of points");
-  if (arr.empty() || arr.size() > limits.max_points) {
-    refuse(path, "needs 1 to " + std::to_string(limits.max_points) + " points, has " + std::to_string(arr.size()),
-           arr.empty() ? code::kBadMessage : code::kTooLarge);
-  }
-  std::vector<P> out;
-  out.reserve(arr.size());
-  double last_x = 0.0;
-  for (std::size_t i = 0; i < arr.size(); ++i) {
-    const std::string pi = path + "[" + std::to_string(i) + "]";
-    const json& p = arr[i];
-    if (!p.is_array() || p.size() != n) refuse(pi, "not an array of " + std::to_string(n) + " numbers");
-    double v[4] = {};
-    for (std::size_t c = 0; c < n; ++c) {
-      v[c] = point_number(p[c], pi + "[" + std::to_string(c) + "]", 0.0, c == 0 ? 255.0 : 1.0);
-    }
-    if (i > 0 && v[0] < last_x) refuse(pi + "[0]", "below the x of the point before it (points must be sorted)");
-    last_x = v[0];
-    out.push_back(make(v));
-  }
-  return out;
 }
 
 // The fields of a transfer function (preset, or color and alpha points) from `body`.
@@ -344,8 +118,7 @@ bool read_enabled(ObjectReader& body, const std::string& name) {
 }  // namespace
 
 Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
-  std::optional<std::int64_t> id;
-  try {
+  return decode_or_refuse<Request>([&](std::optional<std::int64_t>& id) {
     const json j = parse_checked(text, limits);
     ObjectReader r(j, "message", limits);
     const Envelope env = read_envelope(r, id);
@@ -559,11 +332,7 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
     }
     body.no_other_fields();
     return req;
-  } catch (const Refusal& e) {
-    return DecodeError{e.code, e.message, id};
-  } catch (const json::exception& e) {
-    return DecodeError{code::kBadMessage, e.what(), id};
-  }
+  });
 }
 
 const char* request_type(const RequestBody& b) {
@@ -767,8 +536,7 @@ std::string encode_reply(const Reply& r) {
 }
 
 Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
-  std::optional<std::int64_t> id;
-  try {
+  return decode_or_refuse<Reply>([&](std::optional<std::int64_t>& id) {
     const json j = parse_checked(text, limits);
     ObjectReader r(j, "reply", limits);
     const Envelope env = read_envelope(r, id);
@@ -915,11 +683,7 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
     }
     // Replies may grow fields in later servers: a client ignores what it does not know.
     return rep;
-  } catch (const Refusal& e) {
-    return DecodeError{e.code, e.message, id};
-  } catch (const json::exception& e) {
-    return DecodeError{code::kBadMessage, e.what(), id};
-  }
+  });
 }
 
 Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
@@ -1001,8 +765,7 @@ std::vector<std::uint8_t> encode_frame(const FrameHeader& h, std::span<const std
 }
 
 Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes, const Limits& limits) {
-  std::optional<std::int64_t> id;
-  try {
+  return decode_or_refuse<Frame>([&](std::optional<std::int64_t>& id) {
     if (bytes.size() < 4) throw Refusal{code::kBadMessage, "frame: shorter than its 4-byte length"};
     const std::uint32_t n =
         bytes[0] | (bytes[1] << 8) | (bytes[2] << 16) | (static_cast<std::uint32_t>(bytes[3]) << 24);
@@ -1033,11 +796,7 @@ Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes, const Limits& l
       }
     }
     return f;
-  } catch (const Refusal& e) {
-    return DecodeError{e.code, e.message, id};
-  } catch (const json::exception& e) {
-    return DecodeError{code::kBadMessage, e.what(), id};
-  }
+  });
 }
 
 }  // namespace vlic::protocol
