@@ -1,6 +1,7 @@
 #include "vlic/protocol/codec.h"
 
 #include "json_reader.h"
+#include "request_readers.h"
 
 #include <algorithm>
 #include <cmath>
@@ -26,43 +27,8 @@ const char* to_string(AnimationMode m) {
 
 namespace {
 
-ImageFormat parse_format(const std::string& s, const std::string& path) {
-  if (s == "png") return ImageFormat::kPng;
-  if (s == "jpeg" || s == "jpg") return ImageFormat::kJpeg;
-  refuse(path, "must be \"png\" or \"jpeg\"");
-}
-
 json vec_json(const Vec3& v) {
   return json::array({v[0], v[1], v[2]});
-}
-
-RenderMethod parse_method(const std::string& s, const std::string& path) {
-  if (s == "slicing") return RenderMethod::kSlicing;
-  if (s == "raycast") return RenderMethod::kRayCasting;
-  refuse(path, "must be \"slicing\" or \"raycast\"");
-}
-
-// The fields of a transfer function (preset, or color and alpha points) from `body`.
-TransferFunctionCmd read_transfer_function(ObjectReader& body, const std::string& name, const Limits& limits) {
-  TransferFunctionCmd c;
-  if (body.has("preset")) {
-    c.preset = body.string("preset");
-    if (*c.preset != "opaque" && *c.preset != "semi-transparent") {
-      refuse(name + ".preset", "must be \"opaque\" or \"semi-transparent\"");
-    }
-    if (body.has("color") || body.has("alpha")) {
-      refuse(name, "give either a preset or the color and alpha points, not both");
-    }
-  } else {
-    if (!body.has("color") || !body.has("alpha")) refuse(name, "needs a preset, or both color and alpha points");
-    c.color = read_points<ColorPoint>(body.get("color"), name + ".color", 4, limits, [](const double* v) {
-      return ColorPoint{v[0], {v[1], v[2], v[3]}};
-    });
-    c.alpha = read_points<AlphaPoint>(body.get("alpha"), name + ".alpha", 2, limits, [](const double* v) {
-      return AlphaPoint{v[0], v[1]};
-    });
-  }
-  return c;
 }
 
 void write_transfer_function(json& j, const TransferFunctionCmd& b) {
@@ -99,22 +65,6 @@ CameraState read_camera(const json& j, const std::string& path, const Limits& li
   return c;
 }
 
-// At most the first `n` bytes of UTF-8 text `s`, cut at a character boundary: a cut inside
-// a character leaves text that is not UTF-8, which encoding it again throws on (the
-// fuzz_request round trip) and a log would show as garbage.
-std::string utf8_prefix(const std::string& s, std::size_t n) {
-  if (s.size() <= n) return s;
-  while (n > 0 && (static_cast<unsigned char>(s[n]) & 0xC0) == 0x80) --n;  // s[n]: a continuation byte
-  return s.substr(0, n);
-}
-
-bool read_enabled(ObjectReader& body, const std::string& name) {
-  if (!body.has("enabled")) return true;
-  const json& e = body.get("enabled");
-  if (!e.is_boolean()) refuse(name + ".enabled", "not true or false");
-  return e.get<bool>();
-}
-
 }  // namespace
 
 Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
@@ -123,260 +73,18 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
     ObjectReader r(j, "message", limits);
     const Envelope env = read_envelope(r, id);
     if (!env.id) refuse("message.id", "missing");
-    Request req;
-    req.id = *env.id;
     const std::string& t = env.type;
+    const RequestReader read = find_request_reader(t);
+    if (!read) throw Refusal{code::kUnknownType, "message.type: unknown message type \"" + t.substr(0, 64) + "\""};
     ObjectReader body(j, t, limits);
     // The envelope's fields are part of every body.
     body.get("v");
     body.get("id");
     body.get("type");
-    if (t == "hello") {
-      Hello h;
-      if (!body.has("token")) refuse("hello.token", "missing");
-      h.token = body.string("token");
-      if (body.has("client")) h.client = utf8_prefix(body.string("client"), 64);
-      if (body.has("protocol")) {
-        h.protocol = static_cast<int>(body.integer("protocol", 0, 1 << 20));
-        if (h.protocol != kProtocolVersion) {
-          throw Refusal{code::kUnsupportedVersion, "hello.protocol: version " + std::to_string(h.protocol) +
-                                                       " is not supported (this server speaks 1)"};
-        }
-      }
-      req.body = h;
-    } else if (t == "camera") {
-      CameraCmd c;
-      if (body.has("eye")) c.eye = body.vec3("eye");
-      if (body.has("target")) c.target = body.vec3("target");
-      if (body.has("up")) c.up = body.vec3("up");
-      if (body.has("fov_deg")) c.fov_deg = body.number("fov_deg", 0.0, 180.0, true);
-      if (body.has("projection")) {
-        const std::string pr = body.string("projection");
-        if (pr != "perspective" && pr != "orthographic") {
-          refuse("camera.projection", "must be \"perspective\" or \"orthographic\"");
-        }
-        c.orthographic = pr == "orthographic";
-      }
-      if (body.has("ortho_height")) c.ortho_height = body.number("ortho_height", 0.0, 1e12, true);
-      if (body.has("fit")) {
-        const std::string f = body.string("fit");
-        if (f != "box" && f != "scene") refuse("camera.fit", "must be \"box\" or \"scene\"");
-        c.fit = f == "box" ? CameraFit::kBox : CameraFit::kScene;
-      }
-      req.body = c;
-    } else if (t == "render") {
-      RenderCmd c;
-      if (body.has("width")) c.width = static_cast<int>(body.integer("width", 1, limits.max_image_size));
-      if (body.has("height")) c.height = static_cast<int>(body.integer("height", 1, limits.max_image_size));
-      if (body.has("format")) c.format = parse_format(body.string("format"), "render.format");
-      if (body.has("quality")) c.quality = static_cast<int>(body.integer("quality", 1, 100));
-      if (body.has("reduction")) c.reduction = static_cast<int>(body.integer("reduction", 1, 8));
-      if (body.has("method")) c.method = parse_method(body.string("method"), "render.method");
-      if (body.has("spacing")) c.spacing = body.number("spacing", 0.05, 8.0, false);
-      if (body.has("background")) {
-        const json& b = body.get("background");
-        if (!b.is_array() || b.size() != 3) refuse("render.background", "not an array of 3 numbers");
-        Vec3 rgb{};
-        for (int i = 0; i < 3; ++i)
-          rgb[i] = point_number(b[i], "render.background[" + std::to_string(i) + "]", 0.0, 1.0);
-        c.background = rgb;
-      }
-      req.body = c;
-    } else if (t == "scene_info") {
-      req.body = SceneInfoCmd{};
-    } else if (t == "transfer_function") {
-      req.body = read_transfer_function(body, "transfer_function", limits);
-    } else if (t == "lut_shift") {
-      if (!body.has("shift")) refuse("lut_shift.shift", "missing");
-      req.body = LutShiftCmd{static_cast<int>(body.integer("shift", -1000000, 1000000))};
-    } else if (t == "clip_plane") {
-      ClipPlaneCmd c;
-      if (!body.has("planes")) refuse("clip_plane.planes", "missing (an empty array removes every plane)");
-      const json& arr = body.get("planes");
-      if (!arr.is_array()) refuse("clip_plane.planes", "not an array");
-      if (arr.size() > static_cast<std::size_t>(kMaxClipPlanes)) {
-        refuse("clip_plane.planes", std::to_string(arr.size()) + " planes, at most " + std::to_string(kMaxClipPlanes),
-               code::kTooLarge);
-      }
-      for (std::size_t i = 0; i < arr.size(); ++i) {
-        const std::string pi = "clip_plane.planes[" + std::to_string(i) + "]";
-        if (!arr[i].is_object()) refuse(pi, "not an object");
-        ObjectReader pr(arr[i], pi, limits);
-        ClipPlaneDesc d;
-        if (!pr.has("normal")) refuse(pi + ".normal", "missing");
-        d.normal = pr.vec3("normal");
-        if (!(std::hypot(d.normal[0], d.normal[1], d.normal[2]) > 1e-12)) refuse(pi + ".normal", "is zero");
-        if (!pr.has("offset")) refuse(pi + ".offset", "missing");
-        d.offset = pr.number("offset", -1e300, 1e300, false);
-        pr.no_other_fields();
-        c.planes.push_back(d);
-      }
-      req.body = c;
-    } else if (t == "voi") {
-      VoiCmd c;
-      c.enabled = read_enabled(body, "voi");
-      if (body.has("field")) c.field = body.string("field");
-      if (c.enabled) {
-        if (!body.has("min") || !body.has("max")) refuse("voi", "needs min and max (or enabled: false)");
-        c.min = body.number("min", -1e300, 1e300, false);
-        c.max = body.number("max", -1e300, 1e300, false);
-        if (c.max < c.min) refuse("voi.max", "is below min");
-      }
-      req.body = c;
-    } else if (t == "fusion") {
-      FusionCmd c;
-      c.enabled = read_enabled(body, "fusion");
-      if (body.has("field")) c.field = body.string("field");
-      if (c.enabled) c.transfer_function = read_transfer_function(body, "fusion", limits);
-      req.body = c;
-    } else if (t == "surface") {
-      SurfaceCmd c;
-      c.enabled = read_enabled(body, "surface");
-      if (body.has("color")) {
-        c.color = body.vec3("color");
-        for (int i = 0; i < 3; ++i) {
-          if (c.color[i] < 0.0 || c.color[i] > 1.0) refuse("surface.color[" + std::to_string(i) + "]", "not in [0, 1]");
-        }
-      }
-      req.body = c;
-    } else if (t == "stats") {
-      req.body = StatsCmd{};
-    } else if (t == "bye") {
-      req.body = ByeCmd{};
-    } else if (t == "scene_list") {
-      req.body = SceneListCmd{};
-    } else if (t == "load_scene") {
-      if (!body.has("name")) refuse("load_scene.name", "missing");
-      LoadSceneCmd c{body.string("name")};
-      const bool ok = !c.name.empty() && c.name.size() <= 64 && std::all_of(c.name.begin(), c.name.end(), [](char ch) {
-        return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '_' ||
-               ch == '-';
-      });
-      if (!ok) refuse("load_scene.name", "must match [A-Za-z0-9_-]{1,64} (a scene name, never a path)");
-      req.body = c;
-    } else if (t == "clip_geometry") {
-      ClipGeometryCmd c;
-      c.enabled = read_enabled(body, "clip_geometry");
-      if (body.has("method")) {
-        const std::string m = body.string("method");
-        if (m == "stencil")
-          c.method = ClipMethod::kStencil;
-        else if (m == "texture")
-          c.method = ClipMethod::kTexture;
-        else
-          refuse("clip_geometry.method", "must be \"stencil\" or \"texture\"");
-      }
-      if (body.has("keep")) {
-        const std::string k = body.string("keep");
-        if (k == "inside")
-          c.keep_inside = true;
-        else if (k == "outside")
-          c.keep_inside = false;
-        else
-          refuse("clip_geometry.keep", "must be \"inside\" or \"outside\"");
-      }
-      if (body.has("volume")) c.volume = static_cast<int>(body.integer("volume", 0, 1024));
-      if (body.has("width")) c.width = static_cast<int>(body.integer("width", 1, 1024));
-      if (body.has("join")) {
-        const std::string jn = body.string("join");
-        if (jn == "box")
-          c.join_box = true;
-        else if (jn != "surfaces")
-          refuse("clip_geometry.join", "must be \"surfaces\" or \"box\"");
-      }
-      if (c.join_box && c.width != 1)
-        refuse("clip_geometry.width", "must be 1 with join \"box\" (one surface joined with the box)");
-      req.body = c;
-    } else if (t == "animation") {
-      AnimationCmd c;
-      if (!body.has("mode")) refuse("animation.mode", "missing");
-      const std::string m = body.string("mode");
-      if (m == "off")
-        c.mode = AnimationMode::kOff;
-      else if (m == "lut")
-        c.mode = AnimationMode::kLut;
-      else if (m == "clip")
-        c.mode = AnimationMode::kClip;
-      else
-        refuse("animation.mode", "must be \"lut\", \"clip\" or \"off\"");
-      if (body.has("frame")) c.frame = static_cast<int>(body.integer("frame", 0, 1000000));
-      if (body.has("style")) {
-        const std::string st = body.string("style");
-        if (st == "colour" || st == "color")
-          c.opacity_style = false;
-        else if (st == "opacity")
-          c.opacity_style = true;
-        else
-          refuse("animation.style", "must be \"colour\" or \"opacity\"");
-      }
-      req.body = c;
-    } else if (t == "vector_plane") {
-      VectorPlaneCmd c;
-      c.enabled = read_enabled(body, "vector_plane");
-      if (body.has("point")) c.point = body.vec3("point");
-      if (body.has("normal")) {
-        c.normal = body.vec3("normal");
-        if (!(std::hypot(c.normal[0], c.normal[1], c.normal[2]) > 1e-12)) refuse("vector_plane.normal", "is zero");
-      }
-      if (body.has("attach")) c.attach = static_cast<int>(body.integer("attach", 0, kMaxClipPlanes - 1));
-      if (body.has("stride")) c.stride = static_cast<int>(body.integer("stride", 1, 64));
-      if (body.has("min_length")) c.min_length = body.number("min_length", 0.0, 64.0, false);
-      if (body.has("max_length")) c.max_length = body.number("max_length", 0.0, 64.0, false);
-      if (!(c.min_length > 0.0)) refuse("vector_plane.min_length", "must be above 0");
-      if (c.max_length < c.min_length) refuse("vector_plane.max_length", "is below min_length");
-      if (body.has("phase")) c.phase = body.number("phase", 0.0, 1.0, false);
-      if (body.has("speed_max")) c.speed_max = body.number("speed_max", 0.0, 1e300, false);
-      req.body = c;
-    } else {
-      throw Refusal{code::kUnknownType, "message.type: unknown message type \"" + t.substr(0, 64) + "\""};
-    }
+    Request req{*env.id, read(body)};
     body.no_other_fields();
     return req;
   });
-}
-
-const char* request_type(const RequestBody& b) {
-  return std::visit(
-      [](const auto& m) -> const char* {
-        using T = std::decay_t<decltype(m)>;
-        if constexpr (std::is_same_v<T, Hello>)
-          return "hello";
-        else if constexpr (std::is_same_v<T, CameraCmd>)
-          return "camera";
-        else if constexpr (std::is_same_v<T, SceneInfoCmd>)
-          return "scene_info";
-        else if constexpr (std::is_same_v<T, TransferFunctionCmd>)
-          return "transfer_function";
-        else if constexpr (std::is_same_v<T, VoiCmd>)
-          return "voi";
-        else if constexpr (std::is_same_v<T, FusionCmd>)
-          return "fusion";
-        else if constexpr (std::is_same_v<T, LutShiftCmd>)
-          return "lut_shift";
-        else if constexpr (std::is_same_v<T, ClipPlaneCmd>)
-          return "clip_plane";
-        else if constexpr (std::is_same_v<T, SurfaceCmd>)
-          return "surface";
-        else if constexpr (std::is_same_v<T, StatsCmd>)
-          return "stats";
-        else if constexpr (std::is_same_v<T, ByeCmd>)
-          return "bye";
-        else if constexpr (std::is_same_v<T, SceneListCmd>)
-          return "scene_list";
-        else if constexpr (std::is_same_v<T, LoadSceneCmd>)
-          return "load_scene";
-        else if constexpr (std::is_same_v<T, ClipGeometryCmd>)
-          return "clip_geometry";
-        else if constexpr (std::is_same_v<T, AnimationCmd>)
-          return "animation";
-        else if constexpr (std::is_same_v<T, VectorPlaneCmd>)
-          return "vector_plane";
-        else if constexpr (std::is_same_v<T, RenderCmd>)
-          return "render";
-        else
-          static_assert(sizeof(T) == 0, "a request without a type name");
-      },
-      b);
 }
 
 std::string encode_request(const Request& r) {
@@ -660,7 +368,7 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
         const json& t = r.get("transfer_function");
         if (!t.is_object()) refuse("reply.transfer_function", "not an object");
         ObjectReader tr(t, "reply.transfer_function", limits);
-        si.transfer_function = read_transfer_function(tr, "reply.transfer_function", limits);
+        si.transfer_function = read_transfer_function(tr, "reply.transfer_function");
       }
       if (r.has("presets")) {
         const json& p = r.get("presets");
@@ -669,7 +377,7 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
           const std::string path = "reply.presets." + name.substr(0, 64);
           if (!t.is_object()) refuse(path, "not an object");
           ObjectReader tr(t, path, limits);
-          si.presets.push_back({name, read_transfer_function(tr, path, limits)});
+          si.presets.push_back({name, read_transfer_function(tr, path)});
         }
       }
       rep.body = si;

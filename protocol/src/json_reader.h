@@ -56,6 +56,8 @@ class ObjectReader {
   /// The field `key`, marked used; nlohmann throws when it is missing.
   const json& get(const char* key);
   [[nodiscard]] std::string field_path(const char* key) const { return path_ + "." + key; }
+  /// The limits of the message the object is part of, for the readers of nested objects.
+  [[nodiscard]] const Limits& limits() const { return limits_; }
 
   /// A finite number in [lo, hi], or (lo, hi) when `open`.
   double number(const char* key, double lo, double hi, bool open);

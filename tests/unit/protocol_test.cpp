@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <iterator>
+#include <utility>
+
 using namespace vlic::protocol;
 
 namespace {
@@ -11,6 +14,25 @@ DecodeError error_of(std::string_view text, const Limits& lim = {}) {
   if (auto* e = std::get_if<DecodeError>(&r)) return *e;
   ADD_FAILURE() << "decoded without error: " << text;
   return {};
+}
+
+// Type T is named `name`, and a message of that type with no fields decodes to a T or is
+// refused by T's own reader (the refusal's path starts with the name), never unknown_type.
+template <class T>
+void expect_type_named(const std::string& name) {
+  EXPECT_EQ(request_type(T{}), name);
+  const auto d = decode_request(R"({"v":1,"id":1,"type":")" + name + "\"}");
+  if (const auto* e = std::get_if<DecodeError>(&d)) {
+    EXPECT_NE(e->code, code::kUnknownType) << name;
+    EXPECT_TRUE(e->message.starts_with(name + ".") || e->message.starts_with(name + ":")) << e->message;
+  } else {
+    EXPECT_TRUE(std::holds_alternative<T>(std::get<Request>(d).body)) << name;
+  }
+}
+
+template <std::size_t... I>
+void expect_types_named(const char* const (&names)[sizeof...(I)], std::index_sequence<I...>) {
+  (expect_type_named<std::variant_alternative_t<I, RequestBody>>(names[I]), ...);
 }
 
 }  // namespace
@@ -59,6 +81,26 @@ TEST(Codec, RequestsRoundTrip) {
     ASSERT_TRUE(std::holds_alternative<Request>(d)) << std::get<DecodeError>(d).message;
     EXPECT_EQ(std::get<Request>(d), r);
   }
+}
+
+TEST(Codec, EveryRequestTypeHasItsReader) {
+  // docs/protocol.md's names, in RequestBody's order.
+  const char* const names[] = {"hello",      "camera",        "render",       "scene_info", "transfer_function",
+                               "lut_shift",  "clip_plane",    "vector_plane", "voi",        "fusion",
+                               "surface",    "clip_geometry", "animation",    "stats",      "bye",
+                               "scene_list", "load_scene"};
+  static_assert(std::size(names) == std::variant_size_v<RequestBody>);
+  expect_types_named(names, std::make_index_sequence<std::size(names)>{});
+}
+
+TEST(Codec, UnknownTypeIsRefusedBeforeItsFields) {
+  auto e = error_of(R"({"v":1,"id":9,"type":"teleport","zoom":2})");
+  EXPECT_EQ(e.code, code::kUnknownType);
+  EXPECT_EQ(e.message, R"(message.type: unknown message type "teleport")");
+  EXPECT_EQ(e.id, 9);
+  EXPECT_EQ(error_of(R"({"v":1,"id":9,"type":"Camera"})").code, code::kUnknownType);  // names are exact
+  e = error_of(R"({"v":1,"id":9,"type":")" + std::string(100, 'x') + "\"}");
+  EXPECT_EQ(e.message, "message.type: unknown message type \"" + std::string(64, 'x') + "\"");
 }
 
 TEST(Codec, RepliesRoundTrip) {
