@@ -77,10 +77,7 @@ Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
     const RequestReader read = find_request_reader(t);
     if (!read) throw Refusal{code::kUnknownType, "message.type: unknown message type \"" + t.substr(0, 64) + "\""};
     ObjectReader body(j, t, limits);
-    // The envelope's fields are part of every body.
-    body.get("v");
-    body.get("id");
-    body.get("type");
+    skip_envelope(body);
     Request req{*env.id, read(body)};
     body.no_other_fields();
     return req;
@@ -394,60 +391,72 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
   });
 }
 
+namespace {
+
+// A view file's entries: a key, the request type it stands for, and the reader that reads
+// it into its member of ViewDoc. In ViewDoc's order, which the unknown-key refusal lists.
+struct ViewEntry {
+  const char* key;
+  void (*read)(ObjectReader& body, ViewDoc& doc);
+};
+
+template <auto Member, auto Read>
+void read_entry(ObjectReader& body, ViewDoc& doc) {
+  doc.*Member = Read(body);
+}
+
+constexpr ViewEntry kViewEntries[] = {
+    {"camera", read_entry<&ViewDoc::camera, read_camera_cmd>},
+    {"render", read_entry<&ViewDoc::render, read_render_cmd>},
+    {"transfer_function", read_entry<&ViewDoc::transfer_function, read_transfer_function_cmd>},
+    {"lut_shift", read_entry<&ViewDoc::lut_shift, read_lut_shift_cmd>},
+    {"clip_plane", read_entry<&ViewDoc::clip_plane, read_clip_plane_cmd>},
+    {"vector_plane", read_entry<&ViewDoc::vector_plane, read_vector_plane_cmd>},
+    {"voi", read_entry<&ViewDoc::voi, read_voi_cmd>},
+    {"fusion", read_entry<&ViewDoc::fusion, read_fusion_cmd>},
+    {"surface", read_entry<&ViewDoc::surface, read_surface_cmd>},
+    {"clip_geometry", read_entry<&ViewDoc::clip_geometry, read_clip_geometry_cmd>},
+    {"animation", read_entry<&ViewDoc::animation, read_animation_cmd>},
+};
+
+const ViewEntry* find_view_entry(const std::string& key) {
+  for (const ViewEntry& e : kViewEntries) {
+    if (key == e.key) return &e;
+  }
+  return nullptr;
+}
+
+// "camera, render, ...", for the refusal of an unknown key.
+std::string view_keys() {
+  std::string keys;
+  for (const ViewEntry& e : kViewEntries) {
+    if (!keys.empty()) keys += ", ";
+    keys += e.key;
+  }
+  return keys;
+}
+
+}  // namespace
+
 Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
-  try {
+  // A view file has no id: its refusals carry none.
+  return decode_or_refuse<ViewDoc>([&](std::optional<std::int64_t>&) {
     const json j = parse_checked(text, limits);
     ViewDoc doc;
     for (const auto& [key, value] : j.items()) {
-      static const char* const kKeys[] = {
-          "camera", "render", "transfer_function", "lut_shift",     "clip_plane", "vector_plane",
-          "voi",    "fusion", "surface",           "clip_geometry", "animation"};
-      if (std::find(std::begin(kKeys), std::end(kKeys), key) == std::end(kKeys)) {
-        return DecodeError{code::kBadMessage,
-                           "view." + key +
-                               ": unknown field (camera, render, transfer_function, lut_shift, clip_plane, "
-                               "vector_plane, voi, fusion, surface, clip_geometry, animation)",
-                           std::nullopt};
-      }
-      if (!value.is_object()) return DecodeError{code::kBadMessage, "view." + key + ": not an object", std::nullopt};
-      // Each entry is decoded as the message it stands for, so the rules are the same.
-      json msg = value;
-      msg["v"] = kProtocolVersion;
-      msg["id"] = 0;
-      msg["type"] = key;
-      auto r = decode_request(msg.dump(), limits);
-      if (auto* e = std::get_if<DecodeError>(&r)) {
-        e->id.reset();
-        return *e;
-      }
-      const RequestBody& b = std::get<Request>(r).body;
-      if (key == "camera")
-        doc.camera = std::get<CameraCmd>(b);
-      else if (key == "render")
-        doc.render = std::get<RenderCmd>(b);
-      else if (key == "transfer_function")
-        doc.transfer_function = std::get<TransferFunctionCmd>(b);
-      else if (key == "lut_shift")
-        doc.lut_shift = std::get<LutShiftCmd>(b);
-      else if (key == "clip_plane")
-        doc.clip_plane = std::get<ClipPlaneCmd>(b);
-      else if (key == "voi")
-        doc.voi = std::get<VoiCmd>(b);
-      else if (key == "fusion")
-        doc.fusion = std::get<FusionCmd>(b);
-      else if (key == "surface")
-        doc.surface = std::get<SurfaceCmd>(b);
-      else if (key == "clip_geometry")
-        doc.clip_geometry = std::get<ClipGeometryCmd>(b);
-      else if (key == "animation")
-        doc.animation = std::get<AnimationCmd>(b);
-      else
-        doc.vector_plane = std::get<VectorPlaneCmd>(b);
+      const ViewEntry* entry = find_view_entry(key);
+      if (!entry) refuse("view." + key, "unknown field (" + view_keys() + ")");
+      if (!value.is_object()) refuse("view." + key, "not an object");
+      // Each entry is read by the reader of the message it stands for, so the rules are the
+      // same. Envelope fields in an entry are passed over: view files have been accepted
+      // with them.
+      ObjectReader body(value, key, limits);
+      skip_envelope(body);
+      entry->read(body, doc);
+      body.no_other_fields();
     }
     return doc;
-  } catch (const Refusal& e) {
-    return DecodeError{e.code, e.message, std::nullopt};
-  }
+  });
 }
 
 std::vector<std::uint8_t> encode_frame(const FrameHeader& h, std::span<const std::uint8_t> image) {

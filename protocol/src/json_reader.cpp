@@ -165,6 +165,10 @@ Envelope read_envelope(ObjectReader& r, std::optional<std::int64_t>& id_out) {
   return e;
 }
 
+void skip_envelope(ObjectReader& body) {
+  for (const char* key : {"v", "id", "type"}) body.skip(key);
+}
+
 double point_number(const json& v, const std::string& path, double lo, double hi) {
   if (!v.is_number()) refuse(path, "not a number");
   const double d = v.get<double>();

@@ -55,6 +55,8 @@ class ObjectReader {
   [[nodiscard]] bool has(const char* key) const { return obj_.contains(key); }
   /// The field `key`, marked used; nlohmann throws when it is missing.
   const json& get(const char* key);
+  /// Marks `key` used, whether the object has it or not.
+  void skip(const char* key) { used_.emplace_back(key); }
   [[nodiscard]] std::string field_path(const char* key) const { return path_ + "." + key; }
   /// The limits of the message the object is part of, for the readers of nested objects.
   [[nodiscard]] const Limits& limits() const { return limits_; }
@@ -85,6 +87,8 @@ struct Envelope {
 /// Reads the envelope; `id_out` gets the id as soon as it is read, so that the refusals
 /// after it carry it.
 Envelope read_envelope(ObjectReader& r, std::optional<std::int64_t>& id_out);
+/// Marks the envelope's fields used in `body`, a reader of a message's other fields.
+void skip_envelope(ObjectReader& body);
 
 // A number of a point array, checked against [lo, hi].
 double point_number(const json& v, const std::string& path, double lo, double hi);

@@ -370,6 +370,44 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
 }
 
+TEST(ViewFile, EveryKeyIsReadIntoItsMember) {
+  auto d = decode_view(R"({"camera":{"fov_deg":20},"render":{"width":8},"transfer_function":{"preset":"opaque"},
+                           "lut_shift":{"shift":3},"clip_plane":{"planes":[]},"vector_plane":{"stride":2},
+                           "voi":{"enabled":false},"fusion":{"enabled":false},"surface":{"enabled":false},
+                           "clip_geometry":{"volume":2},"animation":{"mode":"off"}})");
+  ASSERT_TRUE(std::holds_alternative<ViewDoc>(d)) << std::get<DecodeError>(d).message;
+  ViewDoc want;
+  want.camera = CameraCmd{};
+  want.camera->fov_deg = 20;
+  want.render.width = 8;
+  want.transfer_function = TransferFunctionCmd{std::string("opaque"), {}, {}};
+  want.lut_shift = LutShiftCmd{3};
+  want.clip_plane = ClipPlaneCmd{};
+  want.vector_plane = VectorPlaneCmd{};
+  want.vector_plane->stride = 2;
+  want.voi = VoiCmd{false};
+  want.fusion = FusionCmd{false};
+  want.surface = SurfaceCmd{false};
+  want.clip_geometry = ClipGeometryCmd{};
+  want.clip_geometry->volume = 2;
+  want.animation = AnimationCmd{AnimationMode::kOff};
+  EXPECT_EQ(std::get<ViewDoc>(d), want);
+}
+
+// View files were once decoded as requests, with the envelope's fields set over the
+// entry's: an entry's own v, id and type are passed over, and a refusal has no id.
+TEST(ViewFile, EntriesPassOverEnvelopeFields) {
+  auto d = decode_view(R"({"camera":{"v":2,"id":"x","type":"render","eye":[1,2,3]}})");
+  ASSERT_TRUE(std::holds_alternative<ViewDoc>(d)) << std::get<DecodeError>(d).message;
+  EXPECT_EQ(std::get<ViewDoc>(d).camera->eye, (Vec3{1, 2, 3}));
+  auto e = std::get<DecodeError>(decode_view(R"({"render":{"id":3,"width":0}})"));
+  EXPECT_EQ(e.message, "render.width: out of range: 0 not in [1, 4096]");
+  EXPECT_FALSE(e.id.has_value());
+  e = std::get<DecodeError>(decode_view(R"({"voi":[1]})"));
+  EXPECT_EQ(e.code, code::kBadMessage);
+  EXPECT_EQ(e.message, "view.voi: not an object");
+}
+
 // What a viewer needs of a scene: its first camera, its first table and the presets as
 // points, so that an editor can start from them.
 TEST(Codec, SceneInfoCarriesCameraAndTables) {
