@@ -1,5 +1,7 @@
 #include "request_readers.h"
 
+#include "fields.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
@@ -66,34 +68,6 @@ T read_empty(ObjectReader& body) {
 }
 
 }  // namespace
-
-ImageFormat parse_format(const std::string& s, const std::string& path) {
-  if (s == "png") return ImageFormat::kPng;
-  if (s == "jpeg" || s == "jpg") return ImageFormat::kJpeg;
-  refuse(path, "must be \"png\" or \"jpeg\"");
-}
-
-TransferFunctionCmd read_transfer_function(ObjectReader& body, const std::string& name) {
-  TransferFunctionCmd c;
-  if (body.has("preset")) {
-    c.preset = body.string("preset");
-    if (*c.preset != "opaque" && *c.preset != "semi-transparent") {
-      refuse(name + ".preset", "must be \"opaque\" or \"semi-transparent\"");
-    }
-    if (body.has("color") || body.has("alpha")) {
-      refuse(name, "give either a preset or the color and alpha points, not both");
-    }
-  } else {
-    if (!body.has("color") || !body.has("alpha")) refuse(name, "needs a preset, or both color and alpha points");
-    c.color = read_points<ColorPoint>(body.get("color"), name + ".color", 4, body.limits(), [](const double* v) {
-      return ColorPoint{v[0], {v[1], v[2], v[3]}};
-    });
-    c.alpha = read_points<AlphaPoint>(body.get("alpha"), name + ".alpha", 2, body.limits(), [](const double* v) {
-      return AlphaPoint{v[0], v[1]};
-    });
-  }
-  return c;
-}
 
 CameraCmd read_camera_cmd(ObjectReader& body) {
   CameraCmd c;

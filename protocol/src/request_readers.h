@@ -7,7 +7,6 @@
 
 #include "json_reader.h"
 
-#include <string>
 #include <string_view>
 
 namespace vlic::protocol::internal {
@@ -29,11 +28,5 @@ FusionCmd read_fusion_cmd(ObjectReader& body);
 SurfaceCmd read_surface_cmd(ObjectReader& body);
 ClipGeometryCmd read_clip_geometry_cmd(ObjectReader& body);
 AnimationCmd read_animation_cmd(ObjectReader& body);
-
-// Shared with the reply and frame decoders.
-ImageFormat parse_format(const std::string& s, const std::string& path);
-/// The fields of a transfer function (a preset, or color and alpha points) from `body`;
-/// `name` starts the paths of its refusals.
-TransferFunctionCmd read_transfer_function(ObjectReader& body, const std::string& name);
 
 }  // namespace vlic::protocol::internal

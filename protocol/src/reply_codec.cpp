@@ -1,47 +1,18 @@
 #include "vlic/protocol/codec.h"
 
+#include "fields.h"
 #include "json_reader.h"
-#include "request_readers.h"
 
-#include <algorithm>
-#include <cmath>
-#include <initializer_list>
+#include <cstdint>
 #include <limits>
+#include <type_traits>
+#include <variant>
 
 namespace vlic::protocol {
 
 using namespace internal;
 
-const char* to_string(ImageFormat f) {
-  return f == ImageFormat::kPng ? "png" : "jpeg";
-}
-const char* to_string(RenderMethod m) {
-  return m == RenderMethod::kSlicing ? "slicing" : "raycast";
-}
-const char* to_string(ClipMethod m) {
-  return m == ClipMethod::kStencil ? "stencil" : "texture";
-}
-const char* to_string(AnimationMode m) {
-  return m == AnimationMode::kOff ? "off" : m == AnimationMode::kLut ? "lut" : "clip";
-}
-
 namespace {
-
-json vec_json(const Vec3& v) {
-  return json::array({v[0], v[1], v[2]});
-}
-
-void write_transfer_function(json& j, const TransferFunctionCmd& b) {
-  if (b.preset) {
-    j["preset"] = *b.preset;
-    return;
-  }
-  json c = json::array(), a = json::array();
-  for (const auto& p : b.color) c.push_back({p.x, p.rgb[0], p.rgb[1], p.rgb[2]});
-  for (const auto& p : b.alpha) a.push_back({p.x, p.alpha});
-  j["color"] = c;
-  j["alpha"] = a;
-}
 
 json camera_json(const CameraState& c) {
   return {{"eye", vec_json(c.eye)},
@@ -66,105 +37,6 @@ CameraState read_camera(const json& j, const std::string& path, const Limits& li
 }
 
 }  // namespace
-
-Decoded<Request> decode_request(std::string_view text, const Limits& limits) {
-  return decode_or_refuse<Request>([&](std::optional<std::int64_t>& id) {
-    const json j = parse_checked(text, limits);
-    ObjectReader r(j, "message", limits);
-    const Envelope env = read_envelope(r, id);
-    if (!env.id) refuse("message.id", "missing");
-    const std::string& t = env.type;
-    const RequestReader read = find_request_reader(t);
-    if (!read) throw Refusal{code::kUnknownType, "message.type: unknown message type \"" + t.substr(0, 64) + "\""};
-    ObjectReader body(j, t, limits);
-    skip_envelope(body);
-    Request req{*env.id, read(body)};
-    body.no_other_fields();
-    return req;
-  });
-}
-
-std::string encode_request(const Request& r) {
-  json j = {{"v", kProtocolVersion}, {"id", r.id}, {"type", request_type(r.body)}};
-  std::visit(
-      [&](const auto& b) {
-        using T = std::decay_t<decltype(b)>;
-        if constexpr (std::is_same_v<T, Hello>) {
-          j["token"] = b.token;
-          if (!b.client.empty()) j["client"] = b.client;
-          j["protocol"] = b.protocol;
-        } else if constexpr (std::is_same_v<T, CameraCmd>) {
-          if (b.eye) j["eye"] = vec_json(*b.eye);
-          if (b.target) j["target"] = vec_json(*b.target);
-          if (b.up) j["up"] = vec_json(*b.up);
-          if (b.fov_deg) j["fov_deg"] = *b.fov_deg;
-          if (b.orthographic) j["projection"] = *b.orthographic ? "orthographic" : "perspective";
-          if (b.ortho_height) j["ortho_height"] = *b.ortho_height;
-          if (b.fit != CameraFit::kNone) j["fit"] = b.fit == CameraFit::kBox ? "box" : "scene";
-        } else if constexpr (std::is_same_v<T, SceneInfoCmd>) {
-        } else if constexpr (std::is_same_v<T, TransferFunctionCmd>) {
-          write_transfer_function(j, b);
-        } else if constexpr (std::is_same_v<T, VoiCmd>) {
-          j["enabled"] = b.enabled;
-          j["field"] = b.field;
-          if (b.enabled) {
-            j["min"] = b.min;
-            j["max"] = b.max;
-          }
-        } else if constexpr (std::is_same_v<T, FusionCmd>) {
-          j["enabled"] = b.enabled;
-          j["field"] = b.field;
-          if (b.enabled) write_transfer_function(j, b.transfer_function);
-        } else if constexpr (std::is_same_v<T, LutShiftCmd>) {
-          j["shift"] = b.shift;
-        } else if constexpr (std::is_same_v<T, ClipPlaneCmd>) {
-          json planes = json::array();
-          for (const auto& p : b.planes) planes.push_back({{"normal", vec_json(p.normal)}, {"offset", p.offset}});
-          j["planes"] = planes;
-        } else if constexpr (std::is_same_v<T, SurfaceCmd>) {
-          j["enabled"] = b.enabled;
-          j["color"] = vec_json(b.color);
-        } else if constexpr (std::is_same_v<T, StatsCmd>) {
-        } else if constexpr (std::is_same_v<T, ByeCmd>) {
-        } else if constexpr (std::is_same_v<T, SceneListCmd>) {
-        } else if constexpr (std::is_same_v<T, LoadSceneCmd>) {
-          j["name"] = b.name;
-        } else if constexpr (std::is_same_v<T, ClipGeometryCmd>) {
-          j["enabled"] = b.enabled;
-          j["method"] = to_string(b.method);
-          j["keep"] = b.keep_inside ? "inside" : "outside";
-          j["volume"] = b.volume;
-          j["width"] = b.width;
-          if (b.join_box) j["join"] = "box";
-        } else if constexpr (std::is_same_v<T, AnimationCmd>) {
-          j["mode"] = to_string(b.mode);
-          j["frame"] = b.frame;
-          j["style"] = b.opacity_style ? "opacity" : "colour";
-        } else if constexpr (std::is_same_v<T, VectorPlaneCmd>) {
-          j["enabled"] = b.enabled;
-          j["point"] = vec_json(b.point);
-          j["normal"] = vec_json(b.normal);
-          if (b.attach) j["attach"] = *b.attach;
-          j["stride"] = b.stride;
-          j["min_length"] = b.min_length;
-          j["max_length"] = b.max_length;
-          j["phase"] = b.phase;
-          j["speed_max"] = b.speed_max;
-        } else {
-          static_assert(std::is_same_v<T, RenderCmd>);
-          j["width"] = b.width;
-          j["height"] = b.height;
-          j["format"] = to_string(b.format);
-          j["quality"] = b.quality;
-          if (b.reduction != 1) j["reduction"] = b.reduction;
-          if (b.method) j["method"] = to_string(*b.method);
-          if (b.spacing) j["spacing"] = *b.spacing;
-          if (b.background) j["background"] = vec_json(*b.background);
-        }
-      },
-      r.body);
-  return j.dump();
-}
 
 std::string encode_reply(const Reply& r) {
   json j = {{"v", kProtocolVersion}};
@@ -388,131 +260,6 @@ Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
     }
     // Replies may grow fields in later servers: a client ignores what it does not know.
     return rep;
-  });
-}
-
-namespace {
-
-// A view file's entries: a key, the request type it stands for, and the reader that reads
-// it into its member of ViewDoc. In ViewDoc's order, which the unknown-key refusal lists.
-struct ViewEntry {
-  const char* key;
-  void (*read)(ObjectReader& body, ViewDoc& doc);
-};
-
-template <auto Member, auto Read>
-void read_entry(ObjectReader& body, ViewDoc& doc) {
-  doc.*Member = Read(body);
-}
-
-constexpr ViewEntry kViewEntries[] = {
-    {"camera", read_entry<&ViewDoc::camera, read_camera_cmd>},
-    {"render", read_entry<&ViewDoc::render, read_render_cmd>},
-    {"transfer_function", read_entry<&ViewDoc::transfer_function, read_transfer_function_cmd>},
-    {"lut_shift", read_entry<&ViewDoc::lut_shift, read_lut_shift_cmd>},
-    {"clip_plane", read_entry<&ViewDoc::clip_plane, read_clip_plane_cmd>},
-    {"vector_plane", read_entry<&ViewDoc::vector_plane, read_vector_plane_cmd>},
-    {"voi", read_entry<&ViewDoc::voi, read_voi_cmd>},
-    {"fusion", read_entry<&ViewDoc::fusion, read_fusion_cmd>},
-    {"surface", read_entry<&ViewDoc::surface, read_surface_cmd>},
-    {"clip_geometry", read_entry<&ViewDoc::clip_geometry, read_clip_geometry_cmd>},
-    {"animation", read_entry<&ViewDoc::animation, read_animation_cmd>},
-};
-
-const ViewEntry* find_view_entry(const std::string& key) {
-  for (const ViewEntry& e : kViewEntries) {
-    if (key == e.key) return &e;
-  }
-  return nullptr;
-}
-
-// "camera, render, ...", for the refusal of an unknown key.
-std::string view_keys() {
-  std::string keys;
-  for (const ViewEntry& e : kViewEntries) {
-    if (!keys.empty()) keys += ", ";
-    keys += e.key;
-  }
-  return keys;
-}
-
-}  // namespace
-
-Decoded<ViewDoc> decode_view(std::string_view text, const Limits& limits) {
-  // A view file has no id: its refusals carry none.
-  return decode_or_refuse<ViewDoc>([&](std::optional<std::int64_t>&) {
-    const json j = parse_checked(text, limits);
-    ViewDoc doc;
-    for (const auto& [key, value] : j.items()) {
-      const ViewEntry* entry = find_view_entry(key);
-      if (!entry) refuse("view." + key, "unknown field (" + view_keys() + ")");
-      if (!value.is_object()) refuse("view." + key, "not an object");
-      // Each entry is read by the reader of the message it stands for, so the rules are the
-      // same. Envelope fields in an entry are passed over: view files have been accepted
-      // with them.
-      ObjectReader body(value, key, limits);
-      skip_envelope(body);
-      entry->read(body, doc);
-      body.no_other_fields();
-    }
-    return doc;
-  });
-}
-
-std::vector<std::uint8_t> encode_frame(const FrameHeader& h, std::span<const std::uint8_t> image) {
-  const json j = {{"id", h.id},
-                  {"seq", h.seq},
-                  {"format", to_string(h.format)},
-                  {"width", h.width},
-                  {"height", h.height},
-                  {"render_ms", h.render_ms},
-                  {"encode_ms", h.encode_ms},
-                  {"still", h.still},
-                  {"bytes", image.size()}};
-  const std::string head = j.dump();
-  std::vector<std::uint8_t> out(4 + head.size() + image.size());
-  const auto n = static_cast<std::uint32_t>(head.size());
-  out[0] = static_cast<std::uint8_t>(n & 0xff);
-  out[1] = static_cast<std::uint8_t>((n >> 8) & 0xff);
-  out[2] = static_cast<std::uint8_t>((n >> 16) & 0xff);
-  out[3] = static_cast<std::uint8_t>((n >> 24) & 0xff);
-  std::copy(head.begin(), head.end(), out.begin() + 4);
-  std::copy(image.begin(), image.end(), out.begin() + 4 + static_cast<std::ptrdiff_t>(head.size()));
-  return out;
-}
-
-Decoded<Frame> decode_frame(std::span<const std::uint8_t> bytes, const Limits& limits) {
-  return decode_or_refuse<Frame>([&](std::optional<std::int64_t>& id) {
-    if (bytes.size() < 4) throw Refusal{code::kBadMessage, "frame: shorter than its 4-byte length"};
-    const std::uint32_t n =
-        bytes[0] | (bytes[1] << 8) | (bytes[2] << 16) | (static_cast<std::uint32_t>(bytes[3]) << 24);
-    if (n > bytes.size() - 4) throw Refusal{code::kBadMessage, "frame: header length exceeds the frame"};
-    const std::string_view head(reinterpret_cast<const char*>(bytes.data() + 4), n);
-    const json j = parse_checked(head, limits);
-    ObjectReader r(j, "frame", limits);
-    Frame f;
-    f.header.id = r.integer("id", 0, std::int64_t{1} << 53);
-    id = f.header.id;
-    f.header.seq = static_cast<std::uint64_t>(r.integer("seq", 0, std::int64_t{1} << 53));
-    f.header.format = parse_format(r.string("format"), "frame.format");
-    f.header.width = static_cast<int>(r.integer("width", 1, limits.max_image_size));
-    f.header.height = static_cast<int>(r.integer("height", 1, limits.max_image_size));
-    if (r.has("render_ms")) f.header.render_ms = r.number("render_ms", 0, 1e12, false);
-    if (r.has("encode_ms")) f.header.encode_ms = r.number("encode_ms", 0, 1e12, false);
-    if (r.has("still")) {
-      const json& st = r.get("still");
-      if (!st.is_boolean()) refuse("frame.still", "not a boolean");
-      f.header.still = st.get<bool>();
-    }
-    f.image = bytes.subspan(4 + n);
-    if (r.has("bytes")) {
-      const auto b = r.integer("bytes", 0, std::int64_t{1} << 40);
-      if (static_cast<std::uint64_t>(b) != f.image.size()) {
-        throw Refusal{code::kBadMessage, "frame.bytes: header says " + std::to_string(b) + " image bytes, frame has " +
-                                             std::to_string(f.image.size())};
-      }
-    }
-    return f;
   });
 }
 
