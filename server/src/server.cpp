@@ -2,7 +2,6 @@
 
 #include "vlic/client_web/assets.h"
 #include "vlic/frame/view_translate.h"
-#include "vlic/renderer/renderer.h"
 #include "vlic/server/log_text.h"
 #include "vlic/server/metrics.h"
 #include "vlic/server/token.h"

@@ -1,7 +1,7 @@
 #include "vlic/server/session.h"
 
 #include "vlic/frame/view_translate.h"
-#include "vlic/renderer/renderer.h"
+#include "vlic/renderer/error.h"
 #include "vlic/server/log_text.h"
 #include "vlic/server/token.h"
 

@@ -2,17 +2,11 @@
 // jobs and get encoded frames back through callbacks.
 #pragma once
 
-#include "vlic/flow/time_surface.h"
 #include "vlic/frame/loaded_scene.h"
+#include "vlic/frame/render_job.h"
 #include "vlic/frame/render_queue.h"
-#include "vlic/frame/view_translate.h"
-#include "vlic/protocol/messages.h"
-#include "vlic/renderer/arrow_plot.h"
 #include "vlic/renderer/egl_context.h"
 #include "vlic/renderer/renderer.h"
-#include "vlic/renderer/view_state.h"
-#include "vlic/scene/bundle.h"
-#include "vlic/scene/surface.h"
 
 #include <condition_variable>
 #include <cstdint>
@@ -22,67 +16,11 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <optional>
-#include <stdexcept>
-#include <string>
 #include <thread>
 #include <unordered_map>
 #include <utility>
-#include <variant>
-#include <vector>
 
 namespace vlic::frame {
-
-struct EncodedFrame {
-  std::vector<std::uint8_t> bytes;  // the encoded image
-  protocol::ImageFormat format = protocol::ImageFormat::kPng;
-  int width = 0;
-  int height = 0;
-  double render_ms = 0.0;
-  double encode_ms = 0.0;
-  renderer::FrameStats stats;  // what the renderer did for it
-  int arrows = 0;              // arrows of its arrow plot (0: none drawn)
-  bool still = false;          // the still frame after interactive ones
-};
-
-struct RenderFailure {
-  std::string code;  // protocol::code::*
-  std::string message;
-};
-
-/// The answer to a job that a newer one of the same session replaced before it was drawn.
-[[nodiscard]] RenderFailure superseded_failure();
-
-/// A job's failure as an exception: RenderService::render_now and preload throw it.
-class RenderFailed : public std::runtime_error {
- public:
-  explicit RenderFailed(RenderFailure f) : std::runtime_error(f.code + ": " + f.message), failure(std::move(f)) {}
-  RenderFailure failure;
-};
-
-using RenderResult = std::variant<EncodedFrame, RenderFailure>;
-/// Called exactly once per submitted job, except for one still pending (queued, or waiting
-/// for its clip volume) when its session is dropped: a job already taken for drawing or
-/// encoding is answered anyway. Called on the render, the encoder or the clip-volume
-/// builder thread, or on the submitting thread for a job superseded there or submitted
-/// after stop(): keep it short and thread-safe.
-using RenderCallback = std::function<void(RenderResult)>;
-
-struct RenderJob {
-  std::shared_ptr<const LoadedScene> scene;  // what to draw (kept on the GPU while jobs name it)
-  renderer::ViewState view;
-  std::optional<renderer::ArrowPlane> arrows;  // an arrow plot drawn with the volume
-  std::optional<glm::vec3> surface_color;      // draw the scene's surface in this colour
-  std::optional<ClipVolumeKey> clip_volume;    // stencil clipping by this closed time volume
-  // That volume's mesh: RenderService::submit fills it in, from its cache or after
-  // building it on its builder thread (never the render thread).
-  std::shared_ptr<const flow::TriMesh> clip_mesh;
-  protocol::ImageFormat format = protocol::ImageFormat::kPng;
-  int quality = 90;
-  bool still = false;        // passed on to the frame
-  bool upload_only = false;  // only make sure the scene is on the GPU (answered with an empty frame)
-  RenderCallback done;
-};
 
 struct RenderServiceOptions {
   renderer::EglOptions egl;
@@ -92,16 +30,6 @@ struct RenderServiceOptions {
   // Called on the builder thread just before each clip volume is built: tests hold it to
   // order events; empty in the server.
   std::function<void()> before_clip_build;
-};
-
-/// Where render jobs go: RenderService, or a fake in tests.
-class RenderBackend {
- public:
-  virtual ~RenderBackend() = default;
-  /// Queues a job; a pending job of the same session is answered "superseded".
-  virtual void submit(SessionId session, RenderJob job) = 0;
-  /// Forgets a session's pending job (its callback is not called).
-  virtual void drop(SessionId session) = 0;
 };
 
 class RenderService final : public RenderBackend {

@@ -8,6 +8,7 @@
 #include "vlic/flow/volume.h"
 #include "vlic/renderer/classify.h"
 #include "vlic/renderer/egl_context.h"
+#include "vlic/renderer/frame_stats.h"
 #include "vlic/renderer/gl_object.h"
 #include "vlic/renderer/mesh.h"
 #include "vlic/renderer/view_state.h"
@@ -142,18 +143,6 @@ struct FrameMatrices {
 /// it) gives non-finite matrices.
 [[nodiscard]] FrameMatrices frame_matrices(const Camera& cam, double aspect, const glm::dvec3& lo,
                                            const glm::dvec3& hi);
-
-/// What the last frame did, for benchmarks and the stats message.
-struct FrameStats {
-  int slices = 0;                // slicing: slices drawn
-  double occupied_fraction = 1;  // bricks the tables, aux range and time window leave visible
-  bool skipped = false;          // empty-space skipping was applied
-  int stencil_slices = 0;        // stencil clipping: slices that ran the stencil pass
-  int stencil_triangles = 0;     // stencil clipping: the clip mesh's triangles (each pass draws those of its slab)
-  bool read_packed = false;      // the frame read the packed volume (animation, time window), not the LIC alone
-  bool read_pairs = false;       // ray casting read the LIC's z-pairs
-  bool read_aux_pairs = false;   // ray casting read the aux volume's z-pairs
-};
 
 /// Owns the GL objects of rendering; every method runs on the thread where `ctx` is
 /// current. Pinned: the context outlives it.

@@ -3,7 +3,7 @@
 // on /ws. One I/O thread; rendering happens on frame::RenderService's thread.
 #pragma once
 
-#include "vlic/frame/render_service.h"
+#include "vlic/frame/render_job.h"
 #include "vlic/protocol/codec.h"
 #include "vlic/renderer/view_state.h"
 #include "vlic/server/scene_registry.h"

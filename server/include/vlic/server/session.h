@@ -6,7 +6,7 @@
 // scene loads and scene listing, which come back through SessionPort::poster().
 #pragma once
 
-#include "vlic/frame/render_service.h"
+#include "vlic/frame/render_job.h"
 #include "vlic/protocol/codec.h"
 #include "vlic/renderer/view_state.h"
 #include "vlic/server/metrics.h"
