@@ -177,6 +177,177 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
   return d;
 }
 
+// "field": an analytic field with its parameters, or a VDB file and its grids.
+void parse_field(const json& f, const std::filesystem::path& base_dir, FieldDesc& field) {
+  only_keys(f, "field", {"kind", "name", "params", "file", "grid", "voi_grid", "scalar_grid", "undefined_value"});
+  if (f.contains("kind")) field.kind = string(f["kind"], "field.kind");
+  if (field.kind == "analytic") {
+    for (const char* k : {"file", "grid", "voi_grid", "scalar_grid", "undefined_value"}) {
+      if (f.contains(k)) fail(std::string("field.") + k, "only for kind \"vdb\"");
+    }
+    if (f.contains("name")) field.name = string(f["name"], "field.name");
+    if (f.contains("params")) {
+      const json& p = f["params"];
+      if (!p.is_object()) fail("field.params", "must be an object of numbers");
+      for (const auto& [k, v] : p.items()) field.params[k] = number(v, "field.params." + k);
+    }
+    std::string why;
+    if (!flow::analytic_field(field.name, field.params, glm::dvec3(0.0), glm::dvec3(1.0), &why)) {
+      std::string names;
+      for (const auto& n : flow::analytic_field_names()) names += (names.empty() ? "" : ", ") + n;
+      const auto known = flow::analytic_field_names();
+      if (std::find(known.begin(), known.end(), field.name) == known.end()) {
+        fail("field.name", "unknown analytic field \"" + field.name + "\" (known: " + names + ")");
+      }
+      fail("field.params", why);
+    }
+  } else if (field.kind == "vdb") {
+    for (const char* k : {"name", "params"}) {
+      if (f.contains(k)) fail(std::string("field.") + k, "only for kind \"analytic\"");
+    }
+    if (!f.contains("file")) fail("field.file", "missing");
+    if (!f.contains("grid")) fail("field.grid", "missing");
+    field.file = base_dir / string(f["file"], "field.file");
+    field.grid = string(f["grid"], "field.grid");
+    if (f.contains("voi_grid")) field.voi_grid = string(f["voi_grid"], "field.voi_grid");
+    if (f.contains("scalar_grid")) {
+      field.scalar_grid = string(f["scalar_grid"], "field.scalar_grid");
+      // The name goes to clients as the field the voi and fusion messages name.
+      const std::string& g = field.scalar_grid;
+      const bool taken =
+          g == "lic" || g == "voi" || g == "speed" || g == "subsets" || g == "arrival_time" || g == "surface";
+      if (!is_valid_scene_name(g) || taken) {
+        fail("field.scalar_grid",
+             "must be a grid name of [A-Za-z0-9_-]{1,64} other than the volume names lic, "
+             "voi, speed, subsets, arrival_time and surface");
+      }
+    }
+    if (f.contains("undefined_value")) {
+      field.undefined_value = number(f["undefined_value"], "field.undefined_value");
+    }
+  } else {
+    fail("field.kind", "must be \"analytic\" or \"vdb\"");
+  }
+}
+
+// "resolution": the voxels of the LIC volume on each axis.
+void parse_resolution(const json& r, flow::Dims& resolution) {
+  if (!r.is_array() || r.size() != 3) fail("resolution", "must be an array of 3 integers");
+  int d[3];
+  for (int a = 0; a < 3; ++a) {
+    const std::string p = "resolution[" + std::to_string(a) + "]";
+    if (!r[a].is_number_integer()) fail(p, "must be an integer");
+    const auto v = r[a].get<std::int64_t>();
+    if (v < 1 || v > flow::kMaxAxisVoxels) {
+      fail(p, "is " + std::to_string(v) + ", must be in [1, " + std::to_string(flow::kMaxAxisVoxels) + "]");
+    }
+    d[a] = static_cast<int>(v);
+  }
+  resolution = {d[0], d[1], d[2]};
+  try {
+    flow::check_dims(resolution);
+  } catch (const std::invalid_argument& e) {
+    fail("resolution", e.what());
+  }
+}
+
+// "box": the world box of the volumes; it replaces a VDB field's own.
+void parse_box(const json& b, SceneDesc& s) {
+  only_keys(b, "box", {"min", "max"});
+  if (b.contains("min")) s.box_min = vec3(b["min"], "box.min");
+  if (b.contains("max")) s.box_max = vec3(b["max"], "box.max");
+  for (int a = 0; a < 3; ++a) {
+    if (!(s.box_max[a] > s.box_min[a])) fail("box", "max must exceed min on every axis");
+  }
+  s.box_given = true;
+}
+
+// "lic": the method and its options.
+void parse_lic(const json& l, LicDesc& lic) {
+  only_keys(l, "lic",
+            {"method", "integrator", "length_voxels", "step_voxels", "critical_speed_rel", "tolerance", "min_hits",
+             "extension"});
+  flow::LicOptions& o = lic.options;
+  if (l.contains("method")) {
+    lic.method = string(l["method"], "lic.method");
+    if (lic.method != "direct" && lic.method != "fast") fail("lic.method", "must be \"direct\" or \"fast\"");
+  }
+  if (l.contains("integrator")) {
+    const std::string i = string(l["integrator"], "lic.integrator");
+    if (i == "rk4")
+      o.integrator = flow::Integrator::kRk4;
+    else if (i == "dp54")
+      o.integrator = flow::Integrator::kDp54;
+    else
+      fail("lic.integrator", "must be \"rk4\" or \"dp54\"");
+  }
+  if (l.contains("length_voxels")) {
+    o.length_voxels = static_cast<float>(number_in(l["length_voxels"], "lic.length_voxels", 0.0, 512.0, true));
+  }
+  if (l.contains("step_voxels")) {
+    o.step_voxels = static_cast<float>(number_in(l["step_voxels"], "lic.step_voxels", 0.0, 4.0, true));
+  }
+  if (l.contains("critical_speed_rel")) {
+    o.critical_speed_rel =
+        static_cast<float>(number_in(l["critical_speed_rel"], "lic.critical_speed_rel", 0.0, 0.999999, false));
+  }
+  if (l.contains("tolerance")) {
+    o.dp54.atol = o.dp54.rtol = number_in(l["tolerance"], "lic.tolerance", 0.0, 1.0, true);
+  }
+  if (l.contains("min_hits")) {
+    o.min_hits = static_cast<int>(number_in(l["min_hits"], "lic.min_hits", 1, 64, false));
+  }
+  if (l.contains("extension")) {
+    o.extension = static_cast<float>(number_in(l["extension"], "lic.extension", 0, 64, false));
+  }
+}
+
+// "noise": the input texture of the LIC.
+void parse_noise(const json& n, NoiseDesc& noise) {
+  only_keys(n, "noise", {"kind", "seed", "density", "spot_radius", "levels"});
+  if (n.contains("kind")) noise.kind = string(n["kind"], "noise.kind");
+  if (noise.kind != "white" && noise.kind != "sparse") fail("noise.kind", "must be \"white\" or \"sparse\"");
+  if (n.contains("seed")) {
+    if (!n["seed"].is_number_unsigned()) fail("noise.seed", "must be a non-negative integer");
+    noise.seed = n["seed"].get<std::uint64_t>();
+  }
+  if (n.contains("density")) noise.density = number_in(n["density"], "noise.density", 0.0, 1.0, true);
+  if (n.contains("spot_radius")) {
+    noise.spot_radius = number_in(n["spot_radius"], "noise.spot_radius", 0.5, 16.0, false);
+  }
+  if (n.contains("levels")) {
+    if (!n["levels"].is_number_integer()) fail("noise.levels", "must be an integer");
+    noise.levels = static_cast<int>(number_in(n["levels"], "noise.levels", 2, 256, false));
+  }
+}
+
+// "voi": the scalar and range of the volume of interest; a grid of its own only for a
+// VDB field, so after "field".
+void parse_voi(const json& v, const std::string& field_kind, VoiDesc& voi) {
+  only_keys(v, "voi", {"scalar", "min", "max"});
+  if (!v.contains("scalar")) fail("voi.scalar", "missing");
+  voi.scalar = string(v["scalar"], "voi.scalar");
+  if (voi.scalar != "speed" && field_kind != "vdb") {
+    fail("voi.scalar", "must be \"speed\" (or, for a VDB field, the name of a float grid in its file)");
+  }
+  if (voi.scalar.empty()) fail("voi.scalar", "must not be empty");
+  if (v.contains("min")) voi.min = number(v["min"], "voi.min");
+  if (v.contains("max")) voi.max = number(v["max"], "voi.max");
+  if (!(voi.max >= voi.min)) fail("voi", "max must not be below min");
+}
+
+// "view": the initial camera.
+void parse_view(const json& v, ViewDesc& view) {
+  only_keys(v, "view", {"eye", "target", "up", "fov_deg", "preset"});
+  view.eye_given = v.contains("eye");
+  view.target_given = v.contains("target");
+  if (view.eye_given) view.eye = vec3(v["eye"], "view.eye");
+  if (view.target_given) view.target = vec3(v["target"], "view.target");
+  if (v.contains("up")) view.up = vec3(v["up"], "view.up");
+  if (v.contains("fov_deg")) view.fov_deg = number_in(v["fov_deg"], "view.fov_deg", 0, 179, true);
+  if (v.contains("preset")) view.preset = string(v["preset"], "view.preset");
+}
+
 }  // namespace
 
 flow::Placement SceneDesc::placement() const {
@@ -209,169 +380,13 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin, const
   s.name = string(j["name"], "name");
   if (!is_valid_scene_name(s.name)) fail("name", "must match [A-Za-z0-9_-]{1,64}");
 
-  if (j.contains("field")) {
-    const json& f = j["field"];
-    only_keys(f, "field", {"kind", "name", "params", "file", "grid", "voi_grid", "scalar_grid", "undefined_value"});
-    if (f.contains("kind")) s.field.kind = string(f["kind"], "field.kind");
-    if (s.field.kind == "analytic") {
-      for (const char* k : {"file", "grid", "voi_grid", "scalar_grid", "undefined_value"}) {
-        if (f.contains(k)) fail(std::string("field.") + k, "only for kind \"vdb\"");
-      }
-      if (f.contains("name")) s.field.name = string(f["name"], "field.name");
-      if (f.contains("params")) {
-        const json& p = f["params"];
-        if (!p.is_object()) fail("field.params", "must be an object of numbers");
-        for (const auto& [k, v] : p.items()) s.field.params[k] = number(v, "field.params." + k);
-      }
-      std::string why;
-      if (!flow::analytic_field(s.field.name, s.field.params, glm::dvec3(0.0), glm::dvec3(1.0), &why)) {
-        std::string names;
-        for (const auto& n : flow::analytic_field_names()) names += (names.empty() ? "" : ", ") + n;
-        const auto known = flow::analytic_field_names();
-        if (std::find(known.begin(), known.end(), s.field.name) == known.end()) {
-          fail("field.name", "unknown analytic field \"" + s.field.name + "\" (known: " + names + ")");
-        }
-        fail("field.params", why);
-      }
-    } else if (s.field.kind == "vdb") {
-      for (const char* k : {"name", "params"}) {
-        if (f.contains(k)) fail(std::string("field.") + k, "only for kind \"analytic\"");
-      }
-      if (!f.contains("file")) fail("field.file", "missing");
-      if (!f.contains("grid")) fail("field.grid", "missing");
-      s.field.file = base_dir / string(f["file"], "field.file");
-      s.field.grid = string(f["grid"], "field.grid");
-      if (f.contains("voi_grid")) s.field.voi_grid = string(f["voi_grid"], "field.voi_grid");
-      if (f.contains("scalar_grid")) {
-        s.field.scalar_grid = string(f["scalar_grid"], "field.scalar_grid");
-        // The name goes to clients as the field the voi and fusion messages name.
-        const std::string& g = s.field.scalar_grid;
-        const bool taken =
-            g == "lic" || g == "voi" || g == "speed" || g == "subsets" || g == "arrival_time" || g == "surface";
-        if (!is_valid_scene_name(g) || taken) {
-          fail("field.scalar_grid",
-               "must be a grid name of [A-Za-z0-9_-]{1,64} other than the volume names lic, "
-               "voi, speed, subsets, arrival_time and surface");
-        }
-      }
-      if (f.contains("undefined_value")) {
-        s.field.undefined_value = number(f["undefined_value"], "field.undefined_value");
-      }
-    } else {
-      fail("field.kind", "must be \"analytic\" or \"vdb\"");
-    }
-  }
-  if (j.contains("resolution")) {
-    const json& r = j["resolution"];
-    if (!r.is_array() || r.size() != 3) fail("resolution", "must be an array of 3 integers");
-    int d[3];
-    for (int a = 0; a < 3; ++a) {
-      const std::string p = "resolution[" + std::to_string(a) + "]";
-      if (!r[a].is_number_integer()) fail(p, "must be an integer");
-      const auto v = r[a].get<std::int64_t>();
-      if (v < 1 || v > flow::kMaxAxisVoxels) {
-        fail(p, "is " + std::to_string(v) + ", must be in [1, " + std::to_string(flow::kMaxAxisVoxels) + "]");
-      }
-      d[a] = static_cast<int>(v);
-    }
-    s.resolution = {d[0], d[1], d[2]};
-    try {
-      flow::check_dims(s.resolution);
-    } catch (const std::invalid_argument& e) {
-      fail("resolution", e.what());
-    }
-  }
-  if (j.contains("box")) {
-    const json& b = j["box"];
-    only_keys(b, "box", {"min", "max"});
-    if (b.contains("min")) s.box_min = vec3(b["min"], "box.min");
-    if (b.contains("max")) s.box_max = vec3(b["max"], "box.max");
-    for (int a = 0; a < 3; ++a) {
-      if (!(s.box_max[a] > s.box_min[a])) fail("box", "max must exceed min on every axis");
-    }
-    s.box_given = true;
-  }
-  if (j.contains("lic")) {
-    const json& l = j["lic"];
-    only_keys(l, "lic",
-              {"method", "integrator", "length_voxels", "step_voxels", "critical_speed_rel", "tolerance", "min_hits",
-               "extension"});
-    flow::LicOptions& o = s.lic.options;
-    if (l.contains("method")) {
-      s.lic.method = string(l["method"], "lic.method");
-      if (s.lic.method != "direct" && s.lic.method != "fast") fail("lic.method", "must be \"direct\" or \"fast\"");
-    }
-    if (l.contains("integrator")) {
-      const std::string i = string(l["integrator"], "lic.integrator");
-      if (i == "rk4")
-        o.integrator = flow::Integrator::kRk4;
-      else if (i == "dp54")
-        o.integrator = flow::Integrator::kDp54;
-      else
-        fail("lic.integrator", "must be \"rk4\" or \"dp54\"");
-    }
-    if (l.contains("length_voxels")) {
-      o.length_voxels = static_cast<float>(number_in(l["length_voxels"], "lic.length_voxels", 0.0, 512.0, true));
-    }
-    if (l.contains("step_voxels")) {
-      o.step_voxels = static_cast<float>(number_in(l["step_voxels"], "lic.step_voxels", 0.0, 4.0, true));
-    }
-    if (l.contains("critical_speed_rel")) {
-      o.critical_speed_rel =
-          static_cast<float>(number_in(l["critical_speed_rel"], "lic.critical_speed_rel", 0.0, 0.999999, false));
-    }
-    if (l.contains("tolerance")) {
-      o.dp54.atol = o.dp54.rtol = number_in(l["tolerance"], "lic.tolerance", 0.0, 1.0, true);
-    }
-    if (l.contains("min_hits")) {
-      o.min_hits = static_cast<int>(number_in(l["min_hits"], "lic.min_hits", 1, 64, false));
-    }
-    if (l.contains("extension")) {
-      o.extension = static_cast<float>(number_in(l["extension"], "lic.extension", 0, 64, false));
-    }
-  }
-  if (j.contains("noise")) {
-    const json& n = j["noise"];
-    only_keys(n, "noise", {"kind", "seed", "density", "spot_radius", "levels"});
-    if (n.contains("kind")) s.noise.kind = string(n["kind"], "noise.kind");
-    if (s.noise.kind != "white" && s.noise.kind != "sparse") fail("noise.kind", "must be \"white\" or \"sparse\"");
-    if (n.contains("seed")) {
-      if (!n["seed"].is_number_unsigned()) fail("noise.seed", "must be a non-negative integer");
-      s.noise.seed = n["seed"].get<std::uint64_t>();
-    }
-    if (n.contains("density")) s.noise.density = number_in(n["density"], "noise.density", 0.0, 1.0, true);
-    if (n.contains("spot_radius")) {
-      s.noise.spot_radius = number_in(n["spot_radius"], "noise.spot_radius", 0.5, 16.0, false);
-    }
-    if (n.contains("levels")) {
-      if (!n["levels"].is_number_integer()) fail("noise.levels", "must be an integer");
-      s.noise.levels = static_cast<int>(number_in(n["levels"], "noise.levels", 2, 256, false));
-    }
-  }
-  if (j.contains("voi")) {
-    const json& v = j["voi"];
-    only_keys(v, "voi", {"scalar", "min", "max"});
-    if (!v.contains("scalar")) fail("voi.scalar", "missing");
-    s.voi.scalar = string(v["scalar"], "voi.scalar");
-    if (s.voi.scalar != "speed" && s.field.kind != "vdb") {
-      fail("voi.scalar", "must be \"speed\" (or, for a VDB field, the name of a float grid in its file)");
-    }
-    if (s.voi.scalar.empty()) fail("voi.scalar", "must not be empty");
-    if (v.contains("min")) s.voi.min = number(v["min"], "voi.min");
-    if (v.contains("max")) s.voi.max = number(v["max"], "voi.max");
-    if (!(s.voi.max >= s.voi.min)) fail("voi", "max must not be below min");
-  }
-  if (j.contains("view")) {
-    const json& v = j["view"];
-    only_keys(v, "view", {"eye", "target", "up", "fov_deg", "preset"});
-    s.view.eye_given = v.contains("eye");
-    s.view.target_given = v.contains("target");
-    if (s.view.eye_given) s.view.eye = vec3(v["eye"], "view.eye");
-    if (s.view.target_given) s.view.target = vec3(v["target"], "view.target");
-    if (v.contains("up")) s.view.up = vec3(v["up"], "view.up");
-    if (v.contains("fov_deg")) s.view.fov_deg = number_in(v["fov_deg"], "view.fov_deg", 0, 179, true);
-    if (v.contains("preset")) s.view.preset = string(v["preset"], "view.preset");
-  }
+  if (j.contains("field")) parse_field(j["field"], base_dir, s.field);
+  if (j.contains("resolution")) parse_resolution(j["resolution"], s.resolution);
+  if (j.contains("box")) parse_box(j["box"], s);
+  if (j.contains("lic")) parse_lic(j["lic"], s.lic);
+  if (j.contains("noise")) parse_noise(j["noise"], s.noise);
+  if (j.contains("voi")) parse_voi(j["voi"], s.field.kind, s.voi);
+  if (j.contains("view")) parse_view(j["view"], s.view);
   if (j.contains("time_surfaces")) s.time_surfaces = parse_time_surfaces(j["time_surfaces"]);
   return s;
 }
