@@ -245,7 +245,8 @@ std::string viewer_url(const std::string& host, std::uint16_t port, const std::s
   return "http://" + h + ":" + std::to_string(port) + "/#token=" + t;
 }
 
-int cmd_serve(const ServeArgs& a) {
+// --listen HOST:PORT and the limits of `a`, as the server takes them.
+server::ServerOptions server_options(const ServeArgs& a) {
   const auto colon = a.listen.rfind(':');
   if (colon == std::string::npos) throw std::runtime_error("--listen must be HOST:PORT");
   server::ServerOptions so;
@@ -277,69 +278,83 @@ int cmd_serve(const ServeArgs& a) {
         "render",
         so.host);
   }
+  return so;
+}
 
-  server::SceneRegistry scenes(a.scenes, a.cache, static_cast<std::size_t>(a.keep_scenes));
-  so.scene = scenes.load_now(a.scene, progress_printer());
-  so.scenes = &scenes;
+// --egl-devices: "all" or a list such as 0,2.
+std::vector<int> egl_device_ids(const std::string& list) {
+  std::vector<int> ids;
+  if (list == "all") {
+    for (int i = 0; i < renderer::egl_device_count(); ++i) ids.push_back(i);
+    return ids;
+  }
+  std::stringstream ss(list);
+  for (std::string part; std::getline(ss, part, ',');) {
+    std::size_t used = 0;
+    int id = -1;
+    try {
+      id = std::stoi(part, &used);
+    } catch (const std::exception&) {
+    }
+    if (id < 0 || used != part.size())
+      throw std::runtime_error("--egl-devices: \"" + part + "\" is not a device index");
+    ids.push_back(id);
+  }
+  return ids;
+}
 
+// One render thread per EGL device: --egl-devices all (or a list), else the one device.
+std::vector<std::unique_ptr<frame::RenderService>> make_render_services(const ServeArgs& a, int max_image_size) {
   frame::RenderServiceOptions ro;
-  ro.max_image_size = so.session.limits.max_image_size;
+  ro.max_image_size = max_image_size;
   ro.table_fetch = a.table_fetch;
   ro.ray_volume_layout = a.ray_volume_layout;
-  // One render thread per EGL device: --egl-devices all (or a list), else the one device.
   std::vector<std::unique_ptr<frame::RenderService>> services;
-  if (!a.egl_devices.empty()) {
-    std::vector<int> ids;
-    if (a.egl_devices == "all") {
-      for (int i = 0; i < renderer::egl_device_count(); ++i) ids.push_back(i);
-    } else {
-      std::stringstream ss(a.egl_devices);
-      for (std::string part; std::getline(ss, part, ',');) {
-        std::size_t used = 0;
-        int id = -1;
-        try {
-          id = std::stoi(part, &used);
-        } catch (const std::exception&) {
-        }
-        if (id < 0 || used != part.size())
-          throw std::runtime_error("--egl-devices: \"" + part + "\" is not a device index");
-        ids.push_back(id);
-      }
-    }
-    for (const int id : ids) {
-      ro.egl.device = id;
-      ro.egl.allow_surfaceless = false;
-      try {
-        services.push_back(std::make_unique<frame::RenderService>(ro));
-      } catch (const std::exception& e) {
-        spdlog::warn("EGL device {}: left out: {}", id, e.what());
-      }
-    }
-    // Software rasterisers only where there is no GPU: a session on llvmpipe beside a GPU
-    // would be served many times slower than the others.
-    const auto software = [](const frame::RenderService& r) {
-      const std::string& n = r.gl_info().renderer;
-      return n.find("llvmpipe") != std::string::npos || n.find("softpipe") != std::string::npos;
-    };
-    if (std::any_of(services.begin(), services.end(), [&](const auto& r) { return !software(*r); })) {
-      std::erase_if(services, [&](const auto& r) { return software(*r); });
-    }
-    if (services.empty()) throw std::runtime_error("--egl-devices " + a.egl_devices + ": no device made a context");
-  } else {
+  if (a.egl_devices.empty()) {
     ro.egl.device = a.egl_device;
     services.push_back(std::make_unique<frame::RenderService>(ro));
+    return services;
   }
+  for (const int id : egl_device_ids(a.egl_devices)) {
+    ro.egl.device = id;
+    ro.egl.allow_surfaceless = false;
+    try {
+      services.push_back(std::make_unique<frame::RenderService>(ro));
+    } catch (const std::exception& e) {
+      spdlog::warn("EGL device {}: left out: {}", id, e.what());
+    }
+  }
+  // Software rasterisers only where there is no GPU: a session on llvmpipe beside a GPU
+  // would be served many times slower than the others.
+  const auto software = [](const frame::RenderService& r) {
+    const std::string& n = r.gl_info().renderer;
+    return n.find("llvmpipe") != std::string::npos || n.find("softpipe") != std::string::npos;
+  };
+  if (std::any_of(services.begin(), services.end(), [&](const auto& r) { return !software(*r); })) {
+    std::erase_if(services, [&](const auto& r) { return software(*r); });
+  }
+  if (services.empty()) throw std::runtime_error("--egl-devices " + a.egl_devices + ": no device made a context");
+  return services;
+}
+
+// The render pool's backends: each render thread logged, with the first scene preloaded.
+std::vector<frame::RenderBackend*> preload_scene(const std::vector<std::unique_ptr<frame::RenderService>>& services,
+                                                 const std::shared_ptr<const frame::LoadedScene>& scene) {
   std::vector<frame::RenderBackend*> backends;
   for (const auto& r : services) {
     const auto& gl = r->gl_info();
     spdlog::info("render thread {}: GL vendor \"{}\", renderer \"{}\", version \"{}\" (EGL {}); tables {}",
                  backends.size(), gl.vendor, gl.renderer, gl.version, gl.platform,
                  r->texel_table_fetch() ? "by texelFetch" : "filtered");
-    r->preload(so.scene);
+    r->preload(scene);
     backends.push_back(r.get());
   }
-  frame::RenderPool render(backends);
+  return backends;
+}
 
+// The access token into `so`: read from --token-file (or the port's default file), or
+// written there new. Returns the file.
+fs::path load_token(const ServeArgs& a, server::ServerOptions& so) {
   const fs::path token_file =
       !a.token_file.empty() ? fs::path(a.token_file)
       : so.port != 0        ? server::default_token_file(so.port)
@@ -348,7 +363,25 @@ int cmd_serve(const ServeArgs& a) {
   so.session.token = server::load_or_create_token(token_file, &created);
   // The token is never logged: only where it is.
   spdlog::info("access token {} {}", created ? "written to" : "read from", token_file.string());
+  return token_file;
+}
 
+// The addresses to open, at the port bound (--listen's may be 0).
+void print_urls(const server::ServerOptions& so, std::uint16_t port, const fs::path& token_file) {
+  const std::string base = so.host + ":" + std::to_string(port);
+  std::cout << "vlic-server: listening on http://" << base << " (WebSocket ws://" << base << "/ws), token file "
+            << token_file.string() << std::endl;
+  std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base << "/ws --token-file "
+            << token_file.string() << " -o frame.png" << std::endl;
+  // The viewer's address carries the token in its fragment, which a browser never sends
+  // in a request: it reaches no log, and the page drops it from the address bar at once.
+  // Printed, never logged (the log may be collected; this line is for the user).
+  std::cout << "vlic-server: open " << viewer_url(so.host, port, so.session.token) << std::endl;
+}
+
+// Serves until a signal stops the server, then stops the scene loads and render threads.
+int run_server(const server::ServerOptions& so, frame::RenderPool& render, server::SceneRegistry& scenes,
+               std::vector<std::unique_ptr<frame::RenderService>>& services, const fs::path& token_file) {
   // Whatever ends serving (a signal, or an exception), the scene loads' and the render and
   // encoder threads' callbacks post into the server's io_context: those threads stop
   // before it is destroyed.
@@ -363,21 +396,26 @@ int cmd_serve(const ServeArgs& a) {
   };
   server::Server srv(so, render);
   const StopFirst stop_first{scenes, services};
-  const std::string base = so.host + ":" + std::to_string(srv.port());
-  std::cout << "vlic-server: listening on http://" << base << " (WebSocket ws://" << base << "/ws), token file "
-            << token_file.string() << std::endl;
-  std::cout << "vlic-server: fetch a frame with: build/bin/vlic frame --url ws://" << base << "/ws --token-file "
-            << token_file.string() << " -o frame.png" << std::endl;
-  // The viewer's address carries the token in its fragment, which a browser never sends
-  // in a request: it reaches no log, and the page drops it from the address bar at once.
-  // Printed, never logged (the log may be collected; this line is for the user).
-  std::cout << "vlic-server: open " << viewer_url(so.host, srv.port(), so.session.token) << std::endl;
+  print_urls(so, srv.port(), token_file);
   srv.run();
   stop_first();
   std::uint64_t frames = 0;
   for (const auto& r : services) frames += r->frames_rendered();
   spdlog::info("stopped after {} frames", frames);
   return 0;
+}
+
+// The scene registry, render threads and pool outlive the server that run_server makes.
+int cmd_serve(const ServeArgs& a) {
+  server::ServerOptions so = server_options(a);
+  server::SceneRegistry scenes(a.scenes, a.cache, static_cast<std::size_t>(a.keep_scenes));
+  so.scene = scenes.load_now(a.scene, progress_printer());
+  so.scenes = &scenes;
+  std::vector<std::unique_ptr<frame::RenderService>> services =
+      make_render_services(a, so.session.limits.max_image_size);
+  frame::RenderPool render(preload_scene(services, so.scene));
+  const fs::path token_file = load_token(a, so);
+  return run_server(so, render, scenes, services, token_file);
 }
 
 }  // namespace
