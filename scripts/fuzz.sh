@@ -5,7 +5,7 @@
 # crashes. A crash's input is left in BUILD/fuzz-out/NAME/ (crash-*, leak-*, timeout-*, oom-*).
 #
 # Usage: scripts/fuzz.sh [--seconds N] [--runs N] [--target NAME]... [--summary FILE]
-#                        [--build-dir DIR] [--jobs N] [--workers N]
+#                        [--build-dir DIR] [--jobs N] [--workers N] [--parallel N]
 #   --seconds N     time per target (default 60)
 #   --runs N        also stop a target after N executions, split evenly over its workers
 #                   (whichever of the two comes first; default no count)
@@ -15,6 +15,7 @@
 #   --jobs N        build jobs (default nproc)
 #   --workers N     fuzzing processes per target at once, sharing its corpus (default 1);
 #                   executions are summed over them
+#   --parallel N    targets fuzzed at once (default 1); their lines still print in order
 # Exit status: 0 no crash; 1 a crash or a failed build or run; 2 bad usage; 77 (ctest's
 # skip) when clang or libFuzzer's runtime is missing. A crash is never 77, although that
 # is libFuzzer's own exit status for one.
@@ -26,6 +27,7 @@ summary=""
 build=build-fuzz
 jobs="$(nproc)"
 workers=1
+parallel=1
 runs=""
 targets=()
 while [ $# -gt 0 ]; do
@@ -37,17 +39,21 @@ while [ $# -gt 0 ]; do
     --jobs) jobs="$2"; shift 2 ;;
     --workers) workers="$2"; shift 2 ;;
     --runs) runs="$2"; shift 2 ;;
+    --parallel) parallel="$2"; shift 2 ;;
     -h | --help) sed -n '2,/^set /{/^#/p}' "$0"; exit 0 ;;
     *) echo "fuzz: unknown argument: $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 case "$seconds" in '' | *[!0-9]*) echo "fuzz: --seconds needs a whole number" >&2; exit 2 ;; esac
 case "$workers" in '' | 0 | *[!0-9]*) echo "fuzz: --workers needs a whole number above 0" >&2; exit 2 ;; esac
+case "$parallel" in '' | *[!0-9]*) echo "fuzz: --parallel needs a whole number above 0" >&2; exit 2 ;; esac
 case "$runs" in '' ) ;; *[!0-9]*) echo "fuzz: --runs needs a whole number above 0" >&2; exit 2 ;; esac
 # Decimal, whatever leading zeros (bash would read 010 as octal, and JSON refuses it).
 seconds=$((10#$seconds))
 workers=$((10#$workers))
+parallel=$((10#$parallel))
 [ "$workers" -gt 0 ] || { echo "fuzz: --workers needs a whole number above 0" >&2; exit 2; }
+[ "$parallel" -gt 0 ] || { echo "fuzz: --parallel needs a whole number above 0" >&2; exit 2; }
 if [ -n "$runs" ]; then
   runs=$((10#$runs))
   [ "$runs" -gt 0 ] || { echo "fuzz: --runs needs a whole number above 0" >&2; exit 2; }
@@ -96,24 +102,26 @@ max_len_of() {
 }
 
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1}"
-failed=0
-json_rows=()
-for t in "${targets[@]}"; do
-  bin="$build/bin/$t"
-  out="$build/fuzz-out/$t"
-  if [ ! -x "$bin" ]; then
-    echo "fuzz: $t: no such target ($bin)" >&2
-    failed=1
-    continue
-  fi
+# Fuzzes target $1 and leaves in its output folder: `line` (its line of figures), `row`
+# (its JSON row), `rc` (0, or the exit status of a failed run) and `err` (why it failed).
+fuzz_one() {
+  local t="$1"
+  local bin="$build/bin/$t"
+  local out="$build/fuzz-out/$t"
   rm -rf "$out"
   mkdir -p "$out/corpus"
+  if [ ! -x "$bin" ]; then
+    echo "fuzz: $t: no such target ($bin)" >"$out/err"
+    echo 1 >"$out/rc"
+    return
+  fi
   if [ -d "tests/fuzz/corpus/$t" ]; then cp -R "tests/fuzz/corpus/$t/." "$out/corpus/"; fi
-  args=(-max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len="$(max_len_of "$t")"
+  local args=(-max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len="$(max_len_of "$t")"
         -print_final_stats=1 -artifact_prefix="$out/")
   if [ -f "tests/fuzz/$t.dict" ]; then args+=(-dict="tests/fuzz/$t.dict"); fi
   if [ -n "$runs" ]; then args+=(-runs=$(((runs + workers - 1) / workers))); fi
-  asan_options="${ASAN_OPTIONS:-}"
+  local asan_options="${ASAN_OPTIONS:-}" start rc=0 pids=() w log p wrc elapsed execs rss units artifacts crashes rate
+  local names
   if [ "$t" = fuzz_vdb ]; then
     # OpenVDB's errors happen in read_vdb_file's child, where they are contained: libFuzzer
     # must not take the child's huge malloc for this process's (its malloc limit is the
@@ -128,8 +136,6 @@ for t in "${targets[@]}"; do
     asan_options="${ASAN_OPTIONS:-symbolize=0:max_allocation_size_mb=512:quarantine_size_mb=32}"
   fi
   start=$(date +%s.%N)
-  rc=0
-  pids=()
   for w in $(seq 1 "$workers"); do
     log="$out/log"
     [ "$workers" -gt 1 ] && log="$out/log.$w"
@@ -152,15 +158,41 @@ for t in "${targets[@]}"; do
   crashes=$(printf '%s' "$artifacts" | grep -c . || true)
   rate=$(awk -v n="$execs" -v s="$elapsed" 'BEGIN { printf "%d", (s > 0 ? n / s : 0) }')
   printf 'fuzz: %-14s %10d executions in %6s s (%d/s), %d crashes, %d corpus units, %d MB peak\n' \
-    "$t" "$execs" "$elapsed" "$rate" "$crashes" "$units" "$rss"
+    "$t" "$execs" "$elapsed" "$rate" "$crashes" "$units" "$rss" >"$out/line"
   if [ "$rc" -ne 0 ]; then
-    failed=1
-    echo "fuzz: $t: FAILED (exit status $rc): $out/log, input: ${artifacts:-none saved}" >&2
-    grep -m 1 -E 'ERROR: |runtime error|fuzz property failed|deadly signal' "$out/log" >&2 || true
+    {
+      echo "fuzz: $t: FAILED (exit status $rc): $out/log, input: ${artifacts:-none saved}"
+      grep -m 1 -E 'ERROR: |runtime error|fuzz property failed|deadly signal' "$out/log" || true
+    } >"$out/err"
   fi
   names=$(printf '%s' "$artifacts" | awk 'NF { printf "%s\"%s\"", (n++ ? ", " : ""), $0 }')
-  json_rows+=("    {\"target\": \"$t\", \"executions\": $execs, \"seconds\": $elapsed, \"exec_per_s\": $rate, \
-\"crashes\": $crashes, \"exit_status\": $rc, \"corpus_units\": $units, \"peak_rss_mb\": $rss, \"artifacts\": [$names]}")
+  echo "    {\"target\": \"$t\", \"executions\": $execs, \"seconds\": $elapsed, \"exec_per_s\": $rate, \
+\"crashes\": $crashes, \"exit_status\": $rc, \"corpus_units\": $units, \"peak_rss_mb\": $rss, \"artifacts\": [$names]}" \
+    >"$out/row"
+  echo "$rc" >"$out/rc"
+}
+
+# At most $parallel targets at once; each target's line is printed in the order given.
+running=0
+for t in "${targets[@]}"; do
+  if [ "$running" -ge "$parallel" ]; then
+    wait -n || true
+    running=$((running - 1))
+  fi
+  fuzz_one "$t" &
+  running=$((running + 1))
+done
+wait || true
+failed=0
+json_rows=()
+for t in "${targets[@]}"; do
+  out="$build/fuzz-out/$t"
+  [ -f "$out/line" ] && cat "$out/line"
+  if [ "$(cat "$out/rc" 2>/dev/null || echo 1)" -ne 0 ]; then
+    failed=1
+    cat "$out/err" >&2 2>/dev/null || echo "fuzz: $t: FAILED (no result)" >&2
+  fi
+  [ -f "$out/row" ] && json_rows+=("$(cat "$out/row")")
 done
 
 if [ -n "$summary" ]; then
@@ -172,6 +204,7 @@ if [ -n "$summary" ]; then
     echo "  \"cores\": $(nproc),"
     echo "  \"seconds_per_target\": $seconds,"
     echo "  \"workers_per_target\": $workers,"
+    echo "  \"targets_at_once\": $parallel,"
     echo "  \"runs_per_target\": ${runs:-0},"
     echo "  \"targets\": ["
     for i in "${!json_rows[@]}"; do
