@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <cstddef>
 #include <stdexcept>
 
 namespace vlic::frame {
@@ -85,7 +86,9 @@ std::vector<std::uint8_t> write_png(const std::uint8_t* pixels, int width, int h
     // avail_out > 0: the flush is complete (zlib returns Z_OK with output pending when
     // the buffer fills, which deflateBound rules out).
     if (r != (s == n - 1 ? Z_STREAM_END : Z_OK) || z.avail_in != 0 || z.avail_out == 0) failed = true;
-    st.deflated.resize(st.deflated.size() - z.avail_out);
+    // Shrinks to what zlib wrote (never grows: GCC's -Wstringop-overflow under ASan took a
+    // resize here for one that might).
+    st.deflated.erase(st.deflated.end() - static_cast<std::ptrdiff_t>(z.avail_out), st.deflated.end());
     deflateEnd(&z);
   });
   if (failed) throw std::runtime_error("write_png: zlib failed");
