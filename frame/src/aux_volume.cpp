@@ -2,6 +2,8 @@
 
 #include "vlic/flow/field.h"
 
+#include <glm/geometric.hpp>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -100,6 +102,13 @@ renderer::GpuVolume upload_scene_volume(renderer::VolumeRenderer& r, const scene
   r.upload_subsets(v, t.subsets);  // the scene's own (Lagrangian or Eulerian) subsets
   r.upload_arrival(v, t.tau, tau_max);
   return v;
+}
+
+scene::ClipVolume clip_volume_of(const scene::Bundle& bundle, const ClipVolumeKey& key) {
+  if (!bundle.time) throw ViewError("clip_geometry: this scene has no time surfaces");
+  const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
+  return key.box ? scene::box_clip_volume(*bundle.time, key.first, bundle.placement, glm::length(size))
+                 : scene::clip_volume(*bundle.time, key.first, key.width, glm::length(size));
 }
 
 }  // namespace vlic::frame

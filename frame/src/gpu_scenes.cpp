@@ -1,9 +1,6 @@
 #include "gpu_scenes.h"
 
 #include "vlic/frame/aux_volume.h"
-#include "vlic/scene/time_volume.h"
-
-#include <glm/geometric.hpp>
 
 #include <algorithm>
 #include <iterator>
@@ -12,11 +9,7 @@
 namespace vlic::frame {
 
 std::shared_ptr<const flow::TriMesh> build_clip_mesh(const scene::Bundle& bundle, const ClipVolumeKey& key) {
-  if (!bundle.time) throw ViewError("clip_geometry: this scene has no time surfaces");
-  const glm::dvec3 size = glm::dvec3(bundle.lic8.dims().vec()) * bundle.placement.spacing;
-  scene::ClipVolume cv = key.box ? scene::box_clip_volume(*bundle.time, key.first, bundle.placement, glm::length(size))
-                                 : scene::clip_volume(*bundle.time, key.first, key.width, glm::length(size));
-  return std::make_shared<const flow::TriMesh>(std::move(cv.mesh));
+  return std::make_shared<const flow::TriMesh>(clip_volume_of(bundle, key).mesh);
 }
 
 GpuScenes::Scene& GpuScenes::acquire(const std::shared_ptr<const LoadedScene>& scene) {

@@ -311,11 +311,6 @@ std::uint64_t RenderService::frames_rendered() const {
   return frames_;
 }
 
-namespace {
-
-// One scene's GPU objects, kept while a job or a session holds the scene.
-}  // namespace
-
 void RenderService::run(std::promise<void>* started) {
   std::unique_ptr<renderer::EglContext> ctx;
   std::unique_ptr<renderer::VolumeRenderer> r;

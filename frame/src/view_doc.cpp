@@ -5,8 +5,8 @@
 namespace vlic::frame {
 
 bool view_doc_needs_field(const protocol::ViewDoc& doc) {
-  const bool surface = doc.surface && doc.surface->enabled;
-  return doc.vector_plane || doc.voi || doc.fusion || surface;
+  auto on = [](const auto& cmd) { return cmd && cmd->enabled; };
+  return on(doc.vector_plane) || on(doc.voi) || on(doc.fusion) || on(doc.surface);
 }
 
 RenderJob view_doc_job(std::shared_ptr<const LoadedScene> shared, const protocol::ViewDoc& doc, int max_image_size) {

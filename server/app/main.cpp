@@ -1,5 +1,6 @@
 // vlic-server: `serve` (the render server), `bake` (a scene into its bundle) and `render`
 // (one frame to a file, through the same frame path as `serve`). Parses, wires and runs.
+#include "vlic/frame/aux_volume.h"
 #include "vlic/frame/image_encode.h"
 #include "vlic/frame/loaded_scene.h"
 #include "vlic/frame/render_pool.h"
@@ -9,6 +10,7 @@
 #include "vlic/renderer/renderer.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/scene_desc.h"
+#include "vlic/scene/time_volume.h"
 #include "vlic/server/server.h"
 #include "vlic/server/token.h"
 
@@ -191,16 +193,27 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   frame::RenderService service(so);
   spdlog::info("GL: {} | {} (EGL {})", service.gl_info().renderer, service.gl_info().version,
                service.gl_info().platform);
-  const bool surface = job.surface_color.has_value();
-  const frame::EncodedFrame f = service.render_now(std::move(job));
-  if (f.arrows > 0 || doc.vector_plane) spdlog::info("arrow plot: {} arrows", f.arrows);
-  if (surface) spdlog::info("surface: {} triangles", scene->surface->indices.size() / 3);
-  if (f.stats.stencil_triangles > 0) {
-    spdlog::info("clip volume: {} triangles, {} stencil slices", f.stats.stencil_triangles, f.stats.stencil_slices);
+  if (job.clip_volume) {
+    // Built here rather than on the service's builder thread, to log its figures.
+    scene::ClipVolume cv = frame::clip_volume_of(*scene->bundle, *job.clip_volume);
+    const frame::ClipVolumeKey& k = *job.clip_volume;
+    const std::string what = k.box ? "the box behind surface " + std::to_string(k.first)
+                                   : "surfaces " + std::to_string(k.first) + ".." + std::to_string(k.first + k.width);
+    spdlog::info("clip volume: {}, {} triangles ({} before simplification; {})", what, cv.triangles_after,
+                 cv.triangles_before, cv.watertight.describe());
+    job.clip_mesh = std::make_shared<const flow::TriMesh>(std::move(cv.mesh));
   }
+  const bool arrows = job.arrows.has_value(), surface = job.surface_color.has_value();
+  frame::EncodedFrame f;
+  try {
+    f = service.render_now(std::move(job));
+  } catch (const frame::RenderFailed& e) {
+    throw std::runtime_error(e.failure.message);  // as the renderer said it, without the protocol's code
+  }
+  if (arrows) spdlog::info("arrow plot: {} arrows", f.arrows);
+  if (surface) spdlog::info("surface: {} triangles", scene->surface->indices.size() / 3);
   frame::write_encoded_file(f.bytes, out);
-  spdlog::info("wrote {} ({}x{}; render {:.1f} ms, encode {:.1f} ms)", out, f.width, f.height, f.render_ms,
-               f.encode_ms);
+  spdlog::info("wrote {} ({}x{})", out, f.width, f.height);
   return 0;
 }
 

@@ -46,6 +46,11 @@ TEST(ViewDoc, NeedsTheFieldOnlyForArrowsAuxAndSurface) {
     if (k == 1) e.fusion = protocol::FusionCmd{};
     if (k == 2) e.vector_plane = protocol::VectorPlaneCmd{};
     EXPECT_TRUE(frame::view_doc_needs_field(e)) << k;
+    // Switched off, none of them needs it (a VDB scene's field is a resample of seconds).
+    if (k == 0) e.voi->enabled = false;
+    if (k == 1) e.fusion->enabled = false;
+    if (k == 2) e.vector_plane->enabled = false;
+    EXPECT_FALSE(frame::view_doc_needs_field(e)) << k;
   }
 }
 

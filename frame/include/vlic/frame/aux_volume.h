@@ -10,6 +10,7 @@
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/field_source.h"
 #include "vlic/scene/surface.h"
+#include "vlic/scene/time_volume.h"
 
 #include <array>
 #include <cstdint>
@@ -51,6 +52,11 @@ struct AuxVolume {
 /// arrival-time textures; else the LIC alone.
 /// Call on the thread where the renderer's context is current.
 [[nodiscard]] renderer::GpuVolume upload_scene_volume(renderer::VolumeRenderer& r, const scene::Bundle& b);
+
+/// The closed time volume `key` of `bundle` (scene::clip_volume or box_clip_volume:
+/// joined, checked and simplified, with its figures). Throws ViewError when the bundle has
+/// no time surfaces.
+[[nodiscard]] scene::ClipVolume clip_volume_of(const scene::Bundle& bundle, const ClipVolumeKey& key);
 
 /// A closed time volume uploaded for stencil clipping (with its CPU copy, for slab sorting).
 [[nodiscard]] renderer::GpuMesh upload_clip_volume(renderer::VolumeRenderer& r, const flow::TriMesh& mesh);

@@ -11,7 +11,7 @@
 namespace vlic::frame {
 
 /// Whether `doc` needs the scene's vector field: for arrows, the aux volume (voi, fusion)
-/// or the surface. A one-frame render without them leaves the field unloaded.
+/// or the surface, each enabled. A one-frame render without them leaves the field unloaded.
 [[nodiscard]] bool view_doc_needs_field(const protocol::ViewDoc& doc);
 
 /// The job of `doc` for `scene`: a session's first view of it (the scene's camera and
