@@ -2,8 +2,8 @@
 # Builds vlic with AddressSanitizer and UndefinedBehaviorSanitizer (VLIC_WITH_SANITIZERS)
 # in build-asan/ and runs the unit, integration and numerics labels there: the libraries,
 # the tests and the real vlic-server and vlic that the integration tests start. A report
-# of either sanitizer fails its test. .ci/run runs it after scripts/test.sh, with warnings
-# as errors (VLIC_WERROR=ON); on 2 cores its build takes about 10 minutes.
+# of either sanitizer fails its test. Not part of .ci/run: on 2 cores its build took 840 s
+# and its tests 134 s in a fresh CI-like run, which took the whole run to 34 minutes.
 # Usage: scripts/sanitize.sh [ctest arguments...]   (always within -L 'unit|integration|numerics')
 # -O1 with line tables: about twice as fast to build as -O2 -g, with the stack traces'
 # lines kept. The benchmarks, the gl tests (Mesa's JIT code is not instrumented, and they
