@@ -77,6 +77,7 @@ target_compile_definitions(gl_render PRIVATE
 
 vlic_test(integration_server integration PER_SUITE TIMEOUT 300
           SOURCES integration/server_cli_test.cpp integration/sessions_test.cpp integration/scenes_test.cpp
+                  integration/server_fixture.cpp
                   unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
 target_compile_definitions(integration_server PRIVATE
@@ -87,7 +88,7 @@ add_dependencies(integration_server vlic-server vlic)
 # The threat matrix of docs/reliability.md: floods, hostile input, faults, against the real
 # server (the load rows' figures come from bench/reliability_bench, not from tests).
 vlic_test(reliability_server reliability PER_SUITE TIMEOUT 300
-          SOURCES reliability/flood_test.cpp reliability/threat_test.cpp unit/main.cpp
+          SOURCES reliability/flood_test.cpp reliability/threat_test.cpp integration/server_fixture.cpp unit/main.cpp
           LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
 target_include_directories(reliability_server PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/integration)
 target_compile_definitions(reliability_server PRIVATE
