@@ -3,6 +3,7 @@
 #include "fields.h"
 #include "json_reader.h"
 
+#include <array>
 #include <cstdint>
 #include <limits>
 #include <type_traits>
@@ -112,154 +113,198 @@ std::string encode_reply(const Reply& r) {
   return j.dump(-1, ' ', false, json::error_handler_t::replace);
 }
 
+namespace {
+
+// One reader per reply type, found through kReplyTypes by the type's name. A reader reads
+// the body from an ObjectReader whose path is "reply"; the fields it does not know are
+// left alone, since replies may grow fields in later servers.
+using ReplyReader = ReplyBody (*)(ObjectReader& r);
+
+ReplyBody read_welcome(ObjectReader& r) {
+  Welcome w;
+  if (r.has("protocol")) w.protocol = static_cast<int>(r.integer("protocol", 0, 1 << 20));
+  if (r.has("server")) w.server = r.string("server");
+  if (r.has("scene")) w.scene = r.string("scene");
+  return w;
+}
+
+ReplyBody read_ok(ObjectReader& r) {
+  Ok ok;
+  if (r.has("camera")) ok.camera = read_camera(r.get("camera"), "reply.camera", r.limits());
+  return ok;
+}
+
+ReplyBody read_bye(ObjectReader& r) {
+  return Bye{r.has("reason") ? r.string("reason") : ""};
+}
+
+ReplyBody read_progress(ObjectReader& r) {
+  Progress p;
+  p.stage = r.has("stage") ? r.string("stage") : "";
+  if (r.has("fraction")) p.fraction = r.number("fraction", 0.0, 1.0, false);
+  return p;
+}
+
+ReplyBody read_scene_list(ObjectReader& r) {
+  SceneList sl;
+  if (r.has("current")) sl.current = r.string("current");
+  if (!r.has("scenes")) return sl;
+  const json& a = r.get("scenes");
+  if (!a.is_array() || a.size() > 4096) refuse("reply.scenes", "not an array of at most 4096 scenes");
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const std::string pi = "reply.scenes[" + std::to_string(i) + "]";
+    if (!a[i].is_object()) refuse(pi, "not an object");
+    ObjectReader er(a[i], pi, r.limits());
+    SceneEntry e;
+    if (er.has("name")) e.name = er.string("name");
+    auto flag = [&](const char* k) {
+      if (!er.has(k)) return false;
+      const json& v = er.get(k);
+      if (!v.is_boolean()) refuse(er.field_path(k), "not true or false");
+      return v.get<bool>();
+    };
+    e.baked = flag("baked");
+    e.loaded = flag("loaded");
+    sl.scenes.push_back(std::move(e));
+  }
+  return sl;
+}
+
+ReplyBody read_stats(ObjectReader& r) {
+  Stats st;
+  // Nested objects of numbers; a missing one reads as zero.
+  auto num = [&](const char* obj, const char* key) {
+    if (!r.has(obj)) return 0.0;
+    const json& o = r.get(obj);
+    if (!o.is_object() || !o.contains(key)) return 0.0;
+    if (!o[key].is_number()) refuse(std::string("reply.") + obj + "." + key, "not a number");
+    const double v = o[key].get<double>();
+    // Counts and times are non-negative and far below 2^53; anything else is refused
+    // before it is converted to an integer.
+    if (!(v >= 0.0 && v <= 9007199254740992.0)) refuse(std::string("reply.") + obj + "." + key, "out of range");
+    return v;
+  };
+  // The per-frame counts are ints: a double above INT_MAX converted to int is undefined
+  // behaviour.
+  auto count = [&](const char* obj, const char* key) {
+    const double v = num(obj, key);
+    if (v > std::numeric_limits<int>::max()) refuse(std::string("reply.") + obj + "." + key, "out of range");
+    return static_cast<int>(v);
+  };
+  st.session_frames = static_cast<std::uint64_t>(num("session", "frames"));
+  st.session_bytes = static_cast<std::uint64_t>(num("session", "bytes"));
+  st.last_render_ms = num("last_frame", "render_ms");
+  st.last_encode_ms = num("last_frame", "encode_ms");
+  st.last_slices = count("last_frame", "slices");
+  st.last_occupied_fraction = num("last_frame", "occupied_fraction");
+  st.last_stencil_slices = count("last_frame", "stencil_slices");
+  st.last_clip_triangles = count("last_frame", "clip_triangles");
+  st.server_frames = static_cast<std::uint64_t>(num("server", "frames"));
+  st.sessions_open = static_cast<std::uint64_t>(num("server", "sessions"));
+  st.server_render_ms_mean = num("server", "render_ms_mean");
+  return st;
+}
+
+// scene_info's parts, each a field of the reply.
+std::array<int, 3> read_dims(const json& d) {
+  if (!d.is_array() || d.size() != 3) refuse("reply.dims", "not an array of 3 integers");
+  std::array<int, 3> dims{};
+  for (int a = 0; a < 3; ++a) {
+    if (!d[a].is_number_integer()) refuse("reply.dims", "not an array of 3 integers");
+    dims[a] = d[a].get<int>();
+  }
+  return dims;
+}
+
+std::vector<std::string> read_field_names(const json& f) {
+  if (!f.is_array() || f.size() > 64) refuse("reply.fields", "not an array of at most 64 strings");
+  std::vector<std::string> names;
+  for (const auto& x : f) {
+    if (!x.is_string()) refuse("reply.fields", "not an array of strings");
+    names.push_back(x.get<std::string>());
+  }
+  return names;
+}
+
+std::vector<std::uint64_t> read_histogram(const json& h) {
+  if (!h.is_array() || h.size() > 256) refuse("reply.histogram", "not an array of at most 256 counts");
+  std::vector<std::uint64_t> bins;
+  for (const auto& x : h) {
+    if (!x.is_number_unsigned() && !(x.is_number_integer() && x.get<std::int64_t>() >= 0)) {
+      refuse("reply.histogram", "not an array of non-negative integers");
+    }
+    bins.push_back(x.get<std::uint64_t>());
+  }
+  return bins;
+}
+
+ScalarInfo read_scalar_info(const json& s) {
+  const bool ok = s.is_object() && s.contains("name") && s["name"].is_string() && s.contains("min") &&
+                  s["min"].is_number() && s.contains("max") && s["max"].is_number();
+  if (!ok) refuse("reply.scalar", "not an object of a name and numbers min and max");
+  return ScalarInfo{s["name"].get<std::string>(), s["min"].get<double>(), s["max"].get<double>()};
+}
+
+ReplyBody read_scene_info(ObjectReader& r) {
+  const Limits& limits = r.limits();
+  SceneInfo si;
+  si.name = r.has("name") ? r.string("name") : "";
+  if (r.has("dims")) si.dims = read_dims(r.get("dims"));
+  if (r.has("origin")) si.origin = r.vec3("origin");
+  if (r.has("spacing")) si.spacing = r.vec3("spacing");
+  if (r.has("fields")) si.fields = read_field_names(r.get("fields"));
+  if (r.has("time_volumes")) si.time_volumes = static_cast<int>(r.integer("time_volumes", 0, 1 << 20));
+  if (r.has("histogram")) si.histogram = read_histogram(r.get("histogram"));
+  if (r.has("scalar")) si.scalar = read_scalar_info(r.get("scalar"));
+  if (r.has("camera")) si.camera = read_camera(r.get("camera"), "reply.camera", limits);
+  if (r.has("transfer_function")) {
+    const json& t = r.get("transfer_function");
+    if (!t.is_object()) refuse("reply.transfer_function", "not an object");
+    ObjectReader tr(t, "reply.transfer_function", limits);
+    si.transfer_function = read_transfer_function(tr, "reply.transfer_function");
+  }
+  if (r.has("presets")) {
+    const json& p = r.get("presets");
+    if (!p.is_object() || p.size() > 16) refuse("reply.presets", "not an object of at most 16 presets");
+    for (const auto& [name, t] : p.items()) {
+      const std::string path = "reply.presets." + name.substr(0, 64);
+      if (!t.is_object()) refuse(path, "not an object");
+      ObjectReader tr(t, path, limits);
+      si.presets.push_back({name, read_transfer_function(tr, path)});
+    }
+  }
+  return si;
+}
+
+ReplyBody read_error(ObjectReader& r) {
+  ErrorReply e;
+  e.code = r.has("code") ? r.string("code") : "";
+  e.message = r.has("message") ? r.string("message") : "";
+  return e;
+}
+
+struct ReplyType {
+  const char* name;
+  ReplyReader read;
+};
+
+constexpr ReplyType kReplyTypes[] = {
+    {"welcome", read_welcome}, {"ok", read_ok},   {"error", read_error},           {"scene_info", read_scene_info},
+    {"stats", read_stats},     {"bye", read_bye}, {"scene_list", read_scene_list}, {"progress", read_progress},
+};
+static_assert(std::size(kReplyTypes) == std::variant_size_v<ReplyBody>, "a reply type without a reader");
+
+}  // namespace
+
 Decoded<Reply> decode_reply(std::string_view text, const Limits& limits) {
   return decode_or_refuse<Reply>([&](std::optional<std::int64_t>& id) {
     const json j = parse_checked(text, limits);
     ObjectReader r(j, "reply", limits);
     const Envelope env = read_envelope(r, id);
-    Reply rep;
-    rep.id = env.id;
-    if (env.type == "welcome") {
-      Welcome w;
-      if (r.has("protocol")) w.protocol = static_cast<int>(r.integer("protocol", 0, 1 << 20));
-      if (r.has("server")) w.server = r.string("server");
-      if (r.has("scene")) w.scene = r.string("scene");
-      rep.body = w;
-    } else if (env.type == "ok") {
-      Ok ok;
-      if (r.has("camera")) ok.camera = read_camera(r.get("camera"), "reply.camera", limits);
-      rep.body = ok;
-    } else if (env.type == "bye") {
-      rep.body = Bye{r.has("reason") ? r.string("reason") : ""};
-    } else if (env.type == "progress") {
-      Progress p;
-      p.stage = r.has("stage") ? r.string("stage") : "";
-      if (r.has("fraction")) p.fraction = r.number("fraction", 0.0, 1.0, false);
-      rep.body = p;
-    } else if (env.type == "scene_list") {
-      SceneList sl;
-      if (r.has("current")) sl.current = r.string("current");
-      if (r.has("scenes")) {
-        const json& a = r.get("scenes");
-        if (!a.is_array() || a.size() > 4096) refuse("reply.scenes", "not an array of at most 4096 scenes");
-        for (std::size_t i = 0; i < a.size(); ++i) {
-          const std::string pi = "reply.scenes[" + std::to_string(i) + "]";
-          if (!a[i].is_object()) refuse(pi, "not an object");
-          ObjectReader er(a[i], pi, limits);
-          SceneEntry e;
-          if (er.has("name")) e.name = er.string("name");
-          auto flag = [&](const char* k) {
-            if (!er.has(k)) return false;
-            const json& v = er.get(k);
-            if (!v.is_boolean()) refuse(er.field_path(k), "not true or false");
-            return v.get<bool>();
-          };
-          e.baked = flag("baked");
-          e.loaded = flag("loaded");
-          sl.scenes.push_back(std::move(e));
-        }
-      }
-      rep.body = std::move(sl);
-    } else if (env.type == "stats") {
-      Stats st;
-      // Nested objects of numbers; a missing one reads as zero.
-      auto num = [&](const char* obj, const char* key) {
-        if (!r.has(obj)) return 0.0;
-        const json& o = r.get(obj);
-        if (!o.is_object() || !o.contains(key)) return 0.0;
-        if (!o[key].is_number()) refuse(std::string("reply.") + obj + "." + key, "not a number");
-        const double v = o[key].get<double>();
-        // Counts and times are non-negative and far below 2^53; anything else is refused
-        // before it is converted to an integer.
-        if (!(v >= 0.0 && v <= 9007199254740992.0)) refuse(std::string("reply.") + obj + "." + key, "out of range");
-        return v;
-      };
-      // The per-frame counts are ints: a double above INT_MAX converted to int is undefined
-      // behaviour.
-      auto count = [&](const char* obj, const char* key) {
-        const double v = num(obj, key);
-        if (v > std::numeric_limits<int>::max()) refuse(std::string("reply.") + obj + "." + key, "out of range");
-        return static_cast<int>(v);
-      };
-      st.session_frames = static_cast<std::uint64_t>(num("session", "frames"));
-      st.session_bytes = static_cast<std::uint64_t>(num("session", "bytes"));
-      st.last_render_ms = num("last_frame", "render_ms");
-      st.last_encode_ms = num("last_frame", "encode_ms");
-      st.last_slices = count("last_frame", "slices");
-      st.last_occupied_fraction = num("last_frame", "occupied_fraction");
-      st.last_stencil_slices = count("last_frame", "stencil_slices");
-      st.last_clip_triangles = count("last_frame", "clip_triangles");
-      st.server_frames = static_cast<std::uint64_t>(num("server", "frames"));
-      st.sessions_open = static_cast<std::uint64_t>(num("server", "sessions"));
-      st.server_render_ms_mean = num("server", "render_ms_mean");
-      rep.body = st;
-    } else if (env.type == "scene_info") {
-      SceneInfo si;
-      si.name = r.has("name") ? r.string("name") : "";
-      if (r.has("dims")) {
-        const json& d = r.get("dims");
-        if (!d.is_array() || d.size() != 3) refuse("reply.dims", "not an array of 3 integers");
-        for (int a = 0; a < 3; ++a) {
-          if (!d[a].is_number_integer()) refuse("reply.dims", "not an array of 3 integers");
-          si.dims[a] = d[a].get<int>();
-        }
-      }
-      if (r.has("origin")) si.origin = r.vec3("origin");
-      if (r.has("spacing")) si.spacing = r.vec3("spacing");
-      if (r.has("fields")) {
-        const json& f = r.get("fields");
-        if (!f.is_array() || f.size() > 64) refuse("reply.fields", "not an array of at most 64 strings");
-        for (const auto& x : f) {
-          if (!x.is_string()) refuse("reply.fields", "not an array of strings");
-          si.fields.push_back(x.get<std::string>());
-        }
-      }
-      if (r.has("time_volumes")) si.time_volumes = static_cast<int>(r.integer("time_volumes", 0, 1 << 20));
-      if (r.has("histogram")) {
-        const json& h = r.get("histogram");
-        if (!h.is_array() || h.size() > 256) refuse("reply.histogram", "not an array of at most 256 counts");
-        for (const auto& x : h) {
-          if (!x.is_number_unsigned() && !(x.is_number_integer() && x.get<std::int64_t>() >= 0)) {
-            refuse("reply.histogram", "not an array of non-negative integers");
-          }
-          si.histogram.push_back(x.get<std::uint64_t>());
-        }
-      }
-      if (r.has("scalar")) {
-        const json& s = r.get("scalar");
-        const bool ok = s.is_object() && s.contains("name") && s["name"].is_string() && s.contains("min") &&
-                        s["min"].is_number() && s.contains("max") && s["max"].is_number();
-        if (!ok) refuse("reply.scalar", "not an object of a name and numbers min and max");
-        si.scalar = ScalarInfo{s["name"].get<std::string>(), s["min"].get<double>(), s["max"].get<double>()};
-      }
-      if (r.has("camera")) si.camera = read_camera(r.get("camera"), "reply.camera", limits);
-      if (r.has("transfer_function")) {
-        const json& t = r.get("transfer_function");
-        if (!t.is_object()) refuse("reply.transfer_function", "not an object");
-        ObjectReader tr(t, "reply.transfer_function", limits);
-        si.transfer_function = read_transfer_function(tr, "reply.transfer_function");
-      }
-      if (r.has("presets")) {
-        const json& p = r.get("presets");
-        if (!p.is_object() || p.size() > 16) refuse("reply.presets", "not an object of at most 16 presets");
-        for (const auto& [name, t] : p.items()) {
-          const std::string path = "reply.presets." + name.substr(0, 64);
-          if (!t.is_object()) refuse(path, "not an object");
-          ObjectReader tr(t, path, limits);
-          si.presets.push_back({name, read_transfer_function(tr, path)});
-        }
-      }
-      rep.body = si;
-    } else if (env.type == "error") {
-      ErrorReply e;
-      e.code = r.has("code") ? r.string("code") : "";
-      e.message = r.has("message") ? r.string("message") : "";
-      rep.body = e;
-    } else {
-      throw Refusal{code::kUnknownType, "reply.type: unknown reply type \"" + env.type.substr(0, 64) + "\""};
+    for (const ReplyType& t : kReplyTypes) {
+      if (env.type == t.name) return Reply{env.id, t.read(r)};
     }
-    // Replies may grow fields in later servers: a client ignores what it does not know.
-    return rep;
+    throw Refusal{code::kUnknownType, "reply.type: unknown reply type \"" + env.type.substr(0, 64) + "\""};
   });
 }
 
