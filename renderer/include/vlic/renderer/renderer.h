@@ -21,6 +21,8 @@
 
 namespace vlic::renderer {
 
+struct SlabBins;  // internal/slab_bins.h: stencil clipping's triangles by slab
+
 /// How classification reads its tables.
 enum class TableFetch {
   kAuto,      // kTexel where this GL's clamp-to-edge R8 filter returns values on the 8-bit grid
@@ -244,6 +246,12 @@ class VolumeRenderer {
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
   void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth,
                    const GpuMesh* clip_mesh);
+  // What the slices of one frame are drawn with (slicing.cpp).
+  struct SlicePass;
+  // The slices clipped by the closed mesh's stencil parity (paper §7), slice by slice.
+  void draw_stencilled_slices(const SlicePass& pass, const GpuMesh& mesh, bool keep_inside);
+  // The mesh's triangles sorted into the slabs between `planes`, uploaded as its indices.
+  SlabBins upload_slab_bins(const SlicePass& pass, const GpuMesh& mesh, const std::vector<float>& planes);
   void set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view);
   // box: with skipping, the occupied bricks' voxel box (rays run only through it); null without.
   void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth);
