@@ -28,9 +28,10 @@ foreach(f IN LISTS FILES)
   file(READ "${f}" hex HEX)
   string(LENGTH "${hex}" hex_len)
   math(EXPR size "${hex_len} / 2")
-  # Two hex digits a byte, 24 bytes a line.
+  # Two hex digits a byte, 24 bytes a line (CMake's regular expressions have no {n}).
   string(REGEX REPLACE "([0-9a-f][0-9a-f])" "0x\\1," bytes "${hex}")
-  string(REGEX REPLACE "((0x[0-9a-f][0-9a-f],){24})" "\\1\n" bytes "${bytes}")
+  string(REPEAT "0x[0-9a-f][0-9a-f]," 24 line)
+  string(REGEX REPLACE "(${line})" "\\1\n" bytes "${bytes}")
   string(APPEND body "const unsigned char kData${i}[${size} + 1] = {\n${bytes}0x00};\n")
   string(APPEND table "    {\"/${name}\", \"${type}\", \"\\\"${etag}\\\"\", {kData${i}, ${size}}},\n")
   math(EXPR i "${i} + 1")
