@@ -189,7 +189,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
   so.table_fetch = table_fetch;
   // A bad view fails here, before a GL context is made.
   frame::RenderJob job = frame::view_doc_job(scene, doc, so.max_image_size);
-  job.format = format;
+  job.format = format;  // the output file's extension names the format, whatever the view's render.format
   frame::RenderService service(so);
   spdlog::info("GL: {} | {} (EGL {})", service.gl_info().renderer, service.gl_info().version,
                service.gl_info().platform);
