@@ -12,6 +12,8 @@ option(VLIC_BUILD_TESTS "Build the tests" ON)
 option(VLIC_BUILD_BENCH "Build the benchmarks" ON)
 option(VLIC_WITH_SANITIZERS "Build with address and undefined-behaviour sanitizers" OFF)
 option(VLIC_WERROR "Treat compiler warnings as errors (CI turns it on)" OFF)
+set(VLIC_FLOW_FLAGS "" CACHE STRING
+    "Compile flags for the flow module after the build type's (scripts/sanitize.sh: -O1 in its -O0 build)")
 option(VLIC_BUILD_FUZZ "Build only the libFuzzer targets (tests/fuzz) and the libraries they use, instrumented" OFF)
 if(VLIC_BUILD_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "VLIC_BUILD_FUZZ needs clang for libFuzzer, not ${CMAKE_CXX_COMPILER_ID}: configure a fresh "

@@ -11,3 +11,6 @@ vlic_module(flow
   src/time_surface.cpp
   src/subset.cpp)
 target_link_libraries(vlic_flow PUBLIC glm::glm PRIVATE TBB::tbb)
+# The numerical kernels, where the tests spend their time, may be optimised more than the rest.
+separate_arguments(vlic_flow_flags UNIX_COMMAND "${VLIC_FLOW_FLAGS}")
+target_compile_options(vlic_flow PRIVATE ${vlic_flow_flags})

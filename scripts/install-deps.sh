@@ -6,7 +6,7 @@
 set -euo pipefail
 
 packages=(
-  build-essential cmake pkg-config git
+  build-essential cmake ninja-build pkg-config git
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri
   libglm-dev
   libopenimageio-dev

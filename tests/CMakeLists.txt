@@ -107,7 +107,7 @@ if(NOT VLIC_NODE)
 endif()
 add_test(NAME web_viewer
          COMMAND ${VLIC_NODE} --test --test-concurrency=1 ${CMAKE_CURRENT_SOURCE_DIR}/web/viewer.test.mjs)
-set_tests_properties(web_viewer PROPERTIES LABELS web TIMEOUT 600 WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+set_tests_properties(web_viewer PROPERTIES LABELS web TIMEOUT 600 RUN_SERIAL ON WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
   ENVIRONMENT "VLIC_SERVER_BIN=$<TARGET_FILE:vlic-server>;VLIC_WEB_OUT=${CMAKE_BINARY_DIR}/web-test-out")
 
 # The libFuzzer targets (tests/fuzz), 45 s each and two at once (one a core of CI's two),
@@ -116,4 +116,6 @@ set_tests_properties(web_viewer PROPERTIES LABELS web TIMEOUT 600 WORKING_DIRECT
 add_test(NAME fuzz_smoke
          COMMAND ${PROJECT_SOURCE_DIR}/scripts/fuzz.sh --seconds 45 --parallel 2 --build-dir ${CMAKE_BINARY_DIR}/fuzz
                  --summary ${CMAKE_BINARY_DIR}/fuzz/summary.json)
-set_tests_properties(fuzz_smoke PROPERTIES LABELS fuzz TIMEOUT 2400 SKIP_RETURN_CODE 77)
+# Both run alone under ctest -j (scripts/test.sh): the fuzzing keeps both cores busy, and the
+# browser test reports latencies.
+set_tests_properties(fuzz_smoke PROPERTIES LABELS fuzz TIMEOUT 2400 SKIP_RETURN_CODE 77 RUN_SERIAL ON)
