@@ -75,11 +75,19 @@ target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"
   VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")
 
+# The real server's fixture and raw client (integration/server_fixture.h), compiled once for
+# the two programs that start one.
+add_library(vlic_itest_fixture OBJECT integration/server_fixture.cpp)
+target_link_libraries(vlic_itest_fixture PUBLIC vlic::protocol Boost::headers PkgConfig::OIIO GTest::gtest
+                      PRIVATE vlic_warnings vlic_sanitize)
+target_compile_definitions(vlic_itest_fixture PRIVATE
+  VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"
+  VLIC_CLI_BIN="$<TARGET_FILE:vlic>")
+
 vlic_test(integration_server integration PER_SUITE TIMEOUT 300
           SOURCES integration/server_cli_test.cpp integration/sessions_test.cpp integration/scenes_test.cpp
-                  integration/server_fixture.cpp
                   unit/main.cpp
-          LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
+          LIBS vlic_itest_fixture Threads::Threads OpenVDB::openvdb)
 target_compile_definitions(integration_server PRIVATE
   VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"
   VLIC_CLI_BIN="$<TARGET_FILE:vlic>")
@@ -88,8 +96,8 @@ add_dependencies(integration_server vlic-server vlic)
 # The threat matrix of docs/reliability.md: floods, hostile input, faults, against the real
 # server (the load rows' figures come from bench/reliability_bench, not from tests).
 vlic_test(reliability_server reliability PER_SUITE TIMEOUT 300
-          SOURCES reliability/flood_test.cpp reliability/threat_test.cpp integration/server_fixture.cpp unit/main.cpp
-          LIBS vlic::protocol Boost::headers PkgConfig::OIIO Threads::Threads OpenVDB::openvdb)
+          SOURCES reliability/flood_test.cpp reliability/threat_test.cpp unit/main.cpp
+          LIBS vlic_itest_fixture Threads::Threads OpenVDB::openvdb)
 target_include_directories(reliability_server PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/integration)
 target_compile_definitions(reliability_server PRIVATE
   VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"
