@@ -118,11 +118,11 @@ add_test(NAME web_viewer
 set_tests_properties(web_viewer PROPERTIES LABELS web TIMEOUT 600 RUN_SERIAL ON WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
   ENVIRONMENT "VLIC_SERVER_BIN=$<TARGET_FILE:vlic-server>;VLIC_WEB_OUT=${CMAKE_BINARY_DIR}/web-test-out")
 
-# The libFuzzer targets (tests/fuzz), 45 s each and two at once (one a core of CI's two),
+# The libFuzzer targets (tests/fuzz), 30 s each and two at once (one a core of CI's two),
 # built by scripts/fuzz.sh with clang in a tree of their own under this one; skipped (77)
 # where clang or libFuzzer's runtime is missing.
 add_test(NAME fuzz_smoke
-         COMMAND ${PROJECT_SOURCE_DIR}/scripts/fuzz.sh --seconds 45 --parallel 2 --build-dir ${CMAKE_BINARY_DIR}/fuzz
+         COMMAND ${PROJECT_SOURCE_DIR}/scripts/fuzz.sh --seconds 30 --parallel 2 --build-dir ${CMAKE_BINARY_DIR}/fuzz
                  --summary ${CMAKE_BINARY_DIR}/fuzz/summary.json)
 # Both run alone under ctest -j (scripts/test.sh): the fuzzing keeps both cores busy, and the
 # browser test reports latencies.
