@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Builds and runs the benchmarks beside the bare reference programs of
-# shared/reference-bench (same run, same machine) and rewrites docs/performance.md,
+# Builds and runs the benchmarks beside two bare reference programs, volbench and licbench,
+# when the checkout has them in shared/reference-bench or ../shared/reference-bench (they
+# are not part of this repository: without them their rows are left out), in the same run
+# on the same machine, and rewrites docs/performance.md,
 # docs/error-vs-runtime.md and docs/reliability.md. Takes about 21 minutes on 2 cores (the
 # end-to-end latency section, bench/latency_bench.sh, about one of them; the browser
 # viewer's, bench/web_bench.mjs, about three; the reliability bench under two).
@@ -23,7 +25,9 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null ||
     echo "bench/run.sh: could not install ${missing[*]}; the VTK rows are left out" >&2
 fi
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+generator=()
+[ -f build/CMakeCache.txt ] || generator=(-G Ninja)  # as scripts/test.sh
+cmake "${generator[@]}" -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error vlic-bench-anim \
   vlic-bench-reliability vlic vlic-server
 
@@ -61,9 +65,10 @@ out=docs/performance.md
   echo
   echo "Written by \`bench/run.sh\` on $(date -u +%Y-%m-%d) on this machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(nproc) hardware threads, no GPU (Mesa llvmpipe)."
   echo "Every program ran with \`GLIBC_TUNABLES=$GLIBC_TUNABLES\` (malloc in transparent huge pages; see docs/design.md)."
-  echo "Figures are medians (or single runs where stated) measured in one run, beside the bare"
-  echo "reference programs of \`shared/reference-bench\` built and run in the same run; compare ratios,"
-  echo "not absolute times, across machines."
+  echo "Figures are medians (or single runs where stated) measured in one run, beside two bare"
+  echo "reference programs (\`volbench\`, a plain GL ray caster, and \`licbench\`, a plain CPU LIC; they are"
+  echo "not part of this repository, and their rows are left out where a checkout lacks them) built and"
+  echo "run in the same run; compare ratios, not absolute times, across machines."
   echo
   # The reference programs write scratch files into their working directory: keep them in build/.
   (cd build/reference-bench && ../bin/vlic-bench-render --scene ../../scenes/cavity.json \
