@@ -36,9 +36,10 @@ const renderer::GpuMesh& GpuScenes::arrows(Scene& g, const LoadedScene& s, const
     g.arrow_plane.reset();
     const scene::Bundle& b = *s.bundle;
     const renderer::ArrowMesh am = renderer::build_arrows(*s.field, b.placement, plane, b.mask ? &*b.mask : nullptr);
-    g.arrow_mesh = r_.upload_mesh(am.vertices, am.indices);
+    g.arrow_mesh = r_.upload_arrows(am);
     g.arrows = am.arrows;
     g.arrow_plane = plane;
+    ++arrow_builds_;
   }
   return g.arrow_mesh;
 }

@@ -27,7 +27,8 @@ class GpuScenes {
   struct Scene {
     std::weak_ptr<const LoadedScene> owner;  // tells a live scene from a new one at the same address
     renderer::GpuVolume volume{};
-    // The last arrow plot: rebuilt only when its plane changes.
+    // The last arrow plot, at full length: rebuilt only when its plane changes, not its
+    // phase (at_full_length).
     std::optional<renderer::ArrowPlane> arrow_plane;
     renderer::GpuMesh arrow_mesh;
     int arrows = 0;
@@ -64,8 +65,12 @@ class GpuScenes {
   /// Releases every GPU object (with the context still current).
   void clear() { scenes_.clear(); }
 
+  /// Arrow plots built and uploaded so far.
+  [[nodiscard]] std::uint64_t arrow_builds() const { return arrow_builds_; }
+
  private:
   renderer::VolumeRenderer& r_;
+  std::uint64_t arrow_builds_ = 0;
   std::map<const LoadedScene*, Scene> scenes_;
 };
 

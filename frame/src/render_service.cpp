@@ -366,7 +366,13 @@ void RenderService::run(std::promise<void>* started) {
         continue;
       }
       std::vector<const renderer::GpuMesh*> meshes;
-      if (job.arrows) meshes.push_back(&scenes->arrows(g, sc, *job.arrows));
+      if (job.arrows) {
+        // One mesh at full length whatever the phase, scaled to it in the vertex shader.
+        const renderer::ArrowPlane full = renderer::at_full_length(*job.arrows);
+        meshes.push_back(&scenes->arrows(g, sc, full));
+        job.view.arrow_length_scale = renderer::arrow_length(*job.arrows) / renderer::arrow_length(full);
+        arrow_builds_.store(scenes->arrow_builds(), std::memory_order_relaxed);
+      }
       if (job.surface_color) meshes.push_back(&scenes->surface(g, sc, *job.surface_color));
       const renderer::GpuMesh* clip_mesh = nullptr;
       if (job.clip_volume) {

@@ -171,40 +171,60 @@ void append_arrow(std::vector<ArrowVertex>& soup, const glm::dvec3& start, const
 
 // Buffers of one batch, kept from batch to batch.
 struct Scratch {
-  std::vector<ArrowVertex> soup;  // unindexed triangles
+  std::vector<ArrowVertex> soup;        // unindexed triangles
+  std::vector<glm::vec3> soup_anchors;  // per soup vertex: its arrow's start
   std::vector<unsigned int> remap;
   std::vector<unsigned int> indices;
   std::vector<ArrowVertex> unique;
+  std::vector<glm::vec3> unique_anchors;
 };
 
-// Deduplicates and orders one batch of unindexed triangles and appends it to `mesh`.
+// Deduplicates and orders one batch of unindexed triangles and appends it to `mesh`. A
+// vertex is a duplicate only with the same anchor too, so that no two arrows share one.
 void flush_batch(Scratch& s, ArrowMesh& mesh) {
   if (s.soup.empty()) return;
   const std::size_t n = s.soup.size();
   s.remap.resize(n);
-  const std::size_t unique =
-      meshopt_generateVertexRemap(s.remap.data(), nullptr, n, s.soup.data(), n, sizeof(ArrowVertex));
+  const meshopt_Stream streams[2] = {{s.soup.data(), sizeof(ArrowVertex), sizeof(ArrowVertex)},
+                                     {s.soup_anchors.data(), sizeof(glm::vec3), sizeof(glm::vec3)}};
+  const std::size_t unique = meshopt_generateVertexRemapMulti(s.remap.data(), nullptr, n, n, streams, 2);
   s.indices.resize(n);
   meshopt_remapIndexBuffer(s.indices.data(), nullptr, n, s.remap.data());
   s.unique.resize(unique);
+  s.unique_anchors.resize(unique);
   meshopt_remapVertexBuffer(s.unique.data(), s.soup.data(), n, sizeof(ArrowVertex), s.remap.data());
+  meshopt_remapVertexBuffer(s.unique_anchors.data(), s.soup_anchors.data(), n, sizeof(glm::vec3), s.remap.data());
   // Straight into the mesh: triangles ordered for the vertex cache, then vertices in the
-  // order of first use (which renumbers the indices in place).
+  // order of first use (which renumbers the indices), the anchors alike.
   const std::size_t base_index = mesh.indices.size();
   const std::size_t base_vertex = mesh.vertices.size();
   mesh.indices.resize(base_index + n);
   std::uint32_t* out = mesh.indices.data() + base_index;
   meshopt_optimizeVertexCache(out, s.indices.data(), n, unique);
-  mesh.vertices.resize(base_vertex + unique);
-  const std::size_t used = meshopt_optimizeVertexFetch(mesh.vertices.data() + base_vertex, out, n, s.unique.data(),
-                                                       unique, sizeof(ArrowVertex));
+  const std::size_t used = meshopt_optimizeVertexFetchRemap(s.remap.data(), out, n, unique);
+  meshopt_remapIndexBuffer(out, out, n, s.remap.data());
   mesh.vertices.resize(base_vertex + used);  // every vertex is used: used == unique
+  mesh.anchors.resize(base_vertex + used);
+  meshopt_remapVertexBuffer(mesh.vertices.data() + base_vertex, s.unique.data(), unique, sizeof(ArrowVertex),
+                            s.remap.data());
+  meshopt_remapVertexBuffer(mesh.anchors.data() + base_vertex, s.unique_anchors.data(), unique, sizeof(glm::vec3),
+                            s.remap.data());
   const auto base = static_cast<std::uint32_t>(base_vertex);
   for (std::size_t i = 0; i < n; ++i) out[i] += base;
   s.soup.clear();
+  s.soup_anchors.clear();
 }
 
 }  // namespace
+
+double arrow_length(const ArrowPlane& p) {
+  return p.min_length + (p.max_length - p.min_length) * p.phase;
+}
+
+ArrowPlane at_full_length(ArrowPlane p) {
+  p.phase = 1.0;
+  return p;
+}
 
 void check_arrow_plane(const ArrowPlane& p) {
   if (!finite(p.point)) throw RendererError("arrow plane: point is not finite");
@@ -295,13 +315,15 @@ ArrowMesh build_arrows(const flow::VectorVolume& field, const flow::Placement& p
   ArrowMesh mesh;
   if (count == 0) return mesh;
   mesh.vertices.reserve(count * kArrowVertices);
+  mesh.anchors.reserve(count * kArrowVertices);
   mesh.indices.reserve(count * kSoupPerArrow);
   const double side = std::min({placement.spacing.x, placement.spacing.y, placement.spacing.z});
-  const double length = (plane.min_length + (plane.max_length - plane.min_length) * plane.phase) * side;
+  const double length = arrow_length(plane) * side;
   const double speed_max = plane.speed_max > 0.0 ? plane.speed_max : fastest;
 
   Scratch scratch;
   scratch.soup.reserve(std::min(count, kBatchArrows) * kSoupPerArrow);
+  scratch.soup_anchors.reserve(std::min(count, kBatchArrows) * kSoupPerArrow);
   std::size_t in_batch = 0;
   for_each_position(s, [&](const glm::ivec3& p) {
     glm::dvec3 vec(0.0);
@@ -309,6 +331,7 @@ ArrowMesh build_arrows(const flow::VectorVolume& field, const flow::Placement& p
     if (!(speed > 0.0)) return;
     const glm::dvec3 start = placement.origin + (glm::dvec3(p) + 0.5) * placement.spacing;
     append_arrow(scratch.soup, start, vec / speed, length, arrow_color(speed / speed_max));
+    scratch.soup_anchors.resize(scratch.soup.size(), glm::vec3(start));
     ++mesh.arrows;
     if (++in_batch == kBatchArrows) {
       flush_batch(scratch, mesh);

@@ -103,6 +103,9 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
   if (!(glm::length(glm::cross(f, scaled_unit(c.up))) > 1e-9)) {
     throw RendererError("camera: up is parallel to the view direction or zero");
   }
+  if (!(view.arrow_length_scale > 0.0 && view.arrow_length_scale <= 1.0)) {
+    throw RendererError("arrow_length_scale is " + std::to_string(view.arrow_length_scale) + ", must be in (0, 1]");
+  }
   if (!(view.slice_spacing_voxels >= 0.05f && view.slice_spacing_voxels <= 8.0f)) {
     throw RendererError("slice_spacing_voxels must be in [0.05, 8]");
   }

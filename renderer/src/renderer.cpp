@@ -201,6 +201,9 @@ void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const V
   for (const GpuMesh* mesh : meshes) {
     if (!mesh || mesh->index_count == 0) continue;
     glUniform1i(loc(mesh_program_, "u_lit"), mesh->lit ? 1 : 0);
+    // Only arrow plots have anchors to scale about; 1 leaves every vertex where it is.
+    glUniform1f(loc(mesh_program_, "u_length_scale"),
+                mesh->anchors ? static_cast<float>(view.arrow_length_scale) : 1.0f);
     // Surfaces are cut by the clip planes like the volume, so that a plane opens a wall;
     // arrow plots are not (they often lie on a clip plane): their planes keep everything.
     set_clip_planes(mesh_program_, mesh->clipped ? view.clip_planes : std::vector<ClipPlane>{});

@@ -280,6 +280,28 @@ GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::s
   return g;
 }
 
+GpuMesh VolumeRenderer::upload_arrows(const ArrowMesh& mesh) {
+  if (mesh.anchors.size() != mesh.vertices.size()) {
+    throw RendererError("arrow plot: " + std::to_string(mesh.anchors.size()) + " anchors for " +
+                        std::to_string(mesh.vertices.size()) + " vertices");
+  }
+  for (const glm::vec3& a : mesh.anchors) {
+    if (!finite3(glm::dvec3(a))) throw RendererError("arrow plot: an anchor is not finite");
+  }
+  GpuMesh g = upload_mesh(mesh.vertices, mesh.indices, /*lit=*/true, /*clipped=*/false);
+  g.anchors = GlBuffer::create();
+  glNamedBufferData(g.anchors.id(),
+                    static_cast<GLsizeiptr>(std::max<std::size_t>(1, mesh.anchors.size() * sizeof(glm::vec3))),
+                    mesh.anchors.data(), GL_STATIC_DRAW);
+  const GLuint id = g.vao.id();
+  glVertexArrayVertexBuffer(id, 1, g.anchors.id(), 0, sizeof(glm::vec3));
+  glEnableVertexArrayAttrib(id, 3);
+  glVertexArrayAttribFormat(id, 3, 3, GL_FLOAT, GL_FALSE, 0);
+  glVertexArrayAttribBinding(id, 3, 1);
+  check_gl("arrow plot upload");
+  return g;
+}
+
 GpuMesh VolumeRenderer::upload_clip_mesh(std::span<const glm::vec3> positions, std::span<const std::uint32_t> indices) {
   std::vector<MeshVertex> v(positions.size());
   for (std::size_t i = 0; i < v.size(); ++i) v[i] = {positions[i], {0.0f, 0.0f, 1.0f}, {1.0f, 1.0f, 1.0f}};

@@ -138,3 +138,61 @@ TEST_F(GlRender, InvalidViewThrowsBeforeRendering) {
   const auto img = r.render(vol, v);
   EXPECT_EQ(img.width, v.width);
 }
+
+// The arrows' length animation: the full-length mesh, scaled about its anchors in the
+// vertex shader, draws what a mesh built at that length draws (float rounding apart);
+// scale 1 draws the mesh as uploaded; and the scale changes the frame.
+TEST_F(GlRender, ArrowLengthScaleDrawsTheArrowsOfThatLength) {
+  renderer::VolumeRenderer r(*test::g_context);
+  const renderer::GpuVolume vol = r.upload(bundle_.lic8, bundle_.placement);
+  flow::VectorVolume field(bundle_.lic8.dims(), glm::vec3(0.0f));
+  for (int k = 0; k < 32; ++k)
+    for (int j = 0; j < 32; ++j)
+      for (int i = 0; i < 32; ++i) field.at(i, j, k) = glm::vec3(-(j - 15.5f), i - 15.5f, 3.0f);  // a swirl
+  renderer::ArrowPlane plane;
+  plane.point = {0.5, 0.5, 0.5};
+  plane.normal = {0.0, 0.0, 1.0};
+  plane.stride = 2;
+  plane.min_length = 0.5;
+  plane.max_length = 3.0;
+  plane.phase = 0.4;
+  const renderer::GpuMesh full =
+      r.upload_arrows(renderer::build_arrows(field, bundle_.placement, renderer::at_full_length(plane)));
+  const renderer::ArrowMesh at_phase = renderer::build_arrows(field, bundle_.placement, plane);
+  const renderer::GpuMesh built = r.upload_mesh(at_phase.vertices, at_phase.indices);
+  renderer::ViewState v;
+  v.width = 160;
+  v.height = 120;
+  v.camera.eye = {0.5, 0.5, 2.2};
+  v.camera.target = {0.5, 0.5, 0.5};
+  v.lut = renderer::Lut{};  // transparent volume: the arrows alone
+  v.background = {0.0f, 0.0f, 0.0f};
+  const renderer::GpuMesh* with_full[] = {&full};
+  const renderer::GpuMesh* with_built[] = {&built};
+  const renderer::Image at_one = r.render(vol, v, with_full);
+  v.arrow_length_scale = renderer::arrow_length(plane) / renderer::arrow_length(renderer::at_full_length(plane));
+  const renderer::Image scaled = r.render(vol, v, with_full);
+  const renderer::Image reference = r.render(vol, v, with_built);  // the scale touches no mesh without anchors
+  ASSERT_EQ(scaled.rgba.size(), reference.rgba.size());
+  std::size_t lit = 0, differ = 0, changed = 0;
+  for (std::size_t i = 0; i < scaled.rgba.size(); i += 4) {
+    const bool on = scaled.rgba[i] + scaled.rgba[i + 1] + scaled.rgba[i + 2] > 0;
+    lit += on;
+    for (int c = 0; c < 3; ++c) {
+      differ += std::abs(int(scaled.rgba[i + c]) - int(reference.rgba[i + c])) > 8;
+      changed += scaled.rgba[i + c] != at_one.rgba[i + c];
+    }
+  }
+  EXPECT_GT(lit, 800u);          // the arrows fill part of the frame
+  EXPECT_LE(differ, lit / 100);  // edge pixels at most, from rounding
+  EXPECT_GT(changed, lit / 4);   // shorter arrows: a different frame
+  // Scale 1 is the uploaded mesh, bit for bit.
+  v.arrow_length_scale = 1.0;
+  const renderer::ArrowMesh full_mesh =
+      renderer::build_arrows(field, bundle_.placement, renderer::at_full_length(plane));
+  const renderer::GpuMesh plain = r.upload_mesh(full_mesh.vertices, full_mesh.indices);
+  const renderer::GpuMesh* with_plain[] = {&plain};
+  EXPECT_EQ(r.render(vol, v, with_plain).rgba, at_one.rgba);
+  v.arrow_length_scale = 0.0;
+  EXPECT_THROW((void)r.render(vol, v, with_full), renderer::RendererError);
+}

@@ -207,3 +207,42 @@ TEST(GlRenderService, TheNewestJobOfASessionWinsOverOneWaitingForItsClipVolume) 
     EXPECT_TRUE(code == "frame" || code == protocol::code::kBusy) << code;
   }
 }
+
+// A phase change of the arrow plot, by vector_plane or by the animation, scales the one
+// mesh built for the plane: nothing is built again, and the frames differ.
+TEST(GlRenderService, TheArrowPlotIsBuiltOncePerPlaneWhateverItsPhase) {
+  static const std::shared_ptr<const frame::LoadedScene> scene = [] {
+    auto ls = std::make_shared<frame::LoadedScene>(*time_scene());
+    ls->name = "uniform-arrows";
+    ls->field = std::make_shared<const flow::VectorVolume>(ls->bundle->lic8.dims(), glm::vec3(0.8f, 0.6f, 0.0f));
+    return std::shared_ptr<const frame::LoadedScene>(std::move(ls));
+  }();
+  frame::RenderService svc({});
+  auto job = [&](double phase, int stride) {
+    frame::RenderJob j;
+    j.scene = scene;
+    j.view.width = 96;
+    j.view.height = 64;
+    j.view.camera.eye = {0.5, 0.5, 2.4};
+    j.view.camera.target = {0.5, 0.5, 0.5};
+    renderer::ArrowPlane p;
+    p.point = {0.5, 0.5, 0.5};
+    p.stride = stride;
+    p.min_length = 0.5;
+    p.max_length = 4.0;
+    p.phase = phase;
+    j.arrows = p;
+    return j;
+  };
+  const frame::EncodedFrame a = svc.render_now(job(0.0, 4));
+  const frame::EncodedFrame b = svc.render_now(job(0.5, 4));
+  const frame::EncodedFrame c = svc.render_now(job(1.0, 4));
+  EXPECT_EQ(svc.arrow_plots_built(), 1u);
+  EXPECT_GT(a.arrows, 0);
+  EXPECT_EQ(a.arrows, c.arrows);
+  EXPECT_NE(a.bytes, b.bytes);
+  EXPECT_NE(b.bytes, c.bytes);
+  EXPECT_EQ(svc.render_now(job(0.5, 4)).bytes, b.bytes);  // the same phase, the same frame
+  (void)svc.render_now(job(0.5, 2));                      // another plane: built
+  EXPECT_EQ(svc.arrow_plots_built(), 2u);
+}

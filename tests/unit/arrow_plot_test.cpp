@@ -368,6 +368,54 @@ TEST(ArrowPlot, LengthFollowsThePhaseLinearly) {
   EXPECT_EQ(build_arrows(field, pl, plane), a);
 }
 
+// The length animation scales the full-length mesh about each vertex's anchor in the
+// vertex shader: that must give the mesh build_arrows makes at the shorter length, vertex
+// for vertex, for arrows of every direction and voxels that are not cubes.
+TEST(ArrowPlot, ScalingAboutTheAnchorsGivesTheMeshOfThatPhase) {
+  flow::VectorVolume field({6, 5, 4}, glm::vec3(0.0f));
+  for (int k = 0; k < 4; ++k)
+    for (int j = 0; j < 5; ++j)
+      for (int i = 0; i < 6; ++i)
+        field.at(i, j, k) = glm::vec3(std::cos(i + 0.3 * j), std::sin(j - 0.7 * k), 0.4f * (i - 2));
+  const flow::Placement pl{{-1.0, 2.0, 0.5}, {0.25, 0.5, 0.75}};
+  ArrowPlane plane;
+  plane.point = {-0.3, 3.1, 1.4};
+  plane.normal = {0.3, 0.2, 1.0};
+  plane.stride = 1;
+  plane.min_length = 0.5;
+  plane.max_length = 5.0;
+  const ArrowMesh full = build_arrows(field, pl, at_full_length(plane));
+  ASSERT_GT(full.arrows, 10);
+  ASSERT_EQ(full.anchors.size(), full.vertices.size());
+  // Every anchor is the voxel centre its arrow starts from.
+  for (const glm::vec3& a : full.anchors) {
+    const glm::dvec3 v = (glm::dvec3(a) - pl.origin) / pl.spacing - 0.5;
+    EXPECT_NEAR(v.x, std::round(v.x), 1e-4);
+    EXPECT_NEAR(v.y, std::round(v.y), 1e-4);
+    EXPECT_NEAR(v.z, std::round(v.z), 1e-4);
+  }
+  for (const double phase : {0.0, 0.3, 0.999}) {
+    plane.phase = phase;
+    const double s = arrow_length(plane) / arrow_length(at_full_length(plane));
+    EXPECT_NEAR(s, (0.5 + 4.5 * phase) / 5.0, 1e-12);
+    const ArrowMesh m = build_arrows(field, pl, plane);
+    ASSERT_EQ(m.vertices.size(), full.vertices.size()) << phase;
+    EXPECT_EQ(m.indices, full.indices) << phase;
+    double worst = 0.0;
+    for (std::size_t i = 0; i < m.vertices.size(); ++i) {
+      const glm::vec3 a = full.anchors[i];
+      const glm::vec3 scaled = a + static_cast<float>(s) * (full.vertices[i].position - a);
+      worst = std::max(worst, static_cast<double>(glm::length(scaled - m.vertices[i].position)));
+      EXPECT_EQ(m.vertices[i].normal, full.vertices[i].normal);
+      EXPECT_EQ(m.vertices[i].color, full.vertices[i].color);
+      EXPECT_EQ(m.anchors[i], a);
+    }
+    // Float rounding only (coordinates up to 4.5, float's step there 4.8e-7); a wrong scale
+    // would be off by a tenth of an arrow.
+    EXPECT_LT(worst, 4e-6) << phase;
+  }
+}
+
 TEST(ArrowPlot, ColourMapIsBlueWhiteRed) {
   EXPECT_EQ(arrow_color(0.0), glm::vec3(0.0f, 0.0f, 1.0f));
   EXPECT_EQ(arrow_color(0.25), glm::vec3(0.5f, 0.5f, 1.0f));

@@ -8,6 +8,7 @@
 #include "vlic/renderer/egl_context.h"
 #include "vlic/renderer/renderer.h"
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -67,6 +68,8 @@ class RenderService final : public RenderBackend {
   [[nodiscard]] long clip_triangles() const;
   /// Closed time volumes built so far (each once per scene while it stays cached).
   [[nodiscard]] std::uint64_t clip_volumes_built() const;
+  /// Arrow plots built and uploaded so far: once per plane, whatever its phase.
+  [[nodiscard]] std::uint64_t arrow_plots_built() const { return arrow_builds_.load(std::memory_order_relaxed); }
 
  private:
   static constexpr SessionId kPreloadSession = 0;  // preload's and render_now's jobs (sessions count from 1)
@@ -125,6 +128,7 @@ class RenderService final : public RenderBackend {
   std::map<std::pair<const LoadedScene*, ClipVolumeKey>, CachedClip> clip_cache_;  // under mutex_
   std::uint64_t clip_clock_ = 0;                                                   // under mutex_
   std::uint64_t clip_builds_ = 0;                                                  // under mutex_
+  std::atomic<std::uint64_t> arrow_builds_{0};  // the render thread's GpuScenes::arrow_builds()
   // The cached mesh of `job`'s clip volume (null: none), marked used. Call with mutex_ held.
   std::shared_ptr<const flow::TriMesh> cached_clip(const RenderJob& job);
   std::thread thread_;

@@ -29,6 +29,14 @@ struct ArrowPlane {
   friend bool operator==(const ArrowPlane&, const ArrowPlane&) = default;
 };
 
+/// The arrows' length at `p`'s phase, voxels: min_length + (max_length - min_length) * phase.
+[[nodiscard]] double arrow_length(const ArrowPlane& p);
+
+/// `p` at phase 1, its arrows max_length long: the plane of the one mesh that draws `p` at
+/// any phase, scaled by arrow_length(p) / max_length (ViewState::arrow_length_scale), so
+/// that a phase change builds nothing.
+[[nodiscard]] ArrowPlane at_full_length(ArrowPlane p);
+
 /// Throws RendererError naming the offending field ("arrow plane: stride ...") when `p` is
 /// not valid: a number not finite or outside its range, a zero normal.
 void check_arrow_plane(const ArrowPlane& p);
@@ -41,6 +49,11 @@ using ArrowVertex = MeshVertex;  // see mesh.h
 struct ArrowMesh {
   std::vector<ArrowVertex> vertices;
   std::vector<std::uint32_t> indices;
+  /// Per vertex, the start of its arrow. Every arrow's geometry is proportional to its
+  /// length and anchored at its start, so anchor + s (position - anchor) is the arrow of s
+  /// times the length: the length animation (ViewState::arrow_length_scale) scales the
+  /// arrows in the vertex shader without building the mesh again.
+  std::vector<glm::vec3> anchors;
   int arrows = 0;  // how many arrows the mesh holds
   friend bool operator==(const ArrowMesh&, const ArrowMesh&) = default;
 };

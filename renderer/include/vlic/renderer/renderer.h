@@ -6,6 +6,7 @@
 #pragma once
 
 #include "vlic/flow/volume.h"
+#include "vlic/renderer/arrow_plot.h"
 #include "vlic/renderer/classify.h"
 #include "vlic/renderer/egl_context.h"
 #include "vlic/renderer/frame_stats.h"
@@ -121,6 +122,9 @@ struct GpuMesh {
   GlBuffer vertices{NoCreate};
   GlBuffer indices{NoCreate};
   std::int32_t index_count = 0;
+  // Arrow plots (upload_arrows): each vertex's arrow start, vertex attribute 3, about which
+  // ViewState::arrow_length_scale scales the arrows; none for other meshes.
+  GlBuffer anchors{NoCreate};
   bool lit = true;       // head-light shading; false: flat colour
   bool clipped = false;  // cut by the view's clip planes (surfaces), or not (arrow plots)
   // Clip meshes (upload_clip_mesh) keep their triangles on the CPU too: stencil clipping
@@ -188,6 +192,11 @@ class VolumeRenderer {
   /// RendererError for an out-of-range index or a non-finite vertex.
   [[nodiscard]] GpuMesh upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
                                     bool lit = true, bool clipped = false);
+
+  /// Uploads an arrow plot (build_arrows) with its anchors, lit and not clipped, so that
+  /// ViewState::arrow_length_scale animates its length. Throws RendererError as
+  /// upload_mesh() does, or when the anchors are not one finite point per vertex.
+  [[nodiscard]] GpuMesh upload_arrows(const ArrowMesh& mesh);
 
   /// Uploads a closed mesh for stencil clipping (render()'s `clip_mesh`), keeping a CPU copy
   /// of its triangles. Throws RendererError as upload_mesh() does.

@@ -88,7 +88,11 @@ struct ViewState {
   /// the smallest voxel side, [0.05, 8].
   float slice_spacing_voxels = 1.0f;
   Lut lut = default_lut();
-  int lut_shift = 0;                   // see shift_lut; any integer
+  int lut_shift = 0;  // see shift_lut; any integer
+  /// Arrow plots (meshes uploaded with anchors, VolumeRenderer::upload_arrows) drawn at this
+  /// fraction of the length they were built with, each scaled about its start: the arrows'
+  /// length animation (paper §5) without a new mesh per frame. (0, 1].
+  double arrow_length_scale = 1.0;
   std::vector<ClipPlane> clip_planes;  // at most kMaxClipPlanes
   /// Skip regions the transfer function makes fully transparent (min/max bricks). Exact:
   /// only regions that contribute nothing are skipped.
