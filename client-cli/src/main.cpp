@@ -67,13 +67,15 @@ struct FrameArgs {
   std::vector<std::string> clips;  // NX,NY,NZ,OFFSET each
   std::string clip_geometry;       // METHOD[,KEEP[,VOLUME[,WIDTH]]]
   std::string animation;           // MODE[,FRAME[,STYLE]]
+  std::string arrows;              // PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]]: an arrow plot
   int reduction = 1;               // interactive frames at 1 / reduction of the size
   std::string scene;               // load this scene first (baking it when needed)
 };
 
 struct AnimateArgs {
-  std::string mode = "lut";  // lut | clip | shift
+  std::string mode = "lut";  // lut | clip | shift | arrows
   int frames = 8;
+  int period = 16;  // arrows: frames of one growth from the shortest to the longest
   std::string out_dir = "frames";
   std::string style = "colour";  // lut: colour | opacity
   int shift_step = 32;           // shift: table entries per frame
@@ -87,17 +89,28 @@ std::vector<std::string> split(const std::string& s) {
   return parts;
 }
 
-int parse_int(const std::string& s, const char* what) {
+// `s` read whole by `read` (std::stoi, std::stod), else invalid_argument naming `what`.
+template <class Read>
+auto parse_whole(const std::string& s, const char* what, const char* kind, Read read) {
   std::size_t used = 0;
-  int v = 0;
+  decltype(read(s, &used)) v{};
   try {
-    v = std::stoi(s, &used);
+    v = read(s, &used);
   } catch (const std::exception&) {
     used = 0;
   }
-  if (used != s.size() || s.empty())
-    throw std::invalid_argument(std::string(what) + " must be an integer (got \"" + s + "\")");
+  if (used != s.size() || s.empty()) {
+    throw std::invalid_argument(std::string(what) + " must be " + kind + " (got \"" + s + "\")");
+  }
   return v;
+}
+
+double parse_number(const std::string& s, const char* what) {
+  return parse_whole(s, what, "a number", [](const std::string& x, std::size_t* n) { return std::stod(x, n); });
+}
+
+int parse_int(const std::string& s, const char* what) {
+  return parse_whole(s, what, "an integer", [](const std::string& x, std::size_t* n) { return std::stoi(x, n); });
 }
 
 // "METHOD[,KEEP[,VOLUME[,WIDTH]]]": stencil|texture, inside|outside, first surface, surfaces spanned.
@@ -122,7 +135,27 @@ protocol::ClipGeometryCmd parse_clip_geometry(const std::string& s) {
   return c;
 }
 
-// "MODE[,FRAME[,STYLE]]": lut|clip|off, frame number, colour|opacity.
+// "PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]]": a point on the plane and its normal (world),
+// an arrow every STRIDE-th voxel, lengths in voxels. The server checks the ranges.
+protocol::VectorPlaneCmd parse_arrows(const std::string& s) {
+  const auto p = split(s);
+  if (p.size() != 6 && p.size() != 7 && p.size() != 9) {
+    throw std::invalid_argument("--arrows must be PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]] (got \"" + s + "\")");
+  }
+  protocol::VectorPlaneCmd v;
+  for (int i = 0; i < 3; ++i) {
+    v.point[i] = parse_number(p[i], "--arrows PX,PY,PZ");
+    v.normal[i] = parse_number(p[3 + i], "--arrows NX,NY,NZ");
+  }
+  if (p.size() > 6) v.stride = parse_int(p[6], "--arrows STRIDE");
+  if (p.size() > 7) {
+    v.min_length = parse_number(p[7], "--arrows MIN");
+    v.max_length = parse_number(p[8], "--arrows MAX");
+  }
+  return v;
+}
+
+// "MODE[,FRAME[,STYLE]]": lut|clip|arrows|off, frame number, colour|opacity.
 protocol::AnimationCmd parse_animation(const std::string& s) {
   protocol::AnimationCmd a;
   const auto p = split(s);
@@ -131,10 +164,12 @@ protocol::AnimationCmd parse_animation(const std::string& s) {
     a.mode = protocol::AnimationMode::kLut;
   else if (p[0] == "clip")
     a.mode = protocol::AnimationMode::kClip;
+  else if (p[0] == "arrows")
+    a.mode = protocol::AnimationMode::kArrows;
   else if (p[0] == "off")
     a.mode = protocol::AnimationMode::kOff;
   else
-    throw std::invalid_argument("--animation: MODE is lut, clip or off");
+    throw std::invalid_argument("--animation: MODE is lut, clip, arrows or off");
   if (p.size() > 1) a.frame = parse_int(p[1], "--animation FRAME");
   if (p.size() > 2) {
     if (p[2] != "colour" && p[2] != "color" && p[2] != "opacity")
@@ -268,6 +303,8 @@ Session open_session(const FrameArgs& a) {
       a.clip_geometry.empty() ? std::nullopt : std::optional(parse_clip_geometry(a.clip_geometry));
   const std::optional<protocol::AnimationCmd> animation =
       a.animation.empty() ? std::nullopt : std::optional(parse_animation(a.animation));
+  const std::optional<protocol::VectorPlaneCmd> arrows =
+      a.arrows.empty() ? std::nullopt : std::optional(parse_arrows(a.arrows));
 
   Session session;
   session.client = std::make_unique<cli::WsClient>(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
@@ -292,6 +329,7 @@ Session open_session(const FrameArgs& a) {
     c.call({id++, cp});
   }
   if (clip_geometry) c.call({id++, *clip_geometry});
+  if (arrows) c.call({id++, *arrows});  // before the animation, which may animate them
   if (animation) c.call({id++, *animation});
   session.rc = rc;
   return session;
@@ -416,11 +454,15 @@ int cmd_info(const FrameArgs& a, bool as_json) {
 
 // Frames 0..N-1 of an animation into DIR/frame_0000.png ...: "lut" and "clip" send the
 // animation message per frame (scenes with time surfaces); "shift" rotates the table by
-// `shift_step` entries per frame (any scene).
+// `shift_step` entries per frame (any scene); "arrows" grows the arrow plot of --arrows
+// over `period` frames (any scene; the server scales the one mesh it built).
 int cmd_animate(const FrameArgs& a, const AnimateArgs& an) {
-  if (an.mode != "lut" && an.mode != "clip" && an.mode != "shift") {
-    throw std::invalid_argument("--mode must be lut, clip or shift");
+  if (an.mode != "lut" && an.mode != "clip" && an.mode != "shift" && an.mode != "arrows") {
+    throw std::invalid_argument("--mode must be lut, clip, shift or arrows");
   }
+  if (an.mode == "arrows" && a.arrows.empty())
+    throw std::invalid_argument("--mode arrows needs an arrow plot (--arrows)");
+  if (an.period < 2 || an.period > 1000) throw std::invalid_argument("--period must be in [2, 1000]");
   if (an.frames < 1 || an.frames > 100000) throw std::invalid_argument("--frames must be in [1, 100000]");
   if (an.style != "colour" && an.style != "color" && an.style != "opacity") {
     throw std::invalid_argument("--style must be colour or opacity");
@@ -438,9 +480,12 @@ int cmd_animate(const FrameArgs& a, const AnimateArgs& an) {
       s.client->call({s.next_id++, protocol::LutShiftCmd{shift}});
     } else {
       protocol::AnimationCmd cmd;
-      cmd.mode = an.mode == "lut" ? protocol::AnimationMode::kLut : protocol::AnimationMode::kClip;
+      cmd.mode = an.mode == "lut"    ? protocol::AnimationMode::kLut
+                 : an.mode == "clip" ? protocol::AnimationMode::kClip
+                                     : protocol::AnimationMode::kArrows;
       cmd.frame = k;
       cmd.opacity_style = an.style == "opacity";
+      cmd.period = an.period;
       s.client->call({s.next_id++, cmd});
     }
     protocol::FrameHeader h;
@@ -520,18 +565,24 @@ int main(int argc, char** argv) {
                     "clip plane NX,NY,NZ,OFFSET keeping dot(n, x) >= offset; repeat for more (at most 6)");
     sub->add_option("--clip-geometry", fa.clip_geometry,
                     "clip by a time volume: stencil|texture[,inside|outside[,FIRST[,WIDTH]]], or off");
+    sub->add_option("--arrows", fa.arrows,
+                    "arrow plot on a plane: PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]] (world point and normal; "
+                    "stride and lengths in voxels)");
   }
   frame->add_option("-o,--out", fa.out, "output image file (default frame.png or frame.jpg)");
-  frame->add_option("--animation", fa.animation, "animation state: lut|clip|off[,FRAME[,colour|opacity]]");
+  frame->add_option("--animation", fa.animation, "animation state: lut|clip|arrows|off[,FRAME[,colour|opacity]]");
   animate
       ->add_option("--mode", aa.mode,
-                   "lut (colour table through the subsets), clip (time volume k at frame k) or "
-                   "shift (table shift, for scenes without time surfaces)")
+                   "lut (colour table through the subsets), clip (time volume k at frame k), "
+                   "shift (table shift, for scenes without time surfaces) or arrows (the --arrows plot's "
+                   "length, any scene)")
       ->capture_default_str();
   animate->add_option("--frames", aa.frames, "number of frames")->capture_default_str();
   animate->add_option("--out", aa.out_dir, "directory for frame_0000.png ...")->capture_default_str();
   animate->add_option("--style", aa.style, "lut: colour or opacity")->capture_default_str();
   animate->add_option("--shift-step", aa.shift_step, "shift: table entries per frame")->capture_default_str();
+  animate->add_option("--period", aa.period, "arrows: frames from the shortest arrows to the longest")
+      ->capture_default_str();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -141,12 +141,26 @@ std::optional<renderer::ArrowPlane> arrow_plane(const protocol::VectorPlaneCmd& 
   return a;
 }
 
+void apply_arrow_animation(std::optional<renderer::ArrowPlane>& arrows,
+                           const std::optional<protocol::AnimationCmd>& anim) {
+  if (!anim || anim->mode != protocol::AnimationMode::kArrows) return;
+  if (!arrows) {
+    throw ViewError(
+        "animation: mode \"arrows\" animates the arrow plot's length, and the view has none (enable "
+        "vector_plane first)");
+  }
+  if (anim->period < 2) throw ViewError("animation.period: " + std::to_string(anim->period) + ", must be at least 2");
+  arrows->phase = static_cast<double>(anim->frame % anim->period) / (anim->period - 1);
+}
+
 std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optional<protocol::AnimationCmd>& anim,
                                         const std::optional<protocol::ClipGeometryCmd>& clip, const TimeInfo& t,
                                         bool for_frame) {
   v.subset_animation.reset();
   v.geometry_clip.reset();
-  const bool animating = anim && anim->mode != protocol::AnimationMode::kOff;
+  // The time animations; "arrows" needs no time surfaces (apply_arrow_animation).
+  const bool animating =
+      anim && (anim->mode == protocol::AnimationMode::kLut || anim->mode == protocol::AnimationMode::kClip);
   const bool clipping = (clip && clip->enabled) || (animating && anim->mode == protocol::AnimationMode::kClip);
   if (!animating && !clipping) return std::nullopt;
   if (t.volumes <= 0) {

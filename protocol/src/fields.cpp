@@ -12,7 +12,17 @@ const char* to_string(ClipMethod m) {
   return m == ClipMethod::kStencil ? "stencil" : "texture";
 }
 const char* to_string(AnimationMode m) {
-  return m == AnimationMode::kOff ? "off" : m == AnimationMode::kLut ? "lut" : "clip";
+  switch (m) {
+    case AnimationMode::kOff:
+      return "off";
+    case AnimationMode::kLut:
+      return "lut";
+    case AnimationMode::kClip:
+      return "clip";
+    case AnimationMode::kArrows:
+      return "arrows";
+  }
+  return "off";
 }
 
 }  // namespace vlic::protocol

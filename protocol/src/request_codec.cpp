@@ -84,6 +84,7 @@ std::string encode_request(const Request& r) {
           j["mode"] = to_string(b.mode);
           j["frame"] = b.frame;
           j["style"] = b.opacity_style ? "opacity" : "colour";
+          if (b.mode == AnimationMode::kArrows) j["period"] = b.period;
         } else if constexpr (std::is_same_v<T, VectorPlaneCmd>) {
           j["enabled"] = b.enabled;
           j["point"] = vec_json(b.point);

@@ -241,9 +241,12 @@ AnimationCmd read_animation_cmd(ObjectReader& body) {
     c.mode = AnimationMode::kLut;
   else if (m == "clip")
     c.mode = AnimationMode::kClip;
+  else if (m == "arrows")
+    c.mode = AnimationMode::kArrows;
   else
-    refuse("animation.mode", "must be \"lut\", \"clip\" or \"off\"");
+    refuse("animation.mode", "must be \"lut\", \"clip\", \"arrows\" or \"off\"");
   if (body.has("frame")) c.frame = static_cast<int>(body.integer("frame", 0, 1000000));
+  if (body.has("period")) c.period = static_cast<int>(body.integer("period", 2, 1000));
   if (body.has("style")) {
     const std::string st = body.string("style");
     if (st == "colour" || st == "color")

@@ -299,6 +299,9 @@ void Session::update_time(std::int64_t id, const std::optional<pr::AnimationCmd>
   if (const auto why = view_refusal([&] {
         renderer::ViewState probe = view_;
         (void)frame::apply_time(probe, anim, clip, scene_->time, /*for_frame=*/false);
+        std::optional<renderer::ArrowPlane> arrows;
+        if (vector_plane_) arrows = frame::arrow_plane(*vector_plane_, probe.clip_planes);
+        frame::apply_arrow_animation(arrows, anim);
       })) {
     reply_error(id, pr::code::kBadView, *why);
     return;
@@ -363,6 +366,7 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
   job.surface_color = surface_;
   if (const auto why = view_refusal([&] {
         if (vector_plane_) job.arrows = frame::arrow_plane(*vector_plane_, job.view.clip_planes);
+        frame::apply_arrow_animation(job.arrows, animation_);
         job.clip_volume = frame::apply_time(job.view, animation_, clip_geometry_, scene_->time);
         check_renderable(job.view);
       })) {

@@ -411,6 +411,27 @@ TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
             0)
       << log;
   EXPECT_TRUE(fs::exists(dir_ / "clip" / "frame_0001.png"));
+  // The arrows' length, on any scene: the frames differ as the arrows grow over the period;
+  // without an arrow plot the CLI refuses before connecting (exit 1).
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "arrows",
+                         "--arrows", "0.5,0.5,0.5,0,0,1,4,0.5,4", "--period", "3", "--frames", "3", "--size", "64x48",
+                         "--out", (dir_ / "arrows").string()},
+                        &log),
+            0)
+      << log;
+  std::vector<std::string> arrows;
+  for (int k = 0; k < 3; ++k) {
+    std::ifstream in(dir_ / "arrows" / ("frame_000" + std::to_string(k) + ".png"), std::ios::binary);
+    ASSERT_TRUE(in) << k;
+    arrows.emplace_back(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  EXPECT_NE(arrows[0], arrows[1]);
+  EXPECT_NE(arrows[1], arrows[2]);
+  EXPECT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "arrows",
+                         "--frames", "1", "--out", (dir_ / "no-arrows").string()},
+                        &log),
+            1)
+      << log;
   // Stencil clipping with ray casting is refused by the server: exit 4.
   EXPECT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "clip",
                          "--clip-geometry", "stencil", "--method", "raycast", "--frames", "1", "--out",

@@ -67,6 +67,7 @@ TEST(Codec, RequestsRoundTrip) {
       {23, AnimationCmd{AnimationMode::kClip, 7, false}},
       {24, AnimationCmd{AnimationMode::kLut, 0, true}},
       {25, AnimationCmd{AnimationMode::kOff, 0, false}},
+      {33, AnimationCmd{AnimationMode::kArrows, 41, false, 12}},
       {26, StatsCmd{}},
       {27, ByeCmd{}},
       {29, SceneListCmd{}},
@@ -273,6 +274,9 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"animation","mode":"lut","frame":1.5)", "animation.frame: not an integer");
   bad(R"("type":"animation","mode":"lut","style":"hue")", "animation.style: must be");
   bad(R"("type":"animation","mode":"lut","speed":2)", "animation.speed: unknown field");
+  bad(R"("type":"animation","mode":"arrows","period":1)", "animation.period: out of range");
+  bad(R"("type":"animation","mode":"arrows","period":1001)", "animation.period: out of range");
+  bad(R"("type":"animation","mode":"arrows","period":8.5)", "animation.period: not an integer");
   bad(R"("type":"voi","min":2,"max":1)", "voi.max: is below min");
   bad(R"("type":"voi","min":0,"max":1,"limit":3)", "voi.limit: unknown field");
   bad(R"("type":"fusion","preset":"glow")", "fusion.preset: must be");

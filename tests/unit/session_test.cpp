@@ -327,6 +327,25 @@ TEST(Session, ClientStringsCannotForgeLogLines) {
   EXPECT_EQ(printable(std::string(300, 'a'), 200), std::string(200, 'a') + "...");
 }
 
+// The arrows animation needs an arrow plot when it comes, and then sets each job's phase.
+TEST(Session, ArrowAnimationNeedsAVectorPlaneAndStepsTheJobsPhase) {
+  Harness h;
+  h.hello();
+  h.session->on_text(msg(pr::AnimationCmd{pr::AnimationMode::kArrows, 1, false, 5}, 2));
+  EXPECT_EQ(h.port.error_code(1), pr::code::kBadView);
+  pr::VectorPlaneCmd vp;
+  vp.phase = 0.5;
+  h.session->on_text(msg(vp, 3));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(2), nullptr);
+  h.session->on_text(msg(pr::AnimationCmd{pr::AnimationMode::kArrows, 3, false, 5}, 4));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(3), nullptr);
+  h.session->on_text(msg(pr::RenderCmd{64, 32, pr::ImageFormat::kPng, 90}, 5));
+  h.backend.render_next();
+  ASSERT_TRUE(h.backend.last_job.arrows.has_value());
+  EXPECT_DOUBLE_EQ(h.backend.last_job.arrows->phase, 0.75);  // frame 3 of 5: 3 / 4
+  EXPECT_FALSE(h.backend.last_job.view.subset_animation.has_value());
+}
+
 TEST(Session, ViewCommandsChangeTheJobAndBadOnesKeepTheLastView) {
   Harness h;
   h.hello();

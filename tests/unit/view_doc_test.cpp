@@ -92,6 +92,31 @@ TEST(ViewDoc, StartsFromTheScenesViewAndAppliesEachEntry) {
   EXPECT_EQ(j.view.clip_planes[0].offset, 2.5);
 }
 
+// Animation mode "arrows" steps the arrow plot's phase as a sawtooth over `period` frames,
+// on a scene without time surfaces, and refuses a view without an arrow plot.
+TEST(ViewDoc, ArrowAnimationStepsThePhaseWithoutTimeSurfaces) {
+  const auto scene = hand_scene();
+  protocol::ViewDoc d;
+  d.animation = protocol::AnimationCmd{protocol::AnimationMode::kArrows, 0, false, 4};
+  EXPECT_THROW((void)frame::view_doc_job(scene, d, 4096), frame::ViewError);  // no arrow plot
+  d.vector_plane = protocol::VectorPlaneCmd{};
+  d.vector_plane->min_length = 1.0;
+  d.vector_plane->max_length = 7.0;
+  d.vector_plane->phase = 0.5;  // the animation's phase wins
+  const double want[] = {0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0, 0.0, 1.0 / 3.0};
+  for (int k = 0; k < 6; ++k) {
+    d.animation->frame = k;
+    const frame::RenderJob j = frame::view_doc_job(scene, d, 4096);
+    ASSERT_TRUE(j.arrows.has_value());
+    EXPECT_DOUBLE_EQ(j.arrows->phase, want[k]) << k;
+    EXPECT_FALSE(j.clip_volume.has_value());
+    EXPECT_FALSE(j.view.subset_animation.has_value());
+  }
+  // Another mode leaves the vector_plane's own phase.
+  d.animation->mode = protocol::AnimationMode::kOff;
+  EXPECT_DOUBLE_EQ(frame::view_doc_job(scene, d, 4096).arrows->phase, 0.5);
+}
+
 TEST(ViewDoc, RefusesWhatTheSceneOrRendererCannotDrawBeforeAnyGl) {
   const auto scene = hand_scene();
   auto refusal = [&](const protocol::ViewDoc& d, int max_size = 4096) -> std::string {

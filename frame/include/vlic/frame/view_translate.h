@@ -96,6 +96,13 @@ struct AuxScale {
 [[nodiscard]] std::optional<renderer::ArrowPlane> arrow_plane(const protocol::VectorPlaneCmd& c,
                                                               const std::vector<renderer::ClipPlane>& clips);
 
+/// Animation mode "arrows": frame k sets the arrow plot's phase to
+/// (k mod period) / (period - 1), a sawtooth from min_length to max_length. Other modes,
+/// and none, leave `arrows` as it is. Throws ViewError when the mode is "arrows" and the
+/// view has no arrow plot.
+void apply_arrow_animation(std::optional<renderer::ArrowPlane>& arrows,
+                           const std::optional<protocol::AnimationCmd>& anim);
+
 /// What a scene offers for animation (its baked time surfaces).
 struct TimeInfo {
   int volumes = 0;  // time surfaces after the seed; 0: the scene has none
@@ -114,9 +121,9 @@ struct ClipVolumeKey {
 };
 
 /// Applies a session's animation and clip_geometry state to `v` (whose `lut` is the base
-/// of the colour-table animation). Returns the closed volume stencil clipping needs, if
-/// any. Throws ViewError naming the field when the scene has no time
-/// surfaces, a volume is out of range or join "box" comes without the stencil method, and
+/// of the colour-table animation; mode "arrows" is apply_arrow_animation's). Returns the closed volume stencil clipping
+/// needs, if any. Throws ViewError naming the field when the scene has no time surfaces, a volume is out of range or
+/// join "box" comes without the stencil method, and
 /// (`for_frame`) when stencil clipping meets a method other than slicing: the method may
 /// still change before the frame.
 [[nodiscard]] std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v,

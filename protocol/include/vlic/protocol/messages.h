@@ -183,13 +183,17 @@ struct ClipGeometryCmd {
 /// hidden). "clip": clip_geometry's volume becomes `frame` modulo the places it can take
 /// (time_volumes - width + 1; time_volumes + 1 with join "box"), with the method, side
 /// and width of the session's clip_geometry when one is enabled (else texture, inside,
-/// width 1). "off" ends the animation.
-enum class AnimationMode { kOff, kLut, kClip };
+/// width 1). "arrows" (any scene, paper §5): the arrow plot's phase becomes
+/// (frame mod period) / (period - 1), so that the arrows grow from the vector_plane's
+/// min_length to its max_length over `period` frames and start again; the server scales
+/// the arrows it built once, and needs an enabled vector_plane. "off" ends the animation.
+enum class AnimationMode { kOff, kLut, kClip, kArrows };
 [[nodiscard]] const char* to_string(AnimationMode m);
 struct AnimationCmd {
   AnimationMode mode = AnimationMode::kLut;
   int frame = 0;               // [0, 1e6]
   bool opacity_style = false;  // "style": "colour" (default) or "opacity"
+  int period = 16;             // "arrows": frames of one growth, [2, 1000]
   friend bool operator==(const AnimationCmd&, const AnimationCmd&) = default;
 };
 
