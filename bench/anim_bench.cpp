@@ -9,6 +9,7 @@
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
+#include "vlic/scene/field_source.h"
 #include "vlic/scene/time_volume.h"
 
 #include <CLI/CLI.hpp>
@@ -50,6 +51,78 @@ double time_frame(renderer::VolumeRenderer& r, const renderer::GpuVolume& vol, c
   const renderer::Image img = r.render(vol, v, {}, mesh);
   (void)img;
   return std::chrono::duration<double, std::milli>(clock_type::now() - t0).count();
+}
+
+// The arrow plot's length animation (paper §5) on `b`'s plain volume: a still arrow plot,
+// the animated one (the full-length mesh scaled in the vertex shader, as the server draws
+// it), and the mesh built and uploaded again for every phase (the server's way before),
+// interleaved frame by frame on the orbit of the table above. Returns the section.
+std::string arrow_section(renderer::VolumeRenderer& r, const scene::SceneDesc& desc, const scene::Bundle& b,
+                          const renderer::GpuVolume& plain, const renderer::ViewState& base, const glm::dvec3& centre,
+                          double dist, int frames, const char* label) {
+  const flow::VectorVolume field = scene::load_field(desc, false).field;
+  renderer::ArrowPlane plane;
+  plane.point = centre;
+  plane.normal = {0.0, 0.0, 1.0};
+  plane.stride = 4;
+  plane.min_length = 1.0;
+  plane.max_length = 4.0;
+  const auto tb = clock_type::now();
+  const renderer::ArrowMesh full = renderer::build_arrows(field, b.placement, renderer::at_full_length(plane));
+  const renderer::GpuMesh full_gpu = r.upload_arrows(full);
+  const double build_ms = std::chrono::duration<double, std::milli>(clock_type::now() - tb).count();
+  constexpr int kPeriod = 16;
+  std::vector<double> still, scaled, rebuilt;
+  for (int f = -2; f < frames; ++f) {
+    renderer::ViewState v = base;
+    v.method = renderer::RenderMethod::kRayCasting;  // the server's default
+    const double a = 0.6 + 0.05 * f;
+    v.camera.eye = centre + dist * glm::dvec3(std::cos(a) * 0.8, 0.45, std::sin(a) * 0.8);
+    plane.phase = static_cast<double>((f + 2) % kPeriod) / (kPeriod - 1);
+    const renderer::GpuMesh* with_full[] = {&full_gpu};
+    auto timed = [&](const std::function<void()>& frame) {
+      const auto t0 = clock_type::now();
+      frame();
+      return std::chrono::duration<double, std::milli>(clock_type::now() - t0).count();
+    };
+    const double t_still = timed([&] { (void)r.render(plain, v, with_full); });
+    const double t_scaled = timed([&] {
+      renderer::ViewState w = v;
+      w.arrow_length_scale = renderer::arrow_length(plane) / renderer::arrow_length(renderer::at_full_length(plane));
+      (void)r.render(plain, w, with_full);
+    });
+    const double t_rebuilt = timed([&] {
+      const renderer::ArrowMesh m = renderer::build_arrows(field, b.placement, plane);
+      const renderer::GpuMesh g = r.upload_mesh(m.vertices, m.indices);
+      const renderer::GpuMesh* with[] = {&g};
+      (void)r.render(plain, v, with);
+    });
+    if (f >= 0) {
+      still.push_back(t_still);
+      scaled.push_back(t_scaled);
+      rebuilt.push_back(t_rebuilt);
+    }
+  }
+  const double ms_still = bench::median(still), ms_scaled = bench::median(scaled), ms_rebuilt = bench::median(rebuilt);
+  std::string out;
+  char line[512];
+  std::snprintf(line, sizeof line,
+                "### Arrow length animation (paper §5)\n\n%s, 640×400, ray casting through the semi-transparent "
+                "preset, an arrow plot on the plane z = 0.5 (stride 4: %d arrows, %zu triangles; built and uploaded "
+                "in %.0f ms), its phase stepping through %d frames; the median of %d frames per variant, interleaved "
+                "frame by frame on the orbit above, in the same run (%s, Mesa llvmpipe).\n\n",
+                label, full.arrows, full.indices.size() / 3, build_ms, kPeriod, frames, bench::cpu_model().c_str());
+  out += line;
+  out += "| variant | ms per frame | × still arrows |\n|---|---:|---:|\n";
+  auto row = [&](const char* name, double ms) {
+    std::snprintf(line, sizeof line, "| %s | %.1f | %.2f |\n", name, ms, ms / ms_still);
+    out += line;
+  };
+  row("still arrow plot", ms_still);
+  row("animated length: one mesh, scaled in the vertex shader (the server)", ms_scaled);
+  row("animated length: the mesh built and uploaded for every phase (before)", ms_rebuilt);
+  out += "\nAim (issue 24): the animated arrow plot within 1.1× the frame time of the still one.\n";
+  return out;
 }
 
 }  // namespace
@@ -101,6 +174,7 @@ int main(int argc, char** argv) {
   std::printf("| data set | variant | triangles | kept | fps | × unclipped slicer | paper fps |\n");
   std::printf("|---|---|---:|---:|---:|---:|---|\n");
   std::vector<std::string> notes;
+  std::string arrows;  // the arrow animation's section, on the first data set
   for (std::size_t si = 0; si < sets.size(); ++si) {
     if (quick && si > 0) break;
     const DataSet& ds = sets[si];
@@ -244,6 +318,7 @@ int main(int argc, char** argv) {
                   t.surfaces.report.stalled, clip_ms, cv.triangles_before, cv.triangles_after, cv.error,
                   cv.watertight.describe().c_str(), 100.0 * t.agreement.disagree_fraction(), t.agreement.voxels);
     notes.push_back(note);
+    if (si == 0) arrows = arrow_section(r, desc, b, plain, base, centre, dist, frames, ds.label);
   }
   std::printf("\n");
   for (const auto& n : notes) {
@@ -252,5 +327,6 @@ int main(int argc, char** argv) {
   std::printf(
       "\nAims (issue 6): colour-animated 128³ ≥ 0.9× the unclipped slicer; stencil keeping the inside ≥ 1× "
       "on every row, the outside ≥ 0.6×; texture clipping ≥ 0.75×.\n");
+  std::printf("\n%s", arrows.c_str());
   return 0;
 }
