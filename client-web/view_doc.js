@@ -171,6 +171,9 @@ export function applyViewDoc(s, doc, presets) {
     if (an.style === 'colour' || an.style === 'color' || an.style === 'opacity') {
       s.animation.style = an.style === 'opacity' ? 'opacity' : 'colour';
     }
+  } else if (an && an.mode === 'arrows' && s.arrows) {
+    // The server's arrows animation: the viewer animates the arrows' length itself.
+    s.arrows.animate = true;
   }
   return problems;
 }

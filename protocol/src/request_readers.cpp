@@ -246,7 +246,11 @@ AnimationCmd read_animation_cmd(ObjectReader& body) {
   else
     refuse("animation.mode", "must be \"lut\", \"clip\", \"arrows\" or \"off\"");
   if (body.has("frame")) c.frame = static_cast<int>(body.integer("frame", 0, 1000000));
-  if (body.has("period")) c.period = static_cast<int>(body.integer("period", 2, 1000));
+  if (body.has("period")) {
+    // Only the arrows use it: on another mode it would be dropped when the message is written again.
+    if (c.mode != AnimationMode::kArrows) refuse("animation.period", "only for mode \"arrows\"");
+    c.period = static_cast<int>(body.integer("period", 2, 1000));
+  }
   if (body.has("style")) {
     const std::string st = body.string("style");
     if (st == "colour" || st == "color")

@@ -259,7 +259,14 @@ void Session::on_command(std::int64_t id, const pr::SurfaceCmd& c) {
 
 template <>
 void Session::on_command(std::int64_t id, const pr::VectorPlaneCmd& c) {
-  if (const auto why = view_refusal([&] { (void)frame::arrow_plane(c, view_.clip_planes); })) {
+  if (const auto why = view_refusal([&] {
+        (void)frame::arrow_plane(c, view_.clip_planes);
+        // Without its arrows the arrows animation would fail every frame.
+        if (!c.enabled && animation_ && animation_->mode == pr::AnimationMode::kArrows) {
+          throw frame::ViewError(
+              "vector_plane: the arrows animation animates this arrow plot; set animation off first");
+        }
+      })) {
     reply_error(id, pr::code::kBadView, *why);
     return;
   }

@@ -277,6 +277,7 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"animation","mode":"arrows","period":1)", "animation.period: out of range");
   bad(R"("type":"animation","mode":"arrows","period":1001)", "animation.period: out of range");
   bad(R"("type":"animation","mode":"arrows","period":8.5)", "animation.period: not an integer");
+  bad(R"("type":"animation","mode":"lut","period":5)", "animation.period: only for mode \"arrows\"");
   bad(R"("type":"voi","min":2,"max":1)", "voi.max: is below min");
   bad(R"("type":"voi","min":0,"max":1,"limit":3)", "voi.limit: unknown field");
   bad(R"("type":"fusion","preset":"glow")", "fusion.preset: must be");

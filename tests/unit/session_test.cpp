@@ -344,6 +344,13 @@ TEST(Session, ArrowAnimationNeedsAVectorPlaneAndStepsTheJobsPhase) {
   ASSERT_TRUE(h.backend.last_job.arrows.has_value());
   EXPECT_DOUBLE_EQ(h.backend.last_job.arrows->phase, 0.75);  // frame 3 of 5: 3 / 4
   EXPECT_FALSE(h.backend.last_job.view.subset_animation.has_value());
+  // Removing the arrows the animation animates is refused: every frame would fail.
+  h.session->on_text(msg(pr::VectorPlaneCmd{false}, 6));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  h.session->on_text(msg(pr::AnimationCmd{pr::AnimationMode::kOff, 0, false}, 7));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(h.port.sent.size() - 1), nullptr);
+  h.session->on_text(msg(pr::VectorPlaneCmd{false}, 8));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(h.port.sent.size() - 1), nullptr);
 }
 
 TEST(Session, ViewCommandsChangeTheJobAndBadOnesKeepTheLastView) {
