@@ -1,7 +1,7 @@
 find_package(GTest CONFIG REQUIRED)
 include(GoogleTest)
 
-# vlic_test(NAME LABEL [PER_SUITE] [TIMEOUT S] SOURCES... LIBS ...): a test program and
+# vlic_test(NAME LABEL [PER_SUITE] [SERIAL] [TIMEOUT S] SOURCES... LIBS ...): a test program and
 # one ctest test per gtest case (`ctest -N` lists them; a failure names its case), each in
 # a process of its own, labelled LABEL; a case that exits 77 (no EGL display for the gl
 # cases) is reported as skipped. The cases are listed when ctest runs (PRE_TEST), so that
@@ -14,8 +14,14 @@ include(GoogleTest)
 # and the output still names each case. One more test, NAME.others, runs every case of a
 # suite not read here (a TEST_P, say), so that none is left out unseen; with none it runs
 # nothing and passes.
+#
+# SERIAL: its tests run alone under ctest -j (RUN_SERIAL), for suites with wall-clock bounds.
 function(vlic_test name label)
-  cmake_parse_arguments(T "PER_SUITE" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "PER_SUITE;SERIAL" "TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  set(serial OFF)
+  if(T_SERIAL)
+    set(serial ON)
+  endif()
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 120)
   endif()
@@ -23,7 +29,7 @@ function(vlic_test name label)
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest vlic_warnings vlic_sanitize)
   if(NOT T_PER_SUITE)
     gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                         PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
+                         PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT} RUN_SERIAL ${serial})
     return()
   endif()
   set(suites "")
@@ -43,12 +49,14 @@ function(vlic_test name label)
   set(listed "")
   foreach(suite IN LISTS suites)
     add_test(NAME ${suite}.* COMMAND ${name} --gtest_filter=${suite}.*)
-    set_tests_properties(${suite}.* PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
+    set_tests_properties(${suite}.* PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT}
+                                               RUN_SERIAL ${serial})
     string(APPEND listed ":${suite}.*")
   endforeach()
   string(SUBSTRING "${listed}" 1 -1 listed)
   add_test(NAME ${name}.others COMMAND ${name} --gtest_filter=-${listed})
-  set_tests_properties(${name}.others PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT})
+  set_tests_properties(${name}.others PROPERTIES LABELS ${label} SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT}
+                                               RUN_SERIAL ${serial})
 endfunction()
 
 vlic_test(unit_flow unit SOURCES unit/flow_test.cpp unit/noise_test.cpp unit/time_surface_test.cpp unit/subset_test.cpp unit/main.cpp
@@ -95,7 +103,8 @@ add_dependencies(integration_server vlic-server vlic)
 
 # The threat matrix of docs/reliability.md: floods, hostile input, faults, against the real
 # server (the load rows' figures come from bench/reliability_bench, not from tests).
-vlic_test(reliability_server reliability PER_SUITE TIMEOUT 300
+# Its floods and faults check wall-clock bounds (a slow-loris client cut within 9 s): alone.
+vlic_test(reliability_server reliability PER_SUITE SERIAL TIMEOUT 300
           SOURCES reliability/flood_test.cpp reliability/threat_test.cpp unit/main.cpp
           LIBS vlic_itest_fixture Threads::Threads OpenVDB::openvdb)
 target_include_directories(reliability_server PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/integration)
