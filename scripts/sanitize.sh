@@ -6,9 +6,10 @@
 # Usage: [VLIC_WERROR=ON] scripts/sanitize.sh [ctest arguments...]
 #   (always within -L 'unit|integration|numerics', after -j"$(nproc)")
 # -O0 with line tables, but -O1 for the flow module (VLIC_FLOW_FLAGS), where the tests
-# spend their time. Measured on 2 cores, with Ninja: -O0 built in 527 s against 841 s at
-# -O1 (GCC's instrumented optimiser is what costs), and ran the tests in 247 s against
-# 134 s. The benchmarks, the gl tests (Mesa's JIT code is not instrumented, and they run
+# spend their time. Measured on 2 cores: all at -O0 with Ninja it built in 527 s against
+# 841 s at -O1 with Make (GCC's instrumented optimiser is what costs), but ran the tests
+# one at a time in 247 s against 134 s; as it is now, three fresh CI runs built in
+# 462-520 s and tested, a test per core, in 116-134 s. The benchmarks, the gl tests (Mesa's JIT code is not instrumented, and they run
 # in the Release build) and the reliability suite (its floods measure a fast server) are
 # left out.
 set -euo pipefail
