@@ -126,6 +126,26 @@ TEST(TimeSceneDesc, Defaults) {
   EXPECT_EQ(t.simplify, 0.002);
 }
 
+// Equality compares the seed and the options too (it was defaulted but deleted, since
+// neither had an operator==): the same text parses equal, any one change differs.
+TEST(TimeSceneDesc, EqualityComparesTheSeedAndTheOptions) {
+  const std::string seed = R"("seed":{"shape":"rectangle","centre":[0.1,0.2,0.3],"normal":[0,0,1]},)";
+  const auto parsed = [&](const std::string& rest) { return *scene::parse_scene(with_ts(seed + rest)).time_surfaces; };
+  const scene::TimeSurfacesDesc a = parsed(R"("dt":0.1)");
+  EXPECT_TRUE(a == parsed(R"("dt":0.1)"));
+  EXPECT_FALSE(a == parsed(R"("dt":0.2)"));
+  EXPECT_FALSE(a == parsed(R"("dt":0.1,"substeps":2)"));
+  scene::TimeSurfacesDesc b = a;
+  b.seed.centre.z = 0.31;
+  EXPECT_FALSE(a == b);
+  b = a;
+  b.seed.resolution.y += 1;
+  EXPECT_FALSE(a == b);
+  b = a;
+  b.options.stall_fraction = 0.5;
+  EXPECT_FALSE(a == b);
+}
+
 TEST(TimeSceneDesc, ParsesEveryShapeAndOption) {
   const auto r = scene::parse_scene(with_ts(R"("seed":{"shape":"rectangle","centre":[0.1,0.2,0.3],
       "normal":[0,0,2],"u_axis":[3,0,0],"extent":[0.5,0.25],"resolution":[4,5]},

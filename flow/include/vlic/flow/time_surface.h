@@ -60,6 +60,7 @@ struct SeedShape {
   glm::dvec3 size{0.2};
 
   [[nodiscard]] bool closed() const { return kind != Kind::kRectangle; }
+  friend bool operator==(const SeedShape&, const SeedShape&) = default;
 };
 
 /// The seed's triangles: a rectangle of (ru+1)(rv+1) vertices and 2 ru rv triangles facing
@@ -99,6 +100,7 @@ struct TimeSurfaceOptions {
   double stall_fraction = 1e-6;
   // Refinement stops growing the mesh beyond this many vertices (and says so).
   int max_vertices = 1 << 20;
+  friend bool operator==(const TimeSurfaceOptions&, const TimeSurfaceOptions&) = default;
 };
 
 /// Counts of what advection and refinement did.
