@@ -2,9 +2,13 @@
 // clipping by a closed time volume on three data sets (cavity 128^3, a closed seed in the
 // tornado at 128x128x256, cavity 256^3), by the stencil method (keeping the inside and
 // the outside) and by the arrival-time texture, each beside the unclipped slicer measured
-// interleaved in the same run. Writes a Markdown section to stdout (bench/run.sh puts it
-// into docs/performance.md).
+// interleaved in the same run; then, on the first data set, the table's triangle axis (the
+// clip mesh from coarse to about a hundred thousand triangles, stencil against texture)
+// and the arrow plot's length animation. Writes a Markdown section to stdout
+// (bench/run.sh puts it into docs/performance.md).
 #include "timing.h"
+#include "vlic/flow/subset.h"
+#include "vlic/flow/time_surface.h"
 #include "vlic/frame/aux_volume.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/transfer_function.h"
@@ -15,11 +19,13 @@
 #include <CLI/CLI.hpp>
 #include <glm/geometric.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 using namespace vlic;
@@ -51,6 +57,18 @@ double time_frame(renderer::VolumeRenderer& r, const renderer::GpuVolume& vol, c
   const renderer::Image img = r.render(vol, v, {}, mesh);
   (void)img;
   return std::chrono::duration<double, std::milli>(clock_type::now() - t0).count();
+}
+
+// Clipping by the closed time volume of arrival times [lo, hi]: by method m, keeping its
+// inside or its outside.
+renderer::ViewState::GeometryClip time_clip(renderer::ViewState::GeometryClipMethod m, bool inside, double lo,
+                                            double hi) {
+  renderer::ViewState::GeometryClip g;
+  g.method = m;
+  g.keep_inside = inside;
+  g.tau_lo = lo;
+  g.tau_hi = hi;
+  return g;
 }
 
 // The arrow plot's length animation (paper §5) on `b`'s plain volume: a still arrow plot,
@@ -125,6 +143,147 @@ std::string arrow_section(renderer::VolumeRenderer& r, const scene::SceneDesc& d
   return out;
 }
 
+// One clip mesh of the triangle axis: how it was made, its upload and the fraction of the
+// voxels it holds.
+struct ClipLevel {
+  std::string name;
+  long triangles = 0;
+  double kept = 0.0;
+  renderer::GpuMesh mesh;
+};
+
+// Which method was faster at one mesh size, by more than 5%, or neither.
+enum class Faster { kStencil, kTie, kTexture };
+
+// "the stencil faster at 794-6760 triangles, within 5% at 27040, texture faster from
+// 108160": the levels' verdicts (ascending triangles) in runs.
+std::string faster_ranges(const std::vector<std::pair<long, Faster>>& v) {
+  std::string out;
+  for (std::size_t i = 0; i < v.size();) {
+    std::size_t j = i;
+    while (j + 1 < v.size() && v[j + 1].second == v[i].second) ++j;
+    const char* what = v[i].second == Faster::kStencil   ? "the stencil faster"
+                       : v[i].second == Faster::kTexture ? "texture clipping faster"
+                                                         : "the two within 5% of each other";
+    char part[160];
+    if (i == j)
+      std::snprintf(part, sizeof part, "%s at %ld triangles", what, v[i].first);
+    else
+      std::snprintf(part, sizeof part, "%s at %ld–%ld triangles", what, v[i].first, v[j].first);
+    out += (out.empty() ? "" : ", ") + std::string(part);
+    i = j + 1;
+  }
+  return out;
+}
+
+// Table 1's triangle axis (issue 24): the stencil method draws the clip mesh once per slab
+// of slices, so its cost grows with the mesh's triangles, while texture clipping reads the
+// arrival times whatever the mesh. The clip volume between surfaces `first` and
+// `first + width` of `t` at several simplification bounds (the scene's and finer ones, and
+// none; a bound giving as many triangles as the one before is left out), then the full
+// mesh split in four and in sixteen at the edges' midpoints (the same surface, so the same
+// voxels kept), each by stencil (inside and outside) beside texture clipping and the
+// unclipped slicer, interleaved frame by frame on the orbit of the table above. Returns
+// the section.
+std::string triangle_section(renderer::VolumeRenderer& r, const scene::TimeData& t, const flow::Placement& placement,
+                             const renderer::GpuVolume& plain, const renderer::GpuVolume& packed,
+                             const renderer::ViewState& base, const glm::dvec3& centre, double dist, double diagonal,
+                             int first, int width, int frames, const char* label) {
+  const flow::Dims dims = t.tau.dims();
+  const double voxels = static_cast<double>(t.tau.size());
+  auto kept_by = [&](const flow::TriMesh& m) {
+    const flow::ByteVolume inside = flow::voxelize_closed(m, dims, placement);
+    return static_cast<double>(std::count(inside.values().begin(), inside.values().end(), std::uint8_t{1})) / voxels;
+  };
+  std::vector<ClipLevel> levels;
+  for (const double factor : {1.0, 0.25, 1.0 / 16.0, 1.0 / 64.0, 0.0}) {
+    const scene::ClipVolume cv = scene::clip_volume(t, first, width, diagonal, factor * t.simplify);
+    if (!levels.empty() && cv.triangles_after == levels.back().triangles) continue;
+    char name[128];
+    if (factor == 0.0)
+      std::snprintf(name, sizeof name, "the full mesh (not simplified)");
+    else
+      std::snprintf(name, sizeof name, "simplified to %.2g of the diagonal%s", factor * t.simplify,
+                    factor == 1.0 ? " (the scene's)" : "");
+    levels.push_back({name, cv.triangles_after, kept_by(cv.mesh), frame::upload_clip_volume(r, cv.mesh)});
+  }
+  flow::TriMesh fine = scene::clip_volume(t, first, width, diagonal, 0.0).mesh;
+  for (const char* name : {"the full mesh split in 4", "the full mesh split in 16"}) {
+    fine = flow::subdivide_midpoint(fine);
+    levels.push_back(
+        {name, static_cast<long>(fine.triangles.size()), kept_by(fine), frame::upload_clip_volume(r, fine)});
+  }
+  const double lo = first * t.surfaces.dt, hi = (first + width) * t.surfaces.dt;
+  std::size_t in_window = 0;
+  for (const float x : t.tau.values()) in_window += x >= lo && x <= hi;
+  const double tex_kept = static_cast<double>(in_window) / voxels;
+  using M = renderer::ViewState::GeometryClipMethod;
+  auto clipped = [&](renderer::ViewState v, M m, bool inside) {
+    v.geometry_clip = time_clip(m, inside, lo, hi);
+    return v;
+  };
+  // Per frame: the unclipped slicer, texture inside and outside, then every level's
+  // stencil inside and outside.
+  std::vector<std::vector<double>> ms(3 + 2 * levels.size());
+  for (int f = -2; f < frames; ++f) {
+    renderer::ViewState v = base;
+    const double a = 0.6 + 0.05 * f;
+    v.camera.eye = centre + dist * glm::dvec3(std::cos(a) * 0.8, 0.45, std::sin(a) * 0.8);
+    std::vector<double> row = {time_frame(r, plain, v, nullptr),
+                               time_frame(r, packed, clipped(v, M::kTexture, true), nullptr),
+                               time_frame(r, packed, clipped(v, M::kTexture, false), nullptr)};
+    for (const ClipLevel& l : levels) {
+      row.push_back(time_frame(r, packed, clipped(v, M::kStencil, true), &l.mesh));
+      row.push_back(time_frame(r, packed, clipped(v, M::kStencil, false), &l.mesh));
+    }
+    if (f >= 0)
+      for (std::size_t k = 0; k < row.size(); ++k) ms[k].push_back(row[k]);
+  }
+  const double fps0 = 1000.0 / bench::median(ms[0]);
+  const double tex_in = 1000.0 / bench::median(ms[1]), tex_out = 1000.0 / bench::median(ms[2]);
+  std::string out;
+  char line[1280];
+  std::snprintf(line, sizeof line,
+                "### Clip mesh size (Table 1's triangle axis)\n\n%s, 640×400, slicing at one slice per voxel, the "
+                "clip volume between surfaces %d and %d as above, its mesh at several sizes: simplified to the "
+                "scene's bound and finer ones (a bound that gave no more triangles than the one before is left "
+                "out), not simplified, and the full mesh with every triangle split in four at its edges' midpoints "
+                "(once, twice: the same surface). Kept: the fraction of voxel centres inside the mesh (for texture "
+                "clipping, with the arrival time in the window). Stencil clipping draws the mesh for every slab of "
+                "slices (each triangle in the slabs it reaches, binned on the CPU for every frame); texture clipping "
+                "reads the arrival times and no mesh. Frames per second from the median of %d frames per variant, "
+                "all interleaved frame by frame with the unclipped slicer on the orbit above, in one run (%s, Mesa "
+                "llvmpipe). The paper's meshes had 269 to 4367 triangles.\n\n",
+                label, first, first + width, frames, bench::cpu_model().c_str());
+  out += line;
+  out +=
+      "| clip | triangles | kept | inside: fps | × unclipped | outside: fps | × unclipped |\n"
+      "|---|---:|---:|---:|---:|---:|---:|\n";
+  std::snprintf(line, sizeof line, "| unclipped slicer | | | %.1f | 1.00 | | |\n", fps0);
+  out += line;
+  std::snprintf(line, sizeof line, "| texture (arrival times, no mesh) | | %.2f%% | %.1f | %.2f | %.1f | %.2f |\n",
+                100.0 * tex_kept, tex_in, tex_in / fps0, tex_out, tex_out / fps0);
+  out += line;
+  std::vector<std::pair<long, Faster>> inside, outside;
+  auto verdict = [](double texture, double stencil) {
+    return texture > 1.05 * stencil ? Faster::kTexture : stencil > 1.05 * texture ? Faster::kStencil : Faster::kTie;
+  };
+  for (std::size_t i = 0; i < levels.size(); ++i) {
+    const double in = 1000.0 / bench::median(ms[3 + 2 * i]), away = 1000.0 / bench::median(ms[4 + 2 * i]);
+    std::snprintf(line, sizeof line, "| stencil, %s | %ld | %.2f%% | %.1f | %.2f | %.1f | %.2f |\n",
+                  levels[i].name.c_str(), levels[i].triangles, 100.0 * levels[i].kept, in, in / fps0, away,
+                  away / fps0);
+    out += line;
+    inside.emplace_back(levels[i].triangles, verdict(tex_in, in));
+    outside.emplace_back(levels[i].triangles, verdict(tex_out, away));
+  }
+  out +=
+      "\nWhere texture clipping's cost, the same at every mesh size, wins (from the rows above; faster means by "
+      "more than 5%): keeping the inside, " +
+      faster_ranges(inside) + "; keeping the outside, " + faster_ranges(outside) + ".\n";
+  return out;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -174,7 +333,8 @@ int main(int argc, char** argv) {
   std::printf("| data set | variant | triangles | kept | fps | × unclipped slicer | paper fps |\n");
   std::printf("|---|---|---:|---:|---:|---:|---|\n");
   std::vector<std::string> notes;
-  std::string arrows;  // the arrow animation's section, on the first data set
+  std::string arrows;     // the arrow animation's section, on the first data set
+  std::string triangles;  // the triangle axis's section, on the first data set
   for (std::size_t si = 0; si < sets.size(); ++si) {
     if (quick && si > 0) break;
     const DataSet& ds = sets[si];
@@ -219,14 +379,7 @@ int main(int argc, char** argv) {
         renderer::make_lut(renderer::preset_transfer_function(renderer::TfPreset::kSemiTransparent, b.histogram));
 
     auto clip = [&](renderer::ViewState::GeometryClipMethod m, bool inside) {
-      return [=](renderer::ViewState& v) {
-        renderer::ViewState::GeometryClip g;
-        g.method = m;
-        g.keep_inside = inside;
-        g.tau_lo = lo;
-        g.tau_hi = hi;
-        v.geometry_clip = g;
-      };
+      return [=](renderer::ViewState& v) { v.geometry_clip = time_clip(m, inside, lo, hi); };
     };
     using M = renderer::ViewState::GeometryClipMethod;
     std::vector<Variant> variants = {{"unclipped slicer", [](renderer::ViewState&) {}, false, Variant::Volume::kPlain},
@@ -319,6 +472,9 @@ int main(int argc, char** argv) {
                   cv.watertight.describe().c_str(), 100.0 * t.agreement.disagree_fraction(), t.agreement.voxels);
     notes.push_back(note);
     if (si == 0) arrows = arrow_section(r, desc, b, plain, base, centre, dist, frames, ds.label);
+    if (si == 0)
+      triangles = triangle_section(r, t, b.placement, plain, vol, base, centre, dist, glm::length(size), first, width,
+                                   frames, ds.label);
   }
   std::printf("\n");
   for (const auto& n : notes) {
@@ -327,6 +483,6 @@ int main(int argc, char** argv) {
   std::printf(
       "\nAims (issue 6): colour-animated 128³ ≥ 0.9× the unclipped slicer; stencil keeping the inside ≥ 1× "
       "on every row, the outside ≥ 0.6×; texture clipping ≥ 0.75×.\n");
-  std::printf("\n%s", arrows.c_str());
+  std::printf("\n%s\n%s", triangles.c_str(), arrows.c_str());
   return 0;
 }

@@ -12,6 +12,7 @@
 #include <limits>
 #include <map>
 #include <numbers>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -102,24 +103,17 @@ TriMesh icosphere_mesh(const SeedShape& s) {
   std::vector<Tri> tris = {{0, 11, 5},  {0, 5, 1},  {0, 1, 7},  {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
                            {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
                            {3, 8, 9},   {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+  // Each level splits every face in four at its edges' midpoints, pushed out to the sphere
+  // (normalize(a + b), as 0.5 (a + b) has the same direction exactly).
+  TriMesh sphere{std::move(unit), std::move(tris)};
   for (int level = 0; level < s.subdivisions; ++level) {
-    std::map<std::uint64_t, std::uint32_t> mid;
-    const auto midpoint = [&](std::uint32_t a, std::uint32_t b) {
-      const auto [it, fresh] = mid.try_emplace(edge_key(a, b), static_cast<std::uint32_t>(unit.size()));
-      if (fresh) unit.push_back(glm::normalize(unit[a] + unit[b]));
-      return it->second;
-    };
-    std::vector<Tri> next;
-    next.reserve(tris.size() * 4);
-    for (const Tri& f : tris) {
-      const std::uint32_t ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]), ca = midpoint(f[2], f[0]);
-      next.push_back({f[0], ab, ca});
-      next.push_back({f[1], bc, ab});
-      next.push_back({f[2], ca, bc});
-      next.push_back({ab, bc, ca});
-    }
-    tris = std::move(next);
+    const std::size_t old = sphere.positions.size();
+    sphere = subdivide_midpoint(sphere);
+    for (std::size_t i = old; i < sphere.positions.size(); ++i)
+      sphere.positions[i] = glm::normalize(sphere.positions[i]);
   }
+  unit = std::move(sphere.positions);
+  tris = std::move(sphere.triangles);
   // Outward winding whatever the table above says: the normal of each face points away
   // from the centre.
   for (Tri& f : tris) {
@@ -134,6 +128,36 @@ TriMesh icosphere_mesh(const SeedShape& s) {
 }
 
 }  // namespace
+
+TriMesh subdivide_midpoint(const TriMesh& mesh) {
+  const std::size_t n = mesh.positions.size();
+  for (const Tri& f : mesh.triangles) {
+    if (f[0] >= n || f[1] >= n || f[2] >= n) bad("subdivide_midpoint: triangle index out of range");
+  }
+  // Every edge but the border ones has two triangles: about 1.5 edges a triangle.
+  if (n + mesh.triangles.size() * 3 / 2 + 3 > std::numeric_limits<std::uint32_t>::max()) {
+    bad("subdivide_midpoint: the result would have too many vertices for 32-bit indices");
+  }
+  TriMesh out;
+  out.positions = mesh.positions;
+  out.positions.reserve(n + mesh.triangles.size() * 3 / 2 + 3);
+  out.triangles.reserve(mesh.triangles.size() * 4);
+  std::unordered_map<std::uint64_t, std::uint32_t> mid;
+  mid.reserve(mesh.triangles.size() * 3 / 2 + 3);
+  const auto midpoint = [&](std::uint32_t a, std::uint32_t b) {
+    const auto [it, fresh] = mid.try_emplace(edge_key(a, b), static_cast<std::uint32_t>(out.positions.size()));
+    if (fresh) out.positions.push_back(0.5 * (out.positions[a] + out.positions[b]));
+    return it->second;
+  };
+  for (const Tri& f : mesh.triangles) {
+    const std::uint32_t ab = midpoint(f[0], f[1]), bc = midpoint(f[1], f[2]), ca = midpoint(f[2], f[0]);
+    out.triangles.push_back({f[0], ab, ca});
+    out.triangles.push_back({f[1], bc, ab});
+    out.triangles.push_back({f[2], ca, bc});
+    out.triangles.push_back({ab, bc, ca});
+  }
+  return out;
+}
 
 TriMesh seed_mesh(const SeedShape& seed) {
   if (!finite(seed.centre)) bad("seed: centre is not finite");

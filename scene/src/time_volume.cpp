@@ -165,6 +165,10 @@ flow::TriMesh simplify_closed(const flow::TriMesh& mesh, double error, double* a
 }
 
 ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal) {
+  return clip_volume(t, first, width, diagonal, t.simplify);
+}
+
+ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal, double bound) {
   const int k = t.surfaces.steps();
   if (k < 1) throw SceneError("clip_volume: the time data has no surfaces");
   if (first < 0 || first >= k) {
@@ -174,13 +178,15 @@ ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal)
   if (width < 1) throw SceneError("clip_volume: width " + std::to_string(width) + " must be >= 1");
   if (!(diagonal > 0.0) || !std::isfinite(diagonal))
     throw SceneError("clip_volume: the diagonal must be finite and > 0");
+  if (!(bound >= 0.0) || !std::isfinite(bound))
+    throw SceneError("clip_volume: the simplification bound must be finite and >= 0");
   const int last = static_cast<int>(std::min<long>(long(first) + width, k));
   ClipVolume c;
   const flow::TriMesh full = flow::closed_time_volume(t.surfaces, first, last);
   c.triangles_before = static_cast<long>(full.triangles.size());
   // closed_time_volume() lists the top's triangles, then the bottom's, then the sides'.
   const std::size_t n_top = t.surfaces.triangles[static_cast<std::size_t>(last)].size();
-  Simplified s = simplify(full, t.simplify * diagonal, {n_top, 2 * n_top, full.triangles.size()});
+  Simplified s = simplify(full, bound * diagonal, {n_top, 2 * n_top, full.triangles.size()});
   c.mesh = std::move(s.mesh);
   c.error = s.error;
   c.simplified = s.ok;

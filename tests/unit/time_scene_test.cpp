@@ -691,6 +691,31 @@ TEST(ClipVolume, ZeroErrorKeepsTheMesh) {
   EXPECT_EQ(achieved, 0.0);
 }
 
+// The bound given at the call replaces the time data's own: 0 keeps the full mesh of a
+// data set that simplifies, a coarser bound gives no more triangles than a finer one.
+TEST(ClipVolume, ExplicitBoundReplacesTheTimeDatasOwn) {
+  const scene::TimeData t = uniform_time_data(32, 0.002);
+  const double diagonal = std::sqrt(3.0);
+  const scene::ClipVolume own = scene::clip_volume(t, 0, 4, diagonal);
+  const scene::ClipVolume same = scene::clip_volume(t, 0, 4, diagonal, 0.002);
+  EXPECT_EQ(same.mesh.triangles, own.mesh.triangles);
+  const scene::ClipVolume full = scene::clip_volume(t, 0, 4, diagonal, 0.0);
+  EXPECT_FALSE(full.simplified);
+  EXPECT_EQ(full.triangles_after, full.triangles_before);
+  EXPECT_EQ(full.triangles_before, own.triangles_before);
+  EXPECT_LT(own.triangles_after, full.triangles_after / 20);
+  EXPECT_TRUE(full.watertight.watertight);
+  EXPECT_NEAR(full.watertight.signed_volume, own.watertight.signed_volume, 1e-9);
+  for (const double bad : {-1e-3, double(NAN), double(INFINITY)}) {
+    try {
+      (void)scene::clip_volume(t, 0, 4, diagonal, bad);
+      ADD_FAILURE() << "no error for the bound " << bad;
+    } catch (const scene::SceneError& e) {
+      EXPECT_EQ(std::string(e.what()), "clip_volume: the simplification bound must be finite and >= 0");
+    }
+  }
+}
+
 TEST(ClipVolume, OpenMeshIsReturnedUnchanged) {
   // A single surface is not closed: the simplified one cannot be watertight either.
   const scene::TimeData t = uniform_time_data(8, 0.002);

@@ -35,6 +35,16 @@ SeedShape x_rectangle(double x0, glm::dvec2 extent, int res) {
   return s;
 }
 
+// An axis-aligned box seed of `res` quads along every edge.
+SeedShape box_seed(const glm::dvec3& centre, const glm::dvec3& size, int res) {
+  SeedShape s;
+  s.kind = SeedShape::Kind::kBox;
+  s.centre = centre;
+  s.size = size;
+  s.resolution = {res, res};
+  return s;
+}
+
 // The message of the std::invalid_argument that f throws ("" when it throws none).
 std::string invalid_argument_message(const std::function<void()>& f) {
   try {
@@ -111,6 +121,40 @@ TEST(TimeSurfaceSeed, IcosphereIsClosedOutwardAndOnTheSphere) {
       EXPECT_NEAR(w.signed_volume / sphere, 1.0, 0.01);  // 642 vertices: 0.86% short
     }
   }
+}
+
+// Splitting every triangle in four keeps the surface: a closed box stays watertight with
+// its volume, an open rectangle keeps its border (twice the edges); edges halve.
+TEST(TimeSurfaceMesh, MidpointSubdivisionKeepsTheSurfaceWithFourTimesTheTriangles) {
+  const TriMesh box = seed_mesh(box_seed({0.5, 0.4, 0.3}, {0.2, 0.3, 0.5}, 3));
+  const WatertightReport w0 = check_watertight(box);
+  ASSERT_TRUE(w0.watertight) << w0.describe();
+  const TriMesh fine = subdivide_midpoint(box);
+  ASSERT_EQ(fine.triangles.size(), 4 * box.triangles.size());
+  // A closed mesh has 3F/2 edges, each giving one vertex.
+  EXPECT_EQ(fine.positions.size(), box.positions.size() + 3 * box.triangles.size() / 2);
+  const WatertightReport w1 = check_watertight(fine);
+  EXPECT_TRUE(w1.watertight) << w1.describe();
+  EXPECT_NEAR(w1.signed_volume, 0.2 * 0.3 * 0.5, 1e-15);
+  EXPECT_NEAR(w1.signed_volume, w0.signed_volume, 1e-15);
+  EXPECT_NEAR(longest_edge(fine), 0.5 * longest_edge(box), 1e-15);
+  // The first vertices are the mesh's own; triangle 0's four children share its corners.
+  for (std::size_t i = 0; i < box.positions.size(); ++i) ASSERT_EQ(fine.positions[i], box.positions[i]);
+  EXPECT_EQ(fine.triangles[0][0], box.triangles[0][0]);
+  EXPECT_EQ(fine.triangles[1][0], box.triangles[0][1]);
+  EXPECT_EQ(fine.triangles[2][0], box.triangles[0][2]);
+  EXPECT_EQ(triangles_facing(fine, glm::dvec3(0, 0, 1)), 4 * triangles_facing(box, glm::dvec3(0, 0, 1)));
+
+  const TriMesh rect = seed_mesh(x_rectangle(0.5, {0.4, 0.2}, 4));
+  const WatertightReport r0 = check_watertight(rect), r1 = check_watertight(subdivide_midpoint(rect));
+  EXPECT_EQ(r1.boundary_edges, 2 * r0.boundary_edges);
+  EXPECT_EQ(r1.misoriented_edges, 0);
+  EXPECT_EQ(r1.non_manifold_edges, 0);
+
+  TriMesh bad = box;
+  bad.triangles.push_back({0, 1, static_cast<std::uint32_t>(box.positions.size())});
+  EXPECT_NE(invalid_argument_message([&] { (void)subdivide_midpoint(bad); }).find("out of range"), std::string::npos);
+  EXPECT_TRUE(subdivide_midpoint(TriMesh{}).triangles.empty());
 }
 
 TEST(TimeSurfaceSeed, SeedThroughIsPerpendicularAndLargestInTheBox) {
@@ -641,11 +685,7 @@ TEST(TimeSurfaceSeed, BoxIsClosedOutwardWithItsVolume) {
 }
 
 TEST(TimeSurfaceAdvect, BoxInUniformFlowIsTranslatedAndStaysClosed) {
-  SeedShape s;
-  s.kind = SeedShape::Kind::kBox;
-  s.centre = {0.25, 0.5, 0.5};
-  s.size = {0.1, 0.2, 0.3};
-  s.resolution = {2, 2};
+  const SeedShape s = box_seed({0.25, 0.5, 0.5}, {0.1, 0.2, 0.3}, 2);
   const VelocityField v = [](const glm::dvec3&) { return glm::dvec3(0.8, 0.1, 0.0); };
   TimeSurfaceOptions opt;
   opt.dt = 0.1;

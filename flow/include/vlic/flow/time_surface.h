@@ -181,4 +181,12 @@ struct WatertightReport {
 /// Longest edge of a mesh, world units (0 for no triangles).
 [[nodiscard]] double longest_edge(const TriMesh& mesh);
 
+/// Every triangle split in four at its edges' midpoints, each midpoint shared by the
+/// triangles of its edge: the same surface, with four times the triangles and edges half
+/// as long. A watertight mesh stays watertight, with its orientation and signed volume.
+/// Vertices: the mesh's, then one per edge in the order the triangles first reach it;
+/// triangle t becomes 4t .. 4t + 3. Throws std::invalid_argument for a triangle index out
+/// of range, or a result past 32-bit indices.
+[[nodiscard]] TriMesh subdivide_midpoint(const TriMesh& mesh);
+
 }  // namespace vlic::flow

@@ -24,6 +24,10 @@ struct ClipVolume {
 /// world units). Throws SceneError for first or width out of range.
 [[nodiscard]] ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal);
 
+/// As above, simplified to `bound` times `diagonal` in place of `t.simplify` (0: the full
+/// mesh). Throws SceneError also for a negative or non-finite `bound`.
+[[nodiscard]] ClipVolume clip_volume(const TimeData& t, int first, int width, double diagonal, double bound);
+
 /// The part of the box behind time surface `surface` of `t` (0: the seed, up to the last),
 /// closed by the box's faces (paper §7, Fig. 8: time surfaces joined with the bounding
 /// box): every voxel the seed surface has swept by then (arrival time <= surface * dt),
