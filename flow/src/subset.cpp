@@ -334,17 +334,41 @@ ByteVolume voxelize_closed(const TriMesh& closed, Dims dims, const Placement& pl
   return out;
 }
 
-ByteVolume lagrangian_subsets(const TimeSurfaces& ts, Dims dims, const Placement& placement) {
+std::vector<int> priority_order(const SubsetPriority& p, int steps) {
+  std::vector<bool> listed(static_cast<std::size_t>(std::max(steps, 0)), false);
+  std::vector<int> order;
+  order.reserve(listed.size());
+  for (const int k : p.first) {
+    if (k < 0 || k >= steps) {
+      throw std::invalid_argument("subset priority: volume " + std::to_string(k) + " outside [0, " +
+                                  std::to_string(steps - 1) + "]");
+    }
+    if (listed[static_cast<std::size_t>(k)])
+      throw std::invalid_argument("subset priority: volume " + std::to_string(k) + " listed twice");
+    listed[static_cast<std::size_t>(k)] = true;
+    order.push_back(k);
+  }
+  const bool latest = p.rule == SubsetPriority::Rule::kLatest;
+  for (int i = 0; i < steps; ++i) {
+    const int k = latest ? steps - 1 - i : i;
+    if (!listed[static_cast<std::size_t>(k)]) order.push_back(k);
+  }
+  return order;
+}
+
+ByteVolume lagrangian_subsets(const TimeSurfaces& ts, Dims dims, const Placement& placement,
+                              const SubsetPriority& priority) {
   const int steps = ts.steps();
   if (steps > 254)
     throw std::invalid_argument("lagrangian_subsets: " + std::to_string(steps) + " time volumes, at most 254");
+  const std::vector<int> order = priority_order(priority, steps);
   check_dims(dims);
   ByteVolume out(dims);
   std::uint8_t* data = out.data();
-  for (int k = 0; k < steps; ++k) {
+  for (const int k : order) {
     const TriMesh vol = closed_time_volume(ts, k, k + 1);
     const auto value = static_cast<std::uint8_t>(k + 1);
-    // Lowest k wins: only voxels no earlier volume took.
+    // In priority order: only voxels no volume before it took.
     for_each_inside(vol, dims, placement, "lagrangian_subsets", [data, value](std::size_t n) {
       if (data[n] == kNoSubset) data[n] = value;
     });

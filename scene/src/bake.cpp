@@ -51,7 +51,8 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
     });
     flow::ByteVolume eulerian = flow::eulerian_subsets(t.tau, opt.dt, opt.steps);
     flow::ByteVolume lagrangian;
-    part("lagrangian_subsets", 0.9, [&] { lagrangian = flow::lagrangian_subsets(t.surfaces, dims, placement); });
+    part("lagrangian_subsets", 0.9,
+         [&] { lagrangian = flow::lagrangian_subsets(t.surfaces, dims, placement, d.priority); });
     part("compare_subsets", 1.0,
          [&] { t.agreement = flow::compare_subsets(lagrangian, eulerian, t.tau, v, opt.dt, placement); });
     t.subsets = d.lagrangian_subsets ? std::move(lagrangian) : std::move(eulerian);

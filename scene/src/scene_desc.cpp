@@ -101,13 +101,51 @@ void read_seed_frame(const json& sd, const std::string& sp, flow::SeedShape& see
   if (std::sqrt(c.x * c.x + c.y * c.y + c.z * c.z) < 1e-6) fail(sp + ".u_axis", "must not be parallel to normal");
 }
 
+// "priority": "earliest" | "latest" | {"first": [k, ...], "then": "earliest" | "latest"}.
+// Only for Lagrangian subsets, after "steps" is known (each k in [0, steps - 1], once).
+flow::SubsetPriority parse_priority(const json& v, const std::string& path, const TimeSurfacesDesc& d) {
+  if (!d.lagrangian_subsets) {
+    fail(path, "only with \"subsets\": \"lagrangian\" (Eulerian subsets cannot overlap: one arrival time per voxel)");
+  }
+  const auto rule = [](const json& r, const std::string& rp) {
+    const std::string s = string(r, rp);
+    if (s != "earliest" && s != "latest") fail(rp, "must be \"earliest\" or \"latest\"");
+    return s == "latest" ? flow::SubsetPriority::Rule::kLatest : flow::SubsetPriority::Rule::kEarliest;
+  };
+  flow::SubsetPriority out;
+  if (v.is_string()) {
+    out.rule = rule(v, path);
+    return out;
+  }
+  if (!v.is_object()) fail(path, "must be \"earliest\", \"latest\" or an object {\"first\": [...], \"then\": ...}");
+  only_keys(v, path, {"first", "then"});
+  if (v.contains("then")) out.rule = rule(v["then"], path + ".then");
+  if (v.contains("first")) {
+    const json& f = v["first"];
+    const std::string fp = path + ".first";
+    if (!f.is_array()) fail(fp, "must be an array of volume indices");
+    const int steps = d.options.steps;
+    if (f.size() > static_cast<std::size_t>(steps))
+      fail(fp, "lists more volumes than the " + std::to_string(steps) + " steps");
+    std::vector<bool> seen(static_cast<std::size_t>(steps), false);
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      const int k = integer_in(f[i], fp + "[" + std::to_string(i) + "]", 0, steps - 1);
+      if (seen[static_cast<std::size_t>(k)])
+        fail(fp + "[" + std::to_string(i) + "]", "volume " + std::to_string(k) + " listed twice");
+      seen[static_cast<std::size_t>(k)] = true;
+      out.first.push_back(k);
+    }
+  }
+  return out;
+}
+
 // "time_surfaces" (see TimeSurfacesDesc). Defaults are those of TimeSurfacesDesc and
 // flow::SeedShape, except max_edge: absent, it is 0 here, meaning "4 voxels of the
 // bake grid's smallest spacing", resolved at bake (the grid of a VDB field without a
 // "box" is known only then).
 TimeSurfacesDesc parse_time_surfaces(const json& t) {
   const std::string p = "time_surfaces";
-  only_keys(t, p, {"seed", "dt", "steps", "substeps", "max_edge", "bits", "subsets", "simplify"});
+  only_keys(t, p, {"seed", "dt", "steps", "substeps", "max_edge", "bits", "subsets", "priority", "simplify"});
   TimeSurfacesDesc d;
   d.options.max_edge = 0.0;  // auto, see above
   if (!t.contains("seed")) fail(p + ".seed", "missing");
@@ -173,6 +211,7 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
     if (k != "eulerian" && k != "lagrangian") fail(p + ".subsets", "must be \"eulerian\" or \"lagrangian\"");
     d.lagrangian_subsets = k == "lagrangian";
   }
+  if (t.contains("priority")) d.priority = parse_priority(t["priority"], p + ".priority", d);
   if (t.contains("simplify")) d.simplify = number_in(t["simplify"], p + ".simplify", 0.0, 0.1, false);
   return d;
 }
@@ -573,6 +612,13 @@ std::string bake_hash(const SceneDesc& s) {
     for (const double v : {to.dt, double(to.steps), double(to.substeps), to.max_edge, to.stall_fraction,
                            double(to.max_vertices), double(t.bits), t.lagrangian_subsets ? 1.0 : 0.0, t.simplify}) {
       f.add(v);
+    }
+    // The priority changes only Lagrangian subsets (the only ones it parses for): a scene
+    // without it hashes as before.
+    if (t.priority != flow::SubsetPriority{}) {
+      f.add(t.priority.rule == flow::SubsetPriority::Rule::kLatest ? 1.0 : 0.0);
+      f.add(double(t.priority.first.size()));
+      for (const int k : t.priority.first) f.add(double(k));
     }
   }
   char hex[17];

@@ -788,6 +788,36 @@ TEST(SubsetLagrangian, LowestTimeVolumeWinsWhereSurfacesCross) {
         const bool in = j >= 2 && j <= 6 && k >= 2 && k <= 6;
         ASSERT_EQ(s.at(i, j, k), in ? row[static_cast<std::size_t>(i)] : 0) << i << " " << j << " " << k;
       }
+  // The other priorities (paper §6: the user sets them). Latest: volume 2-3 first takes
+  // i = 3..6, volume 0-1 what is left of its own, i = 1..2.
+  SubsetPriority latest;
+  latest.rule = SubsetPriority::Rule::kLatest;
+  // Volume 1-2 before all others: i = 3..4, then the earliest of the rest.
+  SubsetPriority one_first;
+  one_first.first = {1};
+  for (const auto& [priority, expected] : {std::pair{latest, std::array<int, 8>{0, 1, 1, 3, 3, 3, 3, 0}},
+                                           std::pair{one_first, std::array<int, 8>{0, 1, 1, 2, 2, 3, 3, 0}}}) {
+    const ByteVolume p = lagrangian_subsets(ts, d, kGrid, priority);
+    for (int i = 0; i < d.x; ++i) ASSERT_EQ(p.at(i, 4, 4), expected[static_cast<std::size_t>(i)]) << i;
+    ASSERT_EQ(p.at(3, 1, 4), 0);
+  }
+  EXPECT_EQ(priority_order(one_first, 3), (std::vector<int>{1, 0, 2}));
+  SubsetPriority latest_after_zero = latest;
+  latest_after_zero.first = {0};
+  EXPECT_EQ(priority_order(latest_after_zero, 4), (std::vector<int>{0, 3, 2, 1}));
+  auto message = [&](std::vector<int> first) {
+    SubsetPriority p;
+    p.first = std::move(first);
+    try {
+      (void)lagrangian_subsets(ts, d, kGrid, p);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(message({3}), "subset priority: volume 3 outside [0, 2]");
+  EXPECT_EQ(message({-1}), "subset priority: volume -1 outside [0, 2]");
+  EXPECT_EQ(message({2, 0, 2}), "subset priority: volume 2 listed twice");
   // 255 surfaces after the seed do not fit in a byte with kNoSubset beside them.
   TimeSurfaces many;
   many.positions.resize(256);
@@ -801,7 +831,8 @@ struct BothForms {
   ScalarVolume tau;
   SubsetAgreement agreement;
 };
-BothForms both_forms(const VelocityField& v, const SeedShape& seed, int n, double dt, int steps) {
+BothForms both_forms(const VelocityField& v, const SeedShape& seed, int n, double dt, int steps,
+                     const SubsetPriority& priority = {}) {
   const Dims d{n, n, n};
   const Placement pl = unit_placement(n);
   TimeSurfaceOptions to;
@@ -815,7 +846,7 @@ BothForms both_forms(const VelocityField& v, const SeedShape& seed, int n, doubl
   ao.substeps = 4;
   ao.t_max = steps * dt;
   BothForms b;
-  b.lagrangian = lagrangian_subsets(ts, d, pl);
+  b.lagrangian = lagrangian_subsets(ts, d, pl, priority);
   b.tau = arrival_time(v, seed, kUnitBox, d, pl, ao);
   b.eulerian = eulerian_subsets(b.tau, dt, steps);
   b.agreement = compare_subsets(b.lagrangian, b.eulerian, b.tau, v, dt, pl);
@@ -843,6 +874,21 @@ TEST(SubsetLagrangian, AgreesWithEulerianInUniformFlow) {
   EXPECT_EQ(b.lagrangian, b.eulerian);
 }
 
+namespace {
+// v = pi z x (p - c), c the box centre: a turn every 2 time units.
+VelocityField rigid_rotation() {
+  const glm::dvec3 c(0.5, 0.5, 0.5);
+  const double omega = std::numbers::pi;
+  return [c, omega](const glm::dvec3& p) { return omega * glm::dvec3(-(p.y - c.y), p.x - c.x, 0.0); };
+}
+// The half plane x in [0.55, 0.95], z in [0.1, 0.9] at y = 0.5, facing the rotation.
+SeedShape rotating_seed() {
+  SeedShape seed = rectangle({0.75, 0.5, 0.5}, {0, 1, 0}, {1, 0, 0}, {0.4, 0.8});
+  seed.resolution = {8, 16};
+  return seed;
+}
+}  // namespace
+
 TEST(SubsetLagrangian, MostlyAgreesWithEulerianInRigidRotation) {
   // v = pi z x (p - c): a half-plane seed x in [0.55, 0.95] at y = 0.5 turns by 0.8 pi
   // in 16 steps of 0.05. The Lagrangian volumes are polyhedral (chords of the arcs, the
@@ -850,13 +896,8 @@ TEST(SubsetLagrangian, MostlyAgreesWithEulerianInRigidRotation) {
   // 64^3), so the forms can differ only in voxels a fraction of a voxel from a time
   // surface or the swept region's border.
   const int n = 64;
-  const glm::dvec3 c(0.5, 0.5, 0.5);
-  const double omega = std::numbers::pi;
-  const VelocityField rot = [c, omega](const glm::dvec3& p) {
-    return omega * glm::dvec3(-(p.y - c.y), p.x - c.x, 0.0);
-  };
-  SeedShape seed = rectangle({0.75, 0.5, 0.5}, {0, 1, 0}, {1, 0, 0}, {0.4, 0.8});
-  seed.resolution = {8, 16};
+  const VelocityField rot = rigid_rotation();
+  const SeedShape seed = rotating_seed();
   const BothForms b = both_forms(rot, seed, n, 0.05, 16);
   const SubsetAgreement& a = b.agreement;
   RecordProperty("disagree", static_cast<int>(a.disagree));
@@ -869,6 +910,37 @@ TEST(SubsetLagrangian, MostlyAgreesWithEulerianInRigidRotation) {
   // surface alone moves ~16 %).
   EXPECT_LT(a.disagree_fraction(), 0.01);
   EXPECT_EQ(a.near_surface, a.disagree);
+}
+
+TEST(SubsetLagrangian, PriorityDecidesWhereTheSurfaceComesRoundAgain) {
+  // The rotation above for 1.25 turns (40 steps of 1/16 at omega = pi, 32 to a turn: chords
+  // a tenth of a voxel inside the arcs, as above): the volumes 32..39 sweep again where
+  // 0..7 did. The Eulerian form cannot be ambiguous there:
+  // a voxel has one arrival time, the smallest (tracing back stops at the first crossing of
+  // the seed), so it agrees with the Lagrangian default, where the earliest volume wins,
+  // and differs from "latest" by exactly one turn over that quarter of the swept ring.
+  const int n = 48;
+  const VelocityField rot = rigid_rotation();
+  const SeedShape seed = rotating_seed();
+  const BothForms earliest = both_forms(rot, seed, n, 0.0625, 40);
+  // Measured 1.1% (40 surfaces at 48^3 leave more voxels beside one than the test above),
+  // every one beside a surface; "latest" differs on a quarter.
+  EXPECT_LT(earliest.agreement.disagree_fraction(), 0.02);
+  EXPECT_EQ(earliest.agreement.near_surface, earliest.agreement.disagree);
+  SubsetPriority latest;
+  latest.rule = SubsetPriority::Rule::kLatest;
+  const BothForms late = both_forms(rot, seed, n, 0.0625, 40, latest);
+  // A quarter of the ring is swept twice (and the disagreement at the surfaces beside it).
+  EXPECT_NEAR(late.agreement.disagree_fraction(), 0.25, 0.03);
+  long one_turn = 0, changed = 0;
+  for (std::size_t i = 0; i < late.lagrangian.size(); ++i) {
+    const int a = earliest.lagrangian.values()[i], b = late.lagrangian.values()[i];
+    if (a == b) continue;
+    ++changed;
+    one_turn += a >= 1 && a <= 8 && b == a + 32;
+  }
+  EXPECT_GT(changed, 0);
+  EXPECT_GT(double(one_turn), 0.98 * double(changed));
 }
 
 TEST(SubsetLagrangian, SphereInRadialFlowDiffersOnlyInsideTheSeed) {

@@ -17,6 +17,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -301,6 +302,53 @@ TEST(TimeSceneDesc, HashUnchangedWithoutTheSectionAndChangedByEveryField) {
   for (const auto& v : variants) {
     // JSON objects keep the last of repeated keys (nlohmann): base + override works.
     EXPECT_NE(h0, scene::bake_hash(scene::parse_scene(with_ts(v)))) << v;
+  }
+}
+
+// "priority" (paper §6: the user sets which volume wins where they overlap): a rule, or
+// volumes first and then a rule; only for Lagrangian subsets, each volume in range once.
+TEST(TimeSceneDesc, PriorityParsesForLagrangianSubsetsOnly) {
+  const std::string base = R"("seed":{"shape":"auto"},"steps":8,"subsets":"lagrangian")";
+  const auto priority = [&](const std::string& p) {
+    return scene::parse_scene(with_ts(base + R"(,"priority":)" + p)).time_surfaces->priority;
+  };
+  EXPECT_EQ(scene::parse_scene(with_ts(base)).time_surfaces->priority, flow::SubsetPriority{});
+  EXPECT_EQ(priority(R"("earliest")"), flow::SubsetPriority{});
+  EXPECT_EQ(priority(R"("latest")").rule, flow::SubsetPriority::Rule::kLatest);
+  const flow::SubsetPriority p = priority(R"({"first":[5,0,7],"then":"latest"})");
+  EXPECT_EQ(p.first, (std::vector<int>{5, 0, 7}));
+  EXPECT_EQ(p.rule, flow::SubsetPriority::Rule::kLatest);
+  EXPECT_EQ(priority(R"({"first":[2]})").rule, flow::SubsetPriority::Rule::kEarliest);
+
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {with_ts(R"("seed":{"shape":"auto"},"priority":"latest")"),
+       "time_surfaces.priority: only with \"subsets\": \"lagrangian\" (Eulerian subsets cannot overlap: one arrival "
+       "time per voxel)"},
+      {with_ts(base + R"(,"priority":"first")"), "time_surfaces.priority: must be \"earliest\" or \"latest\""},
+      {with_ts(base + R"(,"priority":3)"),
+       "time_surfaces.priority: must be \"earliest\", \"latest\" or an object {\"first\": [...], \"then\": ...}"},
+      {with_ts(base + R"(,"priority":{"then":"last"})"),
+       "time_surfaces.priority.then: must be \"earliest\" or \"latest\""},
+      {with_ts(base + R"(,"priority":{"order":[1]})"), "time_surfaces.priority.order: unknown key"},
+      {with_ts(base + R"(,"priority":{"first":1})"),
+       "time_surfaces.priority.first: must be an array of volume indices"},
+      {with_ts(base + R"(,"priority":{"first":[8]})"), "time_surfaces.priority.first[0]"},
+      {with_ts(base + R"(,"priority":{"first":[1,-1]})"), "time_surfaces.priority.first[1]"},
+      {with_ts(base + R"(,"priority":{"first":[3,4,3]})"), "time_surfaces.priority.first[2]: volume 3 listed twice"},
+      {with_ts(base + R"(,"priority":{"first":[0,1,2,3,4,5,6,7,0]})"),
+       "time_surfaces.priority.first: lists more volumes than the 8 steps"},
+  };
+  for (const auto& [json, want] : cases) {
+    const std::string got = scene_error_of(json);
+    EXPECT_NE(got.find(want), std::string::npos) << json << "\n got: " << got;
+  }
+  // The bake hash: "earliest" is the default (the same subsets), anything else changes it.
+  const std::string h = scene::bake_hash(scene::parse_scene(with_ts(base)));
+  EXPECT_EQ(h, scene::bake_hash(scene::parse_scene(with_ts(base + R"(,"priority":"earliest")"))));
+  std::set<std::string> hashes = {h};
+  for (const char* q : {R"("latest")", R"({"first":[1]})", R"({"first":[2]})", R"({"first":[1,2]})",
+                        R"({"first":[2,1]})", R"({"first":[1],"then":"latest"})"}) {
+    EXPECT_TRUE(hashes.insert(scene::bake_hash(scene::parse_scene(with_ts(base + R"(,"priority":)" + q)))).second) << q;
   }
 }
 

@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <vector>
 
 namespace vlic::flow {
 
@@ -28,11 +29,30 @@ namespace vlic::flow {
 /// Subset value meaning "no time surface passes here".
 inline constexpr std::uint8_t kNoSubset = 0;
 
+/// Which time volume takes a voxel where several overlap: where time surfaces intersect
+/// (a surface that comes back to where it has been, as in a recirculation, or folds), the
+/// Lagrangian assignment is ambiguous, and the paper lets the user set priorities. The
+/// volumes listed in `first` win over all others, the first listed first; among the rest,
+/// the earliest (lowest k: the first time a surface swept the voxel) or the latest.
+struct SubsetPriority {
+  enum class Rule : std::uint8_t { kEarliest, kLatest };
+  Rule rule = Rule::kEarliest;
+  std::vector<int> first;  // volume indices k (between surfaces k and k + 1), each once
+  friend bool operator==(const SubsetPriority&, const SubsetPriority&) = default;
+};
+
+/// The order in which the K volumes claim voxels under `p`: p.first, then the others by
+/// p.rule. Throws std::invalid_argument for an index in p.first outside [0, K - 1] or
+/// listed twice.
+[[nodiscard]] std::vector<int> priority_order(const SubsetPriority& p, int steps);
+
 /// Lagrangian subsets: voxel = k + 1 where it lies inside the closed time volume between
-/// surfaces k and k+1 (k = 0..K-1), kNoSubset elsewhere. Where volumes overlap (time
-/// surfaces intersecting), the lowest k wins: the earliest time the surface swept the
-/// voxel. Throws std::invalid_argument when K > 254.
-[[nodiscard]] ByteVolume lagrangian_subsets(const TimeSurfaces& ts, Dims dims, const Placement& placement);
+/// surfaces k and k+1 (k = 0..K-1), kNoSubset elsewhere. Where volumes overlap, `priority`
+/// decides (by default the lowest k wins: the earliest time a surface swept the voxel, as
+/// the Eulerian form's smallest arrival time does). Throws std::invalid_argument when
+/// K > 254, or as priority_order().
+[[nodiscard]] ByteVolume lagrangian_subsets(const TimeSurfaces& ts, Dims dims, const Placement& placement,
+                                            const SubsetPriority& priority = {});
 
 struct ArrivalOptions {
   double dt = 0.05;    // the time surfaces' step, > 0; integration uses dt / substeps

@@ -2,6 +2,7 @@
 #pragma once
 
 #include "vlic/flow/lic.h"
+#include "vlic/flow/subset.h"
 #include "vlic/flow/time_surface.h"
 #include "vlic/flow/volume.h"
 
@@ -70,10 +71,13 @@ struct LicDesc {
 ///             "u_axis": [..], "resolution": r}   (closed; default axis-aligned, r = 8)
 ///          | {"shape": "auto", "point": [x,y,z], "resolution": n},
 ///    "dt": 0.05, "steps": 16, "substeps": 4, "max_edge": 0.05, "bits": 3,
-///    "subsets": "eulerian" | "lagrangian", "simplify": 0.002}
+///    "subsets": "eulerian" | "lagrangian", "simplify": 0.002,
+///    "priority": "earliest" | "latest" | {"first": [k, ...], "then": "earliest" | "latest"}}
 /// "seed" and its "shape" are required; every other key defaults to the value below (the
 /// seed's to flow::SeedShape's). "max_edge" absent parses as 0: four voxels of the bake
-/// grid's smallest spacing, resolved at bake.
+/// grid's smallest spacing, resolved at bake. "priority" (Lagrangian subsets only; default
+/// "earliest"): which closed time volume takes a voxel where several overlap
+/// (flow::SubsetPriority; volume k lies between surfaces k and k + 1).
 struct TimeSurfacesDesc {
   flow::SeedShape seed;  // for "auto": filled in at bake through seed_through()
   bool seed_auto = false;
@@ -82,6 +86,7 @@ struct TimeSurfacesDesc {
   flow::TimeSurfaceOptions options;  // dt, steps (<= 254), substeps, max_edge (world units; 0: auto)
   int bits = 3;                      // subset index bits of the colour-table animation, [1, 5] (paper: 3 or 4)
   bool lagrangian_subsets = false;   // subsets from the closed volumes instead of tau
+  flow::SubsetPriority priority;     // where Lagrangian volumes overlap (default: earliest wins)
   double simplify = 0.002;           // closed meshes: simplification error, fraction of the box diagonal, [0, 0.1]
   friend bool operator==(const TimeSurfacesDesc&, const TimeSurfacesDesc&) = default;
 };
