@@ -19,6 +19,13 @@ if(VLIC_BUILD_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "VLIC_BUILD_FUZZ needs clang for libFuzzer, not ${CMAKE_CXX_COMPILER_ID}: configure a fresh "
                       "build folder with CC=clang CXX=clang++ (scripts/fuzz.sh does)")
 endif()
+# The libFuzzer targets (tests/fuzz) are built in the fuzz tree, and beside everything else
+# in a sanitizer build with clang (scripts/sanitize.sh), whose fuzz_smoke test runs them:
+# one instrumented build for both instead of two.
+set(VLIC_FUZZ_TARGETS OFF)
+if(VLIC_BUILD_FUZZ OR (VLIC_WITH_SANITIZERS AND CMAKE_CXX_COMPILER_ID STREQUAL "Clang"))
+  set(VLIC_FUZZ_TARGETS ON)
+endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 

@@ -829,7 +829,9 @@ std::string fuzz_section(const std::vector<std::string>& summary_files) {
         "`fuzz_manifest` may throw only SceneError; `fuzz_vdb` reads VDB files through the contained reader of "
         "section 6, and a crash of its checking child is contained, not a crash (this process must never crash). "
         "A crash, leak, timeout or out-of-memory input of the fuzzing process counts as a crash. CI runs every "
-        "target for 45 s, two at once (`fuzz_smoke`, label `fuzz`).\n\n";
+        "target for 30 s, two at once (`fuzz_smoke`, label `fuzz`), on the targets built at -O0 in the sanitizer "
+        "build of `scripts/sanitize.sh`; the figures below are from `scripts/fuzz.sh`'s own -O1 tree, and longer "
+        "runs.\n\n";
   if (summary_files.empty()) {
     md << "The fuzz figures were not measured in this run. To produce them: `scripts/fuzz.sh --seconds 600 "
           "--summary build-fuzz/summary.json`, then rerun this bench with `--fuzz-summary "

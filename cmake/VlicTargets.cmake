@@ -7,11 +7,16 @@ if(VLIC_WERROR)
 endif()
 
 add_library(vlic_sanitize INTERFACE)
-if(VLIC_BUILD_FUZZ)
+# Clang's UBSan reports the cast of a flag value to a node pointer in TBB's
+# concurrent_hash_map (cmake/ubsan-ignore.txt says why it is benign): that one check is
+# left out of that one header; ASan and the other checks still instrument it.
+set(VLIC_UBSAN_IGNORE ${PROJECT_SOURCE_DIR}/cmake/ubsan-ignore.txt)
+if(VLIC_FUZZ_TARGETS)
   # libFuzzer's coverage instrumentation without its main() (the fuzz targets link that,
   # tests/fuzz), plus ASan and UBSan; a UBSan report stops the run like a crash.
   target_compile_options(vlic_sanitize INTERFACE -fsanitize=fuzzer-no-link,address,undefined
-                         -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+                         -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+                         -fsanitize-ignorelist=${VLIC_UBSAN_IGNORE})
   target_link_options(vlic_sanitize INTERFACE -fsanitize=address,undefined)
 elseif(VLIC_WITH_SANITIZERS)
   # A UBSan report stops the program (as an ASan one does), so that it fails its test.

@@ -5,13 +5,16 @@
 # crashes. A crash's input is left in BUILD/fuzz-out/NAME/ (crash-*, leak-*, timeout-*, oom-*).
 #
 # Usage: scripts/fuzz.sh [--seconds N] [--runs N] [--target NAME]... [--summary FILE]
-#                        [--build-dir DIR] [--jobs N] [--workers N] [--parallel N]
+#                        [--build-dir DIR] [--prebuilt] [--jobs N] [--workers N] [--parallel N]
 #   --seconds N     time per target (default 60)
 #   --runs N        also stop a target after N executions, split evenly over its workers
 #                   (whichever of the two comes first; default no count)
 #   --target NAME   run only NAME (repeatable; default every tests/fuzz/fuzz_*.cpp)
 #   --summary FILE  also write the figures as JSON (docs/reliability.md is written from it)
 #   --build-dir DIR the fuzz build folder (default build-fuzz)
+#   --prebuilt      run the targets already built in DIR/bin instead of configuring and
+#                   building the fuzz tree: the sanitizer build of scripts/sanitize.sh
+#                   (at -O0, so fewer executions a second), whose fuzz_smoke test does so
 #   --jobs N        build jobs (default nproc)
 #   --workers N     fuzzing processes per target at once, sharing its corpus (default 1);
 #                   executions are summed over them
@@ -29,6 +32,7 @@ jobs="$(nproc)"
 workers=1
 parallel=1
 runs=""
+prebuilt=0
 targets=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -37,6 +41,7 @@ while [ $# -gt 0 ]; do
     --summary) summary="$2"; shift 2 ;;
     --build-dir) build="$2"; shift 2 ;;
     --jobs) jobs="$2"; shift 2 ;;
+    --prebuilt) prebuilt=1; shift ;;
     --workers) workers="$2"; shift 2 ;;
     --runs) runs="$2"; shift 2 ;;
     --parallel) parallel="$2"; shift 2 ;;
@@ -69,22 +74,26 @@ if [ ! -f "$runtime" ]; then
   exit 77
 fi
 
-# -O1 with line tables: fast enough to fuzz, stack traces with lines, and assert() kept
-# (no NDEBUG).
-build_start=$(date +%s)
-mkdir -p "$build"
-CC=clang CXX=clang++ cmake -S . -B "$build" -DVLIC_BUILD_FUZZ=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -gline-tables-only" >"$build/fuzz-configure.log" 2>&1 || {
-  tail -n 40 "$build/fuzz-configure.log" >&2
-  echo "fuzz: configure failed (all of it in $build/fuzz-configure.log)" >&2
-  exit 1
-}
-cmake --build "$build" -j"$jobs" >"$build/fuzz-build.log" 2>&1 || {
-  tail -n 40 "$build/fuzz-build.log" >&2
-  echo "fuzz: build failed (all of it in $build/fuzz-build.log)" >&2
-  exit 1
-}
-echo "fuzz: configured and built in $(($(date +%s) - build_start)) s ($build, -j$jobs)"
+if [ "$prebuilt" -eq 1 ]; then
+  echo "fuzz: the targets built in $build/bin"
+else
+  # -O1 with line tables: fast enough to fuzz, stack traces with lines, and assert() kept
+  # (no NDEBUG).
+  build_start=$(date +%s)
+  mkdir -p "$build"
+  CC=clang CXX=clang++ cmake -S . -B "$build" -DVLIC_BUILD_FUZZ=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -gline-tables-only" >"$build/fuzz-configure.log" 2>&1 || {
+    tail -n 40 "$build/fuzz-configure.log" >&2
+    echo "fuzz: configure failed (all of it in $build/fuzz-configure.log)" >&2
+    exit 1
+  }
+  cmake --build "$build" -j"$jobs" >"$build/fuzz-build.log" 2>&1 || {
+    tail -n 40 "$build/fuzz-build.log" >&2
+    echo "fuzz: build failed (all of it in $build/fuzz-build.log)" >&2
+    exit 1
+  }
+  echo "fuzz: configured and built in $(($(date +%s) - build_start)) s ($build, -j$jobs)"
+fi
 
 if [ ${#targets[@]} -eq 0 ]; then
   for f in tests/fuzz/fuzz_*.cpp; do targets+=("$(basename "$f" .cpp)"); done

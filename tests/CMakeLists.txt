@@ -117,7 +117,8 @@ vlic_test(numerics_flow numerics TIMEOUT 600 SOURCES numerics/flow_numerics_test
           LIBS vlic::flow vlic::scene TBB::tbb)
 
 # The web viewer in Debian's Chromium against a real server (tests/web; npm packages from
-# scripts/web-deps.sh). Node's own test runner; the tests share one server and browser.
+# scripts/web-deps.sh). Node's own test runner; the tests share one server and browser. It
+# runs alone under ctest -j (scripts/test.sh), since it reports latencies.
 find_program(VLIC_NODE node)
 if(NOT VLIC_NODE)
   set(VLIC_NODE node)  # the test then fails saying so: scripts/install-deps.sh installs it
@@ -127,12 +128,8 @@ add_test(NAME web_viewer
 set_tests_properties(web_viewer PROPERTIES LABELS web TIMEOUT 600 RUN_SERIAL ON WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
   ENVIRONMENT "VLIC_SERVER_BIN=$<TARGET_FILE:vlic-server>;VLIC_WEB_OUT=${CMAKE_BINARY_DIR}/web-test-out")
 
-# The libFuzzer targets (tests/fuzz), 30 s each and two at once (one a core of CI's two),
-# built by scripts/fuzz.sh with clang in a tree of their own under this one; skipped (77)
-# where clang or libFuzzer's runtime is missing.
-add_test(NAME fuzz_smoke
-         COMMAND ${PROJECT_SOURCE_DIR}/scripts/fuzz.sh --seconds 30 --parallel 2 --build-dir ${CMAKE_BINARY_DIR}/fuzz
-                 --summary ${CMAKE_BINARY_DIR}/fuzz/summary.json)
-# Both run alone under ctest -j (scripts/test.sh): the fuzzing keeps both cores busy, and the
-# browser test reports latencies.
-set_tests_properties(fuzz_smoke PROPERTIES LABELS fuzz TIMEOUT 2400 SKIP_RETURN_CODE 77 RUN_SERIAL ON)
+# The libFuzzer targets and their fuzz_smoke test, in a sanitizer build with clang
+# (scripts/sanitize.sh).
+if(VLIC_FUZZ_TARGETS)
+  add_subdirectory(fuzz)
+endif()

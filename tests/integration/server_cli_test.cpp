@@ -677,8 +677,10 @@ TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
   EXPECT_NE(log.find("voi.field: this scene offers \"T\", not \"speed\""), std::string::npos) << log;
   // Fusion by T (the speed is the same everywhere here): red on the cold left, blue on
   // the hot right.
-  const auto [rc_fused, fused] = render("fused");
-  ASSERT_EQ(rc_fused, 0) << log;
+  const auto fused_frame = render("fused");
+  ASSERT_EQ(fused_frame.first, 0) << log;
+  // Not a structured binding: clang 14 (the sanitizer build) cannot capture one.
+  const auto& fused = fused_frame.second;
   auto redder = [&](int x0, int x1) {
     long r = 0, b = 0;
     for (int y = 0; y < 96; ++y)
