@@ -134,9 +134,10 @@ TriMesh subdivide_midpoint(const TriMesh& mesh) {
   for (const Tri& f : mesh.triangles) {
     if (f[0] >= n || f[1] >= n || f[2] >= n) bad("subdivide_midpoint: triangle index out of range");
   }
-  // Every edge but the border ones has two triangles: about 1.5 edges a triangle.
-  if (n + mesh.triangles.size() * 3 / 2 + 3 > std::numeric_limits<std::uint32_t>::max()) {
-    bad("subdivide_midpoint: the result would have too many vertices for 32-bit indices");
+  // At most three new vertices a triangle (a soup of separate triangles); a closed mesh
+  // has about 1.5, every edge shared by two.
+  if (n + 3 * mesh.triangles.size() > std::numeric_limits<std::uint32_t>::max()) {
+    bad("subdivide_midpoint: the result could have too many vertices for 32-bit indices");
   }
   TriMesh out;
   out.positions = mesh.positions;

@@ -186,7 +186,7 @@ struct WatertightReport {
 /// as long. A watertight mesh stays watertight, with its orientation and signed volume.
 /// Vertices: the mesh's, then one per edge in the order the triangles first reach it;
 /// triangle t becomes 4t .. 4t + 3. Throws std::invalid_argument for a triangle index out
-/// of range, or a result past 32-bit indices.
+/// of range, or a mesh whose vertices plus three a triangle pass 32-bit indices.
 [[nodiscard]] TriMesh subdivide_midpoint(const TriMesh& mesh);
 
 }  // namespace vlic::flow
