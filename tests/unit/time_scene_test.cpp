@@ -332,8 +332,8 @@ TEST(TimeSceneDesc, PriorityParsesForLagrangianSubsetsOnly) {
       {with_ts(base + R"(,"priority":{"order":[1]})"), "time_surfaces.priority.order: unknown key"},
       {with_ts(base + R"(,"priority":{"first":1})"),
        "time_surfaces.priority.first: must be an array of volume indices"},
-      {with_ts(base + R"(,"priority":{"first":[8]})"), "time_surfaces.priority.first[0]"},
-      {with_ts(base + R"(,"priority":{"first":[1,-1]})"), "time_surfaces.priority.first[1]"},
+      {with_ts(base + R"(,"priority":{"first":[8]})"), "time_surfaces.priority.first[0]: is 8, must be in [0, 7]"},
+      {with_ts(base + R"(,"priority":{"first":[1,-1]})"), "time_surfaces.priority.first[1]: is -1, must be in [0, 7]"},
       {with_ts(base + R"(,"priority":{"first":[3,4,3]})"), "time_surfaces.priority.first[2]: volume 3 listed twice"},
       {with_ts(base + R"(,"priority":{"first":[0,1,2,3,4,5,6,7,0]})"),
        "time_surfaces.priority.first: lists more volumes than the 8 steps"},
@@ -752,6 +752,7 @@ TEST(ClipVolume, ExplicitBoundReplacesTheTimeDatasOwn) {
   EXPECT_EQ(full.triangles_after, full.triangles_before);
   EXPECT_EQ(full.triangles_before, own.triangles_before);
   EXPECT_LT(own.triangles_after, full.triangles_after / 20);
+  EXPECT_LE(scene::clip_volume(t, 0, 4, diagonal, 0.008).triangles_after, own.triangles_after);
   EXPECT_TRUE(full.watertight.watertight);
   EXPECT_NEAR(full.watertight.signed_volume, own.watertight.signed_volume, 1e-9);
   for (const double bad : {-1e-3, double(NAN), double(INFINITY)}) {
