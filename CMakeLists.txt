@@ -21,9 +21,12 @@ if(VLIC_BUILD_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
 endif()
 # The libFuzzer targets (tests/fuzz) are built in the fuzz tree, and beside everything else
 # in a sanitizer build with clang (scripts/sanitize.sh), whose fuzz_smoke test runs them:
-# one instrumented build for both instead of two.
+# one instrumented build for both instead of two. That adds libFuzzer's coverage
+# instrumentation to every module and needs its runtime (libclang-rt-14-dev) to link.
+option(VLIC_SANITIZER_FUZZ "In a clang build with VLIC_WITH_SANITIZERS, build the libFuzzer targets and fuzz_smoke too"
+       ON)
 set(VLIC_FUZZ_TARGETS OFF)
-if(VLIC_BUILD_FUZZ OR (VLIC_WITH_SANITIZERS AND CMAKE_CXX_COMPILER_ID STREQUAL "Clang"))
+if(VLIC_BUILD_FUZZ OR (VLIC_WITH_SANITIZERS AND VLIC_SANITIZER_FUZZ AND CMAKE_CXX_COMPILER_ID STREQUAL "Clang"))
   set(VLIC_FUZZ_TARGETS ON)
 endif()
 

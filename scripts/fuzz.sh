@@ -19,9 +19,10 @@
 #   --workers N     fuzzing processes per target at once, sharing its corpus (default 1);
 #                   executions are summed over them
 #   --parallel N    targets fuzzed at once (default 1); their lines still print in order
-# Exit status: 0 no crash; 1 a crash or a failed build or run; 2 bad usage; 77 (ctest's
-# skip) when clang or libFuzzer's runtime is missing. A crash is never 77, although that
-# is libFuzzer's own exit status for one.
+# Exit status: 0 no crash; 1 a crash or a failed build or run (or, with --prebuilt, no
+# configured tree); 2 bad usage; 77 (ctest's skip) when clang or libFuzzer's runtime is
+# missing for the build (never with --prebuilt, whose targets carry libFuzzer). A crash is
+# never 77, although that is libFuzzer's own exit status for one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -64,14 +65,25 @@ if [ -n "$runs" ]; then
   [ "$runs" -gt 0 ] || { echo "fuzz: --runs needs a whole number above 0" >&2; exit 2; }
 fi
 
-if ! command -v clang >/dev/null || ! command -v clang++ >/dev/null; then
-  echo "fuzz: SKIP: no clang/clang++ on PATH (scripts/install-deps.sh installs Debian's clang)"
-  exit 77
-fi
-runtime="$(clang++ -print-resource-dir)/lib/linux/libclang_rt.fuzzer-$(uname -m).a"
-if [ ! -f "$runtime" ]; then
-  echo "fuzz: SKIP: no libFuzzer runtime at $runtime (scripts/install-deps.sh installs libclang-rt-14-dev)"
-  exit 77
+# The compiler named in the summary: the one that configured a prebuilt tree, else clang++.
+compiler=clang++
+if [ "$prebuilt" -eq 1 ]; then
+  # The targets carry libFuzzer already: only the tree must be there.
+  if [ ! -f "$build/CMakeCache.txt" ]; then
+    echo "fuzz: --prebuilt: $build is not a configured build folder (scripts/sanitize.sh makes build-asan)" >&2
+    exit 1
+  fi
+  compiler=$(sed -n 's/^CMAKE_CXX_COMPILER:[A-Z]*=//p' "$build/CMakeCache.txt")
+else
+  if ! command -v clang >/dev/null || ! command -v clang++ >/dev/null; then
+    echo "fuzz: SKIP: no clang/clang++ on PATH (scripts/install-deps.sh installs Debian's clang)"
+    exit 77
+  fi
+  runtime="$(clang++ -print-resource-dir)/lib/linux/libclang_rt.fuzzer-$(uname -m).a"
+  if [ ! -f "$runtime" ]; then
+    echo "fuzz: SKIP: no libFuzzer runtime at $runtime (scripts/install-deps.sh installs libclang-rt-14-dev)"
+    exit 77
+  fi
 fi
 
 if [ "$prebuilt" -eq 1 ]; then
@@ -209,7 +221,7 @@ if [ -n "$summary" ]; then
     echo "{"
     echo "  \"date\": \"$(date -u +%Y-%m-%dT%H:%M:%SZ)\","
     echo "  \"commit\": \"$(git rev-parse --short HEAD 2>/dev/null || echo unknown)\","
-    echo "  \"clang\": \"$(clang++ --version | head -n 1)\","
+    echo "  \"clang\": \"$("$compiler" --version | head -n 1)\","
     echo "  \"cores\": $(nproc),"
     echo "  \"seconds_per_target\": $seconds,"
     echo "  \"workers_per_target\": $workers,"

@@ -33,7 +33,7 @@ generator=()
 [ -f "$build/CMakeCache.txt" ] || generator=(-G Ninja)
 CC=clang CXX=clang++ cmake "${generator[@]}" -S . -B "$build" -DCMAKE_BUILD_TYPE=Release \
   "-DCMAKE_CXX_FLAGS_RELEASE=-O0 -gline-tables-only" -DVLIC_FLOW_FLAGS=-O1 -DVLIC_WITH_SANITIZERS=ON \
-  -DVLIC_BUILD_BENCH=OFF "-DVLIC_WERROR=${VLIC_WERROR:-OFF}" >/dev/null
+  -DVLIC_SANITIZER_FUZZ=ON -DVLIC_BUILD_BENCH=OFF "-DVLIC_WERROR=${VLIC_WERROR:-OFF}" >/dev/null
 cmake --build "$build" -j"$(nproc)" --target unit_flow unit_scene unit_protocol unit_renderer unit_cli unit_frame unit_server \
   numerics_flow integration_server vlic-server vlic fuzz_targets
 echo "sanitize: built in $(($(date +%s) - start)) s ($build)"
