@@ -155,8 +155,9 @@ struct ClipLevel {
 // Which method was faster at one mesh size, by more than 5%, or neither.
 enum class Faster { kStencil, kTie, kTexture };
 
-// "the stencil faster at 794-6760 triangles, within 5% at 27040, texture faster from
-// 108160": the levels' verdicts (ascending triangles) in runs.
+// "the stencil faster at 794-6760 triangles, the two within 5% of each other at 27040
+// triangles, texture clipping faster at 108160 triangles": the levels' verdicts (ascending
+// triangles) in runs.
 std::string faster_ranges(const std::vector<std::pair<long, Faster>>& v) {
   std::string out;
   for (std::size_t i = 0; i < v.size();) {
@@ -188,7 +189,7 @@ std::string faster_ranges(const std::vector<std::pair<long, Faster>>& v) {
 std::string triangle_section(renderer::VolumeRenderer& r, const scene::TimeData& t, const flow::Placement& placement,
                              const renderer::GpuVolume& plain, const renderer::GpuVolume& packed,
                              const renderer::ViewState& base, const glm::dvec3& centre, double dist, double diagonal,
-                             int first, int width, int frames, const char* label) {
+                             int first, int width, int frames, const char* label, double table_fps) {
   const flow::Dims dims = t.tau.dims();
   const double voxels = static_cast<double>(t.tau.size());
   auto kept_by = [&](const flow::TriMesh& m) {
@@ -196,18 +197,20 @@ std::string triangle_section(renderer::VolumeRenderer& r, const scene::TimeData&
     return static_cast<double>(std::count(inside.values().begin(), inside.values().end(), std::uint8_t{1})) / voxels;
   };
   std::vector<ClipLevel> levels;
+  flow::TriMesh fine;  // the full mesh, the last bound's
   for (const double factor : {1.0, 0.25, 1.0 / 16.0, 1.0 / 64.0, 0.0}) {
-    const scene::ClipVolume cv = scene::clip_volume(t, first, width, diagonal, factor * t.simplify);
-    if (!levels.empty() && cv.triangles_after == levels.back().triangles) continue;
+    scene::ClipVolume cv = scene::clip_volume(t, first, width, diagonal, factor * t.simplify);
+    if (factor == 0.0) fine = cv.mesh;
+    if (!levels.empty() && cv.triangles_after <= levels.back().triangles) continue;
     char name[128];
-    if (factor == 0.0)
+    // A bound the simplifier could not meet watertight gives the full mesh (simplify_closed).
+    if (!cv.simplified)
       std::snprintf(name, sizeof name, "the full mesh (not simplified)");
     else
       std::snprintf(name, sizeof name, "simplified to %.2g of the diagonal%s", factor * t.simplify,
                     factor == 1.0 ? " (the scene's)" : "");
     levels.push_back({name, cv.triangles_after, kept_by(cv.mesh), frame::upload_clip_volume(r, cv.mesh)});
   }
-  flow::TriMesh fine = scene::clip_volume(t, first, width, diagonal, 0.0).mesh;
   for (const char* name : {"the full mesh split in 4", "the full mesh split in 16"}) {
     fine = flow::subdivide_midpoint(fine);
     levels.push_back(
@@ -277,6 +280,15 @@ std::string triangle_section(renderer::VolumeRenderer& r, const scene::TimeData&
     inside.emplace_back(levels[i].triangles, verdict(tex_in, in));
     outside.emplace_back(levels[i].triangles, verdict(tex_out, away));
   }
+  const double section_fps = 1000.0 / bench::median(ms[3]);
+  if (std::abs(section_fps - table_fps) > 0.2 * table_fps) {
+    std::snprintf(line, sizeof line,
+                  "\nThe table above measured the scene's mesh keeping the inside at %.1f fps in this same run, this "
+                  "section at %.1f: the same volume, mesh and camera path, interleaved with other variants (there: "
+                  "the colour-table animation and ray casting ones). Not explained yet.\n",
+                  table_fps, section_fps);
+    out += line;
+  }
   out +=
       "\nWhere texture clipping's cost, the same at every mesh size, wins (from the rows above; faster means by "
       "more than 5%): keeping the inside, " +
@@ -333,8 +345,9 @@ int main(int argc, char** argv) {
   std::printf("| data set | variant | triangles | kept | fps | × unclipped slicer | paper fps |\n");
   std::printf("|---|---|---:|---:|---:|---:|---|\n");
   std::vector<std::string> notes;
-  std::string arrows;     // the arrow animation's section, on the first data set
-  std::string triangles;  // the triangle axis's section, on the first data set
+  std::vector<std::string> spread;  // rows whose frame times' quartiles lie more than 1.5x apart
+  std::string arrows;               // the arrow animation's section, on the first data set
+  std::string triangles;            // the triangle axis's section, on the first data set
   for (std::size_t si = 0; si < sets.size(); ++si) {
     if (quick && si > 0) break;
     const DataSet& ds = sets[si];
@@ -439,8 +452,10 @@ int main(int argc, char** argv) {
         if (variants[k].name == "unclipped, ray casting") return 1000.0 / bench::median(ms[k]);
       return base_fps;
     }();
+    double stencil_inside_fps = 0.0;  // for the triangle section
     for (std::size_t k = 0; k < variants.size(); ++k) {
       const double fps = 1000.0 / bench::median(ms[k]);
+      if (variants[k].name == "stencil, inside") stencil_inside_fps = fps;
       const bool clipped =
           variants[k].name.find("inside") != std::string::npos || variants[k].name.find("outside") != std::string::npos;
       const bool stencil = variants[k].stencil_mesh;
@@ -459,6 +474,12 @@ int main(int argc, char** argv) {
       if (rc) std::snprintf(of_rc, sizeof of_rc, " (of ray casting; %.2f of the slicer)", fps / base_fps);
       std::printf("| %s | %s | %s | %s | %.1f | %.2f%s | %s |\n", k == 0 ? ds.label : "", variants[k].name.c_str(), tri,
                   keep, fps, fps / (rc ? base_rc_fps : base_fps), of_rc, paper.c_str());
+      const double q1 = bench::percentile(ms[k], 25), q3 = bench::percentile(ms[k], 75);
+      if (q3 > 1.5 * q1) {
+        char s[256];
+        std::snprintf(s, sizeof s, "%s, %s (%.1f to %.1f ms)", ds.label, variants[k].name.c_str(), q1, q3);
+        spread.push_back(s);
+      }
     }
     char note[512];
     std::snprintf(note, sizeof note,
@@ -474,12 +495,19 @@ int main(int argc, char** argv) {
     if (si == 0) arrows = arrow_section(r, desc, b, plain, base, centre, dist, frames, ds.label);
     if (si == 0)
       triangles = triangle_section(r, t, b.placement, plain, vol, base, centre, dist, glm::length(size), first, width,
-                                   frames, ds.label);
+                                   frames, ds.label, stencil_inside_fps);
   }
   std::printf("\n");
   for (const auto& n : notes) {
     if (!n.empty()) std::printf("- %s\n", n.c_str());
   }
+  // A median of frames that alternate between two speeds says little: such rows are named.
+  std::string varied;
+  for (const auto& v : spread) varied += (varied.empty() ? "" : "; ") + v;
+  std::printf(
+      "\nRows whose frame times varied more than 1.5× between the first and third quartile (their fps, from "
+      "the median, can differ much from run to run): %s.\n",
+      varied.empty() ? "none" : varied.c_str());
   std::printf(
       "\nAims (issue 6): colour-animated 128³ ≥ 0.9× the unclipped slicer; stencil keeping the inside ≥ 1× "
       "on every row, the outside ≥ 0.6×; texture clipping ≥ 0.75×.\n");

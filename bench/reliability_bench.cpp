@@ -57,17 +57,10 @@ using tcp = net::ip::tcp;
 namespace {
 
 using bench::median;
+using bench::percentile;
 
 double ms_between(clock_type::time_point a, clock_type::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
-}
-
-// Nearest-rank percentile (p in [0, 100]) of `v`: a value that was measured.
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const auto rank = static_cast<std::size_t>(std::ceil(p / 100.0 * static_cast<double>(v.size())));
-  return v[std::clamp<std::size_t>(rank, 1, v.size()) - 1];
 }
 
 std::string fmt(const char* f, double x) {
