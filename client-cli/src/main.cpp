@@ -66,7 +66,7 @@ struct FrameArgs {
   bool lut_shift_given = false;
   std::vector<std::string> clips;  // NX,NY,NZ,OFFSET each
   std::string clip_geometry;       // METHOD[,KEEP[,VOLUME[,WIDTH]]]
-  std::string animation;           // MODE[,FRAME[,STYLE]]
+  std::string animation;           // MODE[,FRAME[,STYLE|PERIOD]]
   std::string arrows;              // PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]]: an arrow plot
   int reduction = 1;               // interactive frames at 1 / reduction of the size
   std::string scene;               // load this scene first (baking it when needed)
@@ -155,11 +155,12 @@ protocol::VectorPlaneCmd parse_arrows(const std::string& s) {
   return v;
 }
 
-// "MODE[,FRAME[,STYLE]]": lut|clip|arrows|off, frame number, colour|opacity.
+// "MODE[,FRAME[,STYLE|PERIOD]]": lut|clip|arrows|off, frame number, then colour|opacity
+// (lut) or the frames of one growth (arrows; the server checks [2, 1000]).
 protocol::AnimationCmd parse_animation(const std::string& s) {
   protocol::AnimationCmd a;
   const auto p = split(s);
-  if (p.empty() || p.size() > 3) throw std::invalid_argument("--animation must be MODE[,FRAME[,STYLE]]");
+  if (p.empty() || p.size() > 3) throw std::invalid_argument("--animation must be MODE[,FRAME[,STYLE|PERIOD]]");
   if (p[0] == "lut")
     a.mode = protocol::AnimationMode::kLut;
   else if (p[0] == "clip")
@@ -171,9 +172,11 @@ protocol::AnimationCmd parse_animation(const std::string& s) {
   else
     throw std::invalid_argument("--animation: MODE is lut, clip, arrows or off");
   if (p.size() > 1) a.frame = parse_int(p[1], "--animation FRAME");
-  if (p.size() > 2) {
+  if (p.size() > 2 && a.mode == protocol::AnimationMode::kArrows) {
+    a.period = parse_int(p[2], "--animation PERIOD");
+  } else if (p.size() > 2) {
     if (p[2] != "colour" && p[2] != "color" && p[2] != "opacity")
-      throw std::invalid_argument("--animation: STYLE is colour or opacity");
+      throw std::invalid_argument("--animation: STYLE is colour or opacity (PERIOD only for arrows)");
     a.opacity_style = p[2] == "opacity";
   }
   return a;
@@ -570,7 +573,8 @@ int main(int argc, char** argv) {
                     "stride and lengths in voxels)");
   }
   frame->add_option("-o,--out", fa.out, "output image file (default frame.png or frame.jpg)");
-  frame->add_option("--animation", fa.animation, "animation state: lut|clip|arrows|off[,FRAME[,colour|opacity]]");
+  frame->add_option("--animation", fa.animation,
+                    "animation state: lut|clip|arrows|off[,FRAME[,colour|opacity (lut) or PERIOD (arrows)]]");
   animate
       ->add_option("--mode", aa.mode,
                    "lut (colour table through the subsets), clip (time volume k at frame k), "

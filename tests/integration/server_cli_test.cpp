@@ -427,6 +427,25 @@ TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
   }
   EXPECT_NE(arrows[0], arrows[1]);
   EXPECT_NE(arrows[1], arrows[2]);
+  // One frame of it: `vlic frame --animation arrows,FRAME,PERIOD` is the sequence's frame
+  // FRAME; another period gives other arrows, and one out of [2, 1000] is the server's
+  // bad_view (exit 4).
+  auto arrow_frame = [&](const std::string& animation, const fs::path& file) {
+    return run_process(
+        {VLIC_CLI_BIN, "frame", "--url", url(), "--token-file", token_file_, "--arrows", "0.5,0.5,0.5,0,0,1,4,0.5,4",
+         "--animation", animation, "--size", "64x48", "--out", file.string()},
+        &log);
+  };
+  ASSERT_EQ(arrow_frame("arrows,1,3", dir_ / "a13.png"), 0) << log;
+  ASSERT_EQ(arrow_frame("arrows,1,16", dir_ / "a116.png"), 0) << log;
+  auto bytes_of = [](const fs::path& f) {
+    std::ifstream in(f, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  };
+  EXPECT_EQ(bytes_of(dir_ / "a13.png"), arrows[1]);
+  EXPECT_NE(bytes_of(dir_ / "a116.png"), arrows[1]);
+  EXPECT_EQ(arrow_frame("arrows,1,1", dir_ / "a11.png"), 4) << log;
+  EXPECT_EQ(arrow_frame("lut,1,3", dir_ / "l13.png"), 1) << log;
   EXPECT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "arrows",
                          "--frames", "1", "--out", (dir_ / "no-arrows").string()},
                         &log),
