@@ -10,6 +10,7 @@
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <limits>
@@ -656,8 +657,12 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
     stats->steps = static_cast<double>(total_steps.load());
     const long fewest = fewest_hits.load();
     stats->min_hits = static_cast<double>(fewest == std::numeric_limits<long>::max() ? 0 : fewest);
-    stats->mean_hits =
-        static_cast<double>(total_hits.load()) / static_cast<double>(std::max<std::size_t>(1, d.count()));
+    // Over the voxels that can have hits: those in the mask (all without one).
+    const std::size_t in_mask =
+        in.mask ? static_cast<std::size_t>(std::count_if(in.mask->values().begin(), in.mask->values().end(),
+                                                         [](std::uint8_t v) { return v != 0; }))
+                : d.count();
+    stats->mean_hits = in_mask ? static_cast<double>(total_hits.load()) / static_cast<double>(in_mask) : 0.0;
   }
   return out;
 }

@@ -296,6 +296,13 @@ TEST(Lic, FastLicAgreesWithDirectInsideAMask) {
   // for that spread and still fails a mask leak or a misplaced deposit (O(1) sigma).
   EXPECT_LT(std::sqrt(s / count), 0.5 * sigma);
   EXPECT_GE(sf.min_hits, 1.0);
+  // The mean is over the voxels in the mask, as the fewest is: never below it, and of the
+  // order of the unmasked run's (it was divided by all voxels, 3.7 times as many here).
+  EXPECT_GE(sf.mean_hits, sf.min_hits);
+  LicStats all;
+  (void)lic_fast(LicInput{&f, &noise, nullptr, glm::vec3(1.0f)}, opt, {}, &all);
+  EXPECT_GT(sf.mean_hits, 0.5 * all.mean_hits);
+  EXPECT_LT(sf.mean_hits, 2.0 * all.mean_hits);
 }
 
 TEST(Lic, ThreadCountDoesNotChangeTheBytes) {

@@ -49,7 +49,7 @@ struct LicStats {
   double streamlines = 0;  // streamlines traced (direct: 2 per voxel, masked voxels too)
   double steps = 0;        // integrator steps
   double min_hits = 0;     // FastLIC: the fewest hits of a voxel in the mask (0 if none)
-  double mean_hits = 0;    // FastLIC: hits of the voxels in the mask / all voxels
+  double mean_hits = 0;    // FastLIC: the mean hits of a voxel in the mask (0 if none)
 };
 
 /// Direct LIC with the box kernel of the paper's equation 2:
