@@ -23,6 +23,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <functional>
 #include <string>
 #include <utility>
@@ -189,7 +191,7 @@ std::string faster_ranges(const std::vector<std::pair<long, Faster>>& v) {
 std::string triangle_section(renderer::VolumeRenderer& r, const scene::TimeData& t, const flow::Placement& placement,
                              const renderer::GpuVolume& plain, const renderer::GpuVolume& packed,
                              const renderer::ViewState& base, const glm::dvec3& centre, double dist, double diagonal,
-                             int first, int width, int frames, const char* label, double table_fps) {
+                             int first, int width, double tex_kept, int frames, const char* label) {
   const flow::Dims dims = t.tau.dims();
   const double voxels = static_cast<double>(t.tau.size());
   auto kept_by = [&](const flow::TriMesh& m) {
@@ -217,9 +219,6 @@ std::string triangle_section(renderer::VolumeRenderer& r, const scene::TimeData&
         {name, static_cast<long>(fine.triangles.size()), kept_by(fine), frame::upload_clip_volume(r, fine)});
   }
   const double lo = first * t.surfaces.dt, hi = (first + width) * t.surfaces.dt;
-  std::size_t in_window = 0;
-  for (const float x : t.tau.values()) in_window += x >= lo && x <= hi;
-  const double tex_kept = static_cast<double>(in_window) / voxels;
   using M = renderer::ViewState::GeometryClipMethod;
   auto clipped = [&](renderer::ViewState v, M m, bool inside) {
     v.geometry_clip = time_clip(m, inside, lo, hi);
@@ -280,15 +279,6 @@ std::string triangle_section(renderer::VolumeRenderer& r, const scene::TimeData&
     inside.emplace_back(levels[i].triangles, verdict(tex_in, in));
     outside.emplace_back(levels[i].triangles, verdict(tex_out, away));
   }
-  const double section_fps = 1000.0 / bench::median(ms[3]);
-  if (std::abs(section_fps - table_fps) > 0.2 * table_fps) {
-    std::snprintf(line, sizeof line,
-                  "\nThe table above measured the scene's mesh keeping the inside at %.1f fps in this same run, this "
-                  "section at %.1f: the same volume, mesh and camera path, interleaved with other variants (there: "
-                  "the colour-table animation and ray casting ones). Not explained yet.\n",
-                  table_fps, section_fps);
-    out += line;
-  }
   out +=
       "\nWhere texture clipping's cost, the same at every mesh size, wins (from the rows above; faster means by "
       "more than 5%): keeping the inside, " +
@@ -342,6 +332,14 @@ int main(int argc, char** argv) {
       "(%s, Mesa llvmpipe). The paper's figures are from an SGI Octane MXE. The clip volume is the region the "
       "time surfaces sweep between surfaces 6 and 8 (kept: the fraction of voxels inside it).\n\n",
       frames, bench::cpu_model().c_str());
+  // bench/run.sh runs every program with malloc in huge pages; a run by hand may not.
+  const char* tunables = std::getenv("GLIBC_TUNABLES");
+  if (!tunables || !std::strstr(tunables, "glibc.malloc.hugetlb=")) {
+    std::printf(
+        "This run's malloc did not use transparent huge pages (no `glibc.malloc.hugetlb` in GLIBC_TUNABLES, "
+        "which bench/run.sh sets): its stencil rows can be several times slower, and vary from run to run "
+        "(bench/README.md).\n\n");
+  }
   std::printf("| data set | variant | triangles | kept | fps | × unclipped slicer | paper fps |\n");
   std::printf("|---|---|---:|---:|---:|---:|---|\n");
   std::vector<std::string> notes;
@@ -452,10 +450,8 @@ int main(int argc, char** argv) {
         if (variants[k].name == "unclipped, ray casting") return 1000.0 / bench::median(ms[k]);
       return base_fps;
     }();
-    double stencil_inside_fps = 0.0;  // for the triangle section
     for (std::size_t k = 0; k < variants.size(); ++k) {
       const double fps = 1000.0 / bench::median(ms[k]);
-      if (variants[k].name == "stencil, inside") stencil_inside_fps = fps;
       const bool clipped =
           variants[k].name.find("inside") != std::string::npos || variants[k].name.find("outside") != std::string::npos;
       const bool stencil = variants[k].stencil_mesh;
@@ -495,7 +491,7 @@ int main(int argc, char** argv) {
     if (si == 0) arrows = arrow_section(r, desc, b, plain, base, centre, dist, frames, ds.label);
     if (si == 0)
       triangles = triangle_section(r, t, b.placement, plain, vol, base, centre, dist, glm::length(size), first, width,
-                                   frames, ds.label, stencil_inside_fps);
+                                   kept_frac, frames, ds.label);
   }
   std::printf("\n");
   for (const auto& n : notes) {
