@@ -1,16 +1,6 @@
-#version 450 core
-in vec3 v_pos;
-in vec3 v_normal;
-in vec3 v_color;
-uniform vec3 u_eye;
-uniform int u_lit;
+uniform vec2 u_slab;  // drawn only where u_slab.x <= v_d < u_slab.y (slicing's translucent slabs)
 out vec4 frag;
 void main() {
-  float k = 1.0;
-  if (u_lit != 0) {
-    vec3 n = normalize(v_normal);
-    vec3 l = normalize(u_eye - v_pos);
-    k = 0.3 + 0.7 * abs(dot(n, l));
-  }
-  frag = vec4(v_color * k, 1.0);
+  if (!(v_d >= u_slab.x && v_d < u_slab.y)) discard;
+  frag = shade();
 }

@@ -17,8 +17,37 @@ uniform vec4 u_clip[6];
 #endif
 #if VLIC_DEPTH
 uniform sampler2D u_depth;   // depth of the opaque meshes drawn first
+#endif
+#if VLIC_DEPTH || VLIC_LAYERS
 uniform vec2 u_near_far;
 uniform int u_depth_ortho;
+// A depth buffer value back to eye depth, then to the distance along `dir`.
+float depth_to_t(float d, vec3 dir) {
+  float n = u_near_far.x, f = u_near_far.y;
+  float z = u_depth_ortho != 0 ? n + d * (f - n) : 2.0 * n * f / ((f + n) - (2.0 * d - 1.0) * (f - n));
+  return z / dot(dir, u_forward);
+}
+#endif
+#if VLIC_LAYERS
+// The translucent meshes' layers, nearest first (depth peeling): premultiplied colour and
+// depth (1: no layer). Each is composited when the ray reaches it.
+uniform sampler2DArray u_layer_color;
+uniform sampler2DArray u_layer_depth;
+uniform int u_layer_count;
+const float kNoLayer = 3.0e38;
+float layer_distance(int layer, vec3 dir) {
+  if (layer >= u_layer_count) return kNoLayer;
+  float d = texelFetch(u_layer_depth, ivec3(gl_FragCoord.xy, layer), 0).r;
+  return d < 1.0 ? depth_to_t(d, dir) : kNoLayer;
+}
+// Composites, front to back, every layer nearer than t.
+void composite_layers(float t, vec3 dir, inout int layer, inout float layer_t, inout vec4 acc) {
+  while (layer_t <= t) {
+    acc += (1.0 - acc.a) * texelFetch(u_layer_color, ivec3(gl_FragCoord.xy, layer), 0);
+    ++layer;
+    layer_t = layer_distance(layer, dir);
+  }
+}
 #endif
 #if VLIC_SKIP
 uniform usampler3D u_occupancy;
@@ -50,11 +79,7 @@ void main() {
   {
     // The ray ends at the first surface: its depth buffer value back to eye depth.
     float d = texelFetch(u_depth, ivec2(gl_FragCoord.xy), 0).r;
-    if (d < 1.0) {
-      float n = u_near_far.x, f = u_near_far.y;
-      float z = u_depth_ortho != 0 ? n + d * (f - n) : 2.0 * n * f / ((f + n) - (2.0 * d - 1.0) * (f - n));
-      t1 = min(t1, z / dot(dir, u_forward));
-    }
+    if (d < 1.0) t1 = min(t1, depth_to_t(d, dir));
   }
 #endif
 #if VLIC_CLIP
@@ -72,6 +97,14 @@ void main() {
 #endif
   vec4 acc = vec4(0.0);
   float k = ceil(t0 / u_step);
+#if VLIC_LAYERS
+  // The next layer to composite and its distance (kNoLayer once none is left).
+  int layer = 0;
+  float layer_t = layer_distance(0, dir);
+#define VLIC_LAYERS_BEFORE(T) composite_layers(T, dir, layer, layer_t, acc);
+#else
+#define VLIC_LAYERS_BEFORE(T)
+#endif
   // Texture coordinates of sample k: tc0 + k * dtc, one multiply-add per axis (p itself is
   // needed only to find a brick).
   vec3 inv_size = 1.0 / u_box_size;
@@ -95,6 +128,7 @@ void main() {
     }
 #endif
 #if VLIC_SKIP
+    VLIC_LAYERS_BEFORE(t)
     acc += (1.0 - acc.a) * classify(tc);
     k += 1.0;
 #else
@@ -106,12 +140,16 @@ void main() {
     // them wait twice as long (1.5x instead of 2x from skipping).
     vec4 c0 = classify(tc);
     vec4 c1 = classify(tc0 + (k + 1.0) * dtc);
+    VLIC_LAYERS_BEFORE(t)
     acc += (1.0 - acc.a) * c0;
     if (acc.a > 0.998 || !((k + 1.0) * u_step < t1)) c1 = vec4(0.0);
+    VLIC_LAYERS_BEFORE((k + 1.0) * u_step)
     acc += (1.0 - acc.a) * c1;
     k += 2.0;
 #endif
   }
+  // Layers beyond the volume's exit (or the whole ray's, where it misses the box).
+  VLIC_LAYERS_BEFORE(1.0e38)
   // Premultiplied, blended over what is already there (background, meshes).
   frag = acc;
 }

@@ -14,7 +14,7 @@
 namespace vlic::renderer {
 
 void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
-                               bool depth) {
+                               bool depth, int layers, const glm::ivec4* extra) {
   const bool skip = box != nullptr;
   const glm::dvec3 lo = vol.placement.origin;
   const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
@@ -36,6 +36,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   variant.depth = depth;
   variant.pairs = pairs;
   variant.aux_pairs = aux_pairs;
+  variant.layers = layers > 0;
   const GlProgram& p = program(variant);
   glUseProgram(p.id());
   stats_.read_pairs = pairs;
@@ -75,14 +76,30 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
     // Read the meshes' depth as a texture: detach it from the target for this pass.
     glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_STENCIL_ATTACHMENT, 0, 0);
     glUniform1i(loc(p, "u_depth"), 3);
+    glBindTextureUnit(3, depth_.id());
+  }
+  if (depth || layers > 0) {
     glUniform2f(loc(p, "u_near_far"), static_cast<float>(m.near_dist), static_cast<float>(m.far_dist));
     glUniform1i(loc(p, "u_depth_ortho"), ortho ? 1 : 0);
-    glBindTextureUnit(3, depth_.id());
+  }
+  if (layers > 0) {
+    glUniform1i(loc(p, "u_layer_color"), 11);
+    glUniform1i(loc(p, "u_layer_depth"), 12);
+    glUniform1i(loc(p, "u_layer_count"), layers);
+    glBindTextureUnit(11, layer_color_.id());
+    glBindTextureUnit(12, layer_depth_.id());
   }
   // Rays start only on the pixels the ray box covers: the screen rectangle of its corners
   // (all in front of the eye; otherwise every pixel). A pixel outside it would find no
   // intersection after its ray setup.
-  const glm::ivec4 rect = screen_rect(m, ray_lo, ray_hi, view.width, view.height);
+  // Pixels with translucent layers need a ray too (extra), wherever the box lies.
+  glm::ivec4 rect = screen_rect(m, ray_lo, ray_hi, view.width, view.height);
+  if (extra) {
+    const bool none = rect.z <= rect.x || rect.w <= rect.y;
+    rect = none ? *extra
+                : glm::ivec4(std::min(rect.x, extra->x), std::min(rect.y, extra->y), std::max(rect.z, extra->z),
+                             std::max(rect.w, extra->w));
+  }
   glEnable(GL_SCISSOR_TEST);
   glScissor(rect.x, rect.y, rect.z - rect.x, rect.w - rect.y);
   glEnable(GL_BLEND);
@@ -99,6 +116,10 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   for (const GLuint u : kLinearUnits) glBindSampler(u, 0);
   glDisable(GL_BLEND);
   glDisable(GL_SCISSOR_TEST);
+  if (layers > 0) {
+    glBindTextureUnit(11, 0);
+    glBindTextureUnit(12, 0);
+  }
   if (depth) {
     glBindTextureUnit(3, 0);
     glNamedFramebufferTexture(fbo_.id(), GL_DEPTH_STENCIL_ATTACHMENT, depth_.id(), 0);

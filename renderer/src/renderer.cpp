@@ -21,6 +21,7 @@ namespace vlic::renderer {
 namespace {
 
 constexpr int kMaxAnimationSegments = 32;  // 2^bits, bits <= 5 (check_view)
+constexpr float kNoSlab = 3.0e38f;         // a slab bound no depth reaches
 
 // The animation texture: the animation table's 256 entries (its segments side by side),
 // then the base table's.
@@ -78,8 +79,10 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   // The plain variant of each method now, so that a broken driver fails at start-up.
   (void)program({.method = RenderMethod::kSlicing});
   (void)program({.method = RenderMethod::kRayCasting});
-  mesh_program_ = link(shader::kMeshVertex, shader::kMeshFragment);
+  const std::string mesh_head = std::string("#version 450 core\n") + shader::kMeshShade;
+  mesh_program_ = link(shader::kMeshVertex, mesh_head + shader::kMeshFragment);
   stencil_program_ = link(shader::kStencilVertex, shader::kStencilFragment);
+  peel_program_ = link(shader::kMeshVertex, mesh_head + shader::kMeshPeelFragment);
   anim_lut_ = table_texture(512, GL_LINEAR);
   anim_texel_lut_ = table_texture((kMaxAnimationSegments + 1) * 256, GL_NEAREST);
   glTextureParameteri(anim_texel_lut_.id(), GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
@@ -95,9 +98,9 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return aux_pairs << 13 | pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 |
-         packed << 8 | tau << 7 | anim << 6 | fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 |
-         depth;
+  return layers << 14 | aux_pairs << 13 | pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 |
+         offaxis << 9 | packed << 8 | tau << 7 | anim << 6 | fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 |
+         skip << 1 | depth;
 }
 
 const GlProgram& VolumeRenderer::program(const Variant& v) {
@@ -112,7 +115,8 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
       def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) + def("VLIC_AUX_RANGE", v.aux_range) +
       def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) +
       def("VLIC_OFFAXIS", v.offaxis) + def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) +
-      def("VLIC_PAIRS", v.pairs) + def("VLIC_AUX_PAIRS", v.aux_pairs) + def("VLIC_TEXEL_LUT", texel_tables_);
+      def("VLIC_PAIRS", v.pairs) + def("VLIC_AUX_PAIRS", v.aux_pairs) + def("VLIC_LAYERS", v.layers) +
+      def("VLIC_TEXEL_LUT", texel_tables_);
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + shader::kSliceVertex, head + shader::kClassify + shader::kSliceFragment)
                     : link(head + shader::kRayVertex, head + shader::kClassify + shader::kRayFragment);
@@ -188,31 +192,117 @@ void VolumeRenderer::ensure_target(int width, int height, bool half_float) {
   target_half_ = half_float;
 }
 
+void VolumeRenderer::set_mesh_uniforms(const GlProgram& p, const GpuMesh& mesh, const ViewState& view) {
+  glUniform1i(loc(p, "u_lit"), mesh.lit ? 1 : 0);
+  glUniform1f(loc(p, "u_opacity"), mesh.opacity);
+  // Only arrow plots have anchors to scale about; 1 leaves every vertex where it is.
+  glUniform1f(loc(p, "u_length_scale"), mesh.anchors ? static_cast<float>(view.arrow_length_scale) : 1.0f);
+  // Surfaces are cut by the clip planes like the volume, so that a plane opens a wall;
+  // arrow plots are not (they often lie on a clip plane): their planes keep everything.
+  set_clip_planes(p, mesh.clipped ? view.clip_planes : std::vector<ClipPlane>{});
+}
+
 void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view,
                                  const FrameMatrices& m) {
   glUseProgram(mesh_program_.id());
   const glm::mat4 mvp(m.projection * m.view);
   glUniformMatrix4fv(loc(mesh_program_, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
   set3(mesh_program_, "u_eye", view.camera.eye);
+  set3(mesh_program_, "u_forward", glm::normalize(view.camera.target - view.camera.eye));
+  glUniform2f(loc(mesh_program_, "u_slab"), -kNoSlab, kNoSlab);
   glEnable(GL_DEPTH_TEST);
   glDepthFunc(GL_LESS);
   glDepthMask(GL_TRUE);
   for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
   for (const GpuMesh* mesh : meshes) {
-    if (!mesh || mesh->index_count == 0) continue;
-    glUniform1i(loc(mesh_program_, "u_lit"), mesh->lit ? 1 : 0);
-    // Only arrow plots have anchors to scale about; 1 leaves every vertex where it is.
-    glUniform1f(loc(mesh_program_, "u_length_scale"),
-                mesh->anchors ? static_cast<float>(view.arrow_length_scale) : 1.0f);
-    // Surfaces are cut by the clip planes like the volume, so that a plane opens a wall;
-    // arrow plots are not (they often lie on a clip plane): their planes keep everything.
-    set_clip_planes(mesh_program_, mesh->clipped ? view.clip_planes : std::vector<ClipPlane>{});
+    if (!mesh || mesh->index_count == 0 || mesh->opacity < 1.0f) continue;
+    set_mesh_uniforms(mesh_program_, *mesh, view);
     glBindVertexArray(mesh->vao.id());
     glDrawElements(GL_TRIANGLES, mesh->index_count, GL_UNSIGNED_INT, nullptr);
   }
   for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
   glBindVertexArray(0);
   glDisable(GL_DEPTH_TEST);
+}
+
+int VolumeRenderer::peel_layers(std::span<const GpuMesh* const> translucent, const ViewState& view,
+                                const FrameMatrices& m) {
+  const int w = view.width, h = view.height;
+  if (!peel_fbo_ || layers_w_ != w || layers_h_ != h) {
+    peel_fbo_.reset();
+    layers_w_ = layers_h_ = 0;
+    auto nearest = [](const GlTexture& t) {
+      glTextureParameteri(t.id(), GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+      glTextureParameteri(t.id(), GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    };
+    layer_color_ = GlTexture::create(GL_TEXTURE_2D_ARRAY);
+    glTextureStorage3D(layer_color_.id(), 1, GL_RGBA8, w, h, kMaxTranslucentLayers);
+    layer_depth_ = GlTexture::create(GL_TEXTURE_2D_ARRAY);
+    glTextureStorage3D(layer_depth_.id(), 1, GL_DEPTH_COMPONENT32F, w, h, kMaxTranslucentLayers);
+    nearest(layer_color_);
+    nearest(layer_depth_);
+    for (GlTexture& t : peel_depth_) {
+      t = GlTexture::create(GL_TEXTURE_2D);
+      glTextureStorage2D(t.id(), 1, GL_DEPTH_COMPONENT32F, w, h);
+      nearest(t);
+    }
+    peel_fbo_ = GlFramebuffer::create();
+    check_gl("depth peeling's layers");
+    layers_w_ = w;
+    layers_h_ = h;
+  }
+  const GlProgram& p = peel_program_;
+  glUseProgram(p.id());
+  const glm::mat4 mvp(m.projection * m.view);
+  glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
+  set3(p, "u_eye", view.camera.eye);
+  set3(p, "u_forward", glm::normalize(view.camera.target - view.camera.eye));
+  glUniform1i(loc(p, "u_previous"), 9);
+  glUniform1i(loc(p, "u_opaque"), 10);
+  glBindTextureUnit(10, depth_.id());
+  glBindFramebuffer(GL_FRAMEBUFFER, peel_fbo_.id());
+  glEnable(GL_DEPTH_TEST);
+  glDepthFunc(GL_LESS);
+  glDepthMask(GL_TRUE);
+  glDisable(GL_BLEND);
+  for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
+  GlQuery any = GlQuery::create(GL_ANY_SAMPLES_PASSED);
+  int layers = 0;
+  for (int i = 0; i < kMaxTranslucentLayers; ++i) {
+    const GlTexture& written = peel_depth_[i % 2];
+    glNamedFramebufferTextureLayer(peel_fbo_.id(), GL_COLOR_ATTACHMENT0, layer_color_.id(), 0, i);
+    glNamedFramebufferTexture(peel_fbo_.id(), GL_DEPTH_ATTACHMENT, written.id(), 0);
+    if (glCheckNamedFramebufferStatus(peel_fbo_.id(), GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE) {
+      throw RendererError("depth peeling: framebuffer incomplete at " + std::to_string(w) + "x" + std::to_string(h));
+    }
+    const float none[4] = {0.0f, 0.0f, 0.0f, 0.0f}, far = 1.0f;
+    glClearNamedFramebufferfv(peel_fbo_.id(), GL_COLOR, 0, none);
+    glClearNamedFramebufferfv(peel_fbo_.id(), GL_DEPTH, 0, &far);
+    glUniform1i(loc(p, "u_layer"), i);
+    glBindTextureUnit(9, peel_depth_[(i + 1) % 2].id());
+    glBeginQuery(GL_ANY_SAMPLES_PASSED, any.id());
+    for (const GpuMesh* mesh : translucent) {
+      set_mesh_uniforms(p, *mesh, view);
+      glBindVertexArray(mesh->vao.id());
+      glDrawElements(GL_TRIANGLES, mesh->index_count, GL_UNSIGNED_INT, nullptr);
+    }
+    glEndQuery(GL_ANY_SAMPLES_PASSED);
+    GLuint passed = 0;
+    glGetQueryObjectuiv(any.id(), GL_QUERY_RESULT, &passed);
+    // A layer no fragment reached leaves every later one empty too.
+    if (passed == 0) break;
+    glCopyImageSubData(written.id(), GL_TEXTURE_2D, 0, 0, 0, 0, layer_depth_.id(), GL_TEXTURE_2D_ARRAY, 0, 0, 0, i, w,
+                       h, 1);
+    layers = i + 1;
+  }
+  for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
+  glBindVertexArray(0);
+  glDisable(GL_DEPTH_TEST);
+  glBindTextureUnit(9, 0);
+  glBindTextureUnit(10, 0);
+  glBindFramebuffer(GL_FRAMEBUFFER, fbo_.id());
+  stats_.translucent_layers = layers;
+  return layers;
 }
 
 Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::span<const GpuMesh* const> meshes,
@@ -239,6 +329,16 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
     throw RendererError("aux_range and fusion need the volume's aux volume, and this volume has none");
   }
   check_sample_range(view, vol.placement, vol.dims);
+  std::vector<const GpuMesh*> translucent;
+  for (const GpuMesh* g : meshes) {
+    if (g && g->index_count > 0 && g->opacity < 1.0f) translucent.push_back(g);
+  }
+  if (!translucent.empty() && view.method == RenderMethod::kSlicing && view.geometry_clip &&
+      view.geometry_clip->method == ViewState::GeometryClipMethod::kStencil) {
+    throw RendererError(
+        "translucent meshes and stencil clipping do not go together (both cut the slices' order); use texture "
+        "clipping, an opaque mesh or ray casting");
+  }
   const GpuMesh* stencil_mesh =
       view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kStencil ? clip_mesh : nullptr;
   while (glGetError() != GL_NO_ERROR) {
@@ -303,9 +403,21 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   glClearStencil(0);
   glStencilMask(0xFF);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
-  const bool depth =
-      std::any_of(meshes.begin(), meshes.end(), [](const GpuMesh* g) { return g && g->index_count > 0; });
+  const bool depth = std::any_of(meshes.begin(), meshes.end(),
+                                 [](const GpuMesh* g) { return g && g->index_count > 0 && g->opacity >= 1.0f; });
   if (depth) draw_meshes(meshes, view, m);
+  // Ray casting composites the translucent meshes' layers; slicing draws them by slab.
+  const bool rays = view.method == RenderMethod::kRayCasting;
+  const int layers = rays && !translucent.empty() ? peel_layers(translucent, view, m) : 0;
+  glm::ivec4 layer_rect{0};
+  if (layers > 0) {
+    glm::dvec3 tlo(INFINITY), thi(-INFINITY);
+    for (const GpuMesh* g : translucent) {
+      tlo = glm::min(tlo, g->lo);
+      thi = glm::max(thi, g->hi);
+    }
+    layer_rect = screen_rect(m, tlo, thi, view.width, view.height);
+  }
   stats_.read_packed = reads_packed(vol, view);
   glBindTextureUnit(0, vol.packed && !stats_.read_packed ? vol.unpacked.id() : vol.texture.id());
   glBindTextureUnit(1, lut_.id());
@@ -321,14 +433,22 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
     if (skip) box = occupied_box(vol.bricks, occ, vol.dims);
     const VoxelBox* within = skip ? &box : nullptr;
     if (view.method == RenderMethod::kSlicing) {
-      draw_slices(vol, view, m, within, depth, stencil_mesh);
+      draw_slices(vol, view, m, within, depth, stencil_mesh, translucent);
     } else {
       if (skip) {
         glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
         glTextureSubImage3D(vol.occupancy.id(), 0, 0, 0, 0, vol.bricks.dims.x, vol.bricks.dims.y, vol.bricks.dims.z,
                             GL_RED_INTEGER, GL_UNSIGNED_BYTE, occ.data());
       }
-      draw_rays(vol, view, m, within, depth);
+      draw_rays(vol, view, m, within, depth, layers, layers > 0 ? &layer_rect : nullptr);
+    }
+  } else if (!translucent.empty()) {
+    // No volume to draw, but translucent meshes: an empty box's pass draws them alone.
+    const VoxelBox none{};
+    if (view.method == RenderMethod::kSlicing) {
+      draw_slices(vol, view, m, &none, depth, stencil_mesh, translucent);
+    } else if (layers > 0) {
+      draw_rays(vol, view, m, &none, depth, layers, &layer_rect);
     }
   }
 

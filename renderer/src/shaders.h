@@ -34,8 +34,17 @@ extern const char kSliceFragment[];
 
 extern const char kMeshVertex[];
 
-// A head-light: ambient 0.3 plus diffuse 0.7 from the eye, both faces lit.
+// A head-light: ambient 0.3 plus diffuse 0.7 from the eye, both faces lit; translucent
+// meshes premultiplied by their opacity. Both mesh fragment shaders follow it.
+extern const char kMeshShade[];
+
+// Meshes drawn into the frame, cut to one slab between slices per draw (translucent
+// meshes in slicing; the others draw whole).
 extern const char kMeshFragment[];
+
+// Depth peeling of translucent meshes for ray casting: one layer per pass, the nearest
+// fragment behind the previous layer's depth and in front of the opaque meshes.
+extern const char kMeshPeelFragment[];
 
 // ---- stencil clipping (paper §7) ---------------------------------------------------------
 

@@ -19,6 +19,24 @@
 
 namespace vlic::renderer {
 
+namespace {
+constexpr float kNoSlabDepth = 3.0e38f;  // a slab bound no depth reaches
+
+// `indices` into `buffer` (made on first use), grown to fit: the per-frame slab indices.
+void stream_indices(GlBuffer& buffer, std::size_t& capacity, const std::vector<std::uint32_t>& indices) {
+  const std::size_t bytes = std::max<std::size_t>(4, indices.size() * sizeof(std::uint32_t));
+  if (!buffer) buffer = GlBuffer::create();
+  if (bytes > capacity) {
+    glNamedBufferData(buffer.id(), static_cast<GLsizeiptr>(bytes), nullptr, GL_STREAM_DRAW);
+    capacity = bytes;
+  }
+  if (!indices.empty()) {
+    glNamedBufferSubData(buffer.id(), 0, static_cast<GLsizeiptr>(indices.size() * sizeof(std::uint32_t)),
+                         indices.data());
+  }
+}
+}  // namespace
+
 // What the slices of one frame are drawn with (draw_slices sets it up once).
 struct VolumeRenderer::SlicePass {
   const GlProgram& program;
@@ -49,7 +67,8 @@ struct VolumeRenderer::SlicePass {
 };
 
 void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m,
-                                 const VoxelBox* box, bool depth, const GpuMesh* clip_mesh) {
+                                 const VoxelBox* box, bool depth, const GpuMesh* clip_mesh,
+                                 std::span<const GpuMesh* const> translucent) {
   const glm::dvec3 lo = vol.placement.origin;
   const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
   // Slices fill only the occupied part of the box when skipping applies.
@@ -61,7 +80,7 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
     // Nothing outside the clip mesh's bounds is kept: slice only their part of the box.
     slo = glm::max(slo, clip_mesh->lo);
     shi = glm::min(shi, clip_mesh->hi);
-    if (!(slo.x < shi.x && slo.y < shi.y && slo.z < shi.z)) return;
+    if (!(slo.x < shi.x && slo.y < shi.y && slo.z < shi.z)) return;  // (render() refuses translucent meshes here)
   }
   const double voxel = std::min({vol.placement.spacing.x, vol.placement.spacing.y, vol.placement.spacing.z});
   const glm::dvec3 forward = glm::normalize(view.camera.target - view.camera.eye);
@@ -69,13 +88,13 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   const std::vector<glm::vec3> tris =
       build_slices(slo, shi, view.camera.eye, forward, voxel * view.slice_spacing_voxels, m.near_dist, &spans);
   stats_.slices = static_cast<int>(spans.size());
-  if (tris.empty()) return;
+  if (tris.empty() && translucent.empty()) return;
   const std::size_t bytes = tris.size() * sizeof(glm::vec3);
-  if (bytes > vbo_capacity_) {
+  if (bytes > 0 && bytes > vbo_capacity_) {
     glNamedBufferData(vbo_.id(), static_cast<GLsizeiptr>(bytes), nullptr, GL_STREAM_DRAW);
     vbo_capacity_ = bytes;
   }
-  glNamedBufferSubData(vbo_.id(), 0, static_cast<GLsizeiptr>(bytes), tris.data());
+  if (bytes > 0) glNamedBufferSubData(vbo_.id(), 0, static_cast<GLsizeiptr>(bytes), tris.data());
 
   const bool clip = !view.clip_planes.empty();
   // Off-axis opacity correction for perspective views whose widest ray, in the image's
@@ -106,6 +125,8 @@ void VolumeRenderer::draw_slices(const GpuVolume& vol, const ViewState& view, co
   glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
   if (clip_mesh) {
     draw_stencilled_slices(pass, *clip_mesh, keep_inside);
+  } else if (!translucent.empty()) {
+    draw_translucent_slices(pass, translucent);
   } else {
     glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(tris.size()));
   }
@@ -214,22 +235,87 @@ void VolumeRenderer::draw_stencilled_slices(const SlicePass& pass, const GpuMesh
   if (binned) glVertexArrayElementBuffer(mesh.vao.id(), mesh.indices.id());
 }
 
+void VolumeRenderer::draw_translucent_slices(const SlicePass& pass, std::span<const GpuMesh* const> translucent) {
+  // Back to front, slab k of the triangles (between slice k and the one behind it) goes
+  // before slice k, and what lies in front of the last slice after it: each translucent
+  // fragment is blended over everything behind it and under everything in front, to the
+  // slab (the stencil pass's per-fragment cut, so that no fragment is in two slabs or in
+  // none). Runs of slices with no triangle between them are drawn in one call.
+  const double base = glm::dot(pass.forward, pass.view.camera.eye);
+  std::vector<float> planes;
+  planes.reserve(pass.spans.size() + 1);
+  for (const SliceSpan& sp : pass.spans) planes.push_back(static_cast<float>(base + sp.depth));
+  planes.push_back(-kNoSlabDepth);  // the front slab: up to the eye
+  // Every mesh's slabs, one after the other in one index buffer.
+  std::vector<SlabBins> bins;
+  std::vector<std::uint32_t> all;
+  std::vector<std::size_t> offset;  // of each mesh's indices in `all`
+  for (const GpuMesh* mesh : translucent) {
+    bins.push_back(bin_into_slabs(mesh->cpu_positions, mesh->cpu_indices, glm::vec3(pass.forward), planes,
+                                  static_cast<float>(1e-3 * pass.voxel * pass.view.slice_spacing_voxels)));
+    offset.push_back(all.size());
+    all.insert(all.end(), bins.back().indices.begin(), bins.back().indices.end());
+  }
+  // Within a slab, the meshes go back to front by their boxes' centres.
+  std::vector<std::size_t> order(translucent.size());
+  std::vector<double> centre(translucent.size());
+  for (std::size_t j = 0; j < order.size(); ++j) {
+    order[j] = j;
+    centre[j] = glm::dot(pass.forward, 0.5 * (translucent[j]->lo + translucent[j]->hi));
+  }
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) { return centre[x] > centre[y]; });
+  stream_indices(translucent_indices_, translucent_capacity_, all);
+  for (const GpuMesh* mesh : translucent) glVertexArrayElementBuffer(mesh->vao.id(), translucent_indices_.id());
+  auto has_slab = [&](std::size_t k) {
+    for (const SlabBins& b : bins) {
+      if (b.first[k + 1] > b.first[k]) return true;
+    }
+    return false;
+  };
+  // Slab k: between planes[k] and planes[k - 1] (the first reaching to infinity).
+  auto draw_slab = [&](std::size_t k) {
+    glUseProgram(mesh_program_.id());
+    glUniformMatrix4fv(loc(mesh_program_, "u_mvp"), 1, GL_FALSE, glm::value_ptr(pass.mvp));
+    set3(mesh_program_, "u_eye", pass.view.camera.eye);
+    set3(mesh_program_, "u_forward", pass.forward);
+    glUniform2f(loc(mesh_program_, "u_slab"), planes[k], k == 0 ? kNoSlabDepth : planes[k - 1]);
+    for (std::size_t i = 0; i < pass.view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
+    glEnable(GL_DEPTH_TEST);
+    glDepthFunc(GL_LESS);
+    glDepthMask(GL_FALSE);
+    glEnable(GL_BLEND);
+    for (const std::size_t j : order) {
+      const SlabBins& b = bins[j];
+      const GLsizei count = static_cast<GLsizei>(3 * (b.first[k + 1] - b.first[k]));
+      if (count == 0) continue;
+      set_mesh_uniforms(mesh_program_, *translucent[j], pass.view);
+      glBindVertexArray(translucent[j]->vao.id());
+      glDrawElements(GL_TRIANGLES, count, GL_UNSIGNED_INT,
+                     reinterpret_cast<const void*>((offset[j] + 3 * std::size_t{b.first[k]}) * 4));
+    }
+    ++stats_.translucent_slabs;
+    pass.resume();
+  };
+  std::size_t i = 0;
+  while (i < pass.spans.size()) {
+    if (has_slab(i)) draw_slab(i);
+    // Slice i, with the following slices that have no triangle in front of them.
+    std::size_t j = i + 1;
+    while (j < pass.spans.size() && !has_slab(j)) ++j;
+    const int last = pass.spans[j - 1].first + pass.spans[j - 1].count;
+    glDrawArrays(GL_TRIANGLES, pass.spans[i].first, last - pass.spans[i].first);
+    i = j;
+  }
+  if (has_slab(pass.spans.size())) draw_slab(pass.spans.size());
+  for (const GpuMesh* mesh : translucent) glVertexArrayElementBuffer(mesh->vao.id(), mesh->indices.id());
+}
+
 SlabBins VolumeRenderer::upload_slab_bins(const SlicePass& pass, const GpuMesh& mesh,
                                           const std::vector<float>& planes) {
   // Triangles widened by a thousandth of the slice spacing (bin_into_slabs says why).
   SlabBins bins = bin_into_slabs(mesh.cpu_positions, mesh.cpu_indices, glm::vec3(pass.forward), planes,
                                  static_cast<float>(1e-3 * pass.voxel * pass.view.slice_spacing_voxels));
-  const std::vector<std::uint32_t>& slabs = bins.indices;
-  const std::size_t slab_bytes = std::max<std::size_t>(4, slabs.size() * sizeof(std::uint32_t));
-  if (!slab_indices_) slab_indices_ = GlBuffer::create();
-  if (slab_bytes > slab_capacity_) {
-    glNamedBufferData(slab_indices_.id(), static_cast<GLsizeiptr>(slab_bytes), nullptr, GL_STREAM_DRAW);
-    slab_capacity_ = slab_bytes;
-  }
-  if (!slabs.empty()) {
-    glNamedBufferSubData(slab_indices_.id(), 0, static_cast<GLsizeiptr>(slabs.size() * sizeof(std::uint32_t)),
-                         slabs.data());
-  }
+  stream_indices(slab_indices_, slab_capacity_, bins.indices);
   // The mesh draws from the slabs' indices until draw_stencilled_slices puts its own back.
   glVertexArrayElementBuffer(mesh.vao.id(), slab_indices_.id());
   return bins;

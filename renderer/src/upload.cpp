@@ -237,8 +237,11 @@ GpuVolume VolumeRenderer::upload_packed(const flow::ByteVolume& lic, const flow:
 }
 
 GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
-                                    bool lit, bool clipped) {
+                                    bool lit, bool clipped, float opacity) {
   if (indices.size() % 3 != 0) throw RendererError("mesh: the index count is not a multiple of 3");
+  if (!(opacity > 0.0f && opacity <= 1.0f)) {
+    throw RendererError("mesh: opacity " + std::to_string(opacity) + " is outside (0, 1]");
+  }
   if (indices.size() > static_cast<std::size_t>(INT32_MAX)) throw RendererError("mesh: too many indices");
   for (const std::uint32_t i : indices) {
     if (i >= vertices.size()) {
@@ -259,6 +262,13 @@ GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::s
   }
   if (vertices.empty()) g.lo = g.hi = glm::dvec3(0.0);
   g.lit = lit;
+  g.opacity = opacity;
+  if (opacity < 1.0f) {
+    // Slicing sorts a translucent mesh's triangles into slabs every frame.
+    g.cpu_positions.reserve(vertices.size());
+    for (const MeshVertex& v : vertices) g.cpu_positions.push_back(v.position);
+    g.cpu_indices.assign(indices.begin(), indices.end());
+  }
   g.index_count = static_cast<std::int32_t>(indices.size());
   g.vertices = GlBuffer::create();
   glNamedBufferData(g.vertices.id(), static_cast<GLsizeiptr>(std::max<std::size_t>(1, vertices.size_bytes())),

@@ -72,6 +72,30 @@ LevelDiff level_diff(const renderer::Image& a, const renderer::Image& b) {
   return d;
 }
 
+// The view of the mesh tests: from beyond the volume's top face (z), a little off its axis.
+struct AboveView {
+  renderer::ViewState v;
+  glm::dvec3 lo, hi, c;  // the box and its centre
+};
+AboveView view_from_above(RenderMethod method) {
+  AboveView a{small_view(method), bundle().placement.origin, {}, {}};
+  a.hi = a.lo + glm::dvec3(bundle().lic8.dims().vec()) * bundle().placement.spacing;
+  a.c = 0.5 * (a.lo + a.hi);
+  a.v.camera.eye = {a.c.x + 0.3, a.c.y + 0.2, a.hi.z + 2.0};
+  a.v.camera.target = a.c;
+  a.v.slice_spacing_voxels = 0.5f;
+  return a;
+}
+
+// A flat quad at height z in one colour, larger than the view.
+std::vector<renderer::MeshVertex> z_quad(float z, const glm::vec3& col) {
+  return {{{-5, -5, z}, {0, 0, 1}, col},
+          {{6, -5, z}, {0, 0, 1}, col},
+          {{6, 6, z}, {0, 0, 1}, col},
+          {{-5, 6, z}, {0, 0, 1}, col}};
+}
+const std::vector<std::uint32_t> kQuadIndices = {0, 1, 2, 0, 2, 3};
+
 }  // namespace
 
 TEST_P(Methods, AgreesWithCpuReferenceAndConvergesAsSamplesGrow) {
@@ -298,20 +322,12 @@ TEST_P(Methods, OpaqueMeshHidesTheVolumeBehindIt) {
   // A flat green quad through the middle of the volume, larger than the view: in front of
   // it the volume is composited over green; behind it nothing shows. The reference is the
   // volume clipped to the front half over a green background.
-  renderer::ViewState v = small_view(GetParam());
-  const glm::dvec3 lo = bundle().placement.origin;
-  const glm::dvec3 hi = lo + glm::dvec3(bundle().lic8.dims().vec()) * bundle().placement.spacing;
-  const glm::dvec3 c = 0.5 * (lo + hi);
-  v.camera.eye = {c.x + 0.3, c.y + 0.2, hi.z + 2.0};
-  v.camera.target = c;
-  v.slice_spacing_voxels = 0.5f;
+  const AboveView above = view_from_above(GetParam());
+  const renderer::ViewState& v = above.v;
+  const glm::dvec3 c = above.c;
   const glm::vec3 green(0.1f, 0.8f, 0.2f);
-  const float z = static_cast<float>(c.z);
-  const std::vector<renderer::MeshVertex> quad = {{{-5, -5, z}, {0, 0, 1}, green},
-                                                  {{6, -5, z}, {0, 0, 1}, green},
-                                                  {{6, 6, z}, {0, 0, 1}, green},
-                                                  {{-5, 6, z}, {0, 0, 1}, green}};
-  const std::vector<std::uint32_t> idx = {0, 1, 2, 0, 2, 3};
+  const std::vector<renderer::MeshVertex> quad = z_quad(static_cast<float>(c.z), green);
+  const std::vector<std::uint32_t>& idx = kQuadIndices;
   const renderer::GpuMesh mesh = r_->upload_mesh(quad, idx, /*lit=*/false);
   const renderer::GpuMesh* meshes[] = {&mesh};
   const renderer::Image img = r_->render(vol_, v, meshes);
@@ -343,6 +359,98 @@ TEST_P(Methods, OpaqueMeshHidesTheVolumeBehindIt) {
   // Bad meshes are refused before upload.
   const std::vector<std::uint32_t> bad = {0, 1, 9};
   EXPECT_THROW((void)r_->upload_mesh(quad, bad), renderer::RendererError);
+}
+
+TEST_P(Methods, TranslucentMeshesCompositeAtTheirDepthInTheVolume) {
+  // Two translucent quads: one through the middle of the volume (green, opacity a), one in
+  // front of the box (red, opacity b). Each pixel must be red over the volume's front half
+  // over green over its back half over the background. From the CPU reference: F (the
+  // front half over black), its transmittance T (over white minus over black), and the
+  // back half over the background; expected = b red + (1 - b) (F + T (a green + (1 - a) B)).
+  // Compositing a quad at the wrong depth (over or under all of the volume) misses by far.
+  AboveView above = view_from_above(GetParam());
+  renderer::ViewState& v = above.v;
+  const glm::dvec3 c = above.c, hi = above.hi;
+  v.background = {0.2f, 0.3f, 0.9f};
+  // An eighth of the default table's opacity, so that both halves of the volume show
+  // through (the default leaves the front half nearly opaque).
+  for (auto& entry : v.lut) entry.a = static_cast<std::uint8_t>(entry.a / 8);
+  const glm::vec3 green(0.1f, 0.8f, 0.2f), red(0.9f, 0.1f, 0.1f);
+  const float a = 0.6f, b = 0.3f;
+  const auto& quad = z_quad;
+  const std::vector<std::uint32_t>& idx = kQuadIndices;
+  const renderer::GpuMesh mid = r_->upload_mesh(quad(static_cast<float>(c.z), green), idx, false, false, a);
+  const renderer::GpuMesh front = r_->upload_mesh(quad(static_cast<float>(hi.z + 0.5), red), idx, false, false, b);
+  EXPECT_EQ(mid.cpu_indices.size(), idx.size());  // kept for slicing's slabs
+  const renderer::GpuMesh* meshes[] = {&front, &mid};
+  const renderer::Image img = r_->render(vol_, v, meshes);
+  const renderer::FrameStats st = r_->last_stats();
+
+  renderer::ViewState fv = v;
+  fv.clip_planes = {{{0, 0, 1}, c.z}};
+  fv.background = {0, 0, 0};
+  const renderer::ImageF f_black = reference(fv);
+  fv.background = {1, 1, 1};
+  const renderer::ImageF f_white = reference(fv);
+  renderer::ViewState bv = v;
+  bv.clip_planes = {{{0, 0, -1}, -c.z}};
+  const renderer::ImageF back = reference(bv);
+  renderer::ImageF want = f_black;
+  for (std::size_t i = 0; i < want.rgb.size(); ++i) {
+    const glm::dvec3 t = f_white.rgb[i] - f_black.rgb[i];
+    const glm::dvec3 mid_over = double(a) * glm::dvec3(green) + (1.0 - a) * back.rgb[i];
+    want.rgb[i] = double(b) * glm::dvec3(red) + (1.0 - b) * (f_black.rgb[i] + t * mid_over);
+  }
+  const renderer::ImageError e = renderer::compare(img, want);
+  // The two wrong orders: the green quad over the whole volume, or under all of it.
+  renderer::ViewState whole = v;
+  whole.background = {0, 0, 0};
+  const renderer::ImageF v_black = reference(whole);
+  whole.background = {1, 1, 1};
+  const renderer::ImageF v_white = reference(whole);
+  renderer::ImageF over = want, under = want;
+  for (std::size_t i = 0; i < want.rgb.size(); ++i) {
+    const glm::dvec3 t = v_white.rgb[i] - v_black.rgb[i];
+    const glm::dvec3 bg(v.background);
+    over.rgb[i] = double(b) * glm::dvec3(red) +
+                  (1.0 - b) * (double(a) * glm::dvec3(green) + (1.0 - a) * (v_black.rgb[i] + t * bg));
+    under.rgb[i] = double(b) * glm::dvec3(red) +
+                   (1.0 - b) * (v_black.rgb[i] + t * (double(a) * glm::dvec3(green) + (1.0 - a) * bg));
+  }
+  const double psnr_over = renderer::compare(img, over).psnr_db, psnr_under = renderer::compare(img, under).psnr_db;
+  std::printf("%s translucent: PSNR %.2f max %.4f over-8 %.4f (wrong orders: %.2f, %.2f); layers %d slabs %d\n",
+              renderer::to_string(GetParam()), e.psnr_db, e.max_abs, e.frac_over, psnr_over, psnr_under,
+              st.translucent_layers, st.translucent_slabs);
+  EXPECT_GT(e.psnr_db, 40.0);
+  EXPECT_LT(e.frac_over, 0.01);
+  EXPECT_LT(psnr_over, e.psnr_db - 10.0);
+  EXPECT_LT(psnr_under, e.psnr_db - 10.0);
+  if (GetParam() == RenderMethod::kRayCasting) {
+    EXPECT_EQ(st.translucent_layers, 2);
+  } else {
+    EXPECT_GE(st.translucent_slabs, 2);  // the front slab and the one at the middle quad
+  }
+
+  // With nothing of the volume visible (every entry transparent, so skipping draws no
+  // volume) the quads still show: red over green over the background.
+  renderer::ViewState empty = v;
+  for (auto& entry : empty.lut) entry.a = 0;
+  const renderer::Image alone = r_->render(vol_, empty, meshes);
+  const glm::dvec3 bg(v.background);
+  const glm::dvec3 expect = double(b) * glm::dvec3(red) + (1.0 - b) * (double(a) * glm::dvec3(green) + (1.0 - a) * bg);
+  const std::size_t centre = 4 * (static_cast<std::size_t>(v.height / 2) * v.width + v.width / 2);
+  for (int ch = 0; ch < 3; ++ch) EXPECT_NEAR(alone.rgba[centre + ch] / 255.0, expect[ch], 2.5 / 255.0) << ch;
+
+  // Refused: opacity outside (0, 1]; translucent meshes with stencil clipping.
+  EXPECT_THROW((void)r_->upload_mesh(quad(0.0f, red), idx, false, false, 0.0f), renderer::RendererError);
+  EXPECT_THROW((void)r_->upload_mesh(quad(0.0f, red), idx, false, false, 1.5f), renderer::RendererError);
+  if (GetParam() == RenderMethod::kSlicing) {
+    renderer::ViewState st_view = v;
+    st_view.geometry_clip = renderer::ViewState::GeometryClip{};
+    st_view.geometry_clip->method = renderer::ViewState::GeometryClipMethod::kStencil;
+    const renderer::GpuMesh* one[] = {&mid};
+    EXPECT_THROW((void)r_->render(vol_, st_view, one, &mid), renderer::RendererError);
+  }
 }
 
 TEST_P(Methods, AuxRangeAndFusionMatchTheReference) {

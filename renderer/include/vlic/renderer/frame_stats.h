@@ -14,6 +14,8 @@ struct FrameStats {
   bool read_packed = false;      // the frame read the packed volume (animation, time window), not the LIC alone
   bool read_pairs = false;       // ray casting read the LIC's z-pairs
   bool read_aux_pairs = false;   // ray casting read the aux volume's z-pairs
+  int translucent_layers = 0;    // ray casting: layers of translucent meshes peeled (at most kMaxTranslucentLayers)
+  int translucent_slabs = 0;     // slicing: slabs between slices that drew translucent triangles
 };
 
 }  // namespace vlic::renderer

@@ -116,7 +116,12 @@ struct GpuVolume {
   double time_dt = 0.0;  // the time surfaces' step: subsets are floor(tau / dt) + 1
 };
 
-/// Triangles uploaded for drawing; opaque, composited with the volume by depth.
+/// How many layers of translucent meshes a ray-cast frame composites per pixel (the
+/// nearest; depth peeling): farther ones are not drawn. Slicing draws every layer.
+inline constexpr int kMaxTranslucentLayers = 4;
+
+/// Triangles uploaded for drawing, composited with the volume by depth: opaque, or
+/// translucent (opacity below 1).
 struct GpuMesh {
   GlVertexArray vao{NoCreate};
   GlBuffer vertices{NoCreate};
@@ -127,8 +132,12 @@ struct GpuMesh {
   GlBuffer anchors{NoCreate};
   bool lit = true;       // head-light shading; false: flat colour
   bool clipped = false;  // cut by the view's clip planes (surfaces), or not (arrow plots)
-  // Clip meshes (upload_clip_mesh) keep their triangles on the CPU too: stencil clipping
-  // sorts them into the slabs between slices every frame.
+  // Below 1: translucent, over the volume at its depth in the volume (render()). Such
+  // meshes keep their triangles on the CPU too (cpu_positions, cpu_indices) for slicing.
+  float opacity = 1.0f;
+  // Clip meshes (upload_clip_mesh) and translucent meshes keep their triangles on the CPU
+  // too: stencil clipping and translucent slicing sort them into the slabs between slices
+  // every frame.
   std::vector<glm::vec3> cpu_positions;
   std::vector<std::uint32_t> cpu_indices;
   glm::dvec3 lo{0.0}, hi{0.0};  // bounds of the vertices: the frame's depth range covers them
@@ -188,10 +197,11 @@ class VolumeRenderer {
   [[nodiscard]] GpuVolume upload_packed(const flow::ByteVolume& lic, const flow::Placement& placement,
                                         const flow::ScalarVolume& tau, double tau_max, double dt);
 
-  /// Uploads triangles (3 indices each, every index < vertices.size()). Throws
-  /// RendererError for an out-of-range index or a non-finite vertex.
+  /// Uploads triangles (3 indices each, every index < vertices.size()); `opacity` below 1
+  /// makes them translucent (GpuMesh::opacity). Throws RendererError for an out-of-range
+  /// index, a non-finite vertex or an opacity outside (0, 1].
   [[nodiscard]] GpuMesh upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
-                                    bool lit = true, bool clipped = false);
+                                    bool lit = true, bool clipped = false, float opacity = 1.0f);
 
   /// Uploads an arrow plot (build_arrows) with its anchors, lit and not clipped, so that
   /// ViewState::arrow_length_scale animates its length. Throws RendererError as
@@ -203,13 +213,19 @@ class VolumeRenderer {
   [[nodiscard]] GpuMesh upload_clip_mesh(std::span<const glm::vec3> positions, std::span<const std::uint32_t> indices);
 
   /// Renders one frame: the opaque `meshes` first (depth-tested), then the volume in
-  /// front of them (slices behind a surface fail the depth test; rays end at it). Throws
+  /// front of them (slices behind a surface fail the depth test; rays end at it). The
+  /// translucent `meshes` (opacity below 1) are composited with the volume in depth order:
+  /// slicing draws each one's triangles between the two slices they lie between (cut there
+  /// exactly, per fragment), so that back to front they land in order (within a slab in
+  /// the order of their triangles); ray casting peels their nearest kMaxTranslucentLayers
+  /// layers per pixel and composites each where the ray reaches it. Throws
   /// RendererError before any GL call, and so before the render target is (re)allocated,
   /// for what check_view() refuses (size out of range, degenerate camera, bad clip plane,
   /// ...), for an eye check_sample_range() refuses, and for a volume or mesh the view needs
   /// and lacks (subsets for the animation, arrival times for texture clipping, the aux
   /// volume for aux_range or fusion; stencil clipping without slicing or without
-  /// `clip_mesh`). Throws RendererError too when the target cannot be allocated, and for a
+  /// `clip_mesh`; translucent meshes with stencil clipping). Throws RendererError too when
+  /// the target cannot be allocated, and for a
   /// GL error, after the read-back. check_camera_for_volume() is not applied. `clip_mesh`
   /// is the closed mesh of stencil clipping (view.geometry_clip with kStencil); it is drawn
   /// into the stencil buffer only.
@@ -246,24 +262,36 @@ class VolumeRenderer {
     bool aux_masked = false;  // the aux volume has undefined voxels (with aux_range or fusion)
     bool pairs = false;       // rays read the LIC's z-pairs
     bool aux_pairs = false;   // rays read the aux volume's z-pairs
+    bool layers = false;      // rays composite peeled layers of translucent meshes
     [[nodiscard]] int key() const;
   };
   // The variant of `method` for what `view` asks of `vol` (clip planes, the volume's form,
   // the aux volume, animation, time window); each method adds the fields only it decides.
   static Variant frame_variant(RenderMethod method, const GpuVolume& vol, const ViewState& view);
   const GlProgram& program(const Variant& v);
+  // The opaque meshes of `meshes` (translucent ones are skipped).
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
+  // The mesh program's state for `mesh`: lighting, opacity, arrow scale, clip planes.
+  void set_mesh_uniforms(const GlProgram& p, const GpuMesh& mesh, const ViewState& view);
+  // Peels the nearest kMaxTranslucentLayers layers of `translucent` into layer_color_ and
+  // layer_depth_ (in front of the opaque depth); returns how many hold a fragment.
+  int peel_layers(std::span<const GpuMesh* const> translucent, const ViewState& view, const FrameMatrices& m);
   void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth,
-                   const GpuMesh* clip_mesh);
+                   const GpuMesh* clip_mesh, std::span<const GpuMesh* const> translucent);
   // What the slices of one frame are drawn with (slicing.cpp).
   struct SlicePass;
   // The slices clipped by the closed mesh's stencil parity (paper §7), slice by slice.
   void draw_stencilled_slices(const SlicePass& pass, const GpuMesh& mesh, bool keep_inside);
+  // The slices with the translucent meshes' triangles between them, slab by slab.
+  void draw_translucent_slices(const SlicePass& pass, std::span<const GpuMesh* const> translucent);
   // The mesh's triangles sorted into the slabs between `planes`, uploaded as its indices.
   SlabBins upload_slab_bins(const SlicePass& pass, const GpuMesh& mesh, const std::vector<float>& planes);
   void set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view);
   // box: with skipping, the occupied bricks' voxel box (rays run only through it); null without.
-  void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth);
+  // layers: peeled layers of translucent meshes (peel_layers), composited along the rays;
+  // extra: a screen rectangle rays must cover beside the box's (the layers'), or none.
+  void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth,
+                 int layers = 0, const glm::ivec4* extra = nullptr);
 
   RendererOptions opt_;
   std::map<int, GlProgram> programs_;
@@ -277,6 +305,18 @@ class VolumeRenderer {
   GlTexture depth_{NoCreate};
   GlProgram mesh_program_{NoCreate};
   GlProgram stencil_program_{NoCreate};
+  GlProgram peel_program_{NoCreate};
+  // Depth peeling at the target's size, made on first use: the layers (RGBA8 and
+  // DEPTH32F 2D arrays of kMaxTranslucentLayers) and two depth buffers the passes
+  // alternate between (one written, the other the previous layer's, read).
+  GlTexture layer_color_{NoCreate};
+  GlTexture layer_depth_{NoCreate};
+  GlTexture peel_depth_[2] = {GlTexture{NoCreate}, GlTexture{NoCreate}};
+  GlFramebuffer peel_fbo_{NoCreate};
+  int layers_w_ = 0;
+  int layers_h_ = 0;
+  GlBuffer translucent_indices_{NoCreate};  // translucent meshes' triangles by slab, per frame
+  std::size_t translucent_capacity_ = 0;
   GlBuffer slab_indices_{NoCreate};  // the clip mesh's triangles sorted into slabs, per frame
   std::size_t slab_capacity_ = 0;
   GlTexture anim_lut_{NoCreate};
