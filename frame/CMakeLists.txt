@@ -2,6 +2,7 @@ vlic_module(frame
   src/view_translate.cpp
   src/loaded_scene.cpp
   src/aux_volume.cpp
+  src/time_geometry.cpp
   src/image_encode.cpp
   src/png_write.cpp
   src/gpu_scenes.cpp

@@ -74,7 +74,7 @@ target_include_directories(unit_cli PRIVATE ${PROJECT_SOURCE_DIR}/client-cli/src
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/session_test.cpp unit/main.cpp
           LIBS vlic::server vlic::frame PkgConfig::OIIO ZLIB::ZLIB spdlog::spdlog)
 
-vlic_test(unit_frame unit SOURCES unit/view_doc_test.cpp unit/main.cpp LIBS vlic::frame)
+vlic_test(unit_frame unit SOURCES unit/view_doc_test.cpp unit/time_geometry_test.cpp unit/main.cpp LIBS vlic::frame)
 
 vlic_test(gl_render gl TIMEOUT 600 SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp
           gl/service_test.cpp gl/main.cpp

@@ -67,13 +67,15 @@ struct FrameArgs {
   std::vector<std::string> clips;  // NX,NY,NZ,OFFSET each
   std::string clip_geometry;       // METHOD[,KEEP[,VOLUME[,WIDTH]]]
   std::string animation;           // MODE[,FRAME[,STYLE|PERIOD]]
+  std::string time_geometry;       // surfaces|volume|off[,OPACITY[,...]]
+  std::string time_color;          // R,G,B of the time geometry (default: each surface's hue)
   std::string arrows;              // PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]]: an arrow plot
   int reduction = 1;               // interactive frames at 1 / reduction of the size
   std::string scene;               // load this scene first (baking it when needed)
 };
 
 struct AnimateArgs {
-  std::string mode = "lut";  // lut | clip | shift | arrows
+  std::string mode = "lut";  // lut | clip | shift | arrows | surfaces
   int frames = 8;
   int period = 16;  // arrows: frames of one growth from the shortest to the longest
   std::string out_dir = "frames";
@@ -135,6 +137,43 @@ protocol::ClipGeometryCmd parse_clip_geometry(const std::string& s) {
   return c;
 }
 
+// "surfaces[,OPACITY[,K...]]" (every surface without a list), "volume,OPACITY,FIRST[,WIDTH|box]"
+// or "off", with `color` "R,G,B" (none: each surface in its time's hue). The server checks
+// the ranges against the scene.
+protocol::TimeGeometryCmd parse_time_geometry(const std::string& s, const std::string& color) {
+  protocol::TimeGeometryCmd g;
+  const auto p = split(s);
+  const char* form = "--time-geometry must be surfaces[,OPACITY[,K...]], volume,OPACITY,FIRST[,WIDTH|box] or off";
+  if (p.empty()) throw std::invalid_argument(form);
+  if (p[0] == "off") {
+    if (p.size() != 1) throw std::invalid_argument(form);
+    g.enabled = false;
+    return g;
+  }
+  if (p[0] != "surfaces" && p[0] != "volume") throw std::invalid_argument(form);
+  g.show_volume = p[0] == "volume";
+  if (p.size() > 1) g.opacity = parse_number(p[1], "--time-geometry OPACITY");
+  if (g.show_volume) {
+    if (p.size() < 3 || p.size() > 4) throw std::invalid_argument(form);
+    g.volume = parse_int(p[2], "--time-geometry FIRST");
+    if (p.size() > 3 && p[3] == "box") {
+      g.join_box = true;
+    } else if (p.size() > 3) {
+      g.width = parse_int(p[3], "--time-geometry WIDTH");
+    }
+  } else {
+    for (std::size_t i = 2; i < p.size(); ++i) g.surfaces.push_back(parse_int(p[i], "--time-geometry K"));
+  }
+  if (!color.empty()) {
+    const auto c = split(color);
+    if (c.size() != 3) throw std::invalid_argument("--time-color must be R,G,B (got \"" + color + "\")");
+    std::array<double, 3> rgb{};
+    for (int i = 0; i < 3; ++i) rgb[i] = parse_number(c[i], "--time-color R,G,B");
+    g.color = rgb;
+  }
+  return g;
+}
+
 // "PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]]": a point on the plane and its normal (world),
 // an arrow every STRIDE-th voxel, lengths in voxels. The server checks the ranges.
 protocol::VectorPlaneCmd parse_arrows(const std::string& s) {
@@ -167,10 +206,12 @@ protocol::AnimationCmd parse_animation(const std::string& s) {
     a.mode = protocol::AnimationMode::kClip;
   else if (p[0] == "arrows")
     a.mode = protocol::AnimationMode::kArrows;
+  else if (p[0] == "surfaces")
+    a.mode = protocol::AnimationMode::kSurfaces;
   else if (p[0] == "off")
     a.mode = protocol::AnimationMode::kOff;
   else
-    throw std::invalid_argument("--animation: MODE is lut, clip, arrows or off");
+    throw std::invalid_argument("--animation: MODE is lut, clip, arrows, surfaces or off");
   if (p.size() > 1) a.frame = parse_int(p[1], "--animation FRAME");
   if (p.size() > 2 && a.mode == protocol::AnimationMode::kArrows) {
     a.period = parse_int(p[2], "--animation PERIOD");
@@ -308,6 +349,11 @@ Session open_session(const FrameArgs& a) {
       a.animation.empty() ? std::nullopt : std::optional(parse_animation(a.animation));
   const std::optional<protocol::VectorPlaneCmd> arrows =
       a.arrows.empty() ? std::nullopt : std::optional(parse_arrows(a.arrows));
+  if (a.time_geometry.empty() && !a.time_color.empty()) {
+    throw std::invalid_argument("--time-color needs --time-geometry");
+  }
+  std::optional<protocol::TimeGeometryCmd> time_geometry;
+  if (!a.time_geometry.empty()) time_geometry = parse_time_geometry(a.time_geometry, a.time_color);
 
   Session session;
   session.client = std::make_unique<cli::WsClient>(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
@@ -332,6 +378,7 @@ Session open_session(const FrameArgs& a) {
     c.call({id++, cp});
   }
   if (clip_geometry) c.call({id++, *clip_geometry});
+  if (time_geometry) c.call({id++, *time_geometry});
   if (arrows) c.call({id++, *arrows});  // before the animation, which may animate them
   if (animation) c.call({id++, *animation});
   session.rc = rc;
@@ -445,7 +492,7 @@ int cmd_info(const FrameArgs& a, bool as_json) {
                 info->scalar->min, info->scalar->max);
   }
   std::printf("time     %d time volumes%s\n", info->time_volumes,
-              info->time_volumes ? " (animation: vlic animate --mode lut|clip)" : "");
+              info->time_volumes ? " (animation: vlic animate --mode lut|clip|surfaces)" : "");
   std::printf("voxels   %llu in the histogram, %llu outside the volume of interest\n",
               static_cast<unsigned long long>(voxels),
               static_cast<unsigned long long>(info->histogram.empty() ? 0 : info->histogram[0]));
@@ -458,10 +505,11 @@ int cmd_info(const FrameArgs& a, bool as_json) {
 // Frames 0..N-1 of an animation into DIR/frame_0000.png ...: "lut" and "clip" send the
 // animation message per frame (scenes with time surfaces); "shift" rotates the table by
 // `shift_step` entries per frame (any scene); "arrows" grows the arrow plot of --arrows
-// over `period` frames (any scene; the server scales the one mesh it built).
+// over `period` frames (any scene; the server scales the one mesh it built); "surfaces"
+// shows time surface k at frame k (with --time-geometry's settings, if given).
 int cmd_animate(const FrameArgs& a, const AnimateArgs& an) {
-  if (an.mode != "lut" && an.mode != "clip" && an.mode != "shift" && an.mode != "arrows") {
-    throw std::invalid_argument("--mode must be lut, clip, shift or arrows");
+  if (an.mode != "lut" && an.mode != "clip" && an.mode != "shift" && an.mode != "arrows" && an.mode != "surfaces") {
+    throw std::invalid_argument("--mode must be lut, clip, shift, arrows or surfaces");
   }
   if (an.mode == "arrows" && a.arrows.empty())
     throw std::invalid_argument("--mode arrows needs an arrow plot (--arrows)");
@@ -483,9 +531,10 @@ int cmd_animate(const FrameArgs& a, const AnimateArgs& an) {
       s.client->call({s.next_id++, protocol::LutShiftCmd{shift}});
     } else {
       protocol::AnimationCmd cmd;
-      cmd.mode = an.mode == "lut"    ? protocol::AnimationMode::kLut
-                 : an.mode == "clip" ? protocol::AnimationMode::kClip
-                                     : protocol::AnimationMode::kArrows;
+      cmd.mode = an.mode == "lut"        ? protocol::AnimationMode::kLut
+                 : an.mode == "clip"     ? protocol::AnimationMode::kClip
+                 : an.mode == "surfaces" ? protocol::AnimationMode::kSurfaces
+                                         : protocol::AnimationMode::kArrows;
       cmd.frame = k;
       cmd.opacity_style = an.style == "opacity";
       cmd.period = an.period;
@@ -568,18 +617,23 @@ int main(int argc, char** argv) {
                     "clip plane NX,NY,NZ,OFFSET keeping dot(n, x) >= offset; repeat for more (at most 6)");
     sub->add_option("--clip-geometry", fa.clip_geometry,
                     "clip by a time volume: stencil|texture[,inside|outside[,FIRST[,WIDTH]]], or off");
+    sub->add_option("--time-geometry", fa.time_geometry,
+                    "show time surfaces as geometry: surfaces[,OPACITY[,K...]] (every surface without K), "
+                    "volume,OPACITY,FIRST[,WIDTH|box], or off");
+    sub->add_option("--time-color", fa.time_color, "R,G,B of --time-geometry (default: each surface's hue by time)");
     sub->add_option("--arrows", fa.arrows,
                     "arrow plot on a plane: PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]] (world point and normal; "
                     "stride and lengths in voxels)");
   }
   frame->add_option("-o,--out", fa.out, "output image file (default frame.png or frame.jpg)");
   frame->add_option("--animation", fa.animation,
-                    "animation state: lut|clip|arrows|off[,FRAME[,colour|opacity (lut) or PERIOD (arrows)]]");
+                    "animation state: lut|clip|arrows|surfaces|off[,FRAME[,colour|opacity (lut) or PERIOD "
+                    "(arrows)]]");
   animate
       ->add_option("--mode", aa.mode,
                    "lut (colour table through the subsets), clip (time volume k at frame k), "
-                   "shift (table shift, for scenes without time surfaces) or arrows (the --arrows plot's "
-                   "length, any scene)")
+                   "shift (table shift, for scenes without time surfaces), arrows (the --arrows plot's "
+                   "length, any scene) or surfaces (time surface k at frame k)")
       ->capture_default_str();
   animate->add_option("--frames", aa.frames, "number of frames")->capture_default_str();
   animate->add_option("--out", aa.out_dir, "directory for frame_0000.png ...")->capture_default_str();

@@ -1,6 +1,7 @@
 #include "gpu_scenes.h"
 
 #include "vlic/frame/aux_volume.h"
+#include "vlic/frame/time_geometry.h"
 
 #include <algorithm>
 #include <iterator>
@@ -57,20 +58,43 @@ const renderer::GpuMesh& GpuScenes::surface(Scene& g, const LoadedScene& s, cons
   return g.surface_mesh;
 }
 
+namespace {
+// The mesh of `key` in `cache`, made by `make` (and the least recently used one dropped
+// beyond `limit`) when it is not there; marked used at `++clock`.
+template <class Key, class Make>
+const renderer::GpuMesh& cached_mesh(std::map<Key, GpuScenes::Scene::ClipMesh>& cache, const Key& key,
+                                     std::uint64_t& clock, std::size_t limit, const Make& make) {
+  auto it = cache.find(key);
+  if (it == cache.end()) {
+    if (cache.size() >= limit) {
+      cache.erase(std::min_element(cache.begin(), cache.end(),
+                                   [](const auto& x, const auto& y) { return x.second.used < y.second.used; }));
+    }
+    it = cache.emplace(key, GpuScenes::Scene::ClipMesh{make()}).first;
+  }
+  it->second.used = ++clock;
+  return it->second.mesh;
+}
+}  // namespace
+
 const renderer::GpuMesh& GpuScenes::clip_volume(Scene& g, const LoadedScene& s, const ClipVolumeKey& key,
                                                 const std::shared_ptr<const flow::TriMesh>& mesh) {
   if (!s.bundle->time) throw ViewError("clip_geometry: this scene has no time surfaces");
-  auto it = g.clip_meshes.find(key);
-  if (it == g.clip_meshes.end()) {
-    if (g.clip_meshes.size() >= kMaxClipMeshes) {
-      g.clip_meshes.erase(std::min_element(g.clip_meshes.begin(), g.clip_meshes.end(),
-                                           [](const auto& x, const auto& y) { return x.second.used < y.second.used; }));
-    }
+  return cached_mesh(g.clip_meshes, key, g.clip_clock, kMaxClipMeshes, [&] {
     const std::shared_ptr<const flow::TriMesh> m = mesh ? mesh : build_clip_mesh(*s.bundle, key);
-    it = g.clip_meshes.emplace(key, Scene::ClipMesh{upload_clip_volume(r_, *m)}).first;
-  }
-  it->second.used = ++g.clip_clock;
-  return it->second.mesh;
+    return upload_clip_volume(r_, *m);
+  });
+}
+
+const renderer::GpuMesh& GpuScenes::time_geometry(Scene& g, const LoadedScene& s, const TimeGeometryKey& key,
+                                                  const std::shared_ptr<const flow::TriMesh>& volume) {
+  if (!s.bundle->time) throw ViewError("time_geometry: this scene has no time surfaces");
+  return cached_mesh(g.time_meshes, key, g.clip_clock, kMaxClipMeshes, [&] {
+    std::shared_ptr<const flow::TriMesh> m = volume;
+    if (key.volume && !m) m = build_clip_mesh(*s.bundle, *key.volume);
+    const TimeGeometryMesh tm = time_geometry_mesh(*s.bundle, key, m.get());
+    return r_.upload_mesh(tm.vertices, tm.indices, /*lit=*/true, /*clipped=*/true, key.opacity);
+  });
 }
 
 }  // namespace vlic::frame

@@ -41,6 +41,9 @@ class GpuScenes {
     };
     std::map<ClipVolumeKey, ClipMesh> clip_meshes;
     std::uint64_t clip_clock = 0;
+    // Time geometry by what it shows (an animation steps through a few), least recently
+    // used going first beyond kMaxClipMeshes; used ticks share clip_clock.
+    std::map<TimeGeometryKey, ClipMesh> time_meshes;
   };
 
   explicit GpuScenes(renderer::VolumeRenderer& r) : r_(r) {}
@@ -61,6 +64,12 @@ class GpuScenes {
   /// `mesh` is null, built here first. Throws ViewError when the scene has no time surfaces.
   const renderer::GpuMesh& clip_volume(Scene& g, const LoadedScene& s, const ClipVolumeKey& key,
                                        const std::shared_ptr<const flow::TriMesh>& mesh);
+
+  /// The time geometry `key` (time_geometry_mesh, uploaded when it is not on the GPU yet;
+  /// `volume`: the closed time volume's mesh, built here when null). Throws ViewError
+  /// when the scene has no time surfaces.
+  const renderer::GpuMesh& time_geometry(Scene& g, const LoadedScene& s, const TimeGeometryKey& key,
+                                         const std::shared_ptr<const flow::TriMesh>& volume);
 
   /// Releases every GPU object (with the context still current).
   void clear() { scenes_.clear(); }

@@ -179,8 +179,35 @@ RenderFailure shutting_down() {
 }
 }  // namespace
 
-std::shared_ptr<const flow::TriMesh> RenderService::cached_clip(const RenderJob& job) {
-  const auto it = clip_cache_.find({job.scene.get(), *job.clip_volume});
+namespace {
+// The closed time volumes `job` needs, each with the member its mesh goes in.
+std::vector<std::pair<ClipVolumeKey, std::shared_ptr<const flow::TriMesh>*>> volume_slots(RenderJob& job) {
+  std::vector<std::pair<ClipVolumeKey, std::shared_ptr<const flow::TriMesh>*>> out;
+  if (!job.scene) return out;
+  if (job.clip_volume) out.emplace_back(*job.clip_volume, &job.clip_mesh);
+  if (job.time_geometry && job.time_geometry->volume) {
+    out.emplace_back(*job.time_geometry->volume, &job.time_geometry_volume);
+  }
+  return out;
+}
+
+// Whether a closed time volume of `job` still lacks its mesh.
+bool needs_build(RenderJob& job) {
+  for (const auto& [key, slot] : volume_slots(job)) {
+    if (!*slot) return true;
+  }
+  return false;
+}
+}  // namespace
+
+void RenderService::fill_cached(RenderJob& job) {
+  for (const auto& [key, slot] : volume_slots(job)) {
+    if (!*slot) *slot = cached_clip(job, key);
+  }
+}
+
+std::shared_ptr<const flow::TriMesh> RenderService::cached_clip(const RenderJob& job, const ClipVolumeKey& key) {
+  const auto it = clip_cache_.find({job.scene.get(), key});
   // A new scene at a dead one's address is not that scene.
   if (it == clip_cache_.end() || it->second.owner.lock() != job.scene) return nullptr;
   it->second.used = ++clip_clock_;
@@ -198,8 +225,8 @@ void RenderService::submit(SessionId session, RenderJob job) {
     } else {
       // The newest job of a session wins: one still waiting for its clip volume is stale now.
       const std::uint64_t seq = ++seq_;
-      if (job.clip_volume && job.scene && !job.clip_mesh) job.clip_mesh = cached_clip(job);
-      build = job.clip_volume && job.scene && !job.clip_mesh;
+      fill_cached(job);
+      build = needs_build(job);
       Newest& n = newest_[session];
       if (build) {
         // Its clip volume is built first, off the render thread; a job of the session still
@@ -234,28 +261,31 @@ void RenderService::build_loop() {
       if (n == newest_.end()) b.job.done = nullptr;  // the session went away (drop): no answer
       // A job that a newer one replaced before its build began is not built.
       stale = n == newest_.end() || n->second.seq != b.seq;
-      if (!stale && !stopping) b.job.clip_mesh = cached_clip(b.job);
+      if (!stale && !stopping) fill_cached(b.job);
     }
     std::optional<RenderResult> answer;  // the job's, when it is not queued
     if (stopping) {
       answer = shutting_down();
     } else if (stale) {
       answer = superseded_failure();
-    } else if (!b.job.clip_mesh) {
+    } else if (needs_build(b.job)) {
       try {
-        if (opt_.before_clip_build) opt_.before_clip_build();
-        auto mesh = build_clip_mesh(*b.job.scene->bundle, *b.job.clip_volume);
-        std::lock_guard lock(mutex_);
-        ++clip_builds_;
-        // Bounded: the entries of scenes gone, then the least recently used.
-        std::erase_if(clip_cache_, [](const auto& e) { return e.second.owner.expired(); });
-        if (clip_cache_.size() >= 256) {
-          clip_cache_.erase(std::min_element(clip_cache_.begin(), clip_cache_.end(), [](const auto& x, const auto& y) {
-            return x.second.used < y.second.used;
-          }));
+        for (const auto& [key, slot] : volume_slots(b.job)) {
+          if (*slot) continue;
+          if (opt_.before_clip_build) opt_.before_clip_build();
+          auto mesh = build_clip_mesh(*b.job.scene->bundle, key);
+          std::lock_guard lock(mutex_);
+          ++clip_builds_;
+          // Bounded: the entries of scenes gone, then the least recently used.
+          std::erase_if(clip_cache_, [](const auto& e) { return e.second.owner.expired(); });
+          if (clip_cache_.size() >= 256) {
+            clip_cache_.erase(
+                std::min_element(clip_cache_.begin(), clip_cache_.end(),
+                                 [](const auto& x, const auto& y) { return x.second.used < y.second.used; }));
+          }
+          clip_cache_[{b.job.scene.get(), key}] = {b.job.scene, mesh, ++clip_clock_};
+          *slot = std::move(mesh);
         }
-        clip_cache_[{b.job.scene.get(), *b.job.clip_volume}] = {b.job.scene, mesh, ++clip_clock_};
-        b.job.clip_mesh = std::move(mesh);
       } catch (const std::exception& e) {
         answer = RenderFailure{protocol::code::kRenderFailed, e.what()};
       }
@@ -374,6 +404,9 @@ void RenderService::run(std::promise<void>* started) {
         arrow_builds_.store(scenes->arrow_builds(), std::memory_order_relaxed);
       }
       if (job.surface_color) meshes.push_back(&scenes->surface(g, sc, *job.surface_color));
+      if (job.time_geometry) {
+        meshes.push_back(&scenes->time_geometry(g, sc, *job.time_geometry, job.time_geometry_volume));
+      }
       const renderer::GpuMesh* clip_mesh = nullptr;
       if (job.clip_volume) {
         clip_mesh = &scenes->clip_volume(g, sc, *job.clip_volume, job.clip_mesh);

@@ -1,5 +1,6 @@
 #include "vlic/frame/view_doc.h"
 
+#include "vlic/frame/time_geometry.h"
 #include "vlic/frame/view_translate.h"
 
 namespace vlic::frame {
@@ -35,6 +36,8 @@ RenderJob view_doc_job(std::shared_ptr<const LoadedScene> shared, const protocol
     job.surface_color = glm::vec3(glm::dvec3(c[0], c[1], c[2]));
   }
   job.clip_volume = apply_time(view, doc.animation, doc.clip_geometry, scene.time);
+  job.time_geometry = scene_time_geometry(scene, doc.animation, doc.time_geometry);
+  check_time_geometry_with_clip(job.time_geometry, job.clip_volume);
   check_renderable(view, scene.info, max_image_size);
   job.scene = std::move(shared);
   job.format = doc.render.format;

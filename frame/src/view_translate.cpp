@@ -215,4 +215,81 @@ std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optio
   return ClipVolumeKey{first, c.width, c.join_box};
 }
 
+std::array<float, 3> time_hue(int k, int volumes) {
+  // Hue from 240 degrees (blue) down to 0 (red), HSV with S = V = 1.
+  const double f = volumes > 0 ? std::clamp(static_cast<double>(k) / volumes, 0.0, 1.0) : 0.0;
+  const double h = 4.0 * (1.0 - f);  // sextant position, [0, 4]
+  const int sextant = std::min(3, static_cast<int>(h));
+  const auto x = static_cast<float>(h - sextant);
+  switch (sextant) {
+    case 0:
+      return {1.0f, x, 0.0f};  // red to yellow
+    case 1:
+      return {1.0f - x, 1.0f, 0.0f};  // yellow to green
+    case 2:
+      return {0.0f, 1.0f, x};  // green to cyan
+    default:
+      return {0.0f, 1.0f - x, 1.0f};  // cyan to blue
+  }
+}
+
+std::optional<TimeGeometryKey> apply_time_geometry(const std::optional<protocol::AnimationCmd>& anim,
+                                                   const std::optional<protocol::TimeGeometryCmd>& g, const TimeInfo& t,
+                                                   const std::function<long(int)>& triangles_of) {
+  const bool animating = anim && anim->mode == protocol::AnimationMode::kSurfaces;
+  if (!animating && !(g && g->enabled)) return std::nullopt;
+  const char* what = animating ? "animation" : "time_geometry";
+  if (t.volumes <= 0) {
+    throw ViewError(std::string(what) +
+                    ": this scene has no time surfaces (its scene file has no time_surfaces section)");
+  }
+  const protocol::TimeGeometryCmd c = g && g->enabled ? *g : protocol::TimeGeometryCmd{};
+  // The list is checked while an animation overrides it too: it shows once the animation ends.
+  for (std::size_t i = 0; i < c.surfaces.size(); ++i) {
+    if (c.surfaces[i] > t.volumes) {
+      throw ViewError("time_geometry.surfaces[" + std::to_string(i) + "]: surface " + std::to_string(c.surfaces[i]) +
+                      " passes the last (" + std::to_string(t.volumes) + ")");
+    }
+  }
+  TimeGeometryKey key;
+  if (c.color)
+    key.color = std::array<float, 3>{static_cast<float>((*c.color)[0]), static_cast<float>((*c.color)[1]),
+                                     static_cast<float>((*c.color)[2])};
+  key.opacity = static_cast<float>(c.opacity);
+  if (c.show_volume) {
+    if (c.width > t.volumes) {
+      throw ViewError("time_geometry.width: " + std::to_string(c.width) + " surfaces, the scene has " +
+                      std::to_string(t.volumes));
+    }
+    // The places a volume can take, as clip_geometry's: width w ends at the last surface;
+    // joined with the box, every surface.
+    const int places = c.join_box ? t.volumes + 1 : t.volumes - c.width + 1;
+    int first = c.volume;
+    if (first >= places) {
+      throw ViewError(c.join_box
+                          ? "time_geometry.volume: surface " + std::to_string(first) + " passes the last (" +
+                                std::to_string(t.volumes) + ")"
+                          : "time_geometry.volume: " + std::to_string(first) + " + width " + std::to_string(c.width) +
+                                " passes the last surface (" + std::to_string(t.volumes) + ")");
+    }
+    if (animating) first = anim->frame % places;
+    key.volume = ClipVolumeKey{first, c.width, c.join_box};
+    return key;
+  }
+  if (animating) {
+    key.surfaces = {anim->frame % (t.volumes + 1)};
+  } else if (c.surfaces.empty()) {
+    for (int k = 0; k <= t.volumes; ++k) key.surfaces.push_back(k);
+  } else {
+    key.surfaces = c.surfaces;
+  }
+  long triangles = 0;
+  for (const int k : key.surfaces) triangles += triangles_of(k);
+  if (triangles > kMaxTimeGeometryTriangles) {
+    throw ViewError(std::string(what) + ": the surfaces have " + std::to_string(triangles) + " triangles, more than " +
+                    std::to_string(kMaxTimeGeometryTriangles) + " to draw at once; show fewer");
+  }
+  return key;
+}
+
 }  // namespace vlic::frame

@@ -21,6 +21,8 @@ const char* to_string(AnimationMode m) {
       return "clip";
     case AnimationMode::kArrows:
       return "arrows";
+    case AnimationMode::kSurfaces:
+      return "surfaces";
   }
   return "off";
 }

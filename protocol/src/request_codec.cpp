@@ -80,6 +80,18 @@ std::string encode_request(const Request& r) {
           j["volume"] = b.volume;
           j["width"] = b.width;
           if (b.join_box) j["join"] = "box";
+        } else if constexpr (std::is_same_v<T, TimeGeometryCmd>) {
+          j["enabled"] = b.enabled;
+          j["show"] = b.show_volume ? "volume" : "surfaces";
+          if (b.show_volume) {
+            j["volume"] = b.volume;
+            j["width"] = b.width;
+            if (b.join_box) j["join"] = "box";
+          } else if (!b.surfaces.empty()) {
+            j["surfaces"] = b.surfaces;
+          }
+          if (b.color) j["color"] = vec_json(*b.color);
+          j["opacity"] = b.opacity;
         } else if constexpr (std::is_same_v<T, AnimationCmd>) {
           j["mode"] = to_string(b.mode);
           j["frame"] = b.frame;

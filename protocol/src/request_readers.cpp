@@ -184,15 +184,35 @@ FusionCmd read_fusion_cmd(ObjectReader& body) {
   return c;
 }
 
+namespace {
+// The linear RGB "color" of message `name`, each in [0, 1].
+Vec3 read_color(ObjectReader& body, const std::string& name) {
+  const Vec3 c = body.vec3("color");
+  for (int i = 0; i < 3; ++i) {
+    if (c[i] < 0.0 || c[i] > 1.0) refuse(name + ".color[" + std::to_string(i) + "]", "not in [0, 1]");
+  }
+  return c;
+}
+
+// The closed time volume of message `name`: "volume" (first surface), "width" and "join".
+void read_time_volume(ObjectReader& body, const std::string& name, int& volume, int& width, bool& join_box) {
+  if (body.has("volume")) volume = static_cast<int>(body.integer("volume", 0, 1024));
+  if (body.has("width")) width = static_cast<int>(body.integer("width", 1, 1024));
+  if (body.has("join")) {
+    const std::string jn = body.string("join");
+    if (jn == "box")
+      join_box = true;
+    else if (jn != "surfaces")
+      refuse(name + ".join", "must be \"surfaces\" or \"box\"");
+  }
+  if (join_box && width != 1) refuse(name + ".width", "must be 1 with join \"box\" (one surface joined with the box)");
+}
+}  // namespace
+
 SurfaceCmd read_surface_cmd(ObjectReader& body) {
   SurfaceCmd c;
   c.enabled = read_enabled(body, "surface");
-  if (body.has("color")) {
-    c.color = body.vec3("color");
-    for (int i = 0; i < 3; ++i) {
-      if (c.color[i] < 0.0 || c.color[i] > 1.0) refuse("surface.color[" + std::to_string(i) + "]", "not in [0, 1]");
-    }
-  }
+  if (body.has("color")) c.color = read_color(body, "surface");
   return c;
 }
 
@@ -217,17 +237,48 @@ ClipGeometryCmd read_clip_geometry_cmd(ObjectReader& body) {
     else
       refuse("clip_geometry.keep", "must be \"inside\" or \"outside\"");
   }
-  if (body.has("volume")) c.volume = static_cast<int>(body.integer("volume", 0, 1024));
-  if (body.has("width")) c.width = static_cast<int>(body.integer("width", 1, 1024));
-  if (body.has("join")) {
-    const std::string jn = body.string("join");
-    if (jn == "box")
-      c.join_box = true;
-    else if (jn != "surfaces")
-      refuse("clip_geometry.join", "must be \"surfaces\" or \"box\"");
+  read_time_volume(body, "clip_geometry", c.volume, c.width, c.join_box);
+  return c;
+}
+
+TimeGeometryCmd read_time_geometry_cmd(ObjectReader& body) {
+  TimeGeometryCmd c;
+  c.enabled = read_enabled(body, "time_geometry");
+  if (body.has("show")) {
+    const std::string sh = body.string("show");
+    if (sh == "volume")
+      c.show_volume = true;
+    else if (sh != "surfaces")
+      refuse("time_geometry.show", "must be \"surfaces\" or \"volume\"");
   }
-  if (c.join_box && c.width != 1)
-    refuse("clip_geometry.width", "must be 1 with join \"box\" (one surface joined with the box)");
+  if (body.has("surfaces")) {
+    if (c.show_volume) refuse("time_geometry.surfaces", "only with show \"surfaces\"");
+    const json& arr = body.get("surfaces");
+    if (!arr.is_array()) refuse("time_geometry.surfaces", "not an array");
+    if (arr.size() > static_cast<std::size_t>(kMaxTimeGeometrySurfaces)) {
+      refuse("time_geometry.surfaces",
+             std::to_string(arr.size()) + " surfaces, at most " + std::to_string(kMaxTimeGeometrySurfaces),
+             code::kTooLarge);
+    }
+    std::vector<bool> seen(kMaxTimeGeometrySurfaces, false);
+    for (std::size_t i = 0; i < arr.size(); ++i) {
+      const std::string pi = "time_geometry.surfaces[" + std::to_string(i) + "]";
+      if (!arr[i].is_number_integer()) refuse(pi, "not an integer");
+      const auto k = arr[i].get<std::int64_t>();
+      if (k < 0 || k >= kMaxTimeGeometrySurfaces) refuse(pi, "not in [0, 1024]");
+      if (seen[static_cast<std::size_t>(k)]) refuse(pi, "repeats surface " + std::to_string(k));
+      seen[static_cast<std::size_t>(k)] = true;
+      c.surfaces.push_back(static_cast<int>(k));
+    }
+  }
+  const bool volume_field = body.has("volume") || body.has("width") || body.has("join");
+  if (volume_field && !c.show_volume) refuse("time_geometry", "volume, width and join need show \"volume\"");
+  read_time_volume(body, "time_geometry", c.volume, c.width, c.join_box);
+  if (body.has("color")) c.color = read_color(body, "time_geometry");
+  if (body.has("opacity")) {
+    c.opacity = body.number("opacity", 0.0, 1.0, false);
+    if (!(c.opacity > 0.0)) refuse("time_geometry.opacity", "must be above 0 (enabled: false removes it)");
+  }
   return c;
 }
 
@@ -243,8 +294,10 @@ AnimationCmd read_animation_cmd(ObjectReader& body) {
     c.mode = AnimationMode::kClip;
   else if (m == "arrows")
     c.mode = AnimationMode::kArrows;
+  else if (m == "surfaces")
+    c.mode = AnimationMode::kSurfaces;
   else
-    refuse("animation.mode", "must be \"lut\", \"clip\", \"arrows\" or \"off\"");
+    refuse("animation.mode", "must be \"lut\", \"clip\", \"arrows\", \"surfaces\" or \"off\"");
   if (body.has("frame")) c.frame = static_cast<int>(body.integer("frame", 0, 1000000));
   if (body.has("period")) {
     // Only the arrows use it: on another mode it would be dropped when the message is written again.
@@ -311,6 +364,7 @@ constexpr RequestType kRequestTypes[] = {
     request<read_empty<ByeCmd>>("bye"),
     request<read_empty<SceneListCmd>>("scene_list"),
     request<read_load_scene_cmd>("load_scene"),
+    request<read_time_geometry_cmd>("time_geometry"),
 };
 static_assert(std::size(kRequestTypes) == std::variant_size_v<RequestBody>, "a request type without a reader");
 static_assert(

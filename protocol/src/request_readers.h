@@ -27,6 +27,7 @@ VoiCmd read_voi_cmd(ObjectReader& body);
 FusionCmd read_fusion_cmd(ObjectReader& body);
 SurfaceCmd read_surface_cmd(ObjectReader& body);
 ClipGeometryCmd read_clip_geometry_cmd(ObjectReader& body);
+TimeGeometryCmd read_time_geometry_cmd(ObjectReader& body);
 AnimationCmd read_animation_cmd(ObjectReader& body);
 
 }  // namespace vlic::protocol::internal

@@ -35,6 +35,7 @@ constexpr ViewEntry kViewEntries[] = {
     {"surface", read_entry<&ViewDoc::surface, read_surface_cmd>},
     {"clip_geometry", read_entry<&ViewDoc::clip_geometry, read_clip_geometry_cmd>},
     {"animation", read_entry<&ViewDoc::animation, read_animation_cmd>},
+    {"time_geometry", read_entry<&ViewDoc::time_geometry, read_time_geometry_cmd>},
 };
 
 const ViewEntry* find_view_entry(const std::string& key) {

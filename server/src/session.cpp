@@ -1,5 +1,6 @@
 #include "vlic/server/session.h"
 
+#include "vlic/frame/time_geometry.h"
 #include "vlic/frame/view_translate.h"
 #include "vlic/renderer/error.h"
 #include "vlic/server/log_text.h"
@@ -36,6 +37,7 @@ void Session::reset_view() {
   surface_.reset();
   animation_.reset();
   clip_geometry_.reset();
+  time_geometry_.reset();
   still_.reset();
   port_.cancel_still_timer();
 }
@@ -300,12 +302,15 @@ void Session::on_command(std::int64_t id, const pr::ByeCmd&) {
   close(CloseReason::kNormal);
 }
 
-// Keeps a new animation and clip_geometry state only when the scene and view can use it.
+// Keeps a new animation, clip_geometry and time_geometry state only when the scene and
+// view can use it.
 void Session::update_time(std::int64_t id, const std::optional<pr::AnimationCmd>& anim,
-                          const std::optional<pr::ClipGeometryCmd>& clip) {
+                          const std::optional<pr::ClipGeometryCmd>& clip,
+                          const std::optional<pr::TimeGeometryCmd>& geometry) {
   if (const auto why = view_refusal([&] {
         renderer::ViewState probe = view_;
-        (void)frame::apply_time(probe, anim, clip, scene_->time, /*for_frame=*/false);
+        const auto stencil = frame::apply_time(probe, anim, clip, scene_->time, /*for_frame=*/false);
+        frame::check_time_geometry_with_clip(frame::scene_time_geometry(*scene_, anim, geometry), stencil);
         std::optional<renderer::ArrowPlane> arrows;
         if (vector_plane_) arrows = frame::arrow_plane(*vector_plane_, probe.clip_planes);
         frame::apply_arrow_animation(arrows, anim);
@@ -315,17 +320,23 @@ void Session::update_time(std::int64_t id, const std::optional<pr::AnimationCmd>
   }
   animation_ = anim;
   clip_geometry_ = clip;
+  time_geometry_ = geometry;
   send_reply({id, pr::Ok{}});
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::ClipGeometryCmd& c) {
-  update_time(id, animation_, c);
+  update_time(id, animation_, c, time_geometry_);
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::AnimationCmd& c) {
-  update_time(id, c, clip_geometry_);
+  update_time(id, c, clip_geometry_, time_geometry_);
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::TimeGeometryCmd& c) {
+  update_time(id, animation_, clip_geometry_, c);
 }
 
 template <>
@@ -375,6 +386,8 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
         if (vector_plane_) job.arrows = frame::arrow_plane(*vector_plane_, job.view.clip_planes);
         frame::apply_arrow_animation(job.arrows, animation_);
         job.clip_volume = frame::apply_time(job.view, animation_, clip_geometry_, scene_->time);
+        job.time_geometry = frame::scene_time_geometry(*scene_, animation_, time_geometry_);
+        frame::check_time_geometry_with_clip(job.time_geometry, job.clip_volume);
         check_renderable(job.view);
       })) {
     if (still) {

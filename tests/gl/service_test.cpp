@@ -2,13 +2,18 @@
 // and a session's newest job wins over one still waiting for its volume.
 #include "vlic/frame/aux_volume.h"
 #include "vlic/frame/render_service.h"
+#include "vlic/frame/time_geometry.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/scene_desc.h"
 
+#include <OpenImageIO/imageio.h>
 #include <gtest/gtest.h>
 
 #include <chrono>
 #include <condition_variable>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <future>
 #include <memory>
 #include <mutex>
@@ -245,4 +250,98 @@ TEST(GlRenderService, TheArrowPlotIsBuiltOncePerPlaneWhateverItsPhase) {
   EXPECT_EQ(svc.render_now(job(0.5, 4)).bytes, b.bytes);  // the same phase, the same frame
   (void)svc.render_now(job(0.5, 2));                      // another plane: built
   EXPECT_EQ(svc.arrow_plots_built(), 2u);
+}
+
+namespace {
+// The RGB of the centre pixel of a PNG frame.
+std::array<int, 3> centre_rgb(const frame::EncodedFrame& f) {
+  const std::filesystem::path p = std::filesystem::temp_directory_path() / "vlic-gl-centre.png";
+  std::ofstream(p, std::ios::binary)
+      .write(reinterpret_cast<const char*>(f.bytes.data()), static_cast<std::streamsize>(f.bytes.size()));
+  auto in = OIIO::ImageInput::open(p.string());
+  if (!in) {
+    ADD_FAILURE() << "frame is no PNG";
+    return {-1, -1, -1};
+  }
+  const OIIO::ImageSpec& spec = in->spec();
+  std::vector<std::uint8_t> px(static_cast<std::size_t>(spec.width) * spec.height * spec.nchannels);
+  EXPECT_TRUE(in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::UINT8, px.data()));
+  in->close();
+  std::filesystem::remove(p);
+  const std::size_t c = (static_cast<std::size_t>(spec.height / 2) * spec.width + spec.width / 2) * spec.nchannels;
+  return {px[c], px[c + 1], px[c + 2]};
+}
+
+// A frame of the uniform scene's time geometry seen along -x (surfaces are the planes
+// x = 0.2 + 0.05 k facing the eye), the LIC hidden (every table entry transparent), over
+// black.
+frame::RenderJob geometry_job(const frame::TimeGeometryKey& key, renderer::RenderMethod method,
+                              std::shared_ptr<std::promise<frame::RenderResult>> out) {
+  frame::RenderJob job;
+  job.scene = time_scene();
+  job.view.width = 48;
+  job.view.height = 48;
+  job.view.method = method;
+  job.view.camera.eye = {3.0, 0.5, 0.5};
+  job.view.camera.target = {0.5, 0.5, 0.5};
+  job.view.camera.up = {0, 0, 1};
+  for (auto& e : job.view.lut) e.a = 0;
+  job.view.background = {0, 0, 0};
+  job.time_geometry = key;
+  job.done = [out](frame::RenderResult r) { out->set_value(std::move(r)); };
+  return job;
+}
+
+void expect_rgb(const std::array<int, 3>& got, const std::array<double, 3>& want, const char* what) {
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(got[c], 255.0 * want[c], 3.0) << what << " channel " << c;
+}
+}  // namespace
+
+TEST(GlRenderService, TimeGeometryShowsSurfacesInTheirHueAndVolumesFromTheClipCache) {
+  frame::RenderService svc({});
+  const auto hue = [](int k) {
+    const auto h = frame::time_hue(k, 8);
+    return std::array<double, 3>{h[0], h[1], h[2]};
+  };
+  for (const auto method : {renderer::RenderMethod::kSlicing, renderer::RenderMethod::kRayCasting}) {
+    const char* name = renderer::to_string(method);
+    // The last surface, opaque, facing the eye (head-light factor 1): its hue exactly.
+    frame::TimeGeometryKey last;
+    last.surfaces = {8};
+    auto p = promise();
+    svc.submit(1, geometry_job(last, method, p));
+    expect_rgb(centre_rgb(frame_of(p->get_future())), hue(8), name);
+    // Surfaces 2 and 6 at opacity 1/2 over the black background: 6 is nearer.
+    frame::TimeGeometryKey two;
+    two.surfaces = {2, 6};
+    two.opacity = 0.5f;
+    p = promise();
+    svc.submit(1, geometry_job(two, method, p));
+    const frame::EncodedFrame f = frame_of(p->get_future());
+    const auto h2 = hue(2), h6 = hue(6);
+    expect_rgb(centre_rgb(f), {0.5 * h6[0] + 0.25 * h2[0], 0.5 * h6[1] + 0.25 * h2[1], 0.5 * h6[2] + 0.25 * h2[2]},
+               name);
+    if (method == renderer::RenderMethod::kRayCasting) {
+      EXPECT_EQ(f.stats.translucent_layers, 2);
+    }
+    // In one colour.
+    two.color = std::array<float, 3>{0.0f, 0.0f, 1.0f};
+    p = promise();
+    svc.submit(1, geometry_job(two, method, p));
+    expect_rgb(centre_rgb(frame_of(p->get_future())), {0, 0, 0.75}, name);
+  }
+  // A closed volume (surfaces 2 to 4) in green: built once on the builder thread, and a
+  // stencil-clipped frame of the same volume takes it from the cache.
+  EXPECT_EQ(svc.clip_volumes_built(), 0u);
+  frame::TimeGeometryKey vol;
+  vol.volume = frame::ClipVolumeKey{2, 2, false};
+  vol.color = std::array<float, 3>{0.0f, 1.0f, 0.0f};
+  auto p = promise();
+  svc.submit(1, geometry_job(vol, renderer::RenderMethod::kRayCasting, p));
+  expect_rgb(centre_rgb(frame_of(p->get_future())), {0, 1, 0}, "volume");
+  EXPECT_EQ(svc.clip_volumes_built(), 1u);
+  p = promise();
+  svc.submit(2, clip_job(2, p));
+  (void)frame_of(p->get_future());
+  EXPECT_EQ(svc.clip_volumes_built(), 1u);
 }

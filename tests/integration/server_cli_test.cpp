@@ -451,6 +451,36 @@ TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
                         &log),
             1)
       << log;
+  // Time surfaces as geometry: the surfaces animation steps through them (each frame
+  // another), translucent or not; `vlic frame --time-geometry` draws one the same; a
+  // surface past the last is the server's bad_view, a malformed option the CLI's.
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "surfaces",
+                         "--time-geometry", "surfaces,0.6", "--frames", "3", "--size", "64x48", "--out",
+                         (dir_ / "surfaces").string()},
+                        &log),
+            0)
+      << log;
+  std::vector<std::string> surfaces;
+  for (int k = 0; k < 3; ++k)
+    surfaces.push_back(bytes_of(dir_ / "surfaces" / ("frame_000" + std::to_string(k) + ".png")));
+  EXPECT_FALSE(surfaces[0].empty());
+  EXPECT_NE(surfaces[0], surfaces[1]);
+  EXPECT_NE(surfaces[1], surfaces[2]);
+  auto geometry_frame = [&](const std::vector<std::string>& extra, const fs::path& file) {
+    std::vector<std::string> args = {VLIC_CLI_BIN, "frame",  "--url", url(),   "--token-file",
+                                     token_file_,  "--size", "64x48", "--out", file.string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return run_process(args, &log);
+  };
+  ASSERT_EQ(geometry_frame({"--time-geometry", "surfaces,0.6,1"}, dir_ / "s1.png"), 0) << log;
+  EXPECT_EQ(bytes_of(dir_ / "s1.png"), surfaces[1]);
+  ASSERT_EQ(geometry_frame({"--time-geometry", "volume,1,0,2", "--time-color", "0.2,0.9,0.3"}, dir_ / "v.png"), 0)
+      << log;
+  EXPECT_NE(bytes_of(dir_ / "v.png"), surfaces[0]);
+  EXPECT_EQ(geometry_frame({"--time-geometry", "surfaces,1,99"}, dir_ / "bad.png"), 4) << log;
+  EXPECT_NE(log.find("time_geometry.surfaces[0]"), std::string::npos) << log;
+  EXPECT_EQ(geometry_frame({"--time-geometry", "cones"}, dir_ / "bad.png"), 1) << log;
+  EXPECT_EQ(geometry_frame({"--time-color", "1,0,0"}, dir_ / "bad.png"), 1) << log;
   // Stencil clipping with ray casting is refused by the server: exit 4.
   EXPECT_EQ(run_process({VLIC_CLI_BIN, "animate", "--url", url(), "--token-file", token_file_, "--mode", "clip",
                          "--clip-geometry", "stencil", "--method", "raycast", "--frames", "1", "--out",

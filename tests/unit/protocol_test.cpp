@@ -68,6 +68,12 @@ TEST(Codec, RequestsRoundTrip) {
       {24, AnimationCmd{AnimationMode::kLut, 0, true}},
       {25, AnimationCmd{AnimationMode::kOff, 0, false}},
       {33, AnimationCmd{AnimationMode::kArrows, 41, false, 12}},
+      {34, AnimationCmd{AnimationMode::kSurfaces, 5, false}},
+      {35, TimeGeometryCmd{}},
+      {36, TimeGeometryCmd{true, false, {0, 4, 2}, 0, 1, false, std::array<double, 3>{0.1, 0.2, 0.3}, 0.5}},
+      {37, TimeGeometryCmd{true, true, {}, 3, 2, false, std::nullopt, 1.0}},
+      {38, TimeGeometryCmd{true, true, {}, 6, 1, true, std::nullopt, 0.25}},
+      {39, TimeGeometryCmd{false}},
       {26, StatsCmd{}},
       {27, ByeCmd{}},
       {29, SceneListCmd{}},
@@ -89,7 +95,7 @@ TEST(Codec, EveryRequestTypeHasItsReader) {
   const char* const names[] = {"hello",      "camera",        "render",       "scene_info", "transfer_function",
                                "lut_shift",  "clip_plane",    "vector_plane", "voi",        "fusion",
                                "surface",    "clip_geometry", "animation",    "stats",      "bye",
-                               "scene_list", "load_scene"};
+                               "scene_list", "load_scene",    "time_geometry"};
   static_assert(std::size(names) == std::variant_size_v<RequestBody>);
   expect_types_named(names, std::make_index_sequence<std::size(names)>{});
 }
@@ -269,6 +275,28 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"clip_geometry","keep":"both")", "clip_geometry.keep: must be");
   bad(R"("type":"clip_geometry","width":0)", "clip_geometry.width: out of range");
   bad(R"("type":"clip_geometry","volume":-1)", "clip_geometry.volume: out of range");
+  bad(R"("type":"time_geometry","show":"both")", "time_geometry.show: must be");
+  bad(R"("type":"time_geometry","surfaces":[0,1025])", "time_geometry.surfaces[1]: not in [0, 1024]");
+  bad(R"("type":"time_geometry","surfaces":[0,-1])", "time_geometry.surfaces[1]: not in [0, 1024]");
+  bad(R"("type":"time_geometry","surfaces":[3,3])", "time_geometry.surfaces[1]: repeats surface 3");
+  bad(R"("type":"time_geometry","surfaces":[1.5])", "time_geometry.surfaces[0]: not an integer");
+  bad(R"("type":"time_geometry","surfaces":3)", "time_geometry.surfaces: not an array");
+  bad(R"("type":"time_geometry","show":"volume","surfaces":[1])", "time_geometry.surfaces: only with show");
+  bad(R"("type":"time_geometry","volume":2)", "time_geometry: volume, width and join need show");
+  bad(R"("type":"time_geometry","show":"volume","join":"box","width":2)", "time_geometry.width: must be 1");
+  bad(R"("type":"time_geometry","show":"volume","join":"cone")", "time_geometry.join: must be");
+  bad(R"("type":"time_geometry","opacity":0)", "time_geometry.opacity: must be above 0");
+  bad(R"("type":"time_geometry","opacity":1.5)", "time_geometry.opacity: out of range");
+  bad(R"("type":"time_geometry","color":[0,0,-1])", "time_geometry.color[2]: not in [0, 1]");
+  bad(R"("type":"time_geometry","shade":1)", "time_geometry.shade: unknown field");
+  {
+    std::string list = R"("type":"time_geometry","surfaces":[0)";
+    for (int k = 1; k < 1026; ++k) {
+      list += ',';
+      list += std::to_string(k % 1025);
+    }
+    bad(list + "]", "1026 surfaces, at most 1025", "too_large");
+  }
   bad(R"("type":"animation","frame":1)", "animation.mode: missing");
   bad(R"("type":"animation","mode":"loop")", "animation.mode: must be");
   bad(R"("type":"animation","mode":"lut","frame":1.5)", "animation.frame: not an integer");
@@ -371,7 +399,7 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
   EXPECT_EQ(e.message,
             "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, "
-            "fusion, surface, clip_geometry, animation)");
+            "fusion, surface, clip_geometry, animation, time_geometry)");
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
 }
 
@@ -379,7 +407,8 @@ TEST(ViewFile, EveryKeyIsReadIntoItsMember) {
   auto d = decode_view(R"({"camera":{"fov_deg":20},"render":{"width":8},"transfer_function":{"preset":"opaque"},
                            "lut_shift":{"shift":3},"clip_plane":{"planes":[]},"vector_plane":{"stride":2},
                            "voi":{"enabled":false},"fusion":{"enabled":false},"surface":{"enabled":false},
-                           "clip_geometry":{"volume":2},"animation":{"mode":"off"}})");
+                           "clip_geometry":{"volume":2},"animation":{"mode":"off"},
+                           "time_geometry":{"surfaces":[1]}})");
   ASSERT_TRUE(std::holds_alternative<ViewDoc>(d)) << std::get<DecodeError>(d).message;
   ViewDoc want;
   want.camera = CameraCmd{};
@@ -396,6 +425,8 @@ TEST(ViewFile, EveryKeyIsReadIntoItsMember) {
   want.clip_geometry = ClipGeometryCmd{};
   want.clip_geometry->volume = 2;
   want.animation = AnimationCmd{AnimationMode::kOff};
+  want.time_geometry = TimeGeometryCmd{};
+  want.time_geometry->surfaces = {1};
   EXPECT_EQ(std::get<ViewDoc>(d), want);
 }
 

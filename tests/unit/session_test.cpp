@@ -524,6 +524,74 @@ TEST(Session, ClipByOneSurfaceJoinedWithTheBox) {
   EXPECT_NE(h.port.reply_body<pr::ErrorReply>(h.port.sent.size() - 1)->message.find("stencil"), std::string::npos);
 }
 
+TEST(Session, TimeGeometryIsCheckedAgainstTheSceneAndStepsWithTheSurfacesAnimation) {
+  Harness h;  // the fake scene has 4 time volumes
+  h.hello();
+  pr::TimeGeometryCmd g;
+  g.surfaces = {0, 3};
+  g.opacity = 0.5;
+  h.session->on_text(msg(g, 2));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(1), nullptr);
+  const pr::RenderCmd r{64, 32, pr::ImageFormat::kPng, 90};
+  h.session->on_text(msg(r, 3));
+  ASSERT_TRUE(h.backend.render_next());
+  ASSERT_TRUE(h.backend.last_job.time_geometry);
+  EXPECT_EQ(h.backend.last_job.time_geometry->surfaces, (std::vector<int>{0, 3}));
+  EXPECT_EQ(h.backend.last_job.time_geometry->opacity, 0.5f);
+  EXPECT_FALSE(h.backend.last_job.time_geometry->color);
+  // The surfaces animation shows one surface at a time, frame mod 5, with g's opacity.
+  h.session->on_text(msg(pr::AnimationCmd{pr::AnimationMode::kSurfaces, 7, false}, 4));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(h.port.sent.size() - 1), nullptr);
+  h.session->on_text(msg(r, 5));
+  ASSERT_TRUE(h.backend.render_next());
+  EXPECT_EQ(h.backend.last_job.time_geometry->surfaces, (std::vector<int>{2}));
+  EXPECT_EQ(h.backend.last_job.time_geometry->opacity, 0.5f);
+  // A surface or volume the scene lacks is refused, and the state stays.
+  pr::TimeGeometryCmd past;
+  past.surfaces = {5};
+  h.session->on_text(msg(past, 6));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  EXPECT_NE(h.port.reply_body<pr::ErrorReply>(h.port.sent.size() - 1)->message.find("surfaces[0]"), std::string::npos);
+  pr::TimeGeometryCmd vol;
+  vol.show_volume = true;
+  vol.volume = 3;
+  vol.width = 2;
+  h.session->on_text(msg(vol, 7));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  vol.volume = 2;
+  h.session->on_text(msg(vol, 8));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(h.port.sent.size() - 1), nullptr);
+  h.session->on_text(msg(pr::AnimationCmd{pr::AnimationMode::kOff, 0, false}, 9));
+  h.session->on_text(msg(r, 10));
+  ASSERT_TRUE(h.backend.render_next());
+  ASSERT_TRUE(h.backend.last_job.time_geometry);
+  ASSERT_TRUE(h.backend.last_job.time_geometry->volume);
+  EXPECT_EQ(*h.backend.last_job.time_geometry->volume, (frame::ClipVolumeKey{2, 2, false}));
+  // Translucent with stencil clipping is refused, either way round.
+  vol.opacity = 0.5;
+  h.session->on_text(msg(vol, 20));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(h.port.sent.size() - 1), nullptr);
+  pr::ClipGeometryCmd stencil;
+  stencil.method = pr::ClipMethod::kStencil;
+  h.session->on_text(msg(stencil, 21));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  EXPECT_NE(h.port.reply_body<pr::ErrorReply>(h.port.sent.size() - 1)->message.find("time_geometry.opacity"),
+            std::string::npos);
+  vol.opacity = 1.0;
+  h.session->on_text(msg(vol, 22));
+  h.session->on_text(msg(stencil, 23));
+  EXPECT_NE(h.port.reply_body<pr::Ok>(h.port.sent.size() - 1), nullptr);
+  vol.opacity = 0.5;
+  h.session->on_text(msg(vol, 24));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  h.session->on_text(msg(pr::ClipGeometryCmd{false}, 25));
+  // Off again.
+  h.session->on_text(msg(pr::TimeGeometryCmd{false}, 11));
+  h.session->on_text(msg(r, 12));
+  ASSERT_TRUE(h.backend.render_next());
+  EXPECT_FALSE(h.backend.last_job.time_geometry);
+}
+
 TEST(Session, StillFrameFollowsInteractiveFramesOnlyAfterThePause) {
   Harness h;
   h.hello();

@@ -74,6 +74,9 @@ struct RenderJob {
   // That volume's mesh: RenderService::submit fills it in, from its cache or after
   // building it on its builder thread (never the render thread).
   std::shared_ptr<const flow::TriMesh> clip_mesh;
+  std::optional<TimeGeometryKey> time_geometry;  // time surfaces or a closed time volume drawn as geometry
+  // Its closed time volume's mesh (with TimeGeometryKey::volume), filled in as clip_mesh is.
+  std::shared_ptr<const flow::TriMesh> time_geometry_volume;
   protocol::ImageFormat format = protocol::ImageFormat::kPng;
   int quality = 90;
   bool still = false;        // passed on to the frame

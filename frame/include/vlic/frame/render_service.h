@@ -129,8 +129,12 @@ class RenderService final : public RenderBackend {
   std::uint64_t clip_clock_ = 0;                                                   // under mutex_
   std::uint64_t clip_builds_ = 0;                                                  // under mutex_
   std::atomic<std::uint64_t> arrow_builds_{0};  // the render thread's GpuScenes::arrow_builds()
-  // The cached mesh of `job`'s clip volume (null: none), marked used. Call with mutex_ held.
-  std::shared_ptr<const flow::TriMesh> cached_clip(const RenderJob& job);
+  // The cached mesh of `job`'s closed time volume `key` (null: none), marked used. Call
+  // with mutex_ held.
+  std::shared_ptr<const flow::TriMesh> cached_clip(const RenderJob& job, const ClipVolumeKey& key);
+  // Fills in the meshes of `job`'s closed time volumes (clip_mesh, time_geometry_volume)
+  // that the cache has. Call with mutex_ held.
+  void fill_cached(RenderJob& job);
   std::thread thread_;
   std::thread encoder_;  // one thread, so that a session's frames leave in the order rendered
   std::thread builder_;

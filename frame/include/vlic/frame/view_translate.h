@@ -9,7 +9,10 @@
 #include <glm/geometric.hpp>
 
 #include <algorithm>
+#include <array>
+#include <compare>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <span>
 #include <stdexcept>
@@ -119,6 +122,36 @@ struct ClipVolumeKey {
   friend bool operator==(const ClipVolumeKey&, const ClipVolumeKey&) = default;
   friend auto operator<=>(const ClipVolumeKey&, const ClipVolumeKey&) = default;
 };
+
+/// What time_geometry draws: the surfaces `surfaces` (in their order), or the closed time
+/// volume `volume`; in `color`, or each surface in its time's hue (time_hue); with opacity
+/// `opacity`.
+struct TimeGeometryKey {
+  std::vector<int> surfaces;            // show "surfaces"; empty with a volume
+  std::optional<ClipVolumeKey> volume;  // show "volume"
+  std::optional<std::array<float, 3>> color;
+  float opacity = 1.0f;
+  friend bool operator==(const TimeGeometryKey&, const TimeGeometryKey&) = default;
+  friend auto operator<=>(const TimeGeometryKey&, const TimeGeometryKey&) = default;
+};
+
+/// The hue of time surface k of `volumes` + 1 (0 the seed): blue at the seed through
+/// cyan, green and yellow to red at the last; linear RGB, full saturation and value.
+[[nodiscard]] std::array<float, 3> time_hue(int k, int volumes);
+
+/// Draws at most this many triangles as time geometry in one frame.
+inline constexpr long kMaxTimeGeometryTriangles = 8L << 20;
+
+/// What a session's time_geometry and animation state draw, if anything: with animation
+/// mode "surfaces" the surface (or volume) of the animation's frame, with the other
+/// settings of `g` when it is enabled (else every surface in its hue, opaque). Throws
+/// ViewError naming the field when the scene has no time surfaces, a surface or volume is
+/// out of range, or the surfaces have more than kMaxTimeGeometryTriangles triangles
+/// (`triangles_of(k)`: surface k's count; unused for volumes).
+[[nodiscard]] std::optional<TimeGeometryKey> apply_time_geometry(const std::optional<protocol::AnimationCmd>& anim,
+                                                                 const std::optional<protocol::TimeGeometryCmd>& g,
+                                                                 const TimeInfo& t,
+                                                                 const std::function<long(int)>& triangles_of);
 
 /// Applies a session's animation and clip_geometry state to `v` (whose `lut` is the base
 /// of the colour-table animation; mode "arrows" is apply_arrow_animation's). Returns the closed volume stencil clipping

@@ -75,6 +75,7 @@ struct ViewDoc {
   std::optional<SurfaceCmd> surface;
   std::optional<ClipGeometryCmd> clip_geometry;
   std::optional<AnimationCmd> animation;
+  std::optional<TimeGeometryCmd> time_geometry;
   friend bool operator==(const ViewDoc&, const ViewDoc&) = default;
 };
 

@@ -177,6 +177,28 @@ struct ClipGeometryCmd {
   friend bool operator==(const ClipGeometryCmd&, const ClipGeometryCmd&) = default;
 };
 
+/// Time surfaces shown as geometry (paper Figs. 5 and 8) in a scene with time surfaces
+/// (SceneInfo::time_volumes > 0), shaded like the surface and composited with the volume
+/// by depth. "show" "surfaces" draws the surfaces `surfaces` (each in [0, time_volumes],
+/// 0 the seed; empty: every one), "volume" the closed time volume between surface `volume`
+/// and surface `volume + width` (join "box": the part of the box behind surface `volume`),
+/// the same mesh that clip_geometry's stencil method clips by. In `color`, or, without one,
+/// each surface in the hue of its time (blue at the seed to red at the last; a volume in
+/// its first surface's). `opacity` below 1 makes it translucent. Cut by the clip planes
+/// like the surface. `enabled: false` removes it.
+inline constexpr int kMaxTimeGeometrySurfaces = 1025;  // every surface of the largest bake
+struct TimeGeometryCmd {
+  bool enabled = true;
+  bool show_volume = false;   // "show": "surfaces" (default) or "volume"
+  std::vector<int> surfaces;  // "surfaces", each [0, 1024], at most kMaxTimeGeometrySurfaces, no repeats
+  int volume = 0;             // "volume": first surface, [0, 1024]
+  int width = 1;              // surfaces spanned, [1, 1024]; 1 with join "box"
+  bool join_box = false;      // "join": "surfaces" (default) or "box"
+  std::optional<std::array<double, 3>> color;  // linear RGB, [0, 1]; none: by time
+  double opacity = 1.0;                        // (0, 1]
+  friend bool operator==(const TimeGeometryCmd&, const TimeGeometryCmd&) = default;
+};
+
 /// Animation frame (paper §6, §7) of a scene with time surfaces. "lut": the subsets'
 /// colour table shifted by `frame` subsets ("style" "colour": every subset its own hue;
 /// "opacity": one subset at full opacity, the two behind it at 1/2 and 1/4, the rest
@@ -186,8 +208,12 @@ struct ClipGeometryCmd {
 /// width 1). "arrows" (any scene, paper §5): the arrow plot's phase becomes
 /// (frame mod period) / (period - 1), so that the arrows grow from the vector_plane's
 /// min_length to its max_length over `period` frames and start again; the server scales
-/// the arrows it built once, and needs an enabled vector_plane. "off" ends the animation.
-enum class AnimationMode { kOff, kLut, kClip, kArrows };
+/// the arrows it built once, and needs an enabled vector_plane. "surfaces": time_geometry
+/// steps through the time surfaces, surface `frame` modulo time_volumes + 1 (with "show"
+/// "volume", the volume as "clip" moves it), with the colour, opacity and width of the
+/// session's time_geometry when one is enabled (else each surface in its hue, opaque).
+/// "off" ends the animation.
+enum class AnimationMode { kOff, kLut, kClip, kArrows, kSurfaces };
 [[nodiscard]] const char* to_string(AnimationMode m);
 struct AnimationCmd {
   AnimationMode mode = AnimationMode::kLut;
@@ -223,7 +249,7 @@ struct LoadSceneCmd {
 
 using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd, TransferFunctionCmd, LutShiftCmd,
                                  ClipPlaneCmd, VectorPlaneCmd, VoiCmd, FusionCmd, SurfaceCmd, ClipGeometryCmd,
-                                 AnimationCmd, StatsCmd, ByeCmd, SceneListCmd, LoadSceneCmd>;
+                                 AnimationCmd, StatsCmd, ByeCmd, SceneListCmd, LoadSceneCmd, TimeGeometryCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0

@@ -145,7 +145,8 @@ class Session {
   template <class Edit, class Reply>
   void update_view(std::int64_t id, Edit&& edit, Reply&& reply);
   void update_time(std::int64_t id, const std::optional<protocol::AnimationCmd>& anim,
-                   const std::optional<protocol::ClipGeometryCmd>& clip);
+                   const std::optional<protocol::ClipGeometryCmd>& clip,
+                   const std::optional<protocol::TimeGeometryCmd>& geometry);
   bool submit_render(std::int64_t id, const protocol::RenderCmd& c, bool still);
   void on_rendered(std::int64_t id, bool still, frame::RenderResult r);
   void on_scene_loaded(std::int64_t id, std::shared_ptr<const frame::LoadedScene> s, const std::string& code,
@@ -174,6 +175,7 @@ class Session {
   std::optional<glm::vec3> surface_;                      // the scene's surface, in this colour
   std::optional<protocol::AnimationCmd> animation_;       // resolved per frame against the view's table
   std::optional<protocol::ClipGeometryCmd> clip_geometry_;
+  std::optional<protocol::TimeGeometryCmd> time_geometry_;  // time surfaces shown as geometry
   // The still frame due after the interactive frame of this request id (the timer is armed
   // once that frame has been sent).
   std::optional<std::pair<std::int64_t, protocol::RenderCmd>> still_;
