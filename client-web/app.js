@@ -4,7 +4,7 @@
 
 import { Connection } from './connection.js';
 import * as cam from './camera.js';
-import { build, viewDoc, applyViewDoc, toBase64Url, fromBase64Url } from './view_doc.js';
+import { build, viewDoc, applyViewDoc, toBase64Url, fromBase64Url, SERVER_ANIMATIONS } from './view_doc.js';
 import { Panels, SHIFT_STEP } from './panels.js';
 
 const $ = (id) => document.getElementById(id);
@@ -12,7 +12,7 @@ const MAX_SIZE = 4096;
 const MAX_FRAMES = 2000, MAX_SENT = 500;
 // Send order: the camera first; clip planes before the arrows that may attach to them.
 const ORDER = ['camera', 'transfer_function', 'lut_shift', 'clip_plane', 'vector_plane', 'voi', 'fusion', 'surface',
-  'clip_geometry', 'animation'];
+  'clip_geometry', 'time_geometry', 'animation'];
 
 // ---- token and fragment ------------------------------------------------------------------
 // The token arrives in the fragment (never sent to the server by the browser); it is moved
@@ -53,6 +53,8 @@ function defaults(info, fps = 8) {
     fusion: { enabled: false, field: sc?.name || 'speed', preset: 'semi-transparent' },
     surface: { enabled: false },
     clipGeometry: { enabled: false, method: 'texture', keep: 'inside', volume: 0, width: 1, join: 'surfaces' },
+    timeVolumes: info.time_volumes || 0,
+    timeGeometry: { enabled: false, show: 'surfaces', every: 1, opacity: 1, volume: 0, width: 1, join: 'surfaces' },
     animation: { mode: 'off', style: 'colour', frame: 0, fps, playing: false },
   };
 }
@@ -174,8 +176,8 @@ function markAll() {
   if (state.clipPlanes.length) dirty.add('clip_plane');
   if (state.arrows.enabled) dirty.add('vector_plane');
   for (const [t, on] of [['voi', state.voi.enabled], ['fusion', state.fusion.enabled], ['surface', state.surface.enabled],
-    ['clip_geometry', state.clipGeometry.enabled]]) if (on) dirty.add(t);
-  if (state.animation.mode === 'lut' || state.animation.mode === 'clip') dirty.add('animation');
+    ['clip_geometry', state.clipGeometry.enabled], ['time_geometry', state.timeGeometry.enabled]]) if (on) dirty.add(t);
+  if (SERVER_ANIMATIONS.includes(state.animation.mode)) dirty.add('animation');
 }
 
 function sendMessage(type) {
@@ -554,6 +556,11 @@ function frameCount() {
   const a = state.animation, tv = app.sceneInfo?.time_volumes || 0;
   if (a.mode === 'shift' || !tv) return 16;
   if (a.mode === 'clip') return state.clipGeometry.join === 'box' ? tv + 1 : tv;
+  if (a.mode === 'surfaces') {
+    const g = state.timeGeometry;
+    if (g.enabled && g.show === 'volume') return g.join === 'box' ? tv + 1 : Math.max(1, tv - g.width + 1);
+    return tv + 1;
+  }
   return tv;
 }
 
@@ -571,7 +578,7 @@ function applyFrame(kind) {
     state.lutShift = a.frame * SHIFT_STEP;
     panels.syncLutShift();
     change(['lut_shift'], kind);
-  } else if (a.mode === 'lut' || a.mode === 'clip') {
+  } else if (SERVER_ANIMATIONS.includes(a.mode)) {
     change(['animation'], kind);
   }
   $('anim-frame').value = String(a.frame);
@@ -589,7 +596,7 @@ function setAnimationMode(mode) {
   if (mode === 'off') a.playing = false;
   a.frame = Math.min(a.frame, frameCount() - 1);
   panels.syncAnimation();
-  if ((was === 'lut' || was === 'clip') && (mode === 'off' || mode === 'shift')) dirty.add('animation');
+  if (SERVER_ANIMATIONS.includes(was) && (mode === 'off' || mode === 'shift')) dirty.add('animation');
   if (mode === 'off') change([], 'full');
   else applyFrame('full');
 }

@@ -344,7 +344,7 @@ export class Panels {
     $('anim-mode').addEventListener('change', (e) => this.app.setAnimationMode(e.target.value));
     $('anim-style').addEventListener('change', (e) => {
       this.s.animation.style = e.target.value;
-      if (this.s.animation.mode === 'lut' || this.s.animation.mode === 'clip') this.app.change(['animation'], 'full');
+      if (this.s.animation.mode === 'lut') this.app.change(['animation'], 'full');
     });
     $('anim-fps').addEventListener('change', (e) => {
       const v = Number(e.target.value);
@@ -373,13 +373,67 @@ export class Panels {
     });
     slide('cg-volume', 'volume');
     slide('cg-width', 'width');
+
+    // Time surfaces as geometry: every k-th surface, or one closed volume.
+    const tg = () => this.s.timeGeometry;
+    const sendTg = () => {
+      // The surfaces animation's frame count follows what is shown.
+      const a = this.s.animation;
+      a.frame = Math.min(a.frame, this.app.frameCount() - 1);
+      this.app.change(a.mode === 'surfaces' ? ['time_geometry', 'animation'] : ['time_geometry'], 'full');
+    };
+    $('tg-on').addEventListener('change', (e) => { tg().enabled = e.target.checked; this.syncTimeGeometry(); sendTg(); });
+    $('tg-show').addEventListener('change', (e) => {
+      tg().show = e.target.value;
+      this.syncTimeGeometry();
+      if (tg().enabled) sendTg();
+    });
+    $('tg-join').addEventListener('change', (e) => {
+      tg().join = e.target.value;
+      this.syncTimeGeometry();
+      if (tg().enabled) sendTg();
+    });
+    const tgSlide = (id, key) => onSlide($(id), (interactive) => {
+      tg()[key] = Number($(id).value);
+      this.syncTimeGeometry();
+      if (tg().enabled) {
+        if (interactive) this.app.change(['time_geometry'], 'interactive'); else sendTg();
+      }
+    });
+    tgSlide('tg-every', 'every');
+    tgSlide('tg-volume', 'volume');
+    tgSlide('tg-width', 'width');
+    tgSlide('tg-opacity', 'opacity');
+  }
+
+  syncTimeGeometry() {
+    const g = this.s.timeGeometry, tv = this.app.sceneInfo?.time_volumes || 0;
+    const box = g.join === 'box', volume = g.show === 'volume';
+    g.every = Math.max(1, Math.min(g.every, Math.max(1, tv)));
+    g.volume = Math.max(0, Math.min(g.volume, box ? tv : Math.max(0, tv - 1)));
+    g.width = box ? 1 : Math.max(1, Math.min(g.width, tv - g.volume));
+    $('tg-on').checked = g.enabled;
+    $('tg-show').value = g.show;
+    $('tg-join').value = g.join;
+    $('tg-join').disabled = !volume;
+    Object.assign($('tg-every'), { max: String(Math.max(1, tv)), disabled: volume });
+    $('tg-every').value = String(g.every);
+    $('tg-every-out').textContent = String(g.every);
+    Object.assign($('tg-volume'), { max: String(box ? tv : Math.max(0, tv - 1)), disabled: !volume });
+    $('tg-volume').value = String(g.volume);
+    $('tg-volume-out').textContent = String(g.volume);
+    Object.assign($('tg-width'), { max: String(Math.max(1, tv - g.volume)), disabled: !volume || box });
+    $('tg-width').value = String(g.width);
+    $('tg-width-out').textContent = String(g.width);
+    $('tg-opacity').value = String(g.opacity);
+    $('tg-opacity-out').textContent = String(g.opacity);
   }
 
   syncAnimation() {
     const s = this.s, tv = this.app.sceneInfo?.time_volumes || 0;
     const a = s.animation;
-    // lut and clip need time surfaces; the LUT shift works on every scene.
-    for (const o of $('anim-mode').options) o.hidden = o.disabled = (o.value === 'lut' || o.value === 'clip') && tv === 0;
+    // lut, clip and surfaces need time surfaces; the LUT shift works on every scene.
+    for (const o of $('anim-mode').options) o.hidden = o.disabled = o.value !== 'off' && o.value !== 'shift' && tv === 0;
     $('anim-mode').value = a.mode;
     $('anim-style').value = a.style;
     $('anim-style').disabled = a.mode !== 'lut';
@@ -392,7 +446,9 @@ export class Panels {
     $('anim-play').textContent = a.playing ? 'Pause' : 'Play';
     $('anim-play').classList.toggle('on', a.playing);
     $('cg-block').hidden = tv === 0;
+    $('tg-block').hidden = tv === 0;
     this.syncClipGeometry();
+    this.syncTimeGeometry();
   }
 
   syncClipGeometry() {

@@ -7,7 +7,19 @@ const r4 = (v) => Math.round(v * 1e4) / 1e4;
 const clamp = (v, lo, hi) => Math.min(hi, Math.max(lo, v));
 
 export const VIEW_KEYS = ['camera', 'render', 'transfer_function', 'lut_shift', 'clip_plane', 'vector_plane',
-  'voi', 'fusion', 'surface', 'clip_geometry', 'animation'];
+  'voi', 'fusion', 'surface', 'clip_geometry', 'animation', 'time_geometry'];
+
+/** The time animations the server runs (the others, the LUT shift, are the viewer's). */
+export const SERVER_ANIMATIONS = ['lut', 'clip', 'surfaces'];
+
+/** The surfaces 0, every, 2 every, ... up to `volumes` (the last one always). */
+export function everySurface(every, volumes) {
+  const out = [];
+  const step = Math.max(1, Math.round(every));
+  for (let k = 0; k <= volumes; k += step) out.push(k);
+  if (out[out.length - 1] !== volumes) out.push(volumes);
+  return out;
+}
 
 /** Transfer-function points as the server accepts them: rounded, clamped, sorted. */
 export function tfPoints(tf) {
@@ -67,8 +79,20 @@ export const build = {
   },
   animation(s) {
     const a = s.animation;
-    if (a.mode !== 'lut' && a.mode !== 'clip') return { mode: 'off' };
+    if (!SERVER_ANIMATIONS.includes(a.mode)) return { mode: 'off' };
     return { mode: a.mode, frame: a.frame, style: a.style };
+  },
+  time_geometry(s) {
+    const g = s.timeGeometry;
+    if (!g.enabled) return { enabled: false };
+    const m = { show: g.show, opacity: r4(clamp(g.opacity, 0.05, 1)) };
+    if (g.show === 'volume') {
+      Object.assign(m, { volume: g.volume, width: g.join === 'box' ? 1 : g.width });
+      if (g.join === 'box') m.join = 'box';
+    } else {
+      m.surfaces = everySurface(g.every, s.timeVolumes || 0);
+    }
+    return m;
   },
 };
 
@@ -86,7 +110,8 @@ export function viewDoc(s) {
   if (s.fusion.enabled) doc.fusion = build.fusion(s);
   if (s.surface.enabled) doc.surface = build.surface(s);
   if (s.clipGeometry.enabled) doc.clip_geometry = build.clip_geometry(s);
-  if (s.animation.mode === 'lut' || s.animation.mode === 'clip') doc.animation = build.animation(s);
+  if (SERVER_ANIMATIONS.includes(s.animation.mode)) doc.animation = build.animation(s);
+  if (s.timeGeometry.enabled) doc.time_geometry = build.time_geometry(s);
   return doc;
 }
 
@@ -164,8 +189,25 @@ export function applyViewDoc(s, doc, presets) {
     if (Number.isInteger(g.width)) s.clipGeometry.width = g.width;
     if (g.join === 'box' || g.join === 'surfaces') s.clipGeometry.join = g.join;
   }
+  const tg = doc.time_geometry;
+  if (tg && tg.enabled !== false) {
+    const t = s.timeGeometry;
+    t.enabled = true;
+    if (tg.show === 'volume' || tg.show === 'surfaces') t.show = tg.show;
+    if (Number.isFinite(tg.opacity)) t.opacity = clamp(tg.opacity, 0.05, 1);
+    if (Number.isInteger(tg.volume)) t.volume = tg.volume;
+    if (Number.isInteger(tg.width)) t.width = tg.width;
+    if (tg.join === 'box' || tg.join === 'surfaces') t.join = tg.join;
+    // A list is read back as its step (this viewer shows every k-th surface).
+    if (Array.isArray(tg.surfaces) && tg.surfaces.length > 1 && tg.surfaces.every(Number.isInteger)) {
+      t.every = Math.max(1, tg.surfaces[1] - tg.surfaces[0]);
+    } else if (Array.isArray(tg.surfaces) && tg.surfaces.length) {
+      problems.push('view.time_geometry.surfaces: this viewer shows every k-th surface; showing all');
+    }
+    if (Array.isArray(tg.color)) problems.push('view.time_geometry.color: this viewer colours surfaces by time');
+  }
   const an = doc.animation;
-  if (an && (an.mode === 'lut' || an.mode === 'clip')) {
+  if (an && SERVER_ANIMATIONS.includes(an.mode)) {
     s.animation.mode = an.mode;
     if (Number.isInteger(an.frame)) s.animation.frame = an.frame;
     if (an.style === 'colour' || an.style === 'color' || an.style === 'opacity') {

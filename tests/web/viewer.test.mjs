@@ -253,6 +253,58 @@ test('play on an animated scene shows distinct frames', async () => {
   await screenshot(page, 'animation');
 });
 
+test('time surfaces show as geometry, translucent, and the surfaces animation steps them', async () => {
+  const { page } = viewer;
+  await page.selectOption('#anim-mode', 'off');
+  await settle(page);
+  const before = await captureCanvas(page);
+  await page.check('#tg-on');
+  await settle(page);
+  const shown = await captureCanvas(page);
+  { const f = await changedFraction(before, shown); assert.ok(f > 0.02, `the surfaces changed the image: ${f}`); }
+  let msg = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'time_geometry').pop());
+  assert.deepEqual(msg.surfaces, [0, 1, 2, 3, 4, 5, 6, 7, 8]);  // tiny-animated has 8 time volumes
+  // Every second surface, at half opacity: another image, and the message says so.
+  await page.locator('#tg-every').fill('2');
+  await page.locator('#tg-opacity').fill('0.5');
+  await settle(page);
+  const half = await captureCanvas(page);
+  { const f = await changedFraction(shown, half); assert.ok(f > 0.01, `opacity and step changed the image: ${f}`); }
+  msg = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'time_geometry').pop());
+  assert.deepEqual(msg.surfaces, [0, 2, 4, 6, 8]);
+  assert.equal(msg.opacity, 0.5);
+  assert.equal(await page.evaluate(() => window.vlic.errors.length), 0);
+  // The view file carries it, and so does a link.
+  const doc = await page.evaluate(() => window.vlic.viewDoc());
+  assert.deepEqual(doc.time_geometry, { show: 'surfaces', opacity: 0.5, surfaces: [0, 2, 4, 6, 8] });
+  // The surfaces animation: one surface a frame, every frame another.
+  await page.selectOption('#anim-mode', 'surfaces');
+  await page.locator('#anim-fps').fill('20');
+  const n0 = await page.evaluate(() => window.vlic.frames.length);
+  await page.click('#anim-play');
+  await waitFrames(page, n0 + 9, 30000);
+  await page.click('#anim-play');
+  await settle(page);
+  const hashes = await page.evaluate((k) => window.vlic.frames.slice(k).map((f) => f.hash), n0);
+  assert.ok(new Set(hashes).size >= 8, `${new Set(hashes).size} distinct frames of ${hashes.length}`);
+  const frames = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'animation' && m.mode === 'surfaces')
+    .map((m) => m.frame));
+  assert.ok(frames.every((k) => k >= 0 && k <= 8) && new Set(frames).size >= 8, `surfaces frames sent: ${frames}`);
+  // A closed volume behind one surface.
+  await page.selectOption('#anim-mode', 'off');
+  await page.selectOption('#tg-show', 'volume');
+  await page.selectOption('#tg-join', 'box');
+  await page.locator('#tg-volume').fill('5');
+  await settle(page);
+  msg = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'time_geometry').pop());
+  assert.deepEqual(msg, { ...msg, show: 'volume', volume: 5, width: 1, join: 'box' });
+  assert.equal(await page.evaluate(() => window.vlic.errors.length), 0);
+  await screenshot(page, 'time-geometry');
+  await page.uncheck('#tg-on');
+  await page.selectOption('#tg-show', 'surfaces');
+  await settle(page);
+});
+
 test('a server restart is survived by a reconnect that restores the view', async () => {
   const { page } = viewer;
   await settle(page);
