@@ -29,23 +29,46 @@ float depth_to_t(float d, vec3 dir) {
 }
 #endif
 #if VLIC_LAYERS
-// The translucent meshes' layers, nearest first (depth peeling): premultiplied colour and
-// depth (1: no layer). Each is composited when the ray reaches it.
-uniform sampler2DArray u_layer_color;
-uniform sampler2DArray u_layer_depth;
-uniform int u_layer_count;
+// The translucent meshes' fragments of this pixel, from its list (mesh_list_fragment.glsl):
+// the nearest kLayers of the first kWalk, sorted near to far, as distances along the ray
+// and premultiplied colours. Each is composited when the ray reaches it.
+layout(binding = 0, r32ui) uniform readonly uimage2D u_heads;
+layout(std430, binding = 0) readonly buffer Nodes {
+  uvec4 nodes[];
+};
+const int kLayers = VLIC_MAX_LAYERS, kWalk = VLIC_MAX_WALK;
 const float kNoLayer = 3.0e38;
-float layer_distance(int layer, vec3 dir) {
-  if (layer >= u_layer_count) return kNoLayer;
-  float d = texelFetch(u_layer_depth, ivec3(gl_FragCoord.xy, layer), 0).r;
-  return d < 1.0 ? depth_to_t(d, dir) : kNoLayer;
+float layer_t[kLayers];
+vec4 layer_c[kLayers];
+int layer_n = 0;
+void gather_layers(vec3 dir) {
+  uint i = imageLoad(u_heads, ivec2(gl_FragCoord.xy)).r;
+  for (int w = 0; w < kWalk && i != 0xFFFFFFFFu; ++w) {
+    uvec4 node = nodes[i];
+    i = node.x;
+    float t = depth_to_t(uintBitsToFloat(node.z), dir);
+    if (layer_n == kLayers && !(t < layer_t[kLayers - 1])) continue;
+    // Insertion: shift the farther ones back (the farthest falls off a full list).
+    int k = min(layer_n, kLayers - 1);
+    while (k > 0 && layer_t[k - 1] > t) {
+      layer_t[k] = layer_t[k - 1];
+      layer_c[k] = layer_c[k - 1];
+      --k;
+    }
+    layer_t[k] = t;
+    layer_c[k] = unpackUnorm4x8(node.y);
+    layer_n = min(layer_n + 1, kLayers);
+  }
+}
+float layer_distance(int layer) {
+  return layer < layer_n ? layer_t[layer] : kNoLayer;
 }
 // Composites, front to back, every layer nearer than t.
-void composite_layers(float t, vec3 dir, inout int layer, inout float layer_t, inout vec4 acc) {
-  while (layer_t <= t) {
-    acc += (1.0 - acc.a) * texelFetch(u_layer_color, ivec3(gl_FragCoord.xy, layer), 0);
+void composite_layers(float t, inout int layer, inout float next_t, inout vec4 acc) {
+  while (next_t <= t) {
+    acc += (1.0 - acc.a) * layer_c[layer];
     ++layer;
-    layer_t = layer_distance(layer, dir);
+    next_t = layer_distance(layer);
   }
 }
 #endif
@@ -99,9 +122,10 @@ void main() {
   float k = ceil(t0 / u_step);
 #if VLIC_LAYERS
   // The next layer to composite and its distance (kNoLayer once none is left).
+  gather_layers(dir);
   int layer = 0;
-  float layer_t = layer_distance(0, dir);
-#define VLIC_LAYERS_BEFORE(T) composite_layers(T, dir, layer, layer_t, acc);
+  float next_t = layer_distance(0);
+#define VLIC_LAYERS_BEFORE(T) composite_layers(T, layer, next_t, acc);
 #else
 #define VLIC_LAYERS_BEFORE(T)
 #endif

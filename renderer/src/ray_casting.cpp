@@ -14,7 +14,7 @@
 namespace vlic::renderer {
 
 void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box,
-                               bool depth, int layers, const glm::ivec4* extra) {
+                               bool depth, bool layers, const glm::ivec4* extra) {
   const bool skip = box != nullptr;
   const glm::dvec3 lo = vol.placement.origin;
   const glm::dvec3 size = glm::dvec3(vol.dims.vec()) * vol.placement.spacing;
@@ -36,7 +36,7 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   variant.depth = depth;
   variant.pairs = pairs;
   variant.aux_pairs = aux_pairs;
-  variant.layers = layers > 0;
+  variant.layers = layers;
   const GlProgram& p = program(variant);
   glUseProgram(p.id());
   stats_.read_pairs = pairs;
@@ -78,16 +78,14 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
     glUniform1i(loc(p, "u_depth"), 3);
     glBindTextureUnit(3, depth_.id());
   }
-  if (depth || layers > 0) {
+  if (depth || layers) {
     glUniform2f(loc(p, "u_near_far"), static_cast<float>(m.near_dist), static_cast<float>(m.far_dist));
     glUniform1i(loc(p, "u_depth_ortho"), ortho ? 1 : 0);
   }
-  if (layers > 0) {
-    glUniform1i(loc(p, "u_layer_color"), 11);
-    glUniform1i(loc(p, "u_layer_depth"), 12);
-    glUniform1i(loc(p, "u_layer_count"), layers);
-    glBindTextureUnit(11, layer_color_.id());
-    glBindTextureUnit(12, layer_depth_.id());
+  if (layers) {
+    // The fragment lists list_fragments() left bound: image unit 0, storage buffer 0.
+    glBindImageTexture(0, list_heads_.id(), 0, GL_FALSE, 0, GL_READ_ONLY, GL_R32UI);
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, list_nodes_.id());
   }
   // Rays start only on the pixels the ray box covers: the screen rectangle of its corners
   // (all in front of the eye; otherwise every pixel). A pixel outside it would find no
@@ -116,9 +114,9 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   for (const GLuint u : kLinearUnits) glBindSampler(u, 0);
   glDisable(GL_BLEND);
   glDisable(GL_SCISSOR_TEST);
-  if (layers > 0) {
-    glBindTextureUnit(11, 0);
-    glBindTextureUnit(12, 0);
+  if (layers) {
+    glBindImageTexture(0, 0, 0, GL_FALSE, 0, GL_READ_ONLY, GL_R32UI);
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, 0);
   }
   if (depth) {
     glBindTextureUnit(3, 0);

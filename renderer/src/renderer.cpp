@@ -82,7 +82,7 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
   const std::string mesh_head = std::string("#version 450 core\n") + shader::kMeshShade;
   mesh_program_ = link(shader::kMeshVertex, mesh_head + shader::kMeshFragment);
   stencil_program_ = link(shader::kStencilVertex, shader::kStencilFragment);
-  peel_program_ = link(shader::kMeshVertex, mesh_head + shader::kMeshPeelFragment);
+  list_program_ = link(shader::kMeshVertex, mesh_head + shader::kMeshListFragment);
   anim_lut_ = table_texture(512, GL_LINEAR);
   anim_texel_lut_ = table_texture((kMaxAnimationSegments + 1) * 256, GL_NEAREST);
   glTextureParameteri(anim_texel_lut_.id(), GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
@@ -116,7 +116,8 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
       def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) +
       def("VLIC_OFFAXIS", v.offaxis) + def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) +
       def("VLIC_PAIRS", v.pairs) + def("VLIC_AUX_PAIRS", v.aux_pairs) + def("VLIC_LAYERS", v.layers) +
-      def("VLIC_TEXEL_LUT", texel_tables_);
+      def("VLIC_TEXEL_LUT", texel_tables_) + "#define VLIC_MAX_LAYERS " + std::to_string(kMaxTranslucentLayers) +
+      "\n#define VLIC_MAX_WALK " + std::to_string(kMaxTranslucentWalk) + "\n";
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + shader::kSliceVertex, head + shader::kClassify + shader::kSliceFragment)
                     : link(head + shader::kRayVertex, head + shader::kClassify + shader::kRayFragment);
@@ -225,84 +226,79 @@ void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const V
   glDisable(GL_DEPTH_TEST);
 }
 
-int VolumeRenderer::peel_layers(std::span<const GpuMesh* const> translucent, const ViewState& view,
-                                const FrameMatrices& m) {
+long VolumeRenderer::list_fragments(std::span<const GpuMesh* const> translucent, const ViewState& view,
+                                    const FrameMatrices& m) {
   const int w = view.width, h = view.height;
-  if (!peel_fbo_ || layers_w_ != w || layers_h_ != h) {
-    peel_fbo_.reset();
-    layers_w_ = layers_h_ = 0;
-    auto nearest = [](const GlTexture& t) {
-      glTextureParameteri(t.id(), GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-      glTextureParameteri(t.id(), GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-    };
-    layer_color_ = GlTexture::create(GL_TEXTURE_2D_ARRAY);
-    glTextureStorage3D(layer_color_.id(), 1, GL_RGBA8, w, h, kMaxTranslucentLayers);
-    layer_depth_ = GlTexture::create(GL_TEXTURE_2D_ARRAY);
-    glTextureStorage3D(layer_depth_.id(), 1, GL_DEPTH_COMPONENT32F, w, h, kMaxTranslucentLayers);
-    nearest(layer_color_);
-    nearest(layer_depth_);
-    for (GlTexture& t : peel_depth_) {
-      t = GlTexture::create(GL_TEXTURE_2D);
-      glTextureStorage2D(t.id(), 1, GL_DEPTH_COMPONENT32F, w, h);
-      nearest(t);
-    }
-    peel_fbo_ = GlFramebuffer::create();
-    check_gl("depth peeling's layers");
-    layers_w_ = w;
-    layers_h_ = h;
+  if (!list_heads_ || heads_w_ != w || heads_h_ != h) {
+    list_heads_.reset();
+    heads_w_ = heads_h_ = 0;
+    list_heads_ = GlTexture::create(GL_TEXTURE_2D);
+    glTextureStorage2D(list_heads_.id(), 1, GL_R32UI, w, h);
+    heads_w_ = w;
+    heads_h_ = h;
   }
-  const GlProgram& p = peel_program_;
-  glUseProgram(p.id());
+  if (!list_counter_) {
+    list_counter_ = GlBuffer::create();
+    glNamedBufferStorage(list_counter_.id(), sizeof(GLuint), nullptr, GL_DYNAMIC_STORAGE_BIT | GL_MAP_READ_BIT);
+  }
+  // Room for a fragment a pixel to start with; a frame with more grows it to fit, up to
+  // kMaxListNodes (beyond, a frame's fragments past that many are not drawn).
+  constexpr std::size_t kMaxListNodes = std::size_t{32} << 20;  // 512 MiB of 16-byte nodes
+  const std::size_t pixels = static_cast<std::size_t>(w) * static_cast<std::size_t>(h);
+  std::size_t want = std::min(std::max(list_capacity_, pixels), kMaxListNodes);
+  const GlProgram& p = list_program_;
   const glm::mat4 mvp(m.projection * m.view);
-  glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
-  set3(p, "u_eye", view.camera.eye);
-  set3(p, "u_forward", glm::normalize(view.camera.target - view.camera.eye));
-  glUniform1i(loc(p, "u_previous"), 9);
-  glUniform1i(loc(p, "u_opaque"), 10);
-  glBindTextureUnit(10, depth_.id());
-  glBindFramebuffer(GL_FRAMEBUFFER, peel_fbo_.id());
-  glEnable(GL_DEPTH_TEST);
-  glDepthFunc(GL_LESS);
-  glDepthMask(GL_TRUE);
-  glDisable(GL_BLEND);
-  for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
-  GlQuery any = GlQuery::create(GL_ANY_SAMPLES_PASSED);
-  int layers = 0;
-  for (int i = 0; i < kMaxTranslucentLayers; ++i) {
-    const GlTexture& written = peel_depth_[i % 2];
-    glNamedFramebufferTextureLayer(peel_fbo_.id(), GL_COLOR_ATTACHMENT0, layer_color_.id(), 0, i);
-    glNamedFramebufferTexture(peel_fbo_.id(), GL_DEPTH_ATTACHMENT, written.id(), 0);
-    if (glCheckNamedFramebufferStatus(peel_fbo_.id(), GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE) {
-      throw RendererError("depth peeling: framebuffer incomplete at " + std::to_string(w) + "x" + std::to_string(h));
+  GLuint count = 0;
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    if (want > list_capacity_) {
+      list_nodes_.reset();
+      list_capacity_ = 0;
+      list_nodes_ = GlBuffer::create();
+      glNamedBufferStorage(list_nodes_.id(), static_cast<GLsizeiptr>(want * 16), nullptr, 0);
+      check_gl("translucent fragment lists");
+      list_capacity_ = want;
     }
-    const float none[4] = {0.0f, 0.0f, 0.0f, 0.0f}, far = 1.0f;
-    glClearNamedFramebufferfv(peel_fbo_.id(), GL_COLOR, 0, none);
-    glClearNamedFramebufferfv(peel_fbo_.id(), GL_DEPTH, 0, &far);
-    glUniform1i(loc(p, "u_layer"), i);
-    glBindTextureUnit(9, peel_depth_[(i + 1) % 2].id());
-    glBeginQuery(GL_ANY_SAMPLES_PASSED, any.id());
+    const GLuint empty = 0xFFFFFFFFu, zero = 0;
+    glClearTexImage(list_heads_.id(), 0, GL_RED_INTEGER, GL_UNSIGNED_INT, &empty);
+    glNamedBufferSubData(list_counter_.id(), 0, sizeof zero, &zero);
+    glUseProgram(p.id());
+    glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
+    set3(p, "u_eye", view.camera.eye);
+    set3(p, "u_forward", glm::normalize(view.camera.target - view.camera.eye));
+    glUniform1ui(loc(p, "u_capacity"), static_cast<GLuint>(std::min<std::size_t>(list_capacity_, 0xFFFFFFFEu)));
+    glBindImageTexture(0, list_heads_.id(), 0, GL_FALSE, 0, GL_READ_WRITE, GL_R32UI);
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, list_nodes_.id());
+    glBindBufferBase(GL_ATOMIC_COUNTER_BUFFER, 0, list_counter_.id());
+    // Depth-tested against the opaque meshes (before the shader runs), nothing written.
+    glEnable(GL_DEPTH_TEST);
+    glDepthFunc(GL_LESS);
+    glDepthMask(GL_FALSE);
+    glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+    glDisable(GL_BLEND);
+    for (std::size_t i = 0; i < view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
     for (const GpuMesh* mesh : translucent) {
       set_mesh_uniforms(p, *mesh, view);
       glBindVertexArray(mesh->vao.id());
       glDrawElements(GL_TRIANGLES, mesh->index_count, GL_UNSIGNED_INT, nullptr);
     }
-    glEndQuery(GL_ANY_SAMPLES_PASSED);
-    GLuint passed = 0;
-    glGetQueryObjectuiv(any.id(), GL_QUERY_RESULT, &passed);
-    // A layer no fragment reached leaves every later one empty too.
-    if (passed == 0) break;
-    glCopyImageSubData(written.id(), GL_TEXTURE_2D, 0, 0, 0, 0, layer_depth_.id(), GL_TEXTURE_2D_ARRAY, 0, 0, 0, i, w,
-                       h, 1);
-    layers = i + 1;
+    for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
+    glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+    glDepthMask(GL_TRUE);
+    glDisable(GL_DEPTH_TEST);
+    glBindVertexArray(0);
+    glMemoryBarrier(GL_ATOMIC_COUNTER_BARRIER_BIT | GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_SHADER_STORAGE_BARRIER_BIT |
+                    GL_BUFFER_UPDATE_BARRIER_BIT);
+    glGetNamedBufferSubData(list_counter_.id(), 0, sizeof count, &count);
+    if (count <= list_capacity_) break;
+    // More fragments than nodes: those past the end were dropped. Grow (a quarter more
+    // than needed, so that a slowly turning view does not grow it every frame) and draw
+    // the lists again.
+    if (attempt == 0) want = std::min(static_cast<std::size_t>(count) + count / 4, kMaxListNodes);
+    if (want <= list_capacity_) break;  // at the cap: what fits is drawn
   }
-  for (int i = 0; i < kMaxClipPlanes; ++i) glDisable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
-  glBindVertexArray(0);
-  glDisable(GL_DEPTH_TEST);
-  glBindTextureUnit(9, 0);
-  glBindTextureUnit(10, 0);
-  glBindFramebuffer(GL_FRAMEBUFFER, fbo_.id());
-  stats_.translucent_layers = layers;
-  return layers;
+  check_gl("translucent fragment lists");
+  stats_.translucent_fragments = std::min<long>(count, static_cast<long>(list_capacity_));
+  return stats_.translucent_fragments;
 }
 
 Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::span<const GpuMesh* const> meshes,
@@ -408,9 +404,9 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   if (depth) draw_meshes(meshes, view, m);
   // Ray casting composites the translucent meshes' layers; slicing draws them by slab.
   const bool rays = view.method == RenderMethod::kRayCasting;
-  const int layers = rays && !translucent.empty() ? peel_layers(translucent, view, m) : 0;
+  const bool layers = rays && !translucent.empty() && list_fragments(translucent, view, m) > 0;
   glm::ivec4 layer_rect{0};
-  if (layers > 0) {
+  if (layers) {
     glm::dvec3 tlo(INFINITY), thi(-INFINITY);
     for (const GpuMesh* g : translucent) {
       tlo = glm::min(tlo, g->lo);
@@ -440,14 +436,14 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
         glTextureSubImage3D(vol.occupancy.id(), 0, 0, 0, 0, vol.bricks.dims.x, vol.bricks.dims.y, vol.bricks.dims.z,
                             GL_RED_INTEGER, GL_UNSIGNED_BYTE, occ.data());
       }
-      draw_rays(vol, view, m, within, depth, layers, layers > 0 ? &layer_rect : nullptr);
+      draw_rays(vol, view, m, within, depth, layers, layers ? &layer_rect : nullptr);
     }
   } else if (!translucent.empty()) {
     // No volume to draw, but translucent meshes: an empty box's pass draws them alone.
     const VoxelBox none{};
     if (view.method == RenderMethod::kSlicing) {
       draw_slices(vol, view, m, &none, depth, stencil_mesh, translucent);
-    } else if (layers > 0) {
+    } else if (layers) {
       draw_rays(vol, view, m, &none, depth, layers, &layer_rect);
     }
   }

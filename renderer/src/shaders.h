@@ -42,9 +42,9 @@ extern const char kMeshShade[];
 // meshes in slicing; the others draw whole).
 extern const char kMeshFragment[];
 
-// Depth peeling of translucent meshes for ray casting: one layer per pass, the nearest
-// fragment behind the previous layer's depth and in front of the opaque meshes.
-extern const char kMeshPeelFragment[];
+// Translucent meshes for ray casting: every fragment in front of the opaque meshes into
+// its pixel's linked list (an A-buffer), in one pass.
+extern const char kMeshListFragment[];
 
 // ---- stencil clipping (paper §7) ---------------------------------------------------------
 

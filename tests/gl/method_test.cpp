@@ -418,15 +418,15 @@ TEST_P(Methods, TranslucentMeshesCompositeAtTheirDepthInTheVolume) {
                    (1.0 - b) * (v_black.rgb[i] + t * (double(a) * glm::dvec3(green) + (1.0 - a) * bg));
   }
   const double psnr_over = renderer::compare(img, over).psnr_db, psnr_under = renderer::compare(img, under).psnr_db;
-  std::printf("%s translucent: PSNR %.2f max %.4f over-8 %.4f (wrong orders: %.2f, %.2f); layers %d slabs %d\n",
+  std::printf("%s translucent: PSNR %.2f max %.4f over-8 %.4f (wrong orders: %.2f, %.2f); fragments %ld slabs %d\n",
               renderer::to_string(GetParam()), e.psnr_db, e.max_abs, e.frac_over, psnr_over, psnr_under,
-              st.translucent_layers, st.translucent_slabs);
+              st.translucent_fragments, st.translucent_slabs);
   EXPECT_GT(e.psnr_db, 40.0);
   EXPECT_LT(e.frac_over, 0.01);
   EXPECT_LT(psnr_over, e.psnr_db - 10.0);
   EXPECT_LT(psnr_under, e.psnr_db - 10.0);
   if (GetParam() == RenderMethod::kRayCasting) {
-    EXPECT_EQ(st.translucent_layers, 2);
+    EXPECT_EQ(st.translucent_fragments, 2L * v.width * v.height);  // both quads cover every pixel
   } else {
     EXPECT_GE(st.translucent_slabs, 2);  // the front slab and the one at the middle quad
   }

@@ -322,7 +322,8 @@ TEST(GlRenderService, TimeGeometryShowsSurfacesInTheirHueAndVolumesFromTheClipCa
     expect_rgb(centre_rgb(f), {0.5 * h6[0] + 0.25 * h2[0], 0.5 * h6[1] + 0.25 * h2[1], 0.5 * h6[2] + 0.25 * h2[2]},
                name);
     if (method == renderer::RenderMethod::kRayCasting) {
-      EXPECT_EQ(f.stats.translucent_layers, 2);
+      EXPECT_GT(f.stats.translucent_fragments, 0);
+      EXPECT_LE(f.stats.translucent_fragments, 2L * 48 * 48);
     }
     // In one colour.
     two.color = std::array<float, 3>{0.0f, 0.0f, 1.0f};

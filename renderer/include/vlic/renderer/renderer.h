@@ -116,9 +116,11 @@ struct GpuVolume {
   double time_dt = 0.0;  // the time surfaces' step: subsets are floor(tau / dt) + 1
 };
 
-/// How many layers of translucent meshes a ray-cast frame composites per pixel (the
-/// nearest; depth peeling): farther ones are not drawn. Slicing draws every layer.
-inline constexpr int kMaxTranslucentLayers = 4;
+/// How many layers of translucent meshes a ray-cast frame composites per pixel: the
+/// nearest kMaxTranslucentLayers of the first kMaxTranslucentWalk fragments in the pixel's
+/// list; the others are not drawn. Slicing draws every layer.
+inline constexpr int kMaxTranslucentLayers = 8;
+inline constexpr int kMaxTranslucentWalk = 64;
 
 /// Triangles uploaded for drawing, composited with the volume by depth: opaque, or
 /// translucent (opacity below 1).
@@ -217,8 +219,9 @@ class VolumeRenderer {
   /// translucent `meshes` (opacity below 1) are composited with the volume in depth order:
   /// slicing draws each one's triangles between the two slices they lie between (cut there
   /// exactly, per fragment), so that back to front they land in order (within a slab in
-  /// the order of their triangles); ray casting peels their nearest kMaxTranslucentLayers
-  /// layers per pixel and composites each where the ray reaches it. Throws
+  /// the order of their triangles); ray casting gathers their fragments into a list per
+  /// pixel in one pass and composites the nearest kMaxTranslucentLayers where the ray
+  /// reaches them. Throws
   /// RendererError before any GL call, and so before the render target is (re)allocated,
   /// for what check_view() refuses (size out of range, degenerate camera, bad clip plane,
   /// ...), for an eye check_sample_range() refuses, and for a volume or mesh the view needs
@@ -262,7 +265,7 @@ class VolumeRenderer {
     bool aux_masked = false;  // the aux volume has undefined voxels (with aux_range or fusion)
     bool pairs = false;       // rays read the LIC's z-pairs
     bool aux_pairs = false;   // rays read the aux volume's z-pairs
-    bool layers = false;      // rays composite peeled layers of translucent meshes
+    bool layers = false;      // rays composite the translucent meshes' fragment lists
     [[nodiscard]] int key() const;
   };
   // The variant of `method` for what `view` asks of `vol` (clip planes, the volume's form,
@@ -273,9 +276,10 @@ class VolumeRenderer {
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);
   // The mesh program's state for `mesh`: lighting, opacity, arrow scale, clip planes.
   void set_mesh_uniforms(const GlProgram& p, const GpuMesh& mesh, const ViewState& view);
-  // Peels the nearest kMaxTranslucentLayers layers of `translucent` into layer_color_ and
-  // layer_depth_ (in front of the opaque depth); returns how many hold a fragment.
-  int peel_layers(std::span<const GpuMesh* const> translucent, const ViewState& view, const FrameMatrices& m);
+  // Draws `translucent` once into per-pixel fragment lists (list_heads_, list_nodes_: the
+  // fragments in front of the opaque depth, shaded), growing the node buffer and drawing
+  // again when they do not fit; returns the number of fragments listed.
+  long list_fragments(std::span<const GpuMesh* const> translucent, const ViewState& view, const FrameMatrices& m);
   void draw_slices(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth,
                    const GpuMesh* clip_mesh, std::span<const GpuMesh* const> translucent);
   // What the slices of one frame are drawn with (slicing.cpp).
@@ -288,10 +292,10 @@ class VolumeRenderer {
   SlabBins upload_slab_bins(const SlicePass& pass, const GpuMesh& mesh, const std::vector<float>& planes);
   void set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view);
   // box: with skipping, the occupied bricks' voxel box (rays run only through it); null without.
-  // layers: peeled layers of translucent meshes (peel_layers), composited along the rays;
-  // extra: a screen rectangle rays must cover beside the box's (the layers'), or none.
+  // layers: the translucent meshes' fragment lists (list_fragments) are composited along
+  // the rays; extra: a screen rectangle rays must cover beside the box's (the lists'), or none.
   void draw_rays(const GpuVolume& vol, const ViewState& view, const FrameMatrices& m, const VoxelBox* box, bool depth,
-                 int layers = 0, const glm::ivec4* extra = nullptr);
+                 bool layers = false, const glm::ivec4* extra = nullptr);
 
   RendererOptions opt_;
   std::map<int, GlProgram> programs_;
@@ -305,16 +309,16 @@ class VolumeRenderer {
   GlTexture depth_{NoCreate};
   GlProgram mesh_program_{NoCreate};
   GlProgram stencil_program_{NoCreate};
-  GlProgram peel_program_{NoCreate};
-  // Depth peeling at the target's size, made on first use: the layers (RGBA8 and
-  // DEPTH32F 2D arrays of kMaxTranslucentLayers) and two depth buffers the passes
-  // alternate between (one written, the other the previous layer's, read).
-  GlTexture layer_color_{NoCreate};
-  GlTexture layer_depth_{NoCreate};
-  GlTexture peel_depth_[2] = {GlTexture{NoCreate}, GlTexture{NoCreate}};
-  GlFramebuffer peel_fbo_{NoCreate};
-  int layers_w_ = 0;
-  int layers_h_ = 0;
+  GlProgram list_program_{NoCreate};
+  // Translucent fragments in per-pixel linked lists, made on first use: the head of each
+  // pixel's list (R32UI at the target's size, ~0u: empty), the nodes (uvec4: next,
+  // premultiplied RGBA8, depth, 0) and their counter (an atomic counter buffer).
+  GlTexture list_heads_{NoCreate};
+  GlBuffer list_nodes_{NoCreate};
+  GlBuffer list_counter_{NoCreate};
+  std::size_t list_capacity_ = 0;  // nodes
+  int heads_w_ = 0;
+  int heads_h_ = 0;
   GlBuffer translucent_indices_{NoCreate};  // translucent meshes' triangles by slab, per frame
   std::size_t translucent_capacity_ = 0;
   GlBuffer slab_indices_{NoCreate};  // the clip mesh's triangles sorted into slabs, per frame
