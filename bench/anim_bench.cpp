@@ -3,13 +3,14 @@
 // tornado at 128x128x256, cavity 256^3), by the stencil method (keeping the inside and
 // the outside) and by the arrival-time texture, each beside the unclipped slicer measured
 // interleaved in the same run; then, on the first data set, the table's triangle axis (the
-// clip mesh from coarse to about a hundred thousand triangles, stencil against texture)
-// and the arrow plot's length animation. Writes a Markdown section to stdout
-// (bench/run.sh puts it into docs/performance.md).
+// clip mesh from coarse to about a hundred thousand triangles, stencil against texture),
+// the arrow plot's length animation, and time surfaces drawn as geometry. Writes a
+// Markdown section to stdout (bench/run.sh puts it into docs/performance.md).
 #include "timing.h"
 #include "vlic/flow/subset.h"
 #include "vlic/flow/time_surface.h"
 #include "vlic/frame/aux_volume.h"
+#include "vlic/frame/time_geometry.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
@@ -286,6 +287,82 @@ std::string triangle_section(renderer::VolumeRenderer& r, const scene::TimeData&
   return out;
 }
 
+// Time surfaces shown as geometry (paper Figs. 5 and 8) on `b`'s plain volume: every second
+// surface and the closed volume of the clip rows, opaque and at opacity 1/2, by both
+// methods, each beside the same method without geometry, interleaved frame by frame on the
+// orbit of the table above. Returns the section.
+std::string geometry_section(renderer::VolumeRenderer& r, const scene::Bundle& b, const flow::TriMesh& clip_mesh,
+                             const renderer::GpuVolume& plain, const renderer::ViewState& base,
+                             const glm::dvec3& centre, double dist, int frames, const char* label) {
+  const int steps = b.time->surfaces.steps();
+  frame::TimeGeometryKey surfaces;
+  for (int k = 0; k <= steps; k += 2) surfaces.surfaces.push_back(k);
+  const frame::TimeGeometryMesh sm = frame::time_geometry_mesh(b, surfaces, nullptr);
+  frame::TimeGeometryKey volume;
+  volume.volume = frame::ClipVolumeKey{6, 2, false};
+  const frame::TimeGeometryMesh vm = frame::time_geometry_mesh(b, volume, &clip_mesh);
+  const renderer::GpuMesh s_opaque = r.upload_mesh(sm.vertices, sm.indices, true, true, 1.0f);
+  const renderer::GpuMesh s_half = r.upload_mesh(sm.vertices, sm.indices, true, true, 0.5f);
+  const renderer::GpuMesh v_half = r.upload_mesh(vm.vertices, vm.indices, true, true, 0.5f);
+  struct Row {
+    const char* name;
+    renderer::RenderMethod method;
+    const renderer::GpuMesh* mesh;
+    std::vector<double> ms;
+    long fragments = 0;
+    int slabs = 0;
+  };
+  using RM = renderer::RenderMethod;
+  std::vector<Row> rows = {{"no geometry", RM::kRayCasting, nullptr, {}},
+                           {"surfaces, opaque", RM::kRayCasting, &s_opaque, {}},
+                           {"surfaces, opacity 0.5", RM::kRayCasting, &s_half, {}},
+                           {"closed volume 6–8, opacity 0.5", RM::kRayCasting, &v_half, {}},
+                           {"no geometry", RM::kSlicing, nullptr, {}},
+                           {"surfaces, opaque", RM::kSlicing, &s_opaque, {}},
+                           {"surfaces, opacity 0.5", RM::kSlicing, &s_half, {}},
+                           {"closed volume 6–8, opacity 0.5", RM::kSlicing, &v_half, {}}};
+  for (int f = -2; f < frames; ++f) {
+    renderer::ViewState v = base;
+    const double a = 0.6 + 0.05 * f;
+    v.camera.eye = centre + dist * glm::dvec3(std::cos(a) * 0.8, 0.45, std::sin(a) * 0.8);
+    for (Row& row : rows) {
+      renderer::ViewState w = v;
+      w.method = row.method;
+      std::vector<const renderer::GpuMesh*> meshes;
+      if (row.mesh) meshes.push_back(row.mesh);
+      const auto t0 = clock_type::now();
+      (void)r.render(plain, w, meshes);
+      const double t = std::chrono::duration<double, std::milli>(clock_type::now() - t0).count();
+      if (f >= 0) row.ms.push_back(t);
+      row.fragments = std::max(row.fragments, r.last_stats().translucent_fragments);
+      row.slabs = std::max(row.slabs, r.last_stats().translucent_slabs);
+    }
+  }
+  std::string out;
+  char line[1024];
+  std::snprintf(line, sizeof line,
+                "### Time surfaces as geometry (paper Figs. 5 and 8)\n\n%s, 640×400 through the semi-transparent "
+                "preset: every second time surface (%zu of %d, %zu triangles) or the closed volume between surfaces 6 "
+                "and 8 (%zu triangles), drawn opaque or at opacity 0.5 with the LIC, beside the same method without "
+                "geometry; the median of %d frames per row, interleaved frame by frame on the orbit above, in the same "
+                "run (%s, Mesa llvmpipe). Fragments: the most translucent fragments ray casting listed in a frame (it "
+                "composites the nearest %d of a pixel's); slabs: the most slabs between slices that slicing drew "
+                "translucent triangles in.\n\n",
+                label, surfaces.surfaces.size(), steps + 1, sm.indices.size() / 3, vm.indices.size() / 3, frames,
+                bench::cpu_model().c_str(), renderer::kMaxTranslucentLayers);
+  out += line;
+  out += "| method | geometry | ms per frame | × no geometry | fragments | slabs |\n|---|---|---:|---:|---:|---:|\n";
+  for (const Row& row : rows) {
+    const Row& none = row.method == RM::kRayCasting ? rows[0] : rows[4];
+    const double ms = bench::median(row.ms);
+    std::snprintf(line, sizeof line, "| %s | %s | %.1f | %.2f | %ld | %d |\n",
+                  row.method == RM::kRayCasting ? "ray casting" : "slicing", row.name, ms, ms / bench::median(none.ms),
+                  row.fragments, row.slabs);
+    out += line;
+  }
+  return out + "\n";
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -346,6 +423,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> spread;  // rows whose frame times' quartiles lie more than 1.5x apart
   std::string arrows;               // the arrow animation's section, on the first data set
   std::string triangles;            // the triangle axis's section, on the first data set
+  std::string geometry;             // time surfaces as geometry, on the first data set
   for (std::size_t si = 0; si < sets.size(); ++si) {
     if (quick && si > 0) break;
     const DataSet& ds = sets[si];
@@ -489,6 +567,7 @@ int main(int argc, char** argv) {
                   cv.watertight.describe().c_str(), 100.0 * t.agreement.disagree_fraction(), t.agreement.voxels);
     notes.push_back(note);
     if (si == 0) arrows = arrow_section(r, desc, b, plain, base, centre, dist, frames, ds.label);
+    if (si == 0) geometry = geometry_section(r, b, cv.mesh, plain, base, centre, dist, frames, ds.label);
     if (si == 0)
       triangles = triangle_section(r, t, b.placement, plain, vol, base, centre, dist, glm::length(size), first, width,
                                    kept_frac, frames, ds.label);
@@ -507,6 +586,6 @@ int main(int argc, char** argv) {
   std::printf(
       "\nAims (issue 6): colour-animated 128³ ≥ 0.9× the unclipped slicer; stencil keeping the inside ≥ 1× "
       "on every row, the outside ≥ 0.6×; texture clipping ≥ 0.75×.\n");
-  std::printf("\n%s\n%s", triangles.c_str(), arrows.c_str());
+  std::printf("\n%s\n%s\n%s", triangles.c_str(), arrows.c_str(), geometry.c_str());
   return 0;
 }
