@@ -89,12 +89,39 @@ const renderer::GpuMesh& GpuScenes::clip_volume(Scene& g, const LoadedScene& s, 
 const renderer::GpuMesh& GpuScenes::time_geometry(Scene& g, const LoadedScene& s, const TimeGeometryKey& key,
                                                   const std::shared_ptr<const flow::TriMesh>& volume) {
   if (!s.bundle->time) throw ViewError("time_geometry: this scene has no time surfaces");
-  return cached_mesh(g.time_meshes, key, g.clip_clock, kMaxClipMeshes, [&] {
+  // One entry per shape and colour: the opacity is the drawn mesh's field, set per frame.
+  TimeGeometryKey shape = key;
+  shape.opacity = 1.0f;
+  auto it = g.time_meshes.find(shape);
+  if (it == g.time_meshes.end()) {
     std::shared_ptr<const flow::TriMesh> m = volume;
     if (key.volume && !m) m = build_clip_mesh(*s.bundle, *key.volume);
     const TimeGeometryMesh tm = time_geometry_mesh(*s.bundle, key, m.get());
-    return r_.upload_mesh(tm.vertices, tm.indices, /*lit=*/true, /*clipped=*/true, key.opacity);
-  });
+    const long triangles = static_cast<long>(tm.indices.size() / 3);
+    // Bounded by count and by triangles: the least recently used go first, so that a
+    // client stepping through colours or lists cannot pile meshes up on the GPU.
+    auto total = [&] {
+      long t = 0;
+      for (const auto& [k, e] : g.time_meshes) t += e.mesh.index_count / 3;
+      return t;
+    };
+    while (!g.time_meshes.empty() &&
+           (g.time_meshes.size() >= kMaxClipMeshes || total() + triangles > kMaxTimeGeometryTriangles)) {
+      g.time_meshes.erase(std::min_element(g.time_meshes.begin(), g.time_meshes.end(),
+                                           [](const auto& x, const auto& y) { return x.second.used < y.second.used; }));
+    }
+    renderer::GpuMesh gm = r_.upload_mesh(tm.vertices, tm.indices, /*lit=*/true, /*clipped=*/true);
+    // Kept on the CPU too whatever the opacity now: a later translucent frame of the same
+    // mesh sorts its triangles into slabs.
+    gm.cpu_positions.reserve(tm.vertices.size());
+    for (const renderer::MeshVertex& v : tm.vertices) gm.cpu_positions.push_back(v.position);
+    gm.cpu_indices = tm.indices;
+    it = g.time_meshes.emplace(shape, Scene::ClipMesh{std::move(gm)}).first;
+    ++time_uploads_;
+  }
+  it->second.used = ++g.clip_clock;
+  it->second.mesh.opacity = key.opacity;
+  return it->second.mesh;
 }
 
 }  // namespace vlic::frame

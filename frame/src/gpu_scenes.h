@@ -41,8 +41,10 @@ class GpuScenes {
     };
     std::map<ClipVolumeKey, ClipMesh> clip_meshes;
     std::uint64_t clip_clock = 0;
-    // Time geometry by what it shows (an animation steps through a few), least recently
-    // used going first beyond kMaxClipMeshes; used ticks share clip_clock.
+    // Time geometry by what it shows and its colour (its opacity set per frame; an
+    // animation steps through a few), least recently used going first beyond
+    // kMaxClipMeshes meshes or kMaxTimeGeometryTriangles triangles in all; used ticks
+    // share clip_clock.
     std::map<TimeGeometryKey, ClipMesh> time_meshes;
   };
 
@@ -66,8 +68,8 @@ class GpuScenes {
                                        const std::shared_ptr<const flow::TriMesh>& mesh);
 
   /// The time geometry `key` (time_geometry_mesh, uploaded when it is not on the GPU yet;
-  /// `volume`: the closed time volume's mesh, built here when null). Throws ViewError
-  /// when the scene has no time surfaces.
+  /// `volume`: the closed time volume's mesh, built here when null), at key.opacity.
+  /// Throws ViewError when the scene has no time surfaces.
   const renderer::GpuMesh& time_geometry(Scene& g, const LoadedScene& s, const TimeGeometryKey& key,
                                          const std::shared_ptr<const flow::TriMesh>& volume);
 
@@ -76,10 +78,13 @@ class GpuScenes {
 
   /// Arrow plots built and uploaded so far.
   [[nodiscard]] std::uint64_t arrow_builds() const { return arrow_builds_; }
+  /// Time geometry meshes built and uploaded so far.
+  [[nodiscard]] std::uint64_t time_geometry_uploads() const { return time_uploads_; }
 
  private:
   renderer::VolumeRenderer& r_;
   std::uint64_t arrow_builds_ = 0;
+  std::uint64_t time_uploads_ = 0;
   std::map<const LoadedScene*, Scene> scenes_;
 };
 

@@ -406,6 +406,7 @@ void RenderService::run(std::promise<void>* started) {
       if (job.surface_color) meshes.push_back(&scenes->surface(g, sc, *job.surface_color));
       if (job.time_geometry) {
         meshes.push_back(&scenes->time_geometry(g, sc, *job.time_geometry, job.time_geometry_volume));
+        time_uploads_.store(scenes->time_geometry_uploads(), std::memory_order_relaxed);
       }
       const renderer::GpuMesh* clip_mesh = nullptr;
       if (job.clip_volume) {

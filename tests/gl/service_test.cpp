@@ -331,6 +331,18 @@ TEST(GlRenderService, TimeGeometryShowsSurfacesInTheirHueAndVolumesFromTheClipCa
     svc.submit(1, geometry_job(two, method, p));
     expect_rgb(centre_rgb(frame_of(p->get_future())), {0, 0, 0.75}, name);
   }
+  // Another opacity of a mesh on the GPU is no new upload: the same shape and colour.
+  const std::uint64_t uploads = svc.time_geometry_uploads();
+  for (const float opacity : {0.3f, 1.0f, 0.7f}) {
+    frame::TimeGeometryKey again;
+    again.surfaces = {8};
+    again.opacity = opacity;
+    auto q = promise();
+    svc.submit(1, geometry_job(again, renderer::RenderMethod::kSlicing, q));
+    const auto h = hue(8);
+    expect_rgb(centre_rgb(frame_of(q->get_future())), {opacity * h[0], opacity * h[1], opacity * h[2]}, "opacity");
+  }
+  EXPECT_EQ(svc.time_geometry_uploads(), uploads);
   // A closed volume (surfaces 2 to 4) in green: built once on the builder thread, and a
   // stencil-clipped frame of the same volume takes it from the cache.
   EXPECT_EQ(svc.clip_volumes_built(), 0u);

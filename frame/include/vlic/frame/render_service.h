@@ -70,6 +70,9 @@ class RenderService final : public RenderBackend {
   [[nodiscard]] std::uint64_t clip_volumes_built() const;
   /// Arrow plots built and uploaded so far: once per plane, whatever its phase.
   [[nodiscard]] std::uint64_t arrow_plots_built() const { return arrow_builds_.load(std::memory_order_relaxed); }
+  /// Time geometry meshes uploaded so far (one per shape and colour while it stays cached,
+  /// whatever its opacity).
+  [[nodiscard]] std::uint64_t time_geometry_uploads() const { return time_uploads_.load(std::memory_order_relaxed); }
 
  private:
   static constexpr SessionId kPreloadSession = 0;  // preload's and render_now's jobs (sessions count from 1)
@@ -129,6 +132,7 @@ class RenderService final : public RenderBackend {
   std::uint64_t clip_clock_ = 0;                                                   // under mutex_
   std::uint64_t clip_builds_ = 0;                                                  // under mutex_
   std::atomic<std::uint64_t> arrow_builds_{0};  // the render thread's GpuScenes::arrow_builds()
+  std::atomic<std::uint64_t> time_uploads_{0};  // the render thread's GpuScenes::time_geometry_uploads()
   // The cached mesh of `job`'s closed time volume `key` (null: none), marked used. Call
   // with mutex_ held.
   std::shared_ptr<const flow::TriMesh> cached_clip(const RenderJob& job, const ClipVolumeKey& key);
