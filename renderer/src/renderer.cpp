@@ -228,6 +228,7 @@ void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const V
 
 long VolumeRenderer::list_fragments(std::span<const GpuMesh* const> translucent, const ViewState& view,
                                     const FrameMatrices& m) {
+  check_gl("the opaque meshes");  // so that an error of theirs is not blamed on the lists
   const int w = view.width, h = view.height;
   if (!list_heads_ || heads_w_ != w || heads_h_ != h) {
     list_heads_.reset();
@@ -239,7 +240,7 @@ long VolumeRenderer::list_fragments(std::span<const GpuMesh* const> translucent,
   }
   if (!list_counter_) {
     list_counter_ = GlBuffer::create();
-    glNamedBufferStorage(list_counter_.id(), sizeof(GLuint), nullptr, GL_DYNAMIC_STORAGE_BIT | GL_MAP_READ_BIT);
+    glNamedBufferStorage(list_counter_.id(), 2 * sizeof(GLuint), nullptr, GL_DYNAMIC_STORAGE_BIT | GL_MAP_READ_BIT);
   }
   // Room for a fragment a pixel to start with; a frame with more grows it to fit, up to
   // kMaxListNodes (beyond, a frame's fragments past that many are not drawn).
@@ -248,7 +249,7 @@ long VolumeRenderer::list_fragments(std::span<const GpuMesh* const> translucent,
   std::size_t want = std::min(std::max(list_capacity_, pixels), kMaxListNodes);
   const GlProgram& p = list_program_;
   const glm::mat4 mvp(m.projection * m.view);
-  GLuint count = 0;
+  std::size_t count = 0;  // fragments listed and dropped
   for (int attempt = 0; attempt < 2; ++attempt) {
     if (want > list_capacity_) {
       list_nodes_.reset();
@@ -258,9 +259,12 @@ long VolumeRenderer::list_fragments(std::span<const GpuMesh* const> translucent,
       check_gl("translucent fragment lists");
       list_capacity_ = want;
     }
-    const GLuint empty = 0xFFFFFFFFu, zero = 0;
+    // The last pass's (or frame's) image and buffer accesses end before the clears.
+    glMemoryBarrier(GL_TEXTURE_UPDATE_BARRIER_BIT | GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_SHADER_STORAGE_BARRIER_BIT |
+                    GL_ATOMIC_COUNTER_BARRIER_BIT | GL_BUFFER_UPDATE_BARRIER_BIT);
+    const GLuint empty = 0xFFFFFFFFu, zero[2] = {0, 0};
     glClearTexImage(list_heads_.id(), 0, GL_RED_INTEGER, GL_UNSIGNED_INT, &empty);
-    glNamedBufferSubData(list_counter_.id(), 0, sizeof zero, &zero);
+    glNamedBufferSubData(list_counter_.id(), 0, sizeof zero, zero);
     glUseProgram(p.id());
     glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
     set3(p, "u_eye", view.camera.eye);
@@ -288,16 +292,18 @@ long VolumeRenderer::list_fragments(std::span<const GpuMesh* const> translucent,
     glBindVertexArray(0);
     glMemoryBarrier(GL_ATOMIC_COUNTER_BARRIER_BIT | GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_SHADER_STORAGE_BARRIER_BIT |
                     GL_BUFFER_UPDATE_BARRIER_BIT);
-    glGetNamedBufferSubData(list_counter_.id(), 0, sizeof count, &count);
+    GLuint counters[2] = {0, 0};  // nodes taken (a few past the capacity: not written), dropped
+    glGetNamedBufferSubData(list_counter_.id(), 0, sizeof counters, counters);
+    count = std::min<std::size_t>(counters[0], list_capacity_) + counters[1];
     if (count <= list_capacity_) break;
     // More fragments than nodes: those past the end were dropped. Grow (a quarter more
     // than needed, so that a slowly turning view does not grow it every frame) and draw
     // the lists again.
-    if (attempt == 0) want = std::min(static_cast<std::size_t>(count) + count / 4, kMaxListNodes);
+    if (attempt == 0) want = std::min(count + count / 4, kMaxListNodes);
     if (want <= list_capacity_) break;  // at the cap: what fits is drawn
   }
   check_gl("translucent fragment lists");
-  stats_.translucent_fragments = std::min<long>(count, static_cast<long>(list_capacity_));
+  stats_.translucent_fragments = static_cast<long>(std::min(count, list_capacity_));
   return stats_.translucent_fragments;
 }
 

@@ -449,7 +449,13 @@ TEST_P(Methods, TranslucentMeshesCompositeAtTheirDepthInTheVolume) {
     st_view.geometry_clip = renderer::ViewState::GeometryClip{};
     st_view.geometry_clip->method = renderer::ViewState::GeometryClipMethod::kStencil;
     const renderer::GpuMesh* one[] = {&mid};
-    EXPECT_THROW((void)r_->render(vol_, st_view, one, &mid), renderer::RendererError);
+    try {
+      (void)r_->render(vol_, st_view, one, &mid);
+      ADD_FAILURE() << "translucent meshes with stencil clipping were drawn";
+    } catch (const renderer::RendererError& refused) {
+      EXPECT_NE(std::string(refused.what()).find("translucent meshes and stencil clipping"), std::string::npos)
+          << refused.what();
+    }
   }
 }
 

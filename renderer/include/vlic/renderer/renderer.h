@@ -228,8 +228,9 @@ class VolumeRenderer {
   /// and lacks (subsets for the animation, arrival times for texture clipping, the aux
   /// volume for aux_range or fusion; stencil clipping without slicing or without
   /// `clip_mesh`; translucent meshes with stencil clipping). Throws RendererError too when
-  /// the target cannot be allocated, and for a
-  /// GL error, after the read-back. check_camera_for_volume() is not applied. `clip_mesh`
+  /// the target cannot be allocated, and for a GL error: after the read-back, or, with
+  /// translucent meshes in ray casting, at their fragment lists (naming the opaque meshes
+  /// for an error before them). check_camera_for_volume() is not applied. `clip_mesh`
   /// is the closed mesh of stencil clipping (view.geometry_clip with kStencil); it is drawn
   /// into the stencil buffer only.
   [[nodiscard]] Image render(const GpuVolume& vol, const ViewState& view, std::span<const GpuMesh* const> meshes = {},
@@ -312,7 +313,8 @@ class VolumeRenderer {
   GlProgram list_program_{NoCreate};
   // Translucent fragments in per-pixel linked lists, made on first use: the head of each
   // pixel's list (R32UI at the target's size, ~0u: empty), the nodes (uvec4: next,
-  // premultiplied RGBA8, depth, 0) and their counter (an atomic counter buffer).
+  // premultiplied RGBA8, depth, 0) and their counters (an atomic counter buffer: nodes
+  // taken, fragments dropped for want of one).
   GlTexture list_heads_{NoCreate};
   GlBuffer list_nodes_{NoCreate};
   GlBuffer list_counter_{NoCreate};
