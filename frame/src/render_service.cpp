@@ -271,6 +271,11 @@ void RenderService::build_loop() {
     } else if (needs_build(b.job)) {
       try {
         for (const auto& [key, slot] : volume_slots(b.job)) {
+          {
+            // The other slot of this job may have just built the same volume.
+            std::lock_guard lock(mutex_);
+            if (!*slot) *slot = cached_clip(b.job, key);
+          }
           if (*slot) continue;
           if (opt_.before_clip_build) opt_.before_clip_build();
           auto mesh = build_clip_mesh(*b.job.scene->bundle, key);

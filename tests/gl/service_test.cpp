@@ -357,4 +357,13 @@ TEST(GlRenderService, TimeGeometryShowsSurfacesInTheirHueAndVolumesFromTheClipCa
   svc.submit(2, clip_job(2, p));
   (void)frame_of(p->get_future());
   EXPECT_EQ(svc.clip_volumes_built(), 1u);
+  // One job that clips by a volume and shows the same one builds it once.
+  frame::TimeGeometryKey shown;
+  shown.volume = frame::ClipVolumeKey{5, 2, false};
+  p = promise();
+  frame::RenderJob both = clip_job(5, p);
+  both.time_geometry = shown;
+  svc.submit(3, std::move(both));
+  (void)frame_of(p->get_future());
+  EXPECT_EQ(svc.clip_volumes_built(), 2u);
 }
