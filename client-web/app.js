@@ -633,6 +633,8 @@ function setScene(info, reset) {
   hook.sceneInfo = info;
   app.sceneInfo = info;
   app.box = cam.sceneBox(info);
+  // A reconnect keeps the view, but the scene may have been baked again with other surfaces.
+  state.timeVolumes = info.time_volumes || 0;
   if (reset) {
     // Render settings are the client's own and outlive a scene; the rest starts again.
     const keep = { sizeChoice: state.sizeChoice || 'fit', method: state.method || 'raycast', spacing: state.spacing || 1 };

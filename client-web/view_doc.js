@@ -198,11 +198,15 @@ export function applyViewDoc(s, doc, presets) {
     if (Number.isInteger(tg.volume)) t.volume = tg.volume;
     if (Number.isInteger(tg.width)) t.width = tg.width;
     if (tg.join === 'box' || tg.join === 'surfaces') t.join = tg.join;
-    // A list is read back as its step (this viewer shows every k-th surface).
-    if (Array.isArray(tg.surfaces) && tg.surfaces.length > 1 && tg.surfaces.every(Number.isInteger)) {
-      t.every = Math.max(1, tg.surfaces[1] - tg.surfaces[0]);
-    } else if (Array.isArray(tg.surfaces) && tg.surfaces.length) {
-      problems.push('view.time_geometry.surfaces: this viewer shows every k-th surface; showing all');
+    // A list is read back as its step (this viewer shows every k-th surface from the seed,
+    // and the last): one of another form is refused with a problem, showing them all.
+    const list = tg.surfaces;
+    if (Array.isArray(list) && list.length) {
+      const step = list.length > 1 ? list[1] - list[0] : 0;
+      const regular = step >= 1 && list.every(Number.isInteger) && list[0] === 0 &&
+        list.every((k, i) => i === 0 || k - list[i - 1] === step || (i === list.length - 1 && k - list[i - 1] < step && k > list[i - 1]));
+      if (regular) t.every = step;
+      else problems.push('view.time_geometry.surfaces: this viewer shows every k-th surface from the seed; showing all');
     }
     if (Array.isArray(tg.color)) problems.push('view.time_geometry.color: this viewer colours surfaces by time');
   }

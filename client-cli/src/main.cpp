@@ -147,6 +147,7 @@ protocol::TimeGeometryCmd parse_time_geometry(const std::string& s, const std::s
   if (p.empty()) throw std::invalid_argument(form);
   if (p[0] == "off") {
     if (p.size() != 1) throw std::invalid_argument(form);
+    if (!color.empty()) throw std::invalid_argument("--time-color has nothing to colour with --time-geometry off");
     g.enabled = false;
     return g;
   }
