@@ -119,9 +119,12 @@ FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
   if (!std::filesystem::exists(s.field.file, ec)) fail(s, "no such file");
   FieldSource out;
   try {
-    const auto grids = internal::read_vdb_file(s.field.file);
+    const auto grids = internal::read_vdb_file(s.field.file, kMaxFieldFileBytes);
     const openvdb::GridBase::Ptr base = internal::find_grid(*grids, s.field.grid);
     if (!base) fail(s, "no grid named \"" + s.field.grid + "\" (grids: " + internal::grid_names(*grids) + ")");
+    // The type before anything of the resolution's size is allocated.
+    const bool vec3 = openvdb::gridPtrCast<openvdb::Vec3SGrid>(base) || openvdb::gridPtrCast<openvdb::Vec3DGrid>(base);
+    if (!vec3) fail(s, "grid \"" + s.field.grid + "\" is " + base->valueType() + ", expected vec3s or vec3d");
     if (base->activeVoxelCount() > flow::kMaxTotalVoxels) {
       fail(s, "grid \"" + s.field.grid + "\" has " + std::to_string(base->activeVoxelCount()) +
                   " active voxels, over the limit");
@@ -153,10 +156,8 @@ FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
     out.mask = flow::ByteVolume(s.resolution, 1);
     if (auto g = openvdb::gridPtrCast<openvdb::Vec3SGrid>(base)) {
       resample_vector(*g, s, out);
-    } else if (auto gd = openvdb::gridPtrCast<openvdb::Vec3DGrid>(base)) {
-      resample_vector(*gd, s, out);
     } else {
-      fail(s, "grid \"" + s.field.grid + "\" is " + base->valueType() + ", expected vec3s or vec3d");
+      resample_vector(*openvdb::gridPtrCast<openvdb::Vec3DGrid>(base), s, out);
     }
     if (voi) resample_mask(*voi, out);
     if (scalar) out.voi_scalar = resample_scalar(*scalar, s, out);

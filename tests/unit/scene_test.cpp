@@ -486,5 +486,20 @@ TEST(VdbField, BadFilesGiveClearErrorsQuickly) {
   std::ofstream(dir / "junk.vdb") << "this is not a vdb file at all";
   e = bake_error(scene_for("junk.vdb", "V"), dir);
   EXPECT_NE(e.find("junk.vdb"), std::string::npos) << e;
+  // A file past the limit (sparse: no disk taken) is refused by the bake hash before it
+  // reads a byte, with the limit the load itself applies.
+  std::ofstream(dir / "huge.vdb") << "x";
+  fs::resize_file(dir / "huge.vdb", scene::kMaxFieldFileBytes + 1);
+  const auto huge = scene::parse_scene(scene_for("huge.vdb", "V"), "test", dir);
+  const scene::FieldDigestStats before = scene::field_digest_stats();
+  try {
+    (void)scene::bake_hash(huge);
+    ADD_FAILURE() << "a field file past the limit was hashed";
+  } catch (const scene::SceneError& err) {
+    EXPECT_NE(std::string(err.what()).find("is larger than 2 GiB"), std::string::npos) << err.what();
+  }
+  EXPECT_EQ(scene::field_digest_stats().reads, before.reads);
+  e = bake_error(scene_for("huge.vdb", "V"), dir);
+  EXPECT_NE(e.find("huge.vdb"), std::string::npos) << e;
   fs::remove_all(dir);
 }

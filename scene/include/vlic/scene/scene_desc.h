@@ -128,9 +128,9 @@ struct SceneDesc {
 
 /// Limits on scene files, checked before anything is allocated.
 inline constexpr std::size_t kMaxSceneFileBytes = 1 << 20;
-/// A VDB field file larger than this is refused by bake_hash (which reads every byte of
-/// it); load_field (read_vdb_file's default) already refuses one over 2 GiB.
-inline constexpr std::uintmax_t kMaxFieldFileBytes = std::uintmax_t{64} << 30;
+/// A VDB field file larger than this is refused, by bake_hash (which reads every byte of
+/// it) before any byte is read, and by load_field (the limit of its read_vdb_file).
+inline constexpr std::uintmax_t kMaxFieldFileBytes = std::uintmax_t{2} << 30;
 
 /// Parses scene JSON text; relative paths resolve against `base_dir`. Throws SceneError naming the
 /// JSON path and what is wrong (`"lic.step_voxels: must be in (0, 4]"`). Unknown keys are rejected.
