@@ -181,16 +181,31 @@ void write_bundle(const Bundle& b, const fs::path& dir) {
   {
     std::ofstream out(tmp / kManifest);
     out << m.dump(2) << '\n';
-    if (!out) throw SceneError((tmp / kManifest).string() + ": cannot write");
+    out.close();
+    if (!out) {
+      fs::remove_all(tmp, ec);
+      throw SceneError((tmp / kManifest).string() + ": cannot write");
+    }
   }
-  fs::remove_all(dir, ec);
+  // An old bundle of the same name (an unreadable one being rebuilt) moves aside first and
+  // goes only once the new one is in place: if the rename fails, it comes back.
+  const fs::path old = dir.parent_path() / (dir.filename().string() + ".old-" + std::to_string(::getpid()));
+  fs::remove_all(old, ec);
+  const bool had_old = fs::exists(dir, ec) && (fs::rename(dir, old, ec), !ec);
   fs::create_directories(dir.parent_path(), ec);
   fs::rename(tmp, dir, ec);
   if (ec) {
+    const std::string why = ec.message();
+    fs::remove_all(tmp, ec);
     // Another process may have written the same bundle meanwhile: theirs is as good.
-    fs::remove_all(tmp);
-    if (!fs::exists(dir / kManifest)) throw SceneError(dir.string() + ": cannot write bundle: " + ec.message());
+    if (fs::exists(dir / kManifest)) {
+      if (had_old) fs::remove_all(old, ec);
+      return;
+    }
+    if (had_old) fs::rename(old, dir, ec);
+    throw SceneError(dir.string() + ": cannot write bundle: " + why);
   }
+  if (had_old) fs::remove_all(old, ec);
 }
 
 namespace internal {
@@ -300,7 +315,10 @@ std::vector<fs::path> remove_orphaned_partials(const fs::path& cache_root) {
   std::error_code ec;
   for (fs::directory_iterator it(cache_root, ec), end; !ec && it != end; it.increment(ec)) {
     const std::string name = it->path().filename().string();
-    const auto at = name.rfind(".tmp-");
+    // A new bundle being written (.tmp-PID), or an old one moved aside while the new one
+    // took its place (.old-PID).
+    auto at = name.rfind(".tmp-");
+    if (at == std::string::npos) at = name.rfind(".old-");
     if (at == std::string::npos || at + 5 >= name.size()) continue;
     const std::string digits = name.substr(at + 5);
     if (digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) continue;

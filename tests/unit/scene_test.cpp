@@ -148,10 +148,13 @@ TEST(Bundle, OrphanedPartialsGoAndARebakeSaysWhy) {
   const fs::path dead = cache / ("tiny-0123.tmp-" + std::to_string(child));
   const fs::path mine = cache / ("tiny-0123.tmp-" + std::to_string(::getpid()));
   const fs::path init = cache / "tiny-0123.tmp-1";  // pid 1 always runs
-  for (const auto& p : {dead, mine, init}) fs::create_directories(p / "inner");
-  const auto removed = scene::remove_orphaned_partials(cache);
-  ASSERT_EQ(removed.size(), 1u);
-  EXPECT_EQ(removed[0], dead);
+  const fs::path dead_old = cache / ("tiny-0123.old-" + std::to_string(child));
+  for (const auto& p : {dead, mine, init, dead_old}) fs::create_directories(p / "inner");
+  auto removed = scene::remove_orphaned_partials(cache);
+  std::sort(removed.begin(), removed.end());
+  ASSERT_EQ(removed.size(), 2u);
+  EXPECT_EQ(removed[0], dead_old);
+  EXPECT_EQ(removed[1], dead);
   EXPECT_FALSE(fs::exists(dead));
   EXPECT_TRUE(fs::exists(mine));
   EXPECT_TRUE(fs::exists(init));
@@ -166,6 +169,17 @@ TEST(Bundle, OrphanedPartialsGoAndARebakeSaysWhy) {
   (void)scene::load_or_bake(s, cache, {}, &baked, nullptr, &why);
   EXPECT_TRUE(baked);
   EXPECT_NE(why.find("manifest"), std::string::npos) << why;
+  // The rebuilt bundle took the corrupt one's place: it loads, and nothing of the swap
+  // (the new one's .tmp-, the old one's .old-) is left beside it.
+  (void)scene::load_or_bake(s, cache, {}, &baked, nullptr, &why);
+  EXPECT_FALSE(baked);
+  for (const auto& e : fs::directory_iterator(cache)) {
+    if (e.path() == mine || e.path() == init) continue;  // the partials made above
+    const std::string n = e.path().filename().string();
+    EXPECT_TRUE(n.find(".tmp-" + std::to_string(::getpid())) == std::string::npos &&
+                n.find(".old-") == std::string::npos)
+        << n;
+  }
   fs::remove_all(dir);
 }
 

@@ -101,8 +101,9 @@ void write_bundle(const Bundle& b, const std::filesystem::path& dir);
                                   flow::VectorVolume* field_out = nullptr, std::string* rebaked_why = nullptr);
 
 /// Removes the partial bundles (`NAME-HASH.tmp-PID`, written before the rename that
-/// commits a bundle) under `cache_root` whose process no longer runs: a kill -9 between
-/// the write and the rename left them for ever. Returns the folders removed.
+/// commits a bundle) and the old bundles moved aside for a new one (`NAME-HASH.old-PID`)
+/// under `cache_root` whose process no longer runs: a kill -9 between the write and the
+/// renames left them for ever. Returns the folders removed.
 std::vector<std::filesystem::path> remove_orphaned_partials(const std::filesystem::path& cache_root);
 
 }  // namespace vlic::scene
