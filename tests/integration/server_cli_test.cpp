@@ -474,9 +474,26 @@ TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
   };
   ASSERT_EQ(geometry_frame({"--time-geometry", "surfaces,0.6,1"}, dir_ / "s1.png"), 0) << log;
   EXPECT_EQ(bytes_of(dir_ / "s1.png"), surfaces[1]);
-  ASSERT_EQ(geometry_frame({"--time-geometry", "volume,1,0,2", "--time-color", "0.2,0.9,0.3"}, dir_ / "v.png"), 0)
+  ASSERT_EQ(
+      geometry_frame({"--time-geometry", "volume,1,0,2", "--time-color", "0.2,0.9,0.3", "--preset", "semi-transparent"},
+                     dir_ / "v.png"),
+      0)
       << log;
-  EXPECT_NE(bytes_of(dir_ / "v.png"), surfaces[0]);
+  ASSERT_EQ(geometry_frame({"--preset", "semi-transparent"}, dir_ / "plain.png"), 0) << log;
+  // The volume shows in its colour through the semi-transparent table: green pixels (the
+  // LIC is grey) where none were.
+  auto green_pixels = [](const fs::path& f) {
+    auto in = OIIO::ImageInput::open(f.string());
+    if (!in) return -1L;
+    const int n = in->spec().nchannels;
+    std::vector<std::uint8_t> px(static_cast<std::size_t>(in->spec().width) * in->spec().height * n);
+    if (!in->read_image(0, 0, 0, n, OIIO::TypeDesc::UINT8, px.data())) return -1L;
+    long green = 0;
+    for (std::size_t i = 0; i + 2 < px.size(); i += n) green += px[i + 1] > px[i] + 60 && px[i + 1] > px[i + 2] + 60;
+    return green;
+  };
+  EXPECT_GT(green_pixels(dir_ / "v.png"), 64 * 48 / 100);  // 73 here: the volume lies inside the LIC
+  EXPECT_EQ(green_pixels(dir_ / "plain.png"), 0);
   EXPECT_EQ(geometry_frame({"--time-geometry", "surfaces,1,99"}, dir_ / "bad.png"), 4) << log;
   EXPECT_NE(log.find("time_geometry.surfaces[0]"), std::string::npos) << log;
   EXPECT_EQ(geometry_frame({"--time-geometry", "cones"}, dir_ / "bad.png"), 1) << log;
