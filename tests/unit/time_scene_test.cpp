@@ -270,6 +270,9 @@ TEST(TimeSceneDesc, HashUnchangedWithoutTheSectionAndChangedByEveryField) {
       scene::parse_scene(R"({"name":"tiny","resolution":[12,10,8],"lic":{"length_voxels":3,"step_voxels":0.5}})");
   EXPECT_EQ(scene::bake_hash(tiny), "91eeaa0c874f516f");
   EXPECT_EQ(scene::bake_hash(scene::load_scene_file(scenes_dir() / "cavity.json")), "ff8cf374737f4aa0");
+  // And a scene with the section, pinned as it is now: its bundles in users' caches stay
+  // valid while this holds (a change to the bake's output must bump kBakeFormat and this).
+  EXPECT_EQ(scene::bake_hash(scene::load_scene_file(scenes_dir() / "cavity-animated.json")), "84cb4bc39b19ce88");
 
   const std::string base = R"("seed":{"shape":"rectangle","centre":[0.2,0.5,0.5],"normal":[1,0,0],
       "u_axis":[0,1,0],"extent":[0.8,0.8],"resolution":[8,8]},"dt":0.05,"steps":8)";
