@@ -11,6 +11,7 @@
 #include "vlic/flow/time_surface.h"
 #include "vlic/frame/aux_volume.h"
 #include "vlic/frame/time_geometry.h"
+#include "vlic/renderer/malloc_pages.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
@@ -366,6 +367,9 @@ std::string geometry_section(renderer::VolumeRenderer& r, const scene::Bundle& b
 }  // namespace
 
 int main(int argc, char** argv) {
+  // As vlic-server does: llvmpipe's buffers in huge pages (renderer/malloc_pages.h), so that a
+  // run by hand measures what bench/run.sh does.
+  renderer::restart_with_huge_page_malloc(argv);
   CLI::App app{"vlic animation benchmark (the paper's Table 1)"};
   std::string cache = "build/bundles";
   int frames = 15;
@@ -409,12 +413,13 @@ int main(int argc, char** argv) {
       "(%s, Mesa llvmpipe). The paper's figures are from an SGI Octane MXE. The clip volume is the region the "
       "time surfaces sweep between surfaces 6 and 8 (kept: the fraction of voxels inside it).\n\n",
       frames, bench::cpu_model().c_str());
-  // bench/run.sh runs every program with malloc in huge pages; a run by hand may not.
+  // The program starts itself again with malloc in huge pages, unless VLIC_MALLOC_AS_IS
+  // (or a GLIBC_TUNABLES of the caller's choosing) says otherwise.
   const char* tunables = std::getenv("GLIBC_TUNABLES");
-  if (!tunables || !std::strstr(tunables, "glibc.malloc.hugetlb=")) {
+  if (!tunables || !std::strstr(tunables, "glibc.malloc.hugetlb=1")) {
     std::printf(
-        "This run's malloc did not use transparent huge pages (no `glibc.malloc.hugetlb` in GLIBC_TUNABLES, "
-        "which bench/run.sh sets): its stencil rows can be several times slower, and vary from run to run "
+        "This run's malloc did not use transparent huge pages (VLIC_MALLOC_AS_IS set, or GLIBC_TUNABLES without "
+        "`glibc.malloc.hugetlb=1`): its stencil rows can be several times slower, and vary from run to run "
         "(bench/README.md).\n\n");
   }
   std::printf("| data set | variant | triangles | kept | fps | × unclipped slicer | paper fps |\n");

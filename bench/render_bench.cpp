@@ -7,6 +7,7 @@
 // it into docs/performance.md.
 #include "timing.h"
 #include "vlic/frame/image_encode.h"
+#include "vlic/renderer/malloc_pages.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
@@ -538,6 +539,9 @@ void print_markdown(const renderer::EglContext& ctx, const scene::SceneDesc& bas
 }  // namespace
 
 int main(int argc, char** argv) {
+  // As vlic-server does: llvmpipe's buffers in huge pages (renderer/malloc_pages.h), so that a
+  // run by hand measures what bench/run.sh does.
+  renderer::restart_with_huge_page_malloc(argv);
   Options opt;
   if (const auto code = parse_options(argc, argv, opt)) return *code;
   std::filesystem::create_directories(opt.work);

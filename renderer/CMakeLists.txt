@@ -8,6 +8,7 @@ vlic_embed(${shader_source} ${PROJECT_SOURCE_DIR}/cmake/EmbedShaders.cmake
 
 vlic_module(renderer
   src/gl_object.cpp
+  src/malloc_pages.cpp
   src/egl_context.cpp
   src/view_state.cpp
   src/transfer_function.cpp

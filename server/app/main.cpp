@@ -7,6 +7,7 @@
 #include "vlic/frame/render_service.h"
 #include "vlic/frame/view_doc.h"
 #include "vlic/protocol/codec.h"
+#include "vlic/renderer/malloc_pages.h"
 #include "vlic/renderer/renderer.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/scene_desc.h"
@@ -37,34 +38,6 @@ namespace fs = std::filesystem;
 using namespace vlic;
 
 namespace {
-
-// Mesa's llvmpipe takes its render targets, stencil buffers and textures from malloc.
-// In 4 KiB pages their speed here switched between two modes from run to run (stencil
-// clipping of a 128^3 volume 1x or 3.5x the unclipped slicer); with glibc's malloc
-// asking for transparent huge pages (the tunable below, glibc >= 2.35; the kernel's THP
-// mode "madvise" is enough) it stays in the fast one. A tunable is read at start-up only,
-// so the process starts itself again once with it set. VLIC_MALLOC_AS_IS set to anything
-// non-empty turns this off (also needed under valgrind, whose children are not traced by
-// default).
-void restart_with_huge_page_malloc(char** argv) {
-  constexpr const char* kTunable = "glibc.malloc.hugetlb=1";
-  if (const char* off = std::getenv("VLIC_MALLOC_AS_IS"); off && *off) return;
-  const char* cur = std::getenv("GLIBC_TUNABLES");
-  const bool had = cur != nullptr;
-  const std::string now = had ? cur : "";                              // a copy: setenv may invalidate cur
-  if (now.find("glibc.malloc.hugetlb=") != std::string::npos) return;  // set (or chosen) already
-  const std::string next = now.empty() ? kTunable : now + ":" + kTunable;
-  if (::setenv("GLIBC_TUNABLES", next.c_str(), 1) != 0) return;
-  ::setenv("VLIC_MALLOC_AS_IS", "1", 1);  // never a second restart, whatever glibc makes of it
-  ::execv("/proc/self/exe", argv);
-  // execv returned: carry on as we are, with the environment as it was.
-  if (had) {
-    ::setenv("GLIBC_TUNABLES", now.c_str(), 1);
-  } else {
-    ::unsetenv("GLIBC_TUNABLES");
-  }
-  ::unsetenv("VLIC_MALLOC_AS_IS");
-}
 
 fs::path default_cache_dir() {
   if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return fs::path(x) / "vlic";
@@ -434,7 +407,7 @@ int cmd_serve(const ServeArgs& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  restart_with_huge_page_malloc(argv);
+  renderer::restart_with_huge_page_malloc(argv);
   auto logger = spdlog::stderr_color_mt("vlic-server");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");

@@ -4,6 +4,7 @@
 #include "vlic/renderer/cpu_reference.h"
 #include "vlic/renderer/gl_object.h"
 #include "vlic/renderer/internal/frame.h"
+#include "vlic/renderer/malloc_pages.h"
 #include "vlic/renderer/slice_geometry.h"
 #include "vlic/renderer/transfer_function.h"
 
@@ -11,6 +12,10 @@
 
 #include <glm/geometric.hpp>
 #include <glm/trigonometric.hpp>
+
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -504,4 +509,56 @@ TEST(CpuReference, UniformSlabHasTheClosedFormColour) {
   EXPECT_NEAR(img.rgb[4 * 9 + 4].g, 0.0, 1e-12);
   const ImageError e = compare(to_image(img), img);
   EXPECT_LT(e.max_abs, 0.5 / 255 + 1e-9);
+}
+
+// restart_with_huge_page_malloc, run in fresh copies of this test program (one thread, so
+// setenv and execv are safe): stage "call" calls it and exits 7 if it returned; stage
+// "restarted" (what execv started) exits 0 when its environment is the expected one.
+namespace {
+constexpr const char* kMallocTest = "MallocPages.RestartsOnceWithTheTunableUnlessTold";
+
+int run_stage(const std::vector<std::string>& env) {
+  std::vector<std::string> args = {"/proc/self/exe", std::string("--gtest_filter=") + kMallocTest};
+  std::vector<char*> argv, envp;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  std::vector<std::string> e = env;
+  for (auto& x : e) envp.push_back(x.data());
+  envp.push_back(nullptr);
+  pid_t pid = 0;
+  if (::posix_spawn(&pid, "/proc/self/exe", nullptr, nullptr, argv.data(), envp.data()) != 0) return -1;
+  int status = 0;
+  if (::waitpid(pid, &status, 0) != pid || !WIFEXITED(status)) return -1;
+  return WEXITSTATUS(status);
+}
+}  // namespace
+
+TEST(MallocPages, RestartsOnceWithTheTunableUnlessTold) {
+  if (const char* stage = std::getenv("VLIC_TEST_MALLOC_STAGE"); stage && *stage) {
+    const std::string st = stage;
+    if (st == "call") {
+      ::setenv("VLIC_TEST_MALLOC_STAGE", "restarted", 1);
+      std::vector<std::string> args = {"/proc/self/exe", std::string("--gtest_filter=") + kMallocTest};
+      std::vector<char*> argv;
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      vlic::renderer::restart_with_huge_page_malloc(argv.data());
+      std::_Exit(7);  // no restart
+    }
+    const char* want = std::getenv("VLIC_TEST_MALLOC_WANT");
+    const char* got = std::getenv("GLIBC_TUNABLES");
+    const char* as_is = std::getenv("VLIC_MALLOC_AS_IS");
+    const bool ok = want && got && std::string(got) == want && as_is && std::string(as_is) == "1";
+    std::_Exit(ok ? 0 : 3);
+  }
+  const std::string call = "VLIC_TEST_MALLOC_STAGE=call";
+  // No tunables: restarted with the one tunable.
+  EXPECT_EQ(run_stage({call, "VLIC_TEST_MALLOC_WANT=glibc.malloc.hugetlb=1"}), 0);
+  // Others of the caller's: kept, the tunable after them.
+  EXPECT_EQ(run_stage({call, "GLIBC_TUNABLES=glibc.malloc.tcache_count=8",
+                       "VLIC_TEST_MALLOC_WANT=glibc.malloc.tcache_count=8:glibc.malloc.hugetlb=1"}),
+            0);
+  // The caller's own choice of it, or VLIC_MALLOC_AS_IS: no restart.
+  EXPECT_EQ(run_stage({call, "GLIBC_TUNABLES=glibc.malloc.hugetlb=0"}), 7);
+  EXPECT_EQ(run_stage({call, "VLIC_MALLOC_AS_IS=1"}), 7);
 }
