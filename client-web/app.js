@@ -54,7 +54,8 @@ function defaults(info, fps = 8) {
     surface: { enabled: false },
     clipGeometry: { enabled: false, method: 'texture', keep: 'inside', volume: 0, width: 1, join: 'surfaces' },
     timeVolumes: info.time_volumes || 0,
-    timeGeometry: { enabled: false, show: 'surfaces', every: 1, opacity: 1, volume: 0, width: 1, join: 'surfaces' },
+    timeGeometry: { enabled: false, show: 'surfaces', every: 1, opacity: 1, volume: 0, width: 1, join: 'surfaces',
+      color: null },  // color: [r, g, b] in [0, 1], or null: each surface by its time
     animation: { mode: 'off', style: 'colour', frame: 0, fps, playing: false },
   };
 }

@@ -400,6 +400,16 @@ export class Panels {
         if (interactive) this.app.change(['time_geometry'], 'interactive'); else sendTg();
       }
     });
+    $('tg-colouring').addEventListener('change', (e) => {
+      tg().color = e.target.value === 'one' ? fromHex($('tg-colour').value) : null;
+      this.syncTimeGeometry();
+      if (tg().enabled) sendTg();
+    });
+    $('tg-colour').addEventListener('change', (e) => {
+      if (!tg().color) return;  // by time: the colour waits until "one colour" is chosen
+      tg().color = fromHex(e.target.value);
+      if (tg().enabled) sendTg();
+    });
     tgSlide('tg-every', 'every');
     tgSlide('tg-volume', 'volume');
     tgSlide('tg-width', 'width');
@@ -427,6 +437,9 @@ export class Panels {
     $('tg-width-out').textContent = String(g.width);
     $('tg-opacity').value = String(g.opacity);
     $('tg-opacity-out').textContent = String(g.opacity);
+    $('tg-colouring').value = g.color ? 'one' : 'time';
+    if (g.color) $('tg-colour').value = toHex(g.color);
+    $('tg-colour').disabled = !g.color;
   }
 
   syncAnimation() {

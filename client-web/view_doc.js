@@ -86,6 +86,7 @@ export const build = {
     const g = s.timeGeometry;
     if (!g.enabled) return { enabled: false };
     const m = { show: g.show, opacity: r4(clamp(g.opacity, 0.05, 1)) };
+    if (g.color) m.color = g.color.map((c) => r4(clamp(c, 0, 1)));
     if (g.show === 'volume') {
       Object.assign(m, { volume: g.volume, width: g.join === 'box' ? 1 : g.width });
       if (g.join === 'box') m.join = 'box';
@@ -208,7 +209,8 @@ export function applyViewDoc(s, doc, presets) {
       if (regular) t.every = step;
       else problems.push('view.time_geometry.surfaces: this viewer shows every k-th surface from the seed; showing all');
     }
-    if (Array.isArray(tg.color)) problems.push('view.time_geometry.color: this viewer colours surfaces by time');
+    if (isVec3(tg.color)) t.color = tg.color.map((c) => clamp(c, 0, 1));
+    else if (tg.color !== undefined) problems.push('view.time_geometry.color: not 3 numbers');
   }
   const an = doc.animation;
   if (an && SERVER_ANIMATIONS.includes(an.mode)) {

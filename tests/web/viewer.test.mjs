@@ -277,6 +277,17 @@ test('time surfaces show as geometry, translucent, and the surfaces animation st
   // The view file carries it, and so does a link.
   const doc = await page.evaluate(() => window.vlic.viewDoc());
   assert.deepEqual(doc.time_geometry, { show: 'surfaces', opacity: 0.5, surfaces: [0, 2, 4, 6, 8] });
+  // One colour instead of the hues: sent as linear RGB, and the image changes.
+  await page.locator('#tg-colour').evaluate((e) => { e.value = '#ff0000'; });
+  await page.selectOption('#tg-colouring', 'one');
+  await settle(page);
+  msg = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'time_geometry').pop());
+  assert.deepEqual(msg.color, [1, 0, 0]);
+  { const f = await changedFraction(half, await captureCanvas(page)); assert.ok(f > 0.01, `one colour: ${f}`); }
+  await page.selectOption('#tg-colouring', 'time');
+  await settle(page);
+  msg = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'time_geometry').pop());
+  assert.equal(msg.color, undefined);
   // The surfaces animation: one surface a frame, every frame another.
   await page.selectOption('#anim-mode', 'surfaces');
   await page.locator('#anim-fps').fill('20');
