@@ -110,13 +110,9 @@ const renderer::GpuMesh& GpuScenes::time_geometry(Scene& g, const LoadedScene& s
       g.time_meshes.erase(std::min_element(g.time_meshes.begin(), g.time_meshes.end(),
                                            [](const auto& x, const auto& y) { return x.second.used < y.second.used; }));
     }
-    renderer::GpuMesh gm = r_.upload_mesh(tm.vertices, tm.indices, /*lit=*/true, /*clipped=*/true);
-    // Kept on the CPU too whatever the opacity now: a later translucent frame of the same
-    // mesh sorts its triangles into slabs.
-    gm.cpu_positions.reserve(tm.vertices.size());
-    for (const renderer::MeshVertex& v : tm.vertices) gm.cpu_positions.push_back(v.position);
-    gm.cpu_indices = tm.indices;
-    it = g.time_meshes.emplace(shape, Scene::ClipMesh{std::move(gm)}).first;
+    it = g.time_meshes
+             .emplace(shape, Scene::ClipMesh{r_.upload_mesh(tm.vertices, tm.indices, /*lit=*/true, /*clipped=*/true)})
+             .first;
     ++time_uploads_;
   }
   it->second.used = ++g.clip_clock;

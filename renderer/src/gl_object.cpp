@@ -41,11 +41,6 @@ unsigned shader(unsigned type) {
 unsigned sampler(unsigned) {
   return create_one<glCreateSamplers>();
 }
-unsigned query(unsigned target) {
-  GLuint id = 0;
-  glCreateQueries(target, 1, &id);
-  return id;
-}
 }  // namespace gl_create
 
 namespace gl_delete {
@@ -72,9 +67,6 @@ void shader(unsigned id) {
 }
 void sampler(unsigned id) {
   glDeleteSamplers(1, &id);
-}
-void query(unsigned id) {
-  glDeleteQueries(1, &id);
 }
 }  // namespace gl_delete
 

@@ -70,6 +70,12 @@ void set_classify_uniforms(const GlProgram& p, const ViewState& view) {
   if (view.fusion_lut) glUniform1i(loc(p, "u_fusion_lut"), 5);
 }
 
+void set_mesh_view_uniforms(const GlProgram& p, const ViewState& view, const glm::mat4& mvp) {
+  glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
+  set3(p, "u_eye", view.camera.eye);
+  set3(p, "u_forward", glm::normalize(view.camera.target - view.camera.eye));
+}
+
 void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes) {
   // Unit normals: the distances the shaders compute are then in world units.
   glm::vec4 u[kMaxClipPlanes];

@@ -6,6 +6,7 @@
 #include "vlic/renderer/internal/gl.h"
 #include "vlic/renderer/view_state.h"
 
+#include <glm/mat4x4.hpp>
 #include <glm/vec3.hpp>
 
 #include <string>
@@ -27,6 +28,9 @@ void set3(const GlProgram& p, const char* name, const glm::dvec3& v);
 /// (1), the aux volume (4) and the fusion table (5), and the aux range. The animation and
 /// the time window are VolumeRenderer::set_animation's.
 void set_classify_uniforms(const GlProgram& p, const ViewState& view);
+/// What the mesh programs (mesh_shade.glsl's users) read alike for every mesh of a frame:
+/// u_mvp, u_eye and u_forward (the view direction, which slicing's slabs cut along).
+void set_mesh_view_uniforms(const GlProgram& p, const ViewState& view, const glm::mat4& mvp);
 /// u_clip: `planes` with unit normals, the unused ones keeping everything; u_clip_count
 /// where the program has it.
 void set_clip_planes(const GlProgram& p, const std::vector<ClipPlane>& planes);

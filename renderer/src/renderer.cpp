@@ -21,7 +21,6 @@ namespace vlic::renderer {
 namespace {
 
 constexpr int kMaxAnimationSegments = 32;  // 2^bits, bits <= 5 (check_view)
-constexpr float kNoSlab = 3.0e38f;         // a slab bound no depth reaches
 
 // The animation texture: the animation table's 256 entries (its segments side by side),
 // then the base table's.
@@ -206,11 +205,8 @@ void VolumeRenderer::set_mesh_uniforms(const GlProgram& p, const GpuMesh& mesh, 
 void VolumeRenderer::draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view,
                                  const FrameMatrices& m) {
   glUseProgram(mesh_program_.id());
-  const glm::mat4 mvp(m.projection * m.view);
-  glUniformMatrix4fv(loc(mesh_program_, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
-  set3(mesh_program_, "u_eye", view.camera.eye);
-  set3(mesh_program_, "u_forward", glm::normalize(view.camera.target - view.camera.eye));
-  glUniform2f(loc(mesh_program_, "u_slab"), -kNoSlab, kNoSlab);
+  set_mesh_view_uniforms(mesh_program_, view, glm::mat4(m.projection * m.view));
+  glUniform2f(loc(mesh_program_, "u_slab"), -kNoSlabDepth, kNoSlabDepth);
   glEnable(GL_DEPTH_TEST);
   glDepthFunc(GL_LESS);
   glDepthMask(GL_TRUE);
@@ -266,9 +262,7 @@ long VolumeRenderer::list_fragments(std::span<const GpuMesh* const> translucent,
     glClearTexImage(list_heads_.id(), 0, GL_RED_INTEGER, GL_UNSIGNED_INT, &empty);
     glNamedBufferSubData(list_counter_.id(), 0, sizeof zero, zero);
     glUseProgram(p.id());
-    glUniformMatrix4fv(loc(p, "u_mvp"), 1, GL_FALSE, glm::value_ptr(mvp));
-    set3(p, "u_eye", view.camera.eye);
-    set3(p, "u_forward", glm::normalize(view.camera.target - view.camera.eye));
+    set_mesh_view_uniforms(p, view, mvp);
     glUniform1ui(loc(p, "u_capacity"), static_cast<GLuint>(std::min<std::size_t>(list_capacity_, 0xFFFFFFFEu)));
     glBindImageTexture(0, list_heads_.id(), 0, GL_FALSE, 0, GL_READ_WRITE, GL_R32UI);
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, list_nodes_.id());

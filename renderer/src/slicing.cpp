@@ -20,8 +20,6 @@
 namespace vlic::renderer {
 
 namespace {
-constexpr float kNoSlabDepth = 3.0e38f;  // a slab bound no depth reaches
-
 // `indices` into `buffer` (made on first use), grown to fit: the per-frame slab indices.
 void stream_indices(GlBuffer& buffer, std::size_t& capacity, const std::vector<std::uint32_t>& indices) {
   const std::size_t bytes = std::max<std::size_t>(4, indices.size() * sizeof(std::uint32_t));
@@ -273,11 +271,12 @@ void VolumeRenderer::draw_translucent_slices(const SlicePass& pass, std::span<co
     return false;
   };
   // Slab k: between planes[k] and planes[k - 1] (the first reaching to infinity).
+  // The mesh program's uniforms of the frame, once: a slab changes only u_slab.
+  glUseProgram(mesh_program_.id());
+  set_mesh_view_uniforms(mesh_program_, pass.view, pass.mvp);
+  pass.resume();
   auto draw_slab = [&](std::size_t k) {
     glUseProgram(mesh_program_.id());
-    glUniformMatrix4fv(loc(mesh_program_, "u_mvp"), 1, GL_FALSE, glm::value_ptr(pass.mvp));
-    set3(mesh_program_, "u_eye", pass.view.camera.eye);
-    set3(mesh_program_, "u_forward", pass.forward);
     glUniform2f(loc(mesh_program_, "u_slab"), planes[k], k == 0 ? kNoSlabDepth : planes[k - 1]);
     for (std::size_t i = 0; i < pass.view.clip_planes.size(); ++i) glEnable(GL_CLIP_DISTANCE0 + static_cast<GLenum>(i));
     glEnable(GL_DEPTH_TEST);

@@ -263,12 +263,9 @@ GpuMesh VolumeRenderer::upload_mesh(std::span<const MeshVertex> vertices, std::s
   if (vertices.empty()) g.lo = g.hi = glm::dvec3(0.0);
   g.lit = lit;
   g.opacity = opacity;
-  if (opacity < 1.0f) {
-    // Slicing sorts a translucent mesh's triangles into slabs every frame.
-    g.cpu_positions.reserve(vertices.size());
-    for (const MeshVertex& v : vertices) g.cpu_positions.push_back(v.position);
-    g.cpu_indices.assign(indices.begin(), indices.end());
-  }
+  g.cpu_positions.reserve(vertices.size());
+  for (const MeshVertex& v : vertices) g.cpu_positions.push_back(v.position);
+  g.cpu_indices.assign(indices.begin(), indices.end());
   g.index_count = static_cast<std::int32_t>(indices.size());
   g.vertices = GlBuffer::create();
   glNamedBufferData(g.vertices.id(), static_cast<GLsizeiptr>(std::max<std::size_t>(1, vertices.size_bytes())),
@@ -315,10 +312,7 @@ GpuMesh VolumeRenderer::upload_arrows(const ArrowMesh& mesh) {
 GpuMesh VolumeRenderer::upload_clip_mesh(std::span<const glm::vec3> positions, std::span<const std::uint32_t> indices) {
   std::vector<MeshVertex> v(positions.size());
   for (std::size_t i = 0; i < v.size(); ++i) v[i] = {positions[i], {0.0f, 0.0f, 1.0f}, {1.0f, 1.0f, 1.0f}};
-  GpuMesh g = upload_mesh(v, indices, false, false);
-  g.cpu_positions.assign(positions.begin(), positions.end());
-  g.cpu_indices.assign(indices.begin(), indices.end());
-  return g;
+  return upload_mesh(v, indices, false, false);
 }
 
 }  // namespace vlic::renderer

@@ -67,7 +67,6 @@ unsigned renderbuffer(unsigned);
 unsigned program(unsigned);
 unsigned shader(unsigned type);
 unsigned sampler(unsigned);
-unsigned query(unsigned target);
 }  // namespace gl_create
 
 namespace gl_delete {
@@ -79,7 +78,6 @@ void renderbuffer(unsigned id);
 void program(unsigned id);
 void shader(unsigned id);
 void sampler(unsigned id);
-void query(unsigned id);
 }  // namespace gl_delete
 
 using GlTexture = GlObject<gl_create::texture, gl_delete::texture>;
@@ -90,6 +88,5 @@ using GlRenderbuffer = GlObject<gl_create::renderbuffer, gl_delete::renderbuffer
 using GlProgram = GlObject<gl_create::program, gl_delete::program>;
 using GlShader = GlObject<gl_create::shader, gl_delete::shader>;
 using GlSampler = GlObject<gl_create::sampler, gl_delete::sampler>;
-using GlQuery = GlObject<gl_create::query, gl_delete::query>;
 
 }  // namespace vlic::renderer

@@ -134,12 +134,11 @@ struct GpuMesh {
   GlBuffer anchors{NoCreate};
   bool lit = true;       // head-light shading; false: flat colour
   bool clipped = false;  // cut by the view's clip planes (surfaces), or not (arrow plots)
-  // Below 1: translucent, over the volume at its depth in the volume (render()). Such
-  // meshes keep their triangles on the CPU too (cpu_positions, cpu_indices) for slicing.
+  // Below 1: translucent, over the volume at its depth in the volume (render()); a mesh's
+  // opacity may change from frame to frame.
   float opacity = 1.0f;
-  // Clip meshes (upload_clip_mesh) and translucent meshes keep their triangles on the CPU
-  // too: stencil clipping and translucent slicing sort them into the slabs between slices
-  // every frame.
+  // Every mesh keeps its triangles on the CPU too (the positions as uploaded): stencil
+  // clipping and translucent slicing sort them into the slabs between slices every frame.
   std::vector<glm::vec3> cpu_positions;
   std::vector<std::uint32_t> cpu_indices;
   glm::dvec3 lo{0.0}, hi{0.0};  // bounds of the vertices: the frame's depth range covers them
@@ -199,8 +198,9 @@ class VolumeRenderer {
   [[nodiscard]] GpuVolume upload_packed(const flow::ByteVolume& lic, const flow::Placement& placement,
                                         const flow::ScalarVolume& tau, double tau_max, double dt);
 
-  /// Uploads triangles (3 indices each, every index < vertices.size()); `opacity` below 1
-  /// makes them translucent (GpuMesh::opacity). Throws RendererError for an out-of-range
+  /// Uploads triangles (3 indices each, every index < vertices.size()), keeping a CPU copy
+  /// of them (GpuMesh::cpu_positions, cpu_indices); `opacity` below 1 makes them
+  /// translucent (GpuMesh::opacity). Throws RendererError for an out-of-range
   /// index, a non-finite vertex or an opacity outside (0, 1].
   [[nodiscard]] GpuMesh upload_mesh(std::span<const MeshVertex> vertices, std::span<const std::uint32_t> indices,
                                     bool lit = true, bool clipped = false, float opacity = 1.0f);
@@ -210,8 +210,8 @@ class VolumeRenderer {
   /// upload_mesh() does, or when the anchors are not one finite point per vertex.
   [[nodiscard]] GpuMesh upload_arrows(const ArrowMesh& mesh);
 
-  /// Uploads a closed mesh for stencil clipping (render()'s `clip_mesh`), keeping a CPU copy
-  /// of its triangles. Throws RendererError as upload_mesh() does.
+  /// Uploads a closed mesh for stencil clipping (render()'s `clip_mesh`): upload_mesh() of
+  /// its positions, unlit. Throws RendererError as upload_mesh() does.
   [[nodiscard]] GpuMesh upload_clip_mesh(std::span<const glm::vec3> positions, std::span<const std::uint32_t> indices);
 
   /// Renders one frame: the opaque `meshes` first (depth-tested), then the volume in

@@ -11,6 +11,10 @@ namespace vlic::renderer {
 
 [[nodiscard]] bool finite3(const glm::dvec3& v);
 
+/// A bound of the mesh shader's u_slab that no depth reaches: (-kNoSlabDepth, kNoSlabDepth)
+/// draws a mesh whole.
+inline constexpr float kNoSlabDepth = 3.0e38f;
+
 /// The pixel rectangle [x0, x1) x [y0, y1) (x, y, z, w) covering the box [lo, hi] on a
 /// w x h screen, a pixel of margin around it, or the whole viewport where a corner is not
 /// in front of the eye.
