@@ -153,6 +153,30 @@ void apply_arrow_animation(std::optional<renderer::ArrowPlane>& arrows,
   arrows->phase = static_cast<double>(anim->frame % anim->period) / (anim->period - 1);
 }
 
+namespace {
+// The time volume of message `name` (clip_geometry, time_geometry): surfaces
+// [volume, volume + width], or with `join_box` the box behind surface `volume` (width 1).
+// Its place is checked against the scene's (a volume of width w takes places 0 .. K - w;
+// joined with the box, 0 .. K) even where an animation frame moves it: frame k takes place
+// k cyclically. Throws ViewError naming the field.
+ClipVolumeKey time_volume(const char* name, int volume, int width, bool join_box, const TimeInfo& t,
+                          std::optional<int> frame) {
+  if (width > t.volumes) {
+    throw ViewError(std::string(name) + ".width: " + std::to_string(width) + " surfaces, the scene has " +
+                    std::to_string(t.volumes));
+  }
+  const int places = join_box ? t.volumes + 1 : t.volumes - width + 1;
+  if (volume >= places) {
+    throw ViewError(join_box
+                        ? std::string(name) + ".volume: surface " + std::to_string(volume) + " passes the last (" +
+                              std::to_string(t.volumes) + ")"
+                        : std::string(name) + ".volume: " + std::to_string(volume) + " + width " +
+                              std::to_string(width) + " passes the last surface (" + std::to_string(t.volumes) + ")");
+  }
+  return ClipVolumeKey{frame ? *frame % places : volume, width, join_box};
+}
+}  // namespace
+
 std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optional<protocol::AnimationCmd>& anim,
                                         const std::optional<protocol::ClipGeometryCmd>& clip, const TimeInfo& t,
                                         bool for_frame) {
@@ -175,36 +199,21 @@ std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optio
   }
   if (!clipping) return std::nullopt;
   const protocol::ClipGeometryCmd c = clip && clip->enabled ? *clip : protocol::ClipGeometryCmd{};
-  if (c.width > t.volumes) {
-    throw ViewError("clip_geometry.width: " + std::to_string(c.width) + " surfaces, the scene has " +
-                    std::to_string(t.volumes));
+  // One surface joined with the box is a mesh for the stencil method only.
+  if (c.join_box && c.method != protocol::ClipMethod::kStencil) {
+    throw ViewError(
+        "clip_geometry.join: \"box\" is a mesh for the stencil method; the texture "
+        "method tests the arrival time between two surfaces (join \"surfaces\")");
   }
-  int first = c.volume;
-  if (c.join_box) {
-    // One surface joined with the box: surfaces 0 (the seed) to the last.
-    if (c.method != protocol::ClipMethod::kStencil) {
-      throw ViewError(
-          "clip_geometry.join: \"box\" is a mesh for the stencil method; the texture "
-          "method tests the arrival time between two surfaces (join \"surfaces\")");
-    }
-    if (animating && anim->mode == protocol::AnimationMode::kClip) {
-      first = anim->frame % (t.volumes + 1);
-    } else if (first > t.volumes) {
-      throw ViewError("clip_geometry.volume: surface " + std::to_string(first) + " passes the last (" +
-                      std::to_string(t.volumes) + ")");
-    }
-  } else if (animating && anim->mode == protocol::AnimationMode::kClip) {
-    first = anim->frame % (t.volumes - c.width + 1);  // frame k: the k-th volume, cyclically
-  } else if (first + c.width > t.volumes) {
-    throw ViewError("clip_geometry.volume: " + std::to_string(first) + " + width " + std::to_string(c.width) +
-                    " passes the last surface (" + std::to_string(t.volumes) + ")");
-  }
+  const bool moving = animating && anim->mode == protocol::AnimationMode::kClip;
+  const ClipVolumeKey key = time_volume("clip_geometry", c.volume, c.width, c.join_box, t,
+                                        moving ? std::optional<int>(anim->frame) : std::nullopt);
   renderer::ViewState::GeometryClip g;
   g.method = c.method == protocol::ClipMethod::kStencil ? renderer::ViewState::GeometryClipMethod::kStencil
                                                         : renderer::ViewState::GeometryClipMethod::kTexture;
   g.keep_inside = c.keep_inside;
-  g.tau_lo = first * t.dt;
-  g.tau_hi = (first + c.width) * t.dt;
+  g.tau_lo = key.first * t.dt;
+  g.tau_hi = (key.first + c.width) * t.dt;
   v.geometry_clip = g;
   if (g.method != renderer::ViewState::GeometryClipMethod::kStencil) return std::nullopt;
   if (for_frame && v.method != renderer::RenderMethod::kSlicing) {
@@ -212,7 +221,7 @@ std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optio
         "clip_geometry.method: stencil clipping works per slice; render with method "
         "\"slicing\", or use \"texture\"");
   }
-  return ClipVolumeKey{first, c.width, c.join_box};
+  return key;
 }
 
 std::array<float, 3> time_hue(int k, int volumes) {
@@ -257,23 +266,8 @@ std::optional<TimeGeometryKey> apply_time_geometry(const std::optional<protocol:
                                      static_cast<float>((*c.color)[2])};
   key.opacity = static_cast<float>(c.opacity);
   if (c.show_volume) {
-    if (c.width > t.volumes) {
-      throw ViewError("time_geometry.width: " + std::to_string(c.width) + " surfaces, the scene has " +
-                      std::to_string(t.volumes));
-    }
-    // The places a volume can take, as clip_geometry's: width w ends at the last surface;
-    // joined with the box, every surface.
-    const int places = c.join_box ? t.volumes + 1 : t.volumes - c.width + 1;
-    int first = c.volume;
-    if (first >= places) {
-      throw ViewError(c.join_box
-                          ? "time_geometry.volume: surface " + std::to_string(first) + " passes the last (" +
-                                std::to_string(t.volumes) + ")"
-                          : "time_geometry.volume: " + std::to_string(first) + " + width " + std::to_string(c.width) +
-                                " passes the last surface (" + std::to_string(t.volumes) + ")");
-    }
-    if (animating) first = anim->frame % places;
-    key.volume = ClipVolumeKey{first, c.width, c.join_box};
+    key.volume = time_volume("time_geometry", c.volume, c.width, c.join_box, t,
+                             animating ? std::optional<int>(anim->frame) : std::nullopt);
     return key;
   }
   if (animating) {

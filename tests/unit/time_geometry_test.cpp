@@ -129,3 +129,33 @@ TEST(TimeGeometry, VertexNormalsAreAreaWeightedAndUnit) {
   m.positions.push_back({5, 5, 5});
   EXPECT_EQ(frame::vertex_normals(m)[4], glm::vec3(0, 0, 1));
 }
+
+TEST(TimeVolumes, ClipAndGeometryCheckTheirPlaceAlikeEvenWhileAnimated) {
+  // One rule for both messages: a volume past the scene's places is refused, also while an
+  // animation moves it (it shows again once the animation ends); the animation's frame k
+  // takes place k cyclically.
+  renderer::ViewState v;
+  v.method = renderer::RenderMethod::kSlicing;
+  pr::ClipGeometryCmd clip;
+  clip.method = pr::ClipMethod::kStencil;
+  clip.volume = 3;
+  clip.width = 2;  // 3 + 2 passes surface 4
+  const pr::AnimationCmd moving{pr::AnimationMode::kClip, 7, false};
+  for (const auto& anim : {std::optional<pr::AnimationCmd>{}, std::optional<pr::AnimationCmd>{moving}}) {
+    try {
+      (void)frame::apply_time(v, anim, clip, kFour);
+      ADD_FAILURE() << "clip volume 3 + 2 of 4 accepted";
+    } catch (const frame::ViewError& e) {
+      EXPECT_STREQ(e.what(), "clip_geometry.volume: 3 + width 2 passes the last surface (4)");
+    }
+  }
+  clip.volume = 1;
+  EXPECT_EQ(*frame::apply_time(v, moving, clip, kFour), (frame::ClipVolumeKey{7 % 3, 2, false}));
+  pr::TimeGeometryCmd shown;
+  shown.show_volume = true;
+  shown.volume = 1;
+  shown.width = 2;
+  const pr::AnimationCmd surfaces{pr::AnimationMode::kSurfaces, 7, false};
+  EXPECT_EQ(*frame::apply_time_geometry(surfaces, shown, kFour, hundred)->volume,
+            (frame::ClipVolumeKey{7 % 3, 2, false}));
+}
