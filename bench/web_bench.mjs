@@ -88,6 +88,26 @@ async function measure(server, browser, w, h, mode) {
   await page.mouse.up();
   await settle(page);
   const frames = (await page.evaluate((k) => window.vlic.frames.slice(k), n0)).filter((f) => f.drag && !f.still);
+  // The page's two decoders on the same bytes (the drag's last frame), the server idle:
+  // rounds alternate which goes first.
+  const dec = await page.evaluate(async (n) => {
+    const { bytes, type } = window.vlic.lastDragImage;
+    const ways = window.vlic.decoders;
+    const available = typeof ImageDecoder === 'function';
+    const t = { imageDecoder: [], blob: [] };
+    const once = async (name) => {
+      const t0 = performance.now();
+      const bmp = await ways[name](bytes, type);
+      t[name].push(performance.now() - t0);
+      bmp.close();
+    };
+    for (let i = 0; i < n; ++i) {
+      const order = !available ? ['blob'] : i % 2 ? ['blob', 'imageDecoder'] : ['imageDecoder', 'blob'];
+      for (const name of order) await once(name);
+      await new Promise((r) => requestAnimationFrame(r));
+    }
+    return { ...t, available };
+  }, 31);
   const errors = rec.console.filter((m) => m.type === 'error').length + rec.pageErrors.length;
   await context.close();
   // vlic bench on the same frames: what the page asks of the same size and format, from
@@ -106,6 +126,7 @@ async function measure(server, browser, w, h, mode) {
     // The browser's own cost per frame: send to paint less the server's render and encode.
     own: p50((f) => f.send_to_paint_ms - f.render_ms - f.encode_ms), bytes: p50((f) => f.bytes),
     cliP50: b.latency_p50_ms, cliRender: b.render_p50_ms, cliOwn: b.overhead_p50_ms, errors,
+    decImageDecoder: pct(dec.imageDecoder, 50), decBlob: pct(dec.blob, 50), decAvailable: dec.available,
   };
   log(`${w}x${h} ${mode}: ${r.n} frames, ${f1(r.fps)} fps, input->paint p50 ${f1(r.p50)} ms, ` +
       `page overhead ${f1(r.own)} ms (decode ${f1(r.decode)}); vlic bench p50 ${f1(b.latency_p50_ms)} ms`);
@@ -136,7 +157,9 @@ out.push('- **Input→paint**: from the first input event not yet in a sent requ
          'in flight (one render request at a time). **Send→paint**: from the frame\'s own `render` sent to its paint. ' +
          'p50/p95 nearest-rank over the drag\'s frames; fps over the drag.');
 out.push('- **Page overhead** = send→paint − render − encode, per frame: transfer, the page\'s receive, decode and ' +
-         'draw. **Receive** = message in the page\'s hands − sent − render − encode; **decode** = `createImageBitmap`.');
+         'draw. **Receive** = message in the page\'s hands − sent − render − encode; **decode** = the encoded image to an ' +
+         '`ImageBitmap`: PNG by WebCodecs\' `ImageDecoder`, then `createImageBitmap` of its frame (the page is a ' +
+         'secure context, served from 127.0.0.1), JPEG by `createImageBitmap` of a `Blob`, as the table below chose.');
 out.push('- **`vlic bench`** ran right after each row against the same server, from the same place: `--sequence ' +
          'orbit`, the same size, format and reduction, 120 frames, one request in flight; latency is `render` sent to ' +
          'the frame received (the C++ client does not decode pixels); its overhead = latency − render − encode, the ' +
@@ -148,6 +171,17 @@ for (const r of rows) {
   out.push(`| ${r.w}×${r.h} | ${r.mode} | ${f1(r.inputRate)} | ${r.n} | ${f1(r.fps)} | ${f1(r.p50)} | ${f1(r.p95)} | ` +
            `${f1(r.send)} | ${f1(r.render)} | ${f1(r.encode)} | ${f1(r.receive)} | ${f1(r.decode)} | ${f1(r.own)} | ` +
            `${Math.round(r.bytes)} | ${f1(r.cliP50)} | ${f1(r.cliRender)} | ${f1(r.cliOwn)} | ${r.errors} |`);
+}
+out.push('');
+out.push('The page\'s two decoders, timed on the same bytes after each drag (the drag\'s last frame, the server ' +
+         'idle), 31 rounds alternating which goes first, p50:');
+out.push('');
+out.push('| size | frames asked | image | `ImageDecoder` → `ImageBitmap` ms | `createImageBitmap(Blob)` ms | Blob ÷ ImageDecoder |');
+out.push('|---|---|---|---:|---:|---:|');
+for (const r of rows) {
+  const fmt = r.mode === 'still' ? `PNG ${r.w}×${r.h}` : `JPEG ${r.w / 2}×${r.h / 2}`;
+  out.push(`| ${r.w}×${r.h} | ${r.mode} | ${fmt} | ${r.decAvailable ? f1(r.decImageDecoder) : 'not available'} | ` +
+           `${f1(r.decBlob)} | ${r.decAvailable ? `${(r.decBlob / r.decImageDecoder).toFixed(2)}×` : '–'} |`);
 }
 out.push('');
 const met = (ok) => (ok ? '**met**' : '**not met**');

@@ -77,6 +77,13 @@ const hook = {
   // (full-size PNG frames: bench/web_bench.mjs measures both).
   settings: { dragFrames: 'interactive' },
   get tfEditor() { return panels.tf; },
+  // The encoded image of the last frame painted during a drag, and the page's two ways to
+  // decode one: bench/web_bench.mjs times both on the same bytes.
+  lastDragImage: null,
+  decoders: {
+    imageDecoder: (bytes, type) => decodeWithImageDecoder(bytes, type),
+    blob: (bytes, type) => createImageBitmap(new Blob([bytes], { type })),
+  },
 };
 window.vlic = hook;
 
@@ -331,20 +338,45 @@ function fnv1a(bytes) {
   return (h >>> 0).toString(16);
 }
 
+// Decodes one frame's image. PNG goes through WebCodecs' ImageDecoder, which reads the
+// bytes in place: turned into an ImageBitmap it takes about half the time of
+// createImageBitmap on a Blob in Chromium, whose bytes travel through the blob store first
+// (bench/web_bench.mjs times both on the same bytes: 1.7-2.3x faster, 640x400 and
+// 1280x720). JPEG stays with the Blob: ImageDecoder hands it over as YUV, and converting
+// that costs more than it saves from 640x360 up (0.76x). ImageDecoder exists in secure
+// contexts only (a page from 127.0.0.1, or https); elsewhere PNG takes the Blob too.
+async function decodeImage(bytes, type) {
+  if (type === 'image/png' && typeof ImageDecoder === 'function') return decodeWithImageDecoder(bytes, type);
+  return createImageBitmap(new Blob([bytes], { type }));
+}
+
+async function decodeWithImageDecoder(bytes, type) {
+  const decoder = new ImageDecoder({ data: bytes, type });
+  try {
+    const { image } = await decoder.decode();
+    try {
+      return await createImageBitmap(image);
+    } finally {
+      image.close();
+    }
+  } finally {
+    decoder.close();
+  }
+}
+
 function onFrame(header, bytes) {
   const received = performance.now();
   hook.arrivals.push({ id: header.id, still: !!header.still, t: received });
   if (hook.arrivals.length > MAX_FRAMES) hook.arrivals.splice(0, hook.arrivals.length - MAX_FRAMES);
   const req = requests.get(header.id);
   const type = header.format === 'jpeg' ? 'image/jpeg' : 'image/png';
-  const blob = new Blob([bytes], { type });
   // Decoding is asynchronous; the chain keeps frames painted in their order of arrival.
   paintChain = paintChain.then(async () => {
     // A late still frame of an older request must not cover a newer frame.
     if (header.id < lastPaintedId) return;
     let bmp, decoded = 0;
     try {
-      bmp = await createImageBitmap(blob);
+      bmp = await decodeImage(bytes, type);
       decoded = performance.now();
     } catch {
       showError({ code: 'decode_failed', message: `frame ${header.seq}: the ${header.format} image could not be decoded` });
@@ -356,6 +388,7 @@ function onFrame(header, bytes) {
     ctx2d.drawImage(bmp, 0, 0, w, h);  // reduced frames scaled up to the canvas
     bmp.close();
     lastPaintedId = header.id;
+    if (req && req.drag && !header.still) hook.lastDragImage = { bytes, type };
     const paint = performance.now();
     const f = {
       seq: header.seq, id: header.id, width: header.width, height: header.height, format: header.format,
