@@ -1,4 +1,4 @@
-#if VLIC_PAIRS || VLIC_AUX_PAIRS
+#if VLIC_PAIRS || VLIC_AUX_PAIRS || VLIC_FUSION_AUX_PAIRS
 // A volume as z-pairs (RayVolumeLayout::kZPairs; never masked): layer z holds voxel z,
 // then voxel z + 1. The bilinear fetch at layer floor(z) gives both layers' bilinear values
 // (x and y filtered by the sampler), and their mix at z's fraction is the trilinear sample:
@@ -32,6 +32,25 @@ uniform vec2 u_aux_range;
 #endif
 #if VLIC_FUSION
 uniform sampler1D u_fusion_lut;
+#endif
+// VLIC_FUSION_AUX: fusion reads another aux volume than the range's (u_aux), in the same
+// three forms.
+#if VLIC_FUSION_AUX_PAIRS && VLIC_FUSION_AUX_MASKED
+#error "a masked aux volume has no z-pairs"
+#endif
+#if VLIC_FUSION_AUX_PAIRS
+uniform sampler2DArray u_fusion_aux;
+#elif VLIC_FUSION_AUX
+uniform sampler3D u_fusion_aux;
+#endif
+#if VLIC_AUX_MASKED || VLIC_FUSION_AUX_MASKED
+// An aux volume whose byte 0 is undefined (RG8, the mask in G): the mean of the defined
+// voxels only, undefined below half.
+float masked_aux_r(sampler3D s, vec3 tc, out bool defined) {
+  vec2 m = textureLod(s, tc, 0.0).rg;
+  defined = m.g >= 0.5;
+  return defined ? m.r / m.g : 0.0;
+}
 #endif
 #if VLIC_ANIM
 #if !VLIC_PACKED
@@ -111,10 +130,8 @@ vec4 classify(vec3 tc) {
   if (inside != (u_keep_inside != 0)) return vec4(0.0);
 #endif
 #if VLIC_AUX_MASKED
-  // Byte 0 is undefined: the mean of the defined voxels only, undefined below half.
-  vec2 am = textureLod(u_aux, tc, 0.0).rg;
-  bool aux_defined = am.g >= 0.5;
-  float a = aux_defined ? am.r / am.g : 0.0;
+  bool aux_defined;
+  float a = masked_aux_r(u_aux, tc, aux_defined);
 #elif VLIC_AUX_PAIRS
   float a = pair_r(u_aux, tc);
   const bool aux_defined = true;
@@ -170,12 +187,26 @@ vec4 classify(vec3 tc) {
   c = lookup(volume_r(tc), seg);
 #endif
 #if VLIC_FUSION
+  // Fusion's value f: the range's aux sample, or its own volume's.
+#if VLIC_FUSION_AUX_MASKED
+  bool f_defined;
+  float f = masked_aux_r(u_fusion_aux, tc, f_defined);
+#elif VLIC_FUSION_AUX_PAIRS
+  float f = pair_r(u_fusion_aux, tc);
+  const bool f_defined = true;
+#elif VLIC_FUSION_AUX
+  float f = textureLod(u_fusion_aux, tc, 0.0).r;
+  const bool f_defined = true;
+#else
+  float f = a;
+  bool f_defined = aux_defined;
+#endif
 #if VLIC_TEXEL_LUT
   // The nearest entry, as lookup() reads the LIC's table (a masked aux sample, a ratio,
   // may exceed 1 by a rounding).
-  if (aux_defined) c += (1.0 - c.a) * texelFetch(u_fusion_lut, int(min(a, 1.0) * 255.0 + 0.5), 0);
+  if (f_defined) c += (1.0 - c.a) * texelFetch(u_fusion_lut, int(min(f, 1.0) * 255.0 + 0.5), 0);
 #else
-  if (aux_defined) c += (1.0 - c.a) * textureLod(u_fusion_lut, (a * 255.0 + 0.5) / 256.0, 0.0);
+  if (f_defined) c += (1.0 - c.a) * textureLod(u_fusion_lut, (f * 255.0 + 0.5) / 256.0, 0.0);
 #endif
 #endif
   return c;

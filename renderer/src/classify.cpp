@@ -107,19 +107,19 @@ std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const Classifie
   return occ;
 }
 
-std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const ClassifiedLut& lut, const BrickGrid* aux,
-                                          const ClassifiedLut* fusion, const ViewState::AuxRange* range) {
+std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const ClassifiedLut& lut, const BrickGrid* range_aux,
+                                          const ViewState::AuxRange* range, const BrickGrid* fusion_aux,
+                                          const ClassifiedLut* fusion) {
   std::vector<std::uint8_t> occ = brick_occupancy(grid, lut);
-  if (!aux || (!fusion && !range)) return occ;
-  if (fusion) {
-    const std::vector<std::uint8_t> f = brick_occupancy(*aux, *fusion);
+  if (fusion_aux && fusion) {
+    const std::vector<std::uint8_t> f = brick_occupancy(*fusion_aux, *fusion);
     for (std::size_t o = 0; o < occ.size(); ++o) occ[o] |= f[o];
   }
-  if (range) {
+  if (range_aux && range) {
     // 8-bit bounds that contain [lo, hi] (a sample's aux value lies within its brick's range).
     const double lo = std::floor(range->lo * 255.0), hi = std::ceil(range->hi * 255.0);
     for (std::size_t o = 0; o < occ.size(); ++o) {
-      if (aux->max[o] < lo || aux->min[o] > hi) occ[o] = 0;
+      if (range_aux->max[o] < lo || range_aux->min[o] > hi) occ[o] = 0;
     }
   }
   return occ;

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <string>
 
 namespace vlic::renderer {
 
@@ -43,12 +44,20 @@ double sample(const flow::ByteVolume& vol, const glm::dvec3& v, bool masked) {
 }  // namespace
 
 ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, const ViewState& view,
-                        const RendererOptions& opt, const ReferenceOptions& ref, const flow::ByteVolume* aux,
-                        bool aux_zero_undefined) {
+                        const RendererOptions& opt, const ReferenceOptions& ref, std::span<const ReferenceAux> aux) {
   check_view(view, opt);
   check_sample_range(view, pl, vol.dims());
-  if ((view.aux_range || view.fusion_lut) && !aux) throw RendererError("aux_range and fusion need an aux volume");
-  if (aux && !(aux->dims() == vol.dims())) throw RendererError("aux volume: its size differs from the volume's");
+  // The aux volumes of the range and of fusion (slots of `aux`, as GpuVolume::aux).
+  auto slot = [&](int k, const char* what) -> const ReferenceAux& {
+    if (k < 0 || static_cast<std::size_t>(k) >= aux.size() || !aux[static_cast<std::size_t>(k)].volume) {
+      throw RendererError(std::string(what) + " needs aux volume " + std::to_string(k) + ", and none was given");
+    }
+    const ReferenceAux& a = aux[static_cast<std::size_t>(k)];
+    if (!(a.volume->dims() == vol.dims())) throw RendererError("aux volume: its size differs from the volume's");
+    return a;
+  };
+  const ReferenceAux* range_aux = view.aux_range ? &slot(view.aux_range->aux, "aux_range") : nullptr;
+  const ReferenceAux* fusion_aux = view.fusion_lut ? &slot(view.fusion_aux, "fusion") : nullptr;
   if (!(ref.step_voxels > 0.0 && std::isfinite(ref.step_voxels))) {
     throw RendererError("reference step_voxels must be finite and positive");
   }
@@ -95,16 +104,17 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
         for (double k = std::ceil(r.t0 / dt); k * dt < r.t1; k += 1.0) {
           const glm::dvec3 p = ray.origin + (k * dt) * dir;
           const glm::dvec3 v = (p - lo) / pl.spacing - 0.5;
-          double a = 0.0;
-          if (aux) a = sample(*aux, v, aux_zero_undefined);  // < 0: undefined
-          const bool aux_defined = a >= 0.0;
-          if (view.aux_range && (!aux_defined || a / 255.0 < view.aux_range->lo || a / 255.0 > view.aux_range->hi)) {
-            continue;
+          if (range_aux) {
+            const double a = sample(*range_aux->volume, v, range_aux->zero_undefined);  // < 0: undefined
+            if (a < 0.0 || a / 255.0 < view.aux_range->lo || a / 255.0 > view.aux_range->hi) continue;
           }
           const double s = sample(vol, v, masked);
           glm::dvec4 c(0.0);
           if (s >= 0.0) c = lookup(lut, s);  // s < 0: outside the volume of interest
-          if (view.fusion_lut && aux_defined) c += (1.0 - c.a) * lookup(flut, a);
+          if (fusion_aux) {
+            const double f = sample(*fusion_aux->volume, v, fusion_aux->zero_undefined);
+            if (f >= 0.0) c += (1.0 - c.a) * lookup(flut, f);
+          }
           acc += (1.0 - acc.a) * c;
         }
         out.rgb[static_cast<std::size_t>(y) * view.width + x] = glm::dvec3(acc) + (1.0 - acc.a) * bg;

@@ -132,6 +132,14 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
     if (!(r.lo >= 0.0f && r.lo <= 1.0f && r.hi >= 0.0f && r.hi <= 1.0f)) {
       throw RendererError("aux_range: need lo and hi in [0, 1]");
     }
+    if (r.aux < 0 || r.aux >= kMaxAuxVolumes) {
+      throw RendererError("aux_range: aux slot " + std::to_string(r.aux) + " is outside [0, " +
+                          std::to_string(kMaxAuxVolumes) + ")");
+    }
+  }
+  if (view.fusion_lut && (view.fusion_aux < 0 || view.fusion_aux >= kMaxAuxVolumes)) {
+    throw RendererError("fusion: aux slot " + std::to_string(view.fusion_aux) + " is outside [0, " +
+                        std::to_string(kMaxAuxVolumes) + ")");
   }
   if (view.subset_animation) {
     const int bits = view.subset_animation->bits;

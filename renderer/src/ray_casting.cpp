@@ -31,19 +31,23 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   Variant variant = frame_variant(RenderMethod::kRayCasting, vol, view);
   const bool clip = variant.clip;
   const bool pairs = !variant.packed && vol.ray_pairs;
-  const bool aux_pairs = (view.aux_range || view.fusion_lut) && !vol.aux_masked && vol.aux_pairs;
+  const AuxUse use = aux_use(vol, view);
+  const bool aux_pairs = use.first && !use.first->masked && use.first->pairs;
+  const bool fusion_aux_pairs = use.fusion && !use.fusion->masked && use.fusion->pairs;
   variant.skip = skip;
   variant.depth = depth;
   variant.pairs = pairs;
   variant.aux_pairs = aux_pairs;
+  variant.fusion_aux_pairs = fusion_aux_pairs;
   variant.layers = layers;
   const GlProgram& p = program(variant);
   glUseProgram(p.id());
   stats_.read_pairs = pairs;
   stats_.read_aux_pairs = aux_pairs;
   if (pairs) glBindTextureUnit(0, vol.ray_pairs.id());
-  if (aux_pairs) glBindTextureUnit(4, vol.aux_pairs.id());
-  if (pairs || aux_pairs) glUniform1f(loc(p, "u_layers"), static_cast<float>(vol.dims.z));
+  if (aux_pairs) glBindTextureUnit(4, use.first->pairs.id());
+  if (fusion_aux_pairs) glBindTextureUnit(9, use.fusion->pairs.id());
+  if (pairs || aux_pairs || fusion_aux_pairs) glUniform1f(loc(p, "u_layers"), static_cast<float>(vol.dims.z));
   set3(p, "u_eye", c.eye);
   set3(p, "u_forward", forward);
   set3(p, "u_right", right * tx);
@@ -102,11 +106,11 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   glScissor(rect.x, rect.y, rect.z - rect.x, rect.w - rect.y);
   glEnable(GL_BLEND);
   glBlendFuncSeparate(GL_ONE, GL_ONE_MINUS_SRC_ALPHA, GL_ZERO, GL_ONE);
-  // The trilinear volumes (LIC or packed, aux, arrival times) through ray_sampler_: with
+  // The trilinear volumes (LIC or packed, aux volumes, arrival times) through ray_sampler_: with
   // mirror-clamp-to-edge, llvmpipe filters them in float rather than in 8-bit fixed point,
   // about 10% off a sparse frame (RendererOptions::ray_volume_wrap, docs/design.md). The
   // subset texture (unit 6) keeps its nearest filter.
-  constexpr GLuint kLinearUnits[] = {0, 4, 7};
+  constexpr GLuint kLinearUnits[] = {0, 4, 7, 9};
   for (const GLuint u : kLinearUnits) glBindSampler(u, ray_sampler_.id());
   glBindVertexArray(empty_vao_.id());
   glDrawArrays(GL_TRIANGLES, 0, 3);

@@ -97,9 +97,9 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return layers << 14 | aux_pairs << 13 | pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 |
-         offaxis << 9 | packed << 8 | tau << 7 | anim << 6 | fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 |
-         skip << 1 | depth;
+  return fusion_aux_pairs << 17 | fusion_aux_masked << 16 | fusion_aux << 15 | layers << 14 | aux_pairs << 13 |
+         pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 | packed << 8 | tau << 7 |
+         anim << 6 | fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 | depth;
 }
 
 const GlProgram& VolumeRenderer::program(const Variant& v) {
@@ -115,8 +115,11 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
       def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) +
       def("VLIC_OFFAXIS", v.offaxis) + def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) +
       def("VLIC_PAIRS", v.pairs) + def("VLIC_AUX_PAIRS", v.aux_pairs) + def("VLIC_LAYERS", v.layers) +
-      def("VLIC_TEXEL_LUT", texel_tables_) + "#define VLIC_MAX_LAYERS " + std::to_string(kMaxTranslucentLayers) +
-      "\n#define VLIC_MAX_WALK " + std::to_string(kMaxTranslucentWalk) + "\n";
+      def("VLIC_FUSION_AUX", v.fusion && v.fusion_aux) +
+      def("VLIC_FUSION_AUX_MASKED", v.fusion && v.fusion_aux_masked) +
+      def("VLIC_FUSION_AUX_PAIRS", v.fusion && v.fusion_aux_pairs) + def("VLIC_TEXEL_LUT", texel_tables_) +
+      "#define VLIC_MAX_LAYERS " + std::to_string(kMaxTranslucentLayers) + "\n#define VLIC_MAX_WALK " +
+      std::to_string(kMaxTranslucentWalk) + "\n";
   GlProgram p = v.method == RenderMethod::kSlicing
                     ? link(head + shader::kSliceVertex, head + shader::kClassify + shader::kSliceFragment)
                     : link(head + shader::kRayVertex, head + shader::kClassify + shader::kRayFragment);
@@ -125,6 +128,7 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
 
 VolumeRenderer::Variant VolumeRenderer::frame_variant(RenderMethod method, const GpuVolume& vol,
                                                       const ViewState& view) {
+  const AuxUse use = aux_use(vol, view);
   return {.method = method,
           .clip = !view.clip_planes.empty(),
           .masked = vol.masked,
@@ -133,7 +137,26 @@ VolumeRenderer::Variant VolumeRenderer::frame_variant(RenderMethod method, const
           .anim = view.subset_animation.has_value(),
           .tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture,
           .packed = reads_packed(vol, view),
-          .aux_masked = vol.aux_masked && (view.aux_range || view.fusion_lut)};
+          .aux_masked = use.first && use.first->masked,
+          .fusion_aux = use.fusion != nullptr,
+          .fusion_aux_masked = use.fusion && use.fusion->masked};
+}
+
+VolumeRenderer::AuxUse VolumeRenderer::aux_use(const GpuVolume& vol, const ViewState& view) {
+  // render() has checked that the slots hold volumes.
+  auto slot = [&](int k) -> const GpuAux* {
+    return k >= 0 && static_cast<std::size_t>(k) < vol.aux.size() && vol.aux[static_cast<std::size_t>(k)].texture
+               ? &vol.aux[static_cast<std::size_t>(k)]
+               : nullptr;
+  };
+  AuxUse u;
+  if (view.aux_range) {
+    u.first = slot(view.aux_range->aux);
+    if (view.fusion_lut && view.fusion_aux != view.aux_range->aux) u.fusion = slot(view.fusion_aux);
+  } else if (view.fusion_lut) {
+    u.first = slot(view.fusion_aux);
+  }
+  return u;
 }
 
 void VolumeRenderer::set_animation(const GlProgram& p, const GpuVolume& vol, const ViewState& view) {
@@ -321,8 +344,16 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
       throw RendererError("clip_geometry: texture clipping needs the volume's arrival times, and this volume has none");
     }
   }
-  if ((view.aux_range || view.fusion_lut) && !vol.aux) {
-    throw RendererError("aux_range and fusion need the volume's aux volume, and this volume has none");
+  auto has_aux = [&](int k) {
+    return k >= 0 && static_cast<std::size_t>(k) < vol.aux.size() && vol.aux[static_cast<std::size_t>(k)].texture;
+  };
+  if (view.aux_range && !has_aux(view.aux_range->aux)) {
+    throw RendererError("aux_range needs the volume's aux volume " + std::to_string(view.aux_range->aux) +
+                        ", and this volume has none there");
+  }
+  if (view.fusion_lut && !has_aux(view.fusion_aux)) {
+    throw RendererError("fusion needs the volume's aux volume " + std::to_string(view.fusion_aux) +
+                        ", and this volume has none there");
   }
   check_sample_range(view, vol.placement, vol.dims);
   std::vector<const GpuMesh*> translucent;
@@ -376,9 +407,13 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
     occupancy_lut = animation_occupancy_lut(lut, anim, view.subset_animation->bits);
   }
   // Which bricks the tables leave visible (one pass over the bricks, 32768 at 256^3).
+  const AuxUse use = aux_use(vol, view);
+  const GpuAux* range_aux = view.aux_range ? use.first : nullptr;
+  const GpuAux* fusion_aux = !view.fusion_lut ? nullptr : use.fusion ? use.fusion : use.first;
   std::vector<std::uint8_t> occ =
-      brick_occupancy(vol.bricks, occupancy_lut ? *occupancy_lut : lut, vol.aux ? &vol.aux_bricks : nullptr,
-                      fusion ? &*fusion : nullptr, view.aux_range ? &*view.aux_range : nullptr);
+      brick_occupancy(vol.bricks, occupancy_lut ? *occupancy_lut : lut, range_aux ? &range_aux->bricks : nullptr,
+                      view.aux_range ? &*view.aux_range : nullptr, fusion_aux ? &fusion_aux->bricks : nullptr,
+                      fusion ? &*fusion : nullptr);
   if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture) {
     // What the time window clips away is empty space too.
     const auto& g = *view.geometry_clip;
@@ -417,7 +452,8 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   stats_.read_packed = reads_packed(vol, view);
   glBindTextureUnit(0, vol.packed && !stats_.read_packed ? vol.unpacked.id() : vol.texture.id());
   glBindTextureUnit(1, lut_.id());
-  if (vol.aux) glBindTextureUnit(4, vol.aux.id());
+  if (use.first) glBindTextureUnit(4, use.first->texture.id());
+  if (use.fusion) glBindTextureUnit(9, use.fusion->texture.id());
   glBindTextureUnit(5, fusion_lut_.id());
   if (vol.subsets) glBindTextureUnit(6, vol.subsets.id());
   if (vol.arrival) glBindTextureUnit(7, vol.arrival.id());

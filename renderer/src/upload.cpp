@@ -112,17 +112,20 @@ GpuVolume VolumeRenderer::upload(const flow::ByteVolume& vol, const flow::Placem
   return g;
 }
 
-void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, bool zero_undefined) {
+void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, bool zero_undefined, int slot) {
+  if (slot < 0 || slot >= kMaxAuxVolumes) {
+    throw RendererError("aux volume: slot " + std::to_string(slot) + " is outside [0, " +
+                        std::to_string(kMaxAuxVolumes) + ")");
+  }
   if (!(aux.dims() == vol.dims)) throw RendererError("aux volume: its size differs from the volume's");
-  // Everything is made before any of it replaces the old aux volume: a failure leaves that whole.
-  GlTexture tex = byte_volume_texture(aux, zero_undefined, "aux volume upload");
-  GlTexture pairs{NoCreate};
-  if (opt_.ray_volume_layout == RayVolumeLayout::kZPairs && !zero_undefined) pairs = z_pair_texture(aux);
-  BrickGrid bricks = make_brick_grid(aux, vol.bricks.brick);
-  vol.aux_masked = zero_undefined;
-  vol.aux = std::move(tex);
-  vol.aux_pairs = std::move(pairs);
-  vol.aux_bricks = std::move(bricks);
+  // Everything is made before any of it replaces the slot's old volume: a failure leaves that whole.
+  GpuAux a;
+  a.texture = byte_volume_texture(aux, zero_undefined, "aux volume upload");
+  if (opt_.ray_volume_layout == RayVolumeLayout::kZPairs && !zero_undefined) a.pairs = z_pair_texture(aux);
+  a.bricks = make_brick_grid(aux, vol.bricks.brick);
+  a.masked = zero_undefined;
+  if (vol.aux.size() <= static_cast<std::size_t>(slot)) vol.aux.resize(static_cast<std::size_t>(slot) + 1);
+  vol.aux[static_cast<std::size_t>(slot)] = std::move(a);
 }
 
 void VolumeRenderer::upload_subsets(GpuVolume& vol, const flow::ByteVolume& subsets) {

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 
@@ -459,6 +460,100 @@ TEST_P(Methods, TranslucentMeshesCompositeAtTheirDepthInTheVolume) {
   }
 }
 
+TEST_P(Methods, RangeAndFusionReadTheirOwnAuxVolumes) {
+  // Paper §8, Fig. 15: fusion shows one scalar while the volume of interest cuts by
+  // another. Slot 0: height along y; slot 1: a ramp along x, in both forms (plain: the ray
+  // caster reads its z-pairs; with byte 0 undefined on the slab i < x / 4: RG8).
+  const flow::Dims d = bundle().lic8.dims();
+  flow::ByteVolume height(d), ramp(d), holes(d);
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) {
+        height.at(i, j, k) = static_cast<std::uint8_t>(std::lround(255.0 * j / (d.y - 1)));
+        ramp.at(i, j, k) = static_cast<std::uint8_t>(std::lround(255.0 * i / (d.x - 1)));
+        holes.at(i, j, k) = i < d.x / 4 ? 0 : static_cast<std::uint8_t>(1 + std::lround(254.0 * i / (d.x - 1)));
+      }
+  renderer::ViewState v = small_view(GetParam());
+  v.slice_spacing_voxels = 0.5f;
+  v.aux_range = renderer::ViewState::AuxRange{0.3f, 0.7f, 0};
+  // The LIC's table faint, fusion's red (low x) to blue (high x) and strong.
+  for (auto& e : v.lut) e[3] = static_cast<std::uint8_t>(e[3] / 4);
+  renderer::Lut rb{};
+  for (int i = 0; i < 256; ++i) {
+    rb[i] = {static_cast<std::uint8_t>(255 - i), 30, static_cast<std::uint8_t>(i),
+             static_cast<std::uint8_t>(i ? 40 : 0)};
+  }
+  v.fusion_lut = rb;
+  v.fusion_aux = 1;
+  for (const bool undefined : {false, true}) {
+    const flow::ByteVolume& second = undefined ? holes : ramp;
+    renderer::GpuVolume gv = r_->upload(bundle().lic8, bundle().placement);
+    r_->upload_aux(gv, height);
+    EXPECT_THROW((void)r_->render(gv, v), renderer::RendererError) << "slot 1 is empty";
+    r_->upload_aux(gv, second, undefined, 1);
+    ASSERT_EQ(gv.aux.size(), 2u);
+    EXPECT_EQ(static_cast<bool>(gv.aux[1].pairs), !undefined);
+    const renderer::Image img = r_->render(gv, v);
+    const std::array aux{renderer::ReferenceAux{&height, false}, renderer::ReferenceAux{&second, undefined}};
+    const renderer::ImageError e =
+        renderer::compare(img, renderer::render_reference(bundle().lic8, bundle().placement, v, {}, {0.05}, aux));
+    // The slots swapped, and both reading one slot: what a renderer that ignored the
+    // slots would draw.
+    renderer::ViewState swapped = v;
+    swapped.aux_range->aux = 1;
+    swapped.fusion_aux = 0;
+    renderer::ViewState one = v;
+    one.fusion_aux = 0;
+    const renderer::ImageError es =
+        renderer::compare(img, renderer::render_reference(bundle().lic8, bundle().placement, swapped, {}, {0.05}, aux));
+    const renderer::ImageError eo =
+        renderer::compare(img, renderer::render_reference(bundle().lic8, bundle().placement, one, {}, {0.05}, aux));
+    std::printf("%s two aux volumes%s: PSNR %.2f (slots swapped %.2f, one slot %.2f) over-8 %.4f\n",
+                renderer::to_string(GetParam()), undefined ? " (second with undefined voxels)" : "", e.psnr_db,
+                es.psnr_db, eo.psnr_db, e.frac_over);
+    EXPECT_GT(e.psnr_db, 36.0);
+    EXPECT_LT(e.frac_over, 0.03);
+    EXPECT_LT(es.psnr_db, e.psnr_db - 10.0);
+    EXPECT_LT(eo.psnr_db, e.psnr_db - 10.0);
+    renderer::ViewState off = v;
+    off.empty_space_skipping = false;
+    {
+      // Rays run through the occupied bricks' box exactly; slices are cut to it, and
+      // where the box's faces cross the strong fusion colour a few pixels of the slice
+      // polygons' edges round differently (7 and 3 pixels of 6400, by 3 levels, measured).
+      const renderer::Image o = r_->render(gv, off);
+      long differ = 0;
+      int most = 0;
+      for (std::size_t i = 0; i < o.rgba.size(); ++i) {
+        differ += o.rgba[i] != img.rgba[i];
+        most = std::max(most, std::abs(int(o.rgba[i]) - int(img.rgba[i])));
+      }
+      if (GetParam() == renderer::RenderMethod::kRayCasting) {
+        EXPECT_EQ(differ, 0) << "skipping by both aux volumes changes no pixel";
+      } else {
+        EXPECT_LE(differ, 20) << "skipping by both aux volumes changes a few edge pixels at most";
+        EXPECT_LE(most, 4);
+      }
+      (void)r_->render(gv, v);
+      EXPECT_TRUE(r_->last_stats().skipped);
+      EXPECT_LT(r_->last_stats().occupied_fraction, 0.6) << "the range's aux volume cuts the bricks";
+    }
+    // Fusion alone reads its slot through the first sampler.
+    renderer::ViewState fusion_only = v;
+    fusion_only.aux_range.reset();
+    const renderer::ImageError ef =
+        renderer::compare(r_->render(gv, fusion_only),
+                          renderer::render_reference(bundle().lic8, bundle().placement, fusion_only, {}, {0.05}, aux));
+    EXPECT_GT(ef.psnr_db, 36.0);
+  }
+  v.fusion_aux = renderer::kMaxAuxVolumes;
+  renderer::GpuVolume gv = r_->upload(bundle().lic8, bundle().placement);
+  r_->upload_aux(gv, height);
+  EXPECT_THROW((void)r_->render(gv, v), renderer::RendererError);
+  EXPECT_THROW(r_->upload_aux(gv, height, false, renderer::kMaxAuxVolumes), renderer::RendererError);
+  EXPECT_THROW(r_->upload_aux(gv, height, false, -1), renderer::RendererError);
+}
+
 TEST_P(Methods, AuxRangeAndFusionMatchTheReference) {
   // The aux volume: height along y, 0 at the bottom to 255 at the top.
   const flow::Dims d = bundle().lic8.dims();
@@ -483,7 +578,8 @@ TEST_P(Methods, AuxRangeAndFusionMatchTheReference) {
   auto check = [&](const char* what, double min_psnr) {
     const renderer::Image img = r_->render(gv, v);
     const renderer::ImageError e =
-        renderer::compare(img, renderer::render_reference(ball, bundle().placement, v, {}, {0.05}, &aux));
+        renderer::compare(img, renderer::render_reference(ball, bundle().placement, v, {}, {0.05},
+                                                          std::array{renderer::ReferenceAux{&aux, false}}));
     std::printf("%s %s: PSNR %.2f max %.4f over-8 %.4f\n", renderer::to_string(GetParam()), what, e.psnr_db, e.max_abs,
                 e.frac_over);
     EXPECT_GT(e.psnr_db, min_psnr) << what;
@@ -537,7 +633,8 @@ TEST_P(Methods, AuxRangeAndFusionMatchTheReference) {
   v.aux_range = renderer::ViewState::AuxRange{0.0f, 1.0f};
   const renderer::Image img = r_->render(gh, v);
   const renderer::ImageError e = renderer::compare(
-      img, renderer::render_reference(ball, bundle().placement, v, {}, {0.05}, &holes, /*aux_zero_undefined=*/true));
+      img, renderer::render_reference(ball, bundle().placement, v, {}, {0.05},
+                                      std::array{renderer::ReferenceAux{&holes, /*zero_undefined=*/true}}));
   std::printf("%s undefined aux: PSNR %.2f max %.4f over-8 %.4f\n", renderer::to_string(GetParam()), e.psnr_db,
               e.max_abs, e.frac_over);
   EXPECT_GT(e.psnr_db, 36.0);
@@ -802,15 +899,15 @@ TEST(GlRayVolumeLayout, AuxZPairsSampleAsThe3DTexture) {
   renderer::GpuVolume pm = pr.upload(holes, bundle().placement), tm = tr.upload(holes, bundle().placement);
   for (renderer::GpuVolume* g : {&pv, &pm}) pr.upload_aux(*g, noise);
   for (renderer::GpuVolume* g : {&tv, &tm}) tr.upload_aux(*g, noise);
-  EXPECT_TRUE(pv.aux_pairs);
-  EXPECT_TRUE(pm.aux_pairs);
+  EXPECT_TRUE(pv.aux.at(0).pairs);
+  EXPECT_TRUE(pm.aux.at(0).pairs);
   EXPECT_TRUE(pm.masked);
-  EXPECT_FALSE(tv.aux_pairs);
+  EXPECT_FALSE(tv.aux.at(0).pairs);
   // A masked aux volume keeps its 3D texture, beside the LIC's pairs.
   renderer::GpuVolume masked = pr.upload(lic, bundle().placement), masked3 = tr.upload(lic, bundle().placement);
   pr.upload_aux(masked, noise, /*zero_undefined=*/true);
   tr.upload_aux(masked3, noise, /*zero_undefined=*/true);
-  EXPECT_FALSE(masked.aux_pairs);
+  EXPECT_FALSE(masked.aux.at(0).pairs);
   renderer::Lut red{};
   for (int i = 0; i < 256; ++i) red[i] = {255, 40, 40, static_cast<std::uint8_t>(i > 128 ? 60 : 0)};
   const glm::dvec3 size = glm::dvec3(lic.dims().vec()) * bundle().placement.spacing;

@@ -66,12 +66,13 @@ struct BrickGrid {
 /// (classified alpha above zero), 0 for bricks that contribute nothing and may be skipped.
 [[nodiscard]] std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const ClassifiedLut& lut);
 
-/// The same with the aux volume's bricks (same grid): a brick is occupied when the LIC or
-/// the fusion table (when given) leaves something visible, and the aux range (when given,
-/// normalised to [0, 1]) overlaps the brick's aux [min, max].
+/// The same with the aux volumes' bricks (same grid): a brick is occupied when the LIC or
+/// the fusion table over `fusion_aux` (when both are given) leaves something visible, and
+/// the aux range over `range_aux` (when both are given, normalised to [0, 1]) overlaps the
+/// brick's [min, max] there. The two aux volumes may be one.
 [[nodiscard]] std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const ClassifiedLut& lut,
-                                                        const BrickGrid* aux, const ClassifiedLut* fusion,
-                                                        const ViewState::AuxRange* range);
+                                                        const BrickGrid* range_aux, const ViewState::AuxRange* range,
+                                                        const BrickGrid* fusion_aux, const ClassifiedLut* fusion);
 
 /// The voxel-index box [lo, hi) (in voxels, clamped to the volume) covering every
 /// occupied brick; lo == hi on every axis when none is occupied.

@@ -7,12 +7,20 @@
 #include "vlic/renderer/renderer.h"
 #include "vlic/renderer/view_state.h"
 
+#include <span>
 #include <vector>
 
 namespace vlic::renderer {
 
 struct ReferenceOptions {
   double step_voxels = 0.05;  // sample distance along each ray, smallest voxel sides, > 0
+};
+
+/// An aux volume of the reference (VolumeRenderer::upload_aux's arguments): with
+/// `zero_undefined` its byte 0 is undefined, interpolated like a masked volume.
+struct ReferenceAux {
+  const flow::ByteVolume* volume = nullptr;
+  bool zero_undefined = false;
 };
 
 /// A float image, linear RGB in [0, 1], rows top to bottom.
@@ -32,14 +40,13 @@ struct ImageF {
 /// whose planar slices lie spacing / cos(theta) apart along a ray at angle theta from the
 /// view axis (the GL slicer corrects for that per pixel). No early ray termination. The
 /// method, slice spacing, colour-table animation and geometry clipping of `view` are
-/// ignored (only checked, by check_view). `aux` is the second volume for the
-/// view's aux range and fusion table; with `aux_zero_undefined` its byte 0 is undefined,
-/// interpolated like a masked volume (VolumeRenderer::upload_aux). Throws RendererError for an invalid view.
+/// ignored (only checked, by check_view). `aux` holds the aux volumes by slot, as
+/// GpuVolume::aux does: the view's aux range reads its slot, the fusion table its own.
+/// Throws RendererError for an invalid view or a slot the view reads and `aux` lacks.
 /// Multithreaded (TBB).
 [[nodiscard]] ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& placement,
                                       const ViewState& view, const RendererOptions& opt = {},
-                                      const ReferenceOptions& ref = {}, const flow::ByteVolume* aux = nullptr,
-                                      bool aux_zero_undefined = false);
+                                      const ReferenceOptions& ref = {}, std::span<const ReferenceAux> aux = {});
 
 /// Rounds to 8 bits per channel, alpha 255.
 [[nodiscard]] Image to_image(const ImageF& img);

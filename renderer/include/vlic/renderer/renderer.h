@@ -70,6 +70,19 @@ struct RendererOptions {
 /// interpolated in finer steps (GPUs). Renders 4 pixels; needs a current context.
 [[nodiscard]] bool filtered_r8_is_quantised();
 
+/// A second volume of a GpuVolume's grid (VolumeRenderer::upload_aux): a scalar that the
+/// render-time volume of interest or fusion reads (ViewState::AuxRange::aux,
+/// ViewState::fusion_aux).
+struct GpuAux {
+  GlTexture texture{NoCreate};
+  BrickGrid bricks;
+  bool masked = false;  // byte 0 means undefined: RG8 with the mask in G
+  // The ray caster's z-pairs, as GpuVolume::ray_pairs are of the LIC (unset where the
+  // layout is k3D, the volume is masked, it exceeds the 2D array limits or the GL had no
+  // memory for it).
+  GlTexture pairs{NoCreate};
+};
+
 /// A volume uploaded as a 3D texture, with its placement and its min/max bricks.
 /// Where the volume holds the value 0 ("outside the volume of interest") it is uploaded
 /// as RG8 with the mask in G, and samples interpolate only the inside voxels: the value is
@@ -88,15 +101,10 @@ struct GpuVolume {
   flow::Dims dims;
   flow::Placement placement;
   BrickGrid bricks;
-  // The second volume of the same grid (set by VolumeRenderer::upload_aux): the scalar of
-  // the render-time volume of interest and of fusion.
-  GlTexture aux{NoCreate};
-  BrickGrid aux_bricks;
-  bool aux_masked = false;  // byte 0 of the aux volume means undefined: RG8 with the mask in G
-  // The ray caster's z-pairs of the aux volume, as `ray_pairs` are of the LIC (unset where
-  // the layout is k3D, the aux volume is masked, it exceeds the 2D array limits or the GL
-  // had no memory for it).
-  GlTexture aux_pairs{NoCreate};
+  // The aux volumes of the same grid by slot (VolumeRenderer::upload_aux; a slot without
+  // a texture is empty): the scalars of the render-time volume of interest and of fusion,
+  // each of which reads its own slot.
+  std::vector<GpuAux> aux;
   // Animation data of the same grid, only where the scene has time surfaces: the subset
   // index per voxel (R8 read with GL_NEAREST: the nearest voxel's; upload_subsets) and the arrival time
   // (RG16: mask * tau / tau_max and the mask, interpolated like the masked LIC, so that the
@@ -175,12 +183,13 @@ class VolumeRenderer {
   /// the volume exceeds GL_MAX_3D_TEXTURE_SIZE (or on a GL error).
   [[nodiscard]] GpuVolume upload(const flow::ByteVolume& vol, const flow::Placement& placement);
 
-  /// Uploads `aux` (same dims as `vol`) as the second volume of `vol`. With
-  /// `zero_undefined`, byte 0 means undefined: the volume goes up as RG8 with that mask in
-  /// G and interpolates over defined voxels only (like the masked LIC), and an undefined
-  /// sample is outside every aux range and shows no fusion colour. Throws RendererError
-  /// when the sizes differ.
-  void upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, bool zero_undefined = false);
+  /// Uploads `aux` (same dims as `vol`) as aux volume `slot` of `vol` (GpuVolume::aux),
+  /// replacing what that slot held. With `zero_undefined`, byte 0 means undefined: the
+  /// volume goes up as RG8 with that mask in G and interpolates over defined voxels only
+  /// (like the masked LIC), and an undefined sample is outside every aux range and shows
+  /// no fusion colour. Throws RendererError when the sizes differ or the slot is outside
+  /// [0, kMaxAuxVolumes).
+  void upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, bool zero_undefined = false, int slot = 0);
 
   /// Uploads the subset index of every voxel (0: none) for colour-table animation.
   /// Throws RendererError when the sizes differ.
@@ -226,7 +235,7 @@ class VolumeRenderer {
   /// for what check_view() refuses (size out of range, degenerate camera, bad clip plane,
   /// ...), for an eye check_sample_range() refuses, and for a volume or mesh the view needs
   /// and lacks (subsets for the animation, arrival times for texture clipping, the aux
-  /// volume for aux_range or fusion; stencil clipping without slicing or without
+  /// volume of aux_range's or fusion's slot; stencil clipping without slicing or without
   /// `clip_mesh`; translucent meshes with stencil clipping). Throws RendererError too when
   /// the target cannot be allocated, and for a GL error: after the read-back, or, with
   /// translucent meshes in ray casting, at their fragment lists (naming the opaque meshes
@@ -263,15 +272,28 @@ class VolumeRenderer {
     // Slicing with a perspective camera: opacity corrected per pixel for the longer
     // distance between slices along an off-axis ray.
     bool offaxis = false;
-    bool aux_masked = false;  // the aux volume has undefined voxels (with aux_range or fusion)
-    bool pairs = false;       // rays read the LIC's z-pairs
-    bool aux_pairs = false;   // rays read the aux volume's z-pairs
-    bool layers = false;      // rays composite the translucent meshes' fragment lists
+    // u_aux is the aux volume of aux_range, else of fusion; with fusion_aux, fusion reads
+    // another one, u_fusion_aux.
+    bool aux_masked = false;         // u_aux has undefined voxels
+    bool pairs = false;              // rays read the LIC's z-pairs
+    bool aux_pairs = false;          // rays read u_aux's z-pairs
+    bool layers = false;             // rays composite the translucent meshes' fragment lists
+    bool fusion_aux = false;         // fusion reads an aux volume other than aux_range's
+    bool fusion_aux_masked = false;  // ... which has undefined voxels
+    bool fusion_aux_pairs = false;   // rays read its z-pairs
     [[nodiscard]] int key() const;
   };
   // The variant of `method` for what `view` asks of `vol` (clip planes, the volume's form,
   // the aux volume, animation, time window); each method adds the fields only it decides.
   static Variant frame_variant(RenderMethod method, const GpuVolume& vol, const ViewState& view);
+  // The aux volumes a frame reads: `first` (texture unit 4) is aux_range's, else fusion's;
+  // `fusion` (unit 9) is fusion's where it reads another slot than aux_range. Null where
+  // the frame reads none.
+  struct AuxUse {
+    const GpuAux* first = nullptr;
+    const GpuAux* fusion = nullptr;
+  };
+  static AuxUse aux_use(const GpuVolume& vol, const ViewState& view);
   const GlProgram& program(const Variant& v);
   // The opaque meshes of `meshes` (translucent ones are skipped).
   void draw_meshes(std::span<const GpuMesh* const> meshes, const ViewState& view, const FrameMatrices& m);

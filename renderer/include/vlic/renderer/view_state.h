@@ -75,6 +75,10 @@ struct ClipPlane {
 };
 inline constexpr int kMaxClipPlanes = 6;
 
+/// How many aux volumes a GpuVolume holds: the slots of AuxRange::aux and
+/// ViewState::fusion_aux.
+inline constexpr int kMaxAuxVolumes = 8;
+
 struct ViewState {
   Camera camera;
   int width = 640;                            // pixels, [1, max_image_size]
@@ -97,20 +101,24 @@ struct ViewState {
   /// Skip regions the transfer function makes fully transparent (min/max bricks). Exact:
   /// only regions that contribute nothing are skipped.
   bool empty_space_skipping = true;
-  /// Volume of interest at render time (paper §5): only samples whose second ("aux")
-  /// volume value lies in [lo, hi] are drawn, values normalised to [0, 1] (the server's
-  /// aux volume is the speed over [0, the field's largest speed], or a scene's scalar
-  /// grid); lo > hi draws nothing. Needs an aux volume.
+  /// Volume of interest at render time (paper §5): only samples whose value in aux
+  /// volume `aux` (GpuVolume::aux's slot; the server's are a scene's scalar grids and the
+  /// speed) lies in [lo, hi] are drawn, values normalised to [0, 1]; lo > hi draws
+  /// nothing. Needs that aux volume.
   struct AuxRange {
     float lo = 0.0f;
     float hi = 1.0f;
+    int aux = 0;  // [0, kMaxAuxVolumes)
     friend bool operator==(const AuxRange&, const AuxRange&) = default;
   };
   std::optional<AuxRange> aux_range;
-  /// Fusion (paper §4, §8): the aux volume classified by its own table and composited
-  /// with the LIC per sample (the LIC's colour in front: c = c_lic + (1 - a_lic) c_aux).
-  /// Outside the LIC's volume of interest only the aux volume shows. Needs an aux volume.
+  /// Fusion (paper §4, §8): aux volume `fusion_aux` classified by its own table and
+  /// composited with the LIC per sample (the LIC's colour in front: c = c_lic + (1 -
+  /// a_lic) c_aux). Outside the LIC's volume of interest only the aux volume shows. Needs
+  /// that aux volume; it may be another than aux_range's (paper §8, Fig. 15: anatomy
+  /// fused, cut by flow speed).
   std::optional<Lut> fusion_lut;
+  int fusion_aux = 0;  // [0, kMaxAuxVolumes)
   /// Colour-table animation (paper §6, Fig. 7): voxels with a subset (the volume's subset
   /// texture, see VolumeRenderer::upload_subsets) are classified through `table`, split into
   /// 2^bits segments of 2^(8 - bits) entries; subset s uses segment (s - 1) mod 2^bits, the
