@@ -574,7 +574,7 @@ void extreme_study(std::ostringstream& md, const std::string& out_dir) {
   }
   {
     // The scalar grid of the GrADS-style file: the fill value must become NaN, not a value.
-    const ScalarVolume& t = *grads.scalar;
+    const ScalarVolume& t = grads.scalars.at(0).second;
     long nan = 0;
     float lo = std::numeric_limits<float>::infinity(), hi = -lo;
     for (const float x : t.values()) {

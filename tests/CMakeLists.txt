@@ -78,7 +78,7 @@ vlic_test(unit_frame unit SOURCES unit/view_doc_test.cpp unit/time_geometry_test
 
 vlic_test(gl_render gl TIMEOUT 600 SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp
           gl/service_test.cpp gl/main.cpp
-          LIBS vlic::renderer vlic::scene vlic::frame PkgConfig::OIIO)
+          LIBS vlic::renderer vlic::scene vlic::frame PkgConfig::OIIO OpenVDB::openvdb)
 target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"
   VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")

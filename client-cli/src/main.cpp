@@ -8,6 +8,8 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -15,6 +17,8 @@
 #include <memory>
 #include <optional>
 #include <sstream>
+#include <string>
+#include <string_view>
 #include <vector>
 
 using namespace vlic;
@@ -459,6 +463,29 @@ int cmd_script(const FrameArgs& a, const std::string& file, const std::string& o
   return 0;
 }
 
+// A histogram of 256 bins in one line: 32 columns of 8 bins each, their sums on a log
+// scale (" .:-=+*#%@": empty to the fullest column), then the fullest bin.
+std::string histogram_line(const std::vector<std::uint64_t>& bins) {
+  if (bins.empty()) return "(no histogram)";
+  constexpr std::string_view kRamp = " .:-=+*#%@";
+  const std::size_t per = (bins.size() + 31) / 32;
+  std::vector<std::uint64_t> cols;
+  for (std::size_t i = 0; i < bins.size(); i += per) {
+    std::uint64_t sum = 0;
+    for (std::size_t j = i; j < std::min(bins.size(), i + per); ++j) sum += bins[j];
+    cols.push_back(sum);
+  }
+  const std::uint64_t top = *std::max_element(cols.begin(), cols.end());
+  std::string line = "|";
+  for (const std::uint64_t c : cols) {
+    const double t = top > 0 && c > 0 ? std::log1p(double(c)) / std::log1p(double(top)) : 0.0;
+    line += kRamp[c == 0 ? 0 : std::max<std::size_t>(1, std::min(kRamp.size() - 1, std::size_t(t * 9.0 + 0.5)))];
+  }
+  const auto peak = std::max_element(bins.begin(), bins.end());
+  return line + "| bins 0.." + std::to_string(bins.size() - 1) + ", log scale; fullest bin " +
+         std::to_string(peak - bins.begin()) + " (" + std::to_string(*peak) + " voxels)";
+}
+
 // The scene and the server's figures; `--json` prints one JSON object for scripts.
 int cmd_info(const FrameArgs& a, bool as_json) {
   const std::string token = read_token(a.token_file);
@@ -488,7 +515,12 @@ int cmd_info(const FrameArgs& a, bool as_json) {
   std::string fields;
   for (const auto& f : info->fields) fields += (fields.empty() ? "" : ", ") + f;
   std::printf("fields   %s\n", fields.c_str());
-  if (info->scalar) {
+  std::printf("lic      %s\n", histogram_line(info->histogram).c_str());
+  for (const auto& sc : info->scalars) {
+    std::printf("scalar   %s over [%g, %g] (a field of voi and fusion)\n", sc.name.c_str(), sc.min, sc.max);
+    if (!sc.histogram.empty()) std::printf("         %s\n", histogram_line(sc.histogram).c_str());
+  }
+  if (info->scalars.empty() && info->scalar) {  // a server of one scalar
     std::printf("scalar   %s over [%g, %g] (the field of voi and fusion)\n", info->scalar->name.c_str(),
                 info->scalar->min, info->scalar->max);
   }

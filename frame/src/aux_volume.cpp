@@ -7,6 +7,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <utility>
+#include <vector>
 
 namespace vlic::frame {
 
@@ -61,9 +64,9 @@ AuxVolume scalar_volume(std::string name, const flow::ScalarVolume& scalar) {
   return a;
 }
 
-AuxVolume scene_aux_volume(const scene::SceneDesc& desc, const scene::FieldSource& source) {
-  if (source.scalar) return scalar_volume(desc.field.scalar_grid, *source.scalar);
-  return speed_volume(source.field);
+SceneScalar scene_scalar(AuxVolume&& a) {
+  return {std::move(a.name), std::make_shared<const flow::ByteVolume>(std::move(a.bytes)), a.scale,
+          std::vector<std::uint64_t>(a.histogram.begin(), a.histogram.end())};
 }
 
 scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::VectorVolume& field) {

@@ -23,7 +23,10 @@ GpuScenes::Scene& GpuScenes::acquire(const std::shared_ptr<const LoadedScene>& s
     Scene& g = at->second;
     g.owner = scene;
     g.volume = upload_scene_volume(r_, *scene->bundle);
-    if (scene->aux) r_.upload_aux(g.volume, *scene->aux, scene->aux_scale.undefined_zero);
+    for (std::size_t k = 0; k < scene->scalars.size(); ++k) {
+      const SceneScalar& sc = scene->scalars[k];
+      r_.upload_aux(g.volume, *sc.bytes, sc.scale.undefined_zero, static_cast<int>(k));
+    }
     return g;
   } catch (...) {
     scenes_.erase(at);

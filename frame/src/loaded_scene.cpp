@@ -99,23 +99,27 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
   // stage again (the bundle keeps only the LIC). TODO(perf): keep it in the bundle, so
   // that serving a cached VDB scene needs no resample either.
   scene::FieldSource source;
-  if (baked && desc.field.scalar_grid.empty()) {
+  auto keep = [&](AuxVolume&& a) {
+    if (a.name != "speed") {
+      spdlog::info("scene {}: scalar {} over [{}, {}] ({} undefined voxels) for voi and fusion", desc.name, a.name,
+                   a.scale.lo, a.scale.hi, a.undefined);
+    }
+    out->scalars.push_back(scene_scalar(std::move(a)));
+  };
+  if (baked && desc.field.scalar_grids.empty()) {
     source.field = std::move(baked_field);
   } else {
-    source = scene::load_field(desc);
+    // Each scalar grid quantised as soon as it is resampled: one float volume at a time.
+    source = scene::load_field(desc, /*with_scalar=*/true,
+                               [&](const std::string& name, flow::ScalarVolume&& v) { keep(scalar_volume(name, v)); });
   }
-  AuxVolume aux = scene_aux_volume(desc, source);
+  keep(speed_volume(source.field));
   out->field = std::make_shared<const flow::VectorVolume>(std::move(source.field));
-  out->aux_name = aux.name;
-  out->aux_scale = aux.scale;
-  out->aux_histogram.assign(aux.histogram.begin(), aux.histogram.end());
-  si.fields.push_back(aux.name);
-  si.scalar = protocol::ScalarInfo{aux.name, aux.scale.lo, aux.scale.hi};
-  if (aux.name != "speed") {
-    spdlog::info("scene {}: scalar {} over [{}, {}] ({} undefined voxels) for voi and fusion", desc.name, aux.name,
-                 aux.scale.lo, aux.scale.hi, aux.undefined);
+  for (const SceneScalar& sc : out->scalars) {
+    si.fields.push_back(sc.name);
+    si.scalars.push_back(protocol::ScalarInfo{sc.name, sc.scale.lo, sc.scale.hi, sc.histogram});
   }
-  out->aux = std::make_shared<const flow::ByteVolume>(std::move(aux.bytes));
+  si.scalar = protocol::ScalarInfo{si.scalars.front().name, si.scalars.front().min, si.scalars.front().max, {}};
   out->surface = std::make_shared<const scene::TriangleMesh>(scene_surface(b, *out->field));
   if (out->has_surface()) {
     si.fields.push_back("surface");

@@ -26,10 +26,8 @@ RenderJob view_doc_job(std::shared_ptr<const LoadedScene> shared, const protocol
   if (doc.clip_plane) apply_clip_planes(view, *doc.clip_plane);
   if (doc.vector_plane) job.arrows = arrow_plane(*doc.vector_plane, view.clip_planes);
   apply_arrow_animation(job.arrows, doc.animation);
-  if (doc.voi) view.aux_range = aux_range(*doc.voi, scene.aux_name, scene.aux_scale);
-  if (doc.fusion) {
-    view.fusion_lut = fusion_lut(*doc.fusion, scene.aux_name, scene.aux_histogram, scene.aux_scale.undefined_zero);
-  }
+  if (doc.voi) view.aux_range = aux_range(*doc.voi, scene.scalars);
+  if (doc.fusion) apply_fusion(view, *doc.fusion, scene.scalars);
   if (doc.surface && doc.surface->enabled) {
     if (!scene.has_surface()) throw ViewError("surface: this scene has no surface");
     const auto& c = doc.surface->color;

@@ -91,30 +91,39 @@ void apply_clip_planes(renderer::ViewState& v, const protocol::ClipPlaneCmd& c) 
   }
 }
 
-void check_aux_field(const char* what, const std::string& field, const std::string& aux_name) {
-  if (!aux_name.empty() && field == aux_name) return;
+int scalar_slot(const char* what, const std::string& field, std::span<const SceneScalar> scalars) {
+  for (std::size_t k = 0; k < scalars.size(); ++k) {
+    if (scalars[k].name == field) return static_cast<int>(k);
+  }
+  std::string offered;
+  for (const SceneScalar& s : scalars) offered += (offered.empty() ? "\"" : ", \"") + s.name + "\"";
   throw ViewError(std::string(what) + ".field: this scene offers " +
-                  (aux_name.empty() ? std::string("no scalar field") : "\"" + aux_name + "\"") + ", not \"" + field +
-                  "\"");
+                  (offered.empty() ? std::string("no scalar field") : offered) + ", not \"" + field + "\"");
 }
 
-std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c, const std::string& aux_name,
-                                                       const AuxScale& s) {
+std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c,
+                                                       std::span<const SceneScalar> scalars) {
   if (!c.enabled) return std::nullopt;
-  check_aux_field("voi", c.field, aux_name);
-  if (c.max < s.lo || c.min > s.hi) return renderer::ViewState::AuxRange{1.0f, 0.0f};  // lo > hi: nothing
+  const int slot = scalar_slot("voi", c.field, scalars);
+  const AuxScale& s = scalars[static_cast<std::size_t>(slot)].scale;
+  if (c.max < s.lo || c.min > s.hi) return renderer::ViewState::AuxRange{1.0f, 0.0f, slot};  // lo > hi: nothing
   auto norm = [&](double x) {
     const double t = s.hi > s.lo ? std::clamp((x - s.lo) / (s.hi - s.lo), 0.0, 1.0) : (x > s.lo ? 1.0 : 0.0);
     return static_cast<float>(s.undefined_zero ? (1.0 + 254.0 * t) / 255.0 : t);
   };
-  return renderer::ViewState::AuxRange{norm(c.min), norm(c.max)};
+  return renderer::ViewState::AuxRange{norm(c.min), norm(c.max), slot};
 }
 
-std::optional<renderer::Lut> fusion_lut(const protocol::FusionCmd& c, const std::string& aux_name,
-                                        std::span<const std::uint64_t> aux_histogram, bool undefined_zero) {
-  if (!c.enabled) return std::nullopt;
-  check_aux_field("fusion", c.field, aux_name);
-  return transfer_function_lut(c.transfer_function, aux_histogram, /*show_zero=*/!undefined_zero);
+void apply_fusion(renderer::ViewState& v, const protocol::FusionCmd& c, std::span<const SceneScalar> scalars) {
+  if (!c.enabled) {
+    v.fusion_lut.reset();
+    v.fusion_aux = 0;
+    return;
+  }
+  const int slot = scalar_slot("fusion", c.field, scalars);
+  const SceneScalar& s = scalars[static_cast<std::size_t>(slot)];
+  v.fusion_lut = transfer_function_lut(c.transfer_function, s.histogram, /*show_zero=*/!s.scale.undefined_zero);
+  v.fusion_aux = slot;
 }
 
 std::optional<renderer::ArrowPlane> arrow_plane(const protocol::VectorPlaneCmd& c,

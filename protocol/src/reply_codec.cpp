@@ -62,7 +62,17 @@ std::string encode_reply(const Reply& r) {
           j["fields"] = b.fields;
           j["time_volumes"] = b.time_volumes;
           j["histogram"] = b.histogram;
-          if (b.scalar) j["scalar"] = {{"name", b.scalar->name}, {"min", b.scalar->min}, {"max", b.scalar->max}};
+          auto scalar_json = [](const ScalarInfo& x) {
+            json o = {{"name", x.name}, {"min", x.min}, {"max", x.max}};
+            if (!x.histogram.empty()) o["histogram"] = x.histogram;
+            return o;
+          };
+          if (!b.scalars.empty()) {
+            json list = json::array();
+            for (const ScalarInfo& x : b.scalars) list.push_back(scalar_json(x));
+            j["scalars"] = std::move(list);
+          }
+          if (b.scalar) j["scalar"] = scalar_json(*b.scalar);
           if (b.camera) j["camera"] = camera_json(*b.camera);
           if (b.transfer_function) {
             json t = json::object();
@@ -242,7 +252,9 @@ ScalarInfo read_scalar_info(const json& s) {
   const bool ok = s.is_object() && s.contains("name") && s["name"].is_string() && s.contains("min") &&
                   s["min"].is_number() && s.contains("max") && s["max"].is_number();
   if (!ok) refuse("reply.scalar", "not an object of a name and numbers min and max");
-  return ScalarInfo{s["name"].get<std::string>(), s["min"].get<double>(), s["max"].get<double>()};
+  ScalarInfo out{s["name"].get<std::string>(), s["min"].get<double>(), s["max"].get<double>(), {}};
+  if (s.contains("histogram")) out.histogram = read_histogram(s["histogram"]);
+  return out;
 }
 
 ReplyBody read_scene_info(ObjectReader& r) {
@@ -255,6 +267,11 @@ ReplyBody read_scene_info(ObjectReader& r) {
   if (r.has("fields")) si.fields = read_field_names(r.get("fields"));
   if (r.has("time_volumes")) si.time_volumes = static_cast<int>(r.integer("time_volumes", 0, 1 << 20));
   if (r.has("histogram")) si.histogram = read_histogram(r.get("histogram"));
+  if (r.has("scalars")) {
+    const json& list = r.get("scalars");
+    if (!list.is_array() || list.size() > 16) refuse("reply.scalars", "not an array of at most 16 scalars");
+    for (const json& x : list) si.scalars.push_back(read_scalar_info(x));
+  }
   if (r.has("scalar")) si.scalar = read_scalar_info(r.get("scalar"));
   if (r.has("camera")) si.camera = read_camera(r.get("camera"), "reply.camera", limits);
   if (r.has("transfer_function")) {

@@ -113,7 +113,7 @@ openvdb::FloatGrid::Ptr float_grid(const SceneDesc& s, const openvdb::GridPtrVec
   return f;
 }
 
-FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
+FieldSource load_vdb(const SceneDesc& s, bool with_scalar, const ScalarSink& sink) {
   openvdb::initialize();
   std::error_code ec;
   if (!std::filesystem::exists(s.field.file, ec)) fail(s, "no such file");
@@ -132,8 +132,9 @@ FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
     const openvdb::FloatGrid::Ptr voi = float_grid(s, *grids, s.field.voi_grid, "voi_grid");
     const openvdb::FloatGrid::Ptr scalar =
         float_grid(s, *grids, s.voi.scalar == "speed" ? std::string() : s.voi.scalar, "voi.scalar");
-    // Checked even where it is not resampled: a bake fails on a wrong name, not a later load.
-    const openvdb::FloatGrid::Ptr shown = float_grid(s, *grids, s.field.scalar_grid, "scalar_grid");
+    // Checked even where they are not resampled: a bake fails on a wrong name, not a later load.
+    std::vector<openvdb::FloatGrid::Ptr> shown;
+    for (const std::string& name : s.field.scalar_grids) shown.push_back(float_grid(s, *grids, name, "scalar_grid"));
 
     const openvdb::CoordBBox bb = base->evalActiveVoxelBoundingBox();
     if (bb.empty()) fail(s, "grid \"" + s.field.grid + "\" has no active voxels");
@@ -161,7 +162,14 @@ FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
     }
     if (voi) resample_mask(*voi, out);
     if (scalar) out.voi_scalar = resample_scalar(*scalar, s, out);
-    if (shown && with_scalar) out.scalar = resample_scalar(*shown, s, out);
+    for (std::size_t g = 0; with_scalar && g < shown.size(); ++g) {
+      flow::ScalarVolume values = resample_scalar(*shown[g], s, out);
+      if (sink) {
+        sink(s.field.scalar_grids[g], std::move(values));
+      } else {
+        out.scalars.emplace_back(s.field.scalar_grids[g], std::move(values));
+      }
+    }
   } catch (const openvdb::Exception& e) {
     fail(s, std::string("cannot read: ") + e.what());
   }
@@ -170,8 +178,8 @@ FieldSource load_vdb(const SceneDesc& s, bool with_scalar) {
 
 }  // namespace
 
-FieldSource load_field(const SceneDesc& s, bool with_scalar) {
-  if (s.field.kind == "vdb") return load_vdb(s, with_scalar);
+FieldSource load_field(const SceneDesc& s, bool with_scalar, const ScalarSink& sink) {
+  if (s.field.kind == "vdb") return load_vdb(s, with_scalar, sink);
   std::string why;
   const auto f = flow::analytic_field(s.field.name, s.field.params, s.box_min, s.box_max, &why);
   if (!f) throw SceneError("field: " + why);

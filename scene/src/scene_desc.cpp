@@ -218,10 +218,11 @@ TimeSurfacesDesc parse_time_surfaces(const json& t) {
 
 // "field": an analytic field with its parameters, or a VDB file and its grids.
 void parse_field(const json& f, const std::filesystem::path& base_dir, FieldDesc& field) {
-  only_keys(f, "field", {"kind", "name", "params", "file", "grid", "voi_grid", "scalar_grid", "undefined_value"});
+  only_keys(f, "field",
+            {"kind", "name", "params", "file", "grid", "voi_grid", "scalar_grid", "scalar_grids", "undefined_value"});
   if (f.contains("kind")) field.kind = string(f["kind"], "field.kind");
   if (field.kind == "analytic") {
-    for (const char* k : {"file", "grid", "voi_grid", "scalar_grid", "undefined_value"}) {
+    for (const char* k : {"file", "grid", "voi_grid", "scalar_grid", "scalar_grids", "undefined_value"}) {
       if (f.contains(k)) fail(std::string("field.") + k, "only for kind \"vdb\"");
     }
     if (f.contains("name")) field.name = string(f["name"], "field.name");
@@ -249,16 +250,34 @@ void parse_field(const json& f, const std::filesystem::path& base_dir, FieldDesc
     field.file = base_dir / string(f["file"], "field.file");
     field.grid = string(f["grid"], "field.grid");
     if (f.contains("voi_grid")) field.voi_grid = string(f["voi_grid"], "field.voi_grid");
-    if (f.contains("scalar_grid")) {
-      field.scalar_grid = string(f["scalar_grid"], "field.scalar_grid");
-      // The name goes to clients as the field the voi and fusion messages name.
-      const std::string& g = field.scalar_grid;
+    if (f.contains("scalar_grid") && f.contains("scalar_grids")) {
+      fail("field.scalar_grid", "give scalar_grid (one name) or scalar_grids (a list), not both");
+    }
+    // The names go to clients as the fields the voi and fusion messages name.
+    auto grid_name = [&](const json& j, const std::string& key) {
+      std::string g = string(j, key);
       const bool taken =
           g == "lic" || g == "voi" || g == "speed" || g == "subsets" || g == "arrival_time" || g == "surface";
       if (!is_valid_scene_name(g) || taken) {
-        fail("field.scalar_grid",
+        fail(key,
              "must be a grid name of [A-Za-z0-9_-]{1,64} other than the volume names lic, "
              "voi, speed, subsets, arrival_time and surface");
+      }
+      return g;
+    };
+    if (f.contains("scalar_grid")) field.scalar_grids = {grid_name(f["scalar_grid"], "field.scalar_grid")};
+    if (f.contains("scalar_grids")) {
+      const json& list = f["scalar_grids"];
+      if (!list.is_array() || list.size() > static_cast<std::size_t>(kMaxScalarGrids)) {
+        fail("field.scalar_grids", "must be an array of at most " + std::to_string(kMaxScalarGrids) + " grid names");
+      }
+      for (std::size_t i = 0; i < list.size(); ++i) {
+        const std::string key = "field.scalar_grids[" + std::to_string(i) + "]";
+        std::string g = grid_name(list[i], key);
+        if (std::find(field.scalar_grids.begin(), field.scalar_grids.end(), g) != field.scalar_grids.end()) {
+          fail(key, "\"" + g + "\" is named twice");
+        }
+        field.scalar_grids.push_back(std::move(g));
       }
     }
     if (f.contains("undefined_value")) {

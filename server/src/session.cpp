@@ -238,15 +238,12 @@ void Session::on_command(std::int64_t id, const pr::ClipPlaneCmd& c) {
 
 template <>
 void Session::on_command(std::int64_t id, const pr::VoiCmd& c) {
-  update_view(id,
-              [&](renderer::ViewState& v) { v.aux_range = frame::aux_range(c, scene_->aux_name, scene_->aux_scale); });
+  update_view(id, [&](renderer::ViewState& v) { v.aux_range = frame::aux_range(c, scene_->scalars); });
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::FusionCmd& c) {
-  update_view(id, [&](renderer::ViewState& v) {
-    v.fusion_lut = frame::fusion_lut(c, scene_->aux_name, scene_->aux_histogram, scene_->aux_scale.undefined_zero);
-  });
+  update_view(id, [&](renderer::ViewState& v) { frame::apply_fusion(v, c, scene_->scalars); });
 }
 
 template <>

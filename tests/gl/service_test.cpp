@@ -1,15 +1,22 @@
 // The render service's clip volumes: built on its builder thread, once per scene and key,
 // and a session's newest job wins over one still waiting for its volume.
 #include "vlic/frame/aux_volume.h"
+#include "vlic/frame/loaded_scene.h"
 #include "vlic/frame/render_service.h"
 #include "vlic/frame/time_geometry.h"
+#include "vlic/frame/view_doc.h"
+#include "vlic/protocol/codec.h"
+#include "vlic/renderer/cpu_reference.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/scene_desc.h"
 
 #include <OpenImageIO/imageio.h>
 #include <gtest/gtest.h>
+#include <openvdb/openvdb.h>
+#include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <cstdio>
 #include <filesystem>
@@ -253,23 +260,37 @@ TEST(GlRenderService, TheArrowPlotIsBuiltOncePerPlaneWhateverItsPhase) {
 }
 
 namespace {
-// The RGB of the centre pixel of a PNG frame.
-std::array<int, 3> centre_rgb(const frame::EncodedFrame& f) {
-  const std::filesystem::path p = std::filesystem::temp_directory_path() / "vlic-gl-centre.png";
+// A PNG frame as an RGBA image.
+renderer::Image decode_png(const frame::EncodedFrame& f) {
+  renderer::Image img;
+  const std::filesystem::path p = std::filesystem::temp_directory_path() / "vlic-gl-decode.png";
   std::ofstream(p, std::ios::binary)
       .write(reinterpret_cast<const char*>(f.bytes.data()), static_cast<std::streamsize>(f.bytes.size()));
   auto in = OIIO::ImageInput::open(p.string());
   if (!in) {
     ADD_FAILURE() << "frame is no PNG";
-    return {-1, -1, -1};
+    return img;
   }
-  const OIIO::ImageSpec& spec = in->spec();
-  std::vector<std::uint8_t> px(static_cast<std::size_t>(spec.width) * spec.height * spec.nchannels);
-  EXPECT_TRUE(in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::UINT8, px.data()));
+  img.width = in->spec().width;
+  img.height = in->spec().height;
+  std::vector<std::uint8_t> rgb(static_cast<std::size_t>(img.width) * img.height * 3);
+  EXPECT_TRUE(in->read_image(0, 0, 0, 3, OIIO::TypeDesc::UINT8, rgb.data()));
   in->close();
   std::filesystem::remove(p);
-  const std::size_t c = (static_cast<std::size_t>(spec.height / 2) * spec.width + spec.width / 2) * spec.nchannels;
-  return {px[c], px[c + 1], px[c + 2]};
+  img.rgba.resize(rgb.size() / 3 * 4);
+  for (std::size_t i = 0; i < rgb.size() / 3; ++i) {
+    for (int c = 0; c < 3; ++c) img.rgba[4 * i + c] = rgb[3 * i + c];
+    img.rgba[4 * i + 3] = 255;
+  }
+  return img;
+}
+
+// The RGB of the centre pixel of a PNG frame.
+std::array<int, 3> centre_rgb(const frame::EncodedFrame& f) {
+  const renderer::Image img = decode_png(f);
+  if (img.rgba.empty()) return {-1, -1, -1};
+  const std::size_t c = (static_cast<std::size_t>(img.height / 2) * img.width + img.width / 2) * 4;
+  return {img.rgba[c], img.rgba[c + 1], img.rgba[c + 2]};
 }
 
 // A frame of the uniform scene's time geometry seen along -x (surfaces are the planes
@@ -366,4 +387,126 @@ TEST(GlRenderService, TimeGeometryShowsSurfacesInTheirHueAndVolumesFromTheClipCa
   svc.submit(3, std::move(both));
   (void)frame_of(p->get_future());
   EXPECT_EQ(svc.clip_volumes_built(), 2u);
+}
+
+TEST(GlRenderService, FusesOneScalarCutByAnotherWithArrowsOnAClipPlaneAndTheSurface) {
+  // The paper's medical case (§8, Fig. 15) end to end: a VDB scene whose mask grid is
+  // applied before the LIC (its wall is the surface), with two scalar grids beside the
+  // flow. Fusion shows "anatomy" (the distance from the centre) while the volume of
+  // interest cuts by the flow speed, with arrows on a clip plane and the surface.
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("vlic-gl-two-scalars-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  openvdb::initialize();
+  const int n = 32;
+  auto v = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.0f));
+  v->setName("V");
+  auto mask = openvdb::FloatGrid::create(0.0f);
+  mask->setName("mask");
+  auto anatomy = openvdb::FloatGrid::create(0.0f);
+  anatomy->setName("anatomy");
+  auto pressure = openvdb::FloatGrid::create(0.0f);
+  pressure->setName("pressure");
+  const auto xf = openvdb::math::Transform::createLinearTransform(1.0 / n);
+  for (auto g : std::initializer_list<openvdb::GridBase::Ptr>{v, mask, anatomy, pressure}) g->setTransform(xf->copy());
+  auto va = v->getAccessor();
+  auto ma = mask->getAccessor();
+  auto aa = anatomy->getAccessor();
+  auto pa = pressure->getAccessor();
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const openvdb::Coord c(i, j, k);
+        // Rotation about the z axis through the centre: speed grows with the radius.
+        const double x = (i + 0.5) / n - 0.5, y = (j + 0.5) / n - 0.5, z = (k + 0.5) / n - 0.5;
+        va.setValueOn(c, openvdb::Vec3s(float(-y), float(x), 0.05f));
+        ma.setValueOn(c, x * x + y * y + z * z < 0.45 * 0.45 ? 1.0f : 0.0f);
+        aa.setValueOn(c, float(100.0 * std::sqrt(x * x + y * y + z * z)));
+        pa.setValueOn(c, float(1000.0 + 50.0 * x));
+      }
+  openvdb::io::File((dir / "two.vdb").string()).write({v, mask, anatomy, pressure});
+  std::ofstream(dir / "two.json") << R"({"name":"two","field":{"kind":"vdb","file":"two.vdb","grid":"V",
+      "voi_grid":"mask","scalar_grids":["anatomy","pressure"]},"resolution":[32,32,32],
+      "lic":{"method":"fast","length_voxels":4}})";
+  const scene::SceneDesc desc = scene::load_scene_file(dir / "two.json");
+  const std::shared_ptr<const frame::LoadedScene> s = frame::prepare_scene(desc, dir / "cache");
+  ASSERT_EQ(s->scalars.size(), 3u);
+  EXPECT_EQ(s->scalars[0].name, "anatomy");
+  EXPECT_EQ(s->scalars[1].name, "pressure");
+  EXPECT_EQ(s->scalars[2].name, "speed");
+  ASSERT_EQ(s->info.scalars.size(), 3u);
+  EXPECT_NEAR(s->info.scalars[1].min, 1000.0 - 50.0 * (0.5 - 0.5 / n), 0.01);  // pressure over the grid's x
+  EXPECT_TRUE(s->has_surface());
+
+  // The frame: a faint LIC, fusion of the anatomy blue (centre) to orange (rim), cut to
+  // the speeds [0.15, 0.35] (a shell of radii about 0.15..0.35 about the z axis), opened
+  // by the plane z = 0.5 with arrows on it, and the ball's wall.
+  const std::string base = R"("render":{"width":96,"height":96,"background":[0,0,0],"method":"raycast","spacing":0.5},
+      "camera":{"eye":[1.7,1.4,2.3],"target":[0.5,0.5,0.5],"up":[0,1,0]},
+      "transfer_function":{"color":[[0,1,1,1],[255,1,1,1]],"alpha":[[0,0],[255,0.15]]},
+      "voi":{"field":"speed","min":0.15,"max":0.35},
+      "fusion":{"field":"anatomy","color":[[0,0.1,0.3,1],[255,1,0.5,0]],"alpha":[[0,0.3],[255,0.3]]},
+      "clip_plane":{"planes":[{"normal":[0,0,-1],"offset":-0.5}]})";
+  auto job_of = [&](const std::string& extra) {
+    const auto doc = protocol::decode_view("{" + base + extra + "}");
+    if (const auto* e = std::get_if<protocol::DecodeError>(&doc)) ADD_FAILURE() << e->message;
+    return frame::view_doc_job(s, std::get<protocol::ViewDoc>(doc), 4096);
+  };
+  const frame::RenderJob volume_only = job_of("");
+  EXPECT_EQ(volume_only.view.aux_range->aux, 2);
+  EXPECT_EQ(volume_only.view.fusion_aux, 0);
+  frame::RenderService svc({});
+  const renderer::Image gl = decode_png(svc.render_now(volume_only));
+  // The CPU reference of the same view, with the scene's scalars by slot.
+  std::vector<renderer::ReferenceAux> aux;
+  for (const frame::SceneScalar& sc : s->scalars) aux.push_back({sc.bytes.get(), sc.scale.undefined_zero});
+  const scene::Bundle& b = *s->bundle;
+  const renderer::ImageF ref = renderer::render_reference(b.lic8, b.placement, volume_only.view, {}, {0.05}, aux);
+  const renderer::ImageError e = renderer::compare(gl, ref);
+  // What a renderer that mixed the scalars up would draw: fusion of the speed cut by the
+  // anatomy's bytes, or both from the speed.
+  renderer::ViewState swapped = volume_only.view;
+  swapped.aux_range->aux = 0;
+  swapped.fusion_aux = 2;
+  renderer::ViewState one = volume_only.view;
+  one.fusion_aux = 2;
+  const double swapped_db =
+      renderer::compare(gl, renderer::render_reference(b.lic8, b.placement, swapped, {}, {0.05}, aux)).psnr_db;
+  const double one_db =
+      renderer::compare(gl, renderer::render_reference(b.lic8, b.placement, one, {}, {0.05}, aux)).psnr_db;
+  std::printf(
+      "two scalars: PSNR %.2f dB against the reference (scalars swapped %.2f, one scalar %.2f), "
+      "over-8 %.4f\n",
+      e.psnr_db, swapped_db, one_db, e.frac_over);
+  EXPECT_GT(e.psnr_db, 36.0);
+  EXPECT_LT(e.frac_over, 0.03);
+  EXPECT_LT(swapped_db, e.psnr_db - 10.0);
+  EXPECT_LT(one_db, e.psnr_db - 6.0);
+  // Both scalars show: blue-ish fusion near the axis, orange-ish towards the rim, and
+  // nothing outside the speed shell (the centre column of the image stays dark).
+  long lit = 0;
+  for (std::size_t i = 0; i < gl.rgba.size(); i += 4) lit += gl.rgba[i] + gl.rgba[i + 1] + gl.rgba[i + 2] > 60;
+  EXPECT_GT(lit, 96 * 96 / 20);
+
+  // With the arrows on the clip plane and the surface: the volume's pixels stay, the
+  // meshes add theirs.
+  const frame::RenderJob full = job_of(R"(,"vector_plane":{"attach":0,"stride":4},"surface":{"color":[0.8,0.75,0.7]})");
+  ASSERT_TRUE(full.arrows.has_value());
+  ASSERT_TRUE(full.surface_color.has_value());
+  const frame::EncodedFrame ff = svc.render_now(full);
+  EXPECT_GT(ff.arrows, 10);
+  const renderer::Image with = decode_png(ff);
+  long changed = 0;
+  for (std::size_t i = 0; i < with.rgba.size(); i += 4) {
+    changed += std::abs(int(with.rgba[i]) - int(gl.rgba[i])) + std::abs(int(with.rgba[i + 1]) - int(gl.rgba[i + 1])) +
+                   std::abs(int(with.rgba[i + 2]) - int(gl.rgba[i + 2])) >
+               30;
+  }
+  EXPECT_GT(changed, 96 * 96 / 20) << "the arrows and the wall show";
+  EXPECT_LT(changed, 96 * 96 * 9 / 10);
+  const fs::path out = fs::path(VLIC_GOLDEN_OUT) / "two-scalars.png";
+  fs::create_directories(out.parent_path());
+  std::ofstream(out, std::ios::binary)
+      .write(reinterpret_cast<const char*>(ff.bytes.data()), static_cast<std::streamsize>(ff.bytes.size()));
+  fs::remove_all(dir);
 }

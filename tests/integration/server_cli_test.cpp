@@ -534,6 +534,17 @@ TEST_F(ServerFixture, CliAnimatesAndReportsTheScene) {
   ASSERT_EQ(run_process({VLIC_CLI_BIN, "info", "--url", url(), "--token-file", token_file_, "--json"}, &log), 0) << log;
   EXPECT_NE(log.find("\"time_volumes\":8"), std::string::npos) << log;
   EXPECT_NE(log.find("\"type\":\"stats\""), std::string::npos) << log;
+  EXPECT_NE(log.find("\"scalars\":[{\"histogram\":["), std::string::npos) << log;
+  // Without --json: each histogram as a line of 32 columns, the speed's among the scalars.
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "info", "--url", url(), "--token-file", token_file_}, &log), 0) << log;
+  EXPECT_NE(log.find("scalar   speed over [0, "), std::string::npos) << log;
+  const std::size_t lic = log.find("lic      |");
+  ASSERT_NE(lic, std::string::npos) << log;
+  const std::size_t bar_end = log.find('|', lic + 10);
+  ASSERT_NE(bar_end, std::string::npos);
+  EXPECT_EQ(bar_end - (lic + 10), 32u) << log;
+  EXPECT_NE(log.find("| bins 0..255, log scale; fullest bin ", lic), std::string::npos) << log;
+  EXPECT_NE(log.find("         |", lic), std::string::npos) << "the speed's histogram line: " << log;
 }
 
 TEST_F(ServerFixture, OfflineRenderWritesTheRequestedFrame) {
@@ -693,6 +704,7 @@ TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
   std::ofstream(dir_ / "all.json") << "{" << frame << R"(,"voi":{"field":"T","min":300,"max":1000}})";
   std::ofstream(dir_ / "cold.json") << "{" << frame << R"(,"voi":{"field":"T","min":300,"max":355}})";
   std::ofstream(dir_ / "speed.json") << "{" << frame << R"(,"voi":{"field":"speed","min":0,"max":9}})";
+  std::ofstream(dir_ / "pressure.json") << "{" << frame << R"(,"voi":{"field":"pressure","min":0,"max":9}})";
   std::ofstream(dir_ / "above.json") << "{" << frame << R"(,"voi":{"field":"T","min":2000,"max":3000}})";
   // Fusion alone (the LIC's table transparent): cold red, hot blue.
   std::ofstream(dir_ / "fused.json") << R"({"render":{"width":96,"height":96,"background":[0,0,0]},
@@ -738,9 +750,13 @@ TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
   const auto [rc_above, above] = render("above");
   ASSERT_EQ(rc_above, 0) << log;
   EXPECT_EQ(lit(above, 0, 96), 0) << "a range above every value keeps nothing";
-  // The scene offers T, not the speed: said before any GL work.
-  EXPECT_EQ(render("speed").first, 1);
-  EXPECT_NE(log.find("voi.field: this scene offers \"T\", not \"speed\""), std::string::npos) << log;
+  // The scene offers T and the speed (the same everywhere here, inside [0, 9]: all of the
+  // box shows), nothing else: said before any GL work.
+  const auto [rc_speed, speed] = render("speed");
+  ASSERT_EQ(rc_speed, 0) << log;
+  EXPECT_GT(lit(speed, 80, 96), lit(all, 80, 96) + 50) << "the speed's range keeps T's undefined slab";
+  EXPECT_EQ(render("pressure").first, 1);
+  EXPECT_NE(log.find("voi.field: this scene offers \"T\", \"speed\", not \"pressure\""), std::string::npos) << log;
   // Fusion by T (the speed is the same everywhere here): red on the cold left, blue on
   // the hot right.
   const auto fused_frame = render("fused");

@@ -364,14 +364,44 @@ TEST(VdbField, ScalarGridIsResampledBesideTheFieldAndNotBaked) {
   const std::string with = R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V","scalar_grid":"mask"},
                                "resolution":[12,10,6]})";
   const auto s = scene::parse_scene(with, "test", dir);
-  EXPECT_EQ(s.field.scalar_grid, "mask");
+  EXPECT_EQ(s.field.scalar_grids, std::vector<std::string>{"mask"});
   const scene::FieldSource src = scene::load_field(s);
-  ASSERT_TRUE(src.scalar.has_value());
+  ASSERT_EQ(src.scalars.size(), 1u);
+  EXPECT_EQ(src.scalars[0].first, "mask");
   EXPECT_FALSE(src.voi_scalar.has_value());
   EXPECT_FALSE(src.mask.has_value() && flow::mask_count(*src.mask) != src.mask->size());  // no VOI from it
   // The dense grid matches the file's voxels one to one here: the values come through.
-  EXPECT_FLOAT_EQ(src.scalar->at(0, 0, 3), 0.0f);
-  EXPECT_FLOAT_EQ(src.scalar->at(5, 5, 3), 1.0f);
+  EXPECT_FLOAT_EQ(src.scalars[0].second.at(0, 0, 3), 0.0f);
+  EXPECT_FLOAT_EQ(src.scalars[0].second.at(5, 5, 3), 1.0f);
+  // With a sink each grid goes there as it is resampled, and none is kept.
+  std::vector<std::string> sunk;
+  const scene::FieldSource streamed = scene::load_field(s, true, [&](const std::string& name, flow::ScalarVolume&& v) {
+    sunk.push_back(name);
+    EXPECT_FLOAT_EQ(v.at(5, 5, 3), 1.0f);
+  });
+  EXPECT_EQ(sunk, std::vector<std::string>{"mask"});
+  EXPECT_TRUE(streamed.scalars.empty());
+  // The list form, and what it refuses.
+  const auto listed = scene::parse_scene(
+      R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V","scalar_grids":["mask","T2"]}})", "test", dir);
+  EXPECT_EQ(listed.field.scalar_grids, (std::vector<std::string>{"mask", "T2"}));
+  auto parse_error = [&](const std::string& field) {
+    try {
+      (void)scene::parse_scene(R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V",)" + field + "}}", "test",
+                               dir);
+    } catch (const scene::SceneError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(parse_error(R"("scalar_grids":["a","a"])").find("field.scalar_grids[1]: \"a\" is named twice"),
+            std::string::npos);
+  EXPECT_NE(parse_error(R"("scalar_grids":["a","b","c","d","e","f","g","h"])").find("at most 7 grid names"),
+            std::string::npos);
+  EXPECT_NE(parse_error(R"("scalar_grid":"a","scalar_grids":["b"])").find("not both"), std::string::npos);
+  EXPECT_NE(parse_error(R"("scalar_grids":["speed"])").find("field.scalar_grids[0]: must be a grid name"),
+            std::string::npos);
+  EXPECT_NE(parse_error(R"("scalar_grids":"a")").find("must be an array"), std::string::npos);
   // Shown beside the LIC, not baked into it: the same bake hash as without it.
   const auto without = scene::parse_scene(
       R"({"name":"v","field":{"kind":"vdb","file":"f.vdb","grid":"V"},"resolution":[12,10,6]})", "test", dir);
@@ -456,9 +486,9 @@ TEST(VdbField, ScalarGridsTreatFillValuesAsUndefined) {
           "voi":{"scalar":"T","min":0,"max":100},"resolution":[16,16,4]})",
       "test", dir);
   const scene::FieldSource src = scene::load_field(s);
-  ASSERT_TRUE(src.scalar.has_value());
+  ASSERT_EQ(src.scalars.size(), 1u);
   ASSERT_TRUE(src.voi_scalar.has_value());
-  for (const auto* v : {&*src.scalar, &*src.voi_scalar}) {
+  for (const auto* v : {&src.scalars[0].second, &*src.voi_scalar}) {
     EXPECT_TRUE(std::isnan(v->at(7, 7, 1)));
     EXPECT_FLOAT_EQ(v->at(2, 2, 1), 12.0f);
     EXPECT_FLOAT_EQ(v->at(13, 12, 2), 23.0f);

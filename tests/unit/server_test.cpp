@@ -31,37 +31,70 @@ TEST(AuxVolume, AScalarSpansItsFiniteRangeAndUndefinedIsZero) {
   EXPECT_EQ(a.undefined, 1u);
   EXPECT_EQ(a.histogram[0], 1u);
   EXPECT_EQ(a.histogram[1], 1u);
+  // The scene's scalars: Temp (slot 0) and a speed over [0, 2] (slot 1).
+  std::vector<frame::SceneScalar> sc;
+  sc.push_back(frame::scene_scalar(frame::AuxVolume(a)));
+  sc.push_back({"speed", nullptr, frame::AuxScale{0.0, 2.0, false}, std::vector<std::uint64_t>(256, 1)});
+  EXPECT_EQ(frame::scalar_slot("voi", "speed", sc), 1);
   // The voi message's range is in the scalar's own units: [350, 450] is bytes 64.5..191.5.
   protocol::VoiCmd c;
   c.field = "Temp";
   c.min = 350.0;
   c.max = 450.0;
-  const auto r = frame::aux_range(c, a.name, a.scale);
+  const auto r = frame::aux_range(c, sc);
   ASSERT_TRUE(r.has_value());
   EXPECT_FLOAT_EQ(r->lo, 64.5f / 255.0f);
   EXPECT_FLOAT_EQ(r->hi, 191.5f / 255.0f);
   // From the smallest value on: byte 1 is in, the undefined byte 0 is not.
   c.min = 0.0;
-  EXPECT_FLOAT_EQ(frame::aux_range(c, a.name, a.scale)->lo, 1.0f / 255.0f);
+  EXPECT_FLOAT_EQ(frame::aux_range(c, sc)->lo, 1.0f / 255.0f);
   // A range that misses every value keeps nothing (lo > hi), above or below.
   c.min = 600.0;
   c.max = 700.0;
-  const auto none = frame::aux_range(c, a.name, a.scale);
+  const auto none = frame::aux_range(c, sc);
   ASSERT_TRUE(none.has_value());
   EXPECT_GT(none->lo, none->hi);
   c.min = 0.0;
   c.max = 299.0;
-  EXPECT_GT(frame::aux_range(c, a.name, a.scale)->lo, frame::aux_range(c, a.name, a.scale)->hi);
-  c.field = "speed";  // this scene offers Temp, not the speed
-  EXPECT_THROW((void)frame::aux_range(c, a.name, a.scale), frame::ViewError);
+  EXPECT_GT(frame::aux_range(c, sc)->lo, frame::aux_range(c, sc)->hi);
+  EXPECT_EQ(frame::aux_range(c, sc)->aux, 0);
+  // The speed, in its units, from slot 1.
+  c.field = "speed";
+  c.min = 0.5;
+  c.max = 1.0;
+  const auto sr = frame::aux_range(c, sc);
+  ASSERT_TRUE(sr.has_value());
+  EXPECT_EQ(sr->aux, 1);
+  EXPECT_FLOAT_EQ(sr->lo, 0.25f);
+  EXPECT_FLOAT_EQ(sr->hi, 0.5f);
+  c.field = "pressure";  // not offered: the error names what is
+  try {
+    (void)frame::aux_range(c, sc);
+    ADD_FAILURE() << "an unknown field was accepted";
+  } catch (const frame::ViewError& e) {
+    EXPECT_STREQ(e.what(), "voi.field: this scene offers \"Temp\", \"speed\", not \"pressure\"");
+  }
   // Fusion shows byte 0 of a scalar grid never (undefined), of the speed like any value.
   protocol::FusionCmd f;
   f.field = "Temp";
   f.transfer_function.color = {{0, {1, 0, 0}}, {255, {1, 0, 0}}};
   f.transfer_function.alpha = {{0, 1}, {255, 1}};
-  EXPECT_EQ((*frame::fusion_lut(f, "Temp", a.histogram, true))[0].a, 0);
-  EXPECT_GT((*frame::fusion_lut(f, "Temp", a.histogram, false))[0].a, 0);
-  EXPECT_GT((*frame::fusion_lut(f, "Temp", a.histogram, true))[1].a, 0);
+  renderer::ViewState v;
+  frame::apply_fusion(v, f, sc);
+  ASSERT_TRUE(v.fusion_lut.has_value());
+  EXPECT_EQ(v.fusion_aux, 0);
+  EXPECT_EQ((*v.fusion_lut)[0].a, 0);
+  EXPECT_GT((*v.fusion_lut)[1].a, 0);
+  f.field = "speed";
+  frame::apply_fusion(v, f, sc);
+  EXPECT_EQ(v.fusion_aux, 1);
+  EXPECT_GT((*v.fusion_lut)[0].a, 0);
+  f.enabled = false;
+  frame::apply_fusion(v, f, sc);
+  EXPECT_FALSE(v.fusion_lut.has_value());
+  f.enabled = true;
+  f.field = "T";
+  EXPECT_THROW(frame::apply_fusion(v, f, sc), frame::ViewError);
   // A constant scalar: an empty span, every defined byte 1.
   t.values() = {2.0f, 2.0f, 2.0f, 2.0f};
   const frame::AuxVolume k = frame::scalar_volume("k", t);

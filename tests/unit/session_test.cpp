@@ -165,9 +165,7 @@ std::shared_ptr<const LoadedScene> fake_scene(const std::string& name, int time_
   s->info.spacing = {0.125, 0.125, 0.125};  // the unit cube
   s->info.histogram.assign(256, 1);
   s->initial_camera = {{2, 2, 2}, {0.5, 0.5, 0.5}, {0, 1, 0}, 30};
-  s->aux_name = "speed";
-  s->aux_scale.hi = 2.0;
-  s->aux_histogram.assign(256, 1);
+  s->scalars.push_back({"speed", nullptr, frame::AuxScale{0.0, 2.0, false}, std::vector<std::uint64_t>(256, 1)});
   s->time = {time_volumes, 0.1, 3};
   s->info.time_volumes = time_volumes;
   return s;
@@ -759,11 +757,19 @@ TEST(SceneRegistry, AFreshBakeHandsItsFieldOverAndACachedLoadSamplesTheSame) {
   const flow::VectorVolume field = scene::load_field(desc).field;
   EXPECT_TRUE(*fresh->field == field);  // the bake's own field, not an empty hand-over
   EXPECT_TRUE(*cached->field == field);
-  EXPECT_EQ(fresh->aux_scale, cached->aux_scale);
-  EXPECT_GT(fresh->aux_scale.hi, 0.0);
+  ASSERT_EQ(fresh->scalars.size(), 1u);
+  ASSERT_EQ(cached->scalars.size(), 1u);
+  EXPECT_EQ(fresh->scalars[0].scale, cached->scalars[0].scale);
+  EXPECT_TRUE(*fresh->scalars[0].bytes == *cached->scalars[0].bytes);
+  EXPECT_GT(fresh->scalars[0].scale.hi, 0.0);
   ASSERT_TRUE(fresh->info.scalar.has_value());
   EXPECT_EQ(fresh->info.scalar->name, "speed");
-  EXPECT_DOUBLE_EQ(fresh->info.scalar->max, fresh->aux_scale.hi);
+  EXPECT_DOUBLE_EQ(fresh->info.scalar->max, fresh->scalars[0].scale.hi);
+  ASSERT_EQ(fresh->info.scalars.size(), 1u);
+  EXPECT_EQ(fresh->info.scalars[0].histogram, fresh->scalars[0].histogram);
+  std::uint64_t voxels = 0;
+  for (const std::uint64_t b : fresh->info.scalars[0].histogram) voxels += b;
+  EXPECT_EQ(voxels, fresh->scalars[0].bytes->size());
 }
 
 TEST(SceneRegistry, TheScenesViewPresetIsTheFirstTableAndAnUnknownOneIsRefusedBeforeTheBake) {

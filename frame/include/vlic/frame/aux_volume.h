@@ -1,6 +1,6 @@
-// The second volume a scene offers the renderer (render-time volume of interest and
-// fusion): the scene's own scalar grid (`field.scalar_grid`, an anatomy or a temperature)
-// when it has one, else the flow speed; quantised linearly to 8 bits.
+// The scalar volumes a scene offers the renderer (render-time volume of interest and
+// fusion, each picking one): the scene's own scalar grids (`field.scalar_grids`: an
+// anatomy, a temperature) and the flow speed, each quantised linearly to 8 bits.
 #pragma once
 
 #include "vlic/flow/time_surface.h"
@@ -37,9 +37,8 @@ struct AuxVolume {
 /// to 0, which no voi range and no fusion table shows.
 [[nodiscard]] AuxVolume scalar_volume(std::string name, const flow::ScalarVolume& scalar);
 
-/// The aux volume of a scene: its `field.scalar_grid` (resampled into `source.scalar`)
-/// when it has one, else the speed of `source.field`.
-[[nodiscard]] AuxVolume scene_aux_volume(const scene::SceneDesc& desc, const scene::FieldSource& source);
+/// The scene's scalar of `a` (its bytes moved out).
+[[nodiscard]] SceneScalar scene_scalar(AuxVolume&& a);
 
 /// The surface a scene shows with its volume: the wall of its volume of interest when it
 /// has one, else the boundary of the voxels where the flow is exactly zero (an obstacle,

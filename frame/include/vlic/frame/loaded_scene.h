@@ -27,15 +27,14 @@ struct LoadedScene {
   std::string name;
   std::shared_ptr<const scene::Bundle> bundle;
   std::shared_ptr<const flow::VectorVolume> field;        // for arrow plots
-  std::shared_ptr<const flow::ByteVolume> aux;            // the second volume of voi and fusion
   std::shared_ptr<const scene::TriangleMesh> surface;     // may be empty
   protocol::SceneInfo info;                               // answered to scene_info
   renderer::Camera initial_camera;                        // every session starts here
   renderer::Lut initial_lut = renderer::ViewState{}.lut;  // and with this table (the scene's view.preset)
-  std::string aux_name;                                   // "speed", or the scene's scalar grid
-  AuxScale aux_scale;                                     // how the aux volume's bytes map to its values
-  std::vector<std::uint64_t> aux_histogram;               // 256 bins, for fusion presets
-  TimeInfo time;                                          // time surfaces (volumes 0: none)
+  // The scalars of voi and fusion: the scene's scalar grids in their order, then the
+  // speed; each one's index is its aux slot on the GPU. Empty without the field.
+  std::vector<SceneScalar> scalars;
+  TimeInfo time;  // time surfaces (volumes 0: none)
   [[nodiscard]] bool has_surface() const { return surface && !surface->indices.empty(); }
 };
 

@@ -1,6 +1,7 @@
 // Protocol messages into the renderer's plain view state: the one place that translates.
 #pragma once
 
+#include "vlic/flow/volume.h"
 #include "vlic/protocol/messages.h"
 #include "vlic/renderer/arrow_plot.h"
 #include "vlic/renderer/transfer_function.h"
@@ -13,6 +14,7 @@
 #include <compare>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <span>
 #include <stdexcept>
@@ -67,9 +69,6 @@ void apply_render(renderer::ViewState& v, const protocol::RenderCmd& r);
 
 void apply_clip_planes(renderer::ViewState& v, const protocol::ClipPlaneCmd& c);
 
-/// Throws ViewError naming `what` when the scene's aux volume is not `field`.
-void check_aux_field(const char* what, const std::string& field, const std::string& aux_name);
-
 /// How the bytes of an aux volume map to its values: [lo, hi] linearly onto 0..255 (the
 /// speed), or with `undefined_zero` onto 1..255, byte 0 meaning undefined (a scalar grid).
 struct AuxScale {
@@ -79,19 +78,33 @@ struct AuxScale {
   friend bool operator==(const AuxScale&, const AuxScale&) = default;
 };
 
-/// The render-time volume of interest of a voi command, for an aux volume named
-/// `aux_name` with scale `s`; a range that misses [s.lo, s.hi] keeps nothing. With
-/// s.undefined_zero, undefined voxels (byte 0) are outside every range; on the speed's
-/// scale byte 0 is speed 0 (where non-finite vectors went), inside a range from s.lo.
-/// Throws ViewError when the scene has no such field.
-[[nodiscard]] std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c,
-                                                                     const std::string& aux_name, const AuxScale& s);
+/// A scalar a scene offers to the voi and fusion messages (LoadedScene::scalars): its
+/// name, its 8-bit volume, how the bytes map to its values and their 256 bins (fusion
+/// presets, clients' editors). Its index among the scene's scalars is its aux slot on the
+/// GPU (renderer::GpuVolume::aux).
+struct SceneScalar {
+  std::string name;
+  std::shared_ptr<const flow::ByteVolume> bytes;
+  AuxScale scale;
+  std::vector<std::uint64_t> histogram;
+};
 
-/// The fusion table of a fusion command (a preset is placed from `aux_histogram`). Byte
-/// 0 shows like any other value, unless it means undefined (`undefined_zero`).
-[[nodiscard]] std::optional<renderer::Lut> fusion_lut(const protocol::FusionCmd& c, const std::string& aux_name,
-                                                      std::span<const std::uint64_t> aux_histogram,
-                                                      bool undefined_zero);
+/// The index of `field` among `scalars`. Throws ViewError naming `what` and the fields
+/// the scene offers when it has no such one.
+[[nodiscard]] int scalar_slot(const char* what, const std::string& field, std::span<const SceneScalar> scalars);
+
+/// The render-time volume of interest of a voi command over the scalar it names, in that
+/// scalar's units (AuxRange::aux its slot); a range that misses [lo, hi] of its scale
+/// keeps nothing. With undefined_zero, undefined voxels (byte 0) are outside every range;
+/// on the speed's scale byte 0 is speed 0 (where non-finite vectors went), inside a range
+/// from lo. Throws ViewError when the scene has no such field.
+[[nodiscard]] std::optional<renderer::ViewState::AuxRange> aux_range(const protocol::VoiCmd& c,
+                                                                     std::span<const SceneScalar> scalars);
+
+/// Sets the view's fusion table and its slot from a fusion command (a preset is placed
+/// from the named scalar's histogram), or removes fusion. Byte 0 shows like any other
+/// value, unless it means undefined. Throws ViewError when the scene has no such field.
+void apply_fusion(renderer::ViewState& v, const protocol::FusionCmd& c, std::span<const SceneScalar> scalars);
 
 /// The arrow plane of a vector_plane command against the view's clip planes (`attach`
 /// puts it on one of them), or none when disabled. Throws ViewError when `attach` names a

@@ -289,13 +289,15 @@ struct NamedTransferFunction {
   friend bool operator==(const NamedTransferFunction&, const NamedTransferFunction&) = default;
 };
 
-/// The scalar a scene offers to the voi and fusion messages: its name (a field of
-/// SceneInfo::fields) and the range of its values, in its own units, that the 8-bit aux
-/// volume spans.
+/// A scalar a scene offers to the voi and fusion messages: its name (a field of
+/// SceneInfo::fields), the range of its values, in its own units, that its 8-bit volume
+/// spans, and that volume's 256 bins (bin 0: undefined voxels of a scalar grid; the
+/// speed's lowest values), for a client's table over it.
 struct ScalarInfo {
   std::string name;
   double min = 0.0;
   double max = 0.0;
+  std::vector<std::uint64_t> histogram;  // empty in SceneInfo::scalar
   friend bool operator==(const ScalarInfo&, const ScalarInfo&) = default;
 };
 
@@ -307,11 +309,14 @@ struct SceneInfo {
   Vec3 origin{};              // world position of the box's low corner
   Vec3 spacing{};             // world units per voxel
   // Volumes available: "lic"; "voi" with a volume of interest; "subsets" and
-  // "arrival_time" with time surfaces; the scalar's name; "surface" when there is one.
+  // "arrival_time" with time surfaces; the scalars' names; "surface" when there is one.
   std::vector<std::string> fields;
   int time_volumes = 0;                  // time surfaces after the seed (0: the scene has none)
   std::vector<std::uint64_t> histogram;  // 256 bins of the 8-bit LIC (bin 0: outside the VOI)
-  std::optional<ScalarInfo> scalar;      // "speed", or the scene's own scalar grid
+  // Every scalar voi and fusion can each pick: the scene's scalar grids, then "speed";
+  // `scalar` is the first of them without its histogram (for clients of one scalar).
+  std::vector<ScalarInfo> scalars;
+  std::optional<ScalarInfo> scalar;
   // The camera a session starts with: the scene file's view, or one framing the box.
   std::optional<CameraState> camera;
   // The table a session starts with, as points (a client's editor starts from them), and

@@ -5,7 +5,11 @@
 #include "vlic/flow/volume.h"
 #include "vlic/scene/scene_desc.h"
 
+#include <functional>
 #include <optional>
+#include <string>
+#include <utility>
+#include <vector>
 
 namespace vlic::scene {
 
@@ -14,8 +18,13 @@ struct FieldSource {
   flow::Placement placement;
   std::optional<flow::ByteVolume> mask;          // 1 where the field is defined / inside the VOI grid
   std::optional<flow::ScalarVolume> voi_scalar;  // the scene's voi.scalar grid, resampled
-  std::optional<flow::ScalarVolume> scalar;      // the scene's field.scalar_grid, resampled
+  // The scene's field.scalar_grids, resampled, in their order (none with a ScalarSink).
+  std::vector<std::pair<std::string, flow::ScalarVolume>> scalars;
 };
+
+/// Takes each scalar grid as soon as it is resampled (its name and values), so that only
+/// one of them is held as floats at a time.
+using ScalarSink = std::function<void(const std::string& name, flow::ScalarVolume&& values)>;
 
 /// Builds the scene's field at `s.resolution`. For a VDB field: the grid named
 /// `s.field.grid` (Vec3s or Vec3d) is resampled trilinearly in its own index space; a
@@ -26,10 +35,10 @@ struct FieldSource {
 /// absurd size); all but the vector grid's type are checked before the dense volumes are
 /// allocated (the file itself, at most 2 GiB, is read first). When the scene's
 /// `voi.scalar` names a grid (anything but "speed"), that float grid of the same file is
-/// resampled trilinearly into `voi_scalar`; `field.scalar_grid` likewise into `scalar`
-/// unless `with_scalar` is false (the bake does not need it; the grid is checked anyway).
-/// In both, a voxel whose interpolation touches an undefined value (non-finite, or
-/// `field.undefined_value`) is NaN.
-[[nodiscard]] FieldSource load_field(const SceneDesc& s, bool with_scalar = true);
+/// resampled trilinearly into `voi_scalar`; each of `field.scalar_grids` likewise into
+/// `scalars`, or handed to `sink` when one is given, unless `with_scalar` is false (the
+/// bake does not need them; the grids are checked anyway). In all, a voxel whose
+/// interpolation touches an undefined value (non-finite, or `field.undefined_value`) is NaN.
+[[nodiscard]] FieldSource load_field(const SceneDesc& s, bool with_scalar = true, const ScalarSink& sink = {});
 
 }  // namespace vlic::scene

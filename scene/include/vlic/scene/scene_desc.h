@@ -15,6 +15,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace vlic::scene {
 
@@ -24,17 +25,22 @@ class SceneError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// How many scalar grids a scene may name (with the speed they fill the renderer's aux slots).
+inline constexpr int kMaxScalarGrids = 7;
+
 struct FieldDesc {
   std::string kind = "analytic";  // "analytic" or "vdb"
   // analytic:
   std::string name = "cavity";           // see flow::analytic_field_names()
   std::map<std::string, double> params;  // field parameters, see docs/fields.md
   // vdb:
-  std::filesystem::path file;             // resolved against the scene file's directory
-  std::string grid;                       // Vec3s or Vec3d grid of velocities (world units)
-  std::string voi_grid;                   // optional float grid: > 0.5 is inside the VOI
-  std::string scalar_grid;                // optional float grid shown beside the LIC: the render-time
-                                          // VOI and fusion read it instead of the speed (not baked)
+  std::filesystem::path file;  // resolved against the scene file's directory
+  std::string grid;            // Vec3s or Vec3d grid of velocities (world units)
+  std::string voi_grid;        // optional float grid: > 0.5 is inside the VOI
+  // Float grids shown beside the LIC (not baked): the render-time VOI and fusion each pick
+  // one of them or the speed. JSON "scalar_grids": [names], or "scalar_grid": one name;
+  // at most kMaxScalarGrids, distinct.
+  std::vector<std::string> scalar_grids;
   std::optional<double> undefined_value;  // a fill value marking undefined vectors
   friend bool operator==(const FieldDesc&, const FieldDesc&) = default;
 };
