@@ -4,7 +4,7 @@
 
 import { Connection } from './connection.js';
 import * as cam from './camera.js';
-import { build, viewDoc, applyViewDoc, toBase64Url, fromBase64Url, SERVER_ANIMATIONS } from './view_doc.js';
+import { build, viewDoc, applyViewDoc, toBase64Url, fromBase64Url, sceneScalars, SERVER_ANIMATIONS } from './view_doc.js';
 import { Panels, SHIFT_STEP } from './panels.js';
 
 const $ = (id) => document.getElementById(id);
@@ -37,7 +37,7 @@ const state = {};  // one object for the page's life (window.vlic.state), refill
 
 function defaults(info, fps = 8) {
   const box = cam.sceneBox(info);
-  const sc = info.scalar;
+  const sc = sceneScalars(info)[0];
   // The page is served by its own server (embedded at build time): scene_info always
   // carries the first camera, the first table as points and the presets' points.
   const tf = info.transfer_function;

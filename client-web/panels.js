@@ -5,6 +5,7 @@
 
 import { TfEditor, toHex, fromHex } from './tf_editor.js';
 import { dot, offsetRange, length, sub } from './camera.js';
+import { sceneScalars } from './view_doc.js';
 
 const $ = (id) => document.getElementById(id);
 const AXES = { x: [1, 0, 0], y: [0, 1, 0], z: [0, 0, 1] };
@@ -25,6 +26,37 @@ function el(tag, props = {}, children = []) {
 }
 
 /** Slider-like control: 'input' while it moves, 'change' when let go. */
+// A scalar's 256-bin histogram on a log scale (a scalar grid's bin 0, its undefined
+// voxels, left out; the speed's is its slowest values), with `range` (in the scalar's
+// units) shaded; an empty canvas without a histogram. Exposes what it drew as the
+// canvas's dataset, for the tests.
+export function drawScalarHistogram(canvas, scalar, range) {
+  const g = canvas.getContext('2d');
+  const w = canvas.width, h = canvas.height;
+  g.clearRect(0, 0, w, h);
+  const bins = scalar && Array.isArray(scalar.histogram) ? scalar.histogram : [];
+  canvas.dataset.scalar = scalar ? scalar.name : '';
+  canvas.dataset.bars = '0';
+  if (bins.length < 2) return;
+  if (range && scalar.max > scalar.min) {
+    const x = (v) => ((Math.min(Math.max(v, scalar.min), scalar.max) - scalar.min) / (scalar.max - scalar.min)) * w;
+    g.fillStyle = 'rgba(90, 140, 255, 0.25)';
+    g.fillRect(x(Math.min(...range)), 0, Math.max(1, x(Math.max(...range)) - x(Math.min(...range))), h);
+  }
+  const first = scalar.name === 'speed' ? 0 : 1;
+  const top = Math.log1p(Math.max(...bins.slice(first)));
+  const n = bins.length - first;
+  let bars = 0;
+  g.fillStyle = '#bbb';
+  for (let i = first; i < bins.length; ++i) {
+    if (!bins[i] || !(top > 0)) continue;
+    const bh = Math.max(1, (Math.log1p(bins[i]) / top) * h);
+    g.fillRect(((i - first) / n) * w, h - bh, Math.max(1, w / n), bh);
+    ++bars;
+  }
+  canvas.dataset.bars = String(bars);
+}
+
 function onSlide(input, fn) {
   input.addEventListener('input', () => fn(true));
   input.addEventListener('change', () => fn(false));
@@ -291,13 +323,27 @@ export class Panels {
       v.min = +Number(mn.value).toPrecision(6);
       v.max = +Number(mx.value).toPrecision(6);
       this.syncVoiOut();
+      drawScalarHistogram($('voi-hist'), this.scalar(v.field), [v.min, v.max]);
       if (v.enabled) this.app.change(['voi'], interactive ? 'interactive' : 'full');
     };
     onSlide($('voi-min'), slide('min'));
     onSlide($('voi-max'), slide('max'));
+    $('voi-scalar').addEventListener('change', (e) => {
+      // Another scalar: the range starts over as the whole of its values.
+      const sc = this.scalar(e.target.value);
+      if (!sc) return;
+      Object.assign(this.s.voi, { field: sc.name, min: sc.min, max: sc.max });
+      this.syncVoi();
+      if (this.s.voi.enabled) this.app.change(['voi'], 'full');
+    });
     $('fusion-on').addEventListener('change', (e) => {
       this.s.fusion.enabled = e.target.checked;
       this.app.change(['fusion'], 'full');
+    });
+    $('fusion-scalar').addEventListener('change', (e) => {
+      this.s.fusion.field = e.target.value;
+      this.syncVoi();
+      if (this.s.fusion.enabled) this.app.change(['fusion'], 'full');
     });
     $('fusion-preset').addEventListener('change', (e) => {
       this.s.fusion.preset = e.target.value;
@@ -314,10 +360,23 @@ export class Panels {
     $('voi-max-out').textContent = fmt(this.s.voi.max);
   }
 
+  // The scene's scalar named `name` (scene_info.scalars), or none.
+  scalar(name) {
+    return sceneScalars(this.app.sceneInfo || {}).find((x) => x.name === name) || null;
+  }
+
   syncVoi() {
     const s = this.s, info = this.app.sceneInfo || {};
-    const sc = info.scalar;
-    for (const id of ['voi-on', 'voi-min', 'voi-max', 'fusion-on', 'fusion-preset']) $(id).disabled = !sc;
+    const scalars = sceneScalars(info);
+    for (const [id, field] of [['voi-scalar', s.voi.field], ['fusion-scalar', s.fusion.field]]) {
+      const sel = $(id);
+      sel.replaceChildren(...scalars.map((x) => new Option(x.name, x.name)));
+      sel.value = field;
+    }
+    const sc = this.scalar(s.voi.field);
+    for (const id of ['voi-on', 'voi-scalar', 'voi-min', 'voi-max', 'fusion-on', 'fusion-scalar', 'fusion-preset']) {
+      $(id).disabled = !scalars.length;
+    }
     if (sc) {
       const step = (sc.max - sc.min) / 1000 || 0.001;
       for (const id of ['voi-min', 'voi-max']) {
@@ -325,10 +384,12 @@ export class Panels {
       }
       $('voi-min').value = String(s.voi.min);
       $('voi-max').value = String(s.voi.max);
-      $('voi-field').textContent = `${sc.name} in [${fmt(sc.min)}, ${fmt(sc.max)}]`;
+      $('voi-field').textContent = `in [${fmt(sc.min)}, ${fmt(sc.max)}]`;
     } else {
-      $('voi-field').textContent = 'this scene offers no scalar';
+      $('voi-field').textContent = scalars.length ? `no scalar "${s.voi.field}" here` : 'this scene offers no scalar';
     }
+    drawScalarHistogram($('voi-hist'), sc, [s.voi.min, s.voi.max]);
+    drawScalarHistogram($('fusion-hist'), this.scalar(s.fusion.field), null);
     $('voi-on').checked = s.voi.enabled;
     this.syncVoiOut();
     $('fusion-on').checked = s.fusion.enabled;

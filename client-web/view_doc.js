@@ -30,6 +30,13 @@ export function tfPoints(tf) {
 }
 
 /** Message bodies (without v, id, type) of each aspect of the state, by message type. */
+// The scalars voi and fusion can pick, each with its range and histogram: a server of one
+// scalar sends only `scalar`.
+export function sceneScalars(info) {
+  if (Array.isArray(info.scalars) && info.scalars.length) return info.scalars;
+  return info.scalar ? [info.scalar] : [];
+}
+
 export const build = {
   camera(s) {
     const c = s.camera;
@@ -174,9 +181,12 @@ export function applyViewDoc(s, doc, presets) {
   }
   if (doc.voi && doc.voi.enabled !== false && Number.isFinite(doc.voi.min) && Number.isFinite(doc.voi.max)) {
     Object.assign(s.voi, { enabled: true, min: doc.voi.min, max: doc.voi.max });
+    // The server checks the name against the scene's scalars (a wrong one is shown as its error).
+    if (typeof doc.voi.field === 'string') s.voi.field = doc.voi.field;
   }
   if (doc.fusion && doc.fusion.enabled !== false) {
     s.fusion.enabled = true;
+    if (typeof doc.fusion.field === 'string') s.fusion.field = doc.fusion.field;
     if (typeof doc.fusion.preset === 'string') s.fusion.preset = doc.fusion.preset;
     else problems.push('view.fusion: only a preset is supported by this viewer');
   }

@@ -194,6 +194,46 @@ test('a clip plane cuts the volume', async () => {
   fs.writeFileSync(`${dir}/view.json`, JSON.stringify(doc));
 });
 
+test('the VOI and fusion pick their scalars over their histograms and change the image', async () => {
+  const { page } = viewer;
+  await settle(page);
+  // This scene offers the speed only; scene_info.scalars carries it with its histogram.
+  const info = await page.evaluate(() => window.vlic.sceneInfo);
+  assert.deepEqual(info.scalars.map((x) => x.name), ['speed']);
+  assert.equal(info.scalars[0].histogram.length, 256);
+  for (const id of ['#voi-scalar', '#fusion-scalar']) {
+    assert.deepEqual(await page.locator(`${id} option`).allTextContents(), ['speed'], id);
+  }
+  const bars = async (id) => Number(await page.locator(id).getAttribute('data-bars'));
+  assert.ok(await bars('#voi-hist') > 20, `the speed's histogram drawn: ${await bars('#voi-hist')} bars`);
+  assert.equal(await page.locator('#voi-hist').getAttribute('data-scalar'), 'speed');
+  const before = await captureCanvas(page);
+  await page.check('#voi-on');
+  const sc = info.scalars[0];
+  await page.locator('#voi-min').fill(String(sc.min + 0.5 * (sc.max - sc.min)));
+  await settle(page);
+  const cut = await captureCanvas(page);
+  { const f = await changedFraction(before, cut); assert.ok(f > 0.05, `the speed's range cut the image: ${f}`); }
+  const voi = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'voi').pop());
+  assert.equal(voi.field, 'speed');
+  assert.ok(Math.abs(voi.min - (sc.min + 0.5 * (sc.max - sc.min))) < 0.01 * (sc.max - sc.min), `voi.min ${voi.min}`);
+  await page.check('#fusion-on');
+  await settle(page);
+  const fusion = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'fusion').pop());
+  assert.equal(fusion.field, 'speed');
+  const doc = await page.evaluate(() => window.vlic.viewDoc());
+  assert.equal(doc.voi.field, 'speed');
+  assert.equal(doc.fusion.field, 'speed');
+  await screenshot(page, 'voi-fusion');
+  // Fusion over the whole box (the range off), behind the LIC's near-opaque table: it
+  // shows where the LIC leaves light through (3.6% of the pixels measured; none without).
+  await page.uncheck('#voi-on');
+  await settle(page);
+  { const f = await changedFraction(before, await captureCanvas(page)); assert.ok(f > 0.01, `fusion showed: ${f}`); }
+  await page.uncheck('#fusion-on');
+  await settle(page);
+});
+
 test('a link with the scene and view in its fragment opens that view', async () => {
   const doc = JSON.parse(fs.readFileSync(`${dir}/view.json`, 'utf8'));
   const b64 = Buffer.from(JSON.stringify(doc)).toString('base64url');
