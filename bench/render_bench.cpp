@@ -359,6 +359,21 @@ void fusion_rows(SizeBench& s, Report& out) {
                       fmt("%.2f", tp / t3) +
                       "x the 3D textures' frame time (the same "
                       "image on llvmpipe, gl test).");
+  // Fusion of another scalar than the range's (paper §8: the anatomy fused, cut by the
+  // speed): a second aux volume in slot 1, a copy of the first, so that the image and the
+  // bricks skipped are the same and only its fetch per sample differs.
+  {
+    r.upload_aux(vp, ramp, false, 1);
+    renderer::ViewState two = v;
+    two.fusion_aux = 1;
+    const auto [t1, t2] = s.measure_renderers(r, vp, v, r, vp, two);
+    out.rows.push_back({what + "one aux volume for both (interleaved with the next row)", t1});
+    out.rows.push_back({what + "fusion of a second aux volume", t2});
+    out.notes.push_back(std::to_string(n) +
+                        "^3 raycast sparse with fusion and an aux range: fusing a second aux volume (the same "
+                        "image, its own fetch per sample) takes " +
+                        fmt("%.2f", t2 / t1) + "x the frame time of fusing the range's own.");
+  }
   // Fusion's table by texelFetch, as the LIC's is here, against the filtered reads.
   if (r.texel_table_fetch()) {
     renderer::RendererOptions fo;
