@@ -35,6 +35,10 @@ const fragment = readFragment();
 // ---- state -------------------------------------------------------------------------------
 const state = {};  // one object for the page's life (window.vlic.state), refilled per scene
 
+// The fusion editor's first points, before the user edits: blue at the scalar's lowest
+// values to orange at its highest, faint to a third.
+const FUSION_POINTS = () => ({ color: [[0, 0.1, 0.3, 1], [255, 1, 0.5, 0]], alpha: [[0, 0], [255, 0.3]] });
+
 function defaults(info, fps = 8) {
   const box = cam.sceneBox(info);
   const sc = sceneScalars(info)[0];
@@ -50,7 +54,9 @@ function defaults(info, fps = 8) {
     arrows: { enabled: false, attach: null, point: [...box.centre], normal: [0, 0, 1], stride: 4, min_length: 1,
       max_length: 4, phase: 1, animate: false },
     voi: { enabled: false, field: sc?.name || 'speed', min: sc?.min ?? 0, max: sc?.max ?? 1 },
-    fusion: { enabled: false, field: sc?.name || 'speed', preset: 'semi-transparent' },
+    // preset: a preset's name, placed by the server from the scalar's histogram, or null:
+    // the points of the fusion editor.
+    fusion: { enabled: false, field: sc?.name || 'speed', preset: 'semi-transparent', ...FUSION_POINTS() },
     surface: { enabled: false },
     clipGeometry: { enabled: false, method: 'texture', keep: 'inside', volume: 0, width: 1, join: 'surfaces' },
     timeVolumes: info.time_volumes || 0,
@@ -77,6 +83,7 @@ const hook = {
   // (full-size PNG frames: bench/web_bench.mjs measures both).
   settings: { dragFrames: 'interactive' },
   get tfEditor() { return panels.tf; },
+  get fusionEditor() { return panels.fusionTf; },
   // The encoded image of the last frame painted during a drag, and the page's two ways to
   // decode one: bench/web_bench.mjs times both on the same bytes.
   lastDragImage: null,
@@ -338,15 +345,22 @@ function fnv1a(bytes) {
   return (h >>> 0).toString(16);
 }
 
-// Decodes one frame's image. PNG goes through WebCodecs' ImageDecoder, which reads the
-// bytes in place: turned into an ImageBitmap it takes about half the time of
+// Decodes one frame's image. PNG goes through WebCodecs' ImageDecoder, which decodes the
+// buffer it is given: turned into an ImageBitmap it takes about half the time of
 // createImageBitmap on a Blob in Chromium, whose bytes travel through the blob store first
 // (bench/web_bench.mjs times both on the same bytes: 1.7-2.3x faster, 640x400 and
 // 1280x720). JPEG stays with the Blob: ImageDecoder hands it over as YUV, and converting
 // that costs more than it saves from 640x360 up (0.76x). ImageDecoder exists in secure
 // contexts only (a page from 127.0.0.1, or https); elsewhere PNG takes the Blob too.
+let imageDecoderFailed = false;  // once it fails, the Blob from then on
 async function decodeImage(bytes, type) {
-  if (type === 'image/png' && typeof ImageDecoder === 'function') return decodeWithImageDecoder(bytes, type);
+  if (type === 'image/png' && typeof ImageDecoder === 'function' && !imageDecoderFailed) {
+    try {
+      return await decodeWithImageDecoder(bytes, type);
+    } catch {
+      imageDecoderFailed = true;  // e.g. a browser whose ImageDecoder lacks PNG
+    }
+  }
   return createImageBitmap(new Blob([bytes], { type }));
 }
 

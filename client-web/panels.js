@@ -25,7 +25,6 @@ function el(tag, props = {}, children = []) {
   return e;
 }
 
-/** Slider-like control: 'input' while it moves, 'change' when let go. */
 // A scalar's 256-bin histogram on a log scale (a scalar grid's bin 0, its undefined
 // voxels, left out; the speed's is its slowest values), with `range` (in the scalar's
 // units) shaded; an empty canvas without a histogram. Exposes what it drew as the
@@ -57,6 +56,7 @@ export function drawScalarHistogram(canvas, scalar, range) {
   canvas.dataset.bars = String(bars);
 }
 
+/** Slider-like control: 'input' while it moves, 'change' when let go. */
 function onSlide(input, fn) {
   input.addEventListener('input', () => fn(true));
   input.addEventListener('change', () => fn(false));
@@ -72,6 +72,16 @@ export class Panels {
         app.change(['transfer_function'], interactive ? 'interactive' : 'full');
       },
       onSelect: (rgb) => { $('tf-color').value = toHex(rgb); },
+    });
+    // Fusion's own table over the fused scalar's histogram (scene_info.scalars).
+    this.fusionTf = new TfEditor($('fusion-editor'), {
+      onChange: (interactive) => {
+        const f = app.state.fusion;
+        Object.assign(f, { preset: null, color: this.fusionTf.color, alpha: this.fusionTf.alpha });
+        $('fusion-preset').value = 'custom';
+        if (f.enabled) app.change(['fusion'], interactive ? 'interactive' : 'full');
+      },
+      onSelect: (rgb) => { $('fusion-color').value = toHex(rgb); },
     });
     this.bindView();
     this.bindTf();
@@ -346,9 +356,12 @@ export class Panels {
       if (this.s.fusion.enabled) this.app.change(['fusion'], 'full');
     });
     $('fusion-preset').addEventListener('change', (e) => {
-      this.s.fusion.preset = e.target.value;
+      // "custom": the editor's points; a preset: placed by the server.
+      this.s.fusion.preset = e.target.value === 'custom' ? null : e.target.value;
       if (this.s.fusion.enabled) this.app.change(['fusion'], 'full');
     });
+    $('fusion-color').addEventListener('input', (e) => this.fusionTf.setSelectedColor(fromHex(e.target.value), true));
+    $('fusion-color').addEventListener('change', (e) => this.fusionTf.setSelectedColor(fromHex(e.target.value), false));
     $('surface-on').addEventListener('change', (e) => {
       this.s.surface.enabled = e.target.checked;
       this.app.change(['surface'], 'full');
@@ -374,7 +387,8 @@ export class Panels {
       sel.value = field;
     }
     const sc = this.scalar(s.voi.field);
-    for (const id of ['voi-on', 'voi-scalar', 'voi-min', 'voi-max', 'fusion-on', 'fusion-scalar', 'fusion-preset']) {
+    for (const id of ['voi-on', 'voi-scalar', 'voi-min', 'voi-max', 'fusion-on', 'fusion-scalar', 'fusion-preset',
+      'fusion-color']) {
       $(id).disabled = !scalars.length;
     }
     if (sc) {
@@ -389,11 +403,15 @@ export class Panels {
       $('voi-field').textContent = scalars.length ? `no scalar "${s.voi.field}" here` : 'this scene offers no scalar';
     }
     drawScalarHistogram($('voi-hist'), sc, [s.voi.min, s.voi.max]);
-    drawScalarHistogram($('fusion-hist'), this.scalar(s.fusion.field), null);
+    const fs = this.scalar(s.fusion.field);
+    this.fusionTf.setHistogram(fs ? fs.histogram : []);
+    this.fusionTf.setPoints(s.fusion.color, s.fusion.alpha);
+    s.fusion.color = this.fusionTf.color;  // the editor owns the arrays from here on
+    s.fusion.alpha = this.fusionTf.alpha;
     $('voi-on').checked = s.voi.enabled;
     this.syncVoiOut();
     $('fusion-on').checked = s.fusion.enabled;
-    $('fusion-preset').value = s.fusion.preset;
+    $('fusion-preset').value = s.fusion.preset ?? 'custom';
     const hasSurface = (info.fields || []).includes('surface');
     $('surface-on').disabled = !hasSurface;
     $('surface-on').checked = s.surface.enabled && hasSurface;

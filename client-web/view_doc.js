@@ -29,7 +29,6 @@ export function tfPoints(tf) {
   return { color, alpha };
 }
 
-/** Message bodies (without v, id, type) of each aspect of the state, by message type. */
 // The scalars voi and fusion can pick, each with its range and histogram: a server of one
 // scalar sends only `scalar`.
 export function sceneScalars(info) {
@@ -37,6 +36,7 @@ export function sceneScalars(info) {
   return info.scalar ? [info.scalar] : [];
 }
 
+/** Message bodies (without v, id, type) of each aspect of the state, by message type. */
 export const build = {
   camera(s) {
     const c = s.camera;
@@ -72,7 +72,8 @@ export const build = {
   },
   fusion(s) {
     const f = s.fusion;
-    return f.enabled ? { field: f.field, preset: f.preset } : { enabled: false };
+    if (!f.enabled) return { enabled: false };
+    return f.preset ? { field: f.field, preset: f.preset } : { field: f.field, ...tfPoints(f) };
   },
   surface(s) {
     return s.surface.enabled ? {} : { enabled: false };
@@ -181,14 +182,21 @@ export function applyViewDoc(s, doc, presets) {
   }
   if (doc.voi && doc.voi.enabled !== false && Number.isFinite(doc.voi.min) && Number.isFinite(doc.voi.max)) {
     Object.assign(s.voi, { enabled: true, min: doc.voi.min, max: doc.voi.max });
-    // The server checks the name against the scene's scalars (a wrong one is shown as its error).
-    if (typeof doc.voi.field === 'string') s.voi.field = doc.voi.field;
+    // The server checks the name against the scene's scalars (a wrong one is shown as its
+    // error); without one the protocol means the speed.
+    s.voi.field = typeof doc.voi.field === 'string' ? doc.voi.field : 'speed';
   }
   if (doc.fusion && doc.fusion.enabled !== false) {
     s.fusion.enabled = true;
-    if (typeof doc.fusion.field === 'string') s.fusion.field = doc.fusion.field;
-    if (typeof doc.fusion.preset === 'string') s.fusion.preset = doc.fusion.preset;
-    else problems.push('view.fusion: only a preset is supported by this viewer');
+    s.fusion.field = typeof doc.fusion.field === 'string' ? doc.fusion.field : 'speed';
+    const f = doc.fusion;
+    if (typeof f.preset === 'string') {
+      s.fusion.preset = f.preset;
+    } else if (Array.isArray(f.color) && Array.isArray(f.alpha) && f.color.length && f.alpha.length) {
+      Object.assign(s.fusion, { preset: null, color: f.color.map((q) => [...q]), alpha: f.alpha.map((q) => [...q]) });
+    } else {
+      problems.push('view.fusion: neither a preset nor color and alpha points');
+    }
   }
   if (doc.surface && doc.surface.enabled !== false) s.surface.enabled = true;
   const g = doc.clip_geometry;

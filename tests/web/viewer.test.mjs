@@ -229,7 +229,22 @@ test('the VOI and fusion pick their scalars over their histograms and change the
   // shows where the LIC leaves light through (3.6% of the pixels measured; none without).
   await page.uncheck('#voi-on');
   await settle(page);
-  { const f = await changedFraction(before, await captureCanvas(page)); assert.ok(f > 0.01, `fusion showed: ${f}`); }
+  const preset = await captureCanvas(page);
+  { const f = await changedFraction(before, preset); assert.ok(f > 0.01, `fusion showed: ${f}`); }
+  // Fusion's own editor over the speed's histogram: dragging its highest opacity point to
+  // the top sends points, not the preset, and the table shows stronger.
+  assert.equal(await page.evaluate(() => window.vlic.fusionEditor.histogram.length), 256);
+  const p = await page.evaluate(() => window.vlic.fusionEditor.handlePosition('alpha', window.vlic.state.fusion.alpha.length - 1));
+  await drag(page, p.x, p.y, 0, -200, { steps: 6 });
+  await settle(page);
+  const edited = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'fusion').pop());
+  assert.equal(edited.field, 'speed');
+  assert.equal(edited.preset, undefined);
+  assert.ok(Array.isArray(edited.alpha) && edited.alpha.some((q) => q[1] > 0.9), JSON.stringify(edited.alpha));
+  assert.equal(await page.locator('#fusion-preset').inputValue(), 'custom');
+  { const f = await changedFraction(preset, await captureCanvas(page)); assert.ok(f > 0.02, `the fusion edit changed the image: ${f}`); }
+  const editedDoc = await page.evaluate(() => window.vlic.viewDoc());
+  assert.ok(Array.isArray(editedDoc.fusion.color) && Array.isArray(editedDoc.fusion.alpha));
   await page.uncheck('#fusion-on');
   await settle(page);
 });
