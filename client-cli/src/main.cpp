@@ -74,6 +74,9 @@ struct FrameArgs {
   std::string time_geometry;       // surfaces|volume|off[,OPACITY[,...]]
   std::string time_color;          // R,G,B of the time geometry (default: each surface's hue)
   std::string arrows;              // PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]]: an arrow plot
+  std::string voi;                 // FIELD,MIN,MAX: the render-time volume of interest
+  std::string fusion;              // FIELD[,PRESET|FILE]: fusion of a scalar
+  std::string surface;             // R,G,B: the scene's surface in this colour
   int reduction = 1;               // interactive frames at 1 / reduction of the size
   std::string scene;               // load this scene first (baking it when needed)
 };
@@ -257,6 +260,38 @@ protocol::TransferFunctionCmd read_transfer_function(std::string body, const std
   return *tf;
 }
 
+// "FIELD,MIN,MAX": the render-time volume of interest over one of the scene's scalars
+// (vlic info lists them), in its units.
+protocol::VoiCmd parse_voi(const std::string& s) {
+  const auto p = split(s);
+  if (p.size() != 3 || p[0].empty()) throw std::invalid_argument("--voi must be FIELD,MIN,MAX (got \"" + s + "\")");
+  protocol::VoiCmd v;
+  v.field = p[0];
+  v.min = parse_number(p[1], "--voi MIN");
+  v.max = parse_number(p[2], "--voi MAX");
+  return v;
+}
+
+// "FIELD[,PRESET|FILE]": fusion of one of the scene's scalars through a preset (opaque,
+// semi-transparent; the default) or the table of a file as --tf reads it.
+protocol::FusionCmd parse_fusion(const std::string& s) {
+  const auto comma = s.find(',');
+  protocol::FusionCmd f;
+  f.field = s.substr(0, comma);
+  if (f.field.empty()) throw std::invalid_argument("--fusion must be FIELD[,PRESET|FILE] (got \"" + s + "\")");
+  const std::string table = comma == std::string::npos ? "semi-transparent" : s.substr(comma + 1);
+  if (table == "opaque" || table == "semi-transparent") {
+    f.transfer_function.preset = table;
+    return f;
+  }
+  std::ifstream in(table);
+  if (!in) throw std::invalid_argument("--fusion: " + table + " is neither a preset nor a readable file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  f.transfer_function = read_transfer_function(ss.str(), table);
+  return f;
+}
+
 // Switches the session to `name` (load_scene), with a progress bar on a terminal while
 // the server bakes it (plain lines otherwise). Returns the scene's scene_info.
 protocol::SceneInfo load_scene(cli::WsClient& c, std::int64_t id, const std::string& name) {
@@ -359,6 +394,16 @@ Session open_session(const FrameArgs& a) {
   }
   std::optional<protocol::TimeGeometryCmd> time_geometry;
   if (!a.time_geometry.empty()) time_geometry = parse_time_geometry(a.time_geometry, a.time_color);
+  const std::optional<protocol::VoiCmd> voi = a.voi.empty() ? std::nullopt : std::optional(parse_voi(a.voi));
+  const std::optional<protocol::FusionCmd> fusion =
+      a.fusion.empty() ? std::nullopt : std::optional(parse_fusion(a.fusion));
+  std::optional<protocol::SurfaceCmd> surface;
+  if (!a.surface.empty()) {
+    const auto p = split(a.surface);
+    if (p.size() != 3) throw std::invalid_argument("--surface must be R,G,B (got \"" + a.surface + "\")");
+    surface.emplace();
+    for (int i = 0; i < 3; ++i) surface->color[i] = parse_number(p[i], "--surface R,G,B");
+  }
 
   Session session;
   session.client = std::make_unique<cli::WsClient>(cli::parse_url(a.url), std::chrono::seconds(a.timeout_s));
@@ -385,6 +430,9 @@ Session open_session(const FrameArgs& a) {
   if (clip_geometry) c.call({id++, *clip_geometry});
   if (time_geometry) c.call({id++, *time_geometry});
   if (arrows) c.call({id++, *arrows});  // before the animation, which may animate them
+  if (voi) c.call({id++, *voi});
+  if (fusion) c.call({id++, *fusion});
+  if (surface) c.call({id++, *surface});
   if (animation) c.call({id++, *animation});
   session.rc = rc;
   return session;
@@ -654,6 +702,13 @@ int main(int argc, char** argv) {
                     "show time surfaces as geometry: surfaces[,OPACITY[,K...]] (every surface without K), "
                     "volume,OPACITY,FIRST[,WIDTH|box], or off");
     sub->add_option("--time-color", fa.time_color, "R,G,B of --time-geometry (default: each surface's hue by time)");
+    sub->add_option("--voi", fa.voi,
+                    "render-time volume of interest FIELD,MIN,MAX over a scalar of the scene (vlic info lists "
+                    "them), in its units");
+    sub->add_option("--fusion", fa.fusion,
+                    "fuse scalar FIELD with the LIC: FIELD[,opaque|semi-transparent|FILE] (a preset, default "
+                    "semi-transparent, or a table file as --tf reads)");
+    sub->add_option("--surface", fa.surface, "show the scene's surface in colour R,G,B (linear, [0, 1])");
     sub->add_option("--arrows", fa.arrows,
                     "arrow plot on a plane: PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]] (world point and normal; "
                     "stride and lengths in voxels)");

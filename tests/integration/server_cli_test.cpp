@@ -93,6 +93,46 @@ TEST_F(ServerFixture, CliFetchesAPngOfTheVolume) {
                         &log),
             4);
   EXPECT_NE(log.find("bad_view"), std::string::npos) << log;
+
+  // --voi, --fusion, --surface: a speed range above every speed keeps nothing but the
+  // background; fusion of the speed through a table file shows its red where the LIC's
+  // table is transparent; a scalar the scene lacks is refused, naming what it offers.
+  auto pixels = [&](const std::string& file) {
+    std::vector<std::uint8_t> rgb(96 * 64 * 3, 0);
+    auto png = OIIO::ImageInput::open(file);
+    EXPECT_TRUE(png && png->read_image(0, 0, 0, 3, OIIO::TypeDesc::UINT8, rgb.data())) << file;
+    return rgb;
+  };
+  const std::vector<std::string> small = {"--url", url(), "--token-file", token_file_, "--size", "96x64"};
+  auto frame = [&](std::vector<std::string> extra, const std::string& file) {
+    std::vector<std::string> args = {VLIC_CLI_BIN, "frame"};
+    args.insert(args.end(), small.begin(), small.end());
+    args.insert(args.end(), extra.begin(), extra.end());
+    args.insert(args.end(), {"-o", (dir_ / file).string()});
+    return run_process(args, &log);
+  };
+  ASSERT_EQ(frame({"--voi", "speed,1e6,2e6"}, "voi-none.png"), 0) << log;
+  const auto none = pixels((dir_ / "voi-none.png").string());
+  for (std::size_t i = 3; i < none.size(); ++i) ASSERT_EQ(none[i], none[i % 3]) << "one colour, the background's";
+  std::ofstream(dir_ / "red.json") << R"({"color":[[0,1,0,0],[255,1,0,0]],"alpha":[[0,1],[255,1]]})";
+  std::ofstream(dir_ / "clear.json") << R"({"color":[[0,1,1,1],[255,1,1,1]],"alpha":[[0,0],[255,0]]})";
+  ASSERT_EQ(
+      frame({"--tf", (dir_ / "clear.json").string(), "--fusion", "speed," + (dir_ / "red.json").string()}, "fused.png"),
+      0)
+      << log;
+  const auto fused = pixels((dir_ / "fused.png").string());
+  long red = 0;
+  for (std::size_t i = 0; i < fused.size(); i += 3) red += fused[i] > 200 && fused[i + 1] < 40 && fused[i + 2] < 40;
+  EXPECT_GT(red, 96 * 64 / 10) << "fusion's red shows";
+  EXPECT_EQ(frame({"--voi", "pressure,0,1"}, "x.png"), 4);
+  EXPECT_NE(log.find("voi.field: this scene offers \"speed\", not \"pressure\""), std::string::npos) << log;
+  EXPECT_EQ(frame({"--voi", "speed,1"}, "x.png"), 1);
+  EXPECT_NE(log.find("--voi must be FIELD,MIN,MAX"), std::string::npos) << log;
+  EXPECT_EQ(frame({"--fusion", "speed,no-such-file.json"}, "x.png"), 1);
+  EXPECT_NE(log.find("is neither a preset nor a readable file"), std::string::npos) << log;
+  // The scene has no surface: refused by the server.
+  EXPECT_EQ(frame({"--surface", "1,0,0"}, "x.png"), 4);
+  EXPECT_NE(log.find("this scene has no surface"), std::string::npos) << log;
 }
 
 TEST_F(ServerFixture, WrongTokenGetsErrorAndNoFrame) {
