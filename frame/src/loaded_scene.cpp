@@ -8,6 +8,9 @@
 
 namespace vlic::frame {
 
+// The scene's grids, then the speed: each one a slot of the GPU volume's aux volumes.
+static_assert(scene::kMaxScalarGrids + 1 <= renderer::kMaxAuxVolumes);
+
 namespace fs = std::filesystem;
 
 renderer::Camera initial_camera(const scene::ViewDesc& v, const std::pair<glm::dvec3, glm::dvec3>& box) {

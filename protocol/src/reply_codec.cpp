@@ -236,12 +236,12 @@ std::vector<std::string> read_field_names(const json& f) {
   return names;
 }
 
-std::vector<std::uint64_t> read_histogram(const json& h) {
-  if (!h.is_array() || h.size() > 256) refuse("reply.histogram", "not an array of at most 256 counts");
+std::vector<std::uint64_t> read_histogram(const json& h, const char* path = "reply.histogram") {
+  if (!h.is_array() || h.size() > 256) refuse(path, "not an array of at most 256 counts");
   std::vector<std::uint64_t> bins;
   for (const auto& x : h) {
     if (!x.is_number_unsigned() && !(x.is_number_integer() && x.get<std::int64_t>() >= 0)) {
-      refuse("reply.histogram", "not an array of non-negative integers");
+      refuse(path, "not an array of non-negative integers");
     }
     bins.push_back(x.get<std::uint64_t>());
   }
@@ -253,7 +253,7 @@ ScalarInfo read_scalar_info(const json& s) {
                   s["min"].is_number() && s.contains("max") && s["max"].is_number();
   if (!ok) refuse("reply.scalar", "not an object of a name and numbers min and max");
   ScalarInfo out{s["name"].get<std::string>(), s["min"].get<double>(), s["max"].get<double>(), {}};
-  if (s.contains("histogram")) out.histogram = read_histogram(s["histogram"]);
+  if (s.contains("histogram")) out.histogram = read_histogram(s["histogram"], "reply.scalar.histogram");
   return out;
 }
 

@@ -68,7 +68,6 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
 std::uint64_t bake_memory_bytes(const SceneDesc& s) {
   std::uint64_t per_voxel = 12 + 4 + 4 + 1 + 2;
   if (s.field.kind == "vdb") per_voxel += 12;
-  per_voxel += 8 * s.field.scalar_grids.size();
   if (s.time_surfaces) per_voxel += 8;
   return static_cast<std::uint64_t>(s.resolution.count()) * per_voxel;
 }

@@ -481,6 +481,15 @@ TEST(GlRenderService, FusesOneScalarCutByAnotherWithArrowsOnAClipPlaneAndTheSurf
   EXPECT_GT(e.psnr_db, 36.0);
   EXPECT_LT(e.frac_over, 0.03);
   EXPECT_LT(swapped_db, e.psnr_db - 10.0);
+  // The swapped view drawn too: the range on a scalar grid (masked, RG8) with fusion of the
+  // speed's z-pairs, the other mix of the two samplers' forms.
+  frame::RenderJob swapped_job = volume_only;
+  swapped_job.view = swapped;
+  const renderer::ImageError es =
+      renderer::compare(decode_png(svc.render_now(swapped_job)),
+                        renderer::render_reference(b.lic8, b.placement, swapped, {}, {0.05}, aux));
+  std::printf("two scalars swapped, drawn: PSNR %.2f dB against their reference\n", es.psnr_db);
+  EXPECT_GT(es.psnr_db, 36.0);
   EXPECT_LT(one_db, e.psnr_db - 6.0);
   // Both scalars show: blue-ish fusion near the axis, orange-ish towards the rim, and
   // nothing outside the speed shell (the centre column of the image stays dark).

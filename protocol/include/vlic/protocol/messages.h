@@ -138,8 +138,9 @@ struct VoiCmd {
   friend bool operator==(const VoiCmd&, const VoiCmd&) = default;
 };
 
-/// Fusion (paper §4, §8): the scene's second scalar (`field`, "speed" by default)
-/// classified by its own transfer function and composited with the LIC per sample.
+/// Fusion (paper §4, §8): a scalar the scene offers (`field`, "speed" by default; it may
+/// differ from the voi's) classified by its own transfer function and composited with the
+/// LIC per sample.
 /// `enabled: false` removes it.
 struct FusionCmd {
   bool enabled = true;

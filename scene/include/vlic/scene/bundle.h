@@ -59,8 +59,9 @@ using BakeProgress = std::function<void(std::string_view stage, double fraction)
 /// its peak, bytes (checked once: `vlic-server bake` of the cavity at 256^3 peaked 353 MB,
 /// 21 bytes a voxel, above its 135 MB without a bake; this says 23): per
 /// voxel of the output grid, the sampled field (3 floats), the noise and the float LIC (a
-/// float each), the 8-bit LIC and two masks; a VDB field's dense read beside its resampled copy (3 floats more); a
-/// scalar grid (2 floats); time surfaces' arrival time, subsets and packed volume (8 bytes).
+/// float each), the 8-bit LIC and two masks; a VDB field's dense read beside its resampled copy (3 floats more);
+/// time surfaces' arrival time, subsets and packed volume (8 bytes). Scalar grids are not
+/// loaded by a bake (only their names and types are checked).
 [[nodiscard]] std::uint64_t bake_memory_bytes(const SceneDesc& s);
 
 /// Throws SceneError with both figures when bake_memory_bytes(s) exceeds `available`
