@@ -260,6 +260,15 @@ protocol::TransferFunctionCmd read_transfer_function(std::string body, const std
   return *tf;
 }
 
+// The transfer_function message body in `file`, as read_transfer_function checks it.
+protocol::TransferFunctionCmd read_transfer_function_file(const std::string& file, const std::string& what) {
+  std::ifstream in(file);
+  if (!in) throw std::invalid_argument(what + ": cannot read " + file);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return read_transfer_function(ss.str(), file);
+}
+
 // "FIELD,MIN,MAX": the render-time volume of interest over one of the scene's scalars
 // (vlic info lists them), in its units.
 protocol::VoiCmd parse_voi(const std::string& s) {
@@ -284,11 +293,9 @@ protocol::FusionCmd parse_fusion(const std::string& s) {
     f.transfer_function.preset = table;
     return f;
   }
-  std::ifstream in(table);
-  if (!in) throw std::invalid_argument("--fusion: " + table + " is neither a preset nor a readable file");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  f.transfer_function = read_transfer_function(ss.str(), table);
+  if (!std::ifstream(table))
+    throw std::invalid_argument("--fusion: " + table + " is neither a preset nor a readable file");
+  f.transfer_function = read_transfer_function_file(table, "--fusion");
   return f;
 }
 
@@ -413,14 +420,8 @@ Session open_session(const FrameArgs& a) {
   if (!a.scene.empty()) load_scene(c, id++, a.scene);
   if (camera) c.call({id++, cam});
   if (!a.preset.empty()) c.call({id++, protocol::TransferFunctionCmd{a.preset, {}, {}}});
-  if (!a.tf_file.empty()) {
-    // The file holds the message body; the server validates it like any message.
-    std::ifstream in(a.tf_file);
-    if (!in) throw std::invalid_argument("cannot read " + a.tf_file);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    c.call({id++, read_transfer_function(ss.str(), a.tf_file)});
-  }
+  // The file holds the message body; the server validates it like any message.
+  if (!a.tf_file.empty()) c.call({id++, read_transfer_function_file(a.tf_file, "--tf")});
   if (a.lut_shift_given) c.call({id++, protocol::LutShiftCmd{a.lut_shift}});
   if (!a.clips.empty()) {
     protocol::ClipPlaneCmd cp;

@@ -23,15 +23,24 @@ GpuScenes::Scene& GpuScenes::acquire(const std::shared_ptr<const LoadedScene>& s
     Scene& g = at->second;
     g.owner = scene;
     g.volume = upload_scene_volume(r_, *scene->bundle);
-    for (std::size_t k = 0; k < scene->scalars.size(); ++k) {
-      const SceneScalar& sc = scene->scalars[k];
-      r_.upload_aux(g.volume, *sc.bytes, sc.scale.undefined_zero, static_cast<int>(k));
-    }
     return g;
   } catch (...) {
     scenes_.erase(at);
     throw;
   }
+}
+
+void GpuScenes::view_scalars(Scene& g, const LoadedScene& s, const renderer::ViewState& view) {
+  auto need = [&](int k) {
+    // A slot the scene lacks is left for the renderer to refuse.
+    if (k < 0 || static_cast<std::size_t>(k) >= s.scalars.size() || g.volume.aux_at(k)) return;
+    const SceneScalar& sc = s.scalars[static_cast<std::size_t>(k)];
+    if (!sc.bytes) return;
+    r_.upload_aux(g.volume, *sc.bytes, sc.scale.undefined_zero, k);
+    ++aux_uploads_;
+  };
+  if (view.aux_range) need(view.aux_range->aux);
+  if (view.fusion_lut) need(view.fusion_aux);
 }
 
 const renderer::GpuMesh& GpuScenes::arrows(Scene& g, const LoadedScene& s, const renderer::ArrowPlane& plane) {

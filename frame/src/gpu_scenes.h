@@ -50,9 +50,14 @@ class GpuScenes {
 
   explicit GpuScenes(renderer::VolumeRenderer& r) : r_(r) {}
 
-  /// `scene` on the GPU: uploaded (volume and aux volume) when it is not yet. Scenes that
-  /// nobody holds any more are released first, so that they leave before another comes.
+  /// `scene` on the GPU: its volume uploaded when it is not yet (its scalars wait for a
+  /// view that reads them: view_scalars). Scenes that nobody holds any more are released
+  /// first, so that they leave before another comes.
   Scene& acquire(const std::shared_ptr<const LoadedScene>& scene);
+
+  /// Uploads the scalars `view`'s volume of interest and fusion read into their aux slots,
+  /// those not on the GPU yet: a scene pays for a scalar only once a view uses it.
+  void view_scalars(Scene& g, const LoadedScene& s, const renderer::ViewState& view);
 
   /// The arrow plot of `plane` (built and uploaded when the plane changed). Throws
   /// ViewError when the scene has no field loaded.
@@ -80,11 +85,14 @@ class GpuScenes {
   [[nodiscard]] std::uint64_t arrow_builds() const { return arrow_builds_; }
   /// Time geometry meshes built and uploaded so far.
   [[nodiscard]] std::uint64_t time_geometry_uploads() const { return time_uploads_; }
+  /// Scalars uploaded into aux slots so far.
+  [[nodiscard]] std::uint64_t aux_uploads() const { return aux_uploads_; }
 
  private:
   renderer::VolumeRenderer& r_;
   std::uint64_t arrow_builds_ = 0;
   std::uint64_t time_uploads_ = 0;
+  std::uint64_t aux_uploads_ = 0;
   std::map<const LoadedScene*, Scene> scenes_;
 };
 

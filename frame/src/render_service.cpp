@@ -419,6 +419,8 @@ void RenderService::run(std::promise<void>* started) {
         std::lock_guard lock(mutex_);
         clip_triangles_ = clip_mesh->index_count / 3;
       }
+      scenes->view_scalars(g, sc, job.view);
+      aux_uploads_.store(scenes->aux_uploads(), std::memory_order_relaxed);
       ToEncode enc;
       enc.image = r->render(g.volume, job.view, meshes, clip_mesh);
       enc.frame.render_ms = ms_since(t0);

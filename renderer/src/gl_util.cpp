@@ -68,11 +68,9 @@ void set_classify_uniforms(const GlProgram& p, const ViewState& view) {
   glUniform1i(loc(p, "u_aux"), 4);
   if (view.aux_range) glUniform2f(loc(p, "u_aux_range"), view.aux_range->lo, view.aux_range->hi);
   if (view.fusion_lut) glUniform1i(loc(p, "u_fusion_lut"), 5);
-  // Fusion's own aux volume where it reads another slot than aux_range (-1 where the
-  // variant has no such sampler).
-  if (view.aux_range && view.fusion_lut && view.fusion_aux != view.aux_range->aux) {
-    glUniform1i(loc(p, "u_fusion_aux"), 9);
-  }
+  // Fusion's own aux volume, where the variant reads another slot than aux_range's
+  // (elsewhere the location is -1 and GL ignores the call).
+  if (view.fusion_lut) glUniform1i(loc(p, "u_fusion_aux"), 9);
 }
 
 void set_mesh_view_uniforms(const GlProgram& p, const ViewState& view, const glm::mat4& mvp) {

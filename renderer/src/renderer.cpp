@@ -144,17 +144,12 @@ VolumeRenderer::Variant VolumeRenderer::frame_variant(RenderMethod method, const
 
 VolumeRenderer::AuxUse VolumeRenderer::aux_use(const GpuVolume& vol, const ViewState& view) {
   // render() has checked that the slots hold volumes.
-  auto slot = [&](int k) -> const GpuAux* {
-    return k >= 0 && static_cast<std::size_t>(k) < vol.aux.size() && vol.aux[static_cast<std::size_t>(k)].texture
-               ? &vol.aux[static_cast<std::size_t>(k)]
-               : nullptr;
-  };
   AuxUse u;
   if (view.aux_range) {
-    u.first = slot(view.aux_range->aux);
-    if (view.fusion_lut && view.fusion_aux != view.aux_range->aux) u.fusion = slot(view.fusion_aux);
+    u.first = vol.aux_at(view.aux_range->aux);
+    if (view.fusion_lut && view.fusion_aux != view.aux_range->aux) u.fusion = vol.aux_at(view.fusion_aux);
   } else if (view.fusion_lut) {
-    u.first = slot(view.fusion_aux);
+    u.first = vol.aux_at(view.fusion_aux);
   }
   return u;
 }
@@ -344,14 +339,11 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
       throw RendererError("clip_geometry: texture clipping needs the volume's arrival times, and this volume has none");
     }
   }
-  auto has_aux = [&](int k) {
-    return k >= 0 && static_cast<std::size_t>(k) < vol.aux.size() && vol.aux[static_cast<std::size_t>(k)].texture;
-  };
-  if (view.aux_range && !has_aux(view.aux_range->aux)) {
+  if (view.aux_range && !vol.aux_at(view.aux_range->aux)) {
     throw RendererError("aux_range needs the volume's aux volume " + std::to_string(view.aux_range->aux) +
                         ", and this volume has none there");
   }
-  if (view.fusion_lut && !has_aux(view.fusion_aux)) {
+  if (view.fusion_lut && !vol.aux_at(view.fusion_aux)) {
     throw RendererError("fusion needs the volume's aux volume " + std::to_string(view.fusion_aux) +
                         ", and this volume has none there");
   }

@@ -457,6 +457,7 @@ TEST(GlRenderService, FusesOneScalarCutByAnotherWithArrowsOnAClipPlaneAndTheSurf
   EXPECT_EQ(volume_only.view.fusion_aux, 0);
   frame::RenderService svc({});
   const renderer::Image gl = decode_png(svc.render_now(volume_only));
+  EXPECT_EQ(svc.aux_uploads(), 2u) << "the speed and the anatomy, not the pressure no view read";
   // The CPU reference of the same view, with the scene's scalars by slot.
   std::vector<renderer::ReferenceAux> aux;
   for (const frame::SceneScalar& sc : s->scalars) aux.push_back({sc.bytes.get(), sc.scale.undefined_zero});
@@ -489,6 +490,7 @@ TEST(GlRenderService, FusesOneScalarCutByAnotherWithArrowsOnAClipPlaneAndTheSurf
       renderer::compare(decode_png(svc.render_now(swapped_job)),
                         renderer::render_reference(b.lic8, b.placement, swapped, {}, {0.05}, aux));
   std::printf("two scalars swapped, drawn: PSNR %.2f dB against their reference\n", es.psnr_db);
+  EXPECT_EQ(svc.aux_uploads(), 2u) << "each scalar once";
   EXPECT_GT(es.psnr_db, 36.0);
   EXPECT_LT(one_db, e.psnr_db - 6.0);
   // Both scalars show: blue-ish fusion near the axis, orange-ish towards the rim, and

@@ -73,6 +73,8 @@ class RenderService final : public RenderBackend {
   /// Time geometry meshes uploaded so far (one per shape and colour while it stays cached,
   /// whatever its opacity).
   [[nodiscard]] std::uint64_t time_geometry_uploads() const { return time_uploads_.load(std::memory_order_relaxed); }
+  /// Scalars uploaded into aux slots so far (the render thread's; each once per scene).
+  [[nodiscard]] std::uint64_t aux_uploads() const { return aux_uploads_.load(std::memory_order_relaxed); }
 
  private:
   static constexpr SessionId kPreloadSession = 0;  // preload's and render_now's jobs (sessions count from 1)
@@ -133,6 +135,7 @@ class RenderService final : public RenderBackend {
   std::uint64_t clip_builds_ = 0;                                                  // under mutex_
   std::atomic<std::uint64_t> arrow_builds_{0};  // the render thread's GpuScenes::arrow_builds()
   std::atomic<std::uint64_t> time_uploads_{0};  // the render thread's GpuScenes::time_geometry_uploads()
+  std::atomic<std::uint64_t> aux_uploads_{0};   // the render thread's GpuScenes::aux_uploads()
   // The cached mesh of `job`'s closed time volume `key` (null: none), marked used. Call
   // with mutex_ held.
   std::shared_ptr<const flow::TriMesh> cached_clip(const RenderJob& job, const ClipVolumeKey& key);

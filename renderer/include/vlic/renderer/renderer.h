@@ -105,6 +105,12 @@ struct GpuVolume {
   // a texture is empty): the scalars of the render-time volume of interest and of fusion,
   // each of which reads its own slot.
   std::vector<GpuAux> aux;
+  /// Aux volume `slot`, or null where the slot is outside the list or empty.
+  [[nodiscard]] const GpuAux* aux_at(int slot) const {
+    return slot >= 0 && static_cast<std::size_t>(slot) < aux.size() && aux[static_cast<std::size_t>(slot)].texture
+               ? &aux[static_cast<std::size_t>(slot)]
+               : nullptr;
+  }
   // Animation data of the same grid, only where the scene has time surfaces: the subset
   // index per voxel (R8 read with GL_NEAREST: the nearest voxel's; upload_subsets) and the arrival time
   // (RG16: mask * tau / tau_max and the mask, interpolated like the masked LIC, so that the
