@@ -4,6 +4,7 @@ vlic_module(scene
   src/bundle_io.cpp
   src/field_vdb.cpp
   src/vdb_io.cpp
+  src/contained.cpp
   src/file_read.cpp
   src/surface.cpp
   src/time_data.cpp
