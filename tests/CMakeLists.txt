@@ -59,7 +59,7 @@ function(vlic_test name label)
                                                RUN_SERIAL ${serial})
 endfunction()
 
-vlic_test(unit_flow unit SOURCES unit/flow_test.cpp unit/noise_test.cpp unit/time_surface_test.cpp unit/subset_test.cpp unit/main.cpp
+vlic_test(unit_flow unit SOURCES unit/flow_test.cpp unit/noise_test.cpp unit/time_surface_test.cpp unit/subset_test.cpp unit/solid_test.cpp unit/main.cpp
           LIBS vlic::flow)
 vlic_test(unit_scene unit SOURCES unit/scene_test.cpp unit/surface_test.cpp unit/time_scene_test.cpp unit/manifest_test.cpp
           unit/vdb_containment_test.cpp unit/main.cpp
