@@ -77,7 +77,7 @@ vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/session_test.cpp un
 vlic_test(unit_frame unit SOURCES unit/view_doc_test.cpp unit/time_geometry_test.cpp unit/main.cpp LIBS vlic::frame)
 
 vlic_test(gl_render gl TIMEOUT 600 SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp
-          gl/service_test.cpp gl/main.cpp
+          gl/service_test.cpp gl/mesh_clip_test.cpp gl/main.cpp
           LIBS vlic::renderer vlic::scene vlic::frame PkgConfig::OIIO OpenVDB::openvdb)
 target_compile_definitions(gl_render PRIVATE
   VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"

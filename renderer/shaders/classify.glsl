@@ -73,6 +73,12 @@ uniform sampler3D u_tau;        // (mask * tau / tau_max, mask)
 uniform vec2 u_tau_window;      // kept tau / tau_max
 uniform int u_keep_inside;
 #endif
+#if VLIC_SOLID
+uniform sampler3D u_solid;      // a clip solid: 1/2 + signed distance / (2 band), inside from 1/2
+#if !VLIC_TAU
+uniform int u_keep_inside;
+#endif
+#endif
 // The table entry of LIC value v in [0, 1]. Animation: entry seg.x + v * seg.y of the
 // animation texture, whose entries 0..255 are the animation table (2^bits segments of
 // 2^(8 - bits) entries) and 256..511 the base table. Entry centres lie at i + 0.5, so the
@@ -128,6 +134,9 @@ vec4 classify(vec3 tc) {
 #if VLIC_TAU
   bool inside = reached && tn >= u_tau_window.x && tn <= u_tau_window.y;
   if (inside != (u_keep_inside != 0)) return vec4(0.0);
+#endif
+#if VLIC_SOLID
+  if ((textureLod(u_solid, tc, 0.0).r >= 0.5) != (u_keep_inside != 0)) return vec4(0.0);
 #endif
 #if VLIC_AUX_MASKED
   bool aux_defined;

@@ -157,6 +157,14 @@ std::vector<std::uint8_t> arrival_occupancy(const BrickGrid& g, double lo, doubl
   return occ;
 }
 
+std::vector<std::uint8_t> solid_occupancy(const BrickGrid& g, bool keep_inside) {
+  std::vector<std::uint8_t> occ(g.min.size(), 1);
+  for (std::size_t o = 0; o < occ.size(); ++o) {
+    if (keep_inside ? g.max[o] < 127 : g.min[o] > 128) occ[o] = 0;
+  }
+  return occ;
+}
+
 VoxelBox occupied_box(const BrickGrid& grid, const std::vector<std::uint8_t>& occupancy, const flow::Dims& d) {
   glm::ivec3 lo(INT32_MAX), hi(INT32_MIN);
   for (int bz = 0; bz < grid.dims.z; ++bz)

@@ -58,6 +58,13 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
   };
   const ReferenceAux* range_aux = view.aux_range ? &slot(view.aux_range->aux, "aux_range") : nullptr;
   const ReferenceAux* fusion_aux = view.fusion_lut ? &slot(view.fusion_aux, "fusion") : nullptr;
+  const bool solid_clip = view.geometry_clip && view.geometry_clip->solid >= 0 &&
+                          view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
+  if (solid_clip && !ref.solid) throw RendererError("clip_geometry: texture clipping by a solid needs ref.solid");
+  if (solid_clip && !(ref.solid->dims() == vol.dims())) {
+    throw RendererError("clip solid: its size differs from the volume's");
+  }
+  const bool keep_inside = solid_clip && view.geometry_clip->keep_inside;
   if (!(ref.step_voxels > 0.0 && std::isfinite(ref.step_voxels))) {
     throw RendererError("reference step_voxels must be finite and positive");
   }
@@ -104,6 +111,7 @@ ImageF render_reference(const flow::ByteVolume& vol, const flow::Placement& pl, 
         for (double k = std::ceil(r.t0 / dt); k * dt < r.t1; k += 1.0) {
           const glm::dvec3 p = ray.origin + (k * dt) * dir;
           const glm::dvec3 v = (p - lo) / pl.spacing - 0.5;
+          if (solid_clip && (sample(*ref.solid, v, false) >= 127.5) != keep_inside) continue;
           if (range_aux) {
             const double a = sample(*range_aux->volume, v, range_aux->zero_undefined);  // < 0: undefined
             if (a < 0.0 || a / 255.0 < view.aux_range->lo || a / 255.0 > view.aux_range->hi) continue;

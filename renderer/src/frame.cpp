@@ -150,6 +150,10 @@ void check_view(const ViewState& view, const RendererOptions& opt) {
     if (g.method != ViewState::GeometryClipMethod::kStencil && g.method != ViewState::GeometryClipMethod::kTexture) {
       throw RendererError("clip_geometry: unknown method");
     }
+    if (g.solid < -1 || g.solid >= kMaxSolids) {
+      throw RendererError("clip_geometry: solid " + std::to_string(g.solid) + " is outside [0, " +
+                          std::to_string(kMaxSolids) + ")");
+    }
     if (!std::isfinite(g.tau_lo) || !std::isfinite(g.tau_hi) || g.tau_lo > g.tau_hi) {
       throw RendererError("clip_geometry: the time window needs finite tau_lo <= tau_hi");
     }
@@ -203,7 +207,8 @@ glm::ivec4 screen_rect(const FrameMatrices& m, const glm::dvec3& lo, const glm::
 }
 
 bool reads_packed(const GpuVolume& vol, const ViewState& view) {
-  const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
+  const bool tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture &&
+                   view.geometry_clip->solid < 0;
   return vol.packed && (view.subset_animation || tau || !vol.unpacked);
 }
 

@@ -109,8 +109,8 @@ void VolumeRenderer::draw_rays(const GpuVolume& vol, const ViewState& view, cons
   // The trilinear volumes (LIC or packed, aux volumes, arrival times) through ray_sampler_: with
   // mirror-clamp-to-edge, llvmpipe filters them in float rather than in 8-bit fixed point,
   // about 10% off a sparse frame (RendererOptions::ray_volume_wrap, docs/design.md). The
-  // subset texture (unit 6) keeps its nearest filter.
-  constexpr GLuint kLinearUnits[] = {0, 4, 7, 9};
+  // subset texture (unit 6) keeps its nearest filter; clip solids (unit 10) filter too.
+  constexpr GLuint kLinearUnits[] = {0, 4, 7, 9, 10};
   for (const GLuint u : kLinearUnits) glBindSampler(u, ray_sampler_.id());
   glBindVertexArray(empty_vao_.id());
   glDrawArrays(GL_TRIANGLES, 0, 3);

@@ -97,9 +97,10 @@ VolumeRenderer::VolumeRenderer(const EglContext& ctx, const RendererOptions& opt
 VolumeRenderer::~VolumeRenderer() = default;
 
 int VolumeRenderer::Variant::key() const {
-  return fusion_aux_pairs << 17 | fusion_aux_masked << 16 | fusion_aux << 15 | layers << 14 | aux_pairs << 13 |
-         pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 | packed << 8 | tau << 7 |
-         anim << 6 | fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 | depth;
+  return solid << 18 | fusion_aux_pairs << 17 | fusion_aux_masked << 16 | fusion_aux << 15 | layers << 14 |
+         aux_pairs << 13 | pairs << 12 | static_cast<int>(method) << 11 | aux_masked << 10 | offaxis << 9 |
+         packed << 8 | tau << 7 | anim << 6 | fusion << 5 | aux_range << 4 | masked << 3 | clip << 2 | skip << 1 |
+         depth;
 }
 
 const GlProgram& VolumeRenderer::program(const Variant& v) {
@@ -112,9 +113,10 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
   const std::string head =
       std::string("#version 450 core\n") + def("VLIC_CLIP", v.clip) + def("VLIC_SKIP", v.skip) +
       def("VLIC_DEPTH", v.depth) + def("VLIC_MASKED", v.masked) + def("VLIC_AUX_RANGE", v.aux_range) +
-      def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau) + def("VLIC_PACKED", v.packed) +
-      def("VLIC_OFFAXIS", v.offaxis) + def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) +
-      def("VLIC_PAIRS", v.pairs) + def("VLIC_AUX_PAIRS", v.aux_pairs) + def("VLIC_LAYERS", v.layers) +
+      def("VLIC_FUSION", v.fusion) + def("VLIC_ANIM", v.anim) + def("VLIC_TAU", v.tau) + def("VLIC_SOLID", v.solid) +
+      def("VLIC_PACKED", v.packed) + def("VLIC_OFFAXIS", v.offaxis) +
+      def("VLIC_AUX_MASKED", v.aux_masked && (v.aux_range || v.fusion)) + def("VLIC_PAIRS", v.pairs) +
+      def("VLIC_AUX_PAIRS", v.aux_pairs) + def("VLIC_LAYERS", v.layers) +
       def("VLIC_FUSION_AUX", v.fusion && v.fusion_aux) +
       def("VLIC_FUSION_AUX_MASKED", v.fusion && v.fusion_aux_masked) +
       def("VLIC_FUSION_AUX_PAIRS", v.fusion && v.fusion_aux_pairs) + def("VLIC_TEXEL_LUT", texel_tables_) +
@@ -129,13 +131,15 @@ const GlProgram& VolumeRenderer::program(const Variant& v) {
 VolumeRenderer::Variant VolumeRenderer::frame_variant(RenderMethod method, const GpuVolume& vol,
                                                       const ViewState& view) {
   const AuxUse use = aux_use(vol, view);
+  const bool texture_clip = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture;
   return {.method = method,
           .clip = !view.clip_planes.empty(),
           .masked = vol.masked,
           .aux_range = view.aux_range.has_value(),
           .fusion = view.fusion_lut.has_value(),
           .anim = view.subset_animation.has_value(),
-          .tau = view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture,
+          .tau = texture_clip && view.geometry_clip->solid < 0,
+          .solid = texture_clip && view.geometry_clip->solid >= 0,
           .packed = reads_packed(vol, view),
           .aux_masked = use.first && use.first->masked,
           .fusion_aux = use.fusion != nullptr,
@@ -161,7 +165,11 @@ void VolumeRenderer::set_animation(const GlProgram& p, const GpuVolume& vol, con
     glUniform1i(loc(p, "u_anim_bits"), view.subset_animation->bits);
   }
   if (reads_packed(vol, view)) glUniform1f(loc(p, "u_steps"), static_cast<float>(vol.tau_max / vol.time_dt));
-  if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture) {
+  if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture &&
+      view.geometry_clip->solid >= 0) {
+    glUniform1i(loc(p, "u_solid"), 10);
+    glUniform1i(loc(p, "u_keep_inside"), view.geometry_clip->keep_inside ? 1 : 0);
+  } else if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture) {
     const auto& g = *view.geometry_clip;
     if (!vol.packed) glUniform1i(loc(p, "u_tau"), 7);
     glUniform2f(loc(p, "u_tau_window"), static_cast<float>(g.tau_lo / vol.tau_max),
@@ -335,6 +343,11 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
       if (!clip_mesh || clip_mesh->index_count == 0) {
         throw RendererError("clip_geometry: stencil clipping needs a closed mesh, and none was given");
       }
+    } else if (view.geometry_clip->solid >= 0) {
+      if (!vol.solid_at(view.geometry_clip->solid)) {
+        throw RendererError("clip_geometry: texture clipping by solid " + std::to_string(view.geometry_clip->solid) +
+                            " needs the volume's solid there, and this volume has none");
+      }
     } else if (!vol.arrival && !vol.packed) {
       throw RendererError("clip_geometry: texture clipping needs the volume's arrival times, and this volume has none");
     }
@@ -406,7 +419,13 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
       brick_occupancy(vol.bricks, occupancy_lut ? *occupancy_lut : lut, range_aux ? &range_aux->bricks : nullptr,
                       view.aux_range ? &*view.aux_range : nullptr, fusion_aux ? &fusion_aux->bricks : nullptr,
                       fusion ? &*fusion : nullptr);
-  if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture) {
+  if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture &&
+      view.geometry_clip->solid >= 0) {
+    // What the solid clips away is empty space too.
+    const GpuVolume::GpuSolid* s = vol.solid_at(view.geometry_clip->solid);
+    const std::vector<std::uint8_t> t = solid_occupancy(s->bricks, view.geometry_clip->keep_inside);
+    for (std::size_t o = 0; o < occ.size(); ++o) occ[o] &= t[o];
+  } else if (view.geometry_clip && view.geometry_clip->method == ViewState::GeometryClipMethod::kTexture) {
     // What the time window clips away is empty space too.
     const auto& g = *view.geometry_clip;
     const std::vector<std::uint8_t> t =
@@ -449,6 +468,9 @@ Image VolumeRenderer::render(const GpuVolume& vol, const ViewState& view, std::s
   glBindTextureUnit(5, fusion_lut_.id());
   if (vol.subsets) glBindTextureUnit(6, vol.subsets.id());
   if (vol.arrival) glBindTextureUnit(7, vol.arrival.id());
+  if (view.geometry_clip && view.geometry_clip->solid >= 0 && vol.solid_at(view.geometry_clip->solid)) {
+    glBindTextureUnit(10, vol.solid_at(view.geometry_clip->solid)->texture.id());
+  }
   glBindTextureUnit(8, texel_tables_ ? anim_texel_lut_.id() : anim_lut_.id());
 
   if (occupied > 0 || !view.empty_space_skipping) {

@@ -128,6 +128,19 @@ void VolumeRenderer::upload_aux(GpuVolume& vol, const flow::ByteVolume& aux, boo
   vol.aux[static_cast<std::size_t>(slot)] = std::move(a);
 }
 
+void VolumeRenderer::upload_solid(GpuVolume& vol, const flow::ByteVolume& solid, int slot) {
+  if (slot < 0 || slot >= kMaxSolids) {
+    throw RendererError("clip solid: slot " + std::to_string(slot) + " is outside [0, " + std::to_string(kMaxSolids) +
+                        ")");
+  }
+  if (!(solid.dims() == vol.dims)) throw RendererError("clip solid: its size differs from the volume's");
+  GpuVolume::GpuSolid s;
+  s.texture = volume_texture(vol.dims, GL_R8, GL_RED, GL_UNSIGNED_BYTE, solid.data(), true, "clip solid upload");
+  s.bricks = make_brick_grid(solid, vol.bricks.brick);
+  if (vol.solids.size() <= static_cast<std::size_t>(slot)) vol.solids.resize(static_cast<std::size_t>(slot) + 1);
+  vol.solids[static_cast<std::size_t>(slot)] = std::move(s);
+}
+
 void VolumeRenderer::upload_subsets(GpuVolume& vol, const flow::ByteVolume& subsets) {
   if (!(subsets.dims() == vol.dims)) throw RendererError("subset volume: its size differs from the volume's");
   // R8 read with GL_NEAREST (the nearest voxel's index exactly): llvmpipe samples it on its

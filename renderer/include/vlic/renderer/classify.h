@@ -62,6 +62,11 @@ struct BrickGrid {
 [[nodiscard]] std::vector<std::uint8_t> arrival_occupancy(const BrickGrid& arrival, double lo, double hi,
                                                           bool keep_inside);
 
+/// Which bricks clipping by a solid (flow::solid_volume's bytes, inside from 127.5) leaves
+/// anything in: a brick whose bytes (with its apron) all lie on the clipped side, with one
+/// byte of margin for the GPU's filtering, holds nothing.
+[[nodiscard]] std::vector<std::uint8_t> solid_occupancy(const BrickGrid& solid, bool keep_inside);
+
 /// 1 for each brick that some value in its [min, max] range makes visible under `lut`
 /// (classified alpha above zero), 0 for bricks that contribute nothing and may be skipped.
 [[nodiscard]] std::vector<std::uint8_t> brick_occupancy(const BrickGrid& grid, const ClassifiedLut& lut);

@@ -14,6 +14,10 @@ namespace vlic::renderer {
 
 struct ReferenceOptions {
   double step_voxels = 0.05;  // sample distance along each ray, smallest voxel sides, > 0
+  // The clip solid of a view's texture clipping by a solid (GeometryClip::solid >= 0;
+  // VolumeRenderer::upload_solid's bytes): samples whose trilinear value is on the
+  // clipped side of 127.5 are left out, as the GL methods leave them. Not owned.
+  const flow::ByteVolume* solid = nullptr;
 };
 
 /// An aux volume of the reference (VolumeRenderer::upload_aux's arguments): with
@@ -40,7 +44,8 @@ struct ImageF {
 /// whose planar slices lie spacing / cos(theta) apart along a ray at angle theta from the
 /// view axis (the GL slicer corrects for that per pixel). No early ray termination. The
 /// method, slice spacing, colour-table animation and geometry clipping of `view` are
-/// ignored (only checked, by check_view). `aux` holds the aux volumes by slot, as
+/// ignored (only checked, by check_view), but for texture clipping by a solid, which
+/// needs `ref.solid`. `aux` holds the aux volumes by slot, as
 /// GpuVolume::aux does: the view's aux range reads its slot, the fusion table its own.
 /// Throws RendererError for an invalid view or a slot the view reads and `aux` lacks.
 /// Multithreaded (TBB).

@@ -111,6 +111,19 @@ struct GpuVolume {
                ? &aux[static_cast<std::size_t>(slot)]
                : nullptr;
   }
+  // Clip solids of the same grid by slot (upload_solid; texture clipping by a closed
+  // mesh): R8, 1/2 + signed distance / (2 band), inside from 1/2, with their bricks.
+  struct GpuSolid {
+    GlTexture texture{NoCreate};
+    BrickGrid bricks;
+  };
+  std::vector<GpuSolid> solids;
+  /// Solid `slot`, or null where the slot is outside the list or empty.
+  [[nodiscard]] const GpuSolid* solid_at(int slot) const {
+    return slot >= 0 && static_cast<std::size_t>(slot) < solids.size() && solids[static_cast<std::size_t>(slot)].texture
+               ? &solids[static_cast<std::size_t>(slot)]
+               : nullptr;
+  }
   // Animation data of the same grid, only where the scene has time surfaces: the subset
   // index per voxel (R8 read with GL_NEAREST: the nearest voxel's; upload_subsets) and the arrival time
   // (RG16: mask * tau / tau_max and the mask, interpolated like the masked LIC, so that the
@@ -201,6 +214,12 @@ class VolumeRenderer {
   /// Throws RendererError when the sizes differ.
   void upload_subsets(GpuVolume& vol, const flow::ByteVolume& subsets);
 
+  /// Uploads a clip solid (flow::solid_volume of a closed mesh on the volume's grid) into
+  /// `slot` of GpuVolume::solids, for texture clipping by it (GeometryClip::solid).
+  /// Throws RendererError for a slot outside [0, kMaxSolids), another size than the
+  /// volume's, or no memory for it (the slot's old solid then stays).
+  void upload_solid(GpuVolume& vol, const flow::ByteVolume& solid, int slot);
+
   /// Uploads the arrival time tau of every voxel for clipping by time volumes; values
   /// outside [0, tau_max] (not reached, infinite, NaN) count as outside every window.
   /// Throws RendererError when the sizes differ or tau_max is not positive and finite.
@@ -274,6 +293,7 @@ class VolumeRenderer {
     bool fusion = false;     // ViewState::fusion_lut
     bool anim = false;       // the colour-table animation
     bool tau = false;        // texture clipping by arrival time
+    bool solid = false;      // texture clipping by a clip solid
     bool packed = false;     // reads the packed RGBA8 volume
     // Slicing with a perspective camera: opacity corrected per pixel for the longer
     // distance between slices along an off-axis ray.

@@ -78,6 +78,8 @@ inline constexpr int kMaxClipPlanes = 6;
 /// How many aux volumes a GpuVolume holds: the slots of AuxRange::aux and
 /// ViewState::fusion_aux.
 inline constexpr int kMaxAuxVolumes = 8;
+/// Clip solids a volume holds beside it (GpuVolume::solids; texture clipping by a mesh).
+inline constexpr int kMaxSolids = 4;
 
 struct ViewState {
   Camera camera;
@@ -137,13 +139,18 @@ struct ViewState {
   /// its depth range and the previous one (Westermann's frame-buffer locking; slicing
   /// only). kTexture: the arrival-time texture (upload_arrival) is tested
   /// per sample against the window [tau_lo, tau_hi] (both methods; cost independent of any
-  /// mesh). `keep_inside` false keeps the exterior instead.
+  /// mesh). `keep_inside` false keeps the exterior instead. `solid` >= 0: clipping by a
+  /// closed mesh instead of a time volume (paper §5, §7: a user's clip solid); kStencil
+  /// draws the mesh given to render(), kTexture tests the volume's solid `solid`
+  /// (VolumeRenderer::upload_solid: its sample at least 1/2 is inside) and ignores the
+  /// time window.
   enum class GeometryClipMethod : std::uint8_t { kStencil, kTexture };
   struct GeometryClip {
     GeometryClipMethod method = GeometryClipMethod::kTexture;
     bool keep_inside = true;
     double tau_lo = 0.0;  // texture: the kept arrival times, in the arrival volume's time unit
     double tau_hi = 0.0;
+    int solid = -1;  // -1: a time volume; else [0, kMaxSolids)
     friend bool operator==(const GeometryClip&, const GeometryClip&) = default;
   };
   std::optional<GeometryClip> geometry_clip;
