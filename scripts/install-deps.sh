@@ -14,6 +14,8 @@ packages=(
   libboost-system-dev
   nlohmann-json3-dev
   libmeshoptimizer-dev
+  # Mesh files of scenes (OBJ, PLY, STL), read in scene/src/mesh_file.cpp.
+  libassimp-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libspdlog-dev libfmt-dev libcli11-dev
   # The fuzz targets (label fuzz, scripts/fuzz.sh): clang and its libFuzzer/sanitizer runtimes.

@@ -62,9 +62,10 @@ endfunction()
 vlic_test(unit_flow unit SOURCES unit/flow_test.cpp unit/noise_test.cpp unit/time_surface_test.cpp unit/subset_test.cpp unit/solid_test.cpp unit/main.cpp
           LIBS vlic::flow)
 vlic_test(unit_scene unit SOURCES unit/scene_test.cpp unit/surface_test.cpp unit/time_scene_test.cpp unit/manifest_test.cpp
-          unit/vdb_containment_test.cpp unit/main.cpp
+          unit/vdb_containment_test.cpp unit/mesh_file_test.cpp unit/main.cpp
           LIBS vlic::scene nlohmann_json::nlohmann_json OpenVDB::openvdb)
-target_compile_definitions(unit_scene PRIVATE VLIC_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/unit/data")
+target_compile_definitions(unit_scene PRIVATE VLIC_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/unit/data"
+                           VLIC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 vlic_test(unit_protocol unit SOURCES unit/protocol_test.cpp unit/main.cpp LIBS vlic::protocol)
 vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/arrow_plot_test.cpp unit/slab_bins_test.cpp unit/main.cpp
           LIBS vlic::renderer)

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <deque>
@@ -406,6 +407,52 @@ void parse_view(const json& v, ViewDesc& view) {
   if (v.contains("preset")) view.preset = string(v["preset"], "view.preset");
 }
 
+// "meshes": mesh files for context geometry and clip solids.
+std::vector<MeshDesc> parse_meshes(const json& list, const std::filesystem::path& base_dir) {
+  if (!list.is_array() || list.size() > static_cast<std::size_t>(kMaxSceneMeshes)) {
+    fail("meshes", "must be an array of at most " + std::to_string(kMaxSceneMeshes) + " meshes");
+  }
+  std::vector<MeshDesc> out;
+  int clips = 0;
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const std::string path = "meshes[" + std::to_string(i) + "]";
+    const json& m = list[i];
+    only_keys(m, path, {"name", "file", "scale", "translate", "clip", "show", "color"});
+    MeshDesc d;
+    if (!m.contains("name")) fail(path + ".name", "missing");
+    d.name = string(m["name"], path + ".name");
+    if (!is_valid_scene_name(d.name)) fail(path + ".name", "must match [A-Za-z0-9_-]{1,64}");
+    for (const MeshDesc& e : out) {
+      if (e.name == d.name) fail(path + ".name", "\"" + d.name + "\" is named twice");
+    }
+    if (!m.contains("file")) fail(path + ".file", "missing");
+    const std::string file = string(m["file"], path + ".file");
+    std::string ext = std::filesystem::path(file).extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(),
+                   [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    if (ext != ".obj" && ext != ".ply" && ext != ".stl") fail(path + ".file", "must be an .obj, .ply or .stl file");
+    d.file = base_dir / file;
+    if (m.contains("scale")) d.scale = positive(m["scale"], path + ".scale");
+    if (m.contains("translate")) d.translate = vec3(m["translate"], path + ".translate");
+    for (const char* key : {"clip", "show"}) {
+      if (!m.contains(key)) continue;
+      if (!m[key].is_boolean()) fail(path + "." + key, "must be true or false");
+      (std::string(key) == "clip" ? d.clip : d.show) = m[key].get<bool>();
+    }
+    if (m.contains("color")) {
+      d.color = vec3(m["color"], path + ".color");
+      for (int c = 0; c < 3; ++c) {
+        if (d.color[c] < 0.0 || d.color[c] > 1.0) fail(path + ".color", "each component must be in [0, 1]");
+      }
+    }
+    if (d.clip && ++clips > kMaxClipMeshes) {
+      fail(path + ".clip", "at most " + std::to_string(kMaxClipMeshes) + " meshes of a scene may clip");
+    }
+    out.push_back(std::move(d));
+  }
+  return out;
+}
+
 }  // namespace
 
 flow::Placement SceneDesc::placement() const {
@@ -432,8 +479,9 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin, const
   }
   SceneDesc s;
   s.base_dir = base_dir;
-  only_keys(j, "",
-            {"name", "field", "resolution", "box", "lic", "noise", "voi", "view", "time_surfaces", "description"});
+  only_keys(
+      j, "",
+      {"name", "field", "resolution", "box", "lic", "noise", "voi", "view", "time_surfaces", "meshes", "description"});
   if (!j.contains("name")) fail("name", "missing");
   s.name = string(j["name"], "name");
   if (!is_valid_scene_name(s.name)) fail("name", "must match [A-Za-z0-9_-]{1,64}");
@@ -446,6 +494,7 @@ SceneDesc parse_scene(std::string_view json_text, std::string_view origin, const
   if (j.contains("voi")) parse_voi(j["voi"], s.field.kind, s.voi);
   if (j.contains("view")) parse_view(j["view"], s.view);
   if (j.contains("time_surfaces")) s.time_surfaces = parse_time_surfaces(j["time_surfaces"]);
+  if (j.contains("meshes")) s.meshes = parse_meshes(j["meshes"], base_dir);
   return s;
 }
 

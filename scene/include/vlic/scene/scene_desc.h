@@ -114,6 +114,26 @@ struct ViewDesc {
   friend bool operator==(const ViewDesc&, const ViewDesc&) = default;
 };
 
+/// How many meshes a scene may name, and how many of them may clip (each clip solid keeps
+/// a byte per voxel of the LIC volume).
+inline constexpr int kMaxSceneMeshes = 8;
+inline constexpr int kMaxClipMeshes = 4;
+
+/// A mesh file shown with the volume or clipping it (paper §5, §7, §8). JSON, in the list
+/// "meshes": {"name": "casing", "file": "casing.stl", "scale": 1, "translate": [x,y,z],
+/// "clip": false, "show": true, "color": [r,g,b]}. Not part of the bake: a scene that
+/// changes only its meshes keeps its hash.
+struct MeshDesc {
+  std::string name;                  // [A-Za-z0-9_-]{1,64}, distinct within the scene
+  std::filesystem::path file;        // .obj, .ply or .stl, resolved against the scene file's directory
+  double scale = 1.0;                // file units to world units, > 0
+  glm::dvec3 translate{0.0};         // world units, added after scaling
+  bool clip = false;                 // a clip solid: must be closed (checked at load)
+  bool show = true;                  // drawn from a session's start
+  glm::dvec3 color{0.8, 0.75, 0.7};  // linear RGB, [0, 1]: its colour until a view sets one
+  friend bool operator==(const MeshDesc&, const MeshDesc&) = default;
+};
+
 struct SceneDesc {
   std::string name;  // [A-Za-z0-9_-]{1,64}
   FieldDesc field;
@@ -126,6 +146,7 @@ struct SceneDesc {
   VoiDesc voi;
   ViewDesc view;
   std::optional<TimeSurfacesDesc> time_surfaces;  // only scenes that animate
+  std::vector<MeshDesc> meshes;                   // at most kMaxSceneMeshes
   std::filesystem::path base_dir = ".";           // directory of the scene file
 
   /// World placement of the LIC volume's voxels.
