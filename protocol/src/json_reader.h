@@ -60,6 +60,8 @@ class ObjectReader {
   [[nodiscard]] std::string field_path(const char* key) const { return path_ + "." + key; }
   /// The limits of the message the object is part of, for the readers of nested objects.
   [[nodiscard]] const Limits& limits() const { return limits_; }
+  /// The object itself (a reader that walks its keys marks them used with skip()).
+  [[nodiscard]] const json& whole() const { return obj_; }
 
   /// A finite number in [lo, hi], or (lo, hi) when `open`.
   double number(const char* key, double lo, double hi, bool open);

@@ -73,6 +73,20 @@ std::string encode_reply(const Reply& r) {
             j["scalars"] = std::move(list);
           }
           if (b.scalar) j["scalar"] = scalar_json(*b.scalar);
+          if (!b.meshes.empty()) {
+            json list = json::array();
+            for (const MeshInfo& x : b.meshes) {
+              list.push_back({{"name", x.name},
+                              {"triangles", x.triangles},
+                              {"closed", x.closed},
+                              {"clip", x.clip},
+                              {"show", x.show},
+                              {"color", vec_json(x.color)},
+                              {"lo", vec_json(x.lo)},
+                              {"hi", vec_json(x.hi)}});
+            }
+            j["meshes"] = std::move(list);
+          }
           if (b.camera) j["camera"] = camera_json(*b.camera);
           if (b.transfer_function) {
             json t = json::object();
@@ -257,6 +271,24 @@ ScalarInfo read_scalar_info(const json& s) {
   return out;
 }
 
+MeshInfo read_mesh_info(const json& m, const Limits& limits) {
+  if (!m.is_object()) refuse("reply.meshes", "not an array of objects");
+  ObjectReader r(m, "reply.meshes", limits);
+  MeshInfo out;
+  out.name = r.has("name") ? r.string("name") : "";
+  if (r.has("triangles")) out.triangles = r.integer("triangles", 0, std::int64_t{1} << 40);
+  for (const char* key : {"closed", "clip", "show"}) {
+    if (!r.has(key)) continue;
+    const json& b = r.get(key);
+    if (!b.is_boolean()) refuse(std::string("reply.meshes.") + key, "not true or false");
+    (std::string(key) == "closed" ? out.closed : std::string(key) == "clip" ? out.clip : out.show) = b.get<bool>();
+  }
+  if (r.has("color")) out.color = r.vec3("color");
+  if (r.has("lo")) out.lo = r.vec3("lo");
+  if (r.has("hi")) out.hi = r.vec3("hi");
+  return out;
+}
+
 ReplyBody read_scene_info(ObjectReader& r) {
   const Limits& limits = r.limits();
   SceneInfo si;
@@ -273,6 +305,13 @@ ReplyBody read_scene_info(ObjectReader& r) {
     for (const json& x : list) si.scalars.push_back(read_scalar_info(x));
   }
   if (r.has("scalar")) si.scalar = read_scalar_info(r.get("scalar"));
+  if (r.has("meshes")) {
+    const json& list = r.get("meshes");
+    if (!list.is_array() || list.size() > static_cast<std::size_t>(kMaxMeshes)) {
+      refuse("reply.meshes", "not an array of at most " + std::to_string(kMaxMeshes) + " meshes");
+    }
+    for (const json& x : list) si.meshes.push_back(read_mesh_info(x, limits));
+  }
   if (r.has("camera")) si.camera = read_camera(r.get("camera"), "reply.camera", limits);
   if (r.has("transfer_function")) {
     const json& t = r.get("transfer_function");

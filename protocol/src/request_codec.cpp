@@ -77,9 +77,18 @@ std::string encode_request(const Request& r) {
           j["enabled"] = b.enabled;
           j["method"] = to_string(b.method);
           j["keep"] = b.keep_inside ? "inside" : "outside";
-          j["volume"] = b.volume;
-          j["width"] = b.width;
-          if (b.join_box) j["join"] = "box";
+          if (!b.mesh.empty()) {
+            j["mesh"] = b.mesh;
+          } else {
+            j["volume"] = b.volume;
+            j["width"] = b.width;
+            if (b.join_box) j["join"] = "box";
+          }
+        } else if constexpr (std::is_same_v<T, MeshCmd>) {
+          j["name"] = b.name;
+          j["enabled"] = b.enabled;
+          if (b.color) j["color"] = vec_json(*b.color);
+          if (b.opacity) j["opacity"] = *b.opacity;
         } else if constexpr (std::is_same_v<T, TimeGeometryCmd>) {
           j["enabled"] = b.enabled;
           j["show"] = b.show_volume ? "volume" : "surfaces";

@@ -237,8 +237,35 @@ ClipGeometryCmd read_clip_geometry_cmd(ObjectReader& body) {
     else
       refuse("clip_geometry.keep", "must be \"inside\" or \"outside\"");
   }
+  if (body.has("mesh")) {
+    c.mesh = body.string("mesh");
+    if (c.mesh.empty() || c.mesh.size() > 64) refuse("clip_geometry.mesh", "must be a mesh's name, 1 to 64 bytes");
+    for (const char* k : {"volume", "width", "join"}) {
+      if (body.has(k)) refuse(std::string("clip_geometry.") + k, "not with \"mesh\" (a clip solid is one mesh)");
+    }
+  }
   read_time_volume(body, "clip_geometry", c.volume, c.width, c.join_box);
   return c;
+}
+
+MeshCmd read_mesh_fields(ObjectReader& body, std::string name) {
+  MeshCmd c;
+  c.name = std::move(name);
+  const bool ok = !c.name.empty() && c.name.size() <= 64 && std::all_of(c.name.begin(), c.name.end(), [](char ch) {
+    return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '_' || ch == '-';
+  });
+  if (!ok) refuse("mesh.name", "must match [A-Za-z0-9_-]{1,64}");
+  c.enabled = read_enabled(body, "mesh");
+  if (body.has("color")) c.color = read_color(body, "mesh");
+  if (body.has("opacity")) c.opacity = body.number("opacity", 0.0, 1.0, false);
+  if (c.opacity && !(*c.opacity > 0.0)) refuse("mesh.opacity", "must be in (0, 1]");
+  return c;
+}
+
+MeshCmd read_mesh_cmd(ObjectReader& body) {
+  if (!body.has("name")) refuse("mesh.name", "missing");
+  std::string name = body.string("name");
+  return read_mesh_fields(body, std::move(name));
 }
 
 TimeGeometryCmd read_time_geometry_cmd(ObjectReader& body) {
@@ -365,6 +392,7 @@ constexpr RequestType kRequestTypes[] = {
     request<read_empty<SceneListCmd>>("scene_list"),
     request<read_load_scene_cmd>("load_scene"),
     request<read_time_geometry_cmd>("time_geometry"),
+    request<read_mesh_cmd>("mesh"),
 };
 static_assert(std::size(kRequestTypes) == std::variant_size_v<RequestBody>, "a request type without a reader");
 static_assert(

@@ -28,6 +28,9 @@ FusionCmd read_fusion_cmd(ObjectReader& body);
 SurfaceCmd read_surface_cmd(ObjectReader& body);
 ClipGeometryCmd read_clip_geometry_cmd(ObjectReader& body);
 TimeGeometryCmd read_time_geometry_cmd(ObjectReader& body);
+MeshCmd read_mesh_cmd(ObjectReader& body);
+/// A mesh message's fields but its name, which `name` gives (a view file's "meshes" keys).
+MeshCmd read_mesh_fields(ObjectReader& body, std::string name);
 AnimationCmd read_animation_cmd(ObjectReader& body);
 
 }  // namespace vlic::protocol::internal

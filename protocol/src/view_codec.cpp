@@ -23,6 +23,22 @@ void read_entry(ObjectReader& body, ViewDoc& doc) {
   doc.*Member = Read(body);
 }
 
+// "meshes": an object of mesh messages by name.
+void read_meshes(ObjectReader& body, ViewDoc& doc) {
+  const json& all = body.whole();
+  if (all.size() > static_cast<std::size_t>(kMaxMeshes)) {
+    refuse("view.meshes", "more than " + std::to_string(kMaxMeshes) + " meshes");
+  }
+  for (const auto& [name, value] : all.items()) {
+    const std::string path = "view.meshes." + name.substr(0, 64);
+    if (!value.is_object()) refuse(path, "not an object");
+    ObjectReader mesh(value, path, body.limits());
+    doc.meshes.push_back(read_mesh_fields(mesh, name));
+    mesh.no_other_fields();
+  }
+  for (const auto& [name, value] : all.items()) body.skip(name.c_str());
+}
+
 constexpr ViewEntry kViewEntries[] = {
     {"camera", read_entry<&ViewDoc::camera, read_camera_cmd>},
     {"render", read_entry<&ViewDoc::render, read_render_cmd>},
@@ -36,6 +52,7 @@ constexpr ViewEntry kViewEntries[] = {
     {"clip_geometry", read_entry<&ViewDoc::clip_geometry, read_clip_geometry_cmd>},
     {"animation", read_entry<&ViewDoc::animation, read_animation_cmd>},
     {"time_geometry", read_entry<&ViewDoc::time_geometry, read_time_geometry_cmd>},
+    {"meshes", read_meshes},
 };
 
 const ViewEntry* find_view_entry(const std::string& key) {

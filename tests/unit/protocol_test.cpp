@@ -64,6 +64,9 @@ TEST(Codec, RequestsRoundTrip) {
       {21, ClipGeometryCmd{true, ClipMethod::kStencil, false, 3, 2}},
       {22, ClipGeometryCmd{false}},
       {31, ClipGeometryCmd{true, ClipMethod::kStencil, true, 5, 1, true}},
+      {40, ClipGeometryCmd{true, ClipMethod::kTexture, false, 0, 1, false, "ring"}},
+      {41, MeshCmd{"casing", true, std::array<double, 3>{0.1, 0.2, 0.3}, 0.5}},
+      {42, MeshCmd{"casing", false, std::nullopt, std::nullopt}},
       {23, AnimationCmd{AnimationMode::kClip, 7, false}},
       {24, AnimationCmd{AnimationMode::kLut, 0, true}},
       {25, AnimationCmd{AnimationMode::kOff, 0, false}},
@@ -92,10 +95,10 @@ TEST(Codec, RequestsRoundTrip) {
 
 TEST(Codec, EveryRequestTypeHasItsReader) {
   // docs/protocol.md's names, in RequestBody's order.
-  const char* const names[] = {"hello",      "camera",        "render",       "scene_info", "transfer_function",
-                               "lut_shift",  "clip_plane",    "vector_plane", "voi",        "fusion",
-                               "surface",    "clip_geometry", "animation",    "stats",      "bye",
-                               "scene_list", "load_scene",    "time_geometry"};
+  const char* const names[] = {"hello",      "camera",        "render",        "scene_info", "transfer_function",
+                               "lut_shift",  "clip_plane",    "vector_plane",  "voi",        "fusion",
+                               "surface",    "clip_geometry", "animation",     "stats",      "bye",
+                               "scene_list", "load_scene",    "time_geometry", "mesh"};
   static_assert(std::size(names) == std::variant_size_v<RequestBody>);
   expect_types_named(names, std::make_index_sequence<std::size(names)>{});
 }
@@ -282,6 +285,15 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"clip_geometry","keep":"both")", "clip_geometry.keep: must be");
   bad(R"("type":"clip_geometry","width":0)", "clip_geometry.width: out of range");
   bad(R"("type":"clip_geometry","volume":-1)", "clip_geometry.volume: out of range");
+  bad(R"("type":"clip_geometry","mesh":"ring","volume":2)", "clip_geometry.volume: not with \"mesh\"");
+  bad(R"("type":"clip_geometry","mesh":"ring","join":"box")", "clip_geometry.join: not with \"mesh\"");
+  bad(R"("type":"clip_geometry","mesh":"")", "clip_geometry.mesh: must be a mesh's name");
+  bad(R"("type":"mesh")", "mesh.name: missing");
+  bad(R"("type":"mesh","name":"../x")", "mesh.name: must match");
+  bad(R"("type":"mesh","name":"ring","opacity":0)", "mesh.opacity: must be in (0, 1]");
+  bad(R"("type":"mesh","name":"ring","opacity":2)", "mesh.opacity: out of range");
+  bad(R"("type":"mesh","name":"ring","color":[0,0,9])", "mesh.color[2]: not in [0, 1]");
+  bad(R"("type":"mesh","name":"ring","file":"x.stl")", "mesh.file: unknown field");
   bad(R"("type":"time_geometry","show":"both")", "time_geometry.show: must be");
   bad(R"("type":"time_geometry","surfaces":[0,1025])", "time_geometry.surfaces[1]: not in [0, 1024]");
   bad(R"("type":"time_geometry","surfaces":[0,-1])", "time_geometry.surfaces[1]: not in [0, 1024]");
@@ -391,6 +403,28 @@ TEST(ViewFile, CarriesTransferFunctionShiftAndClipPlanes) {
   EXPECT_NE(std::get<DecodeError>(e).message.find("clip_plane.planes[0].normal"), std::string::npos);
 }
 
+TEST(ViewFile, CarriesMeshesByName) {
+  auto d = decode_view(R"({"meshes":{"ring":{"color":[1,0,0],"opacity":0.5},"casing":{"enabled":false}},
+                           "clip_geometry":{"mesh":"ring","method":"stencil","keep":"outside"}})");
+  ASSERT_TRUE(std::holds_alternative<ViewDoc>(d)) << std::get<DecodeError>(d).message;
+  const ViewDoc& v = std::get<ViewDoc>(d);
+  ASSERT_EQ(v.meshes.size(), 2u);
+  // nlohmann's objects iterate by key.
+  EXPECT_EQ(v.meshes[0], (MeshCmd{"casing", false, std::nullopt, std::nullopt}));
+  EXPECT_EQ(v.meshes[1], (MeshCmd{"ring", true, std::array<double, 3>{1, 0, 0}, 0.5}));
+  EXPECT_EQ(v.clip_geometry->mesh, "ring");
+  auto e = std::get<DecodeError>(decode_view(R"({"meshes":{"ring":{"name":"other"}}})"));
+  EXPECT_EQ(e.message, "view.meshes.ring.name: unknown field");
+  e = std::get<DecodeError>(decode_view(R"({"meshes":{"ring":3}})"));
+  EXPECT_EQ(e.message, "view.meshes.ring: not an object");
+  e = std::get<DecodeError>(decode_view(R"({"meshes":{"a/b":{}}})"));
+  EXPECT_EQ(e.message, "mesh.name: must match [A-Za-z0-9_-]{1,64}");
+  std::string nine = "{";
+  for (int i = 0; i < 9; ++i) nine += std::string(i ? "," : "") + "\"m" + std::to_string(i) + "\":{}";
+  e = std::get<DecodeError>(decode_view(R"({"meshes":)" + nine + "}}"));
+  EXPECT_EQ(e.message, "view.meshes: more than 8 meshes");
+}
+
 TEST(ViewFile, DecodesWithTheMessagesRules) {
   auto d = decode_view(R"({"camera":{"eye":[1,2,3],"up":[0,0,1]},"render":{"width":320,"height":200}})");
   ASSERT_TRUE(std::holds_alternative<ViewDoc>(d));
@@ -406,7 +440,7 @@ TEST(ViewFile, DecodesWithTheMessagesRules) {
   e = std::get<DecodeError>(decode_view(R"({"lights":{}})"));
   EXPECT_EQ(e.message,
             "view.lights: unknown field (camera, render, transfer_function, lut_shift, clip_plane, vector_plane, voi, "
-            "fusion, surface, clip_geometry, animation, time_geometry)");
+            "fusion, surface, clip_geometry, animation, time_geometry, meshes)");
   EXPECT_TRUE(std::holds_alternative<ViewDoc>(decode_view("{}")));
 }
 
@@ -460,8 +494,12 @@ TEST(Codec, SceneInfoCarriesCameraAndTables) {
       TransferFunctionCmd{std::nullopt, {{48, {0, 0, 0}}, {208, {1, 0.97, 0.9}}}, {{48, 0.2}, {208, 0.35}}};
   si.presets = {{"opaque", TransferFunctionCmd{std::nullopt, {{10, {0, 0, 0}}}, {{10, 0.25}, {90, 0.6}}}},
                 {"semi-transparent", TransferFunctionCmd{std::nullopt, {{0, {1, 1, 1}}}, {{50, 0}, {255, 0.35}}}}};
+  si.meshes = {{"casing", 5000, false, false, true, {0.8, 0.75, 0.7}, {-1, -2, -3}, {1, 2, 3}},
+               {"ring", 2304, true, true, false, {0.85, 0.55, 0.3}, {0.1, 0.1, 0.3}, {0.9, 0.9, 0.7}}};
   const std::string text = encode_reply({5, si});
   EXPECT_NE(text.find(R"("camera":{"eye":[34.3,-41.1,15.5])"), std::string::npos) << text;
+  EXPECT_NE(text.find(R"({"clip":true,"closed":true,"color":[0.85,0.55,0.3],"hi":[0.9,0.9,0.7],)"), std::string::npos)
+      << text;
   EXPECT_NE(text.find(R"("presets":{"opaque":{"alpha":[[10.0,0.25],[90.0,0.6]])"), std::string::npos) << text;
   auto d = decode_reply(text);
   ASSERT_TRUE(std::holds_alternative<Reply>(d)) << std::get<DecodeError>(d).message;

@@ -76,6 +76,9 @@ struct ViewDoc {
   std::optional<ClipGeometryCmd> clip_geometry;
   std::optional<AnimationCmd> animation;
   std::optional<TimeGeometryCmd> time_geometry;
+  // "meshes": {"NAME": {mesh message fields but the name}, ...}: at most kMaxMeshes, in
+  // the file's order.
+  std::vector<MeshCmd> meshes;
   friend bool operator==(const ViewDoc&, const ViewDoc&) = default;
 };
 

@@ -162,7 +162,10 @@ struct SurfaceCmd {
 /// (SceneInfo::time_volumes > 0): the region the time surfaces sweep between surface
 /// `volume` and surface `volume + width`. "stencil" draws the closed mesh into the stencil
 /// buffer per slice (slicing only), "texture" tests the arrival time per sample (both
-/// methods). `enabled: false` removes it.
+/// methods). With `mesh`, a clip solid of the scene (SceneInfo::meshes with `clip`) in
+/// place of a time volume, in any scene: "stencil" draws that mesh, "texture" tests its
+/// solid, a signed-distance volume on the LIC's grid; `volume`, `width` and `join` are
+/// then not given. `enabled: false` removes it.
 enum class ClipMethod { kStencil, kTexture };
 [[nodiscard]] const char* to_string(ClipMethod m);
 struct ClipGeometryCmd {
@@ -175,7 +178,22 @@ struct ClipGeometryCmd {
   // box behind surface `volume` ([0, time_volumes]), closed by the box's faces (paper
   // Fig. 8; stencil only, width 1).
   bool join_box = false;
+  std::string mesh;  // "mesh": a clip solid's name; empty: a time volume
   friend bool operator==(const ClipGeometryCmd&, const ClipGeometryCmd&) = default;
+};
+
+/// A mesh file of the scene (SceneInfo::meshes) shown as context geometry with the volume
+/// (paper §8: the wheel casing), lit, composited by depth, cut by the clip planes like the
+/// surface. A session starts with each mesh as the scene shows it (MeshInfo::show,
+/// color); absent fields keep the session's. `opacity` below 1 makes it translucent.
+/// `enabled: false` hides it.
+inline constexpr int kMaxMeshes = 8;
+struct MeshCmd {
+  std::string name;  // one of SceneInfo::meshes
+  bool enabled = true;
+  std::optional<std::array<double, 3>> color;  // linear RGB, [0, 1]
+  std::optional<double> opacity;               // (0, 1]
+  friend bool operator==(const MeshCmd&, const MeshCmd&) = default;
 };
 
 /// Time surfaces shown as geometry (paper Figs. 5 and 8) in a scene with time surfaces
@@ -250,7 +268,7 @@ struct LoadSceneCmd {
 
 using RequestBody = std::variant<Hello, CameraCmd, RenderCmd, SceneInfoCmd, TransferFunctionCmd, LutShiftCmd,
                                  ClipPlaneCmd, VectorPlaneCmd, VoiCmd, FusionCmd, SurfaceCmd, ClipGeometryCmd,
-                                 AnimationCmd, StatsCmd, ByeCmd, SceneListCmd, LoadSceneCmd, TimeGeometryCmd>;
+                                 AnimationCmd, StatsCmd, ByeCmd, SceneListCmd, LoadSceneCmd, TimeGeometryCmd, MeshCmd>;
 
 struct Request {
   std::int64_t id = 0;  // echoed in the reply, >= 0
@@ -302,6 +320,22 @@ struct ScalarInfo {
   friend bool operator==(const ScalarInfo&, const ScalarInfo&) = default;
 };
 
+/// A mesh file a scene names (MeshCmd, clip_geometry's "mesh"): its triangles as welded,
+/// whether it is closed (every edge between two triangles, consistently oriented), whether
+/// it is a clip solid (the scene's "clip": closed, with a solid volume), how a session
+/// starts showing it, and its box in world units.
+struct MeshInfo {
+  std::string name;
+  std::int64_t triangles = 0;
+  bool closed = false;
+  bool clip = false;
+  bool show = true;
+  std::array<double, 3> color{0.8, 0.75, 0.7};
+  Vec3 lo{};
+  Vec3 hi{};
+  friend bool operator==(const MeshInfo&, const MeshInfo&) = default;
+};
+
 /// The scene a session views: what a client needs to place a camera and to draw the
 /// transfer-function editor's histogram (paper §4, Fig. 3).
 struct SceneInfo {
@@ -318,6 +352,7 @@ struct SceneInfo {
   // `scalar` is the first of them without its histogram (for clients of one scalar).
   std::vector<ScalarInfo> scalars;
   std::optional<ScalarInfo> scalar;
+  std::vector<MeshInfo> meshes;  // at most kMaxMeshes, in the scene file's order
   // The camera a session starts with: the scene file's view, or one framing the box.
   std::optional<CameraState> camera;
   // The table a session starts with, as points (a client's editor starts from them), and
