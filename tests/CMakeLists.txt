@@ -75,12 +75,13 @@ target_include_directories(unit_cli PRIVATE ${PROJECT_SOURCE_DIR}/client-cli/src
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/session_test.cpp unit/main.cpp
           LIBS vlic::server vlic::frame PkgConfig::OIIO ZLIB::ZLIB spdlog::spdlog)
 
-vlic_test(unit_frame unit SOURCES unit/view_doc_test.cpp unit/time_geometry_test.cpp unit/main.cpp LIBS vlic::frame)
+vlic_test(unit_frame unit SOURCES unit/view_doc_test.cpp unit/time_geometry_test.cpp unit/mesh_view_test.cpp unit/main.cpp LIBS vlic::frame)
 
 vlic_test(gl_render gl TIMEOUT 600 SOURCES gl/render_test.cpp gl/method_test.cpp gl/golden_test.cpp gl/animation_test.cpp
           gl/service_test.cpp gl/mesh_clip_test.cpp gl/main.cpp
           LIBS vlic::renderer vlic::scene vlic::frame PkgConfig::OIIO OpenVDB::openvdb)
 target_compile_definitions(gl_render PRIVATE
+  VLIC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   VLIC_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden"
   VLIC_GOLDEN_OUT="${CMAKE_BINARY_DIR}/golden-out")
 
@@ -98,6 +99,7 @@ vlic_test(integration_server integration PER_SUITE TIMEOUT 300
                   unit/main.cpp
           LIBS vlic_itest_fixture Threads::Threads OpenVDB::openvdb)
 target_compile_definitions(integration_server PRIVATE
+  VLIC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   VLIC_SERVER_BIN="$<TARGET_FILE:vlic-server>"
   VLIC_CLI_BIN="$<TARGET_FILE:vlic>")
 add_dependencies(integration_server vlic-server vlic)

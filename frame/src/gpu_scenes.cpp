@@ -43,6 +43,47 @@ void GpuScenes::view_scalars(Scene& g, const LoadedScene& s, const renderer::Vie
   if (view.fusion_lut) need(view.fusion_aux);
 }
 
+namespace {
+GpuScenes::Scene::SceneMeshGpu& mesh_slot(GpuScenes::Scene& g, const LoadedScene& s, int index) {
+  if (index < 0 || static_cast<std::size_t>(index) >= s.meshes.size()) {
+    throw ViewError("mesh: this scene has no mesh " + std::to_string(index));
+  }
+  if (g.meshes.size() != s.meshes.size()) g.meshes.resize(s.meshes.size());
+  return g.meshes[static_cast<std::size_t>(index)];
+}
+}  // namespace
+
+const renderer::GpuMesh& GpuScenes::scene_mesh(Scene& g, const LoadedScene& s, const MeshDraw& draw) {
+  Scene::SceneMeshGpu& e = mesh_slot(g, s, draw.mesh);
+  if (e.color != draw.color) {
+    e.color.reset();
+    const scene::TriangleMesh& m = s.meshes[static_cast<std::size_t>(draw.mesh)]->draw;
+    const glm::vec3 c(draw.color[0], draw.color[1], draw.color[2]);
+    std::vector<renderer::MeshVertex> v(m.positions.size());
+    for (std::size_t i = 0; i < v.size(); ++i) v[i] = {m.positions[i], m.normals[i], c};
+    e.mesh = r_.upload_mesh(v, m.indices, /*lit=*/true, /*clipped=*/true);
+    e.color = draw.color;
+  }
+  e.mesh.opacity = draw.opacity;
+  return e.mesh;
+}
+
+const renderer::GpuMesh& GpuScenes::scene_clip_mesh(Scene& g, const LoadedScene& s, int index) {
+  Scene::SceneMeshGpu& e = mesh_slot(g, s, index);
+  const scene::SceneMesh& m = *s.meshes[static_cast<std::size_t>(index)];
+  if (!m.clip) throw ViewError("clip_geometry.mesh: \"" + m.name + "\" is not a clip solid");
+  if (e.clip.index_count == 0) e.clip = upload_clip_volume(r_, m.solid);
+  return e.clip;
+}
+
+void GpuScenes::view_solids(Scene& g, const LoadedScene& s, const renderer::ViewState& view) {
+  if (!view.geometry_clip || view.geometry_clip->method != renderer::ViewState::GeometryClipMethod::kTexture) return;
+  const int k = view.geometry_clip->solid;
+  // A slot the scene lacks is left for the renderer to refuse.
+  if (k < 0 || static_cast<std::size_t>(k) >= s.solids.size() || g.volume.solid_at(k)) return;
+  r_.upload_solid(g.volume, *s.solids[static_cast<std::size_t>(k)], k);
+}
+
 const renderer::GpuMesh& GpuScenes::arrows(Scene& g, const LoadedScene& s, const renderer::ArrowPlane& plane) {
   if (!s.field) throw ViewError("this scene has no vector field loaded for arrow plots");
   if (g.arrow_plane != plane) {

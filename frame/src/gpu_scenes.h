@@ -46,6 +46,14 @@ class GpuScenes {
     // kMaxClipMeshes meshes or kMaxTimeGeometryTriangles triangles in all; used ticks
     // share clip_clock.
     std::map<TimeGeometryKey, ClipMesh> time_meshes;
+    // The scene's mesh files by index: drawn (uploaded again when the colour changes; the
+    // opacity is set per frame), and, for a clip solid, its stencil mesh.
+    struct SceneMeshGpu {
+      std::optional<std::array<float, 3>> color;
+      renderer::GpuMesh mesh;
+      renderer::GpuMesh clip;
+    };
+    std::vector<SceneMeshGpu> meshes;
   };
 
   explicit GpuScenes(renderer::VolumeRenderer& r) : r_(r) {}
@@ -66,6 +74,18 @@ class GpuScenes {
   /// The surface in `color` (uploaded again when the colour changed). Throws ViewError
   /// when the scene has none.
   const renderer::GpuMesh& surface(Scene& g, const LoadedScene& s, const glm::vec3& color);
+
+  /// Scene mesh `draw.mesh` in its colour and opacity (uploaded when the colour changed).
+  /// Throws ViewError when the scene has no such mesh.
+  const renderer::GpuMesh& scene_mesh(Scene& g, const LoadedScene& s, const MeshDraw& draw);
+
+  /// The stencil mesh of clip solid `index` (a scene mesh), uploaded at its first use.
+  /// Throws ViewError when the mesh is not a clip solid.
+  const renderer::GpuMesh& scene_clip_mesh(Scene& g, const LoadedScene& s, int index);
+
+  /// Uploads the solid `view`'s texture clipping by a clip solid reads, when it is not on
+  /// the GPU yet (a scene pays for a solid only once a view clips by it).
+  void view_solids(Scene& g, const LoadedScene& s, const renderer::ViewState& view);
 
   /// The closed time volume `key`: `mesh` uploaded when it is not on the GPU yet, or, when
   /// `mesh` is null, built here first. Throws ViewError when the scene has no time surfaces.

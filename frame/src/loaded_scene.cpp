@@ -1,5 +1,6 @@
 #include "vlic/frame/loaded_scene.h"
 
+#include "vlic/flow/solid.h"
 #include "vlic/frame/aux_volume.h"
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/field_source.h"
@@ -10,6 +11,50 @@ namespace vlic::frame {
 
 // The scene's grids, then the speed: each one a slot of the GPU volume's aux volumes.
 static_assert(scene::kMaxScalarGrids + 1 <= renderer::kMaxAuxVolumes);
+static_assert(scene::kMaxClipMeshes <= renderer::kMaxSolids);
+static_assert(scene::kMaxSceneMeshes <= protocol::kMaxMeshes);
+
+namespace {
+
+// The scene's mesh files, read and checked (before any bake, so that a bad file is refused
+// at once).
+std::vector<std::shared_ptr<const scene::SceneMesh>> read_meshes(const scene::SceneDesc& desc) {
+  std::vector<std::shared_ptr<const scene::SceneMesh>> out;
+  for (std::size_t i = 0; i < desc.meshes.size(); ++i) {
+    const scene::MeshDesc& md = desc.meshes[i];
+    out.push_back(std::make_shared<const scene::SceneMesh>(
+        scene::load_scene_mesh(md, "scene " + desc.name + ": meshes[" + std::to_string(i) + "] (" + md.name + ")")));
+  }
+  return out;
+}
+
+// The meshes into the scene's info, and each clip mesh's solid on the LIC's grid.
+void add_meshes(const std::string& scene_name, std::vector<std::shared_ptr<const scene::SceneMesh>> meshes,
+                const scene::Bundle& b, LoadedScene& out) {
+  for (auto& m : meshes) {
+    protocol::MeshInfo info;
+    info.name = m->name;
+    info.triangles = m->triangles();
+    info.closed = m->closed();
+    info.clip = m->clip;
+    info.show = m->show;
+    info.color = {m->color.x, m->color.y, m->color.z};
+    info.lo = {m->lo.x, m->lo.y, m->lo.z};
+    info.hi = {m->hi.x, m->hi.y, m->hi.z};
+    out.info.meshes.push_back(info);
+    if (m->clip) {
+      out.solids.push_back(
+          std::make_shared<const flow::ByteVolume>(flow::solid_volume(m->solid, b.lic8.dims(), b.placement)));
+    }
+    spdlog::info("scene {}: mesh {}: {} triangles{}{}{}", scene_name, m->name, m->triangles(),
+                 m->closed() ? ", closed" : ", open (" + scene::why_not_closed(m->watertight) + ")",
+                 m->clip ? ", a clip solid" : "",
+                 m->degenerate ? ", " + std::to_string(m->degenerate) + " degenerate triangles dropped" : "");
+    out.meshes.push_back(std::move(m));
+  }
+}
+
+}  // namespace
 
 namespace fs = std::filesystem;
 
@@ -44,6 +89,7 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
                                                  const scene::BakeProgress& progress, bool* baked_out,
                                                  const PrepareOptions& opt) {
   const std::optional<renderer::TfPreset> preset = view_preset(desc);  // checked before anything is baked
+  std::vector<std::shared_ptr<const scene::SceneMesh>> meshes = read_meshes(desc);
   bool baked = false;
   auto out = std::make_shared<LoadedScene>();
   out->name = desc.name;
@@ -95,6 +141,7 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
     out->initial_lut = renderer::make_lut(first);
   }
   si.transfer_function = transfer_function_points(first);
+  add_meshes(desc.name, std::move(meshes), b, *out);
   if (!opt.field) return out;
 
   // The vector field for arrow plots, the speed and the surface: the bake's own when it

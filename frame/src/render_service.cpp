@@ -409,6 +409,7 @@ void RenderService::run(std::promise<void>* started) {
         arrow_builds_.store(scenes->arrow_builds(), std::memory_order_relaxed);
       }
       if (job.surface_color) meshes.push_back(&scenes->surface(g, sc, *job.surface_color));
+      for (const MeshDraw& d : job.meshes) meshes.push_back(&scenes->scene_mesh(g, sc, d));
       if (job.time_geometry) {
         meshes.push_back(&scenes->time_geometry(g, sc, *job.time_geometry, job.time_geometry_volume));
         time_uploads_.store(scenes->time_geometry_uploads(), std::memory_order_relaxed);
@@ -419,7 +420,13 @@ void RenderService::run(std::promise<void>* started) {
         std::lock_guard lock(mutex_);
         clip_triangles_ = clip_mesh->index_count / 3;
       }
+      if (job.clip_scene_mesh) {
+        clip_mesh = &scenes->scene_clip_mesh(g, sc, *job.clip_scene_mesh);
+        std::lock_guard lock(mutex_);
+        clip_triangles_ = clip_mesh->index_count / 3;
+      }
       scenes->view_scalars(g, sc, job.view);
+      scenes->view_solids(g, sc, job.view);
       aux_uploads_.store(scenes->aux_uploads(), std::memory_order_relaxed);
       ToEncode enc;
       enc.image = r->render(g.volume, job.view, meshes, clip_mesh);

@@ -69,8 +69,7 @@ std::optional<TimeGeometryKey> scene_time_geometry(const LoadedScene& scene,
   });
 }
 
-void check_time_geometry_with_clip(const std::optional<TimeGeometryKey>& geometry,
-                                   const std::optional<ClipVolumeKey>& stencil) {
+void check_time_geometry_with_clip(const std::optional<TimeGeometryKey>& geometry, bool stencil) {
   if (geometry && geometry->opacity < 1.0f && stencil) {
     throw ViewError(
         "time_geometry.opacity: translucent time geometry and stencil clipping do not go together (both order the "

@@ -33,9 +33,15 @@ RenderJob view_doc_job(std::shared_ptr<const LoadedScene> shared, const protocol
     const auto& c = doc.surface->color;
     job.surface_color = glm::vec3(glm::dvec3(c[0], c[1], c[2]));
   }
+  std::vector<protocol::MeshCmd> meshes = initial_meshes(scene.info.meshes);
+  for (const protocol::MeshCmd& m : doc.meshes) apply_mesh(meshes, m, scene.info.meshes);
+  job.meshes = mesh_draws(meshes);
   job.clip_volume = apply_time(view, doc.animation, doc.clip_geometry, scene.time);
+  job.clip_scene_mesh = apply_mesh_clip(view, doc.animation, doc.clip_geometry, scene.info.meshes);
   job.time_geometry = scene_time_geometry(scene, doc.animation, doc.time_geometry);
-  check_time_geometry_with_clip(job.time_geometry, job.clip_volume);
+  const bool stencil = job.clip_volume || job.clip_scene_mesh;
+  check_time_geometry_with_clip(job.time_geometry, stencil);
+  check_meshes_with_clip(job.meshes, stencil);
   check_renderable(view, scene.info, max_image_size);
   job.scene = std::move(shared);
   job.format = doc.render.format;

@@ -186,6 +186,32 @@ ClipVolumeKey time_volume(const char* name, int volume, int width, bool join_box
 }
 }  // namespace
 
+namespace {
+
+// The method and side of a clip_geometry.
+renderer::ViewState::GeometryClip geometry_clip(const protocol::ClipGeometryCmd& c) {
+  renderer::ViewState::GeometryClip g;
+  g.method = c.method == protocol::ClipMethod::kStencil ? renderer::ViewState::GeometryClipMethod::kStencil
+                                                        : renderer::ViewState::GeometryClipMethod::kTexture;
+  g.keep_inside = c.keep_inside;
+  return g;
+}
+
+// Sets the view's geometry clip; true for the stencil method, which (`for_frame`) needs
+// slicing.
+bool set_geometry_clip(renderer::ViewState& v, const renderer::ViewState::GeometryClip& g, bool for_frame) {
+  v.geometry_clip = g;
+  if (g.method != renderer::ViewState::GeometryClipMethod::kStencil) return false;
+  if (for_frame && v.method != renderer::RenderMethod::kSlicing) {
+    throw ViewError(
+        "clip_geometry.method: stencil clipping works per slice; render with method "
+        "\"slicing\", or use \"texture\"");
+  }
+  return true;
+}
+
+}  // namespace
+
 std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optional<protocol::AnimationCmd>& anim,
                                         const std::optional<protocol::ClipGeometryCmd>& clip, const TimeInfo& t,
                                         bool for_frame) {
@@ -194,7 +220,9 @@ std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optio
   // The time animations; "arrows" needs no time surfaces (apply_arrow_animation).
   const bool animating =
       anim && (anim->mode == protocol::AnimationMode::kLut || anim->mode == protocol::AnimationMode::kClip);
-  const bool clipping = (clip && clip->enabled) || (animating && anim->mode == protocol::AnimationMode::kClip);
+  // A clip solid is apply_mesh_clip's.
+  const bool clipping =
+      (clip && clip->enabled && clip->mesh.empty()) || (animating && anim->mode == protocol::AnimationMode::kClip);
   if (!animating && !clipping) return std::nullopt;
   if (t.volumes <= 0) {
     throw ViewError(std::string(animating ? "animation" : "clip_geometry") +
@@ -207,7 +235,7 @@ std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optio
         renderer::ViewState::SubsetAnimation{renderer::animation_table(table, t.bits, anim->frame), t.bits};
   }
   if (!clipping) return std::nullopt;
-  const protocol::ClipGeometryCmd c = clip && clip->enabled ? *clip : protocol::ClipGeometryCmd{};
+  const protocol::ClipGeometryCmd c = clip && clip->enabled && clip->mesh.empty() ? *clip : protocol::ClipGeometryCmd{};
   // One surface joined with the box is a mesh for the stencil method only.
   if (c.join_box && c.method != protocol::ClipMethod::kStencil) {
     throw ViewError(
@@ -217,20 +245,88 @@ std::optional<ClipVolumeKey> apply_time(renderer::ViewState& v, const std::optio
   const bool moving = animating && anim->mode == protocol::AnimationMode::kClip;
   const ClipVolumeKey key = time_volume("clip_geometry", c.volume, c.width, c.join_box, t,
                                         moving ? std::optional<int>(anim->frame) : std::nullopt);
-  renderer::ViewState::GeometryClip g;
-  g.method = c.method == protocol::ClipMethod::kStencil ? renderer::ViewState::GeometryClipMethod::kStencil
-                                                        : renderer::ViewState::GeometryClipMethod::kTexture;
-  g.keep_inside = c.keep_inside;
+  renderer::ViewState::GeometryClip g = geometry_clip(c);
   g.tau_lo = key.first * t.dt;
   g.tau_hi = (key.first + c.width) * t.dt;
-  v.geometry_clip = g;
-  if (g.method != renderer::ViewState::GeometryClipMethod::kStencil) return std::nullopt;
-  if (for_frame && v.method != renderer::RenderMethod::kSlicing) {
-    throw ViewError(
-        "clip_geometry.method: stencil clipping works per slice; render with method "
-        "\"slicing\", or use \"texture\"");
-  }
+  if (!set_geometry_clip(v, g, for_frame)) return std::nullopt;
   return key;
+}
+
+std::optional<int> apply_mesh_clip(renderer::ViewState& v, const std::optional<protocol::AnimationCmd>& anim,
+                                   const std::optional<protocol::ClipGeometryCmd>& clip,
+                                   std::span<const protocol::MeshInfo> meshes, bool for_frame) {
+  if (!clip || !clip->enabled || clip->mesh.empty()) return std::nullopt;
+  if (anim && anim->mode == protocol::AnimationMode::kClip) {
+    throw ViewError("animation: mode \"clip\" moves a time volume, and clip_geometry names the mesh \"" + clip->mesh +
+                    "\"");
+  }
+  const int index = mesh_index("clip_geometry.mesh", clip->mesh, meshes);
+  const int slot = solid_slot(meshes, index);
+  if (slot < 0) {
+    throw ViewError("clip_geometry.mesh: \"" + clip->mesh +
+                    "\" is context geometry; a scene marks its clip solids with \"clip\": true");
+  }
+  renderer::ViewState::GeometryClip g = geometry_clip(*clip);
+  g.solid = slot;
+  if (!set_geometry_clip(v, g, for_frame)) return std::nullopt;
+  return index;
+}
+
+int mesh_index(const char* what, const std::string& name, std::span<const protocol::MeshInfo> meshes) {
+  for (std::size_t i = 0; i < meshes.size(); ++i) {
+    if (meshes[i].name == name) return static_cast<int>(i);
+  }
+  std::string names;
+  for (const auto& m : meshes) names += (names.empty() ? "" : ", ") + m.name;
+  throw ViewError(std::string(what) + ": this scene has no mesh \"" + name + "\" (" +
+                  (names.empty() ? std::string("it has none") : "it has " + names) + ")");
+}
+
+int solid_slot(std::span<const protocol::MeshInfo> meshes, int index) {
+  if (index < 0 || static_cast<std::size_t>(index) >= meshes.size() || !meshes[static_cast<std::size_t>(index)].clip) {
+    return -1;
+  }
+  return static_cast<int>(std::count_if(meshes.begin(), meshes.begin() + index, [](const auto& m) { return m.clip; }));
+}
+
+std::vector<protocol::MeshCmd> initial_meshes(std::span<const protocol::MeshInfo> meshes) {
+  std::vector<protocol::MeshCmd> out;
+  for (const auto& m : meshes) out.push_back({m.name, m.show, m.color, 1.0});
+  return out;
+}
+
+void apply_mesh(std::vector<protocol::MeshCmd>& state, const protocol::MeshCmd& c,
+                std::span<const protocol::MeshInfo> meshes) {
+  const auto index = static_cast<std::size_t>(mesh_index("mesh.name", c.name, meshes));
+  if (state.size() != meshes.size()) state = initial_meshes(meshes);
+  protocol::MeshCmd& m = state[index];
+  m.enabled = c.enabled;
+  if (c.color) m.color = c.color;
+  if (c.opacity) m.opacity = c.opacity;
+}
+
+void check_meshes_with_clip(std::span<const MeshDraw> draws, bool stencil) {
+  if (!stencil) return;
+  for (const MeshDraw& d : draws) {
+    if (d.opacity < 1.0f) {
+      throw ViewError(
+          "mesh.opacity: translucent meshes and stencil clipping do not go together (both order the slices' "
+          "drawing); use clip_geometry's texture method, or opacity 1");
+    }
+  }
+}
+
+std::vector<MeshDraw> mesh_draws(std::span<const protocol::MeshCmd> state) {
+  std::vector<MeshDraw> out;
+  for (std::size_t i = 0; i < state.size(); ++i) {
+    const protocol::MeshCmd& m = state[i];
+    if (!m.enabled) continue;
+    const std::array<double, 3> c = m.color.value_or(std::array<double, 3>{0.8, 0.75, 0.7});
+    out.push_back({static_cast<int>(i),
+                   {static_cast<float>(c[0]), static_cast<float>(c[1]), static_cast<float>(c[2])},
+                   static_cast<float>(m.opacity.value_or(1.0))});
+  }
+  return out;
 }
 
 std::array<float, 3> time_hue(int k, int volumes) {

@@ -38,6 +38,7 @@ void Session::reset_view() {
   animation_.reset();
   clip_geometry_.reset();
   time_geometry_.reset();
+  meshes_ = frame::initial_meshes(scene_->info.meshes);
   still_.reset();
   port_.cancel_still_timer();
 }
@@ -299,15 +300,17 @@ void Session::on_command(std::int64_t id, const pr::ByeCmd&) {
   close(CloseReason::kNormal);
 }
 
-// Keeps a new animation, clip_geometry and time_geometry state only when the scene and
-// view can use it.
+// Keeps a new animation, clip_geometry, time_geometry and mesh state only when the scene
+// and view can use it.
 void Session::update_time(std::int64_t id, const std::optional<pr::AnimationCmd>& anim,
                           const std::optional<pr::ClipGeometryCmd>& clip,
-                          const std::optional<pr::TimeGeometryCmd>& geometry) {
+                          const std::optional<pr::TimeGeometryCmd>& geometry, const std::vector<pr::MeshCmd>& meshes) {
   if (const auto why = view_refusal([&] {
         renderer::ViewState probe = view_;
-        const auto stencil = frame::apply_time(probe, anim, clip, scene_->time, /*for_frame=*/false);
+        const bool stencil = frame::apply_time(probe, anim, clip, scene_->time, /*for_frame=*/false).has_value() ||
+                             frame::apply_mesh_clip(probe, anim, clip, scene_->info.meshes, false).has_value();
         frame::check_time_geometry_with_clip(frame::scene_time_geometry(*scene_, anim, geometry), stencil);
+        frame::check_meshes_with_clip(frame::mesh_draws(meshes), stencil);
         std::optional<renderer::ArrowPlane> arrows;
         if (vector_plane_) arrows = frame::arrow_plane(*vector_plane_, probe.clip_planes);
         frame::apply_arrow_animation(arrows, anim);
@@ -318,22 +321,33 @@ void Session::update_time(std::int64_t id, const std::optional<pr::AnimationCmd>
   animation_ = anim;
   clip_geometry_ = clip;
   time_geometry_ = geometry;
+  meshes_ = meshes;
   send_reply({id, pr::Ok{}});
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::ClipGeometryCmd& c) {
-  update_time(id, animation_, c, time_geometry_);
+  update_time(id, animation_, c, time_geometry_, meshes_);
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::AnimationCmd& c) {
-  update_time(id, c, clip_geometry_, time_geometry_);
+  update_time(id, c, clip_geometry_, time_geometry_, meshes_);
 }
 
 template <>
 void Session::on_command(std::int64_t id, const pr::TimeGeometryCmd& c) {
-  update_time(id, animation_, clip_geometry_, c);
+  update_time(id, animation_, clip_geometry_, c, meshes_);
+}
+
+template <>
+void Session::on_command(std::int64_t id, const pr::MeshCmd& c) {
+  std::vector<pr::MeshCmd> meshes = meshes_;
+  if (const auto why = view_refusal([&] { frame::apply_mesh(meshes, c, scene_->info.meshes); })) {
+    reply_error(id, pr::code::kBadView, *why);
+    return;
+  }
+  update_time(id, animation_, clip_geometry_, time_geometry_, meshes);
 }
 
 template <>
@@ -383,8 +397,12 @@ bool Session::submit_render(std::int64_t id, const pr::RenderCmd& c, bool still)
         if (vector_plane_) job.arrows = frame::arrow_plane(*vector_plane_, job.view.clip_planes);
         frame::apply_arrow_animation(job.arrows, animation_);
         job.clip_volume = frame::apply_time(job.view, animation_, clip_geometry_, scene_->time);
+        job.clip_scene_mesh = frame::apply_mesh_clip(job.view, animation_, clip_geometry_, scene_->info.meshes);
+        job.meshes = frame::mesh_draws(meshes_);
         job.time_geometry = frame::scene_time_geometry(*scene_, animation_, time_geometry_);
-        frame::check_time_geometry_with_clip(job.time_geometry, job.clip_volume);
+        const bool stencil = job.clip_volume || job.clip_scene_mesh;
+        frame::check_time_geometry_with_clip(job.time_geometry, stencil);
+        frame::check_meshes_with_clip(job.meshes, stencil);
         check_renderable(job.view);
       })) {
     if (still) {

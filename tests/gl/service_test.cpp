@@ -521,3 +521,81 @@ TEST(GlRenderService, FusesOneScalarCutByAnotherWithArrowsOnAClipPlaneAndTheSurf
       .write(reinterpret_cast<const char*>(ff.bytes.data()), static_cast<std::streamsize>(ff.bytes.size()));
   fs::remove_all(dir);
 }
+
+TEST(GlRenderService, DrawsAndClipsByTheScenesMeshFile) {
+  // The example ring (scripts/make-example-mesh.py) in a small cavity scene: drawn as
+  // context geometry where the scene shows it, and clipping by its solid and its stencil.
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("vlic-gl-ring-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "ring.json") << R"({"name":"ring","resolution":[48,48,48],"lic":{"length_voxels":4},
+      "meshes":[{"name":"ring","file":")" VLIC_SOURCE_DIR R"(/scenes/meshes/ring.stl","clip":true,
+                 "color":[0.9,0.5,0.2]}]})";
+  const std::shared_ptr<const frame::LoadedScene> s =
+      frame::prepare_scene(scene::load_scene_file(dir / "ring.json"), dir / "cache");
+  ASSERT_EQ(s->info.meshes.size(), 1u);
+  EXPECT_EQ(s->info.meshes[0].triangles, 2304);
+  EXPECT_TRUE(s->info.meshes[0].closed);
+  EXPECT_TRUE(s->info.meshes[0].clip);
+  ASSERT_EQ(s->solids.size(), 1u);
+  auto job_of = [&](const std::string& extra) {
+    const auto doc = protocol::decode_view(
+        R"({"render":{"width":96,"height":96,"background":[0,0,0],"method":"slicing","spacing":0.5},
+            "camera":{"eye":[0.5,0.5,2.8],"target":[0.5,0.5,0.5],"up":[0,1,0]},
+            "transfer_function":{"color":[[0,1,1,1],[255,1,1,1]],"alpha":[[0,0],[255,0.05]]})" +
+        extra + "}");
+    if (const auto* e = std::get_if<protocol::DecodeError>(&doc)) ADD_FAILURE() << e->message;
+    return frame::view_doc_job(s, std::get<protocol::ViewDoc>(doc), 4096);
+  };
+  frame::RenderService svc({});
+  // Shown from the start: the ring's colour covers its annulus, seen down its axis through
+  // a faint LIC.
+  const frame::RenderJob shown = job_of("");
+  ASSERT_EQ(shown.meshes.size(), 1u);
+  const renderer::Image with = decode_png(svc.render_now(shown));
+  const renderer::Image without = decode_png(svc.render_now(job_of(R"(,"meshes":{"ring":{"enabled":false}})")));
+  long orange = 0, orange_without = 0;
+  auto is_orange = [](const renderer::Image& im, std::size_t p) {
+    return im.rgba[p] > im.rgba[p + 2] + 40 && im.rgba[p + 1] > im.rgba[p + 2] + 10;
+  };
+  for (std::size_t p = 0; p < with.rgba.size(); p += 4) {
+    orange += is_orange(with, p);
+    orange_without += is_orange(without, p);
+  }
+  EXPECT_EQ(orange_without, 0);
+  EXPECT_GT(orange, 96 * 96 / 20);
+
+  // Texture clipping keeps the ring's inside only: against the CPU reference with the
+  // scene's solid.
+  const frame::RenderJob tex =
+      job_of(R"(,"meshes":{"ring":{"enabled":false}},"clip_geometry":{"mesh":"ring","method":"texture"})");
+  ASSERT_TRUE(tex.view.geometry_clip.has_value());
+  EXPECT_EQ(tex.view.geometry_clip->solid, 0);
+  const renderer::Image t = decode_png(svc.render_now(tex));
+  const scene::Bundle& b = *s->bundle;
+  renderer::ReferenceOptions ro{0.05};
+  ro.solid = s->solids[0].get();
+  const renderer::ImageError e =
+      renderer::compare(t, renderer::render_reference(b.lic8, b.placement, tex.view, {}, ro));
+  // The stencil by the mesh itself, slice by slice.
+  const frame::RenderJob sten =
+      job_of(R"(,"meshes":{"ring":{"enabled":false}},"clip_geometry":{"mesh":"ring","method":"stencil"})");
+  ASSERT_EQ(sten.clip_scene_mesh, 0);
+  const frame::EncodedFrame sf = svc.render_now(sten);
+  EXPECT_GT(sf.stats.stencil_slices, 10);
+  const renderer::ImageError es =
+      renderer::compare(decode_png(sf), renderer::render_reference(b.lic8, b.placement, tex.view, {}, ro));
+  // The hole of the ring stays empty in both (the image's centre, looking down its axis).
+  auto centre_dark = [](const renderer::Image& im) {
+    const std::size_t p = (48u * 96u + 48u) * 4u;
+    return im.rgba[p] + im.rgba[p + 1] + im.rgba[p + 2] < 30;
+  };
+  std::printf("ring clip: texture PSNR %.2f dB, stencil %.2f dB against the solid's reference\n", e.psnr_db,
+              es.psnr_db);
+  EXPECT_GT(e.psnr_db, 36.0);
+  EXPECT_GT(es.psnr_db, 30.0);
+  EXPECT_TRUE(centre_dark(t));
+  EXPECT_TRUE(centre_dark(decode_png(sf)));
+  EXPECT_FALSE(centre_dark(without));
+  fs::remove_all(dir);
+}

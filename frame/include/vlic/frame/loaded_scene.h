@@ -8,6 +8,7 @@
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/renderer/view_state.h"
 #include "vlic/scene/bundle.h"
+#include "vlic/scene/mesh_file.h"
 #include "vlic/scene/scene_desc.h"
 #include "vlic/scene/surface.h"
 
@@ -35,6 +36,11 @@ struct LoadedScene {
   // speed; each one's index is its aux slot on the GPU. Empty without the field.
   std::vector<SceneScalar> scalars;
   TimeInfo time;  // time surfaces (volumes 0: none)
+  // The scene's mesh files in its order (info.meshes names them), and the solid of each
+  // clip mesh on the LIC's grid (flow::solid_volume), by solid slot: the k-th clip mesh
+  // has slot k (solid_slot).
+  std::vector<std::shared_ptr<const scene::SceneMesh>> meshes;
+  std::vector<std::shared_ptr<const flow::ByteVolume>> solids;
   [[nodiscard]] bool has_surface() const { return surface && !surface->indices.empty(); }
 };
 

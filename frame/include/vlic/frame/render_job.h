@@ -70,6 +70,8 @@ struct RenderJob {
   renderer::ViewState view;
   std::optional<renderer::ArrowPlane> arrows;  // an arrow plot drawn with the volume
   std::optional<glm::vec3> surface_color;      // draw the scene's surface in this colour
+  std::vector<MeshDraw> meshes;                // the scene's mesh files drawn as context geometry
+  std::optional<int> clip_scene_mesh;          // stencil clipping by this scene mesh (a clip solid)
   std::optional<ClipVolumeKey> clip_volume;    // stencil clipping by this closed time volume
   // That volume's mesh: RenderService::submit fills it in, from its cache or after
   // building it on its builder thread (never the render thread).

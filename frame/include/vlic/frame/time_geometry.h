@@ -37,9 +37,8 @@ struct TimeGeometryMesh {
                                                                  const std::optional<protocol::AnimationCmd>& anim,
                                                                  const std::optional<protocol::TimeGeometryCmd>& g);
 
-/// Throws ViewError when translucent time geometry meets stencil clipping (`stencil`: the
-/// stencil method's volume, as apply_time returns it): the renderer draws neither then.
-void check_time_geometry_with_clip(const std::optional<TimeGeometryKey>& geometry,
-                                   const std::optional<ClipVolumeKey>& stencil);
+/// Throws ViewError when translucent time geometry meets stencil clipping (`stencil`: by a
+/// time volume, as apply_time returns it, or a clip solid): the renderer draws neither then.
+void check_time_geometry_with_clip(const std::optional<TimeGeometryKey>& geometry, bool stencil);
 
 }  // namespace vlic::frame

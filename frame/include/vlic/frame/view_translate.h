@@ -119,6 +119,39 @@ void apply_fusion(renderer::ViewState& v, const protocol::FusionCmd& c, std::spa
 void apply_arrow_animation(std::optional<renderer::ArrowPlane>& arrows,
                            const std::optional<protocol::AnimationCmd>& anim);
 
+/// A scene mesh drawn as context geometry: its index among SceneInfo::meshes, colour and
+/// opacity.
+struct MeshDraw {
+  int mesh = 0;
+  std::array<float, 3> color{};
+  float opacity = 1.0f;
+  friend bool operator==(const MeshDraw&, const MeshDraw&) = default;
+};
+
+/// The index of mesh `name` among `meshes`. Throws ViewError naming `what` and the meshes
+/// the scene has when there is none of that name.
+[[nodiscard]] int mesh_index(const char* what, const std::string& name, std::span<const protocol::MeshInfo> meshes);
+
+/// The solid slot of mesh `index` (how many clip meshes come before it), or -1 when it is
+/// not a clip mesh.
+[[nodiscard]] int solid_slot(std::span<const protocol::MeshInfo> meshes, int index);
+
+/// The mesh state a session starts with: one mesh message per scene mesh, enabled where
+/// the scene shows it, in its colour, opaque.
+[[nodiscard]] std::vector<protocol::MeshCmd> initial_meshes(std::span<const protocol::MeshInfo> meshes);
+
+/// Applies a mesh message to a session's mesh state (from initial_meshes): its present
+/// fields replace the named mesh's. Throws ViewError when the scene has no such mesh.
+void apply_mesh(std::vector<protocol::MeshCmd>& state, const protocol::MeshCmd& c,
+                std::span<const protocol::MeshInfo> meshes);
+
+/// The meshes a mesh state draws: the enabled ones, in the scene's order.
+[[nodiscard]] std::vector<MeshDraw> mesh_draws(std::span<const protocol::MeshCmd> state);
+
+/// Throws ViewError when a translucent mesh of `draws` meets stencil clipping (`stencil`):
+/// the renderer draws neither then.
+void check_meshes_with_clip(std::span<const MeshDraw> draws, bool stencil);
+
 /// What a scene offers for animation (its baked time surfaces).
 struct TimeInfo {
   int volumes = 0;  // time surfaces after the seed; 0: the scene has none
@@ -176,5 +209,16 @@ inline constexpr long kMaxTimeGeometryTriangles = 8L << 20;
                                                       const std::optional<protocol::AnimationCmd>& anim,
                                                       const std::optional<protocol::ClipGeometryCmd>& clip,
                                                       const TimeInfo& t, bool for_frame = true);
+
+/// Clipping by a clip solid: for a clip_geometry naming a mesh (apply_time leaves those
+/// alone; call this after it), sets `v.geometry_clip` (GeometryClip::solid its solid slot)
+/// and returns the mesh's index where the stencil method draws it. Throws ViewError when
+/// the scene has no such mesh, the mesh is not a clip solid, the animation moves the clip
+/// (mode "clip": time volumes only) or (`for_frame`) the stencil method meets another
+/// method than slicing.
+[[nodiscard]] std::optional<int> apply_mesh_clip(renderer::ViewState& v,
+                                                 const std::optional<protocol::AnimationCmd>& anim,
+                                                 const std::optional<protocol::ClipGeometryCmd>& clip,
+                                                 std::span<const protocol::MeshInfo> meshes, bool for_frame = true);
 
 }  // namespace vlic::frame

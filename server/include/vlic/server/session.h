@@ -146,7 +146,8 @@ class Session {
   void update_view(std::int64_t id, Edit&& edit, Reply&& reply);
   void update_time(std::int64_t id, const std::optional<protocol::AnimationCmd>& anim,
                    const std::optional<protocol::ClipGeometryCmd>& clip,
-                   const std::optional<protocol::TimeGeometryCmd>& geometry);
+                   const std::optional<protocol::TimeGeometryCmd>& geometry,
+                   const std::vector<protocol::MeshCmd>& meshes);
   bool submit_render(std::int64_t id, const protocol::RenderCmd& c, bool still);
   void on_rendered(std::int64_t id, bool still, frame::RenderResult r);
   void on_scene_loaded(std::int64_t id, std::shared_ptr<const frame::LoadedScene> s, const std::string& code,
@@ -176,6 +177,7 @@ class Session {
   std::optional<protocol::AnimationCmd> animation_;       // resolved per frame against the view's table
   std::optional<protocol::ClipGeometryCmd> clip_geometry_;
   std::optional<protocol::TimeGeometryCmd> time_geometry_;  // time surfaces shown as geometry
+  std::vector<protocol::MeshCmd> meshes_;                   // each scene mesh's state (frame::initial_meshes)
   // The still frame due after the interactive frame of this request id (the timer is armed
   // once that frame has been sent).
   std::optional<std::pair<std::int64_t, protocol::RenderCmd>> still_;
