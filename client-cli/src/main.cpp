@@ -68,17 +68,19 @@ struct FrameArgs {
   std::string tf_file;      // a transfer_function message body (JSON) to send as is
   int lut_shift = 0;
   bool lut_shift_given = false;
-  std::vector<std::string> clips;  // NX,NY,NZ,OFFSET each
-  std::string clip_geometry;       // METHOD[,KEEP[,VOLUME[,WIDTH]]]
-  std::string animation;           // MODE[,FRAME[,STYLE|PERIOD]]
-  std::string time_geometry;       // surfaces|volume|off[,OPACITY[,...]]
-  std::string time_color;          // R,G,B of the time geometry (default: each surface's hue)
-  std::string arrows;              // PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]]: an arrow plot
-  std::string voi;                 // FIELD,MIN,MAX: the render-time volume of interest
-  std::string fusion;              // FIELD[,PRESET|FILE]: fusion of a scalar
-  std::string surface;             // R,G,B: the scene's surface in this colour
-  int reduction = 1;               // interactive frames at 1 / reduction of the size
-  std::string scene;               // load this scene first (baking it when needed)
+  std::vector<std::string> clips;   // NX,NY,NZ,OFFSET each
+  std::string clip_geometry;        // METHOD[,KEEP[,VOLUME[,WIDTH]]]
+  std::string animation;            // MODE[,FRAME[,STYLE|PERIOD]]
+  std::string time_geometry;        // surfaces|volume|off[,OPACITY[,...]]
+  std::string time_color;           // R,G,B of the time geometry (default: each surface's hue)
+  std::string arrows;               // PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]]: an arrow plot
+  std::string voi;                  // FIELD,MIN,MAX: the render-time volume of interest
+  std::string fusion;               // FIELD[,PRESET|FILE]: fusion of a scalar
+  std::string surface;              // R,G,B: the scene's surface in this colour
+  std::vector<std::string> meshes;  // NAME[,R,G,B[,OPACITY]] or NAME,off each: a scene mesh shown or hidden
+  std::string clip_mesh;            // NAME[,stencil|texture[,inside|outside]]: clip by a clip solid
+  int reduction = 1;                // interactive frames at 1 / reduction of the size
+  std::string scene;                // load this scene first (baking it when needed)
 };
 
 struct AnimateArgs {
@@ -120,6 +122,49 @@ double parse_number(const std::string& s, const char* what) {
 
 int parse_int(const std::string& s, const char* what) {
   return parse_whole(s, what, "an integer", [](const std::string& x, std::size_t* n) { return std::stoi(x, n); });
+}
+
+// "NAME[,R,G,B[,OPACITY]]" or "NAME,off": a mesh message (absent colour and opacity keep the
+// session's).
+protocol::MeshCmd parse_mesh(const std::string& s) {
+  const auto p = split(s);
+  const char* form = "--mesh must be NAME[,R,G,B[,OPACITY]] or NAME,off";
+  if (p.empty() || p[0].empty() || (p.size() != 1 && p.size() != 2 && p.size() != 4 && p.size() != 5)) {
+    throw std::invalid_argument(form);
+  }
+  protocol::MeshCmd m;
+  m.name = p[0];
+  if (p.size() == 2) {
+    if (p[1] != "off") throw std::invalid_argument(form);
+    m.enabled = false;
+    return m;
+  }
+  if (p.size() >= 4) {
+    m.color = std::array<double, 3>{};
+    for (int i = 0; i < 3; ++i) (*m.color)[i] = parse_number(p[1 + i], "--mesh R,G,B");
+  }
+  if (p.size() == 5) m.opacity = parse_number(p[4], "--mesh OPACITY");
+  return m;
+}
+
+// "NAME[,METHOD[,KEEP]]": clip by the scene's clip solid NAME, texture (default) or stencil.
+protocol::ClipGeometryCmd parse_clip_mesh(const std::string& s) {
+  const auto p = split(s);
+  if (p.empty() || p[0].empty() || p.size() > 3) {
+    throw std::invalid_argument("--clip-mesh must be NAME[,stencil|texture[,inside|outside]]");
+  }
+  protocol::ClipGeometryCmd c;
+  c.mesh = p[0];
+  if (p.size() > 1) {
+    if (p[1] != "stencil" && p[1] != "texture")
+      throw std::invalid_argument("--clip-mesh: METHOD is stencil or texture");
+    c.method = p[1] == "stencil" ? protocol::ClipMethod::kStencil : protocol::ClipMethod::kTexture;
+  }
+  if (p.size() > 2) {
+    if (p[2] != "inside" && p[2] != "outside") throw std::invalid_argument("--clip-mesh: KEEP is inside or outside");
+    c.keep_inside = p[2] == "inside";
+  }
+  return c;
 }
 
 // "METHOD[,KEEP[,VOLUME[,WIDTH]]]": stencil|texture, inside|outside, first surface, surfaces spanned.
@@ -390,8 +435,15 @@ Session open_session(const FrameArgs& a) {
   if (a.reduction < 1 || a.reduction > 8) throw std::invalid_argument("--reduction must be in [1, 8]");
   rc.reduction = a.reduction;
   const std::string token = read_token(a.token_file);
+  if (!a.clip_geometry.empty() && !a.clip_mesh.empty()) {
+    throw std::invalid_argument("--clip-geometry and --clip-mesh both set the one clip_geometry: give one");
+  }
   const std::optional<protocol::ClipGeometryCmd> clip_geometry =
-      a.clip_geometry.empty() ? std::nullopt : std::optional(parse_clip_geometry(a.clip_geometry));
+      !a.clip_mesh.empty()      ? std::optional(parse_clip_mesh(a.clip_mesh))
+      : a.clip_geometry.empty() ? std::nullopt
+                                : std::optional(parse_clip_geometry(a.clip_geometry));
+  std::vector<protocol::MeshCmd> meshes;
+  for (const auto& m : a.meshes) meshes.push_back(parse_mesh(m));
   const std::optional<protocol::AnimationCmd> animation =
       a.animation.empty() ? std::nullopt : std::optional(parse_animation(a.animation));
   const std::optional<protocol::VectorPlaneCmd> arrows =
@@ -428,6 +480,7 @@ Session open_session(const FrameArgs& a) {
     for (const auto& s : a.clips) cp.planes.push_back(parse_clip(s));
     c.call({id++, cp});
   }
+  for (const auto& m : meshes) c.call({id++, m});  // before the clip: a translucent mesh meets a stencil there
   if (clip_geometry) c.call({id++, *clip_geometry});
   if (time_geometry) c.call({id++, *time_geometry});
   if (arrows) c.call({id++, *arrows});  // before the animation, which may animate them
@@ -573,6 +626,11 @@ int cmd_info(const FrameArgs& a, bool as_json) {
     std::printf("scalar   %s over [%g, %g] (the field of voi and fusion)\n", info->scalar->name.c_str(),
                 info->scalar->min, info->scalar->max);
   }
+  for (const auto& m : info->meshes) {
+    std::printf("mesh     %s: %lld triangles, %s%s%s, box (%g, %g, %g) to (%g, %g, %g)\n", m.name.c_str(),
+                static_cast<long long>(m.triangles), m.closed ? "closed" : "open", m.clip ? ", a clip solid" : "",
+                m.show ? ", shown" : ", hidden", m.lo[0], m.lo[1], m.lo[2], m.hi[0], m.hi[1], m.hi[2]);
+  }
   std::printf("time     %d time volumes%s\n", info->time_volumes,
               info->time_volumes ? " (animation: vlic animate --mode lut|clip|surfaces)" : "");
   std::printf("voxels   %llu in the histogram, %llu outside the volume of interest\n",
@@ -710,6 +768,12 @@ int main(int argc, char** argv) {
                     "fuse scalar FIELD with the LIC: FIELD[,opaque|semi-transparent|FILE] (a preset, default "
                     "semi-transparent, or a table file as --tf reads)");
     sub->add_option("--surface", fa.surface, "show the scene's surface in colour R,G,B (linear, [0, 1])");
+    sub->add_option("--mesh", fa.meshes,
+                    "show a mesh of the scene (vlic info lists them): NAME[,R,G,B[,OPACITY]], or NAME,off to hide "
+                    "it; repeat for more");
+    sub->add_option("--clip-mesh", fa.clip_mesh,
+                    "clip by a clip solid of the scene: NAME[,stencil|texture[,inside|outside]] (default texture, "
+                    "inside)");
     sub->add_option("--arrows", fa.arrows,
                     "arrow plot on a plane: PX,PY,PZ,NX,NY,NZ[,STRIDE[,MIN,MAX]] (world point and normal; "
                     "stride and lengths in voxels)");

@@ -714,6 +714,69 @@ TEST_F(ServerFixture, OfflineRenderShowsAnObstacleSurface) {
   EXPECT_GT(reddish, 50);  // the red obstacle shows through the volume's near half
 }
 
+TEST_F(ServerFixture, CliShowsAndClipsByTheScenesMeshAndBadMeshFilesAreRefused) {
+  // The example ring (scenes/meshes/ring.stl) in a scene of the served directory, loaded by
+  // name: vlic info lists it, vlic frame shows it and clips by it; a scene whose mesh file
+  // is truncated fails to load with the reason, and the server goes on serving.
+  const std::string ring = VLIC_SOURCE_DIR "/scenes/meshes/ring.stl";
+  std::ofstream(dir_ / "scenes" / "ringy.json") << R"({"name":"ringy","resolution":[32,32,32],
+      "lic":{"method":"fast","length_voxels":3},
+      "meshes":[{"name":"ring","file":")" + ring + R"(","clip":true,"show":false,"color":[1,0,0]}]})";
+  {
+    std::ifstream in(ring, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), {});
+    std::ofstream(dir_ / "scenes" / "cut.stl", std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  }
+  std::ofstream(dir_ / "scenes" / "cutring.json") << R"({"name":"cutring","resolution":[16,16,16],
+      "lic":{"length_voxels":3},"meshes":[{"name":"ring","file":"cut.stl"}]})";
+  std::string log;
+  ASSERT_EQ(run_process({VLIC_CLI_BIN, "info", "--url", url(), "--token-file", token_file_, "--scene", "ringy"}, &log),
+            0)
+      << log;
+  EXPECT_NE(log.find("mesh     ring: 2304 triangles, closed, a clip solid, hidden, box (0.1"), std::string::npos)
+      << log;
+  auto frame = [&](std::vector<std::string> extra, const std::string& file) {
+    std::vector<std::string> args = {VLIC_CLI_BIN, "frame",       "--url",    url(),        "--token-file",
+                                     token_file_,  "--scene",     "ringy",    "--size",     "64x64",
+                                     "--eye",      "0.5,0.5,2.8", "--target", "0.5,0.5,0.5"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    args.insert(args.end(), {"-o", (dir_ / file).string()});
+    return run_process(args, &log);
+  };
+  auto pixels = [&](const std::string& file) {
+    std::vector<std::uint8_t> rgb(64 * 64 * 3, 0);
+    auto png = OIIO::ImageInput::open((dir_ / file).string());
+    EXPECT_TRUE(png && png->read_image(0, 0, 0, 3, OIIO::TypeDesc::UINT8, rgb.data())) << file;
+    return rgb;
+  };
+  std::ofstream(dir_ / "faint.json") << R"({"color":[[0,1,1,1],[255,1,1,1]],"alpha":[[0,0],[255,0.05]]})";
+  const std::string faint = (dir_ / "faint.json").string();
+  ASSERT_EQ(frame({"--tf", faint}, "plain.png"), 0) << log;
+  ASSERT_EQ(frame({"--tf", faint, "--mesh", "ring,1,0,0"}, "shown.png"), 0) << log;
+  ASSERT_EQ(frame({"--clip-mesh", "ring,texture,inside"}, "inside.png"), 0) << log;
+  ASSERT_EQ(frame({"--clip-mesh", "ring,stencil,outside", "--method", "slicing"}, "outside.png"), 0) << log;
+  const auto plain = pixels("plain.png"), shown = pixels("shown.png"), inside = pixels("inside.png");
+  long red = 0;
+  for (std::size_t i = 0; i < shown.size(); i += 3) red += shown[i] > shown[i + 1] + 60 && plain[i] < plain[i + 1] + 30;
+  EXPECT_GT(red, 64 * 64 / 20) << "the ring shows in red";
+  // Kept inside the ring: its hole, the image's centre, is the background.
+  const std::size_t centre = (32 * 64 + 32) * 3;
+  EXPECT_LT(inside[centre] + inside[centre + 1] + inside[centre + 2], 3 * 40);
+  EXPECT_GT(plain[centre] + plain[centre + 1] + plain[centre + 2], 3 * 40);
+  // Refusals, by the server: no such mesh, a stencil with ray casting.
+  EXPECT_EQ(frame({"--clip-mesh", "hub"}, "x.png"), 4);
+  EXPECT_NE(log.find("clip_geometry.mesh: this scene has no mesh \"hub\" (it has ring)"), std::string::npos) << log;
+  EXPECT_EQ(frame({"--clip-mesh", "ring,stencil"}, "x.png"), 4);
+  EXPECT_NE(log.find("stencil clipping works per slice"), std::string::npos) << log;
+  EXPECT_EQ(frame({"--mesh", "ring,1,0"}, "x.png"), 1);
+  EXPECT_NE(log.find("--mesh must be NAME[,R,G,B[,OPACITY]] or NAME,off"), std::string::npos) << log;
+  // The truncated mesh: the scene does not load, and says why.
+  EXPECT_EQ(
+      run_process({VLIC_CLI_BIN, "info", "--url", url(), "--token-file", token_file_, "--scene", "cutring"}, &log), 4);
+  EXPECT_NE(log.find("cut.stl: truncated STL file: its header counts 2304 triangles"), std::string::npos) << log;
+  ASSERT_EQ(frame({}, "again.png"), 0) << log;
+}
+
 TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {
   // A VDB scene whose file holds a temperature-like float grid T = 300 + 10 i beside the
   // flow, undefined (NaN) on the slab i >= 20: the render-time VOI and fusion read T, in
