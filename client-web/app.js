@@ -4,15 +4,19 @@
 
 import { Connection } from './connection.js';
 import * as cam from './camera.js';
-import { build, viewDoc, applyViewDoc, toBase64Url, fromBase64Url, sceneScalars, SERVER_ANIMATIONS } from './view_doc.js';
+import {
+  build, viewDoc, applyViewDoc, toBase64Url, fromBase64Url, sceneScalars, sceneMeshes, SERVER_ANIMATIONS,
+} from './view_doc.js';
 import { Panels, SHIFT_STEP } from './panels.js';
 
 const $ = (id) => document.getElementById(id);
 const MAX_SIZE = 4096;
 const MAX_FRAMES = 2000, MAX_SENT = 500;
 // Send order: the camera first; clip planes before the arrows that may attach to them.
+// The meshes before clip_geometry: a stencil clip refuses a translucent mesh the session
+// still shows.
 const ORDER = ['camera', 'transfer_function', 'lut_shift', 'clip_plane', 'vector_plane', 'voi', 'fusion', 'surface',
-  'clip_geometry', 'time_geometry', 'animation'];
+  'mesh', 'clip_geometry', 'time_geometry', 'animation'];
 
 // ---- token and fragment ------------------------------------------------------------------
 // The token arrives in the fragment (never sent to the server by the browser); it is moved
@@ -58,7 +62,10 @@ function defaults(info, fps = 8) {
     // the points of the fusion editor.
     fusion: { enabled: false, field: sc?.name || 'speed', preset: 'semi-transparent', ...FUSION_POINTS() },
     surface: { enabled: false },
-    clipGeometry: { enabled: false, method: 'texture', keep: 'inside', volume: 0, width: 1, join: 'surfaces' },
+    // The scene's mesh files by name, as the scene shows them at first.
+    meshes: sceneMeshes(info),
+    // mesh: a clip solid's name in place of a time volume ('' for none).
+    clipGeometry: { enabled: false, method: 'texture', keep: 'inside', volume: 0, width: 1, join: 'surfaces', mesh: '' },
     timeVolumes: info.time_volumes || 0,
     timeGeometry: { enabled: false, show: 'surfaces', every: 1, opacity: 1, volume: 0, width: 1, join: 'surfaces',
       color: null },  // color: [r, g, b] in [0, 1], or null: each surface by its time
@@ -140,12 +147,13 @@ const app = {
   sceneInfo: null,
   box: { lo: [0, 0, 0], hi: [1, 1, 1], centre: [0.5, 0.5, 0.5], extent: [1, 1, 1] },
   vectorFirst: false,
-  change, layoutCanvas, loadPreset, setAnimationMode, setAnimationFrame, togglePlay, frameCount, tickAnimations,
+  change, changeMesh, layoutCanvas, loadPreset, setAnimationMode, setAnimationFrame, togglePlay, frameCount, tickAnimations,
 };
 const panels = new Panels(app);
 
 // ---- scheduling --------------------------------------------------------------------------
 const dirty = new Set();
+const dirtyMeshes = new Set();  // meshes whose message is due (dirty holds 'mesh' then)
 let wish = null;          // the latest frame wanted: 'interactive' | 'full' | 'anim'
 let inputT0 = null;       // when the first input since the last render request came
 let inflight = null;      // the render request in flight
@@ -193,9 +201,27 @@ function markAll() {
   for (const [t, on] of [['voi', state.voi.enabled], ['fusion', state.fusion.enabled], ['surface', state.surface.enabled],
     ['clip_geometry', state.clipGeometry.enabled], ['time_geometry', state.timeGeometry.enabled]]) if (on) dirty.add(t);
   if (SERVER_ANIMATIONS.includes(state.animation.mode)) dirty.add('animation');
+  if (Object.keys(state.meshes || {}).length) {
+    for (const name of Object.keys(state.meshes)) dirtyMeshes.add(name);
+    dirty.add('mesh');
+  }
+}
+
+/** Marks mesh `name` changed: its mesh message goes out with the next render. */
+function changeMesh(name, kind = 'full') {
+  dirtyMeshes.add(name);
+  change(['mesh'], kind);
 }
 
 function sendMessage(type) {
+  if (type === 'mesh') {
+    // One message per mesh that changed.
+    for (const name of dirtyMeshes) {
+      if (state.meshes[name]) conn.send({ type, name, ...build.mesh(state, name) }, { reject: showError });
+    }
+    dirtyMeshes.clear();
+    return;
+  }
   const msg = { type, ...build[type](state) };
   if (type === 'camera') {
     const id = conn.send(msg, { resolve: (m) => onCameraReply(id, m, false), reject: showError });
@@ -683,6 +709,14 @@ function setScene(info, reset) {
   app.box = cam.sceneBox(info);
   // A reconnect keeps the view, but the scene may have been baked again with other surfaces.
   state.timeVolumes = info.time_volumes || 0;
+  if (!reset && state.meshes) {
+    // Its meshes too: those it still has keep their state, new ones start as it shows them.
+    const fresh = sceneMeshes(info);
+    for (const name of Object.keys(fresh)) if (state.meshes[name]) fresh[name] = state.meshes[name];
+    state.meshes = fresh;
+    const g = state.clipGeometry;
+    if (g.mesh && !(info.meshes || []).some((m) => m.name === g.mesh && m.clip)) Object.assign(g, { enabled: false, mesh: '' });
+  }
   if (reset) {
     // Render settings are the client's own and outlive a scene; the rest starts again.
     const keep = { sizeChoice: state.sizeChoice || 'fit', method: state.method || 'raycast', spacing: state.spacing || 1 };
@@ -690,6 +724,7 @@ function setScene(info, reset) {
     for (const k of Object.keys(state)) delete state[k];
     Object.assign(state, defaults(info, fps), keep);
     dirty.clear();
+    dirtyMeshes.clear();
     pendingFit = null;
   }
   renderSize();

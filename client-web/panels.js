@@ -88,6 +88,7 @@ export class Panels {
     this.bindClip();
     this.bindArrows();
     this.bindVoi();
+    this.bindMeshes();
     this.bindAnimation();
   }
 
@@ -418,6 +419,58 @@ export class Panels {
     $('surface-note').textContent = hasSurface ? '' : 'this scene has none';
   }
 
+  // ---- Meshes: context geometry and clip solids ----
+  bindMeshes() {
+    const cg = () => this.s.clipGeometry;
+    const send = () => this.app.change(['clip_geometry'], 'full');
+    $('mc-on').addEventListener('change', (e) => {
+      // One clip_geometry: a mesh in place of the time volume.
+      Object.assign(cg(), { enabled: e.target.checked, mesh: e.target.checked ? $('mc-mesh').value : '' });
+      this.syncMeshes();
+      this.syncClipGeometry();
+      send();
+    });
+    $('mc-mesh').addEventListener('change', (e) => { if (cg().mesh) { cg().mesh = e.target.value; send(); } });
+    $('mc-method').addEventListener('change', (e) => { cg().method = e.target.value; if (cg().enabled) send(); });
+    $('mc-keep').addEventListener('change', (e) => { cg().keep = e.target.value; if (cg().enabled) send(); });
+  }
+
+  /** One row per scene mesh: shown, colour, opacity. */
+  syncMeshes() {
+    const info = this.app.sceneInfo || {};
+    const meshes = info.meshes || [];
+    const rows = [];
+    for (const m of meshes) {
+      const st = this.s.meshes[m.name];
+      if (!st) continue;
+      const on = el('input', { type: 'checkbox', checked: st.enabled, className: 'mesh-on', title: `show ${m.name}` });
+      const colour = el('input', { type: 'color', value: toHex(st.color), className: 'mesh-colour' });
+      const opacity = el('input', { type: 'range', min: '0.05', max: '1', step: '0.05', value: String(st.opacity),
+        className: 'mesh-opacity', title: 'opacity' });
+      on.addEventListener('change', () => { st.enabled = on.checked; this.app.changeMesh(m.name); });
+      colour.addEventListener('input', () => { st.color = fromHex(colour.value); if (st.enabled) this.app.changeMesh(m.name, 'interactive'); });
+      colour.addEventListener('change', () => { st.color = fromHex(colour.value); if (st.enabled) this.app.changeMesh(m.name); });
+      onSlide(opacity, (interactive) => {
+        st.opacity = Number(opacity.value);
+        if (st.enabled) this.app.changeMesh(m.name, interactive ? 'interactive' : 'full');
+      });
+      const label = el('label', { text: m.name, title: `${m.triangles} triangles, ${m.closed ? 'closed' : 'open'}` });
+      const row = el('span', { class: 'row mesh-row' }, [on, colour, opacity]);
+      row.dataset.mesh = m.name;
+      rows.push(label, row);
+    }
+    $('mesh-list').replaceChildren(...rows);
+    $('mesh-note').textContent = meshes.length ? '' : 'this scene names no mesh file';
+    const solids = meshes.filter((m) => m.clip);
+    $('mc-block').hidden = !solids.length;
+    const g = this.s.clipGeometry;
+    $('mc-mesh').replaceChildren(...solids.map((m) => new Option(m.name, m.name)));
+    if (g.mesh) $('mc-mesh').value = g.mesh;
+    $('mc-on').checked = g.enabled && !!g.mesh;
+    $('mc-method').value = g.method;
+    $('mc-keep').value = g.keep;
+  }
+
   // ---- Animation and clip geometry ----
   bindAnimation() {
     $('anim-mode').addEventListener('change', (e) => this.app.setAnimationMode(e.target.value));
@@ -437,7 +490,12 @@ export class Panels {
 
     const cg = () => this.s.clipGeometry;
     const send = () => this.app.change(['clip_geometry'], 'full');
-    $('cg-on').addEventListener('change', (e) => { cg().enabled = e.target.checked; send(); });
+    $('cg-on').addEventListener('change', (e) => {
+      // A time volume in place of a mesh.
+      Object.assign(cg(), { enabled: e.target.checked, mesh: '' });
+      this.syncMeshes();
+      send();
+    });
     $('cg-method').addEventListener('change', (e) => { cg().method = e.target.value; if (cg().enabled) send(); });
     $('cg-keep').addEventListener('change', (e) => { cg().keep = e.target.value; if (cg().enabled) send(); });
     $('cg-join').addEventListener('change', (e) => {
@@ -549,7 +607,7 @@ export class Panels {
     // Surfaces 0 .. tv: between two (volume + width <= tv), or one joined with the box.
     g.volume = Math.max(0, Math.min(g.volume, box ? tv : Math.max(0, tv - 1)));
     g.width = box ? 1 : Math.max(1, Math.min(g.width, tv - g.volume));
-    $('cg-on').checked = g.enabled;
+    $('cg-on').checked = g.enabled && !g.mesh;
     $('cg-method').value = g.method;
     $('cg-keep').value = g.keep;
     $('cg-join').value = g.join;
@@ -588,6 +646,7 @@ export class Panels {
     this.renderClipList();
     this.syncArrows();
     this.syncVoi();
+    this.syncMeshes();
     this.syncAnimation();
     if (info) {
       $('scene-info').textContent = `${info.name}: ${info.dims.join(' × ')} voxels; fields ${(info.fields || []).join(', ')}` +

@@ -7,7 +7,7 @@ const r4 = (v) => Math.round(v * 1e4) / 1e4;
 const clamp = (v, lo, hi) => Math.min(hi, Math.max(lo, v));
 
 export const VIEW_KEYS = ['camera', 'render', 'transfer_function', 'lut_shift', 'clip_plane', 'vector_plane',
-  'voi', 'fusion', 'surface', 'clip_geometry', 'animation', 'time_geometry'];
+  'voi', 'fusion', 'surface', 'clip_geometry', 'animation', 'time_geometry', 'meshes'];
 
 /** The time animations the server runs (the others, the LUT shift, are the viewer's). */
 export const SERVER_ANIMATIONS = ['lut', 'clip', 'surfaces'];
@@ -34,6 +34,16 @@ export function tfPoints(tf) {
 export function sceneScalars(info) {
   if (Array.isArray(info.scalars) && info.scalars.length) return info.scalars;
   return info.scalar ? [info.scalar] : [];
+}
+
+// The scene's mesh files (scene_info.meshes) as the viewer's state starts them: by name,
+// shown where the scene shows them, in its colour, opaque.
+export function sceneMeshes(info) {
+  const out = {};
+  for (const m of info.meshes || []) {
+    out[m.name] = { enabled: m.show !== false, color: (m.color || [0.8, 0.75, 0.7]).map(Number), opacity: 1 };
+  }
+  return out;
 }
 
 /** Message bodies (without v, id, type) of each aspect of the state, by message type. */
@@ -78,9 +88,16 @@ export const build = {
   surface(s) {
     return s.surface.enabled ? {} : { enabled: false };
   },
+  // One mesh's message body but its name (`name` of s.meshes).
+  mesh(s, name) {
+    const m = s.meshes[name];
+    if (!m.enabled) return { enabled: false };
+    return { color: m.color.map((c) => r4(clamp(c, 0, 1))), opacity: r4(clamp(m.opacity, 0.05, 1)) };
+  },
   clip_geometry(s) {
     const g = s.clipGeometry;
     if (!g.enabled) return { enabled: false };
+    if (g.mesh) return { method: g.method, keep: g.keep, mesh: g.mesh };
     const m = { method: g.method, keep: g.keep, volume: g.volume, width: g.join === 'box' ? 1 : g.width };
     if (g.join === 'box') m.join = 'box';
     return m;
@@ -121,6 +138,8 @@ export function viewDoc(s) {
   if (s.clipGeometry.enabled) doc.clip_geometry = build.clip_geometry(s);
   if (SERVER_ANIMATIONS.includes(s.animation.mode)) doc.animation = build.animation(s);
   if (s.timeGeometry.enabled) doc.time_geometry = build.time_geometry(s);
+  const names = Object.keys(s.meshes || {});
+  if (names.length) doc.meshes = Object.fromEntries(names.map((n) => [n, build.mesh(s, n)]));
   return doc;
 }
 
@@ -207,6 +226,19 @@ export function applyViewDoc(s, doc, presets) {
     if (Number.isInteger(g.volume)) s.clipGeometry.volume = g.volume;
     if (Number.isInteger(g.width)) s.clipGeometry.width = g.width;
     if (g.join === 'box' || g.join === 'surfaces') s.clipGeometry.join = g.join;
+    s.clipGeometry.mesh = typeof g.mesh === 'string' ? g.mesh : '';
+  }
+  if (doc.meshes && typeof doc.meshes === 'object') {
+    for (const [name, m] of Object.entries(doc.meshes)) {
+      const mine = s.meshes?.[name];
+      if (!mine || !m || typeof m !== 'object') {
+        problems.push(`view.meshes.${name}: this scene has no such mesh`);
+        continue;
+      }
+      mine.enabled = m.enabled !== false;
+      if (isVec3(m.color)) mine.color = m.color.map((c) => clamp(c, 0, 1));
+      if (Number.isFinite(m.opacity)) mine.opacity = clamp(m.opacity, 0.05, 1);
+    }
   }
   const tg = doc.time_geometry;
   if (tg && tg.enabled !== false) {

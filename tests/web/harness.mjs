@@ -23,6 +23,12 @@ export const SCENES = {
       dt: 0.08, steps: 8, substeps: 1,
     },
   },
+  // The example ring (scenes/meshes/ring.stl), hidden at first and a clip solid.
+  'tiny-ring': {
+    name: 'tiny-ring', resolution: [48, 48, 48], lic: { length_voxels: 5, step_voxels: 0.5 },
+    meshes: [{ name: 'ring', file: path.resolve('scenes/meshes/ring.stl'), clip: true, show: false,
+               color: [0.9, 0.5, 0.2] }],
+  },
   // World units far from the unit cube and no view: the viewer must frame it by itself.
   offset: {
     name: 'offset', field: { kind: 'analytic', name: 'abc' }, resolution: [56, 40, 32],

@@ -249,6 +249,56 @@ test('the VOI and fusion pick their scalars over their histograms and change the
   await settle(page);
 });
 
+test('a scene mesh shows as context geometry and clips the volume', async () => {
+  const { page, rec, context } = await open(`${server.url}&scene=tiny-ring`);
+  await waitFrames(page, 0, 60000);
+  await settle(page);
+  const info = await page.evaluate(() => window.vlic.sceneInfo);
+  assert.deepEqual(info.meshes.map((m) => [m.name, m.triangles, m.closed, m.clip, m.show]), [['ring', 2304, true, true, false]]);
+  assert.equal(await page.locator('#mesh-list .mesh-row').count(), 1);
+  assert.equal(await page.locator('#mc-block').isHidden(), false);
+  const row = page.locator('#mesh-list .mesh-row[data-mesh="ring"]');
+  // Shown: a semi-transparent LIC lets the ring through.
+  await page.click('#tf-semi');
+  await settle(page);
+  const plain = await captureCanvas(page);
+  await row.locator('.mesh-on').check();
+  await settle(page);
+  const shown = await captureCanvas(page);
+  { const f = await changedFraction(plain, shown); assert.ok(f > 0.02, `the ring showed: ${f}`); }
+  let mesh = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'mesh').pop());
+  assert.equal(mesh.name, 'ring');
+  assert.deepEqual(mesh.color, [0.9, 0.5, 0.2]);
+  // Its opacity, translucent.
+  await row.locator('.mesh-opacity').fill('0.5');
+  await settle(page);
+  mesh = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'mesh').pop());
+  assert.equal(mesh.opacity, 0.5);
+  await screenshot(page, 'mesh-shown');
+  await row.locator('.mesh-on').uncheck();
+  await settle(page);
+  // Clipped to the ring's inside by its solid: most of the volume goes.
+  await page.check('#mc-on');
+  await settle(page);
+  const clipped = await captureCanvas(page);
+  { const f = await changedFraction(plain, clipped); assert.ok(f > 0.2, `the ring clipped the volume: ${f}`); }
+  const clip = await page.evaluate(() => window.vlic.sent.filter((m) => m.type === 'clip_geometry').pop());
+  assert.deepEqual([clip.mesh, clip.method, clip.keep], ['ring', 'texture', 'inside']);
+  assert.equal(clip.volume, undefined);
+  await screenshot(page, 'mesh-clip');
+  // The view file carries both, and renders offline.
+  const doc = await page.evaluate(() => window.vlic.viewDoc());
+  assert.equal(doc.clip_geometry.mesh, 'ring');
+  assert.deepEqual(doc.meshes.ring, { enabled: false });
+  fs.writeFileSync(`${dir}/ring-view.json`, JSON.stringify(doc));
+  const out = `${OUT_DIR}/mesh-clip-offline.png`;
+  execFileSync(SERVER_BIN, ['--cache', `${dir}/cache`, 'render', `${dir}/scenes/tiny-ring.json`, '--view',
+                            `${dir}/ring-view.json`, '-o', out], { stdio: 'pipe' });
+  assert.ok(fs.statSync(out).size > 1000);
+  assert.deepEqual(consoleErrors(rec), []);
+  await context.close();
+});
+
 test('a link with the scene and view in its fragment opens that view', async () => {
   const doc = JSON.parse(fs.readFileSync(`${dir}/view.json`, 'utf8'));
   const b64 = Buffer.from(JSON.stringify(doc)).toString('base64url');
