@@ -254,6 +254,13 @@ function flush() {
     order.splice(order.indexOf('clip_plane'), 0, 'vector_plane');
     app.vectorFirst = false;
   }
+  // The meshes go before clip_geometry (a stencil clip refuses a translucent mesh the
+  // session still shows), unless the clip they wait for is the one that ends a stencil.
+  if (dirty.has('mesh') && dirty.has('clip_geometry') &&
+      !(state.clipGeometry.enabled && state.clipGeometry.method === 'stencil')) {
+    order.splice(order.indexOf('mesh'), 1);
+    order.splice(order.indexOf('clip_geometry') + 1, 0, 'mesh');
+  }
   for (const t of order) if (dirty.has(t)) sendMessage(t);
   dirty.clear();
   sendRender(wish || 'full');

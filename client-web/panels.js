@@ -431,8 +431,17 @@ export class Panels {
       send();
     });
     $('mc-mesh').addEventListener('change', (e) => { if (cg().mesh) { cg().mesh = e.target.value; send(); } });
-    $('mc-method').addEventListener('change', (e) => { cg().method = e.target.value; if (cg().enabled) send(); });
-    $('mc-keep').addEventListener('change', (e) => { cg().keep = e.target.value; if (cg().enabled) send(); });
+    // Method and side are the one clip_geometry's: sent while the mesh clips, shown by both panels.
+    $('mc-method').addEventListener('change', (e) => {
+      cg().method = e.target.value;
+      this.syncClipGeometry();
+      if (cg().enabled && cg().mesh) send();
+    });
+    $('mc-keep').addEventListener('change', (e) => {
+      cg().keep = e.target.value;
+      this.syncClipGeometry();
+      if (cg().enabled && cg().mesh) send();
+    });
   }
 
   /** One row per scene mesh: shown, colour, opacity. */
@@ -496,8 +505,16 @@ export class Panels {
       this.syncMeshes();
       send();
     });
-    $('cg-method').addEventListener('change', (e) => { cg().method = e.target.value; if (cg().enabled) send(); });
-    $('cg-keep').addEventListener('change', (e) => { cg().keep = e.target.value; if (cg().enabled) send(); });
+    $('cg-method').addEventListener('change', (e) => {
+      cg().method = e.target.value;
+      this.syncMeshes();
+      if (cg().enabled && !cg().mesh) send();
+    });
+    $('cg-keep').addEventListener('change', (e) => {
+      cg().keep = e.target.value;
+      this.syncMeshes();
+      if (cg().enabled && !cg().mesh) send();
+    });
     $('cg-join').addEventListener('change', (e) => {
       cg().join = e.target.value;
       this.syncClipGeometry();

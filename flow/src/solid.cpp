@@ -77,19 +77,28 @@ ByteVolume solid_volume(const TriMesh& closed, Dims dims, const Placement& place
   const std::size_t bricks = static_cast<std::size_t>(bd.x) * bd.y * bd.z;
   std::vector<std::vector<std::uint32_t>> lists(bricks);
   const double reach = band + std::sqrt(3.0) * 0.5 * kB;
+  // The voxels of a triangle's widened box within brick [v0, v1], clamped in double before
+  // any conversion (a vertex far outside the grid must not overflow int).
+  auto box_in = [band](const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c, const glm::ivec3& v0,
+                       const glm::ivec3& v1, glm::ivec3& i0, glm::ivec3& i1) {
+    const glm::dvec3 lo = glm::min(a, glm::min(b, c)) - band, hi = glm::max(a, glm::max(b, c)) + band;
+    for (int ax = 0; ax < 3; ++ax) {
+      i0[ax] = static_cast<int>(std::clamp(std::ceil(lo[ax]), double(v0[ax]), double(v1[ax]) + 1.0));
+      i1[ax] = static_cast<int>(std::clamp(std::floor(hi[ax]), double(v0[ax]) - 1.0, double(v1[ax])));
+    }
+  };
+  // The work is bounded before it starts: a mesh whose triangles reach too many bricks, or
+  // too many voxels within them (large triangles crossing the whole grid), is refused.
+  std::size_t entries = 0;
+  double work = 0.0;
+  const glm::ivec3 last = dims.vec() - 1;
   for (std::size_t t = 0; t < closed.triangles.size(); ++t) {
     const auto& tri = closed.triangles[t];
     const glm::dvec3 &a = g[tri[0]], &b = g[tri[1]], &c = g[tri[2]];
-    const glm::dvec3 lo = glm::min(a, glm::min(b, c)) - band, hi = glm::max(a, glm::max(b, c)) + band;
-    glm::ivec3 b0, b1;
-    bool outside = false;
-    for (int ax = 0; ax < 3; ++ax) {
-      const int n = dims.vec()[ax];
-      if (hi[ax] < 0.0 || lo[ax] > n - 1) outside = true;
-      b0[ax] = std::clamp(static_cast<int>(std::floor(std::max(lo[ax], 0.0))) / kB, 0, bd[ax] - 1);
-      b1[ax] = std::clamp(static_cast<int>(std::floor(std::min(hi[ax], n - 1.0))) / kB, 0, bd[ax] - 1);
-    }
-    if (outside) continue;
+    glm::ivec3 i0, i1;
+    box_in(a, b, c, glm::ivec3(0), last, i0, i1);
+    if (i0.x > i1.x || i0.y > i1.y || i0.z > i1.z) continue;  // beyond the grid and its band
+    const glm::ivec3 b0 = i0 / kB, b1 = i1 / kB;
     const bool small = b0 == b1;
     for (int bz = b0.z; bz <= b1.z; ++bz)
       for (int by = b0.y; by <= b1.y; ++by)
@@ -97,6 +106,18 @@ ByteVolume solid_volume(const TriMesh& closed, Dims dims, const Placement& place
           const glm::dvec3 centre = glm::dvec3(bx, by, bz) * double(kB) + (kB - 1) * 0.5;
           if (!small && point_triangle_distance(centre, a, b, c) > reach) continue;
           lists[(static_cast<std::size_t>(bz) * bd.y + by) * bd.x + bx].push_back(static_cast<std::uint32_t>(t));
+          const glm::ivec3 v0 = glm::ivec3(bx, by, bz) * kB;
+          glm::ivec3 j0, j1;
+          box_in(a, b, c, v0, glm::min(v0 + kB, dims.vec()) - 1, j0, j1);
+          work += double(j1.x - j0.x + 1) * double(j1.y - j0.y + 1) * double(j1.z - j0.z + 1);
+          if (++entries > kSolidMaxEntries || work > kSolidMaxDistances) {
+            throw std::invalid_argument(
+                "solid_volume: the mesh's triangles reach more than " +
+                std::to_string(entries > kSolidMaxEntries ? kSolidMaxEntries : std::size_t(kSolidMaxDistances)) +
+                (entries > kSolidMaxEntries ? " brick lists" : " voxel distances") +
+                " on this grid (large triangles across the volume, or a very fine mesh): simplify the mesh or "
+                "coarsen the grid");
+          }
         }
   }
 
@@ -112,9 +133,8 @@ ByteVolume solid_volume(const TriMesh& closed, Dims dims, const Placement& place
       for (const std::uint32_t t : lists[o]) {
         const auto& tri = closed.triangles[t];
         const glm::dvec3 &a = g[tri[0]], &b = g[tri[1]], &c = g[tri[2]];
-        const glm::dvec3 lo = glm::min(a, glm::min(b, c)) - band, hi = glm::max(a, glm::max(b, c)) + band;
-        const glm::ivec3 i0 = glm::max(v0, glm::ivec3(glm::ceil(lo)));
-        const glm::ivec3 i1 = glm::min(v1, glm::ivec3(glm::floor(hi)));
+        glm::ivec3 i0, i1;
+        box_in(a, b, c, v0, v1, i0, i1);
         for (int k = i0.z; k <= i1.z; ++k)
           for (int j = i0.y; j <= i1.y; ++j)
             for (int i = i0.x; i <= i1.x; ++i) {

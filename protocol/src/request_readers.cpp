@@ -248,24 +248,24 @@ ClipGeometryCmd read_clip_geometry_cmd(ObjectReader& body) {
   return c;
 }
 
-MeshCmd read_mesh_fields(ObjectReader& body, std::string name) {
+MeshCmd read_mesh_fields(ObjectReader& body, std::string name, const std::string& path) {
   MeshCmd c;
   c.name = std::move(name);
   const bool ok = !c.name.empty() && c.name.size() <= 64 && std::all_of(c.name.begin(), c.name.end(), [](char ch) {
     return (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '_' || ch == '-';
   });
-  if (!ok) refuse("mesh.name", "must match [A-Za-z0-9_-]{1,64}");
-  c.enabled = read_enabled(body, "mesh");
-  if (body.has("color")) c.color = read_color(body, "mesh");
+  if (!ok) refuse(path == "mesh" ? "mesh.name" : path, "a mesh's name must match [A-Za-z0-9_-]{1,64}");
+  c.enabled = read_enabled(body, path);
+  if (body.has("color")) c.color = read_color(body, path);
   if (body.has("opacity")) c.opacity = body.number("opacity", 0.0, 1.0, false);
-  if (c.opacity && !(*c.opacity > 0.0)) refuse("mesh.opacity", "must be in (0, 1]");
+  if (c.opacity && !(*c.opacity > 0.0)) refuse(path + ".opacity", "must be in (0, 1]");
   return c;
 }
 
 MeshCmd read_mesh_cmd(ObjectReader& body) {
   if (!body.has("name")) refuse("mesh.name", "missing");
   std::string name = body.string("name");
-  return read_mesh_fields(body, std::move(name));
+  return read_mesh_fields(body, std::move(name), "mesh");
 }
 
 TimeGeometryCmd read_time_geometry_cmd(ObjectReader& body) {

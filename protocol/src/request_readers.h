@@ -29,8 +29,9 @@ SurfaceCmd read_surface_cmd(ObjectReader& body);
 ClipGeometryCmd read_clip_geometry_cmd(ObjectReader& body);
 TimeGeometryCmd read_time_geometry_cmd(ObjectReader& body);
 MeshCmd read_mesh_cmd(ObjectReader& body);
-/// A mesh message's fields but its name, which `name` gives (a view file's "meshes" keys).
-MeshCmd read_mesh_fields(ObjectReader& body, std::string name);
+/// A mesh message's fields but its name, which `name` gives (a view file's "meshes" keys);
+/// refusals name `path` ("mesh", "view.meshes.NAME").
+MeshCmd read_mesh_fields(ObjectReader& body, std::string name, const std::string& path);
 AnimationCmd read_animation_cmd(ObjectReader& body);
 
 }  // namespace vlic::protocol::internal

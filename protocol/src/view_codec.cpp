@@ -33,7 +33,7 @@ void read_meshes(ObjectReader& body, ViewDoc& doc) {
     const std::string path = "view.meshes." + name.substr(0, 64);
     if (!value.is_object()) refuse(path, "not an object");
     ObjectReader mesh(value, path, body.limits());
-    doc.meshes.push_back(read_mesh_fields(mesh, name));
+    doc.meshes.push_back(read_mesh_fields(mesh, name, path));
     mesh.no_other_fields();
   }
   for (const auto& [name, value] : all.items()) body.skip(name.c_str());

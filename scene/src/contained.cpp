@@ -42,8 +42,9 @@ struct FdCloser {
 // The child's side: limits, `work`, its output into descriptor 4 and any error into 3;
 // never returns.
 [[noreturn]] void child_main(int report_pipe, int out_fd, pid_t parent, std::uintmax_t mapped, std::uintmax_t budget,
-                             std::chrono::milliseconds deadline, const std::filesystem::path& file,
-                             const ReaderNames& names, const std::function<std::string()>& work) {
+                             std::chrono::milliseconds deadline, std::uintmax_t max_output,
+                             const std::filesystem::path& file, const ReaderNames& names,
+                             const std::function<std::string()>& work) {
   // It holds none of the parent's descriptors (a client socket, the listening one) and
   // dies with the parent.
   const int report = ::fcntl(report_pipe, F_DUPFD, 10), output = ::fcntl(out_fd, F_DUPFD, 10);
@@ -63,10 +64,21 @@ struct FdCloser {
   ::setrlimit(RLIMIT_CPU, &cpu_limit);
   const rlimit core{0, 0};
   ::setrlimit(RLIMIT_CORE, &core);
+  if (max_output != UINTMAX_MAX) {
+    // The output memfd is memory: no more of it than the caller reads.
+    const rlimit fsize{static_cast<rlim_t>(max_output), static_cast<rlim_t>(max_output)};
+    ::setrlimit(RLIMIT_FSIZE, &fsize);
+    ::signal(SIGXFSZ, SIG_IGN);  // a write beyond it fails (EFBIG) rather than killing the child
+  }
   std::string msg;
   int code = 0;
   try {
     const std::string out = work();
+    if (out.size() > max_output) {
+      throw SceneError(file.string() + ": " + names.corrupt + ": " + names.reader + " made " +
+                       std::to_string(out.size()) + " bytes of output, more than the limit of " +
+                       std::to_string(max_output));
+    }
     for (std::size_t put = 0; put < out.size();) {
       const ssize_t n = ::write(output_fd, out.data() + put, out.size() - put);
       if (n < 0 && errno == EINTR) continue;
@@ -104,7 +116,7 @@ std::string read_all(const std::filesystem::path& file, std::uintmax_t max_bytes
 }
 
 std::string run_contained(const std::filesystem::path& file, std::size_t input_bytes, const ReaderNames& names,
-                          const std::function<std::string()>& work) {
+                          const std::function<std::string()>& work, std::uintmax_t max_output_bytes) {
   int pipefd[2];
   if (::pipe2(pipefd, O_CLOEXEC) != 0) throw SceneError(file.string() + ": cannot check: pipe failed");
   const int out_fd = ::memfd_create("vlic-contained", MFD_CLOEXEC);
@@ -127,7 +139,7 @@ std::string run_contained(const std::filesystem::path& file, std::size_t input_b
     ::close(pipefd[1]);
     throw SceneError(file.string() + ": cannot check: fork failed: " + std::strerror(errno));
   }
-  if (pid == 0) child_main(pipefd[1], out_fd, parent, mapped, budget, deadline_ms, file, names, work);
+  if (pid == 0) child_main(pipefd[1], out_fd, parent, mapped, budget, deadline_ms, max_output_bytes, file, names, work);
   ::close(pipefd[1]);
   const auto deadline = std::chrono::steady_clock::now() + deadline_ms;
   std::string msg;
@@ -181,6 +193,10 @@ std::string run_contained(const std::filesystem::path& file, std::size_t input_b
   }
   struct stat st {};
   if (::fstat(out_fd, &st) != 0) throw SceneError(file.string() + ": cannot check: fstat failed");
+  if (static_cast<std::uintmax_t>(st.st_size) > max_output_bytes) {
+    throw SceneError(file.string() + ": " + names.corrupt + ": " + names.reader + "'s output is over its limit of " +
+                     std::to_string(max_output_bytes) + " bytes");
+  }
   std::string out(static_cast<std::size_t>(st.st_size), '\0');
   for (std::size_t got = 0; got < out.size();) {
     const ssize_t n = ::pread(out_fd, out.data() + got, out.size() - got, static_cast<off_t>(got));

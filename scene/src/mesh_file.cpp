@@ -43,8 +43,10 @@ std::string lower_extension(const std::filesystem::path& file) {
 void check_header(const std::string& bytes, const std::string& ext, const std::string& name, long max_triangles) {
   const auto size = static_cast<unsigned long long>(bytes.size());
   if (ext == "stl") {
-    // ASCII STL starts with "solid" (a binary one may too: then its count decides).
-    const bool ascii_start = bytes.compare(0, 5, "solid") == 0;
+    // ASCII STL starts with "solid" (a binary one may too: then its count decides); after
+    // white space it is not a binary one's header either, and Assimp is left to refuse it.
+    const std::size_t first = bytes.find_first_not_of(" \t\r\n");
+    const bool ascii_start = first != std::string::npos && bytes.compare(first, 5, "solid") == 0;
     if (size < 84) {
       if (ascii_start) return;
       throw SceneError(name + ": truncated STL file (" + std::to_string(size) +
@@ -153,8 +155,12 @@ flow::TriMesh read_mesh_file(const std::filesystem::path& file, std::uintmax_t m
   const std::string bytes = internal::read_all(file, max_bytes);
   if (bytes.empty()) throw SceneError(name + ": empty file");
   check_header(bytes, ext, name, max_triangles);
-  const std::string flat = internal::run_contained(file, bytes.size(), {"the mesh reader", "corrupt mesh file"},
-                                                   [&] { return import_flat(bytes, ext, name, max_triangles); });
+  // The child's output: two counts, at most three vertices and one triangle of 12 bytes per
+  // triangle of the limit.
+  const std::uintmax_t max_output = 16 + 48 * static_cast<std::uintmax_t>(std::max(max_triangles, 0L));
+  const std::string flat = internal::run_contained(
+      file, bytes.size(), {"the mesh reader", "corrupt mesh file"},
+      [&] { return import_flat(bytes, ext, name, max_triangles); }, max_output);
   // The child's arrays, trusted no more than the file.
   const auto bad = [&name](const std::string& what) {
     return SceneError(name + ": corrupt mesh reader output: " + what);
@@ -243,9 +249,11 @@ SceneMesh load_scene_mesh(const MeshDesc& desc, const std::string& where) {
     out.lo = glm::min(out.lo, p);
     out.hi = glm::max(out.hi, p);
   }
+  // Drawn in float: every coordinate within float's range, with room for the products of
+  // normals and depth ranges.
   for (int a = 0; a < 3; ++a) {
-    if (!std::isfinite(out.lo[a]) || !std::isfinite(out.hi[a])) {
-      throw SceneError(where + ": " + desc.file.string() + ": not finite once scaled and placed");
+    if (!(std::abs(out.lo[a]) <= 1e30 && std::abs(out.hi[a]) <= 1e30)) {
+      throw SceneError(where + ": " + desc.file.string() + ": beyond 1e30 world units once scaled and placed");
     }
   }
   out.watertight = flow::check_watertight(mesh);
@@ -273,7 +281,7 @@ SceneMesh load_scene_mesh(const MeshDesc& desc, const std::string& where) {
     const float len = glm::length(n);
     n = len > 0.0f ? n / len : glm::vec3(0.0f, 0.0f, 1.0f);
   }
-  if (out.watertight.watertight) out.solid = std::move(mesh);
+  if (desc.clip) out.solid = std::move(mesh);  // only a clip solid needs its double copy
   return out;
 }
 

@@ -134,11 +134,23 @@ TEST(MeshFile, BadFilesGetClearErrors) {
             "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
             "property float z\nelement face 3000000000\nproperty list uchar int vertex_indices\nend_header\n"));
   EXPECT_NE(ply_absurd.find("truncated PLY file"), std::string::npos) << ply_absurd;
-  // What the importer refuses, in the child.
-  const std::string garbage = error_of(write("noise.ply", "ply\nformat ascii 1.0\nelement vertex x\nend_header\n"));
-  EXPECT_NE(garbage.find("noise.ply"), std::string::npos);
-  EXPECT_FALSE(garbage.empty());
-  const std::string junk = error_of(write("junk.obj", std::string("\x01\x02\x03 not a mesh \xff\xfe", 20)));
+  // A header this process cannot read.
+  const std::string header = error_of(write("noise.ply", "ply\nformat ascii 1.0\nelement vertex x\nend_header\n"));
+  EXPECT_NE(header.find("noise.ply: PLY header: unreadable element line"), std::string::npos) << header;
+  // What the importer refuses, in the child: a body that is not numbers.
+  const std::string body =
+      error_of(write("body.ply",
+                     "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                     "element face 1\nproperty list uchar int vertex_indices\nend_header\nzz yy\n"));
+  EXPECT_NE(body.find("body.ply: not a readable mesh file: "), std::string::npos) << body;
+  // An ASCII STL after white space is not taken for a binary one's header (Assimp refuses
+  // it: it wants "solid" first).
+  const std::string spaced = error_of(write("spaced.stl",
+                                            "  \n solid t\nfacet normal 0 0 1\nouter loop\n"
+                                            "vertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\n"
+                                            "endsolid t\n"));
+  EXPECT_NE(spaced.find("spaced.stl: not a readable mesh file"), std::string::npos) << spaced;
+  const std::string junk = error_of(write("junk.obj", std::string("\x01\x02\x03 not a mesh \xff\xfe")));
   EXPECT_NE(junk.find("junk.obj"), std::string::npos);
   EXPECT_FALSE(junk.empty());
   // A vertex that is not finite.
@@ -183,6 +195,16 @@ TEST(MeshFile, ClipSolidsMustBeClosedAndAreTurnedOutward) {
   EXPECT_EQ(open.triangles(), 10);
   EXPECT_EQ(open.lo, glm::dvec3(1.0, 0.0, 0.0));
   EXPECT_EQ(open.hi, glm::dvec3(3.0, 2.0, 2.0));
+  // Drawn in float: a placement beyond 1e30 is refused.
+  scene::MeshDesc huge = d;
+  huge.scale = 1e39;
+  try {
+    (void)scene::load_scene_mesh(huge, "meshes[0]");
+    ADD_FAILURE() << "a mesh beyond float's range was accepted";
+  } catch (const scene::SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("beyond 1e30 world units once scaled and placed"), std::string::npos)
+        << e.what();
+  }
   // A clip solid may not.
   d.clip = true;
   try {

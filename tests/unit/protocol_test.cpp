@@ -289,7 +289,7 @@ TEST(Codec, ViewMessagesAreValidatedWithPaths) {
   bad(R"("type":"clip_geometry","mesh":"ring","join":"box")", "clip_geometry.join: not with \"mesh\"");
   bad(R"("type":"clip_geometry","mesh":"")", "clip_geometry.mesh: must be a mesh's name");
   bad(R"("type":"mesh")", "mesh.name: missing");
-  bad(R"("type":"mesh","name":"../x")", "mesh.name: must match");
+  bad(R"("type":"mesh","name":"../x")", "mesh.name: a mesh's name must match");
   bad(R"("type":"mesh","name":"ring","opacity":0)", "mesh.opacity: must be in (0, 1]");
   bad(R"("type":"mesh","name":"ring","opacity":2)", "mesh.opacity: out of range");
   bad(R"("type":"mesh","name":"ring","color":[0,0,9])", "mesh.color[2]: not in [0, 1]");
@@ -418,7 +418,9 @@ TEST(ViewFile, CarriesMeshesByName) {
   e = std::get<DecodeError>(decode_view(R"({"meshes":{"ring":3}})"));
   EXPECT_EQ(e.message, "view.meshes.ring: not an object");
   e = std::get<DecodeError>(decode_view(R"({"meshes":{"a/b":{}}})"));
-  EXPECT_EQ(e.message, "mesh.name: must match [A-Za-z0-9_-]{1,64}");
+  EXPECT_EQ(e.message, "view.meshes.a/b: a mesh's name must match [A-Za-z0-9_-]{1,64}");
+  e = std::get<DecodeError>(decode_view(R"({"meshes":{"ring":{"opacity":0}}})"));
+  EXPECT_EQ(e.message, "view.meshes.ring.opacity: must be in (0, 1]");
   std::string nine = "{";
   for (int i = 0; i < 9; ++i) nine += std::string(i ? "," : "") + "\"m" + std::to_string(i) + "\":{}";
   e = std::get<DecodeError>(decode_view(R"({"meshes":)" + nine + "}}"));

@@ -1003,3 +1003,48 @@ TEST(Origin, ThePagePolicyAllowsOnlyItsOwnOriginAndWebSocket) {
   // Without a usable Host only 'self'.
   EXPECT_NE(content_security_policy("").find("connect-src 'self';"), std::string::npos);
 }
+
+TEST(Session, MeshesStartAsTheSceneShowsThemAndClipByTheirSolid) {
+  Harness h;
+  auto scene = std::const_pointer_cast<LoadedScene>(h.ctx.first_scene);
+  scene->info.meshes = {{"casing", 12, false, false, true, {0.8, 0.75, 0.7}, {}, {}},
+                        {"ring", 48, true, true, false, {0.9, 0.5, 0.2}, {}, {}}};
+  h.session = std::make_unique<Session>(7, h.ctx, h.port);  // a session of the scene with meshes
+  h.hello();
+  pr::RenderCmd r{64, 32, pr::ImageFormat::kPng, 90};
+  h.session->on_text(msg(r, 2));
+  ASSERT_TRUE(h.backend.render_next());
+  ASSERT_EQ(h.backend.last_job.meshes.size(), 1u);  // the casing only: the ring is hidden at first
+  EXPECT_EQ(h.backend.last_job.meshes[0].mesh, 0);
+  // Shown translucent, the casing hidden; then a texture clip by the ring's solid.
+  h.session->on_text(msg(pr::MeshCmd{"ring", true, std::nullopt, 0.5}, 3));
+  h.session->on_text(msg(pr::MeshCmd{"casing", false, std::nullopt, std::nullopt}, 4));
+  pr::ClipGeometryCmd c;
+  c.mesh = "ring";
+  h.session->on_text(msg(c, 5));
+  h.session->on_text(msg(r, 6));
+  ASSERT_TRUE(h.backend.render_next());
+  const frame::RenderJob j = h.backend.last_job;
+  ASSERT_EQ(j.meshes.size(), 1u);
+  EXPECT_EQ(j.meshes[0], (frame::MeshDraw{1, {0.9f, 0.5f, 0.2f}, 0.5f}));
+  ASSERT_TRUE(j.view.geometry_clip.has_value());
+  EXPECT_EQ(j.view.geometry_clip->solid, 0);
+  EXPECT_FALSE(j.clip_scene_mesh.has_value());
+  // Refused, each keeping the session's state: the stencil beside the translucent ring, a
+  // mesh the scene lacks, context geometry as a clip solid.
+  c.method = pr::ClipMethod::kStencil;
+  h.session->on_text(msg(c, 7));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  EXPECT_NE(h.port.reply_body<pr::ErrorReply>(h.port.sent.size() - 1)->message.find("translucent meshes"),
+            std::string::npos);
+  h.session->on_text(msg(pr::MeshCmd{"hub", true, std::nullopt, std::nullopt}, 8));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  c.method = pr::ClipMethod::kTexture;
+  c.mesh = "casing";
+  h.session->on_text(msg(c, 9));
+  EXPECT_EQ(h.port.error_code(h.port.sent.size() - 1), pr::code::kBadView);
+  h.session->on_text(msg(r, 10));
+  ASSERT_TRUE(h.backend.render_next());
+  EXPECT_EQ(h.backend.last_job.view.geometry_clip->solid, 0);
+  EXPECT_EQ(h.backend.last_job.meshes, j.meshes);
+}

@@ -125,3 +125,22 @@ TEST(Solid, RefusesABadBandAndWhatVoxelizeClosedRefuses) {
   EXPECT_THROW((void)solid_volume(bad, {8, 8, 8}, kGrid), std::invalid_argument);
   EXPECT_THROW((void)solid_volume(m, {0, 8, 8}, kGrid), std::invalid_argument);
 }
+
+TEST(Solid, AMeshBeyondTheWorkBoundsIsRefusedBeforeTheDistances) {
+  // 5000 copies of one triangle across the whole grid: each reaches hundreds of bricks,
+  // every voxel of each (about 4e5 distances a copy).
+  TriMesh m;
+  m.positions = {{-1, -1, 130}, {130, -1, -1}, {-1, 130, -1}};
+  for (int i = 0; i < 5000; ++i) m.triangles.push_back({0, 1, 2});
+  try {
+    (void)solid_volume(m, {128, 128, 128}, kGrid);
+    ADD_FAILURE() << "the work bound did not hold";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("voxel distances on this grid"), std::string::npos) << e.what();
+  }
+  // Vertices far beyond the grid (1e30 voxels): no overflow, nothing within the band.
+  TriMesh far = sphere({4, 4, 4}, 2, 1);
+  for (auto& p : far.positions) p += glm::dvec3(1e30);
+  const ByteVolume v = solid_volume(far, {8, 8, 8}, kGrid);
+  EXPECT_EQ(std::count(v.values().begin(), v.values().end(), std::uint8_t{0}), 512);
+}

@@ -77,7 +77,7 @@ struct ViewDoc {
   std::optional<AnimationCmd> animation;
   std::optional<TimeGeometryCmd> time_geometry;
   // "meshes": {"NAME": {mesh message fields but the name}, ...}: at most kMaxMeshes, in
-  // the file's order.
+  // the order of their names (the JSON object is read sorted).
   std::vector<MeshCmd> meshes;
   friend bool operator==(const ViewDoc&, const ViewDoc&) = default;
 };

@@ -185,7 +185,8 @@ struct ClipGeometryCmd {
 /// A mesh file of the scene (SceneInfo::meshes) shown as context geometry with the volume
 /// (paper §8: the wheel casing), lit, composited by depth, cut by the clip planes like the
 /// surface. A session starts with each mesh as the scene shows it (MeshInfo::show,
-/// color); absent fields keep the session's. `opacity` below 1 makes it translucent.
+/// color); absent `color` and `opacity` keep the session's. `opacity` below 1 makes it
+/// translucent. `enabled` is true unless given: a mesh message shows the mesh, and
 /// `enabled: false` hides it.
 inline constexpr int kMaxMeshes = 8;
 struct MeshCmd {

@@ -42,7 +42,7 @@ inline constexpr long kMaxMeshTriangles = 2'000'000;
 struct SceneMesh {
   std::string name;
   TriangleMesh draw;                  // world units, area-weighted vertex normals
-  flow::TriMesh solid;                // world units, outward; empty unless closed
+  flow::TriMesh solid;                // world units, outward; empty unless a clip solid
   flow::WatertightReport watertight;  // of the welded mesh
   long degenerate = 0;                // triangles dropped by the weld
   bool clip = false;                  // MeshDesc::clip: closed (checked)
@@ -59,8 +59,8 @@ struct SceneMesh {
 /// Reads `desc.file` (read_mesh_file) and places it: p * scale + translate. A closed mesh
 /// is turned outward (its triangles' order reversed where it encloses a negative volume).
 /// Throws SceneError naming the scene's "meshes[i]" entry `where`: a file error, a mesh
-/// that `clip` asks to be closed and is not (what is open), or one whose placed box is
-/// not finite.
+/// that `clip` asks to be closed and is not (what is open), or one whose placed box
+/// reaches beyond 1e30 world units (it is drawn in float).
 [[nodiscard]] SceneMesh load_scene_mesh(const MeshDesc& desc, const std::string& where);
 
 }  // namespace vlic::scene
