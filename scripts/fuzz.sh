@@ -143,8 +143,8 @@ fuzz_one() {
   if [ -n "$runs" ]; then args+=(-runs=$(((runs + workers - 1) / workers))); fi
   local asan_options="${ASAN_OPTIONS:-}" start rc=0 pids=() w log p wrc elapsed execs rss units artifacts crashes rate
   local names
-  if [ "$t" = fuzz_vdb ]; then
-    # OpenVDB's errors happen in read_vdb_file's child, where they are contained: libFuzzer
+  if [ "$t" = fuzz_vdb ] || [ "$t" = fuzz_mesh ]; then
+    # OpenVDB's (and Assimp's) errors happen in the reader's child, where they are contained: libFuzzer
     # must not take the child's huge malloc for this process's (its malloc limit is the
     # RSS limit otherwise), and each contained report is not worth a symbolizer run.
     # A hung child is the reader's own deadline's to end (60 s and 1 s per 20 MB): only a

@@ -25,6 +25,8 @@ vlic_fuzz(fuzz_manifest vlic::scene nlohmann_json::nlohmann_json)
 
 # An OpenVDB file, read through the child-process check (the internal header too).
 vlic_fuzz(fuzz_vdb vlic::scene OpenVDB::openvdb)
+# A mesh file (OBJ, PLY, STL), read through the contained Assimp import.
+vlic_fuzz(fuzz_mesh vlic::scene)
 
 # Every target for 30 s, two at once (one a core of CI's two), on the binaries built here
 # (--prebuilt); it runs alone under ctest -j, as the fuzzing keeps both cores busy. Leak
