@@ -7,6 +7,7 @@
 // the arrow plot's length animation, and time surfaces drawn as geometry. Writes a
 // Markdown section to stdout (bench/run.sh puts it into docs/performance.md).
 #include "timing.h"
+#include "vlic/flow/solid.h"
 #include "vlic/flow/subset.h"
 #include "vlic/flow/time_surface.h"
 #include "vlic/frame/aux_volume.h"
@@ -16,6 +17,7 @@
 #include "vlic/renderer/transfer_function.h"
 #include "vlic/scene/bundle.h"
 #include "vlic/scene/field_source.h"
+#include "vlic/scene/mesh_file.h"
 #include "vlic/scene/time_volume.h"
 
 #include <CLI/CLI.hpp>
@@ -288,6 +290,97 @@ std::string triangle_section(renderer::VolumeRenderer& r, const scene::TimeData&
   return out;
 }
 
+// A clip solid from a mesh file (the example ring, scenes/meshes/ring.stl) on a copy of
+// `b`'s plain volume: what loading it costs (the contained read, the solid volume, its upload), then
+// texture clipping by its solid and stencil clipping by its mesh, inside and outside, by
+// slicing, and texture clipping by ray casting, each beside its unclipped method,
+// interleaved frame by frame on the orbit of the table above. Returns the section.
+std::string solid_section(renderer::VolumeRenderer& r, const scene::Bundle& b, const renderer::ViewState& base,
+                          const glm::dvec3& centre, double dist, int frames, const char* label,
+                          const std::string& ring) {
+  using clock = clock_type;
+  auto ms_since = [](clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(clock::now() - t0).count();
+  };
+  scene::MeshDesc desc;
+  desc.name = "ring";
+  desc.file = ring;
+  desc.clip = true;
+  std::vector<double> load_ms, solid_ms;
+  scene::SceneMesh m;
+  flow::ByteVolume solid;
+  for (int k = 0; k < 3; ++k) {
+    auto t0 = clock::now();
+    m = scene::load_scene_mesh(desc, "meshes[0]");
+    load_ms.push_back(ms_since(t0));
+    t0 = clock::now();
+    solid = flow::solid_volume(m.solid, b.lic8.dims(), b.placement);
+    solid_ms.push_back(ms_since(t0));
+  }
+  renderer::GpuVolume plain = r.upload(b.lic8, b.placement);  // its own copy, which takes the solid
+  auto t0 = clock::now();
+  r.upload_solid(plain, solid, 0);
+  const double upload_ms = ms_since(t0);
+  const renderer::GpuMesh mesh = frame::upload_clip_volume(r, m.solid);
+  std::size_t inside = 0;
+  for (const std::uint8_t v : solid.values()) inside += v >= 128;
+  const double kept = static_cast<double>(inside) / static_cast<double>(solid.values().size());
+  using M = renderer::ViewState::GeometryClipMethod;
+  auto clipped = [](renderer::ViewState v, M method, bool keep_inside) {
+    v.geometry_clip = renderer::ViewState::GeometryClip{method, keep_inside, 0.0, 0.0, 0};
+    return v;
+  };
+  // Per frame: slicing unclipped, texture in and out, stencil in and out; ray casting
+  // unclipped, texture in and out.
+  std::vector<std::vector<double>> ms(8);
+  for (int f = -2; f < frames; ++f) {
+    renderer::ViewState v = base;
+    const double a = 0.6 + 0.05 * f;
+    v.camera.eye = centre + dist * glm::dvec3(std::cos(a) * 0.8, 0.45, std::sin(a) * 0.8);
+    renderer::ViewState rays = v;
+    rays.method = renderer::RenderMethod::kRayCasting;
+    const double row[] = {time_frame(r, plain, v, nullptr),
+                          time_frame(r, plain, clipped(v, M::kTexture, true), nullptr),
+                          time_frame(r, plain, clipped(v, M::kTexture, false), nullptr),
+                          time_frame(r, plain, clipped(v, M::kStencil, true), &mesh),
+                          time_frame(r, plain, clipped(v, M::kStencil, false), &mesh),
+                          time_frame(r, plain, rays, nullptr),
+                          time_frame(r, plain, clipped(rays, M::kTexture, true), nullptr),
+                          time_frame(r, plain, clipped(rays, M::kTexture, false), nullptr)};
+    if (f >= 0)
+      for (std::size_t k = 0; k < 8; ++k) ms[k].push_back(row[k]);
+  }
+  auto fps = [&](int k) { return 1000.0 / bench::median(ms[static_cast<std::size_t>(k)]); };
+  std::string out;
+  char line[1400];
+  std::snprintf(line, sizeof line,
+                "### Clip solids from mesh files\n\n%s, 640×400, one slice or sample per voxel, clipped by the "
+                "example ring (`scenes/meshes/ring.stl`, %ld triangles, closed; %.2f%% of the voxels inside): texture "
+                "clipping tests the ring's solid (a signed-distance volume on the LIC's grid, one byte a voxel), "
+                "stencil clipping draws its triangles per slab of slices. Loading it, medians of 3: the contained "
+                "read, weld and closed-mesh check %.1f ms; its solid on the %d×%d×%d grid %.1f ms; the solid's "
+                "upload %.1f ms (once). Frames per second from the median of %d frames per variant, interleaved "
+                "frame by frame on the orbit above, in one run (%s, Mesa llvmpipe).\n\n",
+                label, m.triangles(), 100.0 * kept, bench::median(load_ms), b.lic8.dims().x, b.lic8.dims().y,
+                b.lic8.dims().z, bench::median(solid_ms), upload_ms, frames, bench::cpu_model().c_str());
+  out += line;
+  out += "| method | clip | inside: fps | × unclipped | outside: fps | × unclipped |\n|---|---|---:|---:|---:|---:|\n";
+  std::snprintf(line, sizeof line, "| slicing | none | %.1f | 1.00 | | |\n", fps(0));
+  out += line;
+  std::snprintf(line, sizeof line, "| slicing | texture (solid) | %.1f | %.2f | %.1f | %.2f |\n", fps(1),
+                fps(1) / fps(0), fps(2), fps(2) / fps(0));
+  out += line;
+  std::snprintf(line, sizeof line, "| slicing | stencil (mesh) | %.1f | %.2f | %.1f | %.2f |\n", fps(3),
+                fps(3) / fps(0), fps(4), fps(4) / fps(0));
+  out += line;
+  std::snprintf(line, sizeof line, "| ray casting | none | %.1f | 1.00 | | |\n", fps(5));
+  out += line;
+  std::snprintf(line, sizeof line, "| ray casting | texture (solid) | %.1f | %.2f | %.1f | %.2f |\n", fps(6),
+                fps(6) / fps(5), fps(7), fps(7) / fps(5));
+  out += line;
+  return out;
+}
+
 // Time surfaces shown as geometry (paper Figs. 5 and 8) on `b`'s plain volume: every second
 // surface and the closed volume of the clip rows, opaque and at opacity 1/2, by both
 // methods, each beside the same method without geometry, interleaved frame by frame on the
@@ -377,6 +470,8 @@ int main(int argc, char** argv) {
   app.add_option("--cache", cache)->capture_default_str();
   app.add_option("--frames", frames, "frames per variant (interleaved)")->capture_default_str();
   app.add_flag("--quick", quick, "the 128^3 rows only");
+  std::string ring = "scenes/meshes/ring.stl";
+  app.add_option("--ring", ring, "the example mesh of the clip-solid rows")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
   // The cavity: a rectangle seed on a spoke of the primary vortex, where the flow crosses it
@@ -429,6 +524,7 @@ int main(int argc, char** argv) {
   std::string arrows;               // the arrow animation's section, on the first data set
   std::string triangles;            // the triangle axis's section, on the first data set
   std::string geometry;             // time surfaces as geometry, on the first data set
+  std::string solids;               // clip solids from a mesh file, on the first data set
   for (std::size_t si = 0; si < sets.size(); ++si) {
     if (quick && si > 0) break;
     const DataSet& ds = sets[si];
@@ -573,6 +669,7 @@ int main(int argc, char** argv) {
     notes.push_back(note);
     if (si == 0) arrows = arrow_section(r, desc, b, plain, base, centre, dist, frames, ds.label);
     if (si == 0) geometry = geometry_section(r, b, cv.mesh, plain, base, centre, dist, frames, ds.label);
+    if (si == 0) solids = solid_section(r, b, base, centre, dist, frames, ds.label, ring);
     if (si == 0)
       triangles = triangle_section(r, t, b.placement, plain, vol, base, centre, dist, glm::length(size), first, width,
                                    kept_frac, frames, ds.label);
@@ -591,6 +688,6 @@ int main(int argc, char** argv) {
   std::printf(
       "\nAims (issue 6): colour-animated 128³ ≥ 0.9× the unclipped slicer; stencil keeping the inside ≥ 1× "
       "on every row, the outside ≥ 0.6×; texture clipping ≥ 0.75×.\n");
-  std::printf("\n%s\n%s\n%s", triangles.c_str(), arrows.c_str(), geometry.c_str());
+  std::printf("\n%s\n%s\n%s\n%s", triangles.c_str(), solids.c_str(), arrows.c_str(), geometry.c_str());
   return 0;
 }
