@@ -820,7 +820,9 @@ std::string fuzz_section(const std::vector<std::string>& summary_files) {
         "UndefinedBehaviorSanitizer, seeds in `tests/fuzz/corpus`): `fuzz_request`, `fuzz_reply` and `fuzz_frame` "
         "decode, encode and decode again to an equal value; `fuzz_view` decodes view documents; `fuzz_scene` and "
         "`fuzz_manifest` may throw only SceneError; `fuzz_vdb` reads VDB files through the contained reader of "
-        "section 6, and a crash of its checking child is contained, not a crash (this process must never crash). "
+        "section 6, and a crash of its checking child is contained, not a crash (this process must never crash); "
+        "`fuzz_mesh` reads OBJ, PLY and STL files through the contained mesh reader the same way, and checks what it "
+        "returns (finite vertices, indices in range, no degenerate triangle). "
         "A crash, leak, timeout or out-of-memory input of the fuzzing process counts as a crash. CI runs every "
         "target for 30 s, two at once (`fuzz_smoke`, label `fuzz`), on the targets built at -O0 in the sanitizer "
         "build of `scripts/sanitize.sh`; the figures below are from `scripts/fuzz.sh`'s own -O1 tree, and longer "
@@ -1083,6 +1085,14 @@ int main(int argc, char** argv) {
       {"faults", "corrupt VDB files", "truncated, garbage and reader-overflowing files (found by `fuzz_vdb`)",
        "a SceneError, never a crash of the server; the parsing is contained in a child",
        "`VdbContainment.*` (`unit_scene`)", vdb_fig},
+      {"faults", "bad mesh files",
+       "truncated and absurd-count STL and PLY headers, garbage, NaN vertices, open and non-manifold clip solids, a "
+       "scene whose mesh is truncated",
+       "a SceneError naming the file and what is wrong, before any import where a header's count is at fault; the "
+       "import contained in a child; the scene does not load and the server serves the next request",
+       "`MeshFile.*` (`unit_scene`), `ServerFixture.CliShowsAndClipsByTheScenesMeshAndBadMeshFilesAreRefused` "
+       "(`integration_server`)",
+       "—"},
       {"faults", "EGL failures", "no usable EGL (`__EGL_VENDOR_LIBRARY_FILENAMES` naming nothing)",
        "says why (EGL) and exits 1: no signal, no core, never \"listening\"",
        "`FaultTest.NoEglIsAClearErrorAndExitOne`" + rel, "—"},
@@ -1090,7 +1100,7 @@ int main(int argc, char** argv) {
        "that frame fails alone (`render_failed`, \"out of memory\"); the session and others render",
        "`MemoryTest.AFrameTooLargeForTheMemoryLimitFailsAlone`" + rel, "—"},
       {"faults", "hostile input at large",
-       "libFuzzer on the request, reply, frame, view, manifest, scene and VDB readers",
+       "libFuzzer on the request, reply, frame, view, manifest, scene, VDB and mesh readers",
        "no crash, leak, timeout or out-of-memory input", "`fuzz_smoke` (label `fuzz`)", fuzz_fig},
   };
   for (const Row& row : rows) {
