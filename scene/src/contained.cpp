@@ -116,7 +116,8 @@ std::string read_all(const std::filesystem::path& file, std::uintmax_t max_bytes
 }
 
 std::string run_contained(const std::filesystem::path& file, std::size_t input_bytes, const ReaderNames& names,
-                          const std::function<std::string()>& work, std::uintmax_t max_output_bytes) {
+                          const std::function<std::string()>& work, std::uintmax_t max_output_bytes,
+                          std::chrono::milliseconds deadline_given) {
   int pipefd[2];
   if (::pipe2(pipefd, O_CLOEXEC) != 0) throw SceneError(file.string() + ": cannot check: pipe failed");
   const int out_fd = ::memfd_create("vlic-contained", MFD_CLOEXEC);
@@ -131,7 +132,8 @@ std::string run_contained(const std::filesystem::path& file, std::size_t input_b
   // /proc the process's size is unknown and the child is left unlimited.
   const std::uintmax_t mapped = address_space_bytes();
   const std::uintmax_t budget = mapped + 16 * std::uintmax_t(input_bytes) + (std::uintmax_t{1} << 30);
-  const auto deadline_ms = std::chrono::milliseconds(60000 + input_bytes / 20000);
+  const auto deadline_ms =
+      deadline_given.count() > 0 ? deadline_given : std::chrono::milliseconds(60000 + input_bytes / 20000);
   const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) {

@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <sstream>
@@ -158,9 +159,13 @@ flow::TriMesh read_mesh_file(const std::filesystem::path& file, std::uintmax_t m
   // The child's output: two counts, at most three vertices and one triangle of 12 bytes per
   // triangle of the limit.
   const std::uintmax_t max_output = 16 + 48 * static_cast<std::uintmax_t>(std::max(max_triangles, 0L));
+  // Ten seconds and one per 4 MB (Assimp reads tens of MB a second): a file on which it
+  // loops (a PLY whose body starts inside "end_header"'s line, found by fuzz_mesh) costs a
+  // scene load that much, not the VDB reader's minute.
+  const auto deadline = std::chrono::milliseconds(10000 + bytes.size() / 4000);
   const std::string flat = internal::run_contained(
       file, bytes.size(), {"the mesh reader", "corrupt mesh file"},
-      [&] { return import_flat(bytes, ext, name, max_triangles); }, max_output);
+      [&] { return import_flat(bytes, ext, name, max_triangles); }, max_output, deadline);
   // The child's arrays, trusted no more than the file.
   const auto bad = [&name](const std::string& what) {
     return SceneError(name + ": corrupt mesh reader output: " + what);

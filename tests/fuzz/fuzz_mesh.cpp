@@ -7,6 +7,7 @@
 
 #include <pthread.h>
 #include <sanitizer/common_interface_defs.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -24,6 +25,10 @@ unsigned long g_contained_crashes = 0;  // children that died on an input (conta
 
 void in_child() {
   __sanitizer_set_death_callback(+[] { ::_exit(86); });
+  // A deadly signal in the child is the child's end (contained, seen by the parent as a
+  // signal), not a crash of this process: libFuzzer's handlers, inherited at the fork,
+  // would write the input as a crash artifact from inside the child.
+  for (const int sig : {SIGSEGV, SIGBUS, SIGABRT, SIGFPE, SIGILL}) ::signal(sig, SIG_DFL);
 }
 
 void report() {

@@ -181,6 +181,17 @@ TEST(MeshFile, BadFilesGetClearErrors) {
   }
 }
 
+TEST(MeshFile, ImporterCrashesAndLoopsStayInTheChild) {
+  // Two PLY files found by fuzz_mesh: one on which Debian's Assimp 5.2 aborts (an assert in
+  // its triangulation), one on which it loops. Both end the child, not this process: a
+  // crash at once, a loop at the mesh reader's deadline (10 s for a small file).
+  const std::string abort = error_of(VLIC_TEST_DATA_DIR "/assimp-ply-abort.ply");
+  EXPECT_NE(abort.find("corrupt mesh file: the mesh reader crashed on it (signal"), std::string::npos) << abort;
+  EXPECT_NE(abort.find("in a child process; nothing was loaded"), std::string::npos) << abort;
+  const std::string loop = error_of(VLIC_TEST_DATA_DIR "/assimp-ply-loop.ply");
+  EXPECT_NE(loop.find("the mesh reader did not finish in time"), std::string::npos) << loop;
+}
+
 TEST(MeshFile, ClipSolidsMustBeClosedAndAreTurnedOutward) {
   scene::MeshDesc d;
   d.name = "box";

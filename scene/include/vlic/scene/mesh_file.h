@@ -30,7 +30,8 @@ inline constexpr long kMaxMeshTriangles = 2'000'000;
 /// triangles, more than `max_triangles`, a vertex that is not finite.
 ///
 /// Contained: Assimp parses the file's bytes (read once) in a forked child under the
-/// limits of the VDB reader (docs/architecture.md), and is given no file system (an OBJ's
+/// memory limits of the VDB reader (docs/architecture.md) and a deadline of 10 s and 1 s
+/// per 4 MB, and is given no file system (an OBJ's
 /// "mtllib" opens nothing). The child sends back plain arrays, checked again here, so a
 /// crash or an overflow in the importer cannot reach this process.
 [[nodiscard]] flow::TriMesh read_mesh_file(const std::filesystem::path& file,

@@ -3,6 +3,7 @@
 // descriptors, killed with its parent. Included only by scene/ sources.
 #pragma once
 
+#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
@@ -21,14 +22,15 @@ struct ReaderNames {
 /// Runs `work` in a forked child and returns the bytes it returned, at most
 /// `max_output_bytes` (the child can write no more: its file-size limit). The child may grow by
 /// 16 times `input_bytes` and 1 GiB beyond what this process maps (none where
-/// /proc/self/statm cannot be read), runs at most a minute and a second per 20 MB of
-/// input, starts no thread of the parent's (TBB's locks may be held at the fork) and
+/// /proc/self/statm cannot be read), runs at most `deadline` (zero: a minute and a second
+/// per 20 MB of input), starts no thread of the parent's (TBB's locks may be held at the fork) and
 /// leaves without running any destructor. Throws SceneError naming `file`: the child's own
 /// error (a SceneError's message as it is), its end for lack of memory, a crash (signal),
 /// a non-zero exit, output beyond the limit or the deadline.
 [[nodiscard]] std::string run_contained(const std::filesystem::path& file, std::size_t input_bytes,
                                         const ReaderNames& names, const std::function<std::string()>& work,
-                                        std::uintmax_t max_output_bytes = UINTMAX_MAX);
+                                        std::uintmax_t max_output_bytes = UINTMAX_MAX,
+                                        std::chrono::milliseconds deadline = {});
 
 /// Reads a whole regular file of at most `max_bytes` (refused by size before reading).
 /// Throws SceneError naming the file.
