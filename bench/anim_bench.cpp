@@ -656,6 +656,16 @@ int main(int argc, char** argv) {
         spread.push_back(s);
       }
     }
+    // Both subset forms compared here (a bake for serving makes the scene's form only).
+    flow::SubsetAgreement agree;
+    {
+      const scene::FieldSource src = scene::load_field(desc, /*with_scalar=*/false);
+      const flow::ByteVolume lagrangian =
+          flow::lagrangian_subsets(t.surfaces, t.tau.dims(), b.placement, desc.time_surfaces->priority);
+      const flow::ByteVolume eulerian = flow::eulerian_subsets(t.tau, t.surfaces.dt, t.surfaces.steps());
+      agree = flow::compare_subsets(lagrangian, eulerian, t.tau, flow::sampled_velocity(src.field, src.placement),
+                                    t.surfaces.dt, b.placement);
+    }
     char note[512];
     std::snprintf(note, sizeof note,
                   "%s: bake %s in %.1f s; time surfaces: %ld triangles at the last step (%ld splits, %ld swaps, %ld "
@@ -665,7 +675,7 @@ int main(int argc, char** argv) {
                   ds.label, baked ? "baked" : "loaded from the cache", bake_s, t.surfaces.report.triangles,
                   t.surfaces.report.splits, t.surfaces.report.swaps, t.surfaces.report.left_domain,
                   t.surfaces.report.stalled, clip_ms, cv.triangles_before, cv.triangles_after, cv.error,
-                  cv.watertight.describe().c_str(), 100.0 * t.agreement.disagree_fraction(), t.agreement.voxels);
+                  cv.watertight.describe().c_str(), 100.0 * agree.disagree_fraction(), agree.voxels);
     notes.push_back(note);
     if (si == 0) arrows = arrow_section(r, desc, b, plain, base, centre, dist, frames, ds.label);
     if (si == 0) geometry = geometry_section(r, b, cv.mesh, plain, base, centre, dist, frames, ds.label);

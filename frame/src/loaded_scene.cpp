@@ -125,9 +125,9 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
     const auto& r = b.time->surfaces.report;
     spdlog::info(
         "scene {}: time surfaces: {} steps of dt {}, {} triangles at the last ({} splits, {} swaps, {} left "
-        "the box, {} stalled); subsets disagree {:.2f}% between Lagrangian and Eulerian",
+        "the box, {} stalled); {} subsets",
         desc.name, out->time.volumes, out->time.dt, r.triangles, r.splits, r.swaps, r.left_domain, r.stalled,
-        100.0 * b.time->agreement.disagree_fraction());
+        b.time->lagrangian ? "Lagrangian" : "Eulerian");
   }
   out->initial_camera = initial_camera(desc.view, scene_box(si));
   si.camera = camera_state(out->initial_camera);

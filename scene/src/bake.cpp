@@ -17,9 +17,9 @@ namespace vlic::scene {
 
 namespace {
 
-// Time surfaces, arrival time and subsets of the sampled field (paper §6). Both subset
-// forms are made so that the bundle can say how far they agree; the scene picks one.
-TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const std::string& name,
+// Time surfaces, arrival time and subsets of the sampled field (paper §6): the scene's
+// subset form, and with `compare` the other one too and how far the two agree.
+TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const std::string& name, bool compare,
                         const std::function<void(std::string_view, double)>& report, std::vector<StageTiming>& parts) {
   using clock = std::chrono::steady_clock;
   auto part = [&](const char* what, double done, auto&& fn) {
@@ -51,10 +51,14 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
     });
     flow::ByteVolume eulerian = flow::eulerian_subsets(t.tau, opt.dt, opt.steps);
     flow::ByteVolume lagrangian;
-    part("lagrangian_subsets", 0.9,
-         [&] { lagrangian = flow::lagrangian_subsets(t.surfaces, dims, placement, d.priority); });
-    part("compare_subsets", 1.0,
-         [&] { t.agreement = flow::compare_subsets(lagrangian, eulerian, t.tau, v, opt.dt, placement); });
+    if (d.lagrangian_subsets || compare) {
+      part("lagrangian_subsets", compare ? 0.9 : 1.0,
+           [&] { lagrangian = flow::lagrangian_subsets(t.surfaces, dims, placement, d.priority); });
+    }
+    if (compare) {
+      part("compare_subsets", 1.0,
+           [&] { t.agreement = flow::compare_subsets(lagrangian, eulerian, t.tau, v, opt.dt, placement); });
+    }
     t.subsets = d.lagrangian_subsets ? std::move(lagrangian) : std::move(eulerian);
     t.lagrangian = d.lagrangian_subsets;
   } catch (const std::invalid_argument& e) {
@@ -96,7 +100,7 @@ std::uint64_t available_memory_bytes() {
   return 0;
 }
 
-Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume* field_out) {
+Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume* field_out, const BakeOptions& opt) {
   using clock = std::chrono::steady_clock;
   Bundle b;
   b.scene_name = s.name;
@@ -162,7 +166,8 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume
     // The outer stage's time includes its parts, which are listed after it as
     // "time_surfaces.<part>".
     std::vector<StageTiming> parts;
-    timed("time_surfaces", [&] { b.time = bake_time_data(*s.time_surfaces, src, s.name, report, parts); });
+    timed("time_surfaces",
+          [&] { b.time = bake_time_data(*s.time_surfaces, src, s.name, opt.compare_subsets, report, parts); });
     b.timings.insert(b.timings.end(), parts.begin(), parts.end());
   }
   if (field_out) *field_out = std::move(src.field);

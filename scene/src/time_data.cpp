@@ -310,9 +310,8 @@ json write_time_data(const TimeData& t, const flow::Placement& placement, const 
   }
   files[kTimeSurfacesFile] = file_entry(bin);
   files[kTimeVolumesFile] = file_entry(vdb);
-  const flow::SubsetAgreement& a = t.agreement;
   const flow::TimeSurfaceReport& r = t.surfaces.report;
-  return {
+  json section = {
       {"surfaces", kTimeSurfacesFile},
       {"volumes", kTimeVolumesFile},
       {"grids",
@@ -332,14 +331,17 @@ json write_time_data(const TimeData& t, const flow::Placement& placement, const 
         {"stalled", r.stalled},
         {"non_finite", r.non_finite},
         {"vertex_limit_reached", r.vertex_limit_reached}}},
-      {"agreement",
-       {{"voxels", a.voxels},
-        {"disagree", a.disagree},
-        {"near_surface", a.near_surface},
-        {"only_lagrangian", a.only_lagrangian},
-        {"only_eulerian", a.only_eulerian},
-        {"disagree_fraction", a.disagree_fraction()}}},
   };
+  if (t.agreement) {
+    const flow::SubsetAgreement& a = *t.agreement;
+    section["agreement"] = {{"voxels", a.voxels},
+                            {"disagree", a.disagree},
+                            {"near_surface", a.near_surface},
+                            {"only_lagrangian", a.only_lagrangian},
+                            {"only_eulerian", a.only_eulerian},
+                            {"disagree_fraction", a.disagree_fraction()}};
+  }
+  return section;
 }
 
 TimeData read_time_data(const json& section, const json& files, const fs::path& dir, const flow::Dims& dims) {
@@ -362,9 +364,12 @@ TimeData read_time_data(const json& section, const json& files, const fs::path& 
     throw SceneError("manifest.time.steps: must be an integer in [1, 254]");
   }
   const int steps = steps_j.get<int>();
-  const json& a = section.at("agreement");
-  t.agreement = {count_from(a, "voxels"), count_from(a, "disagree"), count_from(a, "near_surface"),
-                 count_from(a, "only_lagrangian"), count_from(a, "only_eulerian")};
+  if (section.contains("agreement")) {  // only from a bake that compared the two forms
+    const json& a = section.at("agreement");
+    t.agreement =
+        flow::SubsetAgreement{count_from(a, "voxels"), count_from(a, "disagree"), count_from(a, "near_surface"),
+                              count_from(a, "only_lagrangian"), count_from(a, "only_eulerian")};
+  }
 
   check_file(dir, kTimeSurfacesFile, files);
   t.surfaces = read_time_surfaces(dir / kTimeSurfacesFile);

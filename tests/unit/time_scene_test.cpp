@@ -96,9 +96,10 @@ scene::TimeData uniform_time_data(int resolution, double simplify) {
   return t;
 }
 
-// One bake of the uniform scene, shared by the tests that only read it (bakes cost).
+// One bake of the uniform scene, shared by the tests that only read it (bakes cost), with
+// both subset forms compared.
 const scene::Bundle& uniform_bundle() {
-  static const scene::Bundle b = scene::bake(uniform_scene());
+  static const scene::Bundle b = scene::bake(uniform_scene(), {}, nullptr, {.compare_subsets = true});
   return b;
 }
 
@@ -434,8 +435,29 @@ TEST(TimeBake, UniformFlowGivesPlanesArrivalTimeAndSubsets) {
   EXPECT_GE(with_subset, reached);
   // Both subset forms agree but for voxels a rounding apart (the seed's border, a surface
   // through a centre): none are that close here, 1 % is ample.
-  EXPECT_GT(t.agreement.voxels, 0);
-  EXPECT_LT(t.agreement.disagree_fraction(), 0.01) << t.agreement.disagree << " of " << t.agreement.voxels;
+  ASSERT_TRUE(t.agreement.has_value());
+  EXPECT_GT(t.agreement->voxels, 0);
+  EXPECT_LT(t.agreement->disagree_fraction(), 0.01) << t.agreement->disagree << " of " << t.agreement->voxels;
+}
+
+TEST(TimeBake, APlainBakeMakesOnlyTheScenesSubsetForm) {
+  // Serving needs one form: the Lagrangian voxelisation and the comparison are left out of
+  // an Eulerian scene's bake, and its bundle carries no agreement; the subsets are the same.
+  const scene::Bundle plain = scene::bake(uniform_scene());
+  ASSERT_TRUE(plain.time);
+  EXPECT_FALSE(plain.time->agreement.has_value());
+  for (const auto& t : plain.timings) {
+    EXPECT_NE(t.stage, "time_surfaces.lagrangian_subsets");
+    EXPECT_NE(t.stage, "time_surfaces.compare_subsets");
+  }
+  EXPECT_TRUE(plain.time->subsets == uniform_bundle().time->subsets);
+  bool compared = false;
+  for (const auto& t : uniform_bundle().timings) compared |= t.stage == "time_surfaces.compare_subsets";
+  EXPECT_TRUE(compared);
+  // Written and read again without one.
+  const fs::path dir = temp_dir("plain-agreement") / "bundle";
+  scene::write_bundle(plain, dir);
+  EXPECT_FALSE(scene::read_bundle(dir).time->agreement.has_value());
 }
 
 TEST(TimeBake, AutoSeedFollowsTheFlow) {
@@ -464,7 +486,7 @@ TEST(TimeBake, BoxSeedGivesClosedSurfacesAndBothSubsetForms) {
       "lic":{"length_voxels":2},
       "time_surfaces":{"seed":{"shape":"box","centre":[0.3,0.5,0.5],"size":[0.2,0.5,0.5],"resolution":2},
                        "dt":0.1,"steps":6,"subsets":"eulerian"}})");
-  const scene::Bundle b = scene::bake(s);
+  const scene::Bundle b = scene::bake(s, {}, nullptr, {.compare_subsets = true});
   ASSERT_TRUE(b.time);
   EXPECT_TRUE(b.time->surfaces.closed_seed);
   for (int k = 0; k <= 6; ++k) {
@@ -479,7 +501,8 @@ TEST(TimeBake, BoxSeedGivesClosedSurfacesAndBothSubsetForms) {
   EXPECT_EQ(b.time->subsets.at(2, 8, 8), 0);   // x = 0.156, upstream: never reached
   // The Lagrangian form (voxelised closed volumes) differs only at the surfaces, which on
   // this coarse grid touch many voxels.
-  EXPECT_LT(b.time->agreement.disagree_fraction(), 0.1);
+  ASSERT_TRUE(b.time->agreement.has_value());
+  EXPECT_LT(b.time->agreement->disagree_fraction(), 0.1);
 }
 
 TEST(TimeBake, BadSeedIsASceneError) {
@@ -520,11 +543,12 @@ TEST(TimeBundle, RoundTripIsExact) {
   EXPECT_TRUE(c.subsets == a.subsets);
   EXPECT_EQ(c.bits, a.bits);
   EXPECT_EQ(c.simplify, a.simplify);
-  EXPECT_EQ(c.agreement.voxels, a.agreement.voxels);
-  EXPECT_EQ(c.agreement.disagree, a.agreement.disagree);
-  EXPECT_EQ(c.agreement.near_surface, a.agreement.near_surface);
-  EXPECT_EQ(c.agreement.only_lagrangian, a.agreement.only_lagrangian);
-  EXPECT_EQ(c.agreement.only_eulerian, a.agreement.only_eulerian);
+  ASSERT_TRUE(c.agreement.has_value());
+  EXPECT_EQ(c.agreement->voxels, a.agreement->voxels);
+  EXPECT_EQ(c.agreement->disagree, a.agreement->disagree);
+  EXPECT_EQ(c.agreement->near_surface, a.agreement->near_surface);
+  EXPECT_EQ(c.agreement->only_lagrangian, a.agreement->only_lagrangian);
+  EXPECT_EQ(c.agreement->only_eulerian, a.agreement->only_eulerian);
   EXPECT_TRUE(r.lic == b.lic);
 
   // The manifest describes it.
@@ -783,7 +807,7 @@ TEST(ClipVolume, OpenMeshIsReturnedUnchanged) {
 // --gtest_also_run_disabled_tests --gtest_filter='*CavityAnimated*'.
 TEST(TimeBake, DISABLED_CavityAnimated128) {
   const auto s = scene::load_scene_file(scenes_dir() / "cavity-animated.json");
-  const scene::Bundle b = scene::bake(s);
+  const scene::Bundle b = scene::bake(s, {}, nullptr, {.compare_subsets = true});
   for (const auto& t : b.timings) std::printf("stage %-34s %8.3f s\n", t.stage.c_str(), t.seconds);
   ASSERT_TRUE(b.time);
   const scene::TimeData& t = *b.time;
@@ -801,9 +825,9 @@ TEST(TimeBake, DISABLED_CavityAnimated128) {
   std::printf(
       "voxels reached %.3f, with subset %.3f; disagree %ld of %ld (%.4f), near surface %ld, "
       "only lagrangian %ld, only eulerian %ld\n",
-      double(reached) / double(t.tau.size()), double(with_subset) / double(t.tau.size()), t.agreement.disagree,
-      t.agreement.voxels, t.agreement.disagree_fraction(), t.agreement.near_surface, t.agreement.only_lagrangian,
-      t.agreement.only_eulerian);
+      double(reached) / double(t.tau.size()), double(with_subset) / double(t.tau.size()), t.agreement->disagree,
+      t.agreement->voxels, t.agreement->disagree_fraction(), t.agreement->near_surface, t.agreement->only_lagrangian,
+      t.agreement->only_eulerian);
   const double diagonal = std::sqrt(3.0);
   std::vector<std::pair<int, int>> clips;
   for (int k = 0; k < t.surfaces.steps(); ++k) clips.emplace_back(k, 1);

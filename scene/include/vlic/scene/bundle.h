@@ -27,13 +27,15 @@ struct StageTiming {
 
 /// The animation data of a scene with time surfaces (SceneDesc::time_surfaces).
 struct TimeData {
-  flow::TimeSurfaces surfaces;      // surfaces 0..K, every vertex at every step
-  flow::ScalarVolume tau;           // arrival time per voxel (flow::kNotReached where none)
-  flow::ByteVolume subsets;         // the scene's subsets (Eulerian or Lagrangian), 0 = none
-  bool lagrangian = false;          // `subsets` are the Lagrangian ones (else floor(tau / dt) + 1)
-  int bits = 3;                     // subset index bits of the colour-table animation
-  double simplify = 0.002;          // closed meshes' simplification error, fraction of the box diagonal
-  flow::SubsetAgreement agreement;  // Lagrangian against Eulerian subsets, at bake
+  flow::TimeSurfaces surfaces;  // surfaces 0..K, every vertex at every step
+  flow::ScalarVolume tau;       // arrival time per voxel (flow::kNotReached where none)
+  flow::ByteVolume subsets;     // the scene's subsets (Eulerian or Lagrangian), 0 = none
+  bool lagrangian = false;      // `subsets` are the Lagrangian ones (else floor(tau / dt) + 1)
+  int bits = 3;                 // subset index bits of the colour-table animation
+  double simplify = 0.002;      // closed meshes' simplification error, fraction of the box diagonal
+  // Lagrangian against Eulerian subsets, made only by a bake asked for it
+  // (BakeOptions::compare_subsets): serving needs one form, the scene's.
+  std::optional<flow::SubsetAgreement> agreement;
 };
 
 /// A baked scene in memory: everything the renderer needs, nothing it does not.
@@ -72,12 +74,20 @@ void check_bake_memory(const SceneDesc& s, std::uint64_t available);
 /// The machine's available memory (MemAvailable of /proc/meminfo), bytes; 0 when unknown.
 [[nodiscard]] std::uint64_t available_memory_bytes();
 
+/// What a bake makes beyond what serving needs.
+struct BakeOptions {
+  // Both subset forms of a scene with time surfaces, and how far they agree
+  // (TimeData::agreement; tests and benchmarks): the Lagrangian form costs a voxelisation
+  // of every closed time volume, which a scene of Eulerian subsets does not need.
+  bool compare_subsets = false;
+};
+
 /// Runs the bake pipeline: sample the field, make the noise, LIC, quantise, and the time
-/// data for a scene with time surfaces. `field_out`, when given, receives the sampled
-/// field (load_field's, without the scalar grid), so that a caller who needs it too does
-/// not sample or resample it again.
+/// data for a scene with time surfaces (its own subset form only, unless `opt` asks for
+/// both). `field_out`, when given, receives the sampled field (load_field's, without the
+/// scalar grid), so that a caller who needs it too does not sample or resample it again.
 [[nodiscard]] Bundle bake(const SceneDesc& s, const BakeProgress& progress = {},
-                          flow::VectorVolume* field_out = nullptr);
+                          flow::VectorVolume* field_out = nullptr, const BakeOptions& opt = {});
 
 /// Writes `b` to directory `dir` through a temporary sibling and a rename, so that `dir`
 /// never holds a partial bundle; an existing `dir` is removed just before the rename, so
