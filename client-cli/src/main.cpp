@@ -631,6 +631,21 @@ int cmd_info(const FrameArgs& a, bool as_json) {
                 static_cast<long long>(m.triangles), m.closed ? "closed" : "open", m.clip ? ", a clip solid" : "",
                 m.show ? ", shown" : ", hidden", m.lo[0], m.lo[1], m.lo[2], m.hi[0], m.hi[1], m.hi[2]);
   }
+  if (!info->host_memory.empty()) {
+    std::uint64_t total = 0;
+    std::string parts;
+    char part[96];
+    for (const auto& p : info->host_memory) {
+      total += p.bytes;
+      std::snprintf(part, sizeof part, "%s%s %.1f", parts.empty() ? "" : ", ", p.part.c_str(),
+                    static_cast<double>(p.bytes) / (1 << 20));
+      parts += part;
+    }
+    const double grid = static_cast<double>(info->dims[0]) * info->dims[1] * info->dims[2];
+    std::printf("memory   %.1f MiB on the server's host, %.1f bytes a voxel (MiB: %s)\n",
+                static_cast<double>(total) / (1 << 20), grid > 0 ? static_cast<double>(total) / grid : 0.0,
+                parts.c_str());
+  }
   std::printf("time     %d time volumes%s\n", info->time_volumes,
               info->time_volumes ? " (animation: vlic animate --mode lut|clip|surfaces)" : "");
   std::printf("voxels   %llu in the histogram, %llu outside the volume of interest\n",

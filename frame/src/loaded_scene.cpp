@@ -56,6 +56,45 @@ void add_meshes(const std::string& scene_name, std::vector<std::shared_ptr<const
 
 }  // namespace
 
+std::vector<protocol::MemoryPart> host_memory(const LoadedScene& s) {
+  std::vector<protocol::MemoryPart> out;
+  auto add = [&out](const char* part, std::uint64_t bytes) {
+    if (bytes > 0) out.push_back({part, bytes});
+  };
+  auto mesh_bytes = [](const scene::TriangleMesh& m) {
+    return m.positions.size() * sizeof(glm::vec3) + m.normals.size() * sizeof(glm::vec3) +
+           m.indices.size() * sizeof(std::uint32_t);
+  };
+  if (s.bundle) {
+    const scene::Bundle& b = *s.bundle;
+    add("lic_float", b.lic.values().size() * sizeof(float));
+    add("lic8", b.lic8.values().size());
+    if (b.mask) add("mask", b.mask->values().size());
+    if (b.time) {
+      const scene::TimeData& t = *b.time;
+      std::uint64_t bytes = t.tau.values().size() * sizeof(float) + t.subsets.values().size();
+      for (const auto& p : t.surfaces.positions) bytes += p.size() * sizeof(glm::dvec3);
+      for (const auto& tr : t.surfaces.triangles) bytes += tr.size() * sizeof(tr[0]);
+      add("time", bytes);
+    }
+  }
+  if (s.field) add("field", s.field->values().size() * sizeof(glm::vec3));
+  std::uint64_t scalars = 0;
+  for (const SceneScalar& sc : s.scalars) scalars += sc.bytes ? sc.bytes->values().size() : 0;
+  add("scalars", scalars);
+  if (s.surface) add("surface", mesh_bytes(*s.surface));
+  std::uint64_t meshes = 0;
+  for (const auto& m : s.meshes) {
+    meshes += mesh_bytes(m->draw) + m->solid.positions.size() * sizeof(glm::dvec3) +
+              m->solid.triangles.size() * sizeof(m->solid.triangles[0]);
+  }
+  add("meshes", meshes);
+  std::uint64_t solids = 0;
+  for (const auto& v : s.solids) solids += v->values().size();
+  add("solids", solids);
+  return out;
+}
+
 namespace fs = std::filesystem;
 
 renderer::Camera initial_camera(const scene::ViewDesc& v, const std::pair<glm::dvec3, glm::dvec3>& box) {
@@ -142,7 +181,10 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
   }
   si.transfer_function = transfer_function_points(first);
   add_meshes(desc.name, std::move(meshes), b, *out);
-  if (!opt.field) return out;
+  if (!opt.field) {
+    si.host_memory = host_memory(*out);
+    return out;
+  }
 
   // The vector field for arrow plots, the speed and the surface: the bake's own when it
   // just baked (and the scene needs no scalar grid beside it), else the bake's first
@@ -175,6 +217,16 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
     si.fields.push_back("surface");
     spdlog::info("scene {}: surface of {} triangles", desc.name, out->surface->indices.size() / 3);
   }
+  si.host_memory = host_memory(*out);
+  std::uint64_t total = 0;
+  std::string parts;
+  for (const auto& p : si.host_memory) {
+    total += p.bytes;
+    parts += fmt::format("{}{} {:.1f}", parts.empty() ? "" : ", ", p.part, static_cast<double>(p.bytes) / (1 << 20));
+  }
+  spdlog::info("scene {}: {:.1f} MiB of host memory ({:.1f} bytes a voxel; MiB: {})", desc.name,
+               static_cast<double>(total) / (1 << 20), static_cast<double>(total) / static_cast<double>(d.count()),
+               parts);
   return out;
 }
 

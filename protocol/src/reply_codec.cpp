@@ -87,6 +87,11 @@ std::string encode_reply(const Reply& r) {
             }
             j["meshes"] = std::move(list);
           }
+          if (!b.host_memory.empty()) {
+            json parts = json::array();
+            for (const MemoryPart& p : b.host_memory) parts.push_back({{"part", p.part}, {"bytes", p.bytes}});
+            j["host_memory"] = std::move(parts);
+          }
           if (b.camera) j["camera"] = camera_json(*b.camera);
           if (b.transfer_function) {
             json t = json::object();
@@ -311,6 +316,16 @@ ReplyBody read_scene_info(ObjectReader& r) {
       refuse("reply.meshes", "not an array of at most " + std::to_string(kMaxMeshes) + " meshes");
     }
     for (const json& x : list) si.meshes.push_back(read_mesh_info(x, limits));
+  }
+  if (r.has("host_memory")) {
+    const json& list = r.get("host_memory");
+    if (!list.is_array() || list.size() > 32) refuse("reply.host_memory", "not an array of at most 32 parts");
+    for (const json& x : list) {
+      const bool ok = x.is_object() && x.contains("part") && x["part"].is_string() && x.contains("bytes") &&
+                      x["bytes"].is_number_unsigned();
+      if (!ok) refuse("reply.host_memory", "not an object of a part's name and its bytes");
+      si.host_memory.push_back({x["part"].get<std::string>(), x["bytes"].get<std::uint64_t>()});
+    }
   }
   if (r.has("camera")) si.camera = read_camera(r.get("camera"), "reply.camera", limits);
   if (r.has("transfer_function")) {

@@ -18,7 +18,7 @@ void histogram(std::ostringstream& os, const char* name, const char* help, const
 }
 }  // namespace
 
-std::string to_prometheus(const Metrics& m) {
+std::string to_prometheus(const Metrics& m, const std::vector<SceneMemory>& scenes) {
   std::ostringstream os;
   os << "# HELP vlic_frames_sent_total Frames sent to clients.\n# TYPE vlic_frames_sent_total counter\n"
      << "vlic_frames_sent_total " << m.frames_sent << '\n'
@@ -43,6 +43,14 @@ std::string to_prometheus(const Metrics& m) {
   for (const auto& [code, n] : m.errors_by_code) os << "vlic_errors_total{code=\"" << code << "\"} " << n << '\n';
   histogram(os, "vlic_render_ms", "Render time per frame, milliseconds.", m.render_ms);
   histogram(os, "vlic_encode_ms", "Encode time per frame, milliseconds.", m.encode_ms);
+  os << "# HELP vlic_scene_host_bytes Host memory of each loaded scene, by part.\n"
+     << "# TYPE vlic_scene_host_bytes gauge\n";
+  for (const SceneMemory& sm : scenes) {
+    // Scene names are [A-Za-z0-9_-]: nothing to escape in a label.
+    for (const auto& p : sm.parts) {
+      os << "vlic_scene_host_bytes{scene=\"" << sm.scene << "\",part=\"" << p.part << "\"} " << p.bytes << '\n';
+    }
+  }
   return os.str();
 }
 

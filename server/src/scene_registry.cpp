@@ -117,6 +117,15 @@ scene::SceneDesc SceneRegistry::find(const std::string& name) const {
   return d;
 }
 
+std::vector<std::shared_ptr<const frame::LoadedScene>> SceneRegistry::loaded_scenes() const {
+  std::vector<std::shared_ptr<const frame::LoadedScene>> out;
+  std::lock_guard lock(mutex_);
+  for (const auto& [name, weak] : loaded_) {
+    if (auto s = weak.lock()) out.push_back(std::move(s));
+  }
+  return out;
+}
+
 std::vector<protocol::SceneEntry> SceneRegistry::list() const {
   std::vector<protocol::SceneEntry> out;
   std::error_code ec;

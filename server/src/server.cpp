@@ -4,6 +4,7 @@
 #include "vlic/frame/view_translate.h"
 #include "vlic/server/log_text.h"
 #include "vlic/server/metrics.h"
+#include "vlic/server/scene_registry.h"
 #include "vlic/server/token.h"
 
 #include <spdlog/spdlog.h>
@@ -108,6 +109,18 @@ struct Server::Impl {
     if (reserve_fd >= 0) ::close(reserve_fd);
   }
   void do_accept();
+  // The host memory of the scenes in memory: the first scene and the registry's.
+  std::vector<SceneMemory> scene_memory() const {
+    std::vector<std::shared_ptr<const frame::LoadedScene>> scenes;
+    if (ctx.scenes) scenes = ctx.scenes->loaded_scenes();
+    if (ctx.first_scene &&
+        std::none_of(scenes.begin(), scenes.end(), [&](const auto& s) { return s->name == ctx.first_scene->name; })) {
+      scenes.insert(scenes.begin(), ctx.first_scene);
+    }
+    std::vector<SceneMemory> out;
+    for (const auto& s : scenes) out.push_back({s->name, s->info.host_memory});
+    return out;
+  }
   void on_accept(tcp::socket socket);
   void accept_without_descriptors();
   void shutdown();
@@ -567,7 +580,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       return respond(http::status::misdirected_request, "this server does not answer to that Host\n");
     }
     if (req.target() == "/metrics") {
-      return respond(http::status::ok, to_prometheus(srv_.metrics), "text/plain; version=0.0.4");
+      return respond(http::status::ok, to_prometheus(srv_.metrics, srv_.scene_memory()), "text/plain; version=0.0.4");
     }
     const std::string_view target(req.target().data(), req.target().size());
     if (const client_web::Asset* a = client_web::find_asset(target)) return serve_asset(*a);

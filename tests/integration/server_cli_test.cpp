@@ -735,6 +735,13 @@ TEST_F(ServerFixture, CliShowsAndClipsByTheScenesMeshAndBadMeshFilesAreRefused) 
       << log;
   EXPECT_NE(log.find("mesh     ring: 2304 triangles, closed, a clip solid, hidden, box (0.1"), std::string::npos)
       << log;
+  // Its host memory by part, in scene_info and /metrics: the clip solid is a byte a voxel.
+  EXPECT_NE(log.find("memory   "), std::string::npos) << log;
+  EXPECT_NE(log.find("solids 0.0"), std::string::npos) << log;
+  const std::string metrics = http_get(port_, "/metrics").body();
+  EXPECT_NE(metrics.find("vlic_scene_host_bytes{scene=\"ringy\",part=\"solids\"} 32768\n"), std::string::npos)
+      << metrics;
+  EXPECT_NE(metrics.find("vlic_scene_host_bytes{scene=\"ringy\",part=\"lic8\"} 32768\n"), std::string::npos);
   auto frame = [&](std::vector<std::string> extra, const std::string& file) {
     std::vector<std::string> args = {VLIC_CLI_BIN, "frame",       "--url",    url(),        "--token-file",
                                      token_file_,  "--scene",     "ringy",    "--size",     "64x64",

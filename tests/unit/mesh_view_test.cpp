@@ -1,5 +1,6 @@
 // Scene meshes in a view (frame/view_translate.h): the mesh state a session keeps, the
 // clip solid a clip_geometry names, and their refusals; a view document with both.
+#include "vlic/frame/loaded_scene.h"
 #include "vlic/frame/view_doc.h"
 #include "vlic/frame/view_translate.h"
 
@@ -133,4 +134,29 @@ TEST(MeshView, ViewDocumentDrawsAndClipsByMeshes) {
   EXPECT_EQ(job.view.geometry_clip->solid, 1);
   d.meshes.push_back({"casing", true, std::nullopt, 0.5});
   EXPECT_THROW((void)frame::view_doc_job(s, d, 4096), frame::ViewError);
+}
+
+TEST(MeshView, HostMemoryCountsEachPartTheSceneHolds) {
+  // A scene made by hand: its 8-bit volume (4x5x6), a scalar, a mesh of 2 triangles with
+  // its solid, and a clip solid's volume.
+  auto s = std::make_shared<frame::LoadedScene>();
+  auto b = std::make_shared<scene::Bundle>();
+  b->lic = flow::ScalarVolume({4, 5, 6});
+  b->lic8 = flow::ByteVolume({4, 5, 6});
+  s->bundle = b;
+  s->field = std::make_shared<const flow::VectorVolume>(flow::Dims{4, 5, 6});
+  s->scalars.push_back({"speed", std::make_shared<const flow::ByteVolume>(flow::Dims{4, 5, 6}), {}, {}});
+  auto m = std::make_shared<scene::SceneMesh>();
+  m->draw.positions.assign(4, glm::vec3(0.0f));
+  m->draw.normals.assign(4, glm::vec3(0.0f));
+  m->draw.indices = {0, 1, 2, 0, 2, 3};
+  m->solid.positions.assign(4, glm::dvec3(0.0));
+  m->solid.triangles = {{0, 1, 2}, {0, 2, 3}};
+  s->meshes.push_back(m);
+  s->solids.push_back(std::make_shared<const flow::ByteVolume>(flow::Dims{4, 5, 6}));
+  const std::vector<protocol::MemoryPart> parts = frame::host_memory(*s);
+  const std::vector<protocol::MemoryPart> want = {
+      {"lic_float", 480}, {"lic8", 120}, {"field", 1440}, {"scalars", 120}, {"meshes", 4 * 12 * 2 + 24 + 4 * 24 + 24},
+      {"solids", 120}};
+  EXPECT_EQ(parts, want);
 }

@@ -496,11 +496,15 @@ TEST(Codec, SceneInfoCarriesCameraAndTables) {
       TransferFunctionCmd{std::nullopt, {{48, {0, 0, 0}}, {208, {1, 0.97, 0.9}}}, {{48, 0.2}, {208, 0.35}}};
   si.presets = {{"opaque", TransferFunctionCmd{std::nullopt, {{10, {0, 0, 0}}}, {{10, 0.25}, {90, 0.6}}}},
                 {"semi-transparent", TransferFunctionCmd{std::nullopt, {{0, {1, 1, 1}}}, {{50, 0}, {255, 0.35}}}}};
+  si.host_memory = {{"lic_float", 1u << 20}, {"lic8", 262144}, {"field", 3u << 20}};
   si.meshes = {{"casing", 5000, false, false, true, {0.8, 0.75, 0.7}, {-1, -2, -3}, {1, 2, 3}},
                {"ring", 2304, true, true, false, {0.85, 0.55, 0.3}, {0.1, 0.1, 0.3}, {0.9, 0.9, 0.7}}};
   const std::string text = encode_reply({5, si});
   EXPECT_NE(text.find(R"("camera":{"eye":[34.3,-41.1,15.5])"), std::string::npos) << text;
   EXPECT_NE(text.find(R"({"clip":true,"closed":true,"color":[0.85,0.55,0.3],"hi":[0.9,0.9,0.7],)"), std::string::npos)
+      << text;
+  EXPECT_NE(text.find(R"("host_memory":[{"bytes":1048576,"part":"lic_float"},{"bytes":262144,"part":"lic8"},)"),
+            std::string::npos)
       << text;
   EXPECT_NE(text.find(R"("presets":{"opaque":{"alpha":[[10.0,0.25],[90.0,0.6]])"), std::string::npos) << text;
   auto d = decode_reply(text);

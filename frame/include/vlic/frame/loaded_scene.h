@@ -44,6 +44,11 @@ struct LoadedScene {
   [[nodiscard]] bool has_surface() const { return surface && !surface->indices.empty(); }
 };
 
+/// The host memory `s` holds, by part, in bytes (the volumes' and meshes' arrays; parts it
+/// does not hold are left out): the bundle's float LIC, 8-bit LIC, mask and time data,
+/// the vector field, the scalars, the surface, the meshes and the clip solids.
+[[nodiscard]] std::vector<protocol::MemoryPart> host_memory(const LoadedScene& s);
+
 /// The camera every session of a scene starts with: the scene file's view, framing the
 /// box `box` (world units) where the view names no eye (renderer::frame_box), aimed at
 /// the box's centre where it names no target.

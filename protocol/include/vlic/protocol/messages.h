@@ -337,6 +337,13 @@ struct MeshInfo {
   friend bool operator==(const MeshInfo&, const MeshInfo&) = default;
 };
 
+/// Host memory a loaded scene holds, one part (SceneInfo::host_memory).
+struct MemoryPart {
+  std::string part;  // "lic_float", "lic8", "mask", "time", "field", "scalars", "surface", "meshes", "solids"
+  std::uint64_t bytes = 0;
+  friend bool operator==(const MemoryPart&, const MemoryPart&) = default;
+};
+
 /// The scene a session views: what a client needs to place a camera and to draw the
 /// transfer-function editor's histogram (paper §4, Fig. 3).
 struct SceneInfo {
@@ -354,6 +361,9 @@ struct SceneInfo {
   std::vector<ScalarInfo> scalars;
   std::optional<ScalarInfo> scalar;
   std::vector<MeshInfo> meshes;  // at most kMaxMeshes, in the scene file's order
+  // The server's memory for the scene, by part (the parts it holds, in the order above);
+  // shared by every session that views it.
+  std::vector<MemoryPart> host_memory;
   // The camera a session starts with: the scene file's view, or one framing the box.
   std::optional<CameraState> camera;
   // The table a session starts with, as points (a client's editor starts from them), and

@@ -2,10 +2,13 @@
 // the I/O thread owns one and updates it; formatting is a pure function.
 #pragma once
 
+#include "vlic/protocol/messages.h"
+
 #include <array>
 #include <cstdint>
 #include <map>
 #include <string>
+#include <vector>
 
 namespace vlic::server {
 
@@ -46,7 +49,14 @@ struct Metrics {
   Histogram encode_ms;
 };
 
-/// The Prometheus text format of `m` (names prefixed `vlic_`).
-[[nodiscard]] std::string to_prometheus(const Metrics& m);
+/// A loaded scene's host memory by part, for /metrics.
+struct SceneMemory {
+  std::string scene;
+  std::vector<protocol::MemoryPart> parts;
+};
+
+/// The Prometheus text format of `m` (names prefixed `vlic_`), with the host memory of
+/// each scene in `scenes` (vlic_scene_host_bytes{scene, part}).
+[[nodiscard]] std::string to_prometheus(const Metrics& m, const std::vector<SceneMemory>& scenes = {});
 
 }  // namespace vlic::server

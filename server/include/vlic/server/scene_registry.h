@@ -47,6 +47,9 @@ class SceneRegistry {
   /// seen) and loaded. Files that do not parse are left out (and logged).
   [[nodiscard]] std::vector<protocol::SceneEntry> list() const;
 
+  /// The scenes in memory now (those a session, a job or the keep list holds), by name.
+  [[nodiscard]] std::vector<std::shared_ptr<const frame::LoadedScene>> loaded_scenes() const;
+
   /// list() on the registry's lister thread, `done` called there: the network thread reads
   /// no file (a scene's bake hash reads its VDB field file, gigabytes maybe).
   void list_async(std::function<void(std::vector<protocol::SceneEntry>)> done);
