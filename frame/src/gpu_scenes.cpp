@@ -84,6 +84,26 @@ void GpuScenes::view_solids(Scene& g, const LoadedScene& s, const renderer::View
   r_.upload_solid(g.volume, *s.solids[static_cast<std::size_t>(k)], k);
 }
 
+std::vector<protocol::MemoryPart> GpuScenes::gpu_memory(const Scene& g) {
+  std::vector<protocol::MemoryPart> out;
+  for (auto& [part, bytes] : renderer::gpu_bytes(g.volume)) out.push_back({part, bytes});
+  std::uint64_t meshes = 0;
+  auto add = [&meshes](const renderer::GpuMesh& m) {
+    meshes += m.cpu_positions.size() * sizeof(renderer::MeshVertex) +
+              static_cast<std::uint64_t>(m.index_count) * sizeof(std::uint32_t);
+  };
+  add(g.arrow_mesh);
+  add(g.surface_mesh);
+  for (const auto& [key, m] : g.clip_meshes) add(m.mesh);
+  for (const auto& [key, m] : g.time_meshes) add(m.mesh);
+  for (const auto& m : g.meshes) {
+    add(m.mesh);
+    add(m.clip);
+  }
+  if (meshes > 0) out.push_back({"meshes", meshes});
+  return out;
+}
+
 const renderer::GpuMesh& GpuScenes::arrows(Scene& g, const LoadedScene& s, const renderer::ArrowPlane& plane) {
   if (!s.field) throw ViewError("this scene has no vector field loaded for arrow plots");
   if (g.arrow_plane != plane) {

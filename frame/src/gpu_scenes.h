@@ -98,6 +98,10 @@ class GpuScenes {
   const renderer::GpuMesh& time_geometry(Scene& g, const LoadedScene& s, const TimeGeometryKey& key,
                                          const std::shared_ptr<const flow::TriMesh>& volume);
 
+  /// The GPU bytes of scene `g` by part: its volume's textures (renderer::gpu_bytes) and
+  /// "meshes" (every mesh it holds: 36 bytes a vertex, 4 an index).
+  [[nodiscard]] static std::vector<protocol::MemoryPart> gpu_memory(const Scene& g);
+
   /// Releases every GPU object (with the context still current).
   void clear() { scenes_.clear(); }
 

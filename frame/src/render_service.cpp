@@ -432,6 +432,7 @@ void RenderService::run(std::promise<void>* started) {
       enc.image = r->render(g.volume, job.view, meshes, clip_mesh);
       enc.frame.render_ms = ms_since(t0);
       enc.frame.stats = r->last_stats();
+      enc.frame.gpu_memory = GpuScenes::gpu_memory(g);
       enc.frame.arrows = job.arrows ? g.arrows : 0;
       enc.frame.still = job.still;
       enc.frame.format = job.format;

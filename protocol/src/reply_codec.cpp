@@ -37,6 +37,13 @@ CameraState read_camera(const json& j, const std::string& path, const Limits& li
   return c;
 }
 
+// Memory by part, as scene_info and stats carry it.
+json memory_parts_json(const std::vector<MemoryPart>& parts) {
+  json list = json::array();
+  for (const MemoryPart& p : parts) list.push_back({{"part", p.part}, {"bytes", p.bytes}});
+  return list;
+}
+
 }  // namespace
 
 std::string encode_reply(const Reply& r) {
@@ -87,11 +94,7 @@ std::string encode_reply(const Reply& r) {
             }
             j["meshes"] = std::move(list);
           }
-          if (!b.host_memory.empty()) {
-            json parts = json::array();
-            for (const MemoryPart& p : b.host_memory) parts.push_back({{"part", p.part}, {"bytes", p.bytes}});
-            j["host_memory"] = std::move(parts);
-          }
+          if (!b.host_memory.empty()) j["host_memory"] = memory_parts_json(b.host_memory);
           if (b.camera) j["camera"] = camera_json(*b.camera);
           if (b.transfer_function) {
             json t = json::object();
@@ -118,6 +121,7 @@ std::string encode_reply(const Reply& r) {
                              {"clip_triangles", b.last_clip_triangles}};
           j["server"] = {
               {"frames", b.server_frames}, {"sessions", b.sessions_open}, {"render_ms_mean", b.server_render_ms_mean}};
+          if (!b.gpu_memory.empty()) j["gpu_memory"] = memory_parts_json(b.gpu_memory);
         } else if constexpr (std::is_same_v<T, Bye>) {
           j["type"] = "bye";
           j["reason"] = b.reason;
@@ -199,6 +203,19 @@ ReplyBody read_scene_list(ObjectReader& r) {
   return sl;
 }
 
+// Memory by part: [{"part": name, "bytes": n}, ...], at most 32.
+std::vector<MemoryPart> read_memory_parts(const json& list, const char* path) {
+  if (!list.is_array() || list.size() > 32) refuse(path, "not an array of at most 32 parts");
+  std::vector<MemoryPart> out;
+  for (const json& x : list) {
+    const bool ok = x.is_object() && x.contains("part") && x["part"].is_string() && x.contains("bytes") &&
+                    x["bytes"].is_number_unsigned();
+    if (!ok) refuse(path, "not an object of a part's name and its bytes");
+    out.push_back({x["part"].get<std::string>(), x["bytes"].get<std::uint64_t>()});
+  }
+  return out;
+}
+
 ReplyBody read_stats(ObjectReader& r) {
   Stats st;
   // Nested objects of numbers; a missing one reads as zero.
@@ -231,6 +248,7 @@ ReplyBody read_stats(ObjectReader& r) {
   st.server_frames = static_cast<std::uint64_t>(num("server", "frames"));
   st.sessions_open = static_cast<std::uint64_t>(num("server", "sessions"));
   st.server_render_ms_mean = num("server", "render_ms_mean");
+  if (r.has("gpu_memory")) st.gpu_memory = read_memory_parts(r.get("gpu_memory"), "reply.gpu_memory");
   return st;
 }
 
@@ -317,16 +335,7 @@ ReplyBody read_scene_info(ObjectReader& r) {
     }
     for (const json& x : list) si.meshes.push_back(read_mesh_info(x, limits));
   }
-  if (r.has("host_memory")) {
-    const json& list = r.get("host_memory");
-    if (!list.is_array() || list.size() > 32) refuse("reply.host_memory", "not an array of at most 32 parts");
-    for (const json& x : list) {
-      const bool ok = x.is_object() && x.contains("part") && x["part"].is_string() && x.contains("bytes") &&
-                      x["bytes"].is_number_unsigned();
-      if (!ok) refuse("reply.host_memory", "not an object of a part's name and its bytes");
-      si.host_memory.push_back({x["part"].get<std::string>(), x["bytes"].get<std::uint64_t>()});
-    }
-  }
+  if (r.has("host_memory")) si.host_memory = read_memory_parts(r.get("host_memory"), "reply.host_memory");
   if (r.has("camera")) si.camera = read_camera(r.get("camera"), "reply.camera", limits);
   if (r.has("transfer_function")) {
     const json& t = r.get("transfer_function");

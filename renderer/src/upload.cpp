@@ -331,4 +331,25 @@ GpuMesh VolumeRenderer::upload_clip_mesh(std::span<const glm::vec3> positions, s
   return upload_mesh(v, indices, false, false);
 }
 
+std::vector<std::pair<std::string, std::uint64_t>> gpu_bytes(const GpuVolume& vol) {
+  const std::uint64_t n = vol.dims.count();
+  std::vector<std::pair<std::string, std::uint64_t>> out;
+  auto add = [&out](const char* part, std::uint64_t bytes) {
+    if (bytes > 0) out.emplace_back(part, bytes);
+  };
+  const std::uint64_t lic_texel = vol.masked ? 2 : 1;  // R8, or RG8 with the mask
+  add("volume", vol.texture ? n * (vol.packed ? 4 : lic_texel) : 0);
+  add("unpacked", vol.unpacked ? n * lic_texel : 0);
+  add("ray_pairs", vol.ray_pairs ? 2 * n : 0);
+  add("time", (vol.subsets ? n : 0) + (vol.arrival ? 4 * n : 0));
+  std::uint64_t scalars = 0;
+  for (const GpuAux& a : vol.aux) scalars += (a.texture ? n * (a.masked ? 2 : 1) : 0) + (a.pairs ? 2 * n : 0);
+  add("scalars", scalars);
+  std::uint64_t solids = 0;
+  for (const GpuVolume::GpuSolid& s : vol.solids) solids += s.texture ? n : 0;
+  add("solids", solids);
+  add("bricks", vol.occupancy ? vol.bricks.dims.count() : 0);
+  return out;
+}
+
 }  // namespace vlic::renderer

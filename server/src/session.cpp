@@ -290,6 +290,7 @@ void Session::on_command(std::int64_t id, const pr::StatsCmd&) {
   st.sessions_open = ctx_.sessions_open ? ctx_.sessions_open() : m.sessions_open;
   const auto n = m.render_ms.count();
   st.server_render_ms_mean = n ? m.render_ms.sum() / static_cast<double>(n) : 0.0;
+  st.gpu_memory = last_.gpu_memory;
   send_reply({id, st});
 }
 
@@ -463,6 +464,7 @@ void Session::on_rendered(std::int64_t id, bool still, frame::RenderResult r) {
   auto bytes = std::make_shared<std::vector<std::uint8_t>>(pr::encode_frame(h, f.bytes));
   bytes_sent_ += bytes->size();
   last_ = {{}, f.format, f.width, f.height, f.render_ms, f.encode_ms, f.stats};
+  last_.gpu_memory = f.gpu_memory;
   Metrics& m = *ctx_.metrics;
   ++m.frames_sent;
   m.frame_bytes_sent += bytes->size();

@@ -583,6 +583,17 @@ TEST(GlRenderService, DrawsAndClipsByTheScenesMeshFile) {
   ASSERT_EQ(sten.clip_scene_mesh, 0);
   const frame::EncodedFrame sf = svc.render_now(sten);
   EXPECT_GT(sf.stats.stencil_slices, 10);
+  // The scene's GPU bytes as the frames found them: the 48^3 LIC (R8) and its z-pairs, the
+  // solid the texture clip uploaded (a byte a voxel), and the meshes drawn or clipped by.
+  auto part = [&](const char* name) -> std::uint64_t {
+    for (const auto& p : sf.gpu_memory)
+      if (p.part == name) return p.bytes;
+    return 0;
+  };
+  EXPECT_EQ(part("volume"), 48u * 48u * 48u);
+  EXPECT_EQ(part("ray_pairs"), 2u * 48u * 48u * 48u);
+  EXPECT_EQ(part("solids"), 48u * 48u * 48u);
+  EXPECT_GE(part("meshes"), 2304u * 3u * 4u);  // at least the ring's indices
   const renderer::ImageError es =
       renderer::compare(decode_png(sf), renderer::render_reference(b.lic8, b.placement, tex.view, {}, ro));
   // The hole of the ring stays empty in both (the image's centre, looking down its axis).

@@ -129,6 +129,7 @@ TEST(Codec, RepliesRoundTrip) {
                     {ScalarInfo{"Temp", 293.5, 912.25, {7, 0, 3}}, ScalarInfo{"speed", 0, 2.5, {1, 2}}},
                     ScalarInfo{"Temp", 293.5, 912.25, {}}}},
       {6, Stats{12, 34567, 18.5, 1.25, 220, 0.75, 40, 269, 99, 3, 21.5}},
+      {6, Stats{12, 34567, 18.5, 1.25, 220, 0.75, 40, 269, 99, 3, 21.5, {{"volume", 2097152}, {"ray_pairs", 4194304}}}},
       {7, Bye{"client"}},
       {8, SceneList{{{"cavity", true, true}, {"disk", false, false}}, "cavity"}},
       {8, SceneList{}},

@@ -68,6 +68,7 @@ class FakeBackend final : public RenderBackend {
     f.render_ms = 4.0;
     f.encode_ms = 0.5;
     f.still = j->second.still;
+    f.gpu_memory = {{"volume", 512}};
     j->second.done(f);
     return true;
   }
@@ -1047,4 +1048,10 @@ TEST(Session, MeshesStartAsTheSceneShowsThemAndClipByTheirSolid) {
   ASSERT_TRUE(h.backend.render_next());
   EXPECT_EQ(h.backend.last_job.view.geometry_clip->solid, 0);
   EXPECT_EQ(h.backend.last_job.meshes, j.meshes);
+  // stats carries the GPU memory of the scene as the last frame found it.
+  h.port.pump(*h.session);  // the frames' callbacks
+  h.session->on_text(msg(pr::StatsCmd{}, 11));
+  const auto* st = h.port.reply_body<pr::Stats>(h.port.sent.size() - 1);
+  ASSERT_NE(st, nullptr);
+  EXPECT_EQ(st->gpu_memory, (std::vector<pr::MemoryPart>{{"volume", 512}}));
 }

@@ -40,6 +40,8 @@ struct EncodedFrame {
   renderer::FrameStats stats;  // what the renderer did for it
   int arrows = 0;              // arrows of its arrow plot (0: none drawn)
   bool still = false;          // the still frame after interactive ones
+  // Its scene on the GPU that drew it, by part (GpuScenes::gpu_memory): textures and meshes.
+  std::vector<protocol::MemoryPart> gpu_memory;
 };
 
 struct RenderFailure {

@@ -386,6 +386,9 @@ struct Stats {
   std::uint64_t server_frames = 0;      // frames sent to every session
   std::uint64_t sessions_open = 0;
   double server_render_ms_mean = 0.0;
+  // The session's scene on the GPU that drew its last frame, by part (its textures, as
+  // renderer::gpu_bytes names them, and "meshes"); empty before a frame.
+  std::vector<MemoryPart> gpu_memory;
   friend bool operator==(const Stats&, const Stats&) = default;
 };
 

@@ -143,6 +143,13 @@ struct GpuVolume {
   double time_dt = 0.0;  // the time surfaces' step: subsets are floor(tau / dt) + 1
 };
 
+/// The GPU bytes of `vol`'s textures by part, from their sizes and formats (parts it lacks
+/// left out): "volume" (the LIC as rays and slices read it: R8, RG8 masked, RGBA8 packed),
+/// "unpacked" (a packed volume's plain copy), "ray_pairs" (z-pairs of the LIC), "time"
+/// (subsets and arrival times), "scalars" (aux volumes, with their z-pairs), "solids",
+/// "bricks" (the occupancy texture).
+[[nodiscard]] std::vector<std::pair<std::string, std::uint64_t>> gpu_bytes(const GpuVolume& vol);
+
 /// How many layers of translucent meshes a ray-cast frame composites per pixel: the
 /// nearest kMaxTranslucentLayers of the first kMaxTranslucentWalk fragments in the pixel's
 /// list; the others are not drawn. Slicing draws every layer.
