@@ -44,6 +44,13 @@ void GpuScenes::view_scalars(Scene& g, const LoadedScene& s, const renderer::Vie
 }
 
 namespace {
+// A scene's triangle mesh in one colour, lit and cut by the clip planes (the surface, a mesh file).
+renderer::GpuMesh upload_lit(renderer::VolumeRenderer& r, const scene::TriangleMesh& m, const glm::vec3& color) {
+  std::vector<renderer::MeshVertex> v(m.positions.size());
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = {m.positions[i], m.normals[i], color};
+  return r.upload_mesh(v, m.indices, /*lit=*/true, /*clipped=*/true);
+}
+
 GpuScenes::Scene::SceneMeshGpu& mesh_slot(GpuScenes::Scene& g, const LoadedScene& s, int index) {
   if (index < 0 || static_cast<std::size_t>(index) >= s.meshes.size()) {
     throw ViewError("mesh: this scene has no mesh " + std::to_string(index));
@@ -57,11 +64,8 @@ const renderer::GpuMesh& GpuScenes::scene_mesh(Scene& g, const LoadedScene& s, c
   Scene::SceneMeshGpu& e = mesh_slot(g, s, draw.mesh);
   if (e.color != draw.color) {
     e.color.reset();
-    const scene::TriangleMesh& m = s.meshes[static_cast<std::size_t>(draw.mesh)]->draw;
-    const glm::vec3 c(draw.color[0], draw.color[1], draw.color[2]);
-    std::vector<renderer::MeshVertex> v(m.positions.size());
-    for (std::size_t i = 0; i < v.size(); ++i) v[i] = {m.positions[i], m.normals[i], c};
-    e.mesh = r_.upload_mesh(v, m.indices, /*lit=*/true, /*clipped=*/true);
+    e.mesh = upload_lit(r_, s.meshes[static_cast<std::size_t>(draw.mesh)]->draw,
+                        glm::vec3(draw.color[0], draw.color[1], draw.color[2]));
     e.color = draw.color;
   }
   e.mesh.opacity = draw.opacity;
@@ -122,10 +126,7 @@ const renderer::GpuMesh& GpuScenes::surface(Scene& g, const LoadedScene& s, cons
   if (!s.has_surface()) throw ViewError("this scene has no surface");
   if (g.surface_color != color) {
     g.surface_color.reset();
-    const scene::TriangleMesh& m = *s.surface;
-    std::vector<renderer::MeshVertex> v(m.positions.size());
-    for (std::size_t i = 0; i < v.size(); ++i) v[i] = {m.positions[i], m.normals[i], color};
-    g.surface_mesh = r_.upload_mesh(v, m.indices, /*lit=*/true, /*clipped=*/true);
+    g.surface_mesh = upload_lit(r_, *s.surface, color);
     g.surface_color = color;
   }
   return g.surface_mesh;

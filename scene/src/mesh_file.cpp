@@ -272,20 +272,10 @@ SceneMesh load_scene_mesh(const MeshDesc& desc, const std::string& where) {
   }
   // For drawing: float positions and area-weighted vertex normals.
   TriangleMesh& d = out.draw;
-  d.positions.reserve(mesh.positions.size());
-  for (const auto& p : mesh.positions) d.positions.emplace_back(p);
+  d.positions.assign(mesh.positions.begin(), mesh.positions.end());
   d.indices.reserve(3 * mesh.triangles.size());
-  d.normals.assign(d.positions.size(), glm::vec3(0.0f));
-  for (const auto& t : mesh.triangles) {
-    d.indices.insert(d.indices.end(), {t[0], t[1], t[2]});
-    const glm::dvec3 n =
-        glm::cross(mesh.positions[t[1]] - mesh.positions[t[0]], mesh.positions[t[2]] - mesh.positions[t[0]]);
-    for (const std::uint32_t v : t) d.normals[v] += glm::vec3(n);
-  }
-  for (auto& n : d.normals) {
-    const float len = glm::length(n);
-    n = len > 0.0f ? n / len : glm::vec3(0.0f, 0.0f, 1.0f);
-  }
+  for (const auto& t : mesh.triangles) d.indices.insert(d.indices.end(), {t[0], t[1], t[2]});
+  set_vertex_normals(d);
   if (desc.clip) out.solid = std::move(mesh);  // only a clip solid needs its double copy
   return out;
 }

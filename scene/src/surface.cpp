@@ -12,6 +12,21 @@
 
 namespace vlic::scene {
 
+void set_vertex_normals(TriangleMesh& m) {
+  // Area-weighted (the cross product's length is twice the area).
+  m.normals.assign(m.positions.size(), glm::vec3(0.0f));
+  for (std::size_t t = 0; t + 2 < m.indices.size(); t += 3) {
+    const glm::vec3 &a = m.positions[m.indices[t]], &b = m.positions[m.indices[t + 1]],
+                    &c = m.positions[m.indices[t + 2]];
+    const glm::vec3 n = glm::cross(b - a, c - a);
+    for (int v = 0; v < 3; ++v) m.normals[m.indices[t + v]] += n;
+  }
+  for (auto& n : m.normals) {
+    const float len = glm::length(n);
+    n = len > 0.0f ? n / len : glm::vec3(0.0f, 0.0f, 1.0f);
+  }
+}
+
 TriangleMesh region_surface(const flow::ByteVolume& region, const flow::Placement& pl, double adaptivity) {
   if (!(adaptivity >= 0.0 && adaptivity <= 1.0)) throw std::invalid_argument("surface: adaptivity must be in [0, 1]");
   openvdb::initialize();
@@ -66,18 +81,7 @@ TriangleMesh region_surface(const flow::ByteVolume& region, const flow::Placemen
     add(q[0], q[1], q[2]);
     add(q[0], q[2], q[3]);
   }
-  // Area-weighted vertex normals (the cross product's length is twice the area).
-  m.normals.assign(m.positions.size(), glm::vec3(0.0f));
-  for (std::size_t t = 0; t + 2 < m.indices.size(); t += 3) {
-    const glm::vec3 &a = m.positions[m.indices[t]], &b = m.positions[m.indices[t + 1]],
-                    &c = m.positions[m.indices[t + 2]];
-    const glm::vec3 n = glm::cross(b - a, c - a);
-    for (int v = 0; v < 3; ++v) m.normals[m.indices[t + v]] += n;
-  }
-  for (auto& n : m.normals) {
-    const float len = glm::length(n);
-    n = len > 0.0f ? n / len : glm::vec3(0.0f, 0.0f, 1.0f);
-  }
+  set_vertex_normals(m);
   return m;
 }
 

@@ -3,11 +3,10 @@
 // value mod 3: OBJ, PLY, STL), the rest is the file. What must hold: this process never
 // crashes, read_mesh_file returns a mesh or throws SceneError, and a mesh it returns has
 // finite vertices, indices in range and no degenerate triangle.
+#include "fuzz_check.h"
 #include "vlic/scene/mesh_file.h"
 
 #include <pthread.h>
-#include <sanitizer/common_interface_defs.h>
-#include <signal.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -23,14 +22,6 @@ namespace {
 std::string g_base;
 unsigned long g_contained_crashes = 0;  // children that died on an input (contained)
 
-void in_child() {
-  __sanitizer_set_death_callback(+[] { ::_exit(86); });
-  // A deadly signal in the child is the child's end (contained, seen by the parent as a
-  // signal), not a crash of this process: libFuzzer's handlers, inherited at the fork,
-  // would write the input as a crash artifact from inside the child.
-  for (const int sig : {SIGSEGV, SIGBUS, SIGABRT, SIGFPE, SIGILL}) ::signal(sig, SIG_DFL);
-}
-
 void report() {
   std::fprintf(stderr, "fuzz_mesh: %lu inputs crashed the importing child (contained)\n", g_contained_crashes);
   for (const char* ext : {".obj", ".ply", ".stl"}) ::unlink((g_base + ext).c_str());
@@ -40,7 +31,7 @@ void report() {
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
   g_base = "/tmp/vlic-fuzz-mesh-" + std::to_string(::getpid());
-  ::pthread_atfork(nullptr, nullptr, in_child);
+  ::pthread_atfork(nullptr, nullptr, vlic::fuzz::in_checking_child);
   std::atexit(report);
   return 0;
 }
@@ -57,13 +48,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     // A small triangle cap: the fuzzer's inputs are small, the cap's checks are what count.
     const vlic::flow::TriMesh m = vlic::scene::read_mesh_file(path, 1 << 20, 100000);
     for (const auto& p : m.positions) {
-      if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) std::abort();
+      vlic::fuzz::check(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z), "finite vertices");
     }
     for (const auto& t : m.triangles) {
-      for (const std::uint32_t i : t) {
-        if (i >= m.positions.size()) std::abort();
-      }
-      if (t[0] == t[1] || t[1] == t[2] || t[2] == t[0]) std::abort();
+      for (const std::uint32_t i : t) vlic::fuzz::check(i < m.positions.size(), "indices in range");
+      vlic::fuzz::check(t[0] != t[1] && t[1] != t[2] && t[2] != t[0], "no degenerate triangle");
     }
   } catch (const vlic::scene::SceneError& e) {
     const std::string what = e.what();

@@ -5,12 +5,11 @@
 //
 // VLIC_FUZZ_VDB_IN_PROCESS=1 turns the child off, to see OpenVDB's own crashes (which
 // libFuzzer then reports, and which the contained run must survive).
+#include "fuzz_check.h"
 #include "vlic/scene/internal/vdb_io.h"
 #include "vlic/scene/scene_desc.h"
 
 #include <pthread.h>
-#include <sanitizer/common_interface_defs.h>
-#include <signal.h>
 #include <unistd.h>
 
 #include <cstddef>
@@ -25,16 +24,6 @@ namespace {
 std::string g_path;
 unsigned long g_contained_crashes = 0;  // children that died on an input (contained)
 
-// In the checking child a sanitizer report or a deadly signal must end that child only:
-// libFuzzer's death callback would save the input as this process's crash.
-void in_child() {
-  __sanitizer_set_death_callback(+[] { ::_exit(86); });
-  // A deadly signal in the child is the child's end (contained, seen by the parent as a
-  // signal), not a crash of this process: libFuzzer's handlers, inherited at the fork,
-  // would write the input as a crash artifact from inside the child.
-  for (const int sig : {SIGSEGV, SIGBUS, SIGABRT, SIGFPE, SIGILL}) ::signal(sig, SIG_DFL);
-}
-
 void report() {
   std::fprintf(stderr, "fuzz_vdb: %lu inputs crashed the checking child (contained)\n", g_contained_crashes);
   ::unlink(g_path.c_str());
@@ -46,7 +35,7 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
   g_path = "/tmp/vlic-fuzz-vdb-" + std::to_string(::getpid()) + ".vdb";
   const char* in_process = std::getenv("VLIC_FUZZ_VDB_IN_PROCESS");
   vlic::scene::internal::set_vdb_containment(!(in_process && std::string(in_process) == "1"));
-  ::pthread_atfork(nullptr, nullptr, in_child);
+  ::pthread_atfork(nullptr, nullptr, vlic::fuzz::in_checking_child);
   std::atexit(report);
   return 0;
 }

@@ -18,6 +18,10 @@ struct TriangleMesh {
   std::vector<std::uint32_t> indices;  // three per triangle
 };
 
+/// Sets `m.normals` from its positions and indices: per vertex, the sum of its triangles'
+/// face normals weighted by their area, made unit (+z where that sum is zero).
+void set_vertex_normals(TriangleMesh& m);
+
 /// The iso-surface at 1/2 of `region` (non-zero voxels inside), placed by `placement`
 /// (voxel centres at origin + (i + 0.5) * spacing). Closed where the region lies inside
 /// the box; where it reaches a face of the box it stays open there (no caps on the faces,
