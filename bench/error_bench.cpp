@@ -1010,11 +1010,12 @@ int main(int argc, char** argv) {
     const ScalarVolume noise = white_noise(d, 5);
     std::vector<Row> rows;
     const float L = 10.0f;
-    for (const char* method : {"direct RK4", "FastLIC RK4", "direct DP5(4) tol 1e-6"}) {
+    for (const char* method : {"direct RK4", "FastLIC RK4", "FastLIC RK4, nearest deposit", "direct DP5(4) tol 1e-6"}) {
       for (const float h : {2.0f, 1.0f, 0.5f, 0.25f}) {
         LicOptions o;
         o.length_voxels = L;
         o.step_voxels = h;
+        if (std::string(method).find("nearest") != std::string::npos) o.deposit = FastDeposit::kNearest;
         if (std::string(method).find("DP5") != std::string::npos) {
           o.integrator = Integrator::kDp54;
           o.dp54.atol = o.dp54.rtol = 1e-6;
@@ -1053,14 +1054,16 @@ int main(int argc, char** argv) {
        << "same arc-length spacing h, over voxels 3 to 28 voxels from the axis. The steps column counts "
        << "integrator steps (an RK4 step evaluates the field 4 times, more where a step that folds or is "
        << "unstable is cut into substeps; a DP5(4) attempt 6, rejected ones included); wall time is the "
-       << "whole LIC on all threads. The LIC sums in float, and FastLIC deposits at the nearest voxel: "
+       << "whole LIC on all threads. FastLIC computes its values at streamline points up to half a voxel "
+       << "from the voxel centres; its default (gradient) deposit moves each to the centre to first order, "
+       << "the nearest deposit takes it as it is. The LIC sums in float, and FastLIC's offsets remain: "
        << "each has a floor that h does not lower. " << order_note(rows, "direct RK4", range) << "\n\n"
        << table(rows, "RMS LIC error", "integrator steps", range) << "\n";
     bench::write_loglog_png(out_dir + "/images/error-lic.png", series_of(rows, true));
     md << "![LIC error against wall time](images/error-lic.png)\n\n"
        << "Log-log: RMS error against wall time (µs); " << legend(rows)
-       << ". FastLIC's error floor is its nearest-voxel deposit (values taken up to half a voxel "
-       << "from the voxel centre), independent of h.\n\n";
+       << ". FastLIC's error floor is that of its deposit (values taken up to half a voxel "
+       << "from the voxel centre, moved there to first order or not at all), independent of h.\n\n";
   }
   extreme_study(md, out_dir);
   time_study(md);

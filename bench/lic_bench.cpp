@@ -16,6 +16,7 @@
 #include <cmath>
 #include <cstdio>
 #include <iostream>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -76,6 +77,10 @@ int main(int argc, char** argv) {
   std::vector<std::string> only;
   app.add_option("--extension", base.extension, "FastLIC: streamline extension, in units of L")->capture_default_str();
   app.add_option("--block", base.block_voxels, "FastLIC: block side, voxels")->capture_default_str();
+  app.add_option("--deposit", base.deposit, "FastLIC: deposit (nearest or gradient; the table below has both)")
+      ->transform(CLI::CheckedTransformer(
+          std::map<std::string, FastDeposit>{{"nearest", FastDeposit::kNearest}, {"gradient", FastDeposit::kGradient}}))
+      ->capture_default_str();
   app.add_option("--case", only, "run only these cases, N,L,THREADS (repeatable); no bake, no reference");
   CLI11_PARSE(app, argc, argv);
 
@@ -152,8 +157,9 @@ int main(int argc, char** argv) {
   {
     // FastLIC's accuracy floor and what its knobs buy: RMS difference from the direct LIC in
     // units of the direct LIC's standard deviation, against the speed-up, at 128^3, L = 10,
-    // all threads. More hits per voxel average more deposits (each up to half a voxel from
-    // the centre, tent-weighted); a shorter extension traces shorter lines.
+    // all threads, for both deposits (FastDeposit). More hits per voxel average more
+    // deposits (each up to half a voxel from the centre); a shorter extension traces
+    // shorter lines.
     const int n = 128;
     const Dims d{n, n, n};
     const VectorVolume f = sample_field(*analytic_field("abc"), d, {glm::dvec3(0), glm::dvec3(1.0 / n)});
@@ -175,32 +181,55 @@ int main(int argc, char** argv) {
         "median of %d. The aim of 0.15 σ at no less than 4× is ",
         sigma, td, repeat);
     struct Knob {
+      FastDeposit deposit;
       int min_hits;
       float extension;
     };
-    std::string rows;
-    bool met = false;
-    for (const Knob k : {Knob{1, 3.0f}, Knob{2, 3.0f}, Knob{4, 3.0f}, Knob{8, 3.0f}, Knob{16, 3.0f}, Knob{1, 1.0f},
-                         Knob{4, 1.0f}, Knob{1, 8.0f}}) {
+    constexpr FastDeposit kN = FastDeposit::kNearest, kG = FastDeposit::kGradient;
+    const std::vector<Knob> knobs = {Knob{kN, 1, 3.0f},  Knob{kN, 2, 3.0f}, Knob{kN, 4, 3.0f}, Knob{kN, 8, 3.0f},
+                                     Knob{kN, 16, 3.0f}, Knob{kN, 1, 1.0f}, Knob{kN, 1, 8.0f}, Knob{kG, 1, 3.0f},
+                                     Knob{kG, 2, 3.0f},  Knob{kG, 4, 3.0f}, Knob{kG, 8, 3.0f}, Knob{kG, 16, 3.0f},
+                                     Knob{kG, 1, 1.0f},  Knob{kG, 1, 8.0f}};
+    auto options = [&](const Knob& k) {
       LicOptions fo = o;
+      fo.deposit = k.deposit;
       fo.min_hits = k.min_hits;
       fo.extension = k.extension;
-      ScalarVolume fast;
+      return fo;
+    };
+    // Times: the knobs interleaved, run by run, so that a slow spell of a shared machine
+    // falls on all of them; then each knob's median.
+    std::vector<std::vector<double>> times(knobs.size());
+    for (int r = 0; r < repeat; ++r) {
+      for (std::size_t q = 0; q < knobs.size(); ++q) {
+        times[q].push_back(run_seconds([&] { (void)lic_fast(in, options(knobs[q])); }));
+      }
+    }
+    std::string rows;
+    bool met = false;
+    for (std::size_t q = 0; q < knobs.size(); ++q) {
+      const Knob& k = knobs[q];
       LicStats st;
-      const double tf = median_seconds(repeat, [&] { fast = lic_fast(in, fo, {}, &st); });
+      const ScalarVolume fast = lic_fast(in, options(k), {}, &st);
+      const double tf = median(times[q]);
       double s2 = 0;
       for (std::size_t i = 0; i < fast.size(); ++i)
         s2 += double(fast.values()[i] - direct.values()[i]) * (fast.values()[i] - direct.values()[i]);
       const double err = std::sqrt(s2 / double(fast.size())) / sigma;
       met = met || (err <= 0.15 && td / tf >= 4.0);
       char b[256];
-      std::snprintf(b, sizeof b, "| %d | %g | %.2f | %.3f | %.2f | %.1f× |\n", k.min_hits, double(k.extension),
-                    st.mean_hits, err, tf, td / tf);
+      std::snprintf(b, sizeof b, "| %s | %d | %g | %.2f | %.3f | %.2f | %.1f× |\n",
+                    k.deposit == kN ? "nearest" : "gradient", k.min_hits, double(k.extension), st.mean_hits, err, tf,
+                    td / tf);
       rows += b;
     }
     std::printf(
-        "%s by any row.\n\n| min_hits | extension (L) | hits/voxel | error (σ) | FastLIC (s) | speed-up |\n"
-        "|---:|---:|---:|---:|---:|---:|\n%s",
+        "%s by any row. Deposits: `nearest`, the value at the streamline point, tent-weighted by "
+        "its offset from the voxel centre (Stalling & Hege's); `gradient` (the default), that value "
+        "moved to the centre to first order by the kernel mean of the noise gradient, weighted by "
+        "1 / (1e-4 + offset³).\n\n"
+        "| deposit | min_hits | extension (L) | hits/voxel | error (σ) | FastLIC (s) | speed-up |\n"
+        "|---|---:|---:|---:|---:|---:|---:|\n%s",
         met ? "met" : "not met", rows.c_str());
   }
   const int rn = 128;

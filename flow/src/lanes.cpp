@@ -1,5 +1,6 @@
 // Eight lanes at once: rk4_lanes_step for DirectionField (eight RK4 steps with trilinear
-// sampling) and, for FastLIC, internal::sample_trilinear_lanes (noise) and
+// sampling) and, for FastLIC, internal::sample_trilinear_lanes (noise),
+// internal::sample_trilinear_gradient_lanes (noise and its gradient) and
 // internal::locate_lanes (nearest voxel and tent weight). On x86-64 CPUs with AVX2 (checked
 // once, at run time) a register holds one coordinate of all lanes; each corner vec3 is one
 // unaligned 16-byte load per lane, transposed into registers (gathers measured slower on
@@ -393,18 +394,74 @@ template <bool kSafe>
   return lerp(lerp(c[0], c[1], ty), lerp(c[2], c[3], ty), tz);
 }
 
-void sample_lanes_avx2(const ScalarVolume& vol, const glm::vec3 (&p)[N], float (&out)[N]) {
+// The trilinear cells of eight points in a scalar volume as trilinear_scalar and
+// trilinear_gradient read them: the offsets of their four rows, and where a lane's last
+// corner is the volume's last voxel (no float follows it in memory).
+struct ScalarCell8 {
+  Cell8 c;
+  __m256i rows[4];
+  int last;         // index of the last voxel
+  bool reads_last;  // some lane reads it
+  __m256 x_edge;    // lanes at the last x (i1 = i0)
+};
+
+ScalarCell8 scalar_cell8(const ScalarVolume& vol, const V8& p) {
   const Dims& d = vol.dims();
-  const Cell8 c = cell8(load_soa(p), d.x, d.y, d.z);
-  const auto& [i0, i1, j0, j1, k0, k1, tx, ty, tz, nx_, ny_] = c;
-  const __m256i rows[4] = {c.row(j0, k0), c.row(j1, k0), c.row(j0, k1), c.row(j1, k1)};
-  const int last = static_cast<int>(vol.size() - 1);
-  const bool reads_last =
-      _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_add_epi32(rows[3], i1), _mm256_set1_epi32(last))) != 0;
-  const __m256 x_edge = _mm256_castsi256_ps(_mm256_cmpeq_epi32(i0, i1));
-  const __m256 v = reads_last ? trilinear_scalar<true>(vol.data(), last, rows, i0, x_edge, tx, ty, tz)
-                              : trilinear_scalar<false>(vol.data(), last, rows, i0, x_edge, tx, ty, tz);
+  ScalarCell8 s;
+  s.c = cell8(p, d.x, d.y, d.z);
+  const Cell8& c = s.c;
+  s.rows[0] = c.row(c.j0, c.k0);
+  s.rows[1] = c.row(c.j1, c.k0);
+  s.rows[2] = c.row(c.j0, c.k1);
+  s.rows[3] = c.row(c.j1, c.k1);
+  s.last = static_cast<int>(vol.size() - 1);
+  s.reads_last =
+      _mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_add_epi32(s.rows[3], c.i1), _mm256_set1_epi32(s.last))) != 0;
+  s.x_edge = _mm256_castsi256_ps(_mm256_cmpeq_epi32(c.i0, c.i1));
+  return s;
+}
+
+void sample_lanes_avx2(const ScalarVolume& vol, const glm::vec3 (&p)[N], float (&out)[N]) {
+  const ScalarCell8 s = scalar_cell8(vol, load_soa(p));
+  const Cell8& c = s.c;
+  const __m256 v = s.reads_last ? trilinear_scalar<true>(vol.data(), s.last, s.rows, c.i0, s.x_edge, c.tx, c.ty, c.tz)
+                                : trilinear_scalar<false>(vol.data(), s.last, s.rows, c.i0, s.x_edge, c.tx, c.ty, c.tz);
   _mm256_storeu_ps(out, v);
+}
+
+// trilinear_scalar with the interpolant's gradient (sample_trilinear_gradient's
+// operations, in its order) into g; p: the points, whose negative coordinates zero their
+// component.
+template <bool kSafe>
+[[gnu::always_inline]] inline __m256 trilinear_gradient(const float* v, int last, const __m256i (&row)[4], __m256i i0,
+                                                        __m256 x_edge, __m256 tx, __m256 ty, __m256 tz, const V8& p,
+                                                        V8& g) {
+  __m256 c[4], dx[4];
+  for (int r = 0; r < 4; ++r) {
+    __m256 a, b;
+    load_pairs<kSafe>(v, last, _mm256_add_epi32(row[r], i0), a, b);
+    dx[r] = _mm256_sub_ps(_mm256_blendv_ps(b, a, x_edge), a);
+    c[r] = _mm256_add_ps(a, _mm256_mul_ps(dx[r], tx));
+  }
+  const __m256 y0 = lerp(c[0], c[1], ty), y1 = lerp(c[2], c[3], ty);
+  const __m256 zero = _mm256_setzero_ps();
+  const auto keep = [&](__m256 coord, __m256 x) { return _mm256_andnot_ps(_mm256_cmp_ps(coord, zero, _CMP_LT_OQ), x); };
+  g.x = keep(p.x, lerp(lerp(dx[0], dx[1], ty), lerp(dx[2], dx[3], ty), tz));
+  g.y = keep(p.y, lerp(_mm256_sub_ps(c[1], c[0]), _mm256_sub_ps(c[3], c[2]), tz));
+  g.z = keep(p.z, _mm256_sub_ps(y1, y0));
+  return lerp(y0, y1, tz);
+}
+
+void sample_gradient_lanes_avx2(const ScalarVolume& vol, const glm::vec3 (&p)[N], float (&out)[N], glm::vec3 (&g)[N]) {
+  const V8 P = load_soa(p);
+  const ScalarCell8 s = scalar_cell8(vol, P);
+  const Cell8& c = s.c;
+  V8 grad;
+  const __m256 v =
+      s.reads_last ? trilinear_gradient<true>(vol.data(), s.last, s.rows, c.i0, s.x_edge, c.tx, c.ty, c.tz, P, grad)
+                   : trilinear_gradient<false>(vol.data(), s.last, s.rows, c.i0, s.x_edge, c.tx, c.ty, c.tz, P, grad);
+  _mm256_storeu_ps(out, v);
+  store_soa(grad, g);
 }
 
 // std::lround of each coordinate inside the domain (|x| < 2^23): trunc, then one up (or
@@ -476,6 +533,17 @@ void sample_trilinear_lanes(const ScalarVolume& vol, const glm::vec3 (&p)[kRk4La
   }
 #endif
   for (int l = 0; l < kRk4Lanes; ++l) out[l] = sample_trilinear(vol, p[l]);
+}
+
+void sample_trilinear_gradient_lanes(const ScalarVolume& vol, const glm::vec3 (&p)[kRk4Lanes], float (&out)[kRk4Lanes],
+                                     glm::vec3 (&g)[kRk4Lanes]) {
+#ifdef VLIC_LANES_AVX2
+  if (cpu_has_avx2() && vol.size() <= (std::size_t{1} << 31)) {
+    sample_gradient_lanes_avx2(vol, p, out, g);
+    return;
+  }
+#endif
+  for (int l = 0; l < kRk4Lanes; ++l) out[l] = sample_trilinear_gradient(vol, p[l], g[l]);
 }
 
 void locate_lanes(const LaneBox& box, const glm::vec3 (&p)[kRk4Lanes], int (&voxel)[kRk4Lanes], float (&w)[kRk4Lanes]) {

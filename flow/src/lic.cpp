@@ -9,10 +9,12 @@
 #include <tbb/blocked_range2d.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <glm/geometric.hpp>
 
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <iterator>
 #include <limits>
 #include <mutex>
 #include <stdexcept>
@@ -38,6 +40,9 @@ void check_lic_options(const LicOptions& opt) {
   if (opt.min_hits < 1 || opt.min_hits > 64) bad("min_hits must be in [1, 64]");
   if (!(opt.extension >= 0.0f && opt.extension <= 64.0f)) bad("extension must be in [0, 64]");
   if (opt.block_voxels < 8 || opt.block_voxels > 256) bad("block_voxels must be in [8, 256]");
+  if (opt.deposit != FastDeposit::kNearest && opt.deposit != FastDeposit::kGradient) {
+    bad("deposit must be nearest or gradient");
+  }
   const auto& d = opt.dp54;
   if (!(d.atol > 0 && d.rtol >= 0 && d.h_min > 0 && d.h_max >= d.h_min && d.h_init > 0)) {
     bad("dp54: need atol > 0, rtol >= 0, 0 < h_min <= h_max, h_init > 0");
@@ -306,8 +311,8 @@ class SeedCursors {
 
 // What FastLIC accumulates per voxel of a block.
 struct Deposits {
-  float sum = 0.0f;     // tent-weighted sum of the values deposited
-  float weight = 0.0f;  // sum of the tent weights
+  float sum = 0.0f;     // weighted sum of the values deposited (FastDeposit)
+  float weight = 0.0f;  // sum of the weights
   int hits = 0;         // deposits
 };
 
@@ -315,6 +320,7 @@ struct Deposits {
 struct LinePoint {
   glm::vec3 p;
   float t;                             // the noise at p
+  glm::vec3 g;                         // its gradient (FastDeposit::kGradient only)
   int voxel;                           // local index of the nearest voxel, kOutside or kMasked
   float w;                             // tent weight at that voxel
   static constexpr int kOutside = -1;  // nearest voxel outside the block
@@ -327,6 +333,7 @@ struct FastBlock {
   const ScalarVolume& noise;
   const ByteVolume* mask;
   int n;  // kernel points per side
+  FastDeposit deposit;
   Box box;
   std::vector<Deposits>& acc;   // box.count() entries, x-fastest over the box
   const std::uint8_t* voi;      // the mask over the box, like acc; null without a mask
@@ -350,6 +357,11 @@ struct FastBlock {
     q.voxel = voxel >= 0 && voi && !voi[voxel] ? LinePoint::kMasked : voxel;
     q.w = w;
   }
+  // Sets q.t (and q.g for the gradient deposit) from q.p.
+  void sample(LinePoint& q) const {
+    q.t = deposit == FastDeposit::kGradient ? internal::sample_trilinear_gradient(noise, q.p, q.g)
+                                            : sample_trilinear(noise, q.p);
+  }
   // Sets q.voxel and q.w from q.p.
   void locate(LinePoint& q) const {
     float w = 0.0f;
@@ -357,33 +369,54 @@ struct FastBlock {
     set_voxel(q, v, w);
   }
 
-  // The streamline pts[0..last], backward end first, located (t, voxel and w set). A
-  // running box sum along it gives the LIC at every point whose full kernel lies on the
-  // line, or is cut by a real end of the streamline (back_real_end at pts[0],
-  // front_real_end at pts[last]); each such value is added, tent-weighted, to the
-  // nearest voxel when that lies in the block and the VOI.
-  void deposit(const LinePoint* pts, int last, bool back_real_end, bool front_real_end) {
+  // The streamline pts[0..last], backward end first, sampled and located (t, g, voxel
+  // and w set). A running box sum along it gives the LIC at every point whose full kernel
+  // lies on the line, or is cut by a real end of the streamline (back_real_end at pts[0],
+  // front_real_end at pts[last]); each such value is added, weighted as `deposit` says,
+  // to the nearest voxel when that lies in the block and the VOI.
+  void deposit_line(const LinePoint* pts, int last, bool back_real_end, bool front_real_end) {
     Deposits* a = acc.data();
-    // Running box sum over [q - n, q + n] clipped to [0, last].
+    const bool gradient = deposit == FastDeposit::kGradient;
+    // Running box sums over [q - n, q + n] clipped to [0, last]: of the noise, and for the
+    // gradient deposit of its gradient.
     double sum = 0.0;
+    glm::vec3 gsum(0.0f);
     int lo = 0, hi = -1;
     const int full = 2 * n + 1;
     const double inv_full = 1.0 / full;  // most kernels are whole: no division for them
     for (int q = 0; q <= last; ++q) {
       const int want_lo = std::max(0, q - n), want_hi = std::min(last, q + n);
-      while (hi < want_hi) sum += pts[++hi].t;
-      while (lo < want_lo) sum -= pts[lo++].t;
+      while (hi < want_hi) {
+        sum += pts[++hi].t;
+        if (gradient) gsum += pts[hi].g;
+      }
+      while (lo < want_lo) {
+        sum -= pts[lo].t;
+        if (gradient) gsum -= pts[lo].g;
+        ++lo;
+      }
       // A kernel cut short by the traced length (not by a real end of the streamline)
       // would bias the value: such points deposit nothing.
       const bool full_back = q - n >= 0 || back_real_end;
       const bool full_front = q + n <= last || front_real_end;
       if (!full_back || !full_front) continue;
       const LinePoint& pt = pts[q];
-      if (pt.voxel < 0 || !(pt.w > 0.0f)) continue;
-      Deposits& d = a[pt.voxel];
+      if (pt.voxel < 0) continue;
       const int count = hi - lo + 1;
-      d.sum += pt.w * static_cast<float>(count == full ? sum * inv_full : sum / count);
-      d.weight += pt.w;
+      const double scale = count == full ? inv_full : 1.0 / count;
+      float value = static_cast<float>(sum * scale), w = pt.w;
+      if (gradient) {
+        // The offset to the voxel centre, and the sum moved there to first order.
+        const glm::vec3 off = glm::vec3(nearest(pt.p.x), nearest(pt.p.y), nearest(pt.p.z)) - pt.p;
+        value += glm::dot(gsum, off) * static_cast<float>(scale);
+        const float r2 = glm::dot(off, off);
+        w = 1.0f / (1e-4f + r2 * std::sqrt(r2));
+      } else if (!(w > 0.0f)) {
+        continue;
+      }
+      Deposits& d = a[pt.voxel];
+      d.sum += w * value;
+      d.weight += w;
       ++d.hits;
     }
   }
@@ -437,6 +470,8 @@ void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hi
   Lane lane[N];
   glm::vec3 p[N];
   float hs[N], t[N], w[N];
+  glm::vec3 g[N];
+  std::fill(std::begin(g), std::end(g), glm::vec3(0.0f));  // set by the gradient deposit only
   int voxel[N];
   StreamlineStatus st[N];
   unsigned active = 0;
@@ -453,7 +488,7 @@ void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hi
         a.buf.resize(static_cast<std::size_t>(2 * m + 1));
         LinePoint& s0 = a.buf[static_cast<std::size_t>(m)];
         s0.p = glm::vec3(v);
-        s0.t = sample_trilinear(blk.noise, s0.p);
+        blk.sample(s0);
         blk.locate(s0);
         claim(s0);
         a.nf = a.nb = 0;
@@ -471,7 +506,11 @@ void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hi
     for (int l = 0; l < N; ++l) start(l);
     while (active) {
       rk4_lanes_step(dir, p, hs, st);
-      internal::sample_trilinear_lanes(blk.noise, p, t);
+      if (blk.deposit == FastDeposit::kGradient) {
+        internal::sample_trilinear_gradient_lanes(blk.noise, p, t, g);
+      } else {
+        internal::sample_trilinear_lanes(blk.noise, p, t);
+      }
       internal::locate_lanes(lb, p, voxel, w);
       for (int l = 0; l < N; ++l) {
         if (!(active >> l & 1u)) continue;
@@ -485,6 +524,7 @@ void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hi
           LinePoint& q = a.buf[static_cast<std::size_t>(m + a.sign * count)];
           q.p = p[l];
           q.t = t[l];
+          q.g = g[l];
           blk.set_voxel(q, voxel[l], w[l]);
           if (count <= claim_until) claim(q);
           a.outside = q.voxel == LinePoint::kOutside ? a.outside + 1 : 0;
@@ -498,8 +538,8 @@ void fast_block_rk4(const DirectionField& dir, FastBlock& blk, int m, int min_hi
           p[l] = a.buf[static_cast<std::size_t>(m)].p;
           hs[l] = -h;
         } else {
-          blk.deposit(&a.buf[static_cast<std::size_t>(m - a.nb)], a.nb + a.nf, end_status != StreamlineStatus::kOk,
-                      a.sf != StreamlineStatus::kOk);
+          blk.deposit_line(&a.buf[static_cast<std::size_t>(m - a.nb)], a.nb + a.nf, end_status != StreamlineStatus::kOk,
+                           a.sf != StreamlineStatus::kOk);
           ++lines;
           start(l);
         }
@@ -536,11 +576,11 @@ void fast_block_serial(const DirectionField& dir, FastBlock& blk, int m, const L
         blk.line.push_back({seed});
         for (const glm::vec3& q : fwd) blk.line.push_back({q});
         for (LinePoint& q : blk.line) {
-          q.t = sample_trilinear(blk.noise, q.p);
+          blk.sample(q);
           blk.locate(q);
         }
-        blk.deposit(blk.line.data(), static_cast<int>(blk.line.size()) - 1, sb != StreamlineStatus::kOk,
-                    sf != StreamlineStatus::kOk);
+        blk.deposit_line(blk.line.data(), static_cast<int>(blk.line.size()) - 1, sb != StreamlineStatus::kOk,
+                         sf != StreamlineStatus::kOk);
       }
     }
   }
@@ -635,7 +675,8 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
           for (int j = box.j0; j < box.j1; ++j)
             for (int i = box.i0; i < box.i1; ++i) sc.voi[q++] = in.mask->at(i, j, k) != 0;
       }
-      FastBlock blk{*in.noise, in.mask, n, box, sc.acc, in.mask ? sc.voi.data() : nullptr, sc.claimed.data(), {}};
+      FastBlock blk{*in.noise,         in.mask, n, opt.deposit, box, sc.acc, in.mask ? sc.voi.data() : nullptr,
+                    sc.claimed.data(), {}};
       long lines = 0, steps = 0, hits = 0, fewest = std::numeric_limits<long>::max();
       if (opt.integrator == Integrator::kRk4) {
         fast_block_rk4(dir, blk, m, opt.min_hits, opt.step_voxels, lines, steps);

@@ -325,7 +325,7 @@ void parse_box(const json& b, SceneDesc& s) {
 void parse_lic(const json& l, LicDesc& lic) {
   only_keys(l, "lic",
             {"method", "integrator", "length_voxels", "step_voxels", "critical_speed_rel", "tolerance", "min_hits",
-             "extension"});
+             "extension", "deposit"});
   flow::LicOptions& o = lic.options;
   if (l.contains("method")) {
     lic.method = string(l["method"], "lic.method");
@@ -358,6 +358,15 @@ void parse_lic(const json& l, LicDesc& lic) {
   }
   if (l.contains("extension")) {
     o.extension = static_cast<float>(number_in(l["extension"], "lic.extension", 0, 64, false));
+  }
+  if (l.contains("deposit")) {
+    const std::string d = string(l["deposit"], "lic.deposit");
+    if (d == "gradient")
+      o.deposit = flow::FastDeposit::kGradient;
+    else if (d == "nearest")
+      o.deposit = flow::FastDeposit::kNearest;
+    else
+      fail("lic.deposit", "must be \"gradient\" or \"nearest\"");
   }
 }
 
@@ -644,6 +653,11 @@ std::string bake_hash(const SceneDesc& s) {
                          double(o.integrator), o.dp54.atol, o.dp54.rtol, o.dp54.h_min, o.dp54.h_max, o.dp54.h_init,
                          double(o.min_hits), double(o.extension), double(o.block_voxels)}) {
     f.add(v);
+  }
+  // Only FastLIC deposits; the deposit was always "nearest" before it could be chosen, and
+  // a bundle baked then must not pass for a gradient one.
+  if (s.lic.method == "fast") {
+    f.add(std::string_view(o.deposit == flow::FastDeposit::kGradient ? "deposit:gradient" : "deposit:nearest"));
   }
   f.add(s.noise.kind);
   f.add(static_cast<double>(s.noise.seed));

@@ -237,19 +237,29 @@ TEST(Lic, FastLicAgreesWithDirect) {
   LicOptions opt;
   opt.length_voxels = 6.0f;
   const LicInput in{&f, &noise, nullptr, glm::vec3(1.0f)};
-  LicStats sd, sf;
+  LicStats sd, sf, sn;
   const ScalarVolume direct = lic_direct(in, opt, {}, &sd);
+  ASSERT_EQ(opt.deposit, FastDeposit::kGradient);  // the default
   const ScalarVolume fast = lic_fast(in, opt, {}, &sf);
-  // FastLIC deposits the kernel mean at streamline points up to half a voxel from the
-  // voxel centre (nearest-voxel deposit), so it differs from the direct value by about
-  // the change of the LIC across half a voxel. Bound: RMS difference below 0.45 of the
-  // LIC's own standard deviation (measured: 0.39 with 32³ blocks, 0.38 with 64³, 0.37 with
-  // the former one-line-at-a-time seeding), and strong correlation.
+  LicOptions nearest = opt;
+  nearest.deposit = FastDeposit::kNearest;
+  const ScalarVolume plain = lic_fast(in, nearest, {}, &sn);
+  // FastLIC computes the kernel mean at streamline points up to half a voxel from the
+  // voxel centre. Deposited as it is (nearest), it differs from the direct value by about
+  // the change of the LIC across half a voxel: measured 0.39 of the LIC's standard
+  // deviation with 32³ blocks (0.38 with 64³, 0.37 with the former one-line-at-a-time
+  // seeding); bound 0.45. Moved to the centre by the noise gradient (gradient, the
+  // default): measured 0.25; bound 0.3, and at most 0.7 of the nearest deposit's error,
+  // which a wrong sign or offset of the correction (0.39 or worse) would fail.
   const double sigma = stddev(direct);
-  std::printf("FastLIC vs direct: RMS %.4f = %.3f sigma, %.2f hits per voxel\n", rms_diff(direct, fast),
-              rms_diff(direct, fast) / sigma, sf.mean_hits);
-  EXPECT_LT(rms_diff(direct, fast), 0.45 * sigma);
+  const double e_fast = rms_diff(direct, fast), e_plain = rms_diff(direct, plain);
+  std::printf("FastLIC vs direct: gradient deposit RMS %.4f = %.3f sigma, nearest %.3f sigma, %.2f hits per voxel\n",
+              e_fast, e_fast / sigma, e_plain / sigma, sf.mean_hits);
+  EXPECT_LT(e_plain, 0.45 * sigma);
+  EXPECT_LT(e_fast, 0.3 * sigma);
+  EXPECT_LT(e_fast, 0.7 * e_plain);
   EXPECT_GE(sf.min_hits, 1.0);
+  EXPECT_EQ(sf.steps, sn.steps);        // the same lines: the deposit alone differs
   EXPECT_LT(sf.steps, 0.4 * sd.steps);  // and it does far less work
 }
 
@@ -290,11 +300,13 @@ TEST(Lic, FastLicAgreesWithDirectInsideAMask) {
   m /= count;
   const double sigma = std::sqrt(m2 / count - m * m);
   // Streamlines end at the VOI's border, where kernels are cut short and FastLIC's
-  // off-centre deposits differ most from the direct value: RMS difference measured 0.41
-  // to 0.43 of the LIC's standard deviation (noise seeds 5 and 6; the one-line-at-a-time
-  // FastLIC before the lanes: 0.40), against 0.3 to 0.4 without a mask. 0.5 leaves room
-  // for that spread and still fails a mask leak or a misplaced deposit (O(1) sigma).
-  EXPECT_LT(std::sqrt(s / count), 0.5 * sigma);
+  // off-centre deposits differ most from the direct value. RMS difference with the
+  // nearest deposit: 0.41 to 0.43 of the LIC's standard deviation (noise seeds 5 and 6),
+  // against 0.3 to 0.4 without a mask; with the gradient deposit (the default): 0.26
+  // (seed 5). 0.35 leaves room for spread and fails a mask leak or a misplaced deposit
+  // (O(1) sigma), and the nearest deposit.
+  std::printf("FastLIC vs direct inside a mask: %.3f sigma\n", std::sqrt(s / count) / sigma);
+  EXPECT_LT(std::sqrt(s / count), 0.35 * sigma);
   EXPECT_GE(sf.min_hits, 1.0);
   // The mean is over the voxels in the mask, as the fewest is: never below it, and of the
   // order of the unmasked run's (it was divided by all voxels, 3.7 times as many here).

@@ -290,6 +290,64 @@ TEST(SampleLanes, SameBitsAsSampleTrilinear) {
   }
 }
 
+TEST(SampleLanes, GradientIsTheTrilinearInterpolantsAndTheLanesGiveItsBits) {
+  // The value has sample_trilinear's bits; the gradient is the interpolant's derivative:
+  // exact on a linear volume, equal to a difference quotient inside a cell (trilinear is
+  // linear along each axis there), and 0 on an axis where the sampler clamps.
+  const Dims d{9, 5, 4};
+  ScalarVolume lin(d);
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i) lin.at(i, j, k) = 0.25f * i - 0.5f * j + 2.0f * k;
+  const ScalarVolume v = white_noise(d, 3);
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<float> ux(-0.5f, d.x - 0.5f), uy(-0.5f, d.y - 0.5f), uz(-0.5f, d.z - 0.5f);
+  std::uniform_real_distribution<float> frac(0.2f, 0.8f);
+  for (int batch = 0; batch < 2000; ++batch) {
+    glm::vec3 p[kRk4Lanes], g[kRk4Lanes];
+    float t[kRk4Lanes];
+    for (int l = 0; l < kRk4Lanes; ++l) {
+      p[l] = {ux(rng), uy(rng), uz(rng)};
+      if (rng() % 4 == 0) p[l].x = static_cast<float>(d.x - 1);
+      if (rng() % 8 == 0) p[l].y = -0.25f;
+    }
+    internal::sample_trilinear_gradient_lanes(v, p, t, g);
+    for (int l = 0; l < kRk4Lanes; ++l) {
+      glm::vec3 gs;
+      const float ts = internal::sample_trilinear_gradient(v, p[l], gs);
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(ts), std::bit_cast<std::uint32_t>(sample_trilinear(v, p[l])));
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(t[l]), std::bit_cast<std::uint32_t>(ts)) << "lane " << l;
+      for (int a = 0; a < 3; ++a) {
+        ASSERT_EQ(std::bit_cast<std::uint32_t>(g[l][a]), std::bit_cast<std::uint32_t>(gs[a])) << "lane " << l;
+      }
+      if (p[l].y < 0.0f) {
+        EXPECT_EQ(gs.y, 0.0f);
+      }
+      if (p[l].x == static_cast<float>(d.x - 1)) {
+        EXPECT_EQ(gs.x, 0.0f);  // the last x: no cell beyond
+      }
+    }
+  }
+  for (int trial = 0; trial < 500; ++trial) {
+    // A point well inside a cell, and a step that stays in it.
+    const glm::vec3 p(static_cast<float>(rng() % 8) + frac(rng), static_cast<float>(rng() % 4) + frac(rng),
+                      static_cast<float>(rng() % 3) + frac(rng));
+    glm::vec3 g;
+    (void)internal::sample_trilinear_gradient(lin, p, g);
+    EXPECT_NEAR(g.x, 0.25f, 1e-5f);
+    EXPECT_NEAR(g.y, -0.5f, 1e-5f);
+    EXPECT_NEAR(g.z, 2.0f, 1e-5f);
+    (void)internal::sample_trilinear_gradient(v, p, g);
+    const float e = 0.1f;
+    for (int a = 0; a < 3; ++a) {
+      glm::vec3 hi = p, lo = p;
+      hi[a] += e;
+      lo[a] -= e;
+      EXPECT_NEAR(g[a], (sample_trilinear(v, hi) - sample_trilinear(v, lo)) / (2 * e), 2e-5f) << "axis " << a;
+    }
+  }
+}
+
 TEST(Lic, NonFiniteAndZeroInputsGiveFiniteOutput) {
   const Dims d{12, 12, 12};
   VectorVolume f = constant_field(d, {0, 1, 0});

@@ -45,6 +45,9 @@ TEST(SceneDesc, ParsesDefaultsAndValues) {
   EXPECT_FLOAT_EQ(s.lic.options.length_voxels, 7.5f);
   EXPECT_FLOAT_EQ(s.lic.options.step_voxels, 0.5f);
   EXPECT_EQ(s.noise.seed, 9u);
+  EXPECT_EQ(s.lic.options.deposit, flow::FastDeposit::kGradient);
+  EXPECT_EQ(scene::parse_scene(R"({"name":"a","lic":{"method":"fast","deposit":"nearest"}})").lic.options.deposit,
+            flow::FastDeposit::kNearest);
   const auto p = s.placement();
   EXPECT_DOUBLE_EQ(p.spacing.x, 2.0 / 64);
   EXPECT_DOUBLE_EQ(p.spacing.z, 1.0 / 16);
@@ -55,6 +58,8 @@ TEST(SceneDesc, ErrorsNameThePathAndReason) {
   EXPECT_EQ(scene_error_of(R"({"name":"a","resolution":[8,8,0]})"), "resolution[2]: is 0, must be in [1, 4096]");
   EXPECT_EQ(scene_error_of(R"({"name":"a","resolution":[4096,4096,4096]})").substr(0, 11), "resolution:");
   EXPECT_EQ(scene_error_of(R"({"name":"a","colour":1})"), "colour: unknown key");
+  EXPECT_EQ(scene_error_of(R"({"name":"a","lic":{"deposit":"splat"}})"),
+            "lic.deposit: must be \"gradient\" or \"nearest\"");
   EXPECT_EQ(scene_error_of(R"({"name":"../etc"})"), "name: must match [A-Za-z0-9_-]{1,64}");
   EXPECT_EQ(scene_error_of(R"({"name":"a","field":{"name":"nope"}})").substr(0, 35),
             "field.name: unknown analytic field ");
@@ -85,6 +90,14 @@ TEST(SceneDesc, BakeHashCoversBakeInputsOnly) {
   b = a;
   b.resolution.z = 9;
   EXPECT_NE(scene::bake_hash(a), scene::bake_hash(b));
+  // FastLIC's deposit changes its bytes; the direct method has none.
+  b = a;
+  b.lic.method = "fast";
+  auto c = b;
+  c.lic.options.deposit = flow::FastDeposit::kNearest;
+  EXPECT_NE(scene::bake_hash(b), scene::bake_hash(c));
+  b.lic.method = c.lic.method = "direct";
+  EXPECT_EQ(scene::bake_hash(b), scene::bake_hash(c));
 }
 
 TEST(Bake, SparseNoiseKeepsItsBackgroundAtTheBottomAndItsStreaksUnclipped) {

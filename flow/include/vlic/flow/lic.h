@@ -9,6 +9,22 @@
 
 namespace vlic::flow {
 
+/// How FastLIC turns the running kernel sums along its long streamlines into voxel values.
+/// Each sum is the LIC at a streamline point p, up to half a voxel from the centre c of the
+/// voxel nearest to it, where the direct method computes the LIC at c itself.
+enum class FastDeposit {
+  /// The sum at p as it is, weighted by the tent (1 - 2|dx|)(1 - 2|dy|)(1 - 2|dz|) of
+  /// d = c - p (Stalling & Hege's deposit, with the tent). Error against the direct method:
+  /// about 0.42 of the LIC's standard deviation at L = 10.
+  kNearest,
+  /// The sum moved to c to first order: plus the kernel mean of the noise gradient along
+  /// the line, dotted with d (the line through c taken as the line through p shifted by d),
+  /// weighted by 1 / (1e-4 + |d|^3). The noise is trilinear, so its gradient jumps at every
+  /// cell face a shifted sample crosses; that error grows as |d|^1.5, hence the weight.
+  /// About 0.27 of the standard deviation at L = 10, for about 10% more time.
+  kGradient,
+};
+
 /// Parameters of the LIC. Units are voxels.
 struct LicOptions {
   float length_voxels = 10.0f;       // L: kernel half-length in arc length, voxels, (0, 512]
@@ -24,6 +40,7 @@ struct LicOptions {
   int min_hits = 1;
   float extension = 3.0f;  // long streamlines: up to (1 + extension) L per side, [0, 64]
   int block_voxels = 32;   // side of the independent blocks, [8, 256]
+  FastDeposit deposit = FastDeposit::kGradient;
 };
 
 /// Throws std::invalid_argument naming the parameter when `opt` is out of range.

@@ -1,8 +1,9 @@
 // Private to flow: what FastLIC computes at each new point of its kRk4Lanes lanes, at
-// once: the trilinear noise and the nearest voxel of the block with its tent weight
-// (defined in lanes.cpp).
+// once: the trilinear noise (with its gradient, for the gradient deposit) and the nearest
+// voxel of the block with its tent weight (defined in lanes.cpp).
 #pragma once
 
+#include "vlic/flow/sampler.h"
 #include "vlic/flow/streamline.h"
 #include "vlic/flow/volume.h"
 
@@ -45,5 +46,30 @@ void locate_lanes(const LaneBox& b, const glm::vec3 (&p)[kRk4Lanes], int (&voxel
 /// with AVX2 (checked at run time) the lanes share registers; elsewhere, and for volumes
 /// of more than 2^31 voxels, one after the other. Every p[l] must be finite.
 void sample_trilinear_lanes(const ScalarVolume& vol, const glm::vec3 (&p)[kRk4Lanes], float (&out)[kRk4Lanes]);
+
+/// sample_trilinear(vol, p), with the same bits, and in `g` the gradient of that trilinear
+/// interpolant in voxel units: its derivative along each axis inside the cell, from the
+/// same eight voxels. On an axis where p lies outside [0, n - 1] (the sampler clamps, so the
+/// value is constant there) or the grid is one voxel thick, that component is 0. Every
+/// coordinate of p must be finite.
+[[nodiscard]] inline float sample_trilinear_gradient(const ScalarVolume& vol, glm::vec3 p, glm::vec3& g) {
+  const auto [i0, j0, k0, i1, j1, k1, tx, ty, tz] = trilinear_cell(vol.dims(), p);
+  auto lerp = [](float a, float b, float t) { return a + (b - a) * t; };
+  // Rows (j0,k0) (j1,k0) (j0,k1) (j1,k1): their x differences and values at tx.
+  const float a00 = vol.at(i0, j0, k0), a10 = vol.at(i0, j1, k0), a01 = vol.at(i0, j0, k1), a11 = vol.at(i0, j1, k1);
+  const float d00 = vol.at(i1, j0, k0) - a00, d10 = vol.at(i1, j1, k0) - a10;
+  const float d01 = vol.at(i1, j0, k1) - a01, d11 = vol.at(i1, j1, k1) - a11;
+  const float c00 = a00 + d00 * tx, c10 = a10 + d10 * tx, c01 = a01 + d01 * tx, c11 = a11 + d11 * tx;
+  const float y0 = lerp(c00, c10, ty), y1 = lerp(c01, c11, ty);
+  g.x = p.x < 0.0f ? 0.0f : lerp(lerp(d00, d10, ty), lerp(d01, d11, ty), tz);
+  g.y = p.y < 0.0f ? 0.0f : lerp(c10 - c00, c11 - c01, tz);
+  g.z = p.z < 0.0f ? 0.0f : y1 - y0;
+  return lerp(y0, y1, tz);
+}
+
+/// sample_trilinear_gradient for every lane, with the same bits: AVX2 where
+/// sample_trilinear_lanes uses it, one lane after the other elsewhere.
+void sample_trilinear_gradient_lanes(const ScalarVolume& vol, const glm::vec3 (&p)[kRk4Lanes], float (&out)[kRk4Lanes],
+                                     glm::vec3 (&g)[kRk4Lanes]);
 
 }  // namespace vlic::flow::internal
