@@ -86,7 +86,8 @@ int main(int argc, char** argv) {
 
   std::printf("## LIC speed (`bench/run.sh`, program `vlic-bench-lic`)\n\n");
   std::printf(
-      "ABC field sampled on N³, white noise, RK4 with h = 0.5 voxel; times are medians of %d runs "
+      "ABC field sampled on N³, white noise, RK4 with h = 0.5 voxel, FastLIC with its default (gradient) "
+      "deposit; times are medians of %d runs "
       "(the LIC is deterministic; a run is seconds long), direct and FastLIC runs alternating; "
       "Mvoxel/s = N³ / wall time; steps: RK4 steps per voxel (4 field samples each), counted, so "
       "the same on every machine; speed-up: the median of the per-pair time ratios.\n\n",
