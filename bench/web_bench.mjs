@@ -38,7 +38,8 @@ const dir = scratch('vlic-web-bench-');
 // Server, Chromium and `vlic bench` share the cores. (Pinning the server to one core and
 // Chromium to the other, as if they were two machines, was tried: Chromium's processes on
 // one core decoded and drew slower still, 10-17 ms page overhead per interactive frame.)
-const rows = [];
+const rounds = Number(opt('--rounds', '3'));
+const runs = [];  // every drag measured, in the order run
 let glName = 'unknown';
 try {
   const server = await startServer(dir, { scene: 'cavity', scenes: path.resolve('scenes'),
@@ -46,8 +47,15 @@ try {
   log(`vlic-server on port ${server.port}`);
   const browser = await launchBrowser();
   try {
-    for (const [w, h] of [[640, 400], [1280, 720]]) {
-      for (const mode of ['interactive', 'still']) rows.push(await measure(server, browser, w, h, mode));
+    // Rounds of every row, so that a slow minute of this shared machine lands in one
+    // round of each row rather than in all drags of one row. The last two of a round
+    // send the next render after the paint instead of on arrival (the second table).
+    const plan = [[640, 400, 'interactive', 'arrived'], [640, 400, 'still', 'arrived'],
+                  [1280, 720, 'interactive', 'arrived'], [1280, 720, 'still', 'arrived'],
+                  [1280, 720, 'interactive', 'painted'], [1280, 720, 'still', 'painted']];
+    for (let i = 0; i < rounds; ++i) {
+      const order = i % 2 ? [...plan.slice(4), ...plan.slice(0, 4)] : plan;
+      for (const [w, h, mode, nr] of order) runs.push(await measure(server, browser, w, h, mode, nr));
     }
   } finally {
     glName = (server.log.match(/renderer "([^"]+)"/) || [])[1] ?? glName;
@@ -58,12 +66,13 @@ try {
   fs.rmSync(dir, { recursive: true, force: true });
 }
 
-async function measure(server, browser, w, h, mode) {
+async function measure(server, browser, w, h, mode, nextRender = 'arrived') {
   const { page, context, rec } = await openPage(browser, server.url, { width: w + 420, height: h + 120 });
   await waitFrames(page, 0, 30000);
   await page.selectOption('#size', `${w}x${h}`);
   // A drag asks for what this row measures: reduced JPEG frames, or full-size PNG ones.
-  await page.evaluate((m) => { window.vlic.settings.dragFrames = m; }, mode === 'still' ? 'full' : 'interactive');
+  await page.evaluate(([m, nr]) => { Object.assign(window.vlic.settings, { dragFrames: m, nextRender: nr }); },
+                      [mode === 'still' ? 'full' : 'interactive', nextRender]);
   await settle(page);
   const box = await page.locator('#view').boundingBox();
   const n0 = await page.evaluate(() => window.vlic.frames.length);
@@ -118,7 +127,7 @@ async function measure(server, browser, w, h, mode) {
   const b = JSON.parse(execFileSync(vlicBin, cli, { encoding: 'utf8' }).trim().split('\n').pop());
   const p50 = (key) => pct(frames.map(key), 50);
   const r = {
-    w, h, mode, n: frames.length, fps: frames.length / seconds, inputRate: sent / seconds,
+    w, h, mode, nextRender, n: frames.length, fps: frames.length / seconds, inputRate: sent / seconds,
     p50: p50((f) => f.latency_ms), p95: pct(frames.map((f) => f.latency_ms), 95), send: p50((f) => f.send_to_paint_ms),
     render: p50((f) => f.render_ms), encode: p50((f) => f.encode_ms),
     // Beyond the server's render and encode until the message is in the page's hands.
@@ -128,38 +137,52 @@ async function measure(server, browser, w, h, mode) {
     cliP50: b.latency_p50_ms, cliRender: b.render_p50_ms, cliOwn: b.overhead_p50_ms, errors,
     decImageDecoder: pct(dec.imageDecoder, 50), decBlob: pct(dec.blob, 50), decAvailable: dec.available,
   };
-  log(`${w}x${h} ${mode}: ${r.n} frames, ${f1(r.fps)} fps, input->paint p50 ${f1(r.p50)} ms, ` +
+  log(`${w}x${h} ${mode} (next render ${nextRender}): ${r.n} frames, ${f1(r.fps)} fps, input->paint p50 ${f1(r.p50)} ms, ` +
       `page overhead ${f1(r.own)} ms (decode ${f1(r.decode)}); vlic bench p50 ${f1(b.latency_p50_ms)} ms`);
   return r;
 }
 
 const cpu = (fs.readFileSync('/proc/cpuinfo', 'utf8').match(/model name\s*:\s*(.*)/) || [])[1] ?? 'unknown CPU';
 const chromiumVersion = execFileSync('/usr/bin/chromium', ['--version'], { encoding: 'utf8' }).trim().split(' built')[0];
+// One row per plan entry: the median over the rounds of each figure (p50s per drag).
+const median = (xs) => pct(xs, 50);
+function combine(rs) {
+  const r = { ...rs[0] };
+  for (const [k, v] of Object.entries(rs[0])) {
+    if (typeof v === 'number' && !['w', 'h'].includes(k)) r[k] = median(rs.map((x) => x[k]));
+  }
+  r.errors = rs.reduce((a, x) => a + x.errors, 0);
+  r.drags = rs.length;
+  return r;
+}
+const pick = (w, h, mode, nr) => combine(runs.filter((r) => r.w === w && r.h === h && r.mode === mode && r.nextRender === nr));
+const rows = [[640, 400], [1280, 720]].flatMap(([w, h]) => ['interactive', 'still'].map((m) => pick(w, h, m, 'arrived')));
 const out = [];
 out.push('## Browser viewer (`bench/web_bench.mjs`)');
 out.push('');
 out.push(`Written by \`node bench/web_bench.mjs\` on ${new Date().toISOString().slice(0, 10)} on this machine: ${cpu}, ` +
          `${os.cpus().length} hardware threads, no GPU (GL ${glName}), ${chromiumVersion} headless with software ` +
-         `compositing, one run (1-minute load average ${load} as it began). \`vlic-server serve --scene cavity\` ` +
+         `compositing, one run of ${rounds} rounds (1-minute load average ${load} as it began). \`vlic-server serve --scene cavity\` ` +
          '(128³, ray casting) and the page of `client-web/`, driven by playwright-core.');
 out.push('');
-out.push(`- **A row** is one scripted orbit drag: ${moves} pointer moves along a slow circle on the canvas, one ` +
+out.push(`- **A row** is the median over ${rounds} rounds of one scripted orbit drag each (every figure a median of the drags' own): ${moves} pointer moves along a slow circle on the canvas, one ` +
          'per display frame, made in the page (Playwright\'s own moves, a DevTools round trip each, came at about 36 a ' +
          'second); the table gives their rate. ' +
          '*interactive* asks for what a drag asks for (`reduction` 2, JPEG quality 70, scaled up on the canvas); ' +
          '*still* makes the same drag ask for full-size PNG frames (the server\'s own still frames are left out of both).');
-out.push('- **One machine.** Server, Chromium and `vlic bench` share the 2 cores: the server renders the next ' +
-         'frame while the page decodes and draws the last, and each slows the other (compare the render columns ' +
-         'with `vlic bench`\'s). Pinning the server to one core and Chromium to the other, as two machines would be, ' +
-         'was tried: Chromium on one core was slower still.');
+out.push('- **One machine.** Server, Chromium and `vlic bench` share the 2 cores, and each slows the other ' +
+         '(compare the render columns with `vlic bench`\'s). The page sends its next render as the frame before ' +
+         'it arrives, so that the server renders while the page decodes: the second table measures that against ' +
+         'waiting for the paint. Pinning the server to one core and Chromium to the other, as two ' +
+         'machines would be, was tried: Chromium on one core was slower still.');
 out.push('- **Input→paint**: from the first input event not yet in a sent request to the frame drawn on the canvas ' +
          '(`performance.now()` after `drawImage` of the decoded `ImageBitmap`). It includes the wait for the frame ' +
          'in flight (one render request at a time). **Send→paint**: from the frame\'s own `render` sent to its paint. ' +
          'p50/p95 nearest-rank over the drag\'s frames; fps over the drag.');
 out.push('- **Page overhead** = send→paint − render − encode, per frame: transfer, the page\'s receive, decode and ' +
          'draw. **Receive** = message in the page\'s hands − sent − render − encode; **decode** = the encoded image to an ' +
-         '`ImageBitmap`: PNG by WebCodecs\' `ImageDecoder`, then `createImageBitmap` of its frame (the page is a ' +
-         'secure context, served from 127.0.0.1), JPEG by `createImageBitmap` of a `Blob`, as the table below chose.');
+         '`ImageBitmap` by WebCodecs\' `ImageDecoder`, then `createImageBitmap` of its frame (the page is a ' +
+         'secure context, served from 127.0.0.1), as the last table chose.');
 out.push('- **`vlic bench`** ran right after each row against the same server, from the same place: `--sequence ' +
          'orbit`, the same size, format and reduction, 120 frames, one request in flight; latency is `render` sent to ' +
          'the frame received (the C++ client does not decode pixels); its overhead = latency − render − encode, the ' +
@@ -173,8 +196,24 @@ for (const r of rows) {
            `${Math.round(r.bytes)} | ${f1(r.cliP50)} | ${f1(r.cliRender)} | ${f1(r.cliOwn)} | ${r.errors} |`);
 }
 out.push('');
+out.push('The next render sent as soon as the frame before it arrives (the page\'s way) or once it is painted, ' +
+         `1280×720, one drag of each way in each of the ${rounds} rounds; medians over the rounds as above:`);
+out.push('');
+out.push('| frames asked | next render sent | fps | input→paint p50 ms | send→paint p50 ms | render p50 ms | decode p50 ms | page overhead p50 ms |');
+out.push('|---|---|---:|---:|---:|---:|---:|---:|');
+const ratios = [];
+for (const mode of ['interactive', 'still']) {
+  const [a, b] = ['arrived', 'painted'].map((nr) => pick(1280, 720, mode, nr));
+  for (const [r, nr] of [[a, 'on arrival'], [b, 'after paint']]) {
+    out.push(`| ${mode} | ${nr} | ${f1(r.fps)} | ${f1(r.p50)} | ${f1(r.send)} | ${f1(r.render)} | ${f1(r.decode)} | ${f1(r.own)} |`);
+  }
+  ratios.push(`${mode}: input→paint ${(a.p50 / b.p50).toFixed(2)}× as long on arrival as after paint`);
+}
+out.push('');
+out.push(ratios.join('; ') + '.');
+out.push('');
 out.push('The page\'s two decoders, timed on the same bytes after each drag (the drag\'s last frame, the server ' +
-         'idle), 31 rounds alternating which goes first, p50:');
+         'idle), 31 tries alternating which goes first, p50 per drag, median over the rounds:');
 out.push('');
 out.push('| size | frames asked | image | `ImageDecoder` → `ImageBitmap` ms | `createImageBitmap(Blob)` ms | Blob ÷ ImageDecoder |');
 out.push('|---|---|---|---:|---:|---:|');

@@ -87,8 +87,10 @@ const hook = {
   ready: new Promise((r) => { resolveReady = r; }),
   viewDoc: () => viewDoc(state),
   // What a drag asks for: 'interactive' (reduced JPEG frames, the default) or 'full'
-  // (full-size PNG frames: bench/web_bench.mjs measures both).
-  settings: { dragFrames: 'interactive' },
+  // (full-size PNG frames: bench/web_bench.mjs measures both). When the next render may go
+  // out: 'arrived' (the default: the frame before it is in the page's hands) or 'painted'
+  // (it is drawn; the bench compares the two).
+  settings: { dragFrames: 'interactive', nextRender: 'arrived' },
   get tfEditor() { return panels.tf; },
   get fusionEditor() { return panels.fusionTf; },
   // The encoded image of the last frame painted during a drag, and the page's two ways to
@@ -279,7 +281,15 @@ function sendRender(kind) {
   wish = null;
   const req = { t0, sent: performance.now(), width, height, kind, drag: !!dragging };
   const id = conn.send(msg, {
-    resolve: () => { if (inflight === req) inflight = null; afterFrame(); },
+    // The next render goes out when this frame arrives, so that the server renders it while
+    // the page decodes this one. Waiting for the paint halves the decode where the server
+    // shares the page's two cores, but costs frames/s and gains no input->paint latency
+    // (bench/web_bench.mjs, docs/performance.md); on two machines it would only lose.
+    resolve: () => {
+      const next = () => { if (inflight === req) inflight = null; afterFrame(); };
+      if (hook.settings.nextRender === 'arrived') next();
+      else paintChain.then(next, next);
+    },
     reject: (err) => {
       if (inflight === req) inflight = null;
       showError(err);
@@ -378,20 +388,20 @@ function fnv1a(bytes) {
   return (h >>> 0).toString(16);
 }
 
-// Decodes one frame's image. PNG goes through WebCodecs' ImageDecoder, which decodes the
-// buffer it is given: turned into an ImageBitmap it takes about half the time of
-// createImageBitmap on a Blob in Chromium, whose bytes travel through the blob store first
-// (bench/web_bench.mjs times both on the same bytes: 1.7-2.3x faster, 640x400 and
-// 1280x720). JPEG stays with the Blob: ImageDecoder hands it over as YUV, and converting
-// that costs more than it saves from 640x360 up (0.76x). ImageDecoder exists in secure
-// contexts only (a page from 127.0.0.1, or https); elsewhere PNG takes the Blob too.
-let imageDecoderFailed = false;  // once it fails, the Blob from then on
+// Decodes one frame's image through WebCodecs' ImageDecoder, which decodes the buffer it
+// is given. Turned into an ImageBitmap, that beats createImageBitmap on a Blob in Chromium,
+// whose bytes travel through the blob store first: bench/web_bench.mjs times both on the
+// same bytes, PNG 1.5-1.7x and JPEG 1.3x (640x360) to 2x (320x200) faster. (A run under
+// load once had JPEG at 0.76x, from the YUV frame ImageDecoder hands over; with the page
+// no longer decoding while the server renders, that is gone.) ImageDecoder exists in
+// secure contexts only (a page from 127.0.0.1, or https); elsewhere the Blob serves.
+const imageDecoderFailed = new Set();  // types it failed on: the Blob from then on
 async function decodeImage(bytes, type) {
-  if (type === 'image/png' && typeof ImageDecoder === 'function' && !imageDecoderFailed) {
+  if (typeof ImageDecoder === 'function' && !imageDecoderFailed.has(type)) {
     try {
       return await decodeWithImageDecoder(bytes, type);
     } catch {
-      imageDecoderFailed = true;  // e.g. a browser whose ImageDecoder lacks PNG
+      imageDecoderFailed.add(type);  // e.g. a browser whose ImageDecoder lacks the type
     }
   }
   return createImageBitmap(new Blob([bytes], { type }));
@@ -454,11 +464,17 @@ function onFrame(header, bytes) {
     hook.frames.push(f);
     if (hook.frames.length > MAX_FRAMES) hook.frames.splice(0, hook.frames.length - MAX_FRAMES);
     $('notice').hidden = true;
-    updateStatus();
+    // The status line at most every 250 ms (and every 500 ms by the timer below), for the
+    // reason the view JSON box waits.
+    if (paint - lastStatusTime >= 250) updateStatus();
     if (hook.ready !== true) {
       resolveReady(true);
       hook.ready = true;
     }
+  }).catch((e) => {
+    // A frame that could not be drawn must not stop the frames after it (nor the next
+    // render, which waits for this chain).
+    showError({ code: 'paint_failed', message: `frame ${header.seq} could not be drawn: ${e && e.message}` });
   });
 }
 
@@ -472,7 +488,9 @@ const CONN_TEXT = {
   'no-token': 'no access token: open the URL printed by vlic-server (it ends with #token=…)',
 };
 
+let lastStatusTime = -Infinity;
 function updateStatus() {
+  lastStatusTime = performance.now();
   let t = CONN_TEXT[hook.connection] || hook.connection;
   if (hook.connection === 'connected' && state.scene) t += ` · scene ${state.scene}`;
   $('status-conn').textContent = t;
@@ -586,8 +604,16 @@ $('save-image').addEventListener('click', () => {
   }, 'image/png');
 });
 
+// The view JSON box follows the view at most every 250 ms: rewriting a textarea on every
+// frame of a drag makes Chromium lay out and paint it each time, on the cores the server
+// renders with.
+let viewJsonTimer = 0;
 function updateViewJson() {
-  if (app.sceneInfo) $('view-json').value = JSON.stringify(viewDoc(state), null, 1);
+  if (viewJsonTimer) return;
+  viewJsonTimer = setTimeout(() => {
+    viewJsonTimer = 0;
+    if (app.sceneInfo) $('view-json').value = JSON.stringify(viewDoc(state), null, 1);
+  }, 250);
 }
 
 function copyText(text, what) {
