@@ -1,6 +1,7 @@
 #include "gpu_scenes.h"
 
 #include "vlic/frame/aux_volume.h"
+#include "vlic/frame/render_job.h"
 #include "vlic/frame/time_geometry.h"
 
 #include <algorithm>
@@ -86,6 +87,14 @@ void GpuScenes::view_solids(Scene& g, const LoadedScene& s, const renderer::View
   // A slot the scene lacks is left for the renderer to refuse.
   if (k < 0 || static_cast<std::size_t>(k) >= s.solids.size() || g.volume.solid_at(k)) return;
   r_.upload_solid(g.volume, *s.solids[static_cast<std::size_t>(k)], k);
+}
+
+std::vector<protocol::SceneMemory> GpuScenes::memory() const {
+  std::vector<protocol::SceneMemory> each;
+  for (const auto& [key, g] : scenes_) {
+    if (const auto owner = g.owner.lock()) each.push_back({owner->name, gpu_memory(g)});
+  }
+  return sum_by_scene(each);
 }
 
 std::vector<protocol::MemoryPart> GpuScenes::gpu_memory(const Scene& g) {

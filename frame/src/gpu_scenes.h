@@ -102,6 +102,11 @@ class GpuScenes {
   /// "meshes" (every mesh it holds: 36 bytes a vertex, 4 an index).
   [[nodiscard]] static std::vector<protocol::MemoryPart> gpu_memory(const Scene& g);
 
+  /// gpu_memory of every scene held whose LoadedScene is still alive, by scene name (two
+  /// copies of one name, an old and a reloaded one, are summed), in name order. (A scene
+  /// let go is left out: its GPU objects go at the next acquire.)
+  [[nodiscard]] std::vector<protocol::SceneMemory> memory() const;
+
   /// Releases every GPU object (with the context still current).
   void clear() { scenes_.clear(); }
 

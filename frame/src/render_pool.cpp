@@ -42,6 +42,14 @@ void RenderPool::drop(SessionId session) {
   to->drop(session);
 }
 
+std::vector<protocol::SceneMemory> RenderPool::gpu_memory() const {
+  std::vector<protocol::SceneMemory> all;
+  for (const RenderBackend* b : backends_) {
+    for (protocol::SceneMemory& sm : b->gpu_memory()) all.push_back(std::move(sm));
+  }
+  return sum_by_scene(all);
+}
+
 int RenderPool::backend_of(SessionId session) const {
   std::lock_guard lock(mutex_);
   const auto it = assigned_.find(session);

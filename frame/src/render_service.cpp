@@ -169,6 +169,20 @@ void RenderService::encode_loop() {
   }
 }
 
+std::vector<protocol::SceneMemory> sum_by_scene(const std::vector<protocol::SceneMemory>& parts) {
+  std::map<std::string, std::map<std::string, std::uint64_t>> by_name;
+  for (const protocol::SceneMemory& sm : parts) {
+    for (const protocol::MemoryPart& p : sm.parts) by_name[sm.scene][p.part] += p.bytes;
+  }
+  std::vector<protocol::SceneMemory> out;
+  for (const auto& [name, bytes] : by_name) {
+    protocol::SceneMemory sm{name, {}};
+    for (const auto& [part, n] : bytes) sm.parts.push_back({part, n});
+    out.push_back(std::move(sm));
+  }
+  return out;
+}
+
 RenderFailure superseded_failure() {
   return RenderFailure{protocol::code::kSuperseded, "a newer render request of this session replaced it"};
 }
@@ -341,6 +355,11 @@ long RenderService::clip_triangles() const {
   return clip_triangles_;
 }
 
+std::vector<protocol::SceneMemory> RenderService::gpu_memory() const {
+  std::lock_guard lock(mutex_);
+  return gpu_memory_;
+}
+
 std::uint64_t RenderService::frames_rendered() const {
   std::lock_guard lock(mutex_);
   return frames_;
@@ -373,8 +392,11 @@ void RenderService::run(std::promise<void>* started) {
 
   for (;;) {
     std::pair<SessionId, RenderJob> item;
+    // What the last job left on the GPU, for /metrics (a few scenes of a few parts each).
+    std::vector<protocol::SceneMemory> on_gpu = scenes->memory();
     {
       std::unique_lock lock(mutex_);
+      gpu_memory_ = std::move(on_gpu);
       cv_.wait(lock, [&] { return stop_ || !queue_.empty(); });
       if (stop_) break;
       item = std::move(*queue_.pop());
@@ -464,6 +486,10 @@ void RenderService::run(std::promise<void>* started) {
   }
   lock.unlock();
   scenes.reset();
+  {
+    std::lock_guard gone(mutex_);
+    gpu_memory_.clear();
+  }
   r.reset();
   ctx.reset();
 }

@@ -6,6 +6,15 @@
 namespace vlic::server {
 
 namespace {
+void memory(std::ostringstream& os, const char* name, const char* help, const std::vector<SceneMemory>& scenes) {
+  os << "# HELP " << name << ' ' << help << "\n# TYPE " << name << " gauge\n";
+  for (const SceneMemory& sm : scenes) {
+    // Scene names are [A-Za-z0-9_-]: nothing to escape in a label.
+    for (const auto& p : sm.parts)
+      os << name << "{scene=\"" << sm.scene << "\",part=\"" << p.part << "\"} " << p.bytes << '\n';
+  }
+}
+
 void histogram(std::ostringstream& os, const char* name, const char* help, const Histogram& h) {
   os << "# HELP " << name << ' ' << help << "\n# TYPE " << name << " histogram\n";
   char le[32];
@@ -18,7 +27,7 @@ void histogram(std::ostringstream& os, const char* name, const char* help, const
 }
 }  // namespace
 
-std::string to_prometheus(const Metrics& m, const std::vector<SceneMemory>& scenes) {
+std::string to_prometheus(const Metrics& m, const std::vector<SceneMemory>& host, const std::vector<SceneMemory>& gpu) {
   std::ostringstream os;
   os << "# HELP vlic_frames_sent_total Frames sent to clients.\n# TYPE vlic_frames_sent_total counter\n"
      << "vlic_frames_sent_total " << m.frames_sent << '\n'
@@ -43,14 +52,8 @@ std::string to_prometheus(const Metrics& m, const std::vector<SceneMemory>& scen
   for (const auto& [code, n] : m.errors_by_code) os << "vlic_errors_total{code=\"" << code << "\"} " << n << '\n';
   histogram(os, "vlic_render_ms", "Render time per frame, milliseconds.", m.render_ms);
   histogram(os, "vlic_encode_ms", "Encode time per frame, milliseconds.", m.encode_ms);
-  os << "# HELP vlic_scene_host_bytes Host memory of each loaded scene, by part.\n"
-     << "# TYPE vlic_scene_host_bytes gauge\n";
-  for (const SceneMemory& sm : scenes) {
-    // Scene names are [A-Za-z0-9_-]: nothing to escape in a label.
-    for (const auto& p : sm.parts) {
-      os << "vlic_scene_host_bytes{scene=\"" << sm.scene << "\",part=\"" << p.part << "\"} " << p.bytes << '\n';
-    }
-  }
+  memory(os, "vlic_scene_host_bytes", "Host memory of each loaded scene, by part.", host);
+  memory(os, "vlic_scene_gpu_bytes", "GPU memory of each scene on the GPU, by part (textures and meshes).", gpu);
   return os.str();
 }
 

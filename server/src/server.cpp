@@ -580,7 +580,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       return respond(http::status::misdirected_request, "this server does not answer to that Host\n");
     }
     if (req.target() == "/metrics") {
-      return respond(http::status::ok, to_prometheus(srv_.metrics, srv_.scene_memory()), "text/plain; version=0.0.4");
+      return respond(http::status::ok, to_prometheus(srv_.metrics, srv_.scene_memory(), srv_.ctx.render->gpu_memory()),
+                     "text/plain; version=0.0.4");
     }
     const std::string_view target(req.target().data(), req.target().size());
     if (const client_web::Asset* a = client_web::find_asset(target)) return serve_asset(*a);

@@ -782,6 +782,17 @@ TEST_F(ServerFixture, CliShowsAndClipsByTheScenesMeshAndBadMeshFilesAreRefused) 
       run_process({VLIC_CLI_BIN, "info", "--url", url(), "--token-file", token_file_, "--scene", "cutring"}, &log), 4);
   EXPECT_NE(log.find("cut.stl: truncated STL file: its header counts 2304 triangles"), std::string::npos) << log;
   ASSERT_EQ(frame({}, "again.png"), 0) << log;
+  // Its GPU memory by part in /metrics: the LIC a byte a voxel and, since the texture clip
+  // above, its clip solid a byte a voxel (the render thread notes them after each job, so
+  // the figures may trail the frame by a moment).
+  std::string gpu;
+  for (int i = 0; i < 100 && gpu.find("part=\"solids\"") == std::string::npos; ++i) {
+    if (i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    gpu = http_get(port_, "/metrics").body();
+  }
+  EXPECT_NE(gpu.find("# TYPE vlic_scene_gpu_bytes gauge\n"), std::string::npos) << gpu;
+  EXPECT_NE(gpu.find("vlic_scene_gpu_bytes{scene=\"ringy\",part=\"volume\"} 32768\n"), std::string::npos) << gpu;
+  EXPECT_NE(gpu.find("vlic_scene_gpu_bytes{scene=\"ringy\",part=\"solids\"} 32768\n"), std::string::npos) << gpu;
 }
 
 TEST_F(ServerFixture, OfflineRenderFusesAndClipsByTheScenesOwnScalarGrid) {

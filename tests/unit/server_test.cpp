@@ -287,6 +287,16 @@ TEST(Metrics, PrometheusTextHasCountersAndCumulativeBuckets) {
   EXPECT_NE(t.find("vlic_render_ms_bucket{le=\"+Inf\"} 3\n"), std::string::npos);
   EXPECT_NE(t.find("vlic_render_ms_count 3\n"), std::string::npos);
   EXPECT_NE(t.find("# TYPE vlic_encode_ms histogram\n"), std::string::npos);
+  EXPECT_NE(t.find("# TYPE vlic_scene_gpu_bytes gauge\n"), std::string::npos);
+  EXPECT_EQ(t.find("vlic_scene_gpu_bytes{"), std::string::npos);  // no scene on the GPU
+  // Host and GPU memory, each scene by part, under its own name.
+  const std::string w = server::to_prometheus(m, {{"cyl", {{"lic8", 4096}, {"field", 49152}}}},
+                                              {{"cyl", {{"volume", 4096}, {"ray_pairs", 8192}}}, {"abc", {}}});
+  EXPECT_NE(w.find("vlic_scene_host_bytes{scene=\"cyl\",part=\"field\"} 49152\n"), std::string::npos) << w;
+  EXPECT_NE(w.find("vlic_scene_gpu_bytes{scene=\"cyl\",part=\"volume\"} 4096\n"), std::string::npos) << w;
+  EXPECT_NE(w.find("vlic_scene_gpu_bytes{scene=\"cyl\",part=\"ray_pairs\"} 8192\n"), std::string::npos) << w;
+  EXPECT_EQ(w.find("vlic_scene_gpu_bytes{scene=\"cyl\",part=\"lic8\"}"), std::string::npos) << w;
+  EXPECT_EQ(w.find("scene=\"abc\""), std::string::npos) << w;
 }
 
 namespace {

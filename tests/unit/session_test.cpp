@@ -51,6 +51,8 @@ class FakeBackend final : public RenderBackend {
       old->done(RenderFailure{pr::code::kSuperseded, "a newer render request of this session replaced it"});
     }
   }
+  [[nodiscard]] std::vector<protocol::SceneMemory> gpu_memory() const override { return memory; }
+  std::vector<protocol::SceneMemory> memory;  // what gpu_memory answers
   void drop(SessionId s) override {
     queue.drop(s);
     ++drops;
@@ -994,6 +996,20 @@ TEST(RenderPool, SessionsGoToTheLeastLoadedBackendAndStayThere) {
   pool.drop(99);  // never rendered: nothing to drop
   EXPECT_EQ(b0.drops + b1.drops + b2.drops, 1);
   EXPECT_THROW(RenderPool({}), std::invalid_argument);
+}
+
+TEST(RenderPool, GpuMemoryIsEveryBackendsSummedByScene) {
+  FakeBackend b0, b1;
+  RenderPool pool({&b0, &b1});
+  EXPECT_TRUE(pool.gpu_memory().empty());
+  b0.memory = {{"cyl", {{"volume", 100}}}, {"none", {}}};
+  b1.memory = {{"cyl", {{"volume", 100}, {"ray_pairs", 200}}}, {"abc", {{"volume", 8}}}};
+  const std::vector<protocol::SceneMemory> want = {{"abc", {{"volume", 8}}},
+                                                   {"cyl", {{"ray_pairs", 200}, {"volume", 200}}}};
+  EXPECT_EQ(pool.gpu_memory(), want);
+  // In name and part order.
+  EXPECT_EQ(sum_by_scene(b1.memory), (std::vector<protocol::SceneMemory>{
+                                         {"abc", {{"volume", 8}}}, {"cyl", {{"ray_pairs", 200}, {"volume", 100}}}}));
 }
 
 TEST(Origin, ThePagePolicyAllowsOnlyItsOwnOriginAndWebSocket) {

@@ -52,6 +52,10 @@ struct RenderFailure {
 /// The answer to a job that a newer one of the same session replaced before it was drawn.
 [[nodiscard]] RenderFailure superseded_failure();
 
+/// `parts` summed by scene name and part, in name and part order (scenes without parts
+/// left out): a scene held twice (two GPUs, or an old and a reloaded copy) counts once.
+[[nodiscard]] std::vector<protocol::SceneMemory> sum_by_scene(const std::vector<protocol::SceneMemory>& parts);
+
 /// A job's failure as an exception: RenderService::render_now and preload throw it.
 class RenderFailed : public std::runtime_error {
  public:
@@ -96,6 +100,9 @@ class RenderBackend {
   virtual void submit(SessionId session, RenderJob job) = 0;
   /// Forgets a session's pending job (its callback is not called).
   virtual void drop(SessionId session) = 0;
+  /// The GPU memory of each scene on the GPU by part, as of the last job drawn, in scene
+  /// name order. Thread-safe.
+  [[nodiscard]] virtual std::vector<protocol::SceneMemory> gpu_memory() const = 0;
 };
 
 }  // namespace vlic::frame

@@ -19,6 +19,8 @@ class RenderPool final : public RenderBackend {
 
   void submit(SessionId session, RenderJob job) override;
   void drop(SessionId session) override;  // also ends the session's assignment
+  /// Every backend's, summed by scene and part (each holds its own copy).
+  [[nodiscard]] std::vector<protocol::SceneMemory> gpu_memory() const override;
 
   /// The backend serving `session` (-1: none yet).
   [[nodiscard]] int backend_of(SessionId session) const;

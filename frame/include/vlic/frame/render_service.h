@@ -50,6 +50,7 @@ class RenderService final : public RenderBackend {
 
   void submit(SessionId session, RenderJob job) override;
   void drop(SessionId session) override;
+  [[nodiscard]] std::vector<protocol::SceneMemory> gpu_memory() const override;
   /// Uploads `scene` now (on the render thread) so that its first frame does not wait for
   /// it; returns once done. Throws RenderFailed when the upload fails (or the service has
   /// stopped).
@@ -100,6 +101,7 @@ class RenderService final : public RenderBackend {
   RenderQueue<RenderJob> queue_;
   bool stop_ = false;
   std::uint64_t frames_ = 0;
+  std::vector<protocol::SceneMemory> gpu_memory_;  // under mutex_: GpuScenes::memory after the last job
   long clip_triangles_ = 0;
   std::deque<ToEncode> to_encode_;  // under mutex_
   std::condition_variable encode_cv_;

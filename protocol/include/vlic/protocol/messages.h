@@ -337,11 +337,19 @@ struct MeshInfo {
   friend bool operator==(const MeshInfo&, const MeshInfo&) = default;
 };
 
-/// Host memory a loaded scene holds, one part (SceneInfo::host_memory).
+/// Host memory a loaded scene holds, one part (SceneInfo::host_memory); or GPU memory
+/// (Stats::gpu_memory).
 struct MemoryPart {
   std::string part;  // "lic_float", "lic8", "mask", "time", "field", "scalars", "surface", "meshes", "solids"
   std::uint64_t bytes = 0;
   friend bool operator==(const MemoryPart&, const MemoryPart&) = default;
+};
+
+/// One scene's memory by part, host or GPU (/metrics).
+struct SceneMemory {
+  std::string scene;
+  std::vector<MemoryPart> parts;
+  friend bool operator==(const SceneMemory&, const SceneMemory&) = default;
 };
 
 /// The scene a session views: what a client needs to place a camera and to draw the

@@ -49,14 +49,12 @@ struct Metrics {
   Histogram encode_ms;
 };
 
-/// A loaded scene's host memory by part, for /metrics.
-struct SceneMemory {
-  std::string scene;
-  std::vector<protocol::MemoryPart> parts;
-};
+using protocol::SceneMemory;
 
 /// The Prometheus text format of `m` (names prefixed `vlic_`), with the host memory of
-/// each scene in `scenes` (vlic_scene_host_bytes{scene, part}).
-[[nodiscard]] std::string to_prometheus(const Metrics& m, const std::vector<SceneMemory>& scenes = {});
+/// each scene in `host` (vlic_scene_host_bytes{scene, part}) and the GPU memory of each
+/// one on the GPU in `gpu` (vlic_scene_gpu_bytes{scene, part}).
+[[nodiscard]] std::string to_prometheus(const Metrics& m, const std::vector<SceneMemory>& host = {},
+                                        const std::vector<SceneMemory>& gpu = {});
 
 }  // namespace vlic::server
