@@ -73,7 +73,7 @@ vlic_test(unit_renderer unit SOURCES unit/renderer_test.cpp unit/arrow_plot_test
 vlic_test(unit_cli unit SOURCES unit/bench_stats_test.cpp unit/main.cpp)
 target_include_directories(unit_cli PRIVATE ${PROJECT_SOURCE_DIR}/client-cli/src)
 vlic_test(unit_server unit SOURCES unit/server_test.cpp unit/session_test.cpp unit/main.cpp
-          LIBS vlic::server vlic::frame PkgConfig::OIIO ZLIB::ZLIB spdlog::spdlog)
+          LIBS vlic::server vlic::frame PkgConfig::OIIO ZLIB::ZLIB spdlog::spdlog nlohmann_json::nlohmann_json)
 
 vlic_test(unit_frame unit SOURCES unit/view_doc_test.cpp unit/time_geometry_test.cpp unit/mesh_view_test.cpp unit/main.cpp LIBS vlic::frame)
 

@@ -64,9 +64,8 @@ AuxVolume scalar_volume(std::string name, const flow::ScalarVolume& scalar) {
   return a;
 }
 
-SceneScalar scene_scalar(AuxVolume&& a) {
-  return {std::move(a.name), std::make_shared<const flow::ByteVolume>(std::move(a.bytes)), a.scale,
-          std::vector<std::uint64_t>(a.histogram.begin(), a.histogram.end())};
+SceneScalar scene_scalar(const AuxVolume& a) {
+  return {a.name, a.scale, std::vector<std::uint64_t>(a.histogram.begin(), a.histogram.end())};
 }
 
 scene::TriangleMesh scene_surface(const scene::Bundle& bundle, const flow::VectorVolume& field) {

@@ -35,9 +35,11 @@ void GpuScenes::view_scalars(Scene& g, const LoadedScene& s, const renderer::Vie
   auto need = [&](int k) {
     // A slot the scene lacks is left for the renderer to refuse.
     if (k < 0 || static_cast<std::size_t>(k) >= s.scalars.size() || g.volume.aux_at(k)) return;
-    const SceneScalar& sc = s.scalars[static_cast<std::size_t>(k)];
-    if (!sc.bytes) return;
-    r_.upload_aux(g.volume, *sc.bytes, sc.scale.undefined_zero, k);
+    if (!s.extras.available()) return;
+    const auto& bytes = s.extras.get().scalars;
+    const auto slot = static_cast<std::size_t>(k);
+    if (slot >= bytes.size() || !bytes[slot]) return;
+    r_.upload_aux(g.volume, *bytes[slot], s.scalars[slot].scale.undefined_zero, k);
     ++aux_uploads_;
   };
   if (view.aux_range) need(view.aux_range->aux);
@@ -118,11 +120,12 @@ std::vector<protocol::MemoryPart> GpuScenes::gpu_memory(const Scene& g) {
 }
 
 const renderer::GpuMesh& GpuScenes::arrows(Scene& g, const LoadedScene& s, const renderer::ArrowPlane& plane) {
-  if (!s.field) throw ViewError("this scene has no vector field loaded for arrow plots");
+  if (!s.extras.available()) throw ViewError("this scene has no vector field loaded for arrow plots");
   if (g.arrow_plane != plane) {
     g.arrow_plane.reset();
     const scene::Bundle& b = *s.bundle;
-    const renderer::ArrowMesh am = renderer::build_arrows(*s.field, b.placement, plane, b.mask ? &*b.mask : nullptr);
+    const renderer::ArrowMesh am =
+        renderer::build_arrows(*s.extras.get().field, b.placement, plane, b.mask ? &*b.mask : nullptr);
     g.arrow_mesh = r_.upload_arrows(am);
     g.arrows = am.arrows;
     g.arrow_plane = plane;
@@ -135,7 +138,7 @@ const renderer::GpuMesh& GpuScenes::surface(Scene& g, const LoadedScene& s, cons
   if (!s.has_surface()) throw ViewError("this scene has no surface");
   if (g.surface_color != color) {
     g.surface_color.reset();
-    g.surface_mesh = upload_lit(r_, *s.surface, color);
+    g.surface_mesh = upload_lit(r_, *s.extras.get().surface, color);
     g.surface_color = color;
   }
   return g.surface_mesh;

@@ -6,8 +6,60 @@
 #include "vlic/scene/field_source.h"
 
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <fstream>
+#include <mutex>
+#include <stdexcept>
+#include <system_error>
 
 namespace vlic::frame {
+
+namespace fs = std::filesystem;
+
+struct LazyExtras::State {
+  Build build;
+  mutable std::mutex mutex;
+  std::shared_ptr<const SceneExtras> built;  // under mutex
+  std::string failed;                        // under mutex: why the build failed (then it is not tried again)
+};
+
+void LazyExtras::set_build(Build build) {
+  state_ = std::make_shared<State>();
+  state_->build = std::move(build);
+}
+
+void LazyExtras::set(SceneExtras extras) {
+  state_ = std::make_shared<State>();
+  state_->built = std::make_shared<const SceneExtras>(std::move(extras));
+}
+
+bool LazyExtras::available() const {
+  return state_ != nullptr;
+}
+
+bool LazyExtras::ready() const {
+  if (!state_) return false;
+  std::lock_guard lock(state_->mutex);
+  return state_->built != nullptr;
+}
+
+const SceneExtras& LazyExtras::get() const {
+  if (!state_) throw std::logic_error("this scene was prepared without its vector field");
+  std::lock_guard lock(state_->mutex);  // held through the build: a second caller waits for it
+  if (state_->built) return *state_->built;
+  // Each frame of a session that asks for them would try a failed build again (seconds
+  // each, for a VDB field): the scene must be loaded again instead.
+  if (!state_->failed.empty()) throw std::runtime_error(state_->failed);
+  try {
+    state_->built = std::make_shared<const SceneExtras>(state_->build());
+  } catch (const std::exception& e) {
+    state_->failed = e.what();
+    throw;
+  }
+  return *state_->built;
+}
 
 // The scene's grids, then the speed: each one a slot of the GPU volume's aux volumes.
 static_assert(scene::kMaxScalarGrids + 1 <= renderer::kMaxAuxVolumes);
@@ -54,7 +106,128 @@ void add_meshes(const std::string& scene_name, std::vector<std::shared_ptr<const
   }
 }
 
+// What the extras give the scene_info: the scalars (speed last) and the surface's size.
+struct ExtrasSummary {
+  std::vector<SceneScalar> scalars;
+  long surface_triangles = 0;
+  friend bool operator==(const ExtrasSummary&, const ExtrasSummary&) = default;
+};
+
+struct BuiltExtras {
+  SceneExtras extras;
+  ExtrasSummary summary;
+};
+
+// The field (the bake's own, `baked`, when it just baked and the scene needs no scalar
+// grid beside it; else the bake's first stage again: the bundle keeps only the LIC), each
+// scalar grid quantised as soon as it is resampled (one float volume at a time), the
+// speed and the surface.
+BuiltExtras build_extras(const scene::SceneDesc& desc, const scene::Bundle& b, flow::VectorVolume* baked) {
+  BuiltExtras out;
+  auto keep = [&](AuxVolume&& a) {
+    if (a.name != "speed") {
+      spdlog::info("scene {}: scalar {} over [{}, {}] ({} undefined voxels) for voi and fusion", desc.name, a.name,
+                   a.scale.lo, a.scale.hi, a.undefined);
+    }
+    out.summary.scalars.push_back(scene_scalar(a));
+    out.extras.scalars.push_back(std::make_shared<const flow::ByteVolume>(std::move(a.bytes)));
+  };
+  scene::FieldSource source;
+  if (baked && desc.field.scalar_grids.empty()) {
+    source.field = std::move(*baked);
+  } else {
+    source = scene::load_field(desc, /*with_scalar=*/true,
+                               [&](const std::string& name, flow::ScalarVolume&& v) { keep(scalar_volume(name, v)); });
+  }
+  keep(speed_volume(source.field));
+  out.extras.field = std::make_shared<const flow::VectorVolume>(std::move(source.field));
+  out.extras.surface = std::make_shared<const scene::TriangleMesh>(scene_surface(b, *out.extras.field));
+  out.summary.surface_triangles = static_cast<long>(out.extras.surface->indices.size() / 3);
+  return out;
+}
+
+constexpr int kNoteVersion = 1;
+constexpr std::uintmax_t kMaxNoteBytes = 1 << 20;  // a few scalars of 256 bins each: kilobytes
+
+// The extras note of `desc` at `path`, when there is one that fits the scene (its scalar
+// grids, in order, then the speed); else none, and `why` says what was wrong (empty: no
+// note).
+std::optional<ExtrasSummary> read_extras_note(const fs::path& path, const scene::SceneDesc& desc, std::string& why) {
+  std::error_code ec;
+  const std::uintmax_t size = fs::file_size(path, ec);
+  if (ec) return std::nullopt;
+  if (size > kMaxNoteBytes) {
+    why = std::to_string(size) + " bytes, more than a note can be";
+    return std::nullopt;
+  }
+  try {
+    std::ifstream in(path, std::ios::binary);
+    const nlohmann::json j = nlohmann::json::parse(in);
+    if (j.at("version").get<int>() != kNoteVersion) throw std::runtime_error("another version");
+    if (j.at("scalar_grids").get<std::vector<std::string>>() != desc.field.scalar_grids) {
+      throw std::runtime_error("made for other scalar grids");
+    }
+    ExtrasSummary s;
+    for (const auto& e : j.at("scalars")) {
+      SceneScalar sc;
+      sc.name = e.at("name").get<std::string>();
+      sc.scale = {e.at("lo").get<double>(), e.at("hi").get<double>(), e.at("undefined_zero").get<bool>()};
+      sc.histogram = e.at("histogram").get<std::vector<std::uint64_t>>();
+      if (!std::isfinite(sc.scale.lo) || !std::isfinite(sc.scale.hi) || sc.histogram.size() != 256) {
+        throw std::runtime_error("a scalar without a finite range or 256 bins");
+      }
+      s.scalars.push_back(std::move(sc));
+    }
+    if (s.scalars.size() != desc.field.scalar_grids.size() + 1 || s.scalars.back().name != "speed") {
+      throw std::runtime_error("not the scene's scalars and the speed");
+    }
+    for (std::size_t k = 0; k < desc.field.scalar_grids.size(); ++k) {
+      if (s.scalars[k].name != desc.field.scalar_grids[k]) throw std::runtime_error("not the scene's scalars");
+    }
+    s.surface_triangles = j.at("surface_triangles").get<long>();
+    if (s.surface_triangles < 0) throw std::runtime_error("a negative triangle count");
+    return s;
+  } catch (const std::exception& e) {
+    why = e.what();
+    return std::nullopt;
+  }
+}
+
+// Writes the note of `s` at `path` (through a temporary file renamed into place); a cache
+// that cannot take it only costs later loads their wait.
+void write_extras_note(const fs::path& path, const scene::SceneDesc& desc, const ExtrasSummary& s) {
+  nlohmann::json scalars = nlohmann::json::array();
+  for (const SceneScalar& sc : s.scalars) {
+    scalars.push_back({{"name", sc.name},
+                       {"lo", sc.scale.lo},
+                       {"hi", sc.scale.hi},
+                       {"undefined_zero", sc.scale.undefined_zero},
+                       {"histogram", sc.histogram}});
+  }
+  const nlohmann::json j = {{"version", kNoteVersion},
+                            {"scalar_grids", desc.field.scalar_grids},
+                            {"scalars", std::move(scalars)},
+                            {"surface_triangles", s.surface_triangles}};
+  const fs::path tmp = path.string() + ".tmp";
+  std::error_code ec;
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out << j.dump();
+    if (!out.flush()) ec = std::make_error_code(std::errc::io_error);
+  }
+  if (!ec) fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    spdlog::warn("scene {}: could not write its extras note {}: later loads build its extras at once", desc.name,
+                 path.string());
+  }
+}
+
 }  // namespace
+
+fs::path extras_note_path(const fs::path& cache, const scene::SceneDesc& desc) {
+  return scene::bundle_dir(cache, desc) / "extras.json";
+}
 
 std::vector<protocol::MemoryPart> host_memory(const LoadedScene& s) {
   std::vector<protocol::MemoryPart> out;
@@ -78,11 +251,14 @@ std::vector<protocol::MemoryPart> host_memory(const LoadedScene& s) {
       add("time", bytes);
     }
   }
-  if (s.field) add("field", s.field->values().size() * sizeof(glm::vec3));
-  std::uint64_t scalars = 0;
-  for (const SceneScalar& sc : s.scalars) scalars += sc.bytes ? sc.bytes->values().size() : 0;
-  add("scalars", scalars);
-  if (s.surface) add("surface", mesh_bytes(*s.surface));
+  if (s.extras.ready()) {
+    const SceneExtras& x = s.extras.get();
+    if (x.field) add("field", x.field->values().size() * sizeof(glm::vec3));
+    std::uint64_t scalars = 0;
+    for (const auto& v : x.scalars) scalars += v ? v->values().size() : 0;
+    add("scalars", scalars);
+    if (x.surface) add("surface", mesh_bytes(*x.surface));
+  }
   std::uint64_t meshes = 0;
   for (const auto& m : s.meshes) {
     meshes += mesh_bytes(m->draw) + m->solid.positions.size() * sizeof(glm::dvec3) +
@@ -94,8 +270,6 @@ std::vector<protocol::MemoryPart> host_memory(const LoadedScene& s) {
   add("solids", solids);
   return out;
 }
-
-namespace fs = std::filesystem;
 
 renderer::Camera initial_camera(const scene::ViewDesc& v, const std::pair<glm::dvec3, glm::dvec3>& box) {
   renderer::Camera c{v.eye, v.target, v.up, v.fov_deg};
@@ -134,8 +308,13 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
   out->name = desc.name;
   flow::VectorVolume baked_field;  // the bake's own sampled field, when it baked
   std::string rebaked_why;
-  out->bundle = std::make_shared<const scene::Bundle>(
-      scene::load_or_bake(desc, cache, progress, &baked, &baked_field, &rebaked_why));
+  {
+    scene::Bundle loaded = scene::load_or_bake(desc, cache, progress, &baked, &baked_field, &rebaked_why);
+    // The float LIC is the bundle's on disk; serving reads only its 8-bit quantisation
+    // (lic8, made from it at the load): 4 bytes a voxel that no session uses.
+    loaded.lic = flow::ScalarVolume();
+    out->bundle = std::make_shared<const scene::Bundle>(std::move(loaded));
+  }
   if (!rebaked_why.empty()) {
     spdlog::warn("scene {}: its cached bundle could not be used ({}); baked it again", desc.name, rebaked_why);
   }
@@ -186,36 +365,51 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
     return out;
   }
 
-  // The vector field for arrow plots, the speed and the surface: the bake's own when it
-  // just baked (and the scene needs no scalar grid beside it), else the bake's first
-  // stage again (the bundle keeps only the LIC). TODO(perf): keep it in the bundle, so
-  // that serving a cached VDB scene needs no resample either.
-  scene::FieldSource source;
-  auto keep = [&](AuxVolume&& a) {
-    if (a.name != "speed") {
-      spdlog::info("scene {}: scalar {} over [{}, {}] ({} undefined voxels) for voi and fusion", desc.name, a.name,
-                   a.scale.lo, a.scale.hi, a.undefined);
-    }
-    out->scalars.push_back(scene_scalar(std::move(a)));
-  };
-  if (baked && desc.field.scalar_grids.empty()) {
-    source.field = std::move(baked_field);
+  // The extras: built now when the bake just sampled the field or no note tells what they
+  // give the scene_info; else when a session first asks for them.
+  const fs::path note = extras_note_path(cache, desc);
+  std::string why_not;
+  std::optional<ExtrasSummary> noted;
+  if (!baked && !opt.eager_extras) noted = read_extras_note(note, desc, why_not);
+  if (!why_not.empty())
+    spdlog::warn("scene {}: its extras note {} was not used: {}", desc.name, note.string(), why_not);
+  ExtrasSummary summary;
+  if (noted) {
+    summary = *noted;
+    out->extras.set_build([desc, bundle = out->bundle, summary, note] {
+      const auto t0 = std::chrono::steady_clock::now();
+      BuiltExtras x = build_extras(desc, *bundle, nullptr);
+      if (!(x.summary == summary)) {
+        // The field's scalars are not what the scene_info already told: refused, and the
+        // next load builds them at once.
+        std::error_code ec;
+        fs::remove(note, ec);
+        throw std::runtime_error("scene " + desc.name +
+                                 ": its field's scalars or surface differ from its extras note: load the scene again");
+      }
+      spdlog::info("scene {}: field, {} scalars and surface built for a session in {:.3f} s", desc.name,
+                   x.summary.scalars.size(),
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      return std::move(x.extras);
+    });
+    spdlog::info("scene {}: its field, scalars and surface wait for a session to need them (extras note {})", desc.name,
+                 note.string());
   } else {
-    // Each scalar grid quantised as soon as it is resampled: one float volume at a time.
-    source = scene::load_field(desc, /*with_scalar=*/true,
-                               [&](const std::string& name, flow::ScalarVolume&& v) { keep(scalar_volume(name, v)); });
+    BuiltExtras x = build_extras(desc, b, baked ? &baked_field : nullptr);
+    summary = x.summary;
+    out->extras.set(std::move(x.extras));
+    write_extras_note(note, desc, summary);
   }
-  keep(speed_volume(source.field));
-  out->field = std::make_shared<const flow::VectorVolume>(std::move(source.field));
+  out->scalars = summary.scalars;
+  out->surface_triangles = summary.surface_triangles;
   for (const SceneScalar& sc : out->scalars) {
     si.fields.push_back(sc.name);
     si.scalars.push_back(protocol::ScalarInfo{sc.name, sc.scale.lo, sc.scale.hi, sc.histogram});
   }
   si.scalar = protocol::ScalarInfo{si.scalars.front().name, si.scalars.front().min, si.scalars.front().max, {}};
-  out->surface = std::make_shared<const scene::TriangleMesh>(scene_surface(b, *out->field));
   if (out->has_surface()) {
     si.fields.push_back("surface");
-    spdlog::info("scene {}: surface of {} triangles", desc.name, out->surface->indices.size() / 3);
+    spdlog::info("scene {}: surface of {} triangles", desc.name, out->surface_triangles);
   }
   si.host_memory = host_memory(*out);
   std::uint64_t total = 0;

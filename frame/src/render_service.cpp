@@ -205,8 +205,16 @@ std::vector<std::pair<ClipVolumeKey, std::shared_ptr<const flow::TriMesh>*>> vol
   return out;
 }
 
-// Whether a closed time volume of `job` still lacks its mesh.
+// Whether `job` draws what its scene's extras hold (arrows, the surface, a scalar) and they
+// are not built yet.
+bool needs_extras(const RenderJob& job) {
+  if (!job.scene || !job.scene->extras.available() || job.scene->extras.ready()) return false;
+  return job.arrows || job.surface_color || job.view.aux_range || job.view.fusion_lut;
+}
+
+// Whether `job` waits for a build: its scene's extras, or the mesh of a closed time volume.
 bool needs_build(RenderJob& job) {
+  if (needs_extras(job)) return true;
   for (const auto& [key, slot] : volume_slots(job)) {
     if (!*slot) return true;
   }
@@ -284,6 +292,9 @@ void RenderService::build_loop() {
       answer = superseded_failure();
     } else if (needs_build(b.job)) {
       try {
+        // The scene's extras (a VDB field's resample: seconds at 256^3), built here once
+        // for every session of the scene; the render thread goes on meanwhile.
+        if (needs_extras(b.job)) (void)b.job.scene->extras.get();
         for (const auto& [key, slot] : volume_slots(b.job)) {
           {
             // The other slot of this job may have just built the same volume.

@@ -184,7 +184,7 @@ int cmd_render(const std::string& scene_file, const std::string& view_file, cons
     throw std::runtime_error(e.failure.message);  // as the renderer said it, without the protocol's code
   }
   if (arrows) spdlog::info("arrow plot: {} arrows", f.arrows);
-  if (surface) spdlog::info("surface: {} triangles", scene->surface->indices.size() / 3);
+  if (surface) spdlog::info("surface: {} triangles", scene->surface_triangles);
   frame::write_encoded_file(f.bytes, out);
   spdlog::info("wrote {} ({}x{})", out, f.width, f.height);
   return 0;

@@ -118,7 +118,7 @@ struct Server::Impl {
       scenes.insert(scenes.begin(), ctx.first_scene);
     }
     std::vector<SceneMemory> out;
-    for (const auto& s : scenes) out.push_back({s->name, s->info.host_memory});
+    for (const auto& s : scenes) out.push_back({s->name, frame::host_memory(*s)});
     return out;
   }
   void on_accept(tcp::socket socket);

@@ -86,9 +86,19 @@ void Session::on_command(std::int64_t id, const pr::Hello&) {
   reply_error(id, pr::code::kBadMessage, "hello: this session is already authenticated");
 }
 
+namespace {
+// The scene's info with its host memory as of now (its extras may have been built since
+// it loaded).
+pr::SceneInfo info_now(const frame::LoadedScene& s) {
+  pr::SceneInfo info = s.info;
+  info.host_memory = frame::host_memory(s);
+  return info;
+}
+}  // namespace
+
 template <>
 void Session::on_command(std::int64_t id, const pr::SceneInfoCmd&) {
-  send_reply({id, scene_->info});
+  send_reply({id, info_now(*scene_)});
 }
 
 template <>
@@ -158,7 +168,7 @@ void Session::on_scene_loaded(std::int64_t id, std::shared_ptr<const frame::Load
   scene_ = std::move(s);
   reset_view();
   spdlog::info("session {}: views scene \"{}\"", id_, scene_->name);
-  send_reply({id, scene_->info});
+  send_reply({id, info_now(*scene_)});
 }
 
 namespace {

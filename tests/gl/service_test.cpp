@@ -226,7 +226,9 @@ TEST(GlRenderService, TheArrowPlotIsBuiltOncePerPlaneWhateverItsPhase) {
   static const std::shared_ptr<const frame::LoadedScene> scene = [] {
     auto ls = std::make_shared<frame::LoadedScene>(*time_scene());
     ls->name = "uniform-arrows";
-    ls->field = std::make_shared<const flow::VectorVolume>(ls->bundle->lic8.dims(), glm::vec3(0.8f, 0.6f, 0.0f));
+    frame::SceneExtras x;  // a uniform field, no scalars or surface
+    x.field = std::make_shared<const flow::VectorVolume>(ls->bundle->lic8.dims(), glm::vec3(0.8f, 0.6f, 0.0f));
+    ls->extras.set(std::move(x));
     return std::shared_ptr<const frame::LoadedScene>(std::move(ls));
   }();
   frame::RenderService svc({});
@@ -460,7 +462,9 @@ TEST(GlRenderService, FusesOneScalarCutByAnotherWithArrowsOnAClipPlaneAndTheSurf
   EXPECT_EQ(svc.aux_uploads(), 2u) << "the speed and the anatomy, not the pressure no view read";
   // The CPU reference of the same view, with the scene's scalars by slot.
   std::vector<renderer::ReferenceAux> aux;
-  for (const frame::SceneScalar& sc : s->scalars) aux.push_back({sc.bytes.get(), sc.scale.undefined_zero});
+  for (std::size_t k = 0; k < s->scalars.size(); ++k) {
+    aux.push_back({s->extras.get().scalars[k].get(), s->scalars[k].scale.undefined_zero});
+  }
   const scene::Bundle& b = *s->bundle;
   const renderer::ImageF ref = renderer::render_reference(b.lic8, b.placement, volume_only.view, {}, {0.05}, aux);
   const renderer::ImageError e = renderer::compare(gl, ref);
@@ -519,6 +523,26 @@ TEST(GlRenderService, FusesOneScalarCutByAnotherWithArrowsOnAClipPlaneAndTheSurf
   fs::create_directories(out.parent_path());
   std::ofstream(out, std::ios::binary)
       .write(reinterpret_cast<const char*>(ff.bytes.data()), static_cast<std::streamsize>(ff.bytes.size()));
+
+  // The same scene from its cached bundle: its extras (the two grids resampled from the
+  // VDB file, the speed, the surface) wait for the first frame that draws one of them,
+  // are built then, once, and that frame is the same image.
+  const std::shared_ptr<const frame::LoadedScene> lazy = frame::prepare_scene(desc, dir / "cache");
+  EXPECT_FALSE(lazy->extras.ready());
+  EXPECT_EQ(lazy->scalars, s->scalars);
+  EXPECT_EQ(lazy->surface_triangles, s->surface_triangles);
+  frame::RenderJob bare = volume_only;
+  bare.scene = lazy;
+  bare.view.aux_range.reset();
+  bare.view.fusion_lut.reset();
+  (void)svc.render_now(bare);
+  EXPECT_FALSE(lazy->extras.ready()) << "a frame of the LIC alone builds no extras";
+  frame::RenderJob lazy_full = full;
+  lazy_full.scene = lazy;
+  const frame::EncodedFrame lf = svc.render_now(lazy_full);
+  EXPECT_TRUE(lazy->extras.ready());
+  EXPECT_EQ(lf.arrows, ff.arrows);
+  EXPECT_TRUE(lf.bytes == ff.bytes) << "the frame of the lazily built extras is the eager one's";
   fs::remove_all(dir);
 }
 

@@ -144,8 +144,28 @@ TEST(MeshView, HostMemoryCountsEachPartTheSceneHolds) {
   b->lic = flow::ScalarVolume({4, 5, 6});
   b->lic8 = flow::ByteVolume({4, 5, 6});
   s->bundle = b;
-  s->field = std::make_shared<const flow::VectorVolume>(flow::Dims{4, 5, 6});
-  s->scalars.push_back({"speed", std::make_shared<const flow::ByteVolume>(flow::Dims{4, 5, 6}), {}, {}});
+  s->scalars.push_back({"speed", {}, {}});
+  // Its extras count once built; a scene whose extras wait shows none of them.
+  s->extras.set_build([] { return frame::SceneExtras{}; });
+  EXPECT_EQ(frame::host_memory(*s).size(), 2u);  // lic_float, lic8
+  // A build that fails is tried once: later calls throw its message without building.
+  {
+    frame::LazyExtras x;
+    EXPECT_FALSE(x.available());
+    EXPECT_THROW((void)x.get(), std::logic_error);
+    int builds = 0;
+    x.set_build([&builds]() -> frame::SceneExtras {
+      ++builds;
+      throw std::runtime_error("no field file");
+    });
+    EXPECT_TRUE(x.available());
+    for (int i = 0; i < 3; ++i) EXPECT_THROW((void)x.get(), std::runtime_error);
+    EXPECT_EQ(builds, 1);
+    EXPECT_FALSE(x.ready());
+  }
+  s->extras.set({std::make_shared<const flow::VectorVolume>(flow::Dims{4, 5, 6}),
+                 {std::make_shared<const flow::ByteVolume>(flow::Dims{4, 5, 6})},
+                 nullptr});
   auto m = std::make_shared<scene::SceneMesh>();
   m->draw.positions.assign(4, glm::vec3(0.0f));
   m->draw.normals.assign(4, glm::vec3(0.0f));

@@ -33,8 +33,8 @@ TEST(AuxVolume, AScalarSpansItsFiniteRangeAndUndefinedIsZero) {
   EXPECT_EQ(a.histogram[1], 1u);
   // The scene's scalars: Temp (slot 0) and a speed over [0, 2] (slot 1).
   std::vector<frame::SceneScalar> sc;
-  sc.push_back(frame::scene_scalar(frame::AuxVolume(a)));
-  sc.push_back({"speed", nullptr, frame::AuxScale{0.0, 2.0, false}, std::vector<std::uint64_t>(256, 1)});
+  sc.push_back(frame::scene_scalar(a));
+  sc.push_back({"speed", frame::AuxScale{0.0, 2.0, false}, std::vector<std::uint64_t>(256, 1)});
   EXPECT_EQ(frame::scalar_slot("voi", "speed", sc), 1);
   // The voi message's range is in the scalar's own units: [350, 450] is bytes 64.5..191.5.
   protocol::VoiCmd c;

@@ -15,6 +15,7 @@
 #include <unistd.h>
 #include <glm/geometric.hpp>
 #include <glm/trigonometric.hpp>
+#include <nlohmann/json.hpp>
 
 #include <atomic>
 #include <condition_variable>
@@ -168,7 +169,7 @@ std::shared_ptr<const LoadedScene> fake_scene(const std::string& name, int time_
   s->info.spacing = {0.125, 0.125, 0.125};  // the unit cube
   s->info.histogram.assign(256, 1);
   s->initial_camera = {{2, 2, 2}, {0.5, 0.5, 0.5}, {0, 1, 0}, 30};
-  s->scalars.push_back({"speed", nullptr, frame::AuxScale{0.0, 2.0, false}, std::vector<std::uint64_t>(256, 1)});
+  s->scalars.push_back({"speed", frame::AuxScale{0.0, 2.0, false}, std::vector<std::uint64_t>(256, 1)});
   s->time = {time_volumes, 0.1, 3};
   s->info.time_volumes = time_volumes;
   return s;
@@ -758,12 +759,33 @@ TEST(SceneRegistry, AFreshBakeHandsItsFieldOverAndACachedLoadSamplesTheSame) {
   const auto cached = prepare_scene(desc, d.dir / "cache", {}, &baked);
   ASSERT_FALSE(baked);
   const flow::VectorVolume field = scene::load_field(desc).field;
-  EXPECT_TRUE(*fresh->field == field);  // the bake's own field, not an empty hand-over
-  EXPECT_TRUE(*cached->field == field);
+  // The bake built its extras from its own field; the cached load's wait for a session
+  // (its extras note tells the scene_info what they give), with the same scene_info.
+  EXPECT_TRUE(fresh->extras.ready());
+  EXPECT_FALSE(cached->extras.ready());
+  auto info_of = [](const frame::LoadedScene& s) {
+    protocol::SceneInfo i = s.info;
+    i.host_memory.clear();  // as of each load: the fresh one holds its extras
+    return i;
+  };
+  EXPECT_EQ(info_of(*cached), info_of(*fresh));
+  EXPECT_FALSE(cached->has_surface());  // the rotation has no still voxels
+  auto parts = [](const frame::LoadedScene& s) {
+    std::vector<std::string> out;
+    for (const auto& p : frame::host_memory(s)) out.push_back(p.part);
+    return out;
+  };
+  // Neither keeps the float LIC: serving reads its 8-bit form.
+  EXPECT_EQ(parts(*cached), (std::vector<std::string>{"lic8"}));
+  EXPECT_EQ(parts(*fresh), (std::vector<std::string>{"lic8", "field", "scalars"}));
+  EXPECT_TRUE(*fresh->extras.get().field == field);  // the bake's own field, not an empty hand-over
+  EXPECT_TRUE(*cached->extras.get().field == field);
+  EXPECT_TRUE(cached->extras.ready());
+  EXPECT_EQ(parts(*cached), parts(*fresh));
   ASSERT_EQ(fresh->scalars.size(), 1u);
   ASSERT_EQ(cached->scalars.size(), 1u);
-  EXPECT_EQ(fresh->scalars[0].scale, cached->scalars[0].scale);
-  EXPECT_TRUE(*fresh->scalars[0].bytes == *cached->scalars[0].bytes);
+  EXPECT_EQ(fresh->scalars[0], cached->scalars[0]);
+  EXPECT_TRUE(*fresh->extras.get().scalars[0] == *cached->extras.get().scalars[0]);
   EXPECT_GT(fresh->scalars[0].scale.hi, 0.0);
   ASSERT_TRUE(fresh->info.scalar.has_value());
   EXPECT_EQ(fresh->info.scalar->name, "speed");
@@ -772,7 +794,55 @@ TEST(SceneRegistry, AFreshBakeHandsItsFieldOverAndACachedLoadSamplesTheSame) {
   EXPECT_EQ(fresh->info.scalars[0].histogram, fresh->scalars[0].histogram);
   std::uint64_t voxels = 0;
   for (const std::uint64_t b : fresh->info.scalars[0].histogram) voxels += b;
-  EXPECT_EQ(voxels, fresh->scalars[0].bytes->size());
+  EXPECT_EQ(voxels, fresh->extras.get().scalars[0]->size());
+}
+
+TEST(SceneRegistry, ABadOrWrongExtrasNoteIsNotTrusted) {
+  ScenesDir d;
+  const scene::SceneDesc desc = scene::load_scene_file(d.dir / "scenes" / "other.json");
+  const auto fresh = prepare_scene(desc, d.dir / "cache");
+  const fs::path note = frame::extras_note_path(d.dir / "cache", desc);
+  ASSERT_TRUE(fs::exists(note));
+  auto text = [&] {
+    std::ifstream in(note);
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+  };
+  const std::string good = text();
+  // A torn note: the load builds the extras at once and writes the note again.
+  std::ofstream(note, std::ios::trunc) << good.substr(0, good.size() / 2);
+  auto s = prepare_scene(desc, d.dir / "cache");
+  EXPECT_TRUE(s->extras.ready());
+  EXPECT_EQ(text(), good);
+  EXPECT_FALSE(prepare_scene(desc, d.dir / "cache")->extras.ready());
+  // A note for other scalar grids, and one too large to be a note: not used either.
+  auto j = nlohmann::json::parse(good);
+  j["scalar_grids"] = {"T"};
+  std::ofstream(note, std::ios::trunc) << j.dump();
+  EXPECT_TRUE(prepare_scene(desc, d.dir / "cache")->extras.ready());
+  std::ofstream(note, std::ios::trunc) << std::string(2 << 20, ' ');
+  EXPECT_TRUE(prepare_scene(desc, d.dir / "cache")->extras.ready());
+  // A note that tells another range than the field gives: the load trusts it, but the
+  // build refuses, removes the note, and the next load builds at once.
+  j = nlohmann::json::parse(good);
+  j["scalars"][0]["hi"] = j["scalars"][0]["hi"].get<double>() * 2.0;
+  std::ofstream(note, std::ios::trunc) << j.dump();
+  s = prepare_scene(desc, d.dir / "cache");
+  ASSERT_FALSE(s->extras.ready());
+  EXPECT_DOUBLE_EQ(s->scalars[0].scale.hi, 2.0 * fresh->scalars[0].scale.hi);
+  try {
+    (void)s->extras.get();
+    ADD_FAILURE() << "built against a wrong note";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("differ from its extras note: load the scene again"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(s->extras.ready());
+  EXPECT_FALSE(fs::exists(note));
+  // Not built again for every frame that asks: the same refusal at once.
+  EXPECT_THROW((void)s->extras.get(), std::runtime_error);
+  s = prepare_scene(desc, d.dir / "cache");
+  EXPECT_TRUE(s->extras.ready());
+  EXPECT_EQ(s->scalars, fresh->scalars);
 }
 
 TEST(SceneRegistry, TheScenesViewPresetIsTheFirstTableAndAnUnknownOneIsRefusedBeforeTheBake) {

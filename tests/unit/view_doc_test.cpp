@@ -22,7 +22,7 @@ std::shared_ptr<const frame::LoadedScene> hand_scene() {
   s->info.spacing = {0.5, 0.5, 0.5};
   s->info.histogram.assign(256, 1);
   s->initial_camera = renderer::Camera{{3.5, 7.0, 40.0}, {3.5, 7.0, 13.0}, {0.0, 1.0, 0.0}, 30.0};
-  s->scalars.push_back({"speed", nullptr, frame::AuxScale{0.0, 2.0, false}, std::vector<std::uint64_t>(256, 1)});
+  s->scalars.push_back({"speed", frame::AuxScale{0.0, 2.0, false}, std::vector<std::uint64_t>(256, 1)});
   return s;
 }
 

@@ -37,8 +37,8 @@ struct AuxVolume {
 /// to 0, which no voi range and no fusion table shows.
 [[nodiscard]] AuxVolume scalar_volume(std::string name, const flow::ScalarVolume& scalar);
 
-/// The scene's scalar of `a` (its bytes moved out).
-[[nodiscard]] SceneScalar scene_scalar(AuxVolume&& a);
+/// The scene's scalar of `a`: its name, scale and histogram (its bytes stay in `a`).
+[[nodiscard]] SceneScalar scene_scalar(const AuxVolume& a);
 
 /// The surface a scene shows with its volume: the wall of its volume of interest when it
 /// has one, else the boundary of the voxels where the flow is exactly zero (an obstacle,

@@ -79,14 +79,14 @@ struct AuxScale {
 };
 
 /// A scalar a scene offers to the voi and fusion messages (LoadedScene::scalars): its
-/// name, its 8-bit volume, how the bytes map to its values and their 256 bins (fusion
-/// presets, clients' editors). Its index among the scene's scalars is its aux slot on the
-/// GPU (renderer::GpuVolume::aux).
+/// name, how its 8-bit volume's bytes map to its values and their 256 bins (fusion
+/// presets, clients' editors); the volume itself is among the scene's extras. Its index
+/// among the scene's scalars is its aux slot on the GPU (renderer::GpuVolume::aux).
 struct SceneScalar {
   std::string name;
-  std::shared_ptr<const flow::ByteVolume> bytes;
   AuxScale scale;
   std::vector<std::uint64_t> histogram;
+  friend bool operator==(const SceneScalar&, const SceneScalar&) = default;
 };
 
 /// The index of `field` among `scalars`. Throws ViewError naming `what` and the fields
