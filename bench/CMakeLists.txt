@@ -14,6 +14,11 @@ target_link_libraries(vlic-bench-lic PRIVATE vlic::flow vlic::scene TBB::tbb CLI
 add_executable(vlic-bench-anim anim_bench.cpp)
 target_link_libraries(vlic-bench-anim PRIVATE vlic::renderer vlic::scene vlic::frame CLI11::CLI11 vlic_warnings)
 
+# The memory a voxel and load_scene to first frame of cached scenes, extras at the load or lazy.
+add_executable(vlic-bench-load load_bench.cpp)
+target_link_libraries(vlic-bench-load PRIVATE vlic::frame vlic::scene vlic::renderer spdlog::spdlog CLI11::CLI11
+                      vlic_warnings)
+
 # Writes docs/reliability.md whole: it starts vlic-server processes of its own (--server).
 add_executable(vlic-bench-reliability reliability_bench.cpp)
 target_link_libraries(vlic-bench-reliability PRIVATE vlic::protocol vlic::scene Boost::headers Threads::Threads

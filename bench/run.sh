@@ -29,7 +29,7 @@ generator=()
 [ -f build/CMakeCache.txt ] || generator=(-G Ninja)  # as scripts/test.sh
 cmake "${generator[@]}" -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error vlic-bench-anim \
-  vlic-bench-reliability vlic vlic-server
+  vlic-bench-reliability vlic-bench-load vlic vlic-server
 
 ref_dir=""
 for d in ../shared/reference-bench shared/reference-bench; do
@@ -83,6 +83,12 @@ out=docs/performance.md
   echo
   # The web viewer in Chromium against the same scene bundle (about three minutes).
   node bench/web_bench.mjs --build build
+  echo
+  # Cached scenes' memory and load time, extras at the load or lazy (its first run bakes
+  # the plain and animated cavity at 256^3 and 512^3 into build/bundles).
+  load_sizes=(--sizes 256,512)
+  [ ${#quick[@]} -gt 0 ] && load_sizes=(--sizes 256)
+  build/bin/vlic-bench-load --cache build/bundles "${load_sizes[@]}"
 } > "$out.tmp"
 mv "$out.tmp" "$out"
 echo "wrote $out"
