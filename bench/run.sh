@@ -3,9 +3,11 @@
 # when the checkout has them in shared/reference-bench or ../shared/reference-bench (they
 # are not part of this repository: without them their rows are left out), in the same run
 # on the same machine, and rewrites docs/performance.md,
-# docs/error-vs-runtime.md and docs/reliability.md. Takes about 21 minutes on 2 cores (the
+# docs/error-vs-runtime.md and docs/reliability.md. Takes 25 to 33 minutes on 2 cores (the
 # end-to-end latency section, bench/latency_bench.sh, about one of them; the browser
-# viewer's, bench/web_bench.mjs, about three; the reliability bench under two).
+# viewer's, bench/web_bench.mjs, about four; the scene memory section, vlic-bench-load,
+# about ten, and eleven more the first time, when it bakes its 512^3 scenes; the
+# reliability bench under two).
 # Usage: bench/run.sh [--quick]   (--quick: 128^3 LIC rows only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
