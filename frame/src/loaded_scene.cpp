@@ -6,8 +6,10 @@
 #include "vlic/scene/field_source.h"
 
 #include <spdlog/spdlog.h>
+#include <unistd.h>
 #include <nlohmann/json.hpp>
 
+#include <atomic>
 #include <chrono>
 #include <fstream>
 #include <mutex>
@@ -20,9 +22,14 @@ namespace fs = std::filesystem;
 
 struct LazyExtras::State {
   Build build;
-  mutable std::mutex mutex;
-  std::shared_ptr<const SceneExtras> built;  // under mutex
-  std::string failed;                        // under mutex: why the build failed (then it is not tried again)
+  std::mutex mutex;  // held through the build
+  // Set once, under mutex; `ready` (release) follows it, so that a reader that sees ready
+  // sees it without the lock: ready() and a built get() never wait for a build (the I/O
+  // thread asks them for scene_info, /metrics and every render it submits).
+  std::shared_ptr<const SceneExtras> built;
+  std::atomic<bool> ready{false};
+  std::string failed;  // under mutex: why the build failed (then it is not tried again)
+  std::atomic<bool> has_failed{false};
 };
 
 void LazyExtras::set_build(Build build) {
@@ -33,6 +40,7 @@ void LazyExtras::set_build(Build build) {
 void LazyExtras::set(SceneExtras extras) {
   state_ = std::make_shared<State>();
   state_->built = std::make_shared<const SceneExtras>(std::move(extras));
+  state_->ready.store(true, std::memory_order_release);
 }
 
 bool LazyExtras::available() const {
@@ -40,13 +48,16 @@ bool LazyExtras::available() const {
 }
 
 bool LazyExtras::ready() const {
-  if (!state_) return false;
-  std::lock_guard lock(state_->mutex);
-  return state_->built != nullptr;
+  return state_ && state_->ready.load(std::memory_order_acquire);
+}
+
+bool LazyExtras::failed() const {
+  return state_ && state_->has_failed.load(std::memory_order_acquire);
 }
 
 const SceneExtras& LazyExtras::get() const {
   if (!state_) throw std::logic_error("this scene was prepared without its vector field");
+  if (ready()) return *state_->built;
   std::lock_guard lock(state_->mutex);  // held through the build: a second caller waits for it
   if (state_->built) return *state_->built;
   // Each frame of a session that asks for them would try a failed build again (seconds
@@ -54,8 +65,10 @@ const SceneExtras& LazyExtras::get() const {
   if (!state_->failed.empty()) throw std::runtime_error(state_->failed);
   try {
     state_->built = std::make_shared<const SceneExtras>(state_->build());
+    state_->ready.store(true, std::memory_order_release);
   } catch (const std::exception& e) {
     state_->failed = e.what();
+    state_->has_failed.store(true, std::memory_order_release);
     throw;
   }
   return *state_->built;
@@ -146,6 +159,8 @@ BuiltExtras build_extras(const scene::SceneDesc& desc, const scene::Bundle& b, f
   return out;
 }
 
+// Raise it whenever what a note records changes: scalar_volume's or speed_volume's scale
+// and histogram, or scene_surface (a note of the old code would then refuse every build).
 constexpr int kNoteVersion = 1;
 constexpr std::uintmax_t kMaxNoteBytes = 1 << 20;  // a few scalars of 256 bins each: kilobytes
 
@@ -208,7 +223,8 @@ void write_extras_note(const fs::path& path, const scene::SceneDesc& desc, const
                             {"scalar_grids", desc.field.scalar_grids},
                             {"scalars", std::move(scalars)},
                             {"surface_triangles", s.surface_triangles}};
-  const fs::path tmp = path.string() + ".tmp";
+  // Its own temporary file: two servers sharing the cache may write the note at once.
+  const fs::path tmp = path.string() + ".tmp-" + std::to_string(::getpid());
   std::error_code ec;
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);

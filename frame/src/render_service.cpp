@@ -208,8 +208,8 @@ std::vector<std::pair<ClipVolumeKey, std::shared_ptr<const flow::TriMesh>*>> vol
 // Whether `job` draws what its scene's extras hold (arrows, the surface, a scalar) and they
 // are not built yet.
 bool needs_extras(const RenderJob& job) {
-  if (!job.scene || !job.scene->extras.available() || job.scene->extras.ready()) return false;
-  return job.arrows || job.surface_color || job.view.aux_range || job.view.fusion_lut;
+  if (!job.arrows && !job.surface_color && !job.view.aux_range && !job.view.fusion_lut) return false;
+  return job.scene && job.scene->extras.available() && !job.scene->extras.ready();
 }
 
 // Whether `job` waits for a build: its scene's extras, or the mesh of a closed time volume.

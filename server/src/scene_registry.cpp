@@ -174,7 +174,15 @@ std::vector<protocol::SceneEntry> SceneRegistry::list() const {
 std::shared_ptr<const frame::LoadedScene> SceneRegistry::cached(const std::string& name) {
   std::lock_guard lock(mutex_);
   const auto it = loaded_.find(name);
-  return it == loaded_.end() ? nullptr : it->second.lock();
+  std::shared_ptr<const frame::LoadedScene> s = it == loaded_.end() ? nullptr : it->second.lock();
+  if (s && s->extras.failed()) {
+    // Its extras could not be built (they did not match its note, which is gone now): a
+    // load prepares the scene again rather than hand out the one that keeps refusing.
+    loaded_.erase(it);
+    recent_.erase(std::remove(recent_.begin(), recent_.end(), s), recent_.end());
+    return nullptr;
+  }
+  return s;
 }
 
 void SceneRegistry::remember(const std::shared_ptr<const frame::LoadedScene>& s) {

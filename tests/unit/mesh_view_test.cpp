@@ -6,7 +6,10 @@
 
 #include <gtest/gtest.h>
 
+#include <future>
 #include <memory>
+#include <stdexcept>
+#include <thread>
 
 using namespace vlic;
 
@@ -162,6 +165,25 @@ TEST(MeshView, HostMemoryCountsEachPartTheSceneHolds) {
     for (int i = 0; i < 3; ++i) EXPECT_THROW((void)x.get(), std::runtime_error);
     EXPECT_EQ(builds, 1);
     EXPECT_FALSE(x.ready());
+  }
+  // ready() does not wait for a build in progress (the I/O thread asks it for every render
+  // it submits): asked while the build is held, it answers (a lock would hang here).
+  {
+    frame::LazyExtras x;
+    std::promise<void> started, release;
+    std::shared_future<void> go = release.get_future().share();
+    x.set_build([&started, go] {
+      started.set_value();
+      go.wait();
+      return frame::SceneExtras{std::make_shared<const flow::VectorVolume>(flow::Dims{2, 2, 2}), {}, nullptr};
+    });
+    std::thread builder([&x] { (void)x.get(); });
+    started.get_future().wait();
+    EXPECT_FALSE(x.ready());
+    release.set_value();
+    builder.join();
+    EXPECT_TRUE(x.ready());
+    EXPECT_EQ(x.get().field->dims().x, 2);
   }
   s->extras.set({std::make_shared<const flow::VectorVolume>(flow::Dims{4, 5, 6}),
                  {std::make_shared<const flow::ByteVolume>(flow::Dims{4, 5, 6})},

@@ -843,6 +843,21 @@ TEST(SceneRegistry, ABadOrWrongExtrasNoteIsNotTrusted) {
   s = prepare_scene(desc, d.dir / "cache");
   EXPECT_TRUE(s->extras.ready());
   EXPECT_EQ(s->scalars, fresh->scalars);
+
+  // The registry does not hand out a scene whose extras failed: the next load prepares it
+  // again (the note gone, with its extras built at once).
+  std::ofstream(note, std::ios::trunc) << j.dump();  // the wrong range again
+  SceneRegistry reg(d.dir / "scenes", d.dir / "cache");
+  const auto first = reg.load_now("other");
+  ASSERT_FALSE(first->extras.ready());
+  EXPECT_THROW((void)first->extras.get(), std::runtime_error);
+  EXPECT_TRUE(first->extras.failed());
+  const auto again = reg.load_now("other");
+  EXPECT_NE(again, first);
+  EXPECT_TRUE(again->extras.ready());
+  EXPECT_FALSE(again->extras.failed());
+  EXPECT_EQ(again->scalars, fresh->scalars);
+  EXPECT_EQ(reg.load_now("other"), again);  // and kept, as any loaded scene
 }
 
 TEST(SceneRegistry, TheScenesViewPresetIsTheFirstTableAndAnUnknownOneIsRefusedBeforeTheBake) {

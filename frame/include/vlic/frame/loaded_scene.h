@@ -43,8 +43,10 @@ class LazyExtras {
   void set(SceneExtras extras);
   /// Whether there are extras, built or to build (none: a scene prepared without them).
   [[nodiscard]] bool available() const;
-  /// Whether they are built.
+  /// Whether they are built (never waits for a build in progress).
   [[nodiscard]] bool ready() const;
+  /// Whether their build failed (never waits either): the scene must be prepared again.
+  [[nodiscard]] bool failed() const;
   /// The extras, built now when they are not yet (other callers wait for that build).
   /// Throws std::logic_error when there are none, and what the build throws; a build that
   /// failed is not tried again (each later call throws its message).
