@@ -283,8 +283,9 @@ function sendRender(kind) {
   const id = conn.send(msg, {
     // The next render goes out when this frame arrives, so that the server renders it while
     // the page decodes this one. Waiting for the paint halves the decode where the server
-    // shares the page's two cores, but costs frames/s and gains no input->paint latency
-    // (bench/web_bench.mjs, docs/performance.md); on two machines it would only lose.
+    // shares the page's two cores, but its effect on input->paint went both ways between
+    // runs (bench/web_bench.mjs: 0.97x and 1.15x, docs/performance.md has the last); on two
+    // machines it could only lose.
     resolve: () => {
       const next = () => { if (inflight === req) inflight = null; afterFrame(); };
       if (hook.settings.nextRender === 'arrived') next();
