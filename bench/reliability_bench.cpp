@@ -1231,10 +1231,10 @@ int main(int argc, char** argv) {
 
   // 6.
   md << "## 6. The cost of containing the VDB reader\n\n";
-  md << "Containment: `read_vdb_file` reads the file's bytes once, has a forked child parse them (and visit every "
-        "node) "
-        "under an address-space limit (16 times the file and 1 GiB beyond the process) and a deadline (a minute and a "
-        "second per 20 MB), the child writes the grids again with OpenVDB's writer, and this process parses only that "
+  md << "Containment: `read_vdb_file` reads the file's bytes once (into a sealed memfd), has a child process "
+        "(`vlic-reader`, started by `posix_spawn`) parse them (and visit every node) under an address-space limit (16 "
+        "times the file and 1 GiB beyond the child's size at its start) and a deadline (a minute and a second per 20 "
+        "MB), the child writes the grids again with OpenVDB's writer, and this process parses only that "
         "output, so that a file that crashes or overflows Debian's OpenVDB 10 reader never reaches the server's own "
         "parser. Tried: files written by `openvdb::io::File::write` holding one dense Vec3s grid (every voxel active, "
         "varying values), each read once to warm the page cache, then "
@@ -1273,7 +1273,7 @@ int main(int argc, char** argv) {
         "fuzz_request "
         "...` for the six fast targets, `scripts/fuzz.sh --seconds 7800 --runs 100000 --workers 2 --target fuzz_vdb "
         "--summary build-fuzz/summary-vdb.json` for the VDB reader, which stops at the aim of 10^5 executions (a "
-        "forked child per input, so far slower than the others: its exec/s and seconds are in the table above).\n";
+        "child process per input, so far slower than the others: its exec/s and seconds are in the table above).\n";
   md << "- `ctest -L reliability` runs the threat matrix's tests (`reliability_server`); `ctest -L integration` and "
         "`ctest -L unit` the rows named from `integration_server` and `unit_scene`.\n";
 

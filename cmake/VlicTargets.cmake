@@ -46,3 +46,22 @@ function(vlic_embed out script comment)
     COMMENT "${comment}"
     VERBATIM)
 endfunction()
+
+# vlic_every_program_needs_the_reader(): every executable of the tree (but vlic-reader)
+# depends on vlic-reader, which the VDB and mesh readers start from the program's own
+# folder: building any one program or test builds the reader beside it.
+function(vlic_every_program_needs_the_reader)
+  set(dirs ${CMAKE_CURRENT_SOURCE_DIR})
+  while(dirs)
+    list(POP_FRONT dirs dir)
+    get_property(sub DIRECTORY ${dir} PROPERTY SUBDIRECTORIES)
+    list(APPEND dirs ${sub})
+    get_property(targets DIRECTORY ${dir} PROPERTY BUILDSYSTEM_TARGETS)
+    foreach(t IN LISTS targets)
+      get_target_property(type ${t} TYPE)
+      if(type STREQUAL "EXECUTABLE" AND NOT t STREQUAL "vlic-reader")
+        add_dependencies(${t} vlic-reader)
+      endif()
+    endforeach()
+  endwhile()
+endfunction()

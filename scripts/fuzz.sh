@@ -150,11 +150,10 @@ fuzz_one() {
     # A hung child is the reader's own deadline's to end (60 s and 1 s per 20 MB): only a
     # run past that is this process's timeout.
     args+=(-malloc_limit_mb=1000000 -timeout=75)
-    # ASan maps terabytes of shadow, so the child's address-space limit cannot bind here:
-    # max_allocation_size_mb stands in for it. Every input forks a child, whose cost grows
-    # with this process's resident pages: a 32 MB quarantine (256 MB by default) keeps the
-    # peak near 100 MB instead of 420 MB, and still holds thousands of freed input buffers.
-    asan_options="${ASAN_OPTIONS:-symbolize=0:max_allocation_size_mb=512:quarantine_size_mb=32}"
+    # ASan maps terabytes of shadow, so the child's address-space limit cannot bind in the
+    # child (vlic-reader, an ASan program too, which inherits these options):
+    # max_allocation_size_mb stands in for it.
+    asan_options="${ASAN_OPTIONS:-symbolize=0:max_allocation_size_mb=512}"
   fi
   start=$(date +%s.%N)
   for w in $(seq 1 "$workers"); do

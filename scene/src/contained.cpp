@@ -6,9 +6,11 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
+#include <spawn.h>
 #include <sys/mman.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
+#include <sys/sendfile.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -17,12 +19,18 @@
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <new>
+
+extern char** environ;
 
 namespace vlic::scene::internal {
 
 namespace {
+
+// The descriptors the child finds its work on (contained_reader_main).
+constexpr int kReportFd = 3, kOutputFd = 4, kInputFd = 5;
 
 // Current virtual size of this process, bytes (0 when unknown).
 std::uintmax_t address_space_bytes() {
@@ -34,115 +42,198 @@ std::uintmax_t address_space_bytes() {
   return n == 1 ? pages * static_cast<std::uintmax_t>(::sysconf(_SC_PAGESIZE)) : 0;
 }
 
-struct FdCloser {
-  int fd;
-  ~FdCloser() { ::close(fd); }
+// A descriptor closed with it.
+struct Fd {
+  int fd = -1;
+  explicit Fd(int f) : fd(f) {}
+  Fd(const Fd&) = delete;
+  Fd& operator=(const Fd&) = delete;
+  ~Fd() {
+    if (fd >= 0) ::close(fd);
+  }
+  void close() {
+    if (fd >= 0) ::close(fd);
+    fd = -1;
+  }
 };
 
-// The child's side: limits, `work`, its output into descriptor 4 and any error into 3;
-// never returns.
-[[noreturn]] void child_main(int report_pipe, int out_fd, pid_t parent, std::uintmax_t mapped, std::uintmax_t budget,
-                             std::chrono::milliseconds deadline, std::uintmax_t max_output,
-                             const std::filesystem::path& file, const ReaderNames& names,
-                             const std::function<std::string()>& work) {
-  // It holds none of the parent's descriptors (a client socket, the listening one) and
-  // dies with the parent.
-  const int report = ::fcntl(report_pipe, F_DUPFD, 10), output = ::fcntl(out_fd, F_DUPFD, 10);
-  if (report < 0 || output < 0 || ::dup2(report, 3) < 0 || ::dup2(output, 4) < 0) ::_exit(2);
-  ::close_range(5, ~0U, 0);
-  const int report_fd = 3, output_fd = 4;
-  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-  if (::getppid() != parent) ::_exit(2);
-  // The parent's handlers (the server's SIGTERM, say) are not the child's.
-  for (const int sig : {SIGTERM, SIGINT, SIGHUP, SIGPIPE}) ::signal(sig, SIG_DFL);
-  if (mapped > 0) {
-    const rlimit as{budget, budget};
-    ::setrlimit(RLIMIT_AS, &as);
-  }
-  const auto cpu = static_cast<rlim_t>(std::chrono::duration_cast<std::chrono::seconds>(deadline).count() + 1);
-  const rlimit cpu_limit{cpu, cpu};  // a second guard beside the parent's deadline
-  ::setrlimit(RLIMIT_CPU, &cpu_limit);
-  const rlimit core{0, 0};
-  ::setrlimit(RLIMIT_CORE, &core);
-  if (max_output != UINTMAX_MAX) {
-    // The output memfd is memory: no more of it than the caller reads.
-    const rlimit fsize{static_cast<rlim_t>(max_output), static_cast<rlim_t>(max_output)};
-    ::setrlimit(RLIMIT_FSIZE, &fsize);
-    ::signal(SIGXFSZ, SIG_IGN);  // a write beyond it fails (EFBIG) rather than killing the child
-  }
-  std::string msg;
-  int code = 0;
-  try {
-    const std::string out = work();
-    if (out.size() > max_output) {
-      throw SceneError(file.string() + ": " + names.corrupt + ": " + names.reader + " made " +
-                       std::to_string(out.size()) + " bytes of output, more than the limit of " +
-                       std::to_string(max_output));
-    }
-    for (std::size_t put = 0; put < out.size();) {
-      const ssize_t n = ::write(output_fd, out.data() + put, out.size() - put);
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) throw SceneError(file.string() + ": cannot check: writing the parsed data failed");
-      put += static_cast<std::size_t>(n);
-    }
-  } catch (const std::bad_alloc&) {
-    msg = file.string() + ": " + names.corrupt + ": " + names.reader + " ran out of memory (its limit is " +
-          std::to_string(budget >> 20) + " MiB of address space)";
-    code = 1;
-  } catch (const std::exception& e) {
-    msg = e.what();
-    code = 1;
-  } catch (...) {
-    msg = file.string() + ": " + names.corrupt;
-    code = 1;
-  }
-  if (!msg.empty()) (void)!::write(report_fd, msg.data(), std::min<std::size_t>(msg.size(), 4000));
-  ::_exit(code);
+const char* work_name(ContainedWork w) {
+  return w == ContainedWork::vdb_rewrite ? "vdb" : "mesh";
 }
 
-}  // namespace
+// A sealed-for-good memfd of `size` bytes, or SceneError naming `file`.
+void seal(int fd, const std::filesystem::path& file) {
+  if (::fcntl(fd, F_ADD_SEALS, F_SEAL_SHRINK | F_SEAL_GROW | F_SEAL_WRITE | F_SEAL_SEAL) != 0) {
+    throw SceneError(file.string() + ": cannot check: sealing its bytes failed: " + std::strerror(errno));
+  }
+}
 
-std::string read_all(const std::filesystem::path& file, std::uintmax_t max_bytes) {
-  const std::string cannot = file.string() + ": cannot read: ";
-  RegularFile in(file, cannot, file.string() + ": not a regular file");
+int new_memfd(const char* name, const std::filesystem::path& file, unsigned flags) {
+  const int fd = ::memfd_create(name, MFD_CLOEXEC | flags);
+  if (fd < 0) throw SceneError(file.string() + ": cannot check: memfd_create failed: " + std::strerror(errno));
+  return fd;
+}
+
+void write_all(int fd, const char* data, std::size_t n, const std::string& error) {
+  for (std::size_t put = 0; put < n;) {
+    const ssize_t w = ::write(fd, data + put, n - put);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) throw SceneError(error + (w < 0 ? std::string(": ") + std::strerror(errno) : std::string()));
+    put += static_cast<std::size_t>(w);
+  }
+}
+
+// The open file's size, refused over `max_bytes` before anything is read.
+std::uintmax_t size_within(const RegularFile& in, const std::filesystem::path& file, std::uintmax_t max_bytes) {
   const auto size = static_cast<std::uintmax_t>(in.status().st_size);
   if (size > max_bytes) {
     throw SceneError(file.string() + ": " + std::to_string(size) + " bytes, over the limit of " +
                      std::to_string(max_bytes));
   }
+  return size;
+}
+
+}  // namespace
+
+// ---- the bytes handed over
+
+SealedBytes SealedBytes::of_file(const std::filesystem::path& file, std::uintmax_t max_bytes) {
+  const std::string cannot = file.string() + ": cannot read: ";
+  RegularFile in(file, cannot, file.string() + ": not a regular file");
+  const std::uintmax_t size = size_within(in, file, max_bytes);
+  SealedBytes out(new_memfd("vlic-input", file, MFD_ALLOW_SEALING), 0);
+  // The file's first `size` bytes (shrunk meanwhile: as it is now), copied by the kernel.
+  std::size_t got = 0;
+  while (got < size) {
+    const ssize_t n = ::sendfile(out.fd_, in.fd(), nullptr, static_cast<std::size_t>(size) - got);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && got == 0 && (errno == EINVAL || errno == ENOSYS)) {
+      // A file system sendfile cannot read: through this process, a MiB at a time.
+      std::string buf(std::size_t{1} << 20, '\0');
+      while (got < size) {
+        const std::size_t r = in.read(buf.data(), std::min<std::size_t>(buf.size(), size - got), cannot);
+        if (r == 0) break;
+        write_all(out.fd_, buf.data(), r, file.string() + ": cannot check: copying its bytes failed");
+        got += r;
+      }
+      break;
+    }
+    if (n < 0) throw SceneError(cannot + std::strerror(errno));
+    if (n == 0) break;
+    got += static_cast<std::size_t>(n);
+  }
+  seal(out.fd_, file);
+  out.size_ = got;
+  return out;
+}
+
+SealedBytes SealedBytes::of_bytes(std::string_view bytes, const std::filesystem::path& file) {
+  SealedBytes out(new_memfd("vlic-input", file, MFD_ALLOW_SEALING), bytes.size());
+  write_all(out.fd_, bytes.data(), bytes.size(), file.string() + ": cannot check: copying its bytes failed");
+  seal(out.fd_, file);
+  return out;
+}
+
+SealedBytes::SealedBytes(SealedBytes&& o) noexcept : fd_(o.fd_), size_(o.size_), map_(o.map_) {
+  o.fd_ = -1;
+  o.map_ = nullptr;
+}
+
+SealedBytes::~SealedBytes() {
+  if (map_) ::munmap(const_cast<char*>(map_), size_);
+  if (fd_ >= 0) ::close(fd_);
+}
+
+std::string_view SealedBytes::view() const {
+  if (size_ == 0) return {};
+  if (!map_) {
+    void* p = ::mmap(nullptr, size_, PROT_READ, MAP_SHARED, fd_, 0);
+    if (p == MAP_FAILED) throw std::bad_alloc();
+    map_ = static_cast<const char*>(p);
+  }
+  return {map_, size_};
+}
+
+// ---- the parent's side
+
+std::filesystem::path reader_program() {
+  if (const char* env = std::getenv("VLIC_READER"); env && *env) return env;
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec) return {};
+  return exe.parent_path() / "vlic-reader";
+}
+
+std::string read_all(const std::filesystem::path& file, std::uintmax_t max_bytes) {
+  const std::string cannot = file.string() + ": cannot read: ";
+  RegularFile in(file, cannot, file.string() + ": not a regular file");
+  const std::uintmax_t size = size_within(in, file, max_bytes);
   std::string bytes(static_cast<std::size_t>(size), '\0');
   bytes.resize(in.read(bytes.data(), bytes.size(), cannot));  // shrunk meanwhile: parsed as it is now
   return bytes;
 }
 
-std::string run_contained(const std::filesystem::path& file, std::size_t input_bytes, const ReaderNames& names,
-                          const std::function<std::string()>& work, std::uintmax_t max_output_bytes,
+std::string run_contained(const std::filesystem::path& file, const SealedBytes& input, const ReaderNames& names,
+                          ContainedWork work, const std::vector<std::string>& args, std::uintmax_t max_output_bytes,
                           std::chrono::milliseconds deadline_given) {
+  const std::string cannot = file.string() + ": cannot check: ";
+  const std::filesystem::path program = reader_program();
+  if (program.empty()) {
+    throw SceneError(cannot + "the reader program's folder is unknown (no /proc/self/exe): set VLIC_READER");
+  }
   int pipefd[2];
-  if (::pipe2(pipefd, O_CLOEXEC) != 0) throw SceneError(file.string() + ": cannot check: pipe failed");
-  const int out_fd = ::memfd_create("vlic-contained", MFD_CLOEXEC);
-  if (out_fd < 0) {
-    ::close(pipefd[0]);
-    ::close(pipefd[1]);
-    throw SceneError(file.string() + ": cannot check: memfd_create failed: " + std::strerror(errno));
-  }
-  const FdCloser out_closer{out_fd};
-  // The child may grow by 16 times the input and 1 GiB beyond what this process maps: a
-  // corrupt length inside fails its allocation there, not the machine's memory. Without
-  // /proc the process's size is unknown and the child is left unlimited.
-  const std::uintmax_t mapped = address_space_bytes();
-  const std::uintmax_t budget = mapped + 16 * std::uintmax_t(input_bytes) + (std::uintmax_t{1} << 30);
+  if (::pipe2(pipefd, O_CLOEXEC) != 0) throw SceneError(cannot + "pipe failed: " + std::strerror(errno));
+  Fd report_r(pipefd[0]), report_w(pipefd[1]);
+  const Fd out(new_memfd("vlic-contained", file, 0));
+  // Above 9, so that the child's dup2 onto 3, 4 and 5 overwrites none of the three.
+  Fd w_hi(::fcntl(report_w.fd, F_DUPFD_CLOEXEC, 10));
+  const Fd out_hi(::fcntl(out.fd, F_DUPFD_CLOEXEC, 10)), in_hi(::fcntl(input.fd(), F_DUPFD_CLOEXEC, 10));
+  if (w_hi.fd < 0 || out_hi.fd < 0 || in_hi.fd < 0) throw SceneError(cannot + "fcntl failed: " + std::strerror(errno));
   const auto deadline_ms =
-      deadline_given.count() > 0 ? deadline_given : std::chrono::milliseconds(60000 + input_bytes / 20000);
-  const pid_t parent = ::getpid();
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    ::close(pipefd[0]);
-    ::close(pipefd[1]);
-    throw SceneError(file.string() + ": cannot check: fork failed: " + std::strerror(errno));
+      deadline_given.count() > 0 ? deadline_given : std::chrono::milliseconds(60000 + input.size() / 20000);
+
+  std::vector<std::string> words = {program.string(),
+                                    "--contained",
+                                    work_name(work),
+                                    std::to_string(::getpid()),
+                                    std::to_string(deadline_ms.count()),
+                                    max_output_bytes == UINTMAX_MAX ? "-" : std::to_string(max_output_bytes),
+                                    file.string(),
+                                    names.reader,
+                                    names.corrupt};
+  words.insert(words.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& w : words) argv.push_back(w.data());
+  argv.push_back(nullptr);
+
+  // posix_spawn, not fork: the child runs no code of this process's image after the split
+  // (no atfork handler, no lock another thread held), and nothing of its memory is copied.
+  posix_spawn_file_actions_t actions;
+  posix_spawnattr_t attr;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawnattr_init(&attr);
+  posix_spawn_file_actions_adddup2(&actions, w_hi.fd, kReportFd);
+  posix_spawn_file_actions_adddup2(&actions, out_hi.fd, kOutputFd);
+  posix_spawn_file_actions_adddup2(&actions, in_hi.fd, kInputFd);
+  posix_spawn_file_actions_addclosefrom_np(&actions, kInputFd + 1);  // none of the server's sockets
+  // Every signal at its default and none blocked: the server ignores SIGPIPE and may block
+  // others in the thread that loads.
+  sigset_t all, none;
+  sigfillset(&all);
+  sigemptyset(&none);
+  posix_spawnattr_setsigdefault(&attr, &all);
+  posix_spawnattr_setsigmask(&attr, &none);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGDEF | POSIX_SPAWN_SETSIGMASK);
+  pid_t pid = -1;
+  const int spawned = ::posix_spawn(&pid, argv[0], &actions, &attr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  posix_spawnattr_destroy(&attr);
+  if (spawned != 0) {
+    throw SceneError(cannot + "cannot start the reader program " + program.string() + ": " + std::strerror(spawned));
   }
-  if (pid == 0) child_main(pipefd[1], out_fd, parent, mapped, budget, deadline_ms, max_output_bytes, file, names, work);
-  ::close(pipefd[1]);
+  report_w.close();  // the child's copy is the pipe's last writer: its end is the pipe's
+  w_hi.close();
+
   const auto deadline = std::chrono::steady_clock::now() + deadline_ms;
   std::string msg;
   bool timed_out = false;
@@ -153,30 +244,28 @@ std::string run_contained(const std::filesystem::path& file, std::size_t input_b
       timed_out = true;
       break;
     }
-    pollfd p{pipefd[0], POLLIN, 0};
+    pollfd p{report_r.fd, POLLIN, 0};
     const int r = ::poll(&p, 1, static_cast<int>(std::min<long long>(left.count(), 1000)));
     if (r < 0 && errno == EINTR) continue;
     if (r < 0) {
-      const int err = errno;
-      ::kill(pid, SIGKILL);
-      timed_out = true;  // reaped below; reported as this error
-      msg = std::string("poll failed: ") + std::strerror(err);
+      timed_out = true;  // the child is killed and reaped below; reported as this error
+      msg = std::string("poll failed: ") + std::strerror(errno);
       break;
     }
     if (r == 0) continue;
     char buf[1024];
-    const ssize_t n = ::read(pipefd[0], buf, sizeof buf);
+    const ssize_t n = ::read(report_r.fd, buf, sizeof buf);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) break;  // the child closed its end: it is done
     msg.append(buf, static_cast<std::size_t>(n));
   }
-  ::close(pipefd[0]);
+  report_r.close();
   if (timed_out) ::kill(pid, SIGKILL);
   int status = 0;
   pid_t waited = -1;
   while ((waited = ::waitpid(pid, &status, 0)) < 0 && errno == EINTR) {
   }
-  if (waited != pid) throw SceneError(file.string() + ": cannot check: waitpid failed: " + std::strerror(errno));
+  if (waited != pid) throw SceneError(cannot + "waitpid failed: " + std::strerror(errno));
   if (timed_out) {
     throw SceneError(file.string() + (msg.empty() ? ": " + names.reader + " did not finish in time (corrupt file?)"
                                                   : ": cannot check: " + msg));
@@ -194,19 +283,112 @@ std::string run_contained(const std::filesystem::path& file, std::size_t input_b
                                ", in a child process; nothing was loaded)");
   }
   struct stat st {};
-  if (::fstat(out_fd, &st) != 0) throw SceneError(file.string() + ": cannot check: fstat failed");
+  if (::fstat(out.fd, &st) != 0) throw SceneError(cannot + "fstat failed");
   if (static_cast<std::uintmax_t>(st.st_size) > max_output_bytes) {
     throw SceneError(file.string() + ": " + names.corrupt + ": " + names.reader + "'s output is over its limit of " +
                      std::to_string(max_output_bytes) + " bytes");
   }
-  std::string out(static_cast<std::size_t>(st.st_size), '\0');
-  for (std::size_t got = 0; got < out.size();) {
-    const ssize_t n = ::pread(out_fd, out.data() + got, out.size() - got, static_cast<off_t>(got));
+  std::string result(static_cast<std::size_t>(st.st_size), '\0');
+  for (std::size_t got = 0; got < result.size();) {
+    const ssize_t n = ::pread(out.fd, result.data() + got, result.size() - got, static_cast<off_t>(got));
     if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) throw SceneError(file.string() + ": cannot check: reading the parsed data failed");
+    if (n <= 0) throw SceneError(cannot + "reading the parsed data failed");
     got += static_cast<std::size_t>(n);
   }
-  return out;
+  return result;
+}
+
+// ---- the child's side
+
+namespace {
+
+[[noreturn]] void report_and_exit(const std::string& msg, int code) {
+  if (!msg.empty()) (void)!::write(kReportFd, msg.data(), std::min<std::size_t>(msg.size(), 4000));
+  ::_exit(code);
+}
+
+bool open_fd(int fd) {
+  return ::fcntl(fd, F_GETFD) >= 0;
+}
+
+}  // namespace
+
+int contained_reader_main(int argc, char** argv) {
+  // argv: --contained WORK PARENT DEADLINE_MS MAX_OUTPUT FILE READER CORRUPT [ARGS...]
+  if (argc < 9 || std::strcmp(argv[1], "--contained") != 0 || !open_fd(kReportFd) || !open_fd(kOutputFd) ||
+      !open_fd(kInputFd)) {
+    std::fprintf(stderr,
+                 "vlic-reader: the contained reader that vlic's scene loads start to parse a VDB or mesh file "
+                 "(on descriptors 3, 4 and 5); not a program to run by hand\n");
+    return 2;
+  }
+  const std::string work = argv[2];
+  const auto parent = static_cast<pid_t>(std::strtol(argv[3], nullptr, 10));
+  const auto deadline_ms = std::strtoull(argv[4], nullptr, 10);
+  const std::uintmax_t max_output = std::strcmp(argv[5], "-") == 0 ? UINTMAX_MAX : std::strtoull(argv[5], nullptr, 10);
+  const std::filesystem::path file = argv[6];
+  // Dies with the parent (a server killed mid-load leaves no reader behind), before any
+  // byte is read.
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (::getppid() != parent) ::_exit(2);
+  struct stat st {};
+  if (::fstat(kInputFd, &st) != 0) report_and_exit(file.string() + ": cannot check: fstat of its bytes failed", 2);
+  const auto input_bytes = static_cast<std::uintmax_t>(st.st_size);
+  // It may grow by 16 times the input and 1 GiB beyond its size now: a corrupt length
+  // inside fails its allocation here, not the machine's memory. Without /proc its size is
+  // unknown and it is left unlimited.
+  const std::uintmax_t mapped = address_space_bytes();
+  const std::uintmax_t budget = mapped + 16 * input_bytes + (std::uintmax_t{1} << 30);
+  if (mapped > 0) {
+    const rlimit as{budget, budget};
+    ::setrlimit(RLIMIT_AS, &as);
+  }
+  const auto cpu = static_cast<rlim_t>(deadline_ms / 1000 + 1);
+  const rlimit cpu_limit{cpu, cpu};  // a second guard beside the parent's deadline
+  ::setrlimit(RLIMIT_CPU, &cpu_limit);
+  const rlimit core{0, 0};
+  ::setrlimit(RLIMIT_CORE, &core);
+  if (max_output != UINTMAX_MAX) {
+    // The output memfd is memory: no more of it than the parent reads.
+    const rlimit fsize{static_cast<rlim_t>(max_output), static_cast<rlim_t>(max_output)};
+    ::setrlimit(RLIMIT_FSIZE, &fsize);
+    ::signal(SIGXFSZ, SIG_IGN);  // a write beyond it fails (EFBIG) rather than killing the child
+  }
+  const std::string reader = argv[7], corrupt = argv[8];
+  std::string msg;
+  int code = 0;
+  try {
+    std::string_view bytes;
+    if (input_bytes > 0) {
+      void* p = ::mmap(nullptr, static_cast<std::size_t>(input_bytes), PROT_READ, MAP_SHARED, kInputFd, 0);
+      if (p == MAP_FAILED) throw std::bad_alloc();
+      bytes = std::string_view(static_cast<const char*>(p), static_cast<std::size_t>(input_bytes));
+    }
+    std::string out;
+    if (work == "vdb") {
+      out = vdb_rewrite(bytes, file);
+    } else if (work == "mesh" && argc >= 11) {
+      out = mesh_flat(bytes, argv[9], file.string(), std::strtol(argv[10], nullptr, 10));
+    } else {
+      report_and_exit(file.string() + ": cannot check: the reader was asked for an unknown work " + work, 2);
+    }
+    if (out.size() > max_output) {
+      throw SceneError(file.string() + ": " + corrupt + ": " + reader + " made " + std::to_string(out.size()) +
+                       " bytes of output, more than the limit of " + std::to_string(max_output));
+    }
+    write_all(kOutputFd, out.data(), out.size(), file.string() + ": cannot check: writing the parsed data failed");
+  } catch (const std::bad_alloc&) {
+    msg = file.string() + ": " + corrupt + ": " + reader + " ran out of memory (its limit is " +
+          std::to_string(budget >> 20) + " MiB of address space)";
+    code = 1;
+  } catch (const std::exception& e) {
+    msg = e.what();
+    code = 1;
+  } catch (...) {
+    msg = file.string() + ": " + corrupt;
+    code = 1;
+  }
+  report_and_exit(msg, code);
 }
 
 }  // namespace vlic::scene::internal

@@ -95,9 +95,13 @@ void check_header(const std::string& bytes, const std::string& ext, const std::s
   }
 }
 
-// The child's work: Assimp's import (points and lines are passed over below), flattened to "positions (3 floats each),
-// then triangles (3 uint32 each)" after two uint64 counts.
-std::string import_flat(const std::string& bytes, const std::string& ext, const std::string& name, long max_triangles) {
+}  // namespace
+
+// The child's work (contained_reader_main): Assimp's import (points and lines are passed
+// over below), flattened to "positions (3 floats each), then triangles (3 uint32 each)"
+// after two uint64 counts.
+std::string internal::mesh_flat(std::string_view bytes, const std::string& ext, const std::string& name,
+                                long max_triangles) {
   Assimp::Importer importer;
   importer.SetIOHandler(new NoFiles);  // the importer owns it
   const aiScene* sc = importer.ReadFileFromMemory(
@@ -144,8 +148,6 @@ std::string import_flat(const std::string& bytes, const std::string& ext, const 
   return out;
 }
 
-}  // namespace
-
 flow::TriMesh read_mesh_file(const std::filesystem::path& file, std::uintmax_t max_bytes, long max_triangles,
                              long* degenerate) {
   const std::string name = file.string();
@@ -164,8 +166,8 @@ flow::TriMesh read_mesh_file(const std::filesystem::path& file, std::uintmax_t m
   // scene load that much, not the VDB reader's minute.
   const auto deadline = std::chrono::milliseconds(10000 + bytes.size() / 4000);
   const std::string flat = internal::run_contained(
-      file, bytes.size(), {"the mesh reader", "corrupt mesh file"},
-      [&] { return import_flat(bytes, ext, name, max_triangles); }, max_output, deadline);
+      file, internal::SealedBytes::of_bytes(bytes, file), {"the mesh reader", "corrupt mesh file"},
+      internal::ContainedWork::mesh_flat, {ext, std::to_string(max_triangles)}, max_output, deadline);
   // The child's arrays, trusted no more than the file.
   const auto bad = [&name](const std::string& what) {
     return SceneError(name + ": corrupt mesh reader output: " + what);

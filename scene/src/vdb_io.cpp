@@ -13,28 +13,26 @@
 #include <mutex>
 #include <sstream>
 #include <streambuf>
+#include <string_view>
 
 namespace vlic::scene::internal {
 
 namespace {
 
-// A read-only stream over bytes in memory: the file is read once, and the child that
-// checks it and this process parse the same bytes (a file rewritten meanwhile cannot
-// pass the check with one content and be parsed with another).
+// A read-only stream over bytes in memory.
 struct MemoryBuf : std::streambuf {
-  explicit MemoryBuf(const std::string& bytes) {
+  explicit MemoryBuf(std::string_view bytes) {
     char* p = const_cast<char*>(bytes.data());
     setg(p, p, p + bytes.size());
   }
 };
 
-// OpenVDB's readers share a type registry and its lock: one read at a time in this
-// process, so that no other read holds it when a checking child is forked. (The child
-// uses no TBB, whose locks other threads may hold at the fork; glibc's malloc is safe.)
+// One read at a time in this process: a read holds the file's bytes, the child's output
+// and the parsed grids at once, several times the file; two at once would double that.
 std::mutex g_read_mutex;
 std::atomic<bool> g_contained{true};
 
-openvdb::GridPtrVecPtr parse(const std::string& bytes, const std::filesystem::path& file) {
+openvdb::GridPtrVecPtr parse(std::string_view bytes, const std::filesystem::path& file) {
   MemoryBuf buf(bytes);
   std::istream in(&buf);
   in.exceptions(std::ios::failbit | std::ios::badbit | std::ios::eofbit);
@@ -52,8 +50,8 @@ openvdb::GridPtrVecPtr parse(const std::string& bytes, const std::filesystem::pa
   }
 }
 
-// Every node of every grid, visited on this thread alone (a forked child must not start
-// TBB): what the loader does next (counting voxels, bounding boxes) touches them all.
+// Every node of every grid, visited: what the loader does next (counting voxels, bounding
+// boxes) touches them all. On one thread: the child's cost is bounded by its CPU limit.
 void walk(const openvdb::GridPtrVec& grids) {
   for (const auto& g : grids) {
     if (!g) continue;
@@ -65,27 +63,26 @@ void walk(const openvdb::GridPtrVec& grids) {
   }
 }
 
-// Parses `bytes` in a contained child (run_contained), walks every node and returns the
-// grids written again by OpenVDB (the bytes the caller then parses).
-std::string parse_in_child(const std::string& bytes, const std::filesystem::path& file) {
-  return run_contained(file, bytes.size(), {"the VDB reader", "corrupt VDB file"}, [&] {
-    const openvdb::GridPtrVecPtr grids = parse(bytes, file);
-    walk(*grids);
-    // Written again by OpenVDB's writer from the grids as parsed: what the parent parses
-    // is the writer's well-formed output, never the file's bytes, so an error that did
-    // not crash the child (a silent overflow) cannot reach the parent's parser. Without
-    // the grid statistics (they count voxels with TBB, which a forked child must not
-    // start) and without compression (pure cost here), inactive values left out.
-    std::ostringstream again;
-    openvdb::io::Stream writer(again);
-    writer.setGridStatsMetadataEnabled(false);
-    writer.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
-    writer.write(*grids);
-    return again.str();
-  });
-}
-
 }  // namespace
+
+// The child's work (contained_reader_main): parses `bytes`, walks every node and returns
+// the grids written again by OpenVDB (the bytes the parent then parses).
+std::string vdb_rewrite(std::string_view bytes, const std::filesystem::path& file) {
+  openvdb::initialize();
+  const openvdb::GridPtrVecPtr grids = parse(bytes, file);
+  walk(*grids);
+  // Written again by OpenVDB's writer from the grids as parsed: what the parent parses is
+  // the writer's well-formed output, never the file's bytes, so an error that did not
+  // crash the child (a silent overflow) cannot reach the parent's parser. Without the
+  // grid statistics (a second pass over every voxel) and without compression (pure cost
+  // here), inactive values left out.
+  std::ostringstream again;
+  openvdb::io::Stream writer(again);
+  writer.setGridStatsMetadataEnabled(false);
+  writer.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
+  writer.write(*grids);
+  return again.str();
+}
 
 void set_vdb_containment(bool on) {
   g_contained = on;
@@ -96,11 +93,13 @@ openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file, std::uin
   std::error_code ec;
   if (!std::filesystem::exists(file, ec))
     throw SceneError(file.string() + ": cannot read: " + (ec ? ec.message() : std::string("no such file")));
-  std::string bytes = read_all(file, max_bytes);
   std::lock_guard lock(g_read_mutex);
-  if (!g_contained) return parse(bytes, file);
-  const std::string again = parse_in_child(bytes, file);
-  std::string().swap(bytes);  // the file's bytes are not needed beside the grids
+  if (!g_contained) return parse(read_all(file, max_bytes), file);
+  std::string again;
+  {
+    const SealedBytes bytes = SealedBytes::of_file(file, max_bytes);  // gone before the parse below
+    again = run_contained(file, bytes, {"the VDB reader", "corrupt VDB file"}, ContainedWork::vdb_rewrite);
+  }
   return parse(again, file);
 }
 

@@ -1,12 +1,11 @@
 // A scene's mesh file, read as serving reads it: read_mesh_file, whose Assimp import runs
-// in a forked child (a crash there is contained). The first byte picks the format (its
+// in the child process vlic-reader (a crash there is contained). The first byte picks the format (its
 // value mod 3: OBJ, PLY, STL), the rest is the file. What must hold: this process never
 // crashes, read_mesh_file returns a mesh or throws SceneError, and a mesh it returns has
 // finite vertices, indices in range and no degenerate triangle.
 #include "fuzz_check.h"
 #include "vlic/scene/mesh_file.h"
 
-#include <pthread.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -31,7 +30,6 @@ void report() {
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
   g_base = "/tmp/vlic-fuzz-mesh-" + std::to_string(::getpid());
-  ::pthread_atfork(nullptr, nullptr, vlic::fuzz::in_checking_child);
   std::atexit(report);
   return 0;
 }

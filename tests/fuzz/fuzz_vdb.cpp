@@ -1,5 +1,5 @@
 // A scene's VDB field file, read as the bake reads it: read_vdb_file, which parses the
-// bytes in a forked child first (Debian's OpenVDB 10 crashes on some invalid files). What
+// bytes in the child process vlic-reader first (Debian's OpenVDB 10 crashes on some invalid files). What
 // must hold here is that this process never crashes: the input is written to a file, and
 // read_vdb_file returns grids or throws SceneError, whatever the child met.
 //
@@ -9,7 +9,6 @@
 #include "vlic/scene/internal/vdb_io.h"
 #include "vlic/scene/scene_desc.h"
 
-#include <pthread.h>
 #include <unistd.h>
 
 #include <cstddef>
@@ -35,7 +34,6 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
   g_path = "/tmp/vlic-fuzz-vdb-" + std::to_string(::getpid()) + ".vdb";
   const char* in_process = std::getenv("VLIC_FUZZ_VDB_IN_PROCESS");
   vlic::scene::internal::set_vdb_containment(!(in_process && std::string(in_process) == "1"));
-  ::pthread_atfork(nullptr, nullptr, vlic::fuzz::in_checking_child);
   std::atexit(report);
   return 0;
 }

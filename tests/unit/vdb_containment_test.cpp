@@ -1,14 +1,20 @@
 // Reading a VDB file through the child-process check (scene/src/vdb_io.cpp): what this
 // process parses is OpenVDB's own output of the grids the child read, and a file that
 // breaks Debian's OpenVDB 10 ends as a SceneError, not a crash of the reader.
+#include "vlic/scene/internal/contained.h"
 #include "vlic/scene/internal/vdb_io.h"
 #include "vlic/scene/scene_desc.h"
 
 #include <gtest/gtest.h>
 #include <openvdb/tools/Count.h>
 
+#include <stdlib.h>
+#include <unistd.h>
+
+#include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 using namespace vlic;
 namespace fs = std::filesystem;
@@ -93,4 +99,55 @@ TEST(VdbContainment, TruncatedAndGarbageFilesAreSceneErrors) {
     EXPECT_NE(err.find(cut.filename().string()), std::string::npos) << keep << ": " << err;
   }
   fs::remove_all(dir);
+}
+
+// A reader child used to be this process forked, so it inherited every lock that another
+// thread held at the fork, and a child whose parse then took one hung until the deadline:
+// a minute, then "did not finish in time (corrupt file?)" for a good file (and a cached
+// bundle baked again). Here a thread takes OpenVDB's grid and metadata registry locks
+// without pause, which the child's parse takes too; every read must still succeed at once.
+TEST(VdbContainment, LocksOtherThreadsHoldCannotHangTheChild) {
+  const fs::path file = write_grid_file(fs::temp_directory_path() / ("vlic-vdblocks-" + std::to_string(::getpid())));
+  scene::internal::set_vdb_containment(true);
+  std::atomic<bool> stop{false};
+  std::atomic<long> taken{0};
+  std::thread busy([&] {
+    const openvdb::Name grid_type = openvdb::FloatGrid::gridType(), meta_type = "float";
+    while (!stop) {
+      (void)openvdb::GridBase::isRegistered(grid_type);
+      (void)openvdb::Metadata::isRegisteredType(meta_type);
+      taken.fetch_add(1, std::memory_order_relaxed);
+    }
+  });
+  int read = 0;
+  std::string error;
+  for (; read < 12 && error.empty(); ++read) {
+    try {
+      EXPECT_EQ(scene::internal::read_vdb_file(file)->size(), 2u);
+    } catch (const scene::SceneError& e) {
+      error = e.what();
+    }
+  }
+  stop = true;
+  busy.join();
+  EXPECT_EQ(error, "");
+  EXPECT_EQ(read, 12);
+  EXPECT_GT(taken.load(), 1000);  // the locks were taken all along
+  fs::remove_all(file.parent_path());
+}
+
+// The reader program is found beside this executable, or where VLIC_READER says; one
+// that cannot be started is a clear error, not a hang or a crash.
+TEST(VdbContainment, AReaderProgramThatCannotStartIsAClearError) {
+  const fs::path file = write_grid_file(fs::temp_directory_path() / ("vlic-vdbnoreader-" + std::to_string(::getpid())));
+  scene::internal::set_vdb_containment(true);
+  EXPECT_TRUE(fs::exists(scene::internal::reader_program())) << scene::internal::reader_program();
+  ::setenv("VLIC_READER", "/nonexistent/vlic-reader", 1);
+  const std::string err = read_error_of(file);
+  ::unsetenv("VLIC_READER");
+  EXPECT_NE(err.find("two.vdb: cannot check: cannot start the reader program /nonexistent/vlic-reader: No such file"),
+            std::string::npos)
+      << err;
+  EXPECT_EQ(scene::internal::read_vdb_file(file)->size(), 2u);  // found beside this program again
+  fs::remove_all(file.parent_path());
 }

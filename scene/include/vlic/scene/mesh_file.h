@@ -29,11 +29,10 @@ inline constexpr long kMaxMeshTriangles = 2'000'000;
 /// file cannot hold (truncated) or that exceed `max_triangles`, what Assimp refuses, no
 /// triangles, more than `max_triangles`, a vertex that is not finite.
 ///
-/// Contained: Assimp parses the file's bytes (read once) in a forked child under the
-/// memory limits of the VDB reader (docs/architecture.md) and a deadline of 10 s and 1 s
-/// per 4 MB, and is given no file system (an OBJ's
-/// "mtllib" opens nothing). The child sends back plain arrays, checked again here, so a
-/// crash or an overflow in the importer cannot reach this process.
+/// Contained: Assimp parses the file's bytes (read once) in the child process vlic-reader
+/// under the memory limits of the VDB reader (docs/architecture.md) and a deadline of 10 s
+/// and 1 s per 4 MB, and is given no file system (an OBJ's "mtllib" opens nothing). The child sends back plain arrays,
+/// checked again here, so a crash or an overflow in the importer cannot reach this process.
 [[nodiscard]] flow::TriMesh read_mesh_file(const std::filesystem::path& file,
                                            std::uintmax_t max_bytes = kMaxMeshFileBytes,
                                            long max_triangles = kMaxMeshTriangles, long* degenerate = nullptr);

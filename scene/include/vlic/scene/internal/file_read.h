@@ -23,6 +23,7 @@ class RegularFile {
   ~RegularFile();
 
   [[nodiscard]] const struct stat& status() const { return st_; }
+  [[nodiscard]] int fd() const { return fd_; }
 
   /// Reads up to `n` bytes into `dst`, as many as the file still holds: fewer only at its
   /// end. Throws SceneError (`read_error` and the system's reason) when a read fails.

@@ -15,16 +15,17 @@ namespace vlic::scene::internal {
 /// file, before reading.
 ///
 /// Contained (the default): Debian's OpenVDB 10 predates upstream fixes for crashes on
-/// invalid files, so the file's bytes, read once into memory, are first parsed, and every
-/// node of every grid visited, in a forked child under an address-space limit (16 times
-/// the file and 1 GiB beyond the process; none where /proc/self/statm cannot be read) and
-/// a deadline (a minute and a second per 20 MB). A child that crashes, runs out of memory
-/// or of time becomes a SceneError saying so. The child writes the grids again with
-/// OpenVDB's writer, and this process parses only that output, never the file's bytes: an
-/// error that did not crash the child (a silent overflow) cannot reach this process's
-/// parser. Reads are serialised, so no other thread holds OpenVDB's locks when the child
-/// is forked. Bundles' own files, whose checksum is checked first, go through it too
-/// (docs/reliability.md has the cost).
+/// invalid files, so the file's bytes, read once into a sealed memfd, are first parsed, and
+/// every node of every grid visited, in a child process (vlic-reader, run_contained) under
+/// an address-space limit (16 times the file and 1 GiB beyond its size at start; none where
+/// /proc/self/statm cannot be read) and a deadline (a minute and a second per 20 MB). A
+/// child that crashes, runs out of memory or of time becomes a SceneError saying so. The
+/// child writes the grids again with OpenVDB's writer, and this process parses only that
+/// output, never the file's bytes: an error that did not crash the child (a silent
+/// overflow) cannot reach this process's parser. The child is started by posix_spawn, not
+/// forked, so no lock that another thread of this process holds can hang it. Reads are
+/// serialised (one read's bytes, output and grids at a time). Bundles' own files, whose
+/// checksum is checked first, go through it too (docs/reliability.md has the cost).
 [[nodiscard]] openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file,
                                                    std::uintmax_t max_bytes = std::uintmax_t{2} << 30);
 
