@@ -7,6 +7,7 @@
 #include <openvdb/tools/Dense.h>
 #include <nlohmann/json.hpp>
 
+#include "vlic/scene/internal/contained.h"
 #include "vlic/scene/internal/manifest.h"
 #include "vlic/scene/internal/time_data.h"
 #include "vlic/scene/internal/vdb_io.h"
@@ -345,6 +346,8 @@ Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakePr
         return b;
       }
       if (rebaked_why) *rebaked_why = "its hash differs from the scene's";
+    } catch (const internal::CannotCheck&) {
+      throw;  // this machine's reader, not the bundle, failed: a bake would meet it too
     } catch (const SceneError& e) {
       // An unreadable cache entry is rebuilt below, not fatal; the caller says why.
       if (rebaked_why) *rebaked_why = e.what();

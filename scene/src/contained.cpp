@@ -31,6 +31,13 @@ namespace {
 
 // The descriptors the child finds its work on (contained_reader_main).
 constexpr int kReportFd = 3, kOutputFd = 4, kInputFd = 5;
+// The child's exit statuses: the file's fault (its message on kReportFd; also a
+// sanitizer's report), and the reader's own (it could not set itself up: CannotCheck).
+constexpr int kFileFailed = 1, kSetupFailed = 3;
+// The child's first byte on kReportFd once it has set itself up.
+constexpr char kStarted = '\x06';
+// At most this much of the child's error message is kept.
+constexpr std::size_t kMaxMessage = 4000;
 
 // Current virtual size of this process, bytes (0 when unknown).
 std::uintmax_t address_space_bytes() {
@@ -64,13 +71,13 @@ const char* work_name(ContainedWork w) {
 // A sealed-for-good memfd of `size` bytes, or SceneError naming `file`.
 void seal(int fd, const std::filesystem::path& file) {
   if (::fcntl(fd, F_ADD_SEALS, F_SEAL_SHRINK | F_SEAL_GROW | F_SEAL_WRITE | F_SEAL_SEAL) != 0) {
-    throw SceneError(file.string() + ": cannot check: sealing its bytes failed: " + std::strerror(errno));
+    throw CannotCheck(file.string() + ": cannot check: sealing its bytes failed: " + std::strerror(errno));
   }
 }
 
 int new_memfd(const char* name, const std::filesystem::path& file, unsigned flags) {
   const int fd = ::memfd_create(name, MFD_CLOEXEC | flags);
-  if (fd < 0) throw SceneError(file.string() + ": cannot check: memfd_create failed: " + std::strerror(errno));
+  if (fd < 0) throw CannotCheck(file.string() + ": cannot check: memfd_create failed: " + std::strerror(errno));
   return fd;
 }
 
@@ -78,7 +85,7 @@ void write_all(int fd, const char* data, std::size_t n, const std::string& error
   for (std::size_t put = 0; put < n;) {
     const ssize_t w = ::write(fd, data + put, n - put);
     if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) throw SceneError(error + (w < 0 ? std::string(": ") + std::strerror(errno) : std::string()));
+    if (w <= 0) throw CannotCheck(error + (w < 0 ? std::string(": ") + std::strerror(errno) : std::string()));
     put += static_cast<std::size_t>(w);
   }
 }
@@ -134,24 +141,13 @@ SealedBytes SealedBytes::of_bytes(std::string_view bytes, const std::filesystem:
   return out;
 }
 
-SealedBytes::SealedBytes(SealedBytes&& o) noexcept : fd_(o.fd_), size_(o.size_), map_(o.map_) {
+SealedBytes::SealedBytes(SealedBytes&& o) noexcept : fd_(o.fd_), size_(o.size_) {
   o.fd_ = -1;
-  o.map_ = nullptr;
+  o.size_ = 0;
 }
 
 SealedBytes::~SealedBytes() {
-  if (map_) ::munmap(const_cast<char*>(map_), size_);
   if (fd_ >= 0) ::close(fd_);
-}
-
-std::string_view SealedBytes::view() const {
-  if (size_ == 0) return {};
-  if (!map_) {
-    void* p = ::mmap(nullptr, size_, PROT_READ, MAP_SHARED, fd_, 0);
-    if (p == MAP_FAILED) throw std::bad_alloc();
-    map_ = static_cast<const char*>(p);
-  }
-  return {map_, size_};
 }
 
 // ---- the parent's side
@@ -179,16 +175,16 @@ std::string run_contained(const std::filesystem::path& file, const SealedBytes& 
   const std::string cannot = file.string() + ": cannot check: ";
   const std::filesystem::path program = reader_program();
   if (program.empty()) {
-    throw SceneError(cannot + "the reader program's folder is unknown (no /proc/self/exe): set VLIC_READER");
+    throw CannotCheck(cannot + "the reader program's folder is unknown (no /proc/self/exe): set VLIC_READER");
   }
   int pipefd[2];
-  if (::pipe2(pipefd, O_CLOEXEC) != 0) throw SceneError(cannot + "pipe failed: " + std::strerror(errno));
+  if (::pipe2(pipefd, O_CLOEXEC) != 0) throw CannotCheck(cannot + "pipe failed: " + std::strerror(errno));
   Fd report_r(pipefd[0]), report_w(pipefd[1]);
   const Fd out(new_memfd("vlic-contained", file, 0));
   // Above 9, so that the child's dup2 onto 3, 4 and 5 overwrites none of the three.
   Fd w_hi(::fcntl(report_w.fd, F_DUPFD_CLOEXEC, 10));
   const Fd out_hi(::fcntl(out.fd, F_DUPFD_CLOEXEC, 10)), in_hi(::fcntl(input.fd(), F_DUPFD_CLOEXEC, 10));
-  if (w_hi.fd < 0 || out_hi.fd < 0 || in_hi.fd < 0) throw SceneError(cannot + "fcntl failed: " + std::strerror(errno));
+  if (w_hi.fd < 0 || out_hi.fd < 0 || in_hi.fd < 0) throw CannotCheck(cannot + "fcntl failed: " + std::strerror(errno));
   const auto deadline_ms =
       deadline_given.count() > 0 ? deadline_given : std::chrono::milliseconds(60000 + input.size() / 20000);
 
@@ -208,29 +204,46 @@ std::string run_contained(const std::filesystem::path& file, const SealedBytes& 
 
   // posix_spawn, not fork: the child runs no code of this process's image after the split
   // (no atfork handler, no lock another thread held), and nothing of its memory is copied.
+  // It gets the three descriptors, /dev/null for input, and this process's standard output
+  // and error (where a sanitizer in the child reports).
   posix_spawn_file_actions_t actions;
   posix_spawnattr_t attr;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawnattr_init(&attr);
-  posix_spawn_file_actions_adddup2(&actions, w_hi.fd, kReportFd);
-  posix_spawn_file_actions_adddup2(&actions, out_hi.fd, kOutputFd);
-  posix_spawn_file_actions_adddup2(&actions, in_hi.fd, kInputFd);
-  posix_spawn_file_actions_addclosefrom_np(&actions, kInputFd + 1);  // none of the server's sockets
+  if (posix_spawn_file_actions_init(&actions) != 0) throw CannotCheck(cannot + "posix_spawn_file_actions_init failed");
+  if (posix_spawnattr_init(&attr) != 0) {
+    posix_spawn_file_actions_destroy(&actions);
+    throw CannotCheck(cannot + "posix_spawnattr_init failed");
+  }
   // Every signal at its default and none blocked: the server ignores SIGPIPE and may block
   // others in the thread that loads.
   sigset_t all, none;
   sigfillset(&all);
   sigemptyset(&none);
-  posix_spawnattr_setsigdefault(&attr, &all);
-  posix_spawnattr_setsigmask(&attr, &none);
-  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGDEF | POSIX_SPAWN_SETSIGMASK);
+  int set_up = posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+  if (set_up == 0) set_up = posix_spawn_file_actions_adddup2(&actions, w_hi.fd, kReportFd);
+  if (set_up == 0) set_up = posix_spawn_file_actions_adddup2(&actions, out_hi.fd, kOutputFd);
+  if (set_up == 0) set_up = posix_spawn_file_actions_adddup2(&actions, in_hi.fd, kInputFd);
+  if (set_up == 0) set_up = posix_spawn_file_actions_addclosefrom_np(&actions, kInputFd + 1);  // no server socket
+  if (set_up == 0) set_up = posix_spawnattr_setsigdefault(&attr, &all);
+  if (set_up == 0) set_up = posix_spawnattr_setsigmask(&attr, &none);
+  if (set_up == 0) set_up = posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGDEF | POSIX_SPAWN_SETSIGMASK);
   pid_t pid = -1;
-  const int spawned = ::posix_spawn(&pid, argv[0], &actions, &attr, argv.data(), environ);
+  const int spawned = set_up != 0 ? set_up : ::posix_spawn(&pid, argv[0], &actions, &attr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
   posix_spawnattr_destroy(&attr);
   if (spawned != 0) {
-    throw SceneError(cannot + "cannot start the reader program " + program.string() + ": " + std::strerror(spawned));
+    throw CannotCheck(cannot + "cannot start the reader program " + program.string() + ": " + std::strerror(spawned));
   }
+  // Killed and reaped on every way out, an exception included, unless waited for below.
+  struct Child {
+    pid_t pid;
+    bool reaped = false;
+    ~Child() {
+      if (reaped) return;
+      ::kill(pid, SIGKILL);
+      while (::waitpid(pid, nullptr, 0) < 0 && errno == EINTR) {
+      }
+    }
+  } child{pid};
   report_w.close();  // the child's copy is the pipe's last writer: its end is the pipe's
   w_hi.close();
 
@@ -257,7 +270,7 @@ std::string run_contained(const std::filesystem::path& file, const SealedBytes& 
     const ssize_t n = ::read(report_r.fd, buf, sizeof buf);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) break;  // the child closed its end: it is done
-    msg.append(buf, static_cast<std::size_t>(n));
+    msg.append(buf, std::min(static_cast<std::size_t>(n), kMaxMessage - std::min(kMaxMessage, msg.size())));
   }
   report_r.close();
   if (timed_out) ::kill(pid, SIGKILL);
@@ -265,7 +278,22 @@ std::string run_contained(const std::filesystem::path& file, const SealedBytes& 
   pid_t waited = -1;
   while ((waited = ::waitpid(pid, &status, 0)) < 0 && errno == EINTR) {
   }
-  if (waited != pid) throw SceneError(cannot + "waitpid failed: " + std::strerror(errno));
+  if (waited != pid) throw CannotCheck(cannot + "waitpid failed: " + std::strerror(errno));
+  child.reaped = true;
+  // The reader's first byte says it has set itself up (limits, the bytes mapped): what
+  // goes wrong before it is the reader's or this machine's, not the file's.
+  const bool started = !msg.empty() && msg[0] == kStarted;
+  if (started) msg.erase(0, 1);
+  const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  if (!started) {
+    throw CannotCheck(!msg.empty() ? msg
+                      : timed_out  ? cannot + "the reader program " + program.string() + " did not start in time"
+                      : WIFSIGNALED(status)
+                          ? cannot + "the reader program " + program.string() + " was ended by signal " +
+                                std::to_string(WTERMSIG(status)) + " before it read the file"
+                          : cannot + "the reader program " + program.string() + " ended with exit status " +
+                                std::to_string(code) + " before it read the file (not this build's vlic-reader?)");
+  }
   if (timed_out) {
     throw SceneError(file.string() + (msg.empty() ? ": " + names.reader + " did not finish in time (corrupt file?)"
                                                   : ": cannot check: " + msg));
@@ -274,16 +302,16 @@ std::string run_contained(const std::filesystem::path& file, const SealedBytes& 
     throw SceneError(file.string() + ": " + names.corrupt + ": " + names.reader + " crashed on it (signal " +
                      std::to_string(WTERMSIG(status)) + ", in a child process; nothing was loaded)");
   }
-  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+  if (code == kSetupFailed) throw CannotCheck(msg.empty() ? cannot + "the reader failed" : msg);
+  if (code != 0) {
     // An error the child reported, or its end without one (a sanitizer's report, say).
     throw SceneError(!msg.empty()
                          ? msg
                          : file.string() + ": " + names.corrupt + ": " + names.reader + " failed on it (exit status " +
-                               std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
-                               ", in a child process; nothing was loaded)");
+                               std::to_string(code) + ", in a child process; nothing was loaded)");
   }
   struct stat st {};
-  if (::fstat(out.fd, &st) != 0) throw SceneError(cannot + "fstat failed");
+  if (::fstat(out.fd, &st) != 0) throw CannotCheck(cannot + "fstat failed");
   if (static_cast<std::uintmax_t>(st.st_size) > max_output_bytes) {
     throw SceneError(file.string() + ": " + names.corrupt + ": " + names.reader + "'s output is over its limit of " +
                      std::to_string(max_output_bytes) + " bytes");
@@ -292,7 +320,7 @@ std::string run_contained(const std::filesystem::path& file, const SealedBytes& 
   for (std::size_t got = 0; got < result.size();) {
     const ssize_t n = ::pread(out.fd, result.data() + got, result.size() - got, static_cast<off_t>(got));
     if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) throw SceneError(cannot + "reading the parsed data failed");
+    if (n <= 0) throw CannotCheck(cannot + "reading the parsed data failed");
     got += static_cast<std::size_t>(n);
   }
   return result;
@@ -303,7 +331,7 @@ std::string run_contained(const std::filesystem::path& file, const SealedBytes& 
 namespace {
 
 [[noreturn]] void report_and_exit(const std::string& msg, int code) {
-  if (!msg.empty()) (void)!::write(kReportFd, msg.data(), std::min<std::size_t>(msg.size(), 4000));
+  if (!msg.empty()) (void)!::write(kReportFd, msg.data(), std::min(msg.size(), kMaxMessage));
   ::_exit(code);
 }
 
@@ -330,9 +358,10 @@ int contained_reader_main(int argc, char** argv) {
   // Dies with the parent (a server killed mid-load leaves no reader behind), before any
   // byte is read.
   ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-  if (::getppid() != parent) ::_exit(2);
+  if (::getppid() != parent) ::_exit(kSetupFailed);
+  const std::string cannot = file.string() + ": cannot check: ";
   struct stat st {};
-  if (::fstat(kInputFd, &st) != 0) report_and_exit(file.string() + ": cannot check: fstat of its bytes failed", 2);
+  if (::fstat(kInputFd, &st) != 0) report_and_exit(cannot + "fstat of its bytes failed", kSetupFailed);
   const auto input_bytes = static_cast<std::uintmax_t>(st.st_size);
   // It may grow by 16 times the input and 1 GiB beyond its size now: a corrupt length
   // inside fails its allocation here, not the machine's memory. Without /proc its size is
@@ -355,38 +384,44 @@ int contained_reader_main(int argc, char** argv) {
     ::signal(SIGXFSZ, SIG_IGN);  // a write beyond it fails (EFBIG) rather than killing the child
   }
   const std::string reader = argv[7], corrupt = argv[8];
+  std::string_view bytes;
+  if (input_bytes > 0) {
+    // Private: a shared mapping of a write-sealed memfd is refused (EPERM) by kernels
+    // before 6.7 and again in 6.12 until its fix, even read-only.
+    void* p = ::mmap(nullptr, static_cast<std::size_t>(input_bytes), PROT_READ, MAP_PRIVATE, kInputFd, 0);
+    if (p == MAP_FAILED) report_and_exit(cannot + "mapping its bytes failed: " + std::strerror(errno), kSetupFailed);
+    bytes = std::string_view(static_cast<const char*>(p), static_cast<std::size_t>(input_bytes));
+  }
+  if (::write(kReportFd, &kStarted, 1) != 1) ::_exit(kSetupFailed);
   std::string msg;
   int code = 0;
   try {
-    std::string_view bytes;
-    if (input_bytes > 0) {
-      void* p = ::mmap(nullptr, static_cast<std::size_t>(input_bytes), PROT_READ, MAP_SHARED, kInputFd, 0);
-      if (p == MAP_FAILED) throw std::bad_alloc();
-      bytes = std::string_view(static_cast<const char*>(p), static_cast<std::size_t>(input_bytes));
-    }
     std::string out;
     if (work == "vdb") {
       out = vdb_rewrite(bytes, file);
     } else if (work == "mesh" && argc >= 11) {
       out = mesh_flat(bytes, argv[9], file.string(), std::strtol(argv[10], nullptr, 10));
     } else {
-      report_and_exit(file.string() + ": cannot check: the reader was asked for an unknown work " + work, 2);
+      report_and_exit(cannot + "the reader was asked for an unknown work " + work, kSetupFailed);
     }
     if (out.size() > max_output) {
       throw SceneError(file.string() + ": " + corrupt + ": " + reader + " made " + std::to_string(out.size()) +
                        " bytes of output, more than the limit of " + std::to_string(max_output));
     }
     write_all(kOutputFd, out.data(), out.size(), file.string() + ": cannot check: writing the parsed data failed");
+  } catch (const CannotCheck& e) {
+    msg = e.what();
+    code = kSetupFailed;
   } catch (const std::bad_alloc&) {
-    msg = file.string() + ": " + corrupt + ": " + reader + " ran out of memory (its limit is " +
-          std::to_string(budget >> 20) + " MiB of address space)";
-    code = 1;
+    msg = file.string() + ": " + corrupt + ": " + reader + " ran out of memory" +
+          (mapped > 0 ? " (its limit is " + std::to_string(budget >> 20) + " MiB of address space)" : "");
+    code = kFileFailed;
   } catch (const std::exception& e) {
     msg = e.what();
-    code = 1;
+    code = kFileFailed;
   } catch (...) {
     msg = file.string() + ": " + corrupt;
-    code = 1;
+    code = kFileFailed;
   }
   report_and_exit(msg, code);
 }

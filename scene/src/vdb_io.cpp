@@ -77,10 +77,14 @@ std::string vdb_rewrite(std::string_view bytes, const std::filesystem::path& fil
   // grid statistics (a second pass over every voxel) and without compression (pure cost
   // here), inactive values left out.
   std::ostringstream again;
-  openvdb::io::Stream writer(again);
-  writer.setGridStatsMetadataEnabled(false);
-  writer.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
-  writer.write(*grids);
+  try {
+    openvdb::io::Stream writer(again);
+    writer.setGridStatsMetadataEnabled(false);
+    writer.setCompression(openvdb::io::COMPRESS_ACTIVE_MASK);
+    writer.write(*grids);
+  } catch (const openvdb::Exception& e) {
+    throw SceneError(file.string() + ": corrupt VDB file: its grids cannot be written again: " + e.what());
+  }
   return again.str();
 }
 
@@ -98,7 +102,10 @@ openvdb::GridPtrVecPtr read_vdb_file(const std::filesystem::path& file, std::uin
   std::string again;
   {
     const SealedBytes bytes = SealedBytes::of_file(file, max_bytes);  // gone before the parse below
-    again = run_contained(file, bytes, {"the VDB reader", "corrupt VDB file"}, ContainedWork::vdb_rewrite);
+    // The child cannot write more than it may hold: 16 times the file and 1 GiB.
+    const std::uintmax_t max_output = 16 * std::uintmax_t{bytes.size()} + (std::uintmax_t{1} << 30);
+    again =
+        run_contained(file, bytes, {"the VDB reader", "corrupt VDB file"}, ContainedWork::vdb_rewrite, {}, max_output);
   }
   return parse(again, file);
 }

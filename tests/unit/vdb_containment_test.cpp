@@ -136,18 +136,38 @@ TEST(VdbContainment, LocksOtherThreadsHoldCannotHangTheChild) {
   fs::remove_all(file.parent_path());
 }
 
-// The reader program is found beside this executable, or where VLIC_READER says; one
-// that cannot be started is a clear error, not a hang or a crash.
-TEST(VdbContainment, AReaderProgramThatCannotStartIsAClearError) {
+// The reader program is found beside this executable, or where VLIC_READER says. One
+// that cannot be started, or that is not a vlic-reader (it never says it has started), is
+// CannotCheck: this machine's fault, not the file's, so a cached bundle is not baked again.
+TEST(VdbContainment, AReaderProgramThatCannotStartIsCannotCheck) {
   const fs::path file = write_grid_file(fs::temp_directory_path() / ("vlic-vdbnoreader-" + std::to_string(::getpid())));
   scene::internal::set_vdb_containment(true);
   EXPECT_TRUE(fs::exists(scene::internal::reader_program())) << scene::internal::reader_program();
-  ::setenv("VLIC_READER", "/nonexistent/vlic-reader", 1);
-  const std::string err = read_error_of(file);
-  ::unsetenv("VLIC_READER");
-  EXPECT_NE(err.find("two.vdb: cannot check: cannot start the reader program /nonexistent/vlic-reader: No such file"),
+  auto error_with = [&](const char* reader) {
+    ::setenv("VLIC_READER", reader, 1);
+    std::string what;
+    try {
+      (void)scene::internal::read_vdb_file(file);
+      what = "read";
+    } catch (const scene::internal::CannotCheck& e) {
+      what = e.what();
+    } catch (const std::exception& e) {
+      what = std::string("not CannotCheck: ") + e.what();
+    }
+    ::unsetenv("VLIC_READER");
+    return what;
+  };
+  const std::string missing = error_with("/nonexistent/vlic-reader");
+  EXPECT_NE(missing.find("two.vdb: cannot check: cannot start the reader program /nonexistent/vlic-reader: No such "
+                         "file"),
             std::string::npos)
-      << err;
+      << missing;
+  for (const char* other : {"/bin/true", "/bin/false"}) {
+    const std::string e = error_with(other);
+    EXPECT_NE(e.find(std::string("cannot check: the reader program ") + other + " ended with exit status"),
+              std::string::npos)
+        << e;
+  }
   EXPECT_EQ(scene::internal::read_vdb_file(file)->size(), 2u);  // found beside this program again
   fs::remove_all(file.parent_path());
 }

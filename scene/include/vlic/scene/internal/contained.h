@@ -1,9 +1,11 @@
 // Running a parser of untrusted bytes in a child process of its own (the VDB and mesh
 // readers): the program vlic-reader, started by posix_spawn, which applies address-space
 // and CPU limits, no core file and the parent's death signal before it reads a byte; a
-// deadline; none of the parent's descriptors. Included only by scene/ sources (and
-// reader/, whose main() is contained_reader_main).
+// deadline; none of the parent's descriptors but standard output and error. Included only
+// by scene/ sources (scene/app/reader.cpp's main() is contained_reader_main).
 #pragma once
+
+#include "vlic/scene/scene_desc.h"
 
 #include <chrono>
 #include <cstddef>
@@ -20,6 +22,14 @@ namespace vlic::scene::internal {
 struct ReaderNames {
   std::string reader;   // "the VDB reader"
   std::string corrupt;  // "corrupt VDB file"
+};
+
+/// A file that could not be checked for a reason of this machine's, not of the file's: no
+/// reader program, one that would not start, no descriptor or memory for the hand-over.
+/// A cached bundle is not baked again for it (the bake would meet it too).
+class CannotCheck : public SceneError {
+ public:
+  using SceneError::SceneError;
 };
 
 /// Bytes handed to a contained reader: a sealed memfd (neither this process nor the child
@@ -40,14 +50,11 @@ class SealedBytes {
 
   [[nodiscard]] int fd() const { return fd_; }
   [[nodiscard]] std::size_t size() const { return size_; }
-  /// The bytes, mapped read-only at the first call (the memfd's own pages).
-  [[nodiscard]] std::string_view view() const;
 
  private:
   SealedBytes(int fd, std::size_t size) : fd_(fd), size_(size) {}
   int fd_ = -1;
   std::size_t size_ = 0;
-  mutable const char* map_ = nullptr;
 };
 
 /// What the child runs: one of the readers contained_reader_main knows.
@@ -65,8 +72,9 @@ enum class ContainedWork {
 /// A child is a fresh process, so nothing this process's other threads hold at the spawn
 /// (a lock of the allocator, of OpenVDB's registries, of TBB) can hang it. Throws
 /// SceneError naming `file`: the child's own error (a SceneError's message as it is), its
-/// end for lack of memory, a crash (signal), a non-zero exit, output beyond the limit, the
-/// deadline, or a reader program that cannot be started.
+/// end for lack of memory, a crash (signal), a sanitizer's report (exit status 1), output
+/// beyond the limit or the deadline; CannotCheck for a reader program that cannot be
+/// found or started, or that ends with another status.
 [[nodiscard]] std::string run_contained(const std::filesystem::path& file, const SealedBytes& input,
                                         const ReaderNames& names, ContainedWork work,
                                         const std::vector<std::string>& args = {},
