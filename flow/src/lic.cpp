@@ -84,6 +84,9 @@ void check_input(const LicInput& in, const LicOptions& opt) {
   if (!(std::isfinite(s.x) && std::isfinite(s.y) && std::isfinite(s.z) && s.x > 0 && s.y > 0 && s.z > 0)) {
     throw std::invalid_argument("lic: voxel_scale must be finite and positive");
   }
+  if (!(std::isfinite(in.field_scale) && in.field_scale >= 0.0f)) {
+    throw std::invalid_argument("lic: field_scale must be finite and not negative");
+  }
 }
 
 int kernel_points(const LicOptions& opt) {
@@ -164,7 +167,8 @@ struct LicSetup {
   int n;
   LicSetup(const LicInput& in, const LicOptions& opt)
       : lf(checked(in, opt)),
-        dir(*lf.field, max_speed(*in.field), opt.critical_speed_rel, in.voxel_scale),
+        dir(*lf.field, in.field_scale > 0.0f ? in.field_scale : max_speed(*in.field), opt.critical_speed_rel,
+            in.voxel_scale),
         n(kernel_points(opt)) {}
   LicSetup(const LicSetup&) = delete;
   LicSetup& operator=(const LicSetup&) = delete;
@@ -586,19 +590,18 @@ void fast_block_serial(const DirectionField& dir, FastBlock& blk, int m, const L
   }
 }
 
-}  // namespace
-
-ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const ProgressFn& progress, LicStats* stats) {
+// lic_direct of the planes [k0, k1) into `out`.
+void direct_planes(const LicInput& in, const LicOptions& opt, int k0, int k1, ScalarVolume& out,
+                   const ProgressFn& progress, LicStats* stats) {
   const LicSetup setup(in, opt);
   const DirectionField& dir = setup.dir;
   const int n = setup.n;
   const Dims d = in.field->dims();
   const ScalarVolume& noise = *in.noise;
 
-  ScalarVolume out(d);
-  Progress prog(progress, static_cast<double>(d.y) * d.z);
+  Progress prog(progress, static_cast<double>(d.y) * (k1 - k0));
   std::atomic<long> total_steps{0};
-  tbb::parallel_for(tbb::blocked_range2d<int>(0, d.z, 0, d.y), [&](const tbb::blocked_range2d<int>& r) {
+  tbb::parallel_for(tbb::blocked_range2d<int>(k0, k1, 0, d.y), [&](const tbb::blocked_range2d<int>& r) {
     long steps = 0;
     if (opt.integrator == Integrator::kRk4) {
       direct_rows_rk4(dir, noise, in.mask, n, opt.step_voxels, r, out, steps);
@@ -628,28 +631,23 @@ ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const Progres
     prog.add(static_cast<double>(r.rows().size()) * r.cols().size());
   });
   if (stats) {
-    stats->streamlines = 2.0 * static_cast<double>(d.count());
+    stats->streamlines = 2.0 * static_cast<double>(d.x) * d.y * (k1 - k0);
     stats->steps = static_cast<double>(total_steps.load());
   }
-  return out;
 }
 
-ScalarVolume lic_direct(const VectorVolume& field, const ScalarVolume& noise, const LicOptions& opt,
-                        const ProgressFn& progress) {
-  return lic_direct(LicInput{&field, &noise, nullptr, glm::vec3(1.0f)}, opt, progress);
-}
-
-ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressFn& progress, LicStats* stats) {
+// lic_fast of the planes [k0, k1) into `out` (k0 and k1 on block boundaries, or k1 = d.z).
+void fast_planes(const LicInput& in, const LicOptions& opt, int k0, int k1, ScalarVolume& out,
+                 const ProgressFn& progress, LicStats* stats) {
   const LicSetup setup(in, opt);
   const DirectionField& dir = setup.dir;
   const int n = setup.n;
   const Dims d = in.field->dims();
   const int m = n + static_cast<int>(std::lround(opt.extension * n));  // points per side
   const int B = opt.block_voxels;
-  const int bx = (d.x + B - 1) / B, by = (d.y + B - 1) / B, bz = (d.z + B - 1) / B;
+  const int bx = (d.x + B - 1) / B, by = (d.y + B - 1) / B, bz0 = k0 / B, bz = (k1 - k0 + B - 1) / B;
   const long blocks = static_cast<long>(bx) * by * bz;
 
-  ScalarVolume out(d);
   Progress prog(progress, static_cast<double>(blocks));
   std::atomic<long> total_lines{0}, total_steps{0}, total_hits{0}, fewest_hits{std::numeric_limits<long>::max()};
   // Each thread reuses one set of accumulators (and of VOI flags) for the blocks it takes.
@@ -664,8 +662,8 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
     Scratch& sc = scratch.local();
     for (long b = r.begin(); b != r.end(); ++b) {
       const int i0 = static_cast<int>(b % bx) * B, j0 = static_cast<int>((b / bx) % by) * B,
-                k0 = static_cast<int>(b / (static_cast<long>(bx) * by)) * B;
-      const Box box{i0, j0, k0, std::min(i0 + B, d.x), std::min(j0 + B, d.y), std::min(k0 + B, d.z)};
+                kb = (bz0 + static_cast<int>(b / (static_cast<long>(bx) * by))) * B;
+      const Box box{i0, j0, kb, std::min(i0 + B, d.x), std::min(j0 + B, d.y), std::min(kb + B, d.z)};
       sc.acc.assign(static_cast<std::size_t>(box.count()), Deposits{});
       sc.claimed.assign(static_cast<std::size_t>(box.count()), 0);
       if (in.mask) {
@@ -698,14 +696,67 @@ ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressF
     stats->steps = static_cast<double>(total_steps.load());
     const long fewest = fewest_hits.load();
     stats->min_hits = static_cast<double>(fewest == std::numeric_limits<long>::max() ? 0 : fewest);
-    // Over the voxels that can have hits: those in the mask (all without one).
-    const std::size_t in_mask =
-        in.mask ? static_cast<std::size_t>(std::count_if(in.mask->values().begin(), in.mask->values().end(),
-                                                         [](std::uint8_t v) { return v != 0; }))
-                : d.count();
+    // Over the voxels of the planes that can have hits: those in the mask (all without one).
+    const std::size_t plane = static_cast<std::size_t>(d.x) * d.y;
+    std::size_t in_mask = plane * (k1 - k0);
+    if (in.mask) {
+      const std::uint8_t* first = in.mask->data() + plane * k0;
+      in_mask = static_cast<std::size_t>(
+          std::count_if(first, first + plane * (k1 - k0), [](std::uint8_t v) { return v != 0; }));
+    }
     stats->mean_hits = in_mask ? static_cast<double>(total_hits.load()) / static_cast<double>(in_mask) : 0.0;
   }
+}
+
+}  // namespace
+
+ScalarVolume lic_direct(const LicInput& in, const LicOptions& opt, const ProgressFn& progress, LicStats* stats) {
+  check_input(in, opt);
+  ScalarVolume out(in.field->dims());
+  direct_planes(in, opt, 0, out.dims().z, out, progress, stats);
   return out;
+}
+
+ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressFn& progress, LicStats* stats) {
+  check_input(in, opt);
+  ScalarVolume out(in.field->dims());
+  fast_planes(in, opt, 0, out.dims().z, out, progress, stats);
+  return out;
+}
+
+ScalarVolume lic_direct(const VectorVolume& field, const ScalarVolume& noise, const LicOptions& opt,
+                        const ProgressFn& progress) {
+  return lic_direct(LicInput{&field, &noise, nullptr, glm::vec3(1.0f)}, opt, progress);
+}
+
+void lic_planes(const LicInput& in, const LicOptions& opt, bool fast, int k0, int k1, ScalarVolume& out,
+                const ProgressFn& progress, LicStats* stats) {
+  check_input(in, opt);
+  const Dims d = in.field->dims();
+  if (!(out.dims() == d)) throw std::invalid_argument("lic: the output volume differs from the field in size");
+  if (k0 < 0 || k1 > d.z || k0 >= k1) {
+    throw std::invalid_argument("lic: planes [" + std::to_string(k0) + ", " + std::to_string(k1) +
+                                ") are not a range of the field's " + std::to_string(d.z));
+  }
+  if (fast && (k0 % opt.block_voxels != 0 || (k1 != d.z && k1 % opt.block_voxels != 0))) {
+    throw std::invalid_argument("lic: FastLIC's planes [" + std::to_string(k0) + ", " + std::to_string(k1) +
+                                ") do not start and end on its blocks of " + std::to_string(opt.block_voxels));
+  }
+  if (fast) {
+    fast_planes(in, opt, k0, k1, out, progress, stats);
+  } else {
+    direct_planes(in, opt, k0, k1, out, progress, stats);
+  }
+}
+
+int lic_reach_planes(const LicOptions& opt, bool fast) {
+  check_lic_options(opt);
+  const double h = opt.step_voxels, n = kernel_points(opt);
+  const double m = n + std::lround(opt.extension * n);
+  const bool rk4 = opt.integrator == Integrator::kRk4;
+  const double line = !fast ? n * h : rk4 ? (n + 2) * h + 0.5 : m * h;
+  const double stages = rk4 ? h : 25.0 * h;
+  return static_cast<int>(std::ceil(line + stages)) + 2;
 }
 
 }  // namespace vlic::flow

@@ -424,3 +424,83 @@ TEST(Volume, RefusesAbsurdSizesBeforeAllocating) {
   EXPECT_THROW(ScalarVolume({4096, 4096, 200}), std::invalid_argument);
   EXPECT_NO_THROW(check_dims({1, 1, 4096}));
 }
+
+// A LIC by slabs (a bake that holds only a window of the field at a time) gives the whole
+// LIC's bits, plane for plane: both methods, both integrators, with and without a mask,
+// on an anisotropic grid. Outside each slab's window of lic_reach_planes the field and
+// the noise are NaN and the mask 0, so any read beyond it would change the result (shown
+// by a window half that wide). A flow along z (its lines reach furthest across the slabs)
+// and the cavity.
+TEST(Lic, BySlabsGivesTheWholeLicsBitsFromAWindowOfTheField) {
+  const Dims d{20, 18, 72};
+  Placement pl;
+  pl.spacing = {1.0 / 20, 1.5 / 18, 2.0 / 72};
+  const glm::dvec3 lo(0.0), hi(1.0, 1.5, 2.0);
+  const glm::dvec3 inv = 1.0 / pl.spacing;
+  const glm::vec3 scale(inv / std::max({inv.x, inv.y, inv.z}));
+  const ScalarVolume noise = white_noise(d, 7);
+  ByteVolume mask(d, 1);
+  for (int k = 0; k < d.z; ++k)
+    for (int j = 0; j < d.y; ++j)
+      for (int i = 0; i < d.x; ++i)
+        if ((i * 7 + j * 3 + k) % 13 == 0 || (i > 12 && j < 5)) mask.at(i, j, k) = 0;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  auto windowed = [&](const auto& whole, auto poison, int lo_k, int hi_k) {
+    auto w = whole;
+    for (int k = 0; k < d.z; ++k)
+      if (k < lo_k || k >= hi_k)
+        for (int j = 0; j < d.y; ++j)
+          for (int i = 0; i < d.x; ++i) w.at(i, j, k) = poison;
+    return w;
+  };
+  int cases = 0;
+  for (const char* name : {"uniform", "cavity"}) {
+    const FieldParams params =
+        std::string(name) == "uniform" ? FieldParams{{"vx", 0.1}, {"vy", 0.05}, {"vz", 1.0}} : FieldParams{};
+    const VectorVolume field = sample_field(*analytic_field(name, params, lo, hi), d, pl);
+    for (const bool fast : {false, true})
+      for (const Integrator integ : {Integrator::kRk4, Integrator::kDp54})
+        for (const bool masked : {false, true}) {
+          LicOptions opt;
+          opt.length_voxels = 6.0f;
+          opt.block_voxels = 8;
+          opt.integrator = integ;
+          const LicInput in{&field, &noise, masked ? &mask : nullptr, scale};
+          const ScalarVolume whole = fast ? lic_fast(in, opt) : lic_direct(in, opt);
+          const int reach = lic_reach_planes(opt, fast);
+          auto by_slabs = [&](int window) {
+            ScalarVolume out(d, -1.0f);
+            for (int k0 = 0; k0 < d.z; k0 += 16) {
+              const int k1 = std::min(k0 + 16, d.z), wlo = std::max(0, k0 - window), whi = std::min(d.z, k1 + window);
+              const VectorVolume wf = windowed(field, glm::vec3(nan), wlo, whi);
+              const ScalarVolume wn = windowed(noise, nan, wlo, whi);
+              const ByteVolume wm = windowed(mask, std::uint8_t{0}, wlo, whi);
+              const LicInput win{&wf, &wn, masked ? &wm : nullptr, scale, max_speed(field)};
+              lic_planes(win, opt, fast, k0, k1, out);
+            }
+            long differ = 0;
+            for (std::size_t q = 0; q < out.size(); ++q)
+              differ +=
+                  std::bit_cast<std::uint32_t>(out.values()[q]) != std::bit_cast<std::uint32_t>(whole.values()[q]);
+            return differ;
+          };
+          const std::string what = std::string(name) + (fast ? " fast" : " direct") +
+                                   (integ == Integrator::kRk4 ? " rk4" : " dp54") + (masked ? " masked" : "");
+          EXPECT_EQ(by_slabs(reach), 0) << what << ", reach " << reach;
+          if (integ == Integrator::kRk4 && std::string(name) == "uniform") {
+            EXPECT_GT(by_slabs(reach / 2), 0) << what << ": a window of half the reach went unnoticed";
+          }
+          ++cases;
+        }
+  }
+  EXPECT_EQ(cases, 16);
+  // A range FastLIC's blocks would straddle, or outside the field, is refused.
+  LicOptions opt;
+  opt.block_voxels = 8;
+  ScalarVolume out(d);
+  const VectorVolume field = sample_field(*analytic_field("cavity"), d, pl);
+  const LicInput in{&field, &noise, nullptr, scale};
+  EXPECT_THROW(lic_planes(in, opt, true, 4, 16, out), std::invalid_argument);
+  EXPECT_THROW(lic_planes(in, opt, false, 60, 80, out), std::invalid_argument);
+  EXPECT_NO_THROW(lic_planes(in, opt, true, 64, 72, out));  // the last block may be short
+}

@@ -59,6 +59,10 @@ struct LicInput {
   const ScalarVolume* noise = nullptr;  // the input texture T, same dims
   const ByteVolume* mask = nullptr;     // optional, same dims
   glm::vec3 voxel_scale{1.0f};
+  /// The field's largest speed, to which `critical_speed_rel` is relative; 0: taken from
+  /// `field`. A LIC by planes whose field holds only a window of the whole one (a slab of
+  /// a bake) must give the whole field's.
+  float field_scale = 0.0f;
 };
 
 /// Statistics of a LIC run.
@@ -96,6 +100,25 @@ struct LicStats {
 /// Deterministic: the output does not depend on the thread count.
 [[nodiscard]] ScalarVolume lic_fast(const LicInput& in, const LicOptions& opt, const ProgressFn& progress = {},
                                     LicStats* stats = nullptr);
+
+/// The planes k0 <= k < k1 of lic_direct(in, opt) (`fast`: of lic_fast) into `out`, which
+/// has the field's dims (other planes are left as they are): the same bits as the whole
+/// LIC's there. Such a LIC reads the field, the noise and the mask only at planes within
+/// lic_reach_planes(opt, fast) of [k0, k1), so the rest of those volumes may hold anything
+/// (a bake by slabs fills only that window), given `in.field_scale`. FastLIC: k0 and k1
+/// must be multiples of `block_voxels` (k1 may be the last plane's end), so that each of
+/// its blocks lies in one slab. `stats` covers the planes alone. Throws
+/// std::invalid_argument for a bad range or `out`.
+void lic_planes(const LicInput& in, const LicOptions& opt, bool fast, int k0, int k1, ScalarVolume& out,
+                const ProgressFn& progress = {}, LicStats* stats = nullptr);
+
+/// How many planes beyond [k0, k1) lic_planes may read: the farthest a streamline point,
+/// an integrator stage or a trilinear corner can lie from the planes it serves. RK4: n h
+/// for the direct method and (n + 2) h beyond the block for FastLIC (a line stops n + 1
+/// points after leaving it), plus one step for the stages. DP5(4) stages may lie 25 h
+/// from the step's start (the sum of its tableau's |a_ij|), and FastLIC's DP5(4) lines
+/// run their whole (1 + extension) L. Plus two planes for the corners and rounding.
+[[nodiscard]] int lic_reach_planes(const LicOptions& opt, bool fast);
 
 /// Convenience: direct LIC with unit voxel scale and no mask.
 [[nodiscard]] ScalarVolume lic_direct(const VectorVolume& field, const ScalarVolume& noise, const LicOptions& opt,
