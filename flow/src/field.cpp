@@ -10,6 +10,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <stdexcept>
 
 namespace vlic::flow {
 
@@ -205,9 +206,10 @@ std::optional<AnalyticField> analytic_field(std::string_view name, const FieldPa
   return fail("unknown analytic field \"" + n + "\"");
 }
 
-VectorVolume sample_field(const AnalyticField& f, Dims dims, const Placement& placement) {
-  VectorVolume out(dims);
-  tbb::parallel_for(tbb::blocked_range<int>(0, dims.z), [&](const tbb::blocked_range<int>& r) {
+void sample_field_planes(const AnalyticField& f, const Placement& placement, int k0, int k1, VectorVolume& out) {
+  const Dims dims = out.dims();
+  if (k0 < 0 || k1 > dims.z || k0 > k1) throw std::invalid_argument("sample_field_planes: planes out of range");
+  tbb::parallel_for(tbb::blocked_range<int>(k0, k1), [&](const tbb::blocked_range<int>& r) {
     for (int k = r.begin(); k != r.end(); ++k) {
       for (int j = 0; j < dims.y; ++j) {
         for (int i = 0; i < dims.x; ++i) {
@@ -217,13 +219,24 @@ VectorVolume sample_field(const AnalyticField& f, Dims dims, const Placement& pl
       }
     }
   });
+}
+
+VectorVolume sample_field(const AnalyticField& f, Dims dims, const Placement& placement) {
+  VectorVolume out(dims);
+  sample_field_planes(f, placement, 0, dims.z, out);
   return out;
 }
 
 float max_speed(const VectorVolume& field) {
+  return max_speed_planes(field, 0, field.dims().z);
+}
+
+float max_speed_planes(const VectorVolume& field, int k0, int k1) {
+  if (k0 < 0 || k1 > field.dims().z || k0 > k1) throw std::invalid_argument("max_speed_planes: planes out of range");
   const auto& v = field.values();
+  const std::size_t plane = static_cast<std::size_t>(field.dims().x) * field.dims().y;
   return tbb::parallel_reduce(
-      tbb::blocked_range<std::size_t>(0, v.size()), 0.0f,
+      tbb::blocked_range<std::size_t>(plane * k0, plane * k1), 0.0f,
       [&](const tbb::blocked_range<std::size_t>& r, float m) {
         for (std::size_t n = r.begin(); n != r.end(); ++n) {
           const glm::vec3& a = v[n];

@@ -25,22 +25,29 @@ float noise_value(std::uint64_t seed, std::uint64_t index) {
   return static_cast<float>(h >> 40) * (1.0f / 16777216.0f);  // top 24 bits: exact in float
 }
 
-ScalarVolume white_noise(Dims dims, std::uint64_t seed) {
-  ScalarVolume out(dims);
+void white_noise_planes(std::uint64_t seed, int k0, int k1, ScalarVolume& out) {
+  if (k0 < 0 || k1 > out.dims().z || k0 > k1) throw std::invalid_argument("white_noise_planes: planes out of range");
+  const std::size_t plane = static_cast<std::size_t>(out.dims().x) * out.dims().y;
   float* v = out.data();
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 1 << 14),
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(plane * k0, plane * k1, 1 << 14),
                     [&](const tbb::blocked_range<std::size_t>& r) {
                       for (std::size_t n = r.begin(); n != r.end(); ++n) v[n] = noise_value(seed, n);
                     });
+}
+
+ScalarVolume white_noise(Dims dims, std::uint64_t seed) {
+  ScalarVolume out(dims);
+  white_noise_planes(seed, 0, dims.z, out);
   return out;
 }
 
-ScalarVolume sparse_noise(Dims dims, std::uint64_t seed, double density, double spot_radius) {
+void sparse_noise_planes(std::uint64_t seed, double density, double spot_radius, int k0, int k1, ScalarVolume& out) {
   if (!(density > 0.0 && density <= 1.0)) throw std::invalid_argument("noise.density must be in (0, 1]");
   if (!(spot_radius >= 0.5 && spot_radius <= 16.0)) {
     throw std::invalid_argument("noise.spot_radius must be in [0.5, 16] voxels");
   }
-  ScalarVolume out(dims);
+  const Dims dims = out.dims();
+  if (k0 < 0 || k1 > dims.z || k0 > k1) throw std::invalid_argument("sparse_noise_planes: planes out of range");
   const int r = static_cast<int>(std::ceil(spot_radius));
   const double r2 = spot_radius * spot_radius;
   // A voxel is a spot centre when its second hash stream falls below the density.
@@ -49,7 +56,7 @@ ScalarVolume sparse_noise(Dims dims, std::uint64_t seed, double density, double 
     const std::uint64_t idx = (static_cast<std::uint64_t>(k) * dims.y + j) * dims.x + i;
     return noise_value(centre_seed, idx) < density;
   };
-  tbb::parallel_for(tbb::blocked_range<int>(0, dims.z), [&](const tbb::blocked_range<int>& rz) {
+  tbb::parallel_for(tbb::blocked_range<int>(k0, k1), [&](const tbb::blocked_range<int>& rz) {
     for (int k = rz.begin(); k != rz.end(); ++k)
       for (int j = 0; j < dims.y; ++j)
         for (int i = 0; i < dims.x; ++i) {
@@ -65,17 +72,31 @@ ScalarVolume sparse_noise(Dims dims, std::uint64_t seed, double density, double 
           out.at(i, j, k) = v;
         }
   });
+}
+
+ScalarVolume sparse_noise(Dims dims, std::uint64_t seed, double density, double spot_radius) {
+  ScalarVolume out(dims);
+  sparse_noise_planes(seed, density, spot_radius, 0, dims.z, out);
   return out;
+}
+
+void reduce_levels_planes(int levels, int k0, int k1, ScalarVolume& noise) {
+  if (levels < 2 || levels > 256) throw std::invalid_argument("noise.levels must be in [2, 256]");
+  if (k0 < 0 || k1 > noise.dims().z || k0 > k1)
+    throw std::invalid_argument("reduce_levels_planes: planes out of range");
+  const std::size_t plane = static_cast<std::size_t>(noise.dims().x) * noise.dims().y;
+  const float L = static_cast<float>(levels);
+  for (std::size_t n = plane * k0; n < plane * k1; ++n) {
+    float& v = noise.values()[n];
+    const float q = std::floor(std::clamp(v, 0.0f, 1.0f) * L);
+    v = std::min(q, L - 1.0f) / (L - 1.0f);
+  }
 }
 
 ScalarVolume reduce_levels(const ScalarVolume& noise, int levels) {
   if (levels < 2 || levels > 256) throw std::invalid_argument("noise.levels must be in [2, 256]");
   ScalarVolume out = noise;
-  const float L = static_cast<float>(levels);
-  for (float& v : out.values()) {
-    const float q = std::floor(std::clamp(v, 0.0f, 1.0f) * L);
-    v = std::min(q, L - 1.0f) / (L - 1.0f);
-  }
+  reduce_levels_planes(levels, 0, out.dims().z, out);
   return out;
 }
 

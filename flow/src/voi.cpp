@@ -18,15 +18,27 @@ bool is_undefined(float x, double u) {
 }
 }  // namespace
 
-ByteVolume speed_mask(const VectorVolume& field, double lo, double hi) {
-  ByteVolume m(field.dims());
-  for_each_index(field.size(), [&](std::size_t i) {
+void speed_mask_planes(const VectorVolume& field, double lo, double hi, int k0, int k1, ByteVolume& out) {
+  const std::size_t plane = static_cast<std::size_t>(field.dims().x) * field.dims().y;
+  if (!(out.dims() == field.dims()) || k0 < 0 || k1 > field.dims().z || k0 > k1) {
+    throw std::invalid_argument("speed_mask_planes: planes or volumes out of range");
+  }
+  for_each_index(plane * (k1 - k0), [&](std::size_t n) {
+    const std::size_t i = plane * k0 + n;
     const glm::vec3 v = field.values()[i];
-    if (!(std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z))) return;
+    if (!(std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z))) {
+      out.values()[i] = 0;
+      return;
+    }
     const double c = std::max({std::abs(double(v.x)), std::abs(double(v.y)), std::abs(double(v.z))});
     const double s = c > 0 ? c * glm::length(glm::dvec3(v) / c) : 0.0;
-    m.values()[i] = s >= lo && s <= hi;
+    out.values()[i] = s >= lo && s <= hi;
   });
+}
+
+ByteVolume speed_mask(const VectorVolume& field, double lo, double hi) {
+  ByteVolume m(field.dims());
+  speed_mask_planes(field, lo, hi, 0, field.dims().z, m);
   return m;
 }
 
@@ -39,18 +51,27 @@ ByteVolume range_mask(const ScalarVolume& scalar, double lo, double hi) {
   return m;
 }
 
-ByteVolume defined_mask(VectorVolume& field, std::optional<double> undefined_value) {
-  ByteVolume m(field.dims());
-  for_each_index(field.size(), [&](std::size_t i) {
+void defined_mask_planes(VectorVolume& field, std::optional<double> undefined_value, int k0, int k1, ByteVolume& out) {
+  const std::size_t plane = static_cast<std::size_t>(field.dims().x) * field.dims().y;
+  if (!(out.dims() == field.dims()) || k0 < 0 || k1 > field.dims().z || k0 > k1) {
+    throw std::invalid_argument("defined_mask_planes: planes or volumes out of range");
+  }
+  for_each_index(plane * (k1 - k0), [&](std::size_t n) {
+    const std::size_t i = plane * k0 + n;
     glm::vec3& v = field.values()[i];
     bool ok = std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
     if (ok && undefined_value) {
       ok = !is_undefined(v.x, *undefined_value) && !is_undefined(v.y, *undefined_value) &&
            !is_undefined(v.z, *undefined_value);
     }
-    m.values()[i] = ok;
+    out.values()[i] = ok;
     if (!ok) v = glm::vec3(0.0f);
   });
+}
+
+ByteVolume defined_mask(VectorVolume& field, std::optional<double> undefined_value) {
+  ByteVolume m(field.dims());
+  defined_mask_planes(field, undefined_value, 0, field.dims().z, m);
   return m;
 }
 

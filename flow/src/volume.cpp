@@ -51,6 +51,27 @@ void free_volume_bytes(void* p, std::size_t bytes) noexcept {
   ::operator delete(p);
 }
 
+bool volume_bytes_mapped(std::size_t bytes) noexcept {
+#ifdef __linux__
+  return bytes >= kMapBytes;
+#else
+  (void)bytes;
+  return false;
+#endif
+}
+
+void release_volume_bytes(void* p, std::size_t from, std::size_t to) noexcept {
+#ifdef __linux__
+  constexpr std::size_t kPage = 4096;
+  const std::size_t first = (from + kPage - 1) / kPage * kPage, last = to / kPage * kPage;
+  if (p && last > first) (void)::madvise(static_cast<char*>(p) + first, last - first, MADV_DONTNEED);
+#else
+  (void)p;
+  (void)from;
+  (void)to;
+#endif
+}
+
 }  // namespace detail
 
 void check_dims(const Dims& d) {

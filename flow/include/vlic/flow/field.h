@@ -79,8 +79,15 @@ using FieldParams = std::map<std::string, double>;
 /// Multithreaded; the result does not depend on the thread count.
 [[nodiscard]] VectorVolume sample_field(const AnalyticField& f, Dims dims, const Placement& placement);
 
+/// The planes k0 <= k < k1 of sample_field(f, out.dims(), placement) into `out`, the same
+/// bits (a bake by slabs samples its window plane by plane).
+void sample_field_planes(const AnalyticField& f, const Placement& placement, int k0, int k1, VectorVolume& out);
+
 /// Largest finite speed |v| in the volume (0 when none is finite): the field's scale, to
 /// which the critical-point threshold of the integrator is relative.
 [[nodiscard]] float max_speed(const VectorVolume& field);
+
+/// max_speed over the planes k0 <= k < k1 alone.
+[[nodiscard]] float max_speed_planes(const VectorVolume& field, int k0, int k1);
 
 }  // namespace vlic::flow

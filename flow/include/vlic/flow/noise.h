@@ -25,6 +25,14 @@ namespace vlic::flow {
 /// the LIC survives its reduction to 8 - b bits (paper §8).
 [[nodiscard]] ScalarVolume reduce_levels(const ScalarVolume& noise, int levels);
 
+/// The planes k0 <= k < k1 of white_noise(out.dims(), seed), sparse_noise(out.dims(), ...)
+/// and reduce_levels(noise, levels) (in place) into `out`: the same bits as the whole
+/// volume's, for a bake by slabs. Throw std::invalid_argument as those do, and for planes
+/// outside the volume.
+void white_noise_planes(std::uint64_t seed, int k0, int k1, ScalarVolume& out);
+void sparse_noise_planes(std::uint64_t seed, double density, double spot_radius, int k0, int k1, ScalarVolume& out);
+void reduce_levels_planes(int levels, int k0, int k1, ScalarVolume& noise);
+
 /// The hash behind white_noise(): a value in [0, 1) for (seed, index).
 [[nodiscard]] float noise_value(std::uint64_t seed, std::uint64_t index);
 

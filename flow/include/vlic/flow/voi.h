@@ -20,6 +20,11 @@ namespace vlic::flow {
 /// giant or non-finite value reaches interpolation.
 [[nodiscard]] ByteVolume defined_mask(VectorVolume& field, std::optional<double> undefined_value);
 
+/// The planes k0 <= k < k1 of speed_mask and defined_mask (which also zeroes the undefined
+/// vectors of those planes) into `out`, of the field's dims: for a bake by slabs.
+void speed_mask_planes(const VectorVolume& field, double lo, double hi, int k0, int k1, ByteVolume& out);
+void defined_mask_planes(VectorVolume& field, std::optional<double> undefined_value, int k0, int k1, ByteVolume& out);
+
 /// Voxel-wise AND of two masks of equal size (throws std::invalid_argument otherwise).
 [[nodiscard]] ByteVolume mask_and(const ByteVolume& a, const ByteVolume& b);
 

@@ -3,11 +3,13 @@
 
 #include <glm/vec3.hpp>
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <new>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace vlic::flow {
@@ -50,6 +52,11 @@ namespace detail {
 /// Throws std::bad_alloc.
 [[nodiscard]] void* allocate_volume_bytes(std::size_t bytes);
 void free_volume_bytes(void* p, std::size_t bytes) noexcept;
+/// Whether a block of `bytes` is mapped from the kernel (and so reads as zero until written).
+[[nodiscard]] bool volume_bytes_mapped(std::size_t bytes) noexcept;
+/// Gives back to the kernel the whole pages of bytes [from, to) of a mapped block `p`: they
+/// read as zero again, and cost nothing until written.
+void release_volume_bytes(void* p, std::size_t from, std::size_t to) noexcept;
 
 /// The allocator of Volume storage (stateless; every instance is interchangeable).
 template <class T>
@@ -63,6 +70,16 @@ struct VolumeAllocator {
     return static_cast<T*>(allocate_volume_bytes(n * sizeof(T)));
   }
   void deallocate(T* p, std::size_t n) noexcept { free_volume_bytes(p, n * sizeof(T)); }
+  // Default-initialising (no write for the volumes' trivial T), so that Volume::uncommitted
+  // touches no page; every other construction as usual.
+  template <class U>
+  void construct(U* p) noexcept {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... A>
+  void construct(U* p, A&&... a) {
+    ::new (static_cast<void*>(p)) U(std::forward<A>(a)...);
+  }
   template <class U>
   friend bool operator==(const VolumeAllocator&, const VolumeAllocator<U>&) noexcept {
     return true;
@@ -78,6 +95,27 @@ class Volume {
   explicit Volume(Dims dims, T fill = T{}) : dims_(dims) {
     check_dims(dims);
     data_.assign(dims.count(), fill);
+  }
+
+  /// A volume of `dims` whose memory is not yet touched: each page costs nothing until
+  /// written and reads as zero bits meanwhile (a volume of 2 MiB or more, mapped from the
+  /// kernel; a smaller one is filled with T{}). For a bake by slabs, which fills the planes
+  /// it needs and gives back those it is done with (release_planes).
+  [[nodiscard]] static Volume uncommitted(Dims dims) {
+    check_dims(dims);
+    Volume v;
+    v.dims_ = dims;
+    v.data_.resize(dims.count());  // default-initialised by VolumeAllocator: no write
+    if (!detail::volume_bytes_mapped(dims.count() * sizeof(T))) std::fill(v.data_.begin(), v.data_.end(), T{});
+    return v;
+  }
+
+  /// Gives the memory of the planes k0 <= k < k1 back where it can (the whole pages inside
+  /// them, in a mapped volume): they read as zero bits again. Nothing for a small volume.
+  void release_planes(int k0, int k1) noexcept {
+    const std::size_t plane = static_cast<std::size_t>(dims_.x) * dims_.y * sizeof(T);
+    if (k1 <= k0 || !detail::volume_bytes_mapped(data_.size() * sizeof(T))) return;
+    detail::release_volume_bytes(data_.data(), plane * k0, plane * k1);
   }
 
   [[nodiscard]] const Dims& dims() const { return dims_; }
