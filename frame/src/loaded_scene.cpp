@@ -411,7 +411,8 @@ std::shared_ptr<const LoadedScene> prepare_scene(const scene::SceneDesc& desc, c
     spdlog::info("scene {}: its field, scalars and surface wait for a session to need them (extras note {})", desc.name,
                  note.string());
   } else {
-    BuiltExtras x = build_extras(desc, b, baked ? &baked_field : nullptr);
+    // A bake by slabs never held the whole field: then it is sampled again here.
+    BuiltExtras x = build_extras(desc, b, baked && baked_field.size() > 0 ? &baked_field : nullptr);
     summary = x.summary;
     out->extras.set(std::move(x.extras));
     write_extras_note(note, desc, summary);

@@ -67,7 +67,159 @@ TimeData bake_time_data(const TimeSurfacesDesc& d, const FieldSource& src, const
   return t;
 }
 
+// The 8-bit LIC of b.lic inside b.mask, its window and histogram.
+void quantize_lic(const SceneDesc& s, Bundle& b) {
+  const flow::ByteVolume* m = b.mask ? &*b.mask : nullptr;
+  // White noise gives a LIC close to a Gaussian; sparse noise a background and streaks.
+  b.window = s.noise.kind == "sparse" ? flow::tail_window(b.lic, 0.999, m) : flow::contrast_window(b.lic, 2.5f, m);
+  b.lic8 = flow::quantize(b.lic, b.window, m);
+  b.histogram = flow::histogram(b.lic8);
+}
+
+// Bytes a slab bake holds whatever its slabs: the float LIC, the 8-bit LIC and the
+// defined and VOI masks, a voxel each.
+constexpr std::uint64_t kSlabWholeBytes = 4 + 1 + 2;
+// And a voxel of its window: the field (3 floats) and the noise.
+constexpr std::uint64_t kSlabWindowBytes = 12 + 4;
+
+// "31.0 GiB", or "188.2 MiB" below a GiB.
+std::string size_text(std::uint64_t b) {
+  char buf[32];
+  if (b < (std::uint64_t{1} << 30)) {
+    std::snprintf(buf, sizeof buf, "%.1f MiB", static_cast<double>(b) / (1u << 20));
+  } else {
+    std::snprintf(buf, sizeof buf, "%.1f GiB", static_cast<double>(b) / (1u << 30));
+  }
+  return buf;
+}
+
+std::string dims_text(const flow::Dims& d) {
+  return std::to_string(d.x) + "x" + std::to_string(d.y) + "x" + std::to_string(d.z);
+}
+
+// The LIC, mask and noise of a bake by slabs of `planes` planes (bakes_by_slabs(s)),
+// into `b`: the same bits as the whole bake's. Pass 1 samples the field slab by slab for
+// its largest speed and the masks; pass 2 samples each slab's window again, with its
+// noise, and computes the slab's LIC planes, giving back the planes it is done with.
+void lic_by_slabs(const SceneDesc& s, int planes, Bundle& b,
+                  const std::function<void(std::string_view, double)>& report) {
+  using clock = std::chrono::steady_clock;
+  std::string why;
+  const auto f = flow::analytic_field(s.field.name, s.field.params, s.box_min, s.box_max, &why);
+  if (!f) throw SceneError("field: " + why);
+  b.placement = s.placement();
+  const flow::Dims d = s.resolution;
+  const bool fast = s.lic.method == "fast";
+  const int reach = flow::lic_reach_planes(s.lic.options, fast);
+  double field_s = 0, noise_s = 0, lic_s = 0;
+  auto timed = [](double& acc, auto&& fn) {
+    const auto t0 = clock::now();
+    fn();
+    acc += std::chrono::duration<double>(clock::now() - t0).count();
+  };
+
+  flow::VectorVolume field = flow::VectorVolume::uncommitted(d);
+  flow::ByteVolume defined = flow::ByteVolume::uncommitted(d);
+  std::optional<flow::ByteVolume> range;
+  if (!s.voi.scalar.empty()) range = flow::ByteVolume::uncommitted(d);
+  float scale = 0.0f;
+  report("field", 0.0);
+  for (int k0 = 0; k0 < d.z; k0 += planes) {
+    const int k1 = std::min(d.z, k0 + planes);
+    timed(field_s, [&] {
+      flow::sample_field_planes(*f, b.placement, k0, k1, field);
+      flow::defined_mask_planes(field, std::nullopt, k0, k1, defined);
+      if (range) flow::speed_mask_planes(field, s.voi.min, s.voi.max, k0, k1, *range);
+      scale = std::max(scale, flow::max_speed_planes(field, k0, k1));
+      field.release_planes(k0, k1);
+    });
+    report("field", static_cast<double>(k1) / d.z);
+  }
+  // The whole bake's masks: the speed range where the scene has a VOI, else the defined
+  // voxels where some are not.
+  std::optional<flow::ByteVolume> mask;
+  if (range) {
+    mask = std::move(range);
+  } else if (flow::mask_count(defined) != defined.size()) {
+    mask = defined;
+  }
+  if (mask && flow::mask_count(*mask) == 0) {
+    throw SceneError(s.name + ": the volume of interest is empty (no defined voxel inside it)");
+  }
+
+  flow::ScalarVolume noise = flow::ScalarVolume::uncommitted(d);
+  b.lic = flow::ScalarVolume(d);
+  const glm::dvec3 inv = 1.0 / b.placement.spacing;
+  const double m = std::max({inv.x, inv.y, inv.z});
+  const flow::LicInput in{&field, &noise, mask ? &*mask : nullptr, glm::vec3(inv / m), scale};
+  int filled = 0, released = 0;  // planes [released, filled) of the window are held
+  double lines = 0, steps = 0, hits = 0, counted = 0, fewest = -1;
+  report("lic", 0.0);
+  for (int k0 = 0; k0 < d.z; k0 += planes) {
+    const int k1 = std::min(d.z, k0 + planes);
+    const int lo = std::max(0, k0 - reach), hi = std::min(d.z, k1 + reach);
+    field.release_planes(released, lo);
+    noise.release_planes(released, lo);
+    released = std::max(released, lo);
+    const int from = std::max(filled, lo);
+    if (hi > from) {
+      timed(field_s, [&] {
+        flow::sample_field_planes(*f, b.placement, from, hi, field);
+        flow::defined_mask_planes(field, std::nullopt, from, hi, defined);  // zeroes the undefined
+      });
+      timed(noise_s, [&] {
+        if (s.noise.kind == "sparse") {
+          flow::sparse_noise_planes(s.noise.seed, s.noise.density, s.noise.spot_radius, from, hi, noise);
+        } else {
+          flow::white_noise_planes(s.noise.seed, from, hi, noise);
+        }
+        if (s.noise.levels > 0) flow::reduce_levels_planes(s.noise.levels, from, hi, noise);
+      });
+      filled = hi;
+    }
+    flow::LicStats st;
+    timed(lic_s, [&] { flow::lic_planes(in, s.lic.options, fast, k0, k1, b.lic, {}, &st); });
+    // The whole LIC's statistics from the slabs': sums, the fewest hits over the slabs
+    // with voxels to hit, the mean over all of those voxels.
+    const std::size_t plane = static_cast<std::size_t>(d.x) * d.y;
+    const double in_mask =
+        mask ? static_cast<double>(std::count(mask->values().begin() + static_cast<std::ptrdiff_t>(plane * k0),
+                                              mask->values().begin() + static_cast<std::ptrdiff_t>(plane * k1),
+                                              std::uint8_t{1}))
+             : static_cast<double>(plane * (k1 - k0));
+    lines += st.streamlines;
+    steps += st.steps;
+    hits += st.mean_hits * in_mask;
+    counted += in_mask;
+    if (in_mask > 0) fewest = fewest < 0 ? st.min_hits : std::min(fewest, st.min_hits);
+    report("lic", static_cast<double>(k1) / d.z);
+  }
+  b.lic_stats.streamlines = lines;
+  b.lic_stats.steps = steps;
+  if (fast) {
+    b.lic_stats.min_hits = fewest < 0 ? 0 : fewest;
+    b.lic_stats.mean_hits = counted > 0 ? hits / counted : 0;
+  }
+  b.mask = std::move(mask);
+  b.slab_planes = planes;
+  b.timings.push_back({"field", field_s});
+  b.timings.push_back({"noise", noise_s});
+  b.timings.push_back({"lic", lic_s});
+}
+
 }  // namespace
+
+bool bakes_by_slabs(const SceneDesc& s) {
+  return s.field.kind != "vdb" && !s.time_surfaces;
+}
+
+std::uint64_t slab_bake_memory_bytes(const SceneDesc& s, int planes) {
+  const flow::Dims d = s.resolution;
+  const int reach = flow::lic_reach_planes(s.lic.options, s.lic.method == "fast");
+  const std::uint64_t plane = static_cast<std::uint64_t>(d.x) * d.y;
+  const std::uint64_t window = std::min<std::uint64_t>(d.z, static_cast<std::uint64_t>(planes) + 2 * reach);
+  return static_cast<std::uint64_t>(d.count()) * kSlabWholeBytes + window * plane * kSlabWindowBytes;
+}
 
 std::uint64_t bake_memory_bytes(const SceneDesc& s) {
   std::uint64_t per_voxel = 12 + 4 + 4 + 1 + 2;
@@ -79,15 +231,42 @@ std::uint64_t bake_memory_bytes(const SceneDesc& s) {
 void check_bake_memory(const SceneDesc& s, std::uint64_t available) {
   const std::uint64_t need = bake_memory_bytes(s);
   if (need <= available) return;
-  auto gib = [](std::uint64_t b) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.1f GiB", static_cast<double>(b) / (1u << 30));
-    return std::string(buf);
-  };
-  throw SceneError(s.name + ": the bake of " + std::to_string(s.resolution.x) + "x" + std::to_string(s.resolution.y) +
-                   "x" + std::to_string(s.resolution.z) + " voxels needs about " + gib(need) + ", more than the " +
-                   gib(available) + " of memory this machine has available; lower \"resolution\"");
+  throw SceneError(s.name + ": the bake of " + dims_text(s.resolution) + " voxels needs about " + size_text(need) +
+                   ", more than the " + size_text(available) +
+                   " of memory this machine has available; lower \"resolution\"");
 }
+
+namespace {
+
+// Planes per slab for a bake of `s` under `opt` (0: whole), or SceneError when nothing fits.
+int plan_slabs(const SceneDesc& s, const BakeOptions& opt) {
+  const int block = s.lic.method == "fast" ? s.lic.options.block_voxels : 1;
+  auto on_blocks = [&](int p) { return std::min(s.resolution.z, (p + block - 1) / block * block); };
+  if (opt.slab_planes > 0) return on_blocks(opt.slab_planes);
+  const std::uint64_t limit = opt.memory_limit > 0 ? opt.memory_limit : available_memory_bytes();
+  if (limit == 0 || bake_memory_bytes(s) <= limit) return 0;
+  const std::string of = s.name + ": the bake of " + dims_text(s.resolution) + " voxels";
+  const std::string limit_text =
+      size_text(limit) + (opt.memory_limit > 0 ? " of its memory limit" : " of memory this machine has available");
+  if (!bakes_by_slabs(s)) {
+    throw SceneError(of + " needs about " + size_text(bake_memory_bytes(s)) + ", more than the " + limit_text +
+                     ", and cannot go by slabs (" + (s.time_surfaces ? "time surfaces" : "a VDB field") +
+                     " need the whole field); lower \"resolution\"");
+  }
+  int planes = 0;  // the most planes on FastLIC's blocks that fit
+  for (int p = block; p <= s.resolution.z + block - 1; p += block) {
+    if (slab_bake_memory_bytes(s, on_blocks(p)) > limit) break;
+    planes = on_blocks(p);
+  }
+  if (planes == 0) {
+    throw SceneError(of + " needs about " + size_text(slab_bake_memory_bytes(s, block)) + " even by slabs of " +
+                     std::to_string(block) + " plane" + (block > 1 ? "s" : "") + ", more than the " + limit_text +
+                     "; lower \"resolution\"");
+  }
+  return planes;
+}
+
+}  // namespace
 
 std::uint64_t available_memory_bytes() {
   std::ifstream in("/proc/meminfo");
@@ -121,7 +300,13 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume
   } catch (const std::invalid_argument& e) {
     throw SceneError(s.name + ": " + e.what());
   }
-  if (const std::uint64_t available = available_memory_bytes(); available > 0) check_bake_memory(s, available);
+  const int slab_planes = plan_slabs(s, opt);  // before any allocation
+  if (slab_planes > 0) {
+    lic_by_slabs(s, slab_planes, b, report);
+    timed("quantize", [&] { quantize_lic(s, b); });
+    if (field_out) *field_out = flow::VectorVolume();
+    return b;
+  }
   FieldSource src;
   timed("field", [&] { src = load_field(s, /*with_scalar=*/false); });
   b.placement = src.placement;
@@ -155,13 +340,7 @@ Bundle bake(const SceneDesc& s, const BakeProgress& progress, flow::VectorVolume
                                    : flow::lic_direct(in, s.lic.options, prog, &b.lic_stats);
   });
   b.mask = std::move(mask);
-  timed("quantize", [&] {
-    const flow::ByteVolume* m = b.mask ? &*b.mask : nullptr;
-    // White noise gives a LIC close to a Gaussian; sparse noise a background and streaks.
-    b.window = s.noise.kind == "sparse" ? flow::tail_window(b.lic, 0.999, m) : flow::contrast_window(b.lic, 2.5f, m);
-    b.lic8 = flow::quantize(b.lic, b.window, m);
-    b.histogram = flow::histogram(b.lic8);
-  });
+  timed("quantize", [&] { quantize_lic(s, b); });
   if (s.time_surfaces) {
     // The outer stage's time includes its parts, which are listed after it as
     // "time_surfaces.<part>".

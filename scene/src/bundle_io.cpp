@@ -335,7 +335,7 @@ std::vector<fs::path> remove_orphaned_partials(const fs::path& cache_root) {
 }
 
 Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakeProgress& progress, bool* baked,
-                    flow::VectorVolume* field_out, std::string* rebaked_why) {
+                    flow::VectorVolume* field_out, std::string* rebaked_why, const BakeOptions& opt) {
   const fs::path dir = bundle_dir(cache_root, s);
   if (rebaked_why) rebaked_why->clear();
   if (fs::exists(dir / kManifest)) {
@@ -354,7 +354,7 @@ Bundle load_or_bake(const SceneDesc& s, const fs::path& cache_root, const BakePr
     }
   }
   (void)remove_orphaned_partials(cache_root);
-  Bundle b = bake(s, progress, field_out);
+  Bundle b = bake(s, progress, field_out, opt);
   write_bundle(b, dir);
   if (baked) *baked = true;
   return b;

@@ -26,6 +26,8 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -100,19 +102,39 @@ void use_json_log() {
 }
 
 void print_timings(const scene::Bundle& b) {
+  if (b.slab_planes > 0) spdlog::info("baked by slabs of {} planes", b.slab_planes);
   for (const auto& t : b.timings) spdlog::info("bake stage {}: {:.3f} s", t.stage, t.seconds);
 }
 
-int cmd_bake(const std::string& scene_file, const std::string& out_dir, const std::string& cache) {
+// "2G", "512M", "300K" or plain bytes; 0 on anything else.
+std::uint64_t parse_bytes(const std::string& text) {
+  std::size_t used = 0;
+  double v = 0;
+  try {
+    v = std::stod(text, &used);
+  } catch (const std::exception&) {
+    return 0;
+  }
+  const std::string unit = text.substr(used);
+  const double scale = unit.empty()  ? 1.0
+                       : unit == "K" ? 1024.0
+                       : unit == "M" ? 1048576.0
+                       : unit == "G" ? 1073741824.0
+                                     : 0.0;
+  return v > 0 && std::isfinite(v * scale) ? static_cast<std::uint64_t>(v * scale) : 0;
+}
+
+int cmd_bake(const std::string& scene_file, const std::string& out_dir, const std::string& cache,
+             const scene::BakeOptions& opt) {
   const scene::SceneDesc s = scene::load_scene_file(scene_file);
   const fs::path dir = out_dir.empty() ? scene::bundle_dir(cache, s) : fs::path(out_dir);
   if (out_dir.empty()) {
     bool baked = false;
-    const scene::Bundle b = scene::load_or_bake(s, cache, progress_printer(), &baked);
+    const scene::Bundle b = scene::load_or_bake(s, cache, progress_printer(), &baked, nullptr, nullptr, opt);
     if (baked) print_timings(b);
     spdlog::info("{} bundle {}", baked ? "baked" : "cached", dir.string());
   } else {
-    const scene::Bundle b = scene::bake(s, progress_printer());
+    const scene::Bundle b = scene::bake(s, progress_printer(), nullptr, opt);
     scene::write_bundle(b, dir);
     print_timings(b);
     spdlog::info("baked bundle {}", dir.string());
@@ -483,6 +505,14 @@ int main(int argc, char** argv) {
   bake->add_option("scene", bake_scene, "scene file (JSON)")->required();
   bake->add_option("--out", bake_out, "write the bundle to DIR instead of the cache");
   bake->add_option("--cache", cache, "bundle cache directory");
+  std::string bake_memory_limit;
+  bake->add_option("--memory-limit", bake_memory_limit,
+                   "the most memory the bake may hold (bytes, or with K, M or G): above it an analytic field without "
+                   "time surfaces bakes by slabs of planes, with the same bytes; default the available memory")
+      ->check([](const std::string& t) { return parse_bytes(t) > 0 ? "" : "a size such as 2G, 512M or 100000"; });
+  int bake_slab_planes = 0;
+  bake->add_option("--slab-planes", bake_slab_planes, "bake by slabs of this many planes whatever the memory")
+      ->check(CLI::Range(1, 4096));
 
   std::string render_scene, render_view, render_out = "frame.png";
   int render_device = -1;
@@ -505,7 +535,12 @@ int main(int argc, char** argv) {
   sa.cache = cache;
   try {
     if (*serve) return cmd_serve(sa);
-    if (*bake) return cmd_bake(bake_scene, bake_out, cache);
+    if (*bake) {
+      scene::BakeOptions opt;
+      opt.memory_limit = bake_memory_limit.empty() ? 0 : parse_bytes(bake_memory_limit);
+      opt.slab_planes = bake_slab_planes;
+      return cmd_bake(bake_scene, bake_out, cache, opt);
+    }
     if (*render) return cmd_render(render_scene, render_view, render_out, cache, render_device, render_table_fetch);
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());

@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
@@ -214,11 +215,81 @@ TEST(Bake, MemoryIsEstimatedAndCheckedBeforeAnything) {
   }
   EXPECT_NO_THROW(scene::check_bake_memory(s, std::uint64_t{32} << 30));
   EXPECT_GT(scene::available_memory_bytes(), 0u);  // Linux: /proc/meminfo
-  // bake() itself refuses, at once, what this machine cannot hold (2^31 voxels: 46 GiB).
+  // bake() itself refuses, at once, what this machine cannot hold (2^31 voxels: 46 GiB;
+  // with time surfaces, which cannot go by slabs).
   auto huge = tiny_scene();
   huge.resolution = {2048, 2048, 512};
+  huge.time_surfaces = scene::TimeSurfacesDesc{};
   if (scene::available_memory_bytes() >= scene::bake_memory_bytes(huge)) GTEST_SKIP() << "a machine that could bake it";
   EXPECT_THROW((void)scene::bake(huge), scene::SceneError);
+}
+
+// Issue 21, part 2: a bake by slabs holds a window of the field and the noise, and makes
+// the whole bake's bytes: LIC floats, 8-bit LIC, window, histogram, mask and statistics.
+// Both methods, white and sparse noise with gray levels, a speed VOI; slabs of 16 planes,
+// then as many as a memory limit allows.
+TEST(Bake, BySlabsMakesTheWholeBakesBytes) {
+  const char* scenes[] = {
+      R"({"name":"a","resolution":[24,20,56],"lic":{"length_voxels":4}})",
+      R"({"name":"b","resolution":[24,20,56],"lic":{"method":"fast","length_voxels":4},
+          "noise":{"kind":"sparse","density":0.05,"levels":16}})",
+      R"({"name":"c","resolution":[24,20,56],"lic":{"length_voxels":4,"integrator":"dp54"},
+          "voi":{"scalar":"speed","min":0.3,"max":10}})",
+  };
+  for (const char* text : scenes) {
+    scene::SceneDesc s = scene::parse_scene(text);
+    s.lic.options.block_voxels = 8;  // FastLIC's slabs start on its blocks: several here
+    const scene::Bundle whole = scene::bake(s);
+    ASSERT_EQ(whole.slab_planes, 0) << s.name;
+    auto same = [&](const scene::Bundle& b) {
+      EXPECT_EQ(std::memcmp(b.lic.data(), whole.lic.data(), whole.lic.size() * sizeof(float)), 0) << s.name;
+      EXPECT_TRUE(b.lic8 == whole.lic8) << s.name;
+      EXPECT_EQ(b.window.lo, whole.window.lo);
+      EXPECT_EQ(b.window.hi, whole.window.hi);
+      EXPECT_EQ(b.histogram, whole.histogram);
+      EXPECT_EQ(b.mask, whole.mask) << s.name;
+      EXPECT_EQ(b.lic_stats.streamlines, whole.lic_stats.streamlines);
+      EXPECT_EQ(b.lic_stats.steps, whole.lic_stats.steps) << s.name;
+      EXPECT_EQ(b.lic_stats.min_hits, whole.lic_stats.min_hits);
+      EXPECT_DOUBLE_EQ(b.lic_stats.mean_hits, whole.lic_stats.mean_hits);
+    };
+    scene::BakeOptions opt;
+    opt.slab_planes = 16;
+    const scene::Bundle slabs = scene::bake(s, {}, nullptr, opt);
+    EXPECT_EQ(slabs.slab_planes, 16);
+    same(slabs);
+    // A limit below the whole bake's estimate: the most planes that fit, the same bytes.
+    opt = {};
+    opt.memory_limit = scene::slab_bake_memory_bytes(s, 16);
+    ASSERT_LT(opt.memory_limit, scene::bake_memory_bytes(s)) << s.name;
+    const scene::Bundle limited = scene::bake(s, {}, nullptr, opt);
+    EXPECT_GE(limited.slab_planes, 16) << s.name;
+    EXPECT_LT(limited.slab_planes, 56) << s.name;
+    EXPECT_LE(scene::slab_bake_memory_bytes(s, limited.slab_planes), opt.memory_limit);
+    same(limited);
+  }
+  // Refused before it starts, with the figure it would need.
+  scene::SceneDesc s = scene::parse_scene(scenes[0]);
+  scene::BakeOptions opt;
+  opt.memory_limit = scene::slab_bake_memory_bytes(s, 1) - 1;
+  try {
+    (void)scene::bake(s, {}, nullptr, opt);
+    ADD_FAILURE() << "a bake over its limit even by slabs ran";
+  } catch (const scene::SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("24x20x56 voxels needs about 0.3 MiB even by slabs of 1 plane, more than the "
+                                         "0.3 MiB of its memory limit"),
+              std::string::npos)
+        << e.what();
+  }
+  s.time_surfaces = scene::TimeSurfacesDesc{};
+  opt.memory_limit = scene::bake_memory_bytes(s) - 1;
+  try {
+    (void)scene::bake(s, {}, nullptr, opt);
+    ADD_FAILURE() << "a bake with time surfaces over its limit ran";
+  } catch (const scene::SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot go by slabs (time surfaces need the whole field)"), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(Bundle, CorruptFilesGiveClearErrors) {

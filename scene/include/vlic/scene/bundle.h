@@ -52,6 +52,7 @@ struct Bundle {
   std::vector<StageTiming> timings;            // of the bake
   flow::LicStats lic_stats;                    // of the bake
   std::optional<TimeData> time;                // only scenes with time surfaces
+  int slab_planes = 0;  // planes a slab of the bake that made it here (0: the whole volume at once); not stored
 };
 
 /// Progress of a bake: the stage's name and the fraction of it done, in [0, 1].
@@ -74,18 +75,39 @@ void check_bake_memory(const SceneDesc& s, std::uint64_t available);
 /// The machine's available memory (MemAvailable of /proc/meminfo), bytes; 0 when unknown.
 [[nodiscard]] std::uint64_t available_memory_bytes();
 
-/// What a bake makes beyond what serving needs.
+/// What a bake makes beyond what serving needs, and the memory it may hold.
 struct BakeOptions {
   // Both subset forms of a scene with time surfaces, and how far they agree
   // (TimeData::agreement; tests and benchmarks): the Lagrangian form costs a voxelisation
   // of every closed time volume, which a scene of Eulerian subsets does not need.
   bool compare_subsets = false;
+  // The most host memory the bake's volumes may hold, bytes (the process's libraries and
+  // the bundle's write come on top); 0: the machine's available memory. A bake whose
+  // whole-volume estimate (bake_memory_bytes) is over it goes by slabs of planes where it
+  // can, else it is refused with both figures before it allocates.
+  std::uint64_t memory_limit = 0;
+  // Slabs of this many planes whatever the memory (tests, benchmarks; FastLIC's rounded up
+  // to its blocks); 0: whole, unless the limit asks for slabs.
+  int slab_planes = 0;
 };
+
+/// A bake by slabs: an analytic field without time surfaces. Planes k0 <= k < k1 of the
+/// LIC need the field and the noise only within flow::lic_reach_planes of them, so a
+/// slab holds that window of both; the float LIC, the 8-bit LIC and the masks are held
+/// whole (6 bytes a voxel). The result has the same bits as the whole bake's.
+[[nodiscard]] bool bakes_by_slabs(const SceneDesc& s);
+
+/// The host memory a bake of `s` by slabs of `planes` planes holds at its peak, bytes.
+[[nodiscard]] std::uint64_t slab_bake_memory_bytes(const SceneDesc& s, int planes);
 
 /// Runs the bake pipeline: sample the field, make the noise, LIC, quantise, and the time
 /// data for a scene with time surfaces (its own subset form only, unless `opt` asks for
 /// both). `field_out`, when given, receives the sampled field (load_field's, without the
-/// scalar grid), so that a caller who needs it too does not sample or resample it again.
+/// scalar grid), so that a caller who needs it too does not sample or resample it again;
+/// a bake by slabs never holds the whole field, and leaves it empty. By slabs when
+/// `opt.slab_planes` says so, or when the whole bake would exceed `opt.memory_limit` (or
+/// the available memory) and the scene bakes_by_slabs: the most planes a slab that fits.
+/// Throws SceneError before any allocation when neither fits.
 [[nodiscard]] Bundle bake(const SceneDesc& s, const BakeProgress& progress = {},
                           flow::VectorVolume* field_out = nullptr, const BakeOptions& opt = {});
 
@@ -105,11 +127,12 @@ void write_bundle(const Bundle& b, const std::filesystem::path& dir);
 /// cached one cannot be read). `baked`, when given, tells which happened; `field_out`
 /// receives the sampled field when it baked (see bake) and is left alone otherwise;
 /// `rebaked_why` receives why a cached bundle that exists could not be used (empty when
-/// none existed or it was used). Before a bake, the partial bundles of dead processes
+/// none existed or it was used); a bake is made with `opt`. Before a bake, the partial bundles of dead processes
 /// under `cache_root` are removed (remove_orphaned_partials).
 [[nodiscard]] Bundle load_or_bake(const SceneDesc& s, const std::filesystem::path& cache_root,
                                   const BakeProgress& progress = {}, bool* baked = nullptr,
-                                  flow::VectorVolume* field_out = nullptr, std::string* rebaked_why = nullptr);
+                                  flow::VectorVolume* field_out = nullptr, std::string* rebaked_why = nullptr,
+                                  const BakeOptions& opt = {});
 
 /// Removes the partial bundles (`NAME-HASH.tmp-PID`, written before the rename that
 /// commits a bundle) and the old bundles moved aside for a new one (`NAME-HASH.old-PID`)
