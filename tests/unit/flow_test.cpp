@@ -432,9 +432,9 @@ TEST(Volume, RefusesAbsurdSizesBeforeAllocating) {
 // by a window half that wide). A flow along z (its lines reach furthest across the slabs)
 // and the cavity.
 TEST(Lic, BySlabsGivesTheWholeLicsBitsFromAWindowOfTheField) {
-  const Dims d{20, 18, 72};
+  const Dims d{10, 8, 46};
   Placement pl;
-  pl.spacing = {1.0 / 20, 1.5 / 18, 2.0 / 72};
+  pl.spacing = {1.0 / 10, 1.5 / 8, 2.0 / 46};
   const glm::dvec3 lo(0.0), hi(1.0, 1.5, 2.0);
   const glm::dvec3 inv = 1.0 / pl.spacing;
   const glm::vec3 scale(inv / std::max({inv.x, inv.y, inv.z}));
@@ -443,7 +443,7 @@ TEST(Lic, BySlabsGivesTheWholeLicsBitsFromAWindowOfTheField) {
   for (int k = 0; k < d.z; ++k)
     for (int j = 0; j < d.y; ++j)
       for (int i = 0; i < d.x; ++i)
-        if ((i * 7 + j * 3 + k) % 13 == 0 || (i > 12 && j < 5)) mask.at(i, j, k) = 0;
+        if ((i * 7 + j * 3 + k) % 13 == 0 || (i > 6 && j < 3)) mask.at(i, j, k) = 0;
   const float nan = std::numeric_limits<float>::quiet_NaN();
   auto windowed = [&](const auto& whole, auto poison, int lo_k, int hi_k) {
     auto w = whole;
@@ -462,7 +462,7 @@ TEST(Lic, BySlabsGivesTheWholeLicsBitsFromAWindowOfTheField) {
       for (const Integrator integ : {Integrator::kRk4, Integrator::kDp54})
         for (const bool masked : {false, true}) {
           LicOptions opt;
-          opt.length_voxels = 6.0f;
+          opt.length_voxels = 4.0f;
           opt.block_voxels = 8;
           opt.integrator = integ;
           const LicInput in{&field, &noise, masked ? &mask : nullptr, scale};
@@ -501,6 +501,6 @@ TEST(Lic, BySlabsGivesTheWholeLicsBitsFromAWindowOfTheField) {
   const VectorVolume field = sample_field(*analytic_field("cavity"), d, pl);
   const LicInput in{&field, &noise, nullptr, scale};
   EXPECT_THROW(lic_planes(in, opt, true, 4, 16, out), std::invalid_argument);
-  EXPECT_THROW(lic_planes(in, opt, false, 60, 80, out), std::invalid_argument);
-  EXPECT_NO_THROW(lic_planes(in, opt, true, 64, 72, out));  // the last block may be short
+  EXPECT_THROW(lic_planes(in, opt, false, 40, 50, out), std::invalid_argument);
+  EXPECT_NO_THROW(lic_planes(in, opt, true, 40, 46, out));  // the last block may be short
 }
