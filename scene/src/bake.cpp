@@ -253,15 +253,20 @@ int plan_slabs(const SceneDesc& s, const BakeOptions& opt) {
                      ", and cannot go by slabs (" + (s.time_surfaces ? "time surfaces" : "a VDB field") +
                      " need the whole field); lower \"resolution\"");
   }
+  // Without a limit of its own, slabs take at most three quarters of the available memory:
+  // the rest is the libraries', the bundle write's and the machine's.
+  const std::uint64_t slab_limit = opt.memory_limit > 0 ? limit : limit / 4 * 3;
   int planes = 0;  // the most planes on FastLIC's blocks that fit
   for (int p = block; p <= s.resolution.z + block - 1; p += block) {
-    if (slab_bake_memory_bytes(s, on_blocks(p)) > limit) break;
+    if (slab_bake_memory_bytes(s, on_blocks(p)) > slab_limit) break;
     planes = on_blocks(p);
   }
   if (planes == 0) {
-    throw SceneError(of + " needs about " + size_text(slab_bake_memory_bytes(s, block)) + " even by slabs of " +
-                     std::to_string(block) + " plane" + (block > 1 ? "s" : "") + ", more than the " + limit_text +
-                     "; lower \"resolution\"");
+    throw SceneError(
+        of + " needs about " + size_text(slab_bake_memory_bytes(s, block)) + " even by slabs of " +
+        std::to_string(block) + " plane" + (block > 1 ? "s" : "") + ", more than the " +
+        (opt.memory_limit > 0 ? limit_text : size_text(slab_limit) + " (three quarters of the " + limit_text + ")") +
+        "; lower \"resolution\"");
   }
   return planes;
 }

@@ -26,6 +26,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -48,24 +49,33 @@ fs::path default_cache_dir() {
 }
 
 // A progress bar on a terminal, plain progress lines otherwise.
+// The time a stage has left, from its pace so far ("" before 2% of it).
+std::string time_left(std::chrono::steady_clock::time_point start, double f) {
+  if (f < 0.02 || f >= 1.0) return "";
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return fmt::format(", about {:.0f} s left", elapsed * (1.0 - f) / f);
+}
+
 scene::BakeProgress progress_printer() {
   const bool tty = ::isatty(STDERR_FILENO);
   auto last = std::make_shared<int>(-1);
   auto stage_seen = std::make_shared<std::string>();
-  return [tty, last, stage_seen](std::string_view stage, double f) {
+  auto start = std::make_shared<std::chrono::steady_clock::time_point>();
+  return [tty, last, stage_seen, start](std::string_view stage, double f) {
     const int pct = static_cast<int>(f * 100.0);
     if (stage != *stage_seen) {
       *stage_seen = stage;
       *last = -1;
+      *start = std::chrono::steady_clock::now();
     }
     if (tty) {
       const int width = 30, filled = static_cast<int>(f * width);
-      std::fprintf(stderr, "\r  %-9s [%s%s] %3d%%", std::string(stage).c_str(), std::string(filled, '#').c_str(),
-                   std::string(width - filled, '.').c_str(), pct);
+      std::fprintf(stderr, "\r  %-9s [%s%s] %3d%%%-24s", std::string(stage).c_str(), std::string(filled, '#').c_str(),
+                   std::string(width - filled, '.').c_str(), pct, time_left(*start, f).c_str());
       if (f >= 1.0) std::fputc('\n', stderr);
     } else if (pct / 10 != *last / 10 || f >= 1.0) {
       if (pct == *last) return;
-      std::fprintf(stderr, "  bake %s: %d%%\n", std::string(stage).c_str(), pct);
+      std::fprintf(stderr, "  bake %s: %d%%%s\n", std::string(stage).c_str(), pct, time_left(*start, f).c_str());
     }
     *last = pct;
     std::fflush(stderr);

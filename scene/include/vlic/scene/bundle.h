@@ -84,7 +84,8 @@ struct BakeOptions {
   // The most host memory the bake's volumes may hold, bytes (the process's libraries and
   // the bundle's write come on top); 0: the machine's available memory. A bake whose
   // whole-volume estimate (bake_memory_bytes) is over it goes by slabs of planes where it
-  // can, else it is refused with both figures before it allocates.
+  // can (by default slabs that take at most three quarters of the available memory), else
+  // it is refused with both figures before it allocates.
   std::uint64_t memory_limit = 0;
   // Slabs of this many planes whatever the memory (tests, benchmarks; FastLIC's rounded up
   // to its blocks); 0: whole, unless the limit asks for slabs.
