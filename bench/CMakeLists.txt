@@ -19,6 +19,10 @@ add_executable(vlic-bench-load load_bench.cpp)
 target_link_libraries(vlic-bench-load PRIVATE vlic::frame vlic::scene vlic::renderer spdlog::spdlog CLI11::CLI11
                       vlic_warnings)
 
+# The bake by slabs against the whole bake: vlic-server bake processes of its own.
+add_executable(vlic-bench-slabs slab_bench.cpp)
+target_link_libraries(vlic-bench-slabs PRIVATE nlohmann_json::nlohmann_json spdlog::spdlog CLI11::CLI11 vlic_warnings)
+
 # Writes docs/reliability.md whole: it starts vlic-server processes of its own (--server).
 add_executable(vlic-bench-reliability reliability_bench.cpp)
 target_link_libraries(vlic-bench-reliability PRIVATE vlic::protocol vlic::scene Boost::headers Threads::Threads

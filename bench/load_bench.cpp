@@ -155,20 +155,7 @@ int main(int argc, char** argv) {
   const std::string section = out.str();
   std::cout << section;
   if (!update.empty()) {
-    std::string doc;
-    {
-      std::ifstream in(update, std::ios::binary);
-      doc.assign(std::istreambuf_iterator<char>(in), {});
-    }
-    const std::string title = "## Scene memory and load time (";
-    const std::size_t start = doc.find(title);
-    if (start == std::string::npos) {
-      doc += "\n" + section;
-    } else {
-      const std::size_t next = doc.find("\n## ", start + 3);
-      doc = doc.substr(0, start) + section + (next == std::string::npos ? "" : doc.substr(next));
-    }
-    std::ofstream(update, std::ios::binary | std::ios::trunc) << doc;
+    bench::replace_section(update, "## Scene memory and load time (", section);
     std::fprintf(stderr, "vlic-bench-load: updated %s\n", update.c_str());
   }
   return 0;

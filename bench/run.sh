@@ -3,10 +3,11 @@
 # when the checkout has them in shared/reference-bench or ../shared/reference-bench (they
 # are not part of this repository: without them their rows are left out), in the same run
 # on the same machine, and rewrites docs/performance.md,
-# docs/error-vs-runtime.md and docs/reliability.md. Takes 25 to 33 minutes on 2 cores (the
+# docs/error-vs-runtime.md and docs/reliability.md. Takes 28 to 36 minutes on 2 cores (the
 # end-to-end latency section, bench/latency_bench.sh, about one of them; the browser
 # viewer's, bench/web_bench.mjs, about four; the scene memory section, vlic-bench-load,
-# about ten, and eleven more the first time, when it bakes its 512^3 scenes; the
+# about ten, and eleven more the first time, when it bakes its 512^3 scenes; the bake by
+# slabs, vlic-bench-slabs, about three; the
 # reliability bench under two).
 # Usage: bench/run.sh [--quick]   (--quick: 128^3 LIC rows only)
 set -euo pipefail
@@ -31,7 +32,7 @@ generator=()
 [ -f build/CMakeCache.txt ] || generator=(-G Ninja)  # as scripts/test.sh
 cmake "${generator[@]}" -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)" --target vlic-bench-render vlic-bench-lic vlic-bench-error vlic-bench-anim \
-  vlic-bench-reliability vlic-bench-load vlic vlic-server
+  vlic-bench-reliability vlic-bench-load vlic-bench-slabs vlic vlic-server
 
 ref_dir=""
 for d in ../shared/reference-bench shared/reference-bench; do
@@ -91,6 +92,11 @@ out=docs/performance.md
   load_sizes=(--sizes 256,512)
   [ ${#quick[@]} -gt 0 ] && load_sizes=(--sizes 256)
   build/bin/vlic-bench-load --cache build/bundles "${load_sizes[@]}"
+  echo
+  # The bake by slabs against the whole bake at 256^3, side by side (about three minutes);
+  # its large rows (--big 512,1024, the 1024^3 direct bake alone about half an hour) are
+  # run by hand.
+  build/bin/vlic-bench-slabs --sizes 256
 } > "$out.tmp"
 mv "$out.tmp" "$out"
 echo "wrote $out"
