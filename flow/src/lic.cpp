@@ -60,7 +60,7 @@ struct LicField {
 
   explicit LicField(const LicInput& in) {
     field = in.field;
-    if (in.mask) {
+    if (in.mask && !in.field_masked) {
       masked = *in.field;
       const auto& m = in.mask->values();
       for (std::size_t i = 0; i < m.size(); ++i) {
@@ -751,10 +751,13 @@ void lic_planes(const LicInput& in, const LicOptions& opt, bool fast, int k0, in
 
 int lic_reach_planes(const LicOptions& opt, bool fast) {
   check_lic_options(opt);
-  const double h = opt.step_voxels, n = kernel_points(opt);
-  const double m = n + std::lround(opt.extension * n);
+  const int n = kernel_points(opt);
+  const int m = n + static_cast<int>(std::lround(opt.extension * n));  // as fast_planes computes it
+  const double h = opt.step_voxels;
   const bool rk4 = opt.integrator == Integrator::kRk4;
-  const double line = !fast ? n * h : rk4 ? (n + 2) * h + 0.5 : m * h;
+  // A DP5(4) step lands h further along the line, but its output row has a negative
+  // weight (sum of |b_i| 1.645): with loose error control a step may move 1.645 h.
+  const double line = rk4 ? (!fast ? n * h : (n + 2) * h + 0.5) : 1.645 * (!fast ? n : m) * h;
   const double stages = rk4 ? h : 25.0 * h;
   return static_cast<int>(std::ceil(line + stages)) + 2;
 }

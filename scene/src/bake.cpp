@@ -151,7 +151,9 @@ void lic_by_slabs(const SceneDesc& s, int planes, Bundle& b,
   b.lic = flow::ScalarVolume(d);
   const glm::dvec3 inv = 1.0 / b.placement.spacing;
   const double m = std::max({inv.x, inv.y, inv.z});
-  const flow::LicInput in{&field, &noise, mask ? &*mask : nullptr, glm::vec3(inv / m), scale};
+  // The window's vectors are zeroed where the mask is 0 as it is filled (field_masked), so
+  // that the LIC makes no masked copy of the whole field.
+  const flow::LicInput in{&field, &noise, mask ? &*mask : nullptr, glm::vec3(inv / m), scale, true};
   int filled = 0, released = 0;  // planes [released, filled) of the window are held
   double lines = 0, steps = 0, hits = 0, counted = 0, fewest = -1;
   report("lic", 0.0);
@@ -166,6 +168,12 @@ void lic_by_slabs(const SceneDesc& s, int planes, Bundle& b,
       timed(field_s, [&] {
         flow::sample_field_planes(*f, b.placement, from, hi, field);
         flow::defined_mask_planes(field, std::nullopt, from, hi, defined);  // zeroes the undefined
+        if (mask) {
+          const std::size_t plane = static_cast<std::size_t>(d.x) * d.y;
+          for (std::size_t q = plane * from; q < plane * hi; ++q) {
+            if (!mask->values()[q]) field.values()[q] = glm::vec3(0.0f);
+          }
+        }
       });
       timed(noise_s, [&] {
         if (s.noise.kind == "sparse") {
@@ -189,7 +197,7 @@ void lic_by_slabs(const SceneDesc& s, int planes, Bundle& b,
              : static_cast<double>(plane * (k1 - k0));
     lines += st.streamlines;
     steps += st.steps;
-    hits += st.mean_hits * in_mask;
+    hits += static_cast<double>(std::llround(st.mean_hits * in_mask));  // a whole count
     counted += in_mask;
     if (in_mask > 0) fewest = fewest < 0 ? st.min_hits : std::min(fewest, st.min_hits);
     report("lic", static_cast<double>(k1) / d.z);
@@ -242,12 +250,21 @@ namespace {
 int plan_slabs(const SceneDesc& s, const BakeOptions& opt) {
   const int block = s.lic.method == "fast" ? s.lic.options.block_voxels : 1;
   auto on_blocks = [&](int p) { return std::min(s.resolution.z, (p + block - 1) / block * block); };
-  if (opt.slab_planes > 0) return on_blocks(opt.slab_planes);
-  const std::uint64_t limit = opt.memory_limit > 0 ? opt.memory_limit : available_memory_bytes();
+  if (opt.slab_planes > 0) {
+    if (!bakes_by_slabs(s)) {
+      throw SceneError(s.name + ": cannot bake by slabs (" + (s.time_surfaces ? "time surfaces" : "a VDB field") +
+                       " need the whole field)");
+    }
+    return on_blocks(std::min(opt.slab_planes, s.resolution.z));
+  }
+  // A limit of the bake's own, but never more than the machine has.
+  const std::uint64_t available = available_memory_bytes();
+  const bool own = opt.memory_limit > 0 && (available == 0 || opt.memory_limit <= available);
+  const std::uint64_t limit = own ? opt.memory_limit : available;
   if (limit == 0 || bake_memory_bytes(s) <= limit) return 0;
   const std::string of = s.name + ": the bake of " + dims_text(s.resolution) + " voxels";
   const std::string limit_text =
-      size_text(limit) + (opt.memory_limit > 0 ? " of its memory limit" : " of memory this machine has available");
+      size_text(limit) + (own ? " of its memory limit" : " of memory this machine has available");
   if (!bakes_by_slabs(s)) {
     throw SceneError(of + " needs about " + size_text(bake_memory_bytes(s)) + ", more than the " + limit_text +
                      ", and cannot go by slabs (" + (s.time_surfaces ? "time surfaces" : "a VDB field") +
@@ -255,18 +272,17 @@ int plan_slabs(const SceneDesc& s, const BakeOptions& opt) {
   }
   // Without a limit of its own, slabs take at most three quarters of the available memory:
   // the rest is the libraries', the bundle write's and the machine's.
-  const std::uint64_t slab_limit = opt.memory_limit > 0 ? limit : limit / 4 * 3;
+  const std::uint64_t slab_limit = own ? limit : limit / 4 * 3;
   int planes = 0;  // the most planes on FastLIC's blocks that fit
   for (int p = block; p <= s.resolution.z + block - 1; p += block) {
     if (slab_bake_memory_bytes(s, on_blocks(p)) > slab_limit) break;
     planes = on_blocks(p);
   }
   if (planes == 0) {
-    throw SceneError(
-        of + " needs about " + size_text(slab_bake_memory_bytes(s, block)) + " even by slabs of " +
-        std::to_string(block) + " plane" + (block > 1 ? "s" : "") + ", more than the " +
-        (opt.memory_limit > 0 ? limit_text : size_text(slab_limit) + " (three quarters of the " + limit_text + ")") +
-        "; lower \"resolution\"");
+    throw SceneError(of + " needs about " + size_text(slab_bake_memory_bytes(s, block)) + " even by slabs of " +
+                     std::to_string(block) + " plane" + (block > 1 ? "s" : "") + ", more than the " +
+                     (own ? limit_text : size_text(slab_limit) + " (three quarters of the " + limit_text + ")") +
+                     "; lower \"resolution\"");
   }
   return planes;
 }

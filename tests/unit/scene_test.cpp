@@ -233,7 +233,9 @@ TEST(Bake, BySlabsMakesTheWholeBakesBytes) {
       R"({"name":"a","resolution":[24,20,56],"lic":{"length_voxels":4}})",
       R"({"name":"b","resolution":[24,20,56],"lic":{"method":"fast","length_voxels":4},
           "noise":{"kind":"sparse","density":0.05,"levels":16}})",
-      R"({"name":"c","resolution":[24,20,56],"lic":{"length_voxels":4,"integrator":"dp54"},
+      // DP5(4)'s window is wider (its stages may lie 25 h away): more planes, so that a slab
+      // holds less than the whole.
+      R"({"name":"c","resolution":[16,12,120],"lic":{"length_voxels":4,"integrator":"dp54"},
           "voi":{"scalar":"speed","min":0.3,"max":10}})",
   };
   for (const char* text : scenes) {
@@ -264,7 +266,7 @@ TEST(Bake, BySlabsMakesTheWholeBakesBytes) {
     ASSERT_LT(opt.memory_limit, scene::bake_memory_bytes(s)) << s.name;
     const scene::Bundle limited = scene::bake(s, {}, nullptr, opt);
     EXPECT_GE(limited.slab_planes, 16) << s.name;
-    EXPECT_LT(limited.slab_planes, 56) << s.name;
+    EXPECT_LT(limited.slab_planes, s.resolution.z) << s.name;
     EXPECT_LE(scene::slab_bake_memory_bytes(s, limited.slab_planes), opt.memory_limit);
     same(limited);
   }
@@ -288,6 +290,17 @@ TEST(Bake, BySlabsMakesTheWholeBakesBytes) {
     ADD_FAILURE() << "a bake with time surfaces over its limit ran";
   } catch (const scene::SceneError& e) {
     EXPECT_NE(std::string(e.what()).find("cannot go by slabs (time surfaces need the whole field)"), std::string::npos)
+        << e.what();
+  }
+  // Nor when slabs are asked for: a bundle without its time data would be cached.
+  opt = {};
+  opt.slab_planes = 16;
+  try {
+    (void)scene::bake(s, {}, nullptr, opt);
+    ADD_FAILURE() << "a bake with time surfaces went by slabs";
+  } catch (const scene::SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot bake by slabs (time surfaces need the whole field)"),
+              std::string::npos)
         << e.what();
   }
 }

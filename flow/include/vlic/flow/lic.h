@@ -63,6 +63,9 @@ struct LicInput {
   /// `field`. A LIC by planes whose field holds only a window of the whole one (a slab of
   /// a bake) must give the whole field's.
   float field_scale = 0.0f;
+  /// The field's vectors are already zero where `mask` is 0, so the LIC makes no masked
+  /// copy of it (a bake by slabs zeroes its window: a copy would be the whole field).
+  bool field_masked = false;
 };
 
 /// Statistics of a LIC run.
@@ -117,7 +120,8 @@ void lic_planes(const LicInput& in, const LicOptions& opt, bool fast, int k0, in
 /// for the direct method and (n + 2) h beyond the block for FastLIC (a line stops n + 1
 /// points after leaving it), plus one step for the stages. DP5(4) stages may lie 25 h
 /// from the step's start (the sum of its tableau's |a_ij|), and FastLIC's DP5(4) lines
-/// run their whole (1 + extension) L. Plus two planes for the corners and rounding.
+/// run their whole (1 + extension) L; a DP5(4) step may move 1.645 h (its output row's sum
+/// of |b_i|). Plus two planes for the corners and rounding.
 [[nodiscard]] int lic_reach_planes(const LicOptions& opt, bool fast);
 
 /// Convenience: direct LIC with unit voxel scale and no mask.
